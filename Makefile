@@ -1,0 +1,52 @@
+# Two commands, both bootstrapping what is missing and leaving alone what is present:
+#   make demo   the main job (regenerate the decks, measure, design, co-simulate, report)
+#   make test   the whole test suite
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.pendulab-installed
+APT_PKGS := ngspice libngspice0-dev
+
+.PHONY: demo test system install bench clean
+
+system:
+	@missing=""; \
+	for p in $(APT_PKGS); do \
+	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "install ok installed" || missing="$$missing $$p"; \
+	done; \
+	python3 -c 'import ensurepip, venv' 2>/dev/null || missing="$$missing python3-venv"; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages:$$missing"; \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; \
+	  elif command -v sudo >/dev/null && sudo -n true 2>/dev/null; then \
+	    sudo apt-get update -qq && sudo DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; \
+	  else \
+	    echo "pendulab needs Debian packages it cannot install here; run:"; \
+	    echo "    sudo apt-get update && sudo apt-get install -y$$missing"; \
+	    exit 1; \
+	  fi; \
+	fi
+
+$(PY):
+	python3 -m venv $(VENV)
+
+$(STAMP): pyproject.toml | $(PY)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[test]'
+	touch $(STAMP)
+
+install: system $(STAMP)
+
+test: install
+	$(VENV)/bin/pendulab netlists --check
+	$(PY) -m pytest -q
+
+demo: install
+	$(VENV)/bin/pendulab report
+
+bench: install
+	$(PY) benchmarks/cosim.py
+
+clean:
+	rm -rf $(VENV) out .pytest_cache
