@@ -1,0 +1,426 @@
+"""ngspice's shared library, in this process, through PySpice 1.5.
+
+Facts of this stack that shape the code (each has a test in ``tests/test_ngspice.py``):
+
+* PySpice 1.5 works with Debian's ngspice 39 in shared mode; it logs "Unsupported Ngspice
+  version 39", harmlessly. Its subprocess mode cannot parse ngspice 39's raw output.
+* PySpice counts every stderr line not starting with "Warning:" as an error, yet ngspice prints
+  notes there and netlist errors sometimes only on stdout: messages are classified here by what
+  they say, not by the stream they came on.
+* After a netlist error ngspice 39 prints "ngspice.dll cannot recover and awaits to be detached"
+  and refuses every later circuit: the library is poisoned for the life of the process. The
+  runner (``analysis.runner``) therefore keeps ngspice in a worker process that it replaces.
+* Reloading circuits leaks unless each run ends with ``destroy all`` and ``remcirc``.
+* ``LC_NUMERIC`` must be ``C`` before the library loads.
+* One ngspice per process: this module holds a single session.
+
+Lock-step co-simulation hooks in through :meth:`NgspiceSession.attach`: a host object whose
+``vsrc(name, time)`` answers external sources, ``accepted(values)`` sees each accepted time point
+and ``sync(...)`` may shorten or reject steps (ngspice's GetSyncData, which PySpice leaves out).
+"""
+from __future__ import annotations
+
+import os
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = [
+    "NgspiceSession", "session", "Plot", "SimulationData", "NgspiceNotFoundError",
+    "NetlistError", "ConvergenceError", "SimulationError", "SimulationTimeout",
+    "classify", "INSTALL_HINT",
+]
+
+INSTALL_HINT = "sudo apt-get install ngspice libngspice0-dev   (Debian/Ubuntu; or run `make test`)"
+
+
+class NgspiceNotFoundError(RuntimeError):
+    """libngspice could not be loaded."""
+
+
+class NetlistError(ValueError):
+    """ngspice rejected the netlist. ``.message`` quotes ngspice, ``.line`` the offending line."""
+
+    def __init__(self, message: str, line: str | None = None):
+        self.message, self.line = message, line
+        super().__init__(f"ngspice rejected the netlist: {message}"
+                         + (f" (offending line: {line!r})" if line else ""))
+
+    def __reduce__(self):
+        return (type(self), (self.message, self.line))
+
+
+class ConvergenceError(RuntimeError):
+    """An analysis did not converge. ``.analysis`` names it, ``.message`` quotes ngspice."""
+
+    def __init__(self, analysis: str, message: str):
+        self.analysis, self.message = analysis, message
+        super().__init__(f"{analysis} analysis failed to converge: {message}")
+
+    def __reduce__(self):
+        return (type(self), (self.analysis, self.message))
+
+
+class SimulationError(RuntimeError):
+    """ngspice aborted a run, or returned nothing where results were expected."""
+
+
+class SimulationTimeout(SimulationError):
+    """A run exceeded its time limit and was stopped."""
+
+
+# ngspice's messages, by what they say.
+_NOTE = re.compile(r"^\s*(note:|warning:|trying gmin|supplies reduced|reference value|doing analysis"
+                   r"|no\. of data rows|circuit:|initial transient solution|-+\s*$|node\s+voltage"
+                   r"|----)", re.I)
+_CONVERGENCE = re.compile(r"timestep too small|singular matrix|no convergence|iteration limit"
+                          r"|gmin step(ping)? failed|source stepping failed|op failed|failed to converge",
+                          re.I)
+_ERROR = re.compile(r"error|\berr:|cannot|can't find|unknown|illegal|not in the circuit|aborted|fatal"
+                    r"|unrecognized|no such|undefined|too few|missing", re.I)
+_POISON = re.compile(r"cannot recover", re.I)
+_LINE_NO = re.compile(r"netlist line no\.\s*(\d+)", re.I)
+
+
+def classify(lines):
+    """Split ngspice console lines into ``(notes, convergence, errors)``, by content.
+
+    Examples
+    --------
+    >>> classify(["stderr Note: Starting dynamic gmin stepping",
+    ...           "stderr doAnalyses: TRAN:  Timestep too small; time = 1e-3"])[1]
+    ['doAnalyses: TRAN:  Timestep too small; time = 1e-3']
+    """
+    notes, convergence, errors = [], [], []
+    for raw in lines:
+        text = raw.split(" ", 1)[1] if raw.startswith(("stdout ", "stderr ")) else raw
+        text = text.strip()
+        if not text:
+            continue
+        if _CONVERGENCE.search(text):
+            convergence.append(text)
+        elif _NOTE.match(text) and not text.lower().startswith("warning: there"):
+            notes.append(text)
+        elif _ERROR.search(text):
+            errors.append(text)
+        else:
+            notes.append(text)
+    return notes, convergence, errors
+
+
+@dataclass
+class Plot:
+    """One analysis's vectors: ``kind`` (op/dc/ac/tran), arrays by name, units by name."""
+
+    name: str
+    kind: str
+    vectors: dict[str, np.ndarray]
+    units: dict[str, str] = field(default_factory=dict)
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        k = key.lower()
+        for cand in (k, f"v({k})"):
+            if cand in self.vectors:
+                return self.vectors[cand]
+        raise KeyError(f"no vector {key!r} in plot {self.name}; available: {', '.join(sorted(self.vectors))}")
+
+    @property
+    def scale(self) -> np.ndarray:
+        """The sweep variable: time [s], frequency [Hz] or the swept source [V]."""
+        for k in ("time", "frequency"):
+            if k in self.vectors:
+                return self.vectors[k].real
+        for k, v in self.vectors.items():
+            if k.endswith("-sweep"):
+                return v.real
+        raise KeyError(f"plot {self.name} has no sweep variable")
+
+    def value(self, key: str) -> float:
+        """A one-point vector (an operating point) as a float (through numpy, not float())."""
+        return np.asarray(self[key]).real.reshape(-1)[0].item()
+
+
+@dataclass
+class SimulationData:
+    """Everything one run produced: its plots in run order, and ngspice's console output."""
+
+    plots: list[Plot]
+    log: list[str]
+
+    def plot(self, kind: str, index: int = 0) -> Plot:
+        found = [p for p in self.plots if p.kind == kind]
+        if len(found) <= index:
+            raise SimulationError(f"the run produced no {kind} analysis #{index + 1}; "
+                                  f"plots: {', '.join(p.name for p in self.plots) or 'none'}")
+        return found[index]
+
+    @property
+    def op(self):
+        return self.plot("op")
+
+    @property
+    def dc(self):
+        return self.plot("dc")
+
+    @property
+    def ac(self):
+        return self.plot("ac")
+
+    @property
+    def tran(self):
+        return self.plot("tran")
+
+
+_KIND = {"op": "op", "dc": "dc", "ac": "ac", "tran": "tran"}
+# ngspice's simulation_type enumeration (unchanged since ngspice 34): index -> unit
+_UNITS = {1: "s", 2: "Hz", 3: "V", 4: "A"}
+
+
+class NgspiceSession:
+    """The one ngspice of this process. Use :func:`session` to get it."""
+
+    def __init__(self):
+        os.environ["LC_NUMERIC"] = "C"
+        import locale
+
+        try:
+            locale.setlocale(locale.LC_NUMERIC, "C")
+        except locale.Error:  # pragma: no cover
+            pass
+        import logging
+
+        # PySpice logs ngspice's stderr as errors and "Unsupported Ngspice version 39" as a warning;
+        # this module classifies messages itself.
+        logging.getLogger("PySpice").setLevel(logging.CRITICAL)
+        try:
+            from PySpice.Spice.NgSpice.Shared import NgSpiceShared, ffi
+        except ImportError as exc:  # pragma: no cover
+            raise NgspiceNotFoundError(f"PySpice is not installed ({exc}); run `make test`") from exc
+        self._ffi = ffi
+        self.lines: list[str] = []
+        self.poisoned = False
+        self.host = None
+        self.host_error: BaseException | None = None
+        owner = self
+
+        class _Shared(NgSpiceShared):
+            @staticmethod
+            def _send_char(message_c, ngspice_id, user_data):
+                text = ffi.string(message_c).decode("utf-8", "replace")
+                owner.lines.append(text)
+                prefix, _, content = text.partition(" ")
+                (self_._stderr if prefix == "stderr" else self_._stdout).append(content)
+                return 0
+
+            @staticmethod
+            def _send_data(data, number_of_vectors, ngspice_id, user_data):
+                host = owner.host
+                if host is None or owner.host_error is not None:
+                    return 0
+                try:
+                    values = {}
+                    for i in range(int(number_of_vectors)):
+                        v = data.vecsa[i]
+                        values[ffi.string(v.name).decode()] = v.creal
+                    host.accepted(values)
+                except BaseException as exc:  # swallowed by the C boundary otherwise
+                    owner._fail(exc)
+                return 0
+
+            @staticmethod
+            def _get_vsrc_data(voltage, time, node, ngspice_id, user_data):
+                host = owner.host
+                if host is None:
+                    voltage[0] = 0.0
+                    return 0
+                try:
+                    voltage[0] = host.vsrc(ffi.string(node).decode(), time)
+                except BaseException as exc:
+                    voltage[0] = 0.0
+                    owner._fail(exc)
+                return 0
+
+        self._shared_cls = _Shared
+        try:
+            inst = _Shared.__new__(_Shared)
+            self_ = inst
+            inst.__init__(ngspice_id=0, send_data=True)
+        except OSError as exc:
+            raise NgspiceNotFoundError(
+                f"could not load ngspice's shared library libngspice.so ({exc}); install it with: "
+                f"{INSTALL_HINT}") from exc
+        self.ng = inst
+        self.lib = inst._ngspice_shared
+        self.version = inst.ngspice_version
+        self._install_sync()
+
+    # -- GetSyncData, which PySpice registers as NULL --------------------------------------------
+    def _install_sync(self):
+        ffi, owner = self._ffi, self
+
+        def _sync(actual_time, delta_time, old_delta_time, redostep, identnum, location, user_data):
+            host = owner.host
+            if host is None or owner.host_error is not None:
+                return 0
+            try:
+                return int(host.sync(actual_time, delta_time, old_delta_time, redostep, location) or 0)
+            except BaseException as exc:
+                owner._fail(exc)
+                return 0
+
+        self._sync_c = ffi.callback("int (double, double *, double, int, int, int, void *)", _sync)
+        ng = self.ng
+        rc = self.lib.ngSpice_Init_Sync(ng._get_vsrc_data_c, ng._get_isrc_data_c, self._sync_c,
+                                        ng._ngspice_id, ng._self_c)
+        if rc:  # pragma: no cover
+            raise SimulationError(f"ngSpice_Init_Sync returned {rc}")
+
+    def _fail(self, exc: BaseException):
+        if self.host_error is None:
+            self.host_error = exc
+        # Stop the run: the callback cannot raise through C.
+        self.lib.ngSpice_Command(b"stop")
+
+    # -- commands -------------------------------------------------------------------------------
+    def command(self, cmd: str) -> list[str]:
+        """Run one ngspice command; return the console lines it printed."""
+        self.lines = []
+        self.ng._stdout, self.ng._stderr = [], []
+        rc = self.lib.ngSpice_Command(cmd.encode("ascii"))
+        out = self.lines
+        if rc:
+            raise SimulationError(f"ngspice command {cmd!r} returned {rc}: {' | '.join(out)}")
+        return out
+
+    def load(self, deck: str) -> list[str]:
+        """Load a netlist; raise :class:`NetlistError` quoting ngspice and the offending line."""
+        if self.poisoned:
+            raise SimulationError("this process's ngspice is unusable after an earlier netlist error")
+        ffi = self._ffi
+        lines = [ln for ln in deck.splitlines() if ln.strip()] + [""]
+        keep = [ffi.new("char[]", ln.encode("utf-8")) for ln in lines] + [ffi.NULL]
+        self.lines = []
+        rc = self.lib.ngSpice_Circ(ffi.new("char *[]", keep))
+        out = self.lines
+        _, conv, errors = classify(out)
+        if any(_POISON.search(x) for x in out):
+            self.poisoned = True
+        if rc or errors:
+            raise NetlistError(_first_error(errors or out), _offending_line(out, lines))
+        return out
+
+    def run(self) -> list[str]:
+        """Run every analysis of the loaded deck, in the foreground."""
+        out = self.command("run")
+        _, conv, errors = classify(out)
+        if conv:
+            raise ConvergenceError(_failed_analysis(conv + errors, out), conv[0])
+        if errors:
+            raise SimulationError(f"ngspice aborted the run: {errors[0]}"
+                                  + (f" ({errors[1]})" if len(errors) > 1 else ""))
+        return out
+
+    def plots(self) -> list[Plot]:
+        """Every plot of the current circuit, in run order (oldest first)."""
+        ffi = self._ffi
+        names = []
+        arr = self.lib.ngSpice_AllPlots()
+        i = 0
+        while arr[i] != ffi.NULL:
+            names.append(ffi.string(arr[i]).decode())
+            i += 1
+        result = []
+        for pname in reversed(names):
+            kind = _KIND.get(re.sub(r"\d+$", "", pname))
+            if kind is None:
+                continue
+            vecs, units = {}, {}
+            arr = self.lib.ngSpice_AllVecs(pname.encode())
+            j = 0
+            while arr[j] != ffi.NULL:
+                vname = ffi.string(arr[j]).decode()
+                j += 1
+                info = self.lib.ngGet_Vec_Info(f"{pname}.{vname}".encode())
+                if info == ffi.NULL:
+                    continue
+                n = info.v_length
+                if info.v_compdata != ffi.NULL:
+                    raw = np.frombuffer(ffi.buffer(info.v_compdata, n * 16), dtype=np.float64)
+                    data = (raw[0::2] + 1j * raw[1::2]).copy()
+                else:
+                    data = np.frombuffer(ffi.buffer(info.v_realdata, n * 8), dtype=np.float64).copy()
+                vecs[vname.lower()] = data
+                units[vname.lower()] = _UNITS.get(info.v_type, "")
+            result.append(Plot(pname, kind, vecs, units))
+        return result
+
+    def reset(self):
+        """Free the circuit and its plots (``destroy all`` then ``remcirc``: no leak)."""
+        self.command("destroy all")
+        self.command("remcirc")
+
+    def attach(self, host):
+        """Route external-source, accepted-point and sync callbacks to ``host`` (or None)."""
+        self.host = host
+        self.host_error = None
+
+    def simulate(self, deck: str) -> SimulationData:
+        """Load ``deck``, run all its analyses, collect the plots, and clean up."""
+        log = list(self.load(deck))
+        try:
+            log += self.run()
+            plots = self.plots()
+        finally:
+            log += self.lines
+            if not self.poisoned:
+                self.reset()
+        if not plots:
+            raise SimulationError("ngspice ran but produced no analysis results (does the deck have "
+                                  ".op/.dc/.ac/.tran lines?)")
+        for p in plots:
+            if all(v.size == 0 for v in p.vectors.values()):
+                raise SimulationError(f"the {p.kind} analysis produced empty vectors")
+        return SimulationData(plots, log)
+
+
+def _first_error(errors):
+    for e in errors:
+        if not re.match(r"please check|error: ngspice\.dll cannot recover", e, re.I):
+            return re.sub(r"^(stdout|stderr) ", "", e)
+    return re.sub(r"^(stdout|stderr) ", "", errors[0]) if errors else "unknown error"
+
+
+def _offending_line(out, deck_lines):
+    for i, text in enumerate(out):
+        m = _LINE_NO.search(text)
+        if m:
+            n = int(m.group(1))
+            if 1 <= n <= len(deck_lines):
+                return deck_lines[n - 1]
+        if "from line" in text and i + 1 < len(out):
+            return re.sub(r"^(stdout|stderr) ", "", out[i + 1]).strip()
+        m = re.search(r"unknown subckt:\s*(.*)", text, re.I)
+        if m:
+            return m.group(1).strip()
+    return None
+
+
+def _failed_analysis(messages, out):
+    joined = " ".join(messages + out).lower()
+    for key, name in (("tran", "transient"), ("dc transfer", "DC"), ("dc", "DC"), ("ac", "AC"),
+                      ("op", "operating-point")):
+        if re.search(rf"\b{key}\b", joined):
+            return name
+    return "an"
+
+
+_SESSION: NgspiceSession | None = None
+
+
+def session() -> NgspiceSession:
+    """The process's ngspice session, created on first use."""
+    global _SESSION
+    if _SESSION is None:
+        _SESSION = NgspiceSession()
+    return _SESSION

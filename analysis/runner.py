@@ -1,0 +1,200 @@
+"""Run ngspice decks robustly: ngspice lives in a worker process that this module replaces.
+
+Why a worker process: one ngspice per process, its memory grows with every circuit it loads,
+a netlist error poisons it for good ("cannot recover and awaits to be detached"), and a run
+that never ends must be stoppable. The worker is started on first use, recycled after
+``recycle_after`` runs or whenever ngspice is poisoned or crashes, and killed on a timeout.
+
+>>> from analysis.runner import simulate                     # doctest: +SKIP
+>>> data = simulate(open("netlists/differentiator.cir").read())  # doctest: +SKIP
+>>> data.ac["out"]                                           # doctest: +SKIP
+"""
+from __future__ import annotations
+
+import atexit
+import importlib
+import os
+import socket
+import subprocess
+import sys
+import traceback
+from multiprocessing.connection import Connection
+
+from .ngspice import (ConvergenceError, NetlistError, NgspiceNotFoundError, SimulationData,
+                      SimulationError, SimulationTimeout)
+
+__all__ = ["Runner", "simulate", "default_runner", "ConvergenceError", "NetlistError",
+           "NgspiceNotFoundError", "SimulationError", "SimulationTimeout", "WorkerCrash"]
+
+DEFAULT_TIMEOUT_S = 120.0
+
+
+class WorkerCrash(SimulationError):
+    """The ngspice worker process died (ngspice crashed) during a run."""
+
+
+def _worker_entry(fd: int):
+    """Entry point of the worker interpreter: serve requests on the inherited socket ``fd``."""
+    _worker_main(Connection(fd))
+
+
+def _worker_main(conn):
+    os.environ["LC_NUMERIC"] = "C"
+    from .ngspice import session
+
+    try:
+        s = session()
+    except BaseException as exc:  # library missing: report it on the first request
+        s, startup_error = None, exc
+    else:
+        startup_error = None
+    while True:
+        try:
+            msg = conn.recv()
+        except EOFError:
+            return
+        op, payload = msg
+        if op == "quit":
+            return
+        try:
+            if startup_error is not None:
+                raise startup_error
+            if op == "simulate":
+                result = s.simulate(payload)
+            elif op == "call":
+                modname, fname, args, kwargs = payload
+                fn = getattr(importlib.import_module(modname), fname)
+                result = fn(*args, **kwargs)
+            else:  # pragma: no cover
+                raise ValueError(f"unknown request {op!r}")
+            conn.send(("ok", result, bool(s and s.poisoned)))
+        except BaseException as exc:  # everything goes back to the parent, typed
+            try:
+                conn.send(("err", exc, bool(s and s.poisoned)))
+            except Exception:  # an exception that cannot be pickled
+                conn.send(("err", SimulationError(f"{type(exc).__name__}: {exc}\n"
+                                                  + traceback.format_exc()), True))
+        if s is not None and s.poisoned:
+            return
+
+
+class Runner:
+    """A handle on one ngspice worker process.
+
+    Parameters
+    ----------
+    timeout_s : float
+        Default time limit per run [s]; a run over it is killed (:class:`SimulationTimeout`).
+    recycle_after : int
+        Replace the worker after this many runs, so that ngspice's memory does not grow.
+    """
+
+    def __init__(self, timeout_s: float = DEFAULT_TIMEOUT_S, recycle_after: int = 100):
+        if not timeout_s > 0:
+            raise ValueError(f"timeout_s must be positive seconds, got {timeout_s!r}")
+        if int(recycle_after) < 1:
+            raise ValueError(f"recycle_after must be a positive integer, got {recycle_after!r}")
+        self.timeout_s = float(timeout_s)
+        self.recycle_after = int(recycle_after)
+        self._proc = None
+        self._conn = None
+        self._runs = 0
+        self.restarts = 0
+        self.last_log: list[str] = []
+
+    # -- worker lifecycle -------------------------------------------------------------------------
+    def _start(self):
+        # A fresh interpreter (not fork: ngspice and numpy keep threads and global state; not
+        # multiprocessing's spawn: that re-imports the user's __main__).
+        parent, child = socket.socketpair()
+        env = dict(os.environ, LC_NUMERIC="C")
+        proc = subprocess.Popen(
+            [sys.executable, "-c", f"from analysis.runner import _worker_entry; _worker_entry({child.fileno()})"],
+            pass_fds=(child.fileno(),), env=env, stdin=subprocess.DEVNULL)
+        child.close()
+        self._proc, self._conn, self._runs = proc, Connection(parent.detach()), 0
+
+    def _stop(self, kill: bool = False):
+        proc, conn = self._proc, self._conn
+        self._proc = self._conn = None
+        if proc is None:
+            return
+        try:
+            if not kill:
+                conn.send(("quit", None))
+                proc.wait(2)
+        except (OSError, EOFError, BrokenPipeError, subprocess.TimeoutExpired):
+            pass
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(5)
+        conn.close()
+        self.restarts += 1
+
+    def close(self):
+        """Stop the worker (it is restarted on the next run)."""
+        self._stop()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    @property
+    def pid(self):
+        return self._proc.pid if self._proc is not None else None
+
+    # -- requests -------------------------------------------------------------------------------
+    def _request(self, op, payload, timeout_s):
+        if self._proc is None or self._proc.poll() is not None or self._runs >= self.recycle_after:
+            if self._proc is not None:
+                self._stop()
+            self._start()
+        self._runs += 1
+        limit = self.timeout_s if timeout_s is None else float(timeout_s)
+        try:
+            self._conn.send((op, payload))
+            if not self._conn.poll(limit):
+                self._stop(kill=True)
+                raise SimulationTimeout(f"ngspice run exceeded {limit:g} s and was stopped")
+            status, value, poisoned = self._conn.recv()
+        except (EOFError, ConnectionResetError, BrokenPipeError):
+            code = self._proc.poll() if self._proc is not None else None
+            self._stop(kill=True)
+            raise WorkerCrash(f"the ngspice worker died during the run (exit code {code})") from None
+        if poisoned:
+            self._stop(kill=True)
+        if status == "err":
+            raise value
+        return value
+
+    def simulate(self, deck, timeout_s: float | None = None) -> SimulationData:
+        """Run every analysis of ``deck`` (text, or an object with ``.text()``)."""
+        text = deck.text() if hasattr(deck, "text") else deck
+        if not isinstance(text, str) or not text.strip():
+            raise ValueError("deck must be non-empty netlist text")
+        data = self._request("simulate", text, timeout_s)
+        self.last_log = data.log
+        return data
+
+    def call(self, func, *args, timeout_s: float | None = None, **kwargs):
+        """Call a module-level function inside the worker (where ngspice lives) and return its result."""
+        return self._request("call", (func.__module__, func.__qualname__, args, kwargs), timeout_s)
+
+
+_DEFAULT: Runner | None = None
+
+
+def default_runner() -> Runner:
+    """The shared runner of this process (started on first use, stopped at exit)."""
+    global _DEFAULT
+    if _DEFAULT is None:
+        _DEFAULT = Runner()
+        atexit.register(_DEFAULT.close)
+    return _DEFAULT
+
+
+def simulate(deck, timeout_s: float | None = None) -> SimulationData:
+    """Run ``deck`` on the default runner; see :meth:`Runner.simulate`."""
+    return default_runner().simulate(deck, timeout_s)

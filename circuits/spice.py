@@ -1,0 +1,128 @@
+"""SPICE text: number formatting, analysis specs, and the test-bench deck.
+
+Everything here renders text; nothing runs ngspice. A design's netlist exists in full as text
+before the simulator sees it, so golden tests can check it without ngspice.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from .validation import check_choice, check_finite, check_name, check_positive
+
+__all__ = ["fmt", "OP", "DC", "AC", "TRAN", "Analysis", "Deck"]
+
+
+def fmt(value: float) -> str:
+    """Render a number for a netlist: plain, locale-free, reproducible (9 significant digits).
+
+    >>> fmt(98.1e3), fmt(1e-6), fmt(-0.8)
+    ('98100', '1e-06', '-0.8')
+    """
+    v = check_finite("value", value)
+    text = f"{v:.9g}"
+    return "0" if text == "-0" else text
+
+
+@dataclass(frozen=True)
+class OP:
+    """Operating point."""
+
+    kind = "op"
+
+    def line(self) -> str:
+        return ".op"
+
+
+@dataclass(frozen=True)
+class DC:
+    """DC sweep of an independent source ``source`` from ``start`` to ``stop`` in ``step`` [V]."""
+
+    source: str
+    start: float
+    stop: float
+    step: float
+    kind = "dc"
+
+    def __post_init__(self):
+        check_name("DC.source", self.source)
+        check_finite("DC.start", self.start, "volts")
+        check_finite("DC.stop", self.stop, "volts")
+        check_positive("DC.step", self.step, "volts")
+        if self.stop == self.start:
+            raise ValueError(f"DC sweep needs start != stop, got {self.start} and {self.stop}")
+
+    def line(self) -> str:
+        step = self.step if self.stop > self.start else -self.step
+        return f".dc {self.source} {fmt(self.start)} {fmt(self.stop)} {fmt(step)}"
+
+
+@dataclass(frozen=True)
+class AC:
+    """Small-signal AC sweep, ``points`` per decade/octave (or in all, for ``lin``) [Hz]."""
+
+    fstart_hz: float
+    fstop_hz: float
+    points: int = 50
+    variation: str = "dec"
+    kind = "ac"
+
+    def __post_init__(self):
+        check_choice("AC.variation", self.variation, ("dec", "oct", "lin"))
+        check_positive("AC.fstart_hz", self.fstart_hz, "Hz")
+        check_positive("AC.fstop_hz", self.fstop_hz, "Hz")
+        if not self.fstop_hz > self.fstart_hz:
+            raise ValueError(f"AC sweep needs fstop_hz > fstart_hz, got {self.fstart_hz} .. {self.fstop_hz}")
+        if isinstance(self.points, bool) or not isinstance(self.points, int) or self.points < 1:
+            raise ValueError(f"AC.points must be a positive integer, got {self.points!r}")
+
+    def line(self) -> str:
+        return f".ac {self.variation} {self.points} {fmt(self.fstart_hz)} {fmt(self.fstop_hz)}"
+
+
+@dataclass(frozen=True)
+class TRAN:
+    """Transient analysis to ``stop_s`` with output step ``step_s`` (and an optional max step) [s]."""
+
+    step_s: float
+    stop_s: float
+    max_step_s: float | None = None
+    kind = "tran"
+
+    def __post_init__(self):
+        check_positive("TRAN.step_s", self.step_s, "seconds")
+        check_positive("TRAN.stop_s", self.stop_s, "seconds")
+        if self.max_step_s is not None:
+            check_positive("TRAN.max_step_s", self.max_step_s, "seconds")
+        if self.step_s > self.stop_s:
+            raise ValueError(f"TRAN.step_s must not exceed stop_s, got {self.step_s} > {self.stop_s}")
+
+    def line(self) -> str:
+        tail = f" 0 {fmt(self.max_step_s)}" if self.max_step_s is not None else ""
+        return f".tran {fmt(self.step_s)} {fmt(self.stop_s)}{tail}"
+
+
+Analysis = OP | DC | AC | TRAN
+
+
+@dataclass(frozen=True)
+class Deck:
+    """A complete, self-contained test bench: title, body lines, models, analyses.
+
+    ``text()`` is what ``netlists/*.cir`` holds and what the runner loads; ``ngspice -b`` runs
+    the same file on its own.
+    """
+
+    title: str
+    body: tuple[str, ...]
+    analyses: tuple = ()
+    options: tuple[str, ...] = ()
+    comments: tuple[str, ...] = field(default=())
+
+    def text(self) -> str:
+        out = [f"* {self.title}"]
+        out += [f"* {c}" if c else "*" for c in self.comments]
+        out += list(self.body)
+        out += list(self.options)
+        out += [a.line() for a in self.analyses]
+        out.append(".end")
+        return "\n".join(out) + "\n"
