@@ -238,8 +238,9 @@ def _r_pref(*resistors: np.ndarray) -> np.ndarray:
 
 
 def _select(worst: np.ndarray, sumsq: np.ndarray, pref: np.ndarray, achieved: np.ndarray) -> list[int]:
-    """Indices of the best candidate and up to N_ALTERNATIVES more, each achieving different
-    figures (``achieved``: shape (n, m), compared to 6 significant digits)."""
+    """Indices of the best candidate and up to N_ALTERNATIVES more, each differing from the
+    others in ``achieved`` (shape (n, m): the figures achieved, or whatever else tells
+    candidates apart), compared to 6 significant digits."""
     order = np.lexsort((pref, np.round(sumsq, 2 * _TIE), np.round(worst, _TIE)))
     chosen, seen = [], set()
     for i in order:
@@ -367,28 +368,28 @@ class _Bridge:
         return brentq(lambda b: self.v_a(b) - target, -half, half, xtol=1e-12, rtol=1e-14)
 
 
-def _bridge(v_reg, r_pot, travel_deg, r6, r7, r8, r9, r10, r11, r12) -> _Bridge:
-    if None in (r9, r10, r11, r12):
+def _bridge(v_reg, r_pot, travel_deg, R6, R7, R8, R9, R10, R11, R12) -> _Bridge:
+    if None in (R9, R10, R11, R12):
         amp = thesis_sizing("diffamp").parts
-        r9 = amp["R9"] if r9 is None else r9
-        r10 = amp["R10"] if r10 is None else r10
-        r11 = amp["R11"] if r11 is None else r11
-        r12 = amp["R12"] if r12 is None else r12
+        R9 = amp["R9"] if R9 is None else R9
+        R10 = amp["R10"] if R10 is None else R10
+        R11 = amp["R11"] if R11 is None else R11
+        R12 = amp["R12"] if R12 is None else R12
     return _Bridge(
         check_positive("v_reg", v_reg, "V"),
         check_positive("r_pot", r_pot, "ohm"),
         check_positive("travel_deg", travel_deg, "degrees"),
-        check_positive("r6", r6, "ohm"),
-        check_positive("r7", r7, "ohm"),
-        check_positive("r8", r8, "ohm"),
-        check_positive("r9", r9, "ohm") + check_positive("r12", r12, "ohm"),
-        check_positive("r10", r10, "ohm") + check_positive("r11", r11, "ohm"),
+        check_positive("R6", R6, "ohm"),
+        check_positive("R7", R7, "ohm"),
+        check_positive("R8", R8, "ohm"),
+        check_positive("R9", R9, "ohm") + check_positive("R12", R12, "ohm"),
+        check_positive("R10", R10, "ohm") + check_positive("R11", R11, "ohm"),
     )
 
 
 def bridge_balance_range(
-    *, v_reg=4.94, r_pot=10e3, travel_deg=340.0, r6=4.7e3, r7=4.7e3, r8=10e3,
-    r9=None, r10=None, r11=None, r12=None,
+    *, v_reg=4.94, r_pot=10e3, travel_deg=340.0, R6=4.7e3, R7=4.7e3, R8=10e3,
+    R9=None, R10=None, R11=None, R12=None,
 ) -> tuple[float, float]:
     """The pot angles [deg] the balancing pot R8 can zero, at ``w = 0`` and ``w = 1``.
 
@@ -400,13 +401,13 @@ def bridge_balance_range(
     >>> round(lo, 1), round(hi, 1)
     (-88.8, 84.0)
     """
-    bridge = _bridge(v_reg, r_pot, travel_deg, r6, r7, r8, r9, r10, r11, r12)
+    bridge = _bridge(v_reg, r_pot, travel_deg, R6, R7, R8, R9, R10, R11, R12)
     return bridge.beta_for(0.0), bridge.beta_for(1.0)
 
 
 def size_bridge_balance(
-    beta0_deg: float = 0.0, *, v_reg=4.94, r_pot=10e3, travel_deg=340.0, r6=4.7e3, r7=4.7e3,
-    r8=10e3, r9=None, r10=None, r11=None, r12=None,
+    beta0_deg: float = 0.0, *, v_reg=4.94, r_pot=10e3, travel_deg=340.0, R6=4.7e3, R7=4.7e3,
+    R8=10e3, R9=None, R10=None, R11=None, R12=None,
 ) -> Sizing:
     """The balancing-pot setting that zeroes the Wheatstone bridge at pot angle ``beta0_deg``.
 
@@ -424,16 +425,16 @@ def size_bridge_balance(
         Regulator voltage [V]; 4.94 V measured (eq. A.1).
     r_pot, travel_deg : float
         Beta pot resistance [ohm] and electrical travel [deg]: 10 kOhm over 340 deg (A.3).
-    r6, r7, r8 : float
+    R6, R7, R8 : float
         Reference-leg resistors and the balancing pot [ohm]; 4.7 kOhm, 4.7 kOhm, 10 kOhm.
-    r9, r10, r11, r12 : float or None
+    R9, R10, R11, R12 : float or None
         Differential-amplifier resistors [ohm]; ``None`` takes them from the thesis diff-amp
         sizing (``thesis_sizing("diffamp")``).
 
     Returns
     -------
     Sizing
-        Parts R6, R7, R8 [ohm] and ``w8``, the R8 wiper fraction from the R7 end; target
+        Parts R6, R7, R8 [ohm] and ``w``, the R8 wiper fraction from the R7 end; target
         ``beta0_deg``, achieved = the angle that setting balances. No alternatives: w is
         continuous.
 
@@ -445,7 +446,7 @@ def size_bridge_balance(
     Examples
     --------
     >>> s = size_bridge_balance(0.0)
-    >>> round(s.parts["w8"], 4)
+    >>> round(s.parts["w"], 4)
     0.5193
     >>> size_bridge_balance(120.0)
     Traceback (most recent call last):
@@ -453,7 +454,7 @@ def size_bridge_balance(
     ValueError: beta0_deg must lie in the balancing pot's range -88.8 to 84.0 deg, got 120
     """
     beta0 = check_finite("beta0_deg", beta0_deg, "degrees")
-    bridge = _bridge(v_reg, r_pot, travel_deg, r6, r7, r8, r9, r10, r11, r12)
+    bridge = _bridge(v_reg, r_pot, travel_deg, R6, R7, R8, R9, R10, R11, R12)
     return _size_bridge(beta0, bridge)
 
 
@@ -466,11 +467,11 @@ def _size_bridge(beta0: float, bridge: _Bridge) -> Sizing:
         )
     target = bridge.v_a(beta0)
     w = brentq(lambda w: bridge.v_b(w) - target, 0.0, 1.0, xtol=1e-14, rtol=1e-15)
-    w = check_fraction("w8", min(max(w, 0.0), 1.0))
+    w = check_fraction("w", min(max(w, 0.0), 1.0))
     return Sizing(
         "bridge_balance",
         {"beta0_deg": beta0},
-        {"R6": bridge.r6, "R7": bridge.r7, "R8": bridge.r8, "w8": w},
+        {"R6": bridge.r6, "R7": bridge.r7, "R8": bridge.r8, "w": w},
         {"beta0_deg": bridge.beta_for(w)},
         {},
     )
@@ -710,11 +711,14 @@ def _size_summer(gains, rf, series, pots, r_range) -> Sizing:
             p = pots[i - 1]
             fits = grid[(grid <= need * (1 + 1e-12)) & (grid >= need - p)]
             if fits.size == 0:
-                raise ValueError(
-                    f"gain {g:g} (input {i}) is out of reach: {reach}, but the {series} "
-                    f"resistors in [{grid[0]:g}, {grid[-1]:g}] ohm plus a {p:g} ohm pot span "
-                    f"{grid[0]:g} to {grid[-1] + p:g} ohm without a gap wider than the pot"
-                )
+                below = grid[grid <= need]
+                if grid[0] <= need <= grid[-1] + p and below.size:
+                    why = (f"the nearest {series} value below it, {below[-1]:g} ohm, is "
+                           f"{need - below[-1]:.4g} ohm short, more than the {p:g} ohm pot")
+                else:
+                    why = (f"the {series} resistors in [{grid[0]:g}, {grid[-1]:g}] ohm plus the "
+                           f"{p:g} ohm pot span only {grid[0]:g} to {grid[-1] + p:g} ohm")
+                raise ValueError(f"gain {g:g} (input {i}) is out of reach: {reach}, and {why}")
             cands = []
             for r in fits:
                 w = min(max((need - r) / p, 0.0), 1.0)
@@ -730,7 +734,9 @@ def _size_summer(gains, rf, series, pots, r_range) -> Sizing:
         sum(abs(math.log10(c[0][f"R{i}"] / _PREFERRED_R)) for i, c in enumerate(combo, 1) if f"R{i}" in c[0])
         for combo in combos
     ])
-    picks = _select(scores.max(axis=1), (scores**2).sum(axis=1), prefs, achieved)
+    # With pots every candidate achieves the gains exactly: tell them apart by their wipers.
+    distinct = achieved if pots is None else scores
+    picks = _select(scores.max(axis=1), (scores**2).sum(axis=1), prefs, distinct)
     targets = {f"gain{i}_v_per_v": g for i, g in enumerate(gains, 1)}
     out = []
     for k in picks:
@@ -962,7 +968,8 @@ def size_range_reference(
     Returns
     -------
     Sizing
-        Parts Rtop_pos, Rbot_pos, Rtop_neg, Rbot_neg [ohm]; targets ``v_ref_pos_v``,
+        Parts Rtop, Rbot [ohm] of the positive divider (the negative one, from the negative
+        supply, uses the same two values); targets ``v_ref_pos_v``,
         ``v_ref_neg_v``, ``trip_pos_deg``, ``trip_neg_deg``.
 
     Raises
@@ -973,7 +980,7 @@ def size_range_reference(
     Examples
     --------
     >>> s = size_range_reference()
-    >>> round(s.targets["v_ref_pos_v"], 4), s.parts["Rtop_pos"], s.parts["Rbot_pos"]
+    >>> round(s.targets["v_ref_pos_v"], 4), s.parts["Rtop"], s.parts["Rbot"]
     (2.0295, 13700.0, 2800.0)
     """
     angle = check_positive("angle_limit_deg", angle_limit_deg, "degrees")
@@ -1021,7 +1028,7 @@ def _size_range_reference(v_ref, vsup, angle, series, r_range) -> Sizing:
         out.append(Sizing(
             "range_reference",
             targets,
-            {"Rtop_pos": top[i], "Rbot_pos": bot[i], "Rtop_neg": top[i], "Rbot_neg": bot[i]},
+            {"Rtop": top[i], "Rbot": bot[i]},
             {"v_ref_pos_v": v[i], "v_ref_neg_v": -v[i], "trip_pos_deg": angle * scale,
              "trip_neg_deg": -angle * scale},
             {"R": series},
