@@ -331,7 +331,9 @@ class NgspiceSession:
             names.append(ffi.string(arr[i]).decode())
             i += 1
         result = []
-        for pname in reversed(names):
+        # ngspice numbers plots per kind in creation order (dc1, dc2, ...): keep that order.
+        names.sort(key=lambda n: (re.sub(r"\d+$", "", n), int(re.search(r"(\d*)$", n).group(1) or 0)))
+        for pname in names:
             kind = _KIND.get(re.sub(r"\d+$", "", pname))
             if kind is None:
                 continue

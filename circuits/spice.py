@@ -117,12 +117,26 @@ class Deck:
     analyses: tuple = ()
     options: tuple[str, ...] = ()
     comments: tuple[str, ...] = field(default=())
+    #: vectors ``ngspice -b`` prints for each analysis kind (batch mode runs nothing without them)
+    prints: tuple[str, ...] = ("v(out)",)
 
     def text(self) -> str:
         out = [f"* {self.title}"]
         out += [f"* {c}" if c else "*" for c in self.comments]
         out += list(self.body)
         out += list(self.options)
+        # ngspice 39 in batch mode (-b) runs an analysis only if a .print asks for it, and then
+        # refuses ("no data saved ... analysis not run") every analysis whose .print saves the same
+        # nodes as an earlier one, or all but .op when an .op is present; `.save all` avoids both.
+        out.append(".save all")
         out += [a.line() for a in self.analyses]
+        kinds = []
+        for a in self.analyses:
+            if a.kind not in kinds:
+                kinds.append(a.kind)
+        for kind in kinds:
+            vecs = [f"vdb({v[2:-1]}) vp({v[2:-1]})" if kind == "ac" and v.startswith("v(") else v
+                    for v in self.prints]
+            out.append(f".print {kind} {' '.join(vecs)}")
         out.append(".end")
         return "\n".join(out) + "\n"

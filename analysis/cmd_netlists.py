@@ -1,0 +1,34 @@
+"""``pendulab netlists [--check] [--dir DIR]``: regenerate (or check) the committed decks."""
+from __future__ import annotations
+
+import sys
+
+__all__ = ["register"]
+
+
+def register(sub):
+    p = sub.add_parser("netlists", help="regenerate the SPICE decks in netlists/ (or --check them)",
+                       description="Regenerate every circuit's test bench deck from the code. With "
+                                   "--check, write nothing and exit 1 naming each deck that differs.")
+    p.add_argument("--check", action="store_true", help="exit 1 if a committed deck differs from the code")
+    p.add_argument("--dir", default=None, help="folder of the decks (default: the project's netlists/)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from circuits.catalog import NETLIST_DIR, check_netlists, write_netlists
+
+    directory = args.dir or NETLIST_DIR
+    if args.check:
+        stale = check_netlists(directory)
+        if stale:
+            for name in stale:
+                print(f"pendulab netlists --check: {directory}/{name} differs from the generated deck",
+                      file=sys.stderr)
+            print("run `pendulab netlists` to regenerate", file=sys.stderr)
+            return 1
+        print(f"all decks in {directory} match the code")
+        return 0
+    for path in write_netlists(directory):
+        print(f"wrote {path}")
+    return 0

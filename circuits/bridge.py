@@ -1,0 +1,136 @@
+"""The β measurement of Appendix A.3 (Figure A-3): Wheatstone bridge and differential amplifier.
+
+One side of the bridge is the β potentiometer (Bourns 6639S-1-103: 10 kΩ, linear within 1 % over
+340° of electrical travel) fed from the 4.94 V regulator; its wiper gives V_a. The other side is
+the balancing potentiometer R8 between R6 and R7, whose wiper gives V_b; setting R8 moves the
+zero of β. The differential amplifier (R9 = R10 = 10.0 kΩ, R11 = R12 = 98.1 kΩ) gives::
+
+    V_out = R11/R10 * (V_a - V_b) = 9.81 (V_a - V_b)                   # eq. (A.2)
+
+In the test bench the angle β [deg] is the voltage of ``VIN`` at node ``in`` (1 V per degree,
+``.param beta_deg``): the pot's two halves are resistors whose values follow it.
+R6 and R7 are not given in the thesis; 4.7 kΩ each lets R8 move the zero by about ±87°.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from .base import CircuitBase, part, supplies, wiper
+from .models import OpAmp
+from .spice import DC, OP, Deck, fmt
+from .validation import check_finite
+
+__all__ = ["Bridge", "THESIS_V_REG", "THESIS_TRAVEL_DEG", "THESIS_DIFFAMP_GAIN"]
+
+THESIS_V_REG = 4.94          # regulator voltage [V], Appendix A.3
+THESIS_TRAVEL_DEG = 340.0    # electrical travel of the beta pot [deg], Appendix A.3
+THESIS_DIFFAMP_GAIN = 9.81   # R11/R10, eq. (A.2); measured 9.8147 (Figure A-4, Table 4.3)
+
+
+@dataclass(frozen=True)
+class Bridge(CircuitBase):
+    """Bridge + differential amplifier, parts in ohms, volts and degrees.
+
+    Examples
+    --------
+    >>> b = Bridge()
+    >>> round(b.diffamp_gain, 2), round(b.pot_gain_v_per_deg, 6)
+    (9.81, 0.014529)
+    """
+
+    v_reg: float = part(THESIS_V_REG, "volts", "4.94 V regulator (Appendix A.3)")
+    r_pot: float = part(10e3, "ohms", "Bourns 6639S-1-103, 10 kOhm (Appendix A.3)")
+    travel_deg: float = part(THESIS_TRAVEL_DEG, "degrees", "340 deg electrical travel (Appendix A.3)")
+    R6: float = part(4.7e3, "ohms", "sets R8's adjustment range (not in the thesis)")
+    R7: float = part(4.7e3, "ohms", "sets R8's adjustment range (not in the thesis)")
+    R8: float = part(10e3, "ohms", "balancing pot (Appendix A.3)")
+    R8_wiper: float = wiper(0.5, "bridge balanced at beta = 0 (fraction from the R7 end)")
+    R9: float = part(10.0e3, "ohms", "R9 = R10 = 10.0 kOhm (Appendix A.3)")
+    R10: float = part(10.0e3, "ohms", "R9 = R10 = 10.0 kOhm (Appendix A.3)")
+    R11: float = part(98.1e3, "ohms", "R11 = R12 = 98.1 kOhm, gain 9.81 (eq. A.2)")
+    R12: float = part(98.1e3, "ohms", "R11 = R12 = 98.1 kOhm, gain 9.81 (eq. A.2)")
+    opamp: OpAmp = field(default_factory=OpAmp)
+    name: str = "bridge"
+    #: the pot angle of the operating point [deg] (``.param beta_deg``)
+    beta_deg: float = 0.0
+    #: DC sweep step [deg]
+    sweep_step_deg: float = part(1.0, "degrees")
+
+    def _check(self):
+        check_finite("beta_deg", self.beta_deg, "degrees")
+        half = self.travel_deg / 2
+        if abs(self.beta_deg) > half:
+            raise ValueError(f"beta_deg must lie within the pot's travel, -{half:g}..{half:g} deg, "
+                             f"got {self.beta_deg!r}")
+
+    @classmethod
+    def from_targets(cls, gain=THESIS_DIFFAMP_GAIN, beta0_deg=0.0, series="E96", **kw):
+        """Size R10/R11 for the diff-amp ``gain`` and set R8 to zero the bridge at ``beta0_deg``."""
+        from .sizing import size_bridge_balance, size_diffamp
+
+        g = size_diffamp(gain, series=series)
+        parts = dict(R9=g.parts["R10"], R10=g.parts["R10"], R11=g.parts["R11"], R12=g.parts["R11"])
+        return cls(**parts, **kw).balanced(beta0_deg)
+
+    def balanced(self=None, beta0_deg: float = 0.0):
+        """This design (or the thesis's, called on the class) with R8 set to zero it at ``beta0_deg``."""
+        from .sizing import size_bridge_balance
+
+        base = self if isinstance(self, Bridge) else Bridge()
+        bal = size_bridge_balance(beta0_deg, v_reg=base.v_reg, r_pot=base.r_pot,
+                                  travel_deg=base.travel_deg, R6=base.R6, R7=base.R7, R8=base.R8,
+                                  R9=base.R9, R10=base.R10, R11=base.R11, R12=base.R12)
+        # the calculator measures w from the R7 (ground) end, as R8_wiper does: R8b = w * R8
+        return base.replace(R8_wiper=bal.parts["w"])
+
+    @property
+    def diffamp_gain(self) -> float:
+        return self.R11 / self.R10
+
+    @property
+    def pot_gain_v_per_deg(self) -> float:
+        """K_bp = V_reg / travel [V/deg], eq. (A.1)."""
+        return self.v_reg / self.travel_deg
+
+    def subckt(self) -> str:
+        t = fmt(self.travel_deg)
+        rp = fmt(self.r_pot)
+        w = self.R8_wiper
+        # a pot at a wiper end has a zero-ohm half: keep a milliohm so the matrix stays regular
+        r8a = fmt(max(self.R8 * (1 - w), 1e-3))
+        r8b = fmt(max(self.R8 * w, 1e-3))
+        return "\n".join([
+            f".subckt {self.name} in a b out vcc vee vreg",
+            f"* beta pot: wiper fraction 0.5 + beta/{t}, beta [deg] = V(in)",
+            f"Rpa vreg a R = {{max({rp}*(0.5 - V(in)/{t}), 1e-3)}}",
+            f"Rpb a 0 R = {{max({rp}*(0.5 + V(in)/{t}), 1e-3)}}",
+            "* reference side: R6, balancing pot R8 (wiper b), R7",
+            f"R6 vreg p1 {fmt(self.R6)}",
+            f"R8a p1 b {r8a}",
+            f"R8b b p2 {r8b}",
+            f"R7 p2 0 {fmt(self.R7)}",
+            "* differential amplifier: V(out) = R11/R10 (V(a) - V(b))",
+            f"R9 a np {fmt(self.R9)}",
+            f"R12 np 0 {fmt(self.R12)}",
+            f"R10 b nn {fmt(self.R10)}",
+            f"R11 nn out {fmt(self.R11)}",
+            f"Xop np nn out vcc vee {self.opamp.subckt_name}",
+            ".ends",
+        ])
+
+    def bench(self) -> Deck:
+        half = self.travel_deg / 2
+        return Deck(
+            title=f"{self.name}: Wheatstone bridge and differential amplifier, Appendix A.3",
+            comments=(f"diff-amp gain R11/R10 = {self.diffamp_gain:.5g}; "
+                      f"pot gain {self.pot_gain_v_per_deg:.6g} V/deg; V(in) is beta in degrees",),
+            body=tuple([f".param beta_deg={fmt(self.beta_deg)}"] + supplies() + [
+                f"VREG vreg 0 {fmt(self.v_reg)}",
+                "VIN in 0 DC {beta_deg}",
+                f"X{self.name} in a b out vcc vee vreg {self.name}",
+                self.subckt(),
+                *self.models(),
+            ]),
+            analyses=(OP(), DC("VIN", -half, half, self.sweep_step_deg)),
+            prints=("v(out)", "v(a)", "v(b)"),
+        )

@@ -1,0 +1,103 @@
+"""The thesis's circuits by name, their default (thesis) designs, and the committed decks."""
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+from .bridge import Bridge
+from .deadzone import DeadZone
+from .differentiator import Differentiator
+from .position_controller import PositionController
+from .range_limit import RangeLimit
+from .summer import Summer
+
+__all__ = ["CIRCUITS", "NETLIST_DIR", "default_design", "render_all", "write_netlists",
+           "check_netlists", "circuit_names"]
+
+#: name -> design class; the name is also the deck's file stem in ``netlists/``
+CIRCUITS = {
+    "bridge": Bridge,
+    "differentiator": Differentiator,
+    "summer": Summer,
+    "range_limit": RangeLimit,
+    "deadzone": DeadZone,
+    "position_controller": PositionController,
+}
+
+#: the committed decks, beside the packages
+NETLIST_DIR = Path(__file__).resolve().parent.parent / "netlists"
+
+
+def circuit_names() -> list[str]:
+    return list(CIRCUITS)
+
+
+def _check_circuit(name: str) -> str:
+    if name not in CIRCUITS:
+        raise ValueError(f"unknown circuit {name!r}; known circuits: {', '.join(CIRCUITS)}")
+    return name
+
+
+def default_design(name: str):
+    """The thesis's design of circuit ``name``.
+
+    Where the thesis gives the parts (the bridge's differential amplifier, Appendix A.3) they are
+    kept; where it gives only targets, the parts are sized from them by ``circuits.sizing``.
+    """
+    cls = CIRCUITS[_check_circuit(name)]
+    if cls is Bridge:
+        # R9..R12 as built (98.1 kOhm is not an E96 value); only R8's setting is computed
+        return Bridge.balanced()
+    for ctor in ("from_targets", "from_gains"):
+        if hasattr(cls, ctor):
+            return getattr(cls, ctor)()
+    return cls()
+
+
+def render_all(designs: dict | None = None) -> dict[str, str]:
+    """File name -> deck text for every circuit (the thesis designs unless ``designs`` given)."""
+    designs = designs or {}
+    out = {}
+    for name in CIRCUITS:
+        design = designs.get(name) or default_design(name)
+        out[f"{name}.cir"] = design.netlist()
+    from .chain import Chain  # the connected analog chain for the lock-step co-simulation
+
+    out["chain.cir"] = (designs.get("chain") or Chain.default()).netlist()
+    return out
+
+
+def _atomic_write(path: Path, text: str):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="ascii", newline="\n") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_netlists(directory: Path | str = NETLIST_DIR) -> list[Path]:
+    """Regenerate every deck into ``directory`` (each written atomically); return the paths."""
+    directory = Path(directory)
+    paths = []
+    for fname, text in render_all().items():
+        path = directory / fname
+        _atomic_write(path, text)
+        paths.append(path)
+    return paths
+
+
+def check_netlists(directory: Path | str = NETLIST_DIR) -> list[str]:
+    """Names of the decks in ``directory`` that differ from what the code generates (or are missing)."""
+    directory = Path(directory)
+    stale = []
+    for fname, text in render_all().items():
+        path = directory / fname
+        if not path.is_file() or path.read_text(encoding="ascii") != text:
+            stale.append(fname)
+    return stale

@@ -1,0 +1,100 @@
+"""The whole analog controller as one deck: the thesis's circuits connected (Figure 3-5).
+
+sensors → bridge and diff amp (β) → differentiator (β̇) → summer (with α from the α pot and α̇
+from the tachometer) → dead-zone compensator → range limit → servo-amplifier input (``out``).
+
+Sensor voltages enter at four sources: ``VALPHA`` (α pot [V]), ``VTACH`` (tachometer [V]),
+``VBETA`` (β in degrees, as the bridge's angle input) and the supplies. In ``netlists/chain.cir``
+they carry a test stimulus (a small β pulse) so that ``ngspice -b`` runs the deck on its own — the
+standalone ngspice rejects the ``external`` keyword. The lock-step co-simulation renders the same
+deck with ``external=True``: the three sensor sources become bare ``external`` sources
+(``dc 0 external`` crashes ngspice 39) whose values the host supplies.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .base import supplies
+from .bridge import Bridge
+from .deadzone import DeadZone
+from .differentiator import Differentiator
+from .range_limit import RangeLimit
+from .spice import TRAN, Deck, fmt
+from .summer import Summer
+
+__all__ = ["Chain", "SENSOR_SOURCES"]
+
+#: source name -> what it carries (the co-simulation answers these by lower-case name)
+SENSOR_SOURCES = {"valpha": "alpha pot [V]", "vtach": "tachometer [V]", "vbeta": "beta [deg]"}
+
+
+@dataclass(frozen=True)
+class Chain:
+    """The connected circuits; each block is a design of its own module."""
+
+    bridge: Bridge
+    differentiator: Differentiator
+    summer: Summer
+    deadzone: DeadZone
+    range_limit: RangeLimit
+    name: str = "chain"
+    use_deadzone: bool = True
+    #: standalone bench: a beta pulse [deg] and the run length [s]
+    test_beta_deg: float = 1.0
+    test_stop_s: float = 0.2
+    max_step_s: float = 1e-4
+
+    def __post_init__(self):
+        for f, cls in (("bridge", Bridge), ("differentiator", Differentiator), ("summer", Summer),
+                       ("deadzone", DeadZone), ("range_limit", RangeLimit)):
+            if not isinstance(getattr(self, f), cls):
+                raise ValueError(f"{f} must be a {cls.__name__} design, got {getattr(self, f)!r}")
+        if not isinstance(self.use_deadzone, bool):
+            raise ValueError(f"use_deadzone must be True or False, got {self.use_deadzone!r}")
+
+    @classmethod
+    def default(cls, **kw):
+        """The thesis's chain, every block sized from its targets."""
+        from .catalog import default_design
+
+        return cls(**{k: default_design(k) for k in
+                      ("bridge", "differentiator", "summer", "deadzone", "range_limit")}, **kw)
+
+    def deck(self, external: bool = False) -> Deck:
+        b = self.bridge
+        if external:
+            sources = ["VALPHA valpha 0 external", "VTACH vtach 0 external", "VBETA vbeta 0 external"]
+        else:
+            t = self.test_stop_s
+            sources = ["VALPHA valpha 0 DC 0", "VTACH vtach 0 DC 0",
+                       f"VBETA vbeta 0 PWL(0 0 {fmt(t / 10)} 0 {fmt(t / 10 + 1e-3)} "
+                       f"{fmt(self.test_beta_deg)})"]
+        blocks = [self.bridge, self.differentiator, self.summer, self.deadzone, self.range_limit]
+        models, seen = [], set()
+        for blk in blocks:
+            for m in [blk.subckt()] + list(blk.models()):
+                if m not in seen:
+                    seen.add(m)
+                    models.append(m)
+        cmd = "sumout" if not self.use_deadzone else "dzout"
+        body = supplies() + [f"VREG vreg 0 {fmt(b.v_reg)}"] + sources + [
+            "VESTOP estop 0 DC 0",
+            f"Xbridge vbeta bra brb beta vcc vee vreg {b.name}",
+            f"Xdiff beta betadot vcc vee {self.differentiator.name}",
+            f"Xsum valpha vtach beta betadot sumout vcc vee {self.summer.name}",
+        ]
+        if self.use_deadzone:
+            body.append(f"Xdz sumout dzout vcc vee {self.deadzone.name}")
+        body += [f"Xrl valpha {cmd} out estop vcc vee {self.range_limit.name}"] + models
+        return Deck(
+            title=f"{self.name}: the analog controller, sensors to servo-amplifier input",
+            comments=("sources VALPHA (alpha pot, V), VTACH (tachometer, V), VBETA (beta, deg); "
+                      "output out = servo amplifier input",
+                      "the co-simulation renders VALPHA, VTACH, VBETA as bare 'external' sources"),
+            body=tuple(body),
+            analyses=(TRAN(self.max_step_s, self.test_stop_s, self.max_step_s),),
+            prints=("v(out)", "v(beta)", "v(betadot)"),
+        )
+
+    def netlist(self, external: bool = False) -> str:
+        return self.deck(external).text()

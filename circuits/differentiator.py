@@ -1,0 +1,103 @@
+"""The β̇ differentiator of Appendix A.4 (Figure A-5).
+
+An inverting op-amp differentiator with a series R1 on the input capacitor and C2 across R2::
+
+    V_out/V_in = -R2*C1*s / ((R1*C1*s + 1) * (R2*C2*s + 1))          # eq. (A.3)
+
+designed for K_d = R2*C1 = 0.0105 s (Table 4.3) and breaks at 1/(R1*C1) = 95.9 rad/s and
+1/(R2*C2) = 352 rad/s (Appendix A.4). The thesis gives the targets but not the parts: the
+defaults are E96 resistors and E12 capacitors chosen by the sizing calculator.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from .base import CircuitBase, part, supplies
+from .models import OpAmp
+from .spice import AC, TRAN, Deck, fmt
+
+__all__ = ["Differentiator", "THESIS_KD_S", "THESIS_W1_RAD_S", "THESIS_W2_RAD_S"]
+
+THESIS_KD_S = 0.0105      # R2*C1 [s], Table 4.3 / Appendix A.4
+THESIS_W1_RAD_S = 95.9    # 1/(R1*C1) [rad/s], Appendix A.4
+THESIS_W2_RAD_S = 352.0   # 1/(R2*C2) [rad/s], Appendix A.4
+
+
+@dataclass(frozen=True)
+class Differentiator(CircuitBase):
+    """Op-amp differentiator, parts in ohms and farads.
+
+    Examples
+    --------
+    >>> d = Differentiator()
+    >>> round(d.kd_s, 4), round(d.w1_rad_s, 1), round(d.w2_rad_s, 1)
+    (0.0105, 95.2, 352.7)
+    >>> "Xop 0 inv out vcc vee opamp_ua741" in d.subckt()
+    True
+    """
+
+    R1: float = part(10.5e3, "ohms", "1/(R1*C1) = 95.9 rad/s (Appendix A.4)")
+    C1: float = part(1.0e-6, "farads", "R2*C1 = 0.0105 s (Table 4.3)")
+    R2: float = part(10.5e3, "ohms", "R2*C1 = 0.0105 s (Table 4.3)")
+    C2: float = part(270e-9, "farads", "1/(R2*C2) = 352 rad/s (Appendix A.4)")
+    opamp: OpAmp = field(default_factory=OpAmp)
+    name: str = "differentiator"
+    #: ramp used by the transient test bench [V/s] (β changing at a steady rate)
+    ramp_v_per_s: float = part(1.0, "V/s")
+
+    @classmethod
+    def from_targets(cls, kd_s=THESIS_KD_S, w1_rad_s=THESIS_W1_RAD_S, w2_rad_s=THESIS_W2_RAD_S,
+                     r_series="E96", c_series="E12", **kw):
+        """Size the parts for ``kd_s`` [s], ``w1_rad_s``, ``w2_rad_s`` [rad/s] from E-series."""
+        from .sizing import size_differentiator
+
+        s = size_differentiator(kd_s=kd_s, w1_rad_s=w1_rad_s, w2_rad_s=w2_rad_s,
+                                r_series=r_series, c_series=c_series)
+        return cls(**{k: s.parts[k] for k in ("R1", "C1", "R2", "C2")}, **kw)
+
+    # design figures from the part values (what the circuit *should* do; analysis measures it)
+    @property
+    def kd_s(self) -> float:
+        return self.R2 * self.C1
+
+    @property
+    def w1_rad_s(self) -> float:
+        return 1.0 / (self.R1 * self.C1)
+
+    @property
+    def w2_rad_s(self) -> float:
+        return 1.0 / (self.R2 * self.C2)
+
+    def transfer_function(self):
+        """Ideal ``(num, den)`` polynomials in s of eq. (A.3), highest power first."""
+        a, b = self.R1 * self.C1, self.R2 * self.C2
+        return [-self.kd_s, 0.0], [a * b, a + b, 1.0]
+
+    def subckt(self) -> str:
+        return "\n".join([
+            f".subckt {self.name} in out vcc vee",
+            f"R1 in n1 {fmt(self.R1)}",
+            f"C1 n1 inv {fmt(self.C1)}",
+            f"R2 inv out {fmt(self.R2)}",
+            f"C2 inv out {fmt(self.C2)}",
+            f"Xop 0 inv out vcc vee {self.opamp.subckt_name}",
+            ".ends",
+        ])
+
+    def bench(self) -> Deck:
+        # AC: 0.1 Hz - 10 kHz (Figure A-6 spans the same decades). Transient: a ramp starting at
+        # 10 ms, so the output should settle to -K_d * ramp.
+        t0, t1 = 10e-3, 0.2
+        ramp = f"PWL(0 0 {fmt(t0)} 0 {fmt(t1)} {fmt(self.ramp_v_per_s * (t1 - t0))})"
+        return Deck(
+            title=f"{self.name}: beta-dot differentiator, Appendix A.4",
+            comments=(f"Kd = R2*C1 = {self.kd_s:.5g} s, w1 = 1/(R1*C1) = {self.w1_rad_s:.5g} rad/s, "
+                      f"w2 = 1/(R2*C2) = {self.w2_rad_s:.5g} rad/s",),
+            body=tuple(supplies() + [
+                f"VIN in 0 DC 0 AC 1 {ramp}",
+                f"X{self.name} in out vcc vee {self.name}",
+                self.subckt(),
+                *self.models(),
+            ]),
+            analyses=(AC(0.1, 10e3, 50), TRAN(0.2e-3, t1, 0.2e-3)),
+        )

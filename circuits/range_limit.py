@@ -1,0 +1,136 @@
+"""Motor range limit and emergency off of Appendix A.1 (Figure A-1) and section 4.3.1.
+
+The α pot (0.2584 V/rad, Appendix A.1) is amplified ×10 (here by an inverting stage, so
+V_amp = -10 V_α) and compared by two 741s with ≈ ±2 V references, i.e. α = ±45°. A comparator
+that goes high turns on its NPN through a base divider; the two collectors share the relay
+coil, whose normally-open contact grounds the servo-amplifier input. An emergency-off toggle
+(section 4.3.1) grounds the same node.
+
+Pins: ``in1`` the α pot voltage, ``in2`` the control signal on its way to the servo amplifier,
+``out`` the servo-amplifier input (loaded by ``R_load``), ``estop`` the toggle's control
+(> 0.5 V = off).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .base import CircuitBase, part, supplies
+from .models import NPN, OpAmp, Relay
+from .spice import TRAN, Deck, fmt
+
+__all__ = ["RangeLimit", "THESIS_POT_GAIN_V_PER_RAD", "THESIS_LIMIT_DEG"]
+
+THESIS_POT_GAIN_V_PER_RAD = 0.2584   # geared alpha pot [V/rad], Appendix A.1
+THESIS_LIMIT_DEG = 45.0              # trip angle, Appendix A.1 and section 5.1
+
+
+@dataclass(frozen=True)
+class RangeLimit(CircuitBase):
+    """Range-limit relay circuit; parts in ohms, volts."""
+
+    pot_gain_v_per_rad: float = part(THESIS_POT_GAIN_V_PER_RAD, "V/rad", "alpha pot (Appendix A.1)")
+    Ra_in: float = part(10e3, "ohms", "x10 amplifier input")
+    Ra_f: float = part(100e3, "ohms", "x10 amplifier feedback (gain -10)")
+    Rref_top: float = part(49.9e3, "ohms", "reference divider: 2.03 V = 45 deg (Appendix A.1)")
+    Rref_bot: float = part(10.2e3, "ohms", "reference divider: 2.03 V = 45 deg (Appendix A.1)")
+    Rb1: float = part(10e3, "ohms", "NPN base divider, series")
+    Rb2: float = part(10e3, "ohms", "NPN base divider, to ground")
+    R_series: float = part(1e3, "ohms", "control signal to servo input")
+    R_load: float = part(10e3, "ohms", "servo amplifier input resistance")
+    relay: Relay = field(default_factory=Relay)
+    npn: NPN = field(default_factory=NPN)
+    opamp: OpAmp = field(default_factory=OpAmp)
+    name: str = "range_limit"
+    #: bench: alpha swept 0 -> +sweep -> -sweep -> 0 over ``sweep_s`` [deg, s]
+    sweep_deg: float = part(60.0, "degrees")
+    sweep_s: float = part(0.4, "seconds")
+    #: bench: emergency-off toggle engaged
+    estop: bool = False
+
+    def _check(self):
+        if not isinstance(self.relay, Relay) or not isinstance(self.npn, NPN):
+            raise ValueError("relay must be a Relay and npn an NPN")
+        if not isinstance(self.estop, bool):
+            raise ValueError(f"estop must be True or False, got {self.estop!r}")
+
+    @classmethod
+    def from_targets(cls, angle_limit_deg=THESIS_LIMIT_DEG, pot_gain_v_per_rad=THESIS_POT_GAIN_V_PER_RAD,
+                     amp_gain=10.0, series="E96", **kw):
+        """Size the reference divider for a trip at ±``angle_limit_deg``."""
+        from .sizing import size_range_reference
+
+        s = size_range_reference(angle_limit_deg=angle_limit_deg, pot_gain_v_per_rad=pot_gain_v_per_rad,
+                                 amp_gain=amp_gain, series=series)
+        return cls(pot_gain_v_per_rad=pot_gain_v_per_rad, Rref_top=s.parts["Rtop"],
+                   Rref_bot=s.parts["Rbot"], **kw)
+
+    @property
+    def amp_gain(self) -> float:
+        return self.Ra_f / self.Ra_in
+
+    @property
+    def v_ref(self) -> float:
+        return 12.0 * self.Rref_bot / (self.Rref_top + self.Rref_bot)
+
+    @property
+    def design_limit_deg(self) -> float:
+        """The trip angle the parts imply, ignoring op-amp offsets [deg]."""
+        return math.degrees(self.v_ref / (self.amp_gain * self.pot_gain_v_per_rad))
+
+    def models(self):
+        return [self.opamp.subckt(), self.relay.subckt(), self.npn.model(),
+                ".model sestop SW(VT=0.5 VH=0.1 RON=0.05 ROFF=1e9)"]
+
+    def subckt(self) -> str:
+        op = self.opamp.subckt_name
+        q = self.npn.name
+        return "\n".join([
+            f".subckt {self.name} in1 in2 out estop vcc vee",
+            "* x10 amplifier (inverting): amp = -10 * V(alpha pot)",
+            f"Rain in1 ninv {fmt(self.Ra_in)}",
+            f"Raf ninv amp {fmt(self.Ra_f)}",
+            f"Xamp 0 ninv amp vcc vee {op}",
+            "* references +/-V_ref from the rails",
+            f"Rrp1 vcc refp {fmt(self.Rref_top)}",
+            f"Rrp2 refp 0 {fmt(self.Rref_bot)}",
+            f"Rrn1 vee refn {fmt(self.Rref_top)}",
+            f"Rrn2 refn 0 {fmt(self.Rref_bot)}",
+            "* comparator A: alpha > +limit (amp < -V_ref); comparator B: alpha < -limit (amp > +V_ref)",
+            f"Xca refn amp ca vcc vee {op}",
+            f"Xcb amp refp cb vcc vee {op}",
+            "* NPN drivers through base dividers; collectors share the relay coil",
+            f"Rba1 ca ba {fmt(self.Rb1)}",
+            f"Rba2 ba 0 {fmt(self.Rb2)}",
+            f"Rbb1 cb bb {fmt(self.Rb1)}",
+            f"Rbb2 bb 0 {fmt(self.Rb2)}",
+            f"Qa coil ba 0 {q}",
+            f"Qb coil bb 0 {q}",
+            "Xrelay vcc coil out 0 relay",
+            "* control signal to the servo amplifier input; the relay contact and the toggle ground it",
+            f"Rs in2 out {fmt(self.R_series)}",
+            f"Rload out 0 {fmt(self.R_load)}",
+            "Sestop out 0 estop 0 sestop",
+            ".ends",
+        ])
+
+    def bench(self) -> Deck:
+        va = self.pot_gain_v_per_rad * math.radians(self.sweep_deg)
+        T = self.sweep_s
+        tri = f"PWL(0 0 {fmt(T / 4)} {fmt(va)} {fmt(3 * T / 4)} {fmt(-va)} {fmt(T)} 0)"
+        return Deck(
+            title=f"{self.name}: motor range limit and emergency off, Appendix A.1",
+            comments=(f"V(in1) = alpha pot, {fmt(self.pot_gain_v_per_rad)} V/rad; alpha swept 0 -> "
+                      f"+{fmt(self.sweep_deg)} -> -{fmt(self.sweep_deg)} -> 0 deg; design trip "
+                      f"+/-{self.design_limit_deg:.4g} deg",),
+            body=tuple(supplies() + [
+                f"VIN1 in1 0 {tri}",
+                "VIN2 in2 0 DC 1",
+                f"VESTOP estop 0 DC {1 if self.estop else 0}",
+                f"X{self.name} in1 in2 out estop vcc vee {self.name}",
+                self.subckt(),
+                *self.models(),
+            ]),
+            analyses=(TRAN(T / 20000, T, T / 20000),),
+            prints=("v(out)", "v(in1)"),
+        )

@@ -1,0 +1,142 @@
+"""The four-input inverting summing amplifier of section 4.3.3, with a gain pot per input.
+
+The four states (α, α̇, β, β̇), as voltages from the α pot, the tachometer, the bridge and the
+differentiator, are summed with gains K_sys (Appendix B.3). Each input is a fixed resistor R_i
+in series with a gain potentiometer P_i wired as a rheostat at wiper setting w_i, so that::
+
+    V_out = -sum_i s_i * Rf / (R_i + w_i * P_i) * V_i
+
+where s_i = -1 when input i first passes a unity inverter (``invert_i``), for a positive gain.
+The thesis adjusted the four pots per test condition and gives no parts; the defaults meet the
+gains of the thesis design (``THESIS_GAINS``) with E96 resistors and 10 kΩ trim pots.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from .base import CircuitBase, part, supplies, wiper
+from .models import OpAmp
+from .spice import AC, DC, Deck, fmt
+
+__all__ = ["Summer", "THESIS_GAINS", "INPUTS"]
+
+INPUTS = ("alpha", "alpha_dot", "beta", "beta_dot")
+
+#: Summer gains [V/V] of the thesis design: -K_sys, where K_sys is Kz_system.m's result
+#: (Appendix B.3) for thesis_init.m's model (b = 0.004) with poles -2 +/- 1.5i, -10, -10
+#: (Appendix B.2). ``pendulab design --model thesis`` recomputes K_sys; a test checks the two agree.
+THESIS_GAINS = (-3.4771377, -4.4720430, -0.0775704, -0.7823157)
+
+
+@dataclass(frozen=True)
+class Summer(CircuitBase):
+    """Four-input inverting summer; parts in ohms, wipers as fractions."""
+
+    Rf: float = part(100e3, "ohms", "feedback resistor")
+    R1: float = part(28.0e3, "ohms", "alpha gain with P1")
+    R2: float = part(22.1e3, "ohms", "alpha_dot gain with P2")
+    R3: float = part(1.27e6, "ohms", "beta gain with P3")
+    R4: float = part(127e3, "ohms", "beta_dot gain with P4")
+    P1: float = part(10e3, "ohms", "alpha gain pot")
+    P2: float = part(10e3, "ohms", "alpha_dot gain pot")
+    P3: float = part(100e3, "ohms", "beta gain pot")
+    P4: float = part(10e3, "ohms", "beta_dot gain pot")
+    w1: float = wiper(0.07589)
+    w2: float = wiper(0.02107)
+    w3: float = wiper(0.18941)
+    w4: float = wiper(0.08279)
+    invert1: bool = False
+    invert2: bool = False
+    invert3: bool = False
+    invert4: bool = False
+    R_inv: float = part(10e3, "ohms", "unity inverters on inverted inputs")
+    opamp: OpAmp = field(default_factory=OpAmp)
+    name: str = "summer"
+    #: DC test level on each input [V]
+    test_v: float = part(0.1, "volts")
+
+    def _check(self):
+        for i in range(1, 5):
+            v = getattr(self, f"invert{i}")
+            if not isinstance(v, bool):
+                raise ValueError(f"invert{i} must be True or False, got {v!r}")
+
+    @classmethod
+    def from_gains(cls, gains=THESIS_GAINS, rf=100e3, series="E96", pot=(10e3, 10e3, 100e3, 10e3),
+                   r_range=(1e3, 10e6), **kw):
+        """Size the inputs for ``gains`` [V/V, order α, α̇, β, β̇] through the sizing calculator.
+
+        The β gain (0.0776) needs about 1.29 MΩ with Rf = 100 kΩ, so the resistor range reaches
+        10 MΩ and that input's trim pot is 100 kΩ (an E96 step there is ≈ 31 kΩ).
+        """
+        from .sizing import size_summer
+
+        s = size_summer(tuple(gains), rf=rf, series=series, pot=pot, r_range=r_range)
+        p = s.parts
+        fields = {"Rf": p["Rf"]}
+        for i in range(1, 5):
+            fields[f"R{i}"] = p[f"R{i}"]
+            if f"P{i}" in p:
+                fields[f"P{i}"] = p[f"P{i}"]
+                fields[f"w{i}"] = p[f"w{i}"]
+            else:
+                fields[f"w{i}"] = 0.0
+            fields[f"invert{i}"] = bool(p.get(f"invert{i}", 0))
+        if isinstance(pot, (int, float)) or pot is None:
+            pots = (pot,) * 4
+        else:
+            pots = tuple(pot)
+        for i in range(1, 5):
+            if f"P{i}" not in p and pots[i - 1]:
+                fields[f"P{i}"] = pots[i - 1]
+        return cls(**fields, **kw)
+
+    def input_resistance(self, i: int) -> float:
+        """R_i + w_i P_i [ohms] for input i (1..4)."""
+        return getattr(self, f"R{i}") + getattr(self, f"w{i}") * getattr(self, f"P{i}")
+
+    @property
+    def gains(self) -> tuple[float, ...]:
+        """Design gains from the part values [V/V] (ngspice measures the real ones)."""
+        return tuple((1 if getattr(self, f"invert{i}") else -1) * self.Rf / self.input_resistance(i)
+                     for i in range(1, 5))
+
+    def subckt(self) -> str:
+        lines = [f".subckt {self.name} in1 in2 in3 in4 out vcc vee"]
+        for i in range(1, 5):
+            src = f"in{i}"
+            if getattr(self, f"invert{i}"):
+                lines += [f"* input {i} ({INPUTS[i - 1]}) through a unity inverter",
+                          f"Ri{i}a in{i} ni{i} {fmt(self.R_inv)}",
+                          f"Ri{i}b ni{i} inv{i} {fmt(self.R_inv)}",
+                          f"Xinv{i} 0 ni{i} inv{i} vcc vee {self.opamp.subckt_name}"]
+                src = f"inv{i}"
+            w, p = getattr(self, f"w{i}"), getattr(self, f"P{i}")
+            lines.append(f"* input {i}: {INPUTS[i - 1]}, R{i} + gain pot P{i} ({fmt(p)} ohm) at w{i} = {fmt(w)}")
+            if w * p > 0:
+                lines += [f"R{i} {src} m{i} {fmt(getattr(self, f'R{i}'))}",
+                          f"RP{i} m{i} sum {fmt(w * p)}"]
+            else:
+                lines.append(f"R{i} {src} sum {fmt(getattr(self, f'R{i}'))}")
+        lines += [f"Rf sum out {fmt(self.Rf)}",
+                  f"Xop 0 sum out vcc vee {self.opamp.subckt_name}",
+                  ".ends"]
+        return "\n".join(lines)
+
+    def bench(self) -> Deck:
+        v = self.test_v
+        return Deck(
+            title=f"{self.name}: four-input inverting summing amplifier, section 4.3.3",
+            comments=("inputs in1..in4: alpha, alpha_dot, beta, beta_dot; design gains "
+                      + ", ".join(f"{g:.5g}" for g in self.gains),),
+            body=tuple(supplies() + [
+                "VIN1 in1 0 DC 0 AC 1",
+                "VIN2 in2 0 DC 0",
+                "VIN3 in3 0 DC 0",
+                "VIN4 in4 0 DC 0",
+                f"X{self.name} in1 in2 in3 in4 out vcc vee {self.name}",
+                self.subckt(),
+                *self.models(),
+            ]),
+            analyses=tuple(DC(f"VIN{i}", -v, v, v / 10) for i in range(1, 5)) + (AC(1.0, 10e6, 20),),
+        )
