@@ -360,8 +360,8 @@ class LinearModel:
     params: Any = None
 
     def __post_init__(self):
-        A = np.array(self.A, dtype=float)
-        B = np.array(self.B, dtype=float)
+        A = np.array(self.A, dtype=float) + 0.0  # + 0.0 turns -0.0 (from -c/den, c = 0) into 0.0
+        B = np.array(self.B, dtype=float) + 0.0
         if B.ndim >= 2 and B.shape[-1] == 1 and A.ndim == B.ndim:  # a column vector
             B = B[..., 0]
         if A.ndim < 2 or A.shape[-2:] != (4, 4):
