@@ -170,7 +170,9 @@ class Runner:
         return value
 
     def simulate(self, deck, timeout_s: float | None = None) -> SimulationData:
-        """Run every analysis of ``deck`` (text, or an object with ``.text()``)."""
+        """Run every analysis of ``deck``: netlist text, a ``Deck``, or a circuit design."""
+        if hasattr(deck, "netlist"):
+            deck = deck.netlist()
         text = deck.text() if hasattr(deck, "text") else deck
         if not isinstance(text, str) or not text.strip():
             raise ValueError("deck must be non-empty netlist text")

@@ -50,11 +50,12 @@ class DeadZone(CircuitBase):
 
     @classmethod
     def from_targets(cls, offset_pos_v=THESIS_OFFSET_POS_V, offset_neg_v=THESIS_OFFSET_NEG_V,
-                     vs_v=10.5, series="E96", r_range=(1e3, 50e3), **kw):
+                     vs_v=10.5, series="E96", r_range=(1e3, 100e3), **kw):
         """Size R3-R5 for the output offsets [V] (V_off is ten times them) with V_s = ±``vs_v``.
 
         ``r_range`` keeps the divider near the impedances the thesis used (a 10 kΩ pot for R4+R5
-        and a 50 kΩ pot for R3, Appendix A.5).
+        and a 50 kΩ pot for R3, Appendix A.5); left to 1 MΩ the best fit is a high-impedance
+        divider that the next stage's input resistor dominates.
         """
         from .sizing import size_deadzone_divider
 

@@ -3,8 +3,9 @@
 Each model renders its own ``.subckt``/``.model`` text. Op-amps are selectable per circuit:
 
 ``ideal``
-    A voltage-controlled source with open-loop gain 1e6 and no dynamics; its output is clipped at
-    the supply rails, so it still works as a comparator.
+    Open-loop gain 1e6 and no dynamics, zero output resistance; its output is clamped at the
+    supply rails (by diodes on the gain node, as in the 741 model), so it still works as a
+    comparator.
 ``ua741``
     A 741-class macromodel of our own: 2 MΩ input resistance, open-loop gain 2e5 with a single
     pole at 5 Hz (GBW ≈ 1 MHz), slew rate 0.5 V/µs (a transconductance that saturates into the
@@ -53,10 +54,17 @@ class OpAmp:
 
     def subckt(self) -> str:
         if self.model == "ideal":
+            # The same clamp structure as the 741 without its capacitor: a hard clip (min/max)
+            # or a tanh leaves Newton no slope and the operating points of feedback circuits fail.
             return "\n".join([
                 f".subckt {self.subckt_name} inp inn out vcc vee",
-                "* ideal: gain 1e6, no dynamics, output clipped at the rails",
-                "Bo out 0 V = {max(min(1e6*V(inp,inn), V(vcc)), V(vee))}",
+                "* ideal: gain 1e6, no dynamics, output clamped at the rails",
+                "Bgm 0 n1 I = {max(min(V(inp,inn), 1), -1)}",
+                "R1 n1 0 1e6",
+                "Dhi n1 vcc dclamp",
+                "Dlo vee n1 dclamp",
+                ".model dclamp D(IS=1e-15 N=0.05)",
+                "Eo out 0 n1 0 1",
                 ".ends",
             ])
         # Gain stage: transconductance gm into R||C; gm*R = A0, 1/(2 pi R C) = GBW/A0,
