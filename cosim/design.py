@@ -247,7 +247,10 @@ def lqr(A, B, Q, R) -> np.ndarray:
         raise ValueError(f"LQR has no stabilising solution for this Q and R: {exc}") from None
     K = (Bc.T @ P).reshape(n) / float(R)
     if np.max(np.linalg.eigvals(A - np.outer(B, K)).real) >= 0:
-        raise ValueError("LQR has no stabilising solution for this Q and R: an unstable mode is not weighted by Q")
+        raise ValueError(
+            "LQR has no stabilising solution for this Q and R: a mode on or right of the imaginary axis "
+            "is not weighted by Q"
+        )
     return K
 
 

@@ -352,7 +352,7 @@ def friction_model(kind: str = "deadzone", fraction=1.0, params: RigParams = THE
 
     Examples
     --------
-    >>> friction_model("deadzone", 0.1).threshold_pos    # Figure 6-2(b)
+    >>> round(friction_model("deadzone", 0.1).threshold_pos, 9)    # Figure 6-2(b)
     0.00306
     """
     if kind not in FRICTION_KINDS:
