@@ -13,7 +13,10 @@ The defaults follow ``thesis_init.m``, because that file produced every simulate
 * **Pendulum mass m.** ``thesis_init.m`` has ``m = 0.0636`` kg; Table 4.2 prints 0.00636 kg.
   Default: 0.0636 kg (:data:`M_PENDULUM_CODE`). The table's value is kept as
   :data:`M_PENDULUM_TABLE_4_2`; ``dataclasses.replace(THESIS_RIG, m=M_PENDULUM_TABLE_4_2)``
-  gives that rig. Which one the hardware had cannot be decided from the thesis.
+  gives that rig. The code's value is also the one consistent with the thesis's text: the
+  linear loop from Figure 6-1's initial condition (alpha = 0.02 rad) needs a peak torque of
+  0.0153 N m with m = 0.0636 kg, the "0.0154 Nm" of Section 5.2; with 0.00636 kg it would need
+  0.0019 N m.
 * **Load inertia J.** Table 4.1 prints 9.94e-4 (with a garbled exponent and unit,
   "9.94 x 10^4 kg/m^2"); ``thesis_init.m`` has 9.97e-4 kg m^2. Default: 9.97e-4, because only
   that value reproduces Table 4.2's total inertia: J + M_clamp R_clamp^2 = 1.29316e-3 kg m^2,

@@ -240,3 +240,26 @@ def test_design_rejects_both_methods_and_unknown_models():
         design_controller(poles=THESIS_POLES, lqr_weights=([1, 1, 1, 1], 1.0), summer=False)
     with pytest.raises(ValueError, match="model must be one of thesis, derived"):
         design_controller("cart", summer=False)
+
+
+def _peak_torque_from_alpha0(params, alpha0=0.02, t_end=5.0):
+    from scipy.integrate import solve_ivp
+
+    model = thesis_linear_model(params)
+    K = acker(model.A, model.B, THESIS_POLES)
+    Acl = model.A - np.outer(model.B, K)
+    t = np.linspace(0.0, t_end, 20001)
+    sol = solve_ivp(lambda _t, x: Acl @ x, (0.0, t_end), [alpha0, 0, 0, 0], t_eval=t, rtol=1e-11, atol=1e-14)
+    return float(np.max(np.abs(K @ sol.y)))
+
+
+def test_thesis_peak_torque_supports_the_codes_pendulum_mass():
+    # Section 5.2: "the peak torque of 0.0154 Nm required for the stabilization of the pendulum".
+    # The linear loop from the initial condition of Figures 6-1/6-2 (alpha = 0.02 rad) needs
+    # 0.0153 N m with thesis_init.m's m = 0.0636 kg; Table 4.2's 0.00636 kg would need a
+    # tenth of that. (The thesis attributes the figure to Figure 3-4's run; 1 % tolerance.)
+    from cosim.params import M_PENDULUM_TABLE_4_2
+
+    assert _peak_torque_from_alpha0(THESIS_RIG) == pytest.approx(0.0154, rel=0.01)
+    table = _peak_torque_from_alpha0(dataclasses.replace(THESIS_RIG, m=M_PENDULUM_TABLE_4_2))
+    assert table < 0.2 * 0.0154
