@@ -9,7 +9,10 @@ zero of β. The differential amplifier (R9 = R10 = 10.0 kΩ, R11 = R12 = 98.1 k�
 
 In the test bench the angle β [deg] is the voltage of ``VIN`` at node ``in`` (1 V per degree,
 ``.param beta_deg``): the pot's two halves are resistors whose values follow it.
-R6 and R7 are not given in the thesis; 4.7 kΩ each lets R8 move the zero by about ±87°.
+R6, R7 and R8's value are not given in the thesis. They are chosen low (470 Ω, a 1 kΩ pot, 470 Ω:
+2.6 mA from the regulator) because the reference leg's Thevenin resistance adds to R10 and the β
+pot's wiper resistance (up to 2.5 kΩ) to R9: with a 10 kΩ pot and 4.7 kΩ resistors the bridge's
+overall gain came out 31 % below K_bp·K_b. R8 still moves the zero by about ±88°.
 """
 from __future__ import annotations
 
@@ -41,9 +44,9 @@ class Bridge(CircuitBase):
     v_reg: float = part(THESIS_V_REG, "volts", "4.94 V regulator (Appendix A.3)")
     r_pot: float = part(10e3, "ohms", "Bourns 6639S-1-103, 10 kOhm (Appendix A.3)")
     travel_deg: float = part(THESIS_TRAVEL_DEG, "degrees", "340 deg electrical travel (Appendix A.3)")
-    R6: float = part(4.7e3, "ohms", "sets R8's adjustment range (not in the thesis)")
-    R7: float = part(4.7e3, "ohms", "sets R8's adjustment range (not in the thesis)")
-    R8: float = part(10e3, "ohms", "balancing pot (Appendix A.3)")
+    R6: float = part(470.0, "ohms", "sets R8's adjustment range (not in the thesis)")
+    R7: float = part(470.0, "ohms", "sets R8's adjustment range (not in the thesis)")
+    R8: float = part(1e3, "ohms", "balancing pot (Appendix A.3; value not given)")
     R8_wiper: float = wiper(0.5, "bridge balanced at beta = 0 (fraction from the R7 end)")
     R9: float = part(10.0e3, "ohms", "R9 = R10 = 10.0 kOhm (Appendix A.3)")
     R10: float = part(10.0e3, "ohms", "R9 = R10 = 10.0 kOhm (Appendix A.3)")

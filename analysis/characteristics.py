@@ -1,0 +1,372 @@
+"""Measure each circuit's transfer characteristic in ngspice.
+
+Every figure here is computed from ngspice's output vectors (slopes fitted to sweeps, a
+least-squares fit of the differentiator's rational form to its AC response, threshold crossings
+found in transients), never read off the part values. Each measurement returns a result object
+with a JSON form that the co-simulation loads: the static map as a sampled table and, where a
+block has any, its fitted linear dynamics (zeros, poles, gain).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from circuits import catalog
+from circuits.differentiator import THESIS_KD_S, THESIS_W1_RAD_S, THESIS_W2_RAD_S
+
+from .jsonio import SCHEMA_VERSION
+from .runner import default_runner
+
+__all__ = ["Characteristic", "Comparison", "measure", "measure_all", "fit_differentiator",
+           "THESIS_REFERENCES"]
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """One measured figure beside the thesis's target or measurement."""
+
+    quantity: str
+    unit: str
+    target: float
+    measured: float
+    tolerance: float
+    tolerance_kind: str = "rel"   # "rel" (fraction of target) or "abs" (in ``unit``)
+    source: str = ""
+    thesis_measured: float | None = None
+
+    @property
+    def error(self) -> float:
+        return self.measured - self.target
+
+    @property
+    def error_pct(self) -> float:
+        return 100.0 * self.error / abs(self.target) if self.target else float("nan")
+
+    @property
+    def ok(self) -> bool:
+        limit = self.tolerance * abs(self.target) if self.tolerance_kind == "rel" else self.tolerance
+        return bool(abs(self.error) <= limit)
+
+    def to_dict(self) -> dict:
+        return {"quantity": self.quantity, "unit": self.unit, "target": self.target,
+                "thesis_measured": self.thesis_measured, "measured": self.measured,
+                "error": self.error, "error_pct": self.error_pct, "tolerance": self.tolerance,
+                "tolerance_kind": self.tolerance_kind, "ok": self.ok, "source": self.source}
+
+
+@dataclass(frozen=True)
+class Characteristic:
+    """A circuit's measured behaviour.
+
+    ``figures`` are scalar results with units in their names (``gain_v_per_deg``); ``table`` is
+    the static map as sampled arrays; ``dynamics`` the fitted linear dynamics; ``curves`` other
+    sampled data for plots (AC response, transients); ``comparisons`` the thesis-versus-toolkit
+    rows.
+    """
+
+    circuit: str
+    figures: dict
+    table: dict = field(default_factory=dict)
+    dynamics: dict = field(default_factory=dict)
+    curves: dict = field(default_factory=dict)
+    comparisons: tuple = ()
+    parts: dict = field(default_factory=dict)
+
+    def __getitem__(self, key):
+        return self.figures[key]
+
+    def to_dict(self, curves: bool = False) -> dict:
+        d = {"schema_version": SCHEMA_VERSION, "circuit": self.circuit, **self.figures,
+             "table": self.table, "dynamics": self.dynamics,
+             "comparisons": [c.to_dict() for c in self.comparisons], "parts": self.parts}
+        if curves:
+            d["curves"] = self.curves
+        return d
+
+    def plot(self, **kw):
+        from .plots import plot_characteristic
+
+        return plot_characteristic(self, **kw)
+
+
+#: Thesis figures the measurements are compared with
+THESIS_REFERENCES = {
+    "diffamp_gain": (9.81, 9.8147, "eq. (A.2); measured 9.8147, Figure A-4"),
+    "bridge_gain_v_per_deg": (0.014529 * 9.81, 0.014529 * 9.8147, "K_bp * K_b, eq. (A.1), Table 4.3"),
+    "kd_s": (THESIS_KD_S, None, "R2*C1, Table 4.3"),
+    "w1_rad_s": (THESIS_W1_RAD_S, None, "1/(R1*C1), Appendix A.4"),
+    "w2_rad_s": (THESIS_W2_RAD_S, None, "1/(R2*C2), Appendix A.4"),
+    "offset_pos_v": (0.12, None, "dead zone, +alpha direction, Appendix A.5"),
+    "offset_neg_v": (-0.08, None, "dead zone, -alpha direction, Appendix A.5"),
+    "trip_pos_deg": (45.0, None, "Appendix A.1, section 5.1"),
+    "trip_neg_deg": (-45.0, None, "Appendix A.1, section 5.1"),
+}
+
+
+def _ref(name, measured, unit, tol, kind="rel", target=None, source=None):
+    t, tm, src = THESIS_REFERENCES.get(name, (target, None, source or ""))
+    return Comparison(name, unit, target if target is not None else t, float(measured), tol, kind,
+                      source or src, tm)
+
+
+def _crossing(x, y, level, rising=True, start=0):
+    """First interpolated x where y crosses ``level`` (rising or falling), from index ``start``."""
+    y = np.asarray(y) - level
+    s = y[start:]
+    idx = np.nonzero((s[:-1] < 0) & (s[1:] >= 0) if rising else (s[:-1] > 0) & (s[1:] <= 0))[0]
+    if idx.size == 0:
+        return None, None
+    i = idx[0] + start
+    f = y[i] / (y[i] - y[i + 1])
+    return x[i] + f * (x[i + 1] - x[i]), i
+
+
+# -- bridge + differential amplifier ---------------------------------------------------------------
+
+def measure_bridge(design=None, runner=None) -> Characteristic:
+    design = design or catalog.default_design("bridge")
+    data = (runner or default_runner()).simulate(design)
+    dc = data.dc
+    beta, out, va, vb = dc.scale, dc["out"].real, dc["a"].real, dc["b"].real
+    vsat_hi, vsat_lo = float(out.max()), float(out.min())
+    # the linear range: where the output is well inside its saturation levels
+    lin = (out < vsat_hi - 0.05 * (vsat_hi - vsat_lo)) & (out > vsat_lo + 0.05 * (vsat_hi - vsat_lo))
+    slope, intercept = np.polyfit(beta[lin], out[lin], 1)
+    resid = out[lin] - (slope * beta[lin] + intercept)
+    span = out[lin].max() - out[lin].min()
+    diffamp_gain = np.polyfit((va - vb)[lin], out[lin], 1)[0]
+    offset = float(np.interp(0.0, beta, out))
+    figures = {
+        "gain_v_per_deg": float(slope),
+        "offset_v": offset,
+        "zero_deg": float(-intercept / slope),
+        "linearity_error_pct": float(100 * np.abs(resid).max() / span),
+        "diffamp_gain": float(diffamp_gain),
+        "saturation_pos_v": vsat_hi,
+        "saturation_neg_v": vsat_lo,
+        "linear_range_deg": [float(beta[lin].min()), float(beta[lin].max())],
+    }
+    comps = (
+        _ref("diffamp_gain", diffamp_gain, "V/V", 0.005),
+        # the diff amp loads the pot's wiper (and the wiper resistance adds to R9): a few percent
+        _ref("bridge_gain_v_per_deg", slope, "V/deg", 0.03),
+        Comparison("offset_v", "V", 0.0, offset, 0.005, "abs", "bridge zeroed by R8 (section 5.1)"),
+    )
+    return Characteristic("bridge", figures,
+                          table={"x_name": "beta_deg", "y_name": "v_out_v", "x": beta, "y": out},
+                          dynamics={"gain": float(slope), "zeros": [], "poles": []},
+                          comparisons=comps, parts=design.parts())
+
+
+# -- differentiator ---------------------------------------------------------------------------------
+
+def fit_differentiator(f_hz, h):
+    """Least-squares fit of H(s) = -K s / ((s/w1 + 1)(s/w2 + 1)) to a complex response.
+
+    Residuals are the complex log-ratio (log magnitude and phase together), so every decade
+    weighs the same. Returns ``(K [s], w1 [rad/s], w2 [rad/s])`` with w1 <= w2.
+    """
+    f_hz, h = np.asarray(f_hz, float), np.asarray(h, complex)
+    s = 2j * np.pi * f_hz
+    w = 2 * np.pi * f_hz
+
+    def model(p):
+        k, w1, w2 = np.exp(p)
+        return -k * s / ((s / w1 + 1) * (s / w2 + 1))
+
+    def resid(p):
+        r = np.log(model(p) / h)
+        r = r.real, np.angle(np.exp(1j * r.imag))
+        return np.concatenate(r)
+
+    mag = np.abs(h)
+    k0 = mag[0] / w[0]
+    peak = w[np.argmax(mag)]
+    best = None
+    for spread in (0.5, 1.0, 2.0):
+        p0 = np.log([k0, peak / (1 + spread), peak * (1 + spread)])
+        sol = least_squares(resid, p0, method="lm", xtol=1e-14, ftol=1e-14)
+        if best is None or sol.cost < best.cost:
+            best = sol
+    k, w1, w2 = np.exp(best.x)
+    w1, w2 = sorted((w1, w2))
+    return float(k), float(w1), float(w2)
+
+
+def measure_differentiator(design=None, runner=None) -> Characteristic:
+    design = design or catalog.default_design("differentiator")
+    data = (runner or default_runner()).simulate(design)
+    ac, tr = data.ac, data.tran
+    f, h = ac.scale, ac["out"]
+    k, w1, w2 = fit_differentiator(f, h)
+    t, vout = tr.scale, tr["out"].real
+    settled = float(np.mean(vout[t > t[-1] - 0.02]))
+    figures = {
+        "kd_s": k, "w1_rad_s": w1, "w2_rad_s": w2,
+        "f1_hz": w1 / (2 * math.pi), "f2_hz": w2 / (2 * math.pi),
+        "ramp_v_per_s": design.ramp_v_per_s,
+        "ramp_output_v": settled,
+        "ramp_gain_s": -settled / design.ramp_v_per_s,
+        "peak_gain_v_per_v": float(np.abs(h).max()),
+    }
+    comps = (_ref("kd_s", k, "s", 0.02), _ref("w1_rad_s", w1, "rad/s", 0.02),
+             _ref("w2_rad_s", w2, "rad/s", 0.02))
+    return Characteristic(
+        "differentiator", figures,
+        table={"x_name": "v_in_v", "y_name": "v_out_v", "x": [-1.0, 1.0], "y": [0.0, 0.0]},
+        dynamics={"gain": -k, "zeros": [0.0], "poles": [-w1, -w2],
+                  "form": "-kd_s*s/((s/w1_rad_s+1)*(s/w2_rad_s+1))"},
+        curves={"freq_hz": f, "mag": np.abs(h), "phase_deg": np.degrees(np.unwrap(np.angle(h))),
+                "t_s": t, "v_out_v": vout, "v_in_v": tr["in"].real},
+        comparisons=comps, parts=design.parts())
+
+
+# -- summer ---------------------------------------------------------------------------------------
+
+def _bandwidth_hz(ac):
+    f, m = ac.scale, np.abs(ac["out"])
+    f3, _ = _crossing(f, m, m[0] / math.sqrt(2), rising=False)
+    return float(f3) if f3 is not None else float("nan")
+
+
+def measure_summer(design=None, runner=None) -> Characteristic:
+    design = design or catalog.default_design("summer")
+    data = (runner or default_runner()).simulate(design)
+    gains = [None] * 4
+    for k in range(4):
+        p = data.plot("dc", k)
+        driven = [i for i in range(1, 5) if np.ptp(p[f"in{i}"].real) > 0]
+        i = driven[0]
+        gains[i - 1] = float(np.polyfit(p[f"in{i}"].real, p["out"].real, 1)[0])
+    bw = _bandwidth_hz(data.ac)
+    names = ("alpha", "alpha_dot", "beta", "beta_dot")
+    comps = tuple(Comparison(f"gain_{n}", "V/V", g_design, g, 0.02, "rel", "sized for (section 4.3.3)")
+                  for n, g_design, g in zip(names, design.gains, gains))
+    return Characteristic("summer", {"gains": gains, "bandwidth_hz": bw},
+                          dynamics={"gains": gains, "poles": [-2 * math.pi * bw], "zeros": []},
+                          comparisons=comps, parts=design.parts())
+
+
+# -- range limit ----------------------------------------------------------------------------------
+
+def measure_range_limit(design=None, runner=None) -> Characteristic:
+    design = design or catalog.default_design("range_limit")
+    data = (runner or default_runner()).simulate(design)
+    tr = data.tran
+    t = tr.scale
+    alpha = np.degrees(tr["in1"].real / design.pot_gain_v_per_rad)
+    out = tr["out"].real
+    enabled = out[1]
+    cut = out < 0.5 * enabled
+    # the sweep: 0 -> +A (rising), +A -> -A (falling), -A -> 0 (rising)
+    T = design.sweep_s
+    q1, q3 = np.searchsorted(t, T / 4), np.searchsorted(t, 3 * T / 4)
+    t_trip_pos, i1 = _crossing(t, -out, -0.5 * enabled, rising=True)            # out falls
+    t_rel_pos, i2 = _crossing(t, out, 0.5 * enabled, rising=True, start=(i1 or 0) + 1)
+    t_trip_neg, i3 = _crossing(t, -out, -0.5 * enabled, rising=True, start=(i2 or 0) + 1)
+    t_rel_neg, _ = _crossing(t, out, 0.5 * enabled, rising=True, start=(i3 or 0) + 1)
+    if None in (t_trip_pos, t_rel_pos, t_trip_neg, t_rel_neg):
+        raise RuntimeError("the range-limit relay did not trip and release on both sides of the sweep "
+                           f"(sweep +/-{design.sweep_deg:g} deg)")
+    a = lambda tt: float(np.interp(tt, t, alpha))  # noqa: E731
+    # switching time: from the comparator crossing zero to the servo input halving
+    ca = tr["xrange_limit.ca"].real
+    t_cmp, _ = _crossing(t, ca, 0.0, rising=True)
+    figures = {
+        "trip_pos_deg": a(t_trip_pos), "release_pos_deg": a(t_rel_pos),
+        "trip_neg_deg": a(t_trip_neg), "release_neg_deg": a(t_rel_neg),
+        "hysteresis_pos_deg": a(t_trip_pos) - a(t_rel_pos),
+        "hysteresis_neg_deg": a(t_rel_neg) - a(t_trip_neg),
+        "switching_time_s": float(t_trip_pos - t_cmp) if t_cmp is not None else float("nan"),
+        "enabled_gain_v_per_v": float(enabled),
+        "cut_level_v": float(out[cut].max()) if cut.any() else float("nan"),
+    }
+    comps = (_ref("trip_pos_deg", figures["trip_pos_deg"], "deg", 2.0, "abs"),
+             _ref("trip_neg_deg", figures["trip_neg_deg"], "deg", 2.0, "abs"))
+    return Characteristic(
+        "range_limit", figures,
+        table={"x_name": "alpha_deg", "y_name": "enabled", "x": alpha[:q1], "y": (~cut[:q1]).astype(float)},
+        curves={"t_s": t, "alpha_deg": alpha, "v_out_v": out},
+        comparisons=comps, parts=design.parts())
+
+
+# -- dead-zone compensator --------------------------------------------------------------------------
+
+def measure_deadzone(design=None, runner=None) -> Characteristic:
+    design = design or catalog.default_design("deadzone")
+    data = (runner or default_runner()).simulate(design)
+    dc = data.dc
+    v, out = dc.scale, dc["out"].real
+    a3 = dc["xdeadzone.a3"].real
+    vmax = float(np.abs(a3).max())
+    sat = np.abs(a3) > vmax - 0.05  # the x10 stage at its swing
+    lin_pos = (v > 0.05) & ~sat
+    lin_neg = (v < -0.05) & ~sat
+    sp, ip = np.polyfit(v[lin_pos], out[lin_pos], 1)
+    sn, i_n = np.polyfit(v[lin_neg], out[lin_neg], 1)
+    sat_pos = v[(v > 0) & sat]
+    sat_neg = v[(v < 0) & sat]
+    figures = {
+        "offset_pos_v": float(ip), "offset_neg_v": float(i_n),
+        "slope_pos": float(sp), "slope_neg": float(sn),
+        "saturation_pos_v_in": float(sat_pos.min()) if sat_pos.size else None,
+        "saturation_neg_v_in": float(sat_neg.max()) if sat_neg.size else None,
+        "output_max_v": float(out.max()), "output_min_v": float(out.min()),
+    }
+    comps = (_ref("offset_pos_v", ip, "V", 0.010, "abs"), _ref("offset_neg_v", i_n, "V", 0.010, "abs"),
+             Comparison("slope_pos", "V/V", 1.0, float(sp), 0.01, "rel", "unity slope, Appendix A.5"),
+             Comparison("slope_neg", "V/V", 1.0, float(sn), 0.01, "rel", "unity slope, Appendix A.5"),
+             Comparison("saturation_pos_v_in", "V", 1.0, figures["saturation_pos_v_in"] or float("nan"),
+                        0.1, "rel", "x10 stage saturates near 1 V (footnote to A.5)"))
+    return Characteristic("deadzone", figures,
+                          table={"x_name": "v_in_v", "y_name": "v_out_v", "x": v, "y": out},
+                          comparisons=comps, parts=design.parts())
+
+
+# -- position controller --------------------------------------------------------------------------
+
+def measure_position_controller(design=None, runner=None) -> Characteristic:
+    design = design or catalog.default_design("position_controller")
+    data = (runner or default_runner()).simulate(design)
+    g = {}
+    for k in range(2):
+        p = data.plot("dc", k)
+        i = 1 if np.ptp(p["in1"].real) > 0 else 2
+        g[i] = float(np.polyfit(p[f"in{i}"].real, p["out"].real, 1)[0])
+    bw = _bandwidth_hz(data.ac)
+    gp_d, gd_d = design.gains
+    comps = (Comparison("gp", "V/V", -gp_d, g[1], 0.02, "rel", "sized for wn = 50 rad/s"),
+             Comparison("gd", "V/V", -gd_d, g[2], 0.02, "rel", "sized for zeta = 0.7"))
+    return Characteristic("position_controller",
+                          {"gp_v_per_v": g[1], "gd_v_per_v": g[2], "bandwidth_hz": bw},
+                          dynamics={"gains": [g[1], g[2]], "poles": [-2 * math.pi * bw], "zeros": []},
+                          comparisons=comps, parts=design.parts())
+
+
+MEASURES = {
+    "bridge": measure_bridge,
+    "differentiator": measure_differentiator,
+    "summer": measure_summer,
+    "range_limit": measure_range_limit,
+    "deadzone": measure_deadzone,
+    "position_controller": measure_position_controller,
+}
+
+
+def measure(name: str, design=None, runner=None) -> Characteristic:
+    """Run circuit ``name``'s analyses in ngspice and extract its characteristic."""
+    if name not in MEASURES:
+        raise ValueError(f"unknown circuit {name!r}; known circuits: {', '.join(MEASURES)}")
+    return MEASURES[name](design, runner)
+
+
+def measure_all(names=None, designs=None, runner=None) -> dict[str, Characteristic]:
+    designs = designs or {}
+    names = list(names) if names else list(MEASURES)
+    for n in names:
+        if n not in MEASURES:
+            raise ValueError(f"unknown circuit {n!r}; known circuits: {', '.join(MEASURES)}")
+    return {n: measure(n, designs.get(n), runner) for n in names}

@@ -1,0 +1,105 @@
+"""``pendulab analyze`` and ``pendulab bode``: measured characteristics and Bode plots."""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+__all__ = ["register", "comparison_table", "analyze_to_dict"]
+
+
+def register(sub):
+    p = sub.add_parser("analyze", help="measure each circuit's transfer characteristic in ngspice",
+                       description="Run each circuit's analyses in ngspice, extract its transfer "
+                                   "characteristic and compare it with the thesis.")
+    p.add_argument("circuits", nargs="*", metavar="CIRCUIT",
+                   help="bridge, differentiator, summer, range_limit, deadzone, position_controller "
+                        "(default: all)")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.add_argument("--out", metavar="DIR", help="also write <circuit>.json, analysis.json and plots to DIR")
+    p.set_defaults(func=run_analyze)
+
+    b = sub.add_parser("bode", help="Bode plot of a circuit's simulated response beside its ideal one",
+                       description="Regenerate Figure A-6 (or the Bode plot of any circuit with an AC "
+                                   "analysis) as PNG and SVG.")
+    b.add_argument("circuit", metavar="CIRCUIT", help="differentiator, summer or position_controller")
+    b.add_argument("--out", metavar="FILE", help="output file stem (default out/bode_<circuit>)")
+    b.set_defaults(func=run_bode)
+
+
+def analyze_to_dict(results: dict) -> dict:
+    from .jsonio import SCHEMA_VERSION
+
+    return {"schema_version": SCHEMA_VERSION, **{k: v.to_dict() for k, v in results.items()}}
+
+
+def _num(v, unit=""):
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "—"
+    return f"{v:.5g}{(' ' + unit) if unit else ''}"
+
+
+def _pct(v):
+    return "—" if v is None or not math.isfinite(v) else f"{v:+.3f}"
+
+
+def comparison_table(results: dict) -> str:
+    """Target, thesis measurement, toolkit measurement, error % and verdict, one row a figure."""
+    head = f"{'circuit':<20} {'quantity':<24} {'target':>12} {'thesis':>10} {'measured':>12} " \
+           f"{'error %':>9} {'tol':>8}  ok"
+    lines = [head, "-" * len(head)]
+    for name, ch in results.items():
+        for c in ch.comparisons:
+            tol = f"{c.tolerance * 100:g}%" if c.tolerance_kind == "rel" else f"±{c.tolerance:g}"
+            lines.append(f"{name:<20} {c.quantity:<24} {_num(c.target):>12} {_num(c.thesis_measured):>10} "
+                         f"{_num(c.measured):>12} {_pct(c.error_pct):>9} {tol:>8}  "
+                         f"{'yes' if c.ok else 'NO'}   {c.unit}  ({c.source})")
+    return "\n".join(lines)
+
+
+def run_analyze(args) -> int:
+    from .characteristics import measure_all
+    from .jsonio import dumps, write_json
+    from .runner import default_runner
+
+    results = {}
+    for name in (args.circuits or [None]):
+        got = measure_all([name] if name else None)
+        results.update(got)
+        if args.verbose:
+            print("\n".join(default_runner().last_log), file=sys.stderr)
+    payload = analyze_to_dict(results)
+    if args.out:
+        out = Path(args.out)
+        from .plots import plot_characteristic, save_figure
+
+        write_json(out / "analysis.json", payload)
+        for name, ch in results.items():
+            write_json(out / f"{name}.json", ch.to_dict(curves=True))
+            fig = plot_characteristic(ch)
+            save_figure(fig, out / f"{name}_characteristic")
+            import matplotlib.pyplot as plt
+
+            plt.close(fig)
+    if args.json:
+        print(dumps(payload))
+    else:
+        print(comparison_table(results))
+        if args.out:
+            print(f"\nwrote {Path(args.out) / 'analysis.json'} and one JSON file and plot per circuit")
+    return 0
+
+
+def run_bode(args) -> int:
+    from .bode import bode
+    from .plots import bode_plot, save_figure
+
+    data = bode(args.circuit)
+    fig = bode_plot(data)
+    paths = save_figure(fig, Path(args.out) if args.out else Path("out") / f"bode_{args.circuit}")
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    for p in paths:
+        print(f"wrote {p}")
+    return 0

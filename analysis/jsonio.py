@@ -1,0 +1,70 @@
+"""JSON for results that cross a process or a session: schema version, atomic writes."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["SCHEMA_VERSION", "to_jsonable", "dumps", "write_json", "read_json", "atomic_write_bytes"]
+
+SCHEMA_VERSION = 1
+
+
+def to_jsonable(obj):
+    """numpy arrays and scalars to lists and floats; complex to [re, im]; NaN/inf to None."""
+    if isinstance(obj, dict):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (complex, np.complexfloating)):
+        return [to_jsonable(obj.real), to_jsonable(obj.imag)]
+    if isinstance(obj, (float, np.floating)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    return obj
+
+
+def dumps(obj, indent=2) -> str:
+    return json.dumps(to_jsonable(obj), indent=indent, sort_keys=False)
+
+
+def atomic_write_bytes(path: Path | str, data: bytes):
+    """Write ``data`` to ``path`` through a temporary file and a rename: never half a file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_json(path: Path | str, obj):
+    atomic_write_bytes(path, (dumps(obj) + "\n").encode("utf-8"))
+
+
+def read_json(path: Path | str, expect_schema: int = SCHEMA_VERSION) -> dict:
+    """Read a results file; refuse one of another schema version, naming both."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path} is not valid JSON: {exc}") from None
+    version = data.get("schema_version") if isinstance(data, dict) else None
+    if version != expect_schema:
+        raise ValueError(f"{path} has schema_version {version!r}; this pendulab reads {expect_schema}")
+    return data
