@@ -256,6 +256,16 @@ def _select(worst: np.ndarray, sumsq: np.ndarray, pref: np.ndarray, achieved: np
     return chosen
 
 
+def _require_resolution(best: Sizing, step: float, series: str, advice: str) -> None:
+    """Raise ValueError if the best candidate misses a target by more than the series' step."""
+    if not best.worst_error <= step:
+        parts = ", ".join(f"{k}={_fmt_part(k, v, short=True)}" for k, v in best.parts.items())
+        raise ValueError(
+            f"no {best.kind} parts meet the targets within the {series} resolution "
+            f"({100 * step:.1f} %): the best ({parts}) is {100 * best.worst_error:.1f} % off; {advice}"
+        )
+
+
 def _with_alternatives(sizings: list[Sizing]) -> Sizing:
     best = sizings[0]
     return Sizing(best.kind, best.targets, best.parts, best.achieved, best.series, tuple(sizings[1:]))
@@ -317,7 +327,7 @@ def _size_diffamp(gain: float, series: str, r_range: tuple[float, float]) -> Siz
     achieved = r11 / r10
     err = np.abs(achieved / gain - 1)
     picks = _select(err, err**2, _r_pref(r10), achieved[:, None])
-    return _with_alternatives([
+    best = _with_alternatives([
         Sizing(
             "diffamp",
             {"gain_v_per_v": gain},
@@ -327,6 +337,8 @@ def _size_diffamp(gain: float, series: str, r_range: tuple[float, float]) -> Siz
         )
         for i in picks
     ])
+    _require_resolution(best, eseries.series_step(series), series, "widen r_range")
+    return best
 
 
 # --------------------------------------------------------------------------------------------
@@ -365,6 +377,8 @@ class _Bridge:
         lo, hi = self.v_a(-half) - target, self.v_a(half) - target
         if lo * hi > 0:
             return math.nan
+        if lo == 0 or hi == 0:
+            return -half if lo == 0 else half
         return brentq(lambda b: self.v_a(b) - target, -half, half, xtol=1e-12, rtol=1e-14)
 
 
@@ -466,7 +480,13 @@ def _size_bridge(beta0: float, bridge: _Bridge) -> Sizing:
             f"beta0_deg must lie in the balancing pot's range {lo:.1f} to {hi:.1f} deg, got {beta0:g}"
         )
     target = bridge.v_a(beta0)
-    w = brentq(lambda w: bridge.v_b(w) - target, 0.0, 1.0, xtol=1e-14, rtol=1e-15)
+    # v_b rises with w; at the ends of the range the root sits on a bound (to rounding)
+    if bridge.v_b(0.0) >= target:
+        w = 0.0
+    elif bridge.v_b(1.0) <= target:
+        w = 1.0
+    else:
+        w = brentq(lambda w: bridge.v_b(w) - target, 0.0, 1.0, xtol=1e-14, rtol=1e-15)
     w = check_fraction("w", min(max(w, 0.0), 1.0))
     return Sizing(
         "bridge_balance",
@@ -544,6 +564,17 @@ def size_differentiator(
 @functools.lru_cache(maxsize=128)
 def _size_differentiator(kd, w1, w2, r_series, c_series, r_range, c_range) -> Sizing:
     rg, cg = _r_grid(r_series, r_range), _c_grid(c_series, c_range)
+    # C1 fixes the rest (R1 = 1/(w1 C1), R2 = Kd/C1, C2 = C1/(Kd w2)); each must be in range.
+    (rlo, rhi), (clo, chi) = r_range, c_range
+    kw2 = kd * w2
+    c1_lo = max(clo, clo * kw2, 1 / (w1 * rhi), kd / rhi)
+    c1_hi = min(chi, chi * kw2, 1 / (w1 * rlo), kd / rlo)
+    if not c1_lo <= c1_hi:
+        raise ValueError(
+            f"kd_s = {kd:g} s, w1 = {w1:g} rad/s, w2 = {w2:g} rad/s need R1 C1 = {1 / w1:.4g} s, "
+            f"R2 C1 = {kd:.4g} s and C1/C2 = Kd w2 = {kw2:.4g}, which no resistors in "
+            f"[{rlo:g}, {rhi:g}] ohm and capacitors in [{clo:g}, {chi:g}] F can give"
+        )
     c1, c2 = (a.ravel() for a in np.meshgrid(cg, cg, indexing="ij"))
     # R2 sets both Kd (with C1) and w2 (with C2): try the values around each ideal and their
     # geometric mean, where the two errors balance.
@@ -576,7 +607,7 @@ def _size_differentiator(kd, w1, w2, r_series, c_series, r_range, c_range) -> Si
         )
     picks = _select(worst, (err**2).sum(axis=1), _r_pref(r1, r2), achieved)
     targets = {"kd_s": kd, "w1_rad_s": w1, "w2_rad_s": w2}
-    return _with_alternatives([
+    best = _with_alternatives([
         Sizing(
             "differentiator",
             targets,
@@ -586,6 +617,10 @@ def _size_differentiator(kd, w1, w2, r_series, c_series, r_range, c_range) -> Si
         )
         for i in picks
     ])
+    step = max(eseries.series_step(r_series), eseries.series_step(c_series))
+    coarse = c_series if eseries.series_step(c_series) >= eseries.series_step(r_series) else r_series
+    _require_resolution(best, step, coarse, "widen r_range or c_range, or use a finer series")
+    return best
 
 
 # --------------------------------------------------------------------------------------------
@@ -921,7 +956,7 @@ def _size_deadzone(hi, lo, vsh, vsl, vp, vn, r_load, series, r_range) -> Sizing:
     worst = np.where(valid, np.abs(err).max(axis=1), np.inf)
     picks = _select(worst, (err**2).sum(axis=1), _r_pref(r3, r4, r5), achieved)
     targets = {"v_off_pos_v": hi, "v_off_neg_v": lo}
-    return _with_alternatives([
+    best = _with_alternatives([
         Sizing(
             "deadzone",
             targets,
@@ -931,6 +966,10 @@ def _size_deadzone(hi, lo, vsh, vsl, vp, vn, r_load, series, r_range) -> Sizing:
         )
         for i in picks
     ])
+    # Small offsets need R4 and R5 nearly equal (their net current sets the midpoint), which a
+    # coarse series cannot resolve.
+    _require_resolution(best, eseries.series_step(series), series, "use a finer series or widen r_range")
+    return best
 
 
 # --------------------------------------------------------------------------------------------
