@@ -32,7 +32,6 @@ __all__ = [
     "series_step",
     "series_values",
     "nearest",
-    "neighbors",
     "is_member",
 ]
 
@@ -202,12 +201,6 @@ def _nearest_index(grid: np.ndarray, value: float) -> int:
         return len(grid) - 1
     below, above = grid[i - 1], grid[i]
     return i - 1 if value / below <= above / value else i
-
-
-def neighbors(value: float, grid: np.ndarray, k: int = 1) -> np.ndarray:
-    """Up to ``2k`` grid values bracketing ``value``: ``k`` at or below it and ``k`` above it."""
-    i = bisect.bisect_right(grid, value)
-    return grid[max(0, i - k) : i + k]
 
 
 def is_member(value: float, series: str) -> bool:

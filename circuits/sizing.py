@@ -656,7 +656,7 @@ def _pots_tuple(pot) -> tuple[float, ...] | None:
 
 
 def size_summer(
-    gains=None, rf: float = 100e3, series: str = "E96", pot=None, r_range=DEFAULT_R_RANGE
+    gains=None, rf: float = 100e3, series: str = "E96", pot=None, r_range=(1e3, 10e6)
 ) -> Sizing:
     """Size the inverting summing amplifier that forms the control signal (section 4.3.3).
 
@@ -687,7 +687,8 @@ def size_summer(
     pot : float or sequence of 4 float or None
         Gain-pot resistance(s) [ohm]; ``None`` for fixed resistors.
     r_range : (float, float)
-        Allowed fixed R_i [ohm], default 1 kOhm - 1 MOhm.
+        Allowed fixed R_i [ohm], default 1 kOhm - 10 MOhm: the thesis's beta gain (0.0776)
+        needs 1.29 MOhm with Rf = 100 kOhm.
 
     Returns
     -------
@@ -1096,7 +1097,7 @@ THESIS_TARGETS: Mapping[str, Mapping] = MappingProxyType({
         {"kd_s": 0.0105, "w1_rad_s": 95.9, "w2_rad_s": 352.0, "r_series": "E96", "c_series": "E12"}
     ),
     # Section 4.3.3 / Appendix B.3. The beta gain needs 100k/0.0776 = 1.29 MOhm, beyond the
-    # default 1 MOhm ceiling, so the range is widened here.
+    # 1 MOhm ceiling of the other calculators, hence the wider range.
     "summer": MappingProxyType(
         {"gains": _SUMMER_GAINS, "rf": 100e3, "series": "E96", "r_range": (1e3, 10e6)}
     ),

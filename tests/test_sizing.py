@@ -57,6 +57,7 @@ def test_every_calculator_has_thesis_targets_matching_its_defaults():
     assert size_deadzone_divider().parts == thesis_sizing("deadzone").parts
     assert size_range_reference().parts == thesis_sizing("range_reference").parts
     assert size_bridge_balance().parts == thesis_sizing("bridge_balance").parts
+    assert size_summer().parts == thesis_sizing("summer").parts
 
 
 def test_thesis_sizing_is_cached_and_immutable():
@@ -294,12 +295,13 @@ BAD = [
     (size_summer, dict(gains=(1.0, math.nan, 0.0, 1.0)), ValueError, r"gains\[1\] must be a finite"),
     (size_summer, dict(gains=5.0), ValueError, "gains must be a sequence of 4"),
     (size_summer, dict(gains=(-1000.0, 1.0, 1.0, 1.0)), ValueError, "gain -1000 .* out of reach"),
-    (size_summer, dict(gains=(-0.01, 1.0, 1.0, 1.0)), ValueError, "gain -0.01 .* out of reach"),
+    (size_summer, dict(gains=(-0.001, 1.0, 1.0, 1.0)), ValueError, "gain -0.001 .* out of reach"),
     (size_summer, dict(gains=(-1.0, 1.0, 1.0, 1.0), pot=-5.0), ValueError, "pot must be a positive"),
     (size_summer, dict(gains=(-1.0, 1.0, 1.0, 1.0), pot=(1e3, 1e3)), ValueError, "one pot resistance in ohm or 4"),
     (size_summer, dict(gains=(-0.07, 1.0, 1.0, 1.0), pot=10e3, r_range=(1e3, 1e7)), ValueError,
      "short, more than the 10000 ohm pot"),
-    (size_summer, dict(gains=(-0.07, 1.0, 1.0, 1.0), pot=1e3), ValueError, "span only 1000 to"),
+    (size_summer, dict(gains=(-0.07, 1.0, 1.0, 1.0), pot=1e3, r_range=(1e3, 1e6)), ValueError,
+     "span only 1000 to"),
     (size_summer, dict(rf=0.0), ValueError, "rf must be a positive"),
     (size_deadzone_divider, dict(v_off_pos=-0.1), ValueError, "v_off_pos must be a positive offset"),
     (size_deadzone_divider, dict(v_off_neg=0.1), ValueError, "v_off_neg must be a negative offset"),
