@@ -43,7 +43,10 @@ test: install
 	$(PY) -m pytest -q
 
 demo: install
-	$(VENV)/bin/pendulab report
+	$(VENV)/bin/pendulab netlists
+	$(VENV)/bin/pendulab analyze --out out/analysis
+	$(VENV)/bin/pendulab bode differentiator --out out/bode_differentiator
+	$(VENV)/bin/pendulab design --compare
 
 bench: install
 	$(PY) benchmarks/cosim.py
