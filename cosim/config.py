@@ -1,0 +1,596 @@
+"""A rig configuration in TOML: the rig, its circuits, the desired poles and the part tolerances.
+
+One file describes a lab's rig; the thesis's rig is built in (:data:`THESIS_CONFIG`) and
+``pendulab config show`` prints it as TOML that reads back to an equal configuration. Every
+command takes ``--config FILE`` through :func:`add_config_argument` and :func:`load_config`.
+
+The file's sections (all values SI; a key that is not listed is an error, at any level)::
+
+    schema_version = 1                 # optional
+
+    [pendulum]   L, m [, g]            # required
+    [base]       R, M, J, M_clamp, R_clamp
+    [motor]      Ka, Km, Tf, c
+    [sensors]    Kp, Kt, Kbp, Kb, Kd
+    [friction]   b [, model, deadzone_fraction]
+    [design]     model, poles          # optional: thesis model, -2 +/- 1.5i, -10, -10
+    [tolerances] R, C, pot, distribution   # optional: 1 %, 5 %, 10 %, uniform
+    [circuits.<name>]                  # optional: targets and/or parts of one circuit
+
+``[circuits.<name>]`` takes the circuit's sizing targets (the keyword arguments of its
+``from_targets``/``from_gains``, e.g. ``kd_s`` for the differentiator, ``gains`` for the summer),
+its part fields (e.g. ``R1``, ``C1``; wipers such as ``w3``) and ``opamp = "ua741" | "ideal"``.
+Targets are sized first, then the parts given replace the sized ones. Without targets, the summer
+is sized for the gains of the configuration's own design (``[design]`` on this rig), so a lab's
+rig gets its summer; the bridge is re-zeroed with R8 after parts change unless ``R8_wiper`` is
+given, as the thesis zeroed it (section 5.1).
+
+Poles are numbers or ``[re, im]`` pairs: ``poles = [[-2.0, 1.5], [-2.0, -1.5], -10.0, -10.0]``.
+
+Errors are :class:`ConfigError` (a ``ValueError``): one line naming the file, the key, the value
+and what was expected; the CLI prints it and exits with status 2.
+
+Examples
+--------
+>>> cfg = config_from_toml(THESIS_CONFIG.to_toml())
+>>> cfg == THESIS_CONFIG
+True
+>>> config_from_toml("[pendulum]\\nL = 0.05\\nmass = 1\\n", source="lab.toml")
+Traceback (most recent call last):
+...
+cosim.config.ConfigError: lab.toml: unknown key [pendulum] mass; known keys: L, m, g
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+import inspect
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Mapping
+
+from .params import THESIS_RIG, RigParams
+
+__all__ = [
+    "ConfigError",
+    "Tolerances",
+    "RigConfig",
+    "THESIS_CONFIG",
+    "CONFIG_SCHEMA_VERSION",
+    "SECTIONS",
+    "config_from_dict",
+    "config_from_toml",
+    "read_config",
+    "add_config_argument",
+    "load_config",
+    "circuit_keys",
+    "DISTRIBUTIONS",
+]
+
+CONFIG_SCHEMA_VERSION = 1
+DISTRIBUTIONS = ("uniform", "normal")
+_FRICTION_MODELS = ("deadzone", "coulomb", "none")
+_DESIGN_MODELS = ("thesis", "derived")
+_THESIS_POLES = (-2 + 1.5j, -2 - 1.5j, -10.0, -10.0)  # Section 3.1, Appendix B.2
+
+#: section -> the RigParams fields it holds (``g`` optional, 9.81 m/s^2 by default)
+SECTIONS: Mapping[str, tuple[str, ...]] = MappingProxyType({
+    "pendulum": ("L", "m", "g"),
+    "base": ("R", "M", "J", "M_clamp", "R_clamp"),
+    "motor": ("Ka", "Km", "Tf", "c"),
+    "sensors": ("Kp", "Kt", "Kbp", "Kb", "Kd"),
+    "friction": ("b", "model", "deadzone_fraction"),
+})
+_OPTIONAL_KEYS = {"g", "model", "deadzone_fraction"}
+_OPTIONAL_SECTIONS = ("design", "tolerances", "circuits")
+_TOP_KEYS = ("schema_version",) + tuple(SECTIONS) + _OPTIONAL_SECTIONS
+
+# what each rig key is, for comments in ``config show`` and in error messages
+_DESCRIBE = {
+    "L": "pivot to the pendulum's centre of mass [m], Table 4.2",
+    "m": "pendulum mass [kg], thesis_init.m (Table 4.2 prints 0.00636)",
+    "g": "gravitational acceleration [m/s^2]",
+    "R": "radius of the pivot's arc about the motor axis [m], Table 4.2",
+    "M": "base bracket mass at R [kg], Table 4.2",
+    "J": "load inertia [kg m^2], thesis_init.m (Table 4.1 prints 9.94e-4)",
+    "M_clamp": "clamp mass [kg], Appendix B.1",
+    "R_clamp": "radius of the clamp's mass [m], Appendix B.1",
+    "Ka": "servo amplifier transconductance [A/V], Table 4.1",
+    "Km": "motor torque constant [N m/A], Table 4.1",
+    "Tf": "motor Coulomb friction torque, the dead zone [N m], Table 4.1, eq. (5.1)",
+    "c": "motor viscous friction [N m s/rad], Section 5.2",
+    "Kp": "base-angle pot gain [V/rad], Table 4.1 (Appendix A.1: 0.2584)",
+    "Kt": "tachometer gain [V/(rad/s)], Table 4.1",
+    "Kbp": "beta pot gain [V/rad]: 0.014529 V/deg, Table 4.3",
+    "Kb": "bridge differential-amplifier gain [V/V], Table 4.3",
+    "Kd": "differentiator gain R2*C1 [s], Table 4.3",
+    "b": "pendulum hinge damping [N m s/rad], estimated in Section 5.2",
+    "model": "friction model in the co-simulations: deadzone | coulomb | none",
+    "deadzone_fraction": "fraction of Tf the co-simulations apply (Figure 6-2(a): 0.01)",
+}
+
+
+class ConfigError(ValueError):
+    """A rig configuration that cannot be used; the message names the key and the value."""
+
+
+# -- tolerances --------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Tolerances:
+    """Component tolerances for the Monte-Carlo analysis, as fractions of the nominal value.
+
+    Parameters
+    ----------
+    R : float
+        Resistors (fields in ohms that are not pots) [fraction], 0.01 = 1 % metal film.
+    C : float
+        Capacitors (fields in farads) [fraction], 0.05 = 5 % film.
+    pot : float
+        Potentiometers' end-to-end resistance [fraction], 0.10 = 10 % (typical cermet trimmers
+        and the Bourns 6639S). The wiper settings are held where they were set (not re-trimmed).
+    distribution : {"uniform", "normal"}
+        ``uniform``: each part uniformly within +/- tolerance. ``normal``: Gaussian with the
+        tolerance as 3 sigma (not truncated: about 0.3 % of parts fall outside the band).
+
+    Examples
+    --------
+    >>> Tolerances().R, Tolerances().C
+    (0.01, 0.05)
+    """
+
+    R: float = 0.01
+    C: float = 0.05
+    pot: float = 0.10
+    distribution: str = "uniform"
+
+    def __post_init__(self):
+        for name in ("R", "C", "pot"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                    or not 0 <= v < 1:
+                raise ValueError(f"tolerance {name} must be a fraction in [0, 1) (0.01 = 1 %), got {v!r}")
+            object.__setattr__(self, name, float(v))
+        if self.distribution not in DISTRIBUTIONS:
+            raise ValueError(f"tolerance distribution must be one of {', '.join(DISTRIBUTIONS)}; "
+                             f"got {self.distribution!r}")
+
+    def of(self, kind: str) -> float:
+        """The tolerance of a part class ``"R"``, ``"C"`` or ``"pot"``."""
+        return getattr(self, kind)
+
+    def to_dict(self) -> dict:
+        return {"R": self.R, "C": self.C, "pot": self.pot, "distribution": self.distribution}
+
+
+# -- circuits ----------------------------------------------------------------------------------------
+
+def _catalog():
+    from circuits import catalog
+
+    return catalog
+
+
+def _ctor(cls):
+    for name in ("from_targets", "from_gains"):
+        if hasattr(cls, name):
+            return getattr(cls, name)
+    return None
+
+
+@functools.lru_cache(maxsize=None)
+def circuit_keys(name: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """``(targets, parts)``: the keys ``[circuits.<name>]`` accepts.
+
+    Examples
+    --------
+    >>> circuit_keys("differentiator")[0]
+    ('kd_s', 'w1_rad_s', 'w2_rad_s', 'r_series', 'c_series')
+    """
+    cls = _catalog().CIRCUITS[name]
+    targets = ()
+    ctor = _ctor(cls)
+    if ctor is not None:
+        targets = tuple(p.name for p in inspect.signature(ctor).parameters.values()
+                        if p.kind is p.POSITIONAL_OR_KEYWORD and p.name not in ("cls", "self"))
+    parts = tuple(f.name for f in dataclasses.fields(cls) if f.metadata.get("unit"))
+    return targets, parts
+
+
+def _plain_value(v):
+    """A TOML value as an immutable plain value (lists to tuples)."""
+    if isinstance(v, list):
+        return tuple(_plain_value(x) for x in v)
+    return v
+
+
+def _check_circuit_table(name: str, table, where) -> Mapping[str, Any]:
+    catalog = _catalog()
+    if name not in catalog.CIRCUITS:
+        raise ConfigError(f"{where}: unknown circuit [circuits.{name}]; known circuits: "
+                          f"{', '.join(catalog.CIRCUITS)}")
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{where}: [circuits.{name}] must be a table of targets and parts, got {table!r}")
+    table = dict(table)
+    targets, parts = circuit_keys(name)
+    known = targets + parts + ("opamp",)
+    for key, value in table.items():
+        if key not in known:
+            raise ConfigError(f"{where}: unknown key [circuits.{name}] {key}; known keys: {', '.join(known)}")
+        if key == "opamp":
+            from circuits.models import OPAMP_MODELS
+
+            if value not in OPAMP_MODELS:
+                raise ConfigError(f"{where}: [circuits.{name}] opamp must be one of "
+                                  f"{', '.join(OPAMP_MODELS)}, got {value!r}")
+        elif key in parts:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ConfigError(f"{where}: [circuits.{name}] {key} must be a number in SI units, got {value!r}")
+    return MappingProxyType({k: _plain_value(v) for k, v in table.items()})
+
+
+def build_circuit(name: str, overrides: Mapping[str, Any] | None = None, summer_gains=None):
+    """The design of circuit ``name`` with a configuration's ``overrides`` applied.
+
+    Parameters
+    ----------
+    name : str
+        A circuit of :data:`circuits.catalog.CIRCUITS`.
+    overrides : mapping, optional
+        Targets, parts and ``opamp`` (see the module docstring).
+    summer_gains : sequence of 4 floats, optional
+        The summer's target gains [V/V] when ``overrides`` gives none.
+    """
+    catalog = _catalog()
+    from circuits.bridge import Bridge
+    from circuits.models import OpAmp
+
+    overrides = dict(overrides or {})
+    targets_keys, part_keys = circuit_keys(name)
+    cls = catalog.CIRCUITS[name]
+    targets = {k: (list(v) if isinstance(v, tuple) else v) for k, v in overrides.items() if k in targets_keys}
+    parts = {k: v for k, v in overrides.items() if k in part_keys}
+    kw = {"opamp": OpAmp(overrides["opamp"])} if "opamp" in overrides else {}
+    if name == "summer" and "gains" not in targets and summer_gains is not None:
+        targets["gains"] = tuple(float(g) for g in summer_gains)
+    if "gains" in targets:
+        targets["gains"] = tuple(targets["gains"])
+    if cls is Bridge and not targets:
+        design = Bridge(**kw).balanced()
+    elif targets or kw:
+        design = _ctor(cls)(**targets, **kw)
+    else:
+        design = catalog.default_design(name)
+    if parts:
+        design = design.replace(**parts)
+        if cls is Bridge and "R8_wiper" not in parts:
+            design = design.balanced()
+    return design
+
+
+# -- the configuration ---------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class RigConfig:
+    """A rig, its circuits, its desired poles and its part tolerances.
+
+    Parameters
+    ----------
+    rig : RigParams
+        The physical rig (SI).
+    friction_model : {"deadzone", "coulomb", "none"}
+        The motor friction model of the co-simulations.
+    deadzone_fraction : float
+        Fraction of ``rig.Tf`` the co-simulations apply (0.01: Figure 6-2(a)).
+    design_model : {"thesis", "derived"}
+        The linear plant the poles are placed on.
+    poles : tuple of complex
+        Desired closed-loop poles [1/s].
+    tolerances : Tolerances
+        Component tolerances for the Monte-Carlo analysis.
+    circuits : mapping
+        Circuit name -> its overrides (targets, parts, opamp).
+    source : str
+        Where the configuration came from (a path, or ``"<thesis>"``); not compared.
+    """
+
+    rig: RigParams = THESIS_RIG
+    friction_model: str = "deadzone"
+    deadzone_fraction: float = 0.01
+    design_model: str = "thesis"
+    poles: tuple = _THESIS_POLES
+    tolerances: Tolerances = field(default_factory=Tolerances)
+    circuits: Mapping[str, Mapping[str, Any]] = field(default_factory=lambda: MappingProxyType({}))
+    source: str = field(default="<thesis>", compare=False)
+
+    def __post_init__(self):
+        where = self.source
+        if not isinstance(self.rig, RigParams):
+            raise ConfigError(f"{where}: rig must be a RigParams, got {self.rig!r}")
+        if self.friction_model not in _FRICTION_MODELS:
+            raise ConfigError(f"{where}: [friction] model must be one of {', '.join(_FRICTION_MODELS)}, "
+                              f"got {self.friction_model!r}")
+        f = self.deadzone_fraction
+        if isinstance(f, bool) or not isinstance(f, (int, float)) or not math.isfinite(f) or f < 0:
+            raise ConfigError(f"{where}: [friction] deadzone_fraction must be a non-negative fraction of Tf, "
+                              f"got {f!r}")
+        object.__setattr__(self, "deadzone_fraction", float(f))
+        if self.design_model not in _DESIGN_MODELS:
+            raise ConfigError(f"{where}: [design] model must be one of {', '.join(_DESIGN_MODELS)}, "
+                              f"got {self.design_model!r}")
+        from .design import validate_poles
+
+        try:
+            poles = validate_poles(self.poles)
+        except ValueError as exc:
+            raise ConfigError(f"{where}: [design] {exc}") from None
+        # keep the order given (the file round-trips) but as plain complex numbers
+        object.__setattr__(self, "poles", tuple(complex(p) for p in self.poles))
+        del poles
+        if not isinstance(self.tolerances, Tolerances):
+            raise ConfigError(f"{where}: tolerances must be a Tolerances, got {self.tolerances!r}")
+        # an empty [circuits.<name>] table is the same as none (``config show`` prints them)
+        circuits = {name: _check_circuit_table(name, table, where)
+                    for name, table in dict(self.circuits).items()}
+        circuits = {name: table for name, table in circuits.items() if table}
+        object.__setattr__(self, "circuits", MappingProxyType(circuits))
+
+    # -- what the configuration implies ---------------------------------------------------------------
+    @functools.cached_property
+    def design(self):
+        """The state-feedback design (:class:`cosim.design.Design`) on this rig, without summer parts."""
+        from .design import design_controller
+
+        try:
+            return design_controller(self.design_model, poles=self.poles, params=self.rig, summer=False)
+        except ValueError as exc:
+            raise ConfigError(f"{self.source}: [design] {exc}") from None
+
+    @functools.cached_property
+    def _designs(self) -> Mapping[str, Any]:
+        catalog = _catalog()
+        out = {}
+        for name in catalog.CIRCUITS:
+            gains = [-k for k in self.design.kz_sys] if name == "summer" else None
+            try:
+                out[name] = build_circuit(name, self.circuits.get(name), summer_gains=gains)
+            except ValueError as exc:
+                raise ConfigError(f"{self.source}: [circuits.{name}] {exc}") from None
+        return MappingProxyType(out)
+
+    def circuit_designs(self) -> dict:
+        """Circuit name -> its nominal design for this configuration (a new dict each call)."""
+        return dict(self._designs)
+
+    def replace(self, **changes) -> "RigConfig":
+        """A copy with fields replaced (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    # -- plain data and TOML ------------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        """The configuration as the TOML file's tables (plain data; poles as numbers or [re, im])."""
+        r = self.rig
+        d: dict[str, Any] = {"schema_version": CONFIG_SCHEMA_VERSION}
+        for section, keys in SECTIONS.items():
+            d[section] = {k: getattr(r, k) for k in keys if hasattr(r, k)}
+        d["friction"]["model"] = self.friction_model
+        d["friction"]["deadzone_fraction"] = self.deadzone_fraction
+        d["design"] = {"model": self.design_model,
+                       "poles": [p.real if p.imag == 0 else [p.real, p.imag] for p in self.poles]}
+        d["tolerances"] = self.tolerances.to_dict()
+        d["circuits"] = {name: {k: (list(v) if isinstance(v, tuple) else v) for k, v in table.items()}
+                         for name, table in self.circuits.items()}
+        return d
+
+    def to_toml(self, comments: bool = True) -> str:
+        """TOML text that :func:`config_from_toml` reads back to an equal configuration.
+
+        With ``comments``, each key carries its unit and source, and each circuit without
+        overrides lists its nominal parts as comments (uncomment one to override it).
+        """
+        d = self.to_dict()
+        lines = []
+        if comments:
+            lines += ["# pendulab rig configuration (SI units). The thesis's rig: Sobhani (2003),",
+                      "# thesis_init.m (Appendix B.1) and Tables 4.1-4.3. Read with --config FILE.", ""]
+        lines.append(f"schema_version = {d['schema_version']}")
+        for section in list(SECTIONS) + ["design", "tolerances"]:
+            lines += ["", f"[{section}]"]
+            for k, v in d[section].items():
+                note = _DESCRIBE.get(k) if section in SECTIONS else None
+                if section == "design" and k == "poles":
+                    note = "desired closed-loop poles [1/s]: numbers or [re, im]"
+                if section == "tolerances":
+                    note = ("uniform within +/-tol, or normal with tol = 3 sigma" if k == "distribution"
+                            else "fraction of nominal")
+                lines.append(f"{k} = {_toml_value(v)}" + (f"  # {note}" if comments and note else ""))
+        designs = None
+        for name in _catalog().CIRCUITS:
+            table = d["circuits"].get(name, {})
+            if not table and not comments:
+                continue
+            lines += ["", f"[circuits.{name}]"]
+            for k, v in table.items():
+                lines.append(f"{k} = {_toml_value(v)}")
+            if comments:
+                targets, parts = circuit_keys(name)
+                if designs is None:
+                    try:
+                        designs = self.circuit_designs()
+                    except ValueError:
+                        designs = {}
+                design = designs.get(name)
+                lines.append(f"# targets: {', '.join(targets) or '(none)'}; parts below; opamp = \"ua741\"|\"ideal\"")
+                if design is not None:
+                    for k in parts:
+                        if k not in table:
+                            lines.append(f"# {k} = {_toml_value(getattr(design, k))}")
+        return "\n".join(lines) + "\n"
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            raise ValueError(f"cannot write a non-finite number to TOML: {v!r}")
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)  # a JSON string is a valid TOML basic string
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise ValueError(f"cannot write {v!r} to TOML")
+
+
+THESIS_CONFIG = RigConfig()
+"""The thesis's rig (``THESIS_RIG``), its poles and circuits, 1 % / 5 % / 10 % tolerances."""
+
+
+# -- reading --------------------------------------------------------------------------------------------
+
+def _number(where, section, key, value, unit_hint=""):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{where}: [{section}] {key} must be a number{unit_hint}, got {value!r}")
+    return value
+
+
+def config_from_dict(data: Mapping, source: str = "<dict>") -> RigConfig:
+    """Build and validate a :class:`RigConfig` from the tables of a TOML file.
+
+    Raises
+    ------
+    ConfigError
+        An unknown key or section, a missing required section or key, or a value out of range;
+        the message names the source, the key, the value and what was expected.
+    """
+    where = source
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{where}: a configuration must be a table, got {type(data).__name__}")
+    for key in data:
+        if key not in _TOP_KEYS:
+            raise ConfigError(f"{where}: unknown key {key!r} at the top level; known sections: "
+                              f"{', '.join(_TOP_KEYS[1:])}")
+    version = data.get("schema_version", CONFIG_SCHEMA_VERSION)
+    if version != CONFIG_SCHEMA_VERSION:
+        raise ConfigError(f"{where}: schema_version must be {CONFIG_SCHEMA_VERSION}, got {version!r}")
+    rig_values: dict[str, Any] = {}
+    extra: dict[str, Any] = {}
+    for section, keys in SECTIONS.items():
+        if section not in data:
+            required = [k for k in keys if k not in _OPTIONAL_KEYS]
+            raise ConfigError(f"{where}: missing required section [{section}] (keys {', '.join(required)})")
+        table = data[section]
+        if not isinstance(table, Mapping):
+            raise ConfigError(f"{where}: [{section}] must be a table, got {table!r}")
+        for key in table:
+            if key not in keys:
+                raise ConfigError(f"{where}: unknown key [{section}] {key}; known keys: {', '.join(keys)}")
+        for key in keys:
+            if key not in table:
+                if key in _OPTIONAL_KEYS:
+                    continue
+                raise ConfigError(f"{where}: [{section}] is missing required key {key} ({_DESCRIBE[key]})")
+            value = table[key]
+            if key == "model":
+                extra["friction_model"] = value
+            elif key == "deadzone_fraction":
+                extra["deadzone_fraction"] = _number(where, section, key, value, " (a fraction of Tf)")
+            else:
+                rig_values[key] = _number(where, section, key, value, f" in {RigParams.field_unit(key)}")
+    try:
+        rig = RigParams(**rig_values)
+    except ValueError as exc:
+        msg = str(exc)
+        key = msg.split(" ", 1)[0]
+        section = next((s for s, keys in SECTIONS.items() if key in keys), None)
+        raise ConfigError(f"{where}: [{section}] {msg}" if section else f"{where}: {msg}") from None
+
+    design = data.get("design", {})
+    if not isinstance(design, Mapping):
+        raise ConfigError(f"{where}: [design] must be a table, got {design!r}")
+    for key in design:
+        if key not in ("model", "poles"):
+            raise ConfigError(f"{where}: unknown key [design] {key}; known keys: model, poles")
+    if "model" in design:
+        extra["design_model"] = design["model"]
+    if "poles" in design:
+        extra["poles"] = _poles(where, design["poles"])
+
+    tol = data.get("tolerances", {})
+    if not isinstance(tol, Mapping):
+        raise ConfigError(f"{where}: [tolerances] must be a table, got {tol!r}")
+    known_tol = ("R", "C", "pot", "distribution")
+    for key in tol:
+        if key not in known_tol:
+            raise ConfigError(f"{where}: unknown key [tolerances] {key}; known keys: {', '.join(known_tol)}")
+    try:
+        extra["tolerances"] = Tolerances(**tol)
+    except ValueError as exc:
+        raise ConfigError(f"{where}: [tolerances] {exc}") from None
+
+    circuits = data.get("circuits", {})
+    if not isinstance(circuits, Mapping):
+        raise ConfigError(f"{where}: [circuits] must hold one table per circuit, got {circuits!r}")
+    extra["circuits"] = {name: dict(t) if isinstance(t, Mapping) else t for name, t in circuits.items()}
+    cfg = RigConfig(rig=rig, source=source, **extra)
+    cfg.circuit_designs()  # size the circuits now: a target out of reach is a configuration error
+    return cfg
+
+
+def _poles(where, value) -> tuple:
+    if not isinstance(value, list):
+        raise ConfigError(f"{where}: [design] poles must be a list of 4 numbers or [re, im] pairs, got {value!r}")
+    out = []
+    for p in value:
+        if isinstance(p, list) and len(p) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                       for x in p):
+            out.append(complex(p[0], p[1]))
+        elif isinstance(p, (int, float)) and not isinstance(p, bool):
+            out.append(complex(p))
+        else:
+            raise ConfigError(f"{where}: [design] poles: each pole must be a number or [re, im], got {p!r}")
+    return tuple(out)
+
+
+def config_from_toml(text: str, source: str = "<string>") -> RigConfig:
+    """Parse TOML text into a :class:`RigConfig` (see :func:`config_from_dict`)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source} is not valid TOML: {exc}") from None
+    return config_from_dict(data, source)
+
+
+def read_config(path: str | Path) -> RigConfig:
+    """Read a rig configuration file (TOML)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"--config: cannot read {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path} is not UTF-8 text: {exc}") from None
+    return config_from_toml(text, source=str(path))
+
+
+# -- the CLI helpers ------------------------------------------------------------------------------------
+
+def add_config_argument(parser) -> None:
+    """Add ``--config FILE`` to an argparse (sub-)parser; read it back with :func:`load_config`."""
+    parser.add_argument("--config", metavar="FILE", default=None,
+                        help="rig configuration (TOML; default: the thesis's rig, see 'pendulab config show')")
+
+
+def load_config(args) -> RigConfig:
+    """The configuration named by ``args.config``, or :data:`THESIS_CONFIG` if none was given.
+
+    Raises :class:`ConfigError` (a ``ValueError``: the CLI prints one line, exit status 2).
+    """
+    path = getattr(args, "config", None)
+    return THESIS_CONFIG if path is None else read_config(path)
