@@ -20,6 +20,7 @@ COMMAND_MODULES = (
     "analysis.cmd_size",
     "cosim.cmd_design",
     "cosim.cmd_cosim",
+    "cosim.cmd_montecarlo",
     "cosim.cmd_report",
 )
 
