@@ -1,0 +1,1246 @@
+"""The closed loop: pendulum, analog controller and motor, in three fidelities.
+
+Fidelities (``LoopConfig.fidelity``)
+------------------------------------
+``"ideal"``
+    The thesis's Simulink model (Figures 3-2, 3-4, 6-1, 6-2): the motor torque is u = -K x̂
+    directly, x̂ the state as the sensors report it (pot and tachometer gain errors and noise;
+    beta_dot exact, as full state feedback assumes), then the friction model.
+``"measured"``
+    The analog chain as ngspice measured it (:class:`cosim.measured.MeasuredChain`): the alpha
+    pot and tachometer voltages (Table 4.1), the bridge's measured static map of beta, the
+    differentiator's fitted dynamics as a two-state filter on the bridge's output, the summer's
+    measured gains (the design's -K_sys times the measured over sized-for ratios), the optional
+    dead-zone compensator's measured map (Appendix A.5), the range limit as a relay at the
+    measured trip angles with its divider gain, then the servo amplifier and motor (K_a K_m).
+    For the thesis design it reproduces -K x up to the circuits' real deviations (the bridge
+    slope is about 6 % low, the range limit's divider 9 % low).
+``"spice"``
+    The chain as one ngspice deck in lock step with the plant: :func:`cosim.lockstep.run_spice`
+    (written separately; it reuses the helpers of this module).
+
+Plants (``LoopConfig.model``): ``"thesis"`` is the linear model of eq. (2.66) as simulated in the
+thesis; ``"derived"`` the nonlinear Lagrange plant of :mod:`cosim.plant`. K is placed on the
+chosen model's linearisation at ``poles`` (the thesis's K does not stabilise the derived plant).
+
+Integration
+-----------
+Fixed-step classical RK4 on (alpha, alpha_dot, beta, beta_dot), with the reference, the friction
+and the chain evaluated at every stage. The differentiator's filter (poles at about -95 and
+-353 rad/s) is integrated by the integrating-factor (Lawson) form of RK4, which is exact for its
+own linear dynamics, so its speed does not limit the step. Sensor noise is a zero-mean Gaussian
+sample per sensor drawn at each step and held over it (sample-and-hold at ``dt_s``).
+The default step (``dt_s=None``) is the largest of 10, 5, 2, 1, 0.5, 0.2, 0.1 ms with
+rho h <= 0.5, rho the largest |eigenvalue| of the linearised plant open and closed loop: there
+RK4's factor per step on the fastest mode is within 0.03 % of the exact one (its stability limit
+is rho h = 2.78). For the thesis rig that is 10 ms; the limit-cycle amplitude of Figure 6-2 then
+differs from a 1 ms run by 0.004 %.
+
+A fall is a result: the run ends at the first step where |theta| passes 90 deg
+(``fell_reason="theta"``), the range-limit relay trips in ``measured``/``spice``
+(``"range_limit"``), or the integration blows up (non-finite, |angle| > 100 rad or
+|rate| > 1e4 rad/s: ``"diverged"``).
+
+Examples
+--------
+>>> r = simulate(LoopConfig(deadzone_fraction=0.0, t_end_s=6.0))
+>>> r.fell, abs(r.summary()["alpha_amplitude_deg"]) < 0.01
+(False, True)
+"""
+from __future__ import annotations
+
+import bisect
+import csv
+import dataclasses
+import functools
+import io
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from .design import Design, design_controller, validate_poles
+from .motor import DEADZONE_V_NEG, DEADZONE_V_POS, FRICTION_KINDS, friction_model, velocity_band_for_step
+from .params import THESIS_RIG, RigParams
+from .plant import DerivedPlant, plant_coefficients, _compiled
+from .thesis_model import THESIS_POLES, thesis_linear_model
+
+__all__ = [
+    "FIDELITIES",
+    "LOOP_MODELS",
+    "COSIM_SCHEMA_VERSION",
+    "SquareWave",
+    "FIGURE_3_4_REFERENCE",
+    "LoopConfig",
+    "CosimResult",
+    "BatchResult",
+    "simulate",
+    "simulate_batch",
+    "make_plant",
+    "make_friction",
+    "make_design",
+    "make_chain",
+    "sensor_voltages",
+    "servo_torque",
+    "fall_check",
+    "rk4_step",
+    "auto_step",
+    "DIVERGED_ANGLE_RAD",
+    "DIVERGED_RATE_RAD_S",
+]
+
+FIDELITIES = ("ideal", "measured", "spice")
+LOOP_MODELS = ("thesis", "derived")
+COSIM_SCHEMA_VERSION = 1
+DIVERGED_ANGLE_RAD = 100.0
+DIVERGED_RATE_RAD_S = 1e4
+_STEPS = (0.01, 0.005, 0.002, 0.001, 5e-4, 2e-4, 1e-4)
+_NOISE_CHUNK = 1024
+HALF_PI = 0.5 * math.pi
+
+
+def _finite(name, value, unit, *, positive=False, nonnegative=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a finite number in {unit}, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v) or (positive and v <= 0) or (nonnegative and v < 0):
+        kind = "positive " if positive else "non-negative " if nonnegative else ""
+        raise ValueError(f"{name} must be a {kind}finite number in {unit}, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class SquareWave:
+    """The reference alpha_ref of Figure 3-2/3-4: a square wave subtracted from alpha.
+
+    ``+amplitude_rad`` for the first half of each period, ``-amplitude_rad`` for the second.
+
+    Parameters
+    ----------
+    amplitude_rad : float
+        Amplitude [rad] (``thesis_init.m``'s ``step = 0.0022``).
+    period_s : float
+        Period [s]. The thesis does not give it (Figure 3-4 is a picture); 20 s is a guess that
+        leaves each step time to settle.
+    """
+
+    amplitude_rad: float
+    period_s: float = 20.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "amplitude_rad", _finite("amplitude_rad", self.amplitude_rad, "rad"))
+        object.__setattr__(self, "period_s", _finite("period_s", self.period_s, "s", positive=True))
+
+    def __call__(self, t):
+        """alpha_ref(t) [rad] (t [s], float or array)."""
+        t = np.asarray(t, dtype=float)
+        return np.where(np.mod(t, self.period_s) < 0.5 * self.period_s, self.amplitude_rad, -self.amplitude_rad)
+
+
+FIGURE_3_4_REFERENCE = SquareWave(0.0022, 20.0)
+"""The reference of Figure 3-4: ``thesis_init.m``'s step magnitude 0.0022 rad (period a guess)."""
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """One closed-loop run, validated when built (ValueError naming the field).
+
+    Parameters
+    ----------
+    fidelity : {"ideal", "measured", "spice"}
+        How the controller is modelled (see the module docstring).
+    model : {"thesis", "derived"}
+        The plant: eq. (2.66) linear, or the derived nonlinear one. K is designed on it.
+    friction : {"deadzone", "coulomb", "none"}
+        Motor friction model (:func:`cosim.motor.friction_model`).
+    deadzone_fraction : float
+        Friction level as a fraction of T_f = 0.0306 N m (Table 4.1); 0.01 and 0.1 are
+        Figure 6-2 (a) and (b).
+    x0 : 4 floats
+        Initial state (alpha [rad], alpha_dot [rad/s], beta [rad], beta_dot [rad/s]);
+        Figure 6-1's alpha = 0.02 rad by default.
+    t_end_s : float
+        Run length [s].
+    dt_s : float or None
+        Fixed integration step [s]; None picks one (module docstring).
+    alpha_ref : SquareWave or None
+        Square-wave reference subtracted from alpha (Figure 3-2); None for none.
+    noise_std : 3 floats
+        Sensor noise standard deviations: alpha pot [V], tachometer [V], beta [deg].
+    seed : int
+        Seed of the noise generator (``numpy.random.default_rng``).
+    pot_gain_error, tach_gain_error, beta_pot_gain_error : float
+        Fractional gain errors of the alpha pot, the tachometer and the beta pot (0.05 = +5 %).
+    params : RigParams
+        The rig.
+    poles : 4 complex
+        Closed-loop poles K is placed at [1/s]; the thesis's by default.
+    compensator : bool
+        Include the dead-zone compensator of Appendix A.5 (measured: its measured map; ideal:
+        its ideal map, +0.12 V / -0.08 V preload).
+    characteristics : path, dict or None
+        The analyze JSON for ``measured`` (None: measure now in ngspice, once per process).
+    beta_dot_as_wired : bool
+        ``measured``: connect the differentiator's inverted output as ``circuits/chain.py`` does
+        (see :mod:`cosim.measured`); False (default) undoes the inversion.
+    """
+
+    fidelity: str = "ideal"
+    model: str = "thesis"
+    friction: str = "deadzone"
+    deadzone_fraction: float = 0.01
+    x0: tuple = (0.02, 0.0, 0.0, 0.0)
+    t_end_s: float = 10.0
+    dt_s: float | None = None
+    alpha_ref: SquareWave | None = None
+    noise_std: tuple = (0.0, 0.0, 0.0)
+    seed: int = 0
+    pot_gain_error: float = 0.0
+    tach_gain_error: float = 0.0
+    beta_pot_gain_error: float = 0.0
+    params: RigParams = THESIS_RIG
+    poles: tuple = THESIS_POLES
+    compensator: bool = False
+    characteristics: Any = None
+    beta_dot_as_wired: bool = False
+
+    def __post_init__(self):
+        for name, choices in (("fidelity", FIDELITIES), ("model", LOOP_MODELS), ("friction", FRICTION_KINDS)):
+            v = getattr(self, name)
+            if v not in choices:
+                raise ValueError(f"{name} must be one of {', '.join(choices)}, got {v!r}")
+        fr = _finite("deadzone_fraction", self.deadzone_fraction, "(fraction of T_f)", nonnegative=True)
+        object.__setattr__(self, "deadzone_fraction", fr)
+        try:
+            x0 = tuple(float(v) for v in self.x0)
+        except (TypeError, ValueError):
+            raise ValueError(f"x0 must be 4 numbers (alpha rad, alpha_dot rad/s, beta rad, beta_dot rad/s), "
+                             f"got {self.x0!r}") from None
+        if len(x0) != 4 or not all(math.isfinite(v) for v in x0):
+            raise ValueError(f"x0 must be 4 finite numbers (alpha rad, alpha_dot rad/s, beta rad, beta_dot rad/s), "
+                             f"got {self.x0!r}")
+        object.__setattr__(self, "x0", x0)
+        object.__setattr__(self, "t_end_s", _finite("t_end_s", self.t_end_s, "s", positive=True))
+        if self.dt_s is not None:
+            dt = _finite("dt_s", self.dt_s, "s", positive=True)
+            if dt > self.t_end_s:
+                raise ValueError(f"dt_s must not exceed t_end_s ({self.t_end_s} s), got {dt}")
+            object.__setattr__(self, "dt_s", dt)
+        if self.alpha_ref is not None and not isinstance(self.alpha_ref, SquareWave):
+            raise ValueError(f"alpha_ref must be a SquareWave or None, got {self.alpha_ref!r}")
+        try:
+            ns = tuple(float(v) for v in self.noise_std)
+        except (TypeError, ValueError):
+            raise ValueError(f"noise_std must be 3 numbers (alpha pot V, tachometer V, beta deg), "
+                             f"got {self.noise_std!r}") from None
+        if len(ns) != 3 or not all(math.isfinite(v) and v >= 0 for v in ns):
+            raise ValueError(f"noise_std must be 3 non-negative finite numbers (alpha pot V, tachometer V, "
+                             f"beta deg), got {self.noise_std!r}")
+        object.__setattr__(self, "noise_std", ns)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
+        object.__setattr__(self, "seed", int(self.seed))
+        for name in ("pot_gain_error", "tach_gain_error", "beta_pot_gain_error"):
+            v = _finite(name, getattr(self, name), "(fraction)")
+            if v <= -1:
+                raise ValueError(f"{name} must be a fraction above -1 (0.05 = +5 %), got {v}")
+            object.__setattr__(self, name, v)
+        if not isinstance(self.params, RigParams):
+            raise ValueError(f"params must be a RigParams, got {self.params!r}")
+        p = validate_poles(self.poles)
+        object.__setattr__(self, "poles", tuple(complex(z) for z in p))
+        for name in ("compensator", "beta_dot_as_wired"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        ch = self.characteristics
+        if ch is not None and not isinstance(ch, (str, Path, Mapping)):
+            raise ValueError(f"characteristics must be a path, a dict of the analyze JSON or None, got {ch!r}")
+
+    def replace(self, **changes) -> "LoopConfig":
+        """A copy with fields changed (validated); unknown names rejected, listing the known."""
+        known = {f.name for f in dataclasses.fields(self)}
+        unknown = sorted(set(changes) - known)
+        if unknown:
+            raise ValueError(f"unknown LoopConfig field(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        """JSON-ready form (the characteristics as their path, or ``"dict"``/``null``)."""
+        ch = self.characteristics
+        return {
+            "fidelity": self.fidelity, "model": self.model, "friction": self.friction,
+            "deadzone_fraction": self.deadzone_fraction, "x0": list(self.x0), "t_end_s": self.t_end_s,
+            "dt_s": self.dt_s,
+            "alpha_ref": None if self.alpha_ref is None else
+            {"amplitude_rad": self.alpha_ref.amplitude_rad, "period_s": self.alpha_ref.period_s},
+            "noise_std": list(self.noise_std), "seed": self.seed,
+            "pot_gain_error": self.pot_gain_error, "tach_gain_error": self.tach_gain_error,
+            "beta_pot_gain_error": self.beta_pot_gain_error,
+            "params": dataclasses.asdict(self.params),
+            "poles": [[z.real, z.imag] for z in self.poles],
+            "compensator": self.compensator,
+            "characteristics": None if ch is None else (str(ch) if isinstance(ch, (str, Path)) else "dict"),
+            "beta_dot_as_wired": self.beta_dot_as_wired,
+        }
+
+
+# -- helpers shared with the lock-step loop -----------------------------------------------------
+
+@functools.lru_cache(maxsize=4096)
+def _design(model: str, params: RigParams, poles: tuple) -> Design:
+    return design_controller(model, poles=list(poles), params=params, summer=False)
+
+
+def make_design(config: LoopConfig) -> Design:
+    """The state feedback for ``config``: K placed on its model's linearisation at its poles."""
+    return _design(config.model, config.params, tuple(config.poles))
+
+
+def make_plant(config: LoopConfig):
+    """The plant of ``config``: an object with ``rhs(x, T)`` (x shape (..., 4), T [N m])."""
+    if config.model == "thesis":
+        return thesis_linear_model(config.params)
+    return DerivedPlant(config.params)
+
+
+def _coulomb_options(config: LoopConfig) -> dict:
+    h = config.dt_s if config.dt_s is not None else auto_step([config])
+    tf = config.deadzone_fraction * config.params.Tf
+    band = max(1e-3, velocity_band_for_step(h, config.params, torque_max=max(tf, 0.05), static=max(tf, 1e-12)))
+    return {"velocity_band": band, "settle_time": max(0.01, 4 * h)}
+
+
+def make_friction(config: LoopConfig):
+    """The friction model of ``config`` (:func:`cosim.motor.friction_model`).
+
+    For ``"coulomb"`` the stick band is widened to what the fixed step needs
+    (:func:`cosim.motor.velocity_band_for_step`) and the settle time is at least 4 steps.
+    """
+    if config.friction == "coulomb":
+        return friction_model("coulomb", config.deadzone_fraction, config.params, **_coulomb_options(config))
+    return friction_model(config.friction, config.deadzone_fraction, config.params)
+
+
+_CHAINS: dict = {}
+
+
+def make_chain(config: LoopConfig):
+    """The :class:`cosim.measured.MeasuredChain` of ``config.characteristics`` (cached per source)."""
+    from .measured import MeasuredChain
+
+    src = config.characteristics
+    if isinstance(src, (str, Path)):
+        p = Path(src)
+        try:
+            key = ("path", str(p.resolve()), p.stat().st_mtime_ns)
+        except OSError as exc:
+            raise OSError(f"characteristics: cannot read {src}: {exc.strerror or exc}") from None
+    else:
+        key = ("obj", id(src))
+    chain = _CHAINS.get(key)
+    if chain is None or (key[0] == "obj" and chain[0] is not src):
+        _CHAINS[key] = (src, MeasuredChain.load(src))
+        if len(_CHAINS) > 32:
+            _CHAINS.pop(next(iter(_CHAINS)))
+    return _CHAINS[key][1]
+
+
+def sensor_voltages(config: LoopConfig, x, t, rng=None) -> dict:
+    """What the sensors put out at state ``x`` and time ``t`` [s].
+
+    Parameters
+    ----------
+    config : LoopConfig
+    x : array_like, shape (..., 4)
+        State [alpha, alpha_dot, beta, beta_dot] [rad, rad/s].
+    t : float
+        Time [s], for the reference.
+    rng : numpy.random.Generator, optional
+        Draws the noise: three standard normals (alpha pot, tachometer, beta) per call when any
+        ``noise_std`` is non-zero, in that order, as :func:`simulate` does at each step.
+
+    Returns
+    -------
+    dict
+        ``alpha_v``: K_p (1 + e_p) alpha - K_p alpha_ref(t) + noise [V] (the reference enters as
+        an offset voltage on the alpha pot signal, Figure 3-2); ``tach_v``: K_t (1 + e_t)
+        alpha_dot + noise [V]; ``beta_deg``: beta (1 + e_b) in degrees + noise, the bridge's input.
+    """
+    x = np.asarray(x, dtype=float)
+    p = config.params
+    n = np.zeros(3)
+    if rng is not None and any(config.noise_std):
+        n = np.asarray(config.noise_std) * rng.standard_normal(3)
+    ref = 0.0 if config.alpha_ref is None else float(config.alpha_ref(t))
+    return {
+        "alpha_v": p.Kp * (1 + config.pot_gain_error) * x[..., 0] - p.Kp * ref + n[0],
+        "tach_v": p.Kt * (1 + config.tach_gain_error) * x[..., 1] + n[1],
+        "beta_deg": np.degrees((1 + config.beta_pot_gain_error) * x[..., 2]) + n[2],
+    }
+
+
+def servo_torque(config: LoopConfig, v_servo):
+    """Motor torque demanded [N m] for servo-amplifier input ``v_servo`` [V]: K_a K_m v (Table 4.1)."""
+    return config.params.Ka * config.params.Km * np.asarray(v_servo, dtype=float)
+
+
+def fall_check(x) -> str | None:
+    """``"diverged"`` (non-finite or absurd state), ``"theta"`` (|alpha + beta| > 90 deg) or None."""
+    x = np.asarray(x, dtype=float)
+    if not np.all(np.isfinite(x)) or np.any(np.abs(x[..., [0, 2]]) > DIVERGED_ANGLE_RAD) or \
+            np.any(np.abs(x[..., [1, 3]]) > DIVERGED_RATE_RAD_S):
+        return "diverged"
+    if np.any(np.abs(x[..., 0] + x[..., 2]) > HALF_PI):
+        return "theta"
+    return None
+
+
+def rk4_step(f, x, T, h):
+    """One classical RK4 step of x_dot = f(x, T) with the torque ``T`` held over the step [s]."""
+    x = np.asarray(x, dtype=float)
+    k1 = f(x, T)
+    k2 = f(x + 0.5 * h * k1, T)
+    k3 = f(x + 0.5 * h * k2, T)
+    k4 = f(x + h * k3, T)
+    return x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def _linear_AB(config: LoopConfig):
+    if config.model == "thesis":
+        m = thesis_linear_model(config.params)
+    else:
+        m = make_design(config)
+    return np.asarray(m.A), np.asarray(m.B)
+
+
+def auto_step(configs: Sequence[LoopConfig]) -> float:
+    """The default step [s] for a set of runs (module docstring): the smallest over them.
+
+    ``ideal``: rho h <= 0.5, rho the largest |eigenvalue| of the plant's linearisation open and
+    closed loop. ``measured``: rho h <= 0.25 with rho also over the six-state linearised chain
+    and plant (:meth:`cosim.measured.MeasuredChain.closed_loop_matrix`): the differentiator
+    closed through the plant has modes near -340 and -145 rad/s, and the loop's slow mode is so
+    weakly damped that it amplifies integration error (0.5 ms for the thesis's rig).
+    """
+    rho, limit = 0.0, 0.5
+    for c in configs:
+        d = make_design(c)
+        A, B = np.asarray(d.A), np.asarray(d.B)
+        rho = max(rho, float(np.max(np.abs(np.linalg.eigvals(A)))),
+                  float(np.max(np.abs(np.linalg.eigvals(A - np.outer(B, d.K))))))
+        if c.fidelity == "measured":
+            M = make_chain(c).closed_loop_matrix(A, B, d.kz_sys, c.params, c.beta_dot_as_wired)
+            rho = max(rho, float(np.max(np.abs(np.linalg.eigvals(M)))))
+            limit = 0.25
+    for h in _STEPS:
+        if rho * h <= limit:
+            return h
+    return _STEPS[-1]
+
+
+# -- results ---------------------------------------------------------------------------------------
+
+def _second_half(t):
+    return t >= 0.5 * t[-1] if t.size else np.zeros(0, bool)
+
+
+def _summary(t, x, torque, fell, fell_reason, dt, config) -> dict:
+    alpha = np.degrees(x[:, 0])
+    theta = np.degrees(x[:, 0] + x[:, 2])
+    half = _second_half(t)
+    a_amp = float(np.max(np.abs(alpha[half]))) if half.any() else float("nan")
+    th_amp = float(np.max(np.abs(theta[half]))) if half.any() else float("nan")
+    peak = float(np.max(np.abs(torque))) if torque.size else 0.0
+    ref = 0.0 if config.alpha_ref is None else abs(config.alpha_ref.amplitude_rad)
+    size = max(abs(alpha[0]), abs(theta[0]), math.degrees(ref)) if alpha.size else 0.0
+    band = float(max(0.02 * size, 0.01))
+    outside = np.nonzero((np.abs(alpha) > band) | (np.abs(theta) > band))[0]
+    settling = None
+    if not fell:
+        if outside.size == 0:
+            settling = 0.0
+        elif outside[-1] + 1 < t.size and t[outside[-1] + 1] <= 0.9 * t[-1]:
+            settling = float(t[outside[-1] + 1])
+    freq = None
+    a2 = x[half, 0]
+    if a2.size > 2:
+        up = np.nonzero((a2[:-1] < 0) & (a2[1:] >= 0))[0]
+        if up.size >= 2 and settling is None:
+            th = t[half]
+            tc = th[up] - a2[up] * (th[up + 1] - th[up]) / (a2[up + 1] - a2[up])
+            freq = float((up.size - 1) / (tc[-1] - tc[0]))
+    return {
+        "alpha_amplitude_deg": a_amp,
+        "theta_amplitude_deg": th_amp,
+        "beta_amplitude_deg": float(np.max(np.abs(np.degrees(x[half, 2])))) if half.any() else float("nan"),
+        "peak_torque_nm": peak,
+        "fell": bool(fell),
+        "fell_reason": fell_reason,
+        "fall_time_s": float(t[-1]) if fell else None,
+        "settling_time_s": settling,
+        "settling_band_deg": band,
+        "alpha_frequency_hz": freq,
+        "t_end_s": float(t[-1]) if t.size else 0.0,
+        "dt_s": dt,
+    }
+
+
+def _atomic_write_text(path, text: str):
+    from analysis.jsonio import atomic_write_bytes
+
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def _jsonable(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {k: _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, np.generic):
+        return _jsonable(v.item())
+    return v
+
+
+CSV_COLUMNS = ("t_s", "alpha_rad", "alpha_dot_rad_s", "beta_rad", "beta_dot_rad_s", "theta_rad",
+               "torque_nm", "torque_net_nm", "servo_v")
+
+
+@dataclass(frozen=True, eq=False)
+class CosimResult:
+    """One closed-loop run.
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Sample times [s] (every integration step; the run ends at a fall).
+    x : numpy.ndarray, shape (N, 4)
+        State [alpha, alpha_dot, beta, beta_dot] [rad, rad/s].
+    torque_nm : numpy.ndarray, shape (N,)
+        Motor torque demanded (before friction) [N m].
+    torque_net_nm : numpy.ndarray, shape (N,)
+        Torque on the base after friction [N m].
+    servo_v : numpy.ndarray, shape (N,)
+        Servo-amplifier input [V] (``ideal``: the equivalent u / (K_a K_m)).
+    fell : bool
+    fell_reason : {"theta", "range_limit", "diverged", None}
+    config : LoopConfig
+    dt_s : float
+        The step used [s].
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    torque_nm: np.ndarray
+    torque_net_nm: np.ndarray
+    servo_v: np.ndarray
+    fell: bool
+    fell_reason: str | None
+    config: LoopConfig
+    dt_s: float = float("nan")
+    schema_version: int = field(default=COSIM_SCHEMA_VERSION, init=False)
+
+    @classmethod
+    def from_arrays(cls, config, t, x, torque_nm, torque_net_nm, servo_v, fell, fell_reason, dt_s=None):
+        """Build from arrays (as the lock-step loop does), checking shapes and the fall fields."""
+        if not isinstance(config, LoopConfig):
+            raise ValueError(f"config must be a LoopConfig, got {config!r}")
+        t = np.asarray(t, dtype=float).reshape(-1)
+        x = np.asarray(x, dtype=float)
+        if x.shape != (t.size, 4):
+            raise ValueError(f"x must have shape ({t.size}, 4) to match t, got {x.shape}")
+        arrs = []
+        for name, v in (("torque_nm", torque_nm), ("torque_net_nm", torque_net_nm), ("servo_v", servo_v)):
+            a = np.asarray(v, dtype=float).reshape(-1)
+            if a.shape != t.shape:
+                raise ValueError(f"{name} must have {t.size} samples to match t, got {a.size}")
+            arrs.append(a)
+        if fell_reason not in (None, "theta", "range_limit", "diverged"):
+            raise ValueError(f"fell_reason must be 'theta', 'range_limit', 'diverged' or None, got {fell_reason!r}")
+        if bool(fell) != (fell_reason is not None):
+            raise ValueError(f"fell ({fell!r}) and fell_reason ({fell_reason!r}) disagree")
+        if dt_s is None:
+            dt_s = float(np.median(np.diff(t))) if t.size > 1 else float("nan")
+        for a in (t, x, *arrs):
+            a.setflags(write=False)
+        return cls(t, x, arrs[0], arrs[1], arrs[2], bool(fell), fell_reason, config, float(dt_s))
+
+    @property
+    def theta(self) -> np.ndarray:
+        """Pendulum angle from vertical, alpha + beta [rad]."""
+        return self.x[:, 0] + self.x[:, 2]
+
+    def summary(self) -> dict:
+        """Figures of the run.
+
+        Keys: ``alpha_amplitude_deg`` and ``theta_amplitude_deg`` (largest |value| over the
+        second half of the run), ``beta_amplitude_deg``, ``peak_torque_nm`` (largest |torque
+        demanded|), ``fell``, ``fell_reason``, ``fall_time_s``, ``settling_time_s``,
+        ``settling_band_deg``, ``alpha_frequency_hz`` (from alpha's upward zero crossings over
+        the second half; None with fewer than two), ``t_end_s``, ``dt_s``.
+
+        Settling: the band is 2 % of the disturbance (the largest of |alpha0|, |theta0| and the
+        reference's amplitude), at least 0.01 deg, on both |alpha| and |theta| (degrees), about
+        zero; ``settling_time_s`` is the time after which both stay in
+        it to the end, or None when the run fell or last left the band in its final 10 %
+        (a sustained oscillation never settles).
+        """
+        return _summary(self.t, self.x, self.torque_nm, self.fell, self.fell_reason, self.dt_s, self.config)
+
+    def to_dict(self, series: bool = False) -> dict:
+        """JSON-ready: schema version, summary, config (and the time series with ``series``)."""
+        d = {"schema_version": self.schema_version, **self.summary(), "config": self.config.to_dict()}
+        if series:
+            d["series"] = {"t_s": self.t.tolist(), "x": self.x.tolist(), "torque_nm": self.torque_nm.tolist(),
+                           "torque_net_nm": self.torque_net_nm.tolist(), "servo_v": self.servo_v.tolist()}
+        return _jsonable(d)
+
+    def to_json(self, path=None, series: bool = False) -> str:
+        """The JSON text; written atomically to ``path`` if given."""
+        text = json.dumps(self.to_dict(series), indent=2) + "\n"
+        if path is not None:
+            _atomic_write_text(path, text)
+        return text
+
+    def to_csv(self, path=None) -> str:
+        """The time series as CSV (:data:`CSV_COLUMNS`), written atomically to ``path`` if given."""
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(CSV_COLUMNS)
+        cols = np.column_stack([self.t, self.x, self.theta, self.torque_nm, self.torque_net_nm, self.servo_v])
+        for row in cols:
+            w.writerow([f"{v:.9g}" for v in row])
+        text = buf.getvalue()
+        if path is not None:
+            _atomic_write_text(path, text)
+        return text
+
+    def plot(self, **kwargs):
+        """Figure 6-1 style plot; see :func:`cosim.cosim_plots.plot_cosim`."""
+        from .cosim_plots import plot_cosim
+
+        return plot_cosim(self, **kwargs)
+
+    def animate(self, path, **kwargs):
+        """Animation on the arcing base; see :func:`cosim.cosim_plots.animate_cosim`."""
+        from .cosim_plots import animate_cosim
+
+        return animate_cosim(self, path, **kwargs)
+
+
+@dataclass(frozen=True, eq=False)
+class BatchResult:
+    """Many runs integrated together (variants on a leading axis).
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (N,)
+    x : numpy.ndarray, shape (n, N, 4)
+        States; a fallen variant is frozen at its fall (samples after ``end_index`` repeat it).
+    torque_nm, torque_net_nm, servo_v : numpy.ndarray, shape (n, N)
+    end_index : numpy.ndarray of int, shape (n,)
+        Index of each variant's last sample.
+    fell_reason : list of (str or None)
+    configs : tuple of LoopConfig
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    torque_nm: np.ndarray
+    torque_net_nm: np.ndarray
+    servo_v: np.ndarray
+    end_index: np.ndarray
+    fell_reason: list
+    configs: tuple
+    dt_s: float
+
+    def __len__(self):
+        return len(self.configs)
+
+    @property
+    def fell(self) -> np.ndarray:
+        return np.array([r is not None for r in self.fell_reason])
+
+    def result(self, i: int) -> CosimResult:
+        """Variant ``i`` as a :class:`CosimResult`, ending at its fall."""
+        e = int(self.end_index[i]) + 1
+        return CosimResult.from_arrays(self.configs[i], self.t[:e], self.x[i, :e], self.torque_nm[i, :e],
+                                       self.torque_net_nm[i, :e], self.servo_v[i, :e],
+                                       self.fell_reason[i] is not None, self.fell_reason[i], self.dt_s)
+
+    def results(self) -> list[CosimResult]:
+        return [self.result(i) for i in range(len(self))]
+
+    def summaries(self) -> list[dict]:
+        return [self.result(i).summary() for i in range(len(self))]
+
+    def amplitudes_deg(self) -> np.ndarray:
+        """alpha amplitude [deg] per variant (largest |alpha| over the second half of its run)."""
+        return np.array([s["alpha_amplitude_deg"] for s in self.summaries()])
+
+
+# -- the kernel ------------------------------------------------------------------------------------
+
+class _ScalarOps:
+    """Plain-float operations for a single run (no array temporaries)."""
+
+    @staticmethod
+    def clip(x, lo, hi):
+        return lo if x < lo else (hi if x > hi else x)
+
+    @staticmethod
+    def where(c, a, b):
+        return a if c else b
+
+    @staticmethod
+    def table(xs, ys):
+        xs, ys = list(map(float, xs)), list(map(float, ys))
+        n = len(xs)
+        br = bisect.bisect_right
+        x0, xn, y0, yn = xs[0], xs[-1], ys[0], ys[-1]
+
+        def f(x):
+            if x <= x0:
+                return y0
+            if x >= xn:
+                return yn
+            i = br(xs, x)
+            xa, xb = xs[i - 1], xs[i]
+            ya = ys[i - 1]
+            return ya + (ys[i] - ya) * (x - xa) / (xb - xa)
+
+        return f
+
+
+class _ArrayOps:
+    """numpy operations for a batch (one value per variant)."""
+
+    @staticmethod
+    def clip(x, lo, hi):
+        return np.minimum(np.maximum(x, lo), hi)
+
+    where = staticmethod(np.where)
+
+    @staticmethod
+    def table(xs, ys):
+        xs, ys = np.asarray(xs, float), np.asarray(ys, float)
+        return lambda x: np.interp(x, xs, ys)
+
+
+def _collapse(values):
+    """A float if all variants agree, else an array of shape (n,)."""
+    arr = np.asarray(values, dtype=float)
+    if arr.size == 1 or np.all(arr == arr.flat[0]):
+        return float(arr.flat[0])
+    return arr
+
+
+_SHARED = ("fidelity", "model", "friction", "t_end_s", "compensator", "beta_dot_as_wired")
+
+
+def _plan(configs: Sequence[LoopConfig], scalar: bool):
+    """Everything the kernel needs, floats (or per-variant arrays where the variants differ)."""
+    c0 = configs[0]
+    for name in _SHARED:
+        vals = {getattr(c, name) for c in configs}
+        if len(vals) > 1:
+            raise ValueError(f"a batch's runs must share {name}, got {sorted(map(str, vals))}")
+    if c0.fidelity == "measured":
+        ids = {id(c.characteristics) for c in configs}
+        if len(ids) > 1:
+            raise ValueError("a batch's measured runs must share one characteristics source")
+    dts = {c.dt_s for c in configs}
+    if len(dts) > 1:
+        raise ValueError(f"a batch's runs must share dt_s, got {sorted(map(str, dts))}")
+    h = c0.dt_s if c0.dt_s is not None else auto_step(configs)
+    col = (lambda v: float(v[0])) if scalar else _collapse
+    P: dict[str, Any] = {"h": h, "n": len(configs)}
+    params = [c.params for c in configs]
+    P["KaKm"] = col([p.Ka * p.Km for p in params])
+    P["Kp"] = col([p.Kp for p in params])
+    P["Kt"] = col([p.Kt for p in params])
+    P["kpe"] = col([1 + c.pot_gain_error for c in configs])
+    P["kte"] = col([1 + c.tach_gain_error for c in configs])
+    P["kbe"] = col([1 + c.beta_pot_gain_error for c in configs])
+    designs = [make_design(c) for c in configs]
+    K = np.array([d.K for d in designs])
+    for i in range(4):
+        P[f"K{i}"] = col(K[:, i])
+    refs = [c.alpha_ref for c in configs]
+    if all(r is None for r in refs):
+        P["ref"] = None
+    else:
+        P["ref"] = (col([0.0 if r is None else r.amplitude_rad for r in refs]),
+                    col([1.0 if r is None else r.period_s for r in refs]))
+    # plant
+    if c0.model == "thesis":
+        mats = [thesis_linear_model(p) for p in params]
+        A = np.array([m.A for m in mats])
+        B = np.array([m.B for m in mats])
+        P["lin"] = {f"A{i}{j}": col(A[:, i, j]) for i in (1, 3) for j in range(4)}
+        P["lin"].update({"B1": col(B[:, 1]), "B3": col(B[:, 3])})
+        P["accel"] = None
+    else:
+        fns = _compiled(True)
+        if scalar:
+            coef = plant_coefficients(params[0])
+            fn = fns.accel_math
+        else:
+            coef = tuple(_collapse(v) for v in plant_coefficients(params))
+            fn = fns.accel_np
+        P["accel"] = (fn, coef)
+        P["lin"] = None
+    # friction
+    fr = [make_friction(c) for c in configs]
+    P["friction"] = c0.friction
+    if c0.friction == "deadzone":
+        P["thp"] = col([f.threshold_pos for f in fr])
+        P["thn"] = col([f.threshold_neg for f in fr])
+    elif c0.friction == "coulomb":
+        for k in ("kinetic_pos", "kinetic_neg", "static_pos", "static_neg", "velocity_band", "settle_time"):
+            P[k] = col([getattr(f, k) for f in fr])
+    # noise
+    P["noise"] = any(any(c.noise_std) for c in configs)
+    P["noise_std"] = np.array([c.noise_std for c in configs])
+    P["seeds"] = [c.seed for c in configs]
+    # chain
+    P["fidelity"] = c0.fidelity
+    P["compensator"] = c0.compensator
+    if c0.fidelity == "measured":
+        from .measured import MeasuredChain
+
+        chain = make_chain(c0)
+        if not isinstance(chain, MeasuredChain):  # pragma: no cover
+            raise RuntimeError("measured chain could not be built")
+        g = np.array([chain.servo_gains(d.kz_sys, c0.beta_dot_as_wired) for d in designs])
+        for i in range(4):
+            P[f"g{i}"] = col(g[:, i])
+        P["chain"] = chain
+        w1, w2, kd = chain.w1_rad_s, chain.w2_rad_s, chain.kd_s
+        F = np.array([[0.0, 1.0], [-w1 * w2, -(w1 + w2)]])
+        from scipy.linalg import expm
+
+        P["E"] = expm(F * h / 2).tolist()
+        P["E2"] = expm(F * h).tolist()
+        P["w1w2"], P["w1pw2"] = w1 * w2, w1 + w2
+        P["gd"] = -kd * w1 * w2
+        P["trip_pos_v"], P["trip_neg_v"] = chain.trip_pos_v, chain.trip_neg_v
+        P["enabled"] = chain.enabled_gain
+        P["rail"] = chain.rail_v
+    else:
+        P["chain"] = None
+    return P
+
+
+def _make_stage(P, ops):
+    """stage(t, a, ad, b, bd, z2, na, nt, nb) -> (add, bdd, v_bridge, T, T_net, v_servo)."""
+    clip, where = ops.clip, ops.where
+    K0, K1, K2, K3 = P["K0"], P["K1"], P["K2"], P["K3"]
+    KaKm, Kp, Kt = P["KaKm"], P["Kp"], P["Kt"]
+    kpe, kte, kbe = P["kpe"], P["kte"], P["kbe"]
+    deg = 180.0 / math.pi
+    rad = math.pi / 180.0
+    ref = P["ref"]
+    if ref is not None:
+        r_amp, r_per = ref
+        r_half = r_per * 0.5 if not isinstance(r_per, np.ndarray) else r_per * 0.5
+
+        def reference(t):
+            return where((t % r_per) < r_half, r_amp, -r_amp)
+    else:
+        reference = None
+
+    if P["lin"] is not None:
+        L = P["lin"]
+        A10, A11, A12, A13 = L["A10"], L["A11"], L["A12"], L["A13"]
+        A30, A31, A32, A33 = L["A30"], L["A31"], L["A32"], L["A33"]
+        B1, B3 = L["B1"], L["B3"]
+
+        def accel(a, ad, b, bd, T):
+            return (A10 * a + A11 * ad + A12 * b + A13 * bd + B1 * T,
+                    A30 * a + A31 * ad + A32 * b + A33 * bd + B3 * T)
+    else:
+        fn, coef = P["accel"]
+
+        def accel(a, ad, b, bd, T):
+            return fn(a, ad, b, bd, T, *coef)
+
+    fric = P["friction"]
+    if fric == "deadzone":
+        thp, thn = P["thp"], P["thn"]
+        mthn = -thn
+    elif fric == "coulomb":
+        kpos, kneg = P["kinetic_pos"], P["kinetic_neg"]
+        spos, sneg = P["static_pos"], P["static_neg"]
+        band, settle = P["velocity_band"], P["settle_time"]
+
+    comp = P["compensator"]
+    measured = P["fidelity"] == "measured"
+    if measured:
+        chain = P["chain"]
+        bridge = ops.table(chain.bridge_beta_deg, chain.bridge_v)
+        dzmap = ops.table(chain.deadzone_v_in, chain.deadzone_v_out) if comp else None
+        g0, g1, g2, g3 = P["g0"], P["g1"], P["g2"], P["g3"]
+        gd, enabled, rail = P["gd"], P["enabled"], P["rail"]
+        mrail = -rail
+    else:
+        cp = KaKm * DEADZONE_V_POS
+        cn = KaKm * DEADZONE_V_NEG
+
+    def stage(t, a, ad, b, bd, z2, na, nt, nb):
+        r = reference(t) if reference is not None else 0.0
+        if measured:
+            va = Kp * kpe * a + na - Kp * r
+            vt = Kt * kte * ad + nt
+            vb = bridge(deg * kbe * b + nb)
+            s = g0 * va + g1 * vt + g2 * vb + g3 * (gd * z2)
+            s = clip(s, mrail, rail)
+            if comp:
+                s = dzmap(s)
+            vs = enabled * s
+            T = KaKm * vs
+        else:
+            vb = 0.0
+            T = -(K0 * (kpe * a + na / Kp - r) + K1 * (kte * ad + nt / Kt) + K2 * (kbe * b + rad * nb) + K3 * bd)
+            if comp:
+                T = T + where(T > 0, cp, where(T < 0, cn, 0.0))
+            vs = T / KaKm
+        if fric == "deadzone":
+            Tn = T - clip(T, mthn, thp)
+        elif fric == "coulomb":
+            add0, bdd0 = accel(a, ad, b, bd, 0.0 * T)
+            add1, bdd1 = accel(a, ad, b, bd, 0.0 * T + 1.0)
+            f1 = add1 - add0
+            t_stick = (-ad / settle - add0) / f1
+            held = T + clip(t_stick - T, -spos, sneg)
+            sliding = T - where(ad > 0, kpos, -kneg)
+            Tn = where(abs(ad) < band, held, sliding)
+            return add0 + f1 * Tn, bdd0 + (bdd1 - bdd0) * Tn, vb, T, Tn, vs
+        else:
+            Tn = T
+        add, bdd = accel(a, ad, b, bd, Tn)
+        return add, bdd, vb, T, Tn, vs
+
+    return stage
+
+
+def _noise_source(P, scalar: bool):
+    """Yields per-step noise (na, nt, nb): per-variant generators, drawn in chunks of rows."""
+    if not P["noise"]:
+        while True:
+            yield 0.0, 0.0, 0.0
+    gens = [np.random.default_rng(s) for s in P["seeds"]]
+    std = P["noise_std"]
+    while True:
+        chunk = np.stack([g.standard_normal((_NOISE_CHUNK, 3)) for g in gens]) * std[:, None, :]
+        if scalar:
+            for row in chunk[0].tolist():
+                yield row[0], row[1], row[2]
+        else:
+            for j in range(_NOISE_CHUNK):
+                yield chunk[:, j, 0], chunk[:, j, 1], chunk[:, j, 2]
+
+
+def _initial_filter(P, x0s, ops, scalar):
+    """Differentiator state in steady state with the initial beta and beta_dot (a ramp)."""
+    chain = P["chain"]
+    bt, bv = chain.bridge_beta_deg, chain.bridge_v
+    deg = 180.0 / math.pi
+    kbe = P["kbe"]
+    b0 = np.asarray(x0s[:, 2]) * deg * kbe
+    bd0 = np.asarray(x0s[:, 3]) * deg * kbe
+    v0 = np.interp(b0, bt, bv)
+    slope = (np.interp(b0 + 1e-3, bt, bv) - np.interp(b0 - 1e-3, bt, bv)) / 2e-3
+    r = slope * bd0
+    w, s = P["w1w2"], P["w1pw2"]
+    z1 = v0 / w - r * s / w**2
+    z2 = r / w
+    if scalar:
+        return float(z1[0]), float(z2[0])
+    return z1, z2
+
+
+def _run(configs: Sequence[LoopConfig]):
+    configs = list(configs)
+    scalar = len(configs) == 1
+    ops = _ScalarOps if scalar else _ArrayOps
+    P = _plan(configs, scalar)
+    stage = _make_stage(P, ops)
+    h = P["h"]
+    n_steps = int(math.ceil(configs[0].t_end_s / h - 1e-9))
+    x0s = np.array([c.x0 for c in configs])
+    measured = P["fidelity"] == "measured"
+    noise = _noise_source(P, scalar)
+    h2, h6 = 0.5 * h, h / 6.0
+    if measured:
+        (e11, e12), (e21, e22) = P["E"]
+        (E11, E12), (E21, E22) = P["E2"]
+        z1, z2 = _initial_filter(P, x0s, ops, scalar)
+        tpv, tnv = P["trip_pos_v"], P["trip_neg_v"]
+        Kp, kpe = P["Kp"], P["kpe"]
+    else:
+        z1 = z2 = 0.0
+    if scalar:
+        return _run_scalar(configs[0], P, stage, noise, n_steps, h, h2, h6, measured, z1, z2, locals())
+    return _run_array(configs, P, stage, noise, n_steps, h, h2, h6, measured, z1, z2, locals())
+
+
+def _run_scalar(config, P, stage, noise, n_steps, h, h2, h6, measured, z1, z2, L):
+    a, ad, b, bd = config.x0
+    xs, Ts, Tns, vss = [], [], [], []
+    if measured:
+        e11, e12, e21, e22 = L["e11"], L["e12"], L["e21"], L["e22"]
+        E11, E12, E21, E22 = L["E11"], L["E12"], L["E21"], L["E22"]
+        tpv, tnv, Kpk = L["tpv"], L["tnv"], L["Kp"] * L["kpe"]
+    else:
+        e11 = e12 = e21 = e22 = E11 = E12 = E21 = E22 = 0.0
+    pi2, big_a, big_r = HALF_PI, DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S
+    na, nt, nb = next(noise)
+    reason = _scalar_fall(a, ad, b, bd, pi2, big_a, big_r)
+    if reason is None and measured:
+        v = Kpk * a + na
+        if v > tpv or v < tnv:
+            reason = "range_limit"
+    i = 0
+    q2 = q3 = q4 = 0.0
+    while True:
+        t = i * h
+        k1b, k1d, v1, T, Tn, vs = stage(t, a, ad, b, bd, z2, na, nt, nb)
+        xs.append((a, ad, b, bd))
+        Ts.append(T)
+        Tns.append(Tn)
+        vss.append(vs)
+        if reason is not None or i == n_steps:
+            break
+        th = t + h2
+        ad2, bd2 = ad + h2 * k1b, bd + h2 * k1d
+        if measured:
+            # Lawson RK4 on the filter z' = F z + (0, v): e = exp(F h/2), E = exp(F h)
+            q2 = e21 * z1 + e22 * (z2 + h2 * v1)
+        k2b, k2d, v2, _, _, _ = stage(th, a + h2 * ad, ad2, b + h2 * bd, bd2, q2, na, nt, nb)
+        ad3, bd3 = ad + h2 * k2b, bd + h2 * k2d
+        if measured:
+            q3 = e21 * z1 + e22 * z2 + h2 * v2
+        k3b, k3d, v3, _, _, _ = stage(th, a + h2 * ad2, ad3, b + h2 * bd2, bd3, q3, na, nt, nb)
+        ad4, bd4 = ad + h * k3b, bd + h * k3d
+        if measured:
+            q4 = E21 * z1 + E22 * z2 + h * v3 * e22
+        k4b, k4d, v4, _, _, _ = stage(t + h, a + h * ad3, ad4, b + h * bd3, bd4, q4, na, nt, nb)
+        if measured:
+            z1, z2 = (E11 * z1 + E12 * z2 + h6 * (v1 * E12 + 2 * (v2 + v3) * e12),
+                      E21 * z1 + E22 * z2 + h6 * (v1 * E22 + 2 * (v2 + v3) * e22 + v4))
+        a = a + h6 * (ad + 2 * ad2 + 2 * ad3 + ad4)
+        b = b + h6 * (bd + 2 * bd2 + 2 * bd3 + bd4)
+        ad = ad + h6 * (k1b + 2 * k2b + 2 * k3b + k4b)
+        bd = bd + h6 * (k1d + 2 * k2d + 2 * k3d + k4d)
+        i += 1
+        na, nt, nb = next(noise)
+        reason = _scalar_fall(a, ad, b, bd, pi2, big_a, big_r)
+        if reason is None and measured:
+            v = Kpk * a + na
+            if v > tpv or v < tnv:
+                reason = "range_limit"
+    t_arr = np.arange(len(xs)) * h
+    return CosimResult.from_arrays(config, t_arr, np.array(xs), Ts, Tns, vss, reason is not None, reason, h)
+
+
+def _scalar_fall(a, ad, b, bd, pi2, big_a, big_r):
+    if not (abs(a) < big_a and abs(b) < big_a and abs(ad) < big_r and abs(bd) < big_r):
+        return "diverged"  # NaN fails every comparison
+    if abs(a + b) > pi2:
+        return "theta"
+    return None
+
+
+def _array_fall(a, ad, b, bd, measured, L, na):
+    with np.errstate(invalid="ignore"):
+        div = ~((np.abs(a) < DIVERGED_ANGLE_RAD) & (np.abs(b) < DIVERGED_ANGLE_RAD)
+                & (np.abs(ad) < DIVERGED_RATE_RAD_S) & (np.abs(bd) < DIVERGED_RATE_RAD_S))
+        th = np.abs(a + b) > HALF_PI
+        if measured:
+            v = L["Kp"] * L["kpe"] * a + na
+            rl = (v > L["tpv"]) | (v < L["tnv"])
+        else:
+            rl = np.zeros_like(div)
+    # codes: 0 none, 1 theta, 2 range_limit, 3 diverged (divergence first, then theta, then relay)
+    return np.where(div, 3, np.where(th, 1, np.where(rl, 2, 0)))
+
+
+_REASONS = {0: None, 1: "theta", 2: "range_limit", 3: "diverged"}
+
+
+def _run_array(configs, P, stage, noise, n_steps, h, h2, h6, measured, z1, z2, L):
+    n = len(configs)
+    x0 = np.array([c.x0 for c in configs])
+    a, ad, b, bd = (x0[:, k].copy() for k in range(4))
+    if measured:
+        e11, e12, e21, e22 = L["e11"], L["e12"], L["e21"], L["e22"]
+        E11, E12, E21, E22 = L["E11"], L["E12"], L["E21"], L["E22"]
+        z1, z2 = np.asarray(z1, float) * np.ones(n), np.asarray(z2, float) * np.ones(n)
+    X = np.empty((n, n_steps + 1, 4))
+    TT = np.empty((n, n_steps + 1))
+    TN = np.empty((n, n_steps + 1))
+    VS = np.empty((n, n_steps + 1))
+    end = np.full(n, n_steps, dtype=int)
+    codes = np.zeros(n, dtype=int)
+    na, nt, nb = next(noise)
+    na = na * np.ones(n) if np.ndim(na) == 0 else na
+    c0 = _array_fall(a, ad, b, bd, measured, L, na)
+    active = c0 == 0
+    codes[~active] = c0[~active]
+    end[~active] = 0
+    ones = np.ones(n)
+    last = n_steps
+    for i in range(n_steps + 1):
+        t = i * h
+        k1b, k1d, v1, T, Tn, vs = stage(t, a, ad, b, bd, z2, na, nt, nb)
+        X[:, i, 0], X[:, i, 1], X[:, i, 2], X[:, i, 3] = a, ad, b, bd
+        TT[:, i], TN[:, i], VS[:, i] = T * ones, Tn * ones, vs * ones
+        if i == n_steps or not active.any():
+            last = i
+            break
+        th = t + h2
+        ad2, bd2 = ad + h2 * k1b, bd + h2 * k1d
+        if measured:
+            q2 = e21 * z1 + e22 * (z2 + h2 * v1)
+        else:
+            q2 = 0.0
+        k2b, k2d, v2, _, _, _ = stage(th, a + h2 * ad, ad2, b + h2 * bd, bd2, q2, na, nt, nb)
+        ad3, bd3 = ad + h2 * k2b, bd + h2 * k2d
+        q3 = (e21 * z1 + e22 * z2 + h2 * v2) if measured else 0.0
+        k3b, k3d, v3, _, _, _ = stage(th, a + h2 * ad2, ad3, b + h2 * bd2, bd3, q3, na, nt, nb)
+        ad4, bd4 = ad + h * k3b, bd + h * k3d
+        q4 = (E21 * z1 + E22 * z2 + h * v3 * e22) if measured else 0.0
+        k4b, k4d, v4, _, _, _ = stage(t + h, a + h * ad3, ad4, b + h * bd3, bd4, q4, na, nt, nb)
+        na_, ad_ = a + h6 * (ad + 2 * ad2 + 2 * ad3 + ad4), ad + h6 * (k1b + 2 * k2b + 2 * k3b + k4b)
+        nb_, bd_ = b + h6 * (bd + 2 * bd2 + 2 * bd3 + bd4), bd + h6 * (k1d + 2 * k2d + 2 * k3d + k4d)
+        a = np.where(active, na_, a)
+        ad = np.where(active, ad_, ad)
+        b = np.where(active, nb_, b)
+        bd = np.where(active, bd_, bd)
+        if measured:
+            nz1 = E11 * z1 + E12 * z2 + h6 * (v1 * E12 + 2 * (v2 + v3) * e12)
+            nz2 = E21 * z1 + E22 * z2 + h6 * (v1 * E22 + 2 * (v2 + v3) * e22 + v4)
+            z1 = np.where(active, nz1, z1)
+            z2 = np.where(active, nz2, z2)
+        na, nt, nb = next(noise)
+        nav = na * ones if np.ndim(na) == 0 else na
+        c = _array_fall(a, ad, b, bd, measured, L, nav)
+        newly = active & (c != 0)
+        if newly.any():
+            codes[newly] = c[newly]
+            end[newly] = i + 1
+            active = active & ~newly
+    # the variants still running end at the last sample
+    end = np.where(codes == 0, last, end)
+    t_arr = np.arange(last + 1) * h
+    return BatchResult(t_arr, X[:, :last + 1], TT[:, :last + 1], TN[:, :last + 1], VS[:, :last + 1], end,
+                       [_REASONS[int(k)] for k in codes], tuple(configs), h)
+
+
+# -- entry points ----------------------------------------------------------------------------------
+
+def simulate(config: LoopConfig) -> CosimResult:
+    """Run one closed loop (any fidelity).
+
+    Parameters
+    ----------
+    config : LoopConfig
+
+    Returns
+    -------
+    CosimResult
+
+    Raises
+    ------
+    ValueError
+        Bad configuration (also from the measured characteristics).
+    RuntimeError
+        ``spice`` when :mod:`cosim.lockstep` is not available, or ngspice fails.
+    """
+    if not isinstance(config, LoopConfig):
+        raise ValueError(f"config must be a LoopConfig, got {config!r}")
+    if config.fidelity == "spice":
+        try:
+            from .lockstep import run_spice
+        except ImportError as exc:
+            raise RuntimeError(f"the spice fidelity needs cosim.lockstep (the ngspice lock-step loop), "
+                               f"which is not available: {exc}") from None
+        return run_spice(config)
+    return _run([config])
+
+
+def simulate_batch(configs, **variants) -> BatchResult:
+    """Run many variants of the ``ideal`` or ``measured`` loop at once.
+
+    Parameters
+    ----------
+    configs : LoopConfig or sequence of LoopConfig
+        The runs; or one config with ``variants``.
+    **variants
+        Per-variant values of LoopConfig fields, each a sequence of the same length n
+        (``deadzone_fraction=np.linspace(0, 0.1, 50)``, ``seed=range(1000)``,
+        ``params=[...]``, ``poles=[...]``, ``x0=array (n, 4)``). Fields not given are shared.
+
+    Returns
+    -------
+    BatchResult
+        Variants on the leading axis; each fallen variant frozen at its fall.
+
+    Raises
+    ------
+    ValueError
+        Empty batch, variants of different lengths, an unknown field, fields that must be
+        shared (fidelity, model, friction, t_end_s, dt_s, compensator) differing, or ``spice``.
+
+    Examples
+    --------
+    >>> b = simulate_batch(LoopConfig(t_end_s=4.0), deadzone_fraction=[0.01, 0.02])
+    >>> b.x.shape[0], bool(b.amplitudes_deg()[1] > b.amplitudes_deg()[0])
+    (2, True)
+    """
+    if isinstance(configs, LoopConfig):
+        base = configs
+        if not variants:
+            cfgs = [base]
+        else:
+            lengths = {}
+            for k, v in variants.items():
+                try:
+                    lengths[k] = len(v)
+                except TypeError:
+                    raise ValueError(f"variant {k} must be a sequence (one value per variant), got {v!r}") from None
+            if len(set(lengths.values())) != 1:
+                raise ValueError(f"variants must have one length, got {lengths}")
+            n = next(iter(lengths.values()))
+            cfgs = []
+            for i in range(n):
+                ch = {}
+                for k, v in variants.items():
+                    val = v[i]
+                    if isinstance(val, np.ndarray):
+                        val = tuple(val.tolist())
+                    elif isinstance(val, np.generic):
+                        val = val.item()
+                    ch[k] = val
+                cfgs.append(base.replace(**ch))
+    else:
+        if variants:
+            raise ValueError("give variants only with a single base LoopConfig")
+        cfgs = list(configs)
+        if not all(isinstance(c, LoopConfig) for c in cfgs):
+            raise ValueError("configs must be LoopConfig objects")
+    if not cfgs:
+        raise ValueError("a batch needs at least one run")
+    if cfgs[0].fidelity == "spice":
+        raise ValueError("simulate_batch runs the ideal and measured fidelities; spice runs one at a time")
+    if len(cfgs) == 1:
+        r = _run(cfgs)
+        e = len(r.t) - 1
+        return BatchResult(r.t, r.x[None], r.torque_nm[None], r.torque_net_nm[None], r.servo_v[None],
+                           np.array([e]), [r.fell_reason], (cfgs[0],), r.dt_s)
+    return _run(cfgs)
