@@ -4,14 +4,17 @@ For each sample every circuit's parts are drawn within their tolerances, every c
 measured in ngspice (:func:`analysis.characteristics.measure`, one run per circuit), and from
 the measured characteristics come the gains the loop really has::
 
-    K_realised_i = -Ka Km g_i s_i                              (u = -K x, Appendix B.3 inverted)
+    K_realised_i = -Ka Km e g_i s_i                            (u = -K x, Appendix B.3 inverted)
 
-with g_i the summer's measured gain on input i and s_i the sensor chain's gain: Kp for alpha,
-Kt for alpha_dot (neither is a circuit), the bridge's measured slope [V/rad] for beta, and that
-slope times the differentiator's fitted kd_s for beta_dot. The closed-loop poles eig(A - B K)
-on the thesis's (eq. 2.66) and the derived linear model give the stability yield, and a batched
-closed-loop simulation with the configuration's dead zone (1 % of T_f, Figure 6-2(a)) gives the
-distribution of the alpha limit-cycle amplitude.
+with g_i the summer's measured gain on input i, e the range limit's measured gain into the
+servo input (its series resistor against the amplifier's input resistance), and s_i the sensor
+chain's gain: Kp for alpha, Kt for alpha_dot (neither is a circuit), the bridge's measured slope
+[V/rad] for beta, and that slope times the differentiator's fitted kd_s for beta_dot (its
+inversion taken as undone, as Appendix B.3 intends). The closed-loop poles eig(A - B K) on the
+thesis's (eq. 2.66) and the derived linear model give the stability yield, and the batched
+co-simulation (:mod:`cosim.loop`, fidelity ``measured``: each sample's own
+measured circuits) with the configuration's dead zone (1 % of T_f, Figure 6-2(a)) gives the
+distribution of the alpha amplitude.
 
 Which parts vary (by the field metadata of each design, ``dataclasses.fields(design)``):
 
@@ -73,7 +76,7 @@ __all__ = [
     "corner_specs",
     "evaluate_sample",
     "realised_gains",
-    "alpha_amplitudes",
+    "CosimSpec",
     "parse_tolerances",
     "TerminalProgress",
     "MONTECARLO_SCHEMA_VERSION",
@@ -139,6 +142,7 @@ class SampleSpec:
     designs: dict | None
     deviations: dict          # "circuit.part" -> relative deviation
     error: str | None = None
+    cosim: Any = None         # CosimSpec: run the closed loop on the measured circuits too
 
 
 def _spec(index, kind, label, nominal, parts, devs) -> SampleSpec:
@@ -211,6 +215,10 @@ class SampleOutcome:
     deviations: dict
     figures: dict             # circuit -> {figure: float}
     attempts: int = 1
+    alpha_amplitude_deg: float = float("nan")
+    fell: bool = False
+    fell_reason: str | None = None
+    cosim_error: str | None = None
 
     def flat(self) -> dict:
         """``"circuit.figure" -> float`` (NaN where a figure is missing)."""
@@ -251,6 +259,7 @@ def evaluate_sample(spec: SampleSpec, runner, cancelled: threading.Event | None 
     between circuits.
     """
     from analysis.characteristics import measure
+    from analysis.jsonio import SCHEMA_VERSION, to_jsonable
     from analysis.runner import WorkerCrash
 
     if spec.designs is None:
@@ -258,14 +267,20 @@ def evaluate_sample(spec: SampleSpec, runner, cancelled: threading.Event | None 
     attempts = 0
     while True:
         attempts += 1
-        figures, current = {}, None
+        figures, chars, current = {}, {"schema_version": SCHEMA_VERSION}, None
         try:
             for name, design in spec.designs.items():
                 current = name
                 if cancelled is not None and cancelled.is_set():
                     raise _Cancelled("the batch was interrupted")
-                figures[name] = _scalars(name, measure(name, design, runner).figures)
-            return SampleOutcome(spec.index, spec.kind, spec.label, True, None, spec.deviations, figures, attempts)
+                ch = measure(name, design, runner)
+                figures[name] = _scalars(name, ch.figures)
+                chars[name] = to_jsonable(ch.to_dict())
+            out = SampleOutcome(spec.index, spec.kind, spec.label, True, None, spec.deviations, figures,
+                                attempts)
+            if spec.cosim is not None:
+                out = dataclasses.replace(out, **spec.cosim.run(chars))
+            return out
         except WorkerCrash as exc:
             if attempts < 2 and not (cancelled is not None and cancelled.is_set()):
                 continue
@@ -368,7 +383,7 @@ def _run_dask(specs, address, timeout_s, recycle_after, progress) -> list[Sample
                                          key=f"pendulab-mc-{token}-{k}", pure=False))
         index = {f.key: k for k, f in enumerate(futures)}
         done = failed = 0
-        for fut in as_completed(futures):
+        for fut in as_completed(futures, loop=client.loop):
             out = fut.result()
             results[index[fut.key]] = out
             done += 1
@@ -392,7 +407,11 @@ def _sensor_design(rig) -> np.ndarray:
 def realised_gains(outcome: SampleOutcome, rig) -> np.ndarray:
     """K_realised [N m/rad, N m s/rad, N m/rad, N m s/rad] from one sample's measured figures.
 
-    NaN for a failed sample.
+    -Ka Km e g_i s_i, with e the range limit's measured gain into the servo input (its series
+    resistor against the amplifier's input resistance), g_i the summer's measured gains and s_i
+    the sensor chain (module docstring). The differentiator's inversion is taken as undone before
+    the summer, as Appendix B.3 intends (``cosim.measured.MeasuredChain.effective_K`` with
+    ``as_wired=False``). NaN for a failed sample.
     """
     if not outcome.ok:
         return np.full(4, np.nan)
@@ -400,7 +419,8 @@ def realised_gains(outcome: SampleOutcome, rig) -> np.ndarray:
     g = np.array([f["summer"][f"gain_{s}"] for s in STATES])
     bridge_v_per_rad = f["bridge"]["gain_v_per_deg"] * 180.0 / math.pi
     sensor = np.array([rig.Kp, rig.Kt, bridge_v_per_rad, bridge_v_per_rad * f["differentiator"]["kd_s"]])
-    return -rig.Ka * rig.Km * g * sensor
+    enabled = f["range_limit"]["enabled_gain_v_per_v"]  # its series resistor into the servo input
+    return -rig.Ka * rig.Km * enabled * g * sensor
 
 
 def _poles(K: np.ndarray, model: str, rig) -> np.ndarray:
@@ -415,49 +435,89 @@ def _poles(K: np.ndarray, model: str, rig) -> np.ndarray:
     return out
 
 
-def alpha_amplitudes(K: np.ndarray, config: RigConfig = THESIS_CONFIG, t_end_s: float = 20.0,
-                     dt_s: float = 1e-3, x0=(0.02, 0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
-    """Alpha's limit-cycle amplitude [deg] for each row of gains ``K`` (shape (n, 4)).
+COSIM_T_END_S = 20.0  # [s] long enough for Figure 6-2's limit cycle to settle
 
-    The closed loop u = -K x on the configuration's linear model, the motor torque through the
-    configuration's friction model (``deadzone_fraction`` of T_f), from alpha = 0.02 rad
-    (Figure 6-1's initial condition), for ``t_end_s``; the amplitude is max |alpha| over the
-    second half. Returns ``(amplitude_deg, diverged)``; a run whose |alpha| passes 90 deg is
-    diverged (amplitude inf). Rows with non-finite gains give NaN.
+
+@dataclass(frozen=True)
+class CosimSpec:
+    """The closed loop each sample runs on its own measured circuits (:mod:`cosim.loop`).
+
+    Fidelity ``"measured"``: the sample's bridge map, differentiator fit, summer gains, range
+    limit and servo divider, on the configuration's plant and friction (``deadzone_fraction`` of
+    T_f), from alpha = 0.02 rad (Figure 6-1), for ``loop.t_end_s``. The amplitude is max |alpha|
+    over the second half of the run (up to a fall).
+
+    ``summer_targets`` are the gains the loop's design asks of the summer (-K_sys): the measured
+    gains are handed to the loop as ratios to them, so that a sample's part drift is seen (the
+    analysis's own comparison rows hold the perturbed parts' gains, which would hide it).
     """
-    # ADAPTER (cosim.loop): the batched co-simulation ``cosim.loop.simulate_batch`` is being
-    # written beside this module; until it is importable this integrates the same loop here
-    # (fixed-step RK4 over the batch). Replace the body below by a call to simulate_batch
-    # returning CosimResult.summary()["alpha_amplitude_deg"] per variant once it lands.
+
+    loop: Any                 # cosim.loop.LoopConfig
+    summer_targets: tuple
+
+    @classmethod
+    def for_config(cls, config: RigConfig, t_end_s: float = COSIM_T_END_S) -> "CosimSpec":
+        from .loop import LoopConfig
+
+        base = LoopConfig(fidelity="measured", model=config.design_model, friction=config.friction_model,
+                          deadzone_fraction=config.deadzone_fraction, params=config.rig, poles=config.poles,
+                          t_end_s=t_end_s)
+        return cls(base, tuple(-float(k) for k in config.design.kz_sys))
+
+    def describe(self) -> str:
+        c = self.loop
+        return (f"cosim.loop.simulate per sample, fidelity measured, {c.model} plant, {c.friction} "
+                f"{100 * c.deadzone_fraction:g} % of Tf, {c.t_end_s:g} s from alpha = {c.x0[0]:g} rad")
+
+    def run(self, characteristics: dict) -> dict:
+        """SampleOutcome fields: alpha_amplitude_deg, fell, fell_reason (or cosim_error)."""
+        from .loop import simulate
+
+        chars = dict(characteristics)
+        summer = dict(chars["summer"])
+        names = [f"gain_{s}" for s in STATES]
+        summer["comparisons"] = [dict(row, target=self.summer_targets[names.index(row["quantity"])])
+                                 if row.get("quantity") in names else row for row in summer.get("comparisons", [])]
+        chars["summer"] = summer
+        try:
+            r = simulate(self.loop.replace(characteristics=chars))
+        except Exception as exc:  # noqa: BLE001 - the measurement stands; the loop could not run
+            return {"cosim_error": _first_line(exc)}
+        return {"alpha_amplitude_deg": float(r.summary()["alpha_amplitude_deg"]), "fell": bool(r.fell),
+                "fell_reason": r.fell_reason}
+
+
+def _fallback_amplitudes(outcomes: Sequence[SampleOutcome], config: RigConfig,
+                         t_end_s: float = COSIM_T_END_S) -> tuple[list, str]:
+    """ADAPTER for a tree without :mod:`cosim.loop`: u = -K_realised x on the linear model."""
+    ok = [i for i, o in enumerate(outcomes) if o.ok]
+    K = np.array([realised_gains(outcomes[i], config.rig) for i in ok]).reshape(-1, 4)
+    a, dv = _linear_amplitudes(K, config, t_end_s)
+    out = list(outcomes)
+    for j, i in enumerate(ok):
+        out[i] = dataclasses.replace(out[i], alpha_amplitude_deg=float(a[j]), fell=bool(dv[j]),
+                                     fell_reason="diverged" if dv[j] else None)
+    return out, (f"linear {config.design_model} model with K_realised (RK4, 1 ms), {t_end_s:g} s "
+                 f"from alpha = 0.02 rad")
+
+
+def _linear_amplitudes(K, config, t_end_s, dt_s=1e-3, x0=(0.02, 0.0, 0.0, 0.0)):
+    """Fallback: u = -K x on the linear model, friction on the torque, RK4; (amplitude, diverged)."""
     from .design import linear_model
     from .motor import friction_model
 
-    K = np.asarray(K, dtype=float).reshape(-1, 4)
-    n = K.shape[0]
-    amp = np.full(n, np.nan)
-    diverged = np.zeros(n, dtype=bool)
-    ok = np.all(np.isfinite(K), axis=1)
-    if not ok.any():
-        return amp, diverged
-    try:
-        from . import loop as _loop  # noqa: F401
-    except ImportError:
-        _loop = None
     lin = linear_model(config.design_model, config.rig)
     fric = friction_model(config.friction_model, config.deadzone_fraction, config.rig)
-    Kb = K[ok]
     A, B = lin.A, lin.B
-    x = np.tile(np.asarray(x0, dtype=float), (Kb.shape[0], 1))
-    alive = np.ones(Kb.shape[0], dtype=bool)
-    peak = np.zeros(Kb.shape[0])
+    x = np.tile(np.asarray(x0, dtype=float), (K.shape[0], 1))
+    alive = np.ones(K.shape[0], dtype=bool)
+    peak = np.zeros(K.shape[0])
     steps = int(round(t_end_s / dt_s))
 
     def f(x):
-        u = -np.einsum("ij,ij->i", Kb, x)
-        t = fric.net_torque(u, x, lin)
-        return x @ A.T + t[:, None] * B[None, :]
+        u = -np.einsum("ij,ij->i", K, x)
+        return x @ A.T + fric.net_torque(u, x, lin)[:, None] * B[None, :]
 
-    limit = math.pi / 2
     for k in range(steps):
         k1 = f(x)
         k2 = f(x + 0.5 * dt_s * k1)
@@ -465,16 +525,12 @@ def alpha_amplitudes(K: np.ndarray, config: RigConfig = THESIS_CONFIG, t_end_s: 
         k4 = f(x + dt_s * k3)
         x = np.where(alive[:, None], x + dt_s / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4), x)
         a = np.abs(x[:, 0])
-        blown = alive & ~(a < limit)
-        if blown.any():
-            alive &= ~blown
-            x[blown] = 0.0
+        blown = alive & ~(a < math.pi / 2)
+        alive &= ~blown
+        x[blown] = 0.0
         if k >= steps // 2:
             peak = np.maximum(peak, np.where(alive, a, 0.0))
-    res = np.where(alive, np.degrees(peak), np.inf)
-    amp[ok] = res
-    diverged[ok] = ~alive
-    return amp, diverged
+    return np.where(alive, np.degrees(peak), np.inf), ~alive
 
 
 # -- the result ------------------------------------------------------------------------------------
@@ -524,8 +580,8 @@ class MonteCarloResult:
         In index order.
     K_design : numpy.ndarray, shape (4,)
         The designed gain row (u = -K x).
-    alpha_amplitude_deg, alpha_diverged : dict
-        ``"nominal"``, ``"random"``, ``"corner"`` -> arrays (one per outcome).
+    cosim_method : str
+        How the alpha amplitudes were computed ("" if they were not).
     """
 
     config: RigConfig
@@ -537,8 +593,7 @@ class MonteCarloResult:
     samples: tuple
     corners: tuple
     K_design: np.ndarray
-    alpha_amplitude_deg: dict = field(default_factory=dict)
-    alpha_diverged: dict = field(default_factory=dict)
+    cosim_method: str = ""
     schema_version: int = field(default=MONTECARLO_SCHEMA_VERSION, init=False)
 
     # -- arrays ------------------------------------------------------------------------------------
@@ -564,6 +619,14 @@ class MonteCarloResult:
     def values(self, quantity: str, kind: str = "random") -> np.ndarray:
         """One measured figure across the outcomes of ``kind`` (NaN where failed)."""
         return np.array([o.flat().get(quantity, np.nan) for o in self.outcomes(kind)], dtype=float)
+
+    def alpha_amplitude(self, kind: str = "random") -> np.ndarray:
+        """Alpha amplitude in the co-simulation [deg] (NaN where not run or failed)."""
+        return np.array([o.alpha_amplitude_deg for o in self.outcomes(kind)], dtype=float)
+
+    def fell(self, kind: str = "random") -> np.ndarray:
+        """True where the co-simulated loop fell (range limit, |theta| > 90 deg, divergence)."""
+        return np.array([o.fell for o in self.outcomes(kind)], dtype=bool)
 
     def K_realised(self, kind: str = "random") -> np.ndarray:
         """Realised gains, shape (n, 4) (NaN rows for failed samples)."""
@@ -598,14 +661,12 @@ class MonteCarloResult:
         rows = [("ngspice runs succeeded", n - self.n_failed, n)]
         for model in MODELS:
             rows.append((f"closed loop stable, {model} model", int(self.stable(model).sum()), ok))
-        amp = self.alpha_amplitude_deg.get("random", np.full(n, np.nan))
+        amp = self.alpha_amplitude("random")
         frac = self.config.deadzone_fraction
-        limit = self.nominal.figures.get("range_limit", {}).get("trip_pos_deg", 45.0) if self.nominal.ok else 45.0
-        fin = np.isfinite(amp)
+        up = np.isfinite(amp) & ~self.fell("random")
+        rows.append((f"did not fall, dead zone {100 * frac:g} % of Tf", int(np.sum(up)), ok))
         rows.append((f"alpha amplitude < {SMALL_AMPLITUDE_DEG:g} deg, dead zone {100 * frac:g} % of Tf",
-                     int(np.sum(fin & (amp < SMALL_AMPLITUDE_DEG))), ok))
-        rows.append((f"alpha amplitude < range limit ({limit:.3g} deg), dead zone {100 * frac:g} % of Tf",
-                     int(np.sum(fin & (amp < limit))), ok))
+                     int(np.sum(up & (amp < SMALL_AMPLITUDE_DEG))), ok))
         out = []
         for criterion, k, of in rows:
             lo, hi = _wilson(k, of)
@@ -619,14 +680,14 @@ class MonteCarloResult:
         for kind in ("nominal", "corner"):
             ratio = self.K_ratio(kind)
             mt, md = self.max_real_pole("thesis", kind), self.max_real_pole("derived", kind)
-            amp = self.alpha_amplitude_deg.get(kind, np.full(len(ratio), np.nan))
-            for o, r, a, b, c in zip(self.outcomes(kind), ratio, mt, md, amp):
+            amp, fell = self.alpha_amplitude(kind), self.fell(kind)
+            for o, r, a, b, c, fl in zip(self.outcomes(kind), ratio, mt, md, amp, fell):
                 rows.append({"label": o.label, "ok": o.ok, "error": o.error,
                              "K_ratio": {s: float(x) for s, x in zip(STATES, r)},
                              "max_real_pole_thesis": float(a), "max_real_pole_derived": float(b),
                              "stable_thesis": bool(np.isfinite(a) and a < 0),
                              "stable_derived": bool(np.isfinite(b) and b < 0),
-                             "alpha_amplitude_deg": float(c)})
+                             "alpha_amplitude_deg": float(c), "fell": bool(fl)})
         return rows
 
     def statistics(self) -> dict:
@@ -639,9 +700,8 @@ class MonteCarloResult:
         for model in MODELS:
             out[f"max_real_pole.{model}"] = {**_stats(self.max_real_pole(model)),
                                              "nominal": float(self.max_real_pole(model, "nominal")[0])}
-        amp = self.alpha_amplitude_deg.get("random", np.full(self.n_samples, np.nan))
-        out["alpha_amplitude_deg"] = {**_stats(amp),
-                                      "nominal": float(self.alpha_amplitude_deg.get("nominal", [np.nan])[0])}
+        out["alpha_amplitude_deg"] = {**_stats(self.alpha_amplitude("random")),
+                                      "nominal": float(self.alpha_amplitude("nominal")[0])}
         for q in self.quantities():
             out[q] = {**_stats(self.values(q)), "nominal": float(self.values(q, "nominal")[0])}
         return out
@@ -652,22 +712,21 @@ class MonteCarloResult:
                 "samples": [{"index": s.index, "error": s.error} for s in self.samples if not s.ok]}
 
     # -- JSON, text, files -----------------------------------------------------------------------------
-    def _outcome_dict(self, o: SampleOutcome, K, K_ratio, poles_t, poles_d, amp, div) -> dict:
+    def _outcome_dict(self, o: SampleOutcome, K, K_ratio, poles_t, poles_d) -> dict:
         return {"index": o.index, "kind": o.kind, "label": o.label, "ok": o.ok, "error": o.error,
                 "deviations": o.deviations, "figures": o.figures,
                 "K_realised": K.tolist(), "K_ratio": K_ratio.tolist(),
                 "poles": {"thesis": [_cplx(z) for z in poles_t], "derived": [_cplx(z) for z in poles_d]},
                 "stable": {"thesis": bool(np.all(np.isfinite(poles_t)) and poles_t.real.max() < 0),
                            "derived": bool(np.all(np.isfinite(poles_d)) and poles_d.real.max() < 0)},
-                "alpha_amplitude_deg": float(amp), "alpha_diverged": bool(div)}
+                "alpha_amplitude_deg": o.alpha_amplitude_deg, "fell": o.fell, "fell_reason": o.fell_reason,
+                "cosim_error": o.cosim_error}
 
     def _outcomes_dicts(self, kind: str) -> list[dict]:
         outs = self.outcomes(kind)
         K, R = self.K_realised(kind), self.K_ratio(kind)
         pt, pd = self.poles("thesis", kind), self.poles("derived", kind)
-        amp = self.alpha_amplitude_deg.get(kind, np.full(len(outs), np.nan))
-        div = self.alpha_diverged.get(kind, np.zeros(len(outs), dtype=bool))
-        return [self._outcome_dict(o, *row) for o, *row in zip(outs, K, R, pt, pd, amp, div)]
+        return [self._outcome_dict(o, *row) for o, *row in zip(outs, K, R, pt, pd)]
 
     def to_dict(self) -> dict:
         """The JSON form (schema_version 1): settings, parts, every outcome, statistics, yield."""
@@ -684,6 +743,7 @@ class MonteCarloResult:
             "parts": [{"circuit": c, "part": p, "class": k, "tolerance": self.tolerances.of(k),
                        "nominal": float(getattr(self.config.circuit_designs()[c], p))} for c, p, k in self.parts],
             "K_design": self.K_design.tolist(),
+            "cosim_method": self.cosim_method,
             "kz_sys": system_gains(self.K_design, self.config.rig).tolist(),
             "sensor_gains_design": _sensor_design(self.config.rig).tolist(),
             "yield": self.yield_table(),
@@ -727,7 +787,7 @@ class MonteCarloResult:
                 continue
             lines.append(f"  {row['label']:<18} " + " ".join(f"{row['K_ratio'][s]:>9.4f}" for s in STATES)
                          + f" {row['max_real_pole_thesis']:>9.3f} {row['max_real_pole_derived']:>9.3f}"
-                         + f" {row['alpha_amplitude_deg']:>8.3g}")
+                         + f" {row['alpha_amplitude_deg']:>8.3g}" + (" fell" if row["fell"] else ""))
         fails = self.failures()["samples"]
         if fails:
             lines += ["", f"failed samples ({len(fails)}):"]
@@ -840,27 +900,27 @@ def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: 
     specs += randoms
     if corners:
         specs += corner_specs(nominal_designs, tolerances)
+    cosim_spec, method = None, ""
+    if cosim:
+        try:
+            cosim_spec = CosimSpec.for_config(config)
+        except ImportError:  # ADAPTER: no cosim.loop in this tree (see _fallback_amplitudes)
+            cosim_spec = None
+        else:
+            method = cosim_spec.describe()
+            specs = [dataclasses.replace(s, cosim=cosim_spec) for s in specs]
     if dask is not None:
         outs = _run_dask(specs, dask, timeout_s, recycle_after, progress)
     else:
         outs = _run_threads(specs, int(workers), runners, timeout_s, recycle_after, progress)
+    if cosim and cosim_spec is None:
+        outs, method = _fallback_amplitudes(outs, config)
     nominal, rest = outs[0], outs[1:]
     rand = tuple(rest[:len(randoms)])
     corn = tuple(rest[len(randoms):])
     result = MonteCarloResult(config=config, seed=int(seed), n_samples=int(samples), tolerances=tolerances,
                               parts=parts, nominal=nominal, samples=rand, corners=corn,
-                              K_design=np.asarray(config.design.K, dtype=float))
-    if cosim:
-        amps, divs = {}, {}
-        groups = {"nominal": result.K_realised("nominal"), "random": result.K_realised("random"),
-                  "corner": result.K_realised("corner")}
-        allK = np.vstack([g for g in groups.values() if g.size])
-        a, dv = alpha_amplitudes(allK, config)
-        k = 0
-        for name, g in groups.items():
-            amps[name], divs[name] = a[k:k + len(g)], dv[k:k + len(g)]
-            k += len(g)
-        result = dataclasses.replace(result, alpha_amplitude_deg=amps, alpha_diverged=divs)
+                              K_design=np.asarray(config.design.K, dtype=float), cosim_method=method)
     return result
 
 

@@ -23,8 +23,7 @@ HISTOGRAM_PANELS = (
     ("K_beta_dot realised / designed", "ratio", lambda r, k: r.K_ratio(k)[:, 3]),
     ("max Re(pole), thesis model", "1/s", lambda r, k: r.max_real_pole("thesis", k)),
     ("max Re(pole), derived model", "1/s", lambda r, k: r.max_real_pole("derived", k)),
-    ("alpha amplitude (dead zone)", "deg",
-     lambda r, k: np.asarray(r.alpha_amplitude_deg.get(k, np.full(len(r.outcomes(k)), np.nan)), float)),
+    ("alpha amplitude (dead zone)", "deg", lambda r, k: r.alpha_amplitude(k)),
     ("bridge slope", "V/deg", lambda r, k: r.values("bridge.gain_v_per_deg", k)),
     ("differentiator kd", "s", lambda r, k: r.values("differentiator.kd_s", k)),
 )
@@ -68,9 +67,9 @@ def plot_histograms(result, bins: int = 30) -> Figure:
         if title.startswith("max Re"):
             ax.axvline(0.0, color="tab:red", lw=1.0)
         if title.startswith("alpha amplitude"):
-            div = np.asarray(result.alpha_diverged.get("random", []), dtype=bool)
-            if div.size:
-                ax.text(0.98, 0.95, f"diverged: {int(div.sum())} of {div.size}", transform=ax.transAxes,
+            fell = result.fell("random")
+            if fell.size:
+                ax.text(0.98, 0.95, f"fell: {int(fell.sum())} of {fell.size}", transform=ax.transAxes,
                         ha="right", va="top", fontsize=8)
     axes[0].legend(fontsize=7)
     t = result.tolerances
