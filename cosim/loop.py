@@ -38,8 +38,8 @@ differs from a 1 ms run by 0.004 %.
 
 A fall is a result: the run ends at the first step where |theta| passes 90 deg
 (``fell_reason="theta"``), the range-limit relay trips in ``measured``/``spice``
-(``"range_limit"``), or the integration blows up (non-finite, |angle| > 100 rad or
-|rate| > 1e4 rad/s: ``"diverged"``).
+(``"range_limit"``), or the integration blows up (non-finite, |angle| > 10 rad or
+|rate| > 1e3 rad/s, which no step of a real fall reaches: ``"diverged"``).
 
 Examples
 --------
@@ -95,8 +95,8 @@ __all__ = [
 FIDELITIES = ("ideal", "measured", "spice")
 LOOP_MODELS = ("thesis", "derived")
 COSIM_SCHEMA_VERSION = 1
-DIVERGED_ANGLE_RAD = 100.0
-DIVERGED_RATE_RAD_S = 1e4
+DIVERGED_ANGLE_RAD = 10.0
+DIVERGED_RATE_RAD_S = 1e3
 _STEPS = (0.01, 0.005, 0.002, 0.001, 5e-4, 2e-4, 1e-4)
 _NOISE_CHUNK = 1024
 HALF_PI = 0.5 * math.pi
@@ -186,6 +186,9 @@ class LoopConfig:
     beta_dot_as_wired : bool
         ``measured``: connect the differentiator's inverted output as ``circuits/chain.py`` does
         (see :mod:`cosim.measured`); False (default) undoes the inversion.
+    design_model : {"thesis", "derived"} or None
+        The model K is placed on; None (default) the plant's own ``model``. ``"thesis"`` with
+        ``model="derived"`` is the thesis's K on the derived plant (unstable: 0.114 +/- 1.81j).
     """
 
     fidelity: str = "ideal"
@@ -206,6 +209,7 @@ class LoopConfig:
     compensator: bool = False
     characteristics: Any = None
     beta_dot_as_wired: bool = False
+    design_model: str | None = None
 
     def __post_init__(self):
         for name, choices in (("fidelity", FIDELITIES), ("model", LOOP_MODELS), ("friction", FRICTION_KINDS)):
@@ -229,6 +233,8 @@ class LoopConfig:
             if dt > self.t_end_s:
                 raise ValueError(f"dt_s must not exceed t_end_s ({self.t_end_s} s), got {dt}")
             object.__setattr__(self, "dt_s", dt)
+        if self.design_model is not None and self.design_model not in LOOP_MODELS:
+            raise ValueError(f"design_model must be one of {', '.join(LOOP_MODELS)} or None, got {self.design_model!r}")
         if self.alpha_ref is not None and not isinstance(self.alpha_ref, SquareWave):
             raise ValueError(f"alpha_ref must be a SquareWave or None, got {self.alpha_ref!r}")
         try:
@@ -284,6 +290,7 @@ class LoopConfig:
             "compensator": self.compensator,
             "characteristics": None if ch is None else (str(ch) if isinstance(ch, (str, Path)) else "dict"),
             "beta_dot_as_wired": self.beta_dot_as_wired,
+            "design_model": self.design_model,
         }
 
 
@@ -296,7 +303,7 @@ def _design(model: str, params: RigParams, poles: tuple) -> Design:
 
 def make_design(config: LoopConfig) -> Design:
     """The state feedback for ``config``: K placed on its model's linearisation at its poles."""
-    return _design(config.model, config.params, tuple(config.poles))
+    return _design(config.design_model or config.model, config.params, tuple(config.poles))
 
 
 def make_plant(config: LoopConfig):
@@ -739,7 +746,7 @@ def _collapse(values):
     return arr
 
 
-_SHARED = ("fidelity", "model", "friction", "t_end_s", "compensator", "beta_dot_as_wired")
+_SHARED = ("fidelity", "model", "friction", "t_end_s", "compensator", "beta_dot_as_wired", "design_model")
 
 
 def _plan(configs: Sequence[LoopConfig], scalar: bool):
