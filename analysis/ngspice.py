@@ -16,7 +16,10 @@ Facts of this stack that shape the code (each has a test in ``tests/test_ngspice
 
 Lock-step co-simulation hooks in through :meth:`NgspiceSession.attach`: a host object whose
 ``vsrc(name, time)`` answers external sources, ``accepted(values)`` sees each accepted time point
-and ``sync(...)`` may shorten or reject steps (ngspice's GetSyncData, which PySpice leaves out).
+(the vectors named by ``host.wanted``) and ``sync(...)`` may shorten or reject steps (ngspice's
+GetSyncData, which PySpice registers as NULL; this module registers it again through
+``ngSpice_Init_Sync``). An exception in a callback cannot cross the C boundary: it is stored in
+``host_error``, the run is stopped (``stop``), and the caller raises it afterwards.
 """
 from __future__ import annotations
 
@@ -202,6 +205,8 @@ class NgspiceSession:
         self.poisoned = False
         self.host = None
         self.host_error: BaseException | None = None
+        self._send_idx = None
+        self._send_n = None
         owner = self
 
         class _Shared(NgSpiceShared):
@@ -219,11 +224,19 @@ class NgspiceSession:
                 if host is None or owner.host_error is not None:
                     return 0
                 try:
-                    values = {}
-                    for i in range(int(number_of_vectors)):
-                        v = data.vecsa[i]
-                        values[ffi.string(v.name).decode()] = v.creal
-                    host.accepted(values)
+                    n = int(number_of_vectors)
+                    idx = owner._send_idx
+                    if idx is None or owner._send_n != n:
+                        # the vector order is fixed within a run: find the wanted ones once
+                        names = [ffi.string(data.vecsa[i].name).decode().lower() for i in range(n)]
+                        missing = [w for w in host.wanted if w not in names]
+                        if missing:
+                            raise KeyError(f"the circuit has no vector {', '.join(missing)}; "
+                                           f"it has {', '.join(names[:40])}")
+                        idx = owner._send_idx = [names.index(w) for w in host.wanted]
+                        owner._send_n = n
+                    vecs = data.vecsa
+                    host.accepted([vecs[i].creal for i in idx])
                 except BaseException as exc:  # swallowed by the C boundary otherwise
                     owner._fail(exc)
                 return 0
@@ -363,9 +376,15 @@ class NgspiceSession:
         self.command("remcirc")
 
     def attach(self, host):
-        """Route external-source, accepted-point and sync callbacks to ``host`` (or None)."""
+        """Route external-source, accepted-point and sync callbacks to ``host`` (or None).
+
+        ``host.wanted`` names the vectors (lower case, e.g. ``time``, ``out``, ``xrl.coil``) that
+        ``host.accepted(values)`` receives, in that order, at each accepted time point.
+        """
         self.host = host
         self.host_error = None
+        self._send_idx = None
+        self._send_n = None
 
     def simulate(self, deck: str) -> SimulationData:
         """Load ``deck``, run all its analyses, collect the plots, and clean up."""

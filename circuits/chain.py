@@ -53,12 +53,23 @@ class Chain:
             raise ValueError(f"use_deadzone must be True or False, got {self.use_deadzone!r}")
 
     @classmethod
-    def default(cls, **kw):
-        """The thesis's chain, every block sized from its targets."""
-        from .catalog import default_design
+    def default(cls, gains=None, **kw):
+        """The thesis's chain, every block sized from its targets.
 
-        return cls(**{k: default_design(k) for k in
-                      ("bridge", "differentiator", "summer", "deadzone", "range_limit")}, **kw)
+        ``gains`` are the summer gains for the four state signals (default the thesis's,
+        ``circuits.summer.THESIS_GAINS``). The differentiator inverts (eq. A.3: -R2 C1 s), so the
+        chain's summer takes β̇'s gain with the opposite sign, which routes that input through a
+        unity inverter (``invert4``) and restores the sign the design assumed.
+        """
+        from .catalog import default_design
+        from .summer import THESIS_GAINS
+
+        g = tuple(THESIS_GAINS if gains is None else gains)
+        if len(g) != 4:
+            raise ValueError(f"gains must be 4 numbers (alpha, alpha_dot, beta, beta_dot), got {gains!r}")
+        summer = Summer.from_gains((g[0], g[1], g[2], -g[3]))
+        blocks = {k: default_design(k) for k in ("bridge", "differentiator", "deadzone", "range_limit")}
+        return cls(summer=summer, **blocks, **kw)
 
     def deck(self, external: bool = False) -> Deck:
         b = self.bridge
@@ -80,6 +91,7 @@ class Chain:
         body = supplies() + [f"VREG vreg 0 {fmt(b.v_reg)}"] + sources + [
             "VESTOP estop 0 DC 0",
             f"Xbridge vbeta bra brb beta vcc vee vreg {b.name}",
+            "* the differentiator inverts; the summer's input 4 inverts again",
             f"Xdiff beta betadot vcc vee {self.differentiator.name}",
             f"Xsum valpha vtach beta betadot sumout vcc vee {self.summer.name}",
         ]

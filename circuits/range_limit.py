@@ -36,8 +36,9 @@ class RangeLimit(CircuitBase):
     Rref_bot: float = part(10.2e3, "ohms", "reference divider: 2.03 V = 45 deg (Appendix A.1)")
     Rb1: float = part(10e3, "ohms", "NPN base divider, series")
     Rb2: float = part(10e3, "ohms", "NPN base divider, to ground")
-    R_series: float = part(1e3, "ohms", "control signal to servo input")
-    R_load: float = part(10e3, "ohms", "servo amplifier input resistance")
+    R_series: float = part(470.0, "ohms", "control signal to servo input; limits the op-amp's current "
+                                          "to ~22 mA when the relay grounds the node")
+    R_load: float = part(100e3, "ohms", "servo amplifier input resistance (assumed; the thesis gives none)")
     relay: Relay = field(default_factory=Relay)
     npn: NPN = field(default_factory=NPN)
     opamp: OpAmp = field(default_factory=OpAmp)

@@ -1,0 +1,164 @@
+"""ngspice in lock step with the Python plant: the callback facts, and the spice fidelity."""
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from analysis.ngspice import SimulationError
+from cosim.lockstep import LockStep, run_lockstep, run_spice_here
+
+RC = """lock-step rc
+VIN in 0 external
+R1 in out 1k
+C1 out 0 1u
+.tran 1m 0.05 0 1m
+.end
+"""
+
+
+def _feedback(k, t, out):
+    return {"vin": 1.0 - out["out"]}
+
+
+class Recording(LockStep):
+    """LockStep that also records every external-source request."""
+
+    def __init__(self, *a, **kw):
+        super().__init__(*a, **kw)
+        self.requests = []
+
+    def vsrc(self, name, t):
+        self.requests.append((name, t))
+        return super().vsrc(name, t)
+
+
+def _run_host(host, deck=RC):
+    from analysis.ngspice import session
+
+    s = session()
+    s.attach(host)
+    try:
+        s.load(deck)
+        s.command("run")
+        err = s.host_error
+    finally:
+        s.attach(None)
+        s.reset()
+    return err
+
+
+def test_external_source_is_asked_by_lower_case_name_many_times_per_point():
+    host = Recording({"vin": 1.0}, ["out"], _feedback, 1e-3)
+    assert _run_host(host) is None
+    names = {n for n, _ in host.requests}
+    assert names == {"vin"}                       # VIN in the deck, "vin" in the callback
+    assert any(t == 0.0 for _, t in host.requests)  # the operating point asks too
+    assert len(host.requests) > 1.5 * host.accepted_points
+
+
+def test_each_exchange_time_is_landed_exactly():
+    tr = run_lockstep(RC, {"vin": 1.0}, ["out"], _feedback, 1e-3, 0.05)
+    assert tr.exchanges == 50
+    np.testing.assert_allclose(tr.t[1:], np.arange(1, len(tr.t)) * 1e-3, rtol=0, atol=1e-12)
+    assert tr.accepted_points > tr.exchanges  # ngspice's own points in between are not exchanges
+
+
+def test_rejected_step_is_redone_asks_earlier_times_and_is_not_seen_by_the_host():
+    host = Recording({"vin": 1.0}, ["out"], _feedback, 1e-3, reject=lambda t: abs(t - 0.02) < 1e-9)
+    assert _run_host(host) is None
+    assert host.rejected_by_host == 1
+    times = [t for _, t in host.requests]
+    assert any(b < a for a, b in zip(times, times[1:]))  # a time earlier than one already asked
+    plain = run_lockstep(RC, {"vin": 1.0}, ["out"], _feedback, 1e-3, 0.05)
+    np.testing.assert_allclose(np.array(host.values)[:, 0], plain.outputs[:, 0], atol=1e-5)
+    np.testing.assert_allclose(host.times, plain.t, atol=1e-15)
+
+
+def test_exception_in_a_callback_halts_the_run_and_is_raised_afterwards():
+    def step(k, t, out):
+        if k == 7:
+            raise ZeroDivisionError("host failed at exchange 7")
+        return {"vin": 1.0}
+
+    host = LockStep({"vin": 1.0}, ["out"], step, 1e-3)
+    with pytest.raises(ZeroDivisionError, match="exchange 7"):
+        run_lockstep(RC, {"vin": 1.0}, ["out"], step, 1e-3, 0.05)
+    err = _run_host(host)
+    assert isinstance(err, ZeroDivisionError)
+    assert host.k_next == 7 and host.times[-1] < 0.0075  # stopped there, not carried on to 50 ms
+
+
+def test_unknown_output_vector_is_a_clear_error():
+    with pytest.raises(KeyError, match="no vector nosuch"):
+        run_lockstep(RC, {"vin": 1.0}, ["nosuch"], _feedback, 1e-3, 0.05)
+
+
+def test_aborted_lock_step_run_reports_ngspice():
+    deck = RC.replace(".tran 1m 0.05 0 1m", ".tran 1m 0.05 0 1m\n.options itl4=1 reltol=1e-14 abstol=1e-30 "
+                      "vntol=1e-30 chgtol=1e-30 trtol=1e-6")
+    deck = deck.replace("C1 out 0 1u", "C1 out 0 1u\nS1 out 0 out 0 sw1\n.model sw1 sw(vt=0.3 vh=0 ron=1e-6 roff=1e12)")
+    with pytest.raises(SimulationError, match="(?i)timestep too small|aborted"):
+        run_lockstep(deck, {"vin": 1.0}, ["out"], _feedback, 1e-3, 0.05)
+
+
+def test_dc_valued_external_source_crashes_ngspice_39():
+    code = textwrap.dedent("""
+        from analysis.ngspice import session
+        s = session()
+        s.load('''crash\\nVIN in 0 dc 0 external\\nR1 in 0 1k\\n.tran 1m 10m\\n.end\\n''')
+        s.command("run")
+        print("SURVIVED")
+    """)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
+                       env={**os.environ})
+    assert r.returncode != 0 and "SURVIVED" not in r.stdout
+
+
+# -- the spice fidelity ---------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def calibrated():
+    from analysis.characteristics import measure_all
+    from cosim.calibrate import calibrated_params
+    from cosim.params import THESIS_RIG
+
+    ch = measure_all(["bridge", "differentiator"])
+    return calibrated_params(THESIS_RIG, ch)
+
+
+def test_spice_and_measured_agree_on_a_case_that_settles(calibrated):
+    from cosim.loop import LoopConfig, simulate
+
+    cfg = LoopConfig(fidelity="measured", model="thesis", friction="none", t_end_s=6.0, params=calibrated)
+    meas = simulate(cfg)
+    spice = run_spice_here(cfg.replace(fidelity="spice"))
+    assert not meas.fell and not spice.fell
+    assert meas.summary()["settling_time_s"] is not None and spice.summary()["settling_time_s"] is not None
+    a_m = meas.x[:, 0]
+    a_s = np.interp(meas.t, spice.t, spice.x[:, 0])
+    assert np.abs(a_s - a_m).max() <= 0.05 * np.abs(a_m).max()
+    assert spice.summary()["peak_torque_nm"] == pytest.approx(meas.summary()["peak_torque_nm"], rel=0.05)
+
+
+def test_plant_is_not_advanced_on_a_rejected_step(calibrated):
+    from cosim.loop import LoopConfig
+
+    cfg = LoopConfig(fidelity="spice", model="thesis", friction="none", t_end_s=0.5, params=calibrated)
+    advances, advances_rej = [], []
+    plain = run_spice_here(cfg, trace=advances)
+    rej = run_spice_here(cfg, reject=lambda t: 0.1 < t < 0.2, trace=advances_rej)
+    ks = [k for k, _ in advances_rej]
+    assert ks == sorted(set(ks)) == [k for k, _ in advances]   # each exchange advanced once, in order
+    # the redone steps change ngspice's own integration path a little, not the exchange schedule
+    scale = np.abs(plain.x).max(axis=0)
+    assert (np.abs(rej.x - plain.x) <= 0.02 * scale).all()
+
+
+def test_uncalibrated_thesis_chain_falls_because_the_bridge_reads_low():
+    from cosim.loop import LoopConfig
+
+    r = run_spice_here(LoopConfig(fidelity="spice", model="thesis", friction="none", t_end_s=4.0))
+    assert r.fell and r.summary()["fell_reason"] in ("range_limit", "theta")
