@@ -22,6 +22,25 @@ from .motor import (
     friction_model,
     velocity_band_for_step,
 )
+from .describing import DFPrediction, deadzone_df, predict_for_config, predict_limit_cycle, saturation_df
+from .loop import (
+    FIDELITIES,
+    FIGURE_3_4_REFERENCE,
+    BatchResult,
+    CosimResult,
+    LoopConfig,
+    SquareWave,
+    fall_check,
+    make_design as make_loop_design,
+    make_friction,
+    make_plant,
+    rk4_step,
+    sensor_voltages,
+    servo_torque,
+    simulate,
+    simulate_batch,
+)
+from .measured import MeasuredChain
 from .params import M_PENDULUM_TABLE_4_2, THESIS_RIG, RigParams
 from .plant import STATE_NAMES, DerivedPlant, LinearModel, derive, derived_linear_model
 from .thesis_model import THESIS_POLES, thesis_linear_model, thesis_matrices
@@ -33,6 +52,10 @@ __all__ = [
     "system_gains", "validate_poles",
     "CoulombStiction", "DeadZone", "NoFriction", "ServoMotor", "friction_model",
     "velocity_band_for_step",
+    "DFPrediction", "deadzone_df", "predict_for_config", "predict_limit_cycle", "saturation_df",
+    "FIDELITIES", "FIGURE_3_4_REFERENCE", "BatchResult", "CosimResult", "LoopConfig", "SquareWave",
+    "fall_check", "make_loop_design", "make_friction", "make_plant", "rk4_step", "sensor_voltages",
+    "servo_torque", "simulate", "simulate_batch", "MeasuredChain",
     "M_PENDULUM_TABLE_4_2", "THESIS_RIG", "RigParams",
     "STATE_NAMES", "DerivedPlant", "LinearModel", "derive", "derived_linear_model",
     "THESIS_POLES", "thesis_linear_model", "thesis_matrices",

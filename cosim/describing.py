@@ -14,13 +14,14 @@ beyond -1, then N = -1/G(jw), U from N, and the alpha amplitude
 |e1^T (jwI - A)^-1 B| N U (the plant driven by the fundamental N U of the net torque).
 
 What it predicts: N depends on U/delta only, so the limit cycle's amplitudes are proportional
-to the threshold T_f and its frequency does not depend on it — on a linear plant, exactly so
-for the simulation as well (the loop is then homogeneous in x and T_f). With the thesis's model,
-design and b = 0.004 the crossing is at about 3.4 rad/s (0.55 Hz), G = -1.47, and alpha's
-amplitude 183 deg per N m of T_f: 1.8 deg at 1 % of T_f, 18 deg at 10 % (Figure 6-2:
-"about 2" and "about 20"). The limit cycle is stable: for U below the cycle's, N is smaller,
-the loop has less gain than at the crossing and the motion grows (the open loop is unstable);
-above, it decays toward the cycle.
+to the threshold T_f and its frequency does not depend on it - on a linear plant exactly so for
+the simulation as well (the loop is then homogeneous in x and T_f). With the thesis's model,
+design and b = 0.004 the crossing is at 3.68 rad/s (0.586 Hz), G = -1.126, N = 0.888, and
+alpha's amplitude 5.3 deg per mN m of T_f: 1.62 deg at 1 % of T_f, 16.2 deg at 10 %. The
+simulation gives 1.835 and 18.35 deg at 0.549 Hz (Figure 6-2: "about 2" and "about 20"): the DF
+is 11.5 % low and 7 % fast, as expected where the dead zone flattens the torque's waveform.
+The limit cycle is stable: for U below the cycle's, N is smaller, the loop has less gain than at
+the crossing and the motion grows (the open loop is unstable); above, it decays toward it.
 """
 from __future__ import annotations
 

@@ -13,8 +13,10 @@ Fidelities (``LoopConfig.fidelity``)
     measured gains (the design's -K_sys times the measured over sized-for ratios), the optional
     dead-zone compensator's measured map (Appendix A.5), the range limit as a relay at the
     measured trip angles with its divider gain, then the servo amplifier and motor (K_a K_m).
-    For the thesis design it reproduces -K x up to the circuits' real deviations (the bridge
-    slope is about 6 % low, the range limit's divider 9 % low).
+    For the thesis design it reproduces -K x up to the circuits' real deviations: the bridge
+    slope is about 6 % low, which unsettles the thesis's design unless K_sys is calibrated to it
+    (``params=cosim.calibrate.calibrated_params(THESIS_RIG, characteristics)``), and the range
+    limit's divider.
 ``"spice"``
     The chain as one ngspice deck in lock step with the plant: :func:`cosim.lockstep.run_spice`
     (written separately; it reuses the helpers of this module).
@@ -43,7 +45,7 @@ A fall is a result: the run ends at the first step where |theta| passes 90 deg
 
 Examples
 --------
->>> r = simulate(LoopConfig(deadzone_fraction=0.0, t_end_s=6.0))
+>>> r = simulate(LoopConfig(deadzone_fraction=0.0, t_end_s=10.0))   # Figure 6-1
 >>> r.fell, abs(r.summary()["alpha_amplitude_deg"]) < 0.01
 (False, True)
 """
@@ -184,8 +186,9 @@ class LoopConfig:
     characteristics : path, dict or None
         The analyze JSON for ``measured`` (None: measure now in ngspice, once per process).
     beta_dot_as_wired : bool
-        ``measured``: connect the differentiator's inverted output as ``circuits/chain.py`` does
-        (see :mod:`cosim.measured`); False (default) undoes the inversion.
+        ``measured``: feed the differentiator's inverted output to the summer without the
+        inverter ``circuits.chain.Chain`` puts on input 4 (see :mod:`cosim.measured`); False
+        (default) is the chain as built.
     design_model : {"thesis", "derived"} or None
         The model K is placed on; None (default) the plant's own ``model``. ``"thesis"`` with
         ``model="derived"`` is the thesis's K on the derived plant (unstable: 0.114 +/- 1.81j).
@@ -692,6 +695,68 @@ class BatchResult:
 
 # -- the kernel ------------------------------------------------------------------------------------
 
+@functools.lru_cache(maxsize=256)
+def _scalar_accel(params: RigParams):
+    """The derived plant's accelerations for plain floats, specialised to one rig.
+
+    The same generated code as :func:`cosim.plant.DerivedPlant` (sympy's lambdify, once per
+    process), partially evaluated for the rig: every subexpression of the eight parameters alone
+    is folded to a number (by the AST, so the arithmetic is the generated code's own), and the
+    function takes the five state and torque values only. About a third of a single run's cost.
+    """
+    import ast
+    import inspect
+
+    fn = _compiled(True).accel_math
+    coef = plant_coefficients(params)
+    names = ("L", "m", "R", "g", "b", "c", "M", "I")
+    try:
+        tree = ast.parse(inspect.getsource(fn))
+        fdef = tree.body[0]
+        args = [a.arg for a in fdef.args.args]
+        if not isinstance(fdef, ast.FunctionDef) or tuple(args[5:]) != names:
+            raise ValueError("unexpected layout")
+    except (OSError, TypeError, SyntaxError, ValueError, IndexError):  # pragma: no cover
+        return lambda a, ad, b, bd, T: fn(a, ad, b, bd, T, *coef)
+    env = dict(fn.__globals__)
+    known = dict(zip(names, map(float, coef)))
+
+    def constant(node):
+        ids = {n.id for n in ast.walk(node) if isinstance(n, ast.Name)}
+        return ids <= set(known) | {k for k in env if callable(env.get(k))} and \
+            any(isinstance(n, ast.Name) and n.id in known for n in ast.walk(node))
+
+    class Fold(ast.NodeTransformer):
+        def generic_visit(self, node):
+            if isinstance(node, ast.expr) and not isinstance(node, (ast.Name, ast.Constant)) and constant(node):
+                value = eval(compile(ast.Expression(node), "<fold>", "eval"), env, dict(known))  # noqa: S307
+                return ast.copy_location(ast.Constant(float(value)), node)
+            return super().generic_visit(node)
+
+    body = []
+    for stmt in fdef.body:
+        if isinstance(stmt, ast.Assign) and len(stmt.targets) == 1 and isinstance(stmt.targets[0], ast.Name) \
+                and constant(stmt.value):
+            known[stmt.targets[0].id] = float(eval(compile(ast.Expression(stmt.value), "<fold>", "eval"),  # noqa: S307
+                                                   env, dict(known)))
+            continue
+        body.append(Fold().visit(stmt))
+    # names folded away become constants where still used
+    class Sub(ast.NodeTransformer):
+        def visit_Name(self, node):
+            if isinstance(node.ctx, ast.Load) and node.id in known:
+                return ast.copy_location(ast.Constant(known[node.id]), node)
+            return node
+
+    body = [Sub().visit(s) for s in body]
+    fdef.body = body
+    fdef.args.args = fdef.args.args[:5]
+    ast.fix_missing_locations(tree)
+    ns: dict = {}
+    exec(compile(tree, "<accel>", "exec"), env, ns)  # noqa: S102
+    return ns[fdef.name]
+
+
 class _ScalarOps:
     """Plain-float operations for a single run (no array temporaries)."""
 
@@ -794,8 +859,8 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool):
     else:
         fns = _compiled(True)
         if scalar:
-            coef = plant_coefficients(params[0])
-            fn = fns.accel_math
+            coef = ()
+            fn = _scalar_accel(params[0])
         else:
             coef = tuple(_collapse(v) for v in plant_coefficients(params))
             fn = fns.accel_np
@@ -846,6 +911,7 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool):
 def _make_stage(P, ops):
     """stage(t, a, ad, b, bd, z2, na, nt, nb) -> (add, bdd, v_bridge, T, T_net, v_servo)."""
     clip, where = ops.clip, ops.where
+    scalar = ops is _ScalarOps
     K0, K1, K2, K3 = P["K0"], P["K1"], P["K2"], P["K3"]
     KaKm, Kp, Kt = P["KaKm"], P["Kp"], P["Kt"]
     kpe, kte, kbe = P["kpe"], P["kte"], P["kbe"]
@@ -872,11 +938,15 @@ def _make_stage(P, ops):
                     A30 * a + A31 * ad + A32 * b + A33 * bd + B3 * T)
     else:
         fn, coef = P["accel"]
-
-        def accel(a, ad, b, bd, T):
-            return fn(a, ad, b, bd, T, *coef)
+        if coef:
+            def accel(a, ad, b, bd, T):
+                return fn(a, ad, b, bd, T, *coef)
+        else:
+            accel = fn
 
     fric = P["friction"]
+    is_dz, is_coulomb = fric == "deadzone", fric == "coulomb"
+    has_ref = reference is not None
     if fric == "deadzone":
         thp, thn = P["thp"], P["thn"]
         mthn = -thn
@@ -899,7 +969,7 @@ def _make_stage(P, ops):
         cn = KaKm * DEADZONE_V_NEG
 
     def stage(t, a, ad, b, bd, z2, na, nt, nb):
-        r = reference(t) if reference is not None else 0.0
+        r = reference(t) if has_ref else 0.0
         if measured:
             va = Kp * kpe * a + na - Kp * r
             vt = Kt * kte * ad + nt
@@ -916,9 +986,9 @@ def _make_stage(P, ops):
             if comp:
                 T = T + where(T > 0, cp, where(T < 0, cn, 0.0))
             vs = T / KaKm
-        if fric == "deadzone":
-            Tn = T - clip(T, mthn, thp)
-        elif fric == "coulomb":
+        if is_dz:
+            Tn = T - (mthn if T < mthn else (thp if T > thp else T)) if scalar else T - clip(T, mthn, thp)
+        elif is_coulomb:
             add0, bdd0 = accel(a, ad, b, bd, 0.0 * T)
             add1, bdd1 = accel(a, ad, b, bd, 0.0 * T + 1.0)
             f1 = add1 - add0

@@ -14,16 +14,25 @@ block, what the closed loop needs:
   far above the loop and is not modelled);
 * **dead-zone compensator** (Appendix A.5): the static map V -> V, sampled;
 * **range limit** (Appendix A.1): trip and release angles, as voltages of the range limit's own
-  pot gain, and the divider gain of its series resistor into the servo input when enabled.
+  pot gain, and the divider gain of its series resistor into the servo input when enabled
+  (``enabled_gain_v_per_v``: 0.995 with the current parts).
 
 Sign of the beta_dot channel
 ----------------------------
 The differentiator inverts (gain -K_d); the summer's gain for beta_dot is -K_sys[3] < 0
 (Appendix B.3 assumes a *positive* beta_dot voltage, K_bp K_b K_d beta_dot). The inversion
-must therefore be undone between the two (``Summer.invert4``); ``circuits/chain.py`` wires the
-differentiator's output straight into input 4. :meth:`MeasuredChain.servo_gains` gives the
-intended connection by default (``as_wired=False``) and the chain as wired with
-``as_wired=True``, with which the thesis's design is unstable (poles at +5.97 and +0.135 1/s).
+must be undone between the two: ``circuits.chain.Chain.default`` routes the summer's input 4
+through a unity inverter (``invert4``). :meth:`MeasuredChain.servo_gains` models that connection
+by default (``as_wired=False``); ``as_wired=True`` is the chain without the inverter (as first
+wired), with which the thesis's design is unstable (poles at +5.97 and +0.135 1/s).
+
+Calibration
+-----------
+K_sys divides K by the nominal sensor gains (Appendix B.3). The bridge reads about 6 % low, and
+the thesis's design is so close to losing its slow mode (the base held off-centre by the
+pendulum's reaction needs K_alpha - K_beta just below (M + m) g R) that the uncalibrated chain
+drifts to the range limit. :func:`cosim.calibrate.calibrated_params` puts the measured K_bp K_b
+and K_d into the rig, so that K_sys restores the designed loop gains.
 """
 from __future__ import annotations
 

@@ -224,17 +224,28 @@ def test_from_arrays_and_files(tmp_path):
 # -- measured ----------------------------------------------------------------------------------------
 
 def test_measured_from_saved_json(characteristics_file):
+    from analysis.jsonio import read_json
+    from cosim.calibrate import calibrated_params
     from cosim.loop import make_chain
+
+    # K_sys calibrated to the measured bridge and differentiator (cosim.calibrate), as the chain is built
+    params = calibrated_params(THESIS_RIG, read_json(characteristics_file))
     c = LoopConfig(fidelity="measured", characteristics=str(characteristics_file), deadzone_fraction=0.0,
-                   t_end_s=6.0)
+                   t_end_s=6.0, params=params)
     r = simulate(c)
     assert not r.fell and r.dt_s == 5e-4
+    assert r.summary()["settling_time_s"] is not None
     chain = make_chain(c)
     d = make_design(c)
-    K_eff = chain.effective_K(d.kz_sys)
-    # the chain carries the bridge's ~6 % low slope and the range limit's 0.909 divider
-    np.testing.assert_allclose(K_eff / d.K, [0.909, 0.909, 0.853, 0.853], rtol=0.01)
-    # the beta_dot sign as circuits/chain.py wires it: the thesis design falls at once
+    # calibrated: the chain implements K up to the range limit's divider and the summer's trim
+    np.testing.assert_allclose(chain.effective_K(d.kz_sys, params) / d.K,
+                               chain.enabled_gain * np.array(chain.summer_ratios), rtol=1e-9)
+    # uncalibrated, the bridge's ~6 % low slope leaves K_beta short: the slow mode drifts away
+    plain = c.replace(params=THESIS_RIG)
+    ratio = make_chain(plain).effective_K(make_design(plain).kz_sys) / make_design(plain).K
+    assert ratio[2] / ratio[0] == pytest.approx(chain.bridge_gain_v_per_deg / (0.014529 * 9.8147), rel=1e-6)
+    assert simulate(plain.replace(t_end_s=10.0)).fell
+    # without the inverter on the summer's beta_dot input the design falls at once
     wired = simulate(c.replace(beta_dot_as_wired=True, t_end_s=3.0))
     assert wired.fell and wired.t[-1] < 1.5
 

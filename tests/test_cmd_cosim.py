@@ -1,0 +1,75 @@
+"""``pendulab cosim`` and ``pendulab study``: files written, JSON keys, one-line errors."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from cosim.cli import main
+from cosim.cosim_plots import plot_cosim
+from cosim.loop import LoopConfig, simulate
+
+
+def test_cosim_writes_csv_png_gif(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["cosim", "--t-end", "3", "--out", str(out)]) == 0
+    for name in ("cosim.csv", "cosim.png", "cosim.svg", "cosim.gif", "cosim.json"):
+        assert (out / name).stat().st_size > 0, name
+    assert (out / "cosim.gif").read_bytes()[:6] in (b"GIF89a", b"GIF87a")
+    text = capsys.readouterr().out
+    assert "alpha amplitude" in text and "fell" in text
+    rows = np.genfromtxt(out / "cosim.csv", delimiter=",", names=True)
+    assert rows["t_s"][-1] == pytest.approx(3.0)
+
+
+def test_cosim_json_keys(tmp_path, capsys):
+    argv = ["cosim", "--json", "--no-animation", "--deadzone-fraction", "0.1", "--t-end", "10",
+            "--out", str(tmp_path)]
+    assert main(argv) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert {"alpha_amplitude_deg", "theta_amplitude_deg", "peak_torque_nm", "fell", "settling_time_s"} <= set(d)
+    assert d["fell"] is False and d["settling_time_s"] is None
+    assert d["alpha_amplitude_deg"] == pytest.approx(18.35, rel=0.01)
+
+
+def test_cosim_initial_state_options(tmp_path, capsys):
+    argv = ["cosim", "--json", "--no-animation", "--alpha0-deg", "0", "--beta0-deg", "60", "--t-end", "2",
+            "--out", str(tmp_path)]
+    assert main(argv) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["fell"] is True and d["fell_reason"] == "theta"
+
+
+def test_study_command(tmp_path, capsys):
+    assert main(["study", "deadzone", "--t-end", "10", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "study_deadzone.png").exists() and (tmp_path / "study_deadzone.csv").exists()
+    assert "describing-function" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["cosim", "--deadzone-fraction", "lots"], "--deadzone-fraction must be a number"),
+    (["cosim", "--t-end", "0"], "--t-end must be a positive"),
+    (["cosim", "--dt", "-0.001"], "--dt must be a positive"),
+    (["cosim", "--noise", "1,2"], "--noise must be one number or three"),
+    (["cosim", "--seed", "-3"], "--seed must be a non-negative integer"),
+    (["cosim", "--characteristics", "/no/such.json", "--fidelity", "measured"], "no such file"),
+    (["cosim", "--ref-amplitude-deg", "1", "--ref-period-s", "0"], "--ref-period-s must be a positive"),
+    (["cosim", "--pot-gain-error", "-2"], "pot_gain_error must be a fraction above -1"),
+    (["study", "deadzone", "--t-end", "x"], "--t-end must be a number"),
+], ids=["fraction", "t-end", "dt", "noise", "seed", "characteristics", "ref-period", "gain-error", "study-t-end"])
+def test_bad_input_is_one_line_exit_2(argv, message, tmp_path, capsys):
+    assert main(argv + ["--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+
+
+def test_plot_cosim_structure(mplcleanup):
+    r = simulate(LoopConfig(t_end_s=2.0))
+    fig = plot_cosim(r)
+    top, bottom = fig.axes
+    assert [ln.get_label() for ln in top.get_lines()] == ["Alpha", "Beta"]
+    assert [ln.get_label() for ln in bottom.get_lines()] == ["Theta"]
+    np.testing.assert_allclose(top.get_lines()[0].get_ydata(), np.degrees(r.x[:, 0]))
+    np.testing.assert_allclose(bottom.get_lines()[0].get_ydata(), np.degrees(r.theta))
+    assert bottom.get_xlabel() == "Time (sec)" and top.get_ylabel() == "Angle (degrees)"
