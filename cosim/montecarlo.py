@@ -371,7 +371,7 @@ def _run_dask(specs, address, timeout_s, recycle_after, progress) -> list[Sample
     except ImportError:
         raise ValueError("--dask needs dask.distributed: pip install 'pendulab[dask]'") from None
     try:
-        client = Client(address, timeout="10s", set_as_default=False)
+        client = Client(address, timeout="5s", set_as_default=False)
     except (OSError, TimeoutError) as exc:
         raise ValueError(f"--dask: cannot connect to a dask scheduler at {address!r}: {exc}") from None
     results: list = [None] * len(specs)
