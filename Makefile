@@ -43,10 +43,7 @@ test: install
 	$(PY) -m pytest -q
 
 demo: install
-	$(VENV)/bin/pendulab netlists
-	$(VENV)/bin/pendulab analyze --out out/analysis
-	$(VENV)/bin/pendulab bode differentiator --out out/bode_differentiator
-	$(VENV)/bin/pendulab design --compare
+	$(VENV)/bin/pendulab report --out out/report
 
 bench: install
 	$(PY) benchmarks/cosim.py

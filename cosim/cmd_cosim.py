@@ -60,6 +60,9 @@ def register(sub) -> None:
     p.add_argument("--pot-gain-error", default="0", metavar="E", help="alpha pot gain error (fraction)")
     p.add_argument("--tach-gain-error", default="0", metavar="E", help="tachometer gain error (fraction)")
     p.add_argument("--compensator", action="store_true", help="include the Appendix A.5 dead-zone compensator")
+    p.add_argument("--calibrate", action="store_true",
+                   help="compute K_sys from the measured bridge and differentiator gains, not the thesis's "
+                        "nominal ones (measured/spice: the nominal gains leave the loop unstable)")
     p.add_argument("--characteristics", metavar="FILE", help="JSON of 'pendulab analyze --json' (measured)")
     p.add_argument("--no-animation", action="store_true", help="skip the GIF")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -94,6 +97,13 @@ def config_from_args(args):
           math.radians(_num("--beta0-deg", args.beta0_deg, "deg")), _num("--beta-dot0", args.beta_dot0, "rad/s"))
     if args.characteristics is not None and not Path(args.characteristics).is_file():
         raise ValueError(f"--characteristics: no such file {args.characteristics!r}")
+    extra = {}
+    if getattr(args, "calibrate", False):
+        from .calibrate import calibrated_params
+        from .measured import load_characteristics
+        from .params import THESIS_RIG
+
+        extra["params"] = calibrated_params(THESIS_RIG, load_characteristics(args.characteristics))
     return LoopConfig(
         fidelity=args.fidelity, model=args.model, friction=args.friction,
         deadzone_fraction=_num("--deadzone-fraction", args.deadzone_fraction, "(fraction of T_f)", nonnegative=True),
@@ -102,7 +112,7 @@ def config_from_args(args):
         alpha_ref=ref, noise_std=parse_noise(args.noise), seed=int(seed_text),
         pot_gain_error=_num("--pot-gain-error", args.pot_gain_error, "(fraction)"),
         tach_gain_error=_num("--tach-gain-error", args.tach_gain_error, "(fraction)"),
-        compensator=bool(args.compensator), characteristics=args.characteristics,
+        compensator=bool(args.compensator), characteristics=args.characteristics, **extra,
     )
 
 

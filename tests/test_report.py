@@ -1,0 +1,123 @@
+"""The report: a small one built for real, its tables checked against the JSON they came from."""
+import json
+import re
+from html.parser import HTMLParser
+from pathlib import Path
+
+import pytest
+
+
+class _Page(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.tables, self.srcs, self.hrefs = {}, [], []
+        self._table = self._row = self._cell = None
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "table":
+            self._table = self.tables.setdefault(a.get("id"), [])
+        elif tag == "tr" and self._table is not None:
+            self._row = []
+        elif tag in ("td", "th") and self._row is not None:
+            self._cell = []
+        elif tag == "img":
+            self.srcs.append(a["src"])
+        elif tag == "a":
+            self.hrefs.append(a["href"])
+
+    def handle_endtag(self, tag):
+        if tag in ("td", "th") and self._cell is not None:
+            self._row.append("".join(self._cell).strip())
+            self._cell = None
+        elif tag == "tr" and self._row is not None:
+            self._table.append(self._row)
+            self._row = None
+        elif tag == "table":
+            self._table = None
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell.append(data)
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    from cosim.report import build_report
+
+    out = tmp_path_factory.mktemp("report")
+    index = build_report(out_dir=out, mc_samples=2, workers=2, seed=3, quick=True)
+    page = _Page()
+    page.feed(index.read_text())
+    return out, json.loads((out / "report.json").read_text()), page
+
+
+def _num(text):
+    return None if text in ("—", "") else float(text)
+
+
+def test_every_image_and_link_resolves(report):
+    out, data, page = report
+    assert page.srcs and page.hrefs
+    for ref in page.srcs + page.hrefs:
+        assert not re.match(r"^[a-z]+://", ref), ref  # static: nothing from the network
+        assert (out / ref).is_file(), ref
+    assert any(s.endswith(".gif") for s in page.srcs)
+
+
+def test_circuit_table_matches_the_measurements(report):
+    out, data, page = report
+    rows = page.tables["circuits"][1:]
+    assert len(rows) == len(data["comparisons"])
+    analysis = json.loads((out / "analysis.json").read_text())
+    for row, c in zip(rows, data["comparisons"]):
+        assert row[0] == c["circuit"] and row[1] == c["quantity"]
+        assert _num(row[4]) == pytest.approx(c["measured"], rel=1e-4)
+        assert (row[7] == "yes") == c["ok"]
+        # the measured figure is the one in the circuit's own JSON
+        fig = analysis[c["circuit"]]
+        if c["quantity"] in fig:
+            assert fig[c["quantity"]] == pytest.approx(c["measured"])
+    assert analysis["bridge"]["diffamp_gain"] == pytest.approx(9.81, rel=0.005)
+
+
+def test_cosim_and_study_tables_match(report):
+    out, data, page = report
+    rows = page.tables["cosim"][1:]
+    assert [r[0] for r in rows] == list(data["cosim"])
+    for row, (key, c) in zip(rows, data["cosim"].items()):
+        assert _num(row[2]) == pytest.approx(c["alpha_amplitude_deg"], rel=1e-4)
+        assert row[5] == ("yes" if c["fell"] else "no")
+        csv = (out / "cosim" / f"{key}.csv").read_text().splitlines()
+        assert len(csv) > 10
+    for name in ("deadzone", "damping"):
+        st = data["studies"][name]
+        rows = page.tables[f"study-{name}"][1:]
+        assert len(rows) == len(st["rows"])
+        for row, r in zip(rows, st["rows"]):
+            assert _num(row[2]) == pytest.approx(r["sim_alpha_amplitude_deg"], rel=1e-4)
+    # every fidelity ran
+    assert {c["fidelity"] for c in data["cosim"].values()} == {"ideal", "measured", "spice"}
+
+
+def test_conclusion_is_drawn_from_the_results(report):
+    out, data, page = report
+    text = " ".join(data["conclusions"])
+    a1 = data["cosim"]["fig6_2a"]["alpha_amplitude_deg"]
+    assert f"±{a1:.2g}°" in text
+    assert len(page.tables["designs"]) == 3  # header + both models
+    mc = json.loads((out / "montecarlo" / "montecarlo.json").read_text())
+    assert mc["schema_version"] == 1
+    yield_rows = page.tables["yield"][1:]
+    assert [int(r[1]) for r in yield_rows] == [r["passed"] for r in data["montecarlo"]["yield"]]
+
+
+def test_report_cli_bad_config_is_one_line(tmp_path, capsys):
+    from cosim.cli import main
+
+    bad = tmp_path / "rig.toml"
+    bad.write_text("[pendulum]\nm = -1\n")
+    assert main(["report", "--config", str(bad), "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "m" in err[0]
+    assert not (tmp_path / "r" / "index.html").exists()
