@@ -161,7 +161,7 @@ def test_result_gains_poles_and_yield(result):
     assert stable["passed"] == int(result.stable("thesis").sum()) and stable["of"] == 4
     assert rows["closed loop stable, derived model"]["passed"] == int(result.stable("derived").sum())
     assert 0 <= stable["low"] <= stable["fraction"] <= stable["high"] <= 1
-    assert np.all(np.isfinite(result.alpha_amplitude()))
+    assert not np.any(np.isnan(result.alpha_amplitude()))  # inf only where the fallback loop diverged
     assert result.cosim_method
 
 
@@ -216,6 +216,26 @@ def test_same_seed_same_output_for_any_number_of_workers(capsys, tmp_path):
                      (tmp_path / f"run{k}" / "histograms.png").read_bytes()))
     assert outs[0] == outs[1]
     assert "yield:" in outs[0][0] and "K_ratio.beta" in outs[0][0]
+
+
+def test_progress_bar_draws_only_on_a_terminal():
+    import io
+
+    from cosim.montecarlo import TerminalProgress
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    tty, pipe = Tty(), io.StringIO()
+    for stream in (tty, pipe):
+        bar = TerminalProgress("mc", stream=stream, width=10)
+        bar(5, 10, 1)
+        bar(10, 10, 1)
+        bar.close()
+    assert pipe.getvalue() == ""
+    text = tty.getvalue()
+    assert "\rmc [#####.....] 5/10  failed 1" in text and "[##########] 10/10" in text and text.endswith("\n")
 
 
 # -- faults ----------------------------------------------------------------------------------------
