@@ -275,7 +275,8 @@ def evaluate_sample(spec: SampleSpec, runner, cancelled: threading.Event | None 
                     raise _Cancelled("the batch was interrupted")
                 ch = measure(name, design, runner)
                 figures[name] = _scalars(name, ch.figures)
-                chars[name] = to_jsonable(ch.to_dict())
+                if spec.cosim is not None:  # the loop reads the tables too
+                    chars[name] = to_jsonable(ch.to_dict())
             out = SampleOutcome(spec.index, spec.kind, spec.label, True, None, spec.deviations, figures,
                                 attempts)
             if spec.cosim is not None:

@@ -256,6 +256,14 @@ def test_a_failing_sample_is_counted_and_the_batch_goes_on(capsys):
     assert json.loads(json.dumps(res.to_dict()))["failures"]["count"] == 2
 
 
+def test_an_ngspice_run_over_its_time_limit_fails_its_sample_only():
+    # the range limit's transient takes ~0.5 s; with a 0.1 s limit every sample's run is stopped
+    res = run_montecarlo(samples=2, seed=0, corners=False, cosim=False, timeout_s=0.1)
+    assert res.n_failed == 2
+    assert all("SimulationTimeout: ngspice run exceeded 0.1 s" in s.error for s in res.samples)
+    assert res.yield_table()[0]["passed"] == 0
+
+
 def test_a_killed_worker_is_replaced_and_the_batch_completes():
     runner = Runner(timeout_s=60, recycle_after=100)
     killed = []
