@@ -194,15 +194,20 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
         if progress is not None and (done == total or done % max(1, total // 10) == 0):
             progress(f"      {done}/{total} samples" + (f", {failed} failed" if failed else ""))
 
-    mc = run_montecarlo(config, samples=mc_samples, seed=seed, workers=workers, progress=mc_progress,
-                        corners=not quick)
-    mc.write(out / "montecarlo", plots=False)
-    data["montecarlo"] = {"samples": mc.n_samples, "failed": mc.n_failed, "seed": mc.seed,
-                          "tolerances": mc.tolerances.to_dict(), "yield": mc.yield_table(),
-                          "method": mc.cosim_method,
-                          "nominal_stable": {m: bool(mc.stable(m, kind="nominal")[0]) for m in ("thesis", "derived")},
-                          "histograms": _save(mc.plot_histograms(), figs / "montecarlo_histograms"),
-                          "characteristics": _save(mc.plot_characteristics(), figs / "montecarlo_characteristics")}
+    data["montecarlo"] = {}
+    for key, cfg_mc, label in (("nominal", config, "K_sys from the thesis's nominal sensor gains"),
+                               ("calibrated", config.replace(rig=cal), "K_sys calibrated to the measured bridge")):
+        _say(progress, f"      {label}")
+        mc = run_montecarlo(cfg_mc, samples=mc_samples, seed=seed, workers=workers, progress=mc_progress,
+                            corners=not quick)
+        mc.write(out / "montecarlo" / key, plots=False)
+        data["montecarlo"][key] = {
+            "label": label, "samples": mc.n_samples, "failed": mc.n_failed, "seed": mc.seed,
+            "tolerances": mc.tolerances.to_dict(), "yield": mc.yield_table(), "method": mc.cosim_method,
+            "nominal_stable": {m: bool(mc.stable(m, kind="nominal")[0]) for m in ("thesis", "derived")},
+            "json": f"montecarlo/{key}/montecarlo.json",
+            "histograms": _save(mc.plot_histograms(), figs / f"montecarlo_{key}_histograms"),
+            "characteristics": _save(mc.plot_characteristics(), figs / f"montecarlo_{key}_characteristics")}
 
     # 7. conclusion and page ----------------------------------------------------------------------
     _say(progress, f"[7/{steps}] writing the report")
@@ -271,17 +276,17 @@ def conclusions(data: dict) -> list[str]:
             + f"; ngspice in lock step agrees ("
             + ("falls" if cs["spice"]["fell"] else "stands") + " / "
             + ("falls" if cs["spice_cal"]["fell"] else "stands") + ").")
-    mc = data["montecarlo"]
-    rows = {r["criterion"]: r for r in mc["yield"]}
-    stable = next((r for k, r in rows.items() if "stable" in k and "thesis" in k), None)
-    if stable is not None and stable["of"]:
+    for key, mc in data["montecarlo"].items():
+        rows = {r["criterion"]: r for r in mc["yield"]}
+        stable = next((r for k, r in rows.items() if "stable" in k and "thesis" in k), None)
+        if stable is None or not stable["of"]:
+            continue
         tol = ", ".join(f"{k} {v}" for k, v in mc["tolerances"].items())
         nominal = mc.get("nominal_stable", {}).get("thesis")
-        out.append(f"With component tolerances ({tol}), {stable['passed']} of {stable['of']} Monte-Carlo "
+        out.append(f"Monte Carlo, {mc['label']} (tolerances {tol}): {stable['passed']} of {stable['of']} "
                    f"samples give a stable loop on the thesis model ({100 * stable['fraction']:.0f} %)"
-                   + ("; the nominal parts already do not (the bridge reads low), so tolerances cannot help"
-                      if nominal is False else
-                      "; the nominal parts do, so the spread of the parts alone decides") + ".")
+                   + ("; the nominal parts already fail, before any tolerance" if nominal is False else
+                      "; the nominal parts are stable, so the spread of the parts decides") + ".")
     out.append("What it would take: remove the dead zone (a torque loop around the motor, Section 6.2) or "
                "compensate it to within the fraction above; calibrate K_sys to the sensor chain as built (or "
                "buffer the β pot's wiper); and place the poles on a model that includes the hinge reaction.")
@@ -369,16 +374,20 @@ def render_html(data: dict) -> str:
         parts.append(_img(st["figure"], f"{name} study"))
 
     parts.append("<h2>Monte-Carlo tolerance analysis</h2>")
-    mc = data["montecarlo"]
-    parts.append(f"<p>{mc['samples']} samples (seed {mc['seed']}), {mc['failed']} failed; tolerances "
-                 f"{html.escape(str(mc['tolerances']))}. {html.escape(mc['method'] or '')}</p>")
-    if mc["yield"]:
-        keys = list(mc["yield"][0])
-        parts.append(_table("yield", keys, [[_f(r[k]) for k in keys] for r in mc["yield"]]))
-    parts.append(_img(mc["histograms"], "Monte Carlo: realised gains, poles and alpha amplitude"))
-    parts.append(_img(mc["characteristics"], "Monte Carlo: measured characteristics"))
+    links = []
+    for key, mc in data["montecarlo"].items():
+        parts.append(f"<h3>{html.escape(mc['label'])}</h3>")
+        parts.append(f"<p>{mc['samples']} samples (seed {mc['seed']}), {mc['failed']} failed; tolerances "
+                     f"{html.escape(', '.join(f'{k} {v}' for k, v in mc['tolerances'].items()))}. "
+                     f"{html.escape(mc['method'] or '')}</p>")
+        if mc["yield"]:
+            keys = list(mc["yield"][0])
+            parts.append(_table(f"yield-{key}", keys, [[_f(r[k]) for k in keys] for r in mc["yield"]]))
+        parts.append(_img(mc["histograms"], f"Monte Carlo ({mc['label']}): realised gains, poles and alpha amplitude"))
+        parts.append(_img(mc["characteristics"], f"Monte Carlo ({mc['label']}): measured characteristics"))
+        links.append(f'<a href="{html.escape(mc["json"])}">{html.escape(mc["json"])}</a>')
     parts.append('<p>Data: <a href="report.json">report.json</a>, <a href="analysis.json">analysis.json</a>, '
-                 '<a href="montecarlo/montecarlo.json">montecarlo.json</a>.</p>')
+                 + ", ".join(links) + ".</p>")
     style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}"
              "table{border-collapse:collapse;margin:1em 0;font-size:90%}td,th{border:1px solid #bbb;"
              "padding:3px 6px;text-align:right}th{background:#eee}td:first-child,td:nth-child(2){text-align:left}"

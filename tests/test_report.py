@@ -106,10 +106,12 @@ def test_conclusion_is_drawn_from_the_results(report):
     a1 = data["cosim"]["fig6_2a"]["alpha_amplitude_deg"]
     assert f"±{a1:.2g}°" in text
     assert len(page.tables["designs"]) == 3  # header + both models
-    mc = json.loads((out / "montecarlo" / "montecarlo.json").read_text())
-    assert mc["schema_version"] == 1
-    yield_rows = page.tables["yield"][1:]
-    assert [int(r[1]) for r in yield_rows] == [r["passed"] for r in data["montecarlo"]["yield"]]
+    for key in ("nominal", "calibrated"):
+        mc = json.loads((out / "montecarlo" / key / "montecarlo.json").read_text())
+        assert mc["schema_version"] == 1
+        yield_rows = page.tables[f"yield-{key}"][1:]
+        assert [int(r[1]) for r in yield_rows] == [r["passed"] for r in data["montecarlo"][key]["yield"]]
+        assert [r["passed"] for r in mc["yield"]] == [r["passed"] for r in data["montecarlo"][key]["yield"]]
 
 
 def test_report_cli_bad_config_is_one_line(tmp_path, capsys):
