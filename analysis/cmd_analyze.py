@@ -17,6 +17,7 @@ def register(sub):
                         "(default: all)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--out", metavar="DIR", help="also write <circuit>.json, analysis.json and plots to DIR")
+    p.add_argument("--config", metavar="FILE", default=None, help="a lab's rig configuration (TOML)")
     p.set_defaults(func=run_analyze)
 
     b = sub.add_parser("bode", help="Bode plot of a circuit's simulated response beside its ideal one",
@@ -24,6 +25,7 @@ def register(sub):
                                    "analysis) as PNG and SVG.")
     b.add_argument("circuit", metavar="CIRCUIT", help="differentiator, summer or position_controller")
     b.add_argument("--out", metavar="FILE", help="output file stem (default out/bode_<circuit>)")
+    b.add_argument("--config", metavar="FILE", default=None, help="a lab's rig configuration (TOML)")
     b.set_defaults(func=run_bode)
 
 
@@ -57,14 +59,24 @@ def comparison_table(results: dict) -> str:
     return "\n".join(lines)
 
 
+def _designs(args):
+    """The circuits of ``--config`` (None: the thesis's)."""
+    if getattr(args, "config", None) is None:
+        return None
+    from cosim.config import read_config
+
+    return read_config(args.config).circuit_designs()
+
+
 def run_analyze(args) -> int:
     from .characteristics import measure_all
     from .jsonio import dumps, write_json
     from .runner import default_runner
 
+    designs = _designs(args)
     results = {}
     for name in (args.circuits or [None]):
-        got = measure_all([name] if name else None)
+        got = measure_all([name] if name else None, designs=designs)
         results.update(got)
         if args.verbose:
             print("\n".join(default_runner().last_log), file=sys.stderr)
@@ -94,7 +106,8 @@ def run_bode(args) -> int:
     from .bode import bode
     from .plots import bode_plot, save_figure
 
-    data = bode(args.circuit)
+    designs = _designs(args)
+    data = bode(args.circuit, designs.get(args.circuit) if designs else None)
     fig = bode_plot(data)
     paths = save_figure(fig, Path(args.out) if args.out else Path("out") / f"bode_{args.circuit}")
     import matplotlib.pyplot as plt

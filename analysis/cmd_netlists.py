@@ -12,15 +12,29 @@ def register(sub):
                                    "--check, write nothing and exit 1 naming each deck that differs.")
     p.add_argument("--check", action="store_true", help="exit 1 if a committed deck differs from the code")
     p.add_argument("--dir", default=None, help="folder of the decks (default: the project's netlists/)")
+    p.add_argument("--config", metavar="FILE", default=None,
+                   help="a lab's rig configuration (TOML): its circuits' decks (needs --dir, so the "
+                        "project's committed decks stay the thesis's)")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from circuits.catalog import NETLIST_DIR, check_netlists, write_netlists
 
+    designs = None
+    if args.config is not None:
+        if args.dir is None:
+            raise ValueError("--config needs --dir: netlists/ holds the thesis's decks")
+        from cosim.config import read_config
+
+        config = read_config(args.config)
+        designs = config.circuit_designs()
+        from circuits.chain import Chain
+
+        designs["chain"] = Chain.default(gains=tuple(-config.design.kz_sys))
     directory = args.dir or NETLIST_DIR
     if args.check:
-        stale = check_netlists(directory)
+        stale = check_netlists(directory, designs)
         if stale:
             for name in stale:
                 print(f"pendulab netlists --check: {directory}/{name} differs from the generated deck",
@@ -29,6 +43,6 @@ def run(args) -> int:
             return 1
         print(f"all decks in {directory} match the code")
         return 0
-    for path in write_netlists(directory):
+    for path in write_netlists(directory, designs):
         print(f"wrote {path}")
     return 0

@@ -30,6 +30,9 @@ def _common(p, c_series=False):
     p.add_argument("--r-range", dest="r_range", nargs=2, type=float, metavar=("LO", "HI"),
                    help="allowed resistor values [ohm]")
     p.add_argument("--json", action="store_true", help="print the sizing as JSON")
+    p.add_argument("--config", metavar="FILE",
+                   help="a lab's rig configuration: its circuits' targets (and, for summer, its design's "
+                        "gains -K_sys) replace the thesis's as defaults")
 
 
 def _diffamp(p):
@@ -122,7 +125,10 @@ def parse(kind: str, argv) -> tuple[str, dict, bool]:
     _, renames = build(parser)
     ns = vars(parser.parse_args(list(argv)))
     as_json = ns.pop("json")
+    config_path = ns.pop("config", None)
     kwargs = dict(sizing.THESIS_TARGETS[key])
+    if config_path is not None:
+        kwargs.update(_config_targets(key, config_path))
     kwargs.update({renames.get(k, k): v for k, v in ns.items() if v is not None})
     for name in ("r_range", "c_range", "gains"):
         if name in kwargs:
@@ -133,6 +139,37 @@ def parse(kind: str, argv) -> tuple[str, dict, bool]:
             raise ValueError(f"--pot takes one pot resistance or four, got {len(pots)}")
         kwargs["pot"] = pots[0] if len(pots) == 1 else tuple(pots)
     return key, kwargs, as_json
+
+
+#: sizing kind -> (circuit in the config, {config target key: calculator keyword})
+_CONFIG_TARGETS = {
+    "diffamp": ("bridge", {"gain": "gain"}),
+    "bridge_balance": ("bridge", {"beta0_deg": "beta0_deg"}),
+    "differentiator": ("differentiator", {"kd_s": "kd_s", "w1_rad_s": "w1_rad_s", "w2_rad_s": "w2_rad_s"}),
+    "summer": ("summer", {"rf": "rf"}),
+    "deadzone": ("deadzone", {}),
+    "range_reference": ("range_limit", {"angle_limit_deg": "angle_limit_deg",
+                                        "pot_gain_v_per_rad": "pot_gain_v_per_rad", "amp_gain": "amp_gain"}),
+}
+
+
+def _config_targets(key: str, path) -> dict:
+    """The calculator defaults a rig configuration implies."""
+    from cosim.config import read_config
+
+    config = read_config(path)
+    circuit, names = _CONFIG_TARGETS[key]
+    table = config.circuits.get(circuit, {})
+    out = {kw: table[name] for name, kw in names.items() if name in table}
+    if key == "summer":
+        out["gains"] = tuple(-k for k in config.design.kz_sys)
+    if key == "deadzone":
+        # the config gives the output offsets; the divider is sized for ten times them (x10 stage)
+        if "offset_pos_v" in table:
+            out["v_off_pos"] = 10 * table["offset_pos_v"]
+        if "offset_neg_v" in table:
+            out["v_off_neg"] = 10 * table["offset_neg_v"]
+    return out
 
 
 def run(args) -> int:

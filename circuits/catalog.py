@@ -81,22 +81,22 @@ def _atomic_write(path: Path, text: str):
         raise
 
 
-def write_netlists(directory: Path | str = NETLIST_DIR) -> list[Path]:
+def write_netlists(directory: Path | str = NETLIST_DIR, designs: dict | None = None) -> list[Path]:
     """Regenerate every deck into ``directory`` (each written atomically); return the paths."""
     directory = Path(directory)
     paths = []
-    for fname, text in render_all().items():
+    for fname, text in render_all(designs).items():
         path = directory / fname
         _atomic_write(path, text)
         paths.append(path)
     return paths
 
 
-def check_netlists(directory: Path | str = NETLIST_DIR) -> list[str]:
+def check_netlists(directory: Path | str = NETLIST_DIR, designs: dict | None = None) -> list[str]:
     """Names of the decks in ``directory`` that differ from what the code generates (or are missing)."""
     directory = Path(directory)
     stale = []
-    for fname, text in render_all().items():
+    for fname, text in render_all(designs).items():
         path = directory / fname
         if not path.is_file() or path.read_text(encoding="ascii") != text:
             stale.append(fname)

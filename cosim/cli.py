@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 __all__ = ["main", "COMMAND_MODULES"]
@@ -57,6 +58,12 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("pendulab: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # output piped into `head` and closed: not an error of ours
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
+        return 0
     except (ValueError, OSError) as exc:
         print(f"pendulab: error: {exc}", file=sys.stderr)
         return 2

@@ -45,8 +45,10 @@ def register(sub) -> None:
                                    "ngspice in lock step) and write CSV, figure, animation and summary.")
     p.add_argument("--fidelity", choices=("ideal", "measured", "spice"), default="ideal")
     p.add_argument("--model", choices=("thesis", "derived"), default="thesis", help="plant (default thesis, eq. 2.66)")
-    p.add_argument("--friction", choices=("deadzone", "coulomb", "none"), default="deadzone")
-    p.add_argument("--deadzone-fraction", default="0.01", metavar="F", help="fraction of T_f = 0.0306 N m (default 0.01)")
+    p.add_argument("--friction", choices=("deadzone", "coulomb", "none"), default=None,
+                   help="motor friction (default: the config's, deadzone for the thesis's rig)")
+    p.add_argument("--deadzone-fraction", default=None, metavar="F",
+                   help="fraction of T_f = 0.0306 N m (default: the config's, 0.01)")
     p.add_argument("--alpha0-deg", default="1.1459", metavar="A", help="initial alpha [deg] (default 0.02 rad)")
     p.add_argument("--beta0-deg", default="0", metavar="B", help="initial beta [deg]")
     p.add_argument("--alpha-dot0", default="0", metavar="W", help="initial alpha_dot [rad/s]")
@@ -67,6 +69,9 @@ def register(sub) -> None:
     p.add_argument("--no-animation", action="store_true", help="skip the GIF")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--out", default="out/cosim", metavar="DIR", help="output directory (default out/cosim)")
+    from .config import add_config_argument
+
+    add_config_argument(p)
     p.set_defaults(func=run_cosim)
 
     s = sub.add_parser("study", help="the thesis's dead-zone and damping studies (Chapter 6)",
@@ -79,6 +84,7 @@ def register(sub) -> None:
     s.add_argument("--characteristics", metavar="FILE", help="JSON of 'pendulab analyze --json' (measured)")
     s.add_argument("--json", action="store_true", help="print the table as JSON")
     s.add_argument("--out", default="out/study", metavar="DIR", help="output directory (default out/study)")
+    add_config_argument(s)
     s.set_defaults(func=run_study)
 
 
@@ -97,22 +103,26 @@ def config_from_args(args):
           math.radians(_num("--beta0-deg", args.beta0_deg, "deg")), _num("--beta-dot0", args.beta_dot0, "rad/s"))
     if args.characteristics is not None and not Path(args.characteristics).is_file():
         raise ValueError(f"--characteristics: no such file {args.characteristics!r}")
-    extra = {}
+    from .config import load_config
+
+    rig = load_config(args)
+    params = rig.rig
     if getattr(args, "calibrate", False):
         from .calibrate import calibrated_params
         from .measured import load_characteristics
-        from .params import THESIS_RIG
 
-        extra["params"] = calibrated_params(THESIS_RIG, load_characteristics(args.characteristics))
+        params = calibrated_params(params, load_characteristics(args.characteristics))
+    fraction = (rig.deadzone_fraction if args.deadzone_fraction is None else
+                _num("--deadzone-fraction", args.deadzone_fraction, "(fraction of T_f)", nonnegative=True))
     return LoopConfig(
-        fidelity=args.fidelity, model=args.model, friction=args.friction,
-        deadzone_fraction=_num("--deadzone-fraction", args.deadzone_fraction, "(fraction of T_f)", nonnegative=True),
+        fidelity=args.fidelity, model=args.model, friction=args.friction or rig.friction_model,
+        deadzone_fraction=fraction, params=params, poles=tuple(rig.poles),
         x0=x0, t_end_s=_num("--t-end", args.t_end, "s", positive=True),
         dt_s=None if args.dt is None else _num("--dt", args.dt, "s", positive=True),
         alpha_ref=ref, noise_std=parse_noise(args.noise), seed=int(seed_text),
         pot_gain_error=_num("--pot-gain-error", args.pot_gain_error, "(fraction)"),
         tach_gain_error=_num("--tach-gain-error", args.tach_gain_error, "(fraction)"),
-        compensator=bool(args.compensator), characteristics=args.characteristics, **extra,
+        compensator=bool(args.compensator), characteristics=args.characteristics,
     )
 
 
@@ -170,7 +180,11 @@ def run_study(args) -> int:
 
     if args.characteristics is not None and not Path(args.characteristics).is_file():
         raise ValueError(f"--characteristics: no such file {args.characteristics!r}")
-    base = LoopConfig(fidelity=args.fidelity, model=args.model, characteristics=args.characteristics)
+    from .config import load_config
+
+    rig = load_config(args)
+    base = LoopConfig(fidelity=args.fidelity, model=args.model, characteristics=args.characteristics,
+                      params=rig.rig, poles=tuple(rig.poles))
     study = STUDIES[args.name](base=base, t_end_s=_num("--t-end", args.t_end, "s", positive=True))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

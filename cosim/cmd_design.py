@@ -91,7 +91,8 @@ def register(subparsers) -> None:
             "(Appendix B.3) and size the summing amplifier."
         ),
     )
-    p.add_argument("--model", choices=MODELS, default="thesis", help="plant model (default: thesis)")
+    p.add_argument("--model", choices=MODELS, default=None,
+                   help="plant model (default: the config's [design] model, thesis for the thesis's rig)")
     p.add_argument(
         "--poles",
         metavar="P1,P2,P3,P4",
@@ -103,12 +104,19 @@ def register(subparsers) -> None:
     p.add_argument("--series", metavar="E96", help="resistor series for the summer (default E96)")
     p.add_argument("--compare", action="store_true", help="also compare the thesis's model with the derived one")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    from .config import add_config_argument
+
+    add_config_argument(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    params = parse_overrides(args.set)
-    poles = parse_poles(args.poles) if args.poles is not None else None
+    from .config import load_config
+
+    config = load_config(args)
+    params = parse_overrides(args.set, config.rig)
+    poles = parse_poles(args.poles) if args.poles is not None else list(config.poles)
+    model = args.model or config.design_model
     lqr_weights = parse_lqr(*args.lqr) if args.lqr is not None else None
     summer = {}
     if args.rf is not None:
@@ -123,8 +131,8 @@ def run(args) -> int:
         from circuits.eseries import check_series
 
         check_series("--series", summer["series"], "resistor")
-    design = design_controller(args.model, poles=poles, lqr_weights=lqr_weights, params=params, summer=summer)
-    comparison = compare_models(params, THESIS_POLES if poles is None else poles) if args.compare else None
+    design = design_controller(model, poles=poles, lqr_weights=lqr_weights, params=params, summer=summer)
+    comparison = compare_models(params, poles) if args.compare else None
     if args.json:
         out = design.to_dict()
         if comparison is not None:
