@@ -71,15 +71,12 @@ def _designs(args):
 def run_analyze(args) -> int:
     from .characteristics import measure_all
     from .jsonio import dumps, write_json
-    from .runner import default_runner
 
     designs = _designs(args)
     results = {}
     for name in (args.circuits or [None]):
         got = measure_all([name] if name else None, designs=designs)
         results.update(got)
-        if args.verbose:
-            print("\n".join(default_runner().last_log), file=sys.stderr)
     payload = analyze_to_dict(results)
     if args.out:
         out = Path(args.out)

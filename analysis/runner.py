@@ -28,6 +28,15 @@ __all__ = ["Runner", "simulate", "default_runner", "ConvergenceError", "NetlistE
 
 DEFAULT_TIMEOUT_S = 120.0
 
+#: when set (``pendulab --verbose``), every run's ngspice console output goes to stderr
+VERBOSE = False
+
+
+def set_verbose(on: bool = True):
+    """Show ngspice's console output of every run on stderr (``pendulab --verbose``)."""
+    global VERBOSE
+    VERBOSE = bool(on)
+
 
 class WorkerCrash(SimulationError):
     """The ngspice worker process died (ngspice crashed) during a run."""
@@ -178,6 +187,9 @@ class Runner:
             raise ValueError("deck must be non-empty netlist text")
         data = self._request("simulate", text, timeout_s)
         self.last_log = data.log
+        if VERBOSE:
+            title = text.splitlines()[0]
+            sys.stderr.write(f"--- ngspice: {title}\n" + "\n".join(data.log) + "\n")
         return data
 
     def call(self, func, *args, timeout_s: float | None = None, **kwargs):

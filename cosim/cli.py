@@ -53,6 +53,10 @@ def main(argv=None) -> int:
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)
         return 2
+    if args.verbose:
+        from analysis.runner import set_verbose
+
+        set_verbose(True)
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:

@@ -129,3 +129,16 @@ def test_bode_figure_data_matches_ideal_transfer_function(tmp_path, mplcleanup, 
     assert ax_m.get_ylabel() == "Magnitude (dB)" and ax_p.get_xlabel() == "Frequency (Hz)"
     breaks = sorted({ln.get_xdata()[0] for ln in ax_m.get_lines()[2:]})
     assert breaks == pytest.approx([d.w1_rad_s / (2 * np.pi), d.w2_rad_s / (2 * np.pi)])
+
+
+def test_verbose_shows_ngspice_console_output(capsys):
+    from analysis.runner import set_verbose
+
+    try:
+        assert main(["--verbose", "analyze", "differentiator", "--json"]) == 0
+        err = capsys.readouterr().err
+        assert "--- ngspice: * differentiator" in err and "Doing analysis" in err
+    finally:
+        set_verbose(False)
+    assert main(["analyze", "differentiator", "--json"]) == 0
+    assert "Doing analysis" not in capsys.readouterr().err
