@@ -115,7 +115,10 @@ def run(args) -> int:
 
     config = load_config(args)
     params = parse_overrides(args.set, config.rig)
-    poles = parse_poles(args.poles) if args.poles is not None else list(config.poles)
+    if args.poles is not None:
+        poles = parse_poles(args.poles)
+    else:  # the config's poles, unless LQR designs without any
+        poles = None if args.lqr is not None else list(config.poles)
     model = args.model or config.design_model
     lqr_weights = parse_lqr(*args.lqr) if args.lqr is not None else None
     summer = {}
@@ -132,7 +135,7 @@ def run(args) -> int:
 
         check_series("--series", summer["series"], "resistor")
     design = design_controller(model, poles=poles, lqr_weights=lqr_weights, params=params, summer=summer)
-    comparison = compare_models(params, poles) if args.compare else None
+    comparison = compare_models(params, list(config.poles) if poles is None else poles) if args.compare else None
     if args.json:
         out = design.to_dict()
         if comparison is not None:
