@@ -43,7 +43,14 @@ class WorkerCrash(SimulationError):
 
 
 def _worker_entry(fd: int):
-    """Entry point of the worker interpreter: serve requests on the inherited socket ``fd``."""
+    """Entry point of the worker interpreter: serve requests on the inherited socket ``fd``.
+
+    Ctrl-C reaches the whole process group; the parent decides what an interrupt stops (it kills
+    the worker if it must), so the worker ignores SIGINT instead of dying with a traceback.
+    """
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     _worker_main(Connection(fd))
 
 

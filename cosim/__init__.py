@@ -44,6 +44,11 @@ from .measured import MeasuredChain
 from .params import M_PENDULUM_TABLE_4_2, THESIS_RIG, RigParams
 from .plant import STATE_NAMES, DerivedPlant, LinearModel, derive, derived_linear_model
 from .thesis_model import THESIS_POLES, thesis_linear_model, thesis_matrices
+from .calibrate import calibrated_params
+from .config import THESIS_CONFIG, ConfigError, RigConfig, Tolerances, read_config
+from .lockstep import LockStep, run_lockstep, run_spice
+from .montecarlo import MonteCarloResult, run_montecarlo
+from .report import build_report
 
 __all__ = [
     "EntryComparison", "ModelComparison", "compare_models",
@@ -59,4 +64,6 @@ __all__ = [
     "M_PENDULUM_TABLE_4_2", "THESIS_RIG", "RigParams",
     "STATE_NAMES", "DerivedPlant", "LinearModel", "derive", "derived_linear_model",
     "THESIS_POLES", "thesis_linear_model", "thesis_matrices",
+    "calibrated_params", "THESIS_CONFIG", "ConfigError", "RigConfig", "Tolerances", "read_config",
+    "LockStep", "run_lockstep", "run_spice", "MonteCarloResult", "run_montecarlo", "build_report",
 ]

@@ -167,7 +167,7 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
         entry["figure"] = _save(plot_cosim(r), figs / f"cosim_{key}")
         r.to_csv(out / "cosim" / f"{key}.csv")
         if key == gif_case:
-            animate_cosim(r, figs / f"cosim_{key}.gif")
+            animate_cosim(r, figs / f"cosim_{key}.gif", size_in=5.0, dpi=80)
             entry["animation"] = f"figures/cosim_{key}.gif"
         data["cosim"][key] = entry
         _say(progress, f"      {key}: alpha amplitude {s['alpha_amplitude_deg']:.3g} deg"
@@ -320,7 +320,8 @@ def render_html(data: dict) -> str:
     parts = []
     cs = data["cosim"]
     parts.append("<h1>pendulab verification report</h1>")
-    parts.append(f"<p>Rig: {html.escape(data['source'])}. Generated in {_f(data['generated_s'], '.1f')} s"
+    rig = "the thesis's rig (Sobhani 2003, thesis_init.m)" if data["source"] == "<thesis>" else data["source"]
+    parts.append(f"<p>Rig: {html.escape(rig)}. Generated in {_f(data['generated_s'], '.1f')} s"
                  + (" (quick mode: shortened runs)" if data["quick"] else "") + ".</p>")
     parts.append("<h2>Conclusion</h2><ol id=\"conclusions\">"
                  + "".join(f"<li>{html.escape(c)}</li>" for c in data["conclusions"]) + "</ol>")
@@ -391,7 +392,7 @@ def render_html(data: dict) -> str:
     style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}"
              "table{border-collapse:collapse;margin:1em 0;font-size:90%}td,th{border:1px solid #bbb;"
              "padding:3px 6px;text-align:right}th{background:#eee}td:first-child,td:nth-child(2){text-align:left}"
-             "img{max-width:100%}figure{margin:1em 0}figcaption{font-size:85%;color:#555}pre{font-size:80%;"
+             "img{max-width:min(100%,760px)}figure{margin:1em 0}figcaption{font-size:85%;color:#555}pre{font-size:80%;"
              "overflow-x:auto;background:#f7f7f7;padding:1em}")
     return ("<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>pendulab report</title>"
             f"<style>{style}</style></head><body>" + "\n".join(parts) + "</body></html>\n")
