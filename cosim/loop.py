@@ -28,9 +28,11 @@ chosen model's linearisation at ``poles`` (the thesis's K does not stabilise the
 Integration
 -----------
 Fixed-step classical RK4 on (alpha, alpha_dot, beta, beta_dot), with the reference, the friction
-and the chain evaluated at every stage. The differentiator's filter (poles at about -95 and
--353 rad/s) is integrated by the integrating-factor (Lawson) form of RK4, which is exact for its
-own linear dynamics, so its speed does not limit the step. Sensor noise is a zero-mean Gaussian
+and the chain evaluated at every stage; in ``measured`` the differentiator's two filter states
+are integrated by the same RK4, as two more states. (An integrating-factor (Lawson) RK4 on the
+filter alone was tried and is much worse: closed through the plant, the filter's modes move to
+about -333 and -163 rad/s and the plant's velocities take part in them, so the filter's own
+exponential no longer describes them, and at 2 ms its error in the limit cycle is 30 %.) Sensor noise is a zero-mean Gaussian
 sample per sensor drawn at each step and held over it (sample-and-hold at ``dt_s``).
 The default step (``dt_s=None``) is the largest of 10, 5, 2, 1, 0.5, 0.2, 0.1 ms with
 rho h <= 0.5, rho the largest |eigenvalue| of the linearised plant open and closed loop: there
@@ -432,8 +434,12 @@ def auto_step(configs: Sequence[LoopConfig]) -> float:
     ``ideal``: rho h <= 0.5, rho the largest |eigenvalue| of the plant's linearisation open and
     closed loop. ``measured``: rho h <= 0.25 with rho also over the six-state linearised chain
     and plant (:meth:`cosim.measured.MeasuredChain.closed_loop_matrix`): the differentiator
-    closed through the plant has modes near -340 and -145 rad/s, and the loop's slow mode is so
-    weakly damped that it amplifies integration error (0.5 ms for the thesis's rig).
+    closed through the plant has modes near -333 and -163 rad/s in which the plant's velocities
+    take part (0.5 ms for the thesis's rig). All six states are integrated by the same RK4, so
+    these modes are inside its stability region up to about 8 ms; the margin kept here is what
+    the existing tests pin (``tests/test_loop.py``), not what accuracy needs: the benchmark's
+    limit-cycle amplitude agrees with a 0.1 ms run to 1e-5 at 5 ms
+    (``tests/test_measured_step.py``).
     """
     rho, limit = 0.0, 0.5
     for c in configs:
@@ -893,11 +899,6 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool):
             P[f"g{i}"] = col(g[:, i])
         P["chain"] = chain
         w1, w2, kd = chain.w1_rad_s, chain.w2_rad_s, chain.kd_s
-        F = np.array([[0.0, 1.0], [-w1 * w2, -(w1 + w2)]])
-        from scipy.linalg import expm
-
-        P["E"] = expm(F * h / 2).tolist()
-        P["E2"] = expm(F * h).tolist()
         P["w1w2"], P["w1pw2"] = w1 * w2, w1 + w2
         P["gd"] = -kd * w1 * w2
         P["trip_pos_v"], P["trip_neg_v"] = chain.trip_pos_v, chain.trip_neg_v
@@ -1054,8 +1055,6 @@ def _run(configs: Sequence[LoopConfig]):
     noise = _noise_source(P, scalar)
     h2, h6 = 0.5 * h, h / 6.0
     if measured:
-        (e11, e12), (e21, e22) = P["E"]
-        (E11, E12), (E21, E22) = P["E2"]
         z1, z2 = _initial_filter(P, x0s, ops, scalar)
         tpv, tnv = P["trip_pos_v"], P["trip_neg_v"]
         Kp, kpe = P["Kp"], P["kpe"]
@@ -1070,11 +1069,8 @@ def _run_scalar(config, P, stage, noise, n_steps, h, h2, h6, measured, z1, z2, L
     a, ad, b, bd = config.x0
     xs, Ts, Tns, vss = [], [], [], []
     if measured:
-        e11, e12, e21, e22 = L["e11"], L["e12"], L["e21"], L["e22"]
-        E11, E12, E21, E22 = L["E11"], L["E12"], L["E21"], L["E22"]
+        W, S = P["w1w2"], P["w1pw2"]
         tpv, tnv, Kpk = L["tpv"], L["tnv"], L["Kp"] * L["kpe"]
-    else:
-        e11 = e12 = e21 = e22 = E11 = E12 = E21 = E22 = 0.0
     pi2, big_a, big_r = HALF_PI, DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S
     na, nt, nb = next(noise)
     reason = _scalar_fall(a, ad, b, bd, pi2, big_a, big_r)
@@ -1096,20 +1092,24 @@ def _run_scalar(config, P, stage, noise, n_steps, h, h2, h6, measured, z1, z2, L
         th = t + h2
         ad2, bd2 = ad + h2 * k1b, bd + h2 * k1d
         if measured:
-            # Lawson RK4 on the filter z' = F z + (0, v): e = exp(F h/2), E = exp(F h)
-            q2 = e21 * z1 + e22 * (z2 + h2 * v1)
+            # classical RK4 on the filter's two states, with the plant's four
+            r1 = v1 - W * z1 - S * z2
+            p2, q2 = z1 + h2 * z2, z2 + h2 * r1
         k2b, k2d, v2, _, _, _ = stage(th, a + h2 * ad, ad2, b + h2 * bd, bd2, q2, na, nt, nb)
         ad3, bd3 = ad + h2 * k2b, bd + h2 * k2d
         if measured:
-            q3 = e21 * z1 + e22 * z2 + h2 * v2
+            r2 = v2 - W * p2 - S * q2
+            p3, q3 = z1 + h2 * q2, z2 + h2 * r2
         k3b, k3d, v3, _, _, _ = stage(th, a + h2 * ad2, ad3, b + h2 * bd2, bd3, q3, na, nt, nb)
         ad4, bd4 = ad + h * k3b, bd + h * k3d
         if measured:
-            q4 = E21 * z1 + E22 * z2 + h * v3 * e22
+            r3 = v3 - W * p3 - S * q3
+            p4, q4 = z1 + h * q3, z2 + h * r3
         k4b, k4d, v4, _, _, _ = stage(t + h, a + h * ad3, ad4, b + h * bd3, bd4, q4, na, nt, nb)
         if measured:
-            z1, z2 = (E11 * z1 + E12 * z2 + h6 * (v1 * E12 + 2 * (v2 + v3) * e12),
-                      E21 * z1 + E22 * z2 + h6 * (v1 * E22 + 2 * (v2 + v3) * e22 + v4))
+            r4 = v4 - W * p4 - S * q4
+            z1, z2 = (z1 + h6 * (z2 + 2 * q2 + 2 * q3 + q4),
+                      z2 + h6 * (r1 + 2 * r2 + 2 * r3 + r4))
         a = a + h6 * (ad + 2 * ad2 + 2 * ad3 + ad4)
         b = b + h6 * (bd + 2 * bd2 + 2 * bd3 + bd4)
         ad = ad + h6 * (k1b + 2 * k2b + 2 * k3b + k4b)
@@ -1155,8 +1155,7 @@ def _run_array(configs, P, stage, noise, n_steps, h, h2, h6, measured, z1, z2, L
     x0 = np.array([c.x0 for c in configs])
     a, ad, b, bd = (x0[:, k].copy() for k in range(4))
     if measured:
-        e11, e12, e21, e22 = L["e11"], L["e12"], L["e21"], L["e22"]
-        E11, E12, E21, E22 = L["E11"], L["E12"], L["E21"], L["E22"]
+        W, S = P["w1w2"], P["w1pw2"]
         z1, z2 = np.asarray(z1, float) * np.ones(n), np.asarray(z2, float) * np.ones(n)
     X = np.empty((n, n_steps + 1, 4))
     TT = np.empty((n, n_steps + 1))
@@ -1172,6 +1171,7 @@ def _run_array(configs, P, stage, noise, n_steps, h, h2, h6, measured, z1, z2, L
     end[~active] = 0
     ones = np.ones(n)
     last = n_steps
+    q2 = q3 = q4 = 0.0
     for i in range(n_steps + 1):
         t = i * h
         k1b, k1d, v1, T, Tn, vs = stage(t, a, ad, b, bd, z2, na, nt, nb)
@@ -1183,15 +1183,19 @@ def _run_array(configs, P, stage, noise, n_steps, h, h2, h6, measured, z1, z2, L
         th = t + h2
         ad2, bd2 = ad + h2 * k1b, bd + h2 * k1d
         if measured:
-            q2 = e21 * z1 + e22 * (z2 + h2 * v1)
-        else:
-            q2 = 0.0
+            # classical RK4 on the filter's two states, with the plant's four
+            r1 = v1 - W * z1 - S * z2
+            p2, q2 = z1 + h2 * z2, z2 + h2 * r1
         k2b, k2d, v2, _, _, _ = stage(th, a + h2 * ad, ad2, b + h2 * bd, bd2, q2, na, nt, nb)
         ad3, bd3 = ad + h2 * k2b, bd + h2 * k2d
-        q3 = (e21 * z1 + e22 * z2 + h2 * v2) if measured else 0.0
+        if measured:
+            r2 = v2 - W * p2 - S * q2
+            p3, q3 = z1 + h2 * q2, z2 + h2 * r2
         k3b, k3d, v3, _, _, _ = stage(th, a + h2 * ad2, ad3, b + h2 * bd2, bd3, q3, na, nt, nb)
         ad4, bd4 = ad + h * k3b, bd + h * k3d
-        q4 = (E21 * z1 + E22 * z2 + h * v3 * e22) if measured else 0.0
+        if measured:
+            r3 = v3 - W * p3 - S * q3
+            p4, q4 = z1 + h * q3, z2 + h * r3
         k4b, k4d, v4, _, _, _ = stage(t + h, a + h * ad3, ad4, b + h * bd3, bd4, q4, na, nt, nb)
         na_, ad_ = a + h6 * (ad + 2 * ad2 + 2 * ad3 + ad4), ad + h6 * (k1b + 2 * k2b + 2 * k3b + k4b)
         nb_, bd_ = b + h6 * (bd + 2 * bd2 + 2 * bd3 + bd4), bd + h6 * (k1d + 2 * k2d + 2 * k3d + k4d)
@@ -1200,8 +1204,9 @@ def _run_array(configs, P, stage, noise, n_steps, h, h2, h6, measured, z1, z2, L
         b = np.where(active, nb_, b)
         bd = np.where(active, bd_, bd)
         if measured:
-            nz1 = E11 * z1 + E12 * z2 + h6 * (v1 * E12 + 2 * (v2 + v3) * e12)
-            nz2 = E21 * z1 + E22 * z2 + h6 * (v1 * E22 + 2 * (v2 + v3) * e22 + v4)
+            r4 = v4 - W * p4 - S * q4
+            nz1 = z1 + h6 * (z2 + 2 * q2 + 2 * q3 + q4)
+            nz2 = z2 + h6 * (r1 + 2 * r2 + 2 * r3 + r4)
             z1 = np.where(active, nz1, z1)
             z2 = np.where(active, nz2, z2)
         na, nt, nb = next(noise)
