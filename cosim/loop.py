@@ -103,6 +103,8 @@ DIVERGED_ANGLE_RAD = 10.0
 DIVERGED_RATE_RAD_S = 1e3
 _STEPS = (0.01, 0.005, 0.002, 0.001, 5e-4, 2e-4, 1e-4)
 _NOISE_CHUNK = 1024
+_DAMPED = 0.7          # damping ratio from which a mode of the measured chain counts as well damped
+_DAMPED_LIMIT = 2.0    # |lambda| h for those: inside RK4's stability region (radius 2.6 in the left half-plane)
 HALF_PI = 0.5 * math.pi
 
 
@@ -432,29 +434,31 @@ def auto_step(configs: Sequence[LoopConfig]) -> float:
     """The default step [s] for a set of runs (module docstring): the smallest over them.
 
     ``ideal``: rho h <= 0.5, rho the largest |eigenvalue| of the plant's linearisation open and
-    closed loop. ``measured``: rho h <= 0.25 with rho also over the six-state linearised chain
-    and plant (:meth:`cosim.measured.MeasuredChain.closed_loop_matrix`): the differentiator
-    closed through the plant has modes near -333 and -163 rad/s in which the plant's velocities
-    take part (0.5 ms for the thesis's rig). All six states are integrated by the same RK4, so
-    these modes are inside its stability region up to about 8 ms; the margin kept here is what
-    the existing tests pin (``tests/test_loop.py``), not what accuracy needs: the benchmark's
-    limit-cycle amplitude agrees with a 0.1 ms run to 1e-5 at 5 ms
-    (``tests/test_measured_step.py``).
+    closed loop. ``measured`` adds the eigenvalues of the six-state linearised chain and plant
+    (:meth:`cosim.measured.MeasuredChain.closed_loop_matrix`), all integrated by the same RK4:
+    each must have |lambda| h <= 0.5, except a well-damped one (damping ratio >= 0.7), which
+    needs only |lambda| h <= 2. The differentiator closed through the plant has such modes near
+    -333 and -163 rad/s, in which the plant's velocities take part (so they cannot be split off
+    and integrated exactly with the filter alone); RK4's left half-disc of radius 2 lies inside
+    its stability region, with a factor per step of at most 1/3 on the negative real axis, so
+    they decay within a few steps while the loop's slow modes are resolved (5 ms for the
+    thesis's rig; the benchmark's limit-cycle amplitude agrees with a 0.1 ms run to 1e-5).
     """
-    rho, limit = 0.0, 0.5
+    steps = []
     for c in configs:
         d = make_design(c)
         A, B = np.asarray(d.A), np.asarray(d.B)
-        rho = max(rho, float(np.max(np.abs(np.linalg.eigvals(A)))),
+        rho = max(float(np.max(np.abs(np.linalg.eigvals(A)))),
                   float(np.max(np.abs(np.linalg.eigvals(A - np.outer(B, d.K))))))
+        limits = [(rho, 0.5)]
         if c.fidelity == "measured":
             M = make_chain(c).closed_loop_matrix(A, B, d.kz_sys, c.params, c.beta_dot_as_wired)
-            rho = max(rho, float(np.max(np.abs(np.linalg.eigvals(M)))))
-            limit = 0.25
-    for h in _STEPS:
-        if rho * h <= limit:
-            return h
-    return _STEPS[-1]
+            for lam in np.linalg.eigvals(M):
+                mag = float(abs(lam))
+                damped = mag > 0 and -lam.real >= _DAMPED * mag
+                limits.append((mag, _DAMPED_LIMIT if damped else 0.5))
+        steps.append(next((h for h in _STEPS if all(r * h <= lim for r, lim in limits)), _STEPS[-1]))
+    return min(steps)
 
 
 # -- results ---------------------------------------------------------------------------------------

@@ -233,7 +233,9 @@ def test_measured_from_saved_json(characteristics_file):
     c = LoopConfig(fidelity="measured", characteristics=str(characteristics_file), deadzone_fraction=0.0,
                    t_end_s=6.0, params=params)
     r = simulate(c)
-    assert not r.fell and r.dt_s == 5e-4
+    # auto_step: 5 ms, the coupled filter modes (-333, -163 1/s) are well damped and inside RK4's
+    # stability region; tests/test_measured_step.py shows the result does not depend on the step
+    assert not r.fell and r.dt_s == 5e-3
     assert r.summary()["settling_time_s"] is not None
     chain = make_chain(c)
     d = make_design(c)
