@@ -1,7 +1,6 @@
 """Frequency responses measured in ngspice, beside the ideal transfer function of the design."""
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np

@@ -263,7 +263,7 @@ def measure_range_limit(design=None, runner=None) -> Characteristic:
     cut = out < 0.5 * enabled
     # the sweep: 0 -> +A (rising), +A -> -A (falling), -A -> 0 (rising)
     T = design.sweep_s
-    q1, q3 = np.searchsorted(t, T / 4), np.searchsorted(t, 3 * T / 4)
+    q1 = np.searchsorted(t, T / 4)  # end of the first, rising quarter: the pull-in map
     t_trip_pos, i1 = _crossing(t, -out, -0.5 * enabled, rising=True)            # out falls
     t_rel_pos, i2 = _crossing(t, out, 0.5 * enabled, rising=True, start=(i1 or 0) + 1)
     t_trip_neg, i3 = _crossing(t, -out, -0.5 * enabled, rising=True, start=(i2 or 0) + 1)

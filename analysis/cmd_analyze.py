@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 
 __all__ = ["register", "comparison_table", "analyze_to_dict"]

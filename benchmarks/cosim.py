@@ -88,7 +88,7 @@ def main(argv=None) -> int:
     case = LoopConfig(model="derived", friction="deadzone", deadzone_fraction=0.01, x0=(0.02, 0, 0, 0),
                       t_end_s=10.0)
     print(f"machine: {machine()}")
-    print(f"case: 10 s, derived plant, K on it at the thesis's poles, dead zone 1 % T_f, alpha0 = 0.02 rad")
+    print("case: 10 s, derived plant, K on it at the thesis's poles, dead zone 1 % T_f, alpha0 = 0.02 rad")
     simulate(case.replace(t_end_s=0.1))  # compile the plant once
 
     rows = []
@@ -162,7 +162,7 @@ def main(argv=None) -> int:
     for label, base in (("ideal, thesis model", LoopConfig(t_end_s=10.0)),
                         ("ideal, derived plant", case)):
         simulate_batch(base.replace(t_end_s=0.1), deadzone_fraction=fr[:2])
-        tb, b = best_of(lambda: simulate_batch(base, deadzone_fraction=fr), 2)
+        tb, b = best_of(lambda base=base: simulate_batch(base, deadzone_fraction=fr), 2)
         print(f"  {label:<22} {tb:7.3f} s  (step {b.dt_s * 1e3:g} ms, {int(b.fell.sum())} fell)   "
               f"{'met' if tb < 2 else 'NOT met'}")
     return 0

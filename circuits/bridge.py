@@ -69,7 +69,7 @@ class Bridge(CircuitBase):
     @classmethod
     def from_targets(cls, gain=THESIS_DIFFAMP_GAIN, beta0_deg=0.0, series="E96", **kw):
         """Size R10/R11 for the diff-amp ``gain`` and set R8 to zero the bridge at ``beta0_deg``."""
-        from .sizing import size_bridge_balance, size_diffamp
+        from .sizing import size_diffamp
 
         g = size_diffamp(gain, series=series)
         parts = dict(R9=g.parts["R10"], R10=g.parts["R10"], R11=g.parts["R11"], R12=g.parts["R11"])

@@ -20,7 +20,6 @@ from circuits.validation import check_positive
 from .compare import compare_models
 from .design import MODELS, design_controller
 from .params import THESIS_RIG, RigParams
-from .thesis_model import THESIS_POLES
 
 __all__ = ["register", "run", "parse_poles", "parse_lqr", "parse_overrides"]
 

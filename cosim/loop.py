@@ -781,7 +781,6 @@ class _ScalarOps:
     @staticmethod
     def table(xs, ys):
         xs, ys = list(map(float, xs)), list(map(float, ys))
-        n = len(xs)
         br = bisect.bisect_right
         x0, xn, y0, yn = xs[0], xs[-1], ys[0], ys[-1]
 

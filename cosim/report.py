@@ -273,10 +273,10 @@ def conclusions(data: dict) -> list[str]:
             + ", and with K_sys calibrated to the measured bridge it "
             + ("settles" if not mc_["fell"] and mc_["settling_time_s"] is not None else
                "still does not settle")
-            + f"; ngspice in lock step agrees ("
+            + "; ngspice in lock step agrees ("
             + ("falls" if cs["spice"]["fell"] else "stands") + " / "
             + ("falls" if cs["spice_cal"]["fell"] else "stands") + ").")
-    for key, mc in data["montecarlo"].items():
+    for mc in data["montecarlo"].values():
         rows = {r["criterion"]: r for r in mc["yield"]}
         stable = next((r for k, r in rows.items() if "stable" in k and "thesis" in k), None)
         if stable is None or not stable["of"]:
@@ -361,7 +361,7 @@ def render_html(data: dict) -> str:
              _f(c["peak_torque_nm"]), _f(c["fell"]), _f(c["settling_time_s"])] for k, c in cs.items()]
     parts.append(_table("cosim", ["case", "run", "alpha amplitude (deg)", "theta amplitude (deg)",
                                   "peak torque (N m)", "fell", "settling time (s)"], crow))
-    for k, c in cs.items():
+    for c in cs.values():
         parts.append(_img(c["figure"], c["label"]))
 
     parts.append("<h2>Studies</h2>")

@@ -100,7 +100,9 @@ def test_replace_gives_a_new_design():
     d = Differentiator()
     d2 = d.replace(R1=20e3)
     assert d.R1 != 20e3 and d2.R1 == 20e3
-    with pytest.raises(Exception):
+    import dataclasses
+
+    with pytest.raises(dataclasses.FrozenInstanceError):
         d.R1 = 1.0  # frozen
 
 
