@@ -31,7 +31,7 @@ def run(args) -> int:
         designs = config.circuit_designs()
         from circuits.chain import Chain
 
-        designs["chain"] = Chain.default(gains=tuple(-config.design.kz_sys))
+        designs["chain"] = Chain.default(gains=tuple(-config.design.kz_sys), designs=designs)
     directory = args.dir or NETLIST_DIR
     if args.check:
         stale = check_netlists(directory, designs)

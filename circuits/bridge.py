@@ -58,8 +58,13 @@ class Bridge(CircuitBase):
     beta_deg: float = 0.0
     #: DC sweep step [deg]
     sweep_step_deg: float = part(1.0, "degrees")
+    #: voltage followers on both bridge nodes (not in the thesis): the diff amp then no longer loads
+    #: the pot's wiper and the reference leg, and the slope is K_bp * K_b
+    buffered: bool = False
 
     def _check(self):
+        if not isinstance(self.buffered, bool):
+            raise ValueError(f"buffered must be True or False, got {self.buffered!r}")
         check_finite("beta_deg", self.beta_deg, "degrees")
         half = self.travel_deg / 2
         if abs(self.beta_deg) > half:
@@ -80,9 +85,12 @@ class Bridge(CircuitBase):
         from .sizing import size_bridge_balance
 
         base = self if isinstance(self, Bridge) else Bridge()
+        # the nodes' load: the diff amp's resistors, or (buffered) the followers' inputs, ~nothing
+        load = dict(R9=base.R9, R10=base.R10, R11=base.R11, R12=base.R12)
+        if base.buffered:
+            load = dict.fromkeys(load, 1e12)
         bal = size_bridge_balance(beta0_deg, v_reg=base.v_reg, r_pot=base.r_pot,
-                                  travel_deg=base.travel_deg, R6=base.R6, R7=base.R7, R8=base.R8,
-                                  R9=base.R9, R10=base.R10, R11=base.R11, R12=base.R12)
+                                  travel_deg=base.travel_deg, R6=base.R6, R7=base.R7, R8=base.R8, **load)
         # the calculator measures w from the R7 (ground) end, as R8_wiper does: R8b = w * R8
         return base.replace(R8_wiper=bal.parts["w"])
 
@@ -112,14 +120,25 @@ class Bridge(CircuitBase):
             f"R8a p1 b {r8a}",
             f"R8b b p2 {r8b}",
             f"R7 p2 0 {fmt(self.R7)}",
+            *self._buffers(),
             "* differential amplifier: V(out) = R11/R10 (V(a) - V(b))",
-            f"R9 a np {fmt(self.R9)}",
+            f"R9 {self._node('a')} np {fmt(self.R9)}",
             f"R12 np 0 {fmt(self.R12)}",
-            f"R10 b nn {fmt(self.R10)}",
+            f"R10 {self._node('b')} nn {fmt(self.R10)}",
             f"R11 nn out {fmt(self.R11)}",
             f"Xop np nn out vcc vee {self.opamp.subckt_name}",
             ".ends",
         ])
+
+    def _node(self, n: str) -> str:
+        return f"{n}buf" if self.buffered else n
+
+    def _buffers(self) -> list[str]:
+        if not self.buffered:
+            return []
+        op = self.opamp.subckt_name
+        return ["* voltage followers: the diff amp does not load the bridge",
+                f"Xbufa a abuf abuf vcc vee {op}", f"Xbufb b bbuf bbuf vcc vee {op}"]
 
     def bench(self) -> Deck:
         half = self.travel_deg / 2

@@ -53,13 +53,15 @@ class Chain:
             raise ValueError(f"use_deadzone must be True or False, got {self.use_deadzone!r}")
 
     @classmethod
-    def default(cls, gains=None, **kw):
+    def default(cls, gains=None, designs=None, **kw):
         """The thesis's chain, every block sized from its targets.
 
         ``gains`` are the summer gains for the four state signals (default the thesis's,
         ``circuits.summer.THESIS_GAINS``). The differentiator inverts (eq. A.3: -R2 C1 s), so the
         chain's summer takes β̇'s gain with the opposite sign, which routes that input through a
-        unity inverter (``invert4``) and restores the sign the design assumed.
+        unity inverter (``invert4``) and restores the sign the design assumed. ``designs`` (circuit
+        name -> design, e.g. a rig configuration's) replaces the thesis's blocks; the summer is
+        always sized for ``gains``.
         """
         from .catalog import default_design
         from .summer import THESIS_GAINS
@@ -68,7 +70,9 @@ class Chain:
         if len(g) != 4:
             raise ValueError(f"gains must be 4 numbers (alpha, alpha_dot, beta, beta_dot), got {gains!r}")
         summer = Summer.from_gains((g[0], g[1], g[2], -g[3]))
-        blocks = {k: default_design(k) for k in ("bridge", "differentiator", "deadzone", "range_limit")}
+        designs = designs or {}
+        blocks = {k: designs.get(k) or default_design(k)
+                  for k in ("bridge", "differentiator", "deadzone", "range_limit")}
         return cls(summer=summer, **blocks, **kw)
 
     def deck(self, external: bool = False) -> Deck:

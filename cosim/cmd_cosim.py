@@ -117,6 +117,7 @@ def config_from_args(args):
     return LoopConfig(
         fidelity=args.fidelity, model=args.model, friction=args.friction or rig.friction_model,
         deadzone_fraction=fraction, params=params, poles=tuple(rig.poles),
+        circuits=rig.circuit_designs() if rig.circuits else None,
         x0=x0, t_end_s=_num("--t-end", args.t_end, "s", positive=True),
         dt_s=None if args.dt is None else _num("--dt", args.dt, "s", positive=True),
         alpha_ref=ref, noise_std=parse_noise(args.noise), seed=int(seed_text),

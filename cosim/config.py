@@ -201,6 +201,13 @@ def circuit_keys(name: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
     return targets, parts
 
 
+@functools.lru_cache(maxsize=None)
+def circuit_switches(name: str) -> tuple[str, ...]:
+    """The boolean options of circuit ``name`` (e.g. the bridge's ``buffered``) a config may set."""
+    cls = _catalog().CIRCUITS[name]
+    return tuple(f.name for f in dataclasses.fields(cls) if f.type in (bool, "bool"))
+
+
 def _plain_value(v):
     """A TOML value as an immutable plain value (lists to tuples)."""
     if isinstance(v, list):
@@ -217,7 +224,8 @@ def _check_circuit_table(name: str, table, where) -> Mapping[str, Any]:
         raise ConfigError(f"{where}: [circuits.{name}] must be a table of targets and parts, got {table!r}")
     table = dict(table)
     targets, parts = circuit_keys(name)
-    known = targets + parts + ("opamp",)
+    switches = circuit_switches(name)
+    known = targets + parts + switches + ("opamp",)
     for key, value in table.items():
         if key not in known:
             raise ConfigError(f"{where}: unknown key [circuits.{name}] {key}; known keys: {', '.join(known)}")
@@ -230,6 +238,8 @@ def _check_circuit_table(name: str, table, where) -> Mapping[str, Any]:
         elif key in parts:
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ConfigError(f"{where}: [circuits.{name}] {key} must be a number in SI units, got {value!r}")
+        elif key in switches and not isinstance(value, bool):
+            raise ConfigError(f"{where}: [circuits.{name}] {key} must be true or false, got {value!r}")
     return MappingProxyType({k: _plain_value(v) for k, v in table.items()})
 
 
@@ -253,7 +263,7 @@ def build_circuit(name: str, overrides: Mapping[str, Any] | None = None, summer_
     targets_keys, part_keys = circuit_keys(name)
     cls = catalog.CIRCUITS[name]
     targets = {k: (list(v) if isinstance(v, tuple) else v) for k, v in overrides.items() if k in targets_keys}
-    parts = {k: v for k, v in overrides.items() if k in part_keys}
+    parts = {k: v for k, v in overrides.items() if k in part_keys or k in circuit_switches(name)}
     kw = {"opamp": OpAmp(overrides["opamp"])} if "opamp" in overrides else {}
     if name == "summer" and "gains" not in targets and summer_gains is not None:
         targets["gains"] = tuple(float(g) for g in summer_gains)

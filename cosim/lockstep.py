@@ -178,7 +178,7 @@ def spice_chain(config):
 
     design = make_design(config)
     dt = exchange_step(config)
-    return Chain.default(gains=tuple(-design.kz_sys), use_deadzone=config.compensator,
+    return Chain.default(gains=tuple(-design.kz_sys), designs=config.circuits, use_deadzone=config.compensator,
                          max_step_s=dt, test_stop_s=config.t_end_s)
 
 

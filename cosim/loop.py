@@ -196,6 +196,9 @@ class LoopConfig:
     design_model : {"thesis", "derived"} or None
         The model K is placed on; None (default) the plant's own ``model``. ``"thesis"`` with
         ``model="derived"`` is the thesis's K on the derived plant (unstable: 0.114 +/- 1.81j).
+    circuits : mapping or None
+        ``spice``: circuit name -> design for the chain's blocks (a rig configuration's
+        ``circuit_designs()``); None, the thesis's. The summer is always sized for K_sys.
     """
 
     fidelity: str = "ideal"
@@ -217,6 +220,7 @@ class LoopConfig:
     characteristics: Any = None
     beta_dot_as_wired: bool = False
     design_model: str | None = None
+    circuits: Any = None
 
     def __post_init__(self):
         for name, choices in (("fidelity", FIDELITIES), ("model", LOOP_MODELS), ("friction", FRICTION_KINDS)):
@@ -268,6 +272,9 @@ class LoopConfig:
         for name in ("compensator", "beta_dot_as_wired"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        if self.circuits is not None and not (isinstance(self.circuits, Mapping) and all(
+                hasattr(d, "subckt") for d in self.circuits.values())):
+            raise ValueError(f"circuits must map circuit names to designs (circuits.catalog), got {self.circuits!r}")
         ch = self.characteristics
         if ch is not None and not isinstance(ch, (str, Path, Mapping)):
             raise ValueError(f"characteristics must be a path, a dict of the analyze JSON or None, got {ch!r}")
@@ -298,6 +305,7 @@ class LoopConfig:
             "characteristics": None if ch is None else (str(ch) if isinstance(ch, (str, Path)) else "dict"),
             "beta_dot_as_wired": self.beta_dot_as_wired,
             "design_model": self.design_model,
+            "circuits": None if self.circuits is None else {k: d.parts() for k, d in self.circuits.items()},
         }
 
 

@@ -92,7 +92,7 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
     _say(progress, f"[1/{steps}] regenerating the netlists")
     designs = config.circuit_designs()
     decks = {f"{name}.cir": d.netlist() for name, d in designs.items()}
-    decks["chain.cir"] = Chain.default(gains=tuple(-config.design.kz_sys)).netlist()
+    decks["chain.cir"] = Chain.default(gains=tuple(-config.design.kz_sys), designs=designs).netlist()
     for fname, text in decks.items():
         atomic_write_bytes(out / "netlists" / fname, text.encode("ascii"))
     data["netlists"] = [f"netlists/{f}" for f in decks]
@@ -134,7 +134,8 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
     cal = calibrated_params(rig, data["analysis"])
     base = LoopConfig(params=rig, poles=tuple(config.poles), friction=config.friction_model,
                       deadzone_fraction=config.deadzone_fraction, t_end_s=t_end,
-                      characteristics=data["analysis"])
+                      characteristics=data["analysis"], circuits=designs)
+    buffered = {**designs, "bridge": designs["bridge"].replace(buffered=True).balanced()}
     cases = [
         ("fig6_1", "ideal, thesis model, no dead zone (Figure 6-1)",
          base.replace(fidelity="ideal", friction="none")),
@@ -156,6 +157,8 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
          base.replace(fidelity="spice", friction="none", params=cal)),
         ("spice_cal_dz", "ngspice in lock step, calibrated K_sys, dead zone 1 %",
          base.replace(fidelity="spice", friction="deadzone", deadzone_fraction=0.01, params=cal)),
+        ("spice_buffered", "ngspice in lock step, thesis's K_sys, bridge nodes buffered, no dead zone",
+         base.replace(fidelity="spice", friction="none", circuits=buffered)),
     ]
     data["cosim"] = {}
     gif_case = "fig6_2a"
@@ -276,6 +279,13 @@ def conclusions(data: dict) -> list[str]:
             + "; ngspice in lock step agrees ("
             + ("falls" if cs["spice"]["fell"] else "stands") + " / "
             + ("falls" if cs["spice_cal"]["fell"] else "stands") + ").")
+        if "spice_buffered" in cs:
+            b = cs["spice_buffered"]
+            out.append("The hardware fix works too: with voltage followers on both bridge nodes (the bridge's "
+                       "`buffered` option) the ngspice loop with the thesis's own K_sys "
+                       + (f"falls ({b['fell_reason']})" if b["fell"] else
+                          ("settles" if b["settling_time_s"] is not None else
+                           f"stands, ±{b['alpha_amplitude_deg']:.2g}°")) + ".")
     for mc in data["montecarlo"].values():
         rows = {r["criterion"]: r for r in mc["yield"]}
         stable = next((r for k, r in rows.items() if "stable" in k and "thesis" in k), None)
@@ -288,8 +298,8 @@ def conclusions(data: dict) -> list[str]:
                    + ("; the nominal parts already fail, before any tolerance" if nominal is False else
                       "; the nominal parts are stable, so the spread of the parts decides") + ".")
     out.append("What it would take: remove the dead zone (a torque loop around the motor, Section 6.2) or "
-               "compensate it to within the fraction above; calibrate K_sys to the sensor chain as built (or "
-               "buffer the β pot's wiper); and place the poles on a model that includes the hinge reaction.")
+               "compensate it to within the fraction above; calibrate K_sys to the sensor chain as built, or "
+               "buffer the bridge; and place the poles on a model that includes the hinge reaction.")
     return out
 
 

@@ -260,3 +260,16 @@ def test_each_deck_runs_under_plain_ngspice_b(path):
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     errors = [ln for ln in (r.stdout + r.stderr).splitlines() if re.search(r"error|no data saved", ln, re.I)]
     assert errors == []
+
+
+def test_buffered_bridge_gives_the_thesis_slope(runner):
+    from analysis.characteristics import measure
+
+    b = Bridge(buffered=True).balanced()
+    assert "Xbufa a abuf abuf" in b.subckt() and "R9 abuf np" in b.subckt()
+    ch = measure("bridge", b, runner)
+    # with followers on both nodes nothing loads the pot: the slope is K_bp * K_b (eq. A.1, A.2)
+    assert ch["gain_v_per_deg"] == pytest.approx(4.94 / 340 * 98.1 / 10.0, rel=2e-3)
+    assert abs(ch["offset_v"]) < 1e-3
+    with pytest.raises(ValueError, match="buffered must be True or False"):
+        Bridge(buffered="yes")

@@ -218,3 +218,14 @@ def test_tolerances_validate(kwargs, needle):
     with pytest.raises(ValueError) as info:
         Tolerances(**kwargs)
     assert needle in str(info.value)
+
+
+def test_circuit_switches_are_booleans():
+    from cosim.config import ConfigError, THESIS_CONFIG, config_from_toml
+
+    text = THESIS_CONFIG.to_toml().replace("[circuits.bridge]\n", "[circuits.bridge]\nbuffered = true\n")
+    cfg = config_from_toml(text)
+    assert cfg.circuit_designs()["bridge"].buffered is True
+    assert config_from_toml(cfg.to_toml()) == cfg
+    with pytest.raises(ConfigError, match="buffered must be true or false"):
+        config_from_toml(text.replace("buffered = true", "buffered = 1"))

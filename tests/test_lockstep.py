@@ -162,3 +162,13 @@ def test_uncalibrated_thesis_chain_falls_because_the_bridge_reads_low():
 
     r = run_spice_here(LoopConfig(fidelity="spice", model="thesis", friction="none", t_end_s=4.0))
     assert r.fell and r.summary()["fell_reason"] in ("range_limit", "theta")
+
+
+def test_buffered_bridge_balances_with_the_thesis_gains():
+    from circuits import Bridge
+    from cosim.loop import LoopConfig
+
+    circuits = {"bridge": Bridge(buffered=True).balanced()}
+    r = run_spice_here(LoopConfig(fidelity="spice", model="thesis", friction="none", t_end_s=6.0,
+                                  circuits=circuits))
+    assert not r.fell and r.summary()["settling_time_s"] is not None
