@@ -41,6 +41,8 @@ def register(subparsers) -> None:
                    help="ngspice worker threads (default: up to 4, one per core)")
     m.add_argument("--dask", metavar="ADDRESS", help="run on an existing dask.distributed scheduler instead")
     m.add_argument("--no-corners", action="store_true", help="skip the worst-case corners")
+    m.add_argument("--trim", action="store_true",
+                   help="trim each sample as on the bench: zero the bridge with R8, reset the summer's gain pots")
     m.add_argument("--json", action="store_true", help="print the result as JSON")
     m.add_argument("--out", metavar="DIR", help="write montecarlo.json, yield.csv and histograms to DIR")
     add_config_argument(m)
@@ -66,7 +68,7 @@ def run_montecarlo_command(args) -> int:
     try:
         result = run_montecarlo(config, samples=args.samples, seed=args.seed, tolerances=tolerances,
                                 workers=args.workers, dask=args.dask, corners=not args.no_corners,
-                                progress=progress)
+                                progress=progress, trim=args.trim)
     finally:
         progress.close()
     if args.out:

@@ -130,6 +130,26 @@ def _apply(designs: dict, factors: dict) -> dict:
     return {name: (d.replace(**by_circuit[name]) if name in by_circuit else d) for name, d in designs.items()}
 
 
+def trim_designs(designs: dict, nominal: dict) -> dict:
+    """The bench procedure after building: zero the bridge with R8 (section 5.1) and set each
+    summer gain pot so that its input's gain is the nominal design's again (section 4.3.3: the
+    gains were adjusted by their pots). A gain beyond a pot's travel stays at the end stop."""
+    out = dict(designs)
+    if "bridge" in out:
+        out["bridge"] = out["bridge"].balanced()
+    if "summer" in out and "summer" in nominal:
+        s, target = out["summer"], nominal["summer"]
+        wipers = {}
+        for i in range(1, 5):
+            pot = getattr(s, f"P{i}")
+            g = abs(target.gains[i - 1])
+            if g > 0 and pot > 0 and getattr(target, f"w{i}") > 0:
+                w = (s.Rf / g - getattr(s, f"R{i}")) / pot
+                wipers[f"w{i}"] = min(max(w, 0.0), 1.0)
+        out["summer"] = s.replace(**wipers)
+    return out
+
+
 # -- sample specifications ---------------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -595,6 +615,7 @@ class MonteCarloResult:
     corners: tuple
     K_design: np.ndarray
     cosim_method: str = ""
+    trim: bool = False
     schema_version: int = field(default=MONTECARLO_SCHEMA_VERSION, init=False)
 
     # -- arrays ------------------------------------------------------------------------------------
@@ -745,6 +766,7 @@ class MonteCarloResult:
                        "nominal": float(getattr(self.config.circuit_designs()[c], p))} for c, p, k in self.parts],
             "K_design": self.K_design.tolist(),
             "cosim_method": self.cosim_method,
+            "trim": self.trim,
             "kz_sys": system_gains(self.K_design, self.config.rig).tolist(),
             "sensor_gains_design": _sensor_design(self.config.rig).tolist(),
             "yield": self.yield_table(),
@@ -843,7 +865,7 @@ def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: 
                    tolerances: Tolerances | None = None, workers: int = 1, dask: str | None = None,
                    runners: Sequence | None = None, corners: bool = True, cosim: bool = True,
                    progress: ProgressFn | None = None, timeout_s: float = 60.0,
-                   recycle_after: int = 50) -> MonteCarloResult:
+                   recycle_after: int = 50, trim: bool = False) -> MonteCarloResult:
     """Run the Monte-Carlo tolerance analysis of the configuration's circuits.
 
     Parameters
@@ -874,6 +896,9 @@ def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: 
         Time limit of one ngspice run [s].
     recycle_after : int
         ngspice runs before a worker is replaced.
+    trim : bool
+        Trim each sample as on the bench before measuring it (:func:`trim_designs`: the bridge
+        zeroed with R8, the summer's gain pots reset to the nominal gains).
 
     Returns
     -------
@@ -901,6 +926,9 @@ def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: 
     specs += randoms
     if corners:
         specs += corner_specs(nominal_designs, tolerances)
+    if trim:
+        specs = [s if s.designs is None or s.kind == "nominal" else
+                 dataclasses.replace(s, designs=trim_designs(s.designs, nominal_designs)) for s in specs]
     cosim_spec, method = None, ""
     if cosim:
         try:
@@ -921,7 +949,8 @@ def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: 
     corn = tuple(rest[len(randoms):])
     result = MonteCarloResult(config=config, seed=int(seed), n_samples=int(samples), tolerances=tolerances,
                               parts=parts, nominal=nominal, samples=rand, corners=corn,
-                              K_design=np.asarray(config.design.K, dtype=float), cosim_method=method)
+                              K_design=np.asarray(config.design.K, dtype=float), cosim_method=method,
+                              trim=bool(trim))
     return result
 
 

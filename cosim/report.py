@@ -198,11 +198,14 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
             progress(f"      {done}/{total} samples" + (f", {failed} failed" if failed else ""))
 
     data["montecarlo"] = {}
-    for key, cfg_mc, label in (("nominal", config, "K_sys from the thesis's nominal sensor gains"),
-                               ("calibrated", config.replace(rig=cal), "K_sys calibrated to the measured bridge")):
+    for key, cfg_mc, label, trim in (
+            ("nominal", config, "K_sys from the thesis's nominal sensor gains, parts as drawn", False),
+            ("calibrated", config.replace(rig=cal),
+             "K_sys calibrated to the measured bridge, each sample trimmed on the bench (R8 zero, gain pots)",
+             True)):
         _say(progress, f"      {label}")
         mc = run_montecarlo(cfg_mc, samples=mc_samples, seed=seed, workers=workers, progress=mc_progress,
-                            corners=not quick)
+                            corners=not quick, trim=trim)
         mc.write(out / "montecarlo" / key, plots=False)
         data["montecarlo"][key] = {
             "label": label, "samples": mc.n_samples, "failed": mc.n_failed, "seed": mc.seed,

@@ -362,3 +362,24 @@ def test_dask_unreachable_scheduler_is_one_line(capsys):
     pytest.importorskip("distributed")
     code, out, err = run(capsys, "montecarlo", "--samples", 1, "--dask", "tcp://127.0.0.1:9")
     assert code == 2 and len(err.splitlines()) == 1 and "cannot connect" in err
+
+
+def test_trim_resets_the_summer_gains_and_zeroes_the_bridge():
+    from cosim.config import THESIS_CONFIG
+    from cosim.montecarlo import run_montecarlo, trim_designs
+
+    nominal = THESIS_CONFIG.circuit_designs()
+    r = run_montecarlo(THESIS_CONFIG, samples=4, seed=5, workers=2, corners=False, cosim=False, trim=True)
+    plain = run_montecarlo(THESIS_CONFIG, samples=4, seed=5, workers=2, corners=False, cosim=False)
+    assert r.to_dict()["trim"] is True and plain.to_dict()["trim"] is False
+    ratio, ratio_plain = r.K_ratio(), plain.K_ratio()
+    # the alpha and alpha_dot paths run only through the summer: trimmed, they are the design's again
+    assert np.abs(ratio[:, :2] - ratio[0, :2]).max() < 1e-3 < np.abs(ratio_plain[:, :2] - ratio_plain[0, :2]).max()
+    # the sample's own parts are kept; only the wipers move
+    from cosim.montecarlo import sample_specs
+
+    sample = sample_specs(nominal, THESIS_CONFIG.tolerances, 1, 5)[0].designs
+    trimmed = trim_designs(sample, nominal)
+    assert trimmed["summer"].gains == pytest.approx(nominal["summer"].gains, rel=1e-12)
+    assert trimmed["summer"].R1 == sample["summer"].R1 != nominal["summer"].R1
+    assert trimmed["bridge"].R6 == sample["bridge"].R6 and trimmed["bridge"].R8_wiper != sample["bridge"].R8_wiper
