@@ -159,6 +159,9 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
          base.replace(fidelity="spice", friction="deadzone", deadzone_fraction=0.01, params=cal)),
         ("spice_buffered", "ngspice in lock step, thesis's K_sys, bridge nodes buffered, no dead zone",
          base.replace(fidelity="spice", friction="none", circuits=buffered)),
+        ("spice_bench", "ngspice in lock step, calibrated K_sys, the full measured dead zone, "
+                        "with the dead-zone compensator of Appendix A.5 (the bench)",
+         base.replace(fidelity="spice", friction="deadzone", deadzone_fraction=1.0, compensator=True, params=cal)),
     ]
     data["cosim"] = {}
     gif_case = "fig6_2a"
@@ -266,6 +269,12 @@ def conclusions(data: dict) -> list[str]:
         sentence += (f". For |alpha| below 1° the dead zone would have to be under {100 / k:.2g} % of the "
                      f"measured one, i.e. the friction must be compensated to better than that.")
     out.append(sentence)
+    bench = cs.get("spice_bench")
+    if bench is not None:
+        out.append("On the bench, with the full measured dead zone and the Appendix A.5 compensator in the chain, "
+                   "the ngspice loop " + (f"falls ({bench['fell_reason']}, after {bench['fall_time_s']:.2g} s)"
+                                          if bench["fell"] else f"holds ±{bench['alpha_amplitude_deg']:.2g}°")
+                   + (": preloading does not rescue it, as the thesis found (section 5.2)." if bench["fell"] else "."))
     comp = {(c["circuit"], c["quantity"]): c for c in data["comparisons"]}
     bg = comp.get(("bridge", "bridge_gain_v_per_deg"))
     if bg:
