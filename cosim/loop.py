@@ -1076,9 +1076,39 @@ def _run(configs: Sequence[LoopConfig]):
     return _run_array(configs, P, stage, noise, n_steps, h, h2, h6, measured, z1, z2, locals())
 
 
+def _rk4_rest(stage, t, h, h2, h6, a, ad, b, bd, z1, z2, k1b, k1d, v1, measured, W, S, na, nt, nb):
+    """Stages 2-4 of one classical RK4 step and its result, for floats (one run) or arrays (a
+    batch): the plant's four states and, in the measured loop, the differentiator's two, z1 and z2,
+    with z1' = z2, z2' = v - W z1 - S z2 (v: the bridge output the stage returns)."""
+    th = t + h2
+    ad2, bd2 = ad + h2 * k1b, bd + h2 * k1d
+    q2 = q3 = q4 = z2
+    if measured:
+        r1 = v1 - W * z1 - S * z2
+        p2, q2 = z1 + h2 * z2, z2 + h2 * r1
+    k2b, k2d, v2, _, _, _ = stage(th, a + h2 * ad, ad2, b + h2 * bd, bd2, q2, na, nt, nb)
+    ad3, bd3 = ad + h2 * k2b, bd + h2 * k2d
+    if measured:
+        r2 = v2 - W * p2 - S * q2
+        p3, q3 = z1 + h2 * q2, z2 + h2 * r2
+    k3b, k3d, v3, _, _, _ = stage(th, a + h2 * ad2, ad3, b + h2 * bd2, bd3, q3, na, nt, nb)
+    ad4, bd4 = ad + h * k3b, bd + h * k3d
+    if measured:
+        r3 = v3 - W * p3 - S * q3
+        p4, q4 = z1 + h * q3, z2 + h * r3
+    k4b, k4d, v4, _, _, _ = stage(t + h, a + h * ad3, ad4, b + h * bd3, bd4, q4, na, nt, nb)
+    if measured:
+        r4 = v4 - W * p4 - S * q4
+        z1, z2 = (z1 + h6 * (z2 + 2 * q2 + 2 * q3 + q4),
+                  z2 + h6 * (r1 + 2 * r2 + 2 * r3 + r4))
+    return (a + h6 * (ad + 2 * ad2 + 2 * ad3 + ad4), ad + h6 * (k1b + 2 * k2b + 2 * k3b + k4b),
+            b + h6 * (bd + 2 * bd2 + 2 * bd3 + bd4), bd + h6 * (k1d + 2 * k2d + 2 * k3d + k4d), z1, z2)
+
+
 def _run_scalar(config, P, stage, noise, n_steps, h, h2, h6, measured, z1, z2, L):
     a, ad, b, bd = config.x0
     xs, Ts, Tns, vss = [], [], [], []
+    W = S = 0.0
     if measured:
         W, S = P["w1w2"], P["w1pw2"]
         tpv, tnv, Kpk = L["tpv"], L["tnv"], L["Kp"] * L["kpe"]
@@ -1090,7 +1120,6 @@ def _run_scalar(config, P, stage, noise, n_steps, h, h2, h6, measured, z1, z2, L
         if v > tpv or v < tnv:
             reason = "range_limit"
     i = 0
-    q2 = q3 = q4 = 0.0
     while True:
         t = i * h
         k1b, k1d, v1, T, Tn, vs = stage(t, a, ad, b, bd, z2, na, nt, nb)
@@ -1100,31 +1129,8 @@ def _run_scalar(config, P, stage, noise, n_steps, h, h2, h6, measured, z1, z2, L
         vss.append(vs)
         if reason is not None or i == n_steps:
             break
-        th = t + h2
-        ad2, bd2 = ad + h2 * k1b, bd + h2 * k1d
-        if measured:
-            # classical RK4 on the filter's two states, with the plant's four
-            r1 = v1 - W * z1 - S * z2
-            p2, q2 = z1 + h2 * z2, z2 + h2 * r1
-        k2b, k2d, v2, _, _, _ = stage(th, a + h2 * ad, ad2, b + h2 * bd, bd2, q2, na, nt, nb)
-        ad3, bd3 = ad + h2 * k2b, bd + h2 * k2d
-        if measured:
-            r2 = v2 - W * p2 - S * q2
-            p3, q3 = z1 + h2 * q2, z2 + h2 * r2
-        k3b, k3d, v3, _, _, _ = stage(th, a + h2 * ad2, ad3, b + h2 * bd2, bd3, q3, na, nt, nb)
-        ad4, bd4 = ad + h * k3b, bd + h * k3d
-        if measured:
-            r3 = v3 - W * p3 - S * q3
-            p4, q4 = z1 + h * q3, z2 + h * r3
-        k4b, k4d, v4, _, _, _ = stage(t + h, a + h * ad3, ad4, b + h * bd3, bd4, q4, na, nt, nb)
-        if measured:
-            r4 = v4 - W * p4 - S * q4
-            z1, z2 = (z1 + h6 * (z2 + 2 * q2 + 2 * q3 + q4),
-                      z2 + h6 * (r1 + 2 * r2 + 2 * r3 + r4))
-        a = a + h6 * (ad + 2 * ad2 + 2 * ad3 + ad4)
-        b = b + h6 * (bd + 2 * bd2 + 2 * bd3 + bd4)
-        ad = ad + h6 * (k1b + 2 * k2b + 2 * k3b + k4b)
-        bd = bd + h6 * (k1d + 2 * k2d + 2 * k3d + k4d)
+        a, ad, b, bd, z1, z2 = _rk4_rest(stage, t, h, h2, h6, a, ad, b, bd, z1, z2, k1b, k1d, v1,
+                                         measured, W, S, na, nt, nb)
         i += 1
         na, nt, nb = next(noise)
         reason = _scalar_fall(a, ad, b, bd, pi2, big_a, big_r)
@@ -1165,6 +1171,7 @@ def _run_array(configs, P, stage, noise, n_steps, h, h2, h6, measured, z1, z2, L
     n = len(configs)
     x0 = np.array([c.x0 for c in configs])
     a, ad, b, bd = (x0[:, k].copy() for k in range(4))
+    W = S = 0.0
     if measured:
         W, S = P["w1w2"], P["w1pw2"]
         z1, z2 = np.asarray(z1, float) * np.ones(n), np.asarray(z2, float) * np.ones(n)
@@ -1182,7 +1189,6 @@ def _run_array(configs, P, stage, noise, n_steps, h, h2, h6, measured, z1, z2, L
     end[~active] = 0
     ones = np.ones(n)
     last = n_steps
-    q2 = q3 = q4 = 0.0
     for i in range(n_steps + 1):
         t = i * h
         k1b, k1d, v1, T, Tn, vs = stage(t, a, ad, b, bd, z2, na, nt, nb)
@@ -1191,33 +1197,13 @@ def _run_array(configs, P, stage, noise, n_steps, h, h2, h6, measured, z1, z2, L
         if i == n_steps or not active.any():
             last = i
             break
-        th = t + h2
-        ad2, bd2 = ad + h2 * k1b, bd + h2 * k1d
-        if measured:
-            # classical RK4 on the filter's two states, with the plant's four
-            r1 = v1 - W * z1 - S * z2
-            p2, q2 = z1 + h2 * z2, z2 + h2 * r1
-        k2b, k2d, v2, _, _, _ = stage(th, a + h2 * ad, ad2, b + h2 * bd, bd2, q2, na, nt, nb)
-        ad3, bd3 = ad + h2 * k2b, bd + h2 * k2d
-        if measured:
-            r2 = v2 - W * p2 - S * q2
-            p3, q3 = z1 + h2 * q2, z2 + h2 * r2
-        k3b, k3d, v3, _, _, _ = stage(th, a + h2 * ad2, ad3, b + h2 * bd2, bd3, q3, na, nt, nb)
-        ad4, bd4 = ad + h * k3b, bd + h * k3d
-        if measured:
-            r3 = v3 - W * p3 - S * q3
-            p4, q4 = z1 + h * q3, z2 + h * r3
-        k4b, k4d, v4, _, _, _ = stage(t + h, a + h * ad3, ad4, b + h * bd3, bd4, q4, na, nt, nb)
-        na_, ad_ = a + h6 * (ad + 2 * ad2 + 2 * ad3 + ad4), ad + h6 * (k1b + 2 * k2b + 2 * k3b + k4b)
-        nb_, bd_ = b + h6 * (bd + 2 * bd2 + 2 * bd3 + bd4), bd + h6 * (k1d + 2 * k2d + 2 * k3d + k4d)
+        na_, ad_, nb_, bd_, nz1, nz2 = _rk4_rest(stage, t, h, h2, h6, a, ad, b, bd, z1, z2, k1b, k1d, v1,
+                                                 measured, W, S, na, nt, nb)
         a = np.where(active, na_, a)
         ad = np.where(active, ad_, ad)
         b = np.where(active, nb_, b)
         bd = np.where(active, bd_, bd)
         if measured:
-            r4 = v4 - W * p4 - S * q4
-            nz1 = z1 + h6 * (z2 + 2 * q2 + 2 * q3 + q4)
-            nz2 = z2 + h6 * (r1 + 2 * r2 + 2 * r3 + r4)
             z1 = np.where(active, nz1, z1)
             z2 = np.where(active, nz2, z2)
         na, nt, nb = next(noise)
