@@ -3,11 +3,11 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from circuits.catalog import atomic_write_bytes
 
 __all__ = ["SCHEMA_VERSION", "to_jsonable", "dumps", "write_json", "read_json", "atomic_write_bytes"]
 
@@ -36,21 +36,6 @@ def to_jsonable(obj):
 
 def dumps(obj, indent=2) -> str:
     return json.dumps(to_jsonable(obj), indent=indent, sort_keys=False)
-
-
-def atomic_write_bytes(path: Path | str, data: bytes):
-    """Write ``data`` to ``path`` through a temporary file and a rename: never half a file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def write_json(path: Path | str, obj):

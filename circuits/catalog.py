@@ -12,7 +12,7 @@ from .position_controller import PositionController
 from .range_limit import RangeLimit
 from .summer import Summer
 
-__all__ = ["CIRCUITS", "NETLIST_DIR", "default_design", "render_all", "write_netlists",
+__all__ = ["CIRCUITS", "NETLIST_DIR", "atomic_write_bytes", "default_design", "render_all", "write_netlists",
            "check_netlists", "circuit_names"]
 
 #: name -> design class; the name is also the deck's file stem in ``netlists/``
@@ -68,12 +68,18 @@ def render_all(designs: dict | None = None) -> dict[str, str]:
     return out
 
 
-def _atomic_write(path: Path, text: str):
+def atomic_write_bytes(path: Path | str, data: bytes):
+    """Write ``data`` to ``path`` through a temporary file and a rename: never half a file.
+
+    The one implementation in the project (``analysis.jsonio`` re-exports it); it lives here, the
+    lowest layer, because writing the decks needs it and ``circuits`` imports nothing above it.
+    """
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "w", encoding="ascii", newline="\n") as fh:
-            fh.write(text)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -87,7 +93,7 @@ def write_netlists(directory: Path | str = NETLIST_DIR, designs: dict | None = N
     paths = []
     for fname, text in render_all(designs).items():
         path = directory / fname
-        _atomic_write(path, text)
+        atomic_write_bytes(path, text.encode("ascii"))
         paths.append(path)
     return paths
 

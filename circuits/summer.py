@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 from .base import CircuitBase, part, supplies, wiper
 from .models import OpAmp
+from .sizing import THESIS_TARGETS
 from .spice import AC, DC, Deck, fmt
 
 __all__ = ["Summer", "THESIS_GAINS", "INPUTS"]
@@ -24,8 +25,9 @@ INPUTS = ("alpha", "alpha_dot", "beta", "beta_dot")
 
 #: Summer gains [V/V] of the thesis design: -K_sys, where K_sys is Kz_system.m's result
 #: (Appendix B.3) for thesis_init.m's model (b = 0.004) with poles -2 +/- 1.5i, -10, -10
-#: (Appendix B.2). ``pendulab design --model thesis`` recomputes K_sys; a test checks the two agree.
-THESIS_GAINS = (-3.4771377, -4.4720430, -0.0775704, -0.7823157)
+#: (Appendix B.2); the sizing calculator's thesis target. ``pendulab design --model thesis``
+#: recomputes K_sys and tests/test_design.py checks the two agree.
+THESIS_GAINS = tuple(THESIS_TARGETS["summer"]["gains"])
 
 
 @dataclass(frozen=True)

@@ -165,8 +165,8 @@ def run_lockstep(deck: str, inputs, outputs, step, dt: float, t_end: float, reje
                          host.rejected_by_host, host.stopped, log)
 
 
-#: the relay's contact closes above this coil current [mA] (``circuits.models.Relay.pull_in_a``)
 def _pull_in_ma(chain) -> float:
+    """The coil current [mA] above which the range limit's relay grounds the servo input."""
     return chain.range_limit.relay.pull_in_a * 1e3
 
 

@@ -53,8 +53,8 @@ __all__ = ["MeasuredChain", "load_characteristics", "measured_characteristics", 
 CHAIN_BLOCKS = ("bridge", "differentiator", "summer", "range_limit", "deadzone")
 
 # The summer gains the analysis bench is sized for, when its JSON lacks the comparison rows:
-# -K_sys of the thesis design (circuits.summer.THESIS_GAINS).
-_THESIS_SUMMER_GAINS = (-3.4771377, -4.4720430, -0.0775704, -0.7823157)
+# -K_sys of the thesis design.
+from circuits.summer import THESIS_GAINS as _THESIS_SUMMER_GAINS  # noqa: E402
 
 
 @functools.lru_cache(maxsize=1)

@@ -115,14 +115,12 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
 
     # 3. the design on both models ----------------------------------------------------------------
     _say(progress, f"[3/{steps}] designing the controller on both plant models")
-    data["designs"] = {}
+    data["designs"], made = {}, {}
     for model in ("thesis", "derived"):
-        d = design_controller(model, poles=list(config.poles), params=rig, summer=False)
+        d = made[model] = design_controller(model, poles=list(config.poles), params=rig, summer=False)
         data["designs"][model] = {"K": d.K, "kz_sys": d.kz_sys,
                                   "closed_loop_poles": [[p.real, p.imag] for p in d.closed_loop_poles]}
-    thesis_K = np.asarray(data["designs"]["thesis"]["K"], float)
-    derived_lin = design_controller("derived", poles=list(config.poles), params=rig, summer=False)
-    cross = closed_loop_poles(derived_lin.A, derived_lin.B, thesis_K)
+    cross = closed_loop_poles(made["derived"].A, made["derived"].B, made["thesis"].K)
     data["thesis_K_on_derived_poles"] = [[p.real, p.imag] for p in cross]
     cmp = compare_models(rig, tuple(config.poles))
     data["model_comparison"] = cmp.to_dict()

@@ -273,3 +273,14 @@ def test_buffered_bridge_gives_the_thesis_slope(runner):
     assert abs(ch["offset_v"]) < 1e-3
     with pytest.raises(ValueError, match="buffered must be True or False"):
         Bridge(buffered="yes")
+
+
+def test_circuit_side_copies_of_the_rig_match_cosim():
+    # circuits/ may not import cosim/, so the position controller keeps its own copy of the motor
+    # constants (Table 4.1, Appendix B.1); it must be the rig the co-simulation uses
+    from circuits.position_controller import RIG
+    from cosim.params import THESIS_RIG
+
+    assert RIG["inertia_kg_m2"] == pytest.approx(THESIS_RIG.I, rel=1e-12)
+    assert (RIG["ka_a_per_v"], RIG["km_nm_per_a"], RIG["kp_v_per_rad"], RIG["kt_v_per_rad_s"]) == \
+        (THESIS_RIG.Ka, THESIS_RIG.Km, THESIS_RIG.Kp, THESIS_RIG.Kt)

@@ -318,7 +318,7 @@ def test_ctrl_c_leaves_no_partial_output(capsys, tmp_path, monkeypatch):
 
 
 def test_ctrl_c_while_writing_leaves_the_old_file(result, tmp_path, monkeypatch):
-    import analysis.jsonio as jsonio
+    import circuits.catalog as writer  # where analysis.jsonio's atomic_write_bytes lives
 
     target = tmp_path / "mc"
     target.mkdir()
@@ -339,7 +339,7 @@ def test_ctrl_c_while_writing_leaves_the_old_file(result, tmp_path, monkeypatch)
             self.fh.write(data[: len(data) // 2])
             raise KeyboardInterrupt
 
-    monkeypatch.setattr(jsonio.os, "fdopen", lambda fd, mode: Breaking(real_fdopen(fd, mode)))
+    monkeypatch.setattr(writer.os, "fdopen", lambda fd, mode: Breaking(real_fdopen(fd, mode)))
     with pytest.raises(KeyboardInterrupt):
         result.write(target, plots=False)
     assert os.listdir(target) == ["montecarlo.json"]
