@@ -6,6 +6,7 @@ The case: 10 s, the derived nonlinear plant with K placed on it at the thesis's 
 (-2 +/- 1.5j, -10, -10), dead zone 1 % of T_f, alpha0 = 0.02 rad. It is run
 
 * by :func:`cosim.loop.simulate` in each fidelity (``spice`` only if :mod:`cosim.lockstep` runs),
+  ``ideal`` and ``measured`` with the default integrator (etd2) and again with ``rk4``,
 * through python-control's ``input_output_response`` (the same loop as an ``nlsys``),
 * through scipy's ``solve_ivp``,
 
@@ -94,7 +95,11 @@ def main(argv=None) -> int:
     rows = []
     t_ideal, r_ideal = best_of(lambda: simulate(case), args.repeat)
     a_ideal = r_ideal.summary()["alpha_amplitude_deg"]
-    rows.append(("ideal (cosim.loop)", t_ideal, a_ideal, f"RK4 {r_ideal.dt_s * 1e3:g} ms"))
+    rows.append(("ideal (cosim.loop)", t_ideal, a_ideal, f"{r_ideal.summary()['integrator']} {r_ideal.dt_s * 1e3:g} ms"))
+    rk4 = case.replace(integrator="rk4")
+    t_ideal_rk4, r_ideal_rk4 = best_of(lambda: simulate(rk4), args.repeat)
+    rows.append(("ideal, integrator rk4", t_ideal_rk4, r_ideal_rk4.summary()["alpha_amplitude_deg"],
+                 f"rk4 {r_ideal_rk4.dt_s * 1e3:g} ms"))
 
     chars = args.characteristics
     if chars is None:
@@ -112,8 +117,14 @@ def main(argv=None) -> int:
     mcase = case.replace(fidelity="measured", characteristics=chars, params=calibrated)
     simulate(mcase.replace(t_end_s=0.1))
     t_meas, r_meas = best_of(lambda: simulate(mcase), args.repeat)
-    rows.append(("measured (cosim.loop)", t_meas, r_meas.summary()["alpha_amplitude_deg"],
-                 f"RK4 {r_meas.dt_s * 1e3:g} ms" + (f", fell: {r_meas.fell_reason}" if r_meas.fell else "")))
+    a_meas = r_meas.summary()["alpha_amplitude_deg"]
+    rows.append(("measured (cosim.loop)", t_meas, a_meas,
+                 f"{r_meas.summary()['integrator']} {r_meas.dt_s * 1e3:g} ms"
+                 + (f", fell: {r_meas.fell_reason}" if r_meas.fell else "")))
+    mrk4 = mcase.replace(integrator="rk4")
+    t_meas_rk4, r_meas_rk4 = best_of(lambda: simulate(mrk4), args.repeat)
+    a_meas_rk4 = r_meas_rk4.summary()["alpha_amplitude_deg"]
+    rows.append(("measured, integrator rk4", t_meas_rk4, a_meas_rk4, f"rk4 {r_meas_rk4.dt_s * 1e3:g} ms"))
 
     t_spice = None
     try:
@@ -148,10 +159,15 @@ def main(argv=None) -> int:
         err = 100 * (a_ideal - ref) / ref
         print(f"  ideal vs {name:<15} {err:+.4f} %   {'met' if abs(err) <= 1 else 'NOT met'}")
 
-    print("\nspeed (python-control's time over ours, target >= 30x):")
+    err = 100 * (a_meas - a_meas_rk4) / a_meas_rk4
+    print(f"  measured (default) vs measured (rk4) {err:+.4f} %")
+
+    print("\nspeed (python-control's time over ours, target >= 30x for the defaults):")
     for name, tt in (("ideal", t_ideal), ("measured", t_meas)):
         ratio = t_pc / tt
         print(f"  {name:<9} {ratio:8.1f}x   {'met' if ratio >= 30 else 'NOT met'}")
+    for name, tt in (("ideal, rk4", t_ideal_rk4), ("measured, rk4", t_meas_rk4)):
+        print(f"  {name:<14} {t_pc / tt:5.1f}x")
     print(f"  solve_ivp over ideal: {t_ivp / t_ideal:.1f}x")
     if t_spice is not None:
         rt = 10.0 / t_spice

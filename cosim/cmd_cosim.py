@@ -55,6 +55,10 @@ def register(sub) -> None:
     p.add_argument("--beta-dot0", default="0", metavar="W", help="initial beta_dot [rad/s]")
     p.add_argument("--t-end", default="10", metavar="S", help="run length [s]")
     p.add_argument("--dt", default=None, metavar="S", help="fixed step [s] (default: chosen from the loop's poles)")
+    p.add_argument("--integrator", choices=("auto", "etd2", "rk4"), default="auto",
+                   help="fixed-step scheme of the ideal and measured loops: etd2 (exponential, on the loop "
+                        "linearised in its regime), rk4 (classical); auto (default) is etd2, rk4 with Coulomb "
+                        "friction or spice")
     p.add_argument("--ref-amplitude-deg", default=None, metavar="D", help="square-wave alpha reference amplitude [deg]")
     p.add_argument("--ref-period-s", default="20", metavar="S", help="its period [s] (default 20)")
     p.add_argument("--noise", default="0", metavar="A[,T,B]", help="sensor noise std: alpha pot V, tach V, beta deg")
@@ -124,6 +128,7 @@ def config_from_args(args):
         pot_gain_error=_num("--pot-gain-error", args.pot_gain_error, "(fraction)"),
         tach_gain_error=_num("--tach-gain-error", args.tach_gain_error, "(fraction)"),
         compensator=bool(args.compensator), characteristics=args.characteristics,
+        integrator=getattr(args, "integrator", "auto"),
     )
 
 
@@ -141,7 +146,7 @@ def _summary_text(s: dict) -> str:
         f"alpha frequency             {f(s['alpha_frequency_hz'], 'Hz')}",
         f"settling time               {f(s['settling_time_s'], 's')} (band {s['settling_band_deg']:.3g} deg)",
         f"fell                        {fell}",
-        f"step                        {s['dt_s'] * 1e3:g} ms",
+        f"step                        {s['dt_s'] * 1e3:g} ms ({s.get('integrator', 'rk4')})",
     ])
 
 

@@ -27,18 +27,36 @@ chosen model's linearisation at ``poles`` (the thesis's K does not stabilise the
 
 Integration
 -----------
-Fixed-step classical RK4 on (alpha, alpha_dot, beta, beta_dot), with the reference, the friction
-and the chain evaluated at every stage; in ``measured`` the differentiator's two filter states
-are integrated by the same RK4, as two more states. (An integrating-factor (Lawson) RK4 on the
-filter alone was tried and is much worse: closed through the plant, the filter's modes move to
-about -333 and -163 rad/s and the plant's velocities take part in them, so the filter's own
-exponential no longer describes them, and at 2 ms its error in the limit cycle is 30 %.) Sensor noise is a zero-mean Gaussian
-sample per sensor drawn at each step and held over it (sample-and-hold at ``dt_s``).
-The default step (``dt_s=None``) is the largest of 10, 5, 2, 1, 0.5, 0.2, 0.1 ms with
-rho h <= 0.5, rho the largest |eigenvalue| of the linearised plant open and closed loop: there
-RK4's factor per step on the fastest mode is within 0.03 % of the exact one (its stability limit
-is rho h = 2.78). For the thesis rig that is 10 ms; the limit-cycle amplitude of Figure 6-2 then
-differs from a 1 ms run by 0.004 %.
+Fixed steps, in one of two schemes (``LoopConfig.integrator``); the reference, the friction and
+the chain are evaluated at every stage, and in ``measured`` the differentiator's two filter states
+are integrated with the plant's four, as six states.
+
+``"etd2"`` (the default)
+    Exponential time differencing (Cox and Matthews's ETD2RK) on the loop linearised at its
+    equilibrium, in one of two regimes: closed (the torque reaching the plant follows the
+    controller) and open (no torque gets through: the demand inside the dead zone, or the summer
+    at its rail). Each step takes the regime of its start; the linearised loop is integrated
+    exactly, whatever its stiffness, and the remainder f(x) - J x (the dead zone's offset, the
+    plant's and the bridge's nonlinearity, the reference, noise) to second order. J comes from
+    central differences of the loop's own stage function, so gain errors and measured slopes are
+    in it. The fast modes of the differentiator closed through the plant (about -333 and
+    -163 rad/s, in which the plant's velocities take part) then cost nothing, and the step is set
+    by the loop's slow motion (:func:`auto_step`): 20 ms for the thesis's rig and poles. There the
+    limit cycle of the benchmark's measured case agrees with a 0.1 ms RK4 run to 2e-4 in amplitude
+    and 1e-3 in frequency (tests/test_measured_step.py), and a linear loop is exact
+    (tests/test_etd2.py). Coulomb friction is not taken: its stick phase is a third regime whose
+    torque depends on the state through the plant, and it runs by ``"rk4"``.
+``"rk4"``
+    Classical RK4 on all states. The default step is the largest of 10, 5, 2, 1, 0.5, 0.2,
+    0.1 ms with rho h <= 0.5, rho the largest |eigenvalue| of the linearised plant open and
+    closed loop (10 ms for the thesis's rig; the limit-cycle amplitude of Figure 6-2 then differs
+    from a 1 ms run by 0.004 %); ``measured`` adds the chain's modes (:func:`auto_step`), 5 ms.
+    RK4 is unstable for the -333 rad/s mode beyond about 8 ms.
+
+(An integrating-factor (Lawson) RK4 on the filter alone was tried and is much worse: closed
+through the plant, the filter's modes are no longer its own, and at 2 ms its error in the limit
+cycle is 30 %.) Sensor noise is a zero-mean Gaussian sample per sensor drawn at each step and held
+over it (sample-and-hold at the step), so noisy runs change with the step and the scheme.
 
 A fall is a result: the run ends at the first step where |theta| passes 90 deg
 (``fell_reason="theta"``), the range-limit relay trips in ``measured``/``spice``
@@ -74,6 +92,7 @@ from .thesis_model import THESIS_POLES, thesis_linear_model
 
 __all__ = [
     "FIDELITIES",
+    "INTEGRATORS",
     "LOOP_MODELS",
     "COSIM_SCHEMA_VERSION",
     "SquareWave",
@@ -97,11 +116,14 @@ __all__ = [
 ]
 
 FIDELITIES = ("ideal", "measured", "spice")
+INTEGRATORS = ("auto", "etd2", "rk4")
 LOOP_MODELS = ("thesis", "derived")
 COSIM_SCHEMA_VERSION = 1
 DIVERGED_ANGLE_RAD = 10.0
 DIVERGED_RATE_RAD_S = 1e3
 _STEPS = (0.01, 0.005, 0.002, 0.001, 5e-4, 2e-4, 1e-4)
+_ETD_STEPS = (0.02,) + _STEPS
+_ETD_RHO_H = 0.2       # etd2's default step: rho h <= this, rho the loop's slow rate (auto_step)
 _NOISE_CHUNK = 1024
 _DAMPED = 0.7          # damping ratio from which a mode of the measured chain counts as well damped
 _DAMPED_LIMIT = 2.0    # |lambda| h for those: inside RK4's stability region (radius 2.6 in the left half-plane)
@@ -199,6 +221,10 @@ class LoopConfig:
     circuits : mapping or None
         ``spice``: circuit name -> design for the chain's blocks (a rig configuration's
         ``circuit_designs()``); None, the thesis's. The summer is always sized for K_sys.
+    integrator : {"auto", "etd2", "rk4"}
+        ``ideal``/``measured``: the fixed-step scheme (module docstring, Integration). "auto"
+        (default) is "etd2", or "rk4" with Coulomb friction, which "etd2" does not take.
+        ``spice`` advances the plant by RK4 between ngspice's points ("etd2" is refused).
     """
 
     fidelity: str = "ideal"
@@ -221,12 +247,20 @@ class LoopConfig:
     beta_dot_as_wired: bool = False
     design_model: str | None = None
     circuits: Any = None
+    integrator: str = "auto"
 
     def __post_init__(self):
-        for name, choices in (("fidelity", FIDELITIES), ("model", LOOP_MODELS), ("friction", FRICTION_KINDS)):
+        for name, choices in (("fidelity", FIDELITIES), ("model", LOOP_MODELS), ("friction", FRICTION_KINDS),
+                              ("integrator", INTEGRATORS)):
             v = getattr(self, name)
             if v not in choices:
                 raise ValueError(f"{name} must be one of {', '.join(choices)}, got {v!r}")
+        if self.integrator == "etd2" and self.friction == "coulomb":
+            raise ValueError("integrator 'etd2' does not take friction 'coulomb' (its stick phase is not one of the "
+                             "linearised loop's regimes); use 'rk4' or 'auto'")
+        if self.integrator == "etd2" and self.fidelity == "spice":
+            raise ValueError("integrator 'etd2' is for the ideal and measured fidelities; spice advances the plant "
+                             "by RK4 between ngspice's points (use 'auto' or 'rk4')")
         fr = _finite("deadzone_fraction", self.deadzone_fraction, "(fraction of T_f)", nonnegative=True)
         object.__setattr__(self, "deadzone_fraction", fr)
         try:
@@ -306,7 +340,15 @@ class LoopConfig:
             "beta_dot_as_wired": self.beta_dot_as_wired,
             "design_model": self.design_model,
             "circuits": None if self.circuits is None else {k: d.parts() for k, d in self.circuits.items()},
+            "integrator": self.integrator,
         }
+
+    @property
+    def scheme(self) -> str:
+        """The integrator ``"auto"`` resolves to: "etd2", or "rk4" with Coulomb friction or ``spice``."""
+        if self.integrator != "auto":
+            return self.integrator
+        return "rk4" if self.friction == "coulomb" or self.fidelity == "spice" else "etd2"
 
 
 # -- helpers shared with the lock-step loop -----------------------------------------------------
@@ -441,21 +483,32 @@ def _linear_AB(config: LoopConfig):
 def auto_step(configs: Sequence[LoopConfig]) -> float:
     """The default step [s] for a set of runs (module docstring): the smallest over them.
 
-    ``ideal``: rho h <= 0.5, rho the largest |eigenvalue| of the plant's linearisation open and
-    closed loop. ``measured`` adds the eigenvalues of the six-state linearised chain and plant
-    (:meth:`cosim.measured.MeasuredChain.closed_loop_matrix`), all integrated by the same RK4:
-    each must have |lambda| h <= 0.5, except a well-damped one (damping ratio >= 0.7), which
-    needs only |lambda| h <= 2. The differentiator closed through the plant has such modes near
-    -333 and -163 rad/s, in which the plant's velocities take part (so they cannot be split off
-    and integrated exactly with the filter alone); RK4's left half-disc of radius 2 lies inside
-    its stability region, with a factor per step of at most 1/3 on the negative real axis, so
-    they decay within a few steps while the loop's slow modes are resolved (5 ms for the
-    thesis's rig; the benchmark's limit-cycle amplitude agrees with a 0.1 ms run to 1e-5).
+    ``rk4``, ``ideal``: rho h <= 0.5, rho the largest |eigenvalue| of the plant's linearisation
+    open and closed loop. ``rk4``, ``measured`` adds the eigenvalues of the six-state linearised
+    chain and plant (:meth:`cosim.measured.MeasuredChain.closed_loop_matrix`), all integrated by
+    the same RK4: each must have |lambda| h <= 0.5, except a well-damped one (damping ratio
+    >= 0.7), which needs only |lambda| h <= 2. The differentiator closed through the plant has
+    such modes near -333 and -163 rad/s, in which the plant's velocities take part (so they
+    cannot be split off and integrated exactly with the filter alone); RK4's left half-disc of
+    radius 2 lies inside its stability region, with a factor per step of at most 1/3 on the
+    negative real axis, so they decay within a few steps while the loop's slow modes are
+    resolved (5 ms for the thesis's rig).
+
+    ``etd2`` integrates every mode of the linearised loop exactly, so only the loop's slow
+    motion, which the nonlinear remainder follows, sets the step: the largest of 20, 10, 5, 2,
+    1 ms ... with rho h <= 0.2, rho the largest |pole| K is placed at and the largest
+    |eigenvalue| of the open-loop plant in the right half-plane (which the loop follows while
+    the torque sits in the dead zone). For the thesis's rig and poles that is 20 ms.
     """
     steps = []
     for c in configs:
         d = make_design(c)
         A, B = np.asarray(d.A), np.asarray(d.B)
+        if c.scheme == "etd2":
+            lam = np.linalg.eigvals(A)
+            rho = max([abs(complex(p)) for p in c.poles] + [abs(v) for v in lam if v.real >= 0])
+            steps.append(next((h for h in _ETD_STEPS if rho * h <= _ETD_RHO_H), _ETD_STEPS[-1]))
+            continue
         rho = max(float(np.max(np.abs(np.linalg.eigvals(A)))),
                   float(np.max(np.abs(np.linalg.eigvals(A - np.outer(B, d.K))))))
         limits = [(rho, 0.5)]
@@ -513,6 +566,7 @@ def _summary(t, x, torque, fell, fell_reason, dt, config) -> dict:
         "alpha_frequency_hz": freq,
         "t_end_s": float(t[-1]) if t.size else 0.0,
         "dt_s": dt,
+        "integrator": config.scheme,
     }
 
 
@@ -828,7 +882,7 @@ def _collapse(values):
     return arr
 
 
-_SHARED = ("fidelity", "model", "friction", "t_end_s", "compensator", "beta_dot_as_wired", "design_model")
+_SHARED = ("fidelity", "model", "friction", "t_end_s", "compensator", "beta_dot_as_wired", "design_model", "integrator")
 
 
 def _plan(configs: Sequence[LoopConfig], scalar: bool):
@@ -921,7 +975,7 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool):
 
 
 def _make_stage(P, ops):
-    """stage(t, a, ad, b, bd, z2, na, nt, nb) -> (add, bdd, v_bridge, T, T_net, v_servo)."""
+    """stage(t, a, ad, b, bd, z2, na, nt, nb) -> (add, bdd, v_bridge, T, T_net, v_servo, act)."""
     clip, where = ops.clip, ops.where
     scalar = ops is _ScalarOps
     K0, K1, K2, K3 = P["K0"], P["K1"], P["K2"], P["K3"]
@@ -981,25 +1035,43 @@ def _make_stage(P, ops):
         cn = KaKm * DEADZONE_V_NEG
 
     def stage(t, a, ad, b, bd, z2, na, nt, nb):
-        r = reference(t) if has_ref else 0.0
+        # act: the torque reaching the plant follows the controller's (the regime etd2 linearises
+        # with the loop closed); False inside the dead zone or with the summer at its rail
         if measured:
+            r = reference(t) if has_ref else 0.0
             va = Kp * kpe * a + na - Kp * r
             vt = Kt * kte * ad + nt
             vb = bridge(deg * kbe * b + nb)
             s = g0 * va + g1 * vt + g2 * vb + g3 * (gd * z2)
-            s = clip(s, mrail, rail)
+            if scalar:
+                act = mrail < s < rail
+                s = mrail if s <= mrail else (rail if s >= rail else s)
+            else:
+                act = (s > mrail) & (s < rail)
+                s = clip(s, mrail, rail)
             if comp:
                 s = dzmap(s)
             vs = enabled * s
             T = KaKm * vs
         else:
+            r = reference(t) if has_ref else 0.0
             vb = 0.0
+            act = True
             T = -(K0 * (kpe * a + na / Kp - r) + K1 * (kte * ad + nt / Kt) + K2 * (kbe * b + rad * nb) + K3 * bd)
             if comp:
                 T = T + where(T > 0, cp, where(T < 0, cn, 0.0))
             vs = T / KaKm
         if is_dz:
-            Tn = T - (mthn if T < mthn else (thp if T > thp else T)) if scalar else T - clip(T, mthn, thp)
+            if scalar:
+                if T < mthn:
+                    Tn = T - mthn
+                elif T > thp:
+                    Tn = T - thp
+                else:
+                    Tn, act = 0.0, False
+            else:
+                Tn = T - clip(T, mthn, thp)
+                act = act & ((T < mthn) | (T > thp))
         elif is_coulomb:
             add0, bdd0 = accel(a, ad, b, bd, 0.0 * T)
             add1, bdd1 = accel(a, ad, b, bd, 0.0 * T + 1.0)
@@ -1008,11 +1080,11 @@ def _make_stage(P, ops):
             held = T + clip(t_stick - T, -spos, sneg)
             sliding = T - where(ad > 0, kpos, -kneg)
             Tn = where(abs(ad) < band, held, sliding)
-            return add0 + f1 * Tn, bdd0 + (bdd1 - bdd0) * Tn, vb, T, Tn, vs
+            return add0 + f1 * Tn, bdd0 + (bdd1 - bdd0) * Tn, vb, T, Tn, vs, act
         else:
             Tn = T
         add, bdd = accel(a, ad, b, bd, Tn)
-        return add, bdd, vb, T, Tn, vs
+        return add, bdd, vb, T, Tn, vs, act
 
     return stage
 
@@ -1064,16 +1136,194 @@ def _run(configs: Sequence[LoopConfig]):
     x0s = np.array([c.x0 for c in configs])
     measured = P["fidelity"] == "measured"
     noise = _noise_source(P, scalar)
-    h2, h6 = 0.5 * h, h / 6.0
     if measured:
         z1, z2 = _initial_filter(P, x0s, ops, scalar)
         tpv, tnv = P["trip_pos_v"], P["trip_neg_v"]
         Kp, kpe = P["Kp"], P["kpe"]
     else:
         z1 = z2 = 0.0
+    if configs[0].scheme == "etd2":
+        advance = _etd2_advance(P, stage, ops, scalar)
+    else:
+        advance = _rk4_advance(P, stage)
     if scalar:
-        return _run_scalar(configs[0], P, stage, noise, n_steps, h, h2, h6, measured, z1, z2, locals())
-    return _run_array(configs, P, stage, noise, n_steps, h, h2, h6, measured, z1, z2, locals())
+        return _run_scalar(configs[0], P, stage, advance, noise, n_steps, h, measured, z1, z2, locals())
+    return _run_array(configs, P, stage, advance, noise, n_steps, h, measured, z1, z2, locals())
+
+
+def _rk4_advance(P, stage):
+    """advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb) -> the states after one
+    classical RK4 step (stage 1 given: the accelerations and bridge output at t)."""
+    h = P["h"]
+    h2, h6 = 0.5 * h, h / 6.0
+    measured = P["fidelity"] == "measured"
+    W, S = (P["w1w2"], P["w1pw2"]) if measured else (0.0, 0.0)
+
+    def advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb):
+        return _rk4_rest(stage, t, h, h2, h6, a, ad, b, bd, z1, z2, k1b, k1d, v1, measured, W, S, na, nt, nb)
+
+    return advance
+
+
+# -- etd2: exponential time differencing on the linearised loop ------------------------------------
+
+def _regime_stages(P, ops):
+    """The stage closed (friction and compensator off) and open (no torque), for linearising."""
+    closed = dict(P, friction="none", compensator=False, ref=None)
+    opened = dict(closed)
+    if P["fidelity"] == "measured":
+        opened["KaKm"] = 0.0
+    else:
+        opened.update(K0=0.0, K1=0.0, K2=0.0, K3=0.0)
+    return _make_stage(closed, ops), _make_stage(opened, ops)
+
+
+def _jacobian(stage, P, n, scalar, eps=1e-6):
+    """The loop's Jacobian at its equilibrium (plant at rest at the origin, the filter settled on
+    the bridge's output there), by central differences of ``stage``: (d, d), or (n, d, d) for a
+    batch; d = 4 (plant) or 6 (plant and the differentiator's filter)."""
+    measured = P["fidelity"] == "measured"
+    d = 6 if measured else 4
+    W, S = (P["w1w2"], P["w1pw2"]) if measured else (0.0, 0.0)
+    zero = 0.0 if scalar else np.zeros(n)
+
+    def rhs(x):
+        a, ad, b, bd = x[:4]
+        z1, z2 = (x[4], x[5]) if measured else (zero, zero)
+        add, bdd, vb, *_ = stage(0.0, a, ad, b, bd, z2, zero, zero, zero)
+        out = [ad, add, bd, bdd] + ([z2, vb - W * z1 - S * z2] if measured else [])
+        return out if scalar else [np.broadcast_to(np.asarray(v, dtype=float), (n,)) for v in out]
+
+    x_eq = [zero] * d
+    if measured:
+        vb0 = stage(0.0, zero, zero, zero, zero, zero, zero, zero, zero)[2]
+        x_eq[4] = vb0 / W
+    J = np.empty((n, d, d))
+    for j in range(d):
+        xp, xm = list(x_eq), list(x_eq)
+        xp[j] = xp[j] + eps
+        xm[j] = xm[j] - eps
+        for i, (fp, fm) in enumerate(zip(rhs(xp), rhs(xm))):
+            J[:, i, j] = (fp - fm) / (2.0 * eps)
+    return J[0] if scalar else J
+
+
+def etd2_matrices(J, h):
+    """ETD2RK's matrices for x' = J x + N(x) over a step h: G1 = h phi1(hJ), G2 = h phi2(hJ)
+    and Q = G1 - G2 - G2 J G1 (phi1(z) = (e^z - 1)/z, phi2(z) = (e^z - 1 - z)/z^2), from one
+    exponential of the augmented matrix [[hJ, I, 0], [0, 0, I], [0, 0, 0]]. ``J`` may be stacked
+    (..., d, d). With k = f(x) the loop's derivative, one step is
+
+        p = x + G1 k(x),      x_next = x + Q k(x) + G2 k(p)
+
+    (Cox and Matthews's ETD2RK written in the full derivative): exact when N is constant.
+    """
+    from scipy.linalg import expm
+
+    J = np.asarray(J, dtype=float)
+    d = J.shape[-1]
+    Z = np.zeros(J.shape[:-2] + (3 * d, 3 * d))
+    Z[..., :d, :d] = h * J
+    Z[..., :d, d:2 * d] = np.eye(d)
+    Z[..., d:2 * d, 2 * d:] = np.eye(d)
+    E = expm(Z)
+    G1, G2 = h * E[..., :d, d:2 * d], h * E[..., :d, 2 * d:]
+    Q = G1 - G2 - G2 @ J @ G1
+    return G1, G2, Q
+
+
+@functools.lru_cache(maxsize=None)
+def _affine_factory(d: int, n_mats: int):
+    """make(c...) -> f(x_0..x_{d-1}, v0_0.., v1_0.., ...) = x + M0 v0 + M1 v1 + ..., plain floats.
+
+    The arithmetic is written out once per shape (d, number of matrices) and compiled; the
+    matrices' entries are the factory's arguments, so each run binds its own without compiling.
+    """
+    coef = [f"c{m}_{i}_{j}" for m in range(n_mats) for i in range(d) for j in range(d)]
+    args = [f"x{i}" for i in range(d)] + [f"v{m}_{j}" for m in range(n_mats) for j in range(d)]
+    rows = [" + ".join([f"x{i}"] + [f"c{m}_{i}_{j} * v{m}_{j}" for m in range(n_mats) for j in range(d)])
+            for i in range(d)]
+    src = (f"def make({', '.join(coef)}):\n"
+           f"    def affine({', '.join(args)}):\n"
+           f"        return ({', '.join(rows)},)\n"
+           f"    return affine\n")
+    ns: dict = {}
+    exec(compile(src, f"<affine {d}x{n_mats}>", "exec"), {}, ns)  # noqa: S102 - our own generated arithmetic
+    return ns["make"]
+
+
+def _affine(*mats):
+    """A plain-float function x, v0, v1, ... -> x + M0 v0 + M1 v1 + ... (no array temporaries)."""
+    d = mats[0].shape[0]
+    return _affine_factory(d, len(mats))(*[float(v) for M in mats for v in np.asarray(M).ravel()])
+
+
+def _etd2_advance(P, stage, ops, scalar):
+    """advance(...) as :func:`_rk4_advance`, by ETD2RK on the loop linearised in its regime.
+
+    The loop is linearised twice at its equilibrium: closed (the torque follows the controller)
+    and open (no torque reaches the plant: inside the dead zone, or the summer at its rail).
+    Each step takes the regime of its start (``act``, from stage 1) and integrates the
+    linearised loop exactly, the remainder f(x) - J x (the dead zone's offset, the plant's and
+    the bridge's nonlinearity, the reference, noise) to second order.
+    """
+    h = P["h"]
+    n = P["n"]
+    measured = P["fidelity"] == "measured"
+    W, S = (P["w1w2"], P["w1pw2"]) if measured else (0.0, 0.0)
+    closed, opened = _regime_stages(P, ops)
+    mats = {}
+    for key, st in ((True, closed), (False, opened)):
+        J = _jacobian(st, P, n, scalar)
+        if not scalar and np.all(J == J[:1]):
+            J = J[0]
+        mats[key] = etd2_matrices(J, h)
+    if scalar:
+        fns = {k: (_affine(G1), _affine(Q, G2)) for k, (G1, G2, Q) in mats.items()}
+        if measured:
+            def advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb):
+                r1 = v1 - W * z1 - S * z2
+                point, step = fns[act]
+                p0, p1, p2, p3, p4, p5 = point(a, ad, b, bd, z1, z2, ad, k1b, bd, k1d, z2, r1)
+                k2b, k2d, v2 = stage(t + h, p0, p1, p2, p3, p5, na, nt, nb)[:3]
+                return step(a, ad, b, bd, z1, z2, ad, k1b, bd, k1d, z2, r1,
+                            p1, k2b, p3, k2d, p5, v2 - W * p4 - S * p5)
+        else:
+            def advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb):
+                point, step = fns[act]
+                p0, p1, p2, p3 = point(a, ad, b, bd, ad, k1b, bd, k1d)
+                k2b, k2d = stage(t + h, p0, p1, p2, p3, 0.0, na, nt, nb)[:2]
+                a, ad, b, bd = step(a, ad, b, bd, ad, k1b, bd, k1d, p1, k2b, p3, k2d)
+                return a, ad, b, bd, z1, z2
+        return advance
+
+    def mv(M, V):
+        return M @ V if M.ndim == 2 else np.einsum("nij,jn->in", M, V)
+
+    def advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb):
+        if measured:
+            X = np.array(np.broadcast_arrays(a, ad, b, bd, z1, z2), dtype=float)
+            K1 = np.array(np.broadcast_arrays(ad, k1b, bd, k1d, z2, v1 - W * z1 - S * z2), dtype=float)
+        else:
+            X = np.array(np.broadcast_arrays(a, ad, b, bd), dtype=float)
+            K1 = np.array(np.broadcast_arrays(ad, k1b, bd, k1d), dtype=float)
+        act = np.broadcast_to(act, (n,))
+        keys = [k for k in (True, False) if (act if k else ~act).any()]
+        pts = {k: X + mv(mats[k][0], K1) for k in keys}
+        Pt = pts[keys[0]] if len(keys) == 1 else np.where(act, pts[True], pts[False])
+        zp = Pt[5] if measured else 0.0
+        k2b, k2d, v2 = stage(t + h, Pt[0], Pt[1], Pt[2], Pt[3], zp, na, nt, nb)[:3]
+        if measured:
+            K2 = np.array(np.broadcast_arrays(Pt[1], k2b, Pt[3], k2d, Pt[5], v2 - W * Pt[4] - S * Pt[5]), dtype=float)
+        else:
+            K2 = np.array(np.broadcast_arrays(Pt[1], k2b, Pt[3], k2d), dtype=float)
+        nxt = {k: X + mv(mats[k][2], K1) + mv(mats[k][1], K2) for k in keys}
+        Xn = nxt[keys[0]] if len(keys) == 1 else np.where(act, nxt[True], nxt[False])
+        if measured:
+            return Xn[0], Xn[1], Xn[2], Xn[3], Xn[4], Xn[5]
+        return Xn[0], Xn[1], Xn[2], Xn[3], z1, z2
+
+    return advance
 
 
 def _rk4_rest(stage, t, h, h2, h6, a, ad, b, bd, z1, z2, k1b, k1d, v1, measured, W, S, na, nt, nb):
@@ -1086,17 +1336,17 @@ def _rk4_rest(stage, t, h, h2, h6, a, ad, b, bd, z1, z2, k1b, k1d, v1, measured,
     if measured:
         r1 = v1 - W * z1 - S * z2
         p2, q2 = z1 + h2 * z2, z2 + h2 * r1
-    k2b, k2d, v2, _, _, _ = stage(th, a + h2 * ad, ad2, b + h2 * bd, bd2, q2, na, nt, nb)
+    k2b, k2d, v2 = stage(th, a + h2 * ad, ad2, b + h2 * bd, bd2, q2, na, nt, nb)[:3]
     ad3, bd3 = ad + h2 * k2b, bd + h2 * k2d
     if measured:
         r2 = v2 - W * p2 - S * q2
         p3, q3 = z1 + h2 * q2, z2 + h2 * r2
-    k3b, k3d, v3, _, _, _ = stage(th, a + h2 * ad2, ad3, b + h2 * bd2, bd3, q3, na, nt, nb)
+    k3b, k3d, v3 = stage(th, a + h2 * ad2, ad3, b + h2 * bd2, bd3, q3, na, nt, nb)[:3]
     ad4, bd4 = ad + h * k3b, bd + h * k3d
     if measured:
         r3 = v3 - W * p3 - S * q3
         p4, q4 = z1 + h * q3, z2 + h * r3
-    k4b, k4d, v4, _, _, _ = stage(t + h, a + h * ad3, ad4, b + h * bd3, bd4, q4, na, nt, nb)
+    k4b, k4d, v4 = stage(t + h, a + h * ad3, ad4, b + h * bd3, bd4, q4, na, nt, nb)[:3]
     if measured:
         r4 = v4 - W * p4 - S * q4
         z1, z2 = (z1 + h6 * (z2 + 2 * q2 + 2 * q3 + q4),
@@ -1105,12 +1355,10 @@ def _rk4_rest(stage, t, h, h2, h6, a, ad, b, bd, z1, z2, k1b, k1d, v1, measured,
             b + h6 * (bd + 2 * bd2 + 2 * bd3 + bd4), bd + h6 * (k1d + 2 * k2d + 2 * k3d + k4d), z1, z2)
 
 
-def _run_scalar(config, P, stage, noise, n_steps, h, h2, h6, measured, z1, z2, L):
+def _run_scalar(config, P, stage, advance, noise, n_steps, h, measured, z1, z2, L):
     a, ad, b, bd = config.x0
     xs, Ts, Tns, vss = [], [], [], []
-    W = S = 0.0
     if measured:
-        W, S = P["w1w2"], P["w1pw2"]
         tpv, tnv, Kpk = L["tpv"], L["tnv"], L["Kp"] * L["kpe"]
     pi2, big_a, big_r = HALF_PI, DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S
     na, nt, nb = next(noise)
@@ -1122,15 +1370,14 @@ def _run_scalar(config, P, stage, noise, n_steps, h, h2, h6, measured, z1, z2, L
     i = 0
     while True:
         t = i * h
-        k1b, k1d, v1, T, Tn, vs = stage(t, a, ad, b, bd, z2, na, nt, nb)
+        k1b, k1d, v1, T, Tn, vs, act = stage(t, a, ad, b, bd, z2, na, nt, nb)
         xs.append((a, ad, b, bd))
         Ts.append(T)
         Tns.append(Tn)
         vss.append(vs)
         if reason is not None or i == n_steps:
             break
-        a, ad, b, bd, z1, z2 = _rk4_rest(stage, t, h, h2, h6, a, ad, b, bd, z1, z2, k1b, k1d, v1,
-                                         measured, W, S, na, nt, nb)
+        a, ad, b, bd, z1, z2 = advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb)
         i += 1
         na, nt, nb = next(noise)
         reason = _scalar_fall(a, ad, b, bd, pi2, big_a, big_r)
@@ -1167,13 +1414,11 @@ def _array_fall(a, ad, b, bd, measured, L, na):
 _REASONS = {0: None, 1: "theta", 2: "range_limit", 3: "diverged"}
 
 
-def _run_array(configs, P, stage, noise, n_steps, h, h2, h6, measured, z1, z2, L):
+def _run_array(configs, P, stage, advance, noise, n_steps, h, measured, z1, z2, L):
     n = len(configs)
     x0 = np.array([c.x0 for c in configs])
     a, ad, b, bd = (x0[:, k].copy() for k in range(4))
-    W = S = 0.0
     if measured:
-        W, S = P["w1w2"], P["w1pw2"]
         z1, z2 = np.asarray(z1, float) * np.ones(n), np.asarray(z2, float) * np.ones(n)
     X = np.empty((n, n_steps + 1, 4))
     TT = np.empty((n, n_steps + 1))
@@ -1191,14 +1436,13 @@ def _run_array(configs, P, stage, noise, n_steps, h, h2, h6, measured, z1, z2, L
     last = n_steps
     for i in range(n_steps + 1):
         t = i * h
-        k1b, k1d, v1, T, Tn, vs = stage(t, a, ad, b, bd, z2, na, nt, nb)
+        k1b, k1d, v1, T, Tn, vs, act = stage(t, a, ad, b, bd, z2, na, nt, nb)
         X[:, i, 0], X[:, i, 1], X[:, i, 2], X[:, i, 3] = a, ad, b, bd
         TT[:, i], TN[:, i], VS[:, i] = T * ones, Tn * ones, vs * ones
         if i == n_steps or not active.any():
             last = i
             break
-        na_, ad_, nb_, bd_, nz1, nz2 = _rk4_rest(stage, t, h, h2, h6, a, ad, b, bd, z1, z2, k1b, k1d, v1,
-                                                 measured, W, S, na, nt, nb)
+        na_, ad_, nb_, bd_, nz1, nz2 = advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb)
         a = np.where(active, na_, a)
         ad = np.where(active, ad_, ad)
         b = np.where(active, nb_, b)

@@ -77,12 +77,15 @@ def test_amplitude_proportional_to_dead_zone_on_linear_model():
     assert amp[1] / amp[0] == pytest.approx(10.0, rel=1e-3)   # homogeneous loop: exact up to sampling
 
 
-def test_step_default_and_convergence():
-    c = LoopConfig(deadzone_fraction=0.01, t_end_s=20.0)
-    assert auto_step([c]) == 0.01
-    coarse = simulate(c).summary()["alpha_amplitude_deg"]
-    fine = simulate(c.replace(dt_s=0.002)).summary()["alpha_amplitude_deg"]
-    assert coarse == pytest.approx(fine, rel=1e-3)
+# default steps for the thesis's rig and poles: rk4 rho h <= 0.5 (10 ms), etd2 |pole| h <= 0.2 (20 ms)
+@pytest.mark.parametrize("integrator, step", [("rk4", 0.01), ("etd2", 0.02), ("auto", 0.02)])
+def test_step_default_and_convergence(integrator, step):
+    c = LoopConfig(deadzone_fraction=0.01, t_end_s=20.0, integrator=integrator)
+    assert auto_step([c]) == step
+    coarse = simulate(c)
+    assert coarse.dt_s == step and coarse.summary()["integrator"] == ("etd2" if integrator == "auto" else integrator)
+    fine = simulate(c.replace(dt_s=0.002, integrator="rk4")).summary()["alpha_amplitude_deg"]
+    assert coarse.summary()["alpha_amplitude_deg"] == pytest.approx(fine, rel=1e-3)
 
 
 def test_reference_square_wave_holds_offset_equilibrium():
@@ -119,7 +122,10 @@ def test_thesis_K_on_derived_plant_falls():
 
 
 def test_divergence_caught():
-    r = simulate(LoopConfig(dt_s=1.0, t_end_s=5.0))   # RK4 far beyond its stability limit
+    r = simulate(LoopConfig(dt_s=1.0, t_end_s=5.0, integrator="rk4"))   # RK4 far beyond its stability limit
+    assert r.fell_reason == "diverged" and r.t[-1] == 1.0
+    # etd2 is exact on the linearised loop, but its explicit remainder (a 50 % dead zone) is not at 1 s
+    r = simulate(LoopConfig(dt_s=1.0, t_end_s=5.0, deadzone_fraction=0.5, integrator="etd2"))
     assert r.fell_reason == "diverged" and r.t[-1] == 1.0
 
 
@@ -145,8 +151,9 @@ def test_batch_equals_individual_runs():
         one = simulate(c)
         part = b.result(i)
         assert part.t.shape == one.t.shape
-        np.testing.assert_allclose(part.x, one.x, rtol=1e-12, atol=1e-15)
-        np.testing.assert_allclose(part.torque_nm, one.torque_nm, rtol=1e-12, atol=1e-15)
+        # the batch's matrix products (numpy) and a single run's written-out sums round differently
+        np.testing.assert_allclose(part.x, one.x, rtol=1e-9, atol=1e-13)
+        np.testing.assert_allclose(part.torque_nm, one.torque_nm, rtol=1e-9, atol=1e-13)
         assert part.fell_reason == one.fell_reason
 
 
@@ -204,7 +211,7 @@ def test_helpers_for_the_lockstep_loop():
 def test_from_arrays_and_files(tmp_path):
     r = simulate(LoopConfig(t_end_s=1.0))
     again = CosimResult.from_arrays(r.config, r.t, r.x, r.torque_nm, r.torque_net_nm, r.servo_v, False, None,
-                                    dt_s=0.01)
+                                    dt_s=r.dt_s)
     assert again.summary() == r.summary()
     s = r.summary()
     assert SUMMARY_KEYS <= set(s)
@@ -233,9 +240,11 @@ def test_measured_from_saved_json(characteristics_file):
     c = LoopConfig(fidelity="measured", characteristics=str(characteristics_file), deadzone_fraction=0.0,
                    t_end_s=6.0, params=params)
     r = simulate(c)
-    # auto_step: 5 ms, the coupled filter modes (-333, -163 1/s) are well damped and inside RK4's
-    # stability region; tests/test_measured_step.py shows the result does not depend on the step
-    assert not r.fell and r.dt_s == 5e-3
+    # auto_step: etd2 at 20 ms (it integrates the coupled filter modes, -333 and -163 1/s, exactly);
+    # rk4 at 5 ms (they are well damped and inside its stability region). tests/test_measured_step.py
+    # shows neither result depends on the step
+    assert not r.fell and r.dt_s == 0.02
+    assert simulate(c.replace(integrator="rk4")).dt_s == 5e-3
     assert r.summary()["settling_time_s"] is not None
     chain = make_chain(c)
     d = make_design(c)

@@ -1,0 +1,99 @@
+"""The etd2 integrator: its matrices, exactness on a linear loop, the dead zone's open regime, choices."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from cosim.cli import main
+from cosim.loop import LoopConfig, etd2_matrices, make_design, simulate, simulate_batch
+from cosim.thesis_model import thesis_linear_model
+
+
+def test_matrices_of_a_scalar_mode_match_the_closed_forms():
+    lam, h = -333.0, 0.02          # the measured chain's fastest mode, at the default step
+    G1, G2, Q = etd2_matrices(np.array([[lam]]), h)
+    z = lam * h
+    assert G1[0, 0] == pytest.approx(h * math.expm1(z) / z, rel=1e-12)
+    assert G2[0, 0] == pytest.approx(h * (math.expm1(z) - z) / z**2, rel=1e-12)
+    assert Q[0, 0] == pytest.approx(G1[0, 0] - G2[0, 0] - G2[0, 0] * lam * G1[0, 0], rel=1e-12)
+    # a step of x' = lam x (N = 0) is the exponential, whatever lam h
+    x = 1.0
+    k1 = lam * x
+    p = x + G1[0, 0] * k1
+    nxt = x + Q[0, 0] * k1 + G2[0, 0] * lam * p
+    assert nxt == pytest.approx(math.exp(z), rel=1e-9, abs=1e-300)
+
+
+def test_matrices_stack():
+    rng = np.random.default_rng(0)
+    J = rng.normal(size=(3, 4, 4))
+    stacked = etd2_matrices(J, 0.01)
+    for i in range(3):
+        for a, b in zip(stacked, etd2_matrices(J[i], 0.01)):
+            np.testing.assert_allclose(a[i], b, rtol=1e-12, atol=1e-15)
+
+
+def test_linear_loop_is_integrated_exactly():
+    # thesis model (linear), no friction, ideal gains: the loop is x' = (A - B K) x, and etd2 is
+    # its exponential at any step; rk4 at the same 20 ms step is not
+    c = LoopConfig(friction="none", t_end_s=5.0, dt_s=0.02, integrator="etd2")
+    m, d = thesis_linear_model(c.params), make_design(c)
+    M = np.asarray(m.A) - np.outer(np.asarray(m.B).ravel(), d.K)
+    r = simulate(c)
+    exact = np.array([expm(M * t) @ np.array(c.x0) for t in r.t])
+    np.testing.assert_allclose(r.x, exact, rtol=0, atol=1e-12)
+    rk = simulate(c.replace(integrator="rk4"))
+    assert np.abs(rk.x - exact).max() > 1e3 * np.abs(r.x - exact).max()
+
+
+def test_inside_the_dead_zone_the_plant_runs_open_loop():
+    # the full dead zone (T_f) and a tiny start: the demanded torque stays inside it for a while, so
+    # no torque reaches the plant and each step must be the open plant's exponential
+    c = LoopConfig(deadzone_fraction=1.0, x0=(1e-4, 0, 0, 0), t_end_s=1.0, dt_s=0.02, integrator="etd2")
+    A = np.asarray(thesis_linear_model(c.params).A)
+    r = simulate(c)
+    inside = np.nonzero(np.abs(r.torque_nm) < c.params.Tf)[0]
+    n = int(np.argmax(np.diff(inside) > 1)) if np.any(np.diff(inside) > 1) else inside.size
+    assert n > 10                                           # the case is what it says
+    assert np.all(r.torque_net_nm[:n] == 0.0)
+    exact = np.array([expm(A * t) @ np.array(c.x0) for t in r.t[:n]])
+    np.testing.assert_allclose(r.x[:n], exact, rtol=1e-9, atol=1e-16)
+
+
+def test_auto_resolves_and_choices_are_checked():
+    assert LoopConfig().scheme == "etd2"
+    assert LoopConfig(friction="coulomb").scheme == "rk4"
+    assert LoopConfig(fidelity="spice").scheme == "rk4"
+    assert LoopConfig(integrator="rk4").scheme == "rk4"
+    with pytest.raises(ValueError, match="integrator must be one of auto, etd2, rk4, got 'euler'"):
+        LoopConfig(integrator="euler")
+    with pytest.raises(ValueError, match="does not take friction 'coulomb'"):
+        LoopConfig(friction="coulomb", integrator="etd2")
+    with pytest.raises(ValueError, match="spice advances the plant by RK4"):
+        LoopConfig(fidelity="spice", integrator="etd2")
+    with pytest.raises(ValueError, match="must share integrator"):
+        simulate_batch([LoopConfig(integrator="rk4"), LoopConfig(integrator="etd2")])
+
+
+def test_coulomb_friction_still_runs_by_rk4():
+    r = simulate(LoopConfig(friction="coulomb", deadzone_fraction=0.01, t_end_s=2.0))
+    assert r.summary()["integrator"] == "rk4" and not r.fell
+
+
+def test_cli_integrator_option(tmp_path, capsys):
+    argv = ["cosim", "--json", "--no-animation", "--t-end", "4", "--out", str(tmp_path)]
+    assert main(argv + ["--integrator", "rk4"]) == 0
+    rk = json.loads(capsys.readouterr().out)
+    assert main(argv) == 0
+    auto = json.loads(capsys.readouterr().out)
+    assert (rk["integrator"], rk["dt_s"]) == ("rk4", 0.01)
+    assert (auto["integrator"], auto["dt_s"]) == ("etd2", 0.02)
+    assert auto["alpha_amplitude_deg"] == pytest.approx(rk["alpha_amplitude_deg"], rel=2e-3)
+    with pytest.raises(SystemExit) as exc:
+        main(argv + ["--integrator", "euler"])
+    assert exc.value.code == 2
+    assert "invalid choice: 'euler'" in capsys.readouterr().err
