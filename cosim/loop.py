@@ -111,6 +111,7 @@ __all__ = [
     "fall_check",
     "rk4_step",
     "auto_step",
+    "etd2_matrices",
     "DIVERGED_ANGLE_RAD",
     "DIVERGED_RATE_RAD_S",
 ]
