@@ -49,6 +49,9 @@ def register(sub) -> None:
                    help="motor friction (default: the config's, deadzone for the thesis's rig)")
     p.add_argument("--deadzone-fraction", default=None, metavar="F",
                    help="fraction of T_f = 0.0306 N m (default: the config's, 0.01)")
+    p.add_argument("--asymmetric-deadzone", action="store_true",
+                   help="the dead zone at Appendix A.5's thresholds (+0.12 V / -0.08 V at the servo input), "
+                        "scaled by the fraction, instead of +/- T_f (default: the config's)")
     p.add_argument("--alpha0-deg", default="1.1459", metavar="A", help="initial alpha [deg] (default 0.02 rad)")
     p.add_argument("--beta0-deg", default="0", metavar="B", help="initial beta [deg]")
     p.add_argument("--alpha-dot0", default="0", metavar="W", help="initial alpha_dot [rad/s]")
@@ -129,6 +132,7 @@ def config_from_args(args):
         tach_gain_error=_num("--tach-gain-error", args.tach_gain_error, "(fraction)"),
         compensator=bool(args.compensator), characteristics=args.characteristics,
         integrator=getattr(args, "integrator", "auto"),
+        asymmetric_deadzone=bool(getattr(args, "asymmetric_deadzone", False)) or rig.asymmetric_deadzone,
     )
 
 

@@ -12,7 +12,7 @@ The file's sections (all values SI; a key that is not listed is an error, at any
     [base]       R, M, J, M_clamp, R_clamp
     [motor]      Ka, Km, Tf, c
     [sensors]    Kp, Kt, Kbp, Kb, Kd
-    [friction]   b [, model, deadzone_fraction]
+    [friction]   b [, model, deadzone_fraction, asymmetric]
     [design]     model, poles          # optional: thesis model, -2 +/- 1.5i, -10, -10
     [tolerances] R, C, pot, distribution   # optional: 1 %, 5 %, 10 %, uniform
     [circuits.<name>]                  # optional: targets and/or parts of one circuit
@@ -83,9 +83,9 @@ SECTIONS: Mapping[str, tuple[str, ...]] = MappingProxyType({
     "base": ("R", "M", "J", "M_clamp", "R_clamp"),
     "motor": ("Ka", "Km", "Tf", "c"),
     "sensors": ("Kp", "Kt", "Kbp", "Kb", "Kd"),
-    "friction": ("b", "model", "deadzone_fraction"),
+    "friction": ("b", "model", "deadzone_fraction", "asymmetric"),
 })
-_OPTIONAL_KEYS = {"g", "model", "deadzone_fraction"}
+_OPTIONAL_KEYS = {"g", "model", "deadzone_fraction", "asymmetric"}
 _OPTIONAL_SECTIONS = ("design", "tolerances", "circuits")
 _TOP_KEYS = ("schema_version",) + tuple(SECTIONS) + _OPTIONAL_SECTIONS
 
@@ -111,6 +111,8 @@ _DESCRIBE = {
     "b": "pendulum hinge damping [N m s/rad], estimated in Section 5.2",
     "model": "friction model in the co-simulations: deadzone | coulomb | none",
     "deadzone_fraction": "fraction of Tf the co-simulations apply (Figure 6-2(a): 0.01)",
+    "asymmetric": "true: the dead zone at Appendix A.5's +0.12 V / -0.08 V thresholds (times Ka Km), "
+                  "scaled by deadzone_fraction, instead of +/- Tf",
 }
 
 
@@ -296,6 +298,8 @@ class RigConfig:
         The motor friction model of the co-simulations.
     deadzone_fraction : float
         Fraction of ``rig.Tf`` the co-simulations apply (0.01: Figure 6-2(a)).
+    asymmetric_deadzone : bool
+        The dead zone at Appendix A.5's asymmetric thresholds, scaled by ``deadzone_fraction``.
     design_model : {"thesis", "derived"}
         The linear plant the poles are placed on.
     poles : tuple of complex
@@ -311,6 +315,7 @@ class RigConfig:
     rig: RigParams = THESIS_RIG
     friction_model: str = "deadzone"
     deadzone_fraction: float = 0.01
+    asymmetric_deadzone: bool = False
     design_model: str = "thesis"
     poles: tuple = _THESIS_POLES
     tolerances: Tolerances = field(default_factory=Tolerances)
@@ -329,6 +334,8 @@ class RigConfig:
             raise ConfigError(f"{where}: [friction] deadzone_fraction must be a non-negative fraction of Tf, "
                               f"got {f!r}")
         object.__setattr__(self, "deadzone_fraction", float(f))
+        if not isinstance(self.asymmetric_deadzone, bool):
+            raise ConfigError(f"{where}: [friction] asymmetric must be true or false, got {self.asymmetric_deadzone!r}")
         if self.design_model not in _DESIGN_MODELS:
             raise ConfigError(f"{where}: [design] model must be one of {', '.join(_DESIGN_MODELS)}, "
                               f"got {self.design_model!r}")
@@ -389,6 +396,7 @@ class RigConfig:
             d[section] = {k: getattr(r, k) for k in keys if hasattr(r, k)}
         d["friction"]["model"] = self.friction_model
         d["friction"]["deadzone_fraction"] = self.deadzone_fraction
+        d["friction"]["asymmetric"] = self.asymmetric_deadzone
         d["design"] = {"model": self.design_model,
                        "poles": [p.real if p.imag == 0 else [p.real, p.imag] for p in self.poles]}
         d["tolerances"] = self.tolerances.to_dict()
@@ -511,6 +519,10 @@ def config_from_dict(data: Mapping, source: str = "<dict>") -> RigConfig:
                 extra["friction_model"] = value
             elif key == "deadzone_fraction":
                 extra["deadzone_fraction"] = _number(where, section, key, value, " (a fraction of Tf)")
+            elif key == "asymmetric":
+                if not isinstance(value, bool):
+                    raise ConfigError(f"{where}: [friction] asymmetric must be true or false, got {value!r}")
+                extra["asymmetric_deadzone"] = value
             else:
                 rig_values[key] = _number(where, section, key, value, f" in {RigParams.field_unit(key)}")
     try:

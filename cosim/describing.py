@@ -159,7 +159,9 @@ def predict_limit_cycle(A, B, C, threshold, w_range=(1e-2, 1e3)) -> DFPrediction
 def predict_for_config(config) -> DFPrediction:
     """The prediction for a :class:`cosim.loop.LoopConfig` (``ideal``: K on the model's
     linearisation; ``measured``: the six-state linearised chain); its dead-zone threshold
-    (``deadzone_fraction`` T_f; a Coulomb model is taken at the same level)."""
+    (``deadzone_fraction`` T_f; a Coulomb model is taken at the same level). An asymmetric dead
+    zone (``asymmetric_deadzone``, Appendix A.5) is taken as the symmetric one of its mean
+    threshold: the bias its asymmetry drives is not in a single-input describing function."""
     from .loop import make_chain, make_design
     from .thesis_model import thesis_linear_model
 
@@ -170,6 +172,11 @@ def predict_for_config(config) -> DFPrediction:
     else:
         A, B = np.asarray(d.A), np.asarray(d.B)
     thr = config.deadzone_fraction * config.params.Tf
+    if getattr(config, "asymmetric_deadzone", False):
+        from .loop import make_friction
+
+        fr = make_friction(config.replace(friction="deadzone"))
+        thr = 0.5 * (fr.threshold_pos + fr.threshold_neg)
     if config.fidelity == "measured":
         chain = make_chain(config)
         M = chain.closed_loop_matrix(A, B, d.kz_sys, config.params, config.beta_dot_as_wired)

@@ -222,6 +222,9 @@ class LoopConfig:
     circuits : mapping or None
         ``spice``: circuit name -> design for the chain's blocks (a rig configuration's
         ``circuit_designs()``); None, the thesis's. The summer is always sized for K_sys.
+    asymmetric_deadzone : bool
+        Friction thresholds of Appendix A.5 (+0.12 V / -0.08 V at the servo input times K_a K_m:
+        0.0394 / 0.0263 N m) scaled by ``deadzone_fraction``, instead of +/- T_f times it.
     integrator : {"auto", "etd2", "rk4"}
         ``ideal``/``measured``: the fixed-step scheme (module docstring, Integration). "auto"
         (default) is "etd2", or "rk4" with Coulomb friction, which "etd2" does not take.
@@ -248,6 +251,7 @@ class LoopConfig:
     beta_dot_as_wired: bool = False
     design_model: str | None = None
     circuits: Any = None
+    asymmetric_deadzone: bool = False
     integrator: str = "auto"
 
     def __post_init__(self):
@@ -304,7 +308,7 @@ class LoopConfig:
             raise ValueError(f"params must be a RigParams, got {self.params!r}")
         p = validate_poles(self.poles)
         object.__setattr__(self, "poles", tuple(complex(z) for z in p))
-        for name in ("compensator", "beta_dot_as_wired"):
+        for name in ("compensator", "beta_dot_as_wired", "asymmetric_deadzone"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
         if self.circuits is not None and not (isinstance(self.circuits, Mapping) and all(
@@ -341,6 +345,7 @@ class LoopConfig:
             "beta_dot_as_wired": self.beta_dot_as_wired,
             "design_model": self.design_model,
             "circuits": None if self.circuits is None else {k: d.parts() for k, d in self.circuits.items()},
+            "asymmetric_deadzone": self.asymmetric_deadzone,
             "integrator": self.integrator,
         }
 
@@ -384,9 +389,11 @@ def make_friction(config: LoopConfig):
     For ``"coulomb"`` the stick band is widened to what the fixed step needs
     (:func:`cosim.motor.velocity_band_for_step`) and the settle time is at least 4 steps.
     """
+    asym = config.asymmetric_deadzone
     if config.friction == "coulomb":
-        return friction_model("coulomb", config.deadzone_fraction, config.params, **_coulomb_options(config))
-    return friction_model(config.friction, config.deadzone_fraction, config.params)
+        return friction_model("coulomb", config.deadzone_fraction, config.params, asymmetric=asym,
+                              **_coulomb_options(config))
+    return friction_model(config.friction, config.deadzone_fraction, config.params, asymmetric=asym)
 
 
 _CHAINS: dict = {}

@@ -481,8 +481,8 @@ class CosimSpec:
         from .loop import LoopConfig
 
         base = LoopConfig(fidelity="measured", model=config.design_model, friction=config.friction_model,
-                          deadzone_fraction=config.deadzone_fraction, params=config.rig, poles=config.poles,
-                          t_end_s=t_end_s)
+                          deadzone_fraction=config.deadzone_fraction, asymmetric_deadzone=config.asymmetric_deadzone,
+                          params=config.rig, poles=config.poles, t_end_s=t_end_s)
         return cls(base, tuple(-float(k) for k in config.design.kz_sys))
 
     def describe(self) -> str:
@@ -528,7 +528,8 @@ def _linear_amplitudes(K, config, t_end_s, dt_s=1e-3, x0=(0.02, 0.0, 0.0, 0.0)):
     from .motor import friction_model
 
     lin = linear_model(config.design_model, config.rig)
-    fric = friction_model(config.friction_model, config.deadzone_fraction, config.rig)
+    fric = friction_model(config.friction_model, config.deadzone_fraction, config.rig,
+                          asymmetric=config.asymmetric_deadzone)
     A, B = lin.A, lin.B
     x = np.tile(np.asarray(x0, dtype=float), (K.shape[0], 1))
     alive = np.ones(K.shape[0], dtype=bool)

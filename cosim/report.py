@@ -131,7 +131,8 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
     t_end = 4.0 if quick else 10.0
     cal = calibrated_params(rig, data["analysis"])
     base = LoopConfig(params=rig, poles=tuple(config.poles), friction=config.friction_model,
-                      deadzone_fraction=config.deadzone_fraction, t_end_s=t_end,
+                      deadzone_fraction=config.deadzone_fraction, asymmetric_deadzone=config.asymmetric_deadzone,
+                      t_end_s=t_end,
                       characteristics=data["analysis"], circuits=designs)
     buffered = {**designs, "bridge": designs["bridge"].replace(buffered=True).balanced()}
     cases = [
@@ -160,6 +161,10 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
         ("spice_bench", "ngspice in lock step, calibrated K_sys, the full measured dead zone, "
                         "with the dead-zone compensator of Appendix A.5 (the bench)",
          base.replace(fidelity="spice", friction="deadzone", deadzone_fraction=1.0, compensator=True, params=cal)),
+        ("spice_bench_a5", "ngspice in lock step, calibrated K_sys, the dead zone at Appendix A.5's own "
+                           "thresholds (+0.12 V / -0.08 V), with the compensator built for them",
+         base.replace(fidelity="spice", friction="deadzone", deadzone_fraction=1.0, asymmetric_deadzone=True,
+                      compensator=True, params=cal)),
     ]
     data["cosim"] = {}
     gif_case = "fig6_2a"
@@ -273,6 +278,16 @@ def conclusions(data: dict) -> list[str]:
                    "the ngspice loop " + (f"falls ({bench['fell_reason']}, after {bench['fall_time_s']:.2g} s)"
                                           if bench["fell"] else f"holds ±{bench['alpha_amplitude_deg']:.2g}°")
                    + (": preloading does not rescue it, as the thesis found (section 5.2)." if bench["fell"] else "."))
+    a5 = cs.get("spice_bench_a5")
+    if a5 is not None and bench is not None:
+        held = f"holds ±{a5['alpha_amplitude_deg']:.2g}°" if not a5["fell"] else \
+            f"falls too ({a5['fell_reason']}, after {a5['fall_time_s']:.2g} s)"
+        out.append("That verdict rests on which dead zone the motor has. The thesis measured it twice: as "
+                   "T_f = 0.0306 N·m either way (eq. 5.1), and as the +0.12 V / -0.08 V thresholds the "
+                   f"compensator was built for (Appendix A.5). With the latter the ngspice loop {held}"
+                   + (": matched to the friction, the compensator keeps this loop up, so the bench's "
+                      "failure points at a friction unlike the compensator's preload."
+                      if not a5["fell"] and bench["fell"] else "."))
     comp = {(c["circuit"], c["quantity"]): c for c in data["comparisons"]}
     bg = comp.get(("bridge", "bridge_gain_v_per_deg"))
     if bg:

@@ -97,3 +97,66 @@ def test_cli_integrator_option(tmp_path, capsys):
         main(argv + ["--integrator", "euler"])
     assert exc.value.code == 2
     assert "invalid choice: 'euler'" in capsys.readouterr().err
+
+
+# -- the asymmetric dead zone of Appendix A.5 ---------------------------------------------------------
+
+def test_asymmetric_deadzone_reaches_the_loop():
+    c = LoopConfig(deadzone_fraction=0.5, asymmetric_deadzone=True)
+    from cosim.loop import make_friction
+
+    fr = make_friction(c)
+    k = c.params.Ka * c.params.Km
+    assert (fr.threshold_pos, fr.threshold_neg) == pytest.approx((0.5 * 0.12 * k, 0.5 * 0.08 * k))
+    assert LoopConfig().to_dict()["asymmetric_deadzone"] is False
+    with pytest.raises(ValueError, match="asymmetric_deadzone must be True or False"):
+        LoopConfig(asymmetric_deadzone="yes")
+
+
+def test_matched_compensator_cancels_the_asymmetric_dead_zone():
+    # ideal loop: the A.5 compensator adds exactly the A.5 thresholds, so the full asymmetric dead
+    # zone is cancelled and the loop settles as Figure 6-1; against the symmetric T_f it cannot
+    full = LoopConfig(deadzone_fraction=1.0, compensator=True, t_end_s=10.0)
+    matched = simulate(full.replace(asymmetric_deadzone=True))
+    assert not matched.fell and np.abs(np.degrees(matched.x[matched.t >= 5.0, 0])).max() < 0.01
+    mismatched = simulate(full)
+    assert mismatched.summary()["alpha_amplitude_deg"] > 10.0
+
+
+def test_asymmetric_deadzone_same_by_both_integrators():
+    c = LoopConfig(deadzone_fraction=0.05, asymmetric_deadzone=True, t_end_s=20.0)
+    a = simulate(c).summary()
+    b = simulate(c.replace(integrator="rk4", dt_s=1e-3)).summary()
+    assert not a["fell"] and a["settling_time_s"] is None
+    assert a["alpha_amplitude_deg"] == pytest.approx(b["alpha_amplitude_deg"], rel=2e-3)
+
+
+def test_asymmetric_deadzone_from_config_and_cli(tmp_path, capsys):
+    from cosim.config import THESIS_CONFIG, ConfigError, config_from_toml
+
+    text = THESIS_CONFIG.to_toml()
+    assert "asymmetric = false" in text
+    lab = config_from_toml(text.replace("asymmetric = false", "asymmetric = true"))
+    assert lab.asymmetric_deadzone is True
+    with pytest.raises(ConfigError, match=r"\[friction\] asymmetric must be true or false, got 1"):
+        config_from_toml(text.replace("asymmetric = false", "asymmetric = 1"))
+    path = tmp_path / "lab.toml"
+    path.write_text(lab.to_toml())
+    argv = ["cosim", "--json", "--no-animation", "--t-end", "6", "--deadzone-fraction", "0.05", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    sym = json.loads(capsys.readouterr().out)
+    assert main(argv + ["--asymmetric-deadzone"]) == 0
+    flag = json.loads(capsys.readouterr().out)
+    assert main(argv + ["--config", str(path)]) == 0
+    conf = json.loads(capsys.readouterr().out)
+    assert flag == conf
+    assert flag["alpha_amplitude_deg"] != pytest.approx(sym["alpha_amplitude_deg"], rel=1e-3)
+
+
+def test_describing_function_takes_the_mean_threshold():
+    from cosim.describing import predict_for_config
+
+    c = LoopConfig(deadzone_fraction=0.1, asymmetric_deadzone=True)
+    ka_km = c.params.Ka * c.params.Km
+    assert predict_for_config(c).threshold_nm == pytest.approx(0.1 * 0.5 * (0.12 + 0.08) * ka_km)
+    assert predict_for_config(c.replace(asymmetric_deadzone=False)).threshold_nm == pytest.approx(0.1 * c.params.Tf)

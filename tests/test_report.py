@@ -105,6 +105,11 @@ def test_conclusion_is_drawn_from_the_results(report):
     a1 = data["cosim"]["fig6_2a"]["alpha_amplitude_deg"]
     assert f"±{a1:.2g}°" in text
     assert len(page.tables["designs"]) == 3  # header + both models
+    # the bench: the full T_f with the A.5 compensator falls; the A.5 dead zone it was built for does not
+    bench, a5 = data["cosim"]["spice_bench"], data["cosim"]["spice_bench_a5"]
+    assert bench["fell"] and bench["fell_reason"] == "range_limit"
+    assert not a5["fell"] and a5["alpha_amplitude_deg"] < 10.0
+    assert f"holds ±{a5['alpha_amplitude_deg']:.2g}°" in text and "unlike the compensator's preload" in text
     for key in ("nominal", "calibrated"):
         mc = json.loads((out / "montecarlo" / key / "montecarlo.json").read_text())
         assert mc["schema_version"] == 1
