@@ -201,8 +201,8 @@ def run_spice(config):
 
 def run_spice_here(config, reject=None, trace: list | None = None):
     """:func:`run_spice` in this process (which must own ngspice). ``reject``: test hook."""
-    from .loop import (CosimResult, fall_check, make_friction, make_plant, rk4_step, sensor_voltages,
-                       servo_torque)
+    from .loop import (CosimResult, SensorNoise, fall_check, make_friction, make_plant, rk4_step,
+                       sensor_voltages, servo_torque)
 
     chain = spice_chain(config)
     deck = chain.netlist(external=True)
@@ -210,14 +210,15 @@ def run_spice_here(config, reject=None, trace: list | None = None):
     friction = make_friction(config)
     dt = exchange_step(config)
     n = int(round(config.t_end_s / dt))
-    rng = np.random.default_rng(config.seed)
+    # the loop's noise process: the mean over each exchange period (at 1 ms, one sample each)
+    noise = SensorNoise([config.seed], [config.noise_std], dt) if any(config.noise_std) else None
     pull_in = _pull_in_ma(chain)
 
     def rhs(x, T):
         return plant.rhs(x, friction.net_torque(T, x, plant))
 
     def sources(x, t):
-        s = sensor_voltages(config, x, t, rng)
+        s = sensor_voltages(config, x, t, noise=None if noise is None else next(noise))
         return {"valpha": float(s["alpha_v"]), "vtach": float(s["tach_v"]), "vbeta": float(s["beta_deg"])}
 
     ts, xs, torques, nets, servos = [0.0], [np.array(config.x0, float)], [], [], []

@@ -55,8 +55,10 @@ are integrated with the plant's four, as six states.
 
 (An integrating-factor (Lawson) RK4 on the filter alone was tried and is much worse: closed
 through the plant, the filter's modes are no longer its own, and at 2 ms its error in the limit
-cycle is 30 %.) Sensor noise is a zero-mean Gaussian sample per sensor drawn at each step and held
-over it (sample-and-hold at the step), so noisy runs change with the step and the scheme.
+cycle is 30 %.) Sensor noise is one process whatever the step (:class:`SensorNoise`): a
+zero-mean Gaussian sample per sensor every 1 ms, held; each step sees its mean over the step, and
+the ngspice lock-step loop the same samples at its 1 ms exchange. (It used to be one sample per
+step, so a noisy run's noise, and its outcome, changed with the step.)
 
 A fall is a result: the run ends at the first step where |theta| passes 90 deg
 (``fell_reason="theta"``), the range-limit relay trips in ``measured``/``spice``
@@ -112,6 +114,8 @@ __all__ = [
     "rk4_step",
     "auto_step",
     "etd2_matrices",
+    "SensorNoise",
+    "NOISE_SAMPLE_S",
     "DIVERGED_ANGLE_RAD",
     "DIVERGED_RATE_RAD_S",
 ]
@@ -125,7 +129,7 @@ DIVERGED_RATE_RAD_S = 1e3
 _STEPS = (0.01, 0.005, 0.002, 0.001, 5e-4, 2e-4, 1e-4)
 _ETD_STEPS = (0.02,) + _STEPS
 _ETD_RHO_H = 0.2       # etd2's default step: rho h <= this, rho the loop's slow rate (auto_step)
-_NOISE_CHUNK = 1024
+NOISE_SAMPLE_S = 1e-3   # the sensor noise's sample-and-hold period (SensorNoise)
 _DAMPED = 0.7          # damping ratio from which a mode of the measured chain counts as well damped
 _DAMPED_LIMIT = 2.0    # |lambda| h for those: inside RK4's stability region (radius 2.6 in the left half-plane)
 HALF_PI = 0.5 * math.pi
@@ -198,7 +202,8 @@ class LoopConfig:
     alpha_ref : SquareWave or None
         Square-wave reference subtracted from alpha (Figure 3-2); None for none.
     noise_std : 3 floats
-        Sensor noise standard deviations: alpha pot [V], tachometer [V], beta [deg].
+        Sensor noise standard deviations: alpha pot [V], tachometer [V], beta [deg], of samples
+        every 1 ms (:class:`SensorNoise`).
     seed : int
         Seed of the noise generator (``numpy.random.default_rng``).
     pot_gain_error, tach_gain_error, beta_pot_gain_error : float
@@ -420,7 +425,7 @@ def make_chain(config: LoopConfig):
     return _CHAINS[key][1]
 
 
-def sensor_voltages(config: LoopConfig, x, t, rng=None) -> dict:
+def sensor_voltages(config: LoopConfig, x, t, rng=None, noise=None) -> dict:
     """What the sensors put out at state ``x`` and time ``t`` [s].
 
     Parameters
@@ -432,7 +437,10 @@ def sensor_voltages(config: LoopConfig, x, t, rng=None) -> dict:
         Time [s], for the reference.
     rng : numpy.random.Generator, optional
         Draws the noise: three standard normals (alpha pot, tachometer, beta) per call when any
-        ``noise_std`` is non-zero, in that order, as :func:`simulate` does at each step.
+        ``noise_std`` is non-zero, in that order, as :class:`SensorNoise` draws its samples.
+    noise : 3 floats, optional
+        The noise itself (alpha pot V, tachometer V, beta deg), e.g. a :class:`SensorNoise` mean;
+        overrides ``rng``.
 
     Returns
     -------
@@ -444,7 +452,9 @@ def sensor_voltages(config: LoopConfig, x, t, rng=None) -> dict:
     x = np.asarray(x, dtype=float)
     p = config.params
     n = np.zeros(3)
-    if rng is not None and any(config.noise_std):
+    if noise is not None:
+        n = np.asarray(noise, dtype=float).reshape(3)
+    elif rng is not None and any(config.noise_std):
         n = np.asarray(config.noise_std) * rng.standard_normal(3)
     ref = 0.0 if config.alpha_ref is None else float(config.alpha_ref(t))
     return {
@@ -507,15 +517,22 @@ def auto_step(configs: Sequence[LoopConfig]) -> float:
     1 ms ... with rho h <= 0.2, rho the largest |pole| K is placed at and the largest
     |eigenvalue| of the open-loop plant in the right half-plane (which the loop follows while
     the torque sits in the dead zone). For the thesis's rig and poles that is 20 ms.
+
+    With sensor noise, either scheme steps at most ``NOISE_SAMPLE_S`` (1 ms), so that each of the
+    noise's samples is held over whole steps: the dead zone sees the noise as it comes (it dithers
+    it). A longer step sees the noise's mean over the step, and the limit cycle changes: in the
+    benchmark's case with noise, 8 % at 5 ms and 16 % at 20 ms.
     """
     steps = []
     for c in configs:
         d = make_design(c)
         A, B = np.asarray(d.A), np.asarray(d.B)
+        noisy = any(c.noise_std)
         if c.scheme == "etd2":
             lam = np.linalg.eigvals(A)
             rho = max([abs(complex(p)) for p in c.poles] + [abs(v) for v in lam if v.real >= 0])
-            steps.append(next((h for h in _ETD_STEPS if rho * h <= _ETD_RHO_H), _ETD_STEPS[-1]))
+            h = next((h for h in _ETD_STEPS if rho * h <= _ETD_RHO_H), _ETD_STEPS[-1])
+            steps.append(min(h, NOISE_SAMPLE_S) if noisy else h)
             continue
         rho = max(float(np.max(np.abs(np.linalg.eigvals(A)))),
                   float(np.max(np.abs(np.linalg.eigvals(A - np.outer(B, d.K))))))
@@ -526,7 +543,8 @@ def auto_step(configs: Sequence[LoopConfig]) -> float:
                 mag = float(abs(lam))
                 damped = mag > 0 and -lam.real >= _DAMPED * mag
                 limits.append((mag, _DAMPED_LIMIT if damped else 0.5))
-        steps.append(next((h for h in _STEPS if all(r * h <= lim for r, lim in limits)), _STEPS[-1]))
+        h = next((h for h in _STEPS if all(r * h <= lim for r, lim in limits)), _STEPS[-1])
+        steps.append(min(h, NOISE_SAMPLE_S) if noisy else h)
     return min(steps)
 
 
@@ -1097,21 +1115,71 @@ def _make_stage(P, ops):
     return stage
 
 
+class SensorNoise:
+    """Seeded sensor noise as one process, whatever the step: per variant, an independent Gaussian
+    sample per sensor (alpha pot [V], tachometer [V], beta [deg]) every ``NOISE_SAMPLE_S``
+    (1 ms, the lock-step exchange period), held over it; white to about 1/(2 * 1 ms) = 500 Hz.
+
+    ``next()`` gives the mean of the process over the next step of ``h`` (its exact average, so
+    a 20 ms step sees the mean of 20 samples and a 0.1 ms step one sample held for 10 steps):
+    ``(na, nt, nb)``, floats for one variant or arrays (n,). The samples come from
+    ``numpy.random.default_rng(seed)``, three standard normals per sample, in the order that
+    :func:`sensor_voltages` draws them, so a 1 ms step sees exactly its sequence.
+    """
+
+    def __init__(self, seeds, std, h: float, chunk_steps: int = 256):
+        self.gens = [np.random.default_rng(s) for s in seeds]
+        self.std = np.asarray(std, dtype=float).reshape(len(self.gens), 3)
+        self.h = float(h)
+        self.scalar = len(self.gens) == 1
+        self.chunk = max(1, int(chunk_steps))
+        self.step = 0                      # first step not yet handed out
+        self.first_slot = 0                # slot of self.buf[:, 0]
+        self.buf = np.zeros((len(self.gens), 0, 3))
+        self.rows: list = []
+
+    def _slot(self, t):
+        return np.floor(np.asarray(t) / NOISE_SAMPLE_S + 1e-9).astype(int)
+
+    def _fill(self):
+        tau = NOISE_SAMPLE_S
+        edges = (self.step + np.arange(self.chunk + 1)) * self.h
+        first, last = int(self._slot(edges[0])), int(self._slot(edges[-1]))
+        keep = self.buf[:, max(0, first - self.first_slot):]
+        have = self.first_slot + self.buf.shape[1]
+        fresh = np.stack([g.standard_normal((last + 1 - have, 3)) for g in self.gens]) if last >= have else \
+            np.zeros((len(self.gens), 0, 3))
+        self.buf = np.concatenate([keep, fresh], axis=1)
+        self.first_slot = first
+        draws = self.buf * self.std[:, None, :]                       # (n, slots, 3)
+        C = np.concatenate([np.zeros((len(self.gens), 1, 3)), np.cumsum(draws, axis=1) * tau], axis=1)
+        j = self._slot(edges) - first                                  # slot of each edge
+        frac = np.maximum(edges - (first + j) * tau, 0.0)
+        jd = np.minimum(j, draws.shape[1] - 1)
+        integral = C[:, j, :] + frac[None, :, None] * draws[:, jd, :]  # (n, chunk + 1, 3)
+        means = np.diff(integral, axis=1) / self.h                     # (n, chunk, 3)
+        self.step += self.chunk
+        if self.scalar:
+            self.rows = [tuple(r) for r in means[0].tolist()]
+        else:
+            self.rows = [(means[:, k, 0], means[:, k, 1], means[:, k, 2]) for k in range(self.chunk)]
+        self.rows.reverse()
+
+    def __iter__(self):
+        return self
+
+    def __next__(self):
+        if not self.rows:
+            self._fill()
+        return self.rows.pop()
+
+
 def _noise_source(P, scalar: bool):
-    """Yields per-step noise (na, nt, nb): per-variant generators, drawn in chunks of rows."""
+    """Yields per-step noise (na, nt, nb): zeros, or the means of :class:`SensorNoise` per step."""
     if not P["noise"]:
         while True:
             yield 0.0, 0.0, 0.0
-    gens = [np.random.default_rng(s) for s in P["seeds"]]
-    std = P["noise_std"]
-    while True:
-        chunk = np.stack([g.standard_normal((_NOISE_CHUNK, 3)) for g in gens]) * std[:, None, :]
-        if scalar:
-            for row in chunk[0].tolist():
-                yield row[0], row[1], row[2]
-        else:
-            for j in range(_NOISE_CHUNK):
-                yield chunk[:, j, 0], chunk[:, j, 1], chunk[:, j, 2]
+    yield from SensorNoise(P["seeds"], P["noise_std"], P["h"])
 
 
 def _initial_filter(P, x0s, ops, scalar):

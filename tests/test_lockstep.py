@@ -143,6 +143,29 @@ def test_spice_and_measured_agree_on_a_case_that_settles(calibrated):
     assert spice.summary()["peak_torque_nm"] == pytest.approx(meas.summary()["peak_torque_nm"], rel=0.05)
 
 
+def test_spice_and_measured_see_the_same_noise(calibrated):
+    # one noise process (cosim.loop.SensorNoise): a sample per sensor every 1 ms, which is the
+    # lock-step exchange and the measured loop's step when noisy; with a dead zone the noise dithers
+    from cosim.loop import LoopConfig, simulate
+
+    cfg = LoopConfig(fidelity="measured", model="thesis", friction="deadzone", deadzone_fraction=0.01,
+                     t_end_s=6.0, params=calibrated, noise_std=(0.01, 0.01, 0.05), seed=4)
+    meas = simulate(cfg)
+    spice = run_spice_here(cfg.replace(fidelity="spice"))
+    assert meas.dt_s == spice.dt_s == 1e-3
+    assert not meas.fell and not spice.fell
+    quiet = simulate(cfg.replace(noise_std=(0.0, 0.0, 0.0)))
+    a_m, a_s, a_q = (r.summary()["alpha_amplitude_deg"] for r in (meas, spice, quiet))
+    # seen: 17.128 and 17.124 deg; 2.27 deg without noise; the largest alpha difference 0.65 deg,
+    # against 15 deg between two seeds
+    assert a_s == pytest.approx(a_m, rel=0.02)
+    assert a_m > 2 * a_q                        # the noise matters, so the agreement says something
+    peak = np.abs(meas.x[:, 0]).max()
+    assert np.abs(spice.x[:, 0] - meas.x[: len(spice.x), 0]).max() < 0.1 * peak
+    other = simulate(cfg.replace(seed=5))
+    assert np.abs(other.x[:, 0] - meas.x[:, 0]).max() > 0.5 * peak
+
+
 def test_plant_is_not_advanced_on_a_rejected_step(calibrated):
     from cosim.loop import LoopConfig
 

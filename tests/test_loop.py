@@ -12,7 +12,9 @@ from cosim.loop import (
     CSV_COLUMNS,
     FIGURE_3_4_REFERENCE,
     CosimResult,
+    NOISE_SAMPLE_S,
     LoopConfig,
+    SensorNoise,
     SquareWave,
     auto_step,
     fall_check,
@@ -172,7 +174,7 @@ def test_seeded_noise_reproducible():
     np.testing.assert_array_equal(r1.x, r2.x)
     r3 = simulate(c.replace(seed=8))
     assert np.abs(r3.x - r1.x).max() > 1e-6
-    quiet = simulate(c.replace(noise_std=(0.0, 0.0, 0.0)))
+    quiet = simulate(c.replace(noise_std=(0.0, 0.0, 0.0), dt_s=r1.dt_s))
     assert np.abs(quiet.x - r1.x).max() > 1e-6
 
 
@@ -190,6 +192,50 @@ def test_sensor_voltages_draw_the_loops_noise():
     g1, g2 = np.random.default_rng(5), np.random.default_rng(5)
     chunk = g1.standard_normal((4, 3))
     np.testing.assert_array_equal(chunk, np.array([g2.standard_normal(3) for _ in range(4)]))
+    # explicit noise values override the generator
+    v = sensor_voltages(c, x, 0.5, rng, noise=(0.1, 0.2, 0.3))
+    assert v["tach_v"] == pytest.approx(p.Kt * 0.2 + 0.2)
+
+
+STD = np.array([1e-3, 2e-3, 0.1])
+
+
+def _draws(seed, n):
+    g = np.random.default_rng(seed)
+    return np.array([g.standard_normal(3) for _ in range(n)]) * STD   # as sensor_voltages draws them
+
+
+@pytest.mark.parametrize("h, chunk", [(1e-3, 7), (2e-2, 3), (2.5e-4, 5), (1.5e-3, 4)],
+                         ids=["1ms", "20ms", "0.25ms", "1.5ms"])
+def test_sensor_noise_is_one_process_whatever_the_step(h, chunk):
+    noise = SensorNoise([5], [STD], h, chunk_steps=chunk)
+    d = _draws(5, 1000)
+
+    def integral(t):            # of the 1 ms sample-and-hold process
+        j = int(math.floor(t / NOISE_SAMPLE_S + 1e-9))
+        return d[:j].sum(axis=0) * NOISE_SAMPLE_S + (t - j * NOISE_SAMPLE_S) * d[j]
+
+    for i in range(40):
+        want = (integral((i + 1) * h) - integral(i * h)) / h
+        np.testing.assert_allclose(next(noise), want, rtol=1e-9, atol=1e-15)
+
+
+def test_sensor_noise_batch_rows_are_the_single_runs():
+    both = SensorNoise([5, 6], [STD, 2 * STD], 2e-2, chunk_steps=3)
+    one = SensorNoise([6], [2 * STD], 2e-2, chunk_steps=5)
+    for _ in range(10):
+        na, nt, nb = next(both)
+        np.testing.assert_allclose([na[1], nt[1], nb[1]], next(one), rtol=1e-12)
+
+
+@pytest.mark.parametrize("integrator", ["etd2", "rk4"])
+def test_noisy_runs_step_at_the_noise_sample_period(integrator):
+    c = LoopConfig(t_end_s=6.0, noise_std=(5e-3, 5e-3, 0.05), seed=4, integrator=integrator)
+    assert auto_step([c]) == NOISE_SAMPLE_S and auto_step([c.replace(noise_std=(0, 0, 0))]) > NOISE_SAMPLE_S
+    r = simulate(c)
+    fine = simulate(c.replace(dt_s=1e-4, integrator="rk4"))
+    # the same noise at both steps: the trajectories agree (seen: 1e-4 deg rk4, 8e-4 deg etd2)
+    np.testing.assert_allclose(np.degrees(r.x[:, [0, 2]]), np.degrees(fine.x[::10, [0, 2]]), rtol=0, atol=5e-3)
 
 
 def test_helpers_for_the_lockstep_loop():
