@@ -214,8 +214,11 @@ class NgspiceSession:
             def _send_char(message_c, ngspice_id, user_data):
                 text = ffi.string(message_c).decode("utf-8", "replace")
                 owner.lines.append(text)
+                # PySpice's own buffers (its __init__ reads the version from them): the instance
+                # is the handle it registered as user data, as in PySpice's own callbacks
+                shared = ffi.from_handle(user_data)
                 prefix, _, content = text.partition(" ")
-                (self_._stderr if prefix == "stderr" else self_._stdout).append(content)
+                (shared._stderr if prefix == "stderr" else shared._stdout).append(content)
                 return 0
 
             @staticmethod
@@ -256,9 +259,7 @@ class NgspiceSession:
 
         self._shared_cls = _Shared
         try:
-            inst = _Shared.__new__(_Shared)
-            self_ = inst
-            inst.__init__(ngspice_id=0, send_data=True)
+            inst = _Shared(ngspice_id=0, send_data=True)
         except OSError as exc:
             raise NgspiceNotFoundError(
                 f"could not load ngspice's shared library libngspice.so ({exc}); install it with: "

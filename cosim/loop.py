@@ -1438,14 +1438,14 @@ def _run_scalar(config, P, stage, advance, noise, n_steps, h, measured, z1, z2, 
         tpv, tnv, Kpk = L["tpv"], L["tnv"], L["Kp"] * L["kpe"]
     pi2, big_a, big_r = HALF_PI, DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S
     na, nt, nb = next(noise)
-    reason = _scalar_fall(a, ad, b, bd, pi2, big_a, big_r)
-    if reason is None and measured:
-        v = Kpk * a + na
-        if v > tpv or v < tnv:
-            reason = "range_limit"
     i = 0
     while True:
         t = i * h
+        reason = _scalar_fall(a, ad, b, bd, pi2, big_a, big_r)
+        if reason is None and measured:
+            v = Kpk * a + na
+            if v > tpv or v < tnv:
+                reason = "range_limit"
         k1b, k1d, v1, T, Tn, vs, act = stage(t, a, ad, b, bd, z2, na, nt, nb)
         xs.append((a, ad, b, bd))
         Ts.append(T)
@@ -1456,11 +1456,6 @@ def _run_scalar(config, P, stage, advance, noise, n_steps, h, measured, z1, z2, 
         a, ad, b, bd, z1, z2 = advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb)
         i += 1
         na, nt, nb = next(noise)
-        reason = _scalar_fall(a, ad, b, bd, pi2, big_a, big_r)
-        if reason is None and measured:
-            v = Kpk * a + na
-            if v > tpv or v < tnv:
-                reason = "range_limit"
     t_arr = np.arange(len(xs)) * h
     return CosimResult.from_arrays(config, t_arr, np.array(xs), Ts, Tns, vss, reason is not None, reason, h)
 
