@@ -150,7 +150,7 @@ def _summary_text(s: dict) -> str:
         f"alpha frequency             {f(s['alpha_frequency_hz'], 'Hz')}",
         f"settling time               {f(s['settling_time_s'], 's')} (band {s['settling_band_deg']:.3g} deg)",
         f"fell                        {fell}",
-        f"step                        {s['dt_s'] * 1e3:g} ms ({s.get('integrator', 'rk4')})",
+        f"step                        {s['dt_s'] * 1e3:g} ms ({s['integrator']})",
     ])
 
 

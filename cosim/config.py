@@ -520,9 +520,7 @@ def config_from_dict(data: Mapping, source: str = "<dict>") -> RigConfig:
             elif key == "deadzone_fraction":
                 extra["deadzone_fraction"] = _number(where, section, key, value, " (a fraction of Tf)")
             elif key == "asymmetric":
-                if not isinstance(value, bool):
-                    raise ConfigError(f"{where}: [friction] asymmetric must be true or false, got {value!r}")
-                extra["asymmetric_deadzone"] = value
+                extra["asymmetric_deadzone"] = value     # checked by RigConfig
             else:
                 rig_values[key] = _number(where, section, key, value, f" in {RigParams.field_unit(key)}")
     try:

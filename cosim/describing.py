@@ -162,7 +162,7 @@ def predict_for_config(config) -> DFPrediction:
     (``deadzone_fraction`` T_f; a Coulomb model is taken at the same level). An asymmetric dead
     zone (``asymmetric_deadzone``, Appendix A.5) is taken as the symmetric one of its mean
     threshold: the bias its asymmetry drives is not in a single-input describing function."""
-    from .loop import make_chain, make_design
+    from .loop import make_chain, make_design, make_friction
     from .thesis_model import thesis_linear_model
 
     d = make_design(config)
@@ -171,12 +171,8 @@ def predict_for_config(config) -> DFPrediction:
         A, B = np.asarray(lin.A), np.asarray(lin.B)
     else:
         A, B = np.asarray(d.A), np.asarray(d.B)
-    thr = config.deadzone_fraction * config.params.Tf
-    if getattr(config, "asymmetric_deadzone", False):
-        from .loop import make_friction
-
-        fr = make_friction(config.replace(friction="deadzone"))
-        thr = 0.5 * (fr.threshold_pos + fr.threshold_neg)
+    fr = make_friction(config.replace(friction="deadzone"))
+    thr = 0.5 * (fr.threshold_pos + fr.threshold_neg)     # T_f times the fraction when symmetric
     if config.fidelity == "measured":
         chain = make_chain(config)
         M = chain.closed_loop_matrix(A, B, d.kz_sys, config.params, config.beta_dot_as_wired)

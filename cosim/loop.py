@@ -78,6 +78,7 @@ import csv
 import dataclasses
 import functools
 import io
+import itertools
 import json
 import math
 from dataclasses import dataclass, field
@@ -1063,8 +1064,8 @@ def _make_stage(P, ops):
     def stage(t, a, ad, b, bd, z2, na, nt, nb):
         # act: the torque reaching the plant follows the controller's (the regime etd2 linearises
         # with the loop closed); False inside the dead zone or with the summer at its rail
+        r = reference(t) if has_ref else 0.0
         if measured:
-            r = reference(t) if has_ref else 0.0
             va = Kp * kpe * a + na - Kp * r
             vt = Kt * kte * ad + nt
             vb = bridge(deg * kbe * b + nb)
@@ -1080,7 +1081,6 @@ def _make_stage(P, ops):
             vs = enabled * s
             T = KaKm * vs
         else:
-            r = reference(t) if has_ref else 0.0
             vb = 0.0
             act = True
             T = -(K0 * (kpe * a + na / Kp - r) + K1 * (kte * ad + nt / Kt) + K2 * (kbe * b + rad * nb) + K3 * bd)
@@ -1155,8 +1155,7 @@ class SensorNoise:
         C = np.concatenate([np.zeros((len(self.gens), 1, 3)), np.cumsum(draws, axis=1) * tau], axis=1)
         j = self._slot(edges) - first                                  # slot of each edge
         frac = np.maximum(edges - (first + j) * tau, 0.0)
-        jd = np.minimum(j, draws.shape[1] - 1)
-        integral = C[:, j, :] + frac[None, :, None] * draws[:, jd, :]  # (n, chunk + 1, 3)
+        integral = C[:, j, :] + frac[None, :, None] * draws[:, j, :]    # (n, chunk + 1, 3)
         means = np.diff(integral, axis=1) / self.h                     # (n, chunk, 3)
         self.step += self.chunk
         if self.scalar:
@@ -1174,12 +1173,11 @@ class SensorNoise:
         return self.rows.pop()
 
 
-def _noise_source(P, scalar: bool):
-    """Yields per-step noise (na, nt, nb): zeros, or the means of :class:`SensorNoise` per step."""
+def _noise_source(P):
+    """Per-step noise (na, nt, nb): zeros, or the means of :class:`SensorNoise` per step."""
     if not P["noise"]:
-        while True:
-            yield 0.0, 0.0, 0.0
-    yield from SensorNoise(P["seeds"], P["noise_std"], P["h"])
+        return itertools.repeat((0.0, 0.0, 0.0))
+    return SensorNoise(P["seeds"], P["noise_std"], P["h"])
 
 
 def _initial_filter(P, x0s, ops, scalar):
@@ -1211,7 +1209,7 @@ def _run(configs: Sequence[LoopConfig]):
     n_steps = int(math.ceil(configs[0].t_end_s / h - 1e-9))
     x0s = np.array([c.x0 for c in configs])
     measured = P["fidelity"] == "measured"
-    noise = _noise_source(P, scalar)
+    noise = _noise_source(P)
     if measured:
         z1, z2 = _initial_filter(P, x0s, ops, scalar)
         tpv, tnv = P["trip_pos_v"], P["trip_neg_v"]

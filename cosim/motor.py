@@ -46,32 +46,29 @@ DEADZONE_V_NEG = -0.08  # V at the servo input to turn in -alpha, Appendix A.5
 FRICTION_KINDS = ("deadzone", "coulomb", "none")
 
 
-def _threshold(name: str, value) -> float | np.ndarray:
-    """A non-negative finite torque [N m], a float or (for a batch) a read-only array."""
+def _nonnegative(value, what: str) -> float | np.ndarray:
+    """A non-negative finite number or array of them (ValueError naming ``what`` otherwise)."""
     if isinstance(value, bool):
-        raise ValueError(f"{name} must be a non-negative finite torque in N m, got {value!r}")
+        raise ValueError(f"{what}, got {value!r}")
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a non-negative finite torque in N m, got {value!r}") from None
+        raise ValueError(f"{what}, got {value!r}") from None
     if arr.size == 0 or not np.all(np.isfinite(arr)) or np.any(arr < 0):
-        raise ValueError(f"{name} must be a non-negative finite torque in N m, got {value!r}")
-    if arr.ndim == 0:
-        return float(arr)
-    arr.setflags(write=False)
+        raise ValueError(f"{what}, got {value!r}")
+    return float(arr) if arr.ndim == 0 else arr
+
+
+def _threshold(name: str, value) -> float | np.ndarray:
+    """A non-negative finite torque [N m], a float or (for a batch) a read-only array."""
+    arr = _nonnegative(value, f"{name} must be a non-negative finite torque in N m")
+    if isinstance(arr, np.ndarray):
+        arr.setflags(write=False)
     return arr
 
 
 def _fraction(value) -> float | np.ndarray:
-    if isinstance(value, bool):
-        raise ValueError(f"fraction must be a non-negative finite number (of T_f), got {value!r}")
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"fraction must be a non-negative finite number (of T_f), got {value!r}") from None
-    if arr.size == 0 or not np.all(np.isfinite(arr)) or np.any(arr < 0):
-        raise ValueError(f"fraction must be a non-negative finite number (of T_f), got {value!r}")
-    return float(arr) if arr.ndim == 0 else arr
+    return _nonnegative(value, "fraction must be a non-negative finite number (of T_f)")
 
 
 @dataclass(frozen=True)
