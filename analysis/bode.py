@@ -5,10 +5,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from circuits import catalog
+from pendulab.circuits import catalog
 
-from .jsonio import SCHEMA_VERSION
-from .runner import default_runner
+from pendulab.analysis.jsonio import SCHEMA_VERSION
+from pendulab.analysis.runner import default_runner
 
 __all__ = ["BodeData", "bode", "AC_CIRCUITS"]
 
@@ -49,7 +49,7 @@ class BodeData:
                 "ideal_phase_deg": self.ideal_phase_deg, "breaks_rad_s": list(self.breaks_rad_s)}
 
     def plot(self, **kw):
-        from .plots import bode_plot
+        from pendulab.plots.analysis import bode_plot
 
         return bode_plot(self, **kw)
 

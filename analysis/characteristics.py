@@ -14,13 +14,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
-from circuits import catalog
-from circuits.differentiator import THESIS_KD_S, THESIS_W1_RAD_S, THESIS_W2_RAD_S
+from pendulab.circuits import catalog
+from pendulab.circuits.differentiator import THESIS_KD_S, THESIS_W1_RAD_S, THESIS_W2_RAD_S
 
-from .jsonio import SCHEMA_VERSION
-from .runner import default_runner
+from pendulab.analysis.jsonio import SCHEMA_VERSION
+from pendulab.analysis.runner import default_runner
 
-__all__ = ["Characteristic", "Comparison", "measure", "measure_all", "fit_differentiator",
+__all__ = ["Characteristic", "Comparison", "measure", "measure_all", "analyze_to_dict", "fit_differentiator",
            "THESIS_REFERENCES"]
 
 
@@ -87,7 +87,7 @@ class Characteristic:
         return d
 
     def plot(self, **kw):
-        from .plots import plot_characteristic
+        from pendulab.plots.analysis import plot_characteristic
 
         return plot_characteristic(self, **kw)
 
@@ -370,3 +370,9 @@ def measure_all(names=None, designs=None, runner=None) -> dict[str, Characterist
         if n not in MEASURES:
             raise ValueError(f"unknown circuit {n!r}; known circuits: {', '.join(MEASURES)}")
     return {n: measure(n, designs.get(n), runner) for n in names}
+
+
+def analyze_to_dict(results: dict) -> dict:
+    """The JSON form of :func:`measure_all`'s results (``pendulab analyze --json``): the schema
+    version and each circuit's :meth:`Characteristic.to_dict` under its name."""
+    return {"schema_version": SCHEMA_VERSION, **{k: v.to_dict() for k, v in results.items()}}

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from circuits.catalog import atomic_write_bytes
+from pendulab.circuits.atomic import atomic_write_bytes
 
 __all__ = ["SCHEMA_VERSION", "to_jsonable", "dumps", "write_json", "read_json", "atomic_write_bytes"]
 

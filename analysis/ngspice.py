@@ -9,7 +9,7 @@ Facts of this stack that shape the code (each has a test in ``tests/test_ngspice
   they say, not by the stream they came on.
 * After a netlist error ngspice 39 prints "ngspice.dll cannot recover and awaits to be detached"
   and refuses every later circuit: the library is poisoned for the life of the process. The
-  runner (``analysis.runner``) therefore keeps ngspice in a worker process that it replaces.
+  runner (``pendulab.analysis.runner``) therefore keeps ngspice in a worker process that it replaces.
 * Reloading circuits leaks unless each run ends with ``destroy all`` and ``remcirc``.
 * ``LC_NUMERIC`` must be ``C`` before the library loads.
 * One ngspice per process: this module holds a single session.

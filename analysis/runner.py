@@ -5,7 +5,7 @@ a netlist error poisons it for good ("cannot recover and awaits to be detached")
 that never ends must be stoppable. The worker is started on first use, recycled after
 ``recycle_after`` runs or whenever ngspice is poisoned or crashes, and killed on a timeout.
 
->>> from analysis.runner import simulate                     # doctest: +SKIP
+>>> from pendulab.analysis.runner import simulate                     # doctest: +SKIP
 >>> data = simulate(open("netlists/differentiator.cir").read())  # doctest: +SKIP
 >>> data.ac["out"]                                           # doctest: +SKIP
 """
@@ -20,7 +20,7 @@ import sys
 import traceback
 from multiprocessing.connection import Connection
 
-from .ngspice import (ConvergenceError, NetlistError, NgspiceNotFoundError, SimulationData,
+from pendulab.analysis.ngspice import (ConvergenceError, NetlistError, NgspiceNotFoundError, SimulationData,
                       SimulationError, SimulationTimeout)
 
 __all__ = ["Runner", "simulate", "default_runner", "ConvergenceError", "NetlistError",
@@ -56,7 +56,7 @@ def _worker_entry(fd: int):
 
 def _worker_main(conn):
     os.environ["LC_NUMERIC"] = "C"
-    from .ngspice import session
+    from pendulab.analysis.ngspice import session
 
     try:
         s = session()
@@ -125,7 +125,7 @@ class Runner:
         parent, child = socket.socketpair()
         env = dict(os.environ, LC_NUMERIC="C")
         proc = subprocess.Popen(
-            [sys.executable, "-c", f"from analysis.runner import _worker_entry; _worker_entry({child.fileno()})"],
+            [sys.executable, "-c", f"from pendulab.analysis.runner import _worker_entry; _worker_entry({child.fileno()})"],
             pass_fds=(child.fileno(),), env=env, stdin=subprocess.DEVNULL)
         child.close()
         self._proc, self._conn, self._runs = proc, Connection(parent.detach()), 0

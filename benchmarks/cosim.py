@@ -5,7 +5,7 @@
 The case: 10 s, the derived nonlinear plant with K placed on it at the thesis's poles
 (-2 +/- 1.5j, -10, -10), dead zone 1 % of T_f, alpha0 = 0.02 rad. It is run
 
-* by :func:`cosim.loop.simulate` in each fidelity (``spice`` only if :mod:`cosim.lockstep` runs),
+* by :func:`pendulab.cosim.loop.simulate` in each fidelity (``spice`` only if :mod:`pendulab.cosim.loop.lockstep` runs),
   ``ideal`` and ``measured`` with the default integrator (etd2) and again with ``rk4``,
 * through python-control's ``input_output_response`` (the same loop as an ``nlsys``),
 * through scipy's ``solve_ivp``,
@@ -15,7 +15,7 @@ within 1 %), prints the speed ratios against python-control, and times a batch o
 (dead-zone fractions 0-10 %) of the linear thesis model and of the derived plant. Targets:
 ideal and measured >= 30x faster than python-control, batch of 1000 < 2 s, spice >= 2x real time.
 The measured and spice runs use K_sys calibrated to the measured bridge and differentiator
-(:func:`cosim.calibrate.calibrated_params`). Compilation (the plant's sympy derivation, once per
+(:func:`pendulab.cosim.controller.calibrate.calibrated_params`). Compilation (the plant's sympy derivation, once per
 process) and the ngspice measurement of the characteristics are done before timing.
 """
 from __future__ import annotations
@@ -31,8 +31,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cosim.loop import LoopConfig, make_design, simulate, simulate_batch  # noqa: E402
-from cosim.plant import DerivedPlant  # noqa: E402
+from pendulab.cosim.loop import LoopConfig, make_design, simulate, simulate_batch  # noqa: E402
+from pendulab.cosim.plant.derived import DerivedPlant  # noqa: E402
 
 
 def machine() -> str:
@@ -95,7 +95,7 @@ def main(argv=None) -> int:
     rows = []
     t_ideal, r_ideal = best_of(lambda: simulate(case), args.repeat)
     a_ideal = r_ideal.summary()["alpha_amplitude_deg"]
-    rows.append(("ideal (cosim.loop)", t_ideal, a_ideal, f"{r_ideal.summary()['integrator']} {r_ideal.dt_s * 1e3:g} ms"))
+    rows.append(("ideal (pendulab.cosim.loop)", t_ideal, a_ideal, f"{r_ideal.summary()['integrator']} {r_ideal.dt_s * 1e3:g} ms"))
     rk4 = case.replace(integrator="rk4")
     t_ideal_rk4, r_ideal_rk4 = best_of(lambda: simulate(rk4), args.repeat)
     rows.append(("ideal, integrator rk4", t_ideal_rk4, r_ideal_rk4.summary()["alpha_amplitude_deg"],
@@ -103,13 +103,13 @@ def main(argv=None) -> int:
 
     chars = args.characteristics
     if chars is None:
-        from cosim.measured import measured_characteristics
+        from pendulab.cosim.loop.measured import measured_characteristics
 
         t0 = time.perf_counter()
         chars = measured_characteristics()
         print(f"(measured the chain's characteristics in ngspice: {time.perf_counter() - t0:.2f} s, not timed)")
-    from analysis.jsonio import read_json
-    from cosim.calibrate import calibrated_params
+    from pendulab.analysis.jsonio import read_json
+    from pendulab.cosim.controller.calibrate import calibrated_params
 
     # K_sys calibrated to the measured bridge and differentiator, as the lock-step chain is built
     ch_dict = read_json(chars) if isinstance(chars, (str, Path)) else chars
@@ -118,7 +118,7 @@ def main(argv=None) -> int:
     simulate(mcase.replace(t_end_s=0.1))
     t_meas, r_meas = best_of(lambda: simulate(mcase), args.repeat)
     a_meas = r_meas.summary()["alpha_amplitude_deg"]
-    rows.append(("measured (cosim.loop)", t_meas, a_meas,
+    rows.append(("measured (pendulab.cosim.loop)", t_meas, a_meas,
                  f"{r_meas.summary()['integrator']} {r_meas.dt_s * 1e3:g} ms"
                  + (f", fell: {r_meas.fell_reason}" if r_meas.fell else "")))
     mrk4 = mcase.replace(integrator="rk4")
@@ -128,13 +128,13 @@ def main(argv=None) -> int:
 
     t_spice = None
     try:
-        import cosim.lockstep  # noqa: F401
+        import pendulab.cosim.loop.lockstep  # noqa: F401
         t0 = time.perf_counter()
         r_sp = simulate(mcase.replace(fidelity="spice"))
         t_spice = time.perf_counter() - t0
-        rows.append(("spice (cosim.lockstep)", t_spice, r_sp.summary()["alpha_amplitude_deg"], ""))
+        rows.append(("spice (pendulab.cosim.loop.lockstep)", t_spice, r_sp.summary()["alpha_amplitude_deg"], ""))
     except ImportError as exc:
-        print(f"spice: cosim.lockstep not importable ({exc})")
+        print(f"spice: pendulab.cosim.loop.lockstep not importable ({exc})")
     except RuntimeError as exc:
         print(f"spice: not run ({str(exc).splitlines()[0]})")
 

@@ -1,15 +1,16 @@
 """Each analog circuit of the thesis as a parametrised design that renders its own netlist."""
-from .bridge import Bridge
-from .catalog import CIRCUITS, NETLIST_DIR, check_netlists, default_design, render_all, write_netlists
-from .chain import Chain
-from .deadzone import DeadZone
-from .differentiator import Differentiator
-from .models import NPN, OpAmp, Relay
-from .position_controller import PositionController
-from .range_limit import RangeLimit
-from .spice import AC, DC, OP, TRAN, Deck
-from .summer import Summer
+from pendulab.circuits.bridge import Bridge
+from pendulab.circuits.catalog import CIRCUITS, default_design
+from pendulab.circuits.decks import NETLIST_DIR, SHIPPED_DIR, check_netlists, default_netlist_dir, render_all, write_netlists
+from pendulab.circuits.chain import Chain
+from pendulab.circuits.deadzone import DeadZone
+from pendulab.circuits.differentiator import Differentiator
+from pendulab.circuits.models import NPN, OpAmp, Relay
+from pendulab.circuits.position_controller import PositionController
+from pendulab.circuits.range_limit import RangeLimit
+from pendulab.circuits.spice import AC, DC, OP, TRAN, Deck
+from pendulab.circuits.summer import Summer
 
 __all__ = ["Bridge", "Chain", "CIRCUITS", "DeadZone", "Differentiator", "NETLIST_DIR", "NPN",
            "OpAmp", "PositionController", "RangeLimit", "Relay", "Summer", "AC", "DC", "OP",
-           "TRAN", "Deck", "check_netlists", "default_design", "render_all", "write_netlists"]
+           "TRAN", "Deck", "SHIPPED_DIR", "default_netlist_dir", "check_netlists", "default_design", "render_all", "write_netlists"]

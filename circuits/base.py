@@ -9,9 +9,9 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import field
 
-from .models import OpAmp, SUPPLY_V
-from .spice import Deck, fmt
-from .validation import check_fraction, check_name, check_positive
+from pendulab.circuits.models import OpAmp, SUPPLY_V
+from pendulab.circuits.spice import Deck, fmt
+from pendulab.circuits.validation import check_fraction, check_name, check_positive
 
 __all__ = ["part", "wiper", "CircuitBase", "supplies"]
 

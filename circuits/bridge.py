@@ -18,10 +18,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .base import CircuitBase, part, supplies, wiper
-from .models import OpAmp
-from .spice import DC, OP, Deck, fmt
-from .validation import check_finite
+from pendulab.circuits.base import CircuitBase, part, supplies, wiper
+from pendulab.circuits.models import OpAmp
+from pendulab.circuits.spice import DC, OP, Deck, fmt
+from pendulab.circuits.validation import check_finite
 
 __all__ = ["Bridge", "THESIS_V_REG", "THESIS_TRAVEL_DEG", "THESIS_DIFFAMP_GAIN"]
 
@@ -74,7 +74,7 @@ class Bridge(CircuitBase):
     @classmethod
     def from_targets(cls, gain=THESIS_DIFFAMP_GAIN, beta0_deg=0.0, series="E96", **kw):
         """Size R10/R11 for the diff-amp ``gain`` and set R8 to zero the bridge at ``beta0_deg``."""
-        from .sizing import size_diffamp
+        from pendulab.circuits.sizing import size_diffamp
 
         g = size_diffamp(gain, series=series)
         parts = dict(R9=g.parts["R10"], R10=g.parts["R10"], R11=g.parts["R11"], R12=g.parts["R11"])
@@ -82,7 +82,7 @@ class Bridge(CircuitBase):
 
     def balanced(self=None, beta0_deg: float = 0.0):
         """This design (or the thesis's, called on the class) with R8 set to zero it at ``beta0_deg``."""
-        from .sizing import size_bridge_balance
+        from pendulab.circuits.sizing import size_bridge_balance
 
         base = self if isinstance(self, Bridge) else Bridge()
         # the nodes' load: the diff amp's resistors, or (buffered) the followers' inputs, ~nothing

@@ -14,13 +14,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .base import supplies
-from .bridge import Bridge
-from .deadzone import DeadZone
-from .differentiator import Differentiator
-from .range_limit import RangeLimit
-from .spice import TRAN, Deck, fmt
-from .summer import Summer
+from pendulab.circuits.base import supplies
+from pendulab.circuits.bridge import Bridge
+from pendulab.circuits.catalog import default_design
+from pendulab.circuits.deadzone import DeadZone
+from pendulab.circuits.differentiator import Differentiator
+from pendulab.circuits.range_limit import RangeLimit
+from pendulab.circuits.spice import TRAN, Deck, fmt
+from pendulab.circuits.summer import Summer
 
 __all__ = ["Chain", "SENSOR_SOURCES"]
 
@@ -57,14 +58,13 @@ class Chain:
         """The thesis's chain, every block sized from its targets.
 
         ``gains`` are the summer gains for the four state signals (default the thesis's,
-        ``circuits.summer.THESIS_GAINS``). The differentiator inverts (eq. A.3: -R2 C1 s), so the
+        ``pendulab.circuits.summer.THESIS_GAINS``). The differentiator inverts (eq. A.3: -R2 C1 s), so the
         chain's summer takes β̇'s gain with the opposite sign, which routes that input through a
         unity inverter (``invert4``) and restores the sign the design assumed. ``designs`` (circuit
         name -> design, e.g. a rig configuration's) replaces the thesis's blocks; the summer is
         always sized for ``gains``.
         """
-        from .catalog import default_design
-        from .summer import THESIS_GAINS
+        from pendulab.circuits.summer import THESIS_GAINS
 
         g = tuple(THESIS_GAINS if gains is None else gains)
         if len(g) != 4:

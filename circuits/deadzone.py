@@ -17,9 +17,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .base import CircuitBase, part, supplies
-from .models import OpAmp
-from .spice import DC, Deck, fmt
+from pendulab.circuits.base import CircuitBase, part, supplies
+from pendulab.circuits.models import OpAmp
+from pendulab.circuits.spice import DC, Deck, fmt
 
 __all__ = ["DeadZone", "THESIS_OFFSET_POS_V", "THESIS_OFFSET_NEG_V"]
 
@@ -57,7 +57,7 @@ class DeadZone(CircuitBase):
         and a 50 kΩ pot for R3, Appendix A.5); left to 1 MΩ the best fit is a high-impedance
         divider that the next stage's input resistor dominates.
         """
-        from .sizing import size_deadzone_divider
+        from pendulab.circuits.sizing import size_deadzone_divider
 
         base = cls(**kw)
         gain = base.Rf3 / base.R_in

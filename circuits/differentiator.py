@@ -12,9 +12,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .base import CircuitBase, part, supplies
-from .models import OpAmp
-from .spice import AC, TRAN, Deck, fmt
+from pendulab.circuits.base import CircuitBase, part, supplies
+from pendulab.circuits.models import OpAmp
+from pendulab.circuits.spice import AC, TRAN, Deck, fmt
 
 __all__ = ["Differentiator", "THESIS_KD_S", "THESIS_W1_RAD_S", "THESIS_W2_RAD_S"]
 
@@ -49,7 +49,7 @@ class Differentiator(CircuitBase):
     def from_targets(cls, kd_s=THESIS_KD_S, w1_rad_s=THESIS_W1_RAD_S, w2_rad_s=THESIS_W2_RAD_S,
                      r_series="E96", c_series="E12", **kw):
         """Size the parts for ``kd_s`` [s], ``w1_rad_s``, ``w2_rad_s`` [rad/s] from E-series."""
-        from .sizing import size_differentiator
+        from pendulab.circuits.sizing import size_differentiator
 
         s = size_differentiator(kd_s=kd_s, w1_rad_s=w1_rad_s, w2_rad_s=w2_rad_s,
                                 r_series=r_series, c_series=c_series)

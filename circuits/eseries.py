@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from .validation import check_positive
+from pendulab.circuits.validation import check_positive
 
 __all__ = [
     "SERIES",

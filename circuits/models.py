@@ -17,8 +17,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .spice import fmt
-from .validation import check_choice, check_positive
+from pendulab.circuits.spice import fmt
+from pendulab.circuits.validation import check_choice, check_positive
 
 __all__ = ["OPAMP_MODELS", "OpAmp", "NPN", "Relay", "SUPPLY_V"]
 

@@ -16,14 +16,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .base import CircuitBase, part, supplies
-from .models import OpAmp
-from .spice import AC, DC, Deck, fmt
+from pendulab.circuits.base import CircuitBase, part, supplies
+from pendulab.circuits.models import OpAmp
+from pendulab.circuits.spice import AC, DC, Deck, fmt
 
 __all__ = ["PositionController", "RIG"]
 
 #: Motor-side constants the sizing uses (Table 4.1 and thesis_init.m, Appendix B.1); a test
-#: checks they equal cosim.params.THESIS_RIG's.
+#: checks they equal pendulab.cosim.plant.params.THESIS_RIG's.
 RIG = dict(
     inertia_kg_m2=9.97e-4 + 0.2106 * 0.0375 ** 2,  # I = J + M_clamp R_clamp^2, Appendix B.1
     ka_a_per_v=1.9368,      # servo amplifier, Table 4.1
@@ -56,7 +56,7 @@ class PositionController(CircuitBase):
     @classmethod
     def from_targets(cls, wn_rad_s: float = 50.0, zeta: float = 0.7, r1=10e3, series="E96", **kw):
         """Size Rf and R2 for the loop's ``wn_rad_s`` [rad/s] and ``zeta`` with R1 fixed."""
-        from .eseries import nearest
+        from pendulab.circuits.eseries import nearest
 
         if not (wn_rad_s > 0 and zeta > 0 and math.isfinite(wn_rad_s) and math.isfinite(zeta)):
             raise ValueError(f"wn_rad_s and zeta must be positive, got {wn_rad_s!r}, {zeta!r}")

@@ -15,9 +15,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .base import CircuitBase, part, supplies
-from .models import NPN, OpAmp, Relay
-from .spice import TRAN, Deck, fmt
+from pendulab.circuits.base import CircuitBase, part, supplies
+from pendulab.circuits.models import NPN, OpAmp, Relay
+from pendulab.circuits.spice import TRAN, Deck, fmt
 
 __all__ = ["RangeLimit", "THESIS_POT_GAIN_V_PER_RAD", "THESIS_LIMIT_DEG"]
 
@@ -59,7 +59,7 @@ class RangeLimit(CircuitBase):
     def from_targets(cls, angle_limit_deg=THESIS_LIMIT_DEG, pot_gain_v_per_rad=THESIS_POT_GAIN_V_PER_RAD,
                      amp_gain=10.0, series="E96", **kw):
         """Size the reference divider for a trip at ±``angle_limit_deg``."""
-        from .sizing import size_range_reference
+        from pendulab.circuits.sizing import size_range_reference
 
         s = size_range_reference(angle_limit_deg=angle_limit_deg, pot_gain_v_per_rad=pot_gain_v_per_rad,
                                  amp_gain=amp_gain, series=series)

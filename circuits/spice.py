@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .validation import check_choice, check_finite, check_name, check_positive
+from pendulab.circuits.validation import check_choice, check_finite, check_name, check_positive
 
 __all__ = ["fmt", "OP", "DC", "AC", "TRAN", "Analysis", "Deck"]
 

@@ -14,10 +14,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .base import CircuitBase, part, supplies, wiper
-from .models import OpAmp
-from .sizing import THESIS_TARGETS
-from .spice import AC, DC, Deck, fmt
+from pendulab.circuits.base import CircuitBase, part, supplies, wiper
+from pendulab.circuits.models import OpAmp
+from pendulab.circuits.sizing import THESIS_TARGETS
+from pendulab.circuits.spice import AC, DC, Deck, fmt
 
 __all__ = ["Summer", "THESIS_GAINS", "INPUTS"]
 
@@ -71,7 +71,7 @@ class Summer(CircuitBase):
         The β gain (0.0776) needs about 1.29 MΩ with Rf = 100 kΩ, so the resistor range reaches
         10 MΩ and that input's trim pot is 100 kΩ (an E96 step there is ≈ 31 kΩ).
         """
-        from .sizing import size_summer
+        from pendulab.circuits.sizing import size_summer
 
         s = size_summer(tuple(gains), rf=rf, series=series, pot=pot, r_range=r_range)
         p = s.parts

@@ -38,7 +38,7 @@ True
 >>> config_from_toml("[pendulum]\\nL = 0.05\\nmass = 1\\n", source="lab.toml")
 Traceback (most recent call last):
 ...
-cosim.config.ConfigError: lab.toml: unknown key [pendulum] mass; known keys: L, m, g
+pendulab.cosim.config.ConfigError: lab.toml: unknown key [pendulum] mass; known keys: L, m, g
 """
 from __future__ import annotations
 
@@ -53,7 +53,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping
 
-from .params import THESIS_RIG, RigParams
+from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 
 __all__ = [
     "ConfigError",
@@ -172,7 +172,7 @@ class Tolerances:
 # -- circuits ----------------------------------------------------------------------------------------
 
 def _catalog():
-    from circuits import catalog
+    from pendulab.circuits import catalog
 
     return catalog
 
@@ -232,7 +232,7 @@ def _check_circuit_table(name: str, table, where) -> Mapping[str, Any]:
         if key not in known:
             raise ConfigError(f"{where}: unknown key [circuits.{name}] {key}; known keys: {', '.join(known)}")
         if key == "opamp":
-            from circuits.models import OPAMP_MODELS
+            from pendulab.circuits.models import OPAMP_MODELS
 
             if value not in OPAMP_MODELS:
                 raise ConfigError(f"{where}: [circuits.{name}] opamp must be one of "
@@ -251,15 +251,15 @@ def build_circuit(name: str, overrides: Mapping[str, Any] | None = None, summer_
     Parameters
     ----------
     name : str
-        A circuit of :data:`circuits.catalog.CIRCUITS`.
+        A circuit of :data:`pendulab.circuits.catalog.CIRCUITS`.
     overrides : mapping, optional
         Targets, parts and ``opamp`` (see the module docstring).
     summer_gains : sequence of 4 floats, optional
         The summer's target gains [V/V] when ``overrides`` gives none.
     """
     catalog = _catalog()
-    from circuits.bridge import Bridge
-    from circuits.models import OpAmp
+    from pendulab.circuits.bridge import Bridge
+    from pendulab.circuits.models import OpAmp
 
     overrides = dict(overrides or {})
     targets_keys, part_keys = circuit_keys(name)
@@ -339,7 +339,7 @@ class RigConfig:
         if self.design_model not in _DESIGN_MODELS:
             raise ConfigError(f"{where}: [design] model must be one of {', '.join(_DESIGN_MODELS)}, "
                               f"got {self.design_model!r}")
-        from .design import validate_poles
+        from pendulab.cosim.controller.design import validate_poles
 
         try:
             poles = validate_poles(self.poles)
@@ -359,8 +359,8 @@ class RigConfig:
     # -- what the configuration implies ---------------------------------------------------------------
     @functools.cached_property
     def design(self):
-        """The state-feedback design (:class:`cosim.design.Design`) on this rig, without summer parts."""
-        from .design import design_controller
+        """The state-feedback design (:class:`pendulab.cosim.controller.design.Design`) on this rig, without summer parts."""
+        from pendulab.cosim.controller.design import design_controller
 
         try:
             return design_controller(self.design_model, poles=self.poles, params=self.rig, summer=False)

@@ -8,7 +8,7 @@ import pytest  # noqa: E402
 @pytest.fixture(scope="session")
 def runner():
     """One ngspice worker for the whole test session (each test still gets a clean circuit)."""
-    from analysis.runner import Runner
+    from pendulab.analysis.runner import Runner
 
     r = Runner(timeout_s=120)
     yield r

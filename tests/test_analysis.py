@@ -4,8 +4,8 @@ import json
 import numpy as np
 import pytest
 
-from analysis.characteristics import fit_differentiator, measure, measure_all
-from cosim.cli import main
+from pendulab.analysis.characteristics import fit_differentiator, measure, measure_all
+from pendulab.cli.main import main
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +26,7 @@ def test_json_keys_and_thesis_targets(capsys):
     assert d["deadzone"]["offset_neg_v"] == pytest.approx(-0.08, abs=0.010)
     assert d["range_limit"]["trip_pos_deg"] == pytest.approx(45, abs=2)
     assert d["range_limit"]["trip_neg_deg"] == pytest.approx(-45, abs=2)
-    from circuits import default_design
+    from pendulab.circuits import default_design
 
     sized = default_design("summer").gains
     assert len(d["summer"]["gains"]) == 4
@@ -42,7 +42,7 @@ def test_differentiator_fit_recovers_a_known_response():
 
 
 def test_differentiator_fit_is_measured_not_read_from_parts(runner):
-    from circuits import Differentiator
+    from pendulab.circuits import Differentiator
 
     d = Differentiator(R1=20e3, C1=1e-6, R2=10e3, C2=100e-9)
     ch = measure("differentiator", d, runner)
@@ -108,8 +108,8 @@ def test_bad_circuit_names(argv, message, capsys):
 
 
 def test_bode_figure_data_matches_ideal_transfer_function(tmp_path, mplcleanup, capsys):
-    from analysis.bode import bode
-    from circuits import default_design
+    from pendulab.analysis.bode import bode
+    from pendulab.circuits import default_design
 
     assert main(["bode", "differentiator", "--out", str(tmp_path / "fig")]) == 0
     assert (tmp_path / "fig.png").exists() and (tmp_path / "fig.svg").exists()
@@ -132,7 +132,7 @@ def test_bode_figure_data_matches_ideal_transfer_function(tmp_path, mplcleanup, 
 
 
 def test_verbose_shows_ngspice_console_output(capsys):
-    from analysis.runner import set_verbose
+    from pendulab.analysis.runner import set_verbose
 
     try:
         assert main(["--verbose", "analyze", "differentiator", "--json"]) == 0

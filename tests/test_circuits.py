@@ -7,9 +7,9 @@ import subprocess
 import numpy as np
 import pytest
 
-from circuits import (CIRCUITS, NETLIST_DIR, Bridge, Chain, DeadZone, Differentiator, OpAmp,
+from pendulab.circuits import (CIRCUITS, NETLIST_DIR, Bridge, Chain, DeadZone, Differentiator, OpAmp,
                       PositionController, RangeLimit, Summer, check_netlists, default_design)
-from circuits.spice import AC, DC, TRAN, fmt
+from pendulab.circuits.spice import AC, DC, TRAN, fmt
 
 # -- golden text ---------------------------------------------------------------------------------
 
@@ -235,7 +235,7 @@ def test_committed_netlists_match_the_code():
 
 
 def test_check_names_a_stale_deck(tmp_path):
-    from circuits import write_netlists
+    from pendulab.circuits import write_netlists
 
     write_netlists(tmp_path)
     (tmp_path / "summer.cir").write_text("* edited\n")
@@ -244,7 +244,7 @@ def test_check_names_a_stale_deck(tmp_path):
 
 
 def test_netlists_cli_check(tmp_path, capsys):
-    from cosim.cli import main
+    from pendulab.cli.main import main
 
     assert main(["netlists", "--dir", str(tmp_path)]) == 0
     assert main(["netlists", "--check", "--dir", str(tmp_path)]) == 0
@@ -263,7 +263,7 @@ def test_each_deck_runs_under_plain_ngspice_b(path):
 
 
 def test_buffered_bridge_gives_the_thesis_slope(runner):
-    from analysis.characteristics import measure
+    from pendulab.analysis.characteristics import measure
 
     b = Bridge(buffered=True).balanced()
     assert "Xbufa a abuf abuf" in b.subckt() and "R9 abuf np" in b.subckt()
@@ -278,8 +278,8 @@ def test_buffered_bridge_gives_the_thesis_slope(runner):
 def test_circuit_side_copies_of_the_rig_match_cosim():
     # circuits/ may not import cosim/, so the position controller keeps its own copy of the motor
     # constants (Table 4.1, Appendix B.1); it must be the rig the co-simulation uses
-    from circuits.position_controller import RIG
-    from cosim.params import THESIS_RIG
+    from pendulab.circuits.position_controller import RIG
+    from pendulab.cosim.plant.params import THESIS_RIG
 
     assert RIG["inertia_kg_m2"] == pytest.approx(THESIS_RIG.I, rel=1e-12)
     assert (RIG["ka_a_per_v"], RIG["km_nm_per_a"], RIG["kp_v_per_rad"], RIG["kt_v_per_rad_s"]) == \

@@ -6,9 +6,9 @@ import json
 import numpy as np
 import pytest
 
-from cosim.cli import main
-from cosim.cosim_plots import plot_cosim
-from cosim.loop import LoopConfig, simulate
+from pendulab.cli.main import main
+from pendulab.plots.cosim import plot_cosim
+from pendulab.cosim.loop import LoopConfig, simulate
 
 
 def test_cosim_writes_csv_png_gif(tmp_path, capsys):

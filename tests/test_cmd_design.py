@@ -5,8 +5,8 @@ import control
 import numpy as np
 import pytest
 
-from cosim.cli import main
-from cosim.cmd_design import parse_poles
+from pendulab.cli.main import main
+from pendulab.cli.design import parse_poles
 
 
 def run(capsys, *argv):

@@ -3,8 +3,8 @@ import json
 
 import pytest
 
-from circuits.sizing import thesis_sizing
-from cosim.cli import main
+from pendulab.circuits.sizing import thesis_sizing
+from pendulab.cli.main import main
 
 KINDS = {
     "diffamp": "diffamp",

@@ -5,10 +5,10 @@ import tomllib
 
 import pytest
 
-from cosim.cli import main
-from cosim.config import (THESIS_CONFIG, ConfigError, RigConfig, Tolerances, add_config_argument,
+from pendulab.cli.main import main
+from pendulab.cosim.config import (THESIS_CONFIG, ConfigError, RigConfig, Tolerances, add_config_argument,
                           config_from_dict, config_from_toml, load_config, read_config)
-from cosim.params import M_PENDULUM_TABLE_4_2, THESIS_RIG
+from pendulab.cosim.plant.params import M_PENDULUM_TABLE_4_2, THESIS_RIG
 
 
 def run(capsys, *argv):
@@ -117,7 +117,7 @@ def _toml(data) -> str:
         subs = {k: v for k, v in table.items() if isinstance(v, dict)}
         if prefix:
             cfg_lines.append(f"[{prefix}]")
-        from cosim.config import _toml_value
+        from pendulab.cosim.config import _toml_value
 
         for k, v in scalars.items():
             cfg_lines.append(f"{k} = {_toml_value(v)}")
@@ -221,7 +221,7 @@ def test_tolerances_validate(kwargs, needle):
 
 
 def test_circuit_switches_are_booleans():
-    from cosim.config import ConfigError, THESIS_CONFIG, config_from_toml
+    from pendulab.cosim.config import ConfigError, THESIS_CONFIG, config_from_toml
 
     text = THESIS_CONFIG.to_toml().replace("[circuits.bridge]\n", "[circuits.bridge]\nbuffered = true\n")
     cfg = config_from_toml(text)

@@ -3,12 +3,12 @@ import json
 
 import pytest
 
-from cosim.cli import main
+from pendulab.cli.main import main
 
 
 @pytest.fixture(scope="module")
 def lab_toml(tmp_path_factory):
-    from cosim.config import THESIS_CONFIG
+    from pendulab.cosim.config import THESIS_CONFIG
 
     text = THESIS_CONFIG.to_toml().replace("m = 0.0636", "m = 0.08", 1)
     assert "m = 0.08" in text
@@ -49,7 +49,7 @@ def test_netlists_with_a_config_need_a_folder(lab_toml, tmp_path, capsys):
     assert main(["netlists", "--config", lab_toml, "--dir", str(tmp_path)]) == 0
     assert main(["netlists", "--config", lab_toml, "--dir", str(tmp_path), "--check"]) == 0
     # the lab's summer differs from the thesis's committed one
-    from circuits import NETLIST_DIR
+    from pendulab.circuits import NETLIST_DIR
 
     assert (tmp_path / "summer.cir").read_text() != (NETLIST_DIR / "summer.cir").read_text()
 

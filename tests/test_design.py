@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cosim.design import (
+from pendulab.cosim.controller.design import (
     UncontrollableError,
     acker,
     check_controllable,
@@ -18,9 +18,9 @@ from cosim.design import (
     system_gains,
     validate_poles,
 )
-from cosim.params import THESIS_RIG
-from cosim.plant import derived_linear_model
-from cosim.thesis_model import THESIS_POLES, thesis_linear_model
+from pendulab.cosim.plant.params import THESIS_RIG
+from pendulab.cosim.plant.derived import derived_linear_model
+from pendulab.cosim.plant.thesis_model import THESIS_POLES, thesis_linear_model
 
 THESIS = thesis_linear_model()
 DERIVED = derived_linear_model()
@@ -200,7 +200,7 @@ def test_system_gains_as_kz_system_m():
 
 
 def test_system_gains_agree_with_the_summer_targets_of_circuits():
-    from circuits.sizing import THESIS_TARGETS
+    from pendulab.circuits.sizing import THESIS_TARGETS
 
     kz = design_controller("thesis", summer=False).kz_sys
     # the circuits' summer targets are -K_sys (u = -K x through an inverting summer)
@@ -258,7 +258,7 @@ def test_thesis_peak_torque_supports_the_codes_pendulum_mass():
     # The linear loop from the initial condition of Figures 6-1/6-2 (alpha = 0.02 rad) needs
     # 0.0153 N m with thesis_init.m's m = 0.0636 kg; Table 4.2's 0.00636 kg would need a
     # tenth of that. (The thesis attributes the figure to Figure 3-4's run; 1 % tolerance.)
-    from cosim.params import M_PENDULUM_TABLE_4_2
+    from pendulab.cosim.plant.params import M_PENDULUM_TABLE_4_2
 
     assert _peak_torque_from_alpha0(THESIS_RIG) == pytest.approx(0.0154, rel=0.01)
     table = _peak_torque_from_alpha0(dataclasses.replace(THESIS_RIG, m=M_PENDULUM_TABLE_4_2))

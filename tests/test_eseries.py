@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from circuits import eseries
-from circuits.eseries import (
+from pendulab.circuits import eseries
+from pendulab.circuits.eseries import (
     CAPACITOR_SERIES,
     RESISTOR_SERIES,
     SERIES,

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from cosim.cli import main
-from cosim.loop import LoopConfig, etd2_matrices, make_design, simulate, simulate_batch
-from cosim.thesis_model import thesis_linear_model
+from pendulab.cli.main import main
+from pendulab.cosim.loop import LoopConfig, etd2_matrices, make_design, simulate, simulate_batch
+from pendulab.cosim.plant.thesis_model import thesis_linear_model
 
 
 def test_matrices_of_a_scalar_mode_match_the_closed_forms():
@@ -103,7 +103,7 @@ def test_cli_integrator_option(tmp_path, capsys):
 
 def test_asymmetric_deadzone_reaches_the_loop():
     c = LoopConfig(deadzone_fraction=0.5, asymmetric_deadzone=True)
-    from cosim.loop import make_friction
+    from pendulab.cosim.loop import make_friction
 
     fr = make_friction(c)
     k = c.params.Ka * c.params.Km
@@ -132,7 +132,7 @@ def test_asymmetric_deadzone_same_by_both_integrators():
 
 
 def test_asymmetric_deadzone_from_config_and_cli(tmp_path, capsys):
-    from cosim.config import THESIS_CONFIG, ConfigError, config_from_toml
+    from pendulab.cosim.config import THESIS_CONFIG, ConfigError, config_from_toml
 
     text = THESIS_CONFIG.to_toml()
     assert "asymmetric = false" in text
@@ -154,7 +154,7 @@ def test_asymmetric_deadzone_from_config_and_cli(tmp_path, capsys):
 
 
 def test_describing_function_takes_the_mean_threshold():
-    from cosim.describing import predict_for_config
+    from pendulab.cosim.studies.describing import predict_for_config
 
     c = LoopConfig(deadzone_fraction=0.1, asymmetric_deadzone=True)
     ka_km = c.params.Ka * c.params.Km

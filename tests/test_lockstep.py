@@ -7,8 +7,8 @@ import textwrap
 import numpy as np
 import pytest
 
-from analysis.ngspice import SimulationError
-from cosim.lockstep import LockStep, run_lockstep, run_spice_here
+from pendulab.analysis.ngspice import SimulationError
+from pendulab.cosim.loop.lockstep import LockStep, run_lockstep, run_spice_here
 
 RC = """lock-step rc
 VIN in 0 external
@@ -36,7 +36,7 @@ class Recording(LockStep):
 
 
 def _run_host(host, deck=RC):
-    from analysis.ngspice import session
+    from pendulab.analysis.ngspice import session
 
     s = session()
     s.attach(host)
@@ -106,7 +106,7 @@ def test_aborted_lock_step_run_reports_ngspice():
 
 def test_dc_valued_external_source_crashes_ngspice_39():
     code = textwrap.dedent("""
-        from analysis.ngspice import session
+        from pendulab.analysis.ngspice import session
         s = session()
         s.load('''crash\\nVIN in 0 dc 0 external\\nR1 in 0 1k\\n.tran 1m 10m\\n.end\\n''')
         s.command("run")
@@ -121,16 +121,16 @@ def test_dc_valued_external_source_crashes_ngspice_39():
 
 @pytest.fixture(scope="module")
 def calibrated():
-    from analysis.characteristics import measure_all
-    from cosim.calibrate import calibrated_params
-    from cosim.params import THESIS_RIG
+    from pendulab.analysis.characteristics import measure_all
+    from pendulab.cosim.controller.calibrate import calibrated_params
+    from pendulab.cosim.plant.params import THESIS_RIG
 
     ch = measure_all(["bridge", "differentiator"])
     return calibrated_params(THESIS_RIG, ch)
 
 
 def test_spice_and_measured_agree_on_a_case_that_settles(calibrated):
-    from cosim.loop import LoopConfig, simulate
+    from pendulab.cosim.loop import LoopConfig, simulate
 
     cfg = LoopConfig(fidelity="measured", model="thesis", friction="none", t_end_s=6.0, params=calibrated)
     meas = simulate(cfg)
@@ -144,9 +144,9 @@ def test_spice_and_measured_agree_on_a_case_that_settles(calibrated):
 
 
 def test_spice_and_measured_see_the_same_noise(calibrated):
-    # one noise process (cosim.loop.SensorNoise): a sample per sensor every 1 ms, which is the
+    # one noise process (pendulab.cosim.loop.SensorNoise): a sample per sensor every 1 ms, which is the
     # lock-step exchange and the measured loop's step when noisy; with a dead zone the noise dithers
-    from cosim.loop import LoopConfig, simulate
+    from pendulab.cosim.loop import LoopConfig, simulate
 
     cfg = LoopConfig(fidelity="measured", model="thesis", friction="deadzone", deadzone_fraction=0.01,
                      t_end_s=6.0, params=calibrated, noise_std=(0.01, 0.01, 0.05), seed=4)
@@ -167,7 +167,7 @@ def test_spice_and_measured_see_the_same_noise(calibrated):
 
 
 def test_plant_is_not_advanced_on_a_rejected_step(calibrated):
-    from cosim.loop import LoopConfig
+    from pendulab.cosim.loop import LoopConfig
 
     cfg = LoopConfig(fidelity="spice", model="thesis", friction="none", t_end_s=0.5, params=calibrated)
     advances, advances_rej = [], []
@@ -181,15 +181,15 @@ def test_plant_is_not_advanced_on_a_rejected_step(calibrated):
 
 
 def test_uncalibrated_thesis_chain_falls_because_the_bridge_reads_low():
-    from cosim.loop import LoopConfig
+    from pendulab.cosim.loop import LoopConfig
 
     r = run_spice_here(LoopConfig(fidelity="spice", model="thesis", friction="none", t_end_s=4.0))
     assert r.fell and r.summary()["fell_reason"] in ("range_limit", "theta")
 
 
 def test_buffered_bridge_balances_with_the_thesis_gains():
-    from circuits import Bridge
-    from cosim.loop import LoopConfig
+    from pendulab.circuits import Bridge
+    from pendulab.cosim.loop import LoopConfig
 
     circuits = {"bridge": Bridge(buffered=True).balanced()}
     r = run_spice_here(LoopConfig(fidelity="spice", model="thesis", friction="none", t_end_s=6.0,

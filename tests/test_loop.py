@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.loop import (
+from pendulab.cosim.loop import (
     CSV_COLUMNS,
     FIGURE_3_4_REFERENCE,
     CosimResult,
@@ -27,7 +27,7 @@ from cosim.loop import (
     simulate,
     simulate_batch,
 )
-from cosim.params import THESIS_RIG
+from pendulab.cosim.plant.params import THESIS_RIG
 
 SUMMARY_KEYS = {"alpha_amplitude_deg", "theta_amplitude_deg", "peak_torque_nm", "fell", "settling_time_s"}
 
@@ -35,8 +35,8 @@ SUMMARY_KEYS = {"alpha_amplitude_deg", "theta_amplitude_deg", "peak_torque_nm", 
 @pytest.fixture(scope="module")
 def characteristics_file(tmp_path_factory):
     """The chain's characteristics measured in ngspice now, saved as `pendulab analyze --json` does."""
-    from analysis.jsonio import write_json
-    from cosim.measured import measured_characteristics
+    from pendulab.analysis.jsonio import write_json
+    from pendulab.cosim.loop.measured import measured_characteristics
 
     path = tmp_path_factory.mktemp("chars") / "analysis.json"
     write_json(path, measured_characteristics())
@@ -118,7 +118,7 @@ def test_thesis_K_on_derived_plant_falls():
                             t_end_s=20.0))
     assert r.fell_reason == "theta"
     d = make_design(LoopConfig(model="derived", design_model="thesis"))
-    from cosim.plant import derived_linear_model
+    from pendulab.cosim.plant.derived import derived_linear_model
     lin = derived_linear_model(THESIS_RIG)
     assert np.max(np.linalg.eigvals(lin.A - np.outer(lin.B, d.K)).real) == pytest.approx(0.114, abs=0.005)
 
@@ -277,11 +277,11 @@ def test_from_arrays_and_files(tmp_path):
 # -- measured ----------------------------------------------------------------------------------------
 
 def test_measured_from_saved_json(characteristics_file):
-    from analysis.jsonio import read_json
-    from cosim.calibrate import calibrated_params
-    from cosim.loop import make_chain
+    from pendulab.analysis.jsonio import read_json
+    from pendulab.cosim.controller.calibrate import calibrated_params
+    from pendulab.cosim.loop import make_chain
 
-    # K_sys calibrated to the measured bridge and differentiator (cosim.calibrate), as the chain is built
+    # K_sys calibrated to the measured bridge and differentiator (pendulab.cosim.controller.calibrate), as the chain is built
     params = calibrated_params(THESIS_RIG, read_json(characteristics_file))
     c = LoopConfig(fidelity="measured", characteristics=str(characteristics_file), deadzone_fraction=0.0,
                    t_end_s=6.0, params=params)

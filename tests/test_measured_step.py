@@ -11,14 +11,14 @@ below what the former integrating-factor scheme on the filter alone gave (30 % a
 import numpy as np
 import pytest
 
-from cosim.loop import LoopConfig, simulate, simulate_batch
+from pendulab.cosim.loop import LoopConfig, simulate, simulate_batch
 
 
 @pytest.fixture(scope="module")
 def characteristics_file(tmp_path_factory):
     """The chain's characteristics measured in ngspice now, saved as `pendulab analyze --json` does."""
-    from analysis.jsonio import write_json
-    from cosim.measured import measured_characteristics
+    from pendulab.analysis.jsonio import write_json
+    from pendulab.cosim.loop.measured import measured_characteristics
 
     path = tmp_path_factory.mktemp("chars") / "analysis.json"
     write_json(path, measured_characteristics())
@@ -28,8 +28,8 @@ def characteristics_file(tmp_path_factory):
 @pytest.fixture(scope="module")
 def benchmark_case(characteristics_file):
     """The case of benchmarks/cosim.py: derived plant, dead zone 1 % T_f, K_sys calibrated."""
-    from analysis.jsonio import read_json
-    from cosim.calibrate import calibrated_params
+    from pendulab.analysis.jsonio import read_json
+    from pendulab.cosim.controller.calibrate import calibrated_params
 
     base = LoopConfig(model="derived", friction="deadzone", deadzone_fraction=0.01, x0=(0.02, 0, 0, 0),
                       t_end_s=10.0)

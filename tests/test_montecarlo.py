@@ -7,11 +7,11 @@ import threading
 import numpy as np
 import pytest
 
-from analysis.runner import Runner
-from circuits.catalog import default_design
-from cosim.cli import main
-from cosim.config import THESIS_CONFIG, Tolerances
-from cosim.montecarlo import (STATES, MonteCarloResult, corner_specs, parse_tolerances, part_class,
+from pendulab.analysis.runner import Runner
+from pendulab.circuits.catalog import default_design
+from pendulab.cli.main import main
+from pendulab.cosim.config import THESIS_CONFIG, Tolerances
+from pendulab.cosim.studies.montecarlo import (STATES, MonteCarloResult, corner_specs, parse_tolerances, part_class,
                               run_montecarlo, sample_specs, varying_parts)
 
 
@@ -150,7 +150,7 @@ def test_result_gains_poles_and_yield(result):
         * slope * s.figures["differentiator"]["kd_s"]
     assert result.K_realised()[1, 3] == pytest.approx(k4, rel=1e-12)
     # poles: eig(A - B K) on the thesis model
-    from cosim.design import closed_loop_poles, linear_model
+    from pendulab.cosim.controller.design import closed_loop_poles, linear_model
 
     lin = linear_model("thesis")
     np.testing.assert_allclose(result.poles("thesis")[1], closed_loop_poles(lin.A, lin.B, result.K_realised()[1]),
@@ -178,7 +178,7 @@ def test_json_form(result):
 
 
 def test_histograms_take_the_result(result):
-    from cosim.montecarlo_plots import HISTOGRAM_PANELS
+    from pendulab.plots.montecarlo import HISTOGRAM_PANELS
 
     fig = result.plot_histograms()
     assert len(fig.axes) == len(HISTOGRAM_PANELS)
@@ -221,7 +221,7 @@ def test_same_seed_same_output_for_any_number_of_workers(capsys, tmp_path):
 def test_progress_bar_draws_only_on_a_terminal():
     import io
 
-    from cosim.montecarlo import TerminalProgress
+    from pendulab.cosim.studies.montecarlo import TerminalProgress
 
     class Tty(io.StringIO):
         def isatty(self):
@@ -242,7 +242,7 @@ def test_progress_bar_draws_only_on_a_terminal():
 
 def test_a_failing_sample_is_counted_and_the_batch_goes_on(capsys):
     # a range limit set beyond its bench's +/-60 deg sweep: its measurement fails in every sample
-    from cosim.config import RigConfig
+    from pendulab.cosim.config import RigConfig
 
     cfg = RigConfig(circuits={"range_limit": {"angle_limit_deg": 70.0}})
     res = run_montecarlo(cfg, samples=2, seed=0, corners=False)
@@ -290,7 +290,7 @@ def test_a_killed_worker_is_replaced_and_the_batch_completes():
 
 
 def test_ctrl_c_leaves_no_partial_output(capsys, tmp_path, monkeypatch):
-    import cosim.cmd_montecarlo as cmd
+    import pendulab.cli.montecarlo as cmd
 
     class Interrupting:
         def __init__(self, *a, **k):
@@ -318,7 +318,7 @@ def test_ctrl_c_leaves_no_partial_output(capsys, tmp_path, monkeypatch):
 
 
 def test_ctrl_c_while_writing_leaves_the_old_file(result, tmp_path, monkeypatch):
-    import circuits.catalog as writer  # where analysis.jsonio's atomic_write_bytes lives
+    import pendulab.circuits.atomic as writer  # where analysis.jsonio's atomic_write_bytes lives
 
     target = tmp_path / "mc"
     target.mkdir()
@@ -365,8 +365,8 @@ def test_dask_unreachable_scheduler_is_one_line(capsys):
 
 
 def test_trim_resets_the_summer_gains_and_zeroes_the_bridge():
-    from cosim.config import THESIS_CONFIG
-    from cosim.montecarlo import run_montecarlo, trim_designs
+    from pendulab.cosim.config import THESIS_CONFIG
+    from pendulab.cosim.studies.montecarlo import run_montecarlo, trim_designs
 
     nominal = THESIS_CONFIG.circuit_designs()
     r = run_montecarlo(THESIS_CONFIG, samples=4, seed=5, workers=2, corners=False, cosim=False, trim=True)
@@ -376,7 +376,7 @@ def test_trim_resets_the_summer_gains_and_zeroes_the_bridge():
     # the alpha and alpha_dot paths run only through the summer: trimmed, they are the design's again
     assert np.abs(ratio[:, :2] - ratio[0, :2]).max() < 1e-3 < np.abs(ratio_plain[:, :2] - ratio_plain[0, :2]).max()
     # the sample's own parts are kept; only the wipers move
-    from cosim.montecarlo import sample_specs
+    from pendulab.cosim.studies.montecarlo import sample_specs
 
     sample = sample_specs(nominal, THESIS_CONFIG.tolerances, 1, 5)[0].designs
     trimmed = trim_designs(sample, nominal)

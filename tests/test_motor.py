@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from cosim.motor import (
+from pendulab.cosim.plant.motor import (
     CoulombStiction,
     DeadZone,
     NoFriction,
@@ -13,9 +13,9 @@ from cosim.motor import (
     friction_model,
     velocity_band_for_step,
 )
-from cosim.params import THESIS_RIG
-from cosim.plant import DerivedPlant
-from cosim.thesis_model import thesis_linear_model
+from pendulab.cosim.plant.params import THESIS_RIG
+from pendulab.cosim.plant.derived import DerivedPlant
+from pendulab.cosim.plant.thesis_model import thesis_linear_model
 
 PLANT = DerivedPlant()
 

@@ -11,7 +11,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from analysis.ngspice import ConvergenceError, NetlistError, SimulationError, classify
+from pendulab.analysis.ngspice import ConvergenceError, NetlistError, SimulationError, classify
 
 RC = """rc test
 VIN in 0 DC 1 AC 1
@@ -86,7 +86,7 @@ def test_float_of_one_element_waveform_fails_under_numpy2_but_asarray_works():
 def test_pyspice_treats_stderr_notes_as_errors_so_we_classify_by_content():
     # The bridge's operating point needs gmin stepping, and ngspice says so on stderr ("Note:
     # Starting dynamic gmin stepping"): PySpice's exec_command then raises, though the run succeeded.
-    from circuits import default_design
+    from pendulab.circuits import default_design
 
     deck = default_design("bridge").netlist()
     r = run_py("""
@@ -116,7 +116,7 @@ def test_lc_numeric_is_forced_to_c_before_loading():
     r = run_py("""
         import os
         os.environ["LC_NUMERIC"] = "de_DE.UTF-8"
-        from analysis.ngspice import session
+        from pendulab.analysis.ngspice import session
         s = session()
         import locale
         print("ENV", os.environ["LC_NUMERIC"], "LOCALE", locale.setlocale(locale.LC_NUMERIC))
@@ -138,7 +138,7 @@ C1 out 0 1u
 
 def _rss_growth(cleanup: str, n: int = 150) -> float:
     r = run_py(f"""
-from analysis.ngspice import session
+from pendulab.analysis.ngspice import session
 s = session()
 def rss():
     for line in open("/proc/self/status"):
@@ -165,7 +165,7 @@ def test_reloading_leaks_unless_destroy_all_and_remcirc():
 
 def test_netlist_error_poisons_the_library_for_the_process():
     r = run_py("""
-        from analysis.ngspice import session, NetlistError
+        from pendulab.analysis.ngspice import session, NetlistError
         s = session()
         try:
             s.load('''bad\\nR1 in 0 {1k*}\\n.op\\n.end\\n''')
@@ -248,7 +248,7 @@ def test_runner_deck_without_analyses_is_an_error(runner):
 
 
 def test_runner_timeout_stops_a_run_that_takes_too_long():
-    from analysis.runner import Runner, SimulationTimeout
+    from pendulab.analysis.runner import Runner, SimulationTimeout
 
     deck = "slow\nVIN in 0 SIN(0 1 1meg)\nR1 in out 1k\nC1 out 0 1n\n.tran 1n 1 0 1n\n.end\n"
     with Runner(timeout_s=2) as r:
@@ -258,7 +258,7 @@ def test_runner_timeout_stops_a_run_that_takes_too_long():
 
 
 def test_runner_recycles_its_worker():
-    from analysis.runner import Runner
+    from pendulab.analysis.runner import Runner
 
     with Runner(recycle_after=2) as r:
         pids = set()
@@ -272,7 +272,7 @@ def test_library_not_found_says_how_to_install():
     r = run_py("""
         import os
         os.environ["NGSPICE_LIBRARY_PATH"] = "/nonexistent/libngspice.so"
-        from analysis.ngspice import session, NgspiceNotFoundError
+        from pendulab.analysis.ngspice import session, NgspiceNotFoundError
         try:
             session()
         except NgspiceNotFoundError as exc:

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from cosim.compare import compare_models
-from cosim.params import (
+from pendulab.cosim.plant.compare import compare_models
+from pendulab.cosim.plant.params import (
     I_TABLE_4_2,
     J_TABLE_4_1,
     KP_APPENDIX_A1,
@@ -16,8 +16,8 @@ from cosim.params import (
     THESIS_RIG,
     RigParams,
 )
-from cosim.plant import DerivedPlant, LinearModel, derive, derived_linear_model
-from cosim.thesis_model import thesis_linear_model
+from pendulab.cosim.plant.derived import DerivedPlant, LinearModel, derive, derived_linear_model
+from pendulab.cosim.plant.thesis_model import thesis_linear_model
 
 RIGS = [
     pytest.param(THESIS_RIG, id="thesis"),
@@ -29,7 +29,7 @@ RIGS = [
 
 def thesis_init_reference(b=0.004, m=0.0636):
     """A and B computed as thesis_init.m does (Appendix B.1), typed in again, independently of
-    cosim.thesis_model."""
+    pendulab.cosim.plant.thesis_model."""
     L = 0.0532
     R = 0.0725
     g = 9.81

@@ -42,7 +42,7 @@ class _Page(HTMLParser):
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
-    from cosim.report import build_report
+    from pendulab.report.build import build_report
 
     out = tmp_path_factory.mktemp("report")
     index = build_report(out_dir=out, mc_samples=2, workers=2, seed=3, quick=True)
@@ -119,7 +119,7 @@ def test_conclusion_is_drawn_from_the_results(report):
 
 
 def test_report_cli_bad_config_is_one_line(tmp_path, capsys):
-    from cosim.cli import main
+    from pendulab.cli.main import main
 
     bad = tmp_path / "rig.toml"
     bad.write_text("[pendulum]\nm = -1\n")

@@ -10,9 +10,9 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from circuits import sizing
-from circuits.eseries import CAPACITOR_SERIES, RESISTOR_SERIES, is_member, series_step
-from circuits.sizing import (
+from pendulab.circuits import sizing
+from pendulab.circuits.eseries import CAPACITOR_SERIES, RESISTOR_SERIES, is_member, series_step
+from pendulab.circuits.sizing import (
     SUMMER_GAINS_B0,
     THESIS_TARGETS,
     Sizing,
@@ -260,7 +260,7 @@ def test_achieved_keys_must_match_targets():
 
 def test_circuits_does_not_import_analysis_cosim_or_matplotlib():
     code = (
-        "import sys, circuits.sizing, circuits.eseries; "
+        "import sys, pendulab.circuits.sizing, pendulab.circuits.eseries; "
         "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('analysis', 'cosim', 'matplotlib')); "
         "print(bad); sys.exit(1 if bad else 0)"
     )

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from cosim.describing import deadzone_df, loop_response, predict_for_config, predict_limit_cycle, saturation_df
-from cosim.loop import LoopConfig, make_design
-from cosim.studies import damping_study, deadzone_study
-from cosim.thesis_model import thesis_linear_model
+from pendulab.cosim.studies.describing import deadzone_df, loop_response, predict_for_config, predict_limit_cycle, saturation_df
+from pendulab.cosim.loop import LoopConfig, make_design
+from pendulab.cosim.studies.sweeps import damping_study, deadzone_study
+from pendulab.cosim.plant.thesis_model import thesis_linear_model
 
 
 @pytest.fixture(scope="module")

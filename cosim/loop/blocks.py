@@ -1,0 +1,209 @@
+"""The loop's blocks, shared by the fixed-step kernels and the lock-step loop: the design, the
+plant, the friction, the measured chain, the sensors, the servo, the fall check and the step choice."""
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from pendulab.cosim.controller.design import Design, design_controller
+from pendulab.cosim.plant.motor import friction_model, velocity_band_for_step
+from pendulab.cosim.plant.params import RigParams
+from pendulab.cosim.plant.derived import DerivedPlant
+from pendulab.cosim.plant.thesis_model import thesis_linear_model
+
+from pendulab.cosim.loop.loopconfig import DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S, HALF_PI, LoopConfig, NOISE_SAMPLE_S
+
+_STEPS = (0.01, 0.005, 0.002, 0.001, 5e-4, 2e-4, 1e-4)
+_ETD_STEPS = (0.02,) + _STEPS
+_ETD_RHO_H = 0.2       # etd2's default step: rho h <= this, rho the loop's slow rate (auto_step)
+_DAMPED = 0.7          # damping ratio from which a mode of the measured chain counts as well damped
+_DAMPED_LIMIT = 2.0    # |lambda| h for those: inside RK4's stability region (radius 2.6 in the left half-plane)
+
+
+@functools.lru_cache(maxsize=4096)
+def _design(model: str, params: RigParams, poles: tuple) -> Design:
+    return design_controller(model, poles=list(poles), params=params, summer=False)
+
+
+def make_design(config: LoopConfig) -> Design:
+    """The state feedback for ``config``: K placed on its model's linearisation at its poles."""
+    return _design(config.design_model or config.model, config.params, tuple(config.poles))
+
+
+def make_plant(config: LoopConfig):
+    """The plant of ``config``: an object with ``rhs(x, T)`` (x shape (..., 4), T [N m])."""
+    if config.model == "thesis":
+        return thesis_linear_model(config.params)
+    return DerivedPlant(config.params)
+
+
+def _coulomb_options(config: LoopConfig) -> dict:
+    h = config.dt_s if config.dt_s is not None else auto_step([config])
+    tf = config.deadzone_fraction * config.params.Tf
+    band = max(1e-3, velocity_band_for_step(h, config.params, torque_max=max(tf, 0.05), static=max(tf, 1e-12)))
+    return {"velocity_band": band, "settle_time": max(0.01, 4 * h)}
+
+
+def make_friction(config: LoopConfig):
+    """The friction model of ``config`` (:func:`pendulab.cosim.plant.motor.friction_model`).
+
+    For ``"coulomb"`` the stick band is widened to what the fixed step needs
+    (:func:`pendulab.cosim.plant.motor.velocity_band_for_step`) and the settle time is at least 4 steps.
+    """
+    asym = config.asymmetric_deadzone
+    if config.friction == "coulomb":
+        return friction_model("coulomb", config.deadzone_fraction, config.params, asymmetric=asym,
+                              **_coulomb_options(config))
+    return friction_model(config.friction, config.deadzone_fraction, config.params, asymmetric=asym)
+
+
+_CHAINS: dict = {}
+
+
+def make_chain(config: LoopConfig):
+    """The :class:`pendulab.cosim.loop.measured.MeasuredChain` of ``config.characteristics`` (cached per source)."""
+    from pendulab.cosim.loop.measured import MeasuredChain
+
+    src = config.characteristics
+    if isinstance(src, (str, Path)):
+        p = Path(src)
+        try:
+            key = ("path", str(p.resolve()), p.stat().st_mtime_ns)
+        except OSError as exc:
+            raise OSError(f"characteristics: cannot read {src}: {exc.strerror or exc}") from None
+    else:
+        key = ("obj", id(src))
+    chain = _CHAINS.get(key)
+    if chain is None or (key[0] == "obj" and chain[0] is not src):
+        _CHAINS[key] = (src, MeasuredChain.load(src))
+        if len(_CHAINS) > 32:
+            _CHAINS.pop(next(iter(_CHAINS)))
+    return _CHAINS[key][1]
+
+
+def sensor_voltages(config: LoopConfig, x, t, rng=None, noise=None) -> dict:
+    """What the sensors put out at state ``x`` and time ``t`` [s].
+
+    Parameters
+    ----------
+    config : LoopConfig
+    x : array_like, shape (..., 4)
+        State [alpha, alpha_dot, beta, beta_dot] [rad, rad/s].
+    t : float
+        Time [s], for the reference.
+    rng : numpy.random.Generator, optional
+        Draws the noise: three standard normals (alpha pot, tachometer, beta) per call when any
+        ``noise_std`` is non-zero, in that order, as :class:`SensorNoise` draws its samples.
+    noise : 3 floats, optional
+        The noise itself (alpha pot V, tachometer V, beta deg), e.g. a :class:`SensorNoise` mean;
+        overrides ``rng``.
+
+    Returns
+    -------
+    dict
+        ``alpha_v``: K_p (1 + e_p) alpha - K_p alpha_ref(t) + noise [V] (the reference enters as
+        an offset voltage on the alpha pot signal, Figure 3-2); ``tach_v``: K_t (1 + e_t)
+        alpha_dot + noise [V]; ``beta_deg``: beta (1 + e_b) in degrees + noise, the bridge's input.
+    """
+    x = np.asarray(x, dtype=float)
+    p = config.params
+    n = np.zeros(3)
+    if noise is not None:
+        n = np.asarray(noise, dtype=float).reshape(3)
+    elif rng is not None and any(config.noise_std):
+        n = np.asarray(config.noise_std) * rng.standard_normal(3)
+    ref = 0.0 if config.alpha_ref is None else float(config.alpha_ref(t))
+    return {
+        "alpha_v": p.Kp * (1 + config.pot_gain_error) * x[..., 0] - p.Kp * ref + n[0],
+        "tach_v": p.Kt * (1 + config.tach_gain_error) * x[..., 1] + n[1],
+        "beta_deg": np.degrees((1 + config.beta_pot_gain_error) * x[..., 2]) + n[2],
+    }
+
+
+def servo_torque(config: LoopConfig, v_servo):
+    """Motor torque demanded [N m] for servo-amplifier input ``v_servo`` [V]: K_a K_m v (Table 4.1)."""
+    return config.params.Ka * config.params.Km * np.asarray(v_servo, dtype=float)
+
+
+def fall_check(x) -> str | None:
+    """``"diverged"`` (non-finite or absurd state), ``"theta"`` (|alpha + beta| > 90 deg) or None."""
+    x = np.asarray(x, dtype=float)
+    if not np.all(np.isfinite(x)) or np.any(np.abs(x[..., [0, 2]]) > DIVERGED_ANGLE_RAD) or \
+            np.any(np.abs(x[..., [1, 3]]) > DIVERGED_RATE_RAD_S):
+        return "diverged"
+    if np.any(np.abs(x[..., 0] + x[..., 2]) > HALF_PI):
+        return "theta"
+    return None
+
+
+def rk4_step(f, x, T, h):
+    """One classical RK4 step of x_dot = f(x, T) with the torque ``T`` held over the step [s]."""
+    x = np.asarray(x, dtype=float)
+    k1 = f(x, T)
+    k2 = f(x + 0.5 * h * k1, T)
+    k3 = f(x + 0.5 * h * k2, T)
+    k4 = f(x + h * k3, T)
+    return x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def _linear_AB(config: LoopConfig):
+    if config.model == "thesis":
+        m = thesis_linear_model(config.params)
+    else:
+        m = make_design(config)
+    return np.asarray(m.A), np.asarray(m.B)
+
+
+def auto_step(configs: Sequence[LoopConfig]) -> float:
+    """The default step [s] for a set of runs (module docstring): the smallest over them.
+
+    ``rk4``, ``ideal``: rho h <= 0.5, rho the largest |eigenvalue| of the plant's linearisation
+    open and closed loop. ``rk4``, ``measured`` adds the eigenvalues of the six-state linearised
+    chain and plant (:meth:`pendulab.cosim.loop.measured.MeasuredChain.closed_loop_matrix`), all integrated by
+    the same RK4: each must have |lambda| h <= 0.5, except a well-damped one (damping ratio
+    >= 0.7), which needs only |lambda| h <= 2. The differentiator closed through the plant has
+    such modes near -333 and -163 rad/s, in which the plant's velocities take part (so they
+    cannot be split off and integrated exactly with the filter alone); RK4's left half-disc of
+    radius 2 lies inside its stability region, with a factor per step of at most 1/3 on the
+    negative real axis, so they decay within a few steps while the loop's slow modes are
+    resolved (5 ms for the thesis's rig).
+
+    ``etd2`` integrates every mode of the linearised loop exactly, so only the loop's slow
+    motion, which the nonlinear remainder follows, sets the step: the largest of 20, 10, 5, 2,
+    1 ms ... with rho h <= 0.2, rho the largest |pole| K is placed at and the largest
+    |eigenvalue| of the open-loop plant in the right half-plane (which the loop follows while
+    the torque sits in the dead zone). For the thesis's rig and poles that is 20 ms.
+
+    With sensor noise, either scheme steps at most ``NOISE_SAMPLE_S`` (1 ms), so that each of the
+    noise's samples is held over whole steps: the dead zone sees the noise as it comes (it dithers
+    it). A longer step sees the noise's mean over the step, and the limit cycle changes: in the
+    benchmark's case with noise, 8 % at 5 ms and 16 % at 20 ms.
+    """
+    steps = []
+    for c in configs:
+        d = make_design(c)
+        A, B = np.asarray(d.A), np.asarray(d.B)
+        noisy = any(c.noise_std)
+        if c.scheme == "etd2":
+            lam = np.linalg.eigvals(A)
+            rho = max([abs(complex(p)) for p in c.poles] + [abs(v) for v in lam if v.real >= 0])
+            h = next((h for h in _ETD_STEPS if rho * h <= _ETD_RHO_H), _ETD_STEPS[-1])
+            steps.append(min(h, NOISE_SAMPLE_S) if noisy else h)
+            continue
+        rho = max(float(np.max(np.abs(np.linalg.eigvals(A)))),
+                  float(np.max(np.abs(np.linalg.eigvals(A - np.outer(B, d.K))))))
+        limits = [(rho, 0.5)]
+        if c.fidelity == "measured":
+            M = make_chain(c).closed_loop_matrix(A, B, d.kz_sys, c.params, c.beta_dot_as_wired)
+            for lam in np.linalg.eigvals(M):
+                mag = float(abs(lam))
+                damped = mag > 0 and -lam.real >= _DAMPED * mag
+                limits.append((mag, _DAMPED_LIMIT if damped else 0.5))
+        h = next((h for h in _STEPS if all(r * h <= lim for r, lim in limits)), _STEPS[-1])
+        steps.append(min(h, NOISE_SAMPLE_S) if noisy else h)
+    return min(steps)
+
+

@@ -1,0 +1,259 @@
+"""ngspice in lock step with a Python plant: the analog chain as a deck, the pendulum in Python.
+
+How the two advance together (the facts, measured on Debian's ngspice 39, are in
+``analysis/ngspice.py`` and ``tests/test_lockstep.py``):
+
+* The sensor voltages enter the deck through bare ``external`` sources (``dc 0 external``
+  crashes ngspice 39). ngspice asks for their values at every Newton iteration of every trial
+  time point, the operating point included, and sometimes for a time earlier than one it already
+  asked for (a rejected step redone): :meth:`LockStep.vsrc` returns the held values and has no
+  side effects.
+* GetSyncData (registered by ``pendulab.analysis.ngspice``; PySpice leaves it NULL) shortens each step so
+  that ngspice lands exactly on the next exchange time ``t_k = k * dt``.
+* At an accepted time point (SendData) that is an exchange time, the host reads the circuit's
+  outputs, applies them, advances its plant to ``t_{k+1}`` and sets the inputs held for the next
+  interval: a zero-order hold, one exchange step from sensing to actuation. Rejected steps are
+  never seen by SendData, so the plant advances only on accepted points.
+* An exception raised in a callback is stored, the run is stopped, and it is raised afterwards.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["LockStep", "LockStepTrace", "run_lockstep", "run_spice"]
+
+
+@dataclass
+class LockStepTrace:
+    """What a lock-step run did: exchange times and outputs, and counts of the callbacks."""
+
+    t: np.ndarray
+    outputs: np.ndarray          # (exchanges, len(output names))
+    output_names: tuple
+    vsrc_calls: int
+    accepted_points: int
+    exchanges: int
+    rejected_by_host: int
+    stopped_early: bool
+    log: list = field(default_factory=list)
+
+
+class LockStep:
+    """The host object ngspice calls back (see :meth:`pendulab.analysis.ngspice.NgspiceSession.attach`).
+
+    Parameters
+    ----------
+    inputs : dict
+        Source name (lower case) -> initial value held [V].
+    outputs : sequence of str
+        Vectors read at each exchange (lower case, as ngspice names them: ``out``, ``xrl.coil``).
+    step : callable ``(k, t, outputs) -> dict | None``
+        Called at each accepted exchange time ``t = k*dt`` with the outputs there; returns the
+        source values to hold until the next exchange, or None to stop the run.
+    dt : float
+        Exchange step [s].
+    reject : callable ``(t) -> bool``, optional
+        Test hook: reject (make ngspice redo) the step that would be accepted at ``t``.
+    """
+
+    def __init__(self, inputs, outputs, step, dt, reject=None):
+        self.held = {k.lower(): float(v) for k, v in inputs.items()}
+        self.output_names = tuple(o.lower() for o in outputs)
+        self.wanted = ("time",) + self.output_names
+        self.step = step
+        self.dt = float(dt)
+        self.reject = reject
+        self.k_next = 1
+        self.t_next = self.dt
+        self.tol = 1e-9 * self.dt
+        self.vsrc_calls = 0
+        self.accepted_points = 0
+        self.rejected_by_host = 0
+        self._rejected = set()
+        self.stopped = False
+        self.times = []
+        self.values = []
+
+    # -- callbacks (ngspice's thread; no exceptions escape: pendulab.analysis.ngspice stores them) --------
+    def vsrc(self, name, t):
+        self.vsrc_calls += 1
+        return self.held[name]
+
+    def sync(self, t, delta, old_delta, redostep, location):
+        # each exchange point may be rejected once (a host that always rejects would never finish)
+        reject = (location == 1 and not redostep and self.reject is not None
+                  and abs(t - self.t_next) <= self.tol and self.k_next not in self._rejected
+                  and self.reject(t))
+        # t is the time the next step starts from; after our own rejection ngspice goes back by old_delta
+        start = t - old_delta if reject else t
+        remaining = self.t_next - start
+        if remaining > self.tol and delta[0] > remaining:
+            delta[0] = remaining
+        if reject:
+            self._rejected.add(self.k_next)
+            self.rejected_by_host += 1
+            delta[0] = min(delta[0], old_delta / 2)
+            return 1
+        return 0
+
+    def accepted(self, values):
+        self.accepted_points += 1
+        t = values[0]
+        if t < self.t_next - self.tol or self.stopped:
+            if t == 0.0 and not self.times:  # the operating point / first point
+                self.times.append(0.0)
+                self.values.append(values[1:])
+            return
+        self.times.append(t)
+        self.values.append(values[1:])
+        new = self.step(self.k_next, self.k_next * self.dt, dict(zip(self.output_names, values[1:])))
+        self.k_next += 1
+        self.t_next = self.k_next * self.dt
+        if new is None:
+            self.stopped = True
+            raise _Stop()
+        for k, v in new.items():
+            self.held[k] = float(v)
+
+
+class _Stop(Exception):
+    """Raised inside a callback to stop the run on purpose (a fall is a result, not an error)."""
+
+
+def run_lockstep(deck: str, inputs, outputs, step, dt: float, t_end: float, reject=None,
+                 session=None) -> LockStepTrace:
+    """Run ``deck`` (with ``external`` sources named in ``inputs``) in lock step with ``step``.
+
+    Must run in the process that owns ngspice (``pendulab.analysis.runner.Runner.call`` runs it in the
+    worker). The deck's ``.tran`` should have a maximum step no larger than ``dt``.
+    """
+    from pendulab.analysis.ngspice import SimulationError, session as get_session
+
+    if not (dt > 0 and t_end > 0 and math.isfinite(dt) and math.isfinite(t_end)):
+        raise ValueError(f"dt and t_end must be positive seconds, got {dt!r}, {t_end!r}")
+    s = session or get_session()
+    host = LockStep(inputs, outputs, step, dt, reject)
+    s.attach(host)
+    log = []
+    try:
+        log += s.load(deck)
+        try:
+            log += s.command("run")
+        finally:
+            log += s.lines
+        err = s.host_error
+        if err is not None and not isinstance(err, _Stop):
+            raise err
+        if not isinstance(err, _Stop):
+            from pendulab.analysis.ngspice import classify
+
+            _, conv, errors = classify(log)
+            if conv or errors:
+                raise SimulationError("ngspice aborted the lock-step run: " + "; ".join((conv + errors)[:3]))
+        if len(host.times) < 2:
+            raise SimulationError("the lock-step run reached no exchange time; ngspice said: "
+                                  + " | ".join(log[-5:]))
+    finally:
+        s.attach(None)
+        if not s.poisoned:
+            s.reset()
+    return LockStepTrace(np.array(host.times), np.array(host.values), host.output_names,
+                         host.vsrc_calls, host.accepted_points, host.k_next - 1,
+                         host.rejected_by_host, host.stopped, log)
+
+
+def _pull_in_ma(chain) -> float:
+    """The coil current [mA] above which the range limit's relay grounds the servo input."""
+    return chain.range_limit.relay.pull_in_a * 1e3
+
+
+def spice_chain(config):
+    """The connected analog chain for ``config``: the summer sized for its design's K_sys."""
+    from pendulab.circuits.chain import Chain
+
+    from pendulab.cosim.loop.blocks import make_design
+
+    design = make_design(config)
+    dt = exchange_step(config)
+    return Chain.default(gains=tuple(-design.kz_sys), designs=config.circuits, use_deadzone=config.compensator,
+                         max_step_s=dt, test_stop_s=config.t_end_s)
+
+
+def exchange_step(config) -> float:
+    """The lock-step exchange period [s]: ``config.dt_s``, or 1 ms."""
+    return config.dt_s if config.dt_s is not None else 1e-3
+
+
+def run_spice(config):
+    """The ``spice`` fidelity of the closed loop: the analog chain in ngspice, the plant in Python.
+
+    Runs in the ngspice worker process (``pendulab.analysis.runner``), so that a crash or a poisoned
+    library never takes the caller down; returns a ``pendulab.cosim.loop.CosimResult``. A run that
+    ngspice aborts raises ``SimulationError`` quoting ngspice.
+    """
+    from pendulab.analysis.runner import default_runner
+
+    return default_runner().call(run_spice_here, config, timeout_s=max(120.0, 30 * config.t_end_s))
+
+
+def run_spice_here(config, reject=None, trace: list | None = None):
+    """:func:`run_spice` in this process (which must own ngspice). ``reject``: test hook."""
+    from pendulab.cosim.loop.blocks import (fall_check, make_friction, make_plant, rk4_step, sensor_voltages,
+                                            servo_torque)
+    from pendulab.cosim.loop.noise import SensorNoise
+    from pendulab.cosim.loop.results import CosimResult
+
+    chain = spice_chain(config)
+    deck = chain.netlist(external=True)
+    plant = make_plant(config)
+    friction = make_friction(config)
+    dt = exchange_step(config)
+    n = int(round(config.t_end_s / dt))
+    # the loop's noise process: the mean over each exchange period (at 1 ms, one sample each)
+    noise = SensorNoise([config.seed], [config.noise_std], dt) if any(config.noise_std) else None
+    pull_in = _pull_in_ma(chain)
+
+    def rhs(x, T):
+        return plant.rhs(x, friction.net_torque(T, x, plant))
+
+    def sources(x, t):
+        s = sensor_voltages(config, x, t, noise=None if noise is None else next(noise))
+        return {"valpha": float(s["alpha_v"]), "vtach": float(s["tach_v"]), "vbeta": float(s["beta_deg"])}
+
+    ts, xs, torques, nets, servos = [0.0], [np.array(config.x0, float)], [], [], []
+    state = {"x": np.array(config.x0, float), "fell": None}
+
+    def step(k, t, out):
+        x = state["x"]
+        v = out["out"]
+        T = float(servo_torque(config, v))
+        Tn = float(friction.net_torque(T, x, plant))
+        torques.append(T)
+        nets.append(Tn)
+        servos.append(v)
+        if out["xrl.xrelay.ctl"] > pull_in:
+            state["fell"] = "range_limit"
+            return None
+        x = rk4_step(rhs, x, T, dt)
+        state["x"] = x
+        ts.append(t + dt)
+        xs.append(x)
+        if trace is not None:
+            trace.append((k, t))
+        reason = fall_check(x)
+        if reason or k >= n:
+            state["fell"] = reason
+            return None
+        return sources(x, t + dt)
+
+    run_lockstep(deck, sources(state["x"], 0.0), ["out", "xrl.xrelay.ctl"], step, dt,
+                 config.t_end_s + 2 * dt, reject=reject)
+    m = len(torques)
+    t = np.array(ts[:m])
+    x = np.array(xs[:m])
+    fell = state["fell"]
+    return CosimResult.from_arrays(config, t, x, np.array(torques), np.array(nets), np.array(servos),
+                                   fell is not None, fell, dt)

@@ -1,0 +1,256 @@
+"""The closed loop's configuration: one run, validated when built (:class:`LoopConfig`), and the
+square-wave reference of Figure 3-2 (:class:`SquareWave`)."""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from pendulab.cosim.controller.design import validate_poles
+from pendulab.cosim.plant.motor import FRICTION_KINDS
+from pendulab.cosim.plant.params import THESIS_RIG, RigParams
+from pendulab.cosim.plant.thesis_model import THESIS_POLES
+
+
+
+FIDELITIES = ("ideal", "measured", "spice")
+INTEGRATORS = ("auto", "etd2", "rk4")
+LOOP_MODELS = ("thesis", "derived")
+COSIM_SCHEMA_VERSION = 1
+DIVERGED_ANGLE_RAD = 10.0
+DIVERGED_RATE_RAD_S = 1e3
+NOISE_SAMPLE_S = 1e-3   # the sensor noise's sample-and-hold period (SensorNoise)
+HALF_PI = 0.5 * math.pi
+
+
+def _finite(name, value, unit, *, positive=False, nonnegative=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a finite number in {unit}, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v) or (positive and v <= 0) or (nonnegative and v < 0):
+        kind = "positive " if positive else "non-negative " if nonnegative else ""
+        raise ValueError(f"{name} must be a {kind}finite number in {unit}, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class SquareWave:
+    """The reference alpha_ref of Figure 3-2/3-4: a square wave subtracted from alpha.
+
+    ``+amplitude_rad`` for the first half of each period, ``-amplitude_rad`` for the second.
+
+    Parameters
+    ----------
+    amplitude_rad : float
+        Amplitude [rad] (``thesis_init.m``'s ``step = 0.0022``).
+    period_s : float
+        Period [s]. The thesis does not give it (Figure 3-4 is a picture); 20 s is a guess that
+        leaves each step time to settle.
+    """
+
+    amplitude_rad: float
+    period_s: float = 20.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "amplitude_rad", _finite("amplitude_rad", self.amplitude_rad, "rad"))
+        object.__setattr__(self, "period_s", _finite("period_s", self.period_s, "s", positive=True))
+
+    def __call__(self, t):
+        """alpha_ref(t) [rad] (t [s], float or array)."""
+        t = np.asarray(t, dtype=float)
+        return np.where(np.mod(t, self.period_s) < 0.5 * self.period_s, self.amplitude_rad, -self.amplitude_rad)
+
+
+FIGURE_3_4_REFERENCE = SquareWave(0.0022, 20.0)
+"""The reference of Figure 3-4: ``thesis_init.m``'s step magnitude 0.0022 rad (period a guess)."""
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """One closed-loop run, validated when built (ValueError naming the field).
+
+    Parameters
+    ----------
+    fidelity : {"ideal", "measured", "spice"}
+        How the controller is modelled (see the module docstring).
+    model : {"thesis", "derived"}
+        The plant: eq. (2.66) linear, or the derived nonlinear one. K is designed on it.
+    friction : {"deadzone", "coulomb", "none"}
+        Motor friction model (:func:`pendulab.cosim.plant.motor.friction_model`).
+    deadzone_fraction : float
+        Friction level as a fraction of T_f = 0.0306 N m (Table 4.1); 0.01 and 0.1 are
+        Figure 6-2 (a) and (b).
+    x0 : 4 floats
+        Initial state (alpha [rad], alpha_dot [rad/s], beta [rad], beta_dot [rad/s]);
+        Figure 6-1's alpha = 0.02 rad by default.
+    t_end_s : float
+        Run length [s].
+    dt_s : float or None
+        Fixed integration step [s]; None picks one (module docstring).
+    alpha_ref : SquareWave or None
+        Square-wave reference subtracted from alpha (Figure 3-2); None for none.
+    noise_std : 3 floats
+        Sensor noise standard deviations: alpha pot [V], tachometer [V], beta [deg], of samples
+        every 1 ms (:class:`SensorNoise`).
+    seed : int
+        Seed of the noise generator (``numpy.random.default_rng``).
+    pot_gain_error, tach_gain_error, beta_pot_gain_error : float
+        Fractional gain errors of the alpha pot, the tachometer and the beta pot (0.05 = +5 %).
+    params : RigParams
+        The rig.
+    poles : 4 complex
+        Closed-loop poles K is placed at [1/s]; the thesis's by default.
+    compensator : bool
+        Include the dead-zone compensator of Appendix A.5 (measured: its measured map; ideal:
+        its ideal map, +0.12 V / -0.08 V preload).
+    characteristics : path, dict or None
+        The analyze JSON for ``measured`` (None: measure now in ngspice, once per process).
+    beta_dot_as_wired : bool
+        ``measured``: feed the differentiator's inverted output to the summer without the
+        inverter ``pendulab.circuits.chain.Chain`` puts on input 4 (see :mod:`pendulab.cosim.loop.measured`); False
+        (default) is the chain as built.
+    design_model : {"thesis", "derived"} or None
+        The model K is placed on; None (default) the plant's own ``model``. ``"thesis"`` with
+        ``model="derived"`` is the thesis's K on the derived plant (unstable: 0.114 +/- 1.81j).
+    circuits : mapping or None
+        ``spice``: circuit name -> design for the chain's blocks (a rig configuration's
+        ``circuit_designs()``); None, the thesis's. The summer is always sized for K_sys.
+    asymmetric_deadzone : bool
+        Friction thresholds of Appendix A.5 (+0.12 V / -0.08 V at the servo input times K_a K_m:
+        0.0394 / 0.0263 N m) scaled by ``deadzone_fraction``, instead of +/- T_f times it.
+    integrator : {"auto", "etd2", "rk4"}
+        ``ideal``/``measured``: the fixed-step scheme (module docstring, Integration). "auto"
+        (default) is "etd2", or "rk4" with Coulomb friction, which "etd2" does not take.
+        ``spice`` advances the plant by RK4 between ngspice's points ("etd2" is refused).
+    """
+
+    fidelity: str = "ideal"
+    model: str = "thesis"
+    friction: str = "deadzone"
+    deadzone_fraction: float = 0.01
+    x0: tuple = (0.02, 0.0, 0.0, 0.0)
+    t_end_s: float = 10.0
+    dt_s: float | None = None
+    alpha_ref: SquareWave | None = None
+    noise_std: tuple = (0.0, 0.0, 0.0)
+    seed: int = 0
+    pot_gain_error: float = 0.0
+    tach_gain_error: float = 0.0
+    beta_pot_gain_error: float = 0.0
+    params: RigParams = THESIS_RIG
+    poles: tuple = THESIS_POLES
+    compensator: bool = False
+    characteristics: Any = None
+    beta_dot_as_wired: bool = False
+    design_model: str | None = None
+    circuits: Any = None
+    asymmetric_deadzone: bool = False
+    integrator: str = "auto"
+
+    def __post_init__(self):
+        for name, choices in (("fidelity", FIDELITIES), ("model", LOOP_MODELS), ("friction", FRICTION_KINDS),
+                              ("integrator", INTEGRATORS)):
+            v = getattr(self, name)
+            if v not in choices:
+                raise ValueError(f"{name} must be one of {', '.join(choices)}, got {v!r}")
+        if self.integrator == "etd2" and self.friction == "coulomb":
+            raise ValueError("integrator 'etd2' does not take friction 'coulomb' (its stick phase is not one of the "
+                             "linearised loop's regimes); use 'rk4' or 'auto'")
+        if self.integrator == "etd2" and self.fidelity == "spice":
+            raise ValueError("integrator 'etd2' is for the ideal and measured fidelities; spice advances the plant "
+                             "by RK4 between ngspice's points (use 'auto' or 'rk4')")
+        fr = _finite("deadzone_fraction", self.deadzone_fraction, "(fraction of T_f)", nonnegative=True)
+        object.__setattr__(self, "deadzone_fraction", fr)
+        try:
+            x0 = tuple(float(v) for v in self.x0)
+        except (TypeError, ValueError):
+            raise ValueError(f"x0 must be 4 numbers (alpha rad, alpha_dot rad/s, beta rad, beta_dot rad/s), "
+                             f"got {self.x0!r}") from None
+        if len(x0) != 4 or not all(math.isfinite(v) for v in x0):
+            raise ValueError(f"x0 must be 4 finite numbers (alpha rad, alpha_dot rad/s, beta rad, beta_dot rad/s), "
+                             f"got {self.x0!r}")
+        object.__setattr__(self, "x0", x0)
+        object.__setattr__(self, "t_end_s", _finite("t_end_s", self.t_end_s, "s", positive=True))
+        if self.dt_s is not None:
+            dt = _finite("dt_s", self.dt_s, "s", positive=True)
+            if dt > self.t_end_s:
+                raise ValueError(f"dt_s must not exceed t_end_s ({self.t_end_s} s), got {dt}")
+            object.__setattr__(self, "dt_s", dt)
+        if self.design_model is not None and self.design_model not in LOOP_MODELS:
+            raise ValueError(f"design_model must be one of {', '.join(LOOP_MODELS)} or None, got {self.design_model!r}")
+        if self.alpha_ref is not None and not isinstance(self.alpha_ref, SquareWave):
+            raise ValueError(f"alpha_ref must be a SquareWave or None, got {self.alpha_ref!r}")
+        try:
+            ns = tuple(float(v) for v in self.noise_std)
+        except (TypeError, ValueError):
+            raise ValueError(f"noise_std must be 3 numbers (alpha pot V, tachometer V, beta deg), "
+                             f"got {self.noise_std!r}") from None
+        if len(ns) != 3 or not all(math.isfinite(v) and v >= 0 for v in ns):
+            raise ValueError(f"noise_std must be 3 non-negative finite numbers (alpha pot V, tachometer V, "
+                             f"beta deg), got {self.noise_std!r}")
+        object.__setattr__(self, "noise_std", ns)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
+        object.__setattr__(self, "seed", int(self.seed))
+        for name in ("pot_gain_error", "tach_gain_error", "beta_pot_gain_error"):
+            v = _finite(name, getattr(self, name), "(fraction)")
+            if v <= -1:
+                raise ValueError(f"{name} must be a fraction above -1 (0.05 = +5 %), got {v}")
+            object.__setattr__(self, name, v)
+        if not isinstance(self.params, RigParams):
+            raise ValueError(f"params must be a RigParams, got {self.params!r}")
+        p = validate_poles(self.poles)
+        object.__setattr__(self, "poles", tuple(complex(z) for z in p))
+        for name in ("compensator", "beta_dot_as_wired", "asymmetric_deadzone"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        if self.circuits is not None and not (isinstance(self.circuits, Mapping) and all(
+                hasattr(d, "subckt") for d in self.circuits.values())):
+            raise ValueError(f"circuits must map circuit names to designs (pendulab.circuits.catalog), got {self.circuits!r}")
+        ch = self.characteristics
+        if ch is not None and not isinstance(ch, (str, Path, Mapping)):
+            raise ValueError(f"characteristics must be a path, a dict of the analyze JSON or None, got {ch!r}")
+
+    def replace(self, **changes) -> "LoopConfig":
+        """A copy with fields changed (validated); unknown names rejected, listing the known."""
+        known = {f.name for f in dataclasses.fields(self)}
+        unknown = sorted(set(changes) - known)
+        if unknown:
+            raise ValueError(f"unknown LoopConfig field(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        """JSON-ready form (the characteristics as their path, or ``"dict"``/``null``)."""
+        ch = self.characteristics
+        return {
+            "fidelity": self.fidelity, "model": self.model, "friction": self.friction,
+            "deadzone_fraction": self.deadzone_fraction, "x0": list(self.x0), "t_end_s": self.t_end_s,
+            "dt_s": self.dt_s,
+            "alpha_ref": None if self.alpha_ref is None else
+            {"amplitude_rad": self.alpha_ref.amplitude_rad, "period_s": self.alpha_ref.period_s},
+            "noise_std": list(self.noise_std), "seed": self.seed,
+            "pot_gain_error": self.pot_gain_error, "tach_gain_error": self.tach_gain_error,
+            "beta_pot_gain_error": self.beta_pot_gain_error,
+            "params": dataclasses.asdict(self.params),
+            "poles": [[z.real, z.imag] for z in self.poles],
+            "compensator": self.compensator,
+            "characteristics": None if ch is None else (str(ch) if isinstance(ch, (str, Path)) else "dict"),
+            "beta_dot_as_wired": self.beta_dot_as_wired,
+            "design_model": self.design_model,
+            "circuits": None if self.circuits is None else {k: d.parts() for k, d in self.circuits.items()},
+            "asymmetric_deadzone": self.asymmetric_deadzone,
+            "integrator": self.integrator,
+        }
+
+    @property
+    def scheme(self) -> str:
+        """The integrator ``"auto"`` resolves to: "etd2", or "rk4" with Coulomb friction or ``spice``."""
+        if self.integrator != "auto":
+            return self.integrator
+        return "rk4" if self.friction == "coulomb" or self.fidelity == "spice" else "etd2"
+
+

@@ -1,0 +1,75 @@
+"""Sensor noise as one process whatever the step (:class:`SensorNoise`)."""
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+
+from pendulab.cosim.loop.loopconfig import NOISE_SAMPLE_S
+
+class SensorNoise:
+    """Seeded sensor noise as one process, whatever the step: per variant, an independent Gaussian
+    sample per sensor (alpha pot [V], tachometer [V], beta [deg]) every ``NOISE_SAMPLE_S``
+    (1 ms, the lock-step exchange period), held over it; white to about 1/(2 * 1 ms) = 500 Hz.
+
+    ``next()`` gives the mean of the process over the next step of ``h`` (its exact average, so
+    a 20 ms step sees the mean of 20 samples and a 0.1 ms step one sample held for 10 steps):
+    ``(na, nt, nb)``, floats for one variant or arrays (n,). The samples come from
+    ``numpy.random.default_rng(seed)``, three standard normals per sample, in the order that
+    :func:`sensor_voltages` draws them, so a 1 ms step sees exactly its sequence.
+    """
+
+    def __init__(self, seeds, std, h: float, chunk_steps: int = 256):
+        self.gens = [np.random.default_rng(s) for s in seeds]
+        self.std = np.asarray(std, dtype=float).reshape(len(self.gens), 3)
+        self.h = float(h)
+        self.scalar = len(self.gens) == 1
+        self.chunk = max(1, int(chunk_steps))
+        self.step = 0                      # first step not yet handed out
+        self.first_slot = 0                # slot of self.buf[:, 0]
+        self.buf = np.zeros((len(self.gens), 0, 3))
+        self.rows: list = []
+
+    def _slot(self, t):
+        return np.floor(np.asarray(t) / NOISE_SAMPLE_S + 1e-9).astype(int)
+
+    def _fill(self):
+        tau = NOISE_SAMPLE_S
+        edges = (self.step + np.arange(self.chunk + 1)) * self.h
+        first, last = int(self._slot(edges[0])), int(self._slot(edges[-1]))
+        keep = self.buf[:, max(0, first - self.first_slot):]
+        have = self.first_slot + self.buf.shape[1]
+        fresh = np.stack([g.standard_normal((last + 1 - have, 3)) for g in self.gens]) if last >= have else \
+            np.zeros((len(self.gens), 0, 3))
+        self.buf = np.concatenate([keep, fresh], axis=1)
+        self.first_slot = first
+        draws = self.buf * self.std[:, None, :]                       # (n, slots, 3)
+        C = np.concatenate([np.zeros((len(self.gens), 1, 3)), np.cumsum(draws, axis=1) * tau], axis=1)
+        j = self._slot(edges) - first                                  # slot of each edge
+        frac = np.maximum(edges - (first + j) * tau, 0.0)
+        integral = C[:, j, :] + frac[None, :, None] * draws[:, j, :]    # (n, chunk + 1, 3)
+        means = np.diff(integral, axis=1) / self.h                     # (n, chunk, 3)
+        self.step += self.chunk
+        if self.scalar:
+            self.rows = [tuple(r) for r in means[0].tolist()]
+        else:
+            self.rows = [(means[:, k, 0], means[:, k, 1], means[:, k, 2]) for k in range(self.chunk)]
+        self.rows.reverse()
+
+    def __iter__(self):
+        return self
+
+    def __next__(self):
+        if not self.rows:
+            self._fill()
+        return self.rows.pop()
+
+
+def _noise_source(P):
+    """Per-step noise (na, nt, nb): zeros, or the means of :class:`SensorNoise` per step."""
+    if not P["noise"]:
+        return itertools.repeat((0.0, 0.0, 0.0))
+    return SensorNoise(P["seeds"], P["noise_std"], P["h"])
+
+

@@ -1,0 +1,255 @@
+"""Results of the closed loop: one run (:class:`CosimResult`) and a batch (:class:`BatchResult`)."""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+from pendulab.cosim.loop.loopconfig import COSIM_SCHEMA_VERSION, LoopConfig
+
+def _second_half(t):
+    return t >= 0.5 * t[-1] if t.size else np.zeros(0, bool)
+
+
+def _summary(t, x, torque, fell, fell_reason, dt, config) -> dict:
+    alpha = np.degrees(x[:, 0])
+    theta = np.degrees(x[:, 0] + x[:, 2])
+    half = _second_half(t)
+    a_amp = float(np.max(np.abs(alpha[half]))) if half.any() else float("nan")
+    th_amp = float(np.max(np.abs(theta[half]))) if half.any() else float("nan")
+    peak = float(np.max(np.abs(torque))) if torque.size else 0.0
+    ref = 0.0 if config.alpha_ref is None else abs(config.alpha_ref.amplitude_rad)
+    size = max(abs(alpha[0]), abs(theta[0]), math.degrees(ref)) if alpha.size else 0.0
+    band = float(max(0.02 * size, 0.01))
+    outside = np.nonzero((np.abs(alpha) > band) | (np.abs(theta) > band))[0]
+    settling = None
+    if not fell:
+        if outside.size == 0:
+            settling = 0.0
+        elif outside[-1] + 1 < t.size and t[outside[-1] + 1] <= 0.9 * t[-1]:
+            settling = float(t[outside[-1] + 1])
+    freq = None
+    a2 = x[half, 0]
+    if a2.size > 2:
+        up = np.nonzero((a2[:-1] < 0) & (a2[1:] >= 0))[0]
+        if up.size >= 2 and settling is None:
+            th = t[half]
+            tc = th[up] - a2[up] * (th[up + 1] - th[up]) / (a2[up + 1] - a2[up])
+            freq = float((up.size - 1) / (tc[-1] - tc[0]))
+    return {
+        "alpha_amplitude_deg": a_amp,
+        "theta_amplitude_deg": th_amp,
+        "beta_amplitude_deg": float(np.max(np.abs(np.degrees(x[half, 2])))) if half.any() else float("nan"),
+        "peak_torque_nm": peak,
+        "fell": bool(fell),
+        "fell_reason": fell_reason,
+        "fall_time_s": float(t[-1]) if fell else None,
+        "settling_time_s": settling,
+        "settling_band_deg": band,
+        "alpha_frequency_hz": freq,
+        "t_end_s": float(t[-1]) if t.size else 0.0,
+        "dt_s": dt,
+        "integrator": config.scheme,
+    }
+
+
+def _atomic_write_text(path, text: str):
+    from pendulab.analysis.jsonio import atomic_write_bytes
+
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def _jsonable(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {k: _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, np.generic):
+        return _jsonable(v.item())
+    return v
+
+
+CSV_COLUMNS = ("t_s", "alpha_rad", "alpha_dot_rad_s", "beta_rad", "beta_dot_rad_s", "theta_rad",
+               "torque_nm", "torque_net_nm", "servo_v")
+
+
+@dataclass(frozen=True, eq=False)
+class CosimResult:
+    """One closed-loop run.
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Sample times [s] (every integration step; the run ends at a fall).
+    x : numpy.ndarray, shape (N, 4)
+        State [alpha, alpha_dot, beta, beta_dot] [rad, rad/s].
+    torque_nm : numpy.ndarray, shape (N,)
+        Motor torque demanded (before friction) [N m].
+    torque_net_nm : numpy.ndarray, shape (N,)
+        Torque on the base after friction [N m].
+    servo_v : numpy.ndarray, shape (N,)
+        Servo-amplifier input [V] (``ideal``: the equivalent u / (K_a K_m)).
+    fell : bool
+    fell_reason : {"theta", "range_limit", "diverged", None}
+    config : LoopConfig
+    dt_s : float
+        The step used [s].
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    torque_nm: np.ndarray
+    torque_net_nm: np.ndarray
+    servo_v: np.ndarray
+    fell: bool
+    fell_reason: str | None
+    config: LoopConfig
+    dt_s: float = float("nan")
+    schema_version: int = field(default=COSIM_SCHEMA_VERSION, init=False)
+
+    @classmethod
+    def from_arrays(cls, config, t, x, torque_nm, torque_net_nm, servo_v, fell, fell_reason, dt_s=None):
+        """Build from arrays (as the lock-step loop does), checking shapes and the fall fields."""
+        if not isinstance(config, LoopConfig):
+            raise ValueError(f"config must be a LoopConfig, got {config!r}")
+        t = np.asarray(t, dtype=float).reshape(-1)
+        x = np.asarray(x, dtype=float)
+        if x.shape != (t.size, 4):
+            raise ValueError(f"x must have shape ({t.size}, 4) to match t, got {x.shape}")
+        arrs = []
+        for name, v in (("torque_nm", torque_nm), ("torque_net_nm", torque_net_nm), ("servo_v", servo_v)):
+            a = np.asarray(v, dtype=float).reshape(-1)
+            if a.shape != t.shape:
+                raise ValueError(f"{name} must have {t.size} samples to match t, got {a.size}")
+            arrs.append(a)
+        if fell_reason not in (None, "theta", "range_limit", "diverged"):
+            raise ValueError(f"fell_reason must be 'theta', 'range_limit', 'diverged' or None, got {fell_reason!r}")
+        if bool(fell) != (fell_reason is not None):
+            raise ValueError(f"fell ({fell!r}) and fell_reason ({fell_reason!r}) disagree")
+        if dt_s is None:
+            dt_s = float(np.median(np.diff(t))) if t.size > 1 else float("nan")
+        for a in (t, x, *arrs):
+            a.setflags(write=False)
+        return cls(t, x, arrs[0], arrs[1], arrs[2], bool(fell), fell_reason, config, float(dt_s))
+
+    @property
+    def theta(self) -> np.ndarray:
+        """Pendulum angle from vertical, alpha + beta [rad]."""
+        return self.x[:, 0] + self.x[:, 2]
+
+    def summary(self) -> dict:
+        """Figures of the run.
+
+        Keys: ``alpha_amplitude_deg`` and ``theta_amplitude_deg`` (largest |value| over the
+        second half of the run), ``beta_amplitude_deg``, ``peak_torque_nm`` (largest |torque
+        demanded|), ``fell``, ``fell_reason``, ``fall_time_s``, ``settling_time_s``,
+        ``settling_band_deg``, ``alpha_frequency_hz`` (from alpha's upward zero crossings over
+        the second half; None with fewer than two), ``t_end_s``, ``dt_s``.
+
+        Settling: the band is 2 % of the disturbance (the largest of |alpha0|, |theta0| and the
+        reference's amplitude), at least 0.01 deg, on both |alpha| and |theta| (degrees), about
+        zero; ``settling_time_s`` is the time after which both stay in
+        it to the end, or None when the run fell or last left the band in its final 10 %
+        (a sustained oscillation never settles).
+        """
+        return _summary(self.t, self.x, self.torque_nm, self.fell, self.fell_reason, self.dt_s, self.config)
+
+    def to_dict(self, series: bool = False) -> dict:
+        """JSON-ready: schema version, summary, config (and the time series with ``series``)."""
+        d = {"schema_version": self.schema_version, **self.summary(), "config": self.config.to_dict()}
+        if series:
+            d["series"] = {"t_s": self.t.tolist(), "x": self.x.tolist(), "torque_nm": self.torque_nm.tolist(),
+                           "torque_net_nm": self.torque_net_nm.tolist(), "servo_v": self.servo_v.tolist()}
+        return _jsonable(d)
+
+    def to_json(self, path=None, series: bool = False) -> str:
+        """The JSON text; written atomically to ``path`` if given."""
+        text = json.dumps(self.to_dict(series), indent=2) + "\n"
+        if path is not None:
+            _atomic_write_text(path, text)
+        return text
+
+    def to_csv(self, path=None) -> str:
+        """The time series as CSV (:data:`CSV_COLUMNS`), written atomically to ``path`` if given."""
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(CSV_COLUMNS)
+        cols = np.column_stack([self.t, self.x, self.theta, self.torque_nm, self.torque_net_nm, self.servo_v])
+        for row in cols:
+            w.writerow([f"{v:.9g}" for v in row])
+        text = buf.getvalue()
+        if path is not None:
+            _atomic_write_text(path, text)
+        return text
+
+    def plot(self, **kwargs):
+        """Figure 6-1 style plot; see :func:`pendulab.plots.cosim.plot_cosim`."""
+        from pendulab.plots.cosim import plot_cosim
+
+        return plot_cosim(self, **kwargs)
+
+    def animate(self, path, **kwargs):
+        """Animation on the arcing base; see :func:`pendulab.plots.cosim.animate_cosim`."""
+        from pendulab.plots.cosim import animate_cosim
+
+        return animate_cosim(self, path, **kwargs)
+
+
+@dataclass(frozen=True, eq=False)
+class BatchResult:
+    """Many runs integrated together (variants on a leading axis).
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (N,)
+    x : numpy.ndarray, shape (n, N, 4)
+        States; a fallen variant is frozen at its fall (samples after ``end_index`` repeat it).
+    torque_nm, torque_net_nm, servo_v : numpy.ndarray, shape (n, N)
+    end_index : numpy.ndarray of int, shape (n,)
+        Index of each variant's last sample.
+    fell_reason : list of (str or None)
+    configs : tuple of LoopConfig
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    torque_nm: np.ndarray
+    torque_net_nm: np.ndarray
+    servo_v: np.ndarray
+    end_index: np.ndarray
+    fell_reason: list
+    configs: tuple
+    dt_s: float
+
+    def __len__(self):
+        return len(self.configs)
+
+    @property
+    def fell(self) -> np.ndarray:
+        return np.array([r is not None for r in self.fell_reason])
+
+    def result(self, i: int) -> CosimResult:
+        """Variant ``i`` as a :class:`CosimResult`, ending at its fall."""
+        e = int(self.end_index[i]) + 1
+        return CosimResult.from_arrays(self.configs[i], self.t[:e], self.x[i, :e], self.torque_nm[i, :e],
+                                       self.torque_net_nm[i, :e], self.servo_v[i, :e],
+                                       self.fell_reason[i] is not None, self.fell_reason[i], self.dt_s)
+
+    def results(self) -> list[CosimResult]:
+        return [self.result(i) for i in range(len(self))]
+
+    def summaries(self) -> list[dict]:
+        return [self.result(i).summary() for i in range(len(self))]
+
+    def amplitudes_deg(self) -> np.ndarray:
+        """alpha amplitude [deg] per variant (largest |alpha| over the second half of its run)."""
+        return np.array([s["alpha_amplitude_deg"] for s in self.summaries()])
+
+

@@ -1,0 +1,168 @@
+"""The Monte Carlo's entry point, its tolerance option and its terminal progress bar."""
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from typing import Sequence
+
+import numpy as np
+
+from pendulab.cosim.config import THESIS_CONFIG, RigConfig, Tolerances
+
+from pendulab.cosim.studies.montecarlo.sampling import SampleSpec, corner_specs, sample_specs, trim_designs, varying_parts
+from pendulab.cosim.studies.montecarlo.samples import ProgressFn, _run_dask, _run_threads
+from pendulab.cosim.studies.montecarlo.gains import CosimSpec, _fallback_amplitudes
+from pendulab.cosim.studies.montecarlo.result import MonteCarloResult
+
+# -- the entry point ---------------------------------------------------------------------------------
+
+def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: int = 0,
+                   tolerances: Tolerances | None = None, workers: int = 1, dask: str | None = None,
+                   runners: Sequence | None = None, corners: bool = True, cosim: bool = True,
+                   progress: ProgressFn | None = None, timeout_s: float = 60.0,
+                   recycle_after: int = 50, trim: bool = False) -> MonteCarloResult:
+    """Run the Monte-Carlo tolerance analysis of the configuration's circuits.
+
+    Parameters
+    ----------
+    config : RigConfig
+        The rig, its circuits and (unless ``tolerances`` is given) its tolerances.
+    samples : int
+        Number of random samples (>= 1).
+    seed : int
+        Seed (>= 0); the same seed gives the same numbers for any ``workers``.
+    tolerances : Tolerances, optional
+        Overrides ``config.tolerances``.
+    workers : int
+        Threads, each owning an :class:`pendulab.analysis.runner.Runner` (its ngspice in a subprocess,
+        recycled after ``recycle_after`` runs, replaced when it dies).
+    dask : str, optional
+        Address of a dask.distributed scheduler (``tcp://host:8786``): run the samples there
+        instead (each dask worker thread keeps its own Runner).
+    runners : sequence of Runner, optional
+        Run on these (one thread each, left open) instead of starting ``workers`` new ones.
+    corners : bool
+        Also run the worst-case corners.
+    cosim : bool
+        Also simulate the closed loop for the alpha-amplitude distribution.
+    progress : callable, optional
+        ``progress(done, total, failed)`` after each sample (in the calling thread).
+    timeout_s : float
+        Time limit of one ngspice run [s].
+    recycle_after : int
+        ngspice runs before a worker is replaced.
+    trim : bool
+        Trim each sample as on the bench before measuring it (:func:`trim_designs`: the bridge
+        zeroed with R8, the summer's gain pots reset to the nominal gains).
+
+    Returns
+    -------
+    MonteCarloResult
+
+    Raises
+    ------
+    ValueError
+        A bad argument, or a dask scheduler that cannot be reached.
+    KeyboardInterrupt
+        Passed on after the runs in progress are stopped; nothing has been written.
+    """
+    if not isinstance(config, RigConfig):
+        raise ValueError(f"config must be a RigConfig, got {config!r}")
+    for name, v, lo in (("samples", samples, 1), ("seed", seed, 0), ("workers", workers, 1)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+            raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+    tolerances = config.tolerances if tolerances is None else tolerances
+    if not isinstance(tolerances, Tolerances):
+        raise ValueError(f"tolerances must be a Tolerances, got {tolerances!r}")
+    nominal_designs = config.circuit_designs()
+    parts = tuple(varying_parts(nominal_designs))
+    specs = [SampleSpec(0, "nominal", "nominal", nominal_designs, {})]
+    randoms = sample_specs(nominal_designs, tolerances, int(samples), int(seed))
+    specs += randoms
+    if corners:
+        specs += corner_specs(nominal_designs, tolerances)
+    if trim:
+        specs = [s if s.designs is None or s.kind == "nominal" else
+                 dataclasses.replace(s, designs=trim_designs(s.designs, nominal_designs)) for s in specs]
+    cosim_spec, method = None, ""
+    if cosim:
+        try:
+            cosim_spec = CosimSpec.for_config(config)
+        except ImportError:  # ADAPTER: no pendulab.cosim.loop in this tree (see _fallback_amplitudes)
+            cosim_spec = None
+        else:
+            method = cosim_spec.describe()
+            specs = [dataclasses.replace(s, cosim=cosim_spec) for s in specs]
+    if dask is not None:
+        outs = _run_dask(specs, dask, timeout_s, recycle_after, progress)
+    else:
+        outs = _run_threads(specs, int(workers), runners, timeout_s, recycle_after, progress)
+    if cosim and cosim_spec is None:
+        outs, method = _fallback_amplitudes(outs, config)
+    nominal, rest = outs[0], outs[1:]
+    rand = tuple(rest[:len(randoms)])
+    corn = tuple(rest[len(randoms):])
+    result = MonteCarloResult(config=config, seed=int(seed), n_samples=int(samples), tolerances=tolerances,
+                              parts=parts, nominal=nominal, samples=rand, corners=corn,
+                              K_design=np.asarray(config.design.K, dtype=float), cosim_method=method,
+                              trim=bool(trim))
+    return result
+
+
+# -- CLI helpers -----------------------------------------------------------------------------------
+
+def parse_tolerances(items: Sequence[str], base: Tolerances) -> Tolerances:
+    """``["R=1%", "C=0.05", "pot=10%", "dist=normal"]`` -> Tolerances (others from ``base``).
+
+    Examples
+    --------
+    >>> parse_tolerances(["R=2%", "C=0.1"], Tolerances()).R
+    0.02
+    """
+    values = base.to_dict()
+    for item in items or ():
+        name, sep, text = item.partition("=")
+        name, text = name.strip(), text.strip()
+        if name in ("dist", "distribution"):
+            values["distribution"] = text
+            continue
+        if not sep or name not in ("R", "C", "pot"):
+            raise ValueError(f"--tolerance expects R=1%, C=5%, pot=10% or dist=uniform|normal, got {item!r}")
+        try:
+            v = float(text[:-1]) / 100.0 if text.endswith("%") else float(text)
+        except ValueError:
+            raise ValueError(f"--tolerance {name}: expected a percentage (1%) or a fraction (0.01), "
+                             f"got {text!r}") from None
+        values[name] = v
+    return Tolerances(**values)
+
+
+class TerminalProgress:
+    """A progress bar on stderr, drawn only when stderr is a terminal (silent otherwise).
+
+    Call it as ``progress(done, total, failed)``; :meth:`close` ends the line.
+    """
+
+    def __init__(self, label: str = "montecarlo", stream=None, width: int = 30):
+        self.stream = stream or sys.stderr
+        self.label, self.width = label, width
+        self.enabled = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._t0 = time.monotonic()
+        self._drawn = False
+
+    def __call__(self, done: int, total: int, failed: int = 0):
+        if not self.enabled:
+            return
+        n = int(self.width * done / total) if total else self.width
+        elapsed = time.monotonic() - self._t0
+        eta = elapsed / done * (total - done) if done else 0.0
+        self.stream.write(f"\r{self.label} [{'#' * n}{'.' * (self.width - n)}] {done}/{total}"
+                          f"  failed {failed}  {elapsed:5.0f} s (eta {eta:4.0f} s) ")
+        self.stream.flush()
+        self._drawn = True
+
+    def close(self):
+        if self.enabled and self._drawn:
+            self.stream.write("\n")
+            self.stream.flush()

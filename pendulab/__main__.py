@@ -1,0 +1,6 @@
+"""``python -m pendulab``: the same command line as ``pendulab``."""
+import sys
+
+from pendulab.cli import main
+
+sys.exit(main())

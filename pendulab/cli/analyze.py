@@ -1,0 +1,110 @@
+"""``pendulab analyze`` and ``pendulab bode``: measured characteristics and Bode plots."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from pendulab.analysis.characteristics import analyze_to_dict
+
+__all__ = ["register", "comparison_table"]
+
+
+def register(sub):
+    p = sub.add_parser("analyze", help="measure each circuit's transfer characteristic in ngspice",
+                       description="Run each circuit's analyses in ngspice, extract its transfer "
+                                   "characteristic and compare it with the thesis.")
+    p.add_argument("circuits", nargs="*", metavar="CIRCUIT",
+                   help="bridge, differentiator, summer, range_limit, deadzone, position_controller "
+                        "(default: all)")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.add_argument("--out", metavar="DIR", help="also write <circuit>.json, analysis.json and plots to DIR")
+    p.add_argument("--config", metavar="FILE", default=None, help="a lab's rig configuration (TOML)")
+    p.set_defaults(func=run_analyze)
+
+    b = sub.add_parser("bode", help="Bode plot of a circuit's simulated response beside its ideal one",
+                       description="Regenerate Figure A-6 (or the Bode plot of any circuit with an AC "
+                                   "analysis) as PNG and SVG.")
+    b.add_argument("circuit", metavar="CIRCUIT", help="differentiator, summer or position_controller")
+    b.add_argument("--out", metavar="FILE", help="output file stem (default out/bode_<circuit>)")
+    b.add_argument("--config", metavar="FILE", default=None, help="a lab's rig configuration (TOML)")
+    b.set_defaults(func=run_bode)
+
+
+def _num(v, unit=""):
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "—"
+    return f"{v:.5g}{(' ' + unit) if unit else ''}"
+
+
+def _pct(v):
+    return "—" if v is None or not math.isfinite(v) else f"{v:+.3f}"
+
+
+def comparison_table(results: dict) -> str:
+    """Target, thesis measurement, toolkit measurement, error % and verdict, one row a figure."""
+    head = f"{'circuit':<20} {'quantity':<24} {'target':>12} {'thesis':>10} {'measured':>12} " \
+           f"{'error %':>9} {'tol':>8}  ok"
+    lines = [head, "-" * len(head)]
+    for name, ch in results.items():
+        for c in ch.comparisons:
+            tol = f"{c.tolerance * 100:g}%" if c.tolerance_kind == "rel" else f"±{c.tolerance:g}"
+            lines.append(f"{name:<20} {c.quantity:<24} {_num(c.target):>12} {_num(c.thesis_measured):>10} "
+                         f"{_num(c.measured):>12} {_pct(c.error_pct):>9} {tol:>8}  "
+                         f"{'yes' if c.ok else 'NO'}   {c.unit}  ({c.source})")
+    return "\n".join(lines)
+
+
+def _designs(args):
+    """The circuits of ``--config`` (None: the thesis's)."""
+    if getattr(args, "config", None) is None:
+        return None
+    from pendulab.cosim.config import read_config
+
+    return read_config(args.config).circuit_designs()
+
+
+def run_analyze(args) -> int:
+    from pendulab.analysis.characteristics import measure_all
+    from pendulab.analysis.jsonio import dumps, write_json
+
+    designs = _designs(args)
+    results = {}
+    for name in (args.circuits or [None]):
+        got = measure_all([name] if name else None, designs=designs)
+        results.update(got)
+    payload = analyze_to_dict(results)
+    if args.out:
+        out = Path(args.out)
+        from pendulab.plots.analysis import plot_characteristic, save_figure
+
+        write_json(out / "analysis.json", payload)
+        for name, ch in results.items():
+            write_json(out / f"{name}.json", ch.to_dict(curves=True))
+            fig = plot_characteristic(ch)
+            save_figure(fig, out / f"{name}_characteristic")
+            import matplotlib.pyplot as plt
+
+            plt.close(fig)
+    if args.json:
+        print(dumps(payload))
+    else:
+        print(comparison_table(results))
+        if args.out:
+            print(f"\nwrote {Path(args.out) / 'analysis.json'} and one JSON file and plot per circuit")
+    return 0
+
+
+def run_bode(args) -> int:
+    from pendulab.analysis.bode import bode
+    from pendulab.plots.analysis import bode_plot, save_figure
+
+    designs = _designs(args)
+    data = bode(args.circuit, designs.get(args.circuit) if designs else None)
+    fig = bode_plot(data)
+    paths = save_figure(fig, Path(args.out) if args.out else Path("out") / f"bode_{args.circuit}")
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    for p in paths:
+        print(f"wrote {p}")
+    return 0

@@ -1,0 +1,210 @@
+"""``pendulab cosim`` and ``pendulab study``: the closed loop and the thesis's Chapter 6 studies.
+
+``pendulab cosim`` runs one loop (:func:`pendulab.cosim.loop.simulate`) and writes ``DIR/cosim.csv``,
+``DIR/cosim.png``/``.svg`` (Figure 6-1 style), ``DIR/cosim.gif`` (the pendulum on its arcing
+base) and ``DIR/cosim.json``, then prints a summary (``--json``: the summary as JSON, keys
+``alpha_amplitude_deg``, ``theta_amplitude_deg``, ``peak_torque_nm``, ``fell``,
+``settling_time_s`` and more). ``--noise A,T,B`` gives the three sensor noise levels (alpha pot
+[V], tachometer [V], beta [deg]); one number applies to all three.
+
+``pendulab study deadzone|damping`` writes ``DIR/study_<name>.csv``, ``.json`` and the figure.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+__all__ = ["register", "run_cosim", "run_study", "config_from_args", "parse_noise"]
+
+
+def _num(name, text, unit, positive=False, nonnegative=False):
+    try:
+        v = float(text)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number in {unit}, got {text!r}") from None
+    if not math.isfinite(v) or (positive and v <= 0) or (nonnegative and v < 0):
+        kind = "positive " if positive else "non-negative " if nonnegative else ""
+        raise ValueError(f"{name} must be a {kind}finite number in {unit}, got {text!r}")
+    return v
+
+
+def parse_noise(text) -> tuple[float, float, float]:
+    """``"0.001"`` -> (0.001,)*3; ``"0.001,0.002,0.05"`` -> alpha pot V, tach V, beta deg."""
+    parts = [p.strip() for p in str(text).split(",")]
+    if len(parts) not in (1, 3):
+        raise ValueError(f"--noise must be one number or three (alpha pot V, tachometer V, beta deg), got {text!r}")
+    vals = [_num("--noise", p, "V, V, deg", nonnegative=True) for p in parts]
+    return tuple(vals * 3) if len(vals) == 1 else tuple(vals)
+
+
+def register(sub) -> None:
+    p = sub.add_parser("cosim", help="closed-loop co-simulation of the analog controller and the pendulum",
+                       description="Run the closed loop (ideal gains, measured circuit characteristics, or "
+                                   "ngspice in lock step) and write CSV, figure, animation and summary.")
+    p.add_argument("--fidelity", choices=("ideal", "measured", "spice"), default="ideal")
+    p.add_argument("--model", choices=("thesis", "derived"), default="thesis", help="plant (default thesis, eq. 2.66)")
+    p.add_argument("--friction", choices=("deadzone", "coulomb", "none"), default=None,
+                   help="motor friction (default: the config's, deadzone for the thesis's rig)")
+    p.add_argument("--deadzone-fraction", default=None, metavar="F",
+                   help="fraction of T_f = 0.0306 N m (default: the config's, 0.01)")
+    p.add_argument("--asymmetric-deadzone", action="store_true",
+                   help="the dead zone at Appendix A.5's thresholds (+0.12 V / -0.08 V at the servo input), "
+                        "scaled by the fraction, instead of +/- T_f (default: the config's)")
+    p.add_argument("--alpha0-deg", default="1.1459", metavar="A", help="initial alpha [deg] (default 0.02 rad)")
+    p.add_argument("--beta0-deg", default="0", metavar="B", help="initial beta [deg]")
+    p.add_argument("--alpha-dot0", default="0", metavar="W", help="initial alpha_dot [rad/s]")
+    p.add_argument("--beta-dot0", default="0", metavar="W", help="initial beta_dot [rad/s]")
+    p.add_argument("--t-end", default="10", metavar="S", help="run length [s]")
+    p.add_argument("--dt", default=None, metavar="S", help="fixed step [s] (default: chosen from the loop's poles)")
+    p.add_argument("--integrator", choices=("auto", "etd2", "rk4"), default="auto",
+                   help="fixed-step scheme of the ideal and measured loops: etd2 (exponential, on the loop "
+                        "linearised in its regime), rk4 (classical); auto (default) is etd2, rk4 with Coulomb "
+                        "friction or spice")
+    p.add_argument("--ref-amplitude-deg", default=None, metavar="D", help="square-wave alpha reference amplitude [deg]")
+    p.add_argument("--ref-period-s", default="20", metavar="S", help="its period [s] (default 20)")
+    p.add_argument("--noise", default="0", metavar="A[,T,B]", help="sensor noise std: alpha pot V, tach V, beta deg")
+    p.add_argument("--seed", default="0", metavar="N", help="noise seed")
+    p.add_argument("--pot-gain-error", default="0", metavar="E", help="alpha pot gain error (fraction)")
+    p.add_argument("--tach-gain-error", default="0", metavar="E", help="tachometer gain error (fraction)")
+    p.add_argument("--compensator", action="store_true", help="include the Appendix A.5 dead-zone compensator")
+    p.add_argument("--calibrate", action="store_true",
+                   help="compute K_sys from the measured bridge and differentiator gains, not the thesis's "
+                        "nominal ones (measured/spice: the nominal gains leave the loop unstable)")
+    p.add_argument("--characteristics", metavar="FILE", help="JSON of 'pendulab analyze --json' (measured)")
+    p.add_argument("--no-animation", action="store_true", help="skip the GIF")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--out", default="out/cosim", metavar="DIR", help="output directory (default out/cosim)")
+    from pendulab.cosim.config import add_config_argument
+
+    add_config_argument(p)
+    p.set_defaults(func=run_cosim)
+
+    s = sub.add_parser("study", help="the thesis's dead-zone and damping studies (Chapter 6)",
+                       description="Sweep the dead zone (Figure 6-2 as a curve) or the hinge damping, with "
+                                   "the describing-function prediction beside the simulated amplitude.")
+    s.add_argument("name", choices=("deadzone", "damping"))
+    s.add_argument("--fidelity", choices=("ideal", "measured"), default="ideal")
+    s.add_argument("--model", choices=("thesis", "derived"), default="thesis")
+    s.add_argument("--t-end", default="30", metavar="S", help="run length [s] (default 30)")
+    s.add_argument("--characteristics", metavar="FILE", help="JSON of 'pendulab analyze --json' (measured)")
+    s.add_argument("--json", action="store_true", help="print the table as JSON")
+    s.add_argument("--out", default="out/study", metavar="DIR", help="output directory (default out/study)")
+    add_config_argument(s)
+    s.set_defaults(func=run_study)
+
+
+def config_from_args(args):
+    """The :class:`pendulab.cosim.loop.LoopConfig` the ``cosim`` arguments describe (ValueError on bad input)."""
+    from pendulab.cosim.loop import LoopConfig, SquareWave
+
+    ref = None
+    if args.ref_amplitude_deg is not None:
+        ref = SquareWave(math.radians(_num("--ref-amplitude-deg", args.ref_amplitude_deg, "deg")),
+                         _num("--ref-period-s", args.ref_period_s, "s", positive=True))
+    seed_text = str(args.seed)
+    if not seed_text.isdigit():
+        raise ValueError(f"--seed must be a non-negative integer, got {args.seed!r}")
+    x0 = (math.radians(_num("--alpha0-deg", args.alpha0_deg, "deg")), _num("--alpha-dot0", args.alpha_dot0, "rad/s"),
+          math.radians(_num("--beta0-deg", args.beta0_deg, "deg")), _num("--beta-dot0", args.beta_dot0, "rad/s"))
+    if args.characteristics is not None and not Path(args.characteristics).is_file():
+        raise ValueError(f"--characteristics: no such file {args.characteristics!r}")
+    from pendulab.cosim.config import load_config
+
+    rig = load_config(args)
+    params = rig.rig
+    if getattr(args, "calibrate", False):
+        from pendulab.cosim.controller.calibrate import calibrated_params
+        from pendulab.cosim.loop.measured import load_characteristics
+
+        params = calibrated_params(params, load_characteristics(args.characteristics))
+    fraction = (rig.deadzone_fraction if args.deadzone_fraction is None else
+                _num("--deadzone-fraction", args.deadzone_fraction, "(fraction of T_f)", nonnegative=True))
+    return LoopConfig(
+        fidelity=args.fidelity, model=args.model, friction=args.friction or rig.friction_model,
+        deadzone_fraction=fraction, params=params, poles=tuple(rig.poles),
+        circuits=rig.circuit_designs() if rig.circuits else None,
+        x0=x0, t_end_s=_num("--t-end", args.t_end, "s", positive=True),
+        dt_s=None if args.dt is None else _num("--dt", args.dt, "s", positive=True),
+        alpha_ref=ref, noise_std=parse_noise(args.noise), seed=int(seed_text),
+        pot_gain_error=_num("--pot-gain-error", args.pot_gain_error, "(fraction)"),
+        tach_gain_error=_num("--tach-gain-error", args.tach_gain_error, "(fraction)"),
+        compensator=bool(args.compensator), characteristics=args.characteristics,
+        integrator=getattr(args, "integrator", "auto"),
+        asymmetric_deadzone=bool(getattr(args, "asymmetric_deadzone", False)) or rig.asymmetric_deadzone,
+    )
+
+
+def _summary_text(s: dict) -> str:
+    def f(v, unit=""):
+        if v is None:
+            return "—"
+        return f"{v:.4g}{(' ' + unit) if unit else ''}" if isinstance(v, float) else str(v)
+
+    fell = f"yes ({s['fell_reason']} at {s['fall_time_s']:.3f} s)" if s["fell"] else "no"
+    return "\n".join([
+        f"alpha amplitude (2nd half)  {f(s['alpha_amplitude_deg'], 'deg')}",
+        f"theta amplitude (2nd half)  {f(s['theta_amplitude_deg'], 'deg')}",
+        f"peak torque demanded        {f(s['peak_torque_nm'], 'N m')}",
+        f"alpha frequency             {f(s['alpha_frequency_hz'], 'Hz')}",
+        f"settling time               {f(s['settling_time_s'], 's')} (band {s['settling_band_deg']:.3g} deg)",
+        f"fell                        {fell}",
+        f"step                        {s['dt_s'] * 1e3:g} ms ({s['integrator']})",
+    ])
+
+
+def run_cosim(args) -> int:
+    from pendulab.plots.cosim import animate_cosim, plot_cosim, save_figure
+    from pendulab.cosim.loop import simulate
+
+    config = config_from_args(args)
+    result = simulate(config)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    result.to_csv(out / "cosim.csv")
+    result.to_json(out / "cosim.json")
+    save_figure(plot_cosim(result), out / "cosim")
+    files = [str(out / n) for n in ("cosim.csv", "cosim.json", "cosim.png", "cosim.svg")]
+    if not args.no_animation:
+        animate_cosim(result, out / "cosim.gif")
+        files.append(str(out / "cosim.gif"))
+    summary = result.summary()
+    if args.json:
+        payload = {"schema_version": result.schema_version, **summary, "files": files}
+        json.dump(payload, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        c = config
+        print(f"cosim: {c.fidelity} loop, {c.model} plant, {c.friction} friction at "
+              f"{100 * c.deadzone_fraction:g} % of T_f, {c.t_end_s:g} s")
+        print(_summary_text(summary))
+        print("wrote " + ", ".join(files))
+    return 0
+
+
+def run_study(args) -> int:
+    from pendulab.plots.cosim import plot_study, save_figure
+    from pendulab.cosim.loop import LoopConfig
+    from pendulab.cosim.studies.sweeps import STUDIES
+
+    if args.characteristics is not None and not Path(args.characteristics).is_file():
+        raise ValueError(f"--characteristics: no such file {args.characteristics!r}")
+    from pendulab.cosim.config import load_config
+
+    rig = load_config(args)
+    base = LoopConfig(fidelity=args.fidelity, model=args.model, characteristics=args.characteristics,
+                      params=rig.rig, poles=tuple(rig.poles))
+    study = STUDIES[args.name](base=base, t_end_s=_num("--t-end", args.t_end, "s", positive=True))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    study.to_csv(out / f"study_{args.name}.csv")
+    study.to_json(out / f"study_{args.name}.json")
+    save_figure(plot_study(study), out / f"study_{args.name}")
+    if args.json:
+        json.dump(study.to_dict(), sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        print(study.text())
+        print(f"wrote {out / f'study_{args.name}'}.csv/.json/.png/.svg")
+    return 0

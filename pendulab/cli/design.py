@@ -1,0 +1,149 @@
+"""``pendulab design``: the state-feedback design, its system gains and the summer's parts.
+
+Syntax of the values (the handler parses them; a bad one is one line and exit status 2):
+
+* ``--poles=P1,P2,P3,P4`` - four poles [1/s], complex as ``-2+1.5j`` (or ``-2+1.5i``), e.g.
+  ``--poles=-2+1.5j,-2-1.5j,-10,-10`` (write ``=``: the values start with ``-``, which the
+  option parser would otherwise take for an option). Closed under conjugation; repeats allowed.
+* ``--lqr Q R`` - Q as four comma-separated diagonal weights, R a positive number:
+  ``--lqr 100,1,100,1 100``.
+* ``--set NAME=VALUE`` (repeatable) - a rig parameter of :class:`pendulab.cosim.plant.params.RigParams` in SI
+  units, e.g. ``--set b=0 --set m=0.00636``.
+"""
+from __future__ import annotations
+
+import json
+import sys
+
+from pendulab.circuits.validation import check_positive
+
+from pendulab.cosim.plant.compare import compare_models
+from pendulab.cosim.controller.design import MODELS, design_controller
+from pendulab.cosim.plant.params import THESIS_RIG, RigParams
+
+__all__ = ["register", "run", "parse_poles", "parse_lqr", "parse_overrides"]
+
+
+def parse_poles(text: str) -> list[complex]:
+    """``"-2+1.5j,-2-1.5j,-10,-10"`` -> list of complex; ``i`` accepted for ``j``.
+
+    Examples
+    --------
+    >>> parse_poles("-2+1.5i, -2-1.5i, -10, -10")
+    [(-2+1.5j), (-2-1.5j), (-10+0j), (-10+0j)]
+    """
+    out = []
+    for tok in text.split(","):
+        t = tok.strip().replace(" ", "")
+        t = t[:-1] + "j" if t.endswith("i") else t
+        try:
+            out.append(complex(t))
+        except ValueError:
+            raise ValueError(
+                f"--poles: {tok.strip()!r} is not a number; expected comma-separated poles such as "
+                f"--poles=-2+1.5j,-2-1.5j,-10,-10"
+            ) from None
+    return out
+
+
+def parse_lqr(q_text: str, r_text: str) -> tuple[list[float], float]:
+    """``("100,1,100,1", "100")`` -> (diagonal Q, R)."""
+    try:
+        q = [float(v) for v in q_text.split(",")]
+    except ValueError:
+        raise ValueError(
+            f"--lqr: Q must be 4 comma-separated numbers (the diagonal), such as 100,1,100,1; got {q_text!r}"
+        ) from None
+    if len(q) != 4:
+        raise ValueError(f"--lqr: Q must be 4 comma-separated diagonal weights, got {len(q)}: {q_text!r}")
+    if any(v < 0 or v != v for v in q):
+        raise ValueError(f"--lqr: Q's diagonal weights must be non-negative, got {q_text!r}")
+    try:
+        r = float(r_text)
+    except ValueError:
+        raise ValueError(f"--lqr: R must be a positive number, got {r_text!r}") from None
+    return q, r
+
+
+def parse_overrides(items, base: RigParams = THESIS_RIG) -> RigParams:
+    """``["b=0", "m=0.00636"]`` -> the rig with those fields replaced (validated)."""
+    values = {}
+    for item in items or ():
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise ValueError(f"--set expects NAME=VALUE (e.g. --set b=0), got {item!r}")
+        try:
+            values[name] = float(value)
+        except ValueError:
+            raise ValueError(f"--set {name}: expected a number in {RigParams.field_unit(name)}, got {value!r}") from None
+    return base.with_overrides(**values)
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "design",
+        help="state-feedback design: A, B, K, K_sys, closed-loop poles, summer parts",
+        description=(
+            "Place the closed-loop poles (Ackermann, Appendix B.2) or design by LQR on the thesis's "
+            "linear model (eq. 2.66) or the derived one, convert K to the summer gains K_sys "
+            "(Appendix B.3) and size the summing amplifier."
+        ),
+    )
+    p.add_argument("--model", choices=MODELS, default=None,
+                   help="plant model (default: the config's [design] model, thesis for the thesis's rig)")
+    p.add_argument(
+        "--poles",
+        metavar="P1,P2,P3,P4",
+        help="desired poles, e.g. --poles=-2+1.5j,-2-1.5j,-10,-10 (the default; write '=')",
+    )
+    p.add_argument("--lqr", nargs=2, metavar=("Q", "R"), help="LQR instead: Q diagonal as 4 numbers a,b,c,d and R")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a rig parameter (SI units)")
+    p.add_argument("--rf", metavar="OHMS", help="summer feedback resistor [ohm] (default 100e3)")
+    p.add_argument("--series", metavar="E96", help="resistor series for the summer (default E96)")
+    p.add_argument("--compare", action="store_true", help="also compare the thesis's model with the derived one")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    from pendulab.cosim.config import add_config_argument
+
+    add_config_argument(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from pendulab.cosim.config import load_config
+
+    config = load_config(args)
+    params = parse_overrides(args.set, config.rig)
+    if args.poles is not None:
+        poles = parse_poles(args.poles)
+    else:  # the config's poles, unless LQR designs without any
+        poles = None if args.lqr is not None else list(config.poles)
+    model = args.model or config.design_model
+    lqr_weights = parse_lqr(*args.lqr) if args.lqr is not None else None
+    summer = {}
+    if args.rf is not None:
+        try:
+            rf = float(args.rf)
+        except ValueError:
+            raise ValueError(f"--rf must be a positive resistance in ohms, got {args.rf!r}") from None
+        summer["rf"] = check_positive("--rf", rf, "ohms")
+    if args.series is not None:
+        summer["series"] = args.series
+    if summer.get("series") is not None:
+        from pendulab.circuits.eseries import check_series
+
+        check_series("--series", summer["series"], "resistor")
+    design = design_controller(model, poles=poles, lqr_weights=lqr_weights, params=params, summer=summer)
+    comparison = compare_models(params, list(config.poles) if poles is None else poles) if args.compare else None
+    if args.json:
+        out = design.to_dict()
+        if comparison is not None:
+            out["comparison"] = comparison.to_dict()
+        json.dump(out, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        print(design.text())
+        if comparison is not None:
+            print()
+            print(comparison.text())
+    return 0

@@ -1,0 +1,118 @@
+"""The ``pendulab`` command line: a thin dispatcher over the library.
+
+Each command module exposes ``register(subparsers)``, which adds its sub-command(s) with
+``set_defaults(func=handler)``; a handler takes the parsed ``args`` and returns an exit status.
+User errors (``ValueError``, ``OSError``) become one line on stderr and exit status 2;
+a simulator failure (``RuntimeError`` from the runner) one line and exit status 1.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+
+__all__ = ["main", "COMMAND_MODULES"]
+
+# Order is the order of ``pendulab --help``.
+COMMAND_MODULES = (
+    "pendulab.cli.netlists",
+    "pendulab.cli.analyze",
+    "pendulab.cli.size",
+    "pendulab.cli.design",
+    "pendulab.cli.cosim",
+    "pendulab.cli.montecarlo",
+    "pendulab.cli.report",
+)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse's own: usage + message, exit 2
+        self.print_usage(sys.stderr)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _common() -> argparse.ArgumentParser:
+    """The options every command takes, before or after its name (``pendulab -v cosim`` and
+    ``pendulab cosim -v`` alike). After the name they default to SUPPRESS, so that a sub-command
+    given none keeps what was given before it."""
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--verbose", "-v", action="store_true", default=argparse.SUPPRESS,
+                        help="show ngspice's console output")
+    common.add_argument("--quiet", "-q", action="store_true", default=argparse.SUPPRESS,
+                        help="no progress output")
+    return common
+
+
+class _Subcommands:
+    """``add_parser`` with the common options added to every sub-command (and to theirs)."""
+
+    def __init__(self, action, common):
+        self._action, self._common = action, common
+
+    def add_parser(self, name, **kwargs):
+        kwargs["parents"] = [*kwargs.get("parents", ()), self._common]
+        parser = self._action.add_parser(name, **kwargs)
+        add_subparsers = parser.add_subparsers
+
+        def wrapped(**kw):
+            return _Subcommands(add_subparsers(**kw), self._common)
+
+        parser.add_subparsers = wrapped
+        return parser
+
+    def __getattr__(self, name):
+        return getattr(self._action, name)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from pendulab import __version__
+
+    parser = _Parser(prog="pendulab", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"pendulab {__version__}")
+    parser.add_argument("--verbose", "-v", action="store_true", help="show ngspice's console output")
+    parser.add_argument("--quiet", "-q", action="store_true", help="no progress output")
+    common = _common()
+    sub = _Subcommands(parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser), common)
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name == name:  # a command not written yet
+                continue
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help(sys.stderr)
+        return 2
+    if args.verbose:
+        from pendulab.analysis.runner import set_verbose
+
+        set_verbose(True)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("pendulab: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # output piped into `head` and closed: not an error of ours
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
+        return 0
+    except (ValueError, OSError) as exc:
+        print(f"pendulab: error: {exc}", file=sys.stderr)
+        return 2
+    except RuntimeError as exc:
+        print(f"pendulab: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

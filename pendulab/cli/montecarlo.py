@@ -1,0 +1,84 @@
+"""``pendulab config show`` and ``pendulab montecarlo``: the rig configuration and the tolerance analysis.
+
+``--tolerance`` takes ``R=1%``, ``C=5%``, ``pot=10%`` (or fractions, ``R=0.01``) and
+``dist=uniform|normal``; what is not given comes from the configuration's ``[tolerances]``.
+"""
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+from pendulab.cosim.config import add_config_argument, load_config
+from pendulab.cosim.studies.montecarlo import TerminalProgress, parse_tolerances, run_montecarlo
+
+__all__ = ["register", "run_config_show", "run_montecarlo_command"]
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("config", help="the rig configuration: 'config show' prints it as TOML",
+                              description="Print the rig configuration (the thesis's, or --config FILE's) "
+                                          "as TOML that reads back to the same configuration.")
+    sub = p.add_subparsers(dest="config_command", metavar="ACTION", parser_class=type(p))
+    show = sub.add_parser("show", help="print the configuration as TOML")
+    add_config_argument(show)
+    show.add_argument("--no-comments", action="store_true", help="leave out the comments")
+    show.set_defaults(func=run_config_show)
+    p.set_defaults(func=run_config_show)  # bare "pendulab config": the thesis's, as "config show"
+
+    m = subparsers.add_parser(
+        "montecarlo",
+        help="component tolerances -> ngspice -> realised gains, closed-loop poles, stability yield",
+        description="Draw every circuit's parts within their tolerances, measure each sample in ngspice, and "
+                    "report the realised loop gains, the closed-loop poles on the thesis's and the derived "
+                    "model, the stability yield and the alpha amplitude with the dead zone, beside the "
+                    "worst-case corners.")
+    m.add_argument("--samples", type=int, default=100, metavar="N", help="random samples (default 100)")
+    m.add_argument("--seed", type=int, default=0, metavar="S", help="seed (default 0); same seed, same numbers")
+    m.add_argument("--tolerance", nargs="+", action="extend", default=[], metavar="KIND=TOL",
+                   help="e.g. --tolerance R=1%% C=5%% pot=10%% dist=normal (default: the config's [tolerances])")
+    m.add_argument("--workers", type=int, default=min(4, os.cpu_count() or 1), metavar="W",
+                   help="ngspice worker threads (default: up to 4, one per core)")
+    m.add_argument("--dask", metavar="ADDRESS", help="run on an existing dask.distributed scheduler instead")
+    m.add_argument("--no-corners", action="store_true", help="skip the worst-case corners")
+    m.add_argument("--trim", action="store_true",
+                   help="trim each sample as on the bench: zero the bridge with R8, reset the summer's gain pots")
+    m.add_argument("--json", action="store_true", help="print the result as JSON")
+    m.add_argument("--out", metavar="DIR", help="write montecarlo.json, yield.csv and histograms to DIR")
+    add_config_argument(m)
+    m.set_defaults(func=run_montecarlo_command)
+
+
+def run_config_show(args) -> int:
+    config = load_config(args)
+    sys.stdout.write(config.to_toml(comments=not getattr(args, "no_comments", False)))
+    return 0
+
+
+def run_montecarlo_command(args) -> int:
+    config = load_config(args)
+    tolerances = parse_tolerances(args.tolerance, config.tolerances)
+    if args.samples < 1:
+        raise ValueError(f"--samples must be at least 1, got {args.samples}")
+    if args.seed < 0:
+        raise ValueError(f"--seed must be a non-negative integer, got {args.seed}")
+    if args.workers < 1:
+        raise ValueError(f"--workers must be at least 1, got {args.workers}")
+    progress = TerminalProgress("montecarlo")
+    try:
+        result = run_montecarlo(config, samples=args.samples, seed=args.seed, tolerances=tolerances,
+                                workers=args.workers, dask=args.dask, corners=not args.no_corners,
+                                progress=progress, trim=args.trim)
+    finally:
+        progress.close()
+    if args.out:
+        result.write(Path(args.out))
+    if args.json:
+        from pendulab.analysis.jsonio import dumps
+
+        sys.stdout.write(dumps(result.to_dict()) + "\n")
+    else:
+        print(result.text())
+        if args.out:
+            print(f"\nwrote {Path(args.out) / 'montecarlo.json'}, yield.csv, histograms.png, characteristics.png")
+    return 0

@@ -1,0 +1,100 @@
+"""Figures from result objects. Plot functions take a result and return the figure; nothing
+opens a window (the Agg backend), and saving writes PNG and SVG atomically."""
+from __future__ import annotations
+
+import io
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from pendulab.analysis.jsonio import atomic_write_bytes  # noqa: E402
+
+__all__ = ["bode_plot", "plot_characteristic", "save_figure"]
+
+
+def save_figure(fig, path, formats=("png", "svg")) -> list[Path]:
+    """Save ``fig`` as ``path`` with each suffix in ``formats`` (written then renamed)."""
+    path = Path(path)
+    stem = path.with_suffix("") if path.suffix.lower() in (".png", ".svg") else path
+    out = []
+    for fmt in formats:
+        buf = io.BytesIO()
+        fig.savefig(buf, format=fmt, dpi=120, bbox_inches="tight")
+        target = stem.with_suffix(f".{fmt}")
+        atomic_write_bytes(target, buf.getvalue())
+        out.append(target)
+    return out
+
+
+def bode_plot(data, fig=None):
+    """Figure A-6 style: magnitude and phase against frequency in Hz (rad/s on a second axis)."""
+    fig = fig or plt.figure(figsize=(7.5, 6.5))
+    ax_m, ax_p = fig.subplots(2, 1, sharex=True)
+    f = data.freq_hz
+    ax_m.semilogx(f, data.mag_db, "b-", lw=1.8, label="ngspice")
+    ax_m.semilogx(f, data.ideal_mag_db, "k--", lw=1.2, label=data.ideal_label)
+    ax_p.semilogx(f, data.phase_deg, "b-", lw=1.8, label="ngspice")
+    ax_p.semilogx(f, data.ideal_phase_deg, "k--", lw=1.2, label=data.ideal_label)
+    for k, w in enumerate(data.breaks_rad_s):
+        fb = w / (2 * math.pi)
+        for ax in (ax_m, ax_p):
+            ax.axvline(fb, color="r", ls=":", lw=1)
+        ax_m.annotate(f"{fb:.1f} Hz\n({w:.4g} rad/s)", (fb, ax_m.get_ylim()[0]), xytext=(3, 5 + 24 * k),
+                      textcoords="offset points", fontsize=8, color="r")
+    ax_m.set_ylabel("Magnitude (dB)")
+    ax_p.set_ylabel("Phase (degrees)")
+    ax_p.set_xlabel("Frequency (Hz)")
+    ax_m.set_title(f"{data.circuit}: frequency response")
+    ax_m.legend(loc="best", fontsize=8)
+    ax_m.grid(True, which="both", alpha=0.3)
+    ax_p.grid(True, which="both", alpha=0.3)
+    top = ax_m.secondary_xaxis("top", functions=(lambda x: 2 * np.pi * x, lambda w: w / (2 * np.pi)))
+    top.set_xlabel("Frequency (rad/s)")
+    fig.tight_layout()
+    return fig
+
+
+_LABELS = {"beta_deg": "Pot angle beta (deg)", "v_in_v": "V_in (V)", "v_out_v": "V_out (V)",
+           "alpha_deg": "Motor angle alpha (deg)", "enabled": "Servo input enabled"}
+
+
+def plot_characteristic(ch, fig=None):
+    """The static map of a measured characteristic (transfer curve), with its key figures."""
+    fig = fig or plt.figure(figsize=(6.5, 4.5))
+    ax = fig.subplots()
+    t = ch.table
+    if ch.circuit == "range_limit":
+        c = ch.curves
+        ax.plot(c["alpha_deg"], c["v_out_v"], "b-", lw=1.2)
+        for k in ("trip_pos_deg", "release_pos_deg", "trip_neg_deg", "release_neg_deg"):
+            ax.axvline(ch.figures[k], color="r" if "trip" in k else "g", ls=":", lw=1)
+        ax.set_xlabel(_LABELS["alpha_deg"])
+        ax.set_ylabel("Servo amplifier input (V)")
+        ax.set_title("range limit: relay trips (red) and releases (green)")
+    elif ch.circuit == "differentiator":
+        c = ch.curves
+        ax.plot(c["t_s"], c["v_out_v"], "b-", label="V_out")
+        ax.plot(c["t_s"], c["v_in_v"], "k--", label="V_in (ramp)")
+        ax.set_xlabel("Time (s)")
+        ax.set_ylabel("Voltage (V)")
+        ax.set_title(f"differentiator: ramp response, K_d = {ch.figures['kd_s']:.4g} s")
+        ax.legend()
+    elif t and len(t.get("x", [])) > 2:
+        ax.plot(t["x"], t["y"], "b-", lw=1.5)
+        ax.set_xlabel(_LABELS.get(t["x_name"], t["x_name"]))
+        ax.set_ylabel(_LABELS.get(t["y_name"], t["y_name"]))
+        ax.set_title(f"{ch.circuit}: measured transfer characteristic")
+    else:
+        keys = [k for k, v in ch.figures.items() if isinstance(v, (int, float))]
+        ax.axis("off")
+        ax.text(0.02, 0.98, "\n".join(f"{k} = {ch.figures[k]:.5g}" for k in keys), va="top",
+                family="monospace", transform=ax.transAxes)
+        ax.set_title(f"{ch.circuit}: measured figures")
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    return fig

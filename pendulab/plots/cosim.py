@@ -1,0 +1,181 @@
+"""Figures and the animation of closed-loop runs and studies (Agg; nothing opens a window).
+
+* :func:`plot_cosim` - Figures 3-4 and 6-1 as ``plot_penddemo.m`` (Appendix B.6) draws them:
+  alpha (dotted) and beta (solid) above, theta below, degrees against seconds;
+* :func:`animate_cosim` - the pendulum on its arcing base, the geometry of ``pendan.m``
+  (Appendix B.5) with the rig's real R and L, as a GIF;
+* :func:`plot_study` - a study's simulated and describing-function amplitudes.
+"""
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+__all__ = ["plot_cosim", "animate_cosim", "plot_study", "save_figure"]
+
+
+def save_figure(fig, path, formats=("png", "svg")):
+    """Save ``fig`` as PNG and SVG beside ``path``'s stem, atomically (:func:`pendulab.plots.analysis.save_figure`)."""
+    from pendulab.plots.analysis import save_figure as _save
+
+    return _save(fig, path, formats)
+
+
+def plot_cosim(result, fig=None) -> Figure:
+    """alpha and beta above, theta below [deg] against time [s] (Figure 6-1, plot_penddemo.m).
+
+    Parameters
+    ----------
+    result : pendulab.cosim.loop.CosimResult
+    fig : matplotlib.figure.Figure, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Axes 0: lines ``Alpha`` and ``Beta``; axes 1: ``Theta``.
+    """
+    fig = fig or Figure(figsize=(7.0, 5.5))
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    t = result.t
+    deg = 180.0 / math.pi
+    ax1.plot(t, result.x[:, 0] * deg, "b:", label="Alpha")  # plot_penddemo.m: 'b:' alpha, 'b-' beta
+    ax1.plot(t, result.x[:, 2] * deg, "b-", label="Beta")
+    ax1.set_ylabel("Angle (degrees)")
+    c = result.config
+    title = (f"Response of the Pendulum ({c.fidelity}, {c.model} model, {c.friction} "
+             f"{100 * c.deadzone_fraction:g} % of T_f)")
+    ax1.set_title(title, fontsize=10)
+    ax1.legend(loc="upper right")
+    ax1.grid(True, alpha=0.3)
+    ax2.plot(t, (result.x[:, 0] + result.x[:, 2]) * deg, "b-", label="Theta")
+    ax2.set_xlabel("Time (sec)")
+    ax2.set_ylabel("Angle (degrees)")
+    ax2.legend(loc="upper right")
+    ax2.grid(True, alpha=0.3)
+    if result.fell:
+        ax2.annotate(f"fell ({result.fell_reason}) at {t[-1]:.2f} s", xy=(t[-1], ax2.get_ylim()[1]),
+                     xytext=(-5, -12), textcoords="offset points", ha="right", color="r", fontsize=9)
+    return fig
+
+
+def animate_cosim(result, path, fps: int = 10, max_frames: int = 120, size_in: float = 3.2, dpi: int = 60):
+    """Write a GIF of the pendulum on its arcing base (``pendan.m``, Appendix B.5).
+
+    The pivot P is at (R sin alpha, R cos alpha) from the motor axis Q, the pendulum's centre of
+    mass at P + L (sin theta, cos theta), with the rig's R and L; frames are sampled at ``fps``
+    from the run (at most ``max_frames``, the run's time stretched to fit), written through
+    matplotlib's PillowWriter to a temporary file and renamed.
+
+    Parameters
+    ----------
+    result : pendulab.cosim.loop.CosimResult
+    path : path-like
+        The ``.gif`` to write.
+    fps : int
+        Frames per second of the GIF (and of the run's sampling) [1/s].
+    max_frames : int
+        Cap on the number of frames.
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    if isinstance(fps, bool) or not isinstance(fps, int) or fps <= 0:
+        raise ValueError(f"fps must be a positive integer, got {fps!r}")
+    if isinstance(max_frames, bool) or not isinstance(max_frames, int) or max_frames <= 0:
+        raise ValueError(f"max_frames must be a positive integer, got {max_frames!r}")
+    path = Path(path)
+    p = result.config.params
+    R, L = p.R, 2 * p.L  # draw the rod to twice the centre of mass, as a uniform rod would be
+    t = result.t
+    n = int(min(max_frames, max(2, math.floor(t[-1] * fps) + 1)))
+    tf = np.linspace(t[0], t[-1], n)
+    a = np.interp(tf, t, result.x[:, 0])
+    th = np.interp(tf, t, result.x[:, 0] + result.x[:, 2])
+    fig = Figure(figsize=(size_in, size_in), dpi=dpi)
+    ax = fig.add_subplot(1, 1, 1)
+    span = 1.15 * (R + L)
+    ax.set_xlim(-span, span)
+    ax.set_ylim(-0.45 * span, span)
+    ax.set_aspect("equal")
+    ax.set_xticks([])
+    ax.set_yticks([])
+    arc = np.linspace(-math.pi / 2, math.pi / 2, 60)
+    ax.plot(R * np.sin(arc), R * np.cos(arc), ":", color="0.6", lw=1)
+    ax.plot([0], [0], "ko", ms=4)
+    ax.plot([-0.3 * span, 0.3 * span], [-0.35 * span] * 2, "-", color="0.3", lw=3)  # the bench
+    (arm,) = ax.plot([], [], "-", color="0.35", lw=3)
+    (block,) = ax.plot([], [], "-", color="tab:blue", lw=6, solid_capstyle="butt")
+    (rod,) = ax.plot([], [], "-", color="tab:red", lw=2)
+    (bob,) = ax.plot([], [], "o", color="tab:red", ms=5)
+    label = ax.text(0.03, 0.95, "", transform=ax.transAxes, fontsize=8, va="top")
+    half = 0.18 * R  # half-width of the base block, across the arm
+
+    def draw(k):
+        xp, yp = R * math.sin(a[k]), R * math.cos(a[k])
+        arm.set_data([0, xp], [0, yp])
+        cx, cy = half * math.cos(a[k]), -half * math.sin(a[k])  # pendan.m: PDcosA, PDsinA
+        block.set_data([xp - cx, xp + cx], [yp - cy, yp + cy])
+        xe, ye = xp + L * math.sin(th[k]), yp + L * math.cos(th[k])
+        rod.set_data([xp, xe], [yp, ye])
+        bob.set_data([xp + 0.5 * L * math.sin(th[k])], [yp + 0.5 * L * math.cos(th[k])])
+        label.set_text(f"t = {tf[k]:5.2f} s")
+        return arm, block, rod, bob, label
+
+    anim = FuncAnimation(fig, draw, frames=n, blit=False)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".gif")
+    os.close(fd)
+    try:
+        anim.save(tmp, writer=PillowWriter(fps=fps), dpi=dpi)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def plot_study(study, fig=None) -> Figure:
+    """Simulated (markers) and describing-function (dashed) alpha amplitude against the sweep.
+
+    Lines are labelled ``simulated`` and ``describing function``; the thesis's points (dead
+    zone study) ``thesis (Figure 6-2)``.
+    """
+    fig = fig or Figure(figsize=(7.0, 4.5))
+    ax = fig.add_subplot(1, 1, 1)
+    x = study.column(study.x_name)
+    if study.name == "deadzone":
+        xs, xlabel = 100 * x, "Dead zone (% of T_f = 0.0306 N m)"
+    else:
+        xs, xlabel = x, "Hinge damping b (N m s/rad)"
+    sim = study.column("sim_alpha_amplitude_deg")
+    df = study.column("df_alpha_amplitude_deg")
+    fell = np.array([bool(r["fell"]) for r in study.rows])
+    ax.plot(xs, np.where(fell, np.nan, sim), "bo-", label="simulated")
+    if fell.any():
+        ax.plot(xs[fell], sim[fell], "rx", ms=9, label="fell")
+    ax.plot(xs, df, "k--", label="describing function")
+    th = study.column("thesis_alpha_deg")
+    if np.isfinite(th).any():
+        m = np.isfinite(th)
+        ax.plot(xs[m], th[m], "r*", ms=12, label="thesis (Figure 6-2)")
+        for xv, tv in zip(xs[m], th[m]):
+            ax.annotate(f"±{tv:g}°", (xv, tv), xytext=(6, -12), textcoords="offset points", color="r")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("alpha amplitude (degrees)")
+    ax.set_title(f"Limit cycle of alpha: {study.name} study ({study.base.fidelity}, {study.base.model} model)",
+                 fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    return fig

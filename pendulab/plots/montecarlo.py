@@ -1,0 +1,102 @@
+"""Plots of a Monte-Carlo result: histograms of the realised gains, poles, amplitudes, characteristics.
+
+Each function takes a :class:`pendulab.cosim.studies.montecarlo.MonteCarloResult` and returns a matplotlib
+``Figure`` (Agg canvas, never a window). In every panel the random samples are the histogram, the
+nominal design a dashed black line and the worst-case corners thin grey lines.
+"""
+from __future__ import annotations
+
+import io
+import math
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+__all__ = ["plot_histograms", "plot_characteristics", "figure_png", "HISTOGRAM_PANELS"]
+
+#: (title, x label, getter(result, kind) -> array) for :func:`plot_histograms`
+HISTOGRAM_PANELS = (
+    ("K_alpha realised / designed", "ratio", lambda r, k: r.K_ratio(k)[:, 0]),
+    ("K_alpha_dot realised / designed", "ratio", lambda r, k: r.K_ratio(k)[:, 1]),
+    ("K_beta realised / designed", "ratio", lambda r, k: r.K_ratio(k)[:, 2]),
+    ("K_beta_dot realised / designed", "ratio", lambda r, k: r.K_ratio(k)[:, 3]),
+    ("max Re(pole), thesis model", "1/s", lambda r, k: r.max_real_pole("thesis", k)),
+    ("max Re(pole), derived model", "1/s", lambda r, k: r.max_real_pole("derived", k)),
+    ("alpha amplitude (dead zone)", "deg", lambda r, k: r.alpha_amplitude(k)),
+    ("bridge slope", "V/deg", lambda r, k: r.values("bridge.gain_v_per_deg", k)),
+    ("differentiator kd", "s", lambda r, k: r.values("differentiator.kd_s", k)),
+)
+
+
+def _new_figure(n_panels: int, cols: int = 3):
+    rows = max(1, math.ceil(n_panels / cols))
+    fig = Figure(figsize=(4.0 * cols, 2.8 * rows), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = [fig.add_subplot(rows, cols, i + 1) for i in range(n_panels)]
+    return fig, axes
+
+
+def _panel(ax, title, xlabel, samples, nominal, corners, bins=30):
+    v = np.asarray(samples, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size:
+        ax.hist(v, bins=bins, color="tab:blue", alpha=0.8, label=f"samples (n={v.size})")
+    for c in np.asarray(corners, dtype=float):
+        if np.isfinite(c):
+            ax.axvline(c, color="0.55", lw=0.8)
+    for c in np.asarray(nominal, dtype=float):
+        if np.isfinite(c):
+            ax.axvline(c, color="k", ls="--", lw=1.2, label="nominal")
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("count")
+
+
+def plot_histograms(result, bins: int = 30) -> Figure:
+    """Realised gain ratios, the largest pole real part on each model, alpha amplitude, bridge, kd.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One axes per entry of :data:`HISTOGRAM_PANELS`, in that order.
+    """
+    fig, axes = _new_figure(len(HISTOGRAM_PANELS))
+    for ax, (title, xlabel, get) in zip(axes, HISTOGRAM_PANELS):
+        _panel(ax, title, xlabel, get(result, "random"), get(result, "nominal"), get(result, "corner"), bins)
+        if title.startswith("max Re"):
+            ax.axvline(0.0, color="tab:red", lw=1.0)
+        if title.startswith("alpha amplitude"):
+            fell = result.fell("random")
+            if fell.size:
+                ax.text(0.98, 0.95, f"fell: {int(fell.sum())} of {fell.size}", transform=ax.transAxes,
+                        ha="right", va="top", fontsize=8)
+    axes[0].legend(fontsize=7)
+    t = result.tolerances
+    fig.suptitle(f"Monte Carlo: {result.n_samples} samples (seed {result.seed}), R {100 * t.R:g} %, "
+                 f"C {100 * t.C:g} %, pot {100 * t.pot:g} %, {t.distribution}", fontsize=10)
+    return fig
+
+
+def plot_characteristics(result, quantities=None, bins: int = 30) -> Figure:
+    """Histograms of measured characteristics (default: every figure that varies across samples)."""
+    if quantities is None:
+        quantities = []
+        for q in result.quantities():
+            v = result.values(q)
+            v = v[np.isfinite(v)]
+            if v.size > 1 and np.ptp(v) > 1e-9 * max(1e-30, np.abs(v).max()):
+                quantities.append(q)
+    quantities = list(quantities) or result.quantities()[:1]
+    fig, axes = _new_figure(len(quantities), cols=4)
+    for ax, q in zip(axes, quantities):
+        _panel(ax, q, "", result.values(q), result.values(q, "nominal"), result.values(q, "corner"), bins)
+    fig.suptitle("measured characteristics (ngspice)", fontsize=10)
+    return fig
+
+
+def figure_png(fig: Figure, dpi: int = 100) -> bytes:
+    """The figure as PNG bytes, without a software/version stamp (the same data, the same bytes)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, metadata={"Software": None})
+    return buf.getvalue()

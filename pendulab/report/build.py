@@ -1,0 +1,437 @@
+"""The main job: from a rig (the thesis's, or a lab's own) to a verification report.
+
+:func:`build_report` regenerates the decks, measures every circuit in ngspice, designs the
+controller on both plant models, runs the closed loop in every fidelity, the thesis's studies and
+a Monte-Carlo tolerance analysis, and writes ``DIR/report.json`` (every number the page shows) and
+``DIR/index.html`` (a static page that opens from disk). The page is rendered from
+``report.json``'s data alone, and its conclusion is drawn from those numbers, not written in
+advance. Every file is written through a temporary file and a rename; ``index.html`` comes last,
+so an interrupted run leaves no page that points at missing figures.
+"""
+from __future__ import annotations
+
+import html
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pendulab.analysis.jsonio import SCHEMA_VERSION, atomic_write_bytes, dumps, to_jsonable
+
+__all__ = ["build_report", "render_html", "conclusions"]
+
+
+def _say(progress, msg):
+    if progress is not None:
+        progress(msg)
+
+
+def _close(fig):
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
+def _save(fig, path: Path) -> str:
+    from pendulab.plots.analysis import save_figure
+
+    save_figure(fig, path)
+    _close(fig)
+    return f"figures/{path.name}.png"
+
+
+def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, workers: int = 2,
+                 seed: int = 1, quick: bool = False, progress=None) -> Path:
+    """Run everything and write the report; return the path of ``index.html``.
+
+    Parameters
+    ----------
+    config : pendulab.cosim.config.RigConfig, optional
+        The rig (default the thesis's).
+    out_dir : path
+        Output folder (created).
+    mc_samples : int
+        Monte-Carlo samples (plus the nominal design and the corners).
+    workers : int
+        ngspice worker processes for the Monte Carlo.
+    seed : int
+        Monte-Carlo seed.
+    quick : bool
+        Shorter runs and sparser studies (for tests); the page says so.
+    progress : callable, optional
+        ``progress(message)`` at each step.
+    """
+    from pendulab.analysis.bode import AC_CIRCUITS, bode
+    from pendulab.analysis.characteristics import measure_all
+    from pendulab.plots.analysis import bode_plot, plot_characteristic
+    from pendulab.circuits.chain import Chain
+
+    from pendulab.cosim.controller.calibrate import calibrated_params
+    from pendulab.cosim.plant.compare import compare_models
+    from pendulab.cosim.config import THESIS_CONFIG
+    from pendulab.plots.cosim import animate_cosim, plot_cosim, plot_study
+    from pendulab.cosim.studies.describing import predict_for_config
+    from pendulab.cosim.controller.design import closed_loop_poles, design_controller
+    from pendulab.cosim.loop import LoopConfig, simulate
+    from pendulab.cosim.studies.montecarlo import run_montecarlo
+    from pendulab.cosim.studies.sweeps import damping_study, deadzone_study
+
+    config = config or THESIS_CONFIG
+    out = Path(out_dir)
+    figs = out / "figures"
+    figs.mkdir(parents=True, exist_ok=True)
+    started = time.time()
+    rig = config.rig
+    data: dict = {"schema_version": SCHEMA_VERSION, "source": config.source, "quick": bool(quick),
+                  "generated_s": None}
+    steps = 7
+
+    # 1. the decks -------------------------------------------------------------------------------
+    _say(progress, f"[1/{steps}] regenerating the netlists")
+    designs = config.circuit_designs()
+    decks = {f"{name}.cir": d.netlist() for name, d in designs.items()}
+    decks["chain.cir"] = Chain.default(gains=tuple(-config.design.kz_sys), designs=designs).netlist()
+    for fname, text in decks.items():
+        atomic_write_bytes(out / "netlists" / fname, text.encode("ascii"))
+    data["netlists"] = [f"netlists/{f}" for f in decks]
+
+    # 2. every analysis ---------------------------------------------------------------------------
+    _say(progress, f"[2/{steps}] measuring every circuit in ngspice")
+    results = measure_all(designs=designs)
+    data["analysis"] = {k: v.to_dict() for k, v in results.items()}
+    atomic_write_bytes(out / "analysis.json", (dumps({"schema_version": SCHEMA_VERSION, **data["analysis"]})
+                                               + "\n").encode())
+    data["circuit_figures"] = {}
+    for name, ch in results.items():
+        data["circuit_figures"][name] = _save(plot_characteristic(ch), figs / f"{name}_characteristic")
+    data["bode_figures"] = {}
+    for name in AC_CIRCUITS:
+        b = bode(name, designs[name])
+        data["bode_figures"][name] = _save(bode_plot(b), figs / f"bode_{name}")
+    data["comparisons"] = [{"circuit": name, **c.to_dict()} for name, ch in results.items()
+                           for c in ch.comparisons]
+
+    # 3. the design on both models ----------------------------------------------------------------
+    _say(progress, f"[3/{steps}] designing the controller on both plant models")
+    data["designs"], made = {}, {}
+    for model in ("thesis", "derived"):
+        d = made[model] = design_controller(model, poles=list(config.poles), params=rig, summer=False)
+        data["designs"][model] = {"K": d.K, "kz_sys": d.kz_sys,
+                                  "closed_loop_poles": [[p.real, p.imag] for p in d.closed_loop_poles]}
+    cross = closed_loop_poles(made["derived"].A, made["derived"].B, made["thesis"].K)
+    data["thesis_K_on_derived_poles"] = [[p.real, p.imag] for p in cross]
+    cmp = compare_models(rig, tuple(config.poles))
+    data["model_comparison"] = cmp.to_dict()
+    data["model_comparison_text"] = cmp.text()
+
+    # 4. the closed loop in every fidelity ---------------------------------------------------------
+    _say(progress, f"[4/{steps}] co-simulating (ideal, measured, spice)")
+    t_end = 4.0 if quick else 10.0
+    cal = calibrated_params(rig, data["analysis"])
+    base = LoopConfig(params=rig, poles=tuple(config.poles), friction=config.friction_model,
+                      deadzone_fraction=config.deadzone_fraction, asymmetric_deadzone=config.asymmetric_deadzone,
+                      t_end_s=t_end,
+                      characteristics=data["analysis"], circuits=designs)
+    buffered = {**designs, "bridge": designs["bridge"].replace(buffered=True).balanced()}
+    cases = [
+        ("fig6_1", "ideal, thesis model, no dead zone (Figure 6-1)",
+         base.replace(fidelity="ideal", friction="none")),
+        ("fig6_2a", "ideal, thesis model, dead zone 1 % (Figure 6-2a)",
+         base.replace(fidelity="ideal", friction="deadzone", deadzone_fraction=0.01)),
+        ("fig6_2b", "ideal, thesis model, dead zone 10 % (Figure 6-2b)",
+         base.replace(fidelity="ideal", friction="deadzone", deadzone_fraction=0.10)),
+        ("derived_thesis_K", "ideal, derived plant, the thesis's K, no dead zone",
+         base.replace(fidelity="ideal", model="derived", design_model="thesis", friction="none")),
+        ("derived_own_K", "ideal, derived plant, K placed on the derived model, no dead zone",
+         base.replace(fidelity="ideal", model="derived", friction="none")),
+        ("measured", "measured circuits, thesis's K_sys (nominal sensor gains), no dead zone",
+         base.replace(fidelity="measured", friction="none")),
+        ("measured_cal", "measured circuits, K_sys calibrated to the measured bridge, no dead zone",
+         base.replace(fidelity="measured", friction="none", params=cal)),
+        ("spice", "ngspice in lock step, thesis's K_sys, no dead zone",
+         base.replace(fidelity="spice", friction="none")),
+        ("spice_cal", "ngspice in lock step, calibrated K_sys, no dead zone",
+         base.replace(fidelity="spice", friction="none", params=cal)),
+        ("spice_cal_dz", "ngspice in lock step, calibrated K_sys, dead zone 1 %",
+         base.replace(fidelity="spice", friction="deadzone", deadzone_fraction=0.01, params=cal)),
+        ("spice_buffered", "ngspice in lock step, thesis's K_sys, bridge nodes buffered, no dead zone",
+         base.replace(fidelity="spice", friction="none", circuits=buffered)),
+        ("spice_bench", "ngspice in lock step, calibrated K_sys, the full measured dead zone, "
+                        "with the dead-zone compensator of Appendix A.5 (the bench)",
+         base.replace(fidelity="spice", friction="deadzone", deadzone_fraction=1.0, compensator=True, params=cal)),
+        ("spice_bench_a5", "ngspice in lock step, calibrated K_sys, the dead zone at Appendix A.5's own "
+                           "thresholds (+0.12 V / -0.08 V), with the compensator built for them",
+         base.replace(fidelity="spice", friction="deadzone", deadzone_fraction=1.0, asymmetric_deadzone=True,
+                      compensator=True, params=cal)),
+    ]
+    data["cosim"] = {}
+    gif_case = "fig6_2a"
+    for key, label, cfg in cases:
+        r = simulate(cfg)
+        s = r.summary()
+        entry = {"label": label, "fidelity": cfg.fidelity, "model": cfg.model,
+                 "friction": cfg.friction, "deadzone_fraction": cfg.deadzone_fraction, **s}
+        entry["figure"] = _save(plot_cosim(r), figs / f"cosim_{key}")
+        r.to_csv(out / "cosim" / f"{key}.csv")
+        if key == gif_case:
+            animate_cosim(r, figs / f"cosim_{key}.gif", size_in=5.0, dpi=80)
+            entry["animation"] = f"figures/cosim_{key}.gif"
+        data["cosim"][key] = entry
+        _say(progress, f"      {key}: alpha amplitude {s['alpha_amplitude_deg']:.3g} deg"
+             + (f", fell ({s['fell_reason']})" if s["fell"] else ""))
+
+    # 5. the studies ------------------------------------------------------------------------------
+    _say(progress, f"[5/{steps}] the dead-zone and damping studies")
+    st_end = 15.0 if quick else 30.0
+    fractions = (0.0, 0.01, 0.05, 0.1) if quick else (0.0, 0.0025, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2)
+    dz = deadzone_study(fractions, base=base.replace(fidelity="ideal", friction="deadzone"), t_end_s=st_end)
+    dampings = (0.0, 0.004, 0.008) if quick else (0.0, 0.001, 0.002, 0.004, 0.006, 0.008, 0.01)
+    dm = damping_study(dampings, fraction=0.01, base=base.replace(fidelity="ideal", friction="deadzone"),
+                       t_end_s=st_end)
+    data["studies"] = {}
+    for st in (dz, dm):
+        data["studies"][st.name] = {**st.to_dict(), "figure": _save(plot_study(st), figs / f"study_{st.name}")}
+    full = predict_for_config(base.replace(fidelity="ideal", friction="deadzone", deadzone_fraction=1.0))
+    data["df_full_deadzone"] = full.to_dict()
+
+    # 6. Monte Carlo ------------------------------------------------------------------------------
+    _say(progress, f"[6/{steps}] Monte-Carlo tolerance analysis ({mc_samples} samples, {workers} workers)")
+
+    def mc_progress(done, total, failed):
+        if progress is not None and (done == total or done % max(1, total // 10) == 0):
+            progress(f"      {done}/{total} samples" + (f", {failed} failed" if failed else ""))
+
+    data["montecarlo"] = {}
+    for key, cfg_mc, label, trim in (
+            ("nominal", config, "K_sys from the thesis's nominal sensor gains, parts as drawn", False),
+            ("calibrated", config.replace(rig=cal),
+             "K_sys calibrated to the measured bridge, each sample trimmed on the bench (R8 zero, gain pots)",
+             True)):
+        _say(progress, f"      {label}")
+        mc = run_montecarlo(cfg_mc, samples=mc_samples, seed=seed, workers=workers, progress=mc_progress,
+                            corners=not quick, trim=trim)
+        mc.write(out / "montecarlo" / key, plots=False)
+        data["montecarlo"][key] = {
+            "label": label, "samples": mc.n_samples, "failed": mc.n_failed, "seed": mc.seed,
+            "tolerances": mc.tolerances.to_dict(), "yield": mc.yield_table(), "method": mc.cosim_method,
+            "nominal_stable": {m: bool(mc.stable(m, kind="nominal")[0]) for m in ("thesis", "derived")},
+            "json": f"montecarlo/{key}/montecarlo.json",
+            "histograms": _save(mc.plot_histograms(), figs / f"montecarlo_{key}_histograms"),
+            "characteristics": _save(mc.plot_characteristics(), figs / f"montecarlo_{key}_characteristics")}
+
+    # 7. conclusion and page ----------------------------------------------------------------------
+    _say(progress, f"[7/{steps}] writing the report")
+    data["conclusions"] = conclusions(data)
+    data["generated_s"] = round(time.time() - started, 1)
+    data = to_jsonable(data)
+    atomic_write_bytes(out / "report.json", (dumps(data) + "\n").encode())
+    index = out / "index.html"
+    atomic_write_bytes(index, render_html(data).encode("utf-8"))
+    return index
+
+
+# -- the conclusion, from the numbers ---------------------------------------------------------------
+
+def _max_re(poles):
+    return max(p[0] for p in poles)
+
+
+def conclusions(data: dict) -> list[str]:
+    """Plain sentences drawn from the report's own results (each quotes its numbers)."""
+    out = []
+    cs = data["cosim"]
+    d_own = data["designs"]["thesis"]["closed_loop_poles"]
+    cross = data["thesis_K_on_derived_poles"]
+    out.append(
+        f"On its own linear model (eq. 2.66) the thesis's gain places the poles as designed "
+        f"(largest real part {_max_re(d_own):.3g} 1/s), and the ideal loop settles "
+        f"(Figure 6-1: |alpha| over the second half ≤ {cs['fig6_1']['alpha_amplitude_deg']:.2g}°). "
+        f"On the plant derived from first principles, which keeps the hinge damping's reaction on the "
+        f"base, the same gain leaves a pole at {_max_re(cross):+.3g} 1/s: "
+        + ("the pendulum falls" if cs["derived_thesis_K"]["fell"] else
+           f"alpha oscillates by {cs['derived_thesis_K']['alpha_amplitude_deg']:.3g}°")
+        + ". Placing K on the derived model "
+        + ("balances it" if not cs["derived_own_K"]["fell"] else "does not balance it either") + ".")
+    a1, a10 = cs["fig6_2a"]["alpha_amplitude_deg"], cs["fig6_2b"]["alpha_amplitude_deg"]
+    full = data.get("df_full_deadzone") or {}
+    dz_rows = data["studies"]["deadzone"]["rows"]
+    per_fraction = [r["df_alpha_amplitude_deg"] / r["deadzone_fraction"] for r in dz_rows
+                    if r["deadzone_fraction"] and r.get("df_alpha_amplitude_deg")]
+    sentence = (f"The motor's dead zone alone is enough: at 1 % of the measured T_f the ideal loop holds a "
+                f"limit cycle of ±{a1:.2g}° in alpha and at 10 % ±{a10:.2g}° (the thesis: about ±2° and ±20°, "
+                f"Figure 6-2).")
+    if per_fraction:
+        k = float(np.median(per_fraction))
+        sentence += (f" The describing function predicts the amplitude in proportion to T_f "
+                     f"({k / 100:.3g}° per 1 %)")
+        if full.get("exists"):
+            sentence += (f"; at the full measured dead zone (0.0306 N·m) it predicts ±{full['alpha_amplitude_deg']:.3g}°, "
+                         f"far past the ±45° range limit, so the rig as built could not balance")
+        sentence += (f". For |alpha| below 1° the dead zone would have to be under {100 / k:.2g} % of the "
+                     f"measured one, i.e. the friction must be compensated to better than that.")
+    out.append(sentence)
+    bench = cs.get("spice_bench")
+    if bench is not None:
+        out.append("On the bench, with the full measured dead zone and the Appendix A.5 compensator in the chain, "
+                   "the ngspice loop " + (f"falls ({bench['fell_reason']}, after {bench['fall_time_s']:.2g} s)"
+                                          if bench["fell"] else f"holds ±{bench['alpha_amplitude_deg']:.2g}°")
+                   + (": preloading does not rescue it, as the thesis found (section 5.2)." if bench["fell"] else "."))
+    a5 = cs.get("spice_bench_a5")
+    if a5 is not None and bench is not None:
+        held = f"holds ±{a5['alpha_amplitude_deg']:.2g}°" if not a5["fell"] else \
+            f"falls too ({a5['fell_reason']}, after {a5['fall_time_s']:.2g} s)"
+        out.append("That verdict rests on which dead zone the motor has. The thesis measured it twice: as "
+                   "T_f = 0.0306 N·m either way (eq. 5.1), and as the +0.12 V / -0.08 V thresholds the "
+                   f"compensator was built for (Appendix A.5). With the latter the ngspice loop {held}"
+                   + (": matched to the friction, the compensator keeps this loop up, so the bench's "
+                      "failure points at a friction unlike the compensator's preload."
+                      if not a5["fell"] and bench["fell"] else "."))
+    comp = {(c["circuit"], c["quantity"]): c for c in data["comparisons"]}
+    bg = comp.get(("bridge", "bridge_gain_v_per_deg"))
+    if bg:
+        m, mc_ = cs["measured"], cs["measured_cal"]
+        out.append(
+            f"The circuits measure close to their targets, except the bridge's overall slope: "
+            f"{bg['measured']:.4g} V/deg against the K_bp·K_b = {bg['target']:.4g} V/deg the gains were "
+            f"computed with ({bg['error_pct']:+.1f} %), because the diff amp loads the pot's wiper. The loop is "
+            f"that sensitive: with the thesis's K_sys the measured-circuit loop "
+            + (f"falls ({m['fell_reason']})" if m["fell"] else f"holds ±{m['alpha_amplitude_deg']:.2g}°")
+            + ", and with K_sys calibrated to the measured bridge it "
+            + ("settles" if not mc_["fell"] and mc_["settling_time_s"] is not None else
+               "still does not settle")
+            + "; ngspice in lock step agrees ("
+            + ("falls" if cs["spice"]["fell"] else "stands") + " / "
+            + ("falls" if cs["spice_cal"]["fell"] else "stands") + ").")
+        if "spice_buffered" in cs:
+            b = cs["spice_buffered"]
+            out.append("The hardware fix works too: with voltage followers on both bridge nodes (the bridge's "
+                       "`buffered` option) the ngspice loop with the thesis's own K_sys "
+                       + (f"falls ({b['fell_reason']})" if b["fell"] else
+                          ("settles" if b["settling_time_s"] is not None else
+                           f"stands, ±{b['alpha_amplitude_deg']:.2g}°")) + ".")
+    for mc in data["montecarlo"].values():
+        rows = {r["criterion"]: r for r in mc["yield"]}
+        stable = next((r for k, r in rows.items() if "stable" in k and "thesis" in k), None)
+        if stable is None or not stable["of"]:
+            continue
+        tol = ", ".join(f"{k} {v}" for k, v in mc["tolerances"].items())
+        nominal = mc.get("nominal_stable", {}).get("thesis")
+        out.append(f"Monte Carlo, {mc['label']} (tolerances {tol}): {stable['passed']} of {stable['of']} "
+                   f"samples give a stable loop on the thesis model ({100 * stable['fraction']:.0f} %)"
+                   + ("; the nominal parts already fail, before any tolerance" if nominal is False else
+                      "; the nominal parts are stable, so the spread of the parts decides") + ".")
+    out.append("What it would take: remove the dead zone (a torque loop around the motor, Section 6.2) or "
+               "compensate it to within the fraction above; calibrate K_sys to the sensor chain as built, or "
+               "buffer the bridge; and place the poles on a model that includes the hinge reaction.")
+    return out
+
+
+# -- the page ---------------------------------------------------------------------------------------
+
+def _f(v, spec=".5g"):
+    if v is None:
+        return "—"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, (int, float)):
+        return "—" if not math.isfinite(v) else format(v, spec)
+    return html.escape(str(v))
+
+
+def _table(tid, head, rows):
+    h = "".join(f"<th>{html.escape(c)}</th>" for c in head)
+    body = "".join("<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>" for r in rows)
+    return f'<table id="{tid}"><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>'
+
+
+def _img(src, alt):
+    return f'<figure><img src="{html.escape(src)}" alt="{html.escape(alt)}"><figcaption>{html.escape(alt)}</figcaption></figure>'
+
+
+def render_html(data: dict) -> str:
+    """The page, from ``report.json``'s data alone."""
+    parts = []
+    cs = data["cosim"]
+    parts.append("<h1>pendulab verification report</h1>")
+    rig = "the thesis's rig (Sobhani 2003, thesis_init.m)" if data["source"] == "<thesis>" else data["source"]
+    parts.append(f"<p>Rig: {html.escape(rig)}. Generated in {_f(data['generated_s'], '.1f')} s"
+                 + (" (quick mode: shortened runs)" if data["quick"] else "") + ".</p>")
+    parts.append("<h2>Conclusion</h2><ol id=\"conclusions\">"
+                 + "".join(f"<li>{html.escape(c)}</li>" for c in data["conclusions"]) + "</ol>")
+    hero = cs["fig6_2a"]
+    parts.append(_img(hero["figure"], hero["label"]))
+    if hero.get("animation"):
+        parts.append(_img(hero["animation"], "the pendulum on its arcing base, " + hero["label"]))
+
+    parts.append("<h2>Circuits: thesis versus toolkit</h2>")
+    rows = [[html.escape(c["circuit"]), html.escape(c["quantity"]), _f(c["target"]), _f(c["thesis_measured"]),
+             _f(c["measured"]), _f(c["error_pct"], "+.3f"), html.escape(c["unit"]),
+             "yes" if c["ok"] else "<b>NO</b>", html.escape(c["source"])] for c in data["comparisons"]]
+    parts.append(_table("circuits", ["circuit", "quantity", "target", "thesis measured", "toolkit measured",
+                                     "error %", "unit", "within tolerance", "source"], rows))
+    for name, src in data["bode_figures"].items():
+        parts.append(_img(src, f"Bode plot: {name} (ngspice beside the ideal transfer function)"))
+    for name, src in data["circuit_figures"].items():
+        parts.append(_img(src, f"measured characteristic: {name}"))
+    parts.append("<p>Decks: " + ", ".join(f'<a href="{html.escape(p)}">{html.escape(p.split("/")[-1])}</a>'
+                                          for p in data["netlists"]) + ".</p>")
+
+    parts.append("<h2>Plant models and design</h2>")
+    drows = []
+    for model, d in data["designs"].items():
+        drows.append([model] + [_f(k) for k in d["K"]] + [_f(k) for k in d["kz_sys"]] +
+                     [html.escape(", ".join(f"{p[0]:.4g}{p[1]:+.4g}j" for p in d["closed_loop_poles"]))])
+    parts.append(_table("designs", ["model", "K_alpha", "K_alpha_dot", "K_beta", "K_beta_dot",
+                                    "Ksys_alpha", "Ksys_alpha_dot", "Ksys_beta", "Ksys_beta_dot",
+                                    "closed-loop poles"], drows))
+    parts.append("<p>The thesis's K on the derived plant: poles "
+                 + html.escape(", ".join(f"{p[0]:.4g}{p[1]:+.4g}j" for p in data["thesis_K_on_derived_poles"]))
+                 + ".</p>")
+    parts.append(f"<pre id=\"model-comparison\">{html.escape(data['model_comparison_text'])}</pre>")
+
+    parts.append("<h2>Closed loop</h2>")
+    crow = [[html.escape(k), html.escape(c["label"]), _f(c["alpha_amplitude_deg"]), _f(c["theta_amplitude_deg"]),
+             _f(c["peak_torque_nm"]), _f(c["fell"]), _f(c["settling_time_s"])] for k, c in cs.items()]
+    parts.append(_table("cosim", ["case", "run", "alpha amplitude (deg)", "theta amplitude (deg)",
+                                  "peak torque (N m)", "fell", "settling time (s)"], crow))
+    for c in cs.values():
+        parts.append(_img(c["figure"], c["label"]))
+
+    parts.append("<h2>Studies</h2>")
+    for name, st in data["studies"].items():
+        x = st["x_name"]
+        srows = [[_f(r[x]), _f(r["threshold_nm"]), _f(r["sim_alpha_amplitude_deg"]),
+                  _f(r["df_alpha_amplitude_deg"]), _f(r["thesis_alpha_deg"]), _f(r["fell"])] for r in st["rows"]]
+        parts.append(f"<h3>{html.escape(name)}</h3>")
+        parts.append(_table(f"study-{name}", [x, "T_f (N m)", "simulated alpha (deg)",
+                                              "describing function alpha (deg)", "thesis (deg)", "fell"], srows))
+        parts.append(_img(st["figure"], f"{name} study"))
+
+    parts.append("<h2>Monte-Carlo tolerance analysis</h2>")
+    links = []
+    for key, mc in data["montecarlo"].items():
+        parts.append(f"<h3>{html.escape(mc['label'])}</h3>")
+        parts.append(f"<p>{mc['samples']} samples (seed {mc['seed']}), {mc['failed']} failed; tolerances "
+                     f"{html.escape(', '.join(f'{k} {v}' for k, v in mc['tolerances'].items()))}. "
+                     f"{html.escape(mc['method'] or '')}</p>")
+        if mc["yield"]:
+            keys = list(mc["yield"][0])
+            parts.append(_table(f"yield-{key}", keys, [[_f(r[k]) for k in keys] for r in mc["yield"]]))
+        parts.append(_img(mc["histograms"], f"Monte Carlo ({mc['label']}): realised gains, poles and alpha amplitude"))
+        parts.append(_img(mc["characteristics"], f"Monte Carlo ({mc['label']}): measured characteristics"))
+        links.append(f'<a href="{html.escape(mc["json"])}">{html.escape(mc["json"])}</a>')
+    parts.append('<p>Data: <a href="report.json">report.json</a>, <a href="analysis.json">analysis.json</a>, '
+                 + ", ".join(links) + ".</p>")
+    style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}"
+             "table{border-collapse:collapse;margin:1em 0;font-size:90%}td,th{border:1px solid #bbb;"
+             "padding:3px 6px;text-align:right}th{background:#eee}td:first-child,td:nth-child(2){text-align:left}"
+             "img{max-width:min(100%,760px)}figure{margin:1em 0}figcaption{font-size:85%;color:#555}pre{font-size:80%;"
+             "overflow-x:auto;background:#f7f7f7;padding:1em}")
+    return ("<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>pendulab report</title>"
+            f"<style>{style}</style></head><body>" + "\n".join(parts) + "</body></html>\n")
+
+
+def print_progress(msg):
+    print(msg, file=sys.stderr, flush=True)
