@@ -8,6 +8,7 @@ block has any, its fitted linear dynamics (zeros, poles, gain).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -15,46 +16,13 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from pendulab.circuits import catalog
-from pendulab.circuits.differentiator import THESIS_KD_S, THESIS_W1_RAD_S, THESIS_W2_RAD_S
 
 from pendulab.analysis.jsonio import SCHEMA_VERSION
 from pendulab.analysis.runner import default_runner
+from pendulab.analysis.targets import THESIS_REFERENCES, Comparison, judge
 
 __all__ = ["Characteristic", "Comparison", "measure", "measure_all", "analyze_to_dict", "fit_differentiator",
-           "THESIS_REFERENCES"]
-
-
-@dataclass(frozen=True)
-class Comparison:
-    """One measured figure beside the thesis's target or measurement."""
-
-    quantity: str
-    unit: str
-    target: float
-    measured: float
-    tolerance: float
-    tolerance_kind: str = "rel"   # "rel" (fraction of target) or "abs" (in ``unit``)
-    source: str = ""
-    thesis_measured: float | None = None
-
-    @property
-    def error(self) -> float:
-        return self.measured - self.target
-
-    @property
-    def error_pct(self) -> float:
-        return 100.0 * self.error / abs(self.target) if self.target else float("nan")
-
-    @property
-    def ok(self) -> bool:
-        limit = self.tolerance * abs(self.target) if self.tolerance_kind == "rel" else self.tolerance
-        return bool(abs(self.error) <= limit)
-
-    def to_dict(self) -> dict:
-        return {"quantity": self.quantity, "unit": self.unit, "target": self.target,
-                "thesis_measured": self.thesis_measured, "measured": self.measured,
-                "error": self.error, "error_pct": self.error_pct, "tolerance": self.tolerance,
-                "tolerance_kind": self.tolerance_kind, "ok": self.ok, "source": self.source}
+           "THESIS_REFERENCES", "rejudge"]
 
 
 @dataclass(frozen=True)
@@ -92,26 +60,6 @@ class Characteristic:
         return plot_characteristic(self, **kw)
 
 
-#: Thesis figures the measurements are compared with
-THESIS_REFERENCES = {
-    "diffamp_gain": (9.81, 9.8147, "eq. (A.2); measured 9.8147, Figure A-4"),
-    "bridge_gain_v_per_deg": (0.014529 * 9.81, 0.014529 * 9.8147, "K_bp * K_b, eq. (A.1), Table 4.3"),
-    "kd_s": (THESIS_KD_S, None, "R2*C1, Table 4.3"),
-    "w1_rad_s": (THESIS_W1_RAD_S, None, "1/(R1*C1), Appendix A.4"),
-    "w2_rad_s": (THESIS_W2_RAD_S, None, "1/(R2*C2), Appendix A.4"),
-    "offset_pos_v": (0.12, None, "dead zone, +alpha direction, Appendix A.5"),
-    "offset_neg_v": (-0.08, None, "dead zone, -alpha direction, Appendix A.5"),
-    "trip_pos_deg": (45.0, None, "Appendix A.1, section 5.1"),
-    "trip_neg_deg": (-45.0, None, "Appendix A.1, section 5.1"),
-}
-
-
-def _ref(name, measured, unit, tol, kind="rel", target=None, source=None):
-    t, tm, src = THESIS_REFERENCES.get(name, (target, None, source or ""))
-    return Comparison(name, unit, target if target is not None else t, float(measured), tol, kind,
-                      source or src, tm)
-
-
 def _crossing(x, y, level, rising=True, start=0):
     """First interpolated x where y crosses ``level`` (rising or falling), from index ``start``."""
     y = np.asarray(y) - level
@@ -126,7 +74,7 @@ def _crossing(x, y, level, rising=True, start=0):
 
 # -- bridge + differential amplifier ---------------------------------------------------------------
 
-def measure_bridge(design=None, runner=None) -> Characteristic:
+def measure_bridge(design=None, runner=None, targets=None) -> Characteristic:
     design = design or catalog.default_design("bridge")
     data = (runner or default_runner()).simulate(design)
     dc = data.dc
@@ -149,12 +97,7 @@ def measure_bridge(design=None, runner=None) -> Characteristic:
         "saturation_neg_v": vsat_lo,
         "linear_range_deg": [float(beta[lin].min()), float(beta[lin].max())],
     }
-    comps = (
-        _ref("diffamp_gain", diffamp_gain, "V/V", 0.005),
-        # the diff amp loads the pot's wiper (and the wiper resistance adds to R9): a few percent
-        _ref("bridge_gain_v_per_deg", slope, "V/deg", 0.03),
-        Comparison("offset_v", "V", 0.0, offset, 0.005, "abs", "bridge zeroed by R8 (section 5.1)"),
-    )
+    comps = judge("bridge", design, figures, targets)
     return Characteristic("bridge", figures,
                           table={"x_name": "beta_deg", "y_name": "v_out_v", "x": beta, "y": out},
                           dynamics={"gain": float(slope), "zeros": [], "poles": []},
@@ -196,7 +139,7 @@ def fit_differentiator(f_hz, h):
     return float(k), float(w1), float(w2)
 
 
-def measure_differentiator(design=None, runner=None) -> Characteristic:
+def measure_differentiator(design=None, runner=None, targets=None) -> Characteristic:
     design = design or catalog.default_design("differentiator")
     data = (runner or default_runner()).simulate(design)
     ac, tr = data.ac, data.tran
@@ -212,8 +155,7 @@ def measure_differentiator(design=None, runner=None) -> Characteristic:
         "ramp_gain_s": -settled / design.ramp_v_per_s,
         "peak_gain_v_per_v": float(np.abs(h).max()),
     }
-    comps = (_ref("kd_s", k, "s", 0.02), _ref("w1_rad_s", w1, "rad/s", 0.02),
-             _ref("w2_rad_s", w2, "rad/s", 0.02))
+    comps = judge("differentiator", design, figures, targets)
     return Characteristic(
         "differentiator", figures,
         table={"x_name": "v_in_v", "y_name": "v_out_v", "x": [-1.0, 1.0], "y": [0.0, 0.0]},
@@ -232,7 +174,7 @@ def _bandwidth_hz(ac):
     return float(f3) if f3 is not None else float("nan")
 
 
-def measure_summer(design=None, runner=None) -> Characteristic:
+def measure_summer(design=None, runner=None, targets=None) -> Characteristic:
     design = design or catalog.default_design("summer")
     data = (runner or default_runner()).simulate(design)
     gains = [None] * 4
@@ -242,9 +184,7 @@ def measure_summer(design=None, runner=None) -> Characteristic:
         i = driven[0]
         gains[i - 1] = float(np.polyfit(p[f"in{i}"].real, p["out"].real, 1)[0])
     bw = _bandwidth_hz(data.ac)
-    names = ("alpha", "alpha_dot", "beta", "beta_dot")
-    comps = tuple(Comparison(f"gain_{n}", "V/V", g_design, g, 0.02, "rel", "sized for (section 4.3.3)")
-                  for n, g_design, g in zip(names, design.gains, gains))
+    comps = judge("summer", design, {"gains": gains}, targets)
     return Characteristic("summer", {"gains": gains, "bandwidth_hz": bw},
                           dynamics={"gains": gains, "poles": [-2 * math.pi * bw], "zeros": []},
                           comparisons=comps, parts=design.parts())
@@ -252,7 +192,7 @@ def measure_summer(design=None, runner=None) -> Characteristic:
 
 # -- range limit ----------------------------------------------------------------------------------
 
-def measure_range_limit(design=None, runner=None) -> Characteristic:
+def measure_range_limit(design=None, runner=None, targets=None) -> Characteristic:
     design = design or catalog.default_design("range_limit")
     data = (runner or default_runner()).simulate(design)
     tr = data.tran
@@ -284,8 +224,7 @@ def measure_range_limit(design=None, runner=None) -> Characteristic:
         "enabled_gain_v_per_v": float(enabled),
         "cut_level_v": float(out[cut].max()) if cut.any() else float("nan"),
     }
-    comps = (_ref("trip_pos_deg", figures["trip_pos_deg"], "deg", 2.0, "abs"),
-             _ref("trip_neg_deg", figures["trip_neg_deg"], "deg", 2.0, "abs"))
+    comps = judge("range_limit", design, figures, targets)
     return Characteristic(
         "range_limit", figures,
         table={"x_name": "alpha_deg", "y_name": "enabled", "x": alpha[:q1], "y": (~cut[:q1]).astype(float)},
@@ -295,7 +234,7 @@ def measure_range_limit(design=None, runner=None) -> Characteristic:
 
 # -- dead-zone compensator --------------------------------------------------------------------------
 
-def measure_deadzone(design=None, runner=None) -> Characteristic:
+def measure_deadzone(design=None, runner=None, targets=None) -> Characteristic:
     design = design or catalog.default_design("deadzone")
     data = (runner or default_runner()).simulate(design)
     dc = data.dc
@@ -316,11 +255,7 @@ def measure_deadzone(design=None, runner=None) -> Characteristic:
         "saturation_neg_v_in": float(sat_neg.max()) if sat_neg.size else None,
         "output_max_v": float(out.max()), "output_min_v": float(out.min()),
     }
-    comps = (_ref("offset_pos_v", ip, "V", 0.010, "abs"), _ref("offset_neg_v", i_n, "V", 0.010, "abs"),
-             Comparison("slope_pos", "V/V", 1.0, float(sp), 0.01, "rel", "unity slope, Appendix A.5"),
-             Comparison("slope_neg", "V/V", 1.0, float(sn), 0.01, "rel", "unity slope, Appendix A.5"),
-             Comparison("saturation_pos_v_in", "V", 1.0, figures["saturation_pos_v_in"] or float("nan"),
-                        0.1, "rel", "x10 stage saturates near 1 V (footnote to A.5)"))
+    comps = judge("deadzone", design, figures, targets)
     return Characteristic("deadzone", figures,
                           table={"x_name": "v_in_v", "y_name": "v_out_v", "x": v, "y": out},
                           comparisons=comps, parts=design.parts())
@@ -328,7 +263,7 @@ def measure_deadzone(design=None, runner=None) -> Characteristic:
 
 # -- position controller --------------------------------------------------------------------------
 
-def measure_position_controller(design=None, runner=None) -> Characteristic:
+def measure_position_controller(design=None, runner=None, targets=None) -> Characteristic:
     design = design or catalog.default_design("position_controller")
     data = (runner or default_runner()).simulate(design)
     g = {}
@@ -337,9 +272,7 @@ def measure_position_controller(design=None, runner=None) -> Characteristic:
         i = 1 if np.ptp(p["in1"].real) > 0 else 2
         g[i] = float(np.polyfit(p[f"in{i}"].real, p["out"].real, 1)[0])
     bw = _bandwidth_hz(data.ac)
-    gp_d, gd_d = design.gains
-    comps = (Comparison("gp", "V/V", -gp_d, g[1], 0.02, "rel", "sized for wn = 50 rad/s"),
-             Comparison("gd", "V/V", -gd_d, g[2], 0.02, "rel", "sized for zeta = 0.7"))
+    comps = judge("position_controller", design, {"gp_v_per_v": g[1], "gd_v_per_v": g[2]}, targets)
     return Characteristic("position_controller",
                           {"gp_v_per_v": g[1], "gd_v_per_v": g[2], "bandwidth_hz": bw},
                           dynamics={"gains": [g[1], g[2]], "poles": [-2 * math.pi * bw], "zeros": []},
@@ -356,20 +289,43 @@ MEASURES = {
 }
 
 
-def measure(name: str, design=None, runner=None) -> Characteristic:
-    """Run circuit ``name``'s analyses in ngspice and extract its characteristic."""
+def measure(name: str, design=None, runner=None, targets=None) -> Characteristic:
+    """Run circuit ``name``'s analyses in ngspice and extract its characteristic.
+
+    ``targets``: the configuration's target keys for it (:func:`pendulab.analysis.targets.judge`);
+    without them the design's own figures are its targets.
+    """
     if name not in MEASURES:
         raise ValueError(f"unknown circuit {name!r}; known circuits: {', '.join(MEASURES)}")
-    return MEASURES[name](design, runner)
+    return MEASURES[name](design, runner, targets)
 
 
-def measure_all(names=None, designs=None, runner=None) -> dict[str, Characteristic]:
+def rejudge(ch: Characteristic, design, targets=None) -> Characteristic:
+    """``ch`` with its comparison rows made again for ``targets`` (no new measurement)."""
+    return dataclasses.replace(ch, comparisons=judge(ch.circuit, design, ch.figures, targets))
+
+
+def measure_all(names=None, designs=None, runner=None, targets=None, progress=None) -> dict[str, Characteristic]:
+    """Measure circuits ``names`` (default all) of ``designs`` (name -> design; the thesis's for the rest).
+
+    Each distinct design is measured once per process (:mod:`pendulab.analysis.cache`, keyed by
+    its netlist); ``targets`` (name -> the configuration's target keys) only re-judge the rows.
+    ``progress``: a callable ``(name)`` called after each circuit.
+    """
+    from pendulab.analysis.cache import measure_cached
+
     designs = designs or {}
+    targets = targets or {}
     names = list(names) if names else list(MEASURES)
     for n in names:
         if n not in MEASURES:
             raise ValueError(f"unknown circuit {n!r}; known circuits: {', '.join(MEASURES)}")
-    return {n: measure(n, designs.get(n), runner) for n in names}
+    out = {}
+    for n in names:
+        out[n] = measure_cached(n, designs.get(n), targets.get(n), runner)
+        if progress is not None:
+            progress(n)
+    return out
 
 
 def analyze_to_dict(results: dict) -> dict:

@@ -72,8 +72,21 @@ class Bridge(CircuitBase):
                              f"got {self.beta_deg!r}")
 
     @classmethod
-    def from_targets(cls, gain=THESIS_DIFFAMP_GAIN, beta0_deg=0.0, series="E96", **kw):
-        """Size R10/R11 for the diff-amp ``gain`` and set R8 to zero the bridge at ``beta0_deg``."""
+    def from_targets(cls, gain=THESIS_DIFFAMP_GAIN, beta0_deg=0.0, series="E96", slope_v_per_deg=None, **kw):
+        """Size R10/R11 for the diff-amp ``gain`` and set R8 to zero the bridge at ``beta0_deg``.
+
+        With ``slope_v_per_deg`` [V/deg] the diff amp is sized instead for the bridge's overall
+        slope, its loading of the pot's wiper and of the reference leg included
+        (:func:`pendulab.circuits.sizing.size_bridge_slope`); ``gain`` is then ignored.
+        """
+        if slope_v_per_deg is not None:
+            from pendulab.circuits.sizing import size_bridge_slope
+
+            base = cls(**kw)
+            s = size_bridge_slope(slope_v_per_deg, beta0_deg=beta0_deg, v_reg=base.v_reg, r_pot=base.r_pot,
+                                  travel_deg=base.travel_deg, R6=base.R6, R7=base.R7, R8=base.R8,
+                                  series=series)
+            return base.replace(**{k: s.parts[k] for k in ("R9", "R10", "R11", "R12", "R8_wiper")})
         from pendulab.circuits.sizing import size_diffamp
 
         g = size_diffamp(gain, series=series)
@@ -102,6 +115,33 @@ class Bridge(CircuitBase):
     def pot_gain_v_per_deg(self) -> float:
         """K_bp = V_reg / travel [V/deg], eq. (A.1)."""
         return self.v_reg / self.travel_deg
+
+    def output_v(self, beta_deg: float) -> float:
+        """The diff amp's output [V] at pot angle ``beta_deg`` [deg], from the parts (ideal op-amp).
+
+        Each side of the bridge is taken as its Thevenin source: the pot's wiper (``r_pot f (1-f)``
+        behind ``v_reg f``, f = 0.5 + beta/travel) in series with R9 into R12, and the reference
+        leg's wiper in series with R10 into the inverting node. Buffered, neither side is loaded.
+        What the design should do; ngspice (with the 741 and the rails) measures what it does.
+        """
+        f = 0.5 + float(beta_deg) / self.travel_deg
+        v_a, r_a = self.v_reg * f, self.r_pot * f * (1 - f)
+        total = self.R6 + self.R8 + self.R7
+        r_lo = self.R7 + self.R8_wiper * self.R8
+        v_b, r_b = self.v_reg * r_lo / total, r_lo * (total - r_lo) / total
+        if self.buffered:
+            r_a = r_b = 0.0
+        v_np = v_a * self.R12 / (r_a + self.R9 + self.R12)
+        return v_np - self.R11 * (v_b - v_np) / (r_b + self.R10)
+
+    @property
+    def slope_v_per_deg(self) -> float:
+        """The bridge's overall slope near beta = 0 [V/deg] that the parts imply (:meth:`output_v`).
+
+        Below K_bp K_b when unbuffered: the diff amp loads the pot's wiper (about 6 % with the
+        thesis's diff amp and the 470 / 1 k / 470 reference leg).
+        """
+        return (self.output_v(0.5) - self.output_v(-0.5)) / 1.0
 
     def subckt(self) -> str:
         t = fmt(self.travel_deg)

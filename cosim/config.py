@@ -4,11 +4,13 @@ One file describes a lab's rig; the thesis's rig is built in (:data:`THESIS_CONF
 ``pendulab config show`` prints it as TOML that reads back to an equal configuration. Every
 command takes ``--config FILE`` through :func:`add_config_argument` and :func:`load_config`.
 
-The file's sections (all values SI; a key that is not listed is an error, at any level)::
+The file's sections (all values SI; a key that is not listed is an error, at any level). A file
+holds only the sections and keys it changes: everything it leaves out is the thesis's rig's
+(``config show --config FILE`` says which keys the file set)::
 
     schema_version = 1                 # optional
 
-    [pendulum]   L, m [, g]            # required
+    [pendulum]   L, m [, g]
     [base]       R, M, J, M_clamp, R_clamp
     [motor]      Ka, Km, Tf, c
     [sensors]    Kp, Kt, Kbp, Kb, Kd
@@ -34,6 +36,8 @@ Examples
 --------
 >>> cfg = config_from_toml(THESIS_CONFIG.to_toml())
 >>> cfg == THESIS_CONFIG
+True
+>>> config_from_toml("[circuits.differentiator]\\nkd_s = 0.02\\n").rig == THESIS_CONFIG.rig
 True
 >>> config_from_toml("[pendulum]\\nL = 0.05\\nmass = 1\\n", source="lab.toml")
 Traceback (most recent call last):
@@ -86,6 +90,7 @@ SECTIONS: Mapping[str, tuple[str, ...]] = MappingProxyType({
     "friction": ("b", "model", "deadzone_fraction", "asymmetric"),
 })
 _OPTIONAL_KEYS = {"g", "model", "deadzone_fraction", "asymmetric"}
+_FRICTION_EXTRAS = ("model", "deadzone_fraction", "asymmetric")   # RigConfig's, not RigParams' fields
 _OPTIONAL_SECTIONS = ("design", "tolerances", "circuits")
 _TOP_KEYS = ("schema_version",) + tuple(SECTIONS) + _OPTIONAL_SECTIONS
 
@@ -310,6 +315,9 @@ class RigConfig:
         Circuit name -> its overrides (targets, parts, opamp).
     source : str
         Where the configuration came from (a path, or ``"<thesis>"``); not compared.
+    given : tuple of str or None
+        The keys a file set (``"pendulum.L"``, ``"circuits.differentiator.kd_s"``); the rest are
+        the thesis rig's. None: built in Python (every field as given). Not compared.
     """
 
     rig: RigParams = THESIS_RIG
@@ -321,6 +329,7 @@ class RigConfig:
     tolerances: Tolerances = field(default_factory=Tolerances)
     circuits: Mapping[str, Mapping[str, Any]] = field(default_factory=lambda: MappingProxyType({}))
     source: str = field(default="<thesis>", compare=False)
+    given: tuple | None = field(default=None, compare=False)
 
     def __post_init__(self):
         where = self.source
@@ -383,6 +392,26 @@ class RigConfig:
         """Circuit name -> its nominal design for this configuration (a new dict each call)."""
         return dict(self._designs)
 
+    def circuit_targets(self) -> dict:
+        """Circuit name -> the target keys ``[circuits.<name>]`` gives (only circuits that give any).
+
+        These are what ``pendulab analyze`` judges the circuit against; a circuit given only by
+        its parts is judged against its design's own figures (:func:`pendulab.analysis.targets.judge`).
+        """
+        out = {}
+        for name, table in self.circuits.items():
+            keys = circuit_keys(name)[0]
+            t = {k: v for k, v in table.items() if k in keys and not k.endswith("series")}
+            if t:
+                out[name] = t
+        return out
+
+    def source_of(self, key: str) -> str:
+        """``"config"`` if this configuration's file set ``key`` (``"pendulum.L"``), else ``"thesis"``."""
+        if self.given is None:
+            return "thesis" if self.source == "<thesis>" else "config"
+        return "config" if key in self.given else "thesis"
+
     def replace(self, **changes) -> "RigConfig":
         """A copy with fields replaced (validated again)."""
         return dataclasses.replace(self, **changes)
@@ -414,7 +443,13 @@ class RigConfig:
         lines = []
         if comments:
             lines += ["# pendulab rig configuration (SI units). The thesis's rig: Sobhani (2003),",
-                      "# thesis_init.m (Appendix B.1) and Tables 4.1-4.3. Read with --config FILE.", ""]
+                      "# thesis_init.m (Appendix B.1) and Tables 4.1-4.3. Read with --config FILE.",
+                      "# A file may hold only the sections and keys it changes: the rest is merged from",
+                      "# the thesis's rig."]
+            if self.given is not None and self.source != "<thesis>":
+                sets = ", ".join(self.given) or "nothing"
+                lines += [f"# This is {self.source} merged over the thesis's rig; the file sets: {sets}."]
+            lines.append("")
         lines.append(f"schema_version = {d['schema_version']}")
         for section in list(SECTIONS) + ["design", "tolerances"]:
             lines += ["", f"[{section}]"]
@@ -499,11 +534,10 @@ def config_from_dict(data: Mapping, source: str = "<dict>") -> RigConfig:
         raise ConfigError(f"{where}: schema_version must be {CONFIG_SCHEMA_VERSION}, got {version!r}")
     rig_values: dict[str, Any] = {}
     extra: dict[str, Any] = {}
+    given: list[str] = []
+    # a file holds only what it changes: every section and key it leaves out is the thesis rig's
     for section, keys in SECTIONS.items():
-        if section not in data:
-            required = [k for k in keys if k not in _OPTIONAL_KEYS]
-            raise ConfigError(f"{where}: missing required section [{section}] (keys {', '.join(required)})")
-        table = data[section]
+        table = data.get(section, {})
         if not isinstance(table, Mapping):
             raise ConfigError(f"{where}: [{section}] must be a table, got {table!r}")
         for key in table:
@@ -511,9 +545,8 @@ def config_from_dict(data: Mapping, source: str = "<dict>") -> RigConfig:
                 raise ConfigError(f"{where}: unknown key [{section}] {key}; known keys: {', '.join(keys)}")
         for key in keys:
             if key not in table:
-                if key in _OPTIONAL_KEYS:
-                    continue
-                raise ConfigError(f"{where}: [{section}] is missing required key {key} ({_DESCRIBE[key]})")
+                continue
+            given.append(f"{section}.{key}")
             value = table[key]
             if key == "model":
                 extra["friction_model"] = value
@@ -523,6 +556,8 @@ def config_from_dict(data: Mapping, source: str = "<dict>") -> RigConfig:
                 extra["asymmetric_deadzone"] = value     # checked by RigConfig
             else:
                 rig_values[key] = _number(where, section, key, value, f" in {RigParams.field_unit(key)}")
+    rig_values = {**{k: getattr(THESIS_RIG, k) for keys in SECTIONS.values() for k in keys
+                     if hasattr(THESIS_RIG, k) and k not in _FRICTION_EXTRAS}, **rig_values}
     try:
         rig = RigParams(**rig_values)
     except ValueError as exc:
@@ -541,6 +576,7 @@ def config_from_dict(data: Mapping, source: str = "<dict>") -> RigConfig:
         extra["design_model"] = design["model"]
     if "poles" in design:
         extra["poles"] = _poles(where, design["poles"])
+    given += [f"design.{k}" for k in design]
 
     tol = data.get("tolerances", {})
     if not isinstance(tol, Mapping):
@@ -549,6 +585,7 @@ def config_from_dict(data: Mapping, source: str = "<dict>") -> RigConfig:
     for key in tol:
         if key not in known_tol:
             raise ConfigError(f"{where}: unknown key [tolerances] {key}; known keys: {', '.join(known_tol)}")
+    given += [f"tolerances.{k}" for k in tol]
     try:
         extra["tolerances"] = Tolerances(**tol)
     except ValueError as exc:
@@ -558,7 +595,8 @@ def config_from_dict(data: Mapping, source: str = "<dict>") -> RigConfig:
     if not isinstance(circuits, Mapping):
         raise ConfigError(f"{where}: [circuits] must hold one table per circuit, got {circuits!r}")
     extra["circuits"] = {name: dict(t) if isinstance(t, Mapping) else t for name, t in circuits.items()}
-    cfg = RigConfig(rig=rig, source=source, **extra)
+    given += [f"circuits.{name}.{k}" for name, t in circuits.items() if isinstance(t, Mapping) for k in t]
+    cfg = RigConfig(rig=rig, source=source, given=tuple(given), **extra)
     cfg.circuit_designs()  # size the circuits now: a target out of reach is a configuration error
     return cfg
 

@@ -133,8 +133,6 @@ ERROR_CASES = [
     (lambda d: d["pendulum"].__setitem__("mass", 1.0), ["unknown key [pendulum] mass", "known keys: L, m, g"]),
     (lambda d: d["pendulum"].__setitem__("m", -0.0636), ["[pendulum] m must be a positive", "kg", "-0.0636"]),
     (lambda d: d["base"].__setitem__("M", -1.0), ["[base] M must be a non-negative", "-1.0"]),
-    (lambda d: d.pop("motor"), ["missing required section [motor]", "Ka"]),
-    (lambda d: d["sensors"].pop("Kt"), ["[sensors] is missing required key Kt", "tachometer"]),
     (lambda d: d["sensors"].__setitem__("Kt", "0.0286"), ["[sensors] Kt must be a number", "'0.0286'"]),
     (lambda d: d["friction"].__setitem__("model", "sticky"), ["[friction] model must be one of", "'sticky'"]),
     (lambda d: d["friction"].__setitem__("deadzone_fraction", -0.5), ["deadzone_fraction", "-0.5"]),
@@ -156,8 +154,7 @@ ERROR_CASES = [
     (lambda d: d["circuits"].__setitem__("differentiator", {"kd_s": -1.0}), ["[circuits.differentiator]", "kd_s"]),
     (lambda d: d.__setitem__("schema_version", 2), ["schema_version must be 1", "2"]),
 ]
-ERROR_IDS = ["unknown-top", "unknown-pendulum-key", "negative-mass", "negative-base-mass", "missing-section",
-             "missing-key", "string-number", "friction-model", "negative-fraction", "poles-conjugate",
+ERROR_IDS = ["unknown-top", "unknown-pendulum-key", "negative-mass", "negative-base-mass", "string-number", "friction-model", "negative-fraction", "poles-conjugate",
              "poles-type", "design-model", "design-unknown", "tolerance-range", "tolerance-unknown",
              "distribution", "unknown-circuit", "unknown-part", "negative-part", "opamp", "bad-target",
              "schema"]
@@ -185,8 +182,7 @@ def test_error_cases_are_valid_toml_and_otherwise_fine():
 
 @pytest.mark.parametrize("text, needle", [
     ("[pendulum\nL = 1", "is not valid TOML"),
-    ("", "missing required section [pendulum]"),
-], ids=["syntax", "empty"])
+], ids=["syntax"])
 def test_unparseable_or_empty_file(capsys, tmp_path, text, needle):
     path = write_toml(tmp_path, text)
     code, _, err = run(capsys, "config", "show", "--config", path)

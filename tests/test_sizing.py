@@ -88,16 +88,20 @@ def test_diffamp_prefers_10k_between_equal_ratios():
 def test_bridge_balance_thesis():
     s = thesis_sizing("bridge_balance")
     w = s.parts["w"]
-    # the beta pot's source resistance (2.5k at mid-travel) is lower than the wiper's (4.85k),
-    # so the loaded reference leg needs the wiper a little above centre
-    assert 0.5 < w < 0.53
+    # the defaults are the bridge as built (470 / 1k pot / 470, the diff amp of A.3): the
+    # reference leg's source resistance (~240 ohm) is below the beta pot's (2.5k at mid-travel),
+    # so the loaded pot reads low and the wiper sits a little below centre
+    assert 0.47 < w < 0.5
+    from pendulab.circuits.bridge import Bridge
+
+    assert w == pytest.approx(Bridge.balanced().R8_wiper, abs=1e-12)
     assert abs(s.achieved["beta0_deg"]) < 1e-9
     lo, hi = bridge_balance_range()
-    assert -90 < lo < -80 and 80 < hi < 90
+    assert -90 < lo < -80 and 90 < hi < 95
 
 
 def test_bridge_balance_actually_balances():
-    s = size_bridge_balance(30.0, R9=10e3, R10=10e3, R11=98.1e3, R12=98.1e3)
+    s = size_bridge_balance(30.0, R6=4.7e3, R7=4.7e3, R8=10e3, R9=10e3, R10=10e3, R11=98.1e3, R12=98.1e3)
     vreg, f, w = 4.94, 0.5 + 30 / 340, s.parts["w"]
     va = vreg * f * 108.1e3 / (108.1e3 + 10e3 * f * (1 - f))
     lo_leg = 4.7e3 + w * 10e3
@@ -280,7 +284,7 @@ BAD = [
     (size_diffamp, dict(series="E7"), ValueError, "series must be a resistor series, one of E12"),
     (size_diffamp, dict(series="E6"), ValueError, "series must be a resistor series"),
     (size_diffamp, dict(r_range=(1e6, 1e3)), ValueError, "r_range must have lo <= hi"),
-    (size_bridge_balance, dict(beta0_deg=120.0), ValueError, r"range -88\.8 to 84\.0 deg, got 120"),
+    (size_bridge_balance, dict(beta0_deg=120.0), ValueError, r"range -86\.5 to 91\.0 deg, got 120"),
     (size_bridge_balance, dict(beta0_deg=math.inf), ValueError, "beta0_deg must be a finite"),
     (size_bridge_balance, dict(R6=-4.7e3), ValueError, "R6 must be a positive finite value in ohm"),
     (size_differentiator, dict(w1_rad_s=400.0), ValueError, "w2_rad_s must exceed w1_rad_s"),

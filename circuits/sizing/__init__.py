@@ -25,6 +25,7 @@ __all__ = [
     "thesis_sizing",
     "size_diffamp",
     "size_bridge_balance",
+    "size_bridge_slope",
     "bridge_balance_range",
     "size_differentiator",
     "size_summer",
@@ -38,6 +39,7 @@ from pendulab.circuits.sizing.result import N_ALTERNATIVES, SCHEMA_VERSION, Sizi
 from pendulab.circuits.sizing.targets import SUMMER_GAINS_B0, THESIS_TARGETS
 from pendulab.circuits.sizing.diffamp import size_diffamp
 from pendulab.circuits.sizing.bridge import bridge_balance_range, size_bridge_balance
+from pendulab.circuits.sizing.bridge_slope import size_bridge_slope
 from pendulab.circuits.sizing.differentiator import size_differentiator
 from pendulab.circuits.sizing.summer import size_summer
 from pendulab.circuits.sizing.deadzone import deadzone_offsets, size_deadzone_divider

@@ -11,8 +11,6 @@ from pendulab.circuits.validation import check_finite, check_fraction, check_pos
 
 
 from pendulab.circuits.sizing.result import Sizing
-from pendulab.circuits.sizing.diffamp import size_diffamp
-from pendulab.circuits.sizing.targets import THESIS_TARGETS
 
 # --------------------------------------------------------------------------------------------
 # Wheatstone bridge balance, Appendix A.3
@@ -57,11 +55,11 @@ class _Bridge:
 
 def _bridge(v_reg, r_pot, travel_deg, R6, R7, R8, R9, R10, R11, R12) -> _Bridge:
     if None in (R9, R10, R11, R12):
-        amp = size_diffamp(**THESIS_TARGETS["diffamp"]).parts
-        R9 = amp["R9"] if R9 is None else R9
-        R10 = amp["R10"] if R10 is None else R10
-        R11 = amp["R11"] if R11 is None else R11
-        R12 = amp["R12"] if R12 is None else R12
+        # the diff amp as built: R9 = R10 = 10.0 kOhm, R11 = R12 = 98.1 kOhm (Appendix A.3)
+        R9 = 10.0e3 if R9 is None else R9
+        R10 = 10.0e3 if R10 is None else R10
+        R11 = 98.1e3 if R11 is None else R11
+        R12 = 98.1e3 if R12 is None else R12
     return _Bridge(
         check_positive("v_reg", v_reg, "V"),
         check_positive("r_pot", r_pot, "ohm"),
@@ -75,7 +73,7 @@ def _bridge(v_reg, r_pot, travel_deg, R6, R7, R8, R9, R10, R11, R12) -> _Bridge:
 
 
 def bridge_balance_range(
-    *, v_reg=4.94, r_pot=10e3, travel_deg=340.0, R6=4.7e3, R7=4.7e3, R8=10e3,
+    *, v_reg=4.94, r_pot=10e3, travel_deg=340.0, R6=470.0, R7=470.0, R8=1e3,
     R9=None, R10=None, R11=None, R12=None,
 ) -> tuple[float, float]:
     """The pot angles [deg] the balancing pot R8 can zero, at ``w = 0`` and ``w = 1``.
@@ -86,15 +84,15 @@ def bridge_balance_range(
     --------
     >>> lo, hi = bridge_balance_range()
     >>> round(lo, 1), round(hi, 1)
-    (-88.8, 84.0)
+    (-86.5, 91.0)
     """
     bridge = _bridge(v_reg, r_pot, travel_deg, R6, R7, R8, R9, R10, R11, R12)
     return bridge.beta_for(0.0), bridge.beta_for(1.0)
 
 
 def size_bridge_balance(
-    beta0_deg: float = 0.0, *, v_reg=4.94, r_pot=10e3, travel_deg=340.0, R6=4.7e3, R7=4.7e3,
-    R8=10e3, R9=None, R10=None, R11=None, R12=None,
+    beta0_deg: float = 0.0, *, v_reg=4.94, r_pot=10e3, travel_deg=340.0, R6=470.0, R7=470.0,
+    R8=1e3, R9=None, R10=None, R11=None, R12=None,
 ) -> Sizing:
     """The balancing-pot setting that zeroes the Wheatstone bridge at pot angle ``beta0_deg``.
 
@@ -113,10 +111,11 @@ def size_bridge_balance(
     r_pot, travel_deg : float
         Beta pot resistance [ohm] and electrical travel [deg]: 10 kOhm over 340 deg (A.3).
     R6, R7, R8 : float
-        Reference-leg resistors and the balancing pot [ohm]; 4.7 kOhm, 4.7 kOhm, 10 kOhm.
+        Reference-leg resistors and the balancing pot [ohm]; by default the bridge as built,
+        470 Ohm, 470 Ohm and a 1 kOhm pot (:class:`pendulab.circuits.bridge.Bridge`).
     R9, R10, R11, R12 : float or None
-        Differential-amplifier resistors [ohm]; ``None`` takes them from the thesis diff-amp
-        sizing (``thesis_sizing("diffamp")``).
+        Differential-amplifier resistors [ohm]; ``None``: as built, 10.0 kOhm and 98.1 kOhm
+        (Appendix A.3).
 
     Returns
     -------
@@ -134,11 +133,11 @@ def size_bridge_balance(
     --------
     >>> s = size_bridge_balance(0.0)
     >>> round(s.parts["w"], 4)
-    0.5193
+    0.4823
     >>> size_bridge_balance(120.0)
     Traceback (most recent call last):
     ...
-    ValueError: beta0_deg must lie in the balancing pot's range -88.8 to 84.0 deg, got 120
+    ValueError: beta0_deg must lie in the balancing pot's range -86.5 to 91.0 deg, got 120
     """
     beta0 = check_finite("beta0_deg", beta0_deg, "degrees")
     bridge = _bridge(v_reg, r_pot, travel_deg, R6, R7, R8, R9, R10, R11, R12)

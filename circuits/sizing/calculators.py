@@ -9,6 +9,7 @@ from types import MappingProxyType
 from pendulab.circuits.sizing.result import Sizing
 from pendulab.circuits.sizing.diffamp import size_diffamp
 from pendulab.circuits.sizing.bridge import size_bridge_balance
+from pendulab.circuits.sizing.bridge_slope import size_bridge_slope
 from pendulab.circuits.sizing.differentiator import size_differentiator
 from pendulab.circuits.sizing.summer import size_summer
 from pendulab.circuits.sizing.deadzone import size_deadzone_divider
@@ -18,6 +19,7 @@ from pendulab.circuits.sizing.targets import THESIS_TARGETS
 CALCULATORS = MappingProxyType({
     "diffamp": size_diffamp,
     "bridge_balance": size_bridge_balance,
+    "bridge_slope": size_bridge_slope,
     "differentiator": size_differentiator,
     "summer": size_summer,
     "deadzone": size_deadzone_divider,

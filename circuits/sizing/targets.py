@@ -25,6 +25,8 @@ THESIS_TARGETS: Mapping[str, Mapping] = MappingProxyType({
     "diffamp": MappingProxyType({"gain": 9.81, "series": "E96"}),
     # Appendix A.3: pot zeroed at mid-travel when the pendulum is upright
     "bridge_balance": MappingProxyType({"beta0_deg": 0.0}),
+    # Table 4.3: K_bp K_b = 0.014529 V/deg x 9.81, the slope the thesis's K_sys assumes
+    "bridge_slope": MappingProxyType({"slope_v_per_deg": 0.014529 * 9.81}),
     # Appendix A.4 and Table 4.3
     "differentiator": MappingProxyType(
         {"kd_s": 0.0105, "w1_rad_s": 95.9, "w2_rad_s": 352.0, "r_series": "E96", "c_series": "E12"}

@@ -63,25 +63,52 @@ def make_friction(config: LoopConfig):
 _CHAINS: dict = {}
 
 
-def make_chain(config: LoopConfig):
-    """The :class:`pendulab.cosim.loop.measured.MeasuredChain` of ``config.characteristics`` (cached per source)."""
-    from pendulab.cosim.loop.measured import MeasuredChain
-
+def chain_key(config: LoopConfig) -> tuple:
+    """What the measured chain of ``config`` depends on: its characteristics file or dict, or
+    (none given) the netlist hashes of its circuits, which are then measured."""
     src = config.characteristics
     if isinstance(src, (str, Path)):
         p = Path(src)
         try:
-            key = ("path", str(p.resolve()), p.stat().st_mtime_ns)
+            return ("path", str(p.resolve()), p.stat().st_mtime_ns)
         except OSError as exc:
             raise OSError(f"characteristics: cannot read {src}: {exc.strerror or exc}") from None
-    else:
-        key = ("obj", id(src))
+    if src is not None:
+        return ("obj", id(src))
+    from pendulab.analysis.cache import design_key
+    from pendulab.cosim.loop.measured import CHAIN_BLOCKS
+
+    circuits = config.circuits or {}
+    return ("designs",) + tuple(design_key(circuits[n]) if n in circuits else "thesis" for n in CHAIN_BLOCKS)
+
+
+def make_chain(config: LoopConfig):
+    """The :class:`pendulab.cosim.loop.measured.MeasuredChain` of ``config``: its characteristics if
+    given, else its circuits (``config.circuits``, the thesis's where absent) measured in ngspice
+    (cached per source, and each design measured once: :mod:`pendulab.analysis.cache`)."""
+    from pendulab.cosim.loop.measured import MeasuredChain
+
+    src = config.characteristics
+    key = chain_key(config)
     chain = _CHAINS.get(key)
     if chain is None or (key[0] == "obj" and chain[0] is not src):
-        _CHAINS[key] = (src, MeasuredChain.load(src))
+        _CHAINS[key] = (src, MeasuredChain.load(src, designs=config.circuits))
         if len(_CHAINS) > 32:
             _CHAINS.pop(next(iter(_CHAINS)))
     return _CHAINS[key][1]
+
+
+def characteristics_used(config: LoopConfig) -> str:
+    """What the run's controller was: ``ideal gains``, the measured chain's source, or the
+    circuits ngspice ran (by netlist hash), for the run's summary."""
+    if config.fidelity == "ideal":
+        return "ideal gains (no circuits)"
+    if config.fidelity == "measured":
+        return make_chain(config).source
+    from pendulab.cosim.loop.measured import describe_designs
+
+    return "ngspice in lock step: " + describe_designs(config.circuits).split(": ", 1)[1] + \
+        " (the summer sized for K_sys)"
 
 
 def sensor_voltages(config: LoopConfig, x, t, rng=None, noise=None) -> dict:

@@ -108,7 +108,8 @@ class LoopConfig:
         Include the dead-zone compensator of Appendix A.5 (measured: its measured map; ideal:
         its ideal map, +0.12 V / -0.08 V preload).
     characteristics : path, dict or None
-        The analyze JSON for ``measured`` (None: measure now in ngspice, once per process).
+        The analyze JSON for ``measured``, an override; None: measure ``circuits`` now in
+        ngspice (each distinct design once per process).
     beta_dot_as_wired : bool
         ``measured``: feed the differentiator's inverted output to the summer without the
         inverter ``pendulab.circuits.chain.Chain`` puts on input 4 (see :mod:`pendulab.cosim.loop.measured`); False
@@ -117,8 +118,9 @@ class LoopConfig:
         The model K is placed on; None (default) the plant's own ``model``. ``"thesis"`` with
         ``model="derived"`` is the thesis's K on the derived plant (unstable: 0.114 +/- 1.81j).
     circuits : mapping or None
-        ``spice``: circuit name -> design for the chain's blocks (a rig configuration's
-        ``circuit_designs()``); None, the thesis's. The summer is always sized for K_sys.
+        ``measured`` and ``spice``: circuit name -> design for the chain's blocks (a rig
+        configuration's ``circuit_designs()``); None, the thesis's. ``spice`` sizes the summer
+        for K_sys; ``measured`` carries its measured gains as ratios to the ones it was sized for.
     asymmetric_deadzone : bool
         Friction thresholds of Appendix A.5 (+0.12 V / -0.08 V at the servo input times K_a K_m:
         0.0394 / 0.0263 N m) scaled by ``deadzone_fraction``, instead of +/- T_f times it.

@@ -36,7 +36,6 @@ and K_d into the rig, so that K_sys restores the designed loop gains.
 """
 from __future__ import annotations
 
-import functools
 import json
 import math
 from dataclasses import dataclass, field
@@ -57,17 +56,45 @@ CHAIN_BLOCKS = ("bridge", "differentiator", "summer", "range_limit", "deadzone")
 from pendulab.circuits.summer import THESIS_GAINS as _THESIS_SUMMER_GAINS  # noqa: E402
 
 
-@functools.lru_cache(maxsize=1)
-def measured_characteristics() -> dict:
-    """Measure the chain's circuits in ngspice now (once per process) as the analyze JSON dict."""
+def measured_characteristics(designs: Mapping | None = None) -> dict:
+    """Measure the chain's circuits in ngspice now, as the analyze JSON dict.
+
+    Parameters
+    ----------
+    designs : mapping, optional
+        Circuit name -> design (a rig configuration's ``circuit_designs()``); the thesis's
+        design for any block not given. Each distinct design is measured once per process
+        (:mod:`pendulab.analysis.cache`, keyed by a hash of its netlist).
+    """
     from pendulab.analysis.characteristics import analyze_to_dict, measure_all
     from pendulab.analysis.jsonio import to_jsonable
 
-    return to_jsonable(analyze_to_dict(measure_all(list(CHAIN_BLOCKS))))
+    designs = dict(designs or {})
+    data = to_jsonable(analyze_to_dict(measure_all(list(CHAIN_BLOCKS), designs=designs)))
+    data["source"] = describe_designs(designs)
+    return data
 
 
-def load_characteristics(source=None) -> dict:
+def describe_designs(designs: Mapping | None) -> str:
+    """``"measured now: bridge 1a2b3c4d, ..."``: which designs (by netlist hash) were measured."""
+    from pendulab.analysis.cache import design_key
+    from pendulab.circuits import catalog
+
+    designs = designs or {}
+    keys = []
+    for name in CHAIN_BLOCKS:
+        d = designs.get(name)
+        own = d is not None and d != catalog.default_design(name)
+        keys.append(f"{name} {design_key(d if d is not None else catalog.default_design(name))[:8]}"
+                    + ("" if own else " (thesis)"))
+    return "measured now: " + ", ".join(keys)
+
+
+def load_characteristics(source=None, designs: Mapping | None = None) -> dict:
     """The analyze JSON as a dict: from a dict, a path to a file, or (None) measured now.
+
+    ``designs``: the circuits to measure when ``source`` is None (the configuration's; see
+    :func:`measured_characteristics`). A ``source`` given overrides them.
 
     Raises
     ------
@@ -77,7 +104,7 @@ def load_characteristics(source=None) -> dict:
         If the file cannot be read.
     """
     if source is None:
-        return measured_characteristics()
+        return measured_characteristics(designs)
     if isinstance(source, Mapping):
         return dict(source)
     if isinstance(source, (str, Path)):
@@ -220,10 +247,17 @@ class MeasuredChain:
         )
 
     @classmethod
-    def load(cls, source=None) -> "MeasuredChain":
-        """From a dict, a JSON file of ``pendulab analyze --json``, or (None) a fresh measurement."""
-        label = "measured now" if source is None else (str(source) if isinstance(source, (str, Path)) else "dict")
-        return cls.from_analysis(load_characteristics(source), label)
+    def load(cls, source=None, designs: Mapping | None = None) -> "MeasuredChain":
+        """From a dict, a JSON file of ``pendulab analyze --json``, or (None) a fresh measurement
+        of ``designs`` (the configuration's circuits; the thesis's where not given)."""
+        data = load_characteristics(source, designs)
+        if source is None:
+            label = data.get("source", "measured now")
+        elif isinstance(source, (str, Path)):
+            label = f"file {source}"
+        else:
+            label = str(source.get("source", "dict")) if isinstance(source, Mapping) else "dict"
+        return cls.from_analysis(data, label)
 
     # -- derived figures ---------------------------------------------------------------------
 

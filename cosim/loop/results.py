@@ -55,7 +55,14 @@ def _summary(t, x, torque, fell, fell_reason, dt, config) -> dict:
         "t_end_s": float(t[-1]) if t.size else 0.0,
         "dt_s": dt,
         "integrator": config.scheme,
+        "characteristics": _characteristics(config),
     }
+
+
+def _characteristics(config) -> str:
+    from pendulab.cosim.loop.blocks import characteristics_used
+
+    return characteristics_used(config)
 
 
 def _atomic_write_text(path, text: str):

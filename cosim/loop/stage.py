@@ -143,7 +143,9 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool):
         if len(vals) > 1:
             raise ValueError(f"a batch's runs must share {name}, got {sorted(map(str, vals))}")
     if c0.fidelity == "measured":
-        ids = {id(c.characteristics) for c in configs}
+        from pendulab.cosim.loop.blocks import chain_key
+
+        ids = {chain_key(c) for c in configs}
         if len(ids) > 1:
             raise ValueError("a batch's measured runs must share one characteristics source")
     dts = {c.dt_s for c in configs}

@@ -12,13 +12,16 @@ __all__ = ["register", "comparison_table"]
 def register(sub):
     p = sub.add_parser("analyze", help="measure each circuit's transfer characteristic in ngspice",
                        description="Run each circuit's analyses in ngspice, extract its transfer "
-                                   "characteristic and compare it with the thesis.")
+                                   "characteristic and judge it against its own targets: the config's target "
+                                   "keys, or the design's own figures (the thesis's beside, for its designs).")
     p.add_argument("circuits", nargs="*", metavar="CIRCUIT",
                    help="bridge, differentiator, summer, range_limit, deadzone, position_controller "
                         "(default: all)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--out", metavar="DIR", help="also write <circuit>.json, analysis.json and plots to DIR")
     p.add_argument("--config", metavar="FILE", default=None, help="a lab's rig configuration (TOML)")
+    p.add_argument("--strict", action="store_true",
+                   help="exit status 1, naming each circuit, if any figure misses its target beyond its tolerance")
     p.set_defaults(func=run_analyze)
 
     b = sub.add_parser("bode", help="Bode plot of a circuit's simulated response beside its ideal one",
@@ -36,43 +39,75 @@ def _num(v, unit=""):
     return f"{v:.5g}{(' ' + unit) if unit else ''}"
 
 
-def _pct(v):
-    return "—" if v is None or not math.isfinite(v) else f"{v:+.3f}"
+def _error(c) -> str:
+    if not math.isfinite(c.measured):
+        return "—"
+    if c.tolerance_kind == "rel" and c.target:
+        return f"{c.error_pct:+.3f} %"
+    return f"{c.error:+.3g}"
 
 
 def comparison_table(results: dict) -> str:
-    """Target, thesis measurement, toolkit measurement, error % and verdict, one row a figure."""
-    head = f"{'circuit':<20} {'quantity':<24} {'target':>12} {'thesis':>10} {'measured':>12} " \
-           f"{'error %':>9} {'tol':>8}  ok"
+    """Target, measured value, error and verdict, one row a figure; the thesis's figure beside
+    where the design is the thesis's own."""
+    head = f"{'circuit':<20} {'quantity':<22} {'target':>11} {'measured':>11} {'error':>10} " \
+           f"{'tol':>7}  ok   {'unit':<6} {'thesis':>9}  target from"
     lines = [head, "-" * len(head)]
     for name, ch in results.items():
         for c in ch.comparisons:
             tol = f"{c.tolerance * 100:g}%" if c.tolerance_kind == "rel" else f"±{c.tolerance:g}"
-            lines.append(f"{name:<20} {c.quantity:<24} {_num(c.target):>12} {_num(c.thesis_measured):>10} "
-                         f"{_num(c.measured):>12} {_pct(c.error_pct):>9} {tol:>8}  "
-                         f"{'yes' if c.ok else 'NO'}   {c.unit}  ({c.source})")
+            lines.append(f"{name:<20} {c.quantity:<22} {_num(c.target):>11} {_num(c.measured):>11} "
+                         f"{_error(c):>10} {tol:>7}  {'yes' if c.ok else 'NO ':<3}  {c.unit:<6} "
+                         f"{_num(c.thesis):>9}  {c.source}")
     return "\n".join(lines)
 
 
-def _designs(args):
-    """The circuits of ``--config`` (None: the thesis's)."""
+def misses(results: dict) -> list[str]:
+    """One phrase per circuit that misses a target by more than its tolerance."""
+    out = []
+    for name, ch in results.items():
+        bad = [c for c in ch.comparisons if not c.ok]
+        if bad:
+            what = "; ".join(f"{c.quantity} {_num(c.measured, c.unit)} against {_num(c.target, c.unit)} "
+                             f"({_error(c)}, tolerance "
+                             f"{f'{c.tolerance * 100:g} %' if c.tolerance_kind == 'rel' else f'±{c.tolerance:g} {c.unit}'})"
+                             for c in bad)
+            out.append(f"{name} misses {what}")
+    return out
+
+
+def _config(args):
     if getattr(args, "config", None) is None:
         return None
     from pendulab.cosim.config import read_config
 
-    return read_config(args.config).circuit_designs()
+    return read_config(args.config)
+
+
+def _designs(args):
+    """The circuits of ``--config`` (None: the thesis's)."""
+    config = _config(args)
+    return None if config is None else config.circuit_designs()
 
 
 def run_analyze(args) -> int:
-    from pendulab.analysis.characteristics import measure_all
-    from pendulab.analysis.jsonio import dumps, write_json
+    import sys
 
-    designs = _designs(args)
-    results = {}
-    for name in (args.circuits or [None]):
-        got = measure_all([name] if name else None, designs=designs)
-        results.update(got)
+    from pendulab.analysis.jsonio import dumps, write_json
+    from pendulab.cosim.config import THESIS_CONFIG
+    from pendulab.analysis.characteristics import MEASURES, measure_all
+    from pendulab.progress import progress_bar
+
+    config = _config(args) or THESIS_CONFIG
+    names = list(args.circuits) or list(MEASURES)
+    for n in names:
+        if n not in MEASURES:
+            raise ValueError(f"unknown circuit {n!r}; known circuits: {', '.join(MEASURES)}")
+    with progress_bar(len(names), "analyze", args) as bar:
+        results = measure_all(names, designs=config.circuit_designs(), targets=config.circuit_targets(),
+                              progress=lambda name: bar.update(name))
     payload = analyze_to_dict(results)
+    payload["config"] = config.source
     if args.out:
         out = Path(args.out)
         from pendulab.plots.analysis import plot_characteristic, save_figure
@@ -88,9 +123,16 @@ def run_analyze(args) -> int:
     if args.json:
         print(dumps(payload))
     else:
+        print(f"analyze: the circuits of {config.source if config.source != '<thesis>' else 'the thesis rig'}, "
+              "each against its own targets")
         print(comparison_table(results))
         if args.out:
             print(f"\nwrote {Path(args.out) / 'analysis.json'} and one JSON file and plot per circuit")
+    if getattr(args, "strict", False):
+        bad = misses(results)
+        if bad:
+            print("pendulab: analyze --strict: " + " | ".join(bad), file=sys.stderr)
+            return 1
     return 0
 
 

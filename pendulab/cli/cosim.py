@@ -45,6 +45,9 @@ def register(sub) -> None:
                                    "ngspice in lock step) and write CSV, figure, animation and summary.")
     p.add_argument("--fidelity", choices=("ideal", "measured", "spice"), default="ideal")
     p.add_argument("--model", choices=("thesis", "derived"), default="thesis", help="plant (default thesis, eq. 2.66)")
+    p.add_argument("--design-model", choices=("thesis", "derived"), default=None,
+                   help="the model K is placed on (default: the config's [design] model if it sets one, "
+                        "else the plant's)")
     p.add_argument("--friction", choices=("deadzone", "coulomb", "none"), default=None,
                    help="motor friction (default: the config's, deadzone for the thesis's rig)")
     p.add_argument("--deadzone-fraction", default=None, metavar="F",
@@ -72,7 +75,9 @@ def register(sub) -> None:
     p.add_argument("--calibrate", action="store_true",
                    help="compute K_sys from the measured bridge and differentiator gains, not the thesis's "
                         "nominal ones (measured/spice: the nominal gains leave the loop unstable)")
-    p.add_argument("--characteristics", metavar="FILE", help="JSON of 'pendulab analyze --json' (measured)")
+    p.add_argument("--characteristics", metavar="FILE",
+                   help="JSON of 'pendulab analyze --json': overrides the measurement of the config's circuits "
+                        "(measured, --calibrate)")
     p.add_argument("--no-animation", action="store_true", help="skip the GIF")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--out", default="out/cosim", metavar="DIR", help="output directory (default out/cosim)")
@@ -114,17 +119,19 @@ def config_from_args(args):
 
     rig = load_config(args)
     params = rig.rig
+    circuits = rig.circuit_designs() if rig.circuits else None
     if getattr(args, "calibrate", False):
         from pendulab.cosim.controller.calibrate import calibrated_params
         from pendulab.cosim.loop.measured import load_characteristics
 
-        params = calibrated_params(params, load_characteristics(args.characteristics))
+        # the config's own circuits, measured (or --characteristics, an override)
+        params = calibrated_params(params, load_characteristics(args.characteristics, designs=circuits))
     fraction = (rig.deadzone_fraction if args.deadzone_fraction is None else
                 _num("--deadzone-fraction", args.deadzone_fraction, "(fraction of T_f)", nonnegative=True))
     return LoopConfig(
         fidelity=args.fidelity, model=args.model, friction=args.friction or rig.friction_model,
         deadzone_fraction=fraction, params=params, poles=tuple(rig.poles),
-        circuits=rig.circuit_designs() if rig.circuits else None,
+        circuits=circuits, design_model=design_model_of(args, rig),
         x0=x0, t_end_s=_num("--t-end", args.t_end, "s", positive=True),
         dt_s=None if args.dt is None else _num("--dt", args.dt, "s", positive=True),
         alpha_ref=ref, noise_std=parse_noise(args.noise), seed=int(seed_text),
@@ -134,6 +141,17 @@ def config_from_args(args):
         integrator=getattr(args, "integrator", "auto"),
         asymmetric_deadzone=bool(getattr(args, "asymmetric_deadzone", False)) or rig.asymmetric_deadzone,
     )
+
+
+def design_model_of(args, rig):
+    """The model K is placed on: ``--design-model``, else the config's ``[design] model`` when its
+    file sets one, else None (the plant's own ``--model``)."""
+    chosen = getattr(args, "design_model", None)
+    if chosen is not None:
+        return chosen
+    if rig.given is not None and "design.model" in rig.given:
+        return rig.design_model
+    return None
 
 
 def _summary_text(s: dict) -> str:
@@ -151,6 +169,7 @@ def _summary_text(s: dict) -> str:
         f"settling time               {f(s['settling_time_s'], 's')} (band {s['settling_band_deg']:.3g} deg)",
         f"fell                        {fell}",
         f"step                        {s['dt_s'] * 1e3:g} ms ({s['integrator']})",
+        f"characteristics             {s['characteristics']}",
     ])
 
 
@@ -176,8 +195,10 @@ def run_cosim(args) -> int:
         sys.stdout.write("\n")
     else:
         c = config
-        print(f"cosim: {c.fidelity} loop, {c.model} plant, {c.friction} friction at "
-              f"{100 * c.deadzone_fraction:g} % of T_f, {c.t_end_s:g} s")
+        friction = "no friction" if c.friction == "none" else \
+            f"{c.friction} friction at {100 * c.deadzone_fraction:g} % of T_f"
+        print(f"cosim: {c.fidelity} loop, {c.model} plant (K placed on the {c.design_model or c.model} model), "
+              f"{friction}, {c.t_end_s:g} s")
         print(_summary_text(summary))
         print("wrote " + ", ".join(files))
     return 0
@@ -194,7 +215,9 @@ def run_study(args) -> int:
 
     rig = load_config(args)
     base = LoopConfig(fidelity=args.fidelity, model=args.model, characteristics=args.characteristics,
-                      params=rig.rig, poles=tuple(rig.poles))
+                      params=rig.rig, poles=tuple(rig.poles),
+                      circuits=rig.circuit_designs() if rig.circuits else None,
+                      design_model=design_model_of(args, rig))
     study = STUDIES[args.name](base=base, t_end_s=_num("--t-end", args.t_end, "s", positive=True))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

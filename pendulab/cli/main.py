@@ -41,6 +41,8 @@ def _common() -> argparse.ArgumentParser:
                         help="show ngspice's console output")
     common.add_argument("--quiet", "-q", action="store_true", default=argparse.SUPPRESS,
                         help="no progress output")
+    common.add_argument("--progress", action="store_true", default=argparse.SUPPRESS,
+                        help="progress bars even when standard error is not a terminal")
     return common
 
 
@@ -72,6 +74,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"pendulab {__version__}")
     parser.add_argument("--verbose", "-v", action="store_true", help="show ngspice's console output")
     parser.add_argument("--quiet", "-q", action="store_true", help="no progress output")
+    parser.add_argument("--progress", action="store_true",
+                        help="progress bars even when standard error is not a terminal")
     common = _common()
     sub = _Subcommands(parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser), common)
     for name in COMMAND_MODULES:

@@ -30,6 +30,8 @@ def _common(p, c_series=False):
     p.add_argument("--r-range", dest="r_range", nargs=2, type=float, metavar=("LO", "HI"),
                    help="allowed resistor values [ohm]")
     p.add_argument("--json", action="store_true", help="print the sizing as JSON")
+    p.add_argument("--toml", action="store_true",
+                   help="print the [circuits.<name>] section to paste into a rig configuration")
     p.add_argument("--config", metavar="FILE",
                    help="a lab's rig configuration: its circuits' targets (and, for summer, its design's "
                         "gains -K_sys) replace the thesis's as defaults")
@@ -41,13 +43,35 @@ def _diffamp(p):
     return sizing.size_diffamp, {"series": "series"}
 
 
-def _bridge(p):
+_AS_BUILT = {"R6": "470", "R7": "470", "R8": "1k pot", "R9": "10.0k", "R10": "10.0k", "R11": "98.1k",
+             "R12": "98.1k"}
+
+
+def _bridge_leg(p, diffamp=True):
     p.add_argument("--beta0-deg", dest="beta0_deg", type=float, help="angle to balance at [deg] (0)")
     p.add_argument("--v-reg", dest="v_reg", type=float, help="regulator voltage [V] (4.94)")
-    for name in ("R6", "R7", "R8", "R9", "R10", "R11", "R12"):
-        p.add_argument(f"--{name.lower()}", dest=name, type=float, help=f"{name} [ohm]")
+    p.add_argument("--r-pot", dest="r_pot", type=float, help="beta pot resistance [ohm] (10e3, Bourns 6639S)")
+    p.add_argument("--travel-deg", dest="travel_deg", type=float, help="pot's electrical travel [deg] (340)")
+    names = ("R6", "R7", "R8", "R9", "R10", "R11", "R12") if diffamp else ("R6", "R7", "R8")
+    for name in names:
+        p.add_argument(f"--{name.lower()}", dest=name, type=float,
+                       help=f"{name} [ohm] (the bridge as built: {_AS_BUILT[name]})")
+
+
+def _bridge(p):
+    _bridge_leg(p)
     p.add_argument("--json", action="store_true", help="print the sizing as JSON")
+    p.add_argument("--toml", action="store_true",
+                   help="print the [circuits.bridge] section to paste into a rig configuration")
     return sizing.size_bridge_balance, {}
+
+
+def _bridge_slope(p):
+    p.add_argument("--slope", dest="slope_v_per_deg", type=float,
+                   help="bridge + diff-amp slope [V/deg] (0.1425 = K_bp K_b, Table 4.3)")
+    _bridge_leg(p, diffamp=False)
+    _common(p)
+    return sizing.size_bridge_slope, {"series": "series"}
 
 
 def _differentiator(p):
@@ -97,6 +121,7 @@ KINDS = {
     "summer": ("summer", _summer),
     "deadzone": ("deadzone", _deadzone),
     "range-reference": ("range_reference", _range_reference),
+    "bridge-slope": ("bridge_slope", _bridge_slope),
 }
 
 
@@ -113,8 +138,9 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def parse(kind: str, argv) -> tuple[str, dict, bool]:
-    """Parse one KIND's options; return (THESIS_TARGETS key, calculator kwargs, json flag).
+def parse(kind: str, argv, with_toml: bool = False):
+    """Parse one KIND's options; return (THESIS_TARGETS key, calculator kwargs, json flag)
+    (and, ``with_toml``, the --toml flag last).
 
     The kwargs are the kind's thesis targets overridden by the options given.
     """
@@ -125,6 +151,7 @@ def parse(kind: str, argv) -> tuple[str, dict, bool]:
     _, renames = build(parser)
     ns = vars(parser.parse_args(list(argv)))
     as_json = ns.pop("json")
+    as_toml = ns.pop("toml", False)
     config_path = ns.pop("config", None)
     kwargs = dict(sizing.THESIS_TARGETS[key])
     if config_path is not None:
@@ -138,13 +165,16 @@ def parse(kind: str, argv) -> tuple[str, dict, bool]:
         if len(pots) not in (1, 4):
             raise ValueError(f"--pot takes one pot resistance or four, got {len(pots)}")
         kwargs["pot"] = pots[0] if len(pots) == 1 else tuple(pots)
-    return key, kwargs, as_json
+    if as_json and as_toml:
+        raise ValueError("size: give --json or --toml, not both")
+    return (key, kwargs, as_json, as_toml) if with_toml else (key, kwargs, as_json)
 
 
 #: sizing kind -> (circuit in the config, {config target key: calculator keyword})
 _CONFIG_TARGETS = {
     "diffamp": ("bridge", {"gain": "gain"}),
     "bridge_balance": ("bridge", {"beta0_deg": "beta0_deg"}),
+    "bridge_slope": ("bridge", {"slope_v_per_deg": "slope_v_per_deg", "beta0_deg": "beta0_deg"}),
     "differentiator": ("differentiator", {"kd_s": "kd_s", "w1_rad_s": "w1_rad_s", "w2_rad_s": "w2_rad_s"}),
     "summer": ("summer", {"rf": "rf"}),
     "deadzone": ("deadzone", {}),
@@ -173,8 +203,13 @@ def _config_targets(key: str, path) -> dict:
 
 
 def run(args) -> int:
-    key, kwargs, as_json = parse(args.kind, args.options)
+    key, kwargs, as_json, as_toml = parse(args.kind, args.options, with_toml=True)
     result = sizing.CALCULATORS[key](**kwargs)
+    if as_toml:
+        from pendulab.circuits.sizing.toml import sizing_section
+
+        sys.stdout.write(sizing_section(result, kwargs))
+        return 0
     if as_json:
         json.dump(result.to_dict(), sys.stdout, indent=2)
         sys.stdout.write("\n")

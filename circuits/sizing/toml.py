@@ -1,0 +1,116 @@
+"""A sizing as the ``[circuits.<name>]`` section of a rig configuration (``pendulab size --toml``).
+
+The section holds the targets (so that ``pendulab analyze --config`` judges the circuit against
+them) and the sized parts (so that the circuit built is the one sized, whatever later sizing
+code would pick). A configuration may hold this section alone: the rest is the thesis's rig.
+"""
+from __future__ import annotations
+
+import json
+import math
+from typing import Mapping
+
+from pendulab.circuits.sizing.result import Sizing
+
+__all__ = ["sizing_section", "SECTION_OF"]
+
+#: sizing kind -> the circuit whose section it writes
+SECTION_OF = {
+    "diffamp": "bridge",
+    "bridge_balance": "bridge",
+    "bridge_slope": "bridge",
+    "differentiator": "differentiator",
+    "summer": "summer",
+    "deadzone": "deadzone",
+    "range_reference": "range_limit",
+}
+
+_BRIDGE_GIVEN = ("v_reg", "r_pot", "travel_deg", "R9", "R10", "R11", "R12")
+
+
+def _value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    v = float(v)
+    if not math.isfinite(v):
+        raise ValueError(f"cannot write a non-finite number to TOML: {v!r}")
+    return repr(v)
+
+
+def _rows(s: Sizing, kwargs: Mapping) -> tuple[dict, dict]:
+    """(targets, parts) as the configuration's keys of the circuit."""
+    p, k = dict(s.parts), dict(kwargs)
+    if s.kind == "diffamp":
+        return {"gain": k.get("gain", s.targets["gain_v_per_v"])}, {n: p[n] for n in ("R9", "R10", "R11", "R12")}
+    if s.kind == "bridge_balance":
+        parts = {"R6": p["R6"], "R7": p["R7"], "R8": p["R8"], "R8_wiper": p["w"]}
+        parts.update({n: k[n] for n in _BRIDGE_GIVEN if k.get(n) is not None})
+        return {"beta0_deg": s.targets["beta0_deg"]}, parts
+    if s.kind == "bridge_slope":
+        targets = {"slope_v_per_deg": s.targets["slope_v_per_deg"]}
+        if k.get("beta0_deg"):
+            targets["beta0_deg"] = k["beta0_deg"]
+        parts = {n: k[n] for n in ("v_reg", "r_pot", "travel_deg") if k.get(n) is not None}
+        parts.update(p)
+        return targets, parts
+    if s.kind == "differentiator":
+        return ({n: s.targets[n] for n in ("kd_s", "w1_rad_s", "w2_rad_s")},
+                {n: p[n] for n in ("R1", "C1", "R2", "C2")})
+    if s.kind == "summer":
+        gains = [s.targets[f"gain{i}_v_per_v"] for i in range(1, 5)]
+        parts = {"Rf": p["Rf"]}
+        for i in range(1, 5):
+            parts[f"R{i}"] = p[f"R{i}"]
+            if f"P{i}" in p:
+                parts[f"P{i}"] = p[f"P{i}"]
+                parts[f"w{i}"] = p[f"w{i}"]
+            else:
+                parts[f"w{i}"] = 0.0
+            parts[f"invert{i}"] = bool(p.get(f"invert{i}", 0))
+        return {"gains": gains}, parts
+    if s.kind == "deadzone":
+        # the compensator's x10 stage: the output offsets are a tenth of V_off (Appendix A.5)
+        targets = {"offset_pos_v": s.targets["v_off_pos_v"] / 10, "offset_neg_v": s.targets["v_off_neg_v"] / 10}
+        if k.get("vs_high") is not None and k["vs_high"] != 10.5:
+            targets["vs_v"] = k["vs_high"]
+        return targets, {n: p[n] for n in ("R3", "R4", "R5")}
+    if s.kind == "range_reference":
+        targets = {"angle_limit_deg": s.targets["trip_pos_deg"]}
+        if k.get("pot_gain_v_per_rad") is not None:
+            targets["pot_gain_v_per_rad"] = k["pot_gain_v_per_rad"]
+        if k.get("amp_gain") not in (None, 10.0):
+            targets["amp_gain"] = k["amp_gain"]
+        return targets, {"Rref_top": p["Rtop"], "Rref_bot": p["Rbot"]}
+    raise ValueError(f"no configuration section for sizing kind {s.kind!r}; known: {', '.join(SECTION_OF)}")
+
+
+def sizing_section(s: Sizing, kwargs: Mapping | None = None) -> str:
+    """The TOML text of ``s`` as ``[circuits.<name>]``: its targets, then its parts.
+
+    Parameters
+    ----------
+    s : Sizing
+        A calculator's result.
+    kwargs : mapping, optional
+        The keyword arguments the calculator was called with (the parts it was given, such as
+        the bridge's ``r_pot``, are written too).
+
+    Examples
+    --------
+    >>> from pendulab.circuits.sizing import size_differentiator
+    >>> print(sizing_section(size_differentiator(0.02, 50.0)).splitlines()[1])
+    [circuits.differentiator]
+    """
+    targets, parts = _rows(s, kwargs or {})
+    worst = f"{100 * s.worst_error:.3g} %"
+    lines = [f"# pendulab size {s.kind.replace('_', '-')}: worst error {worst}; paste into a rig configuration "
+             "(the rest is the thesis's rig)",
+             f"[circuits.{SECTION_OF[s.kind]}]", "# targets (what 'pendulab analyze --config' judges it against)"]
+    lines += [f"{n} = {_value(v)}" for n, v in targets.items()]
+    lines.append("# parts, as sized")
+    lines += [f"{n} = {_value(v)}" for n, v in parts.items()]
+    return "\n".join(lines) + "\n"
