@@ -35,7 +35,8 @@ def to_jsonable(obj):
 
 
 def dumps(obj, indent=2) -> str:
-    return json.dumps(to_jsonable(obj), indent=indent, sort_keys=False)
+    """Plain JSON text (RFC 8259: no NaN or Infinity, which :func:`to_jsonable` makes null)."""
+    return json.dumps(to_jsonable(obj), indent=indent, sort_keys=False, allow_nan=False)
 
 
 def write_json(path: Path | str, obj):

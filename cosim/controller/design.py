@@ -481,7 +481,9 @@ def _plain(v):
         return v.item()
     if isinstance(v, complex):
         return [v.real, v.imag]
-    if isinstance(v, dict):
+    from collections.abc import Mapping
+
+    if isinstance(v, Mapping):  # dicts and the mappingproxies of a Sizing alike
         return {str(k): _plain(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
         return [_plain(x) for x in v]
@@ -489,7 +491,7 @@ def _plain(v):
         return {f.name: _plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
     if hasattr(v, "to_dict"):
         return _plain(v.to_dict())
-    return str(v)
+    raise TypeError(f"cannot write {type(v).__name__} as JSON data: {v!r}")
 
 
 def design_controller(

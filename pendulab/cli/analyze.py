@@ -107,7 +107,7 @@ def run_analyze(args) -> int:
         results = measure_all(names, designs=config.circuit_designs(), targets=config.circuit_targets(),
                               progress=lambda name: bar.update(name))
     payload = analyze_to_dict(results)
-    payload["config"] = config.source
+    payload["config"] = "thesis" if config.source == "<thesis>" else config.source
     if args.out:
         out = Path(args.out)
         from pendulab.plots.analysis import plot_characteristic, save_figure

@@ -11,7 +11,6 @@ base) and ``DIR/cosim.json``, then prints a summary (``--json``: the summary as 
 """
 from __future__ import annotations
 
-import json
 import math
 import sys
 from pathlib import Path
@@ -191,8 +190,9 @@ def run_cosim(args) -> int:
     summary = result.summary()
     if args.json:
         payload = {"schema_version": result.schema_version, **summary, "files": files}
-        json.dump(payload, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        from pendulab.analysis.jsonio import dumps
+
+        sys.stdout.write(dumps(payload) + "\n")
     else:
         c = config
         friction = "no friction" if c.friction == "none" else \
@@ -225,8 +225,9 @@ def run_study(args) -> int:
     study.to_json(out / f"study_{args.name}.json")
     save_figure(plot_study(study), out / f"study_{args.name}")
     if args.json:
-        json.dump(study.to_dict(), sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        from pendulab.analysis.jsonio import dumps
+
+        sys.stdout.write(dumps(study.to_dict()) + "\n")
     else:
         print(study.text())
         print(f"wrote {out / f'study_{args.name}'}.csv/.json/.png/.svg")

@@ -12,7 +12,6 @@ Syntax of the values (the handler parses them; a bad one is one line and exit st
 """
 from __future__ import annotations
 
-import json
 import sys
 
 from pendulab.circuits.validation import check_positive
@@ -139,8 +138,9 @@ def run(args) -> int:
         out = design.to_dict()
         if comparison is not None:
             out["comparison"] = comparison.to_dict()
-        json.dump(out, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        from pendulab.analysis.jsonio import dumps
+
+        sys.stdout.write(dumps(out) + "\n")
     else:
         print(design.text())
         if comparison is not None:

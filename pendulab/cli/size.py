@@ -8,7 +8,6 @@ the dispatcher turns into one line on stderr and exit status 2.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 from pendulab.circuits import sizing
@@ -149,7 +148,13 @@ def parse(kind: str, argv, with_toml: bool = False):
     key, build = KINDS[kind]
     parser = _OptionError(prog=f"pendulab size {kind}", description=f"Size the {kind} circuit.")
     _, renames = build(parser)
+    # the common options, accepted after the kind too (a sizing has no progress or ngspice output)
+    parser.add_argument("--quiet", "-q", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--verbose", "-v", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--progress", action="store_true", help=argparse.SUPPRESS)
     ns = vars(parser.parse_args(list(argv)))
+    for name in ("quiet", "verbose", "progress"):
+        ns.pop(name)
     as_json = ns.pop("json")
     as_toml = ns.pop("toml", False)
     config_path = ns.pop("config", None)
@@ -211,8 +216,9 @@ def run(args) -> int:
         sys.stdout.write(sizing_section(result, kwargs))
         return 0
     if as_json:
-        json.dump(result.to_dict(), sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        from pendulab.analysis.jsonio import dumps
+
+        sys.stdout.write(dumps(result.to_dict()) + "\n")
     else:
         print(result.to_text())
     return 0
