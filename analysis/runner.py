@@ -54,7 +54,22 @@ def _worker_entry(fd: int):
     _worker_main(Connection(fd))
 
 
+#: in the worker: where :func:`report_progress` sends, while a call that asked for progress runs
+_PROGRESS_CONN = None
+
+
+def report_progress(done: int, total: int | None = None) -> None:
+    """Tell the caller how far a long call has come (``Runner.call(..., progress=callback)``).
+
+    Called from a function that runs in the worker; a no-op elsewhere, or when the caller asked
+    for no progress.
+    """
+    if _PROGRESS_CONN is not None:
+        _PROGRESS_CONN.send(("progress", int(done), None if total is None else int(total)))
+
+
 def _worker_main(conn):
+    global _PROGRESS_CONN
     os.environ["LC_NUMERIC"] = "C"
     from pendulab.analysis.ngspice import session
 
@@ -78,9 +93,13 @@ def _worker_main(conn):
             if op == "simulate":
                 result = s.simulate(payload)
             elif op == "call":
-                modname, fname, args, kwargs = payload
+                modname, fname, args, kwargs, *flags = payload
                 fn = getattr(importlib.import_module(modname), fname)
-                result = fn(*args, **kwargs)
+                _PROGRESS_CONN = conn if flags and flags[0] else None
+                try:
+                    result = fn(*args, **kwargs)
+                finally:
+                    _PROGRESS_CONN = None
             else:  # pragma: no cover
                 raise ValueError(f"unknown request {op!r}")
             conn.send(("ok", result, bool(s and s.poisoned)))
@@ -162,19 +181,28 @@ class Runner:
         return self._proc.pid if self._proc is not None else None
 
     # -- requests -------------------------------------------------------------------------------
-    def _request(self, op, payload, timeout_s):
+    def _request(self, op, payload, timeout_s, progress=None):
         if self._proc is None or self._proc.poll() is not None or self._runs >= self.recycle_after:
             if self._proc is not None:
                 self._stop()
             self._start()
         self._runs += 1
         limit = self.timeout_s if timeout_s is None else float(timeout_s)
+        import time
+
+        deadline = time.monotonic() + limit
         try:
             self._conn.send((op, payload))
-            if not self._conn.poll(limit):
-                self._stop(kill=True)
-                raise SimulationTimeout(f"ngspice run exceeded {limit:g} s and was stopped")
-            status, value, poisoned = self._conn.recv()
+            while True:
+                if not self._conn.poll(max(0.0, deadline - time.monotonic())):
+                    self._stop(kill=True)
+                    raise SimulationTimeout(f"ngspice run exceeded {limit:g} s and was stopped")
+                msg = self._conn.recv()
+                if msg[0] != "progress":
+                    break
+                if progress is not None:  # the worker's report_progress(done, total)
+                    progress(msg[1], msg[2])
+            status, value, poisoned = msg
         except (EOFError, ConnectionResetError, BrokenPipeError):
             code = self._proc.poll() if self._proc is not None else None
             self._stop(kill=True)
@@ -199,9 +227,14 @@ class Runner:
             sys.stderr.write(f"--- ngspice: {title}\n" + "\n".join(data.log) + "\n")
         return data
 
-    def call(self, func, *args, timeout_s: float | None = None, **kwargs):
-        """Call a module-level function inside the worker (where ngspice lives) and return its result."""
-        return self._request("call", (func.__module__, func.__qualname__, args, kwargs), timeout_s)
+    def call(self, func, *args, timeout_s: float | None = None, progress=None, **kwargs):
+        """Call a module-level function inside the worker (where ngspice lives) and return its result.
+
+        ``progress``: a callable ``(done, total)`` called here each time the function reports
+        progress in the worker (:func:`report_progress`).
+        """
+        return self._request("call", (func.__module__, func.__qualname__, args, kwargs, progress is not None),
+                             timeout_s, progress)
 
 
 _DEFAULT: Runner | None = None

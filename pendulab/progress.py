@@ -65,6 +65,25 @@ class ProgressBar:
                 self._bar.set_postfix_str(str(label), refresh=False)
             self._bar.update(n)
 
+    def note(self, message: str) -> None:
+        """Show ``message`` after the bar; a message ``"[k/n] ..."`` also moves it to step k - 1 of n."""
+        import re
+
+        m = re.match(r"\[(\d+)/(\d+)\]\s*(.*)", message.strip())
+        if m:
+            self.to(int(m.group(1)) - 1, int(m.group(2)))
+            message = m.group(3)
+        if self._bar is not None:
+            self._bar.set_postfix_str(message.strip()[:60])
+
+    def to(self, done: int, total: int | None = None) -> None:
+        """Move the bar to ``done`` of ``total`` steps (a ``(done, total)`` progress callback)."""
+        if self._bar is not None:
+            if total is not None and self._bar.total != total:
+                self._bar.total = total
+            self._bar.update(max(0, done - self._bar.n))
+        self.count = done
+
     def __call__(self, *args, **kwargs):
         """As a callback ``progress(done, total)`` or ``progress(label)``: one step."""
         self.update(args[0] if len(args) == 1 else None)

@@ -293,18 +293,26 @@ def test_ctrl_c_leaves_no_partial_output(capsys, tmp_path, monkeypatch):
     import pendulab.cli.montecarlo as cmd
 
     class Interrupting:
+        shown = True
+
         def __init__(self, *a, **k):
             self.calls = 0
 
-        def __call__(self, done, total, failed):
+        def to(self, done, total=None):
             self.calls += 1
             if self.calls == 2:
                 raise KeyboardInterrupt
 
-        def close(self):
+        def note(self, message):
             pass
 
-    monkeypatch.setattr(cmd, "TerminalProgress", Interrupting)
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+    monkeypatch.setattr(cmd, "progress_bar", Interrupting)
     out_dir = tmp_path / "mc"
     code, out, err = run(capsys, "montecarlo", "--samples", 6, "--workers", 2, "--out", out_dir)
     assert code == 130 and "interrupted" in err

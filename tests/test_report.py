@@ -9,11 +9,14 @@ import pytest
 class _Page(HTMLParser):
     def __init__(self):
         super().__init__()
-        self.tables, self.srcs, self.hrefs = {}, [], []
+        self.tables, self.srcs, self.hrefs, self.ids = {}, [], [], set()
         self._table = self._row = self._cell = None
 
     def handle_starttag(self, tag, attrs):
         a = dict(attrs)
+        if a.get("id"):
+            assert a["id"] not in self.ids, f"duplicate id {a['id']}"
+            self.ids.add(a["id"])
         if tag == "table":
             self._table = self.tables.setdefault(a.get("id"), [])
         elif tag == "tr" and self._table is not None:
@@ -58,7 +61,10 @@ def _num(text):
 def test_every_image_and_link_resolves(report):
     out, data, page = report
     assert page.srcs and page.hrefs
-    for ref in page.srcs + page.hrefs:
+    anchors = [h for h in page.hrefs if h.startswith("#")]
+    # a contents list whose every entry lands on a section
+    assert len(anchors) >= 7 and all(a[1:] in page.ids for a in anchors)
+    for ref in page.srcs + [h for h in page.hrefs if not h.startswith("#")]:
         assert not re.match(r"^[a-z]+://", ref), ref  # static: nothing from the network
         assert (out / ref).is_file(), ref
     assert any(s.endswith(".gif") for s in page.srcs)
@@ -66,13 +72,14 @@ def test_every_image_and_link_resolves(report):
 
 def test_circuit_table_matches_the_measurements(report):
     out, data, page = report
-    rows = page.tables["circuits"][1:]
+    rows = page.tables["circuits-table"][1:]
     assert len(rows) == len(data["comparisons"])
     analysis = json.loads((out / "analysis.json").read_text())
     for row, c in zip(rows, data["comparisons"]):
         assert row[0] == c["circuit"] and row[1] == c["quantity"]
-        assert _num(row[4]) == pytest.approx(c["measured"], rel=1e-4)
-        assert (row[7] == "yes") == c["ok"]
+        assert _num(row[3]) == pytest.approx(c["measured"], rel=1e-4)
+        assert _num(row[2]) == pytest.approx(c["target"], rel=1e-4)
+        assert (row[6] == "yes") == c["ok"]
         # the measured figure is the one in the circuit's own JSON
         fig = analysis[c["circuit"]]
         if c["quantity"] in fig:
@@ -116,6 +123,40 @@ def test_conclusion_is_drawn_from_the_results(report):
         yield_rows = page.tables[f"yield-{key}"][1:]
         assert [int(r[1]) for r in yield_rows] == [r["passed"] for r in data["montecarlo"][key]["yield"]]
         assert [r["passed"] for r in mc["yield"]] == [r["passed"] for r in data["montecarlo"][key]["yield"]]
+
+
+def test_the_rig_table_gives_every_parameter_and_part_with_its_source(report):
+    out, data, page = report
+    params = page.tables["rig-parameters"][1:]
+    assert {r[1] for r in params} >= {"L", "m", "Ka", "Km", "Tf", "Kbp", "Kb", "Kd", "poles"}
+    assert all(r[4] == "thesis" for r in params)           # the thesis's rig: nothing from a file
+    parts = page.tables["rig-parts"][1:]
+    assert {r[0] for r in parts} == set(data["analysis"])
+    assert ["differentiator", "R2", "10500", "ohms", "thesis"] == parts[[r[:2] for r in parts].index(
+        ["differentiator", "R2"])][:5]
+    assert any(r[0] == "summer" and r[4].startswith("sizer") for r in parts)
+    # the thesis's rig shows the thesis's figures beside its own targets
+    w1 = next(c for c in data["comparisons"] if c["quantity"] == "w1_rad_s")
+    assert w1["thesis"] == 95.9 and w1["source"] == "design: 1/(R1*C1)"
+
+
+def test_a_labs_report_talks_about_the_labs_rig(report):
+    from pendulab.report.build import conclusions, render_html
+
+    out, data, page = report
+    lab = json.loads(json.dumps(data))
+    lab["source"] = "lab.toml"
+    lab["rig"].update(thesis=False, name="the rig of lab.toml", given=["circuits.differentiator.kd_s"])
+    text = " ".join(conclusions(lab))
+    assert "the rig of lab.toml" in text and "the thesis's gain" not in text
+    assert "as the thesis found" not in text
+    assert "(the thesis's rig: about ±2° and ±20°, Figure 6-2)" in text
+    import html as h
+
+    page_text = render_html({**lab, "conclusions": conclusions(lab)})
+    assert h.escape("lab.toml, merged over the thesis's rig (the file sets: circuits.differentiator.kd_s)") in page_text
+    thesis_text = " ".join(data["conclusions"])
+    assert "(the thesis: about ±2° and ±20°, Figure 6-2)" in thesis_text
 
 
 def test_report_cli_bad_config_is_one_line(tmp_path, capsys):

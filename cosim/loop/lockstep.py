@@ -187,22 +187,25 @@ def exchange_step(config) -> float:
     return config.dt_s if config.dt_s is not None else 1e-3
 
 
-def run_spice(config):
+def run_spice(config, progress=None):
     """The ``spice`` fidelity of the closed loop: the analog chain in ngspice, the plant in Python.
 
     Runs in the ngspice worker process (``pendulab.analysis.runner``), so that a crash or a poisoned
     library never takes the caller down; returns a ``pendulab.cosim.loop.CosimResult``. A run that
-    ngspice aborts raises ``SimulationError`` quoting ngspice.
+    ngspice aborts raises ``SimulationError`` quoting ngspice. ``progress``: a callable
+    ``(exchanges done, exchanges in all)``, called here about every 2 % of the run.
     """
     from pendulab.analysis.runner import default_runner
 
-    return default_runner().call(run_spice_here, config, timeout_s=max(120.0, 30 * config.t_end_s))
+    return default_runner().call(run_spice_here, config, timeout_s=max(120.0, 30 * config.t_end_s),
+                                 progress=progress)
 
 
 def run_spice_here(config, reject=None, trace: list | None = None):
     """:func:`run_spice` in this process (which must own ngspice). ``reject``: test hook."""
     from pendulab.cosim.loop.blocks import (fall_check, make_friction, make_plant, rk4_step, sensor_voltages,
                                             servo_torque)
+    from pendulab.analysis.runner import report_progress
     from pendulab.cosim.loop.noise import SensorNoise
     from pendulab.cosim.loop.results import CosimResult
 
@@ -212,6 +215,7 @@ def run_spice_here(config, reject=None, trace: list | None = None):
     friction = make_friction(config)
     dt = exchange_step(config)
     n = int(round(config.t_end_s / dt))
+    every = max(1, n // 50)
     # the loop's noise process: the mean over each exchange period (at 1 ms, one sample each)
     noise = SensorNoise([config.seed], [config.noise_std], dt) if any(config.noise_std) else None
     pull_in = _pull_in_ma(chain)
@@ -243,6 +247,8 @@ def run_spice_here(config, reject=None, trace: list | None = None):
         xs.append(x)
         if trace is not None:
             trace.append((k, t))
+        if k % every == 0:
+            report_progress(k, n)
         reason = fall_check(x)
         if reason or k >= n:
             state["fell"] = reason

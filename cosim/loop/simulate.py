@@ -9,12 +9,15 @@ from pendulab.cosim.loop.loopconfig import LoopConfig
 from pendulab.cosim.loop.results import BatchResult, CosimResult
 from pendulab.cosim.loop.kernels import _run
 
-def simulate(config: LoopConfig) -> CosimResult:
+def simulate(config: LoopConfig, progress=None) -> CosimResult:
     """Run one closed loop (any fidelity).
 
     Parameters
     ----------
     config : LoopConfig
+    progress : callable, optional
+        ``spice``: called ``(exchanges done, exchanges in all)`` as the lock-step run goes
+        (:class:`pendulab.progress.ProgressBar` takes it); the other fidelities take no time to speak of.
 
     Returns
     -------
@@ -35,7 +38,7 @@ def simulate(config: LoopConfig) -> CosimResult:
         except ImportError as exc:
             raise RuntimeError(f"the spice fidelity needs pendulab.cosim.loop.lockstep (the ngspice lock-step loop), "
                                f"which is not available: {exc}") from None
-        return run_spice(config)
+        return run_spice(config, progress=progress)
     return _run([config])
 
 

@@ -176,8 +176,13 @@ def run_cosim(args) -> int:
     from pendulab.plots.cosim import animate_cosim, plot_cosim, save_figure
     from pendulab.cosim.loop import simulate
 
+    from pendulab.progress import progress_bar
+
     config = config_from_args(args)
-    result = simulate(config)
+    show = config.fidelity == "spice"
+    with progress_bar(None, f"cosim {config.fidelity}", args, enabled=None if show else False,
+                      unit="step") as bar:
+        result = simulate(config, progress=bar.to if bar.shown else None)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     result.to_csv(out / "cosim.csv")
@@ -218,7 +223,19 @@ def run_study(args) -> int:
                       params=rig.rig, poles=tuple(rig.poles),
                       circuits=rig.circuit_designs() if rig.circuits else None,
                       design_model=design_model_of(args, rig))
-    study = STUDIES[args.name](base=base, t_end_s=_num("--t-end", args.t_end, "s", positive=True))
+    from pendulab.progress import progress_bar
+
+    t_end = _num("--t-end", args.t_end, "s", positive=True)
+    with progress_bar(2, f"study {args.name}", args, unit="step") as bar:
+        if base.fidelity == "measured":
+            from pendulab.cosim.loop.blocks import make_chain
+
+            bar.note("measuring the circuits in ngspice")
+            make_chain(base)  # measured once here, then shared by the batch
+        bar.to(1, 2)
+        bar.note(f"simulating {args.name} sweep ({base.fidelity}, {t_end:g} s)")
+        study = STUDIES[args.name](base=base, t_end_s=t_end)
+        bar.to(2, 2)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     study.to_csv(out / f"study_{args.name}.csv")

@@ -10,7 +10,8 @@ import sys
 from pathlib import Path
 
 from pendulab.cosim.config import add_config_argument, load_config
-from pendulab.cosim.studies.montecarlo import TerminalProgress, parse_tolerances, run_montecarlo
+from pendulab.cosim.studies.montecarlo import parse_tolerances, run_montecarlo
+from pendulab.progress import progress_bar
 
 __all__ = ["register", "run_config_show", "run_montecarlo_command"]
 
@@ -64,13 +65,15 @@ def run_montecarlo_command(args) -> int:
         raise ValueError(f"--seed must be a non-negative integer, got {args.seed}")
     if args.workers < 1:
         raise ValueError(f"--workers must be at least 1, got {args.workers}")
-    progress = TerminalProgress("montecarlo")
-    try:
+    with progress_bar(None, "montecarlo", args, unit="sample") as bar:
+        def progress(done, total, failed=0):
+            bar.to(done, total)
+            if failed:
+                bar.note(f"{failed} failed")
+
         result = run_montecarlo(config, samples=args.samples, seed=args.seed, tolerances=tolerances,
                                 workers=args.workers, dask=args.dask, corners=not args.no_corners,
-                                progress=progress, trim=args.trim)
-    finally:
-        progress.close()
+                                progress=progress if bar.shown else None, trim=args.trim)
     if args.out:
         result.write(Path(args.out))
     if args.json:

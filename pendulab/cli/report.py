@@ -22,13 +22,16 @@ def register(sub):
 
 def run(args) -> int:
     from pendulab.cosim.config import load_config
-    from pendulab.report.build import build_report, print_progress
+    from pendulab.progress import progress_bar
+    from pendulab.report.build import build_report
 
     if args.samples < 1 or args.workers < 1:
         raise ValueError(f"--samples and --workers must be at least 1, got {args.samples} and {args.workers}")
     config = load_config(args)
-    index = build_report(config, args.out, mc_samples=args.samples, workers=args.workers, seed=args.seed,
-                         quick=args.quick, progress=print_progress)
+    with progress_bar(7, "report", args, unit="step") as bar:
+        index = build_report(config, args.out, mc_samples=args.samples, workers=args.workers, seed=args.seed,
+                             quick=args.quick, progress=bar.note if bar.shown else None)
+        bar.to(7, 7)
     import json
 
     data = json.loads((index.parent / "report.json").read_text())

@@ -59,6 +59,27 @@ def bode_plot(data, fig=None):
     return fig
 
 
+def _plot_against_targets(ax, ch):
+    """A circuit without a static map to draw (the summer, the position controller): each figure
+    measured over its target, with its tolerance band."""
+    rows = [c for c in ch.comparisons if c.target and math.isfinite(c.measured)]
+    names = [c.quantity for c in rows]
+    ratio = np.array([c.measured / c.target for c in rows])
+    band = np.array([c.limit / abs(c.target) for c in rows])
+    y = np.arange(len(rows))
+    ax.barh(y, ratio - 1.0, left=1.0, color=["tab:blue" if c.ok else "tab:red" for c in rows], height=0.5)
+    ax.errorbar(np.ones(len(rows)), y, xerr=band, fmt="none", ecolor="0.4", capsize=6, lw=1,
+                label="tolerance")
+    ax.axvline(1.0, color="k", lw=1)
+    ax.set_yticks(y, [f"{n}\n{c.measured:.4g} / {c.target:.4g} {c.unit}" for n, c in zip(names, rows)],
+                  fontsize=8)
+    ax.set_xlabel("measured / target")
+    span = max(float(np.max(np.abs(ratio - 1.0))) if rows else 0.0, float(np.max(band)) if rows else 0.01) * 1.3
+    ax.set_xlim(1.0 - span, 1.0 + span)
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title(f"{ch.circuit}: measured against its targets (ngspice)")
+
+
 _LABELS = {"beta_deg": "Pot angle beta (deg)", "v_in_v": "V_in (V)", "v_out_v": "V_out (V)",
            "alpha_deg": "Motor angle alpha (deg)", "enabled": "Servo input enabled"}
 
@@ -90,11 +111,7 @@ def plot_characteristic(ch, fig=None):
         ax.set_ylabel(_LABELS.get(t["y_name"], t["y_name"]))
         ax.set_title(f"{ch.circuit}: measured transfer characteristic")
     else:
-        keys = [k for k, v in ch.figures.items() if isinstance(v, (int, float))]
-        ax.axis("off")
-        ax.text(0.02, 0.98, "\n".join(f"{k} = {ch.figures[k]:.5g}" for k in keys), va="top",
-                family="monospace", transform=ax.transAxes)
-        ax.set_title(f"{ch.circuit}: measured figures")
+        _plot_against_targets(ax, ch)
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
     return fig

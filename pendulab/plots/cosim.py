@@ -50,8 +50,7 @@ def plot_cosim(result, fig=None) -> Figure:
     ax1.plot(t, result.x[:, 2] * deg, "b-", label="Beta")
     ax1.set_ylabel("Angle (degrees)")
     c = result.config
-    title = (f"Response of the Pendulum ({c.fidelity}, {c.model} model, {c.friction} "
-             f"{100 * c.deadzone_fraction:g} % of T_f)")
+    title = f"Response of the Pendulum ({run_label(c)})"
     ax1.set_title(title, fontsize=10)
     ax1.legend(loc="upper right")
     ax1.grid(True, alpha=0.3)
@@ -61,9 +60,33 @@ def plot_cosim(result, fig=None) -> Figure:
     ax2.legend(loc="upper right")
     ax2.grid(True, alpha=0.3)
     if result.fell:
-        ax2.annotate(f"fell ({result.fell_reason}) at {t[-1]:.2f} s", xy=(t[-1], ax2.get_ylim()[1]),
-                     xytext=(-5, -12), textcoords="offset points", ha="right", color="r", fontsize=9)
+        # the legend sits upper right: the fall is marked by a line and a label at the upper left
+        for ax in (ax1, ax2):
+            ax.axvline(t[-1], color="r", ls="--", lw=1)
+        ax2.text(0.02, 0.95, f"fell ({result.fell_reason}) at {t[-1]:.2f} s", transform=ax2.transAxes,
+                 ha="left", va="top", color="r", fontsize=9,
+                 bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8})
     return fig
+
+
+def run_label(c) -> str:
+    """What was run, in words: ``spice, thesis model, dead zone 1 % of T_f, compensator``."""
+    if c.friction == "none":
+        friction = "no friction"
+    elif c.friction == "deadzone":
+        friction = (f"dead zone {100 * c.deadzone_fraction:g} % of T_f"
+                    + (" (A.5 thresholds)" if c.asymmetric_deadzone else ""))
+    else:
+        friction = f"Coulomb friction {100 * c.deadzone_fraction:g} % of T_f"
+    parts = [c.fidelity, f"{c.model} model"]
+    if c.design_model and c.design_model != c.model:
+        parts.append(f"K on the {c.design_model} model")
+    parts.append(friction)
+    if c.compensator:
+        parts.append("compensator")
+    if any(c.noise_std):
+        parts.append("sensor noise")
+    return ", ".join(parts)
 
 
 def animate_cosim(result, path, fps: int = 10, max_frames: int = 120, size_in: float = 3.2, dpi: int = 60):

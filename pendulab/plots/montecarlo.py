@@ -13,7 +13,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-__all__ = ["plot_histograms", "plot_characteristics", "figure_png", "HISTOGRAM_PANELS"]
+__all__ = ["plot_histograms", "plot_characteristics", "characteristic_circuits", "figure_png", "HISTOGRAM_PANELS"]
 
 #: (title, x label, getter(result, kind) -> array) for :func:`plot_histograms`
 HISTOGRAM_PANELS = (
@@ -78,21 +78,42 @@ def plot_histograms(result, bins: int = 30) -> Figure:
     return fig
 
 
-def plot_characteristics(result, quantities=None, bins: int = 30) -> Figure:
-    """Histograms of measured characteristics (default: every figure that varies across samples)."""
+def plot_characteristics(result, quantities=None, bins: int = 30, circuit: str | None = None) -> Figure:
+    """Histograms of measured characteristics (default: every figure that varies across samples).
+
+    ``circuit``: only that circuit's figures (``"bridge"``), panels titled without its prefix; a
+    report shows one such figure per circuit, each readable at a page's width.
+    """
     if quantities is None:
         quantities = []
         for q in result.quantities():
+            if circuit is not None and not q.startswith(f"{circuit}."):
+                continue
             v = result.values(q)
             v = v[np.isfinite(v)]
             if v.size > 1 and np.ptp(v) > 1e-9 * max(1e-30, np.abs(v).max()):
                 quantities.append(q)
     quantities = list(quantities) or result.quantities()[:1]
-    fig, axes = _new_figure(len(quantities), cols=4)
+    fig, axes = _new_figure(len(quantities), cols=3)
     for ax, q in zip(axes, quantities):
-        _panel(ax, q, "", result.values(q), result.values(q, "nominal"), result.values(q, "corner"), bins)
-    fig.suptitle("measured characteristics (ngspice)", fontsize=10)
+        title = q.split(".", 1)[1] if circuit is not None and "." in q else q
+        _panel(ax, title, "", result.values(q), result.values(q, "nominal"), result.values(q, "corner"), bins)
+    what = f"{circuit}: " if circuit else ""
+    fig.suptitle(f"{what}measured characteristics over {result.n_samples} Monte-Carlo samples (ngspice)",
+                 fontsize=10)
     return fig
+
+
+def characteristic_circuits(result) -> list[str]:
+    """The circuits with a measured figure that varies across the samples (one figure each)."""
+    out = []
+    for q in result.quantities():
+        name = q.split(".", 1)[0]
+        v = result.values(q)
+        v = v[np.isfinite(v)]
+        if name not in out and v.size > 1 and np.ptp(v) > 1e-9 * max(1e-30, np.abs(v).max()):
+            out.append(name)
+    return out
 
 
 def figure_png(fig: Figure, dpi: int = 100) -> bytes:

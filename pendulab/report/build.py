@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import html
 import math
-import sys
 import time
 from pathlib import Path
 
@@ -77,6 +76,7 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
     from pendulab.cosim.loop import LoopConfig, simulate
     from pendulab.cosim.studies.montecarlo import run_montecarlo
     from pendulab.cosim.studies.sweeps import damping_study, deadzone_study
+    from pendulab.plots.montecarlo import characteristic_circuits
 
     config = config or THESIS_CONFIG
     out = Path(out_dir)
@@ -86,6 +86,16 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
     rig = config.rig
     data: dict = {"schema_version": SCHEMA_VERSION, "source": config.source, "quick": bool(quick),
                   "generated_s": None}
+    from pendulab.cosim.provenance import parts_table, rig_table
+
+    thesis_rig = config == THESIS_CONFIG
+    data["rig"] = {"thesis": bool(thesis_rig),
+                   "name": "the thesis's rig" if thesis_rig else f"the rig of {config.source}",
+                   "given": list(config.given or ()),
+                   "kbp_kb_v_per_deg": rig.Kbp * rig.Kb * math.pi / 180.0, "Tf_nm": rig.Tf,
+                   "deadzone_fraction": config.deadzone_fraction}
+    data["rig_table"] = rig_table(config)
+    data["parts_table"] = parts_table(config)
     steps = 7
 
     # 1. the decks -------------------------------------------------------------------------------
@@ -99,7 +109,7 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
 
     # 2. every analysis ---------------------------------------------------------------------------
     _say(progress, f"[2/{steps}] measuring every circuit in ngspice")
-    results = measure_all(designs=designs)
+    results = measure_all(designs=designs, targets=config.circuit_targets())
     data["analysis"] = {k: v.to_dict() for k, v in results.items()}
     atomic_write_bytes(out / "analysis.json", (dumps({"schema_version": SCHEMA_VERSION, **data["analysis"]})
                                                + "\n").encode())
@@ -142,21 +152,21 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
          base.replace(fidelity="ideal", friction="deadzone", deadzone_fraction=0.01)),
         ("fig6_2b", "ideal, thesis model, dead zone 10 % (Figure 6-2b)",
          base.replace(fidelity="ideal", friction="deadzone", deadzone_fraction=0.10)),
-        ("derived_thesis_K", "ideal, derived plant, the thesis's K, no dead zone",
+        ("derived_thesis_K", "ideal, derived plant, K placed on the thesis model (eq. 2.66), no dead zone",
          base.replace(fidelity="ideal", model="derived", design_model="thesis", friction="none")),
         ("derived_own_K", "ideal, derived plant, K placed on the derived model, no dead zone",
          base.replace(fidelity="ideal", model="derived", friction="none")),
-        ("measured", "measured circuits, thesis's K_sys (nominal sensor gains), no dead zone",
+        ("measured", "measured circuits, K_sys from the nominal sensor gains, no dead zone",
          base.replace(fidelity="measured", friction="none")),
         ("measured_cal", "measured circuits, K_sys calibrated to the measured bridge, no dead zone",
          base.replace(fidelity="measured", friction="none", params=cal)),
-        ("spice", "ngspice in lock step, thesis's K_sys, no dead zone",
+        ("spice", "ngspice in lock step, nominal K_sys, no dead zone",
          base.replace(fidelity="spice", friction="none")),
         ("spice_cal", "ngspice in lock step, calibrated K_sys, no dead zone",
          base.replace(fidelity="spice", friction="none", params=cal)),
         ("spice_cal_dz", "ngspice in lock step, calibrated K_sys, dead zone 1 %",
          base.replace(fidelity="spice", friction="deadzone", deadzone_fraction=0.01, params=cal)),
-        ("spice_buffered", "ngspice in lock step, thesis's K_sys, bridge nodes buffered, no dead zone",
+        ("spice_buffered", "ngspice in lock step, nominal K_sys, bridge nodes buffered, no dead zone",
          base.replace(fidelity="spice", friction="none", circuits=buffered)),
         ("spice_bench", "ngspice in lock step, calibrated K_sys, the full measured dead zone, "
                         "with the dead-zone compensator of Appendix A.5 (the bench)",
@@ -205,7 +215,7 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
 
     data["montecarlo"] = {}
     for key, cfg_mc, label, trim in (
-            ("nominal", config, "K_sys from the thesis's nominal sensor gains, parts as drawn", False),
+            ("nominal", config, "K_sys from the rig's nominal sensor gains, parts as drawn", False),
             ("calibrated", config.replace(rig=cal),
              "K_sys calibrated to the measured bridge, each sample trimmed on the bench (R8 zero, gain pots)",
              True)):
@@ -219,7 +229,10 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
             "nominal_stable": {m: bool(mc.stable(m, kind="nominal")[0]) for m in ("thesis", "derived")},
             "json": f"montecarlo/{key}/montecarlo.json",
             "histograms": _save(mc.plot_histograms(), figs / f"montecarlo_{key}_histograms"),
-            "characteristics": _save(mc.plot_characteristics(), figs / f"montecarlo_{key}_characteristics")}
+            # one figure per circuit: a single grid of every figure is unreadable at a page's width
+            "characteristics": {name: _save(mc.plot_characteristics(circuit=name),
+                                            figs / f"montecarlo_{key}_characteristics_{name}")
+                                for name in characteristic_circuits(mc)}}
 
     # 7. conclusion and page ----------------------------------------------------------------------
     _say(progress, f"[7/{steps}] writing the report")
@@ -239,15 +252,22 @@ def _max_re(poles):
 
 
 def conclusions(data: dict) -> list[str]:
-    """Plain sentences drawn from the report's own results (each quotes its numbers)."""
+    """Plain sentences drawn from the report's own results, worded for the rig in hand (each quotes
+    its numbers; the thesis's figures stand beside them where they apply)."""
     out = []
     cs = data["cosim"]
+    info = data.get("rig") or {"thesis": data.get("source") == "<thesis>", "name": "the rig",
+                               "kbp_kb_v_per_deg": 0.014529 * 9.81, "Tf_nm": 0.0306}
+    thesis = bool(info["thesis"])
+    name = info["name"]
+    Name = name[0].upper() + name[1:]
+    beside = (lambda text: f" (the thesis: {text})") if thesis else (lambda text: f" (the thesis's rig: {text})")
     d_own = data["designs"]["thesis"]["closed_loop_poles"]
     cross = data["thesis_K_on_derived_poles"]
     out.append(
-        f"On its own linear model (eq. 2.66) the thesis's gain places the poles as designed "
+        f"On the linear model of eq. (2.66), the gain K placed for {name} puts the poles where designed "
         f"(largest real part {_max_re(d_own):.3g} 1/s), and the ideal loop settles "
-        f"(Figure 6-1: |alpha| over the second half ≤ {cs['fig6_1']['alpha_amplitude_deg']:.2g}°). "
+        f"(as Figure 6-1: |alpha| over the second half ≤ {cs['fig6_1']['alpha_amplitude_deg']:.2g}°). "
         f"On the plant derived from first principles, which keeps the hinge damping's reaction on the "
         f"base, the same gain leaves a pole at {_max_re(cross):+.3g} 1/s: "
         + ("the pendulum falls" if cs["derived_thesis_K"]["fell"] else
@@ -259,55 +279,64 @@ def conclusions(data: dict) -> list[str]:
     dz_rows = data["studies"]["deadzone"]["rows"]
     per_fraction = [r["df_alpha_amplitude_deg"] / r["deadzone_fraction"] for r in dz_rows
                     if r["deadzone_fraction"] and r.get("df_alpha_amplitude_deg")]
-    sentence = (f"The motor's dead zone alone is enough: at 1 % of the measured T_f the ideal loop holds a "
-                f"limit cycle of ±{a1:.2g}° in alpha and at 10 % ±{a10:.2g}° (the thesis: about ±2° and ±20°, "
-                f"Figure 6-2).")
+    tf = info["Tf_nm"]
+    sentence = (f"The motor's dead zone alone is enough: at 1 % of {name}'s T_f = {tf:.3g} N·m the ideal loop "
+                f"holds a limit cycle of ±{a1:.2g}° in alpha and at 10 % ±{a10:.2g}°"
+                + beside("about ±2° and ±20°, Figure 6-2") + ".")
     if per_fraction:
         k = float(np.median(per_fraction))
         sentence += (f" The describing function predicts the amplitude in proportion to T_f "
                      f"({k / 100:.3g}° per 1 %)")
         if full.get("exists"):
-            sentence += (f"; at the full measured dead zone (0.0306 N·m) it predicts ±{full['alpha_amplitude_deg']:.3g}°, "
-                         f"far past the ±45° range limit, so the rig as built could not balance")
-        sentence += (f". For |alpha| below 1° the dead zone would have to be under {100 / k:.2g} % of the "
-                     f"measured one, i.e. the friction must be compensated to better than that.")
+            sentence += (f"; at the full dead zone ({tf:.3g} N·m) it predicts ±{full['alpha_amplitude_deg']:.3g}°"
+                         + (", far past the ±45° range limit, so the rig as built could not balance"
+                            if full["alpha_amplitude_deg"] > 45 else ""))
+        sentence += (f". For |alpha| below 1° the dead zone would have to be under {100 / k:.2g} % of "
+                     f"T_f, i.e. the friction must be compensated to better than that.")
     out.append(sentence)
     bench = cs.get("spice_bench")
     if bench is not None:
-        out.append("On the bench, with the full measured dead zone and the Appendix A.5 compensator in the chain, "
+        found = ", as the thesis found (section 5.2)" if thesis else " (on the thesis's rig it did not either, section 5.2)"
+        out.append(f"On the bench, with the full dead zone and the Appendix A.5 compensator in {name}'s chain, "
                    "the ngspice loop " + (f"falls ({bench['fell_reason']}, after {bench['fall_time_s']:.2g} s)"
                                           if bench["fell"] else f"holds ±{bench['alpha_amplitude_deg']:.2g}°")
-                   + (": preloading does not rescue it, as the thesis found (section 5.2)." if bench["fell"] else "."))
+                   + (f": preloading does not rescue it{found}." if bench["fell"] else "."))
     a5 = cs.get("spice_bench_a5")
     if a5 is not None and bench is not None:
         held = f"holds ±{a5['alpha_amplitude_deg']:.2g}°" if not a5["fell"] else \
             f"falls too ({a5['fell_reason']}, after {a5['fall_time_s']:.2g} s)"
         out.append("That verdict rests on which dead zone the motor has. The thesis measured it twice: as "
-                   "T_f = 0.0306 N·m either way (eq. 5.1), and as the +0.12 V / -0.08 V thresholds the "
+                   "T_f either way (eq. 5.1), and as the +0.12 V / -0.08 V thresholds the "
                    f"compensator was built for (Appendix A.5). With the latter the ngspice loop {held}"
                    + (": matched to the friction, the compensator keeps this loop up, so the bench's "
                       "failure points at a friction unlike the compensator's preload."
                       if not a5["fell"] and bench["fell"] else "."))
     comp = {(c["circuit"], c["quantity"]): c for c in data["comparisons"]}
+    missed = sorted({c["circuit"] for c in data["comparisons"] if not c["ok"]})
+    out.append(f"{Name}'s circuits measure within tolerance of their own targets"
+               + (f", except {', '.join(missed)}" if missed else "")
+               + " (each target from the configuration, or the design's own figures; table below).")
     bg = comp.get(("bridge", "bridge_gain_v_per_deg"))
-    if bg:
+    if bg and bg["measured"] is not None:
+        nominal = info["kbp_kb_v_per_deg"]
+        err = 100.0 * (bg["measured"] / nominal - 1.0)
         m, mc_ = cs["measured"], cs["measured_cal"]
         out.append(
-            f"The circuits measure close to their targets, except the bridge's overall slope: "
-            f"{bg['measured']:.4g} V/deg against the K_bp·K_b = {bg['target']:.4g} V/deg the gains were "
-            f"computed with ({bg['error_pct']:+.1f} %), because the diff amp loads the pot's wiper. The loop is "
-            f"that sensitive: with the thesis's K_sys the measured-circuit loop "
+            f"The bridge's overall slope is {bg['measured']:.4g} V/deg against the K_bp·K_b = {nominal:.4g} V/deg "
+            f"the rig's nominal K_sys divides by ({err:+.1f} %)"
+            + (", because the diff amp loads the pot's wiper" if err < -1 else "")
+            + ". With that nominal K_sys the measured-circuit loop "
             + (f"falls ({m['fell_reason']})" if m["fell"] else f"holds ±{m['alpha_amplitude_deg']:.2g}°")
-            + ", and with K_sys calibrated to the measured bridge it "
+            + ", and with K_sys calibrated to the measured bridge and differentiator it "
             + ("settles" if not mc_["fell"] and mc_["settling_time_s"] is not None else
-               "still does not settle")
+               ("stands" if not mc_["fell"] else f"falls ({mc_['fell_reason']})"))
             + "; ngspice in lock step agrees ("
             + ("falls" if cs["spice"]["fell"] else "stands") + " / "
             + ("falls" if cs["spice_cal"]["fell"] else "stands") + ").")
         if "spice_buffered" in cs:
             b = cs["spice_buffered"]
-            out.append("The hardware fix works too: with voltage followers on both bridge nodes (the bridge's "
-                       "`buffered` option) the ngspice loop with the thesis's own K_sys "
+            out.append("The hardware fix: with voltage followers on both bridge nodes (the bridge's "
+                       "`buffered` option) the ngspice loop with the nominal K_sys "
                        + (f"falls ({b['fell_reason']})" if b["fell"] else
                           ("settles" if b["settling_time_s"] is not None else
                            f"stands, ±{b['alpha_amplitude_deg']:.2g}°")) + ".")
@@ -319,7 +348,7 @@ def conclusions(data: dict) -> list[str]:
         tol = ", ".join(f"{k} {v}" for k, v in mc["tolerances"].items())
         nominal = mc.get("nominal_stable", {}).get("thesis")
         out.append(f"Monte Carlo, {mc['label']} (tolerances {tol}): {stable['passed']} of {stable['of']} "
-                   f"samples give a stable loop on the thesis model ({100 * stable['fraction']:.0f} %)"
+                   f"samples give a stable loop on the eq. (2.66) model ({100 * stable['fraction']:.0f} %)"
                    + ("; the nominal parts already fail, before any tolerance" if nominal is False else
                       "; the nominal parts are stable, so the spread of the parts decides") + ".")
     out.append("What it would take: remove the dead zone (a torque loop around the motor, Section 6.2) or "
@@ -346,31 +375,71 @@ def _table(tid, head, rows):
     return f'<table id="{tid}"><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>'
 
 
-def _img(src, alt):
-    return f'<figure><img src="{html.escape(src)}" alt="{html.escape(alt)}"><figcaption>{html.escape(alt)}</figcaption></figure>'
+def _img(src, alt, wide=False):
+    cls = ' class="wide"' if wide else ""
+    return (f'<figure{cls}><img src="{html.escape(src)}" alt="{html.escape(alt)}">'
+            f'<figcaption>{html.escape(alt)}</figcaption></figure>')
+
+
+_SECTIONS = (("conclusion", "Conclusion"), ("rig", "The rig: parameters and parts"),
+             ("circuits", "Circuits against their targets"), ("design", "Plant models and design"),
+             ("closed-loop", "Closed loop"), ("studies", "Studies"), ("montecarlo", "Monte-Carlo tolerance analysis"),
+             ("data", "Data"))
+
+
+def _h2(key):
+    return f'<h2 id="{key}">{html.escape(dict(_SECTIONS)[key])}</h2>'
+
+
+def _value(v):
+    if isinstance(v, list):
+        return html.escape(", ".join(_value(x) if not isinstance(x, list) else f"{x[0]:g}{x[1]:+g}j" for x in v))
+    if isinstance(v, float):
+        return format(v, ".6g")
+    return html.escape(str(v))
 
 
 def render_html(data: dict) -> str:
     """The page, from ``report.json``'s data alone."""
     parts = []
     cs = data["cosim"]
+    info = data.get("rig") or {"thesis": data["source"] == "<thesis>", "name": data["source"], "given": []}
     parts.append("<h1>pendulab verification report</h1>")
-    rig = "the thesis's rig (Sobhani 2003, thesis_init.m)" if data["source"] == "<thesis>" else data["source"]
+    rig = "the thesis's rig (Sobhani 2003, thesis_init.m)" if info["thesis"] else \
+        f"{data['source']}, merged over the thesis's rig (the file sets: {', '.join(info.get('given') or []) or 'nothing'})"
     parts.append(f"<p>Rig: {html.escape(rig)}. Generated in {_f(data['generated_s'], '.1f')} s"
                  + (" (quick mode: shortened runs)" if data["quick"] else "") + ".</p>")
-    parts.append("<h2>Conclusion</h2><ol id=\"conclusions\">"
+    parts.append('<nav id="contents"><b>Contents</b><ol>'
+                 + "".join(f'<li><a href="#{k}">{html.escape(t)}</a></li>' for k, t in _SECTIONS) + "</ol></nav>")
+    parts.append(_h2("conclusion") + '<ol id="conclusions">'
                  + "".join(f"<li>{html.escape(c)}</li>" for c in data["conclusions"]) + "</ol>")
     hero = cs["fig6_2a"]
     parts.append(_img(hero["figure"], hero["label"]))
     if hero.get("animation"):
         parts.append(_img(hero["animation"], "the pendulum on its arcing base, " + hero["label"]))
 
-    parts.append("<h2>Circuits: thesis versus toolkit</h2>")
-    rows = [[html.escape(c["circuit"]), html.escape(c["quantity"]), _f(c["target"]), _f(c["thesis_measured"]),
-             _f(c["measured"]), _f(c["error_pct"], "+.3f"), html.escape(c["unit"]),
-             "yes" if c["ok"] else "<b>NO</b>", html.escape(c["source"])] for c in data["comparisons"]]
-    parts.append(_table("circuits", ["circuit", "quantity", "target", "thesis measured", "toolkit measured",
-                                     "error %", "unit", "within tolerance", "source"], rows))
+    parts.append(_h2("rig"))
+    if data.get("rig_table"):
+        parts.append(_table("rig-parameters", ["section", "parameter", "value", "unit", "source", "what it is"],
+                            [[html.escape(r["section"]), html.escape(r["key"]), _value(r["value"]),
+                              html.escape(r["unit"]), html.escape(r["source"]), html.escape(r["note"])]
+                             for r in data["rig_table"]]))
+    if data.get("parts_table"):
+        parts.append(_table("rig-parts", ["circuit", "part", "value", "unit", "source", "chosen for"],
+                            [[html.escape(r["circuit"]), html.escape(r["part"]), _value(r["value"]),
+                              html.escape(r["unit"]), html.escape(r["source"]), html.escape(r["note"])]
+                             for r in data["parts_table"]]))
+
+    parts.append(_h2("circuits"))
+    parts.append("<p>Each figure measured in ngspice against its own target: the configuration's target keys, "
+                 "or the design's own figure from its parts; the thesis's figure beside it where the design is "
+                 "the thesis's.</p>")
+    rows = [[html.escape(c["circuit"]), html.escape(c["quantity"]), _f(c["target"]), _f(c["measured"]),
+             (_f(c["error_pct"], "+.3f") + " %") if c["tolerance_kind"] == "rel" else _f(c["error"], "+.3g"),
+             html.escape(c["unit"]), "yes" if c["ok"] else "<b>NO</b>", html.escape(c["source"]),
+             _f(c.get("thesis")), _f(c["thesis_measured"])] for c in data["comparisons"]]
+    parts.append(_table("circuits-table", ["circuit", "quantity", "target", "measured", "error", "unit",
+                                           "within tolerance", "target from", "thesis", "thesis measured"], rows))
     for name, src in data["bode_figures"].items():
         parts.append(_img(src, f"Bode plot: {name} (ngspice beside the ideal transfer function)"))
     for name, src in data["circuit_figures"].items():
@@ -378,7 +447,7 @@ def render_html(data: dict) -> str:
     parts.append("<p>Decks: " + ", ".join(f'<a href="{html.escape(p)}">{html.escape(p.split("/")[-1])}</a>'
                                           for p in data["netlists"]) + ".</p>")
 
-    parts.append("<h2>Plant models and design</h2>")
+    parts.append(_h2("design"))
     drows = []
     for model, d in data["designs"].items():
         drows.append([model] + [_f(k) for k in d["K"]] + [_f(k) for k in d["kz_sys"]] +
@@ -386,20 +455,21 @@ def render_html(data: dict) -> str:
     parts.append(_table("designs", ["model", "K_alpha", "K_alpha_dot", "K_beta", "K_beta_dot",
                                     "Ksys_alpha", "Ksys_alpha_dot", "Ksys_beta", "Ksys_beta_dot",
                                     "closed-loop poles"], drows))
-    parts.append("<p>The thesis's K on the derived plant: poles "
+    parts.append("<p>K placed on the eq. (2.66) model, on the derived plant: poles "
                  + html.escape(", ".join(f"{p[0]:.4g}{p[1]:+.4g}j" for p in data["thesis_K_on_derived_poles"]))
                  + ".</p>")
     parts.append(f"<pre id=\"model-comparison\">{html.escape(data['model_comparison_text'])}</pre>")
 
-    parts.append("<h2>Closed loop</h2>")
+    parts.append(_h2("closed-loop"))
     crow = [[html.escape(k), html.escape(c["label"]), _f(c["alpha_amplitude_deg"]), _f(c["theta_amplitude_deg"]),
-             _f(c["peak_torque_nm"]), _f(c["fell"]), _f(c["settling_time_s"])] for k, c in cs.items()]
+             _f(c["peak_torque_nm"]), _f(c["fell"]), _f(c["settling_time_s"]),
+             html.escape(c.get("characteristics", ""))] for k, c in cs.items()]
     parts.append(_table("cosim", ["case", "run", "alpha amplitude (deg)", "theta amplitude (deg)",
-                                  "peak torque (N m)", "fell", "settling time (s)"], crow))
+                                  "peak torque (N m)", "fell", "settling time (s)", "characteristics"], crow))
     for c in cs.values():
         parts.append(_img(c["figure"], c["label"]))
 
-    parts.append("<h2>Studies</h2>")
+    parts.append(_h2("studies"))
     for name, st in data["studies"].items():
         x = st["x_name"]
         srows = [[_f(r[x]), _f(r["threshold_nm"]), _f(r["sim_alpha_amplitude_deg"]),
@@ -409,7 +479,7 @@ def render_html(data: dict) -> str:
                                               "describing function alpha (deg)", "thesis (deg)", "fell"], srows))
         parts.append(_img(st["figure"], f"{name} study"))
 
-    parts.append("<h2>Monte-Carlo tolerance analysis</h2>")
+    parts.append(_h2("montecarlo"))
     links = []
     for key, mc in data["montecarlo"].items():
         parts.append(f"<h3>{html.escape(mc['label'])}</h3>")
@@ -419,19 +489,23 @@ def render_html(data: dict) -> str:
         if mc["yield"]:
             keys = list(mc["yield"][0])
             parts.append(_table(f"yield-{key}", keys, [[_f(r[k]) for k in keys] for r in mc["yield"]]))
-        parts.append(_img(mc["histograms"], f"Monte Carlo ({mc['label']}): realised gains, poles and alpha amplitude"))
-        parts.append(_img(mc["characteristics"], f"Monte Carlo ({mc['label']}): measured characteristics"))
+        parts.append(_img(mc["histograms"], f"Monte Carlo ({mc['label']}): realised gains, poles and alpha amplitude",
+                          wide=True))
+        chars = mc["characteristics"]
+        for circuit, src in (chars.items() if isinstance(chars, dict) else [("all", chars)]):
+            parts.append(_img(src, f"Monte Carlo ({mc['label']}): {circuit}, measured characteristics", wide=True))
         links.append(f'<a href="{html.escape(mc["json"])}">{html.escape(mc["json"])}</a>')
+    parts.append(_h2("data"))
     parts.append('<p>Data: <a href="report.json">report.json</a>, <a href="analysis.json">analysis.json</a>, '
                  + ", ".join(links) + ".</p>")
     style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}"
+             "nav{background:#f4f4f4;padding:.5em 1em;display:inline-block}"
              "table{border-collapse:collapse;margin:1em 0;font-size:90%}td,th{border:1px solid #bbb;"
              "padding:3px 6px;text-align:right}th{background:#eee}td:first-child,td:nth-child(2){text-align:left}"
-             "img{max-width:min(100%,760px)}figure{margin:1em 0}figcaption{font-size:85%;color:#555}pre{font-size:80%;"
+             "img{max-width:min(100%,760px)}figure.wide img{max-width:100%}figure{margin:1em 0}"
+             "figcaption{font-size:85%;color:#555}pre{font-size:80%;"
              "overflow-x:auto;background:#f7f7f7;padding:1em}")
     return ("<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>pendulab report</title>"
             f"<style>{style}</style></head><body>" + "\n".join(parts) + "</body></html>\n")
 
 
-def print_progress(msg):
-    print(msg, file=sys.stderr, flush=True)
