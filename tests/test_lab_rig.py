@@ -141,3 +141,61 @@ def test_bridge_slope_sizer_meets_its_slope_in_ngspice(capsys, tmp_path):
     row = next(r for r in json.loads(out)["bridge"]["comparisons"] if r["quantity"] == "bridge_gain_v_per_deg")
     assert row["target"] == 0.1 and row["source"].startswith("config")
     assert row["measured"] == pytest.approx(0.1, rel=0.02)
+
+
+def test_every_sizer_option_of_the_library_is_on_the_command_line():
+    import inspect
+
+    from pendulab.cli import size
+
+    for kind, (key, build) in size.KINDS.items():
+        parser = size._OptionError(prog=f"pendulab size {kind}")
+        fn, renames = build(parser)
+        dests = {renames.get(a.dest, a.dest) for a in parser._actions}
+        missing = [n for n in inspect.signature(fn).parameters if n not in dests]
+        assert not missing, (kind, missing)
+
+
+@pytest.mark.parametrize("kind, argv", [
+    ("diffamp", ["--gain", "5"]),
+    ("bridge-balance", ["--r-pot", "5e3", "--beta0-deg", "10"]),
+    ("bridge-slope", ["--slope", "0.12", "--r-pot", "20e3"]),
+    ("summer", []),
+    ("deadzone", ["--v-off-pos", "1.0"]),
+    ("range-reference", ["--angle-limit-deg", "30"]),
+], ids=["diffamp", "bridge-balance", "bridge-slope", "summer", "deadzone", "range-reference"])
+def test_every_toml_section_reads_back_and_builds_the_sized_parts(capsys, tmp_path, kind, argv):
+    from pendulab.circuits.sizing.toml import SECTION_OF
+    from pendulab.cosim.config import read_config
+
+    code, out, err = run(capsys, "size", kind, *argv, "--toml")
+    assert code == 0, err
+    path = tmp_path / "s.toml"
+    path.write_text(out)
+    cfg = read_config(path)
+    code, js, _ = run(capsys, "size", kind, *argv, "--json")
+    sized = json.loads(js)["parts"]
+    circuit = next(v for k, v in SECTION_OF.items() if k.replace("_", "-") == kind or
+                   (kind == "range-reference" and k == "range_reference"))
+    design = cfg.circuit_designs()[circuit]
+    names = {"w": "R8_wiper", "Rtop": "Rref_top", "Rbot": "Rref_bot"}
+    for part, value in sized.items():
+        if part.startswith(("invert", "P")) or (circuit == "summer" and part.startswith("w")):
+            continue
+        assert getattr(design, names.get(part, part)) == pytest.approx(value), part
+    assert cfg.circuit_targets()[circuit]
+
+
+def test_cosim_honours_the_configs_design_model(capsys, tmp_path):
+    path = tmp_path / "derived.toml"
+    path.write_text('[design]\nmodel = "derived"\n')
+    for config, want in ((None, None), (path, "derived")):
+        extra = ["--config", path] if config else []
+        code, out, err = run(capsys, "cosim", "--model", "derived", "--t-end", "1", "--no-animation", "--out",
+                             tmp_path / "c", "-q", *extra)
+        assert code == 0, err
+        written = json.loads((tmp_path / "c" / "cosim.json").read_text())
+        assert written["config"]["design_model"] == want
+    code, out, err = run(capsys, "cosim", "--t-end", "1", "--no-animation", "--out", tmp_path / "c",
+                         "--config", path)
+    assert "K placed on the derived model" in out

@@ -99,6 +99,8 @@ def _deadzone(p):
     p.add_argument("--vs-high", dest="vs_high", type=float, help="V_s high [V] (10.5)")
     p.add_argument("--vs-low", dest="vs_low", type=float, help="V_s low [V] (-10.5)")
     p.add_argument("--r-load", dest="r_load", type=float, help="summing input resistor [ohm] (100e3)")
+    p.add_argument("--v-pos-rail", dest="v_pos_rail", type=float, help="positive rail [V] (12)")
+    p.add_argument("--v-neg-rail", dest="v_neg_rail", type=float, help="negative rail [V] (-12)")
     _common(p)
     return sizing.size_deadzone_divider, {"series": "series"}
 
@@ -108,6 +110,7 @@ def _range_reference(p):
     p.add_argument("--pot-gain", dest="pot_gain_v_per_rad", type=float, help="pot gain [V/rad] (0.2584)")
     p.add_argument("--amp-gain", dest="amp_gain", type=float, help="amplifier gain [V/V] (10)")
     p.add_argument("--v-supply", dest="v_supply", type=float, help="supply magnitude [V] (12)")
+    p.add_argument("--v-out-max", dest="v_out_max", type=float, help="op-amp output swing [V] (10.5)")
     _common(p)
     return sizing.size_range_reference, {"series": "series"}
 
