@@ -241,11 +241,15 @@ def run_study(args) -> int:
     study.to_csv(out / f"study_{args.name}.csv")
     study.to_json(out / f"study_{args.name}.json")
     save_figure(plot_study(study), out / f"study_{args.name}")
+    from pendulab.cosim.loop.blocks import characteristics_used
+
+    used = characteristics_used(base)
     if args.json:
         from pendulab.analysis.jsonio import dumps
 
-        sys.stdout.write(dumps(study.to_dict()) + "\n")
+        sys.stdout.write(dumps({**study.to_dict(), "characteristics": used}) + "\n")
     else:
         print(study.text())
+        print(f"characteristics: {used}")
         print(f"wrote {out / f'study_{args.name}'}.csv/.json/.png/.svg")
     return 0
