@@ -12,7 +12,7 @@ import hashlib
 import threading
 from collections import OrderedDict
 
-__all__ = ["design_key", "measure_cached", "clear_cache", "cache_info", "CACHE_SIZE"]
+__all__ = ["design_key", "get_or_measure", "clear_cache", "cache_info", "CACHE_SIZE"]
 
 CACHE_SIZE = 64
 _CACHE: "OrderedDict[tuple[str, str], object]" = OrderedDict()
@@ -34,29 +34,29 @@ def design_key(design) -> str:
     return hashlib.sha256(design.netlist().encode("utf-8")).hexdigest()[:16]
 
 
-def measure_cached(name: str, design=None, targets=None, runner=None):
-    """:func:`pendulab.analysis.characteristics.measure` through the cache (None: the thesis's design)."""
-    from pendulab.analysis.characteristics import measure, rejudge
-    from pendulab.circuits import catalog
+def get_or_measure(name: str, design, measure):
+    """The characteristic of ``design`` (circuit ``name``): cached, or ``measure()`` now and kept.
 
+    ``measure`` is a callable of no arguments that runs ngspice
+    (:func:`pendulab.analysis.characteristics.measure_cached` passes one). Under ``--verbose``
+    the cache is passed by, so that ngspice's console output shows.
+    """
     from pendulab.analysis import runner as _runner
 
-    design = design if design is not None else catalog.default_design(name)
     key = (name, design_key(design))
     with _LOCK:
-        # --verbose asks to see ngspice's console: run it again
         ch = None if _runner.VERBOSE else _CACHE.get(key)
         if ch is not None:
             _CACHE.move_to_end(key)
             _STATS["hits"] += 1
     if ch is None:
-        ch = measure(name, design, runner)
+        ch = measure()
         with _LOCK:
             _STATS["misses"] += 1
             _CACHE[key] = ch
             while len(_CACHE) > CACHE_SIZE:
                 _CACHE.popitem(last=False)
-    return rejudge(ch, design, targets) if targets else ch
+    return ch
 
 
 def clear_cache() -> None:

@@ -22,7 +22,7 @@ from pendulab.analysis.runner import default_runner
 from pendulab.analysis.targets import THESIS_REFERENCES, Comparison, judge
 
 __all__ = ["Characteristic", "Comparison", "measure", "measure_all", "analyze_to_dict", "fit_differentiator",
-           "THESIS_REFERENCES", "rejudge"]
+           "THESIS_REFERENCES", "rejudge", "measure_cached"]
 
 
 @dataclass(frozen=True)
@@ -305,6 +305,18 @@ def rejudge(ch: Characteristic, design, targets=None) -> Characteristic:
     return dataclasses.replace(ch, comparisons=judge(ch.circuit, design, ch.figures, targets))
 
 
+def measure_cached(name: str, design=None, targets=None, runner=None) -> Characteristic:
+    """:func:`measure` once per distinct design (:mod:`pendulab.analysis.cache`, keyed by a hash of
+    its netlist); ``targets`` re-judge the cached measurement (None: the thesis's design)."""
+    from pendulab.analysis.cache import get_or_measure
+
+    if name not in MEASURES:
+        raise ValueError(f"unknown circuit {name!r}; known circuits: {', '.join(MEASURES)}")
+    design = design if design is not None else catalog.default_design(name)
+    ch = get_or_measure(name, design, lambda: measure(name, design, runner))
+    return rejudge(ch, design, targets) if targets else ch
+
+
 def measure_all(names=None, designs=None, runner=None, targets=None, progress=None) -> dict[str, Characteristic]:
     """Measure circuits ``names`` (default all) of ``designs`` (name -> design; the thesis's for the rest).
 
@@ -312,8 +324,6 @@ def measure_all(names=None, designs=None, runner=None, targets=None, progress=No
     its netlist); ``targets`` (name -> the configuration's target keys) only re-judge the rows.
     ``progress``: a callable ``(name)`` called after each circuit.
     """
-    from pendulab.analysis.cache import measure_cached
-
     designs = designs or {}
     targets = targets or {}
     names = list(names) if names else list(MEASURES)

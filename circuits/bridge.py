@@ -122,17 +122,13 @@ class Bridge(CircuitBase):
         Each side of the bridge is taken as its Thevenin source: the pot's wiper (``r_pot f (1-f)``
         behind ``v_reg f``, f = 0.5 + beta/travel) in series with R9 into R12, and the reference
         leg's wiper in series with R10 into the inverting node. Buffered, neither side is loaded.
-        What the design should do; ngspice (with the 741 and the rails) measures what it does.
+        What the design should do; ngspice (with the 741 and the rails) measures what it does
+        (:func:`pendulab.circuits.sizing.bridge_output_v`).
         """
-        f = 0.5 + float(beta_deg) / self.travel_deg
-        v_a, r_a = self.v_reg * f, self.r_pot * f * (1 - f)
-        total = self.R6 + self.R8 + self.R7
-        r_lo = self.R7 + self.R8_wiper * self.R8
-        v_b, r_b = self.v_reg * r_lo / total, r_lo * (total - r_lo) / total
-        if self.buffered:
-            r_a = r_b = 0.0
-        v_np = v_a * self.R12 / (r_a + self.R9 + self.R12)
-        return v_np - self.R11 * (v_b - v_np) / (r_b + self.R10)
+        from pendulab.circuits.sizing import bridge_output_v
+
+        return bridge_output_v(beta_deg, **{k: getattr(self, k) for k in (
+            "v_reg", "r_pot", "travel_deg", "R6", "R7", "R8", "R8_wiper", "R9", "R10", "R11", "R12", "buffered")})
 
     @property
     def slope_v_per_deg(self) -> float:

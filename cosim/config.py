@@ -57,6 +57,8 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping
 
+from pendulab.cosim.config_keys import (_DESCRIBE, _FRICTION_EXTRAS, _OPTIONAL_KEYS, _OPTIONAL_SECTIONS,
+                                       _TOP_KEYS, SECTIONS)
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 
 __all__ = [
@@ -80,46 +82,6 @@ DISTRIBUTIONS = ("uniform", "normal")
 _FRICTION_MODELS = ("deadzone", "coulomb", "none")
 _DESIGN_MODELS = ("thesis", "derived")
 _THESIS_POLES = (-2 + 1.5j, -2 - 1.5j, -10.0, -10.0)  # Section 3.1, Appendix B.2
-
-#: section -> the RigParams fields it holds (``g`` optional, 9.81 m/s^2 by default)
-SECTIONS: Mapping[str, tuple[str, ...]] = MappingProxyType({
-    "pendulum": ("L", "m", "g"),
-    "base": ("R", "M", "J", "M_clamp", "R_clamp"),
-    "motor": ("Ka", "Km", "Tf", "c"),
-    "sensors": ("Kp", "Kt", "Kbp", "Kb", "Kd"),
-    "friction": ("b", "model", "deadzone_fraction", "asymmetric"),
-})
-_OPTIONAL_KEYS = {"g", "model", "deadzone_fraction", "asymmetric"}
-_FRICTION_EXTRAS = ("model", "deadzone_fraction", "asymmetric")   # RigConfig's, not RigParams' fields
-_OPTIONAL_SECTIONS = ("design", "tolerances", "circuits")
-_TOP_KEYS = ("schema_version",) + tuple(SECTIONS) + _OPTIONAL_SECTIONS
-
-# what each rig key is, for comments in ``config show`` and in error messages
-_DESCRIBE = {
-    "L": "pivot to the pendulum's centre of mass [m], Table 4.2",
-    "m": "pendulum mass [kg], thesis_init.m (Table 4.2 prints 0.00636)",
-    "g": "gravitational acceleration [m/s^2]",
-    "R": "radius of the pivot's arc about the motor axis [m], Table 4.2",
-    "M": "base bracket mass at R [kg], Table 4.2",
-    "J": "load inertia [kg m^2], thesis_init.m (Table 4.1 prints 9.94e-4)",
-    "M_clamp": "clamp mass [kg], Appendix B.1",
-    "R_clamp": "radius of the clamp's mass [m], Appendix B.1",
-    "Ka": "servo amplifier transconductance [A/V], Table 4.1",
-    "Km": "motor torque constant [N m/A], Table 4.1",
-    "Tf": "motor Coulomb friction torque, the dead zone [N m], Table 4.1, eq. (5.1)",
-    "c": "motor viscous friction [N m s/rad], Section 5.2",
-    "Kp": "base-angle pot gain [V/rad], Table 4.1 (Appendix A.1: 0.2584)",
-    "Kt": "tachometer gain [V/(rad/s)], Table 4.1",
-    "Kbp": "beta pot gain [V/rad]: 0.014529 V/deg, Table 4.3",
-    "Kb": "bridge differential-amplifier gain [V/V], Table 4.3",
-    "Kd": "differentiator gain R2*C1 [s], Table 4.3",
-    "b": "pendulum hinge damping [N m s/rad], estimated in Section 5.2",
-    "model": "friction model in the co-simulations: deadzone | coulomb | none",
-    "deadzone_fraction": "fraction of Tf the co-simulations apply (Figure 6-2(a): 0.01)",
-    "asymmetric": "true: the dead zone at Appendix A.5's +0.12 V / -0.08 V thresholds (times Ka Km), "
-                  "scaled by deadzone_fraction, instead of +/- Tf",
-}
-
 
 class ConfigError(ValueError):
     """A rig configuration that cannot be used; the message names the key and the value."""

@@ -22,7 +22,7 @@ def rig_table(config: RigConfig) -> list[dict]:
     ``source`` is ``"config <file>"`` for a value the file set, else ``"thesis"``; ``note`` says
     what the parameter is and where the thesis gives it.
     """
-    from pendulab.cosim.config import _DESCRIBE
+    from pendulab.cosim.config_keys import DESCRIBE as _DESCRIBE
     from pendulab.cosim.plant.params import RigParams
 
     d = config.to_dict()

@@ -104,7 +104,8 @@ def test_a_lab_circuit_changes_the_measured_and_the_spice_loop_alike(capsys, tmp
 
 
 def test_each_distinct_design_is_measured_once():
-    from pendulab.analysis.cache import cache_info, design_key, measure_cached
+    from pendulab.analysis.cache import cache_info, design_key
+    from pendulab.analysis.characteristics import measure_cached
     from pendulab.circuits.differentiator import Differentiator
 
     d = Differentiator.from_targets(kd_s=0.015)

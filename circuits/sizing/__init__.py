@@ -26,6 +26,7 @@ __all__ = [
     "size_diffamp",
     "size_bridge_balance",
     "size_bridge_slope",
+    "bridge_output_v",
     "bridge_balance_range",
     "size_differentiator",
     "size_summer",
@@ -38,7 +39,7 @@ __all__ = [
 from pendulab.circuits.sizing.result import N_ALTERNATIVES, SCHEMA_VERSION, Sizing
 from pendulab.circuits.sizing.targets import SUMMER_GAINS_B0, THESIS_TARGETS
 from pendulab.circuits.sizing.diffamp import size_diffamp
-from pendulab.circuits.sizing.bridge import bridge_balance_range, size_bridge_balance
+from pendulab.circuits.sizing.bridge import bridge_balance_range, bridge_output_v, size_bridge_balance
 from pendulab.circuits.sizing.bridge_slope import size_bridge_slope
 from pendulab.circuits.sizing.differentiator import size_differentiator
 from pendulab.circuits.sizing.summer import size_summer

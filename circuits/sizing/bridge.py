@@ -12,6 +12,8 @@ from pendulab.circuits.validation import check_finite, check_fraction, check_pos
 
 from pendulab.circuits.sizing.result import Sizing
 
+__all__ = ["bridge_balance_range", "size_bridge_balance", "bridge_output_v"]
+
 # --------------------------------------------------------------------------------------------
 # Wheatstone bridge balance, Appendix A.3
 # --------------------------------------------------------------------------------------------
@@ -169,3 +171,29 @@ def _size_bridge(beta0: float, bridge: _Bridge) -> Sizing:
     )
 
 
+
+
+def bridge_output_v(beta_deg: float, *, v_reg=4.94, r_pot=10e3, travel_deg=340.0, R6=470.0, R7=470.0, R8=1e3,
+                    R8_wiper=0.5, R9=10e3, R10=10e3, R11=98.1e3, R12=98.1e3, buffered=False) -> float:
+    """The bridge's diff-amp output [V] at pot angle ``beta_deg`` [deg], ideal op-amp (Appendix A.3).
+
+    Each side as its Thevenin source: the beta pot's wiper (``r_pot f (1 - f)`` behind
+    ``v_reg f``, f = 0.5 + beta/travel) in series with R9 into R12; the reference leg's wiper
+    (``R8_wiper`` from the R7 end) in series with R10 into the inverting node, R11 the feedback.
+    ``buffered``: voltage followers on both nodes, so neither is loaded.
+
+    Examples
+    --------
+    >>> slope = bridge_output_v(0.5, R8_wiper=0.4823) - bridge_output_v(-0.5, R8_wiper=0.4823)
+    >>> round(slope, 4)      # below K_bp K_b = 0.1425 V/deg: the diff amp loads the wiper
+    0.1335
+    """
+    f = 0.5 + float(beta_deg) / travel_deg
+    v_a, r_a = v_reg * f, r_pot * f * (1 - f)
+    total = R6 + R8 + R7
+    r_lo = R7 + R8_wiper * R8
+    v_b, r_b = v_reg * r_lo / total, r_lo * (total - r_lo) / total
+    if buffered:
+        r_a = r_b = 0.0
+    v_np = v_a * R12 / (r_a + R9 + R12)
+    return v_np - R11 * (v_b - v_np) / (r_b + R10)

@@ -11,6 +11,7 @@ from __future__ import annotations
 from pendulab.circuits.eseries import DEFAULT_R_RANGE, check_range, check_series
 from pendulab.circuits.validation import check_finite, check_positive
 
+from pendulab.circuits.sizing.bridge import bridge_output_v, size_bridge_balance
 from pendulab.circuits.sizing.diffamp import size_diffamp
 from pendulab.circuits.sizing.result import Sizing
 
@@ -52,31 +53,31 @@ def size_bridge_slope(slope_v_per_deg: float = 0.014529 * 9.81, *, beta0_deg: fl
     >>> abs(s.errors["slope_v_per_deg"]) < 0.01
     True
     """
-    from pendulab.circuits.bridge import Bridge
-
     slope = check_positive("slope_v_per_deg", slope_v_per_deg, "V/deg")
     beta0 = check_finite("beta0_deg", beta0_deg, "degrees")
     series = check_series("series", series, "resistor")
     r_range = check_range("r_range", r_range, "ohm")
-    base = Bridge(v_reg=check_positive("v_reg", v_reg, "V"), r_pot=check_positive("r_pot", r_pot, "ohm"),
-                  travel_deg=check_positive("travel_deg", travel_deg, "degrees"),
-                  R6=check_positive("R6", R6, "ohm"), R7=check_positive("R7", R7, "ohm"),
-                  R8=check_positive("R8", R8, "ohm"))
+    leg = dict(v_reg=check_positive("v_reg", v_reg, "V"), r_pot=check_positive("r_pot", r_pot, "ohm"),
+               travel_deg=check_positive("travel_deg", travel_deg, "degrees"), R6=check_positive("R6", R6, "ohm"),
+               R7=check_positive("R7", R7, "ohm"), R8=check_positive("R8", R8, "ohm"))
 
-    def build(amp: Sizing) -> Bridge:
-        p = amp.parts
-        return base.replace(R9=p["R9"], R10=p["R10"], R11=p["R11"], R12=p["R12"]).balanced(beta0)
+    def build(amp: Sizing) -> dict:
+        """The bridge's parts with this diff amp, R8 re-zeroed at beta0, and their slope."""
+        amp_parts = {k: amp.parts[k] for k in ("R9", "R10", "R11", "R12")}
+        w = size_bridge_balance(beta0, **leg, **amp_parts).parts["w"]
+        parts = {**leg, "R8_wiper": w, **amp_parts}
+        return {**parts, "slope": bridge_output_v(beta0 + 0.5, **parts) - bridge_output_v(beta0 - 0.5, **parts)}
 
     # the loading depends on R9..R12 (through R9 + R12 and R10): size for a gain, see the slope
     # the sized parts give, correct the gain, and keep the best candidate seen
-    gain = slope / base.pot_gain_v_per_deg
+    gain = slope / (leg["v_reg"] / leg["travel_deg"])
     seen = []
     for _ in range(_ITERATIONS):
         amp = size_diffamp(gain, series=series, r_range=r_range)
         primary = build(amp)
         seen += [primary] + [build(a) for a in amp.alternatives]
-        gain *= slope / primary.slope_v_per_deg
-    best = min(seen, key=lambda b: (round(abs(b.slope_v_per_deg / slope - 1), 9), abs(b.R10 - 10e3)))
-    parts = {k: getattr(best, k) for k in ("R6", "R7", "R8", "R8_wiper", "R9", "R10", "R11", "R12")}
+        gain *= slope / primary["slope"]
+    best = min(seen, key=lambda b: (round(abs(b["slope"] / slope - 1), 9), abs(b["R10"] - 10e3)))
+    parts = {k: best[k] for k in ("R6", "R7", "R8", "R8_wiper", "R9", "R10", "R11", "R12")}
     return Sizing("bridge_slope", {"slope_v_per_deg": slope}, parts,
-                  {"slope_v_per_deg": best.slope_v_per_deg}, {"R": series})
+                  {"slope_v_per_deg": best["slope"]}, {"R": series})
