@@ -22,6 +22,7 @@ COMMAND_MODULES = (
     "cosim.cmd_design",
     "cosim.cmd_cosim",
     "cosim.cmd_montecarlo",
+    "cosim.cmd_identify",
     "cosim.cmd_report",
 )
 

@@ -1,0 +1,178 @@
+"""``pendulab identify``: the rig's hinge damping and motor friction from bench recordings.
+
+``pendulab identify swing|ramp|step FILE.csv`` fits one recording and prints the estimates with
+their 95 % confidence intervals, the structure checks and the TOML section to paste into the rig
+config (``--json``: all of it as JSON; ``--out DIR``: ``identify_<experiment>.json``, ``.toml``
+and the fit figure as PNG/SVG). ``pendulab identify simulate EXPERIMENT`` writes a synthetic
+recording of the rig, to rehearse with; ``pendulab identify study SWING.csv RAMP.csv`` runs the
+closed loop across the identified b and T_f.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import textwrap
+from pathlib import Path
+
+__all__ = ["register", "run_identify", "run_simulate", "run_study"]
+
+_EXPERIMENTS = ("swing", "ramp", "step")
+
+
+def _procedures() -> str:
+    from .identify.procedure import PROCEDURES
+
+    return "the bench procedure:\n\n" + "\n\n".join(
+        textwrap.fill(text, 96, initial_indent="  ", subsequent_indent="    ") for text in PROCEDURES.values()) + \
+        ("\n\ncolumns: t_s (time, any start), beta_pot_v, beta_v, alpha_v, tach_v, servo_v (volts); a header row; "
+         "an experiment uses the columns it needs.")
+
+
+def register(sub) -> None:
+    from .config import add_config_argument
+
+    p = sub.add_parser("identify", help="hinge damping and motor friction from bench recordings (CSV)",
+                       description="Fit the rig's hinge damping b, its motor's dead zone, Coulomb torque and viscous "
+                                   "term, and K_a K_m / I from recordings of three bench experiments, each with a "
+                                   "95 % confidence interval, a check of the model's structure and the config "
+                                   "section to paste.",
+                       epilog=_procedures(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    s = p.add_subparsers(dest="identify_command", metavar="EXPERIMENT", parser_class=type(p))
+    for name in _EXPERIMENTS:
+        from .identify.procedure import PROCEDURES
+
+        e = s.add_parser(name, help=PROCEDURES[name].split(". ")[0], description=PROCEDURES[name])
+        e.add_argument("file", metavar="FILE.csv", help="the recording (header row, t_s and voltage columns)")
+        add_config_argument(e)
+        if name == "swing":
+            e.add_argument("--joint", choices=("auto", "viscous", "coulomb"), default="auto",
+                           help="hinge model: viscous (the thesis's), with Coulomb friction, or auto (default: "
+                                "Coulomb only if the viscous fit's residuals are structured and it is significant)")
+        e.add_argument("--json", action="store_true", help="print the result as JSON")
+        e.add_argument("--out", metavar="DIR", help="write identify_<experiment>.json, .toml, .png and .svg to DIR")
+        e.set_defaults(func=run_identify, experiment=name)
+
+    sim = s.add_parser("simulate", help="write a synthetic recording of the rig, to rehearse with",
+                       description="Simulate an experiment on the rig's own model with noise, offsets and the "
+                                   "logger's faults, and write the CSV a lab would record.")
+    sim.add_argument("experiment", choices=_EXPERIMENTS, metavar="EXPERIMENT", help="swing, ramp or step")
+    sim.add_argument("--out", metavar="FILE", help="CSV to write (default: print to stdout)")
+    sim.add_argument("--seed", type=int, default=0, metavar="N", help="noise seed (default 0)")
+    sim.add_argument("--b", type=float, default=None, help="swing: hinge damping [N m s/rad] (default: the config's)")
+    sim.add_argument("--tau-c", type=float, default=0.0, metavar="NM", help="swing: joint Coulomb friction [N m]")
+    sim.add_argument("--threshold-pos", type=float, default=0.12, metavar="V",
+                     help="ramp/step: dead zone in +alpha [V] (default 0.12, Appendix A.5)")
+    sim.add_argument("--threshold-neg", type=float, default=-0.08, metavar="V",
+                     help="ramp/step: dead zone in -alpha [V] (default -0.08, Appendix A.5)")
+    sim.add_argument("--c", type=float, default=None, help="ramp/step: motor viscous friction [N m s/rad]")
+    sim.add_argument("--rate", type=float, default=None, metavar="HZ", help="sampling rate [Hz]")
+    sim.add_argument("--noise", type=float, default=1e-3, metavar="V", help="noise std [V] (default 0.001)")
+    sim.add_argument("--t0", type=float, default=0.0, metavar="S", help="logger time of the first sample [s]")
+    sim.add_argument("--drop", type=float, default=0.0, metavar="F", help="fraction of samples dropped")
+    sim.add_argument("--repeat", type=float, default=0.0, metavar="F", help="fraction of samples written twice")
+    add_config_argument(sim)
+    sim.set_defaults(func=run_simulate)
+
+    st = s.add_parser("study", help="the closed loop across the identified b and T_f",
+                      description="Fit a swing and a ramp recording, place K at the identified values and run "
+                                  "the ideal closed loop for plant b and T_f across (and beyond) their 95 % "
+                                  "confidence intervals.")
+    st.add_argument("swing_file", metavar="SWING.csv")
+    st.add_argument("ramp_file", metavar="RAMP.csv")
+    add_config_argument(st)
+    st.add_argument("--json", action="store_true", help="print the result as JSON")
+    st.add_argument("--out", metavar="DIR", help="write identify_study.json and the figure to DIR")
+    st.set_defaults(func=run_study)
+    p.set_defaults(func=_no_experiment, parser=p)
+
+
+def _no_experiment(args) -> int:
+    args.parser.print_help(sys.stderr)
+    return 2
+
+
+def _write(out, stem, result, figure=True):
+    from analysis.jsonio import atomic_write_bytes, dumps
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(out / f"{stem}.json", (dumps(result.to_dict()) + "\n").encode())
+    if hasattr(result, "toml"):
+        atomic_write_bytes(out / f"{stem}.toml", result.toml().encode())
+    if figure:
+        from .cosim_plots import save_figure
+
+        save_figure(result.plot(), out / f"{stem}.png")
+
+
+def run_identify(args) -> int:
+    from .config import load_config
+    from .identify import EXPERIMENTS, read_recording
+
+    config = load_config(args)
+    rec = read_recording(args.file)
+    kwargs = {"joint": args.joint} if args.experiment == "swing" else {}
+    result = EXPERIMENTS[args.experiment](rec, config.rig, **kwargs)
+    if args.out:
+        _write(args.out, f"identify_{args.experiment}", result)
+    if args.json:
+        from analysis.jsonio import dumps
+
+        sys.stdout.write(dumps(result.to_dict()) + "\n")
+    else:
+        print(result.summary())
+        print("\nconfig section to paste:\n" + result.toml(), end="")
+    return 0
+
+
+def run_simulate(args) -> int:
+    from .config import load_config
+    from .identify import SIMULATORS
+
+    config = load_config(args)
+    for name in ("b", "tau_c", "c", "rate", "noise", "t0", "drop", "repeat", "threshold_pos", "threshold_neg"):
+        v = getattr(args, name)
+        if v is not None and not math.isfinite(v):
+            raise ValueError(f"--{name.replace('_', '-')} must be a finite number, got {v}")
+    if args.seed < 0:
+        raise ValueError(f"--seed must be a non-negative integer, got {args.seed}")
+    kw = {"seed": args.seed, "noise_v": args.noise, "t0_s": args.t0, "drop": args.drop, "repeat": args.repeat}
+    if args.rate is not None:
+        kw["rate_hz"] = args.rate
+    if args.experiment == "swing":
+        kw.update(b=args.b, tau_c_nm=args.tau_c)
+    else:
+        kw.update(threshold_pos_v=args.threshold_pos, threshold_neg_v=args.threshold_neg, c=args.c)
+    source = args.out or "<stdout>"
+    rec = SIMULATORS[args.experiment](config.rig, source=source, **kw)
+    if args.out:
+        rec.to_csv(args.out)
+        print(f"wrote {args.out}: {rec.n_samples} samples over {rec.duration_s:.3g} s "
+              f"({', '.join(rec.columns)})", file=sys.stderr)
+    else:
+        sys.stdout.write(rec.to_csv())
+    return 0
+
+
+def run_study(args) -> int:
+    from .config import load_config
+    from .identify import fit_ramp, fit_swing, identification_study, read_recording
+
+    config = load_config(args)
+    sw = fit_swing(read_recording(args.swing_file), config.rig)
+    rp = fit_ramp(read_recording(args.ramp_file), config.rig)
+    study = identification_study(sw.b, rp["Tf"], config)
+    if args.out:
+        _write(args.out, "identify_study", study)
+    if args.json:
+        from analysis.jsonio import dumps
+
+        sys.stdout.write(dumps(study.to_dict()) + "\n")
+    else:
+        print(study.summary())
+    return 0
+
+
+del json

@@ -1,0 +1,318 @@
+"""The base's own equation, fitted to a recording of the motor driving the bare base.
+
+With the pendulum removed the base is the motor's inertia plus the bracket (a point mass M at R,
+Table 4.2), and eq. (2.57) with m = 0 and the motor's friction reads
+
+    (I + M R^2) alpha'' = Ka Km V - c alpha' - T+ [alpha' > 0] + T- [alpha' < 0] + M g R sin(alpha)
+
+T+ and T- are the Coulomb levels opposing motion in each direction: the dead zone of the
+thesis's model (Section 5.2; Appendix A.5 measured them as +0.12 V / -0.08 V at the servo
+input). The equation is linear in its coefficients, so it is fitted by least squares on the
+samples where the base moves (away from rest and reversals), with alpha' from the tachometer and
+alpha'' its smoothed derivative (Savitzky-Golay). The bracket's angle offset (where the pot
+reads zero) is unknown, so M g R sin(alpha + delta) enters as a sin and a cos column.
+
+Two arrangements of the same equation, for the two excitations:
+
+* ``lhs="servo"`` (the slow ramp): V on the left, regressed on alpha'', alpha', the two
+  direction indicators and the gravity columns. The thresholds in volts are then coefficients
+  themselves; V is known exactly, so they carry no errors-in-variables bias even when the motion
+  is nearly static (alpha'' small, which leaves the inertia poorly determined).
+* ``lhs="accel"`` (the steps): alpha'' on the left, regressed on V, alpha', the indicators and the
+  gravity columns: unbiased in K_a K_m / I, which the large accelerations determine well.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+from ..params import THESIS_RIG, RigParams
+from .fitting import Estimate, derived, linear_fit, nested_f_test
+from .recording import FitRefused, Recording
+
+__all__ = ["BaseData", "BaseFit", "BaseResult", "prepare_base", "fit_base_equation", "run_base_experiment",
+           "BASE_COLUMNS"]
+
+BASE_COLUMNS = ("servo_v", "alpha_v", "tach_v")
+_MAX_RATE_HZ = 500.0
+
+
+@dataclass(frozen=True, eq=False)
+class BaseData:
+    """A recording of the bare base on a uniform grid, with the derived signals."""
+
+    t_s: np.ndarray
+    servo_v: np.ndarray
+    alpha: np.ndarray         # rad, offset unknown
+    alpha_dot: np.ndarray     # rad/s, from the tachometer, offset removed, smoothed
+    alpha_ddot: np.ndarray    # rad/s^2
+    moving: np.ndarray        # bool: samples used in the fit
+    tach_offset_v: float
+    tach_over_pot: float      # tachometer against d/dt of the pot, relative to the rig's Kt
+    v_min_rad_s: float
+    window: int               # the smoothing window [samples]
+
+
+def _erode(mask, k):
+    if k <= 0:
+        return mask
+    c = np.convolve((~mask).astype(float), np.ones(2 * k + 1), mode="same")
+    return mask & (c == 0)
+
+
+def prepare_base(rec: Recording, rig: RigParams, experiment: str) -> BaseData:
+    """Check and condition a ramp or step recording (columns t_s, servo_v, alpha_v, tach_v)."""
+    rec.require(list(BASE_COLUMNS), experiment)
+    rec.check_length(experiment, 200, 2.0)
+    rec.check_saturation(BASE_COLUMNS)
+    fs = min(rec.rate_hz, _MAX_RATE_HZ)
+    t, c = rec.uniform(BASE_COLUMNS, fs)
+    dt = 1.0 / fs
+    wl = max(7, int(0.06 * fs) | 1)
+    alpha = c["alpha_v"] / rig.Kp
+    ad_pot = savgol_filter(alpha, wl, 2, deriv=1, delta=dt)
+    tach = c["tach_v"]
+    if float(np.ptp(alpha)) < math.radians(3.0) or float(np.ptp(tach)) < 20 * _sigma(tach):
+        raise FitRefused(f"{rec.source}: no motion: the base turned by {math.degrees(float(np.ptp(alpha))):.2g} deg "
+                         f"(alpha_v) and tach_v moved by {1e3 * float(np.ptp(tach)):.3g} mV; drive the servo input "
+                         f"beyond the motor's break-away (Appendix A.5: about +0.12 V / -0.08 V)")
+    # the tachometer's offset and its gain against the pot's derivative
+    X = np.column_stack([ad_pot, np.ones_like(ad_pot)])
+    (k, off), *_ = np.linalg.lstsq(X, tach, rcond=None)
+    ad = savgol_filter((tach - off) / rig.Kt, wl, 2, delta=dt)
+    add = savgol_filter((tach - off) / rig.Kt, wl, 2, deriv=1, delta=dt)
+    v_min = max(6 * _sigma(tach) / rig.Kt, 0.05)
+    moving = np.abs(ad) > v_min
+    # keep only samples whose smoothing window is wholly in one motion and one input level
+    jumps = np.abs(np.diff(c["servo_v"], prepend=c["servo_v"][0])) > max(20 * _sigma(c["servo_v"]), 0.02)
+    moving = _erode(moving & ~jumps, wl // 2 + 1)
+    same_dir = np.convolve(np.sign(ad), np.ones(wl), mode="same")
+    moving &= np.abs(same_dir) == wl
+    return BaseData(t, c["servo_v"], alpha, ad, add, moving, float(off), float(k / rig.Kt), float(v_min), wl)
+
+
+def _sigma(y):
+    d2 = np.diff(y, 2)
+    return float(np.median(np.abs(d2 - np.median(d2))) / 0.6745 / math.sqrt(6.0)) + 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class BaseFit:
+    """The fitted base equation: estimates, the fitted samples and the structure checks."""
+
+    estimates: dict
+    t_s: np.ndarray
+    y: np.ndarray
+    fit: np.ndarray
+    y_name: str
+    asymmetry_p: float
+    viscous_p: float
+    speed_structure_p: float
+    n_pos: int
+    n_neg: int
+
+
+def fit_base_equation(data: BaseData, rig: RigParams, lhs: str, source: str, experiment: str) -> BaseFit:
+    """Least squares of the base's equation (module docstring) on the moving samples."""
+    mv = data.moving
+    s_pos = (data.alpha_dot > 0) & mv
+    s_neg = (data.alpha_dot < 0) & mv
+    n_pos, n_neg = int(s_pos.sum()), int(s_neg.sum())
+    for n, d, v in ((n_pos, "+alpha", "positive"), (n_neg, "-alpha", "negative")):
+        if n < 20:
+            raise FitRefused(f"{source}: the base hardly turned in {d} ({n} usable samples); the {experiment} "
+                             f"needs motion both ways: drive servo_v {v} beyond the break-away")
+    V = data.servo_v[mv]
+    ad = data.alpha_dot[mv]
+    add = data.alpha_ddot[mv]
+    sp = s_pos[mv].astype(float)
+    sn = s_neg[mv].astype(float)
+    sa, ca = np.sin(data.alpha[mv]), np.cos(data.alpha[mv])
+    k = rig.Ka * rig.Km
+    n = V.size
+    if lhs == "servo":
+        y, X = V, np.column_stack([add, ad, sp, sn, sa, ca])
+        coef, cov, res, dof = linear_fit(X, y, correlation_lags=data.window)
+        est = {
+            "threshold_pos_v": Estimate.from_std("threshold_pos_v", coef[2], math.sqrt(cov[2, 2]), "V", dof),
+            "threshold_neg_v": Estimate.from_std("threshold_neg_v", coef[3], math.sqrt(cov[3, 3]), "V", dof),
+            "c": Estimate.from_std("c", coef[1] * k, math.sqrt(cov[1, 1]) * k, "N m s/rad", dof),
+            "inertia": Estimate.from_std("inertia", coef[0] * k, math.sqrt(cov[0, 0]) * k, "kg m^2", dof),
+        }
+        grav = derived("MgR", lambda q: math.hypot(q[4], q[5]) * k, coef, cov, "N m", dof)
+        tf = derived("Tf", lambda q: (q[2] - q[3]) / 2 * k, coef, cov, "N m", dof)
+        i_v, i_pos, i_neg = 1, 2, 3
+    elif lhs == "accel":
+        y, X = add, np.column_stack([V, ad, sp, sn, sa, ca])
+        coef, cov, res, dof = linear_fit(X, y, correlation_lags=data.window)
+        est = {
+            "threshold_pos_v": derived("threshold_pos_v", lambda q: -q[2] / q[0], coef, cov, "V", dof),
+            "threshold_neg_v": derived("threshold_neg_v", lambda q: -q[3] / q[0], coef, cov, "V", dof),
+            "c": derived("c", lambda q: -q[1] / q[0] * k, coef, cov, "N m s/rad", dof),
+            "ka_km_over_inertia": Estimate.from_std("ka_km_over_inertia", coef[0], math.sqrt(cov[0, 0]),
+                                                    "N m/(V kg m^2)", dof),
+            "inertia": derived("inertia", lambda q: k / q[0], coef, cov, "kg m^2", dof),
+        }
+        grav = derived("MgR", lambda q: math.hypot(q[4], q[5]) / q[0] * k, coef, cov, "N m", dof)
+        tf = derived("Tf", lambda q: (q[3] - q[2]) / 2 / q[0] * k, coef, cov, "N m", dof)
+        i_v, i_pos, i_neg = 1, 2, 3
+    else:
+        raise ValueError(f"lhs must be 'servo' or 'accel', got {lhs!r}")
+    est["Tf"] = tf
+    est["MgR"] = grav
+    rss = float(res @ res)
+    p = X.shape[1]
+
+    def rss_of(Xr):
+        c2, *_ = np.linalg.lstsq(Xr, y, rcond=None)
+        r2 = y - Xr @ c2
+        return float(r2 @ r2)
+
+    # nested comparisons: one Coulomb level for both directions; no viscous term; a speed-squared term
+    sym = np.delete(X, i_neg, axis=1)
+    sym[:, i_pos] = sp - sn
+    asym_p = nested_f_test(rss_of(sym), p - 1, rss, p, n)[1]
+    visc_p = nested_f_test(rss_of(np.delete(X, i_v, axis=1)), p - 1, rss, p, n)[1]
+    speed_p = nested_f_test(rss, p, rss_of(np.column_stack([X, ad * np.abs(ad)])), p + 1, n)[1]
+    return BaseFit(est, data.t_s[mv], y, X @ coef, "servo_v [V]" if lhs == "servo" else "alpha_ddot [rad/s^2]",
+                   asym_p, visc_p, speed_p, n_pos, n_neg)
+
+
+@dataclass(frozen=True, eq=False)
+class BaseResult:
+    """What a ramp or step experiment found (build with :func:`cosim.identify.fit_ramp` or ``fit_step``).
+
+    Attributes
+    ----------
+    experiment : {"ramp", "step"}
+    source : str
+    estimates : dict of str to Estimate
+        ``threshold_pos_v``, ``threshold_neg_v`` (the dead zone at the servo input [V]), ``Tf``
+        (their mean magnitude times K_a K_m [N m], eq. 5.1), ``c`` [N m s/rad], ``inertia``
+        (I + M R^2 [kg m^2]), ``MgR`` (the bracket's gravity torque amplitude [N m]); the step
+        also ``ka_km_over_inertia``.
+    rig : RigParams
+    fit : BaseFit
+    tach_over_pot : float
+        The tachometer against the derivative of the pot, over the rig's Kt/Kp (1: consistent).
+    flags, notes : tuple of str
+    """
+
+    experiment: str
+    source: str
+    estimates: dict
+    rig: RigParams
+    fit: BaseFit
+    tach_over_pot: float
+    flags: tuple = ()
+    notes: tuple = ()
+
+    def __getitem__(self, name) -> Estimate:
+        return self.estimates[name]
+
+    @property
+    def t_s(self):
+        return self.fit.t_s
+
+    @property
+    def y_v(self):
+        return self.fit.y
+
+    @property
+    def fit_v(self):
+        return self.fit.fit
+
+    @property
+    def residual_v(self):
+        return self.fit.y - self.fit.fit
+
+    @property
+    def structure_ok(self) -> bool:
+        return self.fit.speed_structure_p >= 1e-3
+
+    def toml(self) -> str:
+        e = self.estimates
+        tp, tn = e["threshold_pos_v"], e["threshold_neg_v"]
+        lines = [f"# from 'pendulab identify {self.experiment}' on {self.source}", "[motor]",
+                 f"Tf = {e['Tf'].value:.4g}  # N m, mean of the two directions, 95 % CI "
+                 f"{e['Tf'].ci_low:.4g} .. {e['Tf'].ci_high:.4g}",
+                 f"c = {max(e['c'].value, 0.0):.4g}  # N m s/rad, 95 % CI {e['c'].ci_low:.3g} .. {e['c'].ci_high:.3g}",
+                 f"# dead zone at the servo input: {tp.value:+.4f} V ({tp.ci_low:+.4f} .. {tp.ci_high:+.4f}) / "
+                 f"{tn.value:+.4f} V ({tn.ci_low:+.4f} .. {tn.ci_high:+.4f})"]
+        from ..motor import DEADZONE_V_NEG, DEADZONE_V_POS
+
+        if self.fit.asymmetry_p < 1e-3:
+            if tp.contains(DEADZONE_V_POS) and tn.contains(DEADZONE_V_NEG):
+                lines += ["[friction]", "asymmetric = true  # the thresholds agree with Appendix A.5's +0.12 / -0.08 V"]
+            else:
+                lines.append("# asymmetric, but unlike Appendix A.5's +0.12 / -0.08 V, which is all "
+                             "'[friction] asymmetric = true' can hold")
+        return "\n".join(lines) + "\n"
+
+    def summary(self) -> str:
+        e = self.estimates
+        k = self.rig.Ka * self.rig.Km
+        lines = [f"{self.experiment} experiment on {self.source} ({self.fit.n_pos} samples moving +alpha, "
+                 f"{self.fit.n_neg} moving -alpha)"]
+        lines += [f"  {e[n]}" for n in ("threshold_pos_v", "threshold_neg_v", "Tf", "c", "inertia", "MgR",
+                                        "ka_km_over_inertia") if n in e]
+        lines.append(f"  rig: Ka Km = {k:.4g} N m/V, I + M R^2 = {self.rig.I + self.rig.M * self.rig.R ** 2:.4g} "
+                     f"kg m^2, M g R = {self.rig.M * self.rig.g * self.rig.R:.4g} N m, Tf = {self.rig.Tf:.4g} N m")
+        lines.append(f"  checks: asymmetry F-test p = {self.fit.asymmetry_p:.3g}, viscous term p = "
+                     f"{self.fit.viscous_p:.3g}, speed-squared term p = {self.fit.speed_structure_p:.3g} "
+                     f"({'none' if self.structure_ok else 'STRUCTURE the model lacks'}); "
+                     f"tachometer/pot gain ratio {self.tach_over_pot:.4f} of the rig's")
+        lines += [f"  ! {f}" for f in self.flags]
+        lines += [f"  note: {n}" for n in self.notes]
+        return "\n".join(lines)
+
+    __str__ = summary
+
+    def __repr__(self):
+        e = self.estimates
+        return (f"BaseResult({self.experiment!r}, thresholds {e['threshold_pos_v'].value:+.4f} / "
+                f"{e['threshold_neg_v'].value:+.4f} V)")
+
+    def to_dict(self) -> dict:
+        f = self.fit
+        return {"experiment": self.experiment, "source": self.source,
+                "estimates": {k: v.to_dict() for k, v in self.estimates.items()},
+                "residual_rms": float(np.sqrt(np.mean(self.residual_v ** 2))), "residual_of": f.y_name,
+                "asymmetry_p": f.asymmetry_p, "viscous_p": f.viscous_p, "speed_structure_p": f.speed_structure_p,
+                "structure_ok": self.structure_ok, "samples_pos": f.n_pos, "samples_neg": f.n_neg,
+                "tach_over_pot": self.tach_over_pot, "flags": list(self.flags), "notes": list(self.notes),
+                "toml": self.toml()}
+
+    def plot(self, **kwargs):
+        from .plots import plot_fit
+
+        return plot_fit(self, **kwargs)
+
+
+def run_base_experiment(rec: Recording, rig: RigParams, experiment: str, lhs: str) -> BaseResult:
+    """Prepare, fit and check a ramp (``lhs="servo"``) or step (``lhs="accel"``) recording."""
+    if not isinstance(rig, RigParams):
+        raise ValueError(f"rig must be a RigParams, got {rig!r}")
+    data = prepare_base(rec, rig, experiment)
+    fit = fit_base_equation(data, rig, lhs, rec.source, experiment)
+    flags = []
+    if abs(data.tach_over_pot - 1) > 0.03:
+        flags.append(f"the tachometer reads {data.tach_over_pot:.3f} times the pot's derivative: the config's Kt "
+                     f"and Kp disagree by {100 * (data.tach_over_pot - 1):+.1f} %")
+    if not fit.speed_structure_p >= 1e-3:
+        flags.append(f"the friction depends on speed beyond Coulomb + viscous (speed-squared term p = "
+                     f"{fit.speed_structure_p:.2g}): the model's structure misses something")
+    e = fit.estimates
+    inertia = rig.I + rig.M * rig.R**2
+    if "ka_km_over_inertia" in e:
+        want = rig.Ka * rig.Km / inertia
+        if not e["ka_km_over_inertia"].contains(want) and abs(e["ka_km_over_inertia"].value / want - 1) > 0.03:
+            flags.append(f"K_a K_m / (I + M R^2) is {e['ka_km_over_inertia'].value:.4g}, the rig config gives "
+                         f"{want:.4g} ({100 * (e['ka_km_over_inertia'].value / want - 1):+.1f} %): the amplifier "
+                         f"gain, torque constant or inertia in the config is off")
+    notes = list(rec.notes) + [f"tachometer offset {1e3 * data.tach_offset_v:.3g} mV removed; moving above "
+                               f"{data.v_min_rad_s:.3g} rad/s"]
+    return BaseResult(experiment, rec.source, e, rig, fit, data.tach_over_pot, tuple(flags), tuple(notes))

@@ -1,0 +1,143 @@
+"""Statistics shared by the experiments: estimates with confidence intervals, residual checks.
+
+* :class:`Estimate` - a fitted value with its 95 % confidence interval and unit;
+* :func:`linear_fit` - ordinary least squares with the coefficients' covariance;
+* :func:`covariance_from_jacobian` - the same for a nonlinear fit, from its Jacobian at the optimum;
+* :func:`derived` - an interval for a function of fitted values (delta method);
+* :func:`ljung_box` - are residuals white (what a right model leaves), or structured?
+* :func:`nested_f_test` - does an extra term (joint Coulomb friction, say) explain real structure?
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+__all__ = ["Estimate", "linear_fit", "covariance_from_jacobian", "derived", "ljung_box", "nested_f_test",
+           "CONFIDENCE"]
+
+CONFIDENCE = 0.95
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A fitted value and its confidence interval.
+
+    Attributes
+    ----------
+    name : str
+    value : float
+    std : float
+        Standard error (same unit as ``value``).
+    ci_low, ci_high : float
+        The 95 % confidence interval.
+    unit : str
+    """
+
+    name: str
+    value: float
+    std: float
+    ci_low: float
+    ci_high: float
+    unit: str
+
+    @classmethod
+    def from_std(cls, name, value, std, unit, dof=None):
+        q = stats.t.ppf(0.5 + CONFIDENCE / 2, dof) if dof and dof > 0 else stats.norm.ppf(0.5 + CONFIDENCE / 2)
+        value, std = float(value), float(abs(std))
+        return cls(name, value, std, value - q * std, value + q * std, unit)
+
+    @property
+    def relative_halfwidth(self) -> float:
+        return (self.ci_high - self.ci_low) / 2 / abs(self.value) if self.value else math.inf
+
+    def contains(self, x) -> bool:
+        return self.ci_low <= x <= self.ci_high
+
+    def to_dict(self) -> dict:
+        return {"value": self.value, "std": self.std, "ci95": [self.ci_low, self.ci_high], "unit": self.unit}
+
+    def __str__(self):
+        return f"{self.name} = {self.value:.5g} {self.unit} (95 % CI {self.ci_low:.5g} .. {self.ci_high:.5g})"
+
+
+def linear_fit(X, y, correlation_lags: int = 0):
+    """Least squares y ~ X c: ``(coef, cov, residuals, dof)``; cov = s^2 (X^T X)^-1.
+
+    With ``correlation_lags`` > 0 the residuals are taken as correlated over that many samples
+    (smoothed derivatives are): the covariance is inflated by the integrated autocorrelation
+    time 1 + 2 sum(rho_k), so the intervals do not pretend to more independent samples than there are.
+    """
+    X = np.asarray(X, dtype=float)
+    y = np.asarray(y, dtype=float)
+    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+    res = y - X @ coef
+    dof = max(1, X.shape[0] - X.shape[1])
+    s2 = float(res @ res) / dof
+    cov = s2 * np.linalg.pinv(X.T @ X)
+    if correlation_lags > 0 and res.size > 4 * correlation_lags:
+        r = res - res.mean()
+        den = float(r @ r) or 1.0
+        rho = np.array([float(r[:-k] @ r[k:]) / den for k in range(1, correlation_lags + 1)])
+        cov = cov * max(1.0, 1.0 + 2.0 * float(np.sum(rho)))
+    return coef, cov, res, dof
+
+
+def covariance_from_jacobian(J, residuals, n_params):
+    """s^2 (J^T J)^-1 at a least-squares optimum, with s^2 = RSS / (n - p)."""
+    J = np.asarray(J, dtype=float)
+    r = np.asarray(residuals, dtype=float)
+    dof = max(1, r.size - n_params)
+    return float(r @ r) / dof * np.linalg.pinv(J.T @ J), dof
+
+
+def derived(name, fn, coef, cov, unit, dof=None) -> Estimate:
+    """An :class:`Estimate` of ``fn(coef)``, its variance by the delta method (numerical gradient)."""
+    coef = np.asarray(coef, dtype=float)
+    v = float(fn(coef))
+    grad = np.empty(coef.size)
+    for i in range(coef.size):
+        h = 1e-6 * max(abs(coef[i]), 1e-12)
+        up, dn = coef.copy(), coef.copy()
+        up[i] += h
+        dn[i] -= h
+        grad[i] = (fn(up) - fn(dn)) / (2 * h)
+    var = float(grad @ cov @ grad)
+    return Estimate.from_std(name, v, math.sqrt(max(var, 0.0)), unit, dof)
+
+
+def ljung_box(residuals, lags: int = 10) -> tuple[float, float]:
+    """Ljung-Box Q over ``lags`` autocorrelations and its p-value (small p: not white).
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> ljung_box(rng.normal(size=2000))[1] > 0.01
+    True
+    >>> ljung_box(np.cumsum(rng.normal(size=2000)))[1] < 1e-6
+    True
+    """
+    r = np.asarray(residuals, dtype=float)
+    r = r - r.mean()
+    n = r.size
+    lags = int(min(lags, n // 4))
+    if lags < 1:
+        return 0.0, 1.0
+    den = float(r @ r)
+    if den == 0:
+        return 0.0, 1.0
+    acf = np.array([float(r[:-k] @ r[k:]) / den for k in range(1, lags + 1)])
+    q = n * (n + 2) * float(np.sum(acf**2 / (n - np.arange(1, lags + 1))))
+    return q, float(stats.chi2.sf(q, lags))
+
+
+def nested_f_test(rss_small, p_small, rss_big, p_big, n) -> tuple[float, float]:
+    """F statistic and p-value for the bigger of two nested least-squares models (small p: it matters)."""
+    dfn = p_big - p_small
+    dfd = n - p_big
+    if dfn <= 0 or dfd <= 0 or rss_big <= 0:
+        return 0.0, 1.0
+    f = max(0.0, (rss_small - rss_big) / dfn) / (rss_big / dfd)
+    return float(f), float(stats.f.sf(f, dfn, dfd))

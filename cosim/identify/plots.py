@@ -1,0 +1,74 @@
+"""Figures of the identification: each fit against its recording with residuals, and the study.
+
+Agg backend; functions take a result and return the figure (never open a window).
+"""
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+__all__ = ["plot_fit", "plot_study"]
+
+
+def plot_fit(result, fig=None) -> Figure:
+    """The recording and the fitted model above, the residuals below, against time [s].
+
+    Parameters
+    ----------
+    result : SwingResult or BaseResult
+        Anything with ``t_s``, ``y_v``, ``fit_v``, ``residual_v``, ``experiment``, ``source``.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Axes 0: lines ``recording`` and ``model``; axes 1: ``residual``.
+    """
+    fig = fig or Figure(figsize=(7.5, 5.5))
+    ax1, ax2 = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    if result.experiment == "swing":
+        ylabel, style = "beta pot (V)", "-"
+    else:
+        ylabel, style = result.fit.y_name, "."
+    ax1.plot(result.t_s, result.y_v, "k" + style, ms=2, lw=1, label="recording")
+    ax1.plot(result.t_s, result.fit_v, "r" + style, ms=1.5, lw=1, label="model", alpha=0.8)
+    ax1.set_ylabel(ylabel)
+    ax1.set_title(f"{result.experiment} experiment: {result.source}", fontsize=10)
+    ax1.legend(loc="best")
+    ax1.grid(True, alpha=0.3)
+    ax2.plot(result.t_s, result.residual_v, "b" + style, ms=1.5, lw=0.8, label="residual")
+    ax2.axhline(0.0, color="k", lw=0.5)
+    ax2.set_xlabel("Time (s)")
+    ax2.set_ylabel("residual")
+    ax2.grid(True, alpha=0.3)
+    return fig
+
+
+def plot_study(study, fig=None) -> Figure:
+    """The closed loop's alpha amplitude over the grid of b and T_f, the verdict marked.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One line per T_f (label ``T_f = ...``) of amplitude [deg] against b; fallen runs as crosses;
+        the identified b's interval shaded.
+    """
+    fig = fig or Figure(figsize=(7.0, 4.5))
+    ax = fig.subplots()
+    b = np.asarray(study.b_values)
+    for j, tf in enumerate(study.tf_values):
+        amp = np.array([r["alpha_amplitude_deg"] for r in study.rows if r["tf_index"] == j], dtype=float)
+        fell = np.array([r["fell"] for r in study.rows if r["tf_index"] == j])
+        line, = ax.plot(b, np.where(fell, np.nan, amp), "o-", label=f"T_f = {tf:.3g} N m")
+        if fell.any():
+            ax.plot(b[fell], np.full(fell.sum(), study.range_limit_deg), "x", color=line.get_color(), ms=8)
+    ax.axvspan(study.b.ci_low, study.b.ci_high, color="0.85", label="identified b, 95 % CI")
+    ax.axvline(study.b.value, color="k", lw=0.8)
+    ax.set_xlabel("hinge damping b of the plant (N m s/rad)")
+    ax.set_ylabel("alpha amplitude (deg)")
+    ax.set_title(f"K placed at b = {study.b.value:.3g}; x: fell or beyond the range limit", fontsize=10)
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(True, alpha=0.3)
+    return fig

@@ -1,0 +1,190 @@
+"""Why it matters: the closed loop's verdict across the identified b and T_f.
+
+A design is placed at the identified values (K on the config's design model with b and T_f as
+identified); the plant it then meets has some b and T_f within, and beyond, their confidence
+intervals. :func:`identification_study` runs the ideal loop (:func:`cosim.loop.simulate_batch`)
+on that grid, with the config's friction model and dead-zone fraction, and says where the
+design still balances: not fallen, and alpha within the range limit (+/-45 deg, Appendix A.1).
+It also gives the interval of plant b over which the nominal K leaves the linear loop stable.
+
+The loop designs K from its own plant's parameters, so to hold K at the nominal design while
+the plant's b varies, each variant's poles are those of the nominal K on that plant,
+eig(A(b) - B K_nom); placing them on that plant gives back K_nom (checked for every variant).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import THESIS_CONFIG, RigConfig
+from ..design import closed_loop_poles, design_controller, linear_model
+from ..loop import LoopConfig, make_design, simulate_batch
+from .fitting import Estimate
+
+__all__ = ["IdentificationStudy", "identification_study", "RANGE_LIMIT_DEG"]
+
+RANGE_LIMIT_DEG = 45.0  # Appendix A.1, Section 5.1: the motor is shut off beyond about 45 deg
+
+
+@dataclass(frozen=True, eq=False)
+class IdentificationStudy:
+    """The verdict grid. ``rows``: one dict per (b, T_f) with ``b``, ``tf``, ``tf_index``,
+    ``alpha_amplitude_deg``, ``fell``, ``balances``."""
+
+    b: Estimate
+    tf: Estimate
+    b_values: tuple
+    tf_values: tuple
+    rows: tuple
+    stable_b_range: tuple        # (low, high) [N m s/rad] of plant b with the nominal K linearly stable
+    design_K: tuple
+    model: str
+    friction: str
+    deadzone_fraction: float
+    range_limit_deg: float = RANGE_LIMIT_DEG
+
+    def _in_ci(self, r):
+        tol = 1e-9 * abs(self.b.value)
+        return self.b.ci_low - tol <= r["b"] <= self.b.ci_high + tol
+
+    @property
+    def balances_across_ci(self) -> bool:
+        """True if every run with b inside its CI (and T_f at its CI's ends and centre) balances."""
+        inside = [r for r in self.rows if self._in_ci(r)]
+        return bool(inside) and all(r["balances"] for r in inside)
+
+    def verdict(self) -> str:
+        lo, hi = self.stable_b_range
+        ci = f"{self.b.ci_low:.3g} .. {self.b.ci_high:.3g}"
+        span = f"{lo:.3g} .. {hi:.3g}" if math.isfinite(hi) else f"{lo:.3g} and above"
+        lin = (f"K placed at b = {self.b.value:.3g} N m s/rad keeps the linear loop stable for plant b in {span} "
+               f"N m s/rad; the identified interval is {ci}"
+               + (" (inside)." if lo <= self.b.ci_low and self.b.ci_high <= hi else " (NOT inside)."))
+        ok = sum(r["balances"] for r in self.rows)
+        dz = (f"with the {self.friction} at {100 * self.deadzone_fraction:g} % of T_f = {self.tf.ci_low:.3g} .. "
+              f"{self.tf.ci_high:.3g} N m")
+        return (lin + f" Closed loop {dz}: {ok} of {len(self.rows)} runs balance; across the identified b and T_f "
+                + ("every run balances." if self.balances_across_ci else "some runs do not balance."))
+
+    def summary(self) -> str:
+        head = f"{'b [N m s/rad]':>14} " + " ".join(f"{'Tf=' + format(t, '.3g'):>14}" for t in self.tf_values)
+        lines = ["closed loop against the identified b and T_f (alpha amplitude deg; 'fell'; * = inside b's CI)",
+                 head]
+        for b in self.b_values:
+            cells = []
+            for j in range(len(self.tf_values)):
+                r = next(r for r in self.rows if r["b"] == b and r["tf_index"] == j)
+                cells.append(f"{('fell' if r['fell'] else format(r['alpha_amplitude_deg'], '.3g')):>14}")
+            mark = "*" if self._in_ci({"b": b}) else " "
+            lines.append(f"{b:>13.4g}{mark} " + " ".join(cells))
+        lines.append(self.verdict())
+        return "\n".join(lines)
+
+    __str__ = summary
+
+    def to_dict(self) -> dict:
+        hi = self.stable_b_range[1]
+        return {"b": self.b.to_dict(), "tf": self.tf.to_dict(), "b_values": list(self.b_values),
+                "tf_values": list(self.tf_values), "rows": [dict(r) for r in self.rows],
+                "stable_b_range": [self.stable_b_range[0], hi if math.isfinite(hi) else None],
+                "design_K": list(self.design_K), "model": self.model, "friction": self.friction,
+                "deadzone_fraction": self.deadzone_fraction, "range_limit_deg": self.range_limit_deg,
+                "balances_across_ci": self.balances_across_ci, "verdict": self.verdict()}
+
+    def plot(self, **kwargs):
+        from .plots import plot_study
+
+        return plot_study(self, **kwargs)
+
+
+def _stable_range(model, rig, K, b_nom, b_max):
+    """The interval of plant b around ``b_nom`` with eig(A(b) - B K) in the left half-plane."""
+    def max_re(b):
+        lin = linear_model(model, rig.with_overrides(b=float(b)))
+        return float(np.max(closed_loop_poles(lin.A, lin.B, K).real))
+
+    grid = np.linspace(0.0, b_max, 201)
+    re = np.array([max_re(b) for b in grid])
+    if max_re(b_nom) >= 0:
+        return (math.nan, math.nan)
+
+    def edge(a, b):  # bisection between a stable a and an unstable b
+        for _ in range(40):
+            m = 0.5 * (a + b)
+            a, b = (m, b) if max_re(m) < 0 else (a, m)
+        return 0.5 * (a + b)
+
+    i = int(np.searchsorted(grid, b_nom))
+    lo_idx = [j for j in range(min(i, grid.size - 1), -1, -1) if re[j] >= 0 and grid[j] < b_nom]
+    hi_idx = [j for j in range(i, grid.size) if re[j] >= 0 and grid[j] > b_nom]
+    lo = edge(b_nom, grid[lo_idx[0]]) if lo_idx else 0.0
+    hi = edge(b_nom, grid[hi_idx[0]]) if hi_idx else math.inf
+    return (lo, hi)
+
+
+def identification_study(b: Estimate, tf: Estimate, config: RigConfig = THESIS_CONFIG, *, n_b: int = 9,
+                         b_span: float = 3.0, t_end_s: float = 20.0,
+                         deadzone_fraction: float | None = None) -> IdentificationStudy:
+    """The closed loop's verdict over plant b and T_f around the identified values (module docstring).
+
+    Parameters
+    ----------
+    b, tf : Estimate
+        The identified hinge damping [N m s/rad] and Coulomb torque [N m] with their CIs.
+    config : RigConfig
+        The rig, its design model and poles, and its friction model.
+    n_b : int
+        Plant b values from 0 to ``b_span`` times the identified b (the CI's ends added).
+    t_end_s : float
+        Run length [s]; amplitudes are over its second half.
+    deadzone_fraction : float, optional
+        Fraction of T_f applied (default: the config's, 1 % for the thesis's rig, as Figure 6-2a).
+
+    Returns
+    -------
+    IdentificationStudy
+    """
+    if not isinstance(b, Estimate) or not isinstance(tf, Estimate):
+        raise ValueError("b and tf must be Estimates (from fit_swing and fit_ramp)")
+    if not isinstance(config, RigConfig):
+        raise ValueError(f"config must be a RigConfig, got {config!r}")
+    if isinstance(n_b, bool) or not isinstance(n_b, int) or n_b < 2:
+        raise ValueError(f"n_b must be an integer of at least 2, got {n_b!r}")
+    if b.value <= 0 or tf.value < 0:
+        raise ValueError(f"the identified b must be positive and T_f non-negative, got {b.value} and {tf.value}")
+    frac = config.deadzone_fraction if deadzone_fraction is None else float(deadzone_fraction)
+    model = config.design_model
+    nominal = config.rig.with_overrides(b=b.value, Tf=tf.value)
+    K = design_controller(model, poles=list(config.poles), params=nominal, summer=False).K
+    bs = sorted(set(np.round(np.concatenate([np.linspace(0.0, b_span * b.value, n_b),
+                                               [max(b.ci_low, 0.0), b.value, b.ci_high]]), 12).tolist()))
+    tfs = (max(tf.ci_low, 0.0), tf.value, tf.ci_high)
+    params, poles, meta = [], [], []
+    for bv in bs:
+        for j, tv in enumerate(tfs):
+            p = config.rig.with_overrides(b=float(bv), Tf=float(tv))
+            lin = linear_model(model, p)
+            pl = closed_loop_poles(lin.A, lin.B, K)
+            pl = np.where(np.abs(pl.imag) < 1e-9 * np.maximum(1.0, np.abs(pl)), pl.real, pl)
+            params.append(p)
+            poles.append(tuple(complex(z) for z in pl))
+            meta.append((float(bv), float(tv), j))
+    base = LoopConfig(fidelity="ideal", model=model, friction=config.friction_model, deadzone_fraction=frac,
+                      asymmetric_deadzone=config.asymmetric_deadzone, t_end_s=float(t_end_s))
+    batch = simulate_batch(base, params=params, poles=poles)
+    for c in batch.configs:  # the loop re-places K from the poles: it must be the nominal K
+        if not np.allclose(make_design(c).K, K, rtol=1e-6, atol=1e-9):
+            raise RuntimeError(f"holding K at the nominal design failed at b = {c.params.b}: got "
+                               f"{make_design(c).K}, expected {K}")
+    rows = []
+    for i, (bv, tv, j) in enumerate(meta):
+        s = batch.result(i).summary()
+        amp = s["alpha_amplitude_deg"]
+        fell = bool(s["fell"])
+        rows.append({"b": bv, "tf": tv, "tf_index": j, "alpha_amplitude_deg": None if fell else amp,
+                     "fell": fell, "balances": (not fell) and amp is not None and amp < RANGE_LIMIT_DEG})
+    stable = _stable_range(model, config.rig, K, b.value, max(b_span, 10.0) * b.value)
+    return IdentificationStudy(b, tf, tuple(bs), tfs, tuple(rows), stable, tuple(float(k) for k in K), model,
+                               config.friction_model, frac)
