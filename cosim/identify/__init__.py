@@ -1,13 +1,13 @@
 """Identification of the rig from bench recordings: hinge damping, motor friction, torque per volt.
 
-Three experiments, each a recording (:mod:`cosim.identify.recording`) fitted to the rig's own
+Three experiments, each a recording (:mod:`pendulab.cosim.identify.recording`) fitted to the rig's own
 model with confidence intervals and a check of the model's structure:
 
 * ``swing`` (:func:`fit_swing`) - base held, pendulum swinging hanging down: b and L;
 * ``ramp`` (:func:`fit_ramp`) - pendulum off, servo input ramped: the dead zone each way, T_f, c;
 * ``step`` (:func:`fit_step`) - pendulum off, servo-input pulses: K_a K_m / (I + M R^2).
 
-:mod:`cosim.identify.simulate` writes synthetic recordings of the same experiments, and
+:mod:`pendulab.cosim.identify.simulate` writes synthetic recordings of the same experiments, and
 :func:`identification_study` shows what the identified intervals mean for the closed loop.
 """
 from .basefit import BaseResult

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import savgol_filter
 
-from ..params import THESIS_RIG, RigParams
+from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 from .fitting import Estimate, derived, linear_fit, nested_f_test
 from .recording import FitRefused, Recording
 
@@ -183,7 +183,7 @@ def fit_base_equation(data: BaseData, rig: RigParams, lhs: str, source: str, exp
 
 @dataclass(frozen=True, eq=False)
 class BaseResult:
-    """What a ramp or step experiment found (build with :func:`cosim.identify.fit_ramp` or ``fit_step``).
+    """What a ramp or step experiment found (build with :func:`pendulab.cosim.identify.fit_ramp` or ``fit_step``).
 
     Attributes
     ----------
@@ -242,7 +242,7 @@ class BaseResult:
                  f"c = {max(e['c'].value, 0.0):.4g}  # N m s/rad, 95 % CI {e['c'].ci_low:.3g} .. {e['c'].ci_high:.3g}",
                  f"# dead zone at the servo input: {tp.value:+.4f} V ({tp.ci_low:+.4f} .. {tp.ci_high:+.4f}) / "
                  f"{tn.value:+.4f} V ({tn.ci_low:+.4f} .. {tn.ci_high:+.4f})"]
-        from ..motor import DEADZONE_V_NEG, DEADZONE_V_POS
+        from pendulab.cosim.plant.motor import DEADZONE_V_NEG, DEADZONE_V_POS
 
         if self.fit.asymmetry_p < 1e-3:
             if tp.contains(DEADZONE_V_POS) and tn.contains(DEADZONE_V_NEG):
@@ -287,7 +287,7 @@ class BaseResult:
                 "toml": self.toml()}
 
     def plot(self, **kwargs):
-        from .plots import plot_fit
+        from pendulab.plots.identify import plot_fit
 
         return plot_fit(self, **kwargs)
 

@@ -4,11 +4,11 @@ The pendulum is removed; the bracket stays on, hanging down (so the unpowered ba
 servo input is ramped slowly up and down (a triangle), past the break-away each way, while the
 servo input, the base pot and the tachometer are logged. Appendix A.5 measured the thresholds by
 eye this way (+0.12 V, -0.08 V); here they are fitted from the base's equation
-(:mod:`cosim.identify.basefit`, ``lhs="servo"``), with the bracket's M g R sin(alpha) included.
+(:mod:`pendulab.cosim.identify.basefit`, ``lhs="servo"``), with the bracket's M g R sin(alpha) included.
 """
 from __future__ import annotations
 
-from ..params import THESIS_RIG, RigParams
+from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 from .basefit import BaseResult, run_base_experiment
 from .recording import Recording
 
@@ -32,7 +32,7 @@ def fit_ramp(rec: Recording, rig: RigParams = THESIS_RIG) -> BaseResult:
 
     Examples
     --------
-    >>> from cosim.identify.simulate import simulate_ramp
+    >>> from pendulab.cosim.identify.simulate import simulate_ramp
     >>> r = fit_ramp(simulate_ramp(seed=1))
     >>> abs(r["threshold_pos_v"].value - 0.12) < 0.005, abs(r["threshold_neg_v"].value + 0.08) < 0.005
     (True, True)

@@ -26,7 +26,7 @@ Examples
 >>> Recording.from_arrays([0.0, 0.02, 0.01], alpha_v=[0, 0, 0], source="lab.csv")
 Traceback (most recent call last):
 ...
-cosim.identify.recording.RecordingError: lab.csv: t_s must increase, but row 4 has 0.01 s after 0.02 s (row 3)
+pendulab.cosim.identify.recording.RecordingError: lab.csv: t_s must increase, but row 4 has 0.01 s after 0.02 s (row 3)
 """
 from __future__ import annotations
 

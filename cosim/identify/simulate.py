@@ -1,7 +1,7 @@
 """Synthetic bench recordings of the rig, to rehearse the procedure and to test the fits.
 
 Each function runs the rig's own model through an experiment and returns the
-:class:`~cosim.identify.recording.Recording` a logger would have written: sensor voltages with
+:class:`~pendulab.cosim.identify.recording.Recording` a logger would have written: sensor voltages with
 Gaussian noise, offsets, an unknown start time, and optionally dropped and repeated samples.
 
 The integrator here is deliberately not the fits' own: a scalar RK4 at 0.5 ms with explicit
@@ -9,7 +9,7 @@ stick-slip (a friction level holds the motion at rest until the applied torque e
 static level; a velocity that crosses zero sticks), so a fit recovers the parameters only if its
 model is right, not because it shares the generator's discretisation.
 
-Sensor models (gains from the rig, :class:`cosim.params.RigParams`): ``beta_pot_v = Kbp phi +
+Sensor models (gains from the rig, :class:`pendulab.cosim.plant.params.RigParams`): ``beta_pot_v = Kbp phi +
 offset`` (phi the pendulum's angle from hanging), ``alpha_v = Kp alpha + offset``,
 ``tach_v = Kt alpha_dot + offset``; ``servo_v`` is the commanded input.
 """
@@ -19,8 +19,8 @@ import math
 
 import numpy as np
 
-from ..motor import DEADZONE_V_NEG, DEADZONE_V_POS
-from ..params import THESIS_RIG, RigParams
+from pendulab.cosim.plant.motor import DEADZONE_V_NEG, DEADZONE_V_POS
+from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 from .recording import Recording
 
 __all__ = ["simulate_swing", "simulate_ramp", "simulate_step", "stick_slip", "SIMULATORS", "ramp_wave",

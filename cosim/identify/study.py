@@ -2,7 +2,7 @@
 
 A design is placed at the identified values (K on the config's design model with b and T_f as
 identified); the plant it then meets has some b and T_f within, and beyond, their confidence
-intervals. :func:`identification_study` runs the ideal loop (:func:`cosim.loop.simulate_batch`)
+intervals. :func:`identification_study` runs the ideal loop (:func:`pendulab.cosim.loop.simulate_batch`)
 on that grid, with the config's friction model and dead-zone fraction, and says where the
 design still balances: not fallen, and alpha within the range limit (+/-45 deg, Appendix A.1).
 It also gives the interval of plant b over which the nominal K leaves the linear loop stable.
@@ -18,9 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import THESIS_CONFIG, RigConfig
-from ..design import closed_loop_poles, design_controller, linear_model
-from ..loop import LoopConfig, make_design, simulate_batch
+from pendulab.cosim.config import THESIS_CONFIG, RigConfig
+from pendulab.cosim.controller.design import closed_loop_poles, design_controller, linear_model
+from pendulab.cosim.loop import LoopConfig, make_design, simulate_batch
 from .fitting import Estimate
 
 __all__ = ["IdentificationStudy", "identification_study", "RANGE_LIMIT_DEG"]
@@ -94,7 +94,7 @@ class IdentificationStudy:
                 "balances_across_ci": self.balances_across_ci, "verdict": self.verdict()}
 
     def plot(self, **kwargs):
-        from .plots import plot_study
+        from pendulab.plots.identify import plot_study
 
         return plot_study(self, **kwargs)
 

@@ -27,7 +27,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.signal import savgol_filter
 
-from ..params import THESIS_RIG, RigParams
+from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 from .fitting import Estimate, covariance_from_jacobian, derived, ljung_box, nested_f_test
 from .recording import FitRefused, Recording
 
@@ -183,7 +183,7 @@ class SwingResult:
                 "flags": list(self.flags), "notes": list(self.notes), "toml": self.toml()}
 
     def plot(self, **kwargs):
-        from .plots import plot_fit
+        from pendulab.plots.identify import plot_fit
 
         return plot_fit(self, **kwargs)
 
