@@ -30,7 +30,7 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
-from .fitting import Estimate, derived, linear_fit, nested_f_test
+from .fitting import Estimate, correlation_time, derived, linear_fit, nested_f_test
 from .recording import FitRefused, Recording
 
 __all__ = ["BaseData", "BaseFit", "BaseResult", "prepare_base", "fit_base_equation", "run_base_experiment",
@@ -165,6 +165,7 @@ def fit_base_equation(data: BaseData, rig: RigParams, lhs: str, source: str, exp
     est["MgR"] = grav
     rss = float(res @ res)
     p = X.shape[1]
+    tau = correlation_time(res, data.window)
 
     def rss_of(Xr):
         c2, *_ = np.linalg.lstsq(Xr, y, rcond=None)
@@ -174,9 +175,9 @@ def fit_base_equation(data: BaseData, rig: RigParams, lhs: str, source: str, exp
     # nested comparisons: one Coulomb level for both directions; no viscous term; a speed-squared term
     sym = np.delete(X, i_neg, axis=1)
     sym[:, i_pos] = sp - sn
-    asym_p = nested_f_test(rss_of(sym), p - 1, rss, p, n)[1]
-    visc_p = nested_f_test(rss_of(np.delete(X, i_v, axis=1)), p - 1, rss, p, n)[1]
-    speed_p = nested_f_test(rss, p, rss_of(np.column_stack([X, ad * np.abs(ad)])), p + 1, n)[1]
+    asym_p = nested_f_test(rss_of(sym), p - 1, rss, p, n, tau)[1]
+    visc_p = nested_f_test(rss_of(np.delete(X, i_v, axis=1)), p - 1, rss, p, n, tau)[1]
+    speed_p = nested_f_test(rss, p, rss_of(np.column_stack([X, ad * np.abs(ad)])), p + 1, n, tau)[1]
     return BaseFit(est, data.t_s[mv], y, X @ coef, "servo_v [V]" if lhs == "servo" else "alpha_ddot [rad/s^2]",
                    asym_p, visc_p, speed_p, n_pos, n_neg)
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
-__all__ = ["Estimate", "linear_fit", "covariance_from_jacobian", "derived", "ljung_box", "nested_f_test",
+__all__ = ["Estimate", "linear_fit", "correlation_time", "covariance_from_jacobian", "derived", "ljung_box", "nested_f_test",
            "CONFIDENCE"]
 
 CONFIDENCE = 0.95
@@ -76,13 +76,23 @@ def linear_fit(X, y, correlation_lags: int = 0):
     res = y - X @ coef
     dof = max(1, X.shape[0] - X.shape[1])
     s2 = float(res @ res) / dof
-    cov = s2 * np.linalg.pinv(X.T @ X)
-    if correlation_lags > 0 and res.size > 4 * correlation_lags:
-        r = res - res.mean()
-        den = float(r @ r) or 1.0
-        rho = np.array([float(r[:-k] @ r[k:]) / den for k in range(1, correlation_lags + 1)])
-        cov = cov * max(1.0, 1.0 + 2.0 * float(np.sum(rho)))
+    cov = s2 * np.linalg.pinv(X.T @ X) * correlation_time(res, correlation_lags)
     return coef, cov, res, dof
+
+
+def correlation_time(residuals, lags: int) -> float:
+    """The integrated autocorrelation time 1 + 2 sum_k rho_k over ``lags`` (at least 1; 1 if lags is 0).
+
+    Least-squares statistics on residuals correlated over that many samples are inflated by it
+    (variances) or deflated (F statistics).
+    """
+    r = np.asarray(residuals, dtype=float)
+    if lags <= 0 or r.size <= 4 * lags:
+        return 1.0
+    r = r - r.mean()
+    den = float(r @ r) or 1.0
+    rho = np.array([float(r[:-k] @ r[k:]) / den for k in range(1, lags + 1)])
+    return max(1.0, 1.0 + 2.0 * float(np.sum(rho)))
 
 
 def covariance_from_jacobian(J, residuals, n_params):
@@ -133,11 +143,15 @@ def ljung_box(residuals, lags: int = 10) -> tuple[float, float]:
     return q, float(stats.chi2.sf(q, lags))
 
 
-def nested_f_test(rss_small, p_small, rss_big, p_big, n) -> tuple[float, float]:
-    """F statistic and p-value for the bigger of two nested least-squares models (small p: it matters)."""
+def nested_f_test(rss_small, p_small, rss_big, p_big, n, correlation: float = 1.0) -> tuple[float, float]:
+    """F statistic and p-value for the bigger of two nested least-squares models (small p: it matters).
+
+    ``correlation``: the residuals' integrated autocorrelation time (:func:`correlation_time`); the
+    statistic is divided by it, as the samples are that many times fewer independent ones.
+    """
     dfn = p_big - p_small
     dfd = n - p_big
     if dfn <= 0 or dfd <= 0 or rss_big <= 0:
         return 0.0, 1.0
-    f = max(0.0, (rss_small - rss_big) / dfn) / (rss_big / dfd)
+    f = max(0.0, (rss_small - rss_big) / dfn) / (rss_big / dfd) / max(1.0, float(correlation))
     return float(f), float(stats.f.sf(f, dfn, dfd))

@@ -176,20 +176,24 @@ class Recording:
     def check_saturation(self, names, min_run: int = 10) -> None:
         """FitRefused if a column sits at its extreme value for ``min_run`` samples or more in a row.
 
-        A clipped amplifier or ADC holds one value exactly; a noisy but unclipped signal does not.
-        A run at the very start or end (a held pendulum, a base at rest) is not counted.
+        A clipped amplifier or ADC holds one value exactly; a noisy but unclipped signal does not,
+        even while held still. A signal without noise (a simulation with ``noise_v=0``) cannot be
+        told from a clipped one and is not checked.
         """
         for name in names:
             v = self.column(name)
             if float(v.max()) == float(v.min()):
                 continue  # constant: the experiment's own "no motion" check says what is wrong
+            d2 = np.diff(v, 2)
+            if v.size < 3 or float(np.median(np.abs(d2 - np.median(d2)))) == 0.0:
+                continue  # no noise: a value held exactly is no sign of clipping
             for extreme in (float(v.max()), float(v.min())):
                 at = v == extreme
-                # lengths of runs of consecutive samples at the extreme, not touching either end
+                # lengths of runs of consecutive samples at the extreme
                 edges = np.diff(np.concatenate(([0], at.astype(np.int8), [0])))
                 starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
                 for s, e in zip(starts, ends):
-                    if e - s >= min_run and s > 0 and e < v.size:
+                    if e - s >= min_run:
                         raise FitRefused(f"{self.source}: column {name} is saturated: {e - s} samples in a row "
                                          f"pinned at {extreme:.4g} V from t = {self.t_s[s]:.4g} s; keep the signal "
                                          f"inside its amplifier's range (smaller excitation or gain)")

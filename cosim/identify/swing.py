@@ -230,7 +230,8 @@ def fit_swing(rec: Recording, rig: RigParams = THESIS_RIG, joint: str = "auto") 
         notes.append("beta_pot_v not recorded: fitted the bridge output beta_v (gain Kb Kbp)")
     flags = []
     if "alpha_v" in rec.columns:
-        moved = float(np.ptp(rec.column("alpha_v"))) / rig.Kp
+        _, ab, _ = rec.binned(["alpha_v"], 0.02)  # 20 ms means: the pot's noise is not motion
+        moved = float(np.ptp(ab["alpha_v"])) / rig.Kp
         if moved > math.radians(2.0):
             flags.append(f"the base moved by {math.degrees(moved):.3g} deg during the swing: hold it still "
                          f"(the model assumes a fixed pivot)")

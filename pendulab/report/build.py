@@ -195,6 +195,9 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
         data["studies"][st.name] = {**st.to_dict(), "figure": _save(plot_study(st), figs / f"study_{st.name}")}
     full = predict_for_config(base.replace(fidelity="ideal", friction="deadzone", deadzone_fraction=1.0))
     data["df_full_deadzone"] = full.to_dict()
+    from .identify import identify_section
+
+    data["identify"] = identify_section(config, figs, quick=quick)
 
     # 6. Monte Carlo ------------------------------------------------------------------------------
     _say(progress, f"[6/{steps}] Monte-Carlo tolerance analysis ({mc_samples} samples, {workers} workers)")
@@ -408,6 +411,11 @@ def render_html(data: dict) -> str:
         parts.append(_table(f"study-{name}", [x, "T_f (N m)", "simulated alpha (deg)",
                                               "describing function alpha (deg)", "thesis (deg)", "fell"], srows))
         parts.append(_img(st["figure"], f"{name} study"))
+
+    if "identify" in data:
+        from .identify import render_identify
+
+        parts.append(render_identify(data["identify"]))
 
     parts.append("<h2>Monte-Carlo tolerance analysis</h2>")
     links = []
