@@ -200,6 +200,8 @@ class BaseResult:
     tach_over_pot : float
         The tachometer against the derivative of the pot, over the rig's Kt/Kp (1: consistent).
     flags, notes : tuple of str
+    data : BaseData
+        The whole recording as fitted (uniform grid, alpha_dot, the moving samples), for the figure.
     """
 
     experiment: str
@@ -210,6 +212,7 @@ class BaseResult:
     tach_over_pot: float
     flags: tuple = ()
     notes: tuple = ()
+    data: BaseData | None = None
 
     def __getitem__(self, name) -> Estimate:
         return self.estimates[name]
@@ -316,4 +319,4 @@ def run_base_experiment(rec: Recording, rig: RigParams, experiment: str, lhs: st
                          f"gain, torque constant or inertia in the config is off")
     notes = list(rec.notes) + [f"tachometer offset {1e3 * data.tach_offset_v:.3g} mV removed; moving above "
                                f"{data.v_min_rad_s:.3g} rad/s"]
-    return BaseResult(experiment, rec.source, e, rig, fit, data.tach_over_pot, tuple(flags), tuple(notes))
+    return BaseResult(experiment, rec.source, e, rig, fit, data.tach_over_pot, tuple(flags), tuple(notes), data)

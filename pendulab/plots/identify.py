@@ -14,29 +14,45 @@ __all__ = ["plot_fit", "plot_study"]
 
 
 def plot_fit(result, fig=None) -> Figure:
-    """The recording and the fitted model above, the residuals below, against time [s].
+    """The fit against its recording, with the residuals, against time [s].
 
     Parameters
     ----------
     result : SwingResult or BaseResult
-        Anything with ``t_s``, ``y_v``, ``fit_v``, ``residual_v``, ``experiment``, ``source``.
+        Anything with ``t_s``, ``y_v``, ``fit_v``, ``residual_v``, ``experiment``, ``source``; a
+        ramp or step result also draws its whole recording (``data``).
 
     Returns
     -------
     matplotlib.figure.Figure
-        Axes 0: lines ``recording`` and ``model``; axes 1: ``residual``.
+        Swing: axes 0 lines ``recording`` and ``model``, axes 1 ``residual``. Ramp and step:
+        axes 0 ``servo_v`` and the model on the fitted samples, axes 1 ``alpha_dot`` and the
+        fitted samples, axes 2 ``residual``.
     """
-    fig = fig or Figure(figsize=(7.5, 5.5))
-    ax1, ax2 = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
-    if result.experiment == "swing":
-        ylabel, style = "beta pot (V)", "-"
+    base = result.experiment != "swing" and getattr(result, "data", None) is not None
+    fig = fig or Figure(figsize=(7.5, 7.0 if base else 5.5))
+    ratios = [2, 2, 1] if base else [2, 1]
+    axes = fig.subplots(len(ratios), 1, sharex=True, gridspec_kw={"height_ratios": ratios})
+    if base:
+        d = result.data
+        ax1, axm, ax2 = axes
+        ax1.plot(d.t_s, d.servo_v, "k-", lw=0.8, label="servo_v")
+        ax1.plot(result.t_s, result.fit_v, "r.", ms=1.5, label=f"model ({result.fit.y_name})")
+        ax1.set_ylabel("servo input (V)" if result.fit.y_name.startswith("servo") else "V, alpha_ddot")
+        axm.plot(d.t_s, d.alpha_dot, "k-", lw=0.8, label="alpha_dot")
+        axm.plot(d.t_s[d.moving], d.alpha_dot[d.moving], "g.", ms=1.5, label="fitted samples")
+        axm.set_ylabel("alpha_dot (rad/s)")
+        axm.legend(loc="best", fontsize=8)
+        axm.grid(True, alpha=0.3)
+        style = "."
     else:
-        ylabel, style = result.fit.y_name, "."
-    ax1.plot(result.t_s, result.y_v, "k" + style, ms=2, lw=1, label="recording")
-    ax1.plot(result.t_s, result.fit_v, "r" + style, ms=1.5, lw=1, label="model", alpha=0.8)
-    ax1.set_ylabel(ylabel)
+        ax1, ax2 = axes
+        ax1.plot(result.t_s, result.y_v, "k-", lw=1, label="recording")
+        ax1.plot(result.t_s, result.fit_v, "r-", lw=1, label="model", alpha=0.8)
+        ax1.set_ylabel("beta pot (V)")
+        style = "-"
     ax1.set_title(f"{result.experiment} experiment: {result.source}", fontsize=10)
-    ax1.legend(loc="best")
+    ax1.legend(loc="best", fontsize=8)
     ax1.grid(True, alpha=0.3)
     ax2.plot(result.t_s, result.residual_v, "b" + style, ms=1.5, lw=0.8, label="residual")
     ax2.axhline(0.0, color="k", lw=0.5)
@@ -66,6 +82,10 @@ def plot_study(study, fig=None) -> Figure:
             ax.plot(b[fell], np.full(fell.sum(), study.range_limit_deg), "x", color=line.get_color(), ms=8)
     ax.axvspan(study.b.ci_low, study.b.ci_high, color="0.85", label="identified b, 95 % CI")
     ax.axvline(study.b.value, color="k", lw=0.8)
+    for edge in study.stable_b_range:
+        if np.isfinite(edge) and edge > 0:
+            ax.axvline(edge, color="r", ls="--", lw=1, label="linear stability limit of K")
+            break
     ax.set_xlabel("hinge damping b of the plant (N m s/rad)")
     ax.set_ylabel("alpha amplitude (deg)")
     ax.set_title(f"K placed at b = {study.b.value:.3g}; x: fell or beyond the range limit", fontsize=10)
