@@ -88,6 +88,13 @@ def test_ramp_identifies_the_dead_zone(kwargs, thresholds):
     assert "[motor]" in r.toml()
 
 
+def test_ramp_thresholds_are_the_kinetic_levels_when_breakaway_is_higher():
+    # stiction above the sliding level: the dead zone the loop's model uses is the sliding level
+    r = fit_ramp(simulate_ramp(seed=2, static_pos_v=0.15, static_neg_v=-0.10))
+    assert abs(r["threshold_pos_v"].value - 0.12) < 0.005
+    assert abs(r["threshold_neg_v"].value + 0.08) < 0.005
+
+
 def test_ramp_a5_thresholds_give_the_asymmetric_switch():
     r = fit_ramp(simulate_ramp(seed=9, rate_hz=1000.0))
     assert "asymmetric = true" in r.toml()

@@ -325,6 +325,16 @@ def conclusions(data: dict) -> list[str]:
                    f"samples give a stable loop on the thesis model ({100 * stable['fraction']:.0f} %)"
                    + ("; the nominal parts already fail, before any tolerance" if nominal is False else
                       "; the nominal parts are stable, so the spread of the parts decides") + ".")
+    st = data.get("identify", {}).get("study")
+    if st and isinstance(st["stable_b_range"][0], (int, float)) and math.isfinite(st["stable_b_range"][0]):
+        # how well b must be known, and how well the swing experiment knows it
+        b, lo = st["b"], st["stable_b_range"][0]
+        half = 100 * (b["ci95"][1] - b["ci95"][0]) / 2 / b["value"]
+        out.append(f"How well b must be known: K placed at b = {b['value']:.3g} N m s/rad keeps the loop stable only "
+                   f"for a plant b above {lo:.3g} ({100 * (lo / b['value'] - 1):+.0f} %); the swing experiment "
+                   f"(pendulab identify) pins b to +/-{half:.1g} % on a rehearsal recording"
+                   + (", inside that margin." if st["balances_across_ci"] else ", and the loop still fails inside "
+                      "that interval."))
     out.append("What it would take: remove the dead zone (a torque loop around the motor, Section 6.2) or "
                "compensate it to within the fraction above; calibrate K_sys to the sensor chain as built, or "
                "buffer the bridge; and place the poles on a model that includes the hinge reaction.")
