@@ -44,8 +44,9 @@ def test_swing_identifies_b(kwargs, b_true):
     assert r.joint_model == "viscous" and r.structure_ok and not r.flags
 
 
-def test_swing_with_joint_coulomb_friction_is_flagged():
-    rec = simulate_swing(seed=2, tau_c_nm=0.001)  # another structure than the thesis's viscous hinge
+@pytest.mark.parametrize("b_true, tau_true", [(0.004, 0.001), (0.001, 0.0005)], ids=["thesis-b", "light-b"])
+def test_swing_with_joint_coulomb_friction_is_flagged(b_true, tau_true):
+    rec = simulate_swing(seed=2, b=b_true, tau_c_nm=tau_true, t_end_s=8.0)  # not the thesis's viscous hinge
     wrong = fit_swing(rec, joint="viscous")
     assert not wrong.structure_ok
     assert any("not white" in f for f in wrong.flags)
@@ -53,6 +54,11 @@ def test_swing_with_joint_coulomb_friction_is_flagged():
     assert auto.joint_model == "coulomb" and auto.coulomb_f_p < 1e-3
     assert auto.tau_c is not None and auto.tau_c.value > 0
     assert any("Coulomb friction in the joint" in f for f in auto.flags)
+    if b_true == 0.001:
+        # with a few swings the two friction terms separate (at the thesis's zeta = 0.8 they barely do:
+        # one decay, and the interval on tau_c says so)
+        assert abs(auto.b.value / b_true - 1) < 0.05 and abs(auto.tau_c.value / tau_true - 1) < 0.05
+        assert auto.structure_ok
 
 
 def test_swing_result_forms(mplcleanup):

@@ -86,8 +86,18 @@ def stick_slip(applied, x0, v0, inertia, visc, levels, t_end_s, dt_s=_DT_SIM, u=
         k4x, k4v = v + h * k3v, acc(u1, x + h * k3x, v + h * k3v)
         xn = x + h / 6 * (k1x + 2 * k2x + 2 * k3x + k4x)
         vn = v + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
-        if coulomb and vn * direction <= 0:  # the motion stopped within the step: it sticks
-            vn, direction = 0.0, 0
+        if coulomb and vn * direction <= 0:
+            # the velocity crossed zero within the step: a turning point if the applied torque overcomes
+            # the static level the other way (the part of the step after the crossing corrected for the
+            # friction's sign), else the motion sticks
+            theta = v / (v - vn) if v != vn else 1.0
+            vr = vn + direction * (kp + kn) / inertia * (1.0 - theta) * h
+            a1 = applied(xn, u1)
+            turns = (a1 < -sn) if direction > 0 else (a1 > sp)
+            if turns and vr * direction < 0:
+                vn, direction = vr, -direction
+            else:
+                vn, direction = 0.0, 0
         x, v = xn, vn
     return t, xs, vs
 

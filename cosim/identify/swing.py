@@ -70,10 +70,16 @@ def simulate_pendulum(p, t_eval, g, m, dt):
         k4x, k4v = v4, -w2 * np.sin(x4) - d * v4 - f
         xn = x + h / 6 * (k1x + 2 * k2x + 2 * k3x + k4x)
         vn = v + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
-        stop = coul & (dirn != 0) & (vn * dirn <= 0)
-        vn = np.where(stop | hold, 0.0, vn)
+        cross = coul & (dirn != 0) & (vn * dirn <= 0)
+        # a turning point (gravity overcomes the friction) or a stop; after the crossing the friction's
+        # sign is the other one, corrected for the rest of the step
+        theta = np.where(v != vn, v / np.where(v != vn, v - vn, 1.0), 1.0)
+        vr = vn + dirn * 2 * fa * (1 - theta) * h
+        turn = cross & (w2 * np.abs(np.sin(xn)) > fa) & (vr * dirn < 0)
+        stop = cross & ~turn
+        vn = np.where(stop | hold, 0.0, np.where(turn, vr, vn))
         xn = np.where(hold, x, xn)
-        dirn = np.where(stop, 0.0, np.where(coul, dirn, np.sign(vn)))
+        dirn = np.where(stop, 0.0, np.where(turn, -dirn, np.where(coul, dirn, np.sign(vn))))
         x, v = xn, vn
     tg = np.arange(n) * dt
     return np.stack([np.interp(t_eval, tg, xs[:, j]) for j in range(p.shape[0])])
@@ -313,7 +319,7 @@ def fit_swing(rec: Recording, rig: RigParams = THESIS_RIG, joint: str = "auto") 
         hi = [10 * L0, np.inf, np.inf, np.inf, np.inf] + ([np.inf] if with_tc else [])
         p_start = np.clip(p_start, np.array(lo) + 1e-12 * scale, hi)
         sol = least_squares(fun, p_start, jac=jac, bounds=(lo, hi), x_scale=scale, xtol=1e-8, ftol=1e-10,
-                            max_nfev=60)
+                            max_nfev=30 if with_tc else 60)
         cov, dof = covariance_from_jacobian(sol.jac, sol.fun, sol.x.size)
         return sol, cov, dof
 
@@ -324,7 +330,10 @@ def fit_swing(rec: Recording, rig: RigParams = THESIS_RIG, joint: str = "auto") 
     coul = None
     f_p = None  # the nested comparison runs when asked for, or when the viscous residuals are structured
     if joint == "coulomb" or (joint == "auto" and white_v < _WHITE_P):
-        coul = fit(True, np.concatenate([visc.x, [0.02 * m * g * visc.x[0]]]))
+        # the viscous fit's b has absorbed the friction: start from a few splits of the two, keep the best
+        starts = [np.concatenate([visc.x * [1, share, 1, 1, 1], [level * m * g * visc.x[0]]])
+                  for share, level in ((1.0, 0.02), (0.5, 0.01))]
+        coul = min((fit(True, p) for p in starts), key=lambda f: float(f[0].fun @ f[0].fun))
         f_p = nested_f_test(rss_v, 5, float(coul[0].fun @ coul[0].fun), 6, tw.size)[1]
     use_c = joint == "coulomb" or (joint == "auto" and f_p is not None and f_p < _F_P and coul[0].x[5] > 0)
     sol, cov, dof = coul if use_c else (visc, cov_v, dof_v)
