@@ -187,6 +187,23 @@ def test_identify_swing_end_to_end(tmp_path, capsys):
     assert "config section to paste" in text and "[friction]" in text
 
 
+def test_repeats_are_combined_and_their_disagreement_flagged(tmp_path, capsys):
+    from pendulab.cosim.identify import combine
+
+    same = combine([fit_swing(simulate_swing(seed=s)) for s in (1, 2)])
+    assert abs(same.estimates["b"].value / 0.004 - 1) < 0.05 and not same.flags
+    apart = combine([fit_swing(simulate_swing(seed=1)), fit_swing(simulate_swing(seed=2, b=0.0045))])
+    assert apart.agree_p["b"] < 0.01 and any("disagree on b" in f for f in apart.flags)
+    assert apart.estimates["b"].ci_low < 0.004 and apart.estimates["b"].ci_high > 0.0045  # widened
+    paths = []
+    for s in (3, 4):
+        paths.append(str(tmp_path / f"r{s}.csv"))
+        simulate_swing(seed=s).to_csv(paths[-1])
+    assert main(["identify", "swing", *paths, "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert len(d["repeats"]) == 2 and "(combined)" in d["toml"]
+
+
 def test_identify_help_has_the_bench_procedure(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["identify", "--help"])

@@ -14,6 +14,7 @@ from .basefit import BaseResult
 from .fitting import Estimate
 from .procedure import PROCEDURES
 from .ramp import fit_ramp
+from .repeats import CombinedResult, combine
 from .recording import COLUMNS, FitRefused, Recording, RecordingError, read_recording
 from .simulate import SIMULATORS, simulate_ramp, simulate_step, simulate_swing
 from .step import fit_step
@@ -22,6 +23,6 @@ from .swing import SwingResult, fit_swing
 
 EXPERIMENTS = {"swing": fit_swing, "ramp": fit_ramp, "step": fit_step}
 
-__all__ = ["BaseResult", "Estimate", "PROCEDURES", "fit_ramp", "COLUMNS", "FitRefused", "Recording",
+__all__ = ["CombinedResult", "combine", "BaseResult", "Estimate", "PROCEDURES", "fit_ramp", "COLUMNS", "FitRefused", "Recording",
            "RecordingError", "read_recording", "SIMULATORS", "simulate_ramp", "simulate_step", "simulate_swing",
            "fit_step", "IdentificationStudy", "identification_study", "SwingResult", "fit_swing", "EXPERIMENTS"]

@@ -44,7 +44,8 @@ def register(sub) -> None:
         from pendulab.cosim.identify.procedure import PROCEDURES
 
         e = s.add_parser(name, help=PROCEDURES[name].split(". ")[0], description=PROCEDURES[name])
-        e.add_argument("file", metavar="FILE.csv", help="the recording (header row, t_s and voltage columns)")
+        e.add_argument("files", nargs="+", metavar="FILE.csv",
+                       help="the recording (header row, t_s and voltage columns); several: repeats, combined")
         add_config_argument(e)
         if name == "swing":
             e.add_argument("--joint", choices=("auto", "viscous", "coulomb"), default="auto",
@@ -109,19 +110,29 @@ def _write(out, stem, result, figure=True):
 
 def run_identify(args) -> int:
     from pendulab.cosim.config import load_config
-    from pendulab.cosim.identify import EXPERIMENTS, read_recording
+    from pendulab.cosim.identify import EXPERIMENTS, combine, read_recording
 
     config = load_config(args)
-    rec = read_recording(args.file)
     kwargs = {"joint": args.joint} if args.experiment == "swing" else {}
-    result = EXPERIMENTS[args.experiment](rec, config.rig, **kwargs)
+    recs = [read_recording(f) for f in args.files]  # all files checked before any fit
+    fits = [EXPERIMENTS[args.experiment](rec, config.rig, **kwargs) for rec in recs]
+    result = fits[0] if len(fits) == 1 else combine(fits)
     if args.out:
-        _write(args.out, f"identify_{args.experiment}", result)
+        stem = f"identify_{args.experiment}"
+        _write(args.out, stem, result, figure=len(fits) == 1)
+        if len(fits) > 1:
+            from pendulab.plots.cosim import save_figure
+
+            for i, f in enumerate(fits, 1):
+                save_figure(f.plot(), Path(args.out) / f"{stem}_{i}.png")
     if args.json:
         from pendulab.analysis.jsonio import dumps
 
         sys.stdout.write(dumps(result.to_dict()) + "\n")
     else:
+        if len(fits) > 1:
+            for f in fits:
+                print(f.summary() + "\n")
         print(result.summary())
         print("\nconfig section to paste:\n" + result.toml(), end="")
     return 0

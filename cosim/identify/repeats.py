@@ -1,0 +1,132 @@
+"""Repeats of one experiment combined: the weighted mean of each parameter, and whether they agree.
+
+The procedure asks for each experiment to be repeated (a swing three times, say). Each fit's
+interval reflects the noise in its own recording; what changes between repeats (the release, the
+temperature of the grease, the pot's backlash) it cannot see. :func:`combine` takes the
+inverse-variance weighted mean of each parameter and its chi-square against the repeats' own
+standard errors: when the repeats scatter more than their intervals allow (Birge ratio above 1),
+the combined interval is widened by that ratio and a flag says so.
+
+Examples
+--------
+>>> from pendulab.cosim.identify import fit_swing, simulate_swing
+>>> c = combine([fit_swing(simulate_swing(seed=s)) for s in (1, 2)])
+>>> abs(c.estimates["b"].value / 0.004 - 1) < 0.05, c.birge["b"] < 3
+(True, True)
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+from .fitting import Estimate
+
+__all__ = ["CombinedResult", "combine"]
+
+_AGREE_P = 0.01
+
+
+@dataclass(frozen=True, eq=False)
+class CombinedResult:
+    """Several fits of one experiment combined (build with :func:`combine`).
+
+    Attributes
+    ----------
+    experiment : str
+    results : tuple
+        The single fits, in the order given.
+    estimates : dict of str to Estimate
+        The weighted means, their intervals widened by the Birge ratio where it exceeds 1.
+    birge : dict of str to float
+        sqrt(chi^2 / (n - 1)) of each parameter's repeats (1: they scatter as their errors say).
+    agree_p : dict of str to float
+        The chi-square p-value of the repeats agreeing.
+    flags : tuple of str
+    """
+
+    experiment: str
+    results: tuple
+    estimates: dict
+    birge: dict
+    agree_p: dict
+    flags: tuple = ()
+
+    def toml(self) -> str:
+        """The first fit's section with the combined values in place of its own."""
+        text = self.results[0].toml()
+        lines = [f"# combined from {len(self.results)} recordings: "
+                 + ", ".join(r.source for r in self.results)]
+        for line in text.splitlines():
+            key = line.split("=")[0].strip()
+            names = {"b": "b", "Tf": "Tf", "c": "c", "L": "L"}
+            if key in names and names[key] in self.estimates and "=" in line:
+                e = self.estimates[names[key]]
+                v = max(e.value, 0.0) if key == "c" else e.value
+                line = f"{key} = {v:.4g}  # {e.unit}, 95 % CI {e.ci_low:.4g} .. {e.ci_high:.4g} (combined)"
+            lines.append(line)
+        return "\n".join(lines) + "\n"
+
+    def summary(self) -> str:
+        lines = [f"{self.experiment} experiment, {len(self.results)} recordings combined"]
+        for name, e in self.estimates.items():
+            each = ", ".join(f"{r_est[name].value:.4g}" for r_est in (self._est(r) for r in self.results))
+            lines.append(f"  {e}  [repeats: {each}; Birge ratio {self.birge[name]:.2f}, agree p = "
+                         f"{self.agree_p[name]:.2g}]")
+        lines += [f"  ! {f}" for f in self.flags]
+        return "\n".join(lines)
+
+    __str__ = summary
+
+    @staticmethod
+    def _est(r) -> dict:
+        return r.estimates() if callable(r.estimates) else r.estimates
+
+    def to_dict(self) -> dict:
+        return {"experiment": self.experiment, "combined": {k: e.to_dict() for k, e in self.estimates.items()},
+                "birge": dict(self.birge), "agree_p": dict(self.agree_p), "flags": list(self.flags),
+                "repeats": [r.to_dict() for r in self.results], "toml": self.toml()}
+
+    def plot(self, index: int = 0, **kwargs):
+        """The figure of repeat ``index``."""
+        return self.results[index].plot(**kwargs)
+
+
+def combine(results) -> CombinedResult:
+    """Combine fits of one experiment (SwingResult or BaseResult objects), module docstring.
+
+    Raises
+    ------
+    ValueError
+        Fewer than two results, or results of different experiments.
+    """
+    results = tuple(results)
+    if len(results) < 2:
+        raise ValueError(f"combine needs at least two fits of one experiment, got {len(results)}")
+    kinds = {r.experiment for r in results}
+    if len(kinds) != 1:
+        raise ValueError(f"combine takes fits of one experiment, got {', '.join(sorted(kinds))}")
+    ests = [CombinedResult._est(r) for r in results]
+    names = [n for n in ests[0] if all(n in e for e in ests)]
+    out, birge, agree, flags = {}, {}, {}, []
+    for name in names:
+        vals = np.array([e[name].value for e in ests])
+        sds = np.array([max(e[name].std, 1e-300) for e in ests])
+        w = 1.0 / sds**2
+        mean = float(np.sum(w * vals) / np.sum(w))
+        sd = float(math.sqrt(1.0 / np.sum(w)))
+        chi2 = float(np.sum(w * (vals - mean) ** 2))
+        dof = len(vals) - 1
+        ratio = math.sqrt(chi2 / dof)
+        p = float(stats.chi2.sf(chi2, dof))
+        birge[name], agree[name] = ratio, p
+        # widened by the scatter: then the interval is the repeats' own, with n - 1 degrees of freedom
+        out[name] = Estimate.from_std(name, mean, sd * max(1.0, ratio), ests[0][name].unit,
+                                      dof if ratio > 1 else None)
+        if p < _AGREE_P:
+            flags.append(f"the repeats disagree on {name} beyond their intervals (chi-square p = {p:.2g}, "
+                         f"Birge ratio {ratio:.2g}): the combined interval is widened by that ratio; something "
+                         f"changes between runs")
+    return CombinedResult(kinds.pop(), results, out, birge, agree, tuple(flags))
