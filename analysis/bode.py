@@ -43,6 +43,12 @@ class BodeData:
     def ideal_phase_deg(self):
         return np.degrees(np.unwrap(np.angle(self.h_ideal)))
 
+    def __repr__(self) -> str:
+        f = np.asarray(self.freq_hz)
+        peak = float(np.max(self.mag_db))
+        return (f"BodeData({self.circuit}: {f.size} points, {f[0]:.3g}-{f[-1]:.3g} Hz, "
+                f"peak {peak:.2f} dB at {f[int(np.argmax(self.mag_db))]:.3g} Hz)")
+
     def to_dict(self) -> dict:
         return {"schema_version": SCHEMA_VERSION, "circuit": self.circuit, "freq_hz": self.freq_hz,
                 "mag_db": self.mag_db, "phase_deg": self.phase_deg, "ideal_mag_db": self.ideal_mag_db,

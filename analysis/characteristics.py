@@ -78,6 +78,13 @@ class Characteristic:
     def __getitem__(self, key):
         return self.figures[key]
 
+    def __repr__(self) -> str:
+        shown = ", ".join(f"{k} = {v:.5g}" for k, v in list(self.figures.items())[:4]
+                          if isinstance(v, (int, float)) and not isinstance(v, bool))
+        misses = [c.quantity for c in self.comparisons if not c.ok]
+        verdict = f"; misses {', '.join(misses)}" if misses else (", every target met" if self.comparisons else "")
+        return f"Characteristic({self.circuit}: {shown}{verdict})"
+
     def to_dict(self, curves: bool = False) -> dict:
         d = {"schema_version": SCHEMA_VERSION, "circuit": self.circuit, **self.figures,
              "table": self.table, "dynamics": self.dynamics,

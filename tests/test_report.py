@@ -51,6 +51,23 @@ def report(tmp_path_factory):
     return out, json.loads((out / "report.json").read_text()), page
 
 
+def test_report_files_are_readable_by_others(report):
+    """Written atomically, but with the user's umask (022 here): 0644, not mkstemp's 0600."""
+    import os
+    import stat
+
+    out, _, _ = report
+    mask = os.umask(0)
+    os.umask(mask)
+    files = [p for p in out.rglob("*") if p.is_file()]
+    assert len(files) > 10
+    for p in files:
+        mode = stat.S_IMODE(p.stat().st_mode)
+        assert mode == 0o666 & ~mask, (p.name, oct(mode))
+        if not mask & 0o044:
+            assert mode & 0o044 == 0o044, p.name
+
+
 def _num(text):
     return None if text in ("—", "") else float(text)
 

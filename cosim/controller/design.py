@@ -391,6 +391,19 @@ class Design:
         """True if every closed-loop pole has a negative real part."""
         return bool(np.max(self.closed_loop_poles.real) < 0)
 
+    def __repr__(self) -> str:
+        K = ", ".join(f"{k:.4g}" for k in self.K)
+        poles = ", ".join(f"{z.real:.3g}{z.imag:+.3g}j" if abs(z.imag) > 1e-9 else f"{z.real:.3g}"
+                          for z in self.closed_loop_poles)
+        return (f"Design({self.method} on the {self.model} model: K = [{K}], poles {poles}, "
+                f"{'stable' if self.stable else 'UNSTABLE'})")
+
+    def plot(self, **kwargs):
+        """The closed-loop poles in the s-plane; see :func:`pendulab.plots.design.plot_design`."""
+        from pendulab.plots.design import plot_design
+
+        return plot_design(self, **kwargs)
+
     def summer_dict(self) -> dict | None:
         """The summer's parts and achieved gains as plain data, or None."""
         if self.summer is None:

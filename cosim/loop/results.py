@@ -58,6 +58,20 @@ def _summary(t, x, torque, fell, fell_reason, dt, config) -> dict:
     }
 
 
+def _verdict(s: dict, config) -> str:
+    """One line of a run's key figures (a result's repr)."""
+    head = f"{config.fidelity}, {config.model} plant, {s['t_end_s']:g} s at {s['dt_s'] * 1e3:g} ms"
+    if s["fell"]:
+        return f"{head}: fell ({s['fell_reason']}) at {s['fall_time_s']:.3g} s"
+    if s["settling_time_s"] is not None:
+        how = f"settled in {s['settling_time_s']:.3g} s"
+    else:
+        how = f"alpha within +/-{s['alpha_amplitude_deg']:.3g} deg"
+        if s["alpha_frequency_hz"]:
+            how += f" at {s['alpha_frequency_hz']:.3g} Hz"
+    return f"{head}: {how}, peak torque {s['peak_torque_nm']:.3g} N m"
+
+
 def _atomic_write_text(path, text: str):
     from pendulab.analysis.jsonio import atomic_write_bytes
 
@@ -143,6 +157,9 @@ class CosimResult:
     def theta(self) -> np.ndarray:
         """Pendulum angle from vertical, alpha + beta [rad]."""
         return self.x[:, 0] + self.x[:, 2]
+
+    def __repr__(self) -> str:
+        return f"CosimResult({_verdict(self.summary(), self.config)})"
 
     def summary(self) -> dict:
         """Figures of the run.
@@ -230,6 +247,23 @@ class BatchResult:
 
     def __len__(self):
         return len(self.configs)
+
+    def __repr__(self) -> str:
+        c = self.configs[0]
+        fell = int(self.fell.sum())
+        return (f"BatchResult({len(self)} runs, {c.fidelity}, {c.model} plant, {self.t[-1]:g} s at "
+                f"{self.dt_s * 1e3:g} ms: {len(self) - fell} up, {fell} fell)")
+
+    def to_dict(self) -> dict:
+        """JSON-ready: each run's summary (its config as :meth:`LoopConfig.to_dict`)."""
+        return _jsonable({"schema_version": COSIM_SCHEMA_VERSION, "runs": len(self),
+                          "dt_s": self.dt_s, "results": [self.result(i).to_dict() for i in range(len(self))]})
+
+    def plot(self, **kwargs):
+        """Every run's alpha against time; see :func:`pendulab.plots.cosim.plot_batch`."""
+        from pendulab.plots.cosim import plot_batch
+
+        return plot_batch(self, **kwargs)
 
     @property
     def fell(self) -> np.ndarray:

@@ -19,7 +19,7 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-__all__ = ["plot_cosim", "animate_cosim", "plot_study", "save_figure"]
+__all__ = ["plot_cosim", "plot_batch", "animate_cosim", "plot_study", "save_figure"]
 
 
 def save_figure(fig, path, formats=("png", "svg")):
@@ -63,6 +63,40 @@ def plot_cosim(result, fig=None) -> Figure:
     if result.fell:
         ax2.annotate(f"fell ({result.fell_reason}) at {t[-1]:.2f} s", xy=(t[-1], ax2.get_ylim()[1]),
                      xytext=(-5, -12), textcoords="offset points", ha="right", color="r", fontsize=9)
+    return fig
+
+
+def plot_batch(batch, fig=None, max_lines: int = 200) -> Figure:
+    """alpha [deg] against time [s] of every run of a batch (a fallen run ends at its fall).
+
+    Parameters
+    ----------
+    batch : pendulab.cosim.loop.BatchResult
+    fig : matplotlib.figure.Figure, optional
+    max_lines : int
+        At most this many runs are drawn (evenly spread over the batch).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One axes, a line per run drawn (red where the run fell).
+    """
+    fig = fig or Figure(figsize=(7.0, 4.0))
+    ax = fig.subplots()
+    n = len(batch)
+    idx = np.unique(np.linspace(0, n - 1, min(n, max_lines)).astype(int))
+    deg = 180.0 / math.pi
+    fell = batch.fell
+    for i in idx:
+        e = int(batch.end_index[i]) + 1
+        ax.plot(batch.t[:e], batch.x[i, :e, 0] * deg, color="tab:red" if fell[i] else "tab:blue",
+                lw=0.8, alpha=0.6)
+    c = batch.configs[0]
+    ax.set_title(f"{n} runs ({c.fidelity}, {c.model} plant): {n - int(fell.sum())} up, {int(fell.sum())} fell "
+                 f"(red)", fontsize=10)
+    ax.set_xlabel("Time (sec)")
+    ax.set_ylabel("Alpha (degrees)")
+    ax.grid(True, alpha=0.3)
     return fig
 
 
@@ -134,10 +168,13 @@ def animate_cosim(result, path, fps: int = 10, max_frames: int = 120, size_in: f
 
     anim = FuncAnimation(fig, draw, frames=n, blit=False)
     path.parent.mkdir(parents=True, exist_ok=True)
+    from pendulab.circuits.atomic import file_mode
+
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".gif")
     os.close(fd)
     try:
         anim.save(tmp, writer=PillowWriter(fps=fps), dpi=dpi)
+        os.chmod(tmp, file_mode())          # mkstemp's 0600 -> what the user's umask gives
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -307,6 +307,16 @@ class MonteCarloResult:
             paths.append(d / name)
         return paths
 
+    def __repr__(self) -> str:
+        ok = self.n_ok
+        stable = int(np.sum(self.stable("thesis"))) if ok else 0
+        return (f"MonteCarloResult({self.n_samples} samples, seed {self.seed}{', trimmed' if self.trim else ''}: "
+                f"{ok} measured, {self.n_failed} failed; {stable} stable on the thesis model)")
+
+    def plot(self, **kw):
+        """The histograms of the measured figures and gains (:meth:`plot_histograms`)."""
+        return self.plot_histograms(**kw)
+
     def plot_histograms(self, **kw):
         from pendulab.plots.montecarlo import plot_histograms
 
