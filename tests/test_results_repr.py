@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import json
 
-import pytest
 from matplotlib.figure import Figure
 
 from pendulab.cosim import LoopConfig, design_controller, simulate, simulate_batch
