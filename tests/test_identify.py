@@ -90,6 +90,10 @@ def test_ramp_identifies_the_dead_zone(kwargs, thresholds):
     k = THESIS_RIG.Ka * THESIS_RIG.Km
     assert abs(r["Tf"].value - k * (thresholds[0] - thresholds[1]) / 2) < 0.005 * k
     assert r.fit.asymmetry_p < 1e-6  # asymmetric, and the fit says so
+    # without stiction the base breaks away at the sliding levels
+    assert abs(r["breakaway_pos_v"].value - thresholds[0]) < 0.005
+    assert abs(r["breakaway_neg_v"].value - thresholds[1]) < 0.005
+    assert not any("breaks away" in f for f in r.flags)
     assert r.structure_ok
     assert "[motor]" in r.toml()
 
@@ -99,6 +103,10 @@ def test_ramp_thresholds_are_the_kinetic_levels_when_breakaway_is_higher():
     r = fit_ramp(simulate_ramp(seed=2, static_pos_v=0.15, static_neg_v=-0.10))
     assert abs(r["threshold_pos_v"].value - 0.12) < 0.005
     assert abs(r["threshold_neg_v"].value + 0.08) < 0.005
+    # and the break-away levels from the starts out of rest
+    assert abs(r["breakaway_pos_v"].value - 0.15) < 0.005
+    assert abs(r["breakaway_neg_v"].value + 0.10) < 0.005
+    assert sum("breaks away" in f for f in r.flags) == 2
 
 
 def test_ramp_a5_thresholds_give_the_asymmetric_switch():

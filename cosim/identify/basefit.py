@@ -29,11 +29,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import savgol_filter
 
-from pendulab.cosim.plant.params import THESIS_RIG, RigParams
+from pendulab.cosim.plant.params import RigParams
 from .fitting import Estimate, correlation_time, derived, linear_fit, nested_f_test
 from .recording import FitRefused, Recording
 
 __all__ = ["BaseData", "BaseFit", "BaseResult", "prepare_base", "fit_base_equation", "run_base_experiment",
+           "breakaway_levels",
            "BASE_COLUMNS"]
 
 BASE_COLUMNS = ("servo_v", "alpha_v", "tach_v")
@@ -113,6 +114,8 @@ class BaseFit:
     speed_structure_p: float
     n_pos: int
     n_neg: int
+    coef: np.ndarray | None = None
+    lhs: str = "servo"
 
 
 def fit_base_equation(data: BaseData, rig: RigParams, lhs: str, source: str, experiment: str) -> BaseFit:
@@ -179,7 +182,68 @@ def fit_base_equation(data: BaseData, rig: RigParams, lhs: str, source: str, exp
     visc_p = nested_f_test(rss_of(np.delete(X, i_v, axis=1)), p - 1, rss, p, n, tau)[1]
     speed_p = nested_f_test(rss, p, rss_of(np.column_stack([X, ad * np.abs(ad)])), p + 1, n, tau)[1]
     return BaseFit(est, data.t_s[mv], y, X @ coef, "servo_v [V]" if lhs == "servo" else "alpha_ddot [rad/s^2]",
-                   asym_p, visc_p, speed_p, n_pos, n_neg)
+                   asym_p, visc_p, speed_p, n_pos, n_neg, coef, lhs)
+
+
+def breakaway_levels(data: BaseData, fit: BaseFit, rig: RigParams, min_rest_s: float = 0.2):
+    """Static (break-away) levels [V] each way, from the starts out of rest: ``(estimates, per start)``.
+
+    The sliding fit says how the base accelerates once it moves (kinetic friction, the bracket's
+    gravity, with the rig's I + M R^2). For each start after at least ``min_rest_s`` at rest, walk
+    back from the first fitted moving sample t1, integrating that acceleration, to the time t_b
+    where it accounts for alpha_dot(t1): the base broke away then, and the break-away level is
+    V(t_b) plus the bracket's gravity torque at alpha(t_b) over K_a K_m. At least two starts each
+    way give an estimate (mean, t interval over the starts). Only a slow ramp resolves this; a
+    step jumps past the break-away at once.
+    """
+    coef = fit.coef
+    lhs = fit.lhs
+    k = rig.Ka * rig.Km
+    inertia = rig.I + rig.M * rig.R ** 2
+    dt = float(data.t_s[1] - data.t_s[0])
+    if lhs == "servo":
+        vpos, vneg, gs, gc = coef[2], coef[3], -coef[4], -coef[5]  # gravity torque / k = gs sin + gc cos
+        cv = coef[1]
+    else:
+        vpos, vneg = -coef[2] / coef[0], -coef[3] / coef[0]
+        gs, gc, cv = coef[4] / coef[0], coef[5] / coef[0], -coef[1] / coef[0]
+    ad = data.alpha_dot
+    rest = np.abs(ad) < data.v_min_rad_s
+    mv = data.moving
+    n_rest = int(min_rest_s / dt)
+    out = {1: [], -1: []}
+    i = 1
+    n = ad.size
+    while i < n:
+        if mv[i] and not mv[i - 1]:
+            # the rest run before this start
+            j = i - 1
+            while j > 0 and not rest[j]:
+                j -= 1
+            r_end = j
+            while j > 0 and rest[j]:
+                j -= 1
+            if r_end - j >= n_rest:
+                d = 1 if ad[i] > 0 else -1
+                level = vpos if d > 0 else vneg
+                grav = gs * np.sin(data.alpha) + gc * np.cos(data.alpha)
+                acc = k * (data.servo_v - level - cv * ad + grav) / inertia  # kinetic model, moving d
+                S = np.cumsum(acc[j:i + 1][::-1])[::-1] * dt  # S[m] = integral from sample j+m to i
+                target = ad[i]
+                # the first time, walking back from t1, that the integral accounts for alpha_dot(t1)
+                hit = np.flatnonzero(S * d >= target * d)
+                m = int(hit[-1]) if hit.size else int(np.argmax(S * d))
+                tb = j + m
+                out[d].append(float(data.servo_v[tb] + grav[tb]))
+            i += 1
+        else:
+            i += 1
+    res = {}
+    for d, name in ((1, "breakaway_pos_v"), (-1, "breakaway_neg_v")):
+        v = np.array(out[d])
+        if v.size >= 2:
+            res[name] = Estimate.from_std(name, v.mean(), v.std(ddof=1) / math.sqrt(v.size), "V", v.size - 1)
+    return res, out
 
 
 @dataclass(frozen=True, eq=False)
@@ -191,7 +255,9 @@ class BaseResult:
     experiment : {"ramp", "step"}
     source : str
     estimates : dict of str to Estimate
-        ``threshold_pos_v``, ``threshold_neg_v`` (the dead zone at the servo input [V]), ``Tf``
+        ``threshold_pos_v``, ``threshold_neg_v`` (the dead zone at the servo input [V]: the
+        sliding levels, as the thesis's model has them), ``breakaway_pos_v``/``breakaway_neg_v`` (the
+        ramp: the static levels from the starts out of rest, when at least two each way), ``Tf``
         (their mean magnitude times K_a K_m [N m], eq. 5.1), ``c`` [N m s/rad], ``inertia``
         (I + M R^2 [kg m^2]), ``MgR`` (the bracket's gravity torque amplitude [N m]); the step
         also ``ka_km_over_inertia``.
@@ -246,6 +312,9 @@ class BaseResult:
                  f"c = {max(e['c'].value, 0.0):.4g}  # N m s/rad, 95 % CI {e['c'].ci_low:.3g} .. {e['c'].ci_high:.3g}",
                  f"# dead zone at the servo input: {tp.value:+.4f} V ({tp.ci_low:+.4f} .. {tp.ci_high:+.4f}) / "
                  f"{tn.value:+.4f} V ({tn.ci_low:+.4f} .. {tn.ci_high:+.4f})"]
+        if "breakaway_pos_v" in e and "breakaway_neg_v" in e:
+            lines.append(f"# break-away from rest: {e['breakaway_pos_v'].value:+.4f} V / "
+                         f"{e['breakaway_neg_v'].value:+.4f} V (Appendix A.5 measured this by eye)")
         from pendulab.cosim.plant.motor import DEADZONE_V_NEG, DEADZONE_V_POS
 
         if self.fit.asymmetry_p < 1e-3:
@@ -261,8 +330,8 @@ class BaseResult:
         k = self.rig.Ka * self.rig.Km
         lines = [f"{self.experiment} experiment on {self.source} ({self.fit.n_pos} samples moving +alpha, "
                  f"{self.fit.n_neg} moving -alpha)"]
-        lines += [f"  {e[n]}" for n in ("threshold_pos_v", "threshold_neg_v", "Tf", "c", "inertia", "MgR",
-                                        "ka_km_over_inertia") if n in e]
+        lines += [f"  {e[n]}" for n in ("threshold_pos_v", "threshold_neg_v", "breakaway_pos_v", "breakaway_neg_v",
+                                        "Tf", "c", "inertia", "MgR", "ka_km_over_inertia") if n in e]
         lines.append(f"  rig: Ka Km = {k:.4g} N m/V, I + M R^2 = {self.rig.I + self.rig.M * self.rig.R ** 2:.4g} "
                      f"kg m^2, M g R = {self.rig.M * self.rig.g * self.rig.R:.4g} N m, Tf = {self.rig.Tf:.4g} N m")
         lines.append(f"  checks: asymmetry F-test p = {self.fit.asymmetry_p:.3g}, viscous term p = "
@@ -309,7 +378,15 @@ def run_base_experiment(rec: Recording, rig: RigParams, experiment: str, lhs: st
     if not fit.speed_structure_p >= 1e-3:
         flags.append(f"the friction depends on speed beyond Coulomb + viscous (speed-squared term p = "
                      f"{fit.speed_structure_p:.2g}): the model's structure misses something")
-    e = fit.estimates
+    e = dict(fit.estimates)
+    if experiment == "ramp":
+        static, _ = breakaway_levels(data, fit, rig)
+        e.update(static)
+        for d, kin in (("pos", "threshold_pos_v"), ("neg", "threshold_neg_v")):
+            st = static.get(f"breakaway_{d}_v")
+            if st is not None and abs(st.value) - abs(e[kin].value) > max(0.003, st.ci_high - st.value):
+                flags.append(f"the base breaks away at {st.value:+.4f} V, beyond its sliding level "
+                             f"{e[kin].value:+.4f} V (stiction): after a stop the dead zone is larger")
     inertia = rig.I + rig.M * rig.R**2
     if "ka_km_over_inertia" in e:
         want = rig.Ka * rig.Km / inertia

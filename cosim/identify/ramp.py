@@ -5,6 +5,12 @@ servo input is ramped slowly up and down (a triangle), past the break-away each 
 servo input, the base pot and the tachometer are logged. Appendix A.5 measured the thresholds by
 eye this way (+0.12 V, -0.08 V); here they are fitted from the base's equation
 (:mod:`pendulab.cosim.identify.basefit`, ``lhs="servo"``), with the bracket's M g R sin(alpha) included.
+
+Two levels each way come out: the sliding (kinetic) level, which is the dead zone of the
+thesis's model (``threshold_pos_v``/``threshold_neg_v``, in the loop as ``DeadZone``), and the
+break-away (static) level from each start out of rest (``breakaway_pos_v``/``breakaway_neg_v``),
+which is what Appendix A.5 observed. The thesis's model has one level; a recording with
+stiction shows two, and the result flags it.
 """
 from __future__ import annotations
 
