@@ -65,7 +65,8 @@ class IdentificationStudy:
         ok = sum(r["balances"] for r in self.rows)
         dz = (f"with the {self.friction} at {100 * self.deadzone_fraction:g} % of T_f = {self.tf.ci_low:.3g} .. "
               f"{self.tf.ci_high:.3g} N m")
-        return (lin + f" Closed loop {dz}: {ok} of {len(self.rows)} runs balance; across the identified b and T_f "
+        return (lin + f" Closed loop {dz}: {ok} of {len(self.rows)} runs balance (do not fall, alpha within "
+                f"+/-{self.range_limit_deg:g} deg); across the identified b and T_f "
                 + ("every run balances." if self.balances_across_ci else "some runs do not balance."))
 
     def summary(self) -> str:
@@ -121,7 +122,7 @@ def _stable_range(model, rig, K, b_nom, b_max):
     hi_idx = [j for j in range(i, grid.size) if re[j] >= 0 and grid[j] > b_nom]
     lo = edge(b_nom, grid[lo_idx[0]]) if lo_idx else 0.0
     hi = edge(b_nom, grid[hi_idx[0]]) if hi_idx else math.inf
-    return (lo, hi)
+    return (float(lo), float(hi))
 
 
 def identification_study(b: Estimate, tf: Estimate, config: RigConfig = THESIS_CONFIG, *, n_b: int = 9,
