@@ -66,6 +66,27 @@ IDS = ["analyze-all", "analyze-two", "size-diff", "size-bridge-balance", "size-b
        "cosim-measured", "study", "montecarlo"]
 
 
+@pytest.fixture(scope="module")
+def recordings(tmp_path_factory):
+    d = tmp_path_factory.mktemp("rec")
+    for name in ("swing", "ramp"):
+        assert main(["identify", "simulate", name, "--out", str(d / f"{name}.csv"), "--seed", "3"]) == 0
+    return d
+
+
+def test_identify_json_validates_against_its_schema(capsys, tmp_path, recordings):
+    for argv in (("identify", "swing", recordings / "swing.csv"), ("identify", "ramp", recordings / "ramp.csv"),
+                 ("identify", "swing", recordings / "swing.csv", recordings / "swing.csv")):
+        data = run_json(capsys, tmp_path, *argv)
+        jsonschema.validate(data, schema("identify"), cls=jsonschema.Draft202012Validator)
+
+
+@pytest.mark.slow
+def test_identify_study_json_validates_against_its_schema(capsys, tmp_path, recordings):
+    data = run_json(capsys, tmp_path, "identify", "study", recordings / "swing.csv", recordings / "ramp.csv")
+    jsonschema.validate(data, schema("identify"), cls=jsonschema.Draft202012Validator)
+
+
 @pytest.mark.parametrize("command, argv", CASES, ids=IDS)
 def test_json_output_validates_against_its_schema(capsys, tmp_path, command, argv):
     argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
@@ -74,7 +95,7 @@ def test_json_output_validates_against_its_schema(capsys, tmp_path, command, arg
 
 
 def test_every_command_with_json_has_a_case_and_every_schema_is_valid():
-    assert {c for c, _ in CASES} == set(COMMANDS)
+    assert {c for c, _ in CASES} | {"identify"} == set(COMMANDS)
     for command in COMMANDS:
         jsonschema.Draft202012Validator.check_schema(schema(command))
 

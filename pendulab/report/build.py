@@ -205,6 +205,9 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
         data["studies"][st.name] = {**st.to_dict(), "figure": _save(plot_study(st), figs / f"study_{st.name}")}
     full = predict_for_config(base.replace(fidelity="ideal", friction="deadzone", deadzone_fraction=1.0))
     data["df_full_deadzone"] = full.to_dict()
+    from .identify import identify_section
+
+    data["identify"] = identify_section(config, figs, quick=quick)
 
     # 6. Monte Carlo ------------------------------------------------------------------------------
     _say(progress, f"[6/{steps}] Monte-Carlo tolerance analysis ({mc_samples} samples, {workers} workers)")
@@ -351,6 +354,16 @@ def conclusions(data: dict) -> list[str]:
                    f"samples give a stable loop on the eq. (2.66) model ({100 * stable['fraction']:.0f} %)"
                    + ("; the nominal parts already fail, before any tolerance" if nominal is False else
                       "; the nominal parts are stable, so the spread of the parts decides") + ".")
+    st = data.get("identify", {}).get("study")
+    if st and isinstance(st["stable_b_range"][0], (int, float)) and math.isfinite(st["stable_b_range"][0]):
+        # how well b must be known, and how well the swing experiment knows it
+        b, lo = st["b"], st["stable_b_range"][0]
+        half = 100 * (b["ci95"][1] - b["ci95"][0]) / 2 / b["value"]
+        out.append(f"How well b must be known: K placed at b = {b['value']:.3g} N m s/rad keeps the loop stable only "
+                   f"for a plant b above {lo:.3g} ({100 * (lo / b['value'] - 1):+.0f} %); the swing experiment "
+                   f"(pendulab identify) pins b to +/-{half:.1g} % on a rehearsal recording"
+                   + (", inside that margin." if st["balances_across_ci"] else ", and the loop still fails inside "
+                      "that interval."))
     out.append("What it would take: remove the dead zone (a torque loop around the motor, Section 6.2) or "
                "compensate it to within the fraction above; calibrate K_sys to the sensor chain as built, or "
                "buffer the bridge; and place the poles on a model that includes the hinge reaction.")
@@ -478,6 +491,11 @@ def render_html(data: dict) -> str:
         parts.append(_table(f"study-{name}", [x, "T_f (N m)", "simulated alpha (deg)",
                                               "describing function alpha (deg)", "thesis (deg)", "fell"], srows))
         parts.append(_img(st["figure"], f"{name} study"))
+
+    if "identify" in data:
+        from .identify import render_identify
+
+        parts.append(render_identify(data["identify"]))
 
     parts.append(_h2("montecarlo"))
     links = []
