@@ -96,10 +96,18 @@ def main(argv=None) -> int:
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)
         return 2
-    if args.verbose:
-        from pendulab.analysis.runner import set_verbose
+    from pendulab.analysis import runner
 
-        set_verbose(True)
+    was_verbose = runner.VERBOSE
+    if args.verbose:
+        runner.set_verbose(True)
+    try:
+        return _dispatch(args)
+    finally:  # a call of main() (a test, a notebook) leaves the process's verbosity as it found it
+        runner.set_verbose(was_verbose)
+
+
+def _dispatch(args) -> int:
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
