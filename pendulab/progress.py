@@ -51,8 +51,9 @@ class ProgressBar:
         if show:
             from tqdm.auto import tqdm
 
+            # every update is drawn: the callers' steps are coarse (a circuit, a sample, 2 % of a run)
             self._bar = tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, leave=False,
-                             dynamic_ncols=True)
+                             dynamic_ncols=True, mininterval=0.0, miniters=1)
 
     @property
     def shown(self) -> bool:
