@@ -10,6 +10,7 @@ import dataclasses
 from dataclasses import field
 
 from .models import OpAmp, SUPPLY_V
+from .opamps import DatasheetOpAmp
 from .spice import Deck, fmt
 from .validation import check_fraction, check_name, check_positive
 
@@ -39,8 +40,9 @@ class CircuitBase:
 
     def __post_init__(self):
         check_name("name", self.name)
-        if not isinstance(self.opamp, OpAmp):
-            raise ValueError(f"opamp must be an OpAmp (model 'ideal' or 'ua741'), got {self.opamp!r}")
+        if not isinstance(self.opamp, (OpAmp, DatasheetOpAmp)):
+            raise ValueError("opamp must be an OpAmp (model 'ideal' or 'ua741') or a DatasheetOpAmp "
+                             f"(circuits.opamps.PARTS), got {self.opamp!r}")
         for f in dataclasses.fields(self):
             unit = f.metadata.get("unit")
             if unit == "fraction":

@@ -19,7 +19,8 @@ The file's sections (all values SI; a key that is not listed is an error, at any
 
 ``[circuits.<name>]`` takes the circuit's sizing targets (the keyword arguments of its
 ``from_targets``/``from_gains``, e.g. ``kd_s`` for the differentiator, ``gains`` for the summer),
-its part fields (e.g. ``R1``, ``C1``; wipers such as ``w3``) and ``opamp = "ua741" | "ideal"``.
+its part fields (e.g. ``R1``, ``C1``; wipers such as ``w3``) and ``opamp = "ua741" | "ideal"`` or a
+datasheet part ``"ds_ua741" | "ds_ua741_worst" | "ds_tl081" | "ds_op07"`` (circuits.opamps).
 Targets are sized first, then the parts given replace the sized ones. Without targets, the summer
 is sized for the gains of the configuration's own design (``[design]`` on this rig), so a lab's
 rig gets its summer; the bridge is re-zeroed with R8 after parts change unless ``R8_wiper`` is
@@ -232,11 +233,11 @@ def _check_circuit_table(name: str, table, where) -> Mapping[str, Any]:
         if key not in known:
             raise ConfigError(f"{where}: unknown key [circuits.{name}] {key}; known keys: {', '.join(known)}")
         if key == "opamp":
-            from circuits.models import OPAMP_MODELS
+            from circuits.opamps import opamp_names
 
-            if value not in OPAMP_MODELS:
+            if value not in opamp_names():
                 raise ConfigError(f"{where}: [circuits.{name}] opamp must be one of "
-                                  f"{', '.join(OPAMP_MODELS)}, got {value!r}")
+                                  f"{', '.join(opamp_names())}, got {value!r}")
         elif key in parts:
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ConfigError(f"{where}: [circuits.{name}] {key} must be a number in SI units, got {value!r}")
@@ -259,14 +260,14 @@ def build_circuit(name: str, overrides: Mapping[str, Any] | None = None, summer_
     """
     catalog = _catalog()
     from circuits.bridge import Bridge
-    from circuits.models import OpAmp
+    from circuits.opamps import opamp_from_name
 
     overrides = dict(overrides or {})
     targets_keys, part_keys = circuit_keys(name)
     cls = catalog.CIRCUITS[name]
     targets = {k: (list(v) if isinstance(v, tuple) else v) for k, v in overrides.items() if k in targets_keys}
     parts = {k: v for k, v in overrides.items() if k in part_keys or k in circuit_switches(name)}
-    kw = {"opamp": OpAmp(overrides["opamp"])} if "opamp" in overrides else {}
+    kw = {"opamp": opamp_from_name(overrides["opamp"])} if "opamp" in overrides else {}
     if name == "summer" and "gains" not in targets and summer_gains is not None:
         targets["gains"] = tuple(float(g) for g in summer_gains)
     if "gains" in targets:
