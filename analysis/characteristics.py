@@ -204,12 +204,16 @@ def measure_differentiator(design=None, runner=None) -> Characteristic:
     k, w1, w2 = fit_differentiator(f, h)
     t, vout = tr.scale, tr["out"].real
     settled = float(np.mean(vout[t > t[-1] - 0.02]))
+    # the output at rest (the operating point before the ramp): the op-amp's Vos + Ib*R2; the
+    # ramp's gain is taken net of it (with a real part's bias current it moved K_d by 8 %)
+    offset = float(vout[0])
     figures = {
         "kd_s": k, "w1_rad_s": w1, "w2_rad_s": w2,
         "f1_hz": w1 / (2 * math.pi), "f2_hz": w2 / (2 * math.pi),
         "ramp_v_per_s": design.ramp_v_per_s,
         "ramp_output_v": settled,
-        "ramp_gain_s": -settled / design.ramp_v_per_s,
+        "ramp_gain_s": -(settled - offset) / design.ramp_v_per_s,
+        "offset_v": offset,
         "peak_gain_v_per_v": float(np.abs(h).max()),
     }
     comps = (_ref("kd_s", k, "s", 0.02), _ref("w1_rad_s", w1, "rad/s", 0.02),
@@ -236,16 +240,20 @@ def measure_summer(design=None, runner=None) -> Characteristic:
     design = design or catalog.default_design("summer")
     data = (runner or default_runner()).simulate(design)
     gains = [None] * 4
+    offsets = []
     for k in range(4):
         p = data.plot("dc", k)
         driven = [i for i in range(1, 5) if np.ptp(p[f"in{i}"].real) > 0]
         i = driven[0]
-        gains[i - 1] = float(np.polyfit(p[f"in{i}"].real, p["out"].real, 1)[0])
+        slope, intercept = np.polyfit(p[f"in{i}"].real, p["out"].real, 1)
+        gains[i - 1] = float(slope)
+        offsets.append(float(intercept))
     bw = _bandwidth_hz(data.ac)
     names = ("alpha", "alpha_dot", "beta", "beta_dot")
     comps = tuple(Comparison(f"gain_{n}", "V/V", g_design, g, 0.02, "rel", "sized for (section 4.3.3)")
                   for n, g_design, g in zip(names, design.gains, gains))
-    return Characteristic("summer", {"gains": gains, "bandwidth_hz": bw},
+    # every sweep holds the other inputs at 0 V: each intercept is the output offset
+    return Characteristic("summer", {"gains": gains, "bandwidth_hz": bw, "offset_v": float(np.mean(offsets))},
                           dynamics={"gains": gains, "poles": [-2 * math.pi * bw], "zeros": []},
                           comparisons=comps, parts=design.parts())
 
@@ -309,7 +317,13 @@ def measure_deadzone(design=None, runner=None) -> Characteristic:
     sn, i_n = np.polyfit(v[lin_neg], out[lin_neg], 1)
     sat_pos = v[(v > 0) & sat]
     sat_neg = v[(v < 0) & sat]
+    # the comparator's switching point, from a fine sweep across it (the table's 5 mV grid
+    # only brackets it); the measured loop keeps the map's step there
+    fine = (runner or default_runner()).simulate(design.replace(sweep_v=0.02, sweep_step_v=2e-5)).dc
+    jump = int(np.argmax(np.abs(np.diff(fine["out"].real))))
+    switch_v = float(fine.scale[jump:jump + 2].mean())
     figures = {
+        "switch_v": switch_v,
         "offset_pos_v": float(ip), "offset_neg_v": float(i_n),
         "slope_pos": float(sp), "slope_neg": float(sn),
         "saturation_pos_v_in": float(sat_pos.min()) if sat_pos.size else None,

@@ -43,6 +43,10 @@ class Chain:
     test_beta_deg: float = 1.0
     test_stop_s: float = 0.2
     max_step_s: float = 1e-4
+    #: each op-amp's own DC errors: ``((block, instance, OpAmpErrors), ...)``, e.g.
+    #: ``(("summer", "Xop", OpAmpErrors(-1e-3, 80e-9, 0)),)``; datasheet models only
+    #: (:func:`circuits.opamps.with_instance_errors`)
+    opamp_errors: tuple = ()
 
     def __post_init__(self):
         for f, cls in (("bridge", Bridge), ("differentiator", Differentiator), ("summer", Summer),
@@ -51,6 +55,11 @@ class Chain:
                 raise ValueError(f"{f} must be a {cls.__name__} design, got {getattr(self, f)!r}")
         if not isinstance(self.use_deadzone, bool):
             raise ValueError(f"use_deadzone must be True or False, got {self.use_deadzone!r}")
+        blocks = ("bridge", "differentiator", "summer", "deadzone", "range_limit")
+        for row in self.opamp_errors:
+            if not (isinstance(row, tuple) and len(row) == 3 and row[0] in blocks):
+                raise ValueError("opamp_errors rows must be (block, instance, OpAmpErrors) with block one of "
+                                 f"{', '.join(blocks)}, got {row!r}")
 
     @classmethod
     def default(cls, gains=None, designs=None, **kw):
@@ -69,8 +78,10 @@ class Chain:
         g = tuple(THESIS_GAINS if gains is None else gains)
         if len(g) != 4:
             raise ValueError(f"gains must be 4 numbers (alpha, alpha_dot, beta, beta_dot), got {gains!r}")
-        summer = Summer.from_gains((g[0], g[1], g[2], -g[3]))
         designs = designs or {}
+        # the summer is sized for the gains, with the op-amp a given summer design names
+        op = {"opamp": designs["summer"].opamp} if designs.get("summer") is not None else {}
+        summer = Summer.from_gains((g[0], g[1], g[2], -g[3]), **op)
         blocks = {k: designs.get(k) or default_design(k)
                   for k in ("bridge", "differentiator", "deadzone", "range_limit")}
         return cls(summer=summer, **blocks, **kw)
@@ -85,9 +96,13 @@ class Chain:
                        f"VBETA vbeta 0 PWL(0 0 {fmt(t / 10)} 0 {fmt(t / 10 + 1e-3)} "
                        f"{fmt(self.test_beta_deg)})"]
         blocks = [self.bridge, self.differentiator, self.summer, self.deadzone, self.range_limit]
+        from .opamps import with_instance_errors
+
         models, seen = [], set()
         for blk in blocks:
-            for m in [blk.subckt()] + list(blk.models()):
+            own = {inst: err for b, inst, err in self.opamp_errors if b == blk.name}
+            text = with_instance_errors(blk.subckt(), own) if own else blk.subckt()
+            for m in [text] + list(blk.models()):
                 if m not in seen:
                     seen.add(m)
                     models.append(m)

@@ -179,7 +179,7 @@ def spice_chain(config):
     design = make_design(config)
     dt = exchange_step(config)
     return Chain.default(gains=tuple(-design.kz_sys), designs=config.circuits, use_deadzone=config.compensator,
-                         max_step_s=dt, test_stop_s=config.t_end_s)
+                         max_step_s=dt, test_stop_s=config.t_end_s, opamp_errors=tuple(config.opamp_errors))
 
 
 def exchange_step(config) -> float:

@@ -235,6 +235,10 @@ class LoopConfig:
         ``ideal``/``measured``: the fixed-step scheme (module docstring, Integration). "auto"
         (default) is "etd2", or "rk4" with Coulomb friction, which "etd2" does not take.
         ``spice`` advances the plant by RK4 between ngspice's points ("etd2" is refused).
+    opamp_errors : tuple
+        ``spice``: each op-amp's own DC errors, ``((block, instance, OpAmpErrors), ...)``
+        (:class:`circuits.chain.Chain`; sampled or trimmed, :mod:`cosim.trim`); () for the
+        models' own figures.
     """
 
     fidelity: str = "ideal"
@@ -259,6 +263,7 @@ class LoopConfig:
     circuits: Any = None
     asymmetric_deadzone: bool = False
     integrator: str = "auto"
+    opamp_errors: tuple = ()
 
     def __post_init__(self):
         for name, choices in (("fidelity", FIDELITIES), ("model", LOOP_MODELS), ("friction", FRICTION_KINDS),
@@ -353,6 +358,7 @@ class LoopConfig:
             "circuits": None if self.circuits is None else {k: d.parts() for k, d in self.circuits.items()},
             "asymmetric_deadzone": self.asymmetric_deadzone,
             "integrator": self.integrator,
+            "opamp_errors": [[b, i, e.to_dict()] for b, i, e in self.opamp_errors],
         }
 
     @property
@@ -996,6 +1002,7 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool):
         P["trip_pos_v"], P["trip_neg_v"] = chain.trip_pos_v, chain.trip_neg_v
         P["enabled"] = chain.enabled_gain
         P["rail"] = chain.rail_v
+        P["doff"], P["soff"] = chain.diff_offset_v, chain.summer_offset_v
     else:
         P["chain"] = None
     return P
@@ -1053,8 +1060,16 @@ def _make_stage(P, ops):
     if measured:
         chain = P["chain"]
         bridge = ops.table(chain.bridge_beta_deg, chain.bridge_v)
-        dzmap = ops.table(chain.deadzone_v_in, chain.deadzone_v_out) if comp else None
+        dzmap = None
+        if comp:
+            # the step at the comparator's switching point is kept (no interpolation across it)
+            xsw, (lx, ly), (rx, ry) = chain.deadzone_branches()
+            dz_left, dz_right = ops.table(lx, ly), ops.table(rx, ry)
+
+            def dzmap(v):
+                return where(v < xsw, dz_left(v), dz_right(v))
         g0, g1, g2, g3 = P["g0"], P["g1"], P["g2"], P["g3"]
+        doff, soff = P["doff"], P["soff"]
         gd, enabled, rail = P["gd"], P["enabled"], P["rail"]
         mrail = -rail
     else:
@@ -1069,7 +1084,7 @@ def _make_stage(P, ops):
             va = Kp * kpe * a + na - Kp * r
             vt = Kt * kte * ad + nt
             vb = bridge(deg * kbe * b + nb)
-            s = g0 * va + g1 * vt + g2 * vb + g3 * (gd * z2)
+            s = g0 * va + g1 * vt + g2 * vb + g3 * (gd * z2 + doff) + soff
             if scalar:
                 act = mrail < s < rail
                 s = mrail if s <= mrail else (rail if s >= rail else s)

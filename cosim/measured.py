@@ -157,6 +157,14 @@ class MeasuredChain:
         servo amplifier's input resistance).
     rail_v : float
         Op-amp output swing [V] (the bridge's saturation level), to clip the summer's output.
+    diff_offset_v, summer_offset_v : float
+        The differentiator's and the summer's output offsets [V] with their inputs at zero (the
+        op-amps' offset voltages and bias currents; 0 with error-free models): every static map
+        of the chain is affine, not a bare gain. The bridge's and the compensator's are in their
+        tables.
+    deadzone_switch_v : float or None
+        The compensator's switching point [V at its input] (its comparator's offset); the map
+        keeps its step there (:meth:`deadzone_branches`). None: the largest jump of the table.
     """
 
     bridge_beta_deg: np.ndarray
@@ -178,6 +186,9 @@ class MeasuredChain:
     enabled_gain: float
     rail_v: float
     source: str = field(default="analyze")
+    diff_offset_v: float = 0.0
+    summer_offset_v: float = 0.0
+    deadzone_switch_v: float | None = None
 
     @classmethod
     def from_analysis(cls, data: Mapping, source: str = "analyze") -> "MeasuredChain":
@@ -202,6 +213,11 @@ class MeasuredChain:
         enabled = data["range_limit"].get("enabled_gain_v_per_v")
         enabled = 1.0 if enabled is None else float(enabled)
         rail = data["bridge"].get("saturation_pos_v")
+
+        def optional(block, key):
+            v = data[block].get(key) if isinstance(data[block], Mapping) else None
+            return None if v is None else _num(data, block, key)
+
         return cls(
             bridge_beta_deg=bx, bridge_v=by,
             bridge_gain_v_per_deg=_num(data, "bridge", "gain_v_per_deg", positive=True),
@@ -218,6 +234,9 @@ class MeasuredChain:
             range_pot_gain_v_per_rad=pot, enabled_gain=enabled,
             rail_v=float(rail) if rail else 10.5,
             source=source,
+            diff_offset_v=optional("differentiator", "offset_v") or 0.0,
+            summer_offset_v=optional("summer", "offset_v") or 0.0,
+            deadzone_switch_v=optional("deadzone", "switch_v"),
         )
 
     @classmethod
@@ -227,6 +246,30 @@ class MeasuredChain:
         return cls.from_analysis(load_characteristics(source), label)
 
     # -- derived figures ---------------------------------------------------------------------
+
+    def deadzone_branches(self):
+        """The compensator's map as two branches either side of its switching point.
+
+        Returns ``(x_switch, (x_left, y_left), (x_right, y_right))``: each branch is the table's
+        samples on its side, extended to ``x_switch`` along its last segment, so that the map is
+        interpolated within a branch and never across the step (interpolating the 5 mV table
+        across it turned the preload's jump into a 40 V/V ramp).
+        """
+        x, y = self.deadzone_v_in, self.deadzone_v_out
+        if self.deadzone_switch_v is None:
+            j = int(np.argmax(np.abs(np.diff(y))))
+            xs = float(x[j:j + 2].mean())
+        else:
+            xs = float(self.deadzone_switch_v)
+        left, right = x < xs, x > xs
+        if left.sum() < 2 or right.sum() < 2:
+            raise ValueError(f"deadzone switching point {xs:g} V leaves fewer than two table points "
+                             "on a side")
+        xl, yl, xr, yr = x[left], y[left], x[right], y[right]
+        yl_end = yl[-1] + (yl[-1] - yl[-2]) / (xl[-1] - xl[-2]) * (xs - xl[-1])
+        yr_end = yr[0] + (yr[1] - yr[0]) / (xr[1] - xr[0]) * (xs - xr[0])
+        return (xs, (np.append(xl, xs), np.append(yl, yl_end)),
+                (np.insert(xr, 0, xs), np.insert(yr, 0, yr_end)))
 
     @property
     def trip_pos_v(self) -> float:
@@ -298,6 +341,8 @@ class MeasuredChain:
             "trip_neg_deg": self.trip_neg_deg, "release_neg_deg": self.release_neg_deg,
             "range_pot_gain_v_per_rad": self.range_pot_gain_v_per_rad,
             "enabled_gain": self.enabled_gain, "rail_v": self.rail_v,
+            "diff_offset_v": self.diff_offset_v, "summer_offset_v": self.summer_offset_v,
+            "deadzone_switch_v": self.deadzone_switch_v,
         }
 
     def to_json(self) -> str:

@@ -1,0 +1,158 @@
+"""The loop built from real parts: every op-amp of the chain a datasheet model, in each fidelity.
+
+:func:`real_parts` measures the chain's blocks in ngspice with one datasheet op-amp
+(:data:`circuits.opamps.PARTS`), calibrates K_sys to them (:func:`cosim.calibrate.calibrated_params`),
+sizes the summer for the calibrated design, measures that summer too, and returns a
+:class:`RealParts`: the designs (for ``spice``), the characteristics (for ``measured``: gains *and*
+offsets of every block) and the rig. Its :meth:`RealParts.config` gives a :class:`cosim.loop.LoopConfig`
+of either fidelity on the same parts, so the two see the same DC errors.
+
+:func:`rest_point` is the balance point a run settles to: the mean state over its last second.
+"""
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field
+import numpy as np
+
+from .params import THESIS_RIG, RigParams
+
+__all__ = ["RealParts", "real_parts", "cached_real_parts", "part_designs", "rest_point", "rest_alpha_deg",
+           "CHAIN_DESIGNS"]
+
+#: the chain's blocks other than the summer (which is sized for each design's K_sys)
+CHAIN_DESIGNS = ("bridge", "differentiator", "deadzone", "range_limit")
+
+
+def part_designs(part: str = "ua741", designs=None) -> dict:
+    """The chain's thesis designs (or ``designs``) with every op-amp the datasheet ``part``."""
+    from circuits.catalog import default_design
+    from circuits.opamps import datasheet_part
+
+    op = datasheet_part(part)
+    designs = dict(designs or {})
+    return {n: (designs.get(n) or default_design(n)).replace(opamp=op) for n in CHAIN_DESIGNS}
+
+
+@dataclass(frozen=True, eq=False)
+class RealParts:
+    """A chain of one datasheet op-amp, measured, and the rig calibrated to it.
+
+    Attributes
+    ----------
+    part : str
+        The datasheet part (``circuits.opamps.PARTS``).
+    designs : dict
+        Circuit name -> design, the summer sized for ``params``' K_sys (the ``spice`` chain).
+    characteristics : dict
+        The analyze JSON of those very designs (the ``measured`` chain).
+    params : RigParams
+        The rig, K_bp K_b and K_d calibrated to the measured bridge and differentiator (or not).
+    model : str
+        The plant K is placed on.
+    """
+
+    part: str
+    designs: dict
+    characteristics: dict
+    params: RigParams
+    model: str = "thesis"
+    calibrated: bool = True
+    extra: dict = field(default_factory=dict)
+
+    def config(self, fidelity: str, **kw):
+        """A :class:`cosim.loop.LoopConfig` of ``fidelity`` on these parts (``kw``: its other fields)."""
+        from .loop import LoopConfig
+
+        kw.setdefault("model", self.model)
+        return LoopConfig(fidelity=fidelity, params=self.params, characteristics=self.characteristics,
+                          circuits=self.designs, **kw)
+
+    def offsets(self) -> dict:
+        """Each block's measured output offset [V] (inputs at zero)."""
+        c = self.characteristics
+        return {"bridge_v": c["bridge"]["offset_v"], "differentiator_v": c["differentiator"]["offset_v"],
+                "summer_v": c["summer"]["offset_v"], "deadzone_switch_v": c["deadzone"]["switch_v"]}
+
+    def summary(self) -> str:
+        o = self.offsets()
+        return (f"{self.part}: offsets bridge {o['bridge_v'] * 1e3:+.2f} mV, differentiator "
+                f"{o['differentiator_v'] * 1e3:+.2f} mV, summer {o['summer_v'] * 1e3:+.2f} mV; compensator "
+                f"switches at {o['deadzone_switch_v'] * 1e3:+.2f} mV" + (" (calibrated)" if self.calibrated else ""))
+
+    __repr__ = summary
+
+    def to_dict(self) -> dict:
+        return {"part": self.part, "model": self.model, "calibrated": self.calibrated, "offsets": self.offsets(),
+                "parts": {k: d.parts() for k, d in self.designs.items()}}
+
+
+def _measure(names, designs, runner=None) -> dict:
+    from analysis.characteristics import measure_all
+    from analysis.cmd_analyze import analyze_to_dict
+    from analysis.jsonio import to_jsonable
+
+    return to_jsonable(analyze_to_dict(measure_all(list(names), designs=designs, runner=runner)))
+
+
+def real_parts(part: str = "ua741", params: RigParams = THESIS_RIG, model: str = "thesis",
+               calibrate: bool = True, designs=None, poles=None, runner=None) -> RealParts:
+    """Measure the chain with datasheet op-amps ``part`` and size its summer (see the module docstring).
+
+    Parameters
+    ----------
+    part : str
+        A key of :data:`circuits.opamps.PARTS` (default the 741, the thesis's part).
+    params : RigParams
+        The rig before calibration.
+    model : {"thesis", "derived"}
+        The plant K is placed on.
+    calibrate : bool
+        Put the measured K_bp K_b and K_d into the rig (``pendulab cosim --calibrate``).
+    designs : mapping, optional
+        Designs to start from instead of the thesis's (a rig configuration's, a trimmed chain's).
+    poles : 4 complex, optional
+        The closed-loop poles (default the thesis's).
+    """
+    from circuits.chain import Chain
+
+    from .calibrate import calibrated_params
+    from .loop import LoopConfig, make_design
+
+    blocks = part_designs(part, designs)
+    ch = _measure(CHAIN_DESIGNS, blocks, runner)
+    rig = calibrated_params(params, ch) if calibrate else params
+    kw = {} if poles is None else {"poles": tuple(poles)}
+    design = make_design(LoopConfig(model=model, params=rig, **kw))
+    given = (designs or {}).get("summer")
+    summer = Chain.default(gains=tuple(-design.kz_sys), designs={**blocks, **({"summer": given} if given else {})}
+                           ).summer
+    if given is None:
+        summer = summer.replace(opamp=blocks["bridge"].opamp)
+    blocks["summer"] = summer
+    ch.update(_measure(["summer"], {"summer": summer}, runner))
+    ch.pop("schema_version", None)
+    from analysis.jsonio import SCHEMA_VERSION
+
+    ch["schema_version"] = SCHEMA_VERSION
+    return RealParts(part, blocks, ch, rig, model, calibrate)
+
+
+@functools.lru_cache(maxsize=4)
+def cached_real_parts(part: str = "ua741", model: str = "thesis", calibrate: bool = True) -> RealParts:
+    """:func:`real_parts` on the thesis's rig, once per process."""
+    return real_parts(part, model=model, calibrate=calibrate)
+
+
+def rest_point(result, window_s: float = 1.0) -> np.ndarray:
+    """The state a run rests at: its mean over the last ``window_s`` [rad, rad/s, rad, rad/s]."""
+    t = np.asarray(result.t)
+    x = np.asarray(result.x)
+    keep = t >= t[-1] - window_s
+    return x[keep].mean(axis=0)
+
+
+def rest_alpha_deg(result, window_s: float = 1.0) -> float:
+    """alpha's rest point [deg]."""
+    return math.degrees(float(rest_point(result, window_s)[0]))

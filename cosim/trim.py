@@ -1,0 +1,243 @@
+"""The bench's trim procedure, simulated: ordered steps, each a measurement at a named test point.
+
+A student trims the analog chain on the bench before closing the loop (the thesis zeroed the
+bridge with R8, section 5.1, and set the compensator's pots, Appendix A.5). Each
+:class:`TrimStep` names the rig's condition, the test point read (a node of
+``circuits.chain.Chain``), the part adjusted, the target and its tolerance, and what the step
+cannot fix. :func:`trim_chain` performs the steps on a chain in ngspice (operating points of the
+connected deck, the sensors held at the locked condition), adjusting the part by the secant
+method until the reading is within tolerance, and returns the trimmed chain with a row per step.
+
+Why the null tolerance is 0.1 mV: the loop's DC stiffness is tiny; a volt at the servo input is a
+torque bias of K_a K_m = 0.33 N m/V, and the balance point moves about 3.5 deg per mV there
+(:mod:`cosim.sensitivity`), so 1 deg needs well under 0.3 mV.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+__all__ = ["TrimStep", "TrimReading", "TrimResult", "PROCEDURE", "trim_chain", "handout", "trimmed_config"]
+
+
+@dataclass(frozen=True)
+class TrimStep:
+    """One step of the procedure (all voltages [V])."""
+
+    key: str
+    title: str
+    condition: str
+    test_point: str
+    adjust: str
+    target_v: float
+    tolerance_v: float
+    cannot_fix: str
+    needs_compensator: bool = False
+
+    def line(self, i: int) -> str:
+        return (f"{i}. {self.title}\n"
+                f"   with:       {self.condition}\n"
+                f"   measure:    {self.test_point}\n"
+                f"   adjust:     {self.adjust}\n"
+                f"   until:      {self.target_v * 1e3:+.1f} mV +/- {self.tolerance_v * 1e3:.1f} mV\n"
+                f"   cannot fix: {self.cannot_fix}")
+
+
+PROCEDURE = (
+    TrimStep(
+        "bridge", "Zero the bridge (section 5.1, Appendix A.3)",
+        "pendulum locked upright (beta = 0), motor at alpha = 0, loop open",
+        "bridge output, node `beta` (the differential amplifier's output)",
+        "R8, the balancing pot", 0.0, 1e-3,
+        "the bridge's slope (the diff amp loads the pot: 6 % low; calibrate K_sys instead), the "
+        "pot's nonlinearity, drift of the diff amp's offset with temperature"),
+    TrimStep(
+        "null", "Null the chain's output offset",
+        "as step 1, tachometer still; the compensator bypassed (its input is the servo input)",
+        "summer output, node `sumout` (the compensator's input, the servo input without it)",
+        "the summer op-amp's offset-null pot (741 pins 1 and 5, +/-15 mV at its input)", 0.0, 0.1e-3,
+        "offsets after the summer (the compensator's switching point, the range limit), the alpha "
+        "pot's and the tachometer's own zero errors, drift of Vos and Ib with temperature after the "
+        "trim, and an offset beyond the null pot's range (a 741 at its 5 mV limit with high gains)"),
+    TrimStep(
+        "preload", "Set the compensator's preload to the measured friction (Appendix A.5)",
+        "compensator alone on its bench, input swept through 0 V",
+        "compensator output, node `dzout`, just either side of its switching point",
+        "R3 (50 k pot) and R4 + R5 (10 k pot), for the measured dead zone", 0.0, 2e-3,
+        "the comparator's own offset (its Vos + Ib Rc moves the switching point, about 1.7 mV with "
+        "a 741), a friction that differs from the one measured or changes with the motor's "
+        "position and temperature", needs_compensator=True),
+)
+
+
+@dataclass(frozen=True)
+class TrimReading:
+    """A step as performed: the reading before and after, the setting found."""
+
+    step: TrimStep
+    before_v: float
+    after_v: float
+    setting: float
+    setting_name: str
+    within: bool
+
+    def to_dict(self) -> dict:
+        return {"step": self.step.key, "before_v": self.before_v, "after_v": self.after_v,
+                "setting": self.setting, "setting_name": self.setting_name, "within": self.within,
+                "target_v": self.step.target_v, "tolerance_v": self.step.tolerance_v}
+
+
+@dataclass(frozen=True, eq=False)
+class TrimResult:
+    """The trimmed chain and what each step read."""
+
+    chain: object
+    readings: tuple
+
+    @property
+    def ok(self) -> bool:
+        return all(r.within for r in self.readings)
+
+    @property
+    def designs(self) -> dict:
+        c = self.chain
+        return {"bridge": c.bridge, "differentiator": c.differentiator, "summer": c.summer,
+                "deadzone": c.deadzone, "range_limit": c.range_limit}
+
+    def summary(self) -> str:
+        rows = [f"{r.step.key:<8} {r.before_v * 1e3:+9.3f} mV -> {r.after_v * 1e3:+8.3f} mV  "
+                f"{r.setting_name} = {r.setting:.6g}  {'ok' if r.within else 'OUT OF TOLERANCE'}"
+                for r in self.readings]
+        return "\n".join(rows)
+
+    __repr__ = summary
+
+    def to_dict(self) -> dict:
+        return {"ok": self.ok, "readings": [r.to_dict() for r in self.readings],
+                "opamp_errors": [[b, i, e.to_dict()] for b, i, e in self.chain.opamp_errors]}
+
+
+def _op_deck(chain, alpha_v=0.0, tach_v=0.0, beta_deg=0.0) -> str:
+    from circuits.spice import OP
+
+    deck = chain.deck(external=False)
+    body = []
+    for line in deck.body:
+        head = line.split(" ", 1)[0]
+        if head == "VALPHA":
+            line = f"VALPHA valpha 0 DC {alpha_v!r}"
+        elif head == "VTACH":
+            line = f"VTACH vtach 0 DC {tach_v!r}"
+        elif head == "VBETA":
+            line = f"VBETA vbeta 0 DC {beta_deg!r}"
+        body.append(line)
+    return dataclasses.replace(deck, body=tuple(body), analyses=(OP(),), prints=("v(out)",)).text()
+
+
+def _read(chain, node: str, runner) -> float:
+    return runner.simulate(_op_deck(chain)).op.value(node)
+
+
+def _secant(f, x0: float, x1: float, tol: float, lo: float, hi: float, iters: int = 8):
+    """x in [lo, hi] with |f(x)| <= tol by the secant method; returns (x, f(x), f(x0))."""
+    f0 = f(x0)
+    first = f0
+    if abs(f0) <= tol:
+        return x0, f0, first
+    f1 = f(x1)
+    for _ in range(iters):
+        if abs(f1) <= tol or f1 == f0:
+            break
+        x2 = min(hi, max(lo, x1 - f1 * (x1 - x0) / (f1 - f0)))
+        x0, f0, x1 = x1, f1, x2
+        f1 = f(x1)
+    return x1, f1, first
+
+
+def _summer_errors(chain):
+    """The summer op-amp's present errors (its row in ``opamp_errors`` or the part's own)."""
+    for b, inst, err in chain.opamp_errors:
+        if b == "summer" and inst == "Xop":
+            return err
+    return chain.summer.opamp.errors
+
+
+def _with_summer_vos(chain, vos: float):
+    err = dataclasses.replace(_summer_errors(chain), vos_v=vos)
+    rows = tuple(r for r in chain.opamp_errors if r[:2] != ("summer", "Xop")) + (("summer", "Xop", err),)
+    return dataclasses.replace(chain, opamp_errors=rows)
+
+
+def trim_chain(chain, steps=PROCEDURE, runner=None) -> TrimResult:
+    """Perform ``steps`` on ``chain`` (a :class:`circuits.chain.Chain` of datasheet op-amps).
+
+    The null step needs a datasheet op-amp in the summer (an offset-null pot acts on its Vos);
+    the preload step runs only when the chain uses its compensator.
+    """
+    from analysis.runner import default_runner
+    from circuits.opamps import DatasheetOpAmp
+
+    runner = runner or default_runner()
+    readings = []
+    for step in steps:
+        if step.needs_compensator and not chain.use_deadzone:
+            continue
+        if step.key == "bridge":
+            def f(w, c=chain):
+                return _read(dataclasses.replace(c, bridge=c.bridge.replace(R8_wiper=w)), "beta", runner)
+            w0 = chain.bridge.R8_wiper
+            w, after, before = _secant(f, w0, min(1.0, w0 + 0.01), step.tolerance_v, 0.0, 1.0)
+            chain = dataclasses.replace(chain, bridge=chain.bridge.replace(R8_wiper=w))
+            readings.append(TrimReading(step, before, after, w, "R8_wiper", abs(after) <= step.tolerance_v))
+        elif step.key == "null":
+            op = chain.summer.opamp
+            if not isinstance(op, DatasheetOpAmp) or op.vos_adjust_v <= 0:
+                raise ValueError(f"the null step needs a datasheet op-amp with an offset-null range in the "
+                                 f"summer, got {getattr(op, 'model', op)!r}")
+            base = _summer_errors(chain).vos_v
+            bypassed = dataclasses.replace(chain, use_deadzone=False)
+
+            def f(vos, c=bypassed):
+                return _read(_with_summer_vos(c, vos), "sumout", runner)
+            lo, hi = base - op.vos_adjust_v, base + op.vos_adjust_v
+            vos, after, before = _secant(f, base, base + 1e-3, step.tolerance_v, lo, hi)
+            chain = _with_summer_vos(chain, vos)
+            readings.append(TrimReading(step, before, after, vos - base, "null_pot_delta_vos_v",
+                                        abs(after) <= step.tolerance_v))
+        elif step.key == "preload":
+            readings.append(_trim_preload(chain, step, runner))
+            chain = readings[-1].setting_chain if hasattr(readings[-1], "setting_chain") else chain
+        else:
+            raise ValueError(f"unknown trim step {step.key!r}; known: bridge, null, preload")
+    return TrimResult(chain, tuple(readings))
+
+
+def _trim_preload(chain, step, runner) -> TrimReading:
+    """Measure the compensator's offsets against Appendix A.5's targets (no resizing here)."""
+    from analysis.characteristics import measure_deadzone
+    from circuits.deadzone import THESIS_OFFSET_POS_V
+
+    ch = measure_deadzone(chain.deadzone, runner)
+    err = ch.figures["offset_pos_v"] - THESIS_OFFSET_POS_V
+    return TrimReading(step, err, err, chain.deadzone.R3, "R3", abs(err) <= step.tolerance_v)
+
+
+def trimmed_config(config, runner=None):
+    """``config`` (a ``spice`` :class:`cosim.loop.LoopConfig`) with its chain trimmed: (config, TrimResult)."""
+    from .lockstep import spice_chain
+
+    result = trim_chain(spice_chain(config), runner=runner)
+    designs = dict(config.circuits or {})
+    designs["bridge"] = result.chain.bridge
+    return config.replace(circuits=designs, opamp_errors=result.chain.opamp_errors), result
+
+
+def handout(steps=PROCEDURE, rig: str = "the thesis's rig", part: str | None = None, result=None) -> str:
+    """The procedure as a bench handout (text); ``result``: a :class:`TrimResult` to print beside it."""
+    lines = [f"Trim procedure for {rig}" + (f" ({part} op-amps)" if part else ""),
+             "Perform in order; each step assumes the ones before it.", ""]
+    for i, s in enumerate(steps, 1):
+        lines += [s.line(i), ""]
+    if result is not None:
+        lines += ["Simulated on this rig's chain in ngspice (reading before -> after):", result.summary()]
+    return "\n".join(lines).rstrip() + "\n"
