@@ -62,8 +62,8 @@ PROCEDURE = (
     TrimStep(
         "preload", "Set the compensator's preload to the measured friction (Appendix A.5)",
         "compensator alone on its bench, input swept through 0 V",
-        "compensator output, node `dzout`, just either side of its switching point",
-        "R3 (50 k pot) and R4 + R5 (10 k pot), for the measured dead zone", 0.0, 2e-3,
+        "compensator output, node `dzout`, either side of its switching point (the offsets)",
+        "R3 (the thesis: a 50 k pot) and the R4/R5 split (a 10 k pot), for the measured dead zone", 0.0, 1e-3,
         "the comparator's own offset (its Vos + Ib Rc moves the switching point, about 1.7 mV with "
         "a 741), a friction that differs from the one measured or changes with the motor's "
         "position and temperature", needs_compensator=True),
@@ -168,12 +168,17 @@ def _with_summer_vos(chain, vos: float):
     return dataclasses.replace(chain, opamp_errors=rows)
 
 
-def trim_chain(chain, steps=PROCEDURE, runner=None) -> TrimResult:
+def trim_chain(chain, steps=PROCEDURE, runner=None, preload_v=None) -> TrimResult:
     """Perform ``steps`` on ``chain`` (a :class:`circuits.chain.Chain` of datasheet op-amps).
 
     The null step needs a datasheet op-amp in the summer (an offset-null pot acts on its Vos);
-    the preload step runs only when the chain uses its compensator.
+    the preload step runs only when the chain uses its compensator, for ``preload_v`` =
+    (positive, negative) offsets [V] (default Appendix A.5's +0.12 / -0.08 V, the friction the
+    thesis measured).
     """
+    from circuits.deadzone import THESIS_OFFSET_NEG_V, THESIS_OFFSET_POS_V
+
+    preload_v = (THESIS_OFFSET_POS_V, THESIS_OFFSET_NEG_V) if preload_v is None else tuple(preload_v)
     from analysis.runner import default_runner
     from circuits.opamps import DatasheetOpAmp
 
@@ -205,21 +210,65 @@ def trim_chain(chain, steps=PROCEDURE, runner=None) -> TrimResult:
             readings.append(TrimReading(step, before, after, vos - base, "null_pot_delta_vos_v",
                                         abs(after) <= step.tolerance_v))
         elif step.key == "preload":
-            readings.append(_trim_preload(chain, step, runner))
-            chain = readings[-1].setting_chain if hasattr(readings[-1], "setting_chain") else chain
+            chain, reading = _trim_preload(chain, step, runner, preload_v)
+            readings.append(reading)
         else:
             raise ValueError(f"unknown trim step {step.key!r}; known: bridge, null, preload")
     return TrimResult(chain, tuple(readings))
 
 
-def _trim_preload(chain, step, runner) -> TrimReading:
-    """Measure the compensator's offsets against Appendix A.5's targets (no resizing here)."""
+def _dz_offsets(dz, runner):
     from analysis.characteristics import measure_deadzone
-    from circuits.deadzone import THESIS_OFFSET_POS_V
 
-    ch = measure_deadzone(chain.deadzone, runner)
-    err = ch.figures["offset_pos_v"] - THESIS_OFFSET_POS_V
-    return TrimReading(step, err, err, chain.deadzone.R3, "R3", abs(err) <= step.tolerance_v)
+    f = measure_deadzone(dz, runner).figures
+    return f["offset_pos_v"], f["offset_neg_v"]
+
+
+def _trim_preload(chain, step, runner, targets):
+    """Set R3 and the R4/R5 split (the thesis's pots) for the target offsets.
+
+    The pots' total (R4 + R5) stays; R3 moves within a 50 kΩ pot (or one of twice the designed R3). Read on the compensator's
+    bench in ngspice: its comparator's real swing V_s (high and low) and the offsets it gives.
+    The divider is solved for V_s (``DeadZone.v_off``), then re-solved for the targets less
+    the offsets' remaining error (the other stages' own offsets), until within tolerance.
+    """
+    import numpy as np
+    from scipy.optimize import least_squares
+
+    dz = chain.deadzone
+    total = dz.R4 + dz.R5
+    tp, tn = targets
+    gain = dz.Rf3 / dz.R_in
+    r3_max = max(50e3, 2 * dz.R3) / 1e3   # the thesis's 50 k pot, or twice this design's R3 [kOhm]
+
+    def make(r3, w):
+        return dz.replace(R3=float(r3), R4=float(w * total), R5=float((1 - w) * total))
+
+    def read(d):
+        data = runner.simulate(d).dc
+        vs = data["xdeadzone.vs"].real
+        op, on = _dz_offsets(d, runner)
+        return float(vs.max()), float(vs.min()), np.array([op - tp, on - tn])
+
+    vs_hi, vs_lo, e = read(dz)
+    before = float(np.max(np.abs(e)))
+    aim = np.array([tp, tn], float)
+    x = np.array([dz.R3, dz.R4 / total])
+    for _ in range(4):
+        if np.max(np.abs(e)) <= step.tolerance_v:
+            break
+        aim = aim - e
+
+        def resid(p, aim=aim):
+            d = make(p[0] * 1e3, p[1])
+            return [d.v_off(vs_hi) - gain * aim[0], d.v_off(vs_lo) - gain * aim[1]]
+        x0 = [min(0.999 * r3_max, max(1.01, x[0] / 1e3)), min(0.989, max(0.011, x[1]))]
+        sol = least_squares(resid, x0, bounds=([1.0, 0.01], [r3_max, 0.99]))
+        x = np.array([sol.x[0] * 1e3, sol.x[1]])
+        vs_hi, vs_lo, e = read(make(*x))
+    after = float(np.max(np.abs(e)))
+    trimmed = dataclasses.replace(chain, deadzone=make(*x))
+    return trimmed, TrimReading(step, before, after, float(x[0]), "R3_ohm", after <= step.tolerance_v)
 
 
 def trimmed_config(config, runner=None):
@@ -229,6 +278,7 @@ def trimmed_config(config, runner=None):
     result = trim_chain(spice_chain(config), runner=runner)
     designs = dict(config.circuits or {})
     designs["bridge"] = result.chain.bridge
+    designs["deadzone"] = result.chain.deadzone
     return config.replace(circuits=designs, opamp_errors=result.chain.opamp_errors), result
 
 

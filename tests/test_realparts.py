@@ -1,0 +1,78 @@
+"""DC errors in every fidelity, and the bench's trim procedure, on the 741 datasheet model."""
+import math
+
+import numpy as np
+import pytest
+
+from cosim.loop import simulate
+from cosim.measured import MeasuredChain
+from cosim.realparts import cached_real_parts, rest_alpha_deg, rest_point
+from cosim.trim import PROCEDURE, handout, trimmed_config
+
+T_END = 8.0
+
+
+@pytest.fixture(scope="module")
+def rp():
+    return cached_real_parts("ua741")
+
+
+def test_the_blocks_offsets_are_measured(rp):
+    o = rp.offsets()
+    # summer: Ib * Rf (8 mV) plus Vos times its noise gain; differentiator Vos + Ib R2 (1.84 mV)
+    assert 5e-3 < o["summer_v"] < 30e-3
+    assert o["differentiator_v"] == pytest.approx(1e-3 + 70e-9 * 10.5e3, rel=0.05)
+    # the compensator's comparator switches at its Vos + Ib Rc, not at 0 V
+    assert o["deadzone_switch_v"] == pytest.approx(1e-3 + 70e-9 * 10e3, abs=0.1e-3)
+    ch = MeasuredChain.from_analysis(rp.characteristics)
+    assert ch.summer_offset_v == o["summer_v"] and ch.diff_offset_v == o["differentiator_v"]
+
+
+def test_measured_agrees_with_spice_on_the_untrimmed_rest_point(rp):
+    kw = dict(friction="none", t_end_s=T_END)
+    rm = simulate(rp.config("measured", **kw))
+    rs = simulate(rp.config("spice", **kw))
+    am, as_ = rest_alpha_deg(rm), rest_alpha_deg(rs)
+    assert not rm.fell and not rs.fell
+    assert abs(as_) > 10.0                     # the offsets move the balance point a long way
+    assert am == pytest.approx(as_, rel=0.10)  # done-when: within 10 %
+    # the pendulum itself stays upright: the base is off-centre (theta = alpha + beta = 0)
+    x = rest_point(rs)
+    assert abs(math.degrees(x[0] + x[2])) < 0.1
+
+
+def test_the_trim_procedure_brings_the_spice_loop_to_the_origin(rp):
+    cfg, result = trimmed_config(rp.config("spice", friction="none", t_end_s=T_END))
+    assert result.ok and [r.step.key for r in result.readings] == ["bridge", "null"]
+    assert abs(result.readings[1].before_v) > 5e-3 and abs(result.readings[1].after_v) <= 0.1e-3
+    r = simulate(cfg)
+    assert not r.fell
+    assert abs(rest_alpha_deg(r)) < 1.0        # done-when: within 1 deg of the origin
+
+
+def test_the_preload_step_meets_appendix_a5_on_a_typical_741(rp):
+    from analysis.characteristics import measure_deadzone
+
+    cfg, result = trimmed_config(rp.config("spice", friction="none", compensator=True, t_end_s=T_END))
+    pre = [r for r in result.readings if r.step.key == "preload"][0]
+    assert pre.within
+    f = measure_deadzone(result.chain.deadzone).figures
+    assert f["offset_pos_v"] == pytest.approx(0.12, abs=1e-3)
+    assert f["offset_neg_v"] == pytest.approx(-0.08, abs=1e-3)
+
+
+def test_measured_compensator_keeps_its_step(rp):
+    ch = MeasuredChain.from_analysis(rp.characteristics)
+    xs, (lx, ly), (rx, ry) = ch.deadzone_branches()
+    assert xs == ch.deadzone_switch_v
+    assert lx[-1] == rx[0] == xs
+    # just either side of the switching point the map differs by the preload's full jump
+    assert ry[0] - ly[-1] == pytest.approx(0.2, abs=0.02)
+
+
+def test_handout_lists_each_step_with_target_tolerance_and_limits():
+    text = handout(part="ua741")
+    for i, s in enumerate(PROCEDURE, 1):
+        assert f"{i}. {s.title}" in text
+        assert s.cannot_fix in text
+    assert "+0.0 mV +/- 0.1 mV" in text
