@@ -9,10 +9,10 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import field
 
-from .models import OpAmp, SUPPLY_V
-from .opamps import DatasheetOpAmp
-from .spice import Deck, fmt
-from .validation import check_fraction, check_name, check_positive
+from pendulab.circuits.models import OpAmp, SUPPLY_V
+from pendulab.circuits.opamps import DatasheetOpAmp
+from pendulab.circuits.spice import Deck, fmt
+from pendulab.circuits.validation import check_fraction, check_name, check_positive
 
 __all__ = ["part", "wiper", "CircuitBase", "supplies"]
 

@@ -41,8 +41,8 @@ import math
 import re
 from dataclasses import dataclass
 
-from .spice import fmt
-from .validation import check_choice, check_finite, check_name, check_positive
+from pendulab.circuits.spice import fmt
+from pendulab.circuits.validation import check_choice, check_finite, check_name, check_positive
 
 __all__ = ["DatasheetOpAmp", "OpAmpErrors", "PARTS", "DEFAULT_PART", "datasheet_part",
            "with_instance_errors", "opamp_instances", "opamp_names", "opamp_from_name"]
@@ -396,14 +396,14 @@ def with_instance_errors(subckt_text: str, errors) -> str:
 #: every op-amp name a design or a configuration may ask for: the teaching models of
 #: :mod:`circuits.models` and ``ds_<part>`` for each datasheet part
 def opamp_names() -> tuple[str, ...]:
-    from .models import OPAMP_MODELS
+    from pendulab.circuits.models import OPAMP_MODELS
 
     return tuple(OPAMP_MODELS) + tuple(f"ds_{p}" for p in PARTS)
 
 
 def opamp_from_name(name: str):
     """The op-amp model called ``name``: ``ideal``, ``ua741`` (circuits.models) or ``ds_<part>``."""
-    from .models import OpAmp
+    from pendulab.circuits.models import OpAmp
 
     check_choice("opamp", name, opamp_names())
     return PARTS[name[3:]] if name.startswith("ds_") else OpAmp(name)

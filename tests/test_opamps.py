@@ -4,9 +4,9 @@ import math
 import numpy as np
 import pytest
 
-from analysis.runner import simulate
-from circuits import Differentiator
-from circuits.opamps import (DEFAULT_PART, PARTS, DatasheetOpAmp, OpAmpErrors, datasheet_part,
+from pendulab.analysis.runner import simulate
+from pendulab.circuits import Differentiator
+from pendulab.circuits.opamps import (DEFAULT_PART, PARTS, DatasheetOpAmp, OpAmpErrors, datasheet_part,
                              opamp_instances, with_instance_errors)
 
 IDS = list(PARTS)

@@ -4,10 +4,10 @@ import math
 import numpy as np
 import pytest
 
-from cosim.loop import simulate
-from cosim.measured import MeasuredChain
-from cosim.realparts import cached_real_parts, rest_alpha_deg, rest_point
-from cosim.trim import PROCEDURE, handout, trimmed_config
+from pendulab.cosim.loop import simulate
+from pendulab.cosim.loop.measured import MeasuredChain
+from pendulab.cosim.studies.realparts import cached_real_parts, rest_alpha_deg, rest_point
+from pendulab.cosim.studies.trim import PROCEDURE, handout, trimmed_config
 
 T_END = 8.0
 
@@ -51,7 +51,7 @@ def test_the_trim_procedure_brings_the_spice_loop_to_the_origin(rp):
 
 
 def test_the_preload_step_meets_appendix_a5_on_a_typical_741(rp):
-    from analysis.characteristics import measure_deadzone
+    from pendulab.analysis.characteristics import measure_deadzone
 
     cfg, result = trimmed_config(rp.config("spice", friction="none", compensator=True, t_end_s=T_END))
     pre = [r for r in result.readings if r.step.key == "preload"][0]
