@@ -76,3 +76,14 @@ def test_handout_lists_each_step_with_target_tolerance_and_limits():
         assert f"{i}. {s.title}" in text
         assert s.cannot_fix in text
     assert "+0.0 mV +/- 0.1 mV" in text
+
+
+def test_trim_command_prints_the_handout_and_rejects_an_unknown_part(capsys):
+    from pendulab.cli.main import main
+
+    assert main(["trim"]) == 0
+    out = capsys.readouterr().out
+    assert "1. Zero the bridge" in out and "cannot fix:" in out
+    with pytest.raises(SystemExit) as exc:
+        main(["trim", "--part", "lm358"])
+    assert exc.value.code == 2

@@ -124,11 +124,8 @@ def real_parts(part: str = "ua741", params: RigParams = THESIS_RIG, model: str =
     rig = calibrated_params(params, ch) if calibrate else params
     kw = {} if poles is None else {"poles": tuple(poles)}
     design = make_design(LoopConfig(model=model, params=rig, **kw))
-    given = (designs or {}).get("summer")
-    summer = Chain.default(gains=tuple(-design.kz_sys), designs={**blocks, **({"summer": given} if given else {})}
-                           ).summer
-    if given is None:
-        summer = summer.replace(opamp=blocks["bridge"].opamp)
+    # the summer: sized for this design's K_sys, its op-amps the part too
+    summer = Chain.default(gains=tuple(-design.kz_sys), designs=blocks).summer.replace(opamp=blocks["bridge"].opamp)
     blocks["summer"] = summer
     ch.update(_measure(["summer"], {"summer": summer}, runner))
     ch.pop("schema_version", None)
