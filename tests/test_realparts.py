@@ -87,3 +87,20 @@ def test_trim_command_prints_the_handout_and_rejects_an_unknown_part(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["trim", "--part", "lm358"])
     assert exc.value.code == 2
+
+
+def test_dc_sensitivity_predicts_the_loops_response_to_a_millivolt(rp):
+    import copy
+
+    from pendulab.cosim.studies.sensitivity import dc_sensitivity
+
+    s = dc_sensitivity(rp.config("measured", friction="none"))
+    assert -12.0 < s.deg_per_mnm < -8.0           # the estimate: about 10.7 deg per mN m
+    ch0 = copy.deepcopy(rp.characteristics)
+    ch0["summer"]["offset_v"] = 0.0
+    ch1 = copy.deepcopy(ch0)
+    ch1["summer"]["offset_v"] = 1e-3
+    a = [rest_alpha_deg(simulate(rp.config("measured", friction="none", t_end_s=T_END, characteristics=c)))
+         for c in (ch0, ch1)]
+    # the linearisation uses the bridge's fitted slope; the loop its table: 10 % apart here
+    assert a[1] - a[0] == pytest.approx(s.deg_per_mv["summer"], rel=0.15)

@@ -66,8 +66,8 @@ class RealParts:
         from pendulab.cosim.loop import LoopConfig
 
         kw.setdefault("model", self.model)
-        return LoopConfig(fidelity=fidelity, params=self.params, characteristics=self.characteristics,
-                          circuits=self.designs, **kw)
+        kw.setdefault("characteristics", self.characteristics)
+        return LoopConfig(fidelity=fidelity, params=self.params, circuits=self.designs, **kw)
 
     def offsets(self) -> dict:
         """Each block's measured output offset [V] (inputs at zero)."""
