@@ -127,5 +127,26 @@ class Chain:
             prints=("v(out)", "v(beta)", "v(betadot)"),
         )
 
+    def op_deck(self, alpha_v: float = 0.0, tach_v: float = 0.0, beta_deg: float = 0.0) -> Deck:
+        """The chain's operating point with the sensors held at DC values [V, V, deg] (the bench's
+        trim steps and the DC rest point read it)."""
+        import dataclasses
+
+        from pendulab.circuits.spice import OP
+        from pendulab.circuits.validation import check_finite
+
+        held = {"VALPHA": ("valpha", check_finite("alpha_v", alpha_v, "volts")),
+                "VTACH": ("vtach", check_finite("tach_v", tach_v, "volts")),
+                "VBETA": ("vbeta", check_finite("beta_deg", beta_deg, "degrees"))}
+        deck = self.deck(external=False)
+        body = []
+        for line in deck.body:
+            head = line.split(" ", 1)[0]
+            if head in held:
+                node, v = held[head]
+                line = f"{head} {node} 0 DC {fmt(v)}"
+            body.append(line)
+        return dataclasses.replace(deck, body=tuple(body), analyses=(OP(),), prints=("v(out)",))
+
     def netlist(self, external: bool = False) -> str:
         return self.deck(external).text()

@@ -117,25 +117,8 @@ class TrimResult:
                 "opamp_errors": [[b, i, e.to_dict()] for b, i, e in self.chain.opamp_errors]}
 
 
-def _op_deck(chain, alpha_v=0.0, tach_v=0.0, beta_deg=0.0) -> str:
-    from pendulab.circuits.spice import OP
-
-    deck = chain.deck(external=False)
-    body = []
-    for line in deck.body:
-        head = line.split(" ", 1)[0]
-        if head == "VALPHA":
-            line = f"VALPHA valpha 0 DC {alpha_v!r}"
-        elif head == "VTACH":
-            line = f"VTACH vtach 0 DC {tach_v!r}"
-        elif head == "VBETA":
-            line = f"VBETA vbeta 0 DC {beta_deg!r}"
-        body.append(line)
-    return dataclasses.replace(deck, body=tuple(body), analyses=(OP(),), prints=("v(out)",)).text()
-
-
 def _read(chain, node: str, runner) -> float:
-    return runner.simulate(_op_deck(chain)).op.value(node)
+    return runner.simulate(chain.op_deck().text()).op.value(node)
 
 
 def _secant(f, x0: float, x1: float, tol: float, lo: float, hi: float, iters: int = 8):

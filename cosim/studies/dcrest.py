@@ -1,0 +1,253 @@
+"""Where the friction-free loop comes to rest, from the chain's DC operating points in ngspice,
+and its spread over the op-amps' datasheet errors (a Monte Carlo), with and without the trim.
+
+At rest the plant's velocities vanish, and its two accelerations with them::
+
+    A[1,0] alpha + A[1,2] beta + B[1] T = 0,   A[3,0] alpha + A[3,2] beta + B[3] T = 0,
+    T = K_a K_m V_out(alpha, beta)
+
+with V_out the chain's servo-input voltage at its operating point for the sensors held there
+(:meth:`circuits.chain.Chain.op_deck`). :func:`spice_rest_point` solves the two by Newton's
+method, each residual an ngspice operating point (a few ms), so a sample costs tens of
+milliseconds against seconds for a lock-step run; ``tests/test_dcrest.py`` checks it against a
+lock-step run's rest point. It is the equilibrium: a loop the parts made unstable has one too
+(the tolerance Monte Carlo, :mod:`pendulab.cosim.studies.montecarlo`, judges stability); an
+equilibrium past the range limit's trip angle is reported as ``range_limit``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: largest Newton step [rad]
+MAX_STEP_RAD = 0.1
+#: tight operating-point tolerances for the rest point's residuals
+TIGHT = ".options reltol=1e-7 abstol=1e-15 vntol=1e-10"
+
+__all__ = ["RestPoint", "spice_rest_point", "DCMonteCarloResult", "run_dc_montecarlo", "sample_opamp_errors"]
+
+
+@dataclass(frozen=True)
+class RestPoint:
+    """The equilibrium [rad], the servo voltage there [V], and whether it lies past the trip."""
+
+    alpha_rad: float
+    beta_rad: float
+    servo_v: float
+    range_limit: bool
+    iterations: int
+
+    @property
+    def alpha_deg(self) -> float:
+        return math.degrees(self.alpha_rad)
+
+    def to_dict(self) -> dict:
+        return {"alpha_deg": self.alpha_deg, "beta_deg": math.degrees(self.beta_rad), "servo_v": self.servo_v,
+                "range_limit": self.range_limit, "iterations": self.iterations}
+
+
+def _trip_deg(chain, params) -> float:
+    """The range limit's trip angle [deg of the rig's alpha]: its design angle, for its own pot
+    gain (Appendix A.1: 0.2584 V/rad), seen through the rig's alpha pot (Table 4.1: K_p)."""
+    rl = chain.range_limit
+    return rl.design_limit_deg * rl.pot_gain_v_per_rad / params.Kp
+
+
+def spice_rest_point(chain, params, model: str = "thesis", runner=None, tol_rad: float = 1e-7,
+                     max_iter: int = 40) -> RestPoint:
+    """The friction-free loop's equilibrium with ``chain`` (see the module docstring).
+
+    Parameters
+    ----------
+    chain : circuits.chain.Chain
+        The analog chain (its compensator should be off: a friction-free loop has no use for it).
+    params : RigParams
+        The rig: sensor gains K_p (alpha pot) and K_a K_m (servo), and the plant.
+    model : {"thesis", "derived"}
+        The plant's linear model (the derived one linearised upright).
+    """
+    from pendulab.analysis.runner import default_runner
+    from pendulab.cosim.controller.design import linear_model
+
+    runner = runner or default_runner()
+    lin = linear_model(model, params)
+    A, B = np.asarray(lin.A, float), np.asarray(lin.B, float).reshape(4)
+    kakm = params.Ka * params.Km
+
+    def vout(a, b):
+        deck = chain.op_deck(alpha_v=params.Kp * a, tach_v=0.0, beta_deg=math.degrees(b))
+        # ngspice's default reltol (1e-3) leaves ~10 uV on the output: the loop's DC stiffness is so
+        # small that the two residuals nearly cancel, so the operating point is solved tightly
+        deck = dataclasses.replace(deck, options=tuple(deck.options) + (TIGHT,))
+        return runner.simulate(deck.text()).op.value("out")
+
+    def resid(x):
+        a, b = x
+        T = kakm * vout(a, b)
+        return np.array([A[1, 0] * a + A[1, 2] * b + B[1] * T, A[3, 0] * a + A[3, 2] * b + B[3] * T]), T / kakm
+
+    x = np.zeros(2)
+    r, v = resid(x)
+    # iterates stay inside the trip angle, where the chain is linear and its relay released; an
+    # equilibrium the Newton step keeps placing past it is one the loop cannot reach (it trips)
+    inside = math.radians(_trip_deg(chain, params) - 0.5)
+    it = 0
+    for it in range(1, max_iter + 1):
+        h = 1e-3  # rad: the chain is linear over far more than this
+        J = np.column_stack([(resid(x + h * e)[0] - r) / h for e in np.eye(2)])
+        step = np.linalg.solve(J, -r)
+        target = x + step
+        if abs(target[0]) > inside:
+            if abs(abs(x[0]) - inside) < 1e-9:  # at the edge already, and still pointed past it
+                return RestPoint(float(target[0]), float(target[1]), float(v), True, it)
+            step = step * ((math.copysign(inside, target[0]) - x[0]) / step[0])
+        big = np.max(np.abs(step))
+        if big > MAX_STEP_RAD:  # damped: far steps leave the region the Jacobian describes
+            step = step * (MAX_STEP_RAD / big)
+        x = x + step
+        if abs(x[0]) > inside - 1e-9 and abs(target[0]) > inside:
+            x[0] = math.copysign(inside, x[0])
+        r, v = resid(x)
+        if np.max(np.abs(step)) < tol_rad:
+            break
+    else:
+        raise RuntimeError(f"rest point: Newton's method did not converge in {max_iter} steps "
+                           f"(alpha {math.degrees(x[0]):+.2f} deg, residual {np.max(np.abs(r)):.3g})")
+    past = abs(math.degrees(x[0])) > _trip_deg(chain, params)
+    return RestPoint(float(x[0]), float(x[1]), float(v), bool(past), it)
+
+
+def sample_opamp_errors(chain, rng) -> tuple:
+    """Each op-amp of ``chain`` its own errors from its part's datasheet spread: ``opamp_errors`` rows."""
+    from pendulab.circuits.opamps import DatasheetOpAmp, opamp_instances
+
+    rows = []
+    for blk in (chain.bridge, chain.differentiator, chain.summer, chain.deadzone, chain.range_limit):
+        if not isinstance(blk.opamp, DatasheetOpAmp):
+            continue
+        for inst in opamp_instances(blk.subckt()):
+            rows.append((blk.name, inst, blk.opamp.sample_errors(rng)))
+    return tuple(rows)
+
+
+@dataclass(frozen=True, eq=False)
+class DCMonteCarloResult:
+    """Rest points [deg of alpha] of the friction-free loop per sample, untrimmed and trimmed."""
+
+    part: str
+    seed: int
+    untrimmed_deg: np.ndarray
+    trimmed_deg: np.ndarray
+    untrimmed_range_limit: np.ndarray
+    trimmed_range_limit: np.ndarray
+    trim_ok: np.ndarray
+    nominal_deg: float
+    tolerances: object = None
+
+    @staticmethod
+    def _stats(a: np.ndarray, past: np.ndarray) -> dict:
+        """Spread over the samples that rest (an equilibrium past the trip angle is not a rest)."""
+        a, past = np.asarray(a, float), np.asarray(past, bool)
+        rest = a[~past]
+        nan = float("nan")
+        return {"mean_deg": float(rest.mean()) if rest.size else nan,
+                "std_deg": float(rest.std(ddof=1)) if rest.size > 1 else 0.0,
+                "min_deg": float(rest.min()) if rest.size else nan, "max_deg": float(rest.max()) if rest.size else nan,
+                "within_1deg": float(np.mean(~past & (np.abs(a) < 1.0))), "past_range_limit": float(np.mean(past))}
+
+    def statistics(self) -> dict:
+        return {"untrimmed": self._stats(self.untrimmed_deg, self.untrimmed_range_limit),
+                "trimmed": self._stats(self.trimmed_deg, self.trimmed_range_limit),
+                "trim_within_tolerance": float(np.mean(self.trim_ok))}
+
+    def summary(self) -> str:
+        st = self.statistics()
+        n = len(self.untrimmed_deg)
+        parts = "parts at nominal" if self.tolerances is None else "with part tolerances"
+        lines = [f"rest point of the calibrated friction-free loop, {n} samples of {self.part} errors "
+                 f"({parts}, seed {self.seed}); nominal part: {self.nominal_deg:+.2f} deg"]
+        for k in ("untrimmed", "trimmed"):
+            s = st[k]
+            lines.append(f"  {k:<9} rests at alpha {s['mean_deg']:+7.2f} +/- {s['std_deg']:5.2f} deg (range "
+                         f"{s['min_deg']:+.2f} .. {s['max_deg']:+.2f}); within 1 deg: {100 * s['within_1deg']:.0f} %; "
+                         f"past the range limit: {100 * s['past_range_limit']:.0f} %")
+        lines.append(f"  trim steps within tolerance: {100 * st['trim_within_tolerance']:.0f} %")
+        return "\n".join(lines)
+
+    __repr__ = summary
+
+    def to_dict(self) -> dict:
+        return {"part": self.part, "seed": self.seed, "nominal_deg": self.nominal_deg,
+                "untrimmed_deg": self.untrimmed_deg.tolist(), "trimmed_deg": self.trimmed_deg.tolist(),
+                "untrimmed_range_limit": self.untrimmed_range_limit.tolist(),
+                "trimmed_range_limit": self.trimmed_range_limit.tolist(), "trim_ok": self.trim_ok.tolist(),
+                "statistics": self.statistics(),
+                "tolerances": None if self.tolerances is None else self.tolerances.to_dict()}
+
+
+def run_dc_montecarlo(real, samples: int = 20, seed: int = 0, tolerances=None, runner=None,
+                      progress=None) -> DCMonteCarloResult:
+    """The rest point's spread over the op-amps' DC errors, with and without the trim procedure.
+
+    Parameters
+    ----------
+    real : RealParts
+        The measured, calibrated chain (:func:`pendulab.cosim.studies.realparts.real_parts`).
+    samples : int
+        Number of samples (>= 1). Sample i draws every op-amp's Vos, Ib and Ios from
+        ``SeedSequence(seed, spawn_key=(i,))``: the same seed gives the same numbers.
+    tolerances : Tolerances, optional
+        Also vary the resistors, capacitors and pots (the tolerance Monte Carlo's draws,
+        :func:`pendulab.cosim.studies.montecarlo.sampling.sample_specs`); None: parts at nominal.
+        Trimmed samples then also have their summer gain pots reset (the existing ``--trim``).
+    """
+    from pendulab.analysis.runner import default_runner
+    from pendulab.circuits.chain import Chain
+
+    from .trim import trim_chain
+
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
+        raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    runner = runner or default_runner()
+    nominal = dict(real.designs)
+    designs = [nominal] * samples
+    if tolerances is not None:
+        from .montecarlo.sampling import sample_specs, trim_designs
+
+        specs = sample_specs(nominal, tolerances, int(samples), int(seed))
+        designs = [s.designs if s.designs is not None else nominal for s in specs]
+    else:
+        trim_designs = None
+
+    def chain_of(d):
+        return Chain(bridge=d["bridge"], differentiator=d["differentiator"], summer=d["summer"],
+                     deadzone=d["deadzone"], range_limit=d["range_limit"], use_deadzone=False)
+
+    nominal_rest = spice_rest_point(chain_of(nominal), real.params, real.model, runner).alpha_deg
+    un, tr, un_rl, tr_rl, ok = [], [], [], [], []
+    for i in range(samples):
+        rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(i,)))
+        d = designs[i]
+        chain = dataclasses.replace(chain_of(d), opamp_errors=())
+        chain = dataclasses.replace(chain, opamp_errors=sample_opamp_errors(chain, rng))
+        r0 = spice_rest_point(chain, real.params, real.model, runner)
+        if trim_designs is not None:
+            d2 = trim_designs(d, nominal)
+            chain = dataclasses.replace(chain, summer=d2["summer"], bridge=d2["bridge"])
+        t = trim_chain(chain, runner=runner)
+        r1 = spice_rest_point(t.chain, real.params, real.model, runner)
+        un.append(r0.alpha_deg)
+        tr.append(r1.alpha_deg)
+        un_rl.append(r0.range_limit)
+        tr_rl.append(r1.range_limit)
+        ok.append(t.ok)
+        if progress is not None:
+            progress(i + 1, samples)
+    arr = np.asarray
+    return DCMonteCarloResult(real.part, int(seed), arr(un), arr(tr), arr(un_rl, bool), arr(tr_rl, bool),
+                              arr(ok, bool), float(nominal_rest), tolerances)

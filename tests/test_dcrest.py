@@ -1,0 +1,49 @@
+"""The DC rest point from the chain's operating points, and its Monte Carlo over op-amp errors."""
+import numpy as np
+import pytest
+
+from pendulab.circuits.chain import Chain
+from pendulab.cosim.loop import simulate
+from pendulab.cosim.studies.dcrest import run_dc_montecarlo, sample_opamp_errors, spice_rest_point
+from pendulab.cosim.studies.realparts import cached_real_parts, rest_alpha_deg
+
+
+@pytest.fixture(scope="module")
+def rp():
+    return cached_real_parts("ua741")
+
+
+def _chain(d):
+    return Chain(bridge=d["bridge"], differentiator=d["differentiator"], summer=d["summer"],
+                 deadzone=d["deadzone"], range_limit=d["range_limit"], use_deadzone=False)
+
+
+def test_the_dc_rest_point_is_where_the_lockstep_loop_rests(rp):
+    r = spice_rest_point(_chain(rp.designs), rp.params, rp.model)
+    run = simulate(rp.config("spice", friction="none", t_end_s=8.0))
+    assert not r.range_limit
+    assert r.alpha_deg == pytest.approx(rest_alpha_deg(run), abs=0.05)
+    assert r.beta_rad == pytest.approx(-r.alpha_rad, abs=1e-6)   # the pendulum upright
+
+
+def test_each_opamp_gets_its_own_errors(rp):
+    rows = sample_opamp_errors(_chain(rp.designs), np.random.default_rng(3))
+    names = [(b, i) for b, i, _ in rows]
+    assert ("summer", "Xop") in names and ("summer", "Xinv4") in names and ("deadzone", "Xcmp") in names
+    assert len(set(e.vos_v for _, _, e in rows)) == len(rows)
+
+
+def test_dc_montecarlo_is_seeded_and_the_trim_brings_every_sample_home(rp):
+    a = run_dc_montecarlo(rp, samples=3, seed=5)
+    b = run_dc_montecarlo(rp, samples=3, seed=5)
+    c = run_dc_montecarlo(rp, samples=3, seed=6)
+    assert np.array_equal(a.untrimmed_deg, b.untrimmed_deg) and np.array_equal(a.trimmed_deg, b.trimmed_deg)
+    assert not np.array_equal(a.untrimmed_deg, c.untrimmed_deg)
+    assert np.ptp(a.untrimmed_deg) > 1.0                       # the parts' spread moves the balance point
+    assert np.all(np.abs(a.trimmed_deg) < 1.0) and a.trim_ok.all() and not a.trimmed_range_limit.any()
+    assert a.nominal_deg == pytest.approx(-43.5, abs=1.0)
+    st = a.statistics()
+    assert st["trimmed"]["within_1deg"] == 1.0
+    assert "untrimmed" in a.summary() and a.to_dict()["seed"] == 5
+    with pytest.raises(ValueError, match="samples must be an integer >= 1"):
+        run_dc_montecarlo(rp, samples=0)
