@@ -12,7 +12,8 @@ method, each residual an ngspice operating point (a few ms), so a sample costs t
 milliseconds against seconds for a lock-step run; ``tests/test_dcrest.py`` checks it against a
 lock-step run's rest point. It is the equilibrium: a loop the parts made unstable has one too
 (the tolerance Monte Carlo, :mod:`pendulab.cosim.studies.montecarlo`, judges stability); an
-equilibrium past the range limit's trip angle is reported as ``range_limit``.
+equilibrium past (or within ``TRIP_MARGIN_DEG`` of) the range limit's trip angle is reported
+as ``range_limit``.
 """
 from __future__ import annotations
 
@@ -22,6 +23,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: an equilibrium this close to the range limit's design trip angle [deg] counts as past it: the
+#: relay's comparators have offsets of their own (the trip moves by about a degree) and any motion
+#: about the rest point would reach it
+TRIP_MARGIN_DEG = 2.0
 #: largest Newton step [rad]
 MAX_STEP_RAD = 0.1
 #: tight operating-point tolerances for the rest point's residuals
@@ -93,7 +98,7 @@ def spice_rest_point(chain, params, model: str = "thesis", runner=None, tol_rad:
     r, v = resid(x)
     # iterates stay inside the trip angle, where the chain is linear and its relay released; an
     # equilibrium the Newton step keeps placing past it is one the loop cannot reach (it trips)
-    inside = math.radians(_trip_deg(chain, params) - 0.5)
+    inside = math.radians(_trip_deg(chain, params) - TRIP_MARGIN_DEG)
     it = 0
     for it in range(1, max_iter + 1):
         h = 1e-3  # rad: the chain is linear over far more than this

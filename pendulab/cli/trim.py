@@ -1,4 +1,5 @@
-"""``pendulab trim [--config FILE] [--part P] [--simulate]``: the bench's trim procedure as a handout."""
+"""``pendulab trim [--config FILE] [--part P] [--simulate] [--samples N]``: the bench's trim
+procedure as a handout, performed on the rig's chain, and the rest point's spread with and without it."""
 from __future__ import annotations
 
 __all__ = ["register"]
@@ -12,34 +13,66 @@ def register(sub):
                        description="The ordered trim steps, each a measurement at a named test point with a "
                                    "target and a tolerance, and what it cannot fix. --simulate performs them on "
                                    "the rig's chain with datasheet op-amps in ngspice and shows where the "
-                                   "calibrated friction-free loop rests before and after.")
+                                   "calibrated friction-free loop rests before and after, and the balance "
+                                   "point's DC sensitivity; --samples N adds the rest point's spread over N "
+                                   "samples of the op-amps' datasheet errors, trimmed and untrimmed.")
     add_config_argument(p)
     p.add_argument("--part", default=DEFAULT_PART, choices=sorted(PARTS),
                    help=f"datasheet op-amp in every block (default {DEFAULT_PART}, the thesis's 741)")
     p.add_argument("--simulate", action="store_true", help="perform the steps in ngspice and report the rest point")
     p.add_argument("--compensator", action="store_true", help="with the dead-zone compensator (adds its preload step)")
+    p.add_argument("--samples", type=int, default=0, metavar="N",
+                   help="also a Monte Carlo of N samples of the op-amps' Vos, Ib, Ios (implies --simulate)")
+    p.add_argument("--seed", type=int, default=0, help="Monte-Carlo seed (default 0)")
+    p.add_argument("--tolerances", action="store_true",
+                   help="the Monte Carlo also varies the resistors, capacitors and pots (the config's tolerances)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    import json
     import math
 
     from pendulab.cosim.config import load_config
     from pendulab.cosim.loop import simulate
+    from pendulab.cosim.studies.dcrest import run_dc_montecarlo
     from pendulab.cosim.studies.realparts import real_parts, rest_alpha_deg
-    from pendulab.cosim.studies.trim import handout, trimmed_config
+    from pendulab.cosim.studies.sensitivity import dc_sensitivity
+    from pendulab.cosim.studies.trim import PROCEDURE, handout, trimmed_config
 
+    if args.samples < 0 or args.seed < 0:
+        raise ValueError(f"--samples and --seed must be at least 0, got {args.samples} and {args.seed}")
     config = load_config(args)
     rig = "the thesis's rig" if config.source == "<thesis>" else config.source
-    if not args.simulate:
-        print(handout(rig=rig, part=args.part), end="")
+    if not (args.simulate or args.samples):
+        if args.json:
+            print(json.dumps({"part": args.part, "steps": [vars(s) for s in PROCEDURE]}, indent=2))
+        else:
+            print(handout(rig=rig, part=args.part), end="")
         return 0
     rp = real_parts(args.part, params=config.rig, designs=config.circuit_designs())
     loop = rp.config("spice", friction="none", compensator=args.compensator, t_end_s=8.0)
     trimmed, result = trimmed_config(loop)
-    print(handout(rig=rig, part=args.part, result=result), end="")
-    before, after = simulate(loop), simulate(trimmed)
-    for label, r in (("untrimmed", before), ("trimmed", after)):
-        state = f"fell ({r.fell_reason})" if r.fell else f"rests at alpha = {rest_alpha_deg(r):+.2f} deg"
-        print(f"calibrated friction-free spice loop, {label}: {state}")
+    sens = dc_sensitivity(rp.config("measured", friction="none"))
+    runs = {"untrimmed": simulate(loop), "trimmed": simulate(trimmed)}
+    mc = None
+    if args.samples:
+        mc = run_dc_montecarlo(rp, samples=args.samples, seed=args.seed,
+                               tolerances=config.tolerances if args.tolerances else None)
+    if args.json:
+        out = {"part": args.part, "real_parts": rp.to_dict(), "trim": result.to_dict(),
+               "sensitivity": sens.to_dict(),
+               "rest_alpha_deg": {k: (None if r.fell else rest_alpha_deg(r)) for k, r in runs.items()},
+               "montecarlo": None if mc is None else mc.to_dict()}
+        print(json.dumps(out, indent=2))
+    else:
+        print(handout(rig=rig, part=args.part, result=result), end="")
+        print(f"\n{rp.summary()}\n{sens.summary()}")
+        for label, r in runs.items():
+            state = f"fell ({r.fell_reason})" if r.fell else f"rests at alpha = {rest_alpha_deg(r):+.2f} deg"
+            print(f"calibrated friction-free spice loop, {label}: {state}")
+        if mc is not None:
+            print(mc.summary())
+    after = runs["trimmed"]
     return 0 if result.ok and not after.fell and math.isfinite(rest_alpha_deg(after)) else 1

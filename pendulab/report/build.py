@@ -221,6 +221,13 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
             "histograms": _save(mc.plot_histograms(), figs / f"montecarlo_{key}_histograms"),
             "characteristics": _save(mc.plot_characteristics(), figs / f"montecarlo_{key}_characteristics")}
 
+    # real parts: the datasheet 741's DC errors, the trim procedure, the rest point's spread
+    _say(progress, "      real parts: DC errors and the trim procedure (datasheet 741)")
+    from pendulab.report.dcerrors import dc_errors_section
+
+    data["dc_errors"] = dc_errors_section(config, samples=8 if quick else 20, seed=seed,
+                                          t_end_s=5.0 if quick else 8.0, progress=progress)
+
     # 7. conclusion and page ----------------------------------------------------------------------
     _say(progress, f"[7/{steps}] writing the report")
     data["conclusions"] = conclusions(data)
@@ -322,6 +329,10 @@ def conclusions(data: dict) -> list[str]:
                    f"samples give a stable loop on the thesis model ({100 * stable['fraction']:.0f} %)"
                    + ("; the nominal parts already fail, before any tolerance" if nominal is False else
                       "; the nominal parts are stable, so the spread of the parts decides") + ".")
+    if "dc_errors" in data:
+        from pendulab.report.dcerrors import dc_conclusions
+
+        out += dc_conclusions(data["dc_errors"])
     out.append("What it would take: remove the dead zone (a torque loop around the motor, Section 6.2) or "
                "compensate it to within the fraction above; calibrate K_sys to the sensor chain as built, or "
                "buffer the bridge; and place the poles on a model that includes the hinge reaction.")
@@ -422,6 +433,10 @@ def render_html(data: dict) -> str:
         parts.append(_img(mc["histograms"], f"Monte Carlo ({mc['label']}): realised gains, poles and alpha amplitude"))
         parts.append(_img(mc["characteristics"], f"Monte Carlo ({mc['label']}): measured characteristics"))
         links.append(f'<a href="{html.escape(mc["json"])}">{html.escape(mc["json"])}</a>')
+    if "dc_errors" in data:
+        from pendulab.report.dcerrors import render_dc_html
+
+        parts.append(render_dc_html(data["dc_errors"], _table, _f))
     parts.append('<p>Data: <a href="report.json">report.json</a>, <a href="analysis.json">analysis.json</a>, '
                  + ", ".join(links) + ".</p>")
     style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}"

@@ -1,0 +1,124 @@
+"""The report's section on real parts: DC errors, the DC sensitivity, the trim procedure, the spread.
+
+Runs the calibrated friction-free loop on datasheet op-amps (:mod:`pendulab.cosim.studies.realparts`)
+in the ``measured`` and ``spice`` fidelities, untrimmed and trimmed (:mod:`pendulab.cosim.studies.trim`),
+the balance point's DC sensitivity (:mod:`pendulab.cosim.studies.sensitivity`), the rest point's
+Monte Carlo over the op-amps' errors (:mod:`pendulab.cosim.studies.dcrest`), and Appendix A.5's
+compensator case with the 741's typical and worst-case figures.
+"""
+from __future__ import annotations
+
+import html
+
+import numpy as np
+
+__all__ = ["dc_errors_section", "dc_conclusions", "render_dc_html"]
+
+
+def _alpha_summary(r) -> dict:
+    from pendulab.cosim.studies.realparts import rest_alpha_deg
+
+    a = np.degrees(np.asarray(r.x)[:, 0])
+    half = a[len(a) // 2:]
+    return {"fell": bool(r.fell), "fell_reason": r.fell_reason,
+            "rest_alpha_deg": None if r.fell else rest_alpha_deg(r),
+            "alpha_min_deg": float(half.min()), "alpha_max_deg": float(half.max())}
+
+
+def dc_errors_section(config, part: str = "ua741", samples: int = 20, seed: int = 1, t_end_s: float = 8.0,
+                      progress=None) -> dict:
+    """The section's data (JSON-ready), for the rig of ``config`` (a RigConfig)."""
+    from pendulab.cosim.loop import simulate
+    from pendulab.cosim.studies.dcrest import run_dc_montecarlo
+    from pendulab.cosim.studies.realparts import real_parts
+    from pendulab.cosim.studies.sensitivity import dc_sensitivity
+    from pendulab.cosim.studies.trim import handout, trimmed_config
+
+    def say(msg):
+        if progress is not None:
+            progress(msg)
+
+    designs = config.circuit_designs()
+    rp = real_parts(part, params=config.rig, designs=designs)
+    say(f"      {rp.summary()}")
+    base = dict(friction="none", t_end_s=t_end_s)
+    spice = rp.config("spice", **base)
+    spice_trim, trim = trimmed_config(spice)
+    runs = {"measured": simulate(rp.config("measured", **base)), "spice": simulate(spice),
+            "spice_trimmed": simulate(spice_trim)}
+    sens = dc_sensitivity(rp.config("measured", friction="none"))
+    say(f"      {sens.summary()}")
+    mc = run_dc_montecarlo(rp, samples=samples, seed=seed)
+    say("      " + mc.summary().replace("\n", "\n      "))
+    # Appendix A.5's case (its dead zone and its compensator) on the 741 typical and worst case
+    a5 = {}
+    for p in ("ua741", "ua741_worst"):
+        rpp = rp if p == part else real_parts(p, params=config.rig, designs=designs)
+        cfg = rpp.config("spice", friction="deadzone", deadzone_fraction=1.0, asymmetric_deadzone=True,
+                         compensator=True, t_end_s=t_end_s)
+        cfg_t, tr = trimmed_config(cfg)
+        a5[p] = {"untrimmed": _alpha_summary(simulate(cfg)), "trimmed": _alpha_summary(simulate(cfg_t)),
+                 "trim": tr.to_dict()}
+    return {"part": part, "real_parts": rp.to_dict(), "sensitivity": sens.to_dict(),
+            "runs": {k: _alpha_summary(r) for k, r in runs.items()}, "trim": trim.to_dict(),
+            "handout": handout(rig="this rig", part=part, result=trim), "montecarlo": mc.to_dict(),
+            "a5_compensator": a5}
+
+
+def dc_conclusions(d: dict) -> list[str]:
+    """The section's findings, from its numbers."""
+    r, s, mc = d["runs"], d["sensitivity"], d["montecarlo"]["statistics"]
+    out = []
+    m, sp, st = r["measured"], r["spice"], r["spice_trimmed"]
+    if not (m["fell"] or sp["fell"]):
+        out.append(f"Real parts ({d['part']} datasheet model in every block): the calibrated friction-free loop "
+                   f"rests at alpha = {sp['rest_alpha_deg']:+.1f}° in ngspice and {m['rest_alpha_deg']:+.1f}° in "
+                   f"the measured fidelity, not at 0°: the op-amps' offsets and bias currents "
+                   f"(summer output {d['real_parts']['offsets']['summer_v'] * 1e3:+.1f} mV) against a balance "
+                   f"point that moves {s['deg_per_mnm']:+.3g}° per mN·m of torque bias, "
+                   f"{s['deg_per_mv']['servo_input']:+.3g}° per mV at the servo input.")
+    if not st["fell"]:
+        out.append(f"With the bench's trim procedure (R8, then the summer's offset-null pot) it rests at "
+                   f"{st['rest_alpha_deg']:+.2f}°.")
+    u, t = mc["untrimmed"], mc["trimmed"]
+    n = len(d["montecarlo"]["untrimmed_deg"])
+    out.append(f"Over {n} samples of the op-amps' datasheet spread: untrimmed, "
+               f"{100 * u['past_range_limit']:.0f} % would rest past the range limit and the others rest at "
+               f"{u['mean_deg']:+.1f} ± {u['std_deg']:.1f}°; trimmed, {100 * t['within_1deg']:.0f} % rest within 1°.")
+    for p, a in d["a5_compensator"].items():
+        un, tr = a["untrimmed"], a["trimmed"]
+
+        def say(x):
+            return (f"falls ({x['fell_reason']})" if x["fell"] else
+                    f"stays up, alpha {x['alpha_min_deg']:+.1f}° .. {x['alpha_max_deg']:+.1f}°")
+        out.append(f"Appendix A.5's dead zone and compensator on the {p} model: untrimmed it {say(un)}; "
+                   f"trimmed (R8, null, the preload pots) it {say(tr)}.")
+    return out
+
+
+def render_dc_html(d: dict, table, fmt) -> str:
+    """The section's HTML (``table`` and ``fmt``: the report's own helpers)."""
+    parts = ["<h2>Real parts: DC errors and the trim procedure</h2>"]
+    o = d["real_parts"]["offsets"]
+    parts.append(table("dc-offsets", ["block", "output offset (mV)"],
+                       [[html.escape(k), fmt(v * 1e3, "+.3f")] for k, v in o.items()]))
+    s = d["sensitivity"]
+    parts.append(f"<p>Balance point: {fmt(s['deg_per_mnm'], '+.3g')}° per mN·m of torque bias; per mV of offset: "
+                 + html.escape(", ".join(f"{k} {v:+.3g}°" for k, v in s["deg_per_mv"].items())) + ".</p>")
+    rows = [[html.escape(k), fmt(r["rest_alpha_deg"], "+.3f"), fmt(r["fell"])] for k, r in d["runs"].items()]
+    parts.append(table("dc-rest", ["calibrated friction-free loop", "rest alpha (deg)", "fell"], rows))
+    parts.append(f"<pre id=\"trim-handout\">{html.escape(d['handout'])}</pre>")
+    st = d["montecarlo"]["statistics"]
+    mrows = [[k, fmt(v["mean_deg"], "+.2f"), fmt(v["std_deg"], ".2f"), fmt(v["min_deg"], "+.2f"),
+              fmt(v["max_deg"], "+.2f"), fmt(100 * v["within_1deg"], ".0f"), fmt(100 * v["past_range_limit"], ".0f")]
+             for k, v in (("untrimmed", st["untrimmed"]), ("trimmed", st["trimmed"]))]
+    parts.append(table("dc-montecarlo", ["", "mean rest (deg)", "std (deg)", "min", "max", "within 1° (%)",
+                                         "past the range limit (%)"], mrows))
+    arows = []
+    for p, a in d["a5_compensator"].items():
+        for k in ("untrimmed", "trimmed"):
+            x = a[k]
+            arows.append([html.escape(p), k, fmt(x["fell"]), fmt(x["alpha_min_deg"], "+.2f"),
+                          fmt(x["alpha_max_deg"], "+.2f")])
+    parts.append(table("dc-a5", ["part", "trim", "fell", "alpha min (deg)", "alpha max (deg)"], arows))
+    return "\n".join(parts)
