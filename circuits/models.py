@@ -11,6 +11,10 @@ Each model renders its own ``.subckt``/``.model`` text. Op-amps are selectable p
     pole at 5 Hz (GBW ≈ 1 MHz), slew rate 0.5 V/µs (a transconductance that saturates into the
     compensation capacitor), and an output that saturates 1.5 V inside either rail — the
     ≈ ±10.5 V the thesis measured on ±12 V supplies (Appendix A.5).
+
+Both are free of DC errors (no offset voltage, no bias currents): the teaching models. Real parts,
+generated from their datasheets with their offsets, bias currents, swing against the load and
+current limit, are in :mod:`pendulab.circuits.opamps` (``opamp = "ds_ua741"`` in a configuration).
 """
 from __future__ import annotations
 

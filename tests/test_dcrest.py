@@ -35,10 +35,11 @@ def test_each_opamp_gets_its_own_errors(rp):
 
 def test_dc_montecarlo_is_seeded_and_the_trim_brings_every_sample_home(rp):
     a = run_dc_montecarlo(rp, samples=3, seed=5)
-    b = run_dc_montecarlo(rp, samples=3, seed=5)
-    c = run_dc_montecarlo(rp, samples=3, seed=6)
-    assert np.array_equal(a.untrimmed_deg, b.untrimmed_deg) and np.array_equal(a.trimmed_deg, b.trimmed_deg)
-    assert not np.array_equal(a.untrimmed_deg, c.untrimmed_deg)
+    b = run_dc_montecarlo(rp, samples=2, seed=5)
+    c = run_dc_montecarlo(rp, samples=1, seed=6)
+    # sample i draws from SeedSequence(seed, spawn_key=(i,)): a shorter run repeats the first samples
+    assert np.array_equal(a.untrimmed_deg[:2], b.untrimmed_deg) and np.array_equal(a.trimmed_deg[:2], b.trimmed_deg)
+    assert a.untrimmed_deg[0] != c.untrimmed_deg[0]
     assert np.ptp(a.untrimmed_deg) > 1.0                       # the parts' spread moves the balance point
     assert np.all(np.abs(a.trimmed_deg) < 1.0) and a.trim_ok.all() and not a.trimmed_range_limit.any()
     assert a.nominal_deg == pytest.approx(-43.5, abs=1.0)

@@ -104,3 +104,29 @@ def test_dc_sensitivity_predicts_the_loops_response_to_a_millivolt(rp):
          for c in (ch0, ch1)]
     # the linearisation uses the bridge's fitted slope; the loop its table: 10 % apart here
     assert a[1] - a[0] == pytest.approx(s.deg_per_mv["summer"], rel=0.15)
+
+
+def test_trim_json_and_analyze_shows_the_dc_errors(capsys):
+    import json
+
+    from pendulab.cli.main import main
+
+    assert main(["trim", "--json"]) == 0
+    steps = json.loads(capsys.readouterr().out)["steps"]
+    assert [s["key"] for s in steps] == ["bridge", "null", "preload"]
+    assert main(["analyze", "differentiator", "--opamp", "ua741"]) == 0
+    out = capsys.readouterr().out
+    assert "DC errors" in out and "differentiator       output offset at rest" in out
+    assert main(["analyze", "summer", "--opamp", "lm358"]) == 2
+    assert "datasheet op-amp part must be one of" in capsys.readouterr().err
+
+
+def test_the_ramp_gain_is_net_of_the_output_offset():
+    from pendulab.analysis.characteristics import measure_differentiator
+    from pendulab.circuits.catalog import default_design
+    from pendulab.circuits.opamps import PARTS
+
+    ch = measure_differentiator(default_design("differentiator").replace(opamp=PARTS["ua741_worst"]))
+    f = ch.figures
+    assert abs(f["offset_v"]) > 5e-3                       # 5 mV + 0.5 uA * 10.5 kOhm
+    assert f["ramp_gain_s"] == pytest.approx(f["kd_s"], rel=0.01)

@@ -19,6 +19,8 @@ def register(sub):
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--out", metavar="DIR", help="also write <circuit>.json, analysis.json and plots to DIR")
     p.add_argument("--config", metavar="FILE", default=None, help="a lab's rig configuration (TOML)")
+    p.add_argument("--opamp", metavar="PART", default=None,
+                   help="every op-amp a datasheet model (ua741, ua741_worst, tl081, op07): shows the DC errors")
     p.set_defaults(func=run_analyze)
 
     b = sub.add_parser("bode", help="Bode plot of a circuit's simulated response beside its ideal one",
@@ -55,12 +57,30 @@ def comparison_table(results: dict) -> str:
 
 
 def _designs(args):
-    """The circuits of ``--config`` (None: the thesis's)."""
-    if getattr(args, "config", None) is None:
+    """The circuits of ``--config`` (None: the thesis's), with ``--opamp``'s part in every one."""
+    part = getattr(args, "opamp", None)
+    if getattr(args, "config", None) is None and part is None:
         return None
+    from pendulab.circuits.catalog import CIRCUITS, default_design
     from pendulab.cosim.config import read_config
 
-    return read_config(args.config).circuit_designs()
+    designs = read_config(args.config).circuit_designs() if getattr(args, "config", None) else {}
+    if part is not None:
+        from pendulab.circuits.opamps import datasheet_part
+
+        op = datasheet_part(part)
+        designs = {n: (designs.get(n) or default_design(n)).replace(opamp=op) for n in CIRCUITS}
+    return designs
+
+
+def dc_error_lines(results: dict) -> list[str]:
+    """Each block's measured DC error (output offset, switching point), where it has one."""
+    keys = (("bridge", "offset_v", "output offset at beta = 0"),
+            ("differentiator", "offset_v", "output offset at rest"),
+            ("summer", "offset_v", "output offset, inputs at 0 V"),
+            ("deadzone", "switch_v", "comparator switching point"))
+    return [f"{name:<20} {label:<32} {results[name].figures[key] * 1e3:+9.3f} mV"
+            for name, key, label in keys if name in results and key in results[name].figures]
 
 
 def run_analyze(args) -> int:
@@ -89,6 +109,10 @@ def run_analyze(args) -> int:
         print(dumps(payload))
     else:
         print(comparison_table(results))
+        lines = dc_error_lines(results)
+        if lines:
+            print("\nDC errors (the op-amps' offsets and bias currents; zero with error-free models):")
+            print("\n".join(lines))
         if args.out:
             print(f"\nwrote {Path(args.out) / 'analysis.json'} and one JSON file and plot per circuit")
     return 0
