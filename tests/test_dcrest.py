@@ -48,3 +48,13 @@ def test_dc_montecarlo_is_seeded_and_the_trim_brings_every_sample_home(rp):
     assert "untrimmed" in a.summary() and a.to_dict()["seed"] == 5
     with pytest.raises(ValueError, match="samples must be an integer >= 1"):
         run_dc_montecarlo(rp, samples=0)
+
+
+def test_the_rest_point_figure_plots_every_sample(rp):
+    r = run_dc_montecarlo(rp, samples=2, seed=5)
+    fig = r.plot()
+    ax = fig.axes[0]
+    labels = [line.get_label() for line in ax.lines]
+    assert "trimmed" in labels and "untrimmed" in labels
+    trimmed = [line for line in ax.lines if line.get_label() == "trimmed"][0]
+    assert np.allclose(trimmed.get_ydata(), r.trimmed_deg)

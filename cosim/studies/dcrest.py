@@ -184,6 +184,12 @@ class DCMonteCarloResult:
 
     __repr__ = summary
 
+    def plot(self, **kw):
+        """Rest points per sample (:func:`pendulab.plots.dcerrors.plot_rest_points`)."""
+        from pendulab.plots.dcerrors import plot_rest_points
+
+        return plot_rest_points(self, **kw)
+
     def to_dict(self) -> dict:
         return {"part": self.part, "seed": self.seed, "nominal_deg": self.nominal_deg,
                 "untrimmed_deg": self.untrimmed_deg.tolist(), "trimmed_deg": self.trimmed_deg.tolist(),

@@ -226,7 +226,8 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
     from pendulab.report.dcerrors import dc_errors_section
 
     data["dc_errors"] = dc_errors_section(config, samples=8 if quick else 20, seed=seed,
-                                          t_end_s=5.0 if quick else 8.0, progress=progress)
+                                          t_end_s=5.0 if quick else 8.0, progress=progress,
+                                          save=lambda fig, stem: _save(fig, figs / stem))
 
     # 7. conclusion and page ----------------------------------------------------------------------
     _say(progress, f"[7/{steps}] writing the report")

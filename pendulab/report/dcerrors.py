@@ -26,8 +26,9 @@ def _alpha_summary(r) -> dict:
 
 
 def dc_errors_section(config, part: str = "ua741", samples: int = 20, seed: int = 1, t_end_s: float = 8.0,
-                      progress=None) -> dict:
-    """The section's data (JSON-ready), for the rig of ``config`` (a RigConfig)."""
+                      progress=None, save=None) -> dict:
+    """The section's data (JSON-ready), for the rig of ``config`` (a RigConfig); ``save(fig, stem)``
+    stores a figure and returns its link (the report's own saver)."""
     from pendulab.cosim.loop import simulate
     from pendulab.cosim.studies.dcrest import run_dc_montecarlo
     from pendulab.cosim.studies.realparts import real_parts
@@ -62,7 +63,7 @@ def dc_errors_section(config, part: str = "ua741", samples: int = 20, seed: int 
     return {"part": part, "real_parts": rp.to_dict(), "sensitivity": sens.to_dict(),
             "runs": {k: _alpha_summary(r) for k, r in runs.items()}, "trim": trim.to_dict(),
             "handout": handout(rig="this rig", part=part, result=trim), "montecarlo": mc.to_dict(),
-            "a5_compensator": a5}
+            "a5_compensator": a5, "figure": None if save is None else save(mc.plot(), "dc_rest_points")}
 
 
 def dc_conclusions(d: dict) -> list[str]:
@@ -112,6 +113,9 @@ def render_dc_html(d: dict, table, fmt) -> str:
     mrows = [[k, fmt(v["mean_deg"], "+.2f"), fmt(v["std_deg"], ".2f"), fmt(v["min_deg"], "+.2f"),
               fmt(v["max_deg"], "+.2f"), fmt(100 * v["within_1deg"], ".0f"), fmt(100 * v["past_range_limit"], ".0f")]
              for k, v in (("untrimmed", st["untrimmed"]), ("trimmed", st["trimmed"]))]
+    if d.get("figure"):
+        parts.append(f'<figure><img src="{html.escape(d["figure"])}" alt="rest points"><figcaption>'
+                     "the rest point of each Monte-Carlo sample, untrimmed and trimmed</figcaption></figure>")
     parts.append(table("dc-montecarlo", ["", "mean rest (deg)", "std (deg)", "min", "max", "within 1° (%)",
                                          "past the range limit (%)"], mrows))
     arows = []
