@@ -11,9 +11,11 @@ with V_out the chain's servo-input voltage at its operating point for the sensor
 method, each residual an ngspice operating point (a few ms), so a sample costs tens of
 milliseconds against seconds for a lock-step run; ``tests/test_dcrest.py`` checks it against a
 lock-step run's rest point. It is the equilibrium: a loop the parts made unstable has one too
-(the tolerance Monte Carlo, :mod:`pendulab.cosim.studies.montecarlo`, judges stability); an
-equilibrium past (or within ``TRIP_MARGIN_DEG`` of) the range limit's trip angle is reported
-as ``range_limit``.
+(the tolerance Monte Carlo, :mod:`pendulab.cosim.studies.montecarlo`, judges oscillatory
+stability; here a sign change of the residuals' Jacobian against the nominal loop's flags a real
+pole gone unstable). Newton never steps to where the range limit's relay has pulled in (read at
+each operating point, so the trip includes its comparators' own offsets); an equilibrium it keeps
+aiming past the relay is reported as ``range_limit``.
 """
 from __future__ import annotations
 
@@ -23,14 +25,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: an equilibrium this close to the range limit's design trip angle [deg] counts as past it: the
-#: relay's comparators have offsets of their own (the trip moves by about a degree) and any motion
-#: about the rest point would reach it
-TRIP_MARGIN_DEG = 2.0
 #: largest Newton step [rad]
 MAX_STEP_RAD = 0.1
-#: tight operating-point tolerances for the rest point's residuals
-TIGHT = ".options reltol=1e-7 abstol=1e-15 vntol=1e-10"
+#: operating-point tolerances for the rest point's residuals, tightest first (a tight one that
+#: fails to converge, "gmin stepping failed", gives way to the next)
+TOLERANCES = ((".options reltol=1e-7 abstol=1e-15 vntol=1e-10",),
+              (".options reltol=1e-5 abstol=1e-13 vntol=1e-8",), ())
 
 __all__ = ["RestPoint", "spice_rest_point", "DCMonteCarloResult", "run_dc_montecarlo", "sample_opamp_errors"]
 
@@ -44,6 +44,9 @@ class RestPoint:
     servo_v: float
     range_limit: bool
     iterations: int
+    #: the determinant of the residuals' Jacobian there: its sign against the nominal loop's tells
+    #: whether a real closed-loop pole has crossed into the right half plane (a DC-unstable rest)
+    det_jacobian: float = float("nan")
 
     @property
     def alpha_deg(self) -> float:
@@ -51,14 +54,7 @@ class RestPoint:
 
     def to_dict(self) -> dict:
         return {"alpha_deg": self.alpha_deg, "beta_deg": math.degrees(self.beta_rad), "servo_v": self.servo_v,
-                "range_limit": self.range_limit, "iterations": self.iterations}
-
-
-def _trip_deg(chain, params) -> float:
-    """The range limit's trip angle [deg of the rig's alpha]: its design angle, for its own pot
-    gain (Appendix A.1: 0.2584 V/rad), seen through the rig's alpha pot (Table 4.1: K_p)."""
-    rl = chain.range_limit
-    return rl.design_limit_deg * rl.pot_gain_v_per_rad / params.Kp
+                "range_limit": self.range_limit, "iterations": self.iterations, "det_jacobian": self.det_jacobian}
 
 
 def spice_rest_point(chain, params, model: str = "thesis", runner=None, tol_rad: float = 1e-7,
@@ -74,7 +70,7 @@ def spice_rest_point(chain, params, model: str = "thesis", runner=None, tol_rad:
     model : {"thesis", "derived"}
         The plant's linear model (the derived one linearised upright).
     """
-    from pendulab.analysis.runner import default_runner
+    from pendulab.analysis.runner import ConvergenceError, default_runner
     from pendulab.cosim.controller.design import linear_model
 
     runner = runner or default_runner()
@@ -82,47 +78,63 @@ def spice_rest_point(chain, params, model: str = "thesis", runner=None, tol_rad:
     A, B = np.asarray(lin.A, float), np.asarray(lin.B, float).reshape(4)
     kakm = params.Ka * params.Km
 
-    def vout(a, b):
+    pull_in_ma = chain.range_limit.relay.pull_in_a * 1e3
+
+    def resid(x):
+        """The two residuals, the servo voltage, and whether the range limit's relay has pulled in."""
+        a, b = x
         deck = chain.op_deck(alpha_v=params.Kp * a, tach_v=0.0, beta_deg=math.degrees(b))
         # ngspice's default reltol (1e-3) leaves ~10 uV on the output: the loop's DC stiffness is so
         # small that the two residuals nearly cancel, so the operating point is solved tightly
-        deck = dataclasses.replace(deck, options=tuple(deck.options) + (TIGHT,))
-        return runner.simulate(deck.text()).op.value("out")
-
-    def resid(x):
-        a, b = x
-        T = kakm * vout(a, b)
-        return np.array([A[1, 0] * a + A[1, 2] * b + B[1] * T, A[3, 0] * a + A[3, 2] * b + B[3] * T]), T / kakm
+        for i, options in enumerate(TOLERANCES):
+            try:
+                op = runner.simulate(dataclasses.replace(deck, options=tuple(deck.options) + options).text()).op
+                break
+            except ConvergenceError:
+                if i == len(TOLERANCES) - 1:
+                    raise
+        v = op.value("out")
+        T = kakm * v
+        r = np.array([A[1, 0] * a + A[1, 2] * b + B[1] * T, A[3, 0] * a + A[3, 2] * b + B[3] * T])
+        return r, v, op.value("xrl.xrelay.ctl") > pull_in_ma
 
     x = np.zeros(2)
-    r, v = resid(x)
-    # iterates stay inside the trip angle, where the chain is linear and its relay released; an
-    # equilibrium the Newton step keeps placing past it is one the loop cannot reach (it trips)
-    inside = math.radians(_trip_deg(chain, params) - TRIP_MARGIN_DEG)
-    it = 0
+    r, v, pulled = resid(x)
+    if pulled:
+        return RestPoint(0.0, 0.0, float(v), True, 0)
+    it, J, blocked = 0, np.full((2, 2), np.nan), 0
     for it in range(1, max_iter + 1):
         h = 1e-3  # rad: the chain is linear over far more than this
-        J = np.column_stack([(resid(x + h * e)[0] - r) / h for e in np.eye(2)])
-        step = np.linalg.solve(J, -r)
-        target = x + step
-        if abs(target[0]) > inside:
-            if abs(abs(x[0]) - inside) < 1e-9:  # at the edge already, and still pointed past it
-                return RestPoint(float(target[0]), float(target[1]), float(v), True, it)
-            step = step * ((math.copysign(inside, target[0]) - x[0]) / step[0])
+        cols = []
+        for e in np.eye(2):
+            rp_, _, pulled = resid(x + h * e)
+            cols.append((rp_ - r) / h if not pulled else (r - resid(x - h * e)[0]) / h)
+        J = np.column_stack(cols)
+        full = np.linalg.solve(J, -r)
+        step = full
         big = np.max(np.abs(step))
         if big > MAX_STEP_RAD:  # damped: far steps leave the region the Jacobian describes
             step = step * (MAX_STEP_RAD / big)
-        x = x + step
-        if abs(x[0]) > inside - 1e-9 and abs(target[0]) > inside:
-            x[0] = math.copysign(inside, x[0])
-        r, v = resid(x)
+        # never step to where the relay has pulled in (the range limit cuts the servo input there):
+        # halve the step; an equilibrium the steps keep aiming past the relay lies beyond the trip
+        halved = 0
+        for halved in range(40):
+            r_new, v_new, pulled = resid(x + step)
+            if not pulled:
+                break
+            step = step / 2
+        blocked = blocked + 1 if halved else 0
+        if pulled or blocked >= 2:  # twice in a row the relay stood between x and the target
+            target = x + full
+            return RestPoint(float(target[0]), float(target[1]), float(v), True, it, float(np.linalg.det(J)))
+        x, r, v = x + step, r_new, v_new
         if np.max(np.abs(step)) < tol_rad:
             break
     else:
         raise RuntimeError(f"rest point: Newton's method did not converge in {max_iter} steps "
                            f"(alpha {math.degrees(x[0]):+.2f} deg, residual {np.max(np.abs(r)):.3g})")
-    past = abs(math.degrees(x[0])) > _trip_deg(chain, params)
-    return RestPoint(float(x[0]), float(x[1]), float(v), bool(past), it)
+    return RestPoint(float(x[0]), float(x[1]), float(v), False, it, float(np.linalg.det(J)))
+    return RestPoint(float(x[0]), float(x[1]), float(v), bool(past), it, float(np.linalg.det(J)))
 
 
 def sample_opamp_errors(chain, rng) -> tuple:
@@ -151,21 +163,28 @@ class DCMonteCarloResult:
     trim_ok: np.ndarray
     nominal_deg: float
     tolerances: object = None
+    #: no rest point: Newton found no equilibrium inside the trip, or the one found is DC-unstable
+    #: (its Jacobian's sign differs from the nominal loop's); such samples are left out of the spread
+    untrimmed_unstable: np.ndarray = None
+    trimmed_unstable: np.ndarray = None
 
     @staticmethod
-    def _stats(a: np.ndarray, past: np.ndarray) -> dict:
+    def _stats(a: np.ndarray, past: np.ndarray, unstable=None) -> dict:
         """Spread over the samples that rest (an equilibrium past the trip angle is not a rest)."""
         a, past = np.asarray(a, float), np.asarray(past, bool)
-        rest = a[~past]
+        bad = np.zeros(a.shape, bool) if unstable is None else np.asarray(unstable, bool)
+        past = past & ~bad
+        rest = a[~past & ~bad]
         nan = float("nan")
         return {"mean_deg": float(rest.mean()) if rest.size else nan,
                 "std_deg": float(rest.std(ddof=1)) if rest.size > 1 else 0.0,
                 "min_deg": float(rest.min()) if rest.size else nan, "max_deg": float(rest.max()) if rest.size else nan,
-                "within_1deg": float(np.mean(~past & (np.abs(a) < 1.0))), "past_range_limit": float(np.mean(past))}
+                "within_1deg": float(np.mean(~past & ~bad & (np.abs(a) < 1.0))),
+                "past_range_limit": float(np.mean(past)), "no_stable_rest": float(np.mean(bad))}
 
     def statistics(self) -> dict:
-        return {"untrimmed": self._stats(self.untrimmed_deg, self.untrimmed_range_limit),
-                "trimmed": self._stats(self.trimmed_deg, self.trimmed_range_limit),
+        return {"untrimmed": self._stats(self.untrimmed_deg, self.untrimmed_range_limit, self.untrimmed_unstable),
+                "trimmed": self._stats(self.trimmed_deg, self.trimmed_range_limit, self.trimmed_unstable),
                 "trim_within_tolerance": float(np.mean(self.trim_ok))}
 
     def summary(self) -> str:
@@ -178,7 +197,8 @@ class DCMonteCarloResult:
             s = st[k]
             lines.append(f"  {k:<9} rests at alpha {s['mean_deg']:+7.2f} +/- {s['std_deg']:5.2f} deg (range "
                          f"{s['min_deg']:+.2f} .. {s['max_deg']:+.2f}); within 1 deg: {100 * s['within_1deg']:.0f} %; "
-                         f"past the range limit: {100 * s['past_range_limit']:.0f} %")
+                         f"past the range limit: {100 * s['past_range_limit']:.0f} %; no stable rest: "
+                         f"{100 * s['no_stable_rest']:.0f} %")
         lines.append(f"  trim steps within tolerance: {100 * st['trim_within_tolerance']:.0f} %")
         return "\n".join(lines)
 
@@ -195,6 +215,8 @@ class DCMonteCarloResult:
                 "untrimmed_deg": self.untrimmed_deg.tolist(), "trimmed_deg": self.trimmed_deg.tolist(),
                 "untrimmed_range_limit": self.untrimmed_range_limit.tolist(),
                 "trimmed_range_limit": self.trimmed_range_limit.tolist(), "trim_ok": self.trim_ok.tolist(),
+                "untrimmed_unstable": None if self.untrimmed_unstable is None else self.untrimmed_unstable.tolist(),
+                "trimmed_unstable": None if self.trimmed_unstable is None else self.trimmed_unstable.tolist(),
                 "statistics": self.statistics(),
                 "tolerances": None if self.tolerances is None else self.tolerances.to_dict()}
 
@@ -239,26 +261,36 @@ def run_dc_montecarlo(real, samples: int = 20, seed: int = 0, tolerances=None, r
         return Chain(bridge=d["bridge"], differentiator=d["differentiator"], summer=d["summer"],
                      deadzone=d["deadzone"], range_limit=d["range_limit"], use_deadzone=False)
 
-    nominal_rest = spice_rest_point(chain_of(nominal), real.params, real.model, runner).alpha_deg
-    un, tr, un_rl, tr_rl, ok = [], [], [], [], []
+    nominal_point = spice_rest_point(chain_of(nominal), real.params, real.model, runner)
+    nominal_rest, sign = nominal_point.alpha_deg, np.sign(nominal_point.det_jacobian)
+
+    def rest(chain):
+        """(alpha [deg], past the trip, no stable rest)"""
+        try:
+            r = spice_rest_point(chain, real.params, real.model, runner)
+        except RuntimeError:
+            return float("nan"), False, True
+        return r.alpha_deg, r.range_limit, bool(np.sign(r.det_jacobian) != sign)
+
+    un, tr, un_rl, tr_rl, ok, un_bad, tr_bad = [], [], [], [], [], [], []
     for i in range(samples):
         rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(i,)))
         d = designs[i]
         chain = dataclasses.replace(chain_of(d), opamp_errors=())
         chain = dataclasses.replace(chain, opamp_errors=sample_opamp_errors(chain, rng))
-        r0 = spice_rest_point(chain, real.params, real.model, runner)
+        r0 = rest(chain)
         if trim_designs is not None:
             d2 = trim_designs(d, nominal)
             chain = dataclasses.replace(chain, summer=d2["summer"], bridge=d2["bridge"])
         t = trim_chain(chain, runner=runner)
-        r1 = spice_rest_point(t.chain, real.params, real.model, runner)
-        un.append(r0.alpha_deg)
-        tr.append(r1.alpha_deg)
-        un_rl.append(r0.range_limit)
-        tr_rl.append(r1.range_limit)
+        r1 = rest(t.chain)
+        for out, v in zip((un, un_rl, un_bad), r0):
+            out.append(v)
+        for out, v in zip((tr, tr_rl, tr_bad), r1):
+            out.append(v)
         ok.append(t.ok)
         if progress is not None:
             progress(i + 1, samples)
     arr = np.asarray
     return DCMonteCarloResult(real.part, int(seed), arr(un), arr(tr), arr(un_rl, bool), arr(tr_rl, bool),
-                              arr(ok, bool), float(nominal_rest), tolerances)
+                              arr(ok, bool), float(nominal_rest), tolerances, arr(un_bad, bool), arr(tr_bad, bool))

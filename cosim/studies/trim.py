@@ -180,8 +180,12 @@ def trim_chain(chain, steps=PROCEDURE, runner=None, preload_v=None) -> TrimResul
         elif step.key == "null":
             op = chain.summer.opamp
             if not isinstance(op, DatasheetOpAmp) or op.vos_adjust_v <= 0:
-                raise ValueError(f"the null step needs a datasheet op-amp with an offset-null range in the "
-                                 f"summer, got {getattr(op, 'model', op)!r}")
+                # no offset-null pot to turn (an error-free model, or a part whose datasheet gives
+                # no null range): read the offset and leave it
+                v = _read(dataclasses.replace(chain, use_deadzone=False), "sumout", runner)
+                readings.append(TrimReading(step, v, v, float("nan"), "null_pot_delta_vos_v (no null range)",
+                                            abs(v) <= step.tolerance_v))
+                continue
             base = _summer_errors(chain).vos_v
             bypassed = dataclasses.replace(chain, use_deadzone=False)
 

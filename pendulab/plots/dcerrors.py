@@ -23,9 +23,10 @@ def plot_rest_points(result, fig=None) -> Figure:
     fig = fig or Figure(figsize=(6.0, 3.5))
     ax = fig.subplots()
     n = np.arange(len(result.untrimmed_deg))
-    rest = ~result.untrimmed_range_limit
+    rest = ~result.untrimmed_range_limit & np.isfinite(result.untrimmed_deg)
     ax.plot(n[rest], result.untrimmed_deg[rest], "o", label="untrimmed")
-    ax.plot(n[~rest], np.clip(result.untrimmed_deg[~rest], -90, 90), "x", color="C3",
+    past = result.untrimmed_range_limit
+    ax.plot(n[past], np.clip(result.untrimmed_deg[past], -90, 90), "x", color="C3",
             label="untrimmed, past the range limit")
     ax.plot(n, result.trimmed_deg, "s", mfc="none", color="C2", label="trimmed")
     ax.axhline(0.0, color="k", lw=0.8)
