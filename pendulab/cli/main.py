@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "pendulab.cli.cosim",
     "pendulab.cli.montecarlo",
     "pendulab.cli.trim",
+    "pendulab.cli.identify",
     "pendulab.cli.report",
 )
 
