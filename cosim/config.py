@@ -443,7 +443,8 @@ class RigConfig:
                     except ValueError:
                         designs = {}
                 design = designs.get(name)
-                lines.append(f"# targets: {', '.join(targets) or '(none)'}; parts below; opamp = \"ua741\"|\"ideal\"")
+                lines.append(f"# targets: {', '.join(targets) or '(none)'}; parts below; opamp = \"ua741\"|\"ideal\" "
+                             "or a datasheet part \"ds_ua741\"|\"ds_ua741_worst\"|\"ds_tl081\"|\"ds_op07\"")
                 if design is not None:
                     for k in parts:
                         if k not in table:

@@ -137,3 +137,14 @@ def test_datasheet_validation_and_lookup():
     with pytest.raises(ValueError, match="swing_2k_v < swing_10k_v"):
         PARTS["ua741"].replace(swing_2k_v=14.5)
     assert isinstance(PARTS["tl081"], DatasheetOpAmp)
+
+
+def test_a_configuration_selects_a_datasheet_part():
+    from pendulab.cosim.config import THESIS_CONFIG, ConfigError, config_from_toml
+
+    text = THESIS_CONFIG.to_toml().replace("[circuits.summer]\n", '[circuits.summer]\nopamp = "ds_op07"\n')
+    cfg = config_from_toml(text)
+    summer = cfg.circuit_designs()["summer"]
+    assert summer.opamp is PARTS["op07"] and "opamp_ds_op07" in summer.subckt()
+    with pytest.raises(ConfigError, match="opamp must be one of ideal, ua741, ds_ua741"):
+        config_from_toml(text.replace('"ds_op07"', '"ds_lm358"'))
