@@ -58,3 +58,16 @@ def test_the_rest_point_figure_plots_every_sample(rp):
     assert "trimmed" in labels and "untrimmed" in labels
     trimmed = [line for line in ax.lines if line.get_label() == "trimmed"][0]
     assert np.allclose(trimmed.get_ydata(), r.trimmed_deg)
+
+
+def test_bias_current_alone_reproduces_the_issues_minus_25_degrees(rp):
+    import dataclasses
+
+    from pendulab.circuits.opamps import OpAmpErrors, opamp_instances
+
+    c = _chain(rp.designs)
+    blocks = (c.bridge, c.differentiator, c.summer, c.deadzone, c.range_limit)
+    rows = tuple((b.name, i, OpAmpErrors(0.0, 80e-9, 0.0)) for b in blocks for i in opamp_instances(b.subckt()))
+    r = spice_rest_point(dataclasses.replace(c, opamp_errors=rows), rp.params, rp.model)
+    # issue 12: "with a real 741's input bias current (about 80 nA) ... rests at alpha = -25 deg"
+    assert r.alpha_deg == pytest.approx(-25.0, abs=1.5)
