@@ -33,13 +33,19 @@ class TrimStep:
     tolerance_v: float
     cannot_fix: str
     needs_compensator: bool = False
+    target_text: str | None = None     # the reading to reach, where it is not one voltage
+
+    def until(self) -> str:
+        if self.target_text:
+            return self.target_text
+        return f"{self.target_v * 1e3:+.1f} mV +/- {self.tolerance_v * 1e3:.1f} mV"
 
     def line(self, i: int) -> str:
         return (f"{i}. {self.title}\n"
                 f"   with:       {self.condition}\n"
                 f"   measure:    {self.test_point}\n"
                 f"   adjust:     {self.adjust}\n"
-                f"   until:      {self.target_v * 1e3:+.1f} mV +/- {self.tolerance_v * 1e3:.1f} mV\n"
+                f"   until:      {self.until()}\n"
                 f"   cannot fix: {self.cannot_fix}")
 
 
@@ -66,7 +72,9 @@ PROCEDURE = (
         "R3 (the thesis: a 50 k pot) and the R4/R5 split (a 10 k pot), for the measured dead zone", 0.0, 1e-3,
         "the comparator's own offset (its Vos + Ib Rc moves the switching point, about 1.7 mV with "
         "a 741), a friction that differs from the one measured or changes with the motor's "
-        "position and temperature", needs_compensator=True),
+        "position and temperature", needs_compensator=True,
+        target_text="each offset within +/-1.0 mV of what the measured dead zone asks for "
+                    "(Appendix A.5: +0.12 V and -0.08 V at the servo input)"),
 )
 
 
