@@ -22,6 +22,8 @@ def register(sub):
     p.add_argument("--config", metavar="FILE", default=None, help="a lab's rig configuration (TOML)")
     p.add_argument("--strict", action="store_true",
                    help="exit status 1, naming each circuit, if any figure misses its target beyond its tolerance")
+    p.add_argument("--opamp", metavar="PART", default=None,
+                   help="every op-amp a datasheet model (ua741, ua741_worst, tl081, op07): shows the DC errors")
     p.set_defaults(func=run_analyze)
 
     b = sub.add_parser("bode", help="Bode plot of a circuit's simulated response beside its ideal one",
@@ -84,10 +86,31 @@ def _config(args):
     return read_config(args.config)
 
 
-def _designs(args):
-    """The circuits of ``--config`` (None: the thesis's)."""
-    config = _config(args)
-    return None if config is None else config.circuit_designs()
+def _designs(args, config=None):
+    """The circuits of ``--config`` (None: the thesis's), with ``--opamp``'s part in every one."""
+    part = getattr(args, "opamp", None)
+    config = config if config is not None else _config(args)
+    if config is None and part is None:
+        return None
+    from pendulab.circuits.catalog import CIRCUITS, default_design
+
+    designs = config.circuit_designs() if config is not None else {}
+    if part is not None:
+        from pendulab.circuits.opamps import datasheet_part
+
+        op = datasheet_part(part)
+        designs = {n: (designs.get(n) or default_design(n)).replace(opamp=op) for n in CIRCUITS}
+    return designs
+
+
+def dc_error_lines(results: dict) -> list[str]:
+    """Each block's measured DC error (output offset, switching point), where it has one."""
+    keys = (("bridge", "offset_v", "output offset at beta = 0"),
+            ("differentiator", "offset_v", "output offset at rest"),
+            ("summer", "offset_v", "output offset, inputs at 0 V"),
+            ("deadzone", "switch_v", "comparator switching point"))
+    return [f"{name:<20} {label:<32} {results[name].figures[key] * 1e3:+9.3f} mV"
+            for name, key, label in keys if name in results and key in results[name].figures]
 
 
 def run_analyze(args) -> int:
@@ -104,7 +127,8 @@ def run_analyze(args) -> int:
         if n not in MEASURES:
             raise ValueError(f"unknown circuit {n!r}; known circuits: {', '.join(MEASURES)}")
     with progress_bar(len(names), "analyze", args) as bar:
-        results = measure_all(names, designs=config.circuit_designs(), targets=config.circuit_targets(),
+        results = measure_all(names, designs=_designs(args, config) or config.circuit_designs(),
+                              targets=config.circuit_targets(),
                               progress=lambda name: bar.update(name))
     payload = analyze_to_dict(results)
     payload["config"] = "thesis" if config.source == "<thesis>" else config.source
@@ -126,6 +150,10 @@ def run_analyze(args) -> int:
         print(f"analyze: the circuits of {config.source if config.source != '<thesis>' else 'the thesis rig'}, "
               "each against its own targets")
         print(comparison_table(results))
+        lines = dc_error_lines(results)
+        if lines:
+            print("\nDC errors (the op-amps' offsets and bias currents; zero with error-free models):")
+            print("\n".join(lines))
         if args.out:
             print(f"\nwrote {Path(args.out) / 'analysis.json'} and one JSON file and plot per circuit")
     if getattr(args, "strict", False):

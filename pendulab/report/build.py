@@ -237,6 +237,14 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
                                             figs / f"montecarlo_{key}_characteristics_{name}")
                                 for name in characteristic_circuits(mc)}}
 
+    # real parts: the datasheet 741's DC errors, the trim procedure, the rest point's spread
+    _say(progress, "      real parts: DC errors and the trim procedure (datasheet 741)")
+    from pendulab.report.dcerrors import dc_errors_section
+
+    data["dc_errors"] = dc_errors_section(config, samples=8 if quick else 20, seed=seed,
+                                          t_end_s=5.0 if quick else 8.0, progress=progress,
+                                          save=lambda fig, stem: _save(fig, figs / stem))
+
     # 7. conclusion and page ----------------------------------------------------------------------
     _say(progress, f"[7/{steps}] writing the report")
     data["conclusions"] = conclusions(data)
@@ -354,6 +362,10 @@ def conclusions(data: dict) -> list[str]:
                    f"samples give a stable loop on the eq. (2.66) model ({100 * stable['fraction']:.0f} %)"
                    + ("; the nominal parts already fail, before any tolerance" if nominal is False else
                       "; the nominal parts are stable, so the spread of the parts decides") + ".")
+    if "dc_errors" in data:
+        from pendulab.report.dcerrors import dc_conclusions
+
+        out += dc_conclusions(data["dc_errors"])
     st = data.get("identify", {}).get("study")
     if st and isinstance(st["stable_b_range"][0], (int, float)) and math.isfinite(st["stable_b_range"][0]):
         # how well b must be known, and how well the swing experiment knows it
@@ -513,6 +525,10 @@ def render_html(data: dict) -> str:
         for circuit, src in (chars.items() if isinstance(chars, dict) else [("all", chars)]):
             parts.append(_img(src, f"Monte Carlo ({mc['label']}): {circuit}, measured characteristics", wide=True))
         links.append(f'<a href="{html.escape(mc["json"])}">{html.escape(mc["json"])}</a>')
+    if "dc_errors" in data:
+        from pendulab.report.dcerrors import render_dc_html
+
+        parts.append(render_dc_html(data["dc_errors"], _table, _f))
     parts.append(_h2("data"))
     parts.append('<p>Data: <a href="report.json">report.json</a>, <a href="analysis.json">analysis.json</a>, '
                  + ", ".join(links) + ".</p>")
