@@ -87,6 +87,18 @@ def test_identify_study_json_validates_against_its_schema(capsys, tmp_path, reco
     jsonschema.validate(data, schema("identify"), cls=jsonschema.Draft202012Validator)
 
 
+def test_trim_handout_json_validates_against_its_schema(capsys, tmp_path):
+    data = run_json(capsys, tmp_path, "trim")
+    jsonschema.validate(data, schema("trim"), cls=jsonschema.Draft202012Validator)
+    assert data["steps"][0]["key"] == "bridge"
+
+
+@pytest.mark.slow
+def test_trim_simulate_json_validates_against_its_schema(capsys, tmp_path):
+    data = run_json(capsys, tmp_path, "trim", "--simulate")
+    jsonschema.validate(data, schema("trim"), cls=jsonschema.Draft202012Validator)
+
+
 @pytest.mark.parametrize("command, argv", CASES, ids=IDS)
 def test_json_output_validates_against_its_schema(capsys, tmp_path, command, argv):
     argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
@@ -95,7 +107,7 @@ def test_json_output_validates_against_its_schema(capsys, tmp_path, command, arg
 
 
 def test_every_command_with_json_has_a_case_and_every_schema_is_valid():
-    assert {c for c, _ in CASES} | {"identify"} == set(COMMANDS)
+    assert {c for c, _ in CASES} | {"identify", "trim"} == set(COMMANDS)
     for command in COMMANDS:
         jsonschema.Draft202012Validator.check_schema(schema(command))
 

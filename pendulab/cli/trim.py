@@ -30,9 +30,14 @@ def register(sub):
     p.set_defaults(func=run)
 
 
+#: the version of ``trim --json``'s form (pendulab/schemas/trim.schema.json)
+TRIM_SCHEMA_VERSION = 1
+
+
 def run(args) -> int:
-    import json
     import math
+
+    from pendulab.analysis.jsonio import dumps
 
     from pendulab.cosim.config import load_config
     from pendulab.cosim.loop import simulate
@@ -47,7 +52,8 @@ def run(args) -> int:
     rig = "the thesis's rig" if config.source == "<thesis>" else config.source
     if not (args.simulate or args.samples):
         if args.json:
-            print(json.dumps({"part": args.part, "steps": [vars(s) for s in PROCEDURE]}, indent=2))
+            print(dumps({"schema_version": TRIM_SCHEMA_VERSION, "part": args.part,
+                         "steps": [vars(s) for s in PROCEDURE]}))
         else:
             print(handout(rig=rig, part=args.part), end="")
         return 0
@@ -61,11 +67,12 @@ def run(args) -> int:
         mc = run_dc_montecarlo(rp, samples=args.samples, seed=args.seed,
                                tolerances=config.tolerances if args.tolerances else None)
     if args.json:
-        out = {"part": args.part, "real_parts": rp.to_dict(), "trim": result.to_dict(),
+        out = {"schema_version": TRIM_SCHEMA_VERSION, "part": args.part, "real_parts": rp.to_dict(),
+               "trim": result.to_dict(),
                "sensitivity": sens.to_dict(),
                "rest_alpha_deg": {k: (None if r.fell else rest_alpha_deg(r)) for k, r in runs.items()},
                "montecarlo": None if mc is None else mc.to_dict()}
-        print(json.dumps(out, indent=2))
+        print(dumps(out))
     else:
         print(handout(rig=rig, part=args.part, result=result), end="")
         print(f"\n{rp.summary()}\n{sens.summary()}")
