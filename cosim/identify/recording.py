@@ -33,8 +33,6 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -230,17 +228,9 @@ class Recording:
             w.writerow([f"{row[0]:.7f}"] + [f"{x:.6f}" for x in row[1:]])
         text = buf.getvalue()
         if path is not None:
-            path = Path(path)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-            try:
-                with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                    fh.write(text)
-                os.replace(tmp, path)
-            except BaseException:
-                if os.path.exists(tmp):
-                    os.unlink(tmp)
-                raise
+            from pendulab.circuits.atomic import atomic_write_bytes
+
+            atomic_write_bytes(path, text.encode("utf-8"))
         return text
 
     def __repr__(self):
