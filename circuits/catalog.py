@@ -1,4 +1,10 @@
-"""The thesis's circuits by name, their default (thesis) designs, and the committed decks."""
+"""The thesis's circuits by name, their default (thesis) designs, and the committed decks.
+
+:data:`CIRCUITS` is the thesis's chain (what ``pendulab analyze`` measures and a rig
+configuration's ``[circuits.*]`` tables set); :data:`CONTROLLER_STAGES` the stages a balancing
+design may add (``pendulab balance``: an integrator, the cascade's position-command stage). Both
+are rendered into ``netlists/`` and checked by ``pendulab netlists --check``.
+"""
 from __future__ import annotations
 
 import os
@@ -8,11 +14,13 @@ from pathlib import Path
 from .bridge import Bridge
 from .deadzone import DeadZone
 from .differentiator import Differentiator
+from .integrator import Integrator
+from .position_command import PositionCommand
 from .position_controller import PositionController
 from .range_limit import RangeLimit
 from .summer import Summer
 
-__all__ = ["CIRCUITS", "NETLIST_DIR", "atomic_write_bytes", "default_design", "render_all", "write_netlists",
+__all__ = ["CIRCUITS", "CONTROLLER_STAGES", "NETLIST_DIR", "atomic_write_bytes", "default_design", "render_all", "write_netlists",
            "check_netlists", "circuit_names"]
 
 #: name -> design class; the name is also the deck's file stem in ``netlists/``
@@ -25,6 +33,12 @@ CIRCUITS = {
     "position_controller": PositionController,
 }
 
+#: name -> design class of the stages a balancing design adds (not part of the thesis's chain)
+CONTROLLER_STAGES = {
+    "integrator": Integrator,
+    "position_command": PositionCommand,
+}
+
 #: the committed decks, beside the packages
 NETLIST_DIR = Path(__file__).resolve().parent.parent / "netlists"
 
@@ -34,8 +48,9 @@ def circuit_names() -> list[str]:
 
 
 def _check_circuit(name: str) -> str:
-    if name not in CIRCUITS:
-        raise ValueError(f"unknown circuit {name!r}; known circuits: {', '.join(CIRCUITS)}")
+    if name not in CIRCUITS and name not in CONTROLLER_STAGES:
+        known = ", ".join([*CIRCUITS, *CONTROLLER_STAGES])
+        raise ValueError(f"unknown circuit {name!r}; known circuits: {known}")
     return name
 
 
@@ -45,7 +60,7 @@ def default_design(name: str):
     Where the thesis gives the parts (the bridge's differential amplifier, Appendix A.3) they are
     kept; where it gives only targets, the parts are sized from them by ``circuits.sizing``.
     """
-    cls = CIRCUITS[_check_circuit(name)]
+    cls = {**CIRCUITS, **CONTROLLER_STAGES}[_check_circuit(name)]
     if cls is Bridge:
         # R9..R12 as built (98.1 kOhm is not an E96 value); only R8's setting is computed
         return Bridge.balanced()
@@ -59,7 +74,7 @@ def render_all(designs: dict | None = None) -> dict[str, str]:
     """File name -> deck text for every circuit (the thesis designs unless ``designs`` given)."""
     designs = designs or {}
     out = {}
-    for name in CIRCUITS:
+    for name in [*CIRCUITS, *CONTROLLER_STAGES]:
         design = designs.get(name) or default_design(name)
         out[f"{name}.cir"] = design.netlist()
     from .chain import Chain  # the connected analog chain for the lock-step co-simulation
