@@ -1,0 +1,224 @@
+"""A candidate's yield over drawn samples: batched closed loops, optionally on dask.distributed.
+
+:func:`evaluate_candidate` turns each :class:`~cosim.balance.uncertainty.Sample` into a
+:class:`cosim.loop.LoopConfig` (:func:`sample_config`), runs them through
+:func:`cosim.loop.simulate_batch` in chunks and scores each run
+(:func:`~cosim.balance.uncertainty.score_batch`). With a dask client the chunks are tasks on the
+cluster (the pattern of :mod:`cosim.montecarlo`: unique keys, results put back in sample order,
+the futures cancelled on an error); without one they run here, one after another.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+
+from .structures import Candidate
+from .uncertainty import ALPHA_LIMIT_DEG, Sample, SampleScore, Uncertainty, score_batch
+
+__all__ = ["sample_config", "evaluate_candidate", "YieldResult", "wilson_interval", "CHUNK"]
+
+#: samples per batch (memory: one 20 s run at 1 ms is 0.9 MB of stored series)
+CHUNK = 50
+
+
+def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson's 95 % interval for a yield of k passes in n samples."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return (max(0.0, c - h), min(1.0, c + h))
+
+
+def sample_config(candidate: Candidate, sample: Sample, uncertainty: Uncertainty, fidelity: str = "measured",
+                  characteristics: Any = None, sensor_params=None):
+    """The closed loop of ``candidate`` on ``sample``: a :class:`cosim.loop.LoopConfig`.
+
+    ``sensor_params`` are the rig parameters the summer's gains K_sys were computed with (the
+    measured bridge and differentiator, :func:`cosim.calibrate.calibrated_params`); the sample's
+    own b goes into them, and its part tolerances into the gain row the chain realises.
+    """
+    from ..loop import LoopConfig
+
+    base = sensor_params if sensor_params is not None else candidate.params
+    params = dataclasses.replace(base, b=sample.b)
+    K = tuple(float(k * f) for k, f in zip(candidate.K, sample.gain_factors))
+    return LoopConfig(
+        fidelity=fidelity, model="derived", design_model="derived", friction="deadzone",
+        deadzone_fraction=sample.friction_level, asymmetric_deadzone=sample.asymmetric,
+        x0=(sample.alpha0_rad, 0.0, 0.0, 0.0), t_end_s=uncertainty.t_end_s,
+        noise_std=uncertainty.noise_std, seed=sample.seed,
+        pot_gain_error=sample.pot_gain_error, tach_gain_error=sample.tach_gain_error,
+        beta_pot_gain_error=sample.beta_pot_gain_error, params=params,
+        characteristics=characteristics if fidelity != "ideal" else None,
+        gains=K, dither=candidate.dither, integral_gain=candidate.integral_gain,
+    )
+
+
+def _run_chunk(candidate, samples, uncertainty, fidelity, characteristics, sensor_params) -> list[SampleScore]:
+    from ..loop import simulate_batch
+
+    cfgs = [sample_config(candidate, s, uncertainty, fidelity, characteristics, sensor_params) for s in samples]
+    batch = simulate_batch(cfgs)
+    return score_batch(batch, samples, uncertainty.alpha_limit_deg)
+
+
+@dataclass(frozen=True, eq=False)
+class YieldResult:
+    """A candidate's scores over the samples.
+
+    Attributes
+    ----------
+    candidate : Candidate
+    scores : tuple of SampleScore
+    fidelity : str
+    elapsed_s : float
+        Wall time of the simulations [s].
+    """
+
+    candidate: Candidate
+    scores: tuple
+    fidelity: str
+    elapsed_s: float
+    alpha_limit_deg: float = ALPHA_LIMIT_DEG
+
+    @property
+    def n(self) -> int:
+        return len(self.scores)
+
+    @property
+    def passed(self) -> int:
+        return sum(s.passed for s in self.scores)
+
+    @property
+    def yield_fraction(self) -> float:
+        return self.passed / self.n if self.n else float("nan")
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        return wilson_interval(self.passed, self.n)
+
+    def failures(self) -> dict:
+        """Reason -> count: ``theta``, ``range_limit``, ``diverged``, ``alpha`` (up, but beyond the limit)."""
+        out: dict[str, int] = {}
+        for s in self.scores:
+            if not s.passed:
+                key = s.fell_reason or "alpha"
+                out[key] = out.get(key, 0) + 1
+        return out
+
+    def amplitude_deg(self) -> dict:
+        """The limit cycle (largest |alpha| over the second half) of the runs that stayed up."""
+        a = np.array([s.amplitude_deg for s in self.scores if s.fell_reason is None], float)
+        if a.size == 0:
+            return {"median": None, "p95": None, "max": None}
+        return {"median": float(np.median(a)), "p95": float(np.percentile(a, 95)), "max": float(a.max())}
+
+    def peak_torque_nm(self) -> dict:
+        t = np.array([s.peak_torque_nm for s in self.scores], float)
+        return {"median": float(np.median(t)), "max": float(t.max())}
+
+    def yield_by_b(self, edges=None) -> list[dict]:
+        """Yield in bins of hinge damping b (geometric bins over the samples' range)."""
+        b = np.array([s.b for s in self.scores])
+        ok = np.array([s.passed for s in self.scores])
+        if edges is None:
+            edges = np.geomspace(b.min(), b.max() * (1 + 1e-12), 7)
+        rows = []
+        for lo, hi in zip(edges[:-1], edges[1:]):
+            sel = (b >= lo) & (b < hi)
+            rows.append({"b_lo": float(lo), "b_hi": float(hi), "n": int(sel.sum()),
+                         "yield": float(ok[sel].mean()) if sel.any() else None})
+        return rows
+
+    def worst(self, k: int = 10) -> list[SampleScore]:
+        """The ``k`` worst samples: falls first (earliest... by reason), then the largest |alpha|."""
+        def key(s):
+            return (0 if s.fell_reason else 1, -(s.max_alpha_deg if np.isfinite(s.max_alpha_deg) else 1e9))
+        return sorted(self.scores, key=key)[:k]
+
+    def summary(self) -> dict:
+        lo, hi = self.interval
+        return {"name": self.candidate.name, "structure": self.candidate.structure, "fidelity": self.fidelity,
+                "samples": self.n, "passed": self.passed, "yield": self.yield_fraction,
+                "yield_interval": [lo, hi], "failures": self.failures(), "amplitude_deg": self.amplitude_deg(),
+                "peak_torque_nm": self.peak_torque_nm(), "elapsed_s": self.elapsed_s}
+
+    def __repr__(self) -> str:
+        a = self.amplitude_deg()["median"]
+        amp = "-" if a is None else f"{a:.2f} deg"
+        return (f"YieldResult({self.candidate.name}: {self.passed}/{self.n} = {100 * self.yield_fraction:.1f} %, "
+                f"median limit cycle {amp}, {self.fidelity})")
+
+    def to_dict(self) -> dict:
+        return {**self.summary(), "candidate": self.candidate.to_dict(), "yield_by_b": self.yield_by_b(),
+                "scores": [s.to_dict() for s in self.scores]}
+
+    def plot(self, **kwargs):
+        """Yield against b and the limit cycles; see :func:`cosim.balance.plots.plot_yield`."""
+        from .plots import plot_yield
+
+        return plot_yield(self, **kwargs)
+
+
+def evaluate_candidate(candidate: Candidate, samples: Sequence[Sample], uncertainty: Uncertainty,
+                       fidelity: str = "measured", characteristics: Any = None, sensor_params=None,
+                       client=None, chunk: int = CHUNK) -> YieldResult:
+    """Run ``candidate`` on every sample and score it.
+
+    Parameters
+    ----------
+    candidate : Candidate
+    samples : sequence of Sample
+    uncertainty : Uncertainty
+    fidelity : {"ideal", "measured"}
+    characteristics : dict, path or None
+        The analyze JSON for ``measured``.
+    sensor_params : RigParams or None
+        The rig parameters K_sys is computed with (see :func:`sample_config`).
+    client : distributed.Client or None
+        Run the chunks as tasks on this dask client; None runs them here.
+    chunk : int
+        Samples per batch.
+
+    Returns
+    -------
+    YieldResult
+    """
+    if fidelity not in ("ideal", "measured"):
+        raise ValueError(f"the yield is scored in the ideal or measured fidelity (spice verifies), got {fidelity!r}")
+    samples = list(samples)
+    parts = [samples[i:i + chunk] for i in range(0, len(samples), chunk)]
+    t0 = time.perf_counter()
+    if client is None:
+        scores = [s for part in parts for s in _run_chunk(candidate, part, uncertainty, fidelity,
+                                                           characteristics, sensor_params)]
+    else:
+        scores = _run_dask(client, candidate, parts, uncertainty, fidelity, characteristics, sensor_params)
+    return YieldResult(candidate, tuple(scores), fidelity, time.perf_counter() - t0, uncertainty.alpha_limit_deg)
+
+
+def _run_dask(client, candidate, parts, uncertainty, fidelity, characteristics, sensor_params):
+    from distributed import as_completed
+
+    token = f"{os.getpid()}-{time.monotonic_ns()}"
+    futures = [client.submit(_run_chunk, candidate, part, uncertainty, fidelity, characteristics, sensor_params,
+                             key=f"pendulab-balance-{candidate.name}-{token}-{k}", pure=False)
+               for k, part in enumerate(parts)]
+    index = {f.key: k for k, f in enumerate(futures)}
+    results: list = [None] * len(parts)
+    try:
+        for fut in as_completed(futures):
+            results[index[fut.key]] = fut.result()
+    except BaseException:
+        client.cancel(futures)
+        raise
+    return [s for part in results for s in part]

@@ -1,0 +1,272 @@
+"""Controller structures a lab can build from op-amps, designed on the derived plant for robustness.
+
+Every structure here ends in the same place, a torque demand the servo amplifier turns into
+current, and all but the integrator are static op-amp stages, so on the linearised rig each is a
+state-feedback row u = -K x. What differs is how it is built (which stages, which parts), what it
+adds (an integrator state, a dither) and how its gains are chosen:
+
+``thesis``
+    The thesis's K: Ackermann at -2 +/- 1.5i, -10, -10 (Appendix B.2) on the thesis's own model.
+``state_feedback``
+    Full-state feedback through the thesis's summer, K chosen by :func:`robust_gains` for the
+    derived plant over an interval of hinge damping b and a band of loop-gain factors (the dead
+    zone's describing-function gain and part tolerances), not at the thesis's poles.
+``integral``
+    The same with an op-amp integrator on the alpha pot's voltage (:class:`circuits.Integrator`),
+    so that an offset or a friction bias does not move the balance point.
+``cascade``
+    Section 6.2's suggestion: Appendix A.2's position controller (alpha pot and tachometer) as the
+    inner loop, and the pendulum's signals, through :class:`circuits.PositionCommand`,
+    commanding the base's position (eq. 6.1). With static stages the servo input is
+    -(G_p (V_alpha + V_c) + G_d V_tach), V_c = -(c_b V_beta + c_d V_beta_dot), which is a state
+    feedback with K = K_a K_m [G_p K_p, G_d K_t, -G_p c_b K_bp K_b, -G_p c_d K_bp K_b K_d]
+    (:func:`cascade_stages`); any K with K_alpha != 0 is such a cascade, so its yield is the
+    state feedback's at the same K, and the cascade is the better way to *build* it when the
+    gains are large (the high inner gain is one pot, G_p).
+``dither``
+    The state feedback plus a square-wave dither at the servo input, of an amplitude above the
+    dead zone's threshold and a frequency far above the loop's: averaged over a dither period the
+    dead zone's gain near zero is 1 - (2/pi) asin(T_f / T_d) for a sine (1 - T_f/T_d... for a
+    square wave, 1 for |u| < T_d - T_f), instead of 0, so the limit cycle the dead zone drives
+    shrinks or vanishes. Built as an op-amp astable into a spare summer input.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..design import closed_loop_poles, linear_model, lqr, system_gains
+from ..params import THESIS_RIG, RigParams
+
+__all__ = ["STRUCTURES", "Candidate", "robust_gains", "stability_margins", "cascade_stages",
+           "uncontrollable_damping", "GAIN_BAND"]
+
+STRUCTURES = ("thesis", "state_feedback", "integral", "cascade", "dither")
+
+#: loop-gain factors a design must stay stable over: down to 0.6 (the dead zone's describing-
+#: function gain at a limit cycle of 2.2 T_f, and the bridge 6 % low) and up to 1.3 (tolerances)
+GAIN_BAND = (0.6, 0.8, 1.0, 1.15, 1.3)
+
+
+def uncontrollable_damping(params: RigParams = THESIS_RIG) -> float:
+    """The hinge damping b* [kg m^2/s] at which the falling mode cannot be reached by the motor.
+
+    The pendulum's falling mode (the root p > 0 of m L^2 s^2 + b s - m g L, the pendulum on a
+    held base) coincides with the zero s = b / (m L R) of eq. (6.1)'s Theta/A at
+    b* = m R L sqrt(g / (L + R)): the hinge's drag on the pendulum then cancels the base's inertial
+    push exactly at the rate the pendulum falls, and no base torque or position moves that mode
+    (the derived model's controllability matrix is singular there; tests check both). Below b*
+    the feedback that balances needs the opposite sign of every gain. For the thesis's rig
+    b* = 0.00217, a factor 1.85 below the thesis's estimate b = 0.004 (section 5.2).
+    """
+    p = params
+    return p.m * p.R * p.L * math.sqrt(p.g / (p.L + p.R))
+
+
+def _mats(params: RigParams, b_values) -> list[tuple[np.ndarray, np.ndarray]]:
+    out = []
+    for b in b_values:
+        lin = linear_model("derived", dataclasses.replace(params, b=float(b)))
+        out.append((np.asarray(lin.A, float), np.asarray(lin.B, float).reshape(4)))
+    return out
+
+
+def _abscissa(K, mats, chain, params, gains) -> float:
+    """Largest real part of the closed loop's poles over the plants and loop-gain factors."""
+    kz = system_gains(np.asarray(K, float), params)
+    worst = -np.inf
+    for A, B in mats:
+        for n in gains:
+            if chain is None:
+                lam = np.linalg.eigvals(A - np.outer(n * B, K))
+            else:
+                lam = np.linalg.eigvals(chain.closed_loop_matrix(A, n * B, kz, params))
+            worst = max(worst, float(np.max(lam.real)))
+    return worst
+
+
+def stability_margins(K, params: RigParams = THESIS_RIG, b_values=(0.002, 0.004, 0.008), chain=None,
+                      gains=None) -> dict:
+    """The loop-gain band over which ``K`` is stable, per hinge damping b.
+
+    Parameters
+    ----------
+    K : 4 floats
+        Gain row [N m/rad, N m s/rad, N m/rad, N m s/rad] (u = -K x).
+    params : RigParams
+    b_values : floats
+        Hinge damping values [kg m^2/s].
+    chain : cosim.measured.MeasuredChain or None
+        The measured chain (its differentiator's dynamics and its bridge's slope) or None for
+        ideal state feedback.
+    gains : floats or None
+        The factors to scan (default 0.05 ... 4, logarithmic).
+
+    Returns
+    -------
+    dict
+        ``b -> {"lower": n_lo, "upper": n_hi, "abscissa_1_s": ...}``: the smallest and largest
+        factor of the scan, containing 1, at which the loop is stable (None when it is not at
+        1), and the largest real part of its poles at factor 1.
+    """
+    scan = np.geomspace(0.05, 4.0, 60) if gains is None else np.asarray(gains, float)
+    scan = np.unique(np.append(scan, 1.0))
+    out = {}
+    K = np.asarray(K, float)
+    for b, (A, B) in zip(b_values, _mats(params, b_values)):
+        stable = np.array([_abscissa(K, [(A, B)], chain, params, (n,)) < 0 for n in scan])
+        i1 = int(np.nonzero(scan == 1.0)[0][0])
+        if not stable[i1]:
+            out[float(b)] = {"lower": None, "upper": None,
+                             "abscissa_1_s": _abscissa(K, [(A, B)], chain, params, (1.0,))}
+            continue
+        lo = i1
+        while lo > 0 and stable[lo - 1]:
+            lo -= 1
+        hi = i1
+        while hi < scan.size - 1 and stable[hi + 1]:
+            hi += 1
+        out[float(b)] = {"lower": float(scan[lo]), "upper": float(scan[hi]),
+                         "abscissa_1_s": _abscissa(K, [(A, B)], chain, params, (1.0,))}
+    return out
+
+
+def robust_gains(params: RigParams = THESIS_RIG, b_range=(0.0028, 0.008), chain=None, gains=GAIN_BAND,
+                 n_b: int = 7, starts=None, maxiter: int = 1500) -> tuple[np.ndarray, float]:
+    """The gain row that keeps the loop most stable over a b interval and a loop-gain band.
+
+    Minimises the largest real part of the closed loop's poles over ``n_b`` values of b spread
+    geometrically over ``b_range`` and the factors ``gains`` (Nelder-Mead in log |K|, from LQR
+    designs at the interval's geometric centre). ``b_range`` must lie on one side of
+    :func:`uncontrollable_damping`: no fixed K balances on both (the gains' signs flip).
+
+    Returns
+    -------
+    (numpy.ndarray, float)
+        K [N m/rad, N m s/rad, N m/rad, N m s/rad] and the abscissa it reaches [1/s] (negative:
+        stable over the whole grid).
+    """
+    from scipy.optimize import minimize
+
+    lo, hi = (float(v) for v in b_range)
+    if not 0 < lo < hi:
+        raise ValueError(f"b_range must be (lo, hi) with 0 < lo < hi in kg m^2/s, got {b_range!r}")
+    bstar = uncontrollable_damping(params)
+    if lo < bstar < hi:
+        raise ValueError(f"b_range ({lo:g}, {hi:g}) contains the uncontrollable damping b* = {bstar:.4g} kg m^2/s: "
+                         f"no fixed gains balance on both sides of it")
+    mats = _mats(params, np.geomspace(lo, hi, n_b))
+    if starts is None:
+        A, B = _mats(params, [math.sqrt(lo * hi)])[0]
+        starts = [lqr(A, B, q, r) for q, r in (([1, 0, 1, 0], 1e-2), ([1, 0, 1, 0], 1e-1),
+                                               ([10, 0, 10, 0], 1.0), ([1, 0, 1, 0], 1.0))]
+    best = None
+    for K0 in starts:
+        K0 = np.asarray(K0, float)
+        sign = np.where(K0 < 0, -1.0, 1.0)
+
+        def f(q, sign=sign):
+            return _abscissa(sign * np.exp(q), mats, chain, params, gains)
+
+        r = minimize(f, np.log(np.abs(K0) + 1e-9), method="Nelder-Mead",
+                     options={"maxiter": maxiter, "xatol": 1e-5, "fatol": 1e-5})
+        if best is None or r.fun < best[1]:
+            best = (sign * np.exp(r.x), float(r.fun))
+    return best
+
+
+def cascade_stages(K, params: RigParams = THESIS_RIG) -> dict:
+    """The cascade's stage gains for a state-feedback row K (see the module docstring).
+
+    Returns
+    -------
+    dict
+        ``Gp``, ``Gd`` (the position controller's inverting gains on the alpha pot and the
+        tachometer [V/V]) and ``command_gains`` (the position-command stage's gains on the
+        bridge's beta and the differentiator's output [V/V]), so that the servo input is
+        -(Gp (V_alpha + V_c) + Gd V_tach) with V_c the command stage's output.
+    """
+    K = np.asarray(K, float)
+    p = params
+    k = p.Ka * p.Km
+    if K[0] == 0:
+        raise ValueError("a cascade needs a nonzero alpha gain (the inner loop's stiffness), got K_alpha = 0")
+    gp = K[0] / (k * p.Kp)
+    gd = K[1] / (k * p.Kt)
+    slope = p.Kbp * p.Kb  # bridge [V/rad]
+    # servo = -(Gp V_a + Gp V_c + Gd V_t) and -K x / k = -(K0/k a + ...): Gp V_c = K2/k beta + K3/k beta_dot
+    # V_c = g1 V_beta + g2 V_diff with V_beta = slope beta and V_diff = -Kd slope beta_dot (eq. A.3 inverts)
+    g1 = K[2] / (k * gp * slope)
+    g2 = -K[3] / (k * gp * slope * p.Kd)
+    return {"Gp": float(gp), "Gd": float(gd), "command_gains": (float(g1), float(g2))}
+
+
+@dataclass(frozen=True, eq=False)
+class Candidate:
+    """One controller to score: its structure, gains and what it needs.
+
+    Attributes
+    ----------
+    name : str
+        A label (``"thesis"``, ``"state_feedback"``, ``"dither"``, ...).
+    structure : str
+        One of :data:`STRUCTURES`.
+    K : numpy.ndarray
+        Gain row [N m/rad, N m s/rad, N m/rad, N m s/rad] the chain realises (u = -K x).
+    integral_gain : float
+        k_I [N m/(rad s)] of the integral action on alpha (u gets -k_I * integral of alpha), 0
+        for none.
+    dither : (float, float) or None
+        (amplitude [V at the servo input], frequency [Hz]) of a square-wave dither, or None.
+    params : RigParams
+        The rig it was designed for (a larger pendulum is a rig change).
+    b_range : (float, float)
+        The hinge-damping interval it was designed over [kg m^2/s].
+    notes : str
+    """
+
+    name: str
+    structure: str
+    K: np.ndarray
+    integral_gain: float = 0.0
+    dither: Any = None
+    params: RigParams = THESIS_RIG
+    b_range: tuple = (0.004, 0.004)
+    notes: str = ""
+    abscissa_1_s: float = float("nan")
+    extras: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.structure not in STRUCTURES:
+            raise ValueError(f"structure must be one of {', '.join(STRUCTURES)}, got {self.structure!r}")
+        K = np.asarray(self.K, dtype=float).reshape(-1)
+        if K.shape != (4,) or not np.all(np.isfinite(K)):
+            raise ValueError(f"K must be 4 finite gains, got {self.K!r}")
+        object.__setattr__(self, "K", K)
+        if self.dither is not None:
+            amp, hz = (float(v) for v in self.dither)
+            if not (amp > 0 and hz > 0):
+                raise ValueError(f"dither must be (amplitude V > 0, frequency Hz > 0), got {self.dither!r}")
+            object.__setattr__(self, "dither", (amp, hz))
+
+    @property
+    def kz_sys(self) -> np.ndarray:
+        """Summer gains K_sys [V/V] (Appendix B.3) on the rig the candidate was designed for."""
+        return system_gains(self.K, self.params)
+
+    def poles(self, b: float | None = None) -> np.ndarray:
+        """Closed-loop poles of ideal state feedback on the derived plant at damping ``b``."""
+        p = self.params if b is None else dataclasses.replace(self.params, b=b)
+        lin = linear_model("derived", p)
+        return closed_loop_poles(lin.A, lin.B, self.K)
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "structure": self.structure, "K": self.K.tolist(),
+                "kz_sys": self.kz_sys.tolist(), "integral_gain": self.integral_gain,
+                "dither": None if self.dither is None else list(self.dither),
+                "params": self.params.to_dict(), "b_range": list(self.b_range), "notes": self.notes,
+                "abscissa_1_s": self.abscissa_1_s}

@@ -1,0 +1,195 @@
+"""The rig's real uncertainty, drawn sample by sample, and a candidate's yield over it.
+
+A sample (:class:`Sample`) is one rig as it might be built and one way the run might start:
+
+* hinge damping b, log-uniform from half to twice the rig's (section 5.2's 0.004 was estimated
+  by eye: "near 0.004"; a factor of two either way is the issue's interval);
+* the motor's friction at full size, as the symmetric T_f of eq. (5.1) or as Appendix A.5's
+  thresholds (+0.12 V / -0.08 V at the servo input), each in half the samples, with its level
+  within +/-10 % (section 6.1: the thresholds were "at best" known within 10 %);
+* sensor noise (alpha pot, tachometer, beta), seeded per sample;
+* part tolerances, to first order as gain factors of the four feedback paths: each path's
+  resistors (the summer's Rf/R_i; the bridge's difference amplifier R11/R10 on beta and beta_dot;
+  the differentiator's R2 C1 on beta_dot) within the configuration's R and C tolerances, and
+  the sensors' own gains (alpha pot, tachometer: +/-2 %; the beta pot: +/-1 %, "linear within
+  1 %", Appendix A.3);
+* the initial tilt alpha0 within +/-3 deg (the project's convention, as ``--alpha0-deg``: base
+  and pendulum tilted together, beta0 = 0).
+
+Op-amp offsets and bias currents are not drawn: the op-amp models have none yet.
+
+Sample ``i`` draws from ``numpy.random.SeedSequence(seed, spawn_key=(i,))``, so a sample does not
+depend on how many are drawn or how they are split into batches.
+
+A sample *passes* when its loop stays up for the whole run (20 s), |alpha| stays within
+``alpha_limit_deg`` (5 deg) at every step, and the range-limit relay never trips.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..params import THESIS_RIG, RigParams
+
+__all__ = ["Uncertainty", "Sample", "draw_samples", "SampleScore", "score_batch", "ALPHA_LIMIT_DEG"]
+
+ALPHA_LIMIT_DEG = 5.0
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """What varies from sample to sample, and the pass criterion.
+
+    Parameters
+    ----------
+    b_factor : (float, float)
+        Hinge damping as factors of the rig's b (log-uniform) [-].
+    friction_level : (float, float)
+        The dead zone's size as a fraction of the measured one (uniform) [-].
+    asymmetric_fraction : float
+        Fraction of samples with Appendix A.5's thresholds instead of the symmetric T_f.
+    noise_std : 3 floats
+        Sensor noise: alpha pot [V], tachometer [V], beta [deg] (samples every 1 ms). The thesis
+        gives no figures; the defaults are 1 mV, 2 mV (a tachometer's ripple) and 0.01 deg.
+    r_tol, c_tol : float
+        Resistor and capacitor tolerances [fraction] (the configuration's 1 % and 5 %).
+    sensor_tol : float
+        Alpha pot and tachometer gain tolerance [fraction].
+    beta_pot_tol : float
+        Beta pot linearity [fraction] (Appendix A.3: 1 %).
+    tilt_max_deg : float
+        Initial alpha0 uniform within +/- this [deg].
+    t_end_s : float
+        Run length [s].
+    alpha_limit_deg : float
+        |alpha| bound of a pass [deg].
+    """
+
+    b_factor: tuple = (0.5, 2.0)
+    friction_level: tuple = (0.9, 1.1)
+    asymmetric_fraction: float = 0.5
+    noise_std: tuple = (1e-3, 2e-3, 0.01)
+    r_tol: float = 0.01
+    c_tol: float = 0.05
+    sensor_tol: float = 0.02
+    beta_pot_tol: float = 0.01
+    tilt_max_deg: float = 3.0
+    t_end_s: float = 20.0
+    alpha_limit_deg: float = ALPHA_LIMIT_DEG
+
+    def __post_init__(self):
+        for name in ("b_factor", "friction_level"):
+            lo, hi = (float(v) for v in getattr(self, name))
+            if not (0 < lo <= hi and math.isfinite(hi)):
+                raise ValueError(f"{name} must be (lo, hi) with 0 < lo <= hi, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, (lo, hi))
+        ns = tuple(float(v) for v in self.noise_std)
+        if len(ns) != 3 or not all(math.isfinite(v) and v >= 0 for v in ns):
+            raise ValueError(f"noise_std must be 3 non-negative numbers (V, V, deg), got {self.noise_std!r}")
+        object.__setattr__(self, "noise_std", ns)
+        for name in ("asymmetric_fraction", "r_tol", "c_tol", "sensor_tol", "beta_pot_tol"):
+            v = float(getattr(self, name))
+            if not 0 <= v <= 1:
+                raise ValueError(f"{name} must be a fraction in [0, 1], got {getattr(self, name)!r}")
+            object.__setattr__(self, name, v)
+        for name in ("tilt_max_deg", "t_end_s", "alpha_limit_deg"):
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v >= 0) or (name != "tilt_max_deg" and v == 0):
+                raise ValueError(f"{name} must be a positive number, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, v)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One drawn rig and start (see the module docstring)."""
+
+    index: int
+    b: float
+    friction_level: float
+    asymmetric: bool
+    gain_factors: tuple      # the four feedback paths' factors (alpha, alpha_dot, beta, beta_dot)
+    pot_gain_error: float
+    tach_gain_error: float
+    beta_pot_gain_error: float
+    alpha0_rad: float
+    seed: int
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["gain_factors"] = list(self.gain_factors)
+        return d
+
+
+def _ratio(rng, tol, n):
+    """(1 + e1) / (1 + e2) ... for n uniform part errors: numerator first, then denominators."""
+    e = rng.uniform(-tol, tol, n)
+    out = 1.0 + e[0]
+    for v in e[1:]:
+        out /= 1.0 + v
+    return out
+
+
+def draw_samples(uncertainty: Uncertainty, n: int, seed: int = 0, params: RigParams = THESIS_RIG,
+                 start: int = 0) -> list[Sample]:
+    """Samples ``start .. start+n-1`` of the uncertainty (each from its own SeedSequence)."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"the number of samples must be a positive integer, got {n!r}")
+    u = uncertainty
+    out = []
+    for i in range(start, start + int(n)):
+        rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(i,)))
+        lo, hi = u.b_factor
+        b = params.b * math.exp(rng.uniform(math.log(lo), math.log(hi)))
+        level = rng.uniform(*u.friction_level)
+        asym = bool(rng.random() < u.asymmetric_fraction)
+        r, c = u.r_tol, u.c_tol
+        diffamp = _ratio(rng, r, 2)                         # R11 / R10 (Appendix A.3)
+        kd = (1 + rng.uniform(-r, r)) * (1 + rng.uniform(-c, c))   # R2 C1 (eq. A.3)
+        factors = (_ratio(rng, r, 2), _ratio(rng, r, 2), _ratio(rng, r, 2) * diffamp,
+                   _ratio(rng, r, 2) * diffamp * kd)          # the summer's Rf / R_i per path
+        pe, te = rng.uniform(-u.sensor_tol, u.sensor_tol, 2)
+        be = rng.uniform(-u.beta_pot_tol, u.beta_pot_tol)
+        a0 = math.radians(rng.uniform(-u.tilt_max_deg, u.tilt_max_deg))
+        out.append(Sample(i, float(b), float(level), asym, tuple(float(f) for f in factors),
+                          float(pe), float(te), float(be), float(a0), int(rng.integers(0, 2**31 - 1))))
+    return out
+
+
+@dataclass(frozen=True)
+class SampleScore:
+    """A sample's outcome: passed, why not, the largest |alpha|, the limit cycle, the peak torque."""
+
+    index: int
+    passed: bool
+    fell_reason: str | None
+    max_alpha_deg: float
+    amplitude_deg: float      # largest |alpha| over the second half of the run
+    peak_torque_nm: float
+    b: float
+    asymmetric: bool
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def score_batch(batch, samples, alpha_limit_deg: float = ALPHA_LIMIT_DEG) -> list[SampleScore]:
+    """Score a :class:`cosim.loop.BatchResult` run for ``samples`` (in the same order)."""
+    out = []
+    t = batch.t
+    half = t >= 0.5 * t[-1]
+    for k, s in enumerate(samples):
+        e = int(batch.end_index[k]) + 1
+        alpha = np.degrees(batch.x[k, :e, 0])
+        mx = float(np.max(np.abs(alpha))) if alpha.size else float("nan")
+        reason = batch.fell_reason[k]
+        amp = float(np.max(np.abs(alpha[half[:e]]))) if reason is None and half[:e].any() else float("nan")
+        peak = float(np.max(np.abs(batch.torque_nm[k, :e]))) if e else 0.0
+        ok = reason is None and mx <= alpha_limit_deg
+        out.append(SampleScore(s.index, bool(ok), reason, mx, amp, peak, s.b, s.asymmetric))
+    return out
