@@ -7,15 +7,15 @@ R2 across it::
 
 so that the alpha pot's voltage is integrated with gain k_i = 1/(R1 C1) [1/s] and its DC gain is
 bounded by R2/R1 (an ideal integrator walks any offset to a rail). The thesis has no integrator;
-the parts come from :func:`circuits.sizing_balance.size_integrator`.
+the parts come from :func:`pendulab.circuits.sizing.balance.size_integrator`.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .base import CircuitBase, part, supplies
-from .models import OpAmp
-from .spice import AC, TRAN, Deck, fmt
+from pendulab.circuits.base import CircuitBase, part, supplies
+from pendulab.circuits.models import OpAmp
+from pendulab.circuits.spice import AC, TRAN, Deck, fmt
 
 __all__ = ["Integrator"]
 
@@ -42,7 +42,7 @@ class Integrator(CircuitBase):
     @classmethod
     def from_targets(cls, ki_per_s: float = 10.0, w_leak_rad_s: float = 0.1, r_series="E96", c_series="E12", **kw):
         """Size R1, C1, R2 for ``ki_per_s`` [1/s] and ``w_leak_rad_s`` [rad/s] from E-series."""
-        from .sizing_balance import size_integrator
+        from pendulab.circuits.sizing.balance import size_integrator
 
         s = size_integrator(ki_per_s, w_leak_rad_s, r_series=r_series, c_series=c_series)
         return cls(**{k: s.parts[k] for k in ("R1", "C1", "R2")}, **kw)

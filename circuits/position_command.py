@@ -1,7 +1,7 @@
 """The cascade's position-command summing stage (section 6.2, eq. 6.1; ``pendulab balance``).
 
 Section 6.2 suggests controlling the base's position instead of its torque: the position
-servo of Appendix A.2 (:class:`circuits.position_controller.PositionController`, the alpha pot
+servo of Appendix A.2 (:class:`pendulab.circuits.position_controller.PositionController`, the alpha pot
 and the tachometer) becomes the inner loop, and the pendulum loop commands the base's position.
 This stage forms that command from the pendulum's signals, the bridge's beta and the
 differentiator's beta_dot, as a two-input inverting summer::
@@ -16,9 +16,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .base import CircuitBase, part, supplies
-from .models import OpAmp
-from .spice import AC, DC, Deck, fmt
+from pendulab.circuits.base import CircuitBase, part, supplies
+from pendulab.circuits.models import OpAmp
+from pendulab.circuits.spice import AC, DC, Deck, fmt
 
 __all__ = ["PositionCommand", "COMMAND_INPUTS"]
 
@@ -49,7 +49,7 @@ class PositionCommand(CircuitBase):
     @classmethod
     def from_gains(cls, gains=(-1.0, -0.1), rf=100e3, series="E96", r_range=(1e3, 10e6), **kw):
         """Size R1, R2 for ``gains`` [V/V, order beta, beta_dot, sign included]."""
-        from .sizing_balance import size_position_command
+        from pendulab.circuits.sizing.balance import size_position_command
 
         s = size_position_command(tuple(gains), rf=rf, series=series, r_range=r_range)
         p = s.parts

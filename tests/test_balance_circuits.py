@@ -6,8 +6,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from circuits import CONTROLLER_STAGES, NETLIST_DIR, Integrator, OpAmp, PositionCommand, default_design, render_all
-from circuits.sizing_balance import size_integrator, size_position_command
+from pendulab.circuits import CONTROLLER_STAGES, NETLIST_DIR, Integrator, OpAmp, PositionCommand, default_design, render_all
+from pendulab.circuits.sizing.balance import size_integrator, size_position_command
 
 GOLDEN_INTEGRATOR_SUBCKT = """\
 .subckt integrator in out vcc vee
@@ -41,7 +41,7 @@ def test_position_command_subckt_golden():
 
 @pytest.mark.parametrize("ki, wl", [(10.0, 0.1), (3.3, 0.05), (47.0, 1.0)], ids=["10", "3.3", "47"])
 def test_integrator_sizing_meets_its_targets_with_series_parts(ki, wl):
-    from circuits.eseries import is_member
+    from pendulab.circuits.eseries import is_member
 
     s = size_integrator(ki, wl)
     assert is_member(s.parts["R1"], "E96") and is_member(s.parts["R2"], "E96") and is_member(s.parts["C1"], "E12")

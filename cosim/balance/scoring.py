@@ -1,10 +1,10 @@
 """A candidate's yield over drawn samples: batched closed loops, optionally on dask.distributed.
 
 :func:`evaluate_candidate` turns each :class:`~cosim.balance.uncertainty.Sample` into a
-:class:`cosim.loop.LoopConfig` (:func:`sample_config`), runs them through
-:func:`cosim.loop.simulate_batch` in chunks and scores each run
+:class:`pendulab.cosim.loop.LoopConfig` (:func:`sample_config`), runs them through
+:func:`pendulab.cosim.loop.simulate_batch` in chunks and scores each run
 (:func:`~cosim.balance.uncertainty.score_batch`). With a dask client the chunks are tasks on the
-cluster (the pattern of :mod:`cosim.montecarlo`: unique keys, results put back in sample order,
+cluster (the pattern of :mod:`pendulab.cosim.studies.montecarlo`: unique keys, results put back in sample order,
 the futures cancelled on an error); without one they run here, one after another.
 """
 from __future__ import annotations
@@ -18,8 +18,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .structures import Candidate
-from .uncertainty import ALPHA_LIMIT_DEG, Sample, SampleScore, Uncertainty, score_batch
+from pendulab.cosim.balance.structures import Candidate
+from pendulab.cosim.balance.uncertainty import ALPHA_LIMIT_DEG, Sample, SampleScore, Uncertainty, score_batch
 
 __all__ = ["sample_config", "evaluate_candidate", "YieldResult", "wilson_interval", "CHUNK"]
 
@@ -40,13 +40,13 @@ def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 def sample_config(candidate: Candidate, sample: Sample, uncertainty: Uncertainty, fidelity: str = "measured",
                   characteristics: Any = None, sensor_params=None):
-    """The closed loop of ``candidate`` on ``sample``: a :class:`cosim.loop.LoopConfig`.
+    """The closed loop of ``candidate`` on ``sample``: a :class:`pendulab.cosim.loop.LoopConfig`.
 
     ``sensor_params`` are the rig parameters the summer's gains K_sys were computed with (the
-    measured bridge and differentiator, :func:`cosim.calibrate.calibrated_params`); the sample's
+    measured bridge and differentiator, :func:`pendulab.cosim.controller.calibrate.calibrated_params`); the sample's
     own b goes into them, and its part tolerances into the gain row the chain realises.
     """
-    from ..loop import LoopConfig
+    from pendulab.cosim.loop import LoopConfig
 
     base = sensor_params if sensor_params is not None else candidate.params
     params = dataclasses.replace(base, b=sample.b)
@@ -64,7 +64,7 @@ def sample_config(candidate: Candidate, sample: Sample, uncertainty: Uncertainty
 
 
 def _run_chunk(candidate, samples, uncertainty, fidelity, characteristics, sensor_params) -> list[SampleScore]:
-    from ..loop import simulate_batch
+    from pendulab.cosim.loop import simulate_batch
 
     cfgs = [sample_config(candidate, s, uncertainty, fidelity, characteristics, sensor_params) for s in samples]
     batch = simulate_batch(cfgs)
@@ -163,8 +163,8 @@ class YieldResult:
                 "scores": [s.to_dict() for s in self.scores]}
 
     def plot(self, **kwargs):
-        """Yield against b and the limit cycles; see :func:`cosim.balance.plots.plot_yield`."""
-        from .plots import plot_yield
+        """Yield against b and the limit cycles; see :func:`pendulab.plots.balance.plot_yield`."""
+        from pendulab.plots.balance import plot_yield
 
         return plot_yield(self, **kwargs)
 

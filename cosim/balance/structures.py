@@ -12,11 +12,11 @@ adds (an integrator state, a dither) and how its gains are chosen:
     derived plant over an interval of hinge damping b and a band of loop-gain factors (the dead
     zone's describing-function gain and part tolerances), not at the thesis's poles.
 ``integral``
-    The same with an op-amp integrator on the alpha pot's voltage (:class:`circuits.Integrator`),
+    The same with an op-amp integrator on the alpha pot's voltage (:class:`pendulab.circuits.Integrator`),
     so that an offset or a friction bias does not move the balance point.
 ``cascade``
     Section 6.2's suggestion: Appendix A.2's position controller (alpha pot and tachometer) as the
-    inner loop, and the pendulum's signals, through :class:`circuits.PositionCommand`,
+    inner loop, and the pendulum's signals, through :class:`pendulab.circuits.PositionCommand`,
     commanding the base's position (eq. 6.1). With static stages the servo input is
     -(G_p (V_alpha + V_c) + G_d V_tach), V_c = -(c_b V_beta + c_d V_beta_dot), which is a state
     feedback with K = K_a K_m [G_p K_p, G_d K_t, -G_p c_b K_bp K_b, -G_p c_d K_bp K_b K_d]
@@ -39,8 +39,8 @@ from typing import Any
 
 import numpy as np
 
-from ..design import closed_loop_poles, linear_model, lqr, system_gains
-from ..params import THESIS_RIG, RigParams
+from pendulab.cosim.controller.design import closed_loop_poles, linear_model, lqr, system_gains
+from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 
 __all__ = ["STRUCTURES", "Candidate", "robust_gains", "stability_margins", "cascade_stages",
            "uncontrollable_damping", "GAIN_BAND"]
@@ -100,7 +100,7 @@ def stability_margins(K, params: RigParams = THESIS_RIG, b_values=(0.002, 0.004,
     params : RigParams
     b_values : floats
         Hinge damping values [kg m^2/s].
-    chain : cosim.measured.MeasuredChain or None
+    chain : pendulab.cosim.loop.measured.MeasuredChain or None
         The measured chain (its differentiator's dynamics and its bridge's slope) or None for
         ideal state feedback.
     gains : floats or None

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..params import THESIS_RIG, RigParams
+from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 
 __all__ = ["Uncertainty", "Sample", "draw_samples", "SampleScore", "score_batch", "ALPHA_LIMIT_DEG"]
 
@@ -179,7 +179,7 @@ class SampleScore:
 
 
 def score_batch(batch, samples, alpha_limit_deg: float = ALPHA_LIMIT_DEG) -> list[SampleScore]:
-    """Score a :class:`cosim.loop.BatchResult` run for ``samples`` (in the same order)."""
+    """Score a :class:`pendulab.cosim.loop.BatchResult` run for ``samples`` (in the same order)."""
     out = []
     t = batch.t
     half = t >= 0.5 * t[-1]
