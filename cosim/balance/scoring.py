@@ -59,7 +59,7 @@ def sample_config(candidate: Candidate, sample: Sample, uncertainty: Uncertainty
         pot_gain_error=sample.pot_gain_error, tach_gain_error=sample.tach_gain_error,
         beta_pot_gain_error=sample.beta_pot_gain_error, params=params,
         characteristics=characteristics if fidelity != "ideal" else None,
-        gains=K, dither=candidate.dither, integral_gain=candidate.integral_gain,
+        gains=K, dither=candidate.dither,
     )
 
 

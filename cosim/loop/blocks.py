@@ -28,9 +28,24 @@ def _design(model: str, params: RigParams, poles: tuple) -> Design:
     return design_controller(model, poles=list(poles), params=params, summer=False)
 
 
+@functools.lru_cache(maxsize=4096)
+def _fixed_design(model: str, params: RigParams, gains: tuple) -> Design:
+    from pendulab.cosim.controller.design import closed_loop_poles, linear_model, system_gains
+
+    lin = linear_model(model, params)
+    K = np.array(gains, dtype=float)
+    return Design(model=lin.name, method="fixed", A=np.array(lin.A), B=np.array(lin.B), K=K,
+                  kz_sys=system_gains(K, params), closed_loop_poles=closed_loop_poles(lin.A, lin.B, K),
+                  params=params)
+
+
 def make_design(config: LoopConfig) -> Design:
-    """The state feedback for ``config``: K placed on its model's linearisation at its poles."""
-    return _design(config.design_model or config.model, config.params, tuple(config.poles))
+    """The state feedback for ``config``: its fixed ``gains``, or K placed on its model's
+    linearisation at its poles."""
+    model = config.design_model or config.model
+    if config.gains is not None:
+        return _fixed_design(model, config.params, tuple(config.gains))
+    return _design(model, config.params, tuple(config.poles))
 
 
 def make_plant(config: LoopConfig):
@@ -177,6 +192,10 @@ def auto_step(configs: Sequence[LoopConfig]) -> float:
     |eigenvalue| of the open-loop plant in the right half-plane (which the loop follows while
     the torque sits in the dead zone). For the thesis's rig and poles that is 20 ms.
 
+    With fixed ``gains`` the closed loop's own poles stand for the poles asked for. With a dither,
+    either scheme steps at most a tenth of its half-period (the largest of the steps above that
+    divides the half-period, so its edges fall on steps).
+
     With sensor noise, either scheme steps at most ``NOISE_SAMPLE_S`` (1 ms), so that each of the
     noise's samples is held over whole steps: the dead zone sees the noise as it comes (it dithers
     it). A longer step sees the noise's mean over the step, and the limit cycle changes: in the
@@ -189,9 +208,10 @@ def auto_step(configs: Sequence[LoopConfig]) -> float:
         noisy = any(c.noise_std)
         if c.scheme == "etd2":
             lam = np.linalg.eigvals(A)
-            rho = max([abs(complex(p)) for p in c.poles] + [abs(v) for v in lam if v.real >= 0])
+            placed = d.closed_loop_poles if c.gains is not None else c.poles
+            rho = max([abs(complex(p)) for p in placed] + [abs(v) for v in lam if v.real >= 0])
             h = next((h for h in _ETD_STEPS if rho * h <= _ETD_RHO_H), _ETD_STEPS[-1])
-            steps.append(min(h, NOISE_SAMPLE_S) if noisy else h)
+            steps.append(_dither_step(c, min(h, NOISE_SAMPLE_S) if noisy else h))
             continue
         rho = max(float(np.max(np.abs(np.linalg.eigvals(A)))),
                   float(np.max(np.abs(np.linalg.eigvals(A - np.outer(B, d.K))))))
@@ -203,7 +223,18 @@ def auto_step(configs: Sequence[LoopConfig]) -> float:
                 damped = mag > 0 and -lam.real >= _DAMPED * mag
                 limits.append((mag, _DAMPED_LIMIT if damped else 0.5))
         h = next((h for h in _STEPS if all(r * h <= lim for r, lim in limits)), _STEPS[-1])
-        steps.append(min(h, NOISE_SAMPLE_S) if noisy else h)
+        steps.append(_dither_step(c, min(h, NOISE_SAMPLE_S) if noisy else h))
     return min(steps)
+
+
+def _dither_step(config: LoopConfig, h: float) -> float:
+    """``h``, or the largest step of the table at most a tenth of the dither's half-period that divides it."""
+    if config.dither is None:
+        return h
+    half = 0.5 / config.dither[1]
+    for s in _ETD_STEPS:
+        if s <= h and s <= 0.1 * half + 1e-15 and abs(half / s - round(half / s)) < 1e-9:
+            return s
+    return min(h, _ETD_STEPS[-1])
 
 

@@ -24,7 +24,7 @@ def _rk4_advance(P, stage):
 
 def _regime_stages(P, ops):
     """The stage closed (friction and compensator off) and open (no torque), for linearising."""
-    closed = dict(P, friction="none", compensator=False, ref=None)
+    closed = dict(P, friction="none", compensator=False, ref=None, dither=None)
     opened = dict(closed)
     if P["fidelity"] == "measured":
         opened["KaKm"] = 0.0

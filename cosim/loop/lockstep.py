@@ -229,6 +229,11 @@ def run_spice_here(config, reject=None, trace: list | None = None):
     def step(k, t, out):
         x = state["x"]
         v = out["out"]
+        if config.dither is not None:
+            # the dither joins the servo input here, not in the deck (an astable into a summer
+            # input, its level through the range limit's 470 ohm / 100 kohm divider neglected)
+            amp, per = config.dither[0], 1.0 / config.dither[1]
+            v = v + (amp if (t % per) < 0.5 * per else -amp)  # as the kernels' stage
         T = float(servo_torque(config, v))
         Tn = float(friction.net_torque(T, x, plant))
         torques.append(T)

@@ -126,6 +126,14 @@ class LoopConfig:
         ``ideal``/``measured``: the fixed-step scheme (module docstring, Integration). "auto"
         (default) is "etd2", or "rk4" with Coulomb friction, which "etd2" does not take.
         ``spice`` advances the plant by RK4 between ngspice's points ("etd2" is refused).
+    gains : 4 floats or None
+        A fixed gain row K [N m/rad, N m s/rad, N m/rad, N m s/rad] (u = -K x), as a built
+        controller has: it is used as given on whatever ``params`` the run has (``poles`` is then
+        ignored). None (default): K is placed at ``poles`` on the run's own rig.
+    dither : (float, float) or None
+        A square-wave dither into the summer, (amplitude [V at the servo input], frequency [Hz]);
+        its first half-period positive. None (default): no dither. Steps are then at most a tenth
+        of its half-period.
     """
 
     fidelity: str = "ideal"
@@ -150,6 +158,8 @@ class LoopConfig:
     circuits: Any = None
     asymmetric_deadzone: bool = False
     integrator: str = "auto"
+    gains: tuple | None = None
+    dither: tuple | None = None
 
     def __post_init__(self):
         for name, choices in (("fidelity", FIDELITIES), ("model", LOOP_MODELS), ("friction", FRICTION_KINDS),
@@ -214,6 +224,23 @@ class LoopConfig:
         ch = self.characteristics
         if ch is not None and not isinstance(ch, (str, Path, Mapping)):
             raise ValueError(f"characteristics must be a path, a dict of the analyze JSON or None, got {ch!r}")
+        if self.gains is not None:
+            try:
+                g = tuple(float(v) for v in self.gains)
+            except (TypeError, ValueError):
+                g = ()
+            if len(g) != 4 or not all(math.isfinite(v) for v in g):
+                raise ValueError(f"gains must be None or 4 finite gains K (N m/rad, N m s/rad, N m/rad, N m s/rad), "
+                                 f"got {self.gains!r}")
+            object.__setattr__(self, "gains", g)
+        if self.dither is not None:
+            try:
+                d = tuple(float(v) for v in self.dither)
+            except (TypeError, ValueError):
+                d = ()
+            if len(d) != 2 or not all(math.isfinite(v) and v > 0 for v in d):
+                raise ValueError(f"dither must be None or (amplitude V > 0, frequency Hz > 0), got {self.dither!r}")
+            object.__setattr__(self, "dither", d)
 
     def replace(self, **changes) -> "LoopConfig":
         """A copy with fields changed (validated); unknown names rejected, listing the known."""
@@ -244,6 +271,8 @@ class LoopConfig:
             "circuits": None if self.circuits is None else {k: d.parts() for k, d in self.circuits.items()},
             "asymmetric_deadzone": self.asymmetric_deadzone,
             "integrator": self.integrator,
+            "gains": None if self.gains is None else list(self.gains),
+            "dither": None if self.dither is None else list(self.dither),
         }
 
     @property

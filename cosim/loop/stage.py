@@ -169,6 +169,12 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool):
     else:
         P["ref"] = (col([0.0 if r is None else r.amplitude_rad for r in refs]),
                     col([1.0 if r is None else r.period_s for r in refs]))
+    dith = [c.dither for c in configs]
+    if all(d is None for d in dith):
+        P["dither"] = None
+    else:  # a run without dither in a dithered batch: zero amplitude
+        P["dither"] = (col([0.0 if d is None else d[0] for d in dith]),
+                       col([1.0 if d is None else 1.0 / d[1] for d in dith]))
     # plant
     if c0.model == "thesis":
         mats = [thesis_linear_model(p) for p in params]
@@ -242,6 +248,14 @@ def _make_stage(P, ops):
             return where((t % r_per) < r_half, r_amp, -r_amp)
     else:
         reference = None
+    dith = P.get("dither")
+    has_dither = dith is not None
+    if has_dither:
+        d_amp, d_per = dith
+        d_half = 0.5 * d_per
+
+        def dither(t):  # [V] into the summer; the first half-period positive
+            return where((t % d_per) < d_half, d_amp, -d_amp)
 
     if P["lin"] is not None:
         L = P["lin"]
@@ -293,6 +307,8 @@ def _make_stage(P, ops):
             vt = Kt * kte * ad + nt
             vb = bridge(deg * kbe * b + nb)
             s = g0 * va + g1 * vt + g2 * vb + g3 * (gd * z2)
+            if has_dither:
+                s = s + dither(t)
             if scalar:
                 act = mrail < s < rail
                 s = mrail if s <= mrail else (rail if s >= rail else s)
@@ -307,6 +323,8 @@ def _make_stage(P, ops):
             vb = 0.0
             act = True
             T = -(K0 * (kpe * a + na / Kp - r) + K1 * (kte * ad + nt / Kt) + K2 * (kbe * b + rad * nb) + K3 * bd)
+            if has_dither:
+                T = T + KaKm * dither(t)
             if comp:
                 T = T + where(T > 0, cp, where(T < 0, cn, 0.0))
             vs = T / KaKm
