@@ -69,7 +69,11 @@ class Chain:
         g = tuple(THESIS_GAINS if gains is None else gains)
         if len(g) != 4:
             raise ValueError(f"gains must be 4 numbers (alpha, alpha_dot, beta, beta_dot), got {gains!r}")
-        summer = Summer.from_gains((g[0], g[1], g[2], -g[3]))
+        try:
+            summer = Summer.from_gains((g[0], g[1], g[2], -g[3]))
+        except ValueError:
+            # gains beyond Rf = 100 kOhm's reach (a stiff balancing design: hundreds of V/V on alpha)
+            summer = Summer.from_gains((g[0], g[1], g[2], -g[3]), rf=1e6)
         designs = designs or {}
         blocks = {k: designs.get(k) or default_design(k)
                   for k in ("bridge", "differentiator", "deadzone", "range_limit")}

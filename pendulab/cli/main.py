@@ -22,6 +22,7 @@ COMMAND_MODULES = (
     "pendulab.cli.design",
     "pendulab.cli.cosim",
     "pendulab.cli.montecarlo",
+    "pendulab.cli.balance",
     "pendulab.cli.report",
 )
 

@@ -1,0 +1,208 @@
+"""What a lab builds from a balance search: the rig configuration, the decks, the parts, the trim.
+
+:func:`write_outputs` writes into a directory (each file atomically):
+
+``balance.json``
+    The whole result (:meth:`BalanceResult.to_dict`).
+``chosen.toml``
+    The chosen design as a rig configuration every command accepts (``--config``): the rig, the
+    sensors as built (the bridge's and the differentiator's measured gains, so that K_sys is
+    computed for them: ``cosim --calibrate`` baked in), the full dead zone, and ``[design]``
+    ``model = "derived"`` with the closed-loop poles of the chosen K on the derived plant
+    (Ackermann there gives the same K back). Run it with ``--model derived``.
+``rig_change.toml``
+    The same for the changed rig (the lighter pendulum), when it was scored.
+``decks/``
+    The chosen design's summer and connected chain, and the cascade's position controller and
+    position-command stage, as ngspice decks (each runs with ``ngspice -b``).
+``bom.csv``
+    Every part of the controller: circuit, part, value, E-series, tolerance.
+``trim.md``
+    The bench procedure that sets the design's gains on the rig as built.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["write_outputs", "chosen_config", "controller_circuits", "bill_of_materials", "part_count",
+           "trim_procedure"]
+
+
+def _poles_of(K, params):
+    from pendulab.cosim.controller.design import closed_loop_poles, linear_model
+
+    lin = linear_model("derived", params)
+    return tuple(complex(p) for p in closed_loop_poles(lin.A, lin.B, K))
+
+
+def chosen_config(candidate, sensor_params, source: str = "<balance>"):
+    """A :class:`pendulab.cosim.config.RigConfig` for ``candidate`` on the rig ``sensor_params``."""
+    from pendulab.cosim.config import RigConfig
+
+    rig = sensor_params if candidate.structure != "thesis" else candidate.params
+    circuits = {}
+    if np.max(np.abs(candidate.kz_sys)) * 1e3 > 100e3:  # beyond Rf = 100 kOhm's reach (R_i >= 1 kOhm)
+        circuits["summer"] = {"rf": 1e6}
+    return RigConfig(rig=rig, friction_model="deadzone", deadzone_fraction=1.0, design_model="derived",
+                     poles=_poles_of(candidate.K, rig), circuits=circuits, source=source)
+
+
+def controller_circuits(candidate, sensor_params) -> dict:
+    """Circuit name -> design of the controller ``candidate`` needs (beside the sensors' circuits)."""
+    from pendulab.circuits.chain import Chain
+    from pendulab.circuits.position_command import PositionCommand
+    from pendulab.circuits.position_controller import PositionController
+    from pendulab.cosim.controller.design import system_gains
+
+    kz = system_gains(candidate.K, sensor_params)
+    out = {}
+    chain = Chain.default(gains=tuple(-kz))
+    if candidate.structure == "cascade":
+        from pendulab.cosim.balance.structures import cascade_stages
+        from pendulab.circuits import eseries
+
+        st = cascade_stages(candidate.K, sensor_params)
+        r1 = 10e3
+        rf = eseries.nearest(st["Gp"] * r1, "E96", 1e3, 100e6)
+        r2 = eseries.nearest(rf / st["Gd"], "E96", 1e3, 100e6)
+        out["position_controller"] = PositionController(R1=r1, R2=r2, Rf=rf)
+        out["position_command"] = PositionCommand.from_gains(st["command_gains"], R_cmd=r1)
+    else:
+        out["summer"] = chain.summer
+    out["chain"] = chain
+    return out
+
+
+def bill_of_materials(candidate, sensor_params, tolerances=None) -> list[dict]:
+    """One row per part: circuit, part, value [SI], series, tolerance (the controller's stages)."""
+    from pendulab.circuits import eseries
+    from pendulab.cosim.config import Tolerances
+
+    tol = tolerances or Tolerances()
+    rows = []
+    for name, design in controller_circuits(candidate, sensor_params).items():
+        if name == "chain":
+            continue
+        for part, value in design.parts().items():
+            if part.startswith("test") or part in ("R_inv",) and not any(
+                    getattr(design, f"invert{i}", False) for i in range(1, 5)):
+                continue
+            unit = next(f.metadata["unit"] for f in design.__dataclass_fields__.values() if f.name == part)
+            if unit == "ohms":
+                pot = part.startswith("P") and part[1:].isdigit()
+                series = "pot" if pot else next((s for s in ("E96", "E24", "E12") if eseries.is_member(value, s)), "-")
+                rows.append({"circuit": name, "part": part, "value": value, "unit": "ohm", "series": series,
+                             "tolerance": tol.pot if pot else tol.R})
+            elif unit == "farads":
+                series = next((s for s in ("E12", "E6") if eseries.is_member(value, s)), "-")
+                rows.append({"circuit": name, "part": part, "value": value, "unit": "F", "series": series,
+                             "tolerance": tol.C})
+        n_op = 1 + sum(bool(getattr(design, f"invert{i}", False)) for i in range(1, 5))
+        rows.append({"circuit": name, "part": "op-amp", "value": n_op, "unit": "741", "series": "-", "tolerance": None})
+    if candidate.dither is not None:
+        amp, hz = candidate.dither
+        rows.append({"circuit": "dither", "part": "astable + divider", "value": amp, "unit": f"V at {hz:g} Hz",
+                     "series": "-", "tolerance": None})
+    return rows
+
+
+def part_count(candidate) -> int:
+    """Parts of the controller's stages (resistors, capacitors, pots, op-amps, the dither's 6)."""
+    from pendulab.cosim.plant.params import THESIS_RIG
+
+    try:
+        rows = bill_of_materials(candidate, candidate.params if candidate.structure == "thesis" else
+                                 candidate.params if candidate.params is not None else THESIS_RIG)
+    except ValueError:
+        return -1
+    n = sum(int(r["value"]) if r["part"] == "op-amp" else 1 for r in rows if r["circuit"] != "dither")
+    return n + (6 if candidate.dither is not None else 0)
+
+
+def trim_procedure(candidate, sensor_params, characteristics=None) -> str:
+    """The bench steps that set ``candidate``'s gains (markdown)."""
+    from pendulab.cosim.controller.design import system_gains
+
+    kz = system_gains(candidate.K, sensor_params)
+    p = sensor_params
+    lines = [f"# Trim procedure: {candidate.name}", "",
+             "1. Mount the pendulum at alpha = 0 with the position controller of Appendix A.2 holding the base "
+             "(section 5.1).",
+             "2. Balance the pendulum upright by hand and zero the bridge with R8 until the difference "
+             "amplifier reads 0 V (section 5.1).",
+             f"3. Measure the bridge's slope by tilting the pendulum through a few degrees: the design assumes "
+             f"{p.Kbp * p.Kb * math.pi / 180:.4g} V/deg (as measured in ngspice; the thesis's nominal 0.1425 "
+             "V/deg is the unloaded pot). If yours differs, scale the beta and beta_dot gains below by "
+             "designed / measured slope.",
+             "4. Set the summer's four gain pots so that each input's gain (Rf / (R_i + w_i P_i)) is:", ""]
+    names = ("alpha (alpha pot)", "alpha_dot (tachometer)", "beta (bridge)", "beta_dot (differentiator)")
+    for n, g in zip(names, -kz):
+        lines.append(f"   - {n}: {g:+.5g} V/V")
+    lines += ["",
+              "   Measure each with a 0.1 V DC input on that input alone and the others grounded.",
+              "5. Check the range limit trips at about +/-45 deg (section 5.1) and that every signal is positive "
+              "in the motor's positive direction.",
+              "6. Release the pendulum within 3 deg of upright with the base at alpha = 0."]
+    if candidate.dither is not None:
+        amp, hz = candidate.dither
+        lines.append(f"7. Set the dither's divider for a {amp:g} V, {hz:g} Hz square wave at the summer's output.")
+    return "\n".join(lines) + "\n"
+
+
+def _csv(rows, columns) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: r.get(k) for k in columns})
+    return buf.getvalue()
+
+
+def write_outputs(result, directory) -> list[Path]:
+    """Write the files of the module docstring into ``directory``; return their paths."""
+    from pendulab.analysis.jsonio import atomic_write_bytes, dumps
+
+    d = Path(directory)
+    written = []
+
+    def put(name, text):
+        path = d / name
+        atomic_write_bytes(path, text.encode("utf-8"))
+        written.append(path)
+
+    chosen = result.chosen.candidate
+    sensor = result.sensor_params
+    put("balance.json", dumps(result.to_dict()) + "\n")
+    cfg = chosen_config(chosen, sensor)
+    header = (f"# pendulab balance: {chosen.name}, yield {100 * result.chosen.yield_fraction:.1f} % of "
+              f"{result.chosen.n} samples (measured fidelity, full dead zone).\n"
+              f"# K = [{', '.join(f'{k:.6g}' for k in chosen.K)}] (u = -K x) on the derived plant: run with "
+              f"--model derived.\n")
+    if chosen.dither is not None:
+        header += f"# needs a {chosen.dither[0]:g} V, {chosen.dither[1]:g} Hz dither (not expressible here).\n"
+    put("chosen.toml", header + cfg.to_toml())
+    if result.rig_change is not None:
+        rc = result.rig_change.candidate
+        put("rig_change.toml", f"# pendulab balance: the rig change {rc.name} ({rc.notes}), yield "
+                               f"{100 * result.rig_change.yield_fraction:.1f} % of {result.rig_change.n}; "
+                               "run with --model derived.\n" + chosen_config(rc, rc.params).to_toml())
+    for name, design in controller_circuits(chosen, sensor).items():
+        put(f"decks/{name}.cir", design.netlist())
+    cascade = next((r.candidate for r in result.results if r.candidate.structure == "cascade"), None)
+    if cascade is not None:
+        for name, design in controller_circuits(cascade, sensor).items():
+            if name != "chain":
+                put(f"decks/cascade_{name}.cir", design.netlist())
+    put("bom.csv", _csv(bill_of_materials(chosen, sensor), ("circuit", "part", "value", "unit", "series", "tolerance")))
+    put("trim.md", trim_procedure(chosen, sensor))
+    put("candidates.csv", _csv([{**r, "interval": json.dumps(r["interval"]), "failures": json.dumps(r["failures"]),
+                                 "gain_band_at_b": json.dumps(r["gain_band_at_b"])} for r in result.table()],
+                               ("name", "structure", "rig", "yield", "interval", "passed", "n", "amplitude_median_deg",
+                                "peak_torque_median_nm", "gain_band_at_b", "parts", "failures")))
+    return written

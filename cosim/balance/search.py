@@ -1,0 +1,388 @@
+"""The search: candidates on the rig, their yield under its uncertainty, the best verified in ngspice.
+
+:func:`search_balance` designs the candidates (:mod:`pendulab.cosim.balance.structures`) on the
+configuration's rig, draws the samples (:mod:`pendulab.cosim.balance.uncertainty`), scores every
+candidate on the same samples in the ``measured`` fidelity (:mod:`pendulab.cosim.balance.scoring`,
+on dask.distributed when asked), ranks them by yield, re-runs the best one's nominal sample and its
+ten worst in the ``spice`` fidelity, and scores a rig change (a lighter pendulum) the same way.
+The result (:class:`BalanceResult`) writes what a lab builds (:mod:`pendulab.cosim.balance.outputs`).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from pendulab.cosim.balance.scoring import YieldResult, evaluate_candidate, sample_config
+from pendulab.cosim.balance.structures import Candidate, cascade_stages, robust_gains, stability_margins, \
+    uncontrollable_damping
+from pendulab.cosim.balance.uncertainty import Sample, Uncertainty, draw_samples, score_batch
+
+__all__ = ["search_balance", "BalanceResult", "Verification", "design_candidates", "thesis_candidate",
+           "lighter_pendulum", "BALANCE_SCHEMA_VERSION"]
+
+BALANCE_SCHEMA_VERSION = 1
+#: loop-gain band of the robust designs: the dead zone is dithered by the sensor noise (its
+#: describing-function gain near 1), so +/-15 % for the tolerances and the calibration
+DESIGN_BAND = (0.85, 1.0, 1.2)
+#: the designs' lower ends of b [kg m^2/s], tried in turn (the best yield is kept)
+B_LOWER = (0.0028, 0.0035)
+#: the dither of the ``dither`` candidate: 0.3 V (0.099 N m, three times T_f) at 50 Hz
+DITHER = (0.3, 50.0)
+
+
+def thesis_candidate(params) -> Candidate:
+    """The thesis's design: Ackermann at -2 +/- 1.5i, -10, -10 on eq. (2.66) (Appendix B.2)."""
+    from pendulab.cosim.controller.design import design_controller
+
+    d = design_controller("thesis", params=params, summer=False)
+    return Candidate("thesis", "thesis", d.K, params=params, b_range=(params.b, params.b),
+                     notes="Appendix B.2's poles on the thesis's model; K_sys from the nominal sensor gains")
+
+
+def lighter_pendulum(params, mass_kg: float = 0.025):
+    """The rig change: the pendulum's mass m [kg] (0.0636 in thesis_init.m), nothing else."""
+    return dataclasses.replace(params, m=float(mass_kg))
+
+
+def design_candidates(params, chain, b_range, b_lower=B_LOWER) -> list[Candidate]:
+    """The robust state feedback (best of the lower ends ``b_lower``), its cascade and its dither."""
+    out = []
+    for lo in b_lower:
+        lo = max(lo, b_range[0])
+        K, a = robust_gains(params, (lo, b_range[1]), chain=chain, gains=DESIGN_BAND)
+        out.append(Candidate(f"state_feedback_b{lo * 1e3:.2g}", "state_feedback", K, params=params,
+                             b_range=(lo, b_range[1]), abscissa_1_s=a,
+                             notes=f"robust over b in [{lo:.4g}, {b_range[1]:.4g}] and loop gain x{DESIGN_BAND}"))
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class Verification:
+    """The chosen design's nominal and worst samples re-run in ``spice``, beside ``measured``."""
+
+    rows: tuple   # (label, Sample, measured SampleScore, spice SampleScore)
+    elapsed_s: float
+
+    @property
+    def agree(self) -> bool:
+        return all(m.passed == s.passed for _, _, m, s in self.rows)
+
+    def disagreements(self) -> list[str]:
+        return [lab for lab, _, m, s in self.rows if m.passed != s.passed]
+
+    def to_dict(self) -> dict:
+        return {"agree": self.agree, "elapsed_s": self.elapsed_s,
+                "rows": [{"label": lab, "sample": smp.to_dict(), "measured": m.to_dict(), "spice": s.to_dict()}
+                         for lab, smp, m, s in self.rows]}
+
+
+@dataclass(frozen=True, eq=False)
+class BalanceResult:
+    """The ranked candidates, the chosen one, its spice verification and the rig change.
+
+    Attributes
+    ----------
+    results : tuple of YieldResult
+        Every candidate on the configuration's rig, best yield first.
+    rig_change : YieldResult or None
+        The best design for the changed rig (:func:`lighter_pendulum`), on its own samples.
+    verification : Verification or None
+    uncertainty : Uncertainty
+    samples : int
+    seed : int
+    b_star : float
+        The rig's uncontrollable damping [kg m^2/s] (:func:`uncontrollable_damping`).
+    timings : dict
+        Where the time went [s]: ``design``, ``simulate`` (per candidate), ``spice``, ``total``.
+    characteristics : dict
+        The measured chain the loops ran on (``pendulab analyze``).
+    """
+
+    results: tuple
+    rig_change: Any
+    verification: Any
+    uncertainty: Uncertainty
+    samples: int
+    seed: int
+    b_star: float
+    timings: dict
+    characteristics: Any = field(default=None, repr=False)
+    sensor_params: Any = None
+    schema_version: int = field(default=BALANCE_SCHEMA_VERSION, init=False)
+
+    @property
+    def chosen(self) -> YieldResult:
+        """The best candidate on the configuration's rig that is not the thesis's."""
+        return next(r for r in self.results if r.candidate.structure != "thesis")
+
+    @property
+    def thesis(self) -> YieldResult:
+        return next(r for r in self.results if r.candidate.structure == "thesis")
+
+    def margins(self, result: YieldResult) -> dict:
+        """The gain band of ``result``'s K at b/2, b and 2b (ideal state feedback)."""
+        p = result.candidate.params
+        b0 = self.sensor_params.b if self.sensor_params is not None else p.b
+        return stability_margins(result.candidate.K, p, (0.5 * b0, b0, 2 * b0))
+
+    def table(self) -> list[dict]:
+        """One row per candidate (and the rig change): yield, interval, amplitude, torque, parts."""
+        from pendulab.cosim.balance.outputs import part_count
+
+        rows = []
+        for r in list(self.results) + ([self.rig_change] if self.rig_change is not None else []):
+            m = self.margins(r)
+            mid = m[sorted(m)[1]]
+            rows.append({"name": r.candidate.name, "structure": r.candidate.structure,
+                         "rig": "changed" if r is self.rig_change else "as built",
+                         "yield": r.yield_fraction, "interval": list(r.interval), "passed": r.passed, "n": r.n,
+                         "amplitude_median_deg": r.amplitude_deg()["median"],
+                         "peak_torque_median_nm": r.peak_torque_nm()["median"],
+                         "gain_band_at_b": [mid["lower"], mid["upper"]],
+                         "parts": part_count(r.candidate), "failures": r.failures()})
+        return rows
+
+    def text(self) -> str:
+        def f(v, fmt="{:.2f}"):
+            return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else fmt.format(v)
+
+        lines = [f"balance: {self.samples} samples (seed {self.seed}), measured fidelity, full dead zone "
+                 f"(symmetric T_f and Appendix A.5's thresholds), b from {self.uncertainty.b_factor[0]:g}x to "
+                 f"{self.uncertainty.b_factor[1]:g}x, 3 deg tilts, noise, tolerances",
+                 f"uncontrollable hinge damping b* = {self.b_star:.4g} kg m^2/s (m R L sqrt(g/(L+R)))", "",
+                 f"  {'candidate':<24} {'rig':<9} {'yield':>7} {'95 % interval':>15} {'cycle':>8} {'torque':>8} "
+                 f"{'gain band at b':>16} {'parts':>6}  failures"]
+        for row in self.table():
+            lo, hi = row["interval"]
+            band = row["gain_band_at_b"]
+            lines.append(
+                f"  {row['name']:<24} {row['rig']:<9} {100 * row['yield']:>6.1f}% {100 * lo:>6.1f}-{100 * hi:>5.1f}% "
+                f"{f(row['amplitude_median_deg']):>6} d {f(row['peak_torque_median_nm'], '{:.3f}'):>7} "
+                f"{(f(band[0]) + '-' + f(band[1])):>16} {row['parts']:>6}  "
+                + ", ".join(f"{k} {v}" for k, v in sorted(row["failures"].items())))
+        c = self.chosen
+        lines += ["", f"chosen: {c.candidate.name}, K = [{', '.join(f'{k:.4g}' for k in c.candidate.K)}]",
+                  "yield by b: " + "; ".join(f"[{r['b_lo']:.4f}, {r['b_hi']:.4f}) " + _pct(r["yield"])
+                                             for r in c.yield_by_b())]
+        v = self.verification
+        if v is not None:
+            lines.append(f"spice verification ({len(v.rows)} runs, {v.elapsed_s:.0f} s): "
+                         + ("measured and spice agree on every verdict" if v.agree else
+                            "they disagree on " + ", ".join(v.disagreements())))
+            for lab, smp, m, s in v.rows:
+                lines.append(f"  {lab:<10} b = {smp.b:.4f} {'A.5' if smp.asymmetric else 'T_f'} "
+                             f"alpha0 = {math.degrees(smp.alpha0_rad):+.2f} deg: measured "
+                             f"{'pass' if m.passed else 'fail'} ({m.fell_reason or f'{m.max_alpha_deg:.2f} deg'}), "
+                             f"spice {'pass' if s.passed else 'fail'} ({s.fell_reason or f'{s.max_alpha_deg:.2f} deg'})")
+        t = self.timings
+        lines.append("")
+        lines.append("time: " + ", ".join(f"{k} {v:.1f} s" for k, v in t.items() if isinstance(v, float)))
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        c = self.chosen
+        return (f"BalanceResult(chosen {c.candidate.name}: {100 * c.yield_fraction:.1f} % of {c.n}; thesis "
+                f"{100 * self.thesis.yield_fraction:.1f} %)")
+
+    def summary(self) -> dict:
+        return {"chosen": self.chosen.summary(), "thesis": self.thesis.summary(),
+                "rig_change": None if self.rig_change is None else self.rig_change.summary(),
+                "b_star": self.b_star, "agree": None if self.verification is None else self.verification.agree}
+
+    def to_dict(self) -> dict:
+        return {"schema_version": self.schema_version, "samples": self.samples, "seed": self.seed,
+                "uncertainty": self.uncertainty.to_dict(), "b_star": self.b_star, "table": self.table(),
+                "results": [r.to_dict() for r in self.results],
+                "rig_change": None if self.rig_change is None else self.rig_change.to_dict(),
+                "verification": None if self.verification is None else self.verification.to_dict(),
+                "timings": self.timings, "summary": self.summary()}
+
+    def plot(self, **kwargs):
+        """Yield against b for every candidate; see :func:`pendulab.plots.balance.plot_balance`."""
+        from pendulab.plots.balance import plot_balance
+
+        return plot_balance(self, **kwargs)
+
+    def write(self, directory) -> list:
+        """The design a lab builds, into ``directory`` (:func:`pendulab.cosim.balance.outputs.write_outputs`)."""
+        from pendulab.cosim.balance.outputs import write_outputs
+
+        return write_outputs(self, directory)
+
+
+def _pct(v) -> str:
+    return "-" if v is None else f"{100 * v:.0f} %"
+
+
+def _nominal_sample(uncertainty: Uncertainty, params, seed: int) -> Sample:
+    return Sample(-1, float(params.b), 1.0, False, (1.0, 1.0, 1.0, 1.0), 0.0, 0.0, 0.0,
+                  math.radians(uncertainty.tilt_max_deg), int(seed))
+
+
+def verify_in_spice(result: YieldResult, samples, uncertainty: Uncertainty, characteristics, sensor_params,
+                    worst: int = 10) -> Verification:
+    """Re-run ``result``'s nominal sample (b as designed, T_f, 3 deg) and its ``worst`` in ``spice``."""
+    from pendulab.cosim.loop import simulate, simulate_batch
+
+    t0 = time.perf_counter()
+    by_index = {s.index: s for s in samples}
+    picks = [("nominal", _nominal_sample(uncertainty, sensor_params, 0))]
+    picks += [(f"sample {w.index}", by_index[w.index]) for w in result.worst(worst)]
+    rows = []
+    for label, smp in picks:
+        cm = sample_config(result.candidate, smp, uncertainty, "measured", characteristics, sensor_params)
+        m = score_batch(simulate_batch([cm]), [smp], uncertainty.alpha_limit_deg)[0]
+        cs = sample_config(result.candidate, smp, uncertainty, "spice", None, sensor_params)
+        r = simulate(cs)
+        e = len(r.t) - 1
+        from pendulab.cosim.loop.results import BatchResult
+
+        b = BatchResult(r.t, r.x[None], r.torque_nm[None], r.torque_net_nm[None], r.servo_v[None],
+                        np.array([e]), [r.fell_reason], (cs,), r.dt_s)
+        s = score_batch(b, [smp], uncertainty.alpha_limit_deg)[0]
+        rows.append((label, smp, m, s))
+    return Verification(tuple(rows), time.perf_counter() - t0)
+
+
+def _client(dask, workers):
+    if dask is None and workers <= 1:
+        return None, None
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise ValueError("the dask search needs dask.distributed: pip install 'pendulab[dask]'") from None
+    if dask is not None:
+        try:
+            return Client(dask, timeout="5s", set_as_default=False), None
+        except (OSError, TimeoutError) as exc:
+            raise ValueError(f"--dask: cannot connect to a dask scheduler at {dask!r}: {exc}") from None
+    cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True, dashboard_address=None)
+    return Client(cluster, set_as_default=False), cluster
+
+
+def search_balance(config=None, samples: int = 1000, seed: int = 0, characteristics=None,
+                   uncertainty: Uncertainty | None = None, dask: str | None = None, workers: int = 1,
+                   verify: bool = True, rig_change: bool = True, screen: int = 100, progress=None) -> BalanceResult:
+    """Search the structures for the rig of ``config`` and score them (see the module docstring).
+
+    Parameters
+    ----------
+    config : RigConfig or None
+        The rig (the thesis's by default).
+    samples : int
+        Samples per candidate (the same samples for every candidate).
+    seed : int
+    characteristics : dict, path or None
+        ``pendulab analyze``'s JSON (None: measured now in ngspice).
+    uncertainty : Uncertainty or None
+    dask : str or None
+        A dask.distributed scheduler's address; else ``workers`` > 1 starts a local cluster.
+    workers : int
+    verify : bool
+        Re-run the chosen design's nominal and 10 worst samples in ``spice``.
+    rig_change : bool
+        Also design and score the lighter pendulum.
+    screen : int
+        The robust designs of different b intervals are screened on this many samples first;
+        only the best goes on to ``samples``.
+    progress : callable or None
+        ``progress(message)``.
+
+    Returns
+    -------
+    BalanceResult
+    """
+    from pendulab.cosim.config import THESIS_CONFIG
+    from pendulab.cosim.controller.calibrate import calibrated_params
+    from pendulab.cosim.loop.measured import MeasuredChain, load_characteristics
+
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        raise ValueError(f"samples must be a positive integer, got {samples!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    say = progress or (lambda msg: None)
+    config = config or THESIS_CONFIG
+    u = uncertainty or Uncertainty()
+    t_all = time.perf_counter()
+    ch = load_characteristics(characteristics)
+    chain = MeasuredChain.from_analysis(ch)
+    rig = config.rig
+    sensor = calibrated_params(rig, ch)
+    timings: dict = {}
+    b_range = (rig.b * u.b_factor[0], rig.b * u.b_factor[1])
+
+    t0 = time.perf_counter()
+    designs = design_candidates(sensor, chain, b_range)
+    timings["design"] = time.perf_counter() - t0
+    draws = draw_samples(u, samples, seed, rig)
+    client, cluster = _client(dask, workers)
+    try:
+        sim = {}
+        # screen the b intervals on the first samples, go on with the best
+        if len(designs) > 1:
+            t0 = time.perf_counter()
+            sub = draws[:min(screen, samples)]
+            scored = [evaluate_candidate(c, sub, u, "measured", ch, sensor, client) for c in designs]
+            best = max(scored, key=lambda r: (r.yield_fraction, -(r.amplitude_deg()["median"] or 1e9)))
+            timings["screen"] = time.perf_counter() - t0
+            say(f"screened {len(designs)} robust designs on {len(sub)} samples: "
+                + ", ".join(f"{r.candidate.name} {100 * r.yield_fraction:.0f} %" for r in scored))
+            base = best.candidate
+        else:
+            base = designs[0]
+        stages = cascade_stages(base.K, sensor)
+        cands = [thesis_candidate(rig),
+                 dataclasses.replace(base, name="state_feedback"),
+                 dataclasses.replace(base, name="dither", structure="dither", dither=DITHER,
+                                     notes=base.notes + f"; square-wave dither {DITHER[0]} V at {DITHER[1]} Hz"),
+                 dataclasses.replace(base, name="cascade", structure="cascade", extras={"stages": stages},
+                                     notes="the same K built as Appendix A.2's position controller and the "
+                                           "position-command stage (section 6.2)")]
+        results = []
+        for c in cands:
+            t0 = time.perf_counter()
+            if c.structure == "cascade":
+                # the same K on the same samples: its loop is the state feedback's (module docstring of
+                # structures); only its parts and its part tolerances' paths differ
+                sf = next(r for r in results if r.candidate.name == "state_feedback")
+                results.append(dataclasses.replace(sf, candidate=c))
+                continue
+            sens = rig if c.structure == "thesis" else sensor
+            results.append(evaluate_candidate(c, draws, u, "measured", ch, sens, client))
+            sim[c.name] = time.perf_counter() - t0
+            say(f"{c.name}: {results[-1]!r} in {sim[c.name]:.1f} s")
+        timings.update({f"simulate {k}": v for k, v in sim.items()})
+        order = sorted(results, key=lambda r: (r.candidate.structure == "thesis", -r.yield_fraction,
+                                               r.candidate.structure != "state_feedback"))
+        changed = None
+        if rig_change:
+            t0 = time.perf_counter()
+            light = lighter_pendulum(sensor)
+            d = design_candidates(light, chain, b_range, b_lower=(b_range[0],))[0]
+            d = dataclasses.replace(d, name="lighter_pendulum",
+                                    notes=f"m = {light.m:g} kg instead of {rig.m:g} kg; " + d.notes)
+            changed = evaluate_candidate(d, draw_samples(u, samples, seed, dataclasses.replace(rig, m=light.m)),
+                                         u, "measured", ch, light, client)
+            timings["rig change"] = time.perf_counter() - t0
+            say(f"rig change: {changed!r}")
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    chosen = next(r for r in order if r.candidate.structure != "thesis")
+    ver = None
+    if verify:
+        t0 = time.perf_counter()
+        ver = verify_in_spice(chosen, draws, u, ch, sensor)
+        timings["spice"] = time.perf_counter() - t0
+        say(f"spice: {'agree' if ver.agree else 'disagree on ' + ', '.join(ver.disagreements())}")
+    timings["total"] = time.perf_counter() - t_all
+    return BalanceResult(tuple(order), changed, ver, u, samples, seed, uncontrollable_damping(rig), timings, ch, sensor)

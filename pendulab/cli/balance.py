@@ -1,0 +1,73 @@
+"""``pendulab balance``: search controller structures for a rig, score their yield, verify, write the design."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from pendulab.cosim.config import add_config_argument, load_config
+
+__all__ = ["register", "run_balance"]
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "balance", help="search controllers for the rig as built: yield under its uncertainty, spice check",
+        description="Design the candidate structures (robust state feedback, its cascade and dither forms, the "
+                    "thesis's design) on the derived plant, score each one's yield over Monte-Carlo samples of the "
+                    "rig's uncertainty (hinge damping, full motor friction, noise, tolerances, 3 deg tilts) in the "
+                    "measured fidelity, verify the best one's nominal and 10 worst samples in ngspice, and write "
+                    "it as a rig configuration with its decks, bill of materials and trim procedure.")
+    p.add_argument("--samples", type=int, default=1000, metavar="N", help="samples per candidate (default 1000)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed (default 0)")
+    p.add_argument("--workers", type=int, default=1, metavar="W",
+                   help="local dask.distributed workers (default 1: no cluster, run here)")
+    p.add_argument("--dask", metavar="ADDRESS", help="run on an existing dask.distributed scheduler")
+    p.add_argument("--characteristics", metavar="FILE", help="JSON of 'pendulab analyze --json' (default: measure now)")
+    p.add_argument("--no-verify", action="store_true", help="skip the spice verification")
+    p.add_argument("--no-rig-change", action="store_true", help="skip the lighter-pendulum rig change")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--out", metavar="DIR", help="write chosen.toml, decks/, bom.csv, trim.md, balance.json to DIR")
+    add_config_argument(p)
+    p.set_defaults(func=run_balance)
+
+
+def run_balance(args) -> int:
+    from pendulab.cosim.balance.search import search_balance
+
+    if args.samples < 1:
+        raise ValueError(f"--samples must be at least 1, got {args.samples}")
+    if args.seed < 0:
+        raise ValueError(f"--seed must be a non-negative integer, got {args.seed}")
+    if args.workers < 1:
+        raise ValueError(f"--workers must be at least 1, got {args.workers}")
+    if args.characteristics is not None and not Path(args.characteristics).is_file():
+        raise ValueError(f"--characteristics: no such file {args.characteristics!r}")
+    if args.out is not None and Path(args.out).exists() and not Path(args.out).is_dir():
+        raise ValueError(f"--out must be a directory, got the file {args.out!r}")
+    config = load_config(args)
+    quiet = args.json or not sys.stderr.isatty()
+
+    def progress(msg):
+        if not quiet:
+            print(f"balance: {msg}", file=sys.stderr)
+
+    result = search_balance(config, samples=args.samples, seed=args.seed, characteristics=args.characteristics,
+                            dask=args.dask, workers=args.workers, verify=not args.no_verify,
+                            rig_change=not args.no_rig_change, progress=progress)
+    files = []
+    if args.out:
+        files = result.write(Path(args.out))
+        from pendulab.plots.cosim import save_figure
+
+        files += save_figure(result.plot(), Path(args.out) / "balance")
+    if args.json:
+        from pendulab.analysis.jsonio import dumps
+
+        sys.stdout.write(dumps({**result.to_dict(), "files": [str(f) for f in files]}) + "\n")
+    else:
+        print(result.text())
+        if files:
+            print(f"\nwrote {len(files)} files to {args.out}: chosen.toml, decks/, bom.csv, trim.md, balance.json, "
+                  "balance.png")
+    return 0
+
