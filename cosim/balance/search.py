@@ -30,7 +30,7 @@ BALANCE_SCHEMA_VERSION = 1
 #: describing-function gain near 1), so +/-15 % for the tolerances and the calibration
 DESIGN_BAND = (0.85, 1.0, 1.2)
 #: the designs' lower ends of b [kg m^2/s], tried in turn (the best yield is kept)
-B_LOWER = (0.0028, 0.0035)
+B_LOWER = (0.003, 0.0035)
 #: the dither of the ``dither`` candidate: 0.3 V (0.099 N m, three times T_f) at 50 Hz
 DITHER = (0.3, 50.0)
 
@@ -54,10 +54,11 @@ def design_candidates(params, chain, b_range, b_lower=B_LOWER) -> list[Candidate
     out = []
     for lo in b_lower:
         lo = max(lo, b_range[0])
-        K, a = robust_gains(params, (lo, b_range[1]), chain=chain, gains=DESIGN_BAND)
+        K, cost = robust_gains(params, (lo, b_range[1]), chain=chain, gains=DESIGN_BAND, objective="cost")
         out.append(Candidate(f"state_feedback_b{lo * 1e3:.2g}", "state_feedback", K, params=params,
-                             b_range=(lo, b_range[1]), abscissa_1_s=a,
-                             notes=f"robust over b in [{lo:.4g}, {b_range[1]:.4g}] and loop gain x{DESIGN_BAND}"))
+                             b_range=(lo, b_range[1]), extras={"cost": cost},
+                             notes=f"the worst 3 deg response's alpha and torque cost least over b in "
+                                   f"[{lo:.4g}, {b_range[1]:.4g}] and loop gain x{DESIGN_BAND}"))
     return out
 
 

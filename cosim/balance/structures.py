@@ -42,10 +42,16 @@ import numpy as np
 from pendulab.cosim.controller.design import closed_loop_poles, linear_model, lqr, system_gains
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 
-__all__ = ["STRUCTURES", "Candidate", "robust_gains", "stability_margins", "cascade_stages",
+__all__ = ["MAX_SUMMER_GAIN", "STRUCTURES", "Candidate", "robust_gains", "stability_margins", "cascade_stages",
            "uncontrollable_damping", "GAIN_BAND"]
 
 STRUCTURES = ("thesis", "state_feedback", "integral", "cascade", "dither")
+
+#: the largest summed summer gain sum |K_sys| [V/V] a design may ask of one 741 summer: its
+#: bandwidth is GBW over the noise gain (1 MHz / 300 = 3.3 kHz); the spice fidelity shows a
+#: design needing 2000 (K_alpha = 68 N m/rad) fall within 0.4 s where the static summer of the
+#: measured fidelity holds it
+MAX_SUMMER_GAIN = 300.0
 
 #: loop-gain factors a design must stay stable over: down to 0.6 (the dead zone's describing-
 #: function gain at a limit cycle of 2.2 T_f, and the bridge 6 % low) and up to 1.3 (tolerances)
@@ -75,9 +81,12 @@ def _mats(params: RigParams, b_values) -> list[tuple[np.ndarray, np.ndarray]]:
     return out
 
 
-def _abscissa(K, mats, chain, params, gains) -> float:
+def _abscissa(K, mats, chain, params, gains, cap: bool = True) -> float:
     """Largest real part of the closed loop's poles over the plants and loop-gain factors."""
     kz = system_gains(np.asarray(K, float), params)
+    excess = float(np.sum(np.abs(kz))) / MAX_SUMMER_GAIN
+    if excess > 1.0 and cap:
+        return 1e3 * excess
     worst = -np.inf
     for A, B in mats:
         for n in gains:
@@ -86,6 +95,44 @@ def _abscissa(K, mats, chain, params, gains) -> float:
             else:
                 lam = np.linalg.eigvals(chain.closed_loop_matrix(A, n * B, kz, params))
             worst = max(worst, float(np.max(lam.real)))
+    return worst
+
+
+def _cost(K, mats, chain, params, gains, x0, weights) -> float:
+    """Worst over the plants and loop-gain factors of the quadratic cost of the response to ``x0``.
+
+    J = integral of (alpha/1 rad)^2 w_a + (u / 1 N m)^2 w_u dt from x(0) = x0 (the filter at rest),
+    x0' P x0 with P from the closed loop's Lyapunov equation; a loop with a pole right of -0.05 1/s
+    costs 1e6 (1 + its abscissa).
+    """
+    import scipy.linalg
+
+    K = np.asarray(K, float)
+    kz = system_gains(K, params)
+    excess = float(np.sum(np.abs(kz))) / MAX_SUMMER_GAIN
+    if excess > 1.0:
+        return 1e6 * excess
+    wa, wu = weights
+    worst = 0.0
+    for A, B in mats:
+        for n in gains:
+            if chain is None:
+                M = A - np.outer(n * B, K)
+                row = K
+                z = np.asarray(x0, float)
+            else:
+                M = chain.closed_loop_matrix(A, n * B, kz, params)
+                # the torque row: M[:4] = A + B * (torque row) -> recover it from the alpha_ddot entries
+                row = -(M[1, :] - np.pad(A[1, :], (0, 2))) / B[1] / n
+                z = np.concatenate([np.asarray(x0, float), [0.0, 0.0]])
+            ab = float(np.max(np.linalg.eigvals(M).real))
+            if ab > -0.05:
+                return 1e6 * (1.0 + ab)
+            Q = np.zeros_like(M)
+            Q[0, 0] = wa
+            Q += wu * np.outer(row, row)
+            P = scipy.linalg.solve_continuous_lyapunov(M.T, -Q)
+            worst = max(worst, float(z @ P @ z))
     return worst
 
 
@@ -118,11 +165,11 @@ def stability_margins(K, params: RigParams = THESIS_RIG, b_values=(0.002, 0.004,
     out = {}
     K = np.asarray(K, float)
     for b, (A, B) in zip(b_values, _mats(params, b_values)):
-        stable = np.array([_abscissa(K, [(A, B)], chain, params, (n,)) < 0 for n in scan])
+        stable = np.array([_abscissa(K, [(A, B)], chain, params, (n,), cap=False) < 0 for n in scan])
         i1 = int(np.nonzero(scan == 1.0)[0][0])
         if not stable[i1]:
             out[float(b)] = {"lower": None, "upper": None,
-                             "abscissa_1_s": _abscissa(K, [(A, B)], chain, params, (1.0,))}
+                             "abscissa_1_s": _abscissa(K, [(A, B)], chain, params, (1.0,), cap=False)}
             continue
         lo = i1
         while lo > 0 and stable[lo - 1]:
@@ -131,25 +178,31 @@ def stability_margins(K, params: RigParams = THESIS_RIG, b_values=(0.002, 0.004,
         while hi < scan.size - 1 and stable[hi + 1]:
             hi += 1
         out[float(b)] = {"lower": float(scan[lo]), "upper": float(scan[hi]),
-                         "abscissa_1_s": _abscissa(K, [(A, B)], chain, params, (1.0,))}
+                         "abscissa_1_s": _abscissa(K, [(A, B)], chain, params, (1.0,), cap=False)}
     return out
 
 
 def robust_gains(params: RigParams = THESIS_RIG, b_range=(0.0028, 0.008), chain=None, gains=GAIN_BAND,
-                 n_b: int = 7, starts=None, maxiter: int = 1500) -> tuple[np.ndarray, float]:
-    """The gain row that keeps the loop most stable over a b interval and a loop-gain band.
+                 n_b: int = 7, starts=None, maxiter: int = 1500, objective: str = "abscissa",
+                 x0=(math.radians(3.0), 0.0, 0.0, 0.0), weights=(1.0, 0.05)) -> tuple[np.ndarray, float]:
+    """The gain row that keeps the loop most stable (or best behaved) over a b interval and a gain band.
 
-    Minimises the largest real part of the closed loop's poles over ``n_b`` values of b spread
-    geometrically over ``b_range`` and the factors ``gains`` (Nelder-Mead in log |K|, from LQR
-    designs at the interval's geometric centre). ``b_range`` must lie on one side of
-    :func:`uncontrollable_damping`: no fixed K balances on both (the gains' signs flip).
+    ``objective="abscissa"`` minimises the largest real part of the closed loop's poles over
+    ``n_b`` values of b spread geometrically over ``b_range`` and the factors ``gains``;
+    ``"cost"`` minimises the worst quadratic cost of the response to ``x0`` (alpha and torque,
+    ``weights``; :func:`_cost`) over the same grid, started from the abscissa's optimum.
+    Nelder-Mead in log |K|, from LQR designs at the interval's geometric centre. ``b_range`` must
+    lie on one side of :func:`uncontrollable_damping`: no fixed K balances on both (the gains'
+    signs flip).
 
     Returns
     -------
     (numpy.ndarray, float)
-        K [N m/rad, N m s/rad, N m/rad, N m s/rad] and the abscissa it reaches [1/s] (negative:
-        stable over the whole grid).
+        K [N m/rad, N m s/rad, N m/rad, N m s/rad] and the objective it reaches (the abscissa
+        [1/s], negative when stable over the whole grid; or the cost).
     """
+    if objective not in ("abscissa", "cost"):
+        raise ValueError(f"objective must be 'abscissa' or 'cost', got {objective!r}")
     from scipy.optimize import minimize
 
     lo, hi = (float(v) for v in b_range)
@@ -176,6 +229,16 @@ def robust_gains(params: RigParams = THESIS_RIG, b_range=(0.0028, 0.008), chain=
                      options={"maxiter": maxiter, "xatol": 1e-5, "fatol": 1e-5})
         if best is None or r.fun < best[1]:
             best = (sign * np.exp(r.x), float(r.fun))
+    if objective == "cost":
+        K0 = best[0]
+        sign = np.where(K0 < 0, -1.0, 1.0)
+
+        def g(q):
+            return _cost(sign * np.exp(q), mats, chain, params, gains, x0, weights)
+
+        r = minimize(g, np.log(np.abs(K0)), method="Nelder-Mead",
+                     options={"maxiter": maxiter, "xatol": 1e-4, "fatol": 1e-6})
+        best = (sign * np.exp(r.x), float(r.fun))
     return best
 
 
