@@ -207,17 +207,14 @@ def evaluate_candidate(candidate: Candidate, samples: Sequence[Sample], uncertai
 
 
 def _run_dask(client, candidate, parts, uncertainty, fidelity, characteristics, sensor_params):
-    from distributed import as_completed
-
     token = f"{os.getpid()}-{time.monotonic_ns()}"
-    futures = [client.submit(_run_chunk, candidate, part, uncertainty, fidelity, characteristics, sensor_params,
+    # the characteristics and the candidate go to the cluster once, not once per chunk
+    shared = client.scatter([candidate, uncertainty, characteristics, sensor_params], broadcast=True)
+    futures = [client.submit(_run_chunk, shared[0], part, shared[1], fidelity, shared[2], shared[3],
                              key=f"pendulab-balance-{candidate.name}-{token}-{k}", pure=False)
                for k, part in enumerate(parts)]
-    index = {f.key: k for k, f in enumerate(futures)}
-    results: list = [None] * len(parts)
     try:
-        for fut in as_completed(futures):
-            results[index[fut.key]] = fut.result()
+        results = client.gather(futures)  # in submission order: the samples' order
     except BaseException:
         client.cancel(futures)
         raise

@@ -1,0 +1,219 @@
+"""The balance search (pendulab.cosim.balance): structures, the uncontrollable damping, samples, yield, outputs."""
+import dataclasses
+import math
+import re
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from pendulab.cosim.balance import (Candidate, Uncertainty, cascade_stages, draw_samples, evaluate_candidate,
+                                    robust_gains, score_batch, uncontrollable_damping, wilson_interval)
+from pendulab.cosim.controller.design import check_controllable, linear_model, lqr
+from pendulab.cosim.loop import LoopConfig, simulate, simulate_batch
+from pendulab.cosim.plant.params import THESIS_RIG
+
+
+@pytest.fixture(scope="module")
+def characteristics():
+    from pendulab.cosim.loop.measured import measured_characteristics
+
+    return measured_characteristics()
+
+
+def _smallest_relative_sv(b):
+    from pendulab.cosim.controller.design import controllability_matrix
+
+    lin = linear_model("derived", dataclasses.replace(THESIS_RIG, b=b))
+    W = controllability_matrix(lin.A, lin.B)
+    s = np.linalg.svd(W / np.linalg.norm(W, axis=0), compute_uv=False)
+    return s[-1] / s[0]
+
+
+def test_uncontrollable_damping_is_where_the_derived_plant_loses_controllability():
+    bstar = uncontrollable_damping(THESIS_RIG)
+    assert bstar == pytest.approx(0.002167, rel=1e-3)
+    # the falling mode's input coupling passes through zero there: the controllability matrix is
+    # (numerically) singular at b*, and well conditioned a factor of two either side
+    assert _smallest_relative_sv(bstar) < 1e-6 * _smallest_relative_sv(2 * bstar)
+    with pytest.raises(ValueError, match="not controllable"):
+        lin = linear_model("derived", dataclasses.replace(THESIS_RIG, b=bstar))
+        check_controllable(lin.A, lin.B, rtol=1e-7)
+
+
+def test_the_balancing_gains_flip_sign_across_b_star():
+    bstar = uncontrollable_damping(THESIS_RIG)
+    signs = []
+    for b in (0.8 * bstar, 1.25 * bstar):
+        lin = linear_model("derived", dataclasses.replace(THESIS_RIG, b=b))
+        signs.append(np.sign(lqr(lin.A, lin.B, [1, 0, 1, 0], 1e-2)))
+    assert np.all(signs[0] == -signs[1])
+
+
+def test_robust_gains_refuse_an_interval_around_b_star():
+    with pytest.raises(ValueError, match="uncontrollable damping"):
+        robust_gains(THESIS_RIG, (0.002, 0.008))
+
+
+def test_robust_gains_are_stable_over_their_interval():
+    K, a = robust_gains(THESIS_RIG, (0.004, 0.008), n_b=3, maxiter=200, gains=(0.85, 1.0, 1.2))
+    assert a < 0
+    for b in (0.004, 0.0056, 0.008):
+        lin = linear_model("derived", dataclasses.replace(THESIS_RIG, b=b))
+        for n in (0.85, 1.2):
+            assert np.max(np.linalg.eigvals(lin.A - n * np.outer(lin.B, K)).real) < 0
+
+
+def test_cascade_stages_rebuild_the_gain_row():
+    K = np.array([10.7, 1.36, 11.3, 0.54])
+    p = THESIS_RIG
+    st = cascade_stages(K, p)
+    k = p.Ka * p.Km
+    slope = p.Kbp * p.Kb
+    g1, g2 = st["command_gains"]
+    # servo = -(Gp (V_alpha + V_c) + Gd V_tach), V_c = -(g1 V_beta + g2 V_diff): -K x / (Ka Km)
+    rebuilt = k * np.array([st["Gp"] * p.Kp, st["Gd"] * p.Kt, -st["Gp"] * -g1 * slope,
+                            -st["Gp"] * -g2 * -p.Kd * slope])
+    np.testing.assert_allclose(rebuilt, K, rtol=1e-12)
+    with pytest.raises(ValueError, match="nonzero alpha gain"):
+        cascade_stages([0.0, 1, 1, 1], p)
+
+
+def test_samples_are_reproducible_and_within_their_ranges():
+    u = Uncertainty()
+    a = draw_samples(u, 20, seed=3)
+    b = draw_samples(u, 5, seed=3, start=10)
+    assert a[10:15] == b
+    assert draw_samples(u, 20, seed=4) != a
+    bs = np.array([s.b for s in a])
+    assert np.all((bs >= 0.002) & (bs <= 0.008))
+    assert all(abs(s.alpha0_rad) <= math.radians(3.0) for s in a)
+    assert all(0.9 <= s.friction_level <= 1.1 for s in a)
+    assert {s.asymmetric for s in draw_samples(u, 40, seed=0)} == {True, False}
+    # the beta_dot path carries the bridge's resistors and the differentiator's 5 % capacitor
+    f = np.array([s.gain_factors for s in draw_samples(u, 200, seed=0)])
+    assert np.ptp(f[:, 3]) > np.ptp(f[:, 0])
+    with pytest.raises(ValueError, match="positive integer"):
+        draw_samples(u, 0)
+    with pytest.raises(ValueError, match="b_factor"):
+        Uncertainty(b_factor=(2.0, 1.0))
+
+
+def test_wilson_interval():
+    lo, hi = wilson_interval(95, 100)
+    assert lo < 0.95 < hi and hi - lo < 0.1
+    assert wilson_interval(0, 10)[0] == 0.0
+
+
+def test_fixed_gains_are_used_whatever_the_rig():
+    K = (10.7, 1.36, 11.3, 0.54)
+    for b in (0.003, 0.006):
+        c = LoopConfig(model="derived", gains=K, params=dataclasses.replace(THESIS_RIG, b=b), t_end_s=0.1)
+        from pendulab.cosim.loop import make_design
+
+        assert tuple(make_design(c).K) == K
+    with pytest.raises(ValueError, match="gains must be None or 4"):
+        LoopConfig(gains=(1, 2, 3))
+    with pytest.raises(ValueError, match="dither must be None"):
+        LoopConfig(dither=(0.1, -5))
+
+
+def test_dither_reaches_the_torque_as_a_square_wave():
+    c = LoopConfig(model="derived", gains=(10.7, 1.36, 11.3, 0.54), deadzone_fraction=0.0, x0=(0, 0, 0, 0),
+                   t_end_s=0.2, dither=(0.1, 50.0))
+    r = simulate(c)
+    assert r.dt_s <= 1e-3
+    # the demand less the state feedback is the dither: +Ka Km 0.1 V for 10 ms, then -, ...
+    kt = THESIS_RIG.Ka * THESIS_RIG.Km * 0.1
+    extra = r.torque_nm + r.x @ np.array(c.gains)
+    first = extra[(r.t > 0.0005) & (r.t < 0.0095)]
+    second = extra[(r.t > 0.0105) & (r.t < 0.0195)]
+    np.testing.assert_allclose(first, kt, rtol=1e-9)
+    np.testing.assert_allclose(second, -kt, rtol=1e-9)
+
+
+def test_score_batch_applies_the_criterion():
+    u = Uncertainty(t_end_s=2.0, noise_std=(0, 0, 0))
+    samples = draw_samples(u, 3, seed=1)
+    # fixed gains; the thesis's K falls on the derived plant with the full dead zone
+    K = (10.7, 1.36, 11.3, 0.54)
+    cfgs = [LoopConfig(model="derived", gains=K, deadzone_fraction=1.0, t_end_s=2.0, x0=(a0, 0, 0, 0))
+            for a0 in (0.0, math.radians(2.0), 1.0)]
+    batch = simulate_batch(cfgs)
+    scores = score_batch(batch, samples, alpha_limit_deg=5.0)
+    assert scores[0].passed and scores[0].max_alpha_deg < 5.0
+    assert not scores[2].passed           # 57 deg to start with: over the limit at once
+    assert scores[2].max_alpha_deg >= math.degrees(1.0) - 1e-9
+    for s, smp in zip(scores, samples):
+        assert s.b == smp.b and s.index == smp.index
+
+
+def test_yield_on_a_small_sample(characteristics):
+    from pendulab.cosim.balance.search import lighter_pendulum, thesis_candidate
+    from pendulab.cosim.controller.calibrate import calibrated_params
+
+    u = Uncertainty(t_end_s=3.0)
+    sensor = calibrated_params(THESIS_RIG, characteristics)
+    samples = draw_samples(u, 6, seed=0)
+    thesis = evaluate_candidate(thesis_candidate(THESIS_RIG), samples, u, "measured", characteristics, THESIS_RIG)
+    assert thesis.n == 6 and thesis.passed == 0          # the thesis's K on the rig as built, full dead zone
+    assert sum(thesis.failures().values()) == 6
+    light = lighter_pendulum(sensor)
+    K, _ = robust_gains(light, (0.002, 0.008), n_b=3, maxiter=300, gains=(0.85, 1.0, 1.2))
+    rs = draw_samples(u, 6, seed=0, params=dataclasses.replace(THESIS_RIG, m=light.m))
+    res = evaluate_candidate(Candidate("light", "state_feedback", K, params=light), rs, u, "measured",
+                             characteristics, light, chunk=4)
+    assert res.passed >= 5
+    assert res.yield_fraction == pytest.approx(res.passed / 6)
+    d = res.to_dict()
+    assert d["samples"] == 6 and len(d["scores"]) == 6 and d["yield_by_b"]
+
+
+def test_search_writes_a_design_a_lab_can_build(characteristics, tmp_path):
+    from pendulab.cosim.balance.search import search_balance
+    from pendulab.cosim.config import read_config
+
+    res = search_balance(samples=3, seed=0, characteristics=characteristics, uncertainty=Uncertainty(t_end_s=1.0),
+                         verify=True, rig_change=False, screen=2)
+    assert res.thesis.yield_fraction == 0.0
+    assert res.verification is not None and len(res.verification.rows) == 4
+    for _, _, m, s in res.verification.rows:
+        assert m.index == s.index
+    text = res.text()
+    assert "b* = 0.002167" in text and "thesis" in text
+    files = res.write(tmp_path)
+    names = {p.relative_to(tmp_path).as_posix() for p in files}
+    assert {"chosen.toml", "bom.csv", "trim.md", "balance.json", "decks/chain.cir"} <= names
+    cfg = read_config(tmp_path / "chosen.toml")
+    assert cfg.deadzone_fraction == 1.0 and cfg.design_model == "derived"
+    np.testing.assert_allclose(cfg.design.K, res.chosen.candidate.K, rtol=1e-6)
+    bom = (tmp_path / "bom.csv").read_text().splitlines()
+    assert bom[0] == "circuit,part,value,unit,series,tolerance" and len(bom) > 5
+    if shutil.which("ngspice"):
+        for deck in sorted((tmp_path / "decks").glob("*.cir")):
+            r = subprocess.run(["ngspice", "-b", str(deck)], capture_output=True, text=True, timeout=120)
+            assert r.returncode == 0, deck.name
+            assert not [ln for ln in (r.stdout + r.stderr).splitlines() if re.search(r"error|no data saved", ln, re.I)]
+
+
+def test_balance_cli_rejects_bad_input(capsys):
+    from pendulab.cli import main
+
+    assert main(["balance", "--samples", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "--samples must be at least 1" in err and len(err.strip().splitlines()) == 1
+    assert main(["balance", "--characteristics", "/nonexistent.json"]) == 2
+
+
+def test_dask_on_a_local_cluster_gives_the_same_scores(characteristics):
+    from distributed import Client, LocalCluster
+
+    u = Uncertainty(t_end_s=0.5)
+    samples = draw_samples(u, 4, seed=2)
+    c = Candidate("x", "state_feedback", np.array([10.7, 1.36, 11.3, 0.54]))
+    here = evaluate_candidate(c, samples, u, "measured", characteristics, THESIS_RIG, chunk=2)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster, set_as_default=False) as client:
+        there = evaluate_candidate(c, samples, u, "measured", characteristics, THESIS_RIG, client=client, chunk=2)
+    assert [s.to_dict() for s in here.scores] == [s.to_dict() for s in there.scores]
