@@ -208,9 +208,7 @@ def evaluate_candidate(candidate: Candidate, samples: Sequence[Sample], uncertai
 
 def _run_dask(client, candidate, parts, uncertainty, fidelity, characteristics, sensor_params):
     token = f"{os.getpid()}-{time.monotonic_ns()}"
-    # the characteristics and the candidate go to the cluster once, not once per chunk
-    shared = client.scatter([candidate, uncertainty, characteristics, sensor_params], broadcast=True)
-    futures = [client.submit(_run_chunk, shared[0], part, shared[1], fidelity, shared[2], shared[3],
+    futures = [client.submit(_run_chunk, candidate, part, uncertainty, fidelity, characteristics, sensor_params,
                              key=f"pendulab-balance-{candidate.name}-{token}-{k}", pure=False)
                for k, part in enumerate(parts)]
     try:

@@ -45,7 +45,7 @@ def run_balance(args) -> int:
     if args.out is not None and Path(args.out).exists() and not Path(args.out).is_dir():
         raise ValueError(f"--out must be a directory, got the file {args.out!r}")
     config = load_config(args)
-    quiet = args.json or not sys.stderr.isatty()
+    quiet = args.json
 
     def progress(msg):
         if not quiet:
