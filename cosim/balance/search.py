@@ -216,6 +216,32 @@ class BalanceResult:
         return write_outputs(self, directory)
 
 
+#: structures by what they add to the thesis's hardware (fewest first)
+_SIMPLICITY = {"state_feedback": 0, "cascade": 1, "dither": 2, "integral": 3, "thesis": 9}
+
+
+def _rank(results) -> list:
+    """Best first: the yield, but a structure that adds hardware ranks above a simpler one only when
+    its yield is higher beyond the simpler one's 95 % interval (two samples' difference is noise)."""
+    rest = sorted(results, key=lambda r: (r.candidate.structure == "thesis", -r.yield_fraction,
+                                          _SIMPLICITY.get(r.candidate.structure, 5)))
+    out = []
+    for r in rest:
+        out.append(r)
+    changed = True
+    while changed:
+        changed = False
+        for i in range(len(out) - 1):
+            a, b = out[i], out[i + 1]
+            if "thesis" in (a.candidate.structure, b.candidate.structure):
+                continue
+            simpler = _SIMPLICITY.get(b.candidate.structure, 5) < _SIMPLICITY.get(a.candidate.structure, 5)
+            if simpler and a.yield_fraction <= b.interval[1]:
+                out[i], out[i + 1] = b, a
+                changed = True
+    return out
+
+
 def _pct(v) -> str:
     return "-" if v is None else f"{100 * v:.0f} %"
 
@@ -360,8 +386,7 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
             sim[c.name] = time.perf_counter() - t0
             say(f"{c.name}: {results[-1]!r} in {sim[c.name]:.1f} s")
         timings.update({f"simulate {k}": v for k, v in sim.items()})
-        order = sorted(results, key=lambda r: (r.candidate.structure == "thesis", -r.yield_fraction,
-                                               r.candidate.structure != "state_feedback"))
+        order = _rank(results)
         changed = None
         if rig_change:
             t0 = time.perf_counter()

@@ -13,7 +13,11 @@ adds (an integrator state, a dither) and how its gains are chosen:
     zone's describing-function gain and part tolerances), not at the thesis's poles.
 ``integral``
     The same with an op-amp integrator on the alpha pot's voltage (:class:`pendulab.circuits.Integrator`),
-    so that an offset or a friction bias does not move the balance point.
+    so that an offset or a friction bias does not move the balance point. Its circuit and sizer
+    exist; the closed loop has no integrator state yet, so this structure is not scored (on the
+    linearised rig it is robustly stable over b in [0.003, 0.008]: an abscissa of -0.49 1/s with
+    k_I = -0.8 N m/(rad s), against -0.34 without it; with the dead zone an integrator is known to
+    hunt, which only the loop can show).
 ``cascade``
     Section 6.2's suggestion: Appendix A.2's position controller (alpha pot and tachometer) as the
     inner loop, and the pendulum's signals, through :class:`pendulab.circuits.PositionCommand`,
@@ -24,11 +28,12 @@ adds (an integrator state, a dither) and how its gains are chosen:
     state feedback's at the same K, and the cascade is the better way to *build* it when the
     gains are large (the high inner gain is one pot, G_p).
 ``dither``
-    The state feedback plus a square-wave dither at the servo input, of an amplitude above the
-    dead zone's threshold and a frequency far above the loop's: averaged over a dither period the
-    dead zone's gain near zero is 1 - (2/pi) asin(T_f / T_d) for a sine (1 - T_f/T_d... for a
-    square wave, 1 for |u| < T_d - T_f), instead of 0, so the limit cycle the dead zone drives
-    shrinks or vanishes. Built as an op-amp astable into a spare summer input.
+    The state feedback plus a square-wave dither into the summer, of an amplitude T_d above the
+    dead zone's threshold T_f and a frequency far above the loop's: averaged over a period, a
+    square wave turns the dead zone into a straight line of slope 1 for demands below T_d - T_f
+    (the two half-periods' outputs are u + T_d - T_f and u - T_d + T_f), so the limit cycle the
+    dead zone drives should vanish. Built as an op-amp astable into a spare summer input. (The
+    sensor noise the samples carry already dithers the dead zone as much: the scores show it.)
 """
 from __future__ import annotations
 
