@@ -114,6 +114,7 @@ class BalanceResult:
     timings: dict
     characteristics: Any = field(default=None, repr=False)
     sensor_params: Any = None
+    rig_change_verification: Any = None
     schema_version: int = field(default=BALANCE_SCHEMA_VERSION, init=False)
 
     @property
@@ -126,10 +127,13 @@ class BalanceResult:
         return next(r for r in self.results if r.candidate.structure == "thesis")
 
     def margins(self, result: YieldResult) -> dict:
-        """The gain band of ``result``'s K at b/2, b and 2b (ideal state feedback)."""
+        """The loop-gain band of ``result``'s K at b/2, b and 2b (the measured chain's linearised loop)."""
+        from pendulab.cosim.loop.measured import MeasuredChain
+
         p = result.candidate.params
         b0 = self.sensor_params.b if self.sensor_params is not None else p.b
-        return stability_margins(result.candidate.K, p, (0.5 * b0, b0, 2 * b0))
+        chain = None if self.characteristics is None else MeasuredChain.from_analysis(self.characteristics)
+        return stability_margins(result.candidate.K, p, (0.5 * b0, b0, 2 * b0), chain=chain)
 
     def table(self) -> list[dict]:
         """One row per candidate (and the rig change): yield, interval, amplitude, torque, parts."""
@@ -170,13 +174,14 @@ class BalanceResult:
         lines += ["", f"chosen: {c.candidate.name}, K = [{', '.join(f'{k:.4g}' for k in c.candidate.K)}]",
                   "yield by b: " + "; ".join(f"[{r['b_lo']:.4f}, {r['b_hi']:.4f}) " + _pct(r["yield"])
                                              for r in c.yield_by_b())]
-        v = self.verification
-        if v is not None:
-            lines.append(f"spice verification ({len(v.rows)} runs, {v.elapsed_s:.0f} s): "
+        for title, v in (("chosen", self.verification), ("rig change", self.rig_change_verification)):
+            if v is None:
+                continue
+            lines.append(f"spice verification, {title} ({len(v.rows)} runs, {v.elapsed_s:.0f} s): "
                          + ("measured and spice agree on every verdict" if v.agree else
                             "they disagree on " + ", ".join(v.disagreements())))
             for lab, smp, m, s in v.rows:
-                lines.append(f"  {lab:<10} b = {smp.b:.4f} {'A.5' if smp.asymmetric else 'T_f'} "
+                lines.append(f"  {lab:<11} b = {smp.b:.4f} {'A.5' if smp.asymmetric else 'T_f'} "
                              f"alpha0 = {math.degrees(smp.alpha0_rad):+.2f} deg: measured "
                              f"{'pass' if m.passed else 'fail'} ({m.fell_reason or f'{m.max_alpha_deg:.2f} deg'}), "
                              f"spice {'pass' if s.passed else 'fail'} ({s.fell_reason or f'{s.max_alpha_deg:.2f} deg'})")
@@ -201,6 +206,8 @@ class BalanceResult:
                 "results": [r.to_dict() for r in self.results],
                 "rig_change": None if self.rig_change is None else self.rig_change.to_dict(),
                 "verification": None if self.verification is None else self.verification.to_dict(),
+                "rig_change_verification": None if self.rig_change_verification is None
+                else self.rig_change_verification.to_dict(),
                 "timings": self.timings, "summary": self.summary()}
 
     def plot(self, **kwargs):
@@ -404,11 +411,18 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
         if cluster is not None:
             cluster.close()
     chosen = next(r for r in order if r.candidate.structure != "thesis")
-    ver = None
+    ver = ver_rc = None
     if verify:
         t0 = time.perf_counter()
         ver = verify_in_spice(chosen, draws, u, ch, sensor)
         timings["spice"] = time.perf_counter() - t0
         say(f"spice: {'agree' if ver.agree else 'disagree on ' + ', '.join(ver.disagreements())}")
+        if changed is not None:
+            t0 = time.perf_counter()
+            light = changed.candidate.params
+            ver_rc = verify_in_spice(changed, draw_samples(u, samples, seed, dataclasses.replace(rig, m=light.m)),
+                                     u, ch, light)
+            timings["spice rig change"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_all
-    return BalanceResult(tuple(order), changed, ver, u, samples, seed, uncontrollable_damping(rig), timings, ch, sensor)
+    return BalanceResult(tuple(order), changed, ver, u, samples, seed, uncontrollable_damping(rig), timings, ch, sensor,
+                         ver_rc)
