@@ -141,11 +141,13 @@ def trim_procedure(candidate, sensor_params, characteristics=None) -> str:
              "V/deg is the unloaded pot). If yours differs, scale the beta and beta_dot gains below by "
              "designed / measured slope.",
              "4. Set the summer's four gain pots so that each input's gain (Rf / (R_i + w_i P_i)) is:", ""]
-    names = ("alpha (alpha pot)", "alpha_dot (tachometer)", "beta (bridge)", "beta_dot (differentiator)")
+    names = ("alpha (alpha pot)", "alpha_dot (tachometer)", "beta (bridge)",
+             "beta_dot (differentiator, counted after the unity inverter that undoes its sign)")
     for n, g in zip(names, -kz):
         lines.append(f"   - {n}: {g:+.5g} V/V")
     lines += ["",
-              "   Measure each with a 0.1 V DC input on that input alone and the others grounded.",
+              "   Measure each with a 10 mV DC input on that input alone and the others grounded (at these "
+              "gains 0.1 V would drive the summer into its rail).",
               "5. Check the range limit trips at about +/-45 deg (section 5.1) and that every signal is positive "
               "in the motor's positive direction.",
               "6. Release the pendulum within 3 deg of upright with the base at alpha = 0."]
