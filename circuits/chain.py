@@ -44,6 +44,10 @@ class Chain:
     test_beta_deg: float = 1.0
     test_stop_s: float = 0.2
     max_step_s: float = 1e-4
+    #: each op-amp's own DC errors: ``((block, instance, OpAmpErrors), ...)``, e.g.
+    #: ``(("summer", "Xop", OpAmpErrors(-1e-3, 80e-9, 0)),)``; datasheet models only
+    #: (:func:`circuits.opamps.with_instance_errors`)
+    opamp_errors: tuple = ()
 
     def __post_init__(self):
         for f, cls in (("bridge", Bridge), ("differentiator", Differentiator), ("summer", Summer),
@@ -52,6 +56,11 @@ class Chain:
                 raise ValueError(f"{f} must be a {cls.__name__} design, got {getattr(self, f)!r}")
         if not isinstance(self.use_deadzone, bool):
             raise ValueError(f"use_deadzone must be True or False, got {self.use_deadzone!r}")
+        blocks = ("bridge", "differentiator", "summer", "deadzone", "range_limit")
+        for row in self.opamp_errors:
+            if not (isinstance(row, tuple) and len(row) == 3 and row[0] in blocks):
+                raise ValueError("opamp_errors rows must be (block, instance, OpAmpErrors) with block one of "
+                                 f"{', '.join(blocks)}, got {row!r}")
 
     @classmethod
     def default(cls, gains=None, designs=None, **kw):
@@ -69,12 +78,14 @@ class Chain:
         g = tuple(THESIS_GAINS if gains is None else gains)
         if len(g) != 4:
             raise ValueError(f"gains must be 4 numbers (alpha, alpha_dot, beta, beta_dot), got {gains!r}")
+        designs = designs or {}
+        # the summer is sized for the gains, with the op-amp a given summer design names
+        op = {"opamp": designs["summer"].opamp} if designs.get("summer") is not None else {}
         try:
-            summer = Summer.from_gains((g[0], g[1], g[2], -g[3]))
+            summer = Summer.from_gains((g[0], g[1], g[2], -g[3]), **op)
         except ValueError:
             # gains beyond Rf = 100 kOhm's reach (a stiff balancing design: hundreds of V/V on alpha)
-            summer = Summer.from_gains((g[0], g[1], g[2], -g[3]), rf=1e6)
-        designs = designs or {}
+            summer = Summer.from_gains((g[0], g[1], g[2], -g[3]), rf=1e6, **op)
         blocks = {k: designs.get(k) or default_design(k)
                   for k in ("bridge", "differentiator", "deadzone", "range_limit")}
         return cls(summer=summer, **blocks, **kw)
@@ -89,9 +100,13 @@ class Chain:
                        f"VBETA vbeta 0 PWL(0 0 {fmt(t / 10)} 0 {fmt(t / 10 + 1e-3)} "
                        f"{fmt(self.test_beta_deg)})"]
         blocks = [self.bridge, self.differentiator, self.summer, self.deadzone, self.range_limit]
+        from pendulab.circuits.opamps import with_instance_errors
+
         models, seen = [], set()
         for blk in blocks:
-            for m in [blk.subckt()] + list(blk.models()):
+            own = {inst: err for b, inst, err in self.opamp_errors if b == blk.name}
+            text = with_instance_errors(blk.subckt(), own) if own else blk.subckt()
+            for m in [text] + list(blk.models()):
                 if m not in seen:
                     seen.add(m)
                     models.append(m)
@@ -115,6 +130,27 @@ class Chain:
             analyses=(TRAN(self.max_step_s, self.test_stop_s, self.max_step_s),),
             prints=("v(out)", "v(beta)", "v(betadot)"),
         )
+
+    def op_deck(self, alpha_v: float = 0.0, tach_v: float = 0.0, beta_deg: float = 0.0) -> Deck:
+        """The chain's operating point with the sensors held at DC values [V, V, deg] (the bench's
+        trim steps and the DC rest point read it)."""
+        import dataclasses
+
+        from pendulab.circuits.spice import OP
+        from pendulab.circuits.validation import check_finite
+
+        held = {"VALPHA": ("valpha", check_finite("alpha_v", alpha_v, "volts")),
+                "VTACH": ("vtach", check_finite("tach_v", tach_v, "volts")),
+                "VBETA": ("vbeta", check_finite("beta_deg", beta_deg, "degrees"))}
+        deck = self.deck(external=False)
+        body = []
+        for line in deck.body:
+            head = line.split(" ", 1)[0]
+            if head in held:
+                node, v = held[head]
+                line = f"{head} {node} 0 DC {fmt(v)}"
+            body.append(line)
+        return dataclasses.replace(deck, body=tuple(body), analyses=(OP(),), prints=("v(out)",))
 
     def netlist(self, external: bool = False) -> str:
         return self.deck(external).text()

@@ -391,6 +391,19 @@ class Design:
         """True if every closed-loop pole has a negative real part."""
         return bool(np.max(self.closed_loop_poles.real) < 0)
 
+    def __repr__(self) -> str:
+        K = ", ".join(f"{k:.4g}" for k in self.K)
+        poles = ", ".join(f"{z.real:.3g}{z.imag:+.3g}j" if abs(z.imag) > 1e-9 else f"{z.real:.3g}"
+                          for z in self.closed_loop_poles)
+        return (f"Design({self.method} on the {self.model} model: K = [{K}], poles {poles}, "
+                f"{'stable' if self.stable else 'UNSTABLE'})")
+
+    def plot(self, **kwargs):
+        """The closed-loop poles in the s-plane; see :func:`pendulab.plots.design.plot_design`."""
+        from pendulab.plots.design import plot_design
+
+        return plot_design(self, **kwargs)
+
     def summer_dict(self) -> dict | None:
         """The summer's parts and achieved gains as plain data, or None."""
         if self.summer is None:
@@ -481,7 +494,9 @@ def _plain(v):
         return v.item()
     if isinstance(v, complex):
         return [v.real, v.imag]
-    if isinstance(v, dict):
+    from collections.abc import Mapping
+
+    if isinstance(v, Mapping):  # dicts and the mappingproxies of a Sizing alike
         return {str(k): _plain(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
         return [_plain(x) for x in v]
@@ -489,7 +504,7 @@ def _plain(v):
         return {f.name: _plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
     if hasattr(v, "to_dict"):
         return _plain(v.to_dict())
-    return str(v)
+    raise TypeError(f"cannot write {type(v).__name__} as JSON data: {v!r}")
 
 
 def design_controller(

@@ -108,7 +108,8 @@ class LoopConfig:
         Include the dead-zone compensator of Appendix A.5 (measured: its measured map; ideal:
         its ideal map, +0.12 V / -0.08 V preload).
     characteristics : path, dict or None
-        The analyze JSON for ``measured`` (None: measure now in ngspice, once per process).
+        The analyze JSON for ``measured``, an override; None: measure ``circuits`` now in
+        ngspice (each distinct design once per process).
     beta_dot_as_wired : bool
         ``measured``: feed the differentiator's inverted output to the summer without the
         inverter ``pendulab.circuits.chain.Chain`` puts on input 4 (see :mod:`pendulab.cosim.loop.measured`); False
@@ -117,8 +118,9 @@ class LoopConfig:
         The model K is placed on; None (default) the plant's own ``model``. ``"thesis"`` with
         ``model="derived"`` is the thesis's K on the derived plant (unstable: 0.114 +/- 1.81j).
     circuits : mapping or None
-        ``spice``: circuit name -> design for the chain's blocks (a rig configuration's
-        ``circuit_designs()``); None, the thesis's. The summer is always sized for K_sys.
+        ``measured`` and ``spice``: circuit name -> design for the chain's blocks (a rig
+        configuration's ``circuit_designs()``); None, the thesis's. ``spice`` sizes the summer
+        for K_sys; ``measured`` carries its measured gains as ratios to the ones it was sized for.
     asymmetric_deadzone : bool
         Friction thresholds of Appendix A.5 (+0.12 V / -0.08 V at the servo input times K_a K_m:
         0.0394 / 0.0263 N m) scaled by ``deadzone_fraction``, instead of +/- T_f times it.
@@ -126,6 +128,10 @@ class LoopConfig:
         ``ideal``/``measured``: the fixed-step scheme (module docstring, Integration). "auto"
         (default) is "etd2", or "rk4" with Coulomb friction, which "etd2" does not take.
         ``spice`` advances the plant by RK4 between ngspice's points ("etd2" is refused).
+    opamp_errors : tuple
+        ``spice``: each op-amp's own DC errors, ``((block, instance, OpAmpErrors), ...)``
+        (:class:`circuits.chain.Chain`; sampled or trimmed, :mod:`cosim.trim`); () for the
+        models' own figures.
     gains : 4 floats or None
         A fixed gain row K [N m/rad, N m s/rad, N m/rad, N m s/rad] (u = -K x), as a built
         controller has: it is used as given on whatever ``params`` the run has (``poles`` is then
@@ -158,6 +164,7 @@ class LoopConfig:
     circuits: Any = None
     asymmetric_deadzone: bool = False
     integrator: str = "auto"
+    opamp_errors: tuple = ()
     gains: tuple | None = None
     dither: tuple | None = None
 
@@ -271,6 +278,7 @@ class LoopConfig:
             "circuits": None if self.circuits is None else {k: d.parts() for k, d in self.circuits.items()},
             "asymmetric_deadzone": self.asymmetric_deadzone,
             "integrator": self.integrator,
+            "opamp_errors": [[b, i, e.to_dict()] for b, i, e in self.opamp_errors],
             "gains": None if self.gains is None else list(self.gains),
             "dither": None if self.dither is None else list(self.dither),
         }

@@ -143,7 +143,9 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool):
         if len(vals) > 1:
             raise ValueError(f"a batch's runs must share {name}, got {sorted(map(str, vals))}")
     if c0.fidelity == "measured":
-        ids = {id(c.characteristics) for c in configs}
+        from pendulab.cosim.loop.blocks import chain_key
+
+        ids = {chain_key(c) for c in configs}
         if len(ids) > 1:
             raise ValueError("a batch's measured runs must share one characteristics source")
     dts = {c.dt_s for c in configs}
@@ -225,6 +227,7 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool):
         P["trip_pos_v"], P["trip_neg_v"] = chain.trip_pos_v, chain.trip_neg_v
         P["enabled"] = chain.enabled_gain
         P["rail"] = chain.rail_v
+        P["doff"], P["soff"] = chain.diff_offset_v, chain.summer_offset_v
     else:
         P["chain"] = None
     return P
@@ -290,9 +293,17 @@ def _make_stage(P, ops):
     if measured:
         chain = P["chain"]
         bridge = ops.table(chain.bridge_beta_deg, chain.bridge_v)
-        dzmap = ops.table(chain.deadzone_v_in, chain.deadzone_v_out) if comp else None
+        dzmap = None
+        if comp:
+            # the step at the comparator's switching point is kept (no interpolation across it)
+            xsw, (lx, ly), (rx, ry) = chain.deadzone_branches()
+            dz_left, dz_right = ops.table(lx, ly), ops.table(rx, ry)
+
+            def dzmap(v):
+                return where(v < xsw, dz_left(v), dz_right(v))
         g0, g1, g2, g3 = P["g0"], P["g1"], P["g2"], P["g3"]
         gd, enabled, rail = P["gd"], P["enabled"], P["rail"]
+        doff, soff = P["doff"], P["soff"]
         mrail = -rail
     else:
         cp = KaKm * DEADZONE_V_POS
@@ -306,7 +317,7 @@ def _make_stage(P, ops):
             va = Kp * kpe * a + na - Kp * r
             vt = Kt * kte * ad + nt
             vb = bridge(deg * kbe * b + nb)
-            s = g0 * va + g1 * vt + g2 * vb + g3 * (gd * z2)
+            s = g0 * va + g1 * vt + g2 * vb + g3 * (gd * z2 + doff) + soff
             if has_dither:
                 s = s + dither(t)
             if scalar:

@@ -22,6 +22,8 @@ COMMAND_MODULES = (
     "pendulab.cli.design",
     "pendulab.cli.cosim",
     "pendulab.cli.montecarlo",
+    "pendulab.cli.trim",
+    "pendulab.cli.identify",
     "pendulab.cli.balance",
     "pendulab.cli.report",
 )
@@ -42,6 +44,8 @@ def _common() -> argparse.ArgumentParser:
                         help="show ngspice's console output")
     common.add_argument("--quiet", "-q", action="store_true", default=argparse.SUPPRESS,
                         help="no progress output")
+    common.add_argument("--progress", action="store_true", default=argparse.SUPPRESS,
+                        help="progress bars even when standard error is not a terminal")
     return common
 
 
@@ -73,6 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"pendulab {__version__}")
     parser.add_argument("--verbose", "-v", action="store_true", help="show ngspice's console output")
     parser.add_argument("--quiet", "-q", action="store_true", help="no progress output")
+    parser.add_argument("--progress", action="store_true",
+                        help="progress bars even when standard error is not a terminal")
     common = _common()
     sub = _Subcommands(parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser), common)
     for name in COMMAND_MODULES:
@@ -92,10 +98,18 @@ def main(argv=None) -> int:
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)
         return 2
-    if args.verbose:
-        from pendulab.analysis.runner import set_verbose
+    from pendulab.analysis import runner
 
-        set_verbose(True)
+    was_verbose = runner.VERBOSE
+    if args.verbose:
+        runner.set_verbose(True)
+    try:
+        return _dispatch(args)
+    finally:  # a call of main() (a test, a notebook) leaves the process's verbosity as it found it
+        runner.set_verbose(was_verbose)
+
+
+def _dispatch(args) -> int:
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
