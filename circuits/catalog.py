@@ -1,14 +1,23 @@
-"""The thesis's circuits by name and their default (thesis) designs."""
+"""The thesis's circuits by name and their default (thesis) designs.
+
+:data:`CIRCUITS` is the thesis's chain (what ``pendulab analyze`` measures and a rig
+configuration's ``[circuits.*]`` tables set); :data:`CONTROLLER_STAGES` the stages a balancing
+design may add (``pendulab balance``: an integrator, the cascade's position-command stage). Both
+are rendered into ``netlists/`` and checked by ``pendulab netlists --check``
+(:mod:`pendulab.circuits.decks`).
+"""
 from __future__ import annotations
 
 from pendulab.circuits.bridge import Bridge
 from pendulab.circuits.deadzone import DeadZone
 from pendulab.circuits.differentiator import Differentiator
+from pendulab.circuits.integrator import Integrator
+from pendulab.circuits.position_command import PositionCommand
 from pendulab.circuits.position_controller import PositionController
 from pendulab.circuits.range_limit import RangeLimit
 from pendulab.circuits.summer import Summer
 
-__all__ = ["CIRCUITS", "default_design", "circuit_names"]
+__all__ = ["CIRCUITS", "CONTROLLER_STAGES", "default_design", "circuit_names"]
 
 #: name -> design class; the name is also the deck's file stem in ``netlists/``
 CIRCUITS = {
@@ -20,13 +29,21 @@ CIRCUITS = {
     "position_controller": PositionController,
 }
 
+#: name -> design class of the stages a balancing design adds (not part of the thesis's chain)
+CONTROLLER_STAGES = {
+    "integrator": Integrator,
+    "position_command": PositionCommand,
+}
+
+
 def circuit_names() -> list[str]:
     return list(CIRCUITS)
 
 
 def _check_circuit(name: str) -> str:
-    if name not in CIRCUITS:
-        raise ValueError(f"unknown circuit {name!r}; known circuits: {', '.join(CIRCUITS)}")
+    if name not in CIRCUITS and name not in CONTROLLER_STAGES:
+        known = ", ".join([*CIRCUITS, *CONTROLLER_STAGES])
+        raise ValueError(f"unknown circuit {name!r}; known circuits: {known}")
     return name
 
 
@@ -36,7 +53,7 @@ def default_design(name: str):
     Where the thesis gives the parts (the bridge's differential amplifier, Appendix A.3) they are
     kept; where it gives only targets, the parts are sized from them by ``pendulab.circuits.sizing``.
     """
-    cls = CIRCUITS[_check_circuit(name)]
+    cls = {**CIRCUITS, **CONTROLLER_STAGES}[_check_circuit(name)]
     if cls is Bridge:
         # R9..R12 as built (98.1 kOhm is not an E96 value); only R8's setting is computed
         return Bridge.balanced()

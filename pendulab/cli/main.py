@@ -24,6 +24,7 @@ COMMAND_MODULES = (
     "pendulab.cli.montecarlo",
     "pendulab.cli.trim",
     "pendulab.cli.identify",
+    "pendulab.cli.balance",
     "pendulab.cli.report",
 )
 
