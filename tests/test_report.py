@@ -185,3 +185,19 @@ def test_report_cli_bad_config_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "m" in err[0]
     assert not (tmp_path / "r" / "index.html").exists()
+
+
+def test_balance_section_comes_from_its_search(report):
+    """The controller search on the report's small sample: its table, its verdict and its numbers agree."""
+    out, data, page = report
+    d = data["balance"]
+    names = [r["name"] for r in d["table"]]
+    assert "thesis" in names and d["chosen"] in names and d["chosen"] != "thesis"
+    rows = {r["name"]: r for r in d["table"]}
+    assert all(0.0 <= r["yield"] <= 1.0 and r["n"] == d["samples"] for r in d["table"])
+    assert rows[d["chosen"]]["yield"] >= rows["thesis"]["yield"]
+    html_rows = page.tables["balance-candidates"]
+    assert [r[0] for r in html_rows[1:]] == names
+    assert any(c.startswith("Balancing the rig as built") and f"{100 * rows[d['chosen']]['yield']:.1f} %" in c
+               for c in data["conclusions"])
+    assert (out / d["figure"]).is_file()

@@ -245,6 +245,13 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
                                           t_end_s=5.0 if quick else 8.0, progress=progress,
                                           save=lambda fig, stem: _save(fig, figs / stem))
 
+    # balancing the rig as built: the controller search on a small sample
+    _say(progress, "      balancing the rig as built (the controller search)")
+    from pendulab.report.balance import balance_section
+
+    data["balance"] = balance_section(config, samples=20 if quick else 100, seed=seed,
+                                      save=lambda fig, stem: _save(fig, figs / stem))
+
     # 7. conclusion and page ----------------------------------------------------------------------
     _say(progress, f"[7/{steps}] writing the report")
     data["conclusions"] = conclusions(data)
@@ -376,6 +383,10 @@ def conclusions(data: dict) -> list[str]:
                    f"(pendulab identify) pins b to +/-{half:.1g} % on a rehearsal recording"
                    + (", inside that margin." if st["balances_across_ci"] else ", and the loop still fails inside "
                       "that interval."))
+    if "balance" in data:
+        from pendulab.report.balance import balance_conclusions
+
+        out += balance_conclusions(data["balance"])
     out.append("What it would take: remove the dead zone (a torque loop around the motor, Section 6.2) or "
                "compensate it to within the fraction above; calibrate K_sys to the sensor chain as built, or "
                "buffer the bridge; and place the poles on a model that includes the hinge reaction.")
@@ -409,7 +420,7 @@ def _img(src, alt, wide=False):
 _SECTIONS = (("conclusion", "Conclusion"), ("rig", "The rig: parameters and parts"),
              ("circuits", "Circuits against their targets"), ("design", "Plant models and design"),
              ("closed-loop", "Closed loop"), ("studies", "Studies"), ("montecarlo", "Monte-Carlo tolerance analysis"),
-             ("data", "Data"))
+             ("balance", "Balancing the rig as built"), ("data", "Data"))
 
 
 def _h2(key):
@@ -529,6 +540,10 @@ def render_html(data: dict) -> str:
         from pendulab.report.dcerrors import render_dc_html
 
         parts.append(render_dc_html(data["dc_errors"], _table, _f))
+    if "balance" in data:
+        from pendulab.report.balance import render_balance
+
+        parts.append(_h2("balance") + render_balance(data["balance"], _table, _f))
     parts.append(_h2("data"))
     parts.append('<p>Data: <a href="report.json">report.json</a>, <a href="analysis.json">analysis.json</a>, '
                  + ", ".join(links) + ".</p>")

@@ -1,0 +1,85 @@
+"""The report's section on balancing the rig as built: the controller search of ``pendulab balance``.
+
+The section runs the search on a small sample (the same candidates, uncertainty and pass criterion
+as ``pendulab balance``; no ngspice verification, which the command does), so that the page says
+for the rig in hand which structure balances best, how often, what limits it and which rig change
+would reach 95 %. A lab decides with ``pendulab balance --samples 1000`` (``docs/balance/`` holds
+such a run of the thesis's rig, verified in ngspice).
+"""
+from __future__ import annotations
+
+import html
+
+__all__ = ["balance_section", "balance_conclusions", "render_balance"]
+
+
+def balance_section(config, samples: int, seed: int, save) -> dict:
+    """Search ``config``'s rig on ``samples`` samples; a JSON-ready dict for the page."""
+    from pendulab.cosim.balance.search import search_balance
+
+    result = search_balance(config, samples=samples, seed=seed, verify=False, rig_change=True,
+                            screen=max(10, samples // 2))
+    chosen = result.chosen
+    return {"samples": samples, "seed": seed, "b_star": result.b_star, "table": result.table(),
+            "chosen": chosen.candidate.name, "chosen_K": [float(k) for k in chosen.candidate.K],
+            "yield_by_b": chosen.yield_by_b(), "uncertainty": result.uncertainty.to_dict(),
+            "rig_change_params": None if result.rig_change is None else
+            {"m": result.rig_change.candidate.params.m},
+            "figure": save(result.plot(), "balance_yield")}
+
+
+def _pct(v):
+    return "—" if v is None else f"{100 * v:.1f} %"
+
+
+def balance_conclusions(d: dict) -> list[str]:
+    """Sentences from the section's own numbers."""
+    rows = {r["name"]: r for r in d["table"]}
+    chosen, thesis = rows[d["chosen"]], rows.get("thesis")
+    lo, hi = chosen["interval"]
+    out = [f"Balancing the rig as built (pendulab balance, {d['samples']} samples, the full dead zone, b from "
+           f"{d['uncertainty']['b_factor'][0]:g}x to {d['uncertainty']['b_factor'][1]:g}x its value, tilts up to "
+           f"3 deg, noise, tolerances): the best structure, {d['chosen']}, stays up with |alpha| <= 5 deg in "
+           f"{_pct(chosen['yield'])} of the samples (95 % interval {_pct(lo)} .. {_pct(hi)})"
+           + (f"; the thesis's design in {_pct(thesis['yield'])}" if thesis else "") + "."]
+    by_b = d["yield_by_b"]
+    if by_b:
+        worst = min(by_b, key=lambda r: r["yield"] if r["yield"] is not None else 1.0)
+        out.append(f"What limits it: at b* = {d['b_star']:.3g} kg m^2/s the motor cannot reach the pendulum's "
+                   f"falling mode (eq. 6.1's zero meets its unstable pole), and the samples with b near b* fail "
+                   f"(yield {_pct(worst['yield'])} for b in [{worst['b_lo']:.4f}, {worst['b_hi']:.4f})).")
+    change = [r for r in d["table"] if r["rig"] == "changed"]
+    if change and d.get("rig_change_params"):
+        r = change[0]
+        reach = "reaches" if r["interval"][0] >= 0.95 or r["yield"] >= 0.95 else "reaches only"
+        out.append(f"A rig change: a lighter pendulum (m = {d['rig_change_params']['m']:g} kg) moves b* below the "
+                   f"interval and {reach} {_pct(r['yield'])} (95 % interval {_pct(r['interval'][0])} .. "
+                   f"{_pct(r['interval'][1])}) on the same uncertainty.")
+    return out
+
+
+def render_balance(d: dict, table, fmt) -> str:
+    """The section's HTML (``table`` and ``fmt`` are the page's own helpers)."""
+    head = ["candidate", "rig", "yield", "95 % interval", "median alpha cycle (deg)", "median peak torque (N m)",
+            "loop-gain band at b", "parts", "failures"]
+    rows = []
+    for r in d["table"]:
+        lo, hi = r["interval"]
+        band = r["gain_band_at_b"]
+        rows.append([html.escape(r["name"]), html.escape(r["rig"]), _pct(r["yield"]), f"{_pct(lo)} .. {_pct(hi)}",
+                     fmt(r["amplitude_median_deg"], ".3g"), fmt(r["peak_torque_median_nm"], ".3g"),
+                     f"{fmt(band[0], '.3g')} .. {fmt(band[1], '.3g')}", str(r["parts"]),
+                     html.escape(", ".join(f"{k} {v}" for k, v in sorted(r["failures"].items())) or "none")])
+    by_b = "; ".join(f"[{r['b_lo']:.4f}, {r['b_hi']:.4f}): {_pct(r['yield'])}" for r in d["yield_by_b"])
+    return ("<p>The controller structures analog parts can build, designed for robustness on the derived plant "
+            "and scored on the same Monte-Carlo samples in the <code>measured</code> fidelity "
+            f"({d['samples']} samples, seed {d['seed']}; a sample passes if it stays up for 20 s with |alpha| "
+            "&lt;= 5 deg and the relay never trips). <code>pendulab balance --samples 1000</code> runs the full "
+            "search, verifies the best design's nominal and worst samples in ngspice and writes the design as a "
+            "rig configuration with its decks, a bill of materials and a trim procedure.</p>"
+            + table("balance-candidates", head, rows)
+            + f"<p>Chosen: {html.escape(d['chosen'])}, K = [{', '.join(f'{k:.4g}' for k in d['chosen_K'])}]. "
+            f"Yield by hinge damping b: {html.escape(by_b)}. Uncontrollable damping b* = {d['b_star']:.4g} "
+            "kg m^2/s.</p>"
+            + f'<figure><img src="{html.escape(d["figure"])}" alt="balance yield"><figcaption>Yield against the '
+              "hinge damping b for every candidate</figcaption></figure>")
