@@ -124,11 +124,16 @@ def _crossing(x, y, level, rising=True, start=0):
     return x[i] + f * (x[i + 1] - x[i]), i
 
 
+def _run(runner, design, save):
+    """Simulate ``design``'s bench keeping only the vectors its measurement reads."""
+    return (runner or default_runner()).simulate(design, save=save)
+
+
 # -- bridge + differential amplifier ---------------------------------------------------------------
 
 def measure_bridge(design=None, runner=None) -> Characteristic:
     design = design or catalog.default_design("bridge")
-    data = (runner or default_runner()).simulate(design)
+    data = _run(runner, design, ("v(out)", "v(a)", "v(b)"))
     dc = data.dc
     beta, out, va, vb = dc.scale, dc["out"].real, dc["a"].real, dc["b"].real
     vsat_hi, vsat_lo = float(out.max()), float(out.min())
@@ -198,7 +203,7 @@ def fit_differentiator(f_hz, h):
 
 def measure_differentiator(design=None, runner=None) -> Characteristic:
     design = design or catalog.default_design("differentiator")
-    data = (runner or default_runner()).simulate(design)
+    data = _run(runner, design, ("v(out)", "v(in)"))
     ac, tr = data.ac, data.tran
     f, h = ac.scale, ac["out"]
     k, w1, w2 = fit_differentiator(f, h)
@@ -234,7 +239,7 @@ def _bandwidth_hz(ac):
 
 def measure_summer(design=None, runner=None) -> Characteristic:
     design = design or catalog.default_design("summer")
-    data = (runner or default_runner()).simulate(design)
+    data = _run(runner, design, ("v(out)", "v(in1)", "v(in2)", "v(in3)", "v(in4)"))
     gains = [None] * 4
     for k in range(4):
         p = data.plot("dc", k)
@@ -254,21 +259,27 @@ def measure_summer(design=None, runner=None) -> Characteristic:
 
 def measure_range_limit(design=None, runner=None) -> Characteristic:
     design = design or catalog.default_design("range_limit")
-    data = (runner or default_runner()).simulate(design)
+    data = _run(runner, design, ("v(out)", "v(in1)", "v(xrange_limit.ca)"))
     tr = data.tran
     t = tr.scale
     alpha = np.degrees(tr["in1"].real / design.pot_gain_v_per_rad)
     out = tr["out"].real
     enabled = out[1]
     cut = out < 0.5 * enabled
-    # the sweep: 0 -> +A (rising), +A -> -A (falling), -A -> 0 (rising)
-    T = design.sweep_s
-    q1 = np.searchsorted(t, T / 4)  # end of the first, rising quarter: the pull-in map
+    # the sweep: 0 -> +A (rising), +A -> -A (falling), -A -> 0 (rising), at the triangle's rate
+    # (or only its windows about the trip angles, RangeLimit.sweep_points)
+    pts = design.sweep_points()
+    q1 = np.searchsorted(t, max(pts, key=lambda p: p[1])[0])  # end of the first rise: the pull-in map
     t_trip_pos, i1 = _crossing(t, -out, -0.5 * enabled, rising=True)            # out falls
     t_rel_pos, i2 = _crossing(t, out, 0.5 * enabled, rising=True, start=(i1 or 0) + 1)
     t_trip_neg, i3 = _crossing(t, -out, -0.5 * enabled, rising=True, start=(i2 or 0) + 1)
     t_rel_neg, _ = _crossing(t, out, 0.5 * enabled, rising=True, start=(i3 or 0) + 1)
-    if None in (t_trip_pos, t_rel_pos, t_trip_neg, t_rel_neg):
+    times = (t_trip_pos, t_rel_pos, t_trip_neg, t_rel_neg)
+    if len(pts) > 4 and (None in times or not _in_windows(pts, 4.0 * design.sweep_deg / design.sweep_s, times)):
+        # a crossing missing or outside the windows swept at the triangle's rate (an offset, a
+        # slow relay): the full sweep decides
+        return measure_range_limit(design.replace(full_sweep=True), runner)
+    if None in times:
         raise RuntimeError("the range-limit relay did not trip and release on both sides of the sweep "
                            f"(sweep +/-{design.sweep_deg:g} deg)")
     a = lambda tt: float(np.interp(tt, t, alpha))  # noqa: E731
@@ -293,11 +304,19 @@ def measure_range_limit(design=None, runner=None) -> Characteristic:
         comparisons=comps, parts=design.parts())
 
 
+def _in_windows(pts, rate, times) -> bool:
+    """True if every time lies on a segment of ``pts`` swept at ``rate`` [deg/s], away from its ends."""
+    slow = [(t0, t1) for (t0, a0), (t1, a1) in zip(pts, pts[1:])
+            if t1 > t0 and abs(abs(a1 - a0) / (t1 - t0) - rate) <= 1e-6 * rate]
+    margin = 0.1 * min(t1 - t0 for t0, t1 in slow) if slow else 0.0
+    return all(any(t0 + margin < tt < t1 - margin for t0, t1 in slow) for tt in times)
+
+
 # -- dead-zone compensator --------------------------------------------------------------------------
 
 def measure_deadzone(design=None, runner=None) -> Characteristic:
     design = design or catalog.default_design("deadzone")
-    data = (runner or default_runner()).simulate(design)
+    data = _run(runner, design, ("v(out)", "v(xdeadzone.a3)"))
     dc = data.dc
     v, out = dc.scale, dc["out"].real
     a3 = dc["xdeadzone.a3"].real
@@ -330,7 +349,7 @@ def measure_deadzone(design=None, runner=None) -> Characteristic:
 
 def measure_position_controller(design=None, runner=None) -> Characteristic:
     design = design or catalog.default_design("position_controller")
-    data = (runner or default_runner()).simulate(design)
+    data = _run(runner, design, ("v(out)", "v(in1)", "v(in2)"))
     g = {}
     for k in range(2):
         p = data.plot("dc", k)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import atexit
 import importlib
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -185,13 +186,20 @@ class Runner:
             raise value
         return value
 
-    def simulate(self, deck, timeout_s: float | None = None) -> SimulationData:
-        """Run every analysis of ``deck``: netlist text, a ``Deck``, or a circuit design."""
+    def simulate(self, deck, timeout_s: float | None = None, save: tuple | None = None) -> SimulationData:
+        """Run every analysis of ``deck``: netlist text, a ``Deck``, or a circuit design.
+
+        ``save`` (vector names, ``("v(out)", "v(xdeadzone.a3)")``) keeps only those vectors
+        instead of the deck's ``.save all``: ngspice then stores a few vectors a point instead of
+        every node and branch, which halves the time of a small deck (the solution is the same).
+        """
         if hasattr(deck, "netlist"):
             deck = deck.netlist()
         text = deck.text() if hasattr(deck, "text") else deck
         if not isinstance(text, str) or not text.strip():
             raise ValueError("deck must be non-empty netlist text")
+        if save:
+            text = _with_saves(text, save)
         data = self._request("simulate", text, timeout_s)
         self.last_log = data.log
         if VERBOSE:
@@ -202,6 +210,20 @@ class Runner:
     def call(self, func, *args, timeout_s: float | None = None, **kwargs):
         """Call a module-level function inside the worker (where ngspice lives) and return its result."""
         return self._request("call", (func.__module__, func.__qualname__, args, kwargs), timeout_s)
+
+
+def _with_saves(text: str, save) -> str:
+    """``text`` with its ``.save all`` replaced by ``.save`` of the named vectors."""
+    names = [str(v) for v in save]
+    for v in names:
+        if not re.fullmatch(r"[vi]\([A-Za-z0-9_.#:]+\)", v):
+            raise ValueError(f"save: expected vector names such as v(out), got {v!r}")
+    lines = text.splitlines()
+    hits = [i for i, line in enumerate(lines) if line.strip().lower() == ".save all"]
+    if not hits:
+        raise ValueError("save: the deck has no '.save all' line to replace")
+    lines[hits[0]] = ".save " + " ".join(names)
+    return "\n".join(lines) + "\n"
 
 
 _DEFAULT: Runner | None = None

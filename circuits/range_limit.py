@@ -23,6 +23,14 @@ __all__ = ["RangeLimit", "THESIS_POT_GAIN_V_PER_RAD", "THESIS_LIMIT_DEG"]
 
 THESIS_POT_GAIN_V_PER_RAD = 0.2584   # geared alpha pot [V/rad], Appendix A.1
 THESIS_LIMIT_DEG = 45.0              # trip angle, Appendix A.1 and section 5.1
+#: the bench's slow windows about the design trip angle [deg] (the trip and release land about
+#: +0.4 / -0.35 deg from it; a design's own parts set it, only the op-amp model's offsets are not in it)
+WINDOW_BELOW_DEG = 2.0
+WINDOW_ABOVE_DEG = 2.5
+FAST_FACTOR = 50.0                   # the bench's rate between the windows, in triangle rates
+#: the windowed bench's step, sweep_s / WINDOW_STEPS (0.05 deg at the triangle's rate; the trip and
+#: release points stay within 0.02 deg of the full sweep's 20,000 steps, tests/test_range_limit_bench.py)
+WINDOW_STEPS = 5000
 
 
 @dataclass(frozen=True)
@@ -48,12 +56,17 @@ class RangeLimit(CircuitBase):
     sweep_s: float = part(0.4, "seconds")
     #: bench: emergency-off toggle engaged
     estop: bool = False
+    #: bench: sweep the whole triangle at its rate (20,000 steps of ``sweep_s``/20000) instead of
+    #: only the windows around the design's trip angles (:meth:`sweep_points`)
+    full_sweep: bool = False
 
     def _check(self):
         if not isinstance(self.relay, Relay) or not isinstance(self.npn, NPN):
             raise ValueError("relay must be a Relay and npn an NPN")
         if not isinstance(self.estop, bool):
             raise ValueError(f"estop must be True or False, got {self.estop!r}")
+        if not isinstance(self.full_sweep, bool):
+            raise ValueError(f"full_sweep must be True or False, got {self.full_sweep!r}")
 
     @classmethod
     def from_targets(cls, angle_limit_deg=THESIS_LIMIT_DEG, pot_gain_v_per_rad=THESIS_POT_GAIN_V_PER_RAD,
@@ -78,6 +91,33 @@ class RangeLimit(CircuitBase):
     def design_limit_deg(self) -> float:
         """The trip angle the parts imply, ignoring op-amp offsets [deg]."""
         return math.degrees(self.v_ref / (self.amp_gain * self.pot_gain_v_per_rad))
+
+    def sweep_points(self) -> tuple:
+        """The bench's alpha sweep as ``((t_s, alpha_deg), ...)`` corners of a piecewise-linear source.
+
+        The full triangle 0 -> +A -> -A -> 0 over ``sweep_s`` (``full_sweep``), or the same
+        triangle's rate kept only where the relay can act: from ``WINDOW_BELOW_DEG`` below the
+        design's trip angle (:attr:`design_limit_deg`, from this design's own parts) to
+        ``WINDOW_ABOVE_DEG`` above it and back, on each side, and 50 times that rate in between,
+        stepped at ``sweep_s / WINDOW_STEPS``. The trip and release points come from the same
+        rate as in the full sweep (the relay's coil and the 741s' slew make them rate-dependent),
+        in about a tenth of its points (an eighth of its time). When the
+        windows do not fit inside +/-A the full triangle is used.
+        """
+        A, T = self.sweep_deg, self.sweep_s
+        full = ((0.0, 0.0), (T / 4, A), (3 * T / 4, -A), (T, 0.0))
+        L = self.design_limit_deg
+        lo, hi = L - WINDOW_BELOW_DEG, min(L + WINDOW_ABOVE_DEG, A)
+        if self.full_sweep or not (0.0 < lo < hi) or L >= A:
+            return full
+        slow = 4.0 * A / T          # [deg/s], the triangle's rate
+        fast = FAST_FACTOR * slow
+        pts, t = [(0.0, 0.0)], 0.0
+        for target, rate in ((lo, fast), (hi, slow), (lo, slow), (-lo, fast), (-hi, slow), (-lo, slow),
+                             (0.0, fast)):
+            t += abs(target - pts[-1][1]) / rate
+            pts.append((t, target))
+        return tuple(pts)
 
     def models(self):
         return [self.opamp.subckt(), self.relay.subckt(), self.npn.model(),
@@ -116,13 +156,16 @@ class RangeLimit(CircuitBase):
         ])
 
     def bench(self) -> Deck:
-        va = self.pot_gain_v_per_rad * math.radians(self.sweep_deg)
-        T = self.sweep_s
-        tri = f"PWL(0 0 {fmt(T / 4)} {fmt(va)} {fmt(3 * T / 4)} {fmt(-va)} {fmt(T)} 0)"
+        pts = self.sweep_points()
+        k = self.pot_gain_v_per_rad
+        tri = "PWL(" + " ".join(f"{fmt(t)} {fmt(k * math.radians(a))}" for t, a in pts) + ")"
+        T, stop = self.sweep_s, pts[-1][0]
+        shape = ("" if len(pts) == 4 else f" (at the triangle's rate only within -{WINDOW_BELOW_DEG:g}/+"
+                 f"{WINDOW_ABOVE_DEG:g} deg of the design trip)")
         return Deck(
             title=f"{self.name}: motor range limit and emergency off, Appendix A.1",
             comments=(f"V(in1) = alpha pot, {fmt(self.pot_gain_v_per_rad)} V/rad; alpha swept 0 -> "
-                      f"+{fmt(self.sweep_deg)} -> -{fmt(self.sweep_deg)} -> 0 deg; design trip "
+                      f"+{fmt(self.sweep_deg)} -> -{fmt(self.sweep_deg)} -> 0 deg{shape}; design trip "
                       f"+/-{self.design_limit_deg:.4g} deg",),
             body=tuple(supplies() + [
                 f"VIN1 in1 0 {tri}",
@@ -132,6 +175,7 @@ class RangeLimit(CircuitBase):
                 self.subckt(),
                 *self.models(),
             ]),
-            analyses=(TRAN(T / 20000, T, T / 20000),),
+            analyses=((TRAN(T / 20000, stop, T / 20000),) if len(pts) == 4 else
+                      (TRAN(T / WINDOW_STEPS, stop, T / WINDOW_STEPS),)),
             prints=("v(out)", "v(in1)"),
         )
