@@ -257,10 +257,11 @@ def test_a_failing_sample_is_counted_and_the_batch_goes_on(capsys):
 
 
 def test_an_ngspice_run_over_its_time_limit_fails_its_sample_only():
-    # the range limit's transient takes ~0.5 s; with a 0.1 s limit every sample's run is stopped
-    res = run_montecarlo(samples=2, seed=0, corners=False, cosim=False, timeout_s=0.1)
+    # the range limit's transient takes ~0.05 s; with a 0.01 s limit every sample's run is stopped
+    # (reuse=False: designs measured earlier in the session would not run again)
+    res = run_montecarlo(samples=2, seed=0, corners=False, cosim=False, timeout_s=0.01, reuse=False)
     assert res.n_failed == 2
-    assert all("SimulationTimeout: ngspice run exceeded 0.1 s" in s.error for s in res.samples)
+    assert all("SimulationTimeout: ngspice run exceeded 0.01 s" in s.error for s in res.samples)
     assert res.yield_table()[0]["passed"] == 0
 
 
@@ -276,10 +277,11 @@ def test_a_killed_worker_is_replaced_and_the_batch_completes():
 
     def progress(done, total, failed):
         if done in (1, 3):  # while the worker measures the next sample
-            threading.Timer(0.25, kill_later).start()
+            threading.Timer(0.02, kill_later).start()
 
     try:
-        res = run_montecarlo(samples=4, seed=5, runners=[runner], corners=False, cosim=False, progress=progress)
+        res = run_montecarlo(samples=4, seed=5, runners=[runner], corners=False, cosim=False, progress=progress,
+                             reuse=False)
     finally:
         runner.close()
     assert killed and runner.restarts >= len(killed)

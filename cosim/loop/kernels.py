@@ -9,20 +9,19 @@ import numpy as np
 
 from pendulab.cosim.loop.loopconfig import DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S, HALF_PI, LoopConfig
 from pendulab.cosim.loop.results import BatchResult, CosimResult
-from pendulab.cosim.loop.stage import _ArrayOps, _ScalarOps, _make_stage, _plan
+from pendulab.cosim.loop.stage import _ArrayOps, _ScalarOps, _make_stage, _map, _plan
 from pendulab.cosim.loop.noise import _noise_source
 from pendulab.cosim.loop.integrators import _etd2_advance, _rk4_advance
 
 def _initial_filter(P, x0s, ops, scalar):
     """Differentiator state in steady state with the initial beta and beta_dot (a ramp)."""
-    chain = P["chain"]
-    bt, bv = chain.bridge_beta_deg, chain.bridge_v
+    bridge = _map(P, "bridge_map", _ArrayOps) if not scalar else _ArrayOps.table(*(v[0] for v in P["bridge_map"]))
     deg = 180.0 / math.pi
     kbe = P["kbe"]
     b0 = np.asarray(x0s[:, 2]) * deg * kbe
     bd0 = np.asarray(x0s[:, 3]) * deg * kbe
-    v0 = np.interp(b0, bt, bv)
-    slope = (np.interp(b0 + 1e-3, bt, bv) - np.interp(b0 - 1e-3, bt, bv)) / 2e-3
+    v0 = bridge(b0)
+    slope = (bridge(b0 + 1e-3) - bridge(b0 - 1e-3)) / 2e-3
     r = slope * bd0
     w, s = P["w1w2"], P["w1pw2"]
     z1 = v0 / w - r * s / w**2
@@ -32,7 +31,7 @@ def _initial_filter(P, x0s, ops, scalar):
     return z1, z2
 
 
-def _run(configs: Sequence[LoopConfig]):
+def _run(configs: Sequence[LoopConfig], traces: bool = True):
     configs = list(configs)
     scalar = len(configs) == 1
     ops = _ScalarOps if scalar else _ArrayOps
@@ -55,7 +54,7 @@ def _run(configs: Sequence[LoopConfig]):
         advance = _rk4_advance(P, stage)
     if scalar:
         return _run_scalar(configs[0], P, stage, advance, noise, n_steps, h, measured, z1, z2, locals())
-    return _run_array(configs, P, stage, advance, noise, n_steps, h, measured, z1, z2, locals())
+    return _run_array(configs, P, stage, advance, noise, n_steps, h, measured, z1, z2, locals(), traces)
 
 
 def _run_scalar(config, P, stage, advance, noise, n_steps, h, measured, z1, z2, L):
@@ -112,16 +111,18 @@ def _array_fall(a, ad, b, bd, measured, L, na):
 _REASONS = {0: None, 1: "theta", 2: "range_limit", 3: "diverged"}
 
 
-def _run_array(configs, P, stage, advance, noise, n_steps, h, measured, z1, z2, L):
+def _run_array(configs, P, stage, advance, noise, n_steps, h, measured, z1, z2, L, traces=True):
     n = len(configs)
     x0 = np.array([c.x0 for c in configs])
     a, ad, b, bd = (x0[:, k].copy() for k in range(4))
     if measured:
         z1, z2 = np.asarray(z1, float) * np.ones(n), np.asarray(z2, float) * np.ones(n)
-    X = np.empty((n, n_steps + 1, 4))
-    TT = np.empty((n, n_steps + 1))
-    TN = np.empty((n, n_steps + 1))
-    VS = np.empty((n, n_steps + 1))
+    # time-major: each step writes contiguous rows (the result's (n, N, 4) is a view of it)
+    X = np.empty((n_steps + 1, 4, n))
+    if traces:
+        TT = np.empty((n_steps + 1, n))
+        TN = np.empty((n_steps + 1, n))
+        VS = np.empty((n_steps + 1, n))
     end = np.full(n, n_steps, dtype=int)
     codes = np.zeros(n, dtype=int)
     na, nt, nb = next(noise)
@@ -130,13 +131,13 @@ def _run_array(configs, P, stage, advance, noise, n_steps, h, measured, z1, z2, 
     active = c0 == 0
     codes[~active] = c0[~active]
     end[~active] = 0
-    ones = np.ones(n)
     last = n_steps
     for i in range(n_steps + 1):
         t = i * h
         k1b, k1d, v1, T, Tn, vs, act = stage(t, a, ad, b, bd, z2, na, nt, nb)
-        X[:, i, 0], X[:, i, 1], X[:, i, 2], X[:, i, 3] = a, ad, b, bd
-        TT[:, i], TN[:, i], VS[:, i] = T * ones, Tn * ones, vs * ones
+        X[i, 0], X[i, 1], X[i, 2], X[i, 3] = a, ad, b, bd
+        if traces:
+            TT[i], TN[i], VS[i] = T, Tn, vs
         if i == n_steps or not active.any():
             last = i
             break
@@ -149,7 +150,7 @@ def _run_array(configs, P, stage, advance, noise, n_steps, h, measured, z1, z2, 
             z1 = np.where(active, nz1, z1)
             z2 = np.where(active, nz2, z2)
         na, nt, nb = next(noise)
-        nav = na * ones if np.ndim(na) == 0 else na
+        nav = na * np.ones(n) if np.ndim(na) == 0 else na
         c = _array_fall(a, ad, b, bd, measured, L, nav)
         newly = active & (c != 0)
         if newly.any():
@@ -159,7 +160,8 @@ def _run_array(configs, P, stage, advance, noise, n_steps, h, measured, z1, z2, 
     # the variants still running end at the last sample
     end = np.where(codes == 0, last, end)
     t_arr = np.arange(last + 1) * h
-    return BatchResult(t_arr, X[:, :last + 1], TT[:, :last + 1], TN[:, :last + 1], VS[:, :last + 1], end,
-                       [_REASONS[int(k)] for k in codes], tuple(configs), h)
+    x = X[:last + 1].transpose(2, 0, 1)
+    tr = (TT[:last + 1].T, TN[:last + 1].T, VS[:last + 1].T) if traces else (None, None, None)
+    return BatchResult(t_arr, x, *tr, end, [_REASONS[int(k)] for k in codes], tuple(configs), h)
 
 

@@ -211,7 +211,8 @@ class BatchResult:
     t : numpy.ndarray, shape (N,)
     x : numpy.ndarray, shape (n, N, 4)
         States; a fallen variant is frozen at its fall (samples after ``end_index`` repeat it).
-    torque_nm, torque_net_nm, servo_v : numpy.ndarray, shape (n, N)
+    torque_nm, torque_net_nm, servo_v : numpy.ndarray, shape (n, N), or None
+        None when the batch ran with ``traces=False`` (:func:`pendulab.cosim.loop.simulate_batch`).
     end_index : numpy.ndarray of int, shape (n,)
         Index of each variant's last sample.
     fell_reason : list of (str or None)
@@ -236,10 +237,12 @@ class BatchResult:
         return np.array([r is not None for r in self.fell_reason])
 
     def result(self, i: int) -> CosimResult:
-        """Variant ``i`` as a :class:`CosimResult`, ending at its fall."""
+        """Variant ``i`` as a :class:`CosimResult`, ending at its fall (torque and servo voltage
+        NaN when the batch kept no traces)."""
         e = int(self.end_index[i]) + 1
-        return CosimResult.from_arrays(self.configs[i], self.t[:e], self.x[i, :e], self.torque_nm[i, :e],
-                                       self.torque_net_nm[i, :e], self.servo_v[i, :e],
+        nan = np.full(e, np.nan)
+        tr = [nan if v is None else v[i, :e] for v in (self.torque_nm, self.torque_net_nm, self.servo_v)]
+        return CosimResult.from_arrays(self.configs[i], self.t[:e], self.x[i, :e], *tr,
                                        self.fell_reason[i] is not None, self.fell_reason[i], self.dt_s)
 
     def results(self) -> list[CosimResult]:
@@ -249,7 +252,18 @@ class BatchResult:
         return [self.result(i).summary() for i in range(len(self))]
 
     def amplitudes_deg(self) -> np.ndarray:
-        """alpha amplitude [deg] per variant (largest |alpha| over the second half of its run)."""
-        return np.array([s["alpha_amplitude_deg"] for s in self.summaries()])
+        """alpha amplitude [deg] per variant (largest |alpha| over the second half of its run,
+        up to its fall), as :meth:`CosimResult.summary` has it."""
+        out = np.empty(len(self))
+        ends = np.asarray(self.end_index, dtype=int)
+        for e in np.unique(ends):
+            rows = np.nonzero(ends == e)[0]
+            half = _second_half(self.t[:e + 1])
+            if not half.any():
+                out[rows] = np.nan
+                continue
+            k0 = int(np.argmax(half))
+            out[rows] = np.degrees(np.max(np.abs(self.x[rows, k0:e + 1, 0]), axis=1))
+        return out
 
 

@@ -39,13 +39,15 @@ def simulate(config: LoopConfig) -> CosimResult:
     return _run([config])
 
 
-def simulate_batch(configs, **variants) -> BatchResult:
+def simulate_batch(configs, traces: bool = True, **variants) -> BatchResult:
     """Run many variants of the ``ideal`` or ``measured`` loop at once.
 
     Parameters
     ----------
     configs : LoopConfig or sequence of LoopConfig
         The runs; or one config with ``variants``.
+    traces : bool
+        Keep the torque and servo-voltage traces (``False``: the states only, 4/7 of the memory).
     **variants
         Per-variant values of LoopConfig fields, each a sequence of the same length n
         (``deadzone_fraction=np.linspace(0, 0.1, 50)``, ``seed=range(1000)``,
@@ -106,6 +108,6 @@ def simulate_batch(configs, **variants) -> BatchResult:
     if len(cfgs) == 1:
         r = _run(cfgs)
         e = len(r.t) - 1
-        return BatchResult(r.t, r.x[None], r.torque_nm[None], r.torque_net_nm[None], r.servo_v[None],
-                           np.array([e]), [r.fell_reason], (cfgs[0],), r.dt_s)
-    return _run(cfgs)
+        tr = (r.torque_nm[None], r.torque_net_nm[None], r.servo_v[None]) if traces else (None, None, None)
+        return BatchResult(r.t, r.x[None], *tr, np.array([e]), [r.fell_reason], (cfgs[0],), r.dt_s)
+    return _run(cfgs, traces=bool(traces))

@@ -123,6 +123,43 @@ class _ArrayOps:
         xs, ys = np.asarray(xs, float), np.asarray(ys, float)
         return lambda x: np.interp(x, xs, ys)
 
+    @staticmethod
+    def tables(xs_rows, ys_rows):
+        """One piecewise-linear map per variant (row i: ``xs_rows[i]`` -> ``ys_rows[i]``, each
+        increasing, held at its ends), evaluated row-wise: f(x) with x of shape (n,). One shared
+        map when all rows are the same."""
+        first_x, first_y = xs_rows[0], ys_rows[0]
+        if all(x is first_x or np.array_equal(x, first_x) for x in xs_rows) and \
+                all(y is first_y or np.array_equal(y, first_y) for y in ys_rows):
+            return _ArrayOps.table(first_x, first_y)
+        n = len(xs_rows)
+        lens = np.array([len(x) for x in xs_rows])
+        m = int(lens.max())
+        X = np.empty((n, m))
+        Y = np.empty((n, m))
+        for i, (x, y) in enumerate(zip(xs_rows, ys_rows)):
+            k = len(x)
+            X[i, :k], Y[i, :k] = x, y
+            X[i, k:] = x[-1] + np.arange(1, m - k + 1)  # never reached: x is held at the row's ends
+            Y[i, k:] = y[-1]
+        lo, hi = X[:, 0], X[np.arange(n), lens - 1]
+        # rows side by side on one increasing axis, so one searchsorted finds every row's interval
+        span = float(np.max(X[:, -1] - X[:, 0])) + 1.0
+        offset = (np.arange(n) * 2.0 * span - X[:, 0])[:, None]
+        flat = (X + offset).ravel()
+        rows = np.arange(n)
+        base = rows * m
+
+        def f(x):
+            xc = np.minimum(np.maximum(x, lo), hi)
+            j = np.searchsorted(flat, xc + offset[:, 0], side="right") - base
+            j = np.minimum(np.maximum(j, 1), lens - 1)
+            xa, xb = X[rows, j - 1], X[rows, j]
+            ya, yb = Y[rows, j - 1], Y[rows, j]
+            return ya + (yb - ya) * (xc - xa) / (xb - xa)
+
+        return f
+
 
 def _collapse(values):
     """A float if all variants agree, else an array of shape (n,)."""
@@ -142,10 +179,6 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool):
         vals = {getattr(c, name) for c in configs}
         if len(vals) > 1:
             raise ValueError(f"a batch's runs must share {name}, got {sorted(map(str, vals))}")
-    if c0.fidelity == "measured":
-        ids = {id(c.characteristics) for c in configs}
-        if len(ids) > 1:
-            raise ValueError("a batch's measured runs must share one characteristics source")
     dts = {c.dt_s for c in configs}
     if len(dts) > 1:
         raise ValueError(f"a batch's runs must share dt_s, got {sorted(map(str, dts))}")
@@ -204,24 +237,52 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool):
     P["fidelity"] = c0.fidelity
     P["compensator"] = c0.compensator
     if c0.fidelity == "measured":
-        from pendulab.cosim.loop.measured import MeasuredChain
-
-        chain = make_chain(c0)
-        if not isinstance(chain, MeasuredChain):  # pragma: no cover
-            raise RuntimeError("measured chain could not be built")
-        g = np.array([chain.servo_gains(d.kz_sys, c0.beta_dot_as_wired) for d in designs])
+        # one chain per characteristics source (make_chain caches them), its figures per variant
+        chains = _chains(configs)
+        g = np.array([ch.servo_gains(d.kz_sys, c0.beta_dot_as_wired) for ch, d in zip(chains, designs)])
         for i in range(4):
             P[f"g{i}"] = col(g[:, i])
-        P["chain"] = chain
-        w1, w2, kd = chain.w1_rad_s, chain.w2_rad_s, chain.kd_s
-        P["w1w2"], P["w1pw2"] = w1 * w2, w1 + w2
-        P["gd"] = -kd * w1 * w2
-        P["trip_pos_v"], P["trip_neg_v"] = chain.trip_pos_v, chain.trip_neg_v
-        P["enabled"] = chain.enabled_gain
-        P["rail"] = chain.rail_v
+        P["chain"] = chains[0]
+        P["bridge_map"] = ([ch.bridge_beta_deg for ch in chains], [ch.bridge_v for ch in chains])
+        P["deadzone_map"] = ([ch.deadzone_v_in for ch in chains], [ch.deadzone_v_out for ch in chains])
+        w1 = np.array([ch.w1_rad_s for ch in chains])
+        w2 = np.array([ch.w2_rad_s for ch in chains])
+        kd = np.array([ch.kd_s for ch in chains])
+        P["w1w2"], P["w1pw2"] = col(w1 * w2), col(w1 + w2)
+        P["gd"] = col(-kd * w1 * w2)
+        P["trip_pos_v"] = col([ch.trip_pos_v for ch in chains])
+        P["trip_neg_v"] = col([ch.trip_neg_v for ch in chains])
+        P["enabled"] = col([ch.enabled_gain for ch in chains])
+        P["rail"] = col([ch.rail_v for ch in chains])
     else:
         P["chain"] = None
     return P
+
+
+def _chains(configs):
+    """The measured chain of each config, built once per characteristics source."""
+    from pendulab.cosim.loop.measured import MeasuredChain
+
+    by_source: dict = {}
+    out = []
+    for c in configs:
+        src = c.characteristics
+        key = id(src)
+        chain = by_source.get(key)
+        if chain is None:
+            chain = by_source[key] = make_chain(c)
+            if not isinstance(chain, MeasuredChain):  # pragma: no cover
+                raise RuntimeError("measured chain could not be built")
+        out.append(chain)
+    return out
+
+
+def _map(P, name, ops):
+    """The per-variant static map ``P[name]`` (a shared one where all variants have the same)."""
+    xs, ys = P[name]
+    if ops is _ScalarOps:
+        return ops.table(xs[0], ys[0])
+    return ops.tables(xs, ys)
 
 
 def _make_stage(P, ops):
@@ -274,9 +335,8 @@ def _make_stage(P, ops):
     comp = P["compensator"]
     measured = P["fidelity"] == "measured"
     if measured:
-        chain = P["chain"]
-        bridge = ops.table(chain.bridge_beta_deg, chain.bridge_v)
-        dzmap = ops.table(chain.deadzone_v_in, chain.deadzone_v_out) if comp else None
+        bridge = _map(P, "bridge_map", ops)
+        dzmap = _map(P, "deadzone_map", ops) if comp else None
         g0, g1, g2, g3 = P["g0"], P["g1"], P["g2"], P["g3"]
         gd, enabled, rail = P["gd"], P["enabled"], P["rail"]
         mrail = -rail

@@ -51,6 +51,7 @@ def _poles(K: np.ndarray, model: str, rig) -> np.ndarray:
 
 
 COSIM_T_END_S = 20.0  # [s] long enough for Figure 6-2's limit cycle to settle
+BATCH_CHUNK = 2000    # variants per batched loop (memory: about 35 kB of state per variant at 20 ms)
 
 
 @dataclass(frozen=True)
@@ -84,22 +85,61 @@ class CosimSpec:
         return (f"pendulab.cosim.loop.simulate per sample, fidelity measured, {c.model} plant, {c.friction} "
                 f"{100 * c.deadzone_fraction:g} % of Tf, {c.t_end_s:g} s from alpha = {c.x0[0]:g} rad")
 
-    def run(self, characteristics: dict) -> dict:
-        """SampleOutcome fields: alpha_amplitude_deg, fell, fell_reason (or cosim_error)."""
-        from pendulab.cosim.loop import simulate
-
+    def _chars(self, characteristics: dict) -> dict:
+        """The sample's characteristics with the summer's gains compared with ``summer_targets``."""
         chars = dict(characteristics)
         summer = dict(chars["summer"])
         names = [f"gain_{s}" for s in STATES]
         summer["comparisons"] = [dict(row, target=self.summer_targets[names.index(row["quantity"])])
                                  if row.get("quantity") in names else row for row in summer.get("comparisons", [])]
         chars["summer"] = summer
-        try:
-            r = simulate(self.loop.replace(characteristics=chars))
-        except Exception as exc:  # noqa: BLE001 - the measurement stands; the loop could not run
-            return {"cosim_error": _first_line(exc)}
+        return chars
+
+    @staticmethod
+    def _fields(r) -> dict:
         return {"alpha_amplitude_deg": float(r.summary()["alpha_amplitude_deg"]), "fell": bool(r.fell),
                 "fell_reason": r.fell_reason}
+
+    def run(self, characteristics: dict) -> dict:
+        """SampleOutcome fields: alpha_amplitude_deg, fell, fell_reason (or cosim_error)."""
+        from pendulab.cosim.loop import simulate
+
+        try:
+            r = simulate(self.loop.replace(characteristics=self._chars(characteristics)))
+        except Exception as exc:  # noqa: BLE001 - the measurement stands; the loop could not run
+            return {"cosim_error": _first_line(exc)}
+        return self._fields(r)
+
+    def run_batch(self, characteristics: Sequence[dict], chunk: int = BATCH_CHUNK) -> list[dict]:
+        """:meth:`run` for many samples, their loops integrated together
+        (:func:`pendulab.cosim.loop.simulate_batch`, each variant on its own measured chain), at
+        most ``chunk`` at a time. A sample whose characteristics the loop cannot read gets its
+        ``cosim_error``, as alone; if a batch fails as a whole its samples run one by one."""
+        from pendulab.cosim.loop import simulate_batch
+        from pendulab.cosim.loop.measured import MeasuredChain
+
+        out: list = [None] * len(characteristics)
+        cfgs, where = [], []
+        for k, ch in enumerate(characteristics):
+            chars = self._chars(ch)
+            try:
+                MeasuredChain.from_analysis(chars)
+            except Exception as exc:  # noqa: BLE001 - as run() would report it
+                out[k] = {"cosim_error": _first_line(exc)}
+                continue
+            cfgs.append(self.loop.replace(characteristics=chars))
+            where.append(k)
+        for j in range(0, len(cfgs), chunk):
+            part, ks = cfgs[j:j + chunk], where[j:j + chunk]
+            try:
+                b = simulate_batch(part, traces=False)
+            except Exception:  # noqa: BLE001 - one by one, each sample with its own error
+                for k in ks:
+                    out[k] = self.run(characteristics[k])
+                continue
+            for i, k in enumerate(ks):
+                out[k] = self._fields(b.result(i))
+        return out
 
 
 def _fallback_amplitudes(outcomes: Sequence[SampleOutcome], config: RigConfig,

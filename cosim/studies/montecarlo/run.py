@@ -21,7 +21,7 @@ def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: 
                    tolerances: Tolerances | None = None, workers: int = 1, dask: str | None = None,
                    runners: Sequence | None = None, corners: bool = True, cosim: bool = True,
                    progress: ProgressFn | None = None, timeout_s: float = 60.0,
-                   recycle_after: int = 50, trim: bool = False) -> MonteCarloResult:
+                   recycle_after: int = 50, trim: bool = False, reuse: bool = True) -> MonteCarloResult:
     """Run the Monte-Carlo tolerance analysis of the configuration's circuits.
 
     Parameters
@@ -55,6 +55,16 @@ def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: 
     trim : bool
         Trim each sample as on the bench before measuring it (:func:`trim_designs`: the bridge
         zeroed with R8, the summer's gain pots reset to the nominal gains).
+    reuse : bool
+        Measure each distinct design once per process (a circuit's designs are keyed by their
+        parts: the corners share most circuits with the nominal design, and a second run, such
+        as the report's trimmed one, shares every circuit it does not trim); False measures
+        every circuit of every sample.
+
+    The samples are measured on the workers (or the dask cluster, in chunks of
+    ``samples.DASK_CHUNK``), then their closed loops run together
+    (:meth:`CosimSpec.run_batch`, each sample on its own measured chain): the outcomes are
+    those of :func:`evaluate_sample` run per sample.
 
     Returns
     -------
@@ -95,9 +105,9 @@ def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: 
             method = cosim_spec.describe()
             specs = [dataclasses.replace(s, cosim=cosim_spec) for s in specs]
     if dask is not None:
-        outs = _run_dask(specs, dask, timeout_s, recycle_after, progress)
+        outs = _run_dask(specs, dask, timeout_s, recycle_after, progress, bool(reuse))
     else:
-        outs = _run_threads(specs, int(workers), runners, timeout_s, recycle_after, progress)
+        outs = _run_threads(specs, int(workers), runners, timeout_s, recycle_after, progress, bool(reuse))
     if cosim and cosim_spec is None:
         outs, method = _fallback_amplitudes(outs, config)
     nominal, rest = outs[0], outs[1:]

@@ -65,20 +65,67 @@ def _first_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text[0] if text else ''}".strip()
 
 
-def evaluate_sample(spec: SampleSpec, runner, cancelled: threading.Event | None = None) -> SampleOutcome:
-    """Measure every circuit of ``spec`` on ``runner``; a failure is returned, not raised.
+class _MeasurementCache:
+    """Each distinct design measured once per process: ``(circuit, design)`` -> (figures, JSON form).
+
+    A design is a frozen dataclass of its parts and bench settings, which fix its deck, so equal
+    designs measure the same (the report's two Monte Carlos share every circuit but the trimmed
+    bridge and summer). Least recently used entries go beyond ``size``.
+    """
+
+    def __init__(self, size: int = 4096):
+        self.size = int(size)
+        self._d: dict = {}
+        self._lock = threading.Lock()
+        self.hits = self.misses = 0
+
+    def get(self, name, design, runner):
+        from pendulab.analysis.characteristics import measure
+        from pendulab.analysis.jsonio import to_jsonable
+
+        key = (name, design)
+        with self._lock:
+            hit = self._d.pop(key, None)
+            if hit is not None:
+                self._d[key] = hit  # most recent last
+                self.hits += 1
+                return hit
+        ch = measure(name, design, runner)
+        value = (_scalars(name, ch.figures), to_jsonable(ch.to_dict()))
+        with self._lock:
+            self.misses += 1
+            self._d[key] = value
+            while len(self._d) > self.size:
+                self._d.pop(next(iter(self._d)))
+        return value
+
+    def clear(self):
+        with self._lock:
+            self._d.clear()
+            self.hits = self.misses = 0
+
+
+MEASUREMENTS = _MeasurementCache()
+
+
+def measure_sample(spec: SampleSpec, runner, cancelled: threading.Event | None = None,
+                   cache: _MeasurementCache | None = MEASUREMENTS) -> tuple[SampleOutcome, dict | None]:
+    """Measure every circuit of ``spec`` on ``runner``: (its outcome, the analyze JSON of its
+    circuits for the loop, or None when it failed). A failure is returned, not raised.
 
     A :class:`pendulab.analysis.runner.WorkerCrash` (ngspice died) is retried once on the runner's new
     worker; a second crash, or any other error of ngspice or of the measurement, fails the
     sample with the circuit and the error's first line. ``cancelled`` (set on Ctrl-C) stops it
-    between circuits.
+    between circuits. Designs already measured in this process come from ``cache``
+    (None: measure every one).
     """
-    from pendulab.analysis.characteristics import measure
-    from pendulab.analysis.jsonio import SCHEMA_VERSION, to_jsonable
-    from pendulab.analysis.runner import WorkerCrash
+    from pendulab.analysis.jsonio import SCHEMA_VERSION
 
     if spec.designs is None:
-        return SampleOutcome(spec.index, spec.kind, spec.label, False, spec.error, spec.deviations, {})
+        return SampleOutcome(spec.index, spec.kind, spec.label, False, spec.error, spec.deviations, {}), None
+    cache = cache if cache is not None else _MeasurementCache(0)
+    from pendulab.analysis.runner import WorkerCrash
+
     attempts = 0
     while True:
         attempts += 1
@@ -88,22 +135,49 @@ def evaluate_sample(spec: SampleSpec, runner, cancelled: threading.Event | None 
                 current = name
                 if cancelled is not None and cancelled.is_set():
                     raise _Cancelled("the batch was interrupted")
-                ch = measure(name, design, runner)
-                figures[name] = _scalars(name, ch.figures)
-                if spec.cosim is not None:  # the loop reads the tables too
-                    chars[name] = to_jsonable(ch.to_dict())
-            out = SampleOutcome(spec.index, spec.kind, spec.label, True, None, spec.deviations, figures,
-                                attempts)
-            if spec.cosim is not None:
-                out = dataclasses.replace(out, **spec.cosim.run(chars))
-            return out
+                figures[name], chars[name] = cache.get(name, design, runner)
+            return SampleOutcome(spec.index, spec.kind, spec.label, True, None, spec.deviations, figures,
+                                 attempts), chars
         except WorkerCrash as exc:
             if attempts < 2 and not (cancelled is not None and cancelled.is_set()):
                 continue
             err = f"{current}: {_first_line(exc)}"
         except Exception as exc:  # noqa: BLE001 - every failure of one sample is that sample's
             err = f"{current}: {_first_line(exc)}"
-        return SampleOutcome(spec.index, spec.kind, spec.label, False, err, spec.deviations, {}, attempts)
+        return SampleOutcome(spec.index, spec.kind, spec.label, False, err, spec.deviations, {}, attempts), None
+
+
+def evaluate_sample(spec: SampleSpec, runner, cancelled: threading.Event | None = None) -> SampleOutcome:
+    """Measure every circuit of ``spec`` on ``runner`` and (with ``spec.cosim``) run its own
+    closed loop alone: the per-sample path (:func:`measure_sample`, then ``spec.cosim.run``).
+    The Monte Carlo itself measures the samples and runs their loops in batches
+    (:func:`evaluate_batch`); both give the same outcomes."""
+    out, chars = measure_sample(spec, runner, cancelled)
+    if out.ok and spec.cosim is not None:
+        out = dataclasses.replace(out, **spec.cosim.run(chars))
+    return out
+
+
+def evaluate_batch(specs, runner, cancelled: threading.Event | None = None,
+                   cache: _MeasurementCache | None = MEASUREMENTS) -> list[SampleOutcome]:
+    """Measure ``specs`` one after another on ``runner``, then run their closed loops in one batch."""
+    measured = [measure_sample(s, runner, cancelled, cache) for s in specs]
+    return with_cosim(specs, measured)
+
+
+def with_cosim(specs, measured) -> list[SampleOutcome]:
+    """The outcomes of ``measured`` ((outcome, chars) per spec) with their closed loops run in
+    batches (:meth:`CosimSpec.run_batch`) where the spec asks for one."""
+    outs = [o for o, _ in measured]
+    todo = [k for k, (s, (o, ch)) in enumerate(zip(specs, measured)) if o.ok and s.cosim is not None]
+    groups: dict = {}
+    for k in todo:
+        groups.setdefault(id(specs[k].cosim), []).append(k)
+    for ks in groups.values():
+        cosim = specs[ks[0]].cosim
+        for k, fields in zip(ks, cosim.run_batch([measured[k][1] for k in ks])):
+            outs[k] = dataclasses.replace(outs[k], **fields)
+    return outs
 
 
 # -- running the samples ---------------------------------------------------------------------------
@@ -111,7 +185,8 @@ def evaluate_sample(spec: SampleSpec, runner, cancelled: threading.Event | None 
 ProgressFn = Callable[[int, int, int], None]  # (done, total, failed)
 
 
-def _run_threads(specs, workers, runners, timeout_s, recycle_after, progress) -> list[SampleOutcome]:
+def _run_threads(specs, workers, runners, timeout_s, recycle_after, progress,
+                 reuse: bool = True) -> list[SampleOutcome]:
     from pendulab.analysis.runner import Runner
 
     own = runners is None
@@ -127,7 +202,7 @@ def _run_threads(specs, workers, runners, timeout_s, recycle_after, progress) ->
             return None
         r = free.get()
         try:
-            return evaluate_sample(spec, r, stop)
+            return measure_sample(spec, r, stop, MEASUREMENTS if reuse else None)
         finally:
             free.put(r)
 
@@ -140,7 +215,7 @@ def _run_threads(specs, workers, runners, timeout_s, recycle_after, progress) ->
             out = fut.result()
             results[futures[fut]] = out
             done += 1
-            failed += not out.ok
+            failed += not out[0].ok
             if progress is not None:
                 progress(done, len(specs), failed)
     except BaseException:
@@ -161,14 +236,15 @@ def _run_threads(specs, workers, runners, timeout_s, recycle_after, progress) ->
         if own:
             for r in pool_runners:
                 r.close()
-    return results
+    return with_cosim(specs, results)
 
 
 _LOCAL = threading.local()
 
 
-def _dask_task(spec: SampleSpec, timeout_s: float, recycle_after: int) -> SampleOutcome:
-    """Run one sample in a dask worker, on a Runner kept per worker thread (and process)."""
+def _dask_task(specs: list, timeout_s: float, recycle_after: int, reuse: bool = True) -> list[SampleOutcome]:
+    """Run a chunk of samples in a dask worker (measured, then their loops in one batch), on a
+    Runner kept per worker thread (and process)."""
     runner = getattr(_LOCAL, "runner", None)
     if runner is None:
         import atexit
@@ -178,10 +254,14 @@ def _dask_task(spec: SampleSpec, timeout_s: float, recycle_after: int) -> Sample
         runner = Runner(timeout_s=timeout_s, recycle_after=recycle_after)
         _LOCAL.runner = runner
         atexit.register(runner.close)
-    return evaluate_sample(spec, runner)
+    return evaluate_batch(specs, runner, cache=MEASUREMENTS if reuse else None)
 
 
-def _run_dask(specs, address, timeout_s, recycle_after, progress) -> list[SampleOutcome]:
+#: samples per dask task: enough that a task's batched loop is cheap per sample, few enough to spread
+DASK_CHUNK = 25
+
+
+def _run_dask(specs, address, timeout_s, recycle_after, progress, reuse: bool = True) -> list[SampleOutcome]:
     try:
         from distributed import Client, as_completed
     except ImportError:
@@ -194,16 +274,18 @@ def _run_dask(specs, address, timeout_s, recycle_after, progress) -> list[Sample
     futures = []
     try:
         token = f"{os.getpid()}-{time.monotonic_ns()}"  # unique task keys per run (not in the results)
-        for k, spec in enumerate(specs):
-            futures.append(client.submit(_dask_task, spec, timeout_s, recycle_after,
+        starts = range(0, len(specs), DASK_CHUNK)
+        for k in starts:
+            futures.append(client.submit(_dask_task, specs[k:k + DASK_CHUNK], timeout_s, recycle_after, reuse,
                                          key=f"pendulab-mc-{token}-{k}", pure=False))
-        index = {f.key: k for k, f in enumerate(futures)}
+        index = {f.key: k for k, f in zip(starts, futures)}
         done = failed = 0
         for fut in as_completed(futures, loop=client.loop):
-            out = fut.result()
-            results[index[fut.key]] = out
-            done += 1
-            failed += not out.ok
+            outs = fut.result()
+            k = index[fut.key]
+            results[k:k + len(outs)] = outs
+            done += len(outs)
+            failed += sum(not o.ok for o in outs)
             if progress is not None:
                 progress(done, len(specs), failed)
     except BaseException:

@@ -1,0 +1,82 @@
+"""The Monte Carlo's batched path (each distinct design measured once, the samples' loops in one
+batch) against the per-sample path, and the batch kernel's per-variant chains and storage."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+from pendulab.cosim.config import THESIS_CONFIG
+from pendulab.cosim.controller.calibrate import calibrated_params
+from pendulab.cosim.loop import LoopConfig, simulate, simulate_batch
+from pendulab.cosim.loop.measured import measured_characteristics
+from pendulab.cosim.studies.montecarlo import (CosimSpec, evaluate_sample, run_montecarlo, sample_specs,
+                                               trim_designs)
+from pendulab.cosim.studies.montecarlo.samples import MEASUREMENTS
+
+SEED = 7
+
+
+@pytest.fixture(scope="module")
+def calibrated():
+    """The report's second Monte Carlo: K_sys calibrated to the measured bridge, samples trimmed."""
+    cal = calibrated_params(THESIS_CONFIG.rig, measured_characteristics())
+    return THESIS_CONFIG.replace(rig=cal)
+
+
+@pytest.fixture(scope="module")
+def batched(calibrated, runner):
+    return run_montecarlo(calibrated, samples=5, seed=SEED, corners=False, trim=True, runners=[runner])
+
+
+def test_batched_and_per_sample_paths_agree_for_one_seed(calibrated, batched, runner):
+    nominal = calibrated.circuit_designs()
+    cosim = CosimSpec.for_config(calibrated)
+    specs = [dataclasses.replace(s, designs=trim_designs(s.designs, nominal), cosim=cosim)
+             for s in sample_specs(nominal, calibrated.tolerances, 5, SEED)]
+    alone = [evaluate_sample(s, runner) for s in specs]
+    assert [o.index for o in batched.samples] == [o.index for o in alone]
+    for b, a in zip(batched.samples, alone):
+        assert b.ok and a.ok
+        assert b.figures == a.figures                        # the same ngspice numbers, bit for bit
+        assert b.fell_reason == a.fell_reason
+        # the loop integrated alone (plain floats) and in the batch (arrays): rounding only
+        assert b.alpha_amplitude_deg == pytest.approx(a.alpha_amplitude_deg, rel=1e-9, abs=1e-12)
+    # the comparison means something: some of the trimmed samples stay up, with different amplitudes
+    up = [o.alpha_amplitude_deg for o in alone if not o.fell]
+    assert up and len(set(np.round(up, 9))) == len(up)
+
+
+def test_each_distinct_design_is_measured_once(calibrated, batched, runner):
+    misses = MEASUREMENTS.misses
+    again = run_montecarlo(calibrated, samples=5, seed=SEED, corners=False, trim=True, runners=[runner])
+    assert MEASUREMENTS.misses == misses                     # nothing ran in ngspice again
+    assert [o.figures for o in again.samples] == [o.figures for o in batched.samples]
+    np.testing.assert_array_equal(again.alpha_amplitude(), batched.alpha_amplitude())
+    # the untrimmed study shares every circuit but the trimmed bridge and summer
+    before = MEASUREMENTS.misses
+    run_montecarlo(calibrated, samples=5, seed=SEED, corners=False, trim=False, runners=[runner])
+    assert MEASUREMENTS.misses - before <= 2 * 5 + 2
+
+
+def test_a_batch_runs_each_variant_on_its_own_chain(batched, calibrated):
+    chars = measured_characteristics()
+    other = dict(chars, bridge=dict(chars["bridge"], table=dict(chars["bridge"]["table"])))
+    other["bridge"]["table"]["y"] = [1.03 * v for v in chars["bridge"]["table"]["y"]]
+    other["differentiator"] = dict(chars["differentiator"], w1_rad_s=0.9 * chars["differentiator"]["w1_rad_s"])
+    base = LoopConfig(fidelity="measured", params=calibrated.rig, t_end_s=4.0, deadzone_fraction=0.01)
+    cfgs = [base.replace(characteristics=c) for c in (chars, other, chars)]
+    b = simulate_batch(cfgs)
+    for i, c in enumerate(cfgs):
+        one = simulate(c)
+        np.testing.assert_allclose(b.result(i).x, one.x, rtol=1e-9, atol=1e-12)
+    assert not np.allclose(b.x[0], b.x[1])
+
+
+def test_batches_without_traces_keep_the_states():
+    fr = np.linspace(0.0, 0.05, 4)
+    full = simulate_batch(LoopConfig(t_end_s=4.0), deadzone_fraction=fr)
+    lean = simulate_batch(LoopConfig(t_end_s=4.0), traces=False, deadzone_fraction=fr)
+    assert lean.torque_nm is None and lean.servo_v is None
+    np.testing.assert_array_equal(lean.x, full.x)
+    assert np.isnan(lean.result(1).torque_nm).all()
+    np.testing.assert_array_equal(lean.amplitudes_deg(), [s["alpha_amplitude_deg"] for s in full.summaries()])
