@@ -177,5 +177,9 @@ class RangeLimit(CircuitBase):
             ]),
             analyses=((TRAN(T / 20000, stop, T / 20000),) if len(pts) == 4 else
                       (TRAN(T / WINDOW_STEPS, stop, T / WINDOW_STEPS),)),
+            # the windowed bench: Gear's method and a looser truncation-error factor (trtol, 7 by
+            # default) step through the coil's flyback tail after each release in tens of points
+            # instead of about 1500 (560 points in all instead of 2125, the same trip points)
+            options=() if len(pts) == 4 else (".options method=gear trtol=20",),
             prints=("v(out)", "v(in1)"),
         )

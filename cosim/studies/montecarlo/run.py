@@ -21,7 +21,7 @@ def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: 
                    tolerances: Tolerances | None = None, workers: int = 1, dask: str | None = None,
                    runners: Sequence | None = None, corners: bool = True, cosim: bool = True,
                    progress: ProgressFn | None = None, timeout_s: float = 60.0,
-                   recycle_after: int = 50, trim: bool = False, reuse: bool = True) -> MonteCarloResult:
+                   recycle_after: int = 2000, trim: bool = False, reuse: bool = True) -> MonteCarloResult:
     """Run the Monte-Carlo tolerance analysis of the configuration's circuits.
 
     Parameters
@@ -51,7 +51,10 @@ def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: 
     timeout_s : float
         Time limit of one ngspice run [s].
     recycle_after : int
-        ngspice runs before a worker is replaced.
+        ngspice runs before a worker is replaced. A worker's start costs about 0.7 s of CPU
+        (an interpreter, PySpice, ngspice) and its memory stays within 1 MB over 900 runs (the
+        session is reset after each), so it is kept for 2000 runs, about 330 samples (it was 50
+        runs: the restarts were most of a sample's CPU).
     trim : bool
         Trim each sample as on the bench before measuring it (:func:`trim_designs`: the bridge
         zeroed with R8, the summer's gain pots reset to the nominal gains).
