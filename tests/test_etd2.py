@@ -160,3 +160,23 @@ def test_describing_function_takes_the_mean_threshold():
     ka_km = c.params.Ka * c.params.Km
     assert predict_for_config(c).threshold_nm == pytest.approx(0.1 * 0.5 * (0.12 + 0.08) * ka_km)
     assert predict_for_config(c.replace(asymmetric_deadzone=False)).threshold_nm == pytest.approx(0.1 * c.params.Tf)
+
+
+def test_etd2_matrices_are_computed_once_per_design_and_match_a_direct_exponential():
+    from scipy.linalg import expm
+
+    from pendulab.cosim.loop import etd2_matrices
+
+    rng = np.random.default_rng(4)
+    J = rng.normal(size=(4, 4))
+    h = 0.02
+    first = etd2_matrices(J, h)
+    again = etd2_matrices(J.copy(), h)
+    assert all(a is b for a, b in zip(first, again)) and not first[0].flags.writeable
+    Z = np.zeros((12, 12))
+    Z[:4, :4], Z[:4, 4:8], Z[4:8, 8:] = h * J, np.eye(4), np.eye(4)
+    E = expm(Z)
+    np.testing.assert_array_equal(first[0], h * E[:4, 4:8])
+    stacked = etd2_matrices(np.stack([J, 2 * J]), h)
+    np.testing.assert_array_equal(stacked[2][0], first[2])
+    np.testing.assert_array_equal(stacked[1][1], etd2_matrices(2 * J, h)[1])

@@ -63,6 +63,32 @@ def _jacobian(stage, P, n, scalar, eps=1e-6):
     return J[0] if scalar else J
 
 
+_ETD2_CACHE: dict = {}
+_ETD2_CACHE_SIZE = 4096
+
+
+@functools.lru_cache(maxsize=1)
+def _blas_controller():
+    """threadpoolctl's controller of the loaded BLAS (None without threadpoolctl)."""
+    try:
+        from threadpoolctl import ThreadpoolController
+    except ImportError:  # pragma: no cover - a dependency; the matrices are the same without it
+        return None
+    return ThreadpoolController()
+
+
+def _expm_one_thread(Z):
+    """scipy's expm with BLAS on one thread: the matrices are 12x12 or 18x18, for which a
+    second BLAS thread only waits (18 us alone, milliseconds when the machine is busy)."""
+    from scipy.linalg import expm
+
+    ctl = _blas_controller()
+    if ctl is None:  # pragma: no cover
+        return expm(Z)
+    with ctl.limit(limits=1, user_api="blas"):
+        return expm(Z)
+
+
 def etd2_matrices(J, h):
     """ETD2RK's matrices for x' = J x + N(x) over a step h: G1 = h phi1(hJ), G2 = h phi2(hJ)
     and Q = G1 - G2 - G2 J G1 (phi1(z) = (e^z - 1)/z, phi2(z) = (e^z - 1 - z)/z^2), from one
@@ -72,17 +98,40 @@ def etd2_matrices(J, h):
         p = x + G1 k(x),      x_next = x + Q k(x) + G2 k(p)
 
     (Cox and Matthews's ETD2RK written in the full derivative): exact when N is constant.
-    """
-    from scipy.linalg import expm
 
+    Each distinct (J, h) is computed once per process (a design's loop, linearised, is the same
+    in every run of it) and kept: the arrays returned are read-only and shared.
+    """
     J = np.asarray(J, dtype=float)
+    h = float(h)
+    if J.ndim == 2:
+        return _etd2_cached(J, h)
+    flat = J.reshape((-1,) + J.shape[-2:])
+    mats = [_etd2_cached(Ji, h) for Ji in flat]
+    return tuple(np.stack([m[k] for m in mats]).reshape(J.shape) for k in range(3))
+
+
+def _etd2_cached(J, h):
+    key = (J.shape, J.tobytes(), h)
+    hit = _ETD2_CACHE.get(key)
+    if hit is None:
+        hit = _etd2_compute(J, h)
+        for a in hit:
+            a.setflags(write=False)
+        if len(_ETD2_CACHE) >= _ETD2_CACHE_SIZE:
+            _ETD2_CACHE.pop(next(iter(_ETD2_CACHE)))
+        _ETD2_CACHE[key] = hit
+    return hit
+
+
+def _etd2_compute(J, h):
     d = J.shape[-1]
-    Z = np.zeros(J.shape[:-2] + (3 * d, 3 * d))
-    Z[..., :d, :d] = h * J
-    Z[..., :d, d:2 * d] = np.eye(d)
-    Z[..., d:2 * d, 2 * d:] = np.eye(d)
-    E = expm(Z)
-    G1, G2 = h * E[..., :d, d:2 * d], h * E[..., :d, 2 * d:]
+    Z = np.zeros((3 * d, 3 * d))
+    Z[:d, :d] = h * J
+    Z[:d, d:2 * d] = np.eye(d)
+    Z[d:2 * d, 2 * d:] = np.eye(d)
+    E = _expm_one_thread(Z)
+    G1, G2 = h * E[:d, d:2 * d], h * E[:d, 2 * d:]
     Q = G1 - G2 - G2 @ J @ G1
     return G1, G2, Q
 
