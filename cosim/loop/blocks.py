@@ -183,7 +183,14 @@ def auto_step(configs: Sequence[LoopConfig]) -> float:
     benchmark's case with noise, 8 % at 5 ms and 16 % at 20 ms.
     """
     steps = []
+    seen: dict = {}
     for c in configs:
+        # one step choice per distinct design (a batch's variants mostly share theirs)
+        key = (c.scheme, c.fidelity, c.model, c.design_model, c.params, tuple(c.poles), any(c.noise_std),
+               c.beta_dot_as_wired, id(c.characteristics) if c.fidelity == "measured" else None)
+        if key in seen:
+            continue
+        seen[key] = None
         d = make_design(c)
         A, B = np.asarray(d.A), np.asarray(d.B)
         noisy = any(c.noise_std)

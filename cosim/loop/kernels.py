@@ -31,7 +31,7 @@ def _initial_filter(P, x0s, ops, scalar):
     return z1, z2
 
 
-def _run(configs: Sequence[LoopConfig], traces: bool = True):
+def _run(configs: Sequence[LoopConfig], traces: bool = True, state_dtype=np.float64):
     configs = list(configs)
     scalar = len(configs) == 1
     ops = _ScalarOps if scalar else _ArrayOps
@@ -54,7 +54,7 @@ def _run(configs: Sequence[LoopConfig], traces: bool = True):
         advance = _rk4_advance(P, stage)
     if scalar:
         return _run_scalar(configs[0], P, stage, advance, noise, n_steps, h, measured, z1, z2, locals())
-    return _run_array(configs, P, stage, advance, noise, n_steps, h, measured, z1, z2, locals(), traces)
+    return _run_array(configs, P, stage, advance, noise, n_steps, h, measured, z1, z2, locals(), traces, state_dtype)
 
 
 def _run_scalar(config, P, stage, advance, noise, n_steps, h, measured, z1, z2, L):
@@ -111,14 +111,15 @@ def _array_fall(a, ad, b, bd, measured, L, na):
 _REASONS = {0: None, 1: "theta", 2: "range_limit", 3: "diverged"}
 
 
-def _run_array(configs, P, stage, advance, noise, n_steps, h, measured, z1, z2, L, traces=True):
+def _run_array(configs, P, stage, advance, noise, n_steps, h, measured, z1, z2, L, traces=True,
+               state_dtype=np.float64):
     n = len(configs)
     x0 = np.array([c.x0 for c in configs])
     a, ad, b, bd = (x0[:, k].copy() for k in range(4))
     if measured:
         z1, z2 = np.asarray(z1, float) * np.ones(n), np.asarray(z2, float) * np.ones(n)
     # time-major: each step writes contiguous rows (the result's (n, N, 4) is a view of it)
-    X = np.empty((n_steps + 1, 4, n))
+    X = np.empty((n_steps + 1, 4, n), dtype=state_dtype)
     if traces:
         TT = np.empty((n_steps + 1, n))
         TN = np.empty((n_steps + 1, n))

@@ -3,6 +3,7 @@ square-wave reference of Figure 3-2 (:class:`SquareWave`)."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +36,21 @@ def _finite(name, value, unit, *, positive=False, nonnegative=False):
         kind = "positive " if positive else "non-negative " if nonnegative else ""
         raise ValueError(f"{name} must be a {kind}finite number in {unit}, got {value!r}")
     return v
+
+
+@functools.lru_cache(maxsize=1024)
+def _checked_poles_cached(poles: tuple) -> tuple:
+    return tuple(complex(z) for z in validate_poles(poles))
+
+
+def _checked_poles(poles) -> tuple:
+    """validate_poles, once per distinct set (a batch's variants share theirs)."""
+    try:
+        key = tuple(poles)
+        hash(key)
+    except TypeError:
+        return tuple(complex(z) for z in validate_poles(poles))
+    return _checked_poles_cached(key)
 
 
 @dataclass(frozen=True)
@@ -203,8 +219,7 @@ class LoopConfig:
             object.__setattr__(self, name, v)
         if not isinstance(self.params, RigParams):
             raise ValueError(f"params must be a RigParams, got {self.params!r}")
-        p = validate_poles(self.poles)
-        object.__setattr__(self, "poles", tuple(complex(z) for z in p))
+        object.__setattr__(self, "poles", _checked_poles(self.poles))
         for name in ("compensator", "beta_dot_as_wired", "asymmetric_deadzone"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")

@@ -221,11 +221,14 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool):
         P["accel"] = (fn, coef)
         P["lin"] = None
     # friction
-    fr = [make_friction(c) for c in configs]
+    fr = _frictions(configs, scalar)
     P["friction"] = c0.friction
     if c0.friction == "deadzone":
-        P["thp"] = col([f.threshold_pos for f in fr])
-        P["thn"] = col([f.threshold_neg for f in fr])
+        if isinstance(fr, _Thresholds):
+            P["thp"], P["thn"] = col(fr.thp), col(fr.thn)
+        else:
+            P["thp"] = col([f.threshold_pos for f in fr])
+            P["thn"] = col([f.threshold_neg for f in fr])
     elif c0.friction == "coulomb":
         for k in ("kinetic_pos", "kinetic_neg", "static_pos", "static_neg", "velocity_band", "settle_time"):
             P[k] = col([getattr(f, k) for f in fr])
@@ -257,6 +260,37 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool):
     else:
         P["chain"] = None
     return P
+
+
+def _frictions(configs, scalar):
+    """The friction model of each config: one per distinct setting, or for a dead zone shared by
+    rig and form, one model over the array of fractions (its thresholds per variant)."""
+    c0 = configs[0]
+    if not scalar and c0.friction == "deadzone" and len({(c.params, c.asymmetric_deadzone) for c in configs}) == 1:
+        from pendulab.cosim.plant.motor import friction_model
+
+        fractions = np.array([c.deadzone_fraction for c in configs])
+        f = friction_model("deadzone", fractions, c0.params, asymmetric=c0.asymmetric_deadzone)
+        n = len(configs)
+        thp = np.broadcast_to(np.asarray(f.threshold_pos, dtype=float), (n,))
+        thn = np.broadcast_to(np.asarray(f.threshold_neg, dtype=float), (n,))
+        return _Thresholds(thp, thn)
+    seen: dict = {}
+    out = []
+    for c in configs:
+        key = (c.friction, c.deadzone_fraction, c.params, c.asymmetric_deadzone, c.dt_s, c.scheme)
+        if key not in seen:
+            seen[key] = make_friction(c)
+        out.append(seen[key])
+    return out
+
+
+class _Thresholds(list):
+    """A dead zone's per-variant thresholds, as a sequence of objects with them."""
+
+    def __init__(self, thp, thn):
+        super().__init__()
+        self.thp, self.thn = thp, thn
 
 
 def _chains(configs):
