@@ -195,3 +195,19 @@ def test_buffered_bridge_balances_with_the_thesis_gains():
     r = run_spice_here(LoopConfig(fidelity="spice", model="thesis", friction="none", t_end_s=6.0,
                                   circuits=circuits))
     assert not r.fell and r.summary()["settling_time_s"] is not None
+
+
+@pytest.mark.parametrize("model", ["derived", "thesis"])
+def test_the_float_plant_step_is_the_array_rk4_step(model):
+    from pendulab.cosim.loop import LoopConfig, make_friction, make_plant, rk4_step
+    from pendulab.cosim.loop.lockstep import _float_step
+
+    config = LoopConfig(model=model, friction="deadzone", deadzone_fraction=0.05)
+    plant, friction = make_plant(config), make_friction(config)
+    step, net = _float_step(config, friction, 1e-3)
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        x, T = rng.normal(scale=0.3, size=4), float(rng.normal(scale=0.01))
+        ref = rk4_step(lambda x, T: plant.rhs(x, friction.net_torque(T, x, plant)), x, T, 1e-3)
+        assert net(T) == float(friction.net_torque(T, x, plant))
+        np.testing.assert_allclose(step(x, net(T)), ref, rtol=1e-12, atol=1e-15)

@@ -199,6 +199,56 @@ def run_spice(config):
     return default_runner().call(run_spice_here, config, timeout_s=max(120.0, 30 * config.t_end_s))
 
 
+def _float_step(config, friction, dt):
+    """(step(x, T_net) -> x after one RK4 step of ``dt``, net(T) -> T_net) on plain floats, or
+    None where the friction needs the plant (Coulomb's stick phase: the array path).
+
+    The same classical RK4 as :func:`pendulab.cosim.loop.blocks.rk4_step` with the torque held
+    over the step, on the plant's accelerations for floats (the derived plant's generated code
+    specialised to the rig, as the fixed-step loop's single run uses; the thesis's eq. (2.66)
+    written out), so a lock-step run no longer builds small arrays four times per exchange.
+    """
+    from pendulab.cosim.loop.stage import _scalar_accel
+    from pendulab.cosim.plant.motor import DeadZone, NoFriction
+    from pendulab.cosim.plant.thesis_model import thesis_linear_model
+
+    if isinstance(friction, DeadZone):
+        thp, thn = float(friction.threshold_pos), float(friction.threshold_neg)
+
+        def net(T):
+            return T - thp if T > thp else (T + thn if T < -thn else 0.0)
+    elif isinstance(friction, NoFriction):
+        def net(T):
+            return T
+    else:
+        return None
+    if config.model == "derived":
+        accel = _scalar_accel(config.params)
+    else:
+        m = thesis_linear_model(config.params)
+        A1, A3 = [float(v) for v in m.A[1]], [float(v) for v in m.A[3]]
+        B1, B3 = float(m.B[1]), float(m.B[3])
+
+        def accel(a, ad, b, bd, T):
+            return (A1[0] * a + A1[1] * ad + A1[2] * b + A1[3] * bd + B1 * T,
+                    A3[0] * a + A3[1] * ad + A3[2] * b + A3[3] * bd + B3 * T)
+    h, h2, h6 = dt, 0.5 * dt, dt / 6.0
+
+    def step(x, T):
+        a, ad, b, bd = (float(v) for v in x)
+        k1a, k1b = accel(a, ad, b, bd, T)
+        a2, ad2, b2, bd2 = a + h2 * ad, ad + h2 * k1a, b + h2 * bd, bd + h2 * k1b
+        k2a, k2b = accel(a2, ad2, b2, bd2, T)
+        a3, ad3, b3, bd3 = a + h2 * ad2, ad + h2 * k2a, b + h2 * bd2, bd + h2 * k2b
+        k3a, k3b = accel(a3, ad3, b3, bd3, T)
+        a4, ad4, b4, bd4 = a + h * ad3, ad + h * k3a, b + h * bd3, bd + h * k3b
+        k4a, k4b = accel(a4, ad4, b4, bd4, T)
+        return np.array((a + h6 * (ad + 2 * ad2 + 2 * ad3 + ad4), ad + h6 * (k1a + 2 * k2a + 2 * k3a + k4a),
+                         b + h6 * (bd + 2 * bd2 + 2 * bd3 + bd4), bd + h6 * (k1b + 2 * k2b + 2 * k3b + k4b)))
+
+    return step, net
+
+
 def run_spice_here(config, reject=None, trace: list | None = None):
     """:func:`run_spice` in this process (which must own ngspice). ``reject``: test hook."""
     from pendulab.cosim.loop.blocks import (fall_check, make_friction, make_plant, rk4_step, sensor_voltages,
@@ -216,6 +266,8 @@ def run_spice_here(config, reject=None, trace: list | None = None):
     noise = SensorNoise([config.seed], [config.noise_std], dt) if any(config.noise_std) else None
     pull_in = _pull_in_ma(chain)
 
+    fast = _float_step(config, friction, dt)
+
     def rhs(x, T):
         return plant.rhs(x, friction.net_torque(T, x, plant))
 
@@ -230,14 +282,14 @@ def run_spice_here(config, reject=None, trace: list | None = None):
         x = state["x"]
         v = out["out"]
         T = float(servo_torque(config, v))
-        Tn = float(friction.net_torque(T, x, plant))
+        Tn = fast[1](T) if fast is not None else float(friction.net_torque(T, x, plant))
         torques.append(T)
         nets.append(Tn)
         servos.append(v)
         if out["xrl.xrelay.ctl"] > pull_in:
             state["fell"] = "range_limit"
             return None
-        x = rk4_step(rhs, x, T, dt)
+        x = fast[0](x, Tn) if fast is not None else rk4_step(rhs, x, T, dt)
         state["x"] = x
         ts.append(t + dt)
         xs.append(x)

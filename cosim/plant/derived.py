@@ -29,6 +29,7 @@ as :class:`DerivedPlant`, so the closed loop can take either.
 from __future__ import annotations
 
 import functools
+import sys
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple, Sequence
 
@@ -203,8 +204,46 @@ class _Compiled(NamedTuple):
     linear_np: Any  # (*params) -> (A entries, B entries)
 
 
+_MODULE_OF = {"accel_np": "numpy", "accel_math": "math", "hold_np": "numpy", "energy_np": "numpy",
+              "linear_np": "numpy"}
+
+
 @functools.lru_cache(maxsize=None)
 def _compiled(hinge_reaction_on_base: bool = True) -> _Compiled:
+    """The lambdified equations, from the on-disk cache (:mod:`pendulab.cosim.plant.codecache`)
+    when an entry for this module's code is there, else derived now and kept there."""
+    import inspect
+
+    from pendulab.cosim.plant import codecache
+
+    key = _cache_key(hinge_reaction_on_base)
+    if key is None:  # pragma: no cover - no source to key on
+        return _lambdified(hinge_reaction_on_base)
+    fns = codecache.load_functions("plant", key)
+    if fns is not None and set(fns) == set(_Compiled._fields):
+        return _Compiled(**fns)
+    out = _lambdified(hinge_reaction_on_base)
+    try:
+        codecache.store_functions("plant", key, {n: (_MODULE_OF[n], inspect.getsource(getattr(out, n)))
+                                                 for n in _Compiled._fields})
+    except (OSError, TypeError):  # pragma: no cover - generated code without source: no cache
+        pass
+    return out
+
+
+def _cache_key(hinge_reaction_on_base: bool = True) -> str | None:
+    """The code cache's key: this module's source (the derivation) and the variant."""
+    import inspect
+
+    from pendulab.cosim.plant import codecache
+
+    try:
+        return codecache.source_key(inspect.getsource(sys.modules[__name__]), str(bool(hinge_reaction_on_base)))
+    except (OSError, TypeError, KeyError):  # pragma: no cover
+        return None
+
+
+def _lambdified(hinge_reaction_on_base: bool = True) -> _Compiled:
     import sympy as sp
 
     d = derive(hinge_reaction_on_base)
