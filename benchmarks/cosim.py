@@ -1,28 +1,39 @@
-"""Benchmark of the closed loop (issue 5): a plain script, not a test. Prints figures; asserts nothing.
+"""Benchmark of the closed loop and the Monte Carlo against named peers (issues 5 and 13).
 
-    .venv/bin/python benchmarks/cosim.py [--characteristics FILE] [--repeat N]
+    .venv/bin/python benchmarks/cosim.py [--repeat N] [--mc-samples N] [--big] [--json FILE]
 
-The case: 10 s, the derived nonlinear plant with K placed on it at the thesis's poles
-(-2 +/- 1.5j, -10, -10), dead zone 1 % of T_f, alpha0 = 0.02 rad. It is run
+A plain script, not a test: it prints figures and asserts nothing. Every figure is printed with
+the machine's load beside it (``os.getloadavg()`` before and after it, and ``nproc``): the machine
+may be shared, and a figure taken at load 6 on 2 cores is not one taken on a quiet machine.
 
-* by :func:`pendulab.cosim.loop.simulate` in each fidelity (``spice`` only if :mod:`pendulab.cosim.loop.lockstep` runs),
-  ``ideal`` and ``measured`` with the default integrator (etd2) and again with ``rk4``,
-* through python-control's ``input_output_response`` (the same loop as an ``nlsys``),
-* through scipy's ``solve_ivp``,
-
-checks that the ideal loop and the two references agree (alpha amplitude over the second half
-within 1 %), prints the speed ratios against python-control, and times a batch of 1000 variants
-(dead-zone fractions 0-10 %) of the linear thesis model and of the derived plant. Targets:
-ideal and measured >= 30x faster than python-control, batch of 1000 < 2 s, spice >= 2x real time.
-The measured and spice runs use K_sys calibrated to the measured bridge and differentiator
-(:func:`pendulab.cosim.controller.calibrate.calibrated_params`). Compilation (the plant's sympy derivation, once per
-process) and the ngspice measurement of the characteristics are done before timing.
+Rules of the comparison
+-----------------------
+* **One model per comparison.** The 4-state loop (derived plant, K placed on it at the thesis's
+  poles, dead zone 1 % of T_f, alpha0 = 0.02 rad, 10 s) is the same right-hand side for
+  pendulab's ``ideal`` loop, python-control's ``input_output_response`` and scipy's
+  ``solve_ivp``. The 6-state ``measured`` loop (the chain's measured characteristics, K_sys
+  calibrated to them) is pendulab's own stage function wrapped as a plain ``f(t, y)`` for
+  ``solve_ivp`` and python-control: the same model, integrated by the peer.
+* **Matched accuracy.** The reference is ``solve_ivp`` DOP853 at rtol 1e-11, atol 1e-13. The
+  error of a run is max |alpha - alpha_ref| [deg] at pendulab's sample times. Each peer runs at
+  the loosest rtol of 1e-3 ... 1e-9 (atol = rtol / 1000) whose error is at most pendulab's, so
+  the peer is at least as accurate as what it is compared with; both errors are printed.
+* **Same repeats, cold and warm apart.** Every timed thing runs ``--repeat`` times after one
+  cold call; "cold" is that first call in this process (for pendulab it includes building the
+  run's matrices; the one-time plant compilation is loaded from the on-disk cache or done before
+  timing and printed), "warm" the median of the repeats (and the best, in brackets).
+* Batches and the Monte Carlo have no outside peer with the same model; their peer is pendulab's
+  own per-run path (N single runs; the per-sample Monte Carlo with the full range-limit sweep,
+  as it was before issue 13), run on the same inputs.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
+import resource
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -32,7 +43,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pendulab.cosim.loop import LoopConfig, make_design, simulate, simulate_batch  # noqa: E402
-from pendulab.cosim.plant.derived import DerivedPlant  # noqa: E402
+
+RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
+FIGURES: list[dict] = []
 
 
 def machine() -> str:
@@ -44,28 +57,45 @@ def machine() -> str:
                 break
     except OSError:
         pass
-    return (f"{cpu or platform.machine()}, {os.cpu_count()} CPUs, {platform.system()} {platform.release()}, "
+    return (f"{cpu or platform.machine()}, nproc {os.cpu_count()}, {platform.system()} {platform.release()}, "
             f"Python {platform.python_version()}, numpy {np.__version__}")
 
 
-def best_of(fn, repeat):
-    times, out = [], None
+def load() -> str:
+    return "/".join(f"{v:.1f}" for v in os.getloadavg())
+
+
+def timed(fn, repeat):
+    """(cold s, warm median s, warm best s, last output, load before, load after)."""
+    before = load()
+    t0 = time.perf_counter()
+    out = fn()
+    cold = time.perf_counter() - t0
+    warm = []
     for _ in range(repeat):
         t0 = time.perf_counter()
         out = fn()
-        times.append(time.perf_counter() - t0)
-    return min(times), out
+        warm.append(time.perf_counter() - t0)
+    return cold, float(np.median(warm)), float(np.min(warm)), out, before, load()
 
 
-def amplitude(t, alpha):
-    t, alpha = np.asarray(t), np.asarray(alpha)
-    return float(np.degrees(np.max(np.abs(alpha[t >= 0.5 * t[-1]]))))
+def record(section, name, cold, warm, best, before, after, **extra):
+    row = {"section": section, "run": name, "cold_s": cold, "warm_median_s": warm, "warm_best_s": best,
+           "load_before": before, "load_after": after, **extra}
+    FIGURES.append(row)
+    note = "  ".join(f"{k} {v}" for k, v in extra.items())
+    print(f"  {name:<44} cold {cold * 1e3:9.2f} ms  warm {warm * 1e3:9.2f} ms ({best * 1e3:8.2f})  "
+          f"load {before} -> {after}  {note}")
+    return row
 
 
-def reference_loop(config):
-    """u = -K x through the dead zone on the derived plant, as a plain rhs (for the references)."""
-    d = make_design(config)
-    K = d.K
+# -- the 4-state loop ----------------------------------------------------------------------------
+
+def ideal_rhs(config):
+    """u = -K x through the dead zone on the derived plant, as a plain f(t, x)."""
+    from pendulab.cosim.plant.derived import DerivedPlant
+
+    K = make_design(config).K
     th = config.deadzone_fraction * config.params.Tf
     plant = DerivedPlant(config.params)
 
@@ -77,110 +107,249 @@ def reference_loop(config):
     return rhs
 
 
+def measured_rhs(config):
+    """pendulab's own measured stage (6 states: plant and the differentiator's filter) as f(t, y)."""
+    from pendulab.cosim.loop.kernels import _initial_filter
+    from pendulab.cosim.loop.stage import _ScalarOps, _make_stage, _plan
+
+    P = _plan([config], True)
+    stage = _make_stage(P, _ScalarOps)
+    W, S = P["w1w2"], P["w1pw2"]
+
+    def rhs(t, y, *_):
+        a, ad, b, bd, z1, z2 = (float(v) for v in y)
+        add, bdd, vb, *_ = stage(t, a, ad, b, bd, z2, 0.0, 0.0, 0.0)
+        return [ad, add, bd, bdd, z2, vb - W * z1 - S * z2]
+
+    z1, z2 = _initial_filter(P, np.array([config.x0]), _ScalarOps, True)
+    return rhs, list(config.x0) + [z1, z2]
+
+
+def error_deg(t, alpha, ref):
+    return float(np.degrees(np.max(np.abs(np.asarray(alpha) - ref.sol(np.asarray(t))[0]))))
+
+
+def peers(rhs, y0, t_end, t_grid, target_err, ref, repeat, section, ours):
+    """solve_ivp and python-control at the loosest rtol at least as accurate as ``target_err``."""
+    import control as ct
+    from scipy.integrate import solve_ivp
+
+    n = len(y0)
+    for name in ("scipy solve_ivp RK45", "python-control input_output_response"):
+        chosen = None
+        for rtol in RTOLS:
+            if name.startswith("scipy"):
+                def fn(rtol=rtol):
+                    return solve_ivp(rhs, (0, t_end), y0, t_eval=t_grid, rtol=rtol, atol=rtol * 1e-3)
+            else:
+                sys_ = ct.nlsys(lambda t, x, u, params: rhs(t, x), None, states=n, inputs=0, outputs=n)
+
+                def fn(rtol=rtol, sys_=sys_):
+                    return ct.input_output_response(sys_, t_grid, 0, X0=list(y0),
+                                                    solve_ivp_kwargs={"rtol": rtol, "atol": rtol * 1e-3})
+            out = fn()
+            alpha = out.y[0] if hasattr(out, "y") else out.states[0]
+            err = error_deg(t_grid, alpha, ref)
+            if err <= target_err:
+                chosen = (rtol, fn, err)
+                break
+        if chosen is None:
+            print(f"  {name}: no rtol down to {RTOLS[-1]:g} reaches {target_err:.2e} deg")
+            continue
+        rtol, fn, err = chosen
+        cold, warm, best, _, b, a = timed(fn, repeat)
+        record(section, f"{name}", cold, warm, best, b, a, rtol=rtol, error_deg=f"{err:.2e}",
+               ratio=f"{warm / ours:.1f}x pendulab")
+
+
+def single_runs(args, chars):
+    from scipy.integrate import solve_ivp
+
+    from pendulab.cosim.controller.calibrate import calibrated_params
+
+    case = LoopConfig(model="derived", friction="deadzone", deadzone_fraction=0.01, x0=(0.02, 0, 0, 0),
+                      t_end_s=10.0)
+    t0 = time.perf_counter()
+    simulate(case.replace(t_end_s=0.1))
+    print(f"(plant equations ready in {time.perf_counter() - t0:.2f} s: loaded from the disk cache, or derived)")
+
+    print("\nA. 4-state loop, 10 s (reference: solve_ivp DOP853 rtol 1e-11)")
+    rhs = ideal_rhs(case)
+    ref = solve_ivp(rhs, (0, 10.0), list(case.x0), method="DOP853", rtol=1e-11, atol=1e-13, dense_output=True)
+    rows = {}
+    for label, cfg in (("pendulab ideal, etd2 (the default)", case),
+                       ("pendulab ideal, rk4", case.replace(integrator="rk4"))):
+        cold, warm, best, r, b, a = timed(lambda cfg=cfg: simulate(cfg), args.repeat)
+        err = error_deg(r.t, r.x[:, 0], ref)
+        rows[label] = (warm, err, r)
+        record("A", label, cold, warm, best, b, a, step_ms=f"{r.dt_s * 1e3:g}", error_deg=f"{err:.2e}")
+    warm, err, r = rows["pendulab ideal, etd2 (the default)"]
+    peers(rhs, list(case.x0), 10.0, r.t, err, ref, args.repeat, "A", warm)
+
+    print("\nB. 6-state measured loop, 10 s (the same stage function; reference: DOP853 rtol 1e-11)")
+    mcase = case.replace(fidelity="measured", characteristics=chars, params=calibrated_params(case.params, chars))
+    simulate(mcase.replace(t_end_s=0.1))
+    mrhs, y0 = measured_rhs(mcase)
+    mref = solve_ivp(mrhs, (0, 10.0), y0, method="DOP853", rtol=1e-11, atol=1e-13, dense_output=True)
+    rows = {}
+    for label, cfg in (("pendulab measured, etd2 (the default)", mcase),
+                       ("pendulab measured, rk4", mcase.replace(integrator="rk4"))):
+        cold, warm, best, r, b, a = timed(lambda cfg=cfg: simulate(cfg), args.repeat)
+        err = error_deg(r.t, r.x[:, 0], mref)
+        rows[label] = (warm, err, r)
+        record("B", label, cold, warm, best, b, a, step_ms=f"{r.dt_s * 1e3:g}", error_deg=f"{err:.2e}",
+               fell=r.fell_reason)
+    warm, err, r = rows["pendulab measured, etd2 (the default)"]
+    peers(mrhs, y0, 10.0, r.t, err, mref, args.repeat, "B", warm)
+    return case, mcase
+
+
+def lock_step(args, mcase):
+    from pendulab.analysis.runner import Runner
+    from pendulab.cosim.loop.lockstep import run_spice_here, spice_chain
+
+    print("\nC. lock step, 10 s simulated (peer: ngspice alone on the same chain deck, fixed sources)")
+    spice = mcase.replace(fidelity="spice")
+    runner = Runner(timeout_s=600)
+    try:
+        # cold: a fresh worker (interpreter, PySpice, ngspice, the plant's equations from the disk cache)
+        before = load()
+        t0 = time.perf_counter()
+        runner.call(run_spice_here, spice.replace(t_end_s=0.1))
+        first = time.perf_counter() - t0
+        record("C", "spice, first run of a fresh worker (0.1 s)", first, float("nan"), float("nan"), before, load())
+        cold, warm, best, r, b, a = timed(lambda: runner.call(run_spice_here, spice), max(1, args.repeat // 2))
+        record("C", "pendulab spice (lock step, 1 ms exchange)", cold, warm, best, b, a,
+               real_time=f"{10.0 / warm:.1f}x")
+        deck = spice_chain(spice).netlist(external=False)
+        alone = timed(lambda: runner.simulate(deck), max(1, args.repeat // 2))
+        record("C", "ngspice alone, the same chain deck", alone[0], alone[1], alone[2], alone[4], alone[5],
+               ratio=f"lock step {warm / alone[1]:.1f}x of it")
+    finally:
+        runner.close()
+
+
+def batch_child(n: int, traces: bool, f32: bool) -> None:
+    """One batch in this (fresh) process: prints JSON with its time and the process's peak RSS."""
+    base = LoopConfig(t_end_s=10.0)
+    simulate_batch(base.replace(t_end_s=0.1), deadzone_fraction=[0.0, 0.01])
+    fr = np.linspace(0.0, 0.1, n)
+    t0 = time.perf_counter()
+    b = simulate_batch(base, traces=traces, state_dtype=np.float32 if f32 else np.float64, deadzone_fraction=fr)
+    dt = time.perf_counter() - t0
+    print(json.dumps({"n": n, "s": dt, "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                      "fell": int(b.fell.sum()), "step_ms": b.dt_s * 1e3}))
+
+
+def batches(args):
+    print("\nD. batches, 10 s, thesis model, dead zone 0-10 % of T_f (peer: the same runs one by one)")
+    one = timed(lambda: simulate(LoopConfig(t_end_s=10.0, deadzone_fraction=0.05)), args.repeat)
+    sizes = [(1000, True, False), (10000, True, False), (10000, False, False)]
+    if args.big:
+        sizes += [(100000, False, False), (100000, False, True)]
+    for n, traces, f32 in sizes:
+        before = load()
+        out = subprocess.run([sys.executable, __file__, "--batch-child", str(n), "--traces", str(int(traces)),
+                              "--f32", str(int(f32))], capture_output=True, text=True, check=True)
+        d = json.loads(out.stdout.strip().splitlines()[-1])
+        label = f"batch of {n}" + ("" if traces else ", no traces") + (", float32 states" if f32 else "")
+        record("D", label, float("nan"), d["s"], d["s"], before, load(), peak_rss_mib=f"{d['peak_rss_mib']:.0f}",
+               per_variant_us=f"{d['s'] / n * 1e6:.0f}", vs_single_runs=f"{n * one[1] / d['s']:.0f}x")
+
+
+def montecarlo(args):
+    from pendulab.cosim.config import THESIS_CONFIG
+    from pendulab.cosim.studies.montecarlo import CosimSpec, run_montecarlo, sample_specs
+
+    n = args.mc_samples
+    print(f"\nE. Monte Carlo, {n} samples, 2 workers, nothing reused (peer: the per-sample path as it was)")
+    before = load()
+    c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    p0 = time.process_time()
+    t0 = time.perf_counter()
+    res = run_montecarlo(samples=n, seed=0, workers=2, corners=False, reuse=False)
+    wall = time.perf_counter() - t0
+    c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = time.process_time() - p0 + (c1.ru_utime + c1.ru_stime) - (c0.ru_utime + c0.ru_stime)
+    record("E", f"run_montecarlo, {n} samples", float("nan"), wall, wall, before, load(),
+           per_sample_ms=f"{wall / n * 1e3:.0f}", cpu_per_sample_ms=f"{cpu / n * 1e3:.0f}",
+           extrapolated_10k_idle_2_cores_s=f"{cpu / n * 1e4 / 2:.0f}", failed=res.n_failed)
+    # the peer: each sample alone (its loop alone, the range limit's full sweep, .save all, a fresh
+    # worker every 50 runs), on one worker, for a tenth of the samples
+    m = max(2, n // 10)
+    cosim = CosimSpec.for_config(THESIS_CONFIG)
+    nominal = THESIS_CONFIG.circuit_designs()
+    specs = sample_specs(nominal, THESIS_CONFIG.tolerances, m, 0)
+    import dataclasses
+
+    from pendulab.analysis import characteristics as ch
+    from pendulab.analysis.runner import Runner as R
+
+    old = [dataclasses.replace(s, cosim=cosim, designs=dict(s.designs, range_limit=s.designs["range_limit"].replace(
+        full_sweep=True))) for s in specs]
+    runner = R(recycle_after=50)
+    orig = ch._run
+    ch._run = lambda r, design, save: (r or runner).simulate(design)   # .save all, as before
+    try:
+        from pendulab.cosim.studies.montecarlo.samples import measure_sample
+
+        before = load()
+        t0 = time.perf_counter()
+        for s in old:
+            out, chars_s = measure_sample(s, runner, None, None)   # no reuse
+            if out.ok:
+                s.cosim.run(chars_s)                                # its loop alone
+        per = (time.perf_counter() - t0) / m
+    finally:
+        ch._run = orig
+        runner.close()
+    record("E", f"per-sample path as before, {m} samples, 1 worker", float("nan"), per * m, per * m, before, load(),
+           per_sample_ms=f"{per * 1e3:.0f}", ratio=f"{per / (wall / n):.1f}x the batched run's wall time a sample")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--characteristics", help="JSON of 'pendulab analyze --json' (default: measure now)")
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--mc-samples", type=int, default=100)
+    ap.add_argument("--big", action="store_true", help="also batches of 100,000 variants (minutes under load)")
+    ap.add_argument("--only", default="ABCDE", help="sections to run, e.g. AB")
+    ap.add_argument("--json", help="write every figure to this file")
+    ap.add_argument("--batch-child", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--traces", type=int, default=1, help=argparse.SUPPRESS)
+    ap.add_argument("--f32", type=int, default=0, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
-
-    import control as ct
-    from scipy.integrate import solve_ivp
-
-    case = LoopConfig(model="derived", friction="deadzone", deadzone_fraction=0.01, x0=(0.02, 0, 0, 0),
-                      t_end_s=10.0)
-    print(f"machine: {machine()}")
-    print("case: 10 s, derived plant, K on it at the thesis's poles, dead zone 1 % T_f, alpha0 = 0.02 rad")
-    simulate(case.replace(t_end_s=0.1))  # compile the plant once
-
-    rows = []
-    t_ideal, r_ideal = best_of(lambda: simulate(case), args.repeat)
-    a_ideal = r_ideal.summary()["alpha_amplitude_deg"]
-    rows.append(("ideal (pendulab.cosim.loop)", t_ideal, a_ideal, f"{r_ideal.summary()['integrator']} {r_ideal.dt_s * 1e3:g} ms"))
-    rk4 = case.replace(integrator="rk4")
-    t_ideal_rk4, r_ideal_rk4 = best_of(lambda: simulate(rk4), args.repeat)
-    rows.append(("ideal, integrator rk4", t_ideal_rk4, r_ideal_rk4.summary()["alpha_amplitude_deg"],
-                 f"rk4 {r_ideal_rk4.dt_s * 1e3:g} ms"))
-
+    if args.batch_child:
+        batch_child(args.batch_child, bool(args.traces), bool(args.f32))
+        return 0
+    print(f"machine: {machine()}; load average (1/5/15 min) at start {load()}")
+    print("times in ms; warm = median of the repeats (best in brackets); load = 1/5/15-min averages")
     chars = args.characteristics
-    if chars is None:
+    if chars is None and set(args.only) & set("BC"):
         from pendulab.cosim.loop.measured import measured_characteristics
 
         t0 = time.perf_counter()
         chars = measured_characteristics()
         print(f"(measured the chain's characteristics in ngspice: {time.perf_counter() - t0:.2f} s, not timed)")
-    from pendulab.analysis.jsonio import read_json
-    from pendulab.cosim.controller.calibrate import calibrated_params
+    mcase = None
+    if set(args.only) & set("ABC"):
+        _, mcase = single_runs(args, chars) if set(args.only) & set("AB") else (None, None)
+    if "C" in args.only:
+        if mcase is None:
+            from pendulab.cosim.controller.calibrate import calibrated_params
 
-    # K_sys calibrated to the measured bridge and differentiator, as the lock-step chain is built
-    ch_dict = read_json(chars) if isinstance(chars, (str, Path)) else chars
-    calibrated = calibrated_params(case.params, ch_dict)
-    mcase = case.replace(fidelity="measured", characteristics=chars, params=calibrated)
-    simulate(mcase.replace(t_end_s=0.1))
-    t_meas, r_meas = best_of(lambda: simulate(mcase), args.repeat)
-    a_meas = r_meas.summary()["alpha_amplitude_deg"]
-    rows.append(("measured (pendulab.cosim.loop)", t_meas, a_meas,
-                 f"{r_meas.summary()['integrator']} {r_meas.dt_s * 1e3:g} ms"
-                 + (f", fell: {r_meas.fell_reason}" if r_meas.fell else "")))
-    mrk4 = mcase.replace(integrator="rk4")
-    t_meas_rk4, r_meas_rk4 = best_of(lambda: simulate(mrk4), args.repeat)
-    a_meas_rk4 = r_meas_rk4.summary()["alpha_amplitude_deg"]
-    rows.append(("measured, integrator rk4", t_meas_rk4, a_meas_rk4, f"rk4 {r_meas_rk4.dt_s * 1e3:g} ms"))
-
-    t_spice = None
-    try:
-        import pendulab.cosim.loop.lockstep  # noqa: F401
-        t0 = time.perf_counter()
-        r_sp = simulate(mcase.replace(fidelity="spice"))
-        t_spice = time.perf_counter() - t0
-        rows.append(("spice (pendulab.cosim.loop.lockstep)", t_spice, r_sp.summary()["alpha_amplitude_deg"], ""))
-    except ImportError as exc:
-        print(f"spice: pendulab.cosim.loop.lockstep not importable ({exc})")
-    except RuntimeError as exc:
-        print(f"spice: not run ({str(exc).splitlines()[0]})")
-
-    rhs = reference_loop(case)
-    t_eval = np.arange(0, 10.0 + 1e-9, 1e-3)
-    sys_ = ct.nlsys(lambda t, x, u, params: rhs(t, x), None, states=4, inputs=0, outputs=4, name="loop")
-    t_pc, resp = best_of(lambda: ct.input_output_response(
-        sys_, t_eval, 0, X0=list(case.x0), solve_ivp_kwargs={"rtol": 1e-6, "atol": 1e-9}), max(1, args.repeat // 2))
-    a_pc = amplitude(resp.time, resp.states[0])
-    rows.append(("python-control input_output_response", t_pc, a_pc, "RK45 rtol 1e-6"))
-    t_ivp, sol = best_of(lambda: solve_ivp(rhs, (0, 10.0), list(case.x0), t_eval=t_eval, rtol=1e-6, atol=1e-9),
-                         max(1, args.repeat // 2))
-    a_ivp = amplitude(sol.t, sol.y[0])
-    rows.append(("scipy solve_ivp", t_ivp, a_ivp, "RK45 rtol 1e-6"))
-
-    print(f"\n{'run':<40} {'time [s]':>10} {'alpha amp [deg]':>16}  note")
-    for name, tt, amp, note in rows:
-        print(f"{name:<40} {tt:>10.4f} {amp:>16.5f}  {note}")
-
-    print("\nagreement of the ideal loop (alpha amplitude, target within 1 %):")
-    for name, ref in (("python-control", a_pc), ("solve_ivp", a_ivp)):
-        err = 100 * (a_ideal - ref) / ref
-        print(f"  ideal vs {name:<15} {err:+.4f} %   {'met' if abs(err) <= 1 else 'NOT met'}")
-
-    err = 100 * (a_meas - a_meas_rk4) / a_meas_rk4
-    print(f"  measured (default) vs measured (rk4) {err:+.4f} %")
-
-    print("\nspeed (python-control's time over ours, target >= 30x for the defaults):")
-    for name, tt in (("ideal", t_ideal), ("measured", t_meas)):
-        ratio = t_pc / tt
-        print(f"  {name:<9} {ratio:8.1f}x   {'met' if ratio >= 30 else 'NOT met'}")
-    for name, tt in (("ideal, rk4", t_ideal_rk4), ("measured, rk4", t_meas_rk4)):
-        print(f"  {name:<14} {t_pc / tt:5.1f}x")
-    print(f"  solve_ivp over ideal: {t_ivp / t_ideal:.1f}x")
-    if t_spice is not None:
-        rt = 10.0 / t_spice
-        print(f"  spice: {rt:.2f}x real time (target >= 2x)   {'met' if rt >= 2 else 'NOT met'}")
-
-    print("\nbatch of 1000 variants x 10 s (dead zone 0-10 % of T_f), target < 2 s:")
-    fr = np.linspace(0.0, 0.1, 1000)
-    for label, base in (("ideal, thesis model", LoopConfig(t_end_s=10.0)),
-                        ("ideal, derived plant", case)):
-        simulate_batch(base.replace(t_end_s=0.1), deadzone_fraction=fr[:2])
-        tb, b = best_of(lambda base=base: simulate_batch(base, deadzone_fraction=fr), 2)
-        print(f"  {label:<22} {tb:7.3f} s  (step {b.dt_s * 1e3:g} ms, {int(b.fell.sum())} fell)   "
-              f"{'met' if tb < 2 else 'NOT met'}")
+            case = LoopConfig(model="derived", friction="deadzone", deadzone_fraction=0.01, x0=(0.02, 0, 0, 0),
+                              t_end_s=10.0)
+            mcase = case.replace(fidelity="measured", characteristics=chars,
+                                 params=calibrated_params(case.params, chars))
+        lock_step(args, mcase)
+    if "D" in args.only:
+        batches(args)
+    if "E" in args.only:
+        montecarlo(args)
+    print(f"\nload average at the end {load()} (nproc {os.cpu_count()}; the machine may be shared)")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"machine": machine(), "figures": FIGURES}, indent=2) + "\n")
     return 0
 
 
