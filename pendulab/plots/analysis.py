@@ -18,13 +18,20 @@ __all__ = ["bode_plot", "plot_characteristic", "save_figure"]
 
 
 def save_figure(fig, path, formats=("png", "svg")) -> list[Path]:
-    """Save ``fig`` as ``path`` with each suffix in ``formats`` (written then renamed)."""
+    """Save ``fig`` as ``path`` with each suffix in ``formats`` (written then renamed).
+
+    The layout is made once, before the first format (``tight_layout`` unless the figure has a
+    layout engine of its own), and each format renders the figure once: ``bbox_inches="tight"``
+    would draw it an extra time per format to find its extent.
+    """
     path = Path(path)
     stem = path.with_suffix("") if path.suffix.lower() in (".png", ".svg") else path
+    if fig.get_layout_engine() is None:
+        fig.tight_layout()
     out = []
     for fmt in formats:
         buf = io.BytesIO()
-        fig.savefig(buf, format=fmt, dpi=120, bbox_inches="tight")
+        fig.savefig(buf, format=fmt, dpi=120)
         target = stem.with_suffix(f".{fmt}")
         atomic_write_bytes(target, buf.getvalue())
         out.append(target)

@@ -42,6 +42,39 @@ def _save(fig, path: Path) -> str:
     return f"figures/{path.name}.png"
 
 
+def _spice_in_background(cases):
+    """``{key: future of simulate(config)}`` for lock-step cases, on two threads with an ngspice
+    worker each (the runs are ngspice-bound and the plotting stays in the calling thread)."""
+    import atexit
+    import concurrent.futures as cf
+    import threading
+
+    from pendulab.analysis.runner import Runner
+    from pendulab.cosim.loop.lockstep import run_spice_here
+
+    local = threading.local()
+    runners = []
+
+    def run(cfg):
+        r = getattr(local, "runner", None)
+        if r is None:
+            r = local.runner = Runner()
+            runners.append(r)
+        return r.call(run_spice_here, cfg, timeout_s=max(120.0, 30 * cfg.t_end_s))
+
+    pool = cf.ThreadPoolExecutor(max_workers=2, thread_name_prefix="pendulab-spice")
+
+    class Runs(dict):
+        def close(self):
+            pool.shutdown(wait=True, cancel_futures=True)
+            for r in runners:
+                r.close()
+
+    futures = Runs({key: pool.submit(run, cfg) for key, cfg in cases})
+    atexit.register(futures.close)
+    return futures
+
+
 def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, workers: int = 2,
                  seed: int = 1, quick: bool = False, progress=None) -> Path:
     """Run everything and write the report; return the path of ``index.html``.
@@ -168,8 +201,11 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
     ]
     data["cosim"] = {}
     gif_case = "fig6_2a"
-    for key, label, cfg in cases:
-        r = simulate(cfg)
+    # the lock-step runs go to ngspice workers of their own, beside the rest of the report
+    # (collected after the Monte Carlo); the entries keep the cases' order
+    spice_runs = _spice_in_background([(k, c) for k, _, c in cases if c.fidelity == "spice"])
+
+    def cosim_entry(key, label, cfg, r):
         s = r.summary()
         entry = {"label": label, "fidelity": cfg.fidelity, "model": cfg.model,
                  "friction": cfg.friction, "deadzone_fraction": cfg.deadzone_fraction, **s}
@@ -181,6 +217,11 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
         data["cosim"][key] = entry
         _say(progress, f"      {key}: alpha amplitude {s['alpha_amplitude_deg']:.3g} deg"
              + (f", fell ({s['fell_reason']})" if s["fell"] else ""))
+
+    for key, label, cfg in cases:
+        data["cosim"][key] = None
+        if key not in spice_runs:
+            cosim_entry(key, label, cfg, simulate(cfg))
 
     # 5. the studies ------------------------------------------------------------------------------
     _say(progress, f"[5/{steps}] the dead-zone and damping studies")
@@ -220,6 +261,11 @@ def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wor
             "json": f"montecarlo/{key}/montecarlo.json",
             "histograms": _save(mc.plot_histograms(), figs / f"montecarlo_{key}_histograms"),
             "characteristics": _save(mc.plot_characteristics(), figs / f"montecarlo_{key}_characteristics")}
+
+    for key, label, cfg in cases:
+        if key in spice_runs:
+            cosim_entry(key, label, cfg, spice_runs[key].result())
+    spice_runs.close()
 
     # 7. conclusion and page ----------------------------------------------------------------------
     _say(progress, f"[7/{steps}] writing the report")
