@@ -80,3 +80,23 @@ def test_batches_without_traces_keep_the_states():
     np.testing.assert_array_equal(lean.x, full.x)
     assert np.isnan(lean.result(1).torque_nm).all()
     np.testing.assert_array_equal(lean.amplitudes_deg(), [s["alpha_amplitude_deg"] for s in full.summaries()])
+
+
+def test_a_batch_in_chunks_is_the_batch_at_once(monkeypatch):
+    from pendulab.cosim.loop import kernels
+
+    # a few variants fall (theta) early, one chunk entirely: its rows are frozen to the end
+    x0 = np.zeros((7, 4))
+    x0[:, 0] = [0.02, 0.02, 0.02, 1.4, 1.4, 1.4, 0.03]
+    base = LoopConfig(t_end_s=3.0)
+    fr = np.linspace(0.0, 0.05, 7)
+    whole = simulate_batch(base, deadzone_fraction=fr, x0=x0)
+    monkeypatch.setattr(kernels, "BATCH_CHUNK", 3)
+    parts = simulate_batch(base, deadzone_fraction=fr, x0=x0)
+    # the same arithmetic per variant; BLAS's matrix products round a column by where it sits in
+    # the batch (its own path for the last few columns), so to 1e-14 rather than bit for bit
+    np.testing.assert_allclose(parts.x, whole.x, rtol=1e-9, atol=1e-13)
+    np.testing.assert_allclose(parts.torque_nm, whole.torque_nm, rtol=1e-9, atol=1e-13)
+    np.testing.assert_array_equal(parts.end_index, whole.end_index)
+    assert parts.fell_reason == whole.fell_reason and parts.dt_s == whole.dt_s
+    assert any(whole.fell) and not all(whole.fell)

@@ -172,7 +172,7 @@ def _collapse(values):
 _SHARED = ("fidelity", "model", "friction", "t_end_s", "compensator", "beta_dot_as_wired", "design_model", "integrator")
 
 
-def _plan(configs: Sequence[LoopConfig], scalar: bool):
+def _plan(configs: Sequence[LoopConfig], scalar: bool, h: float | None = None):
     """Everything the kernel needs, floats (or per-variant arrays where the variants differ)."""
     c0 = configs[0]
     for name in _SHARED:
@@ -182,7 +182,8 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool):
     dts = {c.dt_s for c in configs}
     if len(dts) > 1:
         raise ValueError(f"a batch's runs must share dt_s, got {sorted(map(str, dts))}")
-    h = c0.dt_s if c0.dt_s is not None else auto_step(configs)
+    if h is None:  # (a chunk of a batch gets the whole batch's step)
+        h = c0.dt_s if c0.dt_s is not None else auto_step(configs)
     col = (lambda v: float(v[0])) if scalar else _collapse
     P: dict[str, Any] = {"h": h, "n": len(configs)}
     params = [c.params for c in configs]
