@@ -353,7 +353,7 @@ def test_ctrl_c_while_writing_leaves_the_old_file(result, tmp_path, monkeypatch)
 def test_dask_on_a_local_cluster_gives_the_same_numbers():
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address=":0") as cluster:
         res = run_montecarlo(samples=3, seed=11, dask=cluster.scheduler_address, corners=False)
     ref = run_montecarlo(samples=3, seed=11, workers=1, corners=False)
     assert res.n_failed == 0
