@@ -100,3 +100,13 @@ def test_a_batch_in_chunks_is_the_batch_at_once(monkeypatch):
     np.testing.assert_array_equal(parts.end_index, whole.end_index)
     assert parts.fell_reason == whole.fell_reason and parts.dt_s == whole.dt_s
     assert any(whole.fell) and not all(whole.fell)
+
+
+def test_loops_run_per_chunk_as_the_samples_are_measured(calibrated, batched, runner, monkeypatch):
+    from pendulab.cosim.studies.montecarlo import samples
+
+    monkeypatch.setattr(samples, "LOOP_CHUNK", 2)     # 6 specs: three batches of loops
+    chunked = run_montecarlo(calibrated, samples=5, seed=SEED, corners=False, trim=True, runners=[runner])
+    for a, b in zip(chunked.samples, batched.samples):
+        assert a.figures == b.figures and a.fell_reason == b.fell_reason
+        assert a.alpha_amplitude_deg == pytest.approx(b.alpha_amplitude_deg, rel=1e-9, abs=1e-12)

@@ -64,10 +64,11 @@ def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: 
         as the report's trimmed one, shares every circuit it does not trim); False measures
         every circuit of every sample.
 
-    The samples are measured on the workers (or the dask cluster, in chunks of
-    ``samples.DASK_CHUNK``), then their closed loops run together
-    (:meth:`CosimSpec.run_batch`, each sample on its own measured chain): the outcomes are
-    those of :func:`evaluate_sample` run per sample.
+    The samples are measured on the workers (or the dask cluster), and their closed loops run
+    in batches of ``samples.LOOP_CHUNK`` consecutive samples (:meth:`CosimSpec.run_batch`, each
+    sample on its own measured chain; a batch as soon as its samples are measured, or one dask
+    task a batch): the outcomes are those of :func:`evaluate_sample` run per sample (to 1e-9 in
+    the amplitudes) and do not depend on the number of workers.
 
     Returns
     -------

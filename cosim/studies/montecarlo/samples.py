@@ -165,6 +165,13 @@ def evaluate_batch(specs, runner, cancelled: threading.Event | None = None,
     return with_cosim(specs, measured)
 
 
+#: samples whose closed loops run as one batch, by index (specs[0:250], [250:500], ...): on the
+#: threads as each such chunk is measured (its characteristics then dropped), on dask as a task.
+#: The same chunks either way, so any number of workers or a cluster gives the same numbers
+#: (a batch's matrix products round a variant by where it sits in the batch, at 1e-14).
+LOOP_CHUNK = 250
+
+
 def with_cosim(specs, measured) -> list[SampleOutcome]:
     """The outcomes of ``measured`` ((outcome, chars) per spec) with their closed loops run in
     batches (:meth:`CosimSpec.run_batch`) where the spec asks for one."""
@@ -207,15 +214,22 @@ def _run_threads(specs, workers, runners, timeout_s, recycle_after, progress,
             free.put(r)
 
     results: list = [None] * len(specs)
+    missing = [min(LOOP_CHUNK, len(specs) - k) for k in range(0, len(specs), LOOP_CHUNK)]
     done = failed = 0
     ex = cf.ThreadPoolExecutor(max_workers=len(pool_runners), thread_name_prefix="pendulab-mc")
     try:
         futures = {ex.submit(task, s): k for k, s in enumerate(specs)}
         for fut in cf.as_completed(futures):
             out = fut.result()
-            results[futures[fut]] = out
+            k = futures[fut]
+            results[k] = out
             done += 1
             failed += not out[0].ok
+            c = k // LOOP_CHUNK
+            missing[c] -= 1
+            if missing[c] == 0:  # a chunk measured: its loops now (the workers go on measuring)
+                lo, hi = c * LOOP_CHUNK, min((c + 1) * LOOP_CHUNK, len(specs))
+                results[lo:hi] = [(o, None) for o in with_cosim(specs[lo:hi], results[lo:hi])]
             if progress is not None:
                 progress(done, len(specs), failed)
     except BaseException:
@@ -236,7 +250,7 @@ def _run_threads(specs, workers, runners, timeout_s, recycle_after, progress,
         if own:
             for r in pool_runners:
                 r.close()
-    return with_cosim(specs, results)
+    return [o for o, _ in results]
 
 
 _LOCAL = threading.local()
@@ -257,8 +271,7 @@ def _dask_task(specs: list, timeout_s: float, recycle_after: int, reuse: bool = 
     return evaluate_batch(specs, runner, cache=MEASUREMENTS if reuse else None)
 
 
-#: samples per dask task: enough that a task's batched loop is cheap per sample, few enough to spread
-DASK_CHUNK = 25
+DASK_CHUNK = LOOP_CHUNK
 
 
 def _run_dask(specs, address, timeout_s, recycle_after, progress, reuse: bool = True) -> list[SampleOutcome]:
