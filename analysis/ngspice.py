@@ -43,26 +43,32 @@ class NgspiceNotFoundError(RuntimeError):
 
 
 class NetlistError(ValueError):
-    """ngspice rejected the netlist. ``.message`` quotes ngspice, ``.line`` the offending line."""
+    """ngspice rejected the netlist. ``.message`` quotes ngspice, ``.line`` the offending line,
+    ``.element`` its first word (the element or card it defines)."""
 
     def __init__(self, message: str, line: str | None = None):
         self.message, self.line = message, line
+        self.element = line.split()[0] if line and line.split() else None
         super().__init__(f"ngspice rejected the netlist: {message}"
-                         + (f" (offending line: {line!r})" if line else ""))
+                         + (f" (element {self.element}, offending line: {line!r})" if line else ""))
 
     def __reduce__(self):
         return (type(self), (self.message, self.line))
 
 
 class ConvergenceError(RuntimeError):
-    """An analysis did not converge. ``.analysis`` names it, ``.message`` quotes ngspice."""
+    """An analysis did not converge. ``.analysis`` names it, ``.message`` quotes ngspice,
+    ``.element`` the element or node ngspice blamed and ``.line`` the deck line defining it."""
 
-    def __init__(self, analysis: str, message: str):
-        self.analysis, self.message = analysis, message
-        super().__init__(f"{analysis} analysis failed to converge: {message}")
+    def __init__(self, analysis: str, message: str, element: str | None = None, line: str | None = None):
+        self.analysis, self.message, self.element, self.line = analysis, message, element, line
+        where = ""
+        if element:
+            where = f" at {element}" + (f" (line {line!r})" if line else "")
+        super().__init__(f"{analysis} analysis failed to converge{where}: {message}")
 
     def __reduce__(self):
-        return (type(self), (self.analysis, self.message))
+        return (type(self), (self.analysis, self.message, self.element, self.line))
 
 
 class SimulationError(RuntimeError):
@@ -321,17 +327,29 @@ class NgspiceSession:
         if any(_POISON.search(x) for x in out):
             self.poisoned = True
         if rc or errors:
-            raise NetlistError(_first_error(errors or out), _offending_line(out, lines))
+            message = _first_error(errors or out)
+            if re.match(r"error on line \d+", message, re.I):  # the reason follows the line it quotes
+                texts = [re.sub(r"^(stdout|stderr) ", "", x).strip() for x in out]
+                k = texts.index(message) if message in texts else -1
+                if 0 <= k < len(texts) - 2 and texts[k + 2]:
+                    message = f"{message.rstrip(':')}: {texts[k + 2]}"
+            raise NetlistError(message, _offending_line(out, lines))
         return out
 
-    def run(self) -> list[str]:
-        """Run every analysis of the loaded deck, in the foreground."""
+    def run(self, deck_lines=()) -> list[str]:
+        """Run every analysis of the loaded deck, in the foreground.
+
+        ``deck_lines`` (the loaded deck) let an error name the analysis, element and line.
+        """
         out = self.command("run")
         _, conv, errors = classify(out)
-        if conv:
-            raise ConvergenceError(_failed_analysis(conv + errors, out), conv[0])
-        if errors:
-            raise SimulationError(f"ngspice aborted the run: {errors[0]}"
+        if conv or errors:
+            analysis = _failed_analysis(conv + errors, out, deck_lines)
+            element, line = _failure_site(out, deck_lines)
+            if conv:
+                raise ConvergenceError(analysis, conv[0], element, line)
+            where = f" at {element}" + (f" (line {line!r})" if line else "") if element else ""
+            raise SimulationError(f"ngspice aborted the {analysis} analysis{where}: {errors[0]}"
                                   + (f" ({errors[1]})" if len(errors) > 1 else ""))
         return out
 
@@ -391,7 +409,7 @@ class NgspiceSession:
         """Load ``deck``, run all its analyses, collect the plots, and clean up."""
         log = list(self.load(deck))
         try:
-            log += self.run()
+            log += self.run([ln for ln in deck.splitlines() if ln.strip()])
             plots = self.plots()
         finally:
             log += self.lines
@@ -408,7 +426,8 @@ class NgspiceSession:
 
 def _first_error(errors):
     for e in errors:
-        if not re.match(r"please check|error: ngspice\.dll cannot recover", e, re.I):
+        if not re.match(r"please check|error: ngspice\.dll cannot recover|error on line \d+ or its substitute",
+                        re.sub(r"^(stdout|stderr) ", "", e), re.I):
             return re.sub(r"^(stdout|stderr) ", "", e)
     return re.sub(r"^(stdout|stderr) ", "", errors[0]) if errors else "unknown error"
 
@@ -420,6 +439,9 @@ def _offending_line(out, deck_lines):
             n = int(m.group(1))
             if 1 <= n <= len(deck_lines):
                 return deck_lines[n - 1]
+        m = re.search(r"error on line (\d+)", text, re.I)
+        if m and i + 1 < len(out):  # ngspice prints the line (or its substitute) next
+            return re.sub(r"^(stdout|stderr) ", "", out[i + 1]).strip()
         if "from line" in text and i + 1 < len(out):
             return re.sub(r"^(stdout|stderr) ", "", out[i + 1]).strip()
         m = re.search(r"unknown subckt:\s*(.*)", text, re.I)
@@ -428,13 +450,54 @@ def _offending_line(out, deck_lines):
     return None
 
 
-def _failed_analysis(messages, out):
-    joined = " ".join(messages + out).lower()
+_ANALYSIS_NAMES = {"op": "operating-point", "tran": "transient", "ac": "AC", "dc": "DC sweep",
+                   "noise": "noise", "tf": "transfer-function", "disto": "distortion", "pz": "pole-zero",
+                   "sens": "sensitivity"}
+
+
+def _failed_analysis(messages, out, deck_lines=()):
+    """The analysis that failed: ngspice's ``doAnalyses: OP:``, else the deck's only analysis."""
+    for text in list(messages) + list(out):
+        m = re.search(r"doAnalyses:\s*(\w+)", text, re.I)
+        if m and m.group(1).lower() in _ANALYSIS_NAMES:
+            return _ANALYSIS_NAMES[m.group(1).lower()]
+    kinds = []
+    for ln in deck_lines:
+        m = re.match(r"\s*\.(op|tran|ac|dc|noise|tf|disto|pz|sens)\b", ln, re.I)
+        if m and m.group(1).lower() not in kinds:
+            kinds.append(m.group(1).lower())
+    if len(kinds) == 1:
+        return _ANALYSIS_NAMES[kinds[0]]
+    joined = " ".join(list(messages) + list(out)).lower()
     for key, name in (("tran", "transient"), ("dc transfer", "DC"), ("dc", "DC"), ("ac", "AC"),
                       ("op", "operating-point")):
         if re.search(rf"\b{key}\b", joined):
             return name
     return "an"
+
+
+def _failure_site(out, deck_lines):
+    """``(element, line)`` ngspice blamed for a failed run (``trouble with d-instance x1.d1``,
+    ``check node a``), and the deck line that defines that element (or mentions the node)."""
+    element = None
+    for text in out:
+        m = re.search(r"trouble with (?:(\S+?)-instance )?(\S+)", text, re.I) \
+            or re.search(r"check node\s+(\S+)()", text, re.I)
+        if m:
+            element = (m.group(2) or m.group(1)).strip(" :;,")
+            break
+    if not element:
+        return None, None
+    leaf = element.split(".")[-1].lower()
+    for ln in deck_lines:
+        words = ln.split()
+        if words and words[0].lower() == leaf:
+            return element, ln.strip()
+    for ln in deck_lines:  # a node: the first element line that connects it
+        words = ln.lower().split()
+        if words and not words[0].startswith((".", "*")) and leaf in words[1:]:
+            return element, ln.strip()
+    return element, None
 
 
 _SESSION: NgspiceSession | None = None

@@ -14,9 +14,11 @@ from __future__ import annotations
 import atexit
 import importlib
 import os
+import re
 import socket
 import subprocess
 import sys
+import time
 import traceback
 from multiprocessing.connection import Connection
 
@@ -24,7 +26,8 @@ from .ngspice import (ConvergenceError, NetlistError, NgspiceNotFoundError, Simu
                       SimulationError, SimulationTimeout)
 
 __all__ = ["Runner", "simulate", "default_runner", "ConvergenceError", "NetlistError",
-           "NgspiceNotFoundError", "SimulationError", "SimulationTimeout", "WorkerCrash"]
+           "NgspiceNotFoundError", "SimulationError", "SimulationTimeout", "WorkerCrash", "check_deck",
+           "describe_status"]
 
 DEFAULT_TIMEOUT_S = 120.0
 
@@ -39,19 +42,112 @@ def set_verbose(on: bool = True):
 
 
 class WorkerCrash(SimulationError):
-    """The ngspice worker process died (ngspice crashed) during a run."""
+    """The ngspice worker process died (ngspice crashed) during a run.
+
+    ``.status`` is the worker's exit status: a negative number is the signal that ended it.
+    """
+
+    def __init__(self, message: str, status: int | None = None):
+        self.status = status
+        super().__init__(message)
+
+    def __reduce__(self):
+        return (type(self), (self.args[0], self.status))
 
 
-def _worker_entry(fd: int):
+def describe_status(status: int | None) -> str:
+    """``-11`` -> ``"killed by signal SIGSEGV (11)"``; ``3`` -> ``"exit status 3"``."""
+    import signal
+
+    if status is None:
+        return "still running when it stopped answering"
+    if status < 0:
+        try:
+            name = signal.Signals(-status).name
+        except ValueError:
+            name = f"signal {-status}"
+        return f"killed by signal {name} ({-status})"
+    return f"exit status {status}"
+
+
+# A deck's control block may end the ngspice session (``quit``/``exit``): the worker would die
+# half-way through a request. Such decks are refused before they run.
+_CONTROL_START = re.compile(r"^\s*\.control\b", re.I)
+_CONTROL_END = re.compile(r"^\s*\.endc\b", re.I)
+_SESSION_END = re.compile(r"^\s*(quit|exit)\b", re.I)
+
+
+def check_deck(text: str) -> str:
+    """Refuse a deck whose control block ends the ngspice session (``quit``, ``exit``).
+
+    Raises
+    ------
+    NetlistError
+        Naming the offending line.
+    """
+    in_control = False
+    for n, line in enumerate(text.splitlines(), 1):
+        if _CONTROL_START.match(line):
+            in_control = True
+        elif _CONTROL_END.match(line):
+            in_control = False
+        elif in_control:
+            for cmd in line.split(";"):
+                if _SESSION_END.match(cmd):
+                    raise NetlistError(f"line {n}: a .control block may not end the ngspice session "
+                                       f"({cmd.strip().split()[0]}); remove it", line.strip())
+    return text
+
+
+def _die_with_parent(parent_pid: int, pdeathsig: bool):
+    """End this worker quietly when its parent process is gone.
+
+    Two watches: ``PR_SET_PDEATHSIG`` (Linux; armed only when the parent's main thread started
+    the worker, since the signal follows the *thread* that forked), and a daemon thread that
+    sees the parent change (``getppid``) within 0.2 s, on any platform and from any thread.
+    """
+    import signal
+    import threading
+    import time
+
+    if pdeathsig and sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):  # pragma: no cover - no prctl: the watch thread remains
+            pass
+    if os.getppid() != parent_pid:  # the parent died before the watch was armed
+        os._exit(0)
+
+    def watch():
+        while True:
+            time.sleep(0.2)
+            if os.getppid() != parent_pid:
+                os._exit(0)
+
+    threading.Thread(target=watch, name="pendulab-parent-watch", daemon=True).start()
+
+
+def _worker_entry(fd: int, parent_pid: int | None = None, pdeathsig: bool = False):
     """Entry point of the worker interpreter: serve requests on the inherited socket ``fd``.
 
     Ctrl-C reaches the whole process group; the parent decides what an interrupt stops (it kills
-    the worker if it must), so the worker ignores SIGINT instead of dying with a traceback.
+    the worker if it must), so the worker ignores SIGINT instead of dying with a traceback. The
+    worker ends with its parent (:func:`_die_with_parent`), and a parent that went away mid-reply
+    ends it silently (no BrokenPipe traceback).
     """
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _worker_main(Connection(fd))
+    if parent_pid is not None:
+        _die_with_parent(parent_pid, pdeathsig)
+    try:
+        _worker_main(Connection(fd))
+    except (OSError, EOFError):  # the parent closed the socket or died: nobody to tell
+        pass
+    os._exit(0)  # no interpreter shutdown: nothing flushes into a closed pipe
 
 
 def _worker_main(conn):
@@ -69,7 +165,7 @@ def _worker_main(conn):
             msg = conn.recv()
         except EOFError:
             return
-        op, payload = msg
+        rid, op, payload = msg
         if op == "quit":
             return
         try:
@@ -83,13 +179,17 @@ def _worker_main(conn):
                 result = fn(*args, **kwargs)
             else:  # pragma: no cover
                 raise ValueError(f"unknown request {op!r}")
-            conn.send(("ok", result, bool(s and s.poisoned)))
+            conn.send((rid, "ok", result, bool(s and s.poisoned)))
+        except (OSError, EOFError):
+            raise  # the parent is gone
         except BaseException as exc:  # everything goes back to the parent, typed
             try:
-                conn.send(("err", exc, bool(s and s.poisoned)))
+                conn.send((rid, "err", exc, bool(s and s.poisoned)))
+            except (OSError, EOFError):
+                raise
             except Exception:  # an exception that cannot be pickled
-                conn.send(("err", SimulationError(f"{type(exc).__name__}: {exc}\n"
-                                                  + traceback.format_exc()), True))
+                conn.send((rid, "err", SimulationError(f"{type(exc).__name__}: {exc}\n"
+                                                       + traceback.format_exc()), True))
         if s is not None and s.poisoned:
             return
 
@@ -115,6 +215,7 @@ class Runner:
         self._proc = None
         self._conn = None
         self._runs = 0
+        self._seq = 0
         self.restarts = 0
         self.last_log: list[str] = []
 
@@ -124,8 +225,14 @@ class Runner:
         # multiprocessing's spawn: that re-imports the user's __main__).
         parent, child = socket.socketpair()
         env = dict(os.environ, LC_NUMERIC="C")
+        import threading
+
+        # PR_SET_PDEATHSIG follows the thread that forks: armed only from the main thread, whose
+        # end is the process's (a pool thread's worker relies on the parent watch)
+        main = threading.current_thread() is threading.main_thread()
+        entry = f"_worker_entry({child.fileno()}, {os.getpid()}, {main})"
         proc = subprocess.Popen(
-            [sys.executable, "-c", f"from analysis.runner import _worker_entry; _worker_entry({child.fileno()})"],
+            [sys.executable, "-c", f"from analysis.runner import _worker_entry; {entry}"],
             pass_fds=(child.fileno(),), env=env, stdin=subprocess.DEVNULL)
         child.close()
         self._proc, self._conn, self._runs = proc, Connection(parent.detach()), 0
@@ -137,14 +244,15 @@ class Runner:
             return
         try:
             if not kill:
-                conn.send(("quit", None))
+                conn.send((0, "quit", None))
                 proc.wait(2)
         except (OSError, EOFError, BrokenPipeError, subprocess.TimeoutExpired):
             pass
         if proc.poll() is None:
             proc.kill()
             proc.wait(5)
-        conn.close()
+        if conn is not None:
+            conn.close()
         self.restarts += 1
 
     def close(self):
@@ -168,17 +276,36 @@ class Runner:
                 self._stop()
             self._start()
         self._runs += 1
+        self._seq += 1
+        rid = self._seq
         limit = self.timeout_s if timeout_s is None else float(timeout_s)
+        deadline = time.monotonic() + limit
         try:
-            self._conn.send((op, payload))
-            if not self._conn.poll(limit):
-                self._stop(kill=True)
-                raise SimulationTimeout(f"ngspice run exceeded {limit:g} s and was stopped")
-            status, value, poisoned = self._conn.recv()
-        except (EOFError, ConnectionResetError, BrokenPipeError):
-            code = self._proc.poll() if self._proc is not None else None
+            self._conn.send((rid, op, payload))
+            while True:
+                if not self._conn.poll(max(0.0, deadline - time.monotonic())):
+                    self._stop(kill=True)
+                    raise SimulationTimeout(f"ngspice run exceeded {limit:g} s and was stopped")
+                got, status, value, poisoned = self._conn.recv()
+                if got == rid:
+                    break
+                # a reply to an earlier request (one interrupted before its reply came): not ours
+        except (EOFError, OSError):
+            proc = self._proc
+            code = None
+            if proc is not None:
+                try:
+                    code = proc.wait(2)
+                except subprocess.TimeoutExpired:
+                    code = None
             self._stop(kill=True)
-            raise WorkerCrash(f"the ngspice worker died during the run (exit code {code})") from None
+            raise WorkerCrash(f"the ngspice worker died during the run ({describe_status(code)})",
+                              code) from None
+        except BaseException:
+            # interrupted (Ctrl-C) between the request and its reply: the worker is still busy
+            # with this deck, so it is replaced; the next run never sees this deck's reply
+            self._stop(kill=True)
+            raise
         if poisoned:
             self._stop(kill=True)
         if status == "err":
@@ -192,6 +319,7 @@ class Runner:
         text = deck.text() if hasattr(deck, "text") else deck
         if not isinstance(text, str) or not text.strip():
             raise ValueError("deck must be non-empty netlist text")
+        check_deck(text)
         data = self._request("simulate", text, timeout_s)
         self.last_log = data.log
         if VERBOSE:

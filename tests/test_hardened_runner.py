@@ -1,0 +1,174 @@
+"""Issue 16, the runner: no stale result, no session-ending deck, no orphan, errors that say where.
+
+Every test runs ngspice for real, in the runner's worker process.
+"""
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+from analysis.ngspice import ConvergenceError, NetlistError
+from analysis.runner import Runner, WorkerCrash, check_deck, describe_status
+
+OP_DECK = "op deck\nV1 a 0 DC 2\nR1 a b 1k\nR2 b 0 1k\n.op\n.end\n"
+# a transient that runs for minutes: a 1 ns step over 10 s
+SLOW_TRAN = "slow tran\nVIN in 0 SIN(0 1 1meg)\nR1 in out 1k\nC1 out 0 1n\n.tran 1n 10 0 1n\n.end\n"
+FAST_TRAN = "fast tran\nVIN in 0 PULSE(0 1 0 1u 1u 1m 2m)\nR1 in out 1k\nC1 out 0 1u\n.tran 10u 2m\n.end\n"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:  # a zombie is dead
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(")")[-1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def test_no_stale_result_after_a_keyboard_interrupt():
+    """Interrupt a long .tran, then simulate an .op deck: the .op's own result comes back."""
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGALRM, interrupt)
+    try:
+        with Runner(timeout_s=60) as r:
+            signal.setitimer(signal.ITIMER_REAL, 1.5)
+            with pytest.raises(KeyboardInterrupt):
+                r.simulate(SLOW_TRAN)
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            data = r.simulate(OP_DECK)
+            assert [p.kind for p in data.plots] == ["op"]
+            assert data.op.value("b") == pytest.approx(1.0)
+            # and again: every later run is its own deck's
+            assert [p.kind for p in r.simulate(FAST_TRAN).plots] == ["tran"]
+            assert [p.kind for p in r.simulate(OP_DECK).plots] == ["op"]
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+
+
+def test_a_reply_to_another_request_is_discarded():
+    """A reply carrying another request's id (a late one) never becomes this run's result."""
+    with Runner(timeout_s=60) as r:
+        r.simulate(OP_DECK)                       # start the worker
+        r._conn.send((-7, "simulate", FAST_TRAN))  # a request whose reply nobody waits for
+        data = r.simulate(OP_DECK)
+        assert [p.kind for p in data.plots] == ["op"]
+
+
+@pytest.mark.parametrize("control", ["quit", "exit", "  QUIT", "op; quit", "exit 0"])
+def test_a_deck_that_ends_the_session_is_refused_before_it_runs(control):
+    deck = f"t\nV1 a 0 1\nR1 a 0 1k\n.op\n.control\nrun\n{control}\n.endc\n.end\n"
+    with Runner(timeout_s=60) as r:
+        with pytest.raises(NetlistError, match="may not end the ngspice session") as info:
+            r.simulate(deck)
+        assert info.value.line == control.strip()
+        assert r.pid is None  # refused before any worker started
+        # the next innocent run is unaffected (it used to fail with WorkerCrash)
+        assert r.simulate(OP_DECK).op.value("b") == pytest.approx(1.0)
+
+
+def test_quit_outside_a_control_block_is_not_a_command():
+    # a node or element called "quit" is no session end
+    assert check_deck("t\nRquit quit 0 1k\n.op\n.end\n")
+
+
+def test_unknown_element_names_the_element_and_the_line(runner):
+    with pytest.raises(NetlistError) as info:
+        runner.simulate("t\nV1 a 0 1\nR1 a 0 1k\nZfoo a 0 1\n.op\n.end\n")
+    assert info.value.line == "zfoo a 0 1"
+    assert info.value.element == "zfoo"
+    assert "zfoo a 0 1" in str(info.value) and "element zfoo" in str(info.value)
+    assert "Unable to find definition" in info.value.message
+
+
+def test_a_failed_op_is_called_the_operating_point_and_names_the_element(runner):
+    deck = "t\nV1 a 0 1\nD1 a 0 dd\n.model dd D(IS=1e-300 N=0.001)\nR1 a 0 1k\n.op\n.end\n"
+    with pytest.raises(ConvergenceError) as info:
+        runner.simulate(deck)
+    assert info.value.analysis == "operating-point"
+    assert "DC" not in str(info.value).split(":")[0]
+    assert info.value.element == "d1"
+    assert info.value.line == "D1 a 0 dd"
+
+
+def test_a_singular_op_names_the_node_and_a_line_that_uses_it(runner):
+    with pytest.raises(ConvergenceError) as info:
+        runner.simulate("t\nI1 0 a 1\nR1 a b 1k\nC1 b 0 1u\n.op\n.end\n")
+    assert info.value.analysis == "operating-point"
+    assert info.value.element == "a"
+    assert info.value.line == "I1 0 a 1"
+
+
+def test_worker_crash_says_the_real_signal():
+    with Runner(timeout_s=60) as r:
+        r.simulate(OP_DECK)
+        pid = r.pid
+
+        def kill_soon():
+            time.sleep(1.0)
+            os.kill(pid, signal.SIGSEGV)
+
+        import threading
+
+        t = threading.Thread(target=kill_soon)
+        t.start()
+        with pytest.raises(WorkerCrash) as info:
+            r.simulate(SLOW_TRAN)
+        t.join()
+        assert info.value.status == -signal.SIGSEGV
+        assert "killed by signal SIGSEGV (11)" in str(info.value)
+        assert "None" not in str(info.value)
+        assert r.simulate(OP_DECK).op.value("b") == pytest.approx(1.0)
+
+
+def test_describe_status():
+    assert describe_status(-9) == "killed by signal SIGKILL (9)"
+    assert describe_status(3) == "exit status 3"
+
+
+_PARENT = textwrap.dedent("""
+    import sys
+    from analysis.runner import Runner
+    r = Runner(timeout_s=600)
+    r.simulate(%r)
+    print(r.pid, flush=True)
+    r.simulate(%r)   # minutes of work: the parent is killed during it
+""")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+@pytest.mark.parametrize("in_thread", [False, True])
+def test_worker_dies_with_its_parent_quietly(sig, in_thread):
+    code = _PARENT % (OP_DECK, SLOW_TRAN)
+    if in_thread:  # started from a pool thread: the parent watch, not PR_SET_PDEATHSIG
+        code = ("import threading\ndef body():\n" + textwrap.indent(code, "    ")
+                + "\nt = threading.Thread(target=body); t.start(); t.join()\n")
+    parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True)
+    try:
+        worker = int(parent.stdout.readline())
+        time.sleep(0.5)  # the worker is inside ngspice's transient now
+        assert _alive(worker)
+        parent.send_signal(sig)
+        parent.wait(10)
+        deadline = time.monotonic() + 5
+        while _alive(worker) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not _alive(worker), "the ngspice worker outlived its parent"
+        err = parent.stderr.read()  # the worker shares it: EOF once both are gone
+        assert "Traceback" not in err and "BrokenPipe" not in err
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+            parent.wait()
+        parent.stdout.close()
+        parent.stderr.close()
