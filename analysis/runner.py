@@ -5,7 +5,7 @@ a netlist error poisons it for good ("cannot recover and awaits to be detached")
 that never ends must be stoppable. The worker is started on first use, recycled after
 ``recycle_after`` runs or whenever ngspice is poisoned or crashes, and killed on a timeout.
 
->>> from analysis.runner import simulate                     # doctest: +SKIP
+>>> from pendulab.analysis.runner import simulate                     # doctest: +SKIP
 >>> data = simulate(open("netlists/differentiator.cir").read())  # doctest: +SKIP
 >>> data.ac["out"]                                           # doctest: +SKIP
 """
@@ -22,7 +22,7 @@ import time
 import traceback
 from multiprocessing.connection import Connection
 
-from .ngspice import (ConvergenceError, NetlistError, NgspiceNotFoundError, SimulationData,
+from pendulab.analysis.ngspice import (ConvergenceError, NetlistError, NgspiceNotFoundError, SimulationData,
                       SimulationError, SimulationTimeout)
 
 __all__ = ["Runner", "simulate", "default_runner", "ConvergenceError", "NetlistError",
@@ -152,7 +152,7 @@ def _worker_entry(fd: int, parent_pid: int | None = None, pdeathsig: bool = Fals
 
 def _worker_main(conn):
     os.environ["LC_NUMERIC"] = "C"
-    from .ngspice import session
+    from pendulab.analysis.ngspice import session
 
     try:
         s = session()
@@ -232,7 +232,7 @@ class Runner:
         main = threading.current_thread() is threading.main_thread()
         entry = f"_worker_entry({child.fileno()}, {os.getpid()}, {main})"
         proc = subprocess.Popen(
-            [sys.executable, "-c", f"from analysis.runner import _worker_entry; {entry}"],
+            [sys.executable, "-c", f"from pendulab.analysis.runner import _worker_entry; {entry}"],
             pass_fds=(child.fileno(),), env=env, stdin=subprocess.DEVNULL)
         child.close()
         self._proc, self._conn, self._runs = proc, Connection(parent.detach()), 0

@@ -11,8 +11,8 @@ import time
 
 import pytest
 
-from analysis.ngspice import ConvergenceError, NetlistError
-from analysis.runner import Runner, WorkerCrash, check_deck, describe_status
+from pendulab.analysis.ngspice import ConvergenceError, NetlistError
+from pendulab.analysis.runner import Runner, WorkerCrash, check_deck, describe_status
 
 OP_DECK = "op deck\nV1 a 0 DC 2\nR1 a b 1k\nR2 b 0 1k\n.op\n.end\n"
 # a transient that runs for minutes: a 1 ns step over 10 s
