@@ -22,6 +22,7 @@ from pendulab.circuits.differentiator import Differentiator
 from pendulab.circuits.range_limit import RangeLimit
 from pendulab.circuits.spice import TRAN, Deck, fmt
 from pendulab.circuits.summer import Summer
+from pendulab.circuits.validation import check_name, check_number
 
 __all__ = ["Chain", "SENSOR_SOURCES"]
 
@@ -52,6 +53,11 @@ class Chain:
                 raise ValueError(f"{f} must be a {cls.__name__} design, got {getattr(self, f)!r}")
         if not isinstance(self.use_deadzone, bool):
             raise ValueError(f"use_deadzone must be True or False, got {self.use_deadzone!r}")
+        check_name("Chain.name", self.name)
+        check_number("Chain.test_beta_deg", self.test_beta_deg, -90, 90, "deg")
+        # the standalone bench's run: at most 60 s, 1e6 steps (the memory ngspice's vectors take)
+        check_number("Chain.test_stop_s", self.test_stop_s, 0, 60, "s", lo_open=True)
+        check_number("Chain.max_step_s", self.max_step_s, self.test_stop_s / 1e6, self.test_stop_s, "s")
 
     @classmethod
     def default(cls, gains=None, designs=None, **kw):
@@ -66,9 +72,15 @@ class Chain:
         """
         from pendulab.circuits.summer import THESIS_GAINS
 
-        g = tuple(THESIS_GAINS if gains is None else gains)
+        from pendulab.circuits.validation import check_number
+
+        try:
+            g = tuple(THESIS_GAINS if gains is None else gains)
+        except TypeError:
+            g = ()
         if len(g) != 4:
             raise ValueError(f"gains must be 4 numbers (alpha, alpha_dot, beta, beta_dot), got {gains!r}")
+        g = tuple(check_number(f"gains[{i}]", x, -1e6, 1e6, "V/V") for i, x in enumerate(g))
         summer = Summer.from_gains((g[0], g[1], g[2], -g[3]))
         designs = designs or {}
         blocks = {k: designs.get(k) or default_design(k)

@@ -18,7 +18,7 @@ import math
 from dataclasses import dataclass
 
 from pendulab.circuits.spice import fmt
-from pendulab.circuits.validation import check_choice, check_positive
+from pendulab.circuits.validation import check_choice, check_name, check_positive
 
 __all__ = ["OPAMP_MODELS", "OpAmp", "NPN", "Relay", "SUPPLY_V"]
 
@@ -103,6 +103,7 @@ class NPN:
     name: str = "qnpn"
 
     def __post_init__(self):
+        check_name("NPN.name", self.name)
         check_positive("beta_f", self.beta_f)
         check_positive("i_s_a", self.i_s_a, "amperes")
 

@@ -7,7 +7,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from pendulab.circuits.validation import check_choice, check_finite, check_name, check_positive
+from pendulab.circuits.validation import (check_choice, check_deck_text, check_finite, check_int, check_name,
+                                          check_positive, check_text)
+
+#: the most output points an analysis may ask for (ngspice keeps every vector in memory)
+MAX_POINTS = 10_000_000
 
 __all__ = ["fmt", "OP", "DC", "AC", "TRAN", "Analysis", "Deck"]
 
@@ -50,6 +54,9 @@ class DC:
         check_positive("DC.step", self.step, "volts")
         if self.stop == self.start:
             raise ValueError(f"DC sweep needs start != stop, got {self.start} and {self.stop}")
+        if abs(self.stop - self.start) / self.step > MAX_POINTS:
+            raise ValueError(f"DC sweep asks for {abs(self.stop - self.start) / self.step:.3g} points; "
+                             f"at most {MAX_POINTS:g}")
 
     def line(self) -> str:
         step = self.step if self.stop > self.start else -self.step
@@ -72,8 +79,7 @@ class AC:
         check_positive("AC.fstop_hz", self.fstop_hz, "Hz")
         if not self.fstop_hz > self.fstart_hz:
             raise ValueError(f"AC sweep needs fstop_hz > fstart_hz, got {self.fstart_hz} .. {self.fstop_hz}")
-        if isinstance(self.points, bool) or not isinstance(self.points, int) or self.points < 1:
-            raise ValueError(f"AC.points must be a positive integer, got {self.points!r}")
+        check_int("AC.points", self.points, 1, 100_000)
 
     def line(self) -> str:
         return f".ac {self.variation} {self.points} {fmt(self.fstart_hz)} {fmt(self.fstop_hz)}"
@@ -95,6 +101,9 @@ class TRAN:
             check_positive("TRAN.max_step_s", self.max_step_s, "seconds")
         if self.step_s > self.stop_s:
             raise ValueError(f"TRAN.step_s must not exceed stop_s, got {self.step_s} > {self.stop_s}")
+        if self.stop_s / self.step_s > MAX_POINTS:
+            raise ValueError(f"TRAN asks for {self.stop_s / self.step_s:.3g} points (stop_s / step_s); "
+                             f"at most {MAX_POINTS:g} fit in memory")
 
     def line(self) -> str:
         tail = f" 0 {fmt(self.max_step_s)}" if self.max_step_s is not None else ""
@@ -121,6 +130,10 @@ class Deck:
     prints: tuple[str, ...] = ("v(out)",)
 
     def text(self) -> str:
+        """The deck as text; refused (ValueError) if anything in it could open a control block."""
+        check_text("Deck.title", self.title, 400)
+        for c in self.comments:
+            check_text("Deck comment", c, 400)
         out = [f"* {self.title}"]
         out += [f"* {c}" if c else "*" for c in self.comments]
         out += list(self.body)
@@ -139,4 +152,4 @@ class Deck:
                     for v in self.prints]
             out.append(f".print {kind} {' '.join(vecs)}")
         out.append(".end")
-        return "\n".join(out) + "\n"
+        return check_deck_text("\n".join(out) + "\n")
