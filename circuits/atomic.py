@@ -5,7 +5,7 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["atomic_write_bytes", "file_mode"]
+__all__ = ["atomic_write_bytes", "file_mode", "atomic_directory", "check_output_dir"]
 
 
 def file_mode() -> int:
@@ -40,3 +40,112 @@ def atomic_write_bytes(path: Path | str, data: bytes):
         raise
 
 
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths in one step (Linux ``renameat2(RENAME_EXCHANGE)``); False where unsupported."""
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    at_fdcwd, rename_exchange = -100, 2
+    return fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0
+
+
+def check_output_dir(path: Path | str, marker: str | None = None) -> Path:
+    """Check that ``path`` can receive a multi-file output, before any work starts.
+
+    It must be a folder (or not exist yet, below a writable folder) that is empty or holds an
+    earlier output of the same kind (its ``marker`` file): the swap of :func:`atomic_directory`
+    replaces the folder whole, so a folder of other files (``--out .``) is refused.
+
+    Raises
+    ------
+    ValueError
+        Naming the path and what is wrong with it.
+    """
+    if not isinstance(path, (str, os.PathLike)) or not str(path).strip():
+        raise ValueError(f"output folder must be a path, got {path!r}")
+    p = Path(path)
+    if "\x00" in str(p):
+        raise ValueError(f"output folder {str(p)!r} holds a NUL character")
+    if p.exists() or p.is_symlink():
+        if not p.is_dir():
+            raise ValueError(f"output folder {str(p)!r} exists and is not a folder")
+        if not os.access(p.parent if str(p.parent) else ".", os.W_OK | os.X_OK):
+            raise ValueError(f"output folder {str(p)!r}: its parent {str(p.parent)!r} is not writable")
+        if marker is not None and any(p.iterdir()) and not (p / marker).is_file():
+            raise ValueError(f"output folder {str(p)!r} holds other files and no earlier {marker}; it is "
+                             "replaced whole, so give an empty or new folder")
+        return p
+    ancestor = p.parent
+    while not ancestor.exists():
+        if ancestor == ancestor.parent:
+            break
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise ValueError(f"output folder {str(p)!r}: {str(ancestor)!r} is not a folder")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise ValueError(f"output folder {str(p)!r}: {str(ancestor)!r} is not writable")
+    return p
+
+
+class atomic_directory:
+    """Build a multi-file output in a temporary folder beside ``target``; swap it in whole on success.
+
+    ``with atomic_directory("out/report", marker="report.json") as tmp:`` write everything into
+    ``tmp``; when the block ends normally, ``tmp`` replaces ``target`` in one rename (an exchange
+    on Linux; elsewhere two renames, the old folder kept aside until the new one is in place).
+    An exception or an interrupt in the block removes ``tmp`` and leaves ``target`` as it was:
+    the previous output, whole, or nothing.
+    """
+
+    def __init__(self, target: Path | str, marker: str | None = None):
+        self.target = check_output_dir(target, marker)
+        self.tmp: Path | None = None
+
+    def __enter__(self) -> Path:
+        import tempfile
+
+        parent = self.target.parent
+        parent.mkdir(parents=True, exist_ok=True)
+        self.tmp = Path(tempfile.mkdtemp(dir=parent, prefix=f".{self.target.name}.", suffix=".tmp"))
+        os.chmod(self.tmp, 0o777 & ~_umask())
+        return self.tmp
+
+    def __exit__(self, exc_type, exc, tb):
+        import shutil
+
+        tmp, target = self.tmp, self.target
+        if exc_type is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+            return False
+        try:
+            if target.is_dir() and not target.is_symlink():
+                if _exchange(tmp, target):
+                    shutil.rmtree(tmp, ignore_errors=True)  # now the old output
+                    return False
+                old = tmp.with_name(tmp.name[:-4] + ".old")
+                os.replace(target, old)
+                os.replace(tmp, target)
+                shutil.rmtree(old, ignore_errors=True)
+            else:
+                os.replace(tmp, target)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        return False
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

@@ -68,6 +68,7 @@ SERIES: dict[str, tuple[float, ...]] = {
 RESISTOR_SERIES = ("E12", "E24", "E48", "E96", "E192")
 CAPACITOR_SERIES = ("E6", "E12")
 DEFAULT_R_RANGE = (1e3, 1e6)  # [ohm]
+MAX_RANGE_SPAN = 1e9  # a part range's hi / lo: nine decades (1 ohm to 1 Gohm)
 DEFAULT_C_RANGE = (1e-9, 10e-6)  # [F]
 
 _ALLOWED = {"resistor": RESISTOR_SERIES, "capacitor": CAPACITOR_SERIES, None: tuple(SERIES)}
@@ -112,6 +113,8 @@ def check_range(name: str, value, unit: str) -> tuple[float, float]:
     hi = check_positive(f"{name}[1]", hi, unit)
     if lo > hi:
         raise ValueError(f"{name} must have lo <= hi, got ({lo:g}, {hi:g}) {unit}")
+    if hi / lo > MAX_RANGE_SPAN:  # the search grids grow with the decades (and as their square)
+        raise ValueError(f"{name} may span at most {math.log10(MAX_RANGE_SPAN):g} decades, got ({lo:g}, {hi:g}) {unit}")
     return lo, hi
 
 

@@ -73,8 +73,12 @@ class Summer(CircuitBase):
         """
         from pendulab.circuits.sizing import size_summer
 
-        s = size_summer(tuple(gains), rf=rf, series=series, pot=pot, r_range=r_range)
+        s = size_summer(gains, rf=rf, series=series, pot=pot, r_range=r_range)
         p = s.parts
+        for i in range(1, 5):
+            if f"R{i}" not in p:  # the sizing leaves a zero gain's input open; this circuit has four
+                raise ValueError(f"gains[{i - 1}] is 0: the summer's input {i} would be left open, and this "
+                                 "design has a resistor on each of its four inputs; give a nonzero gain")
         fields = {"Rf": p["Rf"]}
         for i in range(1, 5):
             fields[f"R{i}"] = p[f"R{i}"]

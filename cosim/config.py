@@ -72,6 +72,7 @@ __all__ = [
 ]
 
 CONFIG_SCHEMA_VERSION = 1
+MAX_CONFIG_BYTES = 1 << 20  # 1 MiB
 DISTRIBUTIONS = ("uniform", "normal")
 _FRICTION_MODELS = ("deadzone", "coulomb", "none")
 _DESIGN_MODELS = ("thesis", "derived")
@@ -242,7 +243,33 @@ def _check_circuit_table(name: str, table, where) -> Mapping[str, Any]:
                 raise ConfigError(f"{where}: [circuits.{name}] {key} must be a number in SI units, got {value!r}")
         elif key in switches and not isinstance(value, bool):
             raise ConfigError(f"{where}: [circuits.{name}] {key} must be true or false, got {value!r}")
+        elif key in targets:
+            _check_target(where, name, key, value)
     return MappingProxyType({k: _plain_value(v) for k, v in table.items()})
+
+
+def _is_number(v) -> bool:
+    return not isinstance(v, bool) and isinstance(v, (int, float)) and (not isinstance(v, int) or abs(v) <= 10 ** 24)
+
+
+def _check_target(where, circuit: str, key: str, value):
+    """A sizing target of the type its calculator's default has: a number, a word, or a list of numbers."""
+    default = inspect.signature(_ctor(_catalog().CIRCUITS[circuit])).parameters[key].default
+    ok = True
+    if isinstance(default, str):
+        ok, what = isinstance(value, str) and len(value) <= 16, "a series name such as \"E96\""
+    elif isinstance(default, (tuple, list)):
+        ok = isinstance(value, (tuple, list)) and all(_is_number(x) for x in value)
+        what = f"a list of {len(default)} numbers"
+        if key == "pot":
+            ok = ok or _is_number(value)
+            what += " (or one number)"
+    elif isinstance(default, (int, float)):
+        ok, what = _is_number(value), "a number"
+    else:
+        what = "a value"
+    if not ok:
+        raise ConfigError(f"{where}: [circuits.{circuit}] {key} must be {what}, got {value!r}"[:300])
 
 
 def build_circuit(name: str, overrides: Mapping[str, Any] | None = None, summer_gains=None):
@@ -270,6 +297,9 @@ def build_circuit(name: str, overrides: Mapping[str, Any] | None = None, summer_
     if name == "summer" and "gains" not in targets and summer_gains is not None:
         targets["gains"] = tuple(float(g) for g in summer_gains)
     if "gains" in targets:
+        if not isinstance(targets["gains"], (list, tuple)):
+            raise ValueError(f"gains must be a list of 4 gains in V/V (alpha, alpha_dot, beta, beta_dot), "
+                             f"got {targets['gains']!r}")
         targets["gains"] = tuple(targets["gains"])
     if cls is Bridge and not targets:
         design = Bridge(**kw).balanced()
@@ -330,8 +360,8 @@ class RigConfig:
             raise ConfigError(f"{where}: [friction] model must be one of {', '.join(_FRICTION_MODELS)}, "
                               f"got {self.friction_model!r}")
         f = self.deadzone_fraction
-        if isinstance(f, bool) or not isinstance(f, (int, float)) or not math.isfinite(f) or f < 0:
-            raise ConfigError(f"{where}: [friction] deadzone_fraction must be a non-negative fraction of Tf, "
+        if isinstance(f, bool) or not isinstance(f, (int, float)) or not math.isfinite(f) or not 0 <= f <= 100:
+            raise ConfigError(f"{where}: [friction] deadzone_fraction must be a fraction of Tf between 0 and 100, "
                               f"got {f!r}")
         object.__setattr__(self, "deadzone_fraction", float(f))
         if not isinstance(self.asymmetric_deadzone, bool):
@@ -475,6 +505,9 @@ THESIS_CONFIG = RigConfig()
 def _number(where, section, key, value, unit_hint=""):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(f"{where}: [{section}] {key} must be a number{unit_hint}, got {value!r}")
+    if isinstance(value, int) and abs(value) > 10 ** 24:  # float() of 400 digits overflows
+        raise ConfigError(f"{where}: [{section}] {key} must be a number{unit_hint} of at most 1e24, got an "
+                          f"integer of {len(str(abs(value)))} digits")
     return value
 
 
@@ -567,11 +600,15 @@ def _poles(where, value) -> tuple:
     if not isinstance(value, list):
         raise ConfigError(f"{where}: [design] poles must be a list of 4 numbers or [re, im] pairs, got {value!r}")
     out = []
+
+    def small(x):  # an integer of hundreds of digits overflows complex()
+        return not isinstance(x, int) or abs(x) <= 10 ** 24
+
     for p in value:
         if isinstance(p, list) and len(p) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                                       for x in p):
+                                                       and small(x) for x in p):
             out.append(complex(p[0], p[1]))
-        elif isinstance(p, (int, float)) and not isinstance(p, bool):
+        elif isinstance(p, (int, float)) and not isinstance(p, bool) and small(p):
             out.append(complex(p))
         else:
             raise ConfigError(f"{where}: [design] poles: each pole must be a number or [re, im], got {p!r}")
@@ -591,7 +628,12 @@ def read_config(path: str | Path) -> RigConfig:
     """Read a rig configuration file (TOML)."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        with open(path, "rb") as fh:  # at most MAX_CONFIG_BYTES: /dev/zero is no configuration
+            raw = fh.read(MAX_CONFIG_BYTES + 1)
+        if len(raw) > MAX_CONFIG_BYTES:
+            raise ConfigError(f"--config: {path} is over {MAX_CONFIG_BYTES // 1024} KiB; a rig configuration "
+                              "is a few hundred lines of TOML")
+        text = raw.decode("utf-8")
     except OSError as exc:
         raise ConfigError(f"--config: cannot read {path}: {exc.strerror or exc}") from None
     except UnicodeDecodeError as exc:

@@ -106,6 +106,11 @@ def check_controllable(A, B, rtol: float = _CONTROLLABILITY_RTOL) -> np.ndarray:
     return W
 
 
+#: the largest pole magnitude a design takes [1/s]: 1e4 is a 1.6 kHz loop, far past the op-amps'
+#: bandwidth and the 1 ms co-simulation step
+MAX_POLE = 1e4
+
+
 def validate_poles(poles, n: int = 4, name: str = "poles") -> np.ndarray:
     """Check a set of desired poles: ``n`` finite numbers, closed under complex conjugation.
 
@@ -137,12 +142,14 @@ def validate_poles(poles, n: int = 4, name: str = "poles") -> np.ndarray:
     """
     try:
         p = np.array(list(poles), dtype=complex).reshape(-1)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ValueError(f"{name} must be a sequence of {n} numbers (real or complex), got {poles!r}") from None
     if p.size != n:
         raise ValueError(f"{name} must be {n} values, one per state, got {p.size}")
     if not np.all(np.isfinite(p)):
         raise ValueError(f"{name} must be finite, got {p.tolist()}")
+    if np.any(np.abs(p) > MAX_POLE):  # beyond it the gains overflow (and no circuit reaches them)
+        raise ValueError(f"{name} must be at most {MAX_POLE:g} 1/s in magnitude, got {p.tolist()}")
     tol = 1e-9 * np.maximum(1.0, np.abs(p))
     p = np.where(np.abs(p.imag) <= tol, p.real + 0j, p)
     upper = [z for z in p if z.imag > 0]

@@ -10,6 +10,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from pendulab.circuits.validation import check_number
 from pendulab.cosim.controller.design import validate_poles
 from pendulab.cosim.plant.motor import FRICTION_KINDS
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
@@ -25,6 +26,10 @@ DIVERGED_ANGLE_RAD = 10.0
 DIVERGED_RATE_RAD_S = 1e3
 NOISE_SAMPLE_S = 1e-3   # the sensor noise's sample-and-hold period (SensorNoise)
 HALF_PI = 0.5 * math.pi
+#: the longest run [s] and the most fixed steps one run may take: a step holds about 20 float64
+#: (states, torques, sensors) in the result, so 2e6 steps is about 320 MB and minutes of work
+MAX_T_END_S = 1000.0
+MAX_STEPS = 2_000_000
 
 
 def _finite(name, value, unit, *, positive=False, nonnegative=False):
@@ -163,30 +168,34 @@ class LoopConfig:
         if self.integrator == "etd2" and self.fidelity == "spice":
             raise ValueError("integrator 'etd2' is for the ideal and measured fidelities; spice advances the plant "
                              "by RK4 between ngspice's points (use 'auto' or 'rk4')")
-        fr = _finite("deadzone_fraction", self.deadzone_fraction, "(fraction of T_f)", nonnegative=True)
+        fr = check_number("deadzone_fraction", self.deadzone_fraction, 0, 100, "(fraction of T_f)")
         object.__setattr__(self, "deadzone_fraction", fr)
         try:
-            x0 = tuple(float(v) for v in self.x0)
-        except (TypeError, ValueError):
+            x0 = tuple(check_number(f"x0[{i}]", v) for i, v in enumerate(self.x0))
+        except (TypeError, ValueError, OverflowError):
             raise ValueError(f"x0 must be 4 numbers (alpha rad, alpha_dot rad/s, beta rad, beta_dot rad/s), "
                              f"got {self.x0!r}") from None
         if len(x0) != 4 or not all(math.isfinite(v) for v in x0):
             raise ValueError(f"x0 must be 4 finite numbers (alpha rad, alpha_dot rad/s, beta rad, beta_dot rad/s), "
                              f"got {self.x0!r}")
         object.__setattr__(self, "x0", x0)
-        object.__setattr__(self, "t_end_s", _finite("t_end_s", self.t_end_s, "s", positive=True))
+        object.__setattr__(self, "t_end_s", check_number("t_end_s", self.t_end_s, 0, MAX_T_END_S, "s",
+                                                         lo_open=True))
         if self.dt_s is not None:
             dt = _finite("dt_s", self.dt_s, "s", positive=True)
             if dt > self.t_end_s:
                 raise ValueError(f"dt_s must not exceed t_end_s ({self.t_end_s} s), got {dt}")
+            if self.t_end_s / dt > MAX_STEPS:
+                raise ValueError(f"dt_s must be at least t_end_s / {MAX_STEPS:.0e} = {self.t_end_s / MAX_STEPS:.3g} s "
+                                 f"(at most {MAX_STEPS:.0e} steps fit in memory), got {dt}")
             object.__setattr__(self, "dt_s", dt)
         if self.design_model is not None and self.design_model not in LOOP_MODELS:
             raise ValueError(f"design_model must be one of {', '.join(LOOP_MODELS)} or None, got {self.design_model!r}")
         if self.alpha_ref is not None and not isinstance(self.alpha_ref, SquareWave):
             raise ValueError(f"alpha_ref must be a SquareWave or None, got {self.alpha_ref!r}")
         try:
-            ns = tuple(float(v) for v in self.noise_std)
-        except (TypeError, ValueError):
+            ns = tuple(check_number(f"noise_std[{i}]", v) for i, v in enumerate(self.noise_std))
+        except (TypeError, ValueError, OverflowError):
             raise ValueError(f"noise_std must be 3 numbers (alpha pot V, tachometer V, beta deg), "
                              f"got {self.noise_std!r}") from None
         if len(ns) != 3 or not all(math.isfinite(v) and v >= 0 for v in ns):

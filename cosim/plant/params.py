@@ -34,6 +34,8 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+from pendulab.circuits.validation import MAGNITUDE
+
 __all__ = [
     "RigParams",
     "THESIS_RIG",
@@ -185,10 +187,18 @@ class RigParams:
             what = f"a {rule.replace('nonnegative', 'non-negative')} finite value in {unit}"
             if not ok_type:
                 raise ValueError(f"{name} must be {what}, got {value!r}")
-            v = float(value)
+            try:
+                v = float(value)
+            except OverflowError:  # an integer of hundreds of digits
+                raise ValueError(f"{name} must be {what}, got an integer of {len(str(abs(value)))} digits") from None
             bad = not math.isfinite(v) or (v <= 0 if rule == "positive" else v < 0)
             if bad:
                 raise ValueError(f"{name} must be {what}, got {value!r}")
+            # magnitudes whose products and quotients stay finite (5e-324 or 1e308 would not)
+            lo, hi = MAGNITUDE
+            if v > hi or (v != 0 and v < lo):
+                raise ValueError(f"{name} must be {what} between {lo:g} and {hi:g}" + (" or 0" if rule != "positive"
+                                 else "") + f", got {value!r}")
             object.__setattr__(self, name, v)
 
     @property

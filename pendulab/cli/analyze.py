@@ -27,7 +27,7 @@ def register(sub):
     b.add_argument("circuit", metavar="CIRCUIT", help="differentiator, summer or position_controller")
     b.add_argument("--out", metavar="FILE", help="output file stem (default out/bode_<circuit>)")
     b.add_argument("--config", metavar="FILE", default=None, help="a lab's rig configuration (TOML)")
-    b.set_defaults(func=run_bode)
+    b.set_defaults(func=run_bode, out_kind="stem")
 
 
 def _num(v, unit=""):

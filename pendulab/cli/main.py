@@ -3,7 +3,10 @@
 Each command module exposes ``register(subparsers)``, which adds its sub-command(s) with
 ``set_defaults(func=handler)``; a handler takes the parsed ``args`` and returns an exit status.
 User errors (``ValueError``, ``OSError``) become one line on stderr and exit status 2;
-a simulator failure (``RuntimeError`` from the runner) one line and exit status 1.
+a simulator failure (``RuntimeError`` from the runner) one line and exit status 1. Before any
+work starts, ``--out`` is checked (a folder that can be written; ``out_kind`` in a command's
+defaults says when it is a file stem, or names the marker file of an output replaced whole).
+Anything else is a defect of ours: one line naming it, exit status 70, never a traceback.
 """
 from __future__ import annotations
 
@@ -26,10 +29,40 @@ COMMAND_MODULES = (
 )
 
 
+EX_SOFTWARE = 70  # sysexits.h: an internal error
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # argparse's own: usage + message, exit 2
         self.print_usage(sys.stderr)
         self.exit(2, f"{self.prog}: error: {message}\n")
+
+    def _get_values(self, action, arg_strings):
+        # ``--workers=--``: argparse drops the "--" and hands the handler an empty list
+        if arg_strings == ["--"] and action.option_strings and action.nargs in (None, "?"):
+            self.error(f"argument {'/'.join(action.option_strings)}: expected a value, got '--'")
+        return super()._get_values(action, arg_strings)
+
+
+def _check_out(args):
+    """``--out`` checked before the command runs: writable, and fit for what the command writes."""
+    out = getattr(args, "out", None)
+    if out is None:
+        return
+    from pendulab.circuits.atomic import check_output_dir
+
+    kind = getattr(args, "out_kind", "dir")
+    if not isinstance(out, str) or not out.strip():
+        raise ValueError(f"--out must be a path, got {out!r}")
+    if kind == "stem":
+        from pathlib import Path
+
+        stem = Path(out)
+        if stem.is_dir():
+            raise ValueError(f"--out {out!r} is a folder; give a file stem such as out/bode_summer")
+        check_output_dir(stem.parent if str(stem.parent) else ".")
+    else:
+        check_output_dir(out, marker=None if kind == "dir" else kind)
 
 
 def _common() -> argparse.ArgumentParser:
@@ -96,6 +129,7 @@ def main(argv=None) -> int:
 
         set_verbose(True)
     try:
+        _check_out(args)
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print("pendulab: interrupted", file=sys.stderr)
@@ -112,6 +146,14 @@ def main(argv=None) -> int:
     except RuntimeError as exc:
         print(f"pendulab: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
+    except MemoryError:
+        print("pendulab: error: out of memory (the inputs ask for more than this machine has)", file=sys.stderr)
+        return 2
+    except Exception as exc:  # noqa: BLE001 - a defect: one line, never a traceback
+        text = str(exc).splitlines()[0] if str(exc) else ""
+        print(f"pendulab: internal error ({type(exc).__name__}: {text[:200]}); please report it",
+              file=sys.stderr)
+        return EX_SOFTWARE
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -46,7 +46,7 @@ def register(subparsers) -> None:
     m.add_argument("--json", action="store_true", help="print the result as JSON")
     m.add_argument("--out", metavar="DIR", help="write montecarlo.json, yield.csv and histograms to DIR")
     add_config_argument(m)
-    m.set_defaults(func=run_montecarlo_command)
+    m.set_defaults(func=run_montecarlo_command, out_kind="montecarlo.json")
 
 
 def run_config_show(args) -> int:
@@ -56,14 +56,20 @@ def run_config_show(args) -> int:
 
 
 def run_montecarlo_command(args) -> int:
+    from pendulab.circuits.atomic import check_output_dir
+    from pendulab.circuits.validation import check_int
+    from pendulab.cosim.studies.montecarlo.run import MAX_SAMPLES, MAX_SEED, MAX_WORKERS
+    from pendulab.cosim.studies.montecarlo.samples import check_dask_address
+
+    check_int("--samples", args.samples, 1, MAX_SAMPLES)
+    check_int("--seed", args.seed, 0, MAX_SEED)
+    check_int("--workers", args.workers, 1, MAX_WORKERS)
+    if args.dask is not None:
+        check_dask_address(args.dask)
+    if args.out:
+        check_output_dir(args.out, marker="montecarlo.json")
     config = load_config(args)
     tolerances = parse_tolerances(args.tolerance, config.tolerances)
-    if args.samples < 1:
-        raise ValueError(f"--samples must be at least 1, got {args.samples}")
-    if args.seed < 0:
-        raise ValueError(f"--seed must be a non-negative integer, got {args.seed}")
-    if args.workers < 1:
-        raise ValueError(f"--workers must be at least 1, got {args.workers}")
     progress = TerminalProgress("montecarlo")
     try:
         result = run_montecarlo(config, samples=args.samples, seed=args.seed, tolerances=tolerances,
@@ -71,6 +77,9 @@ def run_montecarlo_command(args) -> int:
                                 progress=progress, trim=args.trim)
     finally:
         progress.close()
+    for r in result.retries():
+        print(f"pendulab: montecarlo: {r['kind']} sample {r['label']} took {r['attempts']} attempts"
+              + (f" ({'; '.join(r['causes'])})" if r["causes"] else ""), file=sys.stderr)
     if args.out:
         result.write(Path(args.out))
     if args.json:

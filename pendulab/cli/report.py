@@ -17,7 +17,7 @@ def register(sub):
     p.add_argument("--workers", type=int, default=2, help="ngspice worker processes (default 2)")
     p.add_argument("--seed", type=int, default=1, help="Monte-Carlo seed (default 1)")
     p.add_argument("--quick", action="store_true", help="shorter runs and sparser studies")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, out_kind="report.json")
 
 
 def run(args) -> int:

@@ -42,7 +42,18 @@ def _save(fig, path: Path) -> str:
     return f"figures/{path.name}.png"
 
 
-def build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, workers: int = 2,
+def build_report(config=None, out_dir="out/report", **kw) -> Path:
+    """Build the report (see :func:`_build_report`) all or nothing: into a temporary folder beside
+    ``out_dir`` that then replaces it whole; an interrupted or failed run leaves the previous report."""
+    from pendulab.circuits.atomic import atomic_directory
+
+    target = Path(out_dir)
+    with atomic_directory(target, marker="report.json") as tmp:
+        index = _build_report(config, tmp, **kw)
+    return target / index.relative_to(tmp)
+
+
+def _build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, workers: int = 2,
                  seed: int = 1, quick: bool = False, progress=None) -> Path:
     """Run everything and write the report; return the path of ``index.html``.
 

@@ -193,8 +193,19 @@ class MonteCarloResult:
                 "samples": [{"index": s.index, "error": s.error} for s in self.samples if not s.ok]}
 
     # -- JSON, text, files -----------------------------------------------------------------------------
+    def retries(self) -> list[dict]:
+        """The samples that survived a failure (a crashed ngspice worker, retried): index, kind,
+        label, attempts and the causes, in run order."""
+        out = []
+        for o in (self.nominal, *self.samples, *self.corners):
+            if o.attempts > 1 or o.retry_causes:
+                out.append({"index": o.index, "kind": o.kind, "label": o.label, "ok": o.ok,
+                            "attempts": o.attempts, "causes": list(o.retry_causes)})
+        return out
+
     def _outcome_dict(self, o: SampleOutcome, K, K_ratio, poles_t, poles_d) -> dict:
         return {"index": o.index, "kind": o.kind, "label": o.label, "ok": o.ok, "error": o.error,
+                "attempts": o.attempts, "retry_causes": list(o.retry_causes),
                 "deviations": o.deviations, "figures": o.figures,
                 "K_realised": K.tolist(), "K_ratio": K_ratio.tolist(),
                 "poles": {"thesis": [_cplx(z) for z in poles_t], "derived": [_cplx(z) for z in poles_d]},
@@ -231,6 +242,7 @@ class MonteCarloResult:
             "yield": self.yield_table(),
             "statistics": self.statistics(),
             "failures": self.failures(),
+            "retries": self.retries(),
             "corners": self.corner_table(),
             "outcomes": {"nominal": self._outcomes_dicts("nominal")[0],
                          "random": self._outcomes_dicts("random"),
@@ -270,6 +282,11 @@ class MonteCarloResult:
             lines.append(f"  {row['label']:<18} " + " ".join(f"{row['K_ratio'][s]:>9.4f}" for s in STATES)
                          + f" {row['max_real_pole_thesis']:>9.3f} {row['max_real_pole_derived']:>9.3f}"
                          + f" {row['alpha_amplitude_deg']:>8.3g}" + (" fell" if row["fell"] else ""))
+        retried = self.retries()
+        if retried:
+            lines += ["", f"retried samples ({len(retried)}, a crashed ngspice worker replaced):"]
+            lines += [f"  {r['kind']} {r['label']}: {r['attempts']} attempts"
+                      + (f" ({'; '.join(r['causes'])})" if r["causes"] else "") for r in retried[:20]]
         fails = self.failures()["samples"]
         if fails:
             lines += ["", f"failed samples ({len(fails)}):"]
@@ -288,12 +305,20 @@ class MonteCarloResult:
     def write(self, directory: str | Path, plots: bool = True) -> list[Path]:
         """Write ``montecarlo.json``, ``yield.csv`` and (with ``plots``) the histograms to ``directory``.
 
-        Each file goes through a temporary file and a rename: an interrupted write leaves the
-        previous file or none, never half of one.
+        All or nothing: the files are written into a temporary folder beside ``directory``, which
+        then replaces it whole (:class:`pendulab.circuits.atomic.atomic_directory`); an interrupted or
+        failed write leaves the previous output as it was.
         """
         from pendulab.analysis.jsonio import atomic_write_bytes, dumps
+        from pendulab.circuits.atomic import atomic_directory
 
-        d = Path(directory)
+        target = Path(directory)
+        with atomic_directory(target, marker="montecarlo.json") as tmp:
+            self._write_into(tmp, plots, dumps, atomic_write_bytes)
+        names = ["montecarlo.json", "yield.csv"] + (["histograms.png", "characteristics.png"] if plots else [])
+        return [target / n for n in names]
+
+    def _write_into(self, d: Path, plots, dumps, atomic_write_bytes):
         files = {"montecarlo.json": (dumps(self.to_dict()) + "\n").encode("utf-8"),
                  "yield.csv": self.yield_csv().encode("utf-8")}
         if plots:

@@ -17,6 +17,13 @@ from pendulab.cosim.studies.montecarlo.result import MonteCarloResult
 
 # -- the entry point ---------------------------------------------------------------------------------
 
+#: bounds of a run: samples (each is about six ngspice runs, ~0.3 s: 1e5 samples is hours on a
+#: cluster), the seed (numpy's SeedSequence takes any, the JSON keeps it exact below 2**53) and threads
+MAX_SAMPLES = 100_000
+MAX_SEED = 2 ** 53
+MAX_WORKERS = 256
+
+
 def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: int = 0,
                    tolerances: Tolerances | None = None, workers: int = 1, dask: str | None = None,
                    runners: Sequence | None = None, corners: bool = True, cosim: bool = True,
@@ -69,9 +76,17 @@ def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: 
     """
     if not isinstance(config, RigConfig):
         raise ValueError(f"config must be a RigConfig, got {config!r}")
-    for name, v, lo in (("samples", samples, 1), ("seed", seed, 0), ("workers", workers, 1)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
-            raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+    from pendulab.circuits.validation import check_int
+
+    for name, v, lo, hi in (("samples", samples, 1, MAX_SAMPLES), ("seed", seed, 0, MAX_SEED),
+                            ("workers", workers, 1, MAX_WORKERS)):
+        if isinstance(v, float):  # an integral float is no integer here
+            raise ValueError(f"{name} must be an integer between {lo} and {hi}, got {v!r}")
+        check_int(name, v, lo, hi)
+    if dask is not None:
+        from pendulab.cosim.studies.montecarlo.samples import check_dask_address
+
+        check_dask_address(dask)
     tolerances = config.tolerances if tolerances is None else tolerances
     if not isinstance(tolerances, Tolerances):
         raise ValueError(f"tolerances must be a Tolerances, got {tolerances!r}")

@@ -5,6 +5,7 @@ import concurrent.futures as cf
 import dataclasses
 import os
 import queue
+import re
 import signal
 import threading
 import time
@@ -34,6 +35,8 @@ class SampleOutcome:
     fell: bool = False
     fell_reason: str | None = None
     cosim_error: str | None = None
+    #: the failures this sample survived (a crashed worker, retried): "circuit: error" each
+    retry_causes: tuple = ()
 
     def flat(self) -> dict:
         """``"circuit.figure" -> float`` (NaN where a figure is missing)."""
@@ -79,7 +82,7 @@ def evaluate_sample(spec: SampleSpec, runner, cancelled: threading.Event | None 
 
     if spec.designs is None:
         return SampleOutcome(spec.index, spec.kind, spec.label, False, spec.error, spec.deviations, {})
-    attempts = 0
+    attempts, causes = 0, []
     while True:
         attempts += 1
         figures, chars, current = {}, {"schema_version": SCHEMA_VERSION}, None
@@ -93,17 +96,19 @@ def evaluate_sample(spec: SampleSpec, runner, cancelled: threading.Event | None 
                 if spec.cosim is not None:  # the loop reads the tables too
                     chars[name] = to_jsonable(ch.to_dict())
             out = SampleOutcome(spec.index, spec.kind, spec.label, True, None, spec.deviations, figures,
-                                attempts)
+                                attempts, retry_causes=tuple(causes))
             if spec.cosim is not None:
                 out = dataclasses.replace(out, **spec.cosim.run(chars))
             return out
         except WorkerCrash as exc:
             if attempts < 2 and not (cancelled is not None and cancelled.is_set()):
+                causes.append(f"{current}: {_first_line(exc)}")
                 continue
             err = f"{current}: {_first_line(exc)}"
         except Exception as exc:  # noqa: BLE001 - every failure of one sample is that sample's
             err = f"{current}: {_first_line(exc)}"
-        return SampleOutcome(spec.index, spec.kind, spec.label, False, err, spec.deviations, {}, attempts)
+        return SampleOutcome(spec.index, spec.kind, spec.label, False, err, spec.deviations, {}, attempts,
+                             retry_causes=tuple(causes))
 
 
 # -- running the samples ---------------------------------------------------------------------------
@@ -181,11 +186,26 @@ def _dask_task(spec: SampleSpec, timeout_s: float, recycle_after: int) -> Sample
     return evaluate_sample(spec, runner)
 
 
+_DASK_ADDRESS = re.compile(r"\A(?:(?:tcp|tls|ws|wss|ucx)://)?(?:\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(\d{1,5})/?\Z")
+
+
+def check_dask_address(address) -> str:
+    """Refuse an address a dask scheduler cannot have, before connecting (``tcp://host:8786``)."""
+    if isinstance(address, str) and re.match(r"\Ainproc://[\w.:/-]+\Z", address):
+        return address
+    m = _DASK_ADDRESS.match(address) if isinstance(address, str) else None
+    if m is None or not 1 <= int(m.group(1)) <= 65535:
+        raise ValueError(f"--dask must be a scheduler address such as tcp://host:8786 (host and port 1-65535), "
+                         f"got {address!r}")
+    return address
+
+
 def _run_dask(specs, address, timeout_s, recycle_after, progress) -> list[SampleOutcome]:
     try:
         from distributed import Client, as_completed
     except ImportError:
         raise ValueError("--dask needs dask.distributed: pip install 'pendulab[dask]'") from None
+    check_dask_address(address)
     try:
         client = Client(address, timeout="5s", set_as_default=False)
     except (OSError, TimeoutError) as exc:
