@@ -45,10 +45,15 @@ def write_json(path: Path | str, obj):
 def read_json(path: Path | str, expect_schema: int = SCHEMA_VERSION) -> dict:
     """Read a results file; refuse one of another schema version, naming both."""
     path = Path(path)
+    limit = 256 << 20  # 256 MiB: far above any result of ours; /dev/zero is none
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path} is not valid JSON: {exc}") from None
+        with open(path, "rb") as fh:
+            raw = fh.read(limit + 1)
+        if len(raw) > limit:
+            raise ValueError(f"{path} is over {limit >> 20} MiB; not a pendulab result")
+        data = json.loads(raw.decode("utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        raise ValueError(f"{path} is not valid JSON: {str(exc)[:200]}") from None
     version = data.get("schema_version") if isinstance(data, dict) else None
     if version != expect_schema:
         raise ValueError(f"{path} has schema_version {version!r}; this pendulab reads {expect_schema}")

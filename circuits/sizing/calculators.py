@@ -33,6 +33,7 @@ def thesis_sizing(kind: str) -> Sizing:
     >>> thesis_sizing("diffamp").parts["R11"]
     105000.0
     """
-    if kind not in CALCULATORS:
-        raise ValueError(f"kind must be one of {', '.join(CALCULATORS)}; got {kind!r}")
+    from pendulab.circuits.validation import check_choice
+
+    check_choice("kind", kind, tuple(CALCULATORS))
     return CALCULATORS[kind](**THESIS_TARGETS[kind])

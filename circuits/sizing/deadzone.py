@@ -33,6 +33,13 @@ def deadzone_offsets(
     >>> round(hi, 3), round(lo, 3)
     (1.221, -0.786)
     """
+    from pendulab.circuits.validation import check_finite, check_positive
+
+    r3, r4, r5 = (check_positive(n, v, "ohm") for n, v in (("r3", r3), ("r4", r4), ("r5", r5)))
+    r_load = check_positive("r_load", r_load, "ohm")
+    vs_high, vs_low, v_pos_rail, v_neg_rail = (
+        check_finite(n, v, "V") for n, v in (("vs_high", vs_high), ("vs_low", vs_low),
+                                             ("v_pos_rail", v_pos_rail), ("v_neg_rail", v_neg_rail)))
     g3, g4, g5, gl = 1 / r3, 1 / r4, 1 / r5, 1 / r_load
     s = g3 + g4 + g5 + gl
     rails = v_pos_rail * g4 + v_neg_rail * g5

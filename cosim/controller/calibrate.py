@@ -23,8 +23,11 @@ def _figure(ch, circuit: str, key: str) -> float:
         value = block[key] if isinstance(block, Mapping) else block.figures[key]
     except (KeyError, TypeError, AttributeError):
         raise ValueError(f"the characteristics have no {circuit}.{key}; run `pendulab analyze`") from None
-    v = float(value)
-    if not (math.isfinite(v) and v > 0):
+    try:
+        v = float(value) if not isinstance(value, (bool, str)) else math.nan
+    except (TypeError, ValueError, OverflowError):  # null, a list, an integer of 400 digits
+        v = math.nan
+    if not (math.isfinite(v) and 1e-24 <= v <= 1e24):
         raise ValueError(f"{circuit}.{key} must be a positive measured figure, got {value!r}")
     return v
 
