@@ -7,7 +7,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.pendulab-installed
 APT_PKGS := ngspice libngspice0-dev
 
-.PHONY: demo test system install bench clean
+.PHONY: demo test system install bench clean fuzz
 
 system:
 	@missing=""; \
@@ -44,6 +44,12 @@ test: install
 
 demo: install
 	$(VENV)/bin/pendulab report --out out/report
+
+# the long fuzzing profile of tests/test_fuzz.py: over 100,000 inputs to the public boundary
+fuzz: install
+	PENDULAB_FUZZ_PROFILE=fuzz PENDULAB_FUZZ_COUNT_FILE=$(CURDIR)/out/fuzz_count.txt \
+	  $(PY) -m pytest tests/test_fuzz.py -q -s -p no:cacheprovider --timeout=0
+	@cat out/fuzz_count.txt
 
 bench: install
 	$(PY) benchmarks/cosim.py

@@ -58,7 +58,11 @@ class DeadZone(CircuitBase):
         divider that the next stage's input resistor dominates.
         """
         from pendulab.circuits.sizing import size_deadzone_divider
+        from pendulab.circuits.validation import check_finite, check_positive
 
+        offset_pos_v = check_finite("offset_pos_v", offset_pos_v, "V")
+        offset_neg_v = check_finite("offset_neg_v", offset_neg_v, "V")
+        vs_v = check_positive("vs_v", vs_v, "V")
         base = cls(**kw)
         gain = base.Rf3 / base.R_in
         s = size_deadzone_divider(v_off_pos=gain * offset_pos_v, v_off_neg=gain * offset_neg_v,

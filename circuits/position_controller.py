@@ -57,9 +57,11 @@ class PositionController(CircuitBase):
     def from_targets(cls, wn_rad_s: float = 50.0, zeta: float = 0.7, r1=10e3, series="E96", **kw):
         """Size Rf and R2 for the loop's ``wn_rad_s`` [rad/s] and ``zeta`` with R1 fixed."""
         from pendulab.circuits.eseries import nearest
+        from pendulab.circuits.validation import check_positive
 
-        if not (wn_rad_s > 0 and zeta > 0 and math.isfinite(wn_rad_s) and math.isfinite(zeta)):
-            raise ValueError(f"wn_rad_s and zeta must be positive, got {wn_rad_s!r}, {zeta!r}")
+        wn_rad_s = check_positive("wn_rad_s", wn_rad_s, "rad/s")
+        zeta = check_positive("zeta", zeta)
+        r1 = check_positive("r1", r1, "ohm")
         gp, gd = cls.required_gains(wn_rad_s, zeta)
         rf = nearest(gp * r1, series)
         r2 = nearest(rf / gd, series)

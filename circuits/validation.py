@@ -190,6 +190,9 @@ def check_finite(name: str, value, unit: str = "") -> float:
     v = _as_float(name, value, what)
     if not math.isfinite(v):
         raise ValueError(f"{name} must be {what}, got {_show(value)}")
+    lo, hi = MAGNITUDE
+    if abs(v) > hi or 0 < abs(v) < lo:  # its square, or its reciprocal, would overflow
+        raise ValueError(f"{name} must be {what}, 0 or of magnitude between {lo:g} and {hi:g}, got {_show(value)}")
     return v
 
 

@@ -154,8 +154,8 @@ class Tolerances:
     def __post_init__(self):
         for name in ("R", "C", "pot"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                    or not 0 <= v < 1:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not -1 < v < 1 \
+                    or not math.isfinite(v) or not 0 <= v < 1:
                 raise ValueError(f"tolerance {name} must be a fraction in [0, 1) (0.01 = 1 %), got {v!r}")
             object.__setattr__(self, name, float(v))
         if self.distribution not in DISTRIBUTIONS:
@@ -360,7 +360,7 @@ class RigConfig:
             raise ConfigError(f"{where}: [friction] model must be one of {', '.join(_FRICTION_MODELS)}, "
                               f"got {self.friction_model!r}")
         f = self.deadzone_fraction
-        if isinstance(f, bool) or not isinstance(f, (int, float)) or not math.isfinite(f) or not 0 <= f <= 100:
+        if isinstance(f, bool) or not isinstance(f, (int, float)) or not 0 <= f <= 100 or not math.isfinite(f):
             raise ConfigError(f"{where}: [friction] deadzone_fraction must be a fraction of Tf between 0 and 100, "
                               f"got {f!r}")
         object.__setattr__(self, "deadzone_fraction", float(f))
@@ -380,6 +380,8 @@ class RigConfig:
         del poles
         if not isinstance(self.tolerances, Tolerances):
             raise ConfigError(f"{where}: tolerances must be a Tolerances, got {self.tolerances!r}")
+        if not isinstance(self.circuits, Mapping):
+            raise ConfigError(f"{where}: circuits must map circuit names to tables, got {self.circuits!r}")
         # an empty [circuits.<name>] table is the same as none (``config show`` prints them)
         circuits = {name: _check_circuit_table(name, table, where)
                     for name, table in dict(self.circuits).items()}

@@ -40,6 +40,11 @@ def deadzone_offsets(
     vs_high, vs_low, v_pos_rail, v_neg_rail = (
         check_finite(n, v, "V") for n, v in (("vs_high", vs_high), ("vs_low", vs_low),
                                              ("v_pos_rail", v_pos_rail), ("v_neg_rail", v_neg_rail)))
+    return _offsets(r3, r4, r5, vs_high, vs_low, v_pos_rail, v_neg_rail, r_load)
+
+
+def _offsets(r3, r4, r5, vs_high, vs_low, v_pos_rail, v_neg_rail, r_load):
+    """:func:`deadzone_offsets` unchecked, on arrays (the sizing search's grids)."""
     g3, g4, g5, gl = 1 / r3, 1 / r4, 1 / r5, 1 / r_load
     s = g3 + g4 + g5 + gl
     rails = v_pos_rail * g4 + v_neg_rail * g5
@@ -186,7 +191,7 @@ def _size_deadzone(hi, lo, vsh, vsl, vp, vn, r_load, series, r_range) -> Sizing:
     n = r5_idx.shape[1]
     r3, r4, valid = np.repeat(r3, n), np.repeat(r4, n), np.repeat(valid, n)
     r5 = grid[r5_idx.ravel()]
-    v_hi, v_lo = deadzone_offsets(r3, r4, r5, vs_high=vsh, vs_low=vsl, v_pos_rail=vp, v_neg_rail=vn, r_load=r_load)
+    v_hi, v_lo = _offsets(r3, r4, r5, vsh, vsl, vp, vn, r_load)
     achieved = np.column_stack([v_hi, v_lo])
     err = (achieved - np.array([hi, lo])) / np.array([hi, -lo])
     worst = np.where(valid, np.abs(err).max(axis=1), np.inf)

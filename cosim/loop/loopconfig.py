@@ -35,8 +35,12 @@ MAX_STEPS = 2_000_000
 def _finite(name, value, unit, *, positive=False, nonnegative=False):
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ValueError(f"{name} must be a finite number in {unit}, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v) or (positive and v <= 0) or (nonnegative and v < 0):
+    try:
+        v = float(value)
+    except OverflowError:  # an integer of hundreds of digits
+        v = math.inf
+    if not math.isfinite(v) or (positive and v <= 0) or (nonnegative and v < 0) or abs(v) > 1e24 \
+            or 0 < abs(v) < 1e-24:
         kind = "positive " if positive else "non-negative " if nonnegative else ""
         raise ValueError(f"{name} must be a {kind}finite number in {unit}, got {value!r}")
     return v

@@ -35,13 +35,19 @@ EX_SOFTWARE = 70  # sysexits.h: an internal error
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # argparse's own: usage + message, exit 2
         self.print_usage(sys.stderr)
-        self.exit(2, f"{self.prog}: error: {message}\n")
+        self.exit(2, f"{self.prog}: error: {_one_line(message)}\n")
 
     def _get_values(self, action, arg_strings):
         # ``--workers=--``: argparse drops the "--" and hands the handler an empty list
         if arg_strings == ["--"] and action.option_strings and action.nargs in (None, "?"):
             self.error(f"argument {'/'.join(action.option_strings)}: expected a value, got '--'")
         return super()._get_values(action, arg_strings)
+
+
+def _one_line(exc) -> str:
+    """An error message as one line: a user's value quoted in it may hold newlines or escapes."""
+    text = str(exc)
+    return "".join(ch if ch.isprintable() or ch == " " else repr(ch)[1:-1] for ch in text)
 
 
 def _check_out(args):
@@ -141,10 +147,10 @@ def main(argv=None) -> int:
             pass
         return 0
     except (ValueError, OSError) as exc:
-        print(f"pendulab: error: {exc}", file=sys.stderr)
+        print(f"pendulab: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except RuntimeError as exc:
-        print(f"pendulab: {type(exc).__name__}: {exc}", file=sys.stderr)
+        print(f"pendulab: {type(exc).__name__}: {_one_line(exc)}", file=sys.stderr)
         return 1
     except MemoryError:
         print("pendulab: error: out of memory (the inputs ask for more than this machine has)", file=sys.stderr)

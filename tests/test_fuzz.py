@@ -1,0 +1,357 @@
+"""Issue 16: a fuzzing suite over the public boundary (hypothesis).
+
+Four targets: the constructors of every design, model and configuration; the sizers; the config
+reader; and ``main(argv)``. The property is the same everywhere: an input is accepted, or refused
+with a ValueError (the CLI: one line and exit status 2) — never another exception type, never a
+traceback, never a hang.
+
+Profiles: ``ci`` (the default, well under a minute) and ``fuzz`` (``make fuzz``: over 100,000
+inputs in all). Each test counts the inputs it ran; the module prints the total at the end.
+"""
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import inspect
+import io
+import math
+import os
+import re
+
+import pytest
+from hypothesis import HealthCheck, settings
+from hypothesis import strategies as st
+from hypothesis import given
+
+# -- profiles ------------------------------------------------------------------------------------
+_COMMON = dict(deadline=None, suppress_health_check=list(HealthCheck), derandomize=False, database=None)
+settings.register_profile("ci", max_examples=60, **_COMMON)
+settings.register_profile("fuzz", max_examples=int(os.environ.get("PENDULAB_FUZZ_EXAMPLES", "42000")), **_COMMON)
+PROFILE = os.environ.get("PENDULAB_FUZZ_PROFILE", "ci")
+FUZZ = settings.get_profile(PROFILE)
+# main(argv) and the config reader size every circuit of an accepted configuration: fewer inputs
+SLOW_SHARE = 0.25
+
+COUNTS: dict[str, int] = {}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _report_counts():
+    yield
+    total = sum(COUNTS.values())
+    parts = ", ".join(f"{k} {v}" for k, v in COUNTS.items())
+    line = f"fuzz ({PROFILE} profile): {total} inputs ({parts})"
+    print("\n" + line)
+    path = os.environ.get("PENDULAB_FUZZ_COUNT_FILE")
+    if path:
+        with open(path, "w") as fh:
+            fh.write(line + "\n")
+
+
+def _count(name):
+    COUNTS[name] = COUNTS.get(name, 0) + 1
+
+
+def _slow(profile: settings) -> settings:
+    return settings(profile, max_examples=max(20, int(profile.max_examples * SLOW_SHARE)))
+
+
+# -- hostile values --------------------------------------------------------------------------------
+SPECIAL = [0, -0.0, 1, -1, 5e-324, 1e-300, 1e308, 1.8e308, -1e308, 10 ** 400, -(10 ** 400), 2 ** 63,
+           float("nan"), float("inf"), -float("inf"), True, False, None, "", "50", "x", "1e3", "nan",
+           "abc\n", "x\n.control\nshell touch M\n.endc", [], [1], [1, 2, 3, 4], [-3.48, -4.47, 0, -0.78],
+           {}, (1, 2), b"1", 1j]
+numbers = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-(10 ** 30), 10 ** 30),
+                    st.integers().map(lambda n: n * 10 ** 390), st.floats(1e-320, 1e-300),
+                    st.floats(1e300, 1.79e308))
+hostile = st.one_of(st.sampled_from(SPECIAL), numbers, st.text(max_size=12), st.booleans(), st.none(),
+                    st.lists(numbers, max_size=6), st.tuples(numbers, numbers))
+
+
+def _refused_cleanly(fn, *args, **kwargs):
+    """Call ``fn``: a result, or a ValueError with a message; anything else fails the test."""
+    try:
+        return fn(*args, **kwargs)
+    except ValueError as exc:
+        assert str(exc).strip(), f"a ValueError without a message from {fn}"
+        return None
+
+
+# -- constructors ----------------------------------------------------------------------------------
+def _instances():
+    from pendulab.circuits import AC, DC, NPN, TRAN, Chain, OpAmp, Relay, default_design
+    from pendulab.circuits.catalog import CIRCUITS
+    from pendulab.cosim.config import RigConfig, Tolerances
+    from pendulab.cosim.loop import LoopConfig, SquareWave
+    from pendulab.cosim.plant.params import THESIS_RIG
+
+    out = {name: default_design(name) for name in CIRCUITS}
+    out.update({"chain": Chain.default(), "npn": NPN(), "opamp": OpAmp(), "relay": Relay(),
+                "tolerances": Tolerances(), "rig": THESIS_RIG, "rigconfig": RigConfig(),
+                "loopconfig": LoopConfig(), "squarewave": SquareWave(0.1, 20.0),
+                "ac": AC(1.0, 1e3), "dc": DC("v1", 0.0, 1.0, 0.1), "tran": TRAN(1e-3, 1.0)})
+    return out
+
+
+INSTANCES = _instances()
+FIELDS = [(k, f.name) for k, obj in INSTANCES.items() for f in dataclasses.fields(obj)]
+
+
+@settings(FUZZ)
+@given(target=st.sampled_from(FIELDS), value=hostile, second=st.none() | st.tuples(st.sampled_from(FIELDS), hostile))
+def test_fuzz_constructors(target, value, second):
+    """Replace one or two fields of a design, model or configuration by a hostile value."""
+    _count("constructors")
+    key, field = target
+    changes = {field: value}
+    if second is not None and second[0][0] == key:
+        changes[second[0][1]] = second[1]
+    obj = _refused_cleanly(dataclasses.replace, INSTANCES[key], **changes)
+    if obj is None:
+        return
+    # accepted: it must render, summarise and size without another exception type
+    for method in ("netlist", "model", "subckt", "line", "text"):
+        fn = getattr(obj, method, None)
+        if callable(fn) and not inspect.signature(fn).parameters:
+            text = _refused_cleanly(fn)
+            if isinstance(text, str):
+                assert not re.search(r"^\s*\.control", text, re.I | re.M), text
+    if key == "rigconfig":
+        _refused_cleanly(obj.circuit_designs)
+
+
+# -- sizers ----------------------------------------------------------------------------------------
+def _sizers():
+    from pendulab.circuits import sizing
+    from pendulab.circuits.catalog import CIRCUITS
+    from pendulab.circuits.eseries import is_member, nearest
+    from pendulab.circuits.sizing.calculators import CALCULATORS
+
+    out = dict(CALCULATORS)
+    out["deadzone_offsets"] = sizing.deadzone_offsets
+    out["thesis_sizing"] = sizing.thesis_sizing
+    out["is_member"] = is_member
+    out["nearest"] = nearest
+    for name, cls in CIRCUITS.items():
+        for ctor in ("from_targets", "from_gains"):
+            if hasattr(cls, ctor):
+                out[f"{name}.{ctor}"] = getattr(cls, ctor)
+    return out
+
+
+SIZERS = _sizers()
+SIZER_ARGS = [(k, p.name) for k, fn in SIZERS.items() for p in inspect.signature(fn).parameters.values()
+              if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+
+
+@settings(FUZZ)
+@given(target=st.sampled_from(SIZER_ARGS), value=hostile, scale=st.floats(1e-3, 1e3))
+def test_fuzz_sizers(target, value, scale):
+    """Call a sizer with one hostile argument and the others at their defaults (or scaled)."""
+    _count("sizers")
+    name, arg = target
+    fn = SIZERS[name]
+    kwargs = {}
+    for p in inspect.signature(fn).parameters.values():
+        if p.kind not in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY):
+            continue
+        if p.default is inspect.Parameter.empty:
+            defaults = {"r3": 61.9e3, "r4": 13.7e3, "r5": 14.3e3, "value": 97.6e3, "series": "E96",
+                        "kind": "summer"}
+            kwargs[p.name] = defaults.get(p.name, 1.0)
+        elif isinstance(p.default, float) and p.name != arg:
+            kwargs[p.name] = p.default * scale if scale != 1 else p.default
+    kwargs[arg] = value
+    _refused_cleanly(fn, **kwargs)
+
+
+# -- the config reader -----------------------------------------------------------------------------
+def _toml(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf") if math.isinf(v) else repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml(x) for x in v if x is not None and not isinstance(x, (bytes, complex, dict))) + "]"
+    return '"?"'
+
+
+def _keys():
+    from pendulab.cosim.config import SECTIONS, circuit_keys
+    from pendulab.circuits.catalog import CIRCUITS
+
+    out = [(s, k) for s, keys in SECTIONS.items() for k in keys]
+    out += [("design", "model"), ("design", "poles"), ("tolerances", "R"), ("tolerances", "C"),
+            ("tolerances", "pot"), ("tolerances", "distribution"), ("design", "unknown"), ("bogus", "x")]
+    for name in CIRCUITS:
+        targets, parts = circuit_keys(name)
+        out += [(f"circuits.{name}", k) for k in targets + parts + ("opamp", "nope")]
+    return out
+
+
+CONFIG_KEYS = _keys()
+
+
+def _with(text: str, section: str, key: str, literal: str) -> str:
+    lines, out, cur, done = text.splitlines(), [], None, False
+    for ln in lines:
+        m = re.match(r"\[(.*)\]\s*$", ln)
+        if m:
+            if cur == section and not done:
+                out.append(f"{key} = {literal}")
+                done = True
+            cur = m.group(1)
+        if cur == section and re.match(rf"{re.escape(key)}\s*=", ln):
+            ln, done = f"{key} = {literal}", True
+        out.append(ln)
+    if not done:
+        out += ([f"{key} = {literal}"] if cur == section else [f"[{section}]", f"{key} = {literal}"])
+    return "\n".join(out) + "\n"
+
+
+@settings(_slow(FUZZ))
+@given(target=st.sampled_from(CONFIG_KEYS), value=hostile, junk=st.none() | st.text(max_size=40))
+def test_fuzz_config_reader(target, value, junk):
+    """A thesis configuration with one key set to a hostile value (or a junk line appended)."""
+    from pendulab.cosim.config import THESIS_CONFIG, ConfigError, config_from_toml
+
+    _count("config")
+    text = _with(THESIS_CONFIG.to_toml(comments=False), *target, _toml(value))
+    if junk is not None:
+        text += junk + "\n"
+    try:
+        cfg = config_from_toml(text, source="fuzz.toml")
+    except ConfigError as exc:
+        assert str(exc).startswith("fuzz.toml"), str(exc)
+        return
+    except ValueError as exc:  # still a ValueError: the CLI's one line, exit 2
+        assert str(exc).strip()
+        return
+    # accepted: it round-trips and its circuits are sized
+    assert config_from_toml(cfg.to_toml(), source="again") == cfg
+    cfg.circuit_designs()
+
+
+# -- main(argv) ------------------------------------------------------------------------------------
+class _ReachedWork(BaseException):
+    """Raised where a command's real work would start: its arguments passed every check."""
+
+
+def _options():
+    from pendulab.cli.main import build_parser
+
+    parser = build_parser()
+    out = {}
+    sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    for name, p in sub.choices.items():
+        if name == "netlists":  # writes the checkout's decks
+            continue
+        opts = []
+        for a in p._actions:
+            if a.option_strings and a.dest not in ("help", "verbose", "quiet"):
+                opts.append((a.option_strings[-1], a.nargs, bool(a.choices) or a.nargs == 0))
+        out[name] = opts
+    return out
+
+
+OPTIONS = _options()
+ARG_TEXT = st.one_of(
+    st.sampled_from(["--", "", "-1", "0", "1", "1e7", "1e308", "5e-324", "1e-9", "nan", "inf", "-inf", "x",
+                     "9" * 400, "/dev/zero", "/nonexistent/dir/x", "/", ".", "garbage", "tcp://127.0.0.1:0",
+                     "R=1%", "R=200%", "dist=weird", "m=-1", "m=1e308", "L=5e-324", "=", "a,b,c", "1,2",
+                     "1e3,1e3,1e3", "deadzone", "damping", "summer", "differentiator", "E96", "E7", "-x",
+                     "x\n.control\nshell touch M\n.endc"]),
+    st.text(max_size=10), numbers.map(str))
+
+
+@st.composite
+def argvs(draw):
+    command = draw(st.sampled_from(sorted(OPTIONS)))
+    argv = [command]
+    if command == "config":
+        argv.append("show")
+    elif command == "study":
+        argv.append(draw(st.sampled_from(["deadzone", "damping", "x"])))
+    elif command == "size":
+        argv.append(draw(st.sampled_from(["summer", "differentiator", "deadzone", "bridge", "range_limit",
+                                          "diffamp", "nope"])))
+    opts = OPTIONS[command] or [("--help", 0, True)]
+    for _ in range(draw(st.integers(1, 3))):
+        opt, nargs, flag = draw(st.sampled_from(opts))
+        if nargs == 0:
+            argv.append(opt)
+            continue
+        n = nargs if isinstance(nargs, int) else draw(st.integers(1, 2))
+        values = [draw(ARG_TEXT) for _ in range(n)]
+        if n == 1 and draw(st.booleans()):
+            argv.append(f"{opt}={values[0]}")
+        else:
+            argv += [opt, *values]
+    if command in ("cosim", "study", "analyze", "report", "montecarlo"):
+        argv += ["--out", draw(st.sampled_from(["fuzz_out", "/nonexistent/x", "fuzz_file"]))]
+    return argv
+
+
+@pytest.fixture(scope="module")
+def fuzz_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("fuzz_main")
+    (d / "fuzz_file").write_text("a file, not a folder\n")
+    return d
+
+
+def _guard(monkeypatch):
+    """Stop every command where its real work would start."""
+    def reached(*a, **k):
+        raise _ReachedWork()
+
+    import pendulab.analysis.runner as runner
+    import pendulab.cosim.loop as loop
+    import pendulab.cosim.studies.montecarlo.run as mc_run
+    import pendulab.report.build as report
+
+    monkeypatch.setattr(runner.Runner, "simulate", reached)
+    monkeypatch.setattr(runner.Runner, "call", reached)
+    monkeypatch.setattr(loop, "simulate", reached)
+    monkeypatch.setattr(mc_run, "_run_threads", reached)
+    monkeypatch.setattr(mc_run, "_run_dask", reached)
+    monkeypatch.setattr(report, "_build_report", reached)
+    import pendulab.cosim.studies.sweeps as sweeps
+
+    monkeypatch.setattr(sweeps, "simulate_batch", reached)
+    monkeypatch.setattr(sweeps, "predict_for_config", reached)
+
+
+@settings(_slow(FUZZ))
+@given(argv=argvs())
+def test_fuzz_main(argv, fuzz_dir):
+    """``main(argv)``: exit 0 or 2 (or argparse's 0/2), one line on stderr, no traceback."""
+    from pendulab.cli.main import main
+
+    _count("main")
+    mp = pytest.MonkeyPatch()
+    err, out = io.StringIO(), io.StringIO()
+    cwd = os.getcwd()
+    try:
+        os.chdir(fuzz_dir)
+        _guard(mp)
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+            try:
+                code = main(argv)
+            except SystemExit as exc:  # argparse: --help (0) or a usage error (2)
+                code = exc.code
+            except _ReachedWork:
+                code = 0
+    finally:
+        os.chdir(cwd)
+        mp.undo()
+    text = err.getvalue()
+    assert "Traceback" not in text, (argv, text)
+    assert code in (0, 2), (argv, code, text)
+    if code == 2:
+        lines = [ln for ln in text.splitlines() if ln.strip() and not ln.startswith(("usage:", " "))]
+        assert len(lines) == 1, (argv, text)
+    assert not (fuzz_dir / "M").exists()
