@@ -146,6 +146,27 @@ def parse_int(name: str, text, lo: int | None = None, hi: int | None = None) -> 
     return check_int(name, text, lo, hi)
 
 
+def _is_number(v) -> bool:
+    return not isinstance(v, bool) and isinstance(v, (int, float)) and (not isinstance(v, int) or abs(v) <= 10 ** 24)
+
+
+def like_default(name: str, value, default) -> str | None:
+    """``None`` if ``value`` has the type of ``default`` (a number, a word, a list of numbers; ``pot``
+    may be one number), else what was wrong, naming ``name``: the config reader's check of a target."""
+    if isinstance(default, str):
+        ok, what = isinstance(value, str) and len(value) <= 16, 'a series name such as "E96"'
+    elif isinstance(default, (tuple, list)):
+        ok = isinstance(value, (tuple, list)) and all(_is_number(x) for x in value)
+        what = f"a list of {len(default)} numbers"
+        if name == "pot":
+            ok, what = ok or _is_number(value), what + " (or one number)"
+    elif isinstance(default, (int, float)):
+        ok, what = _is_number(value), "a number"
+    else:
+        return None
+    return None if ok else f"{name} must be {what}, got {_show(value)}"
+
+
 def check_text(name: str, value, max_len: int = 200) -> str:
     """Return ``value`` if it is a string fit for a deck's comment or title line.
 

@@ -248,28 +248,14 @@ def _check_circuit_table(name: str, table, where) -> Mapping[str, Any]:
     return MappingProxyType({k: _plain_value(v) for k, v in table.items()})
 
 
-def _is_number(v) -> bool:
-    return not isinstance(v, bool) and isinstance(v, (int, float)) and (not isinstance(v, int) or abs(v) <= 10 ** 24)
-
-
 def _check_target(where, circuit: str, key: str, value):
-    """A sizing target of the type its calculator's default has: a number, a word, or a list of numbers."""
+    """A sizing target of the type its calculator's default has (a number, a word, a list of numbers)."""
+    from pendulab.circuits.validation import like_default
+
     default = inspect.signature(_ctor(_catalog().CIRCUITS[circuit])).parameters[key].default
-    ok = True
-    if isinstance(default, str):
-        ok, what = isinstance(value, str) and len(value) <= 16, "a series name such as \"E96\""
-    elif isinstance(default, (tuple, list)):
-        ok = isinstance(value, (tuple, list)) and all(_is_number(x) for x in value)
-        what = f"a list of {len(default)} numbers"
-        if key == "pot":
-            ok = ok or _is_number(value)
-            what += " (or one number)"
-    elif isinstance(default, (int, float)):
-        ok, what = _is_number(value), "a number"
-    else:
-        what = "a value"
-    if not ok:
-        raise ConfigError(f"{where}: [circuits.{circuit}] {key} must be {what}, got {value!r}"[:300])
+    problem = like_default(key, value, default)
+    if problem:
+        raise ConfigError(f"{where}: [circuits.{circuit}] {problem}")
 
 
 def build_circuit(name: str, overrides: Mapping[str, Any] | None = None, summer_gains=None):

@@ -119,9 +119,9 @@ def test_parse_tolerances_errors(items, needle):
 
 
 @pytest.mark.parametrize("argv, needle", [
-    (["--samples", "0"], "--samples must be at least 1"),
-    (["--workers", "0"], "--workers must be at least 1"),
-    (["--seed", "-1"], "--seed must be a non-negative integer"),
+    (["--samples", "0"], "--samples must be an integer between 1 and 100000"),
+    (["--workers", "0"], "--workers must be an integer between 1 and 256"),
+    (["--seed", "-1"], "--seed must be an integer between 0 and"),
     (["--tolerance", "Q=1%"], "--tolerance expects"),
 ], ids=["samples", "workers", "seed", "tolerance"])
 def test_cli_argument_errors_are_one_line(capsys, argv, needle):
