@@ -32,7 +32,7 @@ import numpy as np
 __all__ = [
     "NgspiceSession", "session", "Plot", "SimulationData", "NgspiceNotFoundError",
     "NetlistError", "ConvergenceError", "SimulationError", "SimulationTimeout",
-    "classify", "INSTALL_HINT",
+    "classify", "check_deck", "INSTALL_HINT",
 ]
 
 INSTALL_HINT = "sudo apt-get install ngspice libngspice0-dev   (Debian/Ubuntu; or run `make test`)"
@@ -90,6 +90,35 @@ _ERROR = re.compile(r"error|\berr:|cannot|can't find|unknown|illegal|not in the 
                     r"|unrecognized|no such|undefined|too few|missing", re.I)
 _POISON = re.compile(r"cannot recover", re.I)
 _LINE_NO = re.compile(r"netlist line no\.\s*(\d+)", re.I)
+
+
+# A deck's control block may end the ngspice session (``quit``/``exit``): the worker would die
+# half-way through a request. Such decks are refused before they run.
+_CONTROL_START = re.compile(r"^\s*\.control\b", re.I)
+_CONTROL_END = re.compile(r"^\s*\.endc\b", re.I)
+_SESSION_END = re.compile(r"^\s*(quit|exit)\b", re.I)
+
+
+def check_deck(text: str) -> str:
+    """Refuse a deck whose control block ends the ngspice session (``quit``, ``exit``).
+
+    Raises
+    ------
+    NetlistError
+        Naming the offending line.
+    """
+    in_control = False
+    for n, line in enumerate(text.splitlines(), 1):
+        if _CONTROL_START.match(line):
+            in_control = True
+        elif _CONTROL_END.match(line):
+            in_control = False
+        elif in_control:
+            for cmd in line.split(";"):
+                if _SESSION_END.match(cmd):
+                    raise NetlistError(f"line {n}: a .control block may not end the ngspice session "
+                                       f"({cmd.strip().split()[0]}); remove it", line.strip())
+    return text
 
 
 def classify(lines):
@@ -317,6 +346,7 @@ class NgspiceSession:
         """Load a netlist; raise :class:`NetlistError` quoting ngspice and the offending line."""
         if self.poisoned:
             raise SimulationError("this process's ngspice is unusable after an earlier netlist error")
+        check_deck(deck)
         ffi = self._ffi
         lines = [ln for ln in deck.splitlines() if ln.strip()] + [""]
         keep = [ffi.new("char[]", ln.encode("utf-8")) for ln in lines] + [ffi.NULL]

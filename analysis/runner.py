@@ -14,7 +14,6 @@ from __future__ import annotations
 import atexit
 import importlib
 import os
-import re
 import socket
 import subprocess
 import sys
@@ -23,7 +22,7 @@ import traceback
 from multiprocessing.connection import Connection
 
 from pendulab.analysis.ngspice import (ConvergenceError, NetlistError, NgspiceNotFoundError, SimulationData,
-                      SimulationError, SimulationTimeout)
+                                       SimulationError, SimulationTimeout, check_deck)
 
 __all__ = ["Runner", "simulate", "default_runner", "ConvergenceError", "NetlistError",
            "NgspiceNotFoundError", "SimulationError", "SimulationTimeout", "WorkerCrash", "check_deck",
@@ -68,35 +67,6 @@ def describe_status(status: int | None) -> str:
             name = f"signal {-status}"
         return f"killed by signal {name} ({-status})"
     return f"exit status {status}"
-
-
-# A deck's control block may end the ngspice session (``quit``/``exit``): the worker would die
-# half-way through a request. Such decks are refused before they run.
-_CONTROL_START = re.compile(r"^\s*\.control\b", re.I)
-_CONTROL_END = re.compile(r"^\s*\.endc\b", re.I)
-_SESSION_END = re.compile(r"^\s*(quit|exit)\b", re.I)
-
-
-def check_deck(text: str) -> str:
-    """Refuse a deck whose control block ends the ngspice session (``quit``, ``exit``).
-
-    Raises
-    ------
-    NetlistError
-        Naming the offending line.
-    """
-    in_control = False
-    for n, line in enumerate(text.splitlines(), 1):
-        if _CONTROL_START.match(line):
-            in_control = True
-        elif _CONTROL_END.match(line):
-            in_control = False
-        elif in_control:
-            for cmd in line.split(";"):
-                if _SESSION_END.match(cmd):
-                    raise NetlistError(f"line {n}: a .control block may not end the ngspice session "
-                                       f"({cmd.strip().split()[0]}); remove it", line.strip())
-    return text
 
 
 def _die_with_parent(parent_pid: int, pdeathsig: bool):

@@ -24,8 +24,12 @@ def run(args) -> int:
     from pendulab.cosim.config import load_config
     from pendulab.report.build import build_report, print_progress
 
-    if args.samples < 1 or args.workers < 1:
-        raise ValueError(f"--samples and --workers must be at least 1, got {args.samples} and {args.workers}")
+    from pendulab.circuits.validation import check_int
+    from pendulab.cosim.studies.montecarlo.run import MAX_SAMPLES, MAX_SEED, MAX_WORKERS
+
+    check_int("--samples", args.samples, 1, MAX_SAMPLES)
+    check_int("--workers", args.workers, 1, MAX_WORKERS)
+    check_int("--seed", args.seed, 0, MAX_SEED)
     config = load_config(args)
     index = build_report(config, args.out, mc_samples=args.samples, workers=args.workers, seed=args.seed,
                          quick=args.quick, progress=print_progress)
