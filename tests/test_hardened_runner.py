@@ -172,3 +172,43 @@ def test_worker_dies_with_its_parent_quietly(sig, in_thread):
             parent.wait()
         parent.stdout.close()
         parent.stderr.close()
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    try:
+        for task in os.listdir(f"/proc/{pid}/task"):
+            with open(f"/proc/{pid}/task/{task}/children") as f:
+                out += [int(x) for x in f.read().split()]
+    except OSError:
+        pass
+    return out
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+def test_killing_a_spice_cosim_leaves_no_worker(tmp_path, sig):
+    """The issue's case: ``pendulab cosim --fidelity spice``'s parent killed; its worker follows."""
+    parent = subprocess.Popen([sys.executable, "-m", "pendulab", "cosim", "--fidelity", "spice", "--t-end", "20",
+                               "--no-animation", "--out", str(tmp_path / "o")],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        workers = []
+        while not workers and time.monotonic() < deadline and parent.poll() is None:
+            time.sleep(0.1)
+            workers = _children(parent.pid)
+        assert workers, "the cosim started no ngspice worker"
+        time.sleep(1.0)  # inside the lock-step run
+        parent.send_signal(sig)
+        parent.wait(10)
+        deadline = time.monotonic() + 5
+        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not any(_alive(w) for w in workers), "an ngspice worker outlived its parent"
+        err = parent.stderr.read()
+        assert "Traceback" not in err and "BrokenPipe" not in err, err
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+            parent.wait()
+        parent.stderr.close()
