@@ -25,6 +25,7 @@ COMMAND_MODULES = (
     "pendulab.cli.design",
     "pendulab.cli.cosim",
     "pendulab.cli.montecarlo",
+    "pendulab.cli.identify",
     "pendulab.cli.report",
 )
 
