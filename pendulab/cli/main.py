@@ -58,18 +58,23 @@ def _check_out(args):
         return
     from pendulab.circuits.atomic import check_output_dir
 
-    kind = getattr(args, "out_kind", "dir")
+    from pathlib import Path
+
+    kind = getattr(args, "out_kind", None)
     if not isinstance(out, str) or not out.strip():
         raise ValueError(f"--out must be a path, got {out!r}")
+    path = Path(out)
     if kind == "stem":
-        from pathlib import Path
-
-        stem = Path(out)
-        if stem.is_dir():
+        if path.is_dir():
             raise ValueError(f"--out {out!r} is a folder; give a file stem such as out/bode_summer")
-        check_output_dir(stem.parent if str(stem.parent) else ".")
+        check_output_dir(path.parent if str(path.parent) else ".")
+    elif kind is not None:  # a folder replaced whole: empty, new, or an earlier output (its marker)
+        check_output_dir(out, marker=kind)
+    elif path.exists():  # a folder or a file the command writes
+        if not os.access(path, os.W_OK | (os.X_OK if path.is_dir() else 0)):
+            raise ValueError(f"--out {out!r} is not writable")
     else:
-        check_output_dir(out, marker=None if kind == "dir" else kind)
+        check_output_dir(out)
 
 
 def _common() -> argparse.ArgumentParser:
