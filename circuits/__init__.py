@@ -6,11 +6,13 @@ from pendulab.circuits.chain import Chain
 from pendulab.circuits.deadzone import DeadZone
 from pendulab.circuits.differentiator import Differentiator
 from pendulab.circuits.models import NPN, OpAmp, Relay
+from pendulab.circuits.opamps import DEFAULT_PART, PARTS, DatasheetOpAmp, OpAmpErrors, datasheet_part
 from pendulab.circuits.position_controller import PositionController
 from pendulab.circuits.range_limit import RangeLimit
 from pendulab.circuits.spice import AC, DC, OP, TRAN, Deck
 from pendulab.circuits.summer import Summer
 
-__all__ = ["Bridge", "Chain", "CIRCUITS", "DeadZone", "Differentiator", "NETLIST_DIR", "NPN",
-           "OpAmp", "PositionController", "RangeLimit", "Relay", "Summer", "AC", "DC", "OP",
-           "TRAN", "Deck", "SHIPPED_DIR", "default_netlist_dir", "check_netlists", "default_design", "render_all", "write_netlists"]
+__all__ = ["Bridge", "Chain", "CIRCUITS", "DatasheetOpAmp", "DEFAULT_PART", "DeadZone", "Differentiator",
+           "NETLIST_DIR", "NPN", "OpAmp", "OpAmpErrors", "PARTS", "PositionController", "RangeLimit", "Relay",
+           "Summer", "AC", "DC", "OP", "TRAN", "Deck", "SHIPPED_DIR", "default_netlist_dir", "check_netlists",
+           "datasheet_part", "default_design", "render_all", "write_netlists"]

@@ -135,6 +135,10 @@ class LoopConfig:
         ``ideal``/``measured``: the fixed-step scheme (module docstring, Integration). "auto"
         (default) is "etd2", or "rk4" with Coulomb friction, which "etd2" does not take.
         ``spice`` advances the plant by RK4 between ngspice's points ("etd2" is refused).
+    opamp_errors : tuple
+        ``spice``: each op-amp's own DC errors, ``((block, instance, OpAmpErrors), ...)``
+        (:class:`circuits.chain.Chain`; sampled or trimmed, :mod:`cosim.trim`); () for the
+        models' own figures.
     """
 
     fidelity: str = "ideal"
@@ -159,6 +163,7 @@ class LoopConfig:
     circuits: Any = None
     asymmetric_deadzone: bool = False
     integrator: str = "auto"
+    opamp_errors: tuple = ()
 
     def __post_init__(self):
         for name, choices in (("fidelity", FIDELITIES), ("model", LOOP_MODELS), ("friction", FRICTION_KINDS),
@@ -257,6 +262,7 @@ class LoopConfig:
             "circuits": None if self.circuits is None else {k: d.parts() for k, d in self.circuits.items()},
             "asymmetric_deadzone": self.asymmetric_deadzone,
             "integrator": self.integrator,
+            "opamp_errors": [[b, i, e.to_dict()] for b, i, e in self.opamp_errors],
         }
 
     @property
