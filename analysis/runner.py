@@ -201,11 +201,20 @@ class Runner:
         # end is the process's (a pool thread's worker relies on the parent watch)
         main = threading.current_thread() is threading.main_thread()
         entry = f"_worker_entry({child.fileno()}, {os.getpid()}, {main})"
-        proc = subprocess.Popen(
-            [sys.executable, "-c", f"from pendulab.analysis.runner import _worker_entry; {entry}"],
-            pass_fds=(child.fileno(),), env=env, stdin=subprocess.DEVNULL)
-        child.close()
-        self._proc, self._conn, self._runs = proc, Connection(parent.detach()), 0
+        proc = None
+        try:
+            proc = subprocess.Popen(
+                [sys.executable, "-c", f"from pendulab.analysis.runner import _worker_entry; {entry}"],
+                pass_fds=(child.fileno(),), env=env, stdin=subprocess.DEVNULL)
+            child.close()
+            self._proc, self._conn, self._runs = proc, Connection(parent.detach()), 0
+        except BaseException:  # interrupted while starting: no worker left behind, no socket open
+            if proc is not None and self._proc is not proc:
+                proc.kill()
+                proc.wait()
+            child.close()
+            parent.close()
+            raise
 
     def _stop(self, kill: bool = False):
         proc, conn = self._proc, self._conn

@@ -117,11 +117,16 @@ class atomic_directory:
 
         parent = self.target.parent
         parent.mkdir(parents=True, exist_ok=True)
-        self.tmp = Path(tempfile.mkdtemp(dir=parent, prefix=f".{self.target.name}.", suffix=".tmp"))
-        os.chmod(self.tmp, 0o777 & ~_umask())
+        with _signals_held():  # an interrupt here would leave the folder behind
+            self.tmp = Path(tempfile.mkdtemp(dir=parent, prefix=f".{self.target.name}.", suffix=".tmp"))
+            os.chmod(self.tmp, 0o777 & ~_umask())
         return self.tmp
 
     def __exit__(self, exc_type, exc, tb):
+        with _signals_held():  # the swap and the clean-up run to their end; Ctrl-C comes after
+            return self._finish(exc_type)
+
+    def _finish(self, exc_type):
         import shutil
 
         tmp, target = self.tmp, self.target
@@ -142,6 +147,29 @@ class atomic_directory:
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
+        return False
+
+
+class _signals_held:
+    """Hold SIGINT, SIGTERM, SIGALRM and SIGHUP (main thread, POSIX) for a short critical section."""
+
+    SIGNALS = ("SIGINT", "SIGTERM", "SIGALRM", "SIGHUP")
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        self.old = None
+        if hasattr(signal, "pthread_sigmask") and threading.current_thread() is threading.main_thread():
+            sigs = {getattr(signal, n) for n in self.SIGNALS if hasattr(signal, n)}
+            self.old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
+        return self
+
+    def __exit__(self, *exc):
+        if self.old is not None:
+            import signal
+
+            signal.pthread_sigmask(signal.SIG_SETMASK, self.old)
         return False
 
 

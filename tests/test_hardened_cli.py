@@ -93,8 +93,8 @@ def test_null_figure_in_characteristics(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv,expect", [
-    (["study", "deadzone", "--t-end", "1e7"], "t_end_s must be a finite number above 0 and at most 1000 s"),
-    (["cosim", "--t-end", "1e7"], "t_end_s must be a finite number above 0 and at most 1000 s"),
+    (["study", "deadzone", "--t-end", "1e7"], "t_end_s must be a positive finite number in s of at most 1000 s"),
+    (["cosim", "--t-end", "1e7"], "t_end_s must be a positive finite number in s of at most 1000 s"),
     (["cosim", "--dt", "1e-9"], "dt_s must be at least"),
     (["size", "differentiator", "--r-range", "1e-300", "1e300"], "r_range[0] must be"),
     (["size", "differentiator", "--r-range", "1e-20", "1e20"], "r_range may span at most 9 decades"),
@@ -177,7 +177,9 @@ def test_an_interrupted_report_leaves_the_earlier_one_whole(tmp_path):
         raise KeyboardInterrupt
 
     old = signal.signal(signal.SIGALRM, interrupt)
-    signal.setitimer(signal.ITIMER_REAL, 4.0)  # mid-way: after the netlists and some measurements
+    # mid-way (after the netlists and some measurements), then every second: an interrupt that lands
+    # in a finaliser is swallowed by Python ("Exception ignored in ..."), the next one is not
+    signal.setitimer(signal.ITIMER_REAL, 4.0, 1.0)
     try:
         with pytest.raises(KeyboardInterrupt):
             build_report(THESIS_CONFIG, out, mc_samples=2, workers=1, quick=True)

@@ -10,7 +10,6 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from pendulab.circuits.validation import check_number
 from pendulab.cosim.controller.design import validate_poles
 from pendulab.cosim.plant.motor import FRICTION_KINDS
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
@@ -177,19 +176,23 @@ class LoopConfig:
         if self.integrator == "etd2" and self.fidelity == "spice":
             raise ValueError("integrator 'etd2' is for the ideal and measured fidelities; spice advances the plant "
                              "by RK4 between ngspice's points (use 'auto' or 'rk4')")
-        fr = check_number("deadzone_fraction", self.deadzone_fraction, 0, 100, "(fraction of T_f)")
+        fr = _finite("deadzone_fraction", self.deadzone_fraction, "(fraction of T_f)", nonnegative=True)
+        if fr > 100:
+            raise ValueError(f"deadzone_fraction must be a non-negative fraction of T_f of at most 100, got {fr!r}")
         object.__setattr__(self, "deadzone_fraction", fr)
         try:
-            x0 = tuple(check_number(f"x0[{i}]", v) for i, v in enumerate(self.x0))
+            x0 = tuple(float(v) for v in self.x0)
         except (TypeError, ValueError, OverflowError):
             raise ValueError(f"x0 must be 4 numbers (alpha rad, alpha_dot rad/s, beta rad, beta_dot rad/s), "
                              f"got {self.x0!r}") from None
-        if len(x0) != 4 or not all(math.isfinite(v) for v in x0):
+        if len(x0) != 4 or not all(math.isfinite(v) and abs(v) <= 1e6 for v in x0):
             raise ValueError(f"x0 must be 4 finite numbers (alpha rad, alpha_dot rad/s, beta rad, beta_dot rad/s), "
                              f"got {self.x0!r}")
         object.__setattr__(self, "x0", x0)
-        object.__setattr__(self, "t_end_s", check_number("t_end_s", self.t_end_s, 0, MAX_T_END_S, "s",
-                                                         lo_open=True))
+        t_end = _finite("t_end_s", self.t_end_s, "s", positive=True)
+        if t_end > MAX_T_END_S:
+            raise ValueError(f"t_end_s must be a positive finite number in s of at most {MAX_T_END_S:g} s, got {t_end!r}")
+        object.__setattr__(self, "t_end_s", t_end)
         if self.dt_s is not None:
             dt = _finite("dt_s", self.dt_s, "s", positive=True)
             if dt > self.t_end_s:
@@ -203,11 +206,11 @@ class LoopConfig:
         if self.alpha_ref is not None and not isinstance(self.alpha_ref, SquareWave):
             raise ValueError(f"alpha_ref must be a SquareWave or None, got {self.alpha_ref!r}")
         try:
-            ns = tuple(check_number(f"noise_std[{i}]", v) for i, v in enumerate(self.noise_std))
+            ns = tuple(float(v) for v in self.noise_std)
         except (TypeError, ValueError, OverflowError):
             raise ValueError(f"noise_std must be 3 numbers (alpha pot V, tachometer V, beta deg), "
                              f"got {self.noise_std!r}") from None
-        if len(ns) != 3 or not all(math.isfinite(v) and v >= 0 for v in ns):
+        if len(ns) != 3 or not all(math.isfinite(v) and 0 <= v <= 1e6 for v in ns):
             raise ValueError(f"noise_std must be 3 non-negative finite numbers (alpha pot V, tachometer V, "
                              f"beta deg), got {self.noise_std!r}")
         object.__setattr__(self, "noise_std", ns)
