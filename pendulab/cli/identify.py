@@ -108,6 +108,10 @@ def _write(out, stem, result, figure=True):
         save_figure(result.plot(), out / f"{stem}.png")
 
 
+#: the version of ``identify --json``'s form (pendulab/schemas/identify.schema.json)
+IDENTIFY_SCHEMA_VERSION = 1
+
+
 def run_identify(args) -> int:
     from pendulab.cosim.config import load_config
     from pendulab.cosim.identify import EXPERIMENTS, combine, read_recording
@@ -128,7 +132,7 @@ def run_identify(args) -> int:
     if args.json:
         from pendulab.analysis.jsonio import dumps
 
-        sys.stdout.write(dumps(result.to_dict()) + "\n")
+        sys.stdout.write(dumps({"schema_version": IDENTIFY_SCHEMA_VERSION, **result.to_dict()}) + "\n")
     else:
         if len(fits) > 1:
             for f in fits:
@@ -180,7 +184,7 @@ def run_study(args) -> int:
     if args.json:
         from pendulab.analysis.jsonio import dumps
 
-        sys.stdout.write(dumps(study.to_dict()) + "\n")
+        sys.stdout.write(dumps({"schema_version": IDENTIFY_SCHEMA_VERSION, **study.to_dict()}) + "\n")
     else:
         print(study.summary())
     return 0

@@ -10,7 +10,8 @@ import sys
 from pathlib import Path
 
 from pendulab.cosim.config import add_config_argument, load_config
-from pendulab.cosim.studies.montecarlo import TerminalProgress, parse_tolerances, run_montecarlo
+from pendulab.cosim.studies.montecarlo import parse_tolerances, run_montecarlo
+from pendulab.progress import progress_bar
 
 __all__ = ["register", "run_config_show", "run_montecarlo_command"]
 
@@ -70,13 +71,15 @@ def run_montecarlo_command(args) -> int:
         check_output_dir(args.out, marker="montecarlo.json")
     config = load_config(args)
     tolerances = parse_tolerances(args.tolerance, config.tolerances)
-    progress = TerminalProgress("montecarlo")
-    try:
+    with progress_bar(None, "montecarlo", args, unit="sample") as bar:
+        def progress(done, total, failed=0):
+            bar.to(done, total)
+            if failed:
+                bar.note(f"{failed} failed")
+
         result = run_montecarlo(config, samples=args.samples, seed=args.seed, tolerances=tolerances,
                                 workers=args.workers, dask=args.dask, corners=not args.no_corners,
-                                progress=progress, trim=args.trim)
-    finally:
-        progress.close()
+                                progress=progress if bar.shown else None, trim=args.trim)
     for r in result.retries():
         print(f"pendulab: montecarlo: {r['kind']} sample {r['label']} took {r['attempts']} attempts"
               + (f" ({'; '.join(r['causes'])})" if r["causes"] else ""), file=sys.stderr)

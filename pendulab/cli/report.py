@@ -22,7 +22,8 @@ def register(sub):
 
 def run(args) -> int:
     from pendulab.cosim.config import load_config
-    from pendulab.report.build import build_report, print_progress
+    from pendulab.progress import progress_bar
+    from pendulab.report.build import build_report
 
     from pendulab.circuits.validation import check_int
     from pendulab.cosim.studies.montecarlo.run import MAX_SAMPLES, MAX_SEED, MAX_WORKERS
@@ -31,8 +32,10 @@ def run(args) -> int:
     check_int("--workers", args.workers, 1, MAX_WORKERS)
     check_int("--seed", args.seed, 0, MAX_SEED)
     config = load_config(args)
-    index = build_report(config, args.out, mc_samples=args.samples, workers=args.workers, seed=args.seed,
-                         quick=args.quick, progress=print_progress)
+    with progress_bar(7, "report", args, unit="step") as bar:
+        index = build_report(config, args.out, mc_samples=args.samples, workers=args.workers, seed=args.seed,
+                             quick=args.quick, progress=bar.note if bar.shown else None)
+        bar.to(7, 7)
     import json
 
     data = json.loads((index.parent / "report.json").read_text())
