@@ -350,8 +350,12 @@ def test_fuzz_main(argv, fuzz_dir):
         mp.undo()
     text = err.getvalue()
     assert "Traceback" not in text, (argv, text)
+    # --progress draws a bar with carriage returns: what counts is what is left on each line
+    text = "\n".join(ln.split("\r")[-1] for ln in text.split("\n"))
     assert code in (0, 2), (argv, code, text)
-    if code == 2:
-        lines = [ln for ln in text.splitlines() if ln.strip() and not ln.startswith(("usage:", " "))]
+    if code == 2 and not text.startswith("usage:"):  # a bare command group prints its help: fine
+        lines = [ln for ln in text.splitlines() if ln.strip()]
         assert len(lines) == 1, (argv, text)
+    elif code == 2 and "error:" in text:  # argparse: the usage, then one error line
+        assert len([ln for ln in text.splitlines() if "error:" in ln]) == 1, (argv, text)
     assert not (fuzz_dir / "M").exists()

@@ -166,6 +166,9 @@ def _earlier_report(d: Path):
     (d / "analysis.json").write_text("{}")
 
 
+# an interrupt that lands in a finaliser is printed and swallowed by Python itself (hence the re-armed
+# timer); that is not what this test is about
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_an_interrupted_report_leaves_the_earlier_one_whole(tmp_path):
     from pendulab.report.build import build_report
 
