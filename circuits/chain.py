@@ -95,7 +95,11 @@ class Chain:
         designs = designs or {}
         # the summer is sized for the gains, with the op-amp a given summer design names
         op = {"opamp": designs["summer"].opamp} if designs.get("summer") is not None else {}
-        summer = Summer.from_gains((g[0], g[1], g[2], -g[3]), **op)
+        try:
+            summer = Summer.from_gains((g[0], g[1], g[2], -g[3]), **op)
+        except ValueError:
+            # gains beyond Rf = 100 kOhm's reach (a stiff balancing design: hundreds of V/V on alpha)
+            summer = Summer.from_gains((g[0], g[1], g[2], -g[3]), rf=1e6, **op)
         blocks = {k: designs.get(k) or default_design(k)
                   for k in ("bridge", "differentiator", "deadzone", "range_limit")}
         return cls(summer=summer, **blocks, **kw)

@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from pendulab.circuits.atomic import atomic_write_bytes
-from pendulab.circuits.catalog import CIRCUITS, default_design
+from pendulab.circuits.catalog import CIRCUITS, CONTROLLER_STAGES, default_design
 from pendulab.circuits.chain import Chain
 
 __all__ = ["SHIPPED_DIR", "NETLIST_DIR", "default_netlist_dir", "is_source_checkout", "render_all",
@@ -39,7 +39,7 @@ def render_all(designs: dict | None = None) -> dict[str, str]:
     """File name -> deck text for every circuit (the thesis designs unless ``designs`` given)."""
     designs = designs or {}
     out = {}
-    for name in CIRCUITS:
+    for name in [*CIRCUITS, *CONTROLLER_STAGES]:
         design = designs.get(name) or default_design(name)
         out[f"{name}.cir"] = design.netlist()
     out["chain.cir"] = (designs.get("chain") or Chain.default()).netlist()

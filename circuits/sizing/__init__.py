@@ -33,6 +33,8 @@ __all__ = [
     "size_deadzone_divider",
     "deadzone_offsets",
     "size_range_reference",
+    "size_integrator",
+    "size_position_command",
 ]
 
 
@@ -46,3 +48,4 @@ from pendulab.circuits.sizing.summer import size_summer
 from pendulab.circuits.sizing.deadzone import deadzone_offsets, size_deadzone_divider
 from pendulab.circuits.sizing.range_limit import size_range_reference
 from pendulab.circuits.sizing.calculators import CALCULATORS, thesis_sizing
+from pendulab.circuits.sizing.balance import size_integrator, size_position_command
