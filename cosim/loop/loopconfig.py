@@ -250,7 +250,7 @@ class LoopConfig:
         if self.gains is not None:
             try:
                 g = tuple(float(v) for v in self.gains)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 g = ()
             if len(g) != 4 or not all(math.isfinite(v) for v in g):
                 raise ValueError(f"gains must be None or 4 finite gains K (N m/rad, N m s/rad, N m/rad, N m s/rad), "
@@ -259,10 +259,13 @@ class LoopConfig:
         if self.dither is not None:
             try:
                 d = tuple(float(v) for v in self.dither)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 d = ()
             if len(d) != 2 or not all(math.isfinite(v) and v > 0 for v in d):
                 raise ValueError(f"dither must be None or (amplitude V > 0, frequency Hz > 0), got {self.dither!r}")
+            if 20 * d[1] * self.t_end_s > MAX_STEPS:  # a tenth of its half-period per step
+                raise ValueError(f"dither frequency must be at most {MAX_STEPS / (20 * self.t_end_s):.4g} Hz over "
+                                 f"{self.t_end_s:g} s (at most {MAX_STEPS:.0e} steps), got {d[1]!r}")
             object.__setattr__(self, "dither", d)
 
     def replace(self, **changes) -> "LoopConfig":
