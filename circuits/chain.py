@@ -22,6 +22,7 @@ from pendulab.circuits.differentiator import Differentiator
 from pendulab.circuits.range_limit import RangeLimit
 from pendulab.circuits.spice import TRAN, Deck, fmt
 from pendulab.circuits.summer import Summer
+from pendulab.circuits.validation import check_name, check_number
 
 __all__ = ["Chain", "SENSOR_SOURCES"]
 
@@ -56,7 +57,14 @@ class Chain:
                 raise ValueError(f"{f} must be a {cls.__name__} design, got {getattr(self, f)!r}")
         if not isinstance(self.use_deadzone, bool):
             raise ValueError(f"use_deadzone must be True or False, got {self.use_deadzone!r}")
+        check_name("Chain.name", self.name)
+        check_number("Chain.test_beta_deg", self.test_beta_deg, -90, 90, "deg")
+        # the standalone bench's run: at most 60 s, 1e6 steps (the memory ngspice's vectors take)
+        check_number("Chain.test_stop_s", self.test_stop_s, 0, 60, "s", lo_open=True)
+        check_number("Chain.max_step_s", self.max_step_s, self.test_stop_s / 1e6, self.test_stop_s, "s")
         blocks = ("bridge", "differentiator", "summer", "deadzone", "range_limit")
+        if not isinstance(self.opamp_errors, tuple):
+            raise ValueError(f"opamp_errors must be a tuple of (block, instance, OpAmpErrors), got {self.opamp_errors!r}")
         for row in self.opamp_errors:
             if not (isinstance(row, tuple) and len(row) == 3 and row[0] in blocks):
                 raise ValueError("opamp_errors rows must be (block, instance, OpAmpErrors) with block one of "
@@ -75,9 +83,15 @@ class Chain:
         """
         from pendulab.circuits.summer import THESIS_GAINS
 
-        g = tuple(THESIS_GAINS if gains is None else gains)
+        from pendulab.circuits.validation import check_number
+
+        try:
+            g = tuple(THESIS_GAINS if gains is None else gains)
+        except TypeError:
+            g = ()
         if len(g) != 4:
             raise ValueError(f"gains must be 4 numbers (alpha, alpha_dot, beta, beta_dot), got {gains!r}")
+        g = tuple(check_number(f"gains[{i}]", x, -1e6, 1e6, "V/V") for i, x in enumerate(g))
         designs = designs or {}
         # the summer is sized for the gains, with the op-amp a given summer design names
         op = {"opamp": designs["summer"].opamp} if designs.get("summer") is not None else {}

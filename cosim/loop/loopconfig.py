@@ -26,13 +26,21 @@ DIVERGED_ANGLE_RAD = 10.0
 DIVERGED_RATE_RAD_S = 1e3
 NOISE_SAMPLE_S = 1e-3   # the sensor noise's sample-and-hold period (SensorNoise)
 HALF_PI = 0.5 * math.pi
+#: the longest run [s] and the most fixed steps one run may take: a step holds about 20 float64
+#: (states, torques, sensors) in the result, so 2e6 steps is about 320 MB and minutes of work
+MAX_T_END_S = 1000.0
+MAX_STEPS = 2_000_000
 
 
 def _finite(name, value, unit, *, positive=False, nonnegative=False):
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ValueError(f"{name} must be a finite number in {unit}, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v) or (positive and v <= 0) or (nonnegative and v < 0):
+    try:
+        v = float(value)
+    except OverflowError:  # an integer of hundreds of digits
+        v = math.inf
+    if not math.isfinite(v) or (positive and v <= 0) or (nonnegative and v < 0) or abs(v) > 1e24 \
+            or 0 < abs(v) < 1e-24:
         kind = "positive " if positive else "non-negative " if nonnegative else ""
         raise ValueError(f"{name} must be a {kind}finite number in {unit}, got {value!r}")
     return v
@@ -197,21 +205,29 @@ class LoopConfig:
             raise ValueError("integrator 'etd2' is for the ideal and measured fidelities; spice advances the plant "
                              "by RK4 between ngspice's points (use 'auto' or 'rk4')")
         fr = _finite("deadzone_fraction", self.deadzone_fraction, "(fraction of T_f)", nonnegative=True)
+        if fr > 100:
+            raise ValueError(f"deadzone_fraction must be a non-negative fraction of T_f of at most 100, got {fr!r}")
         object.__setattr__(self, "deadzone_fraction", fr)
         try:
             x0 = tuple(float(v) for v in self.x0)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise ValueError(f"x0 must be 4 numbers (alpha rad, alpha_dot rad/s, beta rad, beta_dot rad/s), "
                              f"got {self.x0!r}") from None
-        if len(x0) != 4 or not all(math.isfinite(v) for v in x0):
+        if len(x0) != 4 or not all(math.isfinite(v) and abs(v) <= 1e6 for v in x0):
             raise ValueError(f"x0 must be 4 finite numbers (alpha rad, alpha_dot rad/s, beta rad, beta_dot rad/s), "
                              f"got {self.x0!r}")
         object.__setattr__(self, "x0", x0)
-        object.__setattr__(self, "t_end_s", _finite("t_end_s", self.t_end_s, "s", positive=True))
+        t_end = _finite("t_end_s", self.t_end_s, "s", positive=True)
+        if t_end > MAX_T_END_S:
+            raise ValueError(f"t_end_s must be a positive finite number in s of at most {MAX_T_END_S:g} s, got {t_end!r}")
+        object.__setattr__(self, "t_end_s", t_end)
         if self.dt_s is not None:
             dt = _finite("dt_s", self.dt_s, "s", positive=True)
             if dt > self.t_end_s:
                 raise ValueError(f"dt_s must not exceed t_end_s ({self.t_end_s} s), got {dt}")
+            if self.t_end_s / dt > MAX_STEPS:
+                raise ValueError(f"dt_s must be at least t_end_s / {MAX_STEPS:.0e} = {self.t_end_s / MAX_STEPS:.3g} s "
+                                 f"(at most {MAX_STEPS:.0e} steps fit in memory), got {dt}")
             object.__setattr__(self, "dt_s", dt)
         if self.design_model is not None and self.design_model not in LOOP_MODELS:
             raise ValueError(f"design_model must be one of {', '.join(LOOP_MODELS)} or None, got {self.design_model!r}")
@@ -219,10 +235,10 @@ class LoopConfig:
             raise ValueError(f"alpha_ref must be a SquareWave or None, got {self.alpha_ref!r}")
         try:
             ns = tuple(float(v) for v in self.noise_std)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise ValueError(f"noise_std must be 3 numbers (alpha pot V, tachometer V, beta deg), "
                              f"got {self.noise_std!r}") from None
-        if len(ns) != 3 or not all(math.isfinite(v) and v >= 0 for v in ns):
+        if len(ns) != 3 or not all(math.isfinite(v) and 0 <= v <= 1e6 for v in ns):
             raise ValueError(f"noise_std must be 3 non-negative finite numbers (alpha pot V, tachometer V, "
                              f"beta deg), got {self.noise_std!r}")
         object.__setattr__(self, "noise_std", ns)
@@ -249,7 +265,7 @@ class LoopConfig:
         if self.gains is not None:
             try:
                 g = tuple(float(v) for v in self.gains)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 g = ()
             if len(g) != 4 or not all(math.isfinite(v) for v in g):
                 raise ValueError(f"gains must be None or 4 finite gains K (N m/rad, N m s/rad, N m/rad, N m s/rad), "
@@ -258,10 +274,13 @@ class LoopConfig:
         if self.dither is not None:
             try:
                 d = tuple(float(v) for v in self.dither)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 d = ()
             if len(d) != 2 or not all(math.isfinite(v) and v > 0 for v in d):
                 raise ValueError(f"dither must be None or (amplitude V > 0, frequency Hz > 0), got {self.dither!r}")
+            if 20 * d[1] * self.t_end_s > MAX_STEPS:  # a tenth of its half-period per step
+                raise ValueError(f"dither frequency must be at most {MAX_STEPS / (20 * self.t_end_s):.4g} Hz over "
+                                 f"{self.t_end_s:g} s (at most {MAX_STEPS:.0e} steps), got {d[1]!r}")
             object.__setattr__(self, "dither", d)
 
     def replace(self, **changes) -> "LoopConfig":

@@ -134,7 +134,6 @@ def spice_rest_point(chain, params, model: str = "thesis", runner=None, tol_rad:
         raise RuntimeError(f"rest point: Newton's method did not converge in {max_iter} steps "
                            f"(alpha {math.degrees(x[0]):+.2f} deg, residual {np.max(np.abs(r)):.3g})")
     return RestPoint(float(x[0]), float(x[1]), float(v), False, it, float(np.linalg.det(J)))
-    return RestPoint(float(x[0]), float(x[1]), float(v), bool(past), it, float(np.linalg.det(J)))
 
 
 def sample_opamp_errors(chain, rng) -> tuple:

@@ -3,7 +3,10 @@
 Each command module exposes ``register(subparsers)``, which adds its sub-command(s) with
 ``set_defaults(func=handler)``; a handler takes the parsed ``args`` and returns an exit status.
 User errors (``ValueError``, ``OSError``) become one line on stderr and exit status 2;
-a simulator failure (``RuntimeError`` from the runner) one line and exit status 1.
+a simulator failure (``RuntimeError`` from the runner) one line and exit status 1. Before any
+work starts, ``--out`` is checked (a folder that can be written; ``out_kind`` in a command's
+defaults says when it is a file stem, or names the marker file of an output replaced whole).
+Anything else is a defect of ours: one line naming it, exit status 70, never a traceback.
 """
 from __future__ import annotations
 
@@ -29,10 +32,51 @@ COMMAND_MODULES = (
 )
 
 
+EX_SOFTWARE = 70  # sysexits.h: an internal error
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # argparse's own: usage + message, exit 2
         self.print_usage(sys.stderr)
-        self.exit(2, f"{self.prog}: error: {message}\n")
+        self.exit(2, f"{self.prog}: error: {_one_line(message)}\n")
+
+    def _get_values(self, action, arg_strings):
+        # ``--workers=--``: argparse drops the "--" and hands the handler an empty list
+        if arg_strings == ["--"] and action.option_strings and action.nargs in (None, "?"):
+            self.error(f"argument {'/'.join(action.option_strings)}: expected a value, got '--'")
+        return super()._get_values(action, arg_strings)
+
+
+def _one_line(exc) -> str:
+    """An error message as one line: a user's value quoted in it may hold newlines or escapes."""
+    text = str(exc)
+    return "".join(ch if ch.isprintable() or ch == " " else repr(ch)[1:-1] for ch in text)
+
+
+def _check_out(args):
+    """``--out`` checked before the command runs: writable, and fit for what the command writes."""
+    out = getattr(args, "out", None)
+    if out is None:
+        return
+    from pendulab.circuits.atomic import check_output_dir
+
+    from pathlib import Path
+
+    kind = getattr(args, "out_kind", None)
+    if not isinstance(out, str) or not out.strip():
+        raise ValueError(f"--out must be a path, got {out!r}")
+    path = Path(out)
+    if kind == "stem":
+        if path.is_dir():
+            raise ValueError(f"--out {out!r} is a folder; give a file stem such as out/bode_summer")
+        check_output_dir(path.parent if str(path.parent) else ".")
+    elif kind is not None:  # a folder replaced whole: empty, new, or an earlier output (its marker)
+        check_output_dir(out, marker=kind)
+    elif path.exists():  # a folder or a file the command writes
+        if not os.access(path, os.W_OK | (os.X_OK if path.is_dir() else 0)):
+            raise ValueError(f"--out {out!r} is not writable")
+    else:
+        check_output_dir(out)
 
 
 def _common() -> argparse.ArgumentParser:
@@ -111,6 +155,7 @@ def main(argv=None) -> int:
 
 def _dispatch(args) -> int:
     try:
+        _check_out(args)
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print("pendulab: interrupted", file=sys.stderr)
@@ -122,11 +167,19 @@ def _dispatch(args) -> int:
             pass
         return 0
     except (ValueError, OSError) as exc:
-        print(f"pendulab: error: {exc}", file=sys.stderr)
+        print(f"pendulab: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except RuntimeError as exc:
-        print(f"pendulab: {type(exc).__name__}: {exc}", file=sys.stderr)
+        print(f"pendulab: {type(exc).__name__}: {_one_line(exc)}", file=sys.stderr)
         return 1
+    except MemoryError:
+        print("pendulab: error: out of memory (the inputs ask for more than this machine has)", file=sys.stderr)
+        return 2
+    except Exception as exc:  # noqa: BLE001 - a defect: one line, never a traceback
+        text = str(exc).splitlines()[0] if str(exc) else ""
+        print(f"pendulab: internal error ({type(exc).__name__}: {text[:200]}); please report it",
+              file=sys.stderr)
+        return EX_SOFTWARE
 
 
 if __name__ == "__main__":  # pragma: no cover

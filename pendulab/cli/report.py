@@ -17,7 +17,7 @@ def register(sub):
     p.add_argument("--workers", type=int, default=2, help="ngspice worker processes (default 2)")
     p.add_argument("--seed", type=int, default=1, help="Monte-Carlo seed (default 1)")
     p.add_argument("--quick", action="store_true", help="shorter runs and sparser studies")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, out_kind="report.json")
 
 
 def run(args) -> int:
@@ -25,8 +25,12 @@ def run(args) -> int:
     from pendulab.progress import progress_bar
     from pendulab.report.build import build_report
 
-    if args.samples < 1 or args.workers < 1:
-        raise ValueError(f"--samples and --workers must be at least 1, got {args.samples} and {args.workers}")
+    from pendulab.circuits.validation import check_int
+    from pendulab.cosim.studies.montecarlo.run import MAX_SAMPLES, MAX_SEED, MAX_WORKERS
+
+    check_int("--samples", args.samples, 1, MAX_SAMPLES)
+    check_int("--workers", args.workers, 1, MAX_WORKERS)
+    check_int("--seed", args.seed, 0, MAX_SEED)
     config = load_config(args)
     with progress_bar(7, "report", args, unit="step") as bar:
         index = build_report(config, args.out, mc_samples=args.samples, workers=args.workers, seed=args.seed,
