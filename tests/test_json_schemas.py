@@ -56,13 +56,14 @@ CASES = [
     ("design", ("design",)),
     ("design", ("design", "--compare")),
     ("design", ("design", "--lqr", "100,1,100,1", "100")),
+    ("design", ("design", "--dc-sensitivity")),
     ("cosim", ("cosim", "--t-end", "1", "--no-animation", "--out", "{tmp}/c")),
     ("cosim", ("cosim", "--fidelity", "measured", "--t-end", "1", "--no-animation", "--out", "{tmp}/m")),
     ("study", ("study", "deadzone", "--t-end", "2", "--out", "{tmp}/s")),
     ("montecarlo", ("montecarlo", "--samples", "2", "--no-corners")),
 ]
 IDS = ["analyze-all", "analyze-two", "size-diff", "size-bridge-balance", "size-bridge-slope", "size-summer",
-       "size-deadzone", "size-range", "size-diffamp", "design", "design-compare", "design-lqr", "cosim-ideal",
+       "size-deadzone", "size-range", "size-diffamp", "design", "design-compare", "design-lqr", "design-dc", "cosim-ideal",
        "cosim-measured", "study", "montecarlo"]
 
 

@@ -101,6 +101,9 @@ def register(subparsers) -> None:
     p.add_argument("--rf", metavar="OHMS", help="summer feedback resistor [ohm] (default 100e3)")
     p.add_argument("--series", metavar="E96", help="resistor series for the summer (default E96)")
     p.add_argument("--compare", action="store_true", help="also compare the thesis's model with the derived one")
+    p.add_argument("--dc-sensitivity", action="store_true",
+                   help="also the balance point's DC sensitivity: its shift per mV of offset at each node of the "
+                        "chain and per mN m of torque bias (the rig's circuits measured in ngspice)")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     from pendulab.cosim.config import add_config_argument
 
@@ -134,10 +137,13 @@ def run(args) -> int:
         check_series("--series", summer["series"], "resistor")
     design = design_controller(model, poles=poles, lqr_weights=lqr_weights, params=params, summer=summer)
     comparison = compare_models(params, list(config.poles) if poles is None else poles) if args.compare else None
+    sensitivity = _dc_sensitivity(config, model, params, design) if args.dc_sensitivity else None
     if args.json:
         out = design.to_dict()
         if comparison is not None:
             out["comparison"] = comparison.to_dict()
+        if args.dc_sensitivity:
+            out["dc_sensitivity"] = None if sensitivity is None else sensitivity.to_dict()
         from pendulab.analysis.jsonio import dumps
 
         sys.stdout.write(dumps(out) + "\n")
@@ -146,4 +152,42 @@ def run(args) -> int:
         if comparison is not None:
             print()
             print(comparison.text())
+        if args.dc_sensitivity:
+            print()
+            print(_sensitivity_text(sensitivity) if sensitivity is not None else
+                  "DC sensitivity: none; the loop on the measured chain (K_sys calibrated) is not stable, so "
+                  "it has no rest point")
     return 0
+
+
+def _dc_sensitivity(config, model, params, design):
+    """The DC sensitivity (issue 12) of the design on the rig's circuits as measured in ngspice, K_sys
+    calibrated to them as on the bench (``cosim --calibrate``); None where that loop is not stable
+    (its rest point then attracts nothing, and a sensitivity would mislead)."""
+    import numpy as np
+
+    from pendulab.cosim.controller.calibrate import calibrated_params
+    from pendulab.cosim.controller.design import linear_model
+    from pendulab.cosim.loop import LoopConfig, make_chain, make_design
+    from pendulab.cosim.loop.measured import load_characteristics
+    from pendulab.cosim.studies.sensitivity import dc_sensitivity
+
+    circuits = config.circuit_designs() or None
+    chars = load_characteristics(None, designs=circuits)
+    poles = design.desired_poles if design.desired_poles is not None else design.closed_loop_poles
+    loop = LoopConfig(fidelity="measured", model=model, params=calibrated_params(params, chars),
+                      poles=tuple(complex(z) for z in poles), characteristics=chars)
+    lin = linear_model(model, loop.params)
+    d = make_design(loop)
+    M = make_chain(loop).closed_loop_matrix(np.asarray(lin.A), np.asarray(lin.B), d.kz_sys, loop.params)
+    if np.max(np.linalg.eigvals(M).real) >= 0:
+        return None
+    return dc_sensitivity(loop)
+
+
+def _sensitivity_text(sens) -> str:
+    lines = ["DC sensitivity of the balance point (the measured chain and the plant, linearised; K_sys "
+             "calibrated to the chain):",
+             f"  {sens.deg_per_mnm:+.3g} deg of alpha per mN m of torque bias"]
+    lines += [f"  {v:+.3g} deg per mV of offset at {node}" for node, v in sens.deg_per_mv.items()]
+    return "\n".join(lines)
