@@ -446,7 +446,10 @@ def conclusions(data: dict) -> list[str]:
         out += balance_conclusions(data["balance"])
     out.append("What it would take: remove the dead zone (a torque loop around the motor, Section 6.2) or "
                "compensate it to within the fraction above; calibrate K_sys to the sensor chain as built, or "
-               "buffer the bridge; and place the poles on a model that includes the hinge reaction.")
+               "buffer the bridge; place the poles on a model that includes the hinge reaction"
+               + ("; trim the chain's DC offsets (the trim procedure above)" if "dc_errors" in data else "")
+               + ("; and keep the hinge damping well away from b*, where no controller reaches the falling "
+                  "mode (the lighter pendulum above)." if "balance" in data else "."))
     return out
 
 
