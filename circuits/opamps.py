@@ -42,7 +42,7 @@ import re
 from dataclasses import dataclass
 
 from pendulab.circuits.spice import fmt
-from pendulab.circuits.validation import check_choice, check_finite, check_name, check_positive
+from pendulab.circuits.validation import check_choice, check_finite, check_name, check_positive, check_text
 
 __all__ = ["DatasheetOpAmp", "OpAmpErrors", "PARTS", "DEFAULT_PART", "datasheet_part",
            "with_instance_errors", "opamp_instances", "opamp_names", "opamp_from_name"]
@@ -130,6 +130,7 @@ class DatasheetOpAmp:
 
     def __post_init__(self):
         check_name("part", self.part)
+        check_text("source", self.source)   # it reaches the subcircuit as a comment line
         for f in ("open_loop_gain", "gbw_hz", "slew_v_per_s", "vos_max_v", "ib_max_a", "ios_max_a",
                   "r_in_ohm", "r_out_ohm", "swing_10k_v", "swing_2k_v", "i_limit_a", "i_supply_a"):
             check_positive(f, getattr(self, f))

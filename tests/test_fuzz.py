@@ -85,7 +85,15 @@ def _instances():
     from pendulab.cosim.loop import LoopConfig, SquareWave
     from pendulab.cosim.plant.params import THESIS_RIG
 
+    from pendulab.circuits.integrator import Integrator
+    from pendulab.circuits.opamps import PARTS, OpAmpErrors
+    from pendulab.circuits.position_command import PositionCommand
+
     out = {name: default_design(name) for name in CIRCUITS}
+    # the newer designs and models: the cascade's stages, the datasheet op-amps and their errors
+    out.update({"integrator": Integrator.from_targets(), "position_command": PositionCommand.from_gains(),
+                "opamp_errors": OpAmpErrors()})
+    out.update({f"datasheet_{k}": v for k, v in PARTS.items()})
     out.update({"chain": Chain.default(), "npn": NPN(), "opamp": OpAmp(), "relay": Relay(),
                 "tolerances": Tolerances(), "rig": THESIS_RIG, "rigconfig": RigConfig(),
                 "loopconfig": LoopConfig(), "squarewave": SquareWave(0.1, 20.0),
@@ -128,6 +136,10 @@ def _sizers():
     from pendulab.circuits.sizing.calculators import CALCULATORS
 
     out = dict(CALCULATORS)
+    from pendulab.circuits.sizing.balance import size_integrator, size_position_command
+
+    out["size_integrator"] = size_integrator
+    out["size_position_command"] = size_position_command
     out["deadzone_offsets"] = sizing.deadzone_offsets
     out["thesis_sizing"] = sizing.thesis_sizing
     out["is_member"] = is_member

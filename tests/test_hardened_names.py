@@ -88,3 +88,13 @@ def test_dc_source_and_text_checks():
         check_text("title", "a\nb")
     with pytest.raises(ValueError, match=".control"):
         check_text("title", "see .control here")
+
+
+def test_a_datasheet_models_citation_cannot_carry_a_control_block():
+    """Found by the fuzz suite: the citation text reaches the subcircuit as a comment line."""
+    import dataclasses
+
+    from pendulab.circuits.opamps import PARTS
+
+    with pytest.raises(ValueError, match="source"):
+        dataclasses.replace(PARTS["op07"], source="x\n.control\nshell touch M\n.endc")
