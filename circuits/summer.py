@@ -71,7 +71,7 @@ class Summer(CircuitBase):
         The β gain (0.0776) needs about 1.29 MΩ with Rf = 100 kΩ, so the resistor range reaches
         10 MΩ and that input's trim pot is 100 kΩ (an E96 step there is ≈ 31 kΩ).
         """
-        from pendulab.circuits.sizing import size_summer
+        from pendulab.circuits.sizing.summer import size_summer, summer_fields
 
         s = size_summer(gains, rf=rf, series=series, pot=pot, r_range=r_range)
         p = s.parts
@@ -79,15 +79,7 @@ class Summer(CircuitBase):
             if f"R{i}" not in p:  # the sizing leaves a zero gain's input open; this circuit has four
                 raise ValueError(f"gains[{i - 1}] is 0: the summer's input {i} would be left open, and this "
                                  "design has a resistor on each of its four inputs; give a nonzero gain")
-        fields = {"Rf": p["Rf"]}
-        for i in range(1, 5):
-            fields[f"R{i}"] = p[f"R{i}"]
-            if f"P{i}" in p:
-                fields[f"P{i}"] = p[f"P{i}"]
-                fields[f"w{i}"] = p[f"w{i}"]
-            else:
-                fields[f"w{i}"] = 0.0
-            fields[f"invert{i}"] = bool(p.get(f"invert{i}", 0))
+        fields = summer_fields(p)
         if isinstance(pot, (int, float)) or pot is None:
             pots = (pot,) * 4
         else:

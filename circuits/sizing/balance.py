@@ -17,7 +17,7 @@ import functools
 import math
 
 from pendulab.circuits import eseries
-from pendulab.circuits.eseries import DEFAULT_C_RANGE, DEFAULT_R_RANGE, check_range, check_series
+from pendulab.circuits.eseries import DEFAULT_R_RANGE, check_range, check_series
 from pendulab.circuits.sizing.result import Sizing
 from pendulab.circuits.validation import check_finite, check_positive
 

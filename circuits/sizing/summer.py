@@ -21,6 +21,18 @@ from pendulab.circuits.sizing.targets import THESIS_TARGETS
 # --------------------------------------------------------------------------------------------
 
 
+def summer_fields(parts) -> dict:
+    """The :class:`pendulab.circuits.summer.Summer` fields of a summer sizing's parts: Rf, each
+    input's R, its gain pot and wiper (w = 0 with no pot) and its inverter flag."""
+    fields = {"Rf": parts["Rf"]}
+    for i in range(1, 5):
+        fields[f"R{i}"] = parts[f"R{i}"]
+        fields[f"P{i}"] = parts.get(f"P{i}")
+        fields[f"w{i}"] = parts[f"w{i}"] if f"P{i}" in parts else 0.0
+        fields[f"invert{i}"] = bool(parts.get(f"invert{i}", 0))
+    return {k: v for k, v in fields.items() if v is not None}
+
+
 def _gains_tuple(gains) -> tuple[float, ...]:
     try:
         values = tuple(gains)

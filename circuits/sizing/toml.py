@@ -11,6 +11,7 @@ import math
 from typing import Mapping
 
 from pendulab.circuits.sizing.result import Sizing
+from pendulab.circuits.sizing.summer import summer_fields
 
 __all__ = ["sizing_section", "SECTION_OF"]
 
@@ -62,15 +63,7 @@ def _rows(s: Sizing, kwargs: Mapping) -> tuple[dict, dict]:
                 {n: p[n] for n in ("R1", "C1", "R2", "C2")})
     if s.kind == "summer":
         gains = [s.targets[f"gain{i}_v_per_v"] for i in range(1, 5)]
-        parts = {"Rf": p["Rf"]}
-        for i in range(1, 5):
-            parts[f"R{i}"] = p[f"R{i}"]
-            if f"P{i}" in p:
-                parts[f"P{i}"] = p[f"P{i}"]
-                parts[f"w{i}"] = p[f"w{i}"]
-            else:
-                parts[f"w{i}"] = 0.0
-            parts[f"invert{i}"] = bool(p.get(f"invert{i}", 0))
+        parts = summer_fields(p)
         return {"gains": gains}, parts
     if s.kind == "deadzone":
         # the compensator's x10 stage: the output offsets are a tenth of V_off (Appendix A.5)
