@@ -126,8 +126,9 @@ def run_analyze(args) -> int:
     for n in names:
         if n not in MEASURES:
             raise ValueError(f"unknown circuit {n!r}; known circuits: {', '.join(MEASURES)}")
+    designs = _designs(args, config) or config.circuit_designs()   # a bad --opamp is refused here, before work
     with progress_bar(len(names), "analyze", args) as bar:
-        results = measure_all(names, designs=_designs(args, config) or config.circuit_designs(),
+        results = measure_all(names, designs=designs,
                               targets=config.circuit_targets(),
                               progress=lambda name: bar.update(name))
     payload = analyze_to_dict(results)
