@@ -21,6 +21,11 @@ def to_jsonable(obj):
     if isinstance(obj, (list, tuple)):
         return [to_jsonable(v) for v in obj]
     if isinstance(obj, np.ndarray):
+        if obj.dtype.kind == "f":  # the common case, a table of floats: no per-element dispatch
+            flat = obj.tolist()
+            if obj.ndim == 1:
+                return flat if np.isfinite(obj).all() else [v if math.isfinite(v) else None for v in flat]
+            return to_jsonable(flat)
         return to_jsonable(obj.tolist())
     if isinstance(obj, (np.bool_, bool)):
         return bool(obj)

@@ -25,7 +25,7 @@ from multiprocessing.connection import Connection
 from pendulab.analysis.ngspice import (ConvergenceError, NetlistError, NgspiceNotFoundError, SimulationData,
                                        SimulationError, SimulationTimeout, check_deck)
 
-__all__ = ["Runner", "simulate", "default_runner", "ConvergenceError", "NetlistError",
+__all__ = ["Runner", "simulate", "default_runner", "deck_text", "ConvergenceError", "NetlistError",
            "NgspiceNotFoundError", "SimulationError", "SimulationTimeout", "WorkerCrash", "check_deck",
            "describe_status"]
 
@@ -323,14 +323,7 @@ class Runner:
         instead of the deck's ``.save all``: ngspice then stores a few vectors a point instead of
         every node and branch, which halves the time of a small deck (the solution is the same).
         """
-        if hasattr(deck, "netlist"):
-            deck = deck.netlist()
-        text = deck.text() if hasattr(deck, "text") else deck
-        if not isinstance(text, str) or not text.strip():
-            raise ValueError("deck must be non-empty netlist text")
-        check_deck(text)
-        if save:
-            text = _with_saves(text, save)
+        text = deck_text(deck, save)
         data = self._request("simulate", text, timeout_s)
         self.last_log = data.log
         if VERBOSE:
@@ -346,6 +339,20 @@ class Runner:
         """
         return self._request("call", (func.__module__, func.__qualname__, args, kwargs, progress is not None),
                              timeout_s, progress)
+
+
+def deck_text(deck, save: tuple | None = None) -> str:
+    """The text ngspice loads for ``deck`` (netlist text, a ``Deck`` or a design), checked, with
+    its ``.save all`` replaced by ``save`` (vector names) when given."""
+    if hasattr(deck, "netlist"):
+        deck = deck.netlist()
+    text = deck.text() if hasattr(deck, "text") else deck
+    if not isinstance(text, str) or not text.strip():
+        raise ValueError("deck must be non-empty netlist text")
+    check_deck(text)
+    if save:
+        text = _with_saves(text, save)
+    return text
 
 
 def _with_saves(text: str, save) -> str:

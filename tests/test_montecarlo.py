@@ -3,6 +3,7 @@ import json
 import os
 import signal
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -268,21 +269,28 @@ def test_an_ngspice_run_over_its_time_limit_fails_its_sample_only():
 def test_a_killed_worker_is_replaced_and_the_batch_completes():
     runner = Runner(timeout_s=60, recycle_after=100)
     killed = []
+    stop = threading.Event()
 
-    def kill_later():
-        pid = runner.pid
-        if pid is not None:
+    def kill_during_runs():
+        # the samples' circuits run a group (one circuit's designs) a call: kill the worker
+        # while it serves its 2nd and its 4th call
+        for target in (2, 4):
+            while not stop.is_set() and runner._seq < target:
+                time.sleep(0.001)
+            pid = runner.pid
+            if stop.is_set() or pid is None:
+                return
+            time.sleep(0.005)
             killed.append(pid)
             os.kill(pid, signal.SIGKILL)
 
-    def progress(done, total, failed):
-        if done in (1, 3):  # while the worker measures the next sample
-            threading.Timer(0.02, kill_later).start()
-
+    watcher = threading.Thread(target=kill_during_runs, daemon=True)
+    watcher.start()
     try:
-        res = run_montecarlo(samples=4, seed=5, runners=[runner], corners=False, cosim=False, progress=progress,
-                             reuse=False)
+        res = run_montecarlo(samples=4, seed=5, runners=[runner], corners=False, cosim=False, reuse=False)
     finally:
+        stop.set()
+        watcher.join()
         runner.close()
     assert killed and runner.restarts >= len(killed)
     assert res.n_failed == 0 and res.nominal.ok

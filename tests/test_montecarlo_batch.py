@@ -28,19 +28,40 @@ def batched(calibrated, runner):
     return run_montecarlo(calibrated, samples=5, seed=SEED, corners=False, trim=True, runners=[runner])
 
 
+#: "circuit.figure" -> (abs, rel) between the batched and the per-sample measurement. The batched
+#: path runs up to 16 designs of a circuit in one deck (analysis/batch.py); ngspice's Newton
+#: iteration then stops when every copy has converged, so a copy's values move within the
+#: convergence tolerance (tests/test_batch.py gives each figure's reason). Everything else: 1e-9.
+FIGURE_TOL = {"bridge.offset_v": (1e-4, 0), "bridge.zero_deg": (1e-3, 0), "bridge.linearity_error_pct": (1e-4, 0),
+              "bridge.saturation_pos_v": (1e-4, 0), "bridge.saturation_neg_v": (1e-4, 0),
+              "bridge.gain_v_per_deg": (0, 1e-7), "deadzone.offset_pos_v": (1e-5, 0),
+              "deadzone.offset_neg_v": (1e-5, 0), "deadzone.slope_pos": (0, 1e-5), "deadzone.slope_neg": (0, 1e-5),
+              "deadzone.switch_v": (1e-7, 0)}
+
+
 def test_batched_and_per_sample_paths_agree_for_one_seed(calibrated, batched, runner):
     nominal = calibrated.circuit_designs()
     cosim = CosimSpec.for_config(calibrated)
     specs = [dataclasses.replace(s, designs=trim_designs(s.designs, nominal), cosim=cosim)
              for s in sample_specs(nominal, calibrated.tolerances, 5, SEED)]
-    alone = [evaluate_sample(s, runner) for s in specs]
+    alone = [evaluate_sample(s, runner, cache=None) for s in specs]   # each circuit on its own bench
     assert [o.index for o in batched.samples] == [o.index for o in alone]
+    exact = 0
     for b, a in zip(batched.samples, alone):
         assert b.ok and a.ok
-        assert b.figures == a.figures                        # the same ngspice numbers, bit for bit
+        fb, fa = b.flat(), a.flat()
+        assert fb.keys() == fa.keys()
+        for k, v in fa.items():
+            atol, rtol = FIGURE_TOL.get(k, (1e-12, 1e-9))
+            assert fb[k] == pytest.approx(v, rel=rtol, abs=atol), k
+            exact += fb[k] == v
         assert b.fell_reason == a.fell_reason
-        # the loop integrated alone (plain floats) and in the batch (arrays): rounding only
-        assert b.alpha_amplitude_deg == pytest.approx(a.alpha_amplitude_deg, rel=1e-9, abs=1e-12)
+        # the loop in a batch (arrays) rounds otherwise than alone (1e-9), and the figures above
+        # move it by less than 1e-7 deg (seen: 9e-8 deg at 39 deg over 12 samples)
+        assert b.alpha_amplitude_deg == pytest.approx(a.alpha_amplitude_deg, rel=1e-8, abs=1e-6)
+    # the range limit runs alone in both paths: bit for bit; and some merged figures differ
+    assert all(b.figures["range_limit"] == a.figures["range_limit"] for b, a in zip(batched.samples, alone))
+    assert exact < sum(len(a.flat()) for a in alone)
     # the comparison means something: some of the trimmed samples stay up, with different amplitudes
     up = [o.alpha_amplitude_deg for o in alone if not o.fell]
     assert up and len(set(np.round(up, 9))) == len(up)

@@ -1,14 +1,9 @@
-"""One sample measured in ngspice, and the samples run on threads or on a dask cluster."""
+"""One sample measured in ngspice (the per-sample path), the measurement cache, the loops' batches."""
 from __future__ import annotations
 
-import concurrent.futures as cf
 import dataclasses
-import os
-import queue
 import re
-import signal
 import threading
-import time
 from dataclasses import dataclass
 from typing import Callable
 
@@ -102,6 +97,23 @@ class _MeasurementCache:
                 self._d.pop(next(iter(self._d)))
         return value
 
+    def peek(self, name, design):
+        """The held (figures, JSON form) of ``design``, or None (counted as a hit when held)."""
+        with self._lock:
+            hit = self._d.pop((name, design), None)
+            if hit is not None:
+                self._d[(name, design)] = hit
+                self.hits += 1
+            return hit
+
+    def put(self, name, design, value):
+        """Hold ``value`` (figures, JSON form) for ``design``, measured elsewhere (counted as a miss)."""
+        with self._lock:
+            self.misses += 1
+            self._d[(name, design)] = value
+            while len(self._d) > self.size:
+                self._d.pop(next(iter(self._d)))
+
     def clear(self):
         with self._lock:
             self._d.clear()
@@ -152,26 +164,22 @@ def measure_sample(spec: SampleSpec, runner, cancelled: threading.Event | None =
                          retry_causes=tuple(causes)), None
 
 
-def evaluate_sample(spec: SampleSpec, runner, cancelled: threading.Event | None = None) -> SampleOutcome:
+def evaluate_sample(spec: SampleSpec, runner, cancelled: threading.Event | None = None,
+                    cache: _MeasurementCache | None = MEASUREMENTS) -> SampleOutcome:
     """Measure every circuit of ``spec`` on ``runner`` and (with ``spec.cosim``) run its own
     closed loop alone: the per-sample path (:func:`measure_sample`, then ``spec.cosim.run``).
     The Monte Carlo itself measures the samples and runs their loops in batches
-    (:func:`evaluate_batch`); both give the same outcomes."""
-    out, chars = measure_sample(spec, runner, cancelled)
+    (:func:`batching.evaluate_batch`: many designs per ngspice call); both give the same outcomes, to
+    the tolerances of ``tests/test_montecarlo_batch.py``."""
+    out, chars = measure_sample(spec, runner, cancelled, cache)
     if out.ok and spec.cosim is not None:
         out = dataclasses.replace(out, **spec.cosim.run(chars))
     return out
 
 
-def evaluate_batch(specs, runner, cancelled: threading.Event | None = None,
-                   cache: _MeasurementCache | None = MEASUREMENTS) -> list[SampleOutcome]:
-    """Measure ``specs`` one after another on ``runner``, then run their closed loops in one batch."""
-    measured = [measure_sample(s, runner, cancelled, cache) for s in specs]
-    return with_cosim(specs, measured)
-
-
 #: samples whose closed loops run as one batch, by index (specs[0:250], [250:500], ...): on the
-#: threads as each such chunk is measured (its characteristics then dropped), on dask as a task.
+#: threads as each such chunk is measured (its characteristics then dropped), on dask as a task
+#: (:mod:`batching`).
 #: The same chunks either way, so any number of workers or a cluster gives the same numbers
 #: (a batch's matrix products round a variant by where it sits in the batch, at 1e-14).
 LOOP_CHUNK = 250
@@ -197,85 +205,6 @@ def with_cosim(specs, measured) -> list[SampleOutcome]:
 ProgressFn = Callable[[int, int, int], None]  # (done, total, failed)
 
 
-def _run_threads(specs, workers, runners, timeout_s, recycle_after, progress,
-                 reuse: bool = True) -> list[SampleOutcome]:
-    from pendulab.analysis.runner import Runner
-
-    own = runners is None
-    pool_runners = [Runner(timeout_s=timeout_s, recycle_after=recycle_after) for _ in range(workers)] \
-        if own else list(runners)
-    free: queue.Queue = queue.Queue()
-    for r in pool_runners:
-        free.put(r)
-    stop = threading.Event()
-
-    def task(spec):
-        if stop.is_set():
-            return None
-        r = free.get()
-        try:
-            return measure_sample(spec, r, stop, MEASUREMENTS if reuse else None)
-        finally:
-            free.put(r)
-
-    results: list = [None] * len(specs)
-    missing = [min(LOOP_CHUNK, len(specs) - k) for k in range(0, len(specs), LOOP_CHUNK)]
-    done = failed = 0
-    ex = cf.ThreadPoolExecutor(max_workers=len(pool_runners), thread_name_prefix="pendulab-mc")
-    try:
-        futures = {ex.submit(task, s): k for k, s in enumerate(specs)}
-        for fut in cf.as_completed(futures):
-            out = fut.result()
-            k = futures[fut]
-            results[k] = out
-            done += 1
-            failed += not out[0].ok
-            c = k // LOOP_CHUNK
-            missing[c] -= 1
-            if missing[c] == 0:  # a chunk measured: its loops now (the workers go on measuring)
-                lo, hi = c * LOOP_CHUNK, min((c + 1) * LOOP_CHUNK, len(specs))
-                results[lo:hi] = [(o, None) for o in with_cosim(specs[lo:hi], results[lo:hi])]
-            if progress is not None:
-                progress(done, len(specs), failed)
-    except BaseException:
-        # Ctrl-C (or an error in a callback): start nothing new, end the runs in progress
-        stop.set()
-        ex.shutdown(wait=False, cancel_futures=True)
-        for r in pool_runners:
-            pid = r.pid
-            if pid is not None:
-                try:
-                    os.kill(pid, signal.SIGKILL)
-                except OSError:
-                    pass
-        ex.shutdown(wait=True)
-        raise
-    finally:
-        ex.shutdown(wait=True)
-        if own:
-            for r in pool_runners:
-                r.close()
-    return [o for o, _ in results]
-
-
-_LOCAL = threading.local()
-
-
-def _dask_task(specs: list, timeout_s: float, recycle_after: int, reuse: bool = True) -> list[SampleOutcome]:
-    """Run a chunk of samples in a dask worker (measured, then their loops in one batch), on a
-    Runner kept per worker thread (and process)."""
-    runner = getattr(_LOCAL, "runner", None)
-    if runner is None:
-        import atexit
-
-        from pendulab.analysis.runner import Runner
-
-        runner = Runner(timeout_s=timeout_s, recycle_after=recycle_after)
-        _LOCAL.runner = runner
-        atexit.register(runner.close)
-    return evaluate_batch(specs, runner, cache=MEASUREMENTS if reuse else None)
-
-
 _DASK_ADDRESS = re.compile(r"\A(?:(?:tcp|tls|ws|wss|ucx)://)?(?:\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(\d{1,5})/?\Z")
 
 
@@ -288,43 +217,3 @@ def check_dask_address(address) -> str:
         raise ValueError(f"--dask must be a scheduler address such as tcp://host:8786 (host and port 1-65535), "
                          f"got {address!r}")
     return address
-
-
-DASK_CHUNK = LOOP_CHUNK
-
-
-def _run_dask(specs, address, timeout_s, recycle_after, progress, reuse: bool = True) -> list[SampleOutcome]:
-    try:
-        from distributed import Client, as_completed
-    except ImportError:
-        raise ValueError("--dask needs dask.distributed: pip install 'pendulab[dask]'") from None
-    check_dask_address(address)
-    try:
-        client = Client(address, timeout="5s", set_as_default=False)
-    except (OSError, TimeoutError) as exc:
-        raise ValueError(f"--dask: cannot connect to a dask scheduler at {address!r}: {exc}") from None
-    results: list = [None] * len(specs)
-    futures = []
-    try:
-        token = f"{os.getpid()}-{time.monotonic_ns()}"  # unique task keys per run (not in the results)
-        starts = range(0, len(specs), DASK_CHUNK)
-        for k in starts:
-            futures.append(client.submit(_dask_task, specs[k:k + DASK_CHUNK], timeout_s, recycle_after, reuse,
-                                         key=f"pendulab-mc-{token}-{k}", pure=False))
-        index = {f.key: k for k, f in zip(starts, futures)}
-        done = failed = 0
-        for fut in as_completed(futures, loop=client.loop):
-            outs = fut.result()
-            k = index[fut.key]
-            results[k:k + len(outs)] = outs
-            done += len(outs)
-            failed += sum(not o.ok for o in outs)
-            if progress is not None:
-                progress(done, len(specs), failed)
-    except BaseException:
-        client.cancel(futures)
-        raise
-    finally:
-        client.close()
-    return results
-
