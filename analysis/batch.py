@@ -237,17 +237,22 @@ def _merge_runs(name, designs, pre: Prefetched):
                 raise
             continue
         if name == "deadzone":
-            # the fine sweep about each design's step, merged where the windows are the same
-            windows: dict = {}
-            for d in part:
-                coarse = pre.lookup(d, save)
-                windows.setdefault(ch.deadzone_window(coarse.dc), []).append(d)
-            for an, ds in windows.items():
-                if len(ds) > 1:
-                    try:
-                        pre.run_merged(ds, ch.DEADZONE_FINE_SAVE, an)
-                    except Exception:  # noqa: BLE001 - alone, as above
-                        continue
+            # the sweeps across each design's step, merged where the windows are the same
+            last = {d: (save, None) for d in part}
+            for step_v, margin_v in ch.DEADZONE_STAGES:
+                windows: dict = {}
+                for d, (sv, an) in last.items():
+                    held = pre.lookup(d, sv, an)
+                    if held is not None:
+                        windows.setdefault(ch.deadzone_window(held.dc, step_v, margin_v), []).append(d)
+                last = {}
+                for an, ds in windows.items():
+                    if len(ds) > 1:
+                        try:
+                            pre.run_merged(ds, ch.DEADZONE_FINE_SAVE, an)
+                        except Exception:  # noqa: BLE001 - alone, as above
+                            continue
+                        last.update({d: (ch.DEADZONE_FINE_SAVE, an) for d in ds})
 
 
 def measure_group(name: str, designs, merge: bool = True) -> list:

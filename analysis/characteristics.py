@@ -302,23 +302,31 @@ def _in_windows(pts, rate, times) -> bool:
 
 # -- dead-zone compensator --------------------------------------------------------------------------
 
-#: the fine sweep across the comparator's step: its grid [V], the margin beyond the coarse table's
-#: bracket of the step [V], and the span of the whole fine sweep (the fallback) [V]
-FINE_STEP_V = 2e-5
-FINE_MARGIN_V = 1e-3
+#: the sweeps across the comparator's step after the coarse table: (grid [V], margin beyond the
+#: previous sweep's steepest interval [V]) each; then the whole fine sweep's span (the fallback) [V]
+DEADZONE_STAGES = ((1e-4, 2e-4), (2e-5, 4e-4))
+FINE_STEP_V = DEADZONE_STAGES[-1][0]
 FINE_SPAN_V = 0.02
 DEADZONE_FINE_SAVE = ("v(out)",)
 
 
-def deadzone_window(dc) -> tuple:
-    """The fine sweep's analysis: from :data:`FINE_MARGIN_V` below the coarse sweep's steepest
-    interval to as much above it, on the :data:`FINE_STEP_V` grid (about 350 points instead of
-    the 2001 of the whole +/-20 mV, which cost 2.5x the coarse table)."""
+def deadzone_window(dc, step_v: float = FINE_STEP_V, margin_v: float = 1e-3) -> tuple:
+    """A sweep across the step of ``dc`` (a run of the dead zone): from ``margin_v`` below its
+    steepest interval to as much above, on the ``step_v`` grid. The coarse table's 5 mV bracket
+    at 100 uV, then the 100 uV bracket at 20 uV (:data:`DEADZONE_STAGES`): about 100 points, where
+    the whole +/-20 mV at 20 uV took 2001 (2.5x the coarse table's time)."""
     v, out = dc.scale, dc["out"].real
     j = int(np.argmax(np.abs(np.diff(out))))
-    k0 = math.floor((v[j] - FINE_MARGIN_V) / FINE_STEP_V)
-    k1 = math.ceil((v[j + 1] + FINE_MARGIN_V) / FINE_STEP_V)
-    return (DC("VIN", round(k0 * FINE_STEP_V, 12), round(k1 * FINE_STEP_V, 12), FINE_STEP_V),)
+    k0 = math.floor((v[j] - margin_v) / step_v + 1e-9)
+    k1 = math.ceil((v[j + 1] + margin_v) / step_v - 1e-9)
+    return (DC("VIN", round(k0 * step_v, 12), round(k1 * step_v, 12), step_v),)
+
+
+def deadzone_stages(runner, design, dc):
+    """The dead zone's runs across its step after the coarse table ``dc``: the last one's plot."""
+    for step_v, margin_v in DEADZONE_STAGES:
+        dc = _run(runner, design, DEADZONE_FINE_SAVE, deadzone_window(dc, step_v, margin_v)).dc
+    return dc
 
 
 #: fine points either side of the steepest interval where the step's two levels are read
@@ -360,7 +368,7 @@ def measure_deadzone(design=None, runner=None, targets=None) -> Characteristic:
     sat_neg = v[(v < 0) & sat]
     # the comparator's switching point, from a fine sweep across it (the table's 5 mV grid
     # only brackets it); the measured loop keeps the map's step there
-    fine = _run(runner, design, DEADZONE_FINE_SAVE, deadzone_window(dc)).dc
+    fine = deadzone_stages(runner, design, dc)
     switch_v = _switch_point(fine.scale, fine["out"].real)
     if switch_v is None:  # not inside the window: the whole +/-20 mV
         fine = _run(runner, design, DEADZONE_FINE_SAVE, (DC("VIN", -FINE_SPAN_V, FINE_SPAN_V, FINE_STEP_V),)).dc

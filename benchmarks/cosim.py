@@ -1,6 +1,6 @@
 """Benchmark of the closed loop and the Monte Carlo against named peers (issues 5 and 13).
 
-    .venv/bin/python benchmarks/cosim.py [--repeat N] [--mc-samples N] [--big] [--json FILE]
+    .venv/bin/python benchmarks/cosim.py [--repeat N] [--mc-samples N] [--mc-batched N] [--big] [--json FILE]
 
 A plain script, not a test: it prints figures and asserts nothing. Every figure is printed with
 the machine's load beside it (``os.getloadavg()`` before and after it, and ``nproc``): the machine
@@ -307,13 +307,63 @@ def montecarlo(args):
            per_sample_ms=f"{per * 1e3:.0f}", ratio=f"{per / (wall / n):.1f}x the batched run's wall time a sample")
 
 
+def _cpu_now() -> float:
+    """CPU seconds of this process and of its reaped children (the ngspice workers, once closed)."""
+    c = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + c.ru_utime + c.ru_stime
+
+
+def montecarlo_per_call(args):
+    """F. The Monte Carlo end to end (samples + corners, 2 workers, the CLI's defaults) with many
+    samples per ngspice call (issue 13), against the per-sample path (each circuit of each sample
+    in its own ngspice run, nothing reused, the loops batched as in the run) at the same seed, on
+    one worker for a tenth of the samples. The two agree to the tolerances of
+    tests/test_montecarlo_batch.py (amplitudes to 1e-6 deg)."""
+    import dataclasses
+
+    from pendulab.analysis.runner import Runner
+    from pendulab.cosim.config import THESIS_CONFIG
+    from pendulab.cosim.studies.montecarlo import CosimSpec, run_montecarlo, sample_specs
+    from pendulab.cosim.studies.montecarlo.samples import MEASUREMENTS, measure_sample, with_cosim
+
+    n = args.mc_batched
+    print(f"\nF. Monte Carlo, {n} samples + corners, 2 workers, many samples per ngspice call "
+          "(peer: the per-sample path, one circuit a run)")
+    MEASUREMENTS.clear()
+    before, c0, t0 = load(), _cpu_now(), time.perf_counter()
+    res = run_montecarlo(samples=n, seed=0, workers=2, corners=True)
+    wall, cpu = time.perf_counter() - t0, _cpu_now() - c0
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    record("F", f"run_montecarlo, {n} samples + corners", float("nan"), wall, wall, before, load(),
+           per_sample_ms=f"{wall / n * 1e3:.1f}", cpu_per_sample_ms=f"{cpu / n * 1e3:.1f}",
+           cpu_s=f"{cpu:.0f}", idle_2_cores_estimate_s=f"{cpu / 2:.0f}", peak_rss_mib=f"{rss:.0f}",
+           failed=res.n_failed)
+    m = max(4, min(n // 10, 200))
+    cosim = CosimSpec.for_config(THESIS_CONFIG)
+    specs = [dataclasses.replace(s, cosim=cosim)
+             for s in sample_specs(THESIS_CONFIG.circuit_designs(), THESIS_CONFIG.tolerances, m, 0)]
+    runner = Runner(recycle_after=2000)
+    before, c0, t0 = load(), _cpu_now(), time.perf_counter()
+    try:
+        measured = [measure_sample(s, runner, None, None) for s in specs]
+        with_cosim(specs, measured)
+    finally:
+        runner.close()
+    per_wall, per_cpu = (time.perf_counter() - t0) / m, (_cpu_now() - c0) / m
+    record("F", f"per-sample path, {m} samples, 1 worker", float("nan"), per_wall * m, per_wall * m, before,
+           load(), per_sample_ms=f"{per_wall * 1e3:.1f}", cpu_per_sample_ms=f"{per_cpu * 1e3:.1f}",
+           cpu_ratio=f"{per_cpu / (cpu / n):.1f}x the batched run's CPU a sample")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--characteristics", help="JSON of 'pendulab analyze --json' (default: measure now)")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--mc-samples", type=int, default=100)
     ap.add_argument("--big", action="store_true", help="also batches of 100,000 variants (minutes under load)")
-    ap.add_argument("--only", default="ABCDE", help="sections to run, e.g. AB")
+    ap.add_argument("--mc-batched", type=int, default=500,
+                    help="samples of section F, the Monte Carlo with many samples per ngspice call")
+    ap.add_argument("--only", default="ABCDEF", help="sections to run, e.g. AB")
     ap.add_argument("--json", help="write every figure to this file")
     ap.add_argument("--batch-child", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--traces", type=int, default=1, help=argparse.SUPPRESS)
@@ -347,6 +397,8 @@ def main(argv=None) -> int:
         batches(args)
     if "E" in args.only:
         montecarlo(args)
+    if "F" in args.only:
+        montecarlo_per_call(args)
     print(f"\nload average at the end {load()} (nproc {os.cpu_count()}; the machine may be shared)")
     if args.json:
         Path(args.json).write_text(json.dumps({"machine": machine(), "figures": FIGURES}, indent=2) + "\n")

@@ -16,7 +16,10 @@ from pendulab.circuits.base import CircuitBase, part, supplies
 from pendulab.circuits.models import OpAmp
 from pendulab.circuits.spice import AC, TRAN, Deck, fmt
 
-__all__ = ["Differentiator", "THESIS_KD_S", "THESIS_W1_RAD_S", "THESIS_W2_RAD_S"]
+__all__ = ["Differentiator", "THESIS_KD_S", "THESIS_W1_RAD_S", "THESIS_W2_RAD_S", "TRAN_STEP_S"]
+
+#: the ramp transient's step [s] (it was 0.2 ms: ``tests/test_batch.py`` compares the two)
+TRAN_STEP_S = 1e-3
 
 THESIS_KD_S = 0.0105      # R2*C1 [s], Table 4.3 / Appendix A.4
 THESIS_W1_RAD_S = 95.9    # 1/(R1*C1) [rad/s], Appendix A.4
@@ -86,7 +89,9 @@ class Differentiator(CircuitBase):
 
     def bench(self) -> Deck:
         # AC: 0.1 Hz - 10 kHz (Figure A-6 spans the same decades). Transient: a ramp starting at
-        # 10 ms, so the output should settle to -K_d * ramp.
+        # 10 ms, so the output should settle to -K_d * ramp; in 1 ms steps (215 points; the
+        # settled output is that of 0.2 ms steps, 1014 points, to 5e-10: the ramp's steady state
+        # is a straight line, which the trapezoidal rule integrates exactly)
         t0, t1 = 10e-3, 0.2
         ramp = f"PWL(0 0 {fmt(t0)} 0 {fmt(t1)} {fmt(self.ramp_v_per_s * (t1 - t0))})"
         return Deck(
@@ -99,5 +104,5 @@ class Differentiator(CircuitBase):
                 self.subckt(),
                 *self.models(),
             ]),
-            analyses=(AC(0.1, 10e3, 50), TRAN(0.2e-3, t1, 0.2e-3)),
+            analyses=(AC(0.1, 10e3, 50), TRAN(TRAN_STEP_S, t1, TRAN_STEP_S)),
         )

@@ -24,9 +24,11 @@ __all__ = ["RangeLimit", "THESIS_POT_GAIN_V_PER_RAD", "THESIS_LIMIT_DEG"]
 THESIS_POT_GAIN_V_PER_RAD = 0.2584   # geared alpha pot [V/rad], Appendix A.1
 THESIS_LIMIT_DEG = 45.0              # trip angle, Appendix A.1 and section 5.1
 #: the bench's slow windows about the design trip angle [deg] (the trip and release land about
-#: +0.4 / -0.35 deg from it; a design's own parts set it, only the op-amp model's offsets are not in it)
-WINDOW_BELOW_DEG = 2.0
-WINDOW_ABOVE_DEG = 2.5
+#: +0.4 / -0.35 deg from it; a design's own parts set it, only the op-amp model's offsets are not in it;
+#: a crossing outside the windows falls back to the full sweep). They were -2 / +2.5 deg: these
+#: take 22 % fewer points for the same trip points (tests/test_range_limit_bench.py)
+WINDOW_BELOW_DEG = 1.0
+WINDOW_ABOVE_DEG = 1.5
 FAST_FACTOR = 50.0                   # the bench's rate between the windows, in triangle rates
 #: the windowed bench's step, sweep_s / WINDOW_STEPS (0.05 deg at the triangle's rate; the trip and
 #: release points stay within 0.02 deg of the full sweep's 20,000 steps, tests/test_range_limit_bench.py)
