@@ -1,8 +1,9 @@
 """Monte-Carlo tolerance analysis: random parts -> ngspice -> realised loop gains -> poles, yield.
 
 For each sample every circuit's parts are drawn within their tolerances, every circuit is
-measured in ngspice (:func:`pendulab.analysis.characteristics.measure`, one run per circuit), and from
-the measured characteristics come the gains the loop really has::
+measured in ngspice (:func:`pendulab.analysis.characteristics.measure`; up to 16 samples' copies of a
+circuit in one deck, :mod:`pendulab.analysis.batch`, planned by :mod:`.batching`), and from the
+measured characteristics come the gains the loop really has::
 
     K_realised_i = -Ka Km e g_i s_i                            (u = -K x, Appendix B.3 inverted)
 

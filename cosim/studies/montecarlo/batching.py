@@ -298,8 +298,11 @@ def run_threads(specs, workers, runners, timeout_s, recycle_after, progress, reu
             progress(done, len(specs), failed)
         futures = {ex.submit(task, g): g for g in range(len(plan.groups))}
         for fut in cf.as_completed(futures):
-            g = futures[fut]
+            # forget the future once read: it holds the group's tables (10,000 samples kept
+            # 1.3 GiB of them to the end)
+            g = futures.pop(fut)
             results[g] = fut.result()
+            del fut
             _store(cache, plan.groups[g], results[g])
             for i in group_specs[g]:
                 spec_missing[i] -= 1
@@ -368,7 +371,9 @@ def _chunk_outcomes_from(specs, plan_part, lo, results):
 
 def run_dask(specs, address, timeout_s, recycle_after, progress, reuse: bool = True) -> list:
     """Run ``specs`` on the dask scheduler at ``address``: a task a group, a task a chunk's loops
-    (depending on its groups' tasks)."""
+    (depending on its groups' tasks; the groups' tables go from worker to worker). With
+    ``reuse``, designs measured earlier in this process are taken from its cache; what the
+    cluster measures is not kept here (its tables stay on the cluster)."""
     try:
         from distributed import Client, as_completed
     except ImportError:

@@ -72,11 +72,15 @@ def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: 
         as the report's trimmed one, shares every circuit it does not trim); False measures
         every circuit of every sample.
 
-    The samples are measured on the workers (or the dask cluster), and their closed loops run
-    in batches of ``samples.LOOP_CHUNK`` consecutive samples (:meth:`CosimSpec.run_batch`, each
-    sample on its own measured chain; a batch as soon as its samples are measured, or one dask
-    task a batch): the outcomes are those of :func:`evaluate_sample` run per sample (to 1e-9 in
-    the amplitudes) and do not depend on the number of workers.
+    The samples' designs are planned into groups of up to 16 designs of one circuit, each
+    measured in one worker call (:mod:`.batching`; several copies of the bench in one ngspice
+    deck, :mod:`pendulab.analysis.batch`), on the workers or as dask tasks, and their closed loops
+    run in batches of ``samples.LOOP_CHUNK`` consecutive samples (:meth:`CosimSpec.run_batch`,
+    each sample on its own measured chain; a batch as soon as its samples are measured, or a dask
+    task a batch). The plan depends on the samples only, so the outcomes do not depend on the
+    number of workers or on dask; they are those of :func:`evaluate_sample` run per sample to
+    the tolerances of ``tests/test_montecarlo_batch.py`` (figures to 1e-9 but where ngspice's
+    convergence tolerance shows, such as the bridge's offset to 1e-4 V; amplitudes to 1e-6 deg).
 
     Returns
     -------
