@@ -248,6 +248,8 @@ def test_a_retried_worker_crash_is_in_the_json_and_the_text(tmp_path):
     kind = retried[0]["kind"]
     outcome = d["outcomes"][kind] if kind == "nominal" else d["outcomes"][kind][0]
     assert outcome["attempts"] == 2 and outcome["retry_causes"]
-    assert "retried samples (1" in res.text()
+    # the samples' circuits run a group a call (cosim/studies/montecarlo/batching.py): a crash
+    # in a group's call is retried for every sample in it (here the nominal and sample 0)
+    assert f"retried samples ({len(retried)}, a crashed ngspice worker replaced" in res.text()
     paths = res.write(tmp_path / "mc", plots=False)
     assert json.loads(paths[0].read_text())["retries"] == retried

@@ -11,7 +11,7 @@ import numpy as np
 from pendulab.cosim.config import THESIS_CONFIG, RigConfig, Tolerances
 
 from pendulab.cosim.studies.montecarlo.sampling import SampleSpec, corner_specs, sample_specs, trim_designs, varying_parts
-from pendulab.cosim.studies.montecarlo.batching import run_dask, run_threads
+from pendulab.cosim.studies.montecarlo.batching import run_dask as _run_dask, run_threads as _run_threads
 from pendulab.cosim.studies.montecarlo.samples import ProgressFn
 from pendulab.cosim.studies.montecarlo.gains import CosimSpec, _fallback_amplitudes
 from pendulab.cosim.studies.montecarlo.result import MonteCarloResult
@@ -129,9 +129,9 @@ def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: 
             method = cosim_spec.describe()
             specs = [dataclasses.replace(s, cosim=cosim_spec) for s in specs]
     if dask is not None:
-        outs = run_dask(specs, dask, timeout_s, recycle_after, progress, bool(reuse))
+        outs = _run_dask(specs, dask, timeout_s, recycle_after, progress, bool(reuse))
     else:
-        outs = run_threads(specs, int(workers), runners, timeout_s, recycle_after, progress, bool(reuse))
+        outs = _run_threads(specs, int(workers), runners, timeout_s, recycle_after, progress, bool(reuse))
     if cosim and cosim_spec is None:
         outs, method = _fallback_amplitudes(outs, config)
     nominal, rest = outs[0], outs[1:]
