@@ -272,3 +272,42 @@ def _dither_step(config: LoopConfig, h: float) -> float:
     return min(h, _ETD_STEPS[-1])
 
 
+
+
+def integrator_design(config: LoopConfig):
+    """The op-amp integrator of ``config``'s integral action: ``circuits["integrator"]``, or the
+    default :class:`pendulab.circuits.Integrator` (k_i = 10 1/s, leak 0.1 rad/s)."""
+    d = (config.circuits or {}).get("integrator")
+    if d is None:
+        from pendulab.circuits.integrator import Integrator
+
+        d = Integrator()
+    return d
+
+
+def integrator_figures(config: LoopConfig) -> dict:
+    """What the measured loop takes of the integrator (:func:`integrator_design`), from its parts.
+
+    ``ki`` = 1/(R1 C1) [1/s], ``wl`` = 1/(R2 C1) [rad/s]; ``vos`` [V] its op-amp's offset and
+    ``e_in`` = V_os + I_b- R1 [V] the offset referred to its input (the inverting node sits at
+    V_os and the bias current I_b- = I_b - I_os/2 is drawn through R1), so that its output obeys
+    v' = -k_i (v_alpha - e_in) - w_leak (v - V_os); ``rail`` [V] its output swing (a datasheet
+    op-amp's into 10 kOhm on the bench's supplies; else the chain's measured saturation), at
+    which the kernels hold its state: the clip is what bounds the windup.
+    """
+    from pendulab.circuits.models import SUPPLY_V
+    from pendulab.circuits.opamps import DatasheetOpAmp, OpAmpErrors
+
+    d = integrator_design(config)
+    if isinstance(d.opamp, DatasheetOpAmp):
+        err = d.opamp.errors
+        rail = d.opamp.swing_v(SUPPLY_V, 10e3)
+    else:
+        err = OpAmpErrors()
+        rail = make_chain(config).rail_v
+    for blk, _inst, e in config.opamp_errors:
+        if blk == "integrator":
+            err = e
+    c1 = d.C1
+    return {"ki": 1.0 / (d.R1 * c1), "wl": 1.0 / (d.R2 * c1), "vos": err.vos_v,
+            "e_in": err.vos_v + (err.ib_a - 0.5 * err.ios_a) * d.R1, "rail": float(rail)}

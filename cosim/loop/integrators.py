@@ -16,6 +16,12 @@ def _rk4_advance(P, stage):
     measured = P["fidelity"] == "measured"
     W, S = (P["w1w2"], P["w1pw2"]) if measured else (0.0, 0.0)
 
+    if P.get("int") is not None:
+        def advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb, q, qd1):
+            return _rk4_rest(stage, t, h, h2, h6, a, ad, b, bd, z1, z2, k1b, k1d, v1, measured, W, S, na, nt, nb,
+                             q, qd1)
+        return advance
+
     def advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb):
         return _rk4_rest(stage, t, h, h2, h6, a, ad, b, bd, z1, z2, k1b, k1d, v1, measured, W, S, na, nt, nb)
 
@@ -30,23 +36,28 @@ def _regime_stages(P, ops):
         opened["KaKm"] = 0.0
     else:
         opened.update(K0=0.0, K1=0.0, K2=0.0, K3=0.0)
+        if P.get("int") is not None:  # the integrator still integrates; its torque is cut off
+            opened["int"] = dict(P["int"], kI=0.0)
     return _make_stage(closed, ops), _make_stage(opened, ops)
 
 
 def _jacobian(stage, P, n, scalar, eps=1e-6):
     """The loop's Jacobian at its equilibrium (plant at rest at the origin, the filter settled on
     the bridge's output there), by central differences of ``stage``: (d, d), or (n, d, d) for a
-    batch; d = 4 (plant) or 6 (plant and the differentiator's filter)."""
+    batch; d = 4 (plant) or 6 (plant and the differentiator's filter), one more with the
+    integrator on alpha (its state last)."""
     measured = P["fidelity"] == "measured"
-    d = 6 if measured else 4
+    integ = P.get("int") is not None
+    d = (6 if measured else 4) + integ
     W, S = (P["w1w2"], P["w1pw2"]) if measured else (0.0, 0.0)
     zero = 0.0 if scalar else np.zeros(n)
 
     def rhs(x):
         a, ad, b, bd = x[:4]
         z1, z2 = (x[4], x[5]) if measured else (zero, zero)
-        add, bdd, vb, *_ = stage(0.0, a, ad, b, bd, z2, zero, zero, zero)
-        out = [ad, add, bd, bdd] + ([z2, vb - W * z1 - S * z2] if measured else [])
+        q = x[d - 1] if integ else zero
+        add, bdd, vb, *rest = stage(0.0, a, ad, b, bd, z2, zero, zero, zero, q)
+        out = [ad, add, bd, bdd] + ([z2, vb - W * z1 - S * z2] if measured else []) + ([rest[-1]] if integ else [])
         return out if scalar else [np.broadcast_to(np.asarray(v, dtype=float), (n,)) for v in out]
 
     x_eq = [zero] * d
@@ -182,6 +193,8 @@ def _etd2_advance(P, stage, ops, scalar):
         if not scalar and np.all(J == J[:1]):
             J = J[0]
         mats[key] = etd2_matrices(J, h)
+    if P.get("int") is not None:
+        return _etd2_advance_integral(P, stage, mats, scalar)
     if scalar:
         fns = {k: (_affine(G1), _affine(Q, G2)) for k, (G1, G2, Q) in mats.items()}
         if measured:
@@ -230,32 +243,102 @@ def _etd2_advance(P, stage, ops, scalar):
     return advance
 
 
-def _rk4_rest(stage, t, h, h2, h6, a, ad, b, bd, z1, z2, k1b, k1d, v1, measured, W, S, na, nt, nb):
+def _rk4_rest(stage, t, h, h2, h6, a, ad, b, bd, z1, z2, k1b, k1d, v1, measured, W, S, na, nt, nb,
+              qi=None, qd1=None):
     """Stages 2-4 of one classical RK4 step and its result, for floats (one run) or arrays (a
     batch): the plant's four states and, in the measured loop, the differentiator's two, z1 and z2,
-    with z1' = z2, z2' = v - W z1 - S z2 (v: the bridge output the stage returns)."""
+    with z1' = z2, z2' = v - W z1 - S z2 (v: the bridge output the stage returns). With the
+    integrator's state ``qi`` (and its derivative ``qd1`` at t) it is advanced too and returned
+    seventh."""
+    integ = qi is not None
+    i2 = i3 = i4 = 0.0
     th = t + h2
     ad2, bd2 = ad + h2 * k1b, bd + h2 * k1d
     q2 = q3 = q4 = z2
     if measured:
         r1 = v1 - W * z1 - S * z2
         p2, q2 = z1 + h2 * z2, z2 + h2 * r1
-    k2b, k2d, v2 = stage(th, a + h2 * ad, ad2, b + h2 * bd, bd2, q2, na, nt, nb)[:3]
+    if integ:
+        i2 = qi + h2 * qd1
+    s2 = stage(th, a + h2 * ad, ad2, b + h2 * bd, bd2, q2, na, nt, nb, i2)
+    k2b, k2d, v2 = s2[0], s2[1], s2[2]
     ad3, bd3 = ad + h2 * k2b, bd + h2 * k2d
     if measured:
         r2 = v2 - W * p2 - S * q2
         p3, q3 = z1 + h2 * q2, z2 + h2 * r2
-    k3b, k3d, v3 = stage(th, a + h2 * ad2, ad3, b + h2 * bd2, bd3, q3, na, nt, nb)[:3]
+    if integ:
+        i3 = qi + h2 * s2[7]
+    s3 = stage(th, a + h2 * ad2, ad3, b + h2 * bd2, bd3, q3, na, nt, nb, i3)
+    k3b, k3d, v3 = s3[0], s3[1], s3[2]
     ad4, bd4 = ad + h * k3b, bd + h * k3d
     if measured:
         r3 = v3 - W * p3 - S * q3
         p4, q4 = z1 + h * q3, z2 + h * r3
-    k4b, k4d, v4 = stage(t + h, a + h * ad3, ad4, b + h * bd3, bd4, q4, na, nt, nb)[:3]
+    if integ:
+        i4 = qi + h * s3[7]
+    s4 = stage(t + h, a + h * ad3, ad4, b + h * bd3, bd4, q4, na, nt, nb, i4)
+    k4b, k4d, v4 = s4[0], s4[1], s4[2]
     if measured:
         r4 = v4 - W * p4 - S * q4
         z1, z2 = (z1 + h6 * (z2 + 2 * q2 + 2 * q3 + q4),
                   z2 + h6 * (r1 + 2 * r2 + 2 * r3 + r4))
-    return (a + h6 * (ad + 2 * ad2 + 2 * ad3 + ad4), ad + h6 * (k1b + 2 * k2b + 2 * k3b + k4b),
-            b + h6 * (bd + 2 * bd2 + 2 * bd3 + bd4), bd + h6 * (k1d + 2 * k2d + 2 * k3d + k4d), z1, z2)
+    out = (a + h6 * (ad + 2 * ad2 + 2 * ad3 + ad4), ad + h6 * (k1b + 2 * k2b + 2 * k3b + k4b),
+           b + h6 * (bd + 2 * bd2 + 2 * bd3 + bd4), bd + h6 * (k1d + 2 * k2d + 2 * k3d + k4d), z1, z2)
+    if integ:
+        return out + (qi + h6 * (qd1 + 2 * s2[7] + 2 * s3[7] + s4[7]),)
+    return out
+
+
+def _etd2_advance_integral(P, stage, mats, scalar):
+    """:func:`_etd2_advance`'s step with the integrator on alpha, one more state (last) in the
+    linearised loop: advance(..., q, qd1) -> (a, ad, b, bd, z1, z2, q)."""
+    h, n = P["h"], P["n"]
+    measured = P["fidelity"] == "measured"
+    W, S = (P["w1w2"], P["w1pw2"]) if measured else (0.0, 0.0)
+
+    def parts(a, ad, b, bd, z1, z2, q, k1b, k1d, v1, qd1):
+        if measured:
+            return (a, ad, b, bd, z1, z2, q), (ad, k1b, bd, k1d, z2, v1 - W * z1 - S * z2, qd1)
+        return (a, ad, b, bd, q), (ad, k1b, bd, k1d, qd1)
+
+    def second(p, s2):
+        if measured:
+            return (p[1], s2[0], p[3], s2[1], p[5], s2[2] - W * p[4] - S * p[5], s2[7])
+        return (p[1], s2[0], p[3], s2[1], s2[7])
+
+    def result(x, z1, z2):
+        if measured:
+            return tuple(x)
+        return x[0], x[1], x[2], x[3], z1, z2, x[4]
+
+    if scalar:
+        fns = {k: (_affine(G1), _affine(Q, G2)) for k, (G1, G2, Q) in mats.items()}
+
+        def advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb, q, qd1):
+            point, step = fns[act]
+            X, K1 = parts(a, ad, b, bd, z1, z2, q, k1b, k1d, v1, qd1)
+            p = point(*X, *K1)
+            s2 = stage(t + h, p[0], p[1], p[2], p[3], p[5] if measured else 0.0, na, nt, nb, p[-1])
+            return result(step(*X, *K1, *second(p, s2)), z1, z2)
+        return advance
+
+    def mv(M, V):
+        return M @ V if M.ndim == 2 else np.einsum("nij,jn->in", M, V)
+
+    def advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb, q, qd1):
+        Xt, K1t = parts(a, ad, b, bd, z1, z2, q, k1b, k1d, v1, qd1)
+        X = np.array(np.broadcast_arrays(*Xt), dtype=float)
+        K1 = np.array(np.broadcast_arrays(*K1t), dtype=float)
+        act = np.broadcast_to(act, (n,))
+        keys = [k for k in (True, False) if (act if k else ~act).any()]
+        pts = {k: X + mv(mats[k][0], K1) for k in keys}
+        Pt = pts[keys[0]] if len(keys) == 1 else np.where(act, pts[True], pts[False])
+        s2 = stage(t + h, Pt[0], Pt[1], Pt[2], Pt[3], Pt[5] if measured else 0.0, na, nt, nb, Pt[-1])
+        K2 = np.array(np.broadcast_arrays(*second(Pt, s2)), dtype=float)
+        nxt = {k: X + mv(mats[k][2], K1) + mv(mats[k][1], K2) for k in keys}
+        Xn = nxt[keys[0]] if len(keys) == 1 else np.where(act, nxt[True], nxt[False])
+        return result(Xn, z1, z2)
+
+    return advance
 
 

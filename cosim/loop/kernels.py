@@ -100,8 +100,19 @@ def _batch_result(configs, X, TR, last, end, codes, h):
     return BatchResult(t_arr, x, *tr, end, [_REASONS[int(k)] for k in codes], tuple(configs), h)
 
 
+def _int_clip(P, measured):
+    """The integrator's output held within its op-amp's swing (measured; None: no clip)."""
+    integ = P.get("int")
+    if integ is None or not measured:
+        return None
+    return integ["rail"]
+
+
 def _run_scalar(config, P, stage, advance, noise, n_steps, h, measured, z1, z2, L):
     a, ad, b, bd = config.x0
+    integ = P.get("int") is not None
+    q = 0.0
+    irail = _int_clip(P, measured)
     xs, Ts, Tns, vss = [], [], [], []
     if measured:
         tpv, tnv, Kpk = L["tpv"], L["tnv"], L["Kp"] * L["kpe"]
@@ -115,14 +126,19 @@ def _run_scalar(config, P, stage, advance, noise, n_steps, h, measured, z1, z2, 
             v = Kpk * a + na
             if v > tpv or v < tnv:
                 reason = "range_limit"
-        k1b, k1d, v1, T, Tn, vs, act = stage(t, a, ad, b, bd, z2, na, nt, nb)
+        k1b, k1d, v1, T, Tn, vs, act, qd = stage(t, a, ad, b, bd, z2, na, nt, nb, q)
         xs.append((a, ad, b, bd))
         Ts.append(T)
         Tns.append(Tn)
         vss.append(vs)
         if reason is not None or i == n_steps:
             break
-        a, ad, b, bd, z1, z2 = advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb)
+        if integ:
+            a, ad, b, bd, z1, z2, q = advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb, q, qd)
+            if irail is not None:  # the op-amp's output stops at its swing: the windup's bound
+                q = -irail if q < -irail else (irail if q > irail else q)
+        else:
+            a, ad, b, bd, z1, z2 = advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb)
         i += 1
         na, nt, nb = next(noise)
     t_arr = np.arange(len(xs)) * h
@@ -161,6 +177,9 @@ def _run_array(configs, P, stage, advance, noise, n_steps, h, measured, z1, z2, 
     n = len(configs)
     x0 = np.array([c.x0 for c in configs])
     a, ad, b, bd = (x0[:, k].copy() for k in range(4))
+    integ = P.get("int") is not None
+    q = np.zeros(n)
+    irail = _int_clip(P, measured)
     if measured:
         z1, z2 = np.asarray(z1, float) * np.ones(n), np.asarray(z2, float) * np.ones(n)
     # time-major: each step writes contiguous rows (the result's (n, N, 4) is a view of it)
@@ -182,14 +201,20 @@ def _run_array(configs, P, stage, advance, noise, n_steps, h, measured, z1, z2, 
     last = n_steps
     for i in range(n_steps + 1):
         t = i * h
-        k1b, k1d, v1, T, Tn, vs, act = stage(t, a, ad, b, bd, z2, na, nt, nb)
+        k1b, k1d, v1, T, Tn, vs, act, qd = stage(t, a, ad, b, bd, z2, na, nt, nb, q)
         X[i, 0], X[i, 1], X[i, 2], X[i, 3] = a, ad, b, bd
         if traces:
             TT[i], TN[i], VS[i] = T, Tn, vs
         if i == n_steps or not active.any():
             last = i
             break
-        na_, ad_, nb_, bd_, nz1, nz2 = advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb)
+        if integ:
+            na_, ad_, nb_, bd_, nz1, nz2, nq = advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb, q, qd)
+            if irail is not None:
+                nq = np.minimum(np.maximum(nq, -irail), irail)
+            q = np.where(active, nq, q)
+        else:
+            na_, ad_, nb_, bd_, nz1, nz2 = advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb)
         a = np.where(active, na_, a)
         ad = np.where(active, ad_, ad)
         b = np.where(active, nb_, b)

@@ -164,6 +164,16 @@ class LoopConfig:
         A square-wave dither into the summer, (amplitude [V at the servo input], frequency [Hz]);
         its first half-period positive. None (default): no dither. Steps are then at most a tenth
         of its half-period.
+    integral_gain : float
+        k_I [N m/(rad s)] of integral action on alpha: the torque gets -k_I times the integral of
+        the sensed alpha (u = -K x - k_I q, q' = alpha). 0 (default): no integrator state, the loop
+        as without it. ``ideal``: an ideal integrator. ``measured``: the op-amp integrator
+        ``circuits["integrator"]`` (:class:`pendulab.circuits.Integrator`; the default design if
+        absent) on the alpha pot's voltage, into a fifth summer input sized for k_I against its
+        nominal 1/(R1 C1): its leak 1/(R2 C1), its output clipped at its op-amp's swing (which is
+        what bounds its windup) and, with a datasheet op-amp, its offset and bias current
+        (``opamp_errors`` rows for block ``"integrator"`` override the part's typical figures).
+        ``spice``: the same circuit in the deck (:mod:`pendulab.cosim.loop.lockstep`).
     """
 
     fidelity: str = "ideal"
@@ -191,6 +201,7 @@ class LoopConfig:
     opamp_errors: tuple = ()
     gains: tuple | None = None
     dither: tuple | None = None
+    integral_gain: float = 0.0
 
     def __post_init__(self):
         for name, choices in (("fidelity", FIDELITIES), ("model", LOOP_MODELS), ("friction", FRICTION_KINDS),
@@ -282,6 +293,7 @@ class LoopConfig:
                 raise ValueError(f"dither frequency must be at most {MAX_STEPS / (20 * self.t_end_s):.4g} Hz over "
                                  f"{self.t_end_s:g} s (at most {MAX_STEPS:.0e} steps), got {d[1]!r}")
             object.__setattr__(self, "dither", d)
+        object.__setattr__(self, "integral_gain", _finite("integral_gain", self.integral_gain, "N m/(rad s)"))
 
     def replace(self, **changes) -> "LoopConfig":
         """A copy with fields changed (validated); unknown names rejected, listing the known."""
@@ -315,6 +327,7 @@ class LoopConfig:
             "opamp_errors": [[b, i, e.to_dict()] for b, i, e in self.opamp_errors],
             "gains": None if self.gains is None else list(self.gains),
             "dither": None if self.dither is None else list(self.dither),
+            "integral_gain": self.integral_gain,
         }
 
     @property

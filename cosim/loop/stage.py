@@ -273,7 +273,24 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool, h: float | None = None):
         P["soff"] = col([ch.summer_offset_v for ch in chains])
     else:
         P["chain"] = None
+    P["int"] = _integral_plan(configs, col, P, designs) if any(c.integral_gain != 0 for c in configs) else None
     return P
+
+
+def _integral_plan(configs, col, P, designs):
+    """The integrator on alpha: k_I (ideal), or the op-amp integrator's figures (measured)."""
+    out = {"kI": col([c.integral_gain for c in configs])}
+    if P["fidelity"] != "measured":
+        return out
+    from pendulab.cosim.loop.blocks import integrator_figures
+
+    figs = [integrator_figures(c) for c in configs]
+    for k in ("ki", "wl", "e_in", "vos", "rail"):
+        out[k] = col([f[k] for f in figs])
+    # the summer's fifth gain realises k_I against the integrator's nominal 1/(R1 C1)
+    out["g"] = col([c.integral_gain / (c.params.Ka * c.params.Km * c.params.Kp * f["ki"])
+                    for c, f in zip(configs, figs)])
+    return out
 
 
 def _frictions(configs, scalar):
@@ -334,7 +351,10 @@ def _map(P, name, ops):
 
 
 def _make_stage(P, ops):
-    """stage(t, a, ad, b, bd, z2, na, nt, nb) -> (add, bdd, v_bridge, T, T_net, v_servo, act)."""
+    """stage(t, a, ad, b, bd, z2, na, nt, nb, q=0) -> (add, bdd, v_bridge, T, T_net, v_servo, act, qd).
+
+    q is the integrator's state (ideal: the integral of alpha [rad s]; measured: its output [V])
+    and qd its derivative; without an integrator (``P["int"]`` None) q is ignored and qd is 0."""
     clip, where = ops.clip, ops.where
     scalar = ops is _ScalarOps
     K0, K1, K2, K3 = P["K0"], P["K1"], P["K2"], P["K3"]
@@ -407,8 +427,14 @@ def _make_stage(P, ops):
     else:
         cp = KaKm * DEADZONE_V_POS
         cn = KaKm * DEADZONE_V_NEG
+    integ = P.get("int")
+    has_int = integ is not None
+    if has_int:
+        kI = integ["kI"]
+        if measured:
+            i_ki, i_wl, i_ein, i_vos, i_g = integ["ki"], integ["wl"], integ["e_in"], integ["vos"], integ["g"]
 
-    def stage(t, a, ad, b, bd, z2, na, nt, nb):
+    def stage(t, a, ad, b, bd, z2, na, nt, nb, q=0.0):
         # act: the torque reaching the plant follows the controller's (the regime etd2 linearises
         # with the loop closed); False inside the dead zone or with the summer at its rail
         r = reference(t) if has_ref else 0.0
@@ -417,6 +443,11 @@ def _make_stage(P, ops):
             vt = Kt * kte * ad + nt
             vb = bridge(deg * kbe * b + nb)
             s = g0 * va + g1 * vt + g2 * vb + g3 * (gd * z2 + doff) + soff
+            if has_int:
+                # the inverting integrator on the alpha pot's voltage (its input offset e_in, its
+                # leak about its own output offset), into the summer's fifth input
+                s = s + i_g * q
+                qd = -i_ki * (va - i_ein) - i_wl * (q - i_vos)
             if has_dither:
                 s = s + dither(t)
             if scalar:
@@ -433,6 +464,9 @@ def _make_stage(P, ops):
             vb = 0.0
             act = True
             T = -(K0 * (kpe * a + na / Kp - r) + K1 * (kte * ad + nt / Kt) + K2 * (kbe * b + rad * nb) + K3 * bd)
+            if has_int:
+                T = T - kI * q
+                qd = kpe * a + na / Kp - r
             if has_dither:
                 T = T + KaKm * dither(t)
             if comp:
@@ -457,11 +491,11 @@ def _make_stage(P, ops):
             held = T + clip(t_stick - T, -spos, sneg)
             sliding = T - where(ad > 0, kpos, -kneg)
             Tn = where(abs(ad) < band, held, sliding)
-            return add0 + f1 * Tn, bdd0 + (bdd1 - bdd0) * Tn, vb, T, Tn, vs, act
+            return add0 + f1 * Tn, bdd0 + (bdd1 - bdd0) * Tn, vb, T, Tn, vs, act, (qd if has_int else 0.0)
         else:
             Tn = T
         add, bdd = accel(a, ad, b, bd, Tn)
-        return add, bdd, vb, T, Tn, vs, act
+        return add, bdd, vb, T, Tn, vs, act, (qd if has_int else 0.0)
 
     return stage
 
