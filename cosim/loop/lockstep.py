@@ -179,7 +179,39 @@ def spice_chain(config):
     design = make_design(config)
     dt = exchange_step(config)
     return Chain.default(gains=tuple(-design.kz_sys), designs=config.circuits, use_deadzone=config.compensator,
-                         max_step_s=dt, test_stop_s=config.t_end_s, opamp_errors=tuple(config.opamp_errors))
+                         max_step_s=dt, test_stop_s=config.t_end_s,
+                         opamp_errors=tuple(r for r in config.opamp_errors if r[0] != "integrator"))
+
+
+def spice_deck(config, chain) -> tuple[str, float]:
+    """The lock-step deck and the gain [V/V] of the integrator's output ``vint`` into the servo
+    input (0 without integral action).
+
+    With ``config.integral_gain`` the op-amp integrator (:func:`pendulab.cosim.loop.blocks.integrator_design`,
+    its own DC errors from ``opamp_errors`` rows of block ``"integrator"``) is added on the alpha
+    pot's node, so that ngspice integrates, leaks and clips it; its output joins the servo input
+    on the host side, as the dither does, at the gain of the summer's fifth input sized for k_I
+    against its nominal 1/(R1 C1), times the range limit's divider (the summer's rail on the sum
+    and the fifth input's loading are neglected). It starts discharged (``.ic``).
+    """
+    import dataclasses
+
+    deck = chain.deck(external=True)
+    if config.integral_gain == 0:
+        return deck.text(), 0.0
+    from pendulab.circuits.opamps import with_instance_errors
+    from pendulab.cosim.loop.blocks import integrator_design
+
+    integ = integrator_design(config)
+    own = {inst: err for blk, inst, err in config.opamp_errors if blk == "integrator"}
+    sub = with_instance_errors(integ.subckt(), own) if own else integ.subckt()
+    # .ic: the integrator starts discharged, as the measured loop's state (reset at the release),
+    # not charged by the held initial tilt as the operating point would leave it
+    extra = [f"Xint valpha vint vcc vee {integ.name}", ".ic v(vint)=0", sub] + [m for m in integ.models() if m not in deck.body]
+    deck = dataclasses.replace(deck, body=tuple(deck.body) + tuple(extra))
+    p, rl = config.params, chain.range_limit
+    gain = config.integral_gain * integ.R1 * integ.C1 / (p.Ka * p.Km * p.Kp)
+    return deck.text(), gain * rl.R_load / (rl.R_series + rl.R_load)
 
 
 def exchange_step(config) -> float:
@@ -260,7 +292,8 @@ def run_spice_here(config, reject=None, trace: list | None = None):
     from pendulab.cosim.loop.results import CosimResult
 
     chain = spice_chain(config)
-    deck = chain.netlist(external=True)
+    deck, int_gain = spice_deck(config, chain)
+    outputs = ["out", "xrl.xrelay.ctl"] + (["vint"] if int_gain else [])
     plant = make_plant(config)
     friction = make_friction(config)
     dt = exchange_step(config)
@@ -285,6 +318,8 @@ def run_spice_here(config, reject=None, trace: list | None = None):
     def step(k, t, out):
         x = state["x"]
         v = out["out"]
+        if int_gain:
+            v = v + int_gain * out["vint"]
         if config.dither is not None:
             # the dither joins the servo input here, not in the deck (an astable into a summer
             # input, its level through the range limit's 470 ohm / 100 kohm divider neglected)
@@ -312,7 +347,7 @@ def run_spice_here(config, reject=None, trace: list | None = None):
             return None
         return sources(x, t + dt)
 
-    run_lockstep(deck, sources(state["x"], 0.0), ["out", "xrl.xrelay.ctl"], step, dt,
+    run_lockstep(deck, sources(state["x"], 0.0), outputs, step, dt,
                  config.t_end_s + 2 * dt, reject=reject)
     m = len(torques)
     t = np.array(ts[:m])
