@@ -287,6 +287,10 @@ class RigConfig:
         The linear plant the poles are placed on.
     poles : tuple of complex
         Desired closed-loop poles [1/s].
+    integral_gain : float
+        k_I [N m/(rad s)] of integral action on alpha (``[design] integral_gain``; a balancing
+        design's op-amp integrator, ``pendulab balance``): the loops then integrate alpha
+        (``LoopConfig.integral_gain``). 0 (default): none.
     tolerances : Tolerances
         Component tolerances for the Monte-Carlo analysis.
     circuits : mapping
@@ -304,6 +308,7 @@ class RigConfig:
     asymmetric_deadzone: bool = False
     design_model: str = "thesis"
     poles: tuple = _THESIS_POLES
+    integral_gain: float = 0.0
     tolerances: Tolerances = field(default_factory=Tolerances)
     circuits: Mapping[str, Mapping[str, Any]] = field(default_factory=lambda: MappingProxyType({}))
     source: str = field(default="<thesis>", compare=False)
@@ -335,6 +340,11 @@ class RigConfig:
         # keep the order given (the file round-trips) but as plain complex numbers
         object.__setattr__(self, "poles", tuple(complex(p) for p in self.poles))
         del poles
+        k = self.integral_gain
+        if isinstance(k, bool) or not isinstance(k, (int, float)) or not math.isfinite(k) or abs(k) > 1e6:
+            raise ConfigError(f"{where}: [design] integral_gain must be a finite number in N m/(rad s) "
+                              f"(0: no integral action), got {k!r}")
+        object.__setattr__(self, "integral_gain", float(k))
         if not isinstance(self.tolerances, Tolerances):
             raise ConfigError(f"{where}: tolerances must be a Tolerances, got {self.tolerances!r}")
         if not isinstance(self.circuits, Mapping):
@@ -408,6 +418,8 @@ class RigConfig:
         d["friction"]["asymmetric"] = self.asymmetric_deadzone
         d["design"] = {"model": self.design_model,
                        "poles": [p.real if p.imag == 0 else [p.real, p.imag] for p in self.poles]}
+        if self.integral_gain:
+            d["design"]["integral_gain"] = self.integral_gain
         d["tolerances"] = self.tolerances.to_dict()
         d["circuits"] = {name: {k: (list(v) if isinstance(v, tuple) else v) for k, v in table.items()}
                          for name, table in self.circuits.items()}
@@ -554,10 +566,12 @@ def config_from_dict(data: Mapping, source: str = "<dict>") -> RigConfig:
     if not isinstance(design, Mapping):
         raise ConfigError(f"{where}: [design] must be a table, got {design!r}")
     for key in design:
-        if key not in ("model", "poles"):
-            raise ConfigError(f"{where}: unknown key [design] {key}; known keys: model, poles")
+        if key not in ("model", "poles", "integral_gain"):
+            raise ConfigError(f"{where}: unknown key [design] {key}; known keys: model, poles, integral_gain")
     if "model" in design:
         extra["design_model"] = design["model"]
+    if "integral_gain" in design:
+        extra["integral_gain"] = design["integral_gain"]
     if "poles" in design:
         extra["poles"] = _poles(where, design["poles"])
     given += [f"design.{k}" for k in design]

@@ -39,18 +39,49 @@ def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 
 def sample_config(candidate: Candidate, sample: Sample, uncertainty: Uncertainty, fidelity: str = "measured",
-                  characteristics: Any = None, sensor_params=None):
+                  characteristics: Any = None, sensor_params=None, offset_map=None):
     """The closed loop of ``candidate`` on ``sample``: a :class:`pendulab.cosim.loop.LoopConfig`.
 
     ``sensor_params`` are the rig parameters the summer's gains K_sys were computed with (the
     measured bridge and differentiator, :func:`pendulab.cosim.controller.calibrate.calibrated_params`); the sample's
     own b goes into them, and its part tolerances into the gain row the chain realises.
+
+    The sample's op-amp errors: ``ideal``/``measured`` take them as one offset at the summer's
+    output through ``offset_map`` (:func:`pendulab.cosim.balance.opamp_offsets.servo_offset_map`
+    of the candidate's gains; None: none); ``spice`` gives every op-amp of the chain the datasheet
+    part ``uncertainty.opamp`` and its own drawn errors (the bridge's zeroed: its R8 trim). The
+    integral structure's integrator (``candidate.extras["integrator"]``) takes its own.
     """
     from pendulab.cosim.loop import LoopConfig
 
     base = sensor_params if sensor_params is not None else candidate.params
     params = dataclasses.replace(base, b=sample.b)
     K = tuple(float(k * f) for k, f in zip(candidate.K, sample.gain_factors))
+    extra: dict = {}
+    circuits: dict = {}
+    rows = tuple(sample.opamp_errors)
+    if fidelity == "spice" and rows and uncertainty.opamp is not None:
+        from pendulab.circuits.opamps import OpAmpErrors
+        from pendulab.cosim.balance.opamp_offsets import TRIMMED_BLOCKS, datasheet_chain
+
+        chain = datasheet_chain(candidate.kz_sys, uncertainty.opamp)
+        circuits.update({n: getattr(chain, n) for n in ("bridge", "differentiator", "summer", "range_limit")})
+        extra["opamp_errors"] = tuple((b, i, OpAmpErrors() if b in TRIMMED_BLOCKS else e) for b, i, e in rows
+                                      if b in ("bridge", "differentiator", "summer", "range_limit"))
+    elif offset_map is not None and fidelity != "spice":
+        extra["servo_offset_v"] = offset_map.servo_offset_v(rows)
+    if candidate.integral_gain:
+        extra["integral_gain"] = candidate.integral_gain * sample.integral_factor
+        integ = candidate.extras.get("integrator")
+        if integ is not None:
+            circuits["integrator"] = integ
+            from pendulab.circuits.opamps import DatasheetOpAmp
+
+            own = tuple(r for r in rows if r[0] == "integrator")
+            if own and isinstance(integ.opamp, DatasheetOpAmp):
+                extra["opamp_errors"] = tuple(extra.get("opamp_errors", ())) + own
+    if circuits:
+        extra["circuits"] = circuits
     return LoopConfig(
         fidelity=fidelity, model="derived", design_model="derived", friction="deadzone",
         deadzone_fraction=sample.friction_level, asymmetric_deadzone=sample.asymmetric,
@@ -59,14 +90,16 @@ def sample_config(candidate: Candidate, sample: Sample, uncertainty: Uncertainty
         pot_gain_error=sample.pot_gain_error, tach_gain_error=sample.tach_gain_error,
         beta_pot_gain_error=sample.beta_pot_gain_error, params=params,
         characteristics=characteristics if fidelity != "ideal" else None,
-        gains=K, dither=candidate.dither,
+        gains=K, dither=candidate.dither, **extra,
     )
 
 
-def _run_chunk(candidate, samples, uncertainty, fidelity, characteristics, sensor_params) -> list[SampleScore]:
+def _run_chunk(candidate, samples, uncertainty, fidelity, characteristics, sensor_params,
+               offset_map=None) -> list[SampleScore]:
     from pendulab.cosim.loop import simulate_batch
 
-    cfgs = [sample_config(candidate, s, uncertainty, fidelity, characteristics, sensor_params) for s in samples]
+    cfgs = [sample_config(candidate, s, uncertainty, fidelity, characteristics, sensor_params, offset_map)
+            for s in samples]
     batch = simulate_batch(cfgs)
     return score_batch(batch, samples, uncertainty.alpha_limit_deg)
 
@@ -171,7 +204,7 @@ class YieldResult:
 
 def evaluate_candidate(candidate: Candidate, samples: Sequence[Sample], uncertainty: Uncertainty,
                        fidelity: str = "measured", characteristics: Any = None, sensor_params=None,
-                       client=None, chunk: int = CHUNK) -> YieldResult:
+                       client=None, chunk: int = CHUNK, offset_map=None) -> YieldResult:
     """Run ``candidate`` on every sample and score it.
 
     Parameters
@@ -188,6 +221,8 @@ def evaluate_candidate(candidate: Candidate, samples: Sequence[Sample], uncertai
         Run the chunks as tasks on this dask client; None runs them here.
     chunk : int
         Samples per batch.
+    offset_map : OffsetMap or None
+        The samples' op-amp errors referred to the servo input (:func:`sample_config`).
 
     Returns
     -------
@@ -200,15 +235,17 @@ def evaluate_candidate(candidate: Candidate, samples: Sequence[Sample], uncertai
     t0 = time.perf_counter()
     if client is None:
         scores = [s for part in parts for s in _run_chunk(candidate, part, uncertainty, fidelity,
-                                                           characteristics, sensor_params)]
+                                                           characteristics, sensor_params, offset_map)]
     else:
-        scores = _run_dask(client, candidate, parts, uncertainty, fidelity, characteristics, sensor_params)
+        scores = _run_dask(client, candidate, parts, uncertainty, fidelity, characteristics, sensor_params,
+                           offset_map)
     return YieldResult(candidate, tuple(scores), fidelity, time.perf_counter() - t0, uncertainty.alpha_limit_deg)
 
 
-def _run_dask(client, candidate, parts, uncertainty, fidelity, characteristics, sensor_params):
+def _run_dask(client, candidate, parts, uncertainty, fidelity, characteristics, sensor_params, offset_map=None):
     token = f"{os.getpid()}-{time.monotonic_ns()}"
     futures = [client.submit(_run_chunk, candidate, part, uncertainty, fidelity, characteristics, sensor_params,
+                             offset_map,
                              key=f"pendulab-balance-{candidate.name}-{token}-{k}", pure=False)
                for k, part in enumerate(parts)]
     try:

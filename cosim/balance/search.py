@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 
 from pendulab.cosim.balance.scoring import YieldResult, evaluate_candidate, sample_config
-from pendulab.cosim.balance.structures import Candidate, cascade_stages, robust_gains, stability_margins, \
-    uncontrollable_damping
+from pendulab.cosim.balance.structures import Candidate, cascade_stages, integral_gain_for, robust_gains, \
+    stability_margins, uncontrollable_damping
 from pendulab.cosim.balance.uncertainty import Sample, Uncertainty, draw_samples, score_batch
 
 __all__ = ["search_balance", "BalanceResult", "Verification", "design_candidates", "thesis_candidate",
@@ -33,6 +33,34 @@ DESIGN_BAND = (0.85, 1.0, 1.2)
 B_LOWER = (0.003, 0.0035)
 #: the dither of the ``dither`` candidate: 0.3 V (0.099 N m, three times T_f) at 50 Hz
 DITHER = (0.3, 50.0)
+#: the integral candidate's k_I, as multiples of the most stable one (integral_gain_for), screened
+INTEGRAL_FACTORS = (1.0, 2.5, 6.0)
+#: its integrator's targets: k_i = 10 1/s, leak 0.1 rad/s, with C1 = 10 uF so that R1 = 10 kOhm
+#: (the op-amp's bias current through R1 is an offset at its input: 0.8 mV for a typical 741)
+INTEGRATOR_TARGETS = {"ki_per_s": 10.0, "w_leak_rad_s": 0.1, "c_range": (4.7e-6, 10e-6)}
+
+
+def integrator_design(opamp_part: str | None = None):
+    """The integral candidate's op-amp integrator (:data:`INTEGRATOR_TARGETS`), on the datasheet
+    part the samples draw (the default 741-class model when None)."""
+    from pendulab.circuits.integrator import Integrator
+    from pendulab.circuits.sizing.balance import size_integrator
+
+    s = size_integrator(**INTEGRATOR_TARGETS)
+    kw = {}
+    if opamp_part is not None:
+        from pendulab.circuits.opamps import datasheet_part
+
+        kw["opamp"] = datasheet_part(opamp_part)
+    return Integrator(**{k: s.parts[k] for k in ("R1", "C1", "R2")}, **kw)
+
+
+def integral_candidate(base: Candidate, k_i: float, chain_params, opamp_part=None, name="integral") -> Candidate:
+    """``base``'s K with integral action on alpha of gain ``k_i`` [N m/(rad s)]."""
+    return dataclasses.replace(
+        base, name=name, structure="integral", integral_gain=float(k_i),
+        extras={"integrator": integrator_design(opamp_part)},
+        notes=base.notes + f"; an op-amp integrator on alpha, k_I = {k_i:.4g} N m/(rad s)")
 
 
 def thesis_candidate(params) -> Candidate:
@@ -115,6 +143,7 @@ class BalanceResult:
     characteristics: Any = field(default=None, repr=False)
     sensor_params: Any = None
     rig_change_verification: Any = None
+    offset_maps: dict = field(default_factory=dict)
     schema_version: int = field(default=BALANCE_SCHEMA_VERSION, init=False)
 
     @property
@@ -159,7 +188,8 @@ class BalanceResult:
         lines = [f"balance: {self.samples} samples (seed {self.seed}), measured fidelity, full dead zone "
                  f"(symmetric T_f and Appendix A.5's thresholds), b from {self.uncertainty.b_factor[0]:g}x to "
                  f"{self.uncertainty.b_factor[1]:g}x, 3 deg tilts, noise, tolerances",
-                 f"uncontrollable hinge damping b* = {self.b_star:.4g} kg m^2/s (m R L sqrt(g/(L+R)))", "",
+                 f"uncontrollable hinge damping b* = {self.b_star:.4g} kg m^2/s (m R L sqrt(g/(L+R)))",
+                 self._opamp_line(), "",
                  f"  {'candidate':<24} {'rig':<9} {'yield':>7} {'95 % interval':>15} {'cycle':>8} {'torque':>8} "
                  f"{'gain band at b':>16} {'parts':>6}  failures"]
         for row in self.table():
@@ -190,6 +220,15 @@ class BalanceResult:
         lines.append("time: " + ", ".join(f"{k} {v:.1f} s" for k, v in t.items() if isinstance(v, float)))
         return "\n".join(lines)
 
+    def _opamp_line(self) -> str:
+        u = self.uncertainty
+        b = "" if u.b_range is None else f"; b drawn in [{u.b_range[0]:.4g}, {u.b_range[1]:.4g}] kg m^2/s as given"
+        if u.opamp is None:
+            return "op-amp errors: none drawn" + b
+        return (f"op-amp errors: each op-amp's V_os, I_b, I_os drawn per sample from the {u.opamp} datasheet spread "
+                "(as 'pendulab trim --samples' draws them), referred to the servo input by ngspice operating points; "
+                "the bridge's zeroed by its R8 trim, the summer's and differentiator's untrimmed" + b)
+
     def __repr__(self) -> str:
         c = self.chosen
         return (f"BalanceResult(chosen {c.candidate.name}: {100 * c.yield_fraction:.1f} % of {c.n}; thesis "
@@ -208,7 +247,8 @@ class BalanceResult:
                 "verification": None if self.verification is None else self.verification.to_dict(),
                 "rig_change_verification": None if self.rig_change_verification is None
                 else self.rig_change_verification.to_dict(),
-                "timings": self.timings, "summary": self.summary()}
+                "timings": self.timings, "summary": self.summary(), "opamp_draw": self._opamp_line(),
+                "offset_maps": self.offset_maps}
 
     def plot(self, **kwargs):
         """Yield against b for every candidate; see :func:`pendulab.plots.balance.plot_balance`."""
@@ -259,7 +299,7 @@ def _nominal_sample(uncertainty: Uncertainty, params, seed: int) -> Sample:
 
 
 def verify_in_spice(result: YieldResult, samples, uncertainty: Uncertainty, characteristics, sensor_params,
-                    worst: int = 10) -> Verification:
+                    worst: int = 10, offset_map=None) -> Verification:
     """Re-run ``result``'s nominal sample (b as designed, T_f, 3 deg) and its ``worst`` in ``spice``."""
     from pendulab.cosim.loop import simulate, simulate_batch
 
@@ -269,7 +309,7 @@ def verify_in_spice(result: YieldResult, samples, uncertainty: Uncertainty, char
     picks += [(f"sample {w.index}", by_index[w.index]) for w in result.worst(worst)]
     rows = []
     for label, smp in picks:
-        cm = sample_config(result.candidate, smp, uncertainty, "measured", characteristics, sensor_params)
+        cm = sample_config(result.candidate, smp, uncertainty, "measured", characteristics, sensor_params, offset_map)
         m = score_batch(simulate_batch([cm]), [smp], uncertainty.alpha_limit_deg)[0]
         cs = sample_config(result.candidate, smp, uncertainty, "spice", None, sensor_params)
         r = simulate(cs)
@@ -350,20 +390,46 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
     rig = config.rig
     sensor = calibrated_params(rig, ch)
     timings: dict = {}
-    b_range = (rig.b * u.b_factor[0], rig.b * u.b_factor[1])
+    b_range = u.b_interval(rig)
+    bstar = uncontrollable_damping(rig)
+    if b_range[0] < bstar < b_range[1]:
+        # no fixed K balances on both sides of b*: design for the side above it, where the
+        # thesis's b lies (the samples below it then fail, and the result says why)
+        b_range = (min(max(b_range[0], B_LOWER[0]), 0.999 * b_range[1]), b_range[1])
+    if b_range[1] <= bstar:
+        raise ValueError(f"the hinge damping's interval [{b_range[0]:.4g}, {b_range[1]:.4g}] kg m^2/s lies below the "
+                         f"uncontrollable damping b* = {bstar:.4g}: the balancing designs here are for b above it")
 
     t0 = time.perf_counter()
-    designs = design_candidates(sensor, chain, b_range)
+    lowers = tuple(sorted({max(v, b_range[0]) for v in B_LOWER if max(v, b_range[0]) < b_range[1]})) or (b_range[0],)
+    designs = design_candidates(sensor, chain, b_range, b_lower=lowers)
     timings["design"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
     draws = draw_samples(u, samples, seed, rig)
+    timings["draw"] = time.perf_counter() - t0
+    maps: dict = {}
+
+    def offsets(c):
+        """The op-amp errors' servo-offset map of candidate ``c``'s gains (once per K, in ngspice)."""
+        if u.opamp is None:
+            return None
+        key = tuple(c.K) + (c.structure == "thesis",)
+        if key not in maps:
+            from pendulab.cosim.balance.opamp_offsets import servo_offset_map
+            from pendulab.cosim.controller.design import system_gains
+
+            maps[key] = servo_offset_map(system_gains(c.K, rig if c.structure == "thesis" else sensor), u.opamp)
+        return maps[key]
+
     client, cluster = _client(dask, workers)
     try:
         sim = {}
+        sub = draws[:min(screen, samples)]
         # screen the b intervals on the first samples, go on with the best
         if len(designs) > 1:
             t0 = time.perf_counter()
-            sub = draws[:min(screen, samples)]
-            scored = [evaluate_candidate(c, sub, u, "measured", ch, sensor, client) for c in designs]
+            scored = [evaluate_candidate(c, sub, u, "measured", ch, sensor, client, offset_map=offsets(c))
+                      for c in designs]
             best = max(scored, key=lambda r: (r.yield_fraction, -(r.amplitude_deg()["median"] or 1e9)))
             timings["screen"] = time.perf_counter() - t0
             say(f"screened {len(designs)} robust designs on {len(sub)} samples: "
@@ -371,9 +437,22 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
             base = best.candidate
         else:
             base = designs[0]
+        # the integral action's gain: the most stable, and larger ones (stiffer against offsets,
+        # more prone to hunt in the dead zone), screened on the same samples
+        t0 = time.perf_counter()
+        k_best, _ = integral_gain_for(base.K, sensor, base.b_range, chain, DESIGN_BAND)
+        options = [integral_candidate(base, f * k_best, sensor, u.opamp, name=f"integral_x{f:g}")
+                   for f in INTEGRAL_FACTORS]
+        scored = [evaluate_candidate(c, sub, u, "measured", ch, sensor, client, offset_map=offsets(c))
+                  for c in options]
+        best_i = max(scored, key=lambda r: (r.yield_fraction, -(r.amplitude_deg()["median"] or 1e9)))
+        timings["screen integral"] = time.perf_counter() - t0
+        say(f"screened {len(options)} integral gains on {len(sub)} samples: "
+            + ", ".join(f"k_I = {r.candidate.integral_gain:.3g} {100 * r.yield_fraction:.0f} %" for r in scored))
         stages = cascade_stages(base.K, sensor)
         cands = [thesis_candidate(rig),
                  dataclasses.replace(base, name="state_feedback"),
+                 dataclasses.replace(best_i.candidate, name="integral"),
                  dataclasses.replace(base, name="dither", structure="dither", dither=DITHER,
                                      notes=base.notes + f"; square-wave dither {DITHER[0]} V at {DITHER[1]} Hz"),
                  dataclasses.replace(base, name="cascade", structure="cascade", extras={"stages": stages},
@@ -389,7 +468,7 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
                 results.append(dataclasses.replace(sf, candidate=c))
                 continue
             sens = rig if c.structure == "thesis" else sensor
-            results.append(evaluate_candidate(c, draws, u, "measured", ch, sens, client))
+            results.append(evaluate_candidate(c, draws, u, "measured", ch, sens, client, offset_map=offsets(c)))
             sim[c.name] = time.perf_counter() - t0
             say(f"{c.name}: {results[-1]!r} in {sim[c.name]:.1f} s")
         timings.update({f"simulate {k}": v for k, v in sim.items()})
@@ -398,11 +477,12 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
         if rig_change:
             t0 = time.perf_counter()
             light = lighter_pendulum(sensor)
-            d = design_candidates(light, chain, b_range, b_lower=(b_range[0],))[0]
+            full = u.b_interval(rig)
+            d = design_candidates(light, chain, full, b_lower=(full[0],))[0]
             d = dataclasses.replace(d, name="lighter_pendulum",
                                     notes=f"m = {light.m:g} kg instead of {rig.m:g} kg; " + d.notes)
             changed = evaluate_candidate(d, draw_samples(u, samples, seed, dataclasses.replace(rig, m=light.m)),
-                                         u, "measured", ch, light, client)
+                                         u, "measured", ch, light, client, offset_map=offsets(d))
             timings["rig change"] = time.perf_counter() - t0
             say(f"rig change: {changed!r}")
     finally:
@@ -414,15 +494,15 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
     ver = ver_rc = None
     if verify:
         t0 = time.perf_counter()
-        ver = verify_in_spice(chosen, draws, u, ch, sensor)
+        ver = verify_in_spice(chosen, draws, u, ch, sensor, offset_map=offsets(chosen.candidate))
         timings["spice"] = time.perf_counter() - t0
         say(f"spice: {'agree' if ver.agree else 'disagree on ' + ', '.join(ver.disagreements())}")
         if changed is not None:
             t0 = time.perf_counter()
             light = changed.candidate.params
             ver_rc = verify_in_spice(changed, draw_samples(u, samples, seed, dataclasses.replace(rig, m=light.m)),
-                                     u, ch, light)
+                                     u, ch, light, offset_map=offsets(changed.candidate))
             timings["spice rig change"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_all
-    return BalanceResult(tuple(order), changed, ver, u, samples, seed, uncontrollable_damping(rig), timings, ch, sensor,
-                         ver_rc)
+    return BalanceResult(tuple(order), changed, ver, u, samples, seed, bstar, timings, ch, sensor,
+                         ver_rc, offset_maps={f"{k[:4]}": m.to_dict() for k, m in maps.items()})

@@ -13,11 +13,11 @@ adds (an integrator state, a dither) and how its gains are chosen:
     zone's describing-function gain and part tolerances), not at the thesis's poles.
 ``integral``
     The same with an op-amp integrator on the alpha pot's voltage (:class:`pendulab.circuits.Integrator`),
-    so that an offset or a friction bias does not move the balance point. Its circuit and sizer
-    exist; the closed loop has no integrator state yet, so this structure is not scored (on the
-    linearised rig it is robustly stable over b in [0.003, 0.008]: an abscissa of -0.49 1/s with
-    k_I = -0.8 N m/(rad s), against -0.34 without it; with the dead zone an integrator is known to
-    hunt, which only the loop can show).
+    so that an offset or a friction bias does not move the balance point: the loop's state gets
+    the integrator's (``LoopConfig.integral_gain``; in the measured fidelity the op-amp circuit,
+    leak, rails and DC errors). k_I is chosen by :func:`integral_gain_for` (the most stable
+    augmented loop over the b interval and the gain band, and fractions of it, screened on the
+    samples: with the dead zone an integrator hunts, which only the loop shows).
 ``cascade``
     Section 6.2's suggestion: Appendix A.2's position controller (alpha pot and tachometer) as the
     inner loop, and the pendulum's signals, through :class:`pendulab.circuits.PositionCommand`,
@@ -48,7 +48,7 @@ from pendulab.cosim.controller.design import closed_loop_poles, linear_model, lq
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 
 __all__ = ["MAX_SUMMER_GAIN", "STRUCTURES", "Candidate", "robust_gains", "stability_margins", "cascade_stages",
-           "uncontrollable_damping", "GAIN_BAND"]
+           "uncontrollable_damping", "GAIN_BAND", "integral_gain_for", "augmented_abscissa"]
 
 STRUCTURES = ("thesis", "state_feedback", "integral", "cascade", "dither")
 
@@ -244,6 +244,44 @@ def robust_gains(params: RigParams = THESIS_RIG, b_range=(0.0028, 0.008), chain=
         r = minimize(g, np.log(np.abs(K0)), method="Nelder-Mead",
                      options={"maxiter": maxiter, "xatol": 1e-4, "fatol": 1e-6})
         best = (sign * np.exp(r.x), float(r.fun))
+    return best
+
+
+def augmented_abscissa(K, k_i: float, mats, chain, params, gains) -> float:
+    """Largest real part of the loop's poles with the integrator q' = alpha, u = -K x - k_I q, over
+    the plants ``mats`` and the loop-gain factors ``gains`` (the chain's filter when ``chain``)."""
+    K = np.asarray(K, float)
+    kz = system_gains(K, params)
+    worst = -np.inf
+    for A, B in mats:
+        for n in gains:
+            M = A - np.outer(n * B, K) if chain is None else chain.closed_loop_matrix(A, n * B, kz, params)
+            d = M.shape[0]
+            X = np.zeros((d + 1, d + 1))
+            X[:d, :d] = M
+            X[:4, d] = -n * B * k_i
+            X[d, 0] = 1.0
+            worst = max(worst, float(np.max(np.linalg.eigvals(X).real)))
+    return worst
+
+
+def integral_gain_for(K, params: RigParams = THESIS_RIG, b_range=(0.0028, 0.008), chain=None, gains=GAIN_BAND,
+                      n_b: int = 7) -> tuple[float, float]:
+    """k_I [N m/(rad s)] that makes the loop with the integrator most stable over the b interval
+    and the gain band (:func:`augmented_abscissa`), with ``K`` held: a scan over both signs and
+    five decades, refined by Brent's method. Returns (k_I, its abscissa [1/s])."""
+    from scipy.optimize import minimize_scalar
+
+    lo, hi = (float(v) for v in b_range)
+    mats = _mats(params, np.geomspace(lo, hi, n_b))
+    grid = np.concatenate([-np.geomspace(1e-3, 1e2, 41), np.geomspace(1e-3, 1e2, 41)])
+    vals = [augmented_abscissa(K, g, mats, chain, params, gains) for g in grid]
+    j = int(np.argmin(vals))
+    g0 = grid[j]
+    sign = np.sign(g0)
+    r = minimize_scalar(lambda q: augmented_abscissa(K, sign * np.exp(q), mats, chain, params, gains),
+                        bracket=(math.log(abs(g0)) - 0.3, math.log(abs(g0)) + 0.3), tol=1e-4)
+    best = (float(sign * np.exp(r.x)), float(r.fun)) if r.fun < vals[j] else (float(g0), float(vals[j]))
     return best
 
 

@@ -16,7 +16,15 @@ A sample (:class:`Sample`) is one rig as it might be built and one way the run m
 * the initial tilt alpha0 within +/-3 deg (the project's convention, as ``--alpha0-deg``: base
   and pendulum tilted together, beta0 = 0).
 
-Op-amp offsets and bias currents are not drawn: the op-amp models have none yet.
+* each op-amp's offset voltage, bias current and offset current, from the datasheet part
+  ``Uncertainty.opamp`` (the 741 by default, the thesis's part; None: none drawn), drawn as
+  ``pendulab trim --samples`` draws them and referred to the servo input
+  (:mod:`pendulab.cosim.balance.opamp_offsets`; the bridge's taken out by its R8 trim);
+* the integral structure's integrator: its k_I path's parts (R1 C1 and the summer's fifth
+  input) within the R and C tolerances, and its op-amp's own errors.
+
+The hinge damping's interval may instead be given in absolute terms (``Uncertainty.b_range``,
+``pendulab balance --b-range`` or an identification's confidence interval).
 
 Sample ``i`` draws from ``numpy.random.SeedSequence(seed, spawn_key=(i,))``, so a sample does not
 depend on how many are drawn or how they are split into batches.
@@ -32,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pendulab.cosim.balance.opamp_offsets import draw_opamp_errors
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 
 __all__ = ["Uncertainty", "Sample", "draw_samples", "SampleScore", "score_batch", "ALPHA_LIMIT_DEG"]
@@ -66,6 +75,12 @@ class Uncertainty:
         Run length [s].
     alpha_limit_deg : float
         |alpha| bound of a pass [deg].
+    b_range : (float, float) or None
+        The hinge damping's interval [kg m^2/s] (log-uniform), overriding ``b_factor``; e.g. an
+        identified b's confidence interval. None (default): ``b_factor`` times the rig's b.
+    opamp : str or None
+        The datasheet op-amp (:data:`pendulab.circuits.opamps.PARTS`) whose spread each sample's
+        op-amps are drawn from; None: no op-amp errors.
     """
 
     b_factor: tuple = (0.5, 2.0)
@@ -79,8 +94,23 @@ class Uncertainty:
     tilt_max_deg: float = 3.0
     t_end_s: float = 20.0
     alpha_limit_deg: float = ALPHA_LIMIT_DEG
+    b_range: tuple | None = None
+    opamp: str | None = "ua741"
 
     def __post_init__(self):
+        if self.b_range is not None:
+            try:
+                lo, hi = (float(v) for v in self.b_range)
+            except (TypeError, ValueError):
+                lo = hi = float("nan")
+            if not (0 < lo < hi and math.isfinite(hi) and hi < 1.0):
+                raise ValueError(f"b_range must be (lo, hi) with 0 < lo < hi < 1 in kg m^2/s, got {self.b_range!r}")
+            object.__setattr__(self, "b_range", (lo, hi))
+        if self.opamp is not None:
+            from pendulab.circuits.opamps import PARTS
+
+            if self.opamp not in PARTS:
+                raise ValueError(f"opamp must be one of {', '.join(PARTS)} or None, got {self.opamp!r}")
         for name in ("b_factor", "friction_level"):
             lo, hi = (float(v) for v in getattr(self, name))
             if not (0 < lo <= hi and math.isfinite(hi)):
@@ -104,6 +134,12 @@ class Uncertainty:
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
+    def b_interval(self, params: RigParams = THESIS_RIG) -> tuple:
+        """The hinge damping's interval [kg m^2/s]: ``b_range``, or ``b_factor`` times the rig's b."""
+        if self.b_range is not None:
+            return self.b_range
+        return (params.b * self.b_factor[0], params.b * self.b_factor[1])
+
 
 @dataclass(frozen=True)
 class Sample:
@@ -119,10 +155,13 @@ class Sample:
     beta_pot_gain_error: float
     alpha0_rad: float
     seed: int
+    integral_factor: float = 1.0   # the integrator path's k_I factor (its R1 C1 and the summer's R5/Rf)
+    opamp_errors: tuple = ()       # (block, instance, OpAmpErrors) rows
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["gain_factors"] = list(self.gain_factors)
+        d["opamp_errors"] = [[b, i, e.to_dict()] for b, i, e in self.opamp_errors]
         return d
 
 
@@ -144,8 +183,8 @@ def draw_samples(uncertainty: Uncertainty, n: int, seed: int = 0, params: RigPar
     out = []
     for i in range(start, start + int(n)):
         rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(i,)))
-        lo, hi = u.b_factor
-        b = params.b * math.exp(rng.uniform(math.log(lo), math.log(hi)))
+        lo, hi = u.b_interval(params)
+        b = math.exp(rng.uniform(math.log(lo), math.log(hi)))
         level = rng.uniform(*u.friction_level)
         asym = bool(rng.random() < u.asymmetric_fraction)
         r, c = u.r_tol, u.c_tol
@@ -156,8 +195,12 @@ def draw_samples(uncertainty: Uncertainty, n: int, seed: int = 0, params: RigPar
         pe, te = rng.uniform(-u.sensor_tol, u.sensor_tol, 2)
         be = rng.uniform(-u.beta_pot_tol, u.beta_pot_tol)
         a0 = math.radians(rng.uniform(-u.tilt_max_deg, u.tilt_max_deg))
+        sd = int(rng.integers(0, 2**31 - 1))
+        # drawn after the others, so that they are the draws they were before the integrator
+        integ = _ratio(rng, r, 2) / ((1 + rng.uniform(-r, r)) * (1 + rng.uniform(-c, c)))  # (Rf/R5) / (R1 C1)
+        errs = () if u.opamp is None else draw_opamp_errors(u.opamp, seed, i)
         out.append(Sample(i, float(b), float(level), asym, tuple(float(f) for f in factors),
-                          float(pe), float(te), float(be), float(a0), int(rng.integers(0, 2**31 - 1))))
+                          float(pe), float(te), float(be), float(a0), sd, float(integ), errs))
     return out
 
 

@@ -174,6 +174,10 @@ class LoopConfig:
         what bounds its windup) and, with a datasheet op-amp, its offset and bias current
         (``opamp_errors`` rows for block ``"integrator"`` override the part's typical figures).
         ``spice``: the same circuit in the deck (:mod:`pendulab.cosim.loop.lockstep`).
+    servo_offset_v : float
+        ``ideal`` and ``measured``: a DC offset [V] added at the summer's output (on top of the
+        measured chain's own), e.g. op-amp errors referred there
+        (:mod:`pendulab.cosim.balance.opamp_offsets`); a torque bias of K_a K_m times it. 0 (default).
     """
 
     fidelity: str = "ideal"
@@ -202,6 +206,7 @@ class LoopConfig:
     gains: tuple | None = None
     dither: tuple | None = None
     integral_gain: float = 0.0
+    servo_offset_v: float = 0.0
 
     def __post_init__(self):
         for name, choices in (("fidelity", FIDELITIES), ("model", LOOP_MODELS), ("friction", FRICTION_KINDS),
@@ -294,6 +299,13 @@ class LoopConfig:
                                  f"{self.t_end_s:g} s (at most {MAX_STEPS:.0e} steps), got {d[1]!r}")
             object.__setattr__(self, "dither", d)
         object.__setattr__(self, "integral_gain", _finite("integral_gain", self.integral_gain, "N m/(rad s)"))
+        off = _finite("servo_offset_v", self.servo_offset_v, "V")
+        if abs(off) > 100:
+            raise ValueError(f"servo_offset_v must be a finite offset in V of at most 100 V, got {self.servo_offset_v!r}")
+        if off and self.fidelity == "spice":
+            raise ValueError("servo_offset_v is for the ideal and measured fidelities; spice gives each op-amp its "
+                             "own errors (opamp_errors)")
+        object.__setattr__(self, "servo_offset_v", off)
 
     def replace(self, **changes) -> "LoopConfig":
         """A copy with fields changed (validated); unknown names rejected, listing the known."""
@@ -328,6 +340,7 @@ class LoopConfig:
             "gains": None if self.gains is None else list(self.gains),
             "dither": None if self.dither is None else list(self.dither),
             "integral_gain": self.integral_gain,
+            "servo_offset_v": self.servo_offset_v,
         }
 
     @property

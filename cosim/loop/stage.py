@@ -270,9 +270,11 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool, h: float | None = None):
         P["enabled"] = col([ch.enabled_gain for ch in chains])
         P["rail"] = col([ch.rail_v for ch in chains])
         P["doff"] = col([ch.diff_offset_v for ch in chains])
-        P["soff"] = col([ch.summer_offset_v for ch in chains])
+        P["soff"] = col([ch.summer_offset_v + c.servo_offset_v for ch, c in zip(chains, configs)])
     else:
         P["chain"] = None
+        offs = [c.servo_offset_v for c in configs]
+        P["servo_offset"] = col(offs) if any(offs) else None
     P["int"] = _integral_plan(configs, col, P, designs) if any(c.integral_gain != 0 for c in configs) else None
     return P
 
@@ -429,6 +431,8 @@ def _make_stage(P, ops):
         cn = KaKm * DEADZONE_V_NEG
     integ = P.get("int")
     has_int = integ is not None
+    servo_offset = P.get("servo_offset")
+    has_offset = servo_offset is not None
     if has_int:
         kI = integ["kI"]
         if measured:
@@ -467,6 +471,8 @@ def _make_stage(P, ops):
             if has_int:
                 T = T - kI * q
                 qd = kpe * a + na / Kp - r
+            if has_offset:
+                T = T + KaKm * servo_offset
             if has_dither:
                 T = T + KaKm * dither(t)
             if comp:

@@ -15,7 +15,7 @@ import math
 import sys
 from pathlib import Path
 
-__all__ = ["register", "run_cosim", "run_study", "config_from_args", "parse_noise"]
+__all__ = ["register", "run_cosim", "run_study", "config_from_args", "parse_noise", "plant_model_of"]
 
 
 def _num(name, text, unit, positive=False, nonnegative=False):
@@ -43,7 +43,9 @@ def register(sub) -> None:
                        description="Run the closed loop (ideal gains, measured circuit characteristics, or "
                                    "ngspice in lock step) and write CSV, figure, animation and summary.")
     p.add_argument("--fidelity", choices=("ideal", "measured", "spice"), default="ideal")
-    p.add_argument("--model", choices=("thesis", "derived"), default="thesis", help="plant (default thesis, eq. 2.66)")
+    p.add_argument("--model", choices=("thesis", "derived"), default=None,
+                   help="plant (default: the config's [design] model when its file sets one, so that a design "
+                        "placed on the derived plant runs on it, e.g. docs/balance/chosen.toml; else thesis, eq. 2.66)")
     p.add_argument("--design-model", choices=("thesis", "derived"), default=None,
                    help="the model K is placed on (default: the config's [design] model if it sets one, "
                         "else the plant's)")
@@ -128,7 +130,7 @@ def config_from_args(args):
     fraction = (rig.deadzone_fraction if args.deadzone_fraction is None else
                 _num("--deadzone-fraction", args.deadzone_fraction, "(fraction of T_f)", nonnegative=True))
     return LoopConfig(
-        fidelity=args.fidelity, model=args.model, friction=args.friction or rig.friction_model,
+        fidelity=args.fidelity, model=plant_model_of(args, rig), friction=args.friction or rig.friction_model,
         deadzone_fraction=fraction, params=params, poles=tuple(rig.poles),
         circuits=circuits, design_model=design_model_of(args, rig),
         x0=x0, t_end_s=_num("--t-end", args.t_end, "s", positive=True),
@@ -139,7 +141,18 @@ def config_from_args(args):
         compensator=bool(args.compensator), characteristics=args.characteristics,
         integrator=getattr(args, "integrator", "auto"),
         asymmetric_deadzone=bool(getattr(args, "asymmetric_deadzone", False)) or rig.asymmetric_deadzone,
+        integral_gain=rig.integral_gain,
     )
+
+
+def plant_model_of(args, rig) -> str:
+    """The plant: ``--model``, else the config's ``[design] model`` when its file sets one (the
+    model its design was placed on), else the thesis's eq. (2.66)."""
+    if getattr(args, "model", None) is not None:
+        return args.model
+    if rig.given is not None and "design.model" in rig.given:
+        return rig.design_model
+    return "thesis"
 
 
 def design_model_of(args, rig):
