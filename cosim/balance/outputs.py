@@ -9,12 +9,14 @@
     sensors as built (the bridge's and the differentiator's measured gains, so that K_sys is
     computed for them: ``cosim --calibrate`` baked in), the full dead zone, and ``[design]``
     ``model = "derived"`` with the closed-loop poles of the chosen K on the derived plant
-    (Ackermann there gives the same K back). Run it with ``--model derived``.
+    (Ackermann there gives the same K back; ``pendulab cosim`` then runs the derived plant), and
+    for the integral structure its ``integral_gain``.
 ``rig_change.toml``
     The same for the changed rig (the lighter pendulum), when it was scored.
 ``decks/``
-    The chosen design's summer and connected chain, and the cascade's position controller and
-    position-command stage, as ngspice decks (each runs with ``ngspice -b``).
+    The chosen design's summer and connected chain (and its integrator, for the integral
+    structure), and the cascade's position controller and position-command stage, as ngspice
+    decks (each runs with ``ngspice -b``).
 ``bom.csv``
     Every part of the controller: circuit, part, value, E-series, tolerance.
 ``trim.md``
@@ -31,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["write_outputs", "chosen_config", "controller_circuits", "bill_of_materials", "part_count",
-           "trim_procedure"]
+           "trim_procedure", "integrator_input"]
 
 
 def _poles_of(K, params):
@@ -50,7 +52,23 @@ def chosen_config(candidate, sensor_params, source: str = "<balance>"):
     if np.max(np.abs(candidate.kz_sys)) * 1e3 > 100e3:  # beyond Rf = 100 kOhm's reach (R_i >= 1 kOhm)
         circuits["summer"] = {"rf": 1e6}
     return RigConfig(rig=rig, friction_model="deadzone", deadzone_fraction=1.0, design_model="derived",
-                     poles=_poles_of(candidate.K, rig), circuits=circuits, source=source)
+                     poles=_poles_of(candidate.K, rig), circuits=circuits, source=source,
+                     integral_gain=float(candidate.integral_gain))
+
+
+def integrator_input(candidate, sensor_params) -> dict:
+    """The summer's fifth input that takes the integrator's output: gain g = k_I / (K_a K_m K_p k_i)
+    [V/V] (negative: a plain inverting input, R5 = Rf / |g|; positive: through a unity inverter)."""
+    from pendulab.circuits import eseries
+    from pendulab.circuits.chain import Chain
+    from pendulab.cosim.controller.design import system_gains
+
+    integ = candidate.extras["integrator"]
+    p = sensor_params
+    g = candidate.integral_gain / (p.Ka * p.Km * p.Kp * integ.ki_per_s)
+    rf = Chain.default(gains=tuple(-system_gains(candidate.K, p))).summer.Rf
+    return {"gain": float(g), "Rf": float(rf), "R5": eseries.nearest(rf / abs(g), "E96", 1e3, 100e6),
+            "inverted": bool(g > 0)}
 
 
 def controller_circuits(candidate, sensor_params) -> dict:
@@ -75,6 +93,8 @@ def controller_circuits(candidate, sensor_params) -> dict:
         out["position_command"] = PositionCommand.from_gains(st["command_gains"], R_cmd=r1)
     else:
         out["summer"] = chain.summer
+    if candidate.structure == "integral" and "integrator" in candidate.extras:
+        out["integrator"] = candidate.extras["integrator"]
     out["chain"] = chain
     return out
 
@@ -104,7 +124,17 @@ def bill_of_materials(candidate, sensor_params, tolerances=None) -> list[dict]:
                 rows.append({"circuit": name, "part": part, "value": value, "unit": "F", "series": series,
                              "tolerance": tol.C})
         n_op = 1 + sum(bool(getattr(design, f"invert{i}", False)) for i in range(1, 5))
-        rows.append({"circuit": name, "part": "op-amp", "value": n_op, "unit": "741", "series": "-", "tolerance": None})
+        part_name = getattr(design.opamp, "part", "741")
+        rows.append({"circuit": name, "part": "op-amp", "value": n_op, "unit": part_name, "series": "-",
+                     "tolerance": None})
+    if candidate.structure == "integral" and "integrator" in candidate.extras:
+        fifth = integrator_input(candidate, sensor_params)
+        rows.append({"circuit": "summer", "part": "R5 (integrator input)", "value": fifth["R5"], "unit": "ohm",
+                     "series": "E96", "tolerance": tol.R})
+        if fifth["inverted"]:
+            rows += [{"circuit": "summer", "part": "R_inv5", "value": 10e3, "unit": "ohm", "series": "E96",
+                      "tolerance": tol.R}] * 2 + [{"circuit": "summer", "part": "op-amp", "value": 1, "unit": "741",
+                                                  "series": "-", "tolerance": None}]
     if candidate.dither is not None:
         amp, hz = candidate.dither
         rows.append({"circuit": "dither", "part": "astable + divider", "value": amp, "unit": f"V at {hz:g} Hz",
@@ -154,6 +184,16 @@ def trim_procedure(candidate, sensor_params, characteristics=None) -> str:
     if candidate.dither is not None:
         amp, hz = candidate.dither
         lines.append(f"7. Set the dither's divider for a {amp:g} V, {hz:g} Hz square wave at the summer's output.")
+    if candidate.structure == "integral" and "integrator" in candidate.extras:
+        integ = candidate.extras["integrator"]
+        fifth = integrator_input(candidate, sensor_params)
+        lines += [f"7. The integrator (R1 = {integ.R1:g} ohm, C1 = {integ.C1:g} F, R2 = {integ.R2:g} ohm: k_i = "
+                  f"{integ.ki_per_s:.4g} 1/s, leak {integ.w_leak_rad_s:.3g} rad/s) takes the alpha pot's signal; its "
+                  f"output enters the summer through R5 = {fifth['R5']:g} ohm (gain {fifth['gain']:+.4g} V/V"
+                  + (", through a unity inverter" if fifth["inverted"] else "") + ").",
+                  "8. Short C1 while releasing the pendulum (the integrator starts discharged) and check that "
+                  "alpha settles back to 0 after a push: the integrator removes the summer's offset; its own "
+                  "offset (V_os + I_b R1) sets where alpha rests (1 mV there is 0.23 deg)."]
     return "\n".join(lines) + "\n"
 
 
@@ -184,8 +224,13 @@ def write_outputs(result, directory) -> list[Path]:
     cfg = chosen_config(chosen, sensor)
     header = (f"# pendulab balance: {chosen.name}, yield {100 * result.chosen.yield_fraction:.1f} % of "
               f"{result.chosen.n} samples (measured fidelity, full dead zone).\n"
-              f"# K = [{', '.join(f'{k:.6g}' for k in chosen.K)}] (u = -K x) on the derived plant: run with "
-              f"--model derived.\n")
+              f"# K = [{', '.join(f'{k:.6g}' for k in chosen.K)}] (u = -K x) on the derived plant ([design] model: "
+              f"pendulab cosim runs that plant unless --model says otherwise).\n")
+    if chosen.structure == "integral":
+        integ = chosen.extras.get("integrator")
+        header += (f"# integral action on alpha: k_I = {chosen.integral_gain:.6g} N m/(rad s) ([design] integral_gain); "
+                   + ("" if integ is None else f"the integrator: R1 = {integ.R1:g}, C1 = {integ.C1:g}, R2 = {integ.R2:g} "
+                      "(decks/integrator.cir; the loops use the default design, same k_i and leak).") + "\n")
     if chosen.dither is not None:
         header += f"# needs a {chosen.dither[0]:g} V, {chosen.dither[1]:g} Hz dither (not expressible here).\n"
     put("chosen.toml", header + cfg.to_toml())
@@ -193,7 +238,7 @@ def write_outputs(result, directory) -> list[Path]:
         rc = result.rig_change.candidate
         put("rig_change.toml", f"# pendulab balance: the rig change {rc.name} ({rc.notes}), yield "
                                f"{100 * result.rig_change.yield_fraction:.1f} % of {result.rig_change.n}; "
-                               "run with --model derived.\n" + chosen_config(rc, rc.params).to_toml())
+                               "[design] model = derived.\n" + chosen_config(rc, rc.params).to_toml())
     for name, design in controller_circuits(chosen, sensor).items():
         put(f"decks/{name}.cir", design.netlist())
     cascade = next((r.candidate for r in result.results if r.candidate.structure == "cascade"), None)

@@ -34,7 +34,7 @@ B_LOWER = (0.003, 0.0035)
 #: the dither of the ``dither`` candidate: 0.3 V (0.099 N m, three times T_f) at 50 Hz
 DITHER = (0.3, 50.0)
 #: the integral candidate's k_I, as multiples of the most stable one (integral_gain_for), screened
-INTEGRAL_FACTORS = (1.0, 2.5, 6.0)
+INTEGRAL_FACTORS = (1.0, 2.5, 6.0, 12.0)
 #: its integrator's targets: k_i = 10 1/s, leak 0.1 rad/s, with C1 = 10 uF so that R1 = 10 kOhm
 #: (the op-amp's bias current through R1 is an offset at its input: 0.8 mV for a typical 741)
 INTEGRATOR_TARGETS = {"ki_per_s": 10.0, "w_leak_rad_s": 0.1, "c_range": (4.7e-6, 10e-6)}

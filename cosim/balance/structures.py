@@ -375,4 +375,5 @@ class Candidate:
                 "kz_sys": self.kz_sys.tolist(), "integral_gain": self.integral_gain,
                 "dither": None if self.dither is None else list(self.dither),
                 "params": self.params.to_dict(), "b_range": list(self.b_range), "notes": self.notes,
-                "abscissa_1_s": self.abscissa_1_s}
+                "abscissa_1_s": self.abscissa_1_s,
+                "integrator": None if "integrator" not in self.extras else self.extras["integrator"].parts()}

@@ -43,7 +43,8 @@ import numpy as np
 from pendulab.cosim.balance.opamp_offsets import draw_opamp_errors
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 
-__all__ = ["Uncertainty", "Sample", "draw_samples", "SampleScore", "score_batch", "ALPHA_LIMIT_DEG"]
+__all__ = ["Uncertainty", "Sample", "draw_samples", "SampleScore", "score_batch", "ALPHA_LIMIT_DEG",
+           "b_range_from_identify"]
 
 ALPHA_LIMIT_DEG = 5.0
 
@@ -163,6 +164,32 @@ class Sample:
         d["gain_factors"] = list(self.gain_factors)
         d["opamp_errors"] = [[b, i, e.to_dict()] for b, i, e in self.opamp_errors]
         return d
+
+
+def b_range_from_identify(data) -> tuple[float, float]:
+    """The hinge damping's 95 % interval [kg m^2/s] from ``pendulab identify ... --json``'s result:
+    one swing's ``estimates.b``, several combined (``combined.b``) or the study's ``b``."""
+    if not isinstance(data, dict):
+        raise ValueError(f"the identify result must be a JSON object, got {type(data).__name__}")
+    est = None
+    for path in (("estimates", "b"), ("combined", "b"), ("b",)):
+        node = data
+        for key in path:
+            node = node.get(key) if isinstance(node, dict) else None
+        if isinstance(node, dict):
+            est = node
+            break
+    if est is None:
+        raise ValueError("the identify result has no hinge damping b (expected 'pendulab identify swing ... --json': "
+                         "estimates.b, combined.b or b)")
+    ci = est.get("ci95")
+    try:
+        lo, hi = (float(v) for v in ci)
+    except (TypeError, ValueError):
+        raise ValueError(f"the identify result's b has no 95 % interval ci95 [lo, hi], got {ci!r}") from None
+    if not (0 < lo < hi < 1 and math.isfinite(hi)):
+        raise ValueError(f"the identify result's b interval must be 0 < lo < hi < 1 kg m^2/s, got {ci!r}")
+    return (lo, hi)
 
 
 def _ratio(rng, tol, n):

@@ -23,6 +23,15 @@ def register(subparsers) -> None:
                    help="local dask.distributed workers (default 1: no cluster, run here)")
     p.add_argument("--dask", metavar="ADDRESS", help="run on an existing dask.distributed scheduler")
     p.add_argument("--characteristics", metavar="FILE", help="JSON of 'pendulab analyze --json' (default: measure now)")
+    b = p.add_mutually_exclusive_group()
+    b.add_argument("--b-range", nargs=2, metavar=("LO", "HI"),
+                   help="the hinge damping's interval [N m s/rad], drawn log-uniform (default: half to twice the "
+                        "rig's b)")
+    b.add_argument("--b-from", metavar="IDENTIFY.json",
+                   help="take b's 95 %% interval from 'pendulab identify swing ... --json' (its estimate of b)")
+    p.add_argument("--opamp", default="ua741", metavar="PART",
+                   help="the datasheet op-amp whose offsets and bias currents are drawn per sample (default ua741, "
+                        "the thesis's part; 'none': no op-amp errors)")
     p.add_argument("--no-verify", action="store_true", help="skip the spice verification")
     p.add_argument("--no-rig-change", action="store_true", help="skip the lighter-pendulum rig change")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -31,8 +40,55 @@ def register(subparsers) -> None:
     p.set_defaults(func=run_balance)
 
 
+def _b_range(args):
+    """``--b-range LO HI`` or ``--b-from FILE``'s interval [kg m^2/s], or None (ValueError naming it)."""
+    import math
+
+    if args.b_range is not None:
+        try:
+            lo, hi = (float(v) for v in args.b_range)
+        except ValueError:
+            lo = hi = float("nan")
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi < 1):
+            raise ValueError(f"--b-range must be two numbers 0 < LO < HI < 1 in N m s/rad, got "
+                             f"{' '.join(args.b_range)}")
+        return (lo, hi)
+    if args.b_from is not None:
+        import json
+
+        from pendulab.cosim.balance.uncertainty import b_range_from_identify
+
+        path = Path(args.b_from)
+        if not path.is_file():
+            raise ValueError(f"--b-from: no such file {args.b_from!r}")
+        if path.stat().st_size > 1 << 20:
+            raise ValueError(f"--b-from: {args.b_from!r} is larger than 1 MiB; expected the JSON of "
+                             "'pendulab identify swing ... --json'")
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ValueError(f"--b-from: {args.b_from!r} is not JSON ({exc}); expected the output of "
+                             "'pendulab identify swing ... --json'") from None
+        try:
+            return b_range_from_identify(data)
+        except ValueError as exc:
+            raise ValueError(f"--b-from {args.b_from}: {exc}") from None
+    return None
+
+
+def _opamp(text):
+    from pendulab.circuits.opamps import PARTS
+
+    if text == "none":
+        return None
+    if text not in PARTS:
+        raise ValueError(f"--opamp must be one of {', '.join(PARTS)} or none, got {text!r}")
+    return text
+
+
 def run_balance(args) -> int:
     from pendulab.cosim.balance.search import search_balance
+    from pendulab.cosim.balance.uncertainty import Uncertainty
 
     if args.samples < 1:
         raise ValueError(f"--samples must be at least 1, got {args.samples}")
@@ -44,6 +100,7 @@ def run_balance(args) -> int:
         raise ValueError(f"--characteristics: no such file {args.characteristics!r}")
     if args.out is not None and Path(args.out).exists() and not Path(args.out).is_dir():
         raise ValueError(f"--out must be a directory, got the file {args.out!r}")
+    u = Uncertainty(b_range=_b_range(args), opamp=_opamp(args.opamp))
     config = load_config(args)
     quiet = args.json
 
@@ -52,6 +109,7 @@ def run_balance(args) -> int:
             print(f"balance: {msg}", file=sys.stderr)
 
     result = search_balance(config, samples=args.samples, seed=args.seed, characteristics=args.characteristics,
+                            uncertainty=u,
                             dask=args.dask, workers=args.workers, verify=not args.no_verify,
                             rig_change=not args.no_rig_change, progress=progress)
     files = []
