@@ -2,7 +2,6 @@
 an input, and the chosen design run from its config."""
 import dataclasses
 import json
-import math
 import re
 import shutil
 import subprocess

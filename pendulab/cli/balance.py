@@ -12,11 +12,14 @@ __all__ = ["register", "run_balance"]
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "balance", help="search controllers for the rig as built: yield under its uncertainty, spice check",
-        description="Design the candidate structures (robust state feedback, its cascade and dither forms, the "
-                    "thesis's design) on the derived plant, score each one's yield over Monte-Carlo samples of the "
-                    "rig's uncertainty (hinge damping, full motor friction, noise, tolerances, 3 deg tilts) in the "
+        description="Design the candidate structures (robust state feedback, the same with an op-amp integrator "
+                    "on alpha, its cascade and dither forms, the thesis's design) on the derived plant, score each "
+                    "one's yield over Monte-Carlo samples of the rig's uncertainty (hinge damping, full motor "
+                    "friction, noise, tolerances, each op-amp's offset and bias currents, 3 deg tilts) in the "
                     "measured fidelity, verify the best one's nominal and 10 worst samples in ngspice, and write "
-                    "it as a rig configuration with its decks, bill of materials and trim procedure.")
+                    "it as a rig configuration with its decks, bill of materials and trim procedure. The hinge "
+                    "damping's interval: --b-range, or an identified b's 95 % interval (--b-from, the JSON of "
+                    "'pendulab identify swing ... --json').")
     p.add_argument("--samples", type=int, default=1000, metavar="N", help="samples per candidate (default 1000)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed (default 0)")
     p.add_argument("--workers", type=int, default=1, metavar="W",

@@ -25,6 +25,9 @@ def balance_section(config, samples: int, seed: int, save) -> dict:
             "yield_by_b": chosen.yield_by_b(), "uncertainty": result.uncertainty.to_dict(),
             "rig_change_params": None if result.rig_change is None else
             {"m": result.rig_change.candidate.params.m},
+            "opamp_draw": result.to_dict()["opamp_draw"],
+            "integral_gain": next((r.candidate.integral_gain for r in result.results
+                                   if r.candidate.structure == "integral"), None),
             "figure": save(result.plot(), "balance_yield")}
 
 
@@ -37,11 +40,21 @@ def balance_conclusions(d: dict) -> list[str]:
     rows = {r["name"]: r for r in d["table"]}
     chosen, thesis = rows[d["chosen"]], rows.get("thesis")
     lo, hi = chosen["interval"]
-    out = [f"Balancing the rig as built (pendulab balance, {d['samples']} samples, the full dead zone, b from "
-           f"{d['uncertainty']['b_factor'][0]:g}x to {d['uncertainty']['b_factor'][1]:g}x its value, tilts up to "
-           f"3 deg, noise, tolerances): the best structure, {d['chosen']}, stays up with |alpha| <= 5 deg in "
-           f"{_pct(chosen['yield'])} of the samples (95 % interval {_pct(lo)} .. {_pct(hi)})"
+    u = d["uncertainty"]
+    b_text = (f"b in [{u['b_range'][0]:.4g}, {u['b_range'][1]:.4g}]" if u.get("b_range") else
+              f"b from {u['b_factor'][0]:g}x to {u['b_factor'][1]:g}x its value")
+    opamp = f", {u['opamp']} op-amp errors drawn per sample" if u.get("opamp") else ""
+    out = [f"Balancing the rig as built (pendulab balance, {d['samples']} samples, the full dead zone, {b_text}, "
+           f"tilts up to 3 deg, noise, tolerances{opamp}): the best structure, {d['chosen']}, stays up with "
+           f"|alpha| <= 5 deg in {_pct(chosen['yield'])} of the samples (95 % interval {_pct(lo)} .. {_pct(hi)})"
            + (f"; the thesis's design in {_pct(thesis['yield'])}" if thesis else "") + "."]
+    sf, integ = rows.get("state_feedback"), rows.get("integral")
+    if sf and integ and d.get("integral_gain") is not None:
+        out.append(f"Integral action on alpha (an op-amp integrator, k_I = {d['integral_gain']:.3g} N m/(rad s)) "
+                   f"against the same state feedback without it: {_pct(integ['yield'])} against {_pct(sf['yield'])}, "
+                   f"median limit cycle {integ['amplitude_median_deg'] or float('nan'):.2f} deg against "
+                   f"{sf['amplitude_median_deg'] or float('nan'):.2f} deg (the op-amps' offsets, a torque bias, move "
+                   "the balance point of the one and not of the other).")
     by_b = d["yield_by_b"]
     if by_b:
         worst = min(by_b, key=lambda r: r["yield"] if r["yield"] is not None else 1.0)
@@ -81,5 +94,6 @@ def render_balance(d: dict, table, fmt) -> str:
             + f"<p>Chosen: {html.escape(d['chosen'])}, K = [{', '.join(f'{k:.4g}' for k in d['chosen_K'])}]. "
             f"Yield by hinge damping b: {html.escape(by_b)}. Uncontrollable damping b* = {d['b_star']:.4g} "
             "kg m^2/s.</p>"
+            + (f"<p>{html.escape(d['opamp_draw'])}.</p>" if d.get("opamp_draw") else "")
             + f'<figure><img src="{html.escape(d["figure"])}" alt="balance yield"><figcaption>Yield against the '
               "hinge damping b for every candidate</figcaption></figure>")
