@@ -60,6 +60,7 @@ from typing import Any, Mapping
 
 from pendulab.cosim.config_keys import (_DESCRIBE, _FRICTION_EXTRAS, _TOP_KEYS, SECTIONS)
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
+from pendulab.cosim.loop.loopconfig import check_integral_gain as _gain
 
 __all__ = [
     "ConfigError",
@@ -286,11 +287,7 @@ class RigConfig:
     design_model : {"thesis", "derived"}
         The linear plant the poles are placed on.
     poles : tuple of complex
-        Desired closed-loop poles [1/s].
-    integral_gain : float
-        k_I [N m/(rad s)] of integral action on alpha (``[design] integral_gain``; a balancing
-        design's op-amp integrator, ``pendulab balance``): the loops then integrate alpha
-        (``LoopConfig.integral_gain``). 0 (default): none.
+        Desired closed-loop poles [1/s]. ``integral_gain``: k_I [N m/(rad s)] of integral action on alpha, 0: none.
     tolerances : Tolerances
         Component tolerances for the Monte-Carlo analysis.
     circuits : mapping
@@ -334,17 +331,12 @@ class RigConfig:
         from pendulab.cosim.controller.design import validate_poles
 
         try:
-            poles = validate_poles(self.poles)
+            validate_poles(self.poles)
         except ValueError as exc:
             raise ConfigError(f"{where}: [design] {exc}") from None
         # keep the order given (the file round-trips) but as plain complex numbers
         object.__setattr__(self, "poles", tuple(complex(p) for p in self.poles))
-        del poles
-        k = self.integral_gain
-        if isinstance(k, bool) or not isinstance(k, (int, float)) or not math.isfinite(k) or abs(k) > 1e6:
-            raise ConfigError(f"{where}: [design] integral_gain must be a finite number in N m/(rad s) "
-                              f"(0: no integral action), got {k!r}")
-        object.__setattr__(self, "integral_gain", float(k))
+        object.__setattr__(self, "integral_gain", _gain(self.integral_gain, f"{where}: [design] integral_gain", ConfigError))
         if not isinstance(self.tolerances, Tolerances):
             raise ConfigError(f"{where}: tolerances must be a Tolerances, got {self.tolerances!r}")
         if not isinstance(self.circuits, Mapping):
@@ -418,8 +410,7 @@ class RigConfig:
         d["friction"]["asymmetric"] = self.asymmetric_deadzone
         d["design"] = {"model": self.design_model,
                        "poles": [p.real if p.imag == 0 else [p.real, p.imag] for p in self.poles]}
-        if self.integral_gain:
-            d["design"]["integral_gain"] = self.integral_gain
+        d["design"].update({"integral_gain": self.integral_gain} if self.integral_gain else {})
         d["tolerances"] = self.tolerances.to_dict()
         d["circuits"] = {name: {k: (list(v) if isinstance(v, tuple) else v) for k, v in table.items()}
                          for name, table in self.circuits.items()}
@@ -568,10 +559,8 @@ def config_from_dict(data: Mapping, source: str = "<dict>") -> RigConfig:
     for key in design:
         if key not in ("model", "poles", "integral_gain"):
             raise ConfigError(f"{where}: unknown key [design] {key}; known keys: model, poles, integral_gain")
-    if "model" in design:
-        extra["design_model"] = design["model"]
-    if "integral_gain" in design:
-        extra["integral_gain"] = design["integral_gain"]
+    for key, name in (("model", "design_model"), ("integral_gain", "integral_gain")):
+        extra.update({name: design[key]} if key in design else {})
     if "poles" in design:
         extra["poles"] = _poles(where, design["poles"])
     given += [f"design.{k}" for k in design]

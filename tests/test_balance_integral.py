@@ -237,3 +237,17 @@ def test_chosen_design_balances_in_spice_from_its_config_without_model(tmp_path,
     from pendulab.cosim.config import THESIS_CONFIG
 
     assert plant_model_of(A(), THESIS_CONFIG) == "thesis"
+
+
+@pytest.mark.parametrize("text, message", [('integral_gain = "x"', "integral_gain must be a finite number"),
+                                           ("integral_gain = inf", "integral_gain must be a finite number"),
+                                           ("k_i = 1", "known keys: model, poles, integral_gain")],
+                         ids=["string", "inf", "unknown"])
+def test_config_integral_gain_is_checked(text, message):
+    from pendulab.cosim.config import ConfigError, config_from_toml
+
+    with pytest.raises(ConfigError, match=message):
+        config_from_toml(f"[design]\n{text}\n")
+    cfg = config_from_toml("[design]\nintegral_gain = -0.8\n")
+    assert cfg.integral_gain == -0.8 and "integral_gain = -0.8" in cfg.to_toml()
+    assert "integral_gain" not in config_from_toml("").to_toml()

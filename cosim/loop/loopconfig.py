@@ -46,6 +46,14 @@ def _finite(name, value, unit, *, positive=False, nonnegative=False):
     return v
 
 
+def check_integral_gain(value, name: str = "integral_gain", error=ValueError) -> float:
+    """k_I [N m/(rad s)] checked: a finite number (0: no integral action); ``error`` names ``name``."""
+    try:
+        return _finite(name, value, "N m/(rad s) (0: no integral action)")
+    except ValueError as exc:
+        raise error(str(exc)) from None
+
+
 @functools.lru_cache(maxsize=1024)
 def _checked_poles_cached(poles: tuple) -> tuple:
     return tuple(complex(z) for z in validate_poles(poles))
@@ -298,7 +306,7 @@ class LoopConfig:
                 raise ValueError(f"dither frequency must be at most {MAX_STEPS / (20 * self.t_end_s):.4g} Hz over "
                                  f"{self.t_end_s:g} s (at most {MAX_STEPS:.0e} steps), got {d[1]!r}")
             object.__setattr__(self, "dither", d)
-        object.__setattr__(self, "integral_gain", _finite("integral_gain", self.integral_gain, "N m/(rad s)"))
+        object.__setattr__(self, "integral_gain", check_integral_gain(self.integral_gain))
         off = _finite("servo_offset_v", self.servo_offset_v, "V")
         if abs(off) > 100:
             raise ValueError(f"servo_offset_v must be a finite offset in V of at most 100 V, got {self.servo_offset_v!r}")
