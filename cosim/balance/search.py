@@ -200,6 +200,10 @@ class BalanceResult:
                 f"{f(row['amplitude_median_deg']):>6} d {f(row['peak_torque_median_nm'], '{:.3f}'):>7} "
                 f"{(f(band[0]) + '-' + f(band[1])):>16} {row['parts']:>6}  "
                 + ", ".join(f"{k} {v}" for k, v in sorted(row["failures"].items())))
+        rc = self.rig_change
+        if rc is not None and rc.yield_fraction < 0.95 and self.uncertainty.opamp is not None:
+            lines.append(f"  the rig change stays below 95 % with {self.uncertainty.opamp} op-amp errors: score it with "
+                         "a lower-offset part (--opamp op07) or with the summer's offset nulled")
         c = self.chosen
         lines += ["", f"chosen: {c.candidate.name}, K = [{', '.join(f'{k:.4g}' for k in c.candidate.K)}]",
                   "yield by b: " + "; ".join(f"[{r['b_lo']:.4f}, {r['b_hi']:.4f}) " + _pct(r["yield"])
