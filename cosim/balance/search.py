@@ -1,9 +1,12 @@
 """The search: candidates on the rig, their yield under its uncertainty, the best verified in ngspice.
 
 :func:`search_balance` designs the candidates (:mod:`pendulab.cosim.balance.structures`) on the
-configuration's rig, draws the samples (:mod:`pendulab.cosim.balance.uncertainty`), scores every
-candidate on the same samples in the ``measured`` fidelity (:mod:`pendulab.cosim.balance.scoring`,
-on dask.distributed when asked), ranks them by yield, re-runs the best one's nominal sample and its
+configuration's rig (the robust state feedback screened over two b intervals, then its integral
+form screened over k_I, its cascade and dither forms), draws the samples
+(:mod:`pendulab.cosim.balance.uncertainty`, each op-amp's errors referred to the servo input once
+per candidate's gains, :mod:`pendulab.cosim.balance.opamp_offsets`), scores every candidate on the
+same samples in the ``measured`` fidelity (:mod:`pendulab.cosim.balance.scoring`, on
+dask.distributed when asked), ranks them by yield, re-runs the best one's nominal sample and its
 ten worst in the ``spice`` fidelity, and scores a rig change (a lighter pendulum) the same way.
 The result (:class:`BalanceResult`) writes what a lab builds (:mod:`pendulab.cosim.balance.outputs`).
 """
