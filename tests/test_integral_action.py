@@ -160,3 +160,29 @@ def test_lock_step_with_the_integrator_agrees_with_measured(sensor):
     deck, gain = spice_deck(c, spice_chain(c))
     assert "Xint valpha vint" in deck and gain != 0
     assert spice_deck(c.replace(integral_gain=0.0), spice_chain(c))[1] == 0.0
+
+
+def test_the_integrators_swing_bounds_what_it_can_take_out(characteristics, sensor):
+    # a fast integrator (k_i = 1000 1/s, so the summer's fifth gain is small and the output needed
+    # to cancel a bias is large): a bias it can cancel within its swing goes, one that needs twice
+    # its swing is cancelled only by the part the rail allows (its windup stops there)
+    from pendulab.circuits.integrator import Integrator
+
+    fast = Integrator(R1=1e3, C1=1e-6, R2=10e6)
+    rests = {}
+    for off in (0.05, 0.2):
+        biased = copy.deepcopy(characteristics)
+        biased["summer"]["offset_v"] = off
+        c = LoopConfig(fidelity="measured", model="derived", design_model="derived", friction="none",
+                       x0=(0, 0, 0, 0), t_end_s=40, params=sensor, gains=K_ROBUST, characteristics=biased,
+                       circuits={"integrator": fast})
+        rests[off] = (_rest(c)[0], _rest(c.replace(integral_gain=-0.8))[0])
+        fig = integrator_figures(c.replace(integral_gain=-0.8))
+        g = -0.8 / (sensor.Ka * sensor.Km * sensor.Kp * fig["ki"])
+        needed = abs(off / g)
+        if needed < fig["rail"]:
+            assert abs(rests[off][1]) < 0.1 * abs(rests[off][0])
+        else:
+            left = 1 - fig["rail"] / needed          # the share of the bias beyond the rail
+            assert rests[off][1] == pytest.approx(left * rests[off][0], rel=0.05)
+    assert abs(0.2 / g) > fig["rail"] > abs(0.05 / g)  # the two cases are on either side
