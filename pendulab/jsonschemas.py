@@ -1,7 +1,7 @@
 """The JSON Schemas of every command's ``--json`` output, shipped in ``pendulab/schemas/``.
 
 ``schema(command)`` reads one (``analyze``, ``size``, ``design``, ``cosim``, ``study``,
-``montecarlo``, ``identify``, ``trim``); :data:`COMMANDS` lists them. Validate with any JSON Schema (2020-12) tool, e.g.
+``montecarlo``, ``identify``, ``trim``, ``balance``); :data:`COMMANDS` lists them. Validate with any JSON Schema (2020-12) tool, e.g.
 ``jsonschema.validate(data, pendulab.jsonschemas.schema("cosim"))``.
 """
 from __future__ import annotations
@@ -11,7 +11,7 @@ from importlib import resources
 
 __all__ = ["COMMANDS", "schema", "schema_path"]
 
-COMMANDS = ("analyze", "size", "design", "cosim", "study", "montecarlo", "identify", "trim")
+COMMANDS = ("analyze", "size", "design", "cosim", "study", "montecarlo", "identify", "trim", "balance")
 
 
 def schema_path(command: str):
