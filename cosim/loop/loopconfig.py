@@ -46,6 +46,14 @@ def _finite(name, value, unit, *, positive=False, nonnegative=False):
     return v
 
 
+def check_integral_gain(value, name: str = "integral_gain", error=ValueError) -> float:
+    """k_I [N m/(rad s)] checked: a finite number (0: no integral action); ``error`` names ``name``."""
+    try:
+        return _finite(name, value, "N m/(rad s) (0: no integral action)")
+    except ValueError as exc:
+        raise error(str(exc)) from None
+
+
 @functools.lru_cache(maxsize=1024)
 def _checked_poles_cached(poles: tuple) -> tuple:
     return tuple(complex(z) for z in validate_poles(poles))
@@ -164,6 +172,20 @@ class LoopConfig:
         A square-wave dither into the summer, (amplitude [V at the servo input], frequency [Hz]);
         its first half-period positive. None (default): no dither. Steps are then at most a tenth
         of its half-period.
+    integral_gain : float
+        k_I [N m/(rad s)] of integral action on alpha: the torque gets -k_I times the integral of
+        the sensed alpha (u = -K x - k_I q, q' = alpha). 0 (default): no integrator state, the loop
+        as without it. ``ideal``: an ideal integrator. ``measured``: the op-amp integrator
+        ``circuits["integrator"]`` (:class:`pendulab.circuits.Integrator`; the default design if
+        absent) on the alpha pot's voltage, into a fifth summer input sized for k_I against its
+        nominal 1/(R1 C1): its leak 1/(R2 C1), its output clipped at its op-amp's swing (which is
+        what bounds its windup) and, with a datasheet op-amp, its offset and bias current
+        (``opamp_errors`` rows for block ``"integrator"`` override the part's typical figures).
+        ``spice``: the same circuit in the deck (:mod:`pendulab.cosim.loop.lockstep`).
+    servo_offset_v : float
+        ``ideal`` and ``measured``: a DC offset [V] added at the summer's output (on top of the
+        measured chain's own), e.g. op-amp errors referred there
+        (:mod:`pendulab.cosim.balance.opamp_offsets`); a torque bias of K_a K_m times it. 0 (default).
     """
 
     fidelity: str = "ideal"
@@ -191,6 +213,8 @@ class LoopConfig:
     opamp_errors: tuple = ()
     gains: tuple | None = None
     dither: tuple | None = None
+    integral_gain: float = 0.0
+    servo_offset_v: float = 0.0
 
     def __post_init__(self):
         for name, choices in (("fidelity", FIDELITIES), ("model", LOOP_MODELS), ("friction", FRICTION_KINDS),
@@ -282,6 +306,14 @@ class LoopConfig:
                 raise ValueError(f"dither frequency must be at most {MAX_STEPS / (20 * self.t_end_s):.4g} Hz over "
                                  f"{self.t_end_s:g} s (at most {MAX_STEPS:.0e} steps), got {d[1]!r}")
             object.__setattr__(self, "dither", d)
+        object.__setattr__(self, "integral_gain", check_integral_gain(self.integral_gain))
+        off = _finite("servo_offset_v", self.servo_offset_v, "V")
+        if abs(off) > 100:
+            raise ValueError(f"servo_offset_v must be a finite offset in V of at most 100 V, got {self.servo_offset_v!r}")
+        if off and self.fidelity == "spice":
+            raise ValueError("servo_offset_v is for the ideal and measured fidelities; spice gives each op-amp its "
+                             "own errors (opamp_errors)")
+        object.__setattr__(self, "servo_offset_v", off)
 
     def replace(self, **changes) -> "LoopConfig":
         """A copy with fields changed (validated); unknown names rejected, listing the known."""
@@ -315,6 +347,8 @@ class LoopConfig:
             "opamp_errors": [[b, i, e.to_dict()] for b, i, e in self.opamp_errors],
             "gains": None if self.gains is None else list(self.gains),
             "dither": None if self.dither is None else list(self.dither),
+            "integral_gain": self.integral_gain,
+            "servo_offset_v": self.servo_offset_v,
         }
 
     @property
