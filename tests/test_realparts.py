@@ -1,7 +1,6 @@
 """DC errors in every fidelity, and the bench's trim procedure, on the 741 datasheet model."""
 import math
 
-import numpy as np
 import pytest
 
 from pendulab.cosim.loop import simulate
