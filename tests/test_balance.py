@@ -213,7 +213,7 @@ def test_dask_on_a_local_cluster_gives_the_same_scores(characteristics):
     samples = draw_samples(u, 4, seed=2)
     c = Candidate("x", "state_feedback", np.array([10.7, 1.36, 11.3, 0.54]))
     here = evaluate_candidate(c, samples, u, "measured", characteristics, THESIS_RIG, chunk=2)
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster, \
             Client(cluster, set_as_default=False) as client:
         there = evaluate_candidate(c, samples, u, "measured", characteristics, THESIS_RIG, client=client, chunk=2)
     assert [s.to_dict() for s in here.scores] == [s.to_dict() for s in there.scores]

@@ -342,7 +342,7 @@ def _client(dask, workers):
             return Client(dask, timeout="5s", set_as_default=False), None
         except (OSError, TimeoutError) as exc:
             raise ValueError(f"--dask: cannot connect to a dask scheduler at {dask!r}: {exc}") from None
-    cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True, dashboard_address=None)
+    cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True, dashboard_address=":0")
     return Client(cluster, set_as_default=False), cluster
 
 
