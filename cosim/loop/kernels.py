@@ -1,6 +1,7 @@
 """The fixed-step kernels: one run on plain floats, a batch on arrays."""
 from __future__ import annotations
 
+import contextlib
 import math
 from typing import Sequence
 
@@ -11,7 +12,7 @@ from pendulab.cosim.loop.loopconfig import DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD
 from pendulab.cosim.loop.results import BatchResult, CosimResult
 from pendulab.cosim.loop.stage import _ArrayOps, _ScalarOps, _make_stage, _map, _plan
 from pendulab.cosim.loop.noise import _noise_source
-from pendulab.cosim.loop.integrators import _etd2_advance, _rk4_advance
+from pendulab.cosim.loop.integrators import _blas_controller, _etd2_advance, _rk4_advance
 
 def _initial_filter(P, x0s, ops, scalar):
     """Differentiator state in steady state with the initial beta and beta_dot (a ramp)."""
@@ -32,8 +33,9 @@ def _initial_filter(P, x0s, ops, scalar):
 
 
 #: variants integrated together at most: a batch beyond it runs in chunks (the same numbers; a
-#: chunk's per-step arrays stay in cache and off mmap, 100k variants 3x faster than at once)
-BATCH_CHUNK = 8192
+#: chunk's per-step arrays stay in cache and off mmap, measured at 100k
+#: variants: 4.6 s at 16384, 5.9 s at 8192)
+BATCH_CHUNK = 16384
 
 
 def _run(configs: Sequence[LoopConfig], traces: bool = True, state_dtype=np.float64, h=None, out=None):
@@ -61,8 +63,13 @@ def _run(configs: Sequence[LoopConfig], traces: bool = True, state_dtype=np.floa
         advance = _rk4_advance(P, stage)
     if scalar:
         return _run_scalar(configs[0], P, stage, advance, noise, n_steps, h, measured, z1, z2, locals())
-    return _run_array(configs, P, stage, advance, noise, n_steps, h, measured, z1, z2, locals(), traces,
-                      state_dtype, out)
+    # the per-step products of a 4x4 or 6x6 matrix with (states, variants) stay on one BLAS thread:
+    # from about 32k variants OpenBLAS splits them over threads, 5x slower alone and 50x on a busy
+    # machine (the batch's 100k variants took 50 s in chunks of 32768, 4.6 s in one thread)
+    ctl = _blas_controller()
+    with ctl.limit(limits=1, user_api="blas") if ctl is not None else contextlib.nullcontext():
+        return _run_array(configs, P, stage, advance, noise, n_steps, h, measured, z1, z2, locals(), traces,
+                          state_dtype, out)
 
 
 def _run_chunked(configs, traces, state_dtype):
@@ -199,29 +206,35 @@ def _run_array(configs, P, stage, advance, noise, n_steps, h, measured, z1, z2, 
     codes[~active] = c0[~active]
     end[~active] = 0
     last = n_steps
+    running = int(active.sum())  # variants still up; while all are, no step needs a select
     for i in range(n_steps + 1):
         t = i * h
         k1b, k1d, v1, T, Tn, vs, act, qd = stage(t, a, ad, b, bd, z2, na, nt, nb, q)
         X[i, 0], X[i, 1], X[i, 2], X[i, 3] = a, ad, b, bd
         if traces:
             TT[i], TN[i], VS[i] = T, Tn, vs
-        if i == n_steps or not active.any():
+        if i == n_steps or not running:
             last = i
             break
         if integ:
             na_, ad_, nb_, bd_, nz1, nz2, nq = advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb, q, qd)
             if irail is not None:
                 nq = np.minimum(np.maximum(nq, -irail), irail)
-            q = np.where(active, nq, q)
+            q = nq if running == n else np.where(active, nq, q)
         else:
             na_, ad_, nb_, bd_, nz1, nz2 = advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb)
-        a = np.where(active, na_, a)
-        ad = np.where(active, ad_, ad)
-        b = np.where(active, nb_, b)
-        bd = np.where(active, bd_, bd)
-        if measured:
-            z1 = np.where(active, nz1, z1)
-            z2 = np.where(active, nz2, z2)
+        if running == n:
+            a, ad, b, bd = na_, ad_, nb_, bd_
+            if measured:
+                z1, z2 = nz1, nz2
+        else:
+            a = np.where(active, na_, a)
+            ad = np.where(active, ad_, ad)
+            b = np.where(active, nb_, b)
+            bd = np.where(active, bd_, bd)
+            if measured:
+                z1 = np.where(active, nz1, z1)
+                z2 = np.where(active, nz2, z2)
         na, nt, nb = next(noise)
         nav = na * np.ones(n) if np.ndim(na) == 0 else na
         c = _array_fall(a, ad, b, bd, measured, L, nav)
@@ -230,6 +243,7 @@ def _run_array(configs, P, stage, advance, noise, n_steps, h, measured, z1, z2, 
             codes[newly] = c[newly]
             end[newly] = i + 1
             active = active & ~newly
+            running = int(active.sum())
     # the variants still running end at the last sample
     end = np.where(codes == 0, last, end)
     if out is not None:

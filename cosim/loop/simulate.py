@@ -68,10 +68,12 @@ def _variant_configs(base: LoopConfig, variants: dict, n: int) -> list:
         columns[k] = col
     names = list(columns)
     out = []
+    cls, fields = type(base), base.__dict__  # a shallow copy, as copy.copy makes, without its dispatch
     for row in zip(*(columns[k] for k in names)):
-        c = copy.copy(base)
-        for k, val in zip(names, row):
-            object.__setattr__(c, k, val)
+        c = object.__new__(cls)
+        d = c.__dict__
+        d.update(fields)
+        d.update(zip(names, row))
         out.append(c)
     return out
 

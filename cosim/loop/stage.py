@@ -211,9 +211,14 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool, h: float | None = None):
                        col([1.0 if d is None else 1.0 / d[1] for d in dith]))
     # plant
     if c0.model == "thesis":
-        mats = [thesis_linear_model(p) for p in params]
-        A = np.array([m.A for m in mats])
-        B = np.array([m.B for m in mats])
+        # one model per distinct rig (a batch's variants mostly share it)
+        distinct = {p: thesis_linear_model(p) for p in dict.fromkeys(params)}
+        if len(distinct) == 1:
+            (m0,) = distinct.values()
+            A, B = np.asarray(m0.A, float)[None], np.asarray(m0.B, float)[None]
+        else:
+            A = np.array([distinct[p].A for p in params])
+            B = np.array([distinct[p].B for p in params])
         P["lin"] = {f"A{i}{j}": col(A[:, i, j]) for i in (1, 3) for j in range(4)}
         P["lin"].update({"B1": col(B[:, 1]), "B3": col(B[:, 3])})
         P["accel"] = None
