@@ -211,3 +211,26 @@ def test_the_float_plant_step_is_the_array_rk4_step(model):
         ref = rk4_step(lambda x, T: plant.rhs(x, friction.net_torque(T, x, plant)), x, T, 1e-3)
         assert net(T) == float(friction.net_torque(T, x, plant))
         np.testing.assert_allclose(step(x, net(T)), ref, rtol=1e-12, atol=1e-15)
+
+
+def test_the_float_sensors_and_fall_check_are_the_loops_own():
+    # the lock-step host's per-exchange work on floats gives the array functions' numbers exactly
+    from pendulab.cosim.loop import LoopConfig
+    from pendulab.cosim.loop.blocks import fall_check, sensor_voltages
+    from pendulab.cosim.loop.loopconfig import SquareWave
+    from pendulab.cosim.loop.lockstep import _float_fall, _float_sensors
+
+    config = LoopConfig(pot_gain_error=0.03, tach_gain_error=-0.02, beta_pot_gain_error=0.01,
+                        alpha_ref=SquareWave(0.05, 2.0))
+    sources = _float_sensors(config)
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        x, t, n = rng.normal(scale=0.5, size=4), float(rng.uniform(0, 5)), rng.normal(scale=0.01, size=3)
+        ref = sensor_voltages(config, x, t, noise=n)
+        got = sources(tuple(float(v) for v in x), t, tuple(float(v) for v in n))
+        assert (got["valpha"], got["vtach"], got["vbeta"]) == \
+            (float(ref["alpha_v"]), float(ref["tach_v"]), float(ref["beta_deg"]))
+    states = [rng.normal(scale=s, size=4) for s in (0.1, 1.0, 3.0, 30.0, 300.0) for _ in range(40)]
+    states += [np.array([np.nan, 0, 0, 0]), np.array([0, np.inf, 0, 0]), np.array([1.0, 0, 0.6, 0])]
+    for x in states:
+        assert _float_fall(tuple(float(v) for v in x)) == fall_check(x)

@@ -209,6 +209,7 @@ def _float_step(config, friction, dt):
     over the step, on the plant's accelerations for floats (the derived plant's generated code
     specialised to the rig, as the fixed-step loop's single run uses; the thesis's eq. (2.66)
     written out), so a lock-step run no longer builds small arrays four times per exchange.
+    ``step`` takes and returns the state as four numbers (a tuple).
     """
     from pendulab.cosim.loop.stage import _scalar_accel
     from pendulab.cosim.plant.motor import DeadZone, NoFriction
@@ -237,7 +238,7 @@ def _float_step(config, friction, dt):
     h, h2, h6 = dt, 0.5 * dt, dt / 6.0
 
     def step(x, T):
-        a, ad, b, bd = (float(v) for v in x)
+        a, ad, b, bd = x
         k1a, k1b = accel(a, ad, b, bd, T)
         a2, ad2, b2, bd2 = a + h2 * ad, ad + h2 * k1a, b + h2 * bd, bd + h2 * k1b
         k2a, k2b = accel(a2, ad2, b2, bd2, T)
@@ -245,23 +246,72 @@ def _float_step(config, friction, dt):
         k3a, k3b = accel(a3, ad3, b3, bd3, T)
         a4, ad4, b4, bd4 = a + h * ad3, ad + h * k3a, b + h * bd3, bd + h * k3b
         k4a, k4b = accel(a4, ad4, b4, bd4, T)
-        return np.array((a + h6 * (ad + 2 * ad2 + 2 * ad3 + ad4), ad + h6 * (k1a + 2 * k2a + 2 * k3a + k4a),
-                         b + h6 * (bd + 2 * bd2 + 2 * bd3 + bd4), bd + h6 * (k1b + 2 * k2b + 2 * k3b + k4b)))
+        return (a + h6 * (ad + 2 * ad2 + 2 * ad3 + ad4), ad + h6 * (k1a + 2 * k2a + 2 * k3a + k4a),
+                b + h6 * (bd + 2 * bd2 + 2 * bd3 + bd4), bd + h6 * (k1b + 2 * k2b + 2 * k3b + k4b))
+
+    return step, net
+
+
+def _float_sensors(config):
+    """``sources(x, t, noise) -> {source: V}``: :func:`pendulab.cosim.loop.blocks.sensor_voltages`
+    for one state of four floats, written out (the same arithmetic in the same order, so the
+    same numbers), as the deck's three external sources want them. ``noise``: three floats or None."""
+    p = config.params
+    ka = p.Kp * (1 + config.pot_gain_error)
+    kp = p.Kp
+    kt = p.Kt * (1 + config.tach_gain_error)
+    eb = 1 + config.beta_pot_gain_error
+    deg = 180.0 / math.pi  # numpy.degrees' factor
+    ref = config.alpha_ref
+
+    def sources(x, t, noise=None):
+        a, ad, b, _ = x
+        r = 0.0 if ref is None else float(ref(t))
+        n0, n1, n2 = (0.0, 0.0, 0.0) if noise is None else noise
+        return {"valpha": ka * a - kp * r + n0, "vtach": kt * ad + n1, "vbeta": (eb * b) * deg + n2}
+
+    return sources
+
+
+def _float_fall(x):
+    """:func:`pendulab.cosim.loop.blocks.fall_check` for one state of four floats."""
+    from pendulab.cosim.loop.loopconfig import DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S, HALF_PI
+
+    a, ad, b, bd = x
+    if not (math.isfinite(a) and math.isfinite(ad) and math.isfinite(b) and math.isfinite(bd)) or \
+            abs(a) > DIVERGED_ANGLE_RAD or abs(b) > DIVERGED_ANGLE_RAD or \
+            abs(ad) > DIVERGED_RATE_RAD_S or abs(bd) > DIVERGED_RATE_RAD_S:
+        return "diverged"
+    if abs(a + b) > HALF_PI:
+        return "theta"
+    return None
+
+
+def _array_step(config, plant, friction, dt):
+    """(step(x, T) -> x, net(T, x) -> T_net) on arrays: the path for frictions that need the plant."""
+    from pendulab.cosim.loop.blocks import rk4_step
+
+    def rhs(x, T):
+        return plant.rhs(x, friction.net_torque(T, x, plant))
+
+    def step(x, T):
+        return tuple(float(v) for v in rk4_step(rhs, np.array(x, float), T, dt))
+
+    def net(T, x):
+        return float(friction.net_torque(T, np.array(x, float), plant))
 
     return step, net
 
 
 def run_spice_here(config, reject=None, trace: list | None = None):
     """:func:`run_spice` in this process (which must own ngspice). ``reject``: test hook."""
-    from pendulab.cosim.loop.blocks import (fall_check, make_friction, make_plant, rk4_step, sensor_voltages,
-                                            servo_torque)
+    from pendulab.cosim.loop.blocks import make_friction, make_plant
     from pendulab.analysis.runner import report_progress
     from pendulab.cosim.loop.noise import SensorNoise
     from pendulab.cosim.loop.results import CosimResult
 
     chain = spice_chain(config)
     deck = chain.netlist(external=True)
-    plant = make_plant(config)
     friction = make_friction(config)
     dt = exchange_step(config)
     n = int(round(config.t_end_s / dt))
@@ -270,17 +320,21 @@ def run_spice_here(config, reject=None, trace: list | None = None):
     noise = SensorNoise([config.seed], [config.noise_std], dt) if any(config.noise_std) else None
     pull_in = _pull_in_ma(chain)
 
+    # the host's work per exchange on plain floats (no small arrays): the plant's RK4 step, the
+    # friction, the sensors and the fall check
     fast = _float_step(config, friction, dt)
+    if fast is not None:
+        advance, fnet = fast[0], (lambda T, x, f=fast[1]: f(T))
+    else:
+        advance, fnet = _array_step(config, make_plant(config), friction, dt)
+    sources = _float_sensors(config)
+    torque_per_v = config.params.Ka * config.params.Km  # servo_torque: K_a K_m v (Table 4.1)
+    if config.dither is not None:
+        amp, per = config.dither[0], 1.0 / config.dither[1]
 
-    def rhs(x, T):
-        return plant.rhs(x, friction.net_torque(T, x, plant))
-
-    def sources(x, t):
-        s = sensor_voltages(config, x, t, noise=None if noise is None else next(noise))
-        return {"valpha": float(s["alpha_v"]), "vtach": float(s["tach_v"]), "vbeta": float(s["beta_deg"])}
-
-    ts, xs, torques, nets, servos = [0.0], [np.array(config.x0, float)], [], [], []
-    state = {"x": np.array(config.x0, float), "fell": None}
+    x0 = tuple(float(v) for v in config.x0)
+    ts, xs, torques, nets, servos = [0.0], [x0], [], [], []
+    state = {"x": x0, "fell": None}
 
     def step(k, t, out):
         x = state["x"]
@@ -288,17 +342,16 @@ def run_spice_here(config, reject=None, trace: list | None = None):
         if config.dither is not None:
             # the dither joins the servo input here, not in the deck (an astable into a summer
             # input, its level through the range limit's 470 ohm / 100 kohm divider neglected)
-            amp, per = config.dither[0], 1.0 / config.dither[1]
             v = v + (amp if (t % per) < 0.5 * per else -amp)  # as the kernels' stage
-        T = float(servo_torque(config, v))
-        Tn = fast[1](T) if fast is not None else float(friction.net_torque(T, x, plant))
+        T = torque_per_v * v
+        Tn = fnet(T, x)
         torques.append(T)
         nets.append(Tn)
         servos.append(v)
         if out["xrl.xrelay.ctl"] > pull_in:
             state["fell"] = "range_limit"
             return None
-        x = fast[0](x, Tn) if fast is not None else rk4_step(rhs, x, T, dt)
+        x = advance(x, Tn)
         state["x"] = x
         ts.append(t + dt)
         xs.append(x)
@@ -306,17 +359,17 @@ def run_spice_here(config, reject=None, trace: list | None = None):
             trace.append((k, t))
         if k % every == 0:
             report_progress(k, n)
-        reason = fall_check(x)
+        reason = _float_fall(x)
         if reason or k >= n:
             state["fell"] = reason
             return None
-        return sources(x, t + dt)
+        return sources(x, t + dt, None if noise is None else next(noise))
 
-    run_lockstep(deck, sources(state["x"], 0.0), ["out", "xrl.xrelay.ctl"], step, dt,
-                 config.t_end_s + 2 * dt, reject=reject)
+    run_lockstep(deck, sources(x0, 0.0, None if noise is None else next(noise)), ["out", "xrl.xrelay.ctl"],
+                 step, dt, config.t_end_s + 2 * dt, reject=reject)
     m = len(torques)
     t = np.array(ts[:m])
-    x = np.array(xs[:m])
+    x = np.array(xs[:m], dtype=float).reshape(m, 4)
     fell = state["fell"]
     return CosimResult.from_arrays(config, t, x, np.array(torques), np.array(nets), np.array(servos),
                                    fell is not None, fell, dt)
