@@ -303,6 +303,20 @@ def _array_step(config, plant, friction, dt):
     return step, net
 
 
+#: the vectors the host reads at each exchange: the servo input and the range limit's coil current
+_OUTPUTS = ("out", "xrl.xrelay.ctl")
+
+
+def _saving_only(deck: str, outputs) -> str:
+    """``deck`` with its ``.save all`` narrowed to ``outputs``: ngspice then stores and sends two
+    vectors a point instead of every node and branch (about 6 % of a run; the host reads nothing else)."""
+    lines = deck.splitlines()
+    if lines.count(".save all") != 1:
+        return deck
+    lines[lines.index(".save all")] = ".save " + " ".join(f"v({o})" for o in outputs)
+    return "\n".join(lines) + "\n"
+
+
 def run_spice_here(config, reject=None, trace: list | None = None):
     """:func:`run_spice` in this process (which must own ngspice). ``reject``: test hook."""
     from pendulab.cosim.loop.blocks import make_friction, make_plant
@@ -311,7 +325,7 @@ def run_spice_here(config, reject=None, trace: list | None = None):
     from pendulab.cosim.loop.results import CosimResult
 
     chain = spice_chain(config)
-    deck = chain.netlist(external=True)
+    deck = _saving_only(chain.netlist(external=True), _OUTPUTS)
     friction = make_friction(config)
     dt = exchange_step(config)
     n = int(round(config.t_end_s / dt))
@@ -365,7 +379,7 @@ def run_spice_here(config, reject=None, trace: list | None = None):
             return None
         return sources(x, t + dt, None if noise is None else next(noise))
 
-    run_lockstep(deck, sources(x0, 0.0, None if noise is None else next(noise)), ["out", "xrl.xrelay.ctl"],
+    run_lockstep(deck, sources(x0, 0.0, None if noise is None else next(noise)), list(_OUTPUTS),
                  step, dt, config.t_end_s + 2 * dt, reject=reject)
     m = len(torques)
     t = np.array(ts[:m])
