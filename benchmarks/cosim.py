@@ -206,7 +206,7 @@ def single_runs(args, chars):
 
 def lock_step(args, mcase):
     from pendulab.analysis.runner import Runner
-    from pendulab.cosim.loop.lockstep import run_spice_here, spice_chain
+    from pendulab.cosim.loop.lockstep import _OUTPUTS, _saving_only, run_spice_here, spice_chain
 
     print("\nC. lock step, 10 s simulated (peer: ngspice alone on the same chain deck, fixed sources)")
     spice = mcase.replace(fidelity="spice")
@@ -221,12 +221,59 @@ def lock_step(args, mcase):
         cold, warm, best, r, b, a = timed(lambda: runner.call(run_spice_here, spice), max(1, args.repeat // 2))
         record("C", "pendulab spice (lock step, 1 ms exchange)", cold, warm, best, b, a,
                real_time=f"{10.0 / warm:.1f}x")
-        deck = spice_chain(spice).netlist(external=False)
+        # the same deck as the lock step runs: fixed sources instead of the external ones, the same
+        # two vectors saved (the lock step narrows `.save all` to what its host reads)
+        deck = _saving_only(spice_chain(spice).netlist(external=False), _OUTPUTS)
         alone = timed(lambda: runner.simulate(deck), max(1, args.repeat // 2))
         record("C", "ngspice alone, the same chain deck", alone[0], alone[1], alone[2], alone[4], alone[5],
                ratio=f"lock step {warm / alone[1]:.1f}x of it")
+        exchange_steps(runner, spice)
     finally:
         runner.close()
+
+
+def _spice_cpu(config):
+    """(CPU seconds of one lock-step run in this process, its result): the worker's own clock."""
+    from pendulab.cosim.loop.lockstep import run_spice_here
+
+    c0 = time.process_time()
+    r = run_spice_here(config)
+    return time.process_time() - c0, r
+
+
+def exchange_steps(runner, spice):
+    """The lock step's accuracy against its exchange step: max |alpha - alpha_ref| over 10 s, the
+    reference the same run at a 0.25 ms exchange; CPU time in the worker (one run each)."""
+    print("   exchange step (reference: the same lock step at 0.25 ms; error max |alpha - alpha_ref| [deg])")
+    before = load()
+    ref_cpu, ref = runner.call(_spice_cpu, spice.replace(dt_s=2.5e-4), timeout_s=600)
+    for dt in (5e-4, 1e-3, 2e-3):
+        cpu, r = runner.call(_spice_cpu, spice.replace(dt_s=dt), timeout_s=600)
+        tt = r.t[r.t <= ref.t[-1]]
+        err = float(np.degrees(np.abs(np.interp(tt, ref.t, ref.x[:, 0]) - r.x[: tt.size, 0]).max()))
+        record("C", f"lock step, {dt * 1e3:g} ms exchange" + (" (the default)" if dt == 1e-3 else ""), float("nan"),
+               cpu, cpu, before, load(), error_deg=f"{err:.3g}", cpu_s=f"{cpu:.2f}",
+               alpha_amplitude_deg=f"{r.summary()['alpha_amplitude_deg']:.4g}")
+
+
+def report_row(args):
+    """``pendulab report`` in a fresh process: wall time, CPU of it and its workers, the load."""
+    import resource
+    import tempfile
+
+    print("\nF. the report (`pendulab report`, default samples, a fresh process; no peer: wall time and load)")
+    exe = Path(sys.executable).with_name("pendulab")
+    with tempfile.TemporaryDirectory() as tmp:
+        before = load()
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        subprocess.run([str(exe), "report", "--quiet", "--out", str(Path(tmp) / "report")], check=True)
+        wall = time.perf_counter() - t0
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+        generated = json.loads((Path(tmp) / "report" / "report.json").read_text())["generated_s"]
+    record("F", "pendulab report (40 Monte-Carlo samples)", wall, wall, wall, before, load(),
+           cpu_s=f"{cpu:.1f}", generated_s=generated)
 
 
 def batch_child(n: int, traces: bool, f32: bool) -> None:
@@ -313,7 +360,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--mc-samples", type=int, default=100)
     ap.add_argument("--big", action="store_true", help="also batches of 100,000 variants (minutes under load)")
-    ap.add_argument("--only", default="ABCDE", help="sections to run, e.g. AB")
+    ap.add_argument("--only", default="ABCDEF", help="sections to run, e.g. AB")
     ap.add_argument("--json", help="write every figure to this file")
     ap.add_argument("--batch-child", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--traces", type=int, default=1, help=argparse.SUPPRESS)
@@ -347,6 +394,8 @@ def main(argv=None) -> int:
         batches(args)
     if "E" in args.only:
         montecarlo(args)
+    if "F" in args.only:
+        report_row(args)
     print(f"\nload average at the end {load()} (nproc {os.cpu_count()}; the machine may be shared)")
     if args.json:
         Path(args.json).write_text(json.dumps({"machine": machine(), "figures": FIGURES}, indent=2) + "\n")

@@ -27,51 +27,36 @@ def _say(progress, msg):
         progress(msg)
 
 
-def _close(fig):
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
-
-
 def _save(fig, path: Path) -> str:
-    from pendulab.plots.analysis import save_figure
+    from pendulab.report.background import save_png
 
-    save_figure(fig, path)
-    _close(fig)
-    return f"figures/{path.name}.png"
+    return save_png(fig, path)
 
 
-def _spice_in_background(cases):
-    """``{key: future of simulate(config)}`` for lock-step cases, on two threads with an ngspice
-    worker each (the runs are ngspice-bound and the plotting stays in the calling thread)."""
-    import atexit
-    import concurrent.futures as cf
-    import threading
+def _measured_raw(results, designs):
+    """``[(name, design, characteristic)]`` as this process's measurement cache holds them (against
+    the design's own figures), for a worker's cache (:func:`pendulab.report.background.seed_cache`)."""
+    from pendulab.analysis.cache import get_or_measure
+    from pendulab.circuits import catalog
 
-    from pendulab.analysis.runner import Runner
-    from pendulab.cosim.loop.lockstep import run_spice_here
+    from pendulab.analysis import runner
 
-    local = threading.local()
-    runners = []
+    if runner.VERBOSE:  # the cache is passed by: each process measures (and shows) its own
+        return []
+    out = []
+    for name in results:
+        design = designs.get(name) if designs.get(name) is not None else catalog.default_design(name)
+        ch = get_or_measure(name, design, lambda name=name: results[name])
+        out.append((name, design, ch))
+    return out
 
-    def run(cfg):
-        r = getattr(local, "runner", None)
-        if r is None:
-            r = local.runner = Runner()
-            runners.append(r)
-        return r.call(run_spice_here, cfg, timeout_s=max(120.0, 30 * cfg.t_end_s))
 
-    pool = cf.ThreadPoolExecutor(max_workers=2, thread_name_prefix="pendulab-spice")
-
-    class Runs(dict):
-        def close(self):
-            pool.shutdown(wait=True, cancel_futures=True)
-            for r in runners:
-                r.close()
-
-    futures = Runs({key: pool.submit(run, cfg) for key, cfg in cases})
-    atexit.register(futures.close)
-    return futures
+def _collect(future, progress):
+    """A background section's data, once it is done; the lines it said are said now."""
+    data, said = future.result()
+    for line in said:
+        _say(progress, line)
+    return data
 
 
 def build_report(config=None, out_dir="out/report", **kw) -> Path:
@@ -106,14 +91,34 @@ def _build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wo
     progress : callable, optional
         ``progress(message)`` at each step.
     """
+    from pendulab.cosim.config import THESIS_CONFIG
+
+    config = config or THESIS_CONFIG
+    out = Path(out_dir)
+    figs = out / "figures"
+    figs.mkdir(parents=True, exist_ok=True)
+    started = time.time()
+    # two ngspice workers beside the main thread: the measurements split between them, then the
+    # sections that need nothing else of the page, then the lock-step runs
+    from pendulab.report.background import Background
+
+    background = Background(workers=2)
+    try:
+        return _build_in(config, out, figs, started, background, mc_samples=mc_samples, workers=workers, seed=seed,
+                         quick=quick, progress=progress)
+    finally:
+        background.close()
+
+
+def _build_in(config, out, figs, started, background, *, mc_samples, workers, seed, quick, progress):
+    """:func:`_build_report`'s work, with ``background`` (a :class:`pendulab.report.background.Background`)
+    running the independent parts."""
     from pendulab.analysis.bode import AC_CIRCUITS, bode
-    from pendulab.analysis.characteristics import measure_all
     from pendulab.plots.analysis import bode_plot, plot_characteristic
     from pendulab.circuits.chain import Chain
 
     from pendulab.cosim.controller.calibrate import calibrated_params
     from pendulab.cosim.plant.compare import compare_models
-    from pendulab.cosim.config import THESIS_CONFIG
     from pendulab.plots.cosim import animate_cosim, plot_cosim, plot_study
     from pendulab.cosim.studies.describing import predict_for_config
     from pendulab.cosim.controller.design import closed_loop_poles, design_controller
@@ -121,12 +126,8 @@ def _build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wo
     from pendulab.cosim.studies.montecarlo import run_montecarlo
     from pendulab.cosim.studies.sweeps import damping_study, deadzone_study
     from pendulab.plots.montecarlo import characteristic_circuits
+    from pendulab.cosim.config import THESIS_CONFIG
 
-    config = config or THESIS_CONFIG
-    out = Path(out_dir)
-    figs = out / "figures"
-    figs.mkdir(parents=True, exist_ok=True)
-    started = time.time()
     rig = config.rig
     data: dict = {"schema_version": SCHEMA_VERSION, "source": config.source, "quick": bool(quick),
                   "generated_s": None}
@@ -153,8 +154,15 @@ def _build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wo
 
     # 2. every analysis ---------------------------------------------------------------------------
     _say(progress, f"[2/{steps}] measuring every circuit in ngspice")
-    results = measure_all(designs=designs, targets=config.circuit_targets())
+    results = background.measure_all(designs, config.circuit_targets())
     data["analysis"] = {k: v.to_dict() for k, v in results.items()}
+    # the sections that need none of the page's other results run beside it, in two workers (the
+    # longest first); the balance search on these characteristics (handed to its worker's cache)
+    sections = {"balance": background.section("balance", config, figs, _measured_raw(results, designs),
+                                              samples=20 if quick else 100, seed=seed),
+                "identify": background.section("identify", config, figs, quick=quick),
+                "dc_errors": background.section("dc_errors", config, figs, samples=8 if quick else 20, seed=seed,
+                                                t_end_s=5.0 if quick else 8.0)}
     atomic_write_bytes(out / "analysis.json", (dumps({"schema_version": SCHEMA_VERSION, **data["analysis"]})
                                                + "\n").encode())
     data["circuit_figures"] = {}
@@ -224,7 +232,10 @@ def _build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wo
     gif_case = "fig6_2a"
     # the lock-step runs go to ngspice workers of their own, beside the rest of the report
     # (collected after the Monte Carlo); the entries keep the cases' order
-    spice_runs = _spice_in_background([(k, c) for k, _, c in cases if c.fidelity == "spice"])
+    from pendulab.cosim.loop.lockstep import run_spice_here
+
+    spice_runs = {k: background.submit(run_spice_here, c, timeout_s=max(120.0, 30 * c.t_end_s))
+                  for k, _, c in cases if c.fidelity == "spice"}
 
     def cosim_entry(key, label, cfg, r):
         s = r.summary()
@@ -257,9 +268,7 @@ def _build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wo
         data["studies"][st.name] = {**st.to_dict(), "figure": _save(plot_study(st), figs / f"study_{st.name}")}
     full = predict_for_config(base.replace(fidelity="ideal", friction="deadzone", deadzone_fraction=1.0))
     data["df_full_deadzone"] = full.to_dict()
-    from .identify import identify_section
-
-    data["identify"] = identify_section(config, figs, quick=quick)
+    data["identify"] = _collect(sections["identify"], progress)
 
     # 6. Monte Carlo ------------------------------------------------------------------------------
     _say(progress, f"[6/{steps}] Monte-Carlo tolerance analysis ({mc_samples} samples, {workers} workers)")
@@ -291,23 +300,15 @@ def _build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wo
 
     # real parts: the datasheet 741's DC errors, the trim procedure, the rest point's spread
     _say(progress, "      real parts: DC errors and the trim procedure (datasheet 741)")
-    from pendulab.report.dcerrors import dc_errors_section
-
-    data["dc_errors"] = dc_errors_section(config, samples=8 if quick else 20, seed=seed,
-                                          t_end_s=5.0 if quick else 8.0, progress=progress,
-                                          save=lambda fig, stem: _save(fig, figs / stem))
+    data["dc_errors"] = _collect(sections["dc_errors"], progress)
 
     # balancing the rig as built: the controller search on a small sample
     _say(progress, "      balancing the rig as built (the controller search)")
-    from pendulab.report.balance import balance_section
-
-    data["balance"] = balance_section(config, samples=20 if quick else 100, seed=seed,
-                                      save=lambda fig, stem: _save(fig, figs / stem))
+    data["balance"] = _collect(sections["balance"], progress)
 
     for key, label, cfg in cases:
         if key in spice_runs:
             cosim_entry(key, label, cfg, spice_runs[key].result())
-    spice_runs.close()
 
     # 7. conclusion and page ----------------------------------------------------------------------
     _say(progress, f"[7/{steps}] writing the report")

@@ -14,13 +14,9 @@ __all__ = ["identify_section", "render_identify"]
 
 
 def _save(fig, path: Path) -> str:
-    import matplotlib.pyplot as plt
+    from pendulab.report.background import save_png
 
-    from pendulab.plots.analysis import save_figure
-
-    save_figure(fig, path)
-    plt.close(fig)
-    return f"figures/{path.name}.png"
+    return save_png(fig, path)
 
 
 def identify_section(config, figs: Path, quick: bool = False, seed: int = 1) -> dict:

@@ -1,0 +1,174 @@
+"""The report's work that runs beside its main thread, in ngspice workers of its own.
+
+The lock-step cases and the sections that need none of the page's other results (balancing the
+rig as built, real parts, identification) run in two :class:`pendulab.analysis.runner.Runner`
+worker processes while the main thread measures, designs, co-simulates, runs the Monte Carlo and
+draws. Each worker is a process of its own (the work is CPU-bound Python and ngspice, so threads
+would share one interpreter); the two threads here only hand work to them and wait.
+
+A section in a worker writes its figures into the report's folder itself (PNG, as the page shows
+them) and returns its JSON-ready data and the progress lines it said, which the main thread
+prints when it collects them. The characteristics the main thread measured are handed to the
+worker's own measurement cache (:mod:`pendulab.analysis.cache`) first, so that a section that
+measures the same designs (the balance search does) does not measure them again.
+"""
+from __future__ import annotations
+
+import atexit
+import concurrent.futures as cf
+import threading
+from pathlib import Path
+
+__all__ = ["Background", "save_png", "run_section", "portable", "seed_cache", "SECTIONS"]
+
+#: the sections that may run in a worker: name -> (module, function)
+SECTIONS = {"balance": ("pendulab.report.balance", "balance_section"),
+            "dc_errors": ("pendulab.report.dcerrors", "dc_errors_section"),
+            "identify": ("pendulab.report.identify", "identify_section")}
+
+
+def save_png(fig, path: Path) -> str:
+    """Save ``fig`` as ``path``.png (the one format the page shows; atomically) and close it; its link."""
+    from pendulab.plots.analysis import save_figure
+
+    path = Path(path)
+    try:
+        save_figure(fig, path, formats=("png",))
+    finally:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+    return f"figures/{path.name}.png"
+
+
+class _Saver:
+    """``save(fig, stem)`` into one folder (picklable, unlike a lambda)."""
+
+    def __init__(self, figs: Path):
+        self.figs = Path(figs)
+
+    def __call__(self, fig, stem: str) -> str:
+        return save_png(fig, self.figs / stem)
+
+
+def seed_cache(measured) -> None:
+    """Put ``measured`` (``[(name, design, characteristic)]``, measured elsewhere) in this
+    process's measurement cache."""
+    from pendulab.analysis.cache import get_or_measure
+
+    for name, design, ch in measured:
+        get_or_measure(name, design, lambda ch=ch: ch)
+
+
+def portable(config):
+    """``config`` (a :class:`pendulab.cosim.config.RigConfig`, which does not pickle) as plain data
+    that :func:`run_section` rebuilds to an equal configuration; None if it would not be equal."""
+    from pendulab.cosim.config import ConfigError
+
+    wire = (config.to_dict(), config.source, config.given)
+    try:
+        back = _rebuild(wire)
+    except ConfigError:
+        return None
+    return wire if back == config else None
+
+
+def _rebuild(wire):
+    import dataclasses
+
+    from pendulab.cosim.config import config_from_dict
+
+    data, source, given = wire
+    return dataclasses.replace(config_from_dict(data, source=source), given=given)
+
+
+def run_section(name: str, config, figs, measured=(), **kwargs):
+    """Run the report section ``name`` here (a worker): ``(its data, the lines it said)``.
+
+    ``config``: a RigConfig, or its :func:`portable` form."""
+    import importlib
+
+    if name not in SECTIONS:
+        raise ValueError(f"unknown report section {name!r}; known: {', '.join(SECTIONS)}")
+    if isinstance(config, tuple):
+        config = _rebuild(config)
+    import time
+
+    from threadpoolctl import threadpool_limits
+
+    t0, c0 = time.perf_counter(), time.process_time()
+    seed_cache(measured)
+    module, fn = SECTIONS[name]
+    section = getattr(importlib.import_module(module), fn)
+    said: list[str] = []
+    # one BLAS thread: the matrices are small, and the report's other processes share the cores
+    with threadpool_limits(limits=1):
+        if name == "identify":
+            data = section(config, Path(figs), **kwargs)
+        elif name == "dc_errors":
+            data = section(config, progress=said.append, save=_Saver(figs), **kwargs)
+        else:
+            data = section(config, save=_Saver(figs), **kwargs)
+    said.append(f"      ({name}: {time.perf_counter() - t0:.1f} s, {time.process_time() - c0:.1f} s of CPU "
+                "in a worker beside the rest)")
+    return data, said
+
+
+class Background:
+    """Work handed to ``workers`` ngspice worker processes, one thread each waiting on it.
+
+    :meth:`submit` queues a call (first in, first out) and returns its future; :meth:`close`
+    waits for what is running, cancels the rest and stops the workers (also at exit).
+    """
+
+    def __init__(self, workers: int = 2):
+        self.workers = max(1, int(workers))
+        self._local = threading.local()
+        self._runners: list = []
+        self._lock = threading.Lock()
+        self._pool = cf.ThreadPoolExecutor(max_workers=self.workers, thread_name_prefix="pendulab-report")
+        atexit.register(self.close)
+
+    def _runner(self):
+        from pendulab.analysis.runner import Runner
+
+        r = getattr(self._local, "runner", None)
+        if r is None:
+            r = self._local.runner = Runner(timeout_s=600.0)
+            with self._lock:
+                self._runners.append(r)
+        return r
+
+    def submit(self, fn, *args, timeout_s: float = 600.0, **kwargs) -> cf.Future:
+        """``fn(*args, **kwargs)`` in a worker (a module-level function, picklable arguments)."""
+        return self._pool.submit(lambda: self._runner().call(fn, *args, timeout_s=timeout_s, **kwargs))
+
+    def measure_all(self, designs, targets) -> dict:
+        """:func:`pendulab.analysis.characteristics.measure_all` of every circuit, split between the
+        workers (this process's cache then holds each design as if measured here)."""
+        from pendulab.analysis.characteristics import MEASURES, measure_all
+
+        names = list(MEASURES)
+        parts = [names[k::self.workers] for k in range(self.workers)]
+        futures = [self._pool.submit(lambda part=part: measure_all(part, designs=designs, targets=targets,
+                                                                      runner=self._runner()))
+                   for part in parts if part]
+        got = {}
+        for f in futures:
+            got.update(f.result())
+        return {name: got[name] for name in names}
+
+    def section(self, name: str, config, figs, measured=(), **kwargs) -> cf.Future:
+        """The report section ``name`` (:func:`run_section`) in a worker, or in a thread here if
+        ``config`` does not travel as plain data (its future's result is the same)."""
+        wire = portable(config)
+        if wire is None:
+            return self._pool.submit(run_section, name, config, figs, (), **kwargs)
+        return self.submit(run_section, name, wire, figs, measured, **kwargs)
+
+    def close(self):
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        with self._lock:
+            runners, self._runners = self._runners, []
+        for r in runners:
+            r.close()
