@@ -19,7 +19,12 @@ import numpy as np
 
 from pendulab.analysis.jsonio import SCHEMA_VERSION, atomic_write_bytes, dumps, to_jsonable
 
-__all__ = ["build_report", "render_html", "conclusions"]
+__all__ = ["build_report", "render_html", "conclusions", "BALANCE_SAMPLES"]
+
+#: samples of the report's balance search (the page says how many; a lab decides with
+#: ``pendulab balance --samples 1000``). 50 fills one batch of the search per candidate: 100 took
+#: two, and the section was the report's longest path (issue 13).
+BALANCE_SAMPLES = 50
 
 
 def _say(progress, msg):
@@ -159,7 +164,7 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
     # the sections that need none of the page's other results run beside it, in two workers (the
     # longest first); the balance search on these characteristics (handed to its worker's cache)
     sections = {"balance": background.section("balance", config, figs, _measured_raw(results, designs),
-                                              samples=20 if quick else 100, seed=seed),
+                                              samples=20 if quick else BALANCE_SAMPLES, seed=seed),
                 "identify": background.section("identify", config, figs, quick=quick),
                 "dc_errors": background.section("dc_errors", config, figs, samples=8 if quick else 20, seed=seed,
                                                 t_end_s=5.0 if quick else 8.0)}
