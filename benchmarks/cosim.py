@@ -22,6 +22,10 @@ Rules of the comparison
   cold call; "cold" is that first call in this process (for pendulab it includes building the
   run's matrices; the one-time plant compilation is loaded from the on-disk cache or done before
   timing and printed), "warm" the median of the repeats (and the best, in brackets).
+* The lock step (C) is compared with ngspice alone on the same deck (fixed sources instead of
+  the external ones, the same two vectors saved), and its accuracy with its own exchange step
+  against a 0.25 ms reference. The report (F) has no peer: its wall time in a fresh process, the
+  CPU of it and its workers, and the load.
 * Batches and the Monte Carlo have no outside peer with the same model; their peer is pendulab's
   own per-run path (N single runs; the per-sample Monte Carlo with the full range-limit sweep,
   as it was before issue 13), run on the same inputs.
@@ -217,7 +221,8 @@ def lock_step(args, mcase):
         t0 = time.perf_counter()
         runner.call(run_spice_here, spice.replace(t_end_s=0.1))
         first = time.perf_counter() - t0
-        record("C", "spice, first run of a fresh worker (0.1 s)", first, float("nan"), float("nan"), before, load())
+        record("C", "spice, first run of a fresh worker (0.1 s)", first, float("nan"), float("nan"), before, load(),
+               worker_cpu=f"{_fresh_worker_cpu(spice.replace(t_end_s=0.1)):.2f} s (start, imports, run)")
         cold, warm, best, r, b, a = timed(lambda: runner.call(run_spice_here, spice), max(1, args.repeat // 2))
         record("C", "pendulab spice (lock step, 1 ms exchange)", cold, warm, best, b, a,
                real_time=f"{10.0 / warm:.1f}x")
@@ -227,9 +232,44 @@ def lock_step(args, mcase):
         alone = timed(lambda: runner.simulate(deck), max(1, args.repeat // 2))
         record("C", "ngspice alone, the same chain deck", alone[0], alone[1], alone[2], alone[4], alone[5],
                ratio=f"lock step {warm / alone[1]:.1f}x of it")
-        exchange_steps(runner, spice)
+        # CPU time in the worker (the machine may be shared: wall time then says little)
+        spice_cpu, alone_cpu = _worker_side("_spice_cpu"), _worker_side("_alone_cpu")
+        before = load()
+        ls = [runner.call(spice_cpu, spice, timeout_s=600)[0] for _ in range(max(1, args.repeat // 2))]
+        al = [runner.call(alone_cpu, deck, timeout_s=600) for _ in range(max(1, args.repeat // 2))]
+        record("C", "lock step, CPU in the worker", float("nan"), float(np.median(ls)), min(ls), before, load(),
+               ratio=f"{np.median(ls) / np.median(al):.2f}x ngspice alone's CPU ({np.median(al) * 1e3:.0f} ms)")
+        exchange_steps(runner, spice, spice_cpu)
     finally:
         runner.close()
+
+
+def _fresh_worker_cpu(config) -> float:
+    """CPU seconds of a fresh ngspice worker that starts, runs ``config`` in lock step and exits."""
+    import resource
+
+    from pendulab.analysis.runner import Runner
+    from pendulab.cosim.loop.lockstep import run_spice_here
+
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    runner = Runner(timeout_s=600)
+    try:
+        runner.call(run_spice_here, config)
+    finally:
+        runner.close()
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+
+
+def _worker_side(name):
+    """This module's function ``name`` as an ngspice worker can import it (``benchmarks.cosim``,
+    with the repository on the worker's path), for :meth:`Runner.call`."""
+    import importlib
+
+    root = str(Path(__file__).resolve().parents[1])
+    if root not in os.environ.get("PYTHONPATH", "").split(os.pathsep):
+        os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)
+    return getattr(importlib.import_module("benchmarks.cosim"), name)
 
 
 def _spice_cpu(config):
@@ -241,14 +281,23 @@ def _spice_cpu(config):
     return time.process_time() - c0, r
 
 
-def exchange_steps(runner, spice):
+def _alone_cpu(deck):
+    """CPU seconds of ngspice alone on ``deck`` in this process (loaded, run, read, freed)."""
+    from pendulab.analysis.ngspice import session
+
+    c0 = time.process_time()
+    session().simulate(deck)
+    return time.process_time() - c0
+
+
+def exchange_steps(runner, spice, spice_cpu):
     """The lock step's accuracy against its exchange step: max |alpha - alpha_ref| over 10 s, the
     reference the same run at a 0.25 ms exchange; CPU time in the worker (one run each)."""
     print("   exchange step (reference: the same lock step at 0.25 ms; error max |alpha - alpha_ref| [deg])")
     before = load()
-    ref_cpu, ref = runner.call(_spice_cpu, spice.replace(dt_s=2.5e-4), timeout_s=600)
+    ref_cpu, ref = runner.call(spice_cpu, spice.replace(dt_s=2.5e-4), timeout_s=600)
     for dt in (5e-4, 1e-3, 2e-3):
-        cpu, r = runner.call(_spice_cpu, spice.replace(dt_s=dt), timeout_s=600)
+        cpu, r = runner.call(spice_cpu, spice.replace(dt_s=dt), timeout_s=600)
         tt = r.t[r.t <= ref.t[-1]]
         err = float(np.degrees(np.abs(np.interp(tt, ref.t, ref.x[:, 0]) - r.x[: tt.size, 0]).max()))
         record("C", f"lock step, {dt * 1e3:g} ms exchange" + (" (the default)" if dt == 1e-3 else ""), float("nan"),

@@ -201,3 +201,12 @@ def test_balance_section_comes_from_its_search(report):
     assert any(c.startswith("Balancing the rig as built") and f"{100 * rows[d['chosen']]['yield']:.1f} %" in c
                for c in data["conclusions"])
     assert (out / d["figure"]).is_file()
+
+
+def test_each_figure_is_drawn_once_as_the_png_the_page_shows(report):
+    # issue 13: the report no longer renders an SVG beside every PNG that nothing links to
+    out, data, page = report
+    figures = sorted(p.name for p in (out / "figures").iterdir())
+    assert not [f for f in figures if f.endswith(".svg")]
+    shown = {s.split("/")[-1] for s in page.srcs}
+    assert {f for f in figures if f.endswith(".png")} <= shown
