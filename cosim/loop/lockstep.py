@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pendulab.cosim.loop.loopconfig import DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S, HALF_PI
+
 __all__ = ["LockStep", "LockStepTrace", "run_lockstep", "run_spice"]
 
 
@@ -107,9 +109,10 @@ class LockStep:
                 self.times.append(0.0)
                 self.values.append(values[1:])
             return
+        out = values[1:]
         self.times.append(t)
-        self.values.append(values[1:])
-        new = self.step(self.k_next, self.k_next * self.dt, dict(zip(self.output_names, values[1:])))
+        self.values.append(out)
+        new = self.step(self.k_next, self.k_next * self.dt, dict(zip(self.output_names, out)))
         self.k_next += 1
         self.t_next = self.k_next * self.dt
         if new is None:
@@ -275,8 +278,6 @@ def _float_sensors(config):
 
 def _float_fall(x):
     """:func:`pendulab.cosim.loop.blocks.fall_check` for one state of four floats."""
-    from pendulab.cosim.loop.loopconfig import DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S, HALF_PI
-
     a, ad, b, bd = x
     if not (math.isfinite(a) and math.isfinite(ad) and math.isfinite(b) and math.isfinite(bd)) or \
             abs(a) > DIVERGED_ANGLE_RAD or abs(b) > DIVERGED_ANGLE_RAD or \
