@@ -166,8 +166,16 @@ class Background:
             return self._pool.submit(run_section, name, config, figs, (), **kwargs)
         return self.submit(run_section, name, wire, figs, measured, **kwargs)
 
-    def close(self):
+    def close(self, abort: bool = False):
+        """Wait for the running work, cancel the queued, stop the workers. ``abort`` (the report
+        failed or was interrupted): stop the workers first, so that nothing is waited for."""
+        if abort:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._stop_runners()
         self._pool.shutdown(wait=True, cancel_futures=True)
+        self._stop_runners()
+
+    def _stop_runners(self):
         with self._lock:
             runners, self._runners = self._runners, []
         for r in runners:

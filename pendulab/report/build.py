@@ -108,11 +108,14 @@ def _build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wo
     from pendulab.report.background import Background
 
     background = Background(workers=2)
+    done = False
     try:
-        return _build_in(config, out, figs, started, background, mc_samples=mc_samples, workers=workers, seed=seed,
-                         quick=quick, progress=progress)
+        index = _build_in(config, out, figs, started, background, mc_samples=mc_samples, workers=workers, seed=seed,
+                          quick=quick, progress=progress)
+        done = True
+        return index
     finally:
-        background.close()
+        background.close(abort=not done)
 
 
 def _build_in(config, out, figs, started, background, *, mc_samples, workers, seed, quick, progress):
