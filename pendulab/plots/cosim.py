@@ -128,8 +128,8 @@ def animate_cosim(result, path, fps: int = 10, max_frames: int = 120, size_in: f
 
     The pivot P is at (R sin alpha, R cos alpha) from the motor axis Q, the pendulum's centre of
     mass at P + L (sin theta, cos theta), with the rig's R and L; frames are sampled at ``fps``
-    from the run (at most ``max_frames``, the run's time stretched to fit), written through
-    matplotlib's PillowWriter to a temporary file and renamed.
+    from the run (at most ``max_frames``, the run's time stretched to fit), written to a temporary
+    file and renamed.
 
     Parameters
     ----------
@@ -145,8 +145,6 @@ def animate_cosim(result, path, fps: int = 10, max_frames: int = 120, size_in: f
     -------
     pathlib.Path
     """
-    from matplotlib.animation import FuncAnimation, PillowWriter
-
     if isinstance(fps, bool) or not isinstance(fps, int) or fps <= 0:
         raise ValueError(f"fps must be a positive integer, got {fps!r}")
     if isinstance(max_frames, bool) or not isinstance(max_frames, int) or max_frames <= 0:
@@ -189,14 +187,13 @@ def animate_cosim(result, path, fps: int = 10, max_frames: int = 120, size_in: f
         label.set_text(f"t = {tf[k]:5.2f} s")
         return arm, block, rod, bob, label
 
-    anim = FuncAnimation(fig, draw, frames=n, blit=False)
     path.parent.mkdir(parents=True, exist_ok=True)
     from pendulab.circuits.atomic import file_mode
 
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".gif")
     os.close(fd)
     try:
-        anim.save(tmp, writer=PillowWriter(fps=fps), dpi=dpi)
+        _write_gif(fig, draw, n, fps, tmp)
         os.chmod(tmp, file_mode())          # mkstemp's 0600 -> what the user's umask gives
         os.replace(tmp, path)
     except BaseException:
@@ -204,6 +201,28 @@ def animate_cosim(result, path, fps: int = 10, max_frames: int = 120, size_in: f
             os.unlink(tmp)
         raise
     return path
+
+
+def _write_gif(fig, draw, n: int, fps: int, path) -> None:
+    """Draw frames ``draw(0..n-1)`` of ``fig`` and write them as a looping GIF at ``fps``.
+
+    Every frame has the same few colours (a still background, the same artists moving), so one
+    palette, taken from the first frame, serves all of them: Pillow's own GIF writer (matplotlib's
+    PillowWriter) quantizes each frame afresh, which was most of an animation's cost.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from PIL import Image
+
+    canvas = FigureCanvasAgg(fig)
+    frames = []
+    for k in range(n):
+        draw(k)
+        canvas.draw()
+        frames.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3]))
+    palette = frames[0].quantize(colors=128, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    indexed = [palette] + [f.quantize(palette=palette, dither=Image.Dither.NONE) for f in frames[1:]]
+    indexed[0].save(path, format="GIF", save_all=True, append_images=indexed[1:], duration=int(round(1000 / fps)),
+                    loop=0)
 
 
 def plot_study(study, fig=None) -> Figure:
