@@ -249,7 +249,7 @@ class Runner:
             pass
         if proc.poll() is None:
             proc.kill()
-            proc.wait(5)
+            proc.wait()  # SIGKILL cannot be ignored: this returns, and the worker is reaped
         if conn is not None:
             conn.close()
         self.restarts += 1
@@ -257,6 +257,17 @@ class Runner:
     def close(self):
         """Stop the worker (it is restarted on the next run)."""
         self._stop()
+
+    def __del__(self):
+        # a Runner dropped without close(): its worker would die with this process anyway (the
+        # parent watch), but until then it runs unreaped; stop and reap it now
+        proc = getattr(self, "_proc", None)
+        if proc is not None and proc.poll() is None:
+            try:
+                proc.kill()
+                proc.wait(5)
+            except Exception:  # noqa: BLE001 - at interpreter exit anything may be gone
+                pass
 
     def __enter__(self):
         return self
