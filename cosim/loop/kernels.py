@@ -170,6 +170,8 @@ def _array_fall(a, ad, b, bd, measured, L, na):
             rl = (v > L["tpv"]) | (v < L["tnv"])
         else:
             rl = np.zeros_like(div)
+    if not (div | th | rl).any():  # the usual step: nobody falls
+        return np.zeros(np.shape(a), dtype=int)
     # codes: 0 none, 1 theta, 2 range_limit, 3 diverged (divergence first, then theta, then relay)
     return np.where(div, 3, np.where(th, 1, np.where(rl, 2, 0)))
 
@@ -236,7 +238,7 @@ def _run_array(configs, P, stage, advance, noise, n_steps, h, measured, z1, z2, 
                 z1 = np.where(active, nz1, z1)
                 z2 = np.where(active, nz2, z2)
         na, nt, nb = next(noise)
-        nav = na * np.ones(n) if np.ndim(na) == 0 else na
+        nav = na * np.ones(n) if measured and np.ndim(na) == 0 else na  # (only the relay reads it)
         c = _array_fall(a, ad, b, bd, measured, L, nav)
         newly = active & (c != 0)
         if newly.any():
