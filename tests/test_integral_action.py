@@ -17,18 +17,13 @@ K_ROBUST = (10.768, 1.35562, 11.2567, 0.541553)
 
 
 @pytest.fixture(scope="module")
-def characteristics():
-    from pendulab.cosim.loop.measured import measured_characteristics
-
-    return measured_characteristics()
+def characteristics(thesis_characteristics):
+    return thesis_characteristics
 
 
 @pytest.fixture(scope="module")
-def sensor(characteristics):
-    from pendulab.cosim.controller.calibrate import calibrated_params
-    from pendulab.cosim.plant.params import THESIS_RIG
-
-    return calibrated_params(THESIS_RIG, characteristics)
+def sensor(thesis_sensor):
+    return thesis_sensor
 
 
 def _augmented(config, k_i):

@@ -432,12 +432,17 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
     try:
         sim = {}
         sub = draws[:min(screen, samples)]
+
+        def screened(cands):
+            """Each candidate's yield on the screening samples, and the best (yield, then the smaller limit cycle)."""
+            scored = [evaluate_candidate(c, sub, u, "measured", ch, sensor, client, offset_map=offsets(c))
+                      for c in cands]
+            return scored, max(scored, key=lambda r: (r.yield_fraction, -(r.amplitude_deg()["median"] or 1e9)))
+
         # screen the b intervals on the first samples, go on with the best
         if len(designs) > 1:
             t0 = time.perf_counter()
-            scored = [evaluate_candidate(c, sub, u, "measured", ch, sensor, client, offset_map=offsets(c))
-                      for c in designs]
-            best = max(scored, key=lambda r: (r.yield_fraction, -(r.amplitude_deg()["median"] or 1e9)))
+            scored, best = screened(designs)
             timings["screen"] = time.perf_counter() - t0
             say(f"screened {len(designs)} robust designs on {len(sub)} samples: "
                 + ", ".join(f"{r.candidate.name} {100 * r.yield_fraction:.0f} %" for r in scored))
@@ -450,9 +455,7 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
         k_best, _ = integral_gain_for(base.K, sensor, base.b_range, chain, DESIGN_BAND)
         options = [integral_candidate(base, f * k_best, sensor, u.opamp, name=f"integral_x{f:g}")
                    for f in INTEGRAL_FACTORS]
-        scored = [evaluate_candidate(c, sub, u, "measured", ch, sensor, client, offset_map=offsets(c))
-                  for c in options]
-        best_i = max(scored, key=lambda r: (r.yield_fraction, -(r.amplitude_deg()["median"] or 1e9)))
+        scored, best_i = screened(options)
         timings["screen integral"] = time.perf_counter() - t0
         say(f"screened {len(options)} integral gains on {len(sub)} samples: "
             + ", ".join(f"k_I = {r.candidate.integral_gain:.3g} {100 * r.yield_fraction:.0f} %" for r in scored))

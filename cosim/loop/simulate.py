@@ -1,7 +1,6 @@
 """Entry points of the closed loop: :func:`simulate` (any fidelity) and :func:`simulate_batch`."""
 from __future__ import annotations
 
-import copy
 
 import numpy as np
 
