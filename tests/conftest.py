@@ -24,17 +24,17 @@ def mplcleanup():
 
 
 @pytest.fixture(scope="session")
-def thesis_characteristics():
-    """The thesis's chain as measured in ngspice (once a session)."""
+def characteristics():
+    """The thesis's chain as measured in ngspice (once a session; the tests must not change it)."""
     from pendulab.cosim.loop.measured import measured_characteristics
 
     return measured_characteristics()
 
 
 @pytest.fixture(scope="session")
-def thesis_sensor(thesis_characteristics):
+def sensor(characteristics):
     """The thesis's rig calibrated to its measured chain."""
     from pendulab.cosim.controller.calibrate import calibrated_params
     from pendulab.cosim.plant.params import THESIS_RIG
 
-    return calibrated_params(THESIS_RIG, thesis_characteristics)
+    return calibrated_params(THESIS_RIG, characteristics)

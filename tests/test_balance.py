@@ -15,13 +15,6 @@ from pendulab.cosim.loop import LoopConfig, simulate, simulate_batch
 from pendulab.cosim.plant.params import THESIS_RIG
 
 
-@pytest.fixture(scope="module")
-def characteristics():
-    from pendulab.cosim.loop.measured import measured_characteristics
-
-    return measured_characteristics()
-
-
 def _smallest_relative_sv(b):
     from pendulab.cosim.controller.design import controllability_matrix
 

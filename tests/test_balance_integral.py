@@ -17,16 +17,6 @@ K_ROBUST = np.array([10.768, 1.35562, 11.2567, 0.541553])
 
 
 @pytest.fixture(scope="module")
-def characteristics(thesis_characteristics):
-    return thesis_characteristics
-
-
-@pytest.fixture(scope="module")
-def sensor(thesis_sensor):
-    return thesis_sensor
-
-
-@pytest.fixture(scope="module")
 def offset_map(sensor):
     from pendulab.cosim.balance.opamp_offsets import servo_offset_map
     from pendulab.cosim.controller.design import system_gains

@@ -16,16 +16,6 @@ from pendulab.cosim.loop.blocks import integrator_figures, make_design
 K_ROBUST = (10.768, 1.35562, 11.2567, 0.541553)
 
 
-@pytest.fixture(scope="module")
-def characteristics(thesis_characteristics):
-    return thesis_characteristics
-
-
-@pytest.fixture(scope="module")
-def sensor(thesis_sensor):
-    return thesis_sensor
-
-
 def _augmented(config, k_i):
     d = make_design(config)
     A, B, K = np.asarray(d.A), np.asarray(d.B).reshape(4), np.asarray(d.K)
