@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+import threading
 from pathlib import Path
 
 __all__ = ["atomic_write_bytes", "file_mode", "atomic_directory", "check_output_dir"]
@@ -14,9 +15,7 @@ def file_mode() -> int:
     ``tempfile.mkstemp`` creates its files 0600 whatever the umask; a report copied to a shared
     folder must be readable as any other file the user writes.
     """
-    mask = os.umask(0)
-    os.umask(mask)
-    return 0o666 & ~mask
+    return 0o666 & ~_umask()
 
 
 def atomic_write_bytes(path: Path | str, data: bytes):
@@ -173,7 +172,21 @@ class _signals_held:
         return False
 
 
+_UMASK_LOCK = threading.Lock()
+
+
 def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
+    """The process's umask, read without changing it where the kernel says it (Linux 4.7+:
+    /proc/self/status). os.umask can only be read by setting it: between its two calls every
+    thread's new files get umask 0, and a report writing from several threads wrote a figure 0666."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    with _UMASK_LOCK:  # elsewhere: the swap, at least not raced by this module's other writers
+        mask = os.umask(0)
+        os.umask(mask)
     return mask
