@@ -13,7 +13,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from pendulab.circuits import catalog
 from pendulab.circuits.spice import DC
@@ -177,6 +176,8 @@ def fit_differentiator(f_hz, h):
     best = None
     for spread in (0.5, 1.0, 2.0):
         p0 = np.log([k0, peak / (1 + spread), peak * (1 + spread)])
+        from scipy.optimize import least_squares  # (not at import: a fresh worker's start)
+
         sol = least_squares(resid, p0, jac=jac, method="lm", xtol=1e-14, ftol=1e-14)
         if best is None or sol.cost < best.cost:
             best = sol
