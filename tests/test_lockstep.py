@@ -143,6 +143,20 @@ def test_spice_and_measured_agree_on_a_case_that_settles(calibrated):
     assert spice.summary()["peak_torque_nm"] == pytest.approx(meas.summary()["peak_torque_nm"], rel=0.05)
 
 
+def test_spice_applies_coulomb_friction_once(calibrated, characteristics):
+    # the Coulomb friction's array path advanced the plant on the net torque and netted it again
+    # inside its RK4 stages: the friction counted twice (alpha's limit cycle 6.5 deg in the lock
+    # step against 3.2 deg in the measured loop on this case)
+    from pendulab.cosim.loop import LoopConfig, simulate
+
+    cfg = LoopConfig(model="derived", friction="coulomb", x0=(0.02, 0, 0, 0), t_end_s=3.0,
+                     characteristics=characteristics, params=calibrated)
+    spice = run_spice_here(cfg.replace(fidelity="spice"))
+    meas = simulate(cfg.replace(fidelity="measured", integrator="rk4", dt_s=1e-3))
+    assert not spice.fell and not meas.fell
+    assert spice.summary()["alpha_amplitude_deg"] == pytest.approx(meas.summary()["alpha_amplitude_deg"], rel=0.02)
+
+
 def test_spice_and_measured_see_the_same_noise(calibrated):
     # one noise process (pendulab.cosim.loop.SensorNoise): a sample per sensor every 1 ms, which is the
     # lock-step exchange and the measured loop's step when noisy; with a dead zone the noise dithers

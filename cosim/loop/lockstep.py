@@ -321,7 +321,9 @@ def _float_fall(x):
 
 
 def _array_step(config, plant, friction, dt):
-    """(step(x, T) -> x, net(T, x) -> T_net) on arrays: the path for frictions that need the plant."""
+    """(step(x, T) -> x, net(T, x) -> T_net) on arrays: the path for frictions that need the plant
+    (Coulomb's stick phase). ``step`` takes the servo torque, not the net one: the friction is
+    applied at each RK4 stage, on that stage's state."""
     from pendulab.cosim.loop.blocks import rk4_step
 
     def rhs(x, T):
@@ -371,9 +373,17 @@ def run_spice_here(config, reject=None, trace: list | None = None):
 
     # the host's work per exchange on plain floats (no small arrays): the plant's RK4 step, the
     # friction, the sensors and the fall check
+    # advance(x, T): the plant over one exchange with the servo torque T held, the friction
+    # applied to it (at each RK4 stage where the friction depends on the state)
     fast = _float_step(config, friction, dt)
     if fast is not None:
-        advance, fnet = fast[0], (lambda T, x, f=fast[1]: f(T))
+        fstep, fnet0 = fast
+
+        def advance(x, T):
+            return fstep(x, fnet0(T))
+
+        def fnet(T, x):
+            return fnet0(T)
     else:
         advance, fnet = _array_step(config, make_plant(config), friction, dt)
     sources = _float_sensors(config)
@@ -402,7 +412,7 @@ def run_spice_here(config, reject=None, trace: list | None = None):
         if out["xrl.xrelay.ctl"] > pull_in:
             state["fell"] = "range_limit"
             return None
-        x = advance(x, Tn)
+        x = advance(x, T)
         state["x"] = x
         ts.append(t + dt)
         xs.append(x)
