@@ -302,7 +302,11 @@ class NgspiceSession:
         self.ng = inst
         self.lib = inst._ngspice_shared
         self.version = inst.ngspice_version
-        self._install_sync()
+        # GetSyncData is registered at the first lock-step host (attach), not here: once
+        # registered ngspice calls it twice a time step of every later run (a Monte Carlo
+        # worker's range-limit bench: 900 Python callbacks a design), and it cannot be
+        # unregistered (ngSpice_Init_Sync with NULL leaves ngspice calling a NULL pointer)
+        self._sync_c = None
 
     # -- GetSyncData, which PySpice registers as NULL --------------------------------------------
     def _install_sync(self):
@@ -430,6 +434,8 @@ class NgspiceSession:
         ``host.wanted`` names the vectors (lower case, e.g. ``time``, ``out``, ``xrl.coil``) that
         ``host.accepted(values)`` receives, in that order, at each accepted time point.
         """
+        if host is not None and self._sync_c is None:
+            self._install_sync()
         self.host = host
         self.host_error = None
         self._send_idx = None
