@@ -239,6 +239,16 @@ def lock_step(args, mcase):
         al = [runner.call(alone_cpu, deck, timeout_s=600) for _ in range(max(1, args.repeat // 2))]
         record("C", "lock step, CPU in the worker", float("nan"), float(np.median(ls)), min(ls), before, load(),
                ratio=f"{np.median(ls) / np.median(al):.2f}x ngspice alone's CPU ({np.median(al) * 1e3:.0f} ms)")
+        # the floor of a Python host: the lock-step deck with a host that only holds its sources
+        # (no plant): ngspice and its callbacks (six source requests, two syncs, one accepted
+        # point a point), nothing else
+        floor_cpu = _worker_side("_floor_cpu")
+        before = load()
+        fl = [runner.call(floor_cpu, spice, timeout_s=600) for _ in range(max(1, args.repeat // 2))]
+        record("C", "the callbacks' floor: same deck, a host that holds its sources", float("nan"),
+               float(np.median(fl)), min(fl), before, load(),
+               note=f"lock step {np.median(ls) / np.median(fl):.2f}x of it; ngspice alone "
+                    f"{np.median(al) / np.median(fl):.2f}x")
         exchange_steps(runner, spice, spice_cpu)
     finally:
         runner.close()
@@ -279,6 +289,25 @@ def _spice_cpu(config):
     c0 = time.process_time()
     r = run_spice_here(config)
     return time.process_time() - c0, r
+
+
+def _floor_cpu(config):
+    """CPU seconds of the lock-step deck of ``config`` with a host that replays, exchange by
+    exchange, the sources of a real run of it (the same inputs, so the same circuit's work) and
+    does nothing else: the cost of ngspice and its callbacks alone."""
+    from pendulab.cosim.loop.lockstep import _OUTPUTS, _float_sensors, _saving_only, exchange_step, run_lockstep, \
+        run_spice_here, spice_chain, spice_deck
+
+    r = run_spice_here(config)
+    sources = _float_sensors(config)
+    seq = [sources(tuple(x), t) for t, x in zip(r.t, r.x)]   # seq[k]: what exchange k returned
+    deck, _ = spice_deck(config, spice_chain(config))
+    deck = _saving_only(deck, _OUTPUTS)
+    dt = exchange_step(config)
+    c0 = time.process_time()
+    run_lockstep(deck, seq[0], list(_OUTPUTS), lambda k, t, out: seq[k] if k < len(seq) else None, dt,
+                 config.t_end_s + 2 * dt)
+    return time.process_time() - c0
 
 
 def _alone_cpu(deck):
