@@ -210,3 +210,30 @@ def test_dask_on_a_local_cluster_gives_the_same_scores(characteristics):
             Client(cluster, set_as_default=False) as client:
         there = evaluate_candidate(c, samples, u, "measured", characteristics, THESIS_RIG, client=client, chunk=2)
     assert [s.to_dict() for s in here.scores] == [s.to_dict() for s in there.scores]
+
+
+def test_the_design_grid_as_one_stack_is_each_closed_loop_bit_for_bit(characteristics):
+    """The robust design's objectives take every closed loop of their grid as one stack (one LAPACK
+    loop for the eigenvalues): each matrix must be the one the chain's own closed_loop_matrix (or
+    ideal state feedback) builds, to the bit, or the Nelder-Mead search would take another path."""
+    from pendulab.cosim.balance.structures import GAIN_BAND, _abscissa, _closed_loops, _mats
+    from pendulab.cosim.controller.design import system_gains
+    from pendulab.cosim.loop.measured import MeasuredChain
+
+    chain = MeasuredChain.from_analysis(characteristics)
+    mats = _mats(THESIS_RIG, (0.003, 0.005, 0.008))
+    K = np.array([10.8, 1.35, 11.9, 0.52])
+    kz = system_gains(K, THESIS_RIG)
+    stack = _closed_loops(K, kz, mats, chain, THESIS_RIG, GAIN_BAND)
+    ideal = _closed_loops(K, kz, mats, None, THESIS_RIG, GAIN_BAND)
+    assert stack.shape == (len(mats) * len(GAIN_BAND), 6, 6) and ideal.shape == (stack.shape[0], 4, 4)
+    k = 0
+    worst = -np.inf
+    for A, B in mats:
+        for n in GAIN_BAND:
+            one = chain.closed_loop_matrix(A, n * B, kz, THESIS_RIG)
+            assert np.array_equal(stack[k], one)
+            assert np.array_equal(ideal[k], A - np.outer(n * B, K))
+            worst = max(worst, float(np.max(np.linalg.eigvals(one).real)))
+            k += 1
+    assert _abscissa(K, mats, chain, THESIS_RIG, GAIN_BAND) == worst

@@ -86,21 +86,45 @@ def _mats(params: RigParams, b_values) -> list[tuple[np.ndarray, np.ndarray]]:
     return out
 
 
+def _closed_loops(K, kz, mats, chain, params, gains) -> np.ndarray:
+    """Every closed loop of the grid at once: (len(mats) * len(gains), d, d), plant-major.
+
+    Each matrix is, bit for bit, ``A - outer(n B, K)`` (ideal state feedback) or
+    ``chain.closed_loop_matrix(A, n B, kz, params)`` (the measured chain, whose arithmetic is
+    repeated here on the whole stack: a test holds the two equal), so that the eigenvalues of
+    the stack, computed in one LAPACK loop, are those of each matrix alone.
+    """
+    A = np.array([m[0] for m in mats], dtype=float)               # (p, 4, 4)
+    B = np.array([m[1] for m in mats], dtype=float).reshape(-1, 4)  # (p, 4)
+    n = np.asarray(gains, dtype=float)
+    nB = (n[None, :, None] * B[:, None, :]).reshape(-1, 4)          # n * B, plant-major
+    Ak = np.repeat(A, n.size, axis=0)
+    if chain is None:
+        return Ak - nB[:, :, None] * np.asarray(K, float)[None, None, :]
+    g = chain.servo_gains(kz, False)
+    w1, w2, kd = chain.w1_rad_s, chain.w2_rad_s, chain.kd_s
+    sl = chain.bridge_gain_v_per_deg * 180.0 / math.pi
+    row = np.zeros(6)
+    row[0], row[1], row[2] = g[0] * params.Kp, g[1] * params.Kt, g[2] * sl
+    row[5] = g[3] * (-kd * w1 * w2)
+    X = params.Ka * params.Km * chain.enabled_gain * row
+    M = np.zeros((Ak.shape[0], 6, 6))
+    M[:, :4, :4] = Ak
+    M[:, 4, 5] = 1.0
+    M[:, 5, 4], M[:, 5, 5], M[:, 5, 2] = -w1 * w2, -(w1 + w2), sl
+    M[:, :4, :] += nB[:, :, None] * X[None, None, :]
+    return M
+
+
 def _abscissa(K, mats, chain, params, gains, cap: bool = True) -> float:
     """Largest real part of the closed loop's poles over the plants and loop-gain factors."""
-    kz = system_gains(np.asarray(K, float), params)
+    K = np.asarray(K, float)
+    kz = system_gains(K, params)
     excess = float(np.sum(np.abs(kz))) / MAX_SUMMER_GAIN
     if excess > 1.0 and cap:
         return 1e3 * excess
-    worst = -np.inf
-    for A, B in mats:
-        for n in gains:
-            if chain is None:
-                lam = np.linalg.eigvals(A - np.outer(n * B, K))
-            else:
-                lam = np.linalg.eigvals(chain.closed_loop_matrix(A, n * B, kz, params))
-            worst = max(worst, float(np.max(lam.real)))
-    return worst
+    lam = np.linalg.eigvals(_closed_loops(K, kz, mats, chain, params, gains))
+    return float(np.max(lam.real))
 
 
 def _cost(K, mats, chain, params, gains, x0, weights) -> float:
@@ -118,26 +142,28 @@ def _cost(K, mats, chain, params, gains, x0, weights) -> float:
     if excess > 1.0:
         return 1e6 * excess
     wa, wu = weights
+    Ms = _closed_loops(K, kz, mats, chain, params, gains)
+    ab = np.max(np.linalg.eigvals(Ms).real, axis=1)
+    bad = np.nonzero(ab > -0.05)[0]
+    if bad.size:  # the first unstable loop in the grid's order, as one by one
+        return 1e6 * (1.0 + float(ab[bad[0]]))
+    ng = len(gains)
     worst = 0.0
-    for A, B in mats:
-        for n in gains:
-            if chain is None:
-                M = A - np.outer(n * B, K)
-                row = K
-                z = np.asarray(x0, float)
-            else:
-                M = chain.closed_loop_matrix(A, n * B, kz, params)
-                # the torque row: M[:4] = A + B * (torque row) -> recover it from the alpha_ddot entries
-                row = -(M[1, :] - np.pad(A[1, :], (0, 2))) / B[1] / n
-                z = np.concatenate([np.asarray(x0, float), [0.0, 0.0]])
-            ab = float(np.max(np.linalg.eigvals(M).real))
-            if ab > -0.05:
-                return 1e6 * (1.0 + ab)
-            Q = np.zeros_like(M)
-            Q[0, 0] = wa
-            Q += wu * np.outer(row, row)
-            P = scipy.linalg.solve_continuous_lyapunov(M.T, -Q)
-            worst = max(worst, float(z @ P @ z))
+    for k, M in enumerate(Ms):
+        A, B = mats[k // ng]
+        n = gains[k % ng]
+        if chain is None:
+            row = K
+            z = np.asarray(x0, float)
+        else:
+            # the torque row: M[:4] = A + B * (torque row) -> recover it from the alpha_ddot entries
+            row = -(M[1, :] - np.pad(A[1, :], (0, 2))) / B[1] / n
+            z = np.concatenate([np.asarray(x0, float), [0.0, 0.0]])
+        Q = np.zeros_like(M)
+        Q[0, 0] = wa
+        Q += wu * np.outer(row, row)
+        P = scipy.linalg.solve_continuous_lyapunov(M.T, -Q)
+        worst = max(worst, float(z @ P @ z))
     return worst
 
 
@@ -252,17 +278,15 @@ def augmented_abscissa(K, k_i: float, mats, chain, params, gains) -> float:
     the plants ``mats`` and the loop-gain factors ``gains`` (the chain's filter when ``chain``)."""
     K = np.asarray(K, float)
     kz = system_gains(K, params)
-    worst = -np.inf
-    for A, B in mats:
-        for n in gains:
-            M = A - np.outer(n * B, K) if chain is None else chain.closed_loop_matrix(A, n * B, kz, params)
-            d = M.shape[0]
-            X = np.zeros((d + 1, d + 1))
-            X[:d, :d] = M
-            X[:4, d] = -n * B * k_i
-            X[d, 0] = 1.0
-            worst = max(worst, float(np.max(np.linalg.eigvals(X).real)))
-    return worst
+    Ms = _closed_loops(K, kz, mats, chain, params, gains)
+    m, d = Ms.shape[0], Ms.shape[1]
+    B = np.array([b for _, b in mats], dtype=float).reshape(-1, 4)
+    n = np.asarray(gains, dtype=float)
+    X = np.zeros((m, d + 1, d + 1))
+    X[:, :d, :d] = Ms
+    X[:, :4, d] = (-n[None, :, None] * B[:, None, :]).reshape(-1, 4) * k_i   # -n B k_I, as one by one
+    X[:, d, 0] = 1.0
+    return float(np.max(np.linalg.eigvals(X).real))
 
 
 def integral_gain_for(K, params: RigParams = THESIS_RIG, b_range=(0.0028, 0.008), chain=None, gains=GAIN_BAND,
