@@ -237,3 +237,55 @@ def test_the_design_grid_as_one_stack_is_each_closed_loop_bit_for_bit(characteri
             worst = max(worst, float(np.max(np.linalg.eigvals(one).real)))
             k += 1
     assert _abscissa(K, mats, chain, THESIS_RIG, GAIN_BAND) == worst
+
+
+def _same_scores(got, want):
+    """The same verdicts, reasons and samples; the figures to the kernel's summation order: a batch whose
+    runs share one linearised loop takes its matrices once, not stacked (1e-14 deg apart)."""
+    assert len(got) == len(want)
+    for g, w in zip(got, want):
+        g, w = g.to_dict(), w.to_dict()
+        assert {k: g[k] for k in ("index", "passed", "fell_reason", "b", "asymmetric")} == \
+            {k: w[k] for k in ("index", "passed", "fell_reason", "b", "asymmetric")}
+        for k in ("max_alpha_deg", "amplitude_deg", "peak_torque_nm"):
+            np.testing.assert_allclose(g[k], w[k], rtol=1e-12, atol=1e-12, err_msg=k)  # NaN == NaN
+
+
+def test_candidates_sharing_batches_score_as_each_alone(characteristics):
+    """evaluate_candidates runs several candidates' samples in shared batches (cut at ``merged``
+    runs, across the candidates); every score must be the one the candidate gets alone."""
+    from pendulab.cosim.balance.scoring import Job, evaluate_candidates
+    from pendulab.cosim.balance.search import DITHER, integral_candidate
+
+    u = Uncertainty(t_end_s=0.5)
+    samples = draw_samples(u, 5, seed=3)
+    sf = Candidate("sf", "state_feedback", np.array([10.7, 1.36, 11.3, 0.54]))
+    dither = dataclasses.replace(sf, name="dither", structure="dither", dither=DITHER)
+    integ = integral_candidate(sf, -0.8, THESIS_RIG)
+    jobs = [Job(sf, tuple(samples), THESIS_RIG), Job(integ, tuple(samples[:3]), THESIS_RIG),
+            Job(dither, tuple(samples[2:]), THESIS_RIG), Job(sf, (), THESIS_RIG)]
+    together = evaluate_candidates(jobs, u, "measured", characteristics, merged=4)
+    assert [len(r.scores) for r in together] == [5, 3, 3, 0]
+    for job, r in zip(jobs[:3], together):
+        alone = evaluate_candidate(job.candidate, job.samples, u, "measured", characteristics, THESIS_RIG)
+        assert r.candidate is job.candidate
+        _same_scores(r.scores, alone.scores)
+
+
+def test_the_search_screening_ahead_chooses_and_scores_as_screening_first(characteristics, monkeypatch):
+    """With few samples every option of a screen runs on all of them at once and the screen reads
+    its first ones: the same choice and the same scores as screening first."""
+    from pendulab.cosim.balance import search
+
+    kw = dict(samples=3, seed=0, characteristics=characteristics, uncertainty=Uncertainty(t_end_s=1.0),
+              verify=False, rig_change=False, screen=2)
+    ahead = search.search_balance(**kw)
+    monkeypatch.setattr(search, "SPECULATE_SAMPLES", 0)
+    first = search.search_balance(**kw)
+    assert "simulate the chosen integral gain's other samples" in first.timings
+    assert "simulate the chosen integral gain's other samples" not in ahead.timings
+    for a, b in zip(ahead.results, first.results):
+        assert a.candidate.name == b.candidate.name
+        np.testing.assert_array_equal(a.candidate.K, b.candidate.K)
+        assert a.candidate.integral_gain == b.candidate.integral_gain
+        _same_scores(a.scores, b.scores)

@@ -21,10 +21,15 @@ import numpy as np
 from pendulab.cosim.balance.structures import Candidate
 from pendulab.cosim.balance.uncertainty import ALPHA_LIMIT_DEG, Sample, SampleScore, Uncertainty, score_batch
 
-__all__ = ["sample_config", "evaluate_candidate", "YieldResult", "wilson_interval", "CHUNK"]
+__all__ = ["sample_config", "evaluate_candidate", "evaluate_candidates", "Job", "YieldResult", "wilson_interval",
+           "CHUNK", "MERGED"]
 
 #: samples per batch (memory: one 20 s run at 1 ms is 0.9 MB of stored series)
 CHUNK = 50
+#: runs per batch when several candidates share the batches (:func:`evaluate_candidates`): a
+#: batch's cost is mostly per step, not per run (a 20 s batch at 1 ms: 6.2 s of CPU for 25 runs,
+#: 8.8 s for 200), so the search's candidates run together; 300 runs store 0.27 GB
+MERGED = 300
 
 
 def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -96,12 +101,53 @@ def sample_config(candidate: Candidate, sample: Sample, uncertainty: Uncertainty
 
 def _run_chunk(candidate, samples, uncertainty, fidelity, characteristics, sensor_params,
                offset_map=None) -> list[SampleScore]:
+    return _run_segments([Job(candidate, tuple(samples), sensor_params, offset_map)], uncertainty, fidelity,
+                         characteristics)[0]
+
+
+@dataclass(frozen=True, eq=False)
+class Job:
+    """One candidate on some samples (:func:`evaluate_candidates`): its ``sensor_params`` and
+    ``offset_map`` as :func:`sample_config` takes them."""
+
+    candidate: Candidate
+    samples: tuple
+    sensor_params: Any = None
+    offset_map: Any = None
+
+
+def _run_segments(jobs, uncertainty, fidelity, characteristics) -> list[list[SampleScore]]:
+    """The jobs' runs in one batch; the scores of each job."""
     from pendulab.cosim.loop import simulate_batch
 
-    cfgs = [sample_config(candidate, s, uncertainty, fidelity, characteristics, sensor_params, offset_map)
-            for s in samples]
-    batch = simulate_batch(cfgs)
-    return score_batch(batch, samples, uncertainty.alpha_limit_deg)
+    cfgs, samples = [], []
+    for j in jobs:
+        cfgs += [sample_config(j.candidate, s, uncertainty, fidelity, characteristics, j.sensor_params, j.offset_map)
+                 for s in j.samples]
+        samples += list(j.samples)
+    # a batch of one run goes down the kernel's scalar path, whose rounding differs (1e-14 deg):
+    # padded with a copy of itself, a run scores the same however the batches were cut
+    batch = simulate_batch(cfgs if len(cfgs) > 1 else cfgs * 2)
+    scores = score_batch(batch, samples, uncertainty.alpha_limit_deg)
+    out, k = [], 0
+    for j in jobs:
+        out.append(scores[k:k + len(j.samples)])
+        k += len(j.samples)
+    return out
+
+
+def _batch_key(job: Job, uncertainty, fidelity, characteristics):
+    """What a job's runs must share with the others of a batch for each run to be computed as in a
+    batch of its own: the kernel's shared fields, the scheme, the step, and whether the loop has
+    the integrator's state (a batch with one integrates it for every run)."""
+    from pendulab.cosim.loop.blocks import auto_step
+    from pendulab.cosim.loop.stage import _SHARED
+
+    cfgs = [sample_config(job.candidate, s, uncertainty, fidelity, characteristics, job.sensor_params,
+                          job.offset_map) for s in job.samples]
+    c0 = cfgs[0]
+    return (tuple(getattr(c0, n) for n in _SHARED), c0.scheme, c0.dt_s,
+            any(c.integral_gain != 0 for c in cfgs), c0.dt_s if c0.dt_s is not None else auto_step(cfgs))
 
 
 @dataclass(frozen=True, eq=False)
@@ -240,6 +286,77 @@ def evaluate_candidate(candidate: Candidate, samples: Sequence[Sample], uncertai
         scores = _run_dask(client, candidate, parts, uncertainty, fidelity, characteristics, sensor_params,
                            offset_map)
     return YieldResult(candidate, tuple(scores), fidelity, time.perf_counter() - t0, uncertainty.alpha_limit_deg)
+
+
+def evaluate_candidates(jobs: Sequence[Job], uncertainty: Uncertainty, fidelity: str = "measured",
+                        characteristics: Any = None, client=None, merged: int = MERGED) -> list[YieldResult]:
+    """Several candidates on their samples, in shared batches: the same scores as
+    :func:`evaluate_candidate` of each alone.
+
+    The runs of jobs that a batch can hold together (:func:`_batch_key`: the same step, scheme,
+    shared fields and states) go into batches of at most ``merged`` runs, in the jobs' order; each
+    run in a batch is computed as in a batch of its own candidate (the kernel's arithmetic is per
+    run), bit for bit where the runs of both batches have their own linearised loops (the drawn
+    samples' b differ), else to the kernel's summation order (1e-14 deg; tests). A job's
+    ``elapsed_s`` is its share, by runs, of its batches' wall time.
+
+    Returns
+    -------
+    list of YieldResult
+        One per job, in order.
+    """
+    if fidelity not in ("ideal", "measured"):
+        raise ValueError(f"the yield is scored in the ideal or measured fidelity (spice verifies), got {fidelity!r}")
+    jobs = [j if isinstance(j, Job) else Job(*j) for j in jobs]
+    groups: dict = {}
+    for k, j in enumerate(jobs):
+        if j.samples:
+            groups.setdefault(_batch_key(j, uncertainty, fidelity, characteristics), []).append(k)
+    # each group's runs cut into batches of at most ``merged``: (job index, first, last) segments
+    batches = []
+    for members in groups.values():
+        cur, size = [], 0
+        for k in members:
+            lo, n = 0, len(jobs[k].samples)
+            while lo < n:
+                take = min(n - lo, merged - size)
+                cur.append((k, lo, lo + take))
+                size += take
+                lo += take
+                if size == merged:
+                    batches.append(cur)
+                    cur, size = [], 0
+        if cur:
+            batches.append(cur)
+    seg_jobs = [[Job(jobs[k].candidate, jobs[k].samples[lo:hi], jobs[k].sensor_params, jobs[k].offset_map)
+                 for k, lo, hi in b] for b in batches]
+    t0 = time.perf_counter()
+    if client is None:
+        got, spent = [], []
+        for b in seg_jobs:
+            t1 = time.perf_counter()
+            got.append(_run_segments(b, uncertainty, fidelity, characteristics))
+            spent.append(time.perf_counter() - t1)
+    else:
+        token = f"{os.getpid()}-{time.monotonic_ns()}"
+        futures = [client.submit(_run_segments, b, uncertainty, fidelity, characteristics,
+                                 key=f"pendulab-balance-merged-{token}-{i}", pure=False)
+                   for i, b in enumerate(seg_jobs)]
+        try:
+            got = client.gather(futures)
+        except BaseException:
+            client.cancel(futures)
+            raise
+        spent = [(time.perf_counter() - t0) / max(1, len(seg_jobs))] * len(seg_jobs)
+    scores: list[list] = [[] for _ in jobs]
+    elapsed = [0.0] * len(jobs)
+    for b, res, dt in zip(batches, got, spent):
+        runs = sum(hi - lo for _, lo, hi in b)
+        for (k, lo, hi), sc in zip(b, res):
+            scores[k] += sc
+            elapsed[k] += dt * (hi - lo) / runs
+    return [YieldResult(j.candidate, tuple(sc), fidelity, el, uncertainty.alpha_limit_deg)
+            for j, sc, el in zip(jobs, scores, elapsed)]
 
 
 def _run_dask(client, candidate, parts, uncertainty, fidelity, characteristics, sensor_params, offset_map=None):

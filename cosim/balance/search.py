@@ -6,7 +6,8 @@ form screened over k_I, its cascade and dither forms), draws the samples
 (:mod:`pendulab.cosim.balance.uncertainty`, each op-amp's errors referred to the servo input once
 per candidate's gains, :mod:`pendulab.cosim.balance.opamp_offsets`), scores every candidate on the
 same samples in the ``measured`` fidelity (:mod:`pendulab.cosim.balance.scoring`, on
-dask.distributed when asked), ranks them by yield, re-runs the best one's nominal sample and its
+dask.distributed when asked; the candidates share their batches, whose cost is mostly per step),
+ranks them by yield, re-runs the best one's nominal sample and its
 ten worst in the ``spice`` fidelity, and scores a rig change (a lighter pendulum) the same way.
 The result (:class:`BalanceResult`) writes what a lab builds (:mod:`pendulab.cosim.balance.outputs`).
 """
@@ -20,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from pendulab.cosim.balance.scoring import YieldResult, evaluate_candidate, sample_config
+from pendulab.cosim.balance.scoring import Job, YieldResult, evaluate_candidates, sample_config
 from pendulab.cosim.balance.structures import Candidate, cascade_stages, integral_gain_for, robust_gains, \
     stability_margins, uncontrollable_damping
 from pendulab.cosim.balance.uncertainty import Sample, Uncertainty, draw_samples, score_batch
@@ -36,6 +37,10 @@ DESIGN_BAND = (0.85, 1.0, 1.2)
 B_LOWER = (0.003, 0.0035)
 #: the dither of the ``dither`` candidate: 0.3 V (0.099 N m, three times T_f) at 50 Hz
 DITHER = (0.3, 50.0)
+#: up to this many samples every option of a screen runs on all of them, beside the rest, and the
+#: screen reads its first ``screen`` (the same choice and scores as screening first: a batch of 50
+#: runs costs about what one of 300 does, so the search takes two batches instead of eleven)
+SPECULATE_SAMPLES = 50
 #: the integral candidate's k_I, as multiples of the most stable one (integral_gain_for), screened
 INTEGRAL_FACTORS = (1.0, 2.5, 6.0, 12.0)
 #: its integrator's targets: k_i = 10 1/s, leak 0.1 rad/s, with C1 = 10 uF so that R1 = 10 kOhm
@@ -430,71 +435,111 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
 
     client, cluster = _client(dask, workers)
     try:
-        sim = {}
-        sub = draws[:min(screen, samples)]
+        n_sub = min(screen, samples)
+        sub = draws[:n_sub]
+        # few samples: a candidate's runs fill less than a batch, whose cost is mostly per step, so
+        # every option of a screen runs on all samples with the rest and the screen reads its first
+        # n_sub (the same choice, the same scores); more: only the screens' winners go on
+        ahead = samples <= SPECULATE_SAMPLES
 
-        def screened(cands):
-            """Each candidate's yield on the screening samples, and the best (yield, then the smaller limit cycle)."""
-            scored = [evaluate_candidate(c, sub, u, "measured", ch, sensor, client, offset_map=offsets(c))
-                      for c in cands]
-            return scored, max(scored, key=lambda r: (r.yield_fraction, -(r.amplitude_deg()["median"] or 1e9)))
+        def job(c, ss, sens=None):
+            return Job(c, tuple(ss), sensor if sens is None else sens, offsets(c))
 
-        # screen the b intervals on the first samples, go on with the best
-        if len(designs) > 1:
+        def run(jobs, what):
             t0 = time.perf_counter()
-            scored, best = screened(designs)
-            timings["screen"] = time.perf_counter() - t0
-            say(f"screened {len(designs)} robust designs on {len(sub)} samples: "
-                + ", ".join(f"{r.candidate.name} {100 * r.yield_fraction:.0f} %" for r in scored))
-            base = best.candidate
-        else:
-            base = designs[0]
-        # the integral action's gain: the most stable, and larger ones (stiffer against offsets,
-        # more prone to hunt in the dead zone), screened on the same samples
-        t0 = time.perf_counter()
-        k_best, _ = integral_gain_for(base.K, sensor, base.b_range, chain, DESIGN_BAND)
-        options = [integral_candidate(base, f * k_best, sensor, u.opamp, name=f"integral_x{f:g}")
-                   for f in INTEGRAL_FACTORS]
-        scored, best_i = screened(options)
-        timings["screen integral"] = time.perf_counter() - t0
-        say(f"screened {len(options)} integral gains on {len(sub)} samples: "
-            + ", ".join(f"k_I = {r.candidate.integral_gain:.3g} {100 * r.yield_fraction:.0f} %" for r in scored))
-        stages = cascade_stages(base.K, sensor)
-        cands = [thesis_candidate(rig),
-                 dataclasses.replace(base, name="state_feedback"),
-                 dataclasses.replace(best_i.candidate, name="integral"),
-                 dataclasses.replace(base, name="dither", structure="dither", dither=DITHER,
-                                     notes=base.notes + f"; square-wave dither {DITHER[0]} V at {DITHER[1]} Hz"),
-                 dataclasses.replace(base, name="cascade", structure="cascade", extras={"stages": stages},
-                                     notes="the same K built as Appendix A.2's position controller and the "
-                                           "position-command stage (section 6.2)")]
-        results = []
-        for c in cands:
-            t0 = time.perf_counter()
-            if c.structure == "cascade":
-                # the same K on the same samples: its loop is the state feedback's (module docstring of
-                # structures); only its parts and its part tolerances' paths differ
-                sf = next(r for r in results if r.candidate.name == "state_feedback")
-                results.append(dataclasses.replace(sf, candidate=c))
-                continue
-            sens = rig if c.structure == "thesis" else sensor
-            results.append(evaluate_candidate(c, draws, u, "measured", ch, sens, client, offset_map=offsets(c)))
-            sim[c.name] = time.perf_counter() - t0
-            say(f"{c.name}: {results[-1]!r} in {sim[c.name]:.1f} s")
-        timings.update({f"simulate {k}": v for k, v in sim.items()})
-        order = _rank(results)
-        changed = None
+            got = evaluate_candidates(jobs, u, "measured", ch, client)
+            timings[f"simulate {what}"] = time.perf_counter() - t0
+            say(f"{what}: {sum(len(j.samples) for j in jobs)} runs in shared batches, {timings[f'simulate {what}']:.1f} s")
+            return got
+
+        def head(r):
+            """``r`` on the screening samples only."""
+            return dataclasses.replace(r, scores=r.scores[:n_sub])
+
+        def best_of(scored):
+            return max(scored, key=lambda r: (r.yield_fraction, -(r.amplitude_deg()["median"] or 1e9)))
+
+        def dither_of(c):
+            return dataclasses.replace(c, name="dither", structure="dither", dither=DITHER,
+                                       notes=c.notes + f"; square-wave dither {DITHER[0]} V at {DITHER[1]} Hz")
+
+        thesis = thesis_candidate(rig)
+        changed = light_design = light_draws = light = None
         if rig_change:
             t0 = time.perf_counter()
             light = lighter_pendulum(sensor)
             full = u.b_interval(rig)
-            d = design_candidates(light, chain, full, b_lower=(full[0],))[0]
-            d = dataclasses.replace(d, name="lighter_pendulum",
-                                    notes=f"m = {light.m:g} kg instead of {rig.m:g} kg; " + d.notes)
-            changed = evaluate_candidate(d, draw_samples(u, samples, seed, dataclasses.replace(rig, m=light.m)),
-                                         u, "measured", ch, light, client, offset_map=offsets(d))
-            timings["rig change"] = time.perf_counter() - t0
+            light_design = design_candidates(light, chain, full, b_lower=(full[0],))[0]
+            light_design = dataclasses.replace(light_design, name="lighter_pendulum",
+                                               notes=f"m = {light.m:g} kg instead of {rig.m:g} kg; " + light_design.notes)
+            light_draws = draw_samples(u, samples, seed, dataclasses.replace(rig, m=light.m))
+            timings["rig change design"] = time.perf_counter() - t0
+        # 1. what needs no screen's choice: the thesis, the robust designs (and, ahead, their
+        # dither forms), the rig change
+        screening = len(designs) > 1
+        jobs = [job(thesis, draws, rig)]
+        jobs += [job(d, draws if ahead or not screening else sub) for d in designs]
+        if ahead:
+            jobs += [job(dither_of(d), draws) for d in designs]
+        if rig_change:
+            jobs.append(job(light_design, light_draws, light))
+        got = run(jobs, "the thesis, the robust designs" + (", their dither" if ahead else "")
+                  + (", the rig change" if rig_change else ""))
+        thesis_res = got[0]
+        by_design = got[1:1 + len(designs)]
+        dithers = got[1 + len(designs):1 + 2 * len(designs)] if ahead else None
+        if rig_change:
+            changed = got[-1]
             say(f"rig change: {changed!r}")
+        if screening:
+            scored = [head(r) for r in by_design]
+            best = scored.index(best_of(scored))
+            say(f"screened {len(designs)} robust designs on {len(sub)} samples: "
+                + ", ".join(f"{r.candidate.name} {100 * r.yield_fraction:.0f} %" for r in scored))
+        else:
+            best = 0
+        base = designs[best]
+        sf = by_design[best]  # on draws[:len(sf.scores)]
+        # 2. the integral action's gain: the most stable, and larger ones (stiffer against offsets,
+        # more prone to hunt in the dead zone), screened on the same samples; the rest of the
+        # state feedback's samples and its dither form
+        t0 = time.perf_counter()
+        k_best, _ = integral_gain_for(base.K, sensor, base.b_range, chain, DESIGN_BAND)
+        options = [integral_candidate(base, f * k_best, sensor, u.opamp, name=f"integral_x{f:g}")
+                   for f in INTEGRAL_FACTORS]
+        timings["design integral"] = time.perf_counter() - t0
+        jobs = [job(o, draws if ahead else sub) for o in options]
+        if not ahead:
+            jobs += [job(base, draws[len(sf.scores):]), job(dither_of(base), draws)]
+        got = run(jobs, "the integral gains" + ("" if ahead else ", the state feedback's other samples, its dither"))
+        scored = [head(r) for r in got[:len(options)]]
+        best_i = scored.index(best_of(scored))
+        say(f"screened {len(options)} integral gains on {len(sub)} samples: "
+            + ", ".join(f"k_I = {r.candidate.integral_gain:.3g} {100 * r.yield_fraction:.0f} %" for r in scored))
+        if ahead:
+            dither = dithers[best]
+            integral = got[best_i]
+        else:
+            rest, dither = got[len(options)], got[len(options) + 1]
+            sf = dataclasses.replace(sf, scores=sf.scores + rest.scores, elapsed_s=sf.elapsed_s + rest.elapsed_s)
+            # 3. the chosen integral gain on the other samples
+            r = got[best_i]
+            more = run([job(r.candidate, draws[len(r.scores):])], "the chosen integral gain's other samples")[0]
+            integral = dataclasses.replace(r, scores=r.scores + more.scores, elapsed_s=r.elapsed_s + more.elapsed_s)
+        stages = cascade_stages(base.K, sensor)
+        sf = dataclasses.replace(sf, candidate=dataclasses.replace(base, name="state_feedback"))
+        integral = dataclasses.replace(integral, candidate=dataclasses.replace(options[best_i], name="integral"))
+        dither = dataclasses.replace(dither, candidate=dither_of(base))
+        # the cascade: the same K on the same samples, so its loop is the state feedback's (module
+        # docstring of structures); only its parts and its part tolerances' paths differ
+        cascade = dataclasses.replace(sf, candidate=dataclasses.replace(
+            base, name="cascade", structure="cascade", extras={"stages": stages},
+            notes="the same K built as Appendix A.2's position controller and the position-command stage "
+                  "(section 6.2)"))
+        results = [thesis_res, sf, integral, dither, cascade]
+        for r in results[:4]:
+            say(f"{r.candidate.name}: {r!r}")
+        order = _rank(results)
     finally:
         if client is not None:
             client.close()
