@@ -185,12 +185,19 @@ def test_histograms_take_the_result(result):
     assert len(fig.axes) == len(HISTOGRAM_PANELS)
     ax = fig.axes[2]
     assert ax.get_title() == "K_beta realised / designed"
-    heights = sum(p.get_height() for p in ax.patches)
-    assert heights == 4
-    # the nominal (dashed) and the ten corners (grey) as vertical lines
-    assert sum(ln.get_linestyle() == "--" for ln in ax.lines) == 1
-    assert len(ax.lines) == 11
-    np.testing.assert_allclose(ax.lines[-1].get_xdata()[0], result.K_ratio("nominal")[0, 2])
+    # the samples as one filled outline: its area over a bin's width is the number of samples
+    (poly,) = ax.patches
+    xy = poly.get_path().vertices
+    area = 0.5 * abs(np.dot(xy[:-1, 0], xy[1:, 1]) - np.dot(xy[1:, 0], xy[:-1, 1]))
+    v = result.K_ratio("random")[:, 2]
+    assert area / ((v.max() - v.min()) / 30) == pytest.approx(4)
+    # the nominal (dashed) as a line, the ten corners (grey) as one collection of vertical lines
+    (nominal,) = ax.lines
+    assert nominal.get_linestyle() == "--"
+    np.testing.assert_allclose(nominal.get_xdata()[0], result.K_ratio("nominal")[0, 2])
+    (corners,) = ax.collections
+    np.testing.assert_allclose(sorted(seg[0, 0] for seg in corners.get_segments()),
+                               np.sort(result.K_ratio("corner")[:, 2]))
     fig2 = result.plot_characteristics()
     titles = [a.get_title() for a in fig2.axes]
     assert "differentiator.kd_s" in titles and "summer.gain_alpha" in titles

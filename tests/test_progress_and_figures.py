@@ -126,3 +126,28 @@ def test_montecarlo_characteristics_one_readable_figure_per_circuit(mplcleanup):
     assert "kd_s" in titles and not any(t.startswith("bridge") for t in titles)
     assert fig.get_size_inches()[0] <= 12.0
     assert all(np.isfinite(ax.get_xlim()).all() for ax in fig.axes)
+
+
+def test_a_figure_laid_out_by_its_plot_is_saved_as_laid_out(tmp_path, mplcleanup):
+    """save_figure adds a tight_layout only to a figure nobody laid out (mark_laid_out: the Monte
+    Carlo's fixed grid, and bode_plot and plot_characteristic, which lay out their own)."""
+    from matplotlib.figure import Figure
+
+    from pendulab.plots.analysis import mark_laid_out, save_figure
+    from pendulab.plots.montecarlo import _new_figure
+
+    def params(fig):
+        p = fig.subplotpars
+        return (p.left, p.right, p.bottom, p.top, p.wspace, p.hspace)
+
+    fixed, axes = _new_figure(9)
+    assert len(axes) == 9
+    before = params(fixed)
+    save_figure(fixed, tmp_path / "fixed", formats=("png",))
+    assert params(fixed) == before and (tmp_path / "fixed.png").stat().st_size > 0
+    loose = Figure(figsize=(4, 3))
+    loose.add_subplot().set_title("a title")
+    before = params(loose)
+    save_figure(loose, tmp_path / "loose", formats=("png",))
+    assert params(loose) != before  # laid out on saving
+    assert mark_laid_out(loose) is loose

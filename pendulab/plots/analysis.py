@@ -14,19 +14,31 @@ import numpy as np  # noqa: E402
 
 from pendulab.analysis.jsonio import atomic_write_bytes  # noqa: E402
 
-__all__ = ["bode_plot", "plot_characteristic", "save_figure"]
+__all__ = ["bode_plot", "plot_characteristic", "save_figure", "mark_laid_out"]
+
+#: the attribute that marks a figure as laid out by its plot function (:func:`mark_laid_out`)
+_LAID_OUT = "_pendulab_laid_out"
+
+
+def mark_laid_out(fig):
+    """Mark ``fig`` as laid out (its subplot positions final): :func:`save_figure` then adds no
+    ``tight_layout``, which measures every label once more. Returns ``fig``."""
+    setattr(fig, _LAID_OUT, True)
+    return fig
 
 
 def save_figure(fig, path, formats=("png", "svg")) -> list[Path]:
     """Save ``fig`` as ``path`` with each suffix in ``formats`` (written then renamed).
 
     The layout is made once, before the first format (``tight_layout`` unless the figure has a
-    layout engine of its own), and each format renders the figure once: ``bbox_inches="tight"``
-    would draw it an extra time per format to find its extent.
+    layout engine of its own or its plot function laid it out, :func:`mark_laid_out`), and each
+    format renders the figure once: ``bbox_inches="tight"`` would draw it an extra time per
+    format to find its extent, and so does a layout engine (matplotlib's savefig draws a figure
+    with one twice: once for the engine, once to render).
     """
     path = Path(path)
     stem = path.with_suffix("") if path.suffix.lower() in (".png", ".svg") else path
-    if fig.get_layout_engine() is None:
+    if fig.get_layout_engine() is None and not getattr(fig, _LAID_OUT, False):
         fig.tight_layout()
     out = []
     for fmt in formats:
@@ -63,7 +75,7 @@ def bode_plot(data, fig=None):
     top = ax_m.secondary_xaxis("top", functions=(lambda x: 2 * np.pi * x, lambda w: w / (2 * np.pi)))
     top.set_xlabel("Frequency (rad/s)")
     fig.tight_layout()
-    return fig
+    return mark_laid_out(fig)
 
 
 def _plot_against_targets(ax, ch):
@@ -121,4 +133,4 @@ def plot_characteristic(ch, fig=None):
         _plot_against_targets(ax, ch)
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    return fig
+    return mark_laid_out(fig)

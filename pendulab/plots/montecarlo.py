@@ -2,7 +2,8 @@
 
 Each function takes a :class:`pendulab.cosim.studies.montecarlo.MonteCarloResult` and returns a matplotlib
 ``Figure`` (Agg canvas, never a window). In every panel the random samples are the histogram, the
-nominal design a dashed black line and the worst-case corners thin grey lines.
+nominal design a dashed black line and the worst-case corners thin grey lines. The panels sit on a
+fixed grid (no layout engine), so saving draws each figure once.
 """
 from __future__ import annotations
 
@@ -12,6 +13,9 @@ import math
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
+
+from pendulab.plots.analysis import mark_laid_out
 
 __all__ = ["plot_histograms", "plot_characteristics", "characteristic_circuits", "figure_png", "HISTOGRAM_PANELS"]
 
@@ -29,28 +33,43 @@ HISTOGRAM_PANELS = (
 )
 
 
+#: the panels' grid, in inches: margins and gaps fixed rather than found by a layout engine, which
+#: measures every tick label and title several times (constrained layout took 60 % of a figure)
+_LEFT_IN, _RIGHT_IN, _TOP_IN, _BOTTOM_IN, _WGAP_IN, _HGAP_IN = 0.65, 0.15, 0.55, 0.5, 0.75, 0.75
+
+
 def _new_figure(n_panels: int, cols: int = 3):
     rows = max(1, math.ceil(n_panels / cols))
-    fig = Figure(figsize=(4.0 * cols, 2.8 * rows), layout="constrained")
+    w, h = 4.0 * cols, 2.8 * rows
+    fig = Figure(figsize=(w, h))
     FigureCanvasAgg(fig)
+    aw = (w - _LEFT_IN - _RIGHT_IN - _WGAP_IN * (cols - 1)) / cols
+    ah = (h - _TOP_IN - _BOTTOM_IN - _HGAP_IN * (rows - 1)) / rows
+    fig.subplots_adjust(left=_LEFT_IN / w, right=1 - _RIGHT_IN / w, bottom=_BOTTOM_IN / h, top=1 - _TOP_IN / h,
+                        wspace=_WGAP_IN / aw, hspace=_HGAP_IN / ah)
     axes = [fig.add_subplot(rows, cols, i + 1) for i in range(n_panels)]
-    return fig, axes
+    return mark_laid_out(fig), axes
 
 
 def _panel(ax, title, xlabel, samples, nominal, corners, bins=30):
     v = np.asarray(samples, dtype=float)
     v = v[np.isfinite(v)]
     if v.size:
-        ax.hist(v, bins=bins, color="tab:blue", alpha=0.8, label=f"samples (n={v.size})")
-    for c in np.asarray(corners, dtype=float):
-        if np.isfinite(c):
-            ax.axvline(c, color="0.55", lw=0.8)
+        # one filled outline, not a rectangle a bin: the same picture, a 30th of the artists
+        ax.hist(v, bins=bins, color="tab:blue", alpha=0.8, histtype="stepfilled", label=f"samples (n={v.size})")
+    c = np.asarray(corners, dtype=float)
+    c = c[np.isfinite(c)]
+    if c.size:  # the corners as one collection of lines the axes' height
+        ax.vlines(c, 0.0, 1.0, transform=ax.get_xaxis_transform(), colors="0.55", lw=0.8)
     for c in np.asarray(nominal, dtype=float):
         if np.isfinite(c):
             ax.axvline(c, color="k", ls="--", lw=1.2, label="nominal")
     ax.set_title(title, fontsize=9)
     ax.set_xlabel(xlabel)
     ax.set_ylabel("count")
+    # four ticks a side: five-digit labels at a panel's width otherwise run into each other
+    ax.xaxis.set_major_locator(MaxNLocator(nbins=4))
+    ax.yaxis.set_major_locator(MaxNLocator(nbins=4, integer=True))
 
 
 def plot_histograms(result, bins: int = 30) -> Figure:
