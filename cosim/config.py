@@ -62,21 +62,9 @@ from pendulab.cosim.config_keys import (_DESCRIBE, _FRICTION_EXTRAS, _TOP_KEYS, 
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 from pendulab.cosim.loop.loopconfig import check_integral_gain as _gain
 
-__all__ = [
-    "ConfigError",
-    "Tolerances",
-    "RigConfig",
-    "THESIS_CONFIG",
-    "CONFIG_SCHEMA_VERSION",
-    "SECTIONS",
-    "config_from_dict",
-    "config_from_toml",
-    "read_config",
-    "add_config_argument",
-    "load_config",
-    "circuit_keys",
-    "DISTRIBUTIONS",
-]
+__all__ = ["ConfigError", "Tolerances", "RigConfig", "THESIS_CONFIG", "CONFIG_SCHEMA_VERSION", "SECTIONS",
+           "config_from_dict", "config_from_toml", "read_config", "add_config_argument", "load_config",
+           "circuit_keys", "DISTRIBUTIONS"]
 
 CONFIG_SCHEMA_VERSION = 1
 MAX_CONFIG_BYTES = 1 << 20  # 1 MiB
@@ -347,6 +335,13 @@ class RigConfig:
         circuits = {name: table for name, table in circuits.items() if table}
         object.__setattr__(self, "circuits", MappingProxyType(circuits))
 
+    def __reduce__(self):
+        # its tables are read-only views (mappingproxy), which do not pickle: it travels as its
+        # fields with plain dicts and is built (and checked) again; the cached designs stay behind
+        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        fields["circuits"] = {k: dict(v) for k, v in self.circuits.items()}
+        return (_config_from_fields, (fields,))
+
     # -- what the configuration implies ---------------------------------------------------------------
     @functools.cached_property
     def design(self):
@@ -483,6 +478,10 @@ def _toml_value(v) -> str:
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     raise ValueError(f"cannot write {v!r} to TOML")
+
+
+def _config_from_fields(fields: dict) -> RigConfig:
+    return RigConfig(**fields)
 
 
 THESIS_CONFIG = RigConfig()

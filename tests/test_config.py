@@ -225,3 +225,24 @@ def test_circuit_switches_are_booleans():
     assert config_from_toml(cfg.to_toml()) == cfg
     with pytest.raises(ConfigError, match="buffered must be true or false"):
         config_from_toml(text.replace("buffered = true", "buffered = 1"))
+
+
+@pytest.mark.parametrize("text", ["", "[pendulum]\nL = 0.05\n[circuits.differentiator]\nkd_s = 0.02\n"
+                                      "[circuits.summer]\nopamp = \"ideal\"\n"], ids=["thesis", "lab"])
+def test_a_configuration_pickles_to_an_equal_one(text):
+    """A RigConfig travels to a worker process (its tables are read-only views, which do not pickle
+    as they are): back as an equal configuration, its tables still read-only, its provenance kept."""
+    import pickle
+    from types import MappingProxyType
+
+    cfg = config_from_toml(text, source="lab.toml") if text else THESIS_CONFIG
+    cfg.circuit_designs()  # the cached designs stay behind
+    back = pickle.loads(pickle.dumps(cfg))
+    assert back == cfg and back is not cfg
+    assert (back.source, back.given) == (cfg.source, cfg.given)
+    assert isinstance(back.circuits, MappingProxyType)
+    assert all(isinstance(t, MappingProxyType) for t in back.circuits.values())
+    assert {k: dict(v) for k, v in back.circuits.items()} == {k: dict(v) for k, v in cfg.circuits.items()}
+    assert back.circuit_designs() == cfg.circuit_designs()
+    with pytest.raises(TypeError):
+        back.circuits["bridge"] = {}

@@ -203,6 +203,21 @@ def test_histograms_take_the_result(result):
     assert "differentiator.kd_s" in titles and "summer.gain_alpha" in titles
 
 
+
+def test_a_result_pickles_for_a_worker(result, mplcleanup):
+    """A MonteCarloResult (its RigConfig included) travels to another process whole: the same
+    JSON, tables and figures from the copy."""
+    import pickle
+
+    back = pickle.loads(pickle.dumps(result))
+    assert back is not result and back.config == result.config
+    np.testing.assert_equal(back.to_dict(), result.to_dict())  # NaN == NaN
+    assert back.yield_table() == result.yield_table() and repr(back) == repr(result)
+    fig, again = back.plot_histograms(), result.plot_histograms()
+    assert [a.get_title() for a in fig.axes] == [a.get_title() for a in again.axes]
+    np.testing.assert_array_equal(fig.axes[0].patches[0].get_path().vertices,
+                                  again.axes[0].patches[0].get_path().vertices)
+
 def test_write_is_atomic_and_complete(result, tmp_path):
     paths = result.write(tmp_path / "mc")
     names = sorted(p.name for p in paths)
