@@ -1,26 +1,31 @@
-"""The report's background work: a rig configuration travels to a worker as plain data and comes
-back equal, and measured characteristics handed to a process's cache are not measured again."""
+"""The report's background work: a rig configuration travels to a worker and comes back equal, and measured characteristics handed to a process's cache are not measured again."""
 import pickle
 
 import pytest
 
 
 def test_a_configuration_travels_to_a_worker_equal():
+    """A lab's RigConfig goes to the report's worker process as it is (pickled) and comes back equal."""
+    import copy
+
     from pendulab.cosim.config import THESIS_CONFIG, Tolerances
-    from pendulab.report.background import _rebuild, portable
+    from pendulab.report.background import Background
 
     lab = THESIS_CONFIG.replace(
         deadzone_fraction=0.2, poles=(-3.0, -4.0, -8 + 1j, -8 - 1j),
         tolerances=Tolerances(R=0.05, C=0.1, pot=0.2, distribution="normal"),
         circuits={"differentiator": {"kd_s": 0.02, "r_series": "E24"}, "summer": {"opamp": "ideal"}},
         source="lab.toml", given=("pendulum.L",))
-    for cfg in (THESIS_CONFIG, lab):
-        with pytest.raises(TypeError):
-            pickle.dumps(cfg)                        # why the plain form exists
-        wire = pickle.loads(pickle.dumps(portable(cfg)))
-        back = _rebuild(wire)
-        assert back == cfg and back.source == cfg.source and back.given == cfg.given
-        assert back.circuit_designs() == cfg.circuit_designs()
+    bg = Background(workers=1)
+    try:
+        for cfg in (THESIS_CONFIG, lab):
+            back = pickle.loads(pickle.dumps(cfg))
+            assert back == cfg and back.source == cfg.source and back.given == cfg.given
+            there = bg.submit(copy.copy, cfg, timeout_s=120.0).result()  # through the worker and back
+            assert there == cfg and there.given == cfg.given
+            assert there.circuit_designs() == cfg.circuit_designs()
+    finally:
+        bg.close()
 
 
 def test_seeded_characteristics_are_not_measured_again():

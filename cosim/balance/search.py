@@ -26,7 +26,7 @@ from pendulab.cosim.balance.structures import Candidate, cascade_stages, integra
     stability_margins, uncontrollable_damping
 from pendulab.cosim.balance.uncertainty import Sample, Uncertainty, draw_samples, score_batch
 
-__all__ = ["search_balance", "BalanceResult", "Verification", "design_candidates", "thesis_candidate",
+__all__ = ["search_balance", "score_rig_change", "BalanceResult", "Verification", "design_candidates", "thesis_candidate",
            "lighter_pendulum", "BALANCE_SCHEMA_VERSION"]
 
 BALANCE_SCHEMA_VERSION = 1
@@ -162,6 +162,11 @@ class BalanceResult:
     @property
     def thesis(self) -> YieldResult:
         return next(r for r in self.results if r.candidate.structure == "thesis")
+
+    def with_rig_change(self, changed: YieldResult, maps: dict) -> "BalanceResult":
+        """This result with the rig change scored elsewhere (:func:`score_rig_change`'s pair)."""
+        return dataclasses.replace(self, rig_change=changed,
+                                   offset_maps={**self.offset_maps, **{f"{k[:4]}": m.to_dict() for k, m in maps.items()}})
 
     def margins(self, result: YieldResult) -> dict:
         """The loop-gain band of ``result``'s K at b/2, b and 2b (the measured chain's linearised loop)."""
@@ -351,6 +356,41 @@ def _client(dask, workers):
     return Client(cluster, set_as_default=False), cluster
 
 
+def score_rig_change(config=None, samples: int = 1000, seed: int = 0, characteristics=None,
+                     uncertainty: Uncertainty | None = None, client=None) -> tuple:
+    """The rig change of :func:`search_balance` (:func:`lighter_pendulum`), designed and scored on its
+    own samples as the search does (a process of its own may run it beside the search:
+    :meth:`BalanceResult.with_rig_change` joins them).
+
+    Returns
+    -------
+    (YieldResult, dict)
+        Its scores, and its op-amp offset map by the search's key (empty without op-amp errors).
+    """
+    from pendulab.cosim.config import THESIS_CONFIG
+    from pendulab.cosim.controller.calibrate import calibrated_params
+    from pendulab.cosim.loop.measured import MeasuredChain, load_characteristics
+
+    config = config or THESIS_CONFIG
+    u = uncertainty or Uncertainty()
+    ch = load_characteristics(characteristics)
+    rig = config.rig
+    sensor = calibrated_params(rig, ch)
+    light = lighter_pendulum(sensor)
+    full = u.b_interval(rig)
+    d = design_candidates(light, MeasuredChain.from_analysis(ch), full, b_lower=(full[0],))[0]
+    d = dataclasses.replace(d, name="lighter_pendulum", notes=f"m = {light.m:g} kg instead of {rig.m:g} kg; " + d.notes)
+    maps = {}
+    if u.opamp is not None:
+        from pendulab.cosim.balance.opamp_offsets import servo_offset_map
+        from pendulab.cosim.controller.design import system_gains
+
+        maps[tuple(d.K) + (False,)] = servo_offset_map(system_gains(d.K, sensor), u.opamp)
+    draws = draw_samples(u, samples, seed, dataclasses.replace(rig, m=light.m))
+    job = Job(d, tuple(draws), light, next(iter(maps.values()), None))
+    return evaluate_candidates([job], u, "measured", ch, client)[0], maps
+
+
 def search_balance(config=None, samples: int = 1000, seed: int = 0, characteristics=None,
                    uncertainty: Uncertainty | None = None, dask: str | None = None, workers: int = 1,
                    verify: bool = True, rig_change: bool = True, screen: int = 100, progress=None) -> BalanceResult:
@@ -464,33 +504,24 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
                                        notes=c.notes + f"; square-wave dither {DITHER[0]} V at {DITHER[1]} Hz")
 
         thesis = thesis_candidate(rig)
-        changed = light_design = light_draws = light = None
-        if rig_change:
+        changed = None
+        if rig_change:  # its own batches: the lighter pendulum steps at 0.5 ms
             t0 = time.perf_counter()
-            light = lighter_pendulum(sensor)
-            full = u.b_interval(rig)
-            light_design = design_candidates(light, chain, full, b_lower=(full[0],))[0]
-            light_design = dataclasses.replace(light_design, name="lighter_pendulum",
-                                               notes=f"m = {light.m:g} kg instead of {rig.m:g} kg; " + light_design.notes)
-            light_draws = draw_samples(u, samples, seed, dataclasses.replace(rig, m=light.m))
-            timings["rig change design"] = time.perf_counter() - t0
+            changed, rc_maps = score_rig_change(config, samples, seed, ch, u, client)
+            maps.update(rc_maps)
+            timings["rig change"] = time.perf_counter() - t0
+            say(f"rig change: {changed!r}")
         # 1. what needs no screen's choice: the thesis, the robust designs (and, ahead, their
-        # dither forms), the rig change
+        # dither forms)
         screening = len(designs) > 1
         jobs = [job(thesis, draws, rig)]
         jobs += [job(d, draws if ahead or not screening else sub) for d in designs]
         if ahead:
             jobs += [job(dither_of(d), draws) for d in designs]
-        if rig_change:
-            jobs.append(job(light_design, light_draws, light))
-        got = run(jobs, "the thesis, the robust designs" + (", their dither" if ahead else "")
-                  + (", the rig change" if rig_change else ""))
+        got = run(jobs, "the thesis, the robust designs" + (", their dither" if ahead else ""))
         thesis_res = got[0]
         by_design = got[1:1 + len(designs)]
         dithers = got[1 + len(designs):1 + 2 * len(designs)] if ahead else None
-        if rig_change:
-            changed = got[-1]
-            say(f"rig change: {changed!r}")
         if screening:
             scored = [head(r) for r in by_design]
             best = scored.index(best_of(scored))

@@ -1,7 +1,7 @@
 """The report's work that runs beside its main thread, in ngspice workers of its own.
 
 The lock-step cases and the sections that need none of the page's other results (balancing the
-rig as built, real parts, identification) run in two :class:`pendulab.analysis.runner.Runner`
+rig as built and its rig change, real parts, identification) run in two :class:`pendulab.analysis.runner.Runner`
 worker processes while the main thread measures, designs, co-simulates, runs the Monte Carlo and
 draws. Each worker is a process of its own (the work is CPU-bound Python and ngspice, so threads
 would share one interpreter); the two threads here only hand work to them and wait.
@@ -19,10 +19,11 @@ import concurrent.futures as cf
 import threading
 from pathlib import Path
 
-__all__ = ["Background", "save_png", "run_section", "portable", "seed_cache", "SECTIONS"]
+__all__ = ["Background", "save_png", "run_section", "seed_cache", "SECTIONS"]
 
 #: the sections that may run in a worker: name -> (module, function)
-SECTIONS = {"balance": ("pendulab.report.balance", "balance_section"),
+SECTIONS = {"balance": ("pendulab.report.balance", "balance_search"),
+            "rig_change": ("pendulab.report.balance", "rig_change_section"),
             "dc_errors": ("pendulab.report.dcerrors", "dc_errors_section"),
             "identify": ("pendulab.report.identify", "identify_section")}
 
@@ -60,38 +61,15 @@ def seed_cache(measured) -> None:
         get_or_measure(name, design, lambda ch=ch: ch)
 
 
-def portable(config):
-    """``config`` (a :class:`pendulab.cosim.config.RigConfig`, which does not pickle) as plain data
-    that :func:`run_section` rebuilds to an equal configuration; None if it would not be equal."""
-    from pendulab.cosim.config import ConfigError
-
-    wire = (config.to_dict(), config.source, config.given)
-    try:
-        back = _rebuild(wire)
-    except ConfigError:
-        return None
-    return wire if back == config else None
-
-
-def _rebuild(wire):
-    import dataclasses
-
-    from pendulab.cosim.config import config_from_dict
-
-    data, source, given = wire
-    return dataclasses.replace(config_from_dict(data, source=source), given=given)
-
-
 def run_section(name: str, config, figs, measured=(), **kwargs):
     """Run the report section ``name`` here (a worker): ``(its data, the lines it said)``.
 
-    ``config``: a RigConfig, or its :func:`portable` form."""
+    The balance search and its rig change return result objects (the page's data is made of them
+    where both meet, :func:`pendulab.report.balance.balance_data`); the others JSON-ready data."""
     import importlib
 
     if name not in SECTIONS:
         raise ValueError(f"unknown report section {name!r}; known: {', '.join(SECTIONS)}")
-    if isinstance(config, tuple):
-        config = _rebuild(config)
     import time
 
     from threadpoolctl import threadpool_limits
@@ -108,7 +86,7 @@ def run_section(name: str, config, figs, measured=(), **kwargs):
         elif name == "dc_errors":
             data = section(config, progress=said.append, save=_Saver(figs), **kwargs)
         else:
-            data = section(config, save=_Saver(figs), **kwargs)
+            data = section(config, **kwargs)
     said.append(f"      ({name}: {time.perf_counter() - t0:.1f} s, {time.process_time() - c0:.1f} s of CPU "
                 "in a worker beside the rest)")
     return data, said
@@ -159,12 +137,8 @@ class Background:
         return {name: got[name] for name in names}
 
     def section(self, name: str, config, figs, measured=(), **kwargs) -> cf.Future:
-        """The report section ``name`` (:func:`run_section`) in a worker, or in a thread here if
-        ``config`` does not travel as plain data (its future's result is the same)."""
-        wire = portable(config)
-        if wire is None:
-            return self._pool.submit(run_section, name, config, figs, (), **kwargs)
-        return self.submit(run_section, name, wire, figs, measured, **kwargs)
+        """The report section ``name`` (:func:`run_section`) in a worker (``config`` pickles)."""
+        return self.submit(run_section, name, config, figs, measured, **kwargs)
 
     def close(self, abort: bool = False):
         """Wait for the running work, cancel the queued, stop the workers. ``abort`` (the report

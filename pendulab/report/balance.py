@@ -10,17 +10,37 @@ from __future__ import annotations
 
 import html
 
-__all__ = ["balance_section", "balance_conclusions", "render_balance"]
+__all__ = ["balance_section", "balance_search", "rig_change_section", "balance_data", "balance_conclusions",
+           "render_balance"]
 
 
 def balance_section(config, samples: int, seed: int, save) -> dict:
     """Search ``config``'s rig on ``samples`` samples; a JSON-ready dict for the page."""
+    return balance_data(balance_search(config, samples, seed, rig_change=True), save)
+
+
+def balance_search(config, samples: int, seed: int, rig_change: bool = False):
+    """The search of the section (a :class:`pendulab.cosim.balance.search.BalanceResult`); without
+    ``rig_change`` the rig change is left to :func:`rig_change_section`, which a second worker runs
+    beside it."""
     from pendulab.cosim.balance.search import search_balance
 
-    result = search_balance(config, samples=samples, seed=seed, verify=False, rig_change=True,
-                            screen=max(10, samples // 2))
+    return search_balance(config, samples=samples, seed=seed, verify=False, rig_change=rig_change,
+                          screen=max(10, samples // 2))
+
+
+def rig_change_section(config, samples: int, seed: int):
+    """The search's rig change on the section's samples: :func:`pendulab.cosim.balance.search.score_rig_change`'s
+    pair, for :meth:`BalanceResult.with_rig_change`."""
+    from pendulab.cosim.balance.search import score_rig_change
+
+    return score_rig_change(config, samples=samples, seed=seed)
+
+
+def balance_data(result, save) -> dict:
+    """The section's JSON-ready data from its search's result, its figure saved with ``save``."""
     chosen = result.chosen
-    return {"samples": samples, "seed": seed, "b_star": result.b_star, "table": result.table(),
+    return {"samples": result.samples, "seed": result.seed, "b_star": result.b_star, "table": result.table(),
             "chosen": chosen.candidate.name, "chosen_K": [float(k) for k in chosen.candidate.K],
             "yield_by_b": chosen.yield_by_b(), "uncertainty": result.uncertainty.to_dict(),
             "rig_change_params": None if result.rig_change is None else

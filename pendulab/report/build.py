@@ -166,9 +166,13 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
     data["analysis"] = {k: v.to_dict() for k, v in results.items()}
     # the sections that need none of the page's other results run beside it, in two workers (the
     # longest first); the balance search on these characteristics (handed to its worker's cache)
-    sections = {"balance": background.section("balance", config, figs, _measured_raw(results, designs),
-                                              samples=20 if quick else BALANCE_SAMPLES, seed=seed),
+    raw = _measured_raw(results, designs)
+    n_balance = 20 if quick else BALANCE_SAMPLES
+    # (first in, first out: the search in one worker; identification, then the search's rig change
+    # beside it in the other)
+    sections = {"balance": background.section("balance", config, figs, raw, samples=n_balance, seed=seed),
                 "identify": background.section("identify", config, figs, quick=quick),
+                "rig_change": background.section("rig_change", config, figs, raw, samples=n_balance, seed=seed),
                 "dc_errors": background.section("dc_errors", config, figs, samples=8 if quick else 20, seed=seed,
                                                 t_end_s=5.0 if quick else 8.0)}
     atomic_write_bytes(out / "analysis.json", (dumps({"schema_version": SCHEMA_VERSION, **data["analysis"]})
@@ -312,7 +316,10 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
 
     # balancing the rig as built: the controller search on a small sample
     _say(progress, "      balancing the rig as built (the controller search)")
-    data["balance"] = _collect(sections["balance"], progress)
+    from pendulab.report.balance import balance_data
+
+    searched = _collect(sections["balance"], progress).with_rig_change(*_collect(sections["rig_change"], progress))
+    data["balance"] = balance_data(searched, lambda fig, stem: _save(fig, figs / stem))
 
     for key, label, cfg in cases:
         if key in spice_runs:
