@@ -285,30 +285,44 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
     # 6. Monte Carlo ------------------------------------------------------------------------------
     _say(progress, f"[6/{steps}] Monte-Carlo tolerance analysis ({mc_samples} samples, {workers} workers)")
 
+    said_at = [-1]
+
     def mc_progress(done, total, failed):
-        if progress is not None and (done == total or done % max(1, total // 10) == 0):
+        # each tenth once (a sample's progress is reported per circuit measured: done repeats)
+        if progress is not None and done != said_at[0] and (done == total or done % max(1, total // 10) == 0):
+            said_at[0] = done
             progress(f"      {done}/{total} samples" + (f", {failed} failed" if failed else ""))
 
-    data["montecarlo"] = {}
-    for key, cfg_mc, label, trim in (
-            ("nominal", config, "K_sys from the rig's nominal sensor gains, parts as drawn", False),
-            ("calibrated", config.replace(rig=cal),
-             "K_sys calibrated to the measured bridge, each sample trimmed on the bench (R8 zero, gain pots)",
-             True)):
-        _say(progress, f"      {label}")
-        mc = run_montecarlo(cfg_mc, samples=mc_samples, seed=seed, workers=workers, progress=mc_progress,
-                            corners=not quick, trim=trim)
-        mc.write(out / "montecarlo" / key, plots=False)
-        data["montecarlo"][key] = {
-            "label": label, "samples": mc.n_samples, "failed": mc.n_failed, "seed": mc.seed,
-            "tolerances": mc.tolerances.to_dict(), "yield": mc.yield_table(), "method": mc.cosim_method,
-            "nominal_stable": {m: bool(mc.stable(m, kind="nominal")[0]) for m in ("thesis", "derived")},
-            "json": f"montecarlo/{key}/montecarlo.json",
-            "histograms": _save(mc.plot_histograms(), figs / f"montecarlo_{key}_histograms"),
-            # one figure per circuit: a single grid of every figure is unreadable at a page's width
-            "characteristics": {name: _save(mc.plot_characteristics(circuit=name),
-                                            figs / f"montecarlo_{key}_characteristics_{name}")
-                                for name in characteristic_circuits(mc)}}
+    # both studies on the same ngspice workers (a start costs 0.7 s of CPU); the second reuses every
+    # design the first measured (run_montecarlo's reuse: only the trimmed circuits are measured again)
+    from pendulab.analysis.runner import Runner
+
+    mc_runners = [Runner(timeout_s=60.0) for _ in range(max(1, workers))]
+    try:
+        data["montecarlo"] = {}
+        for key, cfg_mc, label, trim in (
+                ("nominal", config, "K_sys from the rig's nominal sensor gains, parts as drawn", False),
+                ("calibrated", config.replace(rig=cal),
+                 "K_sys calibrated to the measured bridge, each sample trimmed on the bench (R8 zero, gain pots)",
+                 True)):
+            _say(progress, f"      {label}")
+            said_at[0] = -1
+            mc = run_montecarlo(cfg_mc, samples=mc_samples, seed=seed, runners=mc_runners, progress=mc_progress,
+                                corners=not quick, trim=trim)
+            mc.write(out / "montecarlo" / key, plots=False)
+            data["montecarlo"][key] = {
+                "label": label, "samples": mc.n_samples, "failed": mc.n_failed, "seed": mc.seed,
+                "tolerances": mc.tolerances.to_dict(), "yield": mc.yield_table(), "method": mc.cosim_method,
+                "nominal_stable": {m: bool(mc.stable(m, kind="nominal")[0]) for m in ("thesis", "derived")},
+                "json": f"montecarlo/{key}/montecarlo.json",
+                "histograms": _save(mc.plot_histograms(), figs / f"montecarlo_{key}_histograms"),
+                # one figure per circuit: a single grid of every figure is unreadable at a page's width
+                "characteristics": {name: _save(mc.plot_characteristics(circuit=name),
+                                                figs / f"montecarlo_{key}_characteristics_{name}")
+                                    for name in characteristic_circuits(mc)}}
+    finally:
+        for r in mc_runners:
+            r.close()
 
     # real parts: the datasheet 741's DC errors, the trim procedure, the rest point's spread
     _say(progress, "      real parts: DC errors and the trim procedure (datasheet 741)")
