@@ -29,6 +29,18 @@ def dc_errors_section(config, part: str = "ua741", samples: int = 20, seed: int 
                       progress=None, save=None) -> dict:
     """The section's data (JSON-ready), for the rig of ``config`` (a RigConfig); ``save(fig, stem)``
     stores a figure and returns its link (the report's own saver)."""
+    from pendulab.analysis.runner import Runner
+
+    # the trims' and rest points' hundreds of operating points on one ngspice worker kept for them
+    # (the process's default one is replaced every 100 runs, each start 0.7 s of CPU: nine starts)
+    runner = Runner(recycle_after=2000)
+    try:
+        return _dc_errors(config, part, samples, seed, t_end_s, progress, save, runner)
+    finally:
+        runner.close()
+
+
+def _dc_errors(config, part, samples, seed, t_end_s, progress, save, runner) -> dict:
     from pendulab.cosim.loop import simulate
     from pendulab.cosim.studies.dcrest import run_dc_montecarlo
     from pendulab.cosim.studies.realparts import real_parts
@@ -44,12 +56,12 @@ def dc_errors_section(config, part: str = "ua741", samples: int = 20, seed: int 
     say(f"      {rp.summary()}")
     base = dict(friction="none", t_end_s=t_end_s)
     spice = rp.config("spice", **base)
-    spice_trim, trim = trimmed_config(spice)
+    spice_trim, trim = trimmed_config(spice, runner)
     runs = {"measured": simulate(rp.config("measured", **base)), "spice": simulate(spice),
             "spice_trimmed": simulate(spice_trim)}
     sens = dc_sensitivity(rp.config("measured", friction="none"))
     say(f"      {sens.summary()}")
-    mc = run_dc_montecarlo(rp, samples=samples, seed=seed)
+    mc = run_dc_montecarlo(rp, samples=samples, seed=seed, runner=runner)
     say("      " + mc.summary().replace("\n", "\n      "))
     # Appendix A.5's case (its dead zone and its compensator) on the 741 typical and worst case
     a5 = {}
@@ -57,7 +69,7 @@ def dc_errors_section(config, part: str = "ua741", samples: int = 20, seed: int 
         rpp = rp if p == part else real_parts(p, params=config.rig, designs=designs)
         cfg = rpp.config("spice", friction="deadzone", deadzone_fraction=1.0, asymmetric_deadzone=True,
                          compensator=True, t_end_s=t_end_s)
-        cfg_t, tr = trimmed_config(cfg)
+        cfg_t, tr = trimmed_config(cfg, runner)
         a5[p] = {"untrimmed": _alpha_summary(simulate(cfg)), "trimmed": _alpha_summary(simulate(cfg_t)),
                  "trim": tr.to_dict()}
     return {"part": part, "real_parts": rp.to_dict(), "sensitivity": sens.to_dict(),
