@@ -1,7 +1,6 @@
-"""The report's background work: a rig configuration travels to a worker and comes back equal, and measured characteristics handed to a process's cache are not measured again."""
+"""The report's background work: a rig configuration travels to a worker and comes back equal,
+and measured characteristics handed to a process's cache are not measured again."""
 import pickle
-
-import pytest
 
 
 def test_a_configuration_travels_to_a_worker_equal():

@@ -22,8 +22,8 @@ from pendulab.analysis.jsonio import SCHEMA_VERSION, atomic_write_bytes, dumps, 
 __all__ = ["build_report", "render_html", "conclusions", "BALANCE_SAMPLES"]
 
 #: samples of the report's balance search (the page says how many; a lab decides with
-#: ``pendulab balance --samples 1000``). 50 fills one batch of the search per candidate: 100 took
-#: two, and the section was the report's longest path (issue 13).
+#: ``pendulab balance --samples 1000``). Up to 50 the search runs every screened option on all
+#: samples in shared batches (three in all); the section is the report's longest path (issue 13).
 BALANCE_SAMPLES = 50
 
 
