@@ -185,16 +185,38 @@ def test_histograms_take_the_result(result):
     assert len(fig.axes) == len(HISTOGRAM_PANELS)
     ax = fig.axes[2]
     assert ax.get_title() == "K_beta realised / designed"
-    heights = sum(p.get_height() for p in ax.patches)
-    assert heights == 4
-    # the nominal (dashed) and the ten corners (grey) as vertical lines
-    assert sum(ln.get_linestyle() == "--" for ln in ax.lines) == 1
-    assert len(ax.lines) == 11
-    np.testing.assert_allclose(ax.lines[-1].get_xdata()[0], result.K_ratio("nominal")[0, 2])
+    # the samples as one filled outline: its area over a bin's width is the number of samples
+    (poly,) = ax.patches
+    xy = poly.get_path().vertices
+    area = 0.5 * abs(np.dot(xy[:-1, 0], xy[1:, 1]) - np.dot(xy[1:, 0], xy[:-1, 1]))
+    v = result.K_ratio("random")[:, 2]
+    assert area / ((v.max() - v.min()) / 30) == pytest.approx(4)
+    # the nominal (dashed) as a line, the ten corners (grey) as one collection of vertical lines
+    (nominal,) = ax.lines
+    assert nominal.get_linestyle() == "--"
+    np.testing.assert_allclose(nominal.get_xdata()[0], result.K_ratio("nominal")[0, 2])
+    (corners,) = ax.collections
+    np.testing.assert_allclose(sorted(seg[0, 0] for seg in corners.get_segments()),
+                               np.sort(result.K_ratio("corner")[:, 2]))
     fig2 = result.plot_characteristics()
     titles = [a.get_title() for a in fig2.axes]
     assert "differentiator.kd_s" in titles and "summer.gain_alpha" in titles
 
+
+
+def test_a_result_pickles_for_a_worker(result, mplcleanup):
+    """A MonteCarloResult (its RigConfig included) travels to another process whole: the same
+    JSON, tables and figures from the copy."""
+    import pickle
+
+    back = pickle.loads(pickle.dumps(result))
+    assert back is not result and back.config == result.config
+    np.testing.assert_equal(back.to_dict(), result.to_dict())  # NaN == NaN
+    assert back.yield_table() == result.yield_table() and repr(back) == repr(result)
+    fig, again = back.plot_histograms(), result.plot_histograms()
+    assert [a.get_title() for a in fig.axes] == [a.get_title() for a in again.axes]
+    np.testing.assert_array_equal(fig.axes[0].patches[0].get_path().vertices,
+                                  again.axes[0].patches[0].get_path().vertices)
 
 def test_write_is_atomic_and_complete(result, tmp_path):
     paths = result.write(tmp_path / "mc")

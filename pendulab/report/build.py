@@ -22,8 +22,8 @@ from pendulab.analysis.jsonio import SCHEMA_VERSION, atomic_write_bytes, dumps, 
 __all__ = ["build_report", "render_html", "conclusions", "BALANCE_SAMPLES"]
 
 #: samples of the report's balance search (the page says how many; a lab decides with
-#: ``pendulab balance --samples 1000``). 50 fills one batch of the search per candidate: 100 took
-#: two, and the section was the report's longest path (issue 13).
+#: ``pendulab balance --samples 1000``). Up to 50 the search runs every screened option on all
+#: samples in shared batches (three in all); the section is the report's longest path (issue 13).
 BALANCE_SAMPLES = 50
 
 
@@ -166,9 +166,13 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
     data["analysis"] = {k: v.to_dict() for k, v in results.items()}
     # the sections that need none of the page's other results run beside it, in two workers (the
     # longest first); the balance search on these characteristics (handed to its worker's cache)
-    sections = {"balance": background.section("balance", config, figs, _measured_raw(results, designs),
-                                              samples=20 if quick else BALANCE_SAMPLES, seed=seed),
+    raw = _measured_raw(results, designs)
+    n_balance = 20 if quick else BALANCE_SAMPLES
+    # (first in, first out: the search in one worker; identification, then the search's rig change
+    # beside it in the other)
+    sections = {"balance": background.section("balance", config, figs, raw, samples=n_balance, seed=seed),
                 "identify": background.section("identify", config, figs, quick=quick),
+                "rig_change": background.section("rig_change", config, figs, raw, samples=n_balance, seed=seed),
                 "dc_errors": background.section("dc_errors", config, figs, samples=8 if quick else 20, seed=seed,
                                                 t_end_s=5.0 if quick else 8.0)}
     atomic_write_bytes(out / "analysis.json", (dumps({"schema_version": SCHEMA_VERSION, **data["analysis"]})
@@ -281,30 +285,44 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
     # 6. Monte Carlo ------------------------------------------------------------------------------
     _say(progress, f"[6/{steps}] Monte-Carlo tolerance analysis ({mc_samples} samples, {workers} workers)")
 
+    said_at = [-1]
+
     def mc_progress(done, total, failed):
-        if progress is not None and (done == total or done % max(1, total // 10) == 0):
+        # each tenth once (a sample's progress is reported per circuit measured: done repeats)
+        if progress is not None and done != said_at[0] and (done == total or done % max(1, total // 10) == 0):
+            said_at[0] = done
             progress(f"      {done}/{total} samples" + (f", {failed} failed" if failed else ""))
 
-    data["montecarlo"] = {}
-    for key, cfg_mc, label, trim in (
-            ("nominal", config, "K_sys from the rig's nominal sensor gains, parts as drawn", False),
-            ("calibrated", config.replace(rig=cal),
-             "K_sys calibrated to the measured bridge, each sample trimmed on the bench (R8 zero, gain pots)",
-             True)):
-        _say(progress, f"      {label}")
-        mc = run_montecarlo(cfg_mc, samples=mc_samples, seed=seed, workers=workers, progress=mc_progress,
-                            corners=not quick, trim=trim)
-        mc.write(out / "montecarlo" / key, plots=False)
-        data["montecarlo"][key] = {
-            "label": label, "samples": mc.n_samples, "failed": mc.n_failed, "seed": mc.seed,
-            "tolerances": mc.tolerances.to_dict(), "yield": mc.yield_table(), "method": mc.cosim_method,
-            "nominal_stable": {m: bool(mc.stable(m, kind="nominal")[0]) for m in ("thesis", "derived")},
-            "json": f"montecarlo/{key}/montecarlo.json",
-            "histograms": _save(mc.plot_histograms(), figs / f"montecarlo_{key}_histograms"),
-            # one figure per circuit: a single grid of every figure is unreadable at a page's width
-            "characteristics": {name: _save(mc.plot_characteristics(circuit=name),
-                                            figs / f"montecarlo_{key}_characteristics_{name}")
-                                for name in characteristic_circuits(mc)}}
+    # both studies on the same ngspice workers (a start costs 0.7 s of CPU); the second reuses every
+    # design the first measured (run_montecarlo's reuse: only the trimmed circuits are measured again)
+    from pendulab.analysis.runner import Runner
+
+    mc_runners = [Runner(timeout_s=60.0) for _ in range(max(1, workers))]
+    try:
+        data["montecarlo"] = {}
+        for key, cfg_mc, label, trim in (
+                ("nominal", config, "K_sys from the rig's nominal sensor gains, parts as drawn", False),
+                ("calibrated", config.replace(rig=cal),
+                 "K_sys calibrated to the measured bridge, each sample trimmed on the bench (R8 zero, gain pots)",
+                 True)):
+            _say(progress, f"      {label}")
+            said_at[0] = -1
+            mc = run_montecarlo(cfg_mc, samples=mc_samples, seed=seed, runners=mc_runners, progress=mc_progress,
+                                corners=not quick, trim=trim)
+            mc.write(out / "montecarlo" / key, plots=False)
+            data["montecarlo"][key] = {
+                "label": label, "samples": mc.n_samples, "failed": mc.n_failed, "seed": mc.seed,
+                "tolerances": mc.tolerances.to_dict(), "yield": mc.yield_table(), "method": mc.cosim_method,
+                "nominal_stable": {m: bool(mc.stable(m, kind="nominal")[0]) for m in ("thesis", "derived")},
+                "json": f"montecarlo/{key}/montecarlo.json",
+                "histograms": _save(mc.plot_histograms(), figs / f"montecarlo_{key}_histograms"),
+                # one figure per circuit: a single grid of every figure is unreadable at a page's width
+                "characteristics": {name: _save(mc.plot_characteristics(circuit=name),
+                                                figs / f"montecarlo_{key}_characteristics_{name}")
+                                    for name in characteristic_circuits(mc)}}
+    finally:
+        for r in mc_runners:
+            r.close()
 
     # real parts: the datasheet 741's DC errors, the trim procedure, the rest point's spread
     _say(progress, "      real parts: DC errors and the trim procedure (datasheet 741)")
@@ -312,7 +330,10 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
 
     # balancing the rig as built: the controller search on a small sample
     _say(progress, "      balancing the rig as built (the controller search)")
-    data["balance"] = _collect(sections["balance"], progress)
+    from pendulab.report.balance import balance_data
+
+    searched = _collect(sections["balance"], progress).with_rig_change(*_collect(sections["rig_change"], progress))
+    data["balance"] = balance_data(searched, lambda fig, stem: _save(fig, figs / stem))
 
     for key, label, cfg in cases:
         if key in spice_runs:
