@@ -112,21 +112,11 @@ def ideal_rhs(config):
 
 
 def measured_rhs(config):
-    """pendulab's own measured stage (6 states: plant and the differentiator's filter) as f(t, y)."""
-    from pendulab.cosim.loop.kernels import _initial_filter
-    from pendulab.cosim.loop.stage import _ScalarOps, _make_stage, _plan
+    """pendulab's own measured stage (6 states: plant and the differentiator's filter) as f(t, y):
+    the compiled stage's derivative, called from Python."""
+    from pendulab.cosim.loop.kernels import loop_derivative
 
-    P = _plan([config], True)
-    stage = _make_stage(P, _ScalarOps)
-    W, S = P["w1w2"], P["w1pw2"]
-
-    def rhs(t, y, *_):
-        a, ad, b, bd, z1, z2 = (float(v) for v in y)
-        add, bdd, vb, *_ = stage(t, a, ad, b, bd, z2, 0.0, 0.0, 0.0)
-        return [ad, add, bd, bdd, z2, vb - W * z1 - S * z2]
-
-    z1, z2 = _initial_filter(P, np.array([config.x0]), _ScalarOps, True)
-    return rhs, list(config.x0) + [z1, z2]
+    return loop_derivative(config)
 
 
 def error_deg(t, alpha, ref):

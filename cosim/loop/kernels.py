@@ -1,255 +1,281 @@
-"""The fixed-step kernels: one run on plain floats, a batch on arrays."""
+"""The fixed-step loop, compiled: one kernel for a single run (n = 1) and a batch (a loop over
+variants), with the Python around it (the plan, the noise, the storage, the results).
+
+The compiled code (this module's :func:`_run_block` and the stage and steps it calls) is built
+by numba on first use and kept in numba's on-disk cache (``cache=True``: beside the package in
+``__pycache__``, or in the user's cache directory when the package cannot be written), so a
+fresh process loads it instead of compiling. numba keys a cached function by its own file and
+bytecode, not by the functions it calls; the entry points are therefore made by
+:func:`_kernels` as closures over a key of everything they are compiled from (the derived
+plant's generated source and the source of the three modules of compiled code), so a change in
+any of them compiles anew instead of loading a stale kernel.
+"""
 from __future__ import annotations
 
-import contextlib
+import ast
+import functools
+import hashlib
+import inspect
 import math
-from typing import Sequence
+import sys
+from typing import NamedTuple, Sequence
 
 import numpy as np
-
+from numba import njit
 
 from pendulab.cosim.loop.loopconfig import DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S, HALF_PI, LoopConfig
 from pendulab.cosim.loop.results import BatchResult, CosimResult
-from pendulab.cosim.loop.stage import _ArrayOps, _ScalarOps, _make_stage, _map, _plan
+from pendulab.cosim.loop import integrators, stage as st
+from pendulab.cosim.loop.plan import _pack, _plan
 from pendulab.cosim.loop.noise import _noise_source
-from pendulab.cosim.loop.integrators import _blas_controller, _etd2_advance, _rk4_advance
+from pendulab.cosim.loop.integrators import etd2_step, regime_matrices, rk4_step
 
-def _initial_filter(P, x0s, ops, scalar):
-    """Differentiator state in steady state with the initial beta and beta_dot (a ramp)."""
-    bridge = _map(P, "bridge_map", _ArrayOps) if not scalar else _ArrayOps.table(*(v[0] for v in P["bridge_map"]))
-    deg = 180.0 / math.pi
-    kbe = P["kbe"]
-    b0 = np.asarray(x0s[:, 2]) * deg * kbe
-    bd0 = np.asarray(x0s[:, 3]) * deg * kbe
-    v0 = bridge(b0)
-    slope = (bridge(b0 + 1e-3) - bridge(b0 - 1e-3)) / 2e-3
-    r = slope * bd0
-    w, s = P["w1w2"], P["w1pw2"]
-    z1 = v0 / w - r * s / w**2
-    z2 = r / w
-    if scalar:
-        return float(z1[0]), float(z2[0])
-    return z1, z2
+__all__: list = []
 
+_JIT = st._JIT
 
-#: variants integrated together at most: a batch beyond it runs in chunks (the same numbers; a
-#: chunk's per-step arrays stay in cache and off mmap, measured at 100k
-#: variants: 4.6 s at 16384, 5.9 s at 8192)
+#: variants integrated together at most: a batch beyond it runs in chunks (the same numbers;
+#: bounds the per-variant plan and, for noisy runs, the noise held at once)
 BATCH_CHUNK = 16384
+#: noise means held at once in a noisy batch (floats; the kernel resumes block after block)
+NOISE_BLOCK_FLOATS = 1 << 22
+
+_REASONS = {0: None, st.FALL_THETA: "theta", st.FALL_RANGE_LIMIT: "range_limit", st.FALL_DIVERGED: "diverged"}
+
+
+@njit(**_JIT)
+def _run_block(i0, i1, h, n_steps, etd2, S, ends, codes, PV, FL, TX, TY, TL, tab_idx, MATS, mat_idx,
+               noise, has_noise, X, traces, TT, TN, VS):
+    """Steps i0 .. i1 - 1 of every variant still running.
+
+    ``S`` (n, 7): each variant's (a, ad, b, bd, z1, z2, q), resumed and left for the next block;
+    ``ends`` (n,): -1 while running, else its last sample; ``codes`` (n,): its fall code. Each
+    sample i is stored at X[v, i] (and the torques and servo voltage at TT, TN, VS[v, i] with
+    ``traces``); a variant that ends is frozen there to the last step. ``noise`` (n, i1 - i0, 3):
+    the noise means of these steps (with ``has_noise``)."""
+    n = S.shape[0]
+    d = MATS.shape[3]
+    Xv, K1, Pt, K2 = np.empty(d), np.empty(d), np.empty(d), np.empty(d)
+    measured = FL[st.F_MEASURED] != 0
+    clip_q = measured and FL[st.F_INT] != 0
+    many = PV.shape[0] > 1
+    for v in range(n):
+        if ends[v] >= 0:
+            continue
+        p = PV[v] if many else PV[0]
+        tr = tab_idx[v]
+        tx, ty, tl = TX[tr], TY[tr], TL[tr]
+        M = MATS[mat_idx[v]]
+        a, ad, b, bd, z1, z2, q = S[v, 0], S[v, 1], S[v, 2], S[v, 3], S[v, 4], S[v, 5], S[v, 6]
+        kpk = p[st.I_KP] * p[st.I_KPE]
+        tpv, tnv = p[st.I_TPV], p[st.I_TNV]
+        irail = p[st.I_IRAIL]
+        end = -1
+        for i in range(i0, i1):
+            t = i * h
+            na = nt = nb = 0.0
+            if has_noise:
+                na, nt, nb = noise[v, i - i0, 0], noise[v, i - i0, 1], noise[v, i - i0, 2]
+            code = st.fall_code(a, ad, b, bd, measured, kpk, na, tpv, tnv)
+            k1b, k1d, v1, T, Tn, vs, act, qd = st.stage(t, a, ad, b, bd, z2, na, nt, nb, q, p, FL, tx, ty, tl)
+            X[v, i, 0], X[v, i, 1], X[v, i, 2], X[v, i, 3] = a, ad, b, bd
+            if traces:
+                TT[v, i], TN[v, i], VS[v, i] = T, Tn, vs
+            if code != 0 or i == n_steps:
+                end = i
+                codes[v] = code
+                break
+            if etd2:
+                a, ad, b, bd, z1, z2, q = etd2_step(t, h, a, ad, b, bd, z1, z2, q, k1b, k1d, v1, qd, act, na, nt, nb,
+                                                    p, FL, tx, ty, tl, M, Xv, K1, Pt, K2)
+            else:
+                a, ad, b, bd, z1, z2, q = rk4_step(t, h, a, ad, b, bd, z1, z2, q, k1b, k1d, v1, qd, na, nt, nb,
+                                                   p, FL, tx, ty, tl)
+            if clip_q:  # the op-amp's output stops at its swing: the windup's bound
+                q = -irail if q < -irail else (irail if q > irail else q)
+        S[v, 0], S[v, 1], S[v, 2], S[v, 3], S[v, 4], S[v, 5], S[v, 6] = a, ad, b, bd, z1, z2, q
+        if end >= 0:
+            ends[v] = end
+            for i in range(end + 1, n_steps + 1):  # frozen at its last sample
+                for k in range(4):
+                    X[v, i, k] = X[v, end, k]
+                if traces:
+                    TT[v, i], TN[v, i], VS[v, i] = TT[v, end], TN[v, end], VS[v, end]
+
+
+@njit(**_JIT)
+def _start(x0, S, PV, FL, TX, TY, TL, tab_idx):
+    """Each variant's state at t = 0: its x0, the differentiator's filter settled (measured)."""
+    many = PV.shape[0] > 1
+    for v in range(x0.shape[0]):
+        S[v, :4] = x0[v]
+        S[v, 4:] = 0.0
+        if FL[st.F_MEASURED] != 0:
+            tr = tab_idx[v]
+            S[v, 4], S[v, 5] = st.initial_filter(x0[v, 2], x0[v, 3], PV[v] if many else PV[0], TX[tr], TY[tr], TL[tr])
+
+
+class _Kernels(NamedTuple):
+    start: object
+    block: object
+    jacobians: object
+    rhs: object
+
+
+def _jittable_accel(fn) -> str:
+    """The generated accelerations' source with its result a tuple (numba's nopython mode takes
+    a tuple of floats, not a list)."""
+    tree = ast.parse(inspect.getsource(fn))
+    fdef = tree.body[0]
+    for node in ast.walk(fdef):
+        if isinstance(node, ast.Return) and isinstance(node.value, ast.List):
+            node.value = ast.Tuple(elts=node.value.elts, ctx=ast.Load())
+    fdef.name = "derived_accel"
+    return ast.unparse(ast.fix_missing_locations(tree))
+
+
+@functools.lru_cache(maxsize=1)
+def _kernels() -> _Kernels:
+    """The compiled entry points, keyed (see the module's docstring) and bound to the derived
+    plant's generated code (from pendulab's own on-disk cache of it, or derived now)."""
+    from pendulab.cosim.plant.derived import _compiled
+
+    src = _jittable_accel(_compiled(True).accel_math)
+    env = dict(vars(math))
+    exec(compile(src, "<pendulab derived accelerations>", "exec"), env)  # noqa: S102 - our own generated code
+    st._derived = njit(**_JIT)(env["derived_accel"])
+    h = hashlib.sha256(src.encode())
+    for mod in (st, integrators, sys.modules[__name__]):
+        h.update(inspect.getsource(mod).encode())
+    h.update(repr((DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S, HALF_PI)).encode())
+    return _entries(h.hexdigest())
+
+
+def _entries(key: str) -> _Kernels:
+    # each entry names ``key`` once, so that it is a closure variable, part of numba's cache index
+    @njit(cache=True, **_JIT)
+    def start(x0, S, PV, FL, TX, TY, TL, tab_idx):
+        if len(key) > 0:
+            _start(x0, S, PV, FL, TX, TY, TL, tab_idx)
+
+    @njit(cache=True, **_JIT)
+    def block(i0, i1, h, n_steps, etd2, S, ends, codes, PV, FL, TX, TY, TL, tab_idx, MATS, mat_idx,
+              noise, has_noise, X, traces, TT, TN, VS):
+        if len(key) > 0:
+            _run_block(i0, i1, h, n_steps, etd2, S, ends, codes, PV, FL, TX, TY, TL, tab_idx, MATS, mat_idx,
+                       noise, has_noise, X, traces, TT, TN, VS)
+
+    @njit(cache=True, **_JIT)
+    def jacobians(PV, FL, TX, TY, TL, prows, trows, eps, J):
+        if len(key) > 0:
+            integrators.regime_jacobians(PV, FL, TX, TY, TL, prows, trows, eps, J)
+
+    @njit(cache=True, **_JIT)
+    def rhs(t, x, p, fl, tx, ty, tl, out):
+        if len(key) > 0:
+            st.loop_rhs(t, x, p, fl, tx, ty, tl, out)
+
+    return _Kernels(start, block, jacobians, rhs)
+
+
+def loop_derivative(config: LoopConfig):
+    """(f(t, y) -> y', y0): the loop of one config without noise as a plain ODE, the compiled
+    stage's own derivative (for peers in the benchmarks): y = (a, ad, b, bd[, z1, z2][, q]),
+    y0 its start (the filter settled, measured)."""
+    P = _plan([config], True)
+    K = _pack(P)
+    kern = _kernels()
+    p, tx, ty, tl = K.PV[0], K.TX[0], K.TY[0], K.TL[0]
+    S = np.zeros((1, 7))
+    kern.start(np.array([config.x0], dtype=float), S, K.PV, K.FL, K.TX, K.TY, K.TL, K.tab_idx)
+    y0 = list(S[0, :4]) + (list(S[0, 4:6]) if K.d >= 6 else []) + ([0.0] if P.get("int") is not None else [])
+
+    def f(t, y, *_):
+        out = np.empty(K.d)
+        kern.rhs(float(t), np.ascontiguousarray(y, dtype=float), p, K.FL, tx, ty, tl, out)
+        return out
+
+    return f, y0
 
 
 def _run(configs: Sequence[LoopConfig], traces: bool = True, state_dtype=np.float64, h=None, out=None):
+    """Run ``configs``: a CosimResult for one (and no ``out``), else a BatchResult; with ``out``
+    (views of a chunked batch's store: X (n, N + 1, 4) and the traces or None) fill them and
+    return (end indices, fall codes)."""
     configs = list(configs)
-    scalar = len(configs) == 1 and out is None
-    if not scalar and out is None and len(configs) > BATCH_CHUNK:
+    single = len(configs) == 1 and out is None
+    if not single and out is None and len(configs) > BATCH_CHUNK:
         return _run_chunked(configs, traces, state_dtype)
-    ops = _ScalarOps if scalar else _ArrayOps
-    P = _plan(configs, scalar, h)
-    stage = _make_stage(P, ops)
+    P = _plan(configs, single, h)
+    K = _pack(P)
+    kern = _kernels()
     h = P["h"]
+    n = len(configs)
     n_steps = int(math.ceil(configs[0].t_end_s / h - 1e-9))
-    x0s = np.array([c.x0 for c in configs])
-    measured = P["fidelity"] == "measured"
+    etd2 = configs[0].scheme == "etd2"
+    if etd2:
+        MATS, mat_idx = regime_matrices(K, h, n, kern.jacobians)
+    else:
+        MATS, mat_idx = np.zeros((1, 2, 3, 1, 1)), np.zeros(n, dtype=np.int64)
+    traces = bool(traces) or single
+    if out is not None:
+        X, TR = out
+    else:
+        X = np.empty((n, n_steps + 1, 4), dtype=np.float64 if single else state_dtype)
+        TR = [np.empty((n, n_steps + 1)) for _ in range(3)] if traces else None
+    TT, TN, VS = TR if traces else (np.empty((1, 1)),) * 3
+    S = np.empty((n, 7))
+    ends = np.full(n, -1, dtype=np.int64)
+    codes = np.zeros(n, dtype=np.int64)
+    x0 = np.array([c.x0 for c in configs], dtype=float)
+    kern.start(x0, S, K.PV, K.FL, K.TX, K.TY, K.TL, K.tab_idx)
     noise = _noise_source(P)
-    if measured:
-        z1, z2 = _initial_filter(P, x0s, ops, scalar)
-        tpv, tnv = P["trip_pos_v"], P["trip_neg_v"]
-        Kp, kpe = P["Kp"], P["kpe"]
+    total = n_steps + 1
+    if noise is None:
+        kern.block(0, total, h, n_steps, etd2, S, ends, codes, K.PV, K.FL, K.TX, K.TY, K.TL, K.tab_idx, MATS,
+                   mat_idx, np.zeros((1, 1, 3)), False, X, traces, TT, TN, VS)
     else:
-        z1 = z2 = 0.0
-    if configs[0].scheme == "etd2":
-        advance = _etd2_advance(P, stage, ops, scalar)
-    else:
-        advance = _rk4_advance(P, stage)
-    if scalar:
-        return _run_scalar(configs[0], P, stage, advance, noise, n_steps, h, measured, z1, z2, locals())
-    # the per-step products of a 4x4 or 6x6 matrix with (states, variants) stay on one BLAS thread:
-    # from about 32k variants OpenBLAS splits them over threads, 5x slower alone and 50x on a busy
-    # machine (the batch's 100k variants took 50 s in chunks of 32768, 4.6 s in one thread)
-    ctl = _blas_controller()
-    with ctl.limit(limits=1, user_api="blas") if ctl is not None else contextlib.nullcontext():
-        return _run_array(configs, P, stage, advance, noise, n_steps, h, measured, z1, z2, locals(), traces,
-                          state_dtype, out)
+        span = max(1, NOISE_BLOCK_FLOATS // (3 * n))
+        for i0 in range(0, total, span):
+            i1 = min(total, i0 + span)
+            kern.block(i0, i1, h, n_steps, etd2, S, ends, codes, K.PV, K.FL, K.TX, K.TY, K.TL, K.tab_idx, MATS,
+                       mat_idx, noise.take(i1 - i0), True, X, traces, TT, TN, VS)
+            if np.all(ends >= 0):
+                break
+    ends = np.where(ends < 0, n_steps, ends)
+    if single:
+        e = int(ends[0]) + 1
+        reason = _REASONS[int(codes[0])]
+        return CosimResult.from_arrays(configs[0], np.arange(e) * h, X[0, :e], TT[0, :e], TN[0, :e], VS[0, :e],
+                                       reason is not None, reason, h)
+    if out is not None:
+        return ends, codes
+    return _batch_result(configs, X, TR, ends, codes, h)
 
 
 def _run_chunked(configs, traces, state_dtype):
-    """One batch in chunks of :data:`BATCH_CHUNK` variants, into one time-major store."""
+    """One batch in chunks of :data:`BATCH_CHUNK` variants, into one store."""
     from pendulab.cosim.loop.blocks import auto_step
 
     n = len(configs)
     c0 = configs[0]
     h = c0.dt_s if c0.dt_s is not None else auto_step(configs)  # one step for the whole batch
     n_steps = int(math.ceil(c0.t_end_s / h - 1e-9))
-    X = np.empty((n_steps + 1, 4, n), dtype=state_dtype)
-    TR = [np.empty((n_steps + 1, n)) for _ in range(3)] if traces else None
-    parts = []
+    X = np.empty((n, n_steps + 1, 4), dtype=state_dtype)
+    TR = [np.empty((n, n_steps + 1)) for _ in range(3)] if traces else None
+    ends = np.empty(n, dtype=np.int64)
+    codes = np.empty(n, dtype=np.int64)
     for lo in range(0, n, BATCH_CHUNK):
         hi = min(lo + BATCH_CHUNK, n)
-        views = (X[:, :, lo:hi], [v[:, lo:hi] for v in TR] if traces else None)
-        parts.append((lo, hi, _run(configs[lo:hi], traces, state_dtype, h=h, out=views)))
-    last = max(p[2][0] for p in parts)
-    end = np.empty(n, dtype=int)
-    codes = np.empty(n, dtype=int)
-    for lo, hi, (last_c, end_c, codes_c) in parts:
-        end[lo:hi], codes[lo:hi] = end_c, codes_c
-        if last_c < last:  # every variant of the chunk fell early: frozen to the batch's end
-            X[last_c + 1:last + 1, :, lo:hi] = X[last_c, :, lo:hi]
-            for v in TR or ():
-                v[last_c + 1:last + 1, lo:hi] = v[last_c, lo:hi]
-    end = np.where(codes == 0, last, end)
-    return _batch_result(configs, X, TR, last, end, codes, h)
+        views = (X[lo:hi], [v[lo:hi] for v in TR] if traces else None)
+        ends[lo:hi], codes[lo:hi] = _run(configs[lo:hi], traces, state_dtype, h=h, out=views)
+    return _batch_result(configs, X, TR, ends, codes, h)
 
 
-def _batch_result(configs, X, TR, last, end, codes, h):
+def _batch_result(configs, X, TR, ends, codes, h):
+    # the batch ends at its last sample, or where its last variant fell
+    last = int(ends.max()) if np.all(codes != 0) else int(X.shape[1] - 1)
+    end = np.where(codes == 0, last, ends)
     t_arr = np.arange(last + 1) * h
-    x = X[:last + 1].transpose(2, 0, 1)
-    tr = tuple(v[:last + 1].T for v in TR) if TR is not None else (None, None, None)
-    return BatchResult(t_arr, x, *tr, end, [_REASONS[int(k)] for k in codes], tuple(configs), h)
-
-
-def _int_clip(P, measured):
-    """The integrator's output held within its op-amp's swing (measured; None: no clip)."""
-    integ = P.get("int")
-    if integ is None or not measured:
-        return None
-    return integ["rail"]
-
-
-def _run_scalar(config, P, stage, advance, noise, n_steps, h, measured, z1, z2, L):
-    a, ad, b, bd = config.x0
-    integ = P.get("int") is not None
-    q = 0.0
-    irail = _int_clip(P, measured)
-    xs, Ts, Tns, vss = [], [], [], []
-    if measured:
-        tpv, tnv, Kpk = L["tpv"], L["tnv"], L["Kp"] * L["kpe"]
-    pi2, big_a, big_r = HALF_PI, DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S
-    na, nt, nb = next(noise)
-    i = 0
-    while True:
-        t = i * h
-        reason = _scalar_fall(a, ad, b, bd, pi2, big_a, big_r)
-        if reason is None and measured:
-            v = Kpk * a + na
-            if v > tpv or v < tnv:
-                reason = "range_limit"
-        k1b, k1d, v1, T, Tn, vs, act, qd = stage(t, a, ad, b, bd, z2, na, nt, nb, q)
-        xs.append((a, ad, b, bd))
-        Ts.append(T)
-        Tns.append(Tn)
-        vss.append(vs)
-        if reason is not None or i == n_steps:
-            break
-        if integ:
-            a, ad, b, bd, z1, z2, q = advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb, q, qd)
-            if irail is not None:  # the op-amp's output stops at its swing: the windup's bound
-                q = -irail if q < -irail else (irail if q > irail else q)
-        else:
-            a, ad, b, bd, z1, z2 = advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb)
-        i += 1
-        na, nt, nb = next(noise)
-    t_arr = np.arange(len(xs)) * h
-    return CosimResult.from_arrays(config, t_arr, np.array(xs), Ts, Tns, vss, reason is not None, reason, h)
-
-
-def _scalar_fall(a, ad, b, bd, pi2, big_a, big_r):
-    if not (abs(a) < big_a and abs(b) < big_a and abs(ad) < big_r and abs(bd) < big_r):
-        return "diverged"  # NaN fails every comparison
-    if abs(a + b) > pi2:
-        return "theta"
-    return None
-
-
-def _array_fall(a, ad, b, bd, measured, L, na):
-    with np.errstate(invalid="ignore"):
-        div = ~((np.abs(a) < DIVERGED_ANGLE_RAD) & (np.abs(b) < DIVERGED_ANGLE_RAD)
-                & (np.abs(ad) < DIVERGED_RATE_RAD_S) & (np.abs(bd) < DIVERGED_RATE_RAD_S))
-        th = np.abs(a + b) > HALF_PI
-        if measured:
-            v = L["Kp"] * L["kpe"] * a + na
-            rl = (v > L["tpv"]) | (v < L["tnv"])
-        else:
-            rl = np.zeros_like(div)
-    if not (div | th | rl).any():  # the usual step: nobody falls
-        return np.zeros(np.shape(a), dtype=int)
-    # codes: 0 none, 1 theta, 2 range_limit, 3 diverged (divergence first, then theta, then relay)
-    return np.where(div, 3, np.where(th, 1, np.where(rl, 2, 0)))
-
-
-_REASONS = {0: None, 1: "theta", 2: "range_limit", 3: "diverged"}
-
-
-def _run_array(configs, P, stage, advance, noise, n_steps, h, measured, z1, z2, L, traces=True,
-               state_dtype=np.float64, out=None):
-    """The batch's steps. With ``out`` (views of a chunked batch's store) it fills them and
-    returns (last index, end indices, fall codes); else a BatchResult."""
-    n = len(configs)
-    x0 = np.array([c.x0 for c in configs])
-    a, ad, b, bd = (x0[:, k].copy() for k in range(4))
-    integ = P.get("int") is not None
-    q = np.zeros(n)
-    irail = _int_clip(P, measured)
-    if measured:
-        z1, z2 = np.asarray(z1, float) * np.ones(n), np.asarray(z2, float) * np.ones(n)
-    # time-major: each step writes contiguous rows (the result's (n, N, 4) is a view of it)
-    if out is not None:
-        X, TR = out
-    else:
-        X = np.empty((n_steps + 1, 4, n), dtype=state_dtype)
-        TR = [np.empty((n_steps + 1, n)) for _ in range(3)] if traces else None
-    if traces:
-        TT, TN, VS = TR
-    end = np.full(n, n_steps, dtype=int)
-    codes = np.zeros(n, dtype=int)
-    na, nt, nb = next(noise)
-    na = na * np.ones(n) if np.ndim(na) == 0 else na
-    c0 = _array_fall(a, ad, b, bd, measured, L, na)
-    active = c0 == 0
-    codes[~active] = c0[~active]
-    end[~active] = 0
-    last = n_steps
-    running = int(active.sum())  # variants still up; while all are, no step needs a select
-    for i in range(n_steps + 1):
-        t = i * h
-        k1b, k1d, v1, T, Tn, vs, act, qd = stage(t, a, ad, b, bd, z2, na, nt, nb, q)
-        X[i, 0], X[i, 1], X[i, 2], X[i, 3] = a, ad, b, bd
-        if traces:
-            TT[i], TN[i], VS[i] = T, Tn, vs
-        if i == n_steps or not running:
-            last = i
-            break
-        if integ:
-            na_, ad_, nb_, bd_, nz1, nz2, nq = advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb, q, qd)
-            if irail is not None:
-                nq = np.minimum(np.maximum(nq, -irail), irail)
-            q = nq if running == n else np.where(active, nq, q)
-        else:
-            na_, ad_, nb_, bd_, nz1, nz2 = advance(t, a, ad, b, bd, z1, z2, k1b, k1d, v1, act, na, nt, nb)
-        if running == n:
-            a, ad, b, bd = na_, ad_, nb_, bd_
-            if measured:
-                z1, z2 = nz1, nz2
-        else:
-            a = np.where(active, na_, a)
-            ad = np.where(active, ad_, ad)
-            b = np.where(active, nb_, b)
-            bd = np.where(active, bd_, bd)
-            if measured:
-                z1 = np.where(active, nz1, z1)
-                z2 = np.where(active, nz2, z2)
-        na, nt, nb = next(noise)
-        nav = na * np.ones(n) if measured and np.ndim(na) == 0 else na  # (only the relay reads it)
-        c = _array_fall(a, ad, b, bd, measured, L, nav)
-        newly = active & (c != 0)
-        if newly.any():
-            codes[newly] = c[newly]
-            end[newly] = i + 1
-            active = active & ~newly
-            running = int(active.sum())
-    # the variants still running end at the last sample
-    end = np.where(codes == 0, last, end)
-    if out is not None:
-        return last, end, codes
-    return _batch_result(configs, X, TR, last, end, codes, h)
-
-
+    tr = tuple(v[:, :last + 1] for v in TR) if TR is not None else (None, None, None)
+    return BatchResult(t_arr, X[:, :last + 1], *tr, end, [_REASONS[int(k)] for k in codes], tuple(configs), h)

@@ -1,8 +1,6 @@
 """Sensor noise as one process whatever the step (:class:`SensorNoise`)."""
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 
 
@@ -29,7 +27,8 @@ class SensorNoise:
         self.step = 0                      # first step not yet handed out
         self.first_slot = 0                # slot of self.buf[:, 0]
         self.buf = np.zeros((len(self.gens), 0, 3))
-        self.rows: list = []
+        self.means = np.zeros((len(self.gens), 0, 3))   # the current chunk's means
+        self.pos = 0
 
     def _slot(self, t):
         return np.floor(np.asarray(t) / NOISE_SAMPLE_S + 1e-9).astype(int)
@@ -49,27 +48,41 @@ class SensorNoise:
         j = self._slot(edges) - first                                  # slot of each edge
         frac = np.maximum(edges - (first + j) * tau, 0.0)
         integral = C[:, j, :] + frac[None, :, None] * draws[:, j, :]    # (n, chunk + 1, 3)
-        means = np.diff(integral, axis=1) / self.h                     # (n, chunk, 3)
+        self.means = np.diff(integral, axis=1) / self.h              # (n, chunk, 3)
+        self.pos = 0
         self.step += self.chunk
-        if self.scalar:
-            self.rows = [tuple(r) for r in means[0].tolist()]
-        else:
-            self.rows = [(means[:, k, 0], means[:, k, 1], means[:, k, 2]) for k in range(self.chunk)]
-        self.rows.reverse()
 
     def __iter__(self):
         return self
 
     def __next__(self):
-        if not self.rows:
+        if self.pos >= self.means.shape[1]:
             self._fill()
-        return self.rows.pop()
+        m = self.means[:, self.pos]
+        self.pos += 1
+        if self.scalar:
+            return tuple(m[0].tolist())
+        return m[:, 0], m[:, 1], m[:, 2]
+
+    def take(self, steps: int) -> np.ndarray:
+        """The next ``steps`` means at once, as an array (n, steps, 3): the rows ``next()``
+        would give, in the same chunks (so the same numbers)."""
+        out = np.empty((len(self.gens), int(steps), 3))
+        j = 0
+        while j < steps:
+            if self.pos >= self.means.shape[1]:
+                self._fill()
+            c = min(steps - j, self.means.shape[1] - self.pos)
+            out[:, j:j + c] = self.means[:, self.pos:self.pos + c]
+            self.pos += c
+            j += c
+        return out
 
 
 def _noise_source(P):
-    """Per-step noise (na, nt, nb): zeros, or the means of :class:`SensorNoise` per step."""
+    """The plan's noise: None without noise, else its :class:`SensorNoise` (one variant a row)."""
     if not P["noise"]:
-        return itertools.repeat((0.0, 0.0, 0.0))
+        return None
     return SensorNoise(P["seeds"], P["noise_std"], P["h"])
 
 

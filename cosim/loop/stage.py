@@ -1,21 +1,63 @@
-"""The loop's stage function: everything the kernels need from a set of runs (the plan) and the
-derivative of plant and chain at one point (the stage), for plain floats or per-variant arrays."""
+"""The loop's stage function, compiled: the derivative of plant and chain at one point, for one
+variant (:func:`stage`), with the pieces it is made of (the static maps, the plant's
+accelerations) and the fall check. Written once, in numba's nopython subset; a run and a batch
+call the same code (:mod:`pendulab.cosim.loop.kernels`).
+
+A variant's figures come as one row ``p`` of the plan's array (indices ``I_*``, names in
+:data:`PARAMS`) and its options as the integer flags ``fl`` (:data:`FLAGS`), so an option is a
+branch on data, not a Python closure. The derived plant's accelerations are the sympy-generated
+code (:mod:`pendulab.cosim.plant.derived`), compiled with the rest: :data:`_derived` is bound by
+:func:`pendulab.cosim.loop.kernels._kernels` before anything here is compiled.
+"""
 from __future__ import annotations
 
-import bisect
 import functools
 import math
-from typing import Any, Sequence
 
-import numpy as np
+from numba import njit
 
-from pendulab.cosim.plant.motor import DEADZONE_V_NEG, DEADZONE_V_POS
 from pendulab.cosim.plant.params import RigParams
 from pendulab.cosim.plant.derived import plant_coefficients, _compiled
-from pendulab.cosim.plant.thesis_model import thesis_linear_model
 
-from pendulab.cosim.loop.loopconfig import LoopConfig
-from pendulab.cosim.loop.blocks import auto_step, make_chain, make_design, make_friction
+from pendulab.cosim.loop.loopconfig import DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S, HALF_PI
+
+__all__: list = []
+
+#: the figures of a variant, in the order of a plan row (see :func:`pendulab.cosim.loop.plan._pack`)
+PARAMS = ("K0", "K1", "K2", "K3", "KaKm", "Kp", "Kt", "kpe", "kte", "kbe",
+          "r_amp", "r_per", "d_amp", "d_per",
+          "A10", "A11", "A12", "A13", "A30", "A31", "A32", "A33", "B1", "B3",
+          "L", "m", "R", "g", "b", "c", "M", "I",
+          "thp", "thn", "kpos", "kneg", "spos", "sneg", "band", "settle",
+          "g0", "g1", "g2", "g3", "gd", "enabled", "rail", "doff", "soff", "xsw", "W", "S", "tpv", "tnv",
+          "cp", "cn", "servo_offset",
+          "kI", "i_ki", "i_wl", "i_e_in", "i_vos", "i_g", "i_rail")
+(I_K0, I_K1, I_K2, I_K3, I_KAKM, I_KP, I_KT, I_KPE, I_KTE, I_KBE,
+ I_RAMP, I_RPER, I_DAMP, I_DPER,
+ I_A10, I_A11, I_A12, I_A13, I_A30, I_A31, I_A32, I_A33, I_B1, I_B3,
+ I_L, I_M_PEND, I_R, I_G, I_B, I_C, I_M_BASE, I_I,
+ I_THP, I_THN, I_KPOS, I_KNEG, I_SPOS, I_SNEG, I_BAND, I_SETTLE,
+ I_G0, I_G1, I_G2, I_G3, I_GD, I_ENABLED, I_RAIL, I_DOFF, I_SOFF, I_XSW, I_W, I_S, I_TPV, I_TNV,
+ I_CP, I_CN, I_SERVO_OFFSET,
+ I_KI, I_IKI, I_IWL, I_IEIN, I_IVOS, I_IG, I_IRAIL) = range(len(PARAMS))
+
+#: the options of a set of runs, in the order of the plan's flags
+FLAGS = ("measured", "derived", "friction", "comp", "ref", "dither", "int", "offset")
+F_MEASURED, F_DERIVED, F_FRICTION, F_COMP, F_REF, F_DITHER, F_INT, F_OFFSET = range(len(FLAGS))
+#: ``fl[F_FRICTION]``
+FRICTION_NONE, FRICTION_DEADZONE, FRICTION_COULOMB = 0, 1, 2
+#: fall codes (0: none); in the order they are checked: divergence, then theta, then the relay
+FALL_THETA, FALL_RANGE_LIMIT, FALL_DIVERGED = 1, 2, 3
+
+_DEG = 180.0 / math.pi
+_RAD = math.pi / 180.0
+
+#: the derived plant's accelerations, (a, ad, b, bd, T, L, m, R, g, b, c, M, I) -> (add, bdd),
+#: compiled from the generated code; bound by pendulab.cosim.loop.kernels._kernels
+_derived = None
+
+_JIT = dict(error_model="numpy")  # division by zero gives inf (then "diverged"), as numpy does
+
 
 @functools.lru_cache(maxsize=256)
 def _scalar_accel(params: RigParams):
@@ -24,7 +66,9 @@ def _scalar_accel(params: RigParams):
     The same generated code as :func:`pendulab.cosim.plant.derived.DerivedPlant` (sympy's lambdify, once per
     process), partially evaluated for the rig: every subexpression of the eight parameters alone
     is folded to a number (by the AST, so the arithmetic is the generated code's own), and the
-    function takes the five state and torque values only. About a third of a single run's cost.
+    function takes the five state and torque values only. The lock-step loop's float host
+    (:mod:`pendulab.cosim.loop.lockstep`) steps its plant with it; the fixed-step loop uses the
+    compiled :func:`accel`.
     """
     import ast
     import inspect
@@ -79,435 +123,172 @@ def _scalar_accel(params: RigParams):
     return ns[fdef.name]
 
 
-class _ScalarOps:
-    """Plain-float operations for a single run (no array temporaries)."""
-
-    @staticmethod
-    def clip(x, lo, hi):
-        return lo if x < lo else (hi if x > hi else x)
-
-    @staticmethod
-    def where(c, a, b):
-        return a if c else b
-
-    @staticmethod
-    def table(xs, ys):
-        xs, ys = list(map(float, xs)), list(map(float, ys))
-        br = bisect.bisect_right
-        x0, xn, y0, yn = xs[0], xs[-1], ys[0], ys[-1]
-
-        def f(x):
-            if x <= x0:
-                return y0
-            if x >= xn:
-                return yn
-            i = br(xs, x)
-            xa, xb = xs[i - 1], xs[i]
-            ya = ys[i - 1]
-            return ya + (ys[i] - ya) * (x - xa) / (xb - xa)
-
-        return f
-
-
-class _ArrayOps:
-    """numpy operations for a batch (one value per variant)."""
-
-    @staticmethod
-    def clip(x, lo, hi):
-        return np.minimum(np.maximum(x, lo), hi)
-
-    where = staticmethod(np.where)
-
-    @staticmethod
-    def table(xs, ys):
-        xs, ys = np.asarray(xs, float), np.asarray(ys, float)
-        return lambda x: np.interp(x, xs, ys)
-
-    @staticmethod
-    def tables(xs_rows, ys_rows):
-        """One piecewise-linear map per variant (row i: ``xs_rows[i]`` -> ``ys_rows[i]``, each
-        increasing, held at its ends), evaluated row-wise: f(x) with x of shape (n,). One shared
-        map when all rows are the same."""
-        first_x, first_y = xs_rows[0], ys_rows[0]
-        if all(x is first_x or np.array_equal(x, first_x) for x in xs_rows) and \
-                all(y is first_y or np.array_equal(y, first_y) for y in ys_rows):
-            return _ArrayOps.table(first_x, first_y)
-        n = len(xs_rows)
-        lens = np.array([len(x) for x in xs_rows])
-        m = int(lens.max())
-        X = np.empty((n, m))
-        Y = np.empty((n, m))
-        for i, (x, y) in enumerate(zip(xs_rows, ys_rows)):
-            k = len(x)
-            X[i, :k], Y[i, :k] = x, y
-            X[i, k:] = x[-1] + np.arange(1, m - k + 1)  # never reached: x is held at the row's ends
-            Y[i, k:] = y[-1]
-        lo, hi = X[:, 0], X[np.arange(n), lens - 1]
-        # rows side by side on one increasing axis, so one searchsorted finds every row's interval
-        span = float(np.max(X[:, -1] - X[:, 0])) + 1.0
-        offset = (np.arange(n) * 2.0 * span - X[:, 0])[:, None]
-        flat = (X + offset).ravel()
-        rows = np.arange(n)
-        base = rows * m
-
-        def f(x):
-            xc = np.minimum(np.maximum(x, lo), hi)
-            j = np.searchsorted(flat, xc + offset[:, 0], side="right") - base
-            j = np.minimum(np.maximum(j, 1), lens - 1)
-            xa, xb = X[rows, j - 1], X[rows, j]
-            ya, yb = Y[rows, j - 1], Y[rows, j]
-            return ya + (yb - ya) * (xc - xa) / (xb - xa)
-
-        return f
-
-
-def _collapse(values):
-    """A float if all variants agree, else an array of shape (n,)."""
-    arr = np.asarray(values, dtype=float)
-    if arr.size == 1 or np.all(arr == arr.flat[0]):
-        return float(arr.flat[0])
-    return arr
-
-
-_SHARED = ("fidelity", "model", "friction", "t_end_s", "compensator", "beta_dot_as_wired", "design_model", "integrator")
-
-
-def _plan(configs: Sequence[LoopConfig], scalar: bool, h: float | None = None):
-    """Everything the kernel needs, floats (or per-variant arrays where the variants differ)."""
-    c0 = configs[0]
-    for name in _SHARED:
-        vals = {getattr(c, name) for c in configs}
-        if len(vals) > 1:
-            raise ValueError(f"a batch's runs must share {name}, got {sorted(map(str, vals))}")
-    dts = {c.dt_s for c in configs}
-    if len(dts) > 1:
-        raise ValueError(f"a batch's runs must share dt_s, got {sorted(map(str, dts))}")
-    if h is None:  # (a chunk of a batch gets the whole batch's step)
-        h = c0.dt_s if c0.dt_s is not None else auto_step(configs)
-    col = (lambda v: float(v[0])) if scalar else _collapse
-    P: dict[str, Any] = {"h": h, "n": len(configs)}
-    params = [c.params for c in configs]
-    P["KaKm"] = col([p.Ka * p.Km for p in params])
-    P["Kp"] = col([p.Kp for p in params])
-    P["Kt"] = col([p.Kt for p in params])
-    P["kpe"] = col([1 + c.pot_gain_error for c in configs])
-    P["kte"] = col([1 + c.tach_gain_error for c in configs])
-    P["kbe"] = col([1 + c.beta_pot_gain_error for c in configs])
-    designs = [make_design(c) for c in configs]
-    K = np.array([d.K for d in designs])
-    for i in range(4):
-        P[f"K{i}"] = col(K[:, i])
-    refs = [c.alpha_ref for c in configs]
-    if all(r is None for r in refs):
-        P["ref"] = None
-    else:
-        P["ref"] = (col([0.0 if r is None else r.amplitude_rad for r in refs]),
-                    col([1.0 if r is None else r.period_s for r in refs]))
-    dith = [c.dither for c in configs]
-    if all(d is None for d in dith):
-        P["dither"] = None
-    else:  # a run without dither in a dithered batch: zero amplitude
-        P["dither"] = (col([0.0 if d is None else d[0] for d in dith]),
-                       col([1.0 if d is None else 1.0 / d[1] for d in dith]))
-    # plant
-    if c0.model == "thesis":
-        # one model per distinct rig (a batch's variants mostly share it)
-        distinct = {p: thesis_linear_model(p) for p in dict.fromkeys(params)}
-        if len(distinct) == 1:
-            (m0,) = distinct.values()
-            A, B = np.asarray(m0.A, float)[None], np.asarray(m0.B, float)[None]
+@njit(**_JIT)
+def table(x, xs, ys, n):
+    """The static map (xs -> ys, the first n points, xs non-decreasing) at x: linear between
+    points, held at the ends (NaN stays NaN)."""
+    if x != x:
+        return x
+    if x <= xs[0]:
+        return ys[0]
+    if x >= xs[n - 1]:
+        return ys[n - 1]
+    lo, hi = 0, n                       # bisect_right: the first point above x
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if x < xs[mid]:
+            hi = mid
         else:
-            A = np.array([distinct[p].A for p in params])
-            B = np.array([distinct[p].B for p in params])
-        P["lin"] = {f"A{i}{j}": col(A[:, i, j]) for i in (1, 3) for j in range(4)}
-        P["lin"].update({"B1": col(B[:, 1]), "B3": col(B[:, 3])})
-        P["accel"] = None
-    else:
-        fns = _compiled(True)
-        if scalar:
-            coef = ()
-            fn = _scalar_accel(params[0])
-        else:
-            coef = tuple(_collapse(v) for v in plant_coefficients(params))
-            fn = fns.accel_np
-        P["accel"] = (fn, coef)
-        P["lin"] = None
-    # friction
-    fr = _frictions(configs, scalar)
-    P["friction"] = c0.friction
-    if c0.friction == "deadzone":
-        if isinstance(fr, _Thresholds):
-            P["thp"], P["thn"] = col(fr.thp), col(fr.thn)
-        else:
-            P["thp"] = col([f.threshold_pos for f in fr])
-            P["thn"] = col([f.threshold_neg for f in fr])
-    elif c0.friction == "coulomb":
-        for k in ("kinetic_pos", "kinetic_neg", "static_pos", "static_neg", "velocity_band", "settle_time"):
-            P[k] = col([getattr(f, k) for f in fr])
-    # noise
-    P["noise"] = any(any(c.noise_std) for c in configs)
-    P["noise_std"] = np.array([c.noise_std for c in configs])
-    P["seeds"] = [c.seed for c in configs]
-    # chain
-    P["fidelity"] = c0.fidelity
-    P["compensator"] = c0.compensator
-    if c0.fidelity == "measured":
-        # one chain per characteristics source (make_chain caches them), its figures per variant
-        chains = _chains(configs)
-        g = np.array([ch.servo_gains(d.kz_sys, c0.beta_dot_as_wired) for ch, d in zip(chains, designs)])
-        for i in range(4):
-            P[f"g{i}"] = col(g[:, i])
-        P["chain"] = chains[0]
-        P["bridge_map"] = ([ch.bridge_beta_deg for ch in chains], [ch.bridge_v for ch in chains])
-        if c0.compensator:
-            # the compensator's map in two branches either side of each chain's switching point
-            branches = [ch.deadzone_branches() for ch in chains]
-            P["deadzone_switch"] = col([br[0] for br in branches])
-            P["deadzone_left"] = ([br[1][0] for br in branches], [br[1][1] for br in branches])
-            P["deadzone_right"] = ([br[2][0] for br in branches], [br[2][1] for br in branches])
-        w1 = np.array([ch.w1_rad_s for ch in chains])
-        w2 = np.array([ch.w2_rad_s for ch in chains])
-        kd = np.array([ch.kd_s for ch in chains])
-        P["w1w2"], P["w1pw2"] = col(w1 * w2), col(w1 + w2)
-        P["gd"] = col(-kd * w1 * w2)
-        P["trip_pos_v"] = col([ch.trip_pos_v for ch in chains])
-        P["trip_neg_v"] = col([ch.trip_neg_v for ch in chains])
-        P["enabled"] = col([ch.enabled_gain for ch in chains])
-        P["rail"] = col([ch.rail_v for ch in chains])
-        P["doff"] = col([ch.diff_offset_v for ch in chains])
-        P["soff"] = col([ch.summer_offset_v + c.servo_offset_v for ch, c in zip(chains, configs)])
-    else:
-        P["chain"] = None
-        offs = [c.servo_offset_v for c in configs]
-        P["servo_offset"] = col(offs) if any(offs) else None
-    P["int"] = _integral_plan(configs, col, P, designs) if any(c.integral_gain != 0 for c in configs) else None
-    return P
+            lo = mid + 1
+    xa, xb, ya = xs[lo - 1], xs[lo], ys[lo - 1]
+    return ya + (ys[lo] - ya) * (x - xa) / (xb - xa)
 
 
-def _integral_plan(configs, col, P, designs):
-    """The integrator on alpha: k_I (ideal), or the op-amp integrator's figures (measured)."""
-    out = {"kI": col([c.integral_gain for c in configs])}
-    if P["fidelity"] != "measured":
-        return out
-    from pendulab.cosim.loop.blocks import integrator_figures
-
-    figs = [integrator_figures(c) for c in configs]
-    for k in ("ki", "wl", "e_in", "vos", "rail"):
-        out[k] = col([f[k] for f in figs])
-    # the summer's fifth gain realises k_I against the integrator's nominal 1/(R1 C1)
-    out["g"] = col([c.integral_gain / (c.params.Ka * c.params.Km * c.params.Kp * f["ki"])
-                    for c, f in zip(configs, figs)])
-    return out
+@njit(**_JIT)
+def accel(a, ad, b, bd, T, p, derived):
+    """The plant's (alpha_ddot, beta_ddot) under the net torque T: the derived plant, or the
+    thesis's linear eq. (2.66) from its rows A1, A3 and B."""
+    if derived:
+        return _derived(a, ad, b, bd, T, p[I_L], p[I_M_PEND], p[I_R], p[I_G], p[I_B], p[I_C], p[I_M_BASE], p[I_I])
+    return (p[I_A10] * a + p[I_A11] * ad + p[I_A12] * b + p[I_A13] * bd + p[I_B1] * T,
+            p[I_A30] * a + p[I_A31] * ad + p[I_A32] * b + p[I_A33] * bd + p[I_B3] * T)
 
 
-def _frictions(configs, scalar):
-    """The friction model of each config: one per distinct setting, or for a dead zone shared by
-    rig and form, one model over the array of fractions (its thresholds per variant)."""
-    c0 = configs[0]
-    if not scalar and c0.friction == "deadzone" and len({(c.params, c.asymmetric_deadzone) for c in configs}) == 1:
-        from pendulab.cosim.plant.motor import friction_model
-
-        fractions = np.array([c.deadzone_fraction for c in configs])
-        f = friction_model("deadzone", fractions, c0.params, asymmetric=c0.asymmetric_deadzone)
-        n = len(configs)
-        thp = np.broadcast_to(np.asarray(f.threshold_pos, dtype=float), (n,))
-        thn = np.broadcast_to(np.asarray(f.threshold_neg, dtype=float), (n,))
-        return _Thresholds(thp, thn)
-    seen: dict = {}
-    out = []
-    for c in configs:
-        key = (c.friction, c.deadzone_fraction, c.params, c.asymmetric_deadzone, c.dt_s, c.scheme)
-        if key not in seen:
-            seen[key] = make_friction(c)
-        out.append(seen[key])
-    return out
+@njit(**_JIT)
+def _square(t, amp, period):
+    """A square wave of ``amp``, the first half-period positive."""
+    return amp if (t % period) < period * 0.5 else -amp
 
 
-class _Thresholds(list):
-    """A dead zone's per-variant thresholds, as a sequence of objects with them."""
-
-    def __init__(self, thp, thn):
-        super().__init__()
-        self.thp, self.thn = thp, thn
-
-
-def _chains(configs):
-    """The measured chain of each config, built once per characteristics source."""
-    from pendulab.cosim.loop.measured import MeasuredChain
-
-    by_source: dict = {}
-    out = []
-    for c in configs:
-        src = c.characteristics
-        key = id(src)
-        chain = by_source.get(key)
-        if chain is None:
-            chain = by_source[key] = make_chain(c)
-            if not isinstance(chain, MeasuredChain):  # pragma: no cover
-                raise RuntimeError("measured chain could not be built")
-        out.append(chain)
-    return out
-
-
-def _map(P, name, ops):
-    """The per-variant static map ``P[name]`` (a shared one where all variants have the same)."""
-    xs, ys = P[name]
-    if ops is _ScalarOps:
-        return ops.table(xs[0], ys[0])
-    return ops.tables(xs, ys)
-
-
-def _make_stage(P, ops):
-    """stage(t, a, ad, b, bd, z2, na, nt, nb, q=0) -> (add, bdd, v_bridge, T, T_net, v_servo, act, qd).
-
-    q is the integrator's state (ideal: the integral of alpha [rad s]; measured: its output [V])
-    and qd its derivative; without an integrator (``P["int"]`` None) q is ignored and qd is 0."""
-    clip, where = ops.clip, ops.where
-    scalar = ops is _ScalarOps
-    K0, K1, K2, K3 = P["K0"], P["K1"], P["K2"], P["K3"]
-    KaKm, Kp, Kt = P["KaKm"], P["Kp"], P["Kt"]
-    kpe, kte, kbe = P["kpe"], P["kte"], P["kbe"]
-    deg = 180.0 / math.pi
-    rad = math.pi / 180.0
-    ref = P["ref"]
-    if ref is not None:
-        r_amp, r_per = ref
-        r_half = r_per * 0.5 if not isinstance(r_per, np.ndarray) else r_per * 0.5
-
-        def reference(t):
-            return where((t % r_per) < r_half, r_amp, -r_amp)
-    else:
-        reference = None
-    dith = P.get("dither")
-    has_dither = dith is not None
-    if has_dither:
-        d_amp, d_per = dith
-        d_half = 0.5 * d_per
-
-        def dither(t):  # [V] into the summer; the first half-period positive
-            return where((t % d_per) < d_half, d_amp, -d_amp)
-
-    if P["lin"] is not None:
-        L = P["lin"]
-        A10, A11, A12, A13 = L["A10"], L["A11"], L["A12"], L["A13"]
-        A30, A31, A32, A33 = L["A30"], L["A31"], L["A32"], L["A33"]
-        B1, B3 = L["B1"], L["B3"]
-
-        def accel(a, ad, b, bd, T):
-            return (A10 * a + A11 * ad + A12 * b + A13 * bd + B1 * T,
-                    A30 * a + A31 * ad + A32 * b + A33 * bd + B3 * T)
-    else:
-        fn, coef = P["accel"]
-        if coef:
-            def accel(a, ad, b, bd, T):
-                return fn(a, ad, b, bd, T, *coef)
-        else:
-            accel = fn
-
-    fric = P["friction"]
-    is_dz, is_coulomb = fric == "deadzone", fric == "coulomb"
-    has_ref = reference is not None
-    if fric == "deadzone":
-        thp, thn = P["thp"], P["thn"]
-        mthn = -thn
-    elif fric == "coulomb":
-        kpos, kneg = P["kinetic_pos"], P["kinetic_neg"]
-        spos, sneg = P["static_pos"], P["static_neg"]
-        band, settle = P["velocity_band"], P["settle_time"]
-
-    comp = P["compensator"]
-    measured = P["fidelity"] == "measured"
+@njit(**_JIT)
+def stage(t, a, ad, b, bd, z2, na, nt, nb, q, p, fl, tx, ty, tl):
+    """(add, bdd, v_bridge, T, T_net, v_servo, act, qd) at time t and state (a, ad, b, bd),
+    the differentiator's filter output z2 (measured), the noise means (na, nt, nb) and the
+    integrator's state q (ideal: the integral of alpha [rad s]; measured: its output [V]; qd its
+    derivative, 0 without it). act: the torque reaching the plant follows the controller (the
+    regime etd2 linearises with the loop closed); False inside the dead zone or with the summer
+    at its rail. ``tx, ty, tl``: the variant's chain's maps (bridge, compensator's two branches)."""
+    measured = fl[F_MEASURED] != 0
+    has_int = fl[F_INT] != 0
+    has_dither = fl[F_DITHER] != 0
+    KaKm = p[I_KAKM]
+    r = _square(t, p[I_RAMP], p[I_RPER]) if fl[F_REF] != 0 else 0.0
+    qd = 0.0
     if measured:
-        bridge = _map(P, "bridge_map", ops)
-        dzmap = None
-        if comp:
-            # the step at the comparator's switching point is kept (no interpolation across it)
-            xsw = P["deadzone_switch"]
-            dz_left, dz_right = _map(P, "deadzone_left", ops), _map(P, "deadzone_right", ops)
-
-            def dzmap(v):
-                return where(v < xsw, dz_left(v), dz_right(v))
-        g0, g1, g2, g3 = P["g0"], P["g1"], P["g2"], P["g3"]
-        gd, enabled, rail = P["gd"], P["enabled"], P["rail"]
-        doff, soff = P["doff"], P["soff"]
+        Kp = p[I_KP]
+        va = Kp * p[I_KPE] * a + na - Kp * r
+        vt = p[I_KT] * p[I_KTE] * ad + nt
+        vb = table(_DEG * p[I_KBE] * b + nb, tx[0], ty[0], tl[0])
+        s = p[I_G0] * va + p[I_G1] * vt + p[I_G2] * vb + p[I_G3] * (p[I_GD] * z2 + p[I_DOFF]) + p[I_SOFF]
+        if has_int:
+            # the inverting integrator on the alpha pot's voltage (its input offset e_in, its
+            # leak about its own output offset), into the summer's fifth input
+            s = s + p[I_IG] * q
+            qd = -p[I_IKI] * (va - p[I_IEIN]) - p[I_IWL] * (q - p[I_IVOS])
+        if has_dither:
+            s = s + _square(t, p[I_DAMP], p[I_DPER])
+        rail = p[I_RAIL]
         mrail = -rail
+        act = mrail < s < rail
+        s = mrail if s <= mrail else (rail if s >= rail else s)
+        if fl[F_COMP] != 0:
+            # the step at the comparator's switching point is kept (no interpolation across it)
+            if s < p[I_XSW]:
+                s = table(s, tx[1], ty[1], tl[1])
+            else:
+                s = table(s, tx[2], ty[2], tl[2])
+        vs = p[I_ENABLED] * s
+        T = KaKm * vs
     else:
-        cp = KaKm * DEADZONE_V_POS
-        cn = KaKm * DEADZONE_V_NEG
-    integ = P.get("int")
-    has_int = integ is not None
-    servo_offset = P.get("servo_offset")
-    has_offset = servo_offset is not None
-    if has_int:
-        kI = integ["kI"]
-        if measured:
-            i_ki, i_wl, i_ein, i_vos, i_g = integ["ki"], integ["wl"], integ["e_in"], integ["vos"], integ["g"]
-
-    def stage(t, a, ad, b, bd, z2, na, nt, nb, q=0.0):
-        # act: the torque reaching the plant follows the controller's (the regime etd2 linearises
-        # with the loop closed); False inside the dead zone or with the summer at its rail
-        r = reference(t) if has_ref else 0.0
-        if measured:
-            va = Kp * kpe * a + na - Kp * r
-            vt = Kt * kte * ad + nt
-            vb = bridge(deg * kbe * b + nb)
-            s = g0 * va + g1 * vt + g2 * vb + g3 * (gd * z2 + doff) + soff
-            if has_int:
-                # the inverting integrator on the alpha pot's voltage (its input offset e_in, its
-                # leak about its own output offset), into the summer's fifth input
-                s = s + i_g * q
-                qd = -i_ki * (va - i_ein) - i_wl * (q - i_vos)
-            if has_dither:
-                s = s + dither(t)
-            if scalar:
-                act = mrail < s < rail
-                s = mrail if s <= mrail else (rail if s >= rail else s)
-            else:
-                act = (s > mrail) & (s < rail)
-                s = clip(s, mrail, rail)
-            if comp:
-                s = dzmap(s)
-            vs = enabled * s
-            T = KaKm * vs
+        vb = 0.0
+        act = True
+        Kp, Kt, kpe = p[I_KP], p[I_KT], p[I_KPE]
+        T = -(p[I_K0] * (kpe * a + na / Kp - r) + p[I_K1] * (p[I_KTE] * ad + nt / Kt)
+              + p[I_K2] * (p[I_KBE] * b + _RAD * nb) + p[I_K3] * bd)
+        if has_int:
+            T = T - p[I_KI] * q
+            qd = kpe * a + na / Kp - r
+        if fl[F_OFFSET] != 0:
+            T = T + KaKm * p[I_SERVO_OFFSET]
+        if has_dither:
+            T = T + KaKm * _square(t, p[I_DAMP], p[I_DPER])
+        if fl[F_COMP] != 0:
+            T = T + (p[I_CP] if T > 0 else (p[I_CN] if T < 0 else 0.0))
+        vs = T / KaKm
+    derived = fl[F_DERIVED] != 0
+    fric = fl[F_FRICTION]
+    if fric == FRICTION_DEADZONE:
+        thp, mthn = p[I_THP], -p[I_THN]
+        if T < mthn:
+            Tn = T - mthn
+        elif T > thp:
+            Tn = T - thp
         else:
-            vb = 0.0
-            act = True
-            T = -(K0 * (kpe * a + na / Kp - r) + K1 * (kte * ad + nt / Kt) + K2 * (kbe * b + rad * nb) + K3 * bd)
-            if has_int:
-                T = T - kI * q
-                qd = kpe * a + na / Kp - r
-            if has_offset:
-                T = T + KaKm * servo_offset
-            if has_dither:
-                T = T + KaKm * dither(t)
-            if comp:
-                T = T + where(T > 0, cp, where(T < 0, cn, 0.0))
-            vs = T / KaKm
-        if is_dz:
-            if scalar:
-                if T < mthn:
-                    Tn = T - mthn
-                elif T > thp:
-                    Tn = T - thp
-                else:
-                    Tn, act = 0.0, False
-            else:
-                Tn = T - clip(T, mthn, thp)
-                act = act & ((T < mthn) | (T > thp))
-        elif is_coulomb:
-            add0, bdd0 = accel(a, ad, b, bd, 0.0 * T)
-            add1, bdd1 = accel(a, ad, b, bd, 0.0 * T + 1.0)
-            f1 = add1 - add0
-            t_stick = (-ad / settle - add0) / f1
-            held = T + clip(t_stick - T, -spos, sneg)
-            sliding = T - where(ad > 0, kpos, -kneg)
-            Tn = where(abs(ad) < band, held, sliding)
-            return add0 + f1 * Tn, bdd0 + (bdd1 - bdd0) * Tn, vb, T, Tn, vs, act, (qd if has_int else 0.0)
-        else:
-            Tn = T
-        add, bdd = accel(a, ad, b, bd, Tn)
-        return add, bdd, vb, T, Tn, vs, act, (qd if has_int else 0.0)
-
-    return stage
+            Tn = 0.0
+            act = False
+    elif fric == FRICTION_COULOMB:
+        # the plant is affine in the torque: its accelerations at 0 and 1 give the torque that
+        # stops alpha within the settle time (the stick phase), held within the static levels
+        add0, bdd0 = accel(a, ad, b, bd, 0.0 * T, p, derived)
+        add1, bdd1 = accel(a, ad, b, bd, 0.0 * T + 1.0, p, derived)
+        f1 = add1 - add0
+        t_stick = (-ad / p[I_SETTLE] - add0) / f1
+        lo, hi = -p[I_SPOS], p[I_SNEG]
+        dt = t_stick - T
+        held = T + (lo if dt < lo else (hi if dt > hi else dt))
+        sliding = T - (p[I_KPOS] if ad > 0 else -p[I_KNEG])
+        Tn = held if abs(ad) < p[I_BAND] else sliding
+        return add0 + f1 * Tn, bdd0 + (bdd1 - bdd0) * Tn, vb, T, Tn, vs, act, qd
+    else:
+        Tn = T
+    add, bdd = accel(a, ad, b, bd, Tn, p, derived)
+    return add, bdd, vb, T, Tn, vs, act, qd
 
 
+@njit(**_JIT)
+def loop_rhs(t, x, p, fl, tx, ty, tl, out):
+    """The loop's derivative without noise into ``out``: x = (a, ad, b, bd[, z1, z2][, q]), the
+    filter's z1' = z2, z2' = v_bridge - W z1 - S z2 (measured), the integrator's state last."""
+    measured = fl[F_MEASURED] != 0
+    integ = fl[F_INT] != 0
+    d = x.shape[0]
+    z1 = x[4] if measured else 0.0
+    z2 = x[5] if measured else 0.0
+    q = x[d - 1] if integ else 0.0
+    s = stage(t, x[0], x[1], x[2], x[3], z2, 0.0, 0.0, 0.0, q, p, fl, tx, ty, tl)
+    out[0], out[1], out[2], out[3] = x[1], s[0], x[3], s[1]
+    if measured:
+        out[4] = z2
+        out[5] = s[2] - p[I_W] * z1 - p[I_S] * z2
+    if integ:
+        out[d - 1] = s[7]
+
+
+@njit(**_JIT)
+def initial_filter(b, bd, p, tx, ty, tl):
+    """The differentiator's (z1, z2) in steady state with the initial beta and beta_dot (a ramp)."""
+    kbe = p[I_KBE]
+    b0 = b * _DEG * kbe
+    bd0 = bd * _DEG * kbe
+    v0 = table(b0, tx[0], ty[0], tl[0])
+    slope = (table(b0 + 1e-3, tx[0], ty[0], tl[0]) - table(b0 - 1e-3, tx[0], ty[0], tl[0])) / 2e-3
+    r = slope * bd0
+    w, s = p[I_W], p[I_S]
+    return v0 / w - r * s / w**2, r / w
+
+
+@njit(**_JIT)
+def fall_code(a, ad, b, bd, measured, kpk, na, tpv, tnv):
+    """0, or why the run ends at this state: FALL_DIVERGED (non-finite, |angle| > 10 rad or
+    |rate| > 1e3 rad/s), FALL_THETA (|theta| past 90 deg), FALL_RANGE_LIMIT (measured: the relay's
+    pot voltage kpk a + na outside its trip points), checked in that order."""
+    if not (abs(a) < DIVERGED_ANGLE_RAD and abs(b) < DIVERGED_ANGLE_RAD
+            and abs(ad) < DIVERGED_RATE_RAD_S and abs(bd) < DIVERGED_RATE_RAD_S):
+        return FALL_DIVERGED  # NaN fails every comparison
+    if abs(a + b) > HALF_PI:
+        return FALL_THETA
+    if measured:
+        v = kpk * a + na
+        if v > tpv or v < tnv:
+            return FALL_RANGE_LIMIT
+    return 0
