@@ -17,7 +17,7 @@ __all__ = ["etd2_matrices"]
 _JIT = st._JIT
 
 
-@njit(**_JIT)
+@njit(inline='always', **_JIT)
 def rk4_step(t, h, a, ad, b, bd, z1, z2, qi, k1b, k1d, v1, qd1, na, nt, nb, p, fl, tx, ty, tl):
     """One classical RK4 step (stage 1 given: the accelerations k1b, k1d, bridge output v1 and
     integrator rate qd1 at t) -> (a, ad, b, bd, z1, z2, q): the plant's four states, in the
@@ -69,7 +69,7 @@ def rk4_step(t, h, a, ad, b, bd, z1, z2, qi, k1b, k1d, v1, qd1, na, nt, nb, p, f
             b + h6 * (bd + 2 * bd2 + 2 * bd3 + bd4), bd + h6 * (k1d + 2 * k2d + 2 * k3d + k4d), z1, z2, q)
 
 
-@njit(**_JIT)
+@njit(inline='always', **_JIT)
 def etd2_step(t, h, a, ad, b, bd, z1, z2, qi, k1b, k1d, v1, qd1, act, na, nt, nb, p, fl, tx, ty, tl, M,
               X, K1, Pt, K2):
     """One ETD2RK step, as :func:`rk4_step`, on the loop linearised in the regime of its start
@@ -121,7 +121,7 @@ def etd2_step(t, h, a, ad, b, bd, z1, z2, qi, k1b, k1d, v1, qd1, act, na, nt, nb
     return Pt[0], Pt[1], Pt[2], Pt[3], z1, z2, q
 
 
-@njit(**_JIT)
+@njit(**st._JIT_ALLOC)
 def regime_jacobians(PV, FL, TX, TY, TL, prows, trows, eps, J):
     """The loop's Jacobian at its equilibrium (plant at rest at the origin, the filter settled
     on the bridge's output there), by central differences of the stage, in its two regimes:

@@ -32,7 +32,7 @@ from pendulab.cosim.loop.integrators import etd2_step, regime_matrices, rk4_step
 
 __all__: list = []
 
-_JIT = st._JIT
+_JIT = st._JIT_ALLOC
 
 #: variants integrated together at most: a batch beyond it runs in chunks (the same numbers;
 #: bounds the per-variant plan and, for noisy runs, the noise held at once)

@@ -56,7 +56,11 @@ _RAD = math.pi / 180.0
 #: compiled from the generated code; bound by pendulab.cosim.loop.kernels._kernels
 _derived = None
 
-_JIT = dict(error_model="numpy")  # division by zero gives inf (then "diverged"), as numpy does
+#: the compiled code's options: division by zero gives inf (then "diverged"), as numpy does
+_JIT_ALLOC = dict(error_model="numpy")
+#: and for the per-step functions, which allocate nothing: no reference counting of their array
+#: arguments (with it, each call paid atomic increments and decrements: 3x the step's arithmetic)
+_JIT = dict(_JIT_ALLOC, _nrt=False)
 
 
 @functools.lru_cache(maxsize=256)
@@ -123,7 +127,7 @@ def _scalar_accel(params: RigParams):
     return ns[fdef.name]
 
 
-@njit(**_JIT)
+@njit(inline='always', **_JIT)
 def table(x, xs, ys, n):
     """The static map (xs -> ys, the first n points, xs non-decreasing) at x: linear between
     points, held at the ends (NaN stays NaN)."""
@@ -144,7 +148,7 @@ def table(x, xs, ys, n):
     return ya + (ys[lo] - ya) * (x - xa) / (xb - xa)
 
 
-@njit(**_JIT)
+@njit(inline='always', **_JIT)
 def accel(a, ad, b, bd, T, p, derived):
     """The plant's (alpha_ddot, beta_ddot) under the net torque T: the derived plant, or the
     thesis's linear eq. (2.66) from its rows A1, A3 and B."""
@@ -154,7 +158,7 @@ def accel(a, ad, b, bd, T, p, derived):
             p[I_A30] * a + p[I_A31] * ad + p[I_A32] * b + p[I_A33] * bd + p[I_B3] * T)
 
 
-@njit(**_JIT)
+@njit(inline='always', **_JIT)
 def _square(t, amp, period):
     """A square wave of ``amp``, the first half-period positive."""
     return amp if (t % period) < period * 0.5 else -amp
@@ -277,7 +281,7 @@ def initial_filter(b, bd, p, tx, ty, tl):
     return v0 / w - r * s / w**2, r / w
 
 
-@njit(**_JIT)
+@njit(inline='always', **_JIT)
 def fall_code(a, ad, b, bd, measured, kpk, na, tpv, tnv):
     """0, or why the run ends at this state: FALL_DIVERGED (non-finite, |angle| > 10 rad or
     |rate| > 1e3 rad/s), FALL_THETA (|theta| past 90 deg), FALL_RANGE_LIMIT (measured: the relay's
