@@ -1,0 +1,96 @@
+"""The compiled closed loop (numba): one kernel for a run and a batch, the derived plant's generated
+code compiled, the regimes' Jacobians, and numba's on-disk cache across processes."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pendulab.cosim.loop import LoopConfig, SquareWave, make_design, simulate, simulate_batch
+from pendulab.cosim.loop import kernels
+from pendulab.cosim.loop.integrators import regime_matrices
+from pendulab.cosim.loop.plan import _pack, _plan
+from pendulab.cosim.plant.derived import DerivedPlant, derived_linear_model
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _variants(base, n=5):
+    return [base.replace(x0=(0.02 + 0.004 * i, 0, 0.01 * (i % 2), 0), seed=i) for i in range(n)]
+
+
+@pytest.mark.parametrize("kw", [
+    dict(model="derived", friction="deadzone", deadzone_fraction=0.01),
+    dict(model="thesis", friction="coulomb", integrator="rk4", alpha_ref=SquareWave(0.02, 2.0)),
+    dict(model="derived", friction="deadzone", noise_std=(2e-3, 2e-3, 0.02), dither=(0.05, 20.0),
+         integral_gain=-0.3, gains=(10.768, 1.35562, 11.2567, 0.541553), compensator=True),
+], ids=["derived-deadzone", "thesis-coulomb-rk4-ref", "noise-dither-integral-compensator"])
+def test_a_batch_row_is_its_single_run_bit_for_bit(kw, monkeypatch):
+    # one kernel for both: the same arithmetic per variant, also across chunks of a batch
+    configs = _variants(LoopConfig(t_end_s=4.0, **kw))
+    monkeypatch.setattr(kernels, "BATCH_CHUNK", 2)
+    b = simulate_batch(configs)
+    for i, c in enumerate(configs):
+        r = simulate(c)
+        e = int(b.end_index[i]) + 1
+        assert b.fell_reason[i] == r.fell_reason and e == r.t.size
+        assert np.array_equal(b.x[i, :e], r.x) and np.array_equal(b.torque_nm[i, :e], r.torque_nm)
+
+
+def test_measured_batch_row_is_its_single_run(characteristics, sensor):
+    configs = _variants(LoopConfig(fidelity="measured", model="derived", characteristics=characteristics,
+                                   params=sensor, t_end_s=4.0, compensator=True, noise_std=(2e-3, 2e-3, 0.02)))
+    b = simulate_batch(configs)
+    for i, c in enumerate(configs):
+        r = simulate(c)
+        e = int(b.end_index[i]) + 1
+        assert b.fell_reason[i] == r.fell_reason and np.array_equal(b.x[i, :e], r.x)
+
+
+def test_compiled_derived_plant_is_the_generated_code():
+    # the loop's derivative with the torque known: ideal loop, no friction, T = -K x
+    c = LoopConfig(model="derived", friction="none")
+    f, _ = kernels.loop_derivative(c)
+    K = make_design(c).K
+    plant = DerivedPlant(c.params)
+    rng = np.random.default_rng(1)
+    for x in rng.normal(scale=[0.3, 2.0, 0.3, 2.0], size=(20, 4)):
+        want = plant.rhs(x, -float(K @ x))
+        np.testing.assert_allclose(f(0.0, x), want, rtol=1e-12, atol=1e-12)
+
+
+def test_regime_jacobians_are_the_linearised_loop():
+    # closed: A - B K of the derived plant's symbolic linearisation; open: A (no torque)
+    c = LoopConfig(model="derived", friction="deadzone", deadzone_fraction=0.01)
+    lin, K = derived_linear_model(c.params), make_design(c).K
+    P = _plan([c])
+    M, idx = regime_matrices(_pack(P), P["h"], 1, kernels._kernels().jacobians)
+    J = np.empty((1, 2, 4, 4))
+    packed = _pack(P)
+    kernels._kernels().jacobians(packed.PV, packed.FL, packed.TX, packed.TY, packed.TL,
+                                 np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), 1e-6, J)
+    np.testing.assert_allclose(J[0, 1], lin.A - np.outer(lin.B, K), rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(J[0, 0], lin.A, rtol=1e-6, atol=1e-6)
+    assert M.shape == (1, 2, 3, 4, 4) and idx.tolist() == [0]
+
+
+_CHILD = """
+from pendulab.cosim.loop import LoopConfig, simulate, kernels
+simulate(LoopConfig(model="derived", t_end_s=1.0))
+k = kernels._kernels()
+print(sum(k.block.stats.cache_hits.values()), sum(k.block.stats.cache_misses.values()))
+"""
+
+
+def test_a_fresh_process_loads_the_kernel_from_numbas_cache():
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_DISABLE_JIT"}
+    runs = [subprocess.run([sys.executable, "-c", _CHILD], capture_output=True, text=True, timeout=600, env=env,
+                           cwd=ROOT) for _ in range(2)]
+    for r in runs:
+        assert r.returncode == 0, r.stderr
+    hits, misses = map(int, runs[1].stdout.split())
+    assert (hits, misses) == (1, 0)
