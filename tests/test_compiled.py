@@ -68,14 +68,17 @@ def test_regime_jacobians_are_the_linearised_loop():
     c = LoopConfig(model="derived", friction="deadzone", deadzone_fraction=0.01)
     lin, K = derived_linear_model(c.params), make_design(c).K
     P = _plan([c])
-    M, idx = regime_matrices(_pack(P), P["h"], 1, kernels._kernels().jacobians)
-    J = np.empty((1, 2, 4, 4))
     packed = _pack(P)
+    J = np.empty((1, 2, 4, 4))
     kernels._kernels().jacobians(packed.PV, packed.FL, packed.TX, packed.TY, packed.TL,
                                  np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), 1e-6, J)
     np.testing.assert_allclose(J[0, 1], lin.A - np.outer(lin.B, K), rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(J[0, 0], lin.A, rtol=1e-6, atol=1e-6)
-    assert M.shape == (1, 2, 3, 4, 4) and idx.tolist() == [0]
+    # variants that differ only in the dead zone's width share one set of matrices
+    cs = [c.replace(deadzone_fraction=f) for f in (0.0, 0.01, 0.05)]
+    P = _plan(cs)
+    M, idx = regime_matrices(_pack(P), P["h"], 3, kernels._kernels().jacobians)
+    assert M.shape == (1, 2, 3, 4, 4) and idx.tolist() == [0, 0, 0]
 
 
 _CHILD = """

@@ -29,7 +29,9 @@ Integration
 -----------
 Fixed steps, in one of two schemes (``LoopConfig.integrator``); the reference, the friction and
 the chain are evaluated at every stage, and in ``measured`` the differentiator's two filter states
-are integrated with the plant's four, as six states.
+are integrated with the plant's four, as six states. The stage, both schemes and the fall check are written
+once and compiled (numba, :mod:`pendulab.cosim.loop.kernels`): a single run is the batch kernel
+with one variant.
 
 ``"etd2"`` (the default)
     Exponential time differencing (Cox and Matthews's ETD2RK) on the loop linearised at its
