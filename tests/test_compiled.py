@@ -33,6 +33,7 @@ def test_a_batch_row_is_its_single_run_bit_for_bit(kw, monkeypatch):
     # one kernel for both: the same arithmetic per variant, also across chunks of a batch
     configs = _variants(LoopConfig(t_end_s=4.0, **kw))
     monkeypatch.setattr(kernels, "BATCH_CHUNK", 2)
+    monkeypatch.setattr(kernels, "NOISE_BLOCK_FLOATS", 3 * 2 * 7)  # a noisy chunk resumes every 7 steps
     b = simulate_batch(configs)
     for i, c in enumerate(configs):
         r = simulate(c)
