@@ -98,3 +98,25 @@ def test_a_fresh_process_loads_the_kernel_from_numbas_cache():
         assert r.returncode == 0, r.stderr
     hits, misses = map(int, runs[1].stdout.split())
     assert (hits, misses) == (1, 0)
+
+
+def test_a_large_batch_on_threads_is_the_batch_on_one(monkeypatch):
+    # from PARALLEL_MIN variants a batch's chunks run on threads (the compiled block releases the
+    # GIL); each row is computed alone, so the threads change nothing, falls included
+    n = kernels.PARALLEL_MIN + 37
+    base = LoopConfig(t_end_s=2.0, x0=(0.2, 0, 0, 0))
+    kw = dict(deadzone_fraction=np.linspace(0.0, 3.0, n), traces=False, state_dtype=np.float32)
+    monkeypatch.setenv("PENDULAB_BATCH_THREADS", "1")
+    one = simulate_batch(base, **kw)
+    monkeypatch.setenv("PENDULAB_BATCH_THREADS", "3")
+    three = simulate_batch(base, **kw)
+    assert one.fell.any() and not one.fell.all()   # both kinds of rows
+    np.testing.assert_array_equal(one.x, three.x)
+    np.testing.assert_array_equal(one.end_index, three.end_index)
+    assert one.fell_reason == three.fell_reason
+
+
+def test_the_batch_threads_setting_is_checked(monkeypatch):
+    monkeypatch.setenv("PENDULAB_BATCH_THREADS", "two")
+    with pytest.raises(ValueError, match="PENDULAB_BATCH_THREADS must be a whole number"):
+        kernels._threads()

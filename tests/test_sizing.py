@@ -485,9 +485,10 @@ def test_bracketed_root_agrees_with_brent_and_names_a_bad_bracket():
         bracketed_root(lambda x: x + 1.0, 0.0, 1.0)
 
 
-def test_a_fresh_process_sizes_the_default_chain_without_scipy_optimize():
+def test_a_fresh_process_sizes_the_default_chain_without_scipy_optimize_or_numba():
     # a fresh ngspice worker sizes the default chain before its first lock-step run; importing
-    # scipy.optimize there cost 0.3-0.5 s of its start (issue 13: the first run under 1 s)
+    # scipy.optimize there cost 0.3-0.5 s of its start, numba (the closed loop's compiled kernel,
+    # which the lock step does not use) 0.35 s (issue 13: the first run under 1 s)
     import subprocess
     import sys
 
@@ -495,6 +496,6 @@ def test_a_fresh_process_sizes_the_default_chain_without_scipy_optimize():
             "from pendulab.cosim.loop.lockstep import spice_chain\n"
             "from pendulab.cosim.loop import LoopConfig\n"
             "spice_chain(LoopConfig(fidelity='spice'))\n"
-            "print('scipy.optimize' in sys.modules)\n")
+            "print('scipy.optimize' in sys.modules, 'numba' in sys.modules)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "False"
+    assert out.stdout.split() == ["False", "False"]

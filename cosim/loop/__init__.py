@@ -114,5 +114,14 @@ from pendulab.cosim.loop.blocks import (auto_step, fall_check, make_chain, make_
                                         rk4_step, sensor_voltages, servo_torque)
 from pendulab.cosim.loop.results import CSV_COLUMNS, BatchResult, CosimResult
 from pendulab.cosim.loop.noise import SensorNoise
-from pendulab.cosim.loop.integrators import etd2_matrices
 from pendulab.cosim.loop.simulate import simulate, simulate_batch
+
+
+def __getattr__(name):
+    # the compiled modules (numba, 0.35 s to import) load when first used, not with the package:
+    # an ngspice worker running a lock step (the plant on plain floats) never needs them
+    if name == "etd2_matrices":
+        from pendulab.cosim.loop.integrators import etd2_matrices
+
+        return etd2_matrices
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -17,6 +17,7 @@ import functools
 import hashlib
 import inspect
 import math
+import os
 import sys
 from typing import NamedTuple, Sequence
 
@@ -158,7 +159,7 @@ def _entries(key: str) -> _Kernels:
         if len(key) > 0:
             _start(x0, S, PV, FL, TX, TY, TL, tab_idx)
 
-    @njit(cache=True, **_JIT)
+    @njit(cache=True, nogil=True, **_JIT)
     def block(i0, i1, h, n_steps, etd2, S, ends, codes, PV, FL, TX, TY, TL, tab_idx, MATS, mat_idx,
               noise, has_noise, X, traces, TT, TN, VS):
         if len(key) > 0:
@@ -204,7 +205,8 @@ def _run(configs: Sequence[LoopConfig], traces: bool = True, state_dtype=np.floa
     return (end indices, fall codes)."""
     configs = list(configs)
     single = len(configs) == 1 and out is None
-    if not single and out is None and len(configs) > BATCH_CHUNK:
+    if not single and out is None and (len(configs) > BATCH_CHUNK or
+                                       (len(configs) >= PARALLEL_MIN and _threads() > 1)):
         return _run_chunked(configs, traces, state_dtype)
     P = _plan(configs, single, h)
     K = _pack(P)
@@ -253,6 +255,27 @@ def _run(configs: Sequence[LoopConfig], traces: bool = True, state_dtype=np.floa
     return _batch_result(configs, X, TR, ends, codes, h)
 
 
+#: a batch of at least this many variants is split over :func:`_threads` threads (below it, a
+#: thread's planning costs more than it saves)
+PARALLEL_MIN = 2048
+
+
+def _threads() -> int:
+    """Threads a large batch's chunks run on: the cores this process may use (at most 8), or
+    ``PENDULAB_BATCH_THREADS``."""
+    env = os.environ.get("PENDULAB_BATCH_THREADS")
+    if env:
+        try:
+            return max(1, int(env))
+        except ValueError:
+            raise ValueError(f"PENDULAB_BATCH_THREADS must be a whole number of threads, got {env!r}") from None
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(8, cores))
+
+
 def _run_chunked(configs, traces, state_dtype):
     """One batch in chunks of :data:`BATCH_CHUNK` variants, into one store."""
     from pendulab.cosim.loop.blocks import auto_step
@@ -265,10 +288,24 @@ def _run_chunked(configs, traces, state_dtype):
     TR = [np.empty((n, n_steps + 1)) for _ in range(3)] if traces else None
     ends = np.empty(n, dtype=np.int64)
     codes = np.empty(n, dtype=np.int64)
-    for lo in range(0, n, BATCH_CHUNK):
-        hi = min(lo + BATCH_CHUNK, n)
+    threads = _threads()
+    size = min(BATCH_CHUNK, -(-n // threads))
+
+    def part(lo):
+        hi = min(lo + size, n)
         views = (X[lo:hi], [v[lo:hi] for v in TR] if traces else None)
         ends[lo:hi], codes[lo:hi] = _run(configs[lo:hi], traces, state_dtype, h=h, out=views)
+
+    # the chunks are independent (a row is its single run bit for bit, however chunked): the
+    # compiled block releases the GIL, so the chunks run on this machine's cores side by side
+    if threads == 1:
+        for lo in range(0, n, size):
+            part(lo)
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=threads) as ex:
+            list(ex.map(part, range(0, n, size)))
     return _batch_result(configs, X, TR, ends, codes, h)
 
 

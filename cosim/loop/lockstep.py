@@ -18,12 +18,14 @@ How the two advance together (the facts, measured on Debian's ngspice 39, are in
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from pendulab.cosim.loop.loopconfig import DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S, HALF_PI
+from pendulab.cosim.plant.params import RigParams
 
 __all__ = ["LockStep", "LockStepTrace", "run_lockstep", "run_spice"]
 
@@ -236,6 +238,72 @@ def run_spice(config, progress=None):
                                  progress=progress)
 
 
+@functools.lru_cache(maxsize=256)
+def _scalar_accel(params: RigParams):
+    """The derived plant's accelerations for plain floats, specialised to one rig.
+
+    The same generated code as :func:`pendulab.cosim.plant.derived.DerivedPlant` (sympy's lambdify, once per
+    process), partially evaluated for the rig: every subexpression of the eight parameters alone
+    is folded to a number (by the AST, so the arithmetic is the generated code's own), and the
+    function takes the five state and torque values only. The lock-step loop's float host
+    (:mod:`pendulab.cosim.loop.lockstep`) steps its plant with it; the fixed-step loop uses the
+    compiled :func:`accel`.
+    """
+    import ast
+    import inspect
+
+    from pendulab.cosim.plant.derived import _compiled, plant_coefficients
+
+    fn = _compiled(True).accel_math
+    coef = plant_coefficients(params)
+    names = ("L", "m", "R", "g", "b", "c", "M", "I")
+    try:
+        tree = ast.parse(inspect.getsource(fn))
+        fdef = tree.body[0]
+        args = [a.arg for a in fdef.args.args]
+        if not isinstance(fdef, ast.FunctionDef) or tuple(args[5:]) != names:
+            raise ValueError("unexpected layout")
+    except (OSError, TypeError, SyntaxError, ValueError, IndexError):  # pragma: no cover
+        return lambda a, ad, b, bd, T: fn(a, ad, b, bd, T, *coef)
+    env = dict(fn.__globals__)
+    known = dict(zip(names, map(float, coef)))
+
+    def constant(node):
+        ids = {n.id for n in ast.walk(node) if isinstance(n, ast.Name)}
+        return ids <= set(known) | {k for k in env if callable(env.get(k))} and \
+            any(isinstance(n, ast.Name) and n.id in known for n in ast.walk(node))
+
+    class Fold(ast.NodeTransformer):
+        def generic_visit(self, node):
+            if isinstance(node, ast.expr) and not isinstance(node, (ast.Name, ast.Constant)) and constant(node):
+                value = eval(compile(ast.Expression(node), "<fold>", "eval"), env, dict(known))  # noqa: S307
+                return ast.copy_location(ast.Constant(float(value)), node)
+            return super().generic_visit(node)
+
+    body = []
+    for stmt in fdef.body:
+        if isinstance(stmt, ast.Assign) and len(stmt.targets) == 1 and isinstance(stmt.targets[0], ast.Name) \
+                and constant(stmt.value):
+            known[stmt.targets[0].id] = float(eval(compile(ast.Expression(stmt.value), "<fold>", "eval"),  # noqa: S307
+                                                   env, dict(known)))
+            continue
+        body.append(Fold().visit(stmt))
+    # names folded away become constants where still used
+    class Sub(ast.NodeTransformer):
+        def visit_Name(self, node):
+            if isinstance(node.ctx, ast.Load) and node.id in known:
+                return ast.copy_location(ast.Constant(known[node.id]), node)
+            return node
+
+    body = [Sub().visit(s) for s in body]
+    fdef.body = body
+    fdef.args.args = fdef.args.args[:5]
+    ast.fix_missing_locations(tree)
+    ns: dict = {}
+    exec(compile(tree, "<accel>", "exec"), env, ns)  # noqa: S102
+    return ns[fdef.name]
+
+
 def _float_step(config, friction, dt):
     """(step(x, T_net) -> x after one RK4 step of ``dt``, net(T) -> T_net) on plain floats, or
     None where the friction needs the plant (Coulomb's stick phase: the array path).
@@ -246,7 +314,6 @@ def _float_step(config, friction, dt):
     written out), so a lock-step run no longer builds small arrays four times per exchange.
     ``step`` takes and returns the state as four numbers (a tuple).
     """
-    from pendulab.cosim.loop.stage import _scalar_accel
     from pendulab.cosim.plant.motor import DeadZone, NoFriction
     from pendulab.cosim.plant.thesis_model import thesis_linear_model
 

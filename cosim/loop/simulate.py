@@ -7,7 +7,14 @@ import numpy as np
 
 from pendulab.cosim.loop.loopconfig import LoopConfig
 from pendulab.cosim.loop.results import BatchResult, CosimResult
-from pendulab.cosim.loop.kernels import _run
+
+
+def _run(*args, **kw):
+    # the compiled kernel (numba, 0.35 s to import) loads at the first run, not with the package
+    from pendulab.cosim.loop.kernels import _run as run
+
+    return run(*args, **kw)
+
 
 #: per-variant fields checked column-wise (as LoopConfig.__post_init__ checks each value)
 _FRACTIONS = {"deadzone_fraction": (0.0, True), "pot_gain_error": (-1.0, False),

@@ -11,13 +11,10 @@ code (:mod:`pendulab.cosim.plant.derived`), compiled with the rest: :data:`_deri
 """
 from __future__ import annotations
 
-import functools
 import math
 
 from numba import njit
 
-from pendulab.cosim.plant.params import RigParams
-from pendulab.cosim.plant.derived import plant_coefficients, _compiled
 
 from pendulab.cosim.loop.loopconfig import DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S, HALF_PI
 
@@ -61,70 +58,6 @@ _JIT_ALLOC = dict(error_model="numpy")
 #: and for the per-step functions, which allocate nothing: no reference counting of their array
 #: arguments (with it, each call paid atomic increments and decrements: 3x the step's arithmetic)
 _JIT = dict(_JIT_ALLOC, _nrt=False)
-
-
-@functools.lru_cache(maxsize=256)
-def _scalar_accel(params: RigParams):
-    """The derived plant's accelerations for plain floats, specialised to one rig.
-
-    The same generated code as :func:`pendulab.cosim.plant.derived.DerivedPlant` (sympy's lambdify, once per
-    process), partially evaluated for the rig: every subexpression of the eight parameters alone
-    is folded to a number (by the AST, so the arithmetic is the generated code's own), and the
-    function takes the five state and torque values only. The lock-step loop's float host
-    (:mod:`pendulab.cosim.loop.lockstep`) steps its plant with it; the fixed-step loop uses the
-    compiled :func:`accel`.
-    """
-    import ast
-    import inspect
-
-    fn = _compiled(True).accel_math
-    coef = plant_coefficients(params)
-    names = ("L", "m", "R", "g", "b", "c", "M", "I")
-    try:
-        tree = ast.parse(inspect.getsource(fn))
-        fdef = tree.body[0]
-        args = [a.arg for a in fdef.args.args]
-        if not isinstance(fdef, ast.FunctionDef) or tuple(args[5:]) != names:
-            raise ValueError("unexpected layout")
-    except (OSError, TypeError, SyntaxError, ValueError, IndexError):  # pragma: no cover
-        return lambda a, ad, b, bd, T: fn(a, ad, b, bd, T, *coef)
-    env = dict(fn.__globals__)
-    known = dict(zip(names, map(float, coef)))
-
-    def constant(node):
-        ids = {n.id for n in ast.walk(node) if isinstance(n, ast.Name)}
-        return ids <= set(known) | {k for k in env if callable(env.get(k))} and \
-            any(isinstance(n, ast.Name) and n.id in known for n in ast.walk(node))
-
-    class Fold(ast.NodeTransformer):
-        def generic_visit(self, node):
-            if isinstance(node, ast.expr) and not isinstance(node, (ast.Name, ast.Constant)) and constant(node):
-                value = eval(compile(ast.Expression(node), "<fold>", "eval"), env, dict(known))  # noqa: S307
-                return ast.copy_location(ast.Constant(float(value)), node)
-            return super().generic_visit(node)
-
-    body = []
-    for stmt in fdef.body:
-        if isinstance(stmt, ast.Assign) and len(stmt.targets) == 1 and isinstance(stmt.targets[0], ast.Name) \
-                and constant(stmt.value):
-            known[stmt.targets[0].id] = float(eval(compile(ast.Expression(stmt.value), "<fold>", "eval"),  # noqa: S307
-                                                   env, dict(known)))
-            continue
-        body.append(Fold().visit(stmt))
-    # names folded away become constants where still used
-    class Sub(ast.NodeTransformer):
-        def visit_Name(self, node):
-            if isinstance(node.ctx, ast.Load) and node.id in known:
-                return ast.copy_location(ast.Constant(known[node.id]), node)
-            return node
-
-    body = [Sub().visit(s) for s in body]
-    fdef.body = body
-    fdef.args.args = fdef.args.args[:5]
-    ast.fix_missing_locations(tree)
-    ns: dict = {}
-    exec(compile(tree, "<accel>", "exec"), env, ns)  # noqa: S102
-    return ns[fdef.name]
 
 
 @njit(inline='always', **_JIT)
