@@ -141,7 +141,7 @@ def _batch_key(job: Job, uncertainty, fidelity, characteristics):
     batch of its own: the kernel's shared fields, the scheme, the step, and whether the loop has
     the integrator's state (a batch with one integrates it for every run)."""
     from pendulab.cosim.loop.blocks import auto_step
-    from pendulab.cosim.loop.stage import _SHARED
+    from pendulab.cosim.loop.plan import _SHARED
 
     cfgs = [sample_config(job.candidate, s, uncertainty, fidelity, characteristics, job.sensor_params,
                           job.offset_map) for s in job.samples]
