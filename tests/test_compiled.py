@@ -120,3 +120,16 @@ def test_the_batch_threads_setting_is_checked(monkeypatch):
     monkeypatch.setenv("PENDULAB_BATCH_THREADS", "two")
     with pytest.raises(ValueError, match="PENDULAB_BATCH_THREADS must be a whole number"):
         kernels._threads()
+
+
+def test_a_batch_steps_as_its_most_demanding_variant():
+    # the batch's one step is the smallest of its variants' own: a dithered variant (its edges on
+    # steps) or fixed gains among plain ones used to be folded into the first variant's choice
+    from pendulab.cosim.loop import auto_step
+
+    plain = LoopConfig(t_end_s=1.0)
+    dithered = plain.replace(dither=(0.1, 30.0))
+    assert auto_step([dithered]) < auto_step([plain])
+    assert auto_step([plain, dithered]) == auto_step([dithered])
+    stiff = plain.replace(gains=tuple(5 * k for k in make_design(plain).K))
+    assert auto_step([plain, stiff]) == min(auto_step([plain]), auto_step([stiff]))

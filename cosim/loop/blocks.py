@@ -232,8 +232,10 @@ def auto_step(configs: Sequence[LoopConfig]) -> float:
     seen: dict = {}
     for c in configs:
         # one step choice per distinct design (a batch's variants mostly share theirs)
-        key = (c.scheme, c.fidelity, c.model, c.design_model, c.params, tuple(c.poles), any(c.noise_std),
-               c.beta_dot_as_wired, id(c.characteristics) if c.fidelity == "measured" else None)
+        # (the rig by identity: a batch's variants share one RigParams object, and hashing it for
+        # each of 100k variants cost 0.3 s; equal rigs in distinct objects are only seen twice)
+        key = (c.scheme, c.fidelity, c.model, c.design_model, id(c.params), c.poles, c.gains, c.dither,
+               any(c.noise_std), c.beta_dot_as_wired, id(c.characteristics) if c.fidelity == "measured" else None)
         if key in seen:
             continue
         seen[key] = None
