@@ -137,17 +137,12 @@ def _run_segments(jobs, uncertainty, fidelity, characteristics) -> list[list[Sam
 
 
 def _batch_key(job: Job, uncertainty, fidelity, characteristics):
-    """What a job's runs must share with the others of a batch for each run to be computed as in a
-    batch of its own: the kernel's shared fields, the scheme, the step, and whether the loop has
-    the integrator's state (a batch with one integrates it for every run)."""
-    from pendulab.cosim.loop.blocks import auto_step
-    from pendulab.cosim.loop.plan import _SHARED
+    """What a job's runs must share with the others of a batch (the loop's own rule,
+    :func:`pendulab.cosim.loop.plan.batch_key`)."""
+    from pendulab.cosim.loop.plan import batch_key
 
-    cfgs = [sample_config(job.candidate, s, uncertainty, fidelity, characteristics, job.sensor_params,
-                          job.offset_map) for s in job.samples]
-    c0 = cfgs[0]
-    return (tuple(getattr(c0, n) for n in _SHARED), c0.scheme, c0.dt_s,
-            any(c.integral_gain != 0 for c in cfgs), c0.dt_s if c0.dt_s is not None else auto_step(cfgs))
+    return batch_key([sample_config(job.candidate, s, uncertainty, fidelity, characteristics, job.sensor_params,
+                                    job.offset_map) for s in job.samples])
 
 
 @dataclass(frozen=True, eq=False)

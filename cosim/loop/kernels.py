@@ -290,6 +290,7 @@ def _run_chunked(configs, traces, state_dtype):
     codes = np.empty(n, dtype=np.int64)
     threads = _threads()
     size = min(BATCH_CHUNK, -(-n // threads))
+    _kernels()  # built (or loaded) once here, not by two chunks' threads at once
 
     def part(lo):
         hi = min(lo + size, n)

@@ -29,6 +29,17 @@ def _collapse(values):
 _SHARED = ("fidelity", "model", "friction", "t_end_s", "compensator", "beta_dot_as_wired", "design_model", "integrator")
 
 
+def batch_key(configs: Sequence[LoopConfig]) -> tuple:
+    """What ``configs`` (runs of one job) must share with another job's for the two to run in one
+    batch with each run computed as in a batch of its own: the fields a batch shares, the scheme,
+    the step (given or chosen), and whether the loop carries the integrator's state (a batch with
+    it integrates the state for every run)."""
+    c0 = configs[0]
+    return (tuple(getattr(c0, n) for n in _SHARED), c0.scheme, c0.dt_s,
+            any(c.integral_gain != 0 for c in configs),
+            c0.dt_s if c0.dt_s is not None else auto_step(configs))
+
+
 def _plan(configs: Sequence[LoopConfig], scalar: bool = False, h: float | None = None):
     """Everything the kernel needs, floats (or per-variant arrays where the variants differ).
 
