@@ -27,7 +27,7 @@ def run_py(code: str, timeout=120, deck: str = RC) -> subprocess.CompletedProces
     """Run ``code`` in a fresh interpreter; the deck text is in its variable ``DECK``."""
     code = "import os\nDECK = os.environ['TEST_DECK']\n" + textwrap.dedent(code)
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=timeout, env={**os.environ, "TEST_DECK": deck})
+                          timeout=timeout, env={**os.environ, "TEST_DECK": deck, "PYTHONUNBUFFERED": "1"})
 
 
 def test_pyspice_shared_mode_works_with_ngspice_39_and_warns_harmlessly():
@@ -172,13 +172,14 @@ def test_netlist_error_poisons_the_library_for_the_process():
         except NetlistError as exc:
             print("REJECTED", exc.line)
         print("POISONED", s.poisoned)
+        # ngspice's own words, printed before the later load: that load may abort the process
+        print("LINES", " | ".join(s.lines), flush=True)
         s.poisoned = False  # pretend not to know, and load a good deck
         try:
             s.simulate(DECK)
             print("LATER RUN OK")
         except Exception as exc:
             print("LATER RUN FAILS", type(exc).__name__, exc)
-        print("LINES", " | ".join(s.lines))
     """)
     # The later load either fails, or corrupts the heap and aborts the process
     # ("corrupted size vs. prev_size"): either way the library is gone for this process.
