@@ -10,7 +10,7 @@ import numpy as np
 from numba import njit
 
 from pendulab.cosim.loop import stage as st
-from pendulab.cosim.loop.stage import stage
+from pendulab.cosim.loop.stage import stage, stage_inline
 
 __all__ = ["etd2_matrices"]
 
@@ -101,8 +101,8 @@ def etd2_step(t, h, a, ad, b, bd, z1, z2, qi, k1b, k1d, v1, qd1, act, na, nt, nb
         for j in range(d):
             acc += M[reg, 0, i, j] * K1[j]
         Pt[i] = acc
-    s2 = stage(t + h, Pt[0], Pt[1], Pt[2], Pt[3], Pt[5] if measured else 0.0, na, nt, nb,
-               Pt[d - 1] if integ else 0.0, p, fl, tx, ty, tl)
+    s2 = stage_inline(t + h, Pt[0], Pt[1], Pt[2], Pt[3], Pt[5] if measured else 0.0, na, nt, nb,
+                      Pt[d - 1] if integ else 0.0, p, fl, tx, ty, tl)
     K2[0], K2[1], K2[2], K2[3] = Pt[1], s2[0], Pt[3], s2[1]
     if measured:
         K2[4], K2[5] = Pt[5], s2[2] - W * Pt[4] - S * Pt[5]

@@ -317,3 +317,13 @@ def _batch_result(configs, X, TR, ends, codes, h):
     t_arr = np.arange(last + 1) * h
     tr = tuple(v[:, :last + 1] for v in TR) if TR is not None else (None, None, None)
     return BatchResult(t_arr, X[:, :last + 1], *tr, end, [_REASONS[int(k)] for k in codes], tuple(configs), h)
+
+
+def precompile() -> None:
+    """Compile the kernel's entry points now (or load them from numba's on-disk cache): a run's,
+    and a batch's with float32 states. ``make install`` calls it, so that a lab's first run does not
+    wait for the compiler (about 20 s for a run's entry points and 10 s more for float32, on this
+    2-core machine)."""
+    c = LoopConfig(t_end_s=0.04)
+    _run([c])
+    _run([c, c.replace(deadzone_fraction=0.01)], traces=False, state_dtype=np.float32)

@@ -97,8 +97,7 @@ def _square(t, amp, period):
     return amp if (t % period) < period * 0.5 else -amp
 
 
-@njit(**_JIT)
-def stage(t, a, ad, b, bd, z2, na, nt, nb, q, p, fl, tx, ty, tl):
+def _stage(t, a, ad, b, bd, z2, na, nt, nb, q, p, fl, tx, ty, tl):
     """(add, bdd, v_bridge, T, T_net, v_servo, act, qd) at time t and state (a, ad, b, bd),
     the differentiator's filter output z2 (measured), the noise means (na, nt, nb) and the
     integrator's state q (ideal: the integral of alpha [rad s]; measured: its output [V]; qd its
@@ -180,6 +179,13 @@ def stage(t, a, ad, b, bd, z2, na, nt, nb, q, p, fl, tx, ty, tl):
         Tn = T
     add, bdd = accel(a, ad, b, bd, Tn, p, derived)
     return add, bdd, vb, T, Tn, vs, act, qd
+
+
+stage = njit(**_JIT)(_stage)
+#: the same, inlined where it is called (numba IR): ETD2RK's second stage, the batch's hottest
+#: call (about 10 % of a large ideal batch's step; inlined at the step's first stage too, it saved
+#: nothing more and doubled the kernel's compile time)
+stage_inline = njit(inline='always', **_JIT)(_stage)
 
 
 @njit(**_JIT)
