@@ -20,6 +20,12 @@ Lock-step co-simulation hooks in through :meth:`NgspiceSession.attach`: a host o
 GetSyncData, which PySpice registers as NULL; this module registers it again through
 ``ngSpice_Init_Sync``). An exception in a callback cannot cross the C boundary: it is stored in
 ``host_error``, the run is stopped (``stop``), and the caller raises it afterwards.
+
+Of the nine callbacks a lock step makes per time point, the external-source requests and the
+syncs do no work (a held value, a step cut at the next exchange): for a host that allows it
+they are compiled (``pendulab.analysis.ccallbacks``) and read the host's buffer of held values,
+so that Python runs only at SendData; :meth:`NgspiceSession._use_c` decides which pair a host
+gets. Either pair, with no host attached, answers 0 V and leaves the steps alone.
 """
 from __future__ import annotations
 
@@ -210,6 +216,11 @@ class SimulationData:
         return self.plot("tran")
 
 
+#: a lock-step run of at least this many exchanges compiles the C callbacks (NgspiceSession._use_c):
+#: they save about 12 µs of CPU an exchange (10 s at 1 ms: 0.59 -> 0.47 s) and cost about 0.04 s
+#: to compile, once a process
+C_CALLBACKS_FROM = 3000
+
 _KIND = {"op": "op", "dc": "dc", "ac": "ac", "tran": "tran"}
 # ngspice's simulation_type enumeration (unchanged since ngspice 34): index -> unit
 _UNITS = {1: "s", 2: "Hz", 3: "V", 4: "A"}
@@ -240,8 +251,15 @@ class NgspiceSession:
         self.poisoned = False
         self.host = None
         self.host_error: BaseException | None = None
-        self._send_idx = None
-        self._send_n = None
+        #: which GetVSRCData and GetSyncData a lock-step host gets: "auto" (the compiled ones of
+        #: pendulab.analysis.ccallbacks for a host that allows them and a run long enough to repay
+        #: compiling them, see _use_c), "c" (whenever the host allows them) or "python"
+        self.callbacks = "auto"
+        self._live = False           # a host is attached and has not failed
+        self._accepted = None        # host.accepted
+        self._send_ptrs = None       # the wanted vectors' values in ngspice's SendData structs
+        self._c = None               # the compiled callbacks, once loaded
+        self._c_attached = False
         owner = self
 
         class _Shared(NgSpiceShared):
@@ -257,24 +275,20 @@ class NgspiceSession:
                 return 0
 
             @staticmethod
+            def _send_init_data(data, ngspice_id, user_data):
+                # a new plot: ngspice builds new vector structs for the points that follow
+                owner._send_ptrs = None
+                return 0
+
+            @staticmethod
             def _send_data(data, number_of_vectors, ngspice_id, user_data):
-                host = owner.host
-                if host is None or owner.host_error is not None:
+                if not owner._live:
                     return 0
                 try:
-                    n = int(number_of_vectors)
-                    idx = owner._send_idx
-                    if idx is None or owner._send_n != n:
-                        # the vector order is fixed within a run: find the wanted ones once
-                        names = [ffi.string(data.vecsa[i].name).decode().lower() for i in range(n)]
-                        missing = [w for w in host.wanted if w not in names]
-                        if missing:
-                            raise KeyError(f"the circuit has no vector {', '.join(missing)}; "
-                                           f"it has {', '.join(names[:40])}")
-                        idx = owner._send_idx = [names.index(w) for w in host.wanted]
-                        owner._send_n = n
-                    vecs = data.vecsa
-                    host.accepted([vecs[i].creal for i in idx])
+                    ptrs = owner._send_ptrs
+                    if ptrs is None:
+                        ptrs = owner._wanted_values(data, number_of_vectors)
+                    owner._accepted([p[0] for p in ptrs])
                 except BaseException as exc:  # swallowed by the C boundary otherwise
                     owner._fail(exc)
                 return 0
@@ -305,33 +319,78 @@ class NgspiceSession:
         # GetSyncData is registered at the first lock-step host (attach), not here: once
         # registered ngspice calls it twice a time step of every later run (a Monte Carlo
         # worker's range-limit bench: 900 Python callbacks a design), and it cannot be
-        # unregistered (ngSpice_Init_Sync with NULL leaves ngspice calling a NULL pointer)
-        self._sync_c = None
+        # unregistered (ngSpice_Init_Sync with NULL leaves ngspice calling a NULL pointer); it can
+        # be replaced, by the compiled pair or the Python pair (_register)
+        self._registered = None      # None, "python" or "c"
+        self._sync_py = None
 
-    # -- GetSyncData, which PySpice registers as NULL --------------------------------------------
-    def _install_sync(self):
-        ffi, owner = self._ffi, self
-
-        def _sync(actual_time, delta_time, old_delta_time, redostep, identnum, location, user_data):
-            host = owner.host
-            if host is None or owner.host_error is not None:
-                return 0
-            try:
-                return int(host.sync(actual_time, delta_time, old_delta_time, redostep, location) or 0)
-            except BaseException as exc:
-                owner._fail(exc)
-                return 0
-
-        self._sync_c = ffi.callback("int (double, double *, double, int, int, int, void *)", _sync)
+    # -- GetVSRCData and GetSyncData: the Python pair or the compiled one -----------------------
+    def _register(self, kind: str):
+        if self._registered == kind:
+            return
         ng = self.ng
-        rc = self.lib.ngSpice_Init_Sync(ng._get_vsrc_data_c, ng._get_isrc_data_c, self._sync_c,
-                                        ng._ngspice_id, ng._self_c)
+        if kind == "c":
+            vsrc, sync = self._c.vsrc, self._c.sync
+        else:
+            if self._sync_py is None:
+                self._sync_py = self._ffi.callback("int (double, double *, double, int, int, int, void *)",
+                                                   self._sync)
+            vsrc, sync = ng._get_vsrc_data_c, self._sync_py
+        rc = self.lib.ngSpice_Init_Sync(vsrc, ng._get_isrc_data_c, sync, ng._ngspice_id, ng._self_c)
         if rc:  # pragma: no cover
             raise SimulationError(f"ngSpice_Init_Sync returned {rc}")
+        self._registered = kind
+
+    def _sync(self, actual_time, delta_time, old_delta_time, redostep, identnum, location, user_data):
+        host = self.host
+        if host is None or self.host_error is not None:
+            return 0
+        try:
+            return int(host.sync(actual_time, delta_time, old_delta_time, redostep, location) or 0)
+        except BaseException as exc:
+            self._fail(exc)
+            return 0
+
+    def _use_c(self, host) -> bool:
+        """Whether ``host`` gets the compiled callbacks: the one place this is decided.
+
+        Only a host that allows them (``host.c_callbacks``: its held values in ``host.shared``, no
+        rejection hook, no overridden ``vsrc``/``sync``). With ``callbacks == "auto"`` also only
+        once they are compiled in this process or when the run has at least
+        :data:`C_CALLBACKS_FROM` exchanges (``host.exchanges``): compiling them costs about
+        0.04 s of CPU once (llvmlite's import included), which a fresh worker's short first run
+        would not repay. Where llvmlite is missing the Python pair does the work.
+        """
+        if self.callbacks not in ("auto", "c", "python"):
+            raise ValueError(f"callbacks must be 'auto', 'c' or 'python', got {self.callbacks!r}")
+        if self.callbacks == "python" or not getattr(host, "c_callbacks", False):
+            return False
+        if self._c is None:
+            if self.callbacks == "auto" and getattr(host, "exchanges", 0) < C_CALLBACKS_FROM:
+                return False
+            from pendulab.analysis.ccallbacks import load
+
+            self._c = load(self._ffi) or False
+        return bool(self._c)
+
+    def _wanted_values(self, data, number_of_vectors):
+        """Pointers to the ``creal`` of each vector the host wants, in its order: the structs stay
+        put for the whole plot (ngspice makes new ones at a new plot: SendInitData resets them)."""
+        ffi, n = self._ffi, int(number_of_vectors)
+        names = [ffi.string(data.vecsa[i].name).decode().lower() for i in range(n)]
+        wanted = self.host.wanted
+        missing = [w for w in wanted if w not in names]
+        if missing:
+            raise KeyError(f"the circuit has no vector {', '.join(missing)}; it has {', '.join(names[:40])}")
+        self._send_ptrs = [ffi.addressof(data.vecsa[names.index(w)][0], "creal") for w in wanted]
+        return self._send_ptrs
 
     def _fail(self, exc: BaseException):
         if self.host_error is None:
             self.host_error = exc
+        self._live = False
+        if self._c_attached:
+            self._c.halt()
         # Stop the run: the callback cannot raise through C.
         self.lib.ngSpice_Command(b"stop")
 
@@ -432,14 +491,32 @@ class NgspiceSession:
         """Route external-source, accepted-point and sync callbacks to ``host`` (or None).
 
         ``host.wanted`` names the vectors (lower case, e.g. ``time``, ``out``, ``xrl.coil``) that
-        ``host.accepted(values)`` receives, in that order, at each accepted time point.
+        ``host.accepted(values)`` receives, in that order, at each accepted time point. A host
+        with ``c_callbacks`` true may have its sources answered and its steps cut in compiled code
+        (:meth:`_use_c`): it then keeps ``sources`` (lower-case names) and ``shared`` (a writable
+        buffer of doubles ``[t_next, tol, held values in sources' order]``, written in place), and
+        its ``vsrc_calls`` is credited with the requests answered in C when it is detached.
         """
-        if host is not None and self._sync_c is None:
-            self._install_sync()
+        prev = self.host
+        if self._c_attached:
+            n = self._c.detach()
+            self._c_attached = False
+            if prev is not None:
+                prev.vsrc_calls += n
         self.host = host
         self.host_error = None
-        self._send_idx = None
-        self._send_n = None
+        self._send_ptrs = None
+        self._live = False
+        self._accepted = None
+        if host is None:
+            return
+        use_c = self._use_c(host)
+        self._register("c" if use_c else "python")
+        if use_c:
+            self._c.attach(host.sources, host.shared, self.ng._get_vsrc_data_c)
+            self._c_attached = True
+        self._accepted = host.accepted
+        self._live = True
 
     def simulate(self, deck: str) -> SimulationData:
         """Load ``deck``, run all its analyses, collect the plots, and clean up."""

@@ -252,18 +252,19 @@ def test_the_float_sensors_and_fall_check_are_the_loops_own():
 
 def test_sync_callback_is_registered_only_for_a_lock_step_host():
     # a session that never runs a lock step (a Monte Carlo worker) must not pay ngspice's two
-    # GetSyncData callbacks a time step (the range limit's bench: 17 % of its CPU)
+    # GetSyncData callbacks a time step (the range limit's bench: 17 % of its CPU); a short lock
+    # step gets the Python pair (compiling the C pair, pendulab.analysis.ccallbacks, would not repay)
     code = textwrap.dedent("""
         from pendulab.analysis.ngspice import session
         from pendulab.cosim.loop.lockstep import run_lockstep
         s = session()
         deck = '''rc\\nV1 in 0 pulse(0 1 0 1m 1m 5m 10m)\\nR1 in out 1k\\nC1 out 0 1u\\n.tran 0.1m 20m\\n.end\\n'''
         s.simulate(deck)
-        print(s._sync_c is None)
+        print(s._registered)
         tr = run_lockstep('''rc\\nVIN in 0 external\\nR1 in out 1k\\nC1 out 0 1u\\n.tran 1m 0.02 0 1m\\n.end\\n''',
                           {"vin": 1.0}, ["out"], lambda k, t, out: {"vin": 1.0}, 1e-3, 0.02)
-        print(s._sync_c is not None, tr.exchanges)
+        print(s._registered, tr.exchanges)
     """)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["True", "True", "20"]
+    assert out.stdout.split() == ["None", "python", "20"]

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import functools
 import math
+from array import array
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -61,18 +62,31 @@ class LockStep:
         Exchange step [s].
     reject : callable ``(t) -> bool``, optional
         Test hook: reject (make ngspice redo) the step that would be accepted at ``t``.
+    exchanges : int, optional
+        How many exchanges the run is planned to take (the session compiles its C callbacks
+        only for a run long enough to repay them).
+
+    The held values and the next exchange time live in ``shared``, ``[t_next, tol, held values
+    in the order of sources]``, written in place at each exchange: :meth:`vsrc` reads them and so
+    do the compiled callbacks (:mod:`pendulab.analysis.ccallbacks`), which answer the sources and
+    cut the steps instead of :meth:`vsrc` and :meth:`sync` when ``c_callbacks`` is true (no
+    rejection hook, neither method overridden): the same doubles either way.
     """
 
-    def __init__(self, inputs, outputs, step, dt, reject=None):
-        self.held = {k.lower(): float(v) for k, v in inputs.items()}
+    def __init__(self, inputs, outputs, step, dt, reject=None, exchanges=0):
+        self.sources = tuple(k.lower() for k in inputs)
+        self._slot = {name: i + 2 for i, name in enumerate(self.sources)}
         self.output_names = tuple(o.lower() for o in outputs)
         self.wanted = ("time",) + self.output_names
         self.step = step
         self.dt = float(dt)
         self.reject = reject
+        self.exchanges = int(exchanges)
         self.k_next = 1
         self.t_next = self.dt
         self.tol = 1e-9 * self.dt
+        self.shared = array("d", [self.t_next, self.tol] + [float(v) for v in inputs.values()])
+        self.c_callbacks = reject is None and type(self).vsrc is LockStep.vsrc and type(self).sync is LockStep.sync
         self.vsrc_calls = 0
         self.accepted_points = 0
         self.rejected_by_host = 0
@@ -82,9 +96,14 @@ class LockStep:
         self.values = []
 
     # -- callbacks (ngspice's thread; no exceptions escape: pendulab.analysis.ngspice stores them) --------
+    @property
+    def held(self) -> dict:
+        """Source name -> the value held now [V]."""
+        return {name: self.shared[i] for name, i in self._slot.items()}
+
     def vsrc(self, name, t):
         self.vsrc_calls += 1
-        return self.held[name]
+        return self.shared[self._slot[name]]
 
     def sync(self, t, delta, old_delta, redostep, location):
         # each exchange point may be rejected once (a host that always rejects would never finish)
@@ -116,12 +135,15 @@ class LockStep:
         self.values.append(out)
         new = self.step(self.k_next, self.k_next * self.dt, dict(zip(self.output_names, out)))
         self.k_next += 1
-        self.t_next = self.k_next * self.dt
+        self.t_next = self.shared[0] = self.k_next * self.dt
         if new is None:
             self.stopped = True
             raise _Stop()
+        shared, slot = self.shared, self._slot
         for k, v in new.items():
-            self.held[k] = float(v)
+            if k not in slot:
+                raise KeyError(f"the step returned a value for {k!r}, not one of the sources {', '.join(self.sources)}")
+            shared[slot[k]] = float(v)
 
 
 class _Stop(Exception):
@@ -140,7 +162,7 @@ def run_lockstep(deck: str, inputs, outputs, step, dt: float, t_end: float, reje
     if not (dt > 0 and t_end > 0 and math.isfinite(dt) and math.isfinite(t_end)):
         raise ValueError(f"dt and t_end must be positive seconds, got {dt!r}, {t_end!r}")
     s = session or get_session()
-    host = LockStep(inputs, outputs, step, dt, reject)
+    host = LockStep(inputs, outputs, step, dt, reject, exchanges=int(t_end / dt))
     s.attach(host)
     log = []
     try:
