@@ -24,7 +24,9 @@ Rules of the comparison
   timing and printed), "warm" the median of the repeats (and the best, in brackets).
 * The lock step (C) is compared with ngspice alone on the same deck (fixed sources instead of
   the external ones, the same two vectors saved), and its accuracy with its own exchange step
-  against a 0.25 ms reference. The report (F) has no peer: its wall time in a fresh process, the
+  against a 0.25 ms reference; its CPU with the compiled source and sync callbacks (what a 10 s
+  run gets) and with the Python ones, interleaved, and the floor of each (a host that replays a
+  real run's sources and does nothing else). The report (F) has no peer: its wall time in a fresh process, the
   CPU of it and its workers, and the load.
 * Batches and the Monte Carlo have no outside peer with the same model; their peer is pendulab's
   own per-run path (N single runs; the per-sample Monte Carlo with the full range-limit sweep,
@@ -213,6 +215,11 @@ def lock_step(args, mcase):
         first = time.perf_counter() - t0
         record("C", "spice, first run of a fresh worker (0.1 s)", first, float("nan"), float("nan"), before, load(),
                worker_cpu=f"{_fresh_worker_cpu(spice.replace(t_end_s=0.1)):.2f} s (start, imports, run)")
+        # a first run long enough for the compiled callbacks: their compilation is in it
+        before = load()
+        cpu10 = [_fresh_worker_cpu(spice) for _ in range(max(1, args.repeat // 2))]
+        record("C", "spice, first run of a fresh worker (10 s)", float("nan"), float(np.median(cpu10)),
+               min(cpu10), before, load(), worker_cpu=f"{np.median(cpu10):.2f} s (start, imports, compile, run)")
         cold, warm, best, r, b, a = timed(lambda: runner.call(run_spice_here, spice), max(1, args.repeat // 2))
         record("C", "pendulab spice (lock step, 1 ms exchange)", cold, warm, best, b, a,
                real_time=f"{10.0 / warm:.1f}x")
@@ -222,23 +229,35 @@ def lock_step(args, mcase):
         alone = timed(lambda: runner.simulate(deck), max(1, args.repeat // 2))
         record("C", "ngspice alone, the same chain deck", alone[0], alone[1], alone[2], alone[4], alone[5],
                ratio=f"lock step {warm / alone[1]:.1f}x of it")
-        # CPU time in the worker (the machine may be shared: wall time then says little)
+        # CPU time in the worker (the machine may be shared: wall time then says little), with the
+        # compiled GetVSRCData/GetSyncData the session picks for a 10 s run and with the Python
+        # pair, interleaved so that both see the same load
         spice_cpu, alone_cpu = _worker_side("_spice_cpu"), _worker_side("_alone_cpu")
-        before = load()
-        ls = [runner.call(spice_cpu, spice, timeout_s=600)[0] for _ in range(max(1, args.repeat // 2))]
-        al = [runner.call(alone_cpu, deck, timeout_s=600) for _ in range(max(1, args.repeat // 2))]
-        record("C", "lock step, CPU in the worker", float("nan"), float(np.median(ls)), min(ls), before, load(),
-               ratio=f"{np.median(ls) / np.median(al):.2f}x ngspice alone's CPU ({np.median(al) * 1e3:.0f} ms)")
-        # the floor of a Python host: the lock-step deck with a host that only holds its sources
-        # (no plant): ngspice and its callbacks (six source requests, two syncs, one accepted
-        # point a point), nothing else
         floor_cpu = _worker_side("_floor_cpu")
+        reps = max(1, args.repeat // 2)
         before = load()
-        fl = [runner.call(floor_cpu, spice, timeout_s=600) for _ in range(max(1, args.repeat // 2))]
-        record("C", "the callbacks' floor: same deck, a host that holds its sources", float("nan"),
-               float(np.median(fl)), min(fl), before, load(),
+        ls, ls_py, fl, fl_py = [], [], [], []
+        for _ in range(reps):
+            ls.append(runner.call(spice_cpu, spice, timeout_s=600)[0])
+            ls_py.append(runner.call(spice_cpu, spice, "python", timeout_s=600)[0])
+            fl.append(runner.call(floor_cpu, spice, timeout_s=600))
+            fl_py.append(runner.call(floor_cpu, spice, "python", timeout_s=600))
+        al = [runner.call(alone_cpu, deck, timeout_s=600) for _ in range(reps)]
+        after = load()
+        record("C", "lock step, CPU in the worker (C callbacks)", float("nan"), float(np.median(ls)), min(ls),
+               before, after,
+               ratio=f"{np.median(ls) / np.median(al):.2f}x ngspice alone's CPU ({np.median(al) * 1e3:.0f} ms)")
+        record("C", "lock step, CPU in the worker, Python callbacks", float("nan"), float(np.median(ls_py)),
+               min(ls_py), before, after, ratio=f"{np.median(ls_py) / np.median(ls):.2f}x the C callbacks'")
+        # the floor of a Python host: the lock-step deck with a host that only holds its sources
+        # (no plant): ngspice, its SendData in Python, and the source requests and syncs (six and
+        # two a point) in C or in Python
+        record("C", "the callbacks' floor: same deck, a host that holds its sources (C callbacks)", float("nan"),
+               float(np.median(fl)), min(fl), before, after,
                note=f"lock step {np.median(ls) / np.median(fl):.2f}x of it; ngspice alone "
                     f"{np.median(al) / np.median(fl):.2f}x")
+        record("C", "the callbacks' floor, Python callbacks", float("nan"), float(np.median(fl_py)), min(fl_py),
+               before, after, note=f"lock step with Python callbacks {np.median(ls_py) / np.median(fl_py):.2f}x of it")
         exchange_steps(runner, spice, spice_cpu)
     finally:
         runner.close()
@@ -272,16 +291,29 @@ def _worker_side(name):
     return getattr(importlib.import_module("benchmarks.cosim"), name)
 
 
-def _spice_cpu(config):
+def _callbacks(kind):
+    """Set this process's session's lock-step callbacks (``auto``, ``c``, ``python``); return the old."""
+    from pendulab.analysis.ngspice import session
+
+    s = session()
+    old, s.callbacks = s.callbacks, kind
+    return old
+
+
+def _spice_cpu(config, callbacks="auto"):
     """(CPU seconds of one lock-step run in this process, its result): the worker's own clock."""
     from pendulab.cosim.loop.lockstep import run_spice_here
 
-    c0 = time.process_time()
-    r = run_spice_here(config)
-    return time.process_time() - c0, r
+    old = _callbacks(callbacks)
+    try:
+        c0 = time.process_time()
+        r = run_spice_here(config)
+        return time.process_time() - c0, r
+    finally:
+        _callbacks(old)
 
 
-def _floor_cpu(config):
+def _floor_cpu(config, callbacks="auto"):
     """CPU seconds of the lock-step deck of ``config`` with a host that replays, exchange by
     exchange, the sources of a real run of it (the same inputs, so the same circuit's work) and
     does nothing else: the cost of ngspice and its callbacks alone."""
@@ -294,10 +326,14 @@ def _floor_cpu(config):
     deck, _ = spice_deck(config, spice_chain(config))
     deck = _saving_only(deck, _OUTPUTS)
     dt = exchange_step(config)
-    c0 = time.process_time()
-    run_lockstep(deck, seq[0], list(_OUTPUTS), lambda k, t, out: seq[k] if k < len(seq) else None, dt,
-                 config.t_end_s + 2 * dt)
-    return time.process_time() - c0
+    old = _callbacks(callbacks)
+    try:
+        c0 = time.process_time()
+        run_lockstep(deck, seq[0], list(_OUTPUTS), lambda k, t, out: seq[k] if k < len(seq) else None, dt,
+                     config.t_end_s + 2 * dt)
+        return time.process_time() - c0
+    finally:
+        _callbacks(old)
 
 
 def _alone_cpu(deck):
