@@ -1,11 +1,11 @@
-"""ngspice's two trivial lock-step callbacks as machine code: no Python between exchanges.
+"""ngspice's two trivial lock-step callbacks as machine code: Python only at accepted points.
 
 Per accepted time point of a lock step ngspice calls its host about nine times: six external-source
 requests (GetVSRCData: one per source per Newton iteration), two GetSyncData and one SendData, each
-about 1.5 µs through cffi (``/work/shared/NGSPICE.md``). Two of them do no work: GetVSRCData returns
-the value held since the last exchange, GetSyncData shortens a step so that ngspice lands on the
-next exchange time. This module compiles both from LLVM IR, once per process, with llvmlite (numba's
-own code generator, installed with it: no C compiler), and exposes the table they read as
+about 1.5 µs through cffi. The first eight do no work: GetVSRCData returns the value held since
+the last exchange, GetSyncData shortens a step so that ngspice lands on the next exchange time.
+This module compiles both from LLVM IR, once per process, with llvmlite (numba's own code
+generator, installed with it: no C compiler), and exposes the table they read as
 :attr:`CCallbacks.table`, a small C struct:
 
 ``vsrc_on``, ``sync_on``
@@ -17,16 +17,17 @@ own code generator, installed with it: no C compiler), and exposes the table the
     from ``t`` longer than ``t_next - t`` (when that exceeds ``tol``) is cut to it: the same
     comparisons on the same doubles as ``LockStep.sync``.
 ``names``, ``nsrc``
-    The external sources' lower-case names (NUL-terminated), in ``held``'s order. A request for a
+    The external sources' lower-case names (NUL-terminated), in the held values' order. A request for a
     name not in the table goes to ``fallback``, the session's Python GetVSRCData, so that an unknown
     source is still the host's error, raised after the run.
 ``vsrc_calls``
     Requests answered here (the host's own count misses them).
 
-SendData stays Python: it runs the plant at exchange points. numba's ``cfunc`` was measured for the
+SendData stays Python: it runs the plant at exchange points. Nothing here reads or writes
+Python objects, so the functions need no GIL and cannot raise. numba's ``cfunc`` was measured for the
 same job and not used: a fresh process pays 0.33 s to import numba and 0.45 s to load even a cached
 cfunc (its target context imports scipy.linalg), 0.8 s of CPU against a fresh worker's first
-lock-step run of 0.46 s; llvmlite alone imports and compiles these in about 0.07 s.
+lock-step run of 0.46 s; llvmlite alone imports and compiles these in about 0.04 s.
 """
 from __future__ import annotations
 
