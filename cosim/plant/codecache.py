@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["cache_dir", "source_key", "load_functions", "store_functions"]
+__all__ = ["cache_dir", "source_key", "load_functions", "store_functions", "load_data", "store_data"]
 
 CACHE_SCHEMA = 1
 _MODULES = {"numpy": np, "math": math}
@@ -58,7 +58,10 @@ def load_functions(name: str, key: str) -> dict | None:
             return None
         out = {}
         for fname, (module, source) in entry["functions"].items():
-            out[fname] = _build(f"<pendulab cache {name} {fname}>", module, source)
+            # the entry's key in the name: linecache holds one text per name, and
+            # inspect.getsource (the scalar path and the compiled kernel read it) must find this
+            # entry's, not another variant's loaded after it
+            out[fname] = _build(f"<pendulab cache {name}-{key} {fname}>", module, source)
         return out
     except (OSError, ValueError, KeyError, TypeError, SyntaxError, NameError):
         return None
@@ -78,8 +81,31 @@ def _build(filename: str, module: str, source: str):
 def store_functions(name: str, key: str, functions: dict) -> bool:
     """Keep ``{function name: (module, source)}`` as the entry ``name``/``key`` (atomically);
     False when the cache directory cannot be written."""
+    return _store(name, key, {"functions": functions})
+
+
+def load_data(name: str, key: str):
+    """The JSON data kept as the entry ``name``/``key``, or None when absent or bad (a result
+    derived from code, kept like the code: :func:`pendulab.cosim.plant.compare.compare_models`'s
+    symbolic part)."""
+    try:
+        entry = json.loads(_path(name, key).read_text(encoding="utf-8"))
+        if entry.get("schema") != CACHE_SCHEMA or entry.get("key") != key or "data" not in entry:
+            return None
+        return entry["data"]
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def store_data(name: str, key: str, data) -> bool:
+    """Keep JSON-ready ``data`` as the entry ``name``/``key`` (atomically); False when the cache
+    directory cannot be written."""
+    return _store(name, key, {"data": data})
+
+
+def _store(name: str, key: str, payload: dict) -> bool:
     d = cache_dir()
-    text = json.dumps({"schema": CACHE_SCHEMA, "key": key, "functions": functions})
+    text = json.dumps({"schema": CACHE_SCHEMA, "key": key, **payload})
     try:
         d.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{name}-", suffix=".tmp", dir=d)

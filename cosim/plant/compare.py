@@ -266,6 +266,88 @@ def _label(matrix: str, i: int, j: int) -> str:
     return f"A[{row}, {STATE_NAMES[j]}]"
 
 
+def _symbolic_key() -> str | None:
+    """The symbolic comparison's cache key: the code of both models and of the comparison, and
+    sympy's version (its simplified forms are what is kept)."""
+    import inspect
+    import sys
+    from importlib.metadata import PackageNotFoundError, version
+
+    from pendulab.cosim.plant import codecache
+
+    try:
+        texts = [inspect.getsource(sys.modules[m]) for m in
+                 ("pendulab.cosim.plant.derived", "pendulab.cosim.plant.thesis_model", __name__)]
+        texts.append(version("sympy"))  # read from its metadata: importing it costs 0.3 s
+    except (OSError, TypeError, KeyError, PackageNotFoundError):  # pragma: no cover - nothing to key on
+        return None
+    return codecache.source_key(*texts)
+
+
+def _symbolic_now() -> dict:
+    """Formula against formula, by sympy: for each entry of A and B, the thesis's, the derived
+    and their difference (simplified, as text) and whether they agree; and whether the derived
+    plant with the hinge reaction left out reproduces eq. (2.66) in every entry. Takes about
+    2.5 s (both derivations and 40 simplifications); a rig's numbers play no part."""
+    import sympy as sp
+
+    d = derive(True)
+    d0 = derive(False)
+    syms = [d.symbols[n] for n in PARAM_NAMES]
+    At_s, Bt_s = thesis_matrices(*syms)
+    At_s = sp.Matrix(At_s)
+    Bt_s = sp.Matrix(Bt_s)
+
+    def simp(e):
+        return sp.factor(sp.cancel(sp.sympify(e)))
+
+    entries = []
+    reproduces = True
+    for matrix, sym_d, sym_0, sym_t in (("A", d.A, d0.A, At_s), ("B", d.B, d0.B, Bt_s)):
+        rows, cols = sym_t.shape
+        for i in range(rows):
+            for j in range(cols):
+                diff = simp(sym_d[i, j] - sym_t[i, j])
+                if simp(sym_0[i, j] - sym_t[i, j]) != 0:
+                    reproduces = False
+                entries.append({"matrix": matrix, "row": i, "col": j,
+                                "thesis": sp.sstr(simp(sym_t[i, j])), "derived": sp.sstr(simp(sym_d[i, j])),
+                                "difference": sp.sstr(diff), "same": bool(diff == 0)})
+    return {"entries": entries, "omission_reproduces_thesis": reproduces}
+
+
+def _symbolic() -> dict:
+    """:func:`_symbolic_now`, from pendulab's on-disk cache when an entry for this code is there
+    (:mod:`pendulab.cosim.plant.codecache`), else computed and kept there."""
+    from pendulab.cosim.plant import codecache
+
+    key = _symbolic_key()
+    if key is not None:
+        got = codecache.load_data("compare", key)
+        if _well_formed(got):
+            return got
+    out = _symbolic_now()
+    if key is not None:
+        codecache.store_data("compare", key, out)
+    return out
+
+
+def _well_formed(d) -> bool:
+    """Whether ``d`` has the shape :func:`_symbolic_now` gives (a cache entry is checked, not trusted)."""
+    if not isinstance(d, dict) or not isinstance(d.get("omission_reproduces_thesis"), bool):
+        return False
+    es = d.get("entries")
+    want = [("A", i, j) for i in range(4) for j in range(4)] + [("B", i, 0) for i in range(4)]
+    if not isinstance(es, list) or len(es) != len(want):
+        return False
+    for e, (m, i, j) in zip(es, want):
+        if not (isinstance(e, dict) and (e.get("matrix"), e.get("row"), e.get("col")) == (m, i, j)
+                and all(isinstance(e.get(k), str) for k in ("thesis", "derived", "difference"))
+                and isinstance(e.get("same"), bool)):
+            return False
+    return True
+
+
 def compare_models(params: RigParams = THESIS_RIG, poles=THESIS_POLES) -> ModelComparison:
     """Compare eq. (2.66) with the derived linearisation, entry by entry.
 
@@ -288,64 +370,46 @@ def compare_models(params: RigParams = THESIS_RIG, poles=THESIS_POLES) -> ModelC
     >>> cmp.omission_reproduces_thesis
     True
     """
-    import sympy as sp
-
     from pendulab.cosim.controller.design import acker, validate_poles
 
     if not isinstance(params, RigParams):
         raise ValueError(f"params must be a RigParams, got {params!r}")
     poles = validate_poles(poles)
-    d = derive(True)
-    d0 = derive(False)
-    syms = [d.symbols[n] for n in PARAM_NAMES]
-    At_s, Bt_s = thesis_matrices(*syms)
-    At_s = sp.Matrix(At_s)
-    Bt_s = sp.Matrix(Bt_s)
-
     thesis = thesis_linear_model(params)
     derived = derived_linear_model(params)
-
-    def simp(e):
-        return sp.factor(sp.cancel(sp.sympify(e)))
+    symbolic = _symbolic()
 
     entries = []
-    reproduces = True
-    for matrix, sym_d, sym_0, sym_t, num_d, num_t in (
-        ("A", d.A, d0.A, At_s, derived.A, thesis.A),
-        ("B", d.B, d0.B, Bt_s, derived.B.reshape(4, 1), thesis.B.reshape(4, 1)),
-    ):
-        rows, cols = sym_t.shape
-        for i in range(rows):
-            for j in range(cols):
-                diff = simp(sym_d[i, j] - sym_t[i, j])
-                if simp(sym_0[i, j] - sym_t[i, j]) != 0:
-                    reproduces = False
-                same = diff == 0
-                key = (matrix, i, j)
-                if same:
-                    explanation = ""
-                elif key in _EXPLAIN:
-                    explanation = _EXPLAIN[key]
-                else:  # pragma: no cover - only if the thesis's formulas were changed
-                    explanation = f"unexplained difference: derived - thesis = {diff}"
-                meaning = _MEANING.get(key, "kinematics (the rates are states)"
-                                       if matrix == "A" and i in (0, 2) else "no torque enters here")
-                entries.append(
-                    EntryComparison(
-                        matrix=matrix,
-                        row=i,
-                        col=j,
-                        label=_label(matrix, i, j),
-                        thesis=float(num_t[i, j]) + 0.0,  # no "-0"
-                        derived=float(num_d[i, j]) + 0.0,
-                        thesis_formula=sp.sstr(simp(sym_t[i, j])),
-                        derived_formula=sp.sstr(simp(sym_d[i, j])),
-                        difference_formula=sp.sstr(diff),
-                        same_formula=bool(same),
-                        meaning=meaning,
-                        explanation=explanation,
-                    )
-                )
+    for e in symbolic["entries"]:
+        matrix, i, j = e["matrix"], e["row"], e["col"]
+        num_d, num_t = ((derived.A, thesis.A) if matrix == "A"
+                        else (derived.B.reshape(4, 1), thesis.B.reshape(4, 1)))
+        key = (matrix, i, j)
+        if e["same"]:
+            explanation = ""
+        elif key in _EXPLAIN:
+            explanation = _EXPLAIN[key]
+        else:  # pragma: no cover - only if the thesis's formulas were changed
+            explanation = f"unexplained difference: derived - thesis = {e['difference']}"
+        meaning = _MEANING.get(key, "kinematics (the rates are states)"
+                               if matrix == "A" and i in (0, 2) else "no torque enters here")
+        entries.append(
+            EntryComparison(
+                matrix=matrix,
+                row=i,
+                col=j,
+                label=_label(matrix, i, j),
+                thesis=float(num_t[i, j]) + 0.0,  # no "-0"
+                derived=float(num_d[i, j]) + 0.0,
+                thesis_formula=e["thesis"],
+                derived_formula=e["derived"],
+                difference_formula=e["difference"],
+                same_formula=bool(e["same"]),
+                meaning=meaning,
+                explanation=explanation,
+            )
+        )
+    reproduces = bool(symbolic["omission_reproduces_thesis"])
 
     e4 = np.array([0.0, 0.0, 0.0, 1.0])
     delta = derived.A - thesis.A
