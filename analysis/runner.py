@@ -25,7 +25,7 @@ from multiprocessing.connection import Connection
 from pendulab.analysis.ngspice import (ConvergenceError, NetlistError, NgspiceNotFoundError, SimulationData,
                                        SimulationError, SimulationTimeout, check_deck)
 
-__all__ = ["Runner", "simulate", "default_runner", "deck_text", "ConvergenceError", "NetlistError",
+__all__ = ["Runner", "LocalRunner", "simulate", "default_runner", "deck_text", "ConvergenceError", "NetlistError",
            "NgspiceNotFoundError", "SimulationError", "SimulationTimeout", "WorkerCrash", "check_deck",
            "describe_status"]
 
@@ -136,8 +136,9 @@ def report_progress(done: int, total: int | None = None) -> None:
 
 
 def _worker_main(conn):
-    global _PROGRESS_CONN
+    global _PROGRESS_CONN, _IN_WORKER
     os.environ["LC_NUMERIC"] = "C"
+    _IN_WORKER = True
     from pendulab.analysis.ngspice import session
 
     try:
@@ -381,11 +382,48 @@ def _with_saves(text: str, save) -> str:
 
 
 _DEFAULT: Runner | None = None
+#: True in a worker process: there :func:`default_runner` is the worker's own ngspice
+_IN_WORKER = False
 
 
-def default_runner() -> Runner:
-    """The shared runner of this process (started on first use, stopped at exit)."""
+class LocalRunner:
+    """:class:`Runner`'s interface on this process's own ngspice, for code that already runs in a
+    worker (:meth:`Runner.call`): the report's sections, a Monte Carlo's tasks. A runner of their
+    own there would be a worker inside the worker: 0.7 s of CPU to start, and each deck and result
+    pickled through a pipe (the report's real-parts section: 900 operating points, about 2 s).
+
+    What the worker gives, it keeps: a netlist error poisons the worker, which ends the call
+    (:class:`NetlistError`) and is then replaced by its parent; a run that hangs is stopped by the
+    outer call's time limit (``timeout_s`` here is not enforced on its own).
+    """
+
+    timeout_s = None
+
+    def simulate(self, deck, timeout_s: float | None = None, save: tuple | None = None) -> SimulationData:
+        """As :meth:`Runner.simulate`, here."""
+        from pendulab.analysis.ngspice import session
+
+        text = deck_text(deck, save)
+        data = session().simulate(text)
+        self.last_log = data.log
+        if VERBOSE:
+            sys.stderr.write(f"--- ngspice: {text.splitlines()[0]}\n" + "\n".join(data.log) + "\n")
+        return data
+
+    def call(self, func, *args, timeout_s: float | None = None, progress=None, **kwargs):
+        """``func(*args, **kwargs)`` here (its progress reaches the outer call's caller, if any)."""
+        return func(*args, **kwargs)
+
+    def close(self):
+        """Nothing to stop: the worker is its parent's."""
+
+
+def default_runner() -> Runner | LocalRunner:
+    """The shared runner of this process (started on first use, stopped at exit); in a worker, a
+    :class:`LocalRunner` on the worker's own ngspice."""
     global _DEFAULT
+    if _IN_WORKER:
+        return LocalRunner()
     if _DEFAULT is None:
         _DEFAULT = Runner()
         atexit.register(_DEFAULT.close)

@@ -212,3 +212,25 @@ def test_killing_a_spice_cosim_leaves_no_worker(tmp_path, sig):
             parent.kill()
             parent.wait()
         parent.stderr.close()
+
+
+def test_code_in_a_worker_runs_its_decks_on_the_workers_own_ngspice():
+    # a report section or a Monte-Carlo task already runs in a worker: its own default runner
+    # there was a second worker (0.7 s to start, every deck and result through a pipe); now it is
+    # the worker's own ngspice, with the same numbers, and no process is started
+    from pendulab.analysis.runner import default_runner
+    from pendulab.circuits.chain import Chain
+    from pendulab.cosim.studies.dcrest import spice_rest_point
+    from pendulab.cosim.studies.realparts import cached_real_parts
+
+    assert isinstance(default_runner(), Runner)            # here, in the parent: a worker
+    rp = cached_real_parts("ua741")
+    d = rp.designs
+    chain = Chain(bridge=d["bridge"], differentiator=d["differentiator"], summer=d["summer"],
+                  deadzone=d["deadzone"], range_limit=d["range_limit"], use_deadzone=False)
+    here = spice_rest_point(chain, rp.params, rp.model)
+    with Runner() as r:
+        there = r.call(spice_rest_point, chain, rp.params, rp.model)
+        assert _children(r.pid) == []                     # no worker inside the worker
+    assert there == here
+    assert here.iterations >= 1 and not here.range_limit

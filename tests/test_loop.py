@@ -228,6 +228,21 @@ def test_sensor_noise_batch_rows_are_the_single_runs():
         np.testing.assert_allclose([na[1], nt[1], nb[1]], next(one), rtol=1e-12)
 
 
+def test_sensor_noise_drawn_ahead_is_the_noise_drawn_as_needed(monkeypatch):
+    # the generators are called for many chunks at once; a generator's normals are one sequence
+    # however many are drawn a call, so every mean is the same, bit for bit
+    from pendulab.cosim.loop import noise as noise_mod
+
+    def means(ahead):
+        monkeypatch.setattr(noise_mod, "AHEAD_FLOATS", ahead)
+        n = SensorNoise([5, 6, 7], [STD, 2 * STD, STD], 5e-4, chunk_steps=9)
+        return np.concatenate([n.take(50), n.take(333), n.take(1)], axis=1)
+
+    as_needed = means(3)
+    np.testing.assert_array_equal(means(1 << 18), as_needed)
+    np.testing.assert_array_equal(means(100), as_needed)
+
+
 @pytest.mark.parametrize("integrator", ["etd2", "rk4"])
 def test_noisy_runs_step_at_the_noise_sample_period(integrator):
     c = LoopConfig(t_end_s=6.0, noise_std=(5e-3, 5e-3, 0.05), seed=4, integrator=integrator)

@@ -6,6 +6,10 @@ import numpy as np
 
 from pendulab.cosim.loop.loopconfig import NOISE_SAMPLE_S
 
+#: samples (floats) a noise process draws ahead of need, for all its variants together
+AHEAD_FLOATS = 1 << 18
+
+
 class SensorNoise:
     """Seeded sensor noise as one process, whatever the step: per variant, an independent Gaussian
     sample per sensor (alpha pot [V], tachometer [V], beta [deg]) every ``NOISE_SAMPLE_S``
@@ -29,6 +33,7 @@ class SensorNoise:
         self.buf = np.zeros((len(self.gens), 0, 3))
         self.means = np.zeros((len(self.gens), 0, 3))   # the current chunk's means
         self.pos = 0
+        self.ahead = np.zeros((len(self.gens), 0, 3))   # samples drawn, not yet in buf
 
     def _slot(self, t):
         return np.floor(np.asarray(t) / NOISE_SAMPLE_S + 1e-9).astype(int)
@@ -39,8 +44,7 @@ class SensorNoise:
         first, last = int(self._slot(edges[0])), int(self._slot(edges[-1]))
         keep = self.buf[:, max(0, first - self.first_slot):]
         have = self.first_slot + self.buf.shape[1]
-        fresh = np.stack([g.standard_normal((last + 1 - have, 3)) for g in self.gens]) if last >= have else \
-            np.zeros((len(self.gens), 0, 3))
+        fresh = self._draw(last + 1 - have) if last >= have else np.zeros((len(self.gens), 0, 3))
         self.buf = np.concatenate([keep, fresh], axis=1)
         self.first_slot = first
         draws = self.buf * self.std[:, None, :]                       # (n, slots, 3)
@@ -51,6 +55,19 @@ class SensorNoise:
         self.means = np.diff(integral, axis=1) / self.h              # (n, chunk, 3)
         self.pos = 0
         self.step += self.chunk
+
+    def _draw(self, m: int) -> np.ndarray:
+        """Each variant's next ``m`` samples (n, m, 3), drawn from its generator ahead of need, up
+        to :data:`AHEAD_FLOATS` at once: one call a generator per many chunks instead of one per
+        chunk (a batch of 300 noisy runs made 47,000 calls). The numbers are the same: a
+        generator's normals are one sequence however many are drawn at a time (a test holds it)."""
+        have = self.ahead.shape[1]
+        if have < m:
+            k = max(m - have, min(32 * m, AHEAD_FLOATS // (3 * len(self.gens))))
+            more = np.stack([g.standard_normal((k, 3)) for g in self.gens])
+            self.ahead = np.concatenate([self.ahead, more], axis=1) if have else more
+        out, self.ahead = self.ahead[:, :m], self.ahead[:, m:]
+        return out
 
     def __iter__(self):
         return self

@@ -42,8 +42,16 @@ def plot_cosim(result, fig=None) -> Figure:
     matplotlib.figure.Figure
         Axes 0: lines ``Alpha`` and ``Beta``; axes 1: ``Theta``.
     """
+    own = fig is None
     fig = fig or Figure(figsize=(7.0, 5.5))
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    if own:
+        # a fixed layout with room for six-character tick labels ("-0.002"): tight_layout measured
+        # every label once more before saving, a third of the figure's cost (13 of them a report)
+        from pendulab.plots.analysis import mark_laid_out
+
+        fig.subplots_adjust(left=0.13, right=0.98, bottom=0.09, top=0.94, hspace=0.1)
+        mark_laid_out(fig)
     t = result.t
     deg = 180.0 / math.pi
     ax1.plot(t, result.x[:, 0] * deg, "b:", label="Alpha")  # plot_penddemo.m: 'b:' alpha, 'b-' beta

@@ -168,13 +168,15 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
     # longest first); the balance search on these characteristics (handed to its worker's cache)
     raw = _measured_raw(results, designs)
     n_balance = 20 if quick else BALANCE_SAMPLES
-    # (first in, first out: the search in one worker; identification, then the search's rig change
-    # beside it in the other)
-    sections = {"balance": background.section("balance", config, figs, raw, samples=n_balance, seed=seed),
+    # first in, first out, the longest first (CPU on the quiet machine: real parts 12.7 s, the
+    # search 9.6 s, identification 3.9 s, the rig change 3.2 s): real parts in one worker, the
+    # search in the other, then the two short ones where a worker comes free, then the lock-step
+    # cases; the page collects identification late, with the others, so nothing waits for it
+    sections = {"dc_errors": background.section("dc_errors", config, figs, samples=8 if quick else 20, seed=seed,
+                                                t_end_s=5.0 if quick else 8.0),
+                "balance": background.section("balance", config, figs, raw, samples=n_balance, seed=seed),
                 "identify": background.section("identify", config, figs, quick=quick),
-                "rig_change": background.section("rig_change", config, figs, raw, samples=n_balance, seed=seed),
-                "dc_errors": background.section("dc_errors", config, figs, samples=8 if quick else 20, seed=seed,
-                                                t_end_s=5.0 if quick else 8.0)}
+                "rig_change": background.section("rig_change", config, figs, raw, samples=n_balance, seed=seed)}
     atomic_write_bytes(out / "analysis.json", (dumps({"schema_version": SCHEMA_VERSION, **data["analysis"]})
                                                + "\n").encode())
     data["circuit_figures"] = {}
@@ -280,7 +282,6 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
         data["studies"][st.name] = {**st.to_dict(), "figure": _save(plot_study(st), figs / f"study_{st.name}")}
     full = predict_for_config(base.replace(fidelity="ideal", friction="deadzone", deadzone_fraction=1.0))
     data["df_full_deadzone"] = full.to_dict()
-    data["identify"] = _collect(sections["identify"], progress)
 
     # 6. Monte Carlo ------------------------------------------------------------------------------
     _say(progress, f"[6/{steps}] Monte-Carlo tolerance analysis ({mc_samples} samples, {workers} workers)")
@@ -324,6 +325,12 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
         for r in mc_runners:
             r.close()
 
+    # the lock-step cases done by now are drawn while the sections still run (the page keeps the
+    # cases' order: each entry's place was taken in step 4)
+    for key, label, cfg in cases:
+        if key in spice_runs and spice_runs[key].done():
+            cosim_entry(key, label, cfg, spice_runs.pop(key).result())
+    data["identify"] = _collect(sections["identify"], progress)
     # real parts: the datasheet 741's DC errors, the trim procedure, the rest point's spread
     _say(progress, "      real parts: DC errors and the trim procedure (datasheet 741)")
     data["dc_errors"] = _collect(sections["dc_errors"], progress)
