@@ -24,7 +24,7 @@ from pendulab.circuits.spice import TRAN, Deck, fmt
 from pendulab.circuits.summer import Summer
 from pendulab.circuits.validation import check_name, check_number
 
-__all__ = ["Chain", "SENSOR_SOURCES"]
+__all__ = ["Chain", "SENSOR_SOURCES", "held_op"]
 
 #: source name -> what it carries (the co-simulation answers these by lower-case name)
 SENSOR_SOURCES = {"valpha": "alpha pot [V]", "vtach": "tachometer [V]", "vbeta": "beta [deg]"}
@@ -148,23 +148,29 @@ class Chain:
     def op_deck(self, alpha_v: float = 0.0, tach_v: float = 0.0, beta_deg: float = 0.0) -> Deck:
         """The chain's operating point with the sensors held at DC values [V, V, deg] (the bench's
         trim steps and the DC rest point read it)."""
-        import dataclasses
-
-        from pendulab.circuits.spice import OP
-        from pendulab.circuits.validation import check_finite
-
-        held = {"VALPHA": ("valpha", check_finite("alpha_v", alpha_v, "volts")),
-                "VTACH": ("vtach", check_finite("tach_v", tach_v, "volts")),
-                "VBETA": ("vbeta", check_finite("beta_deg", beta_deg, "degrees"))}
-        deck = self.deck(external=False)
-        body = []
-        for line in deck.body:
-            head = line.split(" ", 1)[0]
-            if head in held:
-                node, v = held[head]
-                line = f"{head} {node} 0 DC {fmt(v)}"
-            body.append(line)
-        return dataclasses.replace(deck, body=tuple(body), analyses=(OP(),), prints=("v(out)",))
+        return held_op(self.deck(external=False), alpha_v, tach_v, beta_deg)
 
     def netlist(self, external: bool = False) -> str:
         return self.deck(external).text()
+
+
+def held_op(deck: Deck, alpha_v: float = 0.0, tach_v: float = 0.0, beta_deg: float = 0.0) -> Deck:
+    """A chain's deck (:meth:`Chain.deck` with ``external=False``) as its operating point with the
+    sensors held at DC values [V, V, deg]: :meth:`Chain.op_deck`, for a caller that holds many
+    points on one chain (the DC rest point's Newton steps build the chain's deck once)."""
+    import dataclasses
+
+    from pendulab.circuits.spice import OP
+    from pendulab.circuits.validation import check_finite
+
+    held = {"VALPHA": ("valpha", check_finite("alpha_v", alpha_v, "volts")),
+            "VTACH": ("vtach", check_finite("tach_v", tach_v, "volts")),
+            "VBETA": ("vbeta", check_finite("beta_deg", beta_deg, "degrees"))}
+    body = []
+    for line in deck.body:
+        head = line.split(" ", 1)[0]
+        if head in held:
+            node, v = held[head]
+            line = f"{head} {node} 0 DC {fmt(v)}"
+        body.append(line)
+    return dataclasses.replace(deck, body=tuple(body), analyses=(OP(),), prints=("v(out)",))

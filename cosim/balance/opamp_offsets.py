@@ -85,7 +85,7 @@ def servo_offset_map(kz_sys, part: str = "ua741", runner=None) -> OffsetMap:
 
     def out(rows):
         c = dataclasses.replace(chain, opamp_errors=rows)
-        return runner.simulate(c.op_deck().text()).op.value("out")
+        return runner.simulate(c.op_deck().text(), save=("v(out)",)).op.value("out")
 
     base = out(every)
     rows = []

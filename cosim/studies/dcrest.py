@@ -32,6 +32,9 @@ MAX_STEP_RAD = 0.1
 TOLERANCES = ((".options reltol=1e-7 abstol=1e-15 vntol=1e-10",),
               (".options reltol=1e-5 abstol=1e-13 vntol=1e-8",), ())
 
+#: the two vectors a residual reads (ngspice then keeps two of the chain's 140: the same solution)
+_READ = ("v(out)", "v(xrl.xrelay.ctl)")
+
 __all__ = ["RestPoint", "spice_rest_point", "DCMonteCarloResult", "run_dc_montecarlo", "sample_opamp_errors"]
 
 
@@ -78,17 +81,21 @@ def spice_rest_point(chain, params, model: str = "thesis", runner=None, tol_rad:
     A, B = np.asarray(lin.A, float), np.asarray(lin.B, float).reshape(4)
     kakm = params.Ka * params.Km
 
+    from pendulab.circuits.chain import held_op
+
     pull_in_ma = chain.range_limit.relay.pull_in_a * 1e3
+    base = chain.deck(external=False)   # built once: each residual holds its sensors on it
 
     def resid(x):
         """The two residuals, the servo voltage, and whether the range limit's relay has pulled in."""
         a, b = x
-        deck = chain.op_deck(alpha_v=params.Kp * a, tach_v=0.0, beta_deg=math.degrees(b))
+        deck = held_op(base, alpha_v=params.Kp * a, tach_v=0.0, beta_deg=math.degrees(b))
         # ngspice's default reltol (1e-3) leaves ~10 uV on the output: the loop's DC stiffness is so
         # small that the two residuals nearly cancel, so the operating point is solved tightly
         for i, options in enumerate(TOLERANCES):
             try:
-                op = runner.simulate(dataclasses.replace(deck, options=tuple(deck.options) + options).text()).op
+                op = runner.simulate(dataclasses.replace(deck, options=tuple(deck.options) + options).text(),
+                                     save=_READ).op
                 break
             except ConvergenceError:
                 if i == len(TOLERANCES) - 1:

@@ -126,7 +126,8 @@ class TrimResult:
 
 
 def _read(chain, node: str, runner) -> float:
-    return runner.simulate(chain.op_deck().text()).op.value(node)
+    # ngspice keeps the one vector read (the same solution; a third less time an operating point)
+    return runner.simulate(chain.op_deck().text(), save=(f"v({node})",)).op.value(node)
 
 
 def _secant(f, x0: float, x1: float, tol: float, lo: float, hi: float, iters: int = 8):
