@@ -16,6 +16,10 @@ from pendulab.analysis.jsonio import atomic_write_bytes  # noqa: E402
 
 __all__ = ["bode_plot", "plot_characteristic", "save_figure", "mark_laid_out"]
 
+#: PNG's zlib level: 3 instead of Pillow's 6 encodes a figure a sixth faster (the report's 40:
+#: about 1 s) for files about 12 % larger
+PNG = {"pil_kwargs": {"compress_level": 3}}
+
 #: the attribute that marks a figure as laid out by its plot function (:func:`mark_laid_out`)
 _LAID_OUT = "_pendulab_laid_out"
 
@@ -43,7 +47,7 @@ def save_figure(fig, path, formats=("png", "svg")) -> list[Path]:
     out = []
     for fmt in formats:
         buf = io.BytesIO()
-        fig.savefig(buf, format=fmt, dpi=120)
+        fig.savefig(buf, format=fmt, dpi=120, **(PNG if fmt == "png" else {}))
         target = stem.with_suffix(f".{fmt}")
         atomic_write_bytes(target, buf.getvalue())
         out.append(target)

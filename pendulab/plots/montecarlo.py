@@ -15,7 +15,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from pendulab.plots.analysis import mark_laid_out
+from pendulab.plots.analysis import PNG, mark_laid_out
 
 __all__ = ["plot_histograms", "plot_characteristics", "characteristic_circuits", "figure_png", "HISTOGRAM_PANELS"]
 
@@ -138,5 +138,5 @@ def characteristic_circuits(result) -> list[str]:
 def figure_png(fig: Figure, dpi: int = 100) -> bytes:
     """The figure as PNG bytes, without a software/version stamp (the same data, the same bytes)."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, metadata={"Software": None})
+    fig.savefig(buf, format="png", dpi=dpi, metadata={"Software": None}, **PNG)
     return buf.getvalue()
