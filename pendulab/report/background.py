@@ -19,7 +19,7 @@ import concurrent.futures as cf
 import threading
 from pathlib import Path
 
-__all__ = ["Background", "save_png", "run_section", "seed_cache", "SECTIONS"]
+__all__ = ["Background", "save_png", "run_section", "seed_cache", "measured_for_workers", "SECTIONS"]
 
 #: the sections that may run in a worker: name -> (module, function)
 SECTIONS = {"balance": ("pendulab.report.balance", "balance_search"),
@@ -59,6 +59,24 @@ def seed_cache(measured) -> None:
 
     for name, design, ch in measured:
         get_or_measure(name, design, lambda ch=ch: ch)
+
+
+def measured_for_workers(results, designs):
+    """``[(name, design, characteristic)]`` as this process's measurement cache holds them (against
+    the design's own figures), for a worker's cache (:func:`pendulab.report.background.seed_cache`)."""
+    from pendulab.analysis.cache import get_or_measure
+    from pendulab.circuits import catalog
+
+    from pendulab.analysis import runner
+
+    if runner.VERBOSE:  # the cache is passed by: each process measures (and shows) its own
+        return []
+    out = []
+    for name in results:
+        design = designs.get(name) if designs.get(name) is not None else catalog.default_design(name)
+        ch = get_or_measure(name, design, lambda name=name: results[name])
+        out.append((name, design, ch))
+    return out
 
 
 def run_section(name: str, config, figs, measured=(), **kwargs):

@@ -38,24 +38,6 @@ def _save(fig, path: Path) -> str:
     return save_png(fig, path)
 
 
-def _measured_raw(results, designs):
-    """``[(name, design, characteristic)]`` as this process's measurement cache holds them (against
-    the design's own figures), for a worker's cache (:func:`pendulab.report.background.seed_cache`)."""
-    from pendulab.analysis.cache import get_or_measure
-    from pendulab.circuits import catalog
-
-    from pendulab.analysis import runner
-
-    if runner.VERBOSE:  # the cache is passed by: each process measures (and shows) its own
-        return []
-    out = []
-    for name in results:
-        design = designs.get(name) if designs.get(name) is not None else catalog.default_design(name)
-        ch = get_or_measure(name, design, lambda name=name: results[name])
-        out.append((name, design, ch))
-    return out
-
-
 def _collect(future, progress):
     """A background section's data, once it is done; the lines it said are said now."""
     data, said = future.result()
@@ -166,7 +148,9 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
     data["analysis"] = {k: v.to_dict() for k, v in results.items()}
     # the sections that need none of the page's other results run beside it, in two workers (the
     # longest first); the balance search on these characteristics (handed to its worker's cache)
-    raw = _measured_raw(results, designs)
+    from pendulab.report.background import measured_for_workers
+
+    raw = measured_for_workers(results, designs)
     n_balance = 20 if quick else BALANCE_SAMPLES
     # first in, first out, the longest first (CPU on the quiet machine: real parts 12.7 s, the
     # search 9.6 s, identification 3.9 s, the rig change 3.2 s): real parts in one worker, the
