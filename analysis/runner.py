@@ -25,7 +25,7 @@ from multiprocessing.connection import Connection
 from pendulab.analysis.ngspice import (ConvergenceError, NetlistError, NgspiceNotFoundError, SimulationData,
                                        SimulationError, SimulationTimeout, check_deck)
 
-__all__ = ["Runner", "LocalRunner", "simulate", "default_runner", "deck_text", "ConvergenceError", "NetlistError",
+__all__ = ["Runner", "LocalRunner", "simulate", "default_runner", "in_worker", "deck_text", "ConvergenceError", "NetlistError",
            "NgspiceNotFoundError", "SimulationError", "SimulationTimeout", "WorkerCrash", "check_deck",
            "describe_status"]
 
@@ -416,6 +416,11 @@ class LocalRunner:
 
     def close(self):
         """Nothing to stop: the worker is its parent's."""
+
+
+def in_worker() -> bool:
+    """Whether this process is an ngspice worker (its calls come from :meth:`Runner.call`)."""
+    return _IN_WORKER
 
 
 def default_runner() -> Runner | LocalRunner:

@@ -29,14 +29,12 @@ def dc_errors_section(config, part: str = "ua741", samples: int = 20, seed: int 
                       progress=None, save=None) -> dict:
     """The section's data (JSON-ready), for the rig of ``config`` (a RigConfig); ``save(fig, stem)``
     stores a figure and returns its link (the report's own saver)."""
-    from pendulab.analysis.runner import LocalRunner, Runner, default_runner
+    from pendulab.analysis.runner import LocalRunner, Runner, in_worker
 
     # the trims' and rest points' hundreds of operating points: in the report's worker on its own
     # ngspice; elsewhere on one worker kept for them (the process's default one is replaced every
     # 100 runs, each start 0.7 s of CPU: nine starts)
-    runner = default_runner()
-    if not isinstance(runner, LocalRunner):
-        runner = Runner(recycle_after=2000)
+    runner = LocalRunner() if in_worker() else Runner(recycle_after=2000)
     try:
         return _dc_errors(config, part, samples, seed, t_end_s, progress, save, runner)
     finally:
