@@ -151,3 +151,45 @@ def test_a_figure_laid_out_by_its_plot_is_saved_as_laid_out(tmp_path, mplcleanup
     save_figure(loose, tmp_path / "loose", formats=("png",))
     assert params(loose) != before  # laid out on saving
     assert mark_laid_out(loose) is loose
+
+
+def _outside(fig) -> list:
+    """The texts of ``fig`` (titles, axis and tick labels) that reach past its edges when drawn."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = fig.canvas if hasattr(fig.canvas, "get_renderer") else FigureCanvasAgg(fig)
+    canvas.draw()
+    r = canvas.get_renderer()
+    w, h = fig.bbox.width, fig.bbox.height
+    out = []
+    def shown(axis):   # the tick labels matplotlib draws: ticks within the view limits
+        lo, hi = sorted(axis.get_view_interval())
+        return [tick.label1 for tick in axis.get_major_ticks() if lo <= tick.get_loc() <= hi]
+
+    for ax in fig.axes:
+        texts = [ax.title, ax.xaxis.label, ax.yaxis.label, *shown(ax.xaxis), *shown(ax.yaxis)]
+        for t in texts:
+            if not t.get_visible() or not t.get_text():
+                continue
+            b = t.get_window_extent(r)
+            if b.x0 < -0.5 or b.y0 < -0.5 or b.x1 > w + 0.5 or b.y1 > h + 0.5:
+                out.append(t.get_text())
+    return out
+
+
+def test_the_fixed_layouts_keep_every_label_inside_the_figure(mplcleanup):
+    # plot_cosim and bode_plot are laid out by hand (no tight_layout pass on saving): the widest
+    # tick labels they meet (a loop settling within 0.01 deg: "-0.010") and the three Bode plots
+    from pendulab.analysis.bode import AC_CIRCUITS, bode
+    from pendulab.cosim.config import THESIS_CONFIG
+    from pendulab.cosim.loop import LoopConfig, simulate
+    from pendulab.plots.analysis import bode_plot
+    from pendulab.plots.cosim import plot_cosim
+
+    tiny = simulate(LoopConfig(t_end_s=4.0, friction="none", x0=(-2e-5, 0, 0, 0)))
+    big = simulate(LoopConfig(t_end_s=4.0, friction="deadzone", deadzone_fraction=0.2, x0=(0.05, 0, 0, 0)))
+    for r in (tiny, big):
+        assert _outside(plot_cosim(r)) == []
+    designs = THESIS_CONFIG.circuit_designs()
+    for name in AC_CIRCUITS:
+        assert _outside(bode_plot(bode(name, designs[name]))) == []

@@ -56,6 +56,7 @@ def save_figure(fig, path, formats=("png", "svg")) -> list[Path]:
 
 def bode_plot(data, fig=None):
     """Figure A-6 style: magnitude and phase against frequency in Hz (rad/s on a second axis)."""
+    own = fig is None
     fig = fig or plt.figure(figsize=(7.5, 6.5))
     ax_m, ax_p = fig.subplots(2, 1, sharex=True)
     f = data.freq_hz
@@ -78,7 +79,12 @@ def bode_plot(data, fig=None):
     ax_p.grid(True, which="both", alpha=0.3)
     top = ax_m.secondary_xaxis("top", functions=(lambda x: 2 * np.pi * x, lambda w: w / (2 * np.pi)))
     top.set_xlabel("Frequency (rad/s)")
-    fig.tight_layout()
+    if own:
+        # a fixed layout (the labels' room measured on the three circuits' figures): tight_layout
+        # updated both log axes' ticks and the secondary axis' once more, 45 % of the figure's cost
+        fig.subplots_adjust(left=0.11, right=0.97, bottom=0.08, top=0.87, hspace=0.1)
+    else:
+        fig.tight_layout()
     return mark_laid_out(fig)
 
 
