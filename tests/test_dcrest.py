@@ -71,3 +71,24 @@ def test_bias_current_alone_reproduces_the_issues_minus_25_degrees(rp):
     r = spice_rest_point(dataclasses.replace(c, opamp_errors=rows), rp.params, rp.model)
     # issue 12: "with a real 741's input bias current (about 80 nA) ... rests at alpha = -25 deg"
     assert r.alpha_deg == pytest.approx(-25.0, abs=1.5)
+
+
+def test_a_spread_with_no_sample_at_rest_says_so_not_nan():
+    # every sample past the range limit (a 741 chain untrimmed, often): no mean to give, and the
+    # summary a student reads says that rather than "+nan +/- 0.00 deg"
+    from pendulab.cosim.studies.dcrest import DCMonteCarloResult
+    from pendulab.report.dcerrors import dc_conclusions
+
+    n = 4
+    r = DCMonteCarloResult(part="ua741", seed=0, untrimmed_deg=np.full(n, 50.0), trimmed_deg=np.zeros(n),
+                           untrimmed_range_limit=np.ones(n, bool), trimmed_range_limit=np.zeros(n, bool),
+                           trim_ok=np.ones(n, bool), nominal_deg=-43.5)
+    text = r.summary()
+    assert "nan" not in text
+    assert "untrimmed no sample rests inside the range limit" in text
+    assert "trimmed   rests at alpha   +0.00" in text
+    d = r.to_dict()
+    stats = r.statistics()
+    lines = dc_conclusions({"runs": {k: {"fell": True} for k in ("measured", "spice", "spice_trimmed")},
+                            "sensitivity": {}, "montecarlo": {**d, "statistics": stats}, "a5_compensator": {}})
+    assert any("none rests inside it" in ln for ln in lines) and not any("nan" in ln for ln in lines)

@@ -201,8 +201,12 @@ class DCMonteCarloResult:
                  f"({parts}, seed {self.seed}); nominal part: {self.nominal_deg:+.2f} deg"]
         for k in ("untrimmed", "trimmed"):
             s = st[k]
-            lines.append(f"  {k:<9} rests at alpha {s['mean_deg']:+7.2f} +/- {s['std_deg']:5.2f} deg (range "
-                         f"{s['min_deg']:+.2f} .. {s['max_deg']:+.2f}); within 1 deg: {100 * s['within_1deg']:.0f} %; "
+            if math.isnan(s["mean_deg"]):  # no sample rests inside the trip: there is no spread to give
+                where = "no sample rests inside the range limit"
+            else:
+                where = (f"rests at alpha {s['mean_deg']:+7.2f} +/- {s['std_deg']:5.2f} deg (range "
+                         f"{s['min_deg']:+.2f} .. {s['max_deg']:+.2f})")
+            lines.append(f"  {k:<9} {where}; within 1 deg: {100 * s['within_1deg']:.0f} %; "
                          f"past the range limit: {100 * s['past_range_limit']:.0f} %; no stable rest: "
                          f"{100 * s['no_stable_rest']:.0f} %")
         lines.append(f"  trim steps within tolerance: {100 * st['trim_within_tolerance']:.0f} %")

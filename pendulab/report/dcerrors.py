@@ -9,6 +9,7 @@ compensator case with the 741's typical and worst-case figures.
 from __future__ import annotations
 
 import html
+import math
 
 import numpy as np
 
@@ -96,9 +97,11 @@ def dc_conclusions(d: dict) -> list[str]:
                    f"{st['rest_alpha_deg']:+.2f}°.")
     u, t = mc["untrimmed"], mc["trimmed"]
     n = len(d["montecarlo"]["untrimmed_deg"])
+    others = ("none rests inside it" if u["mean_deg"] is None or math.isnan(u["mean_deg"])
+              else f"the others rest at {u['mean_deg']:+.1f} ± {u['std_deg']:.1f}°")
     out.append(f"Over {n} samples of the op-amps' datasheet spread: untrimmed, "
-               f"{100 * u['past_range_limit']:.0f} % would rest past the range limit and the others rest at "
-               f"{u['mean_deg']:+.1f} ± {u['std_deg']:.1f}°; trimmed, {100 * t['within_1deg']:.0f} % rest within 1°.")
+               f"{100 * u['past_range_limit']:.0f} % would rest past the range limit and {others}; "
+               f"trimmed, {100 * t['within_1deg']:.0f} % rest within 1°.")
     for p, a in d["a5_compensator"].items():
         un, tr = a["untrimmed"], a["trimmed"]
 
