@@ -272,6 +272,20 @@ def test_candidates_sharing_batches_score_as_each_alone(characteristics):
         _same_scores(r.scores, alone.scores)
 
 
+def test_a_run_batched_alone_scores_as_in_a_full_batch(characteristics):
+    # batches of one run (merged=1, no longer padded with a copy) against one batch of all: the
+    # same scores (to the summation order of a batch that shares its linearised loop)
+    from pendulab.cosim.balance.scoring import Job, evaluate_candidates
+
+    u = Uncertainty(t_end_s=0.5)
+    samples = draw_samples(u, 3, seed=4)
+    sf = Candidate("sf", "state_feedback", np.array([10.7, 1.36, 11.3, 0.54]))
+    jobs = [Job(sf, tuple(samples), THESIS_RIG)]
+    one_by_one = evaluate_candidates(jobs, u, "measured", characteristics, merged=1)
+    all_in_one = evaluate_candidates(jobs, u, "measured", characteristics, merged=10)
+    _same_scores(one_by_one[0].scores, all_in_one[0].scores)
+
+
 def test_the_search_screening_ahead_chooses_and_scores_as_screening_first(characteristics, monkeypatch):
     """With few samples every option of a screen runs on all of them at once and the screen reads
     its first ones: the same choice and the same scores as screening first."""

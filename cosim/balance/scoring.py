@@ -125,9 +125,9 @@ def _run_segments(jobs, uncertainty, fidelity, characteristics) -> list[list[Sam
         cfgs += [sample_config(j.candidate, s, uncertainty, fidelity, characteristics, j.sensor_params, j.offset_map)
                  for s in j.samples]
         samples += list(j.samples)
-    # a batch of one run goes down the kernel's scalar path, whose rounding differs (1e-14 deg):
-    # padded with a copy of itself, a run scores the same however the batches were cut
-    batch = simulate_batch(cfgs if len(cfgs) > 1 else cfgs * 2)
+    # a batch of one is the compiled kernel's single run, which is its batch row bit for bit
+    # (tests/test_compiled.py): it needs no padding with a copy of itself, as the numpy kernel did
+    batch = simulate_batch(cfgs)
     scores = score_batch(batch, samples, uncertainty.alpha_limit_deg)
     out, k = [], 0
     for j in jobs:
