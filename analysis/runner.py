@@ -338,9 +338,7 @@ class Runner:
         text = deck_text(deck, save)
         data = self._request("simulate", text, timeout_s)
         self.last_log = data.log
-        if VERBOSE:
-            title = text.splitlines()[0]
-            sys.stderr.write(f"--- ngspice: {title}\n" + "\n".join(data.log) + "\n")
+        _show(text, data)
         return data
 
     def call(self, func, *args, timeout_s: float | None = None, progress=None, **kwargs):
@@ -351,6 +349,12 @@ class Runner:
         """
         return self._request("call", (func.__module__, func.__qualname__, args, kwargs, progress is not None),
                              timeout_s, progress)
+
+
+def _show(text: str, data: SimulationData) -> None:
+    """With :data:`VERBOSE`, a run's ngspice console output on stderr, under its deck's title."""
+    if VERBOSE:
+        sys.stderr.write(f"--- ngspice: {text.splitlines()[0]}\n" + "\n".join(data.log) + "\n")
 
 
 def deck_text(deck, save: tuple | None = None) -> str:
@@ -406,8 +410,7 @@ class LocalRunner:
         text = deck_text(deck, save)
         data = session().simulate(text)
         self.last_log = data.log
-        if VERBOSE:
-            sys.stderr.write(f"--- ngspice: {text.splitlines()[0]}\n" + "\n".join(data.log) + "\n")
+        _show(text, data)
         return data
 
     def call(self, func, *args, timeout_s: float | None = None, progress=None, **kwargs):
