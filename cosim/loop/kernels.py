@@ -258,6 +258,8 @@ def _run(configs: Sequence[LoopConfig], traces: bool = True, state_dtype=np.floa
 #: a batch of at least this many variants is split over :func:`_threads` threads (below it, a
 #: thread's planning costs more than it saves)
 PARALLEL_MIN = 2048
+#: chunks a thread takes of a threaded batch, and a chunk's fewest variants
+THREAD_CHUNKS, THREAD_CHUNK_MIN = 8, 1024
 
 
 def _threads() -> int:
@@ -289,7 +291,11 @@ def _run_chunked(configs, traces, state_dtype):
     ends = np.empty(n, dtype=np.int64)
     codes = np.empty(n, dtype=np.int64)
     threads = _threads()
-    size = min(BATCH_CHUNK, -(-n // threads))
+    # on threads, several chunks a thread, taken as each thread comes free: a chunk that runs
+    # slow (a hard stretch of variants, or the host taking the core away) then delays at most a
+    # fraction of one thread's share (in chunks of 16,384, 100k variants took 4.9 s in one run and
+    # 7.1 s in another, where two chunks ran at half speed on one thread and the other waited 2.2 s)
+    size = BATCH_CHUNK if threads == 1 else min(BATCH_CHUNK, max(THREAD_CHUNK_MIN, -(-n // (threads * THREAD_CHUNKS))))
     _kernels()  # built (or loaded) once here, not by two chunks' threads at once
 
     def part(lo):
