@@ -239,6 +239,41 @@ def test_the_design_grid_as_one_stack_is_each_closed_loop_bit_for_bit(characteri
     assert _abscissa(K, mats, chain, THESIS_RIG, GAIN_BAND) == worst
 
 
+def test_the_quadratic_cost_solves_each_closed_loops_lyapunov_equation(characteristics):
+    """The cost's Lyapunov equations are solved as one batch of Kronecker systems: the worst
+    x0' P x0 must be scipy's, one loop at a time (the torque row recovered from M), on the ideal
+    loop and on the chain's stiff one."""
+    import scipy.linalg
+
+    from pendulab.cosim.balance.structures import GAIN_BAND, _closed_loops, _cost, _mats
+    from pendulab.cosim.controller.design import system_gains
+    from pendulab.cosim.loop.measured import MeasuredChain
+
+    mats = _mats(THESIS_RIG, (0.003, 0.005, 0.008))
+    K = np.array([10.8, 1.35, 11.9, 0.52])
+    kz = system_gains(K, THESIS_RIG)
+    x0, (wa, wu) = (math.radians(3.0), 0.0, 0.0, 0.0), (1.0, 0.05)
+    for chain in (None, MeasuredChain.from_analysis(characteristics)):
+        Ms = _closed_loops(K, kz, mats, chain, THESIS_RIG, GAIN_BAND)
+        d = Ms.shape[1]
+        z = np.concatenate([x0, np.zeros(d - 4)])
+        want, k = 0.0, 0
+        for A, B in mats:
+            for n in GAIN_BAND:
+                M = Ms[k]
+                row = K if chain is None else -(M[1, :] - np.pad(A[1, :], (0, d - 4))) / B[1] / n
+                Q = wu * np.outer(row, row)
+                Q[0, 0] += wa
+                P = scipy.linalg.solve_continuous_lyapunov(M.T, -Q)
+                want = max(want, float(z @ P @ z))
+                k += 1
+        got = _cost(K, mats, chain, THESIS_RIG, GAIN_BAND, x0, (wa, wu))
+        assert got == pytest.approx(want, rel=1e-6)
+        assert 0 < got < 1e5  # a stable grid: the cost, not the penalty
+    # an unstable gain row costs its penalty, as before
+    assert _cost(-K, mats, None, THESIS_RIG, GAIN_BAND, x0, (wa, wu)) >= 1e6
+
+
 def _same_scores(got, want):
     """The same verdicts, reasons and samples; the figures to the kernel's summation order: a batch whose
     runs share one linearised loop takes its matrices once, not stacked (1e-14 deg apart)."""

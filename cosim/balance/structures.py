@@ -133,9 +133,14 @@ def _cost(K, mats, chain, params, gains, x0, weights) -> float:
     J = integral of (alpha/1 rad)^2 w_a + (u / 1 N m)^2 w_u dt from x(0) = x0 (the filter at rest),
     x0' P x0 with P from the closed loop's Lyapunov equation; a loop with a pole right of -0.05 1/s
     costs 1e6 (1 + its abscissa).
-    """
-    import scipy.linalg
 
+    The grid's Lyapunov equations M' P + P M = -Q are solved together, each as its Kronecker
+    system (d^2 unknowns: 16, or 36 with the chain's filter) in one batched LU: 0.3-0.4 ms a call
+    against 2.4-2.6 ms for ``scipy.linalg.solve_continuous_lyapunov`` one by one. The measured
+    chain's loop is stiff (the filter's poles against the pendulum's; the Kronecker matrix's
+    condition number reached 6e17 in the report's search); on its worst case there the LU left a
+    residual of 1e-6 of Q where Bartels-Stewart left 0.07, and the two costs agreed to 2e-7.
+    """
     K = np.asarray(K, float)
     kz = system_gains(K, params)
     excess = float(np.sum(np.abs(kz))) / MAX_SUMMER_GAIN
@@ -147,24 +152,26 @@ def _cost(K, mats, chain, params, gains, x0, weights) -> float:
     bad = np.nonzero(ab > -0.05)[0]
     if bad.size:  # the first unstable loop in the grid's order, as one by one
         return 1e6 * (1.0 + float(ab[bad[0]]))
+    m, d = Ms.shape[0], Ms.shape[1]
     ng = len(gains)
-    worst = 0.0
-    for k, M in enumerate(Ms):
-        A, B = mats[k // ng]
-        n = gains[k % ng]
-        if chain is None:
-            row = K
-            z = np.asarray(x0, float)
-        else:
-            # the torque row: M[:4] = A + B * (torque row) -> recover it from the alpha_ddot entries
-            row = -(M[1, :] - np.pad(A[1, :], (0, 2))) / B[1] / n
-            z = np.concatenate([np.asarray(x0, float), [0.0, 0.0]])
-        Q = np.zeros_like(M)
-        Q[0, 0] = wa
-        Q += wu * np.outer(row, row)
-        P = scipy.linalg.solve_continuous_lyapunov(M.T, -Q)
-        worst = max(worst, float(z @ P @ z))
-    return worst
+    if chain is None:
+        rows = np.broadcast_to(K, (m, d))
+        z = np.asarray(x0, float)
+    else:
+        # the torque row: M[:4] = A + B * (torque row) -> recover it from the alpha_ddot entries
+        A1 = np.repeat(np.array([np.pad(A[1, :], (0, d - 4)) for A, _ in mats]), ng, axis=0)
+        B1 = np.repeat(np.array([B[1] for _, B in mats], dtype=float).reshape(-1), ng)
+        n = np.tile(np.asarray(gains, dtype=float), len(mats))
+        rows = -(Ms[:, 1, :] - A1) / B1[:, None] / n[:, None]
+        z = np.concatenate([np.asarray(x0, float), np.zeros(d - 4)])
+    Q = wu * rows[:, :, None] * rows[:, None, :]
+    Q[:, 0, 0] += wa
+    # row-major vec: vec(M' P) = (M' (x) I) vec(P), vec(P M) = (I (x) M') vec(P)
+    MT, eye = np.swapaxes(Ms, 1, 2), np.eye(d)
+    L = (MT[:, :, None, :, None] * eye[None, None, :, None, :]
+         + eye[None, :, None, :, None] * MT[:, None, :, None, :]).reshape(m, d * d, d * d)
+    P = np.linalg.solve(L, -Q.reshape(m, d * d, 1)).reshape(m, d, d)
+    return float(np.max(np.einsum("i,kij,j->k", z, P, z)))
 
 
 def stability_margins(K, params: RigParams = THESIS_RIG, b_values=(0.002, 0.004, 0.008), chain=None,
