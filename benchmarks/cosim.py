@@ -4,7 +4,9 @@
 
 A plain script, not a test: it prints figures and asserts nothing. Every figure is printed with
 the machine's load beside it (``os.getloadavg()`` before and after it, and ``nproc``): the machine
-may be shared, and a figure taken at load 6 on 2 cores is not one taken on a quiet machine.
+may be shared, and a figure taken at load 6 on 2 cores is not one taken on a quiet machine. Beside
+the load, a probe of the host's speed (:func:`probe_ms`, a fixed pure-Python loop): on a virtual
+machine the same code ran 40 % slower at one time than at another with nothing else running.
 
 Rules of the comparison
 -----------------------
@@ -67,8 +69,23 @@ def machine() -> str:
             f"Python {platform.python_version()}, numpy {np.__version__}")
 
 
+def probe_ms() -> float:
+    """The host's speed now: the best of three runs of a fixed pure-Python loop (200,000 float
+    multiply-adds), in ms. This VM's speed moved by up to 40 % within a session (a compiled
+    kernel's step took 140-230 ns on the same code), which the load average does not show."""
+    best = float("inf")
+    for _ in range(3):
+        t0 = time.perf_counter()
+        s = 0.0
+        for i in range(200_000):
+            s += i * 0.5
+        best = min(best, time.perf_counter() - t0)
+    return best * 1e3
+
+
 def load() -> str:
-    return "/".join(f"{v:.1f}" for v in os.getloadavg())
+    """The 1/5/15-min load averages and the host probe (:func:`probe_ms`)."""
+    return "/".join(f"{v:.1f}" for v in os.getloadavg()) + f" probe {probe_ms():.1f} ms"
 
 
 def timed(fn, repeat):
@@ -524,9 +541,10 @@ def main(argv=None) -> int:
         batch_child(args.batch_child, bool(args.traces), bool(args.f32))
         return 0
     print(f"machine: {machine()}; load average (1/5/15 min) at start {load()}")
-    print("times in ms; warm = median of the repeats (best in brackets); load = 1/5/15-min averages")
+    print("times in ms; warm = median of the repeats (best in brackets); load = 1/5/15-min averages and the "
+          "host probe (a fixed pure-Python loop, best of 3: lower is a faster host)")
     chars = args.characteristics
-    if chars is None and set(args.only) & set("BC"):
+    if chars is None and set(args.only) & set("ABC"):  # A too: single_runs builds the measured case
         from pendulab.cosim.loop.measured import measured_characteristics
 
         t0 = time.perf_counter()
