@@ -399,14 +399,29 @@ def report_row(args):
 
 def batch_child(n: int, traces: bool, f32: bool) -> None:
     """One batch in this (fresh) process: prints JSON with its time and the process's peak RSS."""
+    from pendulab.cosim.loop import kernels
+
     base = LoopConfig(t_end_s=10.0)
+    dtype = np.float32 if f32 else np.float64
     simulate_batch(base.replace(t_end_s=0.1), deadzone_fraction=[0.0, 0.01])
+    # a batch this large runs on a kernel specialised to its options: compiled (about 10 s) the
+    # first time the option set is met on this machine, then loaded from numba's cache; made
+    # ready here on a tiny batch of the same options and timed apart
+    ready = 0.0
+    from pendulab.cosim.loop import auto_step
+
+    if kernels._specialise(n * (int(round(base.t_end_s / auto_step([base]))) + 1)):
+        os.environ["PENDULAB_SPECIALISE"] = "always"
+        t0 = time.perf_counter()
+        simulate_batch(base.replace(t_end_s=0.1), traces=traces, state_dtype=dtype, deadzone_fraction=[0.0, 0.01])
+        ready = time.perf_counter() - t0
+        del os.environ["PENDULAB_SPECIALISE"]
     fr = np.linspace(0.0, 0.1, n)
     t0 = time.perf_counter()
-    b = simulate_batch(base, traces=traces, state_dtype=np.float32 if f32 else np.float64, deadzone_fraction=fr)
+    b = simulate_batch(base, traces=traces, state_dtype=dtype, deadzone_fraction=fr)
     dt = time.perf_counter() - t0
     print(json.dumps({"n": n, "s": dt, "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-                      "fell": int(b.fell.sum()), "step_ms": b.dt_s * 1e3}))
+                      "fell": int(b.fell.sum()), "step_ms": b.dt_s * 1e3, "kernel_ready_s": ready}))
 
 
 def batches(args):
@@ -421,8 +436,9 @@ def batches(args):
                               "--f32", str(int(f32))], capture_output=True, text=True, check=True)
         d = json.loads(out.stdout.strip().splitlines()[-1])
         label = f"batch of {n}" + ("" if traces else ", no traces") + (", float32 states" if f32 else "")
+        extra = {"specialised_kernel_ready_s": f"{d['kernel_ready_s']:.2f}"} if d["kernel_ready_s"] else {}
         record("D", label, float("nan"), d["s"], d["s"], before, load(), peak_rss_mib=f"{d['peak_rss_mib']:.0f}",
-               per_variant_us=f"{d['s'] / n * 1e6:.0f}", vs_single_runs=f"{n * one[1] / d['s']:.0f}x")
+               per_variant_us=f"{d['s'] / n * 1e6:.0f}", vs_single_runs=f"{n * one[1] / d['s']:.0f}x", **extra)
 
 
 def montecarlo(args):

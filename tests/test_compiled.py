@@ -42,6 +42,50 @@ def test_a_batch_row_is_its_single_run_bit_for_bit(kw, monkeypatch):
         assert np.array_equal(b.x[i, :e], r.x) and np.array_equal(b.torque_nm[i, :e], r.torque_nm)
 
 
+@pytest.mark.parametrize("kw", [
+    dict(model="derived", friction="deadzone", deadzone_fraction=0.01),
+    dict(model="thesis", friction="coulomb", integrator="rk4", alpha_ref=SquareWave(0.02, 2.0)),
+    dict(model="derived", friction="deadzone", noise_std=(2e-3, 2e-3, 0.02), dither=(0.05, 20.0),
+         integral_gain=-0.3, gains=(10.768, 1.35562, 11.2567, 0.541553), compensator=True),
+], ids=["derived-deadzone", "thesis-coulomb-rk4-ref", "noise-dither-integral-compensator"])
+def test_a_specialised_kernel_gives_the_general_kernels_rows_bit_for_bit(kw, monkeypatch):
+    # the options compiled in as constants drop branches and unroll loops, never reorder arithmetic
+    configs = _variants(LoopConfig(t_end_s=2.0, **kw))
+    monkeypatch.setattr(kernels, "NOISE_BLOCK_FLOATS", 3 * 5 * 7)  # a noisy batch resumes every 7 steps
+    runs = {}
+    for mode in ("never", "always"):
+        monkeypatch.setenv("PENDULAB_SPECIALISE", mode)
+        runs[mode] = simulate_batch(configs)
+    g, s = runs["never"], runs["always"]
+    for name in ("x", "torque_nm", "torque_net_nm", "servo_v", "end_index"):
+        np.testing.assert_array_equal(getattr(s, name), getattr(g, name), err_msg=name)
+    assert s.fell_reason == g.fell_reason
+
+
+def test_a_specialised_measured_batch_without_traces_is_the_general_one(characteristics, sensor, monkeypatch):
+    configs = _variants(LoopConfig(fidelity="measured", model="derived", characteristics=characteristics,
+                                   params=sensor, t_end_s=2.0, compensator=True, integral_gain=-0.3,
+                                   noise_std=(2e-3, 2e-3, 0.02)))
+    runs = {}
+    for mode in ("never", "always"):
+        monkeypatch.setenv("PENDULAB_SPECIALISE", mode)
+        runs[mode] = simulate_batch(configs, traces=False, state_dtype=np.float32)
+    np.testing.assert_array_equal(runs["always"].x, runs["never"].x)
+    np.testing.assert_array_equal(runs["always"].end_index, runs["never"].end_index)
+
+
+def test_which_runs_get_a_specialised_kernel(monkeypatch):
+    monkeypatch.delenv("PENDULAB_SPECIALISE", raising=False)
+    assert kernels._specialise(kernels.SPECIALISE_FROM) and not kernels._specialise(kernels.SPECIALISE_FROM - 1)
+    monkeypatch.setenv("PENDULAB_SPECIALISE", "never")
+    assert not kernels._specialise(10 ** 12)
+    monkeypatch.setenv("PENDULAB_SPECIALISE", "Always")
+    assert kernels._specialise(1)
+    monkeypatch.setenv("PENDULAB_SPECIALISE", "sometimes")
+    with pytest.raises(ValueError, match="PENDULAB_SPECIALISE must be auto, always or never, got 'sometimes'"):
+        kernels._specialise(1)
+
+
 def test_measured_batch_row_is_its_single_run(characteristics, sensor):
     configs = _variants(LoopConfig(fidelity="measured", model="derived", characteristics=characteristics,
                                    params=sensor, t_end_s=4.0, compensator=True, noise_std=(2e-3, 2e-3, 0.02)))
@@ -94,6 +138,31 @@ def test_a_fresh_process_loads_the_kernel_from_numbas_cache():
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_DISABLE_JIT"}
     runs = [subprocess.run([sys.executable, "-c", _CHILD], capture_output=True, text=True, timeout=600, env=env,
                            cwd=ROOT) for _ in range(2)]
+    for r in runs:
+        assert r.returncode == 0, r.stderr
+    hits, misses = map(int, runs[1].stdout.split())
+    assert (hits, misses) == (1, 0)
+
+
+_CHILD_SPECIAL = """
+import os
+os.environ["PENDULAB_SPECIALISE"] = "always"
+from pendulab.cosim.loop import LoopConfig, simulate_batch, kernels
+from pendulab.cosim.loop.plan import _pack, _plan
+c = LoopConfig(model="derived", friction="deadzone", t_end_s=0.5)
+simulate_batch(c, deadzone_fraction=[0.0, 0.02])
+flags = tuple(int(v) for v in _pack(_plan([c, c])).FL)
+blk = kernels._special_block(kernels._kernels().key, flags, 4, True, False, True)  # the one the run used
+assert kernels._special_block.cache_info().currsize == 1
+print(sum(blk.stats.cache_hits.values()), sum(blk.stats.cache_misses.values()))
+"""
+
+
+def test_a_fresh_process_loads_a_specialised_kernel_from_numbas_cache():
+    # each option set is compiled once a machine: its constants are part of numba's cache index
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_DISABLE_JIT"}
+    runs = [subprocess.run([sys.executable, "-c", _CHILD_SPECIAL], capture_output=True, text=True, timeout=600,
+                           env=env, cwd=ROOT) for _ in range(2)]
     for r in runs:
         assert r.returncode == 0, r.stderr
     hits, misses = map(int, runs[1].stdout.split())

@@ -9,6 +9,13 @@ bytecode, not by the functions it calls; the entry points are therefore made by
 :func:`_kernels` as closures over a key of everything they are compiled from (the derived
 plant's generated source and the source of the three modules of compiled code), so a change in
 any of them compiles anew instead of loading a stale kernel.
+
+A large set of runs (:data:`SPECIALISE_FROM` variant-steps, ``PENDULAB_SPECIALISE``) runs on the
+same block compiled once more with its options as constants (:func:`_special_block`): the flags,
+the scheme, the state's size, noise and traces. The compiler then drops the branches they rule
+out and unrolls the small matrix products: about 35 ns a step against 120 ns on the ideal loop
+(100k variants: 2.3-2.7 s against 4.4-5.8 s), the rows the same bit for bit. Each option set
+costs a compile of about 10 s the first time it is met, kept in numba's cache like the rest.
 """
 from __future__ import annotations
 
@@ -19,6 +26,7 @@ import inspect
 import math
 import os
 import sys
+import threading
 from typing import NamedTuple, Sequence
 
 import numpy as np
@@ -44,18 +52,23 @@ NOISE_BLOCK_FLOATS = 1 << 22
 _REASONS = {0: None, st.FALL_THETA: "theta", st.FALL_RANGE_LIMIT: "range_limit", st.FALL_DIVERGED: "diverged"}
 
 
-@njit(**_JIT)
+@njit(inline='always', **_JIT)
 def _run_block(i0, i1, h, n_steps, etd2, S, ends, codes, PV, FL, TX, TY, TL, tab_idx, MATS, mat_idx,
-               noise, has_noise, X, traces, TT, TN, VS):
+               noise, has_noise, X, traces, TT, TN, VS, d):
     """Steps i0 .. i1 - 1 of every variant still running.
 
     ``S`` (n, 7): each variant's (a, ad, b, bd, z1, z2, q), resumed and left for the next block;
     ``ends`` (n,): -1 while running, else its last sample; ``codes`` (n,): its fall code. Each
     sample i is stored at X[v, i] (and the torques and servo voltage at TT, TN, VS[v, i] with
     ``traces``); a variant that ends is frozen there to the last step. ``noise`` (n, i1 - i0, 3):
-    the noise means of these steps (with ``has_noise``)."""
+    the noise means of these steps (with ``has_noise``). ``d``: the ETD2RK matrices' size,
+    ``MATS.shape[3]``.
+
+    Inlined into its entry points: the general one (:func:`_entries`) passes the options as data,
+    a specialised one (:func:`_special_block`) as constants, so that the compiler drops every
+    branch the options rule out and unrolls the matrix products.
+    """
     n = S.shape[0]
-    d = MATS.shape[3]
     Xv, K1, Pt, K2 = np.empty(d), np.empty(d), np.empty(d), np.empty(d)
     measured = FL[st.F_MEASURED] != 0
     clip_q = measured and FL[st.F_INT] != 0
@@ -121,6 +134,7 @@ class _Kernels(NamedTuple):
     block: object
     jacobians: object
     rhs: object
+    key: str
 
 
 def _jittable_accel(fn) -> str:
@@ -164,7 +178,7 @@ def _entries(key: str) -> _Kernels:
               noise, has_noise, X, traces, TT, TN, VS):
         if len(key) > 0:
             _run_block(i0, i1, h, n_steps, etd2, S, ends, codes, PV, FL, TX, TY, TL, tab_idx, MATS, mat_idx,
-                       noise, has_noise, X, traces, TT, TN, VS)
+                       noise, has_noise, X, traces, TT, TN, VS, MATS.shape[3])
 
     @njit(cache=True, **_JIT)
     def jacobians(PV, FL, TX, TY, TL, prows, trows, eps, J):
@@ -176,7 +190,46 @@ def _entries(key: str) -> _Kernels:
         if len(key) > 0:
             st.loop_rhs(t, x, p, fl, tx, ty, tl, out)
 
-    return _Kernels(start, block, jacobians, rhs)
+    return _Kernels(start, block, jacobians, rhs, key)
+
+
+_SPECIAL_LOCK = threading.Lock()
+
+
+@functools.lru_cache(maxsize=None)
+def _special_block(key: str, flags: tuple, d: int, etd2: bool, has_noise: bool, traces: bool):
+    """The block entry specialised to one set of options: the plan's flags, the matrices' size,
+    the scheme, noise and traces as constants (closure variables, which numba compiles in as
+    such and keys its on-disk cache by), called as the general ``block`` (the arguments those
+    constants replace are ignored). The same source as the general entry, so the same arithmetic
+    in the same order: a row is the general kernel's bit for bit."""
+    @njit(cache=True, nogil=True, **_JIT)
+    def block(i0, i1, h, n_steps, etd2_arg, S, ends, codes, PV, FL_arg, TX, TY, TL, tab_idx, MATS, mat_idx,
+              noise, has_noise_arg, X, traces_arg, TT, TN, VS):
+        if len(key) > 0:
+            _run_block(i0, i1, h, n_steps, etd2, S, ends, codes, PV, flags, TX, TY, TL, tab_idx, MATS, mat_idx,
+                       noise, has_noise, X, traces, TT, TN, VS, d)
+
+    return block
+
+
+#: a set of runs of at least this many variant-steps (variants times samples) runs on a kernel
+#: specialised to its options (:func:`_special_block`): about 3.5x faster a step than the general
+#: kernel on the ideal loop, at a compile of about 10 s the first time an option set is met (kept
+#: in numba's on-disk cache, so once per machine); 20 million is 2.5-3 s in the general kernel
+SPECIALISE_FROM = 20_000_000
+
+
+def _specialise(work: int) -> bool:
+    """Whether a set of runs of ``work`` variant-steps gets a specialised kernel:
+    ``PENDULAB_SPECIALISE`` = ``auto`` (the default: from :data:`SPECIALISE_FROM`), ``always``
+    or ``never``."""
+    mode = os.environ.get("PENDULAB_SPECIALISE", "auto").strip().lower() or "auto"
+    if mode not in ("auto", "always", "never"):
+        raise ValueError(f"PENDULAB_SPECIALISE must be auto, always or never, got {mode!r}")
+    if mode == "auto":
+        return work >= SPECIALISE_FROM
+    return mode == "always"
 
 
 def loop_derivative(config: LoopConfig):
@@ -199,10 +252,12 @@ def loop_derivative(config: LoopConfig):
     return f, y0
 
 
-def _run(configs: Sequence[LoopConfig], traces: bool = True, state_dtype=np.float64, h=None, out=None):
+def _run(configs: Sequence[LoopConfig], traces: bool = True, state_dtype=np.float64, h=None, out=None,
+         special=None):
     """Run ``configs``: a CosimResult for one (and no ``out``), else a BatchResult; with ``out``
     (views of a chunked batch's store: X (n, N + 1, 4) and the traces or None) fill them and
-    return (end indices, fall codes)."""
+    return (end indices, fall codes). ``special``: run on a specialised kernel (None: decided
+    from this call's work, :func:`_specialise`; a chunk gets its batch's decision)."""
     configs = list(configs)
     single = len(configs) == 1 and out is None
     if not single and out is None and (len(configs) > BATCH_CHUNK or
@@ -233,15 +288,23 @@ def _run(configs: Sequence[LoopConfig], traces: bool = True, state_dtype=np.floa
     kern.start(x0, S, K.PV, K.FL, K.TX, K.TY, K.TL, K.tab_idx)
     noise = _noise_source(P)
     total = n_steps + 1
+    if special is None:
+        special = not single and _specialise(n * total)
+    block = kern.block
+    if special:
+        with _SPECIAL_LOCK:  # one dispatcher per option set, also for chunks on threads (numba's
+            # own compiler lock then compiles it once, the other threads waiting for it)
+            block = _special_block(kern.key, tuple(int(v) for v in K.FL), int(MATS.shape[3]), bool(etd2),
+                                   noise is not None, bool(traces))
     if noise is None:
-        kern.block(0, total, h, n_steps, etd2, S, ends, codes, K.PV, K.FL, K.TX, K.TY, K.TL, K.tab_idx, MATS,
+        block(0, total, h, n_steps, etd2, S, ends, codes, K.PV, K.FL, K.TX, K.TY, K.TL, K.tab_idx, MATS,
                    mat_idx, np.zeros((1, 1, 3)), False, X, traces, TT, TN, VS)
     else:
         span = max(1, NOISE_BLOCK_FLOATS // (3 * n))
         for i0 in range(0, total, span):
             i1 = min(total, i0 + span)
-            kern.block(i0, i1, h, n_steps, etd2, S, ends, codes, K.PV, K.FL, K.TX, K.TY, K.TL, K.tab_idx, MATS,
-                       mat_idx, noise.take(i1 - i0), True, X, traces, TT, TN, VS)
+            block(i0, i1, h, n_steps, etd2, S, ends, codes, K.PV, K.FL, K.TX, K.TY, K.TL, K.tab_idx, MATS,
+                  mat_idx, noise.take(i1 - i0), True, X, traces, TT, TN, VS)
             if np.all(ends >= 0):
                 break
     ends = np.where(ends < 0, n_steps, ends)
@@ -297,11 +360,12 @@ def _run_chunked(configs, traces, state_dtype):
     # 7.1 s in another, where two chunks ran at half speed on one thread and the other waited 2.2 s)
     size = BATCH_CHUNK if threads == 1 else min(BATCH_CHUNK, max(THREAD_CHUNK_MIN, -(-n // (threads * THREAD_CHUNKS))))
     _kernels()  # built (or loaded) once here, not by two chunks' threads at once
+    special = _specialise(n * (n_steps + 1))  # the batch's work decides, not a chunk's
 
     def part(lo):
         hi = min(lo + size, n)
         views = (X[lo:hi], [v[lo:hi] for v in TR] if traces else None)
-        ends[lo:hi], codes[lo:hi] = _run(configs[lo:hi], traces, state_dtype, h=h, out=views)
+        ends[lo:hi], codes[lo:hi] = _run(configs[lo:hi], traces, state_dtype, h=h, out=views, special=special)
 
     # the chunks are independent (a row is its single run bit for bit, however chunked): the
     # compiled block releases the GIL, so the chunks run on this machine's cores side by side
