@@ -23,12 +23,18 @@ def _variants(base, n=5):
     return [base.replace(x0=(0.02 + 0.004 * i, 0, 0.01 * (i % 2), 0), seed=i) for i in range(n)]
 
 
-@pytest.mark.parametrize("kw", [
+#: option sets the kernel's tests run on (both plants, two frictions, both schemes, a reference,
+#: noise, dither, integrator, compensator)
+OPTION_SETS = [
     dict(model="derived", friction="deadzone", deadzone_fraction=0.01),
     dict(model="thesis", friction="coulomb", integrator="rk4", alpha_ref=SquareWave(0.02, 2.0)),
     dict(model="derived", friction="deadzone", noise_std=(2e-3, 2e-3, 0.02), dither=(0.05, 20.0),
          integral_gain=-0.3, gains=(10.768, 1.35562, 11.2567, 0.541553), compensator=True),
-], ids=["derived-deadzone", "thesis-coulomb-rk4-ref", "noise-dither-integral-compensator"])
+]
+OPTION_IDS = ["derived-deadzone", "thesis-coulomb-rk4-ref", "noise-dither-integral-compensator"]
+
+
+@pytest.mark.parametrize("kw", OPTION_SETS, ids=OPTION_IDS)
 def test_a_batch_row_is_its_single_run_bit_for_bit(kw, monkeypatch):
     # one kernel for both: the same arithmetic per variant, also across chunks of a batch
     configs = _variants(LoopConfig(t_end_s=4.0, **kw))
@@ -42,12 +48,7 @@ def test_a_batch_row_is_its_single_run_bit_for_bit(kw, monkeypatch):
         assert np.array_equal(b.x[i, :e], r.x) and np.array_equal(b.torque_nm[i, :e], r.torque_nm)
 
 
-@pytest.mark.parametrize("kw", [
-    dict(model="derived", friction="deadzone", deadzone_fraction=0.01),
-    dict(model="thesis", friction="coulomb", integrator="rk4", alpha_ref=SquareWave(0.02, 2.0)),
-    dict(model="derived", friction="deadzone", noise_std=(2e-3, 2e-3, 0.02), dither=(0.05, 20.0),
-         integral_gain=-0.3, gains=(10.768, 1.35562, 11.2567, 0.541553), compensator=True),
-], ids=["derived-deadzone", "thesis-coulomb-rk4-ref", "noise-dither-integral-compensator"])
+@pytest.mark.parametrize("kw", OPTION_SETS, ids=OPTION_IDS)
 def test_a_specialised_kernel_gives_the_general_kernels_rows_bit_for_bit(kw, monkeypatch):
     # the options compiled in as constants drop branches and unroll loops, never reorder arithmetic
     configs = _variants(LoopConfig(t_end_s=2.0, **kw))
