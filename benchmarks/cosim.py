@@ -410,12 +410,12 @@ def batch_child(n: int, traces: bool, f32: bool) -> None:
     ready = 0.0
     from pendulab.cosim.loop import auto_step
 
-    if kernels._specialise(n * (int(round(base.t_end_s / auto_step([base]))) + 1)):
+    if os.environ.get("PENDULAB_SPECIALISE", "auto") == "auto" and kernels._specialise(n * (int(round(base.t_end_s / auto_step([base]))) + 1)):
         os.environ["PENDULAB_SPECIALISE"] = "always"
         t0 = time.perf_counter()
         simulate_batch(base.replace(t_end_s=0.1), traces=traces, state_dtype=dtype, deadzone_fraction=[0.0, 0.01])
         ready = time.perf_counter() - t0
-        del os.environ["PENDULAB_SPECIALISE"]
+        os.environ["PENDULAB_SPECIALISE"] = "auto"
     fr = np.linspace(0.0, 0.1, n)
     t0 = time.perf_counter()
     b = simulate_batch(base, traces=traces, state_dtype=dtype, deadzone_fraction=fr)
@@ -428,14 +428,18 @@ def batches(args):
     print("\nD. batches, 10 s, thesis model, dead zone 0-10 % of T_f (peer: the same runs one by one)")
     one = timed(lambda: simulate(LoopConfig(t_end_s=10.0, deadzone_fraction=0.05)), args.repeat)
     sizes = [(1000, True, False), (10000, True, False), (10000, False, False)]
+    sizes = [s + ("auto",) for s in sizes]
     if args.big:
-        sizes += [(100000, False, False), (100000, False, True)]
-    for n, traces, f32 in sizes:
+        # the last: the same batch on the general kernel, for the specialised kernel's gain in this run
+        sizes += [(100000, False, False, "auto"), (100000, False, True, "auto"), (100000, False, True, "never")]
+    for n, traces, f32, special in sizes:
         before = load()
+        env = dict(os.environ, PENDULAB_SPECIALISE=special)
         out = subprocess.run([sys.executable, __file__, "--batch-child", str(n), "--traces", str(int(traces)),
-                              "--f32", str(int(f32))], capture_output=True, text=True, check=True)
+                              "--f32", str(int(f32))], capture_output=True, text=True, check=True, env=env)
         d = json.loads(out.stdout.strip().splitlines()[-1])
-        label = f"batch of {n}" + ("" if traces else ", no traces") + (", float32 states" if f32 else "")
+        label = (f"batch of {n}" + ("" if traces else ", no traces") + (", float32 states" if f32 else "")
+                 + (", general kernel" if special == "never" else ""))
         extra = {"specialised_kernel_ready_s": f"{d['kernel_ready_s']:.2f}"} if d["kernel_ready_s"] else {}
         record("D", label, float("nan"), d["s"], d["s"], before, load(), peak_rss_mib=f"{d['peak_rss_mib']:.0f}",
                per_variant_us=f"{d['s'] / n * 1e6:.0f}", vs_single_runs=f"{n * one[1] / d['s']:.0f}x", **extra)
