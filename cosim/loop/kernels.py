@@ -298,7 +298,7 @@ def _run(configs: Sequence[LoopConfig], traces: bool = True, state_dtype=np.floa
                                    noise is not None, bool(traces))
     if noise is None:
         block(0, total, h, n_steps, etd2, S, ends, codes, K.PV, K.FL, K.TX, K.TY, K.TL, K.tab_idx, MATS,
-                   mat_idx, np.zeros((1, 1, 3)), False, X, traces, TT, TN, VS)
+              mat_idx, np.zeros((1, 1, 3)), False, X, traces, TT, TN, VS)
     else:
         span = max(1, NOISE_BLOCK_FLOATS // (3 * n))
         for i0 in range(0, total, span):
