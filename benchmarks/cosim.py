@@ -28,8 +28,8 @@ Rules of the comparison
   the external ones, the same two vectors saved), and its accuracy with its own exchange step
   against a 0.25 ms reference; its CPU with the compiled source and sync callbacks (what a 10 s
   run gets) and with the Python ones, interleaved, and the floor of each (a host that replays a
-  real run's sources and does nothing else). The report (F) has no peer: its wall time in a fresh process, the
-  CPU of it and its workers, and the load.
+  real run's sources and does nothing else). The report (G) has no peer: its wall time in fresh
+  processes (up to three runs, each cold), the CPU of each and its workers, and the load.
 * Batches and the Monte Carlo have no outside peer with the same model; their peer is pendulab's
   own per-run path (N single runs; the per-sample Monte Carlo with the full range-limit sweep,
   as it was before issue 13), run on the same inputs.
@@ -378,23 +378,30 @@ def exchange_steps(runner, spice, spice_cpu):
 
 
 def report_row(args):
-    """``pendulab report`` in a fresh process: wall time, CPU of it and its workers, the load."""
+    """``pendulab report`` in fresh processes, ``min(--repeat, 3)`` times: each one's wall time, the
+    CPU of it and its workers, the load; the median and the best (each run is a fresh process, so
+    none is warm: this VM's speed moves from run to run, and one run said too little)."""
     import resource
     import tempfile
 
-    print("\nG. the report (`pendulab report`, default samples, a fresh process; no peer: wall time and load)")
+    runs = max(1, min(args.repeat, 3))
+    print(f"\nG. the report (`pendulab report`, default samples, {runs} fresh processes; no peer: wall time and load)")
     exe = Path(sys.executable).with_name("pendulab")
-    with tempfile.TemporaryDirectory() as tmp:
-        before = load()
-        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-        t0 = time.perf_counter()
-        subprocess.run([str(exe), "report", "--quiet", "--out", str(Path(tmp) / "report")], check=True)
-        wall = time.perf_counter() - t0
-        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-        cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
-        generated = json.loads((Path(tmp) / "report" / "report.json").read_text())["generated_s"]
-    record("G", "pendulab report (40 Monte-Carlo samples)", wall, wall, wall, before, load(),
-           cpu_s=f"{cpu:.1f}", generated_s=generated)
+    walls, cpus, gens = [], [], []
+    before = load()
+    for _ in range(runs):
+        with tempfile.TemporaryDirectory() as tmp:
+            r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            t0 = time.perf_counter()
+            subprocess.run([str(exe), "report", "--quiet", "--out", str(Path(tmp) / "report")], check=True,
+                           stdout=subprocess.DEVNULL)
+            walls.append(time.perf_counter() - t0)
+            r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpus.append((r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime))
+            gens.append(json.loads((Path(tmp) / "report" / "report.json").read_text())["generated_s"])
+    record("G", f"pendulab report (40 Monte-Carlo samples), {runs} runs", walls[0], float(np.median(walls)),
+           min(walls), before, load(), walls_s="/".join(f"{w:.1f}" for w in walls),
+           cpu_s="/".join(f"{c:.1f}" for c in cpus), generated_s="/".join(f"{g:.1f}" for g in gens))
 
 
 def batch_child(n: int, traces: bool, f32: bool) -> None:
