@@ -292,8 +292,9 @@ def _run(configs: Sequence[LoopConfig], traces: bool = True, state_dtype=np.floa
         special = not single and _specialise(n * total)
     block = kern.block
     if special:
-        with _SPECIAL_LOCK:  # one dispatcher per option set, also for chunks on threads (numba's
-            # own compiler lock then compiles it once, the other threads waiting for it)
+        # one dispatcher per option set, also for a batch's chunks on threads: numba's own
+        # compiler lock then compiles it once while the other threads wait for it
+        with _SPECIAL_LOCK:
             block = _special_block(kern.key, tuple(int(v) for v in K.FL), int(MATS.shape[3]), bool(etd2),
                                    noise is not None, bool(traces))
     if noise is None:
