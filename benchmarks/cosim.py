@@ -406,7 +406,7 @@ def report_row(args):
 
 def batch_child(n: int, traces: bool, f32: bool) -> None:
     """One batch in this (fresh) process: prints JSON with its time and the process's peak RSS."""
-    from pendulab.cosim.loop import kernels
+    from pendulab.cosim.loop import auto_step, kernels
 
     base = LoopConfig(t_end_s=10.0)
     dtype = np.float32 if f32 else np.float64
@@ -415,14 +415,13 @@ def batch_child(n: int, traces: bool, f32: bool) -> None:
     # first time the option set is met on this machine, then loaded from numba's cache; made
     # ready here on a tiny batch of the same options and timed apart
     ready = 0.0
-    from pendulab.cosim.loop import auto_step
-
-    if os.environ.get("PENDULAB_SPECIALISE", "auto") == "auto" and kernels._specialise(n * (int(round(base.t_end_s / auto_step([base]))) + 1)):
+    mode = os.environ.get("PENDULAB_SPECIALISE", "auto")
+    if mode == "auto" and kernels._specialise(n * (round(base.t_end_s / auto_step([base])) + 1)):
         os.environ["PENDULAB_SPECIALISE"] = "always"
         t0 = time.perf_counter()
         simulate_batch(base.replace(t_end_s=0.1), traces=traces, state_dtype=dtype, deadzone_fraction=[0.0, 0.01])
         ready = time.perf_counter() - t0
-        os.environ["PENDULAB_SPECIALISE"] = "auto"
+        os.environ["PENDULAB_SPECIALISE"] = mode
     fr = np.linspace(0.0, 0.1, n)
     t0 = time.perf_counter()
     b = simulate_batch(base, traces=traces, state_dtype=dtype, deadzone_fraction=fr)
@@ -434,8 +433,7 @@ def batch_child(n: int, traces: bool, f32: bool) -> None:
 def batches(args):
     print("\nD. batches, 10 s, thesis model, dead zone 0-10 % of T_f (peer: the same runs one by one)")
     one = timed(lambda: simulate(LoopConfig(t_end_s=10.0, deadzone_fraction=0.05)), args.repeat)
-    sizes = [(1000, True, False), (10000, True, False), (10000, False, False)]
-    sizes = [s + ("auto",) for s in sizes]
+    sizes = [(1000, True, False, "auto"), (10000, True, False, "auto"), (10000, False, False, "auto")]
     if args.big:
         # the last: the same batch on the general kernel, for the specialised kernel's gain in this run
         sizes += [(100000, False, False, "auto"), (100000, False, True, "auto"), (100000, False, True, "never")]
