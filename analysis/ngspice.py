@@ -257,6 +257,7 @@ class NgspiceSession:
         self.callbacks = "auto"
         self._live = False           # a host is attached and has not failed
         self._accepted = None        # host.accepted
+        self._raw = None             # host.accepted_raw: a host whose exchange is compiled
         self._send_ptrs = None       # the wanted vectors' values in ngspice's SendData structs
         self._c = None               # the compiled callbacks, once loaded
         self._c_attached = False
@@ -288,7 +289,11 @@ class NgspiceSession:
                     ptrs = owner._send_ptrs
                     if ptrs is None:
                         ptrs = owner._wanted_values(data, number_of_vectors)
-                    owner._accepted([p[0] for p in ptrs])
+                    raw = owner._raw
+                    if raw is not None:   # the host's compiled exchange reads the values itself
+                        raw()
+                    else:
+                        owner._accepted([p[0] for p in ptrs])
                 except BaseException as exc:  # swallowed by the C boundary otherwise
                     owner._fail(exc)
                 return 0
@@ -383,6 +388,8 @@ class NgspiceSession:
         if missing:
             raise KeyError(f"the circuit has no vector {', '.join(missing)}; it has {', '.join(names[:40])}")
         self._send_ptrs = [ffi.addressof(data.vecsa[names.index(w)][0], "creal") for w in wanted]
+        if self._raw is not None:
+            self.host.bind([int(ffi.cast("uintptr_t", p)) for p in self._send_ptrs])
         return self._send_ptrs
 
     def _fail(self, exc: BaseException):
@@ -491,7 +498,10 @@ class NgspiceSession:
         """Route external-source, accepted-point and sync callbacks to ``host`` (or None).
 
         ``host.wanted`` names the vectors (lower case, e.g. ``time``, ``out``, ``xrl.coil``) that
-        ``host.accepted(values)`` receives, in that order, at each accepted time point. A host
+        ``host.accepted(values)`` receives, in that order, at each accepted time point. Where the
+        C pair runs, a host whose ``use_compiled_exchange()`` returns true is instead given the
+        addresses of those values (``host.bind(addresses)``, again at each new plot) and
+        ``host.accepted_raw()`` is called, with no arguments, at each accepted point. A host
         with ``c_callbacks`` true may have its sources answered and its steps cut in compiled code
         (:meth:`_use_c`): it then keeps ``sources`` (lower-case names) and ``shared`` (a writable
         buffer of doubles ``[t_next, tol, held values in sources' order]``, written in place), and
@@ -508,6 +518,7 @@ class NgspiceSession:
         self._send_ptrs = None
         self._live = False
         self._accepted = None
+        self._raw = None
         if host is None:
             return
         use_c = self._use_c(host)
@@ -515,6 +526,11 @@ class NgspiceSession:
         if use_c:
             self._c.attach(host.sources, host.shared, self.ng._get_vsrc_data_c)
             self._c_attached = True
+            # a host that can run its whole exchange as machine code (it reads the values itself
+            # from the addresses bind() gives it): only where the C pair runs, llvmlite is loaded
+            use_compiled = getattr(host, "use_compiled_exchange", None)
+            if use_compiled is not None and use_compiled():
+                self._raw = host.accepted_raw
         self._accepted = host.accepted
         self._live = True
 

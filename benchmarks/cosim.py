@@ -26,9 +26,10 @@ Rules of the comparison
   timing and printed), "warm" the median of the repeats (and the best, in brackets).
 * The lock step (C) is compared with ngspice alone on the same deck (fixed sources instead of
   the external ones, the same two vectors saved), and its accuracy with its own exchange step
-  against a 0.25 ms reference; its CPU with the compiled source and sync callbacks (what a 10 s
-  run gets) and with the Python ones, interleaved, and the floor of each (a host that replays a
-  real run's sources and does nothing else). The report (G) has no peer: its wall time in fresh
+  against a 0.25 ms reference; its CPU with the compiled source and sync callbacks and the
+  compiled exchange (what a 10 s run gets), with the exchange in Python, and with everything in
+  Python, interleaved, and a Python host's floor with each pair of callbacks (a host that replays
+  a real run's sources and does nothing else). The report (G) has no peer: its wall time in fresh
   processes (up to three runs, each cold), the CPU of each and its workers, and the load.
 * Batches and the Monte Carlo have no outside peer with the same model; their peer is pendulab's
   own per-run path (N single runs; the per-sample Monte Carlo with the full range-limit sweep,
@@ -253,27 +254,31 @@ def lock_step(args, mcase):
         floor_cpu = _worker_side("_floor_cpu")
         reps = max(1, args.repeat // 2)
         before = load()
-        ls, ls_py, fl, fl_py = [], [], [], []
+        ls, ls_pyx, ls_py, fl, fl_py = [], [], [], [], []
         for _ in range(reps):
             ls.append(runner.call(spice_cpu, spice, timeout_s=600)[0])
+            ls_pyx.append(runner.call(spice_cpu, spice, "auto", False, timeout_s=600)[0])
             ls_py.append(runner.call(spice_cpu, spice, "python", timeout_s=600)[0])
             fl.append(runner.call(floor_cpu, spice, timeout_s=600))
             fl_py.append(runner.call(floor_cpu, spice, "python", timeout_s=600))
         al = [runner.call(alone_cpu, deck, timeout_s=600) for _ in range(reps)]
         after = load()
-        record("C", "lock step, CPU in the worker (C callbacks)", float("nan"), float(np.median(ls)), min(ls),
-               before, after,
+        record("C", "lock step, CPU in the worker (C callbacks, compiled exchange)", float("nan"),
+               float(np.median(ls)), min(ls), before, after,
                ratio=f"{np.median(ls) / np.median(al):.2f}x ngspice alone's CPU ({np.median(al) * 1e3:.0f} ms)")
+        record("C", "lock step, CPU in the worker, C callbacks, exchange in Python", float("nan"),
+               float(np.median(ls_pyx)), min(ls_pyx), before, after,
+               ratio=f"{np.median(ls_pyx) / np.median(ls):.2f}x the compiled exchange's")
         record("C", "lock step, CPU in the worker, Python callbacks", float("nan"), float(np.median(ls_py)),
-               min(ls_py), before, after, ratio=f"{np.median(ls_py) / np.median(ls):.2f}x the C callbacks'")
+               min(ls_py), before, after, ratio=f"{np.median(ls_py) / np.median(ls):.2f}x the compiled exchange's")
         # the floor of a Python host: the lock-step deck with a host that only holds its sources
         # (no plant): ngspice, its SendData in Python, and the source requests and syncs (six and
-        # two a point) in C or in Python
-        record("C", "the callbacks' floor: same deck, a host that holds its sources (C callbacks)", float("nan"),
+        # two a point) in C or in Python; the compiled exchange runs no Python host at all
+        record("C", "a Python host's floor: same deck, a host that holds its sources (C callbacks)", float("nan"),
                float(np.median(fl)), min(fl), before, after,
-               note=f"lock step {np.median(ls) / np.median(fl):.2f}x of it; ngspice alone "
-                    f"{np.median(al) / np.median(fl):.2f}x")
-        record("C", "the callbacks' floor, Python callbacks", float("nan"), float(np.median(fl_py)), min(fl_py),
+               note=f"lock step with the exchange in Python {np.median(ls_pyx) / np.median(fl):.2f}x of it, "
+                    f"compiled {np.median(ls) / np.median(fl):.2f}x; ngspice alone {np.median(al) / np.median(fl):.2f}x")
+        record("C", "a Python host's floor, Python callbacks", float("nan"), float(np.median(fl_py)), min(fl_py),
                before, after, note=f"lock step with Python callbacks {np.median(ls_py) / np.median(fl_py):.2f}x of it")
         exchange_steps(runner, spice, spice_cpu)
     finally:
@@ -317,14 +322,15 @@ def _callbacks(kind):
     return old
 
 
-def _spice_cpu(config, callbacks="auto"):
-    """(CPU seconds of one lock-step run in this process, its result): the worker's own clock."""
+def _spice_cpu(config, callbacks="auto", compiled=True):
+    """(CPU seconds of one lock-step run in this process, its result): the worker's own clock.
+    ``compiled=False``: the exchange in Python even with the C callbacks."""
     from pendulab.cosim.loop.lockstep import run_spice_here
 
     old = _callbacks(callbacks)
     try:
         c0 = time.process_time()
-        r = run_spice_here(config)
+        r = run_spice_here(config, compiled=compiled)
         return time.process_time() - c0, r
     finally:
         _callbacks(old)
@@ -334,11 +340,12 @@ def _floor_cpu(config, callbacks="auto"):
     """CPU seconds of the lock-step deck of ``config`` with a host that replays, exchange by
     exchange, the sources of a real run of it (the same inputs, so the same circuit's work) and
     does nothing else: the cost of ngspice and its callbacks alone."""
-    from pendulab.cosim.loop.lockstep import _OUTPUTS, _float_sensors, _saving_only, exchange_step, run_lockstep, \
-        run_spice_here, spice_chain, spice_deck
+    from pendulab.cosim.loop.floathost import float_sensors
+    from pendulab.cosim.loop.lockstep import _OUTPUTS, _saving_only, exchange_step, run_lockstep, run_spice_here, \
+        spice_chain, spice_deck
 
     r = run_spice_here(config)
-    sources = _float_sensors(config)
+    sources = float_sensors(config)
     seq = [sources(tuple(x), t) for t, x in zip(r.t, r.x)]   # seq[k]: what exchange k returned
     deck, _ = spice_deck(config, spice_chain(config))
     deck = _saving_only(deck, _OUTPUTS)

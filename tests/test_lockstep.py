@@ -214,11 +214,11 @@ def test_buffered_bridge_balances_with_the_thesis_gains():
 @pytest.mark.parametrize("model", ["derived", "thesis"])
 def test_the_float_plant_step_is_the_array_rk4_step(model):
     from pendulab.cosim.loop import LoopConfig, make_friction, make_plant, rk4_step
-    from pendulab.cosim.loop.lockstep import _float_step
+    from pendulab.cosim.loop.floathost import float_step
 
     config = LoopConfig(model=model, friction="deadzone", deadzone_fraction=0.05)
     plant, friction = make_plant(config), make_friction(config)
-    step, net = _float_step(config, friction, 1e-3)
+    step, net = float_step(config, friction, 1e-3)
     rng = np.random.default_rng(2)
     for _ in range(20):
         x, T = rng.normal(scale=0.3, size=4), float(rng.normal(scale=0.01))
@@ -232,11 +232,11 @@ def test_the_float_sensors_and_fall_check_are_the_loops_own():
     from pendulab.cosim.loop import LoopConfig
     from pendulab.cosim.loop.blocks import fall_check, sensor_voltages
     from pendulab.cosim.loop.loopconfig import SquareWave
-    from pendulab.cosim.loop.lockstep import _float_fall, _float_sensors
+    from pendulab.cosim.loop.floathost import float_fall, float_sensors
 
     config = LoopConfig(pot_gain_error=0.03, tach_gain_error=-0.02, beta_pot_gain_error=0.01,
                         alpha_ref=SquareWave(0.05, 2.0))
-    sources = _float_sensors(config)
+    sources = float_sensors(config)
     rng = np.random.default_rng(3)
     for _ in range(50):
         x, t, n = rng.normal(scale=0.5, size=4), float(rng.uniform(0, 5)), rng.normal(scale=0.01, size=3)
@@ -247,7 +247,7 @@ def test_the_float_sensors_and_fall_check_are_the_loops_own():
     states = [rng.normal(scale=s, size=4) for s in (0.1, 1.0, 3.0, 30.0, 300.0) for _ in range(40)]
     states += [np.array([np.nan, 0, 0, 0]), np.array([0, np.inf, 0, 0]), np.array([1.0, 0, 0.6, 0])]
     for x in states:
-        assert _float_fall(tuple(float(v) for v in x)) == fall_check(x)
+        assert float_fall(tuple(float(v) for v in x)) == fall_check(x)
 
 
 def test_sync_callback_is_registered_only_for_a_lock_step_host():

@@ -15,18 +15,23 @@ How the two advance together (the facts, measured on Debian's ngspice 39, are in
   interval: a zero-order hold, one exchange step from sensing to actuation. Rejected steps are
   never seen by SendData, so the plant advances only on accepted points.
 * An exception raised in a callback is stored, the run is stopped, and it is raised afterwards.
+* The host's arithmetic is :mod:`pendulab.cosim.loop.floathost`'s, on plain floats. Where the
+  session runs the compiled source and sync callbacks (a run of at least
+  ``C_CALLBACKS_FROM`` exchanges), :class:`CompiledHost` runs the whole exchange as machine code
+  traced from those same functions (:mod:`pendulab.cosim.loop.exchange`), and Python sees only
+  SendData's call into it; a host the tracer cannot follow (a reference signal, Coulomb friction,
+  a test hook) stays in Python.
 """
 from __future__ import annotations
 
-import functools
 import math
 from array import array
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from pendulab.cosim.loop.floathost import array_step, float_accel, float_fall, float_sensors, float_step, rk4_float
 from pendulab.cosim.loop.loopconfig import DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S, HALF_PI
-from pendulab.cosim.plant.params import RigParams
 
 __all__ = ["LockStep", "LockStepTrace", "run_lockstep", "run_spice"]
 
@@ -146,23 +151,104 @@ class LockStep:
             shared[slot[k]] = float(v)
 
 
+    def finish(self):
+        """The run is over (the session detached): a subclass gathers what it recorded."""
+
+
+class CompiledHost(LockStep):
+    """A :class:`LockStep` whose whole exchange may run as machine code
+    (:mod:`pendulab.cosim.loop.exchange`): where the session runs the C pair it calls
+    :meth:`use_compiled_exchange`, and if that succeeds, :meth:`accepted_raw` at each accepted point
+    instead of :meth:`accepted`; otherwise ``step`` runs in Python, as for a :class:`LockStep`.
+
+    ``make_run(shared) -> ExchangeRun``: builds the compiled run on the host's held-value buffer
+    (it raises :class:`~pendulab.cosim.loop.exchange.Untraceable` or ImportError where it cannot);
+    ``progress(k)``: called where the compiled run asks to report progress.
+    """
+
+    def __init__(self, inputs, outputs, step, dt, reject=None, exchanges=0, make_run=None, progress=None):
+        super().__init__(inputs, outputs, step, dt, reject, exchanges)
+        self._make_run = make_run
+        self._progress = progress
+        self.run = None
+        self.compile_error = None
+
+    def use_compiled_exchange(self) -> bool:
+        from pendulab.cosim.loop.exchange import Untraceable
+
+        if self.reject is not None or self._make_run is None:
+            return False
+        try:
+            self.run = self._make_run(self.shared)
+        except (Untraceable, ImportError) as exc:
+            self.compile_error = f"{type(exc).__name__}: {exc}"
+            self.run = None
+            return False
+        # the hot path: the machine code straight from SendData (the session binds the values'
+        # addresses before its first call), Python only for the flags
+        fn, arg = self.run.fn, self.run.arg
+        flagged = self._flagged
+
+        def accepted_raw():
+            flags = fn(arg)
+            if flags:
+                flagged(flags)
+
+        self.accepted_raw = accepted_raw
+        return True
+
+    def bind(self, addresses):
+        self.run.bind(addresses)
+
+    def accepted_raw(self):
+        """One accepted point on the compiled exchange (replaced by a closure once compiled)."""
+        flags = self.run()
+        if flags:
+            self._flagged(flags)
+
+    def _flagged(self, flags):
+        from pendulab.cosim.loop.exchange import OVERFLOW, PROGRESS, STOP
+
+        if flags & PROGRESS and self._progress is not None:
+            self._progress(self.run.progress_k)
+        if flags & OVERFLOW:
+            raise RuntimeError("the compiled exchange ran out of record rows (more exchanges than planned)")
+        if flags & STOP:
+            self.stopped = True
+            raise _Stop()
+
+    def finish(self):
+        run = self.run
+        if run is None:
+            return
+        rows = run.rows()
+        nout = len(self.output_names)
+        self.times = rows[:, 0].copy()
+        self.values = rows[:, 1:1 + nout].copy()
+        self.accepted_points = run.accepted_points
+        self.k_next = run.k_next
+        self.t_next = self.shared[0]
+        self.stopped = run.stopped
+
+
 class _Stop(Exception):
     """Raised inside a callback to stop the run on purpose (a fall is a result, not an error)."""
 
 
 def run_lockstep(deck: str, inputs, outputs, step, dt: float, t_end: float, reject=None,
-                 session=None) -> LockStepTrace:
+                 session=None, host_class=None, **host_options) -> LockStepTrace:
     """Run ``deck`` (with ``external`` sources named in ``inputs``) in lock step with ``step``.
 
     Must run in the process that owns ngspice (``pendulab.analysis.runner.Runner.call`` runs it in the
-    worker). The deck's ``.tran`` should have a maximum step no larger than ``dt``.
+    worker). The deck's ``.tran`` should have a maximum step no larger than ``dt``. ``host_class``:
+    a :class:`LockStep` subclass to use (given ``host_options`` too).
     """
     from pendulab.analysis.ngspice import SimulationError, session as get_session
 
     if not (dt > 0 and t_end > 0 and math.isfinite(dt) and math.isfinite(t_end)):
         raise ValueError(f"dt and t_end must be positive seconds, got {dt!r}, {t_end!r}")
     s = session or get_session()
-    host = LockStep(inputs, outputs, step, dt, reject, exchanges=int(t_end / dt))
+    host = (host_class or LockStep)(inputs, outputs, step, dt, reject, exchanges=int(t_end / dt), **host_options)
     s.attach(host)
     log = []
     try:
@@ -171,6 +257,7 @@ def run_lockstep(deck: str, inputs, outputs, step, dt: float, t_end: float, reje
             log += s.command("run")
         finally:
             log += s.lines
+            host.finish()
         err = s.host_error
         if err is not None and not isinstance(err, _Stop):
             raise err
@@ -260,173 +347,6 @@ def run_spice(config, progress=None):
                                  progress=progress)
 
 
-@functools.lru_cache(maxsize=256)
-def _scalar_accel(params: RigParams):
-    """The derived plant's accelerations for plain floats, specialised to one rig.
-
-    The same generated code as :func:`pendulab.cosim.plant.derived.DerivedPlant` (sympy's lambdify, once per
-    process), partially evaluated for the rig: every subexpression of the eight parameters alone
-    is folded to a number (by the AST, so the arithmetic is the generated code's own), and the
-    function takes the five state and torque values only. The lock-step loop's float host
-    (:mod:`pendulab.cosim.loop.lockstep`) steps its plant with it; the fixed-step loop uses the
-    compiled :func:`accel`.
-    """
-    import ast
-    import inspect
-
-    from pendulab.cosim.plant.derived import _compiled, plant_coefficients
-
-    fn = _compiled(True).accel_math
-    coef = plant_coefficients(params)
-    names = ("L", "m", "R", "g", "b", "c", "M", "I")
-    try:
-        tree = ast.parse(inspect.getsource(fn))
-        fdef = tree.body[0]
-        args = [a.arg for a in fdef.args.args]
-        if not isinstance(fdef, ast.FunctionDef) or tuple(args[5:]) != names:
-            raise ValueError("unexpected layout")
-    except (OSError, TypeError, SyntaxError, ValueError, IndexError):  # pragma: no cover
-        return lambda a, ad, b, bd, T: fn(a, ad, b, bd, T, *coef)
-    env = dict(fn.__globals__)
-    known = dict(zip(names, map(float, coef)))
-
-    def constant(node):
-        ids = {n.id for n in ast.walk(node) if isinstance(n, ast.Name)}
-        return ids <= set(known) | {k for k in env if callable(env.get(k))} and \
-            any(isinstance(n, ast.Name) and n.id in known for n in ast.walk(node))
-
-    class Fold(ast.NodeTransformer):
-        def generic_visit(self, node):
-            if isinstance(node, ast.expr) and not isinstance(node, (ast.Name, ast.Constant)) and constant(node):
-                value = eval(compile(ast.Expression(node), "<fold>", "eval"), env, dict(known))  # noqa: S307
-                return ast.copy_location(ast.Constant(float(value)), node)
-            return super().generic_visit(node)
-
-    body = []
-    for stmt in fdef.body:
-        if isinstance(stmt, ast.Assign) and len(stmt.targets) == 1 and isinstance(stmt.targets[0], ast.Name) \
-                and constant(stmt.value):
-            known[stmt.targets[0].id] = float(eval(compile(ast.Expression(stmt.value), "<fold>", "eval"),  # noqa: S307
-                                                   env, dict(known)))
-            continue
-        body.append(Fold().visit(stmt))
-    # names folded away become constants where still used
-    class Sub(ast.NodeTransformer):
-        def visit_Name(self, node):
-            if isinstance(node.ctx, ast.Load) and node.id in known:
-                return ast.copy_location(ast.Constant(known[node.id]), node)
-            return node
-
-    body = [Sub().visit(s) for s in body]
-    fdef.body = body
-    fdef.args.args = fdef.args.args[:5]
-    ast.fix_missing_locations(tree)
-    ns: dict = {}
-    exec(compile(tree, "<accel>", "exec"), env, ns)  # noqa: S102
-    return ns[fdef.name]
-
-
-def _float_step(config, friction, dt):
-    """(step(x, T_net) -> x after one RK4 step of ``dt``, net(T) -> T_net) on plain floats, or
-    None where the friction needs the plant (Coulomb's stick phase: the array path).
-
-    The same classical RK4 as :func:`pendulab.cosim.loop.blocks.rk4_step` with the torque held
-    over the step, on the plant's accelerations for floats (the derived plant's generated code
-    specialised to the rig, as the fixed-step loop's single run uses; the thesis's eq. (2.66)
-    written out), so a lock-step run no longer builds small arrays four times per exchange.
-    ``step`` takes and returns the state as four numbers (a tuple).
-    """
-    from pendulab.cosim.plant.motor import DeadZone, NoFriction
-    from pendulab.cosim.plant.thesis_model import thesis_linear_model
-
-    if isinstance(friction, DeadZone):
-        thp, thn = float(friction.threshold_pos), float(friction.threshold_neg)
-
-        def net(T):
-            return T - thp if T > thp else (T + thn if T < -thn else 0.0)
-    elif isinstance(friction, NoFriction):
-        def net(T):
-            return T
-    else:
-        return None
-    if config.model == "derived":
-        accel = _scalar_accel(config.params)
-    else:
-        m = thesis_linear_model(config.params)
-        A1, A3 = [float(v) for v in m.A[1]], [float(v) for v in m.A[3]]
-        B1, B3 = float(m.B[1]), float(m.B[3])
-
-        def accel(a, ad, b, bd, T):
-            return (A1[0] * a + A1[1] * ad + A1[2] * b + A1[3] * bd + B1 * T,
-                    A3[0] * a + A3[1] * ad + A3[2] * b + A3[3] * bd + B3 * T)
-    h, h2, h6 = dt, 0.5 * dt, dt / 6.0
-
-    def step(x, T):
-        a, ad, b, bd = x
-        k1a, k1b = accel(a, ad, b, bd, T)
-        a2, ad2, b2, bd2 = a + h2 * ad, ad + h2 * k1a, b + h2 * bd, bd + h2 * k1b
-        k2a, k2b = accel(a2, ad2, b2, bd2, T)
-        a3, ad3, b3, bd3 = a + h2 * ad2, ad + h2 * k2a, b + h2 * bd2, bd + h2 * k2b
-        k3a, k3b = accel(a3, ad3, b3, bd3, T)
-        a4, ad4, b4, bd4 = a + h * ad3, ad + h * k3a, b + h * bd3, bd + h * k3b
-        k4a, k4b = accel(a4, ad4, b4, bd4, T)
-        return (a + h6 * (ad + 2 * ad2 + 2 * ad3 + ad4), ad + h6 * (k1a + 2 * k2a + 2 * k3a + k4a),
-                b + h6 * (bd + 2 * bd2 + 2 * bd3 + bd4), bd + h6 * (k1b + 2 * k2b + 2 * k3b + k4b))
-
-    return step, net
-
-
-def _float_sensors(config):
-    """``sources(x, t, noise) -> {source: V}``: :func:`pendulab.cosim.loop.blocks.sensor_voltages`
-    for one state of four floats, written out (the same arithmetic in the same order, so the
-    same numbers), as the deck's three external sources want them. ``noise``: three floats or None."""
-    p = config.params
-    ka = p.Kp * (1 + config.pot_gain_error)
-    kp = p.Kp
-    kt = p.Kt * (1 + config.tach_gain_error)
-    eb = 1 + config.beta_pot_gain_error
-    deg = 180.0 / math.pi  # numpy.degrees' factor
-    ref = config.alpha_ref
-
-    def sources(x, t, noise=None):
-        a, ad, b, _ = x
-        r = 0.0 if ref is None else float(ref(t))
-        n0, n1, n2 = (0.0, 0.0, 0.0) if noise is None else noise
-        return {"valpha": ka * a - kp * r + n0, "vtach": kt * ad + n1, "vbeta": (eb * b) * deg + n2}
-
-    return sources
-
-
-def _float_fall(x):
-    """:func:`pendulab.cosim.loop.blocks.fall_check` for one state of four floats."""
-    a, ad, b, bd = x
-    if not (math.isfinite(a) and math.isfinite(ad) and math.isfinite(b) and math.isfinite(bd)) or \
-            abs(a) > DIVERGED_ANGLE_RAD or abs(b) > DIVERGED_ANGLE_RAD or \
-            abs(ad) > DIVERGED_RATE_RAD_S or abs(bd) > DIVERGED_RATE_RAD_S:
-        return "diverged"
-    if abs(a + b) > HALF_PI:
-        return "theta"
-    return None
-
-
-def _array_step(config, plant, friction, dt):
-    """(step(x, T) -> x, net(T, x) -> T_net) on arrays: the path for frictions that need the plant
-    (Coulomb's stick phase). ``step`` takes the servo torque, not the net one: the friction is
-    applied at each RK4 stage, on that stage's state."""
-    from pendulab.cosim.loop.blocks import rk4_step
-
-    def rhs(x, T):
-        return plant.rhs(x, friction.net_torque(T, x, plant))
-
-    def step(x, T):
-        return tuple(float(v) for v in rk4_step(rhs, np.array(x, float), T, dt))
-
-    def net(T, x):
-        return float(friction.net_torque(T, np.array(x, float), plant))
-
-    return step, net
-
-
 #: the vectors the host reads at each exchange: the servo input and the range limit's coil current
 _OUTPUTS = ("out", "xrl.xrelay.ctl")
 
@@ -441,8 +361,10 @@ def _saving_only(deck: str, outputs) -> str:
     return "\n".join(lines) + "\n"
 
 
-def run_spice_here(config, reject=None, trace: list | None = None):
-    """:func:`run_spice` in this process (which must own ngspice). ``reject``: test hook."""
+def run_spice_here(config, reject=None, trace: list | None = None, compiled: bool = True):
+    """:func:`run_spice` in this process (which must own ngspice). ``reject``, ``trace``: test
+    hooks (they keep the exchange in Python). ``compiled=False`` keeps the exchange in Python even
+    where the session runs the compiled callbacks (the benchmark's comparison)."""
     from pendulab.cosim.loop.blocks import make_friction, make_plant
     from pendulab.analysis.runner import report_progress
     from pendulab.cosim.loop.noise import SensorNoise
@@ -464,7 +386,7 @@ def run_spice_here(config, reject=None, trace: list | None = None):
     # friction, the sensors and the fall check
     # advance(x, T): the plant over one exchange with the servo torque T held, the friction
     # applied to it (at each RK4 stage where the friction depends on the state)
-    fast = _float_step(config, friction, dt)
+    fast = float_step(config, friction, dt)
     if fast is not None:
         fstep, fnet0 = fast
 
@@ -474,8 +396,8 @@ def run_spice_here(config, reject=None, trace: list | None = None):
         def fnet(T, x):
             return fnet0(T)
     else:
-        advance, fnet = _array_step(config, make_plant(config), friction, dt)
-    sources = _float_sensors(config)
+        advance, fnet = array_step(config, make_plant(config), friction, dt)
+    sources = float_sensors(config)
     torque_per_v = config.params.Ka * config.params.Km  # servo_torque: K_a K_m v (Table 4.1)
     if config.dither is not None:
         amp, per = config.dither[0], 1.0 / config.dither[1]
@@ -509,17 +431,57 @@ def run_spice_here(config, reject=None, trace: list | None = None):
             trace.append((k, t))
         if k % every == 0:
             report_progress(k, n)
-        reason = _float_fall(x)
+        reason = float_fall(x)
         if reason or k >= n:
             state["fell"] = reason
             return None
         return sources(x, t + dt, None if noise is None else next(noise))
 
-    run_lockstep(deck, sources(x0, 0.0, None if noise is None else next(noise)), list(outputs),
-                 step, dt, config.t_end_s + 2 * dt, reject=reject)
-    m = len(torques)
-    t = np.array(ts[:m])
+    first_noise = None if noise is None else next(noise)
+    inputs = sources(x0, 0.0, first_noise)
+    runs = []
+
+    def make_run(shared):
+        # the same exchange as machine code (pendulab.cosim.loop.exchange), where the session
+        # runs the C pair: the plant step and the sensors traced from the functions above
+        from pendulab.cosim.loop.exchange import ExchangeRun, ExchangeSpec, compile_exchange, tracing_math
+        from pendulab.cosim.plant.motor import DeadZone
+
+        spec = ExchangeSpec(
+            key=("lockstep", config.params, config.model, config.pot_gain_error, config.tach_gain_error,
+                 config.beta_pot_gain_error),
+            trace_plant=lambda ir, x, Tn: rk4_float(float_accel(config, tracing_math(ir)), dt)(x, Tn),
+            trace_sources=lambda ir, x, nz: sources(x, None, nz),
+            sources=tuple(k.lower() for k in inputs), n_outputs=len(outputs), dt=dt, n=n, every=every,
+            torque_per_v=torque_per_v, int_gain=int_gain,
+            dither=None if config.dither is None else (amp, per),
+            deadzone=((float(friction.threshold_pos), float(friction.threshold_neg))
+                      if isinstance(friction, DeadZone) else None),
+            pull_in=pull_in, noise=noise is not None,
+            diverged=(DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S), half_pi=HALF_PI)
+        code = compile_exchange(spec)
+        rows = None if noise is None else np.array([first_noise] + [next(noise) for _ in range(n)], dtype=float)
+        run = ExchangeRun(code, x0, shared, rows)
+        runs.append(run)
+        return run
+
+    eligible = compiled and fast is not None and config.alpha_ref is None and trace is None and reject is None
+    run_lockstep(deck, inputs, list(outputs), step, dt, config.t_end_s + 2 * dt, reject=reject,
+                 host_class=CompiledHost, make_run=make_run if eligible else None,
+                 progress=lambda k: report_progress(k, n))
+    if runs:
+        run = runs[0]
+        ex = run.rows()[run.first_row:]
+        nout = len(outputs)
+        m = len(ex)
+        torques, nets, servos = ex[:, 1 + nout], ex[:, 2 + nout], ex[:, 3 + nout]
+        ts = np.concatenate([[0.0], np.arange(1, m, dtype=float) * dt + dt])
+        xs = np.vstack([np.array(x0, dtype=float)[None, :], ex[:, 4 + nout: 8 + nout]])
+        fell = run.fell
+    else:
+        m = len(torques)
+        fell = state["fell"]
+    t = np.array(ts[:m], dtype=float)
     x = np.array(xs[:m], dtype=float).reshape(m, 4)
-    fell = state["fell"]
     return CosimResult.from_arrays(config, t, x, np.array(torques), np.array(nets), np.array(servos),
                                    fell is not None, fell, dt)
