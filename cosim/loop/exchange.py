@@ -2,10 +2,12 @@
 
 At each accepted exchange point of a lock step (:mod:`pendulab.cosim.loop.lockstep`) the host reads
 the chain's outputs, forms the servo torque, applies the friction, advances the plant one RK4 step,
-checks for a fall and sets the sources held for the next interval. In Python that is about 9 µs an
-exchange, a fifth of a 10 s run at 1 ms. :func:`compile_exchange` writes the same exchange as one
-LLVM function (llvmlite, numba's code generator, as :mod:`pendulab.analysis.ccallbacks` uses: no C
-compiler, about 10 ms to compile) which the session's SendData calls with no Python in between.
+checks for a fall and sets the sources held for the next interval. In Python that took about 12 µs
+an accepted point, a third of a 10 s run at 1 ms (0.46 s of CPU against ngspice's 0.31 s alone).
+:func:`compile_exchange` writes the same exchange as one LLVM function (llvmlite, numba's code
+generator, as :mod:`pendulab.analysis.ccallbacks` uses: no C compiler, about 20 ms to compile),
+which the session's SendData calls with no Python in between: about 1 µs a call on its own, and
+the 10 s run takes 0.32 s.
 
 **One implementation.** The arithmetic is not written twice. The float host's plant step (the
 RK4 of ``floathost.rk4_float`` on the rig's accelerations, the derived plant's generated code or
@@ -197,7 +199,7 @@ class ExchangeSpec:
     int_gain: float               # vint's gain into the servo input (0: no integrator)
     dither: tuple | None          # (amplitude [V], period [s]) of the square wave, or None
     deadzone: tuple | None        # (positive, negative threshold) [N m], or None: no friction
-    pull_in: float                # the range limit's coil current that trips it [A scaled as read]
+    pull_in: float                # the range limit's trip: the relay's coil current [mA], as its ctl vector reads
     noise: bool                   # sensor noise from the buffer N (a row of three per exchange)
     diverged: tuple               # (angle [rad], rate [rad/s]) past which a run has diverged
     half_pi: float                # |alpha + beta| past which the pendulum has fallen
