@@ -142,7 +142,7 @@ def test_the_tracer_refuses_what_it_cannot_write():
 
 def _spec(**kw):
     """A small exchange: a linear 'plant' and one source, to drive the machine code by hand."""
-    base = dict(key=("test",), sources=("vs",), n_outputs=2, dt=1e-3, n=5, every=2, torque_per_v=2.0,
+    base = dict(key=("test",), sources=("vs",), n_outputs=2, dt=1e-3, torque_per_v=2.0,
                 int_gain=0.0, dither=None, deadzone=(0.5, 0.25), pull_in=1.0, noise=False,
                 diverged=(10.0, 1e3), half_pi=0.5 * math.pi,
                 trace_plant=lambda ir, x, Tn: (x[0] + 1e-3 * x[1], x[1] + Tn, x[2], x[3]),
@@ -151,11 +151,11 @@ def _spec(**kw):
     return ex.ExchangeSpec(**base)
 
 
-def _drive(spec, points, x0=(0.0, 0.0, 0.0, 0.0)):
+def _drive(spec, points, x0=(0.0, 0.0, 0.0, 0.0), n=5, every=2):
     """Run the compiled exchange on ``points`` [(t, out, ctl)]; return the run, the held buffer, the flags."""
     dt = spec.dt
     shared = array("d", [dt, 1e-9 * dt, 0.0])
-    run = ex.ExchangeRun(ex.compile_exchange(spec), x0, shared)
+    run = ex.ExchangeRun(ex.compile_exchange(spec), x0, shared, n, every)
     vals = np.zeros(3)
     run.bind([vals.ctypes.data + 8 * i for i in range(3)])
     flags = []
@@ -200,10 +200,10 @@ def test_the_machine_code_trips_the_range_limit_and_checks_falls():
 
 
 def test_the_machine_code_stops_when_its_rows_run_out():
-    spec = _spec(n=50)
+    spec = _spec()
     dt = spec.dt
     shared = array("d", [dt, 1e-9 * dt, 0.0])
-    run = ex.ExchangeRun(ex.compile_exchange(spec), (0.0,) * 4, shared)
+    run = ex.ExchangeRun(ex.compile_exchange(spec), (0.0,) * 4, shared, 50, 100)
     run.I[6] = 2                                                    # room for two rows
     vals = np.zeros(3)
     run.bind([vals.ctypes.data + 8 * i for i in range(3)])
@@ -215,8 +215,10 @@ def test_the_machine_code_stops_when_its_rows_run_out():
 
 
 def test_an_unbound_run_is_an_error():
-    run = ex.ExchangeRun(ex.compile_exchange(_spec()), (0.0,) * 4, array("d", [1e-3, 1e-12, 0.0]))
+    run = ex.ExchangeRun(ex.compile_exchange(_spec()), (0.0,) * 4, array("d", [1e-3, 1e-12, 0.0]), 5, 1)
     with pytest.raises(RuntimeError, match="not bound"):
         run()
     with pytest.raises(ValueError, match="want 3 vector addresses"):
         run.bind([1, 2])
+    with pytest.raises(ValueError, match="at least 1"):
+        ex.ExchangeRun(run.compiled, (0.0,) * 4, array("d", [1e-3, 1e-12, 0.0]), 0, 1)

@@ -42,8 +42,8 @@ STOP, PROGRESS, OVERFLOW = 1, 2, 4
 FELL_CODES = {0: None, 1: "range_limit", 2: "diverged", 3: "theta"}
 
 # the int64 slots of I
-_K, _ACCEPTED, _ROWS, _STOPPED, _FELL, _FIRST, _CAP, _PROGRESS_K = range(8)
-_NI = 8
+_K, _ACCEPTED, _ROWS, _STOPPED, _FELL, _FIRST, _CAP, _PROGRESS_K, _N, _EVERY = range(10)
+_NI = 10
 
 
 class Untraceable(TypeError):
@@ -193,8 +193,6 @@ class ExchangeSpec:
     sources: tuple
     n_outputs: int                # the vectors read: out, the relay's coil current, [vint]
     dt: float
-    n: int                        # the last exchange
-    every: int                    # progress every this many exchanges
     torque_per_v: float
     int_gain: float               # vint's gain into the servo input (0: no integrator)
     dither: tuple | None          # (amplitude [V], period [s]) of the square wave, or None
@@ -205,7 +203,7 @@ class ExchangeSpec:
     half_pi: float                # |alpha + beta| past which the pendulum has fallen
 
     def cache_key(self) -> tuple:
-        return (self.key, self.sources, self.n_outputs, self.dt, self.n, self.every, self.torque_per_v,
+        return (self.key, self.sources, self.n_outputs, self.dt, self.torque_per_v,
                 self.int_gain, self.dither, self.deadzone, self.pull_in, self.noise, self.diverged, self.half_pi)
 
 
@@ -302,7 +300,8 @@ def _write_ir(spec: ExchangeSpec) -> str:
     for i, xi in enumerate(x):
         ir.store(xi.ref, S, i)
         ir.store(xi.ref, rec, 1 + nout + 3 + i)
-    due = ir.op(f"icmp eq i64 {ir.op(f'srem i64 {k}, {spec.every}')}, 0")
+    every, n_last = ir.load(I, _EVERY, "i64"), ir.load(I, _N, "i64")
+    due = ir.op(f"icmp eq i64 {ir.op(f'srem i64 {k}, {every}')}, 0")
     ir.store(ir.op(f"select i1 {due}, i64 {k}, i64 -1"), I, _PROGRESS_K, "i64")
     flag = ir.op(f"select i1 {due}, i32 {PROGRESS}, i32 0")
     # the fall check (floathost.float_fall)
@@ -316,7 +315,7 @@ def _write_ir(spec: ExchangeSpec) -> str:
     tilt = ir.op(f"call double @llvm.fabs.f64(double {(x[0] + x[2]).ref})")
     theta = ir.op(f"fcmp ogt double {tilt}, {_hex(spec.half_pi)}")
     code = ir.op(f"select i1 {bad}, i64 2, i64 {ir.op(f'select i1 {theta}, i64 3, i64 0')}")
-    end = ir.op(f"or i1 {ir.op(f'icmp ne i64 {code}, 0')}, {ir.op(f'icmp sge i64 {k}, {spec.n}')}")
+    end = ir.op(f"or i1 {ir.op(f'icmp ne i64 {code}, 0')}, {ir.op(f'icmp sge i64 {k}, {n_last}')}")
     e(f"br i1 {end}, label %fell, label %hold")
     ir.label("fell")
     ir.store("1", I, _STOPPED, "i64")
@@ -390,23 +389,27 @@ class ExchangeRun:
     """The buffers of one lock-step run on a :class:`CompiledExchange`.
 
     ``x0``: the initial state; ``shared``: the host's held-value buffer (``array('d')``, read by the
-    compiled GetSyncData and GetVSRCData too); ``noise``: an (n + 1, 3) array of the sensor noise
-    for exchange k's sources, row 0 the initial ones, or None.
+    compiled GetSyncData and GetVSRCData too); ``n``: the last exchange (the run stops after it);
+    ``every``: report progress every this many exchanges; ``noise``: an (n + 1, 3) array of the
+    sensor noise for exchange k's sources, row 0 the initial ones, or None.
     """
 
-    def __init__(self, compiled: CompiledExchange, x0, shared, noise=None):
+    def __init__(self, compiled: CompiledExchange, x0, shared, n: int, every: int, noise=None):
         spec = compiled.spec
+        if n < 1 or every < 1:
+            raise ValueError(f"n and every must be at least 1, got {n!r}, {every!r}")
         self.compiled = compiled
         self.S = np.array(x0, dtype=float).reshape(4)
         self.I = np.zeros(_NI, dtype=np.int64)
         self.I[_K] = 1
-        self.I[_CAP] = spec.n + 4
-        self.R = np.full((spec.n + 4, row_width(spec.n_outputs)), np.nan)
+        self.I[_CAP] = n + 4
+        self.I[_N], self.I[_EVERY] = n, every
+        self.R = np.full((n + 4, row_width(spec.n_outputs)), np.nan)
         self.V = np.zeros(1 + spec.n_outputs, dtype=np.uint64)
         if spec.noise:
             self.N = np.ascontiguousarray(noise, dtype=float)
-            if self.N.shape != (spec.n + 1, 3):
-                raise ValueError(f"noise must be ({spec.n + 1}, 3), got {self.N.shape}")
+            if self.N.shape != (n + 1, 3):
+                raise ValueError(f"noise must be ({n + 1}, 3), got {self.N.shape}")
         else:
             self.N = np.zeros((1, 3))
         self.shared = shared

@@ -452,7 +452,7 @@ def run_spice_here(config, reject=None, trace: list | None = None, compiled: boo
                  config.beta_pot_gain_error),
             trace_plant=lambda ir, x, Tn: rk4_float(float_accel(config, tracing_math(ir)), dt)(x, Tn),
             trace_sources=lambda ir, x, nz: sources(x, None, nz),
-            sources=tuple(k.lower() for k in inputs), n_outputs=len(outputs), dt=dt, n=n, every=every,
+            sources=tuple(k.lower() for k in inputs), n_outputs=len(outputs), dt=dt,
             torque_per_v=torque_per_v, int_gain=int_gain,
             dither=None if config.dither is None else (amp, per),
             deadzone=((float(friction.threshold_pos), float(friction.threshold_neg))
@@ -461,7 +461,7 @@ def run_spice_here(config, reject=None, trace: list | None = None, compiled: boo
             diverged=(DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S), half_pi=HALF_PI)
         code = compile_exchange(spec)
         rows = None if noise is None else np.array([first_noise] + [next(noise) for _ in range(n)], dtype=float)
-        run = ExchangeRun(code, x0, shared, rows)
+        run = ExchangeRun(code, x0, shared, n, every, rows)
         runs.append(run)
         return run
 
