@@ -120,6 +120,32 @@ def test_a_host_the_tracer_does_not_follow_stays_in_python(both, kw, why):
     _same(py, c)
 
 
+def test_a_plant_the_tracer_cannot_follow_falls_back_to_python(both, monkeypatch):
+    import pendulab.cosim.loop.lockstep as lockstep
+
+    real = lockstep.float_accel
+    errors = []
+
+    def branching(config, math_env=None):
+        accel = real(config, math_env)
+        if math_env is None:
+            return accel
+        return lambda a, ad, b, bd, T: accel(a, ad, b, bd, T) if a > 0 else accel(a, ad, b, bd, -T)
+
+    finish = CompiledHost.finish
+
+    def record(self):
+        errors.append(self.compile_error)
+        return finish(self)
+
+    monkeypatch.setattr(lockstep, "float_accel", branching)
+    monkeypatch.setattr(CompiledHost, "finish", record)
+    monkeypatch.setattr(ex, "_CACHE", {})          # traced afresh, not the earlier tests' code
+    py, c, c_calls, _ = both(CASES["derived-deadzone"].replace(t_end_s=0.3))
+    assert c_calls == 0 and errors[-1].startswith("Untraceable: a branch")
+    _same(py, c)
+
+
 def test_a_test_hook_keeps_the_python_host(both):
     trace = []
     _, c, c_calls, _ = both(CASES["derived-deadzone"].replace(t_end_s=0.2), trace=trace)

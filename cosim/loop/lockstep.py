@@ -162,7 +162,8 @@ class CompiledHost(LockStep):
     instead of :meth:`accepted`; otherwise ``step`` runs in Python, as for a :class:`LockStep`.
 
     ``make_run(shared) -> ExchangeRun``: builds the compiled run on the host's held-value buffer
-    (it raises :class:`~pendulab.cosim.loop.exchange.Untraceable` or ImportError where it cannot);
+    (it raises :class:`~pendulab.cosim.loop.exchange.Untraceable` or ImportError where it cannot;
+    whatever it raises, the run goes on in Python and ``compile_error`` says why);
     ``progress(k)``: called where the compiled run asks to report progress.
     """
 
@@ -174,13 +175,12 @@ class CompiledHost(LockStep):
         self.compile_error = None
 
     def use_compiled_exchange(self) -> bool:
-        from pendulab.cosim.loop.exchange import Untraceable
-
         if self.reject is not None or self._make_run is None:
             return False
         try:
             self.run = self._make_run(self.shared)
-        except (Untraceable, ImportError) as exc:
+        except Exception as exc:  # noqa: BLE001 - Untraceable, no llvmlite, or a tracer's bug:
+            # the Python host computes the same run, so the run goes on there
             self.compile_error = f"{type(exc).__name__}: {exc}"
             self.run = None
             return False
