@@ -13,7 +13,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
 
 __all__ = ["Estimate", "linear_fit", "correlation_time", "covariance_from_jacobian", "derived", "ljung_box", "nested_f_test",
            "CONFIDENCE"]
@@ -45,6 +44,8 @@ class Estimate:
 
     @classmethod
     def from_std(cls, name, value, std, unit, dof=None):
+        from scipy import stats   # here, not at import: scipy.stats costs 0.4-0.6 s of CPU to import
+
         q = stats.t.ppf(0.5 + CONFIDENCE / 2, dof) if dof and dof > 0 else stats.norm.ppf(0.5 + CONFIDENCE / 2)
         value, std = float(value), float(abs(std))
         return cls(name, value, std, value - q * std, value + q * std, unit)
@@ -140,6 +141,8 @@ def ljung_box(residuals, lags: int = 10) -> tuple[float, float]:
         return 0.0, 1.0
     acf = np.array([float(r[:-k] @ r[k:]) / den for k in range(1, lags + 1)])
     q = n * (n + 2) * float(np.sum(acf**2 / (n - np.arange(1, lags + 1))))
+    from scipy import stats
+
     return q, float(stats.chi2.sf(q, lags))
 
 
@@ -154,4 +157,6 @@ def nested_f_test(rss_small, p_small, rss_big, p_big, n, correlation: float = 1.
     if dfn <= 0 or dfd <= 0 or rss_big <= 0:
         return 0.0, 1.0
     f = max(0.0, (rss_small - rss_big) / dfn) / (rss_big / dfd) / max(1.0, float(correlation))
+    from scipy import stats
+
     return float(f), float(stats.f.sf(f, dfn, dfd))

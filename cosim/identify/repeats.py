@@ -20,7 +20,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
 
 from .fitting import Estimate
 
@@ -120,6 +119,8 @@ def combine(results) -> CombinedResult:
         chi2 = float(np.sum(w * (vals - mean) ** 2))
         dof = len(vals) - 1
         ratio = math.sqrt(chi2 / dof)
+        from scipy import stats   # at use: see fitting.Estimate.from_std
+
         p = float(stats.chi2.sf(chi2, dof))
         birge[name], agree[name] = ratio, p
         # widened by the scatter: then the interval is the repeats' own, with n - 1 degrees of freedom
