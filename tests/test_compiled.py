@@ -186,10 +186,14 @@ def test_a_large_batch_on_threads_is_the_batch_on_one(monkeypatch):
     assert one.fell_reason == three.fell_reason
 
 
-def test_the_batch_threads_setting_is_checked(monkeypatch):
-    monkeypatch.setenv("PENDULAB_BATCH_THREADS", "two")
-    with pytest.raises(ValueError, match="PENDULAB_BATCH_THREADS must be a whole number"):
+@pytest.mark.parametrize("value", ["two", "0", "-3", "1.5"])
+def test_the_batch_threads_setting_is_checked(monkeypatch, value):
+    monkeypatch.setenv("PENDULAB_BATCH_THREADS", value)
+    with pytest.raises(ValueError, match="PENDULAB_BATCH_THREADS must be a whole number of threads, at least 1"):
         kernels._threads()
+    # by any batch, not only one large enough to thread (a small batch used to pass it silently)
+    with pytest.raises(ValueError, match="PENDULAB_BATCH_THREADS"):
+        simulate_batch(LoopConfig(t_end_s=0.1), deadzone_fraction=[0.0, 0.5])
 
 
 def test_a_batch_steps_as_its_most_demanding_variant():

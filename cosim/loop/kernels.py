@@ -260,9 +260,10 @@ def _run(configs: Sequence[LoopConfig], traces: bool = True, state_dtype=np.floa
     from this call's work, :func:`_specialise`; a chunk gets its batch's decision)."""
     configs = list(configs)
     single = len(configs) == 1 and out is None
-    if not single and out is None and (len(configs) > BATCH_CHUNK or
-                                       (len(configs) >= PARALLEL_MIN and _threads() > 1)):
-        return _run_chunked(configs, traces, state_dtype)
+    if not single and out is None:
+        threads = _threads()   # read (and checked) for every batch, not only those that thread
+        if len(configs) > BATCH_CHUNK or (len(configs) >= PARALLEL_MIN and threads > 1):
+            return _run_chunked(configs, traces, state_dtype)
     P = _plan(configs, single, h)
     K = _pack(P)
     kern = _kernels()
@@ -332,9 +333,12 @@ def _threads() -> int:
     env = os.environ.get("PENDULAB_BATCH_THREADS")
     if env:
         try:
-            return max(1, int(env))
+            n = int(env)
         except ValueError:
-            raise ValueError(f"PENDULAB_BATCH_THREADS must be a whole number of threads, got {env!r}") from None
+            n = 0
+        if n < 1:
+            raise ValueError(f"PENDULAB_BATCH_THREADS must be a whole number of threads, at least 1, got {env!r}")
+        return n
     try:
         cores = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):  # pragma: no cover - not Linux
