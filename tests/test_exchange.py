@@ -158,7 +158,7 @@ def test_the_tracer_refuses_what_it_cannot_write():
     w = 2 * v + v / 3.0 - 1 ** 0 * v ** 2
     assert isinstance(w, ex._Val) and "call double @pow" in "\n".join(ir.lines)
     for bad in (lambda: bool(v), lambda: v > 0, lambda: float(v), lambda: v % 2.0, lambda: v ** 0.5,
-                lambda: 2.0 ** v, lambda: v + "1", lambda: v == v):
+                lambda: 2.0 ** v, lambda: v ** v, lambda: v ** math.inf, lambda: v + "1", lambda: v == v):
         with pytest.raises(ex.Untraceable):
             bad()
     traced_math = ex.tracing_math(ir)

@@ -33,8 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Untraceable", "ExchangeSpec", "CompiledExchange", "ExchangeRun", "compile_exchange",
-           "STOP", "PROGRESS", "OVERFLOW", "FELL_CODES"]
+__all__ = ["Untraceable", "ExchangeSpec", "CompiledExchange", "ExchangeRun", "compile_exchange", "tracing_math",
+           "row_width", "STOP", "PROGRESS", "OVERFLOW", "FELL_CODES"]
 
 #: flags the function returns (or'ed)
 STOP, PROGRESS, OVERFLOW = 1, 2, 4
@@ -147,9 +147,11 @@ class _Val:
     def __pow__(self, o):
         # Python's float ** float is libm's pow (after its own special cases, which give pow's
         # result for a finite base and an integral exponent)
-        if isinstance(o, _Val) or isinstance(o, (int, float)) and float(o) == int(o):
+        # a constant integral exponent only: there Python's result is pow's for every base (a
+        # traced or fractional exponent of a negative base is complex in Python, NaN in libm)
+        if isinstance(o, (int, float)) and not isinstance(o, bool) and math.isfinite(o) and float(o).is_integer():
             return _Val(self.ir, self.ir.call("pow", self.ref, self._other(o)))
-        raise Untraceable("a fractional power of a traced value")
+        raise Untraceable("a power of a traced value other than by a constant whole number")
 
     def __rpow__(self, o):
         raise Untraceable("a traced exponent")

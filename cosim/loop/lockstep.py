@@ -150,7 +150,6 @@ class LockStep:
                 raise KeyError(f"the step returned a value for {k!r}, not one of the sources {', '.join(self.sources)}")
             shared[slot[k]] = float(v)
 
-
     def finish(self):
         """The run is over (the session detached): a subclass gathers what it recorded."""
 
