@@ -31,7 +31,7 @@ lock-step run of 0.46 s; llvmlite alone imports and compiles these in about 0.04
 """
 from __future__ import annotations
 
-__all__ = ["CCallbacks", "load", "TABLE_CDEF"]
+__all__ = ["CCallbacks", "load", "jit", "TABLE_CDEF"]
 
 #: the table both functions read, as cffi declares it (the IR's %table below, field by field)
 TABLE_CDEF = """
@@ -143,18 +143,8 @@ class CCallbacks:
 
     def __init__(self, ffi):
         import cffi
-        import llvmlite.binding as llvm
 
-        llvm.initialize_native_target()
-        llvm.initialize_native_asmprinter()
-        # the host's baseline CPU: nothing here is worth machine-specific code
-        tm = llvm.Target.from_default_triple().create_target_machine(opt=2)
-        mod = llvm.parse_assembly(f'target datalayout = "{tm.target_data}"\n'
-                                  f'target triple = "{llvm.get_default_triple()}"\n' + _IR)
-        mod.verify()
-        self._engine = llvm.create_mcjit_compiler(mod, tm)
-        self._engine.finalize_object()
-        self._module = mod
+        self._engine, self._module = jit(_IR)
         self.ffi = ffi
         self.vsrc = ffi.cast("int (*)(double *, double, char *, int, void *)",
                              self._engine.get_function_address("vsrc"))
@@ -196,6 +186,25 @@ class CCallbacks:
         tb.nsrc, tb.vsrc_calls = 0, 0
         self._keep = ()
         return n
+
+
+def jit(ir: str):
+    """``(engine, module)``: LLVM IR text compiled to machine code in this process (llvmlite's
+    MCJIT). For the host's baseline CPU and with no optimisation pass: nothing here is worth
+    machine-specific code, and a traced computation (:mod:`pendulab.cosim.loop.exchange`) keeps
+    each operation the IEEE operation it wrote (no fused multiply-add, no reassociation). Keep the
+    engine alive as long as its functions are called."""
+    import llvmlite.binding as llvm
+
+    llvm.initialize_native_target()
+    llvm.initialize_native_asmprinter()
+    tm = llvm.Target.from_default_triple().create_target_machine(opt=2)
+    mod = llvm.parse_assembly(f'target datalayout = "{tm.target_data}"\n'
+                              f'target triple = "{llvm.get_default_triple()}"\n' + ir)
+    mod.verify()
+    engine = llvm.create_mcjit_compiler(mod, tm)
+    engine.finalize_object()
+    return engine, mod
 
 
 _LOADED: CCallbacks | None = None

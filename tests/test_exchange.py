@@ -76,7 +76,7 @@ CASES = {
 
 
 @pytest.mark.parametrize("name", list(CASES))
-def test_the_compiled_exchange_is_the_python_host_bit_for_bit(both, name, monkeypatch):
+def test_the_compiled_exchange_is_the_python_host_bit_for_bit(both, name):
     # short cases too: the compiled pair (and so the compiled exchange) is forced by "c"
     py, c, c_calls, py_calls = both(CASES[name])
     assert py_calls == 0 and c_calls > 0         # each host ran as asked

@@ -67,15 +67,8 @@ def savgol(x, window: int, order: int, deriv: int = 0, delta: float = 1.0) -> np
     out[half: x.size - half] = np.lib.stride_tricks.sliding_window_view(x, window) @ h
     # the ends: the polynomial fitted to the first and last window, at their outer half windows
     t = np.arange(window, dtype=float)
-    for first in (True, False):
-        seg = x[:window] if first else x[x.size - window:]
+    for seg, at, ends in ((x[:window], t[:half], slice(0, half)),
+                          (x[x.size - window:], t[window - half:], slice(x.size - half, x.size))):
         poly = np.polyfit(t, seg, order)
-        if deriv:
-            poly = np.polyder(poly, deriv)
-        at = t[:half] if first else t[window - half:]
-        vals = np.polyval(poly, at) / delta ** deriv
-        if first:
-            out[:half] = vals
-        elif half:
-            out[x.size - half:] = vals
+        out[ends] = np.polyval(np.polyder(poly, deriv) if deriv else poly, at) / delta ** deriv
     return out

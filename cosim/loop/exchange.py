@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 import struct
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -205,8 +205,8 @@ class ExchangeSpec:
     half_pi: float                # |alpha + beta| past which the pendulum has fallen
 
     def cache_key(self) -> tuple:
-        return (self.key, self.sources, self.n_outputs, self.dt, self.torque_per_v,
-                self.int_gain, self.dither, self.deadzone, self.pull_in, self.noise, self.diverged, self.half_pi)
+        """Every field but the two traced functions (``key`` stands for what they compute)."""
+        return tuple(getattr(self, f.name) for f in fields(self) if f.name not in ("trace_plant", "trace_sources"))
 
 
 def row_width(n_outputs: int) -> int:
@@ -350,21 +350,14 @@ class CompiledExchange:
 
     def __init__(self, spec: ExchangeSpec):
         import cffi
-        import llvmlite.binding as llvm
+
+        from pendulab.analysis.ccallbacks import jit
 
         self.spec = spec
         self.ir = _write_ir(spec)
-        llvm.initialize_native_target()
-        llvm.initialize_native_asmprinter()
         # the baseline CPU, no optimisation pass: each traced operation stays the IEEE operation
         # Python does (no fused multiply-add, no reassociation)
-        tm = llvm.Target.from_default_triple().create_target_machine(opt=2)
-        mod = llvm.parse_assembly(f'target datalayout = "{tm.target_data}"\n'
-                                  f'target triple = "{llvm.get_default_triple()}"\n' + self.ir)
-        mod.verify()
-        self._engine = llvm.create_mcjit_compiler(mod, tm)
-        self._engine.finalize_object()
-        self._module = mod
+        self._engine, self._module = jit(self.ir)
         self.ffi = cffi.FFI()
         self.fn = self.ffi.cast("int32_t (*)(void *)", self._engine.get_function_address("exchange"))
 

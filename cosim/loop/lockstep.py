@@ -157,8 +157,9 @@ class LockStep:
 class CompiledHost(LockStep):
     """A :class:`LockStep` whose whole exchange may run as machine code
     (:mod:`pendulab.cosim.loop.exchange`): where the session runs the C pair it calls
-    :meth:`use_compiled_exchange`, and if that succeeds, :meth:`accepted_raw` at each accepted point
-    instead of :meth:`accepted`; otherwise ``step`` runs in Python, as for a :class:`LockStep`.
+    :meth:`use_compiled_exchange`, and if that succeeds (it then sets ``accepted_raw``), calls
+    ``accepted_raw()`` at each accepted point instead of :meth:`accepted`; otherwise ``step`` runs
+    in Python, as for a :class:`LockStep`.
 
     ``make_run(shared) -> ExchangeRun``: builds the compiled run on the host's held-value buffer
     (it raises :class:`~pendulab.cosim.loop.exchange.Untraceable` or ImportError where it cannot;
@@ -183,8 +184,8 @@ class CompiledHost(LockStep):
             self.compile_error = f"{type(exc).__name__}: {exc}"
             self.run = None
             return False
-        # the hot path: the machine code straight from SendData (the session binds the values'
-        # addresses before its first call), Python only for the flags
+        # accepted_raw, the hot path: the machine code straight from SendData (the session binds
+        # the values' addresses before its first call), Python only for the flags
         fn, arg = self.run.fn, self.run.arg
         flagged = self._flagged
 
@@ -198,12 +199,6 @@ class CompiledHost(LockStep):
 
     def bind(self, addresses):
         self.run.bind(addresses)
-
-    def accepted_raw(self):
-        """One accepted point on the compiled exchange (replaced by a closure once compiled)."""
-        flags = self.run()
-        if flags:
-            self._flagged(flags)
 
     def _flagged(self, flags):
         from pendulab.cosim.loop.exchange import OVERFLOW, PROGRESS, STOP
