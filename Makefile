@@ -42,6 +42,7 @@ install: system $(STAMP)
 
 test: install
 	$(VENV)/bin/pendulab netlists --check
+	$(VENV)/bin/pendulab equations --check
 	$(PY) -m pytest -q
 
 demo: install

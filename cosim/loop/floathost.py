@@ -19,96 +19,30 @@ import numpy as np
 from pendulab.cosim.loop.loopconfig import DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S, HALF_PI
 from pendulab.cosim.plant.params import RigParams
 
-__all__ = ["scalar_accel", "scalar_accel_code", "float_step", "float_accel", "rk4_float", "float_sensors",
+__all__ = ["scalar_accel", "float_step", "float_accel", "rk4_float", "float_sensors",
            "float_fall", "array_step"]
 
 
 @functools.lru_cache(maxsize=256)
-def scalar_accel(params: RigParams):
-    """The derived plant's accelerations for plain floats, specialised to one rig: see
-    :func:`scalar_accel_code`."""
-    code, name, env = scalar_accel_code(params)
-    return _exec_accel(code, name, env)
+def scalar_accel(params: RigParams, math_env=None):
+    """The derived plant's accelerations for plain floats, specialised to one rig:
+    ``accel(a, ad, b, bd, T) -> (alpha'', beta'')``.
 
-
-def _exec_accel(code, name, env, math_env=None):
-    """The function ``name`` that ``code`` defines, run in ``env`` (with ``math_env``'s functions
-    in place of math's: the tracer of :mod:`pendulab.cosim.loop.exchange`)."""
-    if code is None:   # the generated code could not be specialised: env holds the fallback
-        fn, coef = env["fn"], env["coef"]
-        if math_env is not None:
-            from pendulab.cosim.loop.exchange import Untraceable
-
-            raise Untraceable("the rig's accelerations are not specialised code")
-        return lambda a, ad, b, bd, T: fn(a, ad, b, bd, T, *coef)
-    ns: dict = {}
-    exec(code, env if math_env is None else {**env, **math_env}, ns)  # noqa: S102
-    return ns[name]
-
-
-@functools.lru_cache(maxsize=256)
-def scalar_accel_code(params: RigParams):
-    """The derived plant's accelerations for plain floats, specialised to one rig, as
-    ``(code, function name, globals)``.
-
-    The same generated code as :func:`pendulab.cosim.plant.derived.DerivedPlant` (sympy's lambdify, once per
-    process), partially evaluated for the rig: every subexpression of the eight parameters alone
-    is folded to a number (by the AST, so the arithmetic is the generated code's own), and the
-    function takes the five state and torque values only. The lock-step loop's float host
-    (:mod:`pendulab.cosim.loop.lockstep`) steps its plant with it; the fixed-step loop uses the
-    compiled :func:`accel`.
+    The generated code's own specialisation (:func:`pendulab.cosim.plant.equations.accel_math_for`,
+    committed): every subexpression of the rig's parameters alone is computed once here, the
+    same arithmetic in the same order as the unspecialised code, so the same numbers. The
+    lock-step loop's float host (:mod:`pendulab.cosim.loop.lockstep`) steps its plant with it;
+    the fixed-step loop uses the compiled kernel. ``math_env``: a tuple of ``(name, function)``
+    pairs to use instead of math's (the tracer of :mod:`pendulab.cosim.loop.exchange`).
     """
-    import ast
-    import inspect
+    import types
 
     from pendulab.cosim.plant.derived import _compiled, plant_coefficients
 
-    fn = _compiled(True).accel_math
     coef = plant_coefficients(params)
-    names = ("L", "m", "R", "g", "b", "c", "M", "I")
-    try:
-        tree = ast.parse(inspect.getsource(fn))
-        fdef = tree.body[0]
-        args = [a.arg for a in fdef.args.args]
-        if not isinstance(fdef, ast.FunctionDef) or tuple(args[5:]) != names:
-            raise ValueError("unexpected layout")
-    except (OSError, TypeError, SyntaxError, ValueError, IndexError):  # pragma: no cover
-        return None, None, {"fn": fn, "coef": coef}
-    env = dict(fn.__globals__)
-    known = dict(zip(names, map(float, coef)))
-
-    def constant(node):
-        ids = {n.id for n in ast.walk(node) if isinstance(n, ast.Name)}
-        return ids <= set(known) | {k for k in env if callable(env.get(k))} and \
-            any(isinstance(n, ast.Name) and n.id in known for n in ast.walk(node))
-
-    class Fold(ast.NodeTransformer):
-        def generic_visit(self, node):
-            if isinstance(node, ast.expr) and not isinstance(node, (ast.Name, ast.Constant)) and constant(node):
-                value = eval(compile(ast.Expression(node), "<fold>", "eval"), env, dict(known))  # noqa: S307
-                return ast.copy_location(ast.Constant(float(value)), node)
-            return super().generic_visit(node)
-
-    body = []
-    for stmt in fdef.body:
-        if isinstance(stmt, ast.Assign) and len(stmt.targets) == 1 and isinstance(stmt.targets[0], ast.Name) \
-                and constant(stmt.value):
-            known[stmt.targets[0].id] = float(eval(compile(ast.Expression(stmt.value), "<fold>", "eval"),  # noqa: S307
-                                                   env, dict(known)))
-            continue
-        body.append(Fold().visit(stmt))
-    # names folded away become constants where still used
-    class Sub(ast.NodeTransformer):
-        def visit_Name(self, node):
-            if isinstance(node.ctx, ast.Load) and node.id in known:
-                return ast.copy_location(ast.Constant(known[node.id]), node)
-            return node
-
-    body = [Sub().visit(s) for s in body]
-    fdef.body = body
-    fdef.args.args = fdef.args.args[:5]
-    ast.fix_missing_locations(tree)
-    return compile(tree, "<accel>", "exec"), fdef.name, env
+    if math_env is None:
+        return _compiled(True).accel_math_for(*coef)
+    return _compiled(True).accel_math_for(*coef, math=types.SimpleNamespace(**{**vars(math), **dict(math_env)}))
 
 
 def float_step(config, friction, dt):
@@ -145,7 +79,7 @@ def float_accel(config, math_env=None):
     if config.model == "derived":
         if math_env is None:
             return scalar_accel(config.params)
-        return _exec_accel(*scalar_accel_code(config.params), math_env=math_env)
+        return scalar_accel.__wrapped__(config.params, tuple(math_env.items()))
     m = thesis_linear_model(config.params)
     A1, A3 = [float(v) for v in m.A[1]], [float(v) for v in m.A[3]]
     B1, B3 = float(m.B[1]), float(m.B[3])

@@ -2,12 +2,12 @@
 variants), with the Python around it (the plan, the noise, the storage, the results).
 
 The compiled code (this module's :func:`_run_block` and the stage and steps it calls) is built
-by numba on first use and kept in numba's on-disk cache (``cache=True``: beside the package in
-``__pycache__``, or in the user's cache directory when the package cannot be written), so a
-fresh process loads it instead of compiling. numba keys a cached function by its own file and
+by numba on first use and kept in numba's on-disk cache, in a directory only this user can write
+(:mod:`pendulab.cosim.loop.numbacache`: beside the package in ``__pycache__``, or in the user's
+cache directory), so a fresh process loads it instead of compiling. numba keys a cached function by its own file and
 bytecode, not by the functions it calls; the entry points are therefore made by
 :func:`_kernels` as closures over a key of everything they are compiled from (the derived
-plant's generated source and the source of the three modules of compiled code), so a change in
+plant's generated module and the source of the three modules of compiled code), so a change in
 any of them compiles anew instead of loading a stale kernel.
 
 A large set of runs (:data:`SPECIALISE_FROM` variant-steps, ``PENDULAB_SPECIALISE``) runs on the
@@ -19,7 +19,6 @@ costs a compile of about 10 s the first time it is met, kept in numba's cache li
 """
 from __future__ import annotations
 
-import ast
 import functools
 import hashlib
 import inspect
@@ -34,7 +33,7 @@ from numba import njit
 
 from pendulab.cosim.loop.loopconfig import DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S, HALF_PI, LoopConfig
 from pendulab.cosim.loop.results import BatchResult, CosimResult
-from pendulab.cosim.loop import integrators, stage as st
+from pendulab.cosim.loop import integrators, numbacache, stage as st
 from pendulab.cosim.loop.plan import _pack, _plan
 from pendulab.cosim.loop.noise import _noise_source
 from pendulab.cosim.loop.integrators import etd2_step, regime_matrices, rk4_step
@@ -137,30 +136,16 @@ class _Kernels(NamedTuple):
     key: str
 
 
-def _jittable_accel(fn) -> str:
-    """The generated accelerations' source with its result a tuple (numba's nopython mode takes
-    a tuple of floats, not a list)."""
-    tree = ast.parse(inspect.getsource(fn))
-    fdef = tree.body[0]
-    for node in ast.walk(fdef):
-        if isinstance(node, ast.Return) and isinstance(node.value, ast.List):
-            node.value = ast.Tuple(elts=node.value.elts, ctx=ast.Load())
-    fdef.name = "derived_accel"
-    return ast.unparse(ast.fix_missing_locations(tree))
-
-
 @functools.lru_cache(maxsize=1)
 def _kernels() -> _Kernels:
     """The compiled entry points, keyed (see the module's docstring) and bound to the derived
-    plant's generated code (from pendulab's own on-disk cache of it, or derived now)."""
-    from pendulab.cosim.plant.derived import _compiled
+    plant's generated code (the committed module :mod:`pendulab.cosim.plant.equations`)."""
+    from pendulab.cosim.plant import equations
 
-    src = _jittable_accel(_compiled(True).accel_math)
-    env = dict(vars(math))
-    exec(compile(src, "<pendulab derived accelerations>", "exec"), env)  # noqa: S102 - our own generated code
-    st._derived = njit(**_JIT)(env["derived_accel"])
-    h = hashlib.sha256(src.encode())
-    for mod in (st, integrators, sys.modules[__name__]):
+    numbacache.configure()
+    st._derived = njit(**_JIT)(equations.accel_math)
+    h = hashlib.sha256()
+    for mod in (equations, st, integrators, sys.modules[__name__]):
         h.update(inspect.getsource(mod).encode())
     h.update(repr((DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S, HALF_PI)).encode())
     return _entries(h.hexdigest())
@@ -168,24 +153,28 @@ def _kernels() -> _Kernels:
 
 def _entries(key: str) -> _Kernels:
     # each entry names ``key`` once, so that it is a closure variable, part of numba's cache index
-    @njit(cache=True, **_JIT)
+    @numbacache.cached
+    @njit(**_JIT)
     def start(x0, S, PV, FL, TX, TY, TL, tab_idx):
         if len(key) > 0:
             _start(x0, S, PV, FL, TX, TY, TL, tab_idx)
 
-    @njit(cache=True, nogil=True, **_JIT)
+    @numbacache.cached
+    @njit(nogil=True, **_JIT)
     def block(i0, i1, h, n_steps, etd2, S, ends, codes, PV, FL, TX, TY, TL, tab_idx, MATS, mat_idx,
               noise, has_noise, X, traces, TT, TN, VS):
         if len(key) > 0:
             _run_block(i0, i1, h, n_steps, etd2, S, ends, codes, PV, FL, TX, TY, TL, tab_idx, MATS, mat_idx,
                        noise, has_noise, X, traces, TT, TN, VS, MATS.shape[3])
 
-    @njit(cache=True, **_JIT)
+    @numbacache.cached
+    @njit(**_JIT)
     def jacobians(PV, FL, TX, TY, TL, prows, trows, eps, J):
         if len(key) > 0:
             integrators.regime_jacobians(PV, FL, TX, TY, TL, prows, trows, eps, J)
 
-    @njit(cache=True, **_JIT)
+    @numbacache.cached
+    @njit(**_JIT)
     def rhs(t, x, p, fl, tx, ty, tl, out):
         if len(key) > 0:
             st.loop_rhs(t, x, p, fl, tx, ty, tl, out)
@@ -203,7 +192,8 @@ def _special_block(key: str, flags: tuple, d: int, etd2: bool, has_noise: bool, 
     such and keys its on-disk cache by), called as the general ``block`` (the arguments those
     constants replace are ignored). The same source as the general entry, so the same arithmetic
     in the same order: a row is the general kernel's bit for bit."""
-    @njit(cache=True, nogil=True, **_JIT)
+    @numbacache.cached
+    @njit(nogil=True, **_JIT)
     def block(i0, i1, h, n_steps, etd2_arg, S, ends, codes, PV, FL_arg, TX, TY, TL, tab_idx, MATS, mat_idx,
               noise, has_noise_arg, X, traces_arg, TT, TN, VS):
         if len(key) > 0:

@@ -266,24 +266,6 @@ def _label(matrix: str, i: int, j: int) -> str:
     return f"A[{row}, {STATE_NAMES[j]}]"
 
 
-def _symbolic_key() -> str | None:
-    """The symbolic comparison's cache key: the code of both models and of the comparison, and
-    sympy's version (its simplified forms are what is kept)."""
-    import inspect
-    import sys
-    from importlib.metadata import PackageNotFoundError, version
-
-    from pendulab.cosim.plant import codecache
-
-    try:
-        texts = [inspect.getsource(sys.modules[m]) for m in
-                 ("pendulab.cosim.plant.derived", "pendulab.cosim.plant.thesis_model", __name__)]
-        texts.append(version("sympy"))  # read from its metadata: importing it costs 0.3 s
-    except (OSError, TypeError, KeyError, PackageNotFoundError):  # pragma: no cover - nothing to key on
-        return None
-    return codecache.source_key(*texts)
-
-
 def _symbolic_now() -> dict:
     """Formula against formula, by sympy: for each entry of A and B, the thesis's, the derived
     and their difference (simplified, as text) and whether they agree; and whether the derived
@@ -317,35 +299,11 @@ def _symbolic_now() -> dict:
 
 
 def _symbolic() -> dict:
-    """:func:`_symbolic_now`, from pendulab's on-disk cache when an entry for this code is there
-    (:mod:`pendulab.cosim.plant.codecache`), else computed and kept there."""
-    from pendulab.cosim.plant import codecache
+    """:func:`_symbolic_now`'s result, as generated into the committed module
+    :mod:`pendulab.cosim.plant.equations` (``pendulab equations`` regenerates it)."""
+    from pendulab.cosim.plant.equations import SYMBOLIC_COMPARISON
 
-    key = _symbolic_key()
-    if key is not None:
-        got = codecache.load_data("compare", key)
-        if _well_formed(got):
-            return got
-    out = _symbolic_now()
-    if key is not None:
-        codecache.store_data("compare", key, out)
-    return out
-
-
-def _well_formed(d) -> bool:
-    """Whether ``d`` has the shape :func:`_symbolic_now` gives (a cache entry is checked, not trusted)."""
-    if not isinstance(d, dict) or not isinstance(d.get("omission_reproduces_thesis"), bool):
-        return False
-    es = d.get("entries")
-    want = [("A", i, j) for i in range(4) for j in range(4)] + [("B", i, 0) for i in range(4)]
-    if not isinstance(es, list) or len(es) != len(want):
-        return False
-    for e, (m, i, j) in zip(es, want):
-        if not (isinstance(e, dict) and (e.get("matrix"), e.get("row"), e.get("col")) == (m, i, j)
-                and all(isinstance(e.get(k), str) for k in ("thesis", "derived", "difference"))
-                and isinstance(e.get("same"), bool)):
-            return False
-    return True
+    return SYMBOLIC_COMPARISON
 
 
 def compare_models(params: RigParams = THESIS_RIG, poles=THESIS_POLES) -> ModelComparison:

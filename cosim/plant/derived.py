@@ -15,8 +15,9 @@ thesis's conventions (Sections 2.2-2.4, Figure 2-2):
   *between* pendulum and base (a torque -b beta_dot on the pendulum, +b beta_dot on the base),
   motor viscous friction c on the base alone.
 
-The equations of motion are solved for the accelerations, compiled once per process into numpy
-code (common subexpressions eliminated; :func:`functools.lru_cache` holds the result) and wrapped
+The equations of motion are solved for the accelerations and generated into numpy code (common
+subexpressions eliminated) kept in the tree as :mod:`pendulab.cosim.plant.equations`
+(``pendulab equations`` regenerates it, ``--check`` finds it stale), and wrapped
 by :class:`DerivedPlant`, whose :meth:`~DerivedPlant.rhs` maps (x, T) to x_dot on the state
 x = [alpha, alpha_dot, beta, beta_dot] (eq. 2.65), broadcasting over leading batch axes.
 The linearisation at the upright equilibrium is the symbolic Jacobian of the same expressions
@@ -29,7 +30,6 @@ as :class:`DerivedPlant`, so the closed loop can take either.
 from __future__ import annotations
 
 import functools
-import sys
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple, Sequence
 
@@ -198,70 +198,21 @@ def derive(hinge_reaction_on_base: bool = True) -> Derivation:
 
 class _Compiled(NamedTuple):
     accel_np: Any  # (alpha, alpha_dot, beta, beta_dot, T, *params) -> (alpha_ddot, beta_ddot)
-    accel_math: Any  # the same for Python floats
+    accel_math: Any  # the same for Python floats (a tuple)
+    accel_math_for: Any  # (*params) -> accel_math specialised to one rig: (alpha, ..., T) -> tuple
     hold_np: Any  # (alpha, alpha_dot, beta, beta_dot, *params) -> holding torque
     energy_np: Any  # (alpha, alpha_dot, beta, beta_dot, *params) -> energy
     linear_np: Any  # (*params) -> (A entries, B entries)
 
 
-_MODULE_OF = {"accel_np": "numpy", "accel_math": "math", "hold_np": "numpy", "energy_np": "numpy",
-              "linear_np": "numpy"}
-
-
 @functools.lru_cache(maxsize=None)
 def _compiled(hinge_reaction_on_base: bool = True) -> _Compiled:
-    """The lambdified equations, from the on-disk cache (:mod:`pendulab.cosim.plant.codecache`)
-    when an entry for this module's code is there, else derived now and kept there."""
-    import inspect
+    """The equations as code: the committed module :mod:`pendulab.cosim.plant.equations`, generated
+    from :func:`derive` by ``pendulab equations`` (:mod:`pendulab.cosim.plant.codegen`)."""
+    from pendulab.cosim.plant import equations
 
-    from pendulab.cosim.plant import codecache
-
-    key = _cache_key(hinge_reaction_on_base)
-    if key is None:  # pragma: no cover - no source to key on
-        return _lambdified(hinge_reaction_on_base)
-    fns = codecache.load_functions("plant", key)
-    if fns is not None and set(fns) == set(_Compiled._fields):
-        return _Compiled(**fns)
-    out = _lambdified(hinge_reaction_on_base)
-    try:
-        codecache.store_functions("plant", key, {n: (_MODULE_OF[n], inspect.getsource(getattr(out, n)))
-                                                 for n in _Compiled._fields})
-    except (OSError, TypeError):  # pragma: no cover - generated code without source: no cache
-        pass
-    return out
-
-
-def _cache_key(hinge_reaction_on_base: bool = True) -> str | None:
-    """The code cache's key: this module's source (the derivation) and the variant."""
-    import inspect
-
-    from pendulab.cosim.plant import codecache
-
-    try:
-        return codecache.source_key(inspect.getsource(sys.modules[__name__]), str(bool(hinge_reaction_on_base)))
-    except (OSError, TypeError, KeyError):  # pragma: no cover
-        return None
-
-
-def _lambdified(hinge_reaction_on_base: bool = True) -> _Compiled:
-    import sympy as sp
-
-    d = derive(hinge_reaction_on_base)
-    s = d.symbols
-    state = [s[n] for n in STATE_NAMES]
-    pars = [s[n] for n in PARAM_NAMES]
-    T = s["T"]
-    accel = [d.alpha_ddot, d.beta_ddot]
-    accel_np = sp.lambdify(state + [T] + pars, accel, modules="numpy", cse=True)
-    accel_math = sp.lambdify(state + [T] + pars, accel, modules="math", cse=True)
-    # alpha_ddot is affine in T: the total base torque that holds alpha_ddot at zero
-    gain = sp.diff(d.alpha_ddot, T)
-    free = d.alpha_ddot.subs(T, 0)
-    hold = -free / gain
-    hold_np = sp.lambdify(state + pars, hold, modules="numpy", cse=True)
-    energy_np = sp.lambdify(state + pars, d.energy, modules="numpy", cse=True)
-    linear_np = sp.lambdify(pars, [list(d.A), list(d.B)], modules="numpy")
-    return _Compiled(accel_np, accel_math, hold_np, energy_np, linear_np)
+    suffix = "" if hinge_reaction_on_base else "_without_reaction"
+    return _Compiled(**{n: getattr(equations, n + suffix) for n in _Compiled._fields})
 
 
 def _check_state(x) -> np.ndarray:

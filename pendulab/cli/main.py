@@ -20,6 +20,7 @@ __all__ = ["main", "COMMAND_MODULES"]
 # Order is the order of ``pendulab --help``.
 COMMAND_MODULES = (
     "pendulab.cli.netlists",
+    "pendulab.cli.equations",
     "pendulab.cli.analyze",
     "pendulab.cli.size",
     "pendulab.cli.design",
