@@ -29,7 +29,8 @@ from pendulab.cosim.loop import (
 )
 from pendulab.cosim.plant.params import THESIS_RIG
 
-SUMMARY_KEYS = {"alpha_amplitude_deg", "theta_amplitude_deg", "peak_torque_nm", "fell", "settling_time_s"}
+SUMMARY_KEYS = {"alpha_amplitude_deg", "alpha_peak_deg", "catch_time_s", "theta_amplitude_deg", "peak_torque_nm",
+                "fell", "settling_time_s"}
 
 
 @pytest.fixture(scope="module")
@@ -54,6 +55,38 @@ def test_figure_6_1_settles_without_dead_zone():
     assert s["settling_time_s"] is not None and s["settling_time_s"] < 5.0
     # Section 5.2: "peak torque of 0.0154 Nm"; the model gives 0.01528 (within 1 %)
     assert s["peak_torque_nm"] == pytest.approx(0.0154, rel=0.01)
+
+
+def test_peak_catch_and_late_cycle_are_reported_apart():
+    # Figure 6-2(b)'s dead zone from a 3 deg release: the release's catch peaks far above the
+    # late cycle, which the summary used to show alone
+    cfgs = [LoopConfig(deadzone_fraction=0.1, t_end_s=10.0, x0=(math.radians(a), 0.0, 0.0, 0.0)) for a in (3.0, -1.0)]
+    batch = simulate_batch(cfgs)
+    for i, cfg in enumerate(cfgs):
+        r = simulate(cfg)
+        s = r.summary()
+        a = np.abs(np.degrees(r.x[:, 0]))
+        assert s["alpha_peak_deg"] == pytest.approx(a.max(), rel=1e-12)
+        assert s["alpha_peak_deg"] >= abs(math.degrees(cfg.x0[0])) - 1e-9
+        assert s["alpha_peak_deg"] >= s["alpha_amplitude_deg"]
+        assert r.t[int(np.argmax(a))] == s["alpha_peak_time_s"]
+        # caught: from catch_time_s on |alpha| stays within the late cycle, and not just before it
+        c = s["catch_time_s"]
+        assert c is not None and 0 < c <= 0.5 * r.t[-1]
+        assert a[r.t >= c].max() <= s["alpha_amplitude_deg"] + 1e-12
+        assert a[r.t < c].max() > s["alpha_amplitude_deg"]
+        assert batch.peaks_deg()[i] == pytest.approx(s["alpha_peak_deg"], rel=1e-9)
+        assert batch.summaries()[i]["alpha_peak_deg"] == pytest.approx(s["alpha_peak_deg"], rel=1e-9)
+        assert "alpha peak" in repr(r)
+    # the 3 deg release peaks above the 1 deg one's, and both above their late cycles
+    assert batch.peaks_deg()[0] > batch.peaks_deg()[1]
+
+
+def test_a_fall_has_a_peak_and_no_catch():
+    r = simulate(LoopConfig(deadzone_fraction=0.0, t_end_s=5.0, gains=(0.0, 0.0, 0.0, 0.0),
+                            x0=(math.radians(3.0), 0.0, 0.0, 0.0)))
+    s = r.summary()
+    assert s["fell"] and s["catch_time_s"] is None and s["alpha_peak_deg"] > 10.0  # theta passed 90 deg first
 
 
 # The thesis reads the amplitudes off Figure 6-2 as "about +/-2" and "about +/-20" deg; the

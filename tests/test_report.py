@@ -111,6 +111,9 @@ def test_cosim_and_study_tables_match(report):
     for row, (key, c) in zip(rows, data["cosim"].items()):
         assert _num(row[2]) == pytest.approx(c["alpha_amplitude_deg"], rel=1e-4)
         assert row[5] == ("yes" if c["fell"] else "no")
+        # the whole run's peak beside the late cycle: never below it
+        assert _num(row[8]) == pytest.approx(c["alpha_peak_deg"], rel=1e-4)
+        assert c["fell"] or c["alpha_peak_deg"] >= c["alpha_amplitude_deg"]
         csv = (out / "cosim" / f"{key}.csv").read_text().splitlines()
         assert len(csv) > 10
     for name in ("deadzone", "damping"):

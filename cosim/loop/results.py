@@ -21,6 +21,7 @@ def _summary(t, x, torque, fell, fell_reason, dt, config) -> dict:
     theta = np.degrees(x[:, 0] + x[:, 2])
     half = _second_half(t)
     a_amp = float(np.max(np.abs(alpha[half]))) if half.any() else float("nan")
+    peak_deg, peak_t, catch = _peak_and_catch(t, alpha, a_amp, fell)
     th_amp = float(np.max(np.abs(theta[half]))) if half.any() else float("nan")
     peak = float(np.max(np.abs(torque))) if torque.size else 0.0
     ref = 0.0 if config.alpha_ref is None else abs(config.alpha_ref.amplitude_rad)
@@ -43,6 +44,9 @@ def _summary(t, x, torque, fell, fell_reason, dt, config) -> dict:
             freq = float((up.size - 1) / (tc[-1] - tc[0]))
     return {
         "alpha_amplitude_deg": a_amp,
+        "alpha_peak_deg": peak_deg,
+        "alpha_peak_time_s": peak_t,
+        "catch_time_s": catch,
         "theta_amplitude_deg": th_amp,
         "beta_amplitude_deg": float(np.max(np.abs(np.degrees(x[half, 2])))) if half.any() else float("nan"),
         "peak_torque_nm": peak,
@@ -59,6 +63,21 @@ def _summary(t, x, torque, fell, fell_reason, dt, config) -> dict:
     }
 
 
+def _peak_and_catch(t, alpha_deg, late_deg, fell) -> tuple:
+    """The largest |alpha| over the whole run [deg] and when [s], and the catch: the time after
+    which |alpha| stays within its late cycle (the largest |alpha| over the second half), i.e. the
+    last sample above it, or None when the run fell (nothing was caught)."""
+    if not alpha_deg.size:
+        return float("nan"), None, None
+    a = np.abs(alpha_deg)
+    k = int(np.argmax(a))
+    catch = None
+    if not fell and math.isfinite(late_deg):
+        above = np.nonzero(a > late_deg)[0]
+        catch = float(t[above[-1] + 1]) if above.size else 0.0
+    return float(a[k]), float(t[k]), catch
+
+
 def _characteristics(config) -> str:
     from pendulab.cosim.loop.blocks import characteristics_used
 
@@ -73,10 +92,10 @@ def _verdict(s: dict, config) -> str:
     if s["settling_time_s"] is not None:
         how = f"settled in {s['settling_time_s']:.3g} s"
     else:
-        how = f"alpha within +/-{s['alpha_amplitude_deg']:.3g} deg"
+        how = f"late cycle alpha within +/-{s['alpha_amplitude_deg']:.3g} deg"
         if s["alpha_frequency_hz"]:
             how += f" at {s['alpha_frequency_hz']:.3g} Hz"
-    return f"{head}: {how}, peak torque {s['peak_torque_nm']:.3g} N m"
+    return f"{head}: alpha peak {s['alpha_peak_deg']:.3g} deg, {how}, peak torque {s['peak_torque_nm']:.3g} N m"
 
 
 def _atomic_write_text(path, text: str):
@@ -172,7 +191,10 @@ class CosimResult:
         """Figures of the run.
 
         Keys: ``alpha_amplitude_deg`` and ``theta_amplitude_deg`` (largest |value| over the
-        second half of the run), ``beta_amplitude_deg``, ``peak_torque_nm`` (largest |torque
+        second half of the run: the late cycle), ``alpha_peak_deg`` and ``alpha_peak_time_s``
+        (the largest |alpha| over the whole run, the release's catch included, and when),
+        ``catch_time_s`` (the time after which |alpha| stays within its late cycle; None when
+        the run fell), ``beta_amplitude_deg``, ``peak_torque_nm`` (largest |torque
         demanded|), ``fell``, ``fell_reason``, ``fall_time_s``, ``settling_time_s``,
         ``settling_band_deg``, ``alpha_frequency_hz`` (from alpha's upward zero crossings over
         the second half; None with fewer than two), ``t_end_s``, ``dt_s``.
@@ -291,6 +313,14 @@ class BatchResult:
 
     def summaries(self) -> list[dict]:
         return [self.result(i).summary() for i in range(len(self))]
+
+    def peaks_deg(self) -> np.ndarray:
+        """Largest |alpha| [deg] per variant over its whole run up to its fall, as
+        :meth:`CosimResult.summary`'s ``alpha_peak_deg``."""
+        ends = np.asarray(self.end_index, dtype=int)
+        a = np.abs(self.x[:, :, 0])
+        keep = np.arange(self.t.size)[None, :] <= ends[:, None]
+        return np.degrees(np.max(np.where(keep, a, 0.0), axis=1))
 
     def amplitudes_deg(self) -> np.ndarray:
         """alpha amplitude [deg] per variant (largest |alpha| over the second half of its run,

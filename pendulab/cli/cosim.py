@@ -3,7 +3,8 @@
 ``pendulab cosim`` runs one loop (:func:`pendulab.cosim.loop.simulate`) and writes ``DIR/cosim.csv``,
 ``DIR/cosim.png``/``.svg`` (Figure 6-1 style), ``DIR/cosim.gif`` (the pendulum on its arcing
 base) and ``DIR/cosim.json``, then prints a summary (``--json``: the summary as JSON, keys
-``alpha_amplitude_deg``, ``theta_amplitude_deg``, ``peak_torque_nm``, ``fell``,
+``alpha_peak_deg`` (the whole run's largest |alpha|, the catch included), ``catch_time_s``,
+``alpha_amplitude_deg`` (the late cycle), ``theta_amplitude_deg``, ``peak_torque_nm``, ``fell``,
 ``settling_time_s`` and more). ``--noise A,T,B`` gives the three sensor noise levels (alpha pot
 [V], tachometer [V], beta [deg]); one number applies to all three.
 
@@ -174,6 +175,8 @@ def _summary_text(s: dict) -> str:
 
     fell = f"yes ({s['fell_reason']} at {s['fall_time_s']:.3f} s)" if s["fell"] else "no"
     return "\n".join([
+        f"alpha peak (whole run)      {f(s['alpha_peak_deg'], 'deg')} at {f(s['alpha_peak_time_s'], 's')}",
+        f"caught (within late cycle)  {'no' if s['catch_time_s'] is None else f(s['catch_time_s'], 's')}",
         f"alpha amplitude (2nd half)  {f(s['alpha_amplitude_deg'], 'deg')}",
         f"theta amplitude (2nd half)  {f(s['theta_amplitude_deg'], 'deg')}",
         f"peak torque demanded        {f(s['peak_torque_nm'], 'N m')}",

@@ -580,9 +580,11 @@ def render_html(data: dict) -> str:
     parts.append(_h2("closed-loop"))
     crow = [[html.escape(k), html.escape(c["label"]), _f(c["alpha_amplitude_deg"]), _f(c["theta_amplitude_deg"]),
              _f(c["peak_torque_nm"]), _f(c["fell"]), _f(c["settling_time_s"]),
-             html.escape(c.get("characteristics", ""))] for k, c in cs.items()]
-    parts.append(_table("cosim", ["case", "run", "alpha amplitude (deg)", "theta amplitude (deg)",
-                                  "peak torque (N m)", "fell", "settling time (s)", "characteristics"], crow))
+             html.escape(c.get("characteristics", "")), _f(c.get("alpha_peak_deg")), _f(c.get("catch_time_s"))]
+            for k, c in cs.items()]
+    parts.append(_table("cosim", ["case", "run", "alpha late cycle (deg)", "theta amplitude (deg)",
+                                  "peak torque (N m)", "fell", "settling time (s)", "characteristics",
+                                  "alpha peak, whole run (deg)", "caught by (s)"], crow))
     for c in cs.values():
         parts.append(_img(c["figure"], c["label"]))
 
