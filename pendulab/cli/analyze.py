@@ -4,8 +4,6 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from pendulab.analysis.characteristics import analyze_to_dict
-
 __all__ = ["register", "comparison_table"]
 
 
@@ -118,7 +116,7 @@ def run_analyze(args) -> int:
 
     from pendulab.analysis.jsonio import dumps, write_json
     from pendulab.cosim.config import THESIS_CONFIG
-    from pendulab.analysis.characteristics import MEASURES, measure_all
+    from pendulab.analysis.characteristics import MEASURES, analyze_to_dict, measure_all
     from pendulab.progress import progress_bar
 
     config = _config(args) or THESIS_CONFIG

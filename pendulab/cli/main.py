@@ -15,21 +15,33 @@ import importlib
 import os
 import sys
 
-__all__ = ["main", "COMMAND_MODULES"]
+__all__ = ["main", "build_parser", "command_of", "COMMANDS", "COMMAND_MODULES"]
 
-# Order is the order of ``pendulab --help``.
-COMMAND_MODULES = (
-    "pendulab.cli.netlists",
-    "pendulab.cli.analyze",
-    "pendulab.cli.size",
-    "pendulab.cli.design",
-    "pendulab.cli.cosim",
-    "pendulab.cli.montecarlo",
-    "pendulab.cli.trim",
-    "pendulab.cli.identify",
-    "pendulab.cli.balance",
-    "pendulab.cli.report",
-)
+#: command -> (the module whose ``register(sub)`` adds it, its line in ``pendulab --help``), in
+#: the order of ``pendulab --help``. Only the module of the command given is imported (``--help``
+#: and ``--version`` import none), so each module imports at its top only what its parser needs and
+#: its handlers import the rest. A new command: a module with ``register(sub)`` and a row here
+#: (tests/test_cli_imports.py checks that the row's help is the module's own).
+COMMANDS = {
+    "netlists": ("pendulab.cli.netlists", "regenerate the SPICE decks in netlists/ (or --check them)"),
+    "analyze": ("pendulab.cli.analyze", "measure each circuit's transfer characteristic in ngspice"),
+    "bode": ("pendulab.cli.analyze", "Bode plot of a circuit's simulated response beside its ideal one"),
+    "size": ("pendulab.cli.size", "size a circuit's parts from targets and a preferred-number series"),
+    "design": ("pendulab.cli.design", "state-feedback design: A, B, K, K_sys, closed-loop poles, summer parts"),
+    "cosim": ("pendulab.cli.cosim", "closed-loop co-simulation of the analog controller and the pendulum"),
+    "study": ("pendulab.cli.cosim", "the thesis's dead-zone and damping studies (Chapter 6)"),
+    "config": ("pendulab.cli.montecarlo", "the rig configuration: 'config show' prints it as TOML"),
+    "montecarlo": ("pendulab.cli.montecarlo",
+                   "component tolerances -> ngspice -> realised gains, closed-loop poles, stability yield"),
+    "trim": ("pendulab.cli.trim", "print the bench's trim procedure (and simulate it on the rig's chain)"),
+    "identify": ("pendulab.cli.identify", "hinge damping and motor friction from bench recordings (CSV)"),
+    "balance": ("pendulab.cli.balance",
+                "search controllers for the rig as built: yield under its uncertainty, spice check"),
+    "report": ("pendulab.cli.report", "run everything and write a static HTML verification report"),
+}
+
+#: the command modules, in the order of ``pendulab --help``
+COMMAND_MODULES = tuple(dict.fromkeys(module for module, _ in COMMANDS.values()))
 
 
 EX_SOFTWARE = 70  # sysexits.h: an internal error
@@ -114,7 +126,21 @@ class _Subcommands:
         return getattr(self._action, name)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def command_of(argv) -> str | None:
+    """The command an argument list names: its first word that is not an option (the options
+    before a command are all flags), or None (``--help``, ``--version``, nothing)."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    for i, word in enumerate(args):
+        if word == "--":
+            return args[i + 1] if i + 1 < len(args) else None
+        if not word.startswith("-"):
+            return word
+    return None
+
+
+def build_parser(commands=None) -> argparse.ArgumentParser:
+    """The parser, with the sub-commands ``commands`` names (default: all) registered by their
+    modules; the others are only their line in ``--help`` (their modules not imported)."""
     from pendulab import __version__
 
     parser = _Parser(prog="pendulab", description=__doc__.splitlines()[0])
@@ -125,19 +151,26 @@ def build_parser() -> argparse.ArgumentParser:
                         help="progress bars even when standard error is not a terminal")
     common = _common()
     sub = _Subcommands(parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser), common)
-    for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name == name:  # a command not written yet
-                continue
-            raise
-        module.register(sub)
+    names = COMMANDS if commands is None else [c for c in commands if c in COMMANDS]
+    wanted = {COMMANDS[name][0] for name in names}
+    for name, (module_name, help_text) in COMMANDS.items():
+        if module_name in wanted:
+            wanted.discard(module_name)
+            try:
+                module = importlib.import_module(module_name)
+            except ModuleNotFoundError as exc:
+                if exc.name != module_name:
+                    raise
+            else:  # its commands (a command whose module is not written yet is only its line in --help)
+                module.register(sub)
+        if name not in sub.choices:
+            sub.add_parser(name, help=help_text)
     return parser
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
+    command = command_of(argv)
+    parser = build_parser(() if command is None else (command,))
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)

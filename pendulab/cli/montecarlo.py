@@ -10,8 +10,6 @@ import sys
 from pathlib import Path
 
 from pendulab.cosim.config import add_config_argument, load_config
-from pendulab.cosim.studies.montecarlo import parse_tolerances, run_montecarlo
-from pendulab.progress import progress_bar
 
 __all__ = ["register", "run_config_show", "run_montecarlo_command"]
 
@@ -61,6 +59,8 @@ def run_montecarlo_command(args) -> int:
     from pendulab.circuits.validation import check_int
     from pendulab.cosim.studies.montecarlo.run import MAX_SAMPLES, MAX_SEED, MAX_WORKERS
     from pendulab.cosim.studies.montecarlo.samples import check_dask_address
+    from pendulab.cosim.studies.montecarlo import parse_tolerances, run_montecarlo
+    from pendulab.progress import progress_bar
 
     check_int("--samples", args.samples, 1, MAX_SAMPLES)
     check_int("--seed", args.seed, 0, MAX_SEED)
