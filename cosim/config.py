@@ -28,6 +28,12 @@ is sized for the gains of the configuration's own design (``[design]`` on this r
 rig gets its summer; the bridge is re-zeroed with R8 after parts change unless ``R8_wiper`` is
 given, as the thesis zeroed it (section 5.1).
 
+One truth per quantity (docs/config.md): a gain a circuit of the file determines is derived from it
+(:mod:`pendulab.cosim.config_derived`: ``Kd`` from the differentiator, ``Kb`` and ``Kbp`` from the
+bridge); a hand value for the same key wins and :func:`load_config` prints one line saying so. A
+summer given as parts is the controller (:attr:`RigConfig.controller_source`); the poles are then
+not used. ``[circuits.integrator]`` is accepted.
+
 Poles are numbers or ``[re, im]`` pairs: ``poles = [[-2.0, 1.5], [-2.0, -1.5], -10.0, -10.0]``.
 
 Errors are :class:`ConfigError` (a ``ValueError``): one line naming the file, the key, the value
@@ -38,8 +44,8 @@ Examples
 >>> cfg = config_from_toml(THESIS_CONFIG.to_toml())
 >>> cfg == THESIS_CONFIG
 True
->>> config_from_toml("[circuits.differentiator]\\nkd_s = 0.02\\n").rig == THESIS_CONFIG.rig
-True
+>>> round(config_from_toml("[circuits.differentiator]\\nkd_s = 0.02\\n").rig.Kd, 4)  # R2*C1 of the parts sized
+0.0199
 >>> config_from_toml("[pendulum]\\nL = 0.05\\nmass = 1\\n", source="lab.toml")
 Traceback (most recent call last):
 ...
@@ -49,7 +55,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import inspect
 import json
 import math
 import tomllib
@@ -59,6 +64,9 @@ from types import MappingProxyType
 from typing import Any, Mapping
 
 from pendulab.cosim.config_keys import (_DESCRIBE, _FRICTION_EXTRAS, _TOP_KEYS, SECTIONS)
+from pendulab.cosim.config_circuits import _catalog, build_circuit, circuit_keys, circuit_switches, _check_circuit_table  # noqa: F401
+from pendulab.cosim.config_keys import ConfigError
+from pendulab.cosim.tolerances import DISTRIBUTIONS, Tolerances
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 from pendulab.cosim.loop.loopconfig import check_integral_gain as _gain
 
@@ -68,192 +76,10 @@ __all__ = ["ConfigError", "Tolerances", "RigConfig", "THESIS_CONFIG", "CONFIG_SC
 
 CONFIG_SCHEMA_VERSION = 1
 MAX_CONFIG_BYTES = 1 << 20  # 1 MiB
-DISTRIBUTIONS = ("uniform", "normal")
 _FRICTION_MODELS = ("deadzone", "coulomb", "none")
 _DESIGN_MODELS = ("thesis", "derived")
 _THESIS_POLES = (-2 + 1.5j, -2 - 1.5j, -10.0, -10.0)  # Section 3.1, Appendix B.2
 
-class ConfigError(ValueError):
-    """A rig configuration that cannot be used; the message names the key and the value."""
-
-
-# -- tolerances --------------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Tolerances:
-    """Component tolerances for the Monte-Carlo analysis, as fractions of the nominal value.
-
-    Parameters
-    ----------
-    R : float
-        Resistors (fields in ohms that are not pots) [fraction], 0.01 = 1 % metal film.
-    C : float
-        Capacitors (fields in farads) [fraction], 0.05 = 5 % film.
-    pot : float
-        Potentiometers' end-to-end resistance [fraction], 0.10 = 10 % (typical cermet trimmers
-        and the Bourns 6639S). The wiper settings are held where they were set (not re-trimmed).
-    distribution : {"uniform", "normal"}
-        ``uniform``: each part uniformly within +/- tolerance. ``normal``: Gaussian with the
-        tolerance as 3 sigma (not truncated: about 0.3 % of parts fall outside the band).
-
-    Examples
-    --------
-    >>> Tolerances().R, Tolerances().C
-    (0.01, 0.05)
-    """
-
-    R: float = 0.01
-    C: float = 0.05
-    pot: float = 0.10
-    distribution: str = "uniform"
-
-    def __post_init__(self):
-        for name in ("R", "C", "pot"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not -1 < v < 1 \
-                    or not math.isfinite(v) or not 0 <= v < 1:
-                raise ValueError(f"tolerance {name} must be a fraction in [0, 1) (0.01 = 1 %), got {v!r}")
-            object.__setattr__(self, name, float(v))
-        if self.distribution not in DISTRIBUTIONS:
-            raise ValueError(f"tolerance distribution must be one of {', '.join(DISTRIBUTIONS)}; "
-                             f"got {self.distribution!r}")
-
-    def of(self, kind: str) -> float:
-        """The tolerance of a part class ``"R"``, ``"C"`` or ``"pot"``."""
-        return getattr(self, kind)
-
-    def to_dict(self) -> dict:
-        return {"R": self.R, "C": self.C, "pot": self.pot, "distribution": self.distribution}
-
-
-# -- circuits ----------------------------------------------------------------------------------------
-
-def _catalog():
-    from pendulab.circuits import catalog
-
-    return catalog
-
-
-def _ctor(cls):
-    for name in ("from_targets", "from_gains"):
-        if hasattr(cls, name):
-            return getattr(cls, name)
-    return None
-
-
-@functools.lru_cache(maxsize=None)
-def circuit_keys(name: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
-    """``(targets, parts)``: the keys ``[circuits.<name>]`` accepts.
-
-    Examples
-    --------
-    >>> circuit_keys("differentiator")[0]
-    ('kd_s', 'w1_rad_s', 'w2_rad_s', 'r_series', 'c_series')
-    """
-    cls = _catalog().CIRCUITS[name]
-    targets = ()
-    ctor = _ctor(cls)
-    if ctor is not None:
-        targets = tuple(p.name for p in inspect.signature(ctor).parameters.values()
-                        if p.kind is p.POSITIONAL_OR_KEYWORD and p.name not in ("cls", "self"))
-    parts = tuple(f.name for f in dataclasses.fields(cls) if f.metadata.get("unit"))
-    return targets, parts
-
-
-@functools.lru_cache(maxsize=None)
-def circuit_switches(name: str) -> tuple[str, ...]:
-    """The boolean options of circuit ``name`` (e.g. the bridge's ``buffered``) a config may set."""
-    cls = _catalog().CIRCUITS[name]
-    return tuple(f.name for f in dataclasses.fields(cls) if f.type in (bool, "bool"))
-
-
-def _plain_value(v):
-    """A TOML value as an immutable plain value (lists to tuples)."""
-    if isinstance(v, list):
-        return tuple(_plain_value(x) for x in v)
-    return v
-
-
-def _check_circuit_table(name: str, table, where) -> Mapping[str, Any]:
-    catalog = _catalog()
-    if name not in catalog.CIRCUITS:
-        raise ConfigError(f"{where}: unknown circuit [circuits.{name}]; known circuits: "
-                          f"{', '.join(catalog.CIRCUITS)}")
-    if not isinstance(table, Mapping):
-        raise ConfigError(f"{where}: [circuits.{name}] must be a table of targets and parts, got {table!r}")
-    table = dict(table)
-    targets, parts = circuit_keys(name)
-    switches = circuit_switches(name)
-    known = targets + parts + switches + ("opamp",)
-    for key, value in table.items():
-        if key not in known:
-            raise ConfigError(f"{where}: unknown key [circuits.{name}] {key}; known keys: {', '.join(known)}")
-        if key == "opamp":
-            from pendulab.circuits.opamps import opamp_names
-
-            if value not in opamp_names():
-                raise ConfigError(f"{where}: [circuits.{name}] opamp must be one of "
-                                  f"{', '.join(opamp_names())}, got {value!r}")
-        elif key in parts:
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ConfigError(f"{where}: [circuits.{name}] {key} must be a number in SI units, got {value!r}")
-        elif key in switches and not isinstance(value, bool):
-            raise ConfigError(f"{where}: [circuits.{name}] {key} must be true or false, got {value!r}")
-        elif key in targets:
-            _check_target(where, name, key, value)
-    return MappingProxyType({k: _plain_value(v) for k, v in table.items()})
-
-
-def _check_target(where, circuit: str, key: str, value):
-    """A sizing target of the type its calculator's default has (a number, a word, a list of numbers)."""
-    from pendulab.circuits.validation import like_default
-
-    default = inspect.signature(_ctor(_catalog().CIRCUITS[circuit])).parameters[key].default
-    problem = like_default(key, value, default)
-    if problem:
-        raise ConfigError(f"{where}: [circuits.{circuit}] {problem}")
-
-
-def build_circuit(name: str, overrides: Mapping[str, Any] | None = None, summer_gains=None):
-    """The design of circuit ``name`` with a configuration's ``overrides`` applied.
-
-    Parameters
-    ----------
-    name : str
-        A circuit of :data:`pendulab.circuits.catalog.CIRCUITS`.
-    overrides : mapping, optional
-        Targets, parts and ``opamp`` (see the module docstring).
-    summer_gains : sequence of 4 floats, optional
-        The summer's target gains [V/V] when ``overrides`` gives none.
-    """
-    catalog = _catalog()
-    from pendulab.circuits.bridge import Bridge
-    from pendulab.circuits.opamps import opamp_from_name
-
-    overrides = dict(overrides or {})
-    targets_keys, part_keys = circuit_keys(name)
-    cls = catalog.CIRCUITS[name]
-    targets = {k: (list(v) if isinstance(v, tuple) else v) for k, v in overrides.items() if k in targets_keys}
-    parts = {k: v for k, v in overrides.items() if k in part_keys or k in circuit_switches(name)}
-    kw = {"opamp": opamp_from_name(overrides["opamp"])} if "opamp" in overrides else {}
-    if name == "summer" and "gains" not in targets and summer_gains is not None:
-        targets["gains"] = tuple(float(g) for g in summer_gains)
-    if "gains" in targets:
-        if not isinstance(targets["gains"], (list, tuple)):
-            raise ValueError(f"gains must be a list of 4 gains in V/V (alpha, alpha_dot, beta, beta_dot), "
-                             f"got {targets['gains']!r}")
-        targets["gains"] = tuple(targets["gains"])
-    if cls is Bridge and not targets:
-        design = Bridge(**kw).balanced()
-    elif targets or kw:
-        design = _ctor(cls)(**targets, **kw)
-    else:
-        design = catalog.default_design(name)
-    if parts:
-        design = design.replace(**parts)
-        if cls is Bridge and "R8_wiper" not in parts:
-            design = design.balanced()
-    return design
 
 
 # -- the configuration ---------------------------------------------------------------------------------
@@ -285,6 +111,9 @@ class RigConfig:
     given : tuple of str or None
         The keys a file set (``"pendulum.L"``, ``"circuits.differentiator.kd_s"``); the rest are
         the thesis rig's. None: built in Python (every field as given). Not compared.
+    derivations : tuple of Derived
+        The rig's gains its file's circuits determine (:mod:`pendulab.cosim.config_derived`),
+        already in ``rig``; each says its source and any conflict with a hand value. Not compared.
     """
 
     rig: RigParams = THESIS_RIG
@@ -298,6 +127,7 @@ class RigConfig:
     circuits: Mapping[str, Mapping[str, Any]] = field(default_factory=lambda: MappingProxyType({}))
     source: str = field(default="<thesis>", compare=False)
     given: tuple | None = field(default=None, compare=False)
+    derivations: tuple = field(default=(), compare=False)
 
     def __post_init__(self):
         where = self.source
@@ -357,13 +187,55 @@ class RigConfig:
     def _designs(self) -> Mapping[str, Any]:
         catalog = _catalog()
         out = {}
-        for name in catalog.CIRCUITS:
-            gains = [-k for k in self.design.kz_sys] if name == "summer" else None
+        for name in [*catalog.CIRCUITS, *(n for n in catalog.CONTROLLER_STAGES if n in self.circuits)]:
+            gains = [-k for k in self.design.kz_sys] if name == "summer" and not self.controller_source == "parts" \
+                else None
             try:
                 out[name] = build_circuit(name, self.circuits.get(name), summer_gains=gains)
             except ValueError as exc:
                 raise ConfigError(f"{self.source}: [circuits.{name}] {exc}") from None
         return MappingProxyType(out)
+
+    @property
+    def controller_source(self) -> str:
+        """Where the controller every command runs comes from: ``"parts"`` (the summer's parts in
+        ``[circuits.summer]``), ``"gains"`` (its ``gains`` target, sized), or ``"poles"`` (``[design]``
+        poles placed on this rig, the summer sized for them)."""
+        table = self.circuits.get("summer") or {}
+        if any(k in circuit_keys("summer")[1] for k in table):
+            return "parts"
+        return "gains" if "gains" in table else "poles"
+
+    @property
+    def controller_gains(self) -> tuple | None:
+        """The gain row K [N m/rad, N m s/rad, N m/rad, N m s/rad] the summer's parts (or gains) apply on
+        this rig (:func:`pendulab.cosim.config_derived.controller_of_summer`); None when the
+        controller is the ``[design]`` poles placed on the rig."""
+        if self.controller_source == "poles":
+            return None
+        from pendulab.cosim.config_derived import controller_of_summer
+
+        return controller_of_summer(self._designs["summer"], self.rig)[1]
+
+    def loop_config(self, **changes):
+        """The :class:`pendulab.cosim.loop.LoopConfig` of this rig, built in one place: its rig, poles,
+        circuits, friction and integral gain, and the controller its summer's parts give (K applied
+        on ``params``, so that the summer's K_sys is what runs whatever the rig; None: K placed at
+        the poles). ``changes`` are further LoopConfig fields (``fidelity``, ``x0``, ``params`` ...)."""
+        from pendulab.cosim.loop.loopconfig import LoopConfig
+
+        params = changes.pop("params", self.rig)
+        gains = None
+        if self.controller_source != "poles":
+            from pendulab.cosim.config_derived import controller_of_summer
+
+            gains = controller_of_summer(self._designs["summer"], params)[1]
+        fields = dict(params=params, poles=tuple(self.poles), gains=gains,
+                      circuits=self.circuit_designs() if self.circuits else None, friction=self.friction_model,
+                      deadzone_fraction=self.deadzone_fraction, asymmetric_deadzone=self.asymmetric_deadzone,
+                      integral_gain=self.integral_gain)
+        fields.update(changes)
+        return LoopConfig(**fields)
 
     def circuit_designs(self) -> dict:
         """Circuit name -> its nominal design for this configuration (a new dict each call)."""
@@ -433,6 +305,8 @@ class RigConfig:
             lines += ["", f"[{section}]"]
             for k, v in d[section].items():
                 note = _DESCRIBE.get(k) if section in SECTIONS else None
+                note = next((f"{'hand value, overrides' if x.conflict else 'from'} {x.source}"
+                             for x in self.derivations if x.key == k and section == x.section), note)
                 if section == "design" and k == "poles":
                     note = "desired closed-loop poles [1/s]: numbers or [re, im]"
                 if section == "tolerances":
@@ -542,6 +416,7 @@ def config_from_dict(data: Mapping, source: str = "<dict>") -> RigConfig:
                 extra["asymmetric_deadzone"] = value     # checked by RigConfig
             else:
                 rig_values[key] = _number(where, section, key, value, f" in {RigParams.field_unit(key)}")
+    hand = dict(rig_values)
     rig_values = {**{k: getattr(THESIS_RIG, k) for keys in SECTIONS.values() for k in keys
                      if hasattr(THESIS_RIG, k) and k not in _FRICTION_EXTRAS}, **rig_values}
     try:
@@ -582,9 +457,30 @@ def config_from_dict(data: Mapping, source: str = "<dict>") -> RigConfig:
         raise ConfigError(f"{where}: [circuits] must hold one table per circuit, got {circuits!r}")
     extra["circuits"] = {name: dict(t) if isinstance(t, Mapping) else t for name, t in circuits.items()}
     given += [f"circuits.{name}.{k}" for name, t in circuits.items() if isinstance(t, Mapping) for k in t]
-    cfg = RigConfig(rig=rig, source=source, given=tuple(given), **extra)
+    cfg = _with_derived(RigConfig(rig=rig, source=source, given=tuple(given), **extra), hand)
     cfg.circuit_designs()  # size the circuits now: a target out of reach is a configuration error
     return cfg
+
+
+def _with_derived(cfg: RigConfig, hand: Mapping) -> RigConfig:
+    """``cfg`` with the rig's gains its circuits determine (hand values kept, as overrides)."""
+    from pendulab.cosim.config_derived import derive_sensor_gains
+
+    designs = {}
+    for name in ("bridge", "differentiator"):
+        if name in cfg.circuits:
+            try:
+                designs[name] = build_circuit(name, cfg.circuits[name])
+            except ValueError as exc:
+                raise ConfigError(f"{cfg.source}: [circuits.{name}] {exc}") from None
+    derived = tuple(derive_sensor_gains(designs, hand))
+    if not derived:
+        return cfg
+    try:
+        rig = cfg.rig.with_overrides(**{d.key: d.used for d in derived})
+    except ValueError as exc:
+        raise ConfigError(f"{cfg.source}: a gain derived from the circuits is out of range: {exc}") from None
+    return dataclasses.replace(cfg, rig=rig, derivations=derived)
 
 
 def _poles(where, value) -> tuple:
@@ -646,4 +542,12 @@ def load_config(args) -> RigConfig:
     Raises :class:`ConfigError` (a ``ValueError``: the CLI prints one line, exit status 2).
     """
     path = getattr(args, "config", None)
-    return THESIS_CONFIG if path is None else read_config(path)
+    if path is None:
+        return THESIS_CONFIG
+    config = read_config(path)
+    import sys
+
+    for d in config.derivations:  # an explicit override is said in every command's output
+        if d.note:
+            print(f"pendulab: {config.source}: {d.note}", file=sys.stderr)
+    return config

@@ -5,7 +5,15 @@ from __future__ import annotations
 from types import MappingProxyType
 from typing import Mapping
 
-__all__ = ["SECTIONS", "DESCRIBE"]
+__all__ = ["SECTIONS", "DESCRIBE", "ConfigError"]
+
+
+class ConfigError(ValueError):
+    """A rig configuration that cannot be used; the message names the key and the value."""
+
+
+ConfigError.__module__ = "pendulab.cosim.config"  # where users import it from
+
 
 #: section -> the RigParams fields it holds (``g`` optional, 9.81 m/s^2 by default)
 SECTIONS: Mapping[str, tuple[str, ...]] = MappingProxyType({

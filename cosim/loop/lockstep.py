@@ -24,6 +24,7 @@ How the two advance together (the facts, measured on Debian's ngspice 39, are in
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from array import array
 from dataclasses import dataclass, field
@@ -286,9 +287,32 @@ def spice_chain(config):
 
     design = make_design(config)
     dt = exchange_step(config)
-    return Chain.default(gains=tuple(-design.kz_sys), designs=config.circuits, use_deadzone=config.compensator,
-                         max_step_s=dt, test_stop_s=config.t_end_s,
-                         opamp_errors=tuple(r for r in config.opamp_errors if r[0] != "integrator"))
+    chain = Chain.default(gains=tuple(-design.kz_sys), designs=config.circuits, use_deadzone=config.compensator,
+                          max_step_s=dt, test_stop_s=config.t_end_s,
+                          opamp_errors=tuple(r for r in config.opamp_errors if r[0] != "integrator"))
+    given = (config.circuits or {}).get("summer")
+    if config.gains is not None and given is not None and \
+            np.allclose([-g for g in given.gains], design.kz_sys, rtol=1e-9, atol=0):
+        # a controller given as the summer's parts runs those parts, not a summer sized again; the
+        # chain's beta_dot input passes the inverter that undoes the differentiator's sign (Chain.default)
+        chain = dataclasses.replace(chain, summer=given.replace(invert4=not given.invert4))
+    return chain
+
+
+def gains_run(config) -> dict:
+    """The gains the loop of ``config`` runs: ``K`` [N m/rad, N m s/rad, N m/rad, N m s/rad] and
+    ``kz_sys`` [V/V]; ``ideal``: the design's; ``measured``/``spice``: from the summer's parts as the
+    chain holds them (:func:`spice_chain`), K the row they apply through the rig's sensors."""
+    from pendulab.cosim.loop.blocks import make_design
+
+    d = make_design(config)
+    if config.fidelity == "ideal":
+        return {"K": [float(v) for v in d.K], "kz_sys": [float(v) for v in d.kz_sys]}
+    g = spice_chain(config).summer.gains
+    kz = [-g[0], -g[1], -g[2], g[3]]  # the chain's beta_dot input is inverted (Chain.default)
+    p = config.params
+    sensor = (p.Kp, p.Kt, p.Kbp * p.Kb, p.Kbp * p.Kb * p.Kd)
+    return {"K": [k * p.Ka * p.Km * s for k, s in zip(kz, sensor)], "kz_sys": kz}
 
 
 def spice_deck(config, chain) -> tuple[str, float]:

@@ -103,7 +103,7 @@ def register(sub) -> None:
 
 def config_from_args(args):
     """The :class:`pendulab.cosim.loop.LoopConfig` the ``cosim`` arguments describe (ValueError on bad input)."""
-    from pendulab.cosim.loop import LoopConfig, SquareWave
+    from pendulab.cosim.loop import SquareWave
 
     ref = None
     if args.ref_amplitude_deg is not None:
@@ -119,6 +119,7 @@ def config_from_args(args):
     from pendulab.cosim.config import load_config
 
     rig = load_config(args)
+    args.rig_config = rig  # what the summary says the controller came from
     params = rig.rig
     circuits = rig.circuit_designs() if rig.circuits else None
     if getattr(args, "calibrate", False):
@@ -129,10 +130,9 @@ def config_from_args(args):
         params = calibrated_params(params, load_characteristics(args.characteristics, designs=circuits))
     fraction = (rig.deadzone_fraction if args.deadzone_fraction is None else
                 _num("--deadzone-fraction", args.deadzone_fraction, "(fraction of T_f)", nonnegative=True))
-    return LoopConfig(
+    return rig.loop_config(
         fidelity=args.fidelity, model=plant_model_of(args, rig), friction=args.friction or rig.friction_model,
-        deadzone_fraction=fraction, params=params, poles=tuple(rig.poles),
-        circuits=circuits, design_model=design_model_of(args, rig),
+        deadzone_fraction=fraction, params=params, design_model=design_model_of(args, rig),
         x0=x0, t_end_s=_num("--t-end", args.t_end, "s", positive=True),
         dt_s=None if args.dt is None else _num("--dt", args.dt, "s", positive=True),
         alpha_ref=ref, noise_std=parse_noise(args.noise), seed=int(seed_text),
@@ -141,7 +141,6 @@ def config_from_args(args):
         compensator=bool(args.compensator), characteristics=args.characteristics,
         integrator=getattr(args, "integrator", "auto"),
         asymmetric_deadzone=bool(getattr(args, "asymmetric_deadzone", False)) or rig.asymmetric_deadzone,
-        integral_gain=rig.integral_gain,
     )
 
 
@@ -182,6 +181,8 @@ def _summary_text(s: dict) -> str:
         f"fell                        {fell}",
         f"step                        {s['dt_s'] * 1e3:g} ms ({s['integrator']})",
         f"characteristics             {s['characteristics']}",
+        f"controller                  {s['controller']}",
+        "kz_sys run                  " + ", ".join(f"{v:.5g}" for v in s["kz_sys"]) + " V/V",
     ])
 
 
@@ -205,7 +206,9 @@ def run_cosim(args) -> int:
     if not args.no_animation:
         animate_cosim(result, out / "cosim.gif")
         files.append(str(out / "cosim.gif"))
-    summary = result.summary()
+    from pendulab.cosim.loop.lockstep import gains_run
+
+    summary = {**result.summary(), **gains_run(config), "controller": _controller_of(args)}
     if args.json:
         payload = {"schema_version": result.schema_version, **summary, "files": files}
         from pendulab.analysis.jsonio import dumps
@@ -220,6 +223,12 @@ def run_cosim(args) -> int:
         print(_summary_text(summary))
         print("wrote " + ", ".join(files))
     return 0
+
+
+def _controller_of(args) -> str:
+    rig = getattr(args, "rig_config", None)
+    return {"parts": "the summer's parts in [circuits.summer]", "gains": "[circuits.summer] gains",
+            "poles": "K placed at [design] poles on this rig"}[rig.controller_source if rig else "poles"]
 
 
 def run_study(args) -> int:

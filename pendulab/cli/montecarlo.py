@@ -13,7 +13,7 @@ from pendulab.cosim.config import add_config_argument, load_config
 from pendulab.cosim.studies.montecarlo import parse_tolerances, run_montecarlo
 from pendulab.progress import progress_bar
 
-__all__ = ["register", "run_config_show", "run_montecarlo_command"]
+__all__ = ["register", "run_config_show", "run_config_check", "run_montecarlo_command"]
 
 
 def register(subparsers) -> None:
@@ -25,6 +25,10 @@ def register(subparsers) -> None:
     add_config_argument(show)
     show.add_argument("--no-comments", action="store_true", help="leave out the comments")
     show.set_defaults(func=run_config_show)
+    check = sub.add_parser("check", help="every value the configuration derives, its source, every conflict")
+    add_config_argument(check)
+    check.add_argument("--json", action="store_true", help="print the check as JSON")
+    check.set_defaults(func=run_config_check)
     p.set_defaults(func=run_config_show)  # bare "pendulab config": the thesis's, as "config show"
 
     m = subparsers.add_parser(
@@ -53,6 +57,19 @@ def register(subparsers) -> None:
 def run_config_show(args) -> int:
     config = load_config(args)
     sys.stdout.write(config.to_toml(comments=not getattr(args, "no_comments", False)))
+    return 0
+
+
+def run_config_check(args) -> int:
+    from pendulab.cosim.config_check import check_config
+
+    check = check_config(load_config(args))
+    if args.json:
+        from pendulab.analysis.jsonio import dumps
+
+        sys.stdout.write(dumps(check.to_dict()) + "\n")
+    else:
+        print(check.text())
     return 0
 
 

@@ -1,0 +1,127 @@
+"""One truth per quantity (issue 23 items 1, 2, 7): a configuration's circuits determine its gains.
+
+Each derived gain is checked against the circuit's own parts, through the commands a lab runs
+(``size ... --toml`` into a file, then ``design``/``cosim``/``config check --config``)."""
+import json
+import math
+
+import pytest
+
+from pendulab.cli.main import main
+from pendulab.cosim.config import THESIS_CONFIG, config_from_toml, read_config
+
+
+def _out(capsys, argv) -> str:
+    assert main(argv) == 0
+    return capsys.readouterr().out
+
+
+def _json(capsys, argv):
+    return json.loads(_out(capsys, argv))
+
+
+@pytest.fixture
+def lab(tmp_path, capsys):
+    """``size differentiator --kd 0.02 --w1 50 --toml > lab.toml``, as the issue ran it."""
+    path = tmp_path / "lab.toml"
+    path.write_text(_out(capsys, ["size", "differentiator", "--kd", "0.02", "--w1", "50", "--toml"]))
+    return path
+
+
+def test_the_differentiator_sets_kd_in_design_and_cosim(lab, tmp_path, capsys):
+    cfg = read_config(lab)
+    d = cfg.circuit_designs()["differentiator"]
+    assert cfg.rig.Kd == pytest.approx(d.R2 * d.C1, rel=1e-12)
+    kz = _json(capsys, ["design", "--config", str(lab), "--json"])["kz_sys"]
+    thesis = _json(capsys, ["design", "--json"])["kz_sys"]
+    assert kz[3] == pytest.approx(0.411, rel=0.02)                  # 0.7823 * 0.0105 / 0.02
+    assert kz[3] == pytest.approx(thesis[3] * 0.0105 / cfg.rig.Kd, rel=1e-9)
+    assert kz[:3] == pytest.approx(thesis[:3], rel=1e-12)
+    run = _json(capsys, ["cosim", "--config", str(lab), "--t-end", "2", "--no-animation", "--json",
+                         "--out", str(tmp_path / "c")])
+    assert run["kz_sys"][3] == pytest.approx(kz[3], rel=1e-9) and not run["fell"]
+
+
+def test_the_bridge_sets_kb_and_kbp(tmp_path, capsys):
+    path = tmp_path / "bridge.toml"
+    path.write_text(_out(capsys, ["size", "diffamp", "--gain", "12", "--toml"]))
+    cfg = read_config(path)
+    b = cfg.circuit_designs()["bridge"]
+    assert cfg.rig.Kb == pytest.approx(b.R11 / b.R10, rel=1e-12)
+    assert cfg.rig.Kb == pytest.approx(12, rel=0.02) and cfg.rig.Kb != THESIS_CONFIG.rig.Kb
+    # Kbp Kb is the bridge's slope with the diff amp's loading, per radian
+    assert cfg.rig.Kbp * cfg.rig.Kb == pytest.approx(b.slope_v_per_deg * 180 / math.pi, rel=1e-12)
+    kz = _json(capsys, ["design", "--config", str(path), "--json"])["kz_sys"]
+    thesis = THESIS_CONFIG.design.kz_sys
+    ratio = THESIS_CONFIG.rig.Kb * THESIS_CONFIG.rig.Kbp / (cfg.rig.Kb * cfg.rig.Kbp)
+    assert kz[2] == pytest.approx(thesis[2] * ratio, rel=1e-9)
+
+
+def test_a_hand_value_beside_the_circuit_is_one_line_and_wins(lab, capsys):
+    text = "[sensors]\nKd = 0.0105\n" + lab.read_text()
+    lab.write_text(text)
+    kz = _json(capsys, ["design", "--config", str(lab), "--json"])["kz_sys"]
+    assert kz[3] == pytest.approx(THESIS_CONFIG.design.kz_sys[3], rel=1e-12)   # the hand value is used
+    assert main(["config", "check", "--config", str(lab)]) == 0
+    out, err = capsys.readouterr()
+    note = [line for line in err.splitlines() if "Kd" in line]
+    assert len(note) == 1 and "0.0105" in note[0] and "0.019932" in note[0] and "hand value is used" in note[0]
+    assert "conflicts: 1" in out
+
+
+def test_config_check_lists_every_derived_value_with_its_source(lab, capsys):
+    check = _json(capsys, ["config", "check", "--config", str(lab), "--json"])
+    rows = {r["key"]: r for r in check["values"]}
+    assert rows["sensors.Kd"]["source"].startswith("from [circuits.differentiator] R2*C1")
+    assert rows["sensors.Kb"]["source"].startswith("the thesis's rig")
+    assert rows["controller.kz_sys"]["value"][3] == pytest.approx(0.411, rel=0.02)
+    assert "[design] poles" in rows["controller.kz_sys"]["source"]
+    assert check["conflicts"] == []
+
+
+def _chosen(tmp_path, capsys, b=None):
+    """A controller as its parts: the summer sized with trim pots for the thesis's K_sys."""
+    text = _out(capsys, ["size", "summer", "--pot", "10e3", "10e3", "100e3", "10e3", "--toml"])
+    if b is not None:
+        text += f"\n[friction]\nb = {b}\n"
+    path = tmp_path / f"chosen_{b}.toml"
+    path.write_text(text)
+    return path
+
+
+def test_a_summer_given_as_parts_is_its_controller(tmp_path, capsys):
+    cfg = read_config(_chosen(tmp_path, capsys))
+    assert cfg.controller_source == "parts"
+    s = cfg.circuit_designs()["summer"]
+    K = cfg.controller_gains
+    kz = [k / (cfg.rig.Ka * cfg.rig.Km * sen) for k, sen in zip(K, (cfg.rig.Kp, cfg.rig.Kt, cfg.rig.Kbp * cfg.rig.Kb,
+                                                                   cfg.rig.Kbp * cfg.rig.Kb * cfg.rig.Kd))]
+    assert kz == pytest.approx([-g for g in s.gains], rel=1e-12)
+    # a summer given as parts is not sized again, even where the poles on the rig could not be reached
+    hand = config_from_toml("[friction]\nb = 0.002\n[circuits.summer]\nR1 = 1e3\nw1 = 0.0\n")
+    assert hand.circuit_designs()["summer"].R1 == 1e3 and hand.controller_source == "parts"
+
+
+@pytest.mark.parametrize("fidelity", ["ideal", "measured", "spice"])
+def test_changing_b_runs_the_same_parts(tmp_path, capsys, fidelity):
+    runs = []
+    for b in (None, 0.002):
+        runs.append(_json(capsys, ["cosim", "--config", str(_chosen(tmp_path, capsys, b)), "--fidelity", fidelity,
+                                   "--t-end", "0.2", "--no-animation", "--json", "--out", str(tmp_path / "o")]))
+    assert runs[0]["controller"].startswith("the summer's parts")
+    assert runs[1]["kz_sys"] == pytest.approx(runs[0]["kz_sys"], rel=1e-9, abs=0)
+    assert runs[1]["K"] == pytest.approx(runs[0]["K"], rel=1e-9, abs=0)
+    # and the b changed the run: the same controller on another plant
+    assert runs[1]["peak_torque_nm"] != runs[0]["peak_torque_nm"]
+
+
+def test_the_integrator_is_accepted_and_checked(capsys, tmp_path):
+    path = tmp_path / "int.toml"
+    path.write_text("[design]\nintegral_gain = 0.01\n[circuits.integrator]\nki_per_s = 5.0\nw_leak_rad_s = 0.2\n")
+    cfg = read_config(path)
+    integ = cfg.circuit_designs()["integrator"]
+    assert integ.ki_per_s == pytest.approx(5.0, rel=0.05)
+    check = _json(capsys, ["config", "check", "--config", str(path), "--json"])
+    rows = {r["key"]: r["value"] for r in check["values"]}
+    assert rows["circuits.integrator.ki_per_s"] == pytest.approx(integ.ki_per_s)
+    assert rows["circuits.integrator.w_leak_rad_s"] == pytest.approx(integ.w_leak_rad_s)
