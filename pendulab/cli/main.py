@@ -30,7 +30,7 @@ COMMANDS = {
     "design": ("pendulab.cli.design", "state-feedback design: A, B, K, K_sys, closed-loop poles, summer parts"),
     "cosim": ("pendulab.cli.cosim", "closed-loop co-simulation of the analog controller and the pendulum"),
     "study": ("pendulab.cli.cosim", "the thesis's dead-zone and damping studies (Chapter 6)"),
-    "config": ("pendulab.cli.montecarlo", "the rig configuration: 'config show' prints it as TOML"),
+    "config": ("pendulab.cli.montecarlo", "the rig configuration: 'config show' prints it as TOML, 'config check' its derived values"),
     "montecarlo": ("pendulab.cli.montecarlo",
                    "component tolerances -> ngspice -> realised gains, closed-loop poles, stability yield"),
     "trim": ("pendulab.cli.trim", "print the bench's trim procedure (and simulate it on the rig's chain)"),

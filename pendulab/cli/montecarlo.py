@@ -15,7 +15,8 @@ __all__ = ["register", "run_config_show", "run_config_check", "run_montecarlo_co
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser("config", help="the rig configuration: 'config show' prints it as TOML",
+    p = subparsers.add_parser("config", help="the rig configuration: 'config show' prints it as TOML, "
+                                        "'config check' its derived values",
                               description="Print the rig configuration (the thesis's, or --config FILE's) "
                                           "as TOML that reads back to the same configuration.")
     sub = p.add_subparsers(dest="config_command", metavar="ACTION", parser_class=type(p))
