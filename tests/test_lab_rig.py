@@ -44,7 +44,9 @@ def test_the_sized_section_alone_is_a_config_merged_over_the_thesis_rig(capsys, 
     from pendulab.cosim.config import THESIS_CONFIG, read_config
 
     cfg = read_config(lab_toml)
-    assert cfg.rig == THESIS_CONFIG.rig and cfg.circuit_targets() == {
+    # the rig is the thesis's but for the gain the lab's circuit determines: K_d = R2 C1 (issue 23)
+    d = cfg.circuit_designs()["differentiator"]
+    assert cfg.rig == THESIS_CONFIG.rig.with_overrides(Kd=d.R2 * d.C1) and cfg.circuit_targets() == {
         "differentiator": {"kd_s": 0.02, "w1_rad_s": 50.0, "w2_rad_s": 352.0}}
     assert cfg.circuit_designs()["differentiator"].kd_s == pytest.approx(0.02, rel=0.01)
 
