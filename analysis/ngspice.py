@@ -98,15 +98,22 @@ _POISON = re.compile(r"cannot recover", re.I)
 _LINE_NO = re.compile(r"netlist line no\.\s*(\d+)", re.I)
 
 
-# A deck's control block may end the ngspice session (``quit``/``exit``): the worker would die
-# half-way through a request. Such decks are refused before they run.
+# A deck's control block may end the ngspice session (``quit``/``exit``) directly or through a
+# command that runs other text as commands: an alias, a sourced file, a variable or a backquote
+# expanded into a command, a shell. Such decks are refused before they run; an included file may
+# not hold a control block at all. Whatever still reaches quit ends the session, which the session
+# notices (ngspice's ControlledExit) and the runner answers by replacing its worker.
 _CONTROL_START = re.compile(r"^\s*\.control\b", re.I)
 _CONTROL_END = re.compile(r"^\s*\.endc\b", re.I)
 _SESSION_END = re.compile(r"^\s*(quit|exit)\b", re.I)
+_INDIRECT = re.compile(r"^\s*(alias|unalias|source|shell|rusage|cd|load|codemodel|bg|stop\s+when)\b|^\s*[$!<]", re.I)
+_INCLUDE = re.compile(r"^\s*\.(include|inc|lib)\s+(\S+)", re.I)
 
 
-def check_deck(text: str) -> str:
-    """Refuse a deck whose control block ends the ngspice session (``quit``, ``exit``).
+def check_deck(text: str, _depth: int = 0) -> str:
+    """Refuse a deck whose control block ends or may end the ngspice session: ``quit``, ``exit``,
+    or a command that runs other text as commands (``alias``, ``source``, ``shell``, a ``$variable``
+    or a backquote as a command); and a deck that includes a file holding a control block.
 
     Raises
     ------
@@ -116,15 +123,45 @@ def check_deck(text: str) -> str:
     in_control = False
     for n, line in enumerate(text.splitlines(), 1):
         if _CONTROL_START.match(line):
+            if _depth:
+                raise NetlistError(f"its line {n} opens a .control block, which an included file may not "
+                                   "hold; put the commands in the deck", line.strip())
             in_control = True
         elif _CONTROL_END.match(line):
             in_control = False
         elif in_control:
+            if "`" in line:
+                raise NetlistError(f"line {n}: a .control block may not substitute commands (backquote); "
+                                   "remove it", line.strip())
             for cmd in line.split(";"):
                 if _SESSION_END.match(cmd):
                     raise NetlistError(f"line {n}: a .control block may not end the ngspice session "
                                        f"({cmd.strip().split()[0]}); remove it", line.strip())
+                if _INDIRECT.match(cmd):
+                    raise NetlistError(f"line {n}: a .control block may not run commands from elsewhere "
+                                       f"({cmd.strip().split()[0]}: an alias, a file, a variable or a shell); "
+                                       "remove it", line.strip())
+        else:
+            m = _INCLUDE.match(line)
+            if m and _depth < 8:
+                _check_included(m.group(2).strip("\"'"), n, line, _depth)
     return text
+
+
+def _check_included(name: str, n: int, line: str, depth: int) -> None:
+    if not os.path.exists(name):
+        return   # ngspice reports a file it cannot find as a netlist error
+    if not os.path.isfile(name):   # a FIFO or a device would hang the check (and ngspice)
+        raise NetlistError(f"line {n}: the included {name!r} is not a regular file", line.strip())
+    try:
+        with open(name, encoding="utf-8", errors="replace") as f:
+            body = f.read(1 << 22)
+    except OSError:
+        return
+    try:
+        check_deck(body, depth + 1)
+    except NetlistError as exc:
+        raise NetlistError(f"line {n}: the included {name!r} is refused: {exc.message}", line.strip()) from None
 
 
 def classify(lines):
@@ -249,6 +286,7 @@ class NgspiceSession:
         self._ffi = ffi
         self.lines: list[str] = []
         self.poisoned = False
+        self.ended = False           # a deck's quit or exit ended the session (ngspice's ControlledExit)
         self.host = None
         self.host_error: BaseException | None = None
         #: which GetVSRCData and GetSyncData a lock-step host gets: "auto" (the compiled ones of
@@ -274,6 +312,14 @@ class NgspiceSession:
                 prefix, _, content = text.partition(" ")
                 (shared._stderr if prefix == "stderr" else shared._stdout).append(content)
                 return 0
+
+            @staticmethod
+            def _exit(exit_status, immediate_unloding, quit_exit, ngspice_id, user_data):
+                # the session ended (a quit or exit that reached ngspice by a route check_deck did
+                # not see): this process's ngspice is unusable, and its worker is replaced
+                owner.poisoned = True
+                owner.ended = owner.ended or bool(quit_exit)   # quit/exit, not a netlist error's detach
+                return exit_status
 
             @staticmethod
             def _send_init_data(data, ngspice_id, user_data):
@@ -426,6 +472,9 @@ class NgspiceSession:
         _, conv, errors = classify(out)
         if any(_POISON.search(x) for x in out):
             self.poisoned = True
+        if self.ended:
+            raise SimulationError("the deck ended the ngspice session (quit or exit in a .control block); "
+                                  "remove it")
         if rc or errors:
             message = _first_error(errors or out)
             if re.match(r"error on line \d+", message, re.I):  # the reason follows the line it quotes
@@ -451,6 +500,9 @@ class NgspiceSession:
             where = f" at {element}" + (f" (line {line!r})" if line else "") if element else ""
             raise SimulationError(f"ngspice aborted the {analysis} analysis{where}: {errors[0]}"
                                   + (f" ({errors[1]})" if len(errors) > 1 else ""))
+        if self.ended:
+            raise SimulationError("the deck ended the ngspice session (quit or exit in a .control block); "
+                                  "remove it")
         return out
 
     def plots(self) -> list[Plot]:
