@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from pendulab.circuits.base import CircuitBase, part, supplies, wiper
+from pendulab.circuits.board import Board, Comment, Part, opamp_part, with_bench_parts
 from pendulab.circuits.models import OpAmp
 from pendulab.circuits.spice import DC, OP, Deck, fmt
 from pendulab.circuits.validation import check_finite
@@ -139,42 +140,40 @@ class Bridge(CircuitBase):
         """
         return (self.output_v(0.5) - self.output_v(-0.5)) / 1.0
 
+    def board(self) -> Board:
+        """The parts as built (:mod:`pendulab.circuits.board`). The beta pot (Rp) is the sensor on the
+        pendulum, wired to the board; the deck makes its halves follow the angle V(in). R8 is a
+        multi-turn trimmer, its setting measured from the R7 end (end 1)."""
+        t, rp = fmt(self.travel_deg), fmt(self.r_pot)
+        beta_pot = Part("Rp", "pot", ("0", "a", "vreg"), self.r_pot, 0.5, detail="sensor",
+                        note="beta pot on the pendulum, Bourns 6639S-1-103 (Appendix A.3)",
+                        spice_lines=(f"Rpa vreg a R = {{max({rp}*(0.5 - V(in)/{t}), 1e-3)}}",
+                                     f"Rpb a 0 R = {{max({rp}*(0.5 + V(in)/{t}), 1e-3)}}"))
+        items = [Comment(f"beta pot: wiper fraction 0.5 + beta/{t}, beta [deg] = V(in)"), beta_pot,
+                 Comment("reference side: R6, balancing pot R8 (wiper b), R7"),
+                 Part("R6", "R", ("vreg", "p1"), self.R6),
+                 Part("R8", "pot", ("p2", "b", "p1"), self.R8, self.R8_wiper, detail="multiturn",
+                      note="bridge balance (zeroes beta)"),
+                 Part("R7", "R", ("p2", "0"), self.R7)]
+        if self.buffered:
+            items += [Comment("voltage followers: the diff amp does not load the bridge"),
+                      opamp_part("U2", "Xbufa", ("a", "abuf", "abuf", "vcc", "vee"), self),
+                      opamp_part("U3", "Xbufb", ("b", "bbuf", "bbuf", "vcc", "vee"), self)]
+        a, b = ("abuf", "bbuf") if self.buffered else ("a", "b")
+        items += [Comment("differential amplifier: V(out) = R11/R10 (V(a) - V(b))"),
+                  Part("R9", "R", (a, "np"), self.R9),
+                  Part("R12", "R", ("np", "0"), self.R12),
+                  Part("R10", "R", (b, "nn"), self.R10),
+                  Part("R11", "R", ("nn", "out"), self.R11),
+                  opamp_part("U1", "Xop", ("np", "nn", "out", "vcc", "vee"), self)]
+        ports = (("in", "beta angle (the pot's shaft; the deck's stimulus)"), ("a", "bridge side a"),
+                 ("b", "bridge side b"), ("out", "beta out"), ("vcc", "+12 V"), ("vee", "-12 V"),
+                 ("vreg", "+4.94 V regulator"))
+        return with_bench_parts(Board(self.name, ports, tuple(items),
+                                      title="bridge and difference amplifier (Appendix A.3, Figure A-3)"), self)
+
     def subckt(self) -> str:
-        t = fmt(self.travel_deg)
-        rp = fmt(self.r_pot)
-        w = self.R8_wiper
-        # a pot at a wiper end has a zero-ohm half: keep a milliohm so the matrix stays regular
-        r8a = fmt(max(self.R8 * (1 - w), 1e-3))
-        r8b = fmt(max(self.R8 * w, 1e-3))
-        return "\n".join([
-            f".subckt {self.name} in a b out vcc vee vreg",
-            f"* beta pot: wiper fraction 0.5 + beta/{t}, beta [deg] = V(in)",
-            f"Rpa vreg a R = {{max({rp}*(0.5 - V(in)/{t}), 1e-3)}}",
-            f"Rpb a 0 R = {{max({rp}*(0.5 + V(in)/{t}), 1e-3)}}",
-            "* reference side: R6, balancing pot R8 (wiper b), R7",
-            f"R6 vreg p1 {fmt(self.R6)}",
-            f"R8a p1 b {r8a}",
-            f"R8b b p2 {r8b}",
-            f"R7 p2 0 {fmt(self.R7)}",
-            *self._buffers(),
-            "* differential amplifier: V(out) = R11/R10 (V(a) - V(b))",
-            f"R9 {self._node('a')} np {fmt(self.R9)}",
-            f"R12 np 0 {fmt(self.R12)}",
-            f"R10 {self._node('b')} nn {fmt(self.R10)}",
-            f"R11 nn out {fmt(self.R11)}",
-            f"Xop np nn out vcc vee {self.opamp.subckt_name}",
-            ".ends",
-        ])
-
-    def _node(self, n: str) -> str:
-        return f"{n}buf" if self.buffered else n
-
-    def _buffers(self) -> list[str]:
-        if not self.buffered:
-            return []
-        op = self.opamp.subckt_name
-        return ["* voltage followers: the diff amp does not load the bridge",
-                f"Xbufa a abuf abuf vcc vee {op}", f"Xbufb b bbuf bbuf vcc vee {op}"]
+        return self.board().subckt()
 
     def bench(self) -> Deck:
         half = self.travel_deg / 2

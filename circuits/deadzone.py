@@ -18,8 +18,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from pendulab.circuits.base import CircuitBase, part, supplies
+from pendulab.circuits.board import Board, Comment, Part, opamp_part, with_bench_parts
 from pendulab.circuits.models import OpAmp
-from pendulab.circuits.spice import DC, Deck, fmt
+from pendulab.circuits.spice import DC, Deck
 
 __all__ = ["DeadZone", "THESIS_OFFSET_POS_V", "THESIS_OFFSET_NEG_V"]
 
@@ -75,30 +76,32 @@ class DeadZone(CircuitBase):
         g = 1 / self.R3 + 1 / self.R4 + 1 / self.R5 + 1 / self.R6
         return (v_s / self.R3 + 12.0 / self.R4 - 12.0 / self.R5) / g
 
+    def board(self) -> Board:
+        """The parts as built (:mod:`pendulab.circuits.board`): op-amps U1 (comparator) to U4."""
+        return with_bench_parts(Board(self.name, (("in", "control in"), ("out", "compensated out"),
+                                                  ("vcc", "+12 V"), ("vee", "-12 V")), (
+            Comment("op-amp 1: comparator (low for V_in > 0); op-amp 2: inverter -> V_s"),
+            Part("Rc", "R", ("in", "cmi"), self.Rc),
+            opamp_part("U1", "Xcmp", ("0", "cmi", "c1", "vcc", "vee"), self),
+            Part("Ri1", "R", ("c1", "ii"), self.Ri1),
+            Part("Ri2", "R", ("ii", "vs"), self.Ri2),
+            opamp_part("U2", "Xinv", ("0", "ii", "vs", "vcc", "vee"), self),
+            Comment("divider: V_off from V_s and the rails"),
+            Part("R3", "R", ("vs", "off"), self.R3),
+            Part("R4", "R", ("vcc", "off"), self.R4),
+            Part("R5", "R", ("off", "vee"), self.R5),
+            Comment("op-amp 3: -(10 V_in + V_off); op-amp 4: divide by -10"),
+            Part("Rin", "R", ("in", "s3"), self.R_in),
+            Part("R6", "R", ("off", "s3"), self.R6),
+            Part("Rf3", "R", ("s3", "a3"), self.Rf3),
+            opamp_part("U3", "X3", ("0", "s3", "a3", "vcc", "vee"), self),
+            Part("R7", "R", ("a3", "s4"), self.R7),
+            Part("R8", "R", ("s4", "out"), self.R8),
+            opamp_part("U4", "X4", ("0", "s4", "out", "vcc", "vee"), self),
+        ), title="dead-zone compensator (Appendix A.5, Figure A-7)"), self)
+
     def subckt(self) -> str:
-        op = self.opamp.subckt_name
-        return "\n".join([
-            f".subckt {self.name} in out vcc vee",
-            "* op-amp 1: comparator (low for V_in > 0); op-amp 2: inverter -> V_s",
-            f"Rc in cmi {fmt(self.Rc)}",
-            f"Xcmp 0 cmi c1 vcc vee {op}",
-            f"Ri1 c1 ii {fmt(self.Ri1)}",
-            f"Ri2 ii vs {fmt(self.Ri2)}",
-            f"Xinv 0 ii vs vcc vee {op}",
-            "* divider: V_off from V_s and the rails",
-            f"R3 vs off {fmt(self.R3)}",
-            f"R4 vcc off {fmt(self.R4)}",
-            f"R5 off vee {fmt(self.R5)}",
-            "* op-amp 3: -(10 V_in + V_off); op-amp 4: divide by -10",
-            f"Rin in s3 {fmt(self.R_in)}",
-            f"R6 off s3 {fmt(self.R6)}",
-            f"Rf3 s3 a3 {fmt(self.Rf3)}",
-            f"X3 0 s3 a3 vcc vee {op}",
-            f"R7 a3 s4 {fmt(self.R7)}",
-            f"R8 s4 out {fmt(self.R8)}",
-            f"X4 0 s4 out vcc vee {op}",
-            ".ends",
-        ])
+        return self.board().subckt()
 
     def bench(self) -> Deck:
         v = self.sweep_v

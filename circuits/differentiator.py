@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from pendulab.circuits.base import CircuitBase, part, supplies
+from pendulab.circuits.board import Board, Part, opamp_part, with_bench_parts
 from pendulab.circuits.models import OpAmp
 from pendulab.circuits.spice import AC, TRAN, Deck, fmt
 
@@ -76,16 +77,19 @@ class Differentiator(CircuitBase):
         a, b = self.R1 * self.C1, self.R2 * self.C2
         return [-self.kd_s, 0.0], [a * b, a + b, 1.0]
 
+    def board(self) -> Board:
+        """The parts as built (:mod:`pendulab.circuits.board`); the subcircuit is rendered from it."""
+        return with_bench_parts(Board(self.name, (("in", "beta in"), ("out", "beta_dot out"), ("vcc", "+12 V"),
+                                                  ("vee", "-12 V")), (
+            Part("R1", "R", ("in", "n1"), self.R1),
+            Part("C1", "C", ("n1", "inv"), self.C1),
+            Part("R2", "R", ("inv", "out"), self.R2),
+            Part("C2", "C", ("inv", "out"), self.C2),
+            opamp_part("U1", "Xop", ("0", "inv", "out", "vcc", "vee"), self),
+        ), title="beta-dot differentiator (Appendix A.4, Figure A-5)"), self)
+
     def subckt(self) -> str:
-        return "\n".join([
-            f".subckt {self.name} in out vcc vee",
-            f"R1 in n1 {fmt(self.R1)}",
-            f"C1 n1 inv {fmt(self.C1)}",
-            f"R2 inv out {fmt(self.R2)}",
-            f"C2 inv out {fmt(self.C2)}",
-            f"Xop 0 inv out vcc vee {self.opamp.subckt_name}",
-            ".ends",
-        ])
+        return self.board().subckt()
 
     def bench(self) -> Deck:
         # AC: 0.1 Hz - 10 kHz (Figure A-6 spans the same decades). Transient: a ramp starting at

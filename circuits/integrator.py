@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from pendulab.circuits.base import CircuitBase, part, supplies
+from pendulab.circuits.board import Board, Part, opamp_part, with_bench_parts
 from pendulab.circuits.models import OpAmp
 from pendulab.circuits.spice import AC, TRAN, Deck, fmt
 
@@ -66,15 +67,19 @@ class Integrator(CircuitBase):
         """Ideal ``(num, den)`` in s, highest power first: -(R2/R1) / (R2 C1 s + 1)."""
         return [-self.dc_gain], [self.R2 * self.C1, 1.0]
 
+    def board(self) -> Board:
+        """The parts as built (:mod:`pendulab.circuits.board`); U1 has its offset-null pot (its offset
+        sets where alpha rests)."""
+        return with_bench_parts(Board(self.name, (("in", "alpha pot in"), ("out", "integrator out"),
+                                                  ("vcc", "+12 V"), ("vee", "-12 V")), (
+            Part("R1", "R", ("in", "inv"), self.R1),
+            Part("C1", "C", ("inv", "out"), self.C1),
+            Part("R2", "R", ("inv", "out"), self.R2),
+            opamp_part("U1", "Xop", ("0", "inv", "out", "vcc", "vee"), self),
+        ), title="leaky integrator, integral action on alpha"), self, nulled=("U1",))
+
     def subckt(self) -> str:
-        return "\n".join([
-            f".subckt {self.name} in out vcc vee",
-            f"R1 in inv {fmt(self.R1)}",
-            f"C1 inv out {fmt(self.C1)}",
-            f"R2 inv out {fmt(self.R2)}",
-            f"Xop 0 inv out vcc vee {self.opamp.subckt_name}",
-            ".ends",
-        ])
+        return self.board().subckt()
 
     def bench(self) -> Deck:
         # AC from well below the leak corner to past the op-amp's; transient: a step of test_v at

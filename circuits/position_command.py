@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from pendulab.circuits.base import CircuitBase, part, supplies
+from pendulab.circuits.board import Board, Comment, Part, opamp_part, with_bench_parts
 from pendulab.circuits.models import OpAmp
 from pendulab.circuits.spice import AC, DC, Deck, fmt
 
@@ -65,21 +66,28 @@ class PositionCommand(CircuitBase):
         return tuple((1 if getattr(self, f"invert{i}") else -1) * self.Rf / getattr(self, f"R{i}")
                      for i in (1, 2))
 
-    def subckt(self) -> str:
-        lines = [f".subckt {self.name} in1 in2 out vcc vee"]
+    def board(self) -> Board:
+        """The parts as built (:mod:`pendulab.circuits.board`); U1 sums, U2... invert."""
+        items, n_inv = [], 0
         for i in (1, 2):
             src = f"in{i}"
             if getattr(self, f"invert{i}"):
-                lines += [f"* input {i} ({COMMAND_INPUTS[i - 1]}) through a unity inverter",
-                          f"Ri{i}a in{i} ni{i} {fmt(self.R_inv)}",
-                          f"Ri{i}b ni{i} inv{i} {fmt(self.R_inv)}",
-                          f"Xinv{i} 0 ni{i} inv{i} vcc vee {self.opamp.subckt_name}"]
+                n_inv += 1
+                items += [Comment(f"input {i} ({COMMAND_INPUTS[i - 1]}) through a unity inverter"),
+                          Part(f"Ri{i}a", "R", (f"in{i}", f"ni{i}"), self.R_inv),
+                          Part(f"Ri{i}b", "R", (f"ni{i}", f"inv{i}"), self.R_inv),
+                          opamp_part(f"U{1 + n_inv}", f"Xinv{i}", ("0", f"ni{i}", f"inv{i}", "vcc", "vee"), self)]
                 src = f"inv{i}"
-            lines.append(f"R{i} {src} sum {fmt(getattr(self, f'R{i}'))}")
-        lines += [f"Rf sum out {fmt(self.Rf)}",
-                  f"Xop 0 sum out vcc vee {self.opamp.subckt_name}",
-                  ".ends"]
-        return "\n".join(lines)
+            items.append(Part(f"R{i}", "R", (src, "sum"), getattr(self, f"R{i}")))
+        items += [Part("Rf", "R", ("sum", "out"), self.Rf),
+                  opamp_part("U1", "Xop", ("0", "sum", "out", "vcc", "vee"), self)]
+        ports = (("in1", "beta in"), ("in2", "beta_dot in"), ("out", "position command out"), ("vcc", "+12 V"),
+                 ("vee", "-12 V"))
+        return with_bench_parts(Board(self.name, ports, tuple(items),
+                                      title="position-command summer of the cascade (section 6.2)"), self)
+
+    def subckt(self) -> str:
+        return self.board().subckt()
 
     def bench(self) -> Deck:
         v = self.test_v

@@ -17,8 +17,9 @@ import math
 from dataclasses import dataclass, field
 
 from pendulab.circuits.base import CircuitBase, part, supplies
+from pendulab.circuits.board import Board, Comment, Part, opamp_part, with_bench_parts
 from pendulab.circuits.models import OpAmp
-from pendulab.circuits.spice import AC, DC, Deck, fmt
+from pendulab.circuits.spice import AC, DC, Deck
 
 __all__ = ["PositionController", "RIG"]
 
@@ -79,16 +80,20 @@ class PositionController(CircuitBase):
         wn = math.sqrt(k * gp * RIG["kp_v_per_rad"] / RIG["inertia_kg_m2"])
         return wn, k * gd * RIG["kt_v_per_rad_s"] / (2 * wn * RIG["inertia_kg_m2"])
 
+    def board(self) -> Board:
+        """The parts as built (:mod:`pendulab.circuits.board`); the subcircuit is rendered from it."""
+        return with_bench_parts(Board(self.name, (("in1", "alpha pot in"), ("in2", "tachometer in"),
+                                                  ("out", "servo amplifier input"), ("vcc", "+12 V"),
+                                                  ("vee", "-12 V")), (
+            Comment("in1: alpha pot, in2: tachometer; out: servo amplifier input"),
+            Part("R1", "R", ("in1", "sum"), self.R1),
+            Part("R2", "R", ("in2", "sum"), self.R2),
+            Part("Rf", "R", ("sum", "out"), self.Rf),
+            opamp_part("U1", "Xop", ("0", "sum", "out", "vcc", "vee"), self),
+        ), title="PD position controller for mounting (Appendix A.2, Figure A-2)"), self)
+
     def subckt(self) -> str:
-        return "\n".join([
-            f".subckt {self.name} in1 in2 out vcc vee",
-            "* in1: alpha pot, in2: tachometer; out: servo amplifier input",
-            f"R1 in1 sum {fmt(self.R1)}",
-            f"R2 in2 sum {fmt(self.R2)}",
-            f"Rf sum out {fmt(self.Rf)}",
-            f"Xop 0 sum out vcc vee {self.opamp.subckt_name}",
-            ".ends",
-        ])
+        return self.board().subckt()
 
     def bench(self) -> Deck:
         v = self.test_v

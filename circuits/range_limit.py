@@ -16,6 +16,7 @@ import math
 from dataclasses import dataclass, field
 
 from pendulab.circuits.base import CircuitBase, part, supplies
+from pendulab.circuits.board import Board, Comment, Part, opamp_part, with_bench_parts
 from pendulab.circuits.models import NPN, OpAmp, Relay
 from pendulab.circuits.spice import TRAN, Deck, fmt
 
@@ -125,37 +126,48 @@ class RangeLimit(CircuitBase):
         return [self.opamp.subckt(), self.relay.subckt(), self.npn.model(),
                 ".model sestop SW(VT=0.5 VH=0.1 RON=0.05 ROFF=1e9)"]
 
-    def subckt(self) -> str:
-        op = self.opamp.subckt_name
+    def board(self) -> Board:
+        """The parts as built (:mod:`pendulab.circuits.board`): U1 the x10 amplifier, U2/U3 the
+        comparators, K1 the relay (its flyback diode D1 is inside the deck's relay model), SW1 the
+        emergency-off toggle (the deck's switch closes on ``estop``); Rload stands for the servo
+        amplifier's input and is not on the board."""
         q = self.npn.name
-        return "\n".join([
-            f".subckt {self.name} in1 in2 out estop vcc vee",
-            "* x10 amplifier (inverting): amp = -10 * V(alpha pot)",
-            f"Rain in1 ninv {fmt(self.Ra_in)}",
-            f"Raf ninv amp {fmt(self.Ra_f)}",
-            f"Xamp 0 ninv amp vcc vee {op}",
-            "* references +/-V_ref from the rails",
-            f"Rrp1 vcc refp {fmt(self.Rref_top)}",
-            f"Rrp2 refp 0 {fmt(self.Rref_bot)}",
-            f"Rrn1 vee refn {fmt(self.Rref_top)}",
-            f"Rrn2 refn 0 {fmt(self.Rref_bot)}",
-            "* comparator A: alpha > +limit (amp < -V_ref); comparator B: alpha < -limit (amp > +V_ref)",
-            f"Xca refn amp ca vcc vee {op}",
-            f"Xcb amp refp cb vcc vee {op}",
-            "* NPN drivers through base dividers; collectors share the relay coil",
-            f"Rba1 ca ba {fmt(self.Rb1)}",
-            f"Rba2 ba 0 {fmt(self.Rb2)}",
-            f"Rbb1 cb bb {fmt(self.Rb1)}",
-            f"Rbb2 bb 0 {fmt(self.Rb2)}",
-            f"Qa coil ba 0 {q}",
-            f"Qb coil bb 0 {q}",
-            "Xrelay vcc coil out 0 relay",
-            "* control signal to the servo amplifier input; the relay contact and the toggle ground it",
-            f"Rs in2 out {fmt(self.R_series)}",
-            f"Rload out 0 {fmt(self.R_load)}",
-            "Sestop out 0 estop 0 sestop",
-            ".ends",
-        ])
+        return with_bench_parts(Board(self.name, (
+            ("in1", "alpha pot in"), ("in2", "control in"), ("out", "servo amplifier input"),
+            ("estop", "emergency off (the deck's toggle control)"), ("vcc", "+12 V"), ("vee", "-12 V")), (
+            Comment("x10 amplifier (inverting): amp = -10 * V(alpha pot)"),
+            Part("Rain", "R", ("in1", "ninv"), self.Ra_in),
+            Part("Raf", "R", ("ninv", "amp"), self.Ra_f),
+            opamp_part("U1", "Xamp", ("0", "ninv", "amp", "vcc", "vee"), self),
+            Comment("references +/-V_ref from the rails"),
+            Part("Rrp1", "R", ("vcc", "refp"), self.Rref_top),
+            Part("Rrp2", "R", ("refp", "0"), self.Rref_bot),
+            Part("Rrn1", "R", ("vee", "refn"), self.Rref_top),
+            Part("Rrn2", "R", ("refn", "0"), self.Rref_bot),
+            Comment("comparator A: alpha > +limit (amp < -V_ref); comparator B: alpha < -limit (amp > +V_ref)"),
+            opamp_part("U2", "Xca", ("refn", "amp", "ca", "vcc", "vee"), self),
+            opamp_part("U3", "Xcb", ("amp", "refp", "cb", "vcc", "vee"), self),
+            Comment("NPN drivers through base dividers; collectors share the relay coil"),
+            Part("Rba1", "R", ("ca", "ba"), self.Rb1),
+            Part("Rba2", "R", ("ba", "0"), self.Rb2),
+            Part("Rbb1", "R", ("cb", "bb"), self.Rb1),
+            Part("Rbb2", "R", ("bb", "0"), self.Rb2),
+            Part("Qa", "npn", ("coil", "ba", "0"), model=q, detail="2N3904"),
+            Part("Qb", "npn", ("coil", "bb", "0"), model=q, detail="2N3904"),
+            Part("K1", "relay", ("vcc", "coil", "out", "0"), spice_ref="Xrelay", model="relay",
+                 detail=f"12 V coil, {fmt(self.relay.coil_ohm)} ohm, SPST-NO (pull-in {self.relay.pull_in_a * 1e3:g} mA)"),
+            Part("D1", "D", ("coil", "vcc"), simulated=False, detail="1N4148",
+                 note="flyback diode across K1's coil (inside the deck's relay model)"),
+            Comment("control signal to the servo amplifier input; the relay contact and the toggle ground it"),
+            Part("Rs", "R", ("in2", "out"), self.R_series),
+            Part("Rload", "R", ("out", "0"), self.R_load, detail="external",
+                 note="the servo amplifier's input resistance (not a part of this board)"),
+            Part("SW1", "switch", ("out", "0"), spice_ref="Sestop", model="sestop", detail="SPST toggle",
+                 note="emergency off (section 4.3.1)", spice_lines=("Sestop out 0 estop 0 sestop",)),
+        ), title="motor range limit and emergency off (Appendix A.1, Figure A-1)"), self)
+
+    def subckt(self) -> str:
+        return self.board().subckt()
 
     def bench(self) -> Deck:
         pts = self.sweep_points()

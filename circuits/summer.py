@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from pendulab.circuits.base import CircuitBase, part, supplies, wiper
+from pendulab.circuits.board import Board, Comment, Part, opamp_part, with_bench_parts
 from pendulab.circuits.models import OpAmp
 from pendulab.circuits.sizing import THESIS_TARGETS
 from pendulab.circuits.spice import AC, DC, Deck, fmt
@@ -99,27 +100,34 @@ class Summer(CircuitBase):
         return tuple((1 if getattr(self, f"invert{i}") else -1) * self.Rf / self.input_resistance(i)
                      for i in range(1, 5))
 
-    def subckt(self) -> str:
-        lines = [f".subckt {self.name} in1 in2 in3 in4 out vcc vee"]
+    def board(self) -> Board:
+        """The parts as built (:mod:`pendulab.circuits.board`): each gain pot P_i a multi-turn trimmer
+        wired as a rheostat; U1 the summing op-amp (with its offset-null pot), U2... the inverters."""
+        items, n_inv = [], 0
         for i in range(1, 5):
             src = f"in{i}"
             if getattr(self, f"invert{i}"):
-                lines += [f"* input {i} ({INPUTS[i - 1]}) through a unity inverter",
-                          f"Ri{i}a in{i} ni{i} {fmt(self.R_inv)}",
-                          f"Ri{i}b ni{i} inv{i} {fmt(self.R_inv)}",
-                          f"Xinv{i} 0 ni{i} inv{i} vcc vee {self.opamp.subckt_name}"]
+                n_inv += 1
+                items += [Comment(f"input {i} ({INPUTS[i - 1]}) through a unity inverter"),
+                          Part(f"Ri{i}a", "R", (f"in{i}", f"ni{i}"), self.R_inv),
+                          Part(f"Ri{i}b", "R", (f"ni{i}", f"inv{i}"), self.R_inv),
+                          opamp_part(f"U{1 + n_inv}", f"Xinv{i}", ("0", f"ni{i}", f"inv{i}", "vcc", "vee"), self)]
                 src = f"inv{i}"
             w, p = getattr(self, f"w{i}"), getattr(self, f"P{i}")
-            lines.append(f"* input {i}: {INPUTS[i - 1]}, R{i} + gain pot P{i} ({fmt(p)} ohm) at w{i} = {fmt(w)}")
-            if w * p > 0:
-                lines += [f"R{i} {src} m{i} {fmt(getattr(self, f'R{i}'))}",
-                          f"RP{i} m{i} sum {fmt(w * p)}"]
-            else:
-                lines.append(f"R{i} {src} sum {fmt(getattr(self, f'R{i}'))}")
-        lines += [f"Rf sum out {fmt(self.Rf)}",
-                  f"Xop 0 sum out vcc vee {self.opamp.subckt_name}",
-                  ".ends"]
-        return "\n".join(lines)
+            items.append(Comment(f"input {i}: {INPUTS[i - 1]}, R{i} + gain pot P{i} ({fmt(p)} ohm) at w{i} = {fmt(w)}"))
+            mid = f"m{i}" if w * p > 0 else "sum"
+            items += [Part(f"R{i}", "R", (src, mid), getattr(self, f"R{i}")),
+                      Part(f"P{i}", "pot", (mid, "sum", "sum"), p, w, detail="multiturn",
+                           note=f"{INPUTS[i - 1]} gain, rheostat")]
+        items += [Part("Rf", "R", ("sum", "out"), self.Rf),
+                  opamp_part("U1", "Xop", ("0", "sum", "out", "vcc", "vee"), self)]
+        ports = tuple((f"in{i}", f"{INPUTS[i - 1]} in") for i in range(1, 5)) + (
+            ("out", "summer out"), ("vcc", "+12 V"), ("vee", "-12 V"))
+        return with_bench_parts(Board(self.name, ports, tuple(items),
+                                      title="four-input summing amplifier (section 4.3.3)"), self, nulled=("U1",))
+
+    def subckt(self) -> str:
+        return self.board().subckt()
 
     def bench(self) -> Deck:
         v = self.test_v

@@ -29,6 +29,7 @@ COMMAND_MODULES = (
     "pendulab.cli.identify",
     "pendulab.cli.balance",
     "pendulab.cli.report",
+    "pendulab.cli.schematic",
 )
 
 

@@ -1,0 +1,98 @@
+"""Which sheets a command draws, and writing them: one file, a multi-page PDF, or a folder.
+
+:func:`sheets` picks the boards: one circuit or ``all``, of the thesis's designs or of a
+configuration's whole controller (:func:`pendulab.cosim.boards.controller_boards`); each sheet
+is checked against its deck before anything is written. :func:`write_sheets` writes them:
+``FILE.svg``/``.png``/``.pdf`` (one sheet; a PDF takes many, a page each), or a folder (each
+board's ``.svg`` and ``.png`` and an index ``schematics.txt``), staged and moved into place whole.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["sheets", "write_sheets", "FORMATS", "INDEX"]
+
+FORMATS = (".svg", ".png", ".pdf")
+INDEX = "schematics.txt"
+
+
+def _catalog_designs() -> dict:
+    from pendulab.circuits.catalog import CIRCUITS, CONTROLLER_STAGES, default_design
+
+    return {name: default_design(name) for name in [*CIRCUITS, *CONTROLLER_STAGES]}
+
+
+def sheets(name: str = "all", config=None, source: str = "") -> list:
+    """The checked :class:`pendulab.schematic.Schematic` sheets of circuit ``name`` (or ``"all"``):
+    the thesis's designs, or with ``config`` its controller's boards."""
+    from pendulab.schematic import draw_board
+
+    if config is None:
+        designs = _catalog_designs()
+        boards = {n: d.board() for n, d in designs.items()}
+        what = "the thesis's design"
+    else:
+        from pendulab.cosim.boards import controller_boards, controller_designs
+
+        designs = controller_designs(config)
+        boards = controller_boards(config)
+        what = f"the controller of {source or config.source}"
+    if name != "all" and name not in boards:
+        raise ValueError(f"unknown circuit {name!r} for {what}; known: all, {', '.join(boards)}")
+    names = list(boards) if name == "all" else [name]
+    out = []
+    for n in names:
+        sheet = draw_board(boards[n], subtitle=what)
+        out.append(sheet.check(designs[n].netlist()))
+    return out
+
+
+def _check_out(out: Path, n: int):
+    if out.suffix:
+        if out.suffix.lower() not in FORMATS:
+            raise ValueError(f"--out {str(out)!r}: a schematic is written as .svg, .png or .pdf, or into a folder "
+                             f"(a path without a suffix), got {out.suffix!r}")
+        if n > 1 and out.suffix.lower() != ".pdf":
+            raise ValueError(f"--out {str(out)!r}: {n} sheets need a folder or a .pdf (a page each)")
+
+
+def write_sheets(sheets_, out) -> list[Path]:
+    """Write ``sheets_`` to ``out`` (see the module docstring); return the paths written."""
+    import io
+
+    import matplotlib.pyplot as plt
+
+    from pendulab.circuits.atomic import atomic_directory, atomic_write_bytes
+
+    out = Path(out)
+    _check_out(out, len(sheets_))
+    if out.suffix:
+        buf = io.BytesIO()
+        if out.suffix.lower() == ".pdf":
+            from matplotlib.backends.backend_pdf import PdfPages
+
+            with PdfPages(buf) as pdf:
+                for s in sheets_:
+                    fig = s.figure()
+                    pdf.savefig(fig, bbox_inches="tight")
+                    plt.close(fig)
+        else:
+            fig = sheets_[0].figure()
+            fig.savefig(buf, format=out.suffix[1:].lower(), bbox_inches="tight", dpi=150)
+            plt.close(fig)
+        atomic_write_bytes(out, buf.getvalue())
+        return [out]
+    names = []
+    with atomic_directory(out, marker=INDEX) as tmp:
+        lines = ["# pendulab schematic: one sheet per board, each checked against its deck", ""]
+        for s in sheets_:
+            fig = s.figure()
+            for ext, dpi in ((".svg", None), (".png", 110)):
+                fig.savefig(tmp / f"{s.board.name}{ext}", bbox_inches="tight", **({"dpi": dpi} if dpi else {}))
+                names.append(f"{s.board.name}{ext}")
+            plt.close(fig)
+            tps = ", ".join(f"{k} ({v})" for k, v in s.test_points().items())
+            lines.append(f"{s.board.name}: {len(s.board.parts)} parts; test points {tps or 'none'}; "
+                         "connectivity equal to its deck")
+        (tmp / INDEX).write_text("\n".join(lines) + "\n")
+    return [out / n for n in names] + [out / INDEX]
