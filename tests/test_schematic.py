@@ -1,0 +1,121 @@
+"""Schematics drawn from the boards the decks are rendered from: the drawing's connectivity (read
+back from its wires and labels) equals the deck's, for every circuit and for balance's chosen design."""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from pendulab.circuits.board import OPAMP_PACKAGES, TEST_POINTS, bench_value, chain_test_point
+from pendulab.circuits.catalog import CIRCUITS, CONTROLLER_STAGES, default_design
+from pendulab.circuits.connectivity import ConnectivityError, board_elements, parse_subckt
+from pendulab.schematic import draw_board, draw_design
+
+ROOT = Path(__file__).resolve().parent.parent
+CHOSEN = ROOT / "docs" / "balance" / "chosen.toml"
+
+
+def _variants():
+    from pendulab.circuits import Bridge, PositionCommand, Summer
+    from pendulab.circuits.opamps import PARTS
+
+    yield "bridge_buffered", Bridge(buffered=True).balanced()
+    yield "summer_inverting", Summer(invert1=True, invert3=True, invert4=True)
+    yield "position_command_inverting", PositionCommand(invert1=True, invert2=True)
+    yield "differentiator_op07", default_design("differentiator").replace(opamp=PARTS["op07"])
+    yield "integrator_tl081", default_design("integrator").replace(opamp=PARTS["tl081"])
+
+
+@pytest.mark.parametrize("name", [*CIRCUITS, *CONTROLLER_STAGES])
+def test_every_catalog_schematic_is_its_deck(name):
+    design = default_design(name)
+    sheet = draw_design(design)             # raises if the drawing and the deck differ
+    assert sheet.differences(design.netlist()) == []
+    # every part of the board is on the sheet, with its value
+    drawn = {p.ref: p for p in sheet.connections()}
+    assert set(drawn) == {p.ref for p in design.board().parts}
+
+
+@pytest.mark.parametrize("label,design", list(_variants()), ids=[v[0] for v in _variants()])
+def test_variant_schematics_are_their_decks(label, design):
+    assert draw_design(design).differences(design.netlist()) == []
+
+
+def test_the_chosen_designs_boards_are_their_decks():
+    from pendulab.cosim.boards import controller_boards, controller_designs
+    from pendulab.cosim.config import read_config
+
+    config = read_config(CHOSEN)
+    designs, boards = controller_designs(config), controller_boards(config)
+    assert "integrator" in boards and any(p.ref == "R5" for p in boards["summer"].parts)
+    for name, board in boards.items():
+        assert draw_board(board).differences(designs[name].netlist()) == [], name
+
+
+def test_a_wrong_deck_or_a_stray_wire_is_caught():
+    d = default_design("differentiator")
+    sheet = draw_board(d.board())
+    # the deck with R2 changed: a value difference
+    other = d.replace(R2=d.R2 * 1.1).netlist()
+    assert any(p.startswith("R2:") for p in sheet.differences(other))
+    # the deck with C1 and R1 swapped in the input branch: a net difference
+    swapped = d.netlist().replace(f"R1 in n1", "R1 n1 inv").replace("C1 n1 inv", "C1 in n1")
+    assert sheet.differences(swapped)
+    # a wire from the input to the output on the sheet: two names on one net
+    pin_in, pin_out = sheet.sheet.pins["R1"]["1"], sheet.sheet.pins["U1"]["out"]
+    sheet.sheet.wire(pin_in, (pin_in[0], -9.0), (pin_out[0], -9.0), pin_out)
+    with pytest.raises(ConnectivityError, match="joined"):
+        sheet.connections()
+
+
+def test_an_unwired_pin_is_caught():
+    d = default_design("integrator")
+    sheet = draw_board(d.board())
+    # cut the + input's lead to ground: the op-amp's + pin is then on no named net
+    sheet.sheet.segments = [s for s in sheet.sheet.segments if sheet.sheet.pins["U1"]["+"] not in s]
+    assert any("Xop pin 1" in p for p in sheet.differences(d.netlist()))
+
+
+def test_test_points_sit_on_their_nets_and_name_the_chain():
+    for name in [*CIRCUITS, *CONTROLLER_STAGES]:
+        sheet = draw_board(default_design(name).board())
+        assert sheet.test_points() == {tp: net for tp, net, _ in TEST_POINTS[name]}, name
+    assert chain_test_point("beta") == "TP1" and chain_test_point("sumout") == "TP5"
+    names = [tp for pts in TEST_POINTS.values() for tp, _, _ in pts]
+    assert len(names) == len(set(names))
+
+
+def test_values_and_pins_as_a_bench_writes_them():
+    assert [bench_value(v) for v in (10.5e3, 270e-9, 1e6, 470.0, 98.1e3, 1.27e6, 100e-9)] == \
+        ["10.5k", "270n", "1M", "470", "98.1k", "1.27M", "100n"]
+    pkg = OPAMP_PACKAGES["741"]
+    assert dict(zip(("+", "-", "out", "V+", "V-"), pkg["pins"])) == {"+": "3", "-": "2", "out": "6", "V+": "7", "V-": "4"}
+    assert pkg["null"] == ("1", "5")
+    # the drawing writes them: the sheet's text holds the designators, values and pin numbers
+    sheet = draw_board(default_design("differentiator").board())
+    texts = " ".join(str(getattr(e, "_userlabels", "")) for e in sheet.sheet.d.elements)
+    for s in ("10.5k", "270n", "R1", "C2", "U1", "TP4"):
+        assert s in texts, s
+
+
+def test_the_deck_is_rendered_from_the_board():
+    for name in [*CIRCUITS, *CONTROLLER_STAGES]:
+        d = default_design(name)
+        ports, elements = parse_subckt(d.netlist(), d.name)
+        assert ports == d.board().port_nets
+        assert [e.name for e in elements] == [e.name for e in board_elements(d.board().parts)]
+
+
+def test_cli_writes_a_sheet_and_refuses_bad_input(tmp_path, capsys):
+    from pendulab.cli import main
+
+    out = tmp_path / "summer.svg"
+    assert main(["schematic", "summer", "--out", str(out)]) == 0
+    assert out.read_text().lstrip().startswith("<?xml") and "R1" in out.read_text()
+    assert main(["schematic", "nosuch", "--out", str(tmp_path / "x.svg")]) == 2
+    assert main(["schematic", "summer", "--out", str(tmp_path / "x.jpg")]) == 2
+    assert main(["schematic", "all", "--out", str(tmp_path / "x.png")]) == 2
+    err = capsys.readouterr().err
+    assert "unknown circuit 'nosuch'" in err and ".jpg" in err and "need a folder or a .pdf" in err
+    assert not (tmp_path / "x.jpg").exists() and not (tmp_path / "x.png").exists()
