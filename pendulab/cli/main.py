@@ -39,6 +39,7 @@ COMMANDS = {
     "balance": ("pendulab.cli.balance",
                 "search controllers for the rig as built: yield under its uncertainty, spice check"),
     "report": ("pendulab.cli.report", "run everything and write a static HTML verification report"),
+    "schematic": ("pendulab.cli.schematic", "draw circuits' schematics (checked against their decks)"),
 }
 
 #: the command modules, in the order of ``pendulab --help``
