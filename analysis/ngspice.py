@@ -38,7 +38,7 @@ import numpy as np
 __all__ = [
     "NgspiceSession", "session", "Plot", "SimulationData", "NgspiceNotFoundError",
     "NetlistError", "ConvergenceError", "SimulationError", "SimulationTimeout",
-    "classify", "check_deck", "INSTALL_HINT",
+    "classify", "INSTALL_HINT",
 ]
 
 INSTALL_HINT = "sudo apt-get install ngspice libngspice0-dev   (Debian/Ubuntu; or run `make test`)"
@@ -96,72 +96,6 @@ _ERROR = re.compile(r"error|\berr:|cannot|can't find|unknown|illegal|not in the 
                     r"|unrecognized|no such|undefined|too few|missing", re.I)
 _POISON = re.compile(r"cannot recover", re.I)
 _LINE_NO = re.compile(r"netlist line no\.\s*(\d+)", re.I)
-
-
-# A deck's control block may end the ngspice session (``quit``/``exit``) directly or through a
-# command that runs other text as commands: an alias, a sourced file, a variable or a backquote
-# expanded into a command, a shell. Such decks are refused before they run; an included file may
-# not hold a control block at all. Whatever still reaches quit ends the session, which the session
-# notices (ngspice's ControlledExit) and the runner answers by replacing its worker.
-_CONTROL_START = re.compile(r"^\s*\.control\b", re.I)
-_CONTROL_END = re.compile(r"^\s*\.endc\b", re.I)
-_SESSION_END = re.compile(r"^\s*(quit|exit)\b", re.I)
-_INDIRECT = re.compile(r"^\s*(alias|unalias|source|shell|rusage|cd|load|codemodel|bg|stop\s+when)\b|^\s*[$!<]", re.I)
-_INCLUDE = re.compile(r"^\s*\.(include|inc|lib)\s+(\S+)", re.I)
-
-
-def check_deck(text: str, _depth: int = 0) -> str:
-    """Refuse a deck whose control block ends or may end the ngspice session: ``quit``, ``exit``,
-    or a command that runs other text as commands (``alias``, ``source``, ``shell``, a ``$variable``
-    or a backquote as a command); and a deck that includes a file holding a control block.
-
-    Raises
-    ------
-    NetlistError
-        Naming the offending line.
-    """
-    in_control = False
-    for n, line in enumerate(text.splitlines(), 1):
-        if _CONTROL_START.match(line):
-            if _depth:
-                raise NetlistError(f"its line {n} opens a .control block, which an included file may not "
-                                   "hold; put the commands in the deck", line.strip())
-            in_control = True
-        elif _CONTROL_END.match(line):
-            in_control = False
-        elif in_control:
-            if "`" in line:
-                raise NetlistError(f"line {n}: a .control block may not substitute commands (backquote); "
-                                   "remove it", line.strip())
-            for cmd in line.split(";"):
-                if _SESSION_END.match(cmd):
-                    raise NetlistError(f"line {n}: a .control block may not end the ngspice session "
-                                       f"({cmd.strip().split()[0]}); remove it", line.strip())
-                if _INDIRECT.match(cmd):
-                    raise NetlistError(f"line {n}: a .control block may not run commands from elsewhere "
-                                       f"({cmd.strip().split()[0]}: an alias, a file, a variable or a shell); "
-                                       "remove it", line.strip())
-        else:
-            m = _INCLUDE.match(line)
-            if m and _depth < 8:
-                _check_included(m.group(2).strip("\"'"), n, line, _depth)
-    return text
-
-
-def _check_included(name: str, n: int, line: str, depth: int) -> None:
-    if not os.path.exists(name):
-        return   # ngspice reports a file it cannot find as a netlist error
-    if not os.path.isfile(name):   # a FIFO or a device would hang the check (and ngspice)
-        raise NetlistError(f"line {n}: the included {name!r} is not a regular file", line.strip())
-    try:
-        with open(name, encoding="utf-8", errors="replace") as f:
-            body = f.read(1 << 22)
-    except OSError:
-        return
-    try:
-        check_deck(body, depth + 1)
-    except NetlistError as exc:
-        raise NetlistError(f"line {n}: the included {name!r} is refused: {exc.message}", line.strip()) from None
 
 
 def classify(lines):
@@ -459,10 +393,13 @@ class NgspiceSession:
         return out
 
     def load(self, deck: str) -> list[str]:
-        """Load a netlist; raise :class:`NetlistError` quoting ngspice and the offending line."""
+        """Load a netlist; raise :class:`NetlistError` quoting ngspice and the offending line.
+
+        The deck is not checked here: :func:`pendulab.analysis.deckcheck.check_deck` refuses what
+        would end the session, before a runner sends it; a quit that reaches ngspice anyway ends this
+        session (``ended``, ``poisoned``), and its worker is replaced."""
         if self.poisoned:
             raise SimulationError("this process's ngspice is unusable after an earlier netlist error")
-        check_deck(deck)
         ffi = self._ffi
         lines = [ln for ln in deck.splitlines() if ln.strip()] + [""]
         keep = [ffi.new("char[]", ln.encode("utf-8")) for ln in lines] + [ffi.NULL]

@@ -22,8 +22,9 @@ import time
 import traceback
 from multiprocessing.connection import Connection
 
+from pendulab.analysis.deckcheck import check_deck
 from pendulab.analysis.ngspice import (ConvergenceError, NetlistError, NgspiceNotFoundError, SimulationData,
-                                       SimulationError, SimulationTimeout, check_deck)
+                                       SimulationError, SimulationTimeout)
 
 __all__ = ["Runner", "LocalRunner", "simulate", "default_runner", "in_worker", "deck_text", "ConvergenceError", "NetlistError",
            "NgspiceNotFoundError", "SimulationError", "SimulationTimeout", "WorkerCrash", "check_deck",

@@ -6,7 +6,8 @@ import sys
 
 import pytest
 
-from pendulab.analysis.ngspice import NetlistError, check_deck
+from pendulab.analysis.deckcheck import check_deck
+from pendulab.analysis.ngspice import NetlistError
 from pendulab.analysis.runner import Runner
 
 VALID = "valid\nV1 in 0 1\nR1 in 0 1k\n.op\n.end\n"
@@ -66,8 +67,7 @@ def test_an_ordinary_control_block_still_runs():
 _BYPASS = """
 import json
 from pendulab.analysis import ngspice
-ngspice.check_deck = lambda text, _depth=0: text   # a route the check does not know of
-s = ngspice.session()
+s = ngspice.session()   # the session itself does not check (the runner does): a route it does not know of
 try:
     s.simulate({deck!r})
     said = "ran"
