@@ -5,6 +5,7 @@ before the simulator sees it, so golden tests can check it without ngspice.
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 from pendulab.circuits.validation import (check_choice, check_deck_text, check_finite, check_int, check_name,
@@ -12,6 +13,9 @@ from pendulab.circuits.validation import (check_choice, check_deck_text, check_f
 
 #: the most output points an analysis may ask for (ngspice keeps every vector in memory)
 MAX_POINTS = 10_000_000
+#: the most body lines a deck may hold (the largest generated one, the whole chain, has about 200)
+MAX_BODY_LINES = 100_000
+_VECTOR = re.compile(r"[A-Za-z]+\([A-Za-z0-9_.#:,]+\)|[A-Za-z0-9_.#:]+")
 
 __all__ = ["fmt", "OP", "DC", "AC", "TRAN", "Analysis", "Deck"]
 
@@ -128,6 +132,43 @@ class Deck:
     comments: tuple[str, ...] = field(default=())
     #: vectors ``ngspice -b`` prints for each analysis kind (batch mode runs nothing without them)
     prints: tuple[str, ...] = ("v(out)",)
+
+    def __post_init__(self):
+        # every field checked here, as the circuits' own constructors do: a Deck built by hand
+        # (a str for body, a number for an analysis) is one clear ValueError, not a failure later
+        check_text("Deck.title", self.title, 400)
+        fields = {"body": (MAX_BODY_LINES, 2000), "options": (100, 400), "comments": (100, 400), "prints": (100, 200)}
+        for name, (most, width) in fields.items():
+            value = getattr(self, name)
+            if isinstance(value, (str, bytes)) or not isinstance(value, (tuple, list)):
+                raise ValueError(f"Deck.{name} must be a tuple of text lines, got {type(value).__name__}")
+            if len(value) > most:
+                raise ValueError(f"Deck.{name} must hold at most {most} lines, got {len(value)}")
+            for i, line in enumerate(value):
+                if name == "body":   # an element, or a block of lines (a subcircuit)
+                    if not isinstance(line, str) or len(line) > 200_000:
+                        raise ValueError(f"Deck.body[{i}] must be netlist text of at most 200000 characters, "
+                                         f"got {type(line).__name__} {line!r:.80}")
+                    try:
+                        check_deck_text(line)
+                    except ValueError as exc:
+                        raise ValueError(f"Deck.body[{i}]: {exc}") from None
+                else:
+                    check_text(f"Deck.{name}[{i}]", line, width)
+            object.__setattr__(self, name, tuple(value))
+        for i, v in enumerate(self.prints):
+            if not _VECTOR.fullmatch(v):
+                raise ValueError(f"Deck.prints[{i}] must name a vector such as v(out) or i(vsupply), got {v!r}")
+        for i, line in enumerate(self.options):
+            if not line.lower().startswith((".option", ".options", ".temp", ".ic", ".nodeset", ".func", ".param")):
+                raise ValueError(f"Deck.options[{i}] must be a .options, .temp, .ic, .nodeset, .func or .param card, "
+                                 f"got {line!r}")
+        if isinstance(self.analyses, (str, bytes)) or not isinstance(self.analyses, (tuple, list)) or \
+                not all(isinstance(a, (OP, DC, AC, TRAN)) for a in self.analyses):
+            raise ValueError(f"Deck.analyses must be a tuple of OP, DC, AC and TRAN specs, got {self.analyses!r:.200}")
+        if len(self.analyses) > 100:
+            raise ValueError(f"Deck.analyses must hold at most 100 analyses, got {len(self.analyses)}")
+        object.__setattr__(self, "analyses", tuple(self.analyses))
 
     def text(self) -> str:
         """The deck as text; refused (ValueError) if anything in it could open a control block."""

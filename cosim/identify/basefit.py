@@ -95,6 +95,16 @@ def prepare_base(rec: Recording, rig: RigParams, experiment: str) -> BaseData:
     return BaseData(t, c["servo_v"], alpha, ad, add, moving, float(off), float(k / rig.Kt), float(v_min), wl)
 
 
+def _check_drive(servo_v, source: str, experiment: str) -> None:
+    """Refuse a recording whose servo_v carries no drive (a logger on the wrong channel, an amplifier
+    off): the fit would divide by a zero gain."""
+    span = float(np.ptp(servo_v)) if servo_v.size else 0.0
+    if not span > max(0.01, 20 * _sigma(servo_v)):
+        raise FitRefused(f"{source}: servo_v carries no drive (it spans {span:.3g} V, about its noise); the "
+                         f"{experiment} experiment needs the servo driven as its procedure says "
+                         "('pendulab identify --help')")
+
+
 def _sigma(y):
     d2 = np.diff(y, 2)
     return float(np.median(np.abs(d2 - np.median(d2))) / 0.6745 / math.sqrt(6.0)) + 1e-9
@@ -129,6 +139,7 @@ def fit_base_equation(data: BaseData, rig: RigParams, lhs: str, source: str, exp
             raise FitRefused(f"{source}: the base hardly turned in {d} ({n} usable samples); the {experiment} "
                              f"needs motion both ways: drive servo_v {v} beyond the break-away")
     V = data.servo_v[mv]
+    _check_drive(data.servo_v, source, experiment)
     ad = data.alpha_dot[mv]
     add = data.alpha_ddot[mv]
     sp = s_pos[mv].astype(float)
@@ -166,6 +177,12 @@ def fit_base_equation(data: BaseData, rig: RigParams, lhs: str, source: str, exp
         raise ValueError(f"lhs must be 'servo' or 'accel', got {lhs!r}")
     est["Tf"] = tf
     est["MgR"] = grav
+    bad = [name for name, e in est.items()
+           if not all(math.isfinite(v) for v in (e.value, e.std, e.ci_low, e.ci_high))]
+    if bad:
+        raise FitRefused(f"{source}: the {experiment} recording does not determine {', '.join(bad)} (not finite): "
+                         "the servo drive and the base's motion are too small or too alike; record it again with "
+                         "the drive the procedure asks for")
     rss = float(res @ res)
     p = X.shape[1]
     tau = correlation_time(res, data.window)

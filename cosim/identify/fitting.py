@@ -107,16 +107,17 @@ def covariance_from_jacobian(J, residuals, n_params):
 def derived(name, fn, coef, cov, unit, dof=None) -> Estimate:
     """An :class:`Estimate` of ``fn(coef)``, its variance by the delta method (numerical gradient)."""
     coef = np.asarray(coef, dtype=float)
-    v = float(fn(coef))
-    grad = np.empty(coef.size)
-    for i in range(coef.size):
-        h = 1e-6 * max(abs(coef[i]), 1e-12)
-        up, dn = coef.copy(), coef.copy()
-        up[i] += h
-        dn[i] -= h
-        grad[i] = (fn(up) - fn(dn)) / (2 * h)
-    var = float(grad @ cov @ grad)
-    return Estimate.from_std(name, v, math.sqrt(max(var, 0.0)), unit, dof)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):   # a degenerate fit: refused by its caller
+        v = float(fn(coef))
+        grad = np.empty(coef.size)
+        for i in range(coef.size):
+            h = 1e-6 * max(abs(coef[i]), 1e-12)
+            up, dn = coef.copy(), coef.copy()
+            up[i] += h
+            dn[i] -= h
+            grad[i] = (fn(up) - fn(dn)) / (2 * h)
+        var = float(grad @ cov @ grad)
+    return Estimate.from_std(name, v, math.sqrt(var) if var >= 0 else (0.0 if var == var else math.nan), unit, dof)
 
 
 def ljung_box(residuals, lags: int = 10) -> tuple[float, float]:

@@ -57,6 +57,10 @@ class RecordingError(ValueError):
     """A recording that cannot be read or used; the message names the file, row or column."""
 
 
+#: the largest start time (a Unix time in seconds is 1.7e9) and the longest recording [s]
+MAX_START_S, MAX_SPAN_S = 1e10, 1e6
+
+
 class FitRefused(RecordingError):
     """A valid recording from which the experiment cannot be fitted (too short, saturated, no motion)."""
 
@@ -109,7 +113,8 @@ class Recording:
         if t.size < 2:
             raise RecordingError(f"{source}: {t.size} sample(s); a recording needs at least 2 rows of samples "
                                  f"(and an experiment many more)")
-        dt = np.diff(t)
+        with np.errstate(over="ignore", invalid="ignore"):   # times of 1e308 each side: refused below
+            dt = np.diff(t)
         back = np.flatnonzero(dt < 0)
         if back.size:
             i = back[0]
@@ -125,15 +130,26 @@ class Recording:
         if t.size < 2:
             raise RecordingError(f"{source}: all samples have the same t_s; a recording needs at least 2 times")
         cols = {k: v[keep] for k, v in cols.items()}
-        step = np.diff(t)
-        med = float(np.median(step))
+        with np.errstate(over="ignore", invalid="ignore"):
+            step = np.diff(t)
+            med = float(np.median(step))
         gaps = int(np.sum(step > 1.5 * med))
         if gaps:
             notes.append(f"{gaps} gap(s) longer than 1.5 sample periods (dropped samples)")
         t0 = float(t[0])
         for arr in cols.values():
             arr.setflags(write=False)
-        t = t - t0
+        # the shift and the span checked on the shifted times: a huge start would overflow, or
+        # swallow the sample period in its rounding
+        with np.errstate(over="ignore", invalid="ignore"):
+            t = t - t0
+        span = float(t[-1])
+        if not (abs(t0) <= MAX_START_S and math.isfinite(span) and span <= MAX_SPAN_S):
+            raise RecordingError(f"{source}: t_s must be seconds, starting within {MAX_START_S:g} s of zero and "
+                                 f"spanning at most {MAX_SPAN_S:g} s, got {t0:g} s .. {t0 + span:g} s")
+        if med <= abs(t0) * 1e-13:   # the period then rounds by over 0.2 %
+            raise RecordingError(f"{source}: t_s starts at {t0:g} s, too far from zero to resolve its "
+                                 f"{med:g} s sample period; write the time from the start of the recording")
         t.setflags(write=False)
         return cls(source, t, MappingProxyType(cols), t0, tuple(notes))
 
@@ -256,7 +272,11 @@ def read_recording(path) -> Recording:
         raise RecordingError(f"{src}: cannot read: {exc.strerror or exc}") from None
     except UnicodeDecodeError:
         raise RecordingError(f"{src}: not a text (UTF-8) CSV file") from None
-    rows = [r for r in csv.reader(io.StringIO(text)) if r and any(c.strip() for c in r)]
+    try:
+        rows = [r for r in csv.reader(io.StringIO(text)) if r and any(c.strip() for c in r)]
+    except csv.Error as exc:   # a field over csv.field_size_limit() (128 KiB), a NUL byte, a stray quote
+        raise RecordingError(f"{src}: not a CSV of numbers ({exc}); expected a header row and rows of "
+                             "samples, one number a field") from None
     if not rows:
         raise RecordingError(f"{src}: empty; expected a header row (t_s, ...) and rows of samples")
     header = [c.strip() for c in rows[0]]

@@ -128,10 +128,17 @@ def _check(name, value, positive=False, nonnegative=False):
     return float(value)
 
 
+#: the simulated logger's bounds: a sampling rate [Hz], a noise std [V], a start time's size [s]
+MAX_RATE_HZ, MAX_NOISE_V, MAX_T0_S = 100e3, 10.0, 1e10
+
+
 def _common(rate_hz, noise_v, t0_s, drop, repeat):
-    _check("rate_hz", rate_hz, positive=True)
-    _check("noise_v", noise_v, nonnegative=True)
-    _check("t0_s", t0_s)
+    if not 0 < _check("rate_hz", rate_hz, positive=True) <= MAX_RATE_HZ:
+        raise ValueError(f"rate_hz must be a sampling rate in (0, {MAX_RATE_HZ:g}] Hz, got {rate_hz!r}")
+    if not _check("noise_v", noise_v, nonnegative=True) <= MAX_NOISE_V:
+        raise ValueError(f"noise_v must be a noise std in [0, {MAX_NOISE_V:g}] V, got {noise_v!r}")
+    if not abs(_check("t0_s", t0_s)) <= MAX_T0_S:
+        raise ValueError(f"t0_s must be a start time in [-{MAX_T0_S:g}, {MAX_T0_S:g}] s, got {t0_s!r}")
     if not 0 <= drop < 0.5 or not 0 <= repeat < 0.5:
         raise ValueError(f"drop and repeat must be fractions in [0, 0.5), got {drop!r} and {repeat!r}")
 

@@ -33,6 +33,7 @@ from numba import njit
 
 from pendulab.cosim.loop.loopconfig import DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S, HALF_PI, LoopConfig
 from pendulab.cosim.loop.results import BatchResult, CosimResult
+from pendulab.cosim import envvars
 from pendulab.cosim.loop import integrators, numbacache, stage as st
 from pendulab.cosim.loop.plan import _pack, _plan
 from pendulab.cosim.loop.noise import _noise_source
@@ -214,9 +215,7 @@ def _specialise(work: int) -> bool:
     """Whether a set of runs of ``work`` variant-steps gets a specialised kernel:
     ``PENDULAB_SPECIALISE`` = ``auto`` (the default: from :data:`SPECIALISE_FROM`), ``always``
     or ``never``."""
-    mode = os.environ.get("PENDULAB_SPECIALISE", "auto").strip().lower() or "auto"
-    if mode not in ("auto", "always", "never"):
-        raise ValueError(f"PENDULAB_SPECIALISE must be auto, always or never, got {mode!r}")
+    mode = envvars.specialise_mode()
     if mode == "auto":
         return work >= SPECIALISE_FROM
     return mode == "always"
@@ -320,14 +319,8 @@ THREAD_CHUNKS, THREAD_CHUNK_MIN = 8, 1024
 def _threads() -> int:
     """Threads a large batch's chunks run on: the cores this process may use (at most 8), or
     ``PENDULAB_BATCH_THREADS``."""
-    env = os.environ.get("PENDULAB_BATCH_THREADS")
-    if env:
-        try:
-            n = int(env)
-        except ValueError:
-            n = 0
-        if n < 1:
-            raise ValueError(f"PENDULAB_BATCH_THREADS must be a whole number of threads, at least 1, got {env!r}")
+    n = envvars.batch_threads()
+    if n is not None:
         return n
     try:
         cores = len(os.sched_getaffinity(0))

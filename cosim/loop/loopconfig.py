@@ -30,6 +30,8 @@ HALF_PI = 0.5 * math.pi
 #: (states, torques, sensors) in the result, so 2e6 steps is about 320 MB and minutes of work
 MAX_T_END_S = 1000.0
 MAX_STEPS = 2_000_000
+#: a dither's lowest frequency [Hz]: a half-period of 500 s is already a step for any run
+MIN_DITHER_HZ = 1e-3
 
 
 def _finite(name, value, unit, *, positive=False, nonnegative=False):
@@ -300,8 +302,9 @@ class LoopConfig:
                 d = tuple(float(v) for v in self.dither)
             except (TypeError, ValueError, OverflowError):
                 d = ()
-            if len(d) != 2 or not all(math.isfinite(v) and v > 0 for v in d):
-                raise ValueError(f"dither must be None or (amplitude V > 0, frequency Hz > 0), got {self.dither!r}")
+            if len(d) != 2 or not (0 < d[0] <= 100 and MIN_DITHER_HZ <= d[1] < math.inf):
+                raise ValueError(f"dither must be None or (amplitude in (0, 100] V, frequency of at least "
+                                 f"{MIN_DITHER_HZ:g} Hz), got {self.dither!r}")
             if 20 * d[1] * self.t_end_s > MAX_STEPS:  # a tenth of its half-period per step
                 raise ValueError(f"dither frequency must be at most {MAX_STEPS / (20 * self.t_end_s):.4g} Hz over "
                                  f"{self.t_end_s:g} s (at most {MAX_STEPS:.0e} steps), got {d[1]!r}")

@@ -93,12 +93,16 @@ def run_balance(args) -> int:
     from pendulab.cosim.balance.search import search_balance
     from pendulab.cosim.balance.uncertainty import Uncertainty
 
-    if args.samples < 1:
-        raise ValueError(f"--samples must be at least 1, got {args.samples}")
-    if args.seed < 0:
-        raise ValueError(f"--seed must be a non-negative integer, got {args.seed}")
-    if args.workers < 1:
-        raise ValueError(f"--workers must be at least 1, got {args.workers}")
+    from pendulab.circuits.validation import check_int
+    from pendulab.cosim.studies.montecarlo.run import MAX_SAMPLES, MAX_SEED, MAX_WORKERS
+    from pendulab.cosim.studies.montecarlo.samples import check_dask_address
+
+    # the same bounds, in the same words, as montecarlo's
+    check_int("--samples", args.samples, 1, MAX_SAMPLES)
+    check_int("--seed", args.seed, 0, MAX_SEED)
+    check_int("--workers", args.workers, 1, MAX_WORKERS)
+    if args.dask is not None:
+        check_dask_address(args.dask)
     if args.characteristics is not None and not Path(args.characteristics).is_file():
         raise ValueError(f"--characteristics: no such file {args.characteristics!r}")
     if args.out is not None and Path(args.out).exists() and not Path(args.out).is_dir():

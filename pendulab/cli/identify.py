@@ -62,10 +62,10 @@ def register(sub) -> None:
     sim.add_argument("--out", metavar="FILE", help="CSV to write (default: print to stdout)")
     sim.add_argument("--seed", type=int, default=0, metavar="N", help="noise seed (default 0)")
     sim.add_argument("--b", type=float, default=None, help="swing: hinge damping [N m s/rad] (default: the config's)")
-    sim.add_argument("--tau-c", type=float, default=0.0, metavar="NM", help="swing: joint Coulomb friction [N m]")
-    sim.add_argument("--threshold-pos", type=float, default=0.12, metavar="V",
+    sim.add_argument("--tau-c", type=float, default=None, metavar="NM", help="swing: joint Coulomb friction [N m]")
+    sim.add_argument("--threshold-pos", type=float, default=None, metavar="V",
                      help="ramp/step: dead zone in +alpha [V] (default 0.12, Appendix A.5)")
-    sim.add_argument("--threshold-neg", type=float, default=-0.08, metavar="V",
+    sim.add_argument("--threshold-neg", type=float, default=None, metavar="V",
                      help="ramp/step: dead zone in -alpha [V] (default -0.08, Appendix A.5)")
     sim.add_argument("--c", type=float, default=None, help="ramp/step: motor viscous friction [N m s/rad]")
     sim.add_argument("--rate", type=float, default=None, metavar="HZ", help="sampling rate [Hz]")
@@ -151,17 +151,33 @@ def run_simulate(args) -> int:
         v = getattr(args, name)
         if v is not None and not math.isfinite(v):
             raise ValueError(f"--{name.replace('_', '-')} must be a finite number, got {v}")
-    if args.seed < 0:
-        raise ValueError(f"--seed must be a non-negative integer, got {args.seed}")
+    from pendulab.circuits.validation import check_int
+    from pendulab.cosim.studies.montecarlo.run import MAX_SEED
+
+    check_int("--seed", args.seed, 0, MAX_SEED)
+    only = {"swing": ("b", "tau_c"), "ramp": ("threshold_pos", "threshold_neg", "c")}
+    only["step"] = only["ramp"]
+    for name in ("b", "tau_c", "threshold_pos", "threshold_neg", "c"):
+        if getattr(args, name) is not None and name not in only[args.experiment]:
+            given = "swing" if name in only["swing"] else "ramp and step"
+            raise ValueError(f"--{name.replace('_', '-')} applies to the {given} experiment, not {args.experiment}")
     kw = {"seed": args.seed, "noise_v": args.noise, "t0_s": args.t0, "drop": args.drop, "repeat": args.repeat}
     if args.rate is not None:
         kw["rate_hz"] = args.rate
-    if args.experiment == "swing":
-        kw.update(b=args.b, tau_c_nm=args.tau_c)
-    else:
-        kw.update(threshold_pos_v=args.threshold_pos, threshold_neg_v=args.threshold_neg, c=args.c)
+    given = {k: getattr(args, a) for a, k in (("b", "b"), ("tau_c", "tau_c_nm"), ("threshold_pos", "threshold_pos_v"),
+                                              ("threshold_neg", "threshold_neg_v"), ("c", "c"))}
+    kw.update({k: v for k, v in given.items() if v is not None})
     source = args.out or "<stdout>"
-    rec = SIMULATORS[args.experiment](config.rig, source=source, **kw)
+    try:
+        rec = SIMULATORS[args.experiment](config.rig, source=source, **kw)
+    except ValueError as exc:   # the library names its keyword: the user typed the option
+        text = str(exc)
+        for word, option in (("rate_hz", "--rate"), ("noise_v", "--noise"), ("t0_s", "--t0"), ("tau_c_nm", "--tau-c"),
+                             ("threshold_pos_v", "--threshold-pos"), ("threshold_neg_v", "--threshold-neg"),
+                             ("drop and repeat", "--drop and --repeat"), ("b", "--b"), ("c", "--c")):
+            if text.startswith(word + " "):
+                raise ValueError(option + text[len(word):]) from None
+        raise
     if args.out:
         rec.to_csv(args.out)
         print(f"wrote {args.out}: {rec.n_samples} samples over {rec.duration_s:.3g} s "

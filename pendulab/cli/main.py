@@ -190,6 +190,9 @@ def main(argv=None) -> int:
 
 def _dispatch(args) -> int:
     try:
+        from pendulab.cosim.envvars import check_environment
+
+        check_environment()   # every command, whether or not it reaches the loop
         _check_out(args)
         return int(args.func(args) or 0)
     except KeyboardInterrupt:

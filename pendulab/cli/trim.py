@@ -46,8 +46,11 @@ def run(args) -> int:
     from pendulab.cosim.studies.sensitivity import dc_sensitivity
     from pendulab.cosim.studies.trim import PROCEDURE, handout, trimmed_config
 
-    if args.samples < 0 or args.seed < 0:
-        raise ValueError(f"--samples and --seed must be at least 0, got {args.samples} and {args.seed}")
+    from pendulab.circuits.validation import check_int
+    from pendulab.cosim.studies.montecarlo.run import MAX_SAMPLES, MAX_SEED
+
+    check_int("--samples", args.samples, 0, MAX_SAMPLES)
+    check_int("--seed", args.seed, 0, MAX_SEED)
     config = load_config(args)
     rig = "the thesis's rig" if config.source == "<thesis>" else config.source
     if not (args.simulate or args.samples):
