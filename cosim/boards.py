@@ -11,7 +11,7 @@ co-simulation adds the integrator's output on the host side).
 """
 from __future__ import annotations
 
-__all__ = ["controller_designs", "controller_boards", "integrator_input"]
+__all__ = ["controller_designs", "controller_boards", "boards_of", "integrator_input", "controller_bom", "BOARD_ORDER"]
 
 #: the order of the boards on paper and in the BOM (the signal's path, then the mounting aids)
 BOARD_ORDER = ("bridge", "differentiator", "summer", "integrator", "deadzone", "range_limit",
@@ -51,21 +51,36 @@ def integrator_input(config, summer, integrator) -> dict:
 
 def controller_boards(config) -> dict:
     """Board name -> :class:`pendulab.circuits.board.Board` of :func:`controller_designs`."""
+    return boards_of(controller_designs(config), config)
+
+
+def boards_of(designs: dict, config=None) -> dict:
+    """The boards of ``designs`` (name -> design); with ``config``'s integral action and an
+    integrator among them, the summer's board gains the fifth input R5 (bench only)."""
     from pendulab.circuits.board import Part, opamp_part
 
-    designs = controller_designs(config)
     boards = {name: d.board() for name, d in designs.items()}
-    if "integrator" in designs:
+    if config is not None and config.integral_gain != 0 and "integrator" in designs and "summer" in designs:
         s = designs["summer"]
         fifth = integrator_input(config, s, designs["integrator"])
         note = "bench only: the decks' summer has four inputs (the co-simulation adds this one)"
         extra = [Part("R5", "R", ("inv5" if fifth["inverted"] else "in5", "sum"), fifth["R5"], simulated=False,
                       note=f"integrator input, gain {fifth['gain']:+.4g} V/V; {note}")]
         if fifth["inverted"]:
+            import dataclasses
+
             n = sum(p.kind == "opamp" for p in boards["summer"].parts)
             extra += [Part("Ri5a", "R", ("in5", "ni5"), s.R_inv, simulated=False, note=note),
                       Part("Ri5b", "R", ("ni5", "inv5"), s.R_inv, simulated=False, note=note),
-                      opamp_part(f"U{n + 1}", "Xinv5", ("0", "ni5", "inv5", "vcc", "vee"), s)]
-            extra[-1] = extra[-1].__class__(**{**extra[-1].__dict__, "simulated": False, "note": note})
+                      dataclasses.replace(opamp_part(f"U{n + 1}", "Xinv5", ("0", "ni5", "inv5", "vcc", "vee"), s),
+                                          simulated=False, note=note)]
         boards["summer"] = boards["summer"].with_parts(*extra)
     return boards
+
+
+def controller_bom(designs: dict, config=None) -> list[dict]:
+    """The bill of materials (:func:`pendulab.circuits.bom.bill_of_materials`) of ``designs``' boards,
+    with ``config``'s tolerances."""
+    from pendulab.circuits.bom import bill_of_materials
+
+    return bill_of_materials(boards_of(designs, config), getattr(config, "tolerances", None), designs)

@@ -182,7 +182,16 @@ def test_search_writes_a_design_a_lab_can_build(characteristics, tmp_path):
     assert cfg.deadzone_fraction == 1.0 and cfg.design_model == "derived"
     np.testing.assert_allclose(cfg.design.K, res.chosen.candidate.K, rtol=1e-6)
     bom = (tmp_path / "bom.csv").read_text().splitlines()
-    assert bom[0] == "circuit,part,value,unit,series,tolerance" and len(bom) > 5
+    from pendulab.circuits.bom import COLUMNS, missing_from_bom
+    from pendulab.cosim.balance.outputs import build_designs
+
+    assert bom[0] == ",".join(COLUMNS) and len(bom) > 5
+    rows = list(__import__("csv").DictReader(bom))
+    assert missing_from_bom(rows, build_designs(res.chosen.candidate, res.sensor_params)) == []
+    from pendulab.schematic.write import write_build
+
+    drawn = {p.name for p in write_build(res, tmp_path)}   # balance --out's schematics, each checked
+    assert {"summer.svg", "bridge.png", "schematics.txt"} <= drawn
     if shutil.which("ngspice"):
         for deck in sorted((tmp_path / "decks").glob("*.cir")):
             r = subprocess.run(["ngspice", "-b", str(deck)], capture_output=True, text=True, timeout=120)

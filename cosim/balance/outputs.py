@@ -18,7 +18,10 @@
     structure), and the cascade's position controller and position-command stage, as ngspice
     decks (each runs with ``ngspice -b``).
 ``bom.csv``
-    Every part of the controller: circuit, part, value, E-series, tolerance.
+    Every part of every board a lab builds (:func:`build_designs`; :func:`pendulab.cosim.boards.controller_bom`):
+    designator, value, E-series, tolerance, rating, package, quantity, pots' type and setting,
+    op-amps with their part and socket, decoupling, supplies; ``pendulab bom --config chosen.toml --csv``
+    prints the same for the configuration's controller.
 ``trim.md``
     The bench procedure that sets the design's gains on the rig as built.
 """
@@ -32,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_outputs", "chosen_config", "controller_circuits", "bill_of_materials", "part_count",
+__all__ = ["write_outputs", "chosen_config", "controller_circuits", "build_designs", "bill_of_materials", "part_count",
            "trim_procedure", "integrator_input"]
 
 
@@ -96,6 +99,23 @@ def controller_circuits(candidate, sensor_params) -> dict:
     if candidate.structure == "integral" and "integrator" in candidate.extras:
         out["integrator"] = candidate.extras["integrator"]
     out["chain"] = chain
+    return out
+
+
+def build_designs(candidate, sensor_params) -> dict:
+    """Board name -> design of everything a lab builds for ``candidate``: the chain's blocks (the
+    decks' ``chain.cir``), its stages (:func:`controller_circuits`) and the position controller that
+    holds the base while the pendulum is mounted (the cascade's own, else the thesis's)."""
+    from pendulab.circuits.catalog import default_design
+
+    circ = controller_circuits(candidate, sensor_params)
+    chain = circ["chain"]
+    out = {"bridge": chain.bridge, "differentiator": chain.differentiator}
+    out.update({k: circ[k] for k in ("summer", "integrator") if k in circ})
+    out.update(deadzone=chain.deadzone, range_limit=chain.range_limit,
+               position_controller=circ.get("position_controller") or default_design("position_controller"))
+    if "position_command" in circ:
+        out["position_command"] = circ["position_command"]
     return out
 
 
@@ -246,7 +266,10 @@ def write_outputs(result, directory) -> list[Path]:
         for name, design in controller_circuits(cascade, sensor).items():
             if name != "chain":
                 put(f"decks/cascade_{name}.cir", design.netlist())
-    put("bom.csv", _csv(bill_of_materials(chosen, sensor), ("circuit", "part", "value", "unit", "series", "tolerance")))
+    from pendulab.circuits.bom import bom_csv
+    from pendulab.cosim.boards import controller_bom
+
+    put("bom.csv", bom_csv(controller_bom(build_designs(chosen, sensor), cfg)))
     put("trim.md", trim_procedure(chosen, sensor))
     put("candidates.csv", _csv([{**r, "interval": json.dumps(r["interval"]), "failures": json.dumps(r["failures"]),
                                  "gain_band_at_b": json.dumps(r["gain_band_at_b"])} for r in result.table()],

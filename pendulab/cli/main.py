@@ -40,6 +40,7 @@ COMMANDS = {
                 "search controllers for the rig as built: yield under its uncertainty, spice check"),
     "report": ("pendulab.cli.report", "run everything and write a static HTML verification report"),
     "schematic": ("pendulab.cli.schematic", "draw circuits' schematics (checked against their decks)"),
+    "bom": ("pendulab.cli.bom", "the bill of materials of a configuration's whole controller"),
 }
 
 #: the command modules, in the order of ``pendulab --help``

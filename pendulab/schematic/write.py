@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["sheets", "write_sheets", "FORMATS", "INDEX"]
+__all__ = ["sheets", "write_sheets", "write_build", "board_sheets", "FORMATS", "INDEX"]
 
 FORMATS = (".svg", ".png", ".pdf")
 INDEX = "schematics.txt"
@@ -25,8 +25,6 @@ def _catalog_designs() -> dict:
 def sheets(name: str = "all", config=None, source: str = "") -> list:
     """The checked :class:`pendulab.schematic.Schematic` sheets of circuit ``name`` (or ``"all"``):
     the thesis's designs, or with ``config`` its controller's boards."""
-    from pendulab.schematic import draw_board
-
     if config is None:
         designs = _catalog_designs()
         boards = {n: d.board() for n, d in designs.items()}
@@ -40,11 +38,27 @@ def sheets(name: str = "all", config=None, source: str = "") -> list:
     if name != "all" and name not in boards:
         raise ValueError(f"unknown circuit {name!r} for {what}; known: all, {', '.join(boards)}")
     names = list(boards) if name == "all" else [name]
-    out = []
-    for n in names:
-        sheet = draw_board(boards[n], subtitle=what)
-        out.append(sheet.check(designs[n].netlist()))
-    return out
+    return board_sheets({n: boards[n] for n in names}, designs, what)
+
+
+def board_sheets(boards: dict, designs: dict, subtitle: str = "") -> list:
+    """The sheets of ``boards`` (name -> Board), each checked against its design's deck."""
+    from pendulab.schematic import draw_board
+
+    return [draw_board(b, subtitle=subtitle).check(designs[n].netlist()) for n, b in boards.items()]
+
+
+def write_build(result, directory) -> list[Path]:
+    """``balance --out``'s drawings: the chosen design's boards as ``DIR/schematics/`` (each checked
+    against its deck), written whole."""
+    from pendulab.cosim.balance.outputs import build_designs, chosen_config
+    from pendulab.cosim.boards import boards_of
+
+    chosen, sensor = result.chosen.candidate, result.sensor_params
+    designs = build_designs(chosen, sensor)
+    boards = boards_of(designs, chosen_config(chosen, sensor))
+    return write_sheets(board_sheets(boards, designs, f"pendulab balance: {chosen.name}"),
+                        Path(directory) / "schematics")
 
 
 def _check_out(out: Path, n: int):
