@@ -191,7 +191,7 @@ def test_search_writes_a_design_a_lab_can_build(characteristics, tmp_path):
     from pendulab.schematic.write import write_build
 
     drawn = {p.name for p in write_build(res, tmp_path)}   # balance --out's schematics, each checked
-    assert {"summer.svg", "bridge.png", "schematics.txt"} <= drawn
+    assert {"summer.svg", "bridge.png", "schematics.txt", "summer.net", "kicad.txt"} <= drawn
     if shutil.which("ngspice"):
         for deck in sorted((tmp_path / "decks").glob("*.cir")):
             r = subprocess.run(["ngspice", "-b", str(deck)], capture_output=True, text=True, timeout=120)

@@ -120,7 +120,7 @@ def run_balance(args) -> int:
         files = result.write(Path(args.out))
         from pendulab.schematic.write import write_build
 
-        files += write_build(result, Path(args.out))  # the chosen design's schematics (issue 25)
+        files += write_build(result, Path(args.out))  # the chosen design's schematics and KiCad (issue 25)
         from pendulab.plots.cosim import save_figure
 
         files += save_figure(result.plot(), Path(args.out) / "balance")
@@ -132,6 +132,6 @@ def run_balance(args) -> int:
         print(result.text())
         if files:
             print(f"\nwrote {len(files)} files to {args.out}: chosen.toml, decks/, bom.csv, trim.md, balance.json, "
-                  "balance.png, schematics/")
+                  "balance.png, schematics/, kicad/")
     return 0
 

@@ -41,6 +41,7 @@ COMMANDS = {
     "report": ("pendulab.cli.report", "run everything and write a static HTML verification report"),
     "schematic": ("pendulab.cli.schematic", "draw circuits' schematics (checked against their decks)"),
     "bom": ("pendulab.cli.bom", "the bill of materials of a configuration's whole controller"),
+    "export": ("pendulab.cli.export", "export the controller's boards for a CAD tool (KiCad)"),
 }
 
 #: the command modules, in the order of ``pendulab --help``

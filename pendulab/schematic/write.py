@@ -49,16 +49,19 @@ def board_sheets(boards: dict, designs: dict, subtitle: str = "") -> list:
 
 
 def write_build(result, directory) -> list[Path]:
-    """``balance --out``'s drawings: the chosen design's boards as ``DIR/schematics/`` (each checked
-    against its deck), written whole."""
+    """``balance --out``'s drawings: the chosen design's boards as ``DIR/schematics/`` and as KiCad
+    netlists in ``DIR/kicad/`` (each checked against its deck), each folder written whole."""
     from pendulab.cosim.balance.outputs import build_designs, chosen_config
     from pendulab.cosim.boards import boards_of
 
     chosen, sensor = result.chosen.candidate, result.sensor_params
     designs = build_designs(chosen, sensor)
     boards = boards_of(designs, chosen_config(chosen, sensor))
-    return write_sheets(board_sheets(boards, designs, f"pendulab balance: {chosen.name}"),
-                        Path(directory) / "schematics")
+    from pendulab.circuits.kicad import write_kicad
+
+    paths = write_sheets(board_sheets(boards, designs, f"pendulab balance: {chosen.name}"),
+                         Path(directory) / "schematics")
+    return paths + write_kicad(boards, designs, Path(directory) / "kicad", source=f"pendulab balance: {chosen.name}")
 
 
 def _check_out(out: Path, n: int):
