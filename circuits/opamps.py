@@ -192,17 +192,19 @@ class DatasheetOpAmp:
         return self._swing_fit[1]
 
     def swing_v(self, supply_v: float, r_load_ohm: float) -> float:
-        """The model's peak output swing [V] on ±``supply_v`` into ``r_load_ohm`` (by bisection)."""
+        """The model's peak output swing [V] on ±``supply_v`` into ``r_load_ohm``: the v at which the
+        headroom, the output resistance's and the saturating droop's drops leave v (Brent's method)."""
+        from scipy.optimize import brentq  # at call: only the measured loop's rails need it
+
         h, r_sat, i_s = self._swing_fit
-        lo, hi = 0.0, supply_v
-        for _ in range(60):
-            v = (lo + hi) / 2
+
+        def excess(v):
             i = v / r_load_ohm
-            if supply_v - h - self.r_out_ohm * i - r_sat * i_s * math.tanh(i / i_s) > v:
-                lo = v
-            else:
-                hi = v
-        return (lo + hi) / 2
+            return supply_v - h - self.r_out_ohm * i - r_sat * i_s * math.tanh(i / i_s) - v
+
+        if excess(0.0) <= 0.0:
+            return 0.0
+        return brentq(excess, 0.0, supply_v, xtol=1e-15, rtol=4 * 2.0 ** -52)
 
     @property
     def gm_s(self) -> float:

@@ -13,6 +13,21 @@ Everything installs under this one name:
     the plant, the controller, the closed loop and the studies (folder ``cosim/``);
 ``pendulab.plots``, ``pendulab.report``, ``pendulab.cli``
     the face: figures, the HTML report and the ``pendulab`` command (folder ``pendulab/``).
+
+The entry points a notebook needs are here too, imported on first use (``import pendulab`` stays
+light): circuits (:class:`Differentiator`, :class:`Bridge`, ...), sizing (:func:`size_differentiator`),
+ngspice measurements (:func:`measure`, :func:`measure_all`, :func:`bode`), the rig
+(:data:`THESIS_RIG`, :func:`read_config`), design (:func:`design_controller`), the closed loop
+(:class:`LoopConfig`, :func:`simulate`, :func:`simulate_batch`), the studies
+(:func:`run_montecarlo`, :func:`search_balance`, :func:`fit_swing`, ...) and the report
+(:func:`build_report`).
+
+Examples
+--------
+>>> import pendulab
+>>> r = pendulab.simulate(pendulab.LoopConfig(t_end_s=2.0))
+>>> r.summary()["fell"]
+False
 """
 from importlib.metadata import PackageNotFoundError, version as _version
 
@@ -21,4 +36,39 @@ try:
 except PackageNotFoundError:  # pragma: no cover - running from a source tree that is not installed
     __version__ = "0+unknown"
 
-__all__ = ["__version__"]
+import importlib as _importlib
+
+#: public name -> module: imported on first use (PEP 562)
+_LAZY = {
+    **dict.fromkeys(["Bridge", "Chain", "DeadZone", "Differentiator", "Integrator", "PositionController",
+                     "RangeLimit", "Summer", "datasheet_part", "write_netlists", "check_netlists"],
+                    "pendulab.circuits"),
+    **dict.fromkeys(["size_differentiator", "size_summer", "size_bridge_slope", "size_bridge_balance",
+                     "size_range_reference", "size_deadzone_divider"], "pendulab.circuits.sizing"),
+    **dict.fromkeys(["measure", "measure_all", "Characteristic"], "pendulab.analysis.characteristics"),
+    **dict.fromkeys(["bode", "BodeData"], "pendulab.analysis.bode"),
+    **dict.fromkeys(["THESIS_RIG", "RigParams", "THESIS_CONFIG", "RigConfig", "read_config", "STATE_NAMES",
+                     "design_controller", "Design", "calibrated_params", "compare_models", "LoopConfig",
+                     "simulate", "simulate_batch", "CosimResult", "BatchResult", "run_montecarlo",
+                     "MonteCarloResult"], "pendulab.cosim"),
+    **dict.fromkeys(["deadzone_study", "damping_study", "real_parts", "trim_chain"], "pendulab.cosim.studies"),
+    **dict.fromkeys(["fit_swing", "fit_ramp", "fit_step", "read_recording"], "pendulab.cosim.identify"),
+    **dict.fromkeys(["search_balance"], "pendulab.cosim.balance.search"),
+    **dict.fromkeys(["build_report"], "pendulab.report"),
+}
+
+__all__ = ["__version__", *_LAZY]
+
+
+def __getattr__(name):
+    try:
+        module = _LAZY[name]
+    except KeyError:
+        raise AttributeError(f"module 'pendulab' has no attribute {name!r}") from None
+    value = getattr(_importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))

@@ -260,32 +260,3 @@ def test_report_section_renders(tmp_path, mplcleanup):
     for f in list(d["fits"].values()) + [d["study"]]:
         assert (tmp_path / f["figure"]).exists()
     assert math.isfinite(d["study"]["stable_b_range"][0])
-
-
-@pytest.mark.parametrize("window, order, deriv", [(7, 2, 0), (61, 2, 1), (41, 3, 1), (41, 3, 2), (5, 4, 3), (9, 2, 3)])
-def test_savgol_is_the_usual_filter(window, order, deriv):
-    # pendulab's own Savitzky-Golay (no scipy.signal import): the interp mode's ends included
-    from scipy.signal import savgol_filter
-
-    from pendulab.cosim.identify.smoothing import savgol
-
-    rng = np.random.default_rng(window + order + deriv)
-    t = np.arange(3000) * 1e-3
-    x = np.sin(7 * t) + 1e-3 * np.cumsum(rng.normal(size=t.size))
-    ours, ref = savgol(x, window, order, deriv, 1e-3), savgol_filter(x, window, order, deriv=deriv, delta=1e-3)
-    scale = max(np.abs(ref).max(), 1.0)
-    np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-10 * scale)
-    if deriv <= order:
-        assert np.abs(ref).max() > 0.1          # a derivative that is not zero everywhere
-
-
-@pytest.mark.parametrize("kw, match", [
-    (dict(window=4), "positive odd"), (dict(window=7, order=7), "order must be"), (dict(deriv=-1), "deriv"),
-    (dict(delta=0.0), "delta"), (dict(x=np.zeros(3)), "fewer than the window"), (dict(x=np.zeros((9, 2))), "one-dim"),
-])
-def test_savgol_names_what_is_wrong(kw, match):
-    from pendulab.cosim.identify.smoothing import savgol
-
-    args = dict(x=np.zeros(50), window=7, order=2, deriv=1, delta=1e-3) | kw
-    with pytest.raises(ValueError, match=match):
-        savgol(**args)

@@ -241,26 +241,6 @@ def test_same_seed_same_output_for_any_number_of_workers(capsys, tmp_path):
     assert "yield:" in outs[0][0] and "K_ratio.beta" in outs[0][0]
 
 
-def test_progress_bar_draws_only_on_a_terminal():
-    import io
-
-    from pendulab.cosim.studies.montecarlo import TerminalProgress
-
-    class Tty(io.StringIO):
-        def isatty(self):
-            return True
-
-    tty, pipe = Tty(), io.StringIO()
-    for stream in (tty, pipe):
-        bar = TerminalProgress("mc", stream=stream, width=10)
-        bar(5, 10, 1)
-        bar(10, 10, 1)
-        bar.close()
-    assert pipe.getvalue() == ""
-    text = tty.getvalue()
-    assert "\rmc [#####.....] 5/10  failed 1" in text and "[##########] 10/10" in text and text.endswith("\n")
-
-
 # -- faults ----------------------------------------------------------------------------------------
 
 def test_a_failing_sample_is_counted_and_the_batch_goes_on(capsys):

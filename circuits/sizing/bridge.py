@@ -10,7 +10,6 @@ from pendulab.circuits.validation import check_finite, check_fraction, check_pos
 
 
 from pendulab.circuits.sizing.result import Sizing
-from pendulab.circuits.sizing.roots import bracketed_root
 
 __all__ = ["bridge_balance_range", "size_bridge_balance", "bridge_output_v"]
 
@@ -52,7 +51,9 @@ class _Bridge:
             return math.nan
         if lo == 0 or hi == 0:
             return -half if lo == 0 else half
-        return bracketed_root(lambda b: self.v_a(b) - target, -half, half, xtol=1e-12, rtol=1e-14)
+        from scipy.optimize import brentq  # at call: only sizing needs it
+
+        return brentq(lambda b: self.v_a(b) - target, -half, half, xtol=1e-12, rtol=1e-14)
 
 
 def _bridge(v_reg, r_pot, travel_deg, R6, R7, R8, R9, R10, R11, R12) -> _Bridge:
@@ -160,7 +161,9 @@ def _size_bridge(beta0: float, bridge: _Bridge) -> Sizing:
     elif bridge.v_b(1.0) <= target:
         w = 1.0
     else:
-        w = bracketed_root(lambda w: bridge.v_b(w) - target, 0.0, 1.0, xtol=1e-14, rtol=1e-15)
+        from scipy.optimize import brentq  # at call: only sizing needs it
+
+        w = brentq(lambda w: bridge.v_b(w) - target, 0.0, 1.0, xtol=1e-14, rtol=1e-15)
     w = check_fraction("w", min(max(w, 0.0), 1.0))
     return Sizing(
         "bridge_balance",

@@ -20,6 +20,7 @@ import numpy as np
 
 from pendulab.cosim.balance.structures import Candidate
 from pendulab.cosim.balance.uncertainty import ALPHA_LIMIT_DEG, Sample, SampleScore, Uncertainty, score_batch
+from pendulab.cosim.studies.proportion import wilson_interval
 
 __all__ = ["sample_config", "evaluate_candidate", "evaluate_candidates", "Job", "YieldResult", "wilson_interval",
            "CHUNK", "MERGED"]
@@ -30,17 +31,6 @@ CHUNK = 50
 #: batch's cost is mostly per step, not per run (a 20 s batch at 1 ms: 6.2 s of CPU for 25 runs,
 #: 8.8 s for 200), so the search's candidates run together; 300 runs store 0.27 GB
 MERGED = 300
-
-
-def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """Wilson's 95 % interval for a yield of k passes in n samples."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return (max(0.0, c - h), min(1.0, c + h))
 
 
 def sample_config(candidate: Candidate, sample: Sample, uncertainty: Uncertainty, fidelity: str = "measured",

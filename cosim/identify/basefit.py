@@ -28,7 +28,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pendulab.cosim.identify.smoothing import savgol
 from pendulab.cosim.plant.params import RigParams
 from .fitting import Estimate, correlation_time, derived, linear_fit, nested_f_test
 from .recording import FitRefused, Recording
@@ -74,7 +73,9 @@ def prepare_base(rec: Recording, rig: RigParams, experiment: str) -> BaseData:
     dt = 1.0 / fs
     wl = max(7, int(0.06 * fs) | 1)
     alpha = c["alpha_v"] / rig.Kp
-    ad_pot = savgol(alpha, wl, 2, 1, dt)
+    from scipy.signal import savgol_filter  # at call: scipy.signal's import is heavy
+
+    ad_pot = savgol_filter(alpha, wl, 2, deriv=1, delta=dt)
     tach = c["tach_v"]
     if float(np.ptp(alpha)) < math.radians(3.0) or float(np.ptp(tach)) < 20 * _sigma(tach):
         raise FitRefused(f"{rec.source}: no motion: the base turned by {math.degrees(float(np.ptp(alpha))):.2g} deg "
@@ -83,8 +84,8 @@ def prepare_base(rec: Recording, rig: RigParams, experiment: str) -> BaseData:
     # the tachometer's offset and its gain against the pot's derivative
     X = np.column_stack([ad_pot, np.ones_like(ad_pot)])
     (k, off), *_ = np.linalg.lstsq(X, tach, rcond=None)
-    ad = savgol((tach - off) / rig.Kt, wl, 2, delta=dt)
-    add = savgol((tach - off) / rig.Kt, wl, 2, 1, dt)
+    ad = savgol_filter((tach - off) / rig.Kt, wl, 2, delta=dt)
+    add = savgol_filter((tach - off) / rig.Kt, wl, 2, deriv=1, delta=dt)
     v_min = max(6 * _sigma(tach) / rig.Kt, 0.05)
     moving = np.abs(ad) > v_min
     # keep only samples whose smoothing window is wholly in one motion and one input level

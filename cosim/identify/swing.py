@@ -26,7 +26,6 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
-from pendulab.cosim.identify.smoothing import savgol
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 from .fitting import Estimate, covariance_from_jacobian, derived, ljung_box, nested_f_test
 from .recording import FitRefused, Recording
@@ -282,8 +281,10 @@ def fit_swing(rec: Recording, rig: RigParams = THESIS_RIG, joint: str = "auto") 
         pu = np.interp(tu, tw, phi)
         wl = max(7, int(0.04 / dt_bin) | 1)
         if pu.size > wl + 2:
-            pd = savgol(pu, wl, 3, 1, dt_bin)
-            pdd = savgol(pu, wl, 3, 2, dt_bin)
+            from scipy.signal import savgol_filter  # at call: scipy.signal's import is heavy
+
+            pd = savgol_filter(pu, wl, 3, deriv=1, delta=dt_bin)
+            pdd = savgol_filter(pu, wl, 3, deriv=2, delta=dt_bin)
             X = np.column_stack([np.sin(pu), pd])
             c, *_ = np.linalg.lstsq(X, pdd, rcond=None)
             if c[0] < 0 and c[1] < 0 and 0.1 * rig.L < g / -c[0] < 10 * rig.L:

@@ -62,7 +62,6 @@ __all__ = [
     "realised_gains",
     "CosimSpec",
     "parse_tolerances",
-    "TerminalProgress",
     "MONTECARLO_SCHEMA_VERSION",
     "STATES",
     "MODELS",
@@ -74,4 +73,4 @@ from pendulab.cosim.studies.montecarlo.sampling import (MODELS, MONTECARLO_SCHEM
 from pendulab.cosim.studies.montecarlo.samples import SampleOutcome, evaluate_sample
 from pendulab.cosim.studies.montecarlo.gains import CosimSpec, realised_gains
 from pendulab.cosim.studies.montecarlo.result import MonteCarloResult
-from pendulab.cosim.studies.montecarlo.run import TerminalProgress, parse_tolerances, run_montecarlo
+from pendulab.cosim.studies.montecarlo.run import parse_tolerances, run_montecarlo

@@ -8,22 +8,13 @@ from pathlib import Path
 import numpy as np
 
 from pendulab.cosim.config import RigConfig, Tolerances
+from pendulab.cosim.studies.proportion import wilson_interval
 
 from pendulab.cosim.studies.montecarlo.sampling import MODELS, MONTECARLO_SCHEMA_VERSION, SMALL_AMPLITUDE_DEG, STATES
 from pendulab.cosim.studies.montecarlo.samples import SampleOutcome
 from pendulab.cosim.studies.montecarlo.gains import _poles, _sensor_design, realised_gains
 
 # -- the result ------------------------------------------------------------------------------------
-
-def _wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    if n == 0:
-        return float("nan"), float("nan")
-    p = k / n
-    den = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return max(0.0, centre - half), min(1.0, centre + half)
-
 
 def _stats(values: np.ndarray) -> dict:
     v = np.asarray(values, dtype=float)
@@ -150,7 +141,7 @@ class MonteCarloResult:
                      int(np.sum(up & (amp < SMALL_AMPLITUDE_DEG))), ok))
         out = []
         for criterion, k, of in rows:
-            lo, hi = _wilson(k, of)
+            lo, hi = wilson_interval(k, of)
             out.append({"criterion": criterion, "passed": k, "of": of,
                         "fraction": k / of if of else None, "low": lo if of else None, "high": hi if of else None})
         return out

@@ -1,9 +1,7 @@
-"""The Monte Carlo's entry point, its tolerance option and its terminal progress bar."""
+"""The Monte Carlo's entry point and its tolerance option (progress: :mod:`pendulab.progress`, tqdm)."""
 from __future__ import annotations
 
 import dataclasses
-import sys
-import time
 from typing import Sequence
 
 import numpy as np
@@ -170,33 +168,3 @@ def parse_tolerances(items: Sequence[str], base: Tolerances) -> Tolerances:
                              f"got {text!r}") from None
         values[name] = v
     return Tolerances(**values)
-
-
-class TerminalProgress:
-    """A progress bar on stderr, drawn only when stderr is a terminal (silent otherwise).
-
-    Call it as ``progress(done, total, failed)``; :meth:`close` ends the line.
-    """
-
-    def __init__(self, label: str = "montecarlo", stream=None, width: int = 30):
-        self.stream = stream or sys.stderr
-        self.label, self.width = label, width
-        self.enabled = bool(getattr(self.stream, "isatty", lambda: False)())
-        self._t0 = time.monotonic()
-        self._drawn = False
-
-    def __call__(self, done: int, total: int, failed: int = 0):
-        if not self.enabled:
-            return
-        n = int(self.width * done / total) if total else self.width
-        elapsed = time.monotonic() - self._t0
-        eta = elapsed / done * (total - done) if done else 0.0
-        self.stream.write(f"\r{self.label} [{'#' * n}{'.' * (self.width - n)}] {done}/{total}"
-                          f"  failed {failed}  {elapsed:5.0f} s (eta {eta:4.0f} s) ")
-        self.stream.flush()
-        self._drawn = True
-
-    def close(self):
-        if self.enabled and self._drawn:
-            self.stream.write("\n")
-            self.stream.flush()
