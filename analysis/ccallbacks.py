@@ -2,7 +2,7 @@
 
 Per accepted time point of a lock step ngspice calls its host about nine times: six external-source
 requests (GetVSRCData: one per source per Newton iteration), two GetSyncData and one SendData, each
-about 1.5 µs through cffi. The first eight do no work: GetVSRCData returns the value held since
+a call through cffi. The first eight do no work: GetVSRCData returns the value held since
 the last exchange, GetSyncData shortens a step so that ngspice lands on the next exchange time.
 This module compiles both from LLVM IR, once per process, with llvmlite (numba's own code
 generator, installed with it: no C compiler), and exposes the table they read as
@@ -25,9 +25,8 @@ generator, installed with it: no C compiler), and exposes the table they read as
 
 SendData stays Python: it runs the plant at exchange points. Nothing here reads or writes
 Python objects, so the functions need no GIL and cannot raise. numba's ``cfunc`` was measured for the
-same job and not used: a fresh process pays 0.33 s to import numba and 0.45 s to load even a cached
-cfunc (its target context imports scipy.linalg), 0.8 s of CPU against a fresh worker's first
-lock-step run of 0.46 s; llvmlite alone imports and compiles these in about 0.04 s.
+same job and not used: importing numba and loading a cached cfunc cost a fresh worker more than its
+whole first lock-step run (the figures are in ``docs/performance.md``, "The external-source requests").
 """
 from __future__ import annotations
 
