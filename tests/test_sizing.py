@@ -471,12 +471,31 @@ def test_bridge_property(frac):
     assert s.achieved["beta0_deg"] == pytest.approx(beta0, abs=1e-6)
 
 
+# -- the bridge's balance in closed form (each loaded divider is a quadratic) -------------------------
+
+@pytest.mark.parametrize("r_pot", [1e3, 5e3, 20e3], ids=lambda r: f"pot{r:g}")
+def test_the_bridge_balance_in_closed_form_agrees_with_brent(r_pot):
+    from scipy.optimize import brentq
+
+    from pendulab.circuits.sizing.bridge import _bridge
+
+    s = size_bridge_balance(0.0, r_pot=r_pot)
+    b = _bridge(4.94, r_pot, 340.0, 470.0, 470.0, 1e3, None, None, None, None)
+    for w in (0.0, 0.1, 0.5, 0.9, 1.0):
+        v = b.v_b(w)
+        assert b.w_for_b(v) == pytest.approx(w, abs=1e-12)
+        beta = b.beta_for(w)
+        ref = brentq(lambda x: b.v_a(x) - v, -170.0, 170.0, xtol=1e-13, rtol=1e-15)
+        assert beta == pytest.approx(ref, abs=1e-9)
+    assert s.achieved["beta0_deg"] == pytest.approx(0.0, abs=1e-9)
+
+
 # -- a fresh worker's imports -----------------------------------------------------------------------
 
-def test_a_fresh_process_sizes_the_default_chain_without_numba():
+def test_a_fresh_process_sizes_the_default_chain_without_scipy_optimize_or_numba():
     # a fresh ngspice worker sizes the default chain before its first lock-step run; importing
-    # numba (the closed loop's compiled kernel, which the lock step does not use) there would cost
-    # a third of a second of its start. The bridge's balance is found by scipy's brentq, imported then.
+    # scipy.optimize or numba (the closed loop's compiled kernel, which the lock step does not use)
+    # there would cost a good part of its start (docs/performance.md)
     import subprocess
     import sys
 
@@ -484,6 +503,6 @@ def test_a_fresh_process_sizes_the_default_chain_without_numba():
             "from pendulab.cosim.loop.lockstep import spice_chain\n"
             "from pendulab.cosim.loop import LoopConfig\n"
             "spice_chain(LoopConfig(fidelity='spice'))\n"
-            "print('numba' in sys.modules)\n")
+            "print('scipy.optimize' in sys.modules, 'numba' in sys.modules)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.split() == ["False"]
+    assert out.stdout.split() == ["False", "False"]

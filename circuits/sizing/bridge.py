@@ -11,6 +11,13 @@ from pendulab.circuits.validation import check_finite, check_fraction, check_pos
 
 from pendulab.circuits.sizing.result import Sizing
 
+
+def _positive_root(a: float, b: float, c: float) -> float:
+    """The positive root of a x^2 + b x + c = 0 for a > 0 > c (the other root is negative), in the
+    form that does not cancel: both loaded dividers below are such quadratics."""
+    s = math.sqrt(b * b - 4.0 * a * c)
+    return -2.0 * c / (b + s) if b >= 0 else (s - b) / (2.0 * a)
+
 __all__ = ["bridge_balance_range", "size_bridge_balance", "bridge_output_v"]
 
 # --------------------------------------------------------------------------------------------
@@ -42,6 +49,22 @@ class _Bridge:
         rs = r_lo * (total - r_lo) / total
         return self.v_reg * r_lo / total * self.load_b / (self.load_b + rs)
 
+    def fraction_for_a(self, v: float) -> float:
+        """The beta pot's wiper fraction f at which :meth:`v_a` is ``v`` [V]: the divider's
+        v (la + Rp f (1 - f)) = V la f is the quadratic v Rp f^2 + (V la - v Rp) f - v la = 0."""
+        if v <= 0.0:
+            return 0.0
+        return _positive_root(v * self.r_pot, self.v_reg * self.load_a - v * self.r_pot, -v * self.load_a)
+
+    def w_for_b(self, v: float) -> float:
+        """The R8 wiper setting w at which :meth:`v_b` is ``v`` [V]: with r = R7 + w R8 and T the
+        three resistors' sum, v (T lb + r (T - r)) = V r lb is v r^2 + (V lb - v T) r - v T lb = 0."""
+        total = self.r6 + self.r8 + self.r7
+        if v <= 0.0:
+            return -self.r7 / self.r8
+        r = _positive_root(v, self.v_reg * self.load_b - v * total, -v * total * self.load_b)
+        return (r - self.r7) / self.r8
+
     def beta_for(self, w: float) -> float:
         """Pot angle [deg] at which wiper setting ``w`` balances the bridge (nan if none)."""
         half = self.travel_deg / 2
@@ -51,9 +74,7 @@ class _Bridge:
             return math.nan
         if lo == 0 or hi == 0:
             return -half if lo == 0 else half
-        from scipy.optimize import brentq  # at call: only sizing needs it
-
-        return brentq(lambda b: self.v_a(b) - target, -half, half, xtol=1e-12, rtol=1e-14)
+        return min(max((self.fraction_for_a(target) - 0.5) * self.travel_deg, -half), half)
 
 
 def _bridge(v_reg, r_pot, travel_deg, R6, R7, R8, R9, R10, R11, R12) -> _Bridge:
@@ -150,7 +171,7 @@ def size_bridge_balance(
 @functools.lru_cache(maxsize=128)
 def _size_bridge(beta0: float, bridge: _Bridge) -> Sizing:
     lo, hi = bridge.beta_for(0.0), bridge.beta_for(1.0)
-    if not (lo <= beta0 <= hi):
+    if not (lo - 1e-9 <= beta0 <= hi + 1e-9):  # the range's ends to rounding
         raise ValueError(
             f"beta0_deg must lie in the balancing pot's range {lo:.1f} to {hi:.1f} deg, got {beta0:g}"
         )
@@ -161,9 +182,7 @@ def _size_bridge(beta0: float, bridge: _Bridge) -> Sizing:
     elif bridge.v_b(1.0) <= target:
         w = 1.0
     else:
-        from scipy.optimize import brentq  # at call: only sizing needs it
-
-        w = brentq(lambda w: bridge.v_b(w) - target, 0.0, 1.0, xtol=1e-14, rtol=1e-15)
+        w = bridge.w_for_b(target)
     w = check_fraction("w", min(max(w, 0.0), 1.0))
     return Sizing(
         "bridge_balance",
