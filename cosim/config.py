@@ -55,7 +55,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import json
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -64,6 +63,7 @@ from types import MappingProxyType
 from typing import Any, Mapping
 
 from pendulab.cosim.config_keys import (_DESCRIBE, _FRICTION_EXTRAS, _TOP_KEYS, SECTIONS)
+from pendulab.circuits.tomltext import comment_text, toml_string
 from pendulab.cosim.config_circuits import _catalog, build_circuit, circuit_keys, circuit_switches, _check_circuit_table  # noqa: F401
 from pendulab.cosim.config_keys import ConfigError
 from pendulab.cosim.tolerances import DISTRIBUTIONS, Tolerances
@@ -298,7 +298,8 @@ class RigConfig:
                       "# the thesis's rig."]
             if self.given is not None and self.source != "<thesis>":
                 sets = ", ".join(self.given) or "nothing"
-                lines += [f"# This is {self.source} merged over the thesis's rig; the file sets: {sets}."]
+                lines += [f"# This is {comment_text(self.source)} merged over the thesis's rig; the file sets: "
+                          f"{comment_text(sets)}."]
             lines.append("")
         lines.append(f"schema_version = {d['schema_version']}")
         for section in list(SECTIONS) + ["design", "tolerances"]:
@@ -312,7 +313,7 @@ class RigConfig:
                 if section == "tolerances":
                     note = ("uniform within +/-tol, or normal with tol = 3 sigma" if k == "distribution"
                             else "fraction of nominal")
-                lines.append(f"{k} = {_toml_value(v)}" + (f"  # {note}" if comments and note else ""))
+                lines.append(f"{k} = {_toml_value(v)}" + (f"  # {comment_text(note)}" if comments and note else ""))
         designs = None
         for name in _catalog().CIRCUITS:
             table = d["circuits"].get(name, {})
@@ -348,7 +349,7 @@ def _toml_value(v) -> str:
             raise ValueError(f"cannot write a non-finite number to TOML: {v!r}")
         return repr(v)
     if isinstance(v, str):
-        return json.dumps(v)  # a JSON string is a valid TOML basic string
+        return toml_string(v)
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     raise ValueError(f"cannot write {v!r} to TOML")

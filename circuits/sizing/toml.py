@@ -6,12 +6,12 @@ code would pick). A configuration may hold this section alone: the rest is the t
 """
 from __future__ import annotations
 
-import json
 import math
 from typing import Mapping
 
 from pendulab.circuits.sizing.result import Sizing
 from pendulab.circuits.sizing.summer import summer_fields
+from pendulab.circuits.tomltext import toml_string
 
 __all__ = ["sizing_section", "SECTION_OF"]
 
@@ -33,7 +33,7 @@ def _value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, str):
-        return json.dumps(v)
+        return toml_string(v)
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_value(x) for x in v) + "]"
     v = float(v)

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pendulab.cosim.plant.params import RigParams
+from pendulab.circuits.tomltext import comment_text
 from .fitting import Estimate, correlation_time, derived, linear_fit, nested_f_test
 from .recording import FitRefused, Recording
 
@@ -324,7 +325,7 @@ class BaseResult:
     def toml(self) -> str:
         e = self.estimates
         tp, tn = e["threshold_pos_v"], e["threshold_neg_v"]
-        lines = [f"# from 'pendulab identify {self.experiment}' on {self.source}", "[motor]",
+        lines = [f"# from 'pendulab identify {self.experiment}' on {comment_text(self.source)}", "[motor]",
                  f"Tf = {e['Tf'].value:.4g}  # N m, mean of the two directions, 95 % CI "
                  f"{e['Tf'].ci_low:.4g} .. {e['Tf'].ci_high:.4g}",
                  f"c = {max(e['c'].value, 0.0):.4g}  # N m s/rad, 95 % CI {e['c'].ci_low:.3g} .. {e['c'].ci_high:.3g}",

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pendulab.circuits.tomltext import comment_text
+
 from .fitting import Estimate
 
 __all__ = ["CombinedResult", "combine"]
@@ -57,7 +59,7 @@ class CombinedResult:
         """The first fit's section with the combined values in place of its own."""
         text = self.results[0].toml()
         lines = [f"# combined from {len(self.results)} recordings: "
-                 + ", ".join(r.source for r in self.results)]
+                 + ", ".join(comment_text(r.source) for r in self.results)]
         for line in text.splitlines():
             key = line.split("=")[0].strip()
             names = {"b": "b", "Tf": "Tf", "c": "c", "L": "L"}

@@ -27,6 +27,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
+from pendulab.circuits.tomltext import comment_text
 from .fitting import Estimate, covariance_from_jacobian, derived, ljung_box, nested_f_test
 from .recording import FitRefused, Recording
 
@@ -148,7 +149,7 @@ class SwingResult:
 
     def toml(self) -> str:
         """The configuration section to paste into the rig's TOML."""
-        lines = ["# from 'pendulab identify swing' on " + self.source,
+        lines = ["# from 'pendulab identify swing' on " + comment_text(self.source),
                  "[friction]", f"b = {self.b.value:.4g}  # N m s/rad, 95 % CI {self.b.ci_low:.4g} .. {self.b.ci_high:.4g}"]
         if not self.L.contains(self.rig.L):
             lines += ["[pendulum]", f"L = {self.L.value:.4g}  # m, from the swing period (the config has "
