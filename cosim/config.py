@@ -62,7 +62,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping
 
-from pendulab.cosim.config_keys import (_DESCRIBE, _FRICTION_EXTRAS, _TOP_KEYS, SECTIONS)
+from pendulab.cosim.config_keys import (_DESCRIBE, _FRICTION_EXTRAS, _TOP_KEYS, SECTIONS, shown_key)
 from pendulab.circuits.tomltext import comment_text, toml_string
 from pendulab.cosim.config_circuits import _catalog, build_circuit, circuit_keys, circuit_switches, _check_circuit_table  # noqa: F401
 from pendulab.cosim.config_keys import ConfigError
@@ -403,7 +403,7 @@ def config_from_dict(data: Mapping, source: str = "<dict>") -> RigConfig:
             raise ConfigError(f"{where}: [{section}] must be a table, got {table!r}")
         for key in table:
             if key not in keys:
-                raise ConfigError(f"{where}: unknown key [{section}] {key}; known keys: {', '.join(keys)}")
+                raise ConfigError(f"{where}: unknown key [{section}] {shown_key(key)}; known keys: {', '.join(keys)}")
         for key in keys:
             if key not in table:
                 continue
@@ -433,7 +433,7 @@ def config_from_dict(data: Mapping, source: str = "<dict>") -> RigConfig:
         raise ConfigError(f"{where}: [design] must be a table, got {design!r}")
     for key in design:
         if key not in ("model", "poles", "integral_gain"):
-            raise ConfigError(f"{where}: unknown key [design] {key}; known keys: model, poles, integral_gain")
+            raise ConfigError(f"{where}: unknown key [design] {shown_key(key)}; known keys: model, poles, integral_gain")
     for key, name in (("model", "design_model"), ("integral_gain", "integral_gain")):
         extra.update({name: design[key]} if key in design else {})
     if "poles" in design:
@@ -446,7 +446,7 @@ def config_from_dict(data: Mapping, source: str = "<dict>") -> RigConfig:
     known_tol = ("R", "C", "pot", "distribution")
     for key in tol:
         if key not in known_tol:
-            raise ConfigError(f"{where}: unknown key [tolerances] {key}; known keys: {', '.join(known_tol)}")
+            raise ConfigError(f"{where}: unknown key [tolerances] {shown_key(key)}; known keys: {', '.join(known_tol)}")
     given += [f"tolerances.{k}" for k in tol]
     try:
         extra["tolerances"] = Tolerances(**tol)

@@ -8,7 +8,7 @@ import inspect
 from types import MappingProxyType
 from typing import Any, Mapping
 
-from pendulab.cosim.config_keys import ConfigError
+from pendulab.cosim.config_keys import ConfigError, shown_key
 
 __all__ = ["circuit_keys", "circuit_switches", "build_circuit"]
 
@@ -77,7 +77,7 @@ def _check_circuit_table(name: str, table, where) -> Mapping[str, Any]:
     known = targets + parts + switches + ("opamp",)
     for key, value in table.items():
         if key not in known:
-            raise ConfigError(f"{where}: unknown key [circuits.{name}] {key}; known keys: {', '.join(known)}")
+            raise ConfigError(f"{where}: unknown key [circuits.{name}] {shown_key(key)}; known keys: {', '.join(known)}")
         if key == "opamp":
             from pendulab.circuits.opamps import opamp_names
 

@@ -2,14 +2,21 @@
 each key is (the unit and where the thesis gives it), for ``config show`` and error messages."""
 from __future__ import annotations
 
+import re
 from types import MappingProxyType
 from typing import Mapping
 
-__all__ = ["SECTIONS", "DESCRIBE", "ConfigError"]
+__all__ = ["SECTIONS", "DESCRIBE", "ConfigError", "shown_key"]
 
 
 class ConfigError(ValueError):
     """A rig configuration that cannot be used; the message names the key and the value."""
+
+
+def shown_key(key) -> str:
+    """A key from the user's file as an error message shows it: bare when it is a plain name, else
+    quoted with its escapes (a newline in it stays on the message's one line)."""
+    return key if isinstance(key, str) and re.fullmatch(r"[A-Za-z0-9_-]{1,80}", key) else repr(key)[:200]
 
 
 ConfigError.__module__ = "pendulab.cosim.config"  # where users import it from

@@ -472,11 +472,11 @@ class Design:
             lines.append("summer parts:")
             for k, v in summer["parts"].items():
                 lines.append(f"  {k:<10} {v}")
-            if "achieved" in summer:
-                ach = summer["achieved"]
-            if isinstance(ach, dict):
-                ach = ", ".join(f"{k} {v:.6g}" for k, v in ach.items())
-            lines.append(f"  achieved: {ach}")
+            ach = summer.get("achieved")
+            if ach is not None:
+                if isinstance(ach, dict):
+                    ach = ", ".join(f"{k} {v:.6g}" for k, v in ach.items())
+                lines.append(f"  achieved: {ach}")
         elif self.summer_error:
             lines.append(f"summer parts: not sized ({self.summer_error})")
         return "\n".join(lines)

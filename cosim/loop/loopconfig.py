@@ -30,6 +30,8 @@ HALF_PI = 0.5 * math.pi
 #: (states, torques, sensors) in the result, so 2e6 steps is about 320 MB and minutes of work
 MAX_T_END_S = 1000.0
 MAX_STEPS = 2_000_000
+#: the longest spice-fidelity run [s]: the chain's transient (pendulab.circuits.chain.Chain.test_stop_s)
+MAX_SPICE_T_END_S = 60.0
 #: a dither's lowest frequency [Hz]: a half-period of 500 s is already a step for any run
 MIN_DITHER_HZ = 1e-3
 
@@ -246,6 +248,9 @@ class LoopConfig:
         t_end = _finite("t_end_s", self.t_end_s, "s", positive=True)
         if t_end > MAX_T_END_S:
             raise ValueError(f"t_end_s must be a positive finite number in s of at most {MAX_T_END_S:g} s, got {t_end!r}")
+        if self.fidelity == "spice" and t_end > MAX_SPICE_T_END_S:   # the chain's deck runs at most that long
+            raise ValueError(f"t_end_s must be at most {MAX_SPICE_T_END_S:g} s with fidelity 'spice' (one ngspice "
+                             f"transient), got {t_end!r}")
         object.__setattr__(self, "t_end_s", t_end)
         if self.dt_s is not None:
             dt = _finite("dt_s", self.dt_s, "s", positive=True)

@@ -131,6 +131,24 @@ def config_from_args(args):
         params = calibrated_params(params, load_characteristics(args.characteristics, designs=circuits))
     fraction = (rig.deadzone_fraction if args.deadzone_fraction is None else
                 _num("--deadzone-fraction", args.deadzone_fraction, "(fraction of T_f)", nonnegative=True))
+    try:
+        return _loop_config(args, rig, params, fraction, x0, ref, seed_text)
+    except ValueError as exc:   # the library names its field: the user typed the option
+        raise ValueError(_as_option(str(exc))) from None
+
+
+#: LoopConfig's fields -> the options of ``pendulab cosim`` that set them
+_OPTION_OF = {"t_end_s": "--t-end", "dt_s": "--dt", "noise_std": "--noise", "pot_gain_error": "--pot-gain-error",
+              "tach_gain_error": "--tach-gain-error", "deadzone_fraction": "--deadzone-fraction"}
+
+
+def _as_option(text: str) -> str:
+    import re
+
+    return re.sub(r"\b(" + "|".join(_OPTION_OF) + r")\b", lambda m: _OPTION_OF[m.group(1)], text)
+
+
+def _loop_config(args, rig, params, fraction, x0, ref, seed_text):
     return rig.loop_config(
         fidelity=args.fidelity, model=plant_model_of(args, rig), friction=args.friction or rig.friction_model,
         deadzone_fraction=fraction, params=params, design_model=design_model_of(args, rig),

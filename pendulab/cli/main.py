@@ -190,13 +190,40 @@ def main(argv=None) -> int:
         runner.set_verbose(was_verbose)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the process is, so that what an interruption cleans up (a staging
+    folder, a cluster, a worker) is cleaned up for a termination too."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
+
+
 def _dispatch(args) -> int:
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    else:   # pragma: no cover - main() called from a thread: signals stay the caller's
+        previous = None
+    try:
+        return _dispatch_now(args)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _dispatch_now(args) -> int:
     try:
         from pendulab.cosim.envvars import check_environment
 
         check_environment()   # every command, whether or not it reaches the loop
         _check_out(args)
         return int(args.func(args) or 0)
+    except Terminated:
+        print("pendulab: terminated", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("pendulab: interrupted", file=sys.stderr)
         return 130

@@ -1,0 +1,108 @@
+"""Issue 28 item 6: quiet failure. No dependency's traceback on any path (dask clients and clusters
+closed, Ctrl-C and SIGTERM to the whole group), errors that name the option the user typed."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from pendulab.cli.main import main
+
+PENDULAB = [os.path.join(os.path.dirname(sys.executable), "pendulab")]
+
+
+def _run(argv, capsys):
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    err = capsys.readouterr().err
+    assert "Traceback" not in err, err
+    return code, [ln for ln in err.splitlines() if ln.strip() and not ln.startswith(("usage:", " "))]
+
+
+def test_balance_dask_garbage_is_one_line_and_nothing_after(tmp_path):
+    p = subprocess.run(PENDULAB + ["balance", "--dask", "garbage"], capture_output=True, text=True, timeout=120)
+    # the process has ended: nothing of a dask client is left to print a traceback from __del__
+    assert p.returncode == 2
+    assert p.stderr.strip().count("\n") == 0 and "--dask must be a scheduler address" in p.stderr, p.stderr
+
+
+def _signalled_balance(tmp_path, sig):
+    """``balance --workers 2`` in its own process group, sent ``sig`` (to the whole group, as a
+    terminal's Ctrl-C is) once its cluster has started."""
+    err_path = tmp_path / "err.txt"
+    with err_path.open("w") as err:
+        p = subprocess.Popen(PENDULAB + ["balance", "--workers", "2", "--samples", "10", "--no-verify",
+                                         "--no-rig-change", "--out", str(tmp_path / "out")],
+                             stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
+        deadline = time.monotonic() + 240
+        while "workers started" not in err_path.read_text() and p.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert p.poll() is None, err_path.read_text()
+        time.sleep(2.0)   # into the first batch, the workers busy
+        os.killpg(p.pid, sig)
+        try:
+            code = p.wait(90)
+        except subprocess.TimeoutExpired:  # pragma: no cover - a hang is the defect
+            os.killpg(p.pid, signal.SIGKILL)
+            raise
+    time.sleep(1.0)   # the resource tracker, if it had anything to say, says it as the group ends
+    text = err_path.read_text()
+    noise = [ln for ln in text.splitlines() if not ln.startswith("balance:")]
+    return code, noise
+
+
+@pytest.mark.slow   # about 20 s on 2 busy cores: the search designs its candidates, then starts a two-worker cluster
+def test_a_group_ctrl_c_ends_balance_with_one_line(tmp_path):
+    code, noise = _signalled_balance(tmp_path, signal.SIGINT)
+    assert code == 130 and noise == ["pendulab: interrupted"], noise
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow   # as above
+def test_sigterm_ends_balance_with_one_line_and_no_leaked_semaphores(tmp_path):
+    code, noise = _signalled_balance(tmp_path, signal.SIGTERM)
+    assert code == 143 and noise == ["pendulab: terminated"], noise
+
+
+def test_cosim_spice_too_long_names_the_option(capsys):
+    code, lines = _run(["cosim", "--fidelity", "spice", "--t-end", "100"], capsys)
+    assert code == 2 and len(lines) == 1, lines
+    assert "--t-end must be at most 60 s with fidelity 'spice'" in lines[0] and "Chain" not in lines[0]
+
+
+def test_cosim_dt_over_t_end_names_both_options(capsys):
+    code, lines = _run(["cosim", "--t-end", "1", "--dt", "5"], capsys)
+    assert code == 2 and lines == ["pendulab: error: --dt must not exceed --t-end (1.0 s), got 5.0"], lines
+
+
+@pytest.mark.parametrize("section, key", [("friction", "b\\nx"), ("circuits.summer", "R\\n[motor]")])
+def test_an_unknown_key_with_a_newline_is_quoted_on_one_line(tmp_path, capsys, section, key):
+    path = tmp_path / "bad.toml"
+    path.write_text(f'[{section}]\n"{key}" = 1\n')
+    code, lines = _run(["design", "--config", str(path)], capsys)
+    assert code == 2 and len(lines) == 1, lines
+    assert f"unknown key [{section}] '{key}'" in lines[0]
+
+
+def test_a_plain_unknown_key_is_still_shown_bare(tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text("[pendulum]\nmass = 1\n")
+    code, lines = _run(["design", "--config", str(path)], capsys)
+    assert code == 2 and "unknown key [pendulum] mass;" in lines[0], lines
+
+
+def test_design_text_without_achieved_gains(monkeypatch):
+    from pendulab.cosim.controller.design import design_controller
+
+    d = design_controller()
+    summer = d.summer_dict()
+    assert summer is not None and "achieved" in summer
+    assert "achieved:" in d.text()
+    parts_only = {"parts": summer["parts"]}
+    monkeypatch.setattr(type(d), "summer_dict", lambda self: parts_only)
+    text = d.text()   # once a NameError: the name was assigned in one branch only
+    assert "summer parts:" in text and "achieved:" not in text
