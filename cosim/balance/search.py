@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from pendulab.cosim.balance.cluster import close_quietly, open_client
 from pendulab.cosim.balance.scoring import Job, YieldResult, evaluate_candidates, sample_config
 from pendulab.cosim.balance.structures import Candidate, cascade_stages, integral_gain_for, robust_gains, \
     stability_margins, uncontrollable_damping
@@ -340,94 +341,6 @@ def verify_in_spice(result: YieldResult, samples, uncertainty: Uncertainty, char
     return Verification(tuple(rows), time.perf_counter() - t0)
 
 
-def _client(dask, workers):
-    if dask is None and workers <= 1:
-        return None, None
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError:
-        raise ValueError("the dask search needs dask.distributed: pip install 'pendulab[dask]'") from None
-    if dask is not None:
-        try:
-            client = Client(dask, timeout="5s", set_as_default=False)
-        except (OSError, TimeoutError) as exc:
-            raise ValueError(f"--dask: cannot connect to a dask scheduler at {dask!r}: {exc}") from None
-        _quiet_loop(client)
-        return client, None
-    import logging
-    import signal
-    import threading
-
-    from distributed.deploy.spec import SpecCluster
-
-    before = set(SpecCluster._instances)
-    # the workers are this process's to stop: started with Ctrl-C ignored (a disposition a spawned
-    # process keeps, and Python leaves alone), so that a terminal's Ctrl-C, which reaches the whole
-    # process group, interrupts this process, which closes them, instead of each printing a traceback
-    main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
-    try:
-        # distributed's own log lines (workers starting and stopping) are not the user's business
-        cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True, dashboard_address=":0",
-                               silence_logs=logging.CRITICAL)
-    except BaseException:
-        for made in set(SpecCluster._instances) - before:
-            _close_quietly(None, made)
-        raise
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
-    try:
-        client = Client(cluster, set_as_default=False)
-    except BaseException:
-        _close_quietly(None, cluster)
-        raise
-    _quiet_loop(client)
-    return client, cluster
-
-
-def _quiet_loop(client) -> None:
-    """An interrupted gather leaves distributed's waiting tasks to end with ``AllExit`` when the
-    client closes; asyncio would print each as "Task exception was never retrieved". Those, and only
-    those, are dropped."""
-    try:
-        from distributed.client import AllExit
-
-        loop = client.loop.asyncio_loop
-    except (ImportError, AttributeError):   # pragma: no cover - another distributed
-        return
-    default = loop.get_exception_handler()
-
-    def handler(lp, context):
-        if isinstance(context.get("exception"), AllExit):
-            return
-        if default is not None:
-            default(lp, context)
-        else:
-            lp.default_exception_handler(context)
-
-    loop.set_exception_handler(handler)
-
-
-def _close_quietly(client, cluster) -> None:
-    """Close the client and the local cluster, whatever state an interruption left them in: a
-    worker killed by the same Ctrl-C makes distributed's close raise (``AssertionError:
-    Status.init``), and the cluster it could not close would be closed again at exit, with a
-    traceback. Errors here are dropped: the run has already failed or been interrupted."""
-    import contextlib
-
-    for thing in (client, cluster):
-        if thing is None:
-            continue
-        with contextlib.suppress(Exception):
-            thing.close()
-    if cluster is not None:
-        with contextlib.suppress(Exception):
-            from distributed.deploy.spec import SpecCluster
-
-            SpecCluster._instances.discard(cluster)   # not closed again, noisily, at exit
-
-
 def score_rig_change(config=None, samples: int = 1000, seed: int = 0, characteristics=None,
                      uncertainty: Uncertainty | None = None, client=None) -> tuple:
     """The rig change of :func:`search_balance` (:func:`lighter_pendulum`), designed and scored on its
@@ -545,7 +458,7 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
             maps[key] = servo_offset_map(system_gains(c.K, rig if c.structure == "thesis" else sensor), u.opamp)
         return maps[key]
 
-    client, cluster = _client(dask, workers)
+    client, cluster = open_client(dask, workers)
     if cluster is not None:
         say(f"{int(workers)} local dask workers started")
     try:
@@ -646,7 +559,7 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
             say(f"{r.candidate.name}: {r!r}")
         order = _rank(results)
     finally:
-        _close_quietly(client, cluster)
+        close_quietly(client, cluster)
     chosen = next(r for r in order if r.candidate.structure != "thesis")
     ver = ver_rc = None
     if verify:
