@@ -119,3 +119,19 @@ def test_cli_writes_a_sheet_and_refuses_bad_input(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "unknown circuit 'nosuch'" in err and ".jpg" in err and "need a folder or a .pdf" in err
     assert not (tmp_path / "x.jpg").exists() and not (tmp_path / "x.png").exists()
+
+
+def test_the_reports_build_section(tmp_path):
+    import json
+
+    from pendulab.cosim.config import THESIS_CONFIG
+    from pendulab.report.build import _table
+    from pendulab.report.schematics import build_section, render_section
+
+    d = json.loads(json.dumps(build_section(THESIS_CONFIG, tmp_path)))   # as report.json holds it
+    assert [s["board"] for s in d["sheets"]] == ["bridge", "differentiator", "summer", "deadzone", "range_limit",
+                                                 "position_controller"]
+    page = render_section(d, _table)
+    for s in d["sheets"]:
+        assert (tmp_path / s["figure"]).read_bytes()[:4] == b"\x89PNG" and s["figure"] in page
+    assert '<table id="bom">' in page and "LM741CN" in page and "None" not in page

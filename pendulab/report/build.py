@@ -141,6 +141,9 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
     for fname, text in decks.items():
         atomic_write_bytes(out / "netlists" / fname, text.encode("ascii"))
     data["netlists"] = [f"netlists/{f}" for f in decks]
+    from pendulab.report.schematics import build_section
+
+    data["build"] = build_section(config, out)  # the boards' schematics and BOM (issue 25)
 
     # 2. every analysis ---------------------------------------------------------------------------
     _say(progress, f"[2/{steps}] measuring every circuit in ngspice")
@@ -499,7 +502,8 @@ def _img(src, alt, wide=False):
 
 
 _SECTIONS = (("conclusion", "Conclusion"), ("rig", "The rig: parameters and parts"),
-             ("circuits", "Circuits against their targets"), ("design", "Plant models and design"),
+             ("circuits", "Circuits against their targets"), ("build", "Build: schematics and bill of materials"),
+             ("design", "Plant models and design"),
              ("closed-loop", "Closed loop"), ("studies", "Studies"), ("montecarlo", "Monte-Carlo tolerance analysis"),
              ("balance", "Balancing the rig as built"), ("data", "Data"))
 
@@ -564,6 +568,10 @@ def render_html(data: dict) -> str:
     parts.append("<p>Decks: " + ", ".join(f'<a href="{html.escape(p)}">{html.escape(p.split("/")[-1])}</a>'
                                           for p in data["netlists"]) + ".</p>")
 
+    if "build" in data:
+        from pendulab.report.schematics import render_section
+
+        parts.append(_h2("build") + render_section(data["build"], _table))
     parts.append(_h2("design"))
     drows = []
     for model, d in data["designs"].items():

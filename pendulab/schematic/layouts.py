@@ -391,7 +391,7 @@ def bridge(s: Sheet, board: Board):
 
 def _followers(s: Sheet, board: Board):
     for k, (op, src, dst) in enumerate((("U2", "a", "abuf"), ("U3", "b", "bbuf"))):
-        x, y = 9.0, -12.0 - 5.0 * k
+        x, y = 19.0, -9.5 - 5.0 * k
         s.opamp(op, (x, y))
         p = s.pins[op]
         s.wire(p["+"], (p["+"][0] - 0.6, p["+"][1]))
