@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from pendulab.analysis.jsonio import SCHEMA_VERSION, atomic_write_bytes, dumps, to_jsonable
+from pendulab.report.schematics import build_section, render_section
 
 __all__ = ["build_report", "render_html", "conclusions", "BALANCE_SAMPLES"]
 
@@ -141,8 +142,6 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
     for fname, text in decks.items():
         atomic_write_bytes(out / "netlists" / fname, text.encode("ascii"))
     data["netlists"] = [f"netlists/{f}" for f in decks]
-    from pendulab.report.schematics import build_section
-
     data["build"] = build_section(config, out)  # the boards' schematics and BOM (issue 25)
 
     # 2. every analysis ---------------------------------------------------------------------------
@@ -568,10 +567,7 @@ def render_html(data: dict) -> str:
     parts.append("<p>Decks: " + ", ".join(f'<a href="{html.escape(p)}">{html.escape(p.split("/")[-1])}</a>'
                                           for p in data["netlists"]) + ".</p>")
 
-    if "build" in data:
-        from pendulab.report.schematics import render_section
-
-        parts.append(_h2("build") + render_section(data["build"], _table))
+    parts += [_h2("build") + render_section(data["build"], _table)] if "build" in data else []
     parts.append(_h2("design"))
     drows = []
     for model, d in data["designs"].items():
