@@ -190,9 +190,7 @@ class CCallbacks:
 
 def jit(ir: str):
     """``(engine, module)``: LLVM IR text compiled to machine code in this process (llvmlite's
-    MCJIT). For the host's baseline CPU and with no optimisation pass: nothing here is worth
-    machine-specific code, and a traced computation (:mod:`pendulab.cosim.loop.exchange`) keeps
-    each operation the IEEE operation it wrote (no fused multiply-add, no reassociation). Keep the
+    MCJIT), for the host's baseline CPU: nothing here is worth machine-specific code. Keep the
     engine alive as long as its functions are called."""
     import llvmlite.binding as llvm
 

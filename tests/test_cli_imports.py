@@ -78,8 +78,8 @@ def test_the_table_is_what_the_modules_register():
     assert all(callable(p._defaults.get("func")) for p in sub.choices.values())  # none a placeholder
 
 
-@pytest.mark.parametrize("argv, command", [(["cosim", "--t-end", "2"], "cosim"), (["-v", "--quiet", "design"], "design"),
-                                           (["--help"], None), ([], None), (["--", "trim"], "trim"),
+@pytest.mark.parametrize("argv, command", [(["cosim", "--t-end", "2"], "cosim"),
+                                           (["-v", "--quiet", "design"], "design"), (["--help"], None), ([], None), (["--", "trim"], "trim"),
                                            (["-q", "--"], None)],
                          ids=lambda a: " ".join(a) if isinstance(a, list) else str(a))
 def test_command_of(argv, command):

@@ -1,7 +1,8 @@
 """The lock-step host's exchange as machine code (pendulab.cosim.loop.exchange) against the Python host.
 
-The compiled exchange is traced from the float host's own functions; nothing a run computes may
-change with it. Each comparison runs the same case twice for real in this process's ngspice: with
+The compiled exchange is numba compiling the kernel's plant and the float host's steps in the same
+order; nothing a run computes may change with it. Each comparison runs the same case twice for
+real in this process's ngspice: with
 the session's Python callbacks (the whole exchange in Python) and with the compiled ones (the
 exchange compiled too), and checks that the compiled exchange is the one that ran.
 """
@@ -120,17 +121,13 @@ def test_a_host_the_tracer_does_not_follow_stays_in_python(both, kw, why):
     _same(py, c)
 
 
-def test_a_plant_the_tracer_cannot_follow_falls_back_to_python(both, monkeypatch):
+def test_a_failed_compile_falls_back_to_python(both, monkeypatch):
     import pendulab.cosim.loop.lockstep as lockstep
 
-    real = lockstep.float_accel
     errors = []
 
-    def branching(config, math_env=None):
-        accel = real(config, math_env)
-        if math_env is None:
-            return accel
-        return lambda a, ad, b, bd, T: accel(a, ad, b, bd, T) if a > 0 else accel(a, ad, b, bd, -T)
+    def failing(spec):
+        raise RuntimeError("numba could not compile it")
 
     finish = CompiledHost.finish
 
@@ -138,12 +135,12 @@ def test_a_plant_the_tracer_cannot_follow_falls_back_to_python(both, monkeypatch
         errors.append(self.compile_error)
         return finish(self)
 
-    monkeypatch.setattr(lockstep, "float_accel", branching)
+    monkeypatch.setattr(ex, "compile_exchange", failing)
     monkeypatch.setattr(CompiledHost, "finish", record)
-    monkeypatch.setattr(ex, "_CACHE", {})          # traced afresh, not the earlier tests' code
     py, c, c_calls, _ = both(CASES["derived-deadzone"].replace(t_end_s=0.3))
-    assert c_calls == 0 and errors[-1].startswith("Untraceable: a branch")
+    assert c_calls == 0 and errors[-1] == "RuntimeError: numba could not compile it"
     _same(py, c)
+    assert lockstep  # the host imports the exchange module at the run, so the patch reaches it
 
 
 def test_a_test_hook_keeps_the_python_host(both):
@@ -152,27 +149,16 @@ def test_a_test_hook_keeps_the_python_host(both):
     assert c_calls == 0 and len(trace) == 2 * 200
 
 
-def test_the_tracer_refuses_what_it_cannot_write():
-    ir = ex._IR()
-    v = ex._Val(ir, "%a")
-    w = 2 * v + v / 3.0 - 1 ** 0 * v ** 2
-    assert isinstance(w, ex._Val) and "call double @pow" in "\n".join(ir.lines)
-    for bad in (lambda: bool(v), lambda: v > 0, lambda: float(v), lambda: v % 2.0, lambda: v ** 0.5,
-                lambda: 2.0 ** v, lambda: v ** v, lambda: v ** math.inf, lambda: v + "1", lambda: v == v):
-        with pytest.raises(ex.Untraceable):
-            bad()
-    traced_math = ex.tracing_math(ir)
-    assert traced_math["sin"](0.5) == math.sin(0.5)             # plain floats stay plain
-    assert isinstance(traced_math["cos"](v), ex._Val)
-
-
 def _spec(**kw):
-    """A small exchange: a linear 'plant' and one source, to drive the machine code by hand."""
-    base = dict(key=("test",), sources=("vs",), n_outputs=2, dt=1e-3, torque_per_v=2.0,
-                int_gain=0.0, dither=None, deadzone=(0.5, 0.25), pull_in=1.0, noise=False,
-                diverged=(10.0, 1e3), half_pi=0.5 * math.pi,
-                trace_plant=lambda ir, x, Tn: (x[0] + 1e-3 * x[1], x[1] + Tn, x[2], x[3]),
-                trace_sources=lambda ir, x, nz: {"vs": 3.0 * x[0]})
+    """A small exchange to drive the machine code by hand: the thesis's plant form with a made-up
+    linear 'plant' (alpha'' = T, beta'' = 0), unit sensors on alpha only."""
+    from pendulab.cosim.loop import stage as st
+
+    plant = [0.0] * len(st.PARAMS)
+    plant[st.I_B1] = 1.0
+    base = dict(plant=tuple(plant), derived=False, sensors=(3.0, 0.0, 0.0, 0.0), n_outputs=2, dt=1e-3,
+                torque_per_v=2.0, int_gain=0.0, dither=None, deadzone=(0.5, 0.25), pull_in=1.0, noise=False,
+                diverged=(10.0, 1e3), half_pi=0.5 * math.pi)
     base.update(kw)
     return ex.ExchangeSpec(**base)
 
@@ -180,7 +166,7 @@ def _spec(**kw):
 def _drive(spec, points, x0=(0.0, 0.0, 0.0, 0.0), n=5, every=2):
     """Run the compiled exchange on ``points`` [(t, out, ctl)]; return the run, the held buffer, the flags."""
     dt = spec.dt
-    shared = array("d", [dt, 1e-9 * dt, 0.0])
+    shared = array("d", [dt, 1e-9 * dt, 0.0, 0.0, 0.0])
     run = ex.ExchangeRun(ex.compile_exchange(spec), x0, shared, n, every)
     vals = np.zeros(3)
     run.bind([vals.ctypes.data + 8 * i for i in range(3)])
@@ -208,7 +194,18 @@ def test_the_branches_of_the_machine_code_by_hand():
     assert flags[:2] == [0, 0] and flags[3] == ex.PROGRESS and flags[6] == ex.STOP   # k = 2; k = n = 5
     assert flags[7] == 0 and run.stopped and run.fell is None and run.k_next == 6
     assert shared[0] == 6 * dt
-    assert shared[2] == 3.0 * rows[4, 6]                          # the held source after exchange 4
+    assert shared[2] == 3.0 * rows[4, 6] - 0.0 * 0.0 + 0.0        # the held valpha after exchange 4
+    # the plant's step is the float host's RK4 on the same rows of eq. (2.66)'s form
+    from pendulab.cosim.loop.floathost import rk4_float
+
+    def accel(a, ad, b, bd, T):  # floathost.float_accel's thesis form, A = 0, B1 = 1, B3 = 0
+        return (0.0 * a + 0.0 * ad + 0.0 * b + 0.0 * bd + 1.0 * T, 0.0 * a + 0.0 * ad + 0.0 * b + 0.0 * bd + 0.0 * T)
+
+    x = (0.0, 0.0, 0.0, 0.0)
+    for i in range(1, 6):
+        x = rk4_float(accel, dt)(x, rows[i, 4])
+        assert rows[i, 6:10].tolist() == list(x)
+    assert rows[5, 6] > 0
 
 
 def test_the_machine_code_trips_the_range_limit_and_checks_falls():
@@ -228,7 +225,7 @@ def test_the_machine_code_trips_the_range_limit_and_checks_falls():
 def test_the_machine_code_stops_when_its_rows_run_out():
     spec = _spec()
     dt = spec.dt
-    shared = array("d", [dt, 1e-9 * dt, 0.0])
+    shared = array("d", [dt, 1e-9 * dt, 0.0, 0.0, 0.0])
     run = ex.ExchangeRun(ex.compile_exchange(spec), (0.0,) * 4, shared, 50, 100)
     run.I[6] = 2                                                    # room for two rows
     vals = np.zeros(3)
@@ -241,10 +238,10 @@ def test_the_machine_code_stops_when_its_rows_run_out():
 
 
 def test_an_unbound_run_is_an_error():
-    run = ex.ExchangeRun(ex.compile_exchange(_spec()), (0.0,) * 4, array("d", [1e-3, 1e-12, 0.0]), 5, 1)
+    run = ex.ExchangeRun(ex.compile_exchange(_spec()), (0.0,) * 4, array("d", [1e-3, 1e-12, 0.0, 0.0, 0.0]), 5, 1)
     with pytest.raises(RuntimeError, match="not bound"):
         run()
     with pytest.raises(ValueError, match="want 3 vector addresses"):
         run.bind([1, 2])
     with pytest.raises(ValueError, match="at least 1"):
-        ex.ExchangeRun(run.compiled, (0.0,) * 4, array("d", [1e-3, 1e-12, 0.0]), 0, 1)
+        ex.ExchangeRun(run.compiled, (0.0,) * 4, array("d", [1e-3, 1e-12, 0.0, 0.0, 0.0]), 0, 1)

@@ -1,198 +1,83 @@
-"""One exchange of the lock-step host as machine code: the float host's own arithmetic, traced.
+"""One exchange of the lock-step host as machine code: numba compiling the loop's own float functions.
 
 At each accepted exchange point of a lock step (:mod:`pendulab.cosim.loop.lockstep`) the host reads
 the chain's outputs, forms the servo torque, applies the friction, advances the plant one RK4 step,
-checks for a fall and sets the sources held for the next interval. In Python that took about 12 µs
-an accepted point, a third of a 10 s run at 1 ms (0.46 s of CPU against ngspice's 0.31 s alone).
-:func:`compile_exchange` writes the same exchange as one LLVM function (llvmlite, numba's code
-generator, as :mod:`pendulab.analysis.ccallbacks` uses: no C compiler, about 20 ms to compile),
-which the session's SendData calls with no Python in between: about 1 µs a call on its own, and
-the 10 s run takes 0.32 s.
+checks for a fall and sets the sources held for the next interval. In Python that is a third of
+a 10 s run at 1 ms; :func:`compile_exchange` gives the same exchange as one C-callable function
+(a numba ``cfunc``), which the session's SendData calls with one cffi call and no Python
+arithmetic in between.
 
-**One implementation.** The arithmetic is not written twice. The float host's plant step (the
-RK4 of ``floathost.rk4_float`` on the rig's accelerations, the derived plant's generated code or
-the thesis's linear model) and its sensors (``floathost.float_sensors``) are *run* once on
-:class:`_Val` tracers: each ``+ - * / **`` and each ``sin``/``cos`` a traced function evaluates
-writes one IR instruction, in Python's own order of evaluation, on the same constants. The IR
-runs no optimisation pass, and the target is the baseline x86-64 (no fused multiply-add), so each
-operation is the IEEE operation Python does and the run matches the Python host bit for bit
-(``tests/test_exchange.py``). Only the branches are written here: the dead zone, the dither's
-square wave, the range-limit trip and the fall check, each a few ``select``\\ s, tested against
-the Python ones. A host the tracer cannot follow (a reference signal, Coulomb friction, a
-function with branches) raises :class:`Untraceable` and stays in Python.
+**One implementation, one compiler.** The plant's accelerations are the fixed-step kernel's own
+(:func:`pendulab.cosim.loop.stage.accel`: the derived plant's generated code or the thesis's
+eq. (2.66) rows), compiled by numba as the kernel is; the RK4 step, the dead zone, the dither's
+square wave, the sensors and the fall check are the float host's (:mod:`pendulab.cosim.loop.floathost`)
+written in the same order on the same constants. numba compiles without fast-math (no
+reassociation, no fused multiply-add), so each operation is the IEEE operation Python does and a
+run matches the Python host bit for bit (``tests/test_exchange.py``). The function is one for
+every rig and option set: what differs (the rig's parameters, the gains, the thresholds) is data
+in the run's constant buffer, so it is compiled once a machine and kept in numba's on-disk cache
+(``pendulab precompile`` builds it ahead). A host it does not cover (a reference signal, Coulomb
+friction) stays in Python, as does any run whose compile fails.
 
 The run's state lives in numpy buffers the function reads and writes (:class:`ExchangeRun`); the
 function returns flags for the rare events Python handles: stop the run, report progress.
 """
 from __future__ import annotations
 
+import functools
 import math
-import struct
 import threading
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
+from numba import carray, njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
-__all__ = ["Untraceable", "ExchangeSpec", "CompiledExchange", "ExchangeRun", "compile_exchange", "tracing_math",
-           "row_width", "STOP", "PROGRESS", "OVERFLOW", "FELL_CODES"]
+from pendulab.cosim.loop import stage as st
+
+__all__ = ["ExchangeSpec", "CompiledExchange", "ExchangeRun", "compile_exchange", "exchange_function",
+           "plant_vector", "row_width", "STOP", "PROGRESS", "OVERFLOW", "FELL_CODES", "SOURCES"]
 
 #: flags the function returns (or'ed)
 STOP, PROGRESS, OVERFLOW = 1, 2, 4
 #: I[4] after a stop: why it stopped (0: the run's end)
 FELL_CODES = {0: None, 1: "range_limit", 2: "diverged", 3: "theta"}
+#: carray views (they allocate nothing, but numba wants its runtime for them)
+_JIT = dict(st._JIT_ALLOC)
+#: the deck's external sources the exchange sets, in the order of the held values
+SOURCES = ("valpha", "vtach", "vbeta")
 
 # the int64 slots of I
 _K, _ACCEPTED, _ROWS, _STOPPED, _FELL, _FIRST, _CAP, _PROGRESS_K, _N, _EVERY = range(10)
 _NI = 10
+# the double slots of C, then the plant's parameter vector (stage.PARAMS) from _NC
+(_C_DT, _C_TPV, _C_INTG, _C_DITHER, _C_DAMP, _C_DPER, _C_DZ, _C_THP, _C_THN, _C_PULL, _C_NOISE,
+ _C_DERIVED, _C_KA, _C_KP, _C_KT, _C_EB, _C_DEG, _C_DIVA, _C_DIVR, _C_HALFPI, _C_NOUT) = range(21)
+_NC = 21
+# the slots of ctx: the addresses of S (x: 4 doubles), I, shared (t_next, tol, the held values),
+# V (the addresses of the values ngspice writes: time first), R (record rows), N (noise rows), C
+_NCTX = 7
 
 
-class Untraceable(TypeError):
-    """The host's arithmetic did something the tracer cannot write as straight-line IR."""
-
-
-def _hex(c) -> str:
-    """A double as LLVM IR writes it exactly: its IEEE bits in hex."""
-    return "0x%016X" % struct.unpack("<Q", struct.pack("<d", float(c)))[0]
-
-
-#: the one-argument math functions a traced expression may call (libm's, as Python's math uses)
-_MATH1 = ("sin", "cos", "tan", "exp", "log", "sqrt", "asin", "acos", "atan", "sinh", "cosh", "tanh")
-
-
-class _IR:
-    """The instructions being written, one SSA name each."""
-
-    def __init__(self):
-        self.lines: list[str] = []
-        self.n = 0
-        self.declared: set[str] = set()
-
-    def tmp(self) -> str:
-        self.n += 1
-        return f"%v{self.n}"
-
-    def op(self, text: str) -> str:
-        name = self.tmp()
-        self.lines.append(f"  {name} = {text}")
-        return name
-
-    def emit(self, text: str):
-        self.lines.append(f"  {text}")
-
-    def label(self, name: str):
-        self.lines.append(f"{name}:")
-
-    def call(self, fn: str, *args: str) -> str:
-        self.declared.add(fn)
-        return self.op(f"call double @{fn}({', '.join('double ' + a for a in args)})")
-
-    # memory: a double or an i64 at a constant or a computed index of a pointer
-    def load(self, ptr: str, index, ty: str = "double") -> str:
-        p = self.op(f"getelementptr {ty}, ptr {ptr}, i64 {index}")
-        return self.op(f"load {ty}, ptr {p}")
-
-    def store(self, value: str, ptr: str, index, ty: str = "double"):
-        p = self.op(f"getelementptr {ty}, ptr {ptr}, i64 {index}")
-        self.emit(f"store {ty} {value}, ptr {p}")
-
-
-class _Val:
-    """A double being computed: arithmetic on it writes IR; anything else is :class:`Untraceable`."""
-
-    __slots__ = ("ir", "ref")
-
-    def __init__(self, ir: _IR, ref: str):
-        self.ir, self.ref = ir, ref
-
-    def _other(self, other) -> str:
-        if isinstance(other, _Val):
-            return other.ref
-        if isinstance(other, (int, float)) and not isinstance(other, bool):
-            return _hex(other)   # an int operand is converted to a double exactly, as Python does
-        raise Untraceable(f"cannot trace an operation with {type(other).__name__}")
-
-    def _bin(self, op, a, b):
-        return _Val(self.ir, self.ir.op(f"{op} double {a}, {b}"))
-
-    def __add__(self, o):
-        return self._bin("fadd", self.ref, self._other(o))
-
-    def __radd__(self, o):
-        return self._bin("fadd", self._other(o), self.ref)
-
-    def __sub__(self, o):
-        return self._bin("fsub", self.ref, self._other(o))
-
-    def __rsub__(self, o):
-        return self._bin("fsub", self._other(o), self.ref)
-
-    def __mul__(self, o):
-        return self._bin("fmul", self.ref, self._other(o))
-
-    def __rmul__(self, o):
-        return self._bin("fmul", self._other(o), self.ref)
-
-    def __truediv__(self, o):
-        return self._bin("fdiv", self.ref, self._other(o))
-
-    def __rtruediv__(self, o):
-        return self._bin("fdiv", self._other(o), self.ref)
-
-    def __neg__(self):
-        return _Val(self.ir, self.ir.op(f"fneg double {self.ref}"))
-
-    def __pos__(self):
-        return self
-
-    def __pow__(self, o):
-        # Python's float ** float is libm's pow (after its own special cases, which give pow's
-        # result for a finite base and an integral exponent)
-        # a constant integral exponent only: there Python's result is pow's for every base (a
-        # traced or fractional exponent of a negative base is complex in Python, NaN in libm)
-        if isinstance(o, (int, float)) and not isinstance(o, bool) and math.isfinite(o) and float(o).is_integer():
-            return _Val(self.ir, self.ir.call("pow", self.ref, self._other(o)))
-        raise Untraceable("a power of a traced value other than by a constant whole number")
-
-    def __rpow__(self, o):
-        raise Untraceable("a traced exponent")
-
-    def __abs__(self):
-        return _Val(self.ir, self.ir.op(f"call double @llvm.fabs.f64(double {self.ref})"))
-
-    def _refuse(self, *_):
-        raise Untraceable("a branch or a conversion on a traced value")
-
-    __bool__ = __float__ = __int__ = __index__ = __lt__ = __le__ = __gt__ = __ge__ = __eq__ = __ne__ = _refuse
-    __mod__ = __rmod__ = __floordiv__ = __rfloordiv__ = __round__ = __trunc__ = _refuse
-    __hash__ = None
-
-
-def tracing_math(ir: _IR) -> dict:
-    """The math functions a traced function's globals should see: each writes a libm call."""
-    def make(name):
-        def fn(x):
-            if not isinstance(x, _Val):
-                return getattr(math, name)(x)
-            return _Val(ir, ir.call(name, x.ref))
-        fn.__name__ = name
-        return fn
-
-    return {name: make(name) for name in _MATH1}
+def row_width(n_outputs: int) -> int:
+    """Doubles a record row holds: the point's time, the outputs read, T, T_net, v, then x after."""
+    return 1 + n_outputs + 3 + 4
 
 
 @dataclass(frozen=True)
 class ExchangeSpec:
     """What one exchange does, with every constant (SI units, the Python host's own values).
 
-    ``trace_plant(ir, x, Tn) -> x'`` and ``trace_sources(ir, x, noise) -> {source: value}`` run the
-    float host's own plant step and sensors on tracer values (see the module's docstring);
-    ``sources`` is the deck's external sources in the order of the host's held values.
+    ``plant``: the stage's parameter vector (:data:`pendulab.cosim.loop.stage.PARAMS`: the thesis
+    model's A and B rows or the derived plant's coefficients), ``derived`` which of the two;
+    ``sensors``: (k_alpha, k_pot, k_tach, e_beta) as :func:`pendulab.cosim.loop.floathost.float_sensors`
+    forms them.
     """
 
-    key: tuple                    # identifies the traced functions (the rig, the model, dt, the sensors)
-    trace_plant: object
-    trace_sources: object
-    sources: tuple
+    plant: tuple
+    derived: bool
+    sensors: tuple
     n_outputs: int                # the vectors read: out, the relay's coil current, [vint]
     dt: float
     torque_per_v: float
@@ -204,195 +89,222 @@ class ExchangeSpec:
     diverged: tuple               # (angle [rad], rate [rad/s]) past which a run has diverged
     half_pi: float                # |alpha + beta| past which the pendulum has fallen
 
-    def cache_key(self) -> tuple:
-        """Every field but the two traced functions (``key`` stands for what they compute)."""
-        return tuple(getattr(self, f.name) for f in fields(self) if f.name not in ("trace_plant", "trace_sources"))
+    def constants(self) -> np.ndarray:
+        """The buffer C the function reads its constants from."""
+        c = np.zeros(_NC + len(self.plant))
+        c[_C_DT], c[_C_TPV], c[_C_INTG] = self.dt, self.torque_per_v, self.int_gain
+        if self.dither is not None:
+            c[_C_DITHER], (c[_C_DAMP], c[_C_DPER]) = 1.0, self.dither
+        if self.deadzone is not None:
+            c[_C_DZ], (c[_C_THP], c[_C_THN]) = 1.0, self.deadzone
+        c[_C_PULL], c[_C_NOISE], c[_C_DERIVED] = self.pull_in, float(self.noise), float(self.derived)
+        c[_C_KA], c[_C_KP], c[_C_KT], c[_C_EB] = self.sensors
+        c[_C_DEG] = 180.0 / math.pi  # numpy.degrees' factor, as float_sensors
+        c[_C_DIVA], c[_C_DIVR] = self.diverged
+        c[_C_HALFPI], c[_C_NOUT] = self.half_pi, self.n_outputs
+        c[_NC:] = self.plant
+        return c
 
 
-def row_width(n_outputs: int) -> int:
-    """Doubles a record row holds: the point's time, the outputs read, T, T_net, v, then x after."""
-    return 1 + n_outputs + 3 + 4
+def plant_vector(config) -> tuple:
+    """The stage's parameter vector (:data:`pendulab.cosim.loop.stage.PARAMS`) with the plant of
+    ``config``: the thesis model's rows of eq. (2.66), or the derived plant's coefficients (the
+    other entries, which the plant does not read, 0)."""
+    from pendulab.cosim.loop import stage as st
+
+    p = [0.0] * len(st.PARAMS)
+    if config.model == "derived":
+        from pendulab.cosim.plant.derived import plant_coefficients
+
+        for i, v in zip(range(st.I_L, st.I_I + 1), plant_coefficients(config.params)):
+            p[i] = float(v)
+    else:
+        from pendulab.cosim.plant.thesis_model import thesis_linear_model
+
+        m = thesis_linear_model(config.params)
+        for j in range(4):
+            p[st.I_A10 + j], p[st.I_A30 + j] = float(m.A[1][j]), float(m.A[3][j])
+        p[st.I_B1], p[st.I_B3] = float(m.B[1]), float(m.B[3])
+    return tuple(p)
 
 
-def _write_ir(spec: ExchangeSpec) -> str:
-    ir = _IR()
-    W, nout = row_width(spec.n_outputs), spec.n_outputs
-    e = ir.emit
-    # ctx: [S (x: 4 doubles), I (int64 slots), shared (t_next, tol, held values), V (pointers to the
-    # outputs' values: time first), R (record rows), N (noise rows)]
-    S, I, SH, V, R, N = (ir.op(f"load ptr, ptr {ir.op(f'getelementptr ptr, ptr %ctx, i64 {i}')}") for i in range(6))
-    pt = ir.op(f"load ptr, ptr {V}")
-    t = ir.op(f"load double, ptr {pt}")
-    acc = ir.load(I, _ACCEPTED, "i64")
-    ir.store(ir.op(f"add i64 {acc}, 1"), I, _ACCEPTED, "i64")
-    stopped = ir.load(I, _STOPPED, "i64")
-    tn, tol = ir.load(SH, 0), ir.load(SH, 1)
-    early = ir.op(f"fcmp olt double {t}, {ir.op(f'fsub double {tn}, {tol}')}")
-    skip = ir.op(f"or i1 {early}, {ir.op(f'icmp ne i64 {stopped}, 0')}")
-    rows = ir.load(I, _ROWS, "i64")
-    cap = ir.load(I, _CAP, "i64")
-    e(f"br i1 {skip}, label %before, label %room")
+@intrinsic
+def _ptr(typingctx, addr):
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], cgutils.voidptr_t)
+    return types.voidptr(types.uint64), codegen
 
-    # a point before the next exchange: only the first point at t = 0 is recorded (LockStep.accepted)
-    ir.label("before")
-    first = ir.op(f"and i1 {ir.op(f'fcmp oeq double {t}, 0.0')}, {ir.op(f'icmp eq i64 {rows}, 0')}")
-    e(f"br i1 {first}, label %first, label %done")
-    ir.label("first")
-    outs0 = [ir.load(ir.load(V, i + 1, "ptr"), 0) for i in range(nout)]
-    ir.store("0.0", R, 0)
-    for i, o in enumerate(outs0):
-        ir.store(o, R, 1 + i)
-    ir.store("1", I, _ROWS, "i64")
-    ir.store("1", I, _FIRST, "i64")
-    e("br label %done")
-    ir.label("done")
-    e("ret i32 0")
 
-    ir.label("room")
-    e(f"br i1 {ir.op(f'icmp slt i64 {rows}, {cap}')}, label %exchange, label %overflow")
-    ir.label("overflow")
-    ir.store("1", I, _STOPPED, "i64")
-    e(f"ret i32 {OVERFLOW | STOP}")
+@njit(inline="always", **_JIT)
+def _f64(addr, n):
+    return carray(_ptr(addr), (n,), np.float64)
 
-    ir.label("exchange")
-    base = ir.op(f"mul i64 {rows}, {W}")
-    outs = [ir.load(ir.load(V, i + 1, "ptr"), 0) for i in range(nout)]
-    rec = ir.op(f"getelementptr double, ptr {R}, i64 {base}")
-    ir.store(t, rec, 0)
-    for i, o in enumerate(outs):
-        ir.store(o, rec, 1 + i)
-    ir.store(ir.op(f"add i64 {rows}, 1"), I, _ROWS, "i64")
-    k = ir.load(I, _K, "i64")
-    tk = ir.op(f"fmul double {ir.op(f'sitofp i64 {k} to double')}, {_hex(spec.dt)}")   # k * dt
+
+@njit(inline="always", **_JIT)
+def _rk4(x0, x1, x2, x3, T, h, p, derived):
+    # floathost.rk4_float, term for term
+    h2, h6 = 0.5 * h, h / 6.0
+    k1a, k1b = st.accel(x0, x1, x2, x3, T, p, derived)
+    a2, ad2, b2, bd2 = x0 + h2 * x1, x1 + h2 * k1a, x2 + h2 * x3, x3 + h2 * k1b
+    k2a, k2b = st.accel(a2, ad2, b2, bd2, T, p, derived)
+    a3, ad3, b3, bd3 = x0 + h2 * ad2, x1 + h2 * k2a, x2 + h2 * bd2, x3 + h2 * k2b
+    k3a, k3b = st.accel(a3, ad3, b3, bd3, T, p, derived)
+    a4, ad4, b4, bd4 = x0 + h * ad3, x1 + h * k3a, x2 + h * bd3, x3 + h * k3b
+    k4a, k4b = st.accel(a4, ad4, b4, bd4, T, p, derived)
+    return (x0 + h6 * (x1 + 2 * ad2 + 2 * ad3 + ad4), x1 + h6 * (k1a + 2 * k2a + 2 * k3a + k4a),
+            x2 + h6 * (x3 + 2 * bd2 + 2 * bd3 + bd4), x3 + h6 * (k1b + 2 * k2b + 2 * k3b + k4b))
+
+
+@njit(inline="always", **_JIT)
+def _exchange(ctx):
+    A = carray(ctx, (_NCTX,), np.uint64)
+    I = carray(_ptr(A[1]), (_NI,), np.int64)
+    C0 = _f64(A[6], _NC)
+    nout = int(C0[_C_NOUT])
+    C = _f64(A[6], _NC + len(st.PARAMS))
+    SH = _f64(A[2], 2 + len(SOURCES))
+    V = carray(_ptr(A[3]), (1 + nout,), np.uint64)
+    W = 1 + nout + 7
+    cap = I[_CAP]
+    R = _f64(A[4], cap * W)
+    t = _f64(V[0], 1)[0]
+    I[_ACCEPTED] += 1
+    rows = I[_ROWS]
+    if t < SH[0] - SH[1] or I[_STOPPED] != 0:
+        # a point before the next exchange: only the first point at t = 0 is recorded
+        if t == 0.0 and rows == 0:
+            R[0] = 0.0
+            for i in range(nout):
+                R[1 + i] = _f64(V[1 + i], 1)[0]
+            I[_ROWS] = 1
+            I[_FIRST] = 1
+        return 0
+    if rows >= cap:
+        I[_STOPPED] = 1
+        return OVERFLOW | STOP
+    base = rows * W
+    R[base] = t
+    for i in range(nout):
+        R[base + 1 + i] = _f64(V[1 + i], 1)[0]
+    I[_ROWS] = rows + 1
+    k = I[_K]
+    dt = C[_C_DT]
     # the servo input, torque and friction (run_spice_here's step)
-    v = _Val(ir, outs[0])
-    if spec.int_gain:
-        v = v + spec.int_gain * _Val(ir, outs[2])
-    if spec.dither is not None:
-        amp, per = spec.dither
-        phase = ir.op(f"frem double {tk}, {_hex(per)}")
-        high = ir.op(f"fcmp olt double {phase}, {_hex(0.5 * per)}")
-        v = v + _Val(ir, ir.op(f"select i1 {high}, double {_hex(amp)}, double {_hex(-amp)}"))
-    T = spec.torque_per_v * v
-    if spec.deadzone is None:
-        Tn = T
-    else:
-        thp, thn = spec.deadzone
-        above = ir.op(f"fcmp ogt double {T.ref}, {_hex(thp)}")
-        below = ir.op(f"fcmp olt double {T.ref}, {_hex(-thn)}")
-        neg = ir.op(f"select i1 {below}, double {(T + thn).ref}, double 0.0")
-        Tn = _Val(ir, ir.op(f"select i1 {above}, double {(T - thp).ref}, double {neg}"))
-    for i, val in enumerate((T, Tn, v)):
-        ir.store(val.ref, rec, 1 + nout + i)
-    k1 = ir.op(f"add i64 {k}, 1")
-    ir.store(k1, I, _K, "i64")
-    ir.store(ir.op(f"fmul double {ir.op(f'sitofp i64 {k1} to double')}, {_hex(spec.dt)}"), SH, 0)
-    tripped = ir.op(f"fcmp ogt double {outs[1]}, {_hex(spec.pull_in)}")
-    e(f"br i1 {tripped}, label %range_limit, label %advance")
-    ir.label("range_limit")
-    ir.store("1", I, _STOPPED, "i64")
-    ir.store("1", I, _FELL, "i64")
-    e(f"ret i32 {STOP}")
-
-    ir.label("advance")
-    x = tuple(_Val(ir, ir.load(S, i)) for i in range(4))
-    x = tuple(spec.trace_plant(ir, x, Tn))
-    if len(x) != 4 or not all(isinstance(xi, _Val) for xi in x):
-        raise Untraceable("the plant step did not return four traced values")
-    for i, xi in enumerate(x):
-        ir.store(xi.ref, S, i)
-        ir.store(xi.ref, rec, 1 + nout + 3 + i)
-    every, n_last = ir.load(I, _EVERY, "i64"), ir.load(I, _N, "i64")
-    due = ir.op(f"icmp eq i64 {ir.op(f'srem i64 {k}, {every}')}, 0")
-    ir.store(ir.op(f"select i1 {due}, i64 {k}, i64 -1"), I, _PROGRESS_K, "i64")
-    flag = ir.op(f"select i1 {due}, i32 {PROGRESS}, i32 0")
+    v = R[base + 1]
+    if C[_C_INTG] != 0.0:
+        v = v + C[_C_INTG] * R[base + 3]
+    if C[_C_DITHER] != 0.0:
+        per = C[_C_DPER]
+        amp = C[_C_DAMP]
+        v = v + (amp if ((k * dt) % per) < 0.5 * per else -amp)
+    T = C[_C_TPV] * v
+    Tn = T
+    if C[_C_DZ] != 0.0:
+        thp, thn = C[_C_THP], C[_C_THN]
+        Tn = T - thp if T > thp else (T + thn if T < -thn else 0.0)
+    R[base + 1 + nout] = T
+    R[base + 2 + nout] = Tn
+    R[base + 3 + nout] = v
+    I[_K] = k + 1
+    SH[0] = (k + 1) * dt
+    if R[base + 2] > C[_C_PULL]:
+        I[_STOPPED] = 1
+        I[_FELL] = 1
+        return STOP
+    S = _f64(A[0], 4)
+    p = C[_NC:]
+    a, ad, b, bd = _rk4(S[0], S[1], S[2], S[3], Tn, dt, p, C[_C_DERIVED] != 0.0)
+    S[0], S[1], S[2], S[3] = a, ad, b, bd
+    R[base + 4 + nout], R[base + 5 + nout], R[base + 6 + nout], R[base + 7 + nout] = a, ad, b, bd
+    flag = 0
+    I[_PROGRESS_K] = -1
+    if k % I[_EVERY] == 0:
+        flag = PROGRESS
+        I[_PROGRESS_K] = k
     # the fall check (floathost.float_fall)
-    absx = [ir.op(f"call double @llvm.fabs.f64(double {xi.ref})") for xi in x]
-    finite = [ir.op(f"fcmp one double {a}, 0x7FF0000000000000") for a in absx]
-    fin01, fin23 = ir.op(f"and i1 {finite[0]}, {finite[1]}"), ir.op(f"and i1 {finite[2]}, {finite[3]}")
-    bad = ir.op(f"xor i1 {ir.op(f'and i1 {fin01}, {fin23}')}, true")
-    lim_a, lim_r = spec.diverged
-    for i, lim in ((0, lim_a), (2, lim_a), (1, lim_r), (3, lim_r)):
-        bad = ir.op(f"or i1 {bad}, {ir.op(f'fcmp ogt double {absx[i]}, {_hex(lim)}')}")
-    tilt = ir.op(f"call double @llvm.fabs.f64(double {(x[0] + x[2]).ref})")
-    theta = ir.op(f"fcmp ogt double {tilt}, {_hex(spec.half_pi)}")
-    code = ir.op(f"select i1 {bad}, i64 2, i64 {ir.op(f'select i1 {theta}, i64 3, i64 0')}")
-    end = ir.op(f"or i1 {ir.op(f'icmp ne i64 {code}, 0')}, {ir.op(f'icmp sge i64 {k}, {n_last}')}")
-    e(f"br i1 {end}, label %fell, label %hold")
-    ir.label("fell")
-    ir.store("1", I, _STOPPED, "i64")
-    ir.store(code, I, _FELL, "i64")
-    e(f"ret i32 {ir.op(f'or i32 {flag}, {STOP}')}")
+    lim_a, lim_r = C[_C_DIVA], C[_C_DIVR]
+    code = 0
+    if not (math.isfinite(a) and math.isfinite(ad) and math.isfinite(b) and math.isfinite(bd)) or \
+            abs(a) > lim_a or abs(b) > lim_a or abs(ad) > lim_r or abs(bd) > lim_r:
+        code = 2
+    elif abs(a + b) > C[_C_HALFPI]:
+        code = 3
+    if code != 0 or k >= I[_N]:
+        I[_STOPPED] = 1
+        I[_FELL] = code
+        return flag | STOP
+    # the sources held until the next exchange (floathost.float_sensors, no reference)
+    n0, n1, n2 = 0.0, 0.0, 0.0
+    if C[_C_NOISE] != 0.0:
+        N = _f64(A[5], 3 * (k + 1))
+        n0, n1, n2 = N[3 * k], N[3 * k + 1], N[3 * k + 2]
+    r = 0.0
+    SH[2] = C[_C_KA] * a - C[_C_KP] * r + n0
+    SH[3] = C[_C_KT] * ad + n1
+    SH[4] = (C[_C_EB] * b) * C[_C_DEG] + n2
+    return flag
 
-    ir.label("hold")
-    if spec.noise:
-        nb = ir.op(f"mul i64 {k}, 3")
-        noise = tuple(_Val(ir, ir.load(N, ir.op(f"add i64 {nb}, {i}"))) for i in range(3))
-    else:
-        noise = None
-    held = spec.trace_sources(ir, x, noise)
-    if set(held) != set(spec.sources):
-        raise Untraceable(f"the sensors gave {sorted(held)}, not the sources {sorted(spec.sources)}")
-    for i, name in enumerate(spec.sources):
-        val = held[name]
-        if not isinstance(val, _Val):
-            raise Untraceable(f"source {name!r} does not depend on the state")
-        ir.store(val.ref, SH, 2 + i)
-    e(f"ret i32 {flag}")
 
-    decls = [f"declare double @{fn}(double{', double' if fn == 'pow' else ''})" for fn in sorted(ir.declared)]
-    decls.append("declare double @llvm.fabs.f64(double)")
-    return "\n".join(decls + ["", "define i32 @exchange(ptr %ctx) {", "entry:"] + ir.lines + ["}", ""])
+@functools.lru_cache(maxsize=1)
+def exchange_function():
+    """The compiled exchange, ``int32 exchange(void *ctx)`` (a numba ``cfunc``): loaded from
+    numba's on-disk cache, or compiled now (about 10-20 s of CPU the first time on a machine;
+    ``pendulab precompile`` does it at install)."""
+    from numba import cfunc, types
+
+    from pendulab.cosim.loop.kernels import _kernels
+
+    key = _kernels().key   # binds the derived plant's compiled accelerations (stage._derived)
+
+    # ``key`` named once: a closure variable, part of numba's cache index (see kernels._entries)
+    @cfunc(types.int32(types.voidptr), cache=True, **_JIT)
+    def exchange(ctx):
+        if len(key) > 0:
+            return _exchange(ctx)
+        return 0
+
+    return exchange
 
 
 class CompiledExchange:
-    """The machine code of one :class:`ExchangeSpec`: ``fn(ctx) -> flags`` through cffi."""
+    """The machine code of one :class:`ExchangeSpec`: ``fn(ctx) -> flags`` through cffi, and the
+    spec's constants."""
 
     def __init__(self, spec: ExchangeSpec):
         import cffi
 
-        from pendulab.analysis.ccallbacks import jit
-
         self.spec = spec
-        self.ir = _write_ir(spec)
-        # the baseline CPU, no optimisation pass: each traced operation stays the IEEE operation
-        # Python does (no fused multiply-add, no reassociation)
-        self._engine, self._module = jit(self.ir)
+        self.constants = spec.constants()
+        self._cfunc = exchange_function()
         self.ffi = cffi.FFI()
-        self.fn = self.ffi.cast("int32_t (*)(void *)", self._engine.get_function_address("exchange"))
+        self.fn = self.ffi.cast("int32_t (*)(void *)", self._cfunc.address)
 
 
 _LOCK = threading.Lock()
-_CACHE: dict = {}
 
 
 def compile_exchange(spec: ExchangeSpec) -> CompiledExchange:
-    """The compiled exchange of ``spec``, once a process per distinct spec (the last 32 kept).
-    Raises :class:`Untraceable` where the host's arithmetic cannot be traced, ImportError without
-    llvmlite."""
-    key = spec.cache_key()
+    """The compiled exchange for ``spec`` (the function is compiled or loaded once a process)."""
     with _LOCK:
-        got = _CACHE.get(key)
-        if got is None:
-            got = _CACHE[key] = CompiledExchange(spec)
-            while len(_CACHE) > 32:
-                _CACHE.pop(next(iter(_CACHE)))
-        return got
+        return CompiledExchange(spec)
 
 
 class ExchangeRun:
     """The buffers of one lock-step run on a :class:`CompiledExchange`.
 
     ``x0``: the initial state; ``shared``: the host's held-value buffer (``array('d')``, read by the
-    compiled GetSyncData and GetVSRCData too); ``n``: the last exchange (the run stops after it);
-    ``every``: report progress every this many exchanges; ``noise``: an (n + 1, 3) array of the
-    sensor noise for exchange k's sources, row 0 the initial ones, or None.
+    compiled GetSyncData and GetVSRCData too: ``[t_next, tol, valpha, vtach, vbeta]``); ``n``: the
+    last exchange (the run stops after it); ``every``: report progress every this many exchanges;
+    ``noise``: an (n + 1, 3) array of the sensor noise for exchange k's sources, row 0 the initial
+    ones, or None.
     """
 
     def __init__(self, compiled: CompiledExchange, x0, shared, n: int, every: int, noise=None):
         spec = compiled.spec
         if n < 1 or every < 1:
             raise ValueError(f"n and every must be at least 1, got {n!r}, {every!r}")
+        if len(shared) != 2 + len(SOURCES):
+            raise ValueError(f"shared must hold t_next, tol and {len(SOURCES)} held values, got {len(shared)}")
         self.compiled = compiled
         self.S = np.array(x0, dtype=float).reshape(4)
         self.I = np.zeros(_NI, dtype=np.int64)
@@ -407,10 +319,11 @@ class ExchangeRun:
                 raise ValueError(f"noise must be ({n + 1}, 3), got {self.N.shape}")
         else:
             self.N = np.zeros((1, 3))
+        self.C = compiled.constants
         self.shared = shared
         sh_addr = shared.buffer_info()[0]
         self.ctx = np.array([self.S.ctypes.data, self.I.ctypes.data, sh_addr, self.V.ctypes.data,
-                             self.R.ctypes.data, self.N.ctypes.data], dtype=np.uint64)
+                             self.R.ctypes.data, self.N.ctypes.data, self.C.ctypes.data], dtype=np.uint64)
         #: the function and its one argument, for a caller that binds before calling (the host)
         self.fn, self.arg = compiled.fn, compiled.ffi.cast("void *", int(self.ctx.ctypes.data))
 

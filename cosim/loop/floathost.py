@@ -6,8 +6,8 @@ deck's external sources hold until the next exchange. These are the fixed-step l
 (:mod:`pendulab.cosim.loop.blocks`) written for one state of four floats, so that an exchange
 builds no small arrays: the same arithmetic in the same order (``tests/test_lockstep.py``).
 
-The same functions are traced into machine code by :mod:`pendulab.cosim.loop.exchange` (their
-``math_env``/tracer arguments): one implementation, run as Python or compiled.
+The compiled exchange (:mod:`pendulab.cosim.loop.exchange`) is these steps in the same order,
+compiled by numba on the kernel's own plant: the same numbers (``tests/test_exchange.py``).
 """
 from __future__ import annotations
 
@@ -19,8 +19,8 @@ import numpy as np
 from pendulab.cosim.loop.loopconfig import DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S, HALF_PI
 from pendulab.cosim.plant.params import RigParams
 
-__all__ = ["scalar_accel", "scalar_accel_code", "float_step", "float_accel", "rk4_float", "float_sensors",
-           "float_fall", "array_step"]
+__all__ = ["scalar_accel", "scalar_accel_code", "float_step", "float_accel", "rk4_float", "sensor_gains",
+           "float_sensors", "float_fall", "array_step"]
 
 
 @functools.lru_cache(maxsize=256)
@@ -31,18 +31,13 @@ def scalar_accel(params: RigParams):
     return _exec_accel(code, name, env)
 
 
-def _exec_accel(code, name, env, math_env=None):
-    """The function ``name`` that ``code`` defines, run in ``env`` (with ``math_env``'s functions
-    in place of math's: the tracer of :mod:`pendulab.cosim.loop.exchange`)."""
+def _exec_accel(code, name, env):
+    """The function ``name`` that ``code`` defines, run in ``env``."""
     if code is None:   # the generated code could not be specialised: env holds the fallback
         fn, coef = env["fn"], env["coef"]
-        if math_env is not None:
-            from pendulab.cosim.loop.exchange import Untraceable
-
-            raise Untraceable("the rig's accelerations are not specialised code")
         return lambda a, ad, b, bd, T: fn(a, ad, b, bd, T, *coef)
     ns: dict = {}
-    exec(code, env if math_env is None else {**env, **math_env}, ns)  # noqa: S102
+    exec(code, env, ns)  # noqa: S102
     return ns[name]
 
 
@@ -136,16 +131,13 @@ def float_step(config, friction, dt):
     return rk4_float(float_accel(config), dt), net
 
 
-def float_accel(config, math_env=None):
+def float_accel(config):
     """``accel(a, ad, b, bd, T) -> (alpha'', beta'')`` on plain floats: the derived plant's
-    generated code specialised to the rig, or the thesis's eq. (2.66) written out. ``math_env``:
-    math functions to use instead of math's (the tracer of :mod:`pendulab.cosim.loop.exchange`)."""
+    generated code specialised to the rig, or the thesis's eq. (2.66) written out."""
     from pendulab.cosim.plant.thesis_model import thesis_linear_model
 
     if config.model == "derived":
-        if math_env is None:
-            return scalar_accel(config.params)
-        return _exec_accel(*scalar_accel_code(config.params), math_env=math_env)
+        return scalar_accel(config.params)
     m = thesis_linear_model(config.params)
     A1, A3 = [float(v) for v in m.A[1]], [float(v) for v in m.A[3]]
     B1, B3 = float(m.B[1]), float(m.B[3])
@@ -159,7 +151,7 @@ def float_accel(config, math_env=None):
 
 def rk4_float(accel, dt):
     """``step(x, T) -> x`` after one classical RK4 step of ``dt`` with ``T`` held, on ``accel``:
-    four numbers in, four out (floats, or the exchange compiler's tracers)."""
+    four numbers in, four out."""
     h, h2, h6 = dt, 0.5 * dt, dt / 6.0
 
     def step(x, T):
@@ -177,15 +169,20 @@ def rk4_float(accel, dt):
     return step
 
 
+def sensor_gains(config) -> tuple:
+    """(k_alpha, k_pot, k_tach, e_beta): the alpha pot's gain with its error, its nominal gain
+    (the reference's), the tachometer's with its error [V/rad, V s/rad] and the beta pot's gain
+    factor, as :func:`float_sensors` (and the compiled exchange) use them."""
+    p = config.params
+    return (p.Kp * (1 + config.pot_gain_error), p.Kp, p.Kt * (1 + config.tach_gain_error),
+            1 + config.beta_pot_gain_error)
+
+
 def float_sensors(config):
     """``sources(x, t, noise) -> {source: V}``: :func:`pendulab.cosim.loop.blocks.sensor_voltages`
     for one state of four floats, written out (the same arithmetic in the same order, so the
     same numbers), as the deck's three external sources want them. ``noise``: three floats or None."""
-    p = config.params
-    ka = p.Kp * (1 + config.pot_gain_error)
-    kp = p.Kp
-    kt = p.Kt * (1 + config.tach_gain_error)
-    eb = 1 + config.beta_pot_gain_error
+    ka, kp, kt, eb = sensor_gains(config)
     deg = 180.0 / math.pi  # numpy.degrees' factor
     ref = config.alpha_ref
 

@@ -18,9 +18,9 @@ How the two advance together (the facts, measured on Debian's ngspice 39, are in
 * The host's arithmetic is :mod:`pendulab.cosim.loop.floathost`'s, on plain floats. Where the
   session runs the compiled source and sync callbacks (a run of at least
   ``C_CALLBACKS_FROM`` exchanges), :class:`CompiledHost` runs the whole exchange as machine code
-  traced from those same functions (:mod:`pendulab.cosim.loop.exchange`), and Python sees only
-  SendData's call into it; a host the tracer cannot follow (a reference signal, Coulomb friction,
-  a test hook) stays in Python.
+  (:mod:`pendulab.cosim.loop.exchange`: numba compiling the kernel's plant and those same steps),
+  and Python sees only SendData's call into it; a host it does not cover (a reference signal,
+  Coulomb friction, a test hook) stays in Python.
 """
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pendulab.cosim.loop.floathost import array_step, float_accel, float_fall, float_sensors, float_step, rk4_float
+from pendulab.cosim.loop.floathost import array_step, float_fall, float_sensors, float_step, sensor_gains
 from pendulab.cosim.loop.loopconfig import DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S, HALF_PI
 
 __all__ = ["LockStep", "LockStepTrace", "run_lockstep", "run_spice"]
@@ -162,7 +162,7 @@ class CompiledHost(LockStep):
     in Python, as for a :class:`LockStep`.
 
     ``make_run(shared) -> ExchangeRun``: builds the compiled run on the host's held-value buffer
-    (it raises :class:`~pendulab.cosim.loop.exchange.Untraceable` or ImportError where it cannot;
+    (where it raises, whatever the reason;
     whatever it raises, the run goes on in Python and ``compile_error`` says why);
     ``progress(k)``: called where the compiled run asks to report progress.
     """
@@ -179,7 +179,7 @@ class CompiledHost(LockStep):
             return False
         try:
             self.run = self._make_run(self.shared)
-        except Exception as exc:  # noqa: BLE001 - Untraceable, no llvmlite, or a tracer's bug:
+        except Exception as exc:  # noqa: BLE001 - a host it does not cover, or a failed compile:
             # the Python host computes the same run, so the run goes on there
             self.compile_error = f"{type(exc).__name__}: {exc}"
             self.run = None
@@ -436,18 +436,17 @@ def run_spice_here(config, reject=None, trace: list | None = None, compiled: boo
     runs = []
 
     def make_run(shared):
-        # the same exchange as machine code (pendulab.cosim.loop.exchange), where the session
-        # runs the C pair: the plant step and the sensors traced from the functions above
-        from pendulab.cosim.loop.exchange import ExchangeRun, ExchangeSpec, compile_exchange, tracing_math
+        # the same exchange as machine code (pendulab.cosim.loop.exchange, numba), where the
+        # session runs the C pair: the kernel's plant and the float host's steps, compiled
+        from pendulab.cosim.loop.exchange import (SOURCES, ExchangeRun, ExchangeSpec, compile_exchange,
+                                                 plant_vector)
         from pendulab.cosim.plant.motor import DeadZone
 
+        if tuple(k.lower() for k in inputs) != SOURCES:
+            raise ValueError(f"the compiled exchange sets {SOURCES}, not {tuple(inputs)}")
         spec = ExchangeSpec(
-            key=("lockstep", config.params, config.model, config.pot_gain_error, config.tach_gain_error,
-                 config.beta_pot_gain_error),
-            trace_plant=lambda ir, x, Tn: rk4_float(float_accel(config, tracing_math(ir)), dt)(x, Tn),
-            trace_sources=lambda ir, x, nz: sources(x, None, nz),
-            sources=tuple(k.lower() for k in inputs), n_outputs=len(outputs), dt=dt,
-            torque_per_v=torque_per_v, int_gain=int_gain,
+            plant=plant_vector(config), derived=config.model == "derived", sensors=sensor_gains(config),
+            n_outputs=len(outputs), dt=dt, torque_per_v=torque_per_v, int_gain=int_gain,
             dither=None if config.dither is None else (amp, per),
             deadzone=((float(friction.threshold_pos), float(friction.threshold_neg))
                       if isinstance(friction, DeadZone) else None),
