@@ -34,8 +34,8 @@ $(PY):
 $(STAMP): pyproject.toml | $(PY)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e '.[test]'
-	@echo "compiling the closed loop's kernel (numba, once: about half a minute)"
-	$(PY) -c 'from pendulab.cosim.loop.kernels import precompile; precompile()'
+	@echo "compiling the closed loop's kernel and the lock step's exchange (numba, once a machine)"
+	$(VENV)/bin/pendulab precompile
 	touch $(STAMP)
 
 install: system $(STAMP)

@@ -72,15 +72,17 @@ def machine() -> str:
 
 def probe_ms() -> float:
     """The host's speed now: the best of three runs of a fixed pure-Python loop (200,000 float
-    multiply-adds), in ms. This VM's speed moved by up to 40 % within a session (a compiled
-    kernel's step took 140-230 ns on the same code), which the load average does not show."""
+    multiply-adds), in ms of this process's CPU time (the load does not lengthen it much; a
+    slower host, or one whose virtual CPU is throttled, does). This VM's speed moved by up to
+    40 % within a session (a compiled kernel's step took 140-230 ns on the same code), which the
+    load average does not show."""
     best = float("inf")
     for _ in range(3):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         s = 0.0
         for i in range(200_000):
             s += i * 0.5
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, time.process_time() - t0)
     return best * 1e3
 
 
@@ -143,37 +145,100 @@ def error_deg(t, alpha, ref):
     return float(np.degrees(np.max(np.abs(np.asarray(alpha) - ref.sol(np.asarray(t))[0]))))
 
 
-def peers(rhs, y0, t_end, t_grid, target_err, ref, repeat, section, ours):
-    """solve_ivp and python-control at the loosest rtol at least as accurate as ``target_err``."""
+def final_error(t_end, x_end, ref):
+    """The final state's error: the largest |x_i(T) - x_ref,i(T)| over the four plant states
+    (alpha, alpha_dot, beta, beta_dot) [rad, rad/s]."""
+    return float(np.max(np.abs(np.asarray(x_end, float)[:4] - ref.sol(t_end)[:4])))
+
+
+def contest(contenders, repeat):
+    """Each contender timed ``repeat`` times, interleaved (every repeat runs each in turn, so a
+    slow spell of the host falls on all of them), after one untimed call each. Returns
+    {name: (min CPU s, min wall s, median CPU s)} and the load before and after."""
+    cpu = {n: [] for n in contenders}
+    wall = {n: [] for n in contenders}
+    for fn in contenders.values():
+        fn()
+    before = load()
+    for _ in range(repeat):
+        for name, fn in contenders.items():
+            c0, w0 = time.process_time(), time.perf_counter()
+            fn()
+            cpu[name].append(time.process_time() - c0)
+            wall[name].append(time.perf_counter() - w0)
+    return {n: (min(cpu[n]), min(wall[n]), float(np.median(cpu[n]))) for n in contenders}, before, load()
+
+
+def _peer_fns(rhs, y0, t_end, t_grid):
+    """name -> (rtol -> a call returning the states on t_grid, (n, len(t_grid)))."""
     import control as ct
     from scipy.integrate import solve_ivp
 
     n = len(y0)
-    for name in ("scipy solve_ivp RK45", "python-control input_output_response"):
-        chosen = None
-        for rtol in RTOLS:
-            if name.startswith("scipy"):
-                def fn(rtol=rtol):
-                    return solve_ivp(rhs, (0, t_end), y0, t_eval=t_grid, rtol=rtol, atol=rtol * 1e-3)
-            else:
-                sys_ = ct.nlsys(lambda t, x, u, params: rhs(t, x), None, states=n, inputs=0, outputs=n)
+    sys_ = ct.nlsys(lambda t, x, u, params: rhs(t, x), None, states=n, inputs=0, outputs=n)
 
-                def fn(rtol=rtol, sys_=sys_):
-                    return ct.input_output_response(sys_, t_grid, 0, X0=list(y0),
-                                                    solve_ivp_kwargs={"rtol": rtol, "atol": rtol * 1e-3})
-            out = fn()
-            alpha = out.y[0] if hasattr(out, "y") else out.states[0]
-            err = error_deg(t_grid, alpha, ref)
-            if err <= target_err:
-                chosen = (rtol, fn, err)
+    def scipy_at(rtol):
+        return lambda: solve_ivp(rhs, (0, t_end), y0, t_eval=t_grid, rtol=rtol, atol=rtol * 1e-3).y
+
+    def control_at(rtol):
+        return lambda: ct.input_output_response(sys_, t_grid, 0, X0=list(y0),
+                                                solve_ivp_kwargs={"rtol": rtol, "atol": rtol * 1e-3}).states
+
+    return {"scipy solve_ivp RK45": scipy_at, "python-control input_output_response": control_at}
+
+
+def matched_peers(rhs, y0, t_end, t_grid, ours, ref):
+    """Each peer at the loosest rtol of RTOLS whose alpha error and final-state error are both at
+    most ``ours`` = (alpha error [deg], final-state error): name -> (fn, rtol, errors), or None."""
+    out = {}
+    for name, at in _peer_fns(rhs, y0, t_end, t_grid).items():
+        out[name] = None
+        for rtol in RTOLS:
+            fn = at(rtol)
+            y = fn()
+            errs = (error_deg(t_grid, y[0], ref), final_error(t_grid[-1], y[:, -1], ref))
+            if errs[0] <= ours[0] and errs[1] <= ours[1]:
+                out[name] = (fn, rtol, errs)
                 break
-        if chosen is None:
-            print(f"  {name}: no rtol down to {RTOLS[-1]:g} reaches {target_err:.2e} deg")
-            continue
-        rtol, fn, err = chosen
-        cold, warm, best, _, b, a = timed(fn, repeat)
-        record(section, f"{name}", cold, warm, best, b, a, rtol=rtol, error_deg=f"{err:.2e}",
-               ratio=f"{warm / ours:.1f}x pendulab")
+    return out
+
+
+def compare(section, title, cases, rhs, y0, t_end, ref, repeat, default):
+    """pendulab's runs ``cases`` (label -> LoopConfig) and the peers matched to the accuracy of
+    ``cases[default]``, timed together (:func:`contest`); prints and records each with its
+    accuracy, CPU beside wall, and the ratio to the default's CPU."""
+    results = {label: simulate(cfg) for label, cfg in cases.items()}
+    acc = {label: (error_deg(r.t, r.x[:, 0], ref), final_error(r.t[-1], r.x[-1], ref))
+           for label, r in results.items()}
+    for label, r in results.items():
+        if r.fell or abs(r.t[-1] - t_end) > 1e-9:
+            print(f"  ({label} ended at {r.t[-1]:.3f} s, {r.fell_reason})")
+    peers = matched_peers(rhs, y0, t_end, results[default].t, acc[default], ref)
+    contenders = {label: (lambda cfg=cfg: simulate(cfg)) for label, cfg in cases.items()}
+    for name, got in peers.items():
+        if got is None:
+            print(f"  {name}: no rtol down to {RTOLS[-1]:g} is as accurate as {default}")
+        else:
+            contenders[name] = got[0]
+    times, before, after = contest(contenders, repeat)
+    ours = times[default][0]
+    print(f"  {title}: min of {repeat} interleaved repeats, CPU (wall); load {before} -> {after}")
+    for name, (cpu, wall, med) in times.items():
+        if name in results:
+            (ea, ef), extra = acc[name], {"step_ms": f"{results[name].dt_s * 1e3:g}",
+                                          "integrator": results[name].summary()["integrator"]}
+        else:
+            fn, rtol, (ea, ef) = peers[name]
+            extra = {"rtol": rtol}
+        ratio = cpu / ours
+        row = {"section": section, "case": title, "run": name, "cpu_min_s": cpu, "wall_min_s": wall,
+               "cpu_median_s": med, "alpha_error_deg": ea, "final_state_error": ef, "cpu_ratio_to_default": ratio,
+               "load_before": before, "load_after": after, **extra}
+        FIGURES.append(row)
+        note = "  ".join(f"{k} {v}" for k, v in extra.items())
+        print(f"  {name:<40} CPU {cpu * 1e3:9.2f} ms (wall {wall * 1e3:9.2f})  alpha err {ea:.2e} deg  "
+              f"final err {ef:.2e}  {ratio:6.1f}x the default's CPU  {note}")
+    return results, acc, times
 
 
 def single_runs(args, chars):
@@ -187,34 +252,33 @@ def single_runs(args, chars):
     simulate(case.replace(t_end_s=0.1))
     print(f"(plant equations ready in {time.perf_counter() - t0:.2f} s: loaded from the disk cache, or derived)")
 
-    print("\nA. 4-state loop, 10 s (reference: solve_ivp DOP853 rtol 1e-11)")
     rhs = ideal_rhs(case)
-    ref = solve_ivp(rhs, (0, 10.0), list(case.x0), method="DOP853", rtol=1e-11, atol=1e-13, dense_output=True)
-    rows = {}
-    for label, cfg in (("pendulab ideal, etd2 (the default)", case),
-                       ("pendulab ideal, rk4", case.replace(integrator="rk4"))):
-        cold, warm, best, r, b, a = timed(lambda cfg=cfg: simulate(cfg), args.repeat)
-        err = error_deg(r.t, r.x[:, 0], ref)
-        rows[label] = (warm, err, r)
-        record("A", label, cold, warm, best, b, a, step_ms=f"{r.dt_s * 1e3:g}", error_deg=f"{err:.2e}")
-    warm, err, r = rows["pendulab ideal, etd2 (the default)"]
-    peers(rhs, list(case.x0), 10.0, r.t, err, ref, args.repeat, "A", warm)
+    summary = {}
+    for t_end in (10.0, 100.0):
+        print(f"\nA. 4-state loop, {t_end:g} s (reference: solve_ivp DOP853 rtol 1e-11; peers matched to the "
+              "default's accuracy)")
+        c = case.replace(t_end_s=t_end)
+        ref = solve_ivp(rhs, (0, t_end), list(c.x0), method="DOP853", rtol=1e-11, atol=1e-13, dense_output=True)
+        cases = {"pendulab ideal, etd2 20 ms (the default)": c,
+                 "pendulab ideal, rk4 20 ms": c.replace(integrator="rk4", dt_s=0.02),
+                 "pendulab ideal, rk4 (its auto step)": c.replace(integrator="rk4")}
+        _, acc, times = compare("A", f"ideal {t_end:g} s", cases, rhs, list(c.x0), t_end, ref, args.repeat,
+                                "pendulab ideal, etd2 20 ms (the default)")
+        summary[t_end] = (acc, times)
+    print("\n  error per cost (alpha error [deg] x CPU [ms]; lower is better):")
+    for t_end, (acc, times) in summary.items():
+        for label in acc:
+            print(f"    {t_end:5g} s  {label:<42} {acc[label][0]:.2e} deg x {times[label][0] * 1e3:7.2f} ms"
+                  f" = {acc[label][0] * times[label][0] * 1e3:.2e}")
 
     print("\nB. 6-state measured loop, 10 s (the same stage function; reference: DOP853 rtol 1e-11)")
     mcase = case.replace(fidelity="measured", characteristics=chars, params=calibrated_params(case.params, chars))
     simulate(mcase.replace(t_end_s=0.1))
     mrhs, y0 = measured_rhs(mcase)
     mref = solve_ivp(mrhs, (0, 10.0), y0, method="DOP853", rtol=1e-11, atol=1e-13, dense_output=True)
-    rows = {}
-    for label, cfg in (("pendulab measured, etd2 (the default)", mcase),
-                       ("pendulab measured, rk4", mcase.replace(integrator="rk4"))):
-        cold, warm, best, r, b, a = timed(lambda cfg=cfg: simulate(cfg), args.repeat)
-        err = error_deg(r.t, r.x[:, 0], mref)
-        rows[label] = (warm, err, r)
-        record("B", label, cold, warm, best, b, a, step_ms=f"{r.dt_s * 1e3:g}", error_deg=f"{err:.2e}",
-               fell=r.fell_reason)
-    warm, err, r = rows["pendulab measured, etd2 (the default)"]
-    peers(mrhs, y0, 10.0, r.t, err, mref, args.repeat, "B", warm)
+    compare("B", "measured 10 s", {"pendulab measured, etd2 (the default)": mcase,
+                                   "pendulab measured, rk4": mcase.replace(integrator="rk4")},
+            mrhs, y0, 10.0, mref, args.repeat, "pendulab measured, etd2 (the default)")
     return case, mcase
 
 
@@ -411,10 +475,13 @@ def report_row(args):
            cpu_s="/".join(f"{c:.1f}" for c in cpus), generated_s="/".join(f"{g:.1f}" for g in gens))
 
 
-def batch_child(n: int, traces: bool, f32: bool) -> None:
-    """One batch in this (fresh) process: prints JSON with its time and the process's peak RSS."""
+def batch_child(n: int, traces: bool, f32: bool, special: str = "auto") -> None:
+    """One batch in this (fresh) process: prints JSON with its time and the process's peak RSS.
+    ``special``: ``auto`` (the batch's size decides), ``always`` or ``never`` (simulate_batch's
+    ``specialise``)."""
     from pendulab.cosim.loop import auto_step, kernels
 
+    specialise = {"auto": None, "always": True, "never": False}[special]
     base = LoopConfig(t_end_s=10.0)
     dtype = np.float32 if f32 else np.float64
     simulate_batch(base.replace(t_end_s=0.1), deadzone_fraction=[0.0, 0.01])
@@ -422,16 +489,14 @@ def batch_child(n: int, traces: bool, f32: bool) -> None:
     # first time the option set is met on this machine, then loaded from numba's cache; made
     # ready here on a tiny batch of the same options and timed apart
     ready = 0.0
-    mode = os.environ.get("PENDULAB_SPECIALISE", "auto")
-    if mode == "auto" and kernels._specialise(n * (round(base.t_end_s / auto_step([base])) + 1)):
-        os.environ["PENDULAB_SPECIALISE"] = "always"
+    if kernels._specialise(n * (round(base.t_end_s / auto_step([base])) + 1), specialise):
         t0 = time.perf_counter()
-        simulate_batch(base.replace(t_end_s=0.1), traces=traces, state_dtype=dtype, deadzone_fraction=[0.0, 0.01])
+        simulate_batch(base.replace(t_end_s=0.1), traces=traces, state_dtype=dtype, deadzone_fraction=[0.0, 0.01],
+                       specialise=True)
         ready = time.perf_counter() - t0
-        os.environ["PENDULAB_SPECIALISE"] = mode
     fr = np.linspace(0.0, 0.1, n)
     t0 = time.perf_counter()
-    b = simulate_batch(base, traces=traces, state_dtype=dtype, deadzone_fraction=fr)
+    b = simulate_batch(base, traces=traces, state_dtype=dtype, deadzone_fraction=fr, specialise=specialise)
     dt = time.perf_counter() - t0
     print(json.dumps({"n": n, "s": dt, "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
                       "fell": int(b.fell.sum()), "step_ms": b.dt_s * 1e3, "kernel_ready_s": ready}))
@@ -446,9 +511,9 @@ def batches(args):
         sizes += [(100000, False, False, "auto"), (100000, False, True, "auto"), (100000, False, True, "never")]
     for n, traces, f32, special in sizes:
         before = load()
-        env = dict(os.environ, PENDULAB_SPECIALISE=special)
         out = subprocess.run([sys.executable, __file__, "--batch-child", str(n), "--traces", str(int(traces)),
-                              "--f32", str(int(f32))], capture_output=True, text=True, check=True, env=env)
+                              "--f32", str(int(f32)), "--special", special], capture_output=True, text=True,
+                             check=True)
         d = json.loads(out.stdout.strip().splitlines()[-1])
         label = (f"batch of {n}" + ("" if traces else ", no traces") + (", float32 states" if f32 else "")
                  + (", general kernel" if special == "never" else ""))
@@ -568,9 +633,10 @@ def main(argv=None) -> int:
     ap.add_argument("--batch-child", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--traces", type=int, default=1, help=argparse.SUPPRESS)
     ap.add_argument("--f32", type=int, default=0, help=argparse.SUPPRESS)
+    ap.add_argument("--special", default="auto", choices=("auto", "always", "never"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.batch_child:
-        batch_child(args.batch_child, bool(args.traces), bool(args.f32))
+        batch_child(args.batch_child, bool(args.traces), bool(args.f32), args.special)
         return 0
     print(f"machine: {machine()}; load average (1/5/15 min) at start {load()}")
     print("times in ms; warm = median of the repeats (best in brackets); load = 1/5/15-min averages and the "

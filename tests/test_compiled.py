@@ -55,36 +55,30 @@ def test_a_specialised_kernel_gives_the_general_kernels_rows_bit_for_bit(kw, mon
     monkeypatch.setattr(kernels, "NOISE_BLOCK_FLOATS", 3 * 5 * 7)  # a noisy batch resumes every 7 steps
     runs = {}
     for mode in ("never", "always"):
-        monkeypatch.setenv("PENDULAB_SPECIALISE", mode)
-        runs[mode] = simulate_batch(configs)
+        runs[mode] = simulate_batch(configs, specialise=mode == "always")
     g, s = runs["never"], runs["always"]
     for name in ("x", "torque_nm", "torque_net_nm", "servo_v", "end_index"):
         np.testing.assert_array_equal(getattr(s, name), getattr(g, name), err_msg=name)
     assert s.fell_reason == g.fell_reason
 
 
-def test_a_specialised_measured_batch_without_traces_is_the_general_one(characteristics, sensor, monkeypatch):
+def test_a_specialised_measured_batch_without_traces_is_the_general_one(characteristics, sensor):
     configs = _variants(LoopConfig(fidelity="measured", model="derived", characteristics=characteristics,
                                    params=sensor, t_end_s=2.0, compensator=True, integral_gain=-0.3,
                                    noise_std=(2e-3, 2e-3, 0.02)))
     runs = {}
     for mode in ("never", "always"):
-        monkeypatch.setenv("PENDULAB_SPECIALISE", mode)
-        runs[mode] = simulate_batch(configs, traces=False, state_dtype=np.float32)
+        runs[mode] = simulate_batch(configs, traces=False, state_dtype=np.float32, specialise=mode == "always")
     np.testing.assert_array_equal(runs["always"].x, runs["never"].x)
     np.testing.assert_array_equal(runs["always"].end_index, runs["never"].end_index)
 
 
-def test_which_runs_get_a_specialised_kernel(monkeypatch):
-    monkeypatch.delenv("PENDULAB_SPECIALISE", raising=False)
+def test_which_runs_get_a_specialised_kernel():
     assert kernels._specialise(kernels.SPECIALISE_FROM) and not kernels._specialise(kernels.SPECIALISE_FROM - 1)
-    monkeypatch.setenv("PENDULAB_SPECIALISE", "never")
-    assert not kernels._specialise(10 ** 12)
-    monkeypatch.setenv("PENDULAB_SPECIALISE", "Always")
-    assert kernels._specialise(1)
-    monkeypatch.setenv("PENDULAB_SPECIALISE", "sometimes")
-    with pytest.raises(ValueError, match="PENDULAB_SPECIALISE must be auto, always or never, got 'sometimes'"):
-        kernels._specialise(1)
+    assert not kernels._specialise(10 ** 12, False)
+    assert kernels._specialise(1, True)
+    with pytest.raises(ValueError, match="specialise must be True, False or None .* got 'always'"):
+        simulate_batch(LoopConfig(t_end_s=0.1), specialise="always", deadzone_fraction=[0.0, 0.01])
 
 
 def test_measured_batch_row_is_its_single_run(characteristics, sensor):
@@ -146,12 +140,10 @@ def test_a_fresh_process_loads_the_kernel_from_numbas_cache():
 
 
 _CHILD_SPECIAL = """
-import os
-os.environ["PENDULAB_SPECIALISE"] = "always"
 from pendulab.cosim.loop import LoopConfig, simulate_batch, kernels
 from pendulab.cosim.loop.plan import _pack, _plan
 c = LoopConfig(model="derived", friction="deadzone", t_end_s=0.5)
-simulate_batch(c, deadzone_fraction=[0.0, 0.02])
+simulate_batch(c, deadzone_fraction=[0.0, 0.02], specialise=True)
 flags = tuple(int(v) for v in _pack(_plan([c, c])).FL)
 blk = kernels._special_block(kernels._kernels().key, flags, 4, True, False, True)  # the one the run used
 assert kernels._special_block.cache_info().currsize == 1

@@ -250,11 +250,16 @@ def exchange_function():
     """The compiled exchange, ``int32 exchange(void *ctx)`` (a numba ``cfunc``): loaded from
     numba's on-disk cache, or compiled now (about 10-20 s of CPU the first time on a machine;
     ``pendulab precompile`` does it at install)."""
-    from numba import cfunc, types
-
+    from pendulab.cosim.loop.compilenotice import compile_notice
     from pendulab.cosim.loop.kernels import _kernels
 
     key = _kernels().key   # binds the derived plant's compiled accelerations (stage._derived)
+    with compile_notice("the lock step's exchange"):
+        return _cfunc(key)
+
+
+def _cfunc(key):
+    from numba import cfunc
 
     # ``key`` named once: a closure variable, part of numba's cache index (see kernels._entries)
     @cfunc(types.int32(types.voidptr), cache=True, **_JIT)

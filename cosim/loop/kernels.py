@@ -10,7 +10,7 @@ bytecode, not by the functions it calls; the entry points are therefore made by
 plant's generated source and the source of the three modules of compiled code), so a change in
 any of them compiles anew instead of loading a stale kernel.
 
-A large set of runs (:data:`SPECIALISE_FROM` variant-steps, ``PENDULAB_SPECIALISE``) runs on the
+A large set of runs (:data:`SPECIALISE_FROM` variant-steps, or ``simulate_batch(specialise=...)``) runs on the
 same block compiled once more with its options as constants (:func:`_special_block`): the flags,
 the scheme, the state's size, noise and traces. The compiler then drops the branches they rule
 out and unrolls the small matrix products: about 35 ns a step against 120 ns on the ideal loop
@@ -220,16 +220,14 @@ def _special_block(key: str, flags: tuple, d: int, etd2: bool, has_noise: bool, 
 SPECIALISE_FROM = 20_000_000
 
 
-def _specialise(work: int) -> bool:
-    """Whether a set of runs of ``work`` variant-steps gets a specialised kernel:
-    ``PENDULAB_SPECIALISE`` = ``auto`` (the default: from :data:`SPECIALISE_FROM`), ``always``
-    or ``never``."""
-    mode = os.environ.get("PENDULAB_SPECIALISE", "auto").strip().lower() or "auto"
-    if mode not in ("auto", "always", "never"):
-        raise ValueError(f"PENDULAB_SPECIALISE must be auto, always or never, got {mode!r}")
-    if mode == "auto":
+def _specialise(work: int, specialise=None) -> bool:
+    """Whether a set of runs of ``work`` variant-steps gets a specialised kernel: ``specialise``
+    (True, False), or None (the default) from :data:`SPECIALISE_FROM`."""
+    if specialise is None:
         return work >= SPECIALISE_FROM
-    return mode == "always"
+    if not isinstance(specialise, (bool, np.bool_)):
+        raise ValueError(f"specialise must be True, False or None (from the batch's size), got {specialise!r}")
+    return bool(specialise)
 
 
 def loop_derivative(config: LoopConfig):
@@ -256,14 +254,23 @@ def _run(configs: Sequence[LoopConfig], traces: bool = True, state_dtype=np.floa
          special=None):
     """Run ``configs``: a CosimResult for one (and no ``out``), else a BatchResult; with ``out``
     (views of a chunked batch's store: X (n, N + 1, 4) and the traces or None) fill them and
-    return (end indices, fall codes). ``special``: run on a specialised kernel (None: decided
-    from this call's work, :func:`_specialise`; a chunk gets its batch's decision)."""
+    return (end indices, fall codes). ``special``: run on a specialised kernel (True, False, or
+    None: decided from this call's work, :func:`_specialise`; a chunk gets its batch's decision).
+    A run that finds its kernel not yet compiled on this machine says so on stderr."""
+    from pendulab.cosim.loop.compilenotice import compile_notice
+
     configs = list(configs)
     single = len(configs) == 1 and out is None
-    if not single and out is None:
-        threads = _threads()   # read (and checked) for every batch, not only those that thread
-        if len(configs) > BATCH_CHUNK or (len(configs) >= PARALLEL_MIN and threads > 1):
-            return _run_chunked(configs, traces, state_dtype)
+    with compile_notice("the closed loop's kernel"):
+        if not single and out is None:
+            threads = _threads()   # read (and checked) for every batch, not only those that thread
+            if len(configs) > BATCH_CHUNK or (len(configs) >= PARALLEL_MIN and threads > 1):
+                return _run_chunked(configs, traces, state_dtype, special)
+        return _run_here(configs, single, traces, state_dtype, h, out, special)
+
+
+def _run_here(configs, single, traces, state_dtype, h, out, special):
+    """:func:`_run` of one batch (or chunk) in this thread."""
     P = _plan(configs, single, h)
     K = _pack(P)
     kern = _kernels()
@@ -289,8 +296,7 @@ def _run(configs: Sequence[LoopConfig], traces: bool = True, state_dtype=np.floa
     kern.start(x0, S, K.PV, K.FL, K.TX, K.TY, K.TL, K.tab_idx)
     noise = _noise_source(P)
     total = n_steps + 1
-    if special is None:
-        special = not single and _specialise(n * total)
+    special = not single and _specialise(n * total, special)
     block = kern.block
     if special:
         # one dispatcher per option set, also for a batch's chunks on threads: numba's own
@@ -346,7 +352,7 @@ def _threads() -> int:
     return max(1, min(8, cores))
 
 
-def _run_chunked(configs, traces, state_dtype):
+def _run_chunked(configs, traces, state_dtype, specialise=None):
     """One batch in chunks of :data:`BATCH_CHUNK` variants, into one store."""
     from pendulab.cosim.loop.blocks import auto_step
 
@@ -365,7 +371,7 @@ def _run_chunked(configs, traces, state_dtype):
     # 7.1 s in another, where two chunks ran at half speed on one thread and the other waited 2.2 s)
     size = BATCH_CHUNK if threads == 1 else min(BATCH_CHUNK, max(THREAD_CHUNK_MIN, -(-n // (threads * THREAD_CHUNKS))))
     _kernels()  # built (or loaded) once here, not by two chunks' threads at once
-    special = _specialise(n * (n_steps + 1))  # the batch's work decides, not a chunk's
+    special = _specialise(n * (n_steps + 1), specialise)  # the batch's work decides, not a chunk's
 
     def part(lo):
         hi = min(lo + size, n)
@@ -392,13 +398,3 @@ def _batch_result(configs, X, TR, ends, codes, h):
     t_arr = np.arange(last + 1) * h
     tr = tuple(v[:, :last + 1] for v in TR) if TR is not None else (None, None, None)
     return BatchResult(t_arr, X[:, :last + 1], *tr, end, [_REASONS[int(k)] for k in codes], tuple(configs), h)
-
-
-def precompile() -> None:
-    """Compile the kernel's entry points now (or load them from numba's on-disk cache): a run's,
-    and a batch's with float32 states. ``make install`` calls it, so that a lab's first run does not
-    wait for the compiler (about 20 s for a run's entry points and 10 s more for float32, on this
-    2-core machine)."""
-    c = LoopConfig(t_end_s=0.04)
-    _run([c])
-    _run([c, c.replace(deadzone_fraction=0.01)], traces=False, state_dtype=np.float32)

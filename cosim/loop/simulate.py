@@ -117,7 +117,7 @@ def simulate(config: LoopConfig, progress=None) -> CosimResult:
     return _run([config])
 
 
-def simulate_batch(configs, traces: bool = True, state_dtype=np.float64, **variants) -> BatchResult:
+def simulate_batch(configs, traces: bool = True, state_dtype=np.float64, specialise=None, **variants) -> BatchResult:
     """Run many variants of the ``ideal`` or ``measured`` loop at once.
 
     Parameters
@@ -130,6 +130,13 @@ def simulate_batch(configs, traces: bool = True, state_dtype=np.float64, **varia
         How the states are stored (they are integrated in float64 either way): ``np.float32``
         halves the memory of a large batch (100,000 variants of 10 s at 20 ms: 0.8 GB instead
         of 1.6 GB) at 1e-7 relative in what is read back.
+    specialise : bool or None
+        Run on a kernel compiled for this batch's options as constants (True), on the general
+        kernel (False), or (None, the default) specialised from
+        :data:`pendulab.cosim.loop.kernels.SPECIALISE_FROM` variant-steps (variants times steps;
+        40,000 variants of 10 s at 20 ms). The rows are the same bit for bit either way; the
+        specialised kernel runs a large batch about twice as fast, and costs a compile the first
+        time an option set is met on a machine.
     **variants
         Per-variant values of LoopConfig fields, each a sequence of the same length n
         (``deadzone_fraction=np.linspace(0, 0.1, 50)``, ``seed=range(1000)``,
@@ -152,6 +159,8 @@ def simulate_batch(configs, traces: bool = True, state_dtype=np.float64, **varia
     >>> b.x.shape[0], bool(b.amplitudes_deg()[1] > b.amplitudes_deg()[0])
     (2, True)
     """
+    if specialise is not None and not isinstance(specialise, (bool, np.bool_)):
+        raise ValueError(f"specialise must be True, False or None (from the batch's size), got {specialise!r}")
     if isinstance(configs, LoopConfig):
         base = configs
         if not variants:
@@ -182,4 +191,4 @@ def simulate_batch(configs, traces: bool = True, state_dtype=np.float64, **varia
         e = len(r.t) - 1
         tr = (r.torque_nm[None], r.torque_net_nm[None], r.servo_v[None]) if traces else (None, None, None)
         return BatchResult(r.t, r.x[None], *tr, np.array([e]), [r.fell_reason], (cfgs[0],), r.dt_s)
-    return _run(cfgs, traces=bool(traces), state_dtype=state_dtype)
+    return _run(cfgs, traces=bool(traces), state_dtype=state_dtype, special=specialise)

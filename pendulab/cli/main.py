@@ -38,6 +38,7 @@ COMMANDS = {
     "balance": ("pendulab.cli.balance",
                 "search controllers for the rig as built: yield under its uncertainty, spice check"),
     "report": ("pendulab.cli.report", "run everything and write a static HTML verification report"),
+    "precompile": ("pendulab.cli.precompile", "compile the loop's kernel and the lock step's exchange now (once a machine)"),
 }
 
 #: the command modules, in the order of ``pendulab --help``
