@@ -181,7 +181,7 @@ def test_a_large_batch_on_threads_is_the_batch_on_one(monkeypatch):
 @pytest.mark.parametrize("value", ["two", "0", "-3", "1.5"])
 def test_the_batch_threads_setting_is_checked(monkeypatch, value):
     monkeypatch.setenv("PENDULAB_BATCH_THREADS", value)
-    with pytest.raises(ValueError, match="PENDULAB_BATCH_THREADS must be a whole number of threads, at least 1"):
+    with pytest.raises(ValueError, match="PENDULAB_BATCH_THREADS must be an integer between 1 and 256"):
         kernels._threads()
     # by any batch, not only one large enough to thread (a small batch used to pass it silently)
     with pytest.raises(ValueError, match="PENDULAB_BATCH_THREADS"):

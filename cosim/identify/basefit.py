@@ -28,8 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pendulab.cosim.identify.smoothing import savgol
 from pendulab.cosim.plant.params import RigParams
+from pendulab.circuits.tomltext import comment_text
 from .fitting import Estimate, correlation_time, derived, linear_fit, nested_f_test
 from .recording import FitRefused, Recording
 
@@ -74,7 +74,9 @@ def prepare_base(rec: Recording, rig: RigParams, experiment: str) -> BaseData:
     dt = 1.0 / fs
     wl = max(7, int(0.06 * fs) | 1)
     alpha = c["alpha_v"] / rig.Kp
-    ad_pot = savgol(alpha, wl, 2, 1, dt)
+    from scipy.signal import savgol_filter  # at call: scipy.signal's import is heavy
+
+    ad_pot = savgol_filter(alpha, wl, 2, deriv=1, delta=dt)
     tach = c["tach_v"]
     if float(np.ptp(alpha)) < math.radians(3.0) or float(np.ptp(tach)) < 20 * _sigma(tach):
         raise FitRefused(f"{rec.source}: no motion: the base turned by {math.degrees(float(np.ptp(alpha))):.2g} deg "
@@ -83,8 +85,8 @@ def prepare_base(rec: Recording, rig: RigParams, experiment: str) -> BaseData:
     # the tachometer's offset and its gain against the pot's derivative
     X = np.column_stack([ad_pot, np.ones_like(ad_pot)])
     (k, off), *_ = np.linalg.lstsq(X, tach, rcond=None)
-    ad = savgol((tach - off) / rig.Kt, wl, 2, delta=dt)
-    add = savgol((tach - off) / rig.Kt, wl, 2, 1, dt)
+    ad = savgol_filter((tach - off) / rig.Kt, wl, 2, delta=dt)
+    add = savgol_filter((tach - off) / rig.Kt, wl, 2, deriv=1, delta=dt)
     v_min = max(6 * _sigma(tach) / rig.Kt, 0.05)
     moving = np.abs(ad) > v_min
     # keep only samples whose smoothing window is wholly in one motion and one input level
@@ -93,6 +95,16 @@ def prepare_base(rec: Recording, rig: RigParams, experiment: str) -> BaseData:
     same_dir = np.convolve(np.sign(ad), np.ones(wl), mode="same")
     moving &= np.abs(same_dir) == wl
     return BaseData(t, c["servo_v"], alpha, ad, add, moving, float(off), float(k / rig.Kt), float(v_min), wl)
+
+
+def _check_drive(servo_v, source: str, experiment: str) -> None:
+    """Refuse a recording whose servo_v carries no drive (a logger on the wrong channel, an amplifier
+    off): the fit would divide by a zero gain."""
+    span = float(np.ptp(servo_v)) if servo_v.size else 0.0
+    if not span > max(0.01, 20 * _sigma(servo_v)):
+        raise FitRefused(f"{source}: servo_v carries no drive (it spans {span:.3g} V, about its noise); the "
+                         f"{experiment} experiment needs the servo driven as its procedure says "
+                         "('pendulab identify --help')")
 
 
 def _sigma(y):
@@ -129,6 +141,7 @@ def fit_base_equation(data: BaseData, rig: RigParams, lhs: str, source: str, exp
             raise FitRefused(f"{source}: the base hardly turned in {d} ({n} usable samples); the {experiment} "
                              f"needs motion both ways: drive servo_v {v} beyond the break-away")
     V = data.servo_v[mv]
+    _check_drive(data.servo_v, source, experiment)
     ad = data.alpha_dot[mv]
     add = data.alpha_ddot[mv]
     sp = s_pos[mv].astype(float)
@@ -166,6 +179,12 @@ def fit_base_equation(data: BaseData, rig: RigParams, lhs: str, source: str, exp
         raise ValueError(f"lhs must be 'servo' or 'accel', got {lhs!r}")
     est["Tf"] = tf
     est["MgR"] = grav
+    bad = [name for name, e in est.items()
+           if not all(math.isfinite(v) for v in (e.value, e.std, e.ci_low, e.ci_high))]
+    if bad:
+        raise FitRefused(f"{source}: the {experiment} recording does not determine {', '.join(bad)} (not finite): "
+                         "the servo drive and the base's motion are too small or too alike; record it again with "
+                         "the drive the procedure asks for")
     rss = float(res @ res)
     p = X.shape[1]
     tau = correlation_time(res, data.window)
@@ -306,7 +325,7 @@ class BaseResult:
     def toml(self) -> str:
         e = self.estimates
         tp, tn = e["threshold_pos_v"], e["threshold_neg_v"]
-        lines = [f"# from 'pendulab identify {self.experiment}' on {self.source}", "[motor]",
+        lines = [f"# from 'pendulab identify {self.experiment}' on {comment_text(self.source)}", "[motor]",
                  f"Tf = {e['Tf'].value:.4g}  # N m, mean of the two directions, 95 % CI "
                  f"{e['Tf'].ci_low:.4g} .. {e['Tf'].ci_high:.4g}",
                  f"c = {max(e['c'].value, 0.0):.4g}  # N m s/rad, 95 % CI {e['c'].ci_low:.3g} .. {e['c'].ci_high:.3g}",

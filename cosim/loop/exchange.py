@@ -248,7 +248,7 @@ def _exchange(ctx):
 @functools.lru_cache(maxsize=1)
 def exchange_function():
     """The compiled exchange, ``int32 exchange(void *ctx)`` (a numba ``cfunc``): loaded from
-    numba's on-disk cache, or compiled now (about 10-20 s of CPU the first time on a machine;
+    the kernel's on-disk cache (:mod:`pendulab.cosim.loop.numbacache`), or compiled now (about 10-20 s of CPU the first time on a machine;
     ``pendulab precompile`` does it at install)."""
     from pendulab.cosim.loop.compilenotice import compile_notice
     from pendulab.cosim.loop.kernels import _kernels
@@ -259,16 +259,23 @@ def exchange_function():
 
 
 def _cfunc(key):
-    from numba import cfunc
+    from numba.core import sigutils
+    from numba.core.ccallback import CFunc
+
+    from pendulab.cosim.loop import numbacache
 
     # ``key`` named once: a closure variable, part of numba's cache index (see kernels._entries)
-    @cfunc(types.int32(types.voidptr), cache=True, **_JIT)
     def exchange(ctx):
         if len(key) > 0:
             return _exchange(ctx)
         return 0
 
-    return exchange
+    # numba's @cfunc(cache=True), with the kernel's trusted cache (numbacache) instead of numba's own
+    sig = sigutils.normalize_signature(types.int32(types.voidptr))
+    compiled = CFunc(exchange, sig, locals={}, options=dict(_JIT))
+    compiled._cache = numbacache._Cache(exchange)
+    compiled.compile()
+    return compiled
 
 
 class CompiledExchange:

@@ -24,13 +24,14 @@ __all__ = ["main", "build_parser", "command_of", "COMMANDS", "COMMAND_MODULES"]
 #: (tests/test_cli_imports.py checks that the row's help is the module's own).
 COMMANDS = {
     "netlists": ("pendulab.cli.netlists", "regenerate the SPICE decks in netlists/ (or --check them)"),
+    "equations": ("pendulab.cli.equations", "regenerate the plant's generated code (or --check it)"),
     "analyze": ("pendulab.cli.analyze", "measure each circuit's transfer characteristic in ngspice"),
     "bode": ("pendulab.cli.analyze", "Bode plot of a circuit's simulated response beside its ideal one"),
     "size": ("pendulab.cli.size", "size a circuit's parts from targets and a preferred-number series"),
     "design": ("pendulab.cli.design", "state-feedback design: A, B, K, K_sys, closed-loop poles, summer parts"),
     "cosim": ("pendulab.cli.cosim", "closed-loop co-simulation of the analog controller and the pendulum"),
     "study": ("pendulab.cli.cosim", "the thesis's dead-zone and damping studies (Chapter 6)"),
-    "config": ("pendulab.cli.montecarlo", "the rig configuration: 'config show' prints it as TOML"),
+    "config": ("pendulab.cli.montecarlo", "the rig configuration: 'config show' prints it as TOML, 'config check' its derived values"),
     "montecarlo": ("pendulab.cli.montecarlo",
                    "component tolerances -> ngspice -> realised gains, closed-loop poles, stability yield"),
     "trim": ("pendulab.cli.trim", "print the bench's trim procedure (and simulate it on the rig's chain)"),
@@ -38,6 +39,9 @@ COMMANDS = {
     "balance": ("pendulab.cli.balance",
                 "search controllers for the rig as built: yield under its uncertainty, spice check"),
     "report": ("pendulab.cli.report", "run everything and write a static HTML verification report"),
+    "schematic": ("pendulab.cli.schematic", "draw circuits' schematics (checked against their decks)"),
+    "bom": ("pendulab.cli.bom", "the bill of materials of a configuration's whole controller"),
+    "export": ("pendulab.cli.export", "export the controller's boards for a CAD tool (KiCad)"),
     "precompile": ("pendulab.cli.precompile", "compile the loop's kernel and the lock step's exchange now (once a machine)"),
 }
 
@@ -189,6 +193,9 @@ def main(argv=None) -> int:
 
 def _dispatch(args) -> int:
     try:
+        from pendulab.cosim.envvars import check_environment
+
+        check_environment()   # every command, whether or not it reaches the loop
         _check_out(args)
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
