@@ -47,7 +47,6 @@ def test_a_number_out_of_range_is_one_line_and_exit_2(argv, says, capsys, tmp_pa
     ("PENDULAB_BATCH_THREADS", "x", "PENDULAB_BATCH_THREADS must be an integer between 1 and 256 (threads), got 'x'"),
     ("PENDULAB_BATCH_THREADS", "0", "between 1 and 256"),
     ("PENDULAB_BATCH_THREADS", "100000", "between 1 and 256"),
-    ("PENDULAB_SPECIALISE", "bogus", "PENDULAB_SPECIALISE must be one of auto, always, never, got 'bogus'"),
 ])
 @pytest.mark.parametrize("argv", [["cosim", "--t-end", "0.05"], ["montecarlo", "--samples", "1"], ["design"]],
                          ids=["cosim", "montecarlo", "design"])
@@ -60,8 +59,7 @@ def test_the_environment_variables_are_checked_where_read_too(monkeypatch):
     from pendulab.cosim import envvars
 
     monkeypatch.setenv("PENDULAB_BATCH_THREADS", " 3 ")
-    monkeypatch.setenv("PENDULAB_SPECIALISE", "NEVER")
-    assert envvars.batch_threads() == 3 and envvars.specialise_mode() == "never"
+    assert envvars.batch_threads() == 3
     monkeypatch.setenv("PENDULAB_BATCH_THREADS", "-2")
     with pytest.raises(ValueError, match="PENDULAB_BATCH_THREADS"):
         envvars.batch_threads()
