@@ -42,6 +42,7 @@ COMMANDS = {
     "schematic": ("pendulab.cli.schematic", "draw circuits' schematics (checked against their decks)"),
     "bom": ("pendulab.cli.bom", "the bill of materials of a configuration's whole controller"),
     "export": ("pendulab.cli.export", "export the controller's boards for a CAD tool (KiCad)"),
+    "precompile": ("pendulab.cli.precompile", "compile the loop's kernel and the lock step's exchange now (once a machine)"),
 }
 
 #: the command modules, in the order of ``pendulab --help``
