@@ -251,9 +251,9 @@ def deadzone(s: Sheet, board: Board):
 def range_limit(s: Sheet, board: Board):
     # the x10 amplifier
     amp = inverting_stage(s, "U1", 0, 0, [(["Rain"], from_port("in1", "alpha pot in"))], ["Raf"])
-    s.test_point(((amp[0] - 0.5), amp[1]), _tp(board, "amp") or "", "-10 alpha")
-    s.wire(amp, (amp[0] + 0.6, amp[1]))
-    s.label((amp[0] + 0.6, amp[1]), "amp", side="right")
+    s.wire(amp, (amp[0] + 1.2, amp[1]))
+    s.test_point((amp[0] + 0.5, amp[1]), _tp(board, "amp") or "", "(-10 alpha)")
+    s.label((amp[0] + 1.2, amp[1]), "amp", side="right")
     # the references: +12 V - Rrp1 - refp - Rrp2 - ground, and the same from -12 V
     for k, (rail, top, bot, net) in enumerate((("vcc", "Rrp1", "Rrp2", "refp"), ("vee", "Rrn1", "Rrn2", "refn"))):
         y = -5.5 - 3.6 * k
