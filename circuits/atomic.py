@@ -6,7 +6,8 @@ import tempfile
 import threading
 from pathlib import Path
 
-__all__ = ["atomic_write_bytes", "file_mode", "atomic_directory", "check_output_dir"]
+__all__ = ["atomic_write_bytes", "file_mode", "atomic_directory", "atomic_files", "check_output_dir",
+           "remove_stale_staging"]
 
 
 def file_mode() -> int:
@@ -116,8 +117,9 @@ class atomic_directory:
 
         parent = self.target.parent
         parent.mkdir(parents=True, exist_ok=True)
+        remove_stale_staging(self.target)
         with _signals_held():  # an interrupt here would leave the folder behind
-            self.tmp = Path(tempfile.mkdtemp(dir=parent, prefix=f".{self.target.name}.", suffix=".tmp"))
+            self.tmp = Path(tempfile.mkdtemp(dir=parent, prefix=_staging_prefix(self.target), suffix=".tmp"))
             os.chmod(self.tmp, 0o777 & ~_umask())
         return self.tmp
 
@@ -146,6 +148,93 @@ class atomic_directory:
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
+        return False
+
+
+def _staging_prefix(target: Path) -> str:
+    # the writer's process id in the name: a folder left by a process that is gone (SIGKILL, a
+    # power cut) is recognised, and removed, by the next run (remove_stale_staging)
+    return f".{target.name}.{os.getpid()}-"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return pid > 0   # another user's process (or a number no process has): left alone if plausible
+    return True
+
+
+def remove_stale_staging(target: Path | str) -> list[Path]:
+    """Remove the staging folders of ``target`` (:class:`atomic_directory`, :class:`atomic_files`)
+    that a process no longer running left beside it; return what was removed. A SIGTERM or Ctrl-C
+    cleans its own staging folder; only a SIGKILL or a crash of the machine leaves one."""
+    import re
+    import shutil
+
+    target = Path(target)
+    pattern = re.compile(r"\." + re.escape(target.name) + r"\.(\d+)-.*\.(tmp|old)")
+    removed = []
+    try:
+        entries = list(target.parent.iterdir())
+    except OSError:
+        return removed
+    for entry in entries:
+        m = pattern.fullmatch(entry.name)
+        if not m or int(m.group(1)) == os.getpid() or _alive(int(m.group(1))):
+            continue
+        try:
+            if entry.is_dir() and not entry.is_symlink() and entry.stat().st_uid == os.geteuid():
+                shutil.rmtree(entry, ignore_errors=True)
+                removed.append(entry)
+        except OSError:
+            pass
+    return removed
+
+
+class atomic_files:
+    """Write a set of files into the folder ``target`` whole or not at all, beside what it holds.
+
+    ``with atomic_files("out/identify") as tmp:`` write the set into ``tmp`` (a staging folder
+    beside ``target``); when the block ends normally, each file is moved into ``target`` (renames
+    on one file system, with the signals held: no space needed, no interrupt between them), and
+    files of ``target`` that are not in the set are left alone (``identify swing`` and ``identify
+    ramp`` share a folder). A failure while writing (a full disk) or an interrupt removes ``tmp``
+    and leaves ``target`` as it was. Subfolders of ``tmp`` are moved as wholes.
+    """
+
+    def __init__(self, target: Path | str):
+        self.target = Path(target)
+        if self.target.exists() and not self.target.is_dir():
+            raise ValueError(f"output folder {str(self.target)!r} exists and is not a folder")
+        check_output_dir(self.target)
+        self.tmp: Path | None = None
+        self.moved: list[Path] = []
+
+    def __enter__(self) -> Path:
+        self.target.mkdir(parents=True, exist_ok=True)
+        remove_stale_staging(self.target)
+        with _signals_held():
+            self.tmp = Path(tempfile.mkdtemp(dir=self.target.parent, prefix=_staging_prefix(self.target),
+                                             suffix=".tmp"))
+        return self.tmp
+
+    def __exit__(self, exc_type, exc, tb):
+        import shutil
+
+        with _signals_held():
+            try:
+                if exc_type is None:
+                    for entry in sorted(self.tmp.iterdir()):
+                        dest = self.target / entry.name
+                        if entry.is_dir() and dest.is_dir() and not dest.is_symlink():
+                            shutil.rmtree(dest)
+                        os.replace(entry, dest)
+                        self.moved.append(dest)
+            finally:
+                shutil.rmtree(self.tmp, ignore_errors=True)
         return False
 
 

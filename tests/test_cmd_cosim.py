@@ -55,7 +55,7 @@ def test_study_command(tmp_path, capsys):
     (["cosim", "--seed", "-3"], "--seed must be a non-negative integer"),
     (["cosim", "--characteristics", "/no/such.json", "--fidelity", "measured"], "no such file"),
     (["cosim", "--ref-amplitude-deg", "1", "--ref-period-s", "0"], "--ref-period-s must be a positive"),
-    (["cosim", "--pot-gain-error", "-2"], "pot_gain_error must be a fraction above -1"),
+    (["cosim", "--pot-gain-error", "-2"], "--pot-gain-error must be a fraction above -1"),
     (["study", "deadzone", "--t-end", "x"], "--t-end must be a number"),
 ], ids=["fraction", "t-end", "dt", "noise", "seed", "characteristics", "ref-period", "gain-error", "study-t-end"])
 def test_bad_input_is_one_line_exit_2(argv, message, tmp_path, capsys):

@@ -93,9 +93,9 @@ def test_null_figure_in_characteristics(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv,expect", [
-    (["study", "deadzone", "--t-end", "1e7"], "t_end_s must be a positive finite number in s of at most 1000 s"),
-    (["cosim", "--t-end", "1e7"], "t_end_s must be a positive finite number in s of at most 1000 s"),
-    (["cosim", "--dt", "1e-9"], "dt_s must be at least"),
+    (["study", "deadzone", "--t-end", "1e7"], "--t-end must be a positive finite number in s of at most 1000 s"),
+    (["cosim", "--t-end", "1e7"], "--t-end must be a positive finite number in s of at most 1000 s"),
+    (["cosim", "--dt", "1e-9"], "--dt must be at least"),
     (["size", "differentiator", "--r-range", "1e-300", "1e300"], "r_range[0] must be"),
     (["size", "differentiator", "--r-range", "1e-20", "1e20"], "r_range may span at most 9 decades"),
     (["config", "show", "--config", "/dev/zero"], "/dev/zero is over 1024 KiB"),

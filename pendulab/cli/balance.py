@@ -105,8 +105,10 @@ def run_balance(args) -> int:
         check_dask_address(args.dask)
     if args.characteristics is not None and not Path(args.characteristics).is_file():
         raise ValueError(f"--characteristics: no such file {args.characteristics!r}")
-    if args.out is not None and Path(args.out).exists() and not Path(args.out).is_dir():
-        raise ValueError(f"--out must be a directory, got the file {args.out!r}")
+    if args.out is not None:
+        from pendulab.circuits.atomic import check_output_dir
+
+        check_output_dir(args.out, marker="balance.json")   # replaced whole: checked before the search
     u = Uncertainty(b_range=_b_range(args), opamp=_opamp(args.opamp))
     config = load_config(args)
     quiet = args.json
@@ -121,13 +123,16 @@ def run_balance(args) -> int:
                             rig_change=not args.no_rig_change, progress=progress)
     files = []
     if args.out:
-        files = result.write(Path(args.out))
+        from pendulab.circuits.atomic import atomic_directory
+        from pendulab.plots.cosim import save_figure
         from pendulab.schematic.write import write_build
 
-        files += write_build(result, Path(args.out))  # the chosen design's schematics and KiCad (issue 25)
-        from pendulab.plots.cosim import save_figure
-
-        files += save_figure(result.plot(), Path(args.out) / "balance")
+        out = Path(args.out)
+        with atomic_directory(out, marker="balance.json") as tmp:   # the set whole, swapped in as one
+            staged = list(result.write(tmp))
+            staged += write_build(result, tmp)  # the chosen design's schematics and KiCad (issue 25)
+            staged += save_figure(result.plot(), tmp / "balance")
+        files = [out / Path(f).relative_to(tmp) for f in staged]
     if args.json:
         from pendulab.analysis.jsonio import dumps
 

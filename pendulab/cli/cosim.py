@@ -86,7 +86,7 @@ def register(sub) -> None:
     from pendulab.cosim.config import add_config_argument
 
     add_config_argument(p)
-    p.set_defaults(func=run_cosim)
+    p.set_defaults(func=run_cosim, out_kind="cosim.json")
 
     s = sub.add_parser("study", help="the thesis's dead-zone and damping studies (Chapter 6)",
                        description="Sweep the dead zone (Figure 6-2 as a curve) or the hinge damping, with "
@@ -218,15 +218,19 @@ def run_cosim(args) -> int:
     with progress_bar(None, f"cosim {config.fidelity}", args, enabled=None if show else False,
                       unit="step") as bar:
         result = simulate(config, progress=bar.to if bar.shown else None)
+    from pendulab.circuits.atomic import atomic_directory
+
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    result.to_csv(out / "cosim.csv")
-    result.to_json(out / "cosim.json")
-    save_figure(plot_cosim(result), out / "cosim")
-    files = [str(out / n) for n in ("cosim.csv", "cosim.json", "cosim.png", "cosim.svg")]
-    if not args.no_animation:
-        animate_cosim(result, out / "cosim.gif")
-        files.append(str(out / "cosim.gif"))
+    names = ["cosim.csv", "cosim.json", "cosim.png", "cosim.svg"] + ([] if args.no_animation else ["cosim.gif"])
+    # the set whole or not at all: staged beside out, swapped in as one (a full disk, Ctrl-C or
+    # SIGTERM leaves the earlier set as it was)
+    with atomic_directory(out, marker="cosim.json") as tmp:
+        result.to_csv(tmp / "cosim.csv")
+        result.to_json(tmp / "cosim.json")
+        save_figure(plot_cosim(result), tmp / "cosim")
+        if not args.no_animation:
+            animate_cosim(result, tmp / "cosim.gif")
+    files = [str(out / n) for n in names]
     from pendulab.cosim.loop.lockstep import gains_run
 
     summary = {**result.summary(), **gains_run(config), "controller": _controller_of(args)}
@@ -277,13 +281,18 @@ def run_study(args) -> int:
             make_chain(base)  # measured once here, then shared by the batch
         bar.to(1, 2)
         bar.note(f"simulating {args.name} sweep ({base.fidelity}, {t_end:g} s)")
-        study = STUDIES[args.name](base=base, t_end_s=t_end)
+        try:
+            study = STUDIES[args.name](base=base, t_end_s=t_end)
+        except ValueError as exc:   # the library names its field: the user typed the option
+            raise ValueError(_as_option(str(exc))) from None
         bar.to(2, 2)
+    from pendulab.circuits.atomic import atomic_files
+
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    study.to_csv(out / f"study_{args.name}.csv")
-    study.to_json(out / f"study_{args.name}.json")
-    save_figure(plot_study(study), out / f"study_{args.name}")
+    with atomic_files(out) as tmp:   # one study's files whole, beside the other studies' in out
+        study.to_csv(tmp / f"study_{args.name}.csv")
+        study.to_json(tmp / f"study_{args.name}.json")
+        save_figure(plot_study(study), tmp / f"study_{args.name}")
     from pendulab.cosim.loop.blocks import characteristics_used
 
     used = characteristics_used(base)

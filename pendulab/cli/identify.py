@@ -94,18 +94,22 @@ def _no_experiment(args) -> int:
     return 2
 
 
-def _write(out, stem, result, figure=True):
+def _write(out, stem, result, figure=True, more=()):
+    """``stem``'s files (.json, .toml, the figure, ``more``: (suffix, figure) pairs) into ``out``,
+    whole or not at all: staged, then moved in beside the other experiments' files."""
     from pendulab.analysis.jsonio import atomic_write_bytes, dumps
+    from pendulab.circuits.atomic import atomic_files
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_bytes(out / f"{stem}.json", (dumps(result.to_dict()) + "\n").encode())
-    if hasattr(result, "toml"):
-        atomic_write_bytes(out / f"{stem}.toml", result.toml().encode())
-    if figure:
+    with atomic_files(out) as tmp:
+        atomic_write_bytes(tmp / f"{stem}.json", (dumps(result.to_dict()) + "\n").encode())
+        if hasattr(result, "toml"):
+            atomic_write_bytes(tmp / f"{stem}.toml", result.toml().encode())
         from pendulab.plots.cosim import save_figure
 
-        save_figure(result.plot(), out / f"{stem}.png")
+        if figure:
+            save_figure(result.plot(), tmp / f"{stem}.png")
+        for suffix, fig in more:
+            save_figure(fig, tmp / f"{stem}{suffix}.png")
 
 
 #: the version of ``identify --json``'s form (pendulab/schemas/identify.schema.json)
@@ -123,12 +127,8 @@ def run_identify(args) -> int:
     result = fits[0] if len(fits) == 1 else combine(fits)
     if args.out:
         stem = f"identify_{args.experiment}"
-        _write(args.out, stem, result, figure=len(fits) == 1)
-        if len(fits) > 1:
-            from pendulab.plots.cosim import save_figure
-
-            for i, f in enumerate(fits, 1):
-                save_figure(f.plot(), Path(args.out) / f"{stem}_{i}.png")
+        _write(args.out, stem, result, figure=len(fits) == 1,
+               more=[(f"_{i}", f.plot()) for i, f in enumerate(fits, 1)] if len(fits) > 1 else ())
     if args.json:
         from pendulab.analysis.jsonio import dumps
 
