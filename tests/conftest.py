@@ -1,3 +1,6 @@
+import time
+from pathlib import Path
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -38,3 +41,19 @@ def sensor(characteristics):
     from pendulab.cosim.plant.params import THESIS_RIG
 
     return calibrated_params(THESIS_RIG, characteristics)
+
+
+
+#: where tests write what a person should look at (the report's screenshots): printed at the end of
+#: the run when written during it (read from the disk, so that it works under pytest-xdist too)
+ARTIFACTS = Path(__file__).resolve().parent.parent / "out" / "test-artifacts"
+_STARTED = time.time()
+
+
+def pytest_terminal_summary(terminalreporter):
+    if not ARTIFACTS.is_dir():
+        return
+    for d in sorted(p for p in ARTIFACTS.iterdir() if p.is_dir()):
+        files = [f for f in d.iterdir() if f.stat().st_mtime >= _STARTED - 1]
+        if files:
+            terminalreporter.write_line(f"artifact: {len(files)} files in {d}")

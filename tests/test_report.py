@@ -210,3 +210,121 @@ def test_each_figure_is_drawn_once_as_the_png_the_page_shows(report):
     assert not [f for f in figures if f.endswith(".svg")]
     shown = {s.split("/")[-1] for s in page.srcs}
     assert {f for f in figures if f.endswith(".png")} <= shown
+
+
+# -- the page as a person sees it: headless Chromium (issue 25, item 7) ------------------------------
+
+@pytest.fixture(scope="module")
+def browser_view(report):
+    """The report opened in Debian's chromium, a screenshot of each section under out/test-artifacts/.
+
+    About 10 s of the browser's time under load (decoding some 60 figures, four screens of each
+    section photographed): one visit serves every test below."""
+    from conftest import ARTIFACTS
+    from pendulab.report.browser import BrowserMissing, find_chromium, inspect_page
+
+    try:
+        find_chromium()
+    except BrowserMissing as exc:
+        pytest.fail(str(exc))
+    out, _, _ = report
+    shots = ARTIFACTS / "report-sections"
+    for old in shots.glob("*.png"):
+        old.unlink()
+    view = inspect_page(out / "index.html", shots_dir=shots)
+    print(f"screenshots of each section of the report: {shots}")
+    return view
+
+
+def test_the_page_in_a_browser_has_nothing_a_reader_trips_over(browser_view):
+    # no console error, no image that does not load, no link to nowhere, every section in the
+    # contents, no Python repr (dict, {'..., array(, None, nan, True) in any table cell
+    assert browser_view.problems() == []
+    assert len(browser_view.tables) >= 15 and browser_view.console == ()
+
+
+def test_every_section_is_in_the_contents_and_photographed(browser_view, report):
+    from PIL import Image
+
+    out, data, page = report
+    ids = [s[0] for s in browser_view.sections]
+    assert ids[0] == "verdict" and {"closed-loop", "identify", "real-parts", "balance", "data"} <= set(ids)
+    assert all(in_contents for _, _, in_contents in browser_view.sections)
+    assert set(browser_view.screenshots) == set(ids)
+    for sec, path in browser_view.screenshots.items():
+        with Image.open(path) as im:
+            assert im.format == "PNG" and im.size[0] >= 1280 and im.size[1] > 40, sec
+
+
+def test_no_figure_is_cut_at_its_edge(report):
+    """A title or tick label that runs past the canvas leaves ink on the picture's outermost pixels
+    (the spice_bench_a5 title and the dead zone's histogram ticks did)."""
+    import numpy as np
+    from PIL import Image
+
+    out, _, _ = report
+    cut = []
+    for f in sorted((out / "figures").glob("*.png")):
+        with Image.open(f) as im:
+            a = np.asarray(im.convert("L"))
+        edges = {"top": a[:2], "bottom": a[-2:], "left": a[:, :2], "right": a[:, -2:]}
+        cut += [f"{f.name} {side}" for side, px in edges.items() if px.min() < 140]
+    assert cut == []
+
+
+def test_the_first_screen_answers(report, browser_view):
+    """The verdict: per fidelity, whether the rig as configured balances; the best design beside the
+    ceiling; what to change and what to trim, each linking to its section."""
+    out, data, page = report
+    v = data["verdict"]
+    limit = v["alpha_limit_deg"]
+    rows = {r["fidelity"]: r for r in v["fidelities"]}
+    assert set(rows) == {"ideal", "measured", "spice", "spice (the bench)"}
+    for r in v["fidelities"]:
+        run = data["cosim"][r["case"]]
+        assert r["balances"] == (not run["fell"] and run["alpha_amplitude_deg"] <= limit)
+    # as configured: the thesis's 1 % dead zone, in each fidelity
+    assert all(data["cosim"][f"configured_{f}"]["deadzone_fraction"] == 0.01 for f in ("ideal", "measured", "spice"))
+    assert data["cosim"]["configured_spice"]["fidelity"] == "spice"
+    best = v["best"]
+    assert best["design"] == data["balance"]["chosen"]
+    table = page.tables["verdict-table"]
+    assert [r[0] for r in table[1:5]] == [f"Does it balance? {f}" for f in ("ideal", "measured", "spice",
+                                                                             "spice (the bench)")]
+    assert f"{100 * best['yield']:.1f} %" in table[5][1] and "ceiling" in table[5][1]
+    assert v["change"] and v["trim"]
+    ids = {s[0] for s in browser_view.sections}
+    assert {i["section"] for i in v["change"] + v["trim"]} <= ids
+    # the findings follow under their sections, none left in a list on the first screen
+    assert {f["section"] for f in data["findings"]} <= ids
+    assert [f["text"] for f in data["findings"]] == data["conclusions"]
+
+
+def test_the_inspector_sees_what_a_reader_would(tmp_path):
+    """A page with each defect the browser test exists for: each is reported."""
+    from pendulab.report.browser import inspect_page
+
+    (tmp_path / "ok.png").write_bytes(b"")     # an image file that does not decode
+    (tmp_path / "p.html").write_text(
+        '<!DOCTYPE html><html><head><meta charset="utf-8"></head><body>'
+        '<nav><a href="#a">A</a><a href="#gone">gone</a></nav><h2 id="a">A</h2><img src="ok.png">'
+        '<img src="missing.png"><a href="nofile.json">data</a><h2 id="b">B</h2>'
+        "<table id=\"t\"><tr><td>{'k': 1}</td><td>nan</td><td>None</td><td>array([1.])</td><td>nano</td></tr>"
+        "</table><script>console.error('boom')</script></body></html>")
+    view = inspect_page(tmp_path / "p.html", shots_dir=tmp_path / "shots")
+    text = "\n".join(view.problems())
+    for expected in ("console error: boom", "image does not load: ok.png", "image does not load: missing.png",
+                     "link leads nowhere: #gone", "link leads nowhere: nofile.json", "section not in the contents: 'B'",
+                     "(a dict)", "(nan)", "(None)", "(a numpy array)"):
+        assert expected in text, expected
+    assert "nano" not in text
+    assert set(view.screenshots) == {"a", "b"}
+
+
+def test_without_chromium_the_failure_says_make_installs_it(monkeypatch):
+    from pendulab.report.browser import BrowserMissing, find_chromium
+
+    monkeypatch.setenv("PATH", "/nonexistent")
+    monkeypatch.delenv("PENDULAB_CHROMIUM", raising=False)
+    with pytest.raises(BrowserMissing, match=r"`make install` \(or `make test`\) installs Debian's chromium"):
+        find_chromium()

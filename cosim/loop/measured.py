@@ -275,7 +275,9 @@ class MeasuredChain:
         elif isinstance(source, (str, Path)):
             label = f"file {source}"
         else:
-            label = str(source.get("source", "dict")) if isinstance(source, Mapping) else "dict"
+            # a mapping handed in (a report's own measurements): said in words, never as its type's name
+            label = str(source.get("source", "measured characteristics passed in")) if isinstance(source, Mapping) \
+                else f"characteristics of type {type(source).__name__}"
         return cls.from_analysis(data, label)
 
     # -- derived figures ---------------------------------------------------------------------

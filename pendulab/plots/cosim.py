@@ -50,7 +50,8 @@ def plot_cosim(result, fig=None) -> Figure:
         # every label once more before saving, a third of the figure's cost (13 of them a report)
         from pendulab.plots.analysis import mark_laid_out
 
-        fig.subplots_adjust(left=0.13, right=0.98, bottom=0.09, top=0.94, hspace=0.1)
+        # (right: half the last time tick, "1.75", inside the canvas)
+        fig.subplots_adjust(left=0.13, right=0.965, bottom=0.09, top=0.94, hspace=0.1)
         mark_laid_out(fig)
     t = result.t
     deg = 180.0 / math.pi
@@ -58,8 +59,11 @@ def plot_cosim(result, fig=None) -> Figure:
     ax1.plot(t, result.x[:, 2] * deg, "b-", label="Beta")
     ax1.set_ylabel("Angle (degrees)")
     c = result.config
-    title = f"Response of the Pendulum ({run_label(c)})"
+    title = _wrap_at_commas(f"Response of the Pendulum ({run_label(c)})", 80)
     ax1.set_title(title, fontsize=10)
+    if own and "\n" in title:
+        # the fixed layout's top margin holds one line of title at this width (7 in, 10 pt: ~80 characters)
+        fig.subplots_adjust(top=0.91)
     ax1.legend(loc="upper right")
     ax1.grid(True, alpha=0.3)
     ax2.plot(t, (result.x[:, 0] + result.x[:, 2]) * deg, "b-", label="Theta")
@@ -75,6 +79,19 @@ def plot_cosim(result, fig=None) -> Figure:
                  ha="left", va="top", color="r", fontsize=9,
                  bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8})
     return fig
+
+
+def _wrap_at_commas(text: str, width: int) -> str:
+    """``text`` broken into lines of at most ``width`` characters, only after its commas (a run's
+    label keeps each of its items whole: "dead zone 100 % of T_f (A.5 thresholds)")."""
+    lines = [""]
+    for item in text.split(", "):
+        if lines[-1] and len(lines[-1]) + 2 + len(item) > width:
+            lines[-1] += ","
+            lines.append(item)
+        else:
+            lines[-1] = f"{lines[-1]}, {item}" if lines[-1] else item
+    return "\n".join(lines)
 
 
 def run_label(c) -> str:

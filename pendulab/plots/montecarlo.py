@@ -35,7 +35,8 @@ HISTOGRAM_PANELS = (
 
 #: the panels' grid, in inches: margins and gaps fixed rather than found by a layout engine, which
 #: measures every tick label and title several times (constrained layout took 60 % of a figure)
-_LEFT_IN, _RIGHT_IN, _TOP_IN, _BOTTOM_IN, _WGAP_IN, _HGAP_IN = 0.65, 0.15, 0.55, 0.5, 0.75, 0.75
+# the right margin holds half of a panel's last tick label ("-1.04" ran off the edge at 0.15 in)
+_LEFT_IN, _RIGHT_IN, _TOP_IN, _BOTTOM_IN, _WGAP_IN, _HGAP_IN = 0.65, 0.35, 0.55, 0.5, 0.75, 0.75
 
 
 def _new_figure(n_panels: int, cols: int = 3):

@@ -12,12 +12,14 @@ from __future__ import annotations
 
 import html
 import math
+import re
 import time
 from pathlib import Path
 
-import numpy as np
 
 from pendulab.analysis.jsonio import SCHEMA_VERSION, atomic_write_bytes, dumps, to_jsonable
+from pendulab.report.findings import conclusions, findings
+from pendulab.report.verdict import render_verdict, verdict_data
 
 __all__ = ["build_report", "render_html", "conclusions", "BALANCE_SAMPLES"]
 
@@ -195,7 +197,17 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
                       t_end_s=t_end,
                       characteristics=data["analysis"], circuits=designs)
     buffered = {**designs, "bridge": designs["bridge"].replace(buffered=True).balanced()}
+    # the rig as configured, in each fidelity (the first screen's verdict): its friction, its nominal
+    # K_sys, no compensator, and the plant its [design] model names (as `pendulab cosim --config` runs it)
+    own_model = config.design_model if config.given is not None and "design.model" in config.given else "thesis"
+    as_configured = ("no friction" if config.friction_model == "none" else
+                     f"{'dead zone' if config.friction_model == 'deadzone' else 'Coulomb friction'} "
+                     f"{100 * config.deadzone_fraction:g} % of T_f"
+                     + (" at A.5's thresholds" if config.asymmetric_deadzone else "")) + ", nominal K_sys"
+    configured = base.replace(model=own_model, design_model=own_model, integral_gain=config.integral_gain)
     cases = [
+        *((f"configured_{f}", f"{f}, the rig as configured ({as_configured})", configured.replace(fidelity=f))
+          for f in ("ideal", "measured", "spice")),
         ("fig6_1", "ideal, thesis model, no dead zone (Figure 6-1)",
          base.replace(fidelity="ideal", friction="none")),
         ("fig6_2a", "ideal, thesis model, dead zone 1 % (Figure 6-2a)",
@@ -239,6 +251,8 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
         s = r.summary()
         entry = {"label": label, "fidelity": cfg.fidelity, "model": cfg.model,
                  "friction": cfg.friction, "deadzone_fraction": cfg.deadzone_fraction, **s}
+        if cfg.fidelity == "measured" and cfg.characteristics is data["analysis"]:
+            entry["characteristics"] = "this report's ngspice measurements (analysis.json)"
         entry["figure"] = _save(plot_cosim(r), figs / f"cosim_{key}")
         r.to_csv(out / "cosim" / f"{key}.csv")
         if key == gif_case:
@@ -332,146 +346,15 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
 
     # 7. conclusion and page ----------------------------------------------------------------------
     _say(progress, f"[7/{steps}] writing the report")
-    data["conclusions"] = conclusions(data)
+    data["findings"] = findings(data)
+    data["conclusions"] = [f["text"] for f in data["findings"]]
     data["generated_s"] = round(time.time() - started, 1)
     data = to_jsonable(data)
+    data["verdict"] = to_jsonable(verdict_data(data))
     atomic_write_bytes(out / "report.json", (dumps(data) + "\n").encode())
     index = out / "index.html"
     atomic_write_bytes(index, render_html(data).encode("utf-8"))
     return index
-
-
-# -- the conclusion, from the numbers ---------------------------------------------------------------
-
-def _max_re(poles):
-    return max(p[0] for p in poles)
-
-
-def conclusions(data: dict) -> list[str]:
-    """Plain sentences drawn from the report's own results, worded for the rig in hand (each quotes
-    its numbers; the thesis's figures stand beside them where they apply)."""
-    out = []
-    cs = data["cosim"]
-    info = data.get("rig") or {"thesis": data.get("source") == "<thesis>", "name": "the rig",
-                               "kbp_kb_v_per_deg": 0.014529 * 9.81, "Tf_nm": 0.0306}
-    thesis = bool(info["thesis"])
-    name = info["name"]
-    Name = name[0].upper() + name[1:]
-    beside = (lambda text: f" (the thesis: {text})") if thesis else (lambda text: f" (the thesis's rig: {text})")
-    d_own = data["designs"]["thesis"]["closed_loop_poles"]
-    cross = data["thesis_K_on_derived_poles"]
-    out.append(
-        f"On the linear model of eq. (2.66), the gain K placed for {name} puts the poles where designed "
-        f"(largest real part {_max_re(d_own):.3g} 1/s), and the ideal loop settles "
-        f"(as Figure 6-1: |alpha| over the second half ≤ {cs['fig6_1']['alpha_amplitude_deg']:.2g}°). "
-        f"On the plant derived from first principles, which keeps the hinge damping's reaction on the "
-        f"base, the same gain leaves a pole at {_max_re(cross):+.3g} 1/s: "
-        + ("the pendulum falls" if cs["derived_thesis_K"]["fell"] else
-           f"alpha oscillates by {cs['derived_thesis_K']['alpha_amplitude_deg']:.3g}°")
-        + ". Placing K on the derived model "
-        + ("balances it" if not cs["derived_own_K"]["fell"] else "does not balance it either") + ".")
-    a1, a10 = cs["fig6_2a"]["alpha_amplitude_deg"], cs["fig6_2b"]["alpha_amplitude_deg"]
-    full = data.get("df_full_deadzone") or {}
-    dz_rows = data["studies"]["deadzone"]["rows"]
-    per_fraction = [r["df_alpha_amplitude_deg"] / r["deadzone_fraction"] for r in dz_rows
-                    if r["deadzone_fraction"] and r.get("df_alpha_amplitude_deg")]
-    tf = info["Tf_nm"]
-    sentence = (f"The motor's dead zone alone is enough: at 1 % of {name}'s T_f = {tf:.3g} N·m the ideal loop "
-                f"holds a limit cycle of ±{a1:.2g}° in alpha and at 10 % ±{a10:.2g}°"
-                + beside("about ±2° and ±20°, Figure 6-2") + ".")
-    if per_fraction:
-        k = float(np.median(per_fraction))
-        sentence += (f" The describing function predicts the amplitude in proportion to T_f "
-                     f"({k / 100:.3g}° per 1 %)")
-        if full.get("exists"):
-            sentence += (f"; at the full dead zone ({tf:.3g} N·m) it predicts ±{full['alpha_amplitude_deg']:.3g}°"
-                         + (", far past the ±45° range limit, so the rig as built could not balance"
-                            if full["alpha_amplitude_deg"] > 45 else ""))
-        sentence += (f". For |alpha| below 1° the dead zone would have to be under {100 / k:.2g} % of "
-                     f"T_f, i.e. the friction must be compensated to better than that.")
-    out.append(sentence)
-    bench = cs.get("spice_bench")
-    if bench is not None:
-        found = ", as the thesis found (section 5.2)" if thesis else " (on the thesis's rig it did not either, section 5.2)"
-        out.append(f"On the bench, with the full dead zone and the Appendix A.5 compensator in {name}'s chain, "
-                   "the ngspice loop " + (f"falls ({bench['fell_reason']}, after {bench['fall_time_s']:.2g} s)"
-                                          if bench["fell"] else f"holds ±{bench['alpha_amplitude_deg']:.2g}°")
-                   + (f": preloading does not rescue it{found}." if bench["fell"] else "."))
-    a5 = cs.get("spice_bench_a5")
-    if a5 is not None and bench is not None:
-        held = f"holds ±{a5['alpha_amplitude_deg']:.2g}°" if not a5["fell"] else \
-            f"falls too ({a5['fell_reason']}, after {a5['fall_time_s']:.2g} s)"
-        out.append("That verdict rests on which dead zone the motor has. The thesis measured it twice: as "
-                   "T_f either way (eq. 5.1), and as the +0.12 V / -0.08 V thresholds the "
-                   f"compensator was built for (Appendix A.5). With the latter the ngspice loop {held}"
-                   + (": matched to the friction, the compensator keeps this loop up, so the bench's "
-                      "failure points at a friction unlike the compensator's preload."
-                      if not a5["fell"] and bench["fell"] else "."))
-    comp = {(c["circuit"], c["quantity"]): c for c in data["comparisons"]}
-    missed = sorted({c["circuit"] for c in data["comparisons"] if not c["ok"]})
-    out.append(f"{Name}'s circuits measure within tolerance of their own targets"
-               + (f", except {', '.join(missed)}" if missed else "")
-               + " (each target from the configuration, or the design's own figures; table below).")
-    bg = comp.get(("bridge", "bridge_gain_v_per_deg"))
-    if bg and bg["measured"] is not None:
-        nominal = info["kbp_kb_v_per_deg"]
-        err = 100.0 * (bg["measured"] / nominal - 1.0)
-        m, mc_ = cs["measured"], cs["measured_cal"]
-        out.append(
-            f"The bridge's overall slope is {bg['measured']:.4g} V/deg against the K_bp·K_b = {nominal:.4g} V/deg "
-            f"the rig's nominal K_sys divides by ({err:+.1f} %)"
-            + (", because the diff amp loads the pot's wiper" if err < -1 else "")
-            + ". With that nominal K_sys the measured-circuit loop "
-            + (f"falls ({m['fell_reason']})" if m["fell"] else f"holds ±{m['alpha_amplitude_deg']:.2g}°")
-            + ", and with K_sys calibrated to the measured bridge and differentiator it "
-            + ("settles" if not mc_["fell"] and mc_["settling_time_s"] is not None else
-               ("stands" if not mc_["fell"] else f"falls ({mc_['fell_reason']})"))
-            + "; ngspice in lock step agrees ("
-            + ("falls" if cs["spice"]["fell"] else "stands") + " / "
-            + ("falls" if cs["spice_cal"]["fell"] else "stands") + ").")
-        if "spice_buffered" in cs:
-            b = cs["spice_buffered"]
-            out.append("The hardware fix: with voltage followers on both bridge nodes (the bridge's "
-                       "`buffered` option) the ngspice loop with the nominal K_sys "
-                       + (f"falls ({b['fell_reason']})" if b["fell"] else
-                          ("settles" if b["settling_time_s"] is not None else
-                           f"stands, ±{b['alpha_amplitude_deg']:.2g}°")) + ".")
-    for mc in data["montecarlo"].values():
-        rows = {r["criterion"]: r for r in mc["yield"]}
-        stable = next((r for k, r in rows.items() if "stable" in k and "thesis" in k), None)
-        if stable is None or not stable["of"]:
-            continue
-        tol = ", ".join(f"{k} {v}" for k, v in mc["tolerances"].items())
-        nominal = mc.get("nominal_stable", {}).get("thesis")
-        out.append(f"Monte Carlo, {mc['label']} (tolerances {tol}): {stable['passed']} of {stable['of']} "
-                   f"samples give a stable loop on the eq. (2.66) model ({100 * stable['fraction']:.0f} %)"
-                   + ("; the nominal parts already fail, before any tolerance" if nominal is False else
-                      "; the nominal parts are stable, so the spread of the parts decides") + ".")
-    if "dc_errors" in data:
-        from pendulab.report.dcerrors import dc_conclusions
-
-        out += dc_conclusions(data["dc_errors"])
-    st = data.get("identify", {}).get("study")
-    if st and isinstance(st["stable_b_range"][0], (int, float)) and math.isfinite(st["stable_b_range"][0]):
-        # how well b must be known, and how well the swing experiment knows it
-        b, lo = st["b"], st["stable_b_range"][0]
-        half = 100 * (b["ci95"][1] - b["ci95"][0]) / 2 / b["value"]
-        out.append(f"How well b must be known: K placed at b = {b['value']:.3g} N m s/rad keeps the loop stable only "
-                   f"for a plant b above {lo:.3g} ({100 * (lo / b['value'] - 1):+.0f} %); the swing experiment "
-                   f"(pendulab identify) pins b to +/-{half:.1g} % on a rehearsal recording"
-                   + (", inside that margin." if st["balances_across_ci"] else ", and the loop still fails inside "
-                      "that interval."))
-    if "balance" in data:
-        from pendulab.report.balance import balance_conclusions
-
-        out += balance_conclusions(data["balance"])
-    out.append("What it would take: remove the dead zone (a torque loop around the motor, Section 6.2) or "
-               "compensate it to within the fraction above; calibrate K_sys to the sensor chain as built, or "
-               "buffer the bridge; place the poles on a model that includes the hinge reaction"
-               + ("; trim the chain's DC offsets (the trim procedure above)" if "dc_errors" in data else "")
-               + ("; and keep the hinge damping well away from b*, where no controller reaches the falling "
-                  "mode (the lighter pendulum above)." if "balance" in data else "."))
-    return out
 
 
 # -- the page ---------------------------------------------------------------------------------------
@@ -498,7 +381,7 @@ def _img(src, alt, wide=False):
             f'<figcaption>{html.escape(alt)}</figcaption></figure>')
 
 
-_SECTIONS = (("conclusion", "Conclusion"), ("rig", "The rig: parameters and parts"),
+_SECTIONS = (("verdict", "Verdict: does the rig balance, with what, what to change, what to trim"), ("rig", "The rig: parameters and parts"),
              ("circuits", "Circuits against their targets"), ("design", "Plant models and design"),
              ("closed-loop", "Closed loop"), ("studies", "Studies"), ("montecarlo", "Monte-Carlo tolerance analysis"),
              ("balance", "Balancing the rig as built"), ("data", "Data"))
@@ -508,7 +391,29 @@ def _h2(key):
     return f'<h2 id="{key}">{html.escape(dict(_SECTIONS)[key])}</h2>'
 
 
+def _findings(key, by_section, title="Findings") -> str:
+    texts = by_section.get(key)
+    if not texts:
+        return ""
+    return (f'<div class="findings" id="findings-{key}"><b>{html.escape(title)}</b><ul>'
+            + "".join(f"<li>{html.escape(t)}</li>" for t in texts) + "</ul></div>")
+
+
+def _contents(parts) -> str:
+    """The contents: every section the page has (each ``<h2>`` carries an id, or the page is wrong)."""
+    page = "\n".join(parts)
+    if re.search(r"<h2(?![^>]*\bid=)", page):
+        raise ValueError("a report section (<h2>) without an id cannot be listed in the contents")
+    found = re.findall(r'<h2 id="([^"]+)">(.*?)</h2>', page)
+    return ('<nav id="contents"><b>Contents</b><ol>'
+            + "".join(f'<li><a href="#{k}">{t}</a></li>' for k, t in found) + "</ol></nav>")
+
+
 def _value(v):
+    if v is None:
+        return "—"
+    if isinstance(v, bool):     # a switch of the configuration (asymmetric = false): in words, not Python's False
+        return "yes" if v else "no"
     if isinstance(v, list):
         return html.escape(", ".join(_value(x) if not isinstance(x, list) else f"{x[0]:g}{x[1]:+g}j" for x in v))
     if isinstance(v, float):
@@ -526,16 +431,22 @@ def render_html(data: dict) -> str:
         f"{data['source']}, merged over the thesis's rig (the file sets: {', '.join(info.get('given') or []) or 'nothing'})"
     parts.append(f"<p>Rig: {html.escape(rig)}. Generated in {_f(data['generated_s'], '.1f')} s"
                  + (" (quick mode: shortened runs)" if data["quick"] else "") + ".</p>")
-    parts.append('<nav id="contents"><b>Contents</b><ol>'
-                 + "".join(f'<li><a href="#{k}">{html.escape(t)}</a></li>' for k, t in _SECTIONS) + "</ol></nav>")
-    parts.append(_h2("conclusion") + '<ol id="conclusions">'
-                 + "".join(f"<li>{html.escape(c)}</li>" for c in data["conclusions"]) + "</ol>")
-    hero = cs["fig6_2a"]
-    parts.append(_img(hero["figure"], hero["label"]))
-    if hero.get("animation"):
-        parts.append(_img(hero["animation"], "the pendulum on its arcing base, " + hero["label"]))
+    contents_at = len(parts)
+    # each finding under the section that shows its evidence; the first screen answers (the verdict)
+    found = data.get("findings") or [{"section": "verdict", "text": t} for t in data["conclusions"]]
+    keys = {k for k, _ in _SECTIONS} | {"identify", "real-parts"}
+    by_section: dict = {}
+    for f in found:
+        by_section.setdefault(f["section"] if f["section"] in keys else "verdict", []).append(f["text"])
 
-    parts.append(_h2("rig"))
+    def h2(key):
+        return _h2(key) + _findings(key, by_section)
+
+    parts.append(_h2("verdict"))
+    parts.append(render_verdict(data.get("verdict") or verdict_data(data), _table)
+                 + _findings("verdict", by_section, "In one sentence"))
+
+    parts.append(h2("rig"))
     if data.get("rig_table"):
         parts.append(_table("rig-parameters", ["section", "parameter", "value", "unit", "source", "what it is"],
                             [[html.escape(r["section"]), html.escape(r["key"]), _value(r["value"]),
@@ -547,7 +458,7 @@ def render_html(data: dict) -> str:
                               html.escape(r["unit"]), html.escape(r["source"]), html.escape(r["note"])]
                              for r in data["parts_table"]]))
 
-    parts.append(_h2("circuits"))
+    parts.append(h2("circuits"))
     parts.append("<p>Each figure measured in ngspice against its own target: the configuration's target keys, "
                  "or the design's own figure from its parts; the thesis's figure beside it where the design is "
                  "the thesis's.</p>")
@@ -564,7 +475,7 @@ def render_html(data: dict) -> str:
     parts.append("<p>Decks: " + ", ".join(f'<a href="{html.escape(p)}">{html.escape(p.split("/")[-1])}</a>'
                                           for p in data["netlists"]) + ".</p>")
 
-    parts.append(_h2("design"))
+    parts.append(h2("design"))
     drows = []
     for model, d in data["designs"].items():
         drows.append([model] + [_f(k) for k in d["K"]] + [_f(k) for k in d["kz_sys"]] +
@@ -577,7 +488,11 @@ def render_html(data: dict) -> str:
                  + ".</p>")
     parts.append(f"<pre id=\"model-comparison\">{html.escape(data['model_comparison_text'])}</pre>")
 
-    parts.append(_h2("closed-loop"))
+    parts.append(h2("closed-loop"))
+    hero = cs["fig6_2a"]
+    parts.append(_img(hero["figure"], hero["label"]))
+    if hero.get("animation"):
+        parts.append(_img(hero["animation"], "the pendulum on its arcing base, " + hero["label"]))
     crow = [[html.escape(k), html.escape(c["label"]), _f(c["alpha_amplitude_deg"]), _f(c["theta_amplitude_deg"]),
              _f(c["peak_torque_nm"]), _f(c["fell"]), _f(c["settling_time_s"]),
              html.escape(c.get("characteristics", ""))] for k, c in cs.items()]
@@ -586,7 +501,7 @@ def render_html(data: dict) -> str:
     for c in cs.values():
         parts.append(_img(c["figure"], c["label"]))
 
-    parts.append(_h2("studies"))
+    parts.append(h2("studies"))
     for name, st in data["studies"].items():
         x = st["x_name"]
         srows = [[_f(r[x]), _f(r["threshold_nm"]), _f(r["sim_alpha_amplitude_deg"]),
@@ -599,9 +514,10 @@ def render_html(data: dict) -> str:
     if "identify" in data:
         from .identify import render_identify
 
-        parts.append(render_identify(data["identify"]))
+        head, rest = render_identify(data["identify"]).split("</h2>", 1)
+        parts.append(head + "</h2>" + _findings("identify", by_section) + rest)
 
-    parts.append(_h2("montecarlo"))
+    parts.append(h2("montecarlo"))
     links = []
     for key, mc in data["montecarlo"].items():
         parts.append(f"<h3>{html.escape(mc['label'])}</h3>")
@@ -620,12 +536,13 @@ def render_html(data: dict) -> str:
     if "dc_errors" in data:
         from pendulab.report.dcerrors import render_dc_html
 
-        parts.append(render_dc_html(data["dc_errors"], _table, _f))
+        head, rest = render_dc_html(data["dc_errors"], _table, _f).split("</h2>", 1)
+        parts.append(head + "</h2>" + _findings("real-parts", by_section) + rest)
     if "balance" in data:
         from pendulab.report.balance import render_balance
 
-        parts.append(_h2("balance") + render_balance(data["balance"], _table, _f))
-    parts.append(_h2("data"))
+        parts.append(h2("balance") + render_balance(data["balance"], _table, _f))
+    parts.append(h2("data"))
     parts.append('<p>Data: <a href="report.json">report.json</a>, <a href="analysis.json">analysis.json</a>, '
                  + ", ".join(links) + ".</p>")
     style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}"
@@ -633,8 +550,10 @@ def render_html(data: dict) -> str:
              "table{border-collapse:collapse;margin:1em 0;font-size:90%}td,th{border:1px solid #bbb;"
              "padding:3px 6px;text-align:right}th{background:#eee}td:first-child,td:nth-child(2){text-align:left}"
              "img{max-width:min(100%,760px)}figure.wide img{max-width:100%}figure{margin:1em 0}"
-             "figcaption{font-size:85%;color:#555}pre{font-size:80%;"
+             "figcaption{font-size:85%;color:#555}.findings{background:#f6f8fb;border-left:3px solid #8aa;"
+             "padding:.3em 1em;margin:1em 0}#verdict-table td,#verdict-table th{text-align:left;vertical-align:top}pre{font-size:80%;"
              "overflow-x:auto;background:#f7f7f7;padding:1em}")
+    parts.insert(contents_at, _contents(parts))
     return ("<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>pendulab report</title>"
             f"<style>{style}</style></head><body>" + "\n".join(parts) + "</body></html>\n")
 

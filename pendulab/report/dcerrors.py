@@ -115,7 +115,7 @@ def dc_conclusions(d: dict) -> list[str]:
 
 def render_dc_html(d: dict, table, fmt) -> str:
     """The section's HTML (``table`` and ``fmt``: the report's own helpers)."""
-    parts = ["<h2>Real parts: DC errors and the trim procedure</h2>"]
+    parts = ["<h2 id=\"real-parts\">Real parts: DC errors and the trim procedure</h2>"]
     o = d["real_parts"]["offsets"]
     parts.append(table("dc-offsets", ["block", "output offset (mV)"],
                        [[html.escape(k), fmt(v * 1e3, "+.3f")] for k, v in o.items()]))
