@@ -183,6 +183,13 @@ def test_search_writes_a_design_a_lab_can_build(characteristics, tmp_path):
     np.testing.assert_allclose(cfg.design.K, res.chosen.candidate.K, rtol=1e-6)
     bom = (tmp_path / "bom.csv").read_text().splitlines()
     assert bom[0] == "circuit,part,value,unit,series,tolerance" and len(bom) > 5
+    # the trim a bench can do: which pot, the meter, each step's sensitivity and residual, the beta lock's
+    # effect on this design, gains read as differences (issue 25, item 5)
+    trim = (tmp_path / "trim.md").read_text()
+    for phrase in ("25-turn cermet trimmer", "3.5-digit DMM: 0.1 mV a count", "deg of rest point per mV",
+                   "How well the pendulum is locked upright (beta = 0) matters", "each read as on minus off",
+                   "a careful bench is left with the rest point within"):
+        assert phrase in trim, phrase
     if shutil.which("ngspice"):
         for deck in sorted((tmp_path / "decks").glob("*.cir")):
             r = subprocess.run(["ngspice", "-b", str(deck)], capture_output=True, text=True, timeout=120)

@@ -129,3 +129,85 @@ def test_the_ramp_gain_is_net_of_the_output_offset():
     f = ch.figures
     assert abs(f["offset_v"]) > 5e-3                       # 5 mV + 0.5 uA * 10.5 kOhm
     assert f["ramp_gain_s"] == pytest.approx(f["kd_s"], rel=0.01)
+
+
+# -- the trim a bench can do (issue 25, item 5) -------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def residuals(rp):
+    from pendulab.cosim.studies.trim_residual import bench_residuals
+
+    return bench_residuals(rp.config("spice", friction="none", t_end_s=T_END))
+
+
+def test_a_null_is_left_at_half_the_coarser_of_a_hand_step_and_a_count():
+    from pendulab.cosim.studies.trim_residual import DMM_3_5, MULTI_TURN, SINGLE_TURN, null_residual_v
+
+    assert null_residual_v(0.3e-3, DMM_3_5.count_v) == pytest.approx(0.15e-3)      # the pot is the coarser
+    assert null_residual_v(-0.02e-3, DMM_3_5.count_v) == pytest.approx(0.05e-3)    # the meter is
+    assert MULTI_TURN.step_ohm(10e3) == pytest.approx(5.0) and SINGLE_TURN.step_ohm(10e3) == pytest.approx(100.0)
+    assert DMM_3_5.count_for(0.15) == pytest.approx(1e-4) and DMM_3_5.count_for(1.5) == pytest.approx(1e-3)
+    assert DMM_3_5.count_for(6.6) == pytest.approx(1e-2)
+
+
+def test_each_step_has_its_sensitivity_and_what_a_bench_leaves(residuals, rp):
+    steps = {s.key: s for s in residuals.steps}
+    r8, null = steps["bridge"], steps["null"]
+    # R8 moves the bridge's zero about +/-88 deg over its 1 kOhm at the loaded slope (circuits/bridge.py):
+    # about 24 mV per ohm, and the issue's "about 6.5 deg of rest point per ohm"
+    slope_v_per_deg = rp.characteristics["bridge"]["gain_v_per_deg"]
+    assert abs(r8.v_per_ohm) == pytest.approx(176.0 / 1e3 * slope_v_per_deg, rel=0.1)
+    assert abs(r8.deg_per_ohm) == pytest.approx(6.5, rel=0.1)
+    assert r8.deg_per_ohm == pytest.approx(r8.v_per_ohm * 1e3 * r8.deg_per_mv)
+    # a 25-turn trimmer reaches 0.5 ohm of R8: about 12 mV a hand-step, which the null takes up
+    assert r8.residual_v == pytest.approx(0.5 * 0.5 * abs(r8.v_per_ohm), rel=1e-9) and r8.residual_deg == 0.0
+    # the null: a 741's +/-15 mV over its 10 kOhm pot, times the summer's noise gain, at sumout
+    assert 1e-6 < null.v_per_ohm < 1e-4 and null.residual_v <= 0.1e-3 < 2 * null.residual_v * 20
+    assert null.residual_deg == pytest.approx(abs(null.residual_v * 1e3 * null.deg_per_mv))
+    locks = {lk.key: lk for lk in residuals.locks}
+    # beta = 0 set to a spirit level's 0.1 deg: the chain's reading of it, nulled, is an offset at the bridge
+    assert locks["beta"].deg_per_deg == pytest.approx(-locks["beta"].v_per_deg * 1e3 * r8.deg_per_mv)
+    assert abs(locks["beta"].v_per_deg) == pytest.approx(slope_v_per_deg, rel=0.05)
+    assert residuals.worst_deg == pytest.approx(sum([null.residual_deg] + [lk.residual_deg for lk in residuals.locks]))
+    assert residuals.rss_deg < residuals.worst_deg
+
+
+def test_a_single_turn_null_cannot_reach_the_tolerance(rp):
+    from pendulab.cosim.studies.trim_residual import SINGLE_TURN, Bench, bench_residuals
+
+    r = bench_residuals(rp.config("spice", friction="none"), Bench(null_trimmer=SINGLE_TURN))
+    null = next(s for s in r.steps if s.key == "null")
+    step = next(s for s in PROCEDURE if s.key == "null")
+    assert null.residual_v > step.tolerance_v and null.residual_deg > 1.0
+
+
+def test_the_verdict_after_a_bench_trim_is_the_rest_point_its_residuals_predict(rp, residuals):
+    """Trimmed as the bench does it (locks off by their errors, each null left at its residual), the
+    ngspice loop rests where the residuals say, not at the perfect null's 0 deg."""
+    loop = rp.config("spice", friction="none", t_end_s=T_END)
+    cfg, result = trimmed_config(loop, residuals=residuals)
+    null = next(r for r in result.readings if r.step.key == "null")
+    assert null.after_v == pytest.approx(residuals.left_v("null"), rel=0.05) and result.ok
+    rest = rest_alpha_deg(simulate(cfg))
+    assert rest == pytest.approx(residuals.worst_deg, rel=0.2)     # the linear budget against the loop
+    assert rest > 1.0
+
+
+def test_the_handout_says_which_pot_the_meter_and_each_sensitivity(residuals):
+    text = handout(part="ua741", residuals=residuals)
+    assert "25-turn cermet trimmer" in text and "multi-turn, sets to 0.05 % of travel" in text
+    assert "3.5-digit DMM: 0.1 mV a count on its 200 mV range" in text
+    assert "deg of rest point per mV there" in text and "deg per ohm" in text
+    assert "the pendulum locked upright (beta = 0): within +/-0.1 deg" in text
+    assert f"+/-{residuals.worst_deg:.2g} deg (every error" in text
+
+
+def test_trim_command_states_the_bench_and_rejects_a_bad_level(capsys):
+    from pendulab.cli.main import main
+
+    assert main(["trim", "--trimmer", "single-turn"]) == 0
+    out = capsys.readouterr().out
+    assert "single-turn cermet trimmer" in out and "sensitivity:" in out
+    assert main(["trim", "--level-deg", "-1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--level-deg must be an angle from 0 to 10 degrees, got -1" in err[0]

@@ -293,6 +293,11 @@ def test_the_first_screen_answers(report, browser_view):
                                                                              "spice (the bench)")]
     assert f"{100 * best['yield']:.1f} %" in table[5][1] and "ceiling" in table[5][1]
     assert v["change"] and v["trim"]
+    # what to trim: the bench's trim (its trimmers and residuals), and the rest point it leaves
+    bench = data["dc_errors"]["bench_trim"]
+    assert any("multi-turn trimmer" in i["text"] for i in v["trim"])
+    assert f"±{bench['worst_deg']:.2g}°" in v["trim"][-1]["text"]
+    assert len(page.tables["bench-trim-table"]) == 1 + len(bench["steps"]) + len(bench["locks"])
     ids = {s[0] for s in browser_view.sections}
     assert {i["section"] for i in v["change"] + v["trim"]} <= ids
     # the findings follow under their sections, none left in a list on the first screen

@@ -155,45 +155,107 @@ def part_count(candidate) -> int:
     return n + (6 if candidate.dither is not None else 0)
 
 
-def trim_procedure(candidate, sensor_params, characteristics=None) -> str:
-    """The bench steps that set ``candidate``'s gains (markdown)."""
+def design_residuals(candidate, sensor_params, part: str = "ua741", runner=None):
+    """What a careful bench's trim leaves on ``candidate``'s chain built with datasheet ``part``
+    op-amps (:func:`pendulab.cosim.studies.trim_residual.bench_residuals`), or None for a structure
+    without the summer's chain (the cascade)."""
+    from pendulab.cosim.studies.realparts import real_parts
+    from pendulab.cosim.studies.trim_residual import bench_residuals
+
+    if candidate.structure == "cascade":
+        return None
+    cfg = chosen_config(candidate, sensor_params)
+    rp = real_parts(part, params=cfg.rig, model="derived", calibrate=False, designs=cfg.circuit_designs(),
+                    poles=cfg.poles, runner=runner)
+    return bench_residuals(rp.config("spice", friction="none", poles=tuple(cfg.poles)), runner=runner)
+
+
+def _residual_lines(residuals, step: str) -> list[str]:
+    r = next((x for x in residuals.steps if x.key == step), None)
+    if r is None:
+        return []
+    leaves = ("which the null of step 5 takes out with the offsets" if r.absorbed_by else
+              f"+/-{r.residual_deg:.2g} deg of rest point")
+    return [f"   Use a {r.trimmer.text(r.pot_ohm)}, read on a {residuals.bench.meter.text()}. Sensitivity: "
+            f"{r.v_per_ohm * 1e3:+.3g} mV per ohm at {r.test_point}, {r.deg_per_mv:+.3g} deg of rest point per mV "
+            f"there, {r.deg_per_ohm:+.3g} deg per ohm. A careful bench stops within +/-{r.residual_v * 1e3:.2g} mV: "
+            f"{leaves}."]
+
+
+def _bench_steps(residuals) -> list[str]:
+    """The null and the locks' accuracy, the rest point a careful bench is left with."""
+    if residuals is None:
+        return []
+    lines = ["5. With the pendulum locked upright again and the base at alpha = 0, null the summer's output with its op-amp's offset-null pot "
+             "(741 pins 1 and 5) until the DMM reads 0 V there."]
+    lines += _residual_lines(residuals, "null")
+    for lk in residuals.locks:
+        lines.append(f"   How well {lk.what.replace('the pendulum locked', 'the pendulum is locked').replace('the base locked', 'the base is locked')} "
+                     f"matters: within +/-{lk.error:.2g} deg ({lk.how}), and each degree off moves the rest point "
+                     f"{lk.deg_per_deg:+.3g} deg (the null takes the chain's reading of it for an offset): "
+                     f"+/-{lk.residual_deg:.2g} deg.")
+    lines.append(f"   Together a careful bench is left with the rest point within +/-{residuals.worst_deg:.2g} deg "
+                 f"(every error at its half-width, all one way; +/-{residuals.rss_deg:.2g} deg root sum of squares).")
+    return lines
+
+
+def trim_procedure(candidate, sensor_params, characteristics=None, residuals=None) -> str:
+    """The bench steps that set ``candidate``'s gains (markdown); ``residuals`` (a
+    :class:`pendulab.cosim.studies.trim_residual.TrimResiduals` of its chain): each trim's trimmer,
+    sensitivity and residual, and the rest point a careful bench is left with."""
     from pendulab.cosim.controller.design import system_gains
+    from pendulab.cosim.studies.trim_residual import CAREFUL_BENCH, gain_reading
 
     kz = system_gains(candidate.K, sensor_params)
     p = sensor_params
+    summer = controller_circuits(candidate, sensor_params).get("summer")
     lines = [f"# Trim procedure: {candidate.name}", "",
              "1. Mount the pendulum at alpha = 0 with the position controller of Appendix A.2 holding the base "
              "(section 5.1).",
-             "2. Balance the pendulum upright by hand and zero the bridge with R8 until the difference "
-             "amplifier reads 0 V (section 5.1).",
-             f"3. Measure the bridge's slope by tilting the pendulum through a few degrees: the design assumes "
+             "2. Lock the pendulum upright (beta = 0) and zero the bridge with R8 until the difference "
+             "amplifier reads 0 V (section 5.1)."]
+    if residuals is not None:
+        lines += _residual_lines(residuals, "bridge")
+    lines += [
+             "3. Measure the bridge's slope by tilting the pendulum through a few degrees: the design assumes "
              f"{p.Kbp * p.Kb * math.pi / 180:.4g} V/deg (as measured in ngspice; the thesis's nominal 0.1425 "
              "V/deg is the unloaded pot). If yours differs, scale the beta and beta_dot gains below by "
              "designed / measured slope.",
-             "4. Set the summer's four gain pots so that each input's gain (Rf / (R_i + w_i P_i)) is:", ""]
+             "4. Set the summer's four gain pots (single-turn) so that each input's gain (Rf / (R_i + w_i P_i)) "
+             "is:", ""]
     names = ("alpha (alpha pot)", "alpha_dot (tachometer)", "beta (bridge)",
              "beta_dot (differentiator, counted after the unity inverter that undoes its sign)")
-    for n, g in zip(names, -kz):
-        lines.append(f"   - {n}: {g:+.5g} V/V")
+    bench = CAREFUL_BENCH if residuals is None else residuals.bench
+    for i, (name, g) in enumerate(zip(names, -kz), 1):
+        line = f"   - {name}: {g:+.5g} V/V"
+        if summer is not None:
+            rd = gain_reading(abs(g), getattr(summer, f"R{i}"), getattr(summer, f"P{i}"), getattr(summer, f"w{i}"), bench)
+            line += f": {rd.text()}"
+        lines.append(line)
     lines += ["",
-              "   Measure each with a 10 mV DC input on that input alone and the others grounded (at these "
-              "gains 0.1 V would drive the summer into its rail).",
-              "5. Check the range limit trips at about +/-45 deg (section 5.1) and that every signal is positive "
+              "   Read each as a difference, the input alone on and then grounded, the others grounded: the "
+              "summer's untrimmed output offset (0.3 to 1.5 V before the null) would swamp a single reading, and "
+              "the difference cancels it. Keep the test input small enough that the output stays off its rail."]
+    lines += _bench_steps(residuals)
+    n = 6 if residuals is not None else 5
+    lines += [f"{n}. Check the range limit trips at about +/-45 deg (section 5.1) and that every signal is positive "
               "in the motor's positive direction.",
-              "6. Release the pendulum within 3 deg of upright with the base at alpha = 0."]
+              f"{n + 1}. Release the pendulum within 3 deg of upright with the base at alpha = 0."]
+    k = n + 2
     if candidate.dither is not None:
         amp, hz = candidate.dither
-        lines.append(f"7. Set the dither's divider for a {amp:g} V, {hz:g} Hz square wave at the summer's output.")
+        lines.append(f"{k}. Set the dither's divider for a {amp:g} V, {hz:g} Hz square wave at the summer's output.")
     if candidate.structure == "integral" and "integrator" in candidate.extras:
         integ = candidate.extras["integrator"]
         fifth = integrator_input(candidate, sensor_params)
-        lines += [f"7. The integrator (R1 = {integ.R1:g} ohm, C1 = {integ.C1:g} F, R2 = {integ.R2:g} ohm: k_i = "
+        lines += [f"{k}. The integrator (R1 = {integ.R1:g} ohm, C1 = {integ.C1:g} F, R2 = {integ.R2:g} ohm: k_i = "
                   f"{integ.ki_per_s:.4g} 1/s, leak {integ.w_leak_rad_s:.3g} rad/s) takes the alpha pot's signal; its "
                   f"output enters the summer through R5 = {fifth['R5']:g} ohm (gain {fifth['gain']:+.4g} V/V"
                   + (", through a unity inverter" if fifth["inverted"] else "") + ").",
-                  "8. Short C1 while releasing the pendulum (the integrator starts discharged) and check that "
+                  f"{k + 1}. Short C1 while releasing the pendulum (the integrator starts discharged) and check that "
                   "alpha settles back to 0 after a push: the integrator removes the summer's offset; its own "
-                  "offset (V_os + I_b R1) sets where alpha rests (1 mV there is 0.23 deg)."]
+                  "offset (V_os + I_b R1) sets where alpha rests (1 mV there is 0.23 deg), not the residuals of "
+                  "the null and the locks above, which are those of the loop without it."]
     return "\n".join(lines) + "\n"
 
 
@@ -247,7 +309,13 @@ def write_outputs(result, directory) -> list[Path]:
             if name != "chain":
                 put(f"decks/cascade_{name}.cir", design.netlist())
     put("bom.csv", _csv(bill_of_materials(chosen, sensor), ("circuit", "part", "value", "unit", "series", "tolerance")))
-    put("trim.md", trim_procedure(chosen, sensor))
+    try:
+        residuals = design_residuals(chosen, sensor)
+    except (ValueError, RuntimeError) as exc:   # the handout still says what to set, and why its residuals are missing
+        residuals, note = None, f"\n(The residuals of a bench trim could not be computed for this design: {exc}.)\n"
+    else:
+        note = ""
+    put("trim.md", trim_procedure(chosen, sensor, residuals=residuals) + note)
     put("candidates.csv", _csv([{**r, "interval": json.dumps(r["interval"]), "failures": json.dumps(r["failures"]),
                                  "gain_band_at_b": json.dumps(r["gain_band_at_b"])} for r in result.table()],
                                ("name", "structure", "rig", "yield", "interval", "passed", "n", "amplitude_median_deg",

@@ -17,7 +17,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-__all__ = ["TrimStep", "TrimReading", "TrimResult", "PROCEDURE", "trim_chain", "handout", "trimmed_config"]
+__all__ = ["TrimStep", "TrimReading", "TrimResult", "PROCEDURE", "trim_chain", "handout", "trimmed_config",
+           "read_node", "summer_errors", "with_summer_vos"]
 
 
 @dataclass(frozen=True)
@@ -54,14 +55,16 @@ PROCEDURE = (
         "bridge", "Zero the bridge (section 5.1, Appendix A.3)",
         "pendulum locked upright (beta = 0), motor at alpha = 0, loop open",
         "bridge output, node `beta` (the differential amplifier's output)",
-        "R8, the balancing pot", 0.0, 1e-3,
+        "R8, the balancing pot (a 25-turn 1 kOhm trimmer: 0.5 Ohm a hand-step; the null step takes up what it leaves)",
+        0.0, 10e-3,
         "the bridge's slope (the diff amp loads the pot: 6 % low; calibrate K_sys instead), the "
         "pot's nonlinearity, drift of the diff amp's offset with temperature"),
     TrimStep(
         "null", "Null the chain's output offset",
         "as step 1, tachometer still; the compensator bypassed (its input is the servo input)",
         "summer output, node `sumout` (the compensator's input, the servo input without it)",
-        "the summer op-amp's offset-null pot (741 pins 1 and 5, +/-15 mV at its input)", 0.0, 0.1e-3,
+        "the summer op-amp's offset-null pot (741 pins 1 and 5, +/-15 mV at its input; a 25-turn 10 kOhm "
+        "trimmer: a single-turn one cannot reach the tolerance)", 0.0, 0.1e-3,
         "offsets after the summer (the compensator's switching point, the range limit), the alpha "
         "pot's and the tachometer's own zero errors, drift of Vos and Ib with temperature after the "
         "trim, and an offset beyond the null pot's range (a 741 at its 5 mV limit with high gains)"),
@@ -125,9 +128,12 @@ class TrimResult:
                 "opamp_errors": [[b, i, e.to_dict()] for b, i, e in self.chain.opamp_errors]}
 
 
-def _read(chain, node: str, runner) -> float:
+def read_node(chain, node: str, runner, alpha_v: float = 0.0, beta_deg: float = 0.0) -> float:
+    """The DC voltage [V] at ``node`` of ``chain`` with the sensors held (the alpha pot at ``alpha_v``
+    [V], the pendulum at ``beta_deg`` [deg], the tachometer still): one operating point."""
     # ngspice keeps the one vector read (the same solution; a third less time an operating point)
-    return runner.simulate(chain.op_deck().text(), save=(f"v({node})",)).op.value(node)
+    deck = chain.op_deck(alpha_v=alpha_v, beta_deg=beta_deg)
+    return runner.simulate(deck.text(), save=(f"v({node})",)).op.value(node)
 
 
 def _secant(f, x0: float, x1: float, tol: float, lo: float, hi: float, iters: int = 8):
@@ -146,7 +152,7 @@ def _secant(f, x0: float, x1: float, tol: float, lo: float, hi: float, iters: in
     return x1, f1, first
 
 
-def _summer_errors(chain):
+def summer_errors(chain):
     """The summer op-amp's present errors (its row in ``opamp_errors`` or the part's own)."""
     for b, inst, err in chain.opamp_errors:
         if b == "summer" and inst == "Xop":
@@ -154,63 +160,86 @@ def _summer_errors(chain):
     return chain.summer.opamp.errors
 
 
-def _with_summer_vos(chain, vos: float):
-    err = dataclasses.replace(_summer_errors(chain), vos_v=vos)
+def with_summer_vos(chain, vos: float):
+    """``chain`` with its summer op-amp's offset voltage ``vos`` [V] (the null pot's effect)."""
+    err = dataclasses.replace(summer_errors(chain), vos_v=vos)
     rows = tuple(r for r in chain.opamp_errors if r[:2] != ("summer", "Xop")) + (("summer", "Xop", err),)
     return dataclasses.replace(chain, opamp_errors=rows)
 
 
-def trim_chain(chain, steps=PROCEDURE, runner=None, preload_v=None) -> TrimResult:
+def trim_chain(chain, steps=PROCEDURE, runner=None, preload_v=None, residuals=None) -> TrimResult:
     """Perform ``steps`` on ``chain`` (a :class:`circuits.chain.Chain` of datasheet op-amps).
 
     The null step needs a datasheet op-amp in the summer (an offset-null pot acts on its Vos);
     the preload step runs only when the chain uses its compensator, for ``preload_v`` =
     (positive, negative) offsets [V] (default Appendix A.5's +0.12 / -0.08 V, the friction the
     thesis measured).
+
+    ``residuals`` (a :class:`pendulab.cosim.studies.trim_residual.TrimResiduals`): the trim as that
+    bench does it, not a perfect null: the sensors held at the locks' errors while it trims, and
+    each null left at the reading the bench cannot tell from zero, every error of the sign that
+    moves the rest point the same way (the worst a careful bench is left with). None: nulls to
+    within each step's tolerance, the sensors at exactly zero.
     """
     from pendulab.circuits.deadzone import THESIS_OFFSET_NEG_V, THESIS_OFFSET_POS_V
 
     preload_v = (THESIS_OFFSET_POS_V, THESIS_OFFSET_NEG_V) if preload_v is None else tuple(preload_v)
     from pendulab.analysis.runner import default_runner
-    from pendulab.circuits.opamps import DatasheetOpAmp
 
     runner = runner or default_runner()
+    held = {} if residuals is None else residuals.held()
     readings = []
     for step in steps:
         if step.needs_compensator and not chain.use_deadzone:
             continue
+        left = 0.0 if residuals is None else residuals.left_v(step.key)
         if step.key == "bridge":
-            def f(w, c=chain):
-                return _read(dataclasses.replace(c, bridge=c.bridge.replace(R8_wiper=w)), "beta", runner)
-            w0 = chain.bridge.R8_wiper
-            w, after, before = _secant(f, w0, min(1.0, w0 + 0.01), step.tolerance_v, 0.0, 1.0)
-            chain = dataclasses.replace(chain, bridge=chain.bridge.replace(R8_wiper=w))
-            readings.append(TrimReading(step, before, after, w, "R8_wiper", abs(after) <= step.tolerance_v))
+            chain, reading = _trim_bridge(chain, step, runner, held, left)
         elif step.key == "null":
-            op = chain.summer.opamp
-            if not isinstance(op, DatasheetOpAmp) or op.vos_adjust_v <= 0:
-                # no offset-null pot to turn (an error-free model, or a part whose datasheet gives
-                # no null range): read the offset and leave it
-                v = _read(dataclasses.replace(chain, use_deadzone=False), "sumout", runner)
-                readings.append(TrimReading(step, v, v, float("nan"), "null_pot_delta_vos_v (no null range)",
-                                            abs(v) <= step.tolerance_v))
-                continue
-            base = _summer_errors(chain).vos_v
-            bypassed = dataclasses.replace(chain, use_deadzone=False)
-
-            def f(vos, c=bypassed):
-                return _read(_with_summer_vos(c, vos), "sumout", runner)
-            lo, hi = base - op.vos_adjust_v, base + op.vos_adjust_v
-            vos, after, before = _secant(f, base, base + 1e-3, step.tolerance_v, lo, hi)
-            chain = _with_summer_vos(chain, vos)
-            readings.append(TrimReading(step, before, after, vos - base, "null_pot_delta_vos_v",
-                                        abs(after) <= step.tolerance_v))
+            chain, reading = _trim_null(chain, step, runner, held, left)
         elif step.key == "preload":
             chain, reading = _trim_preload(chain, step, runner, preload_v)
-            readings.append(reading)
         else:
             raise ValueError(f"unknown trim step {step.key!r}; known: bridge, null, preload")
+        readings.append(reading)
     return TrimResult(chain, tuple(readings))
+
+
+def _aim(left: float, tolerance: float) -> float:
+    # a perfect null stops within the step's tolerance; a bench's residual is hit to a fiftieth of itself
+    return tolerance if left == 0.0 else abs(left) / 50
+
+
+def _trim_bridge(chain, step, runner, held, left):
+    def f(w, c=chain):
+        return read_node(dataclasses.replace(c, bridge=c.bridge.replace(R8_wiper=w)), "beta", runner, **held) - left
+    w0 = chain.bridge.R8_wiper
+    w, after, before = _secant(f, w0, min(1.0, w0 + 0.01), _aim(left, step.tolerance_v), 0.0, 1.0)
+    after, before = after + left, before + left
+    chain = dataclasses.replace(chain, bridge=chain.bridge.replace(R8_wiper=w))
+    return chain, TrimReading(step, before, after, w, "R8_wiper", abs(after) <= step.tolerance_v)
+
+
+def _trim_null(chain, step, runner, held, left):
+    from pendulab.circuits.opamps import DatasheetOpAmp
+
+    op = chain.summer.opamp
+    bypassed = dataclasses.replace(chain, use_deadzone=False)
+    if not isinstance(op, DatasheetOpAmp) or op.vos_adjust_v <= 0:
+        # no offset-null pot to turn (an error-free model, or a part whose datasheet gives
+        # no null range): read the offset and leave it
+        v = read_node(bypassed, "sumout", runner, **held)
+        return chain, TrimReading(step, v, v, float("nan"), "null_pot_delta_vos_v (no null range)",
+                                  abs(v) <= step.tolerance_v)
+    base = summer_errors(chain).vos_v
+
+    def f(vos, c=bypassed):
+        return read_node(with_summer_vos(c, vos), "sumout", runner, **held) - left
+    lo, hi = base - op.vos_adjust_v, base + op.vos_adjust_v
+    vos, after, before = _secant(f, base, base + 1e-3, _aim(left, step.tolerance_v), lo, hi)
+    after, before = after + left, before + left
+    chain = with_summer_vos(chain, vos)
+    return chain, TrimReading(step, before, after, vos - base, "null_pot_delta_vos_v", abs(after) <= step.tolerance_v)
 
 
 def _dz_offsets(dz, runner):
@@ -267,23 +296,72 @@ def _trim_preload(chain, step, runner, targets):
     return trimmed, TrimReading(step, before, after, float(x[0]), "R3_ohm", after <= step.tolerance_v)
 
 
-def trimmed_config(config, runner=None):
-    """``config`` (a ``spice`` :class:`cosim.loop.LoopConfig`) with its chain trimmed: (config, TrimResult)."""
+def trimmed_config(config, runner=None, residuals=None):
+    """``config`` (a ``spice`` :class:`cosim.loop.LoopConfig`) with its chain trimmed: (config, TrimResult).
+
+    ``residuals``: trimmed as that bench does it (:func:`trim_chain`), not with a perfect null."""
     from pendulab.cosim.loop.lockstep import spice_chain
 
-    result = trim_chain(spice_chain(config), runner=runner)
+    result = trim_chain(spice_chain(config), runner=runner, residuals=residuals)
     designs = dict(config.circuits or {})
     designs["bridge"] = result.chain.bridge
     designs["deadzone"] = result.chain.deadzone
     return config.replace(circuits=designs, opamp_errors=result.chain.opamp_errors), result
 
 
-def handout(steps=PROCEDURE, rig: str = "the thesis's rig", part: str | None = None, result=None) -> str:
-    """The procedure as a bench handout (text); ``result``: a :class:`TrimResult` to print beside it."""
+def _bench_lines(s, residuals) -> list[str]:
+    """A step's trimmer, meter, sensitivities and what it leaves, from ``residuals``."""
+    r = next((x for x in residuals.steps if x.key == s.key), None)
+    if r is None:
+        return []
+    leaves = (f"+/-{r.residual_v * 1e3:.2g} mV at the test point, which step 2 nulls with the rest: 0 deg of rest point"
+              if r.absorbed_by else f"+/-{r.residual_v * 1e3:.2g} mV at the test point: +/-{r.residual_deg:.2g} deg "
+              "of rest point")
+    return [f"   trimmer:    {r.trimmer.text(r.pot_ohm)}",
+            f"   meter:      {residuals.bench.meter.text()}",
+            f"   sensitivity: {r.v_per_ohm * 1e3:+.3g} mV per ohm of the trimmer at the test point; "
+            f"{r.deg_per_mv:+.3g} deg of rest point per mV there, {r.deg_per_ohm:+.3g} deg per ohm",
+            f"   leaves:     {leaves}"]
+
+
+def _lock_lines(residuals) -> list[str]:
+    lines = ["The locked condition of steps 1 and 2 (what the chain reads of a lock's error is nulled with the "
+             "offsets, so it moves the rest point as an offset would):"]
+    for lk in residuals.locks:
+        lines.append(f"- {lk.what}: within +/-{lk.error:.2g} deg ({lk.how}); {lk.deg_per_deg:+.3g} deg of rest "
+                     f"point per deg of it: +/-{lk.residual_deg:.2g} deg")
+    null = next((x for x in residuals.steps if x.key == "null"), None)
+    lines += ["", f"A careful bench is left with the rest point within +/-{residuals.worst_deg:.2g} deg (every error "
+              f"at its half-width, all one way; +/-{residuals.rss_deg:.2g} deg root sum of squares)."]
+    if null is not None and null.deg_per_ohm:
+        step = null.trimmer.step_ohm(null.pot_ohm)
+        alpha = next((lk for lk in residuals.locks if lk.key == "alpha"), None)
+        per_deg = "" if alpha is None else f" ({alpha.v_per_deg * 1e3:.3g} mV per deg)"
+        lines.append(f"Touch-up with the loop closed: read where alpha rests on the alpha pot{per_deg} and "
+                     f"turn the null pot by (rest in deg) / ({null.deg_per_ohm:+.3g} deg per ohm), i.e. one hand-step "
+                     f"({step:.3g} ohm) per {abs(null.deg_per_ohm * step):.2g} deg; that leaves "
+                     f"+/-{null.residual_deg:.2g} deg (the null's own residual), the locks' errors gone.")
+    return lines
+
+
+def handout(steps=PROCEDURE, rig: str = "the thesis's rig", part: str | None = None, result=None,
+            residuals=None, bench_result=None) -> str:
+    """The procedure as a bench handout (text).
+
+    ``result``: a :class:`TrimResult` (a perfect null) to print beside it; ``residuals``: a
+    :class:`pendulab.cosim.studies.trim_residual.TrimResiduals`, the trimmers, the meter, each step's
+    sensitivities and what it leaves, the locks' errors; ``bench_result``: the trim as that bench
+    does it (:func:`trim_chain` with ``residuals``)."""
     lines = [f"Trim procedure for {rig}" + (f" ({part} op-amps)" if part else ""),
              "Perform in order; each step assumes the ones before it.", ""]
     for i, s in enumerate(steps, 1):
-        lines += [s.line(i), ""]
+        lines += [s.line(i)] + ([] if residuals is None else _bench_lines(s, residuals)) + [""]
+    if residuals is not None:
+        lines += _lock_lines(residuals) + [""]
     if result is not None:
-        lines += ["Simulated on this rig's chain in ngspice (reading before -> after):", result.summary()]
+        lines += ["Simulated on this rig's chain in ngspice, a perfect null (reading before -> after):",
+                  result.summary(), ""]
+    if bench_result is not None:
+        lines += ["Simulated as the careful bench does it (the locks off by their errors, each null left at its "
+                  "residual):", bench_result.summary()]
     return "\n".join(lines).rstrip() + "\n"

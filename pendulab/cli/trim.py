@@ -26,6 +26,12 @@ def register(sub):
     p.add_argument("--seed", type=int, default=0, help="Monte-Carlo seed (default 0)")
     p.add_argument("--tolerances", action="store_true",
                    help="the Monte Carlo also varies the resistors, capacitors and pots (the config's tolerances)")
+    p.add_argument("--trimmer", choices=("multi-turn", "single-turn"), default="multi-turn",
+                   help="the trim pots the bench turns (default multi-turn: a 25-turn cermet trimmer, 0.05 %% of "
+                        "travel a hand-step; single-turn: about 1 %%)")
+    p.add_argument("--level-deg", type=float, default=None, metavar="DEG",
+                   help="how well the bench locks the pendulum upright [deg] (default 0.1: a spirit level or a "
+                        "plumb line on the rod)")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(func=run)
 
@@ -45,41 +51,60 @@ def run(args) -> int:
     from pendulab.cosim.studies.realparts import real_parts, rest_alpha_deg
     from pendulab.cosim.studies.sensitivity import dc_sensitivity
     from pendulab.cosim.studies.trim import PROCEDURE, handout, trimmed_config
+    from pendulab.cosim.studies.trim_residual import bench_residuals
 
     if args.samples < 0 or args.seed < 0:
         raise ValueError(f"--samples and --seed must be at least 0, got {args.samples} and {args.seed}")
+    bench = _bench(args)
     config = load_config(args)
     rig = "the thesis's rig" if config.source == "<thesis>" else config.source
+    rp = real_parts(args.part, params=config.rig, designs=config.circuit_designs())
+    loop = rp.config("spice", friction="none", compensator=args.compensator, t_end_s=8.0)
+    residuals = bench_residuals(loop, bench)
     if not (args.simulate or args.samples):
         if args.json:
             print(dumps({"schema_version": TRIM_SCHEMA_VERSION, "part": args.part,
-                         "steps": [vars(s) for s in PROCEDURE]}))
+                         "steps": [vars(s) for s in PROCEDURE], "bench": residuals.to_dict()}))
         else:
-            print(handout(rig=rig, part=args.part), end="")
+            print(handout(rig=rig, part=args.part, residuals=residuals), end="")
         return 0
-    rp = real_parts(args.part, params=config.rig, designs=config.circuit_designs())
-    loop = rp.config("spice", friction="none", compensator=args.compensator, t_end_s=8.0)
     trimmed, result = trimmed_config(loop)
+    bench_trimmed, bench_result = trimmed_config(loop, residuals=residuals)
     sens = dc_sensitivity(rp.config("measured", friction="none"))
-    runs = {"untrimmed": simulate(loop), "trimmed": simulate(trimmed)}
+    runs = {"untrimmed": simulate(loop), "trimmed": simulate(trimmed), "bench_trimmed": simulate(bench_trimmed)}
     mc = None
     if args.samples:
         mc = run_dc_montecarlo(rp, samples=args.samples, seed=args.seed,
                                tolerances=config.tolerances if args.tolerances else None)
     if args.json:
         out = {"schema_version": TRIM_SCHEMA_VERSION, "part": args.part, "real_parts": rp.to_dict(),
-               "trim": result.to_dict(),
+               "trim": result.to_dict(), "bench": {**residuals.to_dict(), "trim": bench_result.to_dict()},
                "sensitivity": sens.to_dict(),
                "rest_alpha_deg": {k: (None if r.fell else rest_alpha_deg(r)) for k, r in runs.items()},
                "montecarlo": None if mc is None else mc.to_dict()}
         print(dumps(out))
     else:
-        print(handout(rig=rig, part=args.part, result=result), end="")
+        print(handout(rig=rig, part=args.part, result=result, residuals=residuals, bench_result=bench_result), end="")
         print(f"\n{rp.summary()}\n{sens.summary()}")
         for label, r in runs.items():
             state = f"fell ({r.fell_reason})" if r.fell else f"rests at alpha = {rest_alpha_deg(r):+.2f} deg"
             print(f"calibrated friction-free spice loop, {label}: {state}")
         if mc is not None:
             print(mc.summary())
-    after = runs["trimmed"]
-    return 0 if result.ok and not after.fell and math.isfinite(rest_alpha_deg(after)) else 1
+    # the verdict after the trim a bench can do (its residuals, not a perfect null)
+    after = runs["bench_trimmed"]
+    return 0 if bench_result.ok and not after.fell and math.isfinite(rest_alpha_deg(after)) else 1
+
+
+def _bench(args):
+    """The bench of ``--trimmer`` and ``--level-deg`` (checked here: one line and status 2 if wrong)."""
+    import dataclasses
+    import math
+
+    from pendulab.cosim.studies.trim_residual import CAREFUL_BENCH, MULTI_TURN, SINGLE_TURN
+
+    pot = MULTI_TURN if args.trimmer == "multi-turn" else SINGLE_TURN
+    level = CAREFUL_BENCH.beta_lock_deg if args.level_deg is None else args.level_deg
+    if not (math.isfinite(level) and 0 <= level <= 10):
+        raise ValueError(f"--level-deg must be an angle from 0 to 10 degrees, got {args.level_deg!r}")
+    return dataclasses.replace(CAREFUL_BENCH, bridge_trimmer=pot, null_trimmer=pot, beta_lock_deg=float(level))

@@ -48,6 +48,7 @@ def _dc_errors(config, part, samples, seed, t_end_s, progress, save, runner) -> 
     from pendulab.cosim.studies.realparts import real_parts
     from pendulab.cosim.studies.sensitivity import dc_sensitivity
     from pendulab.cosim.studies.trim import handout, trimmed_config
+    from pendulab.cosim.studies.trim_residual import bench_residuals
 
     def say(msg):
         if progress is not None:
@@ -59,8 +60,12 @@ def _dc_errors(config, part, samples, seed, t_end_s, progress, save, runner) -> 
     base = dict(friction="none", t_end_s=t_end_s)
     spice = rp.config("spice", **base)
     spice_trim, trim = trimmed_config(spice, runner)
+    # the trim as a careful bench does it: real trimmers, a DMM, the locks off by what a bench can see
+    residuals = bench_residuals(spice, runner=runner)
+    say("      " + residuals.summary().replace("\n", "\n      "))
+    spice_bench, bench = trimmed_config(spice, runner, residuals=residuals)
     runs = {"measured": simulate(rp.config("measured", **base)), "spice": simulate(spice),
-            "spice_trimmed": simulate(spice_trim)}
+            "spice_trimmed": simulate(spice_trim), "spice_bench_trimmed": simulate(spice_bench)}
     sens = dc_sensitivity(rp.config("measured", friction="none"))
     say(f"      {sens.summary()}")
     mc = run_dc_montecarlo(rp, samples=samples, seed=seed, runner=runner)
@@ -76,7 +81,9 @@ def _dc_errors(config, part, samples, seed, t_end_s, progress, save, runner) -> 
                  "trim": tr.to_dict()}
     return {"part": part, "real_parts": rp.to_dict(), "sensitivity": sens.to_dict(),
             "runs": {k: _alpha_summary(r) for k, r in runs.items()}, "trim": trim.to_dict(),
-            "handout": handout(rig="this rig", part=part, result=trim), "montecarlo": mc.to_dict(),
+            "bench_trim": {**residuals.to_dict(), "trim": bench.to_dict()},
+            "handout": handout(rig="this rig", part=part, result=trim, residuals=residuals, bench_result=bench),
+            "montecarlo": mc.to_dict(),
             "a5_compensator": a5, "figure": None if save is None else save(mc.plot(), "dc_rest_points")}
 
 
@@ -93,8 +100,17 @@ def dc_conclusions(d: dict) -> list[str]:
                    f"point that moves {s['deg_per_mnm']:+.3g}° per mN·m of torque bias, "
                    f"{s['deg_per_mv']['servo_input']:+.3g}° per mV at the servo input.")
     if not st["fell"]:
-        out.append(f"With the bench's trim procedure (R8, then the summer's offset-null pot) it rests at "
-                   f"{st['rest_alpha_deg']:+.2f}°.")
+        out.append(f"With the trim procedure's perfect null (R8, then the summer's offset-null pot, each exactly) it "
+                   f"rests at {st['rest_alpha_deg']:+.2f}°.")
+    b, sb = d.get("bench_trim"), r.get("spice_bench_trimmed")
+    if b and sb:
+        beta = next((lk for lk in b["locks"] if lk["key"] == "beta"), None)
+        out.append("As a careful bench trims it (25-turn trimmers, a 3.5-digit DMM"
+                   + (f", the pendulum locked upright to ±{beta['error_deg']:.2g}°, which moves the rest point "
+                      f"{abs(beta['deg_per_deg']):.3g}° per degree" if beta else "")
+                   + f"), the rest point is left within ±{b['worst_deg']:.2g}° (±{b['rss_deg']:.2g}° root sum of "
+                   "squares); the ngspice loop trimmed that way "
+                   + (f"falls ({sb['fell_reason']})." if sb["fell"] else f"rests at {sb['rest_alpha_deg']:+.2f}°."))
     u, t = mc["untrimmed"], mc["trimmed"]
     n = len(d["montecarlo"]["untrimmed_deg"])
     others = ("none rests inside it" if u["mean_deg"] is None or math.isnan(u["mean_deg"])
@@ -113,6 +129,24 @@ def dc_conclusions(d: dict) -> list[str]:
     return out
 
 
+def render_bench_trim(b: dict, table, fmt) -> str:
+    """The bench trim's table: each step's trimmer, sensitivities and residual; the locks; the total."""
+    rows = [[html.escape(s["key"]), html.escape(s["adjust"]), html.escape(s["trimmer"]),
+             fmt(s["v_per_ohm"] * 1e3, "+.3g"), fmt(s["deg_per_mv"], "+.3g"), fmt(s["deg_per_ohm"], "+.3g"),
+             "±" + fmt(s["residual_v"] * 1e3, ".2g") + " mV",
+             "0 (nulled by step 2)" if s["absorbed_by"] else "±" + fmt(s["residual_deg"], ".2g")] for s in b["steps"]]
+    rows += [[html.escape(lk["key"]), html.escape(lk["what"]), html.escape(lk["how"]), "—", "—",
+              fmt(lk["deg_per_deg"], "+.3g") + " per deg", "±" + fmt(lk["error_deg"], ".2g") + " deg",
+              "±" + fmt(lk["residual_deg"], ".2g")] for lk in b["locks"]]
+    return (f"<p id=\"bench-trim\">The trim as a careful bench does it ({html.escape(b['bench']['meter'])}): each "
+            "step's sensitivities computed in ngspice and from the loop's DC sensitivity, what it leaves, and the "
+            f"rest point a careful bench is left with: ±{fmt(b['worst_deg'], '.2g')}° (every error at its half-width, "
+            f"all one way; ±{fmt(b['rss_deg'], '.2g')}° root sum of squares).</p>"
+            + table("bench-trim-table", ["step", "adjust / lock", "trimmer / how", "mV per ohm at the test point",
+                                         "deg of rest per mV", "deg of rest per ohm", "left at the test point",
+                                         "rest point (deg)"], rows))
+
+
 def render_dc_html(d: dict, table, fmt) -> str:
     """The section's HTML (``table`` and ``fmt``: the report's own helpers)."""
     parts = ["<h2 id=\"real-parts\">Real parts: DC errors and the trim procedure</h2>"]
@@ -124,6 +158,8 @@ def render_dc_html(d: dict, table, fmt) -> str:
                  + html.escape(", ".join(f"{k} {v:+.3g}°" for k, v in s["deg_per_mv"].items())) + ".</p>")
     rows = [[html.escape(k), fmt(r["rest_alpha_deg"], "+.3f"), fmt(r["fell"])] for k, r in d["runs"].items()]
     parts.append(table("dc-rest", ["calibrated friction-free loop", "rest alpha (deg)", "fell"], rows))
+    if d.get("bench_trim"):
+        parts.append(render_bench_trim(d["bench_trim"], table, fmt))
     parts.append(f"<pre id=\"trim-handout\">{html.escape(d['handout'])}</pre>")
     st = d["montecarlo"]["statistics"]
     mrows = [[k, fmt(v["mean_deg"], "+.2f"), fmt(v["std_deg"], ".2f"), fmt(v["min_deg"], "+.2f"),

@@ -109,10 +109,17 @@ def _trims(data: dict) -> list[dict]:
         return []
     bench = dc.get("bench_trim")
     if bench:
-        return [{"text": f"{s['adjust']}: {s['reach']}, leaving ±{s['residual_deg']:.2g}° of rest point",
-                 "section": "real-parts"} for s in bench["steps"]] + \
-            [{"text": f"All steps together, as a careful bench leaves them: rest point within "
-                      f"±{bench['residual_deg']:.2g}° (root sum of squares)", "section": "real-parts"}]
+        out = [{"text": f"{s['adjust']}, a {s['trimmer_kind']} trimmer, {s['reach']}: "
+                        + ("nulled by the next step" if s["absorbed_by"] else f"±{s['residual_deg']:.2g}° of rest point"),
+                "section": "real-parts"} for s in bench["steps"]]
+        out += [{"text": f"{lk['what']} within ±{lk['error_deg']:.2g}° ({lk['how']}): ±{lk['residual_deg']:.2g}° of rest "
+                         "point", "section": "real-parts"} for lk in bench["locks"]]
+        run = dc["runs"].get("spice_bench_trimmed")
+        after = "" if not run else ("; the ngspice loop trimmed that way " +
+                                    (f"falls ({run['fell_reason']})" if run["fell"] else
+                                     f"rests at {run['rest_alpha_deg']:+.2f}°"))
+        return out + [{"text": f"A careful bench is left with the rest point within ±{bench['worst_deg']:.2g}° "
+                               f"(±{bench['rss_deg']:.2g}° root sum of squares){after}", "section": "real-parts"}]
     from pendulab.cosim.studies.trim import PROCEDURE
 
     steps = {s.key: s for s in PROCEDURE}
