@@ -18,7 +18,10 @@
     structure), and the cascade's position controller and position-command stage, as ngspice
     decks (each runs with ``ngspice -b``).
 ``bom.csv``
-    Every part of the controller: circuit, part, value, E-series, tolerance.
+    Every part of every board a lab builds (:func:`build_designs`; :func:`pendulab.cosim.boards.controller_bom`):
+    designator, value, E-series, tolerance, rating, package, quantity, pots' type and setting,
+    op-amps with their part and socket, decoupling, supplies; ``pendulab bom --config chosen.toml --csv``
+    prints the same for the configuration's controller.
 ``trim.md``
     The bench procedure that sets the design's gains on the rig as built.
 """
@@ -32,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_outputs", "chosen_config", "controller_circuits", "bill_of_materials", "part_count",
+__all__ = ["write_outputs", "chosen_config", "controller_circuits", "build_designs", "bill_of_materials", "part_count",
            "trim_procedure", "integrator_input"]
 
 
@@ -96,6 +99,23 @@ def controller_circuits(candidate, sensor_params) -> dict:
     if candidate.structure == "integral" and "integrator" in candidate.extras:
         out["integrator"] = candidate.extras["integrator"]
     out["chain"] = chain
+    return out
+
+
+def build_designs(candidate, sensor_params) -> dict:
+    """Board name -> design of everything a lab builds for ``candidate``: the chain's blocks (the
+    decks' ``chain.cir``), its stages (:func:`controller_circuits`) and the position controller that
+    holds the base while the pendulum is mounted (the cascade's own, else the thesis's)."""
+    from pendulab.circuits.catalog import default_design
+
+    circ = controller_circuits(candidate, sensor_params)
+    chain = circ["chain"]
+    out = {"bridge": chain.bridge, "differentiator": chain.differentiator}
+    out.update({k: circ[k] for k in ("summer", "integrator") if k in circ})
+    out.update(deadzone=chain.deadzone, range_limit=chain.range_limit,
+               position_controller=circ.get("position_controller") or default_design("position_controller"))
+    if "position_command" in circ:
+        out["position_command"] = circ["position_command"]
     return out
 
 
@@ -184,10 +204,13 @@ def _residual_lines(residuals, step: str) -> list[str]:
 
 def _bench_steps(residuals) -> list[str]:
     """The null and the locks' accuracy, the rest point a careful bench is left with."""
+    from pendulab.circuits.board import chain_test_point
+
     if residuals is None:
         return []
-    lines = ["5. With the pendulum locked upright again and the base at alpha = 0, null the summer's output with its op-amp's offset-null pot "
-             "(741 pins 1 and 5) until the DMM reads 0 V there."]
+    lines = ["5. With the pendulum locked upright again and the base at alpha = 0, null the summer's output "
+             f"({chain_test_point('sumout')}) with its op-amp's offset-null "
+             "pot (741 pins 1 and 5) until the DMM reads 0 V there."]
     lines += _residual_lines(residuals, "null")
     for lk in residuals.locks:
         lines.append(f"   How well {lk.what.replace('the pendulum locked', 'the pendulum is locked').replace('the base locked', 'the base is locked')} "
@@ -203,6 +226,7 @@ def trim_procedure(candidate, sensor_params, characteristics=None, residuals=Non
     """The bench steps that set ``candidate``'s gains (markdown); ``residuals`` (a
     :class:`pendulab.cosim.studies.trim_residual.TrimResiduals` of its chain): each trim's trimmer,
     sensitivity and residual, and the rest point a careful bench is left with."""
+    from pendulab.circuits.board import chain_test_point
     from pendulab.cosim.controller.design import system_gains
     from pendulab.cosim.studies.trim_residual import CAREFUL_BENCH, gain_reading
 
@@ -213,7 +237,7 @@ def trim_procedure(candidate, sensor_params, characteristics=None, residuals=Non
              "1. Mount the pendulum at alpha = 0 with the position controller of Appendix A.2 holding the base "
              "(section 5.1).",
              "2. Lock the pendulum upright (beta = 0) and zero the bridge with R8 until the difference "
-             "amplifier reads 0 V (section 5.1)."]
+             f"amplifier's output ({chain_test_point('beta')}) reads 0 V (section 5.1)."]
     if residuals is not None:
         lines += _residual_lines(residuals, "bridge")
     lines += [
@@ -308,7 +332,10 @@ def write_outputs(result, directory) -> list[Path]:
         for name, design in controller_circuits(cascade, sensor).items():
             if name != "chain":
                 put(f"decks/cascade_{name}.cir", design.netlist())
-    put("bom.csv", _csv(bill_of_materials(chosen, sensor), ("circuit", "part", "value", "unit", "series", "tolerance")))
+    from pendulab.circuits.bom import bom_csv
+    from pendulab.cosim.boards import controller_bom
+
+    put("bom.csv", bom_csv(controller_bom(build_designs(chosen, sensor), cfg)))
     try:
         residuals = design_residuals(chosen, sensor)
     except (ValueError, RuntimeError) as exc:   # the handout still says what to set, and why its residuals are missing

@@ -17,6 +17,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+from pendulab.circuits.board import chain_test_point
+
 __all__ = ["TrimStep", "TrimReading", "TrimResult", "PROCEDURE", "trim_chain", "handout", "trimmed_config",
            "read_node", "summer_errors", "with_summer_vos"]
 
@@ -54,7 +56,7 @@ PROCEDURE = (
     TrimStep(
         "bridge", "Zero the bridge (section 5.1, Appendix A.3)",
         "pendulum locked upright (beta = 0), motor at alpha = 0, loop open",
-        "bridge output, node `beta` (the differential amplifier's output)",
+        f"{chain_test_point('beta')}, the bridge output, node `beta` (the differential amplifier's output)",
         "R8, the balancing pot (a 25-turn 1 kOhm trimmer: 0.5 Ohm a hand-step; the null step takes up what it leaves)",
         0.0, 10e-3,
         "the bridge's slope (the diff amp loads the pot: 6 % low; calibrate K_sys instead), the "
@@ -62,7 +64,8 @@ PROCEDURE = (
     TrimStep(
         "null", "Null the chain's output offset",
         "as step 1, tachometer still; the compensator bypassed (its input is the servo input)",
-        "summer output, node `sumout` (the compensator's input, the servo input without it)",
+        f"{chain_test_point('sumout')}, the summer output, node `sumout` (the compensator's input, the servo input "
+        "without it)",
         "the summer op-amp's offset-null pot (741 pins 1 and 5, +/-15 mV at its input; a 25-turn 10 kOhm "
         "trimmer: a single-turn one cannot reach the tolerance)", 0.0, 0.1e-3,
         "offsets after the summer (the compensator's switching point, the range limit), the alpha "
@@ -71,7 +74,8 @@ PROCEDURE = (
     TrimStep(
         "preload", "Set the compensator's preload to the measured friction (Appendix A.5)",
         "compensator alone on its bench, input swept through 0 V",
-        "compensator output, node `dzout`, either side of its switching point (the offsets)",
+        f"{chain_test_point('dzout')}, the compensator output, node `dzout`, either side of its switching point "
+        "(the offsets)",
         "R3 (the thesis: a 50 k pot) and the R4/R5 split (a 10 k pot), for the measured dead zone", 0.0, 1e-3,
         "the comparator's own offset (its Vos + Ib Rc moves the switching point, about 1.7 mV with "
         "a 741), a friction that differs from the one measured or changes with the motor's "

@@ -262,6 +262,7 @@ def bench_residuals(loop, bench: Bench = CAREFUL_BENCH, runner=None) -> TrimResi
     point's degrees per millivolt come from the loop's DC sensitivity (its ``measured`` twin).
     """
     from pendulab.analysis.runner import default_runner
+    from pendulab.circuits.board import chain_test_point
     from pendulab.cosim.loop.lockstep import spice_chain
     from pendulab.cosim.studies.sensitivity import dc_sensitivity
     from pendulab.cosim.studies.trim import read_node, summer_errors, with_summer_vos
@@ -275,7 +276,8 @@ def bench_residuals(loop, bench: Bench = CAREFUL_BENCH, runner=None) -> TrimResi
     v_r8 = _slope(lambda w: read_node(dataclasses.replace(chain, bridge=br.replace(R8_wiper=w)), "beta", runner),
                   br.R8_wiper, 2e-3) / br.R8
     step_r8 = bench.bridge_trimmer.step_ohm(br.R8) * v_r8
-    steps = [StepResidual("bridge", "the diff amp's output (beta)", "R8, the balancing pot", bench.bridge_trimmer,
+    steps = [StepResidual("bridge", f"{chain_test_point('beta')} (beta, the diff amp's output)", "R8, the balancing pot",
+                          bench.bridge_trimmer,
                           br.R8, v_r8, sens["bridge"], null_residual_v(step_r8, m.count_v), absorbed_by="null")]
     # the summer's null: its output per volt of the op-amp's offset, times the null pot's volts per ohm
     op = chain.summer.opamp
@@ -286,7 +288,8 @@ def bench_residuals(loop, bench: Bench = CAREFUL_BENCH, runner=None) -> TrimResi
         gain = _slope(lambda v: read_node(with_summer_vos(bypassed, v), "sumout", runner), base, 1e-3)
         r_null = NULL_POT_OHM.get(getattr(op, "part", ""), 10e3)
         v_null = gain * 2 * adjust / r_null
-        steps.append(StepResidual("null", "the summer's output (sumout)", "the summer op-amp's offset-null pot",
+        steps.append(StepResidual("null", f"{chain_test_point('sumout')} (sumout, the summer's output)",
+                                  "the summer op-amp's offset-null pot",
                                   bench.null_trimmer, r_null, v_null, sens["summer"],
                                   null_residual_v(bench.null_trimmer.step_ohm(r_null) * v_null, m.count_v)))
     # the locks: what the chain reads of each error is nulled with the offsets
