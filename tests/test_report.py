@@ -5,6 +5,10 @@ from html.parser import HTMLParser
 
 import pytest
 
+# the module's report is built once, in its first test's setup: about 2 min of CPU, but up to 6 of a
+# 2-core machine's wall clock shared with other work, past the suite's 300 s per test
+pytestmark = pytest.mark.timeout(900)
+
 
 class _Page(HTMLParser):
     def __init__(self):
@@ -295,6 +299,13 @@ def test_the_first_screen_answers(report, browser_view):
     assert [r[0] for r in table[1:5]] == [f"Does it balance? {f}" for f in ("ideal", "measured", "spice",
                                                                              "spice (the bench)")]
     assert f"{100 * best['yield']:.1f} %" in table[5][1] and "ceiling" in table[5][1]
+    # the ceiling beside it once the search computes one (issue 24), else said not to be
+    from pendulab.report.verdict import verdict_data
+
+    assert ("not computed" in best["ceiling_text"]) == (data["balance"].get("ceiling") is None)
+    lab = json.loads(json.dumps(data))
+    lab["balance"]["ceiling"] = {"yield": 0.5, "kind": "cheap-control LQR"}
+    assert verdict_data(lab)["best"]["ceiling_text"] == "50 % (cheap-control LQR)"
     assert v["change"] and v["trim"]
     # what to trim: the bench's trim (its trimmers and residuals), and the rest point it leaves
     bench = data["dc_errors"]["bench_trim"]

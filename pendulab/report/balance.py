@@ -40,12 +40,15 @@ def rig_change_section(config, samples: int, seed: int):
 def balance_data(result, save) -> dict:
     """The section's JSON-ready data from its search's result, its figure saved with ``save``."""
     chosen = result.chosen
+    whole = result.to_dict()
     return {"samples": result.samples, "seed": result.seed, "b_star": result.b_star, "table": result.table(),
             "chosen": chosen.candidate.name, "chosen_K": [float(k) for k in chosen.candidate.K],
             "yield_by_b": chosen.yield_by_b(), "uncertainty": result.uncertainty.to_dict(),
             "rig_change_params": None if result.rig_change is None else
             {"m": result.rig_change.candidate.params.m},
-            "opamp_draw": result.to_dict()["opamp_draw"],
+            "opamp_draw": whole["opamp_draw"],
+            # the yield ceiling beside the best design, once the search computes one (issue 24)
+            "ceiling": whole.get("ceiling"),
             "integral_gain": next((r.candidate.integral_gain for r in result.results
                                    if r.candidate.structure == "integral"), None),
             "figure": save(result.plot(), "balance_yield")}

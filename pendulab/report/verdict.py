@@ -59,11 +59,13 @@ def _best(data: dict) -> dict | None:
     if not b:
         return None
     row = next(r for r in b["table"] if r["name"] == b["chosen"])
-    ceiling = data.get("ceiling")
+    # the ceiling (the best yield physics allows on the same uncertainty), where the search computed one
+    ceiling = b.get("ceiling") or data.get("ceiling")
+    value = None if not ceiling else ceiling.get("yield")
+    text = (f"{100 * value:.0f} % ({ceiling.get('kind', 'the cheap-control bound')})" if value is not None else
+            "not computed in this report (the cheap-control bound of issue 24)")
     return {"design": b["chosen"], "yield": row["yield"], "interval": list(row["interval"]), "samples": b["samples"],
-            "ceiling": None if not ceiling else ceiling.get("yield"),
-            "ceiling_text": (ceiling.get("text") if ceiling else None) or
-            "not computed in this report (the cheap-control bound of issue 24)", "section": "balance"}
+            "ceiling": value, "ceiling_text": text, "section": "balance"}
 
 
 def _changes(data: dict, limit: float) -> list[dict]:
@@ -154,7 +156,7 @@ def render_verdict(v: dict, table) -> str:
                      + f" <small>({html.escape(r['run'])})</small> " + _link(r["section"])])
     b = v["best"]
     if b:
-        ceiling = (f"{100 * b['ceiling']:.0f} %" if b["ceiling"] is not None else html.escape(b["ceiling_text"]))
+        ceiling = html.escape(b["ceiling_text"])
         rows.append(["The best design", f"<b>{html.escape(b['design'])}</b>: yield {100 * b['yield']:.1f} % of "
                      f"{b['samples']} samples (95 % interval {100 * b['interval'][0]:.0f} .. "
                      f"{100 * b['interval'][1]:.0f} %); the ceiling: {ceiling} " + _link(b["section"])])
