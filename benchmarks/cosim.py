@@ -92,25 +92,29 @@ def load() -> str:
 
 
 def timed(fn, repeat):
-    """(cold s, warm median s, warm best s, last output, load before, load after)."""
+    """(cold s, warm median s, warm min s, last output, load before, load after, warm min CPU s):
+    wall and this process's CPU time of each repeat (a call that runs in a worker process spends
+    its CPU there: the rows that need it measure the worker's own clock)."""
     before = load()
     t0 = time.perf_counter()
     out = fn()
     cold = time.perf_counter() - t0
-    warm = []
+    warm, cpu = [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         out = fn()
         warm.append(time.perf_counter() - t0)
-    return cold, float(np.median(warm)), float(np.min(warm)), out, before, load()
+        cpu.append(time.process_time() - c0)
+    return cold, float(np.median(warm)), float(np.min(warm)), out, before, load(), float(np.min(cpu))
 
 
 def record(section, name, cold, warm, best, before, after, **extra):
-    row = {"section": section, "run": name, "cold_s": cold, "warm_median_s": warm, "warm_best_s": best,
+    """One row: ``best`` is the minimum of the repeats (the figure to quote), ``warm`` their median."""
+    row = {"section": section, "run": name, "cold_s": cold, "warm_median_s": warm, "warm_min_s": best,
            "load_before": before, "load_after": after, **extra}
     FIGURES.append(row)
     note = "  ".join(f"{k} {v}" for k, v in extra.items())
-    print(f"  {name:<44} cold {cold * 1e3:9.2f} ms  warm {warm * 1e3:9.2f} ms ({best * 1e3:8.2f})  "
+    print(f"  {name:<44} cold {cold * 1e3:9.2f} ms  min {best * 1e3:9.2f} ms (median {warm * 1e3:8.2f})  "
           f"load {before} -> {after}  {note}")
     return row
 
@@ -302,21 +306,21 @@ def lock_step(args, mcase):
         cpu10 = [_fresh_worker_cpu(spice) for _ in range(max(1, args.repeat // 2))]
         record("C", "spice, first run of a fresh worker (10 s)", float("nan"), float(np.median(cpu10)),
                min(cpu10), before, load(), worker_cpu=f"{np.median(cpu10):.2f} s (start, imports, compile, run)")
-        cold, warm, best, r, b, a = timed(lambda: runner.call(run_spice_here, spice), max(1, args.repeat // 2))
+        cold, warm, best, r, b, a, _ = timed(lambda: runner.call(run_spice_here, spice), max(1, args.repeat // 2))
         record("C", "pendulab spice (lock step, 1 ms exchange)", cold, warm, best, b, a,
-               real_time=f"{10.0 / warm:.1f}x")
+               real_time=f"{10.0 / best:.1f}x")
         # the same deck as the lock step runs: fixed sources instead of the external ones, the same
         # two vectors saved (the lock step narrows `.save all` to what its host reads)
         deck = _saving_only(spice_chain(spice).netlist(external=False), _OUTPUTS)
         alone = timed(lambda: runner.simulate(deck), max(1, args.repeat // 2))
         record("C", "ngspice alone, the same chain deck", alone[0], alone[1], alone[2], alone[4], alone[5],
-               ratio=f"lock step {warm / alone[1]:.1f}x of it")
+               ratio=f"lock step {best / alone[2]:.2f}x of it (min against min)")
         # CPU time in the worker (the machine may be shared: wall time then says little), with the
         # compiled GetVSRCData/GetSyncData the session picks for a 10 s run and with the Python
         # pair, interleaved so that both see the same load
         spice_cpu, alone_cpu = _worker_side("_spice_cpu"), _worker_side("_alone_cpu")
         floor_cpu = _worker_side("_floor_cpu")
-        reps = max(1, args.repeat // 2)
+        reps = args.repeat
         before = load()
         ls, ls_pyx, ls_py, fl, fl_py = [], [], [], [], []
         for _ in range(reps):
@@ -329,21 +333,21 @@ def lock_step(args, mcase):
         after = load()
         record("C", "lock step, CPU in the worker (C callbacks, compiled exchange)", float("nan"),
                float(np.median(ls)), min(ls), before, after,
-               ratio=f"{np.median(ls) / np.median(al):.2f}x ngspice alone's CPU ({np.median(al) * 1e3:.0f} ms)")
+               ratio=f"{min(ls) / min(al):.2f}x ngspice alone's CPU ({min(al) * 1e3:.0f} ms, min against min)")
         record("C", "lock step, CPU in the worker, C callbacks, exchange in Python", float("nan"),
                float(np.median(ls_pyx)), min(ls_pyx), before, after,
-               ratio=f"{np.median(ls_pyx) / np.median(ls):.2f}x the compiled exchange's")
+               ratio=f"{min(ls_pyx) / min(ls):.2f}x the compiled exchange's")
         record("C", "lock step, CPU in the worker, Python callbacks", float("nan"), float(np.median(ls_py)),
-               min(ls_py), before, after, ratio=f"{np.median(ls_py) / np.median(ls):.2f}x the compiled exchange's")
+               min(ls_py), before, after, ratio=f"{min(ls_py) / min(ls):.2f}x the compiled exchange's")
         # the floor of a Python host: the lock-step deck with a host that only holds its sources
         # (no plant): ngspice, its SendData in Python, and the source requests and syncs (six and
         # two a point) in C or in Python; the compiled exchange runs no Python host at all
         record("C", "a Python host's floor: same deck, a host that holds its sources (C callbacks)", float("nan"),
                float(np.median(fl)), min(fl), before, after,
-               note=f"lock step with the exchange in Python {np.median(ls_pyx) / np.median(fl):.2f}x of it, "
-                    f"compiled {np.median(ls) / np.median(fl):.2f}x; ngspice alone {np.median(al) / np.median(fl):.2f}x")
+               note=f"lock step with the exchange in Python {min(ls_pyx) / min(fl):.2f}x of it, "
+                    f"compiled {min(ls) / min(fl):.2f}x; ngspice alone {min(al) / min(fl):.2f}x")
         record("C", "a Python host's floor, Python callbacks", float("nan"), float(np.median(fl_py)), min(fl_py),
-               before, after, note=f"lock step with Python callbacks {np.median(ls_py) / np.median(fl_py):.2f}x of it")
+               before, after, note=f"lock step with Python callbacks {min(ls_py) / min(fl_py):.2f}x of it")
         exchange_steps(runner, spice, spice_cpu)
     finally:
         runner.close()
@@ -519,7 +523,7 @@ def batches(args):
                  + (", general kernel" if special == "never" else ""))
         extra = {"specialised_kernel_ready_s": f"{d['kernel_ready_s']:.2f}"} if d["kernel_ready_s"] else {}
         record("D", label, float("nan"), d["s"], d["s"], before, load(), peak_rss_mib=f"{d['peak_rss_mib']:.0f}",
-               per_variant_us=f"{d['s'] / n * 1e6:.0f}", vs_single_runs=f"{n * one[1] / d['s']:.0f}x", **extra)
+               per_variant_us=f"{d['s'] / n * 1e6:.0f}", vs_single_runs=f"{n * one[2] / d['s']:.0f}x", **extra)
 
 
 def montecarlo(args):
@@ -639,8 +643,9 @@ def main(argv=None) -> int:
         batch_child(args.batch_child, bool(args.traces), bool(args.f32), args.special)
         return 0
     print(f"machine: {machine()}; load average (1/5/15 min) at start {load()}")
-    print("times in ms; warm = median of the repeats (best in brackets); load = 1/5/15-min averages and the "
-          "host probe (a fixed pure-Python loop, best of 3: lower is a faster host)")
+    print("times in ms; min = the minimum of the repeats (their median in brackets), CPU beside wall where a row "
+          "says so (A, B: interleaved with the peers); load = 1/5/15-min averages and the "
+          "host probe (a fixed pure-Python loop in CPU ms, best of 3: lower is a faster host)")
     chars = args.characteristics
     if chars is None and set(args.only) & set("ABC"):  # A too: single_runs builds the measured case
         from pendulab.cosim.loop.measured import measured_characteristics

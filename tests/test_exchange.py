@@ -245,3 +245,21 @@ def test_an_unbound_run_is_an_error():
         run.bind([1, 2])
     with pytest.raises(ValueError, match="at least 1"):
         ex.ExchangeRun(run.compiled, (0.0,) * 4, array("d", [1e-3, 1e-12, 0.0, 0.0, 0.0]), 0, 1)
+
+
+def test_a_process_loads_the_compiled_exchange_where_it_pays(monkeypatch):
+    # loading numba and the exchange costs a fresh worker about what 25,000 exchanges save: a
+    # single 10 s run stays in Python, a second one (or a 20 s one) loads it; loaded, it is used
+    import sys
+
+    import pendulab.cosim.loop.lockstep as lockstep
+
+    monkeypatch.delitem(sys.modules, "pendulab.cosim.loop.exchange")
+    monkeypatch.setattr(lockstep, "_PYTHON_EXCHANGES", [0])
+    assert not lockstep._exchange_pays(10_000)
+    assert lockstep._exchange_pays(10_000)                     # this process's 20,000th exchange
+    monkeypatch.setattr(lockstep, "_PYTHON_EXCHANGES", [0])
+    assert lockstep._exchange_pays(lockstep.EXCHANGE_LOAD_FROM)
+    monkeypatch.setitem(sys.modules, "pendulab.cosim.loop.exchange", ex)
+    monkeypatch.setattr(lockstep, "_PYTHON_EXCHANGES", [0])
+    assert lockstep._exchange_pays(1)

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 from array import array
 from dataclasses import dataclass, field
 
@@ -379,6 +380,25 @@ def _saving_only(deck: str, outputs) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: exchanges (this process's lock steps, this one included) from which a lock step loads the
+#: compiled exchange into a process that has not got it yet: loading numba and the cached
+#: exchange costs a fresh worker about 0.5 s of CPU, and the compiled exchange saves about 0.2 s
+#: per 10,000 exchanges against the Python one (the same run, bit for bit)
+EXCHANGE_LOAD_FROM = 20_000
+_PYTHON_EXCHANGES = [0]   # exchanges this process has run with the exchange in Python
+
+
+def _exchange_pays(n: int) -> bool:
+    """Whether a lock step of ``n`` exchanges runs on the compiled exchange: always where this
+    process has it already, else once this process's lock steps reach :data:`EXCHANGE_LOAD_FROM`
+    exchanges (a single 10 s ``pendulab cosim --fidelity spice`` stays in Python; a worker's
+    second, or a 20 s verification, loads it)."""
+    if "pendulab.cosim.loop.exchange" in sys.modules or _PYTHON_EXCHANGES[0] + n >= EXCHANGE_LOAD_FROM:
+        return True
+    _PYTHON_EXCHANGES[0] += n
+    return False
+
+
 def run_spice_here(config, reject=None, trace: list | None = None, compiled: bool = True):
     """:func:`run_spice` in this process (which must own ngspice). ``reject``, ``trace``: test
     hooks (they keep the exchange in Python). ``compiled=False`` keeps the exchange in Python even
@@ -482,7 +502,8 @@ def run_spice_here(config, reject=None, trace: list | None = None, compiled: boo
         runs.append(run)
         return run
 
-    eligible = compiled and fast is not None and config.alpha_ref is None and trace is None and reject is None
+    eligible = compiled and fast is not None and config.alpha_ref is None and trace is None and reject is None \
+        and _exchange_pays(n)
     run_lockstep(deck, inputs, list(outputs), step, dt, config.t_end_s + 2 * dt, reject=reject,
                  host_class=CompiledHost, make_run=make_run if eligible else None,
                  progress=lambda k: report_progress(k, n))
