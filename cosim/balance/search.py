@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from pendulab.cosim.balance.cluster import close_quietly, open_client
 from pendulab.cosim.balance.scoring import Job, YieldResult, evaluate_candidates, sample_config
 from pendulab.cosim.balance.structures import Candidate, cascade_stages, integral_gain_for, robust_gains, \
     stability_margins, uncontrollable_damping
@@ -340,22 +341,6 @@ def verify_in_spice(result: YieldResult, samples, uncertainty: Uncertainty, char
     return Verification(tuple(rows), time.perf_counter() - t0)
 
 
-def _client(dask, workers):
-    if dask is None and workers <= 1:
-        return None, None
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError:
-        raise ValueError("the dask search needs dask.distributed: pip install 'pendulab[dask]'") from None
-    if dask is not None:
-        try:
-            return Client(dask, timeout="5s", set_as_default=False), None
-        except (OSError, TimeoutError) as exc:
-            raise ValueError(f"--dask: cannot connect to a dask scheduler at {dask!r}: {exc}") from None
-    cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True, dashboard_address=":0")
-    return Client(cluster, set_as_default=False), cluster
-
-
 def score_rig_change(config=None, samples: int = 1000, seed: int = 0, characteristics=None,
                      uncertainty: Uncertainty | None = None, client=None) -> tuple:
     """The rig change of :func:`search_balance` (:func:`lighter_pendulum`), designed and scored on its
@@ -473,7 +458,9 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
             maps[key] = servo_offset_map(system_gains(c.K, rig if c.structure == "thesis" else sensor), u.opamp)
         return maps[key]
 
-    client, cluster = _client(dask, workers)
+    client, cluster = open_client(dask, workers)
+    if cluster is not None:
+        say(f"{int(workers)} local dask workers started")
     try:
         n_sub = min(screen, samples)
         sub = draws[:n_sub]
@@ -572,10 +559,7 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
             say(f"{r.candidate.name}: {r!r}")
         order = _rank(results)
     finally:
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
+        close_quietly(client, cluster)
     chosen = next(r for r in order if r.candidate.structure != "thesis")
     ver = ver_rc = None
     if verify:
