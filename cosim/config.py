@@ -10,7 +10,7 @@ holds only the sections and keys it changes: everything it leaves out is the the
 
     schema_version = 1                 # optional
 
-    [pendulum]   L, m [, g]
+    [pendulum]   L, m [, g, I_cm]
     [base]       R, M, J, M_clamp, R_clamp
     [motor]      Ka, Km, Tf, c
     [sensors]    Kp, Kt, Kbp, Kb, Kd
@@ -43,7 +43,7 @@ True
 >>> config_from_toml("[pendulum]\\nL = 0.05\\nmass = 1\\n", source="lab.toml")
 Traceback (most recent call last):
 ...
-pendulab.cosim.config.ConfigError: lab.toml: unknown key [pendulum] mass; known keys: L, m, g
+pendulab.cosim.config.ConfigError: lab.toml: unknown key [pendulum] mass; known keys: L, m, g, I_cm
 """
 from __future__ import annotations
 

@@ -9,13 +9,13 @@ __all__ = ["SECTIONS", "DESCRIBE"]
 
 #: section -> the RigParams fields it holds (``g`` optional, 9.81 m/s^2 by default)
 SECTIONS: Mapping[str, tuple[str, ...]] = MappingProxyType({
-    "pendulum": ("L", "m", "g"),
+    "pendulum": ("L", "m", "g", "I_cm"),
     "base": ("R", "M", "J", "M_clamp", "R_clamp"),
     "motor": ("Ka", "Km", "Tf", "c"),
     "sensors": ("Kp", "Kt", "Kbp", "Kb", "Kd"),
     "friction": ("b", "model", "deadzone_fraction", "asymmetric"),
 })
-_OPTIONAL_KEYS = {"g", "model", "deadzone_fraction", "asymmetric"}
+_OPTIONAL_KEYS = {"g", "I_cm", "model", "deadzone_fraction", "asymmetric"}
 _FRICTION_EXTRAS = ("model", "deadzone_fraction", "asymmetric")   # RigConfig's, not RigParams' fields
 _OPTIONAL_SECTIONS = ("design", "tolerances", "circuits")
 _TOP_KEYS = ("schema_version",) + tuple(SECTIONS) + _OPTIONAL_SECTIONS
@@ -25,6 +25,8 @@ _DESCRIBE = {
     "L": "pivot to the pendulum's centre of mass [m], Table 4.2",
     "m": "pendulum mass [kg], thesis_init.m (Table 4.2 prints 0.00636)",
     "g": "gravitational acceleration [m/s^2]",
+    "I_cm": "pendulum's moment of inertia about its centre of mass [kg m^2]; 0 = the thesis's point "
+            "mass (a uniform rod hinged at its end: m L^2 / 3)",
     "R": "radius of the pivot's arc about the motor axis [m], Table 4.2",
     "M": "base bracket mass at R [kg], Table 4.2",
     "J": "load inertia [kg m^2], thesis_init.m (Table 4.1 prints 9.94e-4)",

@@ -40,7 +40,7 @@ def test_swing_identifies_b(kwargs, b_true):
     r = fit_swing(simulate_swing(seed=7, **kwargs))
     assert abs(r.b.value / b_true - 1) < 0.05
     assert r.b.ci_low < r.b.value < r.b.ci_high
-    assert abs(r.L.value / THESIS_RIG.L - 1) < 0.02
+    assert abs(r.inertia.value / THESIS_RIG.pivot_inertia - 1) < 0.02
     assert r.joint_model == "viscous" and r.structure_ok and not r.flags
 
 

@@ -94,7 +94,7 @@ def test_rig_params_reject_bad_values(kwargs, message):
 
 
 def test_with_overrides_rejects_unknown_names_listing_known():
-    with pytest.raises(ValueError, match=r"unknown rig parameter\(s\) mass; known: L, m, R"):
+    with pytest.raises(ValueError, match=r"unknown rig parameter\(s\) mass; known: L, m, I_cm, R"):
         THESIS_RIG.with_overrides(mass=1.0)
 
 

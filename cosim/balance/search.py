@@ -201,7 +201,7 @@ class BalanceResult:
         lines = [f"balance: {self.samples} samples (seed {self.seed}), measured fidelity, full dead zone "
                  f"(symmetric T_f and Appendix A.5's thresholds), b from {self.uncertainty.b_factor[0]:g}x to "
                  f"{self.uncertainty.b_factor[1]:g}x, 3 deg tilts, noise, tolerances",
-                 f"uncontrollable hinge damping b* = {self.b_star:.4g} kg m^2/s (m R L sqrt(g/(L+R)))",
+                 f"uncontrollable hinge damping b* = {self.b_star:.4g} kg m^2/s (m L R sqrt(m g L / (m L^2 + I_cm + m L R)))",
                  self._opamp_line(), "",
                  f"  {'candidate':<24} {'rig':<9} {'yield':>7} {'95 % interval':>15} {'cycle':>8} {'torque':>8} "
                  f"{'gain band at b':>16} {'parts':>6}  failures"]

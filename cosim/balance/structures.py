@@ -66,16 +66,23 @@ GAIN_BAND = (0.6, 0.8, 1.0, 1.15, 1.3)
 def uncontrollable_damping(params: RigParams = THESIS_RIG) -> float:
     """The hinge damping b* [kg m^2/s] at which the falling mode cannot be reached by the motor.
 
-    The pendulum's falling mode (the root p > 0 of m L^2 s^2 + b s - m g L, the pendulum on a
-    held base) coincides with the zero s = b / (m L R) of eq. (6.1)'s Theta/A at
-    b* = m R L sqrt(g / (L + R)): the hinge's drag on the pendulum then cancels the base's inertial
-    push exactly at the rate the pendulum falls, and no base torque or position moves that mode
-    (the derived model's controllability matrix is singular there; tests check both). Below b*
-    the feedback that balances needs the opposite sign of every gain. For the thesis's rig
-    b* = 0.00217, a factor 1.85 below the thesis's estimate b = 0.004 (section 5.2).
+    The pendulum's falling mode (the root p > 0 of J_p s^2 + b s - m g L, the pendulum on a held
+    base, J_p = m L^2 + I_cm its inertia about the hinge) coincides with the zero s = b / (m L R) of
+    eq. (6.1)'s Theta/A (the base's push on the pendulum, m L R alpha'' - b alpha', does not
+    involve I_cm) at
+
+        b* = m L R sqrt(m g L / (J_p + m L R)),
+
+    which for the thesis's point mass (I_cm = 0) is m R L sqrt(g / (L + R)). The hinge's drag on
+    the pendulum then cancels the base's inertial push exactly at the rate the pendulum falls, and
+    no base torque or position moves that mode (the derived model's controllability matrix is
+    singular there; tests check both, with and without I_cm). Below b* the feedback that balances
+    needs the opposite sign of every gain. For the thesis's rig b* = 0.00217, a factor 1.85 below
+    the thesis's estimate b = 0.004 (section 5.2); a rod's inertia (I_cm > 0) lowers it.
     """
     p = params
-    return p.m * p.R * p.L * math.sqrt(p.g / (p.L + p.R))
+    mlr = p.m * p.L * p.R
+    return mlr * math.sqrt(p.m * p.g * p.L / (p.pivot_inertia + mlr))
 
 
 def _mats(params: RigParams, b_values) -> list[tuple[np.ndarray, np.ndarray]]:

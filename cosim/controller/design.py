@@ -94,8 +94,12 @@ def check_controllable(A, B, rtol: float = _CONTROLLABILITY_RTOL) -> np.ndarray:
     W = controllability_matrix(A, B)
     norms = np.linalg.norm(W, axis=0)
     n = W.shape[0]
-    norms = np.where(norms == 0, 1.0, norms)  # a vanishing A^k B stays a zero column
-    s = np.linalg.svd(W / norms, compute_uv=False)
+    # a column A^k B that is rounding next to |A|^k |B| vanishes (scaled to unit length, it would
+    # count as a direction: R = 0, b = 0 leaves 3e-11 of 1e3 where the algebra has 0)
+    reach = np.linalg.norm(np.asarray(A, dtype=float), 2) ** np.arange(n) * max(float(np.linalg.norm(W[:, 0])), 1e-300)
+    vanishing = (norms == 0) | (norms < rtol * reach)
+    W_scaled = np.where(vanishing, 0.0, W / np.where(vanishing, 1.0, norms))
+    s = np.linalg.svd(W_scaled, compute_uv=False)
     rel = s / s[0] if s[0] > 0 else np.zeros_like(s)
     rank = int(np.count_nonzero(rel > rtol))
     if rank < n:
@@ -442,15 +446,26 @@ class Design:
             "params": self.params.to_dict(),
             "summer": self.summer_dict(),
             "summer_error": self.summer_error,
+            "notes": list(self.notes),
         }
 
     def to_json(self, **kwargs) -> str:
         """:meth:`to_dict` as JSON text."""
         return json.dumps(self.to_dict(), **kwargs)
 
+    @property
+    def notes(self) -> tuple[str, ...]:
+        """What the reader should know about the model: eq. (2.66) is the point mass's."""
+        if self.model == "thesis" and self.params.I_cm != 0:
+            return (f"eq. (2.66) is the thesis's point-mass pendulum: this rig's I_cm = {self.params.I_cm:.4g} kg m^2 "
+                    f"is not in A and B; [design] model = \"derived\" (or --model derived) places the poles on "
+                    f"the plant with it",)
+        return ()
+
     def text(self) -> str:
         """A plain-text report: A, B, K, K_sys, closed-loop poles and the summer's parts."""
         lines = [f"model: {self.model}    method: {self.method}"]
+        lines += [f"note: {n}" for n in self.notes]
         lines.append("A =")
         for row in self.A:
             lines.append("  [" + "  ".join(f"{v:>12.6g}" for v in row) + " ]")

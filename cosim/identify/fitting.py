@@ -50,6 +50,18 @@ class Estimate:
         value, std = float(value), float(abs(std))
         return cls(name, value, std, value - q * std, value + q * std, unit)
 
+    @classmethod
+    def positive(cls, name, value, std, unit, dof=None):
+        """An estimate of a parameter that cannot be negative: the interval on log(value) (the same
+        as :meth:`from_std`'s while std << value, never below zero when it is not); a value at
+        zero keeps the symmetric interval with its lower end at 0."""
+        e = cls.from_std(name, value, std, unit, dof)
+        if e.value <= 0 or e.std == 0:
+            return cls(name, e.value, e.std, max(e.ci_low, 0.0), e.ci_high, unit)
+        q = (e.ci_high - e.value) / e.std
+        k = math.exp(q * e.std / e.value)
+        return cls(name, e.value, e.std, e.value / k, e.value * k, unit)
+
     @property
     def relative_halfwidth(self) -> float:
         return (self.ci_high - self.ci_low) / 2 / abs(self.value) if self.value else math.inf

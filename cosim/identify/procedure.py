@@ -6,7 +6,8 @@ __all__ = ["PROCEDURES"]
 
 PROCEDURES = {
     "swing": (
-        "swing - the hinge damping b (and a check of L). Hold the base still at alpha = 0 (the position "
+        "swing - the hinge damping b (and the pendulum's inertia about the hinge, from the period, with m "
+        "and L from the config: weigh the pendulum, and find L by balancing it on an edge). Hold the base still at alpha = 0 (the position "
         "controller of Appendix A.2, or clamp the load inertia); motor amplifier off. Turn the pendulum "
         "down so it hangs, lift it 20-40 deg and let go; do not push. Record t_s and beta_pot_v (the "
         "beta pot's wiper; beta_v, the bridge output, only if it stays inside its range), and alpha_v "

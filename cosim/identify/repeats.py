@@ -60,11 +60,12 @@ class CombinedResult:
                  + ", ".join(r.source for r in self.results)]
         for line in text.splitlines():
             key = line.split("=")[0].strip()
-            names = {"b": "b", "Tf": "Tf", "c": "c", "L": "L"}
+            names = {"b": "b", "Tf": "Tf", "c": "c", "I_cm": "I_cm"}
             if key in names and names[key] in self.estimates and "=" in line:
                 e = self.estimates[names[key]]
-                v = max(e.value, 0.0) if key == "c" else e.value
-                line = f"{key} = {v:.4g}  # {e.unit}, 95 % CI {e.ci_low:.4g} .. {e.ci_high:.4g} (combined)"
+                v = max(e.value, 0.0) if key in ("c", "I_cm") else e.value
+                low = max(e.ci_low, 0.0) if key in ("c", "I_cm") else e.ci_low
+                line = f"{key} = {v:.4g}  # {e.unit}, 95 % CI {low:.4g} .. {e.ci_high:.4g} (combined)"
             lines.append(line)
         return "\n".join(lines) + "\n"
 

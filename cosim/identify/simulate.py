@@ -136,7 +136,7 @@ def _common(rate_hz, noise_v, t0_s, drop, repeat):
         raise ValueError(f"drop and repeat must be fractions in [0, 0.5), got {drop!r} and {repeat!r}")
 
 
-def simulate_swing(params: RigParams = THESIS_RIG, *, b=None, L=None, tau_c_nm=0.0, angle0_deg=30.0, hold_s=0.5,
+def simulate_swing(params: RigParams = THESIS_RIG, *, b=None, L=None, I_cm=None, tau_c_nm=0.0, angle0_deg=30.0, hold_s=0.5,
                    t_end_s=6.0, rate_hz=1000.0, noise_v=1e-3, offset_v=2.5, t0_s=0.0, drop=0.0, repeat=0.0,
                    seed=0, source="<simulated swing>") -> Recording:
     """The swing experiment: base held, pendulum released from ``angle0_deg`` and left to hang.
@@ -149,6 +149,9 @@ def simulate_swing(params: RigParams = THESIS_RIG, *, b=None, L=None, tau_c_nm=0
         Hinge damping [N m s/rad] (default ``params.b``).
     L : float, optional
         Pivot to the centre of mass [m] (default ``params.L``).
+    I_cm : float, optional
+        The pendulum's inertia about its centre of mass [kg m^2] (default ``params.I_cm``; a
+        uniform rod hinged at its end has m L^2 / 3).
     tau_c_nm : float
         Coulomb friction in the joint [N m] (the thesis's model has none).
     angle0_deg : float
@@ -168,11 +171,12 @@ def simulate_swing(params: RigParams = THESIS_RIG, *, b=None, L=None, tau_c_nm=0
     _common(rate_hz, noise_v, t0_s, drop, repeat)
     b = params.b if b is None else _check("b", b, nonnegative=True)
     L = params.L if L is None else _check("L", L, positive=True)
+    I_cm = params.I_cm if I_cm is None else _check("I_cm", I_cm, nonnegative=True)
     tau = _check("tau_c_nm", tau_c_nm, nonnegative=True)
     m, g = params.m, params.g
     phi0 = math.radians(_check("angle0_deg", angle0_deg))
     hold = _check("hold_s", hold_s, nonnegative=True)
-    t_sim, phi, _ = stick_slip(lambda x, u: -m * g * L * math.sin(x), phi0, 0.0, m * L * L, b,
+    t_sim, phi, _ = stick_slip(lambda x, u: -m * g * L * math.sin(x), phi0, 0.0, m * L * L + I_cm, b,
                                (tau, tau, tau, tau), max(t_end_s - hold, _DT_SIM))
     t_sim = np.concatenate([[0.0], t_sim + hold]) if hold > 0 else t_sim
     phi = np.concatenate([[phi0], phi]) if hold > 0 else phi

@@ -1,18 +1,22 @@
-"""The swing experiment: the hinge damping b (and L) from the hanging pendulum's free motion.
+"""The swing experiment: the hinge damping b (and the pendulum's inertia) from its free motion.
 
 The base is held still and the pendulum released from an angle, to swing and come to rest
-hanging down. The thesis's model of the pendulum is a point mass m at L on a viscous hinge
-(eq. 2.1 with the pivot fixed; Section 5.2's b). About the hanging position, with phi the angle
-from hanging,
+hanging down. The pendulum is a rigid body of mass m with its centre of mass at L from the hinge
+and an inertia J_p = m L^2 + I_cm about the hinge (the thesis's point mass has I_cm = 0, Section
+2.2), on a viscous hinge (eq. 2.1 with the pivot fixed; Section 5.2's b). About the hanging
+position, with phi the angle from hanging,
 
-    m L^2 phi'' = -m g L sin(phi) - b phi' - tau_c sign(phi')            (tau_c = 0 in the thesis)
+    J_p phi'' = -m g L sin(phi) - b phi' - tau_c sign(phi')            (tau_c = 0 in the thesis)
 
-The fit is an output-error least-squares fit of the pot voltage ``Kbp phi + offset`` with the
-parameters L, b (and tau_c), the state at the first fitted sample and the offset all free; m,
-g and the pot gain come from the rig. The moment of release need not be in the file: the fit
-starts after the pendulum leaves its largest deflection. Confidence intervals come from the
-Jacobian at the optimum. Two checks say whether the model's structure is right: the residuals'
-whiteness (Ljung-Box), and the nested comparison with joint Coulomb friction (F-test).
+The recording fixes two combinations, the period (m g L / J_p) and the decay (b / J_p); m, g and
+L come from the rig's config (the gravity torque m g L), so the period gives the inertia, never
+another L. The fit is an output-error least-squares fit of the pot voltage ``Kbp phi + offset``
+with b (and tau_c), the state at the first fitted sample, the offset and, with
+``inertia="fit"``, J_p free; with ``inertia="config"`` J_p is the config's m L^2 + I_cm and the
+period only checks it. The moment of release need not be in the file: the fit starts after the
+pendulum leaves its largest deflection. Confidence intervals come from the Jacobian at the
+optimum. Two checks say whether the model's structure is right: the residuals' whiteness
+(Ljung-Box), and the nested comparison with joint Coulomb friction (F-test).
 
 With the thesis's b = 0.004 N m s/rad and m = 0.0636 kg the hinge is damped to zeta = 0.82:
 released from 30 deg the pendulum overshoots by about 1 % and is at rest within a second, so
@@ -22,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -31,23 +36,28 @@ from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 from .fitting import Estimate, covariance_from_jacobian, derived, ljung_box, nested_f_test
 from .recording import FitRefused, Recording
 
-__all__ = ["SwingResult", "fit_swing", "JOINT_MODELS", "simulate_pendulum"]
+__all__ = ["SwingResult", "fit_swing", "JOINT_MODELS", "INERTIA_SOURCES", "simulate_pendulum"]
 
 JOINT_MODELS = ("auto", "viscous", "coulomb")
+INERTIA_SOURCES = ("fit", "config")
 _WHITE_P = 1e-3  # below this Ljung-Box p-value the residuals are called structured
 _F_P = 1e-3      # below this the Coulomb term is called real
+#: an estimate whose 95 % interval spans more than this factor (upper / lower end, on the log scale:
+#: +/- 50 %) is not one: the recording cannot tell the parameter
+UNDECIDED_RATIO = 2.25
 
 
-def simulate_pendulum(p, t_eval, g, m, dt):
-    """phi at ``t_eval`` (from 0) for parameter rows ``p`` = [L, b, phi0, phidot0, tau_c] (shape (k, 5)).
+def simulate_pendulum(p, t_eval, mgl, dt):
+    """phi at ``t_eval`` (from 0) for parameter rows ``p`` = [J_p, b, phi0, phidot0, tau_c] (shape (k, 5)),
+    the gravity torque's amplitude ``mgl`` = m g L [N m].
 
     A batched fixed-step RK4 with stick-slip for the Coulomb term (rows with tau_c = 0 have none).
     """
     p = np.atleast_2d(np.asarray(p, dtype=float))
-    L, b, x, v, tc = (p[:, i].copy() for i in range(5))
-    w2 = g / L
-    d = b / (m * L * L)
-    fa = tc / (m * L * L)
+    J, b, x, v, tc = (p[:, i].copy() for i in range(5))
+    w2 = mgl / J
+    d = b / J
+    fa = tc / J
     coul = fa > 0
     n = int(math.ceil(t_eval[-1] / dt)) + 1
     xs = np.empty((n, p.shape[0]))
@@ -94,8 +104,15 @@ class SwingResult:
     source : str
     joint_model : {"viscous", "coulomb"}
         The model reported (``auto`` picks Coulomb only when the data demand it).
-    b, L : Estimate
-        Hinge damping [N m s/rad] and the pivot-to-mass length [m] the period implies.
+    inertia_source : {"fit", "config"}
+        Whether the pivot inertia was fitted from the period or taken from the config.
+    b : Estimate
+        Hinge damping [N m s/rad].
+    inertia : Estimate
+        The pendulum's inertia about the hinge, J_p [kg m^2] (with ``inertia_source="config"``
+        the config's m L^2 + I_cm, without spread).
+    I_cm : Estimate
+        J_p - m L^2 with the config's m and L: the inertia about the centre of mass [kg m^2].
     tau_c : Estimate or None
         Joint Coulomb friction [N m], with the ``coulomb`` model.
     zeta, natural_frequency_hz : float
@@ -108,16 +125,23 @@ class SwingResult:
     viscous_white_p, coulomb_f_p : float
         Ljung-Box p-value of the viscous model's residuals; F-test p-value of adding tau_c (None
         when not tried: ``auto`` tries it only when the viscous residuals are structured).
+    period_inertia : Estimate or None
+        With ``inertia_source="config"``: the pivot inertia the period implies (a check).
+    undecided : tuple of str
+        The estimates the recording cannot support (their 95 % interval spans more than a factor
+        of :data:`UNDECIDED_RATIO`): a flag says why; they are not written to the config.
     flags : tuple of str
-        Warnings: structured residuals, L unlike the rig's, base not held.
+        Warnings: structured residuals, an inertia unlike the config's, base not held.
     notes : tuple of str
         What cleaning and window selection did.
     """
 
     source: str
     joint_model: str
+    inertia_source: str
     b: Estimate
-    L: Estimate
+    inertia: Estimate
+    I_cm: Estimate
     tau_c: Estimate | None
     zeta: float
     natural_frequency_hz: float
@@ -128,6 +152,8 @@ class SwingResult:
     white_p: float
     viscous_white_p: float
     coulomb_f_p: float | None
+    period_inertia: Estimate | None = None
+    undecided: tuple = ()
     flags: tuple = ()
     notes: tuple = ()
     experiment: str = field(default="swing", init=False)
@@ -137,23 +163,49 @@ class SwingResult:
         return self.y_v - self.fit_v
 
     @property
+    def decided(self) -> bool:
+        """True when every estimate is supported by the recording (nothing in :attr:`undecided`)."""
+        return not self.undecided
+
+    @property
     def structure_ok(self) -> bool:
         """True when the residuals are white: the model's structure explains the recording."""
         return self.white_p >= _WHITE_P
 
     def estimates(self) -> dict:
-        out = {"b": self.b, "L": self.L}
+        out = {"b": self.b}
+        if self.inertia_source == "fit":
+            out.update(J_p=self.inertia, I_cm=self.I_cm)
         if self.tau_c is not None:
             out["tau_c"] = self.tau_c
         return out
 
+    def _inertia_line(self) -> str | None:
+        e = self.I_cm
+        if self.inertia_source == "config":
+            return f"I_cm = {self.rig.I_cm:.4g}  # kg m^2, the config's (b was fitted with it)"
+        if "J_p" in self.undecided:
+            return f"# I_cm not written: the recording cannot tell the inertia (95 % CI {e.ci_low:.3g} .. {e.ci_high:.3g})"
+        if e.ci_high < 0:
+            return None   # flagged: the config's m L^2 alone exceeds the inertia the period implies
+        if e.value < 0:
+            return (f"I_cm = 0  # kg m^2: the period is a point mass's (fit {e.value:.3g}, 95 % CI "
+                    f"{e.ci_low:.3g} .. {e.ci_high:.3g}, with m, L of the config)")
+        return (f"I_cm = {e.value:.4g}  # kg m^2, 95 % CI {max(e.ci_low, 0.0):.4g} .. {e.ci_high:.4g}, from the "
+                f"swing period with m, L of the config (pivot inertia {self.inertia.value:.4g})")
+
     def toml(self) -> str:
-        """The configuration section to paste into the rig's TOML."""
-        lines = ["# from 'pendulab identify swing' on " + self.source,
-                 "[friction]", f"b = {self.b.value:.4g}  # N m s/rad, 95 % CI {self.b.ci_low:.4g} .. {self.b.ci_high:.4g}"]
-        if not self.L.contains(self.rig.L):
-            lines += ["[pendulum]", f"L = {self.L.value:.4g}  # m, from the swing period (the config has "
-                                    f"{self.rig.L:.4g})"]
+        """The configuration section to paste into the rig's TOML (the inertia and b)."""
+        lines = ["# from 'pendulab identify swing' on " + self.source]
+        inertia = self._inertia_line()
+        if inertia is not None:
+            lines += ["[pendulum]", inertia]
+        if "b" in self.undecided:
+            lines += ["[friction]", f"# b not written: the recording cannot tell it (95 % CI {self.b.ci_low:.3g} .. "
+                                    f"{self.b.ci_high:.3g} N m s/rad); see the flags"]
+        else:
+            lines += ["[friction]", f"b = {self.b.value:.4g}  # N m s/rad, 95 % CI {self.b.ci_low:.4g} .. "
+                                    f"{self.b.ci_high:.4g}"]
         if self.tau_c is not None:
             lines.append(f"# joint Coulomb friction tau_c = {self.tau_c.value:.3g} N m: the rig's model has no "
                          f"such term")
@@ -161,7 +213,17 @@ class SwingResult:
 
     def summary(self) -> str:
         lines = [f"swing experiment on {self.source} ({self.joint_model} hinge, {self.t_s.size} samples fitted)",
-                 f"  {self.b}", f"  {self.L}  (rig: {self.rig.L:.4g} m)"]
+                 f"  {self.b}" + ("  CANNOT TELL: not an estimate" if "b" in self.undecided else "")]
+        r = self.rig
+        if self.inertia_source == "fit":
+            lines += [f"  {self.inertia}  (pivot inertia from the period, m = {r.m:.4g} kg, L = {r.L:.4g} m)",
+                      f"  {self.I_cm}  (J_p - m L^2; the config has {r.I_cm:.4g})"]
+        else:
+            lines.append(f"  pivot inertia J_p = {self.inertia.value:.5g} kg m^2 from the config "
+                         f"(m L^2 + I_cm, I_cm = {r.I_cm:.4g})"
+                         + ("" if self.period_inertia is None else
+                            f"; the period implies {self.period_inertia.value:.5g} (95 % CI "
+                            f"{self.period_inertia.ci_low:.5g} .. {self.period_inertia.ci_high:.5g})"))
         if self.tau_c is not None:
             lines.append(f"  {self.tau_c}")
         lines.append(f"  damping ratio zeta = {self.zeta:.3g}, natural frequency {self.natural_frequency_hz:.4g} Hz")
@@ -176,16 +238,21 @@ class SwingResult:
     __str__ = summary
 
     def __repr__(self):
-        return f"SwingResult(b={self.b.value:.4g}, L={self.L.value:.4g}, model={self.joint_model!r})"
+        return (f"SwingResult(b={self.b.value:.4g}, J_p={self.inertia.value:.4g}, inertia={self.inertia_source!r}, "
+                f"model={self.joint_model!r})")
 
     def to_dict(self) -> dict:
         return {"experiment": "swing", "source": self.source, "joint_model": self.joint_model,
+                "inertia_source": self.inertia_source,
                 "estimates": {k: e.to_dict() for k, e in self.estimates().items()},
+                "pivot_inertia_kg_m2": self.inertia.value,
+                "period_inertia": None if self.period_inertia is None else self.period_inertia.to_dict(),
                 "zeta": self.zeta, "natural_frequency_hz": self.natural_frequency_hz,
-                "rig_L_m": self.rig.L,
+                "rig_L_m": self.rig.L, "rig_m_kg": self.rig.m, "rig_I_cm_kg_m2": self.rig.I_cm,
                 "residual_rms_v": float(np.sqrt(np.mean(self.residual_v ** 2))),
                 "white_p": self.white_p, "viscous_white_p": self.viscous_white_p,
                 "coulomb_f_p": self.coulomb_f_p, "structure_ok": self.structure_ok,
+                "undecided": list(self.undecided), "decided": self.decided,
                 "flags": list(self.flags), "notes": list(self.notes), "toml": self.toml()}
 
     def plot(self, **kwargs):
@@ -200,31 +267,33 @@ def _noise_sigma(y):
     return float(np.median(np.abs(d2 - np.median(d2))) / 0.6745 / math.sqrt(6.0))
 
 
-def fit_swing(rec: Recording, rig: RigParams = THESIS_RIG, joint: str = "auto") -> SwingResult:
-    """Fit the swing experiment (module docstring).
+def _base_motion(rec: Recording, rig: RigParams) -> float:
+    """How far the base moved [rad]: the range of 0.25 s means of the base pot, less what its noise
+    alone would give (the range of n means of noise sigma_m is about 2 sqrt(2 ln n) sigma_m)."""
+    _, ab, counts = rec.binned(["alpha_v"], max(0.25, 8.0 / rec.rate_hz))
+    a = ab["alpha_v"]
+    if a.size < 3:
+        return 0.0
+    sigma_m = _noise_sigma(rec.column("alpha_v")) / math.sqrt(max(float(np.median(counts)), 1.0))
+    noise_range = 2 * math.sqrt(2 * math.log(a.size)) * sigma_m
+    return max(0.0, float(np.ptp(a)) - noise_range) / rig.Kp
 
-    Parameters
-    ----------
-    rec : Recording
-        Columns ``t_s`` and ``beta_pot_v`` (or ``beta_v``, the bridge output, if the wiper was not
-        recorded); ``alpha_v`` if present is checked to be still.
-    rig : RigParams
-        m, g and the pot gains (Kbp, or Kb Kbp for ``beta_v``); L is the starting value.
-    joint : {"auto", "viscous", "coulomb"}
-        The hinge model: the thesis's viscous one, with Coulomb friction added, or ``auto``
-        (viscous unless the Coulomb term is significant).
 
-    Raises
-    ------
-    RecordingError
-        No beta column.
-    FitRefused
-        Too short, saturated, or no swing.
-    """
-    if joint not in JOINT_MODELS:
-        raise ValueError(f"joint must be one of {', '.join(JOINT_MODELS)}, got {joint!r}")
-    if not isinstance(rig, RigParams):
-        raise ValueError(f"rig must be a RigParams, got {rig!r}")
+class _Window(NamedTuple):
+    """The samples the swing fit uses, and what choosing them found."""
+    tw: np.ndarray       # times from the first fitted sample [s]
+    yw: np.ndarray       # the pot's voltage there [V]
+    t_start: float       # the first fitted sample's time in the recording [s]
+    rest: float          # the hanging pendulum's voltage [V]
+    gain: float          # V/rad of the fitted column
+    sigma: float         # the noise [V]
+    dt_bin: float
+    flags: list
+    notes: list
+
+
+def _window(rec: Recording, rig: RigParams) -> _Window:
+    """Column, noise, rest level and the fitted window: from the largest deflection to rest."""
     col = "beta_pot_v" if "beta_pot_v" in rec.columns else "beta_v" if "beta_v" in rec.columns else None
     if col is None:
         rec.require(["beta_pot_v"], "swing")
@@ -236,12 +305,10 @@ def fit_swing(rec: Recording, rig: RigParams = THESIS_RIG, joint: str = "auto") 
         notes.append("beta_pot_v not recorded: fitted the bridge output beta_v (gain Kb Kbp)")
     flags = []
     if "alpha_v" in rec.columns:
-        _, ab, _ = rec.binned(["alpha_v"], 0.02)  # 20 ms means: the pot's noise is not motion
-        moved = float(np.ptp(ab["alpha_v"])) / rig.Kp
+        moved = _base_motion(rec, rig)
         if moved > math.radians(2.0):
             flags.append(f"the base moved by {math.degrees(moved):.3g} deg during the swing: hold it still "
                          f"(the model assumes a fixed pivot)")
-
     dt_bin = max(2e-3, 0.5 / rec.rate_hz)
     t, yb, _ = rec.binned([col], dt_bin)
     y = yb[col]
@@ -259,8 +326,7 @@ def fit_swing(rec: Recording, rig: RigParams = THESIS_RIG, joint: str = "auto") 
     i_peak = int(np.argmax(dev))
     # (the largest sample sits some 4 sigma above a held plateau: leave the plateau by 10 sigma)
     below = np.flatnonzero(dev[i_peak:] < amp - 10 * sigma)
-    i0 = i_peak + int(below[0]) if below.size else i_peak
-    i0 = max(0, i0 - 1)
+    i0 = max(0, (i_peak + int(below[0]) if below.size else i_peak) - 1)
     moving = np.flatnonzero(dev > 6 * sigma)
     t_end = min(float(t[moving[-1]]) + 0.5 + 0.2 * (float(t[moving[-1]]) - float(t[i0])), float(t[-1]))
     win = (t >= t[i0]) & (t <= t_end)
@@ -272,76 +338,135 @@ def fit_swing(rec: Recording, rig: RigParams = THESIS_RIG, joint: str = "auto") 
         flags.append("the pendulum is still moving at the end of the recording: record until it hangs still")
     if i0 > 0:
         notes.append(f"fit from t = {t[i0]:.3f} s (the largest deflection) to {t_end:.3f} s")
+    return _Window(tw, yw, float(t[i0]), rest, gain, sigma, dt_bin, flags, notes)
 
-    m, g = rig.m, rig.g
-    # starting values: an equation-error fit on smoothed derivatives, the rig's values if that fails
-    L0, b0 = rig.L, max(rig.b, 1e-5)
-    phi = (yw - rest) / gain
-    if tw.size >= 15:
-        tu = np.arange(0.0, tw[-1], dt_bin)
-        pu = np.interp(tu, tw, phi)
-        wl = max(7, int(0.04 / dt_bin) | 1)
-        if pu.size > wl + 2:
-            pd = savgol(pu, wl, 3, 1, dt_bin)
-            pdd = savgol(pu, wl, 3, 2, dt_bin)
-            X = np.column_stack([np.sin(pu), pd])
-            c, *_ = np.linalg.lstsq(X, pdd, rcond=None)
-            if c[0] < 0 and c[1] < 0 and 0.1 * rig.L < g / -c[0] < 10 * rig.L:
-                L0 = g / -c[0]
-                b0 = -c[1] * m * L0 * L0
-            phid0 = float(pd[min(2, pd.size - 1)])
-        else:
-            phid0 = 0.0
-    else:
-        phid0 = 0.0
-    phi0 = float(phi[0])
-    dt_int = min(2e-3, 2 * math.pi * math.sqrt(L0 / g) / 100)
 
-    def model(prows, with_tc):
-        P = np.array(prows, dtype=float)
-        rows = np.column_stack([P[:, 0], P[:, 1], P[:, 2], P[:, 3], P[:, 5] if with_tc else np.zeros(len(P))])
-        return P[:, 4][:, None] + gain * simulate_pendulum(rows, tw, g, m, dt_int)
+def _starting_values(w: _Window, rig: RigParams):
+    """(J_p, b, phi0, phidot0): an equation-error fit on smoothed derivatives, the rig's values if that fails."""
+    mgl = rig.m * rig.g * rig.L
+    J0, b0 = rig.pivot_inertia, max(rig.b, 1e-5)
+    phi = (w.yw - w.rest) / w.gain
+    phid0 = 0.0
+    tu = np.arange(0.0, w.tw[-1], w.dt_bin)
+    pu = np.interp(tu, w.tw, phi)
+    wl = max(7, int(0.04 / w.dt_bin) | 1)
+    if pu.size > wl + 2:
+        pd = savgol(pu, wl, 3, 1, w.dt_bin)
+        pdd = savgol(pu, wl, 3, 2, w.dt_bin)
+        c, *_ = np.linalg.lstsq(np.column_stack([np.sin(pu), pd]), pdd, rcond=None)
+        if c[0] < 0 and c[1] < 0 and 0.1 * J0 < mgl / -c[0] < 10 * J0:
+            J0 = mgl / -c[0]
+            b0 = -c[1] * J0
+        phid0 = float(pd[min(2, pd.size - 1)])
+    return J0, b0, float(phi[0]), phid0
 
-    def fit(with_tc, p_start):
-        scale = np.array([L0, max(b0, 1e-4), max(abs(phi0), 0.05), max(abs(phi0) * 5, 0.1), gain * 0.05]
-                         + ([0.01 * m * g * L0] if with_tc else []))
 
-        def fun(p):
-            return model([p], with_tc)[0] - yw
+def _fit_model(w: _Window, rig: RigParams, p_start, with_tc: bool, J_fixed: float | None):
+    """Least squares of the pendulum's output on the window: (solution, covariance, dof, full parameters).
 
-        def jac(p):
-            h = 1e-5 * np.maximum(np.abs(p), scale)
-            rows = [p] + [p + h[i] * np.eye(p.size)[i] for i in range(p.size)]
-            out = model(rows, with_tc)
-            return ((out[1:] - out[0]) / h[:, None]).T
+    Parameters (full): [J_p, b, phi0, phidot0, offset (, tau_c)]; with ``J_fixed`` J_p is not free.
+    """
+    mgl = rig.m * rig.g * rig.L
+    J_ref = J_fixed if J_fixed is not None else p_start[0]
+    dt_int = min(2e-3, 2 * math.pi * math.sqrt(J_ref / mgl) / 100)
+    free0 = 0 if J_fixed is None else 1
 
-        lo = [0.1 * L0, 0.0, -np.inf, -np.inf, -np.inf] + ([0.0] if with_tc else [])
-        hi = [10 * L0, np.inf, np.inf, np.inf, np.inf] + ([np.inf] if with_tc else [])
-        p_start = np.clip(p_start, np.array(lo) + 1e-12 * scale, hi)
-        sol = least_squares(fun, p_start, jac=jac, bounds=(lo, hi), x_scale=scale, xtol=1e-8, ftol=1e-10,
-                            max_nfev=30 if with_tc else 60)
-        cov, dof = covariance_from_jacobian(sol.jac, sol.fun, sol.x.size)
-        return sol, cov, dof
+    def full(rows):
+        P = np.atleast_2d(np.asarray(rows, dtype=float))
+        return P if J_fixed is None else np.column_stack([np.full(len(P), J_fixed), P])
 
-    p0 = np.array([L0, b0, phi0, phid0, rest])
-    visc, cov_v, dof_v = fit(False, p0)
-    rss_v = float(visc.fun @ visc.fun)
-    white_v = ljung_box(visc.fun)[1]
-    coul = None
-    f_p = None  # the nested comparison runs when asked for, or when the viscous residuals are structured
+    def model(rows):
+        P = full(rows)
+        sim = np.column_stack([P[:, 0], P[:, 1], P[:, 2], P[:, 3], P[:, 5] if with_tc else np.zeros(len(P))])
+        return P[:, 4][:, None] + w.gain * simulate_pendulum(sim, w.tw, mgl, dt_int)
+
+    phi0 = p_start[2]
+    scale = np.array([J_ref, max(p_start[1], 1e-4), max(abs(phi0), 0.05), max(abs(phi0) * 5, 0.1), w.gain * 0.05]
+                     + ([0.01 * mgl] if with_tc else []))[free0:]
+    lo = np.array([0.1 * J_ref, 0.0, -np.inf, -np.inf, -np.inf] + ([0.0] if with_tc else []))[free0:]
+    hi = np.array([10 * J_ref, np.inf, np.inf, np.inf, np.inf] + ([np.inf] if with_tc else []))[free0:]
+
+    def fun(p):
+        return model([p])[0] - w.yw
+
+    def jac(p):
+        h = 1e-5 * np.maximum(np.abs(p), scale)
+        out = model([p] + [p + h[i] * np.eye(p.size)[i] for i in range(p.size)])
+        return ((out[1:] - out[0]) / h[:, None]).T
+
+    x0 = np.clip(np.asarray(p_start, dtype=float)[free0:], lo + 1e-12 * scale, hi)
+    sol = least_squares(fun, x0, jac=jac, bounds=(lo, hi), x_scale=scale, xtol=1e-8, ftol=1e-10,
+                        max_nfev=30 if with_tc else 60)
+    cov, dof = covariance_from_jacobian(sol.jac, sol.fun, sol.x.size)
+    if J_fixed is not None:   # the full layout, J_p without spread
+        cov = np.pad(cov, ((1, 0), (1, 0)))
+    return sol, cov, dof, full([sol.x])[0]
+
+
+def fit_swing(rec: Recording, rig: RigParams = THESIS_RIG, joint: str = "auto", inertia: str = "fit") -> SwingResult:
+    """Fit the swing experiment (module docstring).
+
+    Parameters
+    ----------
+    rec : Recording
+        Columns ``t_s`` and ``beta_pot_v`` (or ``beta_v``, the bridge output, if the wiper was not
+        recorded); ``alpha_v`` if present is checked to be still.
+    rig : RigParams
+        m, L, g and the pot gains (Kbp, or Kb Kbp for ``beta_v``); its ``I_cm`` is the starting
+        value of the inertia, or the inertia itself with ``inertia="config"``.
+    joint : {"auto", "viscous", "coulomb"}
+        The hinge model: the thesis's viscous one, with Coulomb friction added, or ``auto``
+        (viscous unless the Coulomb term is significant).
+    inertia : {"fit", "config"}
+        Fit the pivot inertia J_p from the period (the lab knows m and L only), or take the
+        config's m L^2 + I_cm (the lab measured or computed I_cm) and only check it.
+
+    Raises
+    ------
+    RecordingError
+        No beta column.
+    FitRefused
+        Too short, saturated, or no swing.
+    """
+    if joint not in JOINT_MODELS:
+        raise ValueError(f"joint must be one of {', '.join(JOINT_MODELS)}, got {joint!r}")
+    if inertia not in INERTIA_SOURCES:
+        raise ValueError(f"inertia must be one of {', '.join(INERTIA_SOURCES)}, got {inertia!r}")
+    if not isinstance(rig, RigParams):
+        raise ValueError(f"rig must be a RigParams, got {rig!r}")
+    w = _window(rec, rig)
+    J0, b0, phi0, phid0 = _starting_values(w, rig)
+    p0 = np.array([J0, b0, phi0, phid0, w.rest])
+    free = _fit_model(w, rig, p0, False, None)
+    J_fixed = rig.pivot_inertia if inertia == "config" else None
+    if J_fixed is not None:
+        p0 = free[3] * [1, J_fixed / free[3][0], 1, 1, 1]
+    visc = free if J_fixed is None else _fit_model(w, rig, p0, False, J_fixed)
+    rss_v = float(visc[0].fun @ visc[0].fun)
+    white_v = ljung_box(visc[0].fun)[1]
+    coul = f_p = None  # the nested comparison runs when asked for, or when the viscous residuals are structured
     if joint == "coulomb" or (joint == "auto" and white_v < _WHITE_P):
         # the viscous fit's b has absorbed the friction: start from a few splits of the two, keep the best
-        starts = [np.concatenate([visc.x * [1, share, 1, 1, 1], [level * m * g * visc.x[0]]])
-                  for share, level in ((1.0, 0.02), (0.5, 0.01))]
-        coul = min((fit(True, p) for p in starts), key=lambda f: float(f[0].fun @ f[0].fun))
-        f_p = nested_f_test(rss_v, 5, float(coul[0].fun @ coul[0].fun), 6, tw.size)[1]
-    use_c = joint == "coulomb" or (joint == "auto" and f_p is not None and f_p < _F_P and coul[0].x[5] > 0)
-    sol, cov, dof = coul if use_c else (visc, cov_v, dof_v)
-    x = sol.x
-    b = Estimate.from_std("b", x[1], math.sqrt(max(cov[1, 1], 0)), "N m s/rad", dof)
-    L = Estimate.from_std("L", x[0], math.sqrt(max(cov[0, 0], 0)), "m", dof)
-    tau = Estimate.from_std("tau_c", x[5], math.sqrt(max(cov[5, 5], 0)), "N m", dof) if use_c else None
-    zeta = derived("zeta", lambda q: q[1] / (2 * m * q[0] ** 2 * math.sqrt(g / q[0])), x, cov, "", dof).value
+        mgl = rig.m * rig.g * rig.L
+        starts = [np.concatenate([visc[3] * [1, share, 1, 1, 1], [level * mgl]]) for share, level in ((1.0, 0.02),
+                                                                                                      (0.5, 0.01))]
+        coul = min((_fit_model(w, rig, p, True, J_fixed) for p in starts), key=lambda f: float(f[0].fun @ f[0].fun))
+        n_free = 5 if J_fixed is None else 4
+        f_p = nested_f_test(rss_v, n_free, float(coul[0].fun @ coul[0].fun), n_free + 1, w.tw.size)[1]
+    use_c = joint == "coulomb" or (joint == "auto" and f_p is not None and f_p < _F_P and coul[3][5] > 0)
+    return _result(rec, rig, w, coul if use_c else visc, free, use_c, inertia, joint, white_v, f_p)
+
+
+def _result(rec, rig, w, chosen, free, use_c, inertia, joint, white_v, f_p) -> SwingResult:
+    sol, cov, dof, x = chosen
+    m, g, L = rig.m, rig.g, rig.L
+    mgl = m * g * L
+    b = Estimate.positive("b", x[1], math.sqrt(max(cov[1, 1], 0)), "N m s/rad", dof)
+    J = Estimate.positive("J_p", x[0], math.sqrt(max(cov[0, 0], 0)), "kg m^2", dof)
+    I_cm = Estimate("I_cm", x[0] - m * L * L, J.std, J.ci_low - m * L * L, J.ci_high - m * L * L, "kg m^2")
+    tau = Estimate.positive("tau_c", x[5], math.sqrt(max(cov[5, 5], 0)), "N m", dof) if use_c else None
+    zeta = derived("zeta", lambda q: q[1] / (2 * math.sqrt(q[0] * mgl)), x, cov, "", dof).value
+    flags, notes = list(w.flags), list(w.notes)
     white = ljung_box(sol.fun)[1]
     if white < _WHITE_P:
         flags.append(f"the residuals are not white (Ljung-Box p = {white:.2g}): the {'coulomb' if use_c else 'viscous'} "
@@ -351,9 +476,50 @@ def fit_swing(rec: Recording, rig: RigParams = THESIS_RIG, joint: str = "auto") 
     if joint == "auto" and use_c:
         flags.append(f"the recording shows Coulomb friction in the joint (F-test p = {f_p:.2g}), "
                      f"which the rig's model (a viscous hinge, Section 5.2) does not have")
-    if not L.contains(rig.L) and abs(L.value / rig.L - 1) > 0.02:
-        flags.append(f"the swing period implies L = {L.value:.4g} m, the rig config has {rig.L:.4g} m")
-    fit_v = sol.fun + yw
-    return SwingResult(rec.source, "coulomb" if use_c else "viscous", b, L, tau, zeta,
-                       math.sqrt(g / L.value) / (2 * math.pi), rig, tw + float(t[i0]), yw, fit_v, white, white_v,
-                       f_p, tuple(flags), tuple(notes))
+    undecided = _undecided(w, sol, b, J if inertia == "fit" else None, tau, zeta, flags)
+    period = None
+    if inertia == "config":
+        _, cov_f, dof_f, x_f = free
+        period = Estimate.from_std("J_p", x_f[0], math.sqrt(max(cov_f[0, 0], 0)), "kg m^2", dof_f)
+        if not period.contains(J.value) and abs(period.value / J.value - 1) > 0.02:
+            flags.append(f"the swing period implies a pivot inertia of {period.value:.4g} kg m^2, the config's "
+                         f"m L^2 + I_cm is {J.value:.4g}: check I_cm (or fit it: --inertia fit)")
+    elif I_cm.ci_high < 0 and "J_p" not in undecided:
+        flags.append(f"the swing period implies a pivot inertia of {J.value:.4g} kg m^2, less than the config's "
+                     f"m L^2 = {m * L * L:.4g} alone: m or L in the config is too large (L is the distance from the "
+                     f"hinge to the centre of mass: balance the pendulum on an edge to find it)")
+    return SwingResult(rec.source, "coulomb" if use_c else "viscous", inertia, b, J, I_cm, tau, zeta,
+                       math.sqrt(mgl / J.value) / (2 * math.pi), rig, w.tw + w.t_start, w.yw, sol.fun + w.yw,
+                       white, white_v, f_p, period, undecided, tuple(flags), tuple(notes))
+
+
+def _spans(e: Estimate) -> float:
+    """Upper over lower end of an interval (inf when the lower end is not above zero)."""
+    return e.ci_high / e.ci_low if e.ci_low > 0 else math.inf
+
+
+def _undecided(w: _Window, sol, b, J, tau, zeta, flags) -> tuple:
+    """The estimates the recording cannot support, and a flag naming why (appended to ``flags``)."""
+    out = tuple(e.name for e in (b, J, tau) if e is not None and _spans(e) > UNDECIDED_RATIO)
+    if not out:
+        return out
+    model = sol.fun + w.yw - w.rest
+    half_swings = int(np.count_nonzero(np.diff(np.sign(model[np.abs(model) > 3 * w.sigma])) != 0))
+    amp = float(np.max(np.abs(model)))
+    why = []
+    if zeta >= 1:
+        why.append(f"the swing is overdamped (zeta = {zeta:.2g}): the pendulum creeps to rest without swinging")
+    if half_swings < 2:
+        why.append(f"too few cycles ({half_swings} zero crossing{'s' if half_swings != 1 else ''} of the motion)")
+    if amp < 300 * w.sigma:
+        why.append(f"noise-dominated: a {1e3 * amp:.3g} mV swing against {1e3 * w.sigma:.2g} mV of noise")
+    if not why:
+        why.append("the recording holds too little of the motion")
+    names = " and ".join(out)
+    advice = "Record more: release from 30-45 deg, sample at 1 kHz, repeat the swing (see 'pendulab identify plan')"
+    if "J_p" in out and zeta >= 1:
+        advice = ("A swing this damped does not show its period: compute I_cm from the pendulum's shape (a uniform "
+                  "rod hinged at its end: m L^2 / 3), give it in [pendulum] and fit b with it (--inertia config)")
+    flags.append(f"CANNOT TELL {names}: {'its' if len(out) == 1 else 'each'} 95 % interval spans more than a factor "
+                 f"{UNDECIDED_RATIO:g} ({'; '.join(why)}); no value is given. {advice}")
+    return out

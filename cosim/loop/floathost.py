@@ -52,7 +52,7 @@ def scalar_accel_code(params: RigParams):
     ``(code, function name, globals)``.
 
     The same generated code as :func:`pendulab.cosim.plant.derived.DerivedPlant` (sympy's lambdify, once per
-    process), partially evaluated for the rig: every subexpression of the eight parameters alone
+    process), partially evaluated for the rig: every subexpression of the rig's parameters alone
     is folded to a number (by the AST, so the arithmetic is the generated code's own), and the
     function takes the five state and torque values only. The lock-step loop's float host
     (:mod:`pendulab.cosim.loop.lockstep`) steps its plant with it; the fixed-step loop uses the
@@ -61,11 +61,11 @@ def scalar_accel_code(params: RigParams):
     import ast
     import inspect
 
-    from pendulab.cosim.plant.derived import _compiled, plant_coefficients
+    from pendulab.cosim.plant.derived import PARAM_NAMES, _compiled, plant_coefficients
 
     fn = _compiled(True).accel_math
     coef = plant_coefficients(params)
-    names = ("L", "m", "R", "g", "b", "c", "M", "I")
+    names = PARAM_NAMES
     try:
         tree = ast.parse(inspect.getsource(fn))
         fdef = tree.body[0]

@@ -24,7 +24,7 @@ __all__: list = []
 PARAMS = ("K0", "K1", "K2", "K3", "KaKm", "Kp", "Kt", "kpe", "kte", "kbe",
           "r_amp", "r_per", "d_amp", "d_per",
           "A10", "A11", "A12", "A13", "A30", "A31", "A32", "A33", "B1", "B3",
-          "L", "m", "R", "g", "b", "c", "M", "I",
+          "L", "m", "R", "g", "b", "c", "M", "I", "I_cm",
           "thp", "thn", "kpos", "kneg", "spos", "sneg", "band", "settle",
           "g0", "g1", "g2", "g3", "gd", "enabled", "rail", "doff", "soff", "xsw", "W", "S", "tpv", "tnv",
           "cp", "cn", "servo_offset",
@@ -32,7 +32,7 @@ PARAMS = ("K0", "K1", "K2", "K3", "KaKm", "Kp", "Kt", "kpe", "kte", "kbe",
 (I_K0, I_K1, I_K2, I_K3, I_KAKM, I_KP, I_KT, I_KPE, I_KTE, I_KBE,
  I_RAMP, I_RPER, I_DAMP, I_DPER,
  I_A10, I_A11, I_A12, I_A13, I_A30, I_A31, I_A32, I_A33, I_B1, I_B3,
- I_L, I_M_PEND, I_R, I_G, I_B, I_C, I_M_BASE, I_I,
+ I_L, I_M_PEND, I_R, I_G, I_B, I_C, I_M_BASE, I_I, I_ICM,
  I_THP, I_THN, I_KPOS, I_KNEG, I_SPOS, I_SNEG, I_BAND, I_SETTLE,
  I_G0, I_G1, I_G2, I_G3, I_GD, I_ENABLED, I_RAIL, I_DOFF, I_SOFF, I_XSW, I_W, I_S, I_TPV, I_TNV,
  I_CP, I_CN, I_SERVO_OFFSET,
@@ -49,7 +49,7 @@ FALL_THETA, FALL_RANGE_LIMIT, FALL_DIVERGED = 1, 2, 3
 _DEG = 180.0 / math.pi
 _RAD = math.pi / 180.0
 
-#: the derived plant's accelerations, (a, ad, b, bd, T, L, m, R, g, b, c, M, I) -> (add, bdd),
+#: the derived plant's accelerations, (a, ad, b, bd, T, L, m, R, g, b, c, M, I, I_cm) -> (add, bdd),
 #: compiled from the generated code; bound by pendulab.cosim.loop.kernels._kernels
 _derived = None
 
@@ -86,7 +86,8 @@ def accel(a, ad, b, bd, T, p, derived):
     """The plant's (alpha_ddot, beta_ddot) under the net torque T: the derived plant, or the
     thesis's linear eq. (2.66) from its rows A1, A3 and B."""
     if derived:
-        return _derived(a, ad, b, bd, T, p[I_L], p[I_M_PEND], p[I_R], p[I_G], p[I_B], p[I_C], p[I_M_BASE], p[I_I])
+        return _derived(a, ad, b, bd, T, p[I_L], p[I_M_PEND], p[I_R], p[I_G], p[I_B], p[I_C], p[I_M_BASE], p[I_I],
+                        p[I_ICM])
     return (p[I_A10] * a + p[I_A11] * ad + p[I_A12] * b + p[I_A13] * bd + p[I_B1] * T,
             p[I_A30] * a + p[I_A31] * ad + p[I_A32] * b + p[I_A33] * bd + p[I_B3] * T)
 

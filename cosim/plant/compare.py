@@ -293,7 +293,9 @@ def _symbolic_now() -> dict:
 
     d = derive(True)
     d0 = derive(False)
-    syms = [d.symbols[n] for n in PARAM_NAMES]
+    # eq. (2.66) is the point-mass pendulum's: compared with the derivation at I_cm = 0
+    syms = [d.symbols[n] for n in PARAM_NAMES if n != "I_cm"]
+    point = {d.symbols["I_cm"]: 0}
     At_s, Bt_s = thesis_matrices(*syms)
     At_s = sp.Matrix(At_s)
     Bt_s = sp.Matrix(Bt_s)
@@ -303,7 +305,8 @@ def _symbolic_now() -> dict:
 
     entries = []
     reproduces = True
-    for matrix, sym_d, sym_0, sym_t in (("A", d.A, d0.A, At_s), ("B", d.B, d0.B, Bt_s)):
+    for matrix, sym_d, sym_0, sym_t in (("A", d.A.subs(point), d0.A.subs(point), At_s),
+                                        ("B", d.B.subs(point), d0.B.subs(point), Bt_s)):
         rows, cols = sym_t.shape
         for i in range(rows):
             for j in range(cols):
@@ -354,7 +357,9 @@ def compare_models(params: RigParams = THESIS_RIG, poles=THESIS_POLES) -> ModelC
     Parameters
     ----------
     params : RigParams
-        One parameter set feeds both models (the thesis's rig by default).
+        One parameter set feeds both models (the thesis's rig by default). Eq. (2.66) is the
+        point-mass pendulum's, so the comparison is made at ``I_cm = 0`` (a rig's ``I_cm`` is
+        set to zero here; the derived plant elsewhere uses it).
     poles : sequence of complex
         Poles for the closed-loop part of the comparison (the thesis's by default).
 
@@ -375,6 +380,8 @@ def compare_models(params: RigParams = THESIS_RIG, poles=THESIS_POLES) -> ModelC
     if not isinstance(params, RigParams):
         raise ValueError(f"params must be a RigParams, got {params!r}")
     poles = validate_poles(poles)
+    if params.I_cm != 0:
+        params = params.with_overrides(I_cm=0.0)
     thesis = thesis_linear_model(params)
     derived = derived_linear_model(params)
     symbolic = _symbolic()

@@ -9,7 +9,9 @@ thesis's conventions (Sections 2.2-2.4, Figure 2-2):
   P + (L sin theta, L cos theta) (eqs. 2.11-2.12); beta = theta - alpha is the pendulum's angle
   relative to the base (Section 2.5.1);
 * the base is a point mass M at R plus the motor-and-clamp inertia I = J + M_clamp R_clamp^2;
-  the pendulum a point mass m at L;
+  the pendulum a rigid body of mass m with its centre of mass at L and a moment of inertia I_cm
+  about that centre (0: the thesis's point mass), so its kinetic energy is that of its centre of
+  mass plus I_cm theta_dot^2 / 2;
 * the motor torque T is positive in +alpha (Section 2.4.2);
 * losses by a Rayleigh function D = b beta_dot^2 / 2 + c alpha_dot^2 / 2: hinge damping b acts
   *between* pendulum and base (a torque -b beta_dot on the pendulum, +b beta_dot on the base),
@@ -56,7 +58,7 @@ STATE_NAMES = ("alpha", "alpha_dot", "beta", "beta_dot")  # eq. (2.65)
 ALPHA, ALPHA_DOT, BETA, BETA_DOT = range(4)
 
 # The parameters the equations of motion depend on, in the order of the compiled functions.
-PARAM_NAMES = ("L", "m", "R", "g", "b", "c", "M", "I")
+PARAM_NAMES = ("L", "m", "R", "g", "b", "c", "M", "I", "I_cm")
 
 
 def plant_coefficients(params: RigParams | Sequence[RigParams]) -> tuple:
@@ -70,7 +72,7 @@ def plant_coefficients(params: RigParams | Sequence[RigParams]) -> tuple:
     Returns
     -------
     tuple
-        ``(L, m, R, g, b, c, M, I)`` in SI units.
+        ``(L, m, R, g, b, c, M, I, I_cm)`` in SI units.
     """
     if isinstance(params, RigParams):
         return tuple(getattr(params, n) for n in PARAM_NAMES)
@@ -132,6 +134,7 @@ def derive(hinge_reaction_on_base: bool = True) -> Derivation:
 
     t = sp.symbols("t")
     L, m, R, g, b, c, M, I = sp.symbols("L m R g b c M I", positive=True)
+    I_cm = sp.symbols("I_cm", nonnegative=True)
     T = sp.symbols("T", real=True)
     al = sp.Function("alpha")(t)
     th = sp.Function("theta")(t)
@@ -145,7 +148,8 @@ def derive(hinge_reaction_on_base: bool = True) -> Derivation:
     v2_base = sp.trigsimp(sp.expand(sp.diff(xp, t) ** 2 + sp.diff(yp, t) ** 2))
     v2_mass = sp.trigsimp(sp.expand(sp.diff(x, t) ** 2 + sp.diff(y, t) ** 2))
     half = sp.Rational(1, 2)
-    kinetic = half * I * ald**2 + half * M * v2_base + half * m * v2_mass
+    # the pendulum: its centre of mass's motion, and its spin about it (theta is the absolute angle)
+    kinetic = half * I * ald**2 + half * M * v2_base + half * m * v2_mass + half * I_cm * thd**2
     potential = M * g * yp + m * g * y
     lag = kinetic - potential
 
@@ -191,7 +195,7 @@ def derive(hinge_reaction_on_base: bool = True) -> Derivation:
 
     symbols = {
         "alpha": a, "alpha_dot": ad, "beta": be, "beta_dot": bd, "T": T,
-        "L": L, "m": m, "R": R, "g": g, "b": b, "c": c, "M": M, "I": I,
+        "L": L, "m": m, "R": R, "g": g, "b": b, "c": c, "M": M, "I": I, "I_cm": I_cm,
     }
     return Derivation(symbols, lag, eqs, alpha_ddot, beta_ddot, energy, A, B)
 

@@ -62,6 +62,7 @@ KBP_V_PER_DEG = 0.014529  # V/deg, Table 4.3 and eq. (A.1)
 _FIELDS = {
     "L": ("m", "positive"),
     "m": ("kg", "positive"),
+    "I_cm": ("kg m^2", "nonnegative"),
     "R": ("m", "nonnegative"),
     "g": ("m/s^2", "positive"),
     "b": ("N m s/rad", "nonnegative"),
@@ -94,8 +95,13 @@ class RigParams:
     L : float
         Distance from the pivot P to the pendulum's centre of mass [m]. Table 4.2.
     m : float
-        Pendulum mass, a point mass at ``L`` [kg]. 0.0636 as in ``thesis_init.m``;
+        Pendulum mass, its centre of mass at ``L`` [kg]. 0.0636 as in ``thesis_init.m``;
         Table 4.2 prints 0.00636 (:data:`M_PENDULUM_TABLE_4_2`).
+    I_cm : float
+        The pendulum's moment of inertia about its own centre of mass [kg m^2]. 0 (the
+        default) is the thesis's point mass at ``L`` (Section 2.2); a uniform rod of length
+        2 L hinged at its end has ``m L^2 / 3``. Its inertia about the pivot is
+        ``m L^2 + I_cm`` (:attr:`pivot_inertia`).
     R : float
         Radius of the arc travelled by the pivot about the motor axis Q [m]. Table 4.2.
         Zero is allowed (pivot on the motor axis), though the rig is then uncontrollable
@@ -156,6 +162,7 @@ class RigParams:
 
     L: float = 0.0532  # Table 4.2, thesis_init.m
     m: float = M_PENDULUM_CODE  # thesis_init.m (Table 4.2: 0.00636)
+    I_cm: float = 0.0  # the thesis's point mass (Section 2.2)
     R: float = 0.0725  # Table 4.2
     g: float = 9.81  # thesis_init.m
     b: float = 0.004  # Section 5.2, thesis_init.m
@@ -208,6 +215,11 @@ class RigParams:
         Table 4.2 prints this as 0.001293 (:data:`I_TABLE_4_2`).
         """
         return self.J + self.M_clamp * self.R_clamp**2
+
+    @property
+    def pivot_inertia(self) -> float:
+        """The pendulum's moment of inertia about its hinge, m L^2 + I_cm [kg m^2] (parallel axes)."""
+        return self.m * self.L**2 + self.I_cm
 
     @property
     def torque_per_volt(self) -> float:

@@ -55,7 +55,10 @@ def thesis_linear_model(params: RigParams = THESIS_RIG) -> LinearModel:
     Parameters
     ----------
     params : RigParams
-        The rig; the thesis's by default (m = 0.0636 kg as in ``thesis_init.m``).
+        The rig; the thesis's by default (m = 0.0636 kg as in ``thesis_init.m``). Eq. (2.66) is
+        the point-mass pendulum's (Section 2.2): a rig's ``I_cm`` is not in it (the derived
+        plant, :mod:`pendulab.cosim.plant.derived`, has it; a design on this model says so in
+        its notes).
 
     Returns
     -------

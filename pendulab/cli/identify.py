@@ -51,7 +51,14 @@ def register(sub) -> None:
             e.add_argument("--joint", choices=("auto", "viscous", "coulomb"), default="auto",
                            help="hinge model: viscous (the thesis's), with Coulomb friction, or auto (default: "
                                 "Coulomb only if the viscous fit's residuals are structured and it is significant)")
+            e.add_argument("--inertia", choices=("auto", "fit", "config"), default="auto",
+                           help="the pendulum's inertia about the hinge: fit it from the period with m and L of "
+                                "the config, or take the config's m L^2 + I_cm (default auto: the config's when "
+                                "its file sets [pendulum] I_cm, else fitted)")
         e.add_argument("--json", action="store_true", help="print the result as JSON")
+        e.add_argument("--strict", action="store_true",
+                       help="exit with status 1 when the recording cannot decide a value or a check flags it "
+                            "(the result is printed all the same)")
         e.add_argument("--out", metavar="DIR", help="write identify_<experiment>.json, .toml, .png and .svg to DIR")
         e.set_defaults(func=run_identify, experiment=name)
 
@@ -63,6 +70,9 @@ def register(sub) -> None:
     sim.add_argument("--seed", type=int, default=0, metavar="N", help="noise seed (default 0)")
     sim.add_argument("--b", type=float, default=None, help="swing: hinge damping [N m s/rad] (default: the config's)")
     sim.add_argument("--tau-c", type=float, default=0.0, metavar="NM", help="swing: joint Coulomb friction [N m]")
+    sim.add_argument("--i-cm", type=float, default=None, metavar="KG_M2",
+                     help="swing: the pendulum's inertia about its centre of mass [kg m^2] (default: the config's; "
+                          "a uniform rod hinged at its end: m L^2 / 3)")
     sim.add_argument("--threshold-pos", type=float, default=0.12, metavar="V",
                      help="ramp/step: dead zone in +alpha [V] (default 0.12, Appendix A.5)")
     sim.add_argument("--threshold-neg", type=float, default=-0.08, metavar="V",
@@ -112,12 +122,20 @@ def _write(out, stem, result, figure=True):
 IDENTIFY_SCHEMA_VERSION = 1
 
 
+def swing_inertia(choice: str, config) -> str:
+    """``--inertia``: ``auto`` is the config's inertia when its file sets ``[pendulum] I_cm``, else fitted."""
+    if choice != "auto":
+        return choice
+    return "config" if config.source_of("pendulum.I_cm") == "config" else "fit"
+
+
 def run_identify(args) -> int:
     from pendulab.cosim.config import load_config
     from pendulab.cosim.identify import EXPERIMENTS, combine, read_recording
 
     config = load_config(args)
-    kwargs = {"joint": args.joint} if args.experiment == "swing" else {}
+    kwargs = {"joint": args.joint, "inertia": swing_inertia(args.inertia, config)} if args.experiment == "swing" \
+        else {}
     recs = [read_recording(f) for f in args.files]  # all files checked before any fit
     fits = [EXPERIMENTS[args.experiment](rec, config.rig, **kwargs) for rec in recs]
     result = fits[0] if len(fits) == 1 else combine(fits)
@@ -139,6 +157,12 @@ def run_identify(args) -> int:
                 print(f.summary() + "\n")
         print(result.summary())
         print("\nconfig section to paste:\n" + result.toml(), end="")
+    doubtful = [f for f in fits if getattr(f, "flags", ()) or getattr(f, "undecided", ())] + \
+        ([result] if result.flags and len(fits) > 1 else [])
+    if args.strict and doubtful:
+        print(f"pendulab identify {args.experiment}: --strict: {len(doubtful)} result(s) flagged or undecided",
+              file=sys.stderr)
+        return 1
     return 0
 
 
@@ -147,7 +171,7 @@ def run_simulate(args) -> int:
     from pendulab.cosim.identify import SIMULATORS
 
     config = load_config(args)
-    for name in ("b", "tau_c", "c", "rate", "noise", "t0", "drop", "repeat", "threshold_pos", "threshold_neg"):
+    for name in ("b", "tau_c", "i_cm", "c", "rate", "noise", "t0", "drop", "repeat", "threshold_pos", "threshold_neg"):
         v = getattr(args, name)
         if v is not None and not math.isfinite(v):
             raise ValueError(f"--{name.replace('_', '-')} must be a finite number, got {v}")
@@ -157,7 +181,7 @@ def run_simulate(args) -> int:
     if args.rate is not None:
         kw["rate_hz"] = args.rate
     if args.experiment == "swing":
-        kw.update(b=args.b, tau_c_nm=args.tau_c)
+        kw.update(b=args.b, tau_c_nm=args.tau_c, I_cm=args.i_cm)
     else:
         kw.update(threshold_pos_v=args.threshold_pos, threshold_neg_v=args.threshold_neg, c=args.c)
     source = args.out or "<stdout>"
@@ -176,7 +200,7 @@ def run_study(args) -> int:
     from pendulab.cosim.identify import fit_ramp, fit_swing, identification_study, read_recording
 
     config = load_config(args)
-    sw = fit_swing(read_recording(args.swing_file), config.rig)
+    sw = fit_swing(read_recording(args.swing_file), config.rig, inertia=swing_inertia("auto", config))
     rp = fit_ramp(read_recording(args.ramp_file), config.rig)
     study = identification_study(sw.b, rp["Tf"], config)
     if args.out:
