@@ -471,24 +471,31 @@ def test_bridge_property(frac):
     assert s.achieved["beta0_deg"] == pytest.approx(beta0, abs=1e-6)
 
 
-# -- the bracketed root the bridge's sizing uses (no scipy.optimize on a worker's path) ----------
+# -- the bridge's balance in closed form (each loaded divider is a quadratic) -------------------------
 
-def test_bracketed_root_agrees_with_brent_and_names_a_bad_bracket():
+@pytest.mark.parametrize("r_pot", [1e3, 5e3, 20e3], ids=lambda r: f"pot{r:g}")
+def test_the_bridge_balance_in_closed_form_agrees_with_brent(r_pot):
     from scipy.optimize import brentq
 
-    from pendulab.circuits.sizing.roots import bracketed_root
+    from pendulab.circuits.sizing.bridge import _bridge
 
-    for f, lo, hi in ((lambda x: x ** 3 - 0.3, 0.0, 1.0), (lambda x: math.tanh(5 * x) - 0.2, -1.0, 1.0),
-                      (lambda x: -math.exp(x) + 2.5, -3.0, 3.0)):
-        assert bracketed_root(f, lo, hi) == pytest.approx(brentq(f, lo, hi, xtol=1e-14, rtol=1e-15), abs=2e-14)
-    with pytest.raises(ValueError, match="not bracketed"):
-        bracketed_root(lambda x: x + 1.0, 0.0, 1.0)
+    s = size_bridge_balance(0.0, r_pot=r_pot)
+    b = _bridge(4.94, r_pot, 340.0, 470.0, 470.0, 1e3, None, None, None, None)
+    for w in (0.0, 0.1, 0.5, 0.9, 1.0):
+        v = b.v_b(w)
+        assert b.w_for_b(v) == pytest.approx(w, abs=1e-12)
+        beta = b.beta_for(w)
+        ref = brentq(lambda x: b.v_a(x) - v, -170.0, 170.0, xtol=1e-13, rtol=1e-15)
+        assert beta == pytest.approx(ref, abs=1e-9)
+    assert s.achieved["beta0_deg"] == pytest.approx(0.0, abs=1e-9)
 
+
+# -- a fresh worker's imports -----------------------------------------------------------------------
 
 def test_a_fresh_process_sizes_the_default_chain_without_scipy_optimize_or_numba():
     # a fresh ngspice worker sizes the default chain before its first lock-step run; importing
-    # scipy.optimize there cost 0.3-0.5 s of its start, numba (the closed loop's compiled kernel,
-    # which the lock step does not use) 0.35 s (issue 13: the first run under 1 s)
+    # scipy.optimize or numba (the closed loop's compiled kernel, which the lock step does not use)
+    # there would cost a good part of its start (docs/performance.md)
     import subprocess
     import sys
 

@@ -31,8 +31,8 @@ from typing import NamedTuple
 import numpy as np
 from scipy.optimize import least_squares
 
-from pendulab.cosim.identify.smoothing import savgol
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
+from pendulab.circuits.tomltext import comment_text
 from .fitting import Estimate, covariance_from_jacobian, derived, ljung_box, nested_f_test
 from .recording import FitRefused, Recording
 
@@ -196,7 +196,7 @@ class SwingResult:
 
     def toml(self) -> str:
         """The configuration section to paste into the rig's TOML (the inertia and b)."""
-        lines = ["# from 'pendulab identify swing' on " + self.source]
+        lines = ["# from 'pendulab identify swing' on " + comment_text(self.source)]
         inertia = self._inertia_line()
         if inertia is not None:
             lines += ["[pendulum]", inertia]
@@ -351,8 +351,10 @@ def _starting_values(w: _Window, rig: RigParams):
     pu = np.interp(tu, w.tw, phi)
     wl = max(7, int(0.04 / w.dt_bin) | 1)
     if pu.size > wl + 2:
-        pd = savgol(pu, wl, 3, 1, w.dt_bin)
-        pdd = savgol(pu, wl, 3, 2, w.dt_bin)
+        from scipy.signal import savgol_filter  # at call: scipy.signal's import is heavy
+
+        pd = savgol_filter(pu, wl, 3, deriv=1, delta=w.dt_bin)
+        pdd = savgol_filter(pu, wl, 3, deriv=2, delta=w.dt_bin)
         c, *_ = np.linalg.lstsq(np.column_stack([np.sin(pu), pd]), pdd, rcond=None)
         if c[0] < 0 and c[1] < 0 and 0.1 * J0 < mgl / -c[0] < 10 * J0:
             J0 = mgl / -c[0]

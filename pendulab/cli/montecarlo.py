@@ -10,14 +10,13 @@ import sys
 from pathlib import Path
 
 from pendulab.cosim.config import add_config_argument, load_config
-from pendulab.cosim.studies.montecarlo import parse_tolerances, run_montecarlo
-from pendulab.progress import progress_bar
 
-__all__ = ["register", "run_config_show", "run_montecarlo_command"]
+__all__ = ["register", "run_config_show", "run_config_check", "run_montecarlo_command"]
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser("config", help="the rig configuration: 'config show' prints it as TOML",
+    p = subparsers.add_parser("config", help="the rig configuration: 'config show' prints it as TOML, "
+                                        "'config check' its derived values",
                               description="Print the rig configuration (the thesis's, or --config FILE's) "
                                           "as TOML that reads back to the same configuration.")
     sub = p.add_subparsers(dest="config_command", metavar="ACTION", parser_class=type(p))
@@ -25,6 +24,10 @@ def register(subparsers) -> None:
     add_config_argument(show)
     show.add_argument("--no-comments", action="store_true", help="leave out the comments")
     show.set_defaults(func=run_config_show)
+    check = sub.add_parser("check", help="every value the configuration derives, its source, every conflict")
+    add_config_argument(check)
+    check.add_argument("--json", action="store_true", help="print the check as JSON")
+    check.set_defaults(func=run_config_check)
     p.set_defaults(func=run_config_show)  # bare "pendulab config": the thesis's, as "config show"
 
     m = subparsers.add_parser(
@@ -56,11 +59,26 @@ def run_config_show(args) -> int:
     return 0
 
 
+def run_config_check(args) -> int:
+    from pendulab.cosim.config_check import check_config
+
+    check = check_config(load_config(args))
+    if args.json:
+        from pendulab.analysis.jsonio import dumps
+
+        sys.stdout.write(dumps(check.to_dict()) + "\n")
+    else:
+        print(check.text())
+    return 0
+
+
 def run_montecarlo_command(args) -> int:
     from pendulab.circuits.atomic import check_output_dir
     from pendulab.circuits.validation import check_int
     from pendulab.cosim.studies.montecarlo.run import MAX_SAMPLES, MAX_SEED, MAX_WORKERS
     from pendulab.cosim.studies.montecarlo.samples import check_dask_address
+    from pendulab.cosim.studies.montecarlo import parse_tolerances, run_montecarlo
+    from pendulab.progress import progress_bar
 
     check_int("--samples", args.samples, 1, MAX_SAMPLES)
     check_int("--seed", args.seed, 0, MAX_SEED)
