@@ -6,8 +6,8 @@ deck's external sources hold until the next exchange. These are the fixed-step l
 (:mod:`pendulab.cosim.loop.blocks`) written for one state of four floats, so that an exchange
 builds no small arrays: the same arithmetic in the same order (``tests/test_lockstep.py``).
 
-The same functions are traced into machine code by :mod:`pendulab.cosim.loop.exchange` (their
-``math_env``/tracer arguments): one implementation, run as Python or compiled.
+The compiled exchange (:mod:`pendulab.cosim.loop.exchange`) is these steps in the same order,
+compiled by numba on the kernel's own plant: the same numbers (``tests/test_exchange.py``).
 """
 from __future__ import annotations
 
@@ -19,12 +19,12 @@ import numpy as np
 from pendulab.cosim.loop.loopconfig import DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S, HALF_PI
 from pendulab.cosim.plant.params import RigParams
 
-__all__ = ["scalar_accel", "float_step", "float_accel", "rk4_float", "float_sensors",
+__all__ = ["scalar_accel", "float_step", "float_accel", "rk4_float", "sensor_gains", "float_sensors",
            "float_fall", "array_step"]
 
 
 @functools.lru_cache(maxsize=256)
-def scalar_accel(params: RigParams, math_env=None):
+def scalar_accel(params: RigParams):
     """The derived plant's accelerations for plain floats, specialised to one rig:
     ``accel(a, ad, b, bd, T) -> (alpha'', beta'')``.
 
@@ -32,17 +32,11 @@ def scalar_accel(params: RigParams, math_env=None):
     committed): every subexpression of the rig's parameters alone is computed once here, the
     same arithmetic in the same order as the unspecialised code, so the same numbers. The
     lock-step loop's float host (:mod:`pendulab.cosim.loop.lockstep`) steps its plant with it;
-    the fixed-step loop uses the compiled kernel. ``math_env``: a tuple of ``(name, function)``
-    pairs to use instead of math's (the tracer of :mod:`pendulab.cosim.loop.exchange`).
+    the fixed-step loop uses the compiled kernel.
     """
-    import types
-
     from pendulab.cosim.plant.derived import _compiled, plant_coefficients
 
-    coef = plant_coefficients(params)
-    if math_env is None:
-        return _compiled(True).accel_math_for(*coef)
-    return _compiled(True).accel_math_for(*coef, math=types.SimpleNamespace(**{**vars(math), **dict(math_env)}))
+    return _compiled(True).accel_math_for(*plant_coefficients(params))
 
 
 def float_step(config, friction, dt):
@@ -70,16 +64,13 @@ def float_step(config, friction, dt):
     return rk4_float(float_accel(config), dt), net
 
 
-def float_accel(config, math_env=None):
+def float_accel(config):
     """``accel(a, ad, b, bd, T) -> (alpha'', beta'')`` on plain floats: the derived plant's
-    generated code specialised to the rig, or the thesis's eq. (2.66) written out. ``math_env``:
-    math functions to use instead of math's (the tracer of :mod:`pendulab.cosim.loop.exchange`)."""
+    generated code specialised to the rig, or the thesis's eq. (2.66) written out."""
     from pendulab.cosim.plant.thesis_model import thesis_linear_model
 
     if config.model == "derived":
-        if math_env is None:
-            return scalar_accel(config.params)
-        return scalar_accel.__wrapped__(config.params, tuple(math_env.items()))
+        return scalar_accel(config.params)
     m = thesis_linear_model(config.params)
     A1, A3 = [float(v) for v in m.A[1]], [float(v) for v in m.A[3]]
     B1, B3 = float(m.B[1]), float(m.B[3])
@@ -93,7 +84,7 @@ def float_accel(config, math_env=None):
 
 def rk4_float(accel, dt):
     """``step(x, T) -> x`` after one classical RK4 step of ``dt`` with ``T`` held, on ``accel``:
-    four numbers in, four out (floats, or the exchange compiler's tracers)."""
+    four numbers in, four out."""
     h, h2, h6 = dt, 0.5 * dt, dt / 6.0
 
     def step(x, T):
@@ -111,15 +102,20 @@ def rk4_float(accel, dt):
     return step
 
 
+def sensor_gains(config) -> tuple:
+    """(k_alpha, k_pot, k_tach, e_beta): the alpha pot's gain with its error, its nominal gain
+    (the reference's), the tachometer's with its error [V/rad, V s/rad] and the beta pot's gain
+    factor, as :func:`float_sensors` (and the compiled exchange) use them."""
+    p = config.params
+    return (p.Kp * (1 + config.pot_gain_error), p.Kp, p.Kt * (1 + config.tach_gain_error),
+            1 + config.beta_pot_gain_error)
+
+
 def float_sensors(config):
     """``sources(x, t, noise) -> {source: V}``: :func:`pendulab.cosim.loop.blocks.sensor_voltages`
     for one state of four floats, written out (the same arithmetic in the same order, so the
     same numbers), as the deck's three external sources want them. ``noise``: three floats or None."""
-    p = config.params
-    ka = p.Kp * (1 + config.pot_gain_error)
-    kp = p.Kp
-    kt = p.Kt * (1 + config.tach_gain_error)
-    eb = 1 + config.beta_pot_gain_error
+    ka, kp, kt, eb = sensor_gains(config)
     deg = 180.0 / math.pi  # numpy.degrees' factor
     ref = config.alpha_ref
 
