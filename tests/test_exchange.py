@@ -16,6 +16,7 @@ from pendulab.analysis.ngspice import session
 from pendulab.cosim.loop import LoopConfig, SquareWave
 from pendulab.cosim.loop import exchange as ex
 from pendulab.cosim.loop.lockstep import CompiledHost, run_spice_here
+from pendulab.cosim.plant.params import THESIS_RIG
 
 
 @pytest.fixture
@@ -73,6 +74,10 @@ CASES = {
     # the by-hand tests below)
     "released-far-out": LoopConfig(fidelity="spice", model="derived", friction="none", x0=(0.6, 0, 0, 0),
                                 t_end_s=0.5),
+    # a rod, not a point mass (I_cm = m L^2 / 3): the plant's every coefficient reaches the machine code
+    "derived-rod": LoopConfig(fidelity="spice", model="derived", friction="deadzone", deadzone_fraction=0.01,
+                              x0=(0.02, 0, 0, 0), t_end_s=0.5,
+                              params=THESIS_RIG.with_overrides(I_cm=THESIS_RIG.m * THESIS_RIG.L ** 2 / 3)),
 }
 
 

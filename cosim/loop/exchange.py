@@ -116,7 +116,7 @@ def plant_vector(config) -> tuple:
     if config.model == "derived":
         from pendulab.cosim.plant.derived import plant_coefficients
 
-        for i, v in zip(range(st.I_L, st.I_I + 1), plant_coefficients(config.params)):
+        for i, v in zip(range(st.I_L, st.I_ICM + 1), plant_coefficients(config.params), strict=True):
             p[i] = float(v)
     else:
         from pendulab.cosim.plant.thesis_model import thesis_linear_model
