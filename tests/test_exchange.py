@@ -16,6 +16,7 @@ from pendulab.analysis.ngspice import session
 from pendulab.cosim.loop import LoopConfig, SquareWave
 from pendulab.cosim.loop import exchange as ex
 from pendulab.cosim.loop.lockstep import CompiledHost, run_spice_here
+from pendulab.cosim.plant.params import THESIS_RIG
 
 
 @pytest.fixture
@@ -73,6 +74,10 @@ CASES = {
     # the by-hand tests below)
     "released-far-out": LoopConfig(fidelity="spice", model="derived", friction="none", x0=(0.6, 0, 0, 0),
                                 t_end_s=0.5),
+    # a rod, not a point mass (I_cm = m L^2 / 3): the plant's every coefficient reaches the machine code
+    "derived-rod": LoopConfig(fidelity="spice", model="derived", friction="deadzone", deadzone_fraction=0.01,
+                              x0=(0.02, 0, 0, 0), t_end_s=0.5,
+                              params=THESIS_RIG.with_overrides(I_cm=THESIS_RIG.m * THESIS_RIG.L ** 2 / 3)),
 }
 
 
@@ -245,3 +250,21 @@ def test_an_unbound_run_is_an_error():
         run.bind([1, 2])
     with pytest.raises(ValueError, match="at least 1"):
         ex.ExchangeRun(run.compiled, (0.0,) * 4, array("d", [1e-3, 1e-12, 0.0, 0.0, 0.0]), 0, 1)
+
+
+def test_a_process_loads_the_compiled_exchange_where_it_pays(monkeypatch):
+    # loading numba and the exchange costs a fresh worker about what 25,000 exchanges save: a
+    # single 10 s run stays in Python, a second one (or a 20 s one) loads it; loaded, it is used
+    import sys
+
+    import pendulab.cosim.loop.lockstep as lockstep
+
+    monkeypatch.delitem(sys.modules, "pendulab.cosim.loop.exchange")
+    monkeypatch.setattr(lockstep, "_PYTHON_EXCHANGES", [0])
+    assert not lockstep._exchange_pays(10_000)
+    assert lockstep._exchange_pays(10_000)                     # this process's 20,000th exchange
+    monkeypatch.setattr(lockstep, "_PYTHON_EXCHANGES", [0])
+    assert lockstep._exchange_pays(lockstep.EXCHANGE_LOAD_FROM)
+    monkeypatch.setitem(sys.modules, "pendulab.cosim.loop.exchange", ex)
+    monkeypatch.setattr(lockstep, "_PYTHON_EXCHANGES", [0])
+    assert lockstep._exchange_pays(1)
