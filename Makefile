@@ -50,6 +50,7 @@ demo: install
 
 # the long fuzzing profile of tests/test_fuzz.py: over 100,000 inputs to the public boundary
 fuzz: install
+	@mkdir -p out
 	PENDULAB_FUZZ_PROFILE=fuzz PENDULAB_FUZZ_COUNT_FILE=$(CURDIR)/out/fuzz_count.txt \
 	  $(PY) -m pytest tests/test_fuzz.py -q -s -p no:cacheprovider --timeout=0
 	@cat out/fuzz_count.txt

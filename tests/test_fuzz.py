@@ -43,7 +43,8 @@ def _report_counts():
     line = f"fuzz ({PROFILE} profile): {total} inputs ({parts})"
     print("\n" + line)
     path = os.environ.get("PENDULAB_FUZZ_COUNT_FILE")
-    if path:
+    if path:   # out/ does not exist on a fresh clone
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
         with open(path, "w") as fh:
             fh.write(line + "\n")
 
@@ -253,20 +254,36 @@ class _ReachedWork(BaseException):
     """Raised where a command's real work would start: its arguments passed every check."""
 
 
+#: commands that write the checkout (the decks, the generated plant code) or compile for minutes
+_NOT_FUZZED = ("netlists", "equations", "precompile")
+
+
+def _subparsers(parser):
+    return next((a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction"), None)
+
+
 def _options():
+    """(command words) -> its options, for every command and sub-command (``identify plan``,
+    ``config check``, ``export kicad``, ...)."""
     from pendulab.cli.main import build_parser
 
-    parser = build_parser()
     out = {}
-    sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
-    for name, p in sub.choices.items():
-        if name == "netlists":  # writes the checkout's decks
-            continue
+
+    def walk(words, p):
+        sub = _subparsers(p)
+        if sub is not None:
+            for name, child in sub.choices.items():
+                walk(words + (name,), child)
         opts = []
         for a in p._actions:
             if a.option_strings and a.dest not in ("help", "verbose", "quiet"):
                 opts.append((a.option_strings[-1], a.nargs, bool(a.choices) or a.nargs == 0))
-        out[name] = opts
+        if sub is None or words[:1] == ("study",):
+            out[words] = opts
+
+    for name, child in _subparsers(build_parser()).choices.items():
+        if name not in _NOT_FUZZED:
+            walk((name,), child)
     return out
 
 
@@ -280,18 +297,26 @@ ARG_TEXT = st.one_of(
     st.text(max_size=10), numbers.map(str))
 
 
+#: positional arguments a command takes, drawn as a user might give them
+POSITIONALS = {
+    ("study",): ["deadzone", "damping", "x"],
+    ("size",): ["summer", "differentiator", "deadzone", "bridge", "range_limit", "diffamp", "nope"],
+    ("schematic",): ["summer", "differentiator", "deadzone", "bridge", "all", "nope", ""],
+    ("identify", "swing"): ["fuzz_file", "/dev/zero", "/nonexistent.csv", "rec.csv"],
+    ("identify", "ramp"): ["fuzz_file", "rec.csv"],
+    ("identify", "step"): ["fuzz_file", "rec.csv"],
+    ("identify", "simulate"): ["swing", "ramp", "step", "x"],
+}
+
+
 @st.composite
 def argvs(draw):
-    command = draw(st.sampled_from(sorted(OPTIONS)))
-    argv = [command]
-    if command == "config":
-        argv.append("show")
-    elif command == "study":
-        argv.append(draw(st.sampled_from(["deadzone", "damping", "x"])))
-    elif command == "size":
-        argv.append(draw(st.sampled_from(["summer", "differentiator", "deadzone", "bridge", "range_limit",
-                                          "diffamp", "nope"])))
-    opts = OPTIONS[command] or [("--help", 0, True)]
+    words = draw(st.sampled_from(sorted(OPTIONS)))
+    command = words[0]
+    argv = list(words)
+    if words in POSITIONALS:
+        argv.append(draw(st.sampled_from(POSITIONALS[words])))
+    opts = OPTIONS[words] or [("--help", 0, True)]
     for _ in range(draw(st.integers(1, 3))):
         opt, nargs, flag = draw(st.sampled_from(opts))
         if nargs == 0:
@@ -303,8 +328,8 @@ def argvs(draw):
             argv.append(f"{opt}={values[0]}")
         else:
             argv += [opt, *values]
-    if command in ("cosim", "study", "analyze", "report", "montecarlo"):
-        argv += ["--out", draw(st.sampled_from(["fuzz_out", "/nonexistent/x", "fuzz_file"]))]
+    if command in ("cosim", "study", "analyze", "report", "montecarlo", "schematic", "export", "identify", "balance"):
+        argv += ["--out", draw(st.sampled_from(["fuzz_out", "/nonexistent/x", "fuzz_file", "fuzz_out.svg"]))]
     return argv
 
 
@@ -312,6 +337,9 @@ def argvs(draw):
 def fuzz_dir(tmp_path_factory):
     d = tmp_path_factory.mktemp("fuzz_main")
     (d / "fuzz_file").write_text("a file, not a folder\n")
+    from pendulab.cosim.identify import simulate_swing
+
+    simulate_swing(t_end_s=2.0).to_csv(d / "rec.csv")
     return d
 
 
@@ -335,6 +363,14 @@ def _guard(monkeypatch):
 
     monkeypatch.setattr(sweeps, "simulate_batch", reached)
     monkeypatch.setattr(sweeps, "predict_for_config", reached)
+    # the newer commands' drawings and exports, and the balance search: where their work starts
+    import pendulab.circuits.kicad as kicad
+    import pendulab.cosim.balance.search as search
+    import pendulab.schematic.write as schematic_write
+
+    monkeypatch.setattr(schematic_write, "write_sheets", reached)
+    monkeypatch.setattr(kicad, "write_kicad", reached)
+    monkeypatch.setattr(search, "search_balance", reached)
 
 
 @settings(_slow(FUZZ))

@@ -179,9 +179,9 @@ def run_simulate(args) -> int:
     from pendulab.cosim.studies.montecarlo.run import MAX_SEED
 
     check_int("--seed", args.seed, 0, MAX_SEED)
-    only = {"swing": ("b", "tau_c"), "ramp": ("threshold_pos", "threshold_neg", "c")}
+    only = {"swing": ("b", "tau_c", "i_cm"), "ramp": ("threshold_pos", "threshold_neg", "c")}
     only["step"] = only["ramp"]
-    for name in ("b", "tau_c", "threshold_pos", "threshold_neg", "c"):
+    for name in ("b", "tau_c", "i_cm", "threshold_pos", "threshold_neg", "c"):
         if getattr(args, name) is not None and name not in only[args.experiment]:
             given = "swing" if name in only["swing"] else "ramp and step"
             raise ValueError(f"--{name.replace('_', '-')} applies to the {given} experiment, not {args.experiment}")
