@@ -211,3 +211,19 @@ def test_trim_command_states_the_bench_and_rejects_a_bad_level(capsys):
     assert main(["trim", "--level-deg", "-1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--level-deg must be an angle from 0 to 10 degrees, got -1" in err[0]
+
+
+def test_a_bench_monte_carlo_draws_each_samples_residuals(rp, residuals):
+    import numpy as np
+
+    from pendulab.cosim.studies.dcrest import run_dc_montecarlo
+
+    one = residuals.sample(np.random.default_rng(0))
+    for drawn, full in zip(one.steps, residuals.steps):
+        assert abs(drawn.residual_v) < full.residual_v
+    for drawn, full in zip(one.locks, residuals.locks):
+        assert abs(drawn.error) < full.error
+    mc = run_dc_montecarlo(rp, samples=3, seed=2, residuals=residuals)
+    assert mc.bench_trim and mc.to_dict()["bench_trim"] and "as a careful bench" in mc.summary()
+    # each sample left off zero by its own bench's trim, none past what a careful bench leaves at worst
+    assert np.all(np.abs(mc.trimmed_deg) <= 1.25 * residuals.worst_deg) and np.ptp(mc.trimmed_deg) > 0.05

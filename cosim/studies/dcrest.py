@@ -173,6 +173,8 @@ class DCMonteCarloResult:
     #: (its Jacobian's sign differs from the nominal loop's); such samples are left out of the spread
     untrimmed_unstable: np.ndarray = None
     trimmed_unstable: np.ndarray = None
+    #: trimmed as a careful bench does it (each sample its own draw of the residuals), not a perfect null
+    bench_trim: bool = False
 
     @staticmethod
     def _stats(a: np.ndarray, past: np.ndarray, unstable=None) -> dict:
@@ -201,12 +203,14 @@ class DCMonteCarloResult:
                  f"({parts}, seed {self.seed}); nominal part: {self.nominal_deg:+.2f} deg"]
         for k in ("untrimmed", "trimmed"):
             s = st[k]
+            label = "trimmed (as a careful bench: each residual drawn within its half-width)" \
+                if k == "trimmed" and self.bench_trim else k
             if math.isnan(s["mean_deg"]):  # no sample rests inside the trip: there is no spread to give
                 where = "no sample rests inside the range limit"
             else:
                 where = (f"rests at alpha {s['mean_deg']:+7.2f} +/- {s['std_deg']:5.2f} deg (range "
                          f"{s['min_deg']:+.2f} .. {s['max_deg']:+.2f})")
-            lines.append(f"  {k:<9} {where}; within 1 deg: {100 * s['within_1deg']:.0f} %; "
+            lines.append(f"  {label:<9} {where}; within 1 deg: {100 * s['within_1deg']:.0f} %; "
                          f"past the range limit: {100 * s['past_range_limit']:.0f} %; no stable rest: "
                          f"{100 * s['no_stable_rest']:.0f} %")
         lines.append(f"  trim steps within tolerance: {100 * st['trim_within_tolerance']:.0f} %")
@@ -227,12 +231,12 @@ class DCMonteCarloResult:
                 "trimmed_range_limit": self.trimmed_range_limit.tolist(), "trim_ok": self.trim_ok.tolist(),
                 "untrimmed_unstable": None if self.untrimmed_unstable is None else self.untrimmed_unstable.tolist(),
                 "trimmed_unstable": None if self.trimmed_unstable is None else self.trimmed_unstable.tolist(),
-                "statistics": self.statistics(),
+                "statistics": self.statistics(), "bench_trim": bool(self.bench_trim),
                 "tolerances": None if self.tolerances is None else self.tolerances.to_dict()}
 
 
 def run_dc_montecarlo(real, samples: int = 20, seed: int = 0, tolerances=None, runner=None,
-                      progress=None) -> DCMonteCarloResult:
+                      progress=None, residuals=None) -> DCMonteCarloResult:
     """The rest point's spread over the op-amps' DC errors, with and without the trim procedure.
 
     Parameters
@@ -246,6 +250,9 @@ def run_dc_montecarlo(real, samples: int = 20, seed: int = 0, tolerances=None, r
         Also vary the resistors, capacitors and pots (the tolerance Monte Carlo's draws,
         :func:`pendulab.cosim.studies.montecarlo.sampling.sample_specs`); None: parts at nominal.
         Trimmed samples then also have their summer gain pots reset (the existing ``--trim``).
+    residuals : pendulab.cosim.studies.trim_residual.TrimResiduals, optional
+        Trim each sample as that careful bench does (its own draw of the residuals, each within
+        its half-width: :meth:`TrimResiduals.sample`); None: a perfect null.
     """
     from pendulab.analysis.runner import default_runner
     from pendulab.circuits.chain import Chain
@@ -292,7 +299,8 @@ def run_dc_montecarlo(real, samples: int = 20, seed: int = 0, tolerances=None, r
         if trim_designs is not None:
             d2 = trim_designs(d, nominal)
             chain = dataclasses.replace(chain, summer=d2["summer"], bridge=d2["bridge"])
-        t = trim_chain(chain, runner=runner)
+        # a careful bench's trim: this sample's own draw of the residuals (after its op-amps' errors)
+        t = trim_chain(chain, runner=runner, residuals=None if residuals is None else residuals.sample(rng))
         r1 = rest(t.chain)
         for out, v in zip((un, un_rl, un_bad), r0):
             out.append(v)
@@ -303,4 +311,5 @@ def run_dc_montecarlo(real, samples: int = 20, seed: int = 0, tolerances=None, r
             progress(i + 1, samples)
     arr = np.asarray
     return DCMonteCarloResult(real.part, int(seed), arr(un), arr(tr), arr(un_rl, bool), arr(tr_rl, bool),
-                              arr(ok, bool), float(nominal_rest), tolerances, arr(un_bad, bool), arr(tr_bad, bool))
+                              arr(ok, bool), float(nominal_rest), tolerances, arr(un_bad, bool), arr(tr_bad, bool),
+                              residuals is not None)

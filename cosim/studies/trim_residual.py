@@ -204,7 +204,7 @@ class TrimResiduals:
         s = next((s for s in self.steps if s.key == key), None)
         if s is None:
             return 0.0
-        return math.copysign(s.residual_v, s.deg_per_mv if s.deg_per_mv else 1.0)
+        return s.residual_v * (math.copysign(1.0, s.deg_per_mv) if s.deg_per_mv else 1.0)
 
     def held(self) -> dict:
         """The sensors while the bench trims (``alpha_v`` [V], ``beta_deg`` [deg]): each lock off by its
@@ -217,6 +217,14 @@ class TrimResiduals:
             elif lk.key == "alpha":
                 out["alpha_v"] = sign * lk.error * lk.v_per_deg
         return out
+
+    def sample(self, rng) -> "TrimResiduals":
+        """One bench's trim: each step's reading left and each lock's error drawn uniformly within its
+        half-width, independently (``rng``: a :class:`numpy.random.Generator`); :meth:`held` and
+        :meth:`left_v` then give that trim, of either sign."""
+        steps = tuple(dataclasses.replace(s, residual_v=s.residual_v * float(rng.uniform(-1, 1))) for s in self.steps)
+        locks = tuple(dataclasses.replace(lk, error=lk.error * float(rng.uniform(-1, 1))) for lk in self.locks)
+        return dataclasses.replace(self, steps=steps, locks=locks)
 
     @property
     def servo_offset_v(self) -> float:

@@ -77,7 +77,7 @@ def run(args) -> int:
     runs = {"untrimmed": simulate(loop), "trimmed": simulate(trimmed), "bench_trimmed": simulate(bench_trimmed)}
     mc = None
     if args.samples:
-        mc = run_dc_montecarlo(rp, samples=args.samples, seed=args.seed,
+        mc = run_dc_montecarlo(rp, samples=args.samples, seed=args.seed, residuals=residuals,
                                tolerances=config.tolerances if args.tolerances else None)
     if args.json:
         out = {"schema_version": TRIM_SCHEMA_VERSION, "part": args.part, "real_parts": rp.to_dict(),

@@ -68,7 +68,7 @@ def _dc_errors(config, part, samples, seed, t_end_s, progress, save, runner) -> 
             "spice_trimmed": simulate(spice_trim), "spice_bench_trimmed": simulate(spice_bench)}
     sens = dc_sensitivity(rp.config("measured", friction="none"))
     say(f"      {sens.summary()}")
-    mc = run_dc_montecarlo(rp, samples=samples, seed=seed, runner=runner)
+    mc = run_dc_montecarlo(rp, samples=samples, seed=seed, runner=runner, residuals=residuals)
     say("      " + mc.summary().replace("\n", "\n      "))
     # Appendix A.5's case (its dead zone and its compensator) on the 741 typical and worst case
     a5 = {}
@@ -117,7 +117,8 @@ def dc_conclusions(d: dict) -> list[str]:
               else f"the others rest at {u['mean_deg']:+.1f} ± {u['std_deg']:.1f}°")
     out.append(f"Over {n} samples of the op-amps' datasheet spread: untrimmed, "
                f"{100 * u['past_range_limit']:.0f} % would rest past the range limit and {others}; "
-               f"trimmed, {100 * t['within_1deg']:.0f} % rest within 1°.")
+               f"trimmed{' as a careful bench does it (each residual drawn within its half-width)' if d['montecarlo'].get('bench_trim') else ''}, "
+               f"{100 * t['within_1deg']:.0f} % rest within 1°.")
     for p, a in d["a5_compensator"].items():
         un, tr = a["untrimmed"], a["trimmed"]
 
