@@ -3,15 +3,13 @@ first use that must compile says so (one message, a progress line) on standard e
 from __future__ import annotations
 
 import io
-import os
 import subprocess
 import sys
 import textwrap
 
+import pytest
+
 from pendulab.cosim.loop.compilenotice import compile_notice
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
 
 def test_a_compile_writes_one_message_and_a_progress_line():
     from numba import njit
@@ -38,7 +36,8 @@ def test_a_compile_writes_one_message_and_a_progress_line():
 _CHILD = textwrap.dedent("""
     import sys
     from numba.core import event
-    from pendulab.cli import main
+    from pendulab.cosim.loop import LoopConfig, simulate, simulate_batch
+    from pendulab.cosim.loop.exchange import exchange_function
     compiles = []
 
     class Count(event.Listener):
@@ -48,28 +47,26 @@ _CHILD = textwrap.dedent("""
             pass
 
     event.register("numba:compile", Count())
-    code = main(sys.argv[1:])
+    # what cosim (ideal, measured, noisy, rk4), montecarlo's gains and balance's scoring call
+    simulate(LoopConfig(t_end_s=0.2))
+    simulate(LoopConfig(t_end_s=0.2, model="derived", integrator="rk4", noise_std=(1e-3, 1e-3, 0.01)))
+    simulate_batch(LoopConfig(t_end_s=0.2), traces=False, deadzone_fraction=[0.0, 0.01])
+    exchange_function()
     print("COMPILES", len(compiles), sorted(set(compiles))[:5])
-    sys.exit(code)
 """)
 
 
-def _compiles(argv, tmp_path):
-    r = subprocess.run([sys.executable, "-c", _CHILD, *argv], capture_output=True, text=True, timeout=600,
-                       cwd=tmp_path)
+@pytest.mark.slow
+@pytest.mark.timeout(3600)
+def test_after_precompile_a_fresh_process_compiles_nothing(tmp_path):
+    # make install has run precompile, so it loads in a second or two; where an edit of the
+    # kernel's sources has made its cache stale, this compiles everything (minutes under load:
+    # hence the timeout), as the first use after an upgrade would
+    r = subprocess.run([sys.executable, "-m", "pendulab", "precompile", "-q"], capture_output=True, text=True,
+                       timeout=3000, cwd=tmp_path)
+    assert r.returncode == 0 and "precompile: 5 steps ready" in r.stdout, r.stderr[-2000:]
+    r = subprocess.run([sys.executable, "-c", _CHILD], capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
     line = [ln for ln in r.stdout.splitlines() if ln.startswith("COMPILES")][-1]
-    return int(line.split()[1]), line, r.stderr
-
-
-def test_after_precompile_the_default_commands_compile_nothing(tmp_path):
-    # precompile is warm here (make install ran it; a first run in this checkout compiles it
-    # once); then a cosim of each fidelity the kernel and exchange serve finds everything cached
-    r = subprocess.run([sys.executable, "-m", "pendulab", "precompile", "-q"], capture_output=True, text=True,
-                       timeout=900, cwd=tmp_path)
-    assert r.returncode == 0 and "precompile: 5 steps ready" in r.stdout, r.stderr[-2000:]
-    for argv in (["cosim", "--no-animation", "--out", str(tmp_path / "a")],
-                 ["cosim", "--no-animation", "--noise", "0.001", "--integrator", "rk4", "--out", str(tmp_path / "b")]):
-        n, line, err = _compiles(argv, tmp_path)
-        assert n == 0, line
-        assert "pendulab: compiling" not in err
+    assert line.startswith("COMPILES 0 "), line
+    assert "pendulab: compiling" not in r.stderr
