@@ -55,7 +55,7 @@ class BodeData:
                 "ideal_phase_deg": self.ideal_phase_deg, "breaks_rad_s": list(self.breaks_rad_s)}
 
     def plot(self, **kw):
-        from pendulab.plots.analysis import bode_plot
+        from pendulab.analysis.figures import bode_plot
 
         return bode_plot(self, **kw)
 

@@ -62,7 +62,7 @@ class Characteristic:
         return d
 
     def plot(self, **kw):
-        from pendulab.plots.analysis import plot_characteristic
+        from pendulab.analysis.figures import plot_characteristic
 
         return plot_characteristic(self, **kw)
 

@@ -11,7 +11,7 @@ from pathlib import Path
 from pendulab.analysis.bode import bode
 from pendulab.analysis.characteristics import fit_differentiator
 from pendulab.circuits import Differentiator
-from pendulab.plots.analysis import save_figure
+from pendulab.analysis.figures import save_figure
 
 
 def main(out_stem="out/examples/bode_differentiator"):

@@ -11,8 +11,10 @@ Everything installs under this one name:
     the ngspice runner and the measured characteristics (folder ``analysis/``);
 ``pendulab.cosim``
     the plant, the controller, the closed loop and the studies (folder ``cosim/``);
-``pendulab.plots``, ``pendulab.report``, ``pendulab.cli``
-    the face: figures, the HTML report and the ``pendulab`` command (folder ``pendulab/``).
+``pendulab.report``, ``pendulab.cli``
+    the face: the HTML report and the ``pendulab`` command (folder ``pendulab/``). Each result's
+    figures sit beside it, in its package's ``figures`` module (``pendulab.analysis.figures``,
+    ``pendulab.cosim.loop.figures``, ...), which its ``.plot()`` imports when called.
 
 The entry points a notebook needs are here too, imported on first use (``import pendulab`` stays
 light): circuits (:class:`Differentiator`, :class:`Bridge`, ...), sizing (:func:`size_differentiator`),

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pendulab.cli.main import main
-from pendulab.plots.cosim import plot_cosim
+from pendulab.cosim.loop.figures import plot_cosim
 from pendulab.cosim.loop import LoopConfig, simulate
 
 

@@ -1,11 +1,11 @@
-"""The house: one import name, modules of one concept, no import cycles, the core below the face."""
+"""The house: one import name, no import cycles, the core below the face, functions of one step each
+(a cap on functions, not on files: moving code between files does not cut a concept)."""
 from __future__ import annotations
 
 import ast
 import re
 from pathlib import Path
 
-import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 #: folder in the repository -> its package name once installed (pyproject's package-dir)
@@ -13,7 +13,6 @@ FOLDERS = {"circuits": "pendulab.circuits", "analysis": "pendulab.analysis", "co
            "pendulab": "pendulab"}
 CORE = ("pendulab.circuits", "pendulab.analysis", "pendulab.cosim")
 FACE = ("pendulab.cli", "pendulab.report")
-MAX_LINES = 650  # "about 600"
 
 
 def _modules() -> dict[str, Path]:
@@ -66,12 +65,6 @@ def test_no_relative_or_bare_imports_of_the_old_top_level_names():
     assert bad == []
 
 
-@pytest.mark.parametrize("name", sorted(MODULES), ids=str)
-def test_module_is_one_concept_in_size(name):
-    lines = MODULES[name].read_text().count("\n")
-    assert lines <= MAX_LINES, f"{MODULES[name]} has {lines} lines"
-
-
 def test_no_import_cycles():
     """Tarjan's strongly connected components over every import, function-level ones included.
 
@@ -109,15 +102,110 @@ def test_no_import_cycles():
 
 
 def test_the_core_never_imports_the_face():
+    """No arrow runs up, not even lazily: the results' figures sit beside them (``figures`` modules)."""
     bad = []
     for name, path in MODULES.items():
         if not name.startswith(CORE):
             continue
         bad += [f"{name} -> {d}" for d in _imports(path) if d.startswith(FACE)]
-        # plots only from inside a result's .plot() (lazily), never at module level
-        bad += [f"{name} -> {d} (module level)" for d in _imports(path, top_level_only=True)
-                if d.startswith("pendulab.plots")]
     assert bad == []
+
+
+def _imports_matplotlib(path: Path, top_level_only: bool) -> bool:
+    tree = ast.parse(path.read_text())
+    nodes = tree.body if top_level_only else list(ast.walk(tree))
+    for node in nodes:
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] == "matplotlib":
+            return True
+        if isinstance(node, ast.Import) and any(a.name.split(".")[0] == "matplotlib" for a in node.names):
+            return True
+    return False
+
+
+def test_figures_sit_beside_their_results_and_load_only_when_drawn():
+    """Only a package's ``figures`` module imports matplotlib at its top; the rest of the core imports
+    a ``figures`` module inside the function that draws (a result's ``.plot()``), so importing the core
+    loads no matplotlib. A ``figures`` module imports no result module above it (it takes the result)."""
+    bad = []
+    for name, path in MODULES.items():
+        if not name.startswith(CORE):
+            continue
+        is_fig = name.rsplit(".", 1)[-1] == "figures"
+        if not is_fig and _imports_matplotlib(path, top_level_only=True):
+            bad.append(f"{name} imports matplotlib at import")
+        if not is_fig:
+            bad += [f"{name} -> {d} at import" for d in _imports(path, top_level_only=True)
+                    if d.rsplit(".", 1)[-1] == "figures"]
+        else:
+            bad += [f"{name} -> {d}" for d in _imports(path) if d.rsplit(".", 1)[-1] != "figures"
+                    and d not in ("pendulab.analysis.jsonio", "pendulab.circuits.atomic")]
+    assert bad == []
+    figures = sorted(n for n in MODULES if n.endswith(".figures"))
+    assert "pendulab.analysis.figures" in figures and "pendulab.cosim.loop.figures" in figures
+
+
+def test_no_module_chooses_a_matplotlib_backend():
+    """``matplotlib.use`` at import would override a notebook's or a user's backend: figures are made
+    with ``matplotlib.figure.Figure`` (no pyplot), which needs none."""
+    bad = []
+    for name, path in MODULES.items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "use" \
+                    and isinstance(node.func.value, ast.Name) and node.func.value.id == "matplotlib":
+                bad.append(f"{name}:{node.lineno}")
+        if re.search(r"^import matplotlib\.pyplot|^from matplotlib import pyplot", path.read_text(), re.M):
+            bad.append(f"{name}: pyplot at import")
+    assert bad == []
+
+
+#: the cap on a function's code (its docstring not counted): past it a function is two steps
+MAX_FUNCTION_LINES = 80
+#: functions over the cap today, with their size: each entry may only shrink, and leaves the list
+#: once it is under the cap (split by step). The list must not grow.
+FUNCTION_ALLOWLIST = {
+    "pendulab.report.build._build_in": 237,
+    "pendulab.cosim.balance.search.search_balance": 172,
+    "pendulab.cosim.identify.swing.fit_swing": 139,
+    "pendulab.cosim.loop.exchange._write_ir": 129,
+    "pendulab.report.build.conclusions": 123,
+    "pendulab.cosim.loop.lockstep.run_spice_here": 121,
+    "pendulab.report.build.render_html": 122,
+    "pendulab.cosim.studies.montecarlo.batching.run_threads": 104,
+    "pendulab.cosim.loop.plan._plan": 104,
+    "pendulab.analysis.ngspice.NgspiceSession.__init__": 108,
+    "pendulab.cosim.loop.loopconfig.LoopConfig.__post_init__": 98,
+}
+
+
+def _function_sizes() -> dict[str, int]:
+    sizes = {}
+    for name, path in MODULES.items():
+        def walk(node, prefix):
+            for child in ast.iter_child_nodes(node):
+                if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                    body = child.body
+                    doc = 0
+                    if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant) \
+                            and isinstance(body[0].value.value, str):
+                        doc = body[0].end_lineno - body[0].lineno + 1
+                    sizes[f"{prefix}.{child.name}"] = child.end_lineno - child.lineno + 1 - doc
+                    walk(child, f"{prefix}.{child.name}")
+                elif isinstance(child, ast.ClassDef):
+                    walk(child, f"{prefix}.{child.name}")
+        walk(ast.parse(path.read_text()), name)
+    return sizes
+
+
+def test_functions_are_one_step_in_size():
+    sizes = _function_sizes()
+    over = {n: k for n, k in sizes.items() if k > MAX_FUNCTION_LINES}
+    new = {n: k for n, k in over.items() if n not in FUNCTION_ALLOWLIST}
+    assert new == {}, f"functions over {MAX_FUNCTION_LINES} lines of code: split them by step"
+    grown = {n: (k, FUNCTION_ALLOWLIST[n]) for n, k in over.items() if k > FUNCTION_ALLOWLIST[n]}
+    assert grown == {}, "an allowed offender grew: (now, allowed)"
+    # the list shrinks: an entry that is gone or under the cap must leave it
+    stale = sorted(n for n in FUNCTION_ALLOWLIST if n not in over)
+    assert stale == [], "remove these from FUNCTION_ALLOWLIST (split or gone)"
 
 
 def test_the_readme_folder_table_matches_the_tree():

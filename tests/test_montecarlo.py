@@ -179,7 +179,7 @@ def test_json_form(result):
 
 
 def test_histograms_take_the_result(result):
-    from pendulab.plots.montecarlo import HISTOGRAM_PANELS
+    from pendulab.cosim.studies.montecarlo.figures import HISTOGRAM_PANELS
 
     fig = result.plot_histograms()
     assert len(fig.axes) == len(HISTOGRAM_PANELS)

@@ -82,7 +82,7 @@ def test_runner_progress_callback_sees_every_report(runner):
 
 def test_cosim_title_says_what_ran(mplcleanup):
     from pendulab.cosim.loop import LoopConfig, simulate
-    from pendulab.plots.cosim import plot_cosim
+    from pendulab.cosim.loop.figures import plot_cosim
 
     r = simulate(LoopConfig(friction="none", t_end_s=1.0))
     title = plot_cosim(r).axes[0].get_title()
@@ -103,7 +103,7 @@ def test_cosim_title_says_what_ran(mplcleanup):
 
 def test_circuits_without_a_static_map_are_drawn_not_written(mplcleanup):
     from pendulab.analysis.characteristics import measure_all
-    from pendulab.plots.analysis import plot_characteristic
+    from pendulab.analysis.figures import plot_characteristic
 
     for name in ("summer", "position_controller"):
         ch = measure_all([name])[name]
@@ -116,7 +116,7 @@ def test_circuits_without_a_static_map_are_drawn_not_written(mplcleanup):
 
 def test_montecarlo_characteristics_one_readable_figure_per_circuit(mplcleanup):
     from pendulab.cosim.studies.montecarlo import run_montecarlo
-    from pendulab.plots.montecarlo import characteristic_circuits, plot_characteristics
+    from pendulab.cosim.studies.montecarlo.figures import characteristic_circuits, plot_characteristics
 
     mc = run_montecarlo(samples=3, seed=2, workers=2, corners=False)
     circuits = characteristic_circuits(mc)
@@ -133,8 +133,8 @@ def test_a_figure_laid_out_by_its_plot_is_saved_as_laid_out(tmp_path, mplcleanup
     Carlo's fixed grid, and bode_plot and plot_characteristic, which lay out their own)."""
     from matplotlib.figure import Figure
 
-    from pendulab.plots.analysis import mark_laid_out, save_figure
-    from pendulab.plots.montecarlo import _new_figure
+    from pendulab.analysis.figures import mark_laid_out, save_figure
+    from pendulab.cosim.studies.montecarlo.figures import _new_figure
 
     def params(fig):
         p = fig.subplotpars
@@ -183,8 +183,8 @@ def test_the_fixed_layouts_keep_every_label_inside_the_figure(mplcleanup):
     from pendulab.analysis.bode import AC_CIRCUITS, bode
     from pendulab.cosim.config import THESIS_CONFIG
     from pendulab.cosim.loop import LoopConfig, simulate
-    from pendulab.plots.analysis import bode_plot
-    from pendulab.plots.cosim import plot_cosim
+    from pendulab.analysis.figures import bode_plot
+    from pendulab.cosim.loop.figures import plot_cosim
 
     tiny = simulate(LoopConfig(t_end_s=4.0, friction="none", x0=(-2e-5, 0, 0, 0)))
     big = simulate(LoopConfig(t_end_s=4.0, friction="deadzone", deadzone_fraction=0.2, x0=(0.05, 0, 0, 0)))

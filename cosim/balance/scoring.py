@@ -227,8 +227,8 @@ class YieldResult:
                 "scores": [s.to_dict() for s in self.scores]}
 
     def plot(self, **kwargs):
-        """Yield against b and the limit cycles; see :func:`pendulab.plots.balance.plot_yield`."""
-        from pendulab.plots.balance import plot_yield
+        """Yield against b and the limit cycles; see :func:`pendulab.cosim.balance.figures.plot_yield`."""
+        from pendulab.cosim.balance.figures import plot_yield
 
         return plot_yield(self, **kwargs)
 

@@ -268,8 +268,8 @@ class BalanceResult:
                 "offset_maps": self.offset_maps}
 
     def plot(self, **kwargs):
-        """Yield against b for every candidate; see :func:`pendulab.plots.balance.plot_balance`."""
-        from pendulab.plots.balance import plot_balance
+        """Yield against b for every candidate; see :func:`pendulab.cosim.balance.figures.plot_balance`."""
+        from pendulab.cosim.balance.figures import plot_balance
 
         return plot_balance(self, **kwargs)
 

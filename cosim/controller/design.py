@@ -406,8 +406,8 @@ class Design:
                 f"{'stable' if self.stable else 'UNSTABLE'})")
 
     def plot(self, **kwargs):
-        """The closed-loop poles in the s-plane; see :func:`pendulab.plots.design.plot_design`."""
-        from pendulab.plots.design import plot_design
+        """The closed-loop poles in the s-plane; see :func:`pendulab.cosim.controller.figures.plot_design`."""
+        from pendulab.cosim.controller.figures import plot_design
 
         return plot_design(self, **kwargs)
 

@@ -361,7 +361,7 @@ class BaseResult:
                 "toml": self.toml()}
 
     def plot(self, **kwargs):
-        from pendulab.plots.identify import plot_fit
+        from pendulab.cosim.identify.figures import plot_fit
 
         return plot_fit(self, **kwargs)
 

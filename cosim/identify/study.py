@@ -95,7 +95,7 @@ class IdentificationStudy:
                 "balances_across_ci": self.balances_across_ci, "verdict": self.verdict()}
 
     def plot(self, **kwargs):
-        from pendulab.plots.identify import plot_study
+        from pendulab.cosim.identify.figures import plot_study
 
         return plot_study(self, **kwargs)
 

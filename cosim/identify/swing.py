@@ -188,7 +188,7 @@ class SwingResult:
                 "flags": list(self.flags), "notes": list(self.notes), "toml": self.toml()}
 
     def plot(self, **kwargs):
-        from pendulab.plots.identify import plot_fit
+        from pendulab.cosim.identify.figures import plot_fit
 
         return plot_fit(self, **kwargs)
 

@@ -236,14 +236,14 @@ class CosimResult:
         return text
 
     def plot(self, **kwargs):
-        """Figure 6-1 style plot; see :func:`pendulab.plots.cosim.plot_cosim`."""
-        from pendulab.plots.cosim import plot_cosim
+        """Figure 6-1 style plot; see :func:`pendulab.cosim.loop.figures.plot_cosim`."""
+        from pendulab.cosim.loop.figures import plot_cosim
 
         return plot_cosim(self, **kwargs)
 
     def animate(self, path, **kwargs):
-        """Animation on the arcing base; see :func:`pendulab.plots.cosim.animate_cosim`."""
-        from pendulab.plots.cosim import animate_cosim
+        """Animation on the arcing base; see :func:`pendulab.cosim.loop.figures.animate_cosim`."""
+        from pendulab.cosim.loop.figures import animate_cosim
 
         return animate_cosim(self, path, **kwargs)
 
@@ -290,8 +290,8 @@ class BatchResult:
                           "dt_s": self.dt_s, "results": [self.result(i).to_dict() for i in range(len(self))]})
 
     def plot(self, **kwargs):
-        """Every run's alpha against time; see :func:`pendulab.plots.cosim.plot_batch`."""
-        from pendulab.plots.cosim import plot_batch
+        """Every run's alpha against time; see :func:`pendulab.cosim.loop.figures.plot_batch`."""
+        from pendulab.cosim.loop.figures import plot_batch
 
         return plot_batch(self, **kwargs)
 

@@ -215,8 +215,8 @@ class DCMonteCarloResult:
     __repr__ = summary
 
     def plot(self, **kw):
-        """Rest points per sample (:func:`pendulab.plots.dcerrors.plot_rest_points`)."""
-        from pendulab.plots.dcerrors import plot_rest_points
+        """Rest points per sample (:func:`pendulab.cosim.studies.figures.plot_rest_points`)."""
+        from pendulab.cosim.studies.figures import plot_rest_points
 
         return plot_rest_points(self, **kw)
 

@@ -119,7 +119,7 @@ class StudyResult:
         return "\n".join(lines)
 
     def plot(self, **kwargs):
-        from pendulab.plots.cosim import plot_study
+        from pendulab.cosim.loop.figures import plot_study
 
         return plot_study(self, **kwargs)
 

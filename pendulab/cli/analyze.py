@@ -133,7 +133,7 @@ def run_analyze(args) -> int:
     payload["config"] = "thesis" if config.source == "<thesis>" else config.source
     if args.out:
         out = Path(args.out)
-        from pendulab.plots.analysis import plot_characteristic, save_figure
+        from pendulab.analysis.figures import plot_characteristic, save_figure
 
         write_json(out / "analysis.json", payload)
         for name, ch in results.items():
@@ -165,7 +165,7 @@ def run_analyze(args) -> int:
 
 def run_bode(args) -> int:
     from pendulab.analysis.bode import bode
-    from pendulab.plots.analysis import bode_plot, save_figure
+    from pendulab.analysis.figures import bode_plot, save_figure
 
     designs = _designs(args)
     data = bode(args.circuit, designs.get(args.circuit) if designs else None)

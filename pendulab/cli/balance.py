@@ -118,7 +118,7 @@ def run_balance(args) -> int:
     files = []
     if args.out:
         files = result.write(Path(args.out))
-        from pendulab.plots.cosim import save_figure
+        from pendulab.cosim.loop.figures import save_figure
 
         files += save_figure(result.plot(), Path(args.out) / "balance")
     if args.json:

@@ -190,7 +190,7 @@ def _summary_text(s: dict) -> str:
 
 
 def run_cosim(args) -> int:
-    from pendulab.plots.cosim import animate_cosim, plot_cosim, save_figure
+    from pendulab.cosim.loop.figures import animate_cosim, plot_cosim, save_figure
     from pendulab.cosim.loop import simulate
 
     from pendulab.progress import progress_bar
@@ -235,7 +235,7 @@ def _controller_of(args) -> str:
 
 
 def run_study(args) -> int:
-    from pendulab.plots.cosim import plot_study, save_figure
+    from pendulab.cosim.loop.figures import plot_study, save_figure
     from pendulab.cosim.loop import LoopConfig
     from pendulab.cosim.studies.sweeps import STUDIES
 

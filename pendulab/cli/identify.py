@@ -103,7 +103,7 @@ def _write(out, stem, result, figure=True):
     if hasattr(result, "toml"):
         atomic_write_bytes(out / f"{stem}.toml", result.toml().encode())
     if figure:
-        from pendulab.plots.cosim import save_figure
+        from pendulab.cosim.loop.figures import save_figure
 
         save_figure(result.plot(), out / f"{stem}.png")
 
@@ -125,7 +125,7 @@ def run_identify(args) -> int:
         stem = f"identify_{args.experiment}"
         _write(args.out, stem, result, figure=len(fits) == 1)
         if len(fits) > 1:
-            from pendulab.plots.cosim import save_figure
+            from pendulab.cosim.loop.figures import save_figure
 
             for i, f in enumerate(fits, 1):
                 save_figure(f.plot(), Path(args.out) / f"{stem}_{i}.png")

@@ -30,7 +30,7 @@ SECTIONS = {"balance": ("pendulab.report.balance", "balance_search"),
 
 def save_png(fig, path: Path) -> str:
     """Save ``fig`` as ``path``.png (the one format the page shows; atomically) and close it; its link."""
-    from pendulab.plots.analysis import save_figure
+    from pendulab.analysis.figures import save_figure
 
     path = Path(path)
     try:

@@ -104,18 +104,18 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
     """:func:`_build_report`'s work, with ``background`` (a :class:`pendulab.report.background.Background`)
     running the independent parts."""
     from pendulab.analysis.bode import AC_CIRCUITS, bode
-    from pendulab.plots.analysis import bode_plot, plot_characteristic
+    from pendulab.analysis.figures import bode_plot, plot_characteristic
     from pendulab.circuits.chain import Chain
 
     from pendulab.cosim.controller.calibrate import calibrated_params
     from pendulab.cosim.plant.compare import compare_models
-    from pendulab.plots.cosim import animate_cosim, plot_cosim, plot_study
+    from pendulab.cosim.loop.figures import animate_cosim, plot_cosim, plot_study
     from pendulab.cosim.studies.describing import predict_for_config
     from pendulab.cosim.controller.design import closed_loop_poles, design_controller
     from pendulab.cosim.loop import LoopConfig, simulate
     from pendulab.cosim.studies.montecarlo import run_montecarlo
     from pendulab.cosim.studies.sweeps import damping_study, deadzone_study
-    from pendulab.plots.montecarlo import characteristic_circuits
+    from pendulab.cosim.studies.montecarlo.figures import characteristic_circuits
     from pendulab.cosim.config import THESIS_CONFIG
 
     rig = config.rig

@@ -313,7 +313,7 @@ class MonteCarloResult:
         files = {"montecarlo.json": (dumps(self.to_dict()) + "\n").encode("utf-8"),
                  "yield.csv": self.yield_csv().encode("utf-8")}
         if plots:
-            from pendulab.plots.montecarlo import figure_png, plot_characteristics, plot_histograms
+            from pendulab.cosim.studies.montecarlo.figures import figure_png, plot_characteristics, plot_histograms
 
             files["histograms.png"] = figure_png(plot_histograms(self))
             files["characteristics.png"] = figure_png(plot_characteristics(self))
@@ -334,12 +334,12 @@ class MonteCarloResult:
         return self.plot_histograms(**kw)
 
     def plot_histograms(self, **kw):
-        from pendulab.plots.montecarlo import plot_histograms
+        from pendulab.cosim.studies.montecarlo.figures import plot_histograms
 
         return plot_histograms(self, **kw)
 
     def plot_characteristics(self, **kw):
-        from pendulab.plots.montecarlo import plot_characteristics
+        from pendulab.cosim.studies.montecarlo.figures import plot_characteristics
 
         return plot_characteristics(self, **kw)
 

@@ -15,7 +15,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from pendulab.plots.analysis import PNG, mark_laid_out
+from pendulab.analysis.figures import PNG, mark_laid_out
 
 __all__ = ["plot_histograms", "plot_characteristics", "characteristic_circuits", "figure_png", "HISTOGRAM_PANELS"]
 

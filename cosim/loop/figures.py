@@ -1,4 +1,4 @@
-"""Figures and the animation of closed-loop runs and studies (Agg; nothing opens a window).
+"""Figures and the animation of closed-loop runs and studies (made without pyplot: nothing opens a window).
 
 * :func:`plot_cosim` - Figures 3-4 and 6-1 as ``plot_penddemo.m`` (Appendix B.6) draws them:
   alpha (dotted) and beta (solid) above, theta below, degrees against seconds;
@@ -13,18 +13,15 @@ import os
 import tempfile
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import numpy as np  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
+import numpy as np
+from matplotlib.figure import Figure
 
 __all__ = ["plot_cosim", "plot_batch", "animate_cosim", "plot_study", "save_figure"]
 
 
 def save_figure(fig, path, formats=("png", "svg")):
-    """Save ``fig`` as PNG and SVG beside ``path``'s stem, atomically (:func:`pendulab.plots.analysis.save_figure`)."""
-    from pendulab.plots.analysis import save_figure as _save
+    """Save ``fig`` as PNG and SVG beside ``path``'s stem, atomically (:func:`pendulab.analysis.figures.save_figure`)."""
+    from pendulab.analysis.figures import save_figure as _save
 
     return _save(fig, path, formats)
 
@@ -48,7 +45,7 @@ def plot_cosim(result, fig=None) -> Figure:
     if own:
         # a fixed layout with room for six-character tick labels ("-0.002"): tight_layout measured
         # every label once more before saving, a third of the figure's cost (13 of them a report)
-        from pendulab.plots.analysis import mark_laid_out
+        from pendulab.analysis.figures import mark_laid_out
 
         fig.subplots_adjust(left=0.13, right=0.98, bottom=0.09, top=0.94, hspace=0.1)
         mark_laid_out(fig)

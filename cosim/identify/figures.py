@@ -1,14 +1,11 @@
 """Figures of the identification: each fit against its recording with residuals, and the study.
 
-Agg backend; functions take a result and return the figure (never open a window).
+Functions take a result and return the figure, made without pyplot (nothing opens a window).
 """
 from __future__ import annotations
 
-import matplotlib
-
-matplotlib.use("Agg")
-import numpy as np  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
+import numpy as np
+from matplotlib.figure import Figure
 
 __all__ = ["plot_fit", "plot_study"]
 

@@ -1,18 +1,18 @@
-"""Figures from result objects. Plot functions take a result and return the figure; nothing
-opens a window (the Agg backend), and saving writes PNG and SVG atomically."""
+"""Figures of the analysis's results (Bode data, measured characteristics), and saving any figure.
+
+Plot functions take a result and return a :class:`matplotlib.figure.Figure` made without pyplot, so
+nothing opens a window and no backend is chosen at import; saving writes PNG and SVG atomically.
+The results' ``.plot()`` delegate here (python-control's ``timeresp`` / ``timeplot`` pattern)."""
 from __future__ import annotations
 
 import io
 import math
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from pendulab.analysis.jsonio import atomic_write_bytes  # noqa: E402
+from pendulab.analysis.jsonio import atomic_write_bytes
 
 __all__ = ["bode_plot", "plot_characteristic", "save_figure", "mark_laid_out"]
 
@@ -57,7 +57,7 @@ def save_figure(fig, path, formats=("png", "svg")) -> list[Path]:
 def bode_plot(data, fig=None):
     """Figure A-6 style: magnitude and phase against frequency in Hz (rad/s on a second axis)."""
     own = fig is None
-    fig = fig or plt.figure(figsize=(7.5, 6.5))
+    fig = fig or Figure(figsize=(7.5, 6.5))
     ax_m, ax_p = fig.subplots(2, 1, sharex=True)
     f = data.freq_hz
     ax_m.semilogx(f, data.mag_db, "b-", lw=1.8, label="ngspice")
@@ -115,7 +115,7 @@ _LABELS = {"beta_deg": "Pot angle beta (deg)", "v_in_v": "V_in (V)", "v_out_v": 
 
 def plot_characteristic(ch, fig=None):
     """The static map of a measured characteristic (transfer curve), with its key figures."""
-    fig = fig or plt.figure(figsize=(6.5, 4.5))
+    fig = fig or Figure(figsize=(6.5, 4.5))
     ax = fig.subplots()
     t = ch.table
     if ch.circuit == "range_limit":
