@@ -5,9 +5,11 @@ a netlist error poisons it for good ("cannot recover and awaits to be detached")
 that never ends must be stoppable. The worker is started on first use, recycled after
 ``recycle_after`` runs or whenever ngspice is poisoned or crashes, and killed on a timeout.
 
->>> from pendulab.analysis.runner import simulate                     # doctest: +SKIP
->>> data = simulate(open("netlists/differentiator.cir").read())  # doctest: +SKIP
->>> data.ac["out"]                                           # doctest: +SKIP
+>>> from pendulab.analysis.runner import simulate
+>>> from pendulab.circuits import Differentiator
+>>> data = simulate(Differentiator())          # its deck: an AC sweep and a ramp
+>>> [p.kind for p in data.plots], data.ac["out"].shape
+(['ac', 'tran'], (251,))
 """
 from __future__ import annotations
 

@@ -59,6 +59,7 @@ class Sizing:
 
     Examples
     --------
+    >>> from pendulab.circuits.sizing import size_diffamp
     >>> s = size_diffamp(9.81)
     >>> s.parts["R10"], s.parts["R11"]
     (10700.0, 105000.0)

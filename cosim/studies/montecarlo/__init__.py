@@ -42,10 +42,10 @@ Determinism: sample ``i`` draws from ``SeedSequence(seed, spawn_key=(i,))``, so 
 depend on the number of samples, the number of workers or the completion order; results are
 ordered by sample index.
 
-Examples
---------
->>> result = run_montecarlo(samples=4, seed=1)          # doctest: +SKIP
->>> result.yield_table()[1]["fraction"]                  # doctest: +SKIP
+A run of a few samples, as ``examples/`` and ``tests/test_montecarlo.py`` make it::
+
+    result = run_montecarlo(samples=4, seed=1)
+    result.yield_table()[1]["fraction"]     # closed loop stable on the thesis model
 """
 from __future__ import annotations
 
