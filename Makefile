@@ -1,6 +1,6 @@
 # Two commands, both bootstrapping what is missing and leaving alone what is present:
 #   make demo   the main job (regenerate the decks, measure, design, co-simulate, report)
-#   make test   the whole test suite
+#   make test   the whole test suite, doctests included, on two processes
 SHELL := /bin/bash
 VENV := .venv
 PY := $(VENV)/bin/python
@@ -40,10 +40,12 @@ $(STAMP): pyproject.toml | $(PY)
 
 install: system $(STAMP)
 
+# the suite on two processes (pytest-xdist; each its own ngspice workers), each test file kept on one
+# process so that its module fixtures are built once; the doctests run with it (tests/test_doctests.py)
 test: install
 	$(VENV)/bin/pendulab netlists --check
 	$(VENV)/bin/pendulab equations --check
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 --dist loadfile
 
 demo: install
 	$(VENV)/bin/pendulab report --out out/report

@@ -5,6 +5,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pendulab.circuits.protocol import Result, figure_for
 from pendulab.circuits import catalog
 
 from pendulab.analysis.jsonio import SCHEMA_VERSION
@@ -17,7 +18,7 @@ AC_CIRCUITS = ("differentiator", "summer", "position_controller")
 
 
 @dataclass(frozen=True)
-class BodeData:
+class BodeData(Result):
     """Simulated and ideal frequency response of one circuit (input ``in``/``in1`` to ``out``)."""
 
     circuit: str
@@ -54,10 +55,24 @@ class BodeData:
                 "mag_db": self.mag_db, "phase_deg": self.phase_deg, "ideal_mag_db": self.ideal_mag_db,
                 "ideal_phase_deg": self.ideal_phase_deg, "breaks_rad_s": list(self.breaks_rad_s)}
 
-    def plot(self, **kw):
+    def summary(self) -> dict:
+        """The sweep and its peak: ``circuit``, ``points``, ``f_min_hz``, ``f_max_hz``,
+        ``peak_db``, ``peak_hz``, ``breaks_rad_s`` (the ideal response's break frequencies)."""
+        f = np.asarray(self.freq_hz)
+        i = int(np.argmax(self.mag_db))
+        return {"circuit": self.circuit, "points": int(f.size), "f_min_hz": float(f[0]), "f_max_hz": float(f[-1]),
+                "peak_db": float(self.mag_db[i]), "peak_hz": float(f[i]),
+                "breaks_rad_s": [float(b) for b in self.breaks_rad_s]}
+
+    def _frame(self):
+        return {"freq_hz": np.asarray(self.freq_hz), "mag_db": self.mag_db, "phase_deg": self.phase_deg,
+                "ideal_mag_db": self.ideal_mag_db, "ideal_phase_deg": self.ideal_phase_deg}
+
+    def plot(self, ax=None):
+        """Figure A-6 style; see :func:`pendulab.analysis.figures.bode_plot`."""
         from pendulab.analysis.figures import bode_plot
 
-        return bode_plot(self, **kw)
+        return bode_plot(self, fig=figure_for(ax))
 
 
 def bode(name: str, design=None, runner=None) -> BodeData:

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pendulab.circuits.protocol import Result, figure_for
 from pendulab.circuits import catalog
 from pendulab.circuits.spice import DC
 
@@ -26,7 +27,7 @@ __all__ = ["Characteristic", "Comparison", "measure", "measure_all", "analyze_to
 
 
 @dataclass(frozen=True)
-class Characteristic:
+class Characteristic(Result):
     """A circuit's measured behaviour.
 
     ``figures`` are scalar results with units in their names (``gain_v_per_deg``); ``table`` is
@@ -61,10 +62,20 @@ class Characteristic:
             d["curves"] = self.curves
         return d
 
-    def plot(self, **kw):
+    def summary(self) -> dict:
+        """The circuit, its measured figures (scalars) and whether every target is met."""
+        figs = {k: v for k, v in self.figures.items() if isinstance(v, (bool, int, float, str)) or v is None}
+        return {"circuit": self.circuit, **figs,
+                "targets_met": all(c.ok for c in self.comparisons) if self.comparisons else None}
+
+    def _frame(self):
+        return [c.to_dict() for c in self.comparisons] or [self.summary()]
+
+    def plot(self, ax=None):
+        """The static map; see :func:`pendulab.analysis.figures.plot_characteristic`."""
         from pendulab.analysis.figures import plot_characteristic
 
-        return plot_characteristic(self, **kw)
+        return plot_characteristic(self, fig=figure_for(ax))
 
 
 def _crossing(x, y, level, rising=True, start=0):

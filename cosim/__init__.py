@@ -14,8 +14,8 @@ import importlib
 #: Monte Carlo with it
 _LAZY = {
     "EntryComparison": ("pendulab.cosim.plant.compare", "EntryComparison"),
-    "ModelComparison": ("pendulab.cosim.plant.compare", "ModelComparison"),
-    "compare_models": ("pendulab.cosim.plant.compare", "compare_models"),
+    "ModelComparison": ("pendulab.cosim.controller.compare", "ModelComparison"),
+    "compare_models": ("pendulab.cosim.controller.compare", "compare_models"),
     "Design": ("pendulab.cosim.controller.design", "Design"),
     "UncontrollableError": ("pendulab.cosim.controller.design", "UncontrollableError"),
     "acker": ("pendulab.cosim.controller.design", "acker"),

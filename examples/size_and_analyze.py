@@ -14,7 +14,7 @@ TARGETS = {"kd_s": 0.02, "w1_rad_s": 50.0, "w2_rad_s": 200.0}
 
 def main():
     sizing = size_differentiator(**TARGETS, r_series="E96", c_series="E12")
-    print(sizing.summary() if hasattr(sizing, "summary") else sizing)
+    print(sizing.text())
     design = Differentiator(**{k: sizing.parts[k] for k in ("R1", "C1", "R2", "C2")})
     measured = measure("differentiator", design)
     for key, target in TARGETS.items():

@@ -58,7 +58,7 @@ def test_a_fresh_process_computes_the_plant_without_sympy_or_a_cache(tmp_path):
     (cache / "pendulab" / "plant-zero.json").symlink_to("/dev/zero")
     env = {**os.environ, "XDG_CACHE_HOME": str(cache), "PENDULAB_CACHE_DIR": str(cache / "pendulab")}
     code = ("import sys, json; from pendulab.cosim.plant.derived import DerivedPlant;"
-            "from pendulab.cosim.plant.compare import compare_models;"
+            "from pendulab.cosim.controller.compare import compare_models;"
             "x = DerivedPlant().rhs([0.3, -0.2, 0.1, 0.5], 0.01).tolist();"
             "c = compare_models();"
             "print(json.dumps([x, 'sympy' in sys.modules, c.omission_reproduces_thesis]))")

@@ -111,6 +111,27 @@ def test_the_core_never_imports_the_face():
     assert bad == []
 
 
+#: lower -> the packages above it, which it must not import (not even inside a function)
+BELOW = {
+    "pendulab.circuits": ("pendulab.analysis", "pendulab.cosim"),
+    "pendulab.analysis": ("pendulab.cosim",),
+    "pendulab.cosim.plant": ("pendulab.cosim.controller", "pendulab.cosim.loop", "pendulab.cosim.studies",
+                             "pendulab.cosim.identify", "pendulab.cosim.balance"),
+    "pendulab.cosim.controller": ("pendulab.cosim.loop", "pendulab.cosim.studies", "pendulab.cosim.identify",
+                                  "pendulab.cosim.balance"),
+}
+
+
+def test_no_arrow_runs_up_the_pipeline():
+    """circuits -> analysis -> cosim, and in cosim the plant below the controller below the rest."""
+    bad = []
+    for name, path in MODULES.items():
+        for low, above in BELOW.items():
+            if name == low or name.startswith(low + "."):
+                bad += [f"{name} -> {d}" for d in _imports(path) if d.startswith(above)]
+    assert bad == []
+
+
 def _imports_matplotlib(path: Path, top_level_only: bool) -> bool:
     tree = ast.parse(path.read_text())
     nodes = tree.body if top_level_only else list(ast.walk(tree))

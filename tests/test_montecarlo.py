@@ -302,7 +302,6 @@ def test_a_killed_worker_is_replaced_and_the_batch_completes():
 
 
 def test_ctrl_c_leaves_no_partial_output(capsys, tmp_path, monkeypatch):
-    import pendulab.cli.montecarlo as cmd
 
     class Interrupting:
         shown = True
@@ -324,7 +323,10 @@ def test_ctrl_c_leaves_no_partial_output(capsys, tmp_path, monkeypatch):
         def __exit__(self, *exc):
             return False
 
-    monkeypatch.setattr(cmd, "progress_bar", Interrupting)
+    import pendulab.progress
+
+    # the command imports its progress bar when it runs (pendulab.cli imports nothing heavy up front)
+    monkeypatch.setattr(pendulab.progress, "progress_bar", Interrupting)
     out_dir = tmp_path / "mc"
     code, out, err = run(capsys, "montecarlo", "--samples", 6, "--workers", 2, "--out", out_dir)
     assert code == 130 and "interrupted" in err

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from pendulab.cosim.plant.compare import compare_models
+from pendulab.cosim.controller.compare import compare_models
 from pendulab.cosim.plant.params import (
     I_TABLE_4_2,
     J_TABLE_4_1,

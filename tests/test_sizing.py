@@ -238,7 +238,7 @@ def test_result_forms(kind):
     assert d["kind"] == s.kind and d["parts"] == dict(s.parts)
     assert set(d["achieved"]) == set(d["targets"]) == set(d["errors"])
     assert len(d["alternatives"]) == len(s.alternatives) <= sizing.N_ALTERNATIVES
-    text = s.to_text()
+    text = s.text()
     for name in s.parts:
         assert name in text
     for name in s.targets:

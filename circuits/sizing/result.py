@@ -5,6 +5,8 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Mapping
 
+from pendulab.circuits.protocol import Result
+
 
 
 
@@ -34,7 +36,7 @@ def _rel_error(achieved: float, target: float) -> float:
 
 
 @dataclass(frozen=True)
-class Sizing:
+class Sizing(Result):
     """Parts sized for a set of targets, what they achieve, and ranked alternatives.
 
     Parameters
@@ -120,7 +122,22 @@ class Sizing:
         ]
         return out
 
-    def to_text(self) -> str:
+    def summary(self) -> dict:
+        """The kind, the parts [SI] by name and the worst relative error."""
+        return {"kind": self.kind, **dict(self.parts), "worst_error": self.worst_error}
+
+    def _frame(self):
+        return [{"target": k, "wanted": v, "achieved": self.achieved[k], "error": self.errors[k]}
+                for k, v in self.targets.items()]
+
+    def plot(self, ax=None):
+        """Each target's relative error [%] as a bar; see :func:`pendulab.circuits.figures.plot_sizing`."""
+        from pendulab.circuits.figures import plot_sizing
+        from pendulab.circuits.protocol import figure_for
+
+        return plot_sizing(self, fig=figure_for(ax))
+
+    def text(self) -> str:
         """A plain-text table: parts; target, achieved, error; then the ranked alternatives."""
         series = ", ".join(f"{k}: {v}" for k, v in self.series.items())
         lines = [f"{self.kind} sizing ({series})" if series else f"{self.kind} sizing", ""]
@@ -144,7 +161,7 @@ class Sizing:
         return "\n".join(lines)
 
     def __str__(self) -> str:
-        return self.to_text()
+        return self.text()
 
 
 _PREFIXES = ((1e6, "M"), (1e3, "k"), (1.0, ""), (1e-3, "m"), (1e-6, "u"), (1e-9, "n"), (1e-12, "p"))

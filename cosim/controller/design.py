@@ -13,12 +13,12 @@ Sign convention: the control law is u = -K x (eq. 3.1), u the motor torque [N m]
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 import numpy as np
 
+from pendulab.circuits.protocol import Result, figure_for
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 from pendulab.cosim.plant.derived import STATE_NAMES, LinearModel
 
@@ -350,7 +350,7 @@ def _fmt(v: float) -> str:
 
 
 @dataclass(frozen=True, eq=False)
-class Design:
+class Design(Result):
     """A state-feedback design and what it implies for the hardware.
 
     Attributes
@@ -405,11 +405,22 @@ class Design:
         return (f"Design({self.method} on the {self.model} model: K = [{K}], poles {poles}, "
                 f"{'stable' if self.stable else 'UNSTABLE'})")
 
-    def plot(self, **kwargs):
+    def plot(self, ax=None):
         """The closed-loop poles in the s-plane; see :func:`pendulab.cosim.controller.figures.plot_design`."""
         from pendulab.cosim.controller.figures import plot_design
 
-        return plot_design(self, **kwargs)
+        return plot_design(self, fig=figure_for(ax))
+
+    def summary(self) -> dict:
+        """``model``, ``method``, ``stable``, the gains K and K_sys by state name and the slowest pole."""
+        out = {"model": self.model, "method": self.method, "stable": self.stable}
+        out.update({f"K_{n}": float(v) for n, v in zip(STATE_NAMES, self.K)})
+        out.update({f"kz_sys_{n}": float(v) for n, v in zip(STATE_NAMES, self.kz_sys)})
+        out["max_pole_real"] = float(np.max(self.closed_loop_poles.real))
+        return out
+
+    def _frame(self):
+        return {"state": list(STATE_NAMES), "K": self.K, "kz_sys": self.kz_sys}
 
     def summer_dict(self) -> dict | None:
         """The summer's parts and achieved gains as plain data, or None."""
@@ -444,9 +455,6 @@ class Design:
             "summer_error": self.summer_error,
         }
 
-    def to_json(self, **kwargs) -> str:
-        """:meth:`to_dict` as JSON text."""
-        return json.dumps(self.to_dict(), **kwargs)
 
     def text(self) -> str:
         """A plain-text report: A, B, K, K_sys, closed-loop poles and the summer's parts."""

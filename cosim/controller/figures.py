@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-__all__ = ["plot_design"]
+__all__ = ["plot_design", "plot_comparison"]
 
 
 def plot_design(design, fig=None) -> Figure:
@@ -33,5 +33,22 @@ def plot_design(design, fig=None) -> Figure:
     verdict = "stable" if design.stable else "UNSTABLE"
     ax.set_title(f"{design.method} on the {design.model} model: {verdict}", fontsize=10)
     ax.legend(loc="best")
+    ax.grid(True, alpha=0.3)
+    return fig
+
+
+def plot_comparison(cmp, fig=None) -> Figure:
+    """The thesis's poles as placed on its own model, and where its K puts the derived plant's."""
+    fig = fig or Figure(figsize=(6.0, 4.5))
+    ax = fig.subplots()
+    placed, moved = np.asarray(cmp.poles), np.asarray(cmp.derived_poles_with_thesis_K)
+    ax.plot(placed.real, placed.imag, "x", ms=10, mew=2, label="placed (the thesis's model)")
+    ax.plot(moved.real, moved.imag, "o", mfc="none", ms=9, mew=1.5,
+            label="the thesis's K on the derived plant")
+    ax.axvline(0.0, color="0.3", lw=0.8)
+    ax.set_xlabel("real [1/s]")
+    ax.set_ylabel("imaginary [rad/s]")
+    ax.set_title(f"eq. (2.66) against the derived plant, b = {cmp.params.b:g} N m s/rad")
+    ax.legend(loc="best", fontsize=8)
     ax.grid(True, alpha=0.3)
     return fig

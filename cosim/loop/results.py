@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
+from pendulab.circuits.protocol import Result, ResultSet, figure_for
 from pendulab.cosim.loop.loopconfig import COSIM_SCHEMA_VERSION, LoopConfig
 
 def _second_half(t):
@@ -116,13 +117,21 @@ def _jsonable(v):
     return v
 
 
+#: the named signals of a run (:meth:`CosimResult.signal`), SI: angles [rad], rates [rad/s], torques
+#: [N m], the servo input [V]
+SIGNALS = ("alpha", "alpha_dot", "beta", "beta_dot", "theta", "torque_nm", "torque_net_nm", "servo_v")
+
 CSV_COLUMNS = ("t_s", "alpha_rad", "alpha_dot_rad_s", "beta_rad", "beta_dot_rad_s", "theta_rad",
                "torque_nm", "torque_net_nm", "servo_v")
 
 
 @dataclass(frozen=True, eq=False)
-class CosimResult:
+class CosimResult(Result):
     """One closed-loop run.
+
+    Its signals have names (:data:`SIGNALS`, python-control's ``TimeResponseData`` style):
+    ``r.signal("alpha")``, ``r.signals`` (a dict) and ``r.to_dataframe()`` (one column a signal,
+    indexed by time) read them without column numbers.
 
     Attributes
     ----------
@@ -184,6 +193,32 @@ class CosimResult:
         """Pendulum angle from vertical, alpha + beta [rad]."""
         return self.x[:, 0] + self.x[:, 2]
 
+    @property
+    def signals(self) -> dict:
+        """Every named signal (:data:`SIGNALS`) as an array over :attr:`t`."""
+        return {"alpha": self.x[:, 0], "alpha_dot": self.x[:, 1], "beta": self.x[:, 2], "beta_dot": self.x[:, 3],
+                "theta": self.theta, "torque_nm": self.torque_nm, "torque_net_nm": self.torque_net_nm,
+                "servo_v": self.servo_v}
+
+    def signal(self, name: str) -> np.ndarray:
+        """The signal ``name`` (one of :data:`SIGNALS`) over :attr:`t`.
+
+        >>> from pendulab.cosim.loop import LoopConfig, simulate
+        >>> r = simulate(LoopConfig(t_end_s=1.0))
+        >>> r.signal("alpha").shape == r.t.shape
+        True
+        """
+        if name not in SIGNALS:
+            raise ValueError(f"unknown signal {name!r}; the signals are {', '.join(SIGNALS)}")
+        return self.signals[name]
+
+    def _frame(self):
+        return {"t_s": self.t, **self.signals}
+
+    def to_dataframe(self):
+        """The signals as a :class:`pandas.DataFrame` indexed by ``t_s`` (pandas imported here)."""
+        return super().to_dataframe().set_index("t_s")
+
     def __repr__(self) -> str:
         return f"CosimResult({_verdict(self.summary(), self.config)})"
 
@@ -235,11 +270,11 @@ class CosimResult:
             _atomic_write_text(path, text)
         return text
 
-    def plot(self, **kwargs):
+    def plot(self, ax=None):
         """Figure 6-1 style plot; see :func:`pendulab.cosim.loop.figures.plot_cosim`."""
         from pendulab.cosim.loop.figures import plot_cosim
 
-        return plot_cosim(self, **kwargs)
+        return plot_cosim(self, fig=figure_for(ax))
 
     def animate(self, path, **kwargs):
         """Animation on the arcing base; see :func:`pendulab.cosim.loop.figures.animate_cosim`."""
@@ -249,8 +284,11 @@ class CosimResult:
 
 
 @dataclass(frozen=True, eq=False)
-class BatchResult:
+class BatchResult(ResultSet):
     """Many runs integrated together (variants on a leading axis).
+
+    As a set (scikit-rf's ``NetworkSet`` style): :meth:`to_dataframe` has one row a variant (its
+    summary), :meth:`statistics` each figure's mean, spread and percentiles over the variants.
 
     Attributes
     ----------
@@ -289,11 +327,21 @@ class BatchResult:
         return _jsonable({"schema_version": COSIM_SCHEMA_VERSION, "runs": len(self),
                           "dt_s": self.dt_s, "results": [self.result(i).to_dict() for i in range(len(self))]})
 
-    def plot(self, **kwargs):
+    def summary(self) -> dict:
+        """``runs``, how many stayed ``up`` and ``fell``, the fidelity, model, length and step."""
+        c = self.configs[0]
+        fell = int(self.fell.sum())
+        return {"runs": len(self), "up": len(self) - fell, "fell": fell, "fidelity": c.fidelity, "model": c.model,
+                "t_end_s": float(self.t[-1]), "dt_s": float(self.dt_s)}
+
+    def _frame(self):
+        return [{"variant": i, **s} for i, s in enumerate(self.summaries())]
+
+    def plot(self, ax=None):
         """Every run's alpha against time; see :func:`pendulab.cosim.loop.figures.plot_batch`."""
         from pendulab.cosim.loop.figures import plot_batch
 
-        return plot_batch(self, **kwargs)
+        return plot_batch(self, fig=figure_for(ax))
 
     @property
     def fell(self) -> np.ndarray:

@@ -20,12 +20,12 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
-import json
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from pendulab.circuits.protocol import ResultSet, figure_for
 from pendulab.cosim.studies.describing import predict_for_config
 from pendulab.cosim.loop import COSIM_SCHEMA_VERSION, LoopConfig, simulate_batch
 
@@ -39,7 +39,7 @@ THESIS_DEADZONE_POINTS = {0.01: 2.0, 0.1: 20.0}
 
 
 @dataclass(frozen=True, eq=False)
-class StudyResult:
+class StudyResult(ResultSet):
     """A study's table: one row a variant, simulated beside predicted.
 
     Attributes
@@ -78,13 +78,17 @@ class StudyResult:
                 "rows": [{k: clean(v) for k, v in r.items()} for r in self.rows],
                 "base": self.base.to_dict(), "notes": list(self.notes)}
 
-    def to_json(self, path=None) -> str:
-        text = json.dumps(self.to_dict(), indent=2) + "\n"
-        if path is not None:
-            from pendulab.analysis.jsonio import atomic_write_bytes
+    def summary(self) -> dict:
+        """``study``, the swept quantity, its range, how many variants fell and the largest
+        simulated alpha amplitude [deg]."""
+        xs, amp = self.column(self.x_name), self.column("sim_alpha_amplitude_deg")
+        return {"study": self.name, "x_name": self.x_name, "variants": len(self.rows),
+                "x_min": float(np.nanmin(xs)) if xs.size else None, "x_max": float(np.nanmax(xs)) if xs.size else None,
+                "fell": int(sum(bool(r["fell"]) for r in self.rows)),
+                "max_sim_alpha_amplitude_deg": float(np.nanmax(amp)) if np.isfinite(amp).any() else None}
 
-            atomic_write_bytes(path, text.encode("utf-8"))
-        return text
+    def _frame(self):
+        return [dict(r) for r in self.rows]
 
     def to_csv(self, path=None) -> str:
         buf = io.StringIO()
@@ -118,10 +122,11 @@ class StudyResult:
         lines += list(self.notes)
         return "\n".join(lines)
 
-    def plot(self, **kwargs):
+    def plot(self, ax=None):
+        """Simulated and predicted amplitudes; see :func:`pendulab.cosim.loop.figures.plot_study`."""
         from pendulab.cosim.loop.figures import plot_study
 
-        return plot_study(self, **kwargs)
+        return plot_study(self, fig=figure_for(ax))
 
 
 def _rows(name, x_name, xs, batch, cfgs, thesis):

@@ -16,7 +16,7 @@ import sys
 
 from pendulab.circuits.validation import check_positive
 
-from pendulab.cosim.plant.compare import compare_models
+from pendulab.cosim.controller.compare import compare_models
 from pendulab.cosim.controller.design import MODELS, design_controller
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 

@@ -223,5 +223,5 @@ def run(args) -> int:
 
         sys.stdout.write(dumps(result.to_dict()) + "\n")
     else:
-        print(result.to_text())
+        print(result.text())
     return 0

@@ -108,7 +108,7 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
     from pendulab.circuits.chain import Chain
 
     from pendulab.cosim.controller.calibrate import calibrated_params
-    from pendulab.cosim.plant.compare import compare_models
+    from pendulab.cosim.controller.compare import compare_models
     from pendulab.cosim.loop.figures import animate_cosim, plot_cosim, plot_study
     from pendulab.cosim.studies.describing import predict_for_config
     from pendulab.cosim.controller.design import closed_loop_poles, design_controller

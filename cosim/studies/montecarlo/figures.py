@@ -38,11 +38,14 @@ HISTOGRAM_PANELS = (
 _LEFT_IN, _RIGHT_IN, _TOP_IN, _BOTTOM_IN, _WGAP_IN, _HGAP_IN = 0.65, 0.15, 0.55, 0.5, 0.75, 0.75
 
 
-def _new_figure(n_panels: int, cols: int = 3):
+def _new_figure(n_panels: int, cols: int = 3, fig=None):
     rows = max(1, math.ceil(n_panels / cols))
     w, h = 4.0 * cols, 2.8 * rows
-    fig = Figure(figsize=(w, h))
-    FigureCanvasAgg(fig)
+    if fig is None:
+        fig = Figure(figsize=(w, h))
+        FigureCanvasAgg(fig)
+    else:  # a figure of the caller's (result.plot(ax=...)): drawn at its own size
+        w, h = fig.get_size_inches()
     aw = (w - _LEFT_IN - _RIGHT_IN - _WGAP_IN * (cols - 1)) / cols
     ah = (h - _TOP_IN - _BOTTOM_IN - _HGAP_IN * (rows - 1)) / rows
     fig.subplots_adjust(left=_LEFT_IN / w, right=1 - _RIGHT_IN / w, bottom=_BOTTOM_IN / h, top=1 - _TOP_IN / h,
@@ -72,7 +75,7 @@ def _panel(ax, title, xlabel, samples, nominal, corners, bins=30):
     ax.yaxis.set_major_locator(MaxNLocator(nbins=4, integer=True))
 
 
-def plot_histograms(result, bins: int = 30) -> Figure:
+def plot_histograms(result, bins: int = 30, fig=None) -> Figure:
     """Realised gain ratios, the largest pole real part on each model, alpha amplitude, bridge, kd.
 
     Returns
@@ -80,7 +83,7 @@ def plot_histograms(result, bins: int = 30) -> Figure:
     matplotlib.figure.Figure
         One axes per entry of :data:`HISTOGRAM_PANELS`, in that order.
     """
-    fig, axes = _new_figure(len(HISTOGRAM_PANELS))
+    fig, axes = _new_figure(len(HISTOGRAM_PANELS), fig=fig)
     for ax, (title, xlabel, get) in zip(axes, HISTOGRAM_PANELS):
         _panel(ax, title, xlabel, get(result, "random"), get(result, "nominal"), get(result, "corner"), bins)
         if title.startswith("max Re"):

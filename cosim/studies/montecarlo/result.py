@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pendulab.circuits.protocol import ResultSet, figure_for
 from pendulab.cosim.config import RigConfig, Tolerances
 from pendulab.cosim.studies.proportion import wilson_interval
 
@@ -35,7 +36,7 @@ def _cplx(z) -> list | None:
 
 
 @dataclass(frozen=True, eq=False)
-class MonteCarloResult:
+class MonteCarloResult(ResultSet):
     """The outcome of a Monte-Carlo run: every sample and corner, and what follows from them.
 
     Attributes
@@ -329,9 +330,38 @@ class MonteCarloResult:
         return (f"MonteCarloResult({self.n_samples} samples, seed {self.seed}{', trimmed' if self.trim else ''}: "
                 f"{ok} measured, {self.n_failed} failed; {stable} stable on the thesis model)")
 
-    def plot(self, **kw):
+    def summary(self) -> dict:
+        """Samples, seed, failures, and the fraction stable on each model and up in the loop."""
+        ok = self.n_ok
+        out = {"samples": self.n_samples, "seed": self.seed, "trim": self.trim, "measured": ok,
+               "failed": self.n_failed}
+        for model in MODELS:
+            out[f"stable_{model}"] = int(np.sum(self.stable(model))) if ok else 0
+        amp = self.alpha_amplitude("random")
+        out["alpha_amplitude_median_deg"] = float(np.nanmedian(amp)) if np.isfinite(amp).any() else None
+        return out
+
+    def _frame(self):
+        """One row a random sample: its index, status, realised K ratios, poles' largest real part on
+        each model, alpha amplitude, fall, and every measured figure."""
+        ratio = self.K_ratio("random")
+        amp, fell = self.alpha_amplitude("random"), self.fell("random")
+        poles = {m: self.max_real_pole(m) for m in MODELS}
+        rows = []
+        for i, s in enumerate(self.samples):
+            row = {"index": s.index, "ok": bool(s.ok)}
+            row.update({f"K_ratio.{st}": float(ratio[i, j]) for j, st in enumerate(STATES)})
+            row.update({f"max_real_pole.{m}": float(poles[m][i]) for m in MODELS})
+            row.update({"alpha_amplitude_deg": float(amp[i]), "fell": bool(fell[i])})
+            row.update({k: float(v) for k, v in s.flat().items()})
+            rows.append(row)
+        return rows
+
+    def plot(self, ax=None):
         """The histograms of the measured figures and gains (:meth:`plot_histograms`)."""
-        return self.plot_histograms(**kw)
+        from pendulab.cosim.studies.montecarlo.figures import plot_histograms
+
+        return plot_histograms(self, fig=figure_for(ax))
 
     def plot_histograms(self, **kw):
         from pendulab.cosim.studies.montecarlo.figures import plot_histograms
