@@ -40,6 +40,8 @@ COMMANDS = {
                 "search controllers for the rig as built: yield under its uncertainty, spice check"),
     "report": ("pendulab.cli.report", "run everything and write a static HTML verification report"),
     "schematic": ("pendulab.cli.schematic", "draw circuits' schematics (checked against their decks)"),
+    "bom": ("pendulab.cli.bom", "the bill of materials of a configuration's whole controller"),
+    "export": ("pendulab.cli.export", "export the controller's boards for a CAD tool (KiCad)"),
 }
 
 #: the command modules, in the order of ``pendulab --help``
@@ -190,6 +192,9 @@ def main(argv=None) -> int:
 
 def _dispatch(args) -> int:
     try:
+        from pendulab.cosim.envvars import check_environment
+
+        check_environment()   # every command, whether or not it reaches the loop
         _check_out(args)
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
