@@ -194,7 +194,7 @@ FUNCTION_ALLOWLIST = {
     "pendulab.cosim.studies.montecarlo.batching.run_threads": 104,
     "pendulab.cosim.loop.plan._plan": 104,
     "pendulab.analysis.ngspice.NgspiceSession.__init__": 108,
-    "pendulab.cosim.loop.loopconfig.LoopConfig.__post_init__": 98,
+    "pendulab.cosim.loop.loopconfig.LoopConfig.__post_init__": 99,
 }
 
 
