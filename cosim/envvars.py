@@ -2,9 +2,10 @@
 and by the command line before any command runs (:func:`check_environment`).
 
 * ``PENDULAB_BATCH_THREADS``: threads a large batch runs on, an integer 1-256 (default: the cores
-  this process may use, at most 8);
-* ``PENDULAB_SPECIALISE``: ``auto`` (the default), ``always`` or ``never``: whether a set of runs
-  gets a kernel compiled for its options (:mod:`pendulab.cosim.loop.kernels`).
+  this process may use, at most 8).
+
+(Whether a batch runs on a kernel specialised to its options is ``simulate_batch``'s
+``specialise`` argument, not a variable.)
 
 A bad value is a ValueError naming the variable and what it takes (the command line's exit 2),
 whether or not the command would have used it.
@@ -13,10 +14,9 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["MAX_BATCH_THREADS", "batch_threads", "specialise_mode", "check_environment"]
+__all__ = ["MAX_BATCH_THREADS", "batch_threads", "check_environment"]
 
 MAX_BATCH_THREADS = 256
-_MODES = ("auto", "always", "never")
 
 
 def batch_threads() -> int | None:
@@ -35,17 +35,6 @@ def batch_threads() -> int | None:
     return n
 
 
-def specialise_mode() -> str:
-    """``PENDULAB_SPECIALISE``: ``auto`` (unset or empty), ``always`` or ``never``."""
-    env = os.environ.get("PENDULAB_SPECIALISE", "")
-    mode = env.strip().lower() or "auto"
-    if mode not in _MODES:
-        shown = repr(env) if len(env) <= 40 else f"a value of {len(env)} characters"
-        raise ValueError(f"PENDULAB_SPECIALISE must be one of {', '.join(_MODES)}, got {shown}")
-    return mode
-
-
 def check_environment() -> None:
     """Check every variable above (ValueError naming the first that is bad)."""
     batch_threads()
-    specialise_mode()

@@ -191,7 +191,9 @@ def compare_models(params: RigParams = THESIS_RIG, poles=THESIS_POLES) -> ModelC
     Parameters
     ----------
     params : RigParams
-        One parameter set feeds both models (the thesis's rig by default).
+        One parameter set feeds both models (the thesis's rig by default). Eq. (2.66) is the
+        point-mass pendulum's, so the comparison is made at ``I_cm = 0`` (a rig's ``I_cm`` is
+        set to zero here; the derived plant elsewhere uses it).
     poles : sequence of complex
         Poles for the closed-loop part of the comparison (the thesis's by default).
 
@@ -210,6 +212,8 @@ def compare_models(params: RigParams = THESIS_RIG, poles=THESIS_POLES) -> ModelC
     if not isinstance(params, RigParams):
         raise ValueError(f"params must be a RigParams, got {params!r}")
     poles = validate_poles(poles)
+    if params.I_cm != 0:
+        params = params.with_overrides(I_cm=0.0)
     thesis = thesis_linear_model(params)
     derived = derived_linear_model(params)
     symbolic = _symbolic()

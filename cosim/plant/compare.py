@@ -135,7 +135,9 @@ def _symbolic_now() -> dict:
 
     d = derive(True)
     d0 = derive(False)
-    syms = [d.symbols[n] for n in PARAM_NAMES]
+    # eq. (2.66) is the point-mass pendulum's: compared with the derivation at I_cm = 0
+    syms = [d.symbols[n] for n in PARAM_NAMES if n != "I_cm"]
+    point = {d.symbols["I_cm"]: 0}
     At_s, Bt_s = thesis_matrices(*syms)
     At_s = sp.Matrix(At_s)
     Bt_s = sp.Matrix(Bt_s)
@@ -145,7 +147,8 @@ def _symbolic_now() -> dict:
 
     entries = []
     reproduces = True
-    for matrix, sym_d, sym_0, sym_t in (("A", d.A, d0.A, At_s), ("B", d.B, d0.B, Bt_s)):
+    for matrix, sym_d, sym_0, sym_t in (("A", d.A.subs(point), d0.A.subs(point), At_s),
+                                        ("B", d.B.subs(point), d0.B.subs(point), Bt_s)):
         rows, cols = sym_t.shape
         for i in range(rows):
             for j in range(cols):

@@ -10,164 +10,170 @@ import numpy
 __all__ = ['accel_np', 'accel_math', 'accel_math_for', 'hold_np', 'energy_np', 'linear_np', 'accel_np_without_reaction', 'accel_math_without_reaction', 'accel_math_for_without_reaction', 'hold_np_without_reaction', 'energy_np_without_reaction', 'linear_np_without_reaction', 'SYMBOLIC_COMPARISON']
 
 
-def accel_np(alpha, alpha_dot, beta, beta_dot, T, L, m, R, g, b, c, M, I):
+def accel_np(alpha, alpha_dot, beta, beta_dot, T, L, m, R, g, b, c, M, I, I_cm):
     x0 = L ** 2
     x1 = R ** 2
     x2 = numpy.cos(beta)
-    x3 = I + M * x1 + m * x1
-    x4 = (-m ** 2 * x0 * x1 * x2 ** 2 + m * x0 * x3) ** (-1.0)
-    x5 = L * R * m
-    x6 = x5 * numpy.sin(beta)
-    x7 = alpha_dot ** 2 * x6 + b * beta_dot
-    x8 = L * g * m * numpy.sin(alpha + beta) - x7
-    x9 = x2 * x5
-    x10 = R * g * numpy.sin(alpha)
-    x11 = M * x10 + T + 2 * alpha_dot * beta_dot * x6 - alpha_dot * c + beta_dot ** 2 * x6 + m * x10 + x7
-    x12 = x4 * (m * x0 * x11 - x8 * x9)
-    return [x12, -x12 + x4 * (-x11 * x9 + x3 * x8)]
+    x3 = I_cm + m * x0
+    x4 = I + M * x1 + m * x1
+    x5 = (-m ** 2 * x0 * x1 * x2 ** 2 + x3 * x4) ** (-1.0)
+    x6 = L * R * m
+    x7 = x6 * numpy.sin(beta)
+    x8 = alpha_dot ** 2 * x7 + b * beta_dot
+    x9 = L * g * m * numpy.sin(alpha + beta) - x8
+    x10 = x2 * x6
+    x11 = R * g * numpy.sin(alpha)
+    x12 = M * x11 + T + 2 * alpha_dot * beta_dot * x7 - alpha_dot * c + beta_dot ** 2 * x7 + m * x11 + x8
+    x13 = x5 * (-x10 * x9 + x12 * x3)
+    return [x13, -x13 + x5 * (-x10 * x12 + x4 * x9)]
 
 
-def accel_math(alpha, alpha_dot, beta, beta_dot, T, L, m, R, g, b, c, M, I):
+def accel_math(alpha, alpha_dot, beta, beta_dot, T, L, m, R, g, b, c, M, I, I_cm):
     x0 = L ** 2
     x1 = R ** 2
     x2 = math.cos(beta)
-    x3 = I + M * x1 + m * x1
-    x4 = 1 / (-m ** 2 * x0 * x1 * x2 ** 2 + m * x0 * x3)
-    x5 = L * R * m
-    x6 = x5 * math.sin(beta)
-    x7 = alpha_dot ** 2 * x6 + b * beta_dot
-    x8 = L * g * m * math.sin(alpha + beta) - x7
-    x9 = x2 * x5
-    x10 = R * g * math.sin(alpha)
-    x11 = M * x10 + T + 2 * alpha_dot * beta_dot * x6 - alpha_dot * c + beta_dot ** 2 * x6 + m * x10 + x7
-    x12 = x4 * (m * x0 * x11 - x8 * x9)
-    return (x12, -x12 + x4 * (-x11 * x9 + x3 * x8))
+    x3 = I_cm + m * x0
+    x4 = I + M * x1 + m * x1
+    x5 = 1 / (-m ** 2 * x0 * x1 * x2 ** 2 + x3 * x4)
+    x6 = L * R * m
+    x7 = x6 * math.sin(beta)
+    x8 = alpha_dot ** 2 * x7 + b * beta_dot
+    x9 = L * g * m * math.sin(alpha + beta) - x8
+    x10 = x2 * x6
+    x11 = R * g * math.sin(alpha)
+    x12 = M * x11 + T + 2 * alpha_dot * beta_dot * x7 - alpha_dot * c + beta_dot ** 2 * x7 + m * x11 + x8
+    x13 = x5 * (-x10 * x9 + x12 * x3)
+    return (x13, -x13 + x5 * (-x10 * x12 + x4 * x9))
 
 
-def accel_math_for(L, m, R, g, b, c, M, I, *, math=math):
+def accel_math_for(L, m, R, g, b, c, M, I, I_cm, *, math=math):
     x0 = L ** 2
     x1 = R ** 2
-    x3 = I + M * x1 + m * x1
+    x3 = I_cm + m * x0
+    x4 = I + M * x1 + m * x1
     k0 = -m ** 2 * x0 * x1
-    k1 = m * x0 * x3
-    x5 = L * R * m
+    k1 = x3 * x4
+    x6 = L * R * m
     k2 = L * g * m
     k3 = R * g
-    k4 = m * x0
 
     def accel(alpha, alpha_dot, beta, beta_dot, T):
         x2 = math.cos(beta)
-        x4 = 1 / (k0 * x2 ** 2 + k1)
-        x6 = x5 * math.sin(beta)
-        x7 = alpha_dot ** 2 * x6 + b * beta_dot
-        x8 = k2 * math.sin(alpha + beta) - x7
-        x9 = x2 * x5
-        x10 = k3 * math.sin(alpha)
-        x11 = M * x10 + T + 2 * alpha_dot * beta_dot * x6 - alpha_dot * c + beta_dot ** 2 * x6 + m * x10 + x7
-        x12 = x4 * (k4 * x11 - x8 * x9)
-        return (x12, -x12 + x4 * (-x11 * x9 + x3 * x8))
+        x5 = 1 / (k0 * x2 ** 2 + k1)
+        x7 = x6 * math.sin(beta)
+        x8 = alpha_dot ** 2 * x7 + b * beta_dot
+        x9 = k2 * math.sin(alpha + beta) - x8
+        x10 = x2 * x6
+        x11 = k3 * math.sin(alpha)
+        x12 = M * x11 + T + 2 * alpha_dot * beta_dot * x7 - alpha_dot * c + beta_dot ** 2 * x7 + m * x11 + x8
+        x13 = x5 * (-x10 * x9 + x12 * x3)
+        return (x13, -x13 + x5 * (-x10 * x12 + x4 * x9))
     return accel
 
 
-def hold_np(alpha, alpha_dot, beta, beta_dot, L, m, R, g, b, c, M, I):
-    x0 = L ** 2
+def hold_np(alpha, alpha_dot, beta, beta_dot, L, m, R, g, b, c, M, I, I_cm):
+    x0 = I_cm + L ** 2 * m
     x1 = L * R * m
     x2 = x1 * numpy.sin(beta)
     x3 = alpha_dot ** 2 * x2 + b * beta_dot
     x4 = R * g * numpy.sin(alpha)
-    return -(m * x0 * (M * x4 + 2 * alpha_dot * beta_dot * x2 - alpha_dot * c + beta_dot ** 2 * x2 + m * x4 + x3) - x1 * (L * g * m * numpy.sin(alpha + beta) - x3) * numpy.cos(beta)) / (m * x0)
+    return -(x0 * (M * x4 + 2 * alpha_dot * beta_dot * x2 - alpha_dot * c + beta_dot ** 2 * x2 + m * x4 + x3) - x1 * (L * g * m * numpy.sin(alpha + beta) - x3) * numpy.cos(beta)) / x0
 
 
-def energy_np(alpha, alpha_dot, beta, beta_dot, L, m, R, g, b, c, M, I):
+def energy_np(alpha, alpha_dot, beta, beta_dot, L, m, R, g, b, c, M, I, I_cm):
     x0 = alpha_dot ** 2
     x1 = R * numpy.cos(alpha)
-    x2 = R ** 2 * x0
-    x3 = alpha_dot + beta_dot
-    return 1 / 2 * I * x0 + M * g * x1 + 1 / 2 * M * x2 + g * m * (L * numpy.cos(alpha + beta) + x1) + 1 / 2 * m * (L ** 2 * x3 ** 2 + 2 * L * R * alpha_dot * x3 * numpy.cos(beta) + x2)
+    x2 = alpha_dot + beta_dot
+    x3 = x2 ** 2
+    x4 = R ** 2 * x0
+    return 1 / 2 * I * x0 + 1 / 2 * I_cm * x3 + M * g * x1 + 1 / 2 * M * x4 + g * m * (L * numpy.cos(alpha + beta) + x1) + 1 / 2 * m * (L ** 2 * x3 + 2 * L * R * alpha_dot * x2 * numpy.cos(beta) + x4)
 
 
-def linear_np(L, m, R, g, b, c, M, I):
-    return [[0, 1, 0, 0, M * R * g / (I + M * R ** 2), -c / (I + M * R ** 2), -R * g * m / (I + M * R ** 2), b * (L + R) / (L * (I + M * R ** 2)), 0, 0, 0, 1, g * (I - L * M * R) / (L * (I + M * R ** 2)), c * (L + R) / (L * (I + M * R ** 2)), g * (I + L * R * m + M * R ** 2 + R ** 2 * m) / (L * (I + M * R ** 2)), -b * (I + L ** 2 * m + 2 * L * R * m + M * R ** 2 + R ** 2 * m) / (L ** 2 * m * (I + M * R ** 2))], [0, (I + M * R ** 2) ** (-1.0), 0, -(L + R) / (L * (I + M * R ** 2))]]
+def linear_np(L, m, R, g, b, c, M, I, I_cm):
+    return [[0, 1, 0, 0, R * g * (I_cm * M + I_cm * m + L ** 2 * M * m) / (I * I_cm + I * L ** 2 * m + I_cm * M * R ** 2 + I_cm * R ** 2 * m + L ** 2 * M * R ** 2 * m), -c * (I_cm + L ** 2 * m) / (I * I_cm + I * L ** 2 * m + I_cm * M * R ** 2 + I_cm * R ** 2 * m + L ** 2 * M * R ** 2 * m), -L ** 2 * R * g * m ** 2 / (I * I_cm + I * L ** 2 * m + I_cm * M * R ** 2 + I_cm * R ** 2 * m + L ** 2 * M * R ** 2 * m), b * (I_cm + L ** 2 * m + L * R * m) / (I * I_cm + I * L ** 2 * m + I_cm * M * R ** 2 + I_cm * R ** 2 * m + L ** 2 * M * R ** 2 * m), 0, 0, 0, 1, g * (I * L * m - I_cm * M * R - I_cm * R * m - L ** 2 * M * R * m) / (I * I_cm + I * L ** 2 * m + I_cm * M * R ** 2 + I_cm * R ** 2 * m + L ** 2 * M * R ** 2 * m), c * (I_cm + L ** 2 * m + L * R * m) / (I * I_cm + I * L ** 2 * m + I_cm * M * R ** 2 + I_cm * R ** 2 * m + L ** 2 * M * R ** 2 * m), L * g * m * (I + L * R * m + M * R ** 2 + R ** 2 * m) / (I * I_cm + I * L ** 2 * m + I_cm * M * R ** 2 + I_cm * R ** 2 * m + L ** 2 * M * R ** 2 * m), -b * (I + I_cm + L ** 2 * m + 2 * L * R * m + M * R ** 2 + R ** 2 * m) / (I * I_cm + I * L ** 2 * m + I_cm * M * R ** 2 + I_cm * R ** 2 * m + L ** 2 * M * R ** 2 * m)], [0, (I_cm + L ** 2 * m) / (I * I_cm + I * L ** 2 * m + I_cm * M * R ** 2 + I_cm * R ** 2 * m + L ** 2 * M * R ** 2 * m), 0, -(I_cm + L ** 2 * m + L * R * m) / (I * I_cm + I * L ** 2 * m + I_cm * M * R ** 2 + I_cm * R ** 2 * m + L ** 2 * M * R ** 2 * m)]]
 
 
-def accel_np_without_reaction(alpha, alpha_dot, beta, beta_dot, T, L, m, R, g, b, c, M, I):
+def accel_np_without_reaction(alpha, alpha_dot, beta, beta_dot, T, L, m, R, g, b, c, M, I, I_cm):
     x0 = L ** 2
     x1 = R ** 2
     x2 = numpy.cos(beta)
-    x3 = I + M * x1 + m * x1
-    x4 = (-m ** 2 * x0 * x1 * x2 ** 2 + m * x0 * x3) ** (-1.0)
-    x5 = L * R * m
-    x6 = x5 * numpy.sin(beta)
-    x7 = alpha_dot ** 2 * x6
-    x8 = L * g * m * numpy.sin(alpha + beta) - b * beta_dot - x7
-    x9 = x2 * x5
-    x10 = R * g * numpy.sin(alpha)
-    x11 = M * x10 + T + 2 * alpha_dot * beta_dot * x6 - alpha_dot * c + beta_dot ** 2 * x6 + m * x10 + x7
-    x12 = x4 * (m * x0 * x11 - x8 * x9)
-    return [x12, -x12 + x4 * (-x11 * x9 + x3 * x8)]
+    x3 = I_cm + m * x0
+    x4 = I + M * x1 + m * x1
+    x5 = (-m ** 2 * x0 * x1 * x2 ** 2 + x3 * x4) ** (-1.0)
+    x6 = L * R * m
+    x7 = x6 * numpy.sin(beta)
+    x8 = alpha_dot ** 2 * x7
+    x9 = L * g * m * numpy.sin(alpha + beta) - b * beta_dot - x8
+    x10 = x2 * x6
+    x11 = R * g * numpy.sin(alpha)
+    x12 = M * x11 + T + 2 * alpha_dot * beta_dot * x7 - alpha_dot * c + beta_dot ** 2 * x7 + m * x11 + x8
+    x13 = x5 * (-x10 * x9 + x12 * x3)
+    return [x13, -x13 + x5 * (-x10 * x12 + x4 * x9)]
 
 
-def accel_math_without_reaction(alpha, alpha_dot, beta, beta_dot, T, L, m, R, g, b, c, M, I):
+def accel_math_without_reaction(alpha, alpha_dot, beta, beta_dot, T, L, m, R, g, b, c, M, I, I_cm):
     x0 = L ** 2
     x1 = R ** 2
     x2 = math.cos(beta)
-    x3 = I + M * x1 + m * x1
-    x4 = 1 / (-m ** 2 * x0 * x1 * x2 ** 2 + m * x0 * x3)
-    x5 = L * R * m
-    x6 = x5 * math.sin(beta)
-    x7 = alpha_dot ** 2 * x6
-    x8 = L * g * m * math.sin(alpha + beta) - b * beta_dot - x7
-    x9 = x2 * x5
-    x10 = R * g * math.sin(alpha)
-    x11 = M * x10 + T + 2 * alpha_dot * beta_dot * x6 - alpha_dot * c + beta_dot ** 2 * x6 + m * x10 + x7
-    x12 = x4 * (m * x0 * x11 - x8 * x9)
-    return (x12, -x12 + x4 * (-x11 * x9 + x3 * x8))
+    x3 = I_cm + m * x0
+    x4 = I + M * x1 + m * x1
+    x5 = 1 / (-m ** 2 * x0 * x1 * x2 ** 2 + x3 * x4)
+    x6 = L * R * m
+    x7 = x6 * math.sin(beta)
+    x8 = alpha_dot ** 2 * x7
+    x9 = L * g * m * math.sin(alpha + beta) - b * beta_dot - x8
+    x10 = x2 * x6
+    x11 = R * g * math.sin(alpha)
+    x12 = M * x11 + T + 2 * alpha_dot * beta_dot * x7 - alpha_dot * c + beta_dot ** 2 * x7 + m * x11 + x8
+    x13 = x5 * (-x10 * x9 + x12 * x3)
+    return (x13, -x13 + x5 * (-x10 * x12 + x4 * x9))
 
 
-def accel_math_for_without_reaction(L, m, R, g, b, c, M, I, *, math=math):
+def accel_math_for_without_reaction(L, m, R, g, b, c, M, I, I_cm, *, math=math):
     x0 = L ** 2
     x1 = R ** 2
-    x3 = I + M * x1 + m * x1
+    x3 = I_cm + m * x0
+    x4 = I + M * x1 + m * x1
     k0 = -m ** 2 * x0 * x1
-    k1 = m * x0 * x3
-    x5 = L * R * m
+    k1 = x3 * x4
+    x6 = L * R * m
     k2 = L * g * m
     k3 = R * g
-    k4 = m * x0
 
     def accel(alpha, alpha_dot, beta, beta_dot, T):
         x2 = math.cos(beta)
-        x4 = 1 / (k0 * x2 ** 2 + k1)
-        x6 = x5 * math.sin(beta)
-        x7 = alpha_dot ** 2 * x6
-        x8 = k2 * math.sin(alpha + beta) - b * beta_dot - x7
-        x9 = x2 * x5
-        x10 = k3 * math.sin(alpha)
-        x11 = M * x10 + T + 2 * alpha_dot * beta_dot * x6 - alpha_dot * c + beta_dot ** 2 * x6 + m * x10 + x7
-        x12 = x4 * (k4 * x11 - x8 * x9)
-        return (x12, -x12 + x4 * (-x11 * x9 + x3 * x8))
+        x5 = 1 / (k0 * x2 ** 2 + k1)
+        x7 = x6 * math.sin(beta)
+        x8 = alpha_dot ** 2 * x7
+        x9 = k2 * math.sin(alpha + beta) - b * beta_dot - x8
+        x10 = x2 * x6
+        x11 = k3 * math.sin(alpha)
+        x12 = M * x11 + T + 2 * alpha_dot * beta_dot * x7 - alpha_dot * c + beta_dot ** 2 * x7 + m * x11 + x8
+        x13 = x5 * (-x10 * x9 + x12 * x3)
+        return (x13, -x13 + x5 * (-x10 * x12 + x4 * x9))
     return accel
 
 
-def hold_np_without_reaction(alpha, alpha_dot, beta, beta_dot, L, m, R, g, b, c, M, I):
-    x0 = L ** 2
+def hold_np_without_reaction(alpha, alpha_dot, beta, beta_dot, L, m, R, g, b, c, M, I, I_cm):
+    x0 = I_cm + L ** 2 * m
     x1 = L * R * m
     x2 = x1 * numpy.sin(beta)
     x3 = alpha_dot ** 2 * x2
     x4 = R * g * numpy.sin(alpha)
-    return -(m * x0 * (M * x4 + 2 * alpha_dot * beta_dot * x2 - alpha_dot * c + beta_dot ** 2 * x2 + m * x4 + x3) - x1 * (L * g * m * numpy.sin(alpha + beta) - b * beta_dot - x3) * numpy.cos(beta)) / (m * x0)
+    return -(x0 * (M * x4 + 2 * alpha_dot * beta_dot * x2 - alpha_dot * c + beta_dot ** 2 * x2 + m * x4 + x3) - x1 * (L * g * m * numpy.sin(alpha + beta) - b * beta_dot - x3) * numpy.cos(beta)) / x0
 
 
-def energy_np_without_reaction(alpha, alpha_dot, beta, beta_dot, L, m, R, g, b, c, M, I):
+def energy_np_without_reaction(alpha, alpha_dot, beta, beta_dot, L, m, R, g, b, c, M, I, I_cm):
     x0 = alpha_dot ** 2
     x1 = R * numpy.cos(alpha)
-    x2 = R ** 2 * x0
-    x3 = alpha_dot + beta_dot
-    return 1 / 2 * I * x0 + M * g * x1 + 1 / 2 * M * x2 + g * m * (L * numpy.cos(alpha + beta) + x1) + 1 / 2 * m * (L ** 2 * x3 ** 2 + 2 * L * R * alpha_dot * x3 * numpy.cos(beta) + x2)
+    x2 = alpha_dot + beta_dot
+    x3 = x2 ** 2
+    x4 = R ** 2 * x0
+    return 1 / 2 * I * x0 + 1 / 2 * I_cm * x3 + M * g * x1 + 1 / 2 * M * x4 + g * m * (L * numpy.cos(alpha + beta) + x1) + 1 / 2 * m * (L ** 2 * x3 + 2 * L * R * alpha_dot * x2 * numpy.cos(beta) + x4)
 
 
-def linear_np_without_reaction(L, m, R, g, b, c, M, I):
-    return [[0, 1, 0, 0, M * R * g / (I + M * R ** 2), -c / (I + M * R ** 2), -R * g * m / (I + M * R ** 2), R * b / (L * (I + M * R ** 2)), 0, 0, 0, 1, g * (I - L * M * R) / (L * (I + M * R ** 2)), c * (L + R) / (L * (I + M * R ** 2)), g * (I + L * R * m + M * R ** 2 + R ** 2 * m) / (L * (I + M * R ** 2)), -b * (I + L * R * m + M * R ** 2 + R ** 2 * m) / (L ** 2 * m * (I + M * R ** 2))], [0, (I + M * R ** 2) ** (-1.0), 0, -(L + R) / (L * (I + M * R ** 2))]]
+def linear_np_without_reaction(L, m, R, g, b, c, M, I, I_cm):
+    return [[0, 1, 0, 0, R * g * (I_cm * M + I_cm * m + L ** 2 * M * m) / (I * I_cm + I * L ** 2 * m + I_cm * M * R ** 2 + I_cm * R ** 2 * m + L ** 2 * M * R ** 2 * m), -c * (I_cm + L ** 2 * m) / (I * I_cm + I * L ** 2 * m + I_cm * M * R ** 2 + I_cm * R ** 2 * m + L ** 2 * M * R ** 2 * m), -L ** 2 * R * g * m ** 2 / (I * I_cm + I * L ** 2 * m + I_cm * M * R ** 2 + I_cm * R ** 2 * m + L ** 2 * M * R ** 2 * m), L * R * b * m / (I * I_cm + I * L ** 2 * m + I_cm * M * R ** 2 + I_cm * R ** 2 * m + L ** 2 * M * R ** 2 * m), 0, 0, 0, 1, g * (I * L * m - I_cm * M * R - I_cm * R * m - L ** 2 * M * R * m) / (I * I_cm + I * L ** 2 * m + I_cm * M * R ** 2 + I_cm * R ** 2 * m + L ** 2 * M * R ** 2 * m), c * (I_cm + L ** 2 * m + L * R * m) / (I * I_cm + I * L ** 2 * m + I_cm * M * R ** 2 + I_cm * R ** 2 * m + L ** 2 * M * R ** 2 * m), L * g * m * (I + L * R * m + M * R ** 2 + R ** 2 * m) / (I * I_cm + I * L ** 2 * m + I_cm * M * R ** 2 + I_cm * R ** 2 * m + L ** 2 * M * R ** 2 * m), -b * (I + L * R * m + M * R ** 2 + R ** 2 * m) / (I * I_cm + I * L ** 2 * m + I_cm * M * R ** 2 + I_cm * R ** 2 * m + L ** 2 * M * R ** 2 * m)], [0, (I_cm + L ** 2 * m) / (I * I_cm + I * L ** 2 * m + I_cm * M * R ** 2 + I_cm * R ** 2 * m + L ** 2 * M * R ** 2 * m), 0, -(I_cm + L ** 2 * m + L * R * m) / (I * I_cm + I * L ** 2 * m + I_cm * M * R ** 2 + I_cm * R ** 2 * m + L ** 2 * M * R ** 2 * m)]]
 
 
 # eq. (2.66) against the derived model, entry by entry (pendulab.cosim.plant.compare)
