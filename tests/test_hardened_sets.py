@@ -29,7 +29,7 @@ def test_cosim_out_on_a_full_disk_keeps_the_earlier_set(tmp_path, monkeypatch, c
     out = tmp_path / "cosim"
     assert main(["cosim", "--t-end", "0.3", "--no-animation", "--out", str(out)]) == 0
     before = {p.name: p.read_bytes() for p in out.iterdir()}
-    import pendulab.plots.cosim as plots
+    import pendulab.cosim.loop.figures as plots
 
     monkeypatch.setattr(plots, "save_figure", _full_disk)   # the csv and json written, then the disk fills
     assert main(["cosim", "--t-end", "0.4", "--no-animation", "--out", str(out)]) == 2
@@ -48,7 +48,7 @@ def test_identify_out_on_a_full_disk_writes_none_of_its_set_and_keeps_the_others
     assert main(["identify", "ramp", str(ramp), "--out", str(out)]) == 0
     ramp_files = {p.name: p.read_bytes() for p in out.iterdir()}
     assert {"identify_ramp.json", "identify_ramp.toml", "identify_ramp.png"} <= set(ramp_files)
-    import pendulab.plots.cosim as plots
+    import pendulab.cosim.loop.figures as plots
 
     monkeypatch.setattr(plots, "save_figure", _full_disk)
     assert main(["identify", "swing", str(swing), "--out", str(out)]) == 2

@@ -124,7 +124,7 @@ def run_balance(args) -> int:
     files = []
     if args.out:
         from pendulab.circuits.atomic import atomic_directory
-        from pendulab.plots.cosim import save_figure
+        from pendulab.cosim.loop.figures import save_figure
         from pendulab.schematic.write import write_build
 
         out = Path(args.out)

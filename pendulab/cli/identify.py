@@ -114,7 +114,7 @@ def _write(out, stem, result, figure=True, more=()):
         atomic_write_bytes(tmp / f"{stem}.json", (dumps(result.to_dict()) + "\n").encode())
         if hasattr(result, "toml"):
             atomic_write_bytes(tmp / f"{stem}.toml", result.toml().encode())
-        from pendulab.plots.cosim import save_figure
+        from pendulab.cosim.loop.figures import save_figure
 
         if figure:
             save_figure(result.plot(), tmp / f"{stem}.png")
