@@ -148,3 +148,23 @@ def test_a_csv_field_over_128_kib_is_a_clean_error(tmp_path, capsys):
     path.write_text("t_s,alpha_v\n0," + "1" * 200_000 + "\n0.1,0\n")
     code, lines = _run(["identify", "swing", str(path)], capsys)
     assert code == 2 and len(lines) == 1 and "field larger than field limit" in lines[0], lines
+
+
+@pytest.mark.parametrize("make", ["fifo", "dev-zero", "too-big"])
+def test_a_recording_that_is_not_a_bounded_regular_file_is_refused(make, tmp_path, capsys):
+    # /dev/zero was read until the machine ran out of memory (the long fuzz profile found it)
+    import os
+
+    from pendulab.cosim.identify import recording
+
+    path = tmp_path / "rec.csv"
+    if make == "fifo":
+        os.mkfifo(path)
+    elif make == "dev-zero":
+        path.symlink_to("/dev/zero")
+    else:
+        with path.open("wb") as f:
+            f.truncate(recording.MAX_FILE_BYTES + 1)   # sparse: no disk used
+    code, lines = _run(["identify", "swing", str(path)], capsys)
+    says = "larger than 256 MiB" if make == "too-big" else "not a regular file"
+    assert code == 2 and len(lines) == 1 and says in lines[0], lines

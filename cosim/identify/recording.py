@@ -33,6 +33,8 @@ from __future__ import annotations
 import csv
 import io
 import math
+import os
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -57,6 +59,8 @@ class RecordingError(ValueError):
     """A recording that cannot be read or used; the message names the file, row or column."""
 
 
+#: the largest recording file read [bytes]
+MAX_FILE_BYTES = 256 << 20
 #: the largest start time (a Unix time in seconds is 1.7e9) and the longest recording [s]
 MAX_START_S, MAX_SPAN_S = 1e10, 1e6
 
@@ -267,7 +271,17 @@ def read_recording(path) -> Recording:
     path = Path(path)
     src = str(path)
     try:
-        text = path.read_text(encoding="utf-8-sig")
+        # a regular file of bounded size: /dev/zero or a FIFO named as a recording would be read
+        # until memory runs out, or forever
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))   # a FIFO's open would wait for a writer
+        with open(fd, "rb", buffering=0) as fh:
+            if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+                raise RecordingError(f"{src}: not a regular file; expected a CSV recording")
+            data = fh.read(MAX_FILE_BYTES + 1)
+        if len(data) > MAX_FILE_BYTES:
+            raise RecordingError(f"{src}: larger than {MAX_FILE_BYTES >> 20} MiB; a recording is a CSV of samples "
+                                 "(a day at 1 kHz is about 60 MiB)")
+        text = data.decode("utf-8-sig")
     except OSError as exc:
         raise RecordingError(f"{src}: cannot read: {exc.strerror or exc}") from None
     except UnicodeDecodeError:
