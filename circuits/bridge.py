@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 from pendulab.circuits.base import CircuitBase, part, supplies, wiper
 from pendulab.circuits.models import OpAmp
+from pendulab.circuits.opamps import DatasheetOpAmp, default_opamp
 from pendulab.circuits.spice import DC, OP, Deck, fmt
 from pendulab.circuits.validation import check_finite
 
@@ -52,7 +53,7 @@ class Bridge(CircuitBase):
     R10: float = part(10.0e3, "ohms", "R9 = R10 = 10.0 kOhm (Appendix A.3)")
     R11: float = part(98.1e3, "ohms", "R11 = R12 = 98.1 kOhm, gain 9.81 (eq. A.2)")
     R12: float = part(98.1e3, "ohms", "R11 = R12 = 98.1 kOhm, gain 9.81 (eq. A.2)")
-    opamp: OpAmp = field(default_factory=OpAmp)
+    opamp: OpAmp | DatasheetOpAmp = field(default_factory=default_opamp)
     name: str = "bridge"
     #: the pot angle of the operating point [deg] (``.param beta_deg``)
     beta_deg: float = 0.0

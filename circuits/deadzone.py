@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 from pendulab.circuits.base import CircuitBase, part, supplies
 from pendulab.circuits.models import OpAmp
+from pendulab.circuits.opamps import DatasheetOpAmp, default_opamp
 from pendulab.circuits.spice import DC, Deck, fmt
 
 __all__ = ["DeadZone", "THESIS_OFFSET_POS_V", "THESIS_OFFSET_NEG_V"]
@@ -42,7 +43,7 @@ class DeadZone(CircuitBase):
     Rf3: float = part(100e3, "ohms", "summing stage feedback")
     R7: float = part(100e3, "ohms", "divide-by-10 stage input")
     R8: float = part(10e3, "ohms", "divide-by-10 stage feedback")
-    opamp: OpAmp = field(default_factory=OpAmp)
+    opamp: OpAmp | DatasheetOpAmp = field(default_factory=default_opamp)
     name: str = "deadzone"
     #: DC sweep of V_in [V], Appendix A.5's range of interest
     sweep_v: float = part(1.5, "volts")

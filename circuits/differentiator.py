@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 from pendulab.circuits.base import CircuitBase, part, supplies
 from pendulab.circuits.models import OpAmp
+from pendulab.circuits.opamps import DatasheetOpAmp, default_opamp
 from pendulab.circuits.spice import AC, TRAN, Deck, fmt
 
 __all__ = ["Differentiator", "THESIS_KD_S", "THESIS_W1_RAD_S", "THESIS_W2_RAD_S", "TRAN_STEP_S"]
@@ -43,7 +44,7 @@ class Differentiator(CircuitBase):
     C1: float = part(1.0e-6, "farads", "R2*C1 = 0.0105 s (Table 4.3)")
     R2: float = part(10.5e3, "ohms", "R2*C1 = 0.0105 s (Table 4.3)")
     C2: float = part(270e-9, "farads", "1/(R2*C2) = 352 rad/s (Appendix A.4)")
-    opamp: OpAmp = field(default_factory=OpAmp)
+    opamp: OpAmp | DatasheetOpAmp = field(default_factory=default_opamp)
     name: str = "differentiator"
     #: ramp used by the transient test bench [V/s] (β changing at a steady rate)
     ramp_v_per_s: float = part(1.0, "V/s")

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 from pendulab.circuits.base import CircuitBase, part, supplies
 from pendulab.circuits.models import OpAmp
+from pendulab.circuits.opamps import DatasheetOpAmp, default_opamp
 from pendulab.circuits.spice import AC, TRAN, Deck, fmt
 
 __all__ = ["Integrator"]
@@ -34,7 +35,7 @@ class Integrator(CircuitBase):
     R1: float = part(100e3, "ohms", "k_i = 1/(R1*C1)")
     C1: float = part(1e-6, "farads", "k_i = 1/(R1*C1)")
     R2: float = part(10e6, "ohms", "leak corner 1/(R2*C1)")
-    opamp: OpAmp = field(default_factory=OpAmp)
+    opamp: OpAmp | DatasheetOpAmp = field(default_factory=default_opamp)
     name: str = "integrator"
     #: step applied by the transient test bench [V]
     test_v: float = part(0.1, "volts")

@@ -6,15 +6,17 @@ Each model renders its own ``.subckt``/``.model`` text. Op-amps are selectable p
     Open-loop gain 1e6 and no dynamics, zero output resistance; its output is clamped at the
     supply rails (by diodes on the gain node, as in the 741 model), so it still works as a
     comparator.
-``ua741``
+``ua741_ideal``
     A 741-class macromodel of our own: 2 MΩ input resistance, open-loop gain 2e5 with a single
     pole at 5 Hz (GBW ≈ 1 MHz), slew rate 0.5 V/µs (a transconductance that saturates into the
     compensation capacitor), and an output that saturates 1.5 V inside either rail — the
     ≈ ±10.5 V the thesis measured on ±12 V supplies (Appendix A.5).
 
-Both are free of DC errors (no offset voltage, no bias currents): the teaching models. Real parts,
-generated from their datasheets with their offsets, bias currents, swing against the load and
-current limit, are in :mod:`pendulab.circuits.opamps` (``opamp = "ds_ua741"`` in a configuration).
+Both are free of DC errors (no offset voltage, no bias currents): the teaching models, chosen by
+name (``opamp = "ideal"`` or ``"ua741_ideal"`` in a configuration). Every circuit's default op-amp
+is the real part, the datasheet 741 (``"ua741"``, :func:`pendulab.circuits.opamps.default_opamp`),
+generated from its datasheet with its offsets, bias currents, swing against the load and current
+limit (:mod:`pendulab.circuits.opamps`); one name means one part everywhere.
 """
 from __future__ import annotations
 
@@ -28,14 +30,14 @@ __all__ = ["OPAMP_MODELS", "OpAmp", "NPN", "Relay", "SUPPLY_V"]
 
 SUPPLY_V = 12.0  # ±12 V bench supplies (Appendix A.1, A.5)
 
-OPAMP_MODELS = ("ideal", "ua741")
+OPAMP_MODELS = ("ideal", "ua741_ideal")
 
 
 @dataclass(frozen=True)
 class OpAmp:
     """Op-amp model parameters [SI]. Pins: ``inp inn out vcc vee``."""
 
-    model: str = "ua741"
+    model: str = "ua741_ideal"
     open_loop_gain: float = 2e5
     gbw_hz: float = 1e6
     slew_v_per_s: float = 0.5e6

@@ -45,7 +45,7 @@ from pendulab.circuits.spice import fmt
 from pendulab.circuits.validation import check_choice, check_finite, check_name, check_positive, check_text
 
 __all__ = ["DatasheetOpAmp", "OpAmpErrors", "PARTS", "DEFAULT_PART", "datasheet_part",
-           "with_instance_errors", "opamp_instances", "opamp_names", "opamp_from_name"]
+           "with_instance_errors", "opamp_instances", "opamp_names", "opamp_from_name", "default_opamp", "ALIASES"]
 
 #: the datasheet test supply of every figure below [V]
 DATASHEET_SUPPLY_V = 15.0
@@ -151,7 +151,8 @@ class DatasheetOpAmp:
 
     @property
     def model(self) -> str:
-        return f"ds_{self.part}"
+        """The part's one name (config ``opamp``, CLI ``--opamp``, JSON, report): ``"ua741"``."""
+        return self.part
 
     @property
     def subckt_name(self) -> str:
@@ -394,17 +395,28 @@ def with_instance_errors(subckt_text: str, errors) -> str:
     return "\n".join(out)
 
 
-#: every op-amp name a design or a configuration may ask for: the teaching models of
-#: :mod:`circuits.models` and ``ds_<part>`` for each datasheet part
+def default_opamp() -> DatasheetOpAmp:
+    """Every circuit's default op-amp: the datasheet 741 at its typical figures (:data:`DEFAULT_PART`)."""
+    return PARTS[DEFAULT_PART]
+
+
+#: the names of earlier versions (``ds_<part>``, the datasheet parts): the same parts
+ALIASES = {f"ds_{p}": p for p in PARTS}
+
+
 def opamp_names() -> tuple[str, ...]:
+    """Every op-amp name a design, a configuration or ``--opamp`` may ask for, one part each: the
+    error-free teaching models of :mod:`circuits.models` (``ideal``, ``ua741_ideal``) and the
+    datasheet parts (``ua741``, ``ua741_worst``, ``tl081``, ``op07``)."""
     from pendulab.circuits.models import OPAMP_MODELS
 
-    return tuple(OPAMP_MODELS) + tuple(f"ds_{p}" for p in PARTS)
+    return tuple(OPAMP_MODELS) + tuple(PARTS)
 
 
 def opamp_from_name(name: str):
-    """The op-amp model called ``name``: ``ideal``, ``ua741`` (circuits.models) or ``ds_<part>``."""
+    """The op-amp called ``name`` (:func:`opamp_names`; ``ds_<part>`` is read as ``<part>``)."""
     from pendulab.circuits.models import OpAmp
 
+    name = ALIASES.get(name, name) if isinstance(name, str) else name
     check_choice("opamp", name, opamp_names())
-    return PARTS[name[3:]] if name.startswith("ds_") else OpAmp(name)
+    return PARTS[name] if name in PARTS else OpAmp(name)

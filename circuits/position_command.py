@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 from pendulab.circuits.base import CircuitBase, part, supplies
 from pendulab.circuits.models import OpAmp
+from pendulab.circuits.opamps import DatasheetOpAmp, default_opamp
 from pendulab.circuits.spice import AC, DC, Deck, fmt
 
 __all__ = ["PositionCommand", "COMMAND_INPUTS"]
@@ -36,7 +37,7 @@ class PositionCommand(CircuitBase):
     invert2: bool = False
     R_inv: float = part(10e3, "ohms", "unity inverters on inverted inputs")
     R_cmd: float = part(10e3, "ohms", "into the position controller's summing node (= its R1)")
-    opamp: OpAmp = field(default_factory=OpAmp)
+    opamp: OpAmp | DatasheetOpAmp = field(default_factory=default_opamp)
     name: str = "position_command"
     test_v: float = part(0.1, "volts")
 

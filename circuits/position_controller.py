@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 from pendulab.circuits.base import CircuitBase, part, supplies
 from pendulab.circuits.models import OpAmp
+from pendulab.circuits.opamps import DatasheetOpAmp, default_opamp
 from pendulab.circuits.spice import AC, DC, Deck, fmt
 
 __all__ = ["PositionController", "RIG"]
@@ -40,7 +41,7 @@ class PositionController(CircuitBase):
     R1: float = part(10e3, "ohms", "proportional gain Gp = Rf/R1 for wn = 50 rad/s")
     R2: float = part(40.2e3, "ohms", "derivative gain Gd = Rf/R2 for zeta = 0.7")
     Rf: float = part(392e3, "ohms", "feedback")
-    opamp: OpAmp = field(default_factory=OpAmp)
+    opamp: OpAmp | DatasheetOpAmp = field(default_factory=default_opamp)
     name: str = "position_controller"
     test_v: float = part(0.1, "volts")
 

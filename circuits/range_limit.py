@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 from pendulab.circuits.base import CircuitBase, part, supplies
 from pendulab.circuits.models import NPN, OpAmp, Relay
+from pendulab.circuits.opamps import DatasheetOpAmp, default_opamp
 from pendulab.circuits.spice import TRAN, Deck, fmt
 
 __all__ = ["RangeLimit", "THESIS_POT_GAIN_V_PER_RAD", "THESIS_LIMIT_DEG"]
@@ -51,7 +52,7 @@ class RangeLimit(CircuitBase):
     R_load: float = part(100e3, "ohms", "servo amplifier input resistance (assumed; the thesis gives none)")
     relay: Relay = field(default_factory=Relay)
     npn: NPN = field(default_factory=NPN)
-    opamp: OpAmp = field(default_factory=OpAmp)
+    opamp: OpAmp | DatasheetOpAmp = field(default_factory=default_opamp)
     name: str = "range_limit"
     #: bench: alpha swept 0 -> +sweep -> -sweep -> 0 over ``sweep_s`` [deg, s]
     sweep_deg: float = part(60.0, "degrees")

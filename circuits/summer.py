@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 from pendulab.circuits.base import CircuitBase, part, supplies, wiper
 from pendulab.circuits.models import OpAmp
+from pendulab.circuits.opamps import DatasheetOpAmp, default_opamp
 from pendulab.circuits.sizing import THESIS_TARGETS
 from pendulab.circuits.spice import AC, DC, Deck, fmt
 
@@ -52,7 +53,7 @@ class Summer(CircuitBase):
     invert3: bool = False
     invert4: bool = False
     R_inv: float = part(10e3, "ohms", "unity inverters on inverted inputs")
-    opamp: OpAmp = field(default_factory=OpAmp)
+    opamp: OpAmp | DatasheetOpAmp = field(default_factory=default_opamp)
     name: str = "summer"
     #: DC test level on each input [V]
     test_v: float = part(0.1, "volts")

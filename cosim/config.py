@@ -21,8 +21,9 @@ holds only the sections and keys it changes: everything it leaves out is the the
 
 ``[circuits.<name>]`` takes the circuit's sizing targets (the keyword arguments of its
 ``from_targets``/``from_gains``, e.g. ``kd_s`` for the differentiator, ``gains`` for the summer),
-its part fields (e.g. ``R1``, ``C1``; wipers such as ``w3``) and ``opamp = "ua741" | "ideal"`` or a
-datasheet part ``"ds_ua741" | "ds_ua741_worst" | "ds_tl081" | "ds_op07"`` (circuits.opamps).
+its part fields (e.g. ``R1``, ``C1``; wipers such as ``w3``) and ``opamp``: a datasheet part
+``"ua741"`` (every circuit's default), ``"ua741_worst" | "tl081" | "op07"``, or an error-free model
+``"ideal" | "ua741_ideal"`` (circuits.opamps; ``ds_<part>`` is read as ``<part>``).
 Targets are sized first, then the parts given replace the sized ones. Without targets, the summer
 is sized for the gains of the configuration's own design (``[design]`` on this rig), so a lab's
 rig gets its summer; the bridge is re-zeroed with R8 after parts change unless ``R8_wiper`` is
@@ -329,8 +330,8 @@ class RigConfig:
                     except ValueError:
                         designs = {}
                 design = designs.get(name)
-                lines.append(f"# targets: {', '.join(targets) or '(none)'}; parts below; opamp = \"ua741\"|\"ideal\" "
-                             "or a datasheet part \"ds_ua741\"|\"ds_ua741_worst\"|\"ds_tl081\"|\"ds_op07\"")
+                lines.append(f"# targets: {', '.join(targets) or '(none)'}; parts below; opamp = \"ua741\" (default, "
+                             "the datasheet 741)|\"ua741_worst\"|\"tl081\"|\"op07\", or error-free \"ideal\"|\"ua741_ideal\"")
                 if design is not None:
                     for k in parts:
                         if k not in table:

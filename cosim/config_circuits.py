@@ -79,9 +79,9 @@ def _check_circuit_table(name: str, table, where) -> Mapping[str, Any]:
         if key not in known:
             raise ConfigError(f"{where}: unknown key [circuits.{name}] {key}; known keys: {', '.join(known)}")
         if key == "opamp":
-            from pendulab.circuits.opamps import opamp_names
+            from pendulab.circuits.opamps import ALIASES, opamp_names
 
-            if value not in opamp_names():
+            if value not in opamp_names() and value not in ALIASES:
                 raise ConfigError(f"{where}: [circuits.{name}] opamp must be one of "
                                   f"{', '.join(opamp_names())}, got {value!r}")
         elif key in parts:

@@ -21,7 +21,8 @@ def register(sub):
     p.add_argument("--strict", action="store_true",
                    help="exit status 1, naming each circuit, if any figure misses its target beyond its tolerance")
     p.add_argument("--opamp", metavar="PART", default=None,
-                   help="every op-amp a datasheet model (ua741, ua741_worst, tl081, op07): shows the DC errors")
+                   help="every op-amp this part: ua741 (the default, the datasheet 741), ua741_worst, tl081, op07, "
+                        "or ideal / ua741_ideal (no DC errors)")
     p.set_defaults(func=run_analyze)
 
     b = sub.add_parser("bode", help="Bode plot of a circuit's simulated response beside its ideal one",
@@ -94,9 +95,9 @@ def _designs(args, config=None):
 
     designs = config.circuit_designs() if config is not None else {}
     if part is not None:
-        from pendulab.circuits.opamps import datasheet_part
+        from pendulab.circuits.opamps import opamp_from_name
 
-        op = datasheet_part(part)
+        op = opamp_from_name(part)
         designs = {n: (designs.get(n) or default_design(n)).replace(opamp=op) for n in CIRCUITS}
     return designs
 

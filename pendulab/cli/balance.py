@@ -34,7 +34,7 @@ def register(subparsers) -> None:
                    help="take b's 95 %% interval from 'pendulab identify swing ... --json' (its estimate of b)")
     p.add_argument("--opamp", default="ua741", metavar="PART",
                    help="the datasheet op-amp whose offsets and bias currents are drawn per sample (default ua741, "
-                        "the thesis's part; 'none': no op-amp errors)")
+                        "the thesis's part; 'none' or 'ideal': no op-amp errors)")
     p.add_argument("--no-verify", action="store_true", help="skip the spice verification")
     p.add_argument("--no-rig-change", action="store_true", help="skip the lighter-pendulum rig change")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -80,9 +80,10 @@ def _b_range(args):
 
 
 def _opamp(text):
-    from pendulab.circuits.opamps import PARTS
+    from pendulab.circuits.opamps import ALIASES, PARTS
 
-    if text == "none":
+    text = ALIASES.get(text, text)
+    if text in ("none", "ideal"):  # no op-amp errors drawn
         return None
     if text not in PARTS:
         raise ValueError(f"--opamp must be one of {', '.join(PARTS)} or none, got {text!r}")
