@@ -577,10 +577,13 @@ def main(argv=None) -> int:
           "host probe (a fixed pure-Python loop, best of 3: lower is a faster host)")
     chars = args.characteristics
     if chars is None and set(args.only) & set("ABC"):  # A too: single_runs builds the measured case
+        from pendulab.circuits.catalog import designs_with_opamp
         from pendulab.cosim.loop.measured import measured_characteristics
 
         t0 = time.perf_counter()
-        chars = measured_characteristics()
+        # the error-free 741 (the chain before issue 23 made the datasheet part the default): the
+        # benchmark times a loop that stays up, which the untrimmed datasheet offsets do not leave it
+        chars = measured_characteristics(designs_with_opamp("ua741_ideal"))
         print(f"(measured the chain's characteristics in ngspice: {time.perf_counter() - t0:.2f} s, not timed)")
     mcase = None
     if set(args.only) & set("ABC"):

@@ -17,7 +17,7 @@ from pendulab.circuits.position_controller import PositionController
 from pendulab.circuits.range_limit import RangeLimit
 from pendulab.circuits.summer import Summer
 
-__all__ = ["CIRCUITS", "CONTROLLER_STAGES", "default_design", "circuit_names"]
+__all__ = ["CIRCUITS", "CONTROLLER_STAGES", "default_design", "circuit_names", "designs_with_opamp"]
 
 #: name -> design class; the name is also the deck's file stem in ``netlists/``
 CIRCUITS = {
@@ -61,3 +61,13 @@ def default_design(name: str):
         if hasattr(cls, ctor):
             return getattr(cls, ctor)()
     return cls()
+
+
+def designs_with_opamp(opamp: str, names=None) -> dict:
+    """The thesis's designs of ``names`` (default: the chain, :data:`CIRCUITS`) with every op-amp the
+    one called ``opamp`` (:func:`pendulab.circuits.opamps.opamp_names`): ``"ua741_ideal"`` is the
+    chain without DC errors, which the thesis's own analysis assumed."""
+    from pendulab.circuits.opamps import opamp_from_name
+
+    op = opamp_from_name(opamp)
+    return {n: default_design(n).replace(opamp=op) for n in (names or CIRCUITS)}

@@ -218,6 +218,15 @@ class RigConfig:
 
         return controller_of_summer(self._designs["summer"], self.rig)[1]
 
+    @property
+    def kz_sys(self) -> tuple:
+        """The K_sys [V/V] the controller applies: its summer's parts' (or gains'), else the design's at the poles."""
+        if self.controller_source == "poles":
+            return tuple(float(k) for k in self.design.kz_sys)
+        from pendulab.cosim.config_derived import controller_of_summer
+
+        return controller_of_summer(self._designs["summer"], self.rig)[0]
+
     def loop_config(self, **changes):
         """The :class:`pendulab.cosim.loop.LoopConfig` of this rig, built in one place: its rig, poles,
         circuits, friction and integral gain, and the controller its summer's parts give (K applied

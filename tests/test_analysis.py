@@ -60,8 +60,13 @@ def test_ua741_gbw_shows_in_the_summer_bandwidth(results):
 
 def test_bridge_figures(results):
     b = results["bridge"]
-    assert abs(b["offset_v"]) < 1e-3
-    assert b["saturation_pos_v"] == pytest.approx(10.5, abs=0.1)
+    # R8 zeroes the bridge itself; the datasheet 741 (the default) adds its own: 1 mV of V_os times
+    # the noise gain 1 + R11/R10 = 10.8, less its bias currents' share (trim step 2 takes it out)
+    assert 3e-3 < abs(b["offset_v"]) < 12e-3
+    # the datasheet 741 swings to within its headroom (0.72 V) of the +/-12 V rails, lightly loaded
+    from pendulab.circuits.opamps import PARTS
+
+    assert b["saturation_pos_v"] == pytest.approx(PARTS["ua741"].swing_v(12.0, 98.1e3), abs=0.1)
     assert b["linearity_error_pct"] < 1.0
     # the wiper resistance loads the diff amp: the overall slope is a few percent under K_bp*K_b
     assert 0.90 < b["gain_v_per_deg"] / (0.014529 * 9.81) < 0.97

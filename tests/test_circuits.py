@@ -42,7 +42,7 @@ Eo out 0 n1 0 1
 
 
 def test_ua741_macromodel_numbers():
-    text = OpAmp("ua741").subckt()
+    text = OpAmp("ua741_ideal").subckt()
     # gm*R = A0 = 2e5 with R = 1 Meg; C sets the 5 Hz pole (GBW 1 MHz); I_max = slew * C
     c = 2e5 / (2 * math.pi * 1e6 * 1e6)
     assert f"C1 n1 0 {fmt(c)}" in text
@@ -134,15 +134,17 @@ def test_bad_parts_are_refused_naming_field_and_value(cls, kwargs, message):
 
 
 def test_bad_opamp_model():
-    with pytest.raises(ValueError, match="opamp model must be one of ideal, ua741; got 'lm358'"):
+    with pytest.raises(ValueError, match="opamp model must be one of ideal, ua741_ideal; got 'lm358'"):
         OpAmp("lm358")
 
 
 # -- ngspice against hand calculation ------------------------------------------------------------
 
-@pytest.mark.parametrize("model", ["ideal", "ua741"])
+@pytest.mark.parametrize("model", ["ideal", "ua741_ideal", "ua741"])
 def test_diffamp_gain_matches_r11_over_r10(runner, model):
-    b = default_design("bridge").replace(opamp=OpAmp(model))
+    from pendulab.circuits.opamps import opamp_from_name
+
+    b = default_design("bridge").replace(opamp=opamp_from_name(model))
     dc = runner.simulate(b).dc
     beta = dc.scale
     lin = np.abs(beta) < 30
@@ -152,7 +154,7 @@ def test_diffamp_gain_matches_r11_over_r10(runner, model):
 
 
 def test_bridge_pot_and_saturation(runner):
-    b = default_design("bridge")
+    b = default_design("bridge").replace(opamp=OpAmp("ua741_ideal"))  # no DC errors: R8's zero alone
     d = runner.simulate(b)
     assert abs(d.op.value("out")) < 1e-3  # balanced at beta = 0 by R8
     dc = d.dc
@@ -176,7 +178,7 @@ def test_differentiator_ac_matches_eq_a3(runner):
 
 
 def test_differentiator_ramp_response_is_minus_kd_times_slope(runner):
-    d = Differentiator()
+    d = Differentiator(opamp=OpAmp("ua741_ideal"))  # the datasheet 741's offset adds 1.7 mV
     tr = runner.simulate(d).tran
     assert tr["out"][-1] == pytest.approx(-d.kd_s * d.ramp_v_per_s, rel=1e-3)
 
@@ -195,7 +197,7 @@ def test_summer_gains_match_rf_over_rin(runner):
 
 @pytest.mark.parametrize("vin, expected", [(0.5, 0.5 + 0.12), (-0.5, -0.5 - 0.08)], ids=["+0.5V", "-0.5V"])
 def test_deadzone_output_at_half_volt(runner, vin, expected):
-    dz = default_design("deadzone")
+    dz = default_design("deadzone").replace(opamp=OpAmp("ua741_ideal"))  # the hand calculation has no offsets
     dc = runner.simulate(dz).dc
     out = np.interp(vin, dc.scale, dc["out"])
     # hand calculation: V_out = V_in + V_off/10, V_off from the loaded divider with V_s = +/-10.5 V
@@ -265,7 +267,7 @@ def test_each_deck_runs_under_plain_ngspice_b(path):
 def test_buffered_bridge_gives_the_thesis_slope(runner):
     from pendulab.analysis.characteristics import measure
 
-    b = Bridge(buffered=True).balanced()
+    b = Bridge(buffered=True, opamp=OpAmp("ua741_ideal")).balanced()
     assert "Xbufa a abuf abuf" in b.subckt() and "R9 abuf np" in b.subckt()
     ch = measure("bridge", b, runner)
     # with followers on both nodes nothing loads the pot: the slope is K_bp * K_b (eq. A.1, A.2)
@@ -273,6 +275,27 @@ def test_buffered_bridge_gives_the_thesis_slope(runner):
     assert abs(ch["offset_v"]) < 1e-3
     with pytest.raises(ValueError, match="buffered must be True or False"):
         Bridge(buffered="yes")
+
+
+def test_the_default_op_amp_is_the_datasheet_741_and_the_summer_rests_off_zero(runner):
+    """Issue 23 item 3: with no flags every circuit has the datasheet 741, and the summer's output
+    with its inputs at rest carries its offset and bias currents; the error-free model rests at 0."""
+    from pendulab.circuits.opamps import PARTS, opamp_from_name
+
+    for name in CIRCUITS:
+        assert default_design(name).opamp is PARTS["ua741"]
+    s = default_design("summer")
+    def at_rest(design):  # the first sweep's output where the swept input crosses 0 V (the others at 0 V)
+        p = runner.simulate(design).plot("dc", 0)
+        return float(np.interp(0.0, p.scale, p["out"]))
+
+    rest, clean = at_rest(s), at_rest(s.replace(opamp=opamp_from_name("ideal")))
+    assert abs(clean) < 1e-4
+    # V_os (1 mV) times the noise gain 1 + Rf/(R1||R2||R3||R4) plus I_b- Rf: about 17 mV
+    r_par = 1 / sum(1 / s.input_resistance(i) for i in range(1, 5))
+    vos, ib = PARTS["ua741"].vos_v, PARTS["ua741"].ib_a - PARTS["ua741"].ios_a / 2
+    assert abs(rest) == pytest.approx(vos * (1 + s.Rf / r_par) + ib * s.Rf, rel=0.1)
+    assert opamp_from_name("ds_ua741") is opamp_from_name("ua741")   # an old config's name, the same part
 
 
 def test_circuit_side_copies_of_the_rig_match_cosim():

@@ -146,5 +146,5 @@ def test_a_configuration_selects_a_datasheet_part():
     cfg = config_from_toml(text)
     summer = cfg.circuit_designs()["summer"]
     assert summer.opamp is PARTS["op07"] and "opamp_ds_op07" in summer.subckt()
-    with pytest.raises(ConfigError, match="opamp must be one of ideal, ua741, ds_ua741"):
+    with pytest.raises(ConfigError, match="opamp must be one of ideal, ua741_ideal, ua741, ua741_worst"):
         config_from_toml(text.replace('"ds_op07"', '"ds_lm358"'))

@@ -117,7 +117,7 @@ def test_trim_json_and_analyze_shows_the_dc_errors(capsys):
     out = capsys.readouterr().out
     assert "DC errors" in out and "differentiator       output offset at rest" in out
     assert main(["analyze", "summer", "--opamp", "lm358"]) == 2
-    assert "datasheet op-amp part must be one of" in capsys.readouterr().err
+    assert "opamp must be one of ideal, ua741_ideal, ua741" in capsys.readouterr().err
 
 
 def test_the_ramp_gain_is_net_of_the_output_offset():

@@ -262,7 +262,7 @@ def run_dc_montecarlo(real, samples: int = 20, seed: int = 0, tolerances=None, r
     if tolerances is not None:
         from .montecarlo.sampling import sample_specs, trim_designs
 
-        specs = sample_specs(nominal, tolerances, int(samples), int(seed))
+        specs = sample_specs(nominal, tolerances, int(samples), int(seed), opamp_errors=False)  # drawn here
         designs = [s.designs if s.designs is not None else nominal for s in specs]
     else:
         trim_designs = None

@@ -47,6 +47,9 @@ def register(subparsers) -> None:
     m.add_argument("--no-corners", action="store_true", help="skip the worst-case corners")
     m.add_argument("--trim", action="store_true",
                    help="trim each sample as on the bench: zero the bridge with R8, reset the summer's gain pots")
+    m.add_argument("--calibrate", action="store_true",
+                   help="K_sys calibrated to the nominal circuits as measured in ngspice, as 'cosim --calibrate' "
+                        "(the bridge's loaded slope and the differentiator's K_d): the bench's calibration")
     m.add_argument("--json", action="store_true", help="print the result as JSON")
     m.add_argument("--out", metavar="DIR", help="write montecarlo.json, yield.csv and histograms to DIR")
     add_config_argument(m)
@@ -88,6 +91,12 @@ def run_montecarlo_command(args) -> int:
     if args.out:
         check_output_dir(args.out, marker="montecarlo.json")
     config = load_config(args)
+    if args.calibrate:
+        from pendulab.cosim.controller.calibrate import calibrated_params
+        from pendulab.cosim.loop.measured import load_characteristics
+
+        chars = load_characteristics(None, designs=config.circuit_designs() if config.circuits else None)
+        config = config.replace(rig=calibrated_params(config.rig, chars))
     tolerances = parse_tolerances(args.tolerance, config.tolerances)
     with progress_bar(None, "montecarlo", args, unit="sample") as bar:
         def progress(done, total, failed=0):

@@ -73,12 +73,11 @@ class CosimSpec:
 
     @classmethod
     def for_config(cls, config: RigConfig, t_end_s: float = COSIM_T_END_S) -> "CosimSpec":
-        from pendulab.cosim.loop import LoopConfig
-
-        base = LoopConfig(fidelity="measured", model=config.design_model, friction=config.friction_model,
-                          deadzone_fraction=config.deadzone_fraction, asymmetric_deadzone=config.asymmetric_deadzone,
-                          params=config.rig, poles=config.poles, t_end_s=t_end_s)
-        return cls(base, tuple(-float(k) for k in config.design.kz_sys))
+        # the configuration's own loop (its controller: the summer's parts, or K at its poles); each
+        # sample's characteristics stand for the circuits
+        base = config.loop_config(fidelity="measured", model=config.design_model, circuits=None, t_end_s=t_end_s,
+                                  integral_gain=0.0)
+        return cls(base, tuple(-float(k) for k in config.kz_sys))
 
     def describe(self) -> str:
         c = self.loop

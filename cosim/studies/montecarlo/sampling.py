@@ -102,8 +102,30 @@ def _spec(index, kind, label, nominal, parts, devs) -> SampleSpec:
     return SampleSpec(index, kind, label, designs, deviations)
 
 
-def sample_specs(nominal: dict, tolerances: Tolerances, samples: int, seed: int) -> list[SampleSpec]:
-    """The random samples 0..samples-1 (each from its own ``SeedSequence(seed, spawn_key=(i,))``)."""
+def with_drawn_opamps(designs: dict, seed: int, index: int) -> dict:
+    """``designs`` with each datasheet op-amp's DC errors drawn for sample ``index``, as ``balance``
+    draws them (:meth:`pendulab.circuits.opamps.DatasheetOpAmp.sample_errors`, from
+    ``SeedSequence(seed, spawn_key=(index, 1))``, apart from the parts' draw); one draw per circuit
+    (its op-amps share it: the bench's decks give the part's figures to the subcircuit). Error-free
+    models (``ideal``, ``ua741_ideal``) draw nothing."""
+    from pendulab.circuits.opamps import DatasheetOpAmp
+
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(int(index), 1)))
+    out = {}
+    for name, d in designs.items():
+        op = getattr(d, "opamp", None)
+        if isinstance(op, DatasheetOpAmp):
+            e = op.sample_errors(rng)
+            d = d.replace(opamp=op.replace(vos_v=e.vos_v, ib_a=e.ib_a, ios_a=e.ios_a))
+        out[name] = d
+    return out
+
+
+def sample_specs(nominal: dict, tolerances: Tolerances, samples: int, seed: int,
+                 opamp_errors: bool = True) -> list[SampleSpec]:
+    """The random samples 0..samples-1 (each from its own ``SeedSequence(seed, spawn_key=(i,))``);
+    with ``opamp_errors`` each sample's datasheet op-amps get their own DC errors too
+    (:func:`with_drawn_opamps`)."""
     parts = varying_parts(nominal)
     tol = np.array([tolerances.of(k) for _, _, k in parts])
     specs = []
@@ -113,7 +135,10 @@ def sample_specs(nominal: dict, tolerances: Tolerances, samples: int, seed: int)
             devs = tol * rng.uniform(-1.0, 1.0, size=tol.size)
         else:
             devs = tol / 3.0 * rng.standard_normal(size=tol.size)
-        specs.append(_spec(i, "random", f"sample {i}", nominal, parts, devs))
+        spec = _spec(i, "random", f"sample {i}", nominal, parts, devs)
+        if opamp_errors and spec.designs is not None:
+            spec = dataclasses.replace(spec, designs=with_drawn_opamps(spec.designs, seed, i))
+        specs.append(spec)
     return specs
 
 
