@@ -106,7 +106,7 @@ class Bridge(CircuitBase):
         bal = size_bridge_balance(beta0_deg, v_reg=base.v_reg, r_pot=base.r_pot,
                                   travel_deg=base.travel_deg, R6=base.R6, R7=base.R7, R8=base.R8, **load)
         # the calculator measures w from the R7 (ground) end, as R8_wiper does: R8b = w * R8
-        return base.replace(R8_wiper=bal.parts["w"])
+        return base.replace(R8_wiper=bal.parts["R8_wiper"])
 
     @property
     def diffamp_gain(self) -> float:
@@ -163,7 +163,7 @@ class Bridge(CircuitBase):
             f"R12 np 0 {fmt(self.R12)}",
             f"R10 {self._node('b')} nn {fmt(self.R10)}",
             f"R11 nn out {fmt(self.R11)}",
-            f"Xop np nn out vcc vee {self.opamp.subckt_name}",
+            f"Xop np nn out vcc vee {self.opamp.subckt_name}{self.opamp.instance_params}",
             ".ends",
         ])
 
@@ -173,7 +173,7 @@ class Bridge(CircuitBase):
     def _buffers(self) -> list[str]:
         if not self.buffered:
             return []
-        op = self.opamp.subckt_name
+        op = self.opamp.subckt_name + self.opamp.instance_params
         return ["* voltage followers: the diff amp does not load the bridge",
                 f"Xbufa a abuf abuf vcc vee {op}", f"Xbufb b bbuf bbuf vcc vee {op}"]
 

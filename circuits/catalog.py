@@ -17,7 +17,7 @@ from pendulab.circuits.position_controller import PositionController
 from pendulab.circuits.range_limit import RangeLimit
 from pendulab.circuits.summer import Summer
 
-__all__ = ["CIRCUITS", "CONTROLLER_STAGES", "default_design", "circuit_names", "designs_with_opamp"]
+__all__ = ["CIRCUITS", "CONTROLLER_STAGES", "default_design", "circuit_names", "designs_with_opamp", "without_dc_errors"]
 
 #: name -> design class; the name is also the deck's file stem in ``netlists/``
 CIRCUITS = {
@@ -71,3 +71,16 @@ def designs_with_opamp(opamp: str, names=None) -> dict:
 
     op = opamp_from_name(opamp)
     return {n: default_design(n).replace(opamp=op) for n in (names or CIRCUITS)}
+
+
+def without_dc_errors(designs: dict) -> dict:
+    """``designs`` (circuit name -> design) with each datasheet op-amp's offset and bias currents at
+    zero: the same part otherwise (its gain, swing, input resistance). For a study that draws each
+    op-amp's DC errors itself (``pendulab balance``) and must not count the typical ones twice."""
+    from pendulab.circuits.opamps import DatasheetOpAmp, OpAmpErrors
+
+    out = {}
+    for name, d in designs.items():
+        op = getattr(d, "opamp", None)
+        out[name] = d.replace(opamp=op.replace(drawn=OpAmpErrors())) if isinstance(op, DatasheetOpAmp) else d
+    return out

@@ -77,7 +77,7 @@ class DeadZone(CircuitBase):
         return (v_s / self.R3 + 12.0 / self.R4 - 12.0 / self.R5) / g
 
     def subckt(self) -> str:
-        op = self.opamp.subckt_name
+        op = self.opamp.subckt_name + self.opamp.instance_params
         return "\n".join([
             f".subckt {self.name} in out vcc vee",
             "* op-amp 1: comparator (low for V_in > 0); op-amp 2: inverter -> V_s",

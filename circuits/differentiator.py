@@ -84,7 +84,7 @@ class Differentiator(CircuitBase):
             f"C1 n1 inv {fmt(self.C1)}",
             f"R2 inv out {fmt(self.R2)}",
             f"C2 inv out {fmt(self.C2)}",
-            f"Xop 0 inv out vcc vee {self.opamp.subckt_name}",
+            f"Xop 0 inv out vcc vee {self.opamp.subckt_name}{self.opamp.instance_params}",
             ".ends",
         ])
 

@@ -73,7 +73,7 @@ class Integrator(CircuitBase):
             f"R1 in inv {fmt(self.R1)}",
             f"C1 inv out {fmt(self.C1)}",
             f"R2 inv out {fmt(self.R2)}",
-            f"Xop 0 inv out vcc vee {self.opamp.subckt_name}",
+            f"Xop 0 inv out vcc vee {self.opamp.subckt_name}{self.opamp.instance_params}",
             ".ends",
         ])
 

@@ -58,6 +58,9 @@ class OpAmp:
     def subckt_name(self) -> str:
         return f"opamp_{self.model}"
 
+    #: nothing to add on an instance line (no DC errors): as :attr:`DatasheetOpAmp.instance_params`
+    instance_params = ""
+
     def subckt(self) -> str:
         if self.model == "ideal":
             # The same clamp structure as the 741 without its capacitor: a hard clip (min/max)

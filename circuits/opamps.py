@@ -107,6 +107,11 @@ class DatasheetOpAmp:
         Offset-null range with the datasheet's null pot [V] (0: no null pins).
     source : str
         The datasheet and table the figures come from.
+    drawn : OpAmpErrors or None
+        One part's own DC errors (a Monte-Carlo sample's draw, :meth:`sample_errors`), given on the
+        circuits' instance lines (:attr:`instance_params`) so that the subcircuit, with the typical
+        figures as its defaults, is the same for every sample (a batch of copies shares it). None:
+        the typical figures.
     """
 
     part: str
@@ -127,10 +132,13 @@ class DatasheetOpAmp:
     i_supply_a: float
     vos_adjust_v: float = 0.0
     source: str = ""
+    drawn: OpAmpErrors | None = None
 
     def __post_init__(self):
         check_name("part", self.part)
         check_text("source", self.source)   # it reaches the subcircuit as a comment line
+        if self.drawn is not None and not isinstance(self.drawn, OpAmpErrors):
+            raise ValueError(f"drawn must be an OpAmpErrors or None, got {self.drawn!r}")
         for f in ("open_loop_gain", "gbw_hz", "slew_v_per_s", "vos_max_v", "ib_max_a", "ios_max_a",
                   "r_in_ohm", "r_out_ohm", "swing_10k_v", "swing_2k_v", "i_limit_a", "i_supply_a"):
             check_positive(f, getattr(self, f))
@@ -218,9 +226,19 @@ class DatasheetOpAmp:
         return self.slew_v_per_s * self.c_gain_f
 
     @property
-    def errors(self) -> OpAmpErrors:
+    def typical_errors(self) -> OpAmpErrors:
         """The typical DC errors the subcircuit defaults to."""
         return OpAmpErrors(self.vos_v, self.ib_a, self.ios_a)
+
+    @property
+    def errors(self) -> OpAmpErrors:
+        """This part's DC errors: its own draw (``drawn``), else the typical figures."""
+        return self.drawn if self.drawn is not None else self.typical_errors
+
+    @property
+    def instance_params(self) -> str:
+        """What an instance line adds after the subcircuit's name: `` vos=... ib=... ios=...`` for a drawn part."""
+        return "" if self.drawn is None else " " + self.drawn.params()
 
     def replace(self, **changes) -> "DatasheetOpAmp":
         return dataclasses.replace(self, **changes)
@@ -248,7 +266,7 @@ class DatasheetOpAmp:
         imax = self.i_gain_max_a
         # the clamp diode conducts the saturated gain-stage current: its drop comes off the limit
         ilim = self.i_limit_a * ro - 0.05 * 0.025865 * math.log(imax / 1e-15)
-        e = self.errors
+        e = self.typical_errors
         return "\n".join([
             f".subckt {self.subckt_name} inp inn out vcc vee params: {e.params()}",
             f"* {self.part}: datasheet macro-model (circuits/opamps.py); {self.source}",

@@ -74,11 +74,11 @@ class PositionCommand(CircuitBase):
                 lines += [f"* input {i} ({COMMAND_INPUTS[i - 1]}) through a unity inverter",
                           f"Ri{i}a in{i} ni{i} {fmt(self.R_inv)}",
                           f"Ri{i}b ni{i} inv{i} {fmt(self.R_inv)}",
-                          f"Xinv{i} 0 ni{i} inv{i} vcc vee {self.opamp.subckt_name}"]
+                          f"Xinv{i} 0 ni{i} inv{i} vcc vee {self.opamp.subckt_name}{self.opamp.instance_params}"]
                 src = f"inv{i}"
             lines.append(f"R{i} {src} sum {fmt(getattr(self, f'R{i}'))}")
         lines += [f"Rf sum out {fmt(self.Rf)}",
-                  f"Xop 0 sum out vcc vee {self.opamp.subckt_name}",
+                  f"Xop 0 sum out vcc vee {self.opamp.subckt_name}{self.opamp.instance_params}",
                   ".ends"]
         return "\n".join(lines)
 

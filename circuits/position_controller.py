@@ -87,7 +87,7 @@ class PositionController(CircuitBase):
             f"R1 in1 sum {fmt(self.R1)}",
             f"R2 in2 sum {fmt(self.R2)}",
             f"Rf sum out {fmt(self.Rf)}",
-            f"Xop 0 sum out vcc vee {self.opamp.subckt_name}",
+            f"Xop 0 sum out vcc vee {self.opamp.subckt_name}{self.opamp.instance_params}",
             ".ends",
         ])
 

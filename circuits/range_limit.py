@@ -127,7 +127,7 @@ class RangeLimit(CircuitBase):
                 ".model sestop SW(VT=0.5 VH=0.1 RON=0.05 ROFF=1e9)"]
 
     def subckt(self) -> str:
-        op = self.opamp.subckt_name
+        op = self.opamp.subckt_name + self.opamp.instance_params
         q = self.npn.name
         return "\n".join([
             f".subckt {self.name} in1 in2 out estop vcc vee",

@@ -108,7 +108,7 @@ class Summer(CircuitBase):
                 lines += [f"* input {i} ({INPUTS[i - 1]}) through a unity inverter",
                           f"Ri{i}a in{i} ni{i} {fmt(self.R_inv)}",
                           f"Ri{i}b ni{i} inv{i} {fmt(self.R_inv)}",
-                          f"Xinv{i} 0 ni{i} inv{i} vcc vee {self.opamp.subckt_name}"]
+                          f"Xinv{i} 0 ni{i} inv{i} vcc vee {self.opamp.subckt_name}{self.opamp.instance_params}"]
                 src = f"inv{i}"
             w, p = getattr(self, f"w{i}"), getattr(self, f"P{i}")
             lines.append(f"* input {i}: {INPUTS[i - 1]}, R{i} + gain pot P{i} ({fmt(p)} ohm) at w{i} = {fmt(w)}")
@@ -118,7 +118,7 @@ class Summer(CircuitBase):
             else:
                 lines.append(f"R{i} {src} sum {fmt(getattr(self, f'R{i}'))}")
         lines += [f"Rf sum out {fmt(self.Rf)}",
-                  f"Xop 0 sum out vcc vee {self.opamp.subckt_name}",
+                  f"Xop 0 sum out vcc vee {self.opamp.subckt_name}{self.opamp.instance_params}",
                   ".ends"]
         return "\n".join(lines)
 

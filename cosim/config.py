@@ -115,6 +115,9 @@ class RigConfig:
     derivations : tuple of Derived
         The rig's gains its file's circuits determine (:mod:`pendulab.cosim.config_derived`),
         already in ``rig``; each says its source and any conflict with a hand value. Not compared.
+    notes : tuple of str
+        What reading the file chose between two values of one key (two sizers' tables), one line
+        each; every command prints them. Not compared.
     """
 
     rig: RigParams = THESIS_RIG
@@ -129,6 +132,7 @@ class RigConfig:
     source: str = field(default="<thesis>", compare=False)
     given: tuple | None = field(default=None, compare=False)
     derivations: tuple = field(default=(), compare=False)
+    notes: tuple = field(default=(), compare=False)
 
     def __post_init__(self):
         where = self.source
@@ -319,6 +323,10 @@ class RigConfig:
                              for x in self.derivations if x.key == k and section == x.section), note)
                 if section == "design" and k == "poles":
                     note = "desired closed-loop poles [1/s]: numbers or [re, im]"
+                    if self.controller_source == "parts":  # a sizing target only: the parts are the controller
+                        lines.append(f"# poles = {_toml_value(v)}  # what [circuits.summer] below was sized for; "
+                                     "not used: its parts are the controller")
+                        continue
                 if section == "tolerances":
                     note = ("uniform within +/-tol, or normal with tol = 3 sigma" if k == "distribution"
                             else "fraction of nominal")
@@ -465,6 +473,12 @@ def config_from_dict(data: Mapping, source: str = "<dict>") -> RigConfig:
     circuits = data.get("circuits", {})
     if not isinstance(circuits, Mapping):
         raise ConfigError(f"{where}: [circuits] must hold one table per circuit, got {circuits!r}")
+    from pendulab.cosim.config_circuits import merge_sizer_tables
+
+    notes: list = []
+    circuits = {name: merge_sizer_tables(name, t, where, notes) if isinstance(t, Mapping) else t
+                for name, t in circuits.items()}
+    extra["notes"] = tuple(notes)
     extra["circuits"] = {name: dict(t) if isinstance(t, Mapping) else t for name, t in circuits.items()}
     given += [f"circuits.{name}.{k}" for name, t in circuits.items() if isinstance(t, Mapping) for k in t]
     cfg = _with_derived(RigConfig(rig=rig, source=source, given=tuple(given), **extra), hand)
@@ -557,7 +571,6 @@ def load_config(args) -> RigConfig:
     config = read_config(path)
     import sys
 
-    for d in config.derivations:  # an explicit override is said in every command's output
-        if d.note:
-            print(f"pendulab: {config.source}: {d.note}", file=sys.stderr)
+    for note in [*config.notes, *(d.note for d in config.derivations if d.note)]:
+        print(f"pendulab: {config.source}: {note}", file=sys.stderr)  # said in every command's output
     return config

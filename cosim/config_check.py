@@ -97,5 +97,5 @@ def check_config(config) -> ConfigCheck:
         rows.append({"key": "design.integral_gain", "value": config.integral_gain, "unit": "N m/(rad s)",
                      "source": "[design] integral_gain (the summer's fifth input is sized for it against the "
                                "integrator's 1/(R1 C1))"})
-    conflicts = [d.note for d in config.derivations if d.conflict]
+    conflicts = [*config.notes, *(d.note for d in config.derivations if d.conflict)]
     return ConfigCheck(config.source, rows, conflicts)

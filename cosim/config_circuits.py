@@ -10,7 +10,11 @@ from typing import Any, Mapping
 
 from pendulab.cosim.config_keys import ConfigError
 
-__all__ = ["circuit_keys", "circuit_switches", "build_circuit"]
+__all__ = ["circuit_keys", "circuit_switches", "build_circuit", "merge_sizer_tables", "summer_parts", "SIZER_TABLES"]
+
+#: circuit -> the sub-tables its sizers write (``size diffamp --toml`` writes ``[circuits.bridge.diffamp]``):
+#: several sizings of one circuit concatenate into one valid file, merged here
+SIZER_TABLES = {"bridge": ("diffamp", "balance", "slope")}
 
 
 def _catalog():
@@ -146,3 +150,45 @@ def build_circuit(name: str, overrides: Mapping[str, Any] | None = None, summer_
         if cls is Bridge and "R8_wiper" not in parts:
             design = design.balanced()
     return design
+
+
+def merge_sizer_tables(name: str, table: Mapping, where, notes: list | None = None) -> dict:
+    """``[circuits.<name>]`` with its sizers' sub-tables (:data:`SIZER_TABLES`) merged into it.
+
+    A key that two of them (or the table itself) give with different values takes the later one
+    in the file (the sizing pasted last), and ``notes`` gets one line naming both: any sizers'
+    ``--toml`` concatenated is a valid configuration, and no choice is silent.
+    """
+    out: dict = {}
+    origin: dict = {}
+    subs = {k: v for k, v in table.items() if isinstance(v, Mapping)}
+    allowed = SIZER_TABLES.get(name, ())
+    for sub in subs:
+        if sub not in allowed:
+            known = ", ".join(f"[circuits.{name}.{a}]" for a in allowed) or "none"
+            raise ConfigError(f"{where}: unknown table [circuits.{name}.{sub}]; the sizers' tables of "
+                              f"{name}: {known}")
+    rows = [(f"[circuits.{name}.{k}]" if k in subs else f"[circuits.{name}]", k, v) for k, v in table.items()]
+    flat = []
+    for place, k, v in rows:  # in the file's order (tomllib keeps it)
+        flat += [(place, kk, vv) for kk, vv in v.items()] if k in subs else [(place, k, v)]
+    for place, k, v in flat:
+        if isinstance(v, Mapping):
+            raise ConfigError(f"{where}: {place} {k} must be a value, not a table")
+        if k in out and out[k] != v and notes is not None:
+            notes.append(f"{origin[k]} {k} = {out[k]!r} and {place} {k} = {v!r}: two sizings of the same "
+                         f"part; the later one, {place}, is used")
+        out[k] = v
+        origin[k] = place
+    return out
+
+
+def summer_parts(summer) -> dict:
+    """The parts a lab builds of ``summer`` as ``[circuits.summer]`` keys (wipers to 4 decimals, as
+    set with a multimeter; the unity inverters' switches only where used)."""
+    keys = ["Rf"] + [f"{p}{i}" for i in range(1, 5) for p in ("R", "P", "w")]
+    out = {k: (round(float(getattr(summer, k)), 4) if k.startswith("w") else float(getattr(summer, k))) for k in keys}
+    out.update({f"invert{i}": True for i in range(1, 5) if getattr(summer, f"invert{i}")})
+    if any(getattr(summer, f"invert{i}") for i in range(1, 5)):
+        out["R_inv"] = float(summer.R_inv)
+    return out

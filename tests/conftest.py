@@ -6,6 +6,14 @@ import pytest  # noqa: E402
 
 
 @pytest.fixture(scope="session")
+def error_free():
+    """The thesis's chain with the error-free 741 (``ua741_ideal``): circuit name -> design."""
+    from pendulab.circuits.catalog import designs_with_opamp
+
+    return designs_with_opamp("ua741_ideal")
+
+
+@pytest.fixture(scope="session")
 def runner():
     """One ngspice worker for the whole test session (each test still gets a clean circuit)."""
     from pendulab.analysis.runner import Runner
@@ -25,10 +33,14 @@ def mplcleanup():
 
 @pytest.fixture(scope="session")
 def characteristics():
-    """The thesis's chain as measured in ngspice (once a session; the tests must not change it)."""
+    """The thesis's chain as measured in ngspice (once a session; the tests must not change it), with
+    the error-free 741 (``ua741_ideal``): the loops these tests compare stay up on it, which the
+    default datasheet 741's untrimmed offsets (issue 23) do not leave them; tests of DC errors give
+    their op-amps explicitly."""
+    from pendulab.circuits.catalog import designs_with_opamp
     from pendulab.cosim.loop.measured import measured_characteristics
 
-    return measured_characteristics()
+    return measured_characteristics(designs_with_opamp("ua741_ideal"))
 
 
 @pytest.fixture(scope="session")

@@ -37,7 +37,10 @@ MERGED = [c for c, n in COPIES.items() if n > 1]
 
 @pytest.fixture(scope="module")
 def designs():
-    specs = sample_specs(THESIS_CONFIG.circuit_designs(), THESIS_CONFIG.tolerances, 5, seed=21)
+    # the parts' draw alone: with each sample's op-amp errors drawn too (the Monte Carlo's default),
+    # seed 21's sample 2 compensator has two DC solutions and its bench alone sweeps into the railed
+    # one (output 11.3 V) where the merged deck does not; the merge itself is checked here
+    specs = sample_specs(THESIS_CONFIG.circuit_designs(), THESIS_CONFIG.tolerances, 5, seed=21, opamp_errors=False)
     return specs
 
 

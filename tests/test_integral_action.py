@@ -120,7 +120,9 @@ def test_integrator_figures_come_from_its_parts(characteristics, sensor):
 
     c = LoopConfig(fidelity="measured", model="derived", design_model="derived", params=sensor, gains=K_ROBUST,
                    characteristics=characteristics, integral_gain=-0.8)
-    d = Integrator.from_targets(ki_per_s=20.0, w_leak_rad_s=0.2)
+    from pendulab.circuits.models import OpAmp
+
+    d = Integrator.from_targets(ki_per_s=20.0, w_leak_rad_s=0.2, opamp=OpAmp("ua741_ideal"))  # no DC errors
     f = integrator_figures(c.replace(circuits={"integrator": d}))
     assert f["ki"] == pytest.approx(1 / (d.R1 * d.C1)) and f["wl"] == pytest.approx(1 / (d.R2 * d.C1))
     assert f["rail"] == make_chain(c).rail_v and f["e_in"] == 0.0
@@ -130,10 +132,10 @@ def test_integrator_figures_come_from_its_parts(characteristics, sensor):
     assert g["e_in"] == pytest.approx(part.vos_v + (part.ib_a - part.ios_a / 2) * Integrator().R1)
 
 
-def test_lock_step_with_the_integrator_agrees_with_measured(sensor):
+def test_lock_step_with_the_integrator_agrees_with_measured(sensor, error_free):
     c = LoopConfig(fidelity="measured", model="derived", design_model="derived", friction="deadzone",
                    deadzone_fraction=1.0, x0=(math.radians(3), 0, 0, 0), t_end_s=3, params=sensor, gains=K_ROBUST,
-                   dt_s=1e-3, integral_gain=-0.8)
+                   dt_s=1e-3, integral_gain=-0.8, circuits=error_free)
     rm = simulate(c)
     rs = simulate(c.replace(fidelity="spice"))
     assert not rm.fell and not rs.fell

@@ -120,19 +120,20 @@ def test_dc_valued_external_source_crashes_ngspice_39():
 # -- the spice fidelity ---------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def calibrated():
+def calibrated(error_free):
     from pendulab.analysis.characteristics import measure_all
     from pendulab.cosim.controller.calibrate import calibrated_params
     from pendulab.cosim.plant.params import THESIS_RIG
 
-    ch = measure_all(["bridge", "differentiator"])
+    ch = measure_all(["bridge", "differentiator"], designs=error_free)
     return calibrated_params(THESIS_RIG, ch)
 
 
-def test_spice_and_measured_agree_on_a_case_that_settles(calibrated):
+def test_spice_and_measured_agree_on_a_case_that_settles(calibrated, error_free):
     from pendulab.cosim.loop import LoopConfig, simulate
 
-    cfg = LoopConfig(fidelity="measured", model="thesis", friction="none", t_end_s=6.0, params=calibrated)
+    cfg = LoopConfig(fidelity="measured", model="thesis", friction="none", t_end_s=6.0, params=calibrated,
+                     circuits=error_free)
     meas = simulate(cfg)
     spice = run_spice_here(cfg.replace(fidelity="spice"))
     assert not meas.fell and not spice.fell
@@ -143,27 +144,27 @@ def test_spice_and_measured_agree_on_a_case_that_settles(calibrated):
     assert spice.summary()["peak_torque_nm"] == pytest.approx(meas.summary()["peak_torque_nm"], rel=0.05)
 
 
-def test_spice_applies_coulomb_friction_once(calibrated, characteristics):
+def test_spice_applies_coulomb_friction_once(calibrated, characteristics, error_free):
     # the Coulomb friction's array path advanced the plant on the net torque and netted it again
     # inside its RK4 stages: the friction counted twice (alpha's limit cycle 6.5 deg in the lock
     # step against 3.2 deg in the measured loop on this case)
     from pendulab.cosim.loop import LoopConfig, simulate
 
     cfg = LoopConfig(model="derived", friction="coulomb", x0=(0.02, 0, 0, 0), t_end_s=3.0,
-                     characteristics=characteristics, params=calibrated)
+                     characteristics=characteristics, params=calibrated, circuits=error_free)
     spice = run_spice_here(cfg.replace(fidelity="spice"))
     meas = simulate(cfg.replace(fidelity="measured", integrator="rk4", dt_s=1e-3))
     assert not spice.fell and not meas.fell
     assert spice.summary()["alpha_amplitude_deg"] == pytest.approx(meas.summary()["alpha_amplitude_deg"], rel=0.02)
 
 
-def test_spice_and_measured_see_the_same_noise(calibrated):
+def test_spice_and_measured_see_the_same_noise(calibrated, error_free):
     # one noise process (pendulab.cosim.loop.SensorNoise): a sample per sensor every 1 ms, which is the
     # lock-step exchange and the measured loop's step when noisy; with a dead zone the noise dithers
     from pendulab.cosim.loop import LoopConfig, simulate
 
     cfg = LoopConfig(fidelity="measured", model="thesis", friction="deadzone", deadzone_fraction=0.01,
-                     t_end_s=6.0, params=calibrated, noise_std=(0.01, 0.01, 0.05), seed=4)
+                     t_end_s=6.0, params=calibrated, noise_std=(0.01, 0.01, 0.05), seed=4, circuits=error_free)
     meas = simulate(cfg)
     spice = run_spice_here(cfg.replace(fidelity="spice"))
     assert meas.dt_s == spice.dt_s == 1e-3
@@ -201,11 +202,12 @@ def test_uncalibrated_thesis_chain_falls_because_the_bridge_reads_low():
     assert r.fell and r.summary()["fell_reason"] in ("range_limit", "theta")
 
 
-def test_buffered_bridge_balances_with_the_thesis_gains():
+def test_buffered_bridge_balances_with_the_thesis_gains(error_free):
     from pendulab.circuits import Bridge
+    from pendulab.circuits.models import OpAmp
     from pendulab.cosim.loop import LoopConfig
 
-    circuits = {"bridge": Bridge(buffered=True).balanced()}
+    circuits = {**error_free, "bridge": Bridge(buffered=True, opamp=OpAmp("ua741_ideal")).balanced()}
     r = run_spice_here(LoopConfig(fidelity="spice", model="thesis", friction="none", t_end_s=6.0,
                                   circuits=circuits))
     assert not r.fell and r.summary()["settling_time_s"] is not None

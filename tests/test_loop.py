@@ -35,12 +35,14 @@ SUMMARY_KEYS = {"alpha_amplitude_deg", "alpha_peak_deg", "catch_time_s", "theta_
 
 @pytest.fixture(scope="module")
 def characteristics_file(tmp_path_factory):
-    """The chain's characteristics measured in ngspice now, saved as `pendulab analyze --json` does."""
+    """The chain's characteristics measured in ngspice now, saved as `pendulab analyze --json` does
+    (the error-free 741, ``ua741_ideal``: these loops must stay up without a trim)."""
     from pendulab.analysis.jsonio import write_json
+    from pendulab.circuits.catalog import designs_with_opamp
     from pendulab.cosim.loop.measured import measured_characteristics
 
     path = tmp_path_factory.mktemp("chars") / "analysis.json"
-    write_json(path, measured_characteristics())
+    write_json(path, measured_characteristics(designs_with_opamp("ua741_ideal")))
     return path
 
 

@@ -87,7 +87,7 @@ def test_diffamp_prefers_10k_between_equal_ratios():
 
 def test_bridge_balance_thesis():
     s = thesis_sizing("bridge_balance")
-    w = s.parts["w"]
+    w = s.parts["R8_wiper"]
     # the defaults are the bridge as built (470 / 1k pot / 470, the diff amp of A.3): the
     # reference leg's source resistance (~240 ohm) is below the beta pot's (2.5k at mid-travel),
     # so the loaded pot reads low and the wiper sits a little below centre
@@ -102,7 +102,7 @@ def test_bridge_balance_thesis():
 
 def test_bridge_balance_actually_balances():
     s = size_bridge_balance(30.0, R6=4.7e3, R7=4.7e3, R8=10e3, R9=10e3, R10=10e3, R11=98.1e3, R12=98.1e3)
-    vreg, f, w = 4.94, 0.5 + 30 / 340, s.parts["w"]
+    vreg, f, w = 4.94, 0.5 + 30 / 340, s.parts["R8_wiper"]
     va = vreg * f * 108.1e3 / (108.1e3 + 10e3 * f * (1 - f))
     lo_leg = 4.7e3 + w * 10e3
     hi_leg = 19.4e3 - lo_leg
@@ -467,7 +467,7 @@ def test_bridge_property(frac):
     lo, hi = bridge_balance_range()
     beta0 = lo + frac * (hi - lo)
     s = size_bridge_balance(beta0)
-    assert 0.0 <= s.parts["w"] <= 1.0
+    assert 0.0 <= s.parts["R8_wiper"] <= 1.0
     assert s.achieved["beta0_deg"] == pytest.approx(beta0, abs=1e-6)
 
 

@@ -122,7 +122,7 @@ def size_bridge_balance(
     Returns
     -------
     Sizing
-        Parts R6, R7, R8 [ohm] and ``w``, the R8 wiper fraction from the R7 end; target
+        Parts R6, R7, R8 [ohm] and ``R8_wiper``, the wiper fraction from the R7 end; target
         ``beta0_deg``, achieved = the angle that setting balances. No alternatives: w is
         continuous.
 
@@ -134,7 +134,7 @@ def size_bridge_balance(
     Examples
     --------
     >>> s = size_bridge_balance(0.0)
-    >>> round(s.parts["w"], 4)
+    >>> round(s.parts["R8_wiper"], 4)
     0.4823
     >>> size_bridge_balance(120.0)
     Traceback (most recent call last):
@@ -165,7 +165,7 @@ def _size_bridge(beta0: float, bridge: _Bridge) -> Sizing:
     return Sizing(
         "bridge_balance",
         {"beta0_deg": beta0},
-        {"R6": bridge.r6, "R7": bridge.r7, "R8": bridge.r8, "w": w},
+        {"R6": bridge.r6, "R7": bridge.r7, "R8": bridge.r8, "R8_wiper": w},
         {"beta0_deg": bridge.beta_for(w)},
         {},
     )

@@ -64,7 +64,7 @@ def size_bridge_slope(slope_v_per_deg: float = 0.014529 * 9.81, *, beta0_deg: fl
     def build(amp: Sizing) -> dict:
         """The bridge's parts with this diff amp, R8 re-zeroed at beta0, and their slope."""
         amp_parts = {k: amp.parts[k] for k in ("R9", "R10", "R11", "R12")}
-        w = size_bridge_balance(beta0, **leg, **amp_parts).parts["w"]
+        w = size_bridge_balance(beta0, **leg, **amp_parts).parts["R8_wiper"]
         parts = {**leg, "R8_wiper": w, **amp_parts}
         return {**parts, "slope": bridge_output_v(beta0 + 0.5, **parts) - bridge_output_v(beta0 - 0.5, **parts)}
 

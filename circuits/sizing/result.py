@@ -146,6 +146,11 @@ class Sizing:
         return self.to_text()
 
 
+def is_wiper(name: str) -> bool:
+    """A wiper setting (``R8_wiper``, ``w1``): a fraction in [0, 1], written to 4 decimals everywhere."""
+    return name.endswith("_wiper") or (name[:1] == "w" and name[1:].isdigit())
+
+
 _PREFIXES = ((1e6, "M"), (1e3, "k"), (1.0, ""), (1e-3, "m"), (1e-6, "u"), (1e-9, "n"), (1e-12, "p"))
 
 
@@ -157,6 +162,8 @@ def _eng(value: float) -> str:
 
 
 def _fmt_part(name: str, value: float, short: bool = False) -> str:
+    if is_wiper(name):  # a pot's setting: a fraction of its travel, as the TOML writes it
+        return f"{value:.4f}"
     if name.startswith(("R", "P")):
         return _eng(value) + ("" if short else " ohm")
     if name.startswith("C"):

@@ -10,10 +10,10 @@ import json
 import math
 from typing import Mapping
 
-from pendulab.circuits.sizing.result import Sizing
+from pendulab.circuits.sizing.result import Sizing, is_wiper
 from pendulab.circuits.sizing.summer import summer_fields
 
-__all__ = ["sizing_section", "SECTION_OF"]
+__all__ = ["sizing_section", "config_rows", "SECTION_OF"]
 
 #: sizing kind -> the circuit whose section it writes
 SECTION_OF = {
@@ -25,6 +25,15 @@ SECTION_OF = {
     "deadzone": "deadzone",
     "range_reference": "range_limit",
 }
+
+#: the sizings that share a circuit write a sub-table each, so that their outputs concatenate into
+#: one valid configuration (the reader merges them: pendulab.cosim.config_circuits.merge_sizer_tables)
+_SUB_TABLE = {"diffamp": "diffamp", "bridge_balance": "balance", "bridge_slope": "slope"}
+
+
+def _table(kind: str) -> str:
+    return SECTION_OF[kind] + (f".{_SUB_TABLE[kind]}" if kind in _SUB_TABLE else "")
+
 
 _BRIDGE_GIVEN = ("v_reg", "r_pot", "travel_deg", "R9", "R10", "R11", "R12")
 
@@ -48,7 +57,7 @@ def _rows(s: Sizing, kwargs: Mapping) -> tuple[dict, dict]:
     if s.kind == "diffamp":
         return {"gain": k.get("gain", s.targets["gain_v_per_v"])}, {n: p[n] for n in ("R9", "R10", "R11", "R12")}
     if s.kind == "bridge_balance":
-        parts = {"R6": p["R6"], "R7": p["R7"], "R8": p["R8"], "R8_wiper": p["w"]}
+        parts = {"R6": p["R6"], "R7": p["R7"], "R8": p["R8"], "R8_wiper": p["R8_wiper"]}
         parts.update({n: k[n] for n in _BRIDGE_GIVEN if k.get(n) is not None})
         return {"beta0_deg": s.targets["beta0_deg"]}, parts
     if s.kind == "bridge_slope":
@@ -81,6 +90,13 @@ def _rows(s: Sizing, kwargs: Mapping) -> tuple[dict, dict]:
     raise ValueError(f"no configuration section for sizing kind {s.kind!r}; known: {', '.join(SECTION_OF)}")
 
 
+def config_rows(s: Sizing, kwargs: Mapping | None = None) -> tuple[str, dict, dict]:
+    """``(table, targets, parts)``: what :func:`sizing_section` writes, as values (wipers rounded as written)."""
+    targets, parts = _rows(s, kwargs or {})
+    parts = {n: (round(v, 4) if is_wiper(n) else v) for n, v in parts.items()}
+    return _table(s.kind), targets, parts
+
+
 def sizing_section(s: Sizing, kwargs: Mapping | None = None) -> str:
     """The TOML text of ``s`` as ``[circuits.<name>]``: its targets, then its parts.
 
@@ -98,12 +114,19 @@ def sizing_section(s: Sizing, kwargs: Mapping | None = None) -> str:
     >>> print(sizing_section(size_differentiator(0.02, 50.0)).splitlines()[1])
     [circuits.differentiator]
     """
-    targets, parts = _rows(s, kwargs or {})
+    table, targets, parts = config_rows(s, kwargs)
     worst = f"{100 * s.worst_error:.3g} %"
     lines = [f"# pendulab size {s.kind.replace('_', '-')}: worst error {worst}; paste into a rig configuration "
              "(the rest is the thesis's rig)",
-             f"[circuits.{SECTION_OF[s.kind]}]", "# targets (what 'pendulab analyze --config' judges it against)"]
-    lines += [f"{n} = {_value(v)}" for n, v in targets.items()]
+             f"[circuits.{table}]", "# targets (what 'pendulab analyze --config' judges it against)"]
+    if s.kind == "summer":
+        # a controller is its parts: the gains it was sized for are a comment (the parts below are
+        # what every command runs, on whatever rig the configuration describes)
+        lines[-1] = "# sized for (not read: the parts below are the controller)"
+        lines += [f"# {n} = {_value(v)}" for n, v in targets.items()]
+    else:
+        lines += [f"{n} = {_value(v)}" for n, v in targets.items()]
     lines.append("# parts, as sized")
+    # a wiper is set to 4 decimals (0.1 ohm on a 1 kOhm pot), as the sizing's table shows it
     lines += [f"{n} = {_value(v)}" for n, v in parts.items()]
     return "\n".join(lines) + "\n"

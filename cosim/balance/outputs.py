@@ -49,8 +49,22 @@ def chosen_config(candidate, sensor_params, source: str = "<balance>"):
 
     rig = sensor_params if candidate.structure != "thesis" else candidate.params
     circuits = {}
-    if np.max(np.abs(candidate.kz_sys)) * 1e3 > 100e3:  # beyond Rf = 100 kOhm's reach (R_i >= 1 kOhm)
-        circuits["summer"] = {"rf": 1e6}
+    rf = {"rf": 1e6} if np.max(np.abs(candidate.kz_sys)) * 1e3 > 100e3 else {}  # beyond Rf = 100 kOhm's reach
+    if candidate.structure != "cascade":
+        # the design is its parts: the summer sized for -K_sys on this rig, written as live keys, so
+        # that every command runs this circuit on whatever rig the file then describes (issue 23)
+        from pendulab.circuits.summer import Summer
+        from pendulab.cosim.controller.design import system_gains
+
+        summer = Summer.from_gains(tuple(-float(k) for k in system_gains(candidate.K, rig)), **rf)
+        from pendulab.cosim.config_circuits import summer_parts
+
+        circuits["summer"] = summer_parts(summer)
+    elif rf:
+        circuits["summer"] = rf
+    integ = candidate.extras.get("integrator") if candidate.structure == "integral" else None
+    if integ is not None:
+        circuits["integrator"] = {k: float(getattr(integ, k)) for k in ("R1", "C1", "R2")}
     return RigConfig(rig=rig, friction_model="deadzone", deadzone_fraction=1.0, design_model="derived",
                      poles=_poles_of(candidate.K, rig), circuits=circuits, source=source,
                      integral_gain=float(candidate.integral_gain))
@@ -230,7 +244,7 @@ def write_outputs(result, directory) -> list[Path]:
         integ = chosen.extras.get("integrator")
         header += (f"# integral action on alpha: k_I = {chosen.integral_gain:.6g} N m/(rad s) ([design] integral_gain); "
                    + ("" if integ is None else f"the integrator: R1 = {integ.R1:g}, C1 = {integ.C1:g}, R2 = {integ.R2:g} "
-                      "(decks/integrator.cir; the loops use the default design, same k_i and leak).") + "\n")
+                      "([circuits.integrator]; decks/integrator.cir).") + "\n")
     if chosen.dither is not None:
         header += f"# needs a {chosen.dither[0]:g} V, {chosen.dither[1]:g} Hz dither (not expressible here).\n"
     put("chosen.toml", header + cfg.to_toml())

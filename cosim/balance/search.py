@@ -373,7 +373,7 @@ def score_rig_change(config=None, samples: int = 1000, seed: int = 0, characteri
 
     config = config or THESIS_CONFIG
     u = uncertainty or Uncertainty()
-    ch = load_characteristics(characteristics)
+    ch = load_characteristics(characteristics, designs=_measured_designs(config))
     rig = config.rig
     sensor = calibrated_params(rig, ch)
     light = lighter_pendulum(sensor)
@@ -389,6 +389,15 @@ def score_rig_change(config=None, samples: int = 1000, seed: int = 0, characteri
     draws = draw_samples(u, samples, seed, dataclasses.replace(rig, m=light.m))
     job = Job(d, tuple(draws), light, next(iter(maps.values()), None))
     return evaluate_candidates([job], u, "measured", ch, client)[0], maps
+
+
+def _measured_designs(config) -> dict:
+    """The chain balance measures: the configuration's circuits with their op-amps' DC errors at zero,
+    since each sample draws its own (:mod:`pendulab.cosim.balance.opamp_offsets`); the typical ones
+    of the default datasheet 741 would otherwise be counted twice."""
+    from pendulab.circuits.catalog import without_dc_errors
+
+    return without_dc_errors(config.circuit_designs())
 
 
 def search_balance(config=None, samples: int = 1000, seed: int = 0, characteristics=None,
@@ -437,7 +446,7 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
     config = config or THESIS_CONFIG
     u = uncertainty or Uncertainty()
     t_all = time.perf_counter()
-    ch = load_characteristics(characteristics)
+    ch = load_characteristics(characteristics, designs=_measured_designs(config))
     chain = MeasuredChain.from_analysis(ch)
     rig = config.rig
     sensor = calibrated_params(rig, ch)

@@ -105,6 +105,9 @@ def register(subparsers) -> None:
                    help="also the balance point's DC sensitivity: its shift per mV of offset at each node of the "
                         "chain and per mN m of torque bias (the rig's circuits measured in ngspice)")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.add_argument("--toml", action="store_true",
+                   help="print the design as a rig configuration: the summer's parts as live keys (the controller "
+                        "every command then runs), the poles it was sized for as a comment")
     from pendulab.cosim.config import add_config_argument
 
     add_config_argument(p)
@@ -138,6 +141,11 @@ def run(args) -> int:
     design = design_controller(model, poles=poles, lqr_weights=lqr_weights, params=params, summer=summer)
     comparison = compare_models(params, list(config.poles) if poles is None else poles) if args.compare else None
     sensitivity = _dc_sensitivity(config, model, params, design) if args.dc_sensitivity else None
+    if args.toml:
+        if args.json:
+            raise ValueError("design: give --json or --toml, not both")
+        sys.stdout.write(_design_toml(config, design, params, model, summer))
+        return 0
     if args.json:
         out = design.to_dict()
         if comparison is not None:
@@ -158,6 +166,28 @@ def run(args) -> int:
                   "DC sensitivity: none; the loop on the measured chain (K_sys calibrated) is not stable, so "
                   "it has no rest point")
     return 0
+
+
+def _design_toml(config, design, params, model, summer_options) -> str:
+    """The configuration of this design: the rig, its summer as parts, the poles as a comment."""
+    from pendulab.circuits.summer import Summer
+    from pendulab.cosim.config_circuits import summer_parts
+
+    gains = tuple(-float(k) for k in design.kz_sys)
+    try:
+        summer = Summer.from_gains(gains, **summer_options)
+    except ValueError:  # beyond Rf = 100 kOhm's reach: a stiff design
+        summer = Summer.from_gains(gains, **{**summer_options, "rf": 1e6})
+    poles = design.desired_poles if design.desired_poles is not None else design.closed_loop_poles
+    table = dict(config.circuits.get("summer") or {})
+    table = {k: v for k, v in table.items() if k == "opamp"}
+    cfg = config.replace(rig=params, design_model=design.model if design.model in ("thesis", "derived") else model,
+                         poles=tuple(complex(z) for z in poles),
+                         circuits={**config.circuits, "summer": {**table, **summer_parts(summer)}})
+    head = (f"# pendulab design --toml: {design.method} on the {design.model} model; K = "
+            f"[{', '.join(f'{k:.6g}' for k in design.K)}], K_sys = [{', '.join(f'{k:.6g}' for k in design.kz_sys)}]\n"
+            "# [circuits.summer] holds the summer's parts: the controller every command runs with --config\n")
+    return head + cfg.to_toml()
 
 
 def _dc_sensitivity(config, model, params, design):

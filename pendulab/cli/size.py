@@ -223,5 +223,12 @@ def run(args) -> int:
 
         sys.stdout.write(dumps(result.to_dict()) + "\n")
     else:
+        from pendulab.circuits.sizing.toml import config_rows
+
         print(result.to_text())
+        # what --toml writes, in the configuration's own keys and units (the dead zone's are a tenth
+        # of the divider's V_off: the compensator's x10 stage)
+        table, targets, parts = config_rows(result, kwargs)
+        print(f"\n--toml writes [circuits.{table}]: " + ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else
+                                                             f"{k} = {v}" for k, v in targets.items()))
     return 0

@@ -106,7 +106,7 @@ def with_drawn_opamps(designs: dict, seed: int, index: int) -> dict:
     """``designs`` with each datasheet op-amp's DC errors drawn for sample ``index``, as ``balance``
     draws them (:meth:`pendulab.circuits.opamps.DatasheetOpAmp.sample_errors`, from
     ``SeedSequence(seed, spawn_key=(index, 1))``, apart from the parts' draw); one draw per circuit
-    (its op-amps share it: the bench's decks give the part's figures to the subcircuit). Error-free
+    (its op-amps share it), on the instance lines (``DatasheetOpAmp.drawn``). Error-free
     models (``ideal``, ``ua741_ideal``) draw nothing."""
     from pendulab.circuits.opamps import DatasheetOpAmp
 
@@ -116,7 +116,7 @@ def with_drawn_opamps(designs: dict, seed: int, index: int) -> dict:
         op = getattr(d, "opamp", None)
         if isinstance(op, DatasheetOpAmp):
             e = op.sample_errors(rng)
-            d = d.replace(opamp=op.replace(vos_v=e.vos_v, ib_a=e.ib_a, ios_a=e.ios_a))
+            d = d.replace(opamp=op.replace(drawn=e))
         out[name] = d
     return out
 
