@@ -83,7 +83,7 @@ def test_a_merged_deck_has_one_subcircuit_and_output_per_copy(designs):
     lines = text.splitlines()
     assert [ln for ln in lines if ln.startswith("Xdeadzone")] == [f"Xdeadzone__{k} in out__{k} vcc vee deadzone__{k}"
                                                                    for k in range(3)]
-    assert sum(ln.startswith(".subckt opamp_ua741") for ln in lines) == 1    # shared models once
+    assert sum(ln.startswith(".subckt opamp_") for ln in lines) == 1    # shared models once
     assert sum(ln.startswith("VIN ") for ln in lines) == 1                   # one swept source
     assert sum(ln.startswith(".dc ") for ln in lines) == 1
     # each copy's own part values

@@ -79,8 +79,14 @@ def test_a_torque_bias_moves_the_rest_point_only_without_the_integrator(characte
     # alpha back, to within its leak's finite DC gain R2/R1 (an ideal integrator: exactly)
     biased = copy.deepcopy(characteristics)
     biased["summer"]["offset_v"] = 0.02
+    from pendulab.circuits.integrator import Integrator
+    from pendulab.circuits.models import OpAmp
+
+    # the integrator without DC errors of its own (the default datasheet 741 would set the rest point
+    # at its own offset, which the next test checks)
     c = LoopConfig(fidelity="measured", model="derived", design_model="derived", friction="none", x0=(0, 0, 0, 0),
-                   t_end_s=40, params=sensor, gains=K_ROBUST, characteristics=biased)
+                   t_end_s=40, params=sensor, gains=K_ROBUST, characteristics=biased,
+                   circuits={"integrator": Integrator(opamp=OpAmp("ua741_ideal"))})
     a0, r0 = _rest(c)
     a1, r1 = _rest(c.replace(integral_gain=-0.8))
     assert abs(a0) > 0.3                     # degrees: the bias moves it

@@ -36,7 +36,10 @@ FIGURE_TOL = {"bridge.offset_v": (1e-4, 0), "bridge.zero_deg": (1e-3, 0), "bridg
               "bridge.saturation_pos_v": (1e-4, 0), "bridge.saturation_neg_v": (1e-4, 0),
               "bridge.gain_v_per_deg": (0, 1e-7), "deadzone.offset_pos_v": (1e-5, 0),
               "deadzone.offset_neg_v": (1e-5, 0), "deadzone.slope_pos": (0, 1e-5), "deadzone.slope_neg": (0, 1e-5),
-              "deadzone.switch_v": (1e-7, 0)}
+              "deadzone.switch_v": (1e-7, 0),
+              # the datasheet 741's bias currents on the differentiator's inverting node: its ramp
+              # output's last digits follow the merged deck's convergence (seen: 6e-12 V of 5 mV)
+              "differentiator.ramp_output_v": (1e-10, 0), "differentiator.offset_v": (1e-10, 0)}
 
 
 def test_batched_and_per_sample_paths_agree_for_one_seed(calibrated, batched, runner):

@@ -77,6 +77,9 @@ def register(sub) -> None:
     p.add_argument("--calibrate", action="store_true",
                    help="compute K_sys from the measured bridge and differentiator gains, not the thesis's "
                         "nominal ones (measured/spice: the nominal gains leave the loop unstable)")
+    p.add_argument("--opamp", metavar="PART", default=None,
+                   help="every circuit's op-amp (measured, spice): ua741 (the default, the datasheet 741), "
+                        "ua741_worst, tl081, op07, or ua741_ideal / ideal (no DC errors)")
     p.add_argument("--characteristics", metavar="FILE",
                    help="JSON of 'pendulab analyze --json': overrides the measurement of the config's circuits "
                         "(measured, --calibrate)")
@@ -123,6 +126,11 @@ def config_from_args(args):
     args.rig_config = rig  # what the summary says the controller came from
     params = rig.rig
     circuits = rig.circuit_designs() if rig.circuits else None
+    if getattr(args, "opamp", None) is not None:
+        from pendulab.circuits.opamps import opamp_from_name
+
+        op = opamp_from_name(args.opamp)
+        circuits = {n: d.replace(opamp=op) for n, d in rig.circuit_designs().items()}
     if getattr(args, "calibrate", False):
         from pendulab.cosim.controller.calibrate import calibrated_params
         from pendulab.cosim.loop.measured import load_characteristics
@@ -140,7 +148,7 @@ def config_from_args(args):
         pot_gain_error=_num("--pot-gain-error", args.pot_gain_error, "(fraction)"),
         tach_gain_error=_num("--tach-gain-error", args.tach_gain_error, "(fraction)"),
         compensator=bool(args.compensator), characteristics=args.characteristics,
-        integrator=getattr(args, "integrator", "auto"),
+        integrator=getattr(args, "integrator", "auto"), circuits=circuits,
         asymmetric_deadzone=bool(getattr(args, "asymmetric_deadzone", False)) or rig.asymmetric_deadzone,
     )
 
@@ -211,7 +219,10 @@ def run_cosim(args) -> int:
         files.append(str(out / "cosim.gif"))
     from pendulab.cosim.loop.lockstep import gains_run
 
-    summary = {**result.summary(), **gains_run(config), "controller": _controller_of(args)}
+    from pendulab.cosim.loop.diagnose import why_it_fell
+
+    summary = {**result.summary(), **gains_run(config), "controller": _controller_of(args),
+               "why_it_fell": why_it_fell(config, result)}
     if args.json:
         payload = {"schema_version": result.schema_version, **summary, "files": files}
         from pendulab.analysis.jsonio import dumps
@@ -224,6 +235,8 @@ def run_cosim(args) -> int:
         print(f"cosim: {c.fidelity} loop, {c.model} plant (K placed on the {c.design_model or c.model} model), "
               f"{friction}, {c.t_end_s:g} s")
         print(_summary_text(summary))
+        for line in summary["why_it_fell"]:
+            print(line)
         print("wrote " + ", ".join(files))
     return 0
 
@@ -236,7 +249,6 @@ def _controller_of(args) -> str:
 
 def run_study(args) -> int:
     from pendulab.plots.cosim import plot_study, save_figure
-    from pendulab.cosim.loop import LoopConfig
     from pendulab.cosim.studies.sweeps import STUDIES
 
     if args.characteristics is not None and not Path(args.characteristics).is_file():
@@ -244,10 +256,8 @@ def run_study(args) -> int:
     from pendulab.cosim.config import load_config
 
     rig = load_config(args)
-    base = LoopConfig(fidelity=args.fidelity, model=args.model, characteristics=args.characteristics,
-                      params=rig.rig, poles=tuple(rig.poles),
-                      circuits=rig.circuit_designs() if rig.circuits else None,
-                      design_model=design_model_of(args, rig))
+    base = rig.loop_config(fidelity=args.fidelity, model=args.model, characteristics=args.characteristics,
+                           design_model=design_model_of(args, rig))
     from pendulab.progress import progress_bar
 
     t_end = _num("--t-end", args.t_end, "s", positive=True)
