@@ -38,7 +38,7 @@ import numpy as np
 __all__ = [
     "NgspiceSession", "session", "Plot", "SimulationData", "NgspiceNotFoundError",
     "NetlistError", "ConvergenceError", "SimulationError", "SimulationTimeout",
-    "classify", "check_deck", "INSTALL_HINT",
+    "classify", "INSTALL_HINT",
 ]
 
 INSTALL_HINT = "sudo apt-get install ngspice libngspice0-dev   (Debian/Ubuntu; or run `make test`)"
@@ -96,35 +96,6 @@ _ERROR = re.compile(r"error|\berr:|cannot|can't find|unknown|illegal|not in the 
                     r"|unrecognized|no such|undefined|too few|missing", re.I)
 _POISON = re.compile(r"cannot recover", re.I)
 _LINE_NO = re.compile(r"netlist line no\.\s*(\d+)", re.I)
-
-
-# A deck's control block may end the ngspice session (``quit``/``exit``): the worker would die
-# half-way through a request. Such decks are refused before they run.
-_CONTROL_START = re.compile(r"^\s*\.control\b", re.I)
-_CONTROL_END = re.compile(r"^\s*\.endc\b", re.I)
-_SESSION_END = re.compile(r"^\s*(quit|exit)\b", re.I)
-
-
-def check_deck(text: str) -> str:
-    """Refuse a deck whose control block ends the ngspice session (``quit``, ``exit``).
-
-    Raises
-    ------
-    NetlistError
-        Naming the offending line.
-    """
-    in_control = False
-    for n, line in enumerate(text.splitlines(), 1):
-        if _CONTROL_START.match(line):
-            in_control = True
-        elif _CONTROL_END.match(line):
-            in_control = False
-        elif in_control:
-            for cmd in line.split(";"):
-                if _SESSION_END.match(cmd):
-                    raise NetlistError(f"line {n}: a .control block may not end the ngspice session "
-                                       f"({cmd.strip().split()[0]}); remove it", line.strip())
-    return text
 
 
 def classify(lines):
@@ -249,6 +220,7 @@ class NgspiceSession:
         self._ffi = ffi
         self.lines: list[str] = []
         self.poisoned = False
+        self.ended = False           # a deck's quit or exit ended the session (ngspice's ControlledExit)
         self.host = None
         self.host_error: BaseException | None = None
         #: which GetVSRCData and GetSyncData a lock-step host gets: "auto" (the compiled ones of
@@ -274,6 +246,14 @@ class NgspiceSession:
                 prefix, _, content = text.partition(" ")
                 (shared._stderr if prefix == "stderr" else shared._stdout).append(content)
                 return 0
+
+            @staticmethod
+            def _exit(exit_status, immediate_unloding, quit_exit, ngspice_id, user_data):
+                # the session ended (a quit or exit that reached ngspice by a route check_deck did
+                # not see): this process's ngspice is unusable, and its worker is replaced
+                owner.poisoned = True
+                owner.ended = owner.ended or bool(quit_exit)   # quit/exit, not a netlist error's detach
+                return exit_status
 
             @staticmethod
             def _send_init_data(data, ngspice_id, user_data):
@@ -413,10 +393,13 @@ class NgspiceSession:
         return out
 
     def load(self, deck: str) -> list[str]:
-        """Load a netlist; raise :class:`NetlistError` quoting ngspice and the offending line."""
+        """Load a netlist; raise :class:`NetlistError` quoting ngspice and the offending line.
+
+        The deck is not checked here: :func:`pendulab.analysis.deckcheck.check_deck` refuses what
+        would end the session, before a runner sends it; a quit that reaches ngspice anyway ends this
+        session (``ended``, ``poisoned``), and its worker is replaced."""
         if self.poisoned:
             raise SimulationError("this process's ngspice is unusable after an earlier netlist error")
-        check_deck(deck)
         ffi = self._ffi
         lines = [ln for ln in deck.splitlines() if ln.strip()] + [""]
         keep = [ffi.new("char[]", ln.encode("utf-8")) for ln in lines] + [ffi.NULL]
@@ -426,6 +409,9 @@ class NgspiceSession:
         _, conv, errors = classify(out)
         if any(_POISON.search(x) for x in out):
             self.poisoned = True
+        if self.ended:
+            raise SimulationError("the deck ended the ngspice session (quit or exit in a .control block); "
+                                  "remove it")
         if rc or errors:
             message = _first_error(errors or out)
             if re.match(r"error on line \d+", message, re.I):  # the reason follows the line it quotes
@@ -451,6 +437,9 @@ class NgspiceSession:
             where = f" at {element}" + (f" (line {line!r})" if line else "") if element else ""
             raise SimulationError(f"ngspice aborted the {analysis} analysis{where}: {errors[0]}"
                                   + (f" ({errors[1]})" if len(errors) > 1 else ""))
+        if self.ended:
+            raise SimulationError("the deck ended the ngspice session (quit or exit in a .control block); "
+                                  "remove it")
         return out
 
     def plots(self) -> list[Plot]:

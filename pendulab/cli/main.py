@@ -24,6 +24,7 @@ __all__ = ["main", "build_parser", "command_of", "COMMANDS", "COMMAND_MODULES"]
 #: (tests/test_cli_imports.py checks that the row's help is the module's own).
 COMMANDS = {
     "netlists": ("pendulab.cli.netlists", "regenerate the SPICE decks in netlists/ (or --check them)"),
+    "equations": ("pendulab.cli.equations", "regenerate the plant's generated code (or --check it)"),
     "analyze": ("pendulab.cli.analyze", "measure each circuit's transfer characteristic in ngspice"),
     "bode": ("pendulab.cli.analyze", "Bode plot of a circuit's simulated response beside its ideal one"),
     "size": ("pendulab.cli.size", "size a circuit's parts from targets and a preferred-number series"),
@@ -38,6 +39,9 @@ COMMANDS = {
     "balance": ("pendulab.cli.balance",
                 "search controllers for the rig as built: yield under its uncertainty, spice check"),
     "report": ("pendulab.cli.report", "run everything and write a static HTML verification report"),
+    "schematic": ("pendulab.cli.schematic", "draw circuits' schematics (checked against their decks)"),
+    "bom": ("pendulab.cli.bom", "the bill of materials of a configuration's whole controller"),
+    "export": ("pendulab.cli.export", "export the controller's boards for a CAD tool (KiCad)"),
 }
 
 #: the command modules, in the order of ``pendulab --help``
@@ -188,6 +192,9 @@ def main(argv=None) -> int:
 
 def _dispatch(args) -> int:
     try:
+        from pendulab.cosim.envvars import check_environment
+
+        check_environment()   # every command, whether or not it reaches the loop
         _check_out(args)
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
