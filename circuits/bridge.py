@@ -107,7 +107,7 @@ class Bridge(CircuitBase):
         bal = size_bridge_balance(beta0_deg, v_reg=base.v_reg, r_pot=base.r_pot,
                                   travel_deg=base.travel_deg, R6=base.R6, R7=base.R7, R8=base.R8, **load)
         # the calculator measures w from the R7 (ground) end, as R8_wiper does: R8b = w * R8
-        return base.replace(R8_wiper=bal.parts["w"])
+        return base.replace(R8_wiper=bal.parts["R8_wiper"])
 
     @property
     def diffamp_gain(self) -> float:

@@ -129,9 +129,9 @@ def test_bridge_sizers_take_every_parameter_and_default_to_the_bridge_as_built(c
     assert code == 0, err
     d = json.loads(out)
     assert d["parts"]["R6"] == 470.0 and d["parts"]["R8"] == 1000.0
-    assert d["parts"]["w"] != pytest.approx(Bridge.balanced().R8_wiper, abs=1e-6)   # the 5 k pot moved it
+    assert d["parts"]["R8_wiper"] != pytest.approx(Bridge.balanced().R8_wiper, abs=1e-6)   # the 5 k pot moved it
     code, out, _ = run(capsys, "size", "bridge-balance", "--json")
-    assert json.loads(out)["parts"]["w"] == pytest.approx(Bridge.balanced().R8_wiper, abs=1e-12)
+    assert json.loads(out)["parts"]["R8_wiper"] == pytest.approx(Bridge.balanced().R8_wiper, abs=1e-12)
 
 
 def test_bridge_slope_sizer_meets_its_slope_in_ngspice(capsys, tmp_path):
