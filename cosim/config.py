@@ -206,8 +206,10 @@ class RigConfig:
         """Where the controller every command runs comes from: ``"parts"`` (the summer's parts in
         ``[circuits.summer]``), ``"gains"`` (its ``gains`` target, sized), or ``"poles"`` (``[design]``
         poles placed on this rig, the summer sized for them)."""
+        from pendulab.cosim.config_circuits import SUMMER_GAIN_PARTS
+
         table = self.circuits.get("summer") or {}
-        if any(k in circuit_keys("summer")[1] for k in table):
+        if any(k in SUMMER_GAIN_PARTS for k in table):
             return "parts"
         return "gains" if "gains" in table else "poles"
 
@@ -297,11 +299,14 @@ class RigConfig:
                          for name, table in self.circuits.items()}
         return d
 
-    def to_toml(self, comments: bool = True) -> str:
+    def to_toml(self, comments: bool = True, poles_as_comment: bool = False) -> str:
         """TOML text that :func:`config_from_toml` reads back to an equal configuration.
 
         With ``comments``, each key carries its unit and source, and each circuit without
-        overrides lists its nominal parts as comments (uncomment one to override it).
+        overrides lists its nominal parts as comments (uncomment one to override it). With
+        ``poles_as_comment`` and a summer given as parts, the poles are a comment (what the parts
+        were sized for: a design's own file, ``design --toml``, ``balance``'s chosen.toml); else
+        they stay a key, noted as unused, so that the text reads back to an equal configuration.
         """
         d = self.to_dict()
         lines = []
@@ -325,9 +330,11 @@ class RigConfig:
                 if section == "design" and k == "poles":
                     note = "desired closed-loop poles [1/s]: numbers or [re, im]"
                     if self.controller_source == "parts":  # a sizing target only: the parts are the controller
-                        lines.append(f"# poles = {_toml_value(v)}  # what [circuits.summer] below was sized for; "
-                                     "not used: its parts are the controller")
-                        continue
+                        if poles_as_comment:
+                            lines.append(f"# poles = {_toml_value(v)}  # what [circuits.summer] below was sized "
+                                         "for; not read: its parts are the controller")
+                            continue
+                        note = "not used while [circuits.summer] gives the summer's parts (they are the controller)"
                 if section == "tolerances":
                     note = ("uniform within +/-tol, or normal with tol = 3 sigma" if k == "distribution"
                             else "fraction of nominal")

@@ -12,6 +12,10 @@ from pendulab.cosim.config_keys import ConfigError
 
 __all__ = ["circuit_keys", "circuit_switches", "build_circuit", "merge_sizer_tables", "summer_parts", "SIZER_TABLES"]
 
+#: the summer's parts that set its gains: given any of them, the table is the circuit on the board
+#: (the controller), not a sizing target (``Rf`` or a pot alone still sizes the rest for the design)
+SUMMER_GAIN_PARTS = tuple(f"{p}{i}" for p in ("R", "w") for i in range(1, 5))
+
 #: circuit -> the sub-tables its sizers write (``size diffamp --toml`` writes ``[circuits.bridge.diffamp]``):
 #: several sizings of one circuit concatenate into one valid file, merged here
 SIZER_TABLES = {"bridge": ("diffamp", "balance", "slope")}
@@ -139,7 +143,7 @@ def build_circuit(name: str, overrides: Mapping[str, Any] | None = None, summer_
         targets["gains"] = tuple(targets["gains"])
     if cls is Bridge and not targets:
         design = Bridge(**kw).balanced()
-    elif name == "summer" and parts and "gains" not in overrides:
+    elif name == "summer" and any(k in SUMMER_GAIN_PARTS for k in parts) and "gains" not in overrides:
         design = cls(**kw)  # the parts on the board: nothing is sized (the rest are the thesis's)
     elif targets or kw:
         design = _ctor(cls)(**targets, **kw)

@@ -3,8 +3,9 @@
 The commands are read from the documents as they are now (code blocks and indented blocks), so
 the test follows the documentation wherever it moves. A line is an example when it starts with
 ``pendulab `` and holds no synopsis notation (``[...]``, ``a|b``, ``...``, a METAVAR such as FILE);
-a trailing ``# comment`` is dropped and ``> FILE`` writes the command's output there, as a shell
-would. Each document's examples run in order in one fresh directory (a later one may read what an
+a trailing ``# comment`` is dropped and ``> FILE`` (``>> FILE``) writes (appends) the command's
+output there, as a shell would; the repository's ``docs/``, ``examples/`` and ``netlists/`` are
+where an example run from the repository's root finds them. Each document's examples run in order in one fresh directory (a later one may read what an
 earlier one wrote), in this process (``pendulab.cli.main``), and each must exit 0. Slow: a
 document's examples include co-simulations in ngspice (seconds each).
 """
@@ -61,7 +62,8 @@ def test_the_parser_keeps_examples_and_drops_synopses():
 
 
 def _run(line: str, cwd: Path) -> tuple[int, str, str]:
-    cmd, _, target = line.partition(" > ")
+    append = " >> " in line
+    cmd, _, target = line.partition(" >> " if append else " > ")
     argv = shlex.split(cmd)[1:]
     out, err = io.StringIO(), io.StringIO()
     old = os.getcwd()
@@ -72,7 +74,8 @@ def _run(line: str, cwd: Path) -> tuple[int, str, str]:
         if target:
             path = cwd / target.strip()
             path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(out.getvalue())
+            with open(path, "a" if append else "w", encoding="utf-8") as fh:
+                fh.write(out.getvalue())
     finally:
         os.chdir(old)
     return code, out.getvalue(), err.getvalue()
@@ -81,6 +84,10 @@ def _run(line: str, cwd: Path) -> tuple[int, str, str]:
 @pytest.mark.slow
 @pytest.mark.parametrize("doc", DOCS, ids=[d.name for d in DOCS])
 def test_every_example_runs_as_written(doc, tmp_path):
+    # the repository's files an example names (docs/balance/chosen.toml, examples/...), as from its root
+    for name in ("docs", "examples", "netlists"):
+        if (ROOT / name).exists():
+            (tmp_path / name).symlink_to(ROOT / name)
     for line in examples(doc.read_text(encoding="utf-8")):
         code, out, err = _run(line, tmp_path)
         assert code == 0, f"{doc.name}: `{line}` exited {code}: {err.strip()[-400:]}"

@@ -15,7 +15,8 @@ def run(capsys, *argv):
 
 def _cosim(capsys, tmp_path, fidelity, *extra):
     code, out, err = run(capsys, "cosim", "--fidelity", fidelity, "--t-end", "3", "--calibrate", "--no-animation",
-                         "--json", "--out", tmp_path / f"o_{fidelity}", "-q", *extra)
+                         "--json", "--out", tmp_path / f"o_{fidelity}", "-q", "--opamp", "ua741_ideal", *extra)
+    # (the error-free 741: the untrimmed datasheet offsets, the default, move the rest point to the range limit)
     assert code == 0, err
     return json.loads(out)
 
@@ -70,7 +71,9 @@ def test_strict_names_each_circuit_that_misses_its_targets(capsys, tmp_path):
     path = tmp_path / "miss.toml"
     path.write_text("[circuits.differentiator]\nkd_s = 0.02\nR1 = 10.5e3\nC1 = 1e-6\nR2 = 10.5e3\nC2 = 270e-9\n"
                     "[circuits.range_limit]\nangle_limit_deg = 30.0\nRref_top = 49.9e3\nRref_bot = 10.2e3\n")
-    code, out, err = run(capsys, "analyze", "differentiator", "range_limit", "bridge", "--config", path, "--strict")
+    # the error-free 741: with the datasheet part (the default) the untrimmed bridge misses its zero too
+    code, out, err = run(capsys, "analyze", "differentiator", "range_limit", "bridge", "--config", path, "--strict",
+                         "--opamp", "ua741_ideal")
     assert code == 1
     assert len(err.splitlines()) == 1 and err.startswith("pendulab: analyze --strict:")
     assert "differentiator misses kd_s" in err and "range_limit misses trip_pos_deg" in err
@@ -139,8 +142,8 @@ def test_bridge_slope_sizer_meets_its_slope_in_ngspice(capsys, tmp_path):
     assert code == 0, err
     path = tmp_path / "slope.toml"
     path.write_text(out)
-    code, out, err = run(capsys, "analyze", "bridge", "--config", path, "--strict", "--json")
-    assert code == 0, err
+    code, out, err = run(capsys, "analyze", "bridge", "--config", path, "--strict", "--json", "--opamp", "ua741_ideal")
+    assert code == 0, err     # (the datasheet 741's untrimmed offset would miss the zero: R8 is trimmed on the bench)
     row = next(r for r in json.loads(out)["bridge"]["comparisons"] if r["quantity"] == "bridge_gain_v_per_deg")
     assert row["target"] == 0.1 and row["source"].startswith("config")
     assert row["measured"] == pytest.approx(0.1, rel=0.02)
@@ -185,8 +188,13 @@ def test_every_toml_section_reads_back_and_builds_the_sized_parts(capsys, tmp_pa
     for part, value in sized.items():
         if part.startswith(("invert", "P")) or (circuit == "summer" and part.startswith("w")):
             continue
-        assert getattr(design, names.get(part, part)) == pytest.approx(value), part
-    assert cfg.circuit_targets()[circuit]
+        # a wiper is written to 4 decimals (docs/config.md), as the sizing's table shows it
+        tol = 5e-5 if names.get(part, part).endswith("_wiper") else None
+        assert getattr(design, names.get(part, part)) == pytest.approx(value, abs=tol), part
+    if circuit == "summer":   # a summer is its parts: the gains it was sized for are a comment
+        assert cfg.controller_source == "parts" and "# gains = " in out
+    else:
+        assert cfg.circuit_targets()[circuit]
 
 
 def test_cosim_honours_the_configs_design_model(capsys, tmp_path):

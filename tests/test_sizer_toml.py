@@ -84,7 +84,7 @@ def test_balances_chosen_config_is_its_parts_and_runs_them_on_a_changed_rig():
     from pendulab.cosim.config import THESIS_CONFIG, config_from_toml
 
     cand = Candidate("thesis", "thesis", THESIS_CONFIG.design.K)
-    text = chosen_config(cand, THESIS_CONFIG.rig).to_toml()
+    text = chosen_config(cand, THESIS_CONFIG.rig).to_toml(poles_as_comment=True)
     cfg = config_from_toml(text, source="chosen.toml")
     assert cfg.controller_source == "parts"
     changed = config_from_toml(text.replace("b = 0.004", "b = 0.002", 1), source="chosen_b.toml")

@@ -267,12 +267,12 @@ def write_outputs(result, directory) -> list[Path]:
                       "([circuits.integrator]; decks/integrator.cir).") + "\n")
     if chosen.dither is not None:
         header += f"# needs a {chosen.dither[0]:g} V, {chosen.dither[1]:g} Hz dither (not expressible here).\n"
-    put("chosen.toml", header + cfg.to_toml())
+    put("chosen.toml", header + cfg.to_toml(poles_as_comment=True))
     if result.rig_change is not None:
         rc = result.rig_change.candidate
         put("rig_change.toml", f"# pendulab balance: the rig change {rc.name} ({rc.notes}), yield "
                                f"{100 * result.rig_change.yield_fraction:.1f} % of {result.rig_change.n}; "
-                               "[design] model = derived.\n" + chosen_config(rc, rc.params).to_toml())
+                               "[design] model = derived.\n" + chosen_config(rc, rc.params).to_toml(poles_as_comment=True))
     for name, design in controller_circuits(chosen, sensor).items():
         put(f"decks/{name}.cir", design.netlist())
     cascade = next((r.candidate for r in result.results if r.candidate.structure == "cascade"), None)

@@ -139,6 +139,11 @@ def run(args) -> int:
 
         check_series("--series", summer["series"], "resistor")
     design = design_controller(model, poles=poles, lqr_weights=lqr_weights, params=params, summer=summer)
+    if config.controller_source != "poles":  # say which controller the other commands run
+        print(f"pendulab: design: {config.source} gives its controller as [circuits.summer] "
+              f"{'parts' if config.controller_source == 'parts' else 'gains'} (K_sys = "
+              f"{', '.join(f'{k:.5g}' for k in config.kz_sys)}), which cosim and the others run; this is a "
+              "new design placed at the poles (pendulab config check shows what runs)", file=sys.stderr)
     comparison = compare_models(params, list(config.poles) if poles is None else poles) if args.compare else None
     sensitivity = _dc_sensitivity(config, model, params, design) if args.dc_sensitivity else None
     if args.toml:
@@ -187,7 +192,7 @@ def _design_toml(config, design, params, model, summer_options) -> str:
     head = (f"# pendulab design --toml: {design.method} on the {design.model} model; K = "
             f"[{', '.join(f'{k:.6g}' for k in design.K)}], K_sys = [{', '.join(f'{k:.6g}' for k in design.kz_sys)}]\n"
             "# [circuits.summer] holds the summer's parts: the controller every command runs with --config\n")
-    return head + cfg.to_toml()
+    return head + cfg.to_toml(poles_as_comment=True)
 
 
 def _dc_sensitivity(config, model, params, design):
