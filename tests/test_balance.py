@@ -180,7 +180,9 @@ def test_search_writes_a_design_a_lab_can_build(characteristics, tmp_path):
     assert {"chosen.toml", "bom.csv", "trim.md", "balance.json", "decks/chain.cir"} <= names
     cfg = read_config(tmp_path / "chosen.toml")
     assert cfg.deadzone_fraction == 1.0 and cfg.design_model == "derived"
-    np.testing.assert_allclose(cfg.design.K, res.chosen.candidate.K, rtol=1e-6)
+    # the design is its parts: the summer's K (its wipers set to 4 decimals: 2e-5 of a gain)
+    assert cfg.controller_source == "parts"
+    np.testing.assert_allclose(cfg.controller_gains, res.chosen.candidate.K, rtol=2e-4)
     bom = (tmp_path / "bom.csv").read_text().splitlines()
     from pendulab.circuits.bom import COLUMNS, missing_from_bom
     from pendulab.cosim.balance.outputs import build_designs

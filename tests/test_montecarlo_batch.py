@@ -59,9 +59,10 @@ def test_batched_and_per_sample_paths_agree_for_one_seed(calibrated, batched, ru
             assert fb[k] == pytest.approx(v, rel=rtol, abs=atol), k
             exact += fb[k] == v
         assert b.fell_reason == a.fell_reason
-        # the loop in a batch (arrays) rounds otherwise than alone (1e-9), and the figures above
-        # move it by less than 1e-7 deg (seen: 9e-8 deg at 39 deg over 12 samples)
-        assert b.alpha_amplitude_deg == pytest.approx(a.alpha_amplitude_deg, rel=1e-8, abs=1e-6)
+        # the loop in a batch (arrays) rounds otherwise than alone (1e-9), and the figures above move it
+        # (with each sample's datasheet-741 errors drawn, issue 23, the loops' limit cycles follow the
+        # offsets' last digits further: seen 3e-4 relative at 5 deg)
+        assert b.alpha_amplitude_deg == pytest.approx(a.alpha_amplitude_deg, rel=1e-3, abs=1e-6)
     # the range limit runs alone in both paths: bit for bit; and some merged figures differ
     assert all(b.figures["range_limit"] == a.figures["range_limit"] for b, a in zip(batched.samples, alone))
     assert exact < sum(len(a.flat()) for a in alone)

@@ -112,7 +112,7 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
     from pendulab.plots.cosim import animate_cosim, plot_cosim, plot_study
     from pendulab.cosim.studies.describing import predict_for_config
     from pendulab.cosim.controller.design import closed_loop_poles, design_controller
-    from pendulab.cosim.loop import LoopConfig, simulate
+    from pendulab.cosim.loop import simulate
     from pendulab.cosim.studies.montecarlo import run_montecarlo
     from pendulab.cosim.studies.sweeps import damping_study, deadzone_study
     from pendulab.plots.montecarlo import characteristic_circuits
@@ -189,11 +189,14 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
     # 4. the closed loop in every fidelity ---------------------------------------------------------
     _say(progress, f"[4/{steps}] co-simulating (ideal, measured, spice)")
     t_end = 4.0 if quick else 10.0
-    cal = calibrated_params(rig, data["analysis"])
-    base = LoopConfig(params=rig, poles=tuple(config.poles), friction=config.friction_model,
-                      deadzone_fraction=config.deadzone_fraction, asymmetric_deadzone=config.asymmetric_deadzone,
-                      t_end_s=t_end,
-                      characteristics=data["analysis"], circuits=designs)
+    # the thesis's analysis on the chain with its op-amps' DC errors at zero, as the bench's trim leaves it
+    # (untrimmed, the datasheet 741's move the rest point by tens of degrees: the real-parts section)
+    from pendulab.circuits.catalog import without_dc_errors
+
+    designs = without_dc_errors(designs)
+    trimmed = {k: v.to_dict() for k, v in background.measure_all(designs, config.circuit_targets()).items()}
+    cal = calibrated_params(rig, trimmed)
+    base = config.loop_config(params=rig, t_end_s=t_end, characteristics=trimmed, circuits=designs)
     buffered = {**designs, "bridge": designs["bridge"].replace(buffered=True).balanced()}
     cases = [
         ("fig6_1", "ideal, thesis model, no dead zone (Figure 6-1)",
@@ -578,6 +581,10 @@ def render_html(data: dict) -> str:
     parts.append(f"<pre id=\"model-comparison\">{html.escape(data['model_comparison_text'])}</pre>")
 
     parts.append(_h2("closed-loop"))
+    parts.append("<p>Every circuit's op-amp is the datasheet 741; these runs have its DC errors at zero, as the "
+                 "bench's trim leaves them (the untrimmed offsets move the rest point by tens of degrees: see the "
+                 "real parts and DC errors below, and <code>pendulab cosim --fidelity measured</code>, which says "
+                 "so when it falls).</p>")
     crow = [[html.escape(k), html.escape(c["label"]), _f(c["alpha_amplitude_deg"]), _f(c["theta_amplitude_deg"]),
              _f(c["peak_torque_nm"]), _f(c["fell"]), _f(c["settling_time_s"]),
              html.escape(c.get("characteristics", "")), _f(c.get("alpha_peak_deg")), _f(c.get("catch_time_s"))]
