@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from pendulab.analysis.jsonio import SCHEMA_VERSION, atomic_write_bytes, dumps, to_jsonable
+from pendulab.report.schematics import build_section, render_section
 
 __all__ = ["build_report", "render_html", "conclusions", "BALANCE_SAMPLES"]
 
@@ -141,6 +142,7 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
     for fname, text in decks.items():
         atomic_write_bytes(out / "netlists" / fname, text.encode("ascii"))
     data["netlists"] = [f"netlists/{f}" for f in decks]
+    data["build"] = build_section(config, out)  # the boards' schematics and BOM (issue 25)
 
     # 2. every analysis ---------------------------------------------------------------------------
     _say(progress, f"[2/{steps}] measuring every circuit in ngspice")
@@ -502,7 +504,8 @@ def _img(src, alt, wide=False):
 
 
 _SECTIONS = (("conclusion", "Conclusion"), ("rig", "The rig: parameters and parts"),
-             ("circuits", "Circuits against their targets"), ("design", "Plant models and design"),
+             ("circuits", "Circuits against their targets"), ("build", "Build: schematics and bill of materials"),
+             ("design", "Plant models and design"),
              ("closed-loop", "Closed loop"), ("studies", "Studies"), ("montecarlo", "Monte-Carlo tolerance analysis"),
              ("balance", "Balancing the rig as built"), ("data", "Data"))
 
@@ -567,6 +570,7 @@ def render_html(data: dict) -> str:
     parts.append("<p>Decks: " + ", ".join(f'<a href="{html.escape(p)}">{html.escape(p.split("/")[-1])}</a>'
                                           for p in data["netlists"]) + ".</p>")
 
+    parts += [_h2("build") + render_section(data["build"], _table)] if "build" in data else []
     parts.append(_h2("design"))
     drows = []
     for model, d in data["designs"].items():
