@@ -192,9 +192,7 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
     _say(progress, f"[4/{steps}] co-simulating (ideal, measured, spice)")
     t_end = 4.0 if quick else 10.0
     # the thesis's analysis on the chain with its op-amps' DC errors at zero, as the bench's trim leaves it
-    # (untrimmed, the datasheet 741's move the rest point by tens of degrees: the real-parts section)
     from pendulab.circuits.catalog import without_dc_errors
-
     designs = without_dc_errors(designs)
     trimmed = {k: v.to_dict() for k, v in background.measure_all(designs, config.circuit_targets()).items()}
     cal = calibrated_params(rig, trimmed)
@@ -585,10 +583,8 @@ def render_html(data: dict) -> str:
     parts.append(f"<pre id=\"model-comparison\">{html.escape(data['model_comparison_text'])}</pre>")
 
     parts.append(_h2("closed-loop"))
-    parts.append("<p>Every circuit's op-amp is the datasheet 741; these runs have its DC errors at zero, as the "
-                 "bench's trim leaves them (the untrimmed offsets move the rest point by tens of degrees: see the "
-                 "real parts and DC errors below, and <code>pendulab cosim --fidelity measured</code>, which says "
-                 "so when it falls).</p>")
+    parts.append("<p>The op-amps are datasheet 741s with their DC errors at zero, as trimmed (untrimmed they move "
+                 "the rest point by tens of degrees: see the real parts below).</p>")
     crow = [[html.escape(k), html.escape(c["label"]), _f(c["alpha_amplitude_deg"]), _f(c["theta_amplitude_deg"]),
              _f(c["peak_torque_nm"]), _f(c["fell"]), _f(c["settling_time_s"]),
              html.escape(c.get("characteristics", "")), _f(c.get("alpha_peak_deg")), _f(c.get("catch_time_s"))]
