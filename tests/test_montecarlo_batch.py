@@ -39,7 +39,8 @@ FIGURE_TOL = {"bridge.offset_v": (1e-4, 0), "bridge.zero_deg": (1e-3, 0), "bridg
               "deadzone.switch_v": (1e-7, 0),
               # the datasheet 741's bias currents on the differentiator's inverting node: its ramp
               # output's last digits follow the merged deck's convergence (seen: 6e-12 V of 5 mV)
-              "differentiator.ramp_output_v": (1e-10, 0), "differentiator.offset_v": (1e-10, 0)}
+              "differentiator.ramp_output_v": (1e-10, 0), "differentiator.offset_v": (1e-10, 0),
+              "differentiator.ramp_gain_s": (0, 1e-8)}
 
 
 def test_batched_and_per_sample_paths_agree_for_one_seed(calibrated, batched, runner):

@@ -140,7 +140,7 @@ def config_from_args(args):
     fraction = (rig.deadzone_fraction if args.deadzone_fraction is None else
                 _num("--deadzone-fraction", args.deadzone_fraction, "(fraction of T_f)", nonnegative=True))
     try:
-        return _loop_config(args, rig, params, fraction, x0, ref, seed_text)
+        return _loop_config(args, rig, params, fraction, x0, ref, seed_text, circuits)
     except ValueError as exc:   # the library names its field: the user typed the option
         raise ValueError(_as_option(str(exc))) from None
 
@@ -156,7 +156,7 @@ def _as_option(text: str) -> str:
     return re.sub(r"\b(" + "|".join(_OPTION_OF) + r")\b", lambda m: _OPTION_OF[m.group(1)], text)
 
 
-def _loop_config(args, rig, params, fraction, x0, ref, seed_text):
+def _loop_config(args, rig, params, fraction, x0, ref, seed_text, circuits):
     return rig.loop_config(
         fidelity=args.fidelity, model=plant_model_of(args, rig), friction=args.friction or rig.friction_model,
         deadzone_fraction=fraction, params=params, design_model=design_model_of(args, rig),
