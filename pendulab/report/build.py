@@ -191,9 +191,9 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
     # 4. the closed loop in every fidelity ---------------------------------------------------------
     _say(progress, f"[4/{steps}] co-simulating (ideal, measured, spice)")
     t_end = 4.0 if quick else 10.0
-    # the thesis's analysis on the chain with its op-amps' DC errors at zero, as the bench's trim leaves it
-    from pendulab.circuits.catalog import without_dc_errors
-    designs = without_dc_errors(designs)
+    # the thesis's analysis on the error-free 741 (ua741_ideal: its swing the +/-10.5 V of Appendix A.5)
+    from pendulab.circuits.models import OpAmp
+    designs = {n: d.replace(opamp=OpAmp("ua741_ideal")) for n, d in designs.items()}
     trimmed = {k: v.to_dict() for k, v in background.measure_all(designs, config.circuit_targets()).items()}
     cal = calibrated_params(rig, trimmed)
     base = config.loop_config(params=rig, t_end_s=t_end, characteristics=trimmed, circuits=designs)
@@ -583,8 +583,8 @@ def render_html(data: dict) -> str:
     parts.append(f"<pre id=\"model-comparison\">{html.escape(data['model_comparison_text'])}</pre>")
 
     parts.append(_h2("closed-loop"))
-    parts.append("<p>The op-amps are datasheet 741s with their DC errors at zero, as trimmed (untrimmed they move "
-                 "the rest point by tens of degrees: see the real parts below).</p>")
+    parts.append("<p>These runs have the error-free 741 (<code>ua741_ideal</code>, the thesis's ±10.5 V swing); the "
+                 "datasheet 741, every circuit's default, untrimmed moves the rest point by tens of degrees.</p>")
     crow = [[html.escape(k), html.escape(c["label"]), _f(c["alpha_amplitude_deg"]), _f(c["theta_amplitude_deg"]),
              _f(c["peak_torque_nm"]), _f(c["fell"]), _f(c["settling_time_s"]),
              html.escape(c.get("characteristics", "")), _f(c.get("alpha_peak_deg")), _f(c.get("catch_time_s"))]
