@@ -225,7 +225,7 @@ def run(args) -> int:
     else:
         from pendulab.circuits.sizing.toml import config_rows
 
-        print(result.to_text())
+        print(result.text())
         # what --toml writes, in the configuration's own keys and units (the dead zone's are a tenth
         # of the divider's V_off: the compensator's x10 stage)
         table, targets, parts = config_rows(result, kwargs)
