@@ -478,20 +478,25 @@ def config_from_dict(data: Mapping, source: str = "<dict>") -> RigConfig:
     except ValueError as exc:
         raise ConfigError(f"{where}: [tolerances] {exc}") from None
 
-    circuits = data.get("circuits", {})
-    if not isinstance(circuits, Mapping):
-        raise ConfigError(f"{where}: [circuits] must hold one table per circuit, got {circuits!r}")
-    from pendulab.cosim.config_circuits import merge_sizer_tables
-
-    notes: list = []
-    circuits = {name: merge_sizer_tables(name, t, where, notes) if isinstance(t, Mapping) else t
-                for name, t in circuits.items()}
-    extra["notes"] = tuple(notes)
-    extra["circuits"] = {name: dict(t) if isinstance(t, Mapping) else t for name, t in circuits.items()}
-    given += [f"circuits.{name}.{k}" for name, t in circuits.items() if isinstance(t, Mapping) for k in t]
+    extra["circuits"], extra["notes"], keys = _circuit_tables(data, where)
+    given += keys
     cfg = _with_derived(RigConfig(rig=rig, source=source, given=tuple(given), **extra), hand)
     cfg.circuit_designs()  # size the circuits now: a target out of reach is a configuration error
     return cfg
+
+
+def _circuit_tables(data: Mapping, where) -> tuple[dict, tuple, list]:
+    """``(circuits, notes, given keys)`` of the file's ``[circuits.*]``, its sizers' sub-tables merged."""
+    from pendulab.cosim.config_circuits import merge_sizer_tables
+
+    circuits = data.get("circuits", {})
+    if not isinstance(circuits, Mapping):
+        raise ConfigError(f"{where}: [circuits] must hold one table per circuit, got {circuits!r}")
+    notes: list = []
+    circuits = {name: merge_sizer_tables(name, t, where, notes) if isinstance(t, Mapping) else t
+                for name, t in circuits.items()}
+    given = [f"circuits.{name}.{k}" for name, t in circuits.items() if isinstance(t, Mapping) for k in t]
+    return {name: dict(t) if isinstance(t, Mapping) else t for name, t in circuits.items()}, tuple(notes), given
 
 
 def _with_derived(cfg: RigConfig, hand: Mapping) -> RigConfig:

@@ -103,6 +103,14 @@ def _build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wo
         background.close(abort=not done)
 
 
+def _error_free(designs: dict) -> dict:
+    """The designs with the error-free 741 (``ua741_ideal``): the datasheet 741, every circuit's default,
+    untrimmed moves the rest point by tens of degrees (the real-parts section shows it)."""
+    from pendulab.circuits.models import OpAmp
+
+    return {n: d.replace(opamp=OpAmp("ua741_ideal")) for n, d in designs.items()}
+
+
 def _build_in(config, out, figs, started, background, *, mc_samples, workers, seed, quick, progress):
     """:func:`_build_report`'s work, with ``background`` (a :class:`pendulab.report.background.Background`)
     running the independent parts."""
@@ -193,9 +201,7 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
     # 4. the closed loop in every fidelity ---------------------------------------------------------
     _say(progress, f"[4/{steps}] co-simulating (ideal, measured, spice)")
     t_end = 4.0 if quick else 10.0
-    # the thesis's analysis on the error-free 741 (ua741_ideal: its swing the +/-10.5 V of Appendix A.5)
-    from pendulab.circuits.models import OpAmp
-    designs = {n: d.replace(opamp=OpAmp("ua741_ideal")) for n, d in designs.items()}
+    designs = _error_free(designs)  # the thesis's analysis: ua741_ideal, its swing Appendix A.5's 10.5 V
     trimmed = {k: v.to_dict() for k, v in background.measure_all(designs, config.circuit_targets()).items()}
     cal = calibrated_params(rig, trimmed)
     base = config.loop_config(params=rig, t_end_s=t_end, characteristics=trimmed, circuits=designs)
@@ -388,7 +394,8 @@ _SECTIONS = (("verdict", "Verdict: does the rig balance, with what, what to chan
              ("rig", "The rig: parameters and parts"),
              ("circuits", "Circuits against their targets"), ("build", "Build: schematics and bill of materials"),
              ("design", "Plant models and design"),
-             ("closed-loop", "Closed loop"), ("studies", "Studies"), ("montecarlo", "Monte-Carlo tolerance analysis"),
+             ("closed-loop", "Closed loop (error-free 741, ua741_ideal)"), ("studies", "Studies"),
+             ("montecarlo", "Monte-Carlo tolerance analysis"),
              ("balance", "Balancing the rig as built"), ("data", "Data"))
 
 
@@ -495,8 +502,6 @@ def render_html(data: dict) -> str:
     parts.append(f"<pre id=\"model-comparison\">{html.escape(data['model_comparison_text'])}</pre>")
 
     parts.append(h2("closed-loop"))
-    parts.append("<p>These runs have the error-free 741 (<code>ua741_ideal</code>, the thesis's ±10.5 V swing); the "
-                 "datasheet 741, every circuit's default, untrimmed moves the rest point by tens of degrees.</p>")
     hero = cs["fig6_2a"]
     parts.append(_img(hero["figure"], hero["label"]))
     if hero.get("animation"):
