@@ -1,6 +1,8 @@
 """The balance search's integral structure, the op-amp errors drawn per sample, the b interval as
 an input, and the chosen design run from its config."""
+import csv
 import dataclasses
+import io
 import json
 import re
 import shutil
@@ -148,7 +150,13 @@ def test_search_scores_and_writes_the_integral_structure(characteristics, tmp_pa
     cfg = read_config(tmp_path / "chosen.toml")
     assert cfg.integral_gain == pytest.approx(integ.candidate.integral_gain)
     assert (tmp_path / "decks" / "integrator.cir").is_file()
-    assert "R5 (integrator input)" in (tmp_path / "bom.csv").read_text()
+    # the summer's fifth input is on its board in the BOM, at the value the balance writer sized
+    from pendulab.cosim.balance.outputs import integrator_input
+    rows = list(csv.DictReader(io.StringIO((tmp_path / "bom.csv").read_text())))
+    r5 = [r for r in rows if r["board"] == "summer" and r["designator"] == "R5"]
+    assert len(r5) == 1 and "integrator input" in r5[0]["note"]
+    fifth = integrator_input(integ.candidate, res.sensor_params)
+    assert float(r5[0]["value_si"]) == pytest.approx(fifth["R5"], rel=1e-9)
     if shutil.which("ngspice"):
         deck = tmp_path / "decks" / "integrator.cir"
         r = subprocess.run(["ngspice", "-b", str(deck)], capture_output=True, text=True, timeout=120)
