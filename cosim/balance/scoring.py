@@ -196,6 +196,14 @@ class YieldResult:
             return {"median": None, "p95": None, "max": None}
         return {"median": float(np.median(a)), "p95": float(np.percentile(a, 95)), "max": float(a.max())}
 
+    def peak_alpha_deg(self) -> dict:
+        """The largest |alpha| over the whole run (the release's catch included) of every run."""
+        a = np.array([s.max_alpha_deg for s in self.scores], float)
+        a = a[np.isfinite(a)]
+        if a.size == 0:
+            return {"median": None, "p95": None, "max": None}
+        return {"median": float(np.median(a)), "p95": float(np.percentile(a, 95)), "max": float(a.max())}
+
     def peak_torque_nm(self) -> dict:
         t = np.array([s.peak_torque_nm for s in self.scores], float)
         return {"median": float(np.median(t)), "max": float(t.max())}
@@ -224,6 +232,7 @@ class YieldResult:
         return {"name": self.candidate.name, "structure": self.candidate.structure, "fidelity": self.fidelity,
                 "samples": self.n, "passed": self.passed, "yield": self.yield_fraction,
                 "yield_interval": [lo, hi], "failures": self.failures(), "amplitude_deg": self.amplitude_deg(),
+                "alpha_peak_deg": self.peak_alpha_deg(),
                 "peak_torque_nm": self.peak_torque_nm(), "elapsed_s": self.elapsed_s}
 
     def __repr__(self) -> str:

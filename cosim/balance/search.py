@@ -26,7 +26,7 @@ from pendulab.cosim.balance.structures import Candidate, cascade_stages, integra
     stability_margins, uncontrollable_damping
 from pendulab.cosim.balance.uncertainty import Sample, Uncertainty, draw_samples, score_batch
 
-__all__ = ["search_balance", "score_rig_change", "BalanceResult", "Verification", "design_candidates", "thesis_candidate",
+__all__ = ["search_balance", "rig_ceiling", "CHOICE_RULE", "score_rig_change", "BalanceResult", "Verification", "design_candidates", "thesis_candidate",
            "lighter_pendulum", "BALANCE_SCHEMA_VERSION"]
 
 BALANCE_SCHEMA_VERSION = 1
@@ -134,6 +134,9 @@ class BalanceResult:
     seed : int
     b_star : float
         The rig's uncontrollable damping [kg m^2/s] (:func:`uncontrollable_damping`).
+    ceiling : CeilingResult or None
+        What any linear controller could do on the rig over the same b interval and criterion,
+        counted on the same samples (:mod:`pendulab.cosim.balance.ceiling`).
     timings : dict
         Where the time went [s]: ``design``, ``simulate`` (per candidate), ``spice``, ``total``.
     characteristics : dict
@@ -152,6 +155,7 @@ class BalanceResult:
     sensor_params: Any = None
     rig_change_verification: Any = None
     offset_maps: dict = field(default_factory=dict)
+    ceiling: Any = None
     schema_version: int = field(default=BALANCE_SCHEMA_VERSION, init=False)
 
     @property
@@ -189,10 +193,21 @@ class BalanceResult:
                          "rig": "changed" if r is self.rig_change else "as built",
                          "yield": r.yield_fraction, "interval": list(r.interval), "passed": r.passed, "n": r.n,
                          "amplitude_median_deg": r.amplitude_deg()["median"],
+                         "peak_alpha_median_deg": r.peak_alpha_deg()["median"],
+                         **self._of_ceiling(r),
                          "peak_torque_median_nm": r.peak_torque_nm()["median"],
                          "gain_band_at_b": [mid["lower"], mid["upper"]],
                          "parts": part_count(r.candidate), "failures": r.failures()})
         return rows
+
+    def _of_ceiling(self, r) -> dict:
+        """``r``'s yield as fractions of the ceilings (counted on its own samples' draws; None without
+        a ceiling or on the changed rig, whose ceiling is another's)."""
+        if self.ceiling is None or r is self.rig_change:
+            return {"ceiling": None, "fraction_of_ceiling": None, "fraction_of_ceiling_limited": None}
+        c, lim = self.ceiling.yield_fraction, self.ceiling.limited_yield_fraction
+        return {"ceiling": c, "fraction_of_ceiling": r.yield_fraction / c if c > 0 else None,
+                "fraction_of_ceiling_limited": r.yield_fraction / lim if lim > 0 else None}
 
     def text(self) -> str:
         def f(v, fmt="{:.2f}"):
@@ -200,16 +215,22 @@ class BalanceResult:
 
         lines = [f"balance: {self.samples} samples (seed {self.seed}), measured fidelity, full dead zone "
                  f"(symmetric T_f and Appendix A.5's thresholds), b from {self.uncertainty.b_factor[0]:g}x to "
-                 f"{self.uncertainty.b_factor[1]:g}x, 3 deg tilts, noise, tolerances",
+                 f"{self.uncertainty.b_factor[1]:g}x, releases within +/-{self.uncertainty.tilt_max_deg:g} deg, pass: "
+                 f"|alpha| within {self.uncertainty.alpha_limit_deg:g} deg for {self.uncertainty.t_end_s:g} s, noise, "
+                 "tolerances",
                  f"uncontrollable hinge damping b* = {self.b_star:.4g} kg m^2/s (m R L sqrt(g/(L+R)))",
                  self._opamp_line(), "",
-                 f"  {'candidate':<24} {'rig':<9} {'yield':>7} {'95 % interval':>15} {'cycle':>8} {'torque':>8} "
-                 f"{'gain band at b':>16} {'parts':>6}  failures"]
+                 *([] if self.ceiling is None else self.ceiling.text().splitlines()), "",
+                 f"  {'candidate':<24} {'rig':<9} {'yield':>7} {'95 % interval':>15} {'of the ceiling':>19} "
+                 f"{'peak':>8} {'cycle':>8} {'torque':>8} {'gain band at b':>16} {'parts':>6}  failures"]
         for row in self.table():
             lo, hi = row["interval"]
             band = row["gain_band_at_b"]
+            share = "-" if row["fraction_of_ceiling"] is None else \
+                f"{100 * row['fraction_of_ceiling']:.0f} % of {100 * row['ceiling']:.1f} %"
             lines.append(
                 f"  {row['name']:<24} {row['rig']:<9} {100 * row['yield']:>6.1f}% {100 * lo:>6.1f}-{100 * hi:>5.1f}% "
+                f"{share:>19} {f(row['peak_alpha_median_deg']):>6} d "
                 f"{f(row['amplitude_median_deg']):>6} d {f(row['peak_torque_median_nm'], '{:.3f}'):>7} "
                 f"{(f(band[0]) + '-' + f(band[1])):>16} {row['parts']:>6}  "
                 + ", ".join(f"{k} {v}" for k, v in sorted(row["failures"].items())))
@@ -217,6 +238,8 @@ class BalanceResult:
         if rc is not None and rc.yield_fraction < 0.95 and self.uncertainty.opamp is not None:
             lines.append(f"  the rig change stays below 95 % with {self.uncertainty.opamp} op-amp errors: score it with "
                          "a lower-offset part (--opamp op07) or with the summer's offset nulled")
+        lines += ["  (peak: median largest |alpha| over the whole run, the catch included; cycle: median late cycle, "
+                  "the largest |alpha| over the second half, of the runs that stayed up)", "", CHOICE_RULE]
         c = self.chosen
         lines += ["", f"chosen: {c.candidate.name}, K = [{', '.join(f'{k:.4g}' for k in c.candidate.K)}]",
                   "yield by b: " + "; ".join(f"[{r['b_lo']:.4f}, {r['b_hi']:.4f}) " + _pct(r["yield"])
@@ -265,7 +288,16 @@ class BalanceResult:
                 "rig_change_verification": None if self.rig_change_verification is None
                 else self.rig_change_verification.to_dict(),
                 "timings": self.timings, "summary": self.summary(), "opamp_draw": self._opamp_line(),
-                "offset_maps": self.offset_maps}
+                "offset_maps": self.offset_maps, "choice_rule": CHOICE_RULE, "chosen": self._chosen_dict(),
+                **({"ceiling": None, "ceiling_limited": None, "any_controller": None} if self.ceiling is None
+                   else self.ceiling.to_dict())}
+
+    def _chosen_dict(self) -> dict:
+        """The chosen design's yield (a fraction) and its shares of the ceilings."""
+        c = self.chosen
+        return {"name": c.candidate.name, "structure": c.candidate.structure, "yield": c.yield_fraction,
+                "interval": list(c.interval), "samples": c.n, **self._of_ceiling(c),
+                "ceiling_limited": None if self.ceiling is None else self.ceiling.limited_yield_fraction}
 
     def plot(self, **kwargs):
         """Yield against b for every candidate; see :func:`pendulab.plots.balance.plot_balance`."""
@@ -279,6 +311,10 @@ class BalanceResult:
 
         return write_outputs(self, directory)
 
+
+CHOICE_RULE = ("choice rule: the highest yield, except that a structure adding hardware ranks above a simpler one "
+               "(state feedback < cascade < dither < integral) only when its yield lies above the simpler one's 95 % "
+               "interval; the thesis's design is scored, never chosen")
 
 #: structures by what they add to the thesis's hardware (fewest first)
 _SIMPLICITY = {"state_feedback": 0, "cascade": 1, "dither": 2, "integral": 3, "thesis": 9}
@@ -393,7 +429,8 @@ def score_rig_change(config=None, samples: int = 1000, seed: int = 0, characteri
 
 def search_balance(config=None, samples: int = 1000, seed: int = 0, characteristics=None,
                    uncertainty: Uncertainty | None = None, dask: str | None = None, workers: int = 1,
-                   verify: bool = True, rig_change: bool = True, screen: int = 100, progress=None) -> BalanceResult:
+                   verify: bool = True, rig_change: bool = True, screen: int = 100, progress=None,
+                   with_ceiling: bool = True) -> BalanceResult:
     """Search the structures for the rig of ``config`` and score them (see the module docstring).
 
     Parameters
@@ -418,6 +455,8 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
         only the best goes on to ``samples``.
     progress : callable or None
         ``progress(message)``.
+    with_ceiling : bool
+        Compute the rig's ceiling over the same interval and criterion (:mod:`pendulab.cosim.balance.ceiling`).
 
     Returns
     -------
@@ -459,6 +498,13 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
     t0 = time.perf_counter()
     draws = draw_samples(u, samples, seed, rig)
     timings["draw"] = time.perf_counter() - t0
+    ceil = None
+    if with_ceiling:
+        t0 = time.perf_counter()
+        ceil = rig_ceiling(rig, u.b_interval(rig), u, chain, draws)
+        timings["ceiling"] = time.perf_counter() - t0
+        say(f"ceiling: {100 * ceil.yield_fraction:.1f} % (with the rig's limits {100 * ceil.limited_yield_fraction:.1f} %), "
+            f"{timings['ceiling']:.1f} s")
     maps: dict = {}
 
     def offsets(c):
@@ -591,4 +637,15 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
             timings["spice rig change"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_all
     return BalanceResult(tuple(order), changed, ver, u, samples, seed, bstar, timings, ch, sensor,
-                         ver_rc, offset_maps={f"{k[:4]}": m.to_dict() for k, m in maps.items()})
+                         ver_rc, offset_maps={f"{k[:4]}": m.to_dict() for k, m in maps.items()}, ceiling=ceil)
+
+
+def rig_ceiling(rig, b_range, uncertainty: Uncertainty, chain=None, samples=(), torque_limit_nm=None):
+    """The ceiling (:func:`pendulab.cosim.balance.ceiling.ceiling`) of ``rig`` over ``b_range`` for
+    ``uncertainty``'s criterion and noise, the beta_dot noise through ``chain``'s differentiator,
+    counted on ``samples``' (b, alpha0)."""
+    from pendulab.cosim.balance.ceiling import ceiling
+
+    w = (95.0, 95.0) if chain is None else (chain.w1_rad_s, chain.w2_rad_s)
+    return ceiling(rig, b_range, uncertainty.tilt_max_deg, uncertainty.alpha_limit_deg, torque_limit_nm,
+                   uncertainty.noise_std, w, [(s.b, math.degrees(s.alpha0_rad)) for s in samples])

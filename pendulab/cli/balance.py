@@ -35,6 +35,10 @@ def register(subparsers) -> None:
     p.add_argument("--opamp", default="ua741", metavar="PART",
                    help="the datasheet op-amp whose offsets and bias currents are drawn per sample (default ua741, "
                         "the thesis's part; 'none': no op-amp errors)")
+    p.add_argument("--release-deg", type=float, default=3.0, metavar="DEG",
+                   help="the lab's releases: alpha0 drawn uniform within +/- DEG (default 3)")
+    p.add_argument("--alpha-limit-deg", type=float, default=5.0, metavar="DEG",
+                   help="the lab's pass criterion: |alpha| within DEG at every step of the run (default 5)")
     p.add_argument("--no-verify", action="store_true", help="skip the spice verification")
     p.add_argument("--no-rig-change", action="store_true", help="skip the lighter-pendulum rig change")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -103,7 +107,14 @@ def run_balance(args) -> int:
         raise ValueError(f"--characteristics: no such file {args.characteristics!r}")
     if args.out is not None and Path(args.out).exists() and not Path(args.out).is_dir():
         raise ValueError(f"--out must be a directory, got the file {args.out!r}")
-    u = Uncertainty(b_range=_b_range(args), opamp=_opamp(args.opamp))
+    import math
+
+    if not (math.isfinite(args.release_deg) and 0 < args.release_deg < 90):
+        raise ValueError(f"--release-deg must be a tilt in degrees, 0 < DEG < 90, got {args.release_deg:g}")
+    if not (math.isfinite(args.alpha_limit_deg) and 0 < args.alpha_limit_deg < 90):
+        raise ValueError(f"--alpha-limit-deg must be an angle in degrees, 0 < DEG < 90, got {args.alpha_limit_deg:g}")
+    u = Uncertainty(b_range=_b_range(args), opamp=_opamp(args.opamp), tilt_max_deg=args.release_deg,
+                    alpha_limit_deg=args.alpha_limit_deg)
     config = load_config(args)
     quiet = args.json
 
@@ -121,6 +132,8 @@ def run_balance(args) -> int:
         from pendulab.plots.cosim import save_figure
 
         files += save_figure(result.plot(), Path(args.out) / "balance")
+        if result.ceiling is not None:
+            files += save_figure(result.ceiling.plot(), Path(args.out) / "ceiling")
     if args.json:
         from pendulab.analysis.jsonio import dumps
 
@@ -129,6 +142,6 @@ def run_balance(args) -> int:
         print(result.text())
         if files:
             print(f"\nwrote {len(files)} files to {args.out}: chosen.toml, decks/, bom.csv, trim.md, balance.json, "
-                  "balance.png")
+                  "balance.png" + (", ceiling.png" if result.ceiling is not None else ""))
     return 0
 

@@ -10,7 +10,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-__all__ = ["plot_balance", "plot_yield"]
+__all__ = ["plot_balance", "plot_yield", "plot_ceiling"]
 
 
 def _yield_curve(ax, result, label):
@@ -51,5 +51,29 @@ def plot_balance(result, ax=None) -> Figure:
     ax.set(xscale="log", xlabel="hinge damping b [kg m^2/s]", ylabel="yield [%]", ylim=(-5, 105),
            title="balance: yield against hinge damping")
     ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def plot_ceiling(ceiling, ax=None) -> Figure:
+    """The catch envelopes against b (:class:`pendulab.cosim.balance.ceiling.CeilingResult`): the
+    largest release tilt caught within the alpha limit by the cheap-control bound, with the rig's
+    torque limit and noise, and by any controller; the criterion's tilt and b* marked."""
+    fig = Figure(figsize=(7, 4))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    d = ceiling.to_dict()
+    for key, style, label in (("any_controller", ":", "any controller (infimum)"),
+                              ("ceiling", "-", "cheap-control LQR (ideal sensors, unlimited torque)"),
+                              ("ceiling_limited", "--", f"within {ceiling.torque_limit_nm:.3g} N m, with the noise")):
+        env = d[key]["envelope"]
+        ax.plot([r["b"] for r in env], [r["envelope_deg"] for r in env], style, marker=".",
+                label=f"{label}: {100 * d[key]['yield']:.1f} %")
+    ax.axhline(ceiling.tilt_max_deg, color="k", ls="--", lw=0.8, label=f"releases up to {ceiling.tilt_max_deg:g} deg")
+    ax.axvline(ceiling.b_star, color="k", ls=":", lw=1, label=f"b* = {ceiling.b_star:.4f} (uncontrollable)")
+    ax.set(xscale="log", xlabel="hinge damping b [kg m^2/s]", ylabel="largest release caught [deg]",
+           ylim=(0, 1.05 * ceiling.alpha_limit_deg),
+           title=f"catch envelope: |alpha| within {ceiling.alpha_limit_deg:g} deg")
+    ax.legend(fontsize=7)
     fig.tight_layout()
     return fig
