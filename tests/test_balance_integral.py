@@ -43,7 +43,7 @@ def test_integral_gain_is_the_most_stable_of_its_scan(characteristics, sensor):
 def test_sample_config_carries_the_integrator_and_the_opamp_errors(sensor, offset_map):
     from pendulab.cosim.balance.search import integral_candidate
 
-    u = Uncertainty(t_end_s=2.0)
+    u = Uncertainty(t_end_s=2.0, trim="bridge")   # the bridge zeroed, the rest untrimmed (bench trim: test_bench_trim)
     s = draw_samples(u, 2, seed=3)[1]
     c = integral_candidate(_base(sensor), -0.8, sensor, "ua741")
     cfg = sample_config(c, s, u, "measured", None, sensor, offset_map)

@@ -204,6 +204,15 @@ def test_balance_section_comes_from_its_search(report):
     assert any(c.startswith("Balancing the rig as built") and f"{100 * rows[d['chosen']]['yield']:.1f} %" in c
                for c in data["conclusions"])
     assert (out / d["figure"]).is_file()
+    # the rig's ceiling beside every candidate, and its envelope figure
+    c = d["ceiling"]["ceiling"]["yield"]
+    assert 0.0 < c <= 1.0 and d["ceiling"]["ceiling_limited"]["yield"] <= c
+    share = html_rows[0].index("of the ceiling")
+    for row in html_rows[1:]:
+        r = rows[row[0]]
+        if r["rig"] == "as built":
+            assert row[share] == f"{100 * r['yield'] / c:.0f} % of the {100 * c:.1f} % this rig allows"
+    assert (out / d["ceiling_figure"]).is_file() and "choice rule" in d["choice_rule"]
 
 
 def test_each_figure_is_drawn_once_as_the_png_the_page_shows(report):

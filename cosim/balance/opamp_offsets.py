@@ -52,9 +52,10 @@ class OffsetMap:
     rows: tuple
 
     def servo_offset_v(self, errors) -> float:
-        """The offset [V] at the servo input of ``errors`` rows (block, instance, OpAmpErrors); rows of
-        blocks the map does not hold (the integrator, the trimmed bridge) add nothing."""
-        coef = {(b, i): c for b, i, c in self.rows}
+        """The offset [V] at the servo input of ``errors`` rows (block, instance, OpAmpErrors), the
+        bridge's zeroed by its R8 trim and nothing else trimmed; rows of blocks the map does not hold
+        (the integrator) add nothing. The bench's trim: :func:`pendulab.cosim.balance.bench_trim.servo_offset_v`."""
+        coef = {(b, i): c for b, i, c in self.rows if b not in TRIMMED_BLOCKS}
         total = 0.0
         for b, i, e in errors:
             c = coef.get((b, i))
@@ -75,13 +76,12 @@ def servo_offset_map(kz_sys, part: str = "ua741", runner=None) -> OffsetMap:
     runner = runner or default_runner()
     chain = datasheet_chain(kz_sys, part)
     insts = []
+    # every op-amp's coefficients, the bridge's too (its drift after the trim,
+    # :mod:`pendulab.cosim.balance.bench_trim`); :meth:`OffsetMap.servo_offset_v` leaves the trimmed out
     for blk in (chain.bridge, chain.differentiator, chain.summer, chain.range_limit):
-        if blk.name in TRIMMED_BLOCKS:
-            continue
         insts += [(blk.name, i) for i in opamp_instances(blk.subckt())]
     zero = OpAmpErrors()
-    every = tuple((b, i, zero) for b, i in insts) + tuple(
-        (b.name, i, zero) for b in (chain.bridge,) for i in opamp_instances(b.subckt()))
+    every = tuple((b, i, zero) for b, i in insts)
 
     def out(rows):
         c = dataclasses.replace(chain, opamp_errors=rows)

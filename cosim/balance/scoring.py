@@ -51,7 +51,8 @@ def sample_config(candidate: Candidate, sample: Sample, uncertainty: Uncertainty
     measured bridge and differentiator, :func:`pendulab.cosim.controller.calibrate.calibrated_params`); the sample's
     own b goes into them, and its part tolerances into the gain row the chain realises.
 
-    The sample's op-amp errors: ``ideal``/``measured`` take them as one offset at the summer's
+    The sample's op-amp errors, as the bench's trim leaves them (``uncertainty.trim``,
+    :mod:`pendulab.cosim.balance.bench_trim`): ``ideal``/``measured`` take them as one offset at the summer's
     output through ``offset_map`` (:func:`pendulab.cosim.balance.opamp_offsets.servo_offset_map`
     of the candidate's gains; None: none); ``spice`` gives every op-amp of the chain the datasheet
     part ``uncertainty.opamp`` and its own drawn errors (the bridge's zeroed: its R8 trim). The
@@ -65,16 +66,26 @@ def sample_config(candidate: Candidate, sample: Sample, uncertainty: Uncertainty
     extra: dict = {}
     circuits: dict = {}
     rows = tuple(sample.opamp_errors)
+    bench = uncertainty.trim == "bench" and offset_map is not None and uncertainty.opamp is not None
     if fidelity == "spice" and rows and uncertainty.opamp is not None:
         from pendulab.circuits.opamps import OpAmpErrors
+        from pendulab.cosim.balance.bench_trim import trimmed_errors
         from pendulab.cosim.balance.opamp_offsets import TRIMMED_BLOCKS, datasheet_chain
 
         chain = datasheet_chain(candidate.kz_sys, uncertainty.opamp)
         circuits.update({n: getattr(chain, n) for n in ("bridge", "differentiator", "summer", "range_limit")})
-        extra["opamp_errors"] = tuple((b, i, OpAmpErrors() if b in TRIMMED_BLOCKS else e) for b, i, e in rows
-                                      if b in ("bridge", "differentiator", "summer", "range_limit"))
+        chain_rows = tuple(r for r in rows if r[0] in ("bridge", "differentiator", "summer", "range_limit"))
+        if bench:
+            extra["opamp_errors"] = trimmed_errors(offset_map, chain_rows, sample.trim, uncertainty.opamp)
+        else:
+            extra["opamp_errors"] = tuple((b, i, OpAmpErrors() if b in TRIMMED_BLOCKS else e) for b, i, e in chain_rows)
     elif offset_map is not None and fidelity != "spice":
-        extra["servo_offset_v"] = offset_map.servo_offset_v(rows)
+        if bench:
+            from pendulab.cosim.balance.bench_trim import servo_offset_v
+
+            extra["servo_offset_v"] = servo_offset_v(offset_map, rows, sample.trim, uncertainty.opamp)
+        else:
+            extra["servo_offset_v"] = offset_map.servo_offset_v(rows)
     if candidate.integral_gain:
         extra["integral_gain"] = candidate.integral_gain * sample.integral_factor
         integ = candidate.extras.get("integrator")

@@ -265,9 +265,15 @@ class BalanceResult:
         b = "" if u.b_range is None else f"; b drawn in [{u.b_range[0]:.4g}, {u.b_range[1]:.4g}] kg m^2/s as given"
         if u.opamp is None:
             return "op-amp errors: none drawn" + b
+        if u.trim == "bench":
+            from pendulab.cosim.balance.bench_trim import describe
+
+            how = "scored as the bench trims: " + describe(u.opamp)
+        else:
+            how = "the bridge's zeroed by its R8 trim, the summer's and differentiator's untrimmed"
         return (f"op-amp errors: each op-amp's V_os, I_b, I_os drawn per sample from the {u.opamp} datasheet spread "
                 "(as 'pendulab trim --samples' draws them), referred to the servo input by ngspice operating points; "
-                "the bridge's zeroed by its R8 trim, the summer's and differentiator's untrimmed" + b)
+                + how + b)
 
     def __repr__(self) -> str:
         c = self.chosen
@@ -364,7 +370,7 @@ def verify_in_spice(result: YieldResult, samples, uncertainty: Uncertainty, char
     for label, smp in picks:
         cm = sample_config(result.candidate, smp, uncertainty, "measured", characteristics, sensor_params, offset_map)
         m = score_batch(simulate_batch([cm]), [smp], uncertainty.alpha_limit_deg)[0]
-        cs = sample_config(result.candidate, smp, uncertainty, "spice", None, sensor_params)
+        cs = sample_config(result.candidate, smp, uncertainty, "spice", None, sensor_params, offset_map)
         r = simulate(cs)
         e = len(r.t) - 1
         from pendulab.cosim.loop.results import BatchResult

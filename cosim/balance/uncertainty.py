@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pendulab.cosim.balance.bench_trim import draw_trim
 from pendulab.cosim.balance.opamp_offsets import draw_opamp_errors
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 
@@ -82,6 +83,11 @@ class Uncertainty:
     opamp : str or None
         The datasheet op-amp (:data:`pendulab.circuits.opamps.PARTS`) whose spread each sample's
         op-amps are drawn from; None: no op-amp errors.
+    trim : {"bench", "bridge"}
+        How the op-amps' errors are scored: ``"bench"`` as the trim handout leaves them (the
+        bridge zeroed, the summer nulled where its part has a null range, each at the residual a
+        real trim leaves: :mod:`pendulab.cosim.balance.bench_trim`); ``"bridge"``: only the
+        bridge zeroed, exactly, the rest untrimmed (the scoring before issue 24).
     """
 
     b_factor: tuple = (0.5, 2.0)
@@ -97,8 +103,11 @@ class Uncertainty:
     alpha_limit_deg: float = ALPHA_LIMIT_DEG
     b_range: tuple | None = None
     opamp: str | None = "ua741"
+    trim: str = "bench"
 
     def __post_init__(self):
+        if self.trim not in ("bench", "bridge"):
+            raise ValueError(f"trim must be 'bench' or 'bridge', got {self.trim!r}")
         if self.b_range is not None:
             try:
                 lo, hi = (float(v) for v in self.b_range)
@@ -158,11 +167,13 @@ class Sample:
     seed: int
     integral_factor: float = 1.0   # the integrator path's k_I factor (its R1 C1 and the summer's R5/Rf)
     opamp_errors: tuple = ()       # (block, instance, OpAmpErrors) rows
+    trim: tuple = ()               # the bench trim's draw (bench_trim.draw_trim), () without op-amp errors
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["gain_factors"] = list(self.gain_factors)
         d["opamp_errors"] = [[b, i, e.to_dict()] for b, i, e in self.opamp_errors]
+        d["trim"] = [] if not self.trim else [self.trim[0], self.trim[1], [list(r) for r in self.trim[2]]]
         return d
 
 
@@ -226,8 +237,9 @@ def draw_samples(uncertainty: Uncertainty, n: int, seed: int = 0, params: RigPar
         # drawn after the others, so that they are the draws they were before the integrator
         integ = _ratio(rng, r, 2) / ((1 + rng.uniform(-r, r)) * (1 + rng.uniform(-c, c)))  # (Rf/R5) / (R1 C1)
         errs = () if u.opamp is None else draw_opamp_errors(u.opamp, seed, i)
+        trim = () if u.opamp is None else draw_trim(u.opamp, seed, i, errs)
         out.append(Sample(i, float(b), float(level), asym, tuple(float(f) for f in factors),
-                          float(pe), float(te), float(be), float(a0), sd, float(integ), errs))
+                          float(pe), float(te), float(be), float(a0), sd, float(integ), errs, trim))
     return out
 
 

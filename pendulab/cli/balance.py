@@ -39,6 +39,10 @@ def register(subparsers) -> None:
                    help="the lab's releases: alpha0 drawn uniform within +/- DEG (default 3)")
     p.add_argument("--alpha-limit-deg", type=float, default=5.0, metavar="DEG",
                    help="the lab's pass criterion: |alpha| within DEG at every step of the run (default 5)")
+    p.add_argument("--trim", choices=("bench", "bridge"), default="bench",
+                   help="score the op-amps' offsets as the trim handout leaves them (bench: the bridge zeroed and the "
+                        "summer nulled, at a real trim's residual and +/-10 C of drift; the default) or with only the "
+                        "bridge zeroed (bridge)")
     p.add_argument("--no-verify", action="store_true", help="skip the spice verification")
     p.add_argument("--no-rig-change", action="store_true", help="skip the lighter-pendulum rig change")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -113,7 +117,7 @@ def run_balance(args) -> int:
         raise ValueError(f"--release-deg must be a tilt in degrees, 0 < DEG < 90, got {args.release_deg:g}")
     if not (math.isfinite(args.alpha_limit_deg) and 0 < args.alpha_limit_deg < 90):
         raise ValueError(f"--alpha-limit-deg must be an angle in degrees, 0 < DEG < 90, got {args.alpha_limit_deg:g}")
-    u = Uncertainty(b_range=_b_range(args), opamp=_opamp(args.opamp), tilt_max_deg=args.release_deg,
+    u = Uncertainty(b_range=_b_range(args), opamp=_opamp(args.opamp), tilt_max_deg=args.release_deg, trim=args.trim,
                     alpha_limit_deg=args.alpha_limit_deg)
     config = load_config(args)
     quiet = args.json

@@ -48,7 +48,20 @@ def balance_data(result, save) -> dict:
             "opamp_draw": result.to_dict()["opamp_draw"],
             "integral_gain": next((r.candidate.integral_gain for r in result.results
                                    if r.candidate.structure == "integral"), None),
-            "figure": save(result.plot(), "balance_yield")}
+            "figure": save(result.plot(), "balance_yield"),
+            **_ceiling_data(result, save)}
+
+
+def _ceiling_data(result, save) -> dict:
+    """The rig's ceiling beside the candidates (the search's :attr:`BalanceResult.ceiling`)."""
+    if result.ceiling is None:
+        return {"ceiling": None}
+    d = result.ceiling.to_dict()
+    keep = ("kind", "yield", "yield_exact", "interval", "torque_limit_nm", "torque_limit_source")
+    return {"ceiling": {k: {x: d[k][x] for x in keep if x in d[k]} for k in ("ceiling", "ceiling_limited",
+                                                                             "any_controller")},
+            "ceiling_text": result.ceiling.text(), "choice_rule": result.to_dict()["choice_rule"],
+            "ceiling_figure": save(result.ceiling.plot(), "balance_ceiling")}
 
 
 def _pct(v):
@@ -91,16 +104,27 @@ def balance_conclusions(d: dict) -> list[str]:
     return out
 
 
+def _render_ceiling(d: dict) -> str:
+    if not d.get("ceiling"):
+        return ""
+    return (f"<pre id=\"balance-ceiling\">{html.escape(d['ceiling_text'])}</pre>"
+            f"<p>{html.escape(d['choice_rule'])}.</p>"
+            f'<figure><img src="{html.escape(d["ceiling_figure"])}" alt="catch envelope"><figcaption>The catch '
+            "envelope: the largest release each bound catches within the alpha limit, against b</figcaption></figure>")
+
+
 def render_balance(d: dict, table, fmt) -> str:
     """The section's HTML (``table`` and ``fmt`` are the page's own helpers)."""
-    head = ["candidate", "rig", "yield", "95 % interval", "median alpha cycle (deg)", "median peak torque (N m)",
-            "loop-gain band at b", "parts", "failures"]
+    head = ["candidate", "rig", "yield", "95 % interval", "of the ceiling", "median alpha peak (deg)",
+            "median alpha cycle (deg)", "median peak torque (N m)", "loop-gain band at b", "parts", "failures"]
     rows = []
     for r in d["table"]:
         lo, hi = r["interval"]
         band = r["gain_band_at_b"]
+        share = "—" if r.get("fraction_of_ceiling") is None else \
+            f"{100 * r['fraction_of_ceiling']:.0f} % of the {_pct(r['ceiling'])} this rig allows"
         rows.append([html.escape(r["name"]), html.escape(r["rig"]), _pct(r["yield"]), f"{_pct(lo)} .. {_pct(hi)}",
-                     fmt(r["amplitude_median_deg"], ".3g"), fmt(r["peak_torque_median_nm"], ".3g"),
+                     share, fmt(r.get("peak_alpha_median_deg"), ".3g"), fmt(r["amplitude_median_deg"], ".3g"), fmt(r["peak_torque_median_nm"], ".3g"),
                      f"{fmt(band[0], '.3g')} .. {fmt(band[1], '.3g')}", str(r["parts"]),
                      html.escape(", ".join(f"{k} {v}" for k, v in sorted(r["failures"].items())) or "none")])
     by_b = "; ".join(f"[{r['b_lo']:.4f}, {r['b_hi']:.4f}): {_pct(r['yield'])}" for r in d["yield_by_b"])
@@ -110,6 +134,7 @@ def render_balance(d: dict, table, fmt) -> str:
             "&lt;= 5 deg and the relay never trips). <code>pendulab balance --samples 1000</code> runs the full "
             "search, verifies the best design's nominal and worst samples in ngspice and writes the design as a "
             "rig configuration with its decks, a bill of materials and a trim procedure.</p>"
+            + _render_ceiling(d)
             + table("balance-candidates", head, rows)
             + f"<p>Chosen: {html.escape(d['chosen'])}, K = [{', '.join(f'{k:.4g}' for k in d['chosen_K'])}]. "
             f"Yield by hinge damping b: {html.escape(by_b)}. Uncontrollable damping b* = {d['b_star']:.4g} "
