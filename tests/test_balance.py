@@ -204,7 +204,7 @@ def test_balance_cli_rejects_bad_input(capsys):
 
     assert main(["balance", "--samples", "0"]) == 2
     err = capsys.readouterr().err
-    assert "--samples must be at least 1" in err and len(err.strip().splitlines()) == 1
+    assert "--samples must be an integer between 1 and" in err and len(err.strip().splitlines()) == 1
     assert main(["balance", "--characteristics", "/nonexistent.json"]) == 2
     for flag, value, what in (("--release-deg", "0", "--release-deg must be a tilt"),
                               ("--alpha-limit-deg", "nan", "--alpha-limit-deg must be an angle"),

@@ -1,0 +1,248 @@
+"""The balance search's result: the ranked candidates, the chosen one, its verification, the ceiling.
+
+:class:`BalanceResult` is what :func:`pendulab.cosim.balance.search.search_balance` returns: its
+text and JSON (with the rig's ceiling beside every candidate, :mod:`pendulab.cosim.balance.ceiling`,
+and the choice rule), its figure, and what a lab builds (:mod:`pendulab.cosim.balance.outputs`).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from pendulab.cosim.balance.scoring import YieldResult
+from pendulab.cosim.balance.structures import stability_margins
+from pendulab.cosim.balance.uncertainty import Uncertainty
+
+__all__ = ["BalanceResult", "Verification", "CHOICE_RULE", "BALANCE_SCHEMA_VERSION"]
+
+BALANCE_SCHEMA_VERSION = 1
+
+@dataclass(frozen=True, eq=False)
+class Verification:
+    """The chosen design's nominal and worst samples re-run in ``spice``, beside ``measured``."""
+
+    rows: tuple   # (label, Sample, measured SampleScore, spice SampleScore)
+    elapsed_s: float
+
+    @property
+    def agree(self) -> bool:
+        return all(m.passed == s.passed for _, _, m, s in self.rows)
+
+    def disagreements(self) -> list[str]:
+        return [lab for lab, _, m, s in self.rows if m.passed != s.passed]
+
+    def to_dict(self) -> dict:
+        return {"agree": self.agree, "elapsed_s": self.elapsed_s,
+                "rows": [{"label": lab, "sample": smp.to_dict(), "measured": m.to_dict(), "spice": s.to_dict()}
+                         for lab, smp, m, s in self.rows]}
+
+
+@dataclass(frozen=True, eq=False)
+class BalanceResult:
+    """The ranked candidates, the chosen one, its spice verification and the rig change.
+
+    Attributes
+    ----------
+    results : tuple of YieldResult
+        Every candidate on the configuration's rig, best yield first.
+    rig_change : YieldResult or None
+        The best design for the changed rig (:func:`lighter_pendulum`), on its own samples.
+    verification : Verification or None
+    uncertainty : Uncertainty
+    samples : int
+    seed : int
+    b_star : float
+        The rig's uncontrollable damping [kg m^2/s] (:func:`uncontrollable_damping`).
+    ceiling : CeilingResult or None
+        What any linear controller could do on the rig over the same b interval and criterion,
+        counted on the same samples (:mod:`pendulab.cosim.balance.ceiling`).
+    timings : dict
+        Where the time went [s]: ``design``, ``simulate`` (per candidate), ``spice``, ``total``.
+    characteristics : dict
+        The measured chain the loops ran on (``pendulab analyze``).
+    """
+
+    results: tuple
+    rig_change: Any
+    verification: Any
+    uncertainty: Uncertainty
+    samples: int
+    seed: int
+    b_star: float
+    timings: dict
+    characteristics: Any = field(default=None, repr=False)
+    sensor_params: Any = None
+    rig_change_verification: Any = None
+    offset_maps: dict = field(default_factory=dict)
+    ceiling: Any = None
+    schema_version: int = field(default=BALANCE_SCHEMA_VERSION, init=False)
+
+    @property
+    def chosen(self) -> YieldResult:
+        """The best candidate on the configuration's rig that is not the thesis's."""
+        return next(r for r in self.results if r.candidate.structure != "thesis")
+
+    @property
+    def thesis(self) -> YieldResult:
+        return next(r for r in self.results if r.candidate.structure == "thesis")
+
+    def with_rig_change(self, changed: YieldResult, maps: dict) -> "BalanceResult":
+        """This result with the rig change scored elsewhere (:func:`score_rig_change`'s pair)."""
+        return dataclasses.replace(self, rig_change=changed,
+                                   offset_maps={**self.offset_maps, **{f"{k[:4]}": m.to_dict() for k, m in maps.items()}})
+
+    def margins(self, result: YieldResult) -> dict:
+        """The loop-gain band of ``result``'s K at b/2, b and 2b (the measured chain's linearised loop)."""
+        from pendulab.cosim.loop.measured import MeasuredChain
+
+        p = result.candidate.params
+        b0 = self.sensor_params.b if self.sensor_params is not None else p.b
+        chain = None if self.characteristics is None else MeasuredChain.from_analysis(self.characteristics)
+        return stability_margins(result.candidate.K, p, (0.5 * b0, b0, 2 * b0), chain=chain)
+
+    def table(self) -> list[dict]:
+        """One row per candidate (and the rig change): yield, interval, amplitude, torque, parts."""
+        from pendulab.cosim.balance.outputs import part_count
+
+        rows = []
+        for r in list(self.results) + ([self.rig_change] if self.rig_change is not None else []):
+            m = self.margins(r)
+            mid = m[sorted(m)[1]]
+            rows.append({"name": r.candidate.name, "structure": r.candidate.structure,
+                         "rig": "changed" if r is self.rig_change else "as built",
+                         "yield": r.yield_fraction, "interval": list(r.interval), "passed": r.passed, "n": r.n,
+                         "amplitude_median_deg": r.amplitude_deg()["median"],
+                         "peak_alpha_median_deg": r.peak_alpha_deg()["median"],
+                         **self._of_ceiling(r),
+                         "peak_torque_median_nm": r.peak_torque_nm()["median"],
+                         "gain_band_at_b": [mid["lower"], mid["upper"]],
+                         "parts": part_count(r.candidate), "failures": r.failures()})
+        return rows
+
+    def _of_ceiling(self, r) -> dict:
+        """``r``'s yield as fractions of the ceilings (counted on its own samples' draws; None without
+        a ceiling or on the changed rig, whose ceiling is another's)."""
+        if self.ceiling is None or r is self.rig_change:
+            return {"ceiling": None, "fraction_of_ceiling": None, "fraction_of_ceiling_limited": None}
+        c, lim = self.ceiling.yield_fraction, self.ceiling.limited_yield_fraction
+        return {"ceiling": c, "fraction_of_ceiling": r.yield_fraction / c if c > 0 else None,
+                "fraction_of_ceiling_limited": r.yield_fraction / lim if lim > 0 else None}
+
+    def text(self) -> str:
+        def f(v, fmt="{:.2f}"):
+            return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else fmt.format(v)
+
+        lines = [f"balance: {self.samples} samples (seed {self.seed}), measured fidelity, full dead zone "
+                 f"(symmetric T_f and Appendix A.5's thresholds), b from {self.uncertainty.b_factor[0]:g}x to "
+                 f"{self.uncertainty.b_factor[1]:g}x, releases within +/-{self.uncertainty.tilt_max_deg:g} deg, pass: "
+                 f"|alpha| within {self.uncertainty.alpha_limit_deg:g} deg for {self.uncertainty.t_end_s:g} s, noise, "
+                 "tolerances",
+                 f"uncontrollable hinge damping b* = {self.b_star:.4g} kg m^2/s (m R L sqrt(g/(L+R)))",
+                 self._opamp_line(), "",
+                 *([] if self.ceiling is None else self.ceiling.text().splitlines()), "",
+                 f"  {'candidate':<24} {'rig':<9} {'yield':>7} {'95 % interval':>15} {'of the ceiling':>19} "
+                 f"{'peak':>8} {'cycle':>8} {'torque':>8} {'gain band at b':>16} {'parts':>6}  failures"]
+        for row in self.table():
+            lo, hi = row["interval"]
+            band = row["gain_band_at_b"]
+            share = "-" if row["fraction_of_ceiling"] is None else \
+                f"{100 * row['fraction_of_ceiling']:.0f} % of {100 * row['ceiling']:.1f} %"
+            lines.append(
+                f"  {row['name']:<24} {row['rig']:<9} {100 * row['yield']:>6.1f}% {100 * lo:>6.1f}-{100 * hi:>5.1f}% "
+                f"{share:>19} {f(row['peak_alpha_median_deg']):>6} d "
+                f"{f(row['amplitude_median_deg']):>6} d {f(row['peak_torque_median_nm'], '{:.3f}'):>7} "
+                f"{(f(band[0]) + '-' + f(band[1])):>16} {row['parts']:>6}  "
+                + ", ".join(f"{k} {v}" for k, v in sorted(row["failures"].items())))
+        rc = self.rig_change
+        if rc is not None and rc.yield_fraction < 0.95 and self.uncertainty.opamp is not None:
+            lines.append(f"  the rig change stays below 95 % with {self.uncertainty.opamp} op-amp errors: score it with "
+                         "a lower-offset part (--opamp op07) or with the summer's offset nulled")
+        lines += ["  (peak: median largest |alpha| over the whole run, the catch included; cycle: median late cycle, "
+                  "the largest |alpha| over the second half, of the runs that stayed up)", "", CHOICE_RULE]
+        c = self.chosen
+        lines += ["", f"chosen: {c.candidate.name}, K = [{', '.join(f'{k:.4g}' for k in c.candidate.K)}]",
+                  "yield by b: " + "; ".join(f"[{r['b_lo']:.4f}, {r['b_hi']:.4f}) " + _pct(r["yield"])
+                                             for r in c.yield_by_b())]
+        for title, v in (("chosen", self.verification), ("rig change", self.rig_change_verification)):
+            if v is None:
+                continue
+            lines.append(f"spice verification, {title} ({len(v.rows)} runs, {v.elapsed_s:.0f} s): "
+                         + ("measured and spice agree on every verdict" if v.agree else
+                            "they disagree on " + ", ".join(v.disagreements())))
+            for lab, smp, m, s in v.rows:
+                lines.append(f"  {lab:<11} b = {smp.b:.4f} {'A.5' if smp.asymmetric else 'T_f'} "
+                             f"alpha0 = {math.degrees(smp.alpha0_rad):+.2f} deg: measured "
+                             f"{'pass' if m.passed else 'fail'} ({m.fell_reason or f'{m.max_alpha_deg:.2f} deg'}), "
+                             f"spice {'pass' if s.passed else 'fail'} ({s.fell_reason or f'{s.max_alpha_deg:.2f} deg'})")
+        t = self.timings
+        lines.append("")
+        lines.append("time: " + ", ".join(f"{k} {v:.1f} s" for k, v in t.items() if isinstance(v, float)))
+        return "\n".join(lines)
+
+    def _opamp_line(self) -> str:
+        u = self.uncertainty
+        b = "" if u.b_range is None else f"; b drawn in [{u.b_range[0]:.4g}, {u.b_range[1]:.4g}] kg m^2/s as given"
+        if u.opamp is None:
+            return "op-amp errors: none drawn" + b
+        if u.trim == "bench":
+            from pendulab.cosim.balance.bench_trim import describe
+
+            how = "scored as the bench trims: " + describe(u.opamp)
+        else:
+            how = "the bridge's zeroed by its R8 trim, the summer's and differentiator's untrimmed"
+        return (f"op-amp errors: each op-amp's V_os, I_b, I_os drawn per sample from the {u.opamp} datasheet spread "
+                "(as 'pendulab trim --samples' draws them), referred to the servo input by ngspice operating points; "
+                + how + b)
+
+    def __repr__(self) -> str:
+        c = self.chosen
+        return (f"BalanceResult(chosen {c.candidate.name}: {100 * c.yield_fraction:.1f} % of {c.n}; thesis "
+                f"{100 * self.thesis.yield_fraction:.1f} %)")
+
+    def summary(self) -> dict:
+        return {"chosen": self.chosen.summary(), "thesis": self.thesis.summary(),
+                "rig_change": None if self.rig_change is None else self.rig_change.summary(),
+                "b_star": self.b_star, "agree": None if self.verification is None else self.verification.agree}
+
+    def to_dict(self) -> dict:
+        return {"schema_version": self.schema_version, "samples": self.samples, "seed": self.seed,
+                "uncertainty": self.uncertainty.to_dict(), "b_star": self.b_star, "table": self.table(),
+                "results": [r.to_dict() for r in self.results],
+                "rig_change": None if self.rig_change is None else self.rig_change.to_dict(),
+                "verification": None if self.verification is None else self.verification.to_dict(),
+                "rig_change_verification": None if self.rig_change_verification is None
+                else self.rig_change_verification.to_dict(),
+                "timings": self.timings, "summary": self.summary(), "opamp_draw": self._opamp_line(),
+                "offset_maps": self.offset_maps, "choice_rule": CHOICE_RULE, "chosen": self._chosen_dict(),
+                **({"ceiling": None, "ceiling_limited": None, "any_controller": None} if self.ceiling is None
+                   else self.ceiling.to_dict())}
+
+    def _chosen_dict(self) -> dict:
+        """The chosen design's yield (a fraction) and its shares of the ceilings."""
+        c = self.chosen
+        return {"name": c.candidate.name, "structure": c.candidate.structure, "yield": c.yield_fraction,
+                "interval": list(c.interval), "samples": c.n, **self._of_ceiling(c),
+                "ceiling_limited": None if self.ceiling is None else self.ceiling.limited_yield_fraction}
+
+    def plot(self, **kwargs):
+        """Yield against b for every candidate; see :func:`pendulab.plots.balance.plot_balance`."""
+        from pendulab.plots.balance import plot_balance
+
+        return plot_balance(self, **kwargs)
+
+    def write(self, directory) -> list:
+        """The design a lab builds, into ``directory`` (:func:`pendulab.cosim.balance.outputs.write_outputs`)."""
+        from pendulab.cosim.balance.outputs import write_outputs
+
+        return write_outputs(self, directory)
+
+
+CHOICE_RULE = ("choice rule: the highest yield, except that a structure adding hardware ranks above a simpler one "
+               "(state feedback < cascade < dither < integral) only when its yield lies above the simpler one's 95 % "
+               "interval; the thesis's design is scored, never chosen")
+
+
+def _pct(v) -> str:
+    return "-" if v is None else f"{100 * v:.0f} %"
