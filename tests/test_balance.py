@@ -175,6 +175,13 @@ def test_search_writes_a_design_a_lab_can_build(characteristics, tmp_path):
         assert m.index == s.index
     text = res.text()
     assert "b* = 0.002167" in text and "thesis" in text
+    # the rig's ceiling beside every candidate, in the text and the JSON, and the choice rule
+    d = res.to_dict()
+    c = d["ceiling"]["yield"]
+    assert 0 < c <= 1 and d["ceiling_limited"]["yield"] <= c and d["chosen"]["yield"] == res.chosen.yield_fraction
+    assert d["chosen"]["fraction_of_ceiling"] == pytest.approx(res.chosen.yield_fraction / c)
+    assert f"of {100 * c:.1f} %" in text and "choice rule:" in text and "ceiling with the rig's limits" in text
+    assert all(r["fraction_of_ceiling"] is not None for r in d["table"] if r["rig"] == "as built")
     files = res.write(tmp_path)
     names = {p.relative_to(tmp_path).as_posix() for p in files}
     assert {"chosen.toml", "bom.csv", "trim.md", "balance.json", "decks/chain.cir"} <= names
@@ -343,7 +350,7 @@ def test_the_search_screening_ahead_chooses_and_scores_as_screening_first(charac
     from pendulab.cosim.balance import search
 
     kw = dict(samples=3, seed=0, characteristics=characteristics, uncertainty=Uncertainty(t_end_s=1.0),
-              verify=False, rig_change=False, screen=2)
+              verify=False, rig_change=False, screen=2, with_ceiling=False)
     ahead = search.search_balance(**kw)
     monkeypatch.setattr(search, "SPECULATE_SAMPLES", 0)
     first = search.search_balance(**kw)

@@ -133,7 +133,7 @@ def test_search_scores_and_writes_the_integral_structure(characteristics, tmp_pa
     from pendulab.cosim.config import read_config
 
     res = search_balance(samples=3, seed=0, characteristics=characteristics, uncertainty=Uncertainty(t_end_s=1.0),
-                         verify=False, rig_change=False, screen=2)
+                         verify=False, rig_change=False, screen=2, with_ceiling=False)
     names = [r.candidate.name for r in res.results]
     assert "integral" in names
     integ = next(r for r in res.results if r.candidate.name == "integral")

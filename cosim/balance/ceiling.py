@@ -53,7 +53,8 @@ NOISE_SIGMAS = 3.0
 #: (the thesis gives none for its Aerotech 4020-LS, section 4.1) times K_m = 0.1697 N m/A (Table 4.1)
 DEFAULT_TORQUE_LIMIT_NM = 4.0 * 0.1697
 #: the LQR searches' starts in log(q_alpha, q_alpha_dot, q_beta, q_beta_dot) with r = 1
-_STARTS = ((8.0, 0.0, 8.0, 0.0), (3.0, -3.0, 10.0, 0.0), (-3.0, 0.0, 26.0, 0.0))
+#: (the cheap-control optimum lies at a large q_beta: the last start, which won at every b tried)
+_STARTS = ((-3.0, 0.0, 26.0, 0.0), (3.0, -3.0, 10.0, 0.0))
 #: the limited searches' starts: low-gain designs first (the noise spends what high gains win)
 _LIMITED_STARTS = ((0.0, -4.0, 4.0, -4.0), (2.0, -2.0, 8.0, -2.0))
 #: what the searches see of a loop that does not hold (a finite number: the simplex compares them)
@@ -134,7 +135,7 @@ def cheap_control_ratio(params, b: float) -> dict:
         except np.linalg.LinAlgError:
             return _WORST
 
-    v, z = _search(f)
+    v, z = _search(f, maxiter=250)
     if z is None or not math.isfinite(v):
         return {"b": float(b), "ratio": math.inf, "torque_nm_per_deg": math.inf, "log_q": None}
     K = lqr_gain(A, B, _weights(z))
@@ -285,7 +286,7 @@ def b_grid(b_range, b_star: float, n: int = 13) -> np.ndarray:
     lo, hi = (float(v) for v in b_range)
     g = list(np.geomspace(lo, hi, n))
     if lo < b_star < hi:
-        g += [b_star * f for f in (0.95, 0.99, 1.01, 1.05, 1.15) if lo <= b_star * f <= hi]
+        g += [b_star * f for f in (0.97, 1.03, 1.15) if lo <= b_star * f <= hi]
         g.append(b_star)
     return np.unique(np.array(g))
 
