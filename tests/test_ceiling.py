@@ -103,3 +103,25 @@ def test_ceiling_rejects_bad_input():
         C.ceiling(THESIS_RIG, (0.004, 0.002))
     with pytest.raises(ValueError, match="alpha_limit_deg"):
         C.ceiling(THESIS_RIG, (0.003, 0.004), alpha_limit_deg=0.0)
+
+
+def test_the_largest_release_passing_95_percent():
+    from pendulab.cosim.balance.scoring import YieldResult
+    from pendulab.cosim.balance.structures import Candidate
+    from pendulab.cosim.balance.uncertainty import SampleScore
+
+    # 100 releases spread over 0..3 deg, those beyond 2 deg failing: 95 % holds up to the tilt where
+    # the failures reach 5 % of the samples below it
+    a = np.linspace(0.03, 3.0, 100)
+    scores = tuple(SampleScore(i, bool(x <= 2.0), None, 1.0, 0.5, 0.1, 0.004, False, float(x if i % 2 else -x))
+                   for i, x in enumerate(a))
+    r = YieldResult(Candidate("x", "state_feedback", np.ones(4)), scores, "measured", 0.0)
+    rel = r.release_at(0.95)
+    below = np.abs([s.alpha0_deg for s in scores]) <= rel
+    assert np.mean([s.passed for s, b in zip(scores, below) if b]) >= 0.95
+    assert 2.0 < rel < 2.2
+    assert r.release_at(0.95, min_samples=101) is None
+    # an envelope: 95 % of releases inside it when the envelope is at least the tilt over 95 % of b
+    env = C.Envelope((0.001, 0.01), (4.0, 4.0))
+    # (a flat 4 deg envelope holds a fraction 4/T of releases within T > 4 deg)
+    assert env.release_at((0.001, 0.01), 0.95, 5.0) == pytest.approx(4.0 / 0.95, rel=1e-6)

@@ -267,6 +267,17 @@ class Envelope:
         lb = np.log(np.asarray(self.b, float))
         return np.interp(np.log(np.asarray(b, float)), lb, np.asarray(self.envelope_deg, float), left=0.0, right=0.0)
 
+    def release_at(self, b_range, target: float = 0.95, limit_deg: float = 90.0) -> float:
+        """The largest release tilt [deg] at which ``target`` of releases (b log-uniform over
+        ``b_range``, alpha0 uniform within it) lie inside the envelope (0 when none)."""
+        lo, hi = 0.0, float(limit_deg)
+        if self.yield_exact(b_range, 1e-9) < target:
+            return 0.0
+        for _ in range(50):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if self.yield_exact(b_range, mid) >= target else (lo, mid)
+        return lo
+
     def yield_on(self, b, alpha0_deg) -> np.ndarray:
         """Per (b, alpha0): whether the release lies inside the envelope."""
         return np.abs(np.asarray(alpha0_deg, float)) <= self.at(b)
@@ -345,7 +356,8 @@ class CeilingResult:
     def _yield(self, env: Envelope) -> dict:
         from pendulab.cosim.balance.scoring import wilson_interval
 
-        out = {"yield_exact": env.yield_exact(self.b_range, self.tilt_max_deg)}
+        out = {"yield_exact": env.yield_exact(self.b_range, self.tilt_max_deg),
+               "release_at_95_deg": env.release_at(self.b_range, 0.95, self.alpha_limit_deg)}
         if self.samples:
             b, a = np.array(self.samples, float).T
             k = int(np.sum(env.yield_on(b, a)))

@@ -139,7 +139,7 @@ class BalanceResult:
                  f"{self.uncertainty.b_factor[1]:g}x, releases within +/-{self.uncertainty.tilt_max_deg:g} deg, pass: "
                  f"|alpha| within {self.uncertainty.alpha_limit_deg:g} deg for {self.uncertainty.t_end_s:g} s, noise, "
                  "tolerances",
-                 f"uncontrollable hinge damping b* = {self.b_star:.4g} kg m^2/s (m R L sqrt(g/(L+R)))",
+                 f"uncontrollable hinge damping b* = {self.b_star:.4g} kg m^2/s (m L R sqrt(m g L / (m L^2 + I_cm + m L R)))",
                  self._opamp_line(), "",
                  *([] if self.ceiling is None else self.ceiling.text().splitlines()), "",
                  f"  {'candidate':<24} {'rig':<9} {'yield':>7} {'95 % interval':>15} {'of the ceiling':>19} "
@@ -162,7 +162,14 @@ class BalanceResult:
         lines += ["  (peak: median largest |alpha| over the whole run, the catch included; cycle: median late cycle, "
                   "the largest |alpha| over the second half, of the runs that stayed up)", "", CHOICE_RULE]
         c = self.chosen
+        rel = c.release_at(0.95)
         lines += ["", f"chosen: {c.candidate.name}, K = [{', '.join(f'{k:.4g}' for k in c.candidate.K)}]",
+                  f"at the lab's criterion (releases within +/-{self.uncertainty.tilt_max_deg:g} deg, |alpha| within "
+                  f"{self.uncertainty.alpha_limit_deg:g} deg) it passes {100 * c.yield_fraction:.1f} %; it passes 95 % "
+                  + ("at no release tilt these samples resolve" if rel is None else
+                     f"of releases up to {rel:.2f} deg")
+                  + ("" if self.ceiling is None else
+                     f" (the ceiling: {_release_text(self.ceiling.cheap.release_at(self.ceiling.b_range, 0.95, 90.0))})"),
                   "yield by b: " + "; ".join(f"[{r['b_lo']:.4f}, {r['b_hi']:.4f}) " + _pct(r["yield"])
                                              for r in c.yield_by_b())]
         for title, v in (("chosen", self.verification), ("rig change", self.rig_change_verification)):
@@ -223,6 +230,7 @@ class BalanceResult:
         """The chosen design's yield (a fraction) and its shares of the ceilings."""
         c = self.chosen
         return {"name": c.candidate.name, "structure": c.candidate.structure, "yield": c.yield_fraction,
+                "release_at_95_deg": c.release_at(0.95),
                 "interval": list(c.interval), "samples": c.n, **self._of_ceiling(c),
                 "ceiling_limited": None if self.ceiling is None else self.ceiling.limited_yield_fraction}
 
@@ -242,6 +250,10 @@ class BalanceResult:
 CHOICE_RULE = ("choice rule: the highest yield, except that a structure adding hardware ranks above a simpler one "
                "(state feedback < cascade < dither < integral) only when its yield lies above the simpler one's 95 % "
                "interval; the thesis's design is scored, never chosen")
+
+
+def _release_text(deg: float) -> str:
+    return "no release tilt over this b interval" if deg <= 0 else f"up to {deg:.2f} deg"
 
 
 def _pct(v) -> str:

@@ -222,6 +222,20 @@ class YieldResult:
                          "yield": float(ok[sel].mean()) if sel.any() else None})
         return rows
 
+    def release_at(self, target: float = 0.95, min_samples: int = 20):
+        """The largest release tilt [deg] at which this design still passes ``target`` of the
+        samples: the samples with |alpha0| up to a tilt are drawn as releases within it would be
+        (alpha0 uniform, the rest alike), so their pass rate is the yield at that criterion. The
+        largest tilt whose at least ``min_samples`` samples pass at ``target``; None when none does."""
+        a = np.abs(np.array([s.alpha0_deg for s in self.scores], float))
+        if a.size == 0 or not np.all(np.isfinite(a)):
+            return None
+        order = np.argsort(a)
+        ok = np.cumsum(np.array([self.scores[i].passed for i in order], float))
+        k = np.arange(1, a.size + 1)
+        good = np.nonzero((ok / k >= target) & (k >= min_samples))[0]
+        return None if good.size == 0 else float(a[order[good[-1]]])
+
     def worst(self, k: int = 10) -> list[SampleScore]:
         """The ``k`` worst samples: falls first (earliest... by reason), then the largest |alpha|."""
         def key(s):
@@ -233,7 +247,7 @@ class YieldResult:
         return {"name": self.candidate.name, "structure": self.candidate.structure, "fidelity": self.fidelity,
                 "samples": self.n, "passed": self.passed, "yield": self.yield_fraction,
                 "yield_interval": [lo, hi], "failures": self.failures(), "amplitude_deg": self.amplitude_deg(),
-                "alpha_peak_deg": self.peak_alpha_deg(),
+                "alpha_peak_deg": self.peak_alpha_deg(), "release_at_95_deg": self.release_at(0.95),
                 "peak_torque_nm": self.peak_torque_nm(), "elapsed_s": self.elapsed_s}
 
     def __repr__(self) -> str:

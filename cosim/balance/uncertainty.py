@@ -255,6 +255,7 @@ class SampleScore:
     peak_torque_nm: float
     b: float
     asymmetric: bool
+    alpha0_deg: float = float("nan")   # the sample's release tilt
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -273,5 +274,6 @@ def score_batch(batch, samples, alpha_limit_deg: float = ALPHA_LIMIT_DEG) -> lis
         amp = float(np.max(np.abs(alpha[half[:e]]))) if reason is None and half[:e].any() else float("nan")
         peak = float(np.max(np.abs(batch.torque_nm[k, :e]))) if e else 0.0
         ok = reason is None and mx <= alpha_limit_deg
-        out.append(SampleScore(s.index, bool(ok), reason, mx, amp, peak, s.b, s.asymmetric))
+        out.append(SampleScore(s.index, bool(ok), reason, mx, amp, peak, s.b, s.asymmetric,
+                               float(np.degrees(s.alpha0_rad))))
     return out
