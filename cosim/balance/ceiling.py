@@ -422,8 +422,8 @@ class CeilingResult:
         ])
 
     def plot(self, **kwargs):
-        """The envelopes against b; see :func:`pendulab.plots.balance.plot_ceiling`."""
-        from pendulab.plots.balance import plot_ceiling
+        """The envelopes against b; see :func:`pendulab.cosim.balance.figures.plot_ceiling`."""
+        from pendulab.cosim.balance.figures import plot_ceiling
 
         return plot_ceiling(self, **kwargs)
 

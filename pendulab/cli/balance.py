@@ -113,8 +113,10 @@ def run_balance(args) -> int:
         check_dask_address(args.dask)
     if args.characteristics is not None and not Path(args.characteristics).is_file():
         raise ValueError(f"--characteristics: no such file {args.characteristics!r}")
-    if args.out is not None and Path(args.out).exists() and not Path(args.out).is_dir():
-        raise ValueError(f"--out must be a directory, got the file {args.out!r}")
+    if args.out is not None:
+        from pendulab.circuits.atomic import check_output_dir
+
+        check_output_dir(args.out, marker="balance.json")   # replaced whole: checked before the search
     import math
 
     if not (math.isfinite(args.release_deg) and 0 < args.release_deg < 90):
@@ -136,15 +138,18 @@ def run_balance(args) -> int:
                             rig_change=not args.no_rig_change, progress=progress)
     files = []
     if args.out:
-        files = result.write(Path(args.out))
+        from pendulab.circuits.atomic import atomic_directory
+        from pendulab.cosim.loop.figures import save_figure
         from pendulab.schematic.write import write_build
 
-        files += write_build(result, Path(args.out))  # the chosen design's schematics and KiCad (issue 25)
-        from pendulab.plots.cosim import save_figure
-
-        files += save_figure(result.plot(), Path(args.out) / "balance")
-        if result.ceiling is not None:
-            files += save_figure(result.ceiling.plot(), Path(args.out) / "ceiling")
+        out = Path(args.out)
+        with atomic_directory(out, marker="balance.json") as tmp:   # the set whole, swapped in as one
+            staged = list(result.write(tmp))
+            staged += write_build(result, tmp)  # the chosen design's schematics and KiCad (issue 25)
+            staged += save_figure(result.plot(), tmp / "balance")
+            if result.ceiling is not None:
+                staged += save_figure(result.ceiling.plot(), tmp / "ceiling")
+        files = [out / Path(f).relative_to(tmp) for f in staged]
     if args.json:
         from pendulab.analysis.jsonio import dumps
 
