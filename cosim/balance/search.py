@@ -218,7 +218,7 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
     progress : callable or None
         ``progress(message)``.
     with_ceiling : bool
-        Compute the rig's ceiling over the same interval and criterion (:mod:`pendulab.cosim.balance.ceiling`).
+        Also the rig's ceiling over the same interval and criterion (:func:`rig_ceiling`).
 
     Returns
     -------
@@ -228,12 +228,10 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
     from pendulab.cosim.controller.calibrate import calibrated_params
     from pendulab.cosim.loop.measured import MeasuredChain, load_characteristics
 
-    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
-        raise ValueError(f"samples must be a positive integer, got {samples!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    for name, v, lo, what in (("samples", samples, 1, "a positive"), ("seed", seed, 0, "a non-negative"),
+                              ("workers", workers, 1, "a positive")):
+        if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+            raise ValueError(f"{name} must be {what} integer, got {v!r}")
     say = progress or (lambda msg: None)
     config = config or THESIS_CONFIG
     u = uncertainty or Uncertainty()
@@ -260,13 +258,7 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
     t0 = time.perf_counter()
     draws = draw_samples(u, samples, seed, rig)
     timings["draw"] = time.perf_counter() - t0
-    ceil = None
-    if with_ceiling:
-        t0 = time.perf_counter()
-        ceil = rig_ceiling(rig, u.b_interval(rig), u, chain, draws)
-        timings["ceiling"] = time.perf_counter() - t0
-        say(f"ceiling: {100 * ceil.yield_fraction:.1f} % (with the rig's limits {100 * ceil.limited_yield_fraction:.1f} %), "
-            f"{timings['ceiling']:.1f} s")
+    ceil = _timed_ceiling(rig, u, chain, draws, timings, say) if with_ceiling else None
     maps: dict = {}
 
     def offsets(c):
@@ -399,6 +391,15 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
     timings["total"] = time.perf_counter() - t_all
     return BalanceResult(tuple(order), changed, ver, u, samples, seed, bstar, timings, ch, sensor,
                          ver_rc, offset_maps={f"{k[:4]}": m.to_dict() for k, m in maps.items()}, ceiling=ceil)
+
+
+def _timed_ceiling(rig, u, chain, draws, timings, say):
+    t0 = time.perf_counter()
+    ceil = rig_ceiling(rig, u.b_interval(rig), u, chain, draws)
+    timings["ceiling"] = time.perf_counter() - t0
+    say(f"ceiling: {100 * ceil.yield_fraction:.1f} % (with the rig's limits {100 * ceil.limited_yield_fraction:.1f} %), "
+        f"{timings['ceiling']:.1f} s")
+    return ceil
 
 
 def rig_ceiling(rig, b_range, uncertainty: Uncertainty, chain=None, samples=(), torque_limit_nm=None):
