@@ -45,7 +45,7 @@ def test_integral_gain_is_the_most_stable_of_its_scan(characteristics, sensor):
 def test_sample_config_carries_the_integrator_and_the_opamp_errors(sensor, offset_map):
     from pendulab.cosim.balance.search import integral_candidate
 
-    u = Uncertainty(t_end_s=2.0)
+    u = Uncertainty(t_end_s=2.0, trim="bridge")   # the bridge zeroed, the rest untrimmed (bench trim: test_bench_trim)
     s = draw_samples(u, 2, seed=3)[1]
     c = integral_candidate(_base(sensor), -0.8, sensor, "ua741")
     cfg = sample_config(c, s, u, "measured", None, sensor, offset_map)
@@ -135,7 +135,7 @@ def test_search_scores_and_writes_the_integral_structure(characteristics, tmp_pa
     from pendulab.cosim.config import read_config
 
     res = search_balance(samples=3, seed=0, characteristics=characteristics, uncertainty=Uncertainty(t_end_s=1.0),
-                         verify=False, rig_change=False, screen=2)
+                         verify=False, rig_change=False, screen=2, with_ceiling=False)
     names = [r.candidate.name for r in res.results]
     assert "integral" in names
     integ = next(r for r in res.results if r.candidate.name == "integral")
