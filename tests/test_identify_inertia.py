@@ -108,3 +108,22 @@ def test_a_drifting_base_is_flagged():
     moved = Recording.from_arrays(rec.t_s, beta_pot_v=rec.column("beta_pot_v"),
                                   alpha_v=rec.column("alpha_v") + drift, source="drift.csv")
     assert any("the base moved by" in f for f in fit_swing(moved, THESIS_RIG).flags)
+
+
+def test_balance_takes_b_from_a_swing_only_with_its_inertia_and_when_b_was_told(tmp_path, capsys):
+    from pendulab.cosim.balance.uncertainty import b_range_from_identify, check_identified_inertia
+
+    r = fit_swing(simulate_swing(b=0.005, I_cm=ROD_I_CM, seed=5), THESIS_RIG)
+    d = r.to_dict()
+    lo, hi = b_range_from_identify(d)
+    assert lo < 0.005 < hi and lo > 0
+    with pytest.raises(ValueError, match="the config has 0: b was measured with that inertia"):
+        check_identified_inertia(d, THESIS_RIG)                  # the point-mass config: refused
+    check_identified_inertia(d, THESIS_RIG.with_overrides(I_cm=ROD_I_CM))   # the rod's config: taken
+    with pytest.raises(ValueError, match="could not tell b"):
+        b_range_from_identify({**d, "undecided": ["b"]})
+    # through the command: bad input, one line, status 2, before any search
+    path = tmp_path / "swing.json"
+    path.write_text(json.dumps(d))
+    assert main(["balance", "--b-from", str(path), "--samples", "4"]) == 2
+    assert "b was measured with that inertia" in capsys.readouterr().err

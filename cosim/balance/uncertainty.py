@@ -182,6 +182,9 @@ def b_range_from_identify(data) -> tuple[float, float]:
     if est is None:
         raise ValueError("the identify result has no hinge damping b (expected 'pendulab identify swing ... --json': "
                          "estimates.b, combined.b or b)")
+    if "b" in (data.get("undecided") or ()):
+        raise ValueError("the swing could not tell b (its summary says CANNOT TELL b): record again as "
+                         "'pendulab identify plan' says, or give --b-range")
     ci = est.get("ci95")
     try:
         lo, hi = (float(v) for v in ci)
@@ -190,6 +193,26 @@ def b_range_from_identify(data) -> tuple[float, float]:
     if not (0 < lo < hi < 1 and math.isfinite(hi)):
         raise ValueError(f"the identify result's b interval must be 0 < lo < hi < 1 kg m^2/s, got {ci!r}")
     return (lo, hi)
+
+
+def check_identified_inertia(data, params: RigParams) -> None:
+    """ValueError when ``pendulab identify swing --json``'s result fitted the pendulum's inertia
+    (``estimates.I_cm`` or ``combined.I_cm``) and the rig's ``I_cm`` lies outside its 95 %
+    interval: b was measured with that inertia, and the design must use it too (issue 26)."""
+    if not isinstance(data, dict):
+        return
+    for key in ("estimates", "combined"):
+        est = (data.get(key) or {}).get("I_cm") if isinstance(data.get(key), dict) else None
+        if isinstance(est, dict):
+            try:
+                value, (lo, hi) = float(est["value"]), (float(v) for v in est["ci95"])
+            except (KeyError, TypeError, ValueError):
+                raise ValueError(f"the identify result's I_cm has no value and 95 % interval ci95, got {est!r}") from None
+            if not lo <= params.I_cm <= hi:
+                raise ValueError(f"the swing identified the pendulum's I_cm = {value:.4g} kg m^2 (95 % CI {max(lo, 0):.4g} .. "
+                                 f"{hi:.4g}), the config has {params.I_cm:.4g}: b was measured with that inertia; "
+                                 f"paste the swing's [pendulum] I_cm into the config")
+            return
 
 
 def _ratio(rng, tol, n):

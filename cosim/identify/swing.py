@@ -319,7 +319,8 @@ def _window(rec: Recording, rig: RigParams) -> _Window:
     rest = float(np.median(tail))
     dev = np.abs(y - rest)
     amp = float(dev.max())
-    if amp < max(30 * sigma, gain * math.radians(2.0)):
+    # (pure noise reaches about 4 sigma; a 10 deg release at 5 mV of noise is 29 sigma)
+    if amp < max(12 * sigma, gain * math.radians(2.0)):
         raise FitRefused(f"{rec.source}: no swing in column {col}: it moves by {1e3 * amp:.3g} mV at most "
                          f"(noise {1e3 * sigma:.2g} mV); release the pendulum from 20-40 deg")
     # the fit starts where the pendulum has left its largest deflection (the release, or a turning point)

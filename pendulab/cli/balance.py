@@ -44,7 +44,8 @@ def register(subparsers) -> None:
 
 
 def _b_range(args):
-    """``--b-range LO HI`` or ``--b-from FILE``'s interval [kg m^2/s], or None (ValueError naming it)."""
+    """(``--b-range LO HI`` or ``--b-from FILE``'s interval [kg m^2/s], the identify JSON or None), or
+    None (ValueError naming it)."""
     import math
 
     if args.b_range is not None:
@@ -55,7 +56,7 @@ def _b_range(args):
         if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi < 1):
             raise ValueError(f"--b-range must be two numbers 0 < LO < HI < 1 in N m s/rad, got "
                              f"{' '.join(args.b_range)}")
-        return (lo, hi)
+        return (lo, hi), None
     if args.b_from is not None:
         import json
 
@@ -73,7 +74,7 @@ def _b_range(args):
             raise ValueError(f"--b-from: {args.b_from!r} is not JSON ({exc}); expected the output of "
                              "'pendulab identify swing ... --json'") from None
         try:
-            return b_range_from_identify(data)
+            return b_range_from_identify(data), data
         except ValueError as exc:
             raise ValueError(f"--b-from {args.b_from}: {exc}") from None
     return None
@@ -107,8 +108,16 @@ def run_balance(args) -> int:
         raise ValueError(f"--characteristics: no such file {args.characteristics!r}")
     if args.out is not None and Path(args.out).exists() and not Path(args.out).is_dir():
         raise ValueError(f"--out must be a directory, got the file {args.out!r}")
-    u = Uncertainty(b_range=_b_range(args), opamp=_opamp(args.opamp))
+    b_range, identified = _b_range(args) or (None, None)
+    u = Uncertainty(b_range=b_range, opamp=_opamp(args.opamp))
     config = load_config(args)
+    if identified is not None:
+        from pendulab.cosim.balance.uncertainty import check_identified_inertia
+
+        try:
+            check_identified_inertia(identified, config.rig)
+        except ValueError as exc:
+            raise ValueError(f"--b-from {args.b_from}: {exc}") from None
     quiet = args.json
 
     def progress(msg):

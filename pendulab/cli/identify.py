@@ -16,7 +16,7 @@ import sys
 import textwrap
 from pathlib import Path
 
-__all__ = ["register", "run_identify", "run_simulate", "run_study"]
+__all__ = ["register", "run_identify", "run_simulate", "run_study", "run_coverage", "run_plan"]
 
 _EXPERIMENTS = ("swing", "ramp", "step")
 
@@ -96,6 +96,41 @@ def register(sub) -> None:
     st.add_argument("--json", action="store_true", help="print the result as JSON")
     st.add_argument("--out", metavar="DIR", help="write identify_study.json and the figure to DIR")
     st.set_defaults(func=run_study)
+    pl = s.add_parser("plan", help="what to record: a swing protocol that gives b to a requested precision",
+                      description="From the config's rig (its b is the damping you expect; m, L, I_cm, Kbp) and the "
+                                  "logger's noise, the release angle, sample rate, duration and number of repeats "
+                                  "whose combined fit gives b to the requested 95 % half-width (the fit's Fisher "
+                                  "information), as steps to follow.")
+    add_config_argument(pl)
+    pl.add_argument("--b-precision", default="5%", metavar="P",
+                    help="95 %% half-width of b to reach: 5%% or 0.05 (default 5%%)")
+    pl.add_argument("--noise", type=float, default=1e-3, metavar="V",
+                    help="the logger's noise on beta_pot_v [V rms] (default 0.001; measure it with the pendulum "
+                         "hanging still)")
+    pl.add_argument("--inertia", choices=("auto", "fit", "config"), default="auto",
+                    help="as identify swing's --inertia (default auto: the config's when its file sets I_cm)")
+    pl.add_argument("--json", action="store_true", help="print the plan as JSON")
+    pl.set_defaults(func=run_plan)
+
+    cov = s.add_parser("coverage", help="do the swing's 95 %% intervals mean 95 %%? (a study on the simulator)",
+                       description="Simulate swings across a grid (b, noise, sample rate, release angle, point mass "
+                                   "or rod, with or without joint Coulomb friction), fit each as a lab would "
+                                   "(inertia from the period, joint model auto) and print, per cell, how often the "
+                                   "95 % interval on b holds the truth (it should be 90-99 %), how many recordings "
+                                   "the fit refused to decide, and the inertia's and the Coulomb term's coverage.")
+    cov.add_argument("--grid", choices=("quick", "full"), default="quick",
+                     help="quick: 4 cells (b = 0.004, 0.5 and 5 mV, 1 kHz, 30 deg, point mass and rod); full: the "
+                          "96 cells of b 0.001-0.01, 0.5-5 mV, 100 Hz-1 kHz, 10-45 deg, point/rod, with/without "
+                          "joint Coulomb friction (about 1.5 s of CPU a recording: use --dask or --workers)")
+    cov.add_argument("--recordings", type=int, default=20, metavar="N", help="simulated recordings a cell (default 20)")
+    cov.add_argument("--seed", type=int, default=0, metavar="N", help="first noise seed (default 0)")
+    cov.add_argument("--dask", metavar="ADDRESS", help="run the cells on an existing dask.distributed scheduler")
+    cov.add_argument("--workers", type=int, default=1, metavar="N",
+                     help="run the cells on a local dask.distributed cluster of N processes (default 1: here)")
+    cov.add_argument("--strict", action="store_true", help="exit with status 1 when a cell is outside 90-99 %%")
+    cov.add_argument("--json", action="store_true", help="print the result as JSON")
+    cov.add_argument("--out", metavar="DIR", help="write identify_coverage.json and the figure to DIR")
+    cov.set_defaults(func=run_coverage)
     p.set_defaults(func=_no_experiment, parser=p)
 
 
@@ -210,6 +245,64 @@ def run_simulate(args) -> int:
     else:
         sys.stdout.write(rec.to_csv())
     return 0
+
+
+def _fraction(text: str, option: str) -> float:
+    t = str(text).strip()
+    try:
+        v = float(t[:-1]) / 100 if t.endswith("%") else float(t)
+    except ValueError:
+        raise ValueError(f"{option} must be a fraction like 5% or 0.05, got {text!r}") from None
+    if not 0 < v < 1 or not math.isfinite(v):
+        raise ValueError(f"{option} must be between 0 and 100 % (5% or 0.05), got {text!r}")
+    return v
+
+
+def run_plan(args) -> int:
+    from pendulab.cosim.config import load_config
+    from pendulab.cosim.identify.plan import plan_swing
+
+    config = load_config(args)
+    precision = _fraction(args.b_precision, "--b-precision")
+    if not math.isfinite(args.noise) or not 0 < args.noise < 1:
+        raise ValueError(f"--noise must be a positive noise level in volts below 1, got {args.noise}")
+    plan = plan_swing(config.rig, precision, args.noise, swing_inertia(args.inertia, config))
+    if args.json:
+        from pendulab.analysis.jsonio import dumps
+
+        sys.stdout.write(dumps({"schema_version": IDENTIFY_SCHEMA_VERSION, "experiment": "plan",
+                                **plan.to_dict()}) + "\n")
+    else:
+        print(plan.summary())
+    return 0 if plan.reachable else 1
+
+
+def run_coverage(args) -> int:
+    from pendulab.cosim.identify.coverage import FULL_GRID, QUICK_GRID, coverage_study
+
+    if args.recordings < 1 or args.recordings > 10000:
+        raise ValueError(f"--recordings must be an integer between 1 and 10000, got {args.recordings}")
+    if args.seed < 0:
+        raise ValueError(f"--seed must be a non-negative integer, got {args.seed}")
+    if args.workers < 1 or args.workers > 256:
+        raise ValueError(f"--workers must be an integer between 1 and 256, got {args.workers}")
+    from pendulab.cosim.balance.cluster import close_quietly, open_client
+
+    client, cluster = open_client(args.dask, args.workers)
+    try:
+        result = coverage_study(FULL_GRID if args.grid == "full" else QUICK_GRID, args.recordings, args.seed, client)
+    finally:
+        close_quietly(client, cluster)
+    if args.out:
+        _write(args.out, "identify_coverage", result)
+    if args.json:
+        from pendulab.analysis.jsonio import dumps
+
+        sys.stdout.write(dumps({"schema_version": IDENTIFY_SCHEMA_VERSION, "experiment": "coverage",
+                                **result.to_dict()}) + "\n")
+    else:
+        print(result.summary())
+    return 1 if args.strict and not result.all_in_target else 0
 
 
 def run_study(args) -> int:

@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-__all__ = ["plot_fit", "plot_study"]
+__all__ = ["plot_fit", "plot_study", "plot_coverage"]
 
 
 def plot_fit(result, fig=None) -> Figure:
@@ -91,4 +91,30 @@ def plot_study(study, fig=None) -> Figure:
     ax.set_title(f"K placed at b = {study.b.value:.3g}; x: fell or beyond the range limit", fontsize=10)
     ax.legend(loc="best", fontsize=8)
     ax.grid(True, alpha=0.3)
+    return fig
+
+
+def plot_coverage(result, fig=None) -> Figure:
+    """Each cell's coverage of the true b by the 95 % interval, with its Wilson interval, and the
+    90-99 % band it should land in (one bar a cell, labelled by the cell)."""
+    from pendulab.cosim.identify.coverage import TARGET
+
+    fig = fig or Figure(figsize=(8, 0.35 * len(result.cells) + 1.5))
+    ax = fig.add_subplot(1, 1, 1) if not fig.axes else fig.axes[0]
+    y = np.arange(len(result.cells))
+    cov, lo, hi = [], [], []
+    for c in result.cells:
+        d = c.to_dict()
+        cov.append(100 * (c.b_coverage if c.decided else 0.0))
+        lo.append(100 * d["b_coverage_ci95"][0])
+        hi.append(100 * d["b_coverage_ci95"][1])
+    cov, lo, hi = map(np.asarray, (cov, lo, hi))
+    ax.axvspan(100 * TARGET[0], 100 * TARGET[1], color="0.9", label="90-99 %")
+    ax.errorbar(cov, y, xerr=[cov - lo, hi - cov], fmt="o", label="coverage of b (Wilson 95 %)")
+    ax.axvline(95, color="k", ls=":", lw=1)
+    ax.set_yticks(y, [c.cell.label() for c in result.cells], fontsize=7)
+    ax.set_xlabel("recordings whose 95 % interval holds the true b [%]")
+    ax.set_xlim(min(50.0, float(lo.min()) - 5), 101)
+    ax.legend(loc="lower left", fontsize=7)
+    fig.tight_layout()
     return fig

@@ -1,0 +1,197 @@
+"""Do the swing's 95 % intervals mean 95 %? A coverage study on the toolkit's own simulator.
+
+Each cell of a grid (hinge damping b, noise, sample rate, release angle, point mass or rod, with or
+without joint Coulomb friction) is a set of synthetic recordings (:func:`simulate_swing`, whose
+integrator is not the fit's own) fitted as a lab would fit them: :func:`fit_swing` with the
+inertia fitted from the period (the lab gives m and L) and the joint model chosen by the data
+(``auto``). A cell's coverage is the fraction of its decided recordings whose interval holds the
+true value, with a Wilson interval for that fraction; recordings the fit refuses to decide
+(:attr:`SwingResult.undecided`) are counted apart, since they give no estimate to cover anything.
+
+The grid of issue 26 (:data:`FULL_GRID`: 96 cells) takes about 1.5 s of CPU a recording; with 40
+recordings a cell, an hour and a half on one core. It runs cell by cell on a dask.distributed
+cluster (``client``), or here, one cell after another. :data:`QUICK_GRID` is four cells.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pendulab.cosim.plant.params import THESIS_RIG
+from pendulab.cosim.studies.proportion import wilson_interval
+
+__all__ = ["CoverageCell", "CellCoverage", "CoverageResult", "FULL_GRID", "QUICK_GRID", "grid_cells",
+           "cell_coverage", "coverage_study", "TARGET"]
+
+#: where a cell's coverage of a 95 % interval should land (issue 26)
+TARGET = (0.90, 0.99)
+_ROD = THESIS_RIG.m * THESIS_RIG.L**2 / 3   # a uniform rod of length 2 L hinged at its end
+_TAU_C = 5e-4   # N m: a light joint Coulomb friction (an eighth of b = 0.004 at 1 rad/s)
+
+
+@dataclass(frozen=True)
+class CoverageCell:
+    """One cell of the grid: the true rig and the recording's conditions (SI units)."""
+
+    b: float
+    noise_v: float
+    rate_hz: float
+    angle_deg: float
+    pendulum: str          # "point" (I_cm = 0) or "rod" (I_cm = m L^2 / 3)
+    tau_c_nm: float = 0.0  # joint Coulomb friction
+
+    @property
+    def I_cm(self) -> float:
+        return _ROD if self.pendulum == "rod" else 0.0
+
+    def label(self) -> str:
+        return (f"b={self.b:g} noise={1e3 * self.noise_v:g}mV {self.rate_hz:g}Hz {self.angle_deg:g}deg "
+                f"{self.pendulum}{' coulomb' if self.tau_c_nm else ''}")
+
+
+#: the grid of issue 26 item 2, as axes
+FULL_GRID = {"b": (0.001, 0.004, 0.01), "noise_v": (5e-4, 5e-3), "rate_hz": (100.0, 1000.0),
+             "angle_deg": (10.0, 45.0), "pendulum": ("point", "rod"), "tau_c_nm": (0.0, _TAU_C)}
+#: four cells: the thesis's b, both noises, a point mass and a rod
+QUICK_GRID = {"b": (0.004,), "noise_v": (5e-4, 5e-3), "rate_hz": (1000.0,), "angle_deg": (30.0,),
+              "pendulum": ("point", "rod"), "tau_c_nm": (0.0,)}
+
+
+def grid_cells(grid: dict) -> list[CoverageCell]:
+    """The cells of a grid given as axes (every combination)."""
+    keys = ("b", "noise_v", "rate_hz", "angle_deg", "pendulum", "tau_c_nm")
+    missing = [k for k in keys if k not in grid]
+    if missing:
+        raise ValueError(f"a coverage grid needs the axes {', '.join(keys)}; missing {', '.join(missing)}")
+    return [CoverageCell(*combo) for combo in itertools.product(*(grid[k] for k in keys))]
+
+
+@dataclass(frozen=True)
+class CellCoverage:
+    """What one cell's recordings gave: counts of decided recordings and of intervals that held the truth."""
+
+    cell: CoverageCell
+    n: int
+    decided: int
+    b_covered: int
+    b_errors: tuple            # relative errors of the decided b estimates
+    inertia_decided: int
+    inertia_covered: int
+    tau_reported: int          # recordings whose fit reported joint Coulomb friction
+    tau_covered: int
+    flagged: int               # recordings with any flag
+
+    @property
+    def b_coverage(self) -> float:
+        return self.b_covered / self.decided if self.decided else math.nan
+
+    @property
+    def in_target(self) -> bool:
+        """True when the cell's coverage of b is consistent with 90-99 %: its Wilson 95 % interval
+        (of the decided recordings) meets that band. With few recordings a cell cannot show
+        otherwise; 100 a cell tell 85 % from 95 %."""
+        if not self.decided:
+            return False
+        lo, hi = wilson_interval(self.b_covered, self.decided)
+        return hi >= TARGET[0] and lo <= TARGET[1]
+
+    def to_dict(self) -> dict:
+        lo, hi = wilson_interval(self.b_covered, self.decided) if self.decided else (0.0, 1.0)
+        return {"cell": self.cell.__dict__ | {"I_cm": self.cell.I_cm}, "n": self.n, "decided": self.decided,
+                "b_covered": self.b_covered, "b_coverage": self.b_coverage, "b_coverage_ci95": [lo, hi],
+                "b_median_abs_error": float(np.median(np.abs(self.b_errors))) if self.b_errors else None,
+                "inertia_decided": self.inertia_decided, "inertia_covered": self.inertia_covered,
+                "tau_reported": self.tau_reported, "tau_covered": self.tau_covered, "flagged": self.flagged,
+                "in_target": self.in_target}
+
+
+def cell_coverage(cell: CoverageCell, n: int, seed: int = 0) -> CellCoverage:
+    """Simulate and fit ``n`` swings of one cell (seeds ``seed`` .. ``seed + n - 1``)."""
+    from .recording import FitRefused
+    from .simulate import simulate_swing
+    from .swing import fit_swing
+
+    decided = covered = i_dec = i_cov = t_rep = t_cov = flagged = 0
+    errors = []
+    for k in range(n):
+        rec = simulate_swing(THESIS_RIG, b=cell.b, I_cm=cell.I_cm, tau_c_nm=cell.tau_c_nm, angle0_deg=cell.angle_deg,
+                             rate_hz=cell.rate_hz, noise_v=cell.noise_v, t_end_s=8.0 if cell.b < 0.002 else 6.0,
+                             seed=seed + k)
+        try:
+            r = fit_swing(rec, THESIS_RIG, inertia="fit")
+        except FitRefused:   # refused outright: no estimate, counted as undecided and flagged
+            flagged += 1
+            continue
+        flagged += bool(r.flags)
+        if "b" not in r.undecided:
+            decided += 1
+            covered += r.b.contains(cell.b)
+            errors.append(r.b.value / cell.b - 1)
+        if "J_p" not in r.undecided:
+            i_dec += 1
+            i_cov += r.I_cm.contains(cell.I_cm)
+        if r.tau_c is not None:
+            t_rep += 1
+            t_cov += r.tau_c.contains(cell.tau_c_nm)
+    return CellCoverage(cell, n, decided, covered, tuple(errors), i_dec, i_cov, t_rep, t_cov, flagged)
+
+
+@dataclass(frozen=True, eq=False)
+class CoverageResult:
+    """The coverage study's cells (build with :func:`coverage_study`)."""
+
+    cells: tuple
+    recordings: int
+    seed: int
+
+    @property
+    def all_in_target(self) -> bool:
+        return all(c.in_target for c in self.cells)
+
+    def summary(self) -> str:
+        lines = [f"swing coverage study: {len(self.cells)} cells x {self.recordings} simulated recordings "
+                 f"(seed {self.seed}); the fit as a lab runs it (inertia fitted, joint model auto)",
+                 f"  {'cell':<48} {'decided':>8} {'b covered':>10} {'95 % CI':>13} {'|err| med':>9} "
+                 f"{'I_cm cov':>9} {'tau_c cov':>9}"]
+        for c in self.cells:
+            d = c.to_dict()
+            lo, hi = d["b_coverage_ci95"]
+            cov = f"{100 * c.b_coverage:.0f} %" if c.decided else "-"
+            err = f"{100 * d['b_median_abs_error']:.2g} %" if d["b_median_abs_error"] is not None else "-"
+            inert = f"{c.inertia_covered}/{c.inertia_decided}"
+            tau = f"{c.tau_covered}/{c.tau_reported}" if c.cell.tau_c_nm else "-"
+            mark = "" if c.in_target else "   <- not 90-99 %"
+            lines.append(f"  {c.cell.label():<48} {c.decided:>4}/{c.n:<3} {cov:>10} {100 * lo:>5.0f}-{100 * hi:<3.0f}% "
+                         f"{err:>9} {inert:>9} {tau:>9}{mark}")
+        k = sum(c.in_target for c in self.cells)
+        lines.append(f"  {k} of {len(self.cells)} cells consistent with covering b in 90-99 % of their decided "
+                     f"recordings (the Wilson interval of each cell's coverage meets 90-99 %)")
+        return "\n".join(lines)
+
+    __str__ = summary
+
+    def to_dict(self) -> dict:
+        return {"recordings": self.recordings, "seed": self.seed, "target": list(TARGET),
+                "all_in_target": self.all_in_target, "cells": [c.to_dict() for c in self.cells]}
+
+    def plot(self, **kwargs):
+        from pendulab.plots.identify import plot_coverage
+
+        return plot_coverage(self, **kwargs)
+
+
+def coverage_study(grid: dict = QUICK_GRID, recordings: int = 20, seed: int = 0, client=None) -> CoverageResult:
+    """Run :func:`cell_coverage` over every cell of ``grid`` (on ``client``, a dask.distributed
+    client, one task a cell; else here, in turn)."""
+    if isinstance(recordings, bool) or not isinstance(recordings, int) or recordings < 1:
+        raise ValueError(f"recordings must be a whole number of at least 1, got {recordings!r}")
+    cells = grid_cells(grid)
+    if client is None:
+        out = [cell_coverage(c, recordings, seed) for c in cells]
+    else:
+        futures = [client.submit(cell_coverage, c, recordings, seed, pure=False) for c in cells]
+        out = client.gather(futures)
+    return CoverageResult(tuple(out), recordings, seed)

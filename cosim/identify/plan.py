@@ -1,0 +1,212 @@
+"""What to record: a swing protocol that gives b to a requested precision, from the fit's Fisher information.
+
+For the rig's config (m, L, I_cm, b, the pot gain Kbp) and the logger's noise, each candidate
+recording (release angle, sample rate) is the noise-free model of :mod:`pendulab.cosim.identify.swing`
+released from that angle; the Jacobian of the fitted output with respect to the fit's free
+parameters (b, the pivot inertia when it is fitted, the state at the first sample and the offset)
+gives the Fisher information J^T J / sigma^2, its inverse the covariance a fit of that recording
+would have. The 95 % half-width of b from n repeats combined is 1.96 sd / sqrt(n); the plan is the
+candidate with the fewest repeats that reach the precision (then the lower rate, then the smaller
+angle), with the duration that covers the motion down to the noise and a margin at rest.
+
+The prediction is the fit's own linearisation (what its interval reports); ``tests`` checks that
+recordings made to a plan and fitted reach the precision.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pendulab.cosim.plant.params import THESIS_RIG, RigParams
+
+__all__ = ["SwingPlan", "plan_swing", "RATES_HZ", "ANGLES_DEG"]
+
+RATES_HZ = (100.0, 200.0, 500.0, 1000.0)
+ANGLES_DEG = (30.0, 45.0)
+MAX_REPEATS = 20
+_Z95 = 1.959964
+
+
+@dataclass(frozen=True)
+class SwingPlan:
+    """A swing protocol (build with :func:`plan_swing`).
+
+    Attributes
+    ----------
+    angle_deg, rate_hz, duration_s : float
+        Release angle from hanging, sample rate, recording length (from before the release).
+    repeats : int
+        Recordings to make and combine.
+    b_precision : float
+        The 95 % half-width of b asked for, relative.
+    predicted_precision : float
+        The half-width the plan gives (Fisher information of the fit), relative.
+    one_recording_precision : float
+        The same for a single recording.
+    noise_v : float
+        The logger's noise the plan assumed [V].
+    inertia : {"fit", "config"}
+    reachable : bool
+        False when even :data:`MAX_REPEATS` recordings of the best candidate do not reach it.
+    rig : RigParams
+    """
+
+    angle_deg: float
+    rate_hz: float
+    duration_s: float
+    repeats: int
+    b_precision: float
+    predicted_precision: float
+    one_recording_precision: float
+    noise_v: float
+    inertia: str
+    reachable: bool
+    rig: RigParams
+
+    def steps(self) -> list[str]:
+        r = self.rig
+        inertia = ("the config's I_cm is used (--inertia config)" if self.inertia == "config" else
+                   "the inertia is fitted from the period: measure m (scales) and L (hinge to the centre of mass: "
+                   "balance the pendulum on an edge) and put them in [pendulum]")
+        return [
+            f"Set up: {inertia}. Hold the base still at alpha = 0 (position controller or clamp), motor amplifier off.",
+            f"Logger: t_s, beta_pot_v and alpha_v at {self.rate_hz:g} Hz; noise on beta_pot_v about "
+            f"{1e3 * self.noise_v:g} mV rms or less (check with the pendulum hanging still).",
+            f"Start the logger with the pendulum held {self.angle_deg:g} deg from hanging "
+            f"({1e3 * r.Kbp * math.radians(self.angle_deg):.0f} mV from the hanging reading); let go without "
+            f"a push after about 0.5 s.",
+            f"Record {self.duration_s:.0f} s in all (until the pendulum has hung still for 2 s or more), save as "
+            f"swing_1.csv.",
+        ] + ([f"Repeat steps 3-4 up to swing_{self.repeats}.csv ({self.repeats} recordings)."] if self.repeats > 1 else []) + [
+            f"Fit {'them together' if self.repeats > 1 else 'it'}: pendulab identify swing swing_*.csv --config YOUR.toml "
+            f"--strict (status 1: a recording could not decide, or a check flagged it; the summary says which)",
+        ]
+
+    def summary(self) -> str:
+        head = (f"swing plan for b to +/-{100 * self.b_precision:.3g} % (95 %) on the config's b = {self.rig.b:.4g} "
+                f"N m s/rad, I_cm = {self.rig.I_cm:.3g} kg m^2, noise {1e3 * self.noise_v:g} mV: release "
+                f"{self.angle_deg:g} deg, {self.rate_hz:g} Hz, {self.duration_s:.0f} s, {self.repeats} "
+                f"recording(s): predicted +/-{100 * self.predicted_precision:.2g} % "
+                f"(one recording +/-{100 * self.one_recording_precision:.2g} %)")
+        lines = [head]
+        if not self.reachable:
+            lines.append(f"  ! {MAX_REPEATS} recordings do not reach +/-{100 * self.b_precision:.3g} %: lower the logger's "
+                         f"noise (shielded leads, a quieter supply for the pot) or accept a wider interval")
+        lines += [f"  {i}. {s}" for i, s in enumerate(self.steps(), 1)]
+        return "\n".join(lines)
+
+    __str__ = summary
+
+    def to_dict(self) -> dict:
+        return {"angle_deg": self.angle_deg, "rate_hz": self.rate_hz, "duration_s": self.duration_s,
+                "repeats": self.repeats, "b_precision": self.b_precision,
+                "predicted_precision": self.predicted_precision,
+                "one_recording_precision": self.one_recording_precision, "noise_v": self.noise_v,
+                "inertia": self.inertia, "reachable": self.reachable, "steps": self.steps()}
+
+    def plot(self, **kwargs):
+        """The planned recording: the noise-free model of the swing against time."""
+        from matplotlib.figure import Figure
+
+        fig = kwargs.get("fig") or Figure(figsize=(7, 3))
+        ax = fig.add_subplot(1, 1, 1)
+        t, y = _model_curve(self.rig, self.angle_deg, self.rate_hz, self.duration_s - 0.5)
+        ax.plot(t + 0.5, 1e3 * y, label="beta_pot_v - hanging [mV]")
+        ax.set_xlabel("t [s]")
+        ax.legend()
+        return fig
+
+
+def _model_curve(rig, angle_deg, rate_hz, t_s):
+    from .swing import simulate_pendulum
+
+    dt_bin = max(2e-3, 0.5 / rate_hz)
+    t = np.arange(0.0, t_s, dt_bin)
+    phi = simulate_pendulum([[rig.pivot_inertia, rig.b, math.radians(angle_deg), 0.0, 0.0]], t,
+                            rig.m * rig.g * rig.L, min(2e-3, dt_bin))[0]
+    return t, rig.Kbp * phi
+
+
+def _precision_one(rig: RigParams, angle_deg: float, rate_hz: float, noise_v: float, inertia: str):
+    """(relative 95 % half-width of b from one recording, the motion's duration [s])."""
+    from .swing import simulate_pendulum
+
+    mgl = rig.m * rig.g * rig.L
+    J, b = rig.pivot_inertia, max(rig.b, 1e-6)
+    # the motion lasts until its envelope exp(-t b / 2J) falls to the noise (or, overdamped, the slow mode)
+    w0 = math.sqrt(mgl / J)
+    zeta = b / (2 * math.sqrt(J * mgl))
+    rate = zeta * w0 if zeta < 1 else w0 * (zeta - math.sqrt(zeta * zeta - 1))
+    amp = rig.Kbp * math.radians(angle_deg)
+    t_motion = math.log(max(amp / max(noise_v, 1e-9), 2.0)) / rate
+    # the fit's own window (swing._window): samples binned to dt_bin, from where the pendulum has left
+    # its release by 10 noise sigmas (so a state a little after the release, its rate free)
+    dt_bin = max(2e-3, 0.5 / rate_hz)
+    spacing = max(dt_bin, 1.0 / rate_hz)
+    dt_int = min(2e-3, dt_bin)
+    t_all = np.arange(0.0, t_motion + 0.5, dt_int)
+    phi_all = simulate_pendulum([[J, b, math.radians(angle_deg), 0.0, 0.0]], t_all, mgl, dt_int)[0]
+    sigma_bin = noise_v / math.sqrt(max(1.0, rate_hz * dt_bin))
+    left = np.flatnonzero(rig.Kbp * np.abs(phi_all) < amp - 10 * sigma_bin)
+    i0 = int(left[0]) if left.size else 0
+    phi_start = float(phi_all[i0])
+    rate_start = float((phi_all[min(i0 + 1, phi_all.size - 1)] - phi_all[max(i0 - 1, 0)]) / (2 * dt_int))
+    t = np.arange(0.0, t_all[-1] - t_all[i0], spacing)
+    p0 = np.array([J, b, phi_start, rate_start, 0.0])
+    free = [0, 1, 2, 3, 4] if inertia == "fit" else [1, 2, 3, 4]
+    rows = [p0]
+    steps = []
+    for i in free:
+        h = 1e-4 * max(abs(p0[i]), 1e-3 if i < 2 else 1e-1)
+        q = p0.copy()
+        q[i] += h
+        rows.append(q)
+        steps.append(h)
+    P = np.array(rows)
+    sim = simulate_pendulum(np.column_stack([P[:, :4], np.zeros(len(P))]), t, mgl, dt_int)
+    out = rig.Kbp * sim
+    cols = [(out[k + 1] - out[0]) / steps[k] for k in range(len(free))]
+    cols[free.index(4)] = np.ones(t.size)   # the offset's derivative
+    jac = np.column_stack(cols)
+    cov = sigma_bin**2 * np.linalg.pinv(jac.T @ jac)
+    sd_b = math.sqrt(max(cov[free.index(1), free.index(1)], 0.0))
+    return _Z95 * sd_b / b, t_motion
+
+
+def plan_swing(rig: RigParams = THESIS_RIG, b_precision: float = 0.05, noise_v: float = 1e-3,
+               inertia: str = "fit") -> SwingPlan:
+    """The swing protocol for b to ``b_precision`` (relative 95 % half-width), module docstring.
+
+    Parameters
+    ----------
+    rig : RigParams
+        The config's rig: b (the expected hinge damping), m, L, I_cm, Kbp.
+    b_precision : float
+        In (0, 1): 0.05 for +/-5 %.
+    noise_v : float
+        The logger's noise on beta_pot_v [V rms].
+    inertia : {"fit", "config"}
+        Whether the fit will fit the inertia (the lab has only m and L) or take the config's.
+    """
+    if not isinstance(rig, RigParams):
+        raise ValueError(f"rig must be a RigParams, got {rig!r}")
+    if isinstance(b_precision, bool) or not isinstance(b_precision, (int, float)) or not 0 < b_precision < 1:
+        raise ValueError(f"b_precision must be a fraction in (0, 1) (0.05 for 5 %), got {b_precision!r}")
+    if isinstance(noise_v, bool) or not isinstance(noise_v, (int, float)) or not 0 < noise_v < 1:
+        raise ValueError(f"noise_v must be a positive noise level in volts below 1, got {noise_v!r}")
+    if inertia not in ("fit", "config"):
+        raise ValueError(f"inertia must be fit or config, got {inertia!r}")
+    if rig.b <= 0:
+        raise ValueError("the config's b must be positive to plan for it: give the expected hinge damping in [friction]")
+    options = []
+    for angle in ANGLES_DEG:
+        for rate in RATES_HZ:
+            one, t_motion = _precision_one(rig, angle, rate, noise_v, inertia)
+            n = max(1, math.ceil((one / b_precision) ** 2))
+            options.append((min(n, MAX_REPEATS), n > MAX_REPEATS, rate, angle, one, t_motion))
+    n, over, rate, angle, one, t_motion = min(options, key=lambda o: (o[1], o[0], o[2], o[3]))
+    duration = math.ceil(0.5 + t_motion + 2.5)
+    return SwingPlan(angle, rate, float(duration), n, float(b_precision), one / math.sqrt(n), one, float(noise_v),
+                     inertia, not over, rig)
