@@ -148,6 +148,11 @@ class CoverageResult:
     seed: int
 
     @property
+    def target(self) -> tuple:
+        """The band a cell's coverage should land in (:data:`TARGET`)."""
+        return TARGET
+
+    @property
     def all_in_target(self) -> bool:
         return all(c.in_target for c in self.cells)
 

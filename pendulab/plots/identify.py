@@ -97,8 +97,7 @@ def plot_study(study, fig=None) -> Figure:
 def plot_coverage(result, fig=None) -> Figure:
     """Each cell's coverage of the true b by the 95 % interval, with its Wilson interval, and the
     90-99 % band it should land in (one bar a cell, labelled by the cell)."""
-    from pendulab.cosim.identify.coverage import TARGET
-
+    lo_t, hi_t = result.target
     fig = fig or Figure(figsize=(8, 0.35 * len(result.cells) + 1.5))
     ax = fig.add_subplot(1, 1, 1) if not fig.axes else fig.axes[0]
     y = np.arange(len(result.cells))
@@ -109,7 +108,7 @@ def plot_coverage(result, fig=None) -> Figure:
         lo.append(100 * d["b_coverage_ci95"][0])
         hi.append(100 * d["b_coverage_ci95"][1])
     cov, lo, hi = map(np.asarray, (cov, lo, hi))
-    ax.axvspan(100 * TARGET[0], 100 * TARGET[1], color="0.9", label="90-99 %")
+    ax.axvspan(100 * lo_t, 100 * hi_t, color="0.9", label=f"{100 * lo_t:.0f}-{100 * hi_t:.0f} %")
     ax.errorbar(cov, y, xerr=[cov - lo, hi - cov], fmt="o", label="coverage of b (Wilson 95 %)")
     ax.axvline(95, color="k", ls=":", lw=1)
     ax.set_yticks(y, [c.cell.label() for c in result.cells], fontsize=7)

@@ -28,7 +28,8 @@ def identify_section(config, figs: Path, quick: bool = False, seed: int = 1) -> 
     recs = {"swing": simulate_swing(rig, seed=seed, t0_s=3.2, source="synthetic swing"),
             "ramp": simulate_ramp(rig, seed=seed, t0_s=1.7, source="synthetic ramp"),
             "step": simulate_step(rig, seed=seed, source="synthetic step")}
-    fits = {"swing": fit_swing(recs["swing"], rig), "ramp": fit_ramp(recs["ramp"], rig),
+    inertia = "config" if config.source_of("pendulum.I_cm") == "config" else "fit"   # as identify swing's auto
+    fits = {"swing": fit_swing(recs["swing"], rig, inertia=inertia), "ramp": fit_ramp(recs["ramp"], rig),
             "step": fit_step(recs["step"], rig)}
     out = {"procedures": dict(PROCEDURES), "fits": {}}
     for name, r in fits.items():
@@ -56,9 +57,12 @@ def render_identify(d: dict) -> str:
     rows = []
     for name, f in d["fits"].items():
         for key, e in f["estimates"].items():
-            rows.append(f"<tr><td>{html.escape(name)}</td><td>{html.escape(key)}</td><td>{_ci(e)}</td></tr>")
+            told = key not in f.get("undecided", ())
+            rows.append(f"<tr><td>{html.escape(name)}</td><td>{html.escape(key)}</td>"
+                        f"<td>{_ci(e) if told else 'cannot tell: ' + _ci(e)}</td>"
+                        f"<td>{html.escape(str(f.get('source', '')))}</td></tr>")
     parts.append('<table id="identify-estimates"><thead><tr><th>experiment</th><th>parameter</th>'
-                 '<th>value (95 % CI)</th></tr></thead><tbody>' + "".join(rows) + "</tbody></table>")
+                 '<th>value (95 % CI)</th><th>source</th></tr></thead><tbody>' + "".join(rows) + "</tbody></table>")
     for name, f in d["fits"].items():
         flags = "".join(f"<li>{html.escape(x)}</li>" for x in f["flags"])
         parts.append(f"<figure><img src=\"{html.escape(f['figure'])}\" alt=\"{name} fit\"><figcaption>"
