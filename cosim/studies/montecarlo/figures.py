@@ -15,7 +15,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from pendulab.plots.analysis import PNG, mark_laid_out
+from pendulab.analysis.figures import PNG, mark_laid_out
 
 __all__ = ["plot_histograms", "plot_characteristics", "characteristic_circuits", "figure_png", "HISTOGRAM_PANELS"]
 
@@ -35,14 +35,18 @@ HISTOGRAM_PANELS = (
 
 #: the panels' grid, in inches: margins and gaps fixed rather than found by a layout engine, which
 #: measures every tick label and title several times (constrained layout took 60 % of a figure)
-_LEFT_IN, _RIGHT_IN, _TOP_IN, _BOTTOM_IN, _WGAP_IN, _HGAP_IN = 0.65, 0.15, 0.55, 0.5, 0.75, 0.75
+# the right margin holds half of a panel's last tick label ("-1.04" ran off the edge at 0.15 in)
+_LEFT_IN, _RIGHT_IN, _TOP_IN, _BOTTOM_IN, _WGAP_IN, _HGAP_IN = 0.65, 0.35, 0.55, 0.5, 0.75, 0.75
 
 
-def _new_figure(n_panels: int, cols: int = 3):
+def _new_figure(n_panels: int, cols: int = 3, fig=None):
     rows = max(1, math.ceil(n_panels / cols))
     w, h = 4.0 * cols, 2.8 * rows
-    fig = Figure(figsize=(w, h))
-    FigureCanvasAgg(fig)
+    if fig is None:
+        fig = Figure(figsize=(w, h))
+        FigureCanvasAgg(fig)
+    else:  # a figure of the caller's (result.plot(ax=...)): drawn at its own size
+        w, h = fig.get_size_inches()
     aw = (w - _LEFT_IN - _RIGHT_IN - _WGAP_IN * (cols - 1)) / cols
     ah = (h - _TOP_IN - _BOTTOM_IN - _HGAP_IN * (rows - 1)) / rows
     fig.subplots_adjust(left=_LEFT_IN / w, right=1 - _RIGHT_IN / w, bottom=_BOTTOM_IN / h, top=1 - _TOP_IN / h,
@@ -72,7 +76,7 @@ def _panel(ax, title, xlabel, samples, nominal, corners, bins=30):
     ax.yaxis.set_major_locator(MaxNLocator(nbins=4, integer=True))
 
 
-def plot_histograms(result, bins: int = 30) -> Figure:
+def plot_histograms(result, bins: int = 30, fig=None) -> Figure:
     """Realised gain ratios, the largest pole real part on each model, alpha amplitude, bridge, kd.
 
     Returns
@@ -80,7 +84,7 @@ def plot_histograms(result, bins: int = 30) -> Figure:
     matplotlib.figure.Figure
         One axes per entry of :data:`HISTOGRAM_PANELS`, in that order.
     """
-    fig, axes = _new_figure(len(HISTOGRAM_PANELS))
+    fig, axes = _new_figure(len(HISTOGRAM_PANELS), fig=fig)
     for ax, (title, xlabel, get) in zip(axes, HISTOGRAM_PANELS):
         _panel(ax, title, xlabel, get(result, "random"), get(result, "nominal"), get(result, "corner"), bins)
         if title.startswith("max Re"):
