@@ -65,3 +65,11 @@ def test_the_coverage_command_prints_each_cell(tmp_path, capsys, monkeypatch):
     assert main(["identify", "coverage", "--recordings", "0"]) == 2
     with pytest.raises(ValueError, match="recordings must be"):
         coverage_study(recordings=0)
+
+
+def test_the_plan_and_the_coverage_draw_their_figures():
+    plan = plan_swing()
+    assert plan.plot().axes[0].lines
+    res = coverage_study({"b": (0.004,), "noise_v": (1e-3,), "rate_hz": (1000.0,), "angle_deg": (30.0,),
+                          "pendulum": ("point",), "tau_c_nm": (0.0,)}, recordings=1)
+    assert res.plot().axes and "cells consistent" in res.summary()

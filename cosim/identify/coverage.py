@@ -183,7 +183,7 @@ class CoverageResult:
                 "all_in_target": self.all_in_target, "cells": [c.to_dict() for c in self.cells]}
 
     def plot(self, **kwargs):
-        from pendulab.plots.identify import plot_coverage
+        from pendulab.cosim.identify.figures import plot_coverage
 
         return plot_coverage(self, **kwargs)
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-__all__ = ["plot_fit", "plot_study", "plot_coverage"]
+__all__ = ["plot_fit", "plot_study", "plot_coverage", "plot_plan"]
 
 
 def plot_fit(result, fig=None) -> Figure:
@@ -113,4 +113,15 @@ def plot_coverage(result, fig=None) -> Figure:
     ax.set_xlim(min(50.0, float(lo.min()) - 5), 101)
     ax.legend(loc="lower left", fontsize=7)
     fig.tight_layout()
+    return fig
+
+
+def plot_plan(plan, curve, fig=None) -> Figure:
+    """The planned swing: ``curve`` = (t, the pot's deviation [V]) from release, drawn 0.5 s in."""
+    fig = fig or Figure(figsize=(7, 3))
+    ax = fig.add_subplot(1, 1, 1) if not fig.axes else fig.axes[0]
+    t, y = curve
+    ax.plot(t + 0.5, 1e3 * y, label="beta_pot_v - hanging [mV]")
+    ax.set_xlabel("t [s]")
+    ax.legend()
     return fig

@@ -21,7 +21,7 @@ import numpy as np
 
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 
-__all__ = ["SwingPlan", "plan_swing", "RATES_HZ", "ANGLES_DEG"]
+__all__ = ["SwingPlan", "plan_swing", "model_curve", "RATES_HZ", "ANGLES_DEG"]
 
 RATES_HZ = (100.0, 200.0, 500.0, 1000.0)
 ANGLES_DEG = (30.0, 45.0)
@@ -108,18 +108,13 @@ class SwingPlan:
 
     def plot(self, **kwargs):
         """The planned recording: the noise-free model of the swing against time."""
-        from matplotlib.figure import Figure
+        from pendulab.cosim.identify.figures import plot_plan
 
-        fig = kwargs.get("fig") or Figure(figsize=(7, 3))
-        ax = fig.add_subplot(1, 1, 1)
-        t, y = _model_curve(self.rig, self.angle_deg, self.rate_hz, self.duration_s - 0.5)
-        ax.plot(t + 0.5, 1e3 * y, label="beta_pot_v - hanging [mV]")
-        ax.set_xlabel("t [s]")
-        ax.legend()
-        return fig
+        return plot_plan(self, model_curve(self.rig, self.angle_deg, self.rate_hz, self.duration_s - 0.5), **kwargs)
 
 
-def _model_curve(rig, angle_deg, rate_hz, t_s):
+def model_curve(rig, angle_deg, rate_hz, t_s):
+    """(t, the pot's deviation from hanging [V]) of the noise-free swing released from ``angle_deg``."""
     from .swing import simulate_pendulum
 
     dt_bin = max(2e-3, 0.5 / rate_hz)

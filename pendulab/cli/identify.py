@@ -96,6 +96,14 @@ def register(sub) -> None:
     st.add_argument("--json", action="store_true", help="print the result as JSON")
     st.add_argument("--out", metavar="DIR", help="write identify_study.json and the figure to DIR")
     st.set_defaults(func=run_study)
+    _register_plan_and_coverage(s)
+    p.set_defaults(func=_no_experiment, parser=p)
+
+
+def _register_plan_and_coverage(s) -> None:
+    """``identify plan`` (what to record) and ``identify coverage`` (do the intervals mean 95 %)."""
+    from pendulab.cosim.config import add_config_argument
+
     pl = s.add_parser("plan", help="what to record: a swing protocol that gives b to a requested precision",
                       description="From the config's rig (its b is the damping you expect; m, L, I_cm, Kbp) and the "
                                   "logger's noise, the release angle, sample rate, duration and number of repeats "
@@ -131,7 +139,6 @@ def register(sub) -> None:
     cov.add_argument("--json", action="store_true", help="print the result as JSON")
     cov.add_argument("--out", metavar="DIR", help="write identify_coverage.json and the figure to DIR")
     cov.set_defaults(func=run_coverage)
-    p.set_defaults(func=_no_experiment, parser=p)
 
 
 def _no_experiment(args) -> int:
