@@ -35,6 +35,14 @@ def register(subparsers) -> None:
     p.add_argument("--opamp", default="ua741", metavar="PART",
                    help="the datasheet op-amp whose offsets and bias currents are drawn per sample (default ua741, "
                         "the thesis's part; 'none': no op-amp errors)")
+    p.add_argument("--release-deg", type=float, default=3.0, metavar="DEG",
+                   help="the lab's releases: alpha0 drawn uniform within +/- DEG (default 3)")
+    p.add_argument("--alpha-limit-deg", type=float, default=5.0, metavar="DEG",
+                   help="the lab's pass criterion: |alpha| within DEG at every step of the run (default 5)")
+    p.add_argument("--trim", choices=("bench", "bridge"), default="bench",
+                   help="score the op-amps' offsets as the trim handout leaves them (bench: the bridge zeroed and the "
+                        "summer nulled, at a real trim's residual and +/-10 C of drift; the default) or with only the "
+                        "bridge zeroed (bridge)")
     p.add_argument("--no-verify", action="store_true", help="skip the spice verification")
     p.add_argument("--no-rig-change", action="store_true", help="skip the lighter-pendulum rig change")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -110,8 +118,15 @@ def run_balance(args) -> int:
         from pendulab.circuits.atomic import check_output_dir
 
         check_output_dir(args.out, marker="balance.json")   # replaced whole: checked before the search
+    import math
+
+    if not (math.isfinite(args.release_deg) and 0 < args.release_deg < 90):
+        raise ValueError(f"--release-deg must be a tilt in degrees, 0 < DEG < 90, got {args.release_deg:g}")
+    if not (math.isfinite(args.alpha_limit_deg) and 0 < args.alpha_limit_deg < 90):
+        raise ValueError(f"--alpha-limit-deg must be an angle in degrees, 0 < DEG < 90, got {args.alpha_limit_deg:g}")
     b_range, identified = _b_range(args) or (None, None)
-    u = Uncertainty(b_range=b_range, opamp=_opamp(args.opamp))
+    u = Uncertainty(b_range=b_range, opamp=_opamp(args.opamp), tilt_max_deg=args.release_deg, trim=args.trim,
+                    alpha_limit_deg=args.alpha_limit_deg)
     config = load_config(args)
     if identified is not None:
         from pendulab.cosim.balance.uncertainty import check_identified_inertia
@@ -141,6 +156,8 @@ def run_balance(args) -> int:
             staged = list(result.write(tmp))
             staged += write_build(result, tmp)  # the chosen design's schematics and KiCad (issue 25)
             staged += save_figure(result.plot(), tmp / "balance")
+            if result.ceiling is not None:
+                staged += save_figure(result.ceiling.plot(), tmp / "ceiling")
         files = [out / Path(f).relative_to(tmp) for f in staged]
     if args.json:
         from pendulab.analysis.jsonio import dumps
@@ -150,6 +167,6 @@ def run_balance(args) -> int:
         print(result.text())
         if files:
             print(f"\nwrote {len(files)} files to {args.out}: chosen.toml, decks/, bom.csv, trim.md, balance.json, "
-                  "balance.png, schematics/, kicad/")
+                  "balance.png" + (", ceiling.png" if result.ceiling is not None else "") + ", schematics/, kicad/")
     return 0
 
