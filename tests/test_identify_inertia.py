@@ -127,3 +127,12 @@ def test_balance_takes_b_from_a_swing_only_with_its_inertia_and_when_b_was_told(
     path.write_text(json.dumps(d))
     assert main(["balance", "--b-from", str(path), "--samples", "4"]) == 2
     assert "b was measured with that inertia" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("noise_v", [3e-3, 5e-3])
+def test_a_clean_ramp_at_the_grids_noise_reads_the_tachometer_right(noise_v):
+    from pendulab.cosim.identify import fit_ramp, simulate_ramp
+
+    r = fit_ramp(simulate_ramp(seed=1, noise_v=noise_v))
+    assert abs(r.tach_over_pot - 1) < 0.02          # was 0.93 at 3 mV: the pot's noisy derivative as regressor
+    assert not any("tachometer reads" in f for f in r.flags)

@@ -76,15 +76,20 @@ def prepare_base(rec: Recording, rig: RigParams, experiment: str) -> BaseData:
     alpha = c["alpha_v"] / rig.Kp
     from scipy.signal import savgol_filter  # at call: scipy.signal's import is heavy
 
-    ad_pot = savgol_filter(alpha, wl, 2, deriv=1, delta=dt)
     tach = c["tach_v"]
     if float(np.ptp(alpha)) < math.radians(3.0) or float(np.ptp(tach)) < 20 * _sigma(tach):
         raise FitRefused(f"{rec.source}: no motion: the base turned by {math.degrees(float(np.ptp(alpha))):.2g} deg "
                          f"(alpha_v) and tach_v moved by {1e3 * float(np.ptp(tach)):.3g} mV; drive the servo input "
                          f"beyond the motor's break-away (Appendix A.5: about +0.12 V / -0.08 V)")
-    # the tachometer's offset and its gain against the pot's derivative
-    X = np.column_stack([ad_pot, np.ones_like(ad_pot)])
-    (k, off), *_ = np.linalg.lstsq(X, tach, rcond=None)
+    # the tachometer's offset and its gain against the pot: the pot's angle regressed on the integrated
+    # tachometer (alpha = (1/k) int(tach) - (off/k) t + alpha0). Integrating averages the tachometer's
+    # noise away; the pot's noise is in the dependent variable, where it biases nothing. (Regressing the
+    # tachometer on the pot's noisy derivative read k low: 0.93 of the truth at 3 mV, a false flag.)
+    t_u = np.arange(alpha.size) * dt
+    integ = np.concatenate([[0.0], np.cumsum(0.5 * (tach[1:] + tach[:-1]) * dt)])
+    (c1, c2, _), *_ = np.linalg.lstsq(np.column_stack([integ, t_u, np.ones_like(t_u)]), alpha, rcond=None)
+    k = 1.0 / c1 if c1 != 0 else math.inf
+    off = -c2 * k
     ad = savgol_filter((tach - off) / rig.Kt, wl, 2, delta=dt)
     add = savgol_filter((tach - off) / rig.Kt, wl, 2, deriv=1, delta=dt)
     v_min = max(6 * _sigma(tach) / rig.Kt, 0.05)
