@@ -52,7 +52,8 @@ def register(subparsers) -> None:
 
 
 def _b_range(args):
-    """``--b-range LO HI`` or ``--b-from FILE``'s interval [kg m^2/s], or None (ValueError naming it)."""
+    """(``--b-range LO HI`` or ``--b-from FILE``'s interval [kg m^2/s], the identify JSON or None), or
+    None (ValueError naming it)."""
     import math
 
     if args.b_range is not None:
@@ -63,7 +64,7 @@ def _b_range(args):
         if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi < 1):
             raise ValueError(f"--b-range must be two numbers 0 < LO < HI < 1 in N m s/rad, got "
                              f"{' '.join(args.b_range)}")
-        return (lo, hi)
+        return (lo, hi), None
     if args.b_from is not None:
         import json
 
@@ -81,7 +82,7 @@ def _b_range(args):
             raise ValueError(f"--b-from: {args.b_from!r} is not JSON ({exc}); expected the output of "
                              "'pendulab identify swing ... --json'") from None
         try:
-            return b_range_from_identify(data)
+            return b_range_from_identify(data), data
         except ValueError as exc:
             raise ValueError(f"--b-from {args.b_from}: {exc}") from None
     return None
@@ -124,9 +125,17 @@ def run_balance(args) -> int:
         raise ValueError(f"--release-deg must be a tilt in degrees, 0 < DEG < 90, got {args.release_deg:g}")
     if not (math.isfinite(args.alpha_limit_deg) and 0 < args.alpha_limit_deg < 90):
         raise ValueError(f"--alpha-limit-deg must be an angle in degrees, 0 < DEG < 90, got {args.alpha_limit_deg:g}")
-    u = Uncertainty(b_range=_b_range(args), opamp=_opamp(args.opamp), tilt_max_deg=args.release_deg, trim=args.trim,
+    b_range, identified = _b_range(args) or (None, None)
+    u = Uncertainty(b_range=b_range, opamp=_opamp(args.opamp), tilt_max_deg=args.release_deg, trim=args.trim,
                     alpha_limit_deg=args.alpha_limit_deg)
     config = load_config(args)
+    if identified is not None:
+        from pendulab.cosim.balance.uncertainty import check_identified_inertia
+
+        try:
+            check_identified_inertia(identified, config.rig)
+        except ValueError as exc:
+            raise ValueError(f"--b-from {args.b_from}: {exc}") from None
     quiet = args.json
 
     def progress(msg):
