@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pendulab.circuits.base import CircuitBase, part, supplies, wiper
 from pendulab.circuits.board import Board, Comment, Part, opamp_part, with_bench_parts
 from pendulab.circuits.models import OpAmp
+from pendulab.circuits.opamps import DatasheetOpAmp, default_opamp
 from pendulab.circuits.spice import DC, OP, Deck, fmt
 from pendulab.circuits.validation import check_finite
 
@@ -53,7 +54,7 @@ class Bridge(CircuitBase):
     R10: float = part(10.0e3, "ohms", "R9 = R10 = 10.0 kOhm (Appendix A.3)")
     R11: float = part(98.1e3, "ohms", "R11 = R12 = 98.1 kOhm, gain 9.81 (eq. A.2)")
     R12: float = part(98.1e3, "ohms", "R11 = R12 = 98.1 kOhm, gain 9.81 (eq. A.2)")
-    opamp: OpAmp = field(default_factory=OpAmp)
+    opamp: OpAmp | DatasheetOpAmp = field(default_factory=default_opamp)
     name: str = "bridge"
     #: the pot angle of the operating point [deg] (``.param beta_deg``)
     beta_deg: float = 0.0
@@ -106,7 +107,7 @@ class Bridge(CircuitBase):
         bal = size_bridge_balance(beta0_deg, v_reg=base.v_reg, r_pot=base.r_pot,
                                   travel_deg=base.travel_deg, R6=base.R6, R7=base.R7, R8=base.R8, **load)
         # the calculator measures w from the R7 (ground) end, as R8_wiper does: R8b = w * R8
-        return base.replace(R8_wiper=bal.parts["w"])
+        return base.replace(R8_wiper=bal.parts["R8_wiper"])
 
     @property
     def diffamp_gain(self) -> float:

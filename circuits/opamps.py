@@ -45,7 +45,7 @@ from pendulab.circuits.spice import fmt
 from pendulab.circuits.validation import check_choice, check_finite, check_name, check_positive, check_text
 
 __all__ = ["DatasheetOpAmp", "OpAmpErrors", "PARTS", "DEFAULT_PART", "datasheet_part",
-           "with_instance_errors", "opamp_instances", "opamp_names", "opamp_from_name"]
+           "with_instance_errors", "opamp_instances", "opamp_names", "opamp_from_name", "default_opamp", "ALIASES"]
 
 #: the datasheet test supply of every figure below [V]
 DATASHEET_SUPPLY_V = 15.0
@@ -107,6 +107,11 @@ class DatasheetOpAmp:
         Offset-null range with the datasheet's null pot [V] (0: no null pins).
     source : str
         The datasheet and table the figures come from.
+    drawn : OpAmpErrors or None
+        One part's own DC errors (a Monte-Carlo sample's draw, :meth:`sample_errors`), given on the
+        circuits' instance lines (:attr:`instance_params`) so that the subcircuit, with the typical
+        figures as its defaults, is the same for every sample (a batch of copies shares it). None:
+        the typical figures.
     """
 
     part: str
@@ -127,10 +132,13 @@ class DatasheetOpAmp:
     i_supply_a: float
     vos_adjust_v: float = 0.0
     source: str = ""
+    drawn: OpAmpErrors | None = None
 
     def __post_init__(self):
         check_name("part", self.part)
         check_text("source", self.source)   # it reaches the subcircuit as a comment line
+        if self.drawn is not None and not isinstance(self.drawn, OpAmpErrors):
+            raise ValueError(f"drawn must be an OpAmpErrors or None, got {self.drawn!r}")
         for f in ("open_loop_gain", "gbw_hz", "slew_v_per_s", "vos_max_v", "ib_max_a", "ios_max_a",
                   "r_in_ohm", "r_out_ohm", "swing_10k_v", "swing_2k_v", "i_limit_a", "i_supply_a"):
             check_positive(f, getattr(self, f))
@@ -151,7 +159,8 @@ class DatasheetOpAmp:
 
     @property
     def model(self) -> str:
-        return f"ds_{self.part}"
+        """The part's one name (config ``opamp``, CLI ``--opamp``, JSON, report): ``"ua741"``."""
+        return self.part
 
     @property
     def subckt_name(self) -> str:
@@ -219,9 +228,19 @@ class DatasheetOpAmp:
         return self.slew_v_per_s * self.c_gain_f
 
     @property
-    def errors(self) -> OpAmpErrors:
+    def typical_errors(self) -> OpAmpErrors:
         """The typical DC errors the subcircuit defaults to."""
         return OpAmpErrors(self.vos_v, self.ib_a, self.ios_a)
+
+    @property
+    def errors(self) -> OpAmpErrors:
+        """This part's DC errors: its own draw (``drawn``), else the typical figures."""
+        return self.drawn if self.drawn is not None else self.typical_errors
+
+    @property
+    def instance_params(self) -> str:
+        """What an instance line adds after the subcircuit's name: `` vos=... ib=... ios=...`` for a drawn part."""
+        return "" if self.drawn is None else " " + self.drawn.params()
 
     def replace(self, **changes) -> "DatasheetOpAmp":
         return dataclasses.replace(self, **changes)
@@ -249,7 +268,7 @@ class DatasheetOpAmp:
         imax = self.i_gain_max_a
         # the clamp diode conducts the saturated gain-stage current: its drop comes off the limit
         ilim = self.i_limit_a * ro - 0.05 * 0.025865 * math.log(imax / 1e-15)
-        e = self.errors
+        e = self.typical_errors
         return "\n".join([
             f".subckt {self.subckt_name} inp inn out vcc vee params: {e.params()}",
             f"* {self.part}: datasheet macro-model (circuits/opamps.py); {self.source}",
@@ -396,17 +415,28 @@ def with_instance_errors(subckt_text: str, errors) -> str:
     return "\n".join(out)
 
 
-#: every op-amp name a design or a configuration may ask for: the teaching models of
-#: :mod:`circuits.models` and ``ds_<part>`` for each datasheet part
+def default_opamp() -> DatasheetOpAmp:
+    """Every circuit's default op-amp: the datasheet 741 at its typical figures (:data:`DEFAULT_PART`)."""
+    return PARTS[DEFAULT_PART]
+
+
+#: the names of earlier versions (``ds_<part>``, the datasheet parts): the same parts
+ALIASES = {f"ds_{p}": p for p in PARTS}
+
+
 def opamp_names() -> tuple[str, ...]:
+    """Every op-amp name a design, a configuration or ``--opamp`` may ask for, one part each: the
+    error-free teaching models of :mod:`circuits.models` (``ideal``, ``ua741_ideal``) and the
+    datasheet parts (``ua741``, ``ua741_worst``, ``tl081``, ``op07``)."""
     from pendulab.circuits.models import OPAMP_MODELS
 
-    return tuple(OPAMP_MODELS) + tuple(f"ds_{p}" for p in PARTS)
+    return tuple(OPAMP_MODELS) + tuple(PARTS)
 
 
 def opamp_from_name(name: str):
-    """The op-amp model called ``name``: ``ideal``, ``ua741`` (circuits.models) or ``ds_<part>``."""
+    """The op-amp called ``name`` (:func:`opamp_names`; ``ds_<part>`` is read as ``<part>``)."""
     from pendulab.circuits.models import OpAmp
 
+    name = ALIASES.get(name, name) if isinstance(name, str) else name
     check_choice("opamp", name, opamp_names())
-    return PARTS[name[3:]] if name.startswith("ds_") else OpAmp(name)
+    return PARTS[name] if name in PARTS else OpAmp(name)

@@ -21,8 +21,9 @@ holds only the sections and keys it changes: everything it leaves out is the the
 
 ``[circuits.<name>]`` takes the circuit's sizing targets (the keyword arguments of its
 ``from_targets``/``from_gains``, e.g. ``kd_s`` for the differentiator, ``gains`` for the summer),
-its part fields (e.g. ``R1``, ``C1``; wipers such as ``w3``) and ``opamp = "ua741" | "ideal"`` or a
-datasheet part ``"ds_ua741" | "ds_ua741_worst" | "ds_tl081" | "ds_op07"`` (circuits.opamps).
+its part fields (e.g. ``R1``, ``C1``; wipers such as ``w3``) and ``opamp``: a datasheet part
+``"ua741"`` (every circuit's default), ``"ua741_worst" | "tl081" | "op07"``, or an error-free model
+``"ideal" | "ua741_ideal"`` (circuits.opamps; ``ds_<part>`` is read as ``<part>``).
 Targets are sized first, then the parts given replace the sized ones. Without targets, the summer
 is sized for the gains of the configuration's own design (``[design]`` on this rig), so a lab's
 rig gets its summer; the bridge is re-zeroed with R8 after parts change unless ``R8_wiper`` is
@@ -114,6 +115,9 @@ class RigConfig:
     derivations : tuple of Derived
         The rig's gains its file's circuits determine (:mod:`pendulab.cosim.config_derived`),
         already in ``rig``; each says its source and any conflict with a hand value. Not compared.
+    notes : tuple of str
+        What reading the file chose between two values of one key (two sizers' tables), one line
+        each; every command prints them. Not compared.
     """
 
     rig: RigParams = THESIS_RIG
@@ -128,6 +132,7 @@ class RigConfig:
     source: str = field(default="<thesis>", compare=False)
     given: tuple | None = field(default=None, compare=False)
     derivations: tuple = field(default=(), compare=False)
+    notes: tuple = field(default=(), compare=False)
 
     def __post_init__(self):
         where = self.source
@@ -201,8 +206,10 @@ class RigConfig:
         """Where the controller every command runs comes from: ``"parts"`` (the summer's parts in
         ``[circuits.summer]``), ``"gains"`` (its ``gains`` target, sized), or ``"poles"`` (``[design]``
         poles placed on this rig, the summer sized for them)."""
+        from pendulab.cosim.config_circuits import SUMMER_GAIN_PARTS
+
         table = self.circuits.get("summer") or {}
-        if any(k in circuit_keys("summer")[1] for k in table):
+        if any(k in SUMMER_GAIN_PARTS for k in table):
             return "parts"
         return "gains" if "gains" in table else "poles"
 
@@ -216,6 +223,15 @@ class RigConfig:
         from pendulab.cosim.config_derived import controller_of_summer
 
         return controller_of_summer(self._designs["summer"], self.rig)[1]
+
+    @property
+    def kz_sys(self) -> tuple:
+        """The K_sys [V/V] the controller applies: its summer's parts' (or gains'), else the design's at the poles."""
+        if self.controller_source == "poles":
+            return tuple(float(k) for k in self.design.kz_sys)
+        from pendulab.cosim.config_derived import controller_of_summer
+
+        return controller_of_summer(self._designs["summer"], self.rig)[0]
 
     def loop_config(self, **changes):
         """The :class:`pendulab.cosim.loop.LoopConfig` of this rig, built in one place: its rig, poles,
@@ -283,11 +299,14 @@ class RigConfig:
                          for name, table in self.circuits.items()}
         return d
 
-    def to_toml(self, comments: bool = True) -> str:
+    def to_toml(self, comments: bool = True, poles_as_comment: bool = False) -> str:
         """TOML text that :func:`config_from_toml` reads back to an equal configuration.
 
         With ``comments``, each key carries its unit and source, and each circuit without
-        overrides lists its nominal parts as comments (uncomment one to override it).
+        overrides lists its nominal parts as comments (uncomment one to override it). With
+        ``poles_as_comment`` and a summer given as parts, the poles are a comment (what the parts
+        were sized for: a design's own file, ``design --toml``, ``balance``'s chosen.toml); else
+        they stay a key, noted as unused, so that the text reads back to an equal configuration.
         """
         d = self.to_dict()
         lines = []
@@ -310,6 +329,12 @@ class RigConfig:
                              for x in self.derivations if x.key == k and section == x.section), note)
                 if section == "design" and k == "poles":
                     note = "desired closed-loop poles [1/s]: numbers or [re, im]"
+                    if self.controller_source == "parts":  # a sizing target only: the parts are the controller
+                        if poles_as_comment:
+                            lines.append(f"# poles = {_toml_value(v)}  # what [circuits.summer] below was sized "
+                                         "for; not read: its parts are the controller")
+                            continue
+                        note = "not used while [circuits.summer] gives the summer's parts (they are the controller)"
                 if section == "tolerances":
                     note = ("uniform within +/-tol, or normal with tol = 3 sigma" if k == "distribution"
                             else "fraction of nominal")
@@ -330,8 +355,8 @@ class RigConfig:
                     except ValueError:
                         designs = {}
                 design = designs.get(name)
-                lines.append(f"# targets: {', '.join(targets) or '(none)'}; parts below; opamp = \"ua741\"|\"ideal\" "
-                             "or a datasheet part \"ds_ua741\"|\"ds_ua741_worst\"|\"ds_tl081\"|\"ds_op07\"")
+                lines.append(f"# targets: {', '.join(targets) or '(none)'}; parts below; opamp = \"ua741\" (default, "
+                             "the datasheet 741)|\"ua741_worst\"|\"tl081\"|\"op07\", or error-free \"ideal\"|\"ua741_ideal\"")
                 if design is not None:
                     for k in parts:
                         if k not in table:
@@ -453,14 +478,25 @@ def config_from_dict(data: Mapping, source: str = "<dict>") -> RigConfig:
     except ValueError as exc:
         raise ConfigError(f"{where}: [tolerances] {exc}") from None
 
-    circuits = data.get("circuits", {})
-    if not isinstance(circuits, Mapping):
-        raise ConfigError(f"{where}: [circuits] must hold one table per circuit, got {circuits!r}")
-    extra["circuits"] = {name: dict(t) if isinstance(t, Mapping) else t for name, t in circuits.items()}
-    given += [f"circuits.{name}.{k}" for name, t in circuits.items() if isinstance(t, Mapping) for k in t]
+    extra["circuits"], extra["notes"], keys = _circuit_tables(data, where)
+    given += keys
     cfg = _with_derived(RigConfig(rig=rig, source=source, given=tuple(given), **extra), hand)
     cfg.circuit_designs()  # size the circuits now: a target out of reach is a configuration error
     return cfg
+
+
+def _circuit_tables(data: Mapping, where) -> tuple[dict, tuple, list]:
+    """``(circuits, notes, given keys)`` of the file's ``[circuits.*]``, its sizers' sub-tables merged."""
+    from pendulab.cosim.config_circuits import merge_sizer_tables
+
+    circuits = data.get("circuits", {})
+    if not isinstance(circuits, Mapping):
+        raise ConfigError(f"{where}: [circuits] must hold one table per circuit, got {circuits!r}")
+    notes: list = []
+    circuits = {name: merge_sizer_tables(name, t, where, notes) if isinstance(t, Mapping) else t
+                for name, t in circuits.items()}
+    given = [f"circuits.{name}.{k}" for name, t in circuits.items() if isinstance(t, Mapping) for k in t]
+    return {name: dict(t) if isinstance(t, Mapping) else t for name, t in circuits.items()}, tuple(notes), given
 
 
 def _with_derived(cfg: RigConfig, hand: Mapping) -> RigConfig:
@@ -548,7 +584,6 @@ def load_config(args) -> RigConfig:
     config = read_config(path)
     import sys
 
-    for d in config.derivations:  # an explicit override is said in every command's output
-        if d.note:
-            print(f"pendulab: {config.source}: {d.note}", file=sys.stderr)
+    for note in [*config.notes, *(d.note for d in config.derivations if d.note)]:
+        print(f"pendulab: {config.source}: {note}", file=sys.stderr)  # said in every command's output
     return config

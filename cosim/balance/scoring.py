@@ -41,7 +41,8 @@ def sample_config(candidate: Candidate, sample: Sample, uncertainty: Uncertainty
     measured bridge and differentiator, :func:`pendulab.cosim.controller.calibrate.calibrated_params`); the sample's
     own b goes into them, and its part tolerances into the gain row the chain realises.
 
-    The sample's op-amp errors: ``ideal``/``measured`` take them as one offset at the summer's
+    The sample's op-amp errors, as the bench's trim leaves them (``uncertainty.trim``,
+    :mod:`pendulab.cosim.balance.bench_trim`): ``ideal``/``measured`` take them as one offset at the summer's
     output through ``offset_map`` (:func:`pendulab.cosim.balance.opamp_offsets.servo_offset_map`
     of the candidate's gains; None: none); ``spice`` gives every op-amp of the chain the datasheet
     part ``uncertainty.opamp`` and its own drawn errors (the bridge's zeroed: its R8 trim). The
@@ -55,16 +56,26 @@ def sample_config(candidate: Candidate, sample: Sample, uncertainty: Uncertainty
     extra: dict = {}
     circuits: dict = {}
     rows = tuple(sample.opamp_errors)
+    bench = uncertainty.trim == "bench" and offset_map is not None and uncertainty.opamp is not None
     if fidelity == "spice" and rows and uncertainty.opamp is not None:
         from pendulab.circuits.opamps import OpAmpErrors
+        from pendulab.cosim.balance.bench_trim import trimmed_errors
         from pendulab.cosim.balance.opamp_offsets import TRIMMED_BLOCKS, datasheet_chain
 
         chain = datasheet_chain(candidate.kz_sys, uncertainty.opamp)
         circuits.update({n: getattr(chain, n) for n in ("bridge", "differentiator", "summer", "range_limit")})
-        extra["opamp_errors"] = tuple((b, i, OpAmpErrors() if b in TRIMMED_BLOCKS else e) for b, i, e in rows
-                                      if b in ("bridge", "differentiator", "summer", "range_limit"))
+        chain_rows = tuple(r for r in rows if r[0] in ("bridge", "differentiator", "summer", "range_limit"))
+        if bench:
+            extra["opamp_errors"] = trimmed_errors(offset_map, chain_rows, sample.trim, uncertainty.opamp)
+        else:
+            extra["opamp_errors"] = tuple((b, i, OpAmpErrors() if b in TRIMMED_BLOCKS else e) for b, i, e in chain_rows)
     elif offset_map is not None and fidelity != "spice":
-        extra["servo_offset_v"] = offset_map.servo_offset_v(rows)
+        if bench:
+            from pendulab.cosim.balance.bench_trim import servo_offset_v
+
+            extra["servo_offset_v"] = servo_offset_v(offset_map, rows, sample.trim, uncertainty.opamp)
+        else:
+            extra["servo_offset_v"] = offset_map.servo_offset_v(rows)
     if candidate.integral_gain:
         extra["integral_gain"] = candidate.integral_gain * sample.integral_factor
         integ = candidate.extras.get("integrator")
@@ -186,6 +197,14 @@ class YieldResult:
             return {"median": None, "p95": None, "max": None}
         return {"median": float(np.median(a)), "p95": float(np.percentile(a, 95)), "max": float(a.max())}
 
+    def peak_alpha_deg(self) -> dict:
+        """The largest |alpha| over the whole run (the release's catch included) of every run."""
+        a = np.array([s.max_alpha_deg for s in self.scores], float)
+        a = a[np.isfinite(a)]
+        if a.size == 0:
+            return {"median": None, "p95": None, "max": None}
+        return {"median": float(np.median(a)), "p95": float(np.percentile(a, 95)), "max": float(a.max())}
+
     def peak_torque_nm(self) -> dict:
         t = np.array([s.peak_torque_nm for s in self.scores], float)
         return {"median": float(np.median(t)), "max": float(t.max())}
@@ -203,6 +222,20 @@ class YieldResult:
                          "yield": float(ok[sel].mean()) if sel.any() else None})
         return rows
 
+    def release_at(self, target: float = 0.95, min_samples: int = 20):
+        """The largest release tilt [deg] at which this design still passes ``target`` of the
+        samples: the samples with |alpha0| up to a tilt are drawn as releases within it would be
+        (alpha0 uniform, the rest alike), so their pass rate is the yield at that criterion. The
+        largest tilt whose at least ``min_samples`` samples pass at ``target``; None when none does."""
+        a = np.abs(np.array([s.alpha0_deg for s in self.scores], float))
+        if a.size == 0 or not np.all(np.isfinite(a)):
+            return None
+        order = np.argsort(a)
+        ok = np.cumsum(np.array([self.scores[i].passed for i in order], float))
+        k = np.arange(1, a.size + 1)
+        good = np.nonzero((ok / k >= target) & (k >= min_samples))[0]
+        return None if good.size == 0 else float(a[order[good[-1]]])
+
     def worst(self, k: int = 10) -> list[SampleScore]:
         """The ``k`` worst samples: falls first (earliest... by reason), then the largest |alpha|."""
         def key(s):
@@ -214,6 +247,7 @@ class YieldResult:
         return {"name": self.candidate.name, "structure": self.candidate.structure, "fidelity": self.fidelity,
                 "samples": self.n, "passed": self.passed, "yield": self.yield_fraction,
                 "yield_interval": [lo, hi], "failures": self.failures(), "amplitude_deg": self.amplitude_deg(),
+                "alpha_peak_deg": self.peak_alpha_deg(), "release_at_95_deg": self.release_at(0.95),
                 "peak_torque_nm": self.peak_torque_nm(), "elapsed_s": self.elapsed_s}
 
     def __repr__(self) -> str:

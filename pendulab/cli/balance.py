@@ -34,7 +34,15 @@ def register(subparsers) -> None:
                    help="take b's 95 %% interval from 'pendulab identify swing ... --json' (its estimate of b)")
     p.add_argument("--opamp", default="ua741", metavar="PART",
                    help="the datasheet op-amp whose offsets and bias currents are drawn per sample (default ua741, "
-                        "the thesis's part; 'none': no op-amp errors)")
+                        "the thesis's part; 'none' or 'ideal': no op-amp errors)")
+    p.add_argument("--release-deg", type=float, default=3.0, metavar="DEG",
+                   help="the lab's releases: alpha0 drawn uniform within +/- DEG (default 3)")
+    p.add_argument("--alpha-limit-deg", type=float, default=5.0, metavar="DEG",
+                   help="the lab's pass criterion: |alpha| within DEG at every step of the run (default 5)")
+    p.add_argument("--trim", choices=("bench", "bridge"), default="bench",
+                   help="score the op-amps' offsets as the trim handout leaves them (bench: the bridge zeroed and the "
+                        "summer nulled, at a real trim's residual and +/-10 C of drift; the default) or with only the "
+                        "bridge zeroed (bridge)")
     p.add_argument("--no-verify", action="store_true", help="skip the spice verification")
     p.add_argument("--no-rig-change", action="store_true", help="skip the lighter-pendulum rig change")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -44,7 +52,8 @@ def register(subparsers) -> None:
 
 
 def _b_range(args):
-    """``--b-range LO HI`` or ``--b-from FILE``'s interval [kg m^2/s], or None (ValueError naming it)."""
+    """(``--b-range LO HI`` or ``--b-from FILE``'s interval [kg m^2/s], the identify JSON or None), or
+    None (ValueError naming it)."""
     import math
 
     if args.b_range is not None:
@@ -55,7 +64,7 @@ def _b_range(args):
         if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi < 1):
             raise ValueError(f"--b-range must be two numbers 0 < LO < HI < 1 in N m s/rad, got "
                              f"{' '.join(args.b_range)}")
-        return (lo, hi)
+        return (lo, hi), None
     if args.b_from is not None:
         import json
 
@@ -73,16 +82,17 @@ def _b_range(args):
             raise ValueError(f"--b-from: {args.b_from!r} is not JSON ({exc}); expected the output of "
                              "'pendulab identify swing ... --json'") from None
         try:
-            return b_range_from_identify(data)
+            return b_range_from_identify(data), data
         except ValueError as exc:
             raise ValueError(f"--b-from {args.b_from}: {exc}") from None
     return None
 
 
 def _opamp(text):
-    from pendulab.circuits.opamps import PARTS
+    from pendulab.circuits.opamps import ALIASES, PARTS
 
-    if text == "none":
+    text = ALIASES.get(text, text)
+    if text in ("none", "ideal"):  # no op-amp errors drawn
         return None
     if text not in PARTS:
         raise ValueError(f"--opamp must be one of {', '.join(PARTS)} or none, got {text!r}")
@@ -109,8 +119,23 @@ def run_balance(args) -> int:
         from pendulab.circuits.atomic import check_output_dir
 
         check_output_dir(args.out, marker="balance.json")   # replaced whole: checked before the search
-    u = Uncertainty(b_range=_b_range(args), opamp=_opamp(args.opamp))
+    import math
+
+    if not (math.isfinite(args.release_deg) and 0 < args.release_deg < 90):
+        raise ValueError(f"--release-deg must be a tilt in degrees, 0 < DEG < 90, got {args.release_deg:g}")
+    if not (math.isfinite(args.alpha_limit_deg) and 0 < args.alpha_limit_deg < 90):
+        raise ValueError(f"--alpha-limit-deg must be an angle in degrees, 0 < DEG < 90, got {args.alpha_limit_deg:g}")
+    b_range, identified = _b_range(args) or (None, None)
+    u = Uncertainty(b_range=b_range, opamp=_opamp(args.opamp), tilt_max_deg=args.release_deg, trim=args.trim,
+                    alpha_limit_deg=args.alpha_limit_deg)
     config = load_config(args)
+    if identified is not None:
+        from pendulab.cosim.balance.uncertainty import check_identified_inertia
+
+        try:
+            check_identified_inertia(identified, config.rig)
+        except ValueError as exc:
+            raise ValueError(f"--b-from {args.b_from}: {exc}") from None
     quiet = args.json
 
     def progress(msg):
@@ -132,6 +157,8 @@ def run_balance(args) -> int:
             staged = list(result.write(tmp))
             staged += write_build(result, tmp)  # the chosen design's schematics and KiCad (issue 25)
             staged += save_figure(result.plot(), tmp / "balance")
+            if result.ceiling is not None:
+                staged += save_figure(result.ceiling.plot(), tmp / "ceiling")
         files = [out / Path(f).relative_to(tmp) for f in staged]
     if args.json:
         from pendulab.analysis.jsonio import dumps
@@ -141,6 +168,6 @@ def run_balance(args) -> int:
         print(result.text())
         if files:
             print(f"\nwrote {len(files)} files to {args.out}: chosen.toml, decks/, bom.csv, trim.md, balance.json, "
-                  "balance.png, schematics/, kicad/")
+                  "balance.png" + (", ceiling.png" if result.ceiling is not None else "") + ", schematics/, kicad/")
     return 0
 
