@@ -142,7 +142,7 @@ def test_asymmetric_deadzone_from_config_and_cli(tmp_path, capsys):
         config_from_toml(text.replace("asymmetric = false", "asymmetric = 1"))
     path = tmp_path / "lab.toml"
     path.write_text(lab.to_toml())
-    argv = ["cosim", "--json", "--no-animation", "--t-end", "6", "--deadzone-fraction", "0.05", "--out", str(tmp_path)]
+    argv = ["cosim", "--json", "--no-animation", "--t-end", "6", "--deadzone-fraction", "0.05", "--out", str(tmp_path / "out")]
     assert main(argv) == 0
     sym = json.loads(capsys.readouterr().out)
     assert main(argv + ["--asymmetric-deadzone"]) == 0
