@@ -226,8 +226,9 @@ class Board:
 def opamp_part(ref: str, spice_ref: str, nets, design) -> Part:
     """An op-amp part of ``design``'s chosen model (``design.opamp``)."""
     pkg = opamp_package(design.opamp)
-    return Part(ref, "opamp", tuple(nets), spice_ref=spice_ref, model=design.opamp.subckt_name,
-                detail=pkg["part"])
+    # a drawn part (a Monte-Carlo sample's own DC errors) gives them on its instance line
+    return Part(ref, "opamp", tuple(nets), spice_ref=spice_ref,
+                model=design.opamp.subckt_name + design.opamp.instance_params, detail=pkg["part"])
 
 
 def with_bench_parts(board: Board, design, nulled: tuple = ()) -> Board:

@@ -16,21 +16,20 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
 from pendulab.cosim.balance.cluster import close_quietly, open_client
+from pendulab.cosim.balance.result import BALANCE_SCHEMA_VERSION, CHOICE_RULE, BalanceResult, Verification
 from pendulab.cosim.balance.scoring import Job, YieldResult, evaluate_candidates, sample_config
 from pendulab.cosim.balance.structures import Candidate, cascade_stages, integral_gain_for, robust_gains, \
-    stability_margins, uncontrollable_damping
+    uncontrollable_damping
 from pendulab.cosim.balance.uncertainty import Sample, Uncertainty, draw_samples, score_batch
 
-__all__ = ["search_balance", "score_rig_change", "BalanceResult", "Verification", "design_candidates", "thesis_candidate",
+__all__ = ["search_balance", "rig_ceiling", "CHOICE_RULE", "score_rig_change", "BalanceResult", "Verification",
+           "design_candidates", "thesis_candidate",
            "lighter_pendulum", "BALANCE_SCHEMA_VERSION"]
 
-BALANCE_SCHEMA_VERSION = 1
 #: loop-gain band of the robust designs: the dead zone is dithered by the sensor noise (its
 #: describing-function gain near 1), so +/-15 % for the tolerances and the calibration
 DESIGN_BAND = (0.85, 1.0, 1.2)
@@ -99,188 +98,6 @@ def design_candidates(params, chain, b_range, b_lower=B_LOWER) -> list[Candidate
     return out
 
 
-@dataclass(frozen=True, eq=False)
-class Verification:
-    """The chosen design's nominal and worst samples re-run in ``spice``, beside ``measured``."""
-
-    rows: tuple   # (label, Sample, measured SampleScore, spice SampleScore)
-    elapsed_s: float
-
-    @property
-    def agree(self) -> bool:
-        return all(m.passed == s.passed for _, _, m, s in self.rows)
-
-    def disagreements(self) -> list[str]:
-        return [lab for lab, _, m, s in self.rows if m.passed != s.passed]
-
-    def to_dict(self) -> dict:
-        return {"agree": self.agree, "elapsed_s": self.elapsed_s,
-                "rows": [{"label": lab, "sample": smp.to_dict(), "measured": m.to_dict(), "spice": s.to_dict()}
-                         for lab, smp, m, s in self.rows]}
-
-
-@dataclass(frozen=True, eq=False)
-class BalanceResult:
-    """The ranked candidates, the chosen one, its spice verification and the rig change.
-
-    Attributes
-    ----------
-    results : tuple of YieldResult
-        Every candidate on the configuration's rig, best yield first.
-    rig_change : YieldResult or None
-        The best design for the changed rig (:func:`lighter_pendulum`), on its own samples.
-    verification : Verification or None
-    uncertainty : Uncertainty
-    samples : int
-    seed : int
-    b_star : float
-        The rig's uncontrollable damping [kg m^2/s] (:func:`uncontrollable_damping`).
-    timings : dict
-        Where the time went [s]: ``design``, ``simulate`` (per candidate), ``spice``, ``total``.
-    characteristics : dict
-        The measured chain the loops ran on (``pendulab analyze``).
-    """
-
-    results: tuple
-    rig_change: Any
-    verification: Any
-    uncertainty: Uncertainty
-    samples: int
-    seed: int
-    b_star: float
-    timings: dict
-    characteristics: Any = field(default=None, repr=False)
-    sensor_params: Any = None
-    rig_change_verification: Any = None
-    offset_maps: dict = field(default_factory=dict)
-    schema_version: int = field(default=BALANCE_SCHEMA_VERSION, init=False)
-
-    @property
-    def chosen(self) -> YieldResult:
-        """The best candidate on the configuration's rig that is not the thesis's."""
-        return next(r for r in self.results if r.candidate.structure != "thesis")
-
-    @property
-    def thesis(self) -> YieldResult:
-        return next(r for r in self.results if r.candidate.structure == "thesis")
-
-    def with_rig_change(self, changed: YieldResult, maps: dict) -> "BalanceResult":
-        """This result with the rig change scored elsewhere (:func:`score_rig_change`'s pair)."""
-        return dataclasses.replace(self, rig_change=changed,
-                                   offset_maps={**self.offset_maps, **{f"{k[:4]}": m.to_dict() for k, m in maps.items()}})
-
-    def margins(self, result: YieldResult) -> dict:
-        """The loop-gain band of ``result``'s K at b/2, b and 2b (the measured chain's linearised loop)."""
-        from pendulab.cosim.loop.measured import MeasuredChain
-
-        p = result.candidate.params
-        b0 = self.sensor_params.b if self.sensor_params is not None else p.b
-        chain = None if self.characteristics is None else MeasuredChain.from_analysis(self.characteristics)
-        return stability_margins(result.candidate.K, p, (0.5 * b0, b0, 2 * b0), chain=chain)
-
-    def table(self) -> list[dict]:
-        """One row per candidate (and the rig change): yield, interval, amplitude, torque, parts."""
-        from pendulab.cosim.balance.outputs import part_count
-
-        rows = []
-        for r in list(self.results) + ([self.rig_change] if self.rig_change is not None else []):
-            m = self.margins(r)
-            mid = m[sorted(m)[1]]
-            rows.append({"name": r.candidate.name, "structure": r.candidate.structure,
-                         "rig": "changed" if r is self.rig_change else "as built",
-                         "yield": r.yield_fraction, "interval": list(r.interval), "passed": r.passed, "n": r.n,
-                         "amplitude_median_deg": r.amplitude_deg()["median"],
-                         "peak_torque_median_nm": r.peak_torque_nm()["median"],
-                         "gain_band_at_b": [mid["lower"], mid["upper"]],
-                         "parts": part_count(r.candidate), "failures": r.failures()})
-        return rows
-
-    def text(self) -> str:
-        def f(v, fmt="{:.2f}"):
-            return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else fmt.format(v)
-
-        lines = [f"balance: {self.samples} samples (seed {self.seed}), measured fidelity, full dead zone "
-                 f"(symmetric T_f and Appendix A.5's thresholds), b from {self.uncertainty.b_factor[0]:g}x to "
-                 f"{self.uncertainty.b_factor[1]:g}x, 3 deg tilts, noise, tolerances",
-                 f"uncontrollable hinge damping b* = {self.b_star:.4g} kg m^2/s (m L R sqrt(m g L / (m L^2 + I_cm + m L R)))",
-                 self._opamp_line(), "",
-                 f"  {'candidate':<24} {'rig':<9} {'yield':>7} {'95 % interval':>15} {'cycle':>8} {'torque':>8} "
-                 f"{'gain band at b':>16} {'parts':>6}  failures"]
-        for row in self.table():
-            lo, hi = row["interval"]
-            band = row["gain_band_at_b"]
-            lines.append(
-                f"  {row['name']:<24} {row['rig']:<9} {100 * row['yield']:>6.1f}% {100 * lo:>6.1f}-{100 * hi:>5.1f}% "
-                f"{f(row['amplitude_median_deg']):>6} d {f(row['peak_torque_median_nm'], '{:.3f}'):>7} "
-                f"{(f(band[0]) + '-' + f(band[1])):>16} {row['parts']:>6}  "
-                + ", ".join(f"{k} {v}" for k, v in sorted(row["failures"].items())))
-        rc = self.rig_change
-        if rc is not None and rc.yield_fraction < 0.95 and self.uncertainty.opamp is not None:
-            lines.append(f"  the rig change stays below 95 % with {self.uncertainty.opamp} op-amp errors: score it with "
-                         "a lower-offset part (--opamp op07) or with the summer's offset nulled")
-        c = self.chosen
-        lines += ["", f"chosen: {c.candidate.name}, K = [{', '.join(f'{k:.4g}' for k in c.candidate.K)}]",
-                  "yield by b: " + "; ".join(f"[{r['b_lo']:.4f}, {r['b_hi']:.4f}) " + _pct(r["yield"])
-                                             for r in c.yield_by_b())]
-        for title, v in (("chosen", self.verification), ("rig change", self.rig_change_verification)):
-            if v is None:
-                continue
-            lines.append(f"spice verification, {title} ({len(v.rows)} runs, {v.elapsed_s:.0f} s): "
-                         + ("measured and spice agree on every verdict" if v.agree else
-                            "they disagree on " + ", ".join(v.disagreements())))
-            for lab, smp, m, s in v.rows:
-                lines.append(f"  {lab:<11} b = {smp.b:.4f} {'A.5' if smp.asymmetric else 'T_f'} "
-                             f"alpha0 = {math.degrees(smp.alpha0_rad):+.2f} deg: measured "
-                             f"{'pass' if m.passed else 'fail'} ({m.fell_reason or f'{m.max_alpha_deg:.2f} deg'}), "
-                             f"spice {'pass' if s.passed else 'fail'} ({s.fell_reason or f'{s.max_alpha_deg:.2f} deg'})")
-        t = self.timings
-        lines.append("")
-        lines.append("time: " + ", ".join(f"{k} {v:.1f} s" for k, v in t.items() if isinstance(v, float)))
-        return "\n".join(lines)
-
-    def _opamp_line(self) -> str:
-        u = self.uncertainty
-        b = "" if u.b_range is None else f"; b drawn in [{u.b_range[0]:.4g}, {u.b_range[1]:.4g}] kg m^2/s as given"
-        if u.opamp is None:
-            return "op-amp errors: none drawn" + b
-        return (f"op-amp errors: each op-amp's V_os, I_b, I_os drawn per sample from the {u.opamp} datasheet spread "
-                "(as 'pendulab trim --samples' draws them), referred to the servo input by ngspice operating points; "
-                "the bridge's zeroed by its R8 trim, the summer's and differentiator's untrimmed" + b)
-
-    def __repr__(self) -> str:
-        c = self.chosen
-        return (f"BalanceResult(chosen {c.candidate.name}: {100 * c.yield_fraction:.1f} % of {c.n}; thesis "
-                f"{100 * self.thesis.yield_fraction:.1f} %)")
-
-    def summary(self) -> dict:
-        return {"chosen": self.chosen.summary(), "thesis": self.thesis.summary(),
-                "rig_change": None if self.rig_change is None else self.rig_change.summary(),
-                "b_star": self.b_star, "agree": None if self.verification is None else self.verification.agree}
-
-    def to_dict(self) -> dict:
-        return {"schema_version": self.schema_version, "samples": self.samples, "seed": self.seed,
-                "uncertainty": self.uncertainty.to_dict(), "b_star": self.b_star, "table": self.table(),
-                "results": [r.to_dict() for r in self.results],
-                "rig_change": None if self.rig_change is None else self.rig_change.to_dict(),
-                "verification": None if self.verification is None else self.verification.to_dict(),
-                "rig_change_verification": None if self.rig_change_verification is None
-                else self.rig_change_verification.to_dict(),
-                "timings": self.timings, "summary": self.summary(), "opamp_draw": self._opamp_line(),
-                "offset_maps": self.offset_maps}
-
-    def plot(self, **kwargs):
-        """Yield against b for every candidate; see :func:`pendulab.cosim.balance.figures.plot_balance`."""
-        from pendulab.cosim.balance.figures import plot_balance
-
-        return plot_balance(self, **kwargs)
-
-    def write(self, directory) -> list:
-        """The design a lab builds, into ``directory`` (:func:`pendulab.cosim.balance.outputs.write_outputs`)."""
-        from pendulab.cosim.balance.outputs import write_outputs
-
-        return write_outputs(self, directory)
-
-
 #: structures by what they add to the thesis's hardware (fewest first)
 _SIMPLICITY = {"state_feedback": 0, "cascade": 1, "dither": 2, "integral": 3, "thesis": 9}
 
@@ -307,10 +124,6 @@ def _rank(results) -> list:
     return out
 
 
-def _pct(v) -> str:
-    return "-" if v is None else f"{100 * v:.0f} %"
-
-
 def _nominal_sample(uncertainty: Uncertainty, params, seed: int) -> Sample:
     return Sample(-1, float(params.b), 1.0, False, (1.0, 1.0, 1.0, 1.0), 0.0, 0.0, 0.0,
                   math.radians(uncertainty.tilt_max_deg), int(seed))
@@ -329,7 +142,7 @@ def verify_in_spice(result: YieldResult, samples, uncertainty: Uncertainty, char
     for label, smp in picks:
         cm = sample_config(result.candidate, smp, uncertainty, "measured", characteristics, sensor_params, offset_map)
         m = score_batch(simulate_batch([cm]), [smp], uncertainty.alpha_limit_deg)[0]
-        cs = sample_config(result.candidate, smp, uncertainty, "spice", None, sensor_params)
+        cs = sample_config(result.candidate, smp, uncertainty, "spice", None, sensor_params, offset_map)
         r = simulate(cs)
         e = len(r.t) - 1
         from pendulab.cosim.loop.results import BatchResult
@@ -358,7 +171,7 @@ def score_rig_change(config=None, samples: int = 1000, seed: int = 0, characteri
 
     config = config or THESIS_CONFIG
     u = uncertainty or Uncertainty()
-    ch = load_characteristics(characteristics)
+    ch = load_characteristics(characteristics, designs=_measured_designs(config))
     rig = config.rig
     sensor = calibrated_params(rig, ch)
     light = lighter_pendulum(sensor)
@@ -376,9 +189,19 @@ def score_rig_change(config=None, samples: int = 1000, seed: int = 0, characteri
     return evaluate_candidates([job], u, "measured", ch, client)[0], maps
 
 
+def _measured_designs(config) -> dict:
+    """The chain balance measures: the configuration's circuits with their op-amps' DC errors at zero,
+    since each sample draws its own (:mod:`pendulab.cosim.balance.opamp_offsets`); the typical ones
+    of the default datasheet 741 would otherwise be counted twice."""
+    from pendulab.circuits.catalog import without_dc_errors
+
+    return without_dc_errors(config.circuit_designs())
+
+
 def search_balance(config=None, samples: int = 1000, seed: int = 0, characteristics=None,
                    uncertainty: Uncertainty | None = None, dask: str | None = None, workers: int = 1,
-                   verify: bool = True, rig_change: bool = True, screen: int = 100, progress=None) -> BalanceResult:
+                   verify: bool = True, rig_change: bool = True, screen: int = 100, progress=None,
+                   with_ceiling: bool = True) -> BalanceResult:
     """Search the structures for the rig of ``config`` and score them (see the module docstring).
 
     Parameters
@@ -403,6 +226,8 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
         only the best goes on to ``samples``.
     progress : callable or None
         ``progress(message)``.
+    with_ceiling : bool
+        Also the rig's ceiling over the same interval and criterion (:func:`rig_ceiling`).
 
     Returns
     -------
@@ -412,17 +237,15 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
     from pendulab.cosim.controller.calibrate import calibrated_params
     from pendulab.cosim.loop.measured import MeasuredChain, load_characteristics
 
-    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
-        raise ValueError(f"samples must be a positive integer, got {samples!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    for name, v, lo, what in (("samples", samples, 1, "a positive"), ("seed", seed, 0, "a non-negative"),
+                              ("workers", workers, 1, "a positive")):
+        if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+            raise ValueError(f"{name} must be {what} integer, got {v!r}")
     say = progress or (lambda msg: None)
     config = config or THESIS_CONFIG
     u = uncertainty or Uncertainty()
     t_all = time.perf_counter()
-    ch = load_characteristics(characteristics)
+    ch = load_characteristics(characteristics, designs=_measured_designs(config))
     chain = MeasuredChain.from_analysis(ch)
     rig = config.rig
     sensor = calibrated_params(rig, ch)
@@ -444,6 +267,7 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
     t0 = time.perf_counter()
     draws = draw_samples(u, samples, seed, rig)
     timings["draw"] = time.perf_counter() - t0
+    ceil = _timed_ceiling(rig, u, chain, draws, timings, say) if with_ceiling else None
     maps: dict = {}
 
     def offsets(c):
@@ -575,4 +399,24 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
             timings["spice rig change"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_all
     return BalanceResult(tuple(order), changed, ver, u, samples, seed, bstar, timings, ch, sensor,
-                         ver_rc, offset_maps={f"{k[:4]}": m.to_dict() for k, m in maps.items()})
+                         ver_rc, offset_maps={f"{k[:4]}": m.to_dict() for k, m in maps.items()}, ceiling=ceil)
+
+
+def _timed_ceiling(rig, u, chain, draws, timings, say):
+    t0 = time.perf_counter()
+    ceil = rig_ceiling(rig, u.b_interval(rig), u, chain, draws)
+    timings["ceiling"] = time.perf_counter() - t0
+    say(f"ceiling: {100 * ceil.yield_fraction:.1f} % (with the rig's limits {100 * ceil.limited_yield_fraction:.1f} %), "
+        f"{timings['ceiling']:.1f} s")
+    return ceil
+
+
+def rig_ceiling(rig, b_range, uncertainty: Uncertainty, chain=None, samples=(), torque_limit_nm=None):
+    """The ceiling (:func:`pendulab.cosim.balance.ceiling.ceiling`) of ``rig`` over ``b_range`` for
+    ``uncertainty``'s criterion and noise, the beta_dot noise through ``chain``'s differentiator,
+    counted on ``samples``' (b, alpha0)."""
+    from pendulab.cosim.balance.ceiling import ceiling
+
+    w = (95.0, 95.0) if chain is None else (chain.w1_rad_s, chain.w2_rad_s)
+    return ceiling(rig, b_range, uncertainty.tilt_max_deg, uncertainty.alpha_limit_deg, torque_limit_nm,
+                   uncertainty.noise_std, w, [(s.b, math.degrees(s.alpha0_rad)) for s in samples])

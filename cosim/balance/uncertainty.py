@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pendulab.cosim.balance.bench_trim import draw_trim
 from pendulab.cosim.balance.opamp_offsets import draw_opamp_errors
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 
@@ -82,6 +83,11 @@ class Uncertainty:
     opamp : str or None
         The datasheet op-amp (:data:`pendulab.circuits.opamps.PARTS`) whose spread each sample's
         op-amps are drawn from; None: no op-amp errors.
+    trim : {"bench", "bridge"}
+        How the op-amps' errors are scored: ``"bench"`` as the trim handout leaves them (the
+        bridge zeroed, the summer nulled where its part has a null range, each at the residual a
+        real trim leaves: :mod:`pendulab.cosim.balance.bench_trim`); ``"bridge"``: only the
+        bridge zeroed, exactly, the rest untrimmed (the scoring before issue 24).
     """
 
     b_factor: tuple = (0.5, 2.0)
@@ -97,8 +103,11 @@ class Uncertainty:
     alpha_limit_deg: float = ALPHA_LIMIT_DEG
     b_range: tuple | None = None
     opamp: str | None = "ua741"
+    trim: str = "bench"
 
     def __post_init__(self):
+        if self.trim not in ("bench", "bridge"):
+            raise ValueError(f"trim must be 'bench' or 'bridge', got {self.trim!r}")
         if self.b_range is not None:
             try:
                 lo, hi = (float(v) for v in self.b_range)
@@ -158,11 +167,13 @@ class Sample:
     seed: int
     integral_factor: float = 1.0   # the integrator path's k_I factor (its R1 C1 and the summer's R5/Rf)
     opamp_errors: tuple = ()       # (block, instance, OpAmpErrors) rows
+    trim: tuple = ()               # the bench trim's draw (bench_trim.draw_trim), () without op-amp errors
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["gain_factors"] = list(self.gain_factors)
         d["opamp_errors"] = [[b, i, e.to_dict()] for b, i, e in self.opamp_errors]
+        d["trim"] = [] if not self.trim else [self.trim[0], self.trim[1], [list(r) for r in self.trim[2]]]
         return d
 
 
@@ -182,6 +193,9 @@ def b_range_from_identify(data) -> tuple[float, float]:
     if est is None:
         raise ValueError("the identify result has no hinge damping b (expected 'pendulab identify swing ... --json': "
                          "estimates.b, combined.b or b)")
+    if "b" in (data.get("undecided") or ()):
+        raise ValueError("the swing could not tell b (its summary says CANNOT TELL b): record again as "
+                         "'pendulab identify plan' says, or give --b-range")
     ci = est.get("ci95")
     try:
         lo, hi = (float(v) for v in ci)
@@ -190,6 +204,26 @@ def b_range_from_identify(data) -> tuple[float, float]:
     if not (0 < lo < hi < 1 and math.isfinite(hi)):
         raise ValueError(f"the identify result's b interval must be 0 < lo < hi < 1 kg m^2/s, got {ci!r}")
     return (lo, hi)
+
+
+def check_identified_inertia(data, params: RigParams) -> None:
+    """ValueError when ``pendulab identify swing --json``'s result fitted the pendulum's inertia
+    (``estimates.I_cm`` or ``combined.I_cm``) and the rig's ``I_cm`` lies outside its 95 %
+    interval: b was measured with that inertia, and the design must use it too (issue 26)."""
+    if not isinstance(data, dict):
+        return
+    for key in ("estimates", "combined"):
+        est = (data.get(key) or {}).get("I_cm") if isinstance(data.get(key), dict) else None
+        if isinstance(est, dict):
+            try:
+                value, (lo, hi) = float(est["value"]), (float(v) for v in est["ci95"])
+            except (KeyError, TypeError, ValueError):
+                raise ValueError(f"the identify result's I_cm has no value and 95 % interval ci95, got {est!r}") from None
+            if not lo <= params.I_cm <= hi:
+                raise ValueError(f"the swing identified the pendulum's I_cm = {value:.4g} kg m^2 (95 % CI {max(lo, 0):.4g} .. "
+                                 f"{hi:.4g}), the config has {params.I_cm:.4g}: b was measured with that inertia; "
+                                 f"paste the swing's [pendulum] I_cm into the config")
+            return
 
 
 def _ratio(rng, tol, n):
@@ -226,8 +260,9 @@ def draw_samples(uncertainty: Uncertainty, n: int, seed: int = 0, params: RigPar
         # drawn after the others, so that they are the draws they were before the integrator
         integ = _ratio(rng, r, 2) / ((1 + rng.uniform(-r, r)) * (1 + rng.uniform(-c, c)))  # (Rf/R5) / (R1 C1)
         errs = () if u.opamp is None else draw_opamp_errors(u.opamp, seed, i)
+        trim = () if u.opamp is None else draw_trim(u.opamp, seed, i, errs)
         out.append(Sample(i, float(b), float(level), asym, tuple(float(f) for f in factors),
-                          float(pe), float(te), float(be), float(a0), sd, float(integ), errs))
+                          float(pe), float(te), float(be), float(a0), sd, float(integ), errs, trim))
     return out
 
 
@@ -243,6 +278,7 @@ class SampleScore:
     peak_torque_nm: float
     b: float
     asymmetric: bool
+    alpha0_deg: float = float("nan")   # the sample's release tilt
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -261,5 +297,6 @@ def score_batch(batch, samples, alpha_limit_deg: float = ALPHA_LIMIT_DEG) -> lis
         amp = float(np.max(np.abs(alpha[half[:e]]))) if reason is None and half[:e].any() else float("nan")
         peak = float(np.max(np.abs(batch.torque_nm[k, :e]))) if e else 0.0
         ok = reason is None and mx <= alpha_limit_deg
-        out.append(SampleScore(s.index, bool(ok), reason, mx, amp, peak, s.b, s.asymmetric))
+        out.append(SampleScore(s.index, bool(ok), reason, mx, amp, peak, s.b, s.asymmetric,
+                               float(np.degrees(s.alpha0_rad))))
     return out

@@ -103,6 +103,14 @@ def _build_report(config=None, out_dir="out/report", *, mc_samples: int = 40, wo
         background.close(abort=not done)
 
 
+def _error_free(designs: dict) -> dict:
+    """The designs with the error-free 741 (``ua741_ideal``): the datasheet 741, every circuit's default,
+    untrimmed moves the rest point by tens of degrees (the real-parts section shows it)."""
+    from pendulab.circuits.models import OpAmp
+
+    return {n: d.replace(opamp=OpAmp("ua741_ideal")) for n, d in designs.items()}
+
+
 def _build_in(config, out, figs, started, background, *, mc_samples, workers, seed, quick, progress):
     """:func:`_build_report`'s work, with ``background`` (a :class:`pendulab.report.background.Background`)
     running the independent parts."""
@@ -115,7 +123,7 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
     from pendulab.cosim.loop.figures import animate_cosim, plot_cosim, plot_study
     from pendulab.cosim.studies.describing import predict_for_config
     from pendulab.cosim.controller.design import closed_loop_poles, design_controller
-    from pendulab.cosim.loop import LoopConfig, simulate
+    from pendulab.cosim.loop import simulate
     from pendulab.cosim.studies.montecarlo import run_montecarlo
     from pendulab.cosim.studies.sweeps import damping_study, deadzone_study
     from pendulab.cosim.studies.montecarlo.figures import characteristic_circuits
@@ -193,11 +201,10 @@ def _build_in(config, out, figs, started, background, *, mc_samples, workers, se
     # 4. the closed loop in every fidelity ---------------------------------------------------------
     _say(progress, f"[4/{steps}] co-simulating (ideal, measured, spice)")
     t_end = 4.0 if quick else 10.0
-    cal = calibrated_params(rig, data["analysis"])
-    base = LoopConfig(params=rig, poles=tuple(config.poles), friction=config.friction_model,
-                      deadzone_fraction=config.deadzone_fraction, asymmetric_deadzone=config.asymmetric_deadzone,
-                      t_end_s=t_end,
-                      characteristics=data["analysis"], circuits=designs)
+    designs = _error_free(designs)  # the thesis's analysis: ua741_ideal, its swing Appendix A.5's 10.5 V
+    trimmed = {k: v.to_dict() for k, v in background.measure_all(designs, config.circuit_targets()).items()}
+    cal = calibrated_params(rig, trimmed)
+    base = config.loop_config(params=rig, t_end_s=t_end, characteristics=trimmed, circuits=designs)
     buffered = {**designs, "bridge": designs["bridge"].replace(buffered=True).balanced()}
     # the rig as configured, in each fidelity (the first screen's verdict): its friction, its nominal
     # K_sys, no compensator, and the plant its [design] model names (as `pendulab cosim --config` runs it)
@@ -387,7 +394,8 @@ _SECTIONS = (("verdict", "Verdict: does the rig balance, with what, what to chan
              ("rig", "The rig: parameters and parts"),
              ("circuits", "Circuits against their targets"), ("build", "Build: schematics and bill of materials"),
              ("design", "Plant models and design"),
-             ("closed-loop", "Closed loop"), ("studies", "Studies"), ("montecarlo", "Monte-Carlo tolerance analysis"),
+             ("closed-loop", "Closed loop (error-free 741, ua741_ideal)"), ("studies", "Studies"),
+             ("montecarlo", "Monte-Carlo tolerance analysis"),
              ("balance", "Balancing the rig as built"), ("data", "Data"))
 
 
