@@ -30,6 +30,9 @@ import math
 
 import numpy as np
 
+from pendulab.cosim.studies.trim_residual import DMM_3_5, MULTI_TURN
+from pendulab.cosim.studies.trim_residual import null_residual_v as _handout_null_residual_v
+
 __all__ = ["TCVOS_V_PER_C", "TRIM_DRIFT_C", "NULL_TRIMMER_SETTABLE", "METER_COUNT_V", "nulled_blocks",
            "null_residual_v", "draw_trim", "servo_offset_v", "trimmed_errors", "describe"]
 
@@ -38,10 +41,10 @@ __all__ = ["TCVOS_V_PER_C", "TRIM_DRIFT_C", "NULL_TRIMMER_SETTABLE", "METER_COUN
 TCVOS_V_PER_C = {"ua741": 15e-6, "ua741_max": 15e-6, "tl081": 18e-6, "op07": 0.5e-6}
 #: the rig's temperature within +/- this of the trim's [deg C]
 TRIM_DRIFT_C = 10.0
-#: one hand-step of a 25-turn null trimmer [fraction of its travel]
-NULL_TRIMMER_SETTABLE = 5e-4
-#: one count of a 3.5-digit DMM on its 200 mV range [V]
-METER_COUNT_V = 1e-4
+#: one hand-step of the null trimmer [fraction of its travel] and one meter count [V]: the bench
+#: the trim handout assumes (cosim/studies/trim_residual.py), so the scoring and the handout agree
+NULL_TRIMMER_SETTABLE = MULTI_TURN.settable
+METER_COUNT_V = DMM_3_5.count_v
 #: the blocks whose errors reach the summer's output, which its null takes out
 _NULL_REACHES = ("bridge", "differentiator", "summer")
 
@@ -59,9 +62,9 @@ def nulled_blocks(part: str) -> tuple:
 
 
 def null_residual_v(step_v: float, count_v: float = METER_COUNT_V) -> float:
-    """The half-width [V] of the reading a null is left at: half the larger of one hand-step of its
-    trimmer at the test point ``step_v`` and one meter count ``count_v``."""
-    return 0.5 * max(abs(step_v), abs(count_v))
+    """The half-width [V] of the reading a null is left at, the handout's rule
+    (:func:`pendulab.cosim.studies.trim_residual.null_residual_v`) with this bench's meter count."""
+    return _handout_null_residual_v(step_v, count_v)
 
 
 def draw_trim(part: str, seed: int, index: int, rows) -> tuple:
