@@ -37,7 +37,7 @@ class Differentiator(CircuitBase):
     >>> d = Differentiator()
     >>> round(d.kd_s, 4), round(d.w1_rad_s, 1), round(d.w2_rad_s, 1)
     (0.0105, 95.2, 352.7)
-    >>> "Xop 0 inv out vcc vee opamp_ua741" in d.subckt()
+    >>> "Xop 0 inv out vcc vee opamp_ds_ua741" in d.subckt()   # the datasheet 741, the default
     True
     """
 
