@@ -89,7 +89,7 @@ def _check_circuit_table(name: str, table, where) -> Mapping[str, Any]:
         if key == "opamp":
             from pendulab.circuits.opamps import ALIASES, opamp_names
 
-            if value not in opamp_names() and value not in ALIASES:
+            if not isinstance(value, str) or (value not in opamp_names() and value not in ALIASES):
                 raise ConfigError(f"{where}: [circuits.{name}] opamp must be one of "
                                   f"{', '.join(opamp_names())}, got {value!r}")
         elif key in parts:

@@ -151,12 +151,14 @@ ERROR_CASES = [
     (lambda d: d["circuits"].__setitem__("differentiator", {"R1": -10.0}),
      ["[circuits.differentiator] R1 must be a positive", "-10"]),
     (lambda d: d["circuits"].__setitem__("summer", {"opamp": "lm358"}), ["opamp must be one of", "'lm358'"]),
+    # an array where a part's name belongs (found by the fuzzer: an internal error before)
+    (lambda d: d["circuits"].__setitem__("bridge", {"opamp": []}), ["[circuits.bridge] opamp must be one of", "got []"]),
     (lambda d: d["circuits"].__setitem__("differentiator", {"kd_s": -1.0}), ["[circuits.differentiator]", "kd_s"]),
     (lambda d: d.__setitem__("schema_version", 2), ["schema_version must be 1", "2"]),
 ]
 ERROR_IDS = ["unknown-top", "unknown-pendulum-key", "negative-mass", "negative-base-mass", "string-number", "friction-model", "negative-fraction", "poles-conjugate",
              "poles-type", "design-model", "design-unknown", "tolerance-range", "tolerance-unknown",
-             "distribution", "unknown-circuit", "unknown-part", "negative-part", "opamp", "bad-target",
+             "distribution", "unknown-circuit", "unknown-part", "negative-part", "opamp", "opamp-array", "bad-target",
              "schema"]
 
 
