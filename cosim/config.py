@@ -12,7 +12,7 @@ holds only the sections and keys it changes: everything it leaves out is the the
 
     [pendulum]   L, m [, g, I_cm]
     [base]       R, M, J, M_clamp, R_clamp
-    [motor]      Ka, Km, Tf, c
+    [motor]      Ka, Km, Tf, c [, I_max, V_max, R_a]   # the amplifier's limits: ASSUMED 4 A, 40 V, 2 ohm
     [sensors]    Kp, Kt, Kbp, Kb, Kd
     [friction]   b [, model, deadzone_fraction, asymmetric]
     [design]     model, poles          # optional: thesis model, -2 +/- 1.5i, -10, -10

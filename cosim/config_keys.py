@@ -26,11 +26,11 @@ ConfigError.__module__ = "pendulab.cosim.config"  # where users import it from
 SECTIONS: Mapping[str, tuple[str, ...]] = MappingProxyType({
     "pendulum": ("L", "m", "g", "I_cm"),
     "base": ("R", "M", "J", "M_clamp", "R_clamp"),
-    "motor": ("Ka", "Km", "Tf", "c"),
+    "motor": ("Ka", "Km", "Tf", "c", "I_max", "V_max", "R_a"),
     "sensors": ("Kp", "Kt", "Kbp", "Kb", "Kd"),
     "friction": ("b", "model", "deadzone_fraction", "asymmetric"),
 })
-_OPTIONAL_KEYS = {"g", "I_cm", "model", "deadzone_fraction", "asymmetric"}
+_OPTIONAL_KEYS = {"g", "I_cm", "model", "deadzone_fraction", "asymmetric", "I_max", "V_max", "R_a"}
 _FRICTION_EXTRAS = ("model", "deadzone_fraction", "asymmetric")   # RigConfig's, not RigParams' fields
 _OPTIONAL_SECTIONS = ("design", "tolerances", "circuits")
 _TOP_KEYS = ("schema_version",) + tuple(SECTIONS) + _OPTIONAL_SECTIONS
@@ -51,6 +51,12 @@ _DESCRIBE = {
     "Km": "motor torque constant [N m/A], Table 4.1",
     "Tf": "motor Coulomb friction torque, the dead zone [N m], Table 4.1, eq. (5.1)",
     "c": "motor viscous friction [N m s/rad], Section 5.2",
+    "I_max": "servo amplifier's current limit [A]: the torque is clipped at Km I_max in every fidelity; "
+             "the thesis gives none (default 4 A: an ASSUMPTION, state your amplifier's)",
+    "V_max": "servo amplifier's voltage compliance [V]: the current is also held within (+/-V_max - Km "
+             "alpha_dot) / R_a; the thesis gives none (default 40 V: an ASSUMPTION)",
+    "R_a": "motor armature resistance [ohm], for the compliance; the thesis gives none (default 2 ohm: "
+           "an ASSUMPTION)",
     "Kp": "base-angle pot gain [V/rad], Table 4.1 (Appendix A.1: 0.2584)",
     "Kt": "tachometer gain [V/(rad/s)], Table 4.1",
     "Kbp": "beta pot gain [V/rad]: 0.014529 V/deg, Table 4.3",

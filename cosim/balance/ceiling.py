@@ -49,8 +49,10 @@ __all__ = ["CeilingResult", "Envelope", "ceiling", "cheap_control_ratio", "any_c
 CEILING_SCHEMA_VERSION = 1
 #: the noise's margin: this many standard deviations of its stationary spread in alpha and torque
 NOISE_SIGMAS = 3.0
-#: the servo's torque limit when the rig states none [N m]: an ASSUMED 4 A amplifier current limit
-#: (the thesis gives none for its Aerotech 4020-LS, section 4.1) times K_m = 0.1697 N m/A (Table 4.1)
+#: the servo's torque limit when the rig states none [N m]: the rig's default [motor] I_max, an ASSUMED
+#: 4 A amplifier current limit (the thesis gives none for its Aerotech 4020-LS, section 4.1), times
+#: K_m = 0.1697 N m/A (Table 4.1). The ceiling takes the rig's own K_m I_max (RigParams.torque_limit_nm),
+#: the value the loop clips at in every fidelity: one truth
 DEFAULT_TORQUE_LIMIT_NM = 4.0 * 0.1697
 #: the LQR searches' starts in log(q_alpha, q_alpha_dot, q_beta, q_beta_dot) with r = 1
 #: (the cheap-control optimum lies at a large q_beta: the last start, which won at every b tried)
@@ -459,7 +461,8 @@ def ceiling(params, b_range, tilt_max_deg: float = 3.0, alpha_limit_deg: float =
     tilt_max_deg, alpha_limit_deg : float
         The criterion [deg].
     torque_limit_nm : float or None
-        The servo's torque limit [N m]; None: :data:`DEFAULT_TORQUE_LIMIT_NM` (an assumption).
+        The servo's torque limit [N m]; None: the rig's K_m I_max (``params.torque_limit_nm``, which the
+        loop clips at; 4 A, an assumption, unless the rig's ``[motor]`` states I_max).
     noise_std : 3 floats
         Sensor noise: alpha pot [V], tachometer [V], beta [deg], held 1 ms.
     differentiator_w_rad_s : (float, float)
@@ -477,9 +480,15 @@ def ceiling(params, b_range, tilt_max_deg: float = 3.0, alpha_limit_deg: float =
     if not (tilt_max_deg >= 0 and alpha_limit_deg > 0):
         raise ValueError(f"tilt_max_deg must be >= 0 and alpha_limit_deg > 0 [deg], got {tilt_max_deg!r}, "
                          f"{alpha_limit_deg!r}")
-    source = torque_limit_source or ("the rig's" if torque_limit_nm is not None else
-                                     "ASSUMED: 4 A times K_m; the thesis gives no amplifier limit")
-    tmax = DEFAULT_TORQUE_LIMIT_NM if torque_limit_nm is None else float(torque_limit_nm)
+    if torque_limit_nm is None:
+        assumed = any(t.startswith("ASSUMED") and "current" in t for t in params.assumed_motor_limits())
+        source = torque_limit_source or (
+            f"ASSUMED: [motor] I_max = {params.I_max:g} A times K_m; the thesis gives no amplifier limit" if assumed
+            else f"the rig's [motor] I_max = {params.I_max:g} A times K_m")
+        tmax = float(params.torque_limit_nm)
+    else:
+        source = torque_limit_source or "as given"
+        tmax = float(torque_limit_nm)
     bstar = uncontrollable_damping(params)
     ns = tuple(float(v) for v in noise_std)
     psd = np.array([(ns[0] / params.Kp) ** 2, (ns[1] / params.Kt) ** 2, math.radians(ns[2]) ** 2]) * _NOISE_HOLD_S

@@ -117,6 +117,8 @@ class BalanceResult:
                          "peak_alpha_median_deg": r.peak_alpha_deg()["median"],
                          **self._of_ceiling(r),
                          "peak_torque_median_nm": r.peak_torque_nm()["median"],
+                         "peak_current_median_a": r.peak_current_a()["median"],
+                         "peak_current_max_a": r.peak_current_a()["max"],
                          "gain_band_at_b": [mid["lower"], mid["upper"]],
                          "parts": part_count(r.candidate), "failures": r.failures()})
         return rows
@@ -143,7 +145,7 @@ class BalanceResult:
                  self._opamp_line(), "",
                  *([] if self.ceiling is None else self.ceiling.text().splitlines()), "",
                  f"  {'candidate':<24} {'rig':<9} {'yield':>7} {'95 % interval':>15} {'of the ceiling':>19} "
-                 f"{'peak':>8} {'cycle':>8} {'torque':>8} {'gain band at b':>16} {'parts':>6}  failures"]
+                 f"{'peak':>8} {'cycle':>8} {'torque':>8} {'current':>8} {'gain band at b':>16} {'parts':>6}  failures"]
         for row in self.table():
             lo, hi = row["interval"]
             band = row["gain_band_at_b"]
@@ -153,14 +155,22 @@ class BalanceResult:
                 f"  {row['name']:<24} {row['rig']:<9} {100 * row['yield']:>6.1f}% {100 * lo:>6.1f}-{100 * hi:>5.1f}% "
                 f"{share:>19} {f(row['peak_alpha_median_deg']):>6} d "
                 f"{f(row['amplitude_median_deg']):>6} d {f(row['peak_torque_median_nm'], '{:.3f}'):>7} "
+                f"{f(row['peak_current_median_a'], '{:.2f}'):>6} A "
                 f"{(f(band[0]) + '-' + f(band[1])):>16} {row['parts']:>6}  "
                 + ", ".join(f"{k} {v}" for k, v in sorted(row["failures"].items())))
         rc = self.rig_change
         if rc is not None and rc.yield_fraction < 0.95 and self.uncertainty.opamp is not None:
             lines.append(f"  the rig change stays below 95 % with {self.uncertainty.opamp} op-amp errors: score it with "
                          "a lower-offset part (--opamp op07) or with the summer's offset nulled")
+        p = self.chosen.candidate.params
         lines += ["  (peak: median largest |alpha| over the whole run, the catch included; cycle: median late cycle, "
-                  "the largest |alpha| over the second half, of the runs that stayed up)", "", CHOICE_RULE]
+                  "the largest |alpha| over the second half, of the runs that stayed up; torque and current: median "
+                  "peak motor torque and its current T / K_m)",
+                  f"  the servo amplifier's limits, clipping the torque in every fidelity and bounding the ceiling: "
+                  f"I_max = {p.I_max:g} A ({p.torque_limit_nm:.3g} N m), compliance V_max = {p.V_max:g} V over "
+                  f"R_a = {p.R_a:g} ohm" + ("; " + "; ".join(p.assumed_motor_limits()) + " (state them in the "
+                                           "rig config's [motor])" if p.assumed_motor_limits() else ""),
+                  "", CHOICE_RULE]
         c = self.chosen
         rel = c.release_at(0.95)
         lines += ["", f"chosen: {c.candidate.name}, K = [{', '.join(f'{k:.4g}' for k in c.candidate.K)}]",

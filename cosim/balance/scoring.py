@@ -209,6 +209,11 @@ class YieldResult:
         t = np.array([s.peak_torque_nm for s in self.scores], float)
         return {"median": float(np.median(t)), "max": float(t.max())}
 
+    def peak_current_a(self) -> dict:
+        """The motor's peak current per run, its peak torque over K_m [A] (the amplifier clips at I_max)."""
+        km = self.candidate.params.Km
+        return {k: v / km for k, v in self.peak_torque_nm().items()}
+
     def yield_by_b(self, edges=None) -> list[dict]:
         """Yield in bins of hinge damping b (geometric bins over the samples' range)."""
         b = np.array([s.b for s in self.scores])
@@ -248,7 +253,8 @@ class YieldResult:
                 "samples": self.n, "passed": self.passed, "yield": self.yield_fraction,
                 "yield_interval": [lo, hi], "failures": self.failures(), "amplitude_deg": self.amplitude_deg(),
                 "alpha_peak_deg": self.peak_alpha_deg(), "release_at_95_deg": self.release_at(0.95),
-                "peak_torque_nm": self.peak_torque_nm(), "elapsed_s": self.elapsed_s}
+                "peak_torque_nm": self.peak_torque_nm(),
+                "peak_current_a": self.peak_current_a(), "elapsed_s": self.elapsed_s}
 
     def __repr__(self) -> str:
         a = self.amplitude_deg()["median"]

@@ -165,9 +165,16 @@ def sensor_voltages(config: LoopConfig, x, t, rng=None, noise=None) -> dict:
     }
 
 
-def servo_torque(config: LoopConfig, v_servo):
-    """Motor torque demanded [N m] for servo-amplifier input ``v_servo`` [V]: K_a K_m v (Table 4.1)."""
-    return config.params.Ka * config.params.Km * np.asarray(v_servo, dtype=float)
+def servo_torque(config: LoopConfig, v_servo, alpha_dot_rad_s=0.0):
+    """Motor torque [N m] for servo-amplifier input ``v_servo`` [V]: K_a K_m v (Table 4.1), held
+    within what the amplifier can drive at the base's rate (RigParams.torque_bounds: its current
+    limit and compliance)."""
+    p = config.params
+    T = p.Ka * p.Km * np.asarray(v_servo, dtype=float)
+    w = np.asarray(alpha_dot_rad_s, dtype=float)
+    hi = p.Km * np.minimum(p.I_max, (p.V_max - p.Km * w) / p.R_a)
+    lo = p.Km * np.maximum(-p.I_max, (-p.V_max - p.Km * w) / p.R_a)
+    return np.clip(T, lo, hi)
 
 
 def fall_check(x) -> str | None:

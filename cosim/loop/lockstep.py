@@ -437,6 +437,7 @@ def run_spice_here(config, reject=None, trace: list | None = None, compiled: boo
         advance, fnet = array_step(config, make_plant(config), friction, dt)
     sources = float_sensors(config)
     torque_per_v = config.params.Ka * config.params.Km  # servo_torque: K_a K_m v (Table 4.1)
+    torque_bounds = config.params.torque_bounds
     if config.dither is not None:
         amp, per = config.dither[0], 1.0 / config.dither[1]
 
@@ -453,7 +454,10 @@ def run_spice_here(config, reject=None, trace: list | None = None, compiled: boo
             # the dither joins the servo input here, not in the deck (an astable into a summer
             # input, its level through the range limit's 470 ohm / 100 kohm divider neglected)
             v = v + (amp if (t % per) < 0.5 * per else -amp)  # as the kernels' stage
+        # the servo amplifier's current limit and compliance (RigParams.torque_bounds), as the kernels' stage
         T = torque_per_v * v
+        lo, hi = torque_bounds(x[1])
+        T = lo if T < lo else (hi if T > hi else T)
         Tn = fnet(T, x)
         torques.append(T)
         nets.append(Tn)

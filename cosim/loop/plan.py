@@ -59,6 +59,10 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool = False, h: float | None =
     P: dict[str, Any] = {"h": h, "n": len(configs)}
     params = [c.params for c in configs]
     P["KaKm"] = col([p.Ka * p.Km for p in params])
+    # the servo amplifier's limits (RigParams.torque_bounds): current, compliance, back EMF
+    P["tmax"] = col([p.Km * p.I_max for p in params])
+    P["tvc"] = col([p.Km * p.V_max / p.R_a for p in params])
+    P["kw"] = col([p.Km * p.Km / p.R_a for p in params])
     P["Kp"] = col([p.Kp for p in params])
     P["Kt"] = col([p.Kt for p in params])
     P["kpe"] = col([1 + c.pot_gain_error for c in configs])
@@ -239,7 +243,7 @@ def _pack(P) -> Packed:
     """The plan ``P`` (:func:`_plan`) as arrays."""
     n = P["n"]
     vals = {}
-    for k in ("K0", "K1", "K2", "K3", "KaKm", "Kp", "Kt", "kpe", "kte", "kbe"):
+    for k in ("K0", "K1", "K2", "K3", "KaKm", "Kp", "Kt", "kpe", "kte", "kbe", "tmax", "tvc", "kw"):
         vals[k] = P[k]
     if P["ref"] is not None:
         vals["r_amp"], vals["r_per"] = P["ref"]

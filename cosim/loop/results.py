@@ -51,6 +51,10 @@ def _summary(t, x, torque, fell, fell_reason, dt, config) -> dict:
         "theta_amplitude_deg": th_amp,
         "beta_amplitude_deg": float(np.max(np.abs(np.degrees(x[half, 2])))) if half.any() else float("nan"),
         "peak_torque_nm": peak,
+        # the motor's current, T / K_m, beside the amplifier's limit (both clip the torque in every fidelity)
+        "peak_current_a": peak / config.params.Km,
+        "current_limit_a": config.params.I_max,
+        "current_limited": bool(peak >= 0.999 * config.params.torque_limit_nm),
         "fell": bool(fell),
         "fell_reason": fell_reason,
         "fall_time_s": float(t[-1]) if fell else None,
@@ -88,15 +92,17 @@ def _characteristics(config) -> str:
 def _verdict(s: dict, config) -> str:
     """One line of a run's key figures (a result's repr)."""
     head = f"{config.fidelity}, {config.model} plant, {s['t_end_s']:g} s at {s['dt_s'] * 1e3:g} ms"
+    lim = " (at the amplifier's limit)" if s["current_limited"] else ""
     if s["fell"]:
-        return f"{head}: fell ({s['fell_reason']}) at {s['fall_time_s']:.3g} s"
+        return f"{head}: fell ({s['fell_reason']}) at {s['fall_time_s']:.3g} s, peak current {s['peak_current_a']:.3g} A{lim}"
     if s["settling_time_s"] is not None:
         how = f"settled in {s['settling_time_s']:.3g} s"
     else:
         how = f"late cycle alpha within +/-{s['alpha_amplitude_deg']:.3g} deg"
         if s["alpha_frequency_hz"]:
             how += f" at {s['alpha_frequency_hz']:.3g} Hz"
-    return f"{head}: alpha peak {s['alpha_peak_deg']:.3g} deg, {how}, peak torque {s['peak_torque_nm']:.3g} N m"
+    return (f"{head}: alpha peak {s['alpha_peak_deg']:.3g} deg, {how}, peak torque {s['peak_torque_nm']:.3g} N m, "
+            f"peak current {s['peak_current_a']:.3g} A{lim}")
 
 
 def _atomic_write_text(path, text: str):
@@ -229,8 +235,9 @@ class CosimResult(Result):
         second half of the run: the late cycle), ``alpha_peak_deg`` and ``alpha_peak_time_s``
         (the largest |alpha| over the whole run, the release's catch included, and when),
         ``catch_time_s`` (the time after which |alpha| stays within its late cycle; None when
-        the run fell), ``beta_amplitude_deg``, ``peak_torque_nm`` (largest |torque
-        demanded|), ``fell``, ``fell_reason``, ``fall_time_s``, ``settling_time_s``,
+        the run fell), ``beta_amplitude_deg``, ``peak_torque_nm`` (largest |motor
+        torque|, after the amplifier's clip), ``peak_current_a`` (the same over K_m [A]),
+        ``current_limit_a`` (the rig's I_max) and ``current_limited`` (the peak at that limit), ``fell``, ``fell_reason``, ``fall_time_s``, ``settling_time_s``,
         ``settling_band_deg``, ``alpha_frequency_hz`` (from alpha's upward zero crossings over
         the second half; None with fewer than two), ``t_end_s``, ``dt_s``.
 

@@ -28,7 +28,8 @@ PARAMS = ("K0", "K1", "K2", "K3", "KaKm", "Kp", "Kt", "kpe", "kte", "kbe",
           "thp", "thn", "kpos", "kneg", "spos", "sneg", "band", "settle",
           "g0", "g1", "g2", "g3", "gd", "enabled", "rail", "doff", "soff", "xsw", "W", "S", "tpv", "tnv",
           "cp", "cn", "servo_offset",
-          "kI", "i_ki", "i_wl", "i_e_in", "i_vos", "i_g", "i_rail")
+          "kI", "i_ki", "i_wl", "i_e_in", "i_vos", "i_g", "i_rail",
+          "tmax", "tvc", "kw")
 (I_K0, I_K1, I_K2, I_K3, I_KAKM, I_KP, I_KT, I_KPE, I_KTE, I_KBE,
  I_RAMP, I_RPER, I_DAMP, I_DPER,
  I_A10, I_A11, I_A12, I_A13, I_A30, I_A31, I_A32, I_A33, I_B1, I_B3,
@@ -36,7 +37,8 @@ PARAMS = ("K0", "K1", "K2", "K3", "KaKm", "Kp", "Kt", "kpe", "kte", "kbe",
  I_THP, I_THN, I_KPOS, I_KNEG, I_SPOS, I_SNEG, I_BAND, I_SETTLE,
  I_G0, I_G1, I_G2, I_G3, I_GD, I_ENABLED, I_RAIL, I_DOFF, I_SOFF, I_XSW, I_W, I_S, I_TPV, I_TNV,
  I_CP, I_CN, I_SERVO_OFFSET,
- I_KI, I_IKI, I_IWL, I_IEIN, I_IVOS, I_IG, I_IRAIL) = range(len(PARAMS))
+ I_KI, I_IKI, I_IWL, I_IEIN, I_IVOS, I_IG, I_IRAIL,
+ I_TMAX, I_TVC, I_KW) = range(len(PARAMS))
 
 #: the options of a set of runs, in the order of the plan's flags
 FLAGS = ("measured", "derived", "friction", "comp", "ref", "dither", "int", "offset")
@@ -93,6 +95,21 @@ def accel(a, ad, b, bd, T, p, derived):
 
 
 @njit(inline='always', **_JIT)
+def amplifier_clip(T, ad, p):
+    """The torque the servo amplifier can drive for a demand T at the base's rate ad: within
+    +/-K_m I_max (``tmax``) and its compliance, +/-K_m V_max / R_a (``tvc``) less K_m^2 ad / R_a (``kw``)
+    (RigParams.torque_bounds); True when it clipped."""
+    emf = p[I_KW] * ad
+    hi = min(p[I_TMAX], p[I_TVC] - emf)
+    lo = max(-p[I_TMAX], -p[I_TVC] - emf)
+    if T > hi:
+        return hi, True
+    if T < lo:
+        return lo, True
+    return T, False
+
+
+@njit(inline='always', **_JIT)
 def _square(t, amp, period):
     """A square wave of ``amp``, the first half-period positive."""
     return amp if (t % period) < period * 0.5 else -amp
@@ -135,7 +152,8 @@ def _stage(t, a, ad, b, bd, z2, na, nt, nb, q, p, fl, tx, ty, tl):
             else:
                 s = table(s, tx[2], ty[2], tl[2])
         vs = p[I_ENABLED] * s
-        T = KaKm * vs
+        T, clipped = amplifier_clip(KaKm * vs, ad, p)
+        act = act and not clipped
     else:
         vb = 0.0
         act = True
@@ -152,6 +170,8 @@ def _stage(t, a, ad, b, bd, z2, na, nt, nb, q, p, fl, tx, ty, tl):
         if fl[F_COMP] != 0:
             T = T + (p[I_CP] if T > 0 else (p[I_CN] if T < 0 else 0.0))
         vs = T / KaKm
+        T, clipped = amplifier_clip(T, ad, p)
+        act = not clipped
     derived = fl[F_DERIVED] != 0
     fric = fl[F_FRICTION]
     if fric == FRICTION_DEADZONE:

@@ -47,6 +47,7 @@ __all__ = [
     "KP_TABLE_4_1",
     "KP_APPENDIX_A1",
     "KBP_V_PER_DEG",
+    "ASSUMED_MOTOR_LIMITS",
 ]
 
 M_PENDULUM_CODE = 0.0636  # kg, thesis_init.m (Appendix B.1): what the simulations used
@@ -79,6 +80,18 @@ _FIELDS = {
     "Kbp": ("V/rad", "positive"),
     "Kd": ("s", "positive"),
     "Kb": ("V/V", "positive"),
+    "I_max": ("A", "positive"),
+    "V_max": ("V", "positive"),
+    "R_a": ("ohm", "positive"),
+}
+
+#: the servo amplifier's limits, which the thesis does not give (section 4.1 names the Aerotech
+#: 4020-LS and Table 4.1 only its gain): ASSUMED defaults, printed as such wherever they are used
+#: until a rig configuration's ``[motor]`` states them
+ASSUMED_MOTOR_LIMITS = {
+    "I_max": "ASSUMED 4 A: the servo amplifier's current limit (the thesis gives none)",
+    "V_max": "ASSUMED 40 V: the servo amplifier's voltage compliance (the thesis gives none)",
+    "R_a": "ASSUMED 2 ohm: the motor's armature resistance, for the compliance (the thesis gives none)",
 }
 
 
@@ -140,6 +153,14 @@ class RigParams:
         Differentiator gain R2 C1 [s] (Table 4.3 prints "V/V"; it is V per V/s).
     Kb : float
         Gain of the bridge's differential amplifier [V/V]. Table 4.3.
+    I_max : float
+        The servo amplifier's current limit [A]: the motor's torque is clipped at K_m I_max in
+        every fidelity. The thesis gives none: 4 A is an ASSUMPTION (:data:`ASSUMED_MOTOR_LIMITS`).
+    V_max : float
+        The servo amplifier's voltage compliance [V]: the current it can drive is also held within
+        (+/-V_max - K_m alpha_dot) / R_a (the back EMF at the base's rate). ASSUMED 40 V.
+    R_a : float
+        The motor's armature resistance [ohm], for the compliance. ASSUMED 2 ohm.
 
     Raises
     ------
@@ -179,6 +200,9 @@ class RigParams:
     Kbp: float = KBP_V_PER_DEG * 180.0 / math.pi  # Table 4.3, converted as in thesis_init.m
     Kd: float = 0.0105  # Table 4.3
     Kb: float = 9.8147  # Table 4.3
+    I_max: float = 4.0  # ASSUMED (the thesis gives no amplifier limit)
+    V_max: float = 40.0  # ASSUMED
+    R_a: float = 2.0  # ASSUMED
 
     def __post_init__(self):
         for name, (unit, rule) in _FIELDS.items():
@@ -225,6 +249,30 @@ class RigParams:
     def torque_per_volt(self) -> float:
         """Servo amplifier and motor together, Ka Km [N m/V] (Table 4.1)."""
         return self.Ka * self.Km
+
+    @property
+    def torque_limit_nm(self) -> float:
+        """The largest motor torque the servo amplifier can drive, K_m I_max [N m] (at rest)."""
+        return self.Km * self.I_max
+
+    def torque_bounds(self, alpha_dot_rad_s: float = 0.0) -> tuple[float, float]:
+        """(lo, hi) [N m]: the torque the amplifier can drive at the base's rate ``alpha_dot_rad_s``,
+        its current within +/-I_max and within its compliance, (+/-V_max - K_m alpha_dot) / R_a
+        (the back EMF K_m alpha_dot in SI units).
+
+        Examples
+        --------
+        >>> round(THESIS_RIG.torque_bounds(0.0)[1], 4)
+        0.6788
+        """
+        km, w = self.Km, float(alpha_dot_rad_s)
+        hi = min(self.I_max, (self.V_max - km * w) / self.R_a)
+        lo = max(-self.I_max, (-self.V_max - km * w) / self.R_a)
+        return km * lo, km * hi
+
+    def assumed_motor_limits(self) -> tuple[str, ...]:
+        """The amplifier limits of this rig that are still the ASSUMED defaults, one line each."""
+        return tuple(text for k, text in ASSUMED_MOTOR_LIMITS.items() if getattr(self, k) == getattr(THESIS_RIG, k))
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:

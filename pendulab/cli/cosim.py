@@ -204,7 +204,9 @@ def _summary_text(s: dict) -> str:
         f"caught (within late cycle)  {'no' if s['catch_time_s'] is None else f(s['catch_time_s'], 's')}",
         f"alpha amplitude (2nd half)  {f(s['alpha_amplitude_deg'], 'deg')}",
         f"theta amplitude (2nd half)  {f(s['theta_amplitude_deg'], 'deg')}",
-        f"peak torque demanded        {f(s['peak_torque_nm'], 'N m')}",
+        f"peak torque (motor)         {f(s['peak_torque_nm'], 'N m')}",
+        f"peak current                {f(s['peak_current_a'], 'A')} (the amplifier's limit {f(s['current_limit_a'], 'A')}"
+        + (", reached: the torque was clipped)" if s["current_limited"] else ")"),
         f"alpha frequency             {f(s['alpha_frequency_hz'], 'Hz')}",
         f"settling time               {f(s['settling_time_s'], 's')} (band {s['settling_band_deg']:.3g} deg)",
         f"fell                        {fell}",
