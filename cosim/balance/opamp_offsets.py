@@ -32,8 +32,9 @@ TRIMMED_BLOCKS = ("bridge",)
 _STEPS = (1e-3, 100e-9, 100e-9)
 
 
-def datasheet_chain(kz_sys, part: str):
-    """The connected chain for summer gains ``-kz_sys`` with every op-amp the datasheet ``part``."""
+def datasheet_chain(kz_sys, part: str, differentiator=None):
+    """The connected chain for summer gains ``-kz_sys`` with every op-amp the datasheet ``part``
+    (``differentiator``: a co-designed one's parts instead of the thesis's)."""
     from pendulab.circuits.catalog import default_design
     from pendulab.circuits.chain import Chain
     from pendulab.circuits.opamps import datasheet_part
@@ -41,6 +42,8 @@ def datasheet_chain(kz_sys, part: str):
     op = datasheet_part(part)
     designs = {n: dataclasses.replace(default_design(n), opamp=op)
                for n in ("bridge", "differentiator", "summer", "deadzone", "range_limit")}
+    if differentiator is not None:
+        designs["differentiator"] = dataclasses.replace(differentiator, opamp=op)
     return Chain.default(gains=tuple(-np.asarray(kz_sys, float)), designs=designs, use_deadzone=False)
 
 
@@ -68,13 +71,14 @@ class OffsetMap:
                 "trimmed_blocks": list(TRIMMED_BLOCKS)}
 
 
-def servo_offset_map(kz_sys, part: str = "ua741", runner=None) -> OffsetMap:
-    """Measure the chain's servo-input offset coefficients in ngspice (see the module docstring)."""
+def servo_offset_map(kz_sys, part: str = "ua741", runner=None, differentiator=None) -> OffsetMap:
+    """Measure the chain's servo-input offset coefficients in ngspice (see the module docstring);
+    ``differentiator``: a co-designed one's parts instead of the thesis's."""
     from pendulab.analysis.runner import default_runner
     from pendulab.circuits.opamps import OpAmpErrors, opamp_instances
 
     runner = runner or default_runner()
-    chain = datasheet_chain(kz_sys, part)
+    chain = datasheet_chain(kz_sys, part, differentiator)
     insts = []
     # every op-amp's coefficients, the bridge's too (its drift after the trim,
     # :mod:`pendulab.cosim.balance.bench_trim`); :meth:`OffsetMap.servo_offset_v` leaves the trimmed out

@@ -65,6 +65,9 @@ def chosen_config(candidate, sensor_params, source: str = "<balance>"):
         circuits["summer"] = summer_parts(summer)
     elif rf:
         circuits["summer"] = rf
+    diff = candidate.extras.get("differentiator")
+    if diff is not None:  # a co-designed differentiator: its parts are the design's too
+        circuits["differentiator"] = {k: float(getattr(diff, k)) for k in ("R1", "C1", "R2", "C2")}
     integ = candidate.extras.get("integrator") if candidate.structure == "integral" else None
     if integ is not None:
         circuits["integrator"] = {k: float(getattr(integ, k)) for k in ("R1", "C1", "R2")}
@@ -97,7 +100,10 @@ def controller_circuits(candidate, sensor_params) -> dict:
 
     kz = system_gains(candidate.K, sensor_params)
     out = {}
-    chain = Chain.default(gains=tuple(-kz))
+    diff = candidate.extras.get("differentiator")
+    chain = Chain.default(gains=tuple(-kz), designs=None if diff is None else {"differentiator": diff})
+    if diff is not None:  # co-designed: a lab builds this differentiator instead of the thesis's
+        out["differentiator"] = diff
     if candidate.structure == "cascade":
         from pendulab.cosim.balance.structures import cascade_stages
         from pendulab.circuits import eseries

@@ -99,7 +99,8 @@ class BalanceResult:
 
         p = result.candidate.params
         b0 = self.sensor_params.b if self.sensor_params is not None else p.b
-        chain = None if self.characteristics is None else MeasuredChain.from_analysis(self.characteristics)
+        ch = result.candidate.extras.get("characteristics", self.characteristics)  # a co-designed chain's own
+        chain = None if ch is None else MeasuredChain.from_analysis(ch)
         return stability_margins(result.candidate.K, p, (0.5 * b0, b0, 2 * b0), chain=chain)
 
     def table(self) -> list[dict]:

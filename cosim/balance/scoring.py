@@ -62,7 +62,7 @@ def sample_config(candidate: Candidate, sample: Sample, uncertainty: Uncertainty
         from pendulab.cosim.balance.bench_trim import trimmed_errors
         from pendulab.cosim.balance.opamp_offsets import TRIMMED_BLOCKS, datasheet_chain
 
-        chain = datasheet_chain(candidate.kz_sys, uncertainty.opamp)
+        chain = datasheet_chain(candidate.kz_sys, uncertainty.opamp, candidate.extras.get("differentiator"))
         circuits.update({n: getattr(chain, n) for n in ("bridge", "differentiator", "summer", "range_limit")})
         chain_rows = tuple(r for r in rows if r[0] in ("bridge", "differentiator", "summer", "range_limit"))
         if bench:
@@ -76,6 +76,8 @@ def sample_config(candidate: Candidate, sample: Sample, uncertainty: Uncertainty
             extra["servo_offset_v"] = servo_offset_v(offset_map, rows, sample.trim, uncertainty.opamp)
         else:
             extra["servo_offset_v"] = offset_map.servo_offset_v(rows)
+    if fidelity == "spice" and "differentiator" not in circuits and candidate.extras.get("differentiator") is not None:
+        circuits["differentiator"] = candidate.extras["differentiator"]  # a co-designed one (its chain's own)
     if candidate.integral_gain:
         extra["integral_gain"] = candidate.integral_gain * sample.integral_factor
         integ = candidate.extras.get("integrator")

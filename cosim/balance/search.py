@@ -201,7 +201,7 @@ def _measured_designs(config) -> dict:
 def search_balance(config=None, samples: int = 1000, seed: int = 0, characteristics=None,
                    uncertainty: Uncertainty | None = None, dask: str | None = None, workers: int = 1,
                    verify: bool = True, rig_change: bool = True, screen: int = 100, progress=None,
-                   with_ceiling: bool = True) -> BalanceResult:
+                   with_ceiling: bool = True, codesign: bool = True) -> BalanceResult:
     """Search the structures for the rig of ``config`` and score them (see the module docstring).
 
     Parameters
@@ -228,6 +228,10 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
         ``progress(message)``.
     with_ceiling : bool
         Also the rig's ceiling over the same interval and criterion (:func:`rig_ceiling`).
+    codesign : bool
+        Also the circuit options (:mod:`pendulab.cosim.balance.codesign`): the differentiator's
+        corners and the summer's gain budget designed with the gains, screened by the linear model,
+        then on ``screen`` samples, the best scored on all.
 
     Returns
     -------
@@ -279,7 +283,9 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
             from pendulab.cosim.balance.opamp_offsets import servo_offset_map
             from pendulab.cosim.controller.design import system_gains
 
-            maps[key] = servo_offset_map(system_gains(c.K, rig if c.structure == "thesis" else sensor), u.opamp)
+            sens = rig if c.structure == "thesis" else c.params if "differentiator" in c.extras else sensor
+            maps[key] = servo_offset_map(system_gains(c.K, sens), u.opamp,
+                                         differentiator=c.extras.get("differentiator"))
         return maps[key]
 
     client, cluster = open_client(dask, workers)
@@ -379,8 +385,11 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
             notes="the same K built as Appendix A.2's position controller and the position-command stage "
                   "(section 6.2)"))
         results = [thesis_res, sf, integral, dither, cascade]
-        for r in results[:4]:
-            say(f"{r.candidate.name}: {r!r}")
+        if codesign:
+            results += _codesign(config, base, sf, draws, n_sub, u, offsets, client, timings, say)
+        for r in results:
+            if r.candidate.structure != "cascade":
+                say(f"{r.candidate.name}: {r!r}")
         order = _rank(results)
     finally:
         close_quietly(client, cluster)
@@ -388,7 +397,9 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
     ver = ver_rc = None
     if verify:
         t0 = time.perf_counter()
-        ver = verify_in_spice(chosen, draws, u, ch, sensor, offset_map=offsets(chosen.candidate))
+        ver = verify_in_spice(chosen, draws, u, chosen.candidate.extras.get("characteristics", ch),
+                              chosen.candidate.params if "differentiator" in chosen.candidate.extras else sensor,
+                              offset_map=offsets(chosen.candidate))
         timings["spice"] = time.perf_counter() - t0
         say(f"spice: {'agree' if ver.agree else 'disagree on ' + ', '.join(ver.disagreements())}")
         if changed is not None:
@@ -400,6 +411,53 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
     timings["total"] = time.perf_counter() - t_all
     return BalanceResult(tuple(order), changed, ver, u, samples, seed, bstar, timings, ch, sensor,
                          ver_rc, offset_maps={f"{k[:4]}": m.to_dict() for k, m in maps.items()}, ceiling=ceil)
+
+
+#: the circuit options the linear screen passes on to the screening samples
+CODESIGN_SCREENED = 2
+
+
+def _codesign(config, base, sf, draws, n_sub, u, offsets, client, timings, say) -> list:
+    """The co-designed candidates (:mod:`pendulab.cosim.balance.codesign`): every option's chain
+    measured and its gains designed over ``base``'s b interval, ranked by the linear worst cost; the
+    best :data:`CODESIGN_SCREENED` on the first ``n_sub`` samples; the best of those (by yield) on
+    all the samples (each on its own chain's characteristics). Returns that one (the others'
+    screening yields are in its notes: they were scored on fewer samples and are not ranked)."""
+    from pendulab.cosim.balance import codesign as cd
+
+    t0 = time.perf_counter()
+    opts = []
+    for o in cd.OPTIONS:
+        if o.is_baseline:
+            continue
+        diff, och, ochain, osensor = cd.option_chain(config, o)
+        opts.append(cd.option_candidate(o, base.b_range, ochain, osensor, diff, och, DESIGN_BAND))
+    opts.sort(key=lambda c: c.extras["cost"])
+    timings["design co-design"] = time.perf_counter() - t0
+    say("co-design, the linear model's worst cost (state feedback " + f"{base.extras.get('cost', float('nan')):.4g}): "
+        + ", ".join(f"{c.name} {c.extras['cost']:.4g}" for c in opts))
+
+    def score(c, ss, what):
+        t1 = time.perf_counter()
+        got = evaluate_candidates([Job(c, tuple(ss), c.params, offsets(c))], u, "measured",
+                                  c.extras["characteristics"], client)[0]
+        timings[f"simulate {what}"] = timings.get(f"simulate {what}", 0.0) + time.perf_counter() - t1
+        return got
+
+    sub = draws[:n_sub]
+    screened = [score(c, sub, "co-design screen") for c in opts[:CODESIGN_SCREENED]]
+    say(f"co-design screened on {len(sub)} samples: " + ", ".join(
+        f"{r.candidate.name} {100 * r.yield_fraction:.0f} %" for r in screened)
+        + f" (state feedback {100 * sum(x.passed for x in sf.scores[:n_sub]) / max(1, n_sub):.0f} %)")
+    best = max(range(len(screened)), key=lambda i: screened[i].yield_fraction)
+    r = screened[best]
+    if len(draws) > n_sub:
+        more = score(r.candidate, draws[n_sub:], "co-design")
+        r = dataclasses.replace(r, scores=r.scores + more.scores, elapsed_s=r.elapsed_s + more.elapsed_s)
+    note = "; screened on %d samples: " % len(sub) + ", ".join(
+        f"{x.candidate.name} {100 * x.yield_fraction:.0f} %" for x in screened) + "; linear worst cost: " + ", ".join(
+        f"{c.name} {c.extras['cost']:.4g}" for c in opts)
+    return [dataclasses.replace(r, candidate=dataclasses.replace(r.candidate, notes=r.candidate.notes + note))]
 
 
 def _timed_ceiling(rig, u, chain, draws, timings, say):

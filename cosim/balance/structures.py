@@ -123,18 +123,18 @@ def _closed_loops(K, kz, mats, chain, params, gains) -> np.ndarray:
     return M
 
 
-def _abscissa(K, mats, chain, params, gains, cap: bool = True) -> float:
+def _abscissa(K, mats, chain, params, gains, cap: bool = True, max_gain: float = MAX_SUMMER_GAIN) -> float:
     """Largest real part of the closed loop's poles over the plants and loop-gain factors."""
     K = np.asarray(K, float)
     kz = system_gains(K, params)
-    excess = float(np.sum(np.abs(kz))) / MAX_SUMMER_GAIN
+    excess = float(np.sum(np.abs(kz))) / max_gain
     if excess > 1.0 and cap:
         return 1e3 * excess
     lam = np.linalg.eigvals(_closed_loops(K, kz, mats, chain, params, gains))
     return float(np.max(lam.real))
 
 
-def _cost(K, mats, chain, params, gains, x0, weights) -> float:
+def _cost(K, mats, chain, params, gains, x0, weights, max_gain: float = MAX_SUMMER_GAIN) -> float:
     """Worst over the plants and loop-gain factors of the quadratic cost of the response to ``x0``.
 
     J = integral of (alpha/1 rad)^2 w_a + (u / 1 N m)^2 w_u dt from x(0) = x0 (the filter at rest),
@@ -150,7 +150,7 @@ def _cost(K, mats, chain, params, gains, x0, weights) -> float:
     """
     K = np.asarray(K, float)
     kz = system_gains(K, params)
-    excess = float(np.sum(np.abs(kz))) / MAX_SUMMER_GAIN
+    excess = float(np.sum(np.abs(kz))) / max_gain
     if excess > 1.0:
         return 1e6 * excess
     wa, wu = weights
@@ -229,7 +229,8 @@ def stability_margins(K, params: RigParams = THESIS_RIG, b_values=(0.002, 0.004,
 
 def robust_gains(params: RigParams = THESIS_RIG, b_range=(0.0028, 0.008), chain=None, gains=GAIN_BAND,
                  n_b: int = 7, starts=None, maxiter: int = 1500, objective: str = "abscissa",
-                 x0=(math.radians(3.0), 0.0, 0.0, 0.0), weights=(1.0, 0.05)) -> tuple[np.ndarray, float]:
+                 x0=(math.radians(3.0), 0.0, 0.0, 0.0), weights=(1.0, 0.05),
+                 max_gain: float = MAX_SUMMER_GAIN) -> tuple[np.ndarray, float]:
     """The gain row that keeps the loop most stable (or best behaved) over a b interval and a gain band.
 
     ``objective="abscissa"`` minimises the largest real part of the closed loop's poles over
@@ -238,7 +239,8 @@ def robust_gains(params: RigParams = THESIS_RIG, b_range=(0.0028, 0.008), chain=
     ``weights``; :func:`_cost`) over the same grid, started from the abscissa's optimum.
     Nelder-Mead in log |K|, from LQR designs at the interval's geometric centre. ``b_range`` must
     lie on one side of :func:`uncontrollable_damping`: no fixed K balances on both (the gains'
-    signs flip).
+    signs flip). ``max_gain``: the summer's gain budget, sum |K_sys| [V/V] (:data:`MAX_SUMMER_GAIN`
+    for one 741 summer).
 
     Returns
     -------
@@ -268,7 +270,7 @@ def robust_gains(params: RigParams = THESIS_RIG, b_range=(0.0028, 0.008), chain=
         sign = np.where(K0 < 0, -1.0, 1.0)
 
         def f(q, sign=sign):
-            return _abscissa(sign * np.exp(q), mats, chain, params, gains)
+            return _abscissa(sign * np.exp(q), mats, chain, params, gains, max_gain=max_gain)
 
         r = minimize(f, np.log(np.abs(K0) + 1e-9), method="Nelder-Mead",
                      options={"maxiter": maxiter, "xatol": 1e-5, "fatol": 1e-5})
@@ -279,7 +281,7 @@ def robust_gains(params: RigParams = THESIS_RIG, b_range=(0.0028, 0.008), chain=
         sign = np.where(K0 < 0, -1.0, 1.0)
 
         def g(q):
-            return _cost(sign * np.exp(q), mats, chain, params, gains, x0, weights)
+            return _cost(sign * np.exp(q), mats, chain, params, gains, x0, weights, max_gain)
 
         r = minimize(g, np.log(np.abs(K0)), method="Nelder-Mead",
                      options={"maxiter": maxiter, "xatol": 1e-4, "fatol": 1e-6})
@@ -414,4 +416,6 @@ class Candidate:
                 "dither": None if self.dither is None else list(self.dither),
                 "params": self.params.to_dict(), "b_range": list(self.b_range), "notes": self.notes,
                 "abscissa_1_s": self.abscissa_1_s,
-                "integrator": None if "integrator" not in self.extras else self.extras["integrator"].parts()}
+                "integrator": None if "integrator" not in self.extras else self.extras["integrator"].parts(),
+                "differentiator": None if "differentiator" not in self.extras else self.extras["differentiator"].parts(),
+                "gain_budget": self.extras.get("gain_budget")}
