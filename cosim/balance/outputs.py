@@ -325,7 +325,7 @@ def write_outputs(result, directory) -> list[Path]:
         written.append(path)
 
     chosen = result.chosen.candidate
-    sensor = result.sensor_params
+    sensor = result.chosen_sensor_params
     put("balance.json", dumps(result.to_dict()) + "\n")
     cfg = chosen_config(chosen, sensor)
     header = (f"# pendulab balance: {chosen.name}, yield {100 * result.chosen.yield_fraction:.1f} % of "
@@ -366,5 +366,5 @@ def write_outputs(result, directory) -> list[Path]:
     put("candidates.csv", _csv([{**r, "interval": json.dumps(r["interval"]), "failures": json.dumps(r["failures"]),
                                  "gain_band_at_b": json.dumps(r["gain_band_at_b"])} for r in result.table()],
                                ("name", "structure", "rig", "yield", "interval", "passed", "n", "amplitude_median_deg",
-                                "peak_torque_median_nm", "gain_band_at_b", "parts", "failures")))
+                                "peak_torque_median_nm", "peak_current_median_a", "gain_band_at_b", "parts", "failures")))
     return written

@@ -93,6 +93,13 @@ class BalanceResult:
         return dataclasses.replace(self, rig_change=changed,
                                    offset_maps={**self.offset_maps, **{f"{k[:4]}": m.to_dict() for k, m in maps.items()}})
 
+    @property
+    def chosen_sensor_params(self):
+        """The rig the chosen design's K_sys was computed on: a co-designed chain's own measured
+        gains (its differentiator's K_d), else the search's :attr:`sensor_params`."""
+        c = self.chosen.candidate
+        return c.params if "differentiator" in c.extras else self.sensor_params
+
     def margins(self, result: YieldResult) -> dict:
         """The loop-gain band of ``result``'s K at b/2, b and 2b (the measured chain's linearised loop)."""
         from pendulab.cosim.loop.measured import MeasuredChain

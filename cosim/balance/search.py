@@ -394,20 +394,8 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
     finally:
         close_quietly(client, cluster)
     chosen = next(r for r in order if r.candidate.structure != "thesis")
-    ver = ver_rc = None
-    if verify:
-        t0 = time.perf_counter()
-        ver = verify_in_spice(chosen, draws, u, chosen.candidate.extras.get("characteristics", ch),
-                              chosen.candidate.params if "differentiator" in chosen.candidate.extras else sensor,
-                              offset_map=offsets(chosen.candidate))
-        timings["spice"] = time.perf_counter() - t0
-        say(f"spice: {'agree' if ver.agree else 'disagree on ' + ', '.join(ver.disagreements())}")
-        if changed is not None:
-            t0 = time.perf_counter()
-            light = changed.candidate.params
-            ver_rc = verify_in_spice(changed, draw_samples(u, samples, seed, dataclasses.replace(rig, m=light.m)),
-                                     u, ch, light, offset_map=offsets(changed.candidate))
-            timings["spice rig change"] = time.perf_counter() - t0
+    ver, ver_rc = _verify(chosen, changed, draws, u, ch, sensor, offsets, timings, say, samples, seed, rig) \
+        if verify else (None, None)
     timings["total"] = time.perf_counter() - t_all
     return BalanceResult(tuple(order), changed, ver, u, samples, seed, bstar, timings, ch, sensor,
                          ver_rc, offset_maps={f"{k[:4]}": m.to_dict() for k, m in maps.items()}, ceiling=ceil)
@@ -458,6 +446,24 @@ def _codesign(config, base, sf, draws, n_sub, u, offsets, client, timings, say) 
         f"{x.candidate.name} {100 * x.yield_fraction:.0f} %" for x in screened) + "; linear worst cost: " + ", ".join(
         f"{c.name} {c.extras['cost']:.4g}" for c in opts)
     return [dataclasses.replace(r, candidate=dataclasses.replace(r.candidate, notes=r.candidate.notes + note))]
+
+
+def _verify(chosen, changed, draws, u, ch, sensor, offsets, timings, say, samples, seed, rig):
+    """The spice verifications of the chosen design (on its own chain) and of the rig change."""
+    ver_rc = None
+    t0 = time.perf_counter()
+    c = chosen.candidate
+    ver = verify_in_spice(chosen, draws, u, c.extras.get("characteristics", ch),
+                          c.params if "differentiator" in c.extras else sensor, offset_map=offsets(c))
+    timings["spice"] = time.perf_counter() - t0
+    say(f"spice: {'agree' if ver.agree else 'disagree on ' + ', '.join(ver.disagreements())}")
+    if changed is not None:
+        t0 = time.perf_counter()
+        light = changed.candidate.params
+        ver_rc = verify_in_spice(changed, draw_samples(u, samples, seed, dataclasses.replace(rig, m=light.m)),
+                                 u, ch, light, offset_map=offsets(changed.candidate))
+        timings["spice rig change"] = time.perf_counter() - t0
+    return ver, ver_rc
 
 
 def _timed_ceiling(rig, u, chain, draws, timings, say):

@@ -399,6 +399,15 @@ def _exchange_pays(n: int) -> bool:
     return False
 
 
+def _amplifier(params):
+    """T, alpha_dot -> the torque the servo amplifier drives: T held within its current limit and
+    compliance at that rate (RigParams.torque_bounds), as the kernels' stage clips it."""
+    def clip(T, ad):
+        lo, hi = params.torque_bounds(ad)
+        return lo if T < lo else (hi if T > hi else T)
+    return clip
+
+
 def run_spice_here(config, reject=None, trace: list | None = None, compiled: bool = True):
     """:func:`run_spice` in this process (which must own ngspice). ``reject``, ``trace``: test
     hooks (they keep the exchange in Python). ``compiled=False`` keeps the exchange in Python even
@@ -436,8 +445,7 @@ def run_spice_here(config, reject=None, trace: list | None = None, compiled: boo
     else:
         advance, fnet = array_step(config, make_plant(config), friction, dt)
     sources = float_sensors(config)
-    torque_per_v = config.params.Ka * config.params.Km  # servo_torque: K_a K_m v (Table 4.1)
-    torque_bounds = config.params.torque_bounds
+    torque_per_v, amp = config.params.Ka * config.params.Km, _amplifier(config.params)  # K_a K_m v (Table 4.1), limited
     if config.dither is not None:
         amp, per = config.dither[0], 1.0 / config.dither[1]
 
@@ -454,10 +462,7 @@ def run_spice_here(config, reject=None, trace: list | None = None, compiled: boo
             # the dither joins the servo input here, not in the deck (an astable into a summer
             # input, its level through the range limit's 470 ohm / 100 kohm divider neglected)
             v = v + (amp if (t % per) < 0.5 * per else -amp)  # as the kernels' stage
-        # the servo amplifier's current limit and compliance (RigParams.torque_bounds), as the kernels' stage
-        T = torque_per_v * v
-        lo, hi = torque_bounds(x[1])
-        T = lo if T < lo else (hi if T > hi else T)
+        T = amp(torque_per_v * v, x[1])
         Tn = fnet(T, x)
         torques.append(T)
         nets.append(Tn)

@@ -40,6 +40,14 @@ def batch_key(configs: Sequence[LoopConfig]) -> tuple:
             c0.dt_s if c0.dt_s is not None else auto_step(configs))
 
 
+def _servo(params, col) -> dict:
+    """The servo amplifier and motor of each variant: K_a K_m (Table 4.1), and the amplifier's limits
+    (RigParams.torque_bounds): the current's K_m I_max, the compliance's K_m V_max / R_a and the back
+    EMF's K_m^2 / R_a per rad/s."""
+    return {"KaKm": col([p.Ka * p.Km for p in params]), "tmax": col([p.Km * p.I_max for p in params]),
+            "tvc": col([p.Km * p.V_max / p.R_a for p in params]), "kw": col([p.Km * p.Km / p.R_a for p in params])}
+
+
 def _plan(configs: Sequence[LoopConfig], scalar: bool = False, h: float | None = None):
     """Everything the kernel needs, floats (or per-variant arrays where the variants differ).
 
@@ -58,11 +66,7 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool = False, h: float | None =
     col = (lambda v: float(v[0])) if scalar else _collapse
     P: dict[str, Any] = {"h": h, "n": len(configs)}
     params = [c.params for c in configs]
-    P["KaKm"] = col([p.Ka * p.Km for p in params])
-    # the servo amplifier's limits (RigParams.torque_bounds): current, compliance, back EMF
-    P["tmax"] = col([p.Km * p.I_max for p in params])
-    P["tvc"] = col([p.Km * p.V_max / p.R_a for p in params])
-    P["kw"] = col([p.Km * p.Km / p.R_a for p in params])
+    P.update(_servo(params, col))
     P["Kp"] = col([p.Kp for p in params])
     P["Kt"] = col([p.Kt for p in params])
     P["kpe"] = col([1 + c.pot_gain_error for c in configs])

@@ -54,7 +54,7 @@ def write_build(result, directory) -> list[Path]:
     from pendulab.cosim.balance.outputs import build_designs, chosen_config
     from pendulab.cosim.boards import boards_of
 
-    chosen, sensor = result.chosen.candidate, result.sensor_params
+    chosen, sensor = result.chosen.candidate, result.chosen_sensor_params
     designs = build_designs(chosen, sensor)
     boards = boards_of(designs, chosen_config(chosen, sensor))
     from pendulab.circuits.kicad import write_kicad
