@@ -78,6 +78,9 @@ CASES = {
     "derived-rod": LoopConfig(fidelity="spice", model="derived", friction="deadzone", deadzone_fraction=0.01,
                               x0=(0.02, 0, 0, 0), t_end_s=0.5,
                               params=THESIS_RIG.with_overrides(I_cm=THESIS_RIG.m * THESIS_RIG.L ** 2 / 3)),
+    # the servo amplifier's current limit binds (0.1 A: 0.017 N m, [motor] I_max): the clip in the machine code
+    "current-limited": LoopConfig(fidelity="spice", model="derived", friction="deadzone", deadzone_fraction=0.01,
+                                  x0=(0.05, 0, 0, 0), t_end_s=0.5, params=THESIS_RIG.with_overrides(I_max=0.1)),
 }
 
 
@@ -90,6 +93,9 @@ def test_the_compiled_exchange_is_the_python_host_bit_for_bit(both, name):
     assert c_calls >= len(c.t)                   # every exchange went through the machine code
     if name == "thesis-falls":
         assert c.fell
+    if name == "current-limited":
+        assert np.abs(c.torque_nm).max() == pytest.approx(0.1 * THESIS_RIG.Km, rel=1e-12)
+        assert c.summary()["current_limited"]
     if name == "derived-deadzone":
         assert np.abs(c.x[:, 0]).max() > 1e-3   # it moved
         assert (c.torque_net_nm == 0).any() and (c.torque_net_nm != 0).any()   # both sides of the dead zone
@@ -161,6 +167,7 @@ def _spec(**kw):
 
     plant = [0.0] * len(st.PARAMS)
     plant[st.I_B1] = 1.0
+    plant[st.I_TMAX], plant[st.I_TVC] = 1e9, 1e9    # the servo amplifier's limits out of reach
     base = dict(plant=tuple(plant), derived=False, sensors=(3.0, 0.0, 0.0, 0.0), n_outputs=2, dt=1e-3,
                 torque_per_v=2.0, int_gain=0.0, dither=None, deadzone=(0.5, 0.25), pull_in=1.0, noise=False,
                 diverged=(10.0, 1e3), half_pi=0.5 * math.pi)

@@ -108,8 +108,8 @@ class ExchangeSpec:
 
 def plant_vector(config) -> tuple:
     """The stage's parameter vector (:data:`pendulab.cosim.loop.stage.PARAMS`) with the plant of
-    ``config``: the thesis model's rows of eq. (2.66), or the derived plant's coefficients (the
-    other entries, which the plant does not read, 0)."""
+    ``config``: the thesis model's rows of eq. (2.66), or the derived plant's coefficients, and the
+    servo amplifier's limits (the other entries, which the exchange does not read, 0)."""
     from pendulab.cosim.loop import stage as st
 
     p = [0.0] * len(st.PARAMS)
@@ -125,6 +125,9 @@ def plant_vector(config) -> tuple:
         for j in range(4):
             p[st.I_A10 + j], p[st.I_A30 + j] = float(m.A[1][j]), float(m.A[3][j])
         p[st.I_B1], p[st.I_B3] = float(m.B[1]), float(m.B[3])
+    # the servo amplifier's limits, as the kernels' plan has them (plan._servo)
+    q = config.params
+    p[st.I_TMAX], p[st.I_TVC], p[st.I_KW] = q.Km * q.I_max, q.Km * q.V_max / q.R_a, q.Km * q.Km / q.R_a
     return tuple(p)
 
 
@@ -197,7 +200,9 @@ def _exchange(ctx):
         per = C[_C_DPER]
         amp = C[_C_DAMP]
         v = v + (amp if ((k * dt) % per) < 0.5 * per else -amp)
-    T = C[_C_TPV] * v
+    S = _f64(A[0], 4)
+    p = C[_NC:]
+    T, _clipped = st.amplifier_clip(C[_C_TPV] * v, S[1], p)   # the servo amplifier's limits (run_spice_here)
     Tn = T
     if C[_C_DZ] != 0.0:
         thp, thn = C[_C_THP], C[_C_THN]
@@ -211,8 +216,6 @@ def _exchange(ctx):
         I[_STOPPED] = 1
         I[_FELL] = 1
         return STOP
-    S = _f64(A[0], 4)
-    p = C[_NC:]
     a, ad, b, bd = _rk4(S[0], S[1], S[2], S[3], Tn, dt, p, C[_C_DERIVED] != 0.0)
     S[0], S[1], S[2], S[3] = a, ad, b, bd
     R[base + 4 + nout], R[base + 5 + nout], R[base + 6 + nout], R[base + 7 + nout] = a, ad, b, bd

@@ -445,7 +445,7 @@ def run_spice_here(config, reject=None, trace: list | None = None, compiled: boo
     else:
         advance, fnet = array_step(config, make_plant(config), friction, dt)
     sources = float_sensors(config)
-    torque_per_v, amp = config.params.Ka * config.params.Km, _amplifier(config.params)  # K_a K_m v (Table 4.1), limited
+    torque_per_v, limit = config.params.Ka * config.params.Km, _amplifier(config.params)  # K_a K_m v (Table 4.1), limited
     if config.dither is not None:
         amp, per = config.dither[0], 1.0 / config.dither[1]
 
@@ -462,7 +462,7 @@ def run_spice_here(config, reject=None, trace: list | None = None, compiled: boo
             # the dither joins the servo input here, not in the deck (an astable into a summer
             # input, its level through the range limit's 470 ohm / 100 kohm divider neglected)
             v = v + (amp if (t % per) < 0.5 * per else -amp)  # as the kernels' stage
-        T = amp(torque_per_v * v, x[1])
+        T = limit(torque_per_v * v, x[1])
         Tn = fnet(T, x)
         torques.append(T)
         nets.append(Tn)
