@@ -68,7 +68,16 @@ def test_plot_cosim_structure(mplcleanup):
     r = simulate(LoopConfig(t_end_s=2.0))
     fig = plot_cosim(r)
     top, bottom = fig.axes
-    assert [ln.get_label() for ln in top.get_lines()] == ["Alpha", "Beta"]
+    labels = [ln.get_label() for ln in top.get_lines()]
+    assert labels[:2] == ["Alpha", "Beta"]
+    # the peak |alpha| over the whole run and the catch, not only the late cycle (issue 24, item 7)
+    s = r.summary()
+    peak = next(ln for ln in top.get_lines() if ln.get_label().startswith("peak |alpha|"))
+    assert abs(peak.get_ydata()[0]) == pytest.approx(s["alpha_peak_deg"]) and peak.get_xdata()[0] == s["alpha_peak_time_s"]
+    caught = [ln for ln in top.get_lines() if ln.get_label().startswith("caught at")]
+    assert len(caught) == 1 and caught[0].get_xdata()[0] == s["catch_time_s"]
+    band = next(c for c in top.collections if c.get_label().startswith("late cycle"))
+    assert f"{s['alpha_amplitude_deg']:.2f}" in band.get_label()
     assert [ln.get_label() for ln in bottom.get_lines()] == ["Theta"]
     np.testing.assert_allclose(top.get_lines()[0].get_ydata(), np.degrees(r.x[:, 0]))
     np.testing.assert_allclose(bottom.get_lines()[0].get_ydata(), np.degrees(r.theta))

@@ -37,7 +37,9 @@ def plot_cosim(result, fig=None) -> Figure:
     Returns
     -------
     matplotlib.figure.Figure
-        Axes 0: lines ``Alpha`` and ``Beta``; axes 1: ``Theta``.
+        Axes 0: lines ``Alpha`` and ``Beta``, the peak |alpha| over the whole run (a marker labelled
+        ``peak |alpha| ...``), the catch (a vertical line ``caught at ...``; none when the run fell)
+        and the late cycle (a band ``late cycle +/-...`` over the second half); axes 1: ``Theta``.
     """
     own = fig is None
     fig = fig or Figure(figsize=(7.0, 5.5))
@@ -54,6 +56,7 @@ def plot_cosim(result, fig=None) -> Figure:
     deg = 180.0 / math.pi
     ax1.plot(t, result.x[:, 0] * deg, "b:", label="Alpha")  # plot_penddemo.m: 'b:' alpha, 'b-' beta
     ax1.plot(t, result.x[:, 2] * deg, "b-", label="Beta")
+    _mark_peak_and_catch(ax1, result)
     ax1.set_ylabel("Angle (degrees)")
     c = result.config
     title = _wrap_at_commas(f"Response of the Pendulum ({run_label(c)})", 80)
@@ -61,7 +64,7 @@ def plot_cosim(result, fig=None) -> Figure:
     if own and "\n" in title:
         # the fixed layout's top margin holds one line of title at this width (7 in, 10 pt: ~80 characters)
         fig.subplots_adjust(top=0.91)
-    ax1.legend(loc="upper right")
+    ax1.legend(loc="upper right", fontsize=8)
     ax1.grid(True, alpha=0.3)
     ax2.plot(t, (result.x[:, 0] + result.x[:, 2]) * deg, "b-", label="Theta")
     ax2.set_xlabel("Time (sec)")
@@ -76,6 +79,24 @@ def plot_cosim(result, fig=None) -> Figure:
                  ha="left", va="top", color="r", fontsize=9,
                  bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8})
     return fig
+
+
+def _mark_peak_and_catch(ax, result):
+    """The run's peak |alpha| (the release's catch included), when it was caught and its late cycle,
+    as its summary has them (issue 24: the peak, not only the late cycle)."""
+    s = result.summary()
+    peak, tp = s["alpha_peak_deg"], s["alpha_peak_time_s"]
+    if tp is None or not math.isfinite(peak):
+        return
+    k = int(np.argmin(np.abs(result.t - tp)))
+    ax.plot([tp], [math.degrees(result.x[k, 0])], "ro", ms=5, label=f"peak |alpha| {peak:.2f} deg at {tp:.2f} s")
+    late = s["alpha_amplitude_deg"]
+    if s["catch_time_s"] is not None:
+        ax.axvline(s["catch_time_s"], color="g", ls="-.", lw=1, label=f"caught at {s['catch_time_s']:.2f} s")
+    if late is not None and math.isfinite(late) and not result.fell:
+        half = result.t >= 0.5 * result.t[-1]
+        ax.fill_between(result.t[half], -late, late, color="b", alpha=0.12, lw=0,
+                        label=f"late cycle +/-{late:.2f} deg")
 
 
 def _wrap_at_commas(text: str, width: int) -> str:
