@@ -370,3 +370,24 @@ def test_the_search_screening_ahead_chooses_and_scores_as_screening_first(charac
         np.testing.assert_array_equal(a.candidate.K, b.candidate.K)
         assert a.candidate.integral_gain == b.candidate.integral_gain
         _same_scores(a.scores, b.scores)
+
+
+def test_a_spice_verification_stops_a_failing_run_once_its_verdict_is_settled(characteristics):
+    """A sample that fails in measured runs in spice only until VERIFY_MARGIN_S after it failed there;
+    the verdicts are those of whole runs (the criterion holds throughout: a failure stays one)."""
+    from pendulab.cosim.balance import search
+    # a 1 deg limit that a 3 deg release breaks at once, on a loop that stays up for the 3 s
+    # (each spice run of the nominal and the worst sample: 3 s, or 2 s and a bit when cut)
+    u = Uncertainty(t_end_s=3.0, alpha_limit_deg=1.0, opamp=None)
+    draws = draw_samples(u, 2, 0, THESIS_RIG)
+    K, _ = robust_gains(THESIS_RIG, (0.0035, 0.008))
+    c = Candidate("state_feedback", "state_feedback", K, params=THESIS_RIG, b_range=(0.0035, 0.008))
+    res = evaluate_candidate(c, draws, u, "measured", characteristics, THESIS_RIG)
+    early = search.verify_in_spice(res, draws, u, characteristics, THESIS_RIG, worst=1)
+    whole = search.verify_in_spice(res, draws, u, characteristics, THESIS_RIG, worst=1, stop_early=False)
+    assert whole.stopped_s == {} and early.stopped_s
+    for (lab, _, m, s), (_, _, _, s_whole) in zip(early.rows, whole.rows):
+        assert s.passed == s_whole.passed
+        if lab in early.stopped_s:
+            assert not m.passed and not s.passed and early.stopped_s[lab] < u.t_end_s
+    assert early.to_dict()["stopped_s"] == early.stopped_s

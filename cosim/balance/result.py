@@ -25,6 +25,8 @@ class Verification:
 
     rows: tuple   # (label, Sample, measured SampleScore, spice SampleScore)
     elapsed_s: float
+    #: label -> the time [s] a spice run ended at, its failure settled (verify_in_spice's stop_early)
+    stopped_s: dict = field(default_factory=dict)
 
     @property
     def agree(self) -> bool:
@@ -34,7 +36,7 @@ class Verification:
         return [lab for lab, _, m, s in self.rows if m.passed != s.passed]
 
     def to_dict(self) -> dict:
-        return {"agree": self.agree, "elapsed_s": self.elapsed_s,
+        return {"agree": self.agree, "elapsed_s": self.elapsed_s, "stopped_s": dict(self.stopped_s),
                 "rows": [{"label": lab, "sample": smp.to_dict(), "measured": m.to_dict(), "spice": s.to_dict()}
                          for lab, smp, m, s in self.rows]}
 
@@ -200,7 +202,9 @@ class BalanceResult:
                 lines.append(f"  {lab:<11} b = {smp.b:.4f} {'A.5' if smp.asymmetric else 'T_f'} "
                              f"alpha0 = {math.degrees(smp.alpha0_rad):+.2f} deg: measured "
                              f"{'pass' if m.passed else 'fail'} ({m.fell_reason or f'{m.max_alpha_deg:.2f} deg'}), "
-                             f"spice {'pass' if s.passed else 'fail'} ({s.fell_reason or f'{s.max_alpha_deg:.2f} deg'})")
+                             f"spice {'pass' if s.passed else 'fail'} ({s.fell_reason or f'{s.max_alpha_deg:.2f} deg'})"
+                             + (f", spice stopped at {v.stopped_s[lab]:.1f} s: its failure settled"
+                                if lab in v.stopped_s else ""))
         t = self.timings
         lines.append("")
         lines.append("time: " + ", ".join(f"{k} {v:.1f} s" for k, v in t.items() if isinstance(v, float)))

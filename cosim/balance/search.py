@@ -129,29 +129,65 @@ def _nominal_sample(uncertainty: Uncertainty, params, seed: int) -> Sample:
                   math.radians(uncertainty.tilt_max_deg), int(seed))
 
 
+#: a spice verification run of a sample that fails in ``measured`` runs until this long after the
+#: measured run first left the criterion (its |alpha| past the limit, or its fall) [s]; it fails
+#: there too (or earlier), its verdict is settled and the rest of the run cannot change it; one
+#: that has not failed by then is run again whole
+VERIFY_MARGIN_S = 2.0
+
+
+def _first_failure_s(batch, alpha_limit_deg: float) -> float:
+    """When run 0 of ``batch`` first left the criterion: |alpha| past the limit, or its end (a fall)."""
+    e = int(batch.end_index[0]) + 1
+    over = np.nonzero(np.degrees(np.abs(batch.x[0, :e, 0])) > alpha_limit_deg)[0]
+    return float(batch.t[over[0]] if over.size else batch.t[e - 1])
+
+
+def _spice_score(cs, smp, alpha_limit_deg):
+    from pendulab.cosim.loop import simulate
+    from pendulab.cosim.loop.results import BatchResult
+
+    r = simulate(cs)
+    b = BatchResult(r.t, r.x[None], r.torque_nm[None], r.torque_net_nm[None], r.servo_v[None],
+                    np.array([len(r.t) - 1]), [r.fell_reason], (cs,), r.dt_s)
+    return score_batch(b, [smp], alpha_limit_deg)[0], float(r.t[-1])
+
+
 def verify_in_spice(result: YieldResult, samples, uncertainty: Uncertainty, characteristics, sensor_params,
-                    worst: int = 10, offset_map=None) -> Verification:
-    """Re-run ``result``'s nominal sample (b as designed, T_f, 3 deg) and its ``worst`` in ``spice``."""
-    from pendulab.cosim.loop import simulate, simulate_batch
+                    worst: int = 10, offset_map=None, stop_early: bool = True) -> Verification:
+    """Re-run ``result``'s nominal sample (b as designed, T_f, 3 deg) and its ``worst`` in ``spice``.
+
+    ``stop_early``: a sample that fails in ``measured`` runs in spice only until
+    :data:`VERIFY_MARGIN_S` after the measured run failed; if spice has failed by then the verdict
+    is settled (a failure cannot be undone by the rest of the run: the criterion is |alpha| within
+    the limit *throughout*), else the run is repeated whole. Passes always run whole. The rows cut
+    short are in :attr:`Verification.stopped_s`."""
+    from pendulab.cosim.loop import simulate_batch
 
     t0 = time.perf_counter()
     by_index = {s.index: s for s in samples}
     picks = [("nominal", _nominal_sample(uncertainty, sensor_params, 0))]
     picks += [(f"sample {w.index}", by_index[w.index]) for w in result.worst(worst)]
-    rows = []
+    rows, stopped = [], {}
+    lim = uncertainty.alpha_limit_deg
     for label, smp in picks:
         cm = sample_config(result.candidate, smp, uncertainty, "measured", characteristics, sensor_params, offset_map)
-        m = score_batch(simulate_batch([cm]), [smp], uncertainty.alpha_limit_deg)[0]
+        mb = simulate_batch([cm])
+        m = score_batch(mb, [smp], lim)[0]
         cs = sample_config(result.candidate, smp, uncertainty, "spice", None, sensor_params, offset_map)
-        r = simulate(cs)
-        e = len(r.t) - 1
-        from pendulab.cosim.loop.results import BatchResult
-
-        b = BatchResult(r.t, r.x[None], r.torque_nm[None], r.torque_net_nm[None], r.servo_v[None],
-                        np.array([e]), [r.fell_reason], (cs,), r.dt_s)
-        s = score_batch(b, [smp], uncertainty.alpha_limit_deg)[0]
+        s = None
+        if stop_early and not m.passed:
+            cut = _first_failure_s(mb, lim) + VERIFY_MARGIN_S
+            if cut < cs.t_end_s:
+                s, t_end = _spice_score(cs.replace(t_end_s=cut), smp, lim)
+                if s.passed:   # not failed within the window: the whole run decides
+                    s = None
+                else:
+                    stopped[label] = t_end
+        if s is None:
+            s, _ = _spice_score(cs, smp, lim)
         rows.append((label, smp, m, s))
-    return Verification(tuple(rows), time.perf_counter() - t0)
+    return Verification(tuple(rows), time.perf_counter() - t0, stopped)
 
 
 def score_rig_change(config=None, samples: int = 1000, seed: int = 0, characteristics=None,
