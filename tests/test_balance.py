@@ -359,7 +359,7 @@ def test_the_search_screening_ahead_chooses_and_scores_as_screening_first(charac
     from pendulab.cosim.balance import search
 
     kw = dict(samples=3, seed=0, characteristics=characteristics, uncertainty=Uncertainty(t_end_s=1.0),
-              verify=False, rig_change=False, screen=2, with_ceiling=False)
+              verify=False, rig_change=False, screen=2, with_ceiling=False, codesign=False)
     ahead = search.search_balance(**kw)
     monkeypatch.setattr(search, "SPECULATE_SAMPLES", 0)
     first = search.search_balance(**kw)

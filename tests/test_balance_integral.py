@@ -135,7 +135,7 @@ def test_search_scores_and_writes_the_integral_structure(characteristics, tmp_pa
     from pendulab.cosim.config import read_config
 
     res = search_balance(samples=3, seed=0, characteristics=characteristics, uncertainty=Uncertainty(t_end_s=1.0),
-                         verify=False, rig_change=False, screen=2, with_ceiling=False)
+                         verify=False, rig_change=False, screen=2, with_ceiling=False, codesign=False)
     names = [r.candidate.name for r in res.results]
     assert "integral" in names
     integ = next(r for r in res.results if r.candidate.name == "integral")
@@ -198,7 +198,7 @@ def test_b_interval_from_an_identified_swing_reaches_the_search(characteristics,
 
     res = search_balance(samples=2, seed=0, characteristics=characteristics,
                          uncertainty=Uncertainty(t_end_s=0.5, b_range=(0.0039, 0.0041), opamp=None),
-                         verify=False, rig_change=False, screen=2)
+                         verify=False, rig_change=False, screen=2, codesign=False)
     assert all(0.0039 <= s.b <= 0.0041 for r in res.results for s in r.scores)
     assert res.chosen.candidate.b_range == (0.0039, 0.0041)
     assert "b drawn in [0.0039, 0.0041]" in res.text() and "none drawn" in res.text()

@@ -259,6 +259,10 @@ def run_cosim(args) -> int:
         print(f"cosim: {c.fidelity} loop, {c.model} plant (K placed on the {c.design_model or c.model} model), "
               f"{friction}, {c.t_end_s:g} s")
         print(_summary_text(summary))
+        assumed = c.params.assumed_motor_limits()
+        if assumed:   # the thesis gives no amplifier limit: say what the clip was taken as
+            print("servo amplifier's limits (the torque is clipped at them): " + "; ".join(assumed)
+                  + " - state yours in the rig config's [motor]")
         for line in summary["why_it_fell"]:
             print(line)
         print("wrote " + ", ".join(files))
