@@ -288,7 +288,7 @@ def single_runs(args, chars):
 
 def lock_step(args, mcase):
     from pendulab.analysis.runner import Runner
-    from pendulab.cosim.loop.lockstep import _OUTPUTS, _saving_only, run_spice_here, spice_chain
+    from pendulab.cosim.loop.lockstep import _OUTPUTS, _saving_only, run_spice_here, spice_chain, with_lockstep_options
 
     print("\nC. lock step, 10 s simulated (peer: ngspice alone on the same chain deck, fixed sources)")
     spice = mcase.replace(fidelity="spice")
@@ -311,7 +311,8 @@ def lock_step(args, mcase):
                real_time=f"{10.0 / best:.1f}x")
         # the same deck as the lock step runs: fixed sources instead of the external ones, the same
         # two vectors saved (the lock step narrows `.save all` to what its host reads)
-        deck = _saving_only(spice_chain(spice).netlist(external=False), _OUTPUTS)
+        # the lock step's own integration options (Gear, trtol 50), so that both run the same solver
+        deck = with_lockstep_options(_saving_only(spice_chain(spice).netlist(external=False), _OUTPUTS))
         alone = timed(lambda: runner.simulate(deck), max(1, args.repeat // 2))
         record("C", "ngspice alone, the same chain deck", alone[0], alone[1], alone[2], alone[4], alone[5],
                ratio=f"lock step {best / alone[2]:.2f}x of it (min against min)")
@@ -410,13 +411,13 @@ def _floor_cpu(config, callbacks="auto"):
     does nothing else: the cost of ngspice and its callbacks alone."""
     from pendulab.cosim.loop.floathost import float_sensors
     from pendulab.cosim.loop.lockstep import _OUTPUTS, _saving_only, exchange_step, run_lockstep, run_spice_here, \
-        spice_chain, spice_deck
+        spice_chain, spice_deck, with_lockstep_options
 
     r = run_spice_here(config)
     sources = float_sensors(config)
     seq = [sources(tuple(x), t) for t, x in zip(r.t, r.x)]   # seq[k]: what exchange k returned
     deck, _ = spice_deck(config, spice_chain(config))
-    deck = _saving_only(deck, _OUTPUTS)
+    deck = with_lockstep_options(_saving_only(deck, _OUTPUTS))
     dt = exchange_step(config)
     old = _callbacks(callbacks)
     try:

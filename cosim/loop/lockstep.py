@@ -35,7 +35,7 @@ import numpy as np
 from pendulab.cosim.loop.floathost import array_step, float_fall, float_sensors, float_step, sensor_gains
 from pendulab.cosim.loop.loopconfig import DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S, HALF_PI
 
-__all__ = ["LockStep", "LockStepTrace", "run_lockstep", "run_spice"]
+__all__ = ["LockStep", "LockStepTrace", "run_lockstep", "run_spice", "LOCKSTEP_OPTIONS", "with_lockstep_options"]
 
 
 @dataclass
@@ -380,6 +380,29 @@ def _saving_only(deck: str, outputs) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: the lock step's integration: Gear (order 2) with the truncation-error tolerance ``trtol`` 50
+#: (ngspice's default trap, trtol 7). Each exchange steps the held sources; with sensor noise
+#: (a new sample every exchange) every op-amp's closed-loop transient is excited every 1 ms, and
+#: under the trapezoidal rule, which rings on those fast modes, the datasheet-741 chain took 6.8
+#: accepted and 3 rejected time points an exchange (a 20 s verification 13 s of CPU). Gear damps
+#: them: at trtol 50 it takes 3.1 and 0.5, and its alpha is as close to a converged run (Gear,
+#: reltol 1e-5) as trap's at the defaults (0.0059 deg against 0.0067 deg over 5 s of the rig
+#: change's nominal case; noiseless, 0.0072 against 0.0065 deg at the same cost): see
+#: docs/lockstep-cost.md, tests/test_lockstep_options.py
+LOCKSTEP_OPTIONS = ".options method=gear trtol=50"
+
+
+def with_lockstep_options(deck: str) -> str:
+    """``deck`` with :data:`LOCKSTEP_OPTIONS` before its ``.tran`` (unchanged if it has no ``.tran``
+    line or already sets ``method``)."""
+    lines = deck.splitlines()
+    at = next((i for i, ln in enumerate(lines) if ln.lower().startswith(".tran")), None)
+    if at is None or any(ln.lower().startswith(".option") and "method" in ln.lower() for ln in lines):
+        return deck
+    lines.insert(at, LOCKSTEP_OPTIONS)
+    return "\n".join(lines) + "\n"
+
+
 #: exchanges (this process's lock steps, this one included) from which a lock step loads the
 #: compiled exchange into a process that has not got it yet: loading numba and the cached
 #: exchange costs a fresh worker about 0.5 s of CPU, and the compiled exchange saves about 0.2 s
@@ -411,7 +434,7 @@ def run_spice_here(config, reject=None, trace: list | None = None, compiled: boo
     chain = spice_chain(config)
     deck, int_gain = spice_deck(config, chain)
     outputs = _OUTPUTS + (("vint",) if int_gain else ())
-    deck = _saving_only(deck, outputs)
+    deck = with_lockstep_options(_saving_only(deck, outputs))
     friction = make_friction(config)
     dt = exchange_step(config)
     n = int(round(config.t_end_s / dt))
