@@ -7,6 +7,12 @@ traceback, never a hang.
 
 Profiles: ``ci`` (the default, well under a minute) and ``fuzz`` (``make fuzz``: over 100,000
 inputs in all). Each test counts the inputs it ran; the module prints the total at the end.
+
+An input that breaks the property does not stop the run: it is recorded as unclean (with its
+reason) and the run goes on, so that a run always ends with its whole count and its unclean count;
+each target then fails if it recorded any. An input gets ``PENDULAB_FUZZ_TIMEOUT`` seconds (60 by
+default): past that it is interrupted and counted unclean (a hang). Should even the interruption
+not be seen (a call stuck outside Python), a watchdog writes the count and ends the process.
 """
 from __future__ import annotations
 
@@ -17,6 +23,11 @@ import io
 import math
 import os
 import re
+import resource
+import signal
+import sys
+import threading
+import time
 
 import pytest
 from hypothesis import HealthCheck, settings
@@ -31,26 +42,113 @@ PROFILE = os.environ.get("PENDULAB_FUZZ_PROFILE", "ci")
 FUZZ = settings.get_profile(PROFILE)
 # main(argv) and the config reader size every circuit of an accepted configuration: fewer inputs
 SLOW_SHARE = 0.25
+#: seconds one input may take before it is interrupted and counted unclean
+INPUT_TIMEOUT_S = float(os.environ.get("PENDULAB_FUZZ_TIMEOUT", "60"))
+#: past the timeout, the seconds the watchdog waits for the interruption to be seen
+WATCHDOG_GRACE_S = 60.0
 
 COUNTS: dict[str, int] = {}
+UNCLEAN: dict[str, list] = {}
+SLOWEST: list = []   # (seconds, target, input): the slowest few inputs, for the record
+_NOW = {"input": None, "since": None}
+_START = {"wall": time.monotonic(), "cpu": 0.0}
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _report_counts():
-    yield
-    total = sum(COUNTS.values())
+def _cpu_s() -> float:
+    """CPU seconds of this process and its finished children (ngspice workers)."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def _count_line(ended: str = "") -> str:
+    total, bad = sum(COUNTS.values()), sum(len(v) for v in UNCLEAN.values())
     parts = ", ".join(f"{k} {v}" for k, v in COUNTS.items())
-    line = f"fuzz ({PROFILE} profile): {total} inputs ({parts})"
-    print("\n" + line)
+    wall, cpu = time.monotonic() - _START["wall"], _cpu_s() - _START["cpu"]
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return (f"fuzz ({PROFILE} profile): {total} inputs ({parts}), {bad} unclean; "
+            f"wall {wall:.0f} s, CPU {cpu:.0f} s, load {load:.1f}{ended}")
+
+
+def _write_count(line: str) -> None:
     path = os.environ.get("PENDULAB_FUZZ_COUNT_FILE")
     if path:   # out/ does not exist on a fresh clone
         os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
         with open(path, "w") as fh:
             fh.write(line + "\n")
+            for target, found in UNCLEAN.items():
+                for why, what in found[:20]:
+                    fh.write(f"unclean {target}: {why[:300]!r} for {what!r}\n")
+            for secs, target, what in sorted(SLOWEST, reverse=True):
+                fh.write(f"slowest {target}: {secs:.1f} s for {what!r}\n")
 
 
-def _count(name):
-    COUNTS[name] = COUNTS.get(name, 0) + 1
+def _watchdog() -> None:
+    """End the process with its count when an input outlives its timeout and the grace after it."""
+    while True:
+        time.sleep(1.0)
+        since = _NOW["since"]
+        if since is not None and time.monotonic() - since > INPUT_TIMEOUT_S + WATCHDOG_GRACE_S:
+            line = _count_line(f"; HUNG (not interruptible) on {_NOW['input']!r}")
+            with contextlib.suppress(Exception):
+                _write_count(line)
+            sys.__stderr__.write("\n" + line + "\n")
+            sys.__stderr__.flush()
+            os._exit(3)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _report_counts():
+    _START.update(wall=time.monotonic(), cpu=_cpu_s())
+    threading.Thread(target=_watchdog, name="fuzz-watchdog", daemon=True).start()
+    yield
+    line = _count_line()
+    print("\n" + line)
+    _write_count(line)
+
+
+class _InputTimeout(BaseException):
+    """An input ran past ``INPUT_TIMEOUT_S``: a hang, counted unclean."""
+
+
+def _on_alarm(signum, frame):
+    raise _InputTimeout()
+
+
+def _run_input(target: str, body, *args) -> None:
+    """Run one input of ``target``: anything ``body`` raises, or a timeout, is recorded unclean."""
+    COUNTS[target] = COUNTS.get(target, 0) + 1
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGALRM, _on_alarm) if main_thread else None
+    _NOW.update(input=(target, args), since=time.monotonic())
+    why = None
+    try:
+        if main_thread:
+            signal.setitimer(signal.ITIMER_REAL, INPUT_TIMEOUT_S)
+        try:
+            body(*args)
+        finally:
+            if main_thread:
+                signal.setitimer(signal.ITIMER_REAL, 0)
+    except _InputTimeout:
+        why = f"no answer within {INPUT_TIMEOUT_S:g} s (a hang)"
+    except Exception as exc:   # noqa: BLE001 - an assertion of the property or an unexpected error
+        why = f"{type(exc).__name__}: {exc}"
+    finally:
+        took = time.monotonic() - _NOW["since"]
+        _NOW.update(input=None, since=None)
+        if previous is not None:
+            signal.signal(signal.SIGALRM, previous)
+    if why is not None:
+        UNCLEAN.setdefault(target, []).append((why, args))
+    SLOWEST.append((took, target, args))
+    SLOWEST.sort(key=lambda t: t[0], reverse=True)
+    del SLOWEST[5:]
+
+
+def _assert_clean(target: str) -> None:
+    found = UNCLEAN.get(target, [])
+    assert not found, f"{len(found)} unclean {target} inputs, the first: " + "; ".join(
+        f"{what!r}: {why[:400]}" for why, what in found[:5])
 
 
 def _slow(profile: settings) -> settings:
@@ -106,11 +204,19 @@ INSTANCES = _instances()
 FIELDS = [(k, f.name) for k, obj in INSTANCES.items() for f in dataclasses.fields(obj)]
 
 
-@settings(FUZZ)
-@given(target=st.sampled_from(FIELDS), value=hostile, second=st.none() | st.tuples(st.sampled_from(FIELDS), hostile))
-def test_fuzz_constructors(target, value, second):
+def test_fuzz_constructors():
     """Replace one or two fields of a design, model or configuration by a hostile value."""
-    _count("constructors")
+    @settings(FUZZ)
+    @given(target=st.sampled_from(FIELDS), value=hostile,
+           second=st.none() | st.tuples(st.sampled_from(FIELDS), hostile))
+    def one(target, value, second):
+        _run_input("constructors", _constructor_input, target, value, second)
+
+    one()
+    _assert_clean("constructors")
+
+
+def _constructor_input(target, value, second):
     key, field = target
     changes = {field: value}
     if second is not None and second[0][0] == key:
@@ -157,11 +263,18 @@ SIZER_ARGS = [(k, p.name) for k, fn in SIZERS.items() for p in inspect.signature
               if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
 
 
-@settings(FUZZ)
-@given(target=st.sampled_from(SIZER_ARGS), value=hostile, scale=st.floats(1e-3, 1e3))
-def test_fuzz_sizers(target, value, scale):
+def test_fuzz_sizers():
     """Call a sizer with one hostile argument and the others at their defaults (or scaled)."""
-    _count("sizers")
+    @settings(FUZZ)
+    @given(target=st.sampled_from(SIZER_ARGS), value=hostile, scale=st.floats(1e-3, 1e3))
+    def one(target, value, scale):
+        _run_input("sizers", _sizer_input, target, value, scale)
+
+    one()
+    _assert_clean("sizers")
+
+
+def _sizer_input(target, value, scale):
     name, arg = target
     fn = SIZERS[name]
     kwargs = {}
@@ -226,13 +339,20 @@ def _with(text: str, section: str, key: str, literal: str) -> str:
     return "\n".join(out) + "\n"
 
 
-@settings(_slow(FUZZ))
-@given(target=st.sampled_from(CONFIG_KEYS), value=hostile, junk=st.none() | st.text(max_size=40))
-def test_fuzz_config_reader(target, value, junk):
+def test_fuzz_config_reader():
     """A thesis configuration with one key set to a hostile value (or a junk line appended)."""
+    @settings(_slow(FUZZ))
+    @given(target=st.sampled_from(CONFIG_KEYS), value=hostile, junk=st.none() | st.text(max_size=40))
+    def one(target, value, junk):
+        _run_input("config", _config_input, target, value, junk)
+
+    one()
+    _assert_clean("config")
+
+
+def _config_input(target, value, junk):
     from pendulab.cosim.config import THESIS_CONFIG, ConfigError, config_from_toml
 
-    _count("config")
     text = _with(THESIS_CONFIG.to_toml(comments=False), *target, _toml(value))
     if junk is not None:
         text += junk + "\n"
@@ -252,6 +372,11 @@ def test_fuzz_config_reader(target, value, junk):
 # -- main(argv) ------------------------------------------------------------------------------------
 class _ReachedWork(BaseException):
     """Raised where a command's real work would start: its arguments passed every check."""
+
+
+class _PastTheGuard(Exception):
+    """A command reached a dask client or cluster that :func:`_guard` did not stop: unclean (a
+    fuzzed input must never start processes or connect to a scheduler)."""
 
 
 #: commands that write the checkout (the decks, the generated plant code) or compile for minutes
@@ -306,6 +431,9 @@ POSITIONALS = {
     ("identify", "ramp"): ["fuzz_file", "rec.csv"],
     ("identify", "step"): ["fuzz_file", "rec.csv"],
     ("identify", "simulate"): ["swing", "ramp", "step", "x"],
+    ("identify", "study"): ["rec.csv fuzz_file", "rec.csv rec.csv", "/dev/zero rec.csv", "rec.csv"],
+    ("analyze",): ["summer", "differentiator deadzone", "nope", ""],
+    ("bode",): ["summer", "differentiator", "deadzone", "nope"],
 }
 
 
@@ -315,7 +443,7 @@ def argvs(draw):
     command = words[0]
     argv = list(words)
     if words in POSITIONALS:
-        argv.append(draw(st.sampled_from(POSITIONALS[words])))
+        argv += draw(st.sampled_from(POSITIONALS[words])).split(" ")
     opts = OPTIONS[words] or [("--help", 0, True)]
     for _ in range(draw(st.integers(1, 3))):
         opt, nargs, flag = draw(st.sampled_from(opts))
@@ -371,15 +499,43 @@ def _guard(monkeypatch):
     monkeypatch.setattr(schematic_write, "write_sheets", reached)
     monkeypatch.setattr(kicad, "write_kicad", reached)
     monkeypatch.setattr(search, "search_balance", reached)
+    # identify coverage: its cluster (--workers, --dask) and its study (minutes of simulation)
+    import pendulab.cosim.balance.cluster as cluster
+    import pendulab.cosim.identify.coverage as coverage
+
+    monkeypatch.setattr(cluster, "open_client", reached)
+    monkeypatch.setattr(coverage, "coverage_study", reached)
+    # past every guard above: a dask client or cluster is a defect of the guard, never started
+    import distributed
+    from distributed.deploy.spec import SpecCluster
+
+    def escaped(cls, *a, **k):
+        raise _PastTheGuard(f"a {cls.__name__} was started past the fuzz guard")
+
+    for cls in (distributed.Client, SpecCluster):
+        monkeypatch.setattr(cls, "__new__", escaped)
 
 
-@settings(_slow(FUZZ))
-@given(argv=argvs())
-def test_fuzz_main(argv, fuzz_dir):
+def test_fuzz_main(fuzz_dir):
     """``main(argv)``: exit 0 or 2 (or argparse's 0/2), one line on stderr, no traceback."""
+    @settings(_slow(FUZZ))
+    @given(argv=argvs())
+    def one(argv):
+        _run_input("main", _main_input, argv, fuzz_dir)
+
+    one()
+    _assert_clean("main")
+
+
+def _may_fail(argv) -> bool:
+    """Whether exit status 1 is a documented result of ``argv``: a check that failed (``--strict``,
+    an unreachable ``identify plan``, a ``trim`` whose bench trim does not hold)."""
+    return "--strict" in argv or argv[:2] == ["identify", "plan"] or argv[:1] == ["trim"]
+
+
+def _main_input(argv, fuzz_dir):
     from pendulab.cli.main import main
 
-    _count("main")
     mp = pytest.MonkeyPatch()
     err, out = io.StringIO(), io.StringIO()
     cwd = os.getcwd()
@@ -400,10 +556,54 @@ def test_fuzz_main(argv, fuzz_dir):
     assert "Traceback" not in text, (argv, text)
     # --progress draws a bar with carriage returns: what counts is what is left on each line
     text = "\n".join(ln.split("\r")[-1] for ln in text.split("\n"))
-    assert code in (0, 2), (argv, code, text)
+    assert code in ((0, 1, 2) if _may_fail(argv) else (0, 2)), (argv, code, text)
     if code == 2 and not text.startswith("usage:"):  # a bare command group prints its help: fine
         lines = [ln for ln in text.splitlines() if ln.strip()]
         assert len(lines) == 1, (argv, text)
     elif code == 2 and "error:" in text:  # argparse: the usage, then one error line
         assert len([ln for ln in text.splitlines() if "error:" in ln]) == 1, (argv, text)
     assert not (fuzz_dir / "M").exists()
+
+
+# -- the harness itself ----------------------------------------------------------------------------
+def _harness(monkeypatch, target, body, *args):
+    """Run ``body`` as one input of a scratch ``target``; its unclean records, the totals untouched."""
+    counts, unclean = dict(COUNTS), {k: list(v) for k, v in UNCLEAN.items()}
+    try:
+        _run_input(target, body, *args)
+        return UNCLEAN.get(target, [])
+    finally:
+        COUNTS.clear(), COUNTS.update(counts)
+        UNCLEAN.clear(), UNCLEAN.update(unclean)
+
+
+def test_an_input_that_hangs_is_interrupted_and_counted_unclean(monkeypatch):
+    monkeypatch.setattr(sys.modules[__name__], "INPUT_TIMEOUT_S", 0.2)
+    t0 = time.monotonic()
+    found = _harness(monkeypatch, "scratch", time.sleep, 30)
+    assert time.monotonic() - t0 < 5
+    assert len(found) == 1 and "no answer within 0.2 s" in found[0][0]
+
+
+def test_a_cluster_past_the_guard_is_unclean_not_started(monkeypatch):
+    def start_a_cluster():
+        mp = pytest.MonkeyPatch()
+        try:
+            _guard(mp)
+            import distributed
+
+            distributed.LocalCluster(n_workers=2, processes=True)
+        finally:
+            mp.undo()
+
+    found = _harness(monkeypatch, "scratch", start_a_cluster)
+    assert len(found) == 1 and "LocalCluster was started past the fuzz guard" in found[0][0]
+
+
+def test_identify_coverage_with_workers_stops_before_its_cluster(fuzz_dir, monkeypatch):
+    # the input that kept `make fuzz` from finishing: a local cluster, then minutes of simulation
+    t0 = time.monotonic()
+    for argv in (["identify", "coverage", "--workers", "4"], ["identify", "coverage", "--grid", "full"],
+                 ["identify", "coverage", "--dask", "tcp://127.0.0.1:1"]):
+        assert _harness(monkeypatch, "scratch", _main_input, argv, fuzz_dir) == [], argv
+    assert time.monotonic() - t0 < 30
