@@ -49,6 +49,7 @@ WATCHDOG_GRACE_S = 60.0
 
 COUNTS: dict[str, int] = {}
 UNCLEAN: dict[str, list] = {}
+BUILT = {"boards": 0, "plans": 0}   # accepted configurations whose board was exported and drawn
 SLOWEST: list = []   # (seconds, target, input): the slowest few inputs, for the record
 _NOW = {"input": None, "since": None}
 _START = {"wall": time.monotonic(), "cpu": 0.0}
@@ -65,6 +66,8 @@ def _count_line(ended: str = "") -> str:
     parts = ", ".join(f"{k} {v}" for k, v in COUNTS.items())
     wall, cpu = time.monotonic() - _START["wall"], _cpu_s() - _START["cpu"]
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    if COUNTS.get("outputs"):
+        parts += f"; of the outputs, {BUILT['boards']} boards exported and drawn, {BUILT['plans']} plans"
     return (f"fuzz ({PROFILE} profile): {total} inputs ({parts}), {bad} unclean; "
             f"wall {wall:.0f} s, CPU {cpu:.0f} s, load {load:.1f}{ended}")
 
@@ -100,7 +103,17 @@ def _watchdog() -> None:
 def _report_counts():
     _START.update(wall=time.monotonic(), cpu=_cpu_s())
     threading.Thread(target=_watchdog, name="fuzz-watchdog", daemon=True).start()
+
+    def terminated(signum, frame):   # a `kill` of the run: it still ends with its count
+        line = _count_line("; TERMINATED")
+        with contextlib.suppress(Exception):
+            _write_count(line)
+        sys.__stderr__.write("\n" + line + "\n")
+        os._exit(143)
+
+    previous = signal.signal(signal.SIGTERM, terminated)
     yield
+    signal.signal(signal.SIGTERM, previous)
     line = _count_line()
     print("\n" + line)
     _write_count(line)
@@ -367,6 +380,106 @@ def _config_input(target, value, junk):
     # accepted: it round-trips and its circuits are sized
     assert config_from_toml(cfg.to_toml(), source="again") == cfg
     cfg.circuit_designs()
+
+
+# -- what a configuration builds: BOM, KiCad, schematics, the config checker, the swing plan ---------
+#: a smaller share: each accepted configuration's boards are drawn and exported (the plan: 1 in 8)
+OUTPUTS_SHARE = 0.05
+#: values a configuration may well hold (half the inputs): more of them are accepted and built
+plausible = st.one_of(st.floats(1e-12, 1e7), st.floats(-1e3, -1e-6), st.integers(0, 100),
+                      st.sampled_from(["ua741", "op07", "ua741_ideal", "E96", "E24", "E12", "uniform", "normal",
+                                       "derived", "thesis", "parts", "gains", "measured", "ideal"]))
+
+
+@dataclasses.dataclass(frozen=True)
+class _Scaled:
+    """The key's thesis value times ``factor`` (a part or a gain a lab might well choose)."""
+    factor: float
+
+
+scaled = st.floats(0.2, 5.0).map(_Scaled)
+
+
+def _scaled_value(text, section, key, value):
+    if not isinstance(value, _Scaled):
+        return value
+    import tomllib
+
+    table = tomllib.loads(text)
+    for part in section.split("."):
+        table = table.get(part, {}) if isinstance(table, dict) else {}
+    base = table.get(key) if isinstance(table, dict) else None
+    if base is None and section.startswith("circuits."):   # a part or a target of the thesis's design
+        from pendulab.circuits.catalog import default_design
+
+        with contextlib.suppress(Exception):
+            base = getattr(default_design(section.split(".", 1)[1]), key, None)
+    if isinstance(base, bool) or not isinstance(base, (int, float)):
+        return value.factor
+    return type(base)(base * value.factor) if isinstance(base, float) else round(base * value.factor)
+
+
+@pytest.fixture(scope="module")
+def thesis_outputs():
+    """The thesis configuration's TOML and its board names (the fuzzed configurations' start)."""
+    from pendulab.cosim.boards import controller_boards
+    from pendulab.cosim.config import THESIS_CONFIG
+
+    return THESIS_CONFIG.to_toml(comments=False), list(controller_boards(THESIS_CONFIG))
+
+
+def test_fuzz_outputs(thesis_outputs):
+    """A configuration with one hostile key, as ``bom``, ``export kicad``, ``schematic``, ``config
+    check`` and ``identify plan`` would take it: refused with a ValueError, or its bill of materials,
+    its KiCad netlist (read back against its deck), its schematic (checked against its deck), its
+    sources and its swing plan, each without another exception type."""
+    text, boards = thesis_outputs
+
+    @settings(settings(FUZZ, max_examples=max(20, int(FUZZ.max_examples * OUTPUTS_SHARE))))
+    @given(target=st.sampled_from(CONFIG_KEYS), value=hostile | plausible | scaled, board=st.sampled_from(boards),
+           plan=st.integers(0, 7))
+    def one(target, value, board, plan):
+        _run_input("outputs", lambda *a: _outputs_input(text, *a), target, value, board, plan == 0)
+
+    one()
+    _assert_clean("outputs")
+
+
+def _outputs_input(text, target, value, board, plan):
+    from pendulab.circuits.connectivity import ConnectivityError
+
+    try:
+        _outputs_of(text, target, value, board, plan)
+    except ConnectivityError:   # a drawing or an export that is not its deck: a defect
+        raise
+    except ValueError as exc:   # refused where `bom`, `export` or `schematic` read it: one line, exit 2
+        assert str(exc).strip()
+
+
+def _outputs_of(text, target, value, board, plan):
+    from pendulab.circuits.bom import bom_csv, bom_text
+    from pendulab.circuits.kicad import kicad_differences, kicad_netlist
+    from pendulab.cosim.boards import controller_bom, controller_boards, controller_designs
+    from pendulab.cosim.config import config_from_toml
+    from pendulab.cosim.config_check import check_config
+    from pendulab.cosim.identify.plan import plan_swing
+    from pendulab.schematic.write import board_sheets
+
+    value = _scaled_value(text, *target, value)
+    cfg = config_from_toml(_with(text, *target, _toml(value)), source="fuzz.toml")
+    checked = check_config(cfg)
+    assert checked.text().strip() and checked.to_dict()
+    designs, built = controller_designs(cfg), controller_boards(cfg)
+    rows = controller_bom(designs, cfg)
+    assert bom_csv(rows).count("\n") == len(rows) + 1 and bom_text(rows).strip()
+    if board in built:   # the deck and its drawing and export must agree
+        deck = designs[board].netlist()
+        assert kicad_differences(kicad_netlist(built[board]), built[board], deck) == [], board
+        board_sheets({board: built[board]}, designs)
+        BUILT["boards"] += 1
+    if plan:
+        plan_swing(cfg.rig).summary()
+        BUILT["plans"] += 1
 
 
 # -- main(argv) ------------------------------------------------------------------------------------
