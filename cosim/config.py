@@ -18,6 +18,7 @@ holds only the sections and keys it changes: everything it leaves out is the the
     [design]     model, poles          # optional: thesis model, -2 +/- 1.5i, -10, -10
     [tolerances] R, C, pot, distribution   # optional: 1 %, 5 %, 10 %, uniform
     [circuits.<name>]                  # optional: targets and/or parts of one circuit
+    [identified.<key>]  value, ci95, source   # optional: what the bench measured (config_identified)
 
 ``[circuits.<name>]`` takes the circuit's sizing targets (the keyword arguments of its
 ``from_targets``/``from_gains``, e.g. ``kd_s`` for the differentiator, ``gains`` for the summer),
@@ -118,6 +119,9 @@ class RigConfig:
     notes : tuple of str
         What reading the file chose between two values of one key (two sizers' tables), one line
         each; every command prints them. Not compared.
+    identified : mapping
+        Key -> :class:`pendulab.cosim.config_identified.Identified`: the values the bench measured,
+        each with its 95 % interval and source (``[identified.<key>]``); ``balance`` designs for them.
     """
 
     rig: RigParams = THESIS_RIG
@@ -133,6 +137,7 @@ class RigConfig:
     given: tuple | None = field(default=None, compare=False)
     derivations: tuple = field(default=(), compare=False)
     notes: tuple = field(default=(), compare=False)
+    identified: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
 
     def __post_init__(self):
         where = self.source
@@ -169,12 +174,19 @@ class RigConfig:
                     for name, table in dict(self.circuits).items()}
         circuits = {name: table for name, table in circuits.items() if table}
         object.__setattr__(self, "circuits", MappingProxyType(circuits))
+        from pendulab.cosim.config_identified import Identified
+
+        if not isinstance(self.identified, Mapping) or not all(
+                isinstance(v, Identified) and v.key == k for k, v in dict(self.identified).items()):
+            raise ConfigError(f"{where}: identified must map keys to their Identified, got {self.identified!r:.80}")
+        object.__setattr__(self, "identified", MappingProxyType(dict(self.identified)))
 
     def __reduce__(self):
         # its tables are read-only views (mappingproxy), which do not pickle: it travels as its
         # fields with plain dicts and is built (and checked) again; the cached designs stay behind
         fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         fields["circuits"] = {k: dict(v) for k, v in self.circuits.items()}
+        fields["identified"] = dict(self.identified)
         return (_config_from_fields, (fields,))
 
     # -- what the configuration implies ---------------------------------------------------------------
@@ -297,6 +309,8 @@ class RigConfig:
         d["tolerances"] = self.tolerances.to_dict()
         d["circuits"] = {name: {k: (list(v) if isinstance(v, tuple) else v) for k, v in table.items()}
                          for name, table in self.circuits.items()}
+        if self.identified:
+            d["identified"] = {k: v.to_dict() for k, v in self.identified.items()}
         return d
 
     def to_toml(self, comments: bool = True, poles_as_comment: bool = False) -> str:
@@ -361,6 +375,8 @@ class RigConfig:
                     for k in parts:
                         if k not in table:
                             lines.append(f"# {k} = {_toml_value(getattr(design, k))}")
+        for ident in self.identified.values():
+            lines += [""] + ident.toml().rstrip("\n").splitlines()
         return "\n".join(lines) + "\n"
 
 
@@ -480,9 +496,20 @@ def config_from_dict(data: Mapping, source: str = "<dict>") -> RigConfig:
 
     extra["circuits"], extra["notes"], keys = _circuit_tables(data, where)
     given += keys
+    _identified(data, where, rig, extra, given)
     cfg = _with_derived(RigConfig(rig=rig, source=source, given=tuple(given), **extra), hand)
     cfg.circuit_designs()  # size the circuits now: a target out of reach is a configuration error
     return cfg
+
+
+def _identified(data: Mapping, where, rig, extra: dict, given: list) -> None:
+    """The file's ``[identified]`` into ``extra`` (its values and notes) and ``given``."""
+    if "identified" in data:
+        from pendulab.cosim.config_identified import read_identified
+
+        extra["identified"], notes = read_identified(data["identified"], where, rig)
+        extra["notes"] = tuple(extra["notes"]) + notes
+        given += [f"identified.{k}" for k in extra["identified"]]
 
 
 def _circuit_tables(data: Mapping, where) -> tuple[dict, tuple, list]:

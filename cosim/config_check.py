@@ -97,5 +97,8 @@ def check_config(config) -> ConfigCheck:
         rows.append({"key": "design.integral_gain", "value": config.integral_gain, "unit": "N m/(rad s)",
                      "source": "[design] integral_gain (the summer's fifth input is sized for it against the "
                                "integrator's 1/(R1 C1))"})
+    for key, ident in config.identified.items():   # what the bench measured, with its interval (issue 26)
+        rows.append({"key": f"identified.{key}", "value": ident.value, "unit": ident.unit,
+                     "source": f"95 % CI {ident.low:.4g} .. {ident.high:.4g}, measured by {ident.source}"})
     conflicts = [*config.notes, *(d.note for d in config.derivations if d.conflict)]
     return ConfigCheck(config.source, rows, conflicts)

@@ -32,7 +32,7 @@ SECTIONS: Mapping[str, tuple[str, ...]] = MappingProxyType({
 })
 _OPTIONAL_KEYS = {"g", "I_cm", "model", "deadzone_fraction", "asymmetric"}
 _FRICTION_EXTRAS = ("model", "deadzone_fraction", "asymmetric")   # RigConfig's, not RigParams' fields
-_OPTIONAL_SECTIONS = ("design", "tolerances", "circuits")
+_OPTIONAL_SECTIONS = ("design", "tolerances", "circuits", "identified")
 _TOP_KEYS = ("schema_version",) + tuple(SECTIONS) + _OPTIONAL_SECTIONS
 
 # what each rig key is, for comments in ``config show`` and in error messages

@@ -37,6 +37,9 @@ def rig_table(config: RigConfig) -> list[dict]:
                 note = _DESCRIBE.get(key, "")
             rows.append({"section": section, "key": key, "value": value, "unit": unit,
                          "source": f"config {_file(config)}" if given else "thesis", "note": note})
+    for key, ident in config.identified.items():   # what the bench measured (issue 26)
+        rows.append({"section": "identified", "key": key, "value": ident.value, "unit": ident.unit,
+                     "source": ident.source, "note": f"95 % CI {ident.low:.4g} .. {ident.high:.4g}"})
     return rows
 
 

@@ -135,12 +135,12 @@ class BalanceResult:
             return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else fmt.format(v)
 
         lines = [f"balance: {self.samples} samples (seed {self.seed}), measured fidelity, full dead zone "
-                 f"(symmetric T_f and Appendix A.5's thresholds), b from {self.uncertainty.b_factor[0]:g}x to "
-                 f"{self.uncertainty.b_factor[1]:g}x, releases within +/-{self.uncertainty.tilt_max_deg:g} deg, pass: "
+                 f"(symmetric T_f and Appendix A.5's thresholds), {self.uncertainty.ranges_text(self.results[0].candidate.params)}, "
+                 f"releases within +/-{self.uncertainty.tilt_max_deg:g} deg, pass: "
                  f"|alpha| within {self.uncertainty.alpha_limit_deg:g} deg for {self.uncertainty.t_end_s:g} s, noise, "
                  "tolerances",
                  f"uncontrollable hinge damping b* = {self.b_star:.4g} kg m^2/s (m L R sqrt(m g L / (m L^2 + I_cm + m L R)))",
-                 self._opamp_line(), "",
+                 self._opamp_line(), *self._identified_lines(), "",
                  *([] if self.ceiling is None else self.ceiling.text().splitlines()), "",
                  f"  {'candidate':<24} {'rig':<9} {'yield':>7} {'95 % interval':>15} {'of the ceiling':>19} "
                  f"{'peak':>8} {'cycle':>8} {'torque':>8} {'gain band at b':>16} {'parts':>6}  failures"]
@@ -188,9 +188,17 @@ class BalanceResult:
         lines.append("time: " + ", ".join(f"{k} {v:.1f} s" for k, v in t.items() if isinstance(v, float)))
         return "\n".join(lines)
 
+    def _identified_lines(self) -> list:
+        """Each identified value the design took, with its interval and source (issue 26)."""
+        out = []
+        for key, value, lo, hi, unit, source in self.uncertainty.sources:
+            v = "" if value is None else f"{value:.4g} "
+            out.append(f"  {key} = {v}{unit} (95 % CI {lo:.4g} .. {hi:.4g}) from {source}")
+        return (["designed for the measured rig:"] + out) if out else []
+
     def _opamp_line(self) -> str:
         u = self.uncertainty
-        b = "" if u.b_range is None else f"; b drawn in [{u.b_range[0]:.4g}, {u.b_range[1]:.4g}] kg m^2/s as given"
+        b = ""   # the b interval and its source are in the first line (Uncertainty.ranges_text)
         if u.opamp is None:
             return "op-amp errors: none drawn" + b
         if u.trim == "bench":

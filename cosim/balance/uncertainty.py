@@ -24,7 +24,9 @@ A sample (:class:`Sample`) is one rig as it might be built and one way the run m
   input) within the R and C tolerances, and its op-amp's own errors.
 
 The hinge damping's interval may instead be given in absolute terms (``Uncertainty.b_range``,
-``pendulab balance --b-range`` or an identification's confidence interval).
+``pendulab balance --b-range`` or an identification's confidence interval), and so may the dead
+zone's torque (``Uncertainty.tf_range``): :func:`uncertainty_for` takes both from the rig
+configuration's ``[identified]`` values (:mod:`pendulab.cosim.config_identified`, issue 26).
 
 Sample ``i`` draws from ``numpy.random.SeedSequence(seed, spawn_key=(i,))``, so a sample does not
 depend on how many are drawn or how they are split into batches.
@@ -45,7 +47,7 @@ from pendulab.cosim.balance.opamp_offsets import draw_opamp_errors
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 
 __all__ = ["Uncertainty", "Sample", "draw_samples", "SampleScore", "score_batch", "ALPHA_LIMIT_DEG",
-           "b_range_from_identify"]
+           "b_range_from_identify", "uncertainty_for"]
 
 ALPHA_LIMIT_DEG = 5.0
 
@@ -83,6 +85,13 @@ class Uncertainty:
     opamp : str or None
         The datasheet op-amp (:data:`pendulab.circuits.opamps.PARTS`) whose spread each sample's
         op-amps are drawn from; None: no op-amp errors.
+    tf_range : (float, float) or None
+        The dead zone's mean torque T_f [N m], uniform, overriding ``friction_level``: an identified
+        T_f's interval. A symmetric sample's level is T_f over the rig's Tf, an asymmetric one's T_f
+        over Appendix A.5's mean threshold times K_a K_m (the same torque in either shape). None: ``friction_level``.
+    sources : tuple of (key, value, low, high, unit, source)
+        Where ``b_range`` and ``tf_range`` came from (the identified values, ``--b-range``, ``--b-from``),
+        for the result's text and JSON; () for the defaults.
     trim : {"bench", "bridge"}
         How the op-amps' errors are scored: ``"bench"`` as the trim handout leaves them (the
         bridge zeroed, the summer nulled where its part has a null range, each at the residual a
@@ -104,6 +113,8 @@ class Uncertainty:
     b_range: tuple | None = None
     opamp: str | None = "ua741"
     trim: str = "bench"
+    tf_range: tuple | None = None
+    sources: tuple = ()
 
     def __post_init__(self):
         if self.trim not in ("bench", "bridge"):
@@ -116,6 +127,15 @@ class Uncertainty:
             if not (0 < lo < hi and math.isfinite(hi) and hi < 1.0):
                 raise ValueError(f"b_range must be (lo, hi) with 0 < lo < hi < 1 in kg m^2/s, got {self.b_range!r}")
             object.__setattr__(self, "b_range", (lo, hi))
+        if self.tf_range is not None:
+            try:
+                lo, hi = (float(v) for v in self.tf_range)
+            except (TypeError, ValueError):
+                lo = hi = float("nan")
+            if not (0 < lo < hi and math.isfinite(hi) and hi < 10.0):
+                raise ValueError(f"tf_range must be (lo, hi) with 0 < lo < hi < 10 in N m, got {self.tf_range!r}")
+            object.__setattr__(self, "tf_range", (lo, hi))
+        object.__setattr__(self, "sources", tuple(tuple(r) for r in self.sources))
         if self.opamp is not None:
             from pendulab.circuits.opamps import PARTS
 
@@ -149,6 +169,31 @@ class Uncertainty:
         if self.b_range is not None:
             return self.b_range
         return (params.b * self.b_factor[0], params.b * self.b_factor[1])
+
+    def level(self, u01: float, asymmetric: bool, params: RigParams = THESIS_RIG) -> float:
+        """The dead zone's level (the fraction of its shape's full size) for a uniform draw ``u01``."""
+        if self.tf_range is None:
+            lo, hi = self.friction_level
+            return lo + (hi - lo) * u01
+        from pendulab.cosim.plant.motor import DEADZONE_V_NEG, DEADZONE_V_POS
+
+        tf = self.tf_range[0] + (self.tf_range[1] - self.tf_range[0]) * u01
+        full = (DEADZONE_V_POS - DEADZONE_V_NEG) / 2 * params.Ka * params.Km if asymmetric else params.Tf
+        return tf / full
+
+    def ranges_text(self, params: RigParams = THESIS_RIG) -> str:
+        """The hinge damping's and the dead zone's intervals, and where each came from."""
+        lo, hi = self.b_interval(params)
+        src = {r[0]: r[5] for r in self.sources}
+        b = (f"b drawn log-uniform in [{lo:.4g}, {hi:.4g}] N m s/rad"
+             + (f" ({src['b']})" if "b" in src else "" if self.b_range is not None else
+                f" ({self.b_factor[0]:g}x to {self.b_factor[1]:g}x the rig's {params.b:.4g})"))
+        if self.tf_range is None:
+            tf = f"the dead zone at {self.friction_level[0]:g}x to {self.friction_level[1]:g}x of its full size"
+        else:
+            tf = (f"the dead zone's T_f drawn in [{self.tf_range[0]:.4g}, {self.tf_range[1]:.4g}] N m"
+                  + (f" ({src['Tf']})" if "Tf" in src else ""))
+        return f"{b}; {tf}"
 
 
 @dataclass(frozen=True)
@@ -246,8 +291,9 @@ def draw_samples(uncertainty: Uncertainty, n: int, seed: int = 0, params: RigPar
         rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(i,)))
         lo, hi = u.b_interval(params)
         b = math.exp(rng.uniform(math.log(lo), math.log(hi)))
-        level = rng.uniform(*u.friction_level)
+        u_level = rng.uniform()   # the same draw as uniform(lo, hi): lo + (hi - lo) u
         asym = bool(rng.random() < u.asymmetric_fraction)
+        level = u.level(u_level, asym, params)
         r, c = u.r_tol, u.c_tol
         diffamp = _ratio(rng, r, 2)                         # R11 / R10 (Appendix A.3)
         kd = (1 + rng.uniform(-r, r)) * (1 + rng.uniform(-c, c))   # R2 C1 (eq. A.3)
@@ -300,3 +346,28 @@ def score_batch(batch, samples, alpha_limit_deg: float = ALPHA_LIMIT_DEG) -> lis
         out.append(SampleScore(s.index, bool(ok), reason, mx, amp, peak, s.b, s.asymmetric,
                                float(np.degrees(s.alpha0_rad))))
     return out
+
+
+def uncertainty_for(config, b_range=None, b_source: str | None = None, **kwargs) -> Uncertainty:
+    """The :class:`Uncertainty` for a rig configuration: ``b_range`` when given (``--b-range``,
+    ``--b-from``; ``b_source`` says which), else the config's identified b's 95 % interval; the dead
+    zone's T_f within the config's identified Tf's (:mod:`pendulab.cosim.config_identified`); the rest
+    from ``kwargs``. The sources go with it for the result's text."""
+    ident = getattr(config, "identified", {}) or {}
+    sources = []
+    if b_range is not None:
+        sources.append(("b", None, float(b_range[0]), float(b_range[1]), "N m s/rad", b_source or "given"))
+    elif "b" in ident:
+        i = ident["b"]
+        b_range = i.interval
+        sources.append(("b", i.value, i.low, i.high, i.unit, f"[identified.b] of {config.source}: {i.source}"))
+    tf_range = None
+    if "Tf" in ident:
+        i = ident["Tf"]
+        tf_range = i.interval
+        sources.append(("Tf", i.value, i.low, i.high, i.unit, f"[identified.Tf] of {config.source}: {i.source}"))
+    for key in ("I_cm", "threshold_pos_v", "threshold_neg_v"):
+        if key in ident:   # shown with the design; the loop's shapes take them as the rig's nominal
+            i = ident[key]
+            sources.append((key, i.value, i.low, i.high, i.unit, f"[identified.{key}] of {config.source}: {i.source}"))
+    return Uncertainty(b_range=b_range, tf_range=tf_range, sources=tuple(sources), **kwargs)

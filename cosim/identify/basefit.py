@@ -30,7 +30,7 @@ import numpy as np
 
 from pendulab.cosim.plant.params import RigParams
 from pendulab.circuits.tomltext import comment_text
-from .fitting import Estimate, correlation_time, derived, linear_fit, nested_f_test
+from .fitting import Estimate, correlation_time, derived, identified_tables, linear_fit, nested_f_test
 from .recording import FitRefused, Recording
 
 __all__ = ["BaseData", "BaseFit", "BaseResult", "prepare_base", "fit_base_equation", "run_base_experiment",
@@ -347,7 +347,18 @@ class BaseResult:
             else:
                 lines.append("# asymmetric, but unlike Appendix A.5's +0.12 / -0.08 V, which is all "
                              "'[friction] asymmetric = true' can hold")
-        return "\n".join(lines) + "\n"
+        return "\n".join(lines) + "\n" + identified_tables(self.identified(),
+                                                          f"pendulab identify {self.experiment} {self.source}")
+
+    def identified(self) -> dict:
+        """``{key: (value, low, high)}`` for the config's ``[identified]``: T_f and the two thresholds
+        (the sliding levels, the dead zone of the thesis's model), where their intervals keep their sign."""
+        out = {}
+        for key, sign in (("Tf", 1), ("threshold_pos_v", 1), ("threshold_neg_v", -1)):
+            e = self.estimates[key]
+            if (sign > 0 and e.ci_low > 0) or (sign < 0 and e.ci_high < 0):
+                out[key] = (e.value, e.ci_low, e.ci_high)
+        return out
 
     def summary(self) -> str:
         e = self.estimates

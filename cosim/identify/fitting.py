@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Estimate", "linear_fit", "correlation_time", "covariance_from_jacobian", "derived", "ljung_box", "nested_f_test",
+__all__ = ["Estimate", "identified_tables", "linear_fit", "correlation_time", "covariance_from_jacobian", "derived", "ljung_box", "nested_f_test",
            "CONFIDENCE"]
 
 CONFIDENCE = 0.95
@@ -173,3 +173,14 @@ def nested_f_test(rss_small, p_small, rss_big, p_big, n, correlation: float = 1.
     from scipy import stats
 
     return float(f), float(stats.f.sf(f, dfn, dfd))
+
+
+def identified_tables(values: dict, source: str) -> str:
+    """The ``[identified.<key>]`` tables of the config (:mod:`pendulab.cosim.config_identified`) for
+    ``{key: (value, low, high)}`` measured by ``source``; a comment line first, empty without values."""
+    from pendulab.cosim.config_identified import identified_toml
+
+    if not values:
+        return ""
+    return ("# the same values with their 95 % intervals and source: 'pendulab balance' designs for them\n"
+            + "".join(identified_toml(k, *v, source) for k, v in values.items()))

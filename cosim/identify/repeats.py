@@ -23,7 +23,7 @@ import numpy as np
 
 from pendulab.circuits.tomltext import comment_text
 
-from .fitting import Estimate
+from .fitting import Estimate, identified_tables
 
 __all__ = ["CombinedResult", "combine"]
 
@@ -60,7 +60,12 @@ class CombinedResult:
         text = self.results[0].toml()
         lines = [f"# combined from {len(self.results)} recordings: "
                  + ", ".join(comment_text(r.source) for r in self.results)]
+        in_identified = False
         for line in text.splitlines():
+            if line.startswith("["):
+                in_identified = line.startswith("[identified.")
+            if in_identified or line.startswith("# the same values with their 95 % intervals"):
+                continue   # the first fit's own intervals: replaced by the combined ones below
             key = line.split("=")[0].strip()
             names = {"b": "b", "Tf": "Tf", "c": "c", "I_cm": "I_cm"}
             if key in names and names[key] in self.estimates and "=" in line:
@@ -69,7 +74,15 @@ class CombinedResult:
                 low = max(e.ci_low, 0.0) if key in ("c", "I_cm") else e.ci_low
                 line = f"{key} = {v:.4g}  # {e.unit}, 95 % CI {low:.4g} .. {e.ci_high:.4g} (combined)"
             lines.append(line)
-        return "\n".join(lines) + "\n"
+        told = {}
+        for k in self.results[0].identified():
+            e = self.estimates.get(k)
+            if e is not None and e.ci_low < e.value < e.ci_high:
+                low = max(e.ci_low, 0.0) if k == "I_cm" else e.ci_low
+                told[k] = (e.value, low, e.ci_high)
+        source = (f"pendulab identify {self.experiment}, {len(self.results)} recordings combined: "
+                  + ", ".join(r.source for r in self.results))
+        return "\n".join(lines) + "\n" + identified_tables(told, source)
 
     def summary(self) -> str:
         lines = [f"{self.experiment} experiment, {len(self.results)} recordings combined"]

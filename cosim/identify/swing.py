@@ -33,7 +33,7 @@ from scipy.optimize import least_squares
 
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 from pendulab.circuits.tomltext import comment_text
-from .fitting import Estimate, covariance_from_jacobian, derived, ljung_box, nested_f_test
+from .fitting import Estimate, covariance_from_jacobian, derived, identified_tables, ljung_box, nested_f_test
 from .recording import FitRefused, Recording
 
 __all__ = ["SwingResult", "fit_swing", "JOINT_MODELS", "INERTIA_SOURCES", "simulate_pendulum"]
@@ -63,6 +63,9 @@ def simulate_pendulum(p, t_eval, mgl, dt):
     xs = np.empty((n, p.shape[0]))
     dirn = np.sign(v)
     h = dt
+    if not coul.any():
+        _viscous_rk4(xs, x, v, w2, d, h)
+        n = 0   # done: the general loop below reduces to this one when no row has Coulomb friction
     for i in range(n):
         xs[i] = x
         a0 = -w2 * np.sin(x)
@@ -91,8 +94,24 @@ def simulate_pendulum(p, t_eval, mgl, dt):
         xn = np.where(hold, x, xn)
         dirn = np.where(stop, 0.0, np.where(turn, -dirn, np.where(coul, dirn, np.sign(vn))))
         x, v = xn, vn
-    tg = np.arange(n) * dt
+    tg = np.arange(xs.shape[0]) * dt
     return np.stack([np.interp(t_eval, tg, xs[:, j]) for j in range(p.shape[0])])
+
+
+def _viscous_rk4(xs, x, v, w2, d, h):
+    """:func:`simulate_pendulum`'s RK4 without the Coulomb term, into ``xs`` (the same arithmetic,
+    bit for bit, as the general loop's with tau_c = 0; half its numpy calls: the fit's cost)."""
+    hh, h6 = 0.5 * h, h / 6
+    for i in range(xs.shape[0]):
+        xs[i] = x
+        k1v = -w2 * np.sin(x) - d * v
+        x2, v2 = x + hh * v, v + hh * k1v
+        k2v = -w2 * np.sin(x2) - d * v2
+        x3, v3 = x + hh * v2, v + hh * k2v
+        k3v = -w2 * np.sin(x3) - d * v3
+        x4, v4 = x + h * v3, v + h * k3v
+        k4v = -w2 * np.sin(x4) - d * v4
+        x, v = x + h6 * (v + 2 * v2 + 2 * v3 + v4), v + h6 * (k1v + 2 * k2v + 2 * k3v + k4v)
 
 
 @dataclass(frozen=True, eq=False)
@@ -209,7 +228,18 @@ class SwingResult:
         if self.tau_c is not None:
             lines.append(f"# joint Coulomb friction tau_c = {self.tau_c.value:.3g} N m: the rig's model has no "
                          f"such term")
-        return "\n".join(lines) + "\n"
+        return "\n".join(lines) + "\n" + identified_tables(self.identified(), f"pendulab identify swing {self.source}")
+
+    def identified(self) -> dict:
+        """The values this swing told, as ``{key: (value, low, high)}`` for the config's ``[identified]``
+        (b unless undecided; I_cm when fitted from the period and told)."""
+        out = {}
+        if "b" not in self.undecided:
+            out["b"] = (self.b.value, self.b.ci_low, self.b.ci_high)
+        e = self.I_cm
+        if self.inertia_source == "fit" and "J_p" not in self.undecided and e.value >= 0 and e.ci_high > 0:
+            out["I_cm"] = (e.value, max(e.ci_low, 0.0), e.ci_high)
+        return out
 
     def summary(self) -> str:
         lines = [f"swing experiment on {self.source} ({self.joint_model} hinge, {self.t_s.size} samples fitted)",

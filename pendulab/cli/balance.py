@@ -19,7 +19,8 @@ def register(subparsers) -> None:
                     "measured fidelity, verify the best one's nominal and 10 worst samples in ngspice, and write "
                     "it as a rig configuration with its decks, bill of materials and trim procedure. The hinge "
                     "damping's interval: --b-range, or an identified b's 95 % interval (--b-from, the JSON of "
-                    "'pendulab identify swing ... --json').")
+                    "'pendulab identify swing ... --json'), or the config's [identified.b]; the dead zone's T_f "
+                    "within the config's [identified.Tf] when it has one (docs/identification.md).")
     p.add_argument("--samples", type=int, default=1000, metavar="N", help="samples per candidate (default 1000)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed (default 0)")
     p.add_argument("--workers", type=int, default=1, metavar="W",
@@ -28,8 +29,8 @@ def register(subparsers) -> None:
     p.add_argument("--characteristics", metavar="FILE", help="JSON of 'pendulab analyze --json' (default: measure now)")
     b = p.add_mutually_exclusive_group()
     b.add_argument("--b-range", nargs=2, metavar=("LO", "HI"),
-                   help="the hinge damping's interval [N m s/rad], drawn log-uniform (default: half to twice the "
-                        "rig's b)")
+                   help="the hinge damping's interval [N m s/rad], drawn log-uniform (default: the config's "
+                        "[identified.b] interval, else half to twice the rig's b)")
     b.add_argument("--b-from", metavar="IDENTIFY.json",
                    help="take b's 95 %% interval from 'pendulab identify swing ... --json' (its estimate of b)")
     p.add_argument("--opamp", default="ua741", metavar="PART",
@@ -101,7 +102,7 @@ def _opamp(text):
 
 def run_balance(args) -> int:
     from pendulab.cosim.balance.search import search_balance
-    from pendulab.cosim.balance.uncertainty import Uncertainty
+    from pendulab.cosim.balance.uncertainty import uncertainty_for
 
     from pendulab.circuits.validation import check_int
     from pendulab.cosim.studies.montecarlo.run import MAX_SAMPLES, MAX_SEED, MAX_WORKERS
@@ -126,9 +127,11 @@ def run_balance(args) -> int:
     if not (math.isfinite(args.alpha_limit_deg) and 0 < args.alpha_limit_deg < 90):
         raise ValueError(f"--alpha-limit-deg must be an angle in degrees, 0 < DEG < 90, got {args.alpha_limit_deg:g}")
     b_range, identified = _b_range(args) or (None, None)
-    u = Uncertainty(b_range=b_range, opamp=_opamp(args.opamp), tilt_max_deg=args.release_deg, trim=args.trim,
-                    alpha_limit_deg=args.alpha_limit_deg)
     config = load_config(args)
+    b_source = (None if b_range is None else f"--b-from {args.b_from}" if args.b_from is not None
+                else "--b-range")
+    u = uncertainty_for(config, b_range, b_source, opamp=_opamp(args.opamp), tilt_max_deg=args.release_deg,
+                        trim=args.trim, alpha_limit_deg=args.alpha_limit_deg)
     if identified is not None:
         from pendulab.cosim.balance.uncertainty import check_identified_inertia
 
