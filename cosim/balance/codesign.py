@@ -9,8 +9,11 @@ An option here (:class:`CircuitOption`) is a corner factor (both corners times `
 and a budget; the search (:func:`pendulab.cosim.balance.search.search_balance`) sizes each option's
 differentiator from E-series parts (:meth:`pendulab.circuits.differentiator.Differentiator.from_targets`),
 measures that chain in ngspice as it measures the rig's, designs the robust gains on it within
-the budget, screens the options by the linear model's worst cost (cheap: no closed loop is run),
-then the best few on the screening samples, and scores the best on all samples beside the others.
+the budget, ranks the options by the linear model's worst cost (cheap: no closed loop is run),
+screens the best :data:`pendulab.cosim.balance.search.CODESIGN_SCREENED` of them on twice the
+screening samples (the linear cost does not see the amplifier's current limit, which the faster
+designs reach: on the thesis's rig it ranks the 3x differentiator first, the samples the 2x), and
+scores the best on all samples beside the others.
 Its decks, BOM and ``chosen.toml`` carry the differentiator's parts.
 
 The 470 V/V budget is held on one 741 summer (2.1 kHz of bandwidth, still 45 times the fastest
@@ -53,7 +56,7 @@ class CircuitOption:
 
 
 #: the options the search screens (the baseline, 1x and 300 V/V, is the state feedback itself)
-OPTIONS = tuple(CircuitOption(s, g) for s in (1.0, 2.0, 3.0) for g in (300.0, 470.0))
+OPTIONS = tuple(CircuitOption(s, g) for s in (1.0, 1.5, 2.0, 3.0) for g in (300.0, 470.0))
 
 
 def option_differentiator(option: CircuitOption, base):

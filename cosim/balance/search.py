@@ -437,14 +437,17 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
                          ver_rc, offset_maps={f"{k[:4]}": m.to_dict() for k, m in maps.items()}, ceiling=ceil)
 
 
-#: the circuit options the linear screen passes on to the screening samples
-CODESIGN_SCREENED = 2
+#: the circuit options the linear screen passes on to the screening samples (all of them: the
+#: linear cost misses the amplifier's current limit, which the stiffest designs reach), and the
+#: screen's samples as a multiple of the search's ``screen`` (the options' yields differ by a few %)
+CODESIGN_SCREENED = 7
+CODESIGN_SCREEN_FACTOR = 2
 
 
 def _codesign(config, base, sf, draws, n_sub, u, offsets, client, timings, say) -> list:
     """The co-designed candidates (:mod:`pendulab.cosim.balance.codesign`): every option's chain
     measured and its gains designed over ``base``'s b interval, ranked by the linear worst cost; the
-    best :data:`CODESIGN_SCREENED` on the first ``n_sub`` samples; the best of those (by yield) on
+    best :data:`CODESIGN_SCREENED` on the first :data:`CODESIGN_SCREEN_FACTOR` ``n_sub`` samples; the best of those (by yield) on
     all the samples (each on its own chain's characteristics). Returns that one (the others'
     screening yields are in its notes: they were scored on fewer samples and are not ranked)."""
     from pendulab.cosim.balance import codesign as cd
@@ -463,16 +466,18 @@ def _codesign(config, base, sf, draws, n_sub, u, offsets, client, timings, say) 
 
     def score(c, ss, what):
         t1 = time.perf_counter()
+        # each option its own chain, so its own call: in batches of 100, so that every worker has one
         got = evaluate_candidates([Job(c, tuple(ss), c.params, offsets(c))], u, "measured",
-                                  c.extras["characteristics"], client)[0]
+                                  c.extras["characteristics"], client, merged=100)[0]
         timings[f"simulate {what}"] = timings.get(f"simulate {what}", 0.0) + time.perf_counter() - t1
         return got
 
+    n_sub = min(len(draws), CODESIGN_SCREEN_FACTOR * n_sub)
     sub = draws[:n_sub]
     screened = [score(c, sub, "co-design screen") for c in opts[:CODESIGN_SCREENED]]
     say(f"co-design screened on {len(sub)} samples: " + ", ".join(
         f"{r.candidate.name} {100 * r.yield_fraction:.0f} %" for r in screened)
-        + f" (state feedback {100 * sum(x.passed for x in sf.scores[:n_sub]) / max(1, n_sub):.0f} %)")
+        + f" (state feedback {100 * sum(x.passed for x in sf.scores[:n_sub]) / max(1, len(sf.scores[:n_sub])):.0f} %)")
     best = max(range(len(screened)), key=lambda i: screened[i].yield_fraction)
     r = screened[best]
     if len(draws) > n_sub:
