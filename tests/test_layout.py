@@ -192,7 +192,6 @@ FUNCTION_ALLOWLIST = {
     "pendulab.analysis.ngspice.NgspiceSession.__init__": 108,
     "pendulab.cosim.loop.plan._plan": 104,
     "pendulab.cosim.studies.montecarlo.batching.run_threads": 104,
-    "pendulab.cosim.loop.loopconfig.LoopConfig.__post_init__": 102,
     "pendulab.cosim.loop.exchange._exchange": 87,
 }
 

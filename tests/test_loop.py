@@ -410,3 +410,44 @@ def test_bad_config(kwargs, message):
 def test_bad_calls(call, message):
     with pytest.raises(ValueError, match=message):
         call()
+
+
+# -- one configuration: the groups and the variants (issue 23 item 5) -------------------------------
+
+def test_every_field_is_in_one_group():
+    import dataclasses
+
+    from pendulab.cosim.loop.loopconfig import FIELD_GROUPS
+
+    names = [n for g in FIELD_GROUPS.values() for n in g]
+    assert sorted(names) == sorted(f.name for f in dataclasses.fields(LoopConfig))
+    assert len(names) == len(set(names)) and list(FIELD_GROUPS) == ["rig", "controller", "disturbances", "solver"]
+
+
+@pytest.mark.parametrize("column, message", [
+    ({"deadzone_fraction": [0.01, -0.5]}, "deadzone_fraction must be a non-negative"),
+    ({"x0": [(0.0, 0, 0, 0), (0.0, 0.0)]}, "x0 must be 4 finite numbers"),
+    ({"seed": [1, -2]}, "seed must be a non-negative integer"),
+    ({"dt_s": [0.001, 20.0]}, "dt_s must not exceed t_end_s"),            # checked against base's t_end_s
+    ({"t_end_s": [10.0, 1e-4], "dt_s": [1e-3, 1e-3]}, "dt_s must not exceed t_end_s"),  # and together
+    ({"integrator": ["rk4", "etd2"]}, "does not take friction 'coulomb'"),
+    ({"gains": [None, (1.0, 2.0)]}, "gains must be None or 4 finite gains"),
+], ids=["fraction", "x0", "seed", "dt", "dt-with-t_end", "etd2-coulomb", "gains"])
+def test_batch_variants_are_validated_as_replace_validates(column, message):
+    base = LoopConfig(friction="coulomb") if "integrator" in column else LoopConfig()
+    n = len(next(iter(column.values())))
+    with pytest.raises(ValueError, match=message):
+        LoopConfig.variants(base, column, n)
+    with pytest.raises(ValueError, match=message):   # the same as building the bad one alone
+        base.replace(**{k: v[-1] for k, v in column.items()})
+
+
+def test_batch_variants_equal_replace():
+    base = LoopConfig(t_end_s=2.0)
+    columns = {"deadzone_fraction": np.array([0.0, 0.02]), "x0": np.array([[0.01, 0, 0, 0], [0.02, 0, 0.1, 0]]),
+               "seed": [3, np.int64(4)], "noise_std": [[0.0, 0.0, 0.0], (1e-3, 0, 0)]}
+    got = LoopConfig.variants(base, columns, 2)
+    for i, c in enumerate(got):
+        want = base.replace(**{k: (v[i].tolist() if isinstance(v[i], np.ndarray) else v[i])
+                               for k, v in columns.items()})
+        assert c == want and type(c.seed) is int and type(c.deadzone_fraction) is float

@@ -105,9 +105,230 @@ FIGURE_3_4_REFERENCE = SquareWave(0.0022, 20.0)
 """The reference of Figure 3-4: ``thesis_init.m``'s step magnitude 0.0022 rad (period a guess)."""
 
 
+def _choice(choices):
+    def check(name, v):
+        if v not in choices:
+            raise ValueError(f"{name} must be one of {', '.join(choices)}, got {v!r}")
+        return v
+    return check
+
+
+def _optional_choice(choices):
+    def check(name, v):
+        if v is not None and v not in choices:
+            raise ValueError(f"{name} must be one of {', '.join(choices)} or None, got {v!r}")
+        return v
+    return check
+
+
+def _flag(name, v):
+    if not isinstance(v, bool):
+        raise ValueError(f"{name} must be True or False, got {v!r}")
+    return v
+
+
+def _numbers(v, n, ok) -> tuple | None:
+    """``v`` as ``n`` floats, each passing ``ok``; None if it is not."""
+    try:
+        t = tuple(float(x) for x in v)
+    except (TypeError, ValueError, OverflowError):
+        return None
+    return t if len(t) == n and all(ok(x) for x in t) else None
+
+
+def _deadzone_fraction(name, v):
+    fr = _finite(name, v, "(fraction of T_f)", nonnegative=True)
+    if fr > 100:
+        raise ValueError(f"{name} must be a non-negative fraction of T_f of at most 100, got {fr!r}")
+    return fr
+
+
+def _gain_error(name, v):
+    v = _finite(name, v, "(fraction)")
+    if v <= -1:
+        raise ValueError(f"{name} must be a fraction above -1 (0.05 = +5 %), got {v}")
+    return v
+
+
+def _params(name, v):
+    if not isinstance(v, RigParams):
+        raise ValueError(f"{name} must be a RigParams, got {v!r}")
+    return v
+
+
+def _poles(name, v):
+    return _checked_poles(v)
+
+
+def _gains(name, v):
+    if v is None:
+        return None
+    g = _numbers(v, 4, math.isfinite)
+    if g is None:
+        raise ValueError(f"{name} must be None or 4 finite gains K (N m/rad, N m s/rad, N m/rad, N m s/rad), got {v!r}")
+    return g
+
+
+def _integral_gain(name, v):
+    return check_integral_gain(v, name)
+
+
+def _circuits(name, v):
+    if v is not None and not (isinstance(v, Mapping) and all(hasattr(d, "subckt") for d in v.values())):
+        raise ValueError(f"{name} must map circuit names to designs (pendulab.circuits.catalog), got {v!r}")
+    return v
+
+
+def _characteristics(name, v):
+    if v is not None and not isinstance(v, (str, Path, Mapping)):
+        raise ValueError(f"{name} must be a path, a dict of the analyze JSON or None, got {v!r}")
+    return v
+
+
+def _as_given(name, v):
+    return v
+
+
+def _dither(name, v):
+    if v is None:
+        return None
+    d = _numbers(v, 2, math.isfinite)
+    if d is None or not (0 < d[0] <= 100 and MIN_DITHER_HZ <= d[1]):
+        raise ValueError(f"{name} must be None or (amplitude in (0, 100] V, frequency of at least "
+                         f"{MIN_DITHER_HZ:g} Hz), got {v!r}")
+    return d
+
+
+def _servo_offset(name, v):
+    off = _finite(name, v, "V")
+    if abs(off) > 100:
+        raise ValueError(f"{name} must be a finite offset in V of at most 100 V, got {v!r}")
+    return off
+
+
+def _x0(name, v):
+    x0 = _numbers(v, 4, lambda x: math.isfinite(x) and abs(x) <= 1e6)
+    if x0 is None:
+        raise ValueError(f"{name} must be 4 finite numbers (alpha rad, alpha_dot rad/s, beta rad, beta_dot rad/s), "
+                         f"got {v!r}")
+    return x0
+
+
+def _alpha_ref(name, v):
+    if v is not None and not isinstance(v, SquareWave):
+        raise ValueError(f"{name} must be a SquareWave or None, got {v!r}")
+    return v
+
+
+def _noise_std(name, v):
+    ns = _numbers(v, 3, lambda x: math.isfinite(x) and 0 <= x <= 1e6)
+    if ns is None:
+        raise ValueError(f"{name} must be 3 non-negative finite numbers (alpha pot V, tachometer V, beta deg), "
+                         f"got {v!r}")
+    return ns
+
+
+def _seed(name, v):
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+        raise ValueError(f"{name} must be a non-negative integer, got {v!r}")
+    return int(v)
+
+
+def _t_end(name, v):
+    t = _finite(name, v, "s", positive=True)
+    if t > MAX_T_END_S:
+        raise ValueError(f"{name} must be a positive finite number in s of at most {MAX_T_END_S:g} s, got {t!r}")
+    return t
+
+
+def _dt(name, v):
+    return None if v is None else _finite(name, v, "s", positive=True)
+
+
+#: LoopConfig's fields by what they describe (issue 23 item 5), each with the one check that
+#: takes its value alone (ValueError naming it) and returns it normalised; what one field asks
+#: of another is :func:`_check_together`. :meth:`pendulab.cosim.config.RigConfig.loop_config`
+#: derives the rig and controller groups from a rig configuration.
+FIELD_GROUPS: dict[str, dict] = {
+    # the rig as built: its plant, friction and sensors
+    "rig": {"model": _choice(LOOP_MODELS), "params": _params, "friction": _choice(FRICTION_KINDS),
+            "deadzone_fraction": _deadzone_fraction, "asymmetric_deadzone": _flag,
+            "pot_gain_error": _gain_error, "tach_gain_error": _gain_error, "beta_pot_gain_error": _gain_error},
+    # the controller: how it is modelled, its gains, its circuits and their errors
+    "controller": {"fidelity": _choice(FIDELITIES), "design_model": _optional_choice(LOOP_MODELS), "poles": _poles,
+                   "gains": _gains, "integral_gain": _integral_gain, "compensator": _flag,
+                   "beta_dot_as_wired": _flag, "circuits": _circuits, "characteristics": _characteristics,
+                   "opamp_errors": _as_given, "servo_offset_v": _servo_offset, "dither": _dither},
+    # what the run starts from and what disturbs it
+    "disturbances": {"x0": _x0, "alpha_ref": _alpha_ref, "noise_std": _noise_std, "seed": _seed},
+    # how it is integrated
+    "solver": {"t_end_s": _t_end, "dt_s": _dt, "integrator": _choice(INTEGRATORS)},
+}
+_CHECKS = {name: check for group in FIELD_GROUPS.values() for name, check in group.items()}
+#: the fields :func:`_check_together` reads: a variant changing one of them is checked whole
+CROSSED = frozenset({"fidelity", "friction", "integrator", "t_end_s", "dt_s", "dither", "servo_offset_v"})
+
+
+def _check_together(c) -> None:
+    """What one field of a LoopConfig asks of another (its fields each already checked)."""
+    if c.integrator == "etd2" and c.friction == "coulomb":
+        raise ValueError("integrator 'etd2' does not take friction 'coulomb' (its stick phase is not one of the "
+                         "linearised loop's regimes); use 'rk4' or 'auto'")
+    if c.integrator == "etd2" and c.fidelity == "spice":
+        raise ValueError("integrator 'etd2' is for the ideal and measured fidelities; spice advances the plant "
+                         "by RK4 between ngspice's points (use 'auto' or 'rk4')")
+    if c.fidelity == "spice" and c.t_end_s > MAX_SPICE_T_END_S:   # the chain's deck runs at most that long
+        raise ValueError(f"t_end_s must be at most {MAX_SPICE_T_END_S:g} s with fidelity 'spice' (one ngspice "
+                         f"transient), got {c.t_end_s!r}")
+    if c.dt_s is not None:
+        if c.dt_s > c.t_end_s:
+            raise ValueError(f"dt_s must not exceed t_end_s ({c.t_end_s} s), got {c.dt_s}")
+        if c.t_end_s / c.dt_s > MAX_STEPS:
+            raise ValueError(f"dt_s must be at least t_end_s / {MAX_STEPS:.0e} = {c.t_end_s / MAX_STEPS:.3g} s "
+                             f"(at most {MAX_STEPS:.0e} steps fit in memory), got {c.dt_s}")
+    if c.dither is not None and 20 * c.dither[1] * c.t_end_s > MAX_STEPS:  # a tenth of its half-period per step
+        raise ValueError(f"dither frequency must be at most {MAX_STEPS / (20 * c.t_end_s):.4g} Hz over "
+                         f"{c.t_end_s:g} s (at most {MAX_STEPS:.0e} steps), got {c.dither[1]!r}")
+    if c.servo_offset_v and c.fidelity == "spice":
+        raise ValueError("servo_offset_v is for the ideal and measured fidelities; spice gives each op-amp its "
+                         "own errors (opamp_errors)")
+
+
+def _column(name: str, values) -> list:
+    """``values`` of field ``name`` each checked (each distinct value once)."""
+    check = _CHECKS[name]
+    seen: dict = {}
+    out = []
+    for v in values.tolist() if isinstance(values, np.ndarray) else values:
+        if isinstance(v, np.ndarray):
+            v = tuple(v.tolist())
+        elif isinstance(v, np.generic):
+            v = v.item()
+        elif isinstance(v, list):
+            v = tuple(v)
+        try:
+            key = (type(v), v)
+            out.append(seen[key])
+        except KeyError:
+            seen[key] = check(name, v)
+            out.append(seen[key])
+        except TypeError:   # not hashable: checked on its own
+            out.append(check(name, v))
+    return out
+
+
 @dataclass(frozen=True)
 class LoopConfig:
     """One closed-loop run, validated when built (ValueError naming the field).
+
+    Its fields fall in four groups (:data:`FIELD_GROUPS`): the **rig** (``model``, ``params``,
+    ``friction``, ``deadzone_fraction``, ``asymmetric_deadzone``, the sensors' gain errors), the
+    **controller** (``fidelity``, ``design_model``, ``poles``, ``gains``, ``integral_gain``,
+    ``compensator``, ``beta_dot_as_wired``, ``circuits``, ``characteristics``, ``opamp_errors``,
+    ``servo_offset_v``, ``dither``), the **disturbances** (``x0``, ``alpha_ref``, ``noise_std``,
+    ``seed``) and the **solver** (``t_end_s``, ``dt_s``, ``integrator``). A rig configuration's
+    loop is derived in one place, :meth:`pendulab.cosim.config.RigConfig.loop_config`; variants
+    are built through the same checks (:meth:`replace`, :meth:`variants`).
 
     Parameters
     ----------
@@ -221,107 +442,39 @@ class LoopConfig:
     servo_offset_v: float = 0.0
 
     def __post_init__(self):
-        for name, choices in (("fidelity", FIDELITIES), ("model", LOOP_MODELS), ("friction", FRICTION_KINDS),
-                              ("integrator", INTEGRATORS)):
-            v = getattr(self, name)
-            if v not in choices:
-                raise ValueError(f"{name} must be one of {', '.join(choices)}, got {v!r}")
-        if self.integrator == "etd2" and self.friction == "coulomb":
-            raise ValueError("integrator 'etd2' does not take friction 'coulomb' (its stick phase is not one of the "
-                             "linearised loop's regimes); use 'rk4' or 'auto'")
-        if self.integrator == "etd2" and self.fidelity == "spice":
-            raise ValueError("integrator 'etd2' is for the ideal and measured fidelities; spice advances the plant "
-                             "by RK4 between ngspice's points (use 'auto' or 'rk4')")
-        fr = _finite("deadzone_fraction", self.deadzone_fraction, "(fraction of T_f)", nonnegative=True)
-        if fr > 100:
-            raise ValueError(f"deadzone_fraction must be a non-negative fraction of T_f of at most 100, got {fr!r}")
-        object.__setattr__(self, "deadzone_fraction", fr)
-        try:
-            x0 = tuple(float(v) for v in self.x0)
-        except (TypeError, ValueError, OverflowError):
-            raise ValueError(f"x0 must be 4 numbers (alpha rad, alpha_dot rad/s, beta rad, beta_dot rad/s), "
-                             f"got {self.x0!r}") from None
-        if len(x0) != 4 or not all(math.isfinite(v) and abs(v) <= 1e6 for v in x0):
-            raise ValueError(f"x0 must be 4 finite numbers (alpha rad, alpha_dot rad/s, beta rad, beta_dot rad/s), "
-                             f"got {self.x0!r}")
-        object.__setattr__(self, "x0", x0)
-        t_end = _finite("t_end_s", self.t_end_s, "s", positive=True)
-        if t_end > MAX_T_END_S:
-            raise ValueError(f"t_end_s must be a positive finite number in s of at most {MAX_T_END_S:g} s, got {t_end!r}")
-        if self.fidelity == "spice" and t_end > MAX_SPICE_T_END_S:   # the chain's deck runs at most that long
-            raise ValueError(f"t_end_s must be at most {MAX_SPICE_T_END_S:g} s with fidelity 'spice' (one ngspice "
-                             f"transient), got {t_end!r}")
-        object.__setattr__(self, "t_end_s", t_end)
-        if self.dt_s is not None:
-            dt = _finite("dt_s", self.dt_s, "s", positive=True)
-            if dt > self.t_end_s:
-                raise ValueError(f"dt_s must not exceed t_end_s ({self.t_end_s} s), got {dt}")
-            if self.t_end_s / dt > MAX_STEPS:
-                raise ValueError(f"dt_s must be at least t_end_s / {MAX_STEPS:.0e} = {self.t_end_s / MAX_STEPS:.3g} s "
-                                 f"(at most {MAX_STEPS:.0e} steps fit in memory), got {dt}")
-            object.__setattr__(self, "dt_s", dt)
-        if self.design_model is not None and self.design_model not in LOOP_MODELS:
-            raise ValueError(f"design_model must be one of {', '.join(LOOP_MODELS)} or None, got {self.design_model!r}")
-        if self.alpha_ref is not None and not isinstance(self.alpha_ref, SquareWave):
-            raise ValueError(f"alpha_ref must be a SquareWave or None, got {self.alpha_ref!r}")
-        try:
-            ns = tuple(float(v) for v in self.noise_std)
-        except (TypeError, ValueError, OverflowError):
-            raise ValueError(f"noise_std must be 3 numbers (alpha pot V, tachometer V, beta deg), "
-                             f"got {self.noise_std!r}") from None
-        if len(ns) != 3 or not all(math.isfinite(v) and 0 <= v <= 1e6 for v in ns):
-            raise ValueError(f"noise_std must be 3 non-negative finite numbers (alpha pot V, tachometer V, "
-                             f"beta deg), got {self.noise_std!r}")
-        object.__setattr__(self, "noise_std", ns)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
-            raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
-        object.__setattr__(self, "seed", int(self.seed))
-        for name in ("pot_gain_error", "tach_gain_error", "beta_pot_gain_error"):
-            v = _finite(name, getattr(self, name), "(fraction)")
-            if v <= -1:
-                raise ValueError(f"{name} must be a fraction above -1 (0.05 = +5 %), got {v}")
-            object.__setattr__(self, name, v)
-        if not isinstance(self.params, RigParams):
-            raise ValueError(f"params must be a RigParams, got {self.params!r}")
-        object.__setattr__(self, "poles", _checked_poles(self.poles))
-        for name in ("compensator", "beta_dot_as_wired", "asymmetric_deadzone"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
-        if self.circuits is not None and not (isinstance(self.circuits, Mapping) and all(
-                hasattr(d, "subckt") for d in self.circuits.values())):
-            raise ValueError(f"circuits must map circuit names to designs (pendulab.circuits.catalog), got {self.circuits!r}")
-        ch = self.characteristics
-        if ch is not None and not isinstance(ch, (str, Path, Mapping)):
-            raise ValueError(f"characteristics must be a path, a dict of the analyze JSON or None, got {ch!r}")
-        if self.gains is not None:
-            try:
-                g = tuple(float(v) for v in self.gains)
-            except (TypeError, ValueError, OverflowError):
-                g = ()
-            if len(g) != 4 or not all(math.isfinite(v) for v in g):
-                raise ValueError(f"gains must be None or 4 finite gains K (N m/rad, N m s/rad, N m/rad, N m s/rad), "
-                                 f"got {self.gains!r}")
-            object.__setattr__(self, "gains", g)
-        if self.dither is not None:
-            try:
-                d = tuple(float(v) for v in self.dither)
-            except (TypeError, ValueError, OverflowError):
-                d = ()
-            if len(d) != 2 or not (0 < d[0] <= 100 and MIN_DITHER_HZ <= d[1] < math.inf):
-                raise ValueError(f"dither must be None or (amplitude in (0, 100] V, frequency of at least "
-                                 f"{MIN_DITHER_HZ:g} Hz), got {self.dither!r}")
-            if 20 * d[1] * self.t_end_s > MAX_STEPS:  # a tenth of its half-period per step
-                raise ValueError(f"dither frequency must be at most {MAX_STEPS / (20 * self.t_end_s):.4g} Hz over "
-                                 f"{self.t_end_s:g} s (at most {MAX_STEPS:.0e} steps), got {d[1]!r}")
-            object.__setattr__(self, "dither", d)
-        object.__setattr__(self, "integral_gain", check_integral_gain(self.integral_gain))
-        off = _finite("servo_offset_v", self.servo_offset_v, "V")
-        if abs(off) > 100:
-            raise ValueError(f"servo_offset_v must be a finite offset in V of at most 100 V, got {self.servo_offset_v!r}")
-        if off and self.fidelity == "spice":
-            raise ValueError("servo_offset_v is for the ideal and measured fidelities; spice gives each op-amp its "
-                             "own errors (opamp_errors)")
-        object.__setattr__(self, "servo_offset_v", off)
+        # each field alone, group by group (FIELD_GROUPS), then what the fields ask of one another
+        for group in FIELD_GROUPS.values():
+            for name, check in group.items():
+                object.__setattr__(self, name, check(name, getattr(self, name)))
+        _check_together(self)
+
+    @classmethod
+    def variants(cls, base: "LoopConfig", columns: Mapping[str, Any], n: int) -> list:
+        """``n`` copies of ``base`` with the per-variant ``columns`` (field -> n values), validated.
+
+        Each distinct value of a column passes its field's own check (as ``__post_init__`` runs
+        it), and each variant changing a field another one reads (:data:`CROSSED`) passes the
+        checks of the fields together: the same errors as ``n`` calls of :meth:`replace`, in
+        about a tenth of the time (a batch of 100,000 variants builds in well under a second).
+        """
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(columns) - known)
+        if unknown:
+            raise ValueError(f"unknown LoopConfig field(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+        checked = {k: _column(k, v) for k, v in columns.items()}
+        if any(len(v) != n for v in checked.values()):
+            raise ValueError(f"variants must each have {n} values, got {({k: len(v) for k, v in checked.items()})}")
+        crossed = bool(CROSSED & set(checked))
+        names, fields = list(checked), base.__dict__
+        out = []
+        for row in zip(*(checked[k] for k in names)):
+            c = object.__new__(cls)   # the values are checked above: a copy of base with them
+            c.__dict__.update(fields)
+            c.__dict__.update(zip(names, row))
+            if crossed:
+                _check_together(c)
+            out.append(c)
+        return out
 
     def replace(self, **changes) -> "LoopConfig":
         """A copy with fields changed (validated); unknown names rejected, listing the known."""

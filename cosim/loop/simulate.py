@@ -16,74 +16,6 @@ def _run(*args, **kw):
     return run(*args, **kw)
 
 
-#: per-variant fields checked column-wise (as LoopConfig.__post_init__ checks each value)
-_FRACTIONS = {"deadzone_fraction": (0.0, True), "pot_gain_error": (-1.0, False),
-              "tach_gain_error": (-1.0, False), "beta_pot_gain_error": (-1.0, False)}
-#: fields LoopConfig checks against one another (or that a batch must share): one config each
-_CROSSED = {"fidelity", "model", "friction", "integrator", "t_end_s", "dt_s", "compensator",
-            "beta_dot_as_wired", "design_model"}
-
-
-def _value(val):
-    if isinstance(val, np.ndarray):
-        return tuple(val.tolist())
-    if isinstance(val, np.generic):
-        return val.item()
-    if isinstance(val, list):
-        return tuple(val)
-    return val
-
-
-def _variant_configs(base: LoopConfig, variants: dict, n: int) -> list:
-    """``n`` copies of ``base`` with the per-variant ``variants``, each value checked once.
-
-    The fields LoopConfig checks on their own are checked column by column (numbers as arrays,
-    anything else once per distinct value, through ``base.replace``), and the configs are built
-    from those checked values without checking each of them again: 100,000 variants in about
-    0.3 s instead of 20 s. Fields checked against one another go through ``replace`` per variant.
-    """
-    if set(variants) & _CROSSED:
-        return [base.replace(**{k: _value(v[i]) for k, v in variants.items()}) for i in range(n)]
-    columns = {}
-    for k, v in variants.items():
-        if k in _FRACTIONS:
-            lo, inclusive = _FRACTIONS[k]
-            try:
-                arr = np.asarray(v, dtype=float).reshape(n)
-            except (TypeError, ValueError):
-                arr = None
-            if arr is not None:
-                bad = ~np.isfinite(arr) | ((arr < lo) if inclusive else (arr <= lo))
-                if bad.any():
-                    base.replace(**{k: _value(v[int(np.argmax(bad))])})  # raises, naming the value
-                columns[k] = arr.tolist()
-                continue
-        checked: dict = {}
-        col = []
-        for i in range(n):
-            val = _value(v[i])
-            try:
-                key = (type(val), val)
-                hash(key)
-            except TypeError:
-                col.append(getattr(base.replace(**{k: val}), k))
-                continue
-            if key not in checked:
-                checked[key] = getattr(base.replace(**{k: val}), k)
-            col.append(checked[key])
-        columns[k] = col
-    names = list(columns)
-    out = []
-    cls, fields = type(base), base.__dict__  # a shallow copy, as copy.copy makes, without its dispatch
-    for row in zip(*(columns[k] for k in names)):
-        c = object.__new__(cls)
-        d = c.__dict__
-        d.update(fields)
-        d.update(zip(names, row))
-        out.append(c)
-    return out
-
-
 def simulate(config: LoopConfig, progress=None) -> CosimResult:
     """Run one closed loop (any fidelity).
 
@@ -175,7 +107,7 @@ def simulate_batch(configs, traces: bool = True, state_dtype=np.float64, special
             if len(set(lengths.values())) != 1:
                 raise ValueError(f"variants must have one length, got {lengths}")
             n = next(iter(lengths.values()))
-            cfgs = _variant_configs(base, variants, n)
+            cfgs = LoopConfig.variants(base, variants, n)
     else:
         if variants:
             raise ValueError("give variants only with a single base LoopConfig")
