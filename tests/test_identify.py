@@ -246,6 +246,24 @@ def test_study_holds_the_design_and_finds_its_b_margin(mplcleanup):
     assert len([ln for ln in fig.axes[0].lines if ln.get_label().startswith("T_f")]) == 3
 
 
+def test_study_runs_the_configs_loop_and_holds_a_summer_given_as_parts(capsys):
+    # the loop is the config's own (RigConfig.loop_config): a summer given as parts is the K held
+    from pendulab.cli.main import main
+    from pendulab.cosim.config import config_from_toml
+
+    assert main(["size", "summer", "--pot", "10e3", "10e3", "100e3", "10e3", "--toml"]) == 0
+    cfg = config_from_toml(capsys.readouterr().out + "\n[friction]\ndeadzone_fraction = 0.05\n")
+    assert cfg.controller_source == "parts"
+    b = Estimate.from_std("b", 0.003, 0.0001, "N m s/rad")
+    tf = Estimate.from_std("Tf", 0.0306, 0.0005, "N m")
+    st = identification_study(b, tf, cfg, n_b=2, t_end_s=2.0)
+    assert st.design_K == pytest.approx(cfg.controller_gains, rel=1e-12)
+    placed = identification_study(b, tf, THESIS_CONFIG, n_b=2, t_end_s=2.0)
+    assert placed.design_K != pytest.approx(st.design_K, rel=1e-3)     # placed at b = 0.003, not the parts'
+    assert st.verdict().startswith("The summer's K (its parts)") and placed.verdict().startswith("K placed at b")
+    assert st.deadzone_fraction == 0.05 and st.to_dict()["controller"] == "parts"
+
+
 def test_report_section_renders(tmp_path, mplcleanup):
     from pendulab.analysis.jsonio import dumps, to_jsonable
     from pendulab.report.identify import identify_section, render_identify

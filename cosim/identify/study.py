@@ -7,9 +7,10 @@ on that grid, with the config's friction model and dead-zone fraction, and says 
 design still balances: not fallen, and alpha within the range limit (+/-45 deg, Appendix A.1).
 It also gives the interval of plant b over which the nominal K leaves the linear loop stable.
 
-The loop designs K from its own plant's parameters, so to hold K at the nominal design while
-the plant's b varies, each variant's poles are those of the nominal K on that plant,
-eig(A(b) - B K_nom); placing them on that plant gives back K_nom (checked for every variant).
+The loop is the config's own (:meth:`pendulab.cosim.config.RigConfig.loop_config`), ideal, with
+its gain row K held fixed as the plant's b and T_f vary: the summer's K where the config gives
+its controller as parts, else K placed at its poles on the identified rig. Its integral action,
+if any, is left out: the stable interval is the state feedback's.
 """
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ import numpy as np
 
 from pendulab.cosim.config import THESIS_CONFIG, RigConfig
 from pendulab.cosim.controller.design import closed_loop_poles, design_controller, linear_model
-from pendulab.cosim.loop import LoopConfig, make_design, simulate_batch
+from pendulab.cosim.loop import simulate_batch
 from .fitting import Estimate
 
 __all__ = ["IdentificationStudy", "identification_study", "RANGE_LIMIT_DEG"]
@@ -44,6 +45,7 @@ class IdentificationStudy:
     friction: str
     deadzone_fraction: float
     range_limit_deg: float = RANGE_LIMIT_DEG
+    controller: str = "poles"    # RigConfig.controller_source: "poles" (K placed at b), "parts" or "gains"
 
     def _in_ci(self, r):
         tol = 1e-9 * abs(self.b.value)
@@ -59,7 +61,9 @@ class IdentificationStudy:
         lo, hi = self.stable_b_range
         ci = f"{self.b.ci_low:.3g} .. {self.b.ci_high:.3g}"
         span = f"{lo:.3g} .. {hi:.3g}" if math.isfinite(hi) else f"{lo:.3g} and above"
-        lin = (f"K placed at b = {self.b.value:.3g} N m s/rad keeps the linear loop stable for plant b in {span} "
+        held = f"K placed at b = {self.b.value:.3g} N m s/rad" if self.controller == "poles" else \
+            f"The summer's K (its {self.controller})"
+        lin = (f"{held} keeps the linear loop stable for plant b in {span} "
                f"N m s/rad; the identified interval is {ci}"
                + (" (inside)." if lo <= self.b.ci_low and self.b.ci_high <= hi else " (NOT inside)."))
         ok = sum(r["balances"] for r in self.rows)
@@ -92,7 +96,8 @@ class IdentificationStudy:
                 "stable_b_range": [self.stable_b_range[0], hi if math.isfinite(hi) else None],
                 "design_K": list(self.design_K), "model": self.model, "friction": self.friction,
                 "deadzone_fraction": self.deadzone_fraction, "range_limit_deg": self.range_limit_deg,
-                "balances_across_ci": self.balances_across_ci, "verdict": self.verdict()}
+                "balances_across_ci": self.balances_across_ci, "verdict": self.verdict(),
+                "controller": self.controller}
 
     def plot(self, **kwargs):
         from pendulab.cosim.identify.figures import plot_study
@@ -158,27 +163,21 @@ def identification_study(b: Estimate, tf: Estimate, config: RigConfig = THESIS_C
     frac = config.deadzone_fraction if deadzone_fraction is None else float(deadzone_fraction)
     model = config.design_model
     nominal = config.rig.with_overrides(b=b.value, Tf=tf.value)
-    K = design_controller(model, poles=list(config.poles), params=nominal, summer=False).K
+    base = config.loop_config(fidelity="ideal", model=model, params=nominal, deadzone_fraction=frac,
+                              t_end_s=float(t_end_s), circuits=None, integral_gain=0.0)
+    if base.gains is None:   # the config's poles, placed on the identified rig
+        base = base.replace(gains=tuple(design_controller(model, poles=list(config.poles), params=nominal,
+                                                          summer=False).K))
+    K = np.array(base.gains)
     bs = sorted(set(np.round(np.concatenate([np.linspace(0.0, b_span * b.value, n_b),
                                                [max(b.ci_low, 0.0), b.value, b.ci_high]]), 12).tolist()))
     tfs = (max(tf.ci_low, 0.0), tf.value, tf.ci_high)
-    params, poles, meta = [], [], []
+    params, meta = [], []
     for bv in bs:
         for j, tv in enumerate(tfs):
-            p = config.rig.with_overrides(b=float(bv), Tf=float(tv))
-            lin = linear_model(model, p)
-            pl = closed_loop_poles(lin.A, lin.B, K)
-            pl = np.where(np.abs(pl.imag) < 1e-9 * np.maximum(1.0, np.abs(pl)), pl.real, pl)
-            params.append(p)
-            poles.append(tuple(complex(z) for z in pl))
+            params.append(config.rig.with_overrides(b=float(bv), Tf=float(tv)))
             meta.append((float(bv), float(tv), j))
-    base = LoopConfig(fidelity="ideal", model=model, friction=config.friction_model, deadzone_fraction=frac,
-                      asymmetric_deadzone=config.asymmetric_deadzone, t_end_s=float(t_end_s))
-    batch = simulate_batch(base, params=params, poles=poles)
-    for c in batch.configs:  # the loop re-places K from the poles: it must be the nominal K
-        if not np.allclose(make_design(c).K, K, rtol=1e-6, atol=1e-9):
-            raise RuntimeError(f"holding K at the nominal design failed at b = {c.params.b}: got "
-                               f"{make_design(c).K}, expected {K}")
+    batch = simulate_batch(base, params=params)
     rows = []
     for i, (bv, tv, j) in enumerate(meta):
         s = batch.result(i).summary()
@@ -188,4 +187,4 @@ def identification_study(b: Estimate, tf: Estimate, config: RigConfig = THESIS_C
                      "fell": fell, "balances": (not fell) and amp is not None and amp < RANGE_LIMIT_DEG})
     stable = _stable_range(model, config.rig, K, b.value, max(b_span, 10.0) * b.value)
     return IdentificationStudy(b, tf, tuple(bs), tfs, tuple(rows), stable, tuple(float(k) for k in K), model,
-                               config.friction_model, frac)
+                               config.friction_model, frac, controller=config.controller_source)
