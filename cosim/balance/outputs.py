@@ -74,18 +74,15 @@ def chosen_config(candidate, sensor_params, source: str = "<balance>"):
 
 
 def integrator_input(candidate, sensor_params) -> dict:
-    """The summer's fifth input that takes the integrator's output: gain g = k_I / (K_a K_m K_p k_i)
-    [V/V] (negative: a plain inverting input, R5 = Rf / |g|; positive: through a unity inverter)."""
-    from pendulab.circuits import eseries
-    from pendulab.circuits.chain import Chain
-    from pendulab.cosim.controller.design import system_gains
+    """The summer's fifth input that takes ``candidate``'s integrator's output, as its board has it:
+    :func:`pendulab.cosim.boards.integrator_input` on the summer of its chosen configuration
+    (:func:`chosen_config`), with that summer's ``Rf``."""
+    from pendulab.cosim.boards import controller_designs
+    from pendulab.cosim.boards import integrator_input as board_input
 
-    integ = candidate.extras["integrator"]
-    p = sensor_params
-    g = candidate.integral_gain / (p.Ka * p.Km * p.Kp * integ.ki_per_s)
-    rf = Chain.default(gains=tuple(-system_gains(candidate.K, p))).summer.Rf
-    return {"gain": float(g), "Rf": float(rf), "R5": eseries.nearest(rf / abs(g), "E96", 1e3, 100e6),
-            "inverted": bool(g > 0)}
+    cfg = chosen_config(candidate, sensor_params)
+    summer = controller_designs(cfg)["summer"]
+    return {**board_input(cfg, summer, candidate.extras["integrator"]), "Rf": float(summer.Rf)}
 
 
 def controller_circuits(candidate, sensor_params) -> dict:
