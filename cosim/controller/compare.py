@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pendulab.circuits.protocol import Result, figure_for
-from pendulab.cosim.controller.design import acker, validate_poles
+from pendulab.cosim.controller.design import acker, closed_loop_poles, pole_pairs, pole_text, validate_poles
 from pendulab.cosim.plant.compare import (COMPARE_SCHEMA_VERSION, _EXPLAIN, _MEANING, EntryComparison, _label,
                                           _symbolic)
 from pendulab.cosim.plant.derived import derived_linear_model
@@ -138,12 +138,12 @@ class ModelComparison(Result):
             "differing": [e.label for e in self.differing],
             "omission_reproduces_thesis": self.omission_reproduces_thesis,
             "delta_is_b_times_B": self.delta_is_b_times_B,
-            "poles": [[float(z.real), float(z.imag)] for z in self.poles],
+            "poles": pole_pairs(self.poles),
             "K_thesis": self.K_thesis.tolist(),
             "K_derived": self.K_derived.tolist(),
-            "derived_poles_with_thesis_K": [[float(z.real), float(z.imag)] for z in self.derived_poles_with_thesis_K],
-            "open_loop_thesis": [[float(z.real), float(z.imag)] for z in self.open_loop_thesis],
-            "open_loop_derived": [[float(z.real), float(z.imag)] for z in self.open_loop_derived],
+            "derived_poles_with_thesis_K": pole_pairs(self.derived_poles_with_thesis_K),
+            "open_loop_thesis": pole_pairs(self.open_loop_thesis),
+            "open_loop_derived": pole_pairs(self.open_loop_derived),
             "findings": self.findings(),
         }
 
@@ -179,10 +179,7 @@ def _g(v: float) -> str:
 
 
 def _c(z: complex) -> str:
-    z = complex(z)
-    if abs(z.imag) < 1e-9 * max(1.0, abs(z)):
-        return _g(z.real)
-    return f"{_g(z.real)}{'+' if z.imag > 0 else '-'}{_g(abs(z.imag))}j"
+    return pole_text(z, 4)
 
 
 def compare_models(params: RigParams = THESIS_RIG, poles=THESIS_POLES) -> ModelComparison:
@@ -259,16 +256,7 @@ def compare_models(params: RigParams = THESIS_RIG, poles=THESIS_POLES) -> ModelC
     )
     K_t = acker(thesis.A, thesis.B, poles)
     K_d = acker(derived.A, derived.B, poles)
-    cl = np.sort_complex(np.linalg.eigvals(derived.A - np.outer(derived.B, K_t)))
-    return ModelComparison(
-        params=params,
-        entries=tuple(entries),
-        omission_reproduces_thesis=reproduces,
-        delta_is_b_times_B=delta_is_bB,
-        K_thesis=K_t,
-        K_derived=K_d,
-        poles=poles,
-        derived_poles_with_thesis_K=cl,
-        open_loop_thesis=np.sort_complex(thesis.eigenvalues()),
-        open_loop_derived=np.sort_complex(derived.eigenvalues()),
-    )
+    return ModelComparison(params, tuple(entries), reproduces, delta_is_bB, K_thesis=K_t, K_derived=K_d, poles=poles,
+                           derived_poles_with_thesis_K=closed_loop_poles(derived.A, derived.B, K_t),
+                           open_loop_thesis=np.sort_complex(thesis.eigenvalues()),
+                           open_loop_derived=np.sort_complex(derived.eigenvalues()))

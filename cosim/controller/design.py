@@ -447,10 +447,8 @@ class Design(Result):
             "B": self.B.tolist(),
             "K": self.K.tolist(),
             "kz_sys": self.kz_sys.tolist(),
-            "closed_loop_poles": [[float(z.real), float(z.imag)] for z in self.closed_loop_poles],
-            "desired_poles": None
-            if self.desired_poles is None
-            else [[float(z.real), float(z.imag)] for z in self.desired_poles],
+            "closed_loop_poles": pole_pairs(self.closed_loop_poles),
+            "desired_poles": None if self.desired_poles is None else pole_pairs(self.desired_poles),
             "Q": _plain(self.Q),
             "R": _plain(self.R),
             "stable": self.stable,
@@ -479,7 +477,7 @@ class Design(Result):
             lines.append("  [" + "  ".join(f"{v:>12.6g}" for v in row) + " ]")
         lines.append("B = [" + "  ".join(_fmt(v) for v in self.B) + " ]")
         if self.desired_poles is not None:
-            lines.append("desired poles: " + ", ".join(_cfmt(z) for z in self.desired_poles))
+            lines.append("desired poles: " + ", ".join(pole_text(z) for z in self.desired_poles))
         if self.method == "lqr":
             lines.append(f"LQR weights: Q = {_plain(self.Q)}, R = {_plain(self.R)}")
         lines.append("K (u = -K x)   [N m/rad, N m s/rad, N m/rad, N m s/rad]:")
@@ -488,7 +486,7 @@ class Design(Result):
         lines.append("K_sys (summer gains, Appendix B.3)   [V/V]:")
         for name, v in zip(STATE_NAMES, self.kz_sys):
             lines.append(f"  {name:<10} {v: .6g}")
-        lines.append("closed-loop poles: " + ", ".join(_cfmt(z) for z in self.closed_loop_poles)
+        lines.append("closed-loop poles: " + ", ".join(pole_text(z) for z in self.closed_loop_poles)
                      + ("" if self.stable else "   (UNSTABLE)"))
         summer = self.summer_dict()
         if summer is not None:
@@ -505,11 +503,18 @@ class Design(Result):
         return "\n".join(lines)
 
 
-def _cfmt(z: complex) -> str:
+def pole_text(z: complex, digits: int = 6) -> str:
+    """A pole [1/s] as ``re+imj`` to ``digits`` significant digits (``re`` alone when its imaginary
+    part is below 1e-9 of its size)."""
     z = complex(z)
-    if z.imag == 0:
-        return _fmt(z.real)
-    return f"{_fmt(z.real)}{'+' if z.imag > 0 else '-'}{_fmt(abs(z.imag))}j"
+    if abs(z.imag) < 1e-9 * max(1.0, abs(z)):
+        return f"{z.real:.{digits}g}"
+    return f"{z.real:.{digits}g}{'+' if z.imag > 0 else '-'}{abs(z.imag):.{digits}g}j"
+
+
+def pole_pairs(poles) -> list:
+    """Poles as JSON's ``[re, im]`` pairs."""
+    return [[float(z.real), float(z.imag)] for z in poles]
 
 
 def _plain(v):
@@ -611,18 +616,6 @@ def design_controller(
             err = f"sizing calculator not available ({exc})"
         except ValueError as exc:  # e.g. a gain beyond the resistor range: the design stands
             err = str(exc)
-    return Design(
-        model=lin.name,
-        method=method,
-        A=np.array(lin.A),
-        B=np.array(lin.B),
-        K=K,
-        kz_sys=kz,
-        closed_loop_poles=cl,
-        desired_poles=desired,
-        Q=Q,
-        R=R,
-        params=params,
-        summer=sized,
-        summer_error=err,
-    )
+    return Design(model=lin.name, method=method, A=np.array(lin.A), B=np.array(lin.B), K=K, kz_sys=kz,
+                  closed_loop_poles=cl, desired_poles=desired, Q=Q, R=R, params=params, summer=sized,
+                  summer_error=err)
