@@ -73,3 +73,33 @@ def test_plot_cosim_structure(mplcleanup):
     np.testing.assert_allclose(top.get_lines()[0].get_ydata(), np.degrees(r.x[:, 0]))
     np.testing.assert_allclose(bottom.get_lines()[0].get_ydata(), np.degrees(r.theta))
     assert bottom.get_xlabel() == "Time (sec)" and top.get_ylabel() == "Angle (degrees)"
+
+
+def test_a_default_measured_run_that_falls_says_why_and_what_to_do(tmp_path, capsys):
+    # issue 23 item 4: the thesis's rig with the default datasheet 741s, measured in ngspice, falls;
+    # the output names what failed, the causes it checked (with their figures) and the remedy, and
+    # each remedy takes its cause away
+    def run(*extra, json_out=True):
+        argv = ["cosim", "--fidelity", "measured", "--t-end", "3", "--no-animation", "--out", str(tmp_path), *extra]
+        assert main(argv + (["--json"] if json_out else [])) == 0
+        out = capsys.readouterr().out
+        return json.loads(out) if json_out else out
+
+    plain = run()
+    assert plain["fell"] is True and plain["fell_reason"] == "range_limit"
+    why = plain["why_it_fell"]
+    assert why[0].startswith("why it fell: the range limit cut the servo input") and f"{plain['fall_time_s']:.3g} s" \
+        in why[0]
+    slope = [ln for ln in why if "bridge's measured slope" in ln]
+    offsets = [ln for ln in why if "untrimmed DC errors" in ln]
+    assert len(slope) == 1 and "--calibrate" in slope[0] and "-6." in slope[0]   # the loaded bridge, ~6 % low
+    assert len(offsets) == 1 and "pendulab trim" in offsets[0] and "--opamp ua741_ideal" in offsets[0]
+    text = run(json_out=False)                                  # the summary prints the same lines
+    assert all(ln.strip() in text for ln in why)
+    # --calibrate answers the slope: that cause is gone, the offsets' stays
+    calibrated = run("--calibrate")
+    assert not [ln for ln in calibrated["why_it_fell"] if "bridge's measured slope" in ln]
+    assert [ln for ln in calibrated["why_it_fell"] if "untrimmed DC errors" in ln]
+    # and with the error-free op-amps as well, the loop stays up and there is nothing to say
+    fixed = run("--calibrate", "--opamp", "ua741_ideal")
+    assert fixed["fell"] is False and fixed["why_it_fell"] == []

@@ -125,3 +125,49 @@ def test_the_integrator_is_accepted_and_checked(capsys, tmp_path):
     rows = {r["key"]: r["value"] for r in check["values"]}
     assert rows["circuits.integrator.ki_per_s"] == pytest.approx(integ.ki_per_s)
     assert rows["circuits.integrator.w_leak_rad_s"] == pytest.approx(integ.w_leak_rad_s)
+
+
+# -- the done-when: docs/balance/chosen.toml with only [friction] b changed runs the same K_sys -------------
+
+CHOSEN = __import__("pathlib").Path(__file__).resolve().parents[1] / "docs" / "balance" / "chosen.toml"
+
+
+def _b_changed(text: str, factor: float) -> str:
+    """``text`` with only its ``[friction] b`` scaled by ``factor`` (every other byte as it was)."""
+    import re
+
+    head, sep, rest = text.partition("\n[friction]\n")
+    section, nxt, tail = rest.partition("\n[")
+    new, n = re.subn(r"(?m)^b = ([0-9.eE+-]+)", lambda m: f"b = {float(m.group(1)) * factor!r}", section, count=1)
+    assert sep and n == 1, "chosen.toml has no [friction] b"
+    return head + sep + new + nxt + tail
+
+
+def _chosen_gives_parts() -> bool:
+    return read_config(CHOSEN).controller_source != "poles"
+
+
+@pytest.mark.xfail(not _chosen_gives_parts(), raises=AssertionError, strict=True,
+                   reason="docs/balance/chosen.toml predates the writer that gives the summer as parts "
+                          "(its summer is comments, so its poles are placed again on the changed rig); "
+                          "this runs as a plain test once docs/balance is regenerated")
+@pytest.mark.parametrize("fidelity", ["ideal", "measured", "spice"])
+def test_chosen_toml_with_only_b_changed_runs_the_same_kz_sys(tmp_path, capsys, fidelity):
+    import dataclasses
+
+    text = CHOSEN.read_text()
+    changed = tmp_path / "chosen_b.toml"
+    changed.write_text(_b_changed(text, 0.5))
+    a, b = read_config(CHOSEN), read_config(changed)
+    assert b.rig.b == pytest.approx(0.5 * a.rig.b, rel=1e-12) and dataclasses.replace(b.rig, b=a.rig.b) == a.rig
+    runs = []
+    for path in (CHOSEN, changed):
+        argv = ["cosim", "--config", str(path), "--fidelity", fidelity, "--t-end", "0.2", "--no-animation", "--json",
+                "--out", str(tmp_path / "o")]
+        rc = main(argv)
+        out = capsys.readouterr().out
+        assert rc == 0, out
+        runs.append(json.loads(out))
+    assert runs[1]["kz_sys"] == pytest.approx(runs[0]["kz_sys"], rel=1e-9, abs=0)
+    assert runs[1]["K"] == pytest.approx(runs[0]["K"], rel=1e-9, abs=0)
+    assert runs[1]["peak_torque_nm"] != runs[0]["peak_torque_nm"]    # the same controller on another plant

@@ -179,3 +179,30 @@ def test_the_integrators_swing_bounds_what_it_can_take_out(characteristics, sens
             left = 1 - fig["rail"] / needed          # the share of the bias beyond the rail
             assert rests[off][1] == pytest.approx(left * rests[off][0], rel=0.05)
     assert abs(0.2 / g) > fig["rail"] > abs(0.05 / g)  # the two cases are on either side
+
+
+def test_the_ideal_loop_leaks_as_the_configs_integrator_circuit_does():
+    # every fidelity runs the same controller: where the config gives [circuits.integrator], the
+    # ideal loop's integrator leaks at its 1/(R2 C1) as the measured and spice loops' op-amp does;
+    # without one it is an ideal integrator. A 20 mV bias at the summer's output, no friction: the
+    # rest point is the augmented linear loop's (q' = alpha - w q) DC solution
+    from pendulab.circuits.integrator import Integrator
+    from pendulab.cosim.loop.blocks import ideal_integrator_leak
+
+    integ = Integrator.from_targets(ki_per_s=10.0, w_leak_rad_s=0.5)
+    base = LoopConfig(model="derived", design_model="derived", friction="none", x0=(0, 0, 0, 0), t_end_s=60,
+                      gains=K_ROBUST, integral_gain=-0.8, servo_offset_v=0.02)
+    leaky = base.replace(circuits={"integrator": integ})
+    assert ideal_integrator_leak(base) == 0.0 and ideal_integrator_leak(leaky) == pytest.approx(integ.w_leak_rad_s)
+    a_ideal, _ = _rest(base)
+    a_leak, _ = _rest(leaky)
+    d = make_design(leaky)
+    A, B, K = np.asarray(d.A), np.asarray(d.B).reshape(4), np.asarray(d.K)
+    p = leaky.params
+    M = np.zeros((5, 5))
+    M[:4, :4] = A - np.outer(B, K)
+    M[:4, 4] = B * 0.8                         # u = -K x - k_I q, k_I = -0.8
+    M[4, 0], M[4, 4] = 1.0, -integ.w_leak_rad_s
+    rest = np.linalg.solve(M, -np.concatenate([B * p.Ka * p.Km * 0.02, [0.0]]))
+    assert abs(a_ideal) < 1e-4                                     # the ideal integrator: alpha back at 0
+    assert a_leak == pytest.approx(math.degrees(rest[0]), rel=0.02) and abs(a_leak) > 0.01

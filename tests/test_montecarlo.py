@@ -1,5 +1,6 @@
 """Monte-Carlo tolerance analysis (cosim/montecarlo.py): ngspice for real, workers, dask, faults."""
 import json
+import math
 import os
 import signal
 import threading
@@ -405,3 +406,35 @@ def test_trim_resets_the_summer_gains_and_zeroes_the_bridge():
     assert trimmed["summer"].gains == pytest.approx(nominal["summer"].gains, rel=1e-12)
     assert trimmed["summer"].R1 == sample["summer"].R1 != nominal["summer"].R1
     assert trimmed["bridge"].R6 == sample["bridge"].R6 and trimmed["bridge"].R8_wiper != sample["bridge"].R8_wiper
+
+
+def test_calibrate_sizes_k_sys_for_the_measured_bridge(capsys):
+    # ``montecarlo --calibrate`` (issue 23 item 4): K_sys divided by the nominal chain's measured
+    # bridge slope and K_d, as ``cosim --calibrate``: the realised beta gain comes back to the
+    # design's (the loaded bridge reads about 6 % low) and the nominal loop is stable again
+    runs = []
+    for extra in ((), ("--calibrate",)):
+        code, out, err = run(capsys, "montecarlo", "--samples", 1, "--seed", 0, "--workers", 1, "--no-corners",
+                             "--json", *extra)
+        assert code == 0, err
+        runs.append(json.loads(out))
+    plain, cal = runs
+    assert plain["K_design"] == cal["K_design"]                       # the same design, other divisors
+    bridge = cal["outcomes"]["nominal"]["figures"]["bridge"]["gain_v_per_deg"]
+    assert cal["sensor_gains_design"][2] == pytest.approx(math.degrees(bridge), rel=1e-9)   # the measured slope
+    ratio = plain["sensor_gains_design"][2] / cal["sensor_gains_design"][2]
+    assert ratio > 1.04                                                # the bridge reads low ...
+    assert cal["kz_sys"][2] == pytest.approx(plain["kz_sys"][2] * ratio, rel=1e-9)   # ... and K_sys makes it up
+    assert cal["kz_sys"][:2] == pytest.approx(plain["kz_sys"][:2], rel=1e-12)        # alpha's path untouched
+
+    def nominal(d, name):
+        return d["statistics"][f"K_ratio.{name}"]["nominal"]
+
+    # uncalibrated, the beta gain the chain realises is ~6 % short of alpha's; calibrated it matches
+    assert nominal(plain, "alpha") - nominal(plain, "beta") > 0.04
+    assert nominal(cal, "beta") == pytest.approx(nominal(cal, "alpha"), abs=2e-3)
+    # the nominal loop on the thesis's model: unstable uncalibrated (the ~6 % short beta gain), stable calibrated
+    assert plain["statistics"]["max_real_pole.thesis"]["nominal"] > 0 > cal["statistics"]["max_real_pole.thesis"][
+        "nominal"]
+    rows = [{r["criterion"]: r["passed"] for r in d["yield"]} for d in runs]
+    assert rows[1]["closed loop stable, thesis model"] > rows[0]["closed loop stable, thesis model"]

@@ -196,9 +196,8 @@ def design_residuals(candidate, sensor_params, part: str = "ua741", runner=None)
     if candidate.structure == "cascade":
         return None
     cfg = chosen_config(candidate, sensor_params)
-    rp = real_parts(part, params=cfg.rig, model="derived", calibrate=False, designs=cfg.circuit_designs(),
-                    poles=cfg.poles, runner=runner)
-    return bench_residuals(rp.config("spice", friction="none", poles=tuple(cfg.poles)), runner=runner)
+    rp = real_parts(part, cfg, calibrate=False, runner=runner)
+    return bench_residuals(rp.config("spice", friction="none"), runner=runner)
 
 
 def _residual_lines(residuals, step: str) -> list[str]:

@@ -10,6 +10,7 @@ the futures cancelled on an error); without one they run here, one after another
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import os
 import time
@@ -48,8 +49,6 @@ def sample_config(candidate: Candidate, sample: Sample, uncertainty: Uncertainty
     part ``uncertainty.opamp`` and its own drawn errors (the bridge's zeroed: its R8 trim). The
     integral structure's integrator (``candidate.extras["integrator"]``) takes its own.
     """
-    from pendulab.cosim.loop import LoopConfig
-
     base = sensor_params if sensor_params is not None else candidate.params
     params = dataclasses.replace(base, b=sample.b)
     K = tuple(float(k * f) for k, f in zip(candidate.K, sample.gain_factors))
@@ -88,16 +87,25 @@ def sample_config(candidate: Candidate, sample: Sample, uncertainty: Uncertainty
                 extra["opamp_errors"] = tuple(extra.get("opamp_errors", ())) + own
     if circuits:
         extra["circuits"] = circuits
-    return LoopConfig(
-        fidelity=fidelity, model="derived", design_model="derived", friction="deadzone",
+    return _sample_rig(base, float(candidate.integral_gain)).loop_config(
+        fidelity=fidelity, model="derived", design_model="derived", params=params,
         deadzone_fraction=sample.friction_level, asymmetric_deadzone=sample.asymmetric,
-        x0=(sample.alpha0_rad, 0.0, 0.0, 0.0), t_end_s=uncertainty.t_end_s,
-        noise_std=uncertainty.noise_std, seed=sample.seed,
-        pot_gain_error=sample.pot_gain_error, tach_gain_error=sample.tach_gain_error,
-        beta_pot_gain_error=sample.beta_pot_gain_error, params=params,
-        characteristics=characteristics if fidelity != "ideal" else None,
-        gains=K, dither=candidate.dither, **extra,
+        x0=(sample.alpha0_rad, 0.0, 0.0, 0.0), t_end_s=uncertainty.t_end_s, noise_std=uncertainty.noise_std,
+        seed=sample.seed, pot_gain_error=sample.pot_gain_error, tach_gain_error=sample.tach_gain_error,
+        beta_pot_gain_error=sample.beta_pot_gain_error, circuits=extra.pop("circuits", None),
+        characteristics=characteristics if fidelity != "ideal" else None, gains=K, dither=candidate.dither, **extra,
     )
+
+
+@functools.lru_cache(maxsize=64)
+def _sample_rig(rig, integral_gain: float):
+    """The rig configuration a balance sample perturbs (:meth:`pendulab.cosim.config.RigConfig.loop_config`
+    derives its loop): the candidate's rig, the full dead zone of the uncertainty model (each
+    sample draws its level and asymmetry), K placed on the derived plant, its integral action."""
+    from pendulab.cosim.config import RigConfig
+
+    return RigConfig(rig=rig, friction_model="deadzone", deadzone_fraction=1.0, design_model="derived",
+                     integral_gain=integral_gain, source="<balance sample>")
 
 
 def _run_chunk(candidate, samples, uncertainty, fidelity, characteristics, sensor_params,

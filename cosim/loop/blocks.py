@@ -287,6 +287,14 @@ def integrator_design(config: LoopConfig):
     return d
 
 
+def ideal_integrator_leak(config: LoopConfig) -> float:
+    """The ideal loop's integrator leak [rad/s]: 1/(R2 C1) of the config's own integrator circuit
+    (``circuits["integrator"]``), so that every fidelity runs the same controller; 0 (an ideal
+    integrator) where the config gives none."""
+    d = (config.circuits or {}).get("integrator")
+    return 0.0 if d is None else float(d.w_leak_rad_s)
+
+
 def integrator_figures(config: LoopConfig) -> dict:
     """What the measured loop takes of the integrator (:func:`integrator_design`), from its parts.
 

@@ -400,7 +400,9 @@ class LoopConfig:
     integral_gain : float
         k_I [N m/(rad s)] of integral action on alpha: the torque gets -k_I times the integral of
         the sensed alpha (u = -K x - k_I q, q' = alpha). 0 (default): no integrator state, the loop
-        as without it. ``ideal``: an ideal integrator. ``measured``: the op-amp integrator
+        as without it. ``ideal``: the integral of the sensed alpha, leaking at the 1/(R2 C1) of
+        ``circuits["integrator"]`` where given (the same controller as ``measured`` and ``spice``
+        run), else an ideal integrator. ``measured``: the op-amp integrator
         ``circuits["integrator"]`` (:class:`pendulab.circuits.Integrator`; the default design if
         absent) on the alpha pot's voltage, into a fifth summer input sized for k_I against its
         nominal 1/(R1 C1): its leak 1/(R2 C1), its output clipped at its op-amp's swing (which is

@@ -151,9 +151,13 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool = False, h: float | None =
 
 
 def _integral_plan(configs, col, P, designs):
-    """The integrator on alpha: k_I (ideal), or the op-amp integrator's figures (measured)."""
+    """The integrator on alpha: k_I and the leak of the config's integrator circuit (ideal), or the
+    op-amp integrator's figures (measured)."""
     out = {"kI": col([c.integral_gain for c in configs])}
     if P["fidelity"] != "measured":
+        from pendulab.cosim.loop.blocks import ideal_integrator_leak
+
+        out["wl"] = col([ideal_integrator_leak(c) for c in configs])
         return out
     from pendulab.cosim.loop.blocks import integrator_figures
 
@@ -271,6 +275,7 @@ def _pack(P) -> Packed:
     integ = P.get("int")
     if integ is not None:
         vals["kI"] = integ["kI"]
+        vals["i_wl"] = integ["wl"]
         if measured:
             for k in ("ki", "wl", "e_in", "vos", "g", "rail"):
                 vals["i_" + k] = integ[k]

@@ -143,8 +143,10 @@ def _stage(t, a, ad, b, bd, z2, na, nt, nb, q, p, fl, tx, ty, tl):
         T = -(p[I_K0] * (kpe * a + na / Kp - r) + p[I_K1] * (p[I_KTE] * ad + nt / Kt)
               + p[I_K2] * (p[I_KBE] * b + _RAD * nb) + p[I_K3] * bd)
         if has_int:
+            # the integral of the sensed alpha, leaking as the config's integrator circuit does
+            # (i_wl = 1/(R2 C1); 0, an ideal integrator, without one)
             T = T - p[I_KI] * q
-            qd = kpe * a + na / Kp - r
+            qd = kpe * a + na / Kp - r - p[I_IWL] * q
         if fl[F_OFFSET] != 0:
             T = T + KaKm * p[I_SERVO_OFFSET]
         if has_dither:

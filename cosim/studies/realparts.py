@@ -14,9 +14,10 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field
+from typing import Any
 import numpy as np
 
-from pendulab.cosim.plant.params import THESIS_RIG, RigParams
+from pendulab.cosim.plant.params import RigParams
 
 __all__ = ["RealParts", "real_parts", "cached_real_parts", "part_designs", "rest_point", "rest_alpha_deg",
            "CHAIN_DESIGNS"]
@@ -51,6 +52,8 @@ class RealParts:
         The rig, K_bp K_b and K_d calibrated to the measured bridge and differentiator (or not).
     model : str
         The plant K is placed on.
+    rig_config : RigConfig or None
+        The rig configuration the parts are of; :meth:`config` derives its loops from it.
     """
 
     part: str
@@ -60,14 +63,18 @@ class RealParts:
     model: str = "thesis"
     calibrated: bool = True
     extra: dict = field(default_factory=dict)
+    rig_config: Any = None    # the RigConfig the parts are of (None: the thesis's)
 
     def config(self, fidelity: str, **kw):
-        """A :class:`cosim.loop.LoopConfig` of ``fidelity`` on these parts (``kw``: its other fields)."""
-        from pendulab.cosim.loop import LoopConfig
+        """The :class:`cosim.loop.LoopConfig` of ``fidelity`` on these parts: the rig configuration's
+        own loop (:meth:`pendulab.cosim.config.RigConfig.loop_config`) on the calibrated rig, these
+        designs and their characteristics, without integral action (the DC trim is the state
+        feedback's: the bench shorts the integrator's C1 while it trims). ``kw``: other fields."""
+        from pendulab.cosim.config import THESIS_CONFIG
 
-        kw.setdefault("model", self.model)
-        kw.setdefault("characteristics", self.characteristics)
-        return LoopConfig(fidelity=fidelity, params=self.params, circuits=self.designs, **kw)
+        rig = THESIS_CONFIG if self.rig_config is None else self.rig_config
+        kw = {"model": self.model, "characteristics": self.characteristics, "integral_gain": 0.0, **kw}
+        return rig.loop_config(fidelity=fidelity, params=self.params, circuits=self.designs, **kw)
 
     def offsets(self) -> dict:
         """Each block's measured output offset [V] (inputs at zero)."""
@@ -95,44 +102,48 @@ def _measure(names, designs, runner=None) -> dict:
     return to_jsonable(analyze_to_dict(measure_all(list(names), designs=designs, runner=runner)))
 
 
-def real_parts(part: str = "ua741", params: RigParams = THESIS_RIG, model: str = "thesis",
-               calibrate: bool = True, designs=None, poles=None, runner=None) -> RealParts:
-    """Measure the chain with datasheet op-amps ``part`` and size its summer (see the module docstring).
+def real_parts(part: str = "ua741", config=None, calibrate: bool = True, model: str | None = None,
+               runner=None) -> RealParts:
+    """Measure the chain of rig configuration ``config`` with datasheet op-amps ``part`` and size its
+    summer (see the module docstring).
 
     Parameters
     ----------
     part : str
         A key of :data:`circuits.opamps.PARTS` (default the 741, the thesis's part).
-    params : RigParams
-        The rig before calibration.
-    model : {"thesis", "derived"}
-        The plant K is placed on.
+    config : RigConfig, optional
+        The rig, its circuits (the thesis's where it gives none) and its controller: a summer it
+        gives as parts is kept (its op-amps ``part``), else the summer is sized for its poles placed
+        on the (calibrated) rig. None: the thesis's configuration.
     calibrate : bool
         Put the measured K_bp K_b and K_d into the rig (``pendulab cosim --calibrate``).
-    designs : mapping, optional
-        Designs to start from instead of the thesis's (a rig configuration's, a trimmed chain's).
-    poles : 4 complex, optional
-        The closed-loop poles (default the thesis's).
+    model : {"thesis", "derived"}, optional
+        The plant (and the model K is placed on); default the configuration's ``[design] model``.
     """
     from pendulab.circuits.chain import Chain
+    from pendulab.cosim.config import THESIS_CONFIG
     from pendulab.cosim.controller.calibrate import calibrated_params
-    from pendulab.cosim.loop import LoopConfig
     from pendulab.cosim.loop.blocks import make_design
 
+    config = THESIS_CONFIG if config is None else config
+    model = config.design_model if model is None else model
+    designs = config.circuit_designs()
     blocks = part_designs(part, designs)
     ch = _measure(CHAIN_DESIGNS, blocks, runner)
-    rig = calibrated_params(params, ch) if calibrate else params
-    kw = {} if poles is None else {"poles": tuple(poles)}
-    design = make_design(LoopConfig(model=model, params=rig, **kw))
-    # the summer: sized for this design's K_sys, its op-amps the part too
-    summer = Chain.default(gains=tuple(-design.kz_sys), designs=blocks).summer.replace(opamp=blocks["bridge"].opamp)
+    rig = calibrated_params(config.rig, ch) if calibrate else config.rig
+    loop = config.loop_config(params=rig, model=model, circuits=None, integral_gain=0.0)
+    op = blocks["bridge"].opamp
+    if loop.gains is not None:   # the controller as its parts: that summer, its op-amps the part
+        summer = designs["summer"].replace(opamp=op)
+    else:                        # the summer sized for this design's K_sys, its op-amps the part too
+        summer = Chain.default(gains=tuple(-make_design(loop).kz_sys), designs=blocks).summer.replace(opamp=op)
     blocks["summer"] = summer
     ch.update(_measure(["summer"], {"summer": summer}, runner))
     ch.pop("schema_version", None)
     from pendulab.analysis.jsonio import SCHEMA_VERSION
 
     ch["schema_version"] = SCHEMA_VERSION
-    return RealParts(part, blocks, ch, rig, model, calibrate)
+    return RealParts(part, blocks, ch, rig, model, calibrate, rig_config=config)
 
 
 @functools.lru_cache(maxsize=4)

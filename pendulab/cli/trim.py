@@ -61,7 +61,7 @@ def run(args) -> int:
     bench = _bench(args)
     config = load_config(args)
     rig = "the thesis's rig" if config.source == "<thesis>" else config.source
-    rp = real_parts(args.part, params=config.rig, designs=config.circuit_designs())
+    rp = real_parts(args.part, config)
     loop = rp.config("spice", friction="none", compensator=args.compensator, t_end_s=8.0)
     residuals = bench_residuals(loop, bench)
     if not (args.simulate or args.samples):

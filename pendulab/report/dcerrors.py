@@ -54,8 +54,7 @@ def _dc_errors(config, part, samples, seed, t_end_s, progress, save, runner) -> 
         if progress is not None:
             progress(msg)
 
-    designs = config.circuit_designs()
-    rp = real_parts(part, params=config.rig, designs=designs)
+    rp = real_parts(part, config)
     say(f"      {rp.summary()}")
     base = dict(friction="none", t_end_s=t_end_s)
     spice = rp.config("spice", **base)
@@ -73,7 +72,7 @@ def _dc_errors(config, part, samples, seed, t_end_s, progress, save, runner) -> 
     # Appendix A.5's case (its dead zone and its compensator) on the 741 typical and worst case
     a5 = {}
     for p in ("ua741", "ua741_worst"):
-        rpp = rp if p == part else real_parts(p, params=config.rig, designs=designs)
+        rpp = rp if p == part else real_parts(p, config)
         cfg = rpp.config("spice", friction="deadzone", deadzone_fraction=1.0, asymmetric_deadzone=True,
                          compensator=True, t_end_s=t_end_s)
         cfg_t, tr = trimmed_config(cfg, runner)
