@@ -147,9 +147,10 @@ def _chosen_gives_parts() -> bool:
     return read_config(CHOSEN).controller_source != "poles"
 
 
-@pytest.mark.xfail(not _chosen_gives_parts(), raises=AssertionError, strict=True,
+@pytest.mark.xfail(not _chosen_gives_parts(), raises=(AssertionError, ValueError), strict=True,
                    reason="docs/balance/chosen.toml predates the writer that gives the summer as parts "
-                          "(its summer is comments, so its poles are placed again on the changed rig); "
+                          "(its summer is comments, so its poles are placed again on the changed rig: at half "
+                          "its b the summer is out of reach, the issue's 'cosim even refuses the file'); "
                           "this runs as a plain test once docs/balance is regenerated")
 @pytest.mark.parametrize("fidelity", ["ideal", "measured", "spice"])
 def test_chosen_toml_with_only_b_changed_runs_the_same_kz_sys(tmp_path, capsys, fidelity):

@@ -421,7 +421,8 @@ def test_calibrate_sizes_k_sys_for_the_measured_bridge(capsys):
     plain, cal = runs
     assert plain["K_design"] == cal["K_design"]                       # the same design, other divisors
     bridge = cal["outcomes"]["nominal"]["figures"]["bridge"]["gain_v_per_deg"]
-    assert cal["sensor_gains_design"][2] == pytest.approx(math.degrees(bridge), rel=1e-9)   # the measured slope
+    # the measured slope (calibrated on its own ngspice run of the nominal chain: the same to 1e-8)
+    assert cal["sensor_gains_design"][2] == pytest.approx(math.degrees(bridge), rel=1e-6)
     ratio = plain["sensor_gains_design"][2] / cal["sensor_gains_design"][2]
     assert ratio > 1.04                                                # the bridge reads low ...
     assert cal["kz_sys"][2] == pytest.approx(plain["kz_sys"][2] * ratio, rel=1e-9)   # ... and K_sys makes it up
