@@ -201,7 +201,7 @@ def test_b_interval_from_an_identified_swing_reaches_the_search(characteristics,
                          verify=False, rig_change=False, screen=2)
     assert all(0.0039 <= s.b <= 0.0041 for r in res.results for s in r.scores)
     assert res.chosen.candidate.b_range == (0.0039, 0.0041)
-    assert "b drawn in [0.0039, 0.0041]" in res.text() and "none drawn" in res.text()
+    assert "b drawn log-uniform in [0.0039, 0.0041]" in res.text() and "none drawn" in res.text()
 
 
 def test_chosen_design_balances_in_spice_from_its_config_without_model(tmp_path, capsys):
