@@ -228,19 +228,32 @@ def animate_cosim(result, path, fps: int = 10, max_frames: int = 120, size_in: f
 def _write_gif(fig, draw, n: int, fps: int, path) -> None:
     """Draw frames ``draw(0..n-1)`` of ``fig`` and write them as a looping GIF at ``fps``.
 
-    Every frame has the same few colours (a still background, the same artists moving), so one
-    palette, taken from the first frame, serves all of them: Pillow's own GIF writer (matplotlib's
-    PillowWriter) quantizes each frame afresh, which was most of an animation's cost.
+    The still background (arc, axis, bench, the axes' frame) is rendered once and each frame
+    restores it and draws only the artists ``draw`` returns on top (blitting), which saves about a
+    quarter of an animation's CPU (most of the rest is the time label's text rendering). The
+    frames are a full redraw's pixel for pixel while the moving artists stay inside the axes'
+    frame (a full redraw draws the spines over them), as the pendulum does (the limits are 1.15
+    times its reach); ``tests/test_gif_blit.py``. Every frame has the same few colours, so
+    one palette, taken from the first frame, serves all of them: Pillow's own GIF writer
+    (matplotlib's PillowWriter) quantizes each frame afresh, which was most of the rest.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from PIL import Image
 
     canvas = FigureCanvasAgg(fig)
+    moving = draw(0)
+    for a in moving:
+        a.set_animated(True)       # left out of the background's draw
+    canvas.draw()
+    background = canvas.copy_from_bbox(fig.bbox)
     frames = []
     for k in range(n):
-        draw(k)
-        canvas.draw()
-        frames.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3]))
+        canvas.restore_region(background)
+        for a in draw(k):
+            a.axes.draw_artist(a)
+        frames.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3].copy()))
+    for a in moving:
+        a.set_animated(False)
     palette = frames[0].quantize(colors=128, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
     indexed = [palette] + [f.quantize(palette=palette, dither=Image.Dither.NONE) for f in frames[1:]]
     indexed[0].save(path, format="GIF", save_all=True, append_images=indexed[1:], duration=int(round(1000 / fps)),
