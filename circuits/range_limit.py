@@ -26,7 +26,7 @@ __all__ = ["RangeLimit", "THESIS_POT_GAIN_V_PER_RAD", "THESIS_LIMIT_DEG"]
 THESIS_POT_GAIN_V_PER_RAD = 0.2584   # geared alpha pot [V/rad], Appendix A.1
 THESIS_LIMIT_DEG = 45.0              # trip angle, Appendix A.1 and section 5.1
 #: the bench's slow windows about the design trip angle [deg] (the trip and release land about
-#: +0.4 / -0.35 deg from it; a design's own parts set it, only the op-amp model's offsets are not in it;
+#: +0.4 / -0.35 deg from it; a design's own parts set it, the op-amp's DC errors widen both, RangeLimit.offset_allowance_deg;
 #: a crossing outside the windows falls back to the full sweep). They were -2 / +2.5 deg: these
 #: take 22 % fewer points for the same trip points (tests/test_range_limit_bench.py)
 WINDOW_BELOW_DEG = 1.0
@@ -96,13 +96,26 @@ class RangeLimit(CircuitBase):
         """The trip angle the parts imply, ignoring op-amp offsets [deg]."""
         return math.degrees(self.v_ref / (self.amp_gain * self.pot_gain_v_per_rad))
 
+    def offset_allowance_deg(self) -> float:
+        """How far this design's op-amp DC errors may move the trip angles [deg]: twice the shift of
+        the x10 amplifier's output by its offset voltage (times its noise gain 1 + R_f/R_in) and
+        bias current (through R_f), plus a comparator's offset, referred to alpha. 0 for an op-amp
+        model without DC errors. The datasheet 741's typical errors (1 mV, 80 nA) move the trips
+        by about 0.44 deg, which put the negative release outside the old windows: every design
+        then fell back to the full sweep (0.8 s of CPU a design instead of 13 ms)."""
+        errors = getattr(self.opamp, "errors", None)
+        if errors is None:
+            return 0.0
+        shift_v = abs(errors.vos_v) * (2.0 + self.amp_gain) + abs(errors.ib_a) * self.Ra_f
+        return math.degrees(2.0 * shift_v / (self.amp_gain * self.pot_gain_v_per_rad))
+
     def sweep_points(self) -> tuple:
         """The bench's alpha sweep as ``((t_s, alpha_deg), ...)`` corners of a piecewise-linear source.
 
         The full triangle 0 -> +A -> -A -> 0 over ``sweep_s`` (``full_sweep``), or the same
         triangle's rate kept only where the relay can act: from ``WINDOW_BELOW_DEG`` below the
         design's trip angle (:attr:`design_limit_deg`, from this design's own parts) to
-        ``WINDOW_ABOVE_DEG`` above it and back, on each side, and 50 times that rate in between,
+        ``WINDOW_ABOVE_DEG`` above it, each widened by :meth:`offset_allowance_deg`, and back, on each side, and 50 times that rate in between,
         stepped at ``sweep_s / WINDOW_STEPS``. The trip and release points come from the same
         rate as in the full sweep (the relay's coil and the 741s' slew make them rate-dependent),
         in about a tenth of its points (an eighth of its time). When the
@@ -111,7 +124,8 @@ class RangeLimit(CircuitBase):
         A, T = self.sweep_deg, self.sweep_s
         full = ((0.0, 0.0), (T / 4, A), (3 * T / 4, -A), (T, 0.0))
         L = self.design_limit_deg
-        lo, hi = L - WINDOW_BELOW_DEG, min(L + WINDOW_ABOVE_DEG, A)
+        allow = self.offset_allowance_deg()
+        lo, hi = L - WINDOW_BELOW_DEG - allow, min(L + WINDOW_ABOVE_DEG + allow, A)
         if self.full_sweep or not (0.0 < lo < hi) or L >= A:
             return full
         slow = 4.0 * A / T          # [deg/s], the triangle's rate

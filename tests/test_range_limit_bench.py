@@ -44,7 +44,7 @@ def test_a_trip_outside_the_windows_falls_back_to_the_full_sweep(runner):
     # a coil 40x slower delays the pull-in by several degrees at the sweep's rate: past the window
     rl = default_design("range_limit").replace(relay=Relay(coil_h=4.0))
     full = measure("range_limit", rl.replace(full_sweep=True), runner).figures
-    assert full["trip_pos_deg"] > rl.design_limit_deg + WINDOW_ABOVE_DEG
+    assert full["trip_pos_deg"] > rl.design_limit_deg + WINDOW_ABOVE_DEG + rl.offset_allowance_deg()
     fast = measure("range_limit", rl, runner).figures
     assert [fast[q] for q in POINTS] == [full[q] for q in POINTS]
 
@@ -52,9 +52,33 @@ def test_a_trip_outside_the_windows_falls_back_to_the_full_sweep(runner):
 def test_windows_sit_about_the_design_limit():
     rl = default_design("range_limit")
     angles = np.array([a for _, a in rl.sweep_points()])
-    L = rl.design_limit_deg
-    assert angles.max() == pytest.approx(L + WINDOW_ABOVE_DEG) and angles.min() == pytest.approx(-L - WINDOW_ABOVE_DEG)
-    assert sorted(set(np.round(np.abs(angles), 9)))[1] == pytest.approx(L - WINDOW_BELOW_DEG)
+    L, allow = rl.design_limit_deg, rl.offset_allowance_deg()
+    assert 0.5 < allow < 1.5          # the default datasheet 741's typical V_os and I_b: about 0.9 deg
+    assert angles.max() == pytest.approx(L + WINDOW_ABOVE_DEG + allow)
+    assert angles.min() == pytest.approx(-L - WINDOW_ABOVE_DEG - allow)
+    assert sorted(set(np.round(np.abs(angles), 9)))[1] == pytest.approx(L - WINDOW_BELOW_DEG - allow)
+    from pendulab.circuits.catalog import designs_with_opamp
+
+    assert designs_with_opamp("ua741_ideal")["range_limit"].offset_allowance_deg() == 0.0
+
+
+def test_the_default_741s_offsets_do_not_send_the_bench_to_the_full_sweep(runner, monkeypatch):
+    # the datasheet 741's typical offsets move the trips about 0.44 deg; with windows blind to them
+    # the negative release fell outside and every design ran the full sweep too (0.8 s, not 23 ms)
+    from pendulab.analysis import characteristics
+
+    runs = []
+    real = characteristics._run
+
+    def counting(runner_, design, save, analyses=None):
+        runs.append(design.full_sweep)
+        return real(runner_, design, save, analyses)
+
+    monkeypatch.setattr(characteristics, "_run", counting)
+    for rl in _designs():
+        runs.clear()
+        measure("range_limit", rl, runner)
+        assert runs == [False]
 
 
 @pytest.mark.parametrize("save, message", [(("v(out); shell rm",), "expected vector names"),
