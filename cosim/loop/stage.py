@@ -152,8 +152,7 @@ def _stage(t, a, ad, b, bd, z2, na, nt, nb, q, p, fl, tx, ty, tl):
             else:
                 s = table(s, tx[2], ty[2], tl[2])
         vs = p[I_ENABLED] * s
-        T, clipped = amplifier_clip(KaKm * vs, ad, p)
-        act = act and not clipped
+        T = KaKm * vs
     else:
         vb = 0.0
         act = True
@@ -172,8 +171,8 @@ def _stage(t, a, ad, b, bd, z2, na, nt, nb, q, p, fl, tx, ty, tl):
         if fl[F_COMP] != 0:
             T = T + (p[I_CP] if T > 0 else (p[I_CN] if T < 0 else 0.0))
         vs = T / KaKm
-        T, clipped = amplifier_clip(T, ad, p)
-        act = not clipped
+    T, clipped = amplifier_clip(T, ad, p)   # the servo amplifier's limits, in every fidelity
+    act = act and not clipped
     derived = fl[F_DERIVED] != 0
     fric = fl[F_FRICTION]
     if fric == FRICTION_DEADZONE:
