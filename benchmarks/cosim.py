@@ -31,6 +31,10 @@ Rules of the comparison
   Python, interleaved, and a Python host's floor with each pair of callbacks (a host that replays
   a real run's sources and does nothing else). The report (G) has no peer: its wall time in fresh
   processes (up to three runs, each cold), the CPU of each and its workers, and the load.
+* The command line's start (H): ``pendulab --version``, ``--help`` and ``cosim`` (ideal, 10 s),
+  each in a fresh process after an untimed warm-up call, the minimum of the repeats, wall and CPU.
+  The noisy lock step (C, last rows): the balance's sensor noise, Gear trtol 50 (the lock step's
+  options) against ngspice's default trap, interleaved (docs/lockstep-cost.md).
 * Batches and the Monte Carlo have no outside peer with the same model; their peer is pendulab's
   own per-run path (N single runs; the per-sample Monte Carlo with the full range-limit sweep,
   as it was before issue 13), run on the same inputs.
@@ -350,8 +354,60 @@ def lock_step(args, mcase):
         record("C", "a Python host's floor, Python callbacks", float("nan"), float(np.median(fl_py)), min(fl_py),
                before, after, note=f"lock step with Python callbacks {min(ls_py) / min(fl_py):.2f}x of it")
         exchange_steps(runner, spice, spice_cpu)
+        noisy_lock_step(runner, spice, args.repeat)
     finally:
         runner.close()
+
+
+#: the balance search's sensor noise (pendulab.cosim.balance.Uncertainty.noise_std): a new sample
+#: every exchange, which is what made its verification's lock steps slow (docs/lockstep-cost.md)
+BALANCE_NOISE = (1e-3, 2e-3, 0.01)
+
+
+def noisy_lock_step(runner, spice, repeat):
+    """The same lock step with the balance's sensor noise, on the lock step's integration options
+    (Gear, trtol 50) and on ngspice's defaults (trap), interleaved; alpha's difference between them."""
+    noisy = spice.replace(noise_std=BALANCE_NOISE, seed=1)
+    fn = _worker_side("_spice_cpu_options")
+    before = load()
+    gear, trap = [], []
+    for _ in range(max(1, repeat // 2)):
+        gear.append(runner.call(fn, noisy, True, timeout_s=900))
+        trap.append(runner.call(fn, noisy, False, timeout_s=900))
+    after = load()
+    g, t = min(gear, key=lambda r: r[0]), min(trap, key=lambda r: r[0])
+    d_alpha = float(np.degrees(np.abs(g[1] - t[1]).max()))
+    record("C", "lock step with the balance's sensor noise, Gear trtol 50 (the default)", float("nan"),
+           float(np.median([r[0] for r in gear])), g[0], before, after,
+           points_per_exchange=f"{g[2]:.2f}", ratio=f"{t[0] / g[0]:.2f}x less CPU than trap",
+           alpha_difference_deg=f"{d_alpha:.4f}")
+    record("C", "lock step with the balance's sensor noise, trap (ngspice's defaults, before)", float("nan"),
+           float(np.median([r[0] for r in trap])), t[0], before, after, points_per_exchange=f"{t[2]:.2f}")
+
+
+def _spice_cpu_options(config, options=True):
+    """(CPU seconds, alpha [rad], accepted points an exchange) of one lock step in this process,
+    with the lock step's integration options or (False) on ngspice's defaults."""
+    from pendulab.cosim.loop import lockstep
+
+    traces = []
+    real_run, real_opts = lockstep.run_lockstep, lockstep.with_lockstep_options
+
+    def counting(*a, **kw):
+        tr = real_run(*a, **kw)
+        traces.append(tr)
+        return tr
+
+    lockstep.run_lockstep = counting
+    if not options:
+        lockstep.with_lockstep_options = lambda deck: deck
+    try:
+        c0 = time.process_time()
+        r = lockstep.run_spice_here(config, compiled=False)
+        cpu = time.process_time() - c0
+    finally:
+        lockstep.run_lockstep, lockstep.with_lockstep_options = real_run, real_opts
+    return cpu, np.array(r.x[:, 0]), traces[0].accepted_points / max(1, len(r.t) - 1)
 
 
 def _fresh_worker_cpu(config) -> float:
@@ -577,6 +633,44 @@ def montecarlo(args):
            per_sample_ms=f"{per * 1e3:.0f}", ratio=f"{per / (wall / n):.1f}x the batched run's wall time a sample")
 
 
+def _fresh(cmd, cwd) -> tuple[float, float]:
+    """(wall, CPU) seconds of ``cmd`` in a fresh process (its own CPU and its children's)."""
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _, status, ru = os.wait4(proc.pid, 0)
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} exited {proc.returncode}")
+    return wall, ru.ru_utime + ru.ru_stime
+
+
+def start_up(args):
+    """H. The command line's start (issue 29, item 2): ``pendulab --version``, ``--help`` and
+    ``cosim`` (the ideal loop, 10 s, every file it writes; and without the animation), each in a
+    fresh process on a warm machine (the numba cache filled, the modules' bytecode written by a
+    first untimed call), the minimum of ``--repeat`` interleaved repeats, wall and CPU."""
+    import tempfile
+
+    exe = str(Path(sys.executable).with_name("pendulab"))
+    print("\nH. the command line's start, fresh processes (targets: --version and --help 0.15 s, cosim 0.6 s wall)")
+    out = tempfile.mkdtemp(prefix="pendulab-bench-")
+    cmds = {"pendulab --version": [exe, "--version"], "pendulab --help": [exe, "--help"],
+            "pendulab cosim (ideal, 10 s, every file)": [exe, "cosim", "-q", "--out", out],
+            "pendulab cosim --no-animation": [exe, "cosim", "-q", "--no-animation", "--out", out]}
+    for cmd in cmds.values():
+        _fresh(cmd, out)            # warm: bytecode, numba's cache, the page cache
+    before = load()
+    runs: dict = {k: [] for k in cmds}
+    for _ in range(args.repeat):
+        for k, cmd in cmds.items():
+            runs[k].append(_fresh(cmd, out))
+    after = load()
+    for k, rs in runs.items():
+        w, c = min(r[0] for r in rs), min(r[1] for r in rs)
+        record("H", k, float("nan"), float(np.median([r[0] for r in rs])), w, before, after, cpu_s=f"{c:.3f}")
+
+
 def _cpu_now() -> float:
     """CPU seconds of this process and of its reaped children (the ngspice workers, once closed)."""
     c = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -633,7 +727,7 @@ def main(argv=None) -> int:
     ap.add_argument("--big", action="store_true", help="also batches of 100,000 variants (minutes under load)")
     ap.add_argument("--mc-batched", type=int, default=500,
                     help="samples of section F, the Monte Carlo with many samples per ngspice call")
-    ap.add_argument("--only", default="ABCDEFG", help="sections to run, e.g. AB")
+    ap.add_argument("--only", default="ABCDEFGH", help="sections to run, e.g. AB")
     ap.add_argument("--json", help="write every figure to this file")
     ap.add_argument("--batch-child", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--traces", type=int, default=1, help=argparse.SUPPRESS)
@@ -677,6 +771,8 @@ def main(argv=None) -> int:
         montecarlo_per_call(args)
     if "G" in args.only:
         report_row(args)
+    if "H" in args.only:
+        start_up(args)
     print(f"\nload average at the end {load()} (nproc {os.cpu_count()}; the machine may be shared)")
     if args.json:
         Path(args.json).write_text(json.dumps({"machine": machine(), "figures": FIGURES}, indent=2) + "\n")
