@@ -367,7 +367,10 @@ BALANCE_NOISE = (1e-3, 2e-3, 0.01)
 def noisy_lock_step(runner, spice, repeat):
     """The same lock step with the balance's sensor noise, on the lock step's integration options
     (Gear, trtol 50) and on ngspice's defaults (trap), interleaved; alpha's difference between them."""
-    noisy = spice.replace(noise_std=BALANCE_NOISE, seed=1)
+    from pendulab.circuits.catalog import designs_with_opamp
+
+    # the error-free 741's chain, as the measured case's characteristics (a loop that stays up)
+    noisy = spice.replace(noise_std=BALANCE_NOISE, seed=1, circuits=designs_with_opamp("ua741_ideal"))
     fn = _worker_side("_spice_cpu_options")
     before = load()
     gear, trap = [], []
@@ -376,11 +379,12 @@ def noisy_lock_step(runner, spice, repeat):
         trap.append(runner.call(fn, noisy, False, timeout_s=900))
     after = load()
     g, t = min(gear, key=lambda r: r[0]), min(trap, key=lambda r: r[0])
-    d_alpha = float(np.degrees(np.abs(g[1] - t[1]).max()))
+    n = min(len(g[1]), len(t[1]))
+    d_alpha = float(np.degrees(np.abs(g[1][:n] - t[1][:n]).max()))
     record("C", "lock step with the balance's sensor noise, Gear trtol 50 (the default)", float("nan"),
            float(np.median([r[0] for r in gear])), g[0], before, after,
            points_per_exchange=f"{g[2]:.2f}", ratio=f"{t[0] / g[0]:.2f}x less CPU than trap",
-           alpha_difference_deg=f"{d_alpha:.4f}")
+           alpha_difference_deg=f"{d_alpha:.4f}", steps=f"{len(g[1]) - 1} and {len(t[1]) - 1}")
     record("C", "lock step with the balance's sensor noise, trap (ngspice's defaults, before)", float("nan"),
            float(np.median([r[0] for r in trap])), t[0], before, after, points_per_exchange=f"{t[2]:.2f}")
 
