@@ -249,7 +249,14 @@ class RigConfig:
         """The :class:`pendulab.cosim.loop.LoopConfig` of this rig, built in one place: its rig, poles,
         circuits, friction and integral gain, and the controller its summer's parts give (K applied
         on ``params``, so that the summer's K_sys is what runs whatever the rig; None: K placed at
-        the poles). ``changes`` are further LoopConfig fields (``fidelity``, ``x0``, ``params`` ...)."""
+        the poles). ``changes`` are further LoopConfig fields (``fidelity``, ``x0``, ``params`` ...).
+
+        The one mapping from this configuration to the loop's (:data:`pendulab.cosim.loop.loopconfig.FIELD_GROUPS`):
+        rig: ``rig`` -> ``params``, ``friction_model`` -> ``friction``, ``deadzone_fraction``,
+        ``asymmetric_deadzone``; controller: ``poles``, ``integral_gain``, the circuits' designs ->
+        ``circuits``, the summer's parts (or gains) -> ``gains`` on ``params``. The plant and the model K
+        is placed on (``model``, ``design_model``) stay the caller's: a command's ``--model``, else
+        the file's ``[design] model`` where it sets one (``pendulab.cli.cosim.plant_model_of``)."""
         from pendulab.cosim.loop.loopconfig import LoopConfig
 
         params = changes.pop("params", self.rig)

@@ -203,15 +203,17 @@ def _dc_sensitivity(config, model, params, design):
 
     from pendulab.cosim.controller.calibrate import calibrated_params
     from pendulab.cosim.controller.design import linear_model
-    from pendulab.cosim.loop import LoopConfig, make_chain, make_design
+    from pendulab.cosim.loop import make_chain, make_design
     from pendulab.cosim.loop.measured import load_characteristics
     from pendulab.cosim.studies.sensitivity import dc_sensitivity
 
     circuits = config.circuit_designs() or None
     chars = load_characteristics(None, designs=circuits)
     poles = design.desired_poles if design.desired_poles is not None else design.closed_loop_poles
-    loop = LoopConfig(fidelity="measured", model=model, params=calibrated_params(params, chars),
-                      poles=tuple(complex(z) for z in poles), characteristics=chars)
+    # the config's own loop (RigConfig.loop_config) with this new design's poles, no integral action
+    loop = config.loop_config(fidelity="measured", model=model, params=calibrated_params(params, chars),
+                              poles=tuple(complex(z) for z in poles), gains=None, integral_gain=0.0,
+                              characteristics=chars)
     lin = linear_model(model, loop.params)
     d = make_design(loop)
     M = make_chain(loop).closed_loop_matrix(np.asarray(lin.A), np.asarray(lin.B), d.kz_sys, loop.params)
