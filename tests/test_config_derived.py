@@ -147,6 +147,28 @@ def _chosen_gives_parts() -> bool:
     return read_config(CHOSEN).controller_source != "poles"
 
 
+def _runs_the_same_kz_sys(original, tmp_path, capsys, fidelity):
+    """``original`` and a copy with only its [friction] b halved run the same K_sys and K in ``fidelity``."""
+    import dataclasses
+
+    changed = tmp_path / "chosen_b.toml"
+    changed.write_text(_b_changed(original.read_text(), 0.5))
+    a, b = read_config(original), read_config(changed)
+    assert b.rig.b == pytest.approx(0.5 * a.rig.b, rel=1e-12) and dataclasses.replace(b.rig, b=a.rig.b) == a.rig
+    runs = []
+    for path in (original, changed):
+        argv = ["cosim", "--config", str(path), "--fidelity", fidelity, "--t-end", "0.2", "--no-animation", "--json",
+                "--out", str(tmp_path / "o")]
+        rc = main(argv)
+        out = capsys.readouterr().out
+        assert rc == 0, out
+        runs.append(json.loads(out))
+    assert runs[0]["controller"].startswith("the summer's parts")
+    assert runs[1]["kz_sys"] == pytest.approx(runs[0]["kz_sys"], rel=1e-9, abs=0)
+    assert runs[1]["K"] == pytest.approx(runs[0]["K"], rel=1e-9, abs=0)
+    assert runs[1]["beta_amplitude_deg"] != runs[0]["beta_amplitude_deg"]    # the same controller, another plant
+
+
 @pytest.mark.xfail(not _chosen_gives_parts(), raises=(AssertionError, ValueError), strict=True,
                    reason="docs/balance/chosen.toml predates the writer that gives the summer as parts "
                           "(its summer is comments, so its poles are placed again on the changed rig: at half "
@@ -154,21 +176,25 @@ def _chosen_gives_parts() -> bool:
                           "this runs as a plain test once docs/balance is regenerated")
 @pytest.mark.parametrize("fidelity", ["ideal", "measured", "spice"])
 def test_chosen_toml_with_only_b_changed_runs_the_same_kz_sys(tmp_path, capsys, fidelity):
-    import dataclasses
+    _runs_the_same_kz_sys(CHOSEN, tmp_path, capsys, fidelity)
 
-    text = CHOSEN.read_text()
-    changed = tmp_path / "chosen_b.toml"
-    changed.write_text(_b_changed(text, 0.5))
-    a, b = read_config(CHOSEN), read_config(changed)
-    assert b.rig.b == pytest.approx(0.5 * a.rig.b, rel=1e-12) and dataclasses.replace(b.rig, b=a.rig.b) == a.rig
-    runs = []
-    for path in (CHOSEN, changed):
-        argv = ["cosim", "--config", str(path), "--fidelity", fidelity, "--t-end", "0.2", "--no-animation", "--json",
-                "--out", str(tmp_path / "o")]
-        rc = main(argv)
-        out = capsys.readouterr().out
-        assert rc == 0, out
-        runs.append(json.loads(out))
-    assert runs[1]["kz_sys"] == pytest.approx(runs[0]["kz_sys"], rel=1e-9, abs=0)
-    assert runs[1]["K"] == pytest.approx(runs[0]["K"], rel=1e-9, abs=0)
-    assert runs[1]["peak_torque_nm"] != runs[0]["peak_torque_nm"]    # the same controller on another plant
+
+@pytest.mark.parametrize("fidelity", ["ideal", "measured", "spice"])
+def test_chosen_design_as_balance_writes_it_runs_the_same_kz_sys_with_only_b_changed(tmp_path, capsys, fidelity):
+    # the design docs/balance/chosen.toml holds (its K, k_I and integrator), written again by
+    # balance's writer (cosim.balance.outputs.chosen_config) as the regenerated file will be
+    from pendulab.circuits.integrator import Integrator
+    from pendulab.cosim.balance.outputs import chosen_config
+    from pendulab.cosim.balance.structures import Candidate
+
+    cfg = read_config(CHOSEN)
+    integ = cfg.circuit_designs().get("integrator") if cfg.integral_gain else None
+    K = cfg.controller_gains if cfg.controller_source != "poles" else cfg.design.K
+    cand = Candidate("chosen", "integral" if integ is not None else "state_feedback", K,
+                     integral_gain=cfg.integral_gain, params=cfg.rig,
+                     extras={"integrator": integ} if integ is not None else {})
+    assert integ is None or isinstance(integ, Integrator)
+    path = tmp_path / "chosen.toml"
+    path.write_text(chosen_config(cand, cfg.rig).to_toml(poles_as_comment=True))
+    assert read_config(path).controller_source == "parts"
+    _runs_the_same_kz_sys(path, tmp_path, capsys, fidelity)
