@@ -295,7 +295,12 @@ def lock_step(args, mcase):
     from pendulab.cosim.loop.lockstep import _OUTPUTS, _saving_only, run_spice_here, spice_chain, with_lockstep_options
 
     print("\nC. lock step, 10 s simulated (peer: ngspice alone on the same chain deck, fixed sources)")
-    spice = mcase.replace(fidelity="spice")
+    from pendulab.circuits.catalog import designs_with_opamp
+
+    # the chain the measured case's characteristics were taken on (the error-free 741): on the
+    # default datasheet 741's chain, untrimmed, this case trips the range limit at 1.24 s, and
+    # the "10 s" lock step was a 1.24 s one
+    spice = mcase.replace(fidelity="spice", circuits=designs_with_opamp("ua741_ideal"))
     runner = Runner(timeout_s=600)
     try:
         # cold: a fresh worker (interpreter, PySpice, ngspice, the plant's equations from the disk cache)
@@ -367,10 +372,7 @@ BALANCE_NOISE = (1e-3, 2e-3, 0.01)
 def noisy_lock_step(runner, spice, repeat):
     """The same lock step with the balance's sensor noise, on the lock step's integration options
     (Gear, trtol 50) and on ngspice's defaults (trap), interleaved; alpha's difference between them."""
-    from pendulab.circuits.catalog import designs_with_opamp
-
-    # the error-free 741's chain, as the measured case's characteristics (a loop that stays up)
-    noisy = spice.replace(noise_std=BALANCE_NOISE, seed=1, circuits=designs_with_opamp("ua741_ideal"))
+    noisy = spice.replace(noise_std=BALANCE_NOISE, seed=1)
     fn = _worker_side("_spice_cpu_options")
     before = load()
     gear, trap = [], []
