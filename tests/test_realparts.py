@@ -227,3 +227,24 @@ def test_a_bench_monte_carlo_draws_each_samples_residuals(rp, residuals):
     assert mc.bench_trim and mc.to_dict()["bench_trim"] and "as a careful bench" in mc.summary()
     # each sample left off zero by its own bench's trim, none past what a careful bench leaves at worst
     assert np.all(np.abs(mc.trimmed_deg) <= 1.25 * residuals.worst_deg) and np.ptp(mc.trimmed_deg) > 0.05
+
+
+def test_real_parts_are_the_configurations_own_controller(capsys):
+    # real_parts(part, config): the chain of the configuration's circuits, its [design] model, and
+    # a summer given as parts kept as built (its op-amps the part); RealParts.config derives each
+    # loop through RigConfig.loop_config (issue 23 item 5)
+    from pendulab.cli.main import main
+    from pendulab.cosim.config import config_from_toml
+    from pendulab.cosim.loop.blocks import make_design
+    from pendulab.cosim.studies.realparts import real_parts
+
+    assert main(["size", "summer", "--pot", "10e3", "10e3", "100e3", "10e3", "--toml"]) == 0
+    cfg = config_from_toml(capsys.readouterr().out + "\n[design]\nmodel = \"derived\"\n[friction]\nb = 0.003\n")
+    assert cfg.controller_source == "parts"
+    rp = real_parts("ua741", cfg, calibrate=False)
+    given = cfg.circuit_designs()["summer"]
+    assert rp.model == "derived" and rp.designs["summer"] == given.replace(opamp=rp.designs["bridge"].opamp)
+    loop = rp.config("spice", friction="none")
+    assert loop.model == "derived" and loop.params.b == 0.003 and loop.integral_gain == 0.0
+    assert loop.gains == pytest.approx(cfg.controller_gains, rel=1e-12)      # the parts' K on this rig
+    assert make_design(loop).kz_sys == pytest.approx([-g for g in given.gains], rel=1e-9)
