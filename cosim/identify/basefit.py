@@ -55,6 +55,8 @@ class BaseData:
     tach_over_pot: float      # tachometer against d/dt of the pot, relative to the rig's Kt
     v_min_rad_s: float
     window: int               # the smoothing window [samples]
+    tach_sigma_rad_s: float = 0.0   # the tachometer's white noise per sample, in rad/s
+    dt_s: float = 0.0
 
 
 def _erode(mask, k):
@@ -64,15 +66,16 @@ def _erode(mask, k):
     return mask & (c == 0)
 
 
-def prepare_base(rec: Recording, rig: RigParams, experiment: str) -> BaseData:
-    """Check and condition a ramp or step recording (columns t_s, servo_v, alpha_v, tach_v)."""
+def prepare_base(rec: Recording, rig: RigParams, experiment: str, window_s: float = 0.06) -> BaseData:
+    """Check and condition a ramp or step recording (columns t_s, servo_v, alpha_v, tach_v); the
+    tachometer smoothed over ``window_s`` (its derivative, the acceleration, too)."""
     rec.require(list(BASE_COLUMNS), experiment)
     rec.check_length(experiment, 200, 2.0)
     rec.check_saturation(BASE_COLUMNS)
     fs = min(rec.rate_hz, _MAX_RATE_HZ)
     t, c = rec.uniform(BASE_COLUMNS, fs)
     dt = 1.0 / fs
-    wl = max(7, int(0.06 * fs) | 1)
+    wl = max(7, int(window_s * fs) | 1)
     alpha = c["alpha_v"] / rig.Kp
     from scipy.signal import savgol_filter  # at call: scipy.signal's import is heavy
 
@@ -99,7 +102,23 @@ def prepare_base(rec: Recording, rig: RigParams, experiment: str) -> BaseData:
     moving = _erode(moving & ~jumps, wl // 2 + 1)
     same_dir = np.convolve(np.sign(ad), np.ones(wl), mode="same")
     moving &= np.abs(same_dir) == wl
-    return BaseData(t, c["servo_v"], alpha, ad, add, moving, float(off), float(k / rig.Kt), float(v_min), wl)
+    return BaseData(t, c["servo_v"], alpha, ad, add, moving, float(off), float(k / rig.Kt), float(v_min), wl,
+                    _sigma(tach) / rig.Kt, dt)
+
+
+def _regressor_noise(data: BaseData, columns: tuple) -> np.ndarray:
+    """The covariance of one row's errors for regressor columns named ``"ad"`` (the smoothed
+    tachometer), ``"add"`` (its smoothed derivative) or anything else (taken as exact): the
+    tachometer's white noise through the Savitzky-Golay filters."""
+    from scipy.signal import savgol_coeffs
+
+    h = {"ad": savgol_coeffs(data.window, 2), "add": savgol_coeffs(data.window, 2, deriv=1, delta=data.dt_s)}
+    S = np.zeros((len(columns), len(columns)))
+    for i, a in enumerate(columns):
+        for j, b in enumerate(columns):
+            if a in h and b in h:
+                S[i, j] = data.tach_sigma_rad_s ** 2 * float(h[a] @ h[b])
+    return S
 
 
 def _check_drive(servo_v, source: str, experiment: str) -> None:
@@ -133,6 +152,7 @@ class BaseFit:
     n_neg: int
     coef: np.ndarray | None = None
     lhs: str = "servo"
+    reliability: float = 1.0   # the smallest share of a noisy regressor's spread that is signal (1: exact)
 
 
 def fit_base_equation(data: BaseData, rig: RigParams, lhs: str, source: str, experiment: str) -> BaseFit:
@@ -156,7 +176,8 @@ def fit_base_equation(data: BaseData, rig: RigParams, lhs: str, source: str, exp
     n = V.size
     if lhs == "servo":
         y, X = V, np.column_stack([add, ad, sp, sn, sa, ca])
-        coef, cov, res, dof = linear_fit(X, y, correlation_lags=data.window)
+        noise = _regressor_noise(data, ("add", "ad", "", "", "", ""))
+        coef, cov, res, dof = linear_fit(X, y, correlation_lags=4 * data.window, noise_cov=noise, hac=True)
         est = {
             "threshold_pos_v": Estimate.from_std("threshold_pos_v", coef[2], math.sqrt(cov[2, 2]), "V", dof),
             "threshold_neg_v": Estimate.from_std("threshold_neg_v", coef[3], math.sqrt(cov[3, 3]), "V", dof),
@@ -168,7 +189,8 @@ def fit_base_equation(data: BaseData, rig: RigParams, lhs: str, source: str, exp
         i_v, i_pos, i_neg = 1, 2, 3
     elif lhs == "accel":
         y, X = add, np.column_stack([V, ad, sp, sn, sa, ca])
-        coef, cov, res, dof = linear_fit(X, y, correlation_lags=data.window)
+        noise = _regressor_noise(data, ("", "ad", "", "", "", ""))
+        coef, cov, res, dof = linear_fit(X, y, correlation_lags=4 * data.window, noise_cov=noise, hac=True)
         est = {
             "threshold_pos_v": derived("threshold_pos_v", lambda q: -q[2] / q[0], coef, cov, "V", dof),
             "threshold_neg_v": derived("threshold_neg_v", lambda q: -q[3] / q[0], coef, cov, "V", dof),
@@ -190,7 +212,6 @@ def fit_base_equation(data: BaseData, rig: RigParams, lhs: str, source: str, exp
         raise FitRefused(f"{source}: the {experiment} recording does not determine {', '.join(bad)} (not finite): "
                          "the servo drive and the base's motion are too small or too alike; record it again with "
                          "the drive the procedure asks for")
-    rss = float(res @ res)
     p = X.shape[1]
     tau = correlation_time(res, data.window)
 
@@ -199,14 +220,83 @@ def fit_base_equation(data: BaseData, rig: RigParams, lhs: str, source: str, exp
         r2 = y - Xr @ c2
         return float(r2 @ r2)
 
+    rss = rss_of(X)   # the nested tests compare plain least squares with plain least squares
+
     # nested comparisons: one Coulomb level for both directions; no viscous term; a speed-squared term
     sym = np.delete(X, i_neg, axis=1)
     sym[:, i_pos] = sp - sn
     asym_p = nested_f_test(rss_of(sym), p - 1, rss, p, n, tau)[1]
     visc_p = nested_f_test(rss_of(np.delete(X, i_v, axis=1)), p - 1, rss, p, n, tau)[1]
-    speed_p = nested_f_test(rss, p, rss_of(np.column_stack([X, ad * np.abs(ad)])), p + 1, n, tau)[1]
+    speed_p = _speed_squared_p(X, y, ad, noise, data.window)
     return BaseFit(est, data.t_s[mv], y, X @ coef, "servo_v [V]" if lhs == "servo" else "alpha_ddot [rad/s^2]",
-                   asym_p, visc_p, speed_p, n_pos, n_neg, coef, lhs)
+                   asym_p, visc_p, speed_p, n_pos, n_neg, coef, lhs, _reliability(X, noise))
+
+
+def _speed_squared_p(X, y, ad, noise, window: int) -> float:
+    """p-value of a speed-squared friction term added to the fit: its coefficient against its standard
+    error, from the same errors-in-variables fit and Newey-West covariance as the estimates (an F test
+    of plain least squares reads the noisy acceleration's bias as structure: a false flag at 3 mV)."""
+    from scipy import stats
+
+    Xb = np.column_stack([X, ad * np.abs(ad)])
+    nb = np.pad(noise, ((0, 1), (0, 1)))
+    coef, cov, _, _ = linear_fit(Xb, y, correlation_lags=4 * window, noise_cov=nb, hac=True)
+    se = math.sqrt(cov[-1, -1]) if cov[-1, -1] > 0 else 0.0
+    return float(2 * stats.norm.sf(abs(coef[-1]) / se)) if se > 0 else 1.0
+
+
+def _reliability(X, noise) -> float:
+    """The smallest generalised eigenvalue of (X^T X - n noise, X^T X): the share of the regressors'
+    spread that is not their noise, in the worst direction (1: exact regressors)."""
+    from scipy.linalg import eigh
+
+    xtx = X.T @ X
+    try:
+        return float(eigh(xtx - X.shape[0] * noise, xtx, eigvals_only=True).min())
+    except (ValueError, np.linalg.LinAlgError):
+        return 0.0
+
+
+#: the smoothing windows tried [s]: the first whose regressors are at least RELIABLE signal
+WINDOWS_S = (0.06, 0.12, 0.24)
+RELIABLE = 0.5
+
+
+def _smoothing_bias(fit: BaseFit, wider: BaseFit) -> BaseFit:
+    """``fit`` with the smoothing's bias in each interval: the smoothed derivatives' bias grows as
+    the window's square, so the same fit over twice the window moves each estimate by about three
+    times the bias of this one; |difference| / 3 enters each standard error in quadrature."""
+    import dataclasses
+
+    est = {}
+    for name, e in fit.estimates.items():
+        w = wider.estimates.get(name)
+        if w is None:
+            est[name] = e
+            continue
+        bias = abs(w.value - e.value) / 3
+        std = math.hypot(e.std, bias)
+        q = (e.ci_high - e.value) / e.std if e.std > 0 else 1.96
+        est[name] = Estimate(e.name, e.value, std, e.value - q * std, e.value + q * std, e.unit)
+    return dataclasses.replace(fit, estimates=est)
+
+
+def _fit_windows(rec: Recording, rig: RigParams, experiment: str, lhs: str):
+    """``(data, fit, notes)``: the fit over the first window of :data:`WINDOWS_S` whose regressors
+    are reliable (the last one else), the smoothing's bias in its intervals (a fit over twice it)."""
+    for w in WINDOWS_S:
+        data = prepare_base(rec, rig, experiment, w)
+        fit = fit_base_equation(data, rig, lhs, rec.source, experiment)
+        if fit.reliability >= RELIABLE:
+            break
+    notes = [f"smoothed over {1e3 * w:.0f} ms (noise is {100 * (1 - fit.reliability):.0f} % of the noisiest "
+             "regressor's spread, corrected for)"]
+    try:
+        fit = _smoothing_bias(fit, fit_base_equation(prepare_base(rec, rig, experiment, 2 * w), rig, lhs,
+                                                     rec.source, experiment))
+    except FitRefused:
+        notes.append(f"the smoothing's bias not assessed: a fit over {2e3 * w:.0f} ms was refused")
+    return data, fit, notes
 
 
 def breakaway_levels(data: BaseData, fit: BaseFit, rig: RigParams, min_rest_s: float = 0.2):
@@ -404,9 +494,12 @@ def run_base_experiment(rec: Recording, rig: RigParams, experiment: str, lhs: st
     """Prepare, fit and check a ramp (``lhs="servo"``) or step (``lhs="accel"``) recording."""
     if not isinstance(rig, RigParams):
         raise ValueError(f"rig must be a RigParams, got {rig!r}")
-    data = prepare_base(rec, rig, experiment)
-    fit = fit_base_equation(data, rig, lhs, rec.source, experiment)
+    data, fit, window_notes = _fit_windows(rec, rig, experiment, lhs)
     flags = []
+    if fit.reliability < RELIABLE:
+        flags.append(f"the acceleration is noise-dominated even smoothed over {1e3 * WINDOWS_S[-1]:.0f} ms (signal "
+                     f"{100 * max(fit.reliability, 0):.0f} % of its spread): the intervals may not hold; record with "
+                     "less noise or drive the servo harder")
     if abs(data.tach_over_pot - 1) > 0.03:
         flags.append(f"the tachometer reads {data.tach_over_pot:.3f} times the pot's derivative: the config's Kt "
                      f"and Kp disagree by {100 * (data.tach_over_pot - 1):+.1f} %")
@@ -419,7 +512,11 @@ def run_base_experiment(rec: Recording, rig: RigParams, experiment: str, lhs: st
         e.update(static)
         for d, kin in (("pos", "threshold_pos_v"), ("neg", "threshold_neg_v")):
             st = static.get(f"breakaway_{d}_v")
-            if st is not None and abs(st.value) - abs(e[kin].value) > max(0.003, st.ci_high - st.value):
+            # beyond both levels' uncertainty and beyond 10 % of the sliding level (section 6.1: the thresholds
+            # were "at best" known within 10 %); the walk-back reads a noisy start a few mV late, which at
+            # 1-3 mV and a 3 mV margin flagged stiction on clean recordings
+            if st is not None and abs(st.value) - abs(e[kin].value) > max(
+                    0.1 * abs(e[kin].value), math.hypot(st.ci_high - st.value, e[kin].ci_high - e[kin].value)):
                 flags.append(f"the base breaks away at {st.value:+.4f} V, beyond its sliding level "
                              f"{e[kin].value:+.4f} V (stiction): after a stop the dead zone is larger")
     inertia = rig.I + rig.M * rig.R**2
@@ -429,6 +526,6 @@ def run_base_experiment(rec: Recording, rig: RigParams, experiment: str, lhs: st
             flags.append(f"K_a K_m / (I + M R^2) is {e['ka_km_over_inertia'].value:.4g}, the rig config gives "
                          f"{want:.4g} ({100 * (e['ka_km_over_inertia'].value / want - 1):+.1f} %): the amplifier "
                          f"gain, torque constant or inertia in the config is off")
-    notes = list(rec.notes) + [f"tachometer offset {1e3 * data.tach_offset_v:.3g} mV removed; moving above "
+    notes = list(rec.notes) + window_notes + [f"tachometer offset {1e3 * data.tach_offset_v:.3g} mV removed; moving above "
                                f"{data.v_min_rad_s:.3g} rad/s"]
     return BaseResult(experiment, rec.source, e, rig, fit, data.tach_over_pot, tuple(flags), tuple(notes), data)

@@ -116,6 +116,36 @@ def plot_coverage(result, fig=None) -> Figure:
     return fig
 
 
+def plot_base_coverage(result, fig=None) -> Figure:
+    """The ramp and step cells' coverage of each parameter by its 95 % interval (Wilson 95 %), and the
+    90-99 % band (one row a cell, one marker a parameter)."""
+    lo_t, hi_t = result.target
+    fig = fig or Figure(figsize=(8, 0.45 * len(result.cells) + 1.5))
+    ax = fig.add_subplot(1, 1, 1) if not fig.axes else fig.axes[0]
+    ax.axvspan(100 * lo_t, 100 * hi_t, color="0.9", label=f"{100 * lo_t:.0f}-{100 * hi_t:.0f} %")
+    names = ("threshold_pos_v", "threshold_neg_v", "Tf", "c")
+    lows = [100.0]
+    for j, name in enumerate(names):
+        y = np.arange(len(result.cells)) + (j - 1.5) * 0.18
+        cov, lo, hi = [], [], []
+        for c in result.cells:
+            k, n = c.covered[name], c.decided
+            a, b = c.to_dict()["parameters"][name]["coverage_ci95"]
+            cov.append(100 * k / n if n else 0.0)
+            lo.append(100 * a)
+            hi.append(100 * b)
+        cov, lo, hi = map(np.asarray, (cov, lo, hi))
+        lows.append(float(lo.min()))
+        ax.errorbar(cov, y, xerr=[cov - lo, hi - cov], fmt="o", ms=3, label=name)
+    ax.axvline(95, color="k", ls=":", lw=1)
+    ax.set_yticks(np.arange(len(result.cells)), [c.cell.label() for c in result.cells], fontsize=7)
+    ax.set_xlabel("recordings whose 95 % interval holds the truth [%]")
+    ax.set_xlim(min(50.0, min(lows) - 5), 101)
+    ax.legend(loc="lower left", fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
 def plot_plan(plan, curve, fig=None) -> Figure:
     """The planned swing: ``curve`` = (t, the pot's deviation [V]) from release, drawn 0.5 s in."""
     fig = fig or Figure(figsize=(7, 3))

@@ -76,20 +76,57 @@ class Estimate:
         return f"{self.name} = {self.value:.5g} {self.unit} (95 % CI {self.ci_low:.5g} .. {self.ci_high:.5g})"
 
 
-def linear_fit(X, y, correlation_lags: int = 0):
+def hac_meat(X, res, lags: int) -> np.ndarray:
+    """Newey-West's sum over lags 0..``lags`` of the products of X's rows times their residuals, the
+    Bartlett weights 1 - l / (lags + 1): the middle of a covariance that holds for residuals
+    correlated over ``lags`` samples, differently along each regressor (a direction indicator constant
+    along a whole motion is correlated as far as the motion; a derivative's noise over the filter)."""
+    g = np.asarray(X, dtype=float) * np.asarray(res, dtype=float)[:, None]
+    S = g.T @ g
+    for lag in range(1, min(int(lags), g.shape[0] - 1) + 1):
+        c = g[lag:].T @ g[:-lag]
+        S += (1.0 - lag / (lags + 1.0)) * (c + c.T)
+    return S
+
+
+def linear_fit(X, y, correlation_lags: int = 0, noise_cov=None, hac: bool = False):
     """Least squares y ~ X c: ``(coef, cov, residuals, dof)``; cov = s^2 (X^T X)^-1.
 
     With ``correlation_lags`` > 0 the residuals are taken as correlated over that many samples
     (smoothed derivatives are): the covariance is inflated by the integrated autocorrelation
     time 1 + 2 sum(rho_k), so the intervals do not pretend to more independent samples than there are.
+
+    ``noise_cov`` (p x p): the covariance of the errors in one row of X (regressors measured with
+    noise: a derivative of a noisy signal). Plain least squares then shrinks their coefficients
+    (errors in variables); the corrected normal equations (X^T X - n noise_cov) c = X^T y do not, and
+    cov = s^2 A^-1 X^T X A^-1 with A their matrix. Where noise_cov would leave A not positive
+    definite (the noise as large as the signal) the plain fit is returned.
+
+    ``hac``: the covariance A^-1 M A^-1 with M Newey-West's (:func:`hac_meat`, over
+    ``correlation_lags``) instead of the inflation by one correlation time, scaled by n / dof.
     """
     X = np.asarray(X, dtype=float)
     y = np.asarray(y, dtype=float)
+    dof = max(1, X.shape[0] - X.shape[1])
+    xtx = X.T @ X
+    if noise_cov is not None:
+        A = xtx - X.shape[0] * np.asarray(noise_cov, dtype=float)
+        if np.all(np.linalg.eigvalsh(0.5 * (A + A.T)) > 1e-9 * np.trace(xtx)):
+            coef = np.linalg.solve(A, X.T @ y)
+            res = y - X @ coef
+            Ai = np.linalg.inv(A)
+            if hac:
+                cov = Ai @ hac_meat(X, res, correlation_lags) @ Ai * (X.shape[0] / dof)
+            else:
+                cov = float(res @ res) / dof * (Ai @ xtx @ Ai) * correlation_time(res, correlation_lags)
+            return coef, cov, res, dof
     coef, *_ = np.linalg.lstsq(X, y, rcond=None)
     res = y - X @ coef
-    dof = max(1, X.shape[0] - X.shape[1])
+    if hac:
+        Ai = np.linalg.pinv(xtx)
+        return coef, Ai @ hac_meat(X, res, correlation_lags) @ Ai * (X.shape[0] / dof), res, dof
     s2 = float(res @ res) / dof
-    cov = s2 * np.linalg.pinv(X.T @ X) * correlation_time(res, correlation_lags)
+    cov = s2 * np.linalg.pinv(xtx) * correlation_time(res, correlation_lags)
     return coef, cov, res, dof
 
 

@@ -130,6 +130,10 @@ def _register_plan_and_coverage(s) -> None:
                      help="quick: 4 cells (b = 0.004, 0.5 and 5 mV, 1 kHz, 30 deg, point mass and rod); full: the "
                           "96 cells of b 0.001-0.01, 0.5-5 mV, 100 Hz-1 kHz, 10-45 deg, point/rod, with/without "
                           "joint Coulomb friction (about 1.5 s of CPU a recording: use --dask or --workers)")
+    cov.add_argument("--experiment", choices=("swing", "ramp-step"), default="swing",
+                     help="swing (the default), or ramp-step: the ramp's and the step's thresholds, T_f and c "
+                          "(quick: 4 cells at 1 and 3 mV, c = 0; full: 16 cells, 0.5-5 mV, c = 0 and 0.002; "
+                          "about 0.25 s of CPU a recording)")
     cov.add_argument("--recordings", type=int, default=20, metavar="N", help="simulated recordings a cell (default 20)")
     cov.add_argument("--seed", type=int, default=0, metavar="N", help="first noise seed (default 0)")
     cov.add_argument("--dask", metavar="ADDRESS", help="run the cells on an existing dask.distributed scheduler")
@@ -286,6 +290,7 @@ def run_plan(args) -> int:
 
 def run_coverage(args) -> int:
     from pendulab.cosim.identify.coverage import FULL_GRID, QUICK_GRID, coverage_study
+    from pendulab.cosim.identify.coverage_base import BASE_FULL_GRID, BASE_QUICK_GRID, base_coverage_study
 
     if args.recordings < 1 or args.recordings > 10000:
         raise ValueError(f"--recordings must be an integer between 1 and 10000, got {args.recordings}")
@@ -297,15 +302,21 @@ def run_coverage(args) -> int:
 
     client, cluster = open_client(args.dask, args.workers)
     try:
-        result = coverage_study(FULL_GRID if args.grid == "full" else QUICK_GRID, args.recordings, args.seed, client)
+        if args.experiment == "ramp-step":
+            result = base_coverage_study(BASE_FULL_GRID if args.grid == "full" else BASE_QUICK_GRID, args.recordings,
+                                         args.seed, client)
+        else:
+            result = coverage_study(FULL_GRID if args.grid == "full" else QUICK_GRID, args.recordings, args.seed,
+                                    client)
     finally:
         close_quietly(client, cluster)
     if args.out:
-        _write(args.out, "identify_coverage", result)
+        _write(args.out, "identify_coverage" + ("_ramp_step" if args.experiment == "ramp-step" else ""), result)
     if args.json:
         from pendulab.analysis.jsonio import dumps
 
-        sys.stdout.write(dumps({"schema_version": IDENTIFY_SCHEMA_VERSION, "experiment": "coverage",
+        kind = "coverage-ramp-step" if args.experiment == "ramp-step" else "coverage"
+        sys.stdout.write(dumps({"schema_version": IDENTIFY_SCHEMA_VERSION, "experiment": kind,
                                 **result.to_dict()}) + "\n")
     else:
         print(result.summary())

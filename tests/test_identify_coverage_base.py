@@ -1,0 +1,83 @@
+"""The ramp's and the step's intervals (issue 26 item 2): the errors-in-variables correction, the
+Newey-West covariance, the smoothing's bias, no false flags at the grid's noise, and their coverage study."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from pendulab.cli import main
+from pendulab.cosim.identify import fit_ramp, fit_step, simulate_ramp, simulate_step
+from pendulab.cosim.identify.coverage_base import BaseCell, base_cell_coverage
+from pendulab.cosim.identify.fitting import hac_meat, linear_fit
+
+
+def test_the_errors_in_variables_fit_is_unbiased_where_plain_least_squares_shrinks():
+    rng = np.random.default_rng(0)
+    n, sx, su = 20000, 1.0, 0.7
+    x = rng.normal(0, sx, n)
+    y = 2.0 * x + 1.0 + rng.normal(0, 0.1, n)
+    X = np.column_stack([x + rng.normal(0, su, n), np.ones(n)])   # x measured with noise su
+    plain = linear_fit(X, y)[0][0]
+    corrected = linear_fit(X, y, noise_cov=np.diag([su**2, 0.0]))[0][0]
+    assert abs(plain - 2.0 / (1 + su**2 / sx**2)) < 0.05          # attenuated, as errors in variables are
+    assert abs(corrected - 2.0) < 0.05
+    # Newey-West's middle at lag 0 is sum(x_i r_i^2 x_i^T)
+    r = rng.normal(size=50)
+    Xs = rng.normal(size=(50, 2))
+    assert np.allclose(hac_meat(Xs, r, 0), (Xs * r[:, None] ** 2).T @ Xs)
+
+
+@pytest.mark.parametrize("experiment", ["ramp", "step"])
+def test_the_thresholds_and_tf_intervals_hold_the_truth_with_no_viscous_friction(experiment):
+    """c = 0 at 1 mV: the step's intervals missed the truth (the smoothing's bias, 0.45 % on the
+    negative threshold, beyond intervals of 0.1 %) and the ramp's (the noisy acceleration's bias)."""
+    sim, fit = (simulate_ramp, fit_ramp) if experiment == "ramp" else (simulate_step, fit_step)
+    truth = BaseCell(experiment, 1e-3).truth()
+    held = {p: 0 for p in ("threshold_pos_v", "threshold_neg_v", "Tf")}
+    for seed in range(6):
+        r = fit(sim(c=0.0, noise_v=1e-3, seed=40 + seed))
+        assert not r.flags, r.flags
+        for p in held:
+            held[p] += r[p].contains(truth[p])
+    assert all(v >= 5 for v in held.values()), held
+
+
+def test_a_ramp_at_3mv_is_unbiased_and_raises_no_false_flag():
+    """At 3 mV the ramp's thresholds were off by +11 % / -15 % with two false flags (issue 26); the
+    plain fit of the noisy acceleration is biased +4 % on average, the corrected one not."""
+    truth = BaseCell("ramp", 3e-3).truth()
+    err = []
+    for seed in range(6):
+        r = fit_ramp(simulate_ramp(c=0.0, noise_v=3e-3, seed=60 + seed))
+        assert not r.flags, r.flags
+        err.append(r["threshold_pos_v"].value / truth["threshold_pos_v"] - 1)
+    assert abs(np.mean(err)) < 0.015
+
+
+def test_a_noise_dominated_ramp_says_so():
+    r = fit_ramp(simulate_ramp(c=0.0, noise_v=5e-3, seed=2))   # (above about 6 mV: refused, "no motion")
+    assert any("the acceleration is noise-dominated" in f for f in r.flags)
+
+
+def test_a_ramp_step_coverage_cell_counts_and_the_command_prints_json(capsys):
+    c = base_cell_coverage(BaseCell("step", 1e-3), n=2, seed=5)
+    assert c.n == 2 and c.decided == 2 and set(c.covered) == {"threshold_pos_v", "threshold_neg_v", "Tf", "c"}
+    assert all(0 <= v <= 2 for v in c.covered.values())
+    assert main(["identify", "coverage", "--experiment", "ramp-step", "--recordings", "1", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["experiment"] == "coverage-ramp-step" and len(d["cells"]) == 4
+    import jsonschema
+
+    from pendulab.jsonschemas import schema
+
+    jsonschema.validate(d, schema("identify"), cls=jsonschema.Draft202012Validator)
+
+
+def test_the_ramp_step_coverage_figure_draws_each_parameter():
+    from pendulab.cosim.identify.coverage_base import BaseCoverageResult
+
+    res = BaseCoverageResult((base_cell_coverage(BaseCell("step", 1e-3), n=1, seed=3),), 1, 3)
+    fig = res.plot()
+    assert len(fig.axes[0].get_yticklabels()) == 1 and "step noise=1mV" in res.summary()
