@@ -240,6 +240,10 @@ def _speed_squared_p(X, y, ad, noise, window: int) -> float:
 
     Xb = np.column_stack([X, ad * np.abs(ad)])
     nb = np.pad(noise, ((0, 1), (0, 1)))
+    # the smoothed tachometer's noise u (column 1) carried into ad |ad| to first order: 2 |ad| u
+    su2 = noise[1, 1]
+    nb[-1, -1] = 4 * float(np.mean(ad ** 2)) * su2
+    nb[1, -1] = nb[-1, 1] = 2 * float(np.mean(np.abs(ad))) * su2
     coef, cov, _, _ = linear_fit(Xb, y, correlation_lags=4 * window, noise_cov=nb, hac=True)
     se = math.sqrt(cov[-1, -1]) if cov[-1, -1] > 0 else 0.0
     return float(2 * stats.norm.sf(abs(coef[-1]) / se)) if se > 0 else 1.0
