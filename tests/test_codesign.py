@@ -64,7 +64,7 @@ def test_an_options_gains_keep_its_budget_and_its_measured_chain(option3):
 @pytest.mark.skipif(shutil.which("ngspice") is None, reason="the ngspice executable is not installed")
 def test_an_options_decks_run_under_plain_ngspice_b_and_its_bom_and_config_carry_its_differentiator(option3, tmp_path):
     from pendulab.circuits.bom import missing_from_bom
-    from pendulab.cosim.balance.outputs import bill_of_materials, build_designs, chosen_config, controller_circuits
+    from pendulab.cosim.balance.outputs import build_designs, chosen_config, controller_circuits
     from pendulab.cosim.config import config_from_toml
 
     _, c = option3
@@ -80,12 +80,13 @@ def test_an_options_decks_run_under_plain_ngspice_b_and_its_bom_and_config_carry
     d = cfg.circuit_designs()["differentiator"]
     assert (d.R1, d.C1, d.R2, d.C2) == tuple(getattr(c.extras["differentiator"], k) for k in ("R1", "C1", "R2", "C2"))
     np.testing.assert_allclose(cfg.controller_gains, c.K, rtol=2e-4)
-    assert {r["part"] for r in bill_of_materials(c, c.params) if r["circuit"] == "differentiator"} >= {
-        "R1", "C1", "R2", "C2", "op-amp"}
     # the whole BOM a lab orders (balance --out's bom.csv) holds every element of the option's boards
     from pendulab.cosim.boards import controller_bom
 
     designs = build_designs(c, c.params)
     assert designs["differentiator"] == c.extras["differentiator"]
-    assert missing_from_bom(controller_bom(designs, cfg), designs) == []
+    rows = controller_bom(designs, cfg)
+    assert missing_from_bom(rows, designs) == []
+    diff_rows = {r["designator"]: r for r in rows if r["board"] == "differentiator"}
+    assert {"R1", "C1", "R2", "C2"} <= set(diff_rows)
 
