@@ -2,6 +2,7 @@
 Newey-West covariance, the smoothing's bias, no false flags at the grid's noise, and their coverage study."""
 from __future__ import annotations
 
+import importlib.util
 import json
 
 import numpy as np
@@ -81,3 +82,29 @@ def test_the_ramp_step_coverage_figure_draws_each_parameter():
     res = BaseCoverageResult((base_cell_coverage(BaseCell("step", 1e-3), n=1, seed=3),), 1, 3)
     fig = res.plot()
     assert len(fig.axes[0].get_yticklabels()) == 1 and "step noise=1mV" in res.summary()
+
+
+def test_the_identify_results_follow_the_result_protocol():
+    """SwingResult, BaseResult, CombinedResult and IdentificationStudy on circuits/protocol.py."""
+    import matplotlib.pyplot as plt
+
+    from pendulab.circuits.protocol import Result
+    from pendulab.cosim.identify import fit_swing, simulate_swing
+    from pendulab.cosim.identify.repeats import combine
+
+    swing = fit_swing(simulate_swing(seed=1))
+    ramp = fit_ramp(simulate_ramp(seed=1))
+    both = combine([fit_step(simulate_step(seed=s)) for s in (1, 2)])
+    for r in (swing, ramp, both):
+        assert isinstance(r, Result) and "\n" not in repr(r)
+        s = r.summary()
+        assert isinstance(s, dict) and json.dumps(s)
+        assert "experiment" in r.text() and str(r) == r.text()
+        assert isinstance(json.loads(r.to_json()), dict)
+        if importlib.util.find_spec("pandas") is not None:   # the optional extra
+            assert r.to_dataframe().shape[0] == 1
+        user, ax = plt.subplots()
+        assert r.plot(ax=ax) is user
+        plt.close("all")
+    assert swing.summary()["b_low"] < swing.summary()["b"] < swing.summary()["b_high"]
+    assert ramp.summary()["threshold_pos_v"] == ramp["threshold_pos_v"].value

@@ -30,7 +30,8 @@ import numpy as np
 
 from pendulab.cosim.plant.params import RigParams
 from pendulab.circuits.tomltext import comment_text
-from .fitting import Estimate, correlation_time, derived, identified_tables, linear_fit, nested_f_test
+from pendulab.circuits.protocol import Result, figure_for
+from .fitting import Estimate, correlation_time, derived, estimate_figures, identified_tables, linear_fit, nested_f_test
 from .recording import FitRefused, Recording
 
 __all__ = ["BaseData", "BaseFit", "BaseResult", "prepare_base", "fit_base_equation", "run_base_experiment",
@@ -365,7 +366,7 @@ def breakaway_levels(data: BaseData, fit: BaseFit, rig: RigParams, min_rest_s: f
 
 
 @dataclass(frozen=True, eq=False)
-class BaseResult:
+class BaseResult(Result):
     """What a ramp or step experiment found (build with :func:`pendulab.cosim.identify.fit_ramp` or ``fit_step``).
 
     Attributes
@@ -454,7 +455,12 @@ class BaseResult:
                 out[key] = (e.value, e.ci_low, e.ci_high)
         return out
 
-    def summary(self) -> str:
+    def summary(self) -> dict:
+        """The key figures (the result protocol): each estimate with its interval, the checks."""
+        return {"experiment": self.experiment, **estimate_figures(self.estimates), "structure_ok": self.structure_ok,
+                "tach_over_pot": self.tach_over_pot, "flags": len(self.flags)}
+
+    def text(self) -> str:
         e = self.estimates
         k = self.rig.Ka * self.rig.Km
         lines = [f"{self.experiment} experiment on {self.source} ({self.fit.n_pos} samples moving +alpha, "
@@ -471,7 +477,7 @@ class BaseResult:
         lines += [f"  note: {n}" for n in self.notes]
         return "\n".join(lines)
 
-    __str__ = summary
+    __str__ = text
 
     def __repr__(self):
         e = self.estimates
@@ -488,10 +494,10 @@ class BaseResult:
                 "tach_over_pot": self.tach_over_pot, "flags": list(self.flags), "notes": list(self.notes),
                 "toml": self.toml()}
 
-    def plot(self, **kwargs):
+    def plot(self, ax=None, **kwargs):
         from pendulab.cosim.identify.figures import plot_fit
 
-        return plot_fit(self, **kwargs)
+        return plot_fit(self, fig=kwargs.pop("fig", None) or figure_for(ax), **kwargs)
 
 
 def run_base_experiment(rec: Recording, rig: RigParams, experiment: str, lhs: str) -> BaseResult:

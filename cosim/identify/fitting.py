@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Estimate", "identified_tables", "linear_fit", "correlation_time", "covariance_from_jacobian", "derived", "ljung_box", "nested_f_test",
+__all__ = ["Estimate", "estimate_figures", "identified_tables", "linear_fit", "correlation_time", "covariance_from_jacobian", "derived", "ljung_box", "nested_f_test",
            "CONFIDENCE"]
 
 CONFIDENCE = 0.95
@@ -221,3 +221,14 @@ def identified_tables(values: dict, source: str) -> str:
         return ""
     return ("# the same values with their 95 % intervals and source: 'pendulab balance' designs for them\n"
             + "".join(identified_toml(k, *v, source) for k, v in values.items()))
+
+def estimate_figures(estimates: dict, undecided=()) -> dict:
+    """``{name: value, name_low: ..., name_high: ...}`` of estimates told (the protocol's summary)."""
+    out = {}
+    for name, e in estimates.items():
+        if e is None or name in undecided:
+            continue
+        out[name] = e.value
+        out[f"{name}_low"] = e.ci_low
+        out[f"{name}_high"] = e.ci_high
+    return out

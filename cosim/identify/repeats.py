@@ -23,7 +23,8 @@ import numpy as np
 
 from pendulab.circuits.tomltext import comment_text
 
-from .fitting import Estimate, identified_tables
+from pendulab.circuits.protocol import Result
+from .fitting import Estimate, estimate_figures, identified_tables
 
 __all__ = ["CombinedResult", "combine"]
 
@@ -31,7 +32,7 @@ _AGREE_P = 0.01
 
 
 @dataclass(frozen=True, eq=False)
-class CombinedResult:
+class CombinedResult(Result):
     """Several fits of one experiment combined (build with :func:`combine`).
 
     Attributes
@@ -84,7 +85,12 @@ class CombinedResult:
                   + ", ".join(r.source for r in self.results))
         return "\n".join(lines) + "\n" + identified_tables(told, source)
 
-    def summary(self) -> str:
+    def summary(self) -> dict:
+        """The key figures (the result protocol): the combined estimates with their intervals."""
+        return {"experiment": self.experiment, "recordings": len(self.results), **estimate_figures(self.estimates),
+                "flags": len(self.flags)}
+
+    def text(self) -> str:
         lines = [f"{self.experiment} experiment, {len(self.results)} recordings combined"]
         for name, e in self.estimates.items():
             each = ", ".join(f"{r_est[name].value:.4g}" for r_est in (self._est(r) for r in self.results))
@@ -93,7 +99,11 @@ class CombinedResult:
         lines += [f"  ! {f}" for f in self.flags]
         return "\n".join(lines)
 
-    __str__ = summary
+    __str__ = text
+
+    def __repr__(self):
+        return (f"CombinedResult({self.experiment!r}, {len(self.results)} recordings, "
+                + ", ".join(f"{k}={e.value:.4g}" for k, e in list(self.estimates.items())[:3]) + ")")
 
     @staticmethod
     def _est(r) -> dict:
@@ -104,9 +114,9 @@ class CombinedResult:
                 "birge": dict(self.birge), "agree_p": dict(self.agree_p), "flags": list(self.flags),
                 "repeats": [r.to_dict() for r in self.results], "toml": self.toml()}
 
-    def plot(self, index: int = 0, **kwargs):
+    def plot(self, ax=None, index: int = 0, **kwargs):
         """The figure of repeat ``index``."""
-        return self.results[index].plot(**kwargs)
+        return self.results[index].plot(ax=ax, **kwargs)
 
 
 def combine(results) -> CombinedResult:

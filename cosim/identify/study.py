@@ -22,6 +22,7 @@ import numpy as np
 from pendulab.cosim.config import THESIS_CONFIG, RigConfig
 from pendulab.cosim.controller.design import closed_loop_poles, design_controller, linear_model
 from pendulab.cosim.loop import simulate_batch
+from pendulab.circuits.protocol import Result, figure_for
 from .fitting import Estimate
 
 __all__ = ["IdentificationStudy", "identification_study", "RANGE_LIMIT_DEG"]
@@ -30,7 +31,7 @@ RANGE_LIMIT_DEG = 45.0  # Appendix A.1, Section 5.1: the motor is shut off beyon
 
 
 @dataclass(frozen=True, eq=False)
-class IdentificationStudy:
+class IdentificationStudy(Result):
     """The verdict grid. ``rows``: one dict per (b, T_f) with ``b``, ``tf``, ``tf_index``,
     ``alpha_amplitude_deg``, ``fell``, ``balances``."""
 
@@ -73,7 +74,15 @@ class IdentificationStudy:
                 f"+/-{self.range_limit_deg:g} deg); across the identified b and T_f "
                 + ("every run balances." if self.balances_across_ci else "some runs do not balance."))
 
-    def summary(self) -> str:
+    def summary(self) -> dict:
+        """The key figures (the result protocol)."""
+        lo, hi = self.stable_b_range
+        return {"b": self.b.value, "b_low": self.b.ci_low, "b_high": self.b.ci_high, "Tf": self.tf.value,
+                "stable_b_low": lo, "stable_b_high": hi if math.isfinite(hi) else None, "runs": len(self.rows),
+                "balanced": sum(bool(r["balances"]) for r in self.rows), "balances_across_ci": self.balances_across_ci,
+                "controller": self.controller}
+
+    def text(self) -> str:
         head = f"{'b [N m s/rad]':>14} " + " ".join(f"{'Tf=' + format(t, '.3g'):>14}" for t in self.tf_values)
         lines = ["closed loop against the identified b and T_f (alpha amplitude deg; 'fell'; * = inside b's CI)",
                  head]
@@ -87,7 +96,11 @@ class IdentificationStudy:
         lines.append(self.verdict())
         return "\n".join(lines)
 
-    __str__ = summary
+    __str__ = text
+
+    def __repr__(self):
+        return (f"IdentificationStudy(b={self.b.value:.4g}, {len(self.rows)} runs, balances across the CI: "
+                f"{self.balances_across_ci})")
 
     def to_dict(self) -> dict:
         hi = self.stable_b_range[1]
@@ -99,10 +112,10 @@ class IdentificationStudy:
                 "balances_across_ci": self.balances_across_ci, "verdict": self.verdict(),
                 "controller": self.controller}
 
-    def plot(self, **kwargs):
+    def plot(self, ax=None, **kwargs):
         from pendulab.cosim.identify.figures import plot_study
 
-        return plot_study(self, **kwargs)
+        return plot_study(self, fig=kwargs.pop("fig", None) or figure_for(ax), **kwargs)
 
 
 def _stable_range(model, rig, K, b_nom, b_max):

@@ -33,7 +33,9 @@ from scipy.optimize import least_squares
 
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 from pendulab.circuits.tomltext import comment_text
-from .fitting import Estimate, covariance_from_jacobian, derived, identified_tables, ljung_box, nested_f_test
+from pendulab.circuits.protocol import Result, figure_for
+from .fitting import (Estimate, covariance_from_jacobian, derived, estimate_figures, identified_tables, ljung_box,
+                      nested_f_test)
 from .recording import FitRefused, Recording
 
 __all__ = ["SwingResult", "fit_swing", "JOINT_MODELS", "INERTIA_SOURCES", "simulate_pendulum"]
@@ -115,7 +117,7 @@ def _viscous_rk4(xs, x, v, w2, d, h):
 
 
 @dataclass(frozen=True, eq=False)
-class SwingResult:
+class SwingResult(Result):
     """What the swing experiment found (build with :func:`fit_swing`).
 
     Attributes
@@ -241,7 +243,14 @@ class SwingResult:
             out["I_cm"] = (e.value, max(e.ci_low, 0.0), e.ci_high)
         return out
 
-    def summary(self) -> str:
+    def summary(self) -> dict:
+        """The key figures (the result protocol): each estimate told with its interval, the checks."""
+        return {"experiment": "swing", "joint_model": self.joint_model, "inertia_source": self.inertia_source,
+                **estimate_figures(self.estimates(), tuple(self.undecided) + (("I_cm",) if "J_p" in self.undecided else ())),
+                "zeta": self.zeta, "natural_frequency_hz": self.natural_frequency_hz, "white_p": self.white_p,
+                "flags": len(self.flags), "undecided": len(self.undecided)}
+
+    def text(self) -> str:
         lines = [f"swing experiment on {self.source} ({self.joint_model} hinge, {self.t_s.size} samples fitted)",
                  f"  {self.b}" + ("  CANNOT TELL: not an estimate" if "b" in self.undecided else "")]
         r = self.rig
@@ -265,7 +274,7 @@ class SwingResult:
         lines += [f"  note: {n}" for n in self.notes]
         return "\n".join(lines)
 
-    __str__ = summary
+    __str__ = text
 
     def __repr__(self):
         return (f"SwingResult(b={self.b.value:.4g}, J_p={self.inertia.value:.4g}, inertia={self.inertia_source!r}, "
@@ -285,10 +294,10 @@ class SwingResult:
                 "undecided": list(self.undecided), "decided": self.decided,
                 "flags": list(self.flags), "notes": list(self.notes), "toml": self.toml()}
 
-    def plot(self, **kwargs):
+    def plot(self, ax=None, **kwargs):
         from pendulab.cosim.identify.figures import plot_fit
 
-        return plot_fit(self, **kwargs)
+        return plot_fit(self, fig=kwargs.pop("fig", None) or figure_for(ax), **kwargs)
 
 
 def _noise_sigma(y):

@@ -200,8 +200,8 @@ def run_identify(args) -> int:
     else:
         if len(fits) > 1:
             for f in fits:
-                print(f.summary() + "\n")
-        print(result.summary())
+                print(f.text() + "\n")
+        print(result.text())
         print("\nconfig section to paste:\n" + result.toml(), end="")
     doubtful = [f for f in fits if getattr(f, "flags", ()) or getattr(f, "undecided", ())] + \
         ([result] if result.flags and len(fits) > 1 else [])
@@ -338,7 +338,7 @@ def run_study(args) -> int:
 
         sys.stdout.write(dumps({"schema_version": IDENTIFY_SCHEMA_VERSION, **study.to_dict()}) + "\n")
     else:
-        print(study.summary())
+        print(study.text())
     return 0
 
 
