@@ -23,8 +23,19 @@ def controller_designs(config) -> dict:
     from pendulab.circuits.chain import Chain
 
     designs = config.circuit_designs()
-    chain = Chain.default(gains=tuple(-config.design.kz_sys), designs=designs)
-    out = {"bridge": chain.bridge, "differentiator": chain.differentiator, "summer": chain.summer}
+    # the K_sys the configuration's controller applies: its summer's parts (or gains), else the
+    # [design] poles placed on its rig (RigConfig.kz_sys), never the poles alone
+    chain = Chain.default(gains=tuple(-k for k in config.kz_sys), designs=designs)
+    summer = chain.summer
+    if config.controller_source == "parts":
+        # the parts the file gives, as built: the configuration's summer takes -K_sys on every input
+        # (controller_of_summer); the chain's beta_dot input passes the unity inverter that undoes
+        # the differentiator's sign (Chain.default), so that input's inverter is toggled
+        import dataclasses
+
+        given = designs["summer"]
+        summer = dataclasses.replace(given, invert4=not given.invert4)
+    out = {"bridge": chain.bridge, "differentiator": chain.differentiator, "summer": summer}
     if config.integral_gain != 0:
         from pendulab.cosim.loop.blocks import integrator_design
 

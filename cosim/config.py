@@ -340,7 +340,9 @@ class RigConfig:
                             else "fraction of nominal")
                 lines.append(f"{k} = {_toml_value(v)}" + (f"  # {comment_text(note)}" if comments and note else ""))
         designs = None
-        for name in _catalog().CIRCUITS:
+        catalog = _catalog()
+        # the catalog's circuits, then the controller stages the file gives ([circuits.integrator])
+        for name in [*catalog.CIRCUITS, *(n for n in catalog.CONTROLLER_STAGES if n in d["circuits"])]:
             table = d["circuits"].get(name, {})
             if not table and not comments:
                 continue

@@ -69,3 +69,31 @@ def pytest_terminal_summary(terminalreporter):
         files = [f for f in d.iterdir() if f.stat().st_mtime >= _STARTED - 1]
         if files:
             terminalreporter.write_line(f"artifact: {len(files)} files in {d}")
+
+
+#: a robust state feedback K [N m/rad, N m s/rad, N m/rad, N m s/rad] of the balance search's kind
+#: (its b in [0.003, 0.008] design on the derived plant); the tests' integral design adds k_I to it
+K_ROBUST = (10.768, 1.35562, 11.2567, 0.541553)
+#: the integral action's gain [N m/(rad s)] of the tests' integral design (the search scans its own)
+K_I = -0.8
+
+
+@pytest.fixture(scope="session")
+def integral_config(tmp_path_factory, sensor):
+    """An integral design's rig configuration written as ``balance`` writes its ``chosen.toml``
+    (``chosen_config`` of ``integral_candidate``: the summer's parts live, ``[design]
+    integral_gain``, ``[circuits.integrator]``), on the thesis's rig calibrated to its measured
+    chain: the tests of the integrator's board, its summer input R5 and the loop with the
+    integrator build it here, whatever design ``docs/balance/`` holds. Returns the file's path."""
+    import numpy as np
+
+    from pendulab.cosim.balance import Candidate
+    from pendulab.cosim.balance.outputs import chosen_config
+    from pendulab.cosim.balance.search import integral_candidate
+
+    base = Candidate("state_feedback", "state_feedback", np.array(K_ROBUST), params=sensor, b_range=(0.003, 0.008))
+    cand = integral_candidate(base, K_I, sensor, "ua741")
+    path = tmp_path_factory.mktemp("integral") / "chosen.toml"
+    path.write_text("# an integral design for the tests (tests/conftest.py)\n"
+                    + chosen_config(cand, sensor).to_toml(poles_as_comment=True))
+    return path

@@ -103,7 +103,8 @@ def test_opamp_draws_leave_the_other_draws_alone():
 
 
 def test_integral_candidate_on_a_small_sample(characteristics, sensor, offset_map):
-    from pendulab.cosim.balance.outputs import bill_of_materials, chosen_config, part_count, trim_procedure
+    from pendulab.cosim.balance.outputs import build_designs, chosen_config, part_count, trim_procedure
+    from pendulab.cosim.boards import controller_bom
     from pendulab.cosim.balance.search import integral_candidate
 
     u = Uncertainty(t_end_s=3.0)
@@ -123,10 +124,12 @@ def test_integral_candidate_on_a_small_sample(characteristics, sensor, offset_ma
     # its outputs: the config has k_I, the BOM the integrator and the summer's fifth input
     cfg = chosen_config(ci, sensor)
     assert cfg.integral_gain == -0.8
-    rows = bill_of_materials(ci, sensor)
-    assert {("integrator", "R1"), ("integrator", "C1"), ("integrator", "R2"), ("summer", "R5 (integrator input)")} \
-        <= {(r["circuit"], r["part"]) for r in rows}
-    assert part_count(ci) > part_count(base)
+    rows = controller_bom(build_designs(ci, sensor), cfg)
+    assert {("integrator", "R1"), ("integrator", "C1"), ("integrator", "R2"), ("summer", "R5")} \
+        <= {(r["board"], r["designator"]) for r in rows}
+    # the stages' parts, counted from that BOM: the integrator's board and R5 on the summer's
+    n_integ = sum(r["quantity"] for r in rows if r["board"] == "integrator")
+    assert part_count(ci) == part_count(base) + n_integ + 1 and n_integ >= 5
     assert "integrator" in trim_procedure(ci, sensor)
 
 
@@ -157,6 +160,13 @@ def test_search_scores_and_writes_the_integral_structure(characteristics, tmp_pa
     assert len(r5) == 1 and "integrator input" in r5[0]["note"]
     fifth = integrator_input(integ.candidate, res.sensor_params)
     assert float(r5[0]["value_si"]) == pytest.approx(fifth["R5"], rel=1e-9)
+    # one design: chosen.toml carries the integrator's parts, and its BOM is the one balance wrote
+    from pendulab.circuits.bom import bom_csv
+    from pendulab.cosim.boards import controller_bom, controller_designs
+
+    assert {k: cfg.circuits["integrator"][k] for k in ("R1", "C1", "R2")} == \
+        {k: getattr(integ.candidate.extras["integrator"], k) for k in ("R1", "C1", "R2")}
+    assert (tmp_path / "bom.csv").read_text() == bom_csv(controller_bom(controller_designs(cfg), cfg))
     if shutil.which("ngspice"):
         deck = tmp_path / "decks" / "integrator.cir"
         r = subprocess.run(["ngspice", "-b", str(deck)], capture_output=True, text=True, timeout=120)
@@ -204,14 +214,13 @@ def test_b_interval_from_an_identified_swing_reaches_the_search(characteristics,
     assert "b drawn in [0.0039, 0.0041]" in res.text() and "none drawn" in res.text()
 
 
-def test_chosen_design_balances_in_spice_from_its_config_without_model(tmp_path, capsys):
-    # the command the README gives, as is (plus where to write and no animation): the plant
-    # follows the config's [design] model = "derived"
-    from pathlib import Path
-
+def test_an_integral_design_balances_in_spice_from_its_config_without_model(tmp_path, capsys, integral_config):
+    # the command the README gives for balance's chosen.toml, as is (plus where to write and no
+    # animation), on an integral design written as balance writes it: the plant follows the
+    # config's [design] model = "derived", and the integrator takes the datasheet 741s' offsets out
     from pendulab.cli import main
 
-    chosen = Path(__file__).resolve().parents[1] / "docs" / "balance" / "chosen.toml"
+    chosen = integral_config
     rc = main(["cosim", "--config", str(chosen), "--fidelity", "spice", "--alpha0-deg", "3", "--json",
                "--no-animation", "--out", str(tmp_path)])
     assert rc == 0

@@ -5,27 +5,25 @@ from __future__ import annotations
 
 import csv
 import io
-from pathlib import Path
-
 import pytest
 
 from pendulab.circuits.bom import COLUMNS, bom_csv, missing_from_bom as deck_parts_missing_from, order_list
 
-ROOT = Path(__file__).resolve().parent.parent
-CHOSEN = ROOT / "docs" / "balance" / "chosen.toml"
 
 
-def _chosen():
+def _design(path):
+    """The configuration at ``path``, its controller's designs and their BOM rows (``integral_config``:
+    an integral design written as ``balance`` writes its chosen.toml, tests/conftest.py)."""
     from pendulab.cosim.boards import controller_bom, controller_designs
     from pendulab.cosim.config import read_config
 
-    config = read_config(CHOSEN)
+    config = read_config(path)
     designs = controller_designs(config)
     return config, designs, controller_bom(designs, config)
 
 
-def test_every_part_of_the_chosen_designs_decks_is_in_its_bom():
-    _, designs, rows = _chosen()
+def test_every_part_of_an_integral_designs_decks_is_in_its_bom(integral_config):
+    _, designs, rows = _design(integral_config)
     assert set(designs) >= {"bridge", "differentiator", "summer", "integrator", "deadzone", "range_limit",
                             "position_controller"}
     assert deck_parts_missing_from(rows, designs) == []
@@ -42,14 +40,30 @@ def test_the_thesis_controller_and_the_catalog_are_covered():
     assert deck_parts_missing_from(controller_bom(catalog), catalog) == []
 
 
-def test_a_part_left_out_is_found():
-    _, designs, rows = _chosen()
+def test_a_summer_given_by_its_parts_is_built_from_them(integral_config):
+    # chosen.toml gives the summer's parts (the design is its parts, issue 23): the BOM lists those,
+    # not a summer sized again from [design] poles
+    config, designs, rows = _design(integral_config)
+    given = config.circuits["summer"]
+    assert config.controller_source == "parts"
+    bom = {r["designator"]: r for r in rows if r["board"] == "summer"}
+    for k in ("Rf", "R1", "R2", "R3", "R4"):
+        assert float(bom[k]["value_si"]) == given[k], k
+    for i in range(1, 5):
+        assert float(bom[f"P{i}"]["setting_si"]) == pytest.approx(given[f"w{i}"] * given[f"P{i}"], rel=1e-12)
+    # and it applies the configuration's K_sys, beta_dot through the inverter that undoes the differentiator
+    g = designs["summer"].gains
+    assert designs["summer"].invert4 and (-g[0], -g[1], -g[2], g[3]) == pytest.approx(config.kz_sys, rel=1e-12)
+
+
+def test_a_part_left_out_is_found(integral_config):
+    _, designs, rows = _design(integral_config)
     rows = [r for r in rows if not (r["board"] == "differentiator" and r["designator"] == "C2")]
     assert deck_parts_missing_from(rows, designs) == ["differentiator:C2 not in the BOM"]
 
 
-def test_the_rows_say_what_a_lab_orders():
-    config, designs, rows = _chosen()
+def test_the_rows_say_what_a_lab_orders(integral_config):
+    config, designs, rows = _design(integral_config)
     ops = [r for r in rows if r["kind"] == "op-amp"]
     n_ops = sum(p.kind == "opamp" for d in designs.values() for p in d.board().parts)
     assert len(ops) == n_ops and all(r["part"].startswith("LM741") and "DIP-8" in r["package"] for r in ops)
@@ -75,13 +89,13 @@ def test_the_rows_say_what_a_lab_orders():
     assert sum(g["quantity"] for g in groups if g["kind"] == "op-amp") == n_ops
 
 
-def test_csv_and_cli(capsys):
+def test_csv_and_cli(capsys, integral_config):
     from pendulab.cli import main
 
-    assert main(["bom", "--config", str(CHOSEN), "--csv"]) == 0
+    assert main(["bom", "--config", str(integral_config), "--csv"]) == 0
     text = capsys.readouterr().out
     rows = list(csv.DictReader(io.StringIO(text)))
-    assert tuple(rows[0]) == COLUMNS and text == bom_csv(_chosen()[2])
+    assert tuple(rows[0]) == COLUMNS and text == bom_csv(_design(integral_config)[2])
     assert main(["bom"]) == 0
     out = capsys.readouterr().out
     assert "LM741CN" in out and "pots: type and the setting to start from" in out

@@ -1,16 +1,12 @@
 """The KiCad export: each board's netlist, parsed back with sexpdata, has the deck's connectivity."""
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 import sexpdata
 
 from pendulab.circuits.catalog import CIRCUITS, CONTROLLER_STAGES, default_design
 from pendulab.circuits.kicad import FOOTPRINTS, kicad_differences, kicad_netlist
 
-ROOT = Path(__file__).resolve().parent.parent
-CHOSEN = ROOT / "docs" / "balance" / "chosen.toml"
 
 
 def _sym(x):
@@ -42,11 +38,11 @@ def test_every_board_exports_its_decks_connectivity(name):
     assert kicad_differences(text, d.board(), d.netlist()) == []
 
 
-def test_the_chosen_design_exports_its_decks_connectivity():
+def test_an_integral_design_exports_its_decks_connectivity(integral_config):
     from pendulab.cosim.boards import controller_boards, controller_designs
     from pendulab.cosim.config import read_config
 
-    config = read_config(CHOSEN)
+    config = read_config(integral_config)
     designs, boards = controller_designs(config), controller_boards(config)
     for name, board in boards.items():
         assert kicad_differences(kicad_netlist(board), board, designs[name].netlist()) == [], name
@@ -74,11 +70,11 @@ def test_a_miswired_export_is_caught():
     assert any(p.startswith("R1:") for p in kicad_differences(bad, d.board(), d.netlist()))
 
 
-def test_cli_export(tmp_path, capsys):
+def test_cli_export(tmp_path, capsys, integral_config):
     from pendulab.cli import main
 
     out = tmp_path / "kicad"
-    assert main(["export", "kicad", "--config", str(CHOSEN), "--out", str(out)]) == 0
+    assert main(["export", "kicad", "--config", str(integral_config), "--out", str(out)]) == 0
     assert {p.name for p in out.iterdir()} >= {"summer.net", "bridge.net", "integrator.net", "kicad.txt"}
     sexpdata.loads((out / "range_limit.net").read_text())
     assert main(["export", "kicad", "--config", "/nonexistent.toml", "--out", str(tmp_path / "k2")]) == 2

@@ -1,10 +1,9 @@
 """Schematics drawn from the boards the decks are rendered from: the drawing's connectivity (read
-back from its wires and labels) equals the deck's, for every circuit and for balance's chosen design."""
+back from its wires and labels) equals the deck's, for every circuit and for a design written as balance
+writes its chosen one (the integral design of tests/conftest.py; docs/balance's own: test_docs_balance.py)."""
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
-
 import pytest
 
 from pendulab.circuits.board import OPAMP_PACKAGES, TEST_POINTS, bench_value, chain_test_point
@@ -12,8 +11,6 @@ from pendulab.circuits.catalog import CIRCUITS, CONTROLLER_STAGES, default_desig
 from pendulab.circuits.connectivity import ConnectivityError, board_elements, parse_subckt
 from pendulab.schematic import draw_board, draw_design
 
-ROOT = Path(__file__).resolve().parent.parent
-CHOSEN = ROOT / "docs" / "balance" / "chosen.toml"
 
 
 def _variants():
@@ -42,11 +39,11 @@ def test_variant_schematics_are_their_decks(label, design):
     assert draw_design(design).differences(design.netlist()) == []
 
 
-def test_the_chosen_designs_boards_are_their_decks():
+def test_an_integral_designs_boards_are_their_decks(integral_config):
     from pendulab.cosim.boards import controller_boards, controller_designs
     from pendulab.cosim.config import read_config
 
-    config = read_config(CHOSEN)
+    config = read_config(integral_config)
     designs, boards = controller_designs(config), controller_boards(config)
     assert "integrator" in boards and any(p.ref == "R5" for p in boards["summer"].parts)
     for name, board in boards.items():

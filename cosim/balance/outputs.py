@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_outputs", "chosen_config", "controller_circuits", "build_designs", "bill_of_materials", "part_count",
+__all__ = ["write_outputs", "chosen_config", "controller_circuits", "build_designs", "part_count",
            "trim_procedure", "integrator_input"]
 
 
@@ -98,6 +98,14 @@ def controller_circuits(candidate, sensor_params) -> dict:
     kz = system_gains(candidate.K, sensor_params)
     out = {}
     chain = Chain.default(gains=tuple(-kz))
+    if candidate.structure != "cascade":
+        # the summer as chosen.toml gives its parts (chosen_config), so that the decks, the BOM, the
+        # drawings and ``pendulab bom --config chosen.toml`` are one design
+        import dataclasses
+
+        from pendulab.cosim.boards import controller_designs
+
+        chain = dataclasses.replace(chain, summer=controller_designs(chosen_config(candidate, sensor_params))["summer"])
     if candidate.structure == "cascade":
         from pendulab.cosim.balance.structures import cascade_stages
         from pendulab.circuits import eseries
@@ -133,59 +141,21 @@ def build_designs(candidate, sensor_params) -> dict:
     return out
 
 
-def bill_of_materials(candidate, sensor_params, tolerances=None) -> list[dict]:
-    """One row per part: circuit, part, value [SI], series, tolerance (the controller's stages)."""
-    from pendulab.circuits import eseries
-    from pendulab.cosim.config import Tolerances
-
-    tol = tolerances or Tolerances()
-    rows = []
-    for name, design in controller_circuits(candidate, sensor_params).items():
-        if name == "chain":
-            continue
-        for part, value in design.parts().items():
-            if part.startswith("test") or part in ("R_inv",) and not any(
-                    getattr(design, f"invert{i}", False) for i in range(1, 5)):
-                continue
-            unit = next(f.metadata["unit"] for f in design.__dataclass_fields__.values() if f.name == part)
-            if unit == "ohms":
-                pot = part.startswith("P") and part[1:].isdigit()
-                series = "pot" if pot else next((s for s in ("E96", "E24", "E12") if eseries.is_member(value, s)), "-")
-                rows.append({"circuit": name, "part": part, "value": value, "unit": "ohm", "series": series,
-                             "tolerance": tol.pot if pot else tol.R})
-            elif unit == "farads":
-                series = next((s for s in ("E12", "E6") if eseries.is_member(value, s)), "-")
-                rows.append({"circuit": name, "part": part, "value": value, "unit": "F", "series": series,
-                             "tolerance": tol.C})
-        n_op = 1 + sum(bool(getattr(design, f"invert{i}", False)) for i in range(1, 5))
-        part_name = getattr(design.opamp, "part", "741")
-        rows.append({"circuit": name, "part": "op-amp", "value": n_op, "unit": part_name, "series": "-",
-                     "tolerance": None})
-    if candidate.structure == "integral" and "integrator" in candidate.extras:
-        fifth = integrator_input(candidate, sensor_params)
-        rows.append({"circuit": "summer", "part": "R5 (integrator input)", "value": fifth["R5"], "unit": "ohm",
-                     "series": "E96", "tolerance": tol.R})
-        if fifth["inverted"]:
-            rows += [{"circuit": "summer", "part": "R_inv5", "value": 10e3, "unit": "ohm", "series": "E96",
-                      "tolerance": tol.R}] * 2 + [{"circuit": "summer", "part": "op-amp", "value": 1, "unit": "741",
-                                                  "series": "-", "tolerance": None}]
-    if candidate.dither is not None:
-        amp, hz = candidate.dither
-        rows.append({"circuit": "dither", "part": "astable + divider", "value": amp, "unit": f"V at {hz:g} Hz",
-                     "series": "-", "tolerance": None})
-    return rows
-
-
 def part_count(candidate) -> int:
-    """Parts of the controller's stages (resistors, capacitors, pots, op-amps, the dither's 6)."""
+    """Parts a lab orders for the controller's stages (the summer, the integrator and its summer
+    input, the cascade's stages): the quantities of their boards' rows in the bill of materials
+    (:func:`pendulab.cosim.boards.controller_bom`, decoupling and offset nulls included), plus the
+    dither's 6; -1 where the stages cannot be built (a gain out of the summer's reach)."""
+    from pendulab.cosim.boards import controller_bom
     from pendulab.cosim.plant.params import THESIS_RIG
 
+    params = candidate.params if candidate.params is not None else THESIS_RIG
     try:
-        rows = bill_of_materials(candidate, candidate.params if candidate.structure == "thesis" else
-                                 candidate.params if candidate.params is not None else THESIS_RIG)
+        stages = {k: v for k, v in controller_circuits(candidate, params).items() if k != "chain"}
+        rows = controller_bom(stages, chosen_config(candidate, params))
     except ValueError:
         return -1
-    n = sum(int(r["value"]) if r["part"] == "op-amp" else 1 for r in rows if r["circuit"] != "dither")
+    n = sum(int(r["quantity"] or 0) for r in rows if r["board"] in stages)
     return n + (6 if candidate.dither is not None else 0)
 
 
