@@ -132,3 +132,50 @@ def test_the_reports_build_section(tmp_path):
     for s in d["sheets"]:
         assert (tmp_path / s["figure"]).read_bytes()[:4] == b"\x89PNG" and s["figure"] in page
     assert '<table id="bom">' in page and "LM741CN" in page and "None" not in page
+
+
+def _texts_on_lines(sheet):
+    """The texts of ``sheet``'s figure whose box (shrunk a little: a label may touch its lead) a
+    wire or a symbol's stroke crosses: what a student would misread."""
+    import matplotlib.pyplot as plt
+
+    fig = sheet.figure()
+    try:
+        fig.canvas.draw()
+        renderer = fig.canvas.get_renderer()
+        ax = fig.axes[0]
+        strokes = [a.get_transform().transform_path(a.get_path()) for a in [*ax.lines, *ax.patches]]
+        bad = []
+        for t in ax.texts:
+            if t.get_text().strip():
+                box = t.get_window_extent(renderer).shrunk(0.9, 0.7)
+                if any(path.intersects_bbox(box, filled=False) for path in strokes):
+                    bad.append(t.get_text())
+        return bad
+    finally:
+        plt.close(fig)
+
+
+@pytest.mark.parametrize("name", [*CIRCUITS, *CONTROLLER_STAGES])
+def test_no_text_sits_on_a_wire_or_a_symbol(name, mplcleanup):
+    # the differentiator's strip note once ran through its op-amp's -12 V lead, the null pot's
+    # -12 V name sat on its wiper's arrow, the relay's name on its contact's lead
+    assert _texts_on_lines(draw_board(default_design(name).board())) == []
+
+
+def test_an_integral_designs_summer_sheet_is_legible(integral_config):
+    from pendulab.cosim.boards import controller_boards
+    from pendulab.cosim.config import read_config
+
+    assert _texts_on_lines(draw_board(controller_boards(read_config(integral_config))["summer"])) == []
+
+
+def test_each_bridge_node_has_one_test_point_and_one_label():
+    # the deck's test ports a and b are the bench's TP2 and TP3: no second terminal beside them
+    sheet = draw_board(default_design("bridge").board())
+    texts = [str(getattr(e, "_userlabels", "")) for e in sheet.sheet.d.elements]
+    assert not any("(test)" in t for t in texts)
+    for tp, net in (("TP2", "a"), ("TP3", "b")):
+        assert sheet.test_points()[tp] == net
+        at = [q for q, n in sheet.sheet.tps if n == tp]
+        assert len(at) == 1

@@ -127,9 +127,11 @@ def _null_pot(s: Sheet, p, x, y):
     s.label(a, p.nets[0], p.nets[0].replace("_null", " pin ").upper(), side="left")
     s.label(end, p.nets[2], p.nets[2].replace("_null", " pin ").upper(), side="right")
     tap = s.pins[p.ref]["2"]
-    s.wire(tap, (tap[0], tap[1] + 0.5))
-    s.rail((tap[0], tap[1] + 0.5), p.nets[1], up=p.nets[1] == "vcc")
-    s.text((x + 1.3, y - 3.0), "multi-turn, " + p.note.split("(")[0].strip(), s.fontsize - 2)
+    s.wire(tap, (tap[0], tap[1] + 0.9))
+    # the supply symbol's bar and its name above the lead (a -12 V symbol drawn downward would put
+    # its name on the wiper's arrow)
+    s.rail((tap[0], tap[1] + 0.9), p.nets[1], up=True)
+    s.text((x + 1.3, y - 2.4), "multi-turn, " + p.note.split("(")[0].strip(), s.fontsize - 2)
     return end[0] + 2.2
 
 
@@ -153,14 +155,14 @@ def differentiator(s: Sheet, board: Board):
     out = inverting_stage(s, "U1", 0, 0, [(["R1", "C1"], from_port("in", "beta in"))], ["R2", "C2"])
     null_stubs(s, "U1", 0, 0)
     to_port(s, out, "out", "beta_dot out", _tp(board, "out"))
-    bench_strip(s, -6.0, -4.5)
+    bench_strip(s, -6.0, -5.8)   # its note clear of the op-amp's -12 V pin and label
 
 
 def integrator(s: Sheet, board: Board):
     out = inverting_stage(s, "U1", 0, 0, [(["R1"], from_port("in", "alpha pot in"))], ["C1", "R2"])
     null_stubs(s, "U1", 0, 0)
     to_port(s, out, "out", "integrator out", _tp(board, "out"))
-    bench_strip(s, -4.0, -4.5)
+    bench_strip(s, -4.0, -5.8)
 
 
 def position_controller(s: Sheet, board: Board):
@@ -296,10 +298,12 @@ def range_limit(s: Sheet, board: Board):
 def _relay_output(s: Sheet, board: Board, x, y):
     import schemdraw.elements as elm
 
-    s.part("K1", elm.Relay().right().anchor("in1").at((x, y)).label(
-        f"K1  {board.part('K1').detail.split(',')[0]}", loc="bottom", fontsize=s.fontsize - 1),
-        {"coil+": "in1", "coil-": "in2", "COM": "a", "NO": "b"})
+    s.part("K1", elm.Relay().right().anchor("in1").at((x, y)),
+           {"coil+": "in1", "coil-": "in2", "COM": "a", "NO": "b"})
     p = s.pins["K1"]
+    # its name right of the contact's lead to ground (below the box it would sit on that lead)
+    s.text((p["NO"][0] + 0.25, p["NO"][1] - 0.3), f"K1  {board.part('K1').detail.split(',')[0]}",
+           s.fontsize - 1, ha="left")
     cp, cn = p["coil+"], p["coil-"]
     # coil + (top) to +12 V, coil - (bottom) to the NPN collectors; the flyback diode D1 to the left,
     # its cathode to +12 V
@@ -361,11 +365,9 @@ def bridge(s: Sheet, board: Board):
     for net, pt, text in (("a", a, "a"), ("b", b, "b")):
         q = (max(pt[0] + 1.6, 5.6) if net == "b" else pt[0] + 1.6, pt[1])
         s.wire(pt, q)
-        s.dot(q)
-        s.wire(q, (q[0], q[1] + 0.7))
-        s.port((q[0], q[1] + 0.7), net, f"{text} (test)", side="right")
-        s.wire(q, (q[0] + 0.8, q[1]))
-        s.label((q[0] + 0.8, q[1]), net, side="right")
+        # the deck's ports a and b are its test terminals: on the board they are the test points
+        # (TP2, TP3, below) and the labels that carry the nodes to the difference amplifier
+        s.label(q, net, side="right")
     if board.part("U1").nets[0] == "np" and any(p.deck_ref == "Xbufa" for p in board.parts):
         _followers(s, board)
         a_in, b_in = "abuf", "bbuf"
@@ -385,7 +387,8 @@ def bridge(s: Sheet, board: Board):
 
     out = inverting_stage(s, "U1", 16.0, -1.0, [(["R10"], from_label(b_in))], ["R11"], plus=plus)
     to_port(s, out, "out", "beta out", _tp(board, "out"))
-    s.text((18.0, -7.0), "port in: the pot's angle (the deck's stimulus, 1 V per degree)", s.fontsize - 2)
+    s.text((-1.8, -4.9), "Rp's wiper follows the\npendulum's angle (in the\ndeck: port in, 1 V/deg)",
+           s.fontsize - 2, ha="left")
     bench_strip(s, 1.0, -12.0)
 
 

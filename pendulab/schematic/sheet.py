@@ -150,7 +150,7 @@ class Sheet:
         self.labels.append((at, net))
         self.d.add(elm.Dot(radius=0.05).at(at))
         ha = {"left": "right", "right": "left", "up": "center", "down": "center"}[side]
-        dx = {"left": -0.12, "right": 0.12, "up": 0, "down": 0}[side]
+        dx = {"left": -0.2, "right": 0.2, "up": 0, "down": 0}[side]
         dy = {"left": 0, "right": 0, "up": 0.22, "down": -0.22}[side]
         self.text((at[0] + dx, at[1] + dy), text or net, self.fontsize - 1, ha=ha)
 
