@@ -5,7 +5,7 @@ SHELL := /bin/bash
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.pendulab-installed
-APT_PKGS := ngspice libngspice0-dev chromium
+APT_PKGS := ngspice libngspice0-dev chromium kicad kicad-footprints
 
 .PHONY: demo test system install bench clean fuzz
 

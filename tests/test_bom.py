@@ -101,3 +101,19 @@ def test_csv_and_cli(capsys, integral_config):
     assert "LM741CN" in out and "pots: type and the setting to start from" in out
     assert main(["bom", "--config", "/nonexistent.toml"]) == 2
     assert "nonexistent" in capsys.readouterr().err
+
+
+def test_out_writes_the_file_whole_and_refuses_a_bad_path(tmp_path, capsys):
+    from pendulab.cli import main
+
+    out = tmp_path / "bom.csv"
+    assert main(["bom", "--csv", "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["bom", "--csv"]) == 0
+    assert out.read_text() == capsys.readouterr().out
+    assert [p.name for p in tmp_path.iterdir()] == ["bom.csv"]       # no temporary file left beside it
+    (tmp_path / "afile").write_text("x")
+    for bad, message in ((tmp_path, "is a folder"), (tmp_path / "afile" / "bom.csv", "is not a folder")):
+        assert main(["bom", "--out", str(bad)]) == 2
+        err = capsys.readouterr().err
+        assert message in err and len(err.strip().splitlines()) == 1, err

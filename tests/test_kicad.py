@@ -1,6 +1,8 @@
 """The KiCad export: each board's netlist, parsed back with sexpdata, has the deck's connectivity."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 import sexpdata
 
@@ -83,3 +85,54 @@ def test_cli_export(tmp_path, capsys, integral_config):
     (tmp_path / "busy" / "mine.txt").write_text("x")
     assert main(["export", "kicad", "--out", str(tmp_path / "busy")]) == 2
     assert (tmp_path / "busy" / "mine.txt").read_text() == "x"
+
+
+#: Debian's KiCad 6 (``kicad``, ``kicad-footprints``: the Makefile's APT_PKGS) puts ``pcbnew`` in the
+#: system python3, not in pendulab's environment
+KICAD_PYTHON = "/usr/bin/python3"
+PCBNEW_BOARD = Path(__file__).resolve().parent / "kicad" / "pcbnew_board.py"
+
+
+def _spec(name, text):
+    """A board's netlist as the JSON tests/kicad/pcbnew_board.py reads: footprints and nets."""
+    root = sexpdata.loads(text)
+    sect = {_sym(x[0]): x for x in root[1:] if isinstance(x, list)}
+    comps = {}
+    for comp in sect["components"][1:]:
+        f = {_sym(x[0]): x[1] for x in comp[1:] if isinstance(x, list) and len(x) == 2}
+        comps[f["ref"]] = f["footprint"]
+    nets = {}
+    for net in sect["nets"][1:]:
+        nodes = [{_sym(x[0]): x[1] for x in node[1:]} for node in net[1:] if _sym(node[0]) == "node"]
+        nets[next(x[1] for x in net[1:] if _sym(x[0]) == "name")] = [[d["ref"], d["pin"]] for d in nodes]
+    return {"name": name, "components": comps, "nets": nets}
+
+
+@pytest.mark.slow  # one pcbnew import and KiCad's library reads: ~5 s of CPU (a minute on two busy cores)
+def test_kicad_6_builds_each_board_from_its_netlist(integral_config):
+    # KiCad's own footprint library and board reader, run for real: every footprint the export names is
+    # in KiCad 6's standard library, every pin it wires is a pad of that footprint, and the board KiCad
+    # saves and loads back joins the pads as the netlist (and so the deck) does; all the boards in one
+    # run (the thesis's catalog and an integral design's summer with R5)
+    import json
+    import subprocess
+
+    from pendulab.cosim.boards import controller_boards
+    from pendulab.cosim.config import read_config
+
+    boards = {n: default_design(n).board() for n in [*CIRCUITS, *CONTROLLER_STAGES]}
+    boards["summer_integral"] = controller_boards(read_config(integral_config))["summer"]
+    specs = [_spec(n, kicad_netlist(b)) for n, b in boards.items()]
+    probe = subprocess.run([KICAD_PYTHON, "-c", "import pcbnew"], capture_output=True, text=True)
+    assert probe.returncode == 0, ("KiCad 6's pcbnew is not importable by /usr/bin/python3: `make system` "
+                                   f"installs Debian's kicad and kicad-footprints ({probe.stderr.strip()[-200:]})")
+    run = subprocess.run([KICAD_PYTHON, str(PCBNEW_BOARD)], input=json.dumps(specs), capture_output=True,
+                         text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-2000:]
+    got = json.loads(run.stdout.strip().splitlines()[-1])
+    assert got["version"].startswith(("6.", "7.", "8.", "9.")) and got["problems"] == []
+    for spec in specs:
+        want = {(ref, pin): net for net, nodes in spec["nets"].items() for ref, pin in nodes}
+        pads = got["boards"][spec["name"]]
+        assert set(pads) == set(spec["components"]), spec["name"]
+        assert {(ref, pin): net for ref, p in pads.items() for pin, net in p.items() if net} == want, spec["name"]

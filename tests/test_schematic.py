@@ -179,3 +179,34 @@ def test_each_bridge_node_has_one_test_point_and_one_label():
         assert sheet.test_points()[tp] == net
         at = [q for q, n in sheet.sheet.tps if n == tp]
         assert len(at) == 1
+
+
+def test_a_folder_is_replaced_whole_or_left_as_it_was(tmp_path, capsys):
+    from pendulab.cli import main
+    from pendulab.schematic.write import sheets, write_sheets
+
+    out = tmp_path / "sheets"
+    drawn = sheets("all")[:2]
+    write_sheets(drawn, out)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    class Broken:           # a sheet whose drawing fails half-way through the folder
+        board = drawn[1].board
+
+        def figure(self):
+            raise RuntimeError("drawing failed")
+
+    with pytest.raises(RuntimeError):
+        write_sheets([drawn[0], Broken()], out)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert [p.name for p in tmp_path.iterdir()] == ["sheets"]          # no staging folder left
+    # a path with a suffix that is a folder, a folder of other files: one line, exit 2, untouched
+    (tmp_path / "d.svg").mkdir()
+    (tmp_path / "busy").mkdir()
+    (tmp_path / "busy" / "mine.txt").write_text("x")
+    for argv, message in ((["summer", "--out", str(tmp_path / "d.svg")], "is a folder"),
+                          (["all", "--out", str(tmp_path / "busy")], "holds other files")):
+        assert main(["schematic", *argv]) == 2
+        err = capsys.readouterr().err
+        assert message in err and len(err.strip().splitlines()) == 1, err
+    assert (tmp_path / "busy" / "mine.txt").read_text() == "x" and not any((tmp_path / "d.svg").iterdir())

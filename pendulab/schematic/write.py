@@ -65,12 +65,21 @@ def write_build(result, directory) -> list[Path]:
 
 
 def _check_out(out: Path, n: int):
+    """``out`` fit for ``n`` sheets, before any is drawn: a file of a known format (not a folder), or
+    a folder that is new, empty or an earlier one (its :data:`INDEX`)."""
+    from pendulab.circuits.atomic import check_output_dir
+
     if out.suffix:
         if out.suffix.lower() not in FORMATS:
             raise ValueError(f"--out {str(out)!r}: a schematic is written as .svg, .png or .pdf, or into a folder "
                              f"(a path without a suffix), got {out.suffix!r}")
         if n > 1 and out.suffix.lower() != ".pdf":
             raise ValueError(f"--out {str(out)!r}: {n} sheets need a folder or a .pdf (a page each)")
+        if out.is_dir():
+            raise ValueError(f"--out {str(out)!r} is a folder; a sheet is written as a file (FILE{out.suffix})")
+        check_output_dir(out.parent if str(out.parent) else ".")
+    else:
+        check_output_dir(out, marker=INDEX)
 
 
 def write_sheets(sheets_, out) -> list[Path]:
