@@ -50,12 +50,14 @@ test: install
 demo: install
 	$(VENV)/bin/pendulab report --out out/report
 
-# the long fuzzing profile of tests/test_fuzz.py: over 100,000 inputs to the public boundary
+# the long fuzzing profile of tests/test_fuzz.py: over 100,000 inputs to the public boundary; it
+# ends with its count (inputs, unclean, wall and CPU time, load) whether or not an input was unclean
 fuzz: install
 	@mkdir -p out
+	@rm -f out/fuzz_count.txt
 	PENDULAB_FUZZ_PROFILE=fuzz PENDULAB_FUZZ_COUNT_FILE=$(CURDIR)/out/fuzz_count.txt \
-	  $(PY) -m pytest tests/test_fuzz.py -q -s -p no:cacheprovider --timeout=0
-	@cat out/fuzz_count.txt
+	  $(PY) -m pytest tests/test_fuzz.py -q -s -p no:cacheprovider --timeout=0; status=$$?; \
+	  cat out/fuzz_count.txt 2>/dev/null || echo "fuzz: no count written (the run was killed)"; exit $$status
 
 bench: install
 	$(PY) benchmarks/cosim.py

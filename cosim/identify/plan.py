@@ -26,6 +26,10 @@ __all__ = ["SwingPlan", "plan_swing", "model_curve", "RATES_HZ", "ANGLES_DEG"]
 RATES_HZ = (100.0, 200.0, 500.0, 1000.0)
 ANGLES_DEG = (30.0, 45.0)
 MAX_REPEATS = 20
+#: the longest swing planned [s]: the thesis rig (THESIS_RIG, b = 0.004 N m s/rad) settles in about 1 s
+#: a swing that lasts minutes is a config whose b or inertia is off by orders, and its
+#: simulation would take minutes
+MAX_MOTION_S = 60.0
 _Z95 = 1.959964
 
 
@@ -124,50 +128,67 @@ def model_curve(rig, angle_deg, rate_hz, t_s):
     return t, rig.Kbp * phi
 
 
-def _precision_one(rig: RigParams, angle_deg: float, rate_hz: float, noise_v: float, inertia: str):
-    """(relative 95 % half-width of b from one recording, the motion's duration [s])."""
-    from .swing import simulate_pendulum
-
+def _motion_s(rig: RigParams, angle_deg: float, noise_v: float) -> float:
+    """How long the swing released from ``angle_deg`` lasts [s]: until its envelope exp(-t b / 2J)
+    falls to the noise (or, overdamped, its slow mode does)."""
     mgl = rig.m * rig.g * rig.L
     J, b = rig.pivot_inertia, max(rig.b, 1e-6)
-    # the motion lasts until its envelope exp(-t b / 2J) falls to the noise (or, overdamped, the slow mode)
     w0 = math.sqrt(mgl / J)
     zeta = b / (2 * math.sqrt(J * mgl))
     rate = zeta * w0 if zeta < 1 else w0 * (zeta - math.sqrt(zeta * zeta - 1))
     amp = rig.Kbp * math.radians(angle_deg)
-    t_motion = math.log(max(amp / max(noise_v, 1e-9), 2.0)) / rate
+    return math.log(max(amp / max(noise_v, 1e-9), 2.0)) / rate
+
+
+def _precision_at_rates(rig: RigParams, angle_deg: float, rates_hz, noise_v: float, inertia: str) -> list:
+    """(relative 95 % half-width of b from one recording at each of ``rates_hz``, the motion's
+    duration [s]). The rates share the release's simulation and one batch of the Jacobian's."""
+    from .swing import simulate_pendulum
+
+    mgl = rig.m * rig.g * rig.L
+    J, b = rig.pivot_inertia, max(rig.b, 1e-6)
+    amp = rig.Kbp * math.radians(angle_deg)
+    t_motion = _motion_s(rig, angle_deg, noise_v)
     # the fit's own window (swing._window): samples binned to dt_bin, from where the pendulum has left
     # its release by 10 noise sigmas (so a state a little after the release, its rate free)
-    dt_bin = max(2e-3, 0.5 / rate_hz)
-    spacing = max(dt_bin, 1.0 / rate_hz)
-    dt_int = min(2e-3, dt_bin)
+    dt_int = 2e-3   # min(2e-3, dt_bin), dt_bin never below 2e-3
     t_all = np.arange(0.0, t_motion + 0.5, dt_int)
     phi_all = simulate_pendulum([[J, b, math.radians(angle_deg), 0.0, 0.0]], t_all, mgl, dt_int)[0]
-    sigma_bin = noise_v / math.sqrt(max(1.0, rate_hz * dt_bin))
-    left = np.flatnonzero(rig.Kbp * np.abs(phi_all) < amp - 10 * sigma_bin)
-    i0 = int(left[0]) if left.size else 0
-    phi_start = float(phi_all[i0])
-    rate_start = float((phi_all[min(i0 + 1, phi_all.size - 1)] - phi_all[max(i0 - 1, 0)]) / (2 * dt_int))
-    t = np.arange(0.0, t_all[-1] - t_all[i0], spacing)
-    p0 = np.array([J, b, phi_start, rate_start, 0.0])
     free = [0, 1, 2, 3, 4] if inertia == "fit" else [1, 2, 3, 4]
-    rows = [p0]
-    steps = []
-    for i in free:
-        h = 1e-4 * max(abs(p0[i]), 1e-3 if i < 2 else 1e-1)
-        q = p0.copy()
-        q[i] += h
-        rows.append(q)
-        steps.append(h)
+    per_rate, rows = [], []
+    for rate_hz in rates_hz:
+        dt_bin = max(2e-3, 0.5 / rate_hz)
+        spacing = max(dt_bin, 1.0 / rate_hz)
+        sigma_bin = noise_v / math.sqrt(max(1.0, rate_hz * dt_bin))
+        left = np.flatnonzero(rig.Kbp * np.abs(phi_all) < amp - 10 * sigma_bin)
+        i0 = int(left[0]) if left.size else 0
+        phi_start = float(phi_all[i0])
+        rate_start = float((phi_all[min(i0 + 1, phi_all.size - 1)] - phi_all[max(i0 - 1, 0)]) / (2 * dt_int))
+        t = np.arange(0.0, t_all[-1] - t_all[i0], spacing)
+        p0 = np.array([J, b, phi_start, rate_start, 0.0])
+        steps = []
+        rows.append(p0)
+        for i in free:
+            h = 1e-4 * max(abs(p0[i]), 1e-3 if i < 2 else 1e-1)
+            q = p0.copy()
+            q[i] += h
+            rows.append(q)
+            steps.append(h)
+        per_rate.append((t, steps, sigma_bin))
     P = np.array(rows)
-    sim = simulate_pendulum(np.column_stack([P[:, :4], np.zeros(len(P))]), t, mgl, dt_int)
-    out = rig.Kbp * sim
-    cols = [(out[k + 1] - out[0]) / steps[k] for k in range(len(free))]
-    cols[free.index(4)] = np.ones(t.size)   # the offset's derivative
-    jac = np.column_stack(cols)
-    cov = sigma_bin**2 * np.linalg.pinv(jac.T @ jac)
-    sd_b = math.sqrt(max(cov[free.index(1), free.index(1)], 0.0))
-    return _Z95 * sd_b / b, t_motion
+    longest = max(t[-1] for t, _, _ in per_rate)
+    grid = np.arange(int(math.ceil(longest / dt_int)) + 1) * dt_int   # the integrator's own steps
+    sims = simulate_pendulum(np.column_stack([P[:, :4], np.zeros(len(P))]), grid, mgl, dt_int)
+    out, k = [], 1 + len(free)
+    for j, (t, steps, sigma_bin) in enumerate(per_rate):
+        sim = rig.Kbp * np.stack([np.interp(t, grid, row) for row in sims[j * k:(j + 1) * k]])
+        cols = [(sim[m + 1] - sim[0]) / steps[m] for m in range(len(free))]
+        cols[free.index(4)] = np.ones(t.size)   # the offset's derivative
+        jac = np.column_stack(cols)
+        cov = sigma_bin**2 * np.linalg.pinv(jac.T @ jac)
+        sd_b = math.sqrt(max(cov[free.index(1), free.index(1)], 0.0))
+        out.append((_Z95 * sd_b / b, t_motion))
+    return out
 
 
 def plan_swing(rig: RigParams = THESIS_RIG, b_precision: float = 0.05, noise_v: float = 1e-3,
@@ -195,10 +216,15 @@ def plan_swing(rig: RigParams = THESIS_RIG, b_precision: float = 0.05, noise_v: 
         raise ValueError(f"inertia must be fit or config, got {inertia!r}")
     if rig.b <= 0:
         raise ValueError("the config's b must be positive to plan for it: give the expected hinge damping in [friction]")
+    longest = max(_motion_s(rig, angle, noise_v) for angle in ANGLES_DEG)
+    if not longest <= MAX_MOTION_S:   # its simulation would take minutes (or more memory than there is)
+        raise ValueError(
+            f"the config's swing would last {longest:.3g} s before it settles into the noise (b = {rig.b:.4g} "
+            f"N m s/rad against a pivot inertia of {rig.pivot_inertia:.4g} kg m^2); identify plan plans swings "
+            f"that settle within {MAX_MOTION_S:g} s: check [friction] b and [pendulum] m, L and I_cm")
     options = []
     for angle in ANGLES_DEG:
-        for rate in RATES_HZ:
-            one, t_motion = _precision_one(rig, angle, rate, noise_v, inertia)
+        for rate, (one, t_motion) in zip(RATES_HZ, _precision_at_rates(rig, angle, RATES_HZ, noise_v, inertia)):
             n = max(1, math.ceil((one / b_precision) ** 2))
             options.append((min(n, MAX_REPEATS), n > MAX_REPEATS, rate, angle, one, t_motion))
     n, over, rate, angle, one, t_motion = min(options, key=lambda o: (o[1], o[0], o[2], o[3]))
