@@ -246,6 +246,24 @@ def test_study_holds_the_design_and_finds_its_b_margin(mplcleanup):
     assert len([ln for ln in fig.axes[0].lines if ln.get_label().startswith("T_f")]) == 3
 
 
+def test_study_runs_the_configs_loop_and_holds_a_summer_given_as_parts(capsys):
+    # the loop is the config's own (RigConfig.loop_config): a summer given as parts is the K held
+    from pendulab.cli.main import main
+    from pendulab.cosim.config import config_from_toml
+
+    assert main(["size", "summer", "--pot", "10e3", "10e3", "100e3", "10e3", "--toml"]) == 0
+    cfg = config_from_toml(capsys.readouterr().out + "\n[friction]\ndeadzone_fraction = 0.05\n")
+    assert cfg.controller_source == "parts"
+    b = Estimate.from_std("b", 0.003, 0.0001, "N m s/rad")
+    tf = Estimate.from_std("Tf", 0.0306, 0.0005, "N m")
+    st = identification_study(b, tf, cfg, n_b=2, t_end_s=2.0)
+    assert st.design_K == pytest.approx(cfg.controller_gains, rel=1e-12)
+    placed = identification_study(b, tf, THESIS_CONFIG, n_b=2, t_end_s=2.0)
+    assert placed.design_K != pytest.approx(st.design_K, rel=1e-3)     # placed at b = 0.003, not the parts'
+    assert st.verdict().startswith("The summer's K (its parts)") and placed.verdict().startswith("K placed at b")
+    assert st.deadzone_fraction == 0.05 and st.to_dict()["controller"] == "parts"
+
+
 def test_report_section_renders(tmp_path, mplcleanup):
     from pendulab.analysis.jsonio import dumps, to_jsonable
     from pendulab.report.identify import identify_section, render_identify
@@ -260,3 +278,15 @@ def test_report_section_renders(tmp_path, mplcleanup):
     for f in list(d["fits"].values()) + [d["study"]]:
         assert (tmp_path / f["figure"]).exists()
     assert math.isfinite(d["study"]["stable_b_range"][0])
+
+
+def test_the_swing_models_viscous_path_is_the_general_loops_bit_for_bit():
+    """simulate_pendulum's RK4 without the Coulomb bookkeeping (the fit's cost, issue 26) gives what the
+    general loop gives for the same rows when one Coulomb row sends the batch through it."""
+    from pendulab.cosim.identify.swing import simulate_pendulum
+
+    t = np.linspace(0.0, 3.0, 700)
+    rows = np.array([[1.8e-4, 0.004, 0.5, 0.0, 0.0], [2.4e-4, 0.001, -0.7, 0.3, 0.0]])
+    alone = simulate_pendulum(rows, t, 0.0332, 2e-3)                       # the viscous path
+    mixed = simulate_pendulum(np.vstack([rows, [[2.4e-4, 0.004, 0.5, 0.0, 5e-4]]]), t, 0.0332, 2e-3)
+    assert np.array_equal(alone, mixed[:2])

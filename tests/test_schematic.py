@@ -1,10 +1,9 @@
 """Schematics drawn from the boards the decks are rendered from: the drawing's connectivity (read
-back from its wires and labels) equals the deck's, for every circuit and for balance's chosen design."""
+back from its wires and labels) equals the deck's, for every circuit and for a design written as balance
+writes its chosen one (the integral design of tests/conftest.py; docs/balance's own: test_docs_balance.py)."""
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
-
 import pytest
 
 from pendulab.circuits.board import OPAMP_PACKAGES, TEST_POINTS, bench_value, chain_test_point
@@ -12,8 +11,6 @@ from pendulab.circuits.catalog import CIRCUITS, CONTROLLER_STAGES, default_desig
 from pendulab.circuits.connectivity import ConnectivityError, board_elements, parse_subckt
 from pendulab.schematic import draw_board, draw_design
 
-ROOT = Path(__file__).resolve().parent.parent
-CHOSEN = ROOT / "docs" / "balance" / "chosen.toml"
 
 
 def _variants():
@@ -42,11 +39,11 @@ def test_variant_schematics_are_their_decks(label, design):
     assert draw_design(design).differences(design.netlist()) == []
 
 
-def test_the_chosen_designs_boards_are_their_decks():
+def test_an_integral_designs_boards_are_their_decks(integral_config):
     from pendulab.cosim.boards import controller_boards, controller_designs
     from pendulab.cosim.config import read_config
 
-    config = read_config(CHOSEN)
+    config = read_config(integral_config)
     designs, boards = controller_designs(config), controller_boards(config)
     assert "integrator" in boards and any(p.ref == "R5" for p in boards["summer"].parts)
     for name, board in boards.items():
@@ -135,3 +132,81 @@ def test_the_reports_build_section(tmp_path):
     for s in d["sheets"]:
         assert (tmp_path / s["figure"]).read_bytes()[:4] == b"\x89PNG" and s["figure"] in page
     assert '<table id="bom">' in page and "LM741CN" in page and "None" not in page
+
+
+def _texts_on_lines(sheet):
+    """The texts of ``sheet``'s figure whose box (shrunk a little: a label may touch its lead) a
+    wire or a symbol's stroke crosses: what a student would misread."""
+    import matplotlib.pyplot as plt
+
+    fig = sheet.figure()
+    try:
+        fig.canvas.draw()
+        renderer = fig.canvas.get_renderer()
+        ax = fig.axes[0]
+        strokes = [a.get_transform().transform_path(a.get_path()) for a in [*ax.lines, *ax.patches]]
+        bad = []
+        for t in ax.texts:
+            if t.get_text().strip():
+                box = t.get_window_extent(renderer).shrunk(0.9, 0.7)
+                if any(path.intersects_bbox(box, filled=False) for path in strokes):
+                    bad.append(t.get_text())
+        return bad
+    finally:
+        plt.close(fig)
+
+
+@pytest.mark.parametrize("name", [*CIRCUITS, *CONTROLLER_STAGES])
+def test_no_text_sits_on_a_wire_or_a_symbol(name, mplcleanup):
+    # the differentiator's strip note once ran through its op-amp's -12 V lead, the null pot's
+    # -12 V name sat on its wiper's arrow, the relay's name on its contact's lead
+    assert _texts_on_lines(draw_board(default_design(name).board())) == []
+
+
+def test_an_integral_designs_summer_sheet_is_legible(integral_config):
+    from pendulab.cosim.boards import controller_boards
+    from pendulab.cosim.config import read_config
+
+    assert _texts_on_lines(draw_board(controller_boards(read_config(integral_config))["summer"])) == []
+
+
+def test_each_bridge_node_has_one_test_point_and_one_label():
+    # the deck's test ports a and b are the bench's TP2 and TP3: no second terminal beside them
+    sheet = draw_board(default_design("bridge").board())
+    texts = [str(getattr(e, "_userlabels", "")) for e in sheet.sheet.d.elements]
+    assert not any("(test)" in t for t in texts)
+    for tp, net in (("TP2", "a"), ("TP3", "b")):
+        assert sheet.test_points()[tp] == net
+        at = [q for q, n in sheet.sheet.tps if n == tp]
+        assert len(at) == 1
+
+
+def test_a_folder_is_replaced_whole_or_left_as_it_was(tmp_path, capsys):
+    from pendulab.cli import main
+    from pendulab.schematic.write import sheets, write_sheets
+
+    out = tmp_path / "sheets"
+    drawn = sheets("all")[:2]
+    write_sheets(drawn, out)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    class Broken:           # a sheet whose drawing fails half-way through the folder
+        board = drawn[1].board
+
+        def figure(self):
+            raise RuntimeError("drawing failed")
+
+    with pytest.raises(RuntimeError):
+        write_sheets([drawn[0], Broken()], out)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert [p.name for p in tmp_path.iterdir()] == ["sheets"]          # no staging folder left
+    # a path with a suffix that is a folder, a folder of other files: one line, exit 2, untouched
+    (tmp_path / "d.svg").mkdir()
+    (tmp_path / "busy").mkdir()
+    (tmp_path / "busy" / "mine.txt").write_text("x")
+    for argv, message in ((["summer", "--out", str(tmp_path / "d.svg")], "is a folder"),
+                          (["all", "--out", str(tmp_path / "busy")], "holds other files")):
+        assert main(["schematic", *argv]) == 2
+        err = capsys.readouterr().err
+        assert message in err and len(err.strip().splitlines()) == 1, err
+    assert (tmp_path / "busy" / "mine.txt").read_text() == "x" and not any((tmp_path / "d.svg").iterdir())

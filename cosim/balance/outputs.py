@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_outputs", "chosen_config", "controller_circuits", "build_designs", "bill_of_materials", "part_count",
+__all__ = ["write_outputs", "chosen_config", "controller_circuits", "build_designs", "part_count",
            "trim_procedure", "integrator_input"]
 
 
@@ -74,18 +74,15 @@ def chosen_config(candidate, sensor_params, source: str = "<balance>"):
 
 
 def integrator_input(candidate, sensor_params) -> dict:
-    """The summer's fifth input that takes the integrator's output: gain g = k_I / (K_a K_m K_p k_i)
-    [V/V] (negative: a plain inverting input, R5 = Rf / |g|; positive: through a unity inverter)."""
-    from pendulab.circuits import eseries
-    from pendulab.circuits.chain import Chain
-    from pendulab.cosim.controller.design import system_gains
+    """The summer's fifth input that takes ``candidate``'s integrator's output, as its board has it:
+    :func:`pendulab.cosim.boards.integrator_input` on the summer of its chosen configuration
+    (:func:`chosen_config`), with that summer's ``Rf``."""
+    from pendulab.cosim.boards import controller_designs
+    from pendulab.cosim.boards import integrator_input as board_input
 
-    integ = candidate.extras["integrator"]
-    p = sensor_params
-    g = candidate.integral_gain / (p.Ka * p.Km * p.Kp * integ.ki_per_s)
-    rf = Chain.default(gains=tuple(-system_gains(candidate.K, p))).summer.Rf
-    return {"gain": float(g), "Rf": float(rf), "R5": eseries.nearest(rf / abs(g), "E96", 1e3, 100e6),
-            "inverted": bool(g > 0)}
+    cfg = chosen_config(candidate, sensor_params)
+    summer = controller_designs(cfg)["summer"]
+    return {**board_input(cfg, summer, candidate.extras["integrator"]), "Rf": float(summer.Rf)}
 
 
 def controller_circuits(candidate, sensor_params) -> dict:
@@ -98,6 +95,14 @@ def controller_circuits(candidate, sensor_params) -> dict:
     kz = system_gains(candidate.K, sensor_params)
     out = {}
     chain = Chain.default(gains=tuple(-kz))
+    if candidate.structure != "cascade":
+        # the summer as chosen.toml gives its parts (chosen_config), so that the decks, the BOM, the
+        # drawings and ``pendulab bom --config chosen.toml`` are one design
+        import dataclasses
+
+        from pendulab.cosim.boards import controller_designs
+
+        chain = dataclasses.replace(chain, summer=controller_designs(chosen_config(candidate, sensor_params))["summer"])
     if candidate.structure == "cascade":
         from pendulab.cosim.balance.structures import cascade_stages
         from pendulab.circuits import eseries
@@ -133,59 +138,21 @@ def build_designs(candidate, sensor_params) -> dict:
     return out
 
 
-def bill_of_materials(candidate, sensor_params, tolerances=None) -> list[dict]:
-    """One row per part: circuit, part, value [SI], series, tolerance (the controller's stages)."""
-    from pendulab.circuits import eseries
-    from pendulab.cosim.config import Tolerances
-
-    tol = tolerances or Tolerances()
-    rows = []
-    for name, design in controller_circuits(candidate, sensor_params).items():
-        if name == "chain":
-            continue
-        for part, value in design.parts().items():
-            if part.startswith("test") or part in ("R_inv",) and not any(
-                    getattr(design, f"invert{i}", False) for i in range(1, 5)):
-                continue
-            unit = next(f.metadata["unit"] for f in design.__dataclass_fields__.values() if f.name == part)
-            if unit == "ohms":
-                pot = part.startswith("P") and part[1:].isdigit()
-                series = "pot" if pot else next((s for s in ("E96", "E24", "E12") if eseries.is_member(value, s)), "-")
-                rows.append({"circuit": name, "part": part, "value": value, "unit": "ohm", "series": series,
-                             "tolerance": tol.pot if pot else tol.R})
-            elif unit == "farads":
-                series = next((s for s in ("E12", "E6") if eseries.is_member(value, s)), "-")
-                rows.append({"circuit": name, "part": part, "value": value, "unit": "F", "series": series,
-                             "tolerance": tol.C})
-        n_op = 1 + sum(bool(getattr(design, f"invert{i}", False)) for i in range(1, 5))
-        part_name = getattr(design.opamp, "part", "741")
-        rows.append({"circuit": name, "part": "op-amp", "value": n_op, "unit": part_name, "series": "-",
-                     "tolerance": None})
-    if candidate.structure == "integral" and "integrator" in candidate.extras:
-        fifth = integrator_input(candidate, sensor_params)
-        rows.append({"circuit": "summer", "part": "R5 (integrator input)", "value": fifth["R5"], "unit": "ohm",
-                     "series": "E96", "tolerance": tol.R})
-        if fifth["inverted"]:
-            rows += [{"circuit": "summer", "part": "R_inv5", "value": 10e3, "unit": "ohm", "series": "E96",
-                      "tolerance": tol.R}] * 2 + [{"circuit": "summer", "part": "op-amp", "value": 1, "unit": "741",
-                                                  "series": "-", "tolerance": None}]
-    if candidate.dither is not None:
-        amp, hz = candidate.dither
-        rows.append({"circuit": "dither", "part": "astable + divider", "value": amp, "unit": f"V at {hz:g} Hz",
-                     "series": "-", "tolerance": None})
-    return rows
-
-
 def part_count(candidate) -> int:
-    """Parts of the controller's stages (resistors, capacitors, pots, op-amps, the dither's 6)."""
+    """Parts a lab orders for the controller's stages (the summer, the integrator and its summer
+    input, the cascade's stages): the quantities of their boards' rows in the bill of materials
+    (:func:`pendulab.cosim.boards.controller_bom`, decoupling and offset nulls included), plus the
+    dither's 6; -1 where the stages cannot be built (a gain out of the summer's reach)."""
+    from pendulab.cosim.boards import controller_bom
     from pendulab.cosim.plant.params import THESIS_RIG
 
+    params = candidate.params if candidate.params is not None else THESIS_RIG
     try:
-        rows = bill_of_materials(candidate, candidate.params if candidate.structure == "thesis" else
-                                 candidate.params if candidate.params is not None else THESIS_RIG)
+        stages = {k: v for k, v in controller_circuits(candidate, params).items() if k != "chain"}
+        rows = controller_bom(stages, chosen_config(candidate, params))
     except ValueError:
         return -1
-    n = sum(int(r["value"]) if r["part"] == "op-amp" else 1 for r in rows if r["circuit"] != "dither")
+    n = sum(int(r["quantity"] or 0) for r in rows if r["board"] in stages)
     return n + (6 if candidate.dither is not None else 0)
 
 
@@ -199,9 +166,8 @@ def design_residuals(candidate, sensor_params, part: str = "ua741", runner=None)
     if candidate.structure == "cascade":
         return None
     cfg = chosen_config(candidate, sensor_params)
-    rp = real_parts(part, params=cfg.rig, model="derived", calibrate=False, designs=cfg.circuit_designs(),
-                    poles=cfg.poles, runner=runner)
-    return bench_residuals(rp.config("spice", friction="none", poles=tuple(cfg.poles)), runner=runner)
+    rp = real_parts(part, cfg, calibrate=False, runner=runner)
+    return bench_residuals(rp.config("spice", friction="none"), runner=runner)
 
 
 def _residual_lines(residuals, step: str) -> list[str]:
