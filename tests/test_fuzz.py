@@ -133,10 +133,10 @@ def _run_input(target: str, body, *args) -> None:
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGALRM, _on_alarm) if main_thread else None
     _NOW.update(input=(target, args), since=time.monotonic())
-    why = None
+    why, outer = None, (0.0, 0.0)
     try:
-        if main_thread:
-            signal.setitimer(signal.ITIMER_REAL, INPUT_TIMEOUT_S)
+        if main_thread:   # an outer timer (pytest-timeout's) is put back after the input, less its time
+            outer = signal.setitimer(signal.ITIMER_REAL, INPUT_TIMEOUT_S)
         try:
             body(*args)
         finally:
@@ -151,6 +151,8 @@ def _run_input(target: str, body, *args) -> None:
         _NOW.update(input=None, since=None)
         if previous is not None:
             signal.signal(signal.SIGALRM, previous)
+            if outer[0] > 0:
+                signal.setitimer(signal.ITIMER_REAL, max(outer[0] - took, 1e-3), outer[1])
     if why is not None:
         UNCLEAN.setdefault(target, []).append((why, args))
     SLOWEST.append((took, target, args))
@@ -696,6 +698,19 @@ def test_an_input_that_hangs_is_interrupted_and_counted_unclean(monkeypatch):
     found = _harness(monkeypatch, "scratch", time.sleep, 30)
     assert time.monotonic() - t0 < 5
     assert len(found) == 1 and "no answer within 0.2 s" in found[0][0]
+
+
+def test_an_outer_timer_is_put_back_after_an_input(monkeypatch):
+    fired = []
+    previous = signal.signal(signal.SIGALRM, lambda *a: fired.append(1))
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 100.0)   # as pytest-timeout arms one for the test
+        assert _harness(monkeypatch, "scratch", time.sleep, 0.05) == []
+        left = signal.getitimer(signal.ITIMER_REAL)[0]
+        assert 90 < left < 100 and not fired
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 def test_a_cluster_past_the_guard_is_unclean_not_started(monkeypatch):
