@@ -197,26 +197,94 @@ _KIND = {"op": "op", "dc": "dc", "ac": "ac", "tran": "tran"}
 _UNITS = {1: "s", 2: "Hz", 3: "V", 4: "A"}
 
 
+def _pyspice():
+    """PySpice's shared-library class and its cffi handle, in the C numeric locale ngspice reads numbers in."""
+    os.environ["LC_NUMERIC"] = "C"
+    import locale
+
+    try:
+        locale.setlocale(locale.LC_NUMERIC, "C")
+    except locale.Error:  # pragma: no cover
+        pass
+    import logging
+
+    # PySpice logs ngspice's stderr as errors and "Unsupported Ngspice version 39" as a warning;
+    # this module classifies messages itself.
+    logging.getLogger("PySpice").setLevel(logging.CRITICAL)
+    try:
+        from PySpice.Spice.NgSpice.Shared import NgSpiceShared, ffi
+    except ImportError as exc:  # pragma: no cover
+        raise NgspiceNotFoundError(f"PySpice is not installed ({exc}); run `make test`") from exc
+    return NgSpiceShared, ffi
+
+
+def _shared_class(NgSpiceShared, ffi, owner):
+    """PySpice's ``NgSpiceShared`` with ngspice's callbacks routed to the session ``owner``."""
+
+    class _Shared(NgSpiceShared):
+        @staticmethod
+        def _send_char(message_c, ngspice_id, user_data):
+            text = ffi.string(message_c).decode("utf-8", "replace")
+            owner.lines.append(text)
+            # PySpice's own buffers (its __init__ reads the version from them): the instance
+            # is the handle it registered as user data, as in PySpice's own callbacks
+            shared = ffi.from_handle(user_data)
+            prefix, _, content = text.partition(" ")
+            (shared._stderr if prefix == "stderr" else shared._stdout).append(content)
+            return 0
+
+        @staticmethod
+        def _exit(exit_status, immediate_unloding, quit_exit, ngspice_id, user_data):
+            # the session ended (a quit or exit that reached ngspice by a route check_deck did
+            # not see): this process's ngspice is unusable, and its worker is replaced
+            owner.poisoned = True
+            owner.ended = owner.ended or bool(quit_exit)   # quit/exit, not a netlist error's detach
+            return exit_status
+
+        @staticmethod
+        def _send_init_data(data, ngspice_id, user_data):
+            # a new plot: ngspice builds new vector structs for the points that follow
+            owner._send_ptrs = None
+            return 0
+
+        @staticmethod
+        def _send_data(data, number_of_vectors, ngspice_id, user_data):
+            if not owner._live:
+                return 0
+            try:
+                ptrs = owner._send_ptrs
+                if ptrs is None:
+                    ptrs = owner._wanted_values(data, number_of_vectors)
+                raw = owner._raw
+                if raw is not None:   # the host's compiled exchange reads the values itself
+                    raw()
+                else:
+                    owner._accepted([p[0] for p in ptrs])
+            except BaseException as exc:  # swallowed by the C boundary otherwise
+                owner._fail(exc)
+            return 0
+
+        @staticmethod
+        def _get_vsrc_data(voltage, time, node, ngspice_id, user_data):
+            host = owner.host
+            if host is None:
+                voltage[0] = 0.0
+                return 0
+            try:
+                voltage[0] = host.vsrc(ffi.string(node).decode(), time)
+            except BaseException as exc:
+                voltage[0] = 0.0
+                owner._fail(exc)
+            return 0
+
+    return _Shared
+
+
 class NgspiceSession:
     """The one ngspice of this process. Use :func:`session` to get it."""
 
     def __init__(self):
-        os.environ["LC_NUMERIC"] = "C"
-        import locale
-
-        try:
-            locale.setlocale(locale.LC_NUMERIC, "C")
-        except locale.Error:  # pragma: no cover
-            pass
-        import logging
-
-        # PySpice logs ngspice's stderr as errors and "Unsupported Ngspice version 39" as a warning;
-        # this module classifies messages itself.
-        logging.getLogger("PySpice").setLevel(logging.CRITICAL)
-        try:
-            from PySpice.Spice.NgSpice.Shared import NgSpiceShared, ffi
-        except ImportError as exc:  # pragma: no cover
-            raise NgspiceNotFoundError(f"PySpice is not installed ({exc}); run `make test`") from exc
+        NgSpiceShared, ffi = _pyspice()
         self._ffi = ffi
         self.lines: list[str] = []
         self.poisoned = False
@@ -233,67 +301,9 @@ class NgspiceSession:
         self._send_ptrs = None       # the wanted vectors' values in ngspice's SendData structs
         self._c = None               # the compiled callbacks, once loaded
         self._c_attached = False
-        owner = self
-
-        class _Shared(NgSpiceShared):
-            @staticmethod
-            def _send_char(message_c, ngspice_id, user_data):
-                text = ffi.string(message_c).decode("utf-8", "replace")
-                owner.lines.append(text)
-                # PySpice's own buffers (its __init__ reads the version from them): the instance
-                # is the handle it registered as user data, as in PySpice's own callbacks
-                shared = ffi.from_handle(user_data)
-                prefix, _, content = text.partition(" ")
-                (shared._stderr if prefix == "stderr" else shared._stdout).append(content)
-                return 0
-
-            @staticmethod
-            def _exit(exit_status, immediate_unloding, quit_exit, ngspice_id, user_data):
-                # the session ended (a quit or exit that reached ngspice by a route check_deck did
-                # not see): this process's ngspice is unusable, and its worker is replaced
-                owner.poisoned = True
-                owner.ended = owner.ended or bool(quit_exit)   # quit/exit, not a netlist error's detach
-                return exit_status
-
-            @staticmethod
-            def _send_init_data(data, ngspice_id, user_data):
-                # a new plot: ngspice builds new vector structs for the points that follow
-                owner._send_ptrs = None
-                return 0
-
-            @staticmethod
-            def _send_data(data, number_of_vectors, ngspice_id, user_data):
-                if not owner._live:
-                    return 0
-                try:
-                    ptrs = owner._send_ptrs
-                    if ptrs is None:
-                        ptrs = owner._wanted_values(data, number_of_vectors)
-                    raw = owner._raw
-                    if raw is not None:   # the host's compiled exchange reads the values itself
-                        raw()
-                    else:
-                        owner._accepted([p[0] for p in ptrs])
-                except BaseException as exc:  # swallowed by the C boundary otherwise
-                    owner._fail(exc)
-                return 0
-
-            @staticmethod
-            def _get_vsrc_data(voltage, time, node, ngspice_id, user_data):
-                host = owner.host
-                if host is None:
-                    voltage[0] = 0.0
-                    return 0
-                try:
-                    voltage[0] = host.vsrc(ffi.string(node).decode(), time)
-                except BaseException as exc:
-                    voltage[0] = 0.0
-                    owner._fail(exc)
-                return 0
-
-        self._shared_cls = _Shared
+        self._shared_cls = _shared_class(NgSpiceShared, ffi, self)
         try:
-            inst = _Shared(ngspice_id=0, send_data=True)
+            inst = self._shared_cls(ngspice_id=0, send_data=True)
         except OSError as exc:
             raise NgspiceNotFoundError(
                 f"could not load ngspice's shared library libngspice.so ({exc}); install it with: "

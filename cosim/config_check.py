@@ -16,6 +16,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from pendulab.circuits.protocol import Result, figure_for
+
 __all__ = ["ConfigCheck", "check_config"]
 
 _SENSORS = (("Kp", "V/rad", "Table 4.1"), ("Kt", "V/(rad/s)", "Table 4.1"), ("Kbp", "V/rad", "Table 4.3"),
@@ -23,7 +25,7 @@ _SENSORS = (("Kp", "V/rad", "Table 4.1"), ("Kt", "V/(rad/s)", "Table 4.1"), ("Kb
 
 
 @dataclass(frozen=True)
-class ConfigCheck:
+class ConfigCheck(Result):
     """What a configuration derives: ``rows`` (key, value, unit, source), ``conflicts`` (one line each)."""
 
     source: str
@@ -53,8 +55,15 @@ class ConfigCheck:
     def __repr__(self) -> str:
         return f"ConfigCheck({self.source}: {len(self.rows)} values, {len(self.conflicts)} conflicts)"
 
-    def plot(self, **kwargs):  # pragma: no cover - a table has no figure; the text is the result
-        raise NotImplementedError("config check is a table: print(check.text())")
+    def _frame(self):
+        """One row a derived value: key, value, unit, source."""
+        return [{k: r.get(k) for k in ("key", "value", "unit", "source")} for r in self.rows]
+
+    def plot(self, ax=None):
+        """The derived values as a table figure (:func:`pendulab.cosim.figures.plot_config_check`)."""
+        from pendulab.cosim.figures import plot_config_check
+
+        return plot_config_check(self, fig=figure_for(ax))
 
 
 def check_config(config) -> ConfigCheck:

@@ -21,8 +21,10 @@ light): circuits (:class:`Differentiator`, :class:`Bridge`, ...), sizing (:func:
 ngspice measurements (:func:`measure`, :func:`measure_all`, :func:`bode`), the rig
 (:data:`THESIS_RIG`, :func:`read_config`), design (:func:`design_controller`), the closed loop
 (:class:`LoopConfig`, :func:`simulate`, :func:`simulate_batch`), the studies
-(:func:`run_montecarlo`, :func:`search_balance`, :func:`fit_swing`, ...) and the report
-(:func:`build_report`).
+(:func:`run_montecarlo`, :func:`search_balance`, :func:`fit_swing`, :func:`dc_sensitivity`, ...), the
+configuration's check (:func:`check_config`) and the report (:func:`build_report`). Every result they
+return follows one protocol (:mod:`pendulab.circuits.protocol`): ``summary()``, ``text()``,
+``to_dict()``/``to_json()``, ``plot(ax=None)``, ``to_dataframe()``.
 
 Examples
 --------
@@ -40,23 +42,36 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree th
 
 import importlib as _importlib
 
-#: public name -> module: imported on first use (PEP 562)
+# pendulab.cosim imports nothing but importlib at its top (its names are lazy too): its table is
+# read here, not copied
+from pendulab.cosim import _LAZY as _COSIM
+
+#: the names of pendulab.cosim a notebook needs, imported from where cosim's own table says
+_FROM_COSIM = ("THESIS_RIG", "RigParams", "THESIS_CONFIG", "RigConfig", "read_config", "STATE_NAMES",
+               "design_controller", "Design", "calibrated_params", "compare_models", "LoopConfig", "simulate",
+               "simulate_batch", "CosimResult", "BatchResult", "run_montecarlo", "MonteCarloResult")
+
+
+def _names(module, names):
+    return {n: (module, n) for n in names}
+
+
+#: public name -> (module, attribute): imported on first use (PEP 562)
 _LAZY = {
-    **dict.fromkeys(["Bridge", "Chain", "DeadZone", "Differentiator", "Integrator", "PositionController",
-                     "RangeLimit", "Summer", "datasheet_part", "write_netlists", "check_netlists"],
-                    "pendulab.circuits"),
-    **dict.fromkeys(["size_differentiator", "size_summer", "size_bridge_slope", "size_bridge_balance",
-                     "size_range_reference", "size_deadzone_divider"], "pendulab.circuits.sizing"),
-    **dict.fromkeys(["measure", "measure_all", "Characteristic"], "pendulab.analysis.characteristics"),
-    **dict.fromkeys(["bode", "BodeData"], "pendulab.analysis.bode"),
-    **dict.fromkeys(["THESIS_RIG", "RigParams", "THESIS_CONFIG", "RigConfig", "read_config", "STATE_NAMES",
-                     "design_controller", "Design", "calibrated_params", "compare_models", "LoopConfig",
-                     "simulate", "simulate_batch", "CosimResult", "BatchResult", "run_montecarlo",
-                     "MonteCarloResult"], "pendulab.cosim"),
-    **dict.fromkeys(["deadzone_study", "damping_study", "real_parts", "trim_chain"], "pendulab.cosim.studies"),
-    **dict.fromkeys(["fit_swing", "fit_ramp", "fit_step", "read_recording"], "pendulab.cosim.identify"),
-    **dict.fromkeys(["search_balance"], "pendulab.cosim.balance.search"),
-    **dict.fromkeys(["build_report"], "pendulab.report"),
+    **_names("pendulab.circuits", ["Bridge", "Chain", "DeadZone", "Differentiator", "Integrator",
+                                   "PositionController", "RangeLimit", "Summer", "datasheet_part", "write_netlists",
+                                   "check_netlists"]),
+    **_names("pendulab.circuits.sizing", ["size_differentiator", "size_summer", "size_bridge_slope",
+                                          "size_bridge_balance", "size_range_reference", "size_deadzone_divider"]),
+    **_names("pendulab.analysis.characteristics", ["measure", "measure_all", "Characteristic"]),
+    **_names("pendulab.analysis.bode", ["bode", "BodeData"]),
+    **{n: _COSIM[n] for n in _FROM_COSIM},
+    **_names("pendulab.cosim.studies", ["deadzone_study", "damping_study", "StudyResult", "real_parts",
+                                        "trim_chain", "dc_sensitivity", "run_dc_montecarlo", "bench_residuals"]),
+    **_names("pendulab.cosim.identify", ["fit_swing", "fit_ramp", "fit_step", "read_recording"]),
+    **_names("pendulab.cosim.balance.search", ["search_balance"]),
+    **_names("pendulab.cosim.config_check", ["check_config"]),
+    **_names("pendulab.report", ["build_report"]),
 }
 
 __all__ = ["__version__", *_LAZY]
@@ -64,10 +79,10 @@ __all__ = ["__version__", *_LAZY]
 
 def __getattr__(name):
     try:
-        module = _LAZY[name]
+        module, attr = _LAZY[name]
     except KeyError:
         raise AttributeError(f"module 'pendulab' has no attribute {name!r}") from None
-    value = getattr(_importlib.import_module(module), name)
+    value = getattr(_importlib.import_module(module), attr)
     globals()[name] = value
     return value
 

@@ -27,6 +27,29 @@ def runner():
 
 
 @pytest.fixture
+def run_cli(capsys, monkeypatch):
+    """``run_cli(argv, env=None)``: the ``pendulab`` command's ``main(argv)`` in this process (``env``: variables
+    set for it) -> (exit status, the lines of standard error that are not argparse's usage); argparse's
+    exits included, and never a traceback. What it printed to standard output is ``run_cli.out`` after."""
+    from pendulab.cli.main import main
+
+    def run(argv, env=None):
+        for k, v in (env or {}).items():
+            monkeypatch.setenv(k, v)
+        try:
+            code = main(argv)
+        except SystemExit as exc:
+            code = exc.code
+        captured = capsys.readouterr()
+        run.out = captured.out
+        assert "Traceback" not in captured.err, captured.err
+        return code, [ln for ln in captured.err.splitlines() if ln.strip() and not ln.startswith(("usage:", " "))]
+
+    run.out = ""
+    return run
+
+
+@pytest.fixture
 def mplcleanup():
     import matplotlib.pyplot as plt
 

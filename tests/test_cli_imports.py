@@ -94,3 +94,28 @@ def test_an_unknown_command_is_one_usage_error(capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert "invalid choice: 'cosmi'" in err and "cosim" in err and "Traceback" not in err
+
+
+def test_import_pendulab_is_light_and_offers_a_notebooks_entry_points():
+    # every entry point named resolves, each result class among them follows the protocol, and the
+    # cosim names are cosim's own (its table, not a copy); the import itself loads none of them
+    code = ("import json, sys, pendulab\n"
+            "light = sorted(m for m in sys.modules if m.startswith(('numpy', 'scipy', 'matplotlib', 'pandas')))\n"
+            "print(json.dumps(light))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert json.loads(r.stdout) == []
+    import pendulab
+    import pendulab.cosim as cosim
+    from pendulab.circuits.protocol import Result
+
+    for name in ("measure", "bode", "design_controller", "simulate", "simulate_batch", "run_montecarlo",
+                 "search_balance", "fit_swing", "dc_sensitivity", "check_config", "build_report"):
+        assert callable(getattr(pendulab, name)), name
+    for name in ("Characteristic", "BodeData", "Design", "CosimResult", "BatchResult", "MonteCarloResult",
+                 "StudyResult"):
+        assert issubclass(getattr(pendulab, name), Result), name
+    for name in ("LoopConfig", "simulate", "THESIS_RIG", "run_montecarlo"):
+        assert getattr(pendulab, name) is getattr(cosim, name)
+    with pytest.raises(AttributeError, match="module 'pendulab' has no attribute 'nothing'"):
+        pendulab.nothing

@@ -48,11 +48,15 @@ def test_a_batch_row_is_its_single_run_bit_for_bit(kw, monkeypatch):
         assert np.array_equal(b.x[i, :e], r.x) and np.array_equal(b.torque_nm[i, :e], r.torque_nm)
 
 
-@pytest.mark.parametrize("kw", OPTION_SETS, ids=OPTION_IDS)
-def test_a_specialised_kernel_gives_the_general_kernels_rows_bit_for_bit(kw, monkeypatch):
+# A specialised kernel is a compile of its own (10-90 s each on a cold cache, the suite's largest
+# cost), so the option sets are checked in three compiles that together take every branch the
+# general kernel's sets above do: the ideal derived plant with its dead zone and traces (in
+# fresh processes, test_a_fresh_process_loads_a_specialised_kernel_from_numbas_cache), the
+# thesis's plant with Coulomb friction, rk4 and a reference (here), and the measured chain with
+# noise, dither, the integrator and the compensator, float32 states without traces (below).
+def test_a_specialised_kernel_gives_the_general_kernels_rows_bit_for_bit():
     # the options compiled in as constants drop branches and unroll loops, never reorder arithmetic
-    configs = _variants(LoopConfig(t_end_s=2.0, **kw))
-    monkeypatch.setattr(kernels, "NOISE_BLOCK_FLOATS", 3 * 5 * 7)  # a noisy batch resumes every 7 steps
+    configs = _variants(LoopConfig(t_end_s=2.0, **OPTION_SETS[1]))
     runs = {}
     for mode in ("never", "always"):
         runs[mode] = simulate_batch(configs, specialise=mode == "always")
@@ -62,15 +66,17 @@ def test_a_specialised_kernel_gives_the_general_kernels_rows_bit_for_bit(kw, mon
     assert s.fell_reason == g.fell_reason
 
 
-def test_a_specialised_measured_batch_without_traces_is_the_general_one(characteristics, sensor):
+def test_a_specialised_measured_noisy_batch_without_traces_is_the_general_one(characteristics, sensor, monkeypatch):
     configs = _variants(LoopConfig(fidelity="measured", model="derived", characteristics=characteristics,
                                    params=sensor, t_end_s=2.0, compensator=True, integral_gain=-0.3,
-                                   noise_std=(2e-3, 2e-3, 0.02)))
+                                   noise_std=(2e-3, 2e-3, 0.02), dither=(0.05, 20.0)))
+    monkeypatch.setattr(kernels, "NOISE_BLOCK_FLOATS", 3 * 5 * 7)  # a noisy batch resumes every 7 steps
     runs = {}
     for mode in ("never", "always"):
         runs[mode] = simulate_batch(configs, traces=False, state_dtype=np.float32, specialise=mode == "always")
     np.testing.assert_array_equal(runs["always"].x, runs["never"].x)
     np.testing.assert_array_equal(runs["always"].end_index, runs["never"].end_index)
+    assert runs["always"].fell_reason == runs["never"].fell_reason
 
 
 def test_which_runs_get_a_specialised_kernel():
@@ -140,25 +146,33 @@ def test_a_fresh_process_loads_the_kernel_from_numbas_cache():
 
 
 _CHILD_SPECIAL = """
+import numpy as np
 from pendulab.cosim.loop import LoopConfig, simulate_batch, kernels
 from pendulab.cosim.loop.plan import _pack, _plan
-c = LoopConfig(model="derived", friction="deadzone", t_end_s=0.5)
-simulate_batch(c, deadzone_fraction=[0.0, 0.02], specialise=True)
-flags = tuple(int(v) for v in _pack(_plan([c, c])).FL)
+c = LoopConfig(model="derived", friction="deadzone", deadzone_fraction=0.01, t_end_s=2.0)
+configs = [c.replace(x0=(0.02 + 0.004 * i, 0, 0.01 * (i % 2), 0), seed=i) for i in range(5)]
+s = simulate_batch(configs, specialise=True)
+g = simulate_batch(configs, specialise=False)
+same = all(np.array_equal(getattr(s, n), getattr(g, n)) for n in ("x", "torque_nm", "torque_net_nm", "servo_v",
+                                                                    "end_index")) and s.fell_reason == g.fell_reason
+flags = tuple(int(v) for v in _pack(_plan(configs)).FL)
 blk = kernels._special_block(kernels._kernels().key, flags, 4, True, False, True)  # the one the run used
 assert kernels._special_block.cache_info().currsize == 1
-print(sum(blk.stats.cache_hits.values()), sum(blk.stats.cache_misses.values()))
+print(sum(blk.stats.cache_hits.values()), sum(blk.stats.cache_misses.values()), int(same))
 """
 
 
 def test_a_fresh_process_loads_a_specialised_kernel_from_numbas_cache():
-    # each option set is compiled once a machine: its constants are part of numba's cache index
+    # each option set is compiled once a machine: its constants are part of numba's cache index; and
+    # the specialised kernel (the derived plant's dead zone, with traces) gives the general one's rows
+    # bit for bit, compiled or loaded
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_DISABLE_JIT"}
     runs = [subprocess.run([sys.executable, "-c", _CHILD_SPECIAL], capture_output=True, text=True, timeout=600,
                            env=env, cwd=ROOT) for _ in range(2)]
     for r in runs:
         assert r.returncode == 0, r.stderr
-    hits, misses = map(int, runs[1].stdout.split())
+        assert r.stdout.split()[2] == "1", "the specialised kernel's rows differ from the general kernel's"
+    hits, misses, _ = map(int, runs[1].stdout.split())
     assert (hits, misses) == (1, 0)
 
 

@@ -43,9 +43,9 @@ def test_dc_montecarlo_is_seeded_and_the_trim_brings_every_sample_home(rp):
     assert np.ptp(a.untrimmed_deg) > 1.0                       # the parts' spread moves the balance point
     assert np.all(np.abs(a.trimmed_deg) < 1.0) and a.trim_ok.all() and not a.trimmed_range_limit.any()
     assert a.nominal_deg == pytest.approx(-43.5, abs=1.0)
-    st = a.statistics()
+    st = a.spread()
     assert st["trimmed"]["within_1deg"] == 1.0
-    assert "untrimmed" in a.summary() and a.to_dict()["seed"] == 5
+    assert "untrimmed" in a.text() and a.to_dict()["seed"] == 5
     with pytest.raises(ValueError, match="samples must be an integer >= 1"):
         run_dc_montecarlo(rp, samples=0)
 
@@ -83,12 +83,12 @@ def test_a_spread_with_no_sample_at_rest_says_so_not_nan():
     r = DCMonteCarloResult(part="ua741", seed=0, untrimmed_deg=np.full(n, 50.0), trimmed_deg=np.zeros(n),
                            untrimmed_range_limit=np.ones(n, bool), trimmed_range_limit=np.zeros(n, bool),
                            trim_ok=np.ones(n, bool), nominal_deg=-43.5)
-    text = r.summary()
+    text = r.text()
     assert "nan" not in text
     assert "untrimmed no sample rests inside the range limit" in text
     assert "trimmed   rests at alpha   +0.00" in text
     d = r.to_dict()
-    stats = r.statistics()
+    stats = r.spread()
     lines = dc_conclusions({"runs": {k: {"fell": True} for k in ("measured", "spice", "spice_trimmed")},
                             "sensitivity": {}, "montecarlo": {**d, "statistics": stats}, "a5_compensator": {}})
     assert any("none rests inside it" in ln for ln in lines) and not any("nan" in ln for ln in lines)

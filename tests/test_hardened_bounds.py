@@ -5,21 +5,6 @@ import csv
 import numpy as np
 import pytest
 
-from pendulab.cli.main import main
-
-
-def _run(argv, capsys, monkeypatch=None, env=None):
-    for k, v in (env or {}).items():
-        monkeypatch.setenv(k, v)
-    try:
-        code = main(argv)
-    except SystemExit as exc:
-        code = exc.code
-    err = capsys.readouterr().err
-    assert "Traceback" not in err, err
-    lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith(("usage:", " "))]
-    return code, lines
-
 
 @pytest.mark.parametrize("argv, says", [
     (["balance", "--workers", "100000"], "--workers must be an integer between 1 and 256, got 100000"),
@@ -37,9 +22,8 @@ def _run(argv, capsys, monkeypatch=None, env=None):
     (["identify", "simulate", "swing", "--t0", "1e300"], "--t0 must be a start time"),
     (["identify", "simulate", "swing", "--seed", "99999999999999999999"], "--seed must be an integer between 0"),
 ], ids=lambda v: " ".join(v) if isinstance(v, list) else "")
-def test_a_number_out_of_range_is_one_line_and_exit_2(argv, says, capsys, tmp_path):
-    code, lines = _run(argv + (["--out", str(tmp_path / "x.csv")] if argv[:2] == ["identify", "simulate"] else []),
-                       capsys)
+def test_a_number_out_of_range_is_one_line_and_exit_2(argv, says, run_cli, tmp_path):
+    code, lines = run_cli(argv + (["--out", str(tmp_path / "x.csv")] if argv[:2] == ["identify", "simulate"] else []))
     assert code == 2 and len(lines) == 1 and says in lines[0], lines
 
 
@@ -50,8 +34,8 @@ def test_a_number_out_of_range_is_one_line_and_exit_2(argv, says, capsys, tmp_pa
 ])
 @pytest.mark.parametrize("argv", [["cosim", "--t-end", "0.05"], ["montecarlo", "--samples", "1"], ["design"]],
                          ids=["cosim", "montecarlo", "design"])
-def test_a_bad_environment_variable_is_exit_2_in_every_command(var, value, says, argv, capsys, monkeypatch):
-    code, lines = _run(argv, capsys, monkeypatch, {var: value})
+def test_a_bad_environment_variable_is_exit_2_in_every_command(var, value, says, argv, run_cli, monkeypatch):
+    code, lines = run_cli(argv, {var: value})
     assert code == 2 and len(lines) == 1 and says in lines[0], lines
 
 
@@ -65,7 +49,7 @@ def test_the_environment_variables_are_checked_where_read_too(monkeypatch):
         envvars.batch_threads()
 
 
-def test_identify_step_without_servo_drive_is_refused_not_printed_as_inf(tmp_path, capsys):
+def test_identify_step_without_servo_drive_is_refused_not_printed_as_inf(run_cli, tmp_path):
     from pendulab.cosim.identify import simulate_step
 
     rec = simulate_step()
@@ -77,8 +61,8 @@ def test_identify_step_without_servo_drive_is_refused_not_printed_as_inf(tmp_pat
         r[i] = "0.0"
     with path.open("w", newline="") as f:
         csv.writer(f).writerows(rows)
-    code, lines = _run(["identify", "step", str(path)], capsys)
-    out = capsys.readouterr().out
+    code, lines = run_cli(["identify", "step", str(path)])
+    out = run_cli.out          # what the command printed
     assert code == 2 and len(lines) == 1 and "servo_v carries no drive" in lines[0], lines
     assert "inf" not in out
 
@@ -143,15 +127,15 @@ def test_a_unix_time_stamp_is_still_a_start_time():
     assert r.t0_s == 1.7e9 and r.t_s[0] == 0.0 and abs(r.t_s[-1] - 4e-3) < 1e-6
 
 
-def test_a_csv_field_over_128_kib_is_a_clean_error(tmp_path, capsys):
+def test_a_csv_field_over_128_kib_is_a_clean_error(tmp_path, run_cli):
     path = tmp_path / "big.csv"
     path.write_text("t_s,alpha_v\n0," + "1" * 200_000 + "\n0.1,0\n")
-    code, lines = _run(["identify", "swing", str(path)], capsys)
+    code, lines = run_cli(["identify", "swing", str(path)])
     assert code == 2 and len(lines) == 1 and "field larger than field limit" in lines[0], lines
 
 
 @pytest.mark.parametrize("make", ["fifo", "dev-zero", "too-big"])
-def test_a_recording_that_is_not_a_bounded_regular_file_is_refused(make, tmp_path, capsys):
+def test_a_recording_that_is_not_a_bounded_regular_file_is_refused(make, tmp_path, run_cli):
     # /dev/zero was read until the machine ran out of memory (the long fuzz profile found it)
     import os
 
@@ -165,6 +149,6 @@ def test_a_recording_that_is_not_a_bounded_regular_file_is_refused(make, tmp_pat
     else:
         with path.open("wb") as f:
             f.truncate(recording.MAX_FILE_BYTES + 1)   # sparse: no disk used
-    code, lines = _run(["identify", "swing", str(path)], capsys)
+    code, lines = run_cli(["identify", "swing", str(path)])
     says = "larger than 256 MiB" if make == "too-big" else "not a regular file"
     assert code == 2 and len(lines) == 1 and says in lines[0], lines

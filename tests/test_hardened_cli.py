@@ -11,24 +11,11 @@ from pathlib import Path
 
 import pytest
 
-from pendulab.cli.main import main
 from pendulab.cosim.config import THESIS_CONFIG
 
 
-def _run(argv, capsys):
-    """``main(argv)`` -> (exit status, stderr); argparse's exits included."""
-    try:
-        code = main(argv)
-    except SystemExit as exc:
-        code = exc.code
-    err = capsys.readouterr().err
-    assert "Traceback" not in err, err
-    return code, err
-
-
-def _one_error_line(err):
-    lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith(("usage:", " "))]
-    assert len(lines) == 1, err
+def _one_error_line(lines):
+    assert len(lines) == 1, lines
     return lines[0]
 
 
@@ -65,10 +52,10 @@ def _config(tmp_path, section, line):
     ("design", "poles = [1e308, -1.0, -2.0, -3.0]", "poles must be at most"),
     ("friction", "deadzone_fraction = 1e308", "deadzone_fraction must be"),
 ])
-def test_config_values_that_crashed_are_one_line_and_exit_2(tmp_path, capsys, section, line, expect):
-    code, err = _run(["config", "show", "--config", _config(tmp_path, section, line)], capsys)
+def test_config_values_that_crashed_are_one_line_and_exit_2(tmp_path, run_cli, section, line, expect):
+    code, lines = run_cli(["config", "show", "--config", _config(tmp_path, section, line)])
     assert code == 2
-    msg = _one_error_line(err)
+    msg = _one_error_line(lines)
     assert expect in msg and "lab.toml" in msg
 
 
@@ -76,19 +63,19 @@ def test_config_values_that_crashed_are_one_line_and_exit_2(tmp_path, capsys, se
     ["montecarlo", "--workers=--"], ["montecarlo", "--samples=--"], ["design", "--set=--"],
     ["cosim", "--out=--"], ["cosim", "--config=--"], ["montecarlo", "--out=--"], ["report", "--out=--"],
 ])
-def test_double_dash_as_a_value_is_a_usage_error(capsys, argv):
-    code, err = _run(argv, capsys)
+def test_double_dash_as_a_value_is_a_usage_error(run_cli, argv):
+    code, lines = run_cli(argv)
     assert code == 2
-    assert "expected a value, got '--'" in _one_error_line(err)
+    assert "expected a value, got '--'" in _one_error_line(lines)
 
 
-def test_null_figure_in_characteristics(tmp_path, capsys):
+def test_null_figure_in_characteristics(tmp_path, run_cli):
     f = tmp_path / "ch.json"
     f.write_text(json.dumps({"schema_version": 1, "bridge": {"gain_v_per_deg": None, "diffamp_gain": 9.8},
                              "differentiator": {"kd_s": 0.0105}}))
-    code, err = _run(["cosim", "--calibrate", "--characteristics", str(f), "--out", str(tmp_path / "o")], capsys)
+    code, lines = run_cli(["cosim", "--calibrate", "--characteristics", str(f), "--out", str(tmp_path / "o")])
     assert code == 2
-    assert "bridge.gain_v_per_deg must be a positive measured figure, got None" in _one_error_line(err)
+    assert "bridge.gain_v_per_deg must be a positive measured figure, got None" in _one_error_line(lines)
     assert not (tmp_path / "o").exists()
 
 
@@ -103,11 +90,11 @@ def test_null_figure_in_characteristics(tmp_path, capsys):
     (["montecarlo", "--workers", "100000"], "--workers must be an integer between 1 and 256"),
     (["montecarlo", "--dask", "garbage"], "--dask must be a scheduler address"),
 ])
-def test_unbounded_runs_are_refused_before_any_work(tmp_path, capsys, argv, expect):
+def test_unbounded_runs_are_refused_before_any_work(tmp_path, run_cli, argv, expect):
     t0 = time.monotonic()
-    code, err = _run(argv + (["--out", str(tmp_path / "o")] if argv[0] in ("cosim", "study") else []), capsys)
+    code, lines = run_cli(argv + (["--out", str(tmp_path / "o")] if argv[0] in ("cosim", "study") else []))
     assert code == 2
-    assert expect in _one_error_line(err)
+    assert expect in _one_error_line(lines)
     assert time.monotonic() - t0 < 10  # no run started (each of these once took hours, or memory)
     assert not (tmp_path / "o").exists()
 
@@ -122,21 +109,21 @@ def test_dask_garbage_ends_at_once_without_a_traceback():
 
 
 @pytest.mark.parametrize("argv", [["montecarlo", "--samples", "2"], ["cosim"], ["report", "--quick"]])
-def test_out_is_checked_before_the_work(tmp_path, capsys, argv):
+def test_out_is_checked_before_the_work(tmp_path, run_cli, argv):
     blocker = tmp_path / "a_file"
     blocker.write_text("x")
     t0 = time.monotonic()
-    code, err = _run(argv + ["--out", str(blocker / "sub")], capsys)
+    code, lines = run_cli(argv + ["--out", str(blocker / "sub")])
     assert code == 2
-    assert "is not a folder" in _one_error_line(err)
+    assert "is not a folder" in _one_error_line(lines)
     assert time.monotonic() - t0 < 10
 
 
-def test_out_that_holds_other_files_is_not_replaced(tmp_path, capsys):
+def test_out_that_holds_other_files_is_not_replaced(tmp_path, run_cli):
     (tmp_path / "precious.txt").write_text("mine")
-    code, err = _run(["report", "--quick", "--out", str(tmp_path)], capsys)
+    code, lines = run_cli(["report", "--quick", "--out", str(tmp_path)])
     assert code == 2
-    assert "holds other files and no earlier report.json" in _one_error_line(err)
+    assert "holds other files and no earlier report.json" in _one_error_line(lines)
     assert (tmp_path / "precious.txt").read_text() == "mine"
 
 

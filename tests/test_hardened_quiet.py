@@ -8,19 +8,8 @@ import time
 
 import pytest
 
-from pendulab.cli.main import main
 
 PENDULAB = [os.path.join(os.path.dirname(sys.executable), "pendulab")]
-
-
-def _run(argv, capsys):
-    try:
-        code = main(argv)
-    except SystemExit as exc:
-        code = exc.code
-    err = capsys.readouterr().err
-    assert "Traceback" not in err, err
-    return code, [ln for ln in err.splitlines() if ln.strip() and not ln.startswith(("usage:", " "))]
 
 
 def test_balance_dask_garbage_is_one_line_and_nothing_after(tmp_path):
@@ -68,30 +57,30 @@ def test_sigterm_ends_balance_with_one_line_and_no_leaked_semaphores(tmp_path):
     assert code == 143 and noise == ["pendulab: terminated"], noise
 
 
-def test_cosim_spice_too_long_names_the_option(capsys):
-    code, lines = _run(["cosim", "--fidelity", "spice", "--t-end", "100"], capsys)
+def test_cosim_spice_too_long_names_the_option(run_cli):
+    code, lines = run_cli(["cosim", "--fidelity", "spice", "--t-end", "100"])
     assert code == 2 and len(lines) == 1, lines
     assert "--t-end must be at most 60 s with fidelity 'spice'" in lines[0] and "Chain" not in lines[0]
 
 
-def test_cosim_dt_over_t_end_names_both_options(capsys):
-    code, lines = _run(["cosim", "--t-end", "1", "--dt", "5"], capsys)
+def test_cosim_dt_over_t_end_names_both_options(run_cli):
+    code, lines = run_cli(["cosim", "--t-end", "1", "--dt", "5"])
     assert code == 2 and lines == ["pendulab: error: --dt must not exceed --t-end (1.0 s), got 5.0"], lines
 
 
 @pytest.mark.parametrize("section, key", [("friction", "b\\nx"), ("circuits.summer", "R\\n[motor]")])
-def test_an_unknown_key_with_a_newline_is_quoted_on_one_line(tmp_path, capsys, section, key):
+def test_an_unknown_key_with_a_newline_is_quoted_on_one_line(tmp_path, run_cli, section, key):
     path = tmp_path / "bad.toml"
     path.write_text(f'[{section}]\n"{key}" = 1\n')
-    code, lines = _run(["design", "--config", str(path)], capsys)
+    code, lines = run_cli(["design", "--config", str(path)])
     assert code == 2 and len(lines) == 1, lines
     assert f"unknown key [{section}] '{key}'" in lines[0]
 
 
-def test_a_plain_unknown_key_is_still_shown_bare(tmp_path, capsys):
+def test_a_plain_unknown_key_is_still_shown_bare(tmp_path, run_cli):
     path = tmp_path / "bad.toml"
     path.write_text("[pendulum]\nmass = 1\n")
-    code, lines = _run(["design", "--config", str(path)], capsys)
+    code, lines = run_cli(["design", "--config", str(path)])
     assert code == 2 and "unknown key [pendulum] mass;" in lines[0], lines
 
 

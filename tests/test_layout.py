@@ -184,14 +184,8 @@ MAX_FUNCTION_LINES = 80
 #: functions over the cap today, with their size: each entry may only shrink, and leaves the list
 #: once it is under the cap (split by step). The list must not grow.
 FUNCTION_ALLOWLIST = {
-    "pendulab.report.build._build_in": 252,
     "pendulab.cosim.balance.search.search_balance": 171,
-    "pendulab.report.build.render_html": 137,
-    "pendulab.report.findings.findings": 133,
     "pendulab.cosim.loop.lockstep.run_spice_here": 121,
-    "pendulab.analysis.ngspice.NgspiceSession.__init__": 108,
-    "pendulab.cosim.loop.plan._plan": 104,
-    "pendulab.cosim.studies.montecarlo.batching.run_threads": 104,
     "pendulab.cosim.loop.loopconfig.LoopConfig.__post_init__": 102,
     "pendulab.cosim.loop.exchange._exchange": 87,
 }

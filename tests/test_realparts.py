@@ -224,6 +224,6 @@ def test_a_bench_monte_carlo_draws_each_samples_residuals(rp, residuals):
     for drawn, full in zip(one.locks, residuals.locks):
         assert abs(drawn.error) < full.error
     mc = run_dc_montecarlo(rp, samples=3, seed=2, residuals=residuals)
-    assert mc.bench_trim and mc.to_dict()["bench_trim"] and "as a careful bench" in mc.summary()
+    assert mc.bench_trim and mc.to_dict()["bench_trim"] and "as a careful bench" in mc.text()
     # each sample left off zero by its own bench's trim, none past what a careful bench leaves at worst
     assert np.all(np.abs(mc.trimmed_deg) <= 1.25 * residuals.worst_deg) and np.ptp(mc.trimmed_deg) > 0.05

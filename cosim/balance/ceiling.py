@@ -43,6 +43,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pendulab.circuits.protocol import Result, figure_for
+
 __all__ = ["CeilingResult", "Envelope", "ceiling", "cheap_control_ratio", "any_controller_ratio", "limited_ratio",
            "lqr_gain", "peak_ratio", "NOISE_SIGMAS", "DEFAULT_TORQUE_LIMIT_NM", "CEILING_SCHEMA_VERSION"]
 
@@ -303,7 +305,7 @@ def b_grid(b_range, b_star: float, n: int = 13) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
-class CeilingResult:
+class CeilingResult(Result):
     """The ceiling of a rig over a b interval for a criterion (module docstring).
 
     Attributes
@@ -421,11 +423,33 @@ class CeilingResult:
             + " (cheap/limited)",
         ])
 
-    def plot(self, **kwargs):
+    def summary(self) -> dict:
+        """The criterion and the three bounds' yields (fractions) and 95 % release tilts [deg]."""
+        out = {"b_lo": float(self.b_range[0]), "b_hi": float(self.b_range[1]), "b_star": float(self.b_star),
+               "tilt_max_deg": self.tilt_max_deg, "alpha_limit_deg": self.alpha_limit_deg,
+               "torque_limit_nm": float(self.torque_limit_nm), "samples": len(self.samples)}
+        for name, env in (("ceiling", self.cheap), ("ceiling_limited", self.limited),
+                          ("any_controller", self.any_controller)):
+            y = self._yield(env)
+            out[f"{name}.yield"] = float(y["yield"])
+            out[f"{name}.release_at_95_deg"] = y["release_at_95_deg"]
+        return out
+
+    def __repr__(self) -> str:
+        return (f"CeilingResult(b in [{self.b_range[0]:.4g}, {self.b_range[1]:.4g}]: ceiling "
+                f"{100 * self.yield_fraction:.1f} %, with the rig's limits {100 * self.limited_yield_fraction:.1f} %)")
+
+    def _frame(self):
+        """One row a b of the grid: the three envelopes [deg]."""
+        return {"b": list(self.cheap.b), "ceiling_deg": list(self.cheap.envelope_deg),
+                "ceiling_limited_deg": list(self.limited.envelope_deg),
+                "any_controller_deg": list(self.any_controller.envelope_deg)}
+
+    def plot(self, ax=None):
         """The envelopes against b; see :func:`pendulab.cosim.balance.figures.plot_ceiling`."""
         from pendulab.cosim.balance.figures import plot_ceiling
 
-        return plot_ceiling(self, **kwargs)
+        return plot_ceiling(self, fig=figure_for(ax))
 
 
 _ROWS: dict = {}

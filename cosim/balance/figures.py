@@ -1,8 +1,9 @@
 """Plots of a balance search: each candidate's yield against hinge damping b, and its limit cycles.
 
-Each function takes a :class:`pendulab.cosim.balance.search.BalanceResult` (or a
-:class:`~pendulab.cosim.balance.scoring.YieldResult`) and returns a matplotlib ``Figure`` (Agg
-canvas, never a window).
+Each function takes a :class:`pendulab.cosim.balance.result.BalanceResult` (or a
+:class:`~pendulab.cosim.balance.scoring.YieldResult`, a :class:`~pendulab.cosim.balance.ceiling.CeilingResult`)
+and returns a matplotlib ``Figure`` (Agg canvas, never a window): a new one, or ``fig`` (cleared by
+the result's ``plot(ax=...)``).
 """
 from __future__ import annotations
 
@@ -20,10 +21,16 @@ def _yield_curve(ax, result, label):
     ax.plot(x, y, "o-", label=f"{label} ({100 * result.yield_fraction:.0f} %)")
 
 
-def plot_yield(result, ax=None) -> Figure:
+def _figure(fig, size):
+    if fig is None:
+        fig = Figure(figsize=size)
+        FigureCanvasAgg(fig)
+    return fig
+
+
+def plot_yield(result, fig=None) -> Figure:
     """Yield in bins of b, and the limit-cycle amplitude of each run that stayed up, for one candidate."""
-    fig = Figure(figsize=(9, 3.6))
-    FigureCanvasAgg(fig)
+    fig = _figure(fig, (9, 3.6))
     a1, a2 = fig.subplots(1, 2)
     _yield_curve(a1, result, result.candidate.name)
     a1.set(xscale="log", xlabel="hinge damping b [kg m^2/s]", ylabel="yield [%]", ylim=(-5, 105),
@@ -37,10 +44,9 @@ def plot_yield(result, ax=None) -> Figure:
     return fig
 
 
-def plot_balance(result, ax=None) -> Figure:
+def plot_balance(result, fig=None) -> Figure:
     """Every candidate's yield against b, the thesis's among them, b* marked."""
-    fig = Figure(figsize=(7, 4))
-    FigureCanvasAgg(fig)
+    fig = _figure(fig, (7, 4))
     ax = fig.add_subplot(1, 1, 1)
     for r in result.results:
         if r.candidate.structure != "cascade":  # the cascade's loop is the state feedback's
@@ -55,12 +61,11 @@ def plot_balance(result, ax=None) -> Figure:
     return fig
 
 
-def plot_ceiling(ceiling, ax=None) -> Figure:
+def plot_ceiling(ceiling, fig=None) -> Figure:
     """The catch envelopes against b (:class:`pendulab.cosim.balance.ceiling.CeilingResult`): the
     largest release tilt caught within the alpha limit by the cheap-control bound, with the rig's
     torque limit and noise, and by any controller; the criterion's tilt and b* marked."""
-    fig = Figure(figsize=(7, 4))
-    FigureCanvasAgg(fig)
+    fig = _figure(fig, (7, 4))
     ax = fig.add_subplot(1, 1, 1)
     d = ceiling.to_dict()
     for key, style, label in (("any_controller", ":", "any controller (infimum)"),

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from pendulab.circuits.protocol import Result, figure_for
 from pendulab.cosim.balance.scoring import YieldResult
 from pendulab.cosim.balance.structures import stability_margins
 from pendulab.cosim.balance.uncertainty import Uncertainty
@@ -40,7 +41,7 @@ class Verification:
 
 
 @dataclass(frozen=True, eq=False)
-class BalanceResult:
+class BalanceResult(Result):
     """The ranked candidates, the chosen one, its spice verification and the rig change.
 
     Attributes
@@ -234,11 +235,15 @@ class BalanceResult:
                 "interval": list(c.interval), "samples": c.n, **self._of_ceiling(c),
                 "ceiling_limited": None if self.ceiling is None else self.ceiling.limited_yield_fraction}
 
-    def plot(self, **kwargs):
+    def _frame(self):
+        """One row a candidate (and the rig change): :meth:`table`."""
+        return self.table()
+
+    def plot(self, ax=None):
         """Yield against b for every candidate; see :func:`pendulab.cosim.balance.figures.plot_balance`."""
         from pendulab.cosim.balance.figures import plot_balance
 
-        return plot_balance(self, **kwargs)
+        return plot_balance(self, fig=figure_for(ax))
 
     def write(self, directory) -> list:
         """The design a lab builds, into ``directory`` (:func:`pendulab.cosim.balance.outputs.write_outputs`)."""

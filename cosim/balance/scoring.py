@@ -18,6 +18,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from pendulab.circuits.protocol import ResultSet, figure_for
 from pendulab.cosim.balance.structures import Candidate
 from pendulab.cosim.balance.uncertainty import ALPHA_LIMIT_DEG, Sample, SampleScore, Uncertainty, score_batch
 from pendulab.cosim.studies.proportion import wilson_interval
@@ -147,7 +148,7 @@ def _batch_key(job: Job, uncertainty, fidelity, characteristics):
 
 
 @dataclass(frozen=True, eq=False)
-class YieldResult:
+class YieldResult(ResultSet):
     """A candidate's scores over the samples.
 
     Attributes
@@ -260,11 +261,23 @@ class YieldResult:
         return {**self.summary(), "candidate": self.candidate.to_dict(), "yield_by_b": self.yield_by_b(),
                 "scores": [s.to_dict() for s in self.scores]}
 
-    def plot(self, **kwargs):
+    def text(self) -> str:
+        lo, hi = self.interval
+        a = self.amplitude_deg()["median"]
+        fails = ", ".join(f"{k} {v}" for k, v in sorted(self.failures().items())) or "none"
+        return (f"{self.candidate.name} ({self.candidate.structure}, {self.fidelity}): {self.passed} of {self.n} "
+                f"pass = {100 * self.yield_fraction:.1f} % (95 % interval {100 * lo:.1f}-{100 * hi:.1f} %); "
+                f"median limit cycle {'-' if a is None else f'{a:.2f} deg'}; failures: {fails}")
+
+    def _frame(self):
+        """One row a sample: its score (:class:`SampleScore`)."""
+        return [s.to_dict() for s in self.scores]
+
+    def plot(self, ax=None):
         """Yield against b and the limit cycles; see :func:`pendulab.cosim.balance.figures.plot_yield`."""
         from pendulab.cosim.balance.figures import plot_yield
 
-        return plot_yield(self, **kwargs)
+        return plot_yield(self, fig=figure_for(ax))
 
 
 def evaluate_candidate(candidate: Candidate, samples: Sequence[Sample], uncertainty: Uncertainty,

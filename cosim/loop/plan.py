@@ -46,6 +46,26 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool = False, h: float | None =
     ``scalar``: one run (its figures as floats); the packing into arrays (:func:`_pack`) is the
     same either way."""
     c0 = configs[0]
+    _check_shared(configs)
+    if h is None:  # (a chunk of a batch gets the whole batch's step)
+        h = c0.dt_s if c0.dt_s is not None else auto_step(configs)
+    col = (lambda v: float(v[0])) if scalar else _collapse
+    P: dict[str, Any] = {"h": h, "n": len(configs)}
+    designs = [make_design(c) for c in configs]
+    _plan_gains(P, configs, col, designs)
+    _plan_plant(P, configs, col)
+    _plan_friction(P, configs, col, scalar)
+    # noise
+    P["noise"] = any(any(c.noise_std) for c in configs)
+    P["noise_std"] = np.array([c.noise_std for c in configs])
+    P["seeds"] = [c.seed for c in configs]
+    _plan_chain(P, configs, col, designs)
+    P["int"] = _integral_plan(configs, col, P, designs) if any(c.integral_gain != 0 for c in configs) else None
+    return P
+
+
+def _check_shared(configs):
+    """A ValueError unless the runs share the fields a batch shares (:data:`_SHARED`) and the step."""
     for name in _SHARED:
         vals = {getattr(c, name) for c in configs}
         if len(vals) > 1:
@@ -53,10 +73,10 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool = False, h: float | None =
     dts = {c.dt_s for c in configs}
     if len(dts) > 1:
         raise ValueError(f"a batch's runs must share dt_s, got {sorted(map(str, dts))}")
-    if h is None:  # (a chunk of a batch gets the whole batch's step)
-        h = c0.dt_s if c0.dt_s is not None else auto_step(configs)
-    col = (lambda v: float(v[0])) if scalar else _collapse
-    P: dict[str, Any] = {"h": h, "n": len(configs)}
+
+
+def _plan_gains(P, configs, col, designs):
+    """The servo's and sensors' gains, the sensors' gain errors, K, the reference and the dither."""
     params = [c.params for c in configs]
     P["KaKm"] = col([p.Ka * p.Km for p in params])
     P["Kp"] = col([p.Kp for p in params])
@@ -64,7 +84,6 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool = False, h: float | None =
     P["kpe"] = col([1 + c.pot_gain_error for c in configs])
     P["kte"] = col([1 + c.tach_gain_error for c in configs])
     P["kbe"] = col([1 + c.beta_pot_gain_error for c in configs])
-    designs = [make_design(c) for c in configs]
     K = np.array([d.K for d in designs])
     for i in range(4):
         P[f"K{i}"] = col(K[:, i])
@@ -80,8 +99,12 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool = False, h: float | None =
     else:  # a run without dither in a dithered batch: zero amplitude
         P["dither"] = (col([0.0 if d is None else d[0] for d in dith]),
                        col([1.0 if d is None else 1.0 / d[1] for d in dith]))
-    # plant
-    if c0.model == "thesis":
+
+
+def _plan_plant(P, configs, col):
+    """The plant: the thesis's linear model's rows, or the derived plant's coefficients."""
+    params = [c.params for c in configs]
+    if configs[0].model == "thesis":
         # one model per distinct rig (a batch's variants mostly share it)
         distinct = {p: thesis_linear_model(p) for p in dict.fromkeys(params)}
         if len(distinct) == 1:
@@ -96,7 +119,11 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool = False, h: float | None =
     else:
         P["accel"] = dict(zip(PARAM_NAMES, (col(v) for v in plant_coefficients(params))))
         P["lin"] = None
-    # friction
+
+
+def _plan_friction(P, configs, col, scalar):
+    """The friction's figures: a dead zone's thresholds or Coulomb friction's levels."""
+    c0 = configs[0]
     fr = _frictions(configs, scalar)
     P["friction"] = c0.friction
     if c0.friction == "deadzone":
@@ -108,46 +135,45 @@ def _plan(configs: Sequence[LoopConfig], scalar: bool = False, h: float | None =
     elif c0.friction == "coulomb":
         for k in ("kinetic_pos", "kinetic_neg", "static_pos", "static_neg", "velocity_band", "settle_time"):
             P[k] = col([getattr(f, k) for f in fr])
-    # noise
-    P["noise"] = any(any(c.noise_std) for c in configs)
-    P["noise_std"] = np.array([c.noise_std for c in configs])
-    P["seeds"] = [c.seed for c in configs]
-    # chain
+
+
+def _plan_chain(P, configs, col, designs):
+    """The chain: the measured one's gains, maps, corners, trips, rails and offsets, or the ideal
+    one's servo offset."""
+    c0 = configs[0]
     P["fidelity"] = c0.fidelity
     P["compensator"] = c0.compensator
-    if c0.fidelity == "measured":
-        # one chain per characteristics source (make_chain caches them), its figures per variant
-        chains = _chains(configs)
-        g = np.array([ch.servo_gains(d.kz_sys, c0.beta_dot_as_wired) for ch, d in zip(chains, designs)])
-        for i in range(4):
-            P[f"g{i}"] = col(g[:, i])
-        P["chain"] = chains[0]
-        P["chains"] = chains
-        P["bridge_map"] = ([ch.bridge_beta_deg for ch in chains], [ch.bridge_v for ch in chains])
-        if c0.compensator:
-            # the compensator's map in two branches either side of each chain's switching point
-            branches = [ch.deadzone_branches() for ch in chains]
-            P["deadzone_switch"] = col([br[0] for br in branches])
-            P["deadzone_left"] = ([br[1][0] for br in branches], [br[1][1] for br in branches])
-            P["deadzone_right"] = ([br[2][0] for br in branches], [br[2][1] for br in branches])
-        w1 = np.array([ch.w1_rad_s for ch in chains])
-        w2 = np.array([ch.w2_rad_s for ch in chains])
-        kd = np.array([ch.kd_s for ch in chains])
-        P["w1w2"], P["w1pw2"] = col(w1 * w2), col(w1 + w2)
-        P["gd"] = col(-kd * w1 * w2)
-        P["trip_pos_v"] = col([ch.trip_pos_v for ch in chains])
-        P["trip_neg_v"] = col([ch.trip_neg_v for ch in chains])
-        P["enabled"] = col([ch.enabled_gain for ch in chains])
-        P["rail"] = col([ch.rail_v for ch in chains])
-        P["doff"] = col([ch.diff_offset_v for ch in chains])
-        P["soff"] = col([ch.summer_offset_v + c.servo_offset_v for ch, c in zip(chains, configs)])
-    else:
+    if c0.fidelity != "measured":
         P["chain"] = None
         P["chains"] = None
         offs = [c.servo_offset_v for c in configs]
         P["servo_offset"] = col(offs) if any(offs) else None
-    P["int"] = _integral_plan(configs, col, P, designs) if any(c.integral_gain != 0 for c in configs) else None
-    return P
+        return
+    # one chain per characteristics source (make_chain caches them), its figures per variant
+    chains = _chains(configs)
+    g = np.array([ch.servo_gains(d.kz_sys, c0.beta_dot_as_wired) for ch, d in zip(chains, designs)])
+    for i in range(4):
+        P[f"g{i}"] = col(g[:, i])
+    P["chain"] = chains[0]
+    P["chains"] = chains
+    P["bridge_map"] = ([ch.bridge_beta_deg for ch in chains], [ch.bridge_v for ch in chains])
+    if c0.compensator:
+        # the compensator's map in two branches either side of each chain's switching point
+        branches = [ch.deadzone_branches() for ch in chains]
+        P["deadzone_switch"] = col([br[0] for br in branches])
+        P["deadzone_left"] = ([br[1][0] for br in branches], [br[1][1] for br in branches])
+        P["deadzone_right"] = ([br[2][0] for br in branches], [br[2][1] for br in branches])
+    w1 = np.array([ch.w1_rad_s for ch in chains])
+    w2 = np.array([ch.w2_rad_s for ch in chains])
+    kd = np.array([ch.kd_s for ch in chains])
+    P["w1w2"], P["w1pw2"] = col(w1 * w2), col(w1 + w2)
+    P["gd"] = col(-kd * w1 * w2)
+    P["trip_pos_v"] = col([ch.trip_pos_v for ch in chains])
+    P["trip_neg_v"] = col([ch.trip_neg_v for ch in chains])
+    P["enabled"] = col([ch.enabled_gain for ch in chains])
+    P["rail"] = col([ch.rail_v for ch in chains])
+    P["doff"] = col([ch.diff_offset_v for ch in chains])
+    P["soff"] = col([ch.summer_offset_v + c.servo_offset_v for ch, c in zip(chains, configs)])
 
 
 def _integral_plan(configs, col, P, designs):

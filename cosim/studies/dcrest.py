@@ -25,6 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pendulab.circuits.protocol import ResultSet, figure_for
+
 #: largest Newton step [rad]
 MAX_STEP_RAD = 0.1
 #: operating-point tolerances for the rest point's residuals, tightest first (a tight one that
@@ -157,7 +159,7 @@ def sample_opamp_errors(chain, rng) -> tuple:
 
 
 @dataclass(frozen=True, eq=False)
-class DCMonteCarloResult:
+class DCMonteCarloResult(ResultSet):
     """Rest points [deg of alpha] of the friction-free loop per sample, untrimmed and trimmed."""
 
     part: str
@@ -190,13 +192,46 @@ class DCMonteCarloResult:
                 "within_1deg": float(np.mean(~past & ~bad & (np.abs(a) < 1.0))),
                 "past_range_limit": float(np.mean(past)), "no_stable_rest": float(np.mean(bad))}
 
-    def statistics(self) -> dict:
+    def spread(self) -> dict:
+        """The rest point's spread, untrimmed and trimmed (the samples that rest), and the trim's pass rate."""
         return {"untrimmed": self._stats(self.untrimmed_deg, self.untrimmed_range_limit, self.untrimmed_unstable),
                 "trimmed": self._stats(self.trimmed_deg, self.trimmed_range_limit, self.trimmed_unstable),
                 "trim_within_tolerance": float(np.mean(self.trim_ok))}
 
-    def summary(self) -> str:
-        st = self.statistics()
+    def summary(self) -> dict:
+        """The part, the seed, the samples, the nominal rest point and the spread's figures, flat."""
+        st = self.spread()
+        out = {"part": self.part, "seed": int(self.seed), "samples": len(self.untrimmed_deg),
+               "nominal_deg": float(self.nominal_deg), "bench_trim": bool(self.bench_trim),
+               "trim_within_tolerance": st["trim_within_tolerance"]}
+        for k in ("untrimmed", "trimmed"):
+            out.update({f"{k}.{name}": v for name, v in st[k].items()})
+        return out
+
+    def __repr__(self) -> str:
+        st = self.spread()
+        return (f"DCMonteCarloResult({self.part}, {len(self.untrimmed_deg)} samples: within 1 deg untrimmed "
+                f"{100 * st['untrimmed']['within_1deg']:.0f} %, trimmed {100 * st['trimmed']['within_1deg']:.0f} %)")
+
+    def _frame(self):
+        """One row a sample: its rest points (raw, and only where it rests), range-limit trips, stability, trim."""
+        def opt(a):
+            return np.zeros(len(self.untrimmed_deg), bool) if a is None else np.asarray(a, bool)
+
+        def rest(a, past, bad):   # the rest point where the sample rests, NaN (left out) where not
+            return np.where(np.asarray(past, bool) | opt(bad), np.nan, np.asarray(a, float))
+
+        return {"untrimmed_deg": np.asarray(self.untrimmed_deg, float),
+                "trimmed_deg": np.asarray(self.trimmed_deg, float),
+                "untrimmed_rest_deg": rest(self.untrimmed_deg, self.untrimmed_range_limit, self.untrimmed_unstable),
+                "trimmed_rest_deg": rest(self.trimmed_deg, self.trimmed_range_limit, self.trimmed_unstable),
+                "untrimmed_range_limit": np.asarray(self.untrimmed_range_limit, bool),
+                "trimmed_range_limit": np.asarray(self.trimmed_range_limit, bool),
+                "untrimmed_unstable": opt(self.untrimmed_unstable), "trimmed_unstable": opt(self.trimmed_unstable),
+                "trim_ok": np.asarray(self.trim_ok, bool)}
+
+    def text(self) -> str:
+        st = self.spread()
         n = len(self.untrimmed_deg)
         parts = "parts at nominal" if self.tolerances is None else "with part tolerances"
         lines = [f"rest point of the calibrated friction-free loop, {n} samples of {self.part} errors "
@@ -216,13 +251,11 @@ class DCMonteCarloResult:
         lines.append(f"  trim steps within tolerance: {100 * st['trim_within_tolerance']:.0f} %")
         return "\n".join(lines)
 
-    __repr__ = summary
-
-    def plot(self, **kw):
+    def plot(self, ax=None):
         """Rest points per sample (:func:`pendulab.cosim.studies.figures.plot_rest_points`)."""
         from pendulab.cosim.studies.figures import plot_rest_points
 
-        return plot_rest_points(self, **kw)
+        return plot_rest_points(self, fig=figure_for(ax))
 
     def to_dict(self) -> dict:
         return {"part": self.part, "seed": self.seed, "nominal_deg": self.nominal_deg,
@@ -231,7 +264,7 @@ class DCMonteCarloResult:
                 "trimmed_range_limit": self.trimmed_range_limit.tolist(), "trim_ok": self.trim_ok.tolist(),
                 "untrimmed_unstable": None if self.untrimmed_unstable is None else self.untrimmed_unstable.tolist(),
                 "trimmed_unstable": None if self.trimmed_unstable is None else self.trimmed_unstable.tolist(),
-                "statistics": self.statistics(), "bench_trim": bool(self.bench_trim),
+                "statistics": self.spread(), "bench_trim": bool(self.bench_trim),
                 "tolerances": None if self.tolerances is None else self.tolerances.to_dict()}
 
 

@@ -16,6 +16,7 @@ import math
 from dataclasses import dataclass, field
 import numpy as np
 
+from pendulab.circuits.protocol import Result, figure_for
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 
 __all__ = ["RealParts", "real_parts", "cached_real_parts", "part_designs", "rest_point", "rest_alpha_deg",
@@ -36,7 +37,7 @@ def part_designs(part: str = "ua741", designs=None) -> dict:
 
 
 @dataclass(frozen=True, eq=False)
-class RealParts:
+class RealParts(Result):
     """A chain of one datasheet op-amp, measured, and the rig calibrated to it.
 
     Attributes
@@ -75,13 +76,31 @@ class RealParts:
         return {"bridge_v": c["bridge"]["offset_v"], "differentiator_v": c["differentiator"]["offset_v"],
                 "summer_v": c["summer"]["offset_v"], "deadzone_switch_v": c["deadzone"]["switch_v"]}
 
-    def summary(self) -> str:
+    def summary(self) -> dict:
+        """The part, the plant, whether calibrated, and each block's offset [V]."""
+        return {"part": self.part, "model": self.model, "calibrated": self.calibrated,
+                **{k: float(v) for k, v in self.offsets().items()}}
+
+    def text(self) -> str:
         o = self.offsets()
         return (f"{self.part}: offsets bridge {o['bridge_v'] * 1e3:+.2f} mV, differentiator "
                 f"{o['differentiator_v'] * 1e3:+.2f} mV, summer {o['summer_v'] * 1e3:+.2f} mV; compensator "
                 f"switches at {o['deadzone_switch_v'] * 1e3:+.2f} mV" + (" (calibrated)" if self.calibrated else ""))
 
-    __repr__ = summary
+    def __repr__(self) -> str:
+        o = self.offsets()
+        return (f"RealParts({self.part}, {self.model}{', calibrated' if self.calibrated else ''}: summer offset "
+                f"{o['summer_v'] * 1e3:+.2f} mV)")
+
+    def _frame(self):
+        o = self.offsets()
+        return {"offset": list(o), "volts": [float(v) for v in o.values()]}
+
+    def plot(self, ax=None):
+        """Each block's measured offset (:func:`pendulab.cosim.studies.figures.plot_offsets`)."""
+        from pendulab.cosim.studies.figures import plot_offsets
+
+        return plot_offsets(self, fig=figure_for(ax))
 
     def to_dict(self) -> dict:
         return {"part": self.part, "model": self.model, "calibrated": self.calibrated, "offsets": self.offsets(),

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pendulab.circuits.protocol import Result, figure_for
+
 __all__ = ["DCSensitivity", "dc_sensitivity"]
 
 #: node -> what an offset there is, in the order the chain meets them
@@ -20,7 +22,7 @@ NODES = ("alpha_pot", "bridge", "differentiator", "summer", "servo_input")
 
 
 @dataclass(frozen=True)
-class DCSensitivity:
+class DCSensitivity(Result):
     """Balance-point shift [deg of alpha] per mV of offset at each node and per mN m of torque bias."""
 
     deg_per_mnm: float
@@ -33,14 +35,30 @@ class DCSensitivity:
             raise ValueError(f"unknown node(s) {', '.join(sorted(unknown))}; known: {', '.join(NODES)}")
         return sum(self.deg_per_mv[n] * v * 1e3 for n, v in offsets_v.items())
 
-    def summary(self) -> str:
+    def summary(self) -> dict:
+        """``deg_per_mnm`` and ``deg_per_mv.<node>`` for each node [deg of alpha]."""
+        return {"deg_per_mnm": float(self.deg_per_mnm),
+                **{f"deg_per_mv.{n}": float(v) for n, v in self.deg_per_mv.items()}}
+
+    def text(self) -> str:
         rows = ", ".join(f"{n} {v:+.3g}" for n, v in self.deg_per_mv.items())
         return f"balance point: {self.deg_per_mnm:+.3g} deg per mN m of torque bias; deg per mV at {rows}"
 
-    __repr__ = summary
+    def __repr__(self) -> str:
+        return (f"DCSensitivity({self.deg_per_mnm:+.3g} deg per mN m, "
+                f"{self.deg_per_mv.get('servo_input', float('nan')):+.3g} deg per mV at the servo input)")
 
     def to_dict(self) -> dict:
         return {"deg_per_mnm": self.deg_per_mnm, "deg_per_mv": dict(self.deg_per_mv)}
+
+    def _frame(self):
+        return {"node": list(self.deg_per_mv), "deg_per_mv": [float(v) for v in self.deg_per_mv.values()]}
+
+    def plot(self, ax=None):
+        """The shift per mV at each node (:func:`pendulab.cosim.studies.figures.plot_sensitivity`)."""
+        from pendulab.cosim.studies.figures import plot_sensitivity
+
+        return plot_sensitivity(self, fig=figure_for(ax))
 
 
 def dc_sensitivity(config) -> DCSensitivity:

@@ -18,6 +18,7 @@ import dataclasses
 from dataclasses import dataclass
 
 from pendulab.circuits.board import chain_test_point
+from pendulab.circuits.protocol import Result, figure_for
 
 __all__ = ["TrimStep", "TrimReading", "TrimResult", "PROCEDURE", "trim_chain", "handout", "trimmed_config",
            "read_node", "summer_errors", "with_summer_vos"]
@@ -103,7 +104,7 @@ class TrimReading:
 
 
 @dataclass(frozen=True, eq=False)
-class TrimResult:
+class TrimResult(Result):
     """The trimmed chain and what each step read."""
 
     chain: object
@@ -119,13 +120,32 @@ class TrimResult:
         return {"bridge": c.bridge, "differentiator": c.differentiator, "summer": c.summer,
                 "deadzone": c.deadzone, "range_limit": c.range_limit}
 
-    def summary(self) -> str:
+    def summary(self) -> dict:
+        """``ok``, the number of steps, and each step's reading after the trim [V] and whether it is within."""
+        out = {"ok": self.ok, "steps": len(self.readings)}
+        for r in self.readings:
+            out[f"{r.step.key}.after_v"] = float(r.after_v)
+            out[f"{r.step.key}.within"] = bool(r.within)
+        return out
+
+    def text(self) -> str:
         rows = [f"{r.step.key:<8} {r.before_v * 1e3:+9.3f} mV -> {r.after_v * 1e3:+8.3f} mV  "
                 f"{r.setting_name} = {r.setting:.6g}  {'ok' if r.within else 'OUT OF TOLERANCE'}"
                 for r in self.readings]
         return "\n".join(rows)
 
-    __repr__ = summary
+    def __repr__(self) -> str:
+        steps = ", ".join(f"{r.step.key} {r.after_v * 1e3:+.3f} mV" for r in self.readings)
+        return f"TrimResult({'ok' if self.ok else 'OUT OF TOLERANCE'}: {steps})"
+
+    def _frame(self):
+        return [r.to_dict() for r in self.readings]
+
+    def plot(self, ax=None):
+        """Each step's reading before and after (:func:`pendulab.cosim.studies.figures.plot_trim`)."""
+        from pendulab.cosim.studies.figures import plot_trim
+
+        return plot_trim(self, fig=figure_for(ax))
 
     def to_dict(self) -> dict:
         return {"ok": self.ok, "readings": [r.to_dict() for r in self.readings],
@@ -364,8 +384,8 @@ def handout(steps=PROCEDURE, rig: str = "the thesis's rig", part: str | None = N
         lines += _lock_lines(residuals) + [""]
     if result is not None:
         lines += ["Simulated on this rig's chain in ngspice, a perfect null (reading before -> after):",
-                  result.summary(), ""]
+                  result.text(), ""]
     if bench_result is not None:
         lines += ["Simulated as the careful bench does it (the locks off by their errors, each null left at its "
-                  "residual):", bench_result.summary()]
+                  "residual):", bench_result.text()]
     return "\n".join(lines).rstrip() + "\n"

@@ -39,6 +39,8 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+from pendulab.circuits.protocol import Result, figure_for
+
 __all__ = ["Trimmer", "Meter", "Bench", "StepResidual", "LockResidual", "TrimResiduals", "MULTI_TURN",
            "SINGLE_TURN", "DMM_3_5", "CAREFUL_BENCH", "NULL_POT_OHM", "bench_residuals", "null_residual_v",
            "GainReading", "gain_reading"]
@@ -177,7 +179,7 @@ class LockResidual:
 
 
 @dataclass(frozen=True)
-class TrimResiduals:
+class TrimResiduals(Result):
     """What a careful bench's trim leaves (see the module docstring)."""
 
     bench: Bench
@@ -231,7 +233,31 @@ class TrimResiduals:
         """The worst case as one offset at the servo input [V] (its sign: the rest point's positive way)."""
         return float(self.worst_deg / (self.deg_per_mv_servo * 1e3))
 
-    def summary(self) -> str:
+    def summary(self) -> dict:
+        """The rest-point error a careful bench is left with [deg], each part's share, the servo offset [V]."""
+        out = {"worst_deg": self.worst_deg, "rss_deg": self.rss_deg, "servo_offset_v": self.servo_offset_v}
+        out.update({f"{s.key}.residual_deg": float(s.residual_deg) for s in self.steps})
+        out.update({f"lock_{lk.key}.residual_deg": float(lk.residual_deg) for lk in self.locks})
+        return out
+
+    def __repr__(self) -> str:
+        return (f"TrimResiduals(rest point within +/-{self.worst_deg:.2g} deg, "
+                f"{self.servo_offset_v * 1e3:+.3g} mV at the servo input)")
+
+    def _frame(self):
+        rows = [{"part": s.key, "kind": "step", "residual_v": float(s.residual_v), "residual_deg": float(s.residual_deg),
+                 "absorbed_by": s.absorbed_by} for s in self.steps]
+        rows += [{"part": lk.key, "kind": "lock", "residual_v": None, "residual_deg": float(lk.residual_deg),
+                  "absorbed_by": None} for lk in self.locks]
+        return rows
+
+    def plot(self, ax=None):
+        """Each part's share of the rest-point error (:func:`pendulab.cosim.studies.figures.plot_residuals`)."""
+        from pendulab.cosim.studies.figures import plot_residuals
+
+        return plot_residuals(self, fig=figure_for(ax))
+
+    def text(self) -> str:
         rows = [f"{s.key:<8} {s.adjust}: {s.v_per_ohm * 1e3:+.3g} mV/ohm at {s.test_point}, "
                 f"{s.deg_per_mv:+.3g} deg/mV, {s.deg_per_ohm:+.3g} deg/ohm; left +/-{s.residual_v * 1e3:.2g} mV"
                 + (f" (nulled by {s.absorbed_by})" if s.absorbed_by else f" = +/-{s.residual_deg:.2g} deg")
@@ -241,8 +267,6 @@ class TrimResiduals:
         rows.append(f"a careful bench is left with the rest point within +/-{self.worst_deg:.2g} deg (all one way; "
                     f"+/-{self.rss_deg:.2g} deg root sum of squares), {self.servo_offset_v * 1e3:+.3g} mV at the servo input")
         return "\n".join(rows)
-
-    __repr__ = summary
 
     def to_dict(self) -> dict:
         return {"bench": {"meter": self.bench.meter.text(), "beta_lock_deg": self.bench.beta_lock_deg},

@@ -88,12 +88,12 @@ def run(args) -> int:
         print(dumps(out))
     else:
         print(handout(rig=rig, part=args.part, result=result, residuals=residuals, bench_result=bench_result), end="")
-        print(f"\n{rp.summary()}\n{sens.summary()}")
+        print(f"\n{rp.text()}\n{sens.text()}")
         for label, r in runs.items():
             state = f"fell ({r.fell_reason})" if r.fell else f"rests at alpha = {rest_alpha_deg(r):+.2f} deg"
             print(f"calibrated friction-free spice loop, {label}: {state}")
         if mc is not None:
-            print(mc.summary())
+            print(mc.text())
     # the verdict after the trim a bench can do (its residuals, not a perfect null)
     after = runs["bench_trimmed"]
     return 0 if bench_result.ok and not after.fell and math.isfinite(rest_alpha_deg(after)) else 1

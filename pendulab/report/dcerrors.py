@@ -56,20 +56,20 @@ def _dc_errors(config, part, samples, seed, t_end_s, progress, save, runner) -> 
 
     designs = config.circuit_designs()
     rp = real_parts(part, params=config.rig, designs=designs)
-    say(f"      {rp.summary()}")
+    say(f"      {rp.text()}")
     base = dict(friction="none", t_end_s=t_end_s)
     spice = rp.config("spice", **base)
     spice_trim, trim = trimmed_config(spice, runner)
     # the trim as a careful bench does it: real trimmers, a DMM, the locks off by what a bench can see
     residuals = bench_residuals(spice, runner=runner)
-    say("      " + residuals.summary().replace("\n", "\n      "))
+    say("      " + residuals.text().replace("\n", "\n      "))
     spice_bench, bench = trimmed_config(spice, runner, residuals=residuals)
     runs = {"measured": simulate(rp.config("measured", **base)), "spice": simulate(spice),
             "spice_trimmed": simulate(spice_trim), "spice_bench_trimmed": simulate(spice_bench)}
     sens = dc_sensitivity(rp.config("measured", friction="none"))
-    say(f"      {sens.summary()}")
+    say(f"      {sens.text()}")
     mc = run_dc_montecarlo(rp, samples=samples, seed=seed, runner=runner, residuals=residuals)
-    say("      " + mc.summary().replace("\n", "\n      "))
+    say("      " + mc.text().replace("\n", "\n      "))
     # Appendix A.5's case (its dead zone and its compensator) on the 741 typical and worst case
     a5 = {}
     for p in ("ua741", "ua741_worst"):

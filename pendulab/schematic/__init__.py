@@ -10,13 +10,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from pendulab.circuits.board import Board
+from pendulab.circuits.protocol import Result
 from pendulab.circuits.connectivity import ConnectivityError, board_elements, compare, parse_subckt
 
 __all__ = ["Schematic", "draw_board", "draw_design", "ConnectivityError"]
 
 
-@dataclass
-class Schematic:
+@dataclass(repr=False)
+class Schematic(Result):
     """One board's sheet."""
 
     board: Board
@@ -55,12 +56,37 @@ class Schematic:
         mfig.suptitle(title, fontsize=12, x=0.0, ha="left", y=1.0, va="bottom")
         return mfig
 
-    def summary(self) -> str:
-        n = len(self.board.parts)
-        return f"{self.board.name}: {n} parts, {len(self.test_points())} test points"
+    def summary(self) -> dict:
+        """The board, its part count and its test points."""
+        return {"board": self.board.name, "title": self.board.title, "parts": len(self.board.parts),
+                "test_points": len(self.test_points())}
 
-    def plot(self):
-        return self.figure()
+    def text(self) -> str:
+        s = self.summary()
+        return f"{s['board']}: {s['parts']} parts, {s['test_points']} test points"
+
+    def __repr__(self) -> str:
+        return f"Schematic({self.text()})"
+
+    def to_dict(self) -> dict:
+        """The board and, for each part as drawn, its kind, value and the nets its pins reach."""
+        return {**self.summary(), "subtitle": self.subtitle, "test_point_nets": self.test_points(),
+                "connections": [{"ref": p.ref, "kind": p.kind, "value": p.value, "nets": list(p.nets)}
+                                for p in self.connections()]}
+
+    def _frame(self):
+        return [{"ref": p.ref, "kind": p.kind, "value": p.value, "nets": " ".join(p.nets)} for p in self.connections()]
+
+    def plot(self, ax=None):
+        """The sheet (:meth:`figure`); with ``ax``, drawn into that axes' figure (cleared first)."""
+        if ax is None:
+            return self.figure()
+        from pendulab.circuits.protocol import figure_for
+
+        fig = figure_for(ax)
+        self.sheet.d.draw(show=False, canvas=fig.add_subplot(1, 1, 1))
+        fig.suptitle(f"{self.board.name}: {self.board.title}", fontsize=12, x=0.0, ha="left")
+        return fig
 
 
 def draw_board(board: Board, subtitle: str = "") -> Schematic:

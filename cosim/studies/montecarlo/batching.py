@@ -228,14 +228,84 @@ def _chunk_outcomes(specs, plan, indices, results) -> list[SampleOutcome]:
 
 # -- on threads ---------------------------------------------------------------------------------
 
+class _Ledger:
+    """What a threaded run has left to do: the groups each sample and each chunk of loops waits
+    for, the samples done and failed, the outcomes assembled so far."""
+
+    def __init__(self, specs, plan: Plan, chunk: int):
+        self.specs, self.plan, self.chunk = specs, plan, chunk
+        self.results: list = [None] * len(plan.groups)
+        self.users = [0] * len(plan.groups)           # chunks still to use each group's results
+        self.chunk_missing = []
+        self.group_chunks: list = [[] for _ in plan.groups]
+        for c, gs in enumerate(plan.chunk_groups):
+            self.chunk_missing.append(len(gs))
+            for g in gs:
+                self.group_chunks[g].append(c)
+                self.users[g] += 1
+        self.spec_missing = [len(plan.spec_groups(i)) for i in range(len(specs))]
+        self.group_specs: list = [[] for _ in plan.groups]
+        for i in range(len(specs)):
+            for g in plan.spec_groups(i):
+                self.group_specs[g].append(i)
+        self.outs: list = [None] * len(specs)
+        self.done = self.failed = 0
+
+    def finish_chunk(self, c):
+        specs, plan = self.specs, self.plan
+        lo, hi = c * self.chunk, min((c + 1) * self.chunk, len(specs))
+        self.outs[lo:hi] = _chunk_outcomes(specs, plan, range(lo, hi), self.results)
+        for g in plan.chunk_groups[c]:
+            self.users[g] -= 1
+            if self.users[g] == 0:
+                self.results[g] = None     # its tables are no longer needed
+
+    def count(self, i):
+        self.done += 1
+        w = self.plan.where[i]
+        self.failed += self.specs[i].designs is None or any(
+            (v if isinstance(v, _Measured) else self.results[v[0]][v[1]]).error is not None for v in w.values())
+
+    def start(self):
+        """The samples with nothing to run (failed to build, all cached) and the chunks they complete."""
+        for i in range(len(self.specs)):
+            if self.spec_missing[i] == 0:
+                self.count(i)
+        for c in range(len(self.plan.chunk_groups)):
+            if self.chunk_missing[c] == 0:
+                self.finish_chunk(c)
+
+    def group_done(self, g, measured):
+        """Group ``g`` measured: count the samples it completes, run the chunks of loops it completes."""
+        self.results[g] = measured
+        for i in self.group_specs[g]:
+            self.spec_missing[i] -= 1
+            if self.spec_missing[i] == 0:
+                self.count(i)
+        for c in self.group_chunks[g]:
+            self.chunk_missing[c] -= 1
+            if self.chunk_missing[c] == 0:  # a chunk measured: its loops now (the workers go on)
+                self.finish_chunk(c)
+
+
+def _kill(runners):
+    """End the runs in progress on ``runners`` at once (their workers are replaced when next used)."""
+    for r in runners:
+        pid = r.pid
+        if pid is not None:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
+
+
 def run_threads(specs, workers, runners, timeout_s, recycle_after, progress, reuse: bool = True) -> list:
     """Run ``specs`` on ``workers`` new Runners (or ``runners``), one thread each."""
     from pendulab.analysis.runner import Runner
     from pendulab.cosim.studies.montecarlo import samples
 
     cache = samples.MEASUREMENTS if reuse else None
-    chunk = samples.LOOP_CHUNK
-    plan = make_plan(specs, cache, chunk)
+    plan = make_plan(specs, cache, samples.LOOP_CHUNK)
     own = runners is None
     pool_runners = [Runner(timeout_s=timeout_s, recycle_after=recycle_after) for _ in range(workers)] \
         if own else list(runners)
@@ -253,78 +323,28 @@ def run_threads(specs, workers, runners, timeout_s, recycle_after, progress, reu
         finally:
             free.put(r)
 
-    n_chunks = len(plan.chunk_groups)
-    results: list = [None] * len(plan.groups)
-    users = [0] * len(plan.groups)           # chunks still to use each group's results
-    chunk_missing = []
-    group_chunks: list = [[] for _ in plan.groups]
-    for c, gs in enumerate(plan.chunk_groups):
-        chunk_missing.append(len(gs))
-        for g in gs:
-            group_chunks[g].append(c)
-            users[g] += 1
-    spec_missing = [len(plan.spec_groups(i)) for i in range(len(specs))]
-    group_specs: list = [[] for _ in plan.groups]
-    for i in range(len(specs)):
-        for g in plan.spec_groups(i):
-            group_specs[g].append(i)
-    outs: list = [None] * len(specs)
-    done = failed = 0
-
-    def finish_chunk(c):
-        lo, hi = c * chunk, min((c + 1) * chunk, len(specs))
-        outs[lo:hi] = _chunk_outcomes(specs, plan, range(lo, hi), results)
-        for g in plan.chunk_groups[c]:
-            users[g] -= 1
-            if users[g] == 0:
-                results[g] = None     # its tables are no longer needed
-
-    def count(i):
-        nonlocal done, failed
-        done += 1
-        w = plan.where[i]
-        failed += specs[i].designs is None or any(
-            (v if isinstance(v, _Measured) else results[v[0]][v[1]]).error is not None for v in w.values())
-
+    book = _Ledger(specs, plan, samples.LOOP_CHUNK)
     ex = cf.ThreadPoolExecutor(max_workers=len(pool_runners), thread_name_prefix="pendulab-mc")
     try:
-        for i in range(len(specs)):  # samples with nothing to run (failed to build, all cached)
-            if spec_missing[i] == 0:
-                count(i)
-        for c in range(n_chunks):
-            if chunk_missing[c] == 0:
-                finish_chunk(c)
-        if progress is not None and done:
-            progress(done, len(specs), failed)
+        book.start()
+        if progress is not None and book.done:
+            progress(book.done, len(specs), book.failed)
         futures = {ex.submit(task, g): g for g in range(len(plan.groups))}
         for fut in cf.as_completed(futures):
             # forget the future once read: it holds the group's tables (10,000 samples kept
             # 1.3 GiB of them to the end)
             g = futures.pop(fut)
-            results[g] = fut.result()
+            measured = fut.result()
             del fut
-            _store(cache, plan.groups[g], results[g])
-            for i in group_specs[g]:
-                spec_missing[i] -= 1
-                if spec_missing[i] == 0:
-                    count(i)
-            for c in group_chunks[g]:
-                chunk_missing[c] -= 1
-                if chunk_missing[c] == 0:  # a chunk measured: its loops now (the workers go on)
-                    finish_chunk(c)
+            _store(cache, plan.groups[g], measured)
+            book.group_done(g, measured)
             if progress is not None:
-                progress(done, len(specs), failed)
+                progress(book.done, len(specs), book.failed)
     except BaseException:
         # Ctrl-C (or an error in a callback): start nothing new, end the runs in progress
         stop.set()
         ex.shutdown(wait=False, cancel_futures=True)
-        for r in pool_runners:
-            pid = r.pid
-            if pid is not None:
-                try:
-                    os.kill(pid, signal.SIGKILL)
-                except OSError:
-                    pass
+        _kill(pool_runners)
         ex.shutdown(wait=True)
         raise
     finally:
@@ -332,7 +352,7 @@ def run_threads(specs, workers, runners, timeout_s, recycle_after, progress, reu
         if own:
             for r in pool_runners:
                 r.close()
-    return outs
+    return book.outs
 
 
 # -- on dask ------------------------------------------------------------------------------------
