@@ -41,11 +41,12 @@ $(STAMP): pyproject.toml | $(PY)
 install: system $(STAMP)
 
 # the suite on two processes (pytest-xdist; each its own ngspice workers), each test file kept on one
-# process so that its module fixtures are built once; the doctests run with it (tests/test_doctests.py)
+# process so that its module fixtures are built once, the longest files first (tests/conftest.py's
+# SLOW_FIRST; xdist's own reorder, by test count, is off); the doctests run with it (tests/test_doctests.py)
 test: install
 	$(VENV)/bin/pendulab netlists --check
 	$(VENV)/bin/pendulab equations --check
-	$(PY) -m pytest -q -n 2 --dist loadfile
+	$(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder
 
 demo: install
 	$(VENV)/bin/pendulab report --out out/report

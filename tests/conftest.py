@@ -79,6 +79,20 @@ def sensor(characteristics):
 
 
 
+#: the test files that take longest (``--durations``, on two cores), longest first: ``make test``
+#: hands whole files to its two processes (pytest-xdist ``--dist loadfile --no-loadscope-reorder``)
+#: in collection order, the next file to the process that comes free, so the long ones go first
+#: and no long file is left for the end while the other process idles
+SLOW_FIRST = ("test_compiled.py", "test_report.py", "test_wheel.py", "test_balance.py", "test_hardened_quiet.py",
+              "test_montecarlo.py", "test_lockstep.py", "test_realparts.py", "test_docs_examples.py",
+              "test_dcrest.py", "test_hardened_cli.py", "test_result_protocol.py", "test_fuzz.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(SLOW_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))   # stable: each file's own order kept
+
+
 #: where tests write what a person should look at (the report's screenshots): printed at the end of
 #: the run when written during it (read from the disk, so that it works under pytest-xdist too)
 ARTIFACTS = Path(__file__).resolve().parent.parent / "out" / "test-artifacts"

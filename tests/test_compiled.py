@@ -51,7 +51,7 @@ def test_a_batch_row_is_its_single_run_bit_for_bit(kw, monkeypatch):
 # A specialised kernel is a compile of its own (10-90 s each on a cold cache, the suite's largest
 # cost), so the option sets are checked in three compiles that together take every branch the
 # general kernel's sets above do: the ideal derived plant with its dead zone and traces (in
-# fresh processes, test_a_fresh_process_loads_a_specialised_kernel_from_numbas_cache), the
+# fresh processes, the fixture fresh_processes), the
 # thesis's plant with Coulomb friction, rk4 and a reference (here), and the measured chain with
 # noise, dither, the integrator and the compensator, float32 states without traces (below).
 def test_a_specialised_kernel_gives_the_general_kernels_rows_bit_for_bit():
@@ -127,28 +127,16 @@ def test_regime_jacobians_are_the_linearised_loop():
     assert M.shape == (1, 2, 3, 4, 4) and idx.tolist() == [0, 0, 0]
 
 
+# one child process, run twice, for both cache tests: the single run's general kernel and a batch's
+# specialised one (the derived plant's dead zone, with traces), which must give the general kernel's
+# rows bit for bit, compiled or loaded
 _CHILD = """
-from pendulab.cosim.loop import LoopConfig, simulate, kernels
+import numpy as np
+from pendulab.cosim.loop import LoopConfig, simulate, simulate_batch, kernels
+from pendulab.cosim.loop.plan import _pack, _plan
 simulate(LoopConfig(model="derived", t_end_s=1.0))
 k = kernels._kernels()
-print(sum(k.block.stats.cache_hits.values()), sum(k.block.stats.cache_misses.values()))
-"""
-
-
-def test_a_fresh_process_loads_the_kernel_from_numbas_cache():
-    env = {k: v for k, v in os.environ.items() if k != "NUMBA_DISABLE_JIT"}
-    runs = [subprocess.run([sys.executable, "-c", _CHILD], capture_output=True, text=True, timeout=600, env=env,
-                           cwd=ROOT) for _ in range(2)]
-    for r in runs:
-        assert r.returncode == 0, r.stderr
-    hits, misses = map(int, runs[1].stdout.split())
-    assert (hits, misses) == (1, 0)
-
-
-_CHILD_SPECIAL = """
-import numpy as np
-from pendulab.cosim.loop import LoopConfig, simulate_batch, kernels
-from pendulab.cosim.loop.plan import _pack, _plan
+general = (sum(k.block.stats.cache_hits.values()), sum(k.block.stats.cache_misses.values()))
 c = LoopConfig(model="derived", friction="deadzone", deadzone_fraction=0.01, t_end_s=2.0)
 configs = [c.replace(x0=(0.02 + 0.004 * i, 0, 0.01 * (i % 2), 0), seed=i) for i in range(5)]
 s = simulate_batch(configs, specialise=True)
@@ -156,23 +144,35 @@ g = simulate_batch(configs, specialise=False)
 same = all(np.array_equal(getattr(s, n), getattr(g, n)) for n in ("x", "torque_nm", "torque_net_nm", "servo_v",
                                                                     "end_index")) and s.fell_reason == g.fell_reason
 flags = tuple(int(v) for v in _pack(_plan(configs)).FL)
-blk = kernels._special_block(kernels._kernels().key, flags, 4, True, False, True)  # the one the run used
+blk = kernels._special_block(k.key, flags, 4, True, False, True)  # the one the run used
 assert kernels._special_block.cache_info().currsize == 1
-print(sum(blk.stats.cache_hits.values()), sum(blk.stats.cache_misses.values()), int(same))
+print(*general, sum(blk.stats.cache_hits.values()), sum(blk.stats.cache_misses.values()), int(same))
 """
 
 
-def test_a_fresh_process_loads_a_specialised_kernel_from_numbas_cache():
-    # each option set is compiled once a machine: its constants are part of numba's cache index; and
-    # the specialised kernel (the derived plant's dead zone, with traces) gives the general one's rows
-    # bit for bit, compiled or loaded
+@pytest.fixture(scope="module")
+def fresh_processes():
+    """The child's output lines, from two fresh processes one after the other (the second loads
+    what the first compiled or loaded)."""
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_DISABLE_JIT"}
-    runs = [subprocess.run([sys.executable, "-c", _CHILD_SPECIAL], capture_output=True, text=True, timeout=600,
-                           env=env, cwd=ROOT) for _ in range(2)]
+    runs = [subprocess.run([sys.executable, "-c", _CHILD], capture_output=True, text=True, timeout=600, env=env,
+                           cwd=ROOT) for _ in range(2)]
     for r in runs:
         assert r.returncode == 0, r.stderr
-        assert r.stdout.split()[2] == "1", "the specialised kernel's rows differ from the general kernel's"
-    hits, misses, _ = map(int, runs[1].stdout.split())
+    return [tuple(map(int, r.stdout.split())) for r in runs]
+
+
+def test_a_fresh_process_loads_the_kernel_from_numbas_cache(fresh_processes):
+    hits, misses = fresh_processes[1][:2]
+    assert (hits, misses) == (1, 0)
+
+
+def test_a_fresh_process_loads_a_specialised_kernel_from_numbas_cache(fresh_processes):
+    # each option set is compiled once a machine: its constants are part of numba's cache index; and
+    # the specialised kernel gives the general one's rows bit for bit, compiled or loaded
+    for run in fresh_processes:
+        assert run[4] == 1, "the specialised kernel's rows differ from the general kernel's"
+    hits, misses = fresh_processes[1][2:4]
     assert (hits, misses) == (1, 0)
 
 

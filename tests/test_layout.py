@@ -185,9 +185,7 @@ MAX_FUNCTION_LINES = 80
 #: once it is under the cap (split by step). The list must not grow.
 FUNCTION_ALLOWLIST = {
     "pendulab.cosim.balance.search.search_balance": 171,
-    "pendulab.cosim.loop.lockstep.run_spice_here": 121,
     "pendulab.cosim.loop.loopconfig.LoopConfig.__post_init__": 102,
-    "pendulab.cosim.loop.exchange._exchange": 87,
 }
 
 

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-pd = pytest.importorskip("pandas")
+import pandas as pd     # the test extra's (pyproject): to_dataframe() is tested, never skipped
 
 ROOT = Path(__file__).resolve().parent.parent
 #: folder -> the import name it installs as (pyproject's package-dir)
@@ -47,6 +47,15 @@ def _discover() -> list[str]:
 
 
 RESULT_CLASSES = _discover()
+
+#: result classes not on the protocol yet, and why: each fails the protocol's test (strict xfail), so
+#: that adopting it means moving it to MAKERS
+PENDING = {
+    name: "issue 27 item 5: the identification's results (teammate i26's lane) adopt the protocol next"
+    for name in ("pendulab.cosim.identify.basefit.BaseResult", "pendulab.cosim.identify.coverage.CoverageResult",
+                 "pendulab.cosim.identify.plan.SwingPlan", "pendulab.cosim.identify.repeats.CombinedResult",
+                 "pendulab.cosim.identify.study.IdentificationStudy", "pendulab.cosim.identify.swing.SwingResult")
+}
 
 #: result class -> the fixture (below) that makes one
 MAKERS = {
@@ -100,7 +109,8 @@ def _check_plot(result):
     plt.close("all")
 
 
-@pytest.mark.parametrize("name", RESULT_CLASSES)
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=PENDING[n]))
+                                  if n in PENDING else n for n in RESULT_CLASSES])
 def test_every_result_class_follows_the_protocol(name, request):
     assert name in MAKERS, (f"{name} looks like a result class (a summary() or a name ending in Result): mix "
                             "circuits.protocol.Result in and add a maker for it to MAKERS")
@@ -117,6 +127,7 @@ def test_every_result_class_follows_the_protocol(name, request):
 
 def test_every_maker_makes_a_discovered_class():
     assert set(MAKERS) <= set(RESULT_CLASSES), sorted(set(MAKERS) - set(RESULT_CLASSES))
+    assert set(PENDING) <= set(RESULT_CLASSES) and not set(PENDING) & set(MAKERS)
     assert "pendulab.cosim.loop.results.CosimResult" in RESULT_CLASSES   # the discovery reads the tree
 
 

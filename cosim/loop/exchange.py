@@ -189,19 +189,7 @@ def _exchange(ctx):
     I[_ROWS] = rows + 1
     k = I[_K]
     dt = C[_C_DT]
-    # the servo input, torque and friction (run_spice_here's step)
-    v = R[base + 1]
-    if C[_C_INTG] != 0.0:
-        v = v + C[_C_INTG] * R[base + 3]
-    if C[_C_DITHER] != 0.0:
-        per = C[_C_DPER]
-        amp = C[_C_DAMP]
-        v = v + (amp if ((k * dt) % per) < 0.5 * per else -amp)
-    T = C[_C_TPV] * v
-    Tn = T
-    if C[_C_DZ] != 0.0:
-        thp, thn = C[_C_THP], C[_C_THN]
-        Tn = T - thp if T > thp else (T + thn if T < -thn else 0.0)
+    T, Tn, v = _servo(C, R[base + 1], R[base + 3], k * dt)
     R[base + 1 + nout] = T
     R[base + 2 + nout] = Tn
     R[base + 3 + nout] = v
@@ -221,28 +209,56 @@ def _exchange(ctx):
     if k % I[_EVERY] == 0:
         flag = PROGRESS
         I[_PROGRESS_K] = k
-    # the fall check (floathost.float_fall)
-    lim_a, lim_r = C[_C_DIVA], C[_C_DIVR]
-    code = 0
-    if not (math.isfinite(a) and math.isfinite(ad) and math.isfinite(b) and math.isfinite(bd)) or \
-            abs(a) > lim_a or abs(b) > lim_a or abs(ad) > lim_r or abs(bd) > lim_r:
-        code = 2
-    elif abs(a + b) > C[_C_HALFPI]:
-        code = 3
+    code = _fall_code(C, a, ad, b, bd)
     if code != 0 or k >= I[_N]:
         I[_STOPPED] = 1
         I[_FELL] = code
         return flag | STOP
-    # the sources held until the next exchange (floathost.float_sensors, no reference)
+    _hold(C, SH, A[5], k, a, ad, b)
+    return flag
+
+
+@njit(inline="always", **_JIT)
+def _servo(C, v_sum, v_int, t):
+    """The servo input, torque and net torque after friction at exchange time ``t`` (run_spice_here's step)."""
+    v = v_sum
+    if C[_C_INTG] != 0.0:
+        v = v + C[_C_INTG] * v_int
+    if C[_C_DITHER] != 0.0:
+        per = C[_C_DPER]
+        amp = C[_C_DAMP]
+        v = v + (amp if (t % per) < 0.5 * per else -amp)
+    T = C[_C_TPV] * v
+    Tn = T
+    if C[_C_DZ] != 0.0:
+        thp, thn = C[_C_THP], C[_C_THN]
+        Tn = T - thp if T > thp else (T + thn if T < -thn else 0.0)
+    return T, Tn, v
+
+
+@njit(inline="always", **_JIT)
+def _fall_code(C, a, ad, b, bd):
+    """The fall check (floathost.float_fall): 0 up, 2 diverged, 3 theta past 90 degrees."""
+    lim_a, lim_r = C[_C_DIVA], C[_C_DIVR]
+    if not (math.isfinite(a) and math.isfinite(ad) and math.isfinite(b) and math.isfinite(bd)) or \
+            abs(a) > lim_a or abs(b) > lim_a or abs(ad) > lim_r or abs(bd) > lim_r:
+        return 2
+    if abs(a + b) > C[_C_HALFPI]:
+        return 3
+    return 0
+
+
+@njit(inline="always", **_JIT)
+def _hold(C, SH, noise_addr, k, a, ad, b):
+    """The sources held until the next exchange (floathost.float_sensors, no reference)."""
     n0, n1, n2 = 0.0, 0.0, 0.0
     if C[_C_NOISE] != 0.0:
-        N = _f64(A[5], 3 * (k + 1))
+        N = _f64(noise_addr, 3 * (k + 1))
         n0, n1, n2 = N[3 * k], N[3 * k + 1], N[3 * k + 2]
     r = 0.0
     SH[2] = C[_C_KA] * a - C[_C_KP] * r + n0
     SH[3] = C[_C_KT] * ad + n1
     SH[4] = (C[_C_EB] * b) * C[_C_DEG] + n2
-    return flag
 
 
 @functools.lru_cache(maxsize=1)

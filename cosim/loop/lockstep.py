@@ -403,123 +403,143 @@ def run_spice_here(config, reject=None, trace: list | None = None, compiled: boo
     """:func:`run_spice` in this process (which must own ngspice). ``reject``, ``trace``: test
     hooks (they keep the exchange in Python). ``compiled=False`` keeps the exchange in Python even
     where the session runs the compiled callbacks (the benchmark's comparison)."""
-    from pendulab.cosim.loop.blocks import make_friction, make_plant
     from pendulab.analysis.runner import report_progress
-    from pendulab.cosim.loop.noise import SensorNoise
-    from pendulab.cosim.loop.results import CosimResult
 
     chain = spice_chain(config)
     deck, int_gain = spice_deck(config, chain)
     outputs = _OUTPUTS + (("vint",) if int_gain else ())
     deck = _saving_only(deck, outputs)
-    friction = make_friction(config)
-    dt = exchange_step(config)
-    n = int(round(config.t_end_s / dt))
-    every = max(1, n // 50)
-    # the loop's noise process: the mean over each exchange period (at 1 ms, one sample each)
-    noise = SensorNoise([config.seed], [config.noise_std], dt) if any(config.noise_std) else None
-    pull_in = _pull_in_ma(chain)
+    host = _Host(config, int_gain, _pull_in_ma(chain), trace)
+    inputs = host.first_inputs()
+    eligible = compiled and host.fast and config.alpha_ref is None and trace is None and reject is None \
+        and _exchange_pays(host.n)
+    run_lockstep(deck, inputs, list(outputs), host.step, host.dt, config.t_end_s + 2 * host.dt, reject=reject,
+                 host_class=CompiledHost, make_run=host.run_maker(inputs, outputs) if eligible else None,
+                 progress=lambda k: report_progress(k, host.n))
+    return host.result(len(outputs))
 
-    # the host's work per exchange on plain floats (no small arrays): the plant's RK4 step, the
-    # friction, the sensors and the fall check
-    # advance(x, T): the plant over one exchange with the servo torque T held, the friction
-    # applied to it (at each RK4 stage where the friction depends on the state)
-    fast = float_step(config, friction, dt)
-    if fast is not None:
-        fstep, fnet0 = fast
 
-        def advance(x, T):
-            return fstep(x, fnet0(T))
+class _Host:
+    """The plant's side of one lock-step run: the servo torque, friction, RK4 step, fall check and
+    sensors on plain floats, once an exchange (:meth:`step`), or the same as machine code
+    (:meth:`run_maker`); what it recorded becomes the run's :class:`CosimResult` (:meth:`result`)."""
 
-        def fnet(T, x):
-            return fnet0(T)
-    else:
-        advance, fnet = array_step(config, make_plant(config), friction, dt)
-    sources = float_sensors(config)
-    torque_per_v = config.params.Ka * config.params.Km  # servo_torque: K_a K_m v (Table 4.1)
-    if config.dither is not None:
-        amp, per = config.dither[0], 1.0 / config.dither[1]
+    def __init__(self, config, int_gain, pull_in, trace):
+        from pendulab.analysis.runner import report_progress
+        from pendulab.cosim.loop.blocks import make_friction, make_plant
+        from pendulab.cosim.loop.noise import SensorNoise
 
-    x0 = tuple(float(v) for v in config.x0)
-    ts, xs, torques, nets, servos = [0.0], [x0], [], [], []
-    state = {"x": x0, "fell": None}
+        self.config, self.int_gain, self.pull_in, self.trace = config, int_gain, pull_in, trace
+        self.report_progress = report_progress
+        self.friction = make_friction(config)
+        self.dt = dt = exchange_step(config)
+        self.n = int(round(config.t_end_s / dt))
+        self.every = max(1, self.n // 50)
+        # the loop's noise process: the mean over each exchange period (at 1 ms, one sample each)
+        self.noise = SensorNoise([config.seed], [config.noise_std], dt) if any(config.noise_std) else None
+        # the host's work per exchange on plain floats (no small arrays): the plant's RK4 step, the
+        # friction, the sensors and the fall check
+        # advance(x, T): the plant over one exchange with the servo torque T held, the friction
+        # applied to it (at each RK4 stage where the friction depends on the state)
+        fast = float_step(config, self.friction, dt)
+        self.fast = fast is not None
+        if fast is not None:
+            fstep, fnet0 = fast
+            self.advance = lambda x, T: fstep(x, fnet0(T))
+            self.fnet = lambda T, x: fnet0(T)
+        else:
+            self.advance, self.fnet = array_step(config, make_plant(config), self.friction, dt)
+        self.sources = float_sensors(config)
+        self.torque_per_v = config.params.Ka * config.params.Km  # servo_torque: K_a K_m v (Table 4.1)
+        self.dither = None if config.dither is None else (config.dither[0], 1.0 / config.dither[1])
+        self.x0 = tuple(float(v) for v in config.x0)
+        self.ts, self.xs, self.torques, self.nets, self.servos = [0.0], [self.x0], [], [], []
+        self.x, self.fell = self.x0, None
+        self.runs: list = []
+        self.first_noise = None
 
-    def step(k, t, out):
-        x = state["x"]
+    def first_inputs(self) -> dict:
+        self.first_noise = None if self.noise is None else next(self.noise)
+        return self.sources(self.x0, 0.0, self.first_noise)
+
+    def step(self, k, t, out):
+        x = self.x
         v = out["out"]
-        if int_gain:
-            v = v + int_gain * out["vint"]
-        if config.dither is not None:
+        if self.int_gain:
+            v = v + self.int_gain * out["vint"]
+        if self.dither is not None:
             # the dither joins the servo input here, not in the deck (an astable into a summer
             # input, its level through the range limit's 470 ohm / 100 kohm divider neglected)
+            amp, per = self.dither
             v = v + (amp if (t % per) < 0.5 * per else -amp)  # as the kernels' stage
-        T = torque_per_v * v
-        Tn = fnet(T, x)
-        torques.append(T)
-        nets.append(Tn)
-        servos.append(v)
-        if out["xrl.xrelay.ctl"] > pull_in:
-            state["fell"] = "range_limit"
+        T = self.torque_per_v * v
+        Tn = self.fnet(T, x)
+        self.torques.append(T)
+        self.nets.append(Tn)
+        self.servos.append(v)
+        if out["xrl.xrelay.ctl"] > self.pull_in:
+            self.fell = "range_limit"
             return None
-        x = advance(x, T)
-        state["x"] = x
-        ts.append(t + dt)
-        xs.append(x)
-        if trace is not None:
-            trace.append((k, t))
-        if k % every == 0:
-            report_progress(k, n)
+        x = self.advance(x, T)
+        self.x = x
+        self.ts.append(t + self.dt)
+        self.xs.append(x)
+        if self.trace is not None:
+            self.trace.append((k, t))
+        if k % self.every == 0:
+            self.report_progress(k, self.n)
         reason = float_fall(x)
-        if reason or k >= n:
-            state["fell"] = reason
+        if reason or k >= self.n:
+            self.fell = reason
             return None
-        return sources(x, t + dt, None if noise is None else next(noise))
+        return self.sources(x, t + self.dt, None if self.noise is None else next(self.noise))
 
-    first_noise = None if noise is None else next(noise)
-    inputs = sources(x0, 0.0, first_noise)
-    runs = []
+    def run_maker(self, inputs, outputs):
+        """``make_run(shared)``: the same exchange as machine code (pendulab.cosim.loop.exchange,
+        numba), where the session runs the C pair: the kernel's plant and the float host's steps."""
+        def make_run(shared):
+            from pendulab.cosim.loop.exchange import (SOURCES, ExchangeRun, ExchangeSpec, compile_exchange,
+                                                     plant_vector)
+            from pendulab.cosim.plant.motor import DeadZone
 
-    def make_run(shared):
-        # the same exchange as machine code (pendulab.cosim.loop.exchange, numba), where the
-        # session runs the C pair: the kernel's plant and the float host's steps, compiled
-        from pendulab.cosim.loop.exchange import (SOURCES, ExchangeRun, ExchangeSpec, compile_exchange,
-                                                 plant_vector)
-        from pendulab.cosim.plant.motor import DeadZone
+            config, friction, noise, n = self.config, self.friction, self.noise, self.n
+            if tuple(k.lower() for k in inputs) != SOURCES:
+                raise ValueError(f"the compiled exchange sets {SOURCES}, not {tuple(inputs)}")
+            spec = ExchangeSpec(
+                plant=plant_vector(config), derived=config.model == "derived", sensors=sensor_gains(config),
+                n_outputs=len(outputs), dt=self.dt, torque_per_v=self.torque_per_v, int_gain=self.int_gain,
+                dither=self.dither,
+                deadzone=((float(friction.threshold_pos), float(friction.threshold_neg))
+                          if isinstance(friction, DeadZone) else None),
+                pull_in=self.pull_in, noise=noise is not None,
+                diverged=(DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S), half_pi=HALF_PI)
+            code = compile_exchange(spec)
+            rows = None if noise is None else np.array([self.first_noise] + [next(noise) for _ in range(n)],
+                                                       dtype=float)
+            run = ExchangeRun(code, self.x0, shared, n, self.every, rows)
+            self.runs.append(run)
+            return run
 
-        if tuple(k.lower() for k in inputs) != SOURCES:
-            raise ValueError(f"the compiled exchange sets {SOURCES}, not {tuple(inputs)}")
-        spec = ExchangeSpec(
-            plant=plant_vector(config), derived=config.model == "derived", sensors=sensor_gains(config),
-            n_outputs=len(outputs), dt=dt, torque_per_v=torque_per_v, int_gain=int_gain,
-            dither=None if config.dither is None else (amp, per),
-            deadzone=((float(friction.threshold_pos), float(friction.threshold_neg))
-                      if isinstance(friction, DeadZone) else None),
-            pull_in=pull_in, noise=noise is not None,
-            diverged=(DIVERGED_ANGLE_RAD, DIVERGED_RATE_RAD_S), half_pi=HALF_PI)
-        code = compile_exchange(spec)
-        rows = None if noise is None else np.array([first_noise] + [next(noise) for _ in range(n)], dtype=float)
-        run = ExchangeRun(code, x0, shared, n, every, rows)
-        runs.append(run)
-        return run
+        return make_run
 
-    eligible = compiled and fast is not None and config.alpha_ref is None and trace is None and reject is None \
-        and _exchange_pays(n)
-    run_lockstep(deck, inputs, list(outputs), step, dt, config.t_end_s + 2 * dt, reject=reject,
-                 host_class=CompiledHost, make_run=make_run if eligible else None,
-                 progress=lambda k: report_progress(k, n))
-    if runs:
-        run = runs[0]
-        ex = run.rows()[run.first_row:]
-        nout = len(outputs)
-        m = len(ex)
-        torques, nets, servos = ex[:, 1 + nout], ex[:, 2 + nout], ex[:, 3 + nout]
-        ts = np.concatenate([[0.0], np.arange(1, m, dtype=float) * dt + dt])
-        xs = np.vstack([np.array(x0, dtype=float)[None, :], ex[:, 4 + nout: 8 + nout]])
-        fell = run.fell
-    else:
-        m = len(torques)
-        fell = state["fell"]
-    t = np.array(ts[:m], dtype=float)
-    x = np.array(xs[:m], dtype=float).reshape(m, 4)
-    return CosimResult.from_arrays(config, t, x, np.array(torques), np.array(nets), np.array(servos),
-                                   fell is not None, fell, dt)
+    def result(self, nout: int):
+        """The run as a :class:`CosimResult`: the compiled exchange's rows, or the Python host's lists."""
+        from pendulab.cosim.loop.results import CosimResult
+
+        config, dt = self.config, self.dt
+        ts, xs, torques, nets, servos = self.ts, self.xs, self.torques, self.nets, self.servos
+        if self.runs:
+            run = self.runs[0]
+            ex = run.rows()[run.first_row:]
+            m = len(ex)
+            torques, nets, servos = ex[:, 1 + nout], ex[:, 2 + nout], ex[:, 3 + nout]
+            ts = np.concatenate([[0.0], np.arange(1, m, dtype=float) * dt + dt])
+            xs = np.vstack([np.array(self.x0, dtype=float)[None, :], ex[:, 4 + nout: 8 + nout]])
+            fell = run.fell
+        else:
+            m = len(torques)
+            fell = self.fell
+        t = np.array(ts[:m], dtype=float)
+        x = np.array(xs[:m], dtype=float).reshape(m, 4)
+        return CosimResult.from_arrays(config, t, x, np.array(torques), np.array(nets), np.array(servos),
+                                       fell is not None, fell, dt)
