@@ -66,7 +66,7 @@ def test_swing_result_forms(mplcleanup):
     d = r.to_dict()
     assert d["estimates"]["b"]["ci95"][0] < d["estimates"]["b"]["value"] < d["estimates"]["b"]["ci95"][1]
     assert "[friction]" in r.toml() and f"b = {r.b.value:.4g}" in r.toml()
-    assert "swing experiment" in r.summary()
+    assert "swing experiment" in r.text()
     fig = r.plot()
     top, bottom = fig.axes
     assert [ln.get_label() for ln in top.lines] == ["recording", "model"]

@@ -50,15 +50,6 @@ def _discover() -> list[str]:
 
 RESULT_CLASSES = _discover()
 
-#: result classes not on the protocol yet, and why: each fails the protocol's test (strict xfail), so
-#: that adopting it means moving it to MAKERS
-PENDING = {
-    name: "issue 27 item 5: the identification's results (teammate i26's lane) adopt the protocol next"
-    for name in ("pendulab.cosim.identify.basefit.BaseResult", "pendulab.cosim.identify.coverage.CoverageResult",
-                 "pendulab.cosim.identify.plan.SwingPlan", "pendulab.cosim.identify.repeats.CombinedResult",
-                 "pendulab.cosim.identify.study.IdentificationStudy", "pendulab.cosim.identify.swing.SwingResult")
-}
-
 #: result class -> the fixture (below) that makes one
 MAKERS = {
     "pendulab.circuits.sizing.result.Sizing": "sizing",
@@ -80,6 +71,12 @@ MAKERS = {
     "pendulab.cosim.balance.ceiling.CeilingResult": "ceiling_result",
     "pendulab.cosim.config_check.ConfigCheck": "config_check",
     "pendulab.schematic.Schematic": "schematic",
+    "pendulab.cosim.identify.swing.SwingResult": "swing_result",
+    "pendulab.cosim.identify.basefit.BaseResult": "base_result",
+    "pendulab.cosim.identify.repeats.CombinedResult": "combined_result",
+    "pendulab.cosim.identify.coverage.CoverageResult": "coverage_result",
+    "pendulab.cosim.identify.plan.SwingPlan": "swing_plan",
+    "pendulab.cosim.identify.study.IdentificationStudy": "identification_study",
 }
 
 
@@ -111,8 +108,7 @@ def _check_plot(result):
     plt.close("all")
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=PENDING[n]))
-                                  if n in PENDING else n for n in RESULT_CLASSES])
+@pytest.mark.parametrize("name", RESULT_CLASSES)
 def test_every_result_class_follows_the_protocol(name, request):
     assert name in MAKERS, (f"{name} looks like a result class (a summary() or a name ending in Result): mix "
                             "circuits.protocol.Result in and add a maker for it to MAKERS")
@@ -129,7 +125,6 @@ def test_every_result_class_follows_the_protocol(name, request):
 
 def test_every_maker_makes_a_discovered_class():
     assert set(MAKERS) <= set(RESULT_CLASSES), sorted(set(MAKERS) - set(RESULT_CLASSES))
-    assert set(PENDING) <= set(RESULT_CLASSES) and not set(PENDING) & set(MAKERS)
     assert "pendulab.cosim.loop.results.CosimResult" in RESULT_CLASSES   # the discovery reads the tree
 
 
@@ -301,6 +296,52 @@ def schematic():
     return draw_design(default_design("differentiator"))
 
 
+@pytest.fixture(scope="module")
+def swing_result():
+    from pendulab.cosim.identify import fit_swing, simulate_swing
+
+    return fit_swing(simulate_swing(seed=1))
+
+
+@pytest.fixture(scope="module")
+def base_result():
+    from pendulab.cosim.identify import fit_ramp, simulate_ramp
+
+    return fit_ramp(simulate_ramp())
+
+
+@pytest.fixture(scope="module")
+def combined_result(swing_result):
+    from pendulab.cosim.identify import combine, fit_swing, simulate_swing
+
+    return combine([swing_result, fit_swing(simulate_swing(seed=2))])
+
+
+@pytest.fixture(scope="module")
+def coverage_result():
+    from pendulab.cosim.identify.coverage import coverage_study
+
+    return coverage_study({"b": (0.004,), "noise_v": (1e-3,), "rate_hz": (1000.0,), "angle_deg": (30.0,),
+                           "pendulum": ("point",), "tau_c_nm": (0.0,)}, recordings=1)
+
+
+@pytest.fixture(scope="module")
+def swing_plan():
+    from pendulab.cosim.identify.plan import plan_swing
+
+    return plan_swing()
+
+
+@pytest.fixture(scope="module")
+def identification_study(swing_result):
+    from pendulab.cosim.config import THESIS_CONFIG
+    from pendulab.cosim.identify import identification_study
+    from pendulab.cosim.identify.fitting import Estimate
+
+    tf = Estimate.from_std("Tf", 0.0329, 0.0005, "N m")
+    return identification_study(swing_result.b, tf, THESIS_CONFIG, n_b=2, t_end_s=2.0)
+
+
 # what each class's table and statistics hold
 
 def test_sizing(sizing):
@@ -439,3 +480,12 @@ def test_a_schematic_tabulates_its_parts_as_drawn(schematic):
     frame = schematic.to_dataframe()
     assert list(frame["ref"]) == [p.ref for p in schematic.board.parts]
     assert schematic.summary()["test_points"] == len(schematic.test_points()) > 0
+
+
+def test_a_fit_tabulates_its_samples_and_summarises_its_estimates(swing_result, combined_result):
+    frame = swing_result.to_dataframe()
+    np.testing.assert_array_equal(frame["residual_v"], swing_result.residual_v)
+    s = swing_result.summary()
+    assert s["b"] == swing_result.b.value and s["b.ci_low"] < s["b"] < s["b.ci_high"]
+    assert len(combined_result.to_dataframe()) == 2 and combined_result.summary()["recordings"] == 2
+    assert "swing experiment" in swing_result.text()

@@ -32,6 +32,7 @@ from pendulab.cosim.plant.params import RigParams
 from pendulab.circuits.tomltext import comment_text
 from .fitting import Estimate, correlation_time, derived, identified_tables, linear_fit, nested_f_test
 from .recording import FitRefused, Recording
+from pendulab.circuits.protocol import Result, figure_for
 
 __all__ = ["BaseData", "BaseFit", "BaseResult", "prepare_base", "fit_base_equation", "run_base_experiment",
            "breakaway_levels",
@@ -271,7 +272,7 @@ def breakaway_levels(data: BaseData, fit: BaseFit, rig: RigParams, min_rest_s: f
 
 
 @dataclass(frozen=True, eq=False)
-class BaseResult:
+class BaseResult(Result):
     """What a ramp or step experiment found (build with :func:`pendulab.cosim.identify.fit_ramp` or ``fit_step``).
 
     Attributes
@@ -360,7 +361,19 @@ class BaseResult:
                 out[key] = (e.value, e.ci_low, e.ci_high)
         return out
 
-    def summary(self) -> str:
+    def summary(self) -> dict:
+        """The fit's figures and its estimates (value and 95 % interval)."""
+        from pendulab.cosim.identify.fitting import flat_estimates
+
+        return {"experiment": self.experiment, "source": self.source, "structure_ok": self.structure_ok,
+                "samples_pos": self.fit.n_pos, "samples_neg": self.fit.n_neg,
+                "tach_over_pot": float(self.tach_over_pot), **flat_estimates(self.estimates)}
+
+    def _frame(self):
+        """The fitted samples: time [s], the recording, the model and the residual [V]."""
+        return {"t_s": self.t_s, "y_v": self.y_v, "fit_v": self.fit_v, "residual_v": self.residual_v}
+
+    def text(self) -> str:
         e = self.estimates
         k = self.rig.Ka * self.rig.Km
         lines = [f"{self.experiment} experiment on {self.source} ({self.fit.n_pos} samples moving +alpha, "
@@ -377,7 +390,7 @@ class BaseResult:
         lines += [f"  note: {n}" for n in self.notes]
         return "\n".join(lines)
 
-    __str__ = summary
+    __str__ = text
 
     def __repr__(self):
         e = self.estimates
@@ -394,10 +407,11 @@ class BaseResult:
                 "tach_over_pot": self.tach_over_pot, "flags": list(self.flags), "notes": list(self.notes),
                 "toml": self.toml()}
 
-    def plot(self, **kwargs):
+    def plot(self, ax=None):
+        """The fit against its recording, with the residuals (:func:`pendulab.cosim.identify.figures.plot_fit`)."""
         from pendulab.cosim.identify.figures import plot_fit
 
-        return plot_fit(self, **kwargs)
+        return plot_fit(self, fig=figure_for(ax))
 
 
 def run_base_experiment(rec: Recording, rig: RigParams, experiment: str, lhs: str) -> BaseResult:

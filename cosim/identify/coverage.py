@@ -22,6 +22,7 @@ import numpy as np
 
 from pendulab.cosim.plant.params import THESIS_RIG
 from pendulab.cosim.studies.proportion import wilson_interval
+from pendulab.circuits.protocol import Result, figure_for
 
 __all__ = ["CoverageCell", "CellCoverage", "CoverageResult", "FULL_GRID", "QUICK_GRID", "grid_cells",
            "cell_coverage", "coverage_study", "TARGET"]
@@ -140,7 +141,7 @@ def cell_coverage(cell: CoverageCell, n: int, seed: int = 0) -> CellCoverage:
 
 
 @dataclass(frozen=True, eq=False)
-class CoverageResult:
+class CoverageResult(Result):
     """The coverage study's cells (build with :func:`coverage_study`)."""
 
     cells: tuple
@@ -156,7 +157,20 @@ class CoverageResult:
     def all_in_target(self) -> bool:
         return all(c.in_target for c in self.cells)
 
-    def summary(self) -> str:
+    def summary(self) -> dict:
+        """The study's size and how many cells cover b in the target band."""
+        return {"cells": len(self.cells), "recordings": self.recordings, "seed": self.seed,
+                "in_target": sum(c.in_target for c in self.cells), "all_in_target": self.all_in_target}
+
+    def __repr__(self) -> str:
+        s = self.summary()
+        return f"CoverageResult({s['in_target']} of {s['cells']} cells in the target, {self.recordings} recordings each)"
+
+    def _frame(self):
+        """One row a cell."""
+        return [c.to_dict() for c in self.cells]
+
+    def text(self) -> str:
         lines = [f"swing coverage study: {len(self.cells)} cells x {self.recordings} simulated recordings "
                  f"(seed {self.seed}); the fit as a lab runs it (inertia fitted, joint model auto)",
                  f"  {'cell':<48} {'decided':>8} {'b covered':>10} {'95 % CI':>13} {'|err| med':>9} "
@@ -176,16 +190,17 @@ class CoverageResult:
                      f"recordings (the Wilson interval of each cell's coverage meets 90-99 %)")
         return "\n".join(lines)
 
-    __str__ = summary
+    __str__ = text
 
     def to_dict(self) -> dict:
         return {"recordings": self.recordings, "seed": self.seed, "target": list(TARGET),
                 "all_in_target": self.all_in_target, "cells": [c.to_dict() for c in self.cells]}
 
-    def plot(self, **kwargs):
+    def plot(self, ax=None):
+        """Each cell's coverage (:func:`pendulab.cosim.identify.figures.plot_coverage`)."""
         from pendulab.cosim.identify.figures import plot_coverage
 
-        return plot_coverage(self, **kwargs)
+        return plot_coverage(self, fig=figure_for(ax))
 
 
 def coverage_study(grid: dict = QUICK_GRID, recordings: int = 20, seed: int = 0, client=None) -> CoverageResult:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Estimate", "identified_tables", "linear_fit", "correlation_time", "covariance_from_jacobian", "derived", "ljung_box", "nested_f_test",
+__all__ = ["flat_estimates", "Estimate", "identified_tables", "linear_fit", "correlation_time", "covariance_from_jacobian", "derived", "ljung_box", "nested_f_test",
            "CONFIDENCE"]
 
 CONFIDENCE = 0.95
@@ -184,3 +184,12 @@ def identified_tables(values: dict, source: str) -> str:
         return ""
     return ("# the same values with their 95 % intervals and source: 'pendulab balance' designs for them\n"
             + "".join(identified_toml(k, *v, source) for k, v in values.items()))
+
+
+def flat_estimates(estimates) -> dict:
+    """``{name: value, name.ci_low: ..., name.ci_high: ...}`` of a dict of :class:`Estimate` (a result's summary)."""
+    out = {}
+    for k, e in estimates.items():
+        out[k] = float(e.value)
+        out[f"{k}.ci_low"], out[f"{k}.ci_high"] = float(e.ci_low), float(e.ci_high)
+    return out

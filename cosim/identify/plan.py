@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
+from pendulab.circuits.protocol import Result, figure_for
 
 __all__ = ["SwingPlan", "plan_swing", "model_curve", "RATES_HZ", "ANGLES_DEG"]
 
@@ -30,7 +31,7 @@ _Z95 = 1.959964
 
 
 @dataclass(frozen=True)
-class SwingPlan:
+class SwingPlan(Result):
     """A swing protocol (build with :func:`plan_swing`).
 
     Attributes
@@ -84,7 +85,13 @@ class SwingPlan:
             f"--strict (status 1: a recording could not decide, or a check flagged it; the summary says which)",
         ]
 
-    def summary(self) -> str:
+    def summary(self) -> dict:
+        """The release, the recordings and the precision they are predicted to reach."""
+        return {"angle_deg": self.angle_deg, "rate_hz": self.rate_hz, "duration_s": self.duration_s,
+                "repeats": self.repeats, "b_precision": self.b_precision,
+                "predicted_precision": float(self.predicted_precision), "reachable": bool(self.reachable)}
+
+    def text(self) -> str:
         head = (f"swing plan for b to +/-{100 * self.b_precision:.3g} % (95 %) on the config's b = {self.rig.b:.4g} "
                 f"N m s/rad, I_cm = {self.rig.I_cm:.3g} kg m^2, noise {1e3 * self.noise_v:g} mV: release "
                 f"{self.angle_deg:g} deg, {self.rate_hz:g} Hz, {self.duration_s:.0f} s, {self.repeats} "
@@ -97,7 +104,11 @@ class SwingPlan:
         lines += [f"  {i}. {s}" for i, s in enumerate(self.steps(), 1)]
         return "\n".join(lines)
 
-    __str__ = summary
+    __str__ = text
+
+    def __repr__(self) -> str:
+        return (f"SwingPlan(release {self.angle_deg:g} deg, {self.rate_hz:g} Hz, {self.duration_s:.0f} s, "
+                f"{self.repeats} recording(s): b to +/-{100 * self.predicted_precision:.2g} %)")
 
     def to_dict(self) -> dict:
         return {"angle_deg": self.angle_deg, "rate_hz": self.rate_hz, "duration_s": self.duration_s,
@@ -106,11 +117,12 @@ class SwingPlan:
                 "one_recording_precision": self.one_recording_precision, "noise_v": self.noise_v,
                 "inertia": self.inertia, "reachable": self.reachable, "steps": self.steps()}
 
-    def plot(self, **kwargs):
+    def plot(self, ax=None):
         """The planned recording: the noise-free model of the swing against time."""
         from pendulab.cosim.identify.figures import plot_plan
 
-        return plot_plan(self, model_curve(self.rig, self.angle_deg, self.rate_hz, self.duration_s - 0.5), **kwargs)
+        return plot_plan(self, model_curve(self.rig, self.angle_deg, self.rate_hz, self.duration_s - 0.5),
+                         fig=figure_for(ax))
 
 
 def model_curve(rig, angle_deg, rate_hz, t_s):

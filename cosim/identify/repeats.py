@@ -24,6 +24,7 @@ import numpy as np
 from pendulab.circuits.tomltext import comment_text
 
 from .fitting import Estimate, identified_tables
+from pendulab.circuits.protocol import Result
 
 __all__ = ["CombinedResult", "combine"]
 
@@ -31,7 +32,7 @@ _AGREE_P = 0.01
 
 
 @dataclass(frozen=True, eq=False)
-class CombinedResult:
+class CombinedResult(Result):
     """Several fits of one experiment combined (build with :func:`combine`).
 
     Attributes
@@ -84,7 +85,23 @@ class CombinedResult:
                   + ", ".join(r.source for r in self.results))
         return "\n".join(lines) + "\n" + identified_tables(told, source)
 
-    def summary(self) -> str:
+    def summary(self) -> dict:
+        """The combined estimates (value and 95 % interval), each with its Birge ratio."""
+        from pendulab.cosim.identify.fitting import flat_estimates
+
+        return {"experiment": self.experiment, "recordings": len(self.results), **flat_estimates(self.estimates),
+                **{f"{k}.birge": float(v) for k, v in self.birge.items()}}
+
+    def __repr__(self) -> str:
+        return f"CombinedResult({self.experiment!r}, {len(self.results)} recordings: " + ", ".join(
+            f"{k} {e.value:.4g}" for k, e in self.estimates.items()) + ")"
+
+    def _frame(self):
+        """One row a recording: its estimates."""
+        return [{"recording": i, **{k: float(e.value) for k, e in self._est(r).items() if k in self.estimates}}
+                for i, r in enumerate(self.results)]
+
+    def text(self) -> str:
         lines = [f"{self.experiment} experiment, {len(self.results)} recordings combined"]
         for name, e in self.estimates.items():
             each = ", ".join(f"{r_est[name].value:.4g}" for r_est in (self._est(r) for r in self.results))
@@ -93,7 +110,7 @@ class CombinedResult:
         lines += [f"  ! {f}" for f in self.flags]
         return "\n".join(lines)
 
-    __str__ = summary
+    __str__ = text
 
     @staticmethod
     def _est(r) -> dict:
@@ -104,9 +121,9 @@ class CombinedResult:
                 "birge": dict(self.birge), "agree_p": dict(self.agree_p), "flags": list(self.flags),
                 "repeats": [r.to_dict() for r in self.results], "toml": self.toml()}
 
-    def plot(self, index: int = 0, **kwargs):
+    def plot(self, ax=None, index: int = 0):
         """The figure of repeat ``index``."""
-        return self.results[index].plot(**kwargs)
+        return self.results[index].plot(ax=ax)
 
 
 def combine(results) -> CombinedResult:

@@ -23,6 +23,7 @@ from pendulab.cosim.config import THESIS_CONFIG, RigConfig
 from pendulab.cosim.controller.design import closed_loop_poles, design_controller, linear_model
 from pendulab.cosim.loop import simulate_batch
 from .fitting import Estimate
+from pendulab.circuits.protocol import Result, figure_for
 
 __all__ = ["IdentificationStudy", "identification_study", "RANGE_LIMIT_DEG"]
 
@@ -30,7 +31,7 @@ RANGE_LIMIT_DEG = 45.0  # Appendix A.1, Section 5.1: the motor is shut off beyon
 
 
 @dataclass(frozen=True, eq=False)
-class IdentificationStudy:
+class IdentificationStudy(Result):
     """The verdict grid. ``rows``: one dict per (b, T_f) with ``b``, ``tf``, ``tf_index``,
     ``alpha_amplitude_deg``, ``fell``, ``balances``."""
 
@@ -73,7 +74,18 @@ class IdentificationStudy:
                 f"+/-{self.range_limit_deg:g} deg); across the identified b and T_f "
                 + ("every run balances." if self.balances_across_ci else "some runs do not balance."))
 
-    def summary(self) -> str:
+    def summary(self) -> dict:
+        """The identified b and T_f, the b range the design holds over, and the verdict."""
+        hi = self.stable_b_range[1]
+        return {"b": float(self.b.value), "tf": float(self.tf.value), "stable_b_lo": float(self.stable_b_range[0]),
+                "stable_b_hi": float(hi) if math.isfinite(hi) else None,
+                "balances_across_ci": bool(self.balances_across_ci), "verdict": self.verdict()}
+
+    def _frame(self):
+        """One row a (b, T_f) run."""
+        return [dict(r) for r in self.rows]
+
+    def text(self) -> str:
         head = f"{'b [N m s/rad]':>14} " + " ".join(f"{'Tf=' + format(t, '.3g'):>14}" for t in self.tf_values)
         lines = ["closed loop against the identified b and T_f (alpha amplitude deg; 'fell'; * = inside b's CI)",
                  head]
@@ -87,7 +99,12 @@ class IdentificationStudy:
         lines.append(self.verdict())
         return "\n".join(lines)
 
-    __str__ = summary
+    __str__ = text
+
+    def __repr__(self) -> str:
+        lo, hi = self.stable_b_range
+        return (f"IdentificationStudy(b = {self.b.value:.4g}, stable for b in [{lo:.4g}, {hi:.4g}], "
+                f"{'balances' if self.balances_across_ci else 'does not balance'} across b's interval)")
 
     def to_dict(self) -> dict:
         hi = self.stable_b_range[1]
@@ -99,10 +116,11 @@ class IdentificationStudy:
                 "balances_across_ci": self.balances_across_ci, "verdict": self.verdict(),
                 "controller": self.controller}
 
-    def plot(self, **kwargs):
+    def plot(self, ax=None):
+        """The runs against b and T_f (:func:`pendulab.cosim.identify.figures.plot_study`)."""
         from pendulab.cosim.identify.figures import plot_study
 
-        return plot_study(self, **kwargs)
+        return plot_study(self, fig=figure_for(ax))
 
 
 def _stable_range(model, rig, K, b_nom, b_max):

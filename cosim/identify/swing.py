@@ -35,6 +35,7 @@ from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 from pendulab.circuits.tomltext import comment_text
 from .fitting import Estimate, covariance_from_jacobian, derived, identified_tables, ljung_box, nested_f_test
 from .recording import FitRefused, Recording
+from pendulab.circuits.protocol import Result, figure_for
 
 __all__ = ["SwingResult", "fit_swing", "JOINT_MODELS", "INERTIA_SOURCES", "simulate_pendulum"]
 
@@ -115,7 +116,7 @@ def _viscous_rk4(xs, x, v, w2, d, h):
 
 
 @dataclass(frozen=True, eq=False)
-class SwingResult:
+class SwingResult(Result):
     """What the swing experiment found (build with :func:`fit_swing`).
 
     Attributes
@@ -241,7 +242,20 @@ class SwingResult:
             out["I_cm"] = (e.value, max(e.ci_low, 0.0), e.ci_high)
         return out
 
-    def summary(self) -> str:
+    def summary(self) -> dict:
+        """The fit's figures and its estimates (value and 95 % interval)."""
+        from pendulab.cosim.identify.fitting import flat_estimates
+
+        return {"experiment": "swing", "source": self.source, "joint_model": self.joint_model,
+                "inertia_source": self.inertia_source, "decided": self.decided, "structure_ok": self.structure_ok,
+                "zeta": float(self.zeta), "natural_frequency_hz": float(self.natural_frequency_hz),
+                **flat_estimates(self.estimates())}
+
+    def _frame(self):
+        """The fitted samples: time [s], the recording, the model and the residual [V]."""
+        return {"t_s": self.t_s, "y_v": self.y_v, "fit_v": self.fit_v, "residual_v": self.residual_v}
+
+    def text(self) -> str:
         lines = [f"swing experiment on {self.source} ({self.joint_model} hinge, {self.t_s.size} samples fitted)",
                  f"  {self.b}" + ("  CANNOT TELL: not an estimate" if "b" in self.undecided else "")]
         r = self.rig
@@ -265,7 +279,7 @@ class SwingResult:
         lines += [f"  note: {n}" for n in self.notes]
         return "\n".join(lines)
 
-    __str__ = summary
+    __str__ = text
 
     def __repr__(self):
         return (f"SwingResult(b={self.b.value:.4g}, J_p={self.inertia.value:.4g}, inertia={self.inertia_source!r}, "
@@ -285,10 +299,11 @@ class SwingResult:
                 "undecided": list(self.undecided), "decided": self.decided,
                 "flags": list(self.flags), "notes": list(self.notes), "toml": self.toml()}
 
-    def plot(self, **kwargs):
+    def plot(self, ax=None):
+        """The fit against its recording, with the residuals (:func:`pendulab.cosim.identify.figures.plot_fit`)."""
         from pendulab.cosim.identify.figures import plot_fit
 
-        return plot_fit(self, **kwargs)
+        return plot_fit(self, fig=figure_for(ax))
 
 
 def _noise_sigma(y):

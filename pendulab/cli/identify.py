@@ -196,8 +196,8 @@ def run_identify(args) -> int:
     else:
         if len(fits) > 1:
             for f in fits:
-                print(f.summary() + "\n")
-        print(result.summary())
+                print(f.text() + "\n")
+        print(result.text())
         print("\nconfig section to paste:\n" + result.toml(), end="")
     doubtful = [f for f in fits if getattr(f, "flags", ()) or getattr(f, "undecided", ())] + \
         ([result] if result.flags and len(fits) > 1 else [])
@@ -280,7 +280,7 @@ def run_plan(args) -> int:
         sys.stdout.write(dumps({"schema_version": IDENTIFY_SCHEMA_VERSION, "experiment": "plan",
                                 **plan.to_dict()}) + "\n")
     else:
-        print(plan.summary())
+        print(plan.text())
     return 0 if plan.reachable else 1
 
 
@@ -308,7 +308,7 @@ def run_coverage(args) -> int:
         sys.stdout.write(dumps({"schema_version": IDENTIFY_SCHEMA_VERSION, "experiment": "coverage",
                                 **result.to_dict()}) + "\n")
     else:
-        print(result.summary())
+        print(result.text())
     return 1 if args.strict and not result.all_in_target else 0
 
 
@@ -327,7 +327,7 @@ def run_study(args) -> int:
 
         sys.stdout.write(dumps({"schema_version": IDENTIFY_SCHEMA_VERSION, **study.to_dict()}) + "\n")
     else:
-        print(study.summary())
+        print(study.text())
     return 0
 
 
