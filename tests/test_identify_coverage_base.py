@@ -80,4 +80,4 @@ def test_the_ramp_step_coverage_figure_draws_each_parameter():
 
     res = BaseCoverageResult((base_cell_coverage(BaseCell("step", 1e-3), n=1, seed=3),), 1, 3)
     fig = res.plot()
-    assert len(fig.axes[0].get_yticklabels()) == 1 and "step noise=1mV" in res.summary()
+    assert len(fig.axes[0].get_yticklabels()) == 1 and "step noise=1mV" in res.text()

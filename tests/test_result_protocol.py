@@ -75,6 +75,7 @@ MAKERS = {
     "pendulab.cosim.identify.basefit.BaseResult": "base_result",
     "pendulab.cosim.identify.repeats.CombinedResult": "combined_result",
     "pendulab.cosim.identify.coverage.CoverageResult": "coverage_result",
+    "pendulab.cosim.identify.coverage_base.BaseCoverageResult": "base_coverage_result",
     "pendulab.cosim.identify.plan.SwingPlan": "swing_plan",
     "pendulab.cosim.identify.study.IdentificationStudy": "identification_study",
 }
@@ -323,6 +324,13 @@ def coverage_result():
 
     return coverage_study({"b": (0.004,), "noise_v": (1e-3,), "rate_hz": (1000.0,), "angle_deg": (30.0,),
                            "pendulum": ("point",), "tau_c_nm": (0.0,)}, recordings=1)
+
+
+@pytest.fixture(scope="module")
+def base_coverage_result():
+    from pendulab.cosim.identify.coverage_base import BaseCell, BaseCoverageResult, base_cell_coverage
+
+    return BaseCoverageResult((base_cell_coverage(BaseCell("step", 1e-3), n=1, seed=3),), 1, 3)
 
 
 @pytest.fixture(scope="module")

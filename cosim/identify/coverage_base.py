@@ -22,6 +22,7 @@ import numpy as np
 from pendulab.cosim.plant.motor import DEADZONE_V_NEG, DEADZONE_V_POS
 from pendulab.cosim.plant.params import THESIS_RIG
 from pendulab.cosim.studies.proportion import wilson_interval
+from pendulab.circuits.protocol import Result, figure_for
 from .coverage import TARGET
 
 __all__ = ["BaseCell", "BaseCellCoverage", "BaseCoverageResult", "BASE_FULL_GRID", "BASE_QUICK_GRID",
@@ -133,7 +134,7 @@ def base_cell_coverage(cell: BaseCell, n: int, seed: int = 0) -> BaseCellCoverag
 
 
 @dataclass(frozen=True, eq=False)
-class BaseCoverageResult:
+class BaseCoverageResult(Result):
     """The ramp and step coverage study's cells (build with :func:`base_coverage_study`)."""
 
     cells: tuple
@@ -148,7 +149,21 @@ class BaseCoverageResult:
     def all_in_target(self) -> bool:
         return all(c.all_in_target for c in self.cells)
 
-    def summary(self) -> str:
+    def summary(self) -> dict:
+        """The study's size and how many cells cover every parameter in the target band."""
+        return {"cells": len(self.cells), "recordings": self.recordings, "seed": self.seed,
+                "in_target": sum(c.all_in_target for c in self.cells), "all_in_target": self.all_in_target}
+
+    def __repr__(self) -> str:
+        s = self.summary()
+        return (f"BaseCoverageResult({s['in_target']} of {s['cells']} cells in the target, "
+                f"{self.recordings} recordings each)")
+
+    def _frame(self):
+        """One row a cell."""
+        return [c.to_dict() for c in self.cells]
+
+    def text(self) -> str:
         lines = [f"ramp and step coverage study: {len(self.cells)} cells x {self.recordings} simulated recordings "
                  f"(seed {self.seed}), Appendix A.5's thresholds; coverage of each 95 % interval (Wilson 95 %)",
                  f"  {'cell':<28} {'decided':>8}  " + "  ".join(f"{p:>20}" for p in BASE_PARAMETERS)
@@ -172,16 +187,17 @@ class BaseCoverageResult:
                 lines.append(f"  false flag in {c.cell.label()}: {f}")
         return "\n".join(lines)
 
-    __str__ = summary
+    __str__ = text
 
     def to_dict(self) -> dict:
         return {"recordings": self.recordings, "seed": self.seed, "target": list(TARGET),
                 "all_in_target": self.all_in_target, "cells": [c.to_dict() for c in self.cells]}
 
-    def plot(self, **kwargs):
+    def plot(self, ax=None):
+        """Each cell's coverage of each parameter (:func:`pendulab.cosim.identify.figures.plot_base_coverage`)."""
         from pendulab.cosim.identify.figures import plot_base_coverage
 
-        return plot_base_coverage(self, **kwargs)
+        return plot_base_coverage(self, fig=figure_for(ax))
 
 
 def base_coverage_study(grid: dict = BASE_QUICK_GRID, recordings: int = 20, seed: int = 0,
