@@ -494,6 +494,6 @@ def test_a_fit_tabulates_its_samples_and_summarises_its_estimates(swing_result, 
     frame = swing_result.to_dataframe()
     np.testing.assert_array_equal(frame["residual_v"], swing_result.residual_v)
     s = swing_result.summary()
-    assert s["b"] == swing_result.b.value and s["b.ci_low"] < s["b"] < s["b.ci_high"]
+    assert s["b"] == swing_result.b.value and s["b_low"] < s["b"] < s["b_high"]
     assert len(combined_result.to_dataframe()) == 2 and combined_result.summary()["recordings"] == 2
     assert "swing experiment" in swing_result.text()

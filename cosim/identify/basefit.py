@@ -30,9 +30,9 @@ import numpy as np
 
 from pendulab.cosim.plant.params import RigParams
 from pendulab.circuits.tomltext import comment_text
-from .fitting import Estimate, correlation_time, derived, identified_tables, linear_fit, nested_f_test
-from .recording import FitRefused, Recording
 from pendulab.circuits.protocol import Result, figure_for
+from .fitting import Estimate, correlation_time, derived, estimate_figures, identified_tables, linear_fit, nested_f_test
+from .recording import FitRefused, Recording
 
 __all__ = ["BaseData", "BaseFit", "BaseResult", "prepare_base", "fit_base_equation", "run_base_experiment",
            "breakaway_levels",
@@ -456,15 +456,12 @@ class BaseResult(Result):
         return out
 
     def summary(self) -> dict:
-        """The fit's figures and its estimates (value and 95 % interval)."""
-        from pendulab.cosim.identify.fitting import flat_estimates
-
-        return {"experiment": self.experiment, "source": self.source, "structure_ok": self.structure_ok,
-                "samples_pos": self.fit.n_pos, "samples_neg": self.fit.n_neg,
-                "tach_over_pot": float(self.tach_over_pot), **flat_estimates(self.estimates)}
+        """The key figures (the result protocol): each estimate with its interval, the checks."""
+        return {"experiment": self.experiment, **estimate_figures(self.estimates), "structure_ok": self.structure_ok,
+                "tach_over_pot": self.tach_over_pot, "flags": len(self.flags)}
 
     def _frame(self):
-        """The fitted samples: time [s], the recording, the model and the residual [V]."""
+        """The fitted samples: time [s], the recording, the model and the residual (:meth:`to_dataframe`)."""
         return {"t_s": self.t_s, "y_v": self.y_v, "fit_v": self.fit_v, "residual_v": self.residual_v}
 
     def text(self) -> str:
@@ -501,11 +498,10 @@ class BaseResult(Result):
                 "tach_over_pot": self.tach_over_pot, "flags": list(self.flags), "notes": list(self.notes),
                 "toml": self.toml()}
 
-    def plot(self, ax=None):
-        """The fit against its recording, with the residuals (:func:`pendulab.cosim.identify.figures.plot_fit`)."""
+    def plot(self, ax=None, **kwargs):
         from pendulab.cosim.identify.figures import plot_fit
 
-        return plot_fit(self, fig=figure_for(ax))
+        return plot_fit(self, fig=kwargs.pop("fig", None) or figure_for(ax), **kwargs)
 
 
 def run_base_experiment(rec: Recording, rig: RigParams, experiment: str, lhs: str) -> BaseResult:

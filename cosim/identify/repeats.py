@@ -23,8 +23,8 @@ import numpy as np
 
 from pendulab.circuits.tomltext import comment_text
 
-from .fitting import Estimate, identified_tables
 from pendulab.circuits.protocol import Result
+from .fitting import Estimate, estimate_figures, identified_tables
 
 __all__ = ["CombinedResult", "combine"]
 
@@ -86,18 +86,12 @@ class CombinedResult(Result):
         return "\n".join(lines) + "\n" + identified_tables(told, source)
 
     def summary(self) -> dict:
-        """The combined estimates (value and 95 % interval), each with its Birge ratio."""
-        from pendulab.cosim.identify.fitting import flat_estimates
-
-        return {"experiment": self.experiment, "recordings": len(self.results), **flat_estimates(self.estimates),
-                **{f"{k}.birge": float(v) for k, v in self.birge.items()}}
-
-    def __repr__(self) -> str:
-        return f"CombinedResult({self.experiment!r}, {len(self.results)} recordings: " + ", ".join(
-            f"{k} {e.value:.4g}" for k, e in self.estimates.items()) + ")"
+        """The key figures (the result protocol): the combined estimates with their intervals."""
+        return {"experiment": self.experiment, "recordings": len(self.results), **estimate_figures(self.estimates),
+                "flags": len(self.flags)}
 
     def _frame(self):
-        """One row a recording: its estimates."""
+        """One row a recording: its estimates (:meth:`to_dataframe`)."""
         return [{"recording": i, **{k: float(e.value) for k, e in self._est(r).items() if k in self.estimates}}
                 for i, r in enumerate(self.results)]
 
@@ -112,6 +106,10 @@ class CombinedResult(Result):
 
     __str__ = text
 
+    def __repr__(self):
+        return (f"CombinedResult({self.experiment!r}, {len(self.results)} recordings, "
+                + ", ".join(f"{k}={e.value:.4g}" for k, e in list(self.estimates.items())[:3]) + ")")
+
     @staticmethod
     def _est(r) -> dict:
         return r.estimates() if callable(r.estimates) else r.estimates
@@ -121,9 +119,9 @@ class CombinedResult(Result):
                 "birge": dict(self.birge), "agree_p": dict(self.agree_p), "flags": list(self.flags),
                 "repeats": [r.to_dict() for r in self.results], "toml": self.toml()}
 
-    def plot(self, ax=None, index: int = 0):
+    def plot(self, ax=None, index: int = 0, **kwargs):
         """The figure of repeat ``index``."""
-        return self.results[index].plot(ax=ax)
+        return self.results[index].plot(ax=ax, **kwargs)
 
 
 def combine(results) -> CombinedResult:

@@ -22,8 +22,8 @@ import numpy as np
 from pendulab.cosim.config import THESIS_CONFIG, RigConfig
 from pendulab.cosim.controller.design import closed_loop_poles, design_controller, linear_model
 from pendulab.cosim.loop import simulate_batch
-from .fitting import Estimate
 from pendulab.circuits.protocol import Result, figure_for
+from .fitting import Estimate
 
 __all__ = ["IdentificationStudy", "identification_study", "RANGE_LIMIT_DEG"]
 
@@ -75,14 +75,15 @@ class IdentificationStudy(Result):
                 + ("every run balances." if self.balances_across_ci else "some runs do not balance."))
 
     def summary(self) -> dict:
-        """The identified b and T_f, the b range the design holds over, and the verdict."""
-        hi = self.stable_b_range[1]
-        return {"b": float(self.b.value), "tf": float(self.tf.value), "stable_b_lo": float(self.stable_b_range[0]),
-                "stable_b_hi": float(hi) if math.isfinite(hi) else None,
-                "balances_across_ci": bool(self.balances_across_ci), "verdict": self.verdict()}
+        """The key figures (the result protocol)."""
+        lo, hi = self.stable_b_range
+        return {"b": self.b.value, "b_low": self.b.ci_low, "b_high": self.b.ci_high, "Tf": self.tf.value,
+                "stable_b_low": lo, "stable_b_high": hi if math.isfinite(hi) else None, "runs": len(self.rows),
+                "balanced": sum(bool(r["balances"]) for r in self.rows), "balances_across_ci": self.balances_across_ci,
+                "controller": self.controller}
 
     def _frame(self):
-        """One row a (b, T_f) run."""
+        """One row a (b, T_f) run (:meth:`to_dataframe`)."""
         return [dict(r) for r in self.rows]
 
     def text(self) -> str:
@@ -101,10 +102,9 @@ class IdentificationStudy(Result):
 
     __str__ = text
 
-    def __repr__(self) -> str:
-        lo, hi = self.stable_b_range
-        return (f"IdentificationStudy(b = {self.b.value:.4g}, stable for b in [{lo:.4g}, {hi:.4g}], "
-                f"{'balances' if self.balances_across_ci else 'does not balance'} across b's interval)")
+    def __repr__(self):
+        return (f"IdentificationStudy(b={self.b.value:.4g}, {len(self.rows)} runs, balances across the CI: "
+                f"{self.balances_across_ci})")
 
     def to_dict(self) -> dict:
         hi = self.stable_b_range[1]
@@ -116,11 +116,10 @@ class IdentificationStudy(Result):
                 "balances_across_ci": self.balances_across_ci, "verdict": self.verdict(),
                 "controller": self.controller}
 
-    def plot(self, ax=None):
-        """The runs against b and T_f (:func:`pendulab.cosim.identify.figures.plot_study`)."""
+    def plot(self, ax=None, **kwargs):
         from pendulab.cosim.identify.figures import plot_study
 
-        return plot_study(self, fig=figure_for(ax))
+        return plot_study(self, fig=kwargs.pop("fig", None) or figure_for(ax), **kwargs)
 
 
 def _stable_range(model, rig, K, b_nom, b_max):

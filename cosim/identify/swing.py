@@ -33,9 +33,10 @@ from scipy.optimize import least_squares
 
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 from pendulab.circuits.tomltext import comment_text
-from .fitting import Estimate, covariance_from_jacobian, derived, identified_tables, ljung_box, nested_f_test
-from .recording import FitRefused, Recording
 from pendulab.circuits.protocol import Result, figure_for
+from .fitting import (Estimate, covariance_from_jacobian, derived, estimate_figures, identified_tables, ljung_box,
+                      nested_f_test)
+from .recording import FitRefused, Recording
 
 __all__ = ["SwingResult", "fit_swing", "JOINT_MODELS", "INERTIA_SOURCES", "simulate_pendulum"]
 
@@ -243,16 +244,14 @@ class SwingResult(Result):
         return out
 
     def summary(self) -> dict:
-        """The fit's figures and its estimates (value and 95 % interval)."""
-        from pendulab.cosim.identify.fitting import flat_estimates
-
-        return {"experiment": "swing", "source": self.source, "joint_model": self.joint_model,
-                "inertia_source": self.inertia_source, "decided": self.decided, "structure_ok": self.structure_ok,
-                "zeta": float(self.zeta), "natural_frequency_hz": float(self.natural_frequency_hz),
-                **flat_estimates(self.estimates())}
+        """The key figures (the result protocol): each estimate told with its interval, the checks."""
+        return {"experiment": "swing", "joint_model": self.joint_model, "inertia_source": self.inertia_source,
+                **estimate_figures(self.estimates(), tuple(self.undecided) + (("I_cm",) if "J_p" in self.undecided else ())),
+                "zeta": self.zeta, "natural_frequency_hz": self.natural_frequency_hz, "white_p": self.white_p,
+                "flags": len(self.flags), "undecided": len(self.undecided)}
 
     def _frame(self):
-        """The fitted samples: time [s], the recording, the model and the residual [V]."""
+        """The fitted samples: time [s], the recording, the model and the residual (:meth:`to_dataframe`)."""
         return {"t_s": self.t_s, "y_v": self.y_v, "fit_v": self.fit_v, "residual_v": self.residual_v}
 
     def text(self) -> str:
@@ -299,11 +298,10 @@ class SwingResult(Result):
                 "undecided": list(self.undecided), "decided": self.decided,
                 "flags": list(self.flags), "notes": list(self.notes), "toml": self.toml()}
 
-    def plot(self, ax=None):
-        """The fit against its recording, with the residuals (:func:`pendulab.cosim.identify.figures.plot_fit`)."""
+    def plot(self, ax=None, **kwargs):
         from pendulab.cosim.identify.figures import plot_fit
 
-        return plot_fit(self, fig=figure_for(ax))
+        return plot_fit(self, fig=kwargs.pop("fig", None) or figure_for(ax), **kwargs)
 
 
 def _noise_sigma(y):
