@@ -460,10 +460,6 @@ class BaseResult(Result):
         return {"experiment": self.experiment, **estimate_figures(self.estimates), "structure_ok": self.structure_ok,
                 "tach_over_pot": self.tach_over_pot, "flags": len(self.flags)}
 
-    def _frame(self):
-        """The fitted samples: time [s], the recording, the model and the residual (:meth:`to_dataframe`)."""
-        return {"t_s": self.t_s, "y_v": self.y_v, "fit_v": self.fit_v, "residual_v": self.residual_v}
-
     def text(self) -> str:
         e = self.estimates
         k = self.rig.Ka * self.rig.Km

@@ -90,11 +90,6 @@ class CombinedResult(Result):
         return {"experiment": self.experiment, "recordings": len(self.results), **estimate_figures(self.estimates),
                 "flags": len(self.flags)}
 
-    def _frame(self):
-        """One row a recording: its estimates (:meth:`to_dataframe`)."""
-        return [{"recording": i, **{k: float(e.value) for k, e in self._est(r).items() if k in self.estimates}}
-                for i, r in enumerate(self.results)]
-
     def text(self) -> str:
         lines = [f"{self.experiment} experiment, {len(self.results)} recordings combined"]
         for name, e in self.estimates.items():

@@ -82,10 +82,6 @@ class IdentificationStudy(Result):
                 "balanced": sum(bool(r["balances"]) for r in self.rows), "balances_across_ci": self.balances_across_ci,
                 "controller": self.controller}
 
-    def _frame(self):
-        """One row a (b, T_f) run (:meth:`to_dataframe`)."""
-        return [dict(r) for r in self.rows]
-
     def text(self) -> str:
         head = f"{'b [N m s/rad]':>14} " + " ".join(f"{'Tf=' + format(t, '.3g'):>14}" for t in self.tf_values)
         lines = ["closed loop against the identified b and T_f (alpha amplitude deg; 'fell'; * = inside b's CI)",

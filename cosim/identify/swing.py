@@ -250,10 +250,6 @@ class SwingResult(Result):
                 "zeta": self.zeta, "natural_frequency_hz": self.natural_frequency_hz, "white_p": self.white_p,
                 "flags": len(self.flags), "undecided": len(self.undecided)}
 
-    def _frame(self):
-        """The fitted samples: time [s], the recording, the model and the residual (:meth:`to_dataframe`)."""
-        return {"t_s": self.t_s, "y_v": self.y_v, "fit_v": self.fit_v, "residual_v": self.residual_v}
-
     def text(self) -> str:
         lines = [f"swing experiment on {self.source} ({self.joint_model} hinge, {self.t_s.size} samples fitted)",
                  f"  {self.b}" + ("  CANNOT TELL: not an estimate" if "b" in self.undecided else "")]
