@@ -29,8 +29,9 @@ def test_identify_swing_on_a_hostile_file_name_pastes_as_its_own_section(tmp_pat
     simulate_swing().to_csv(path)
     assert main(["identify", "swing", str(path)]) == 0
     doc = _pasted(capsys.readouterr().out)
-    assert "motor" not in doc and set(doc) <= {"friction", "pendulum"}, doc   # the name's [motor] Ka = 0 is not a key
+    assert "motor" not in doc and set(doc) <= {"friction", "pendulum", "identified"}, doc   # the name's [motor] Ka = 0 is not a key
     assert set(doc["friction"]) == {"b"} and set(doc.get("pendulum", {})) <= {"L", "I_cm"}, doc
+    assert name in doc["identified"]["b"]["source"], doc   # the name kept whole, inside its string
 
 
 def test_identify_ramp_on_a_hostile_file_name_pastes_as_its_own_section(tmp_path, capsys):
