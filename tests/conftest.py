@@ -27,6 +27,29 @@ def runner():
 
 
 @pytest.fixture
+def run_cli(capsys, monkeypatch):
+    """``run_cli(argv, env=None)``: the ``pendulab`` command's ``main(argv)`` in this process (``env``: variables
+    set for it) -> (exit status, the lines of standard error that are not argparse's usage); argparse's
+    exits included, and never a traceback. What it printed to standard output is ``run_cli.out`` after."""
+    from pendulab.cli.main import main
+
+    def run(argv, env=None):
+        for k, v in (env or {}).items():
+            monkeypatch.setenv(k, v)
+        try:
+            code = main(argv)
+        except SystemExit as exc:
+            code = exc.code
+        captured = capsys.readouterr()
+        run.out = captured.out
+        assert "Traceback" not in captured.err, captured.err
+        return code, [ln for ln in captured.err.splitlines() if ln.strip() and not ln.startswith(("usage:", " "))]
+
+    run.out = ""
+    return run
+
+
+@pytest.fixture
 def mplcleanup():
     import matplotlib.pyplot as plt
 
@@ -54,6 +77,20 @@ def sensor(characteristics):
 
     return calibrated_params(THESIS_RIG, characteristics)
 
+
+
+#: the test files that take longest (``--durations``, on two cores), longest first: ``make test``
+#: hands whole files to its two processes (pytest-xdist ``--dist loadfile --no-loadscope-reorder``)
+#: in collection order, the next file to the process that comes free, so the long ones go first
+#: and no long file is left for the end while the other process idles
+SLOW_FIRST = ("test_compiled.py", "test_report.py", "test_wheel.py", "test_balance.py", "test_hardened_quiet.py",
+              "test_montecarlo.py", "test_lockstep.py", "test_realparts.py", "test_docs_examples.py",
+              "test_dcrest.py", "test_hardened_cli.py", "test_result_protocol.py", "test_fuzz.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(SLOW_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))   # stable: each file's own order kept
 
 
 #: where tests write what a person should look at (the report's screenshots): printed at the end of

@@ -284,7 +284,7 @@ def run_plan(args) -> int:
         sys.stdout.write(dumps({"schema_version": IDENTIFY_SCHEMA_VERSION, "experiment": "plan",
                                 **plan.to_dict()}) + "\n")
     else:
-        print(plan.summary())
+        print(plan.text())
     return 0 if plan.reachable else 1
 
 
@@ -319,7 +319,7 @@ def run_coverage(args) -> int:
         sys.stdout.write(dumps({"schema_version": IDENTIFY_SCHEMA_VERSION, "experiment": kind,
                                 **result.to_dict()}) + "\n")
     else:
-        print(result.summary())
+        print(result.text())
     return 1 if args.strict and not result.all_in_target else 0
 
 
