@@ -191,7 +191,7 @@ class BalanceResult(Result):
                      f"of releases up to {rel:.2f} deg")
                   + ("" if self.ceiling is None else
                      f" (the ceiling: {_release_text(self.ceiling.cheap.release_at(self.ceiling.b_range, 0.95, 90.0))})"),
-                  "yield by b: " + "; ".join(f"[{r['b_lo']:.4f}, {r['b_hi']:.4f}) " + _pct(r["yield"])
+                  "yield by b: " + "; ".join(f"[{r['b_lo']:.4g}, {r['b_hi']:.4g}) " + _pct(r["yield"])
                                              for r in c.yield_by_b())]
         for title, v in (("chosen", self.verification), ("rig change", self.rig_change_verification)):
             if v is None:
@@ -215,8 +215,10 @@ class BalanceResult(Result):
         """Each identified value the design took, with its interval and source (issue 26)."""
         out = []
         for key, value, lo, hi, unit, source in self.uncertainty.sources:
-            v = "" if value is None else f"{value:.4g} "
-            out.append(f"  {key} = {v}{unit} (95 % CI {lo:.4g} .. {hi:.4g}) from {source}")
+            if value is None:   # an interval given without its estimate (--b-range, --b-from)
+                out.append(f"  {key} from {lo:.4g} to {hi:.4g} {unit}, from {source}")
+            else:
+                out.append(f"  {key} = {value:.4g} {unit} (95 % CI {lo:.4g} .. {hi:.4g}) from {source}")
         return (["designed for the measured rig:"] + out) if out else []
 
     def _opamp_line(self) -> str:

@@ -363,7 +363,7 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
             changed, rc_maps = score_rig_change(config, samples, seed, ch, u, client)
             maps.update(rc_maps)
             timings["rig change"] = time.perf_counter() - t0
-            say(f"rig change: {changed!r}")
+            say(f"rig change: {changed.text()}")
         # 1. what needs no screen's choice: the thesis, the robust designs (and, ahead, their
         # dither forms)
         screening = len(designs) > 1
@@ -425,7 +425,7 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
             results += _codesign(config, base, sf, draws, n_sub, u, offsets, client, timings, say)
         for r in results:
             if r.candidate.structure != "cascade":
-                say(f"{r.candidate.name}: {r!r}")
+                say(r.text())
         order = _rank(results)
     finally:
         close_quietly(client, cluster)
