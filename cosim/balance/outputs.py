@@ -65,6 +65,9 @@ def chosen_config(candidate, sensor_params, source: str = "<balance>"):
         circuits["summer"] = summer_parts(summer)
     elif rf:
         circuits["summer"] = rf
+    diff = candidate.extras.get("differentiator")
+    if diff is not None:  # a co-designed differentiator: its parts are the design's too
+        circuits["differentiator"] = {k: float(getattr(diff, k)) for k in ("R1", "C1", "R2", "C2")}
     integ = candidate.extras.get("integrator") if candidate.structure == "integral" else None
     if integ is not None:
         circuits["integrator"] = {k: float(getattr(integ, k)) for k in ("R1", "C1", "R2")}
@@ -94,7 +97,10 @@ def controller_circuits(candidate, sensor_params) -> dict:
 
     kz = system_gains(candidate.K, sensor_params)
     out = {}
-    chain = Chain.default(gains=tuple(-kz))
+    diff = candidate.extras.get("differentiator")
+    chain = Chain.default(gains=tuple(-kz), designs=None if diff is None else {"differentiator": diff})
+    if diff is not None:  # co-designed: a lab builds this differentiator instead of the thesis's
+        out["differentiator"] = diff
     if candidate.structure != "cascade":
         # the summer as chosen.toml gives its parts (chosen_config), so that the decks, the BOM, the
         # drawings and ``pendulab bom --config chosen.toml`` are one design
@@ -285,7 +291,7 @@ def write_outputs(result, directory) -> list[Path]:
         written.append(path)
 
     chosen = result.chosen.candidate
-    sensor = result.sensor_params
+    sensor = result.chosen_sensor_params
     put("balance.json", dumps(result.to_dict()) + "\n")
     cfg = chosen_config(chosen, sensor)
     header = (f"# pendulab balance: {chosen.name}, yield {100 * result.chosen.yield_fraction:.1f} % of "
@@ -326,5 +332,5 @@ def write_outputs(result, directory) -> list[Path]:
     put("candidates.csv", _csv([{**r, "interval": json.dumps(r["interval"]), "failures": json.dumps(r["failures"]),
                                  "gain_band_at_b": json.dumps(r["gain_band_at_b"])} for r in result.table()],
                                ("name", "structure", "rig", "yield", "interval", "passed", "n", "amplitude_median_deg",
-                                "peak_torque_median_nm", "gain_band_at_b", "parts", "failures")))
+                                "peak_torque_median_nm", "peak_current_median_a", "gain_band_at_b", "parts", "failures")))
     return written

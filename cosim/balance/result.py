@@ -26,6 +26,8 @@ class Verification:
 
     rows: tuple   # (label, Sample, measured SampleScore, spice SampleScore)
     elapsed_s: float
+    #: label -> the time [s] a spice run ended at, its failure settled (verify_in_spice's stop_early)
+    stopped_s: dict = field(default_factory=dict)
 
     @property
     def agree(self) -> bool:
@@ -35,7 +37,7 @@ class Verification:
         return [lab for lab, _, m, s in self.rows if m.passed != s.passed]
 
     def to_dict(self) -> dict:
-        return {"agree": self.agree, "elapsed_s": self.elapsed_s,
+        return {"agree": self.agree, "elapsed_s": self.elapsed_s, "stopped_s": dict(self.stopped_s),
                 "rows": [{"label": lab, "sample": smp.to_dict(), "measured": m.to_dict(), "spice": s.to_dict()}
                          for lab, smp, m, s in self.rows]}
 
@@ -94,13 +96,21 @@ class BalanceResult(Result):
         return dataclasses.replace(self, rig_change=changed,
                                    offset_maps={**self.offset_maps, **{f"{k[:4]}": m.to_dict() for k, m in maps.items()}})
 
+    @property
+    def chosen_sensor_params(self):
+        """The rig the chosen design's K_sys was computed on: a co-designed chain's own measured
+        gains (its differentiator's K_d), else the search's :attr:`sensor_params`."""
+        c = self.chosen.candidate
+        return c.params if "differentiator" in c.extras else self.sensor_params
+
     def margins(self, result: YieldResult) -> dict:
         """The loop-gain band of ``result``'s K at b/2, b and 2b (the measured chain's linearised loop)."""
         from pendulab.cosim.loop.measured import MeasuredChain
 
         p = result.candidate.params
         b0 = self.sensor_params.b if self.sensor_params is not None else p.b
-        chain = None if self.characteristics is None else MeasuredChain.from_analysis(self.characteristics)
+        ch = result.candidate.extras.get("characteristics", self.characteristics)  # a co-designed chain's own
+        chain = None if ch is None else MeasuredChain.from_analysis(ch)
         return stability_margins(result.candidate.K, p, (0.5 * b0, b0, 2 * b0), chain=chain)
 
     def table(self) -> list[dict]:
@@ -118,6 +128,8 @@ class BalanceResult(Result):
                          "peak_alpha_median_deg": r.peak_alpha_deg()["median"],
                          **self._of_ceiling(r),
                          "peak_torque_median_nm": r.peak_torque_nm()["median"],
+                         "peak_current_median_a": r.peak_current_a()["median"],
+                         "peak_current_max_a": r.peak_current_a()["max"],
                          "gain_band_at_b": [mid["lower"], mid["upper"]],
                          "parts": part_count(r.candidate), "failures": r.failures()})
         return rows
@@ -144,7 +156,7 @@ class BalanceResult(Result):
                  self._opamp_line(), *self._identified_lines(), "",
                  *([] if self.ceiling is None else self.ceiling.text().splitlines()), "",
                  f"  {'candidate':<24} {'rig':<9} {'yield':>7} {'95 % interval':>15} {'of the ceiling':>19} "
-                 f"{'peak':>8} {'cycle':>8} {'torque':>8} {'gain band at b':>16} {'parts':>6}  failures"]
+                 f"{'peak':>8} {'cycle':>8} {'torque':>8} {'current':>8} {'gain band at b':>16} {'parts':>6}  failures"]
         for row in self.table():
             lo, hi = row["interval"]
             band = row["gain_band_at_b"]
@@ -154,14 +166,22 @@ class BalanceResult(Result):
                 f"  {row['name']:<24} {row['rig']:<9} {100 * row['yield']:>6.1f}% {100 * lo:>6.1f}-{100 * hi:>5.1f}% "
                 f"{share:>19} {f(row['peak_alpha_median_deg']):>6} d "
                 f"{f(row['amplitude_median_deg']):>6} d {f(row['peak_torque_median_nm'], '{:.3f}'):>7} "
+                f"{f(row['peak_current_median_a'], '{:.2f}'):>6} A "
                 f"{(f(band[0]) + '-' + f(band[1])):>16} {row['parts']:>6}  "
                 + ", ".join(f"{k} {v}" for k, v in sorted(row["failures"].items())))
         rc = self.rig_change
         if rc is not None and rc.yield_fraction < 0.95 and self.uncertainty.opamp is not None:
             lines.append(f"  the rig change stays below 95 % with {self.uncertainty.opamp} op-amp errors: score it with "
                          "a lower-offset part (--opamp op07) or with the summer's offset nulled")
+        p = self.chosen.candidate.params
         lines += ["  (peak: median largest |alpha| over the whole run, the catch included; cycle: median late cycle, "
-                  "the largest |alpha| over the second half, of the runs that stayed up)", "", CHOICE_RULE]
+                  "the largest |alpha| over the second half, of the runs that stayed up; torque and current: median "
+                  "peak motor torque and its current T / K_m)",
+                  f"  the servo amplifier's limits, clipping the torque in every fidelity and bounding the ceiling: "
+                  f"I_max = {p.I_max:g} A ({p.torque_limit_nm:.3g} N m), compliance V_max = {p.V_max:g} V over "
+                  f"R_a = {p.R_a:g} ohm" + ("; " + "; ".join(p.assumed_motor_limits()) + " (state them in the "
+                                           "rig config's [motor])" if p.assumed_motor_limits() else ""),
+                  "", CHOICE_RULE]
         c = self.chosen
         rel = c.release_at(0.95)
         lines += ["", f"chosen: {c.candidate.name}, K = [{', '.join(f'{k:.4g}' for k in c.candidate.K)}]",
@@ -171,7 +191,7 @@ class BalanceResult(Result):
                      f"of releases up to {rel:.2f} deg")
                   + ("" if self.ceiling is None else
                      f" (the ceiling: {_release_text(self.ceiling.cheap.release_at(self.ceiling.b_range, 0.95, 90.0))})"),
-                  "yield by b: " + "; ".join(f"[{r['b_lo']:.4f}, {r['b_hi']:.4f}) " + _pct(r["yield"])
+                  "yield by b: " + "; ".join(f"[{r['b_lo']:.4g}, {r['b_hi']:.4g}) " + _pct(r["yield"])
                                              for r in c.yield_by_b())]
         for title, v in (("chosen", self.verification), ("rig change", self.rig_change_verification)):
             if v is None:
@@ -183,7 +203,9 @@ class BalanceResult(Result):
                 lines.append(f"  {lab:<11} b = {smp.b:.4f} {'A.5' if smp.asymmetric else 'T_f'} "
                              f"alpha0 = {math.degrees(smp.alpha0_rad):+.2f} deg: measured "
                              f"{'pass' if m.passed else 'fail'} ({m.fell_reason or f'{m.max_alpha_deg:.2f} deg'}), "
-                             f"spice {'pass' if s.passed else 'fail'} ({s.fell_reason or f'{s.max_alpha_deg:.2f} deg'})")
+                             f"spice {'pass' if s.passed else 'fail'} ({s.fell_reason or f'{s.max_alpha_deg:.2f} deg'})"
+                             + (f", spice stopped at {v.stopped_s[lab]:.1f} s: its failure settled"
+                                if lab in v.stopped_s else ""))
         t = self.timings
         lines.append("")
         lines.append("time: " + ", ".join(f"{k} {v:.1f} s" for k, v in t.items() if isinstance(v, float)))
@@ -193,8 +215,10 @@ class BalanceResult(Result):
         """Each identified value the design took, with its interval and source (issue 26)."""
         out = []
         for key, value, lo, hi, unit, source in self.uncertainty.sources:
-            v = "" if value is None else f"{value:.4g} "
-            out.append(f"  {key} = {v}{unit} (95 % CI {lo:.4g} .. {hi:.4g}) from {source}")
+            if value is None:   # an interval given without its estimate (--b-range, --b-from)
+                out.append(f"  {key} from {lo:.4g} to {hi:.4g} {unit}, from {source}")
+            else:
+                out.append(f"  {key} = {value:.4g} {unit} (95 % CI {lo:.4g} .. {hi:.4g}) from {source}")
         return (["designed for the measured rig:"] + out) if out else []
 
     def _opamp_line(self) -> str:

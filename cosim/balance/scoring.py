@@ -62,7 +62,7 @@ def sample_config(candidate: Candidate, sample: Sample, uncertainty: Uncertainty
         from pendulab.cosim.balance.bench_trim import trimmed_errors
         from pendulab.cosim.balance.opamp_offsets import TRIMMED_BLOCKS, datasheet_chain
 
-        chain = datasheet_chain(candidate.kz_sys, uncertainty.opamp)
+        chain = datasheet_chain(candidate.kz_sys, uncertainty.opamp, candidate.extras.get("differentiator"))
         circuits.update({n: getattr(chain, n) for n in ("bridge", "differentiator", "summer", "range_limit")})
         chain_rows = tuple(r for r in rows if r[0] in ("bridge", "differentiator", "summer", "range_limit"))
         if bench:
@@ -76,6 +76,8 @@ def sample_config(candidate: Candidate, sample: Sample, uncertainty: Uncertainty
             extra["servo_offset_v"] = servo_offset_v(offset_map, rows, sample.trim, uncertainty.opamp)
         else:
             extra["servo_offset_v"] = offset_map.servo_offset_v(rows)
+    if fidelity == "spice" and "differentiator" not in circuits and candidate.extras.get("differentiator") is not None:
+        circuits["differentiator"] = candidate.extras["differentiator"]  # a co-designed one (its chain's own)
     if candidate.integral_gain:
         extra["integral_gain"] = candidate.integral_gain * sample.integral_factor
         integ = candidate.extras.get("integrator")
@@ -218,6 +220,11 @@ class YieldResult(ResultSet):
         t = np.array([s.peak_torque_nm for s in self.scores], float)
         return {"median": float(np.median(t)), "max": float(t.max())}
 
+    def peak_current_a(self) -> dict:
+        """The motor's peak current per run, its peak torque over K_m [A] (the amplifier clips at I_max)."""
+        km = self.candidate.params.Km
+        return {k: v / km for k, v in self.peak_torque_nm().items()}
+
     def yield_by_b(self, edges=None) -> list[dict]:
         """Yield in bins of hinge damping b (geometric bins over the samples' range)."""
         b = np.array([s.b for s in self.scores])
@@ -257,7 +264,8 @@ class YieldResult(ResultSet):
                 "samples": self.n, "passed": self.passed, "yield": self.yield_fraction,
                 "yield_interval": [lo, hi], "failures": self.failures(), "amplitude_deg": self.amplitude_deg(),
                 "alpha_peak_deg": self.peak_alpha_deg(), "release_at_95_deg": self.release_at(0.95),
-                "peak_torque_nm": self.peak_torque_nm(), "elapsed_s": self.elapsed_s}
+                "peak_torque_nm": self.peak_torque_nm(),
+                "peak_current_a": self.peak_current_a(), "elapsed_s": self.elapsed_s}
 
     def __repr__(self) -> str:
         a = self.amplitude_deg()["median"]

@@ -129,29 +129,65 @@ def _nominal_sample(uncertainty: Uncertainty, params, seed: int) -> Sample:
                   math.radians(uncertainty.tilt_max_deg), int(seed))
 
 
+#: a spice verification run of a sample that fails in ``measured`` runs until this long after the
+#: measured run first left the criterion (its |alpha| past the limit, or its fall) [s]; it fails
+#: there too (or earlier), its verdict is settled and the rest of the run cannot change it; one
+#: that has not failed by then is run again whole
+VERIFY_MARGIN_S = 2.0
+
+
+def _first_failure_s(batch, alpha_limit_deg: float) -> float:
+    """When run 0 of ``batch`` first left the criterion: |alpha| past the limit, or its end (a fall)."""
+    e = int(batch.end_index[0]) + 1
+    over = np.nonzero(np.degrees(np.abs(batch.x[0, :e, 0])) > alpha_limit_deg)[0]
+    return float(batch.t[over[0]] if over.size else batch.t[e - 1])
+
+
+def _spice_score(cs, smp, alpha_limit_deg):
+    from pendulab.cosim.loop import simulate
+    from pendulab.cosim.loop.results import BatchResult
+
+    r = simulate(cs)
+    b = BatchResult(r.t, r.x[None], r.torque_nm[None], r.torque_net_nm[None], r.servo_v[None],
+                    np.array([len(r.t) - 1]), [r.fell_reason], (cs,), r.dt_s)
+    return score_batch(b, [smp], alpha_limit_deg)[0], float(r.t[-1])
+
+
 def verify_in_spice(result: YieldResult, samples, uncertainty: Uncertainty, characteristics, sensor_params,
-                    worst: int = 10, offset_map=None) -> Verification:
-    """Re-run ``result``'s nominal sample (b as designed, T_f, 3 deg) and its ``worst`` in ``spice``."""
-    from pendulab.cosim.loop import simulate, simulate_batch
+                    worst: int = 10, offset_map=None, stop_early: bool = True) -> Verification:
+    """Re-run ``result``'s nominal sample (b as designed, T_f, 3 deg) and its ``worst`` in ``spice``.
+
+    ``stop_early``: a sample that fails in ``measured`` runs in spice only until
+    :data:`VERIFY_MARGIN_S` after the measured run failed; if spice has failed by then the verdict
+    is settled (a failure cannot be undone by the rest of the run: the criterion is |alpha| within
+    the limit *throughout*), else the run is repeated whole. Passes always run whole. The rows cut
+    short are in :attr:`Verification.stopped_s`."""
+    from pendulab.cosim.loop import simulate_batch
 
     t0 = time.perf_counter()
     by_index = {s.index: s for s in samples}
     picks = [("nominal", _nominal_sample(uncertainty, sensor_params, 0))]
     picks += [(f"sample {w.index}", by_index[w.index]) for w in result.worst(worst)]
-    rows = []
+    rows, stopped = [], {}
+    lim = uncertainty.alpha_limit_deg
     for label, smp in picks:
         cm = sample_config(result.candidate, smp, uncertainty, "measured", characteristics, sensor_params, offset_map)
-        m = score_batch(simulate_batch([cm]), [smp], uncertainty.alpha_limit_deg)[0]
+        mb = simulate_batch([cm])
+        m = score_batch(mb, [smp], lim)[0]
         cs = sample_config(result.candidate, smp, uncertainty, "spice", None, sensor_params, offset_map)
-        r = simulate(cs)
-        e = len(r.t) - 1
-        from pendulab.cosim.loop.results import BatchResult
-
-        b = BatchResult(r.t, r.x[None], r.torque_nm[None], r.torque_net_nm[None], r.servo_v[None],
-                        np.array([e]), [r.fell_reason], (cs,), r.dt_s)
-        s = score_batch(b, [smp], uncertainty.alpha_limit_deg)[0]
+        s = None
+        if stop_early and not m.passed:
+            cut = _first_failure_s(mb, lim) + VERIFY_MARGIN_S
+            if cut < cs.t_end_s:
+                s, t_end = _spice_score(cs.replace(t_end_s=cut), smp, lim)
+                if s.passed:   # not failed within the window: the whole run decides
+                    s = None
+                else:
+                    stopped[label] = t_end
+        if s is None:
+            s, _ = _spice_score(cs, smp, lim)
         rows.append((label, smp, m, s))
-    return Verification(tuple(rows), time.perf_counter() - t0)
+    return Verification(tuple(rows), time.perf_counter() - t0, stopped)
 
 
 def score_rig_change(config=None, samples: int = 1000, seed: int = 0, characteristics=None,
@@ -201,7 +237,7 @@ def _measured_designs(config) -> dict:
 def search_balance(config=None, samples: int = 1000, seed: int = 0, characteristics=None,
                    uncertainty: Uncertainty | None = None, dask: str | None = None, workers: int = 1,
                    verify: bool = True, rig_change: bool = True, screen: int = 100, progress=None,
-                   with_ceiling: bool = True) -> BalanceResult:
+                   with_ceiling: bool = True, codesign: bool = True) -> BalanceResult:
     """Search the structures for the rig of ``config`` and score them (see the module docstring).
 
     Parameters
@@ -228,6 +264,10 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
         ``progress(message)``.
     with_ceiling : bool
         Also the rig's ceiling over the same interval and criterion (:func:`rig_ceiling`).
+    codesign : bool
+        Also the circuit options (:mod:`pendulab.cosim.balance.codesign`): the differentiator's
+        corners and the summer's gain budget designed with the gains, screened by the linear model,
+        then on ``screen`` samples, the best scored on all.
 
     Returns
     -------
@@ -279,7 +319,9 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
             from pendulab.cosim.balance.opamp_offsets import servo_offset_map
             from pendulab.cosim.controller.design import system_gains
 
-            maps[key] = servo_offset_map(system_gains(c.K, rig if c.structure == "thesis" else sensor), u.opamp)
+            sens = rig if c.structure == "thesis" else c.params if "differentiator" in c.extras else sensor
+            maps[key] = servo_offset_map(system_gains(c.K, sens), u.opamp,
+                                         differentiator=c.extras.get("differentiator"))
         return maps[key]
 
     client, cluster = open_client(dask, workers)
@@ -321,7 +363,7 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
             changed, rc_maps = score_rig_change(config, samples, seed, ch, u, client)
             maps.update(rc_maps)
             timings["rig change"] = time.perf_counter() - t0
-            say(f"rig change: {changed!r}")
+            say(f"rig change: {changed.text()}")
         # 1. what needs no screen's choice: the thesis, the robust designs (and, ahead, their
         # dither forms)
         screening = len(designs) > 1
@@ -379,27 +421,90 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
             notes="the same K built as Appendix A.2's position controller and the position-command stage "
                   "(section 6.2)"))
         results = [thesis_res, sf, integral, dither, cascade]
-        for r in results[:4]:
-            say(f"{r.candidate.name}: {r!r}")
+        if codesign:
+            results += _codesign(config, base, sf, draws, n_sub, u, offsets, client, timings, say)
+        for r in results:
+            if r.candidate.structure != "cascade":
+                say(r.text())
         order = _rank(results)
     finally:
         close_quietly(client, cluster)
     chosen = next(r for r in order if r.candidate.structure != "thesis")
-    ver = ver_rc = None
-    if verify:
-        t0 = time.perf_counter()
-        ver = verify_in_spice(chosen, draws, u, ch, sensor, offset_map=offsets(chosen.candidate))
-        timings["spice"] = time.perf_counter() - t0
-        say(f"spice: {'agree' if ver.agree else 'disagree on ' + ', '.join(ver.disagreements())}")
-        if changed is not None:
-            t0 = time.perf_counter()
-            light = changed.candidate.params
-            ver_rc = verify_in_spice(changed, draw_samples(u, samples, seed, dataclasses.replace(rig, m=light.m)),
-                                     u, ch, light, offset_map=offsets(changed.candidate))
-            timings["spice rig change"] = time.perf_counter() - t0
+    ver, ver_rc = _verify(chosen, changed, draws, u, ch, sensor, offsets, timings, say, samples, seed, rig) \
+        if verify else (None, None)
     timings["total"] = time.perf_counter() - t_all
     return BalanceResult(tuple(order), changed, ver, u, samples, seed, bstar, timings, ch, sensor,
                          ver_rc, offset_maps={f"{k[:4]}": m.to_dict() for k, m in maps.items()}, ceiling=ceil)
+
+
+#: the circuit options the linear screen passes on to the screening samples (all of them: the
+#: linear cost misses the amplifier's current limit, which the stiffest designs reach), and the
+#: screen's samples as a multiple of the search's ``screen`` (the options' yields differ by a few %)
+CODESIGN_SCREENED = 7
+CODESIGN_SCREEN_FACTOR = 2
+
+
+def _codesign(config, base, sf, draws, n_sub, u, offsets, client, timings, say) -> list:
+    """The co-designed candidates (:mod:`pendulab.cosim.balance.codesign`): every option's chain
+    measured and its gains designed over ``base``'s b interval, ranked by the linear worst cost; the
+    best :data:`CODESIGN_SCREENED` on the first :data:`CODESIGN_SCREEN_FACTOR` ``n_sub`` samples; the best of those (by yield) on
+    all the samples (each on its own chain's characteristics). Returns that one (the others'
+    screening yields are in its notes: they were scored on fewer samples and are not ranked)."""
+    from pendulab.cosim.balance import codesign as cd
+
+    t0 = time.perf_counter()
+    opts = []
+    for o in cd.OPTIONS:
+        if o.is_baseline:
+            continue
+        diff, och, ochain, osensor = cd.option_chain(config, o)
+        opts.append(cd.option_candidate(o, base.b_range, ochain, osensor, diff, och, DESIGN_BAND))
+    opts.sort(key=lambda c: c.extras["cost"])
+    timings["design co-design"] = time.perf_counter() - t0
+    say("co-design, the linear model's worst cost (state feedback " + f"{base.extras.get('cost', float('nan')):.4g}): "
+        + ", ".join(f"{c.name} {c.extras['cost']:.4g}" for c in opts))
+
+    def score(c, ss, what):
+        t1 = time.perf_counter()
+        # each option its own chain, so its own call: in batches of 100, so that every worker has one
+        got = evaluate_candidates([Job(c, tuple(ss), c.params, offsets(c))], u, "measured",
+                                  c.extras["characteristics"], client, merged=100)[0]
+        timings[f"simulate {what}"] = timings.get(f"simulate {what}", 0.0) + time.perf_counter() - t1
+        return got
+
+    n_sub = min(len(draws), CODESIGN_SCREEN_FACTOR * n_sub)
+    sub = draws[:n_sub]
+    screened = [score(c, sub, "co-design screen") for c in opts[:CODESIGN_SCREENED]]
+    say(f"co-design screened on {len(sub)} samples: " + ", ".join(
+        f"{r.candidate.name} {100 * r.yield_fraction:.0f} %" for r in screened)
+        + f" (state feedback {100 * sum(x.passed for x in sf.scores[:n_sub]) / max(1, len(sf.scores[:n_sub])):.0f} %)")
+    best = max(range(len(screened)), key=lambda i: screened[i].yield_fraction)
+    r = screened[best]
+    if len(draws) > n_sub:
+        more = score(r.candidate, draws[n_sub:], "co-design")
+        r = dataclasses.replace(r, scores=r.scores + more.scores, elapsed_s=r.elapsed_s + more.elapsed_s)
+    note = "; screened on %d samples: " % len(sub) + ", ".join(
+        f"{x.candidate.name} {100 * x.yield_fraction:.0f} %" for x in screened) + "; linear worst cost: " + ", ".join(
+        f"{c.name} {c.extras['cost']:.4g}" for c in opts)
+    return [dataclasses.replace(r, candidate=dataclasses.replace(r.candidate, notes=r.candidate.notes + note))]
+
+
+def _verify(chosen, changed, draws, u, ch, sensor, offsets, timings, say, samples, seed, rig):
+    """The spice verifications of the chosen design (on its own chain) and of the rig change."""
+    ver_rc = None
+    t0 = time.perf_counter()
+    c = chosen.candidate
+    ver = verify_in_spice(chosen, draws, u, c.extras.get("characteristics", ch),
+                          c.params if "differentiator" in c.extras else sensor, offset_map=offsets(c))
+    timings["spice"] = time.perf_counter() - t0
+    say(f"spice: {'agree' if ver.agree else 'disagree on ' + ', '.join(ver.disagreements())}")
+    if changed is not None:
+        t0 = time.perf_counter()
+        light = changed.candidate.params
+        ver_rc = verify_in_spice(changed, draw_samples(u, samples, seed, dataclasses.replace(rig, m=light.m)),
+                                 u, ch, light, offset_map=offsets(changed.candidate))
+        timings["spice rig change"] = time.perf_counter() - t0
+    return ver, ver_rc
 
 
 def _timed_ceiling(rig, u, chain, draws, timings, say):

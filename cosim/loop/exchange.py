@@ -108,8 +108,8 @@ class ExchangeSpec:
 
 def plant_vector(config) -> tuple:
     """The stage's parameter vector (:data:`pendulab.cosim.loop.stage.PARAMS`) with the plant of
-    ``config``: the thesis model's rows of eq. (2.66), or the derived plant's coefficients (the
-    other entries, which the plant does not read, 0)."""
+    ``config``: the thesis model's rows of eq. (2.66), or the derived plant's coefficients, and the
+    servo amplifier's limits (the other entries, which the exchange does not read, 0)."""
     from pendulab.cosim.loop import stage as st
 
     p = [0.0] * len(st.PARAMS)
@@ -125,6 +125,9 @@ def plant_vector(config) -> tuple:
         for j in range(4):
             p[st.I_A10 + j], p[st.I_A30 + j] = float(m.A[1][j]), float(m.A[3][j])
         p[st.I_B1], p[st.I_B3] = float(m.B[1]), float(m.B[3])
+    # the servo amplifier's limits, as the kernels' plan has them (plan._servo)
+    q = config.params
+    p[st.I_TMAX], p[st.I_TVC], p[st.I_KW] = q.Km * q.I_max, q.Km * q.V_max / q.R_a, q.Km * q.Km / q.R_a
     return tuple(p)
 
 
@@ -189,7 +192,9 @@ def _exchange(ctx):
     I[_ROWS] = rows + 1
     k = I[_K]
     dt = C[_C_DT]
-    T, Tn, v = _servo(C, R[base + 1], R[base + 3], k * dt)
+    S = _f64(A[0], 4)
+    p = C[_NC:]
+    T, Tn, v = _servo(C, R[base + 1], R[base + 3], k * dt, S[1])
     R[base + 1 + nout] = T
     R[base + 2 + nout] = Tn
     R[base + 3 + nout] = v
@@ -199,8 +204,6 @@ def _exchange(ctx):
         I[_STOPPED] = 1
         I[_FELL] = 1
         return STOP
-    S = _f64(A[0], 4)
-    p = C[_NC:]
     a, ad, b, bd = _rk4(S[0], S[1], S[2], S[3], Tn, dt, p, C[_C_DERIVED] != 0.0)
     S[0], S[1], S[2], S[3] = a, ad, b, bd
     R[base + 4 + nout], R[base + 5 + nout], R[base + 6 + nout], R[base + 7 + nout] = a, ad, b, bd
@@ -219,8 +222,9 @@ def _exchange(ctx):
 
 
 @njit(inline="always", **_JIT)
-def _servo(C, v_sum, v_int, t):
-    """The servo input, torque and net torque after friction at exchange time ``t`` (run_spice_here's step)."""
+def _servo(C, v_sum, v_int, t, ad):
+    """The servo input, torque and net torque after friction at exchange time ``t`` and base rate
+    ``ad`` (run_spice_here's step): the torque within the servo amplifier's limits."""
     v = v_sum
     if C[_C_INTG] != 0.0:
         v = v + C[_C_INTG] * v_int
@@ -228,7 +232,7 @@ def _servo(C, v_sum, v_int, t):
         per = C[_C_DPER]
         amp = C[_C_DAMP]
         v = v + (amp if (t % per) < 0.5 * per else -amp)
-    T = C[_C_TPV] * v
+    T, _clipped = st.amplifier_clip(C[_C_TPV] * v, ad, C[_NC:])
     Tn = T
     if C[_C_DZ] != 0.0:
         thp, thn = C[_C_THP], C[_C_THN]

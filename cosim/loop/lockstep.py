@@ -422,6 +422,15 @@ def _exchange_pays(n: int) -> bool:
     return False
 
 
+def _amplifier(params):
+    """T, alpha_dot -> the torque the servo amplifier drives: T held within its current limit and
+    compliance at that rate (RigParams.torque_bounds), as the kernels' stage clips it."""
+    def clip(T, ad):
+        lo, hi = params.torque_bounds(ad)
+        return lo if T < lo else (hi if T > hi else T)
+    return clip
+
+
 def run_spice_here(config, reject=None, trace: list | None = None, compiled: bool = True):
     """:func:`run_spice` in this process (which must own ngspice). ``reject``, ``trace``: test
     hooks (they keep the exchange in Python). ``compiled=False`` keeps the exchange in Python even
@@ -474,6 +483,7 @@ class _Host:
             self.advance, self.fnet = array_step(config, make_plant(config), self.friction, dt)
         self.sources = float_sensors(config)
         self.torque_per_v = config.params.Ka * config.params.Km  # servo_torque: K_a K_m v (Table 4.1)
+        self.limit = _amplifier(config.params)   # within the servo amplifier's limits
         self.dither = None if config.dither is None else (config.dither[0], 1.0 / config.dither[1])
         self.x0 = tuple(float(v) for v in config.x0)
         self.ts, self.xs, self.torques, self.nets, self.servos = [0.0], [self.x0], [], [], []
@@ -495,7 +505,7 @@ class _Host:
             # input, its level through the range limit's 470 ohm / 100 kohm divider neglected)
             amp, per = self.dither
             v = v + (amp if (t % per) < 0.5 * per else -amp)  # as the kernels' stage
-        T = self.torque_per_v * v
+        T = self.limit(self.torque_per_v * v, x[1])
         Tn = self.fnet(T, x)
         self.torques.append(T)
         self.nets.append(Tn)
