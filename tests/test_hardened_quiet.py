@@ -21,10 +21,12 @@ def test_balance_dask_garbage_is_one_line_and_nothing_after(tmp_path):
 
 def _signalled_balance(tmp_path, sig):
     """``balance --workers 2`` in its own process group, sent ``sig`` (to the whole group, as a
-    terminal's Ctrl-C is) once its cluster has started."""
+    terminal's Ctrl-C is) once its cluster has started. A full 1,000-sample search, so that it is
+    still at work when the signal comes (10 samples once finished first on a quiet machine); the
+    signal ends it, so the size costs nothing."""
     err_path = tmp_path / "err.txt"
     with err_path.open("w") as err:
-        p = subprocess.Popen(PENDULAB + ["balance", "--workers", "2", "--samples", "10", "--no-verify",
+        p = subprocess.Popen(PENDULAB + ["balance", "--workers", "2", "--samples", "1000", "--no-verify",
                                          "--no-rig-change", "--out", str(tmp_path / "out")],
                              stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
         deadline = time.monotonic() + 240
