@@ -91,6 +91,29 @@ def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: 
     KeyboardInterrupt
         Passed on after the runs in progress are stopped; nothing has been written.
     """
+    tolerances = _check_arguments(config, samples, seed, workers, dask, tolerances)
+    nominal_designs = config.circuit_designs()
+    specs, n_random, cosim_spec, method = _plan_specs(config, nominal_designs, tolerances, samples, seed,
+                                                      corners, trim, cosim)
+    if dask is not None:
+        outs = _run_dask(specs, dask, timeout_s, recycle_after, progress, bool(reuse))
+    else:
+        outs = _run_threads(specs, int(workers), runners, timeout_s, recycle_after, progress, bool(reuse))
+    if cosim and cosim_spec is None:
+        outs, method = _fallback_amplitudes(outs, config)
+    nominal, rest = outs[0], outs[1:]
+    rand = tuple(rest[:n_random])
+    corn = tuple(rest[n_random:])
+    result = MonteCarloResult(config=config, seed=int(seed), n_samples=int(samples), tolerances=tolerances,
+                              parts=tuple(varying_parts(nominal_designs)), nominal=nominal, samples=rand, corners=corn,
+                              K_design=np.asarray(config.design.K, dtype=float), cosim_method=method,
+                              trim=bool(trim))
+    return result
+
+
+def _check_arguments(config, samples, seed, workers, dask, tolerances) -> Tolerances:
+    """:func:`run_montecarlo`'s arguments checked once; the tolerances it runs (the config's unless
+    given)."""
     if not isinstance(config, RigConfig):
         raise ValueError(f"config must be a RigConfig, got {config!r}")
     from pendulab.circuits.validation import check_int
@@ -107,8 +130,13 @@ def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: 
     tolerances = config.tolerances if tolerances is None else tolerances
     if not isinstance(tolerances, Tolerances):
         raise ValueError(f"tolerances must be a Tolerances, got {tolerances!r}")
-    nominal_designs = config.circuit_designs()
-    parts = tuple(varying_parts(nominal_designs))
+    return tolerances
+
+
+def _plan_specs(config, nominal_designs, tolerances, samples, seed, corners, trim, cosim) -> tuple:
+    """The nominal, random and corner samples' specs (trimmed, with the loop to run on each), the
+    number of random ones, the loop's spec (None: none, or no loop in this tree) and its
+    description."""
     specs = [SampleSpec(0, "nominal", "nominal", nominal_designs, {})]
     randoms = sample_specs(nominal_designs, tolerances, int(samples), int(seed))
     specs += randoms
@@ -126,20 +154,7 @@ def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: 
         else:
             method = cosim_spec.describe()
             specs = [dataclasses.replace(s, cosim=cosim_spec) for s in specs]
-    if dask is not None:
-        outs = _run_dask(specs, dask, timeout_s, recycle_after, progress, bool(reuse))
-    else:
-        outs = _run_threads(specs, int(workers), runners, timeout_s, recycle_after, progress, bool(reuse))
-    if cosim and cosim_spec is None:
-        outs, method = _fallback_amplitudes(outs, config)
-    nominal, rest = outs[0], outs[1:]
-    rand = tuple(rest[:len(randoms)])
-    corn = tuple(rest[len(randoms):])
-    result = MonteCarloResult(config=config, seed=int(seed), n_samples=int(samples), tolerances=tolerances,
-                              parts=parts, nominal=nominal, samples=rand, corners=corn,
-                              K_design=np.asarray(config.design.K, dtype=float), cosim_method=method,
-                              trim=bool(trim))
-    return result
+    return specs, len(randoms), cosim_spec, method
 
 
 # -- CLI helpers -----------------------------------------------------------------------------------
