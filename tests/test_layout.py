@@ -183,9 +183,7 @@ def test_no_module_chooses_a_matplotlib_backend():
 MAX_FUNCTION_LINES = 80
 #: functions over the cap today, with their size: each entry may only shrink, and leaves the list
 #: once it is under the cap (split by step). The list must not grow.
-FUNCTION_ALLOWLIST = {
-    "pendulab.cosim.balance.search.search_balance": 171,
-}
+FUNCTION_ALLOWLIST: dict[str, int] = {}
 
 
 def _function_sizes() -> dict[str, int]:

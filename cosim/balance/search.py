@@ -290,15 +290,7 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
     rig = config.rig
     sensor = calibrated_params(rig, ch)
     timings: dict = {}
-    b_range = u.b_interval(rig)
-    bstar = uncontrollable_damping(rig)
-    if b_range[0] < bstar < b_range[1]:
-        # no fixed K balances on both sides of b*: design for the side above it, where the
-        # thesis's b lies (the samples below it then fail, and the result says why)
-        b_range = (min(max(b_range[0], B_LOWER[0]), 0.999 * b_range[1]), b_range[1])
-    if b_range[1] <= bstar:
-        raise ValueError(f"the hinge damping's interval [{b_range[0]:.4g}, {b_range[1]:.4g}] kg m^2/s lies below the "
-                         f"uncontrollable damping b* = {bstar:.4g}: the balancing designs here are for b above it")
+    b_range, bstar = _design_interval(u.b_interval(rig), rig)
 
     t0 = time.perf_counter()
     lowers = tuple(sorted({max(v, b_range[0]) for v in B_LOWER if max(v, b_range[0]) < b_range[1]})) or (b_range[0],)
@@ -308,121 +300,23 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
     draws = draw_samples(u, samples, seed, rig)
     timings["draw"] = time.perf_counter() - t0
     ceil = _timed_ceiling(rig, u, chain, draws, timings, say) if with_ceiling else None
-    maps: dict = {}
-
-    def offsets(c):
-        """The op-amp errors' servo-offset map of candidate ``c``'s gains (once per K, in ngspice)."""
-        if u.opamp is None:
-            return None
-        key = tuple(c.K) + (c.structure == "thesis",)
-        if key not in maps:
-            from pendulab.cosim.balance.opamp_offsets import servo_offset_map
-            from pendulab.cosim.controller.design import system_gains
-
-            sens = rig if c.structure == "thesis" else c.params if "differentiator" in c.extras else sensor
-            maps[key] = servo_offset_map(system_gains(c.K, sens), u.opamp,
-                                         differentiator=c.extras.get("differentiator"))
-        return maps[key]
 
     client, cluster = open_client(dask, workers)
     if cluster is not None:
         say(f"{int(workers)} local dask workers started")
+    sc = _Scoring(u, ch, rig, sensor, client, timings, say, draws, min(screen, samples),
+                  samples <= SPECULATE_SAMPLES)
     try:
-        n_sub = min(screen, samples)
-        sub = draws[:n_sub]
-        # few samples: a candidate's runs fill less than a batch, whose cost is mostly per step, so
-        # every option of a screen runs on all samples with the rest and the screen reads its first
-        # n_sub (the same choice, the same scores); more: only the screens' winners go on
-        ahead = samples <= SPECULATE_SAMPLES
-
-        def job(c, ss, sens=None):
-            return Job(c, tuple(ss), sensor if sens is None else sens, offsets(c))
-
-        def run(jobs, what):
-            t0 = time.perf_counter()
-            got = evaluate_candidates(jobs, u, "measured", ch, client)
-            timings[f"simulate {what}"] = time.perf_counter() - t0
-            say(f"{what}: {sum(len(j.samples) for j in jobs)} runs in shared batches, {timings[f'simulate {what}']:.1f} s")
-            return got
-
-        def head(r):
-            """``r`` on the screening samples only."""
-            return dataclasses.replace(r, scores=r.scores[:n_sub])
-
-        def best_of(scored):
-            return max(scored, key=lambda r: (r.yield_fraction, -(r.amplitude_deg()["median"] or 1e9)))
-
-        def dither_of(c):
-            return dataclasses.replace(c, name="dither", structure="dither", dither=DITHER,
-                                       notes=c.notes + f"; square-wave dither {DITHER[0]} V at {DITHER[1]} Hz")
-
-        thesis = thesis_candidate(rig)
         changed = None
         if rig_change:  # its own batches: the lighter pendulum steps at 0.5 ms
             t0 = time.perf_counter()
             changed, rc_maps = score_rig_change(config, samples, seed, ch, u, client)
-            maps.update(rc_maps)
+            sc.maps.update(rc_maps)
             timings["rig change"] = time.perf_counter() - t0
             say(f"rig change: {changed.text()}")
-        # 1. what needs no screen's choice: the thesis, the robust designs (and, ahead, their
-        # dither forms)
-        screening = len(designs) > 1
-        jobs = [job(thesis, draws, rig)]
-        jobs += [job(d, draws if ahead or not screening else sub) for d in designs]
-        if ahead:
-            jobs += [job(dither_of(d), draws) for d in designs]
-        got = run(jobs, "the thesis, the robust designs" + (", their dither" if ahead else ""))
-        thesis_res = got[0]
-        by_design = got[1:1 + len(designs)]
-        dithers = got[1 + len(designs):1 + 2 * len(designs)] if ahead else None
-        if screening:
-            scored = [head(r) for r in by_design]
-            best = scored.index(best_of(scored))
-            say(f"screened {len(designs)} robust designs on {len(sub)} samples: "
-                + ", ".join(f"{r.candidate.name} {100 * r.yield_fraction:.0f} %" for r in scored))
-        else:
-            best = 0
-        base = designs[best]
-        sf = by_design[best]  # on draws[:len(sf.scores)]
-        # 2. the integral action's gain: the most stable, and larger ones (stiffer against offsets,
-        # more prone to hunt in the dead zone), screened on the same samples; the rest of the
-        # state feedback's samples and its dither form
-        t0 = time.perf_counter()
-        k_best, _ = integral_gain_for(base.K, sensor, base.b_range, chain, DESIGN_BAND)
-        options = [integral_candidate(base, f * k_best, sensor, u.opamp, name=f"integral_x{f:g}")
-                   for f in INTEGRAL_FACTORS]
-        timings["design integral"] = time.perf_counter() - t0
-        jobs = [job(o, draws if ahead else sub) for o in options]
-        if not ahead:
-            jobs += [job(base, draws[len(sf.scores):]), job(dither_of(base), draws)]
-        got = run(jobs, "the integral gains" + ("" if ahead else ", the state feedback's other samples, its dither"))
-        scored = [head(r) for r in got[:len(options)]]
-        best_i = scored.index(best_of(scored))
-        say(f"screened {len(options)} integral gains on {len(sub)} samples: "
-            + ", ".join(f"k_I = {r.candidate.integral_gain:.3g} {100 * r.yield_fraction:.0f} %" for r in scored))
-        if ahead:
-            dither = dithers[best]
-            integral = got[best_i]
-        else:
-            rest, dither = got[len(options)], got[len(options) + 1]
-            sf = dataclasses.replace(sf, scores=sf.scores + rest.scores, elapsed_s=sf.elapsed_s + rest.elapsed_s)
-            # 3. the chosen integral gain on the other samples
-            r = got[best_i]
-            more = run([job(r.candidate, draws[len(r.scores):])], "the chosen integral gain's other samples")[0]
-            integral = dataclasses.replace(r, scores=r.scores + more.scores, elapsed_s=r.elapsed_s + more.elapsed_s)
-        stages = cascade_stages(base.K, sensor)
-        sf = dataclasses.replace(sf, candidate=dataclasses.replace(base, name="state_feedback"))
-        integral = dataclasses.replace(integral, candidate=dataclasses.replace(options[best_i], name="integral"))
-        dither = dataclasses.replace(dither, candidate=dither_of(base))
-        # the cascade: the same K on the same samples, so its loop is the state feedback's (module
-        # docstring of structures); only its parts and its part tolerances' paths differ
-        cascade = dataclasses.replace(sf, candidate=dataclasses.replace(
-            base, name="cascade", structure="cascade", extras={"stages": stages},
-            notes="the same K built as Appendix A.2's position controller and the position-command stage "
-                  "(section 6.2)"))
-        results = [thesis_res, sf, integral, dither, cascade]
+        results, base, sf = _score_structures(sc, designs, chain)
         if codesign:
-            results += _codesign(config, base, sf, draws, n_sub, u, offsets, client, timings, say)
+            results += _codesign(config, base, sf, draws, sc.n_sub, u, sc.offsets, client, timings, say)
         for r in results:
             if r.candidate.structure != "cascade":
                 say(r.text())
@@ -430,12 +324,157 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
     finally:
         close_quietly(client, cluster)
     chosen = next(r for r in order if r.candidate.structure != "thesis")
-    ver, ver_rc = _verify(chosen, changed, draws, u, ch, sensor, offsets, timings, say, samples, seed, rig) \
+    ver, ver_rc = _verify(chosen, changed, draws, u, ch, sensor, sc.offsets, timings, say, samples, seed, rig) \
         if verify else (None, None)
     timings["total"] = time.perf_counter() - t_all
     return BalanceResult(tuple(order), changed, ver, u, samples, seed, bstar, timings, ch, sensor,
-                         ver_rc, offset_maps={f"{k[:4]}": m.to_dict() for k, m in maps.items()}, ceiling=ceil)
+                         ver_rc, offset_maps={f"{k[:4]}": m.to_dict() for k, m in sc.maps.items()}, ceiling=ceil)
 
+
+def _design_interval(b_range, rig) -> tuple:
+    """The b interval the robust designs are made for, and b*: the sampled interval, cut above
+    b* where it straddles it."""
+    bstar = uncontrollable_damping(rig)
+    if b_range[0] < bstar < b_range[1]:
+        # no fixed K balances on both sides of b*: design for the side above it, where the
+        # thesis's b lies (the samples below it then fail, and the result says why)
+        b_range = (min(max(b_range[0], B_LOWER[0]), 0.999 * b_range[1]), b_range[1])
+    if b_range[1] <= bstar:
+        raise ValueError(f"the hinge damping's interval [{b_range[0]:.4g}, {b_range[1]:.4g}] kg m^2/s lies below the "
+                         f"uncontrollable damping b* = {bstar:.4g}: the balancing designs here are for b above it")
+    return b_range, bstar
+
+
+@dataclasses.dataclass
+class _Scoring:
+    """What the search's scoring steps share: the uncertainty, the measured characteristics, the
+    rig and the chain's calibrated sensors, the dask client, the timings and progress, the samples
+    (the first ``n_sub`` screen), whether every option runs on all samples at once (``ahead``: few
+    samples), and the op-amp offset maps measured so far (one per K)."""
+    u: Uncertainty
+    ch: object
+    rig: object
+    sensor: object
+    client: object
+    timings: dict
+    say: object
+    draws: list
+    n_sub: int
+    ahead: bool
+    maps: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def sub(self):
+        return self.draws[:self.n_sub]
+
+    def offsets(self, c):
+        """The op-amp errors' servo-offset map of candidate ``c``'s gains (once per K, in ngspice)."""
+        if self.u.opamp is None:
+            return None
+        key = tuple(c.K) + (c.structure == "thesis",)
+        if key not in self.maps:
+            from pendulab.cosim.balance.opamp_offsets import servo_offset_map
+            from pendulab.cosim.controller.design import system_gains
+
+            sens = self.rig if c.structure == "thesis" else c.params if "differentiator" in c.extras else self.sensor
+            self.maps[key] = servo_offset_map(system_gains(c.K, sens), self.u.opamp,
+                                              differentiator=c.extras.get("differentiator"))
+        return self.maps[key]
+
+    def job(self, c, ss, sens=None):
+        return Job(c, tuple(ss), self.sensor if sens is None else sens, self.offsets(c))
+
+    def run(self, jobs, what):
+        t0 = time.perf_counter()
+        got = evaluate_candidates(jobs, self.u, "measured", self.ch, self.client)
+        self.timings[f"simulate {what}"] = time.perf_counter() - t0
+        self.say(f"{what}: {sum(len(j.samples) for j in jobs)} runs in shared batches, "
+                 f"{self.timings[f'simulate {what}']:.1f} s")
+        return got
+
+    def head(self, r):
+        """``r`` on the screening samples only."""
+        return dataclasses.replace(r, scores=r.scores[:self.n_sub])
+
+
+def _best_of(scored):
+    return max(scored, key=lambda r: (r.yield_fraction, -(r.amplitude_deg()["median"] or 1e9)))
+
+
+def _dither_of(c):
+    return dataclasses.replace(c, name="dither", structure="dither", dither=DITHER,
+                               notes=c.notes + f"; square-wave dither {DITHER[0]} V at {DITHER[1]} Hz")
+
+
+def _score_structures(sc: _Scoring, designs, chain) -> tuple:
+    """The thesis, the robust designs (the best of a screen), its integral, dither and cascade forms,
+    scored; with few samples (``sc.ahead``) every option runs on all samples with the rest and the
+    screen reads its first ``n_sub`` (the same choice, the same scores), else only the screens'
+    winners go on. Returns the results, the chosen robust design and its state-feedback result."""
+    draws, sub, ahead = sc.draws, sc.sub, sc.ahead
+    # 1. what needs no screen's choice: the thesis, the robust designs (and, ahead, their
+    # dither forms)
+    screening = len(designs) > 1
+    jobs = [sc.job(thesis_candidate(sc.rig), draws, sc.rig)]
+    jobs += [sc.job(d, draws if ahead or not screening else sub) for d in designs]
+    if ahead:
+        jobs += [sc.job(_dither_of(d), draws) for d in designs]
+    got = sc.run(jobs, "the thesis, the robust designs" + (", their dither" if ahead else ""))
+    thesis_res = got[0]
+    by_design = got[1:1 + len(designs)]
+    dithers = got[1 + len(designs):1 + 2 * len(designs)] if ahead else None
+    if screening:
+        scored = [sc.head(r) for r in by_design]
+        best = scored.index(_best_of(scored))
+        sc.say(f"screened {len(designs)} robust designs on {len(sub)} samples: "
+               + ", ".join(f"{r.candidate.name} {100 * r.yield_fraction:.0f} %" for r in scored))
+    else:
+        best = 0
+    base = designs[best]
+    sf = by_design[best]  # on draws[:len(sf.scores)]
+    sf, integral, dither = _score_integral(sc, base, sf, chain, None if dithers is None else dithers[best])
+    stages = cascade_stages(base.K, sc.sensor)
+    # the cascade: the same K on the same samples, so its loop is the state feedback's (module
+    # docstring of structures); only its parts and its part tolerances' paths differ
+    cascade = dataclasses.replace(sf, candidate=dataclasses.replace(
+        base, name="cascade", structure="cascade", extras={"stages": stages},
+        notes="the same K built as Appendix A.2's position controller and the position-command stage "
+              "(section 6.2)"))
+    return [thesis_res, sf, integral, dither, cascade], base, sf
+
+
+def _score_integral(sc: _Scoring, base, sf, chain, dither) -> tuple:
+    """2. the integral action's gain: the most stable, and larger ones (stiffer against offsets,
+    more prone to hunt in the dead zone), screened on the same samples; the rest of the state
+    feedback's samples and its dither form (``dither``: already scored, ahead); 3. the chosen
+    integral gain on the other samples. Returns the state feedback, integral and dither results,
+    named."""
+    draws, sub, ahead = sc.draws, sc.sub, sc.ahead
+    t0 = time.perf_counter()
+    k_best, _ = integral_gain_for(base.K, sc.sensor, base.b_range, chain, DESIGN_BAND)
+    options = [integral_candidate(base, f * k_best, sc.sensor, sc.u.opamp, name=f"integral_x{f:g}")
+               for f in INTEGRAL_FACTORS]
+    sc.timings["design integral"] = time.perf_counter() - t0
+    jobs = [sc.job(o, draws if ahead else sub) for o in options]
+    if not ahead:
+        jobs += [sc.job(base, draws[len(sf.scores):]), sc.job(_dither_of(base), draws)]
+    got = sc.run(jobs, "the integral gains" + ("" if ahead else ", the state feedback's other samples, its dither"))
+    scored = [sc.head(r) for r in got[:len(options)]]
+    best_i = scored.index(_best_of(scored))
+    sc.say(f"screened {len(options)} integral gains on {len(sub)} samples: "
+           + ", ".join(f"k_I = {r.candidate.integral_gain:.3g} {100 * r.yield_fraction:.0f} %" for r in scored))
+    if ahead:
+        integral = got[best_i]
+    else:
+        rest, dither = got[len(options)], got[len(options) + 1]
+        sf = dataclasses.replace(sf, scores=sf.scores + rest.scores, elapsed_s=sf.elapsed_s + rest.elapsed_s)
+        r = got[best_i]
+        more = sc.run([sc.job(r.candidate, draws[len(r.scores):])], "the chosen integral gain's other samples")[0]
+        integral = dataclasses.replace(r, scores=r.scores + more.scores, elapsed_s=r.elapsed_s + more.elapsed_s)
+    sf = dataclasses.replace(sf, candidate=dataclasses.replace(base, name="state_feedback"))
+    integral = dataclasses.replace(integral, candidate=dataclasses.replace(options[best_i], name="integral"))
+    dither = dataclasses.replace(dither, candidate=_dither_of(base))
+    return sf, integral, dither
 
 #: the circuit options the linear screen passes on to the screening samples (all of them: the
 #: linear cost misses the amplifier's current limit, which the stiffest designs reach), and the
