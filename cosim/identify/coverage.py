@@ -140,13 +140,13 @@ def cell_coverage(cell: CoverageCell, n: int, seed: int = 0) -> CellCoverage:
     return CellCoverage(cell, n, decided, covered, tuple(errors), i_dec, i_cov, t_rep, t_cov, flagged)
 
 
-@dataclass(frozen=True, eq=False)
-class CoverageResult(Result):
-    """The coverage study's cells (build with :func:`coverage_study`)."""
+class CellStudy:
+    """What the coverage studies' results share (mixed in before :class:`Result`): their ``cells``,
+    ``recordings`` and ``seed``, each cell judged by ``_cell_in_target``."""
 
-    cells: tuple
-    recordings: int
-    seed: int
+    @staticmethod
+    def _cell_in_target(cell) -> bool:
+        return cell.in_target
 
     @property
     def target(self) -> tuple:
@@ -155,20 +155,47 @@ class CoverageResult(Result):
 
     @property
     def all_in_target(self) -> bool:
-        return all(c.in_target for c in self.cells)
+        return all(self._cell_in_target(c) for c in self.cells)
 
-    def summary(self) -> dict:
-        """The study's size and how many cells cover b in the target band."""
+    def _counts(self) -> dict:
         return {"cells": len(self.cells), "recordings": self.recordings, "seed": self.seed,
-                "in_target": sum(c.in_target for c in self.cells), "all_in_target": self.all_in_target}
+                "in_target": sum(self._cell_in_target(c) for c in self.cells), "all_in_target": self.all_in_target}
 
     def __repr__(self) -> str:
-        s = self.summary()
-        return f"CoverageResult({s['in_target']} of {s['cells']} cells in the target, {self.recordings} recordings each)"
+        s = self._counts()
+        return (f"{type(self).__name__}({s['in_target']} of {s['cells']} cells in the target, "
+                f"{self.recordings} recordings each)")
 
     def _frame(self):
         """One row a cell."""
         return [c.to_dict() for c in self.cells]
+
+    def to_dict(self) -> dict:
+        return {"recordings": self.recordings, "seed": self.seed, "target": list(TARGET),
+                "all_in_target": self.all_in_target, "cells": [c.to_dict() for c in self.cells]}
+
+
+def run_cells(cell_fn, cells, recordings, seed: int, client=None) -> tuple:
+    """``cell_fn(cell, recordings, seed)`` over every cell (on ``client``, a dask.distributed
+    client, one task a cell; else here, in turn)."""
+    if isinstance(recordings, bool) or not isinstance(recordings, int) or recordings < 1:
+        raise ValueError(f"recordings must be a whole number of at least 1, got {recordings!r}")
+    if client is None:
+        return tuple(cell_fn(c, recordings, seed) for c in cells)
+    return tuple(client.gather([client.submit(cell_fn, c, recordings, seed, pure=False) for c in cells]))
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class CoverageResult(CellStudy, Result):
+    """The coverage study's cells (build with :func:`coverage_study`)."""
+
+    cells: tuple
+    recordings: int
+    seed: int
+
+    def summary(self) -> dict:
+        """The study's size and how many cells cover b in the target band."""
+        return self._counts()
 
     def text(self) -> str:
         lines = [f"swing coverage study: {len(self.cells)} cells x {self.recordings} simulated recordings "
@@ -192,10 +219,6 @@ class CoverageResult(Result):
 
     __str__ = text
 
-    def to_dict(self) -> dict:
-        return {"recordings": self.recordings, "seed": self.seed, "target": list(TARGET),
-                "all_in_target": self.all_in_target, "cells": [c.to_dict() for c in self.cells]}
-
     def plot(self, ax=None):
         """Each cell's coverage (:func:`pendulab.cosim.identify.figures.plot_coverage`)."""
         from pendulab.cosim.identify.figures import plot_coverage
@@ -206,12 +229,4 @@ class CoverageResult(Result):
 def coverage_study(grid: dict = QUICK_GRID, recordings: int = 20, seed: int = 0, client=None) -> CoverageResult:
     """Run :func:`cell_coverage` over every cell of ``grid`` (on ``client``, a dask.distributed
     client, one task a cell; else here, in turn)."""
-    if isinstance(recordings, bool) or not isinstance(recordings, int) or recordings < 1:
-        raise ValueError(f"recordings must be a whole number of at least 1, got {recordings!r}")
-    cells = grid_cells(grid)
-    if client is None:
-        out = [cell_coverage(c, recordings, seed) for c in cells]
-    else:
-        futures = [client.submit(cell_coverage, c, recordings, seed, pure=False) for c in cells]
-        out = client.gather(futures)
-    return CoverageResult(tuple(out), recordings, seed)
+    return CoverageResult(run_cells(cell_coverage, grid_cells(grid), recordings, seed, client), recordings, seed)

@@ -23,7 +23,7 @@ from pendulab.cosim.plant.motor import DEADZONE_V_NEG, DEADZONE_V_POS
 from pendulab.cosim.plant.params import THESIS_RIG
 from pendulab.cosim.studies.proportion import wilson_interval
 from pendulab.circuits.protocol import Result, figure_for
-from .coverage import TARGET
+from .coverage import TARGET, CellStudy, run_cells
 
 __all__ = ["BaseCell", "BaseCellCoverage", "BaseCoverageResult", "BASE_FULL_GRID", "BASE_QUICK_GRID",
            "base_cell_coverage", "base_coverage_study", "BASE_PARAMETERS"]
@@ -133,35 +133,21 @@ def base_cell_coverage(cell: BaseCell, n: int, seed: int = 0) -> BaseCellCoverag
                             tuple(examples[:3]))
 
 
-@dataclass(frozen=True, eq=False)
-class BaseCoverageResult(Result):
+@dataclass(frozen=True, eq=False, repr=False)
+class BaseCoverageResult(CellStudy, Result):
     """The ramp and step coverage study's cells (build with :func:`base_coverage_study`)."""
 
     cells: tuple
     recordings: int
     seed: int
 
-    @property
-    def target(self) -> tuple:
-        return TARGET
-
-    @property
-    def all_in_target(self) -> bool:
-        return all(c.all_in_target for c in self.cells)
+    @staticmethod
+    def _cell_in_target(cell) -> bool:
+        return cell.all_in_target
 
     def summary(self) -> dict:
         """The study's size and how many cells cover every parameter in the target band."""
-        return {"cells": len(self.cells), "recordings": self.recordings, "seed": self.seed,
-                "in_target": sum(c.all_in_target for c in self.cells), "all_in_target": self.all_in_target}
-
-    def __repr__(self) -> str:
-        s = self.summary()
-        return (f"BaseCoverageResult({s['in_target']} of {s['cells']} cells in the target, "
-                f"{self.recordings} recordings each)")
-
-    def _frame(self):
-        """One row a cell."""
-        return [c.to_dict() for c in self.cells]
+        return self._counts()
 
     def text(self) -> str:
         lines = [f"ramp and step coverage study: {len(self.cells)} cells x {self.recordings} simulated recordings "
@@ -189,10 +175,6 @@ class BaseCoverageResult(Result):
 
     __str__ = text
 
-    def to_dict(self) -> dict:
-        return {"recordings": self.recordings, "seed": self.seed, "target": list(TARGET),
-                "all_in_target": self.all_in_target, "cells": [c.to_dict() for c in self.cells]}
-
     def plot(self, ax=None):
         """Each cell's coverage of each parameter (:func:`pendulab.cosim.identify.figures.plot_base_coverage`)."""
         from pendulab.cosim.identify.figures import plot_base_coverage
@@ -203,11 +185,5 @@ class BaseCoverageResult(Result):
 def base_coverage_study(grid: dict = BASE_QUICK_GRID, recordings: int = 20, seed: int = 0,
                         client=None) -> BaseCoverageResult:
     """Run :func:`base_cell_coverage` over every cell of ``grid`` (on ``client``, one task a cell; else here)."""
-    if isinstance(recordings, bool) or not isinstance(recordings, int) or recordings < 1:
-        raise ValueError(f"recordings must be a whole number of at least 1, got {recordings!r}")
-    cells = base_grid_cells(grid)
-    if client is None:
-        out = [base_cell_coverage(c, recordings, seed) for c in cells]
-    else:
-        out = client.gather([client.submit(base_cell_coverage, c, recordings, seed, pure=False) for c in cells])
-    return BaseCoverageResult(tuple(out), recordings, seed)
+    return BaseCoverageResult(run_cells(base_cell_coverage, base_grid_cells(grid), recordings, seed, client),
+                              recordings, seed)
