@@ -52,6 +52,18 @@ __all__ = ["Uncertainty", "Sample", "draw_samples", "SampleScore", "score_batch"
 ALPHA_LIMIT_DEG = 5.0
 
 
+def _interval(name: str, value, top: float, unit: str) -> tuple:
+    """``value`` as the interval ``(lo, hi)``, ``0 < lo < hi < top`` [``unit``], or a ValueError
+    naming ``name``."""
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        lo = hi = float("nan")
+    if not (0 < lo < hi and math.isfinite(hi) and hi < top):
+        raise ValueError(f"{name} must be (lo, hi) with 0 < lo < hi < {top:g} in {unit}, got {value!r}")
+    return lo, hi
+
+
 @dataclass(frozen=True)
 class Uncertainty:
     """What varies from sample to sample, and the pass criterion.
@@ -119,22 +131,9 @@ class Uncertainty:
     def __post_init__(self):
         if self.trim not in ("bench", "bridge"):
             raise ValueError(f"trim must be 'bench' or 'bridge', got {self.trim!r}")
-        if self.b_range is not None:
-            try:
-                lo, hi = (float(v) for v in self.b_range)
-            except (TypeError, ValueError):
-                lo = hi = float("nan")
-            if not (0 < lo < hi and math.isfinite(hi) and hi < 1.0):
-                raise ValueError(f"b_range must be (lo, hi) with 0 < lo < hi < 1 in kg m^2/s, got {self.b_range!r}")
-            object.__setattr__(self, "b_range", (lo, hi))
-        if self.tf_range is not None:
-            try:
-                lo, hi = (float(v) for v in self.tf_range)
-            except (TypeError, ValueError):
-                lo = hi = float("nan")
-            if not (0 < lo < hi and math.isfinite(hi) and hi < 10.0):
-                raise ValueError(f"tf_range must be (lo, hi) with 0 < lo < hi < 10 in N m, got {self.tf_range!r}")
-            object.__setattr__(self, "tf_range", (lo, hi))
+        for name, top, unit in (("b_range", 1.0, "kg m^2/s"), ("tf_range", 10.0, "N m")):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, _interval(name, getattr(self, name), top, unit))
         object.__setattr__(self, "sources", tuple(tuple(r) for r in self.sources))
         if self.opamp is not None:
             from pendulab.circuits.opamps import PARTS
