@@ -169,13 +169,9 @@ def _runs_the_same_kz_sys(original, tmp_path, capsys, fidelity):
     assert runs[1]["beta_amplitude_deg"] != runs[0]["beta_amplitude_deg"]    # the same controller, another plant
 
 
-@pytest.mark.xfail(not _chosen_gives_parts(), raises=(AssertionError, ValueError), strict=True,
-                   reason="docs/balance/chosen.toml predates the writer that gives the summer as parts "
-                          "(its summer is comments, so its poles are placed again on the changed rig: at half "
-                          "its b the summer is out of reach, the issue's 'cosim even refuses the file'); "
-                          "this runs as a plain test once docs/balance is regenerated")
 @pytest.mark.parametrize("fidelity", ["ideal", "measured", "spice"])
 def test_chosen_toml_with_only_b_changed_runs_the_same_kz_sys(tmp_path, capsys, fidelity):
+    assert _chosen_gives_parts(), "docs/balance/chosen.toml gives its summer as poles: regenerate docs/balance"
     _runs_the_same_kz_sys(CHOSEN, tmp_path, capsys, fidelity)
 
 
