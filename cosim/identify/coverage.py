@@ -175,14 +175,26 @@ class CellStudy:
                 "all_in_target": self.all_in_target, "cells": [c.to_dict() for c in self.cells]}
 
 
-def run_cells(cell_fn, cells, recordings, seed: int, client=None) -> tuple:
+def run_cells(cell_fn, cells, recordings, seed: int, client=None, on_cell=None) -> tuple:
     """``cell_fn(cell, recordings, seed)`` over every cell (on ``client``, a dask.distributed
-    client, one task a cell; else here, in turn)."""
+    client, one task a cell; else here, in turn), in the cells' order; ``on_cell(result)`` is called
+    as each cell finishes (a long grid's progress, and what stands if it is stopped)."""
     if isinstance(recordings, bool) or not isinstance(recordings, int) or recordings < 1:
         raise ValueError(f"recordings must be a whole number of at least 1, got {recordings!r}")
     if client is None:
-        return tuple(cell_fn(c, recordings, seed) for c in cells)
-    return tuple(client.gather([client.submit(cell_fn, c, recordings, seed, pure=False) for c in cells]))
+        out = []
+        for c in cells:
+            out.append(cell_fn(c, recordings, seed))
+            if on_cell is not None:
+                on_cell(out[-1])
+        return tuple(out)
+    futures = [client.submit(cell_fn, c, recordings, seed, pure=False) for c in cells]
+    if on_cell is not None:
+        from distributed import as_completed
+
+        for f in as_completed(futures):
+            on_cell(f.result())
+    return tuple(client.gather(futures))
 
 
 @dataclass(frozen=True, eq=False, repr=False)
@@ -226,7 +238,9 @@ class CoverageResult(CellStudy, Result):
         return plot_coverage(self, fig=figure_for(ax))
 
 
-def coverage_study(grid: dict = QUICK_GRID, recordings: int = 20, seed: int = 0, client=None) -> CoverageResult:
+def coverage_study(grid: dict = QUICK_GRID, recordings: int = 20, seed: int = 0, client=None,
+                   on_cell=None) -> CoverageResult:
     """Run :func:`cell_coverage` over every cell of ``grid`` (on ``client``, a dask.distributed
-    client, one task a cell; else here, in turn)."""
-    return CoverageResult(run_cells(cell_coverage, grid_cells(grid), recordings, seed, client), recordings, seed)
+    client, one task a cell; else here, in turn; ``on_cell`` as :func:`run_cells`)."""
+    return CoverageResult(run_cells(cell_coverage, grid_cells(grid), recordings, seed, client, on_cell),
+                          recordings, seed)

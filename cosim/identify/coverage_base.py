@@ -183,7 +183,8 @@ class BaseCoverageResult(CellStudy, Result):
 
 
 def base_coverage_study(grid: dict = BASE_QUICK_GRID, recordings: int = 20, seed: int = 0,
-                        client=None) -> BaseCoverageResult:
-    """Run :func:`base_cell_coverage` over every cell of ``grid`` (on ``client``, one task a cell; else here)."""
-    return BaseCoverageResult(run_cells(base_cell_coverage, base_grid_cells(grid), recordings, seed, client),
+                        client=None, on_cell=None) -> BaseCoverageResult:
+    """Run :func:`base_cell_coverage` over every cell of ``grid`` (on ``client``, one task a cell; else
+    here; ``on_cell`` as :func:`run_cells`)."""
+    return BaseCoverageResult(run_cells(base_cell_coverage, base_grid_cells(grid), recordings, seed, client, on_cell),
                               recordings, seed)

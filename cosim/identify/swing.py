@@ -51,69 +51,11 @@ UNDECIDED_RATIO = 2.25
 
 def simulate_pendulum(p, t_eval, mgl, dt):
     """phi at ``t_eval`` (from 0) for parameter rows ``p`` = [J_p, b, phi0, phidot0, tau_c] (shape (k, 5)),
-    the gravity torque's amplitude ``mgl`` = m g L [N m].
+    the gravity torque's amplitude ``mgl`` = m g L [N m]: the fit's model, compiled
+    (:func:`pendulab.cosim.identify.pendulum.simulate_pendulum`; imported at call, numba's import is heavy)."""
+    from .pendulum import simulate_pendulum as compiled
 
-    A batched fixed-step RK4 with stick-slip for the Coulomb term (rows with tau_c = 0 have none).
-    """
-    p = np.atleast_2d(np.asarray(p, dtype=float))
-    J, b, x, v, tc = (p[:, i].copy() for i in range(5))
-    w2 = mgl / J
-    d = b / J
-    fa = tc / J
-    coul = fa > 0
-    n = int(math.ceil(t_eval[-1] / dt)) + 1
-    xs = np.empty((n, p.shape[0]))
-    dirn = np.sign(v)
-    h = dt
-    if not coul.any():
-        _viscous_rk4(xs, x, v, w2, d, h)
-        n = 0   # done: the general loop below reduces to this one when no row has Coulomb friction
-    for i in range(n):
-        xs[i] = x
-        a0 = -w2 * np.sin(x)
-        stuck = coul & (dirn == 0)
-        go = stuck & (np.abs(a0) > fa)
-        dirn = np.where(go, np.sign(a0), dirn)
-        hold = stuck & ~go
-        f = np.where(coul, fa * dirn, 0.0)
-        k1x, k1v = v, a0 - d * v - f
-        x2, v2 = x + 0.5 * h * k1x, v + 0.5 * h * k1v
-        k2x, k2v = v2, -w2 * np.sin(x2) - d * v2 - f
-        x3, v3 = x + 0.5 * h * k2x, v + 0.5 * h * k2v
-        k3x, k3v = v3, -w2 * np.sin(x3) - d * v3 - f
-        x4, v4 = x + h * k3x, v + h * k3v
-        k4x, k4v = v4, -w2 * np.sin(x4) - d * v4 - f
-        xn = x + h / 6 * (k1x + 2 * k2x + 2 * k3x + k4x)
-        vn = v + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
-        cross = coul & (dirn != 0) & (vn * dirn <= 0)
-        # a turning point (gravity overcomes the friction) or a stop; after the crossing the friction's
-        # sign is the other one, corrected for the rest of the step
-        theta = np.where(v != vn, v / np.where(v != vn, v - vn, 1.0), 1.0)
-        vr = vn + dirn * 2 * fa * (1 - theta) * h
-        turn = cross & (w2 * np.abs(np.sin(xn)) > fa) & (vr * dirn < 0)
-        stop = cross & ~turn
-        vn = np.where(stop | hold, 0.0, np.where(turn, vr, vn))
-        xn = np.where(hold, x, xn)
-        dirn = np.where(stop, 0.0, np.where(turn, -dirn, np.where(coul, dirn, np.sign(vn))))
-        x, v = xn, vn
-    tg = np.arange(xs.shape[0]) * dt
-    return np.stack([np.interp(t_eval, tg, xs[:, j]) for j in range(p.shape[0])])
-
-
-def _viscous_rk4(xs, x, v, w2, d, h):
-    """:func:`simulate_pendulum`'s RK4 without the Coulomb term, into ``xs`` (the same arithmetic,
-    bit for bit, as the general loop's with tau_c = 0; half its numpy calls: the fit's cost)."""
-    hh, h6 = 0.5 * h, h / 6
-    for i in range(xs.shape[0]):
-        xs[i] = x
-        k1v = -w2 * np.sin(x) - d * v
-        x2, v2 = x + hh * v, v + hh * k1v
-        k2v = -w2 * np.sin(x2) - d * v2
-        x3, v3 = x + hh * v2, v + hh * k2v
-        k3v = -w2 * np.sin(x3) - d * v3
-        x4, v4 = x + h * v3, v + h * k3v
-        k4v = -w2 * np.sin(x4) - d * v4
-        x, v = x + h6 * (v + 2 * v2 + 2 * v3 + v4), v + h6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+    return compiled(p, t_eval, mgl, dt)
 
 
 @dataclass(frozen=True, eq=False)
@@ -382,40 +324,68 @@ def _window(rec: Recording, rig: RigParams) -> _Window:
 
 
 def _starting_values(w: _Window, rig: RigParams):
-    """(J_p, b, phi0, phidot0): an equation-error fit on smoothed derivatives, the rig's values if that fails."""
+    """(J_p, b, phi0, phidot0, coulomb): an equation-error fit on smoothed derivatives, the rig's values
+    if that fails; ``coulomb`` is the same fit with the joint friction's term, (J_p, b, tau_c), or None."""
     mgl = rig.m * rig.g * rig.L
     J0, b0 = rig.pivot_inertia, max(rig.b, 1e-5)
     phi = (w.yw - w.rest) / w.gain
     phid0 = 0.0
+    coulomb = None
     tu = np.arange(0.0, w.tw[-1], w.dt_bin)
     pu = np.interp(tu, w.tw, phi)
     wl = max(7, int(0.04 / w.dt_bin) | 1)
     if pu.size > wl + 2:
         from scipy.signal import savgol_filter  # at call: scipy.signal's import is heavy
 
+        ps = savgol_filter(pu, wl, 3)
         pd = savgol_filter(pu, wl, 3, deriv=1, delta=w.dt_bin)
         pdd = savgol_filter(pu, wl, 3, deriv=2, delta=w.dt_bin)
         c, *_ = np.linalg.lstsq(np.column_stack([np.sin(pu), pd]), pdd, rcond=None)
         if c[0] < 0 and c[1] < 0 and 0.1 * J0 < mgl / -c[0] < 10 * J0:
             J0 = mgl / -c[0]
             b0 = -c[1] * J0
+        coulomb = _coulomb_start(ps, pd, pdd, mgl, J0)
         phid0 = float(pd[min(2, pd.size - 1)])
-    return J0, b0, float(phi[0]), phid0
+    return J0, b0, float(phi[0]), phid0, coulomb
 
 
-def _fit_model(w: _Window, rig: RigParams, p_start, with_tc: bool, J_fixed: float | None):
+def _coulomb_start(phi, phid, phidd, mgl, J_ref):
+    """(J_p, b, tau_c) from ``J phi'' = -m g L sin(phi) - b phi' - tau_c sign(phi')`` on the moving
+    samples (speed above a twentieth of its largest: the sign of a slower one is noise), or None."""
+    moving = np.abs(phid) > 0.05 * float(np.max(np.abs(phid)))
+    if np.count_nonzero(moving) < 10:
+        return None
+    X = np.column_stack([np.sin(phi), phid, np.sign(phid)])[moving]
+    c, *_ = np.linalg.lstsq(X, phidd[moving], rcond=None)
+    if not (c[0] < 0 and 0.1 * J_ref < mgl / -c[0] < 10 * J_ref):
+        return None
+    J = mgl / -c[0]
+    return J, max(-c[1] * J, 1e-6), max(-c[2] * J, 1e-3 * mgl * 0.01)
+
+
+def _fit_model(w: _Window, rig: RigParams, p_start, with_tc: bool, J_fixed: float | None, fixed=None):
     """Least squares of the pendulum's output on the window: (solution, covariance, dof, full parameters).
 
-    Parameters (full): [J_p, b, phi0, phidot0, offset (, tau_c)]; with ``J_fixed`` J_p is not free.
+    Parameters (full): [J_p, b, phi0, phidot0, offset (, tau_c)]; with ``J_fixed`` J_p is not free;
+    ``fixed`` ({index: value} in the full layout) holds others (a profile's point, :func:`_profile_ci`).
+    The covariance is in the full layout, a held parameter without spread.
     """
     mgl = rig.m * rig.g * rig.L
+    held = dict(fixed or {})
+    if J_fixed is not None:
+        held[0] = J_fixed
+    size = 6 if with_tc else 5
+    free_idx = np.array([i for i in range(size) if i not in held])
+    base = np.asarray(p_start, dtype=float)[:size].copy()
+    for i, v in held.items():
+        base[i] = v
     J_ref = J_fixed if J_fixed is not None else p_start[0]
     dt_int = min(2e-3, 2 * math.pi * math.sqrt(J_ref / mgl) / 100)
-    free0 = 0 if J_fixed is None else 1
 
     def full(rows):
-        P = np.atleast_2d(np.asarray(rows, dtype=float))
-        return P if J_fixed is None else np.column_stack([np.full(len(P), J_fixed), P])
+        P = np.tile(base, (len(rows), 1))
+        P[:, free_idx] = np.asarray(rows, dtype=float)
+        return P
 
     def model(rows):
         P = full(rows)
@@ -424,9 +394,9 @@ def _fit_model(w: _Window, rig: RigParams, p_start, with_tc: bool, J_fixed: floa
 
     phi0 = p_start[2]
     scale = np.array([J_ref, max(p_start[1], 1e-4), max(abs(phi0), 0.05), max(abs(phi0) * 5, 0.1), w.gain * 0.05]
-                     + ([0.01 * mgl] if with_tc else []))[free0:]
-    lo = np.array([0.1 * J_ref, 0.0, -np.inf, -np.inf, -np.inf] + ([0.0] if with_tc else []))[free0:]
-    hi = np.array([10 * J_ref, np.inf, np.inf, np.inf, np.inf] + ([np.inf] if with_tc else []))[free0:]
+                     + ([0.01 * mgl] if with_tc else []))[free_idx]
+    lo = np.array([0.1 * J_ref, 0.0, -np.inf, -np.inf, -np.inf] + ([0.0] if with_tc else []))[free_idx]
+    hi = np.array([10 * J_ref, np.inf, np.inf, np.inf, np.inf] + ([np.inf] if with_tc else []))[free_idx]
 
     def fun(p):
         return model([p])[0] - w.yw
@@ -436,13 +406,90 @@ def _fit_model(w: _Window, rig: RigParams, p_start, with_tc: bool, J_fixed: floa
         out = model([p] + [p + h[i] * np.eye(p.size)[i] for i in range(p.size)])
         return ((out[1:] - out[0]) / h[:, None]).T
 
-    x0 = np.clip(np.asarray(p_start, dtype=float)[free0:], lo + 1e-12 * scale, hi)
+    x0 = np.clip(base[free_idx], lo + 1e-12 * scale, hi)
     sol = least_squares(fun, x0, jac=jac, bounds=(lo, hi), x_scale=scale, xtol=1e-8, ftol=1e-10,
                         max_nfev=30 if with_tc else 60)
-    cov, dof = covariance_from_jacobian(sol.jac, sol.fun, sol.x.size)
-    if J_fixed is not None:   # the full layout, J_p without spread
-        cov = np.pad(cov, ((1, 0), (1, 0)))
+    cov_free, dof = covariance_from_jacobian(sol.jac, sol.fun, sol.x.size)
+    cov = np.zeros((size, size))
+    cov[np.ix_(free_idx, free_idx)] = cov_free
     return sol, cov, dof, full([sol.x])[0]
+
+
+def _profile_ci(w: _Window, rig: RigParams, chosen, J_fixed, index: int):
+    """The likelihood-ratio 95 % interval of parameter ``index`` (> 0) of the joint-friction fit, and
+    the best fit the search met: ``((low, high), fit)``.
+
+    The interval is the values at which the residual sum of squares, the other parameters refitted,
+    stays within t^2 s^2 of the optimum's (t the 97.5 % quantile, s^2 the optimum's RSS / dof). The
+    stick-slip model's likelihood is not one well: where a small change of b or tau_c decides whether
+    the pendulum swings once more before it sticks, the profile has a narrow well and, beside it, a
+    broad valley of the other count of swings; a Jacobian at the optimum sees the well alone and gave
+    intervals ten times too narrow (a quarter of the 10 deg, 100 Hz, point-mass recordings with
+    0.5 mN m of joint friction, none holding the truth). So the profile is scanned outward at
+    doubling distances (from the Jacobian's half-width) up to the span at which the recording cannot
+    tell the parameter (:data:`UNDECIDED_RATIO`), and the outermost point inside is refined by
+    bisection against the next one out; an interval that reaches the scan's end is that wide (the
+    caller's undecided test then says so).
+    """
+    from scipy import stats
+
+    sol, cov, dof, x = chosen
+    rss0 = float(sol.fun @ sol.fun)
+    target = rss0 + stats.t.ppf(0.5 + 0.95 / 2, dof) ** 2 * rss0 / dof
+    v0 = float(x[index])
+    sd = math.sqrt(max(cov[index, index], 0.0)) or 0.01 * v0
+    best = [chosen, rss0]
+    start = [x]
+
+    def inside(v):   # (each point's fit starts from the last one's: a short walk along the valley)
+        f = _fit_model(w, rig, start[0], True, J_fixed, {index: v})
+        start[0] = f[3]
+        r = float(f[0].fun @ f[0].fun)
+        if r < best[1]:
+            best[:] = [f, r]
+        return r < target
+
+    ends = []
+    for up in (False, True):
+        cap = v0 * UNDECIDED_RATIO if up else v0 / UNDECIDED_RATIO
+        points, d = [], 1.96 * sd
+        while True:
+            v = v0 + d if up else v0 - d
+            if (v >= cap) if up else (v <= cap):
+                points.append(cap)
+                break
+            points.append(v)
+            d *= 2
+        start[0] = x
+        ins = [inside(v) for v in points]
+        k = max((i for i, ok in enumerate(ins) if ok), default=-1)
+        if k == len(points) - 1:
+            ends.append(points[k])   # as wide as the scan: the recording cannot tell it
+            continue
+        lo_in, out = (v0 if k < 0 else points[k]), points[k + 1]
+        for _ in range(4):
+            mid = 0.5 * (lo_in + out)
+            lo_in, out = (mid, out) if inside(mid) else (lo_in, mid)
+        ends.append(out)
+    return (ends[0], ends[1]), best[0]
+
+
+def _profiles(w: _Window, rig: RigParams, coul, J_fixed):
+    """The joint-friction fit's profile intervals of b and tau_c: ``(fit, {index: (low, high)})``;
+    where the search met a better optimum (the other count of swings) the fit moves there and the
+    profiles are taken again (once)."""
+    for _ in range(2):
+        rss = float(coul[0].fun @ coul[0].fun)
+        out, moved = {}, None
+        for i in (1, 5):
+            out[i], f = _profile_ci(w, rig, coul, J_fixed, i)
+            if float(f[0].fun @ f[0].fun) < rss * (1 - 1e-9):
+                moved = f
+                break
+        if moved is None:
+            return coul, out
+        coul = _fit_model(w, rig, moved[3], True, J_fixed)   # all free again from the better point
+    return coul, out
 
 
 def fit_swing(rec: Recording, rig: RigParams = THESIS_RIG, joint: str = "auto", inertia: str = "fit") -> SwingResult:
@@ -477,7 +524,7 @@ def fit_swing(rec: Recording, rig: RigParams = THESIS_RIG, joint: str = "auto", 
     if not isinstance(rig, RigParams):
         raise ValueError(f"rig must be a RigParams, got {rig!r}")
     w = _window(rec, rig)
-    J0, b0, phi0, phid0 = _starting_values(w, rig)
+    J0, b0, phi0, phid0, coulomb0 = _starting_values(w, rig)
     p0 = np.array([J0, b0, phi0, phid0, w.rest])
     free = _fit_model(w, rig, p0, False, None)
     J_fixed = rig.pivot_inertia if inertia == "config" else None
@@ -492,21 +539,38 @@ def fit_swing(rec: Recording, rig: RigParams = THESIS_RIG, joint: str = "auto", 
         mgl = rig.m * rig.g * rig.L
         starts = [np.concatenate([visc[3] * [1, share, 1, 1, 1], [level * mgl]]) for share, level in ((1.0, 0.02),
                                                                                                       (0.5, 0.01))]
+        if coulomb0 is not None:   # the equation-error fit with the friction's term, from the recording's start
+            Jc, bc, tc = coulomb0
+            starts.append(np.array([Jc if J_fixed is None else J_fixed, bc, phi0, phid0, w.rest, tc]))
         coul = min((_fit_model(w, rig, p, True, J_fixed) for p in starts), key=lambda f: float(f[0].fun @ f[0].fun))
         n_free = 5 if J_fixed is None else 4
         f_p = nested_f_test(rss_v, n_free, float(coul[0].fun @ coul[0].fun), n_free + 1, w.tw.size)[1]
     use_c = joint == "coulomb" or (joint == "auto" and f_p is not None and f_p < _F_P and coul[3][5] > 0)
-    return _result(rec, rig, w, coul if use_c else visc, free, use_c, inertia, joint, white_v, f_p)
+    profiles = {}
+    if use_c:
+        coul, profiles = _profiles(w, rig, coul, J_fixed)
+    return _result(rec, rig, w, coul if use_c else visc, free, use_c, inertia, joint, white_v, f_p, profiles)
 
 
-def _result(rec, rig, w, chosen, free, use_c, inertia, joint, white_v, f_p) -> SwingResult:
+def _positive(name, x, cov, index, unit, dof, profiles) -> Estimate:
+    """The estimate of positive parameter ``index``: its interval the profile's when one was taken
+    (:func:`_profile_ci`), else the Jacobian's on the log scale."""
+    std = math.sqrt(max(cov[index, index], 0))
+    if index not in profiles:
+        return Estimate.positive(name, x[index], std, unit, dof)
+    lo, hi = profiles[index]
+    return Estimate(name, float(x[index]), std, min(lo, float(x[index])), max(hi, float(x[index])), unit)
+
+
+def _result(rec, rig, w, chosen, free, use_c, inertia, joint, white_v, f_p, profiles=None) -> SwingResult:
     sol, cov, dof, x = chosen
     m, g, L = rig.m, rig.g, rig.L
     mgl = m * g * L
-    b = Estimate.positive("b", x[1], math.sqrt(max(cov[1, 1], 0)), "N m s/rad", dof)
+    profiles = profiles or {}
+    b = _positive("b", x, cov, 1, "N m s/rad", dof, profiles)
     J = Estimate.positive("J_p", x[0], math.sqrt(max(cov[0, 0], 0)), "kg m^2", dof)
     I_cm = Estimate("I_cm", x[0] - m * L * L, J.std, J.ci_low - m * L * L, J.ci_high - m * L * L, "kg m^2")
-    tau = Estimate.positive("tau_c", x[5], math.sqrt(max(cov[5, 5], 0)), "N m", dof) if use_c else None
+    tau = _positive("tau_c", x, cov, 5, "N m", dof, profiles) if use_c else None
     zeta = derived("zeta", lambda q: q[1] / (2 * math.sqrt(q[0] * mgl)), x, cov, "", dof).value
     flags, notes = list(w.flags), list(w.notes)
     white = ljung_box(sol.fun)[1]

@@ -300,14 +300,19 @@ def run_coverage(args) -> int:
         raise ValueError(f"--workers must be an integer between 1 and 256, got {args.workers}")
     from pendulab.cosim.balance.cluster import close_quietly, open_client
 
+    def progress(cell):   # one line a finished cell, on stderr (what stands if a long grid is stopped)
+        from pendulab.analysis.jsonio import dumps
+
+        print(f"cell done: {cell.cell.label()} {dumps(cell.to_dict(), indent=None)}", file=sys.stderr, flush=True)
+
     client, cluster = open_client(args.dask, args.workers)
     try:
         if args.experiment == "ramp-step":
             result = base_coverage_study(BASE_FULL_GRID if args.grid == "full" else BASE_QUICK_GRID, args.recordings,
-                                         args.seed, client)
+                                         args.seed, client, progress)
         else:
             result = coverage_study(FULL_GRID if args.grid == "full" else QUICK_GRID, args.recordings, args.seed,
-                                    client)
+                                    client, progress)
     finally:
         close_quietly(client, cluster)
     if args.out:
