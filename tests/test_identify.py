@@ -280,13 +280,14 @@ def test_report_section_renders(tmp_path, mplcleanup):
     assert math.isfinite(d["study"]["stable_b_range"][0])
 
 
-def test_the_swing_models_viscous_path_is_the_general_loops_bit_for_bit():
-    """simulate_pendulum's RK4 without the Coulomb bookkeeping (the fit's cost, issue 26) gives what the
-    general loop gives for the same rows when one Coulomb row sends the batch through it."""
+def test_the_swing_models_rows_are_independent_of_their_batch():
+    """simulate_pendulum's rows (the fit's finite-difference Jacobian runs them together) are each what
+    the row alone gives, a Coulomb row beside viscous ones or not."""
     from pendulab.cosim.identify.swing import simulate_pendulum
 
     t = np.linspace(0.0, 3.0, 700)
     rows = np.array([[1.8e-4, 0.004, 0.5, 0.0, 0.0], [2.4e-4, 0.001, -0.7, 0.3, 0.0]])
-    alone = simulate_pendulum(rows, t, 0.0332, 2e-3)                       # the viscous path
+    alone = simulate_pendulum(rows, t, 0.0332, 2e-3)
     mixed = simulate_pendulum(np.vstack([rows, [[2.4e-4, 0.004, 0.5, 0.0, 5e-4]]]), t, 0.0332, 2e-3)
     assert np.array_equal(alone, mixed[:2])
+    assert np.array_equal(mixed[2], simulate_pendulum([[2.4e-4, 0.004, 0.5, 0.0, 5e-4]], t, 0.0332, 2e-3)[0])

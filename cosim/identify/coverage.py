@@ -178,7 +178,8 @@ class CellStudy:
 def run_cells(cell_fn, cells, recordings, seed: int, client=None, on_cell=None) -> tuple:
     """``cell_fn(cell, recordings, seed)`` over every cell (on ``client``, a dask.distributed
     client, one task a cell; else here, in turn), in the cells' order; ``on_cell(result)`` is called
-    as each cell finishes (a long grid's progress, and what stands if it is stopped)."""
+    with each cell's result in that order as it is ready (a long grid's progress, and what stands if
+    it is stopped)."""
     if isinstance(recordings, bool) or not isinstance(recordings, int) or recordings < 1:
         raise ValueError(f"recordings must be a whole number of at least 1, got {recordings!r}")
     if client is None:
@@ -189,10 +190,8 @@ def run_cells(cell_fn, cells, recordings, seed: int, client=None, on_cell=None) 
                 on_cell(out[-1])
         return tuple(out)
     futures = [client.submit(cell_fn, c, recordings, seed, pure=False) for c in cells]
-    if on_cell is not None:
-        from distributed import as_completed
-
-        for f in as_completed(futures):
+    if on_cell is not None:   # in the cells' order (the workers take them in it)
+        for f in futures:
             on_cell(f.result())
     return tuple(client.gather(futures))
 

@@ -1,0 +1,96 @@
+"""The swing fit with hinge Coulomb friction (issue 26): its compiled model follows the stick-slip
+physics, is continuous in its parameters, and its intervals hold where the Jacobian's did not."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from pendulab.cosim.identify import swing as S
+from pendulab.cosim.identify.coverage import CoverageCell, coverage_study, run_cells
+from pendulab.cosim.identify.pendulum import simulate_pendulum
+from pendulab.cosim.identify.simulate import simulate_swing, stick_slip
+from pendulab.cosim.plant.params import THESIS_RIG
+
+MGL = THESIS_RIG.m * THESIS_RIG.g * THESIS_RIG.L
+J_POINT = THESIS_RIG.m * THESIS_RIG.L**2
+J_ROD = 4 / 3 * J_POINT
+
+
+def _reference(J, b, phi0, tau, t_end, dt):
+    t, x, _ = stick_slip(lambda q, u: -MGL * math.sin(q), phi0, 0.0, J, b, (tau,) * 4, t_end, dt_s=dt)
+    return t, x
+
+
+def test_the_viscous_model_is_the_simulators_integrator_at_its_step():
+    t, x = _reference(J_ROD, 0.004, 0.6, 0.0, 3.0, 5e-4)
+    y = simulate_pendulum([[J_ROD, 0.004, 0.6, 0.0, 0.0]], t, MGL, 5e-4)[0]
+    assert np.max(np.abs(y - x)) < 1e-12
+
+
+def test_the_stick_slip_model_converges_to_the_physics_closer_than_the_simulator_at_the_same_step():
+    for J, deg in ((J_POINT, 10.0), (J_ROD, 45.0)):
+        t_ref, x_ref = _reference(J, 0.001, math.radians(deg), 5e-4, 4.0, 1e-5)   # the converged motion
+        te = np.arange(0.0, 4.0, 2e-3)
+        ref = np.interp(te, t_ref, x_ref)
+        model = simulate_pendulum([[J, 0.001, math.radians(deg), 0.0, 5e-4]], te, MGL, 2e-3)[0]
+        t_s, x_s = _reference(J, 0.001, math.radians(deg), 5e-4, 4.0, 2e-3)
+        err_model = np.max(np.abs(model - ref))
+        assert err_model < 3e-6                                      # rad: 2.5 uV at the pot's 0.83 V/rad
+        assert err_model < 0.5 * np.max(np.abs(np.interp(te, t_s, x_s) - ref))
+        assert np.ptp(model[te > 3.0]) == 0.0                         # it sticks, and stays stuck
+
+
+def test_the_stick_slip_model_is_smooth_in_its_parameters_across_stops():
+    """A finite-difference Jacobian reads the physics: the derivative over b is the same across a span
+    of b in which the swing's stops move from step to step (they jumped by fa h^2 before)."""
+    te = np.arange(0.0, 3.0, 5e-3)
+    bs = 0.001 * (1 + np.linspace(-2e-3, 2e-3, 41))
+    Y = simulate_pendulum(np.array([[J_POINT, b, math.radians(10.0), 0.0, 5e-4] for b in bs]), te, MGL, 2e-3)
+    d = np.diff(Y, axis=0) / np.diff(bs)[:, None]
+    assert np.max(np.abs(d - d.mean(0))) < 0.01 * np.max(np.abs(d.mean(0)))
+
+
+def test_a_large_light_swing_with_joint_friction_is_fitted():
+    """The cell that covered b in 1 of 20 (b = 0.001, 0.5 mV, 45 deg rod, 0.5 mN m): the Coulomb fit
+    started from the viscous one fell in a wrong well; the equation-error start with the friction's
+    term finds the optimum."""
+    rec = simulate_swing(THESIS_RIG, b=0.001, I_cm=J_ROD - J_POINT, tau_c_nm=5e-4, angle0_deg=45.0,
+                         rate_hz=1000.0, noise_v=5e-4, t_end_s=8.0, seed=1)
+    r = S.fit_swing(rec, THESIS_RIG)
+    assert r.joint_model == "coulomb" and r.structure_ok
+    assert r.b.contains(0.001) and abs(r.b.value / 0.001 - 1) < 0.01
+    assert r.tau_c.contains(5e-4) and r.I_cm.contains(J_ROD - J_POINT)
+
+
+def test_the_profile_interval_holds_where_the_jacobians_was_ten_times_too_narrow():
+    """A 10 deg, 100 Hz point-mass swing whose optimum sits in the narrow well (one swing more or
+    less before it sticks): the Jacobian's interval is +/-1.5 % and misses the truth by 7 %; the
+    profile's reaches the broad valley where the truth is."""
+    rec = simulate_swing(THESIS_RIG, b=0.001, I_cm=0.0, tau_c_nm=5e-4, angle0_deg=10.0, rate_hz=100.0,
+                         noise_v=5e-4, t_end_s=8.0, seed=111)
+    r = S.fit_swing(rec, THESIS_RIG)
+    assert r.joint_model == "coulomb"
+    jacobian = S.Estimate.positive("b", r.b.value, r.b.std, "N m s/rad")
+    assert not jacobian.contains(0.001) and jacobian.relative_halfwidth < 0.03
+    assert r.b.contains(0.001) and r.b.ci_low < r.b.value < r.b.ci_high
+    assert r.b.relative_halfwidth > 3 * jacobian.relative_halfwidth
+    assert r.tau_c.contains(5e-4)
+
+
+def test_a_viscous_fit_keeps_the_jacobians_interval():
+    rec = simulate_swing(THESIS_RIG, b=0.004, noise_v=1e-3, seed=2)
+    r = S.fit_swing(rec, THESIS_RIG)
+    assert r.joint_model == "viscous"
+    assert r.b == S.Estimate.positive("b", r.b.value, r.b.std, "N m s/rad", r.t_s.size - 5)
+
+
+def test_run_cells_reports_each_cell_as_it_finishes():
+    seen = []
+    res = coverage_study({"b": (0.004,), "noise_v": (1e-3,), "rate_hz": (1000.0,), "angle_deg": (30.0,),
+                          "pendulum": ("point", "rod"), "tau_c_nm": (0.0,)}, recordings=1, seed=3,
+                         on_cell=seen.append)
+    assert [c.cell for c in seen] == [c.cell for c in res.cells] == [CoverageCell(0.004, 1e-3, 1000.0, 30.0, p)
+                                                                     for p in ("point", "rod")]
+    assert run_cells(lambda c, n, s: (c, n, s), ["a"], 2, 7, on_cell=seen.append) == (("a", 2, 7),)
+    assert seen[-1] == ("a", 2, 7)
