@@ -23,7 +23,8 @@ from pendulab.analysis.runner import default_runner
 from pendulab.analysis.targets import THESIS_REFERENCES, Comparison, judge
 
 __all__ = ["Characteristic", "Comparison", "measure", "measure_all", "analyze_to_dict", "fit_differentiator",
-           "THESIS_REFERENCES", "rejudge", "measure_cached"]
+           "THESIS_REFERENCES", "rejudge", "measure_cached",
+           "SMOOTH_CIRCUITS", "smooth_characteristic", "bridge_linear_range"]
 
 
 @dataclass(frozen=True)
@@ -124,8 +125,7 @@ def measure_bridge(design=None, runner=None, targets=None) -> Characteristic:
     dc = data.dc
     beta, out, va, vb = dc.scale, dc["out"].real, dc["a"].real, dc["b"].real
     vsat_hi, vsat_lo = float(out.max()), float(out.min())
-    # the linear range: where the output is well inside its saturation levels
-    lin = (out < vsat_hi - 0.05 * (vsat_hi - vsat_lo)) & (out > vsat_lo + 0.05 * (vsat_hi - vsat_lo))
+    lin = _bridge_linear(out)
     slope, intercept = np.polyfit(beta[lin], out[lin], 1)
     resid = out[lin] - (slope * beta[lin] + intercept)
     span = out[lin].max() - out[lin].min()
@@ -139,13 +139,22 @@ def measure_bridge(design=None, runner=None, targets=None) -> Characteristic:
         "diffamp_gain": float(diffamp_gain),
         "saturation_pos_v": vsat_hi,
         "saturation_neg_v": vsat_lo,
-        "linear_range_deg": [float(beta[lin].min()), float(beta[lin].max())],
+        "linear_range_deg": bridge_linear_range(beta, out),
     }
-    comps = judge("bridge", design, figures, targets)
-    return Characteristic("bridge", figures,
-                          table={"x_name": "beta_deg", "y_name": "v_out_v", "x": beta, "y": out},
-                          dynamics={"gain": float(slope), "zeros": [], "poles": []},
-                          comparisons=comps, parts=design.parts())
+    return smooth_characteristic("bridge", design, figures, table=(beta, out), targets=targets)
+
+
+def _bridge_linear(out) -> np.ndarray:
+    """The bridge's linear range: where its output is well inside its saturation levels."""
+    out = np.asarray(out, float)
+    hi, lo = out.max(), out.min()
+    return (out < hi - 0.05 * (hi - lo)) & (out > lo + 0.05 * (hi - lo))
+
+
+def bridge_linear_range(beta, out) -> list:
+    """``[first, last]`` beta [deg] of the bridge's linear range (:func:`_bridge_linear`)."""
+    beta = np.asarray(beta, float)[_bridge_linear(out)]
+    return [float(beta.min()), float(beta.max())]
 
 
 # -- differentiator ---------------------------------------------------------------------------------
@@ -217,15 +226,9 @@ def measure_differentiator(design=None, runner=None, targets=None) -> Characteri
         "offset_v": offset,
         "peak_gain_v_per_v": float(np.abs(h).max()),
     }
-    comps = judge("differentiator", design, figures, targets)
-    return Characteristic(
-        "differentiator", figures,
-        table={"x_name": "v_in_v", "y_name": "v_out_v", "x": [-1.0, 1.0], "y": [0.0, 0.0]},
-        dynamics={"gain": -k, "zeros": [0.0], "poles": [-w1, -w2],
-                  "form": "-kd_s*s/((s/w1_rad_s+1)*(s/w2_rad_s+1))"},
-        curves={"freq_hz": f, "mag": np.abs(h), "phase_deg": np.degrees(np.unwrap(np.angle(h))),
-                "t_s": t, "v_out_v": vout, "v_in_v": tr["in"].real},
-        comparisons=comps, parts=design.parts())
+    curves = {"freq_hz": f, "mag": np.abs(h), "phase_deg": np.degrees(np.unwrap(np.angle(h))),
+              "t_s": t, "v_out_v": vout, "v_in_v": tr["in"].real}
+    return smooth_characteristic("differentiator", design, figures, curves=curves, targets=targets)
 
 
 # -- summer ---------------------------------------------------------------------------------------
@@ -249,11 +252,9 @@ def measure_summer(design=None, runner=None, targets=None) -> Characteristic:
         gains[i - 1] = float(slope)
         offsets.append(float(intercept))
     bw = _bandwidth_hz(data.ac)
-    comps = judge("summer", design, {"gains": gains}, targets)
     # every sweep holds the other inputs at 0 V: each intercept is the output offset
-    return Characteristic("summer", {"gains": gains, "bandwidth_hz": bw, "offset_v": float(np.mean(offsets))},
-                          dynamics={"gains": gains, "poles": [-2 * math.pi * bw], "zeros": []},
-                          comparisons=comps, parts=design.parts())
+    return smooth_characteristic("summer", design, {"gains": gains, "bandwidth_hz": bw,
+                                                    "offset_v": float(np.mean(offsets))}, targets=targets)
 
 
 # -- range limit ----------------------------------------------------------------------------------
@@ -413,11 +414,52 @@ def measure_position_controller(design=None, runner=None, targets=None) -> Chara
         i = 1 if np.ptp(p["in1"].real) > 0 else 2
         g[i] = float(np.polyfit(p[f"in{i}"].real, p["out"].real, 1)[0])
     bw = _bandwidth_hz(data.ac)
-    comps = judge("position_controller", design, {"gp_v_per_v": g[1], "gd_v_per_v": g[2]}, targets)
-    return Characteristic("position_controller",
-                          {"gp_v_per_v": g[1], "gd_v_per_v": g[2], "bandwidth_hz": bw},
-                          dynamics={"gains": [g[1], g[2]], "poles": [-2 * math.pi * bw], "zeros": []},
-                          comparisons=comps, parts=design.parts())
+    return smooth_characteristic("position_controller", design,
+                                 {"gp_v_per_v": g[1], "gd_v_per_v": g[2], "bandwidth_hz": bw}, targets=targets)
+
+
+#: the circuits whose characteristic is smooth in their parts (linear circuits): assembled from
+#: their figures by :func:`smooth_characteristic`, which the Monte Carlo's surrogate predicts
+SMOOTH_CIRCUITS = ("bridge", "differentiator", "summer", "position_controller")
+
+
+def smooth_characteristic(name: str, design, figures: dict, table=None, curves=None,
+                          targets=None) -> Characteristic:
+    """A smooth circuit's :class:`Characteristic` from its figures: the assembly its measurement
+    above ends with, and the one the Monte Carlo's surrogate
+    (:mod:`pendulab.cosim.studies.montecarlo.surrogate`) uses for figures it predicted.
+
+    ``table``: the bridge's static map as ``(beta_deg, v_out_v)``; ``curves`` (plots only)."""
+    curves = {} if curves is None else curves
+    if name == "bridge":
+        beta, out = table
+        return Characteristic("bridge", figures,
+                              table={"x_name": "beta_deg", "y_name": "v_out_v", "x": beta, "y": out},
+                              dynamics={"gain": float(figures["gain_v_per_deg"]), "zeros": [], "poles": []},
+                              curves=curves, comparisons=judge("bridge", design, figures, targets),
+                              parts=design.parts())
+    if name == "differentiator":
+        k, w1, w2 = figures["kd_s"], figures["w1_rad_s"], figures["w2_rad_s"]
+        return Characteristic(
+            "differentiator", figures,
+            table={"x_name": "v_in_v", "y_name": "v_out_v", "x": [-1.0, 1.0], "y": [0.0, 0.0]},
+            dynamics={"gain": -k, "zeros": [0.0], "poles": [-w1, -w2],
+                      "form": "-kd_s*s/((s/w1_rad_s+1)*(s/w2_rad_s+1))"},
+            curves=curves, comparisons=judge("differentiator", design, figures, targets), parts=design.parts())
+    if name == "summer":
+        gains, bw = list(figures["gains"]), figures["bandwidth_hz"]
+        return Characteristic("summer", figures,
+                              dynamics={"gains": gains, "poles": [-2 * math.pi * bw], "zeros": []},
+                              curves=curves, comparisons=judge("summer", design, {"gains": gains}, targets),
+                              parts=design.parts())
+    if name == "position_controller":
+        gp, gd, bw = figures["gp_v_per_v"], figures["gd_v_per_v"], figures["bandwidth_hz"]
+        return Characteristic("position_controller", figures,
+                              dynamics={"gains": [gp, gd], "poles": [-2 * math.pi * bw], "zeros": []},
+                              curves=curves, comparisons=judge("position_controller", design,
+                                                               {"gp_v_per_v": gp, "gd_v_per_v": gd}, targets),
+                              parts=design.parts())
+    raise ValueError(f"{name!r} is not a smooth circuit; smooth circuits: {', '.join(SMOOTH_CIRCUITS)}")
 
 
 MEASURES = {

@@ -50,6 +50,14 @@ def register(subparsers) -> None:
     m.add_argument("--calibrate", action="store_true",
                    help="K_sys calibrated to the nominal circuits as measured in ngspice, as 'cosim --calibrate' "
                         "(the bridge's loaded slope and the differentiator's K_d): the bench's calibration")
+    m.add_argument("--surrogate", choices=("auto", "on", "off"), default="auto",
+                   help="predict the random samples' smooth circuits (bridge, differentiator, summer, position "
+                        "controller) from a fit of ngspice runs across the tolerance box, the range limit and "
+                        "dead zone still measured, and check --check samples on full ngspice; auto (default): "
+                        "from 1000 samples; off: every circuit of every sample in ngspice (the reference)")
+    m.add_argument("--check", type=int, default=200, metavar="N",
+                   help="with the surrogate: random samples run again on full ngspice, every verdict compared "
+                        "(default 200)")
     m.add_argument("--json", action="store_true", help="print the result as JSON")
     m.add_argument("--out", metavar="DIR", help="write montecarlo.json, yield.csv and histograms to DIR")
     add_config_argument(m)
@@ -78,12 +86,13 @@ def run_config_check(args) -> int:
 def run_montecarlo_command(args) -> int:
     from pendulab.circuits.atomic import check_output_dir
     from pendulab.circuits.validation import check_int
-    from pendulab.cosim.studies.montecarlo.run import MAX_SAMPLES, MAX_SEED, MAX_WORKERS
+    from pendulab.cosim.studies.montecarlo.run import MAX_SAMPLES, MAX_SEED, MAX_WORKERS, SURROGATE_FROM
     from pendulab.cosim.studies.montecarlo.samples import check_dask_address
     from pendulab.cosim.studies.montecarlo import parse_tolerances, run_montecarlo
     from pendulab.progress import progress_bar
 
     check_int("--samples", args.samples, 1, MAX_SAMPLES)
+    check_int("--check", args.check, 0, MAX_SAMPLES)
     check_int("--seed", args.seed, 0, MAX_SEED)
     check_int("--workers", args.workers, 1, MAX_WORKERS)
     if args.dask is not None:
@@ -106,7 +115,14 @@ def run_montecarlo_command(args) -> int:
 
         result = run_montecarlo(config, samples=args.samples, seed=args.seed, tolerances=tolerances,
                                 workers=args.workers, dask=args.dask, corners=not args.no_corners,
-                                progress=progress if bar.shown else None, trim=args.trim)
+                                progress=progress if bar.shown else None, trim=args.trim,
+                                surrogate=args.surrogate == "on" or (args.surrogate == "auto"
+                                                                      and args.samples >= SURROGATE_FROM),
+                                check=args.check)
+    differ = (result.surrogate or {}).get("verdicts_differ") or []
+    if differ:
+        print(f"pendulab: montecarlo: the surrogate's verdicts differ from full ngspice on {len(differ)} of "
+              f"{result.surrogate['n_checked']} checked samples; rerun with --surrogate off", file=sys.stderr)
     for r in result.retries():
         print(f"pendulab: montecarlo: {r['kind']} sample {r['label']} took {r['attempts']} attempts"
               + (f" ({'; '.join(r['causes'])})" if r["causes"] else ""), file=sys.stderr)

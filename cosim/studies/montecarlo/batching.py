@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from pendulab.cosim.studies.montecarlo.samples import (SampleOutcome, _Cancelled, _first_line, _MeasurementCache,
                                                        _scalars, with_cosim)
 
-__all__ = ["Group", "Plan", "make_plan", "run_group", "evaluate_batch"]
+__all__ = ["Group", "Plan", "make_plan", "run_group", "evaluate_batch", "measure_groups"]
 
 
 @dataclass(frozen=True)
@@ -299,30 +299,17 @@ def _kill(runners):
                 pass
 
 
-def run_threads(specs, workers, runners, timeout_s, recycle_after, progress, reuse: bool = True) -> list:
-    """Run ``specs`` on ``workers`` new Runners (or ``runners``), one thread each."""
-    from pendulab.analysis.runner import Runner
+def run_threads(specs, workers, runners, timeout_s, recycle_after, progress, reuse: bool = True,
+                cache=None) -> list:
+    """Run ``specs`` on ``workers`` new Runners (or ``runners``), one thread each. ``cache``: the
+    measurements to take instead of running them (the surrogate's predictions); by default the
+    process's (``reuse``) or none."""
     from pendulab.cosim.studies.montecarlo import samples
 
-    cache = samples.MEASUREMENTS if reuse else None
+    if cache is None:
+        cache = samples.MEASUREMENTS if reuse else None
     plan = make_plan(specs, cache, samples.LOOP_CHUNK)
-    own = runners is None
-    pool_runners = [Runner(timeout_s=timeout_s, recycle_after=recycle_after) for _ in range(workers)] \
-        if own else list(runners)
-    free: queue.Queue = queue.Queue()
-    for r in pool_runners:
-        free.put(r)
-    stop = threading.Event()
-
-    def task(g):
-        if stop.is_set():
-            return None
-        r = free.get()
-        try:
-            return run_group(plan.groups[g], r, timeout_s, stop)
-        finally:
-            free.put(r)
-
+    own, pool_runners, task, stop = _pool(workers, runners, timeout_s, recycle_after, plan.groups)
     book = _Ledger(specs, plan, samples.LOOP_CHUNK)
     ex = cf.ThreadPoolExecutor(max_workers=len(pool_runners), thread_name_prefix="pendulab-mc")
     try:
@@ -353,6 +340,65 @@ def run_threads(specs, workers, runners, timeout_s, recycle_after, progress, reu
             for r in pool_runners:
                 r.close()
     return book.outs
+
+
+def _pool(workers, runners, timeout_s, recycle_after, groups):
+    """The threads' Runners (new ones, or ``runners``), the task that measures group ``g`` on a
+    free one, and the event that stops the tasks not yet started."""
+    from pendulab.analysis.runner import Runner
+
+    own = runners is None
+    pool_runners = [Runner(timeout_s=timeout_s, recycle_after=recycle_after) for _ in range(workers)] \
+        if own else list(runners)
+    free: queue.Queue = queue.Queue()
+    for r in pool_runners:
+        free.put(r)
+    stop = threading.Event()
+
+    def task(g):
+        if stop.is_set():
+            return None
+        r = free.get()
+        try:
+            return run_group(groups[g], r, timeout_s, stop)
+        finally:
+            free.put(r)
+
+    return own, pool_runners, task, stop
+
+
+def measure_groups(groups, workers=1, runners=None, dask=None, timeout_s=60.0, recycle_after=2000) -> list:
+    """Measure ``groups`` (:class:`Group`) on threads' Runners or as dask tasks, as the Monte Carlo
+    measures its samples: a list of :class:`_Measured` per group, in order (the surrogate's
+    training runs, :mod:`.surrogate`)."""
+    groups = list(groups)
+    if dask is not None:
+        client = _connect(dask)
+        token = f"{os.getpid()}-{time.monotonic_ns()}"
+        futs = [client.submit(_dask_group, g, timeout_s, recycle_after, key=f"pendulab-fit-{token}-{k}", pure=False)
+                for k, g in enumerate(groups)]
+        try:
+            return client.gather(futs)
+        except BaseException:
+            client.cancel(futs)
+            raise
+        finally:
+            client.close()
+    own, pool_runners, task, stop = _pool(workers, runners, timeout_s, recycle_after, groups)
+    ex = cf.ThreadPoolExecutor(max_workers=len(pool_runners), thread_name_prefix="pendulab-fit")
+    try:
+        futures = [ex.submit(task, g) for g in range(len(groups))]
+        return [f.result() for f in futures]
+    except BaseException:
+        stop.set()
+        ex.shutdown(wait=False, cancel_futures=True)
+        _kill(pool_runners)
+        raise
+    finally:
+        ex.shutdown(wait=True)
+        if own:
+            for r in pool_runners:
+                r.close()
 
 
 # -- on dask ------------------------------------------------------------------------------------
@@ -389,23 +435,33 @@ def _chunk_outcomes_from(specs, plan_part, lo, results):
     return with_cosim(list(specs), measured)
 
 
-def run_dask(specs, address, timeout_s, recycle_after, progress, reuse: bool = True) -> list:
-    """Run ``specs`` on the dask scheduler at ``address``: a task a group, a task a chunk's loops
-    (depending on its groups' tasks; the groups' tables go from worker to worker). With
-    ``reuse``, designs measured earlier in this process are taken from its cache; what the
-    cluster measures is not kept here (its tables stay on the cluster)."""
+def _connect(address):
+    """A client of the dask scheduler at ``address`` (ValueError, in one line, when it cannot be had)."""
     try:
-        from distributed import Client, as_completed
+        from distributed import Client
     except ImportError:
         raise ValueError("--dask needs dask.distributed: pip install 'pendulab[dask]'") from None
     from pendulab.cosim.studies.montecarlo import samples
 
     samples.check_dask_address(address)
     try:
-        client = Client(address, timeout="5s", set_as_default=False)
+        return Client(address, timeout="5s", set_as_default=False)
     except (OSError, TimeoutError) as exc:
         raise ValueError(f"--dask: cannot connect to a dask scheduler at {address!r}: {exc}") from None
-    cache = samples.MEASUREMENTS if reuse else None
+
+
+def run_dask(specs, address, timeout_s, recycle_after, progress, reuse: bool = True, cache=None) -> list:
+    """Run ``specs`` on the dask scheduler at ``address``: a task a group, a task a chunk's loops
+    (depending on its groups' tasks; the groups' tables go from worker to worker). With
+    ``reuse``, designs measured earlier in this process are taken from its cache (or from
+    ``cache``: the surrogate's predictions); what the cluster measures is not kept here (its
+    tables stay on the cluster)."""
+    from pendulab.cosim.studies.montecarlo import samples
+
+    client = _connect(address)
+    from distributed import as_completed
+    if cache is None:
+        cache = samples.MEASUREMENTS if reuse else None
     chunk = samples.LOOP_CHUNK
     plan = make_plan(specs, cache, chunk)
     outs: list = [None] * len(specs)

@@ -67,6 +67,8 @@ class MonteCarloResult(ResultSet):
     K_design: np.ndarray
     cosim_method: str = ""
     trim: bool = False
+    #: the surrogate's fit and its check against full ngspice (None: every circuit measured)
+    surrogate: dict | None = None
     schema_version: int = field(default=MONTECARLO_SCHEMA_VERSION, init=False)
 
     # -- arrays ------------------------------------------------------------------------------------
@@ -229,6 +231,7 @@ class MonteCarloResult(ResultSet):
             "K_design": self.K_design.tolist(),
             "cosim_method": self.cosim_method,
             "trim": self.trim,
+            "surrogate": self.surrogate,
             "kz_sys": system_gains(self.K_design, self.config.rig).tolist(),
             "sensor_gains_design": _sensor_design(self.config.rig).tolist(),
             "yield": self.yield_table(),
@@ -274,6 +277,7 @@ class MonteCarloResult(ResultSet):
             lines.append(f"  {row['label']:<18} " + " ".join(f"{row['K_ratio'][s]:>9.4f}" for s in STATES)
                          + f" {row['max_real_pole_thesis']:>9.3f} {row['max_real_pole_derived']:>9.3f}"
                          + f" {row['alpha_amplitude_deg']:>8.3g}" + (" fell" if row["fell"] else ""))
+        lines += self._surrogate_lines()
         retried = self.retries()
         if retried:
             lines += ["", f"retried samples ({len(retried)}, a crashed ngspice worker replaced):"]
@@ -286,6 +290,26 @@ class MonteCarloResult(ResultSet):
             if len(fails) > 20:
                 lines.append(f"  ... and {len(fails) - 20} more (see the JSON)")
         return "\n".join(lines)
+
+    def _surrogate_lines(self) -> list[str]:
+        """The surrogate's fit and check in a few lines (none when every circuit was measured)."""
+        s = self.surrogate
+        if not s:
+            return []
+        names = ", ".join(c["circuit"] for c in s["circuits"])
+        lines = ["", f"surrogate: {names} predicted for {s['predicted_samples']} of {self.n_samples} random samples "
+                     f"from a quadratic fit of {s['ngspice_runs']} ngspice runs; range limit and dead zone measured",
+                 f"  checked {s['n_checked']} random samples on full ngspice: verdicts equal on "
+                 f"{s['verdicts_equal']}/{s['n_checked']}, largest K error {100 * s['max_K_relative_error']:.3g} %, "
+                 f"largest alpha-amplitude error {s['max_alpha_amplitude_error_deg']:.3g} deg (loops up in both), every figure "
+                 + ("within its bound" if s["all_within_bound"] else "NOT within its bound")]
+        for d in s["verdicts_differ"][:10]:
+            lines.append(f"  sample {d['index']}: the surrogate's verdict differs ({', '.join(d['verdicts'])}); "
+                         "rerun with the surrogate off (--no-surrogate)")
+        for k, v in s["figures"].items():
+            if not v["within"]:
+                lines.append(f"  {k}: error {v['max_error']:.3g} beyond its bound {v['bound']:.3g}")
+        return lines
 
     def yield_csv(self) -> str:
         rows = ["criterion,passed,of,fraction,low,high"]

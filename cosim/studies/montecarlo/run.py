@@ -21,13 +21,19 @@ from pendulab.cosim.studies.montecarlo.result import MonteCarloResult
 MAX_SAMPLES = 100_000
 MAX_SEED = 2 ** 53
 MAX_WORKERS = 256
+#: random samples the surrogate's check runs again on the full ngspice path (issue 29's 200)
+DEFAULT_CHECK = 200
+#: samples from which ``pendulab montecarlo`` uses the surrogate by default (``--surrogate auto``):
+#: below, its fit's runs (about 780) and its check cost about what it saves
+SURROGATE_FROM = 1000
 
 
 def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: int = 0,
                    tolerances: Tolerances | None = None, workers: int = 1, dask: str | None = None,
                    runners: Sequence | None = None, corners: bool = True, cosim: bool = True,
                    progress: ProgressFn | None = None, timeout_s: float = 60.0,
-                   recycle_after: int = 2000, trim: bool = False, reuse: bool = True) -> MonteCarloResult:
+                   recycle_after: int = 2000, trim: bool = False, reuse: bool = True,
+                   surrogate: bool = False, check: int = DEFAULT_CHECK) -> MonteCarloResult:
     """Run the Monte-Carlo tolerance analysis of the configuration's circuits.
 
     Parameters
@@ -69,6 +75,16 @@ def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: 
         parts: the corners share most circuits with the nominal design, and a second run, such
         as the report's trimmed one, shares every circuit it does not trim); False measures
         every circuit of every sample.
+    surrogate : bool
+        Predict the random samples' smooth circuits (bridge, differentiator, summer, position
+        controller) from a quadratic fit of ngspice runs across the tolerance box and the
+        op-amps' DC errors instead of measuring each (:mod:`.surrogate`); the range limit and
+        the dead zone are measured for every sample, the nominal design and the corners in
+        full. False (the default): the per-sample path, every circuit of every sample in
+        ngspice, the reference.
+    check : int
+        With ``surrogate``: random samples run again on the full ngspice path, their verdicts
+        and figures compared with the surrogate's (:attr:`MonteCarloResult.surrogate`); 0: none.
 
     The samples' designs are planned into groups of up to 16 designs of one circuit, each
     measured in one worker call (:mod:`.batching`; several copies of the bench in one ngspice
@@ -92,13 +108,23 @@ def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: 
         Passed on after the runs in progress are stopped; nothing has been written.
     """
     tolerances = _check_arguments(config, samples, seed, workers, dask, tolerances)
+    if not isinstance(check, int) or isinstance(check, bool) or not 0 <= check <= MAX_SAMPLES:
+        raise ValueError(f"check must be an integer between 0 and {MAX_SAMPLES}, got {check!r}")
     nominal_designs = config.circuit_designs()
     specs, n_random, cosim_spec, method = _plan_specs(config, nominal_designs, tolerances, samples, seed,
                                                       corners, trim, cosim)
-    if dask is not None:
-        outs = _run_dask(specs, dask, timeout_s, recycle_after, progress, bool(reuse))
+    def go(todo, cache=None, shown=progress, again=bool(reuse)):
+        if dask is not None:
+            return _run_dask(todo, dask, timeout_s, recycle_after, shown, again, cache)
+        return _run_threads(todo, int(workers), runners, timeout_s, recycle_after, shown, again, cache)
+
+    report = None
+    if surrogate:
+        outs, report = _with_surrogate(specs, n_random, nominal_designs, tolerances, seed, check, config, go,
+                                       dict(workers=int(workers), runners=runners, dask=dask, timeout_s=timeout_s,
+                                            recycle_after=recycle_after))
     else:
-        outs = _run_threads(specs, int(workers), runners, timeout_s, recycle_after, progress, bool(reuse))
+        outs = go(specs)
     if cosim and cosim_spec is None:
         outs, method = _fallback_amplitudes(outs, config)
     nominal, rest = outs[0], outs[1:]
@@ -107,8 +133,35 @@ def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: 
     result = MonteCarloResult(config=config, seed=int(seed), n_samples=int(samples), tolerances=tolerances,
                               parts=tuple(varying_parts(nominal_designs)), nominal=nominal, samples=rand, corners=corn,
                               K_design=np.asarray(config.design.K, dtype=float), cosim_method=method,
-                              trim=bool(trim))
+                              trim=bool(trim), surrogate=report)
     return result
+
+
+def _with_surrogate(specs, n_random, nominal_designs, tolerances, seed, check, config, go, where) -> tuple:
+    """The run with the smooth circuits of the random samples predicted (:mod:`.surrogate`): the
+    fit's ngspice runs, the run itself (``go``), then the check of ``check`` random samples on the
+    full ngspice path. Returns the outcomes and the surrogate's report."""
+    import time
+
+    from pendulab.cosim.studies.montecarlo.batching import measure_groups
+    from pendulab.cosim.studies.montecarlo.surrogate import Surrogate, check_indices, compare, held_cache
+
+    t0 = time.perf_counter()
+    fit = Surrogate.train(nominal_designs, tolerances, seed, lambda groups: measure_groups(groups, **where))
+    randoms = specs[1:1 + n_random]
+    predictions = fit.predict(randoms)
+    t1 = time.perf_counter()
+    outs = go(specs, held_cache(predictions))
+    t2 = time.perf_counter()
+    predicted = [k for k, sp in enumerate(randoms) if sp.designs is not None
+                 and any((name, sp.designs[name]) in predictions for name in fit.fits if name in sp.designs)]
+    idx = check_indices(n_random, predicted, check, seed)
+    measured = go([randoms[k] for k in idx], None, None, False) if idx else []
+    t3 = time.perf_counter()
+    report = {**fit.to_dict(), "predicted_samples": len(predicted),
+              **compare(fit, [outs[1 + k] for k in idx], measured, config),
+              "wall_s": {"fit": t1 - t0, "run": t2 - t1, "check": t3 - t2}}
+    return outs, report
 
 
 def _check_arguments(config, samples, seed, workers, dask, tolerances) -> Tolerances:

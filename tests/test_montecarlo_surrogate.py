@@ -1,0 +1,102 @@
+"""The surrogate Monte Carlo (issue 29, item 4): the smooth circuits predicted from a fit of
+ngspice runs, checked sample by sample against full ngspice."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+from pendulab.analysis.batch import measure_group
+from pendulab.analysis.characteristics import measure
+from pendulab.analysis.runner import Runner
+from pendulab.cli.main import main
+from pendulab.cosim.config import THESIS_CONFIG
+from pendulab.cosim.studies.montecarlo import run_montecarlo, sample_specs
+from pendulab.cosim.studies.montecarlo.batching import _Measured
+from pendulab.cosim.studies.montecarlo.samples import _scalars, evaluate_sample
+from pendulab.cosim.studies.montecarlo.surrogate import VERDICTS, Surrogate, check_indices, verdicts
+
+
+def _in_process(groups):
+    """Each group measured in this process's ngspice (as a worker measures it)."""
+    return [[_Measured(_scalars(g.circuit, f), c) for f, c in measure_group(g.circuit, list(g.designs))]
+            for g in groups]
+
+
+@pytest.fixture(scope="module")
+def position_fit():
+    return Surrogate.train(THESIS_CONFIG.circuit_designs(), THESIS_CONFIG.tolerances, 5, _in_process,
+                           circuits=["position_controller"]).fits["position_controller"]
+
+
+def test_a_fit_predicts_new_designs_within_its_stated_bound(position_fit):
+    """Five samples the fit never saw, measured in ngspice: every figure within the bound."""
+    specs = sample_specs(THESIS_CONFIG.circuit_designs(), THESIS_CONFIG.tolerances, 5, 11)
+    designs = [s.designs["position_controller"] for s in specs]
+    predicted = position_fit.predict(designs)
+    bounds = position_fit.bounds()
+    for d, (scalars, chars) in zip(designs, predicted):
+        ch = measure("position_controller", d)
+        for fig in ("gp_v_per_v", "gd_v_per_v"):
+            assert abs(scalars[fig] - ch.figures[fig]) <= bounds[fig]
+            assert scalars[fig] != ch.figures[fig]          # predicted, not measured
+        assert abs(np.log(scalars["bandwidth_hz"] / ch.figures["bandwidth_hz"])) <= bounds["bandwidth_hz"]
+        assert chars["dynamics"]["gains"] == [scalars["gp_v_per_v"], scalars["gd_v_per_v"]]
+    # the drawn DC errors are inputs: the same parts with another op-amp draw are another point
+    assert position_fit.n_inputs == len(position_fit.parts) + 3
+
+
+def test_the_fit_measures_what_it_does_not_cover(position_fit):
+    nominal = THESIS_CONFIG.circuit_designs()["position_controller"]
+    part = position_fit.parts[0]
+    beyond = nominal.replace(**{part: getattr(nominal, part) * (1 + 1.5 * position_fit.tol[0])})
+    from pendulab.circuits.opamps import opamp_from_name
+
+    other = nominal.replace(opamp=opamp_from_name("ua741_ideal"))
+    assert position_fit.predict([beyond, other, nominal])[:2] == [None, None]
+    assert position_fit.predict([nominal])[0] is not None
+
+
+def test_the_checked_subset_is_drawn_from_the_seed():
+    a = check_indices(1000, range(1000), 200, 3)
+    assert a == check_indices(1000, range(1000), 200, 3) and len(set(a)) == 200
+    assert a != check_indices(1000, range(1000), 200, 4)
+    assert check_indices(10, [1, 4], 200, 3) == [1, 4]
+
+
+@pytest.mark.slow  # 200 samples twice, about 35 s of CPU: the issue's 200-sample subset
+def test_surrogate_verdicts_equal_the_per_sample_path_on_200_samples():
+    """Issue 29's done-when: every verdict of 200 random samples the same on the surrogate as on
+    full ngspice, on the calibrated configuration (where the verdicts split), every figure
+    within its stated bound; two of them on the per-sample path itself (each circuit alone)."""
+    from pendulab.cosim.controller.calibrate import calibrated_params
+    from pendulab.cosim.loop.measured import load_characteristics
+
+    chars = load_characteristics(None, designs=THESIS_CONFIG.circuit_designs())
+    config = THESIS_CONFIG.replace(rig=calibrated_params(THESIS_CONFIG.rig, chars))
+    r = run_montecarlo(config, samples=200, seed=7, workers=2, corners=False, surrogate=True, check=200)
+    s = r.surrogate
+    assert s["n_checked"] == 200 and s["predicted_samples"] == 200
+    assert s["verdicts_differ"] == [] and s["verdicts_equal"] == 200, s["verdicts_differ"]
+    assert s["all_within_bound"], {k: v for k, v in s["figures"].items() if not v["within"]}
+    # the subset means something: the verdicts split, and the predicted figures are not ngspice's
+    v = verdicts(r.samples, config)
+    for j in (2, 3):
+        assert 0 < v[:, j].sum() < 200, VERDICTS[j]
+    assert s["figures"]["bridge.gain_v_per_deg"]["max_error"] > 0
+    assert 0 < s["max_K_relative_error"] < 1e-3
+    assert "verdicts equal on 200/200" in r.text()
+    # the per-sample path (each circuit in its own ngspice run, the loop alone)
+    specs = sample_specs(config.circuit_designs(), config.tolerances, 200, 7)
+    from pendulab.cosim.studies.montecarlo.gains import CosimSpec
+
+    cosim = CosimSpec.for_config(config)
+    with Runner() as runner:
+        for k in s["checked"][:2]:
+            ref = evaluate_sample(dataclasses.replace(specs[k], cosim=cosim), runner, cache=None)
+            assert np.array_equal(verdicts([ref], config)[0], verdicts([r.samples[k]], config)[0])
+
+
+def test_cli_refuses_a_bad_check(capsys):
+    assert main(["montecarlo", "--check", "-1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--check" in err[0]
