@@ -10,10 +10,13 @@ reads a bench of its own (through :class:`Prefetched`).
 
 What it changes, measured on this machine (ms of ngspice CPU a design, one deck of N copies):
 the differentiator 10.8 -> 3.4 (N = 16), the summer 1.9 -> 0.6, the position controller 1.3 ->
-0.34, the bridge 5.1 -> 3.4, the dead zone 10.2 -> 7.5 (N = 4; more copies cost more Newton
-iterations a point, each copy's comparator switching at its own point). The range limit is not
-merged: every copy's relay events would cut the shared time step for all (64 copies ran 4.7x
-slower a copy), so each of its designs runs alone, still in one worker call.
+0.34, the bridge 5.1 -> 3.4. The dead zone is not merged: on the datasheet 741 its table alone
+cost 24.6 ms a design alone and 29.0 ms four to a deck (each copy's comparator switching at its
+own point costs every copy Newton iterations), and its one run carries a fine sweep about its
+own predicted switching point (:func:`pendulab.analysis.characteristics.deadzone_analyses`),
+which the copies cannot share. Nor is the range limit: every copy's relay events would cut the
+shared time step for all (64 copies ran 4.7x slower a copy). Each of their designs runs alone,
+still in one worker call.
 
 The copies' matrix is block diagonal, so each copy's Newton iterates are its own; what the
 others change is when the iteration stops (every copy must converge) and the pivot order. A
@@ -31,7 +34,7 @@ from pendulab.analysis.ngspice import Plot, SimulationData
 __all__ = ["COPIES", "CALL_SIZE", "multi_deck", "split", "Prefetched", "measure_group", "LocalRunner"]
 
 #: copies of each circuit merged into one deck (1: each design alone). See the module docstring.
-COPIES = {"bridge": 16, "differentiator": 16, "summer": 16, "position_controller": 16, "deadzone": 4,
+COPIES = {"bridge": 16, "differentiator": 16, "summer": 16, "position_controller": 16, "deadzone": 1,
           "range_limit": 1}
 #: designs measured per worker call (one request, one reply: the vectors never leave the worker)
 CALL_SIZE = 16
@@ -236,23 +239,6 @@ def _merge_runs(name, designs, pre: Prefetched):
             if getattr(getattr(pre.runner, "session", None), "poisoned", False):
                 raise
             continue
-        if name == "deadzone":
-            # the sweeps across each design's step, merged where the windows are the same
-            last = {d: (save, None) for d in part}
-            for step_v, margin_v in ch.DEADZONE_STAGES:
-                windows: dict = {}
-                for d, (sv, an) in last.items():
-                    held = pre.lookup(d, sv, an)
-                    if held is not None:
-                        windows.setdefault(ch.deadzone_window(held.dc, step_v, margin_v), []).append(d)
-                last = {}
-                for an, ds in windows.items():
-                    if len(ds) > 1:
-                        try:
-                            pre.run_merged(ds, ch.DEADZONE_FINE_SAVE, an)
-                        except Exception:  # noqa: BLE001 - alone, as above
-                            continue
-                        last.update({d: (ch.DEADZONE_FINE_SAVE, an) for d in ds})
 
 
 def measure_group(name: str, designs, merge: bool = True) -> list:

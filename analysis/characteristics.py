@@ -335,6 +335,34 @@ def deadzone_window(dc, step_v: float = FINE_STEP_V, margin_v: float = 1e-3) -> 
     return (DC("VIN", round(k0 * step_v, 12), round(k1 * step_v, 12), step_v),)
 
 
+#: the fine sweep's half-width about the switching point the comparator's DC errors predict [V]
+#: (:func:`predicted_switch_v`, within 3e-8 V of the measured point over 24 samples of the
+#: datasheet 741): 25 points of the fine grid either side, the step's levels read 10 points from it
+PREDICTED_WINDOW_V = 5e-4
+
+
+def predicted_switch_v(design) -> float:
+    """Where the compensator's comparator should switch [V at its input]: its offset voltage plus
+    its inverting input's bias current (ib - ios/2) through Rc (the non-inverting input is
+    grounded). 0 for an op-amp model without DC errors. Only where to look: the switching point
+    itself is read off the fine sweep about it."""
+    e = getattr(design.opamp, "errors", None)
+    if e is None:
+        return 0.0
+    return float(e.vos_v + (e.ib_a - e.ios_a / 2.0) * design.Rc)
+
+
+def deadzone_analyses(design) -> tuple:
+    """The dead zone's runs in one deck: its bench's coarse table, then the fine grid (the last
+    stage's, :data:`FINE_STEP_V`) within :data:`PREDICTED_WINDOW_V` of :func:`predicted_switch_v`.
+    One ngspice run instead of three (the table, then two sweeps bracketing the step from it)."""
+    step = FINE_STEP_V
+    x = predicted_switch_v(design)
+    k0 = math.floor((x - PREDICTED_WINDOW_V) / step + 1e-9)
+    k1 = math.ceil((x + PREDICTED_WINDOW_V) / step - 1e-9)
+    return (*design.bench().analyses, DC("VIN", round(k0 * step, 12), round(k1 * step, 12), step))
+
+
 def deadzone_stages(runner, design, dc):
     """The dead zone's runs across its step after the coarse table ``dc``: the last one's plot."""
     for step_v, margin_v in DEADZONE_STAGES:
@@ -346,7 +374,7 @@ def deadzone_stages(runner, design, dc):
 _LEVEL_POINTS = 10
 
 
-def _switch_point(v, out):
+def _switch_point(v, out, min_step_v: float = 0.0):
     """Where ``out`` crosses halfway between its levels either side of its step (interpolated),
     or None when the sweep does not reach :data:`_LEVEL_POINTS` points past the step on both
     sides. The comparator's step spans about five points of the 20 uV grid (its 200000 gain over
@@ -361,14 +389,18 @@ def _switch_point(v, out):
     if j < n or j + 1 + n >= v.size:
         return None
     lo, hi = out[j - n], out[j + 1 + n]
+    if abs(hi - lo) < min_step_v:  # no step here: a sweep beside it
+        return None
     x, _ = _crossing(v, out, 0.5 * (lo + hi), rising=bool(hi > lo), start=j - n)
     return None if x is None else float(x)
 
 
 def measure_deadzone(design=None, runner=None, targets=None) -> Characteristic:
     design = design or catalog.default_design("deadzone")
-    data = _run(runner, design, SAVES["deadzone"])
-    dc = data.dc
+    data = _run(runner, design, SAVES["deadzone"], deadzone_analyses(design))
+    # the table and the fine sweep, told apart by their spans (not by the plots' order or names)
+    sweeps = sorted((p for p in data.plots if p.kind == "dc"), key=lambda p: float(np.ptp(p.scale)))
+    dc, fine = sweeps[-1], sweeps[0]
     v, out = dc.scale, dc["out"].real
     a3 = dc["xdeadzone.a3"].real
     vmax = float(np.abs(a3).max())
@@ -380,9 +412,14 @@ def measure_deadzone(design=None, runner=None, targets=None) -> Characteristic:
     sat_pos = v[(v > 0) & sat]
     sat_neg = v[(v < 0) & sat]
     # the comparator's switching point, from a fine sweep across it (the table's 5 mV grid
-    # only brackets it); the measured loop keeps the map's step there
-    fine = deadzone_stages(runner, design, dc)
-    switch_v = _switch_point(fine.scale, fine["out"].real)
+    # only brackets it); the measured loop keeps the map's step there. The sweep about the
+    # predicted point first (the same run); where the step is not inside it, the sweeps that
+    # bracket it from the table
+    # (a step there: at least half the table's largest jump, the comparator's V_off step)
+    switch_v = _switch_point(fine.scale, fine["out"].real, 0.5 * float(np.abs(np.diff(out)).max()))
+    if switch_v is None:
+        fine = deadzone_stages(runner, design, dc)
+        switch_v = _switch_point(fine.scale, fine["out"].real)
     if switch_v is None:  # not inside the window: the whole +/-20 mV
         fine = _run(runner, design, DEADZONE_FINE_SAVE, (DC("VIN", -FINE_SPAN_V, FINE_SPAN_V, FINE_STEP_V),)).dc
         switch_v = _switch_point(fine.scale, fine["out"].real)

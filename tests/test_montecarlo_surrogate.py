@@ -63,37 +63,43 @@ def test_the_checked_subset_is_drawn_from_the_seed():
     assert check_indices(10, [1, 4], 200, 3) == [1, 4]
 
 
-@pytest.mark.slow  # 200 samples twice, about 35 s of CPU: the issue's 200-sample subset
+@pytest.mark.slow  # 200 samples on the surrogate and 200 on full ngspice, about 45 s of CPU: the issue's subset
 def test_surrogate_verdicts_equal_the_per_sample_path_on_200_samples():
-    """Issue 29's done-when: every verdict of 200 random samples the same on the surrogate as on
-    full ngspice, on the calibrated configuration (where the verdicts split), every figure
-    within its stated bound; two of them on the per-sample path itself (each circuit alone)."""
+    """Issue 29's done-when: every verdict of 200 random samples the same on the surrogate Monte
+    Carlo (50 of them checked, the guard band measuring those near a threshold, the rest
+    predicted) as on a run measuring every circuit of every sample in ngspice, on the calibrated
+    configuration (where the verdicts split); two of them on the per-sample path itself (each
+    circuit in its own ngspice run, the loop alone)."""
     from pendulab.cosim.controller.calibrate import calibrated_params
     from pendulab.cosim.loop.measured import load_characteristics
+    from pendulab.cosim.studies.montecarlo.gains import CosimSpec
 
     chars = load_characteristics(None, designs=THESIS_CONFIG.circuit_designs())
     config = THESIS_CONFIG.replace(rig=calibrated_params(THESIS_CONFIG.rig, chars))
-    r = run_montecarlo(config, samples=200, seed=7, workers=2, corners=False, surrogate=True, check=200)
-    s = r.surrogate
-    assert s["n_checked"] == 200 and s["predicted_samples"] == 200
-    assert s["verdicts_differ"] == [] and s["verdicts_equal"] == 200, s["verdicts_differ"]
+    sur = run_montecarlo(config, samples=200, seed=7, workers=2, corners=False, surrogate=True, check=50)
+    ref = run_montecarlo(config, samples=200, seed=7, workers=2, corners=False, reuse=False)
+    s = sur.surrogate
+    assert s["n_checked"] == 50 and s["predicted_samples"] == 200
     assert s["all_within_bound"], {k: v for k, v in s["figures"].items() if not v["within"]}
-    # the subset means something: the verdicts split, and the predicted figures are not ngspice's
-    v = verdicts(r.samples, config)
-    for j in (2, 3):
-        assert 0 < v[:, j].sum() < 200, VERDICTS[j]
+    assert 50 <= s["measured_in_full"] < 120          # most samples predicted
+    vs, vr = verdicts(sur.samples, config), verdicts(ref.samples, config)
+    differ = [(o.index, [VERDICTS[j] for j in np.nonzero(a != b)[0]]) for o, a, b in zip(sur.samples, vs, vr)
+              if np.any(a != b)]
+    assert differ == []
+    assert [r["passed"] for r in sur.yield_table()] == [r["passed"] for r in ref.yield_table()]
+    # the comparison means something: the verdicts split, and the predicted figures are not ngspice's
+    for j in (2, 3, 4):
+        assert 0 < vr[:, j].sum() < 200, VERDICTS[j]
     assert s["figures"]["bridge.gain_v_per_deg"]["max_error"] > 0
     assert 0 < s["max_K_relative_error"] < 1e-3
-    assert "verdicts equal on 200/200" in r.text()
-    # the per-sample path (each circuit in its own ngspice run, the loop alone)
+    assert "surrogate: bridge, differentiator, summer, position_controller predicted" in sur.text()
+    # the reference run against the per-sample path itself, on two samples
     specs = sample_specs(config.circuit_designs(), config.tolerances, 200, 7)
-    from pendulab.cosim.studies.montecarlo.gains import CosimSpec
-
     cosim = CosimSpec.for_config(config)
     with Runner() as runner:
-        for k in s["checked"][:2]:
-            ref = evaluate_sample(dataclasses.replace(specs[k], cosim=cosim), runner, cache=None)
-            assert np.array_equal(verdicts([ref], config)[0], verdicts([r.samples[k]], config)[0])
+        for k in (3, 11):
+            one = evaluate_sample(dataclasses.replace(specs[k], cosim=cosim), runner, cache=None)
+            assert np.array_equal(verdicts([one], config)[0], vr[k])
 
 
 def test_cli_refuses_a_bad_check(capsys):

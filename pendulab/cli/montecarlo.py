@@ -121,8 +121,9 @@ def run_montecarlo_command(args) -> int:
                                 check=args.check)
     differ = (result.surrogate or {}).get("verdicts_differ") or []
     if differ:
-        print(f"pendulab: montecarlo: the surrogate's verdicts differ from full ngspice on {len(differ)} of "
-              f"{result.surrogate['n_checked']} checked samples; rerun with --surrogate off", file=sys.stderr)
+        print(f"pendulab: montecarlo: the surrogate's verdicts differed from full ngspice on {len(differ)} of "
+              f"{result.surrogate['n_checked']} checked samples (their full measurement kept); the unchecked "
+              "samples may differ too: --surrogate off measures every sample", file=sys.stderr)
     for r in result.retries():
         print(f"pendulab: montecarlo: {r['kind']} sample {r['label']} took {r['attempts']} attempts"
               + (f" ({'; '.join(r['causes'])})" if r["causes"] else ""), file=sys.stderr)

@@ -303,9 +303,14 @@ class MonteCarloResult(ResultSet):
                  f"{s['verdicts_equal']}/{s['n_checked']}, largest K error {100 * s['max_K_relative_error']:.3g} %, "
                  f"largest alpha-amplitude error {s['max_alpha_amplitude_error_deg']:.3g} deg (loops up in both), every figure "
                  + ("within its bound" if s["all_within_bound"] else "NOT within its bound")]
+        g = s["guard"]
+        lines.append(f"  guard band (pole within {g['margins']['pole_per_s']:.3g} 1/s of 0, amplitude within "
+                     f"{g['margins']['alpha_amplitude_deg']:.3g} deg of a threshold): {g['measured']} more samples "
+                     f"measured on full ngspice, {len(g['verdicts_changed'])} of their verdicts changed; "
+                     f"{s['measured_in_full']} samples in all keep their full measurement")
         for d in s["verdicts_differ"][:10]:
-            lines.append(f"  sample {d['index']}: the surrogate's verdict differs ({', '.join(d['verdicts'])}); "
-                         "rerun with the surrogate off (--no-surrogate)")
+            lines.append(f"  sample {d['index']}: the surrogate's verdict differed ({', '.join(d['verdicts'])}; "
+                         "its full measurement kept)")
         for k, v in s["figures"].items():
             if not v["within"]:
                 lines.append(f"  {k}: error {v['max_error']:.3g} beyond its bound {v['bound']:.3g}")

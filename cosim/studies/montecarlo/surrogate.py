@@ -40,8 +40,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["CircuitFit", "Surrogate", "compare", "verdicts", "check_indices", "VERDICTS",
-           "FIT_RUNS_PER_TERM", "BOUND_FACTOR"]
+__all__ = ["CircuitFit", "Surrogate", "compare", "verdicts", "check_indices", "guard_margins", "near_thresholds",
+           "held_cache", "VERDICTS", "FIT_RUNS_PER_TERM", "BOUND_FACTOR", "GUARD_FACTOR"]
 
 #: training runs a quadratic term (a least-squares fit, over-determined 2.5x)
 FIT_RUNS_PER_TERM = 2.5
@@ -436,12 +436,68 @@ def compare(surrogate: Surrogate, predicted, measured, config) -> dict:
         amp = [abs(a.alpha_amplitude_deg - b.alpha_amplitude_deg) for a, b in ok if not (a.fell or b.fell)
                and math.isfinite(a.alpha_amplitude_deg) and math.isfinite(b.alpha_amplitude_deg)]
         a_err = float(max(amp)) if amp else float("nan")
+        p_err = float(np.nanmax(np.abs(_max_real_poles(Ka, config) - _max_real_poles(Kb, config))))
     else:
-        k_err = a_err = float("nan")
+        k_err = a_err = p_err = float("nan")
     return {"checked": [o.index for o in measured], "n_checked": len(measured),
             "verdicts_equal": len(measured) - len(differ), "verdicts_differ": differ,
             "max_K_relative_error": k_err, "max_alpha_amplitude_error_deg": a_err,
+            "max_pole_error_per_s": p_err,
             "figures": figures, "all_within_bound": all(v["within"] for v in figures.values())}
+
+
+def _max_real_poles(K, config) -> np.ndarray:
+    """The largest real part of the closed-loop poles on each model, shape (n, 2) [1/s]."""
+    from pendulab.cosim.studies.montecarlo.gains import _poles
+
+    cols = []
+    for model in ("thesis", "derived"):
+        p = _poles(np.asarray(K, float).reshape(-1, 4), model, config.rig)
+        cols.append(np.where(np.all(np.isfinite(p), axis=1), p.real.max(axis=1), np.nan))
+    return np.stack(cols, axis=1)
+
+
+#: the guard band: a sample whose predicted verdict lies within GUARD_FACTOR x the check's largest
+#: error of its threshold (at least the floors) is measured on the full ngspice path
+GUARD_FACTOR = 2.0
+GUARD_FLOOR_POLE_PER_S = 0.01
+GUARD_FLOOR_AMPLITUDE_DEG = 0.1
+
+
+def guard_margins(report: dict) -> dict:
+    """The guard band's half-widths from the check's largest errors (:func:`compare`)."""
+    def margin(err, floor):
+        return max(GUARD_FACTOR * err, floor) if math.isfinite(err) else floor
+
+    return {"pole_per_s": margin(report.get("max_pole_error_per_s", math.nan), GUARD_FLOOR_POLE_PER_S),
+            "alpha_amplitude_deg": margin(report.get("max_alpha_amplitude_error_deg", math.nan),
+                                          GUARD_FLOOR_AMPLITUDE_DEG)}
+
+
+def near_thresholds(outcomes, config, margins: dict) -> list[bool]:
+    """Whether each outcome's verdicts lie within ``margins`` of their thresholds: a closed-loop
+    pole's largest real part near 0 on either model, or a loop that stayed up with its alpha
+    amplitude near the yield's 5 deg or near the range limit's trip angles (where it would fall)."""
+    from pendulab.cosim.studies.montecarlo.gains import realised_gains
+    from pendulab.cosim.studies.montecarlo.sampling import SMALL_AMPLITUDE_DEG
+
+    if not outcomes:
+        return []
+    K = np.array([realised_gains(o, config.rig) for o in outcomes]).reshape(-1, 4)
+    poles = np.abs(_max_real_poles(K, config))
+    out = []
+    for o, pr in zip(outcomes, poles):
+        if not o.ok:
+            out.append(False)
+            continue
+        near = bool(np.any(pr < margins["pole_per_s"]))
+        a, m = o.alpha_amplitude_deg, margins["alpha_amplitude_deg"]
+        if not o.fell and math.isfinite(a):
+            rl = o.figures.get("range_limit", {})
+            trip = min(abs(rl.get("trip_pos_deg", math.inf)), abs(rl.get("trip_neg_deg", math.inf)))
+            near |= abs(a - SMALL_AMPLITUDE_DEG) < m or a > trip - m
+        out.append(near)
+    return out
 
 
 def _fig(o, circuit, fig) -> list:
