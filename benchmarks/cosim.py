@@ -725,6 +725,40 @@ def montecarlo_per_call(args):
            cpu_ratio=f"{per_cpu / (cpu / n):.1f}x the batched run's CPU a sample")
 
 
+def montecarlo_surrogate(args):
+    """F, last row: the surrogate Monte Carlo (issue 29, item 4) on the calibrated configuration
+    (K_sys calibrated to the nominal circuits as measured, as ``montecarlo --calibrate``: the
+    verdicts split there), samples + corners, 2 workers: the smooth circuits of the random samples
+    predicted from the fit, the range limit and the dead zone measured, 200 samples checked on full
+    ngspice and the guard band's samples measured too. Wall and CPU (this process and its reaped
+    ngspice workers), the phases' wall, and the check's verdicts."""
+    from pendulab.cosim.config import THESIS_CONFIG
+    from pendulab.cosim.controller.calibrate import calibrated_params
+    from pendulab.cosim.loop.measured import load_characteristics
+    from pendulab.cosim.studies.montecarlo import run_montecarlo
+    from pendulab.cosim.studies.montecarlo.samples import MEASUREMENTS
+
+    n = args.mc_surrogate
+    print(f"\nF. Monte Carlo with the surrogate, {n} samples + corners, 2 workers, calibrated configuration "
+          "(the range limit and dead zone measured for every sample; 200 checked on full ngspice)")
+    chars = load_characteristics(None, designs=THESIS_CONFIG.circuit_designs())
+    config = THESIS_CONFIG.replace(rig=calibrated_params(THESIS_CONFIG.rig, chars))
+    MEASUREMENTS.clear()
+    before, c0, t0 = load(), _cpu_now(), time.perf_counter()
+    res = run_montecarlo(config, samples=n, seed=0, workers=2, corners=True, surrogate=True, check=200)
+    wall, cpu = time.perf_counter() - t0, _cpu_now() - c0
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    s = res.surrogate
+    record("F", f"run_montecarlo --surrogate, {n} samples + corners", float("nan"), wall, wall, before, load(),
+           per_sample_ms=f"{wall / n * 1e3:.1f}", cpu_per_sample_ms=f"{cpu / n * 1e3:.1f}", cpu_s=f"{cpu:.0f}",
+           idle_2_cores_estimate_s=f"{cpu / 2:.0f}", peak_rss_mib=f"{rss:.0f}", failed=res.n_failed,
+           phases_wall_s=" ".join(f"{k} {v:.0f}" for k, v in s["wall_s"].items()),
+           fit_ngspice_runs=s["ngspice_runs"], checked=s["n_checked"],
+           verdicts_equal=f"{s['verdicts_equal']}/{s['n_checked']}", guard_measured=s["guard"]["measured"],
+           guard_verdicts_changed=len(s["guard"]["verdicts_changed"]), measured_in_full=s["measured_in_full"],
+           max_K_error=f"{s['max_K_relative_error']:.2e}", within_bounds=s["all_within_bound"])
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--characteristics", help="JSON of 'pendulab analyze --json' (default: measure now)")
@@ -733,6 +767,8 @@ def main(argv=None) -> int:
     ap.add_argument("--big", action="store_true", help="also batches of 100,000 variants (minutes under load)")
     ap.add_argument("--mc-batched", type=int, default=500,
                     help="samples of section F, the Monte Carlo with many samples per ngspice call")
+    ap.add_argument("--mc-surrogate", type=int, default=10000,
+                    help="samples of section F's surrogate Monte Carlo (issue 29's 10,000; 0: skip it)")
     ap.add_argument("--only", default="ABCDEFGH", help="sections to run, e.g. AB")
     ap.add_argument("--json", help="write every figure to this file")
     ap.add_argument("--batch-child", type=int, help=argparse.SUPPRESS)
@@ -774,7 +810,10 @@ def main(argv=None) -> int:
     if "E" in args.only:
         montecarlo(args)
     if "F" in args.only:
-        montecarlo_per_call(args)
+        if args.mc_batched > 0:
+            montecarlo_per_call(args)
+        if args.mc_surrogate > 0:
+            montecarlo_surrogate(args)
     if "G" in args.only:
         report_row(args)
     if "H" in args.only:
