@@ -1,6 +1,7 @@
 """The surrogate Monte Carlo (issue 29, item 4): the smooth circuits predicted from a fit of
 ngspice runs, checked sample by sample against full ngspice."""
 import dataclasses
+import json
 
 import numpy as np
 import pytest
@@ -93,6 +94,9 @@ def test_surrogate_verdicts_equal_the_per_sample_path_on_200_samples():
     assert s["figures"]["bridge.gain_v_per_deg"]["max_error"] > 0
     assert 0 < s["max_K_relative_error"] < 1e-3
     assert "surrogate: bridge, differentiator, summer, position_controller predicted" in sur.text()
+    from pendulab.analysis.jsonio import dumps
+
+    assert json.loads(dumps(sur.to_dict()))["surrogate"]["checked"] == s["checked"]
     # the reference run against the per-sample path itself, on two samples
     specs = sample_specs(config.circuit_designs(), config.tolerances, 200, 7)
     cosim = CosimSpec.for_config(config)

@@ -301,7 +301,9 @@ class MonteCarloResult(ResultSet):
                      f"from a quadratic fit of {s['ngspice_runs']} ngspice runs; range limit and dead zone measured",
                  f"  checked {s['n_checked']} random samples on full ngspice: verdicts equal on "
                  f"{s['verdicts_equal']}/{s['n_checked']}, largest K error {100 * s['max_K_relative_error']:.3g} %, "
-                 f"largest alpha-amplitude error {s['max_alpha_amplitude_error_deg']:.3g} deg (loops up in both), every figure "
+                 + (f"largest alpha-amplitude error {s['max_alpha_amplitude_error_deg']:.3g} deg (loops up in both), "
+                    if math.isfinite(s["max_alpha_amplitude_error_deg"]) else "no loop up in both, ")
+                 + "every figure "
                  + ("within its bound" if s["all_within_bound"] else "NOT within its bound")]
         g = s["guard"]
         lines.append(f"  guard band (pole within {g['margins']['pole_per_s']:.3g} 1/s of 0, amplitude within "
