@@ -26,12 +26,18 @@ __all__ = ["RangeLimit", "THESIS_POT_GAIN_V_PER_RAD", "THESIS_LIMIT_DEG"]
 THESIS_POT_GAIN_V_PER_RAD = 0.2584   # geared alpha pot [V/rad], Appendix A.1
 THESIS_LIMIT_DEG = 45.0              # trip angle, Appendix A.1 and section 5.1
 #: the bench's slow windows about the design trip angle [deg] (the trip and release land about
-#: +0.4 / -0.35 deg from it; a design's own parts set it, the op-amp's DC errors widen both, RangeLimit.offset_allowance_deg;
+#: +0.4 / -0.35 deg from it; a design's own parts set it, the op-amp's DC errors move it, RangeLimit.predicted_shift_deg;
 #: a crossing outside the windows falls back to the full sweep). They were -2 / +2.5 deg: these
 #: take 22 % fewer points for the same trip points (tests/test_range_limit_bench.py)
 WINDOW_BELOW_DEG = 1.0
 WINDOW_ABOVE_DEG = 1.5
 FAST_FACTOR = 50.0                   # the bench's rate between the windows, in triangle rates
+#: the windows' allowance beyond the comparators' switching angles as the op-amps' DC errors
+#: move them (RangeLimit.predicted_shift_deg, within 0.03 deg of the measured shifts) [deg]. The
+#: windows were widened by twice the largest shift instead (0.9 deg a side for the typical 741):
+#: 576 time points for the first sample of seed 0 instead of 428, the same trips to 0.03 deg
+#: (tests/test_range_limit_bench.py)
+SHIFT_ALLOWANCE_DEG = 0.1
 #: the windowed bench's step, sweep_s / WINDOW_STEPS (0.05 deg at the triangle's rate; the trip and
 #: release points stay within 0.02 deg of the full sweep's 20,000 steps, tests/test_range_limit_bench.py)
 WINDOW_STEPS = 5000
@@ -96,42 +102,53 @@ class RangeLimit(CircuitBase):
         """The trip angle the parts imply, ignoring op-amp offsets [deg]."""
         return math.degrees(self.v_ref / (self.amp_gain * self.pot_gain_v_per_rad))
 
-    def offset_allowance_deg(self) -> float:
-        """How far this design's op-amp DC errors may move the trip angles [deg]: twice the shift of
-        the x10 amplifier's output by its offset voltage (times its noise gain 1 + R_f/R_in) and
-        bias current (through R_f), plus a comparator's offset, referred to alpha. 0 for an op-amp
-        model without DC errors. The datasheet 741's typical errors (1 mV, 80 nA) move the trips
-        by about 0.44 deg, which put the negative release outside the old windows: every design
-        then fell back to the full sweep (0.8 s of CPU a design instead of 13 ms)."""
+    def predicted_shift_deg(self) -> tuple[float, float]:
+        """How far this design's op-amp DC errors move the comparators' switching angles, on the
+        positive and on the negative side [deg, + is toward +alpha]; (0, 0) for an op-amp model
+        without DC errors. The circuit's op-amps share one draw (vos, ib, ios). The x10 amplifier
+        puts out vos (1 + G) + Raf (ib - ios/2) - G V_alpha (G = Raf/Rain); comparator A (alpha >
+        0) switches where that meets -V_ref + vos less its bias current ib + ios/2 through the
+        divider's R_th, comparator B where it meets +V_ref - vos less ib - ios/2 through R_th.
+        Only where to look: the trips and releases are read off the sweep, and one outside its
+        window sends the design to the full sweep. Over eight samples of the datasheet 741 the
+        prediction was within 0.03 deg of the measured shift (the relay's own lag, +0.4 deg on the
+        trip and -0.36 deg on the release, is what the windows' widths are for)."""
         errors = getattr(self.opamp, "errors", None)
         if errors is None:
-            return 0.0
-        shift_v = abs(errors.vos_v) * (2.0 + self.amp_gain) + abs(errors.ib_a) * self.Ra_f
-        return math.degrees(2.0 * shift_v / (self.amp_gain * self.pot_gain_v_per_rad))
+            return 0.0, 0.0
+        G = self.amp_gain
+        r_th = self.Rref_top * self.Rref_bot / (self.Rref_top + self.Rref_bot)
+        vos, i_p, i_n = errors.vos_v, errors.ib_a + errors.ios_a / 2.0, errors.ib_a - errors.ios_a / 2.0
+        pos = vos + (self.Ra_f * i_n + r_th * i_p) / G
+        neg = (vos * (2.0 + G) + (self.Ra_f + r_th) * i_n) / G
+        return tuple(math.degrees(v / self.pot_gain_v_per_rad) for v in (pos, neg))
 
     def sweep_points(self) -> tuple:
         """The bench's alpha sweep as ``((t_s, alpha_deg), ...)`` corners of a piecewise-linear source.
 
         The full triangle 0 -> +A -> -A -> 0 over ``sweep_s`` (``full_sweep``), or the same
-        triangle's rate kept only where the relay can act: from ``WINDOW_BELOW_DEG`` below the
-        design's trip angle (:attr:`design_limit_deg`, from this design's own parts) to
-        ``WINDOW_ABOVE_DEG`` above it, each widened by :meth:`offset_allowance_deg`, and back, on each side, and 50 times that rate in between,
-        stepped at ``sweep_s / WINDOW_STEPS``. The trip and release points come from the same
-        rate as in the full sweep (the relay's coil and the 741s' slew make them rate-dependent),
-        in about a tenth of its points (an eighth of its time). When the
-        windows do not fit inside +/-A the full triangle is used.
+        triangle's rate kept only where the relay can act: on each side, from ``WINDOW_BELOW_DEG``
+        below the angle where its comparator switches (the design's trip angle
+        :attr:`design_limit_deg`, from its own parts, moved by its op-amps' DC errors,
+        :meth:`predicted_shift_deg`) to ``WINDOW_ABOVE_DEG`` above it, each widened by
+        ``SHIFT_ALLOWANCE_DEG``, and back, and 50 times that rate in between, stepped at
+        ``sweep_s / WINDOW_STEPS``. The trip and release points come from the same rate as in the
+        full sweep (the relay's coil and the 741s' slew make them rate-dependent), in about a
+        tenth of its points. When the windows do not fit inside +/-A the full triangle is used.
         """
         A, T = self.sweep_deg, self.sweep_s
         full = ((0.0, 0.0), (T / 4, A), (3 * T / 4, -A), (T, 0.0))
         L = self.design_limit_deg
-        allow = self.offset_allowance_deg()
-        lo, hi = L - WINDOW_BELOW_DEG - allow, min(L + WINDOW_ABOVE_DEG + allow, A)
-        if self.full_sweep or not (0.0 < lo < hi) or L >= A:
+        shift_pos, shift_neg = self.predicted_shift_deg()
+        r = SHIFT_ALLOWANCE_DEG
+        lo_p, hi_p = L + shift_pos - WINDOW_BELOW_DEG - r, min(L + shift_pos + WINDOW_ABOVE_DEG + r, A)
+        lo_n, hi_n = L - shift_neg - WINDOW_BELOW_DEG - r, min(L - shift_neg + WINDOW_ABOVE_DEG + r, A)
+        if self.full_sweep or not (0.0 < lo_p < hi_p) or not (0.0 < lo_n < hi_n) or L >= A:
             return full
         slow = 4.0 * A / T          # [deg/s], the triangle's rate
         fast = FAST_FACTOR * slow
         pts, t = [(0.0, 0.0)], 0.0
-        for target, rate in ((lo, fast), (hi, slow), (lo, slow), (-lo, fast), (-hi, slow), (-lo, slow),
+        for target, rate in ((lo_p, fast), (hi_p, slow), (lo_p, slow), (-lo_n, fast), (-hi_n, slow), (-lo_n, slow),
                              (0.0, fast)):
             t += abs(target - pts[-1][1]) / rate
             pts.append((t, target))

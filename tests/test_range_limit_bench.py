@@ -6,7 +6,7 @@ from pendulab.analysis.characteristics import measure
 from pendulab.analysis.runner import _with_saves
 from pendulab.circuits.catalog import default_design
 from pendulab.circuits.models import Relay
-from pendulab.circuits.range_limit import WINDOW_ABOVE_DEG, WINDOW_BELOW_DEG
+from pendulab.circuits.range_limit import SHIFT_ALLOWANCE_DEG, WINDOW_ABOVE_DEG, WINDOW_BELOW_DEG
 from pendulab.cosim.config import THESIS_CONFIG
 from pendulab.cosim.studies.montecarlo import sample_specs
 
@@ -44,22 +44,41 @@ def test_a_trip_outside_the_windows_falls_back_to_the_full_sweep(runner):
     # a coil 40x slower delays the pull-in by several degrees at the sweep's rate: past the window
     rl = default_design("range_limit").replace(relay=Relay(coil_h=4.0))
     full = measure("range_limit", rl.replace(full_sweep=True), runner).figures
-    assert full["trip_pos_deg"] > rl.design_limit_deg + WINDOW_ABOVE_DEG + rl.offset_allowance_deg()
+    assert full["trip_pos_deg"] > max(a for _, a in rl.sweep_points())
     fast = measure("range_limit", rl, runner).figures
     assert [fast[q] for q in POINTS] == [full[q] for q in POINTS]
 
 
-def test_windows_sit_about_the_design_limit():
+def test_windows_sit_about_the_comparators_switching_angles():
     rl = default_design("range_limit")
     angles = np.array([a for _, a in rl.sweep_points()])
-    L, allow = rl.design_limit_deg, rl.offset_allowance_deg()
-    assert 0.5 < allow < 1.5          # the default datasheet 741's typical V_os and I_b: about 0.9 deg
-    assert angles.max() == pytest.approx(L + WINDOW_ABOVE_DEG + allow)
-    assert angles.min() == pytest.approx(-L - WINDOW_ABOVE_DEG - allow)
-    assert sorted(set(np.round(np.abs(angles), 9)))[1] == pytest.approx(L - WINDOW_BELOW_DEG - allow)
+    L, r = rl.design_limit_deg, SHIFT_ALLOWANCE_DEG
+    pos, neg = rl.predicted_shift_deg()
+    assert 0.1 < abs(pos) < 0.8 and 0.1 < abs(neg) < 0.8   # the typical 741's V_os and I_b: about 0.45 deg
+    assert angles.max() == pytest.approx(L + pos + WINDOW_ABOVE_DEG + r)
+    assert angles.min() == pytest.approx(-(L - neg + WINDOW_ABOVE_DEG + r))
+    inner = sorted(set(np.round(angles, 9)))
+    assert pytest.approx(L + pos - WINDOW_BELOW_DEG - r) in inner
+    assert pytest.approx(-(L - neg - WINDOW_BELOW_DEG - r)) in inner
     from pendulab.circuits.catalog import designs_with_opamp
 
-    assert designs_with_opamp("ua741_ideal")["range_limit"].offset_allowance_deg() == 0.0
+    assert designs_with_opamp("ua741_ideal")["range_limit"].predicted_shift_deg() == (0.0, 0.0)
+
+
+@pytest.mark.parametrize("k", [0, 2])
+def test_the_predicted_shift_is_the_measured_one(runner, k):
+    """The comparators' switching angles as the drawn DC errors move them: the measured trip of a
+    sample against the same parts with error-free op-amps, within 0.05 deg of the prediction."""
+    from pendulab.circuits.opamps import OpAmpErrors
+
+    spec = sample_specs(THESIS_CONFIG.circuit_designs(), THESIS_CONFIG.tolerances, 3, 0)[k]
+    rl = spec.designs["range_limit"]
+    clean = rl.replace(opamp=rl.opamp.replace(drawn=OpAmpErrors(0.0, 0.0, 0.0)))
+    got, ref = measure("range_limit", rl, runner).figures, measure("range_limit", clean, runner).figures
+    pos, neg = rl.predicted_shift_deg()
+    assert got["trip_pos_deg"] - ref["trip_pos_deg"] == pytest.approx(pos, abs=0.05)
+    assert got["trip_neg_deg"] - ref["trip_neg_deg"] == pytest.approx(neg, abs=0.05)
+    assert min(abs(pos), abs(neg)) > 0.3    # these samples' draws move the trips well past the tolerance
 
 
 def test_the_default_741s_offsets_do_not_send_the_bench_to_the_full_sweep(runner, monkeypatch):
