@@ -213,8 +213,14 @@ class CircuitFit:
         for k, y in zip(covered, Y):
             figs, table = self.figures(y)
             ch = smooth_characteristic(self.circuit, designs[k], figs,
-                                       table=None if table is None else (self.table_x, table))
-            out[k] = (_scalars(self.circuit, ch.figures), to_jsonable(ch.to_dict()))
+                                       table=None if table is None else (self.table_x, np.array(table, dtype=float)))
+            d = ch.to_dict()
+            tab = d.pop("table")
+            chars = to_jsonable(d)
+            # the table as arrays, the bridge's beta grid shared (10,000 samples' tables as lists
+            # took about 300 MB): the loop reads either
+            chars["table"] = tab if table is not None else to_jsonable(tab)
+            out[k] = (_scalars(self.circuit, ch.figures), chars)
         return out
 
     def bounds(self) -> dict:
@@ -250,7 +256,8 @@ def _layout(name: str, measured: tuple) -> tuple[tuple, np.ndarray | None]:
         layout.append((k, len(v) if isinstance(v, (list, tuple)) else 0))
     table_x = None
     if name == "bridge":
-        table_x = np.asarray(chars["table"]["x"], float)
+        table_x = np.array(chars["table"]["x"], float)
+        table_x.setflags(write=False)
         layout.append(("table", table_x.size))
     return tuple(layout), table_x
 
