@@ -8,9 +8,12 @@ inertia fitted from the period (the lab gives m and L) and the joint model chose
 true value, with a Wilson interval for that fraction; recordings the fit refuses to decide
 (:attr:`SwingResult.undecided`) are counted apart, since they give no estimate to cover anything.
 
-The grid of issue 26 (:data:`FULL_GRID`: 96 cells) takes about 1.5 s of CPU a recording; with 40
-recordings a cell, an hour and a half on one core. It runs cell by cell on a dask.distributed
-cluster (``client``), or here, one cell after another. :data:`QUICK_GRID` is four cells.
+A recording costs about 0.05 s of CPU (the simulation 0.01-0.03 s; the fit's compiled model,
+:mod:`pendulab.cosim.identify.pendulum`, made a viscous fit 0.01-0.02 s, from 0.5-1 s), and 0.2-0.3 s
+where the fit reports joint Coulomb friction (its profile intervals: a few dozen constrained fits).
+The grid of issue 26 (:data:`FULL_GRID`: 96 cells) at 100 recordings a cell is about 20 minutes of
+CPU. It runs cell by cell on a dask.distributed cluster (``client``), or here, one cell after
+another. :data:`QUICK_GRID` is four cells.
 """
 from __future__ import annotations
 
@@ -225,7 +228,10 @@ class CoverageResult(CellStudy, Result):
                          f"{err:>9} {inert:>9} {tau:>9}{mark}")
         k = sum(c.in_target for c in self.cells)
         lines.append(f"  {k} of {len(self.cells)} cells consistent with covering b in 90-99 % of their decided "
-                     f"recordings (the Wilson interval of each cell's coverage meets 90-99 %)")
+                     f"recordings (the binomial 95 % interval of each cell's coverage, scipy's "
+                     f"binomtest(k, n).proportion_ci by Wilson, meets 90-99 %)")
+        p = sum(bool(c.decided) and TARGET[0] <= c.b_coverage <= TARGET[1] for c in self.cells)
+        lines.append(f"  {p} of {len(self.cells)} cells with their observed coverage of b within 90-99 %")
         return "\n".join(lines)
 
     __str__ = text

@@ -129,12 +129,14 @@ def _register_plan_and_coverage(s) -> None:
     cov.add_argument("--grid", choices=("quick", "full"), default="quick",
                      help="quick: 4 cells (b = 0.004, 0.5 and 5 mV, 1 kHz, 30 deg, point mass and rod); full: the "
                           "96 cells of b 0.001-0.01, 0.5-5 mV, 100 Hz-1 kHz, 10-45 deg, point/rod, with/without "
-                          "joint Coulomb friction (about 1.5 s of CPU a recording: use --dask or --workers)")
+                          "joint Coulomb friction (about 0.05 s of CPU a recording, 0.3 s with joint friction: 20 CPU-minutes at "
+                          "100 recordings; use --dask or --workers)")
     cov.add_argument("--experiment", choices=("swing", "ramp-step"), default="swing",
                      help="swing (the default), or ramp-step: the ramp's and the step's thresholds, T_f and c "
                           "(quick: 4 cells at 1 and 3 mV, c = 0; full: 16 cells, 0.5-5 mV, c = 0 and 0.002; "
                           "about 0.25 s of CPU a recording)")
-    cov.add_argument("--recordings", type=int, default=20, metavar="N", help="simulated recordings a cell (default 20)")
+    cov.add_argument("--recordings", type=int, default=20, metavar="N",
+                     help="simulated recordings a cell (default 20; 100 or more tell 90 %% from 99 %%)")
     cov.add_argument("--seed", type=int, default=0, metavar="N", help="first noise seed (default 0)")
     cov.add_argument("--dask", metavar="ADDRESS", help="run the cells on an existing dask.distributed scheduler")
     cov.add_argument("--workers", type=int, default=1, metavar="N",
