@@ -119,3 +119,18 @@ def test_import_pendulab_is_light_and_offers_a_notebooks_entry_points():
         assert getattr(pendulab, name) is getattr(cosim, name)
     with pytest.raises(AttributeError, match="module 'pendulab' has no attribute 'nothing'"):
         pendulab.nothing
+
+
+def test_cosims_ideal_path_imports_only_what_it_runs(tmp_path):
+    # `pendulab cosim` (ideal, every file but the GIF): the loop's compiled kernel and matplotlib for
+    # its figures, none of spice, the symbolic plant, the optimisers, the cluster or another command
+    loaded = _modules_after(["cosim", "--t-end", "1", "--no-animation", "--json", "--out", str(tmp_path / "c")])
+    assert (tmp_path / "c" / "cosim.png").is_file()   # it ran, and wrote its figure
+    assert {"numba", "matplotlib.figure", "pendulab.cosim.loop.kernels"} <= loaded
+    assert not [m for m in ("PySpice", "sympy", "scipy.optimize", "scipy.signal", "scipy.stats", "scipy.integrate",
+                            "dask", "distributed", "pandas", "matplotlib.pyplot", "tqdm", "schemdraw")
+                if m in loaded]
+    others = {module for module, _ in COMMANDS.values()} - {"pendulab.cli.cosim"}
+    assert not (others & loaded)
+    assert not [m for m in loaded if m.startswith(("pendulab.cosim.balance", "pendulab.cosim.studies",
+                                                   "pendulab.report", "pendulab.schematic"))]
