@@ -391,3 +391,44 @@ def test_a_spice_verification_stops_a_failing_run_once_its_verdict_is_settled(ch
         if lab in early.stopped_s:
             assert not m.passed and not s.passed and early.stopped_s[lab] < u.t_end_s
     assert early.to_dict()["stopped_s"] == early.stopped_s
+
+
+def test_a_spice_verification_on_dask_workers_gives_the_rows_of_one_run_here(characteristics):
+    """verify_in_spice with a client: one task a row on the workers, the same rows in the same
+    order, verdicts and scores, and the CPU of the runs (their ngspice workers' included) counted."""
+    from distributed import Client, LocalCluster
+
+    from pendulab.cosim.balance import search
+
+    u = Uncertainty(t_end_s=1.0, opamp=None)
+    draws = draw_samples(u, 3, 0, THESIS_RIG)
+    K, _ = robust_gains(THESIS_RIG, (0.0035, 0.008))
+    c = Candidate("state_feedback", "state_feedback", K, params=THESIS_RIG, b_range=(0.0035, 0.008))
+    res = evaluate_candidate(c, draws, u, "measured", characteristics, THESIS_RIG)
+    here = search.verify_in_spice(res, draws, u, characteristics, THESIS_RIG, worst=2)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster, \
+            Client(cluster, set_as_default=False) as client:
+        there = search.verify_in_spice(res, draws, u, characteristics, THESIS_RIG, worst=2, client=client)
+    assert [r[0] for r in there.rows] == [r[0] for r in here.rows] == ["nominal"] + [
+        f"sample {w.index}" for w in res.worst(2)]
+    assert [(m.to_dict(), s.to_dict()) for _, _, m, s in there.rows] == \
+        [(m.to_dict(), s.to_dict()) for _, _, m, s in here.rows]
+    assert there.stopped_s == here.stopped_s
+    # three lock steps of 1 s are ~0.1 s of ngspice CPU each, beyond what the calling process spends
+    assert here.cpu_s > 0.1 and there.cpu_s > 0.1 and there.to_dict()["cpu_s"] == there.cpu_s
+
+
+def test_where_the_time_goes_accounts_for_the_whole_search():
+    from pendulab.cosim.balance.result import where_the_time_goes, where_the_time_goes_text
+
+    t = {"design": 1.0, "draw": 0.5, "ceiling": 2.0, "rig change": 3.0, "simulate the thesis": 4.0,
+         "design co-design": 1.5, "simulate co-design screen": 2.0, "spice": 10.0, "spice CPU": 19.0, "total": 26.0}
+    rows = {r["step"]: r for r in where_the_time_goes(t)}
+    assert rows["measured Monte Carlo"]["s"] == 6.0 and rows["designing the gains"]["s"] == 2.5
+    assert rows["spice verification"]["s"] == 10.0 and rows["other"]["s"] == pytest.approx(2.0)
+    assert sum(r["s"] for r in rows.values()) == pytest.approx(26.0)
+    assert sum(r["share"] for r in rows.values()) == pytest.approx(1.0)
+    text = where_the_time_goes_text(t)
+    assert "spice verification 10.0 s (38 %), 19.0 s of CPU in its runs" in text and text.startswith(
+        "where the time goes (26.0 s of wall)")
+    assert where_the_time_goes({}) == [] and "not timed" in where_the_time_goes_text({})

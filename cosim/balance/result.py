@@ -28,6 +28,8 @@ class Verification:
     elapsed_s: float
     #: label -> the time [s] a spice run ended at, its failure settled (verify_in_spice's stop_early)
     stopped_s: dict = field(default_factory=dict)
+    #: CPU [s] of these rows' runs, in the processes that ran them (the dask workers, or here)
+    cpu_s: float = 0.0
 
     @property
     def agree(self) -> bool:
@@ -37,7 +39,7 @@ class Verification:
         return [lab for lab, _, m, s in self.rows if m.passed != s.passed]
 
     def to_dict(self) -> dict:
-        return {"agree": self.agree, "elapsed_s": self.elapsed_s, "stopped_s": dict(self.stopped_s),
+        return {"agree": self.agree, "elapsed_s": self.elapsed_s, "cpu_s": self.cpu_s, "stopped_s": dict(self.stopped_s),
                 "rows": [{"label": lab, "sample": smp.to_dict(), "measured": m.to_dict(), "spice": s.to_dict()}
                          for lab, smp, m, s in self.rows]}
 
@@ -196,7 +198,7 @@ class BalanceResult(Result):
         for title, v in (("chosen", self.verification), ("rig change", self.rig_change_verification)):
             if v is None:
                 continue
-            lines.append(f"spice verification, {title} ({len(v.rows)} runs, {v.elapsed_s:.0f} s): "
+            lines.append(f"spice verification, {title} ({len(v.rows)} runs, {v.cpu_s:.0f} s of CPU): "
                          + ("measured and spice agree on every verdict" if v.agree else
                             "they disagree on " + ", ".join(v.disagreements())))
             for lab, smp, m, s in v.rows:
@@ -208,6 +210,7 @@ class BalanceResult(Result):
                                 if lab in v.stopped_s else ""))
         t = self.timings
         lines.append("")
+        lines.append(where_the_time_goes_text(t))
         lines.append("time: " + ", ".join(f"{k} {v:.1f} s" for k, v in t.items() if isinstance(v, float)))
         return "\n".join(lines)
 
@@ -254,7 +257,8 @@ class BalanceResult(Result):
                 "verification": None if self.verification is None else self.verification.to_dict(),
                 "rig_change_verification": None if self.rig_change_verification is None
                 else self.rig_change_verification.to_dict(),
-                "timings": self.timings, "summary": self.summary(), "opamp_draw": self._opamp_line(),
+                "timings": self.timings, "where_the_time_goes": where_the_time_goes(self.timings),
+                "summary": self.summary(), "opamp_draw": self._opamp_line(),
                 "offset_maps": self.offset_maps, "choice_rule": CHOICE_RULE, "chosen": self._chosen_dict(),
                 **({"ceiling": None, "ceiling_limited": None, "any_controller": None} if self.ceiling is None
                    else self.ceiling.to_dict())}
@@ -295,3 +299,39 @@ def _release_text(deg: float) -> str:
 
 def _pct(v) -> str:
     return "-" if v is None else f"{100 * v:.0f} %"
+
+
+#: the search's timed steps (:func:`pendulab.cosim.balance.search.search_balance`'s ``timings``)
+#: grouped by what a lab waits for, in this order; a key not named here is counted by its prefix
+_TIME_GROUPS = (("measured Monte Carlo", ("simulate ",)), ("rig change", ("rig change",)),
+                ("ceiling", ("ceiling",)), ("designing the gains", ("design",)), ("drawing the samples", ("draw",)),
+                ("spice verification", ("spice",)))
+
+
+def where_the_time_goes(timings: dict) -> list:
+    """The search's wall time by step: ``[{"step", "s", "share"}]`` of ``timings["total"]``, the
+    steps grouped (:data:`_TIME_GROUPS`), the rest of the total as ``"other"`` (measuring the chain,
+    the workers' start, ranking); the spice verification's CPU beside it where it was timed."""
+    total = timings.get("total")
+    if not total:
+        return []
+    out = []
+    for name, prefixes in _TIME_GROUPS:
+        keys = [k for k in timings if k.startswith(prefixes) and k not in ("total", "spice CPU")]
+        if keys:
+            out.append({"step": name, "s": float(sum(timings[k] for k in keys))})
+    out.append({"step": "other", "s": max(0.0, float(total) - sum(r["s"] for r in out))})
+    for r in out:
+        r["share"] = r["s"] / total
+    return out
+
+
+def where_the_time_goes_text(timings: dict) -> str:
+    rows = where_the_time_goes(timings)
+    if not rows:
+        return "where the time goes: not timed"
+    cpu = timings.get("spice CPU")
+    return (f"where the time goes ({timings['total']:.1f} s of wall): " + ", ".join(
+        f"{r['step']} {r['s']:.1f} s ({100 * r['share']:.0f} %)"
+        + (f", {cpu:.1f} s of CPU in its runs" if r["step"] == "spice verification" and cpu else "")
+        for r in rows if r["s"] >= 0.05 or r["step"] != "other"))

@@ -154,40 +154,75 @@ def _spice_score(cs, smp, alpha_limit_deg):
 
 
 def verify_in_spice(result: YieldResult, samples, uncertainty: Uncertainty, characteristics, sensor_params,
-                    worst: int = 10, offset_map=None, stop_early: bool = True) -> Verification:
+                    worst: int = 10, offset_map=None, stop_early: bool = True, client=None) -> Verification:
     """Re-run ``result``'s nominal sample (b as designed, T_f, 3 deg) and its ``worst`` in ``spice``.
 
     ``stop_early``: a sample that fails in ``measured`` runs in spice only until
     :data:`VERIFY_MARGIN_S` after the measured run failed; if spice has failed by then the verdict
     is settled (a failure cannot be undone by the rest of the run: the criterion is |alpha| within
     the limit *throughout*), else the run is repeated whole. Passes always run whole. The rows cut
-    short are in :attr:`Verification.stopped_s`."""
-    from pendulab.cosim.loop import simulate_batch
-
+    short are in :attr:`Verification.stopped_s`. ``client``: a dask.distributed client; each row
+    is then one task on its workers (the rows and verdicts are the same as here)."""
     t0 = time.perf_counter()
+    tasks = _verify_tasks(result, samples, uncertainty, characteristics, sensor_params, worst, offset_map, stop_early)
+    return _verification(_run_rows(tasks, client), time.perf_counter() - t0)
+
+
+def _verify_tasks(result, samples, uncertainty, characteristics, sensor_params, worst, offset_map, stop_early):
+    """The arguments of :func:`_verify_row` for each row of ``result``'s verification."""
     by_index = {s.index: s for s in samples}
     picks = [("nominal", _nominal_sample(uncertainty, sensor_params, 0))]
     picks += [(f"sample {w.index}", by_index[w.index]) for w in result.worst(worst)]
-    rows, stopped = [], {}
+    return [(result.candidate, label, smp, uncertainty, characteristics, sensor_params, offset_map, stop_early)
+            for label, smp in picks]
+
+
+def _verify_row(candidate, label, smp, uncertainty, characteristics, sensor_params, offset_map, stop_early):
+    """One row of a verification, where it runs (here or a dask worker): (label, sample, measured
+    score, spice score, the time spice stopped at or None, the row's CPU seconds)."""
+    from pendulab.cosim.loop import simulate_batch
+
+    c0 = time.process_time()
+    n0 = _ngspice_cpu()
     lim = uncertainty.alpha_limit_deg
-    for label, smp in picks:
-        cm = sample_config(result.candidate, smp, uncertainty, "measured", characteristics, sensor_params, offset_map)
-        mb = simulate_batch([cm])
-        m = score_batch(mb, [smp], lim)[0]
-        cs = sample_config(result.candidate, smp, uncertainty, "spice", None, sensor_params, offset_map)
-        s = None
-        if stop_early and not m.passed:
-            cut = _first_failure_s(mb, lim) + VERIFY_MARGIN_S
-            if cut < cs.t_end_s:
-                s, t_end = _spice_score(cs.replace(t_end_s=cut), smp, lim)
-                if s.passed:   # not failed within the window: the whole run decides
-                    s = None
-                else:
-                    stopped[label] = t_end
-        if s is None:
-            s, _ = _spice_score(cs, smp, lim)
-        rows.append((label, smp, m, s))
-    return Verification(tuple(rows), time.perf_counter() - t0, stopped)
+    cm = sample_config(candidate, smp, uncertainty, "measured", characteristics, sensor_params, offset_map)
+    mb = simulate_batch([cm])
+    m = score_batch(mb, [smp], lim)[0]
+    cs = sample_config(candidate, smp, uncertainty, "spice", None, sensor_params, offset_map)
+    s, stopped = None, None
+    if stop_early and not m.passed:
+        cut = _first_failure_s(mb, lim) + VERIFY_MARGIN_S
+        if cut < cs.t_end_s:
+            s, t_end = _spice_score(cs.replace(t_end_s=cut), smp, lim)
+            if s.passed:   # not failed within the window: the whole run decides
+                s = None
+            else:
+                stopped = t_end
+    if s is None:
+        s, _ = _spice_score(cs, smp, lim)
+    n1 = _ngspice_cpu()
+    return label, smp, m, s, stopped, time.process_time() - c0 + (n1 - n0 if n1 >= n0 else n1)
+
+
+def _ngspice_cpu() -> float:
+    """CPU seconds of this process's ngspice worker (:mod:`pendulab.analysis.runner`), where the
+    spice runs' time goes (0 in a worker itself, whose own CPU is this process's)."""
+    from pendulab.analysis.runner import default_runner, in_worker
+
+    return 0.0 if in_worker() else float(default_runner().call(time.process_time))  # in one: counted here
+
+
+def _run_rows(tasks, client):
+    """:func:`_verify_row` of each task: here, one after the other, or one dask task a row (the
+    workers run them side by side; the rows come back in the tasks' order)."""
+    if client is None:
+        return [_verify_row(*a) for a in tasks]
+    return client.gather([client.submit(_verify_row, *a, pure=False) for a in tasks])
+
+
+def _verification(rows, elapsed_s) -> Verification:
+    return Verification(tuple(r[:4] for r in rows), elapsed_s, {r[0]: r[4] for r in rows if r[4] is not None},
+                        cpu_s=float(sum(r[5] for r in rows)))
 
 
 def score_rig_change(config=None, samples: int = 1000, seed: int = 0, characteristics=None,
@@ -321,11 +356,11 @@ def search_balance(config=None, samples: int = 1000, seed: int = 0, characterist
             if r.candidate.structure != "cascade":
                 say(r.text())
         order = _rank(results)
+        chosen = next(r for r in order if r.candidate.structure != "thesis")
+        ver, ver_rc = _verify(chosen, changed, draws, u, ch, sensor, sc.offsets, timings, say, samples, seed, rig,
+                              client) if verify else (None, None)
     finally:
         close_quietly(client, cluster)
-    chosen = next(r for r in order if r.candidate.structure != "thesis")
-    ver, ver_rc = _verify(chosen, changed, draws, u, ch, sensor, sc.offsets, timings, say, samples, seed, rig) \
-        if verify else (None, None)
     timings["total"] = time.perf_counter() - t_all
     return BalanceResult(tuple(order), changed, ver, u, samples, seed, bstar, timings, ch, sensor,
                          ver_rc, offset_maps={f"{k[:4]}": m.to_dict() for k, m in sc.maps.items()}, ceiling=ceil)
@@ -528,21 +563,29 @@ def _codesign(config, base, sf, draws, n_sub, u, offsets, client, timings, say) 
     return [dataclasses.replace(r, candidate=dataclasses.replace(r.candidate, notes=r.candidate.notes + note))]
 
 
-def _verify(chosen, changed, draws, u, ch, sensor, offsets, timings, say, samples, seed, rig):
-    """The spice verifications of the chosen design (on its own chain) and of the rig change."""
-    ver_rc = None
+def _verify(chosen, changed, draws, u, ch, sensor, offsets, timings, say, samples, seed, rig, client=None):
+    """The spice verifications of the chosen design (on its own chain) and of the rig change: their
+    rows as one set of tasks, so that with a ``client`` the workers run all of them side by side."""
     t0 = time.perf_counter()
     c = chosen.candidate
-    ver = verify_in_spice(chosen, draws, u, c.extras.get("characteristics", ch),
-                          c.params if "differentiator" in c.extras else sensor, offset_map=offsets(c))
-    timings["spice"] = time.perf_counter() - t0
-    say(f"spice: {'agree' if ver.agree else 'disagree on ' + ', '.join(ver.disagreements())}")
+    tasks = _verify_tasks(chosen, draws, u, c.extras.get("characteristics", ch),
+                          c.params if "differentiator" in c.extras else sensor, 10, offsets(c), True)
+    n = len(tasks)
     if changed is not None:
-        t0 = time.perf_counter()
         light = changed.candidate.params
-        ver_rc = verify_in_spice(changed, draw_samples(u, samples, seed, dataclasses.replace(rig, m=light.m)),
-                                 u, ch, light, offset_map=offsets(changed.candidate))
-        timings["spice rig change"] = time.perf_counter() - t0
+        tasks += _verify_tasks(changed, draw_samples(u, samples, seed, dataclasses.replace(rig, m=light.m)),
+                               u, ch, light, 10, offsets(changed.candidate), True)
+    rows = _run_rows(tasks, client)
+    wall = time.perf_counter() - t0
+    # both verifications' elapsed_s is this one step's wall (its rows share the workers); each its own CPU
+    ver = _verification(rows[:n], wall)
+    ver_rc = _verification(rows[n:], wall) if changed is not None else None
+    cpu = float(sum(r[5] for r in rows))
+    timings["spice"] = wall
+    timings["spice CPU"] = cpu
+    say(f"spice: {len(rows)} runs in {wall:.1f} s ({cpu:.1f} s of CPU"
+        + (" on the workers" if client is not None else "") + "); chosen "
+        + ("agree" if ver.agree else "disagree on " + ", ".join(ver.disagreements())))
     return ver, ver_rc
 
 
