@@ -516,7 +516,19 @@ class LoopConfig:
 
     @property
     def scheme(self) -> str:
-        """The integrator ``"auto"`` resolves to: "etd2", or "rk4" with Coulomb friction or ``spice``."""
+        """The integrator ``"auto"`` resolves to: "etd2", or "rk4" with Coulomb friction or ``spice``.
+
+        Why etd2 (issue 29, chosen by error per cost where a step serves every loop; measured in
+        ``benchmarks/cosim.py`` A and B and held by ``tests/test_integrator_default.py``): on the
+        benchmark's ideal loop etd2 at its 20 ms step is 0.031 deg from the converged alpha at
+        10 s and 0.30 deg at 100 s; RK4 at the same 20 ms is closer (0.013 and 0.026 deg) at about
+        the same CPU, but on the measured loop RK4 at 20 ms or 10 ms is unstable (the
+        differentiator's fast modes closed through the plant: the run falls at the range limit)
+        and needs 5 ms, four times the steps, the memory and the time of every batch the Monte
+        Carlo and the balance search run, where etd2 stays at 20 ms (0.085 deg at 10 s). One
+        default for both fidelities keeps a run and its batch alike; a run longer than about 20 s,
+        or one whose alpha matters below a tenth of a degree, should pass ``integrator="rk4"``
+        (at its own auto step: 0.0006 deg at 10 s, 0.0007 deg at 100 s on the ideal loop)."""
         if self.integrator != "auto":
             return self.integrator
         return "rk4" if self.friction == "coulomb" or self.fidelity == "spice" else "etd2"
