@@ -58,10 +58,11 @@ def test_the_fit_measures_what_it_does_not_cover(position_fit):
 
 
 def test_the_checked_subset_is_drawn_from_the_seed():
-    a = check_indices(1000, range(1000), 200, 3)
-    assert a == check_indices(1000, range(1000), 200, 3) and len(set(a)) == 200
-    assert a != check_indices(1000, range(1000), 200, 4)
-    assert check_indices(10, [1, 4], 200, 3) == [1, 4]
+    a = check_indices(range(1000), 200, 3)
+    assert a == check_indices(range(1000), 200, 3) and len(set(a)) == 200
+    assert a != check_indices(range(1000), 200, 4)
+    assert check_indices([1, 4], 200, 3) == [1, 4]
+    assert check_indices(range(10), 0, 3) == []
 
 
 @pytest.mark.slow  # 200 samples on the surrogate and 200 on full ngspice, about 45 s of CPU: the issue's subset
@@ -110,3 +111,22 @@ def test_cli_refuses_a_bad_check(capsys):
     assert main(["montecarlo", "--check", "-1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--check" in err[0]
+
+
+def test_the_guard_band_takes_the_samples_near_a_threshold(runner):
+    """A sample up at 5.05 deg is near the yield's 5 deg (margin 0.1), at 6 deg it is not, near
+    its range limit's trip it is; its poles (max Re 1.3 and 2.0 1/s) are far from 0 either way."""
+    from pendulab.cosim.studies.montecarlo.sampling import SampleSpec
+    from pendulab.cosim.studies.montecarlo.samples import measure_sample
+    from pendulab.cosim.studies.montecarlo.surrogate import guard_margins, near_thresholds
+
+    spec = SampleSpec(0, "nominal", "nominal", THESIS_CONFIG.circuit_designs(), {})
+    o, _ = measure_sample(spec, runner, cache=None)
+    trip = o.figures["range_limit"]["trip_pos_deg"]
+    outs = [dataclasses.replace(o, alpha_amplitude_deg=a, fell=f)
+            for a, f in ((5.05, False), (6.0, False), (trip - 0.05, False), (5.05, True))]
+    margins = guard_margins({"max_pole_error_per_s": 0.001, "max_alpha_amplitude_error_deg": 0.05})
+    assert margins == {"pole_per_s": 0.01, "alpha_amplitude_deg": 0.1}
+    assert near_thresholds(outs, THESIS_CONFIG, margins) == [True, False, True, False]
+    wide = guard_margins({"max_pole_error_per_s": 1.0, "max_alpha_amplitude_error_deg": 0.05})
+    assert near_thresholds(outs[1:2], THESIS_CONFIG, wide) == [True]     # a pole within 2 1/s of 0

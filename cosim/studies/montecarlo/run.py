@@ -158,7 +158,7 @@ def _with_surrogate(specs, n_random, nominal_designs, tolerances, seed, check, c
     t2 = time.perf_counter()
     predicted = [k for k, sp in enumerate(randoms) if sp.designs is not None
                  and any((name, sp.designs[name]) in predictions for name in fit.fits if name in sp.designs)]
-    idx = check_indices(n_random, predicted, check, seed)
+    idx = check_indices(predicted, check, seed)
     measured = go([randoms[k] for k in idx], None, None, False) if idx else []
     report = compare(fit, [outs[1 + k] for k in idx], measured, config)
     t3 = time.perf_counter()

@@ -328,7 +328,7 @@ class Surrogate:
         plans, groups = {}, []
         for name in names:
             nom = nominal_designs[name]
-            ps = [p for c, p, _ in parts if c == name and tolerances.of(_) > 0]
+            ps = [p for c, p, k in parts if c == name and tolerances.of(k) > 0]
             tol = np.array([tolerances.of(k) for c, p, k in parts if c == name and tolerances.of(k) > 0])
             shell = CircuitFit(name, nom, tuple(ps), tol, box, (), np.zeros(0, bool), np.zeros((0, 0)),
                                np.zeros(0), np.zeros(0), 0)
@@ -380,7 +380,7 @@ class Surrogate:
                 "ngspice_runs": self.runs, "circuits": [f.to_dict() for f in self.fits.values()]}
 
 
-def check_indices(n_random: int, eligible, check: int, seed: int) -> list[int]:
+def check_indices(eligible, check: int, seed: int) -> list[int]:
     """The random samples the check runs on full ngspice: ``check`` of ``eligible`` (positions in
     the random samples), drawn from the run's seed apart from the parts' and op-amps' draws."""
     eligible = sorted(eligible)
