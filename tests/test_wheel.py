@@ -33,9 +33,14 @@ def installed(tmp_path_factory):
     assert built.returncode == 0, built.stderr
     wheel = next((tmp / "dist").glob("pendulab-*.whl"))
     env_dir = tmp / "venv"
-    venv.create(env_dir, with_pip=True)
+    # a clean environment without a pip of its own (ensurepip's, about 5 s of CPU): this process's pip
+    # installs into it (``--python``), the wheel with its dependencies from its metadata, beside PyPI's
+    # circuits; --no-compile: the byte-compiling of every dependency's modules was about 28 s of CPU,
+    # and the commands below compile what they import
+    venv.create(env_dir, with_pip=False)
     py = env_dir / "bin" / "python"
-    got = _run([str(py), "-m", "pip", "install", "-q", str(wheel), "circuits"], tmp, timeout=600)
+    got = _run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q", "--no-compile", str(wheel),
+                "circuits"], tmp, timeout=600)
     if got.returncode != 0 and "circuits" in got.stderr and "No matching distribution" in got.stderr:
         pytest.skip("PyPI's circuits package cannot be installed here (no registry)")
     assert got.returncode == 0, got.stderr
