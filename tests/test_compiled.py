@@ -49,23 +49,14 @@ def test_a_batch_row_is_its_single_run_bit_for_bit(kw, monkeypatch):
 
 
 # A specialised kernel is a compile of its own (10-90 s each on a cold cache, the suite's largest
-# cost), so the option sets are checked in three compiles that together take every branch the
-# general kernel's sets above do: the ideal derived plant with its dead zone and traces (in
-# fresh processes, the fixture fresh_processes), the
-# thesis's plant with Coulomb friction, rk4 and a reference (here), and the measured chain with
-# noise, dither, the integrator and the compensator, float32 states without traces (below).
-def test_a_specialised_kernel_gives_the_general_kernels_rows_bit_for_bit():
-    # the options compiled in as constants drop branches and unroll loops, never reorder arithmetic
-    configs = _variants(LoopConfig(t_end_s=2.0, **OPTION_SETS[1]))
-    runs = {}
-    for mode in ("never", "always"):
-        runs[mode] = simulate_batch(configs, specialise=mode == "always")
-    g, s = runs["never"], runs["always"]
-    for name in ("x", "torque_nm", "torque_net_nm", "servo_v", "end_index"):
-        np.testing.assert_array_equal(getattr(s, name), getattr(g, name), err_msg=name)
-    assert s.fell_reason == g.fell_reason
-
-
+# cost), so the option sets are checked in two compiles that together take every branch the
+# general kernel's sets above do: the thesis's plant with Coulomb friction, rk4, a reference and
+# traces (in fresh processes, the fixture fresh_processes: compiled in the first, loaded in the
+# second, each time against the general kernel's rows bit for bit), and the measured chain on the
+# derived plant with its dead zone, noise, dither, the integrator and the compensator, float32
+# states without traces (below). The options compiled in as constants drop branches and unroll
+# loops, never reorder arithmetic. (A third compile, the derived plant's dead zone with traces,
+# took no branch these two do not take.)
 def test_a_specialised_measured_noisy_batch_without_traces_is_the_general_one(characteristics, sensor, monkeypatch):
     configs = _variants(LoopConfig(fidelity="measured", model="derived", characteristics=characteristics,
                                    params=sensor, t_end_s=2.0, compensator=True, integral_gain=-0.3,
@@ -128,23 +119,23 @@ def test_regime_jacobians_are_the_linearised_loop():
 
 
 # one child process, run twice, for both cache tests: the single run's general kernel and a batch's
-# specialised one (the derived plant's dead zone, with traces), which must give the general kernel's
-# rows bit for bit, compiled or loaded
+# specialised one (the thesis's plant with Coulomb friction, rk4, a reference, with traces:
+# OPTION_SETS[1]), which must give the general kernel's rows bit for bit, compiled or loaded
 _CHILD = """
 import numpy as np
-from pendulab.cosim.loop import LoopConfig, simulate, simulate_batch, kernels
+from pendulab.cosim.loop import LoopConfig, SquareWave, simulate, simulate_batch, kernels
 from pendulab.cosim.loop.plan import _pack, _plan
 simulate(LoopConfig(model="derived", t_end_s=1.0))
 k = kernels._kernels()
 general = (sum(k.block.stats.cache_hits.values()), sum(k.block.stats.cache_misses.values()))
-c = LoopConfig(model="derived", friction="deadzone", deadzone_fraction=0.01, t_end_s=2.0)
+c = LoopConfig(model="thesis", friction="coulomb", integrator="rk4", alpha_ref=SquareWave(0.02, 2.0), t_end_s=2.0)
 configs = [c.replace(x0=(0.02 + 0.004 * i, 0, 0.01 * (i % 2), 0), seed=i) for i in range(5)]
 s = simulate_batch(configs, specialise=True)
 g = simulate_batch(configs, specialise=False)
 same = all(np.array_equal(getattr(s, n), getattr(g, n)) for n in ("x", "torque_nm", "torque_net_nm", "servo_v",
                                                                     "end_index")) and s.fell_reason == g.fell_reason
 flags = tuple(int(v) for v in _pack(_plan(configs)).FL)
-blk = kernels._special_block(k.key, flags, 4, True, False, True)  # the one the run used
+blk = kernels._special_block(k.key, flags, 1, False, False, True)  # the one the run used (rk4: no matrices)
 assert kernels._special_block.cache_info().currsize == 1
 print(*general, sum(blk.stats.cache_hits.values()), sum(blk.stats.cache_misses.values()), int(same))
 """
