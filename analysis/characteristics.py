@@ -23,7 +23,8 @@ from pendulab.analysis.runner import default_runner
 from pendulab.analysis.targets import THESIS_REFERENCES, Comparison, judge
 
 __all__ = ["Characteristic", "Comparison", "measure", "measure_all", "analyze_to_dict", "fit_differentiator",
-           "THESIS_REFERENCES", "rejudge", "measure_cached"]
+           "THESIS_REFERENCES", "rejudge", "measure_cached",
+           "SMOOTH_CIRCUITS", "smooth_characteristic", "bridge_linear_range"]
 
 
 @dataclass(frozen=True)
@@ -124,8 +125,7 @@ def measure_bridge(design=None, runner=None, targets=None) -> Characteristic:
     dc = data.dc
     beta, out, va, vb = dc.scale, dc["out"].real, dc["a"].real, dc["b"].real
     vsat_hi, vsat_lo = float(out.max()), float(out.min())
-    # the linear range: where the output is well inside its saturation levels
-    lin = (out < vsat_hi - 0.05 * (vsat_hi - vsat_lo)) & (out > vsat_lo + 0.05 * (vsat_hi - vsat_lo))
+    lin = _bridge_linear(out)
     slope, intercept = np.polyfit(beta[lin], out[lin], 1)
     resid = out[lin] - (slope * beta[lin] + intercept)
     span = out[lin].max() - out[lin].min()
@@ -139,13 +139,22 @@ def measure_bridge(design=None, runner=None, targets=None) -> Characteristic:
         "diffamp_gain": float(diffamp_gain),
         "saturation_pos_v": vsat_hi,
         "saturation_neg_v": vsat_lo,
-        "linear_range_deg": [float(beta[lin].min()), float(beta[lin].max())],
+        "linear_range_deg": bridge_linear_range(beta, out),
     }
-    comps = judge("bridge", design, figures, targets)
-    return Characteristic("bridge", figures,
-                          table={"x_name": "beta_deg", "y_name": "v_out_v", "x": beta, "y": out},
-                          dynamics={"gain": float(slope), "zeros": [], "poles": []},
-                          comparisons=comps, parts=design.parts())
+    return smooth_characteristic("bridge", design, figures, table=(beta, out), targets=targets)
+
+
+def _bridge_linear(out) -> np.ndarray:
+    """The bridge's linear range: where its output is well inside its saturation levels."""
+    out = np.asarray(out, float)
+    hi, lo = out.max(), out.min()
+    return (out < hi - 0.05 * (hi - lo)) & (out > lo + 0.05 * (hi - lo))
+
+
+def bridge_linear_range(beta, out) -> list:
+    """``[first, last]`` beta [deg] of the bridge's linear range (:func:`_bridge_linear`)."""
+    beta = np.asarray(beta, float)[_bridge_linear(out)]
+    return [float(beta.min()), float(beta.max())]
 
 
 # -- differentiator ---------------------------------------------------------------------------------
@@ -217,15 +226,9 @@ def measure_differentiator(design=None, runner=None, targets=None) -> Characteri
         "offset_v": offset,
         "peak_gain_v_per_v": float(np.abs(h).max()),
     }
-    comps = judge("differentiator", design, figures, targets)
-    return Characteristic(
-        "differentiator", figures,
-        table={"x_name": "v_in_v", "y_name": "v_out_v", "x": [-1.0, 1.0], "y": [0.0, 0.0]},
-        dynamics={"gain": -k, "zeros": [0.0], "poles": [-w1, -w2],
-                  "form": "-kd_s*s/((s/w1_rad_s+1)*(s/w2_rad_s+1))"},
-        curves={"freq_hz": f, "mag": np.abs(h), "phase_deg": np.degrees(np.unwrap(np.angle(h))),
-                "t_s": t, "v_out_v": vout, "v_in_v": tr["in"].real},
-        comparisons=comps, parts=design.parts())
+    curves = {"freq_hz": f, "mag": np.abs(h), "phase_deg": np.degrees(np.unwrap(np.angle(h))),
+              "t_s": t, "v_out_v": vout, "v_in_v": tr["in"].real}
+    return smooth_characteristic("differentiator", design, figures, curves=curves, targets=targets)
 
 
 # -- summer ---------------------------------------------------------------------------------------
@@ -249,11 +252,9 @@ def measure_summer(design=None, runner=None, targets=None) -> Characteristic:
         gains[i - 1] = float(slope)
         offsets.append(float(intercept))
     bw = _bandwidth_hz(data.ac)
-    comps = judge("summer", design, {"gains": gains}, targets)
     # every sweep holds the other inputs at 0 V: each intercept is the output offset
-    return Characteristic("summer", {"gains": gains, "bandwidth_hz": bw, "offset_v": float(np.mean(offsets))},
-                          dynamics={"gains": gains, "poles": [-2 * math.pi * bw], "zeros": []},
-                          comparisons=comps, parts=design.parts())
+    return smooth_characteristic("summer", design, {"gains": gains, "bandwidth_hz": bw,
+                                                    "offset_v": float(np.mean(offsets))}, targets=targets)
 
 
 # -- range limit ----------------------------------------------------------------------------------
@@ -334,6 +335,34 @@ def deadzone_window(dc, step_v: float = FINE_STEP_V, margin_v: float = 1e-3) -> 
     return (DC("VIN", round(k0 * step_v, 12), round(k1 * step_v, 12), step_v),)
 
 
+#: the fine sweep's half-width about the switching point the comparator's DC errors predict [V]
+#: (:func:`predicted_switch_v`, within 3e-8 V of the measured point over 24 samples of the
+#: datasheet 741): 25 points of the fine grid either side, the step's levels read 10 points from it
+PREDICTED_WINDOW_V = 5e-4
+
+
+def predicted_switch_v(design) -> float:
+    """Where the compensator's comparator should switch [V at its input]: its offset voltage plus
+    its inverting input's bias current (ib - ios/2) through Rc (the non-inverting input is
+    grounded). 0 for an op-amp model without DC errors. Only where to look: the switching point
+    itself is read off the fine sweep about it."""
+    e = getattr(design.opamp, "errors", None)
+    if e is None:
+        return 0.0
+    return float(e.vos_v + (e.ib_a - e.ios_a / 2.0) * design.Rc)
+
+
+def deadzone_analyses(design) -> tuple:
+    """The dead zone's runs in one deck: its bench's coarse table, then the fine grid (the last
+    stage's, :data:`FINE_STEP_V`) within :data:`PREDICTED_WINDOW_V` of :func:`predicted_switch_v`.
+    One ngspice run instead of three (the table, then two sweeps bracketing the step from it)."""
+    step = FINE_STEP_V
+    x = predicted_switch_v(design)
+    k0 = math.floor((x - PREDICTED_WINDOW_V) / step + 1e-9)
+    k1 = math.ceil((x + PREDICTED_WINDOW_V) / step - 1e-9)
+    return (*design.bench().analyses, DC("VIN", round(k0 * step, 12), round(k1 * step, 12), step))
+
+
 def deadzone_stages(runner, design, dc):
     """The dead zone's runs across its step after the coarse table ``dc``: the last one's plot."""
     for step_v, margin_v in DEADZONE_STAGES:
@@ -345,7 +374,7 @@ def deadzone_stages(runner, design, dc):
 _LEVEL_POINTS = 10
 
 
-def _switch_point(v, out):
+def _switch_point(v, out, min_step_v: float = 0.0):
     """Where ``out`` crosses halfway between its levels either side of its step (interpolated),
     or None when the sweep does not reach :data:`_LEVEL_POINTS` points past the step on both
     sides. The comparator's step spans about five points of the 20 uV grid (its 200000 gain over
@@ -360,14 +389,18 @@ def _switch_point(v, out):
     if j < n or j + 1 + n >= v.size:
         return None
     lo, hi = out[j - n], out[j + 1 + n]
+    if abs(hi - lo) < min_step_v:  # no step here: a sweep beside it
+        return None
     x, _ = _crossing(v, out, 0.5 * (lo + hi), rising=bool(hi > lo), start=j - n)
     return None if x is None else float(x)
 
 
 def measure_deadzone(design=None, runner=None, targets=None) -> Characteristic:
     design = design or catalog.default_design("deadzone")
-    data = _run(runner, design, SAVES["deadzone"])
-    dc = data.dc
+    data = _run(runner, design, SAVES["deadzone"], deadzone_analyses(design))
+    # the table and the fine sweep, told apart by their spans (not by the plots' order or names)
+    sweeps = sorted((p for p in data.plots if p.kind == "dc"), key=lambda p: float(np.ptp(p.scale)))
+    dc, fine = sweeps[-1], sweeps[0]
     v, out = dc.scale, dc["out"].real
     a3 = dc["xdeadzone.a3"].real
     vmax = float(np.abs(a3).max())
@@ -379,9 +412,14 @@ def measure_deadzone(design=None, runner=None, targets=None) -> Characteristic:
     sat_pos = v[(v > 0) & sat]
     sat_neg = v[(v < 0) & sat]
     # the comparator's switching point, from a fine sweep across it (the table's 5 mV grid
-    # only brackets it); the measured loop keeps the map's step there
-    fine = deadzone_stages(runner, design, dc)
-    switch_v = _switch_point(fine.scale, fine["out"].real)
+    # only brackets it); the measured loop keeps the map's step there. The sweep about the
+    # predicted point first (the same run); where the step is not inside it, the sweeps that
+    # bracket it from the table
+    # (a step there: at least half the table's largest jump, the comparator's V_off step)
+    switch_v = _switch_point(fine.scale, fine["out"].real, 0.5 * float(np.abs(np.diff(out)).max()))
+    if switch_v is None:
+        fine = deadzone_stages(runner, design, dc)
+        switch_v = _switch_point(fine.scale, fine["out"].real)
     if switch_v is None:  # not inside the window: the whole +/-20 mV
         fine = _run(runner, design, DEADZONE_FINE_SAVE, (DC("VIN", -FINE_SPAN_V, FINE_SPAN_V, FINE_STEP_V),)).dc
         switch_v = _switch_point(fine.scale, fine["out"].real)
@@ -413,11 +451,52 @@ def measure_position_controller(design=None, runner=None, targets=None) -> Chara
         i = 1 if np.ptp(p["in1"].real) > 0 else 2
         g[i] = float(np.polyfit(p[f"in{i}"].real, p["out"].real, 1)[0])
     bw = _bandwidth_hz(data.ac)
-    comps = judge("position_controller", design, {"gp_v_per_v": g[1], "gd_v_per_v": g[2]}, targets)
-    return Characteristic("position_controller",
-                          {"gp_v_per_v": g[1], "gd_v_per_v": g[2], "bandwidth_hz": bw},
-                          dynamics={"gains": [g[1], g[2]], "poles": [-2 * math.pi * bw], "zeros": []},
-                          comparisons=comps, parts=design.parts())
+    return smooth_characteristic("position_controller", design,
+                                 {"gp_v_per_v": g[1], "gd_v_per_v": g[2], "bandwidth_hz": bw}, targets=targets)
+
+
+#: the circuits whose characteristic is smooth in their parts (linear circuits): assembled from
+#: their figures by :func:`smooth_characteristic`, which the Monte Carlo's surrogate predicts
+SMOOTH_CIRCUITS = ("bridge", "differentiator", "summer", "position_controller")
+
+
+def smooth_characteristic(name: str, design, figures: dict, table=None, curves=None,
+                          targets=None) -> Characteristic:
+    """A smooth circuit's :class:`Characteristic` from its figures: the assembly its measurement
+    above ends with, and the one the Monte Carlo's surrogate
+    (:mod:`pendulab.cosim.studies.montecarlo.surrogate`) uses for figures it predicted.
+
+    ``table``: the bridge's static map as ``(beta_deg, v_out_v)``; ``curves`` (plots only)."""
+    curves = {} if curves is None else curves
+    if name == "bridge":
+        beta, out = table
+        return Characteristic("bridge", figures,
+                              table={"x_name": "beta_deg", "y_name": "v_out_v", "x": beta, "y": out},
+                              dynamics={"gain": float(figures["gain_v_per_deg"]), "zeros": [], "poles": []},
+                              curves=curves, comparisons=judge("bridge", design, figures, targets),
+                              parts=design.parts())
+    if name == "differentiator":
+        k, w1, w2 = figures["kd_s"], figures["w1_rad_s"], figures["w2_rad_s"]
+        return Characteristic(
+            "differentiator", figures,
+            table={"x_name": "v_in_v", "y_name": "v_out_v", "x": [-1.0, 1.0], "y": [0.0, 0.0]},
+            dynamics={"gain": -k, "zeros": [0.0], "poles": [-w1, -w2],
+                      "form": "-kd_s*s/((s/w1_rad_s+1)*(s/w2_rad_s+1))"},
+            curves=curves, comparisons=judge("differentiator", design, figures, targets), parts=design.parts())
+    if name == "summer":
+        gains, bw = list(figures["gains"]), figures["bandwidth_hz"]
+        return Characteristic("summer", figures,
+                              dynamics={"gains": gains, "poles": [-2 * math.pi * bw], "zeros": []},
+                              curves=curves, comparisons=judge("summer", design, {"gains": gains}, targets),
+                              parts=design.parts())
+    if name == "position_controller":
+        gp, gd, bw = figures["gp_v_per_v"], figures["gd_v_per_v"], figures["bandwidth_hz"]
+        return Characteristic("position_controller", figures,
+                              dynamics={"gains": [gp, gd], "poles": [-2 * math.pi * bw], "zeros": []},
+                              curves=curves, comparisons=judge("position_controller", design,
+                                                               {"gp_v_per_v": gp, "gd_v_per_v": gd}, targets),
+                              parts=design.parts())
+    raise ValueError(f"{name!r} is not a smooth circuit; smooth circuits: {', '.join(SMOOTH_CIRCUITS)}")
 
 
 MEASURES = {
