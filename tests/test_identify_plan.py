@@ -59,8 +59,12 @@ def test_the_coverage_command_prints_each_cell(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(cov, "QUICK_GRID", {"b": (0.004,), "noise_v": (1e-3,), "rate_hz": (1000.0,),
                                             "angle_deg": (30.0,), "pendulum": ("point", "rod"), "tau_c_nm": (0.0,)})
     assert main(["identify", "coverage", "--recordings", "2", "--json", "--out", str(tmp_path)]) == 0
-    d = json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    d = json.loads(captured.out)
     assert len(d["cells"]) == 2 and all(c["n"] == 2 for c in d["cells"])
+    # each cell's line on stderr as it finishes (what stands of a long grid that is stopped)
+    done = [line for line in captured.err.splitlines() if line.startswith("cell done: ")]
+    assert [json.loads(line[line.index("{"):])["cell"]["pendulum"] for line in done] == ["point", "rod"]
     assert (tmp_path / "identify_coverage.json").exists() and (tmp_path / "identify_coverage.png").exists()
     assert main(["identify", "coverage", "--recordings", "0"]) == 2
     with pytest.raises(ValueError, match="recordings must be"):
