@@ -63,19 +63,23 @@ def test_a_large_light_swing_with_joint_friction_is_fitted():
     assert r.tau_c.contains(5e-4) and r.I_cm.contains(J_ROD - J_POINT)
 
 
-def test_the_profile_interval_holds_where_the_jacobians_was_ten_times_too_narrow():
+def test_the_profile_interval_holds_where_the_jacobians_was_ten_times_too_narrow(monkeypatch):
     """A 10 deg, 100 Hz point-mass swing whose optimum sits in the narrow well (one swing more or
     less before it sticks): the Jacobian's interval is +/-1.5 % and misses the truth by 7 %; the
-    profile's reaches the broad valley where the truth is."""
+    profile's reaches the broad valley where the truth is, and the standard error follows it (the
+    repeats' combination weighs by it)."""
     rec = simulate_swing(THESIS_RIG, b=0.001, I_cm=0.0, tau_c_nm=5e-4, angle0_deg=10.0, rate_hz=100.0,
                          noise_v=5e-4, t_end_s=8.0, seed=111)
     r = S.fit_swing(rec, THESIS_RIG)
     assert r.joint_model == "coulomb"
-    jacobian = S.Estimate.positive("b", r.b.value, r.b.std, "N m s/rad")
-    assert not jacobian.contains(0.001) and jacobian.relative_halfwidth < 0.03
     assert r.b.contains(0.001) and r.b.ci_low < r.b.value < r.b.ci_high
-    assert r.b.relative_halfwidth > 3 * jacobian.relative_halfwidth
     assert r.tau_c.contains(5e-4)
+    assert r.b.std >= (r.b.ci_high - r.b.ci_low) / (2 * 1.96) * 0.999
+    monkeypatch.setattr(S, "_profiles", lambda w, rig, coul, J_fixed: (coul, {}))   # the Jacobian's alone
+    jacobian = S.fit_swing(rec, THESIS_RIG).b
+    assert jacobian.value == r.b.value
+    assert not jacobian.contains(0.001) and jacobian.relative_halfwidth < 0.03
+    assert r.b.relative_halfwidth > 3 * jacobian.relative_halfwidth
 
 
 def test_a_viscous_fit_keeps_the_jacobians_interval():

@@ -554,11 +554,13 @@ def fit_swing(rec: Recording, rig: RigParams = THESIS_RIG, joint: str = "auto", 
 
 def _positive(name, x, cov, index, unit, dof, profiles) -> Estimate:
     """The estimate of positive parameter ``index``: its interval the profile's when one was taken
-    (:func:`_profile_ci`), else the Jacobian's on the log scale."""
+    (:func:`_profile_ci`; its standard error then at least the interval's half-width over 1.96),
+    else the Jacobian's on the log scale."""
     std = math.sqrt(max(cov[index, index], 0))
     if index not in profiles:
         return Estimate.positive(name, x[index], std, unit, dof)
     lo, hi = profiles[index]
+    std = max(std, (hi - lo) / (2 * 1.96))   # (at least the profile's: repeats are combined by it)
     return Estimate(name, float(x[index]), std, min(lo, float(x[index])), max(hi, float(x[index])), unit)
 
 
