@@ -409,6 +409,10 @@ def test_a_spice_verification_on_dask_workers_gives_the_rows_of_one_run_here(cha
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster, \
             Client(cluster, set_as_default=False) as client:
         there = search.verify_in_spice(res, draws, u, characteristics, THESIS_RIG, worst=2, client=client)
+        # the last task first (as _verify queues the rig change's): the rows still in the tasks' order
+        tasks = search._verify_tasks(res, draws, u, characteristics, THESIS_RIG, 2, None, True)
+        reordered = search._run_rows(tasks, client, [0, 1, 2])
+    assert [(r[0], r[3].to_dict()) for r in reordered] == [(lab, s.to_dict()) for lab, _, _, s in here.rows]
     assert [r[0] for r in there.rows] == [r[0] for r in here.rows] == ["nominal"] + [
         f"sample {w.index}" for w in res.worst(2)]
     assert [(m.to_dict(), s.to_dict()) for _, _, m, s in there.rows] == \

@@ -212,12 +212,14 @@ def _ngspice_cpu() -> float:
     return 0.0 if in_worker() else float(default_runner().call(time.process_time))  # in one: counted here
 
 
-def _run_rows(tasks, client):
+def _run_rows(tasks, client, priorities=None):
     """:func:`_verify_row` of each task: here, one after the other, or one dask task a row (the
-    workers run them side by side; the rows come back in the tasks' order)."""
+    workers run them side by side, a higher of ``priorities`` first; the rows come back in the
+    tasks' order)."""
     if client is None:
         return [_verify_row(*a) for a in tasks]
-    return client.gather([client.submit(_verify_row, *a, pure=False) for a in tasks])
+    priorities = priorities or [0] * len(tasks)
+    return client.gather([client.submit(_verify_row, *a, pure=False, priority=p) for a, p in zip(tasks, priorities)])
 
 
 def _verification(rows, elapsed_s) -> Verification:
@@ -575,7 +577,10 @@ def _verify(chosen, changed, draws, u, ch, sensor, offsets, timings, say, sample
         light = changed.candidate.params
         tasks += _verify_tasks(changed, draw_samples(u, samples, seed, dataclasses.replace(rig, m=light.m)),
                                u, ch, light, 10, offsets(changed.candidate), True)
-    rows = _run_rows(tasks, client)
+    # the rig change's runs first: they pass or cycle for the whole run, where the chosen design's
+    # worst stop at their settled failure (at 1000 samples 91 s of CPU against 8 s), so the two
+    # workers end together instead of one waiting on the last long run
+    rows = _run_rows(tasks, client, [0] * n + [1] * (len(tasks) - n))
     wall = time.perf_counter() - t0
     # both verifications' elapsed_s is this one step's wall (its rows share the workers); each its own CPU
     ver = _verification(rows[:n], wall)
