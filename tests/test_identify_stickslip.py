@@ -98,3 +98,17 @@ def test_run_cells_reports_each_cell_as_it_finishes():
                                                                      for p in ("point", "rod")]
     assert run_cells(lambda c, n, s: (c, n, s), ["a"], 2, 7, on_cell=seen.append) == (("a", 2, 7),)
     assert seen[-1] == ("a", 2, 7)
+
+
+def test_a_coverage_cell_counts_only_the_joint_friction_the_fit_could_tell():
+    """A damped rod with joint friction (b = 0.004, 10 deg, 100 Hz): the fit reports the Coulomb model
+    but cannot tell tau_c (its interval spans more than a factor 2.25); the cell does not count it."""
+    from pendulab.cosim.identify.coverage import cell_coverage
+
+    cell = CoverageCell(0.004, 5e-4, 100.0, 10.0, "rod", 5e-4)
+    rec = simulate_swing(THESIS_RIG, b=0.004, I_cm=J_ROD - J_POINT, tau_c_nm=5e-4, angle0_deg=10.0,
+                         rate_hz=100.0, noise_v=5e-4, t_end_s=6.0, seed=5000)
+    r = S.fit_swing(rec, THESIS_RIG)
+    assert r.tau_c is not None and "tau_c" in r.undecided
+    c = cell_coverage(cell, 1, seed=5000)
+    assert c.tau_reported == 0 and c.tau_covered == 0

@@ -84,7 +84,7 @@ class CellCoverage:
     b_errors: tuple            # relative errors of the decided b estimates
     inertia_decided: int
     inertia_covered: int
-    tau_reported: int          # recordings whose fit reported joint Coulomb friction
+    tau_reported: int          # recordings whose fit reported joint Coulomb friction and told it
     tau_covered: int
     flagged: int               # recordings with any flag
 
@@ -137,7 +137,7 @@ def cell_coverage(cell: CoverageCell, n: int, seed: int = 0) -> CellCoverage:
         if "J_p" not in r.undecided:
             i_dec += 1
             i_cov += r.I_cm.contains(cell.I_cm)
-        if r.tau_c is not None:
+        if r.tau_c is not None and "tau_c" not in r.undecided:   # (a tau_c the fit cannot tell is no estimate)
             t_rep += 1
             t_cov += r.tau_c.contains(cell.tau_c_nm)
     return CellCoverage(cell, n, decided, covered, tuple(errors), i_dec, i_cov, t_rep, t_cov, flagged)
