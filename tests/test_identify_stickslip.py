@@ -112,3 +112,13 @@ def test_a_coverage_cell_counts_only_the_joint_friction_the_fit_could_tell():
     assert r.tau_c is not None and "tau_c" in r.undecided
     c = cell_coverage(cell, 1, seed=5000)
     assert c.tau_reported == 0 and c.tau_covered == 0
+
+
+def test_a_forced_joint_friction_fit_whose_profile_leaves_the_finite_model_still_answers():
+    """--joint coulomb on an overdamped swing: a profile point whose model overflows is outside the
+    interval (it raised 'Residuals are not finite' before); tau_c, which it cannot tell, is undecided."""
+    rec = simulate_swing(THESIS_RIG, b=0.01, I_cm=0.0, tau_c_nm=5e-4, angle0_deg=45.0, rate_hz=100.0,
+                         noise_v=5e-4, t_end_s=6.0, seed=5000)
+    r = S.fit_swing(rec, THESIS_RIG, joint="coulomb")
+    assert r.joint_model == "coulomb" and "tau_c" in r.undecided
+    assert r.b.ci_low <= r.b.value <= r.b.ci_high and abs(r.b.value / 0.01 - 1) < 0.02

@@ -442,9 +442,17 @@ def _profile_ci(w: _Window, rig: RigParams, chosen, J_fixed, index: int):
     start = [x]
 
     def inside(v):   # (each point's fit starts from the last one's: a short walk along the valley)
-        f = _fit_model(w, rig, start[0], True, J_fixed, {index: v})
-        start[0] = f[3]
+        try:
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                f = _fit_model(w, rig, start[0], True, J_fixed, {index: v})
+        except (ValueError, np.linalg.LinAlgError):   # the model not finite there: outside, and walk back
+            start[0] = x
+            return False
         r = float(f[0].fun @ f[0].fun)
+        if not math.isfinite(r):
+            start[0] = x
+            return False
+        start[0] = f[3]
         if r < best[1]:
             best[:] = [f, r]
         return r < target
