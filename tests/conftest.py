@@ -84,7 +84,8 @@ def sensor(characteristics):
 #: in collection order, the next file to the process that comes free, so the long ones go first
 #: and no long file is left for the end while the other process idles
 SLOW_FIRST = ("test_compiled.py", "test_wheel.py", "test_hardened_quiet.py", "test_report.py",
-              "test_balance_integral.py", "test_balance.py", "test_montecarlo.py", "test_identify_inertia.py",
+              "test_balance_integral.py", "test_balance.py", "test_montecarlo.py", "test_montecarlo_surrogate.py",
+              "test_identify_inertia.py",
               "test_docs_examples.py", "test_identify.py", "test_kicad.py", "test_json_schemas.py",
               "test_ngspice.py", "test_layout.py", "test_lockstep.py", "test_realparts.py", "test_dcrest.py",
               "test_hardened_cli.py", "test_result_protocol.py", "test_fuzz.py")
