@@ -745,10 +745,11 @@ def montecarlo_surrogate(args):
     config = THESIS_CONFIG.replace(rig=calibrated_params(THESIS_CONFIG.rig, chars))
     MEASUREMENTS.clear()
     before, c0, t0 = load(), _cpu_now(), time.perf_counter()
-    step = max(1, n // 10)
+    step, shown = max(1, n // 10), [0]
 
     def progress(done, total, failed=0):  # partial figures of a long run (the workers' CPU counts at the end)
-        if done % step == 0:
+        if done // step > shown[0]:
+            shown[0] = done // step
             print(f"    {done}/{total} samples at {time.perf_counter() - t0:.0f} s, load {load()}", flush=True)
 
     res = run_montecarlo(config, samples=n, seed=0, workers=2, corners=True, surrogate=True, check=200,
