@@ -208,7 +208,8 @@ def test_b_interval_from_an_identified_swing_reaches_the_search(characteristics,
 
     res = search_balance(samples=2, seed=0, characteristics=characteristics,
                          uncertainty=Uncertainty(t_end_s=0.5, b_range=(0.0039, 0.0041), opamp=None),
-                         verify=False, rig_change=False, screen=2, codesign=False)
+                         verify=False, rig_change=False, screen=2, codesign=False,
+                         with_ceiling=False)   # the interval's draws and designs; the ceiling's own test is test_ceiling.py
     assert all(0.0039 <= s.b <= 0.0041 for r in res.results for s in r.scores)
     assert res.chosen.candidate.b_range == (0.0039, 0.0041)
     assert "b drawn log-uniform in [0.0039, 0.0041]" in res.text() and "none drawn" in res.text()

@@ -199,7 +199,9 @@ def study_result():
 def montecarlo_result():
     from pendulab.cosim import run_montecarlo
 
-    return run_montecarlo(samples=3, seed=2, workers=1)
+    # without the ten corners (ten more measured chains; tests/test_montecarlo.py's result has them):
+    # the protocol and the statistics over the set are the samples'
+    return run_montecarlo(samples=3, seed=2, workers=1, corners=False)
 
 
 @pytest.fixture(scope="module")
