@@ -23,11 +23,14 @@ def _signalled_balance(tmp_path, sig):
     """``balance --workers 2`` in its own process group, sent ``sig`` (to the whole group, as a
     terminal's Ctrl-C is) once its cluster has started. A full 1,000-sample search, so that it is
     still at work when the signal comes (10 samples once finished first on a quiet machine); the
-    signal ends it, so the size costs nothing."""
+    signal ends it, so the size costs nothing. Its b interval lies above b* (``--b-range 0.004
+    0.008``): the rig's ceiling, computed before the cluster starts, then takes about 8 s of CPU
+    instead of 14 s over the default interval about b*; what is checked is the signal's end."""
     err_path = tmp_path / "err.txt"
     with err_path.open("w") as err:
         p = subprocess.Popen(PENDULAB + ["balance", "--workers", "2", "--samples", "1000", "--no-verify",
-                                         "--no-rig-change", "--out", str(tmp_path / "out")],
+                                         "--no-rig-change", "--b-range", "0.004", "0.008",
+                                         "--out", str(tmp_path / "out")],
                              stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
         deadline = time.monotonic() + 240
         while "workers started" not in err_path.read_text() and p.poll() is None and time.monotonic() < deadline:
