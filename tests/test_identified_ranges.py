@@ -84,8 +84,10 @@ def test_balance_search_on_an_identified_config_says_what_it_designed_for(charac
     tf = ('[identified.Tf]\nvalue = 0.0329\nci95 = [0.0320, 0.0338]\nsource = "pendulab identify ramp ramp.csv"\n')
     cfg = config_from_toml("[friction]\nb = 0.005\n[motor]\nTf = 0.0329\n" + _B + tf, source="lab.toml")
     u = uncertainty_for(cfg, t_end_s=1.0, opamp=None)
+    # without the co-design's options (each its chain measured and its gains designed): what is
+    # asserted is the identified values' text and JSON (tests/test_codesign.py runs the co-design)
     res = search_balance(cfg, samples=2, seed=0, characteristics=characteristics, uncertainty=u, verify=False,
-                         rig_change=False, with_ceiling=False)
+                         rig_change=False, with_ceiling=False, codesign=False)
     text = res.text()
     assert "b drawn log-uniform in [0.0048, 0.0052] N m s/rad ([identified.b] of lab.toml" in text
     assert "T_f drawn in [0.032, 0.0338] N m" in text
