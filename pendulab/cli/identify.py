@@ -129,12 +129,14 @@ def _register_plan_and_coverage(s) -> None:
     cov.add_argument("--grid", choices=("quick", "full"), default="quick",
                      help="quick: 4 cells (b = 0.004, 0.5 and 5 mV, 1 kHz, 30 deg, point mass and rod); full: the "
                           "96 cells of b 0.001-0.01, 0.5-5 mV, 100 Hz-1 kHz, 10-45 deg, point/rod, with/without "
-                          "joint Coulomb friction (about 1.5 s of CPU a recording: use --dask or --workers)")
+                          "joint Coulomb friction (about 0.05 s of CPU a recording, 0.3 s with joint friction: 20 CPU-minutes at "
+                          "100 recordings; use --dask or --workers)")
     cov.add_argument("--experiment", choices=("swing", "ramp-step"), default="swing",
                      help="swing (the default), or ramp-step: the ramp's and the step's thresholds, T_f and c "
                           "(quick: 4 cells at 1 and 3 mV, c = 0; full: 16 cells, 0.5-5 mV, c = 0 and 0.002; "
                           "about 0.25 s of CPU a recording)")
-    cov.add_argument("--recordings", type=int, default=20, metavar="N", help="simulated recordings a cell (default 20)")
+    cov.add_argument("--recordings", type=int, default=20, metavar="N",
+                     help="simulated recordings a cell (default 20; 100 or more tell 90 %% from 99 %%)")
     cov.add_argument("--seed", type=int, default=0, metavar="N", help="first noise seed (default 0)")
     cov.add_argument("--dask", metavar="ADDRESS", help="run the cells on an existing dask.distributed scheduler")
     cov.add_argument("--workers", type=int, default=1, metavar="N",
@@ -300,14 +302,19 @@ def run_coverage(args) -> int:
         raise ValueError(f"--workers must be an integer between 1 and 256, got {args.workers}")
     from pendulab.cosim.balance.cluster import close_quietly, open_client
 
+    def progress(cell):   # one line a finished cell, on stderr (what stands if a long grid is stopped)
+        from pendulab.analysis.jsonio import dumps
+
+        print(f"cell done: {cell.cell.label()} {dumps(cell.to_dict(), indent=None)}", file=sys.stderr, flush=True)
+
     client, cluster = open_client(args.dask, args.workers)
     try:
         if args.experiment == "ramp-step":
             result = base_coverage_study(BASE_FULL_GRID if args.grid == "full" else BASE_QUICK_GRID, args.recordings,
-                                         args.seed, client)
+                                         args.seed, client, progress)
         else:
             result = coverage_study(FULL_GRID if args.grid == "full" else QUICK_GRID, args.recordings, args.seed,
-                                    client)
+                                    client, progress)
     finally:
         close_quietly(client, cluster)
     if args.out:
