@@ -128,5 +128,8 @@ def test_the_guard_band_takes_the_samples_near_a_threshold(runner):
     margins = guard_margins({"max_pole_error_per_s": 0.001, "max_alpha_amplitude_error_deg": 0.05})
     assert margins == {"pole_per_s": 0.01, "alpha_amplitude_deg": 0.1}
     assert near_thresholds(outs, THESIS_CONFIG, margins) == [True, False, True, False]
+    v = verdicts(outs, THESIS_CONFIG)     # ok; unstable on both models; up but the last; small: none
+    assert v.tolist() == [[True, False, False, True, False], [True, False, False, True, False],
+                          [True, False, False, True, False], [True, False, False, False, False]]
     wide = guard_margins({"max_pole_error_per_s": 1.0, "max_alpha_amplitude_error_deg": 0.05})
     assert near_thresholds(outs[1:2], THESIS_CONFIG, wide) == [True]     # a pole within 2 1/s of 0

@@ -32,6 +32,13 @@ full ngspice path (every circuit measured), and every verdict of the yield (ngsp
 on each model, did not fall, alpha amplitude under 5 deg) is compared sample by sample, with the
 largest error of each figure against its stated bound. The result reports both
 (:attr:`MonteCarloResult.surrogate`).
+
+The guard band (:func:`near_thresholds`): the loop's alpha amplitude is sensitive (a gain error
+of 1e-4 moved one sample's amplitude by 0.03 deg, across the yield's 5 deg), so every sample
+whose predicted verdict lies within ``GUARD_FACTOR`` times the check's largest error of a
+threshold (a pole's largest real part near 0, an amplitude near 5 deg or near the range limit's
+trip) is measured on the full path as well; checked and guarded samples keep their full
+measurement (:func:`pendulab.cosim.studies.montecarlo.run._with_surrogate`).
 """
 from __future__ import annotations
 
@@ -394,14 +401,12 @@ def check_indices(eligible, check: int, seed: int) -> list[int]:
 def verdicts(outcomes, config) -> np.ndarray:
     """The yield's verdicts (:data:`VERDICTS`) of each outcome, shape (n, 5), as
     :meth:`MonteCarloResult.yield_table` counts them."""
-    from pendulab.cosim.studies.montecarlo.gains import _poles, realised_gains
+    from pendulab.cosim.studies.montecarlo.gains import realised_gains
     from pendulab.cosim.studies.montecarlo.sampling import SMALL_AMPLITUDE_DEG
 
     K = np.array([realised_gains(o, config.rig) for o in outcomes]).reshape(-1, 4)
     cols = [np.array([o.ok for o in outcomes], dtype=bool)]
-    for model in ("thesis", "derived"):
-        p = _poles(K, model, config.rig)
-        m = np.where(np.all(np.isfinite(p), axis=1), p.real.max(axis=1), np.nan)
+    for m in _max_real_poles(K, config).T:
         cols.append(np.isfinite(m) & (m < 0))
     amp = np.array([o.alpha_amplitude_deg for o in outcomes], dtype=float)
     up = np.isfinite(amp) & ~np.array([o.fell for o in outcomes], dtype=bool) & cols[0]
