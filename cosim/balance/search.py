@@ -479,7 +479,7 @@ def _score_integral(sc: _Scoring, base, sf, chain, dither) -> tuple:
 #: the circuit options the linear screen passes on to the screening samples (all of them: the
 #: linear cost misses the amplifier's current limit, which the stiffest designs reach), and the
 #: screen's samples as a multiple of the search's ``screen`` (the options' yields differ by a few %)
-CODESIGN_SCREENED = 7
+CODESIGN_SCREENED = 11
 CODESIGN_SCREEN_FACTOR = 2
 
 
@@ -492,12 +492,15 @@ def _codesign(config, base, sf, draws, n_sub, u, offsets, client, timings, say) 
     from pendulab.cosim.balance import codesign as cd
 
     t0 = time.perf_counter()
-    opts = []
+    opts, chains = [], {}
     for o in cd.OPTIONS:
         if o.is_baseline:
             continue
-        diff, och, ochain, osensor = cd.option_chain(config, o)
-        opts.append(cd.option_candidate(o, base.b_range, ochain, osensor, diff, och, DESIGN_BAND))
+        if o.speed not in chains:   # one chain per differentiator, whatever the gains' objective
+            chains[o.speed] = cd.option_chain(config, o)
+        diff, och, ochain, osensor = chains[o.speed]
+        opts.append(cd.option_candidate(o, base.b_range, ochain, osensor, diff, och, DESIGN_BAND,
+                                        criterion=(u.tilt_max_deg, u.alpha_limit_deg)))
     opts.sort(key=lambda c: c.extras["cost"])
     timings["design co-design"] = time.perf_counter() - t0
     say("co-design, the linear model's worst cost (state feedback " + f"{base.extras.get('cost', float('nan')):.4g}): "

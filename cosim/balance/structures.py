@@ -48,7 +48,8 @@ from pendulab.cosim.controller.design import closed_loop_poles, linear_model, lq
 from pendulab.cosim.plant.params import THESIS_RIG, RigParams
 
 __all__ = ["MAX_SUMMER_GAIN", "STRUCTURES", "Candidate", "robust_gains", "stability_margins", "cascade_stages",
-           "uncontrollable_damping", "GAIN_BAND", "integral_gain_for", "augmented_abscissa"]
+           "uncontrollable_damping", "GAIN_BAND", "integral_gain_for", "augmented_abscissa", "catch_gains",
+           "catch_peaks"]
 
 STRUCTURES = ("thesis", "state_feedback", "integral", "cascade", "dither")
 
@@ -179,6 +180,117 @@ def _cost(K, mats, chain, params, gains, x0, weights, max_gain: float = MAX_SUMM
          + eye[None, :, None, :, None] * MT[:, None, :, None, :]).reshape(m, d * d, d * d)
     P = np.linalg.solve(L, -Q.reshape(m, d * d, 1)).reshape(m, d, d)
     return float(np.max(np.einsum("i,kij,j->k", z, P, z)))
+
+
+#: the catch objective's run from a release [s] and its step [s] (the peak |alpha| of a catch here
+#: comes within its first 0.5 s; the filter's fastest corner, 2100 rad/s at 3x, is integrated exactly)
+CATCH_T_END_S = 1.5
+CATCH_DT_S = 2e-3
+#: the slowest decay a catch design may have over the grid [1/s] (or 80 % of its start's, if that is
+#: slower): without it the search trades the loop's damping for a lower peak, down to a mode that
+#: barely decays, which the dead zone's limit cycle then carries away (a 300-sample check on the
+#: identified interval failed 160 runs at 0.05 1/s, 1 at 2 1/s)
+CATCH_MIN_DECAY_1_S = 2.0
+
+
+def _torque_rows(Ms, mats, gains) -> np.ndarray:
+    """The torque each loop of the grid demands per unit of its state, n X (torque = rows @ z):
+    recovered from the alpha_ddot row of ``Ms`` (as :func:`_cost` does, with the sign of the demand)."""
+    m, d = Ms.shape[0], Ms.shape[1]
+    ng = len(gains)
+    A1 = np.repeat(np.array([np.pad(A[1, :], (0, d - 4)) for A, _ in mats]), ng, axis=0)
+    B1 = np.repeat(np.array([B[1] for _, B in mats], dtype=float).reshape(-1), ng)
+    return (Ms[:, 1, :] - A1) / B1[:, None]
+
+
+def catch_peaks(K, mats, chain, params, gains, alpha0_rad: float, torque_limit_nm: float,
+                t_end_s: float = CATCH_T_END_S, dt_s: float = CATCH_DT_S):
+    """Peak |alpha| [rad] of each loop of the grid (plant-major, as :func:`_closed_loops`) after a
+    release from ``alpha0_rad`` (base and pendulum tilted together, beta0 = 0, at rest), its
+    torque clipped at +/-``torque_limit_nm`` (the servo amplifier's current limit: what the linear
+    cost cannot see); inf where a run does not stay finite.
+
+    Each step holds the clip's correction over ``dt_s`` and integrates the rest exactly (the
+    closed loop's and the correction's transition matrices from one exponential of the augmented
+    matrix), so the stiff filter costs nothing."""
+    from scipy.linalg import expm
+
+    K = np.asarray(K, float)
+    Ms = _closed_loops(K, system_gains(K, params), mats, chain, params, gains)
+    m, d = Ms.shape[0], Ms.shape[1]
+    rows = _torque_rows(Ms, mats, gains)
+    Bp = np.zeros((m, d))
+    Bp[:, :4] = np.repeat(np.array([B for _, B in mats], dtype=float).reshape(-1, 4), len(gains), axis=0)
+    aug = np.zeros((m, d + 1, d + 1))
+    aug[:, :d, :d] = Ms * dt_s
+    aug[:, :d, d] = Bp * dt_s
+    E = np.array([expm(a) for a in aug])
+    Phi, Gam = E[:, :d, :d], E[:, :d, d]
+    z = np.zeros((m, d))
+    z[:, 0] = alpha0_rad
+    peak = np.abs(z[:, 0]).copy()
+    with np.errstate(all="ignore"):
+        for _ in range(int(round(t_end_s / dt_s))):
+            u = np.einsum("kd,kd->k", rows, z)
+            corr = np.clip(u, -torque_limit_nm, torque_limit_nm) - u
+            z = np.matmul(Phi, z[:, :, None])[:, :, 0] + Gam * corr[:, None]
+            np.maximum(peak, np.abs(z[:, 0]), out=peak)
+    return np.where(np.isfinite(peak), peak, np.inf)
+
+
+def _catch_objective(K, mats, chain, params, gains, alpha0_rad, alpha_limit_rad, torque_limit_nm, max_gain,
+                     min_decay_1_s):
+    """What the catch design minimises: minus the fraction of the b grid whose worst loop-gain
+    factor catches the release within the limit (each b's catch read as the limit over its peak,
+    capped at 1: a proxy of the yield over b and the tilt), plus a hundredth of the worst peak over
+    the limit (among equal catches the lower peaks win). A K over the gain budget or decaying slower
+    than ``min_decay_1_s`` anywhere on the grid scores 2 plus how far it is (the simplex finds its
+    way back)."""
+    ab = _abscissa(K, mats, chain, params, gains, max_gain=max_gain)
+    if ab > -min_decay_1_s:
+        return 2.0 + min(ab + min_decay_1_s, 1e3)
+    pk = catch_peaks(K, mats, chain, params, gains, alpha0_rad, torque_limit_nm)
+    worst = pk.reshape(len(mats), len(gains)).max(axis=1)       # per b, the worst gain factor
+    caught = np.minimum(1.0, alpha_limit_rad / worst)
+    return float(-np.mean(caught) + 0.01 * min(np.max(worst) / alpha_limit_rad, 100.0))
+
+
+def catch_gains(params: RigParams, b_range, chain=None, gains=GAIN_BAND, start=None, alpha0_deg: float = 3.0,
+                alpha_limit_deg: float = 5.0, torque_limit_nm: float | None = None,
+                max_gain: float = MAX_SUMMER_GAIN, n_b: int = 7, maxiter: int = 300) -> tuple[np.ndarray, float]:
+    """The gain row that catches releases best over a b interval with the torque clipped (issue 24:
+    the servo amplifier's current limit is what binds the fast designs, and the linear cost of
+    :func:`robust_gains` cannot see it): Nelder-Mead in log |K| on :func:`_catch_objective` over
+    ``n_b`` values of b and the factors ``gains``, from ``start`` (default: :func:`robust_gains`'
+    cost optimum) and from that start scaled by 0.7, each loop decaying at least as fast as
+    :data:`CATCH_MIN_DECAY_1_S` (or 80 % of the start's decay, if slower). ``alpha0_deg`` and
+    ``alpha_limit_deg`` are the lab's criterion (the largest release and the |alpha| limit);
+    ``torque_limit_nm`` defaults to the rig's K_m I_max. Returns (K, the objective reached: minus
+    the caught fraction of the grid, plus a hundredth of the worst peak over the limit)."""
+    from scipy.optimize import minimize
+
+    lo, hi = (float(v) for v in b_range)
+    tmax = float(params.torque_limit_nm if torque_limit_nm is None else torque_limit_nm)
+    if start is None:
+        start, _ = robust_gains(params, b_range, chain=chain, gains=gains, objective="cost", max_gain=max_gain,
+                                n_b=n_b)
+    mats = _mats(params, np.geomspace(lo, hi, n_b))
+    a0, lim = math.radians(alpha0_deg), math.radians(alpha_limit_deg)
+    start = np.asarray(start, float)
+    sign = np.where(start < 0, -1.0, 1.0)
+    # the decay asked: CATCH_MIN_DECAY_1_S, or 80 % of the start's where the start's is slower
+    decay = min(CATCH_MIN_DECAY_1_S, 0.8 * max(0.0, -_abscissa(start, mats, chain, params, gains, max_gain=max_gain)))
+
+    def f(q):
+        return _catch_objective(sign * np.exp(q), mats, chain, params, gains, a0, lim, tmax, max_gain, decay)
+
+    best = None
+    for scale in (1.0, 0.7):
+        q0 = np.log(np.abs(start) * scale + 1e-12)
+        r = minimize(f, q0, method="Nelder-Mead", options={"maxiter": maxiter, "xatol": 1e-3, "fatol": 1e-5})
+        if best is None or r.fun < best[1]:
+            best = (sign * np.exp(r.x), float(r.fun))
+    return best
 
 
 def stability_margins(K, params: RigParams = THESIS_RIG, b_values=(0.002, 0.004, 0.008), chain=None,
