@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_outputs", "chosen_config", "controller_circuits", "build_designs", "part_count",
+__all__ = ["write_outputs", "chosen_config", "controller_circuits", "build_designs", "part_count", "part_cost_usd",
            "trim_procedure", "integrator_input"]
 
 
@@ -144,11 +144,9 @@ def build_designs(candidate, sensor_params) -> dict:
     return out
 
 
-def part_count(candidate) -> int:
-    """Parts a lab orders for the controller's stages (the summer, the integrator and its summer
-    input, the cascade's stages): the quantities of their boards' rows in the bill of materials
-    (:func:`pendulab.cosim.boards.controller_bom`, decoupling and offset nulls included), plus the
-    dither's 6; -1 where the stages cannot be built (a gain out of the summer's reach)."""
+def _stage_rows(candidate):
+    """The bill of materials' rows of the controller's stages (:func:`part_count`), or None where
+    the stages cannot be built (a gain out of the summer's reach)."""
     from pendulab.cosim.boards import controller_bom
     from pendulab.cosim.plant.params import THESIS_RIG
 
@@ -157,9 +155,37 @@ def part_count(candidate) -> int:
         stages = {k: v for k, v in controller_circuits(candidate, params).items() if k != "chain"}
         rows = controller_bom(stages, chosen_config(candidate, params))
     except ValueError:
+        return None
+    return [r for r in rows if r["board"] in stages]
+
+
+#: the dither's astable (one op-amp, three resistors, two capacitors), beside its stages' rows
+_DITHER_ROWS = ({"kind": "op-amp", "part": "LM741CN (uA741)", "quantity": 1}, {"kind": "resistor", "quantity": 3},
+                {"kind": "capacitor", "quantity": 2})
+
+
+def part_count(candidate) -> int:
+    """Parts a lab orders for the controller's stages (the summer, the integrator and its summer
+    input, the cascade's stages): the quantities of their boards' rows in the bill of materials
+    (:func:`pendulab.cosim.boards.controller_bom`, decoupling and offset nulls included), plus the
+    dither's 6; -1 where the stages cannot be built (a gain out of the summer's reach)."""
+    rows = _stage_rows(candidate)
+    if rows is None:
         return -1
-    n = sum(int(r["quantity"] or 0) for r in rows if r["board"] in stages)
-    return n + (6 if candidate.dither is not None else 0)
+    n = sum(int(r["quantity"] or 0) for r in rows)
+    return n + (sum(r["quantity"] for r in _DITHER_ROWS) if candidate.dither is not None else 0)
+
+
+def part_cost_usd(candidate) -> float | None:
+    """What the parts of :func:`part_count` cost [USD] at the ASSUMED catalogue unit prices of
+    :mod:`pendulab.circuits.prices` (a co-designed differentiator's board among them: a lab builds
+    it new); None where the stages cannot be built."""
+    from pendulab.circuits.prices import bom_cost_usd
+
+    rows = _stage_rows(candidate)
+    if rows is None:
+        return None
+    return bom_cost_usd(rows + (list(_DITHER_ROWS) if candidate.dither is not None else []))[0]
 
 
 def design_residuals(candidate, sensor_params, part: str = "ua741", runner=None):

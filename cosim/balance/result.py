@@ -115,7 +115,7 @@ class BalanceResult(Result):
 
     def table(self) -> list[dict]:
         """One row per candidate (and the rig change): yield, interval, amplitude, torque, parts."""
-        from pendulab.cosim.balance.outputs import part_count
+        from pendulab.cosim.balance.outputs import part_cost_usd, part_count
 
         rows = []
         for r in list(self.results) + ([self.rig_change] if self.rig_change is not None else []):
@@ -131,7 +131,8 @@ class BalanceResult(Result):
                          "peak_current_median_a": r.peak_current_a()["median"],
                          "peak_current_max_a": r.peak_current_a()["max"],
                          "gain_band_at_b": [mid["lower"], mid["upper"]],
-                         "parts": part_count(r.candidate), "failures": r.failures()})
+                         "parts": part_count(r.candidate), "cost_usd": part_cost_usd(r.candidate),
+                         "failures": r.failures()})
         return rows
 
     def _of_ceiling(self, r) -> dict:
@@ -156,7 +157,7 @@ class BalanceResult(Result):
                  self._opamp_line(), *self._identified_lines(), "",
                  *([] if self.ceiling is None else self.ceiling.text().splitlines()), "",
                  f"  {'candidate':<24} {'rig':<9} {'yield':>7} {'95 % interval':>15} {'of the ceiling':>19} "
-                 f"{'peak':>8} {'cycle':>8} {'torque':>8} {'current':>8} {'gain band at b':>16} {'parts':>6}  failures"]
+                 f"{'peak':>8} {'cycle':>8} {'torque':>8} {'current':>8} {'gain band at b':>16} {'parts':>6} {'cost':>7}  failures"]
         for row in self.table():
             lo, hi = row["interval"]
             band = row["gain_band_at_b"]
@@ -167,16 +168,19 @@ class BalanceResult(Result):
                 f"{share:>19} {f(row['peak_alpha_median_deg']):>6} d "
                 f"{f(row['amplitude_median_deg']):>6} d {f(row['peak_torque_median_nm'], '{:.3f}'):>7} "
                 f"{f(row['peak_current_median_a'], '{:.2f}'):>6} A "
-                f"{(f(band[0]) + '-' + f(band[1])):>16} {row['parts']:>6}  "
+                f"{(f(band[0]) + '-' + f(band[1])):>16} {row['parts']:>6} {f(row['cost_usd'], '${:.2f}'):>7}  "
                 + ", ".join(f"{k} {v}" for k, v in sorted(row["failures"].items())))
         rc = self.rig_change
         if rc is not None and rc.yield_fraction < 0.95 and self.uncertainty.opamp is not None:
             lines.append(f"  the rig change stays below 95 % with {self.uncertainty.opamp} op-amp errors: score it with "
                          "a lower-offset part (--opamp op07) or with the summer's offset nulled")
+        from pendulab.circuits.prices import PRICE_SOURCE
+
         p = self.chosen.candidate.params
         lines += ["  (peak: median largest |alpha| over the whole run, the catch included; cycle: median late cycle, "
                   "the largest |alpha| over the second half, of the runs that stayed up; torque and current: median "
-                  "peak motor torque and its current T / K_m)",
+                  "peak motor torque and its current T / K_m; parts and cost: the controller stages' parts and what "
+                  "they cost at " + PRICE_SOURCE + ")",
                   f"  the servo amplifier's limits, clipping the torque in every fidelity and bounding the ceiling: "
                   f"I_max = {p.I_max:g} A ({p.torque_limit_nm:.3g} N m), compliance V_max = {p.V_max:g} V over "
                   f"R_a = {p.R_a:g} ohm" + ("; " + "; ".join(p.assumed_motor_limits()) + " (state them in the "
