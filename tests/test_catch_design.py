@@ -68,3 +68,11 @@ def test_an_option_names_its_objective_and_refuses_an_unknown_one():
     assert {o.objective for o in cd.OPTIONS} == {"cost", "catch"}
     with pytest.raises(ValueError, match="objective must be one of"):
         cd.CircuitOption(2.0, 470.0, "fast")
+
+
+def test_the_batched_exponential_is_scipys():
+    from scipy.linalg import expm
+
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(5, 7, 7)) * np.array([0.01, 1.0, 3.0, 8.0, 0.0])[:, None, None]
+    np.testing.assert_allclose(st._expm_stack(X), [expm(x) for x in X], rtol=1e-10, atol=1e-12)

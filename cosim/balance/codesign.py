@@ -82,7 +82,7 @@ OBJECTIVES = ("cost", "catch")
 #: the options the search screens (the baseline, 1x and 300 V/V by the cost, is the state feedback
 #: itself); the catch designs on the 470 V/V budget (they start from the cost design of their chain)
 OPTIONS = tuple(CircuitOption(s, g) for s in (1.0, 1.5, 2.0, 3.0) for g in (300.0, 470.0)) + tuple(
-    CircuitOption(s, 470.0, "catch") for s in (1.0, 1.5, 2.0, 3.0))
+    CircuitOption(s, 470.0, "catch") for s in (1.5, 2.0, 3.0))
 
 
 def option_differentiator(option: CircuitOption, base):

@@ -479,7 +479,7 @@ def _score_integral(sc: _Scoring, base, sf, chain, dither) -> tuple:
 #: the circuit options the linear screen passes on to the screening samples (all of them: the
 #: linear cost misses the amplifier's current limit, which the stiffest designs reach), and the
 #: screen's samples as a multiple of the search's ``screen`` (the options' yields differ by a few %)
-CODESIGN_SCREENED = 11
+CODESIGN_SCREENED = 10
 CODESIGN_SCREEN_FACTOR = 2
 
 

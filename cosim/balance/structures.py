@@ -183,9 +183,11 @@ def _cost(K, mats, chain, params, gains, x0, weights, max_gain: float = MAX_SUMM
 
 
 #: the catch objective's run from a release [s] and its step [s] (the peak |alpha| of a catch here
-#: comes within its first 0.5 s; the filter's fastest corner, 2100 rad/s at 3x, is integrated exactly)
-CATCH_T_END_S = 1.5
-CATCH_DT_S = 2e-3
+#: comes within its first 0.5 s; the loop between clips is integrated exactly, the filter's 2100
+#: rad/s corner at 3x included, and the clip's correction held over a step: at 4 ms the peaks are
+#: those at 2 ms to 3e-4)
+CATCH_T_END_S = 1.2
+CATCH_DT_S = 4e-3
 #: the slowest decay a catch design may have over the grid [1/s] (or 80 % of its start's, if that is
 #: slower): without it the search trades the loop's damping for a lower peak, down to a mode that
 #: barely decays, which the dead zone's limit cycle then carries away (a 300-sample check on the
@@ -203,6 +205,23 @@ def _torque_rows(Ms, mats, gains) -> np.ndarray:
     return (Ms[:, 1, :] - A1) / B1[:, None]
 
 
+def _expm_stack(X) -> np.ndarray:
+    """exp of each matrix of the stack ``X`` (k, d, d): scaling and squaring with an order-16 Taylor
+    series, batched (scipy's expm spent 50 ms a 7x7 matrix here under load; a test holds the two
+    together)."""
+    norm = float(np.max(np.sum(np.abs(X), axis=-1)))
+    s = max(0, int(math.ceil(math.log2(norm / 0.25)))) if norm > 0.25 else 0
+    Y = X / 2.0 ** s
+    E = np.broadcast_to(np.eye(X.shape[-1]), X.shape).copy()
+    term = E.copy()
+    for k in range(1, 17):
+        term = np.matmul(term, Y) / k
+        E += term
+    for _ in range(s):
+        E = np.matmul(E, E)
+    return E
+
+
 def catch_peaks(K, mats, chain, params, gains, alpha0_rad: float, torque_limit_nm: float,
                 t_end_s: float = CATCH_T_END_S, dt_s: float = CATCH_DT_S):
     """Peak |alpha| [rad] of each loop of the grid (plant-major, as :func:`_closed_loops`) after a
@@ -213,8 +232,6 @@ def catch_peaks(K, mats, chain, params, gains, alpha0_rad: float, torque_limit_n
     Each step holds the clip's correction over ``dt_s`` and integrates the rest exactly (the
     closed loop's and the correction's transition matrices from one exponential of the augmented
     matrix), so the stiff filter costs nothing."""
-    from scipy.linalg import expm
-
     K = np.asarray(K, float)
     Ms = _closed_loops(K, system_gains(K, params), mats, chain, params, gains)
     m, d = Ms.shape[0], Ms.shape[1]
@@ -224,7 +241,7 @@ def catch_peaks(K, mats, chain, params, gains, alpha0_rad: float, torque_limit_n
     aug = np.zeros((m, d + 1, d + 1))
     aug[:, :d, :d] = Ms * dt_s
     aug[:, :d, d] = Bp * dt_s
-    E = np.array([expm(a) for a in aug])
+    E = _expm_stack(aug)
     Phi, Gam = E[:, :d, :d], E[:, :d, d]
     z = np.zeros((m, d))
     z[:, 0] = alpha0_rad
@@ -257,12 +274,12 @@ def _catch_objective(K, mats, chain, params, gains, alpha0_rad, alpha_limit_rad,
 
 def catch_gains(params: RigParams, b_range, chain=None, gains=GAIN_BAND, start=None, alpha0_deg: float = 3.0,
                 alpha_limit_deg: float = 5.0, torque_limit_nm: float | None = None,
-                max_gain: float = MAX_SUMMER_GAIN, n_b: int = 7, maxiter: int = 300) -> tuple[np.ndarray, float]:
+                max_gain: float = MAX_SUMMER_GAIN, n_b: int = 7, maxiter: int = 250) -> tuple[np.ndarray, float]:
     """The gain row that catches releases best over a b interval with the torque clipped (issue 24:
     the servo amplifier's current limit is what binds the fast designs, and the linear cost of
     :func:`robust_gains` cannot see it): Nelder-Mead in log |K| on :func:`_catch_objective` over
     ``n_b`` values of b and the factors ``gains``, from ``start`` (default: :func:`robust_gains`'
-    cost optimum) and from that start scaled by 0.7, each loop decaying at least as fast as
+    cost optimum), each loop decaying at least as fast as
     :data:`CATCH_MIN_DECAY_1_S` (or 80 % of the start's decay, if slower). ``alpha0_deg`` and
     ``alpha_limit_deg`` are the lab's criterion (the largest release and the |alpha| limit);
     ``torque_limit_nm`` defaults to the rig's K_m I_max. Returns (K, the objective reached: minus
@@ -284,13 +301,9 @@ def catch_gains(params: RigParams, b_range, chain=None, gains=GAIN_BAND, start=N
     def f(q):
         return _catch_objective(sign * np.exp(q), mats, chain, params, gains, a0, lim, tmax, max_gain, decay)
 
-    best = None
-    for scale in (1.0, 0.7):
-        q0 = np.log(np.abs(start) * scale + 1e-12)
-        r = minimize(f, q0, method="Nelder-Mead", options={"maxiter": maxiter, "xatol": 1e-3, "fatol": 1e-5})
-        if best is None or r.fun < best[1]:
-            best = (sign * np.exp(r.x), float(r.fun))
-    return best
+    r = minimize(f, np.log(np.abs(start) + 1e-12), method="Nelder-Mead",
+                 options={"maxiter": maxiter, "xatol": 1e-3, "fatol": 1e-5})
+    return sign * np.exp(r.x), float(r.fun)
 
 
 def stability_margins(K, params: RigParams = THESIS_RIG, b_values=(0.002, 0.004, 0.008), chain=None,
