@@ -109,16 +109,18 @@ def option_chain(config, option: CircuitOption):
 
 
 def option_candidate(option: CircuitOption, b_range, chain, sensor, diff, characteristics, band,
-                     criterion=(3.0, 5.0)):
+                     criterion=(3.0, 5.0), start=None):
     """The robust state feedback designed on ``option``'s chain within its budget: a
     :class:`~pendulab.cosim.balance.structures.Candidate` carrying the differentiator it needs
     (``extras["differentiator"]``), its chain's characteristics and its linear worst cost (of the
     cost design; a catch design, started from it, carries its own objective as ``catch``).
     ``criterion``: the lab's (largest release tilt, |alpha| limit) [deg], which the catch design
-    is for."""
+    is for. ``start``: the cost design of the same chain, budget and b interval, (K, cost), when the
+    caller has it already (else it is designed here)."""
     from pendulab.cosim.balance.structures import Candidate, _cost, _mats, catch_gains, robust_gains
 
-    K, cost = robust_gains(sensor, b_range, chain=chain, gains=band, objective="cost", max_gain=option.gain_budget)
+    K, cost = start if start is not None else robust_gains(sensor, b_range, chain=chain, gains=band, objective="cost",
+                                                           max_gain=option.gain_budget)
     extra = {}
     how = "the worst 3 deg response's alpha and torque cost least"
     if option.objective == "catch":

@@ -499,8 +499,12 @@ def _codesign(config, base, sf, draws, n_sub, u, offsets, client, timings, say) 
         if o.speed not in chains:   # one chain per differentiator, whatever the gains' objective
             chains[o.speed] = cd.option_chain(config, o)
         diff, och, ochain, osensor = chains[o.speed]
+        # a catch design starts from the cost design of its chain and budget (designed first: OPTIONS' order)
+        same = next((c for c in opts if c.extras["speed"] == o.speed and c.extras["gain_budget"] == o.gain_budget
+                     and c.extras["objective"] == "cost"), None)
         opts.append(cd.option_candidate(o, base.b_range, ochain, osensor, diff, och, DESIGN_BAND,
-                                        criterion=(u.tilt_max_deg, u.alpha_limit_deg)))
+                                        criterion=(u.tilt_max_deg, u.alpha_limit_deg),
+                                        start=None if same is None else (same.K, same.extras["cost"])))
     opts.sort(key=lambda c: c.extras["cost"])
     timings["design co-design"] = time.perf_counter() - t0
     say("co-design, the linear model's worst cost (state feedback " + f"{base.extras.get('cost', float('nan')):.4g}): "
