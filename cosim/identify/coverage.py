@@ -8,9 +8,12 @@ inertia fitted from the period (the lab gives m and L) and the joint model chose
 true value, with a Wilson interval for that fraction; recordings the fit refuses to decide
 (:attr:`SwingResult.undecided`) are counted apart, since they give no estimate to cover anything.
 
-The grid of issue 26 (:data:`FULL_GRID`: 96 cells) takes about 1.5 s of CPU a recording; with 40
-recordings a cell, an hour and a half on one core. It runs cell by cell on a dask.distributed
-cluster (``client``), or here, one cell after another. :data:`QUICK_GRID` is four cells.
+A recording costs about 0.05 s of CPU (the simulation 0.01-0.03 s; the fit's compiled model,
+:mod:`pendulab.cosim.identify.pendulum`, made a viscous fit 0.01-0.02 s, from 0.5-1 s), and 0.2-0.3 s
+where the fit reports joint Coulomb friction (its profile intervals: a few dozen constrained fits).
+The grid of issue 26 (:data:`FULL_GRID`: 96 cells) at 100 recordings a cell is about 20 minutes of
+CPU. It runs cell by cell on a dask.distributed cluster (``client``), or here, one cell after
+another. :data:`QUICK_GRID` is four cells.
 """
 from __future__ import annotations
 
@@ -175,14 +178,25 @@ class CellStudy:
                 "all_in_target": self.all_in_target, "cells": [c.to_dict() for c in self.cells]}
 
 
-def run_cells(cell_fn, cells, recordings, seed: int, client=None) -> tuple:
+def run_cells(cell_fn, cells, recordings, seed: int, client=None, on_cell=None) -> tuple:
     """``cell_fn(cell, recordings, seed)`` over every cell (on ``client``, a dask.distributed
-    client, one task a cell; else here, in turn)."""
+    client, one task a cell; else here, in turn), in the cells' order; ``on_cell(result)`` is called
+    with each cell's result in that order as it is ready (a long grid's progress, and what stands if
+    it is stopped)."""
     if isinstance(recordings, bool) or not isinstance(recordings, int) or recordings < 1:
         raise ValueError(f"recordings must be a whole number of at least 1, got {recordings!r}")
     if client is None:
-        return tuple(cell_fn(c, recordings, seed) for c in cells)
-    return tuple(client.gather([client.submit(cell_fn, c, recordings, seed, pure=False) for c in cells]))
+        out = []
+        for c in cells:
+            out.append(cell_fn(c, recordings, seed))
+            if on_cell is not None:
+                on_cell(out[-1])
+        return tuple(out)
+    futures = [client.submit(cell_fn, c, recordings, seed, pure=False) for c in cells]
+    if on_cell is not None:   # in the cells' order (the workers take them in it)
+        for f in futures:
+            on_cell(f.result())
+    return tuple(client.gather(futures))
 
 
 @dataclass(frozen=True, eq=False, repr=False)
@@ -214,7 +228,10 @@ class CoverageResult(CellStudy, Result):
                          f"{err:>9} {inert:>9} {tau:>9}{mark}")
         k = sum(c.in_target for c in self.cells)
         lines.append(f"  {k} of {len(self.cells)} cells consistent with covering b in 90-99 % of their decided "
-                     f"recordings (the Wilson interval of each cell's coverage meets 90-99 %)")
+                     f"recordings (the binomial 95 % interval of each cell's coverage, scipy's "
+                     f"binomtest(k, n).proportion_ci by Wilson, meets 90-99 %)")
+        p = sum(bool(c.decided) and TARGET[0] <= c.b_coverage <= TARGET[1] for c in self.cells)
+        lines.append(f"  {p} of {len(self.cells)} cells with their observed coverage of b within 90-99 %")
         return "\n".join(lines)
 
     __str__ = text
@@ -226,7 +243,9 @@ class CoverageResult(CellStudy, Result):
         return plot_coverage(self, fig=figure_for(ax))
 
 
-def coverage_study(grid: dict = QUICK_GRID, recordings: int = 20, seed: int = 0, client=None) -> CoverageResult:
+def coverage_study(grid: dict = QUICK_GRID, recordings: int = 20, seed: int = 0, client=None,
+                   on_cell=None) -> CoverageResult:
     """Run :func:`cell_coverage` over every cell of ``grid`` (on ``client``, a dask.distributed
-    client, one task a cell; else here, in turn)."""
-    return CoverageResult(run_cells(cell_coverage, grid_cells(grid), recordings, seed, client), recordings, seed)
+    client, one task a cell; else here, in turn; ``on_cell`` as :func:`run_cells`)."""
+    return CoverageResult(run_cells(cell_coverage, grid_cells(grid), recordings, seed, client, on_cell),
+                          recordings, seed)
