@@ -124,9 +124,21 @@ def _rank(results) -> list:
     return out
 
 
-def _nominal_sample(uncertainty: Uncertainty, params, seed: int) -> Sample:
+def _nominal_sample(uncertainty: Uncertainty, params, seed: int, like: Sample | None = None) -> Sample:
+    """b as designed, the full symmetric T_f, no tolerances, the largest release; with op-amp
+    errors in the samples (``like``, one of them), its op-amps are the same datasheet parts at zero
+    error and a perfect trim, so that its ``spice`` run has the datasheet chain the samples' have
+    (without rows the spice fidelity fell back to the default chain's op-amps: the identified
+    interval's catch design peaked at 8.49 deg there against 3.58 deg on the datasheet chain and
+    3.53 deg measured)."""
+    rows, trim = (), ()
+    if like is not None and like.opamp_errors:
+        from pendulab.circuits.opamps import OpAmpErrors
+
+        rows = tuple((b, i, OpAmpErrors()) for b, i, _ in like.opamp_errors)
+        trim = (0.0, 0.0, tuple((b, i, 0.0) for b, i, _ in like.opamp_errors))
     return Sample(-1, float(params.b), 1.0, False, (1.0, 1.0, 1.0, 1.0), 0.0, 0.0, 0.0,
-                  math.radians(uncertainty.tilt_max_deg), int(seed))
+                  math.radians(uncertainty.tilt_max_deg), int(seed), opamp_errors=rows, trim=trim)
 
 
 #: a spice verification run of a sample that fails in ``measured`` runs until this long after the
@@ -171,7 +183,7 @@ def verify_in_spice(result: YieldResult, samples, uncertainty: Uncertainty, char
 def _verify_tasks(result, samples, uncertainty, characteristics, sensor_params, worst, offset_map, stop_early):
     """The arguments of :func:`_verify_row` for each row of ``result``'s verification."""
     by_index = {s.index: s for s in samples}
-    picks = [("nominal", _nominal_sample(uncertainty, sensor_params, 0))]
+    picks = [("nominal", _nominal_sample(uncertainty, sensor_params, 0, next(iter(samples), None)))]
     picks += [(f"sample {w.index}", by_index[w.index]) for w in result.worst(worst)]
     return [(result.candidate, label, smp, uncertainty, characteristics, sensor_params, offset_map, stop_early)
             for label, smp in picks]
