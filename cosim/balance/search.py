@@ -124,9 +124,21 @@ def _rank(results) -> list:
     return out
 
 
-def _nominal_sample(uncertainty: Uncertainty, params, seed: int) -> Sample:
+def _nominal_sample(uncertainty: Uncertainty, params, seed: int, like: Sample | None = None) -> Sample:
+    """b as designed, the full symmetric T_f, no tolerances, the largest release; with op-amp
+    errors in the samples (``like``, one of them), its op-amps are the same datasheet parts at zero
+    error and a perfect trim, so that its ``spice`` run has the datasheet chain the samples' have
+    (without rows the spice fidelity fell back to the default chain's op-amps: the identified
+    interval's catch design peaked at 8.49 deg there against 3.58 deg on the datasheet chain and
+    3.53 deg measured)."""
+    rows, trim = (), ()
+    if like is not None and like.opamp_errors:
+        from pendulab.circuits.opamps import OpAmpErrors
+
+        rows = tuple((b, i, OpAmpErrors()) for b, i, _ in like.opamp_errors)
+        trim = (0.0, 0.0, tuple((b, i, 0.0) for b, i, _ in like.opamp_errors))
     return Sample(-1, float(params.b), 1.0, False, (1.0, 1.0, 1.0, 1.0), 0.0, 0.0, 0.0,
-                  math.radians(uncertainty.tilt_max_deg), int(seed))
+                  math.radians(uncertainty.tilt_max_deg), int(seed), opamp_errors=rows, trim=trim)
 
 
 #: a spice verification run of a sample that fails in ``measured`` runs until this long after the
@@ -171,7 +183,7 @@ def verify_in_spice(result: YieldResult, samples, uncertainty: Uncertainty, char
 def _verify_tasks(result, samples, uncertainty, characteristics, sensor_params, worst, offset_map, stop_early):
     """The arguments of :func:`_verify_row` for each row of ``result``'s verification."""
     by_index = {s.index: s for s in samples}
-    picks = [("nominal", _nominal_sample(uncertainty, sensor_params, 0))]
+    picks = [("nominal", _nominal_sample(uncertainty, sensor_params, 0, next(iter(samples), None)))]
     picks += [(f"sample {w.index}", by_index[w.index]) for w in result.worst(worst)]
     return [(result.candidate, label, smp, uncertainty, characteristics, sensor_params, offset_map, stop_early)
             for label, smp in picks]
@@ -516,7 +528,7 @@ def _score_integral(sc: _Scoring, base, sf, chain, dither) -> tuple:
 #: the circuit options the linear screen passes on to the screening samples (all of them: the
 #: linear cost misses the amplifier's current limit, which the stiffest designs reach), and the
 #: screen's samples as a multiple of the search's ``screen`` (the options' yields differ by a few %)
-CODESIGN_SCREENED = 7
+CODESIGN_SCREENED = 10
 CODESIGN_SCREEN_FACTOR = 2
 
 
@@ -529,12 +541,19 @@ def _codesign(config, base, sf, draws, n_sub, u, offsets, client, timings, say) 
     from pendulab.cosim.balance import codesign as cd
 
     t0 = time.perf_counter()
-    opts = []
+    opts, chains = [], {}
     for o in cd.OPTIONS:
         if o.is_baseline:
             continue
-        diff, och, ochain, osensor = cd.option_chain(config, o)
-        opts.append(cd.option_candidate(o, base.b_range, ochain, osensor, diff, och, DESIGN_BAND))
+        if o.speed not in chains:   # one chain per differentiator, whatever the gains' objective
+            chains[o.speed] = cd.option_chain(config, o)
+        diff, och, ochain, osensor = chains[o.speed]
+        # a catch design starts from the cost design of its chain and budget (designed first: OPTIONS' order)
+        same = next((c for c in opts if c.extras["speed"] == o.speed and c.extras["gain_budget"] == o.gain_budget
+                     and c.extras["objective"] == "cost"), None)
+        opts.append(cd.option_candidate(o, base.b_range, ochain, osensor, diff, och, DESIGN_BAND,
+                                        criterion=(u.tilt_max_deg, u.alpha_limit_deg),
+                                        start=None if same is None else (same.K, same.extras["cost"])))
     opts.sort(key=lambda c: c.extras["cost"])
     timings["design co-design"] = time.perf_counter() - t0
     say("co-design, the linear model's worst cost (state feedback " + f"{base.extras.get('cost', float('nan')):.4g}): "
