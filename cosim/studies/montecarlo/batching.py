@@ -15,6 +15,7 @@ measured alone on the per-sample path, so that a failure stays its sample's.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import os
 import queue
 import signal
@@ -311,8 +312,7 @@ def run_threads(specs, workers, runners, timeout_s, recycle_after, progress, reu
     plan = make_plan(specs, cache, samples.LOOP_CHUNK)
     own, pool_runners, task, stop = _pool(workers, runners, timeout_s, recycle_after, plan.groups)
     book = _Ledger(specs, plan, samples.LOOP_CHUNK)
-    ex = cf.ThreadPoolExecutor(max_workers=len(pool_runners), thread_name_prefix="pendulab-mc")
-    try:
+    with _threads(own, pool_runners, stop, "pendulab-mc") as ex:
         book.start()
         if progress is not None and book.done:
             progress(book.done, len(specs), book.failed)
@@ -327,19 +327,26 @@ def run_threads(specs, workers, runners, timeout_s, recycle_after, progress, reu
             book.group_done(g, measured)
             if progress is not None:
                 progress(book.done, len(specs), book.failed)
+    return book.outs
+
+
+@contextlib.contextmanager
+def _threads(own, pool_runners, stop, prefix):
+    """A thread a Runner of ``pool_runners``; on Ctrl-C (or an error in a callback) nothing new
+    starts and the runs in progress end at once; the Runners are closed after if they are ``own``."""
+    ex = cf.ThreadPoolExecutor(max_workers=len(pool_runners), thread_name_prefix=prefix)
+    try:
+        yield ex
     except BaseException:
-        # Ctrl-C (or an error in a callback): start nothing new, end the runs in progress
         stop.set()
         ex.shutdown(wait=False, cancel_futures=True)
         _kill(pool_runners)
-        ex.shutdown(wait=True)
         raise
     finally:
         ex.shutdown(wait=True)
         if own:
             for r in pool_runners:
                 r.close()
-    return book.outs
 
 
 def _pool(workers, runners, timeout_s, recycle_after, groups):
@@ -385,20 +392,9 @@ def measure_groups(groups, workers=1, runners=None, dask=None, timeout_s=60.0, r
         finally:
             client.close()
     own, pool_runners, task, stop = _pool(workers, runners, timeout_s, recycle_after, groups)
-    ex = cf.ThreadPoolExecutor(max_workers=len(pool_runners), thread_name_prefix="pendulab-fit")
-    try:
+    with _threads(own, pool_runners, stop, "pendulab-fit") as ex:
         futures = [ex.submit(task, g) for g in range(len(groups))]
         return [f.result() for f in futures]
-    except BaseException:
-        stop.set()
-        ex.shutdown(wait=False, cancel_futures=True)
-        _kill(pool_runners)
-        raise
-    finally:
-        ex.shutdown(wait=True)
-        if own:
-            for r in pool_runners:
-                r.close()
 
 
 # -- on dask ------------------------------------------------------------------------------------
