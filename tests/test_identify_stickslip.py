@@ -122,3 +122,12 @@ def test_a_forced_joint_friction_fit_whose_profile_leaves_the_finite_model_still
     r = S.fit_swing(rec, THESIS_RIG, joint="coulomb")
     assert r.joint_model == "coulomb" and "tau_c" in r.undecided
     assert r.b.ci_low <= r.b.value <= r.b.ci_high and abs(r.b.value / 0.01 - 1) < 0.02
+
+
+def test_a_positive_estimate_with_a_standard_error_far_above_its_value_is_undecided_not_an_overflow():
+    # the grid's third run ended here: a tau_c of 1e-9 N m with a standard error of 1e-5 made
+    # math.exp overflow; the interval is now held at a factor e^600 and judged undecided
+    e = S.Estimate.positive("tau_c", 1e-9, 1e-5, "N m", 100)
+    assert 0 < e.ci_low < e.value < e.ci_high and math.isfinite(e.ci_high)
+    assert S._spans(e) > S.UNDECIDED_RATIO
+    assert S.Estimate.positive("b", 0.004, 1e-5, "N m s/rad", 100).contains(0.004)

@@ -18,6 +18,9 @@ __all__ = ["Estimate", "estimate_figures", "identified_tables", "linear_fit", "c
            "CONFIDENCE"]
 
 CONFIDENCE = 0.95
+#: the largest log-factor a positive estimate's interval spans each side of its value (e^600: any
+#: interval that wide is undecided; a wider one would overflow a float)
+LOG_FACTOR_CAP = 600.0
 
 
 @dataclass(frozen=True)
@@ -59,7 +62,9 @@ class Estimate:
         if e.value <= 0 or e.std == 0:
             return cls(name, e.value, e.std, max(e.ci_low, 0.0), e.ci_high, unit)
         q = (e.ci_high - e.value) / e.std
-        k = math.exp(q * e.std / e.value)
+        # a standard error hundreds of times the value: the factor is held at e^LOG_FACTOR_CAP (an
+        # interval that says nothing, and is judged so), not an overflow
+        k = math.exp(min(q * e.std / e.value, LOG_FACTOR_CAP))
         return cls(name, e.value, e.std, e.value / k, e.value * k, unit)
 
     @property
