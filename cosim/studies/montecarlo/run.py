@@ -1,4 +1,17 @@
-"""The Monte Carlo's entry point and its tolerance option (progress: :mod:`pendulab.progress`, tqdm)."""
+"""The Monte Carlo's entry point and its tolerance option (progress: :mod:`pendulab.progress`, tqdm).
+
+The samples' designs are planned into groups of up to 16 designs of one circuit, each measured
+in one worker call (:mod:`.batching`; several copies of the bench in one ngspice deck,
+:mod:`pendulab.analysis.batch`), on the workers or as dask tasks, and their closed loops run in
+batches of ``samples.LOOP_CHUNK`` consecutive samples (:meth:`CosimSpec.run_batch`, each sample on
+its own measured chain; a batch as soon as its samples are measured, or a dask task a batch). The
+plan depends on the samples only, so the outcomes do not depend on the number of workers or on
+dask; they are those of :func:`evaluate_sample` run per sample to the tolerances of
+``tests/test_montecarlo_batch.py`` (figures to 1e-9 but where ngspice's convergence tolerance
+shows, such as the bridge's offset to 1e-4 V; amplitudes to 1e-6 deg). A worker's ngspice is
+replaced after ``recycle_after`` runs (2000 by default: its start costs about 0.7 s of CPU, and its
+memory stays within 1 MB over 900 runs).
+"""
 from __future__ import annotations
 
 import dataclasses
@@ -47,13 +60,11 @@ def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: 
     tolerances : Tolerances, optional
         Overrides ``config.tolerances``.
     workers : int
-        Threads, each owning an :class:`pendulab.analysis.runner.Runner` (its ngspice in a subprocess,
-        recycled after ``recycle_after`` runs, replaced when it dies).
+        Threads, each owning a :class:`pendulab.analysis.runner.Runner` (ngspice in a subprocess).
     dask : str, optional
-        Address of a dask.distributed scheduler (``tcp://host:8786``): run the samples there
-        instead (each dask worker thread keeps its own Runner).
+        A dask.distributed scheduler's address (``tcp://host:8786``) to run the samples on.
     runners : sequence of Runner, optional
-        Run on these (one thread each, left open) instead of starting ``workers`` new ones.
+        Run on these (left open) instead of ``workers`` new ones.
     corners : bool
         Also run the worst-case corners.
     cosim : bool
@@ -63,38 +74,18 @@ def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: 
     timeout_s : float
         Time limit of one ngspice run [s].
     recycle_after : int
-        ngspice runs before a worker is replaced. A worker's start costs about 0.7 s of CPU
-        (an interpreter, PySpice, ngspice) and its memory stays within 1 MB over 900 runs (the
-        session is reset after each), so it is kept for 2000 runs, about 330 samples (it was 50
-        runs: the restarts were most of a sample's CPU).
+        ngspice runs before a worker is replaced.
     trim : bool
-        Trim each sample as on the bench before measuring it (:func:`trim_designs`: the bridge
-        zeroed with R8, the summer's gain pots reset to the nominal gains).
+        Trim each sample as on the bench before measuring it (:func:`trim_designs`).
     reuse : bool
-        Measure each distinct design once per process (a circuit's designs are keyed by their
-        parts: the corners share most circuits with the nominal design, and a second run, such
-        as the report's trimmed one, shares every circuit it does not trim); False measures
-        every circuit of every sample.
+        Measure each distinct design (keyed by its parts) once per process; False measures every
+        circuit of every sample.
     surrogate : bool
-        Predict the random samples' smooth circuits (bridge, differentiator, summer, position
-        controller) from a quadratic fit of ngspice runs across the tolerance box and the
-        op-amps' DC errors instead of measuring each (:mod:`.surrogate`); the range limit and
-        the dead zone are measured for every sample, the nominal design and the corners in
-        full. False (the default): the per-sample path, every circuit of every sample in
-        ngspice, the reference.
+        Predict the random samples' smooth circuits from a fit of ngspice runs (:mod:`.surrogate`;
+        the range limit and dead zone still measured). False (the default): the per-sample path,
+        the reference.
     check : int
-        With ``surrogate``: random samples run again on the full ngspice path, their verdicts
-        and figures compared with the surrogate's (:attr:`MonteCarloResult.surrogate`); 0: none.
-
-    The samples' designs are planned into groups of up to 16 designs of one circuit, each
-    measured in one worker call (:mod:`.batching`; several copies of the bench in one ngspice
-    deck, :mod:`pendulab.analysis.batch`), on the workers or as dask tasks, and their closed loops
-    run in batches of ``samples.LOOP_CHUNK`` consecutive samples (:meth:`CosimSpec.run_batch`,
-    each sample on its own measured chain; a batch as soon as its samples are measured, or a dask
-    task a batch). The plan depends on the samples only, so the outcomes do not depend on the
-    number of workers or on dask; they are those of :func:`evaluate_sample` run per sample to
-    the tolerances of ``tests/test_montecarlo_batch.py`` (figures to 1e-9 but where ngspice's
-    convergence tolerance shows, such as the bridge's offset to 1e-4 V; amplitudes to 1e-6 deg).
+        With ``surrogate``: random samples rerun on full ngspice and compared (0: none).
 
     Returns
     -------
@@ -107,34 +98,26 @@ def run_montecarlo(config: RigConfig = THESIS_CONFIG, samples: int = 100, seed: 
     KeyboardInterrupt
         Passed on after the runs in progress are stopped; nothing has been written.
     """
-    tolerances = _check_arguments(config, samples, seed, workers, dask, tolerances)
-    if not isinstance(check, int) or isinstance(check, bool) or not 0 <= check <= MAX_SAMPLES:
-        raise ValueError(f"check must be an integer between 0 and {MAX_SAMPLES}, got {check!r}")
+    tolerances = _check_arguments(config, samples, seed, workers, dask, tolerances, check)
     nominal_designs = config.circuit_designs()
     specs, n_random, cosim_spec, method = _plan_specs(config, nominal_designs, tolerances, samples, seed,
                                                       corners, trim, cosim)
+
     def go(todo, cache=None, shown=progress, again=bool(reuse)):
         if dask is not None:
             return _run_dask(todo, dask, timeout_s, recycle_after, shown, again, cache)
         return _run_threads(todo, int(workers), runners, timeout_s, recycle_after, shown, again, cache)
 
-    report = None
-    if surrogate:
-        outs, report = _with_surrogate(specs, n_random, nominal_designs, tolerances, seed, check, config, go,
-                                       dict(workers=int(workers), runners=runners, dask=dask, timeout_s=timeout_s,
-                                            recycle_after=recycle_after))
-    else:
-        outs = go(specs)
+    where = dict(workers=int(workers), runners=runners, dask=dask, timeout_s=timeout_s, recycle_after=recycle_after)
+    outs, report = (_with_surrogate(specs, n_random, nominal_designs, tolerances, seed, check, config, go, where)
+                    if surrogate else (go(specs), None))
     if cosim and cosim_spec is None:
         outs, method = _fallback_amplitudes(outs, config)
-    nominal, rest = outs[0], outs[1:]
-    rand = tuple(rest[:n_random])
-    corn = tuple(rest[n_random:])
-    result = MonteCarloResult(config=config, seed=int(seed), n_samples=int(samples), tolerances=tolerances,
-                              parts=tuple(varying_parts(nominal_designs)), nominal=nominal, samples=rand, corners=corn,
-                              K_design=np.asarray(config.design.K, dtype=float), cosim_method=method,
-                              trim=bool(trim), surrogate=report)
-    return result
+    return MonteCarloResult(config=config, seed=int(seed), n_samples=int(samples), tolerances=tolerances,
+                            parts=tuple(varying_parts(nominal_designs)), nominal=outs[0],
+                            samples=tuple(outs[1:1 + n_random]), corners=tuple(outs[1 + n_random:]),
+                            K_design=np.asarray(config.design.K, dtype=float), cosim_method=method,
+                            trim=bool(trim), surrogate=report)
 
 
 def _with_surrogate(specs, n_random, nominal_designs, tolerances, seed, check, config, go, where) -> tuple:
@@ -181,7 +164,7 @@ def _with_surrogate(specs, n_random, nominal_designs, tolerances, seed, check, c
     return outs, report
 
 
-def _check_arguments(config, samples, seed, workers, dask, tolerances) -> Tolerances:
+def _check_arguments(config, samples, seed, workers, dask, tolerances, check=0) -> Tolerances:
     """:func:`run_montecarlo`'s arguments checked once; the tolerances it runs (the config's unless
     given)."""
     if not isinstance(config, RigConfig):
@@ -193,6 +176,8 @@ def _check_arguments(config, samples, seed, workers, dask, tolerances) -> Tolera
         if isinstance(v, float):  # an integral float is no integer here
             raise ValueError(f"{name} must be an integer between {lo} and {hi}, got {v!r}")
         check_int(name, v, lo, hi)
+    if not isinstance(check, int) or isinstance(check, bool) or not 0 <= check <= MAX_SAMPLES:
+        raise ValueError(f"check must be an integer between 0 and {MAX_SAMPLES}, got {check!r}")
     if dask is not None:
         from pendulab.cosim.studies.montecarlo.samples import check_dask_address
 
