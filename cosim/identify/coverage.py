@@ -17,6 +17,7 @@ another. :data:`QUICK_GRID` is four cells.
 """
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from dataclasses import dataclass
@@ -66,11 +67,17 @@ QUICK_GRID = {"b": (0.004,), "noise_v": (5e-4, 5e-3), "rate_hz": (1000.0,), "ang
 
 def grid_cells(grid: dict) -> list[CoverageCell]:
     """The cells of a grid given as axes (every combination)."""
-    keys = ("b", "noise_v", "rate_hz", "angle_deg", "pendulum", "tau_c_nm")
+    return cells_of(grid, CoverageCell, "a coverage grid")
+
+
+def cells_of(grid: dict, cell_type, what: str) -> list:
+    """``cell_type`` (a dataclass whose fields are the axes) for every combination of ``grid``'s
+    axes; ValueError naming the axes ``what`` lacks."""
+    keys = tuple(f.name for f in dataclasses.fields(cell_type))
     missing = [k for k in keys if k not in grid]
     if missing:
-        raise ValueError(f"a coverage grid needs the axes {', '.join(keys)}; missing {', '.join(missing)}")
-    return [CoverageCell(*combo) for combo in itertools.product(*(grid[k] for k in keys))]
+        raise ValueError(f"{what} needs the axes {', '.join(keys)}; missing {', '.join(missing)}")
+    return [cell_type(*combo) for combo in itertools.product(*(grid[k] for k in keys))]
 
 
 @dataclass(frozen=True)

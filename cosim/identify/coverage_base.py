@@ -13,7 +13,6 @@ about 7 minutes on one core; on a dask.distributed cluster, one task a cell.
 """
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass
 
@@ -23,7 +22,7 @@ from pendulab.cosim.plant.motor import DEADZONE_V_NEG, DEADZONE_V_POS
 from pendulab.cosim.plant.params import THESIS_RIG
 from pendulab.cosim.studies.proportion import wilson_interval
 from pendulab.circuits.protocol import Result, figure_for
-from .coverage import TARGET, CellStudy, run_cells
+from .coverage import TARGET, CellStudy, cells_of, run_cells
 
 __all__ = ["BaseCell", "BaseCellCoverage", "BaseCoverageResult", "BASE_FULL_GRID", "BASE_QUICK_GRID",
            "base_cell_coverage", "base_coverage_study", "BASE_PARAMETERS"]
@@ -57,11 +56,7 @@ BASE_QUICK_GRID = {"experiment": ("ramp", "step"), "noise_v": (1e-3, 3e-3), "c":
 
 
 def base_grid_cells(grid: dict) -> list[BaseCell]:
-    keys = ("experiment", "noise_v", "c")
-    missing = [k for k in keys if k not in grid]
-    if missing:
-        raise ValueError(f"a ramp/step coverage grid needs the axes {', '.join(keys)}; missing {', '.join(missing)}")
-    return [BaseCell(*combo) for combo in itertools.product(*(grid[k] for k in keys))]
+    return cells_of(grid, BaseCell, "a ramp/step coverage grid")
 
 
 @dataclass(frozen=True)
